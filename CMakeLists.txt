@@ -1,0 +1,32 @@
+cmake_minimum_required(VERSION 3.22)
+# C is enabled on purpose: Debian's PCL config pulls VTK, whose MPI lookup needs it.
+project(fleetmap VERSION 0.1.0 LANGUAGES C CXX)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type (Release by default)" FORCE)
+endif()
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(FLEETMAP_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(FLEETMAP_BUILD_BENCHMARKS "Build the benchmark targets" ON)
+
+list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
+include(CompilerOptions)
+include(Dependencies)
+
+# Dependencies run one way: storage <- mapserver <- localizer <- repair;
+# api sits on mapserver; tools wires everything.
+foreach(module storage mapserver localizer repair api tools)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
+    add_subdirectory(${module})
+  endif()
+endforeach()
+
+if(FLEETMAP_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,37 @@
+# Every third-party dependency is found here, once, and exposed as an imported
+# target. Headers of third-party libraries are SYSTEM so their warnings stay out.
+find_package(Threads REQUIRED)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(TBB REQUIRED)
+# Debian ships GeographicLib's find module outside CMake's default path.
+list(APPEND CMAKE_MODULE_PATH /usr/share/cmake/geographiclib)
+find_package(GeographicLib REQUIRED MODULE)
+find_package(SQLite3 REQUIRED)
+find_package(OpenSSL REQUIRED)
+find_package(ZLIB REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(octomap REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
+
+# Debian 12 builds cpp-httplib as a shared library described by pkg-config.
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+
+# PCL is heavy to configure and to compile against: only the targets that
+# really need it (PCD/PLY I/O adapters, the PCL baseline in benchmarks) link it.
+find_package(PCL 1.12 REQUIRED COMPONENTS common io registration filters kdtree)
+
+if(NOT TARGET fleetmap_deps::octomap)
+  add_library(fleetmap_deps::octomap INTERFACE IMPORTED)
+  target_include_directories(fleetmap_deps::octomap SYSTEM INTERFACE ${OCTOMAP_INCLUDE_DIRS})
+  target_link_libraries(fleetmap_deps::octomap INTERFACE ${OCTOMAP_LIBRARIES})
+endif()
+
+if(NOT TARGET fleetmap_deps::pcl)
+  add_library(fleetmap_deps::pcl INTERFACE IMPORTED)
+  target_include_directories(fleetmap_deps::pcl SYSTEM INTERFACE ${PCL_INCLUDE_DIRS})
+  target_link_libraries(fleetmap_deps::pcl INTERFACE ${PCL_LIBRARIES})
+  target_compile_definitions(fleetmap_deps::pcl INTERFACE ${PCL_DEFINITIONS})
+endif()

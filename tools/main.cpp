@@ -1,0 +1,27 @@
+// fleetmap: one binary, one subcommand per task. See `fleetmap --help`.
+#include <exception>
+#include <iostream>
+
+#include "tools/commands.hpp"
+
+int main(int argc, char** argv) {
+  using namespace fleetmap::tools;
+  CLI::App app{"fleetmap: a fleet-shared, versioned point-cloud map with localization and repair"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", "fleetmap 0.1.0");
+
+  CommandContext ctx;
+  add_import_command(app, ctx);
+  add_export_command(app, ctx);
+  add_tiles_command(app, ctx);
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const std::exception& e) {
+    std::cerr << "fleetmap: error: " << e.what() << "\n";
+    return 1;
+  }
+  return ctx.exit_code;
+}

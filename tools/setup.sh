@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# Installs every Debian 12 package fleetmap's build, demo and tests need, then
+# configures and builds the project. Idempotent: re-running only rebuilds.
+#
+#   tools/setup.sh            install packages + build (Release) into build/
+#   FLEETMAP_BUILD_DIR=dir    build somewhere else
+#   FLEETMAP_SKIP_APT=1       skip the package step (already installed)
+set -euo pipefail
+
+repo_root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+build_dir=${FLEETMAP_BUILD_DIR:-"$repo_root/build"}
+
+packages=(
+  build-essential cmake pkg-config ninja-build
+  # Debian's PCL CMake config pulls VTK, which needs MPI's C package.
+  libpcl-dev libopenmpi-dev
+  libeigen3-dev libgeographiclib-dev liboctomap-dev
+  libcpp-httplib-dev libssl-dev zlib1g-dev
+  libsqlite3-dev sqlite3
+  nlohmann-json3-dev libcli11-dev libspdlog-dev libzstd-dev libtbb-dev
+  libgtest-dev libgmock-dev libbenchmark-dev
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+
+if [[ -z "${FLEETMAP_SKIP_APT:-}" && ${#missing[@]} -gt 0 ]]; then
+  sudo_cmd=()
+  [[ $(id -u) -ne 0 ]] && sudo_cmd=(sudo)
+  echo "setup: installing ${#missing[@]} Debian packages: ${missing[*]}"
+  "${sudo_cmd[@]}" apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+generator=()
+command -v ninja >/dev/null && generator=(-G Ninja)
+if [[ ! -f "$build_dir/CMakeCache.txt" ]]; then
+  cmake -S "$repo_root" -B "$build_dir" "${generator[@]}" -DCMAKE_BUILD_TYPE=Release
+fi
+cmake --build "$build_dir" --parallel "$(nproc)"
+echo "setup: built into $build_dir"
