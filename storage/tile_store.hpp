@@ -100,6 +100,41 @@ struct TileValidity {
   std::int64_t updated_unix_ms = 0;
 };
 
+// Evidence from one robot about one tile, as the localizer judged it while
+// driving (issue: mismatch detection). Reports are append-only; `report_uid`
+// is chosen by the sender so that a retried upload is never stored twice.
+struct MismatchReport {
+  std::int64_t id = 0;  // assigned by the store
+  std::string report_uid;
+  TileKey key;
+  std::string robot_id;
+  std::int64_t observed_unix_ms = 0;
+  std::int64_t received_unix_ms = 0;  // assigned by the store
+  std::int64_t tile_version = 0;      // the version the robot localized against
+  std::uint64_t points_in_tile = 0;
+  double inlier_ratio = 1.0;               // scan points that fit the tile's distributions
+  double unexplained_ratio = 0.0;          // scan points where the map has nothing
+  double free_space_violation_ratio = 0.0; // map points the lidar saw through
+  double pose_disagreement_m = 0.0;        // NDT vs GNSS/IMU prediction
+  double pose_std_m = 0.0;                 // robot pose uncertainty when observed
+  std::string author;                      // the token that uploaded it
+  std::string detail_json;
+};
+
+enum class Role { kReader, kRobot, kOperator, kAdmin };
+const char* to_string(Role role);
+std::optional<Role> parse_role(const std::string& text);
+
+// An API token as stored: only the SHA-256 of the secret is kept.
+struct ApiToken {
+  std::int64_t id = 0;  // assigned by the store
+  std::string name;     // unique, shown in version history as the author
+  Role role = Role::kReader;
+  std::string secret_sha256_hex;
+  std::int64_t created_unix_ms = 0;
+  std::optional<std::int64_t> revoked_unix_ms;
+};
+
 // An inclusive key range [min, max] in both axes.
 struct TileKeyRange {
   TileKey min;
@@ -155,6 +190,19 @@ class TileStore {
   virtual Status put_validity(MapId map, const TileValidity& validity) = 0;
   virtual Result<TileValidity> validity(MapId map, TileKey key) = 0;  // kNotFound if never scored
   virtual Result<std::vector<TileValidity>> list_validity(MapId map, bool flagged_only) = 0;
+
+  // Mismatch reports. add_report with a report_uid already stored returns the
+  // stored report unchanged (idempotent retry), not an error.
+  virtual Result<MismatchReport> add_report(MapId map, const MismatchReport& report) = 0;
+  // Reports with id > after_id, ascending, at most `limit`; optionally of one tile.
+  virtual Result<std::vector<MismatchReport>> list_reports(MapId map, std::int64_t after_id,
+                                                           std::optional<TileKey> key, std::size_t limit) = 0;
+
+  // API tokens (shared by every map in the store).
+  virtual Result<ApiToken> add_token(const ApiToken& token) = 0;  // kAlreadyExists on a taken name
+  virtual Result<ApiToken> find_token(const std::string& secret_sha256_hex) = 0;  // kNotFound, or revoked
+  virtual Result<std::vector<ApiToken>> list_tokens() = 0;
+  virtual Status revoke_token(const std::string& name) = 0;
 };
 
 }  // namespace fleetmap
