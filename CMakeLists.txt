@@ -20,11 +20,12 @@ include(Dependencies)
 
 # Dependencies run one way: storage <- mapserver <- localizer <- repair;
 # api sits on mapserver; tools wires everything.
-foreach(module storage mapserver localizer repair api tools)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
-    add_subdirectory(${module})
-  endif()
-endforeach()
+add_subdirectory(storage)
+add_subdirectory(mapserver)
+add_subdirectory(localizer)
+add_subdirectory(repair)
+add_subdirectory(api)
+add_subdirectory(tools)
 
 if(FLEETMAP_BUILD_TESTS)
   enable_testing()

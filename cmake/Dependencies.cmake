@@ -7,6 +7,8 @@ find_package(TBB REQUIRED)
 list(APPEND CMAKE_MODULE_PATH /usr/share/cmake/geographiclib)
 find_package(GeographicLib REQUIRED MODULE)
 find_package(SQLite3 REQUIRED)
+# libpq (libpq-dev) for the PostgreSQL tile store: PostgreSQL::PostgreSQL.
+find_package(PostgreSQL REQUIRED)
 find_package(OpenSSL REQUIRED)
 find_package(ZLIB REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)

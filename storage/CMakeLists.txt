@@ -1,6 +1,19 @@
 fleetmap_add_library(storage
   status.cpp
+  crc32c.cpp
+  sha256.cpp
+  tile_codec.cpp
+  tile_store.cpp
+  store_validation.cpp
+  sqlite_tile_store.cpp
+  open_store.cpp
+  internal/sqlite_db.cpp
+  internal/sqlite_schema.cpp
+  postgres_tile_store.cpp
+  internal/pg_connection.cpp
+  internal/pg_pool.cpp
+  internal/pg_schema.cpp
 )
 target_link_libraries(fleetmap_storage
   PUBLIC Threads::Threads
-  PRIVATE SQLite::SQLite3 PkgConfig::ZSTD OpenSSL::Crypto)
+  PRIVATE SQLite::SQLite3 PostgreSQL::PostgreSQL PkgConfig::ZSTD OpenSSL::Crypto)

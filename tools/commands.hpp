@@ -8,5 +8,12 @@ namespace fleetmap::tools {
 void add_import_command(CLI::App& app, CommandContext& ctx);
 void add_export_command(CLI::App& app, CommandContext& ctx);
 void add_tiles_command(CLI::App& app, CommandContext& ctx);
+void add_align_command(CLI::App& app, CommandContext& ctx);
+void add_serve_command(CLI::App& app, CommandContext& ctx);
+void add_token_command(CLI::App& app, CommandContext& ctx);
+void add_sim_command(CLI::App& app, CommandContext& ctx);
+void add_dataset_command(CLI::App& app, CommandContext& ctx);
+void add_localize_command(CLI::App& app, CommandContext& ctx);
+void add_eval_command(CLI::App& app, CommandContext& ctx);
 
 }  // namespace fleetmap::tools

@@ -14,6 +14,13 @@ int main(int argc, char** argv) {
   add_import_command(app, ctx);
   add_export_command(app, ctx);
   add_tiles_command(app, ctx);
+  add_align_command(app, ctx);
+  add_serve_command(app, ctx);
+  add_token_command(app, ctx);
+  add_sim_command(app, ctx);
+  add_dataset_command(app, ctx);
+  add_localize_command(app, ctx);
+  add_eval_command(app, ctx);
 
   try {
     app.parse(argc, argv);

@@ -17,8 +17,12 @@ packages=(
   libeigen3-dev libgeographiclib-dev liboctomap-dev
   libcpp-httplib-dev libssl-dev zlib1g-dev
   libsqlite3-dev sqlite3
+  # The PostgreSQL tile store: libpq to build, a server for its tests (tools/pg_test_server.sh).
+  libpq-dev postgresql
   nlohmann-json3-dev libcli11-dev libspdlog-dev libzstd-dev libtbb-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  # tools/bench/http_bench.sh: the static-file baseline and the load generator.
+  nginx-light wrk curl
 )
 
 missing=()

@@ -1,0 +1,23 @@
+fleetmap_add_library(api
+  access_log.cpp
+  api_server.cpp
+  auth.cpp
+  http_error.cpp
+  http_transport.cpp
+  json_io.cpp
+  map_catalog.cpp
+  metrics.cpp
+  openapi.cpp
+  pcd_writer.cpp
+  report_uploader.cpp
+  route_context.cpp
+  routes_meta.cpp
+  routes_read.cpp
+  routes_write.cpp
+  tile_cache.cpp
+  tile_client.cpp
+  tile_query.cpp
+)
+target_link_libraries(fleetmap_api
+  PUBLIC fleetmap::mapserver nlohmann_json::nlohmann_json
+  PRIVATE PkgConfig::HTTPLIB spdlog::spdlog SQLite::SQLite3)

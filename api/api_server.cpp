@@ -1,0 +1,189 @@
+#include "api/api_server.hpp"
+
+#include <chrono>
+#include <exception>
+#include <thread>
+
+#include <spdlog/spdlog.h>
+
+#include "api/access_log.hpp"
+#include "api/http_error.hpp"
+#include "api/internal/route_context.hpp"
+
+namespace fleetmap::api {
+
+using internal::request_scratch;
+
+namespace {
+
+std::int64_t steady_now_ns() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
+}  // namespace
+
+struct ApiServer::Impl {
+  Impl(std::shared_ptr<TileStore> store, ApiServerSettings settings)
+      : state(std::move(store), std::move(settings)), routes(server, state) {}
+
+  internal::ServerState state;
+  httplib::Server server;
+  internal::RouteTable routes;
+  std::unique_ptr<AccessLog> access_log;
+  std::atomic<int> port{-1};
+  std::atomic<bool> running{false};
+  Status setup_status;
+
+  Status configure();
+};
+
+Status ApiServer::Impl::configure() {
+  const ApiServerSettings& s = state.settings;
+  if (s.threads == 0 || s.threads > 1024) return InvalidArgument("threads must be in [1, 1024]");
+  FLEETMAP_ASSIGN_OR_RETURN(access_log, AccessLog::open(s.access_log));
+
+  internal::register_meta_routes(routes, state);
+  internal::register_read_routes(routes, state);
+  internal::register_write_routes(routes, state);
+  std::vector<std::string> labels;
+  for (const auto& r : routes.routes()) labels.push_back(r.operation_id);
+  state.metrics = std::make_unique<ServerMetrics>(std::move(labels));
+
+  if (!s.assets_dir.empty() && !server.set_mount_point("/", s.assets_dir)) {
+    return NotFound("assets directory '" + s.assets_dir + "' does not exist");
+  }
+
+  const std::size_t threads = s.threads;
+  server.new_task_queue = [threads] { return new httplib::ThreadPool(threads); };
+  server.set_payload_max_length(s.max_body_bytes);
+  server.set_read_timeout(s.read_timeout_s, 0);
+  server.set_write_timeout(s.write_timeout_s, 0);
+  server.set_keep_alive_timeout(s.keep_alive_timeout_s);
+  server.set_keep_alive_max_count(s.keep_alive_max_requests);
+  server.set_tcp_nodelay(true);
+
+  ServerMetrics* metrics = state.metrics.get();
+  server.set_pre_routing_handler([metrics](const httplib::Request&, httplib::Response&) {
+    auto& scratch = request_scratch();
+    scratch.started = true;
+    scratch.start_ns = steady_now_ns();
+    scratch.route = metrics->unmatched_route();
+    scratch.author.clear();
+    metrics->in_flight_delta(1);
+    return httplib::Server::HandlerResponse::Unhandled;
+  });
+
+  // Every status >= 400 without a body (unknown route, 413 from the parser,
+  // bad request line) gets the same JSON error shape as the handlers' errors.
+  server.set_error_handler(httplib::Server::HandlerWithResponse([](const httplib::Request&, httplib::Response& res) {
+    if (!res.body.empty()) return httplib::Server::HandlerResponse::Unhandled;
+    std::string message = res.status == 404   ? "no such route"
+                          : res.status == 413 ? "request body exceeds the server's limit"
+                                              : "HTTP status " + std::to_string(res.status);
+    res.set_content(error_body(error_code_for_http(res.status), message), "application/json");
+    return httplib::Server::HandlerResponse::Handled;
+  }));
+
+  server.set_exception_handler([](const httplib::Request& req, httplib::Response& res, std::exception_ptr ep) {
+    std::string what = "unknown exception";
+    try {
+      if (ep) std::rethrow_exception(ep);
+    } catch (const std::exception& e) {
+      what = e.what();
+    } catch (...) {
+    }
+    spdlog::error("unhandled exception in {} {}: {}", req.method, req.path, what);
+    res.status = 500;
+    res.set_content(error_body("INTERNAL", "internal error: " + what), "application/json");
+  });
+
+  AccessLog* log = access_log.get();
+  const std::vector<internal::RouteInfo>* route_infos = &routes.routes();
+  server.set_logger([metrics, log, route_infos](const httplib::Request& req, const httplib::Response& res) {
+    auto& scratch = request_scratch();
+    double seconds = 0.0;
+    if (scratch.started) {
+      seconds = static_cast<double>(steady_now_ns() - scratch.start_ns) * 1e-9;
+      metrics->in_flight_delta(-1);
+    }
+    const std::size_t route = scratch.started ? scratch.route : metrics->unmatched_route();
+    metrics->observe_request(route, res.status, seconds);
+    AccessLogEntry entry;
+    entry.method = &req.method;
+    entry.path = &req.path;
+    entry.remote_addr = &req.remote_addr;
+    entry.route = route < route_infos->size() ? (*route_infos)[route].operation_id.c_str() : "unmatched";
+    entry.author = &scratch.author;
+    entry.status = res.status;
+    entry.body_bytes = res.body.size();
+    entry.duration_ms = seconds * 1e3;
+    log->log(entry);
+    scratch.started = false;
+  });
+  return Status::Ok();
+}
+
+ApiServer::ApiServer(std::shared_ptr<TileStore> store, ApiServerSettings settings)
+    : impl_(std::make_unique<Impl>(std::move(store), std::move(settings))) {
+  impl_->setup_status = impl_->configure();
+}
+
+ApiServer::~ApiServer() {
+  stop();
+  if (impl_->access_log) impl_->access_log->flush();
+}
+
+Status ApiServer::bind() {
+  FLEETMAP_RETURN_IF_ERROR(impl_->setup_status);
+  const ApiServerSettings& s = impl_->state.settings;
+  int port = -1;
+  if (s.port == 0) {
+    port = impl_->server.bind_to_any_port(s.host);
+  } else if (impl_->server.bind_to_port(s.host, s.port)) {
+    port = s.port;
+  }
+  if (port <= 0) {
+    return Unavailable("cannot listen on " + s.host + ":" + std::to_string(s.port) + " (address in use or invalid)");
+  }
+  impl_->port = port;
+  return Status::Ok();
+}
+
+Status ApiServer::run() {
+  if (impl_->port.load() <= 0) FLEETMAP_RETURN_IF_ERROR(bind());
+  impl_->running = true;
+  if (impl_->state.draining.load()) {
+    impl_->running = false;
+    return Status::Ok();
+  }
+  // Returns after stop(): the listener closes, then the pool finishes what it is serving.
+  const bool ok = impl_->server.listen_after_bind();
+  impl_->running = false;
+  if (impl_->access_log) impl_->access_log->flush();
+  if (!ok && !impl_->state.draining.load()) return Unavailable("the HTTP server stopped unexpectedly");
+  return Status::Ok();
+}
+
+void ApiServer::stop() {
+  impl_->state.draining = true;
+  // run() may be between its draining check and cpp-httplib's listen loop,
+  // where httplib's stop() would be lost: wait (bounded) for the loop to start.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+  while (impl_->running.load() && !impl_->server.is_running() && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  impl_->server.stop();
+}
+
+int ApiServer::port() const { return impl_->port.load(); }
+
+bool ApiServer::is_ready() const { return impl_->server.is_running() && !impl_->state.draining.load(); }
+
+std::vector<std::string> ApiServer::operation_ids() const {
+  std::vector<std::string> ids;
+  for (const auto& r : impl_->routes.routes()) ids.push_back(r.operation_id);
+  return ids;
+}
+
+}  // namespace fleetmap::api

@@ -1,0 +1,80 @@
+// ApiServer: fleetmap's HTTP API (cpp-httplib) over a TileStore.
+//
+// Routes live under /api/v1 and are described by the OpenAPI 3 document at
+// /api/v1/openapi.json (api/openapi.cpp); /healthz, /readyz and /metrics sit
+// at the root. Handlers stay thin: parse, call the store, map the Status
+// (api/http_error.hpp). See api/routes_*.cpp for the endpoints.
+//
+// Lifecycle: bind() (port 0 picks a free port), then run() blocks the calling
+// thread until stop() is called from any thread (or a signal handler thread).
+// stop() refuses new connections, lets requests in flight finish, then run()
+// returns once every worker has joined. /readyz answers 503 while draining.
+//
+// Thread safety: stop(), port() and is_ready() may be called from any thread.
+#pragma once
+
+#include <atomic>
+#include <cstddef>
+#include <memory>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "storage/status.hpp"
+#include "storage/tile_store.hpp"
+
+namespace fleetmap::api {
+
+struct ApiServerSettings {
+  std::string host = "127.0.0.1";
+  int port = 0;  // 0: any free port (see ApiServer::port())
+  // Worker threads. cpp-httplib serves one connection per worker for its
+  // keep-alive life, so this bounds the concurrent connections served.
+  std::size_t threads = 64;
+  // Reads without a token: for every map, or for the maps named here.
+  bool open_reads = false;
+  std::set<std::string> open_read_maps;
+  std::size_t max_body_bytes = 64u << 20;  // larger bodies get 413
+  double max_radius_m = 2000.0;            // tile queries by position
+  std::size_t max_tiles_per_query = 2500;
+  std::size_t max_page = 1000;          // changes, reports, history pages
+  std::size_t max_reports_per_batch = 1000;
+  int read_timeout_s = 10;
+  int write_timeout_s = 10;
+  // Also bounds shutdown: cpp-httplib 0.11 lets an idle keep-alive connection
+  // wait this long before its worker notices the server stopped.
+  int keep_alive_timeout_s = 2;
+  // High on purpose: cpp-httplib 0.11's listen backlog is 5, so connections
+  // recycled under load can have their SYN dropped and wait a 1 s retransmit.
+  std::size_t keep_alive_max_requests = 100000;
+  int head_max_age_s = 5;             // Cache-Control max-age of head (unversioned) URLs
+  double token_cache_ttl_s = 2.0;     // how long a token lookup is trusted
+  std::string access_log = "-";       // "-" stdout, "off", or a file path
+  std::string assets_dir;             // served at / when set (the dashboard)
+};
+
+class ApiServer {
+ public:
+  // The store must outlive the server.
+  ApiServer(std::shared_ptr<TileStore> store, ApiServerSettings settings);
+  ~ApiServer();
+  ApiServer(const ApiServer&) = delete;
+  ApiServer& operator=(const ApiServer&) = delete;
+
+  // Binds the listening socket; kUnavailable if the address is taken.
+  Status bind();
+  // Serves until stop(); returns after in-flight requests have finished.
+  Status run();
+  void stop();
+
+  int port() const;
+  bool is_ready() const;
+  // Every route's OpenAPI operationId (also its metrics label).
+  std::vector<std::string> operation_ids() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace fleetmap::api

@@ -1,0 +1,173 @@
+#include "api/internal/route_context.hpp"
+
+#include <charconv>
+#include <cmath>
+#include <cstdlib>
+
+#include "api/http_error.hpp"
+#include "api/json_io.hpp"
+
+namespace fleetmap::api::internal {
+
+ServerState::ServerState(std::shared_ptr<TileStore> s, ApiServerSettings cfg)
+    : store(std::move(s)),
+      settings(std::move(cfg)),
+      catalog(*store),
+      auth(*store, AuthSettings{settings.token_cache_ttl_s}) {}
+
+RequestScratch& request_scratch() {
+  thread_local RequestScratch scratch;
+  return scratch;
+}
+
+void RouteTable::add(const char* method, const std::string& pattern, const char* operation_id, Access access,
+                     bool map_in_path, RouteHandler handler) {
+  const std::size_t route_index = routes_.size();
+  routes_.push_back({method, pattern, operation_id});
+  ServerState& state = state_;
+  auto wrapped = [&state, route_index, access, map_in_path, handler = std::move(handler)](
+                     const httplib::Request& req, httplib::Response& res) {
+    request_scratch().route = route_index;
+    RequestContext ctx;
+    const std::string map_name = map_in_path && req.matches.size() > 1 ? req.matches[1].str() : std::string();
+    // Authenticate before looking the map up, so that an anonymous caller
+    // cannot probe which maps exist.
+    const std::string authorization = req.get_header_value("Authorization");
+    const bool open = access == Access::kOpen || (access == Access::kRead && map_in_path && state.reads_open(map_name)) ||
+                      (access == Access::kRead && !map_in_path && state.settings.open_reads);
+    if (!open || !authorization.empty()) {
+      auto token = state.auth.authenticate(authorization);
+      if (!token.ok()) {
+        state.metrics->add_auth_failure();
+        res.set_header("WWW-Authenticate", "Bearer realm=\"fleetmap\"");
+        send_error(res, token.status());
+        return;
+      }
+      const Role need = access == Access::kOperator ? Role::kOperator
+                        : access == Access::kRobot  ? Role::kRobot
+                                                    : Role::kReader;
+      if (const Status allowed = TokenAuthenticator::authorize(*token, need); !allowed.ok()) {
+        state.metrics->add_auth_failure();
+        send_error(res, allowed);
+        return;
+      }
+      request_scratch().author = token->name;
+      ctx.token = std::move(*token);
+    }
+    if (map_in_path) {
+      auto map = state.catalog.find(map_name);
+      if (!map.ok()) {
+        send_error(res, map.status());
+        return;
+      }
+      ctx.map = std::move(*map);
+    }
+    handler(req, res, ctx);
+  };
+  const std::string m = method;
+  if (m == "GET") {
+    server_.Get(pattern, std::move(wrapped));
+  } else if (m == "POST") {
+    server_.Post(pattern, std::move(wrapped));
+  } else if (m == "PUT") {
+    server_.Put(pattern, std::move(wrapped));
+  } else if (m == "DELETE") {
+    server_.Delete(pattern, std::move(wrapped));
+  } else {
+    assert(false && "unsupported method");
+  }
+}
+
+void send_json(httplib::Response& res, int http_status, const nlohmann::json& body) {
+  res.status = http_status;
+  // Exactly "application/json": cpp-httplib gzips that type when the client accepts it.
+  res.set_content(dump_json(body), "application/json");
+}
+
+void send_error(httplib::Response& res, const Status& status) {
+  res.status = http_status_for(status.code());
+  res.set_content(error_body(status), "application/json");
+}
+
+void send_conflict(httplib::Response& res, const Status& status, TileStore& store, MapId map, TileKey key) {
+  nlohmann::json body;
+  body["error"] = {{"code", status_code_name(status.code())}, {"message", status.message()}};
+  auto head = store.head(map, key);
+  body["current_head"] = head.ok() ? to_json(*head) : nlohmann::json(nullptr);
+  send_json(res, 409, body);
+}
+
+Result<std::int64_t> parse_int(const std::string& text, const char* name) {
+  std::int64_t value = 0;
+  const char* end = text.data() + text.size();
+  const auto [ptr, ec] = std::from_chars(text.data(), end, value);
+  if (text.empty() || ec != std::errc() || ptr != end) {
+    return InvalidArgument(std::string("parameter '") + name + "' must be an integer, got '" + text + "'");
+  }
+  return value;
+}
+
+Result<double> parse_double(const std::string& text, const char* name) {
+  // strtod (not from_chars: GCC 12's libstdc++ has it, but locale-free strtod is enough here).
+  if (text.empty() || text.size() > 64) {
+    return InvalidArgument(std::string("parameter '") + name + "' must be a number");
+  }
+  char* end = nullptr;
+  const double value = std::strtod(text.c_str(), &end);
+  if (end != text.c_str() + text.size() || !std::isfinite(value)) {
+    return InvalidArgument(std::string("parameter '") + name + "' must be a finite number, got '" + text + "'");
+  }
+  return value;
+}
+
+Result<TileKey> parse_key(const std::string& ix, const std::string& iy) {
+  FLEETMAP_ASSIGN_OR_RETURN(const std::int64_t x, parse_int(ix, "ix"));
+  FLEETMAP_ASSIGN_OR_RETURN(const std::int64_t y, parse_int(iy, "iy"));
+  if (std::llabs(x) > TileKey::kMaxTileIndex || std::llabs(y) > TileKey::kMaxTileIndex) {
+    return InvalidArgument("tile index out of range");
+  }
+  return TileKey{static_cast<std::int32_t>(x), static_cast<std::int32_t>(y)};
+}
+
+std::optional<std::string> query_param(const httplib::Request& req, const char* name) {
+  if (!req.has_param(name)) return std::nullopt;
+  return req.get_param_value(name);
+}
+
+Result<std::size_t> page_limit(const httplib::Request& req, std::size_t fallback, std::size_t max_page) {
+  const auto text = query_param(req, "limit");
+  if (!text) return std::min(fallback, max_page);
+  FLEETMAP_ASSIGN_OR_RETURN(const std::int64_t limit, parse_int(*text, "limit"));
+  if (limit < 1) return InvalidArgument("parameter 'limit' must be >= 1");
+  return std::min(static_cast<std::size_t>(limit), max_page);
+}
+
+std::string strong_etag(const std::string& content_hash, const char* variant) {
+  std::string tag = "\"" + content_hash;
+  if (variant) tag.append(".").append(variant);
+  tag.push_back('"');
+  return tag;
+}
+
+bool if_none_match_hits(const std::string& header, const std::string& etag) {
+  std::size_t i = 0;
+  while (i < header.size()) {
+    while (i < header.size() && (header[i] == ' ' || header[i] == '\t' || header[i] == ',')) ++i;
+    if (i >= header.size()) break;
+    if (header[i] == '*') return true;
+    if (header.compare(i, 2, "W/") == 0) i += 2;  // weak comparison ignores the weakness flag
+    if (i >= header.size() || header[i] != '"') return false;  // malformed: do not match
+    const std::size_t close = header.find('"', i + 1);
+    if (close == std::string::npos) return false;
+    if (header.compare(i, close - i + 1, etag) == 0) return true;
+    i = close + 1;
+  }
+  return false;
+}
+
+std::string version_blob_url(const std::string& map, TileKey key, std::int64_t version) {
+  return std::string(kApiPrefix) + "/maps/" + map + "/tiles/" + std::to_string(key.ix) + "/" + std::to_string(key.iy) +
+         "/versions/" + std::to_string(version) + "/blob";
+}
+
+}  // namespace fleetmap::api::internal

@@ -1,0 +1,219 @@
+// Write endpoints: mismatch reports (robot role), commits, publish/reject and
+// rollback (operator role). Every write is attributed to the token's name.
+#include <chrono>
+
+#include "api/http_error.hpp"
+#include "api/internal/route_context.hpp"
+#include "api/json_io.hpp"
+#include "storage/tile_codec.hpp"
+
+namespace fleetmap::api::internal {
+namespace {
+
+using nlohmann::json;
+
+std::int64_t now_unix_ms() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+Result<TileKey> key_from_path(const httplib::Request& req) { return parse_key(req.matches[2], req.matches[3]); }
+
+Result<json> json_body(const httplib::Request& req, bool allow_empty) {
+  if (req.body.empty()) {
+    if (allow_empty) return json::object();
+    return InvalidArgument("request body must be JSON");
+  }
+  FLEETMAP_ASSIGN_OR_RETURN(json body, parse_json(req.body));
+  if (!body.is_object() && !body.is_array()) return InvalidArgument("request body must be a JSON object or array");
+  return body;
+}
+
+// Outcome of a versioning call for metrics and the response.
+void respond_version(httplib::Response& res, ServerState& state, const RequestContext& ctx, TileKey key,
+                     const Result<TileVersionInfo>& result, int ok_status) {
+  if (!result.ok()) {
+    if (result.status().code() == StatusCode::kAborted) {
+      state.metrics->add_commit_conflict();
+      return send_conflict(res, result.status(), *state.store, ctx.map->info.id, key);
+    }
+    state.metrics->add_commit_error();
+    return send_error(res, result.status());
+  }
+  state.metrics->add_commit_ok();
+  json j = to_json(*result);
+  j["blob_url"] = version_blob_url(ctx.map->info.name, key, result->version);
+  res.set_header("Location", version_blob_url(ctx.map->info.name, key, result->version));
+  send_json(res, ok_status, j);
+}
+
+// POST /maps/{map}/reports: one report object, an array, or {"reports": [...]}.
+void post_reports(const httplib::Request& req, httplib::Response& res, RequestContext& ctx, ServerState& state) {
+  auto body = json_body(req, false);
+  if (!body.ok()) return send_error(res, body.status());
+  const json* list = &*body;
+  json single;
+  if (body->is_object()) {
+    const auto it = body->find("reports");
+    if (it != body->end()) {
+      list = &*it;
+    } else {
+      single = json::array({*body});
+      list = &single;
+    }
+  }
+  if (!list->is_array()) return send_error(res, InvalidArgument("'reports' must be an array"));
+  if (list->empty()) return send_error(res, InvalidArgument("no reports given"));
+  if (list->size() > state.settings.max_reports_per_batch) {
+    return send_error(res, ResourceExhausted("at most " + std::to_string(state.settings.max_reports_per_batch) +
+                                             " reports per request"));
+  }
+  // Validate the whole batch before storing any of it: a 400 stores nothing.
+  std::vector<MismatchReport> reports;
+  reports.reserve(list->size());
+  for (std::size_t i = 0; i < list->size(); ++i) {
+    auto report = report_from_json((*list)[i]);
+    if (!report.ok()) return send_error(res, report.status().with_context("reports[" + std::to_string(i) + "]"));
+    report->author = ctx.author();
+    if (report->robot_id.empty()) report->robot_id = ctx.author();
+    reports.push_back(std::move(*report));
+  }
+  const std::int64_t started_ms = now_unix_ms();
+  json results = json::array();
+  std::uint64_t stored = 0, duplicates = 0;
+  for (const MismatchReport& report : reports) {
+    auto saved = state.store->add_report(ctx.map->info.id, report);
+    if (!saved.ok()) {
+      // Reports before this one are stored; the sender retries the batch and
+      // report_uid makes the retry harmless.
+      state.metrics->add_reports(stored, duplicates);
+      return send_error(res, saved.status().with_context("report '" + report.report_uid + "'"));
+    }
+    // A retried uid returns the earlier row unchanged: received before this request.
+    const bool duplicate = saved->received_unix_ms < started_ms || saved->author != report.author;
+    (duplicate ? duplicates : stored) += 1;
+    results.push_back({{"report_uid", saved->report_uid}, {"id", saved->id}, {"duplicate", duplicate}});
+  }
+  state.metrics->add_reports(stored, duplicates);
+  send_json(res, 200, {{"stored", stored}, {"duplicates", duplicates}, {"results", results}});
+}
+
+// POST /maps/{map}/tiles/{ix}/{iy}/versions: the body is an encoded tile
+// (application/octet-stream); the query names the head it was based on.
+void post_version(const httplib::Request& req, httplib::Response& res, RequestContext& ctx, ServerState& state) {
+  auto key = key_from_path(req);
+  if (!key.ok()) return send_error(res, key.status());
+  const auto based_on_text = query_param(req, "based_on_version");
+  if (!based_on_text) {
+    return send_error(res, InvalidArgument("'based_on_version' is required: the head's version, or 'none' for a "
+                                           "tile that must not exist yet"));
+  }
+  CommitRequest commit;
+  commit.key = *key;
+  if (*based_on_text != "none") {
+    auto v = parse_int(*based_on_text, "based_on_version");
+    if (!v.ok()) return send_error(res, v.status());
+    commit.based_on_version = *v;
+  }
+  if (const auto state_text = query_param(req, "state")) {
+    const auto parsed = parse_version_state(*state_text);
+    if (!parsed || *parsed == VersionState::kRejected) {
+      return send_error(res, InvalidArgument("parameter 'state' must be 'published' or 'proposed'"));
+    }
+    commit.state = *parsed;
+  }
+  commit.source = VersionSource::kManual;
+  if (const auto source_text = query_param(req, "source")) {
+    const auto parsed = parse_version_source(*source_text);
+    if (!parsed) return send_error(res, InvalidArgument("parameter 'source' must be survey, repair or manual"));
+    commit.source = *parsed;
+  }
+  commit.message = query_param(req, "message").value_or("");
+  commit.evidence_json = query_param(req, "evidence_json").value_or("");
+  if (!commit.evidence_json.empty()) {
+    if (auto parsed = parse_json(commit.evidence_json); !parsed.ok()) {
+      return send_error(res, parsed.status().with_context("evidence_json"));
+    }
+  }
+  if (req.body.empty()) return send_error(res, InvalidArgument("the body must be an encoded tile"));
+  // Decode fully: checksums and sizes are verified before anything is stored.
+  auto cloud = decode_tile(req.body);
+  if (!cloud.ok()) return send_error(res, InvalidArgument("body is not a valid tile: " + cloud.status().message()));
+  if (cloud->key != *key) {
+    return send_error(res, InvalidArgument("the blob encodes another tile than the URL names"));
+  }
+  commit.point_count = cloud->points.size();
+  commit.blob = req.body;
+  commit.author = ctx.author();
+  respond_version(res, state, ctx, *key, state.store->commit(ctx.map->info.id, commit), 201);
+}
+
+}  // namespace
+
+void register_write_routes(RouteTable& routes, ServerState& state) {
+  const std::string map = std::string(kApiPrefix) + "/maps/" + kMapGroup;
+  const std::string tile = map + "/tiles/" + kIntGroup + "/" + kIntGroup;
+
+  routes.add("POST", map + "/reports", "postReports", Access::kRobot, true,
+             [&state](const httplib::Request& req, httplib::Response& res, RequestContext& ctx) {
+               post_reports(req, res, ctx, state);
+             });
+
+  routes.add("POST", tile + "/versions", "commitTileVersion", Access::kOperator, true,
+             [&state](const httplib::Request& req, httplib::Response& res, RequestContext& ctx) {
+               post_version(req, res, ctx, state);
+             });
+
+  routes.add("POST", tile + "/versions/" + kVersionGroup + "/publish", "publishTileVersion", Access::kOperator, true,
+             [&state](const httplib::Request& req, httplib::Response& res, RequestContext& ctx) {
+               auto key = key_from_path(req);
+               if (!key.ok()) return send_error(res, key.status());
+               auto version = parse_int(req.matches[4], "version");
+               if (!version.ok()) return send_error(res, version.status());
+               respond_version(res, state, ctx, *key,
+                               state.store->publish_version(ctx.map->info.id, *key, *version, ctx.author()), 200);
+             });
+
+  routes.add("POST", tile + "/versions/" + kVersionGroup + "/reject", "rejectTileVersion", Access::kOperator, true,
+             [&state](const httplib::Request& req, httplib::Response& res, RequestContext& ctx) {
+               auto key = key_from_path(req);
+               if (!key.ok()) return send_error(res, key.status());
+               auto version = parse_int(req.matches[4], "version");
+               if (!version.ok()) return send_error(res, version.status());
+               auto body = json_body(req, true);
+               if (!body.ok()) return send_error(res, body.status());
+               std::string reason;
+               if (body->is_object() && body->contains("reason")) {
+                 if (!(*body)["reason"].is_string()) return send_error(res, InvalidArgument("'reason' must be a string"));
+                 reason = (*body)["reason"].get<std::string>();
+               }
+               auto result = state.store->reject_version(ctx.map->info.id, *key, *version, ctx.author(), reason);
+               if (!result.ok()) return send_error(res, result.status());
+               send_json(res, 200, to_json(*result));
+             });
+
+  routes.add("POST", tile + "/rollback", "rollbackTile", Access::kOperator, true,
+             [&state](const httplib::Request& req, httplib::Response& res, RequestContext& ctx) {
+               auto key = key_from_path(req);
+               if (!key.ok()) return send_error(res, key.status());
+               auto body = json_body(req, false);
+               if (!body.ok()) return send_error(res, body.status());
+               if (!body->is_object()) return send_error(res, InvalidArgument("body must be a JSON object"));
+               const json& b = *body;
+               if (!b.contains("to_version") || !b["to_version"].is_number_integer() ||
+                   !b.contains("based_on_version") || !b["based_on_version"].is_number_integer()) {
+                 return send_error(res, InvalidArgument("body needs integer 'to_version' and 'based_on_version'"));
+               }
+               std::string message = "rollback";
+               if (b.contains("message")) {
+                 if (!b["message"].is_string()) return send_error(res, InvalidArgument("'message' must be a string"));
+                 message = b["message"].get<std::string>();
+               }
+               respond_version(res, state, ctx, *key,
+                               state.store->rollback(ctx.map->info.id, *key, b["to_version"].get<std::int64_t>(),
+                                                     b["based_on_version"].get<std::int64_t>(), ctx.author(), message),
+                               201);
+             });
+}
+
+}  // namespace fleetmap::api::internal

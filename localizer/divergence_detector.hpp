@@ -1,0 +1,77 @@
+// DivergenceDetector: decides, scan by scan, whether the scan matcher has
+// lost the map, from evidence that does not depend on the matcher trusting
+// itself (the paper resets NDT from GNSS "when a sudden change in position or
+// orientation estimation is detected"; this makes the test explicit):
+//
+//  - the match itself: not converged, low score per point, low inlier ratio;
+//  - disagreement with the motion prediction: the Mahalanobis distance between
+//    the NDT pose and the filter's prediction (IMU since the last scan);
+//  - disagreement with GNSS: horizontal distance to the (bias-corrected) GNSS
+//    position in units of the GNSS std, with an absolute floor.
+//
+// A scan is "suspect" when any test fails. Hysteresis (Schmitt trigger): the
+// alarm rises after `raise_after` consecutive suspect scans — or at once on
+// an overwhelming GNSS disagreement — and falls only after `clear_after`
+// consecutive good scans, so a single bad match neither fires a reset nor
+// ends one.
+#pragma once
+
+#include <optional>
+#include <string>
+
+namespace fleetmap {
+
+struct DivergenceSettings {
+  double min_score_per_point = 0.0;     // NDT score / matched points (score = −f ≥ 0)
+  double min_inlier_fraction = 0.5;
+  double max_prediction_mahalanobis = 6.0;  // sqrt of χ²(6); 99.99% quantile of χ²(6) is ~27.9 (5.3)
+  // Below this the prediction test never fires: a filter that grew very
+  // confident must not reject centimetre-level scan-to-scan jitter.
+  double min_prediction_disagreement_m = 0.25;
+  double max_prediction_jump_m = 1.0;       // absolute: a jump this large is never plausible at 10 Hz
+  double max_prediction_jump_rad = 0.15;
+  double max_gnss_sigmas = 5.0;
+  double min_gnss_disagreement_m = 2.0;     // below this GNSS never complains (its bias and multipath)
+  double immediate_gnss_disagreement_m = 8.0;
+  int raise_after = 3;
+  int clear_after = 10;
+};
+
+struct DivergenceEvidence {
+  bool converged = true;
+  double score_per_point = 0.0;
+  double inlier_fraction = 1.0;
+  std::optional<double> prediction_mahalanobis;  // absent when there is no prediction
+  double prediction_jump_m = 0.0;
+  double prediction_jump_rad = 0.0;
+  std::optional<double> gnss_disagreement_m;     // absent during a GNSS outage
+  double gnss_std_m = 1.0;
+};
+
+struct DivergenceVerdict {
+  bool suspect = false;       // this scan failed a test
+  bool alarm = false;         // the hysteretic state after this scan
+  bool raised = false;        // the alarm rose on this scan
+  bool cleared = false;       // the alarm fell on this scan
+  std::string reason;         // which test failed first ("" when good)
+};
+
+class DivergenceDetector {
+ public:
+  explicit DivergenceDetector(const DivergenceSettings& settings = {}) : settings_(settings) {}
+
+  DivergenceVerdict observe(const DivergenceEvidence& evidence);
+  // After a reset the detector starts over in the no-alarm state.
+  void reset();
+
+  bool alarm() const { return alarm_; }
+  const DivergenceSettings& settings() const { return settings_; }
+
+ private:
+  DivergenceSettings settings_;
+  bool alarm_ = false;
+  int consecutive_suspect_ = 0;
+  int consecutive_good_ = 0;
+};
+
+}  // namespace fleetmap

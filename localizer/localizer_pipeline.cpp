@@ -1,0 +1,564 @@
+#include "localizer/localizer_pipeline.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <string>
+
+#include "localizer/deskew.hpp"
+#include "localizer/se3.hpp"
+#include "localizer/ukf_measurements.hpp"
+#include "localizer/voxel_downsample.hpp"
+
+namespace fleetmap {
+namespace {
+
+double seconds_since(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+double rotation_angle(const Eigen::Matrix3d& R) { return Eigen::AngleAxisd(R).angle(); }
+
+}  // namespace
+
+Status LocalizerSettings::validate() const {
+  FLEETMAP_RETURN_IF_ERROR(ndt.validate());
+  FLEETMAP_RETURN_IF_ERROR(voxel.validate());
+  FLEETMAP_RETURN_IF_ERROR(window.validate());
+  FLEETMAP_RETURN_IF_ERROR(relocalization.validate());
+  if (!(scan.min_range_m >= 0.0) || !(scan.max_range_m > scan.min_range_m) || !(scan.leaf_size_m > 0.0)) {
+    return InvalidArgument("localizer: need 0 <= min_range < max_range and leaf_size > 0");
+  }
+  if (!(sweep_period_s > 0.0) || !(ndt_covariance_scale > 0.0) || !(wheel_std_mps > 0.0) ||
+      !(nonholonomic_std_mps > 0.0) || !(gnss_std_inflation > 0.0)) {
+    return InvalidArgument("localizer: periods, noise scales and stds must be positive");
+  }
+  if (!T_base_imu.matrix().allFinite() || !T_base_lidar.matrix().allFinite() || !gnss_lever_arm_base_m.allFinite()) {
+    return InvalidArgument("localizer: non-finite extrinsics");
+  }
+  return Status::Ok();
+}
+
+Result<std::unique_ptr<Localizer>> Localizer::create(const LocalizerSettings& settings, const MapFrame& frame,
+                                                     TileSource* tiles) {
+  FLEETMAP_RETURN_IF_ERROR(settings.validate());
+  std::unique_ptr<Localizer> loc(new Localizer(settings, frame, tiles));
+  if (method_uses_map(settings.method)) {
+    if (tiles == nullptr) {
+      return FailedPrecondition(std::string("method ") + method_name(settings.method) + " needs a map (tile source)");
+    }
+    FLEETMAP_ASSIGN_OR_RETURN(loc->matcher_, NdtMatcher::create(settings.ndt));
+    MapWindowSettings window = settings.window;
+    if (settings.method != LocalizerMethod::kNdtPlusPlusWheel) window.min_validity = 0.0;
+    FLEETMAP_ASSIGN_OR_RETURN(loc->map_,
+                              MapTargetManager::create(*tiles, settings.voxel, window, Eigen::Vector3d::Zero()));
+  }
+  return loc;
+}
+
+Localizer::Localizer(const LocalizerSettings& settings, const MapFrame& frame, TileSource* tiles)
+    : settings_(settings),
+      frame_(frame),
+      tiles_(tiles),
+      imu_to_base_(settings.T_base_imu),
+      ukf_(settings.ukf),
+      detector_(settings.method == LocalizerMethod::kNdtPlus ? settings.ndt_plus_divergence : settings.divergence) {}
+
+Localizer::~Localizer() = default;
+
+MapWindowStatus Localizer::map_status() const { return map_ ? map_->status() : MapWindowStatus{}; }
+
+std::vector<PoseEstimate> Localizer::take_estimates() {
+  std::vector<PoseEstimate> out;
+  out.swap(estimates_);
+  return out;
+}
+
+bool Localizer::is_stationary() const {
+  return stationary_since_s_ >= 0.0 && last_imu_stamp_s_ - stationary_since_s_ >= settings_.stationary_min_s;
+}
+
+std::uint32_t Localizer::common_flags(double stamp_s) const {
+  std::uint32_t flags = 0;
+  if (!last_gnss_ || stamp_s - last_gnss_->stamp_s > settings_.gnss_outage_s) flags |= kFlagGnssOutage;
+  return flags;
+}
+
+Status Localizer::on_imu(const ImuSample& sample) {
+  if (!std::isfinite(sample.stamp_s) || !sample.angular_velocity_radps.allFinite() ||
+      !sample.linear_acceleration_mps2.allFinite()) {
+    return InvalidArgument("imu sample at t=" + std::to_string(sample.stamp_s) + ": non-finite value");
+  }
+  const ImuInBase imu = imu_to_base_.convert(sample.angular_velocity_radps, sample.linear_acceleration_mps2);
+
+  // Stationary detector: a short window of low rotation and steady specific force.
+  imu_window_.emplace_back(sample.stamp_s, imu);
+  while (!imu_window_.empty() && imu_window_.front().first < sample.stamp_s - settings_.stationary_window_s) {
+    imu_window_.pop_front();
+  }
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  double max_gyro = 0.0;
+  for (const auto& [t, s] : imu_window_) {
+    mean += s.specific_force_mps2;
+    max_gyro = std::max(max_gyro, s.angular_velocity_radps.norm());
+  }
+  mean /= static_cast<double>(imu_window_.size());
+  double var = 0.0;
+  for (const auto& [t, s] : imu_window_) var += (s.specific_force_mps2 - mean).squaredNorm();
+  var /= static_cast<double>(imu_window_.size());
+  // Constant velocity on a smooth road looks like standing still to an IMU:
+  // when the wheels report motion, the robot is not stationary.
+  const bool wheels_still = !last_wheel_mps_ || std::abs(*last_wheel_mps_) < settings_.stationary_wheel_mps;
+  const bool still = imu_window_.size() >= 10 && max_gyro < settings_.stationary_gyro_radps &&
+                     std::sqrt(var) < settings_.stationary_accel_std_mps2 && wheels_still;
+  if (!still) {
+    stationary_since_s_ = -1.0;
+  } else if (stationary_since_s_ < 0.0) {
+    stationary_since_s_ = sample.stamp_s;
+  }
+  const bool was_stationary = is_stationary();
+  last_imu_ = imu;
+  const double previous_stamp = last_imu_stamp_s_;
+  last_imu_stamp_s_ = sample.stamp_s;
+
+  if (!uses_filter() || !ukf_.initialized()) return Status::Ok();
+  Status st = ukf_.predict(imu.angular_velocity_radps, imu.specific_force_mps2, sample.stamp_s);
+  if (st.code() == StatusCode::kOutOfRange) {
+    // An IMU gap: jump over it with the uncertainty a gap deserves rather
+    // than integrate a stale reading for seconds.
+    NavState x = ukf_.state();
+    const double gap = sample.stamp_s - x.stamp_s;
+    x.stamp_s = sample.stamp_s;
+    x.position_m += x.velocity_mps * gap;
+    ErrorCovariance P = ukf_.covariance();
+    for (int k = 0; k < 3; ++k) {
+      P(ErrorIndex::kPosition + k, ErrorIndex::kPosition + k) += gap * gap;
+      P(ErrorIndex::kVelocity + k, ErrorIndex::kVelocity + k) += 1.0;
+      P(ErrorIndex::kOrientation + k, ErrorIndex::kOrientation + k) += 0.01 * gap;
+    }
+    FLEETMAP_RETURN_IF_ERROR(ukf_.reset(x, P));
+  } else if (!st.ok()) {
+    return st;
+  }
+  // Zero-velocity updates at 10 Hz while standing still: the `imu` method's
+  // "estimations when the robot movement is almost zero", and for every
+  // filtered method the cheapest bias observation there is.
+  const bool tick = std::floor(sample.stamp_s * 10.0) != std::floor(previous_stamp * 10.0);
+  if (was_stationary && tick) update_zero_velocity(ukf_, 0.01);
+  return Status::Ok();
+}
+
+Eigen::Isometry3d Localizer::gnss_pose(const GnssMeasurement& m) const {
+  double yaw = m.yaw_rad.value_or(0.0);
+  if (!m.yaw_rad && ukf_.initialized()) yaw = yaw_of(ukf_.state().q_map_base);
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = quaternion_from_rpy(0.0, 0.0, yaw).toRotationMatrix();
+  T.translation() = m.antenna_map_m - T.linear() * settings_.gnss_lever_arm_base_m;
+  return T;
+}
+
+Status Localizer::initialize_filter(const GnssMeasurement& m) {
+  NavState x;
+  x.stamp_s = last_imu_stamp_s_ >= 0.0 ? last_imu_stamp_s_ : m.stamp_s;
+  double roll = 0.0, pitch = 0.0;
+  const bool stationary = is_stationary();
+  if (!imu_window_.empty()) {
+    // Tilt from gravity (valid when the robot is not accelerating).
+    Eigen::Vector3d f = Eigen::Vector3d::Zero();
+    for (const auto& [t, s] : imu_window_) f += s.specific_force_mps2;
+    f /= static_cast<double>(imu_window_.size());
+    if (std::abs(f.norm() - settings_.ukf.gravity_mps2) < 0.3) {
+      roll = std::atan2(f.y(), f.z());
+      pitch = std::atan2(-f.x(), std::hypot(f.y(), f.z()));
+    }
+  }
+  x.q_map_base = quaternion_from_rpy(roll, pitch, m.yaw_rad.value_or(0.0));
+  x.position_m = m.antenna_map_m - x.q_map_base * settings_.gnss_lever_arm_base_m;
+  double speed_std = 0.05;
+  if (!stationary) {
+    const double speed = last_wheel_mps_.value_or(0.0);
+    x.velocity_mps = x.q_map_base * Eigen::Vector3d(speed, 0.0, 0.0);
+    speed_std = last_wheel_mps_ ? 0.3 : 1.5;
+  }
+  ErrorCovariance P = ErrorCovariance::Zero();
+  auto set = [&](int index, int size, double std) {
+    for (int k = 0; k < size; ++k) P(index + k, index + k) = std * std;
+  };
+  set(ErrorIndex::kPosition, 2, 2.0 * m.horizontal_std_m + 0.5);
+  P(2, 2) = std::pow(m.vertical_std_m + 0.5, 2);
+  set(ErrorIndex::kVelocity, 3, speed_std);
+  set(ErrorIndex::kOrientation, 2, 0.03);
+  P(ErrorIndex::kOrientation + 2, ErrorIndex::kOrientation + 2) = std::pow(m.yaw_std_rad + 0.05, 2);
+  set(ErrorIndex::kGyroBias, 3, 0.005);
+  set(ErrorIndex::kAccelBias, 3, 0.1);
+  set(ErrorIndex::kWheelScale, 1, 0.05);
+  set(ErrorIndex::kGnssBias, 2, 1.0);
+  return ukf_.reset(x, P);
+}
+
+Status Localizer::on_gnss(const GnssFix& fix) {
+  FLEETMAP_ASSIGN_OR_RETURN(GnssMeasurement m, to_map_frame(fix, frame_, settings_.gnss));
+  last_gnss_ = m;
+  const auto start = std::chrono::steady_clock::now();
+  switch (settings_.method) {
+    case LocalizerMethod::kGnss: {
+      PoseEstimate e;
+      e.stamp_s = m.stamp_s;
+      const Eigen::Isometry3d T = gnss_pose(m);
+      e.position_m = T.translation();
+      e.orientation = Eigen::Quaterniond(T.linear());
+      if (!m.yaw_rad && !estimates_.empty()) e.orientation = estimates_.back().orientation;
+      e.std_x_m = e.std_y_m = m.horizontal_std_m;
+      e.std_yaw_rad = m.yaw_std_rad;
+      e.status = LocalizerStatus::kTracking;
+      e.processing_s = seconds_since(start);
+      estimates_.push_back(e);
+      return Status::Ok();
+    }
+    case LocalizerMethod::kNdtPlus:
+      return Status::Ok();  // used at the next scan (initial pose, reset)
+    default:
+      break;
+  }
+  if (!ukf_.initialized()) {
+    if (m.yaw_rad && last_imu_stamp_s_ >= 0.0) FLEETMAP_RETURN_IF_ERROR(initialize_filter(m));
+    return Status::Ok();
+  }
+  if (settings_.method == LocalizerMethod::kImu && is_stationary()) {
+    update_gnss_position(ukf_, m.antenna_map_m, settings_.gnss_lever_arm_base_m, m.horizontal_std_m,
+                         m.vertical_std_m, false);
+    if (m.yaw_rad) update_yaw(ukf_, *m.yaw_rad, m.yaw_std_rad);
+  } else if (settings_.method == LocalizerMethod::kNdtPlusPlusWheel && !need_relocalization_) {
+    const double k = settings_.gnss_std_inflation;
+    update_gnss_position(ukf_, m.antenna_map_m, settings_.gnss_lever_arm_base_m, k * m.horizontal_std_m,
+                         k * m.vertical_std_m, /*estimate_bias=*/true, settings_.gnss_gate_nis);
+  }
+  return Status::Ok();
+}
+
+Status Localizer::on_wheel(const WheelSpeed& wheel) {
+  if (!std::isfinite(wheel.stamp_s) || !std::isfinite(wheel.speed_mps)) {
+    return InvalidArgument("wheel speed at t=" + std::to_string(wheel.stamp_s) + ": non-finite value");
+  }
+  last_wheel_mps_ = wheel.speed_mps;
+  if (settings_.method == LocalizerMethod::kNdtPlusPlusWheel && ukf_.initialized()) {
+    update_wheel_speed(ukf_, wheel.speed_mps, settings_.wheel_std_mps, /*estimate_scale=*/true, 25.0);
+    update_nonholonomic(ukf_, settings_.nonholonomic_std_mps);
+  }
+  return Status::Ok();
+}
+
+std::vector<Eigen::Vector3f> Localizer::prepare_scan(const LidarScan& scan, const Eigen::Vector3d& linear_sensor_mps,
+                                                     const Eigen::Vector3d& angular_sensor_radps,
+                                                     double reference_offset_s) const {
+  const LidarScan* source = &scan;
+  Result<LidarScan> deskewed = Status(StatusCode::kUnavailable, "not deskewed");
+  if (settings_.scan.deskew) {
+    deskewed = deskew_scan(scan, SweepMotion::from_velocity(linear_sensor_mps, angular_sensor_radps,
+                                                            settings_.sweep_period_s),
+                           reference_offset_s);
+    if (deskewed.ok()) source = &deskewed.value();
+  }
+  std::vector<Eigen::Vector3f> points;
+  points.reserve(source->points.size());
+  const float min2 = static_cast<float>(settings_.scan.min_range_m * settings_.scan.min_range_m);
+  const float max2 = static_cast<float>(settings_.scan.max_range_m * settings_.scan.max_range_m);
+  for (const LidarPoint& p : source->points) {
+    const Eigen::Vector3f v(p.x_m, p.y_m, p.z_m);
+    if (!v.allFinite()) continue;
+    const float r2 = v.squaredNorm();
+    if (r2 < min2 || r2 > max2) continue;
+    points.push_back(v);
+  }
+  auto down = voxel_downsample(points, settings_.scan.leaf_size_m);
+  return down.ok() ? std::move(down).value() : points;
+}
+
+std::shared_ptr<const NdtTarget> Localizer::current_target(const Eigen::Vector3d& position_m) {
+  if (map_->request(position_m) && settings_.wait_for_tiles) map_->wait_idle();
+  return map_->target();
+}
+
+Eigen::Matrix<double, 6, 6> Localizer::ndt_measurement_covariance(const NdtResult& match) const {
+  Eigen::Matrix<double, 6, 6> cov = settings_.ndt_covariance_scale * match.covariance;
+  cov = 0.5 * (cov + cov.transpose()).eval();
+  for (int k = 0; k < 3; ++k) {
+    cov(k, k) = std::max(cov(k, k), settings_.ndt_min_std_m * settings_.ndt_min_std_m);
+    cov(3 + k, 3 + k) = std::max(cov(3 + k, 3 + k), settings_.ndt_min_std_rad * settings_.ndt_min_std_rad);
+  }
+  return cov;
+}
+
+std::optional<double> Localizer::gnss_disagreement(const Eigen::Vector3d& position_m, double stamp_s) const {
+  if (!last_gnss_ || stamp_s - last_gnss_->stamp_s > settings_.gnss_outage_s) return std::nullopt;
+  Eigen::Vector2d gnss = last_gnss_->antenna_map_m.head<2>();
+  if (settings_.method == LocalizerMethod::kNdtPlusPlusWheel) gnss -= ukf_.state().gnss_bias_m;
+  return (position_m.head<2>() - gnss).norm();
+}
+
+Status Localizer::on_scan(const LidarScan& scan) {
+  if (!std::isfinite(scan.stamp_s)) return InvalidArgument("lidar scan with a non-finite stamp");
+  const auto start = std::chrono::steady_clock::now();
+  PoseEstimate out;
+  out.stamp_s = scan.stamp_s;
+  out.flags = common_flags(scan.stamp_s);
+  if (last_scan_stamp_s_ >= 0.0 && scan.stamp_s - last_scan_stamp_s_ > settings_.scan_gap_s) out.flags |= kFlagScanGap;
+  last_scan_stamp_s_ = scan.stamp_s;
+
+  switch (settings_.method) {
+    case LocalizerMethod::kGnss:
+      return Status::Ok();
+    case LocalizerMethod::kNdtPlus:
+      on_scan_ndt_plus(scan, out);
+      break;
+    case LocalizerMethod::kImu:
+    case LocalizerMethod::kNdtPlusPlus:
+    case LocalizerMethod::kNdtPlusPlusWheel:
+      if (!ukf_.initialized()) return Status::Ok();
+      // The match is made at a reference time inside the sweep: where the
+      // filter already is when the scan is delivered at the sweep's end (a
+      // causal replay), else at the sweep's stamp, brought there with the
+      // latest IMU reading.
+      if (scan.stamp_s >= ukf_.state().stamp_s) {
+        Status st = ukf_.predict(last_imu_.angular_velocity_radps, last_imu_.specific_force_mps2, scan.stamp_s);
+        if (!st.ok() && st.code() != StatusCode::kOutOfRange) return st;
+        out.stamp_s = scan.stamp_s;
+      } else {
+        out.stamp_s = std::min(ukf_.state().stamp_s, scan.stamp_s + settings_.sweep_period_s);
+      }
+      if (settings_.method == LocalizerMethod::kImu) {
+        out.status = is_stationary() ? LocalizerStatus::kTracking : LocalizerStatus::kDeadReckoning;
+      } else {
+        on_scan_filtered(scan, out.stamp_s - scan.stamp_s, out);
+      }
+      {
+        const NavState& x = ukf_.state();
+        const ErrorCovariance& P = ukf_.covariance();
+        out.position_m = x.position_m;
+        out.orientation = x.q_map_base;
+        out.std_x_m = std::sqrt(P(0, 0));
+        out.std_y_m = std::sqrt(P(1, 1));
+        out.std_yaw_rad = std::sqrt(P(ErrorIndex::kOrientation + 2, ErrorIndex::kOrientation + 2));
+      }
+      break;
+  }
+  if (out.status == LocalizerStatus::kInitializing) return Status::Ok();  // nothing to say yet
+  out.processing_s = seconds_since(start);
+  estimates_.push_back(out);
+  return Status::Ok();
+}
+
+void Localizer::on_scan_filtered(const LidarScan& scan, double reference_offset_s, PoseEstimate& out) {
+  const NavState x = ukf_.state();
+  const Eigen::Isometry3d T_pred = x.T_map_base();
+  const Eigen::Isometry3d& T_bl = settings_.T_base_lidar;
+  out.status = LocalizerStatus::kDeadReckoning;
+
+  const auto target = current_target(x.position_m);
+  if (map_->status().failed_tiles > 0) out.flags |= kFlagTileLoadFailed;
+  if (target->size() < settings_.min_target_cells) {
+    out.flags |= kFlagNoMap;
+    return;
+  }
+  // Sensor twist for de-skewing, from the filter's velocity and the gyro.
+  const Eigen::Matrix3d R_lb = T_bl.linear().transpose();
+  const Eigen::Vector3d w_base = last_imu_.angular_velocity_radps - x.gyro_bias_radps;
+  const Eigen::Vector3d v_base = x.q_map_base.conjugate() * x.velocity_mps + w_base.cross(T_bl.translation());
+  const std::vector<Eigen::Vector3f> points = prepare_scan(scan, R_lb * v_base, R_lb * w_base, reference_offset_s);
+  const Eigen::Isometry3d T_target_map(Eigen::Translation3d(-target->origin_m()));
+
+  if (need_relocalization_) {
+    auto reloc = relocalize(*matcher_, *target, points, T_bl, T_pred, settings_.relocalization);
+    if (!reloc.ok() || !reloc->success) {
+      out.flags |= kFlagMatchFailed;
+      return;
+    }
+    NavState reset = x;
+    reset.position_m = reloc->T_map_base.translation();
+    reset.q_map_base = Eigen::Quaterniond(reloc->T_map_base.linear());
+    ErrorCovariance P = ukf_.covariance();
+    P.block<3, 3>(ErrorIndex::kVelocity, ErrorIndex::kVelocity) += Eigen::Matrix3d::Identity() * 0.04;
+    // Cross terms with the replaced states no longer hold.
+    P.block<kErrorStateDim, 3>(0, 0).setZero();
+    P.block<3, kErrorStateDim>(0, 0).setZero();
+    P.block<kErrorStateDim, 3>(0, ErrorIndex::kOrientation).setZero();
+    P.block<3, kErrorStateDim>(ErrorIndex::kOrientation, 0).setZero();
+    P.topLeftCorner<3, 3>() = Eigen::Matrix3d::Identity() * 0.04;
+    P.block<3, 3>(ErrorIndex::kOrientation, ErrorIndex::kOrientation) = Eigen::Matrix3d::Identity() * 1e-4;
+    if (ukf_.reset(reset, P).ok()) {
+      need_relocalization_ = false;
+      detector_.reset();
+      out.status = LocalizerStatus::kRelocalized;
+      out.ndt_score = reloc->match.score / std::max<double>(1.0, static_cast<double>(reloc->match.num_inliers));
+      out.ndt_iterations = reloc->match.iterations;
+      out.ndt_inlier_fraction = reloc->match.inlier_fraction;
+    }
+    return;
+  }
+
+  auto match = matcher_->align(*target, points, T_target_map * T_pred * T_bl);
+  if (!match.ok()) {
+    out.flags |= kFlagMatchFailed;
+    return;
+  }
+  const Eigen::Isometry3d T_map_lidar = T_target_map.inverse() * match->T_target_source;
+  const Eigen::Isometry3d T_match = T_map_lidar * T_bl.inverse();
+  const Eigen::Matrix<double, 6, 6> cov = ndt_measurement_covariance(*match);
+  out.ndt_score = match->score / std::max<double>(1.0, static_cast<double>(match->num_inliers));
+  out.ndt_iterations = match->iterations;
+  out.ndt_inlier_fraction = match->inlier_fraction;
+
+  DivergenceEvidence evidence;
+  evidence.converged = match->converged;
+  evidence.score_per_point = out.ndt_score;
+  evidence.inlier_fraction = match->inlier_fraction;
+  const Eigen::Vector3d dp = T_match.translation() - T_pred.translation();
+  const Eigen::Matrix3d S = ukf_.covariance().topLeftCorner<3, 3>() + cov.topLeftCorner<3, 3>();
+  evidence.prediction_mahalanobis = std::sqrt(std::max(0.0, dp.dot(S.ldlt().solve(dp))));
+  evidence.prediction_jump_m = dp.norm();
+  evidence.prediction_jump_rad = rotation_angle(T_pred.linear().transpose() * T_match.linear());
+  evidence.gnss_disagreement_m = gnss_disagreement(T_match.translation(), scan.stamp_s);
+  if (last_gnss_) evidence.gnss_std_m = last_gnss_->horizontal_std_m;
+  const DivergenceVerdict verdict = detector_.observe(evidence);
+  // GNSS disagreement alone never stops a good-looking match from being used:
+  // GNSS is the one that jumps in a street canyon.
+  const bool usable = match->converged && verdict.reason != "not converged" &&
+                      verdict.reason != "low inlier fraction" && verdict.reason != "low score" &&
+                      verdict.reason != "jump against prediction" && verdict.reason != "disagrees with prediction";
+  out.divergence_alarm = verdict.alarm;
+
+  if (verdict.raised) {
+    ++resets_;
+    // GNSS reset: search around the GNSS pose, and keep whichever of the
+    // search's winner and the current match explains the scan better.
+    bool reset_done = false;
+    if (last_gnss_ && scan.stamp_s - last_gnss_->stamp_s <= settings_.gnss_outage_s) {
+      auto reloc = relocalize(*matcher_, *target, points, T_bl, gnss_pose(*last_gnss_), settings_.relocalization);
+      const double current = usable ? match->score : 0.0;
+      if (reloc.ok() && reloc->success && reloc->match.score > current) {
+        NavState reset = x;
+        reset.position_m = reloc->T_map_base.translation();
+        reset.q_map_base = Eigen::Quaterniond(reloc->T_map_base.linear());
+        ErrorCovariance P = ukf_.covariance();
+        P.block<kErrorStateDim, 3>(0, 0).setZero();
+        P.block<3, kErrorStateDim>(0, 0).setZero();
+        P.block<kErrorStateDim, 3>(0, ErrorIndex::kOrientation).setZero();
+        P.block<3, kErrorStateDim>(ErrorIndex::kOrientation, 0).setZero();
+        P.topLeftCorner<3, 3>() = Eigen::Matrix3d::Identity() * 0.04;
+        P.block<3, 3>(ErrorIndex::kOrientation, ErrorIndex::kOrientation) = Eigen::Matrix3d::Identity() * 1e-4;
+        reset_done = ukf_.reset(reset, P).ok();
+      } else if (!usable && !(reloc.ok() && reloc->success)) {
+        // Neither explains the scan: restart from GNSS and search again on
+        // the next scans.
+        if (initialize_filter(*last_gnss_).ok()) need_relocalization_ = true;
+        reset_done = true;
+      }
+    }
+    detector_.reset();
+    out.status = reset_done ? LocalizerStatus::kRelocalized : LocalizerStatus::kDiverged;
+    if (reset_done) return;
+  }
+  if (!usable) {
+    out.flags |= kFlagMatchFailed;
+    if (verdict.alarm) out.status = LocalizerStatus::kDiverged;
+    return;
+  }
+  const auto r = update_sensor_pose(ukf_, T_map_lidar, T_bl, cov, settings_.ndt_gate_nis);
+  if (!r.accepted) {
+    out.flags |= kFlagMatchFailed;
+    return;
+  }
+  out.status = verdict.alarm ? LocalizerStatus::kDiverged : LocalizerStatus::kTracking;
+}
+
+void Localizer::on_scan_ndt_plus(const LidarScan& scan, PoseEstimate& out) {
+  out.status = LocalizerStatus::kDeadReckoning;
+  if (!last_gnss_) {
+    out.status = LocalizerStatus::kInitializing;
+    return;
+  }
+  const Eigen::Isometry3d& T_bl = settings_.T_base_lidar;
+  const Eigen::Isometry3d gnss = gnss_pose(*last_gnss_);
+  auto emit_pose = [&](const Eigen::Isometry3d& T, double std_xy, double std_yaw) {
+    out.position_m = T.translation();
+    out.orientation = Eigen::Quaterniond(T.linear());
+    out.std_x_m = out.std_y_m = std_xy;
+    out.std_yaw_rad = std_yaw;
+  };
+  // Constant-velocity prediction from the last two matches.
+  const double dt_prev = ndt_plus_motion_dt_s_;
+  const double dt = ndt_plus_pose_ ? scan.stamp_s - ndt_plus_stamp_s_ : 0.0;
+  Eigen::Isometry3d T_pred = gnss;
+  if (ndt_plus_pose_) {
+    T_pred = *ndt_plus_pose_ * se3_exp(se3_log(ndt_plus_motion_) * std::clamp(dt / dt_prev, 0.0, 10.0));
+  }
+  const auto target = current_target(T_pred.translation());
+  if (target->size() < settings_.min_target_cells) {
+    out.flags |= kFlagNoMap;
+    emit_pose(ndt_plus_pose_ ? T_pred : gnss, last_gnss_->horizontal_std_m, last_gnss_->yaw_std_rad);
+    return;
+  }
+  // Sensor twist from the constant-velocity motion, for de-skewing.
+  const Eigen::Isometry3d lidar_step = T_bl.inverse() * ndt_plus_motion_ * T_bl;
+  const Twist6d xi = se3_log(lidar_step) / dt_prev;
+  const std::vector<Eigen::Vector3f> points = prepare_scan(scan, xi.head<3>(), xi.tail<3>(), 0.0);
+  const Eigen::Isometry3d T_target_map(Eigen::Translation3d(-target->origin_m()));
+
+  auto restart_from_gnss = [&]() {
+    auto reloc = relocalize(*matcher_, *target, points, T_bl, gnss, settings_.relocalization);
+    if (reloc.ok() && reloc->success) {
+      ndt_plus_pose_ = reloc->T_map_base;
+      ndt_plus_motion_ = Eigen::Isometry3d::Identity();
+      ndt_plus_motion_dt_s_ = settings_.sweep_period_s;
+      ndt_plus_stamp_s_ = scan.stamp_s;
+      need_relocalization_ = false;
+      out.status = LocalizerStatus::kRelocalized;
+      emit_pose(*ndt_plus_pose_, std::sqrt(reloc->match.covariance(0, 0)), std::sqrt(reloc->match.covariance(5, 5)));
+    } else {
+      need_relocalization_ = true;
+      ndt_plus_pose_.reset();
+      out.flags |= kFlagMatchFailed;
+      emit_pose(gnss, last_gnss_->horizontal_std_m, last_gnss_->yaw_std_rad);
+    }
+  };
+  if (need_relocalization_ || !ndt_plus_pose_) {
+    restart_from_gnss();
+    return;
+  }
+  auto match = matcher_->align(*target, points, T_target_map * T_pred * T_bl);
+  if (!match.ok()) {
+    out.flags |= kFlagMatchFailed;
+    emit_pose(T_pred, last_gnss_->horizontal_std_m, last_gnss_->yaw_std_rad);
+    return;
+  }
+  const Eigen::Isometry3d T_match = T_target_map.inverse() * match->T_target_source * T_bl.inverse();
+  out.ndt_score = match->score / std::max<double>(1.0, static_cast<double>(match->num_inliers));
+  out.ndt_iterations = match->iterations;
+  out.ndt_inlier_fraction = match->inlier_fraction;
+  DivergenceEvidence evidence;
+  evidence.converged = match->converged;
+  evidence.score_per_point = out.ndt_score;
+  evidence.inlier_fraction = match->inlier_fraction;
+  evidence.prediction_jump_m = (T_match.translation() - T_pred.translation()).norm();
+  evidence.prediction_jump_rad = rotation_angle(T_pred.linear().transpose() * T_match.linear());
+  evidence.gnss_disagreement_m = gnss_disagreement(T_match.translation(), scan.stamp_s);
+  evidence.gnss_std_m = last_gnss_->horizontal_std_m;
+  const DivergenceVerdict verdict = detector_.observe(evidence);
+  out.divergence_alarm = verdict.alarm;
+  if (verdict.alarm) {
+    // The paper's NDT+: "resetting the NDT localization method when a
+    // sudden change in position or orientation estimation is detected".
+    ++resets_;
+    detector_.reset();
+    restart_from_gnss();
+    return;
+  }
+  ndt_plus_motion_ = ndt_plus_pose_->inverse() * T_match;
+  ndt_plus_motion_dt_s_ = std::max(dt, 1e-3);
+  ndt_plus_pose_ = T_match;
+  ndt_plus_stamp_s_ = scan.stamp_s;
+  out.status = LocalizerStatus::kTracking;
+  emit_pose(T_match, std::sqrt(match->covariance(0, 0)), std::sqrt(match->covariance(5, 5)));
+}
+
+}  // namespace fleetmap

@@ -1,0 +1,171 @@
+// Localizer: runs one of the methods of localizer_method.hpp on a
+// time-ordered stream of sensor messages and emits PoseEstimates.
+//
+// One call per message (on_imu / on_gnss / on_wheel / on_scan), in stamp
+// order, as a dataset replay or a robot's driver delivers them. Outputs are
+// collected and taken with take_estimates(): one per lidar scan for every
+// method that uses the filter or the map, one per GNSS fix for `gnss`.
+//
+// Nothing is given by hand: the pose starts from the first GNSS fix with a
+// heading; NDT methods then relocalize around it (relocalizer.hpp). A GNSS
+// outage, a missing tile or dropped scans never end a run: the localizer
+// keeps going on the sensors it still has, says so in the status and flags,
+// and recovers when they return.
+//
+// Map tiles come through a TileSource (store-backed or the HTTP client's),
+// injected by the caller; the localizer keeps only a window of them.
+//
+// Thread safety: one thread feeds a Localizer; its tile loading runs on a
+// worker thread of its own.
+#pragma once
+
+#include <deque>
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include "localizer/divergence_detector.hpp"
+#include "localizer/gnss_measurement.hpp"
+#include "localizer/imu_frame.hpp"
+#include "localizer/localizer_method.hpp"
+#include "localizer/map_target_manager.hpp"
+#include "localizer/ndt_matcher.hpp"
+#include "localizer/pose_estimate.hpp"
+#include "localizer/relocalizer.hpp"
+#include "localizer/sensor_data.hpp"
+#include "localizer/ukf.hpp"
+#include "mapserver/map_frame.hpp"
+#include "mapserver/tile_source.hpp"
+
+namespace fleetmap {
+
+struct ScanFilterSettings {
+  double min_range_m = 1.0;    // the robot's own body and very near clutter
+  double max_range_m = 80.0;   // beyond, beams are sparse and the map window ends
+  double leaf_size_m = 0.6;    // voxel-grid downsampling of the source
+  bool deskew = true;
+};
+
+struct LocalizerSettings {
+  LocalizerMethod method = LocalizerMethod::kNdtPlusPlus;
+  Eigen::Isometry3d T_base_imu = Eigen::Isometry3d::Identity();
+  Eigen::Isometry3d T_base_lidar = Eigen::Isometry3d::Identity();
+  Eigen::Vector3d gnss_lever_arm_base_m = Eigen::Vector3d::Zero();
+  double sweep_period_s = 0.1;
+
+  UkfSettings ukf;
+  GnssConversionSettings gnss;
+  NdtMatcherSettings ndt;
+  NdtVoxelSettings voxel;
+  MapWindowSettings window;
+  ScanFilterSettings scan;
+  RelocalizationSettings relocalization;
+  DivergenceSettings divergence;
+  // NDT+ resets at once on a jump (the paper's rule): no hysteresis.
+  DivergenceSettings ndt_plus_divergence{0.0, 0.3, 1e9, 0.25, 1.0, 0.15, 5.0, 3.0, 10.0, 1, 1};
+
+  // The Hessian covariance treats scan points as independent, which they are
+  // not (neighbouring points see the same surface): it is scaled by this
+  // factor and floored before it enters the filter.
+  double ndt_covariance_scale = 50.0;
+  double ndt_min_std_m = 0.01;
+  double ndt_min_std_rad = 0.001;
+  double ndt_gate_nis = 200.0;  // χ²(6) gate against a single wild match; the detector handles the rest
+  // Wheel speed and the non-holonomic constraint (ndt++w).
+  double wheel_std_mps = 0.05;
+  double nonholonomic_std_mps = 0.05;
+  // GNSS in ndt++w: a weak measurement with estimated bias; the reported std
+  // is inflated because consecutive fixes are correlated (5 Hz, slow bias).
+  double gnss_std_inflation = 3.0;
+  double gnss_gate_nis = 16.0;
+  // Stationary detection (imu method): over the last window, gyro norm and
+  // accelerometer spread below these bounds, for at least stationary_min_s.
+  double stationary_window_s = 0.5;
+  double stationary_gyro_radps = 0.02;
+  double stationary_accel_std_mps2 = 0.05;
+  double stationary_wheel_mps = 0.05;
+  double stationary_min_s = 1.0;
+  double gnss_outage_s = 1.0;
+  double scan_gap_s = 0.25;
+  std::size_t min_target_cells = 200;
+  bool wait_for_tiles = true;  // replays: block on tile loads (deterministic output)
+
+  Status validate() const;
+};
+
+class Localizer {
+ public:
+  // `tiles` may be null for methods that do not use the map (gnss, imu); it
+  // must outlive the Localizer. kInvalidArgument for bad settings,
+  // kFailedPrecondition for a map method without tiles.
+  static Result<std::unique_ptr<Localizer>> create(const LocalizerSettings& settings, const MapFrame& frame,
+                                                   TileSource* tiles);
+  ~Localizer();
+
+  // Each returns an error only for malformed input (non-finite values);
+  // run-time failures (no match, outage) become status and flags.
+  Status on_imu(const ImuSample& sample);
+  Status on_gnss(const GnssFix& fix);
+  Status on_wheel(const WheelSpeed& wheel);
+  Status on_scan(const LidarScan& scan);
+
+  std::vector<PoseEstimate> take_estimates();
+
+  const LocalizerSettings& settings() const { return settings_; }
+  // Filter state (methods with a UKF), for diagnostics and tests.
+  const ErrorStateUkf& filter() const { return ukf_; }
+  MapWindowStatus map_status() const;
+  int resets() const { return resets_; }
+
+ private:
+  Localizer(const LocalizerSettings& settings, const MapFrame& frame, TileSource* tiles);
+
+  bool uses_filter() const { return settings_.method != LocalizerMethod::kGnss && settings_.method != LocalizerMethod::kNdtPlus; }
+  bool is_stationary() const;
+  Status initialize_filter(const GnssMeasurement& m);
+  Eigen::Isometry3d gnss_pose(const GnssMeasurement& m) const;
+  // Points in the sensor frame at stamp_s + reference_offset_s (de-skewed
+  // with the given sensor twist), range-filtered and downsampled.
+  std::vector<Eigen::Vector3f> prepare_scan(const LidarScan& scan, const Eigen::Vector3d& linear_sensor_mps,
+                                            const Eigen::Vector3d& angular_sensor_radps,
+                                            double reference_offset_s) const;
+  void on_scan_ndt_plus(const LidarScan& scan, PoseEstimate& out);
+  void on_scan_filtered(const LidarScan& scan, double reference_offset_s, PoseEstimate& out);
+  Eigen::Matrix<double, 6, 6> ndt_measurement_covariance(const NdtResult& match) const;
+  std::optional<double> gnss_disagreement(const Eigen::Vector3d& position_m, double stamp_s) const;
+  std::shared_ptr<const NdtTarget> current_target(const Eigen::Vector3d& position_m);
+  std::uint32_t common_flags(double stamp_s) const;
+
+  LocalizerSettings settings_;
+  MapFrame frame_;
+  TileSource* tiles_;
+  ImuToBase imu_to_base_;
+  ErrorStateUkf ukf_;
+  std::unique_ptr<NdtMatcher> matcher_;
+  std::unique_ptr<MapTargetManager> map_;
+  DivergenceDetector detector_;
+
+  std::optional<GnssMeasurement> last_gnss_;
+  std::optional<double> last_wheel_mps_;
+  ImuInBase last_imu_;
+  double last_imu_stamp_s_ = -1.0;
+  std::deque<std::pair<double, ImuInBase>> imu_window_;
+  double stationary_since_s_ = -1.0;
+  double last_scan_stamp_s_ = -1.0;
+
+  // NDT+ (no filter): the last matched pose and the motion since the one before.
+  std::optional<Eigen::Isometry3d> ndt_plus_pose_;
+  Eigen::Isometry3d ndt_plus_motion_ = Eigen::Isometry3d::Identity();
+  double ndt_plus_motion_dt_s_ = 0.1;
+  double ndt_plus_stamp_s_ = 0.0;
+  bool need_relocalization_ = true;
+  bool just_reset_ = false;
+  int resets_ = 0;
+
+  std::vector<PoseEstimate> estimates_;
+};
+
+}  // namespace fleetmap

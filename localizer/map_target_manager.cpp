@@ -1,0 +1,215 @@
+#include "localizer/map_target_manager.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace fleetmap {
+
+Status MapWindowSettings::validate() const {
+  if (!(load_radius_m > 0.0) || !(unload_radius_m >= load_radius_m) || !std::isfinite(unload_radius_m)) {
+    return InvalidArgument("map window: need 0 < load_radius_m <= unload_radius_m (finite)");
+  }
+  if (!(replan_distance_m > 0.0) || !(recenter_distance_m > 0.0) || max_tiles == 0) {
+    return InvalidArgument("map window: replan/recenter distances and max_tiles must be positive");
+  }
+  if (!(min_validity >= 0.0 && min_validity <= 1.0)) return InvalidArgument("map window: min_validity in [0, 1]");
+  return Status::Ok();
+}
+
+Result<std::unique_ptr<MapTargetManager>> MapTargetManager::create(TileSource& source,
+                                                                    const NdtVoxelSettings& voxel_settings,
+                                                                    const MapWindowSettings& settings,
+                                                                    const Eigen::Vector3d& origin_near_m) {
+  FLEETMAP_RETURN_IF_ERROR(settings.validate());
+  FLEETMAP_ASSIGN_OR_RETURN(TileGrid grid, TileGrid::create(source.map().tile_size_m));
+  FLEETMAP_ASSIGN_OR_RETURN(auto voxel_map, NdtVoxelMap::create(voxel_settings, grid.tile_size_m(), origin_near_m));
+  std::unique_ptr<MapTargetManager> manager(
+      new MapTargetManager(source, grid, std::move(voxel_map), settings, voxel_settings));
+  manager->target_origin_m_ = origin_near_m;
+  manager->worker_ = std::thread([m = manager.get()] { m->worker_loop(); });
+  return manager;
+}
+
+MapTargetManager::MapTargetManager(TileSource& source, TileGrid grid, std::unique_ptr<NdtVoxelMap> voxel_map,
+                                   const MapWindowSettings& settings, const NdtVoxelSettings& voxel_settings)
+    : source_(source),
+      grid_(grid),
+      voxel_map_(std::move(voxel_map)),
+      settings_(settings),
+      voxel_settings_(voxel_settings) {}
+
+MapTargetManager::~MapTargetManager() {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stop_ = true;
+  }
+  wake_.notify_all();
+  if (worker_.joinable()) worker_.join();
+}
+
+bool MapTargetManager::request(const Eigen::Vector3d& position_m) {
+  if (!position_m.allFinite()) return false;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    // Failed tiles are retried on the next re-plan, i.e. after the next
+    // replan_distance_m of motion, not on every scan.
+    if (planned_center_ && (position_m - *planned_center_).head<2>().norm() < settings_.replan_distance_m) {
+      return false;
+    }
+    planned_center_ = position_m;
+    pending_center_ = position_m;
+  }
+  wake_.notify_all();
+  return true;
+}
+
+void MapTargetManager::wait_idle() {
+  std::unique_lock<std::mutex> lock(mutex_);
+  idle_.wait(lock, [&] { return !busy_ && !pending_center_; });
+}
+
+MapWindowStatus MapTargetManager::status() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  MapWindowStatus s = status_;
+  s.target_cells = voxel_map_->target()->size();
+  return s;
+}
+
+std::size_t MapTargetManager::max_resident_tiles() const {
+  const double per_axis = std::ceil(2.0 * settings_.unload_radius_m / grid_.tile_size_m()) + 1.0;
+  return std::min(settings_.max_tiles, static_cast<std::size_t>(per_axis * per_axis));
+}
+
+std::size_t MapTargetManager::memory_bound_bytes() const {
+  // Every voxel of a tile column can be occupied up to the map's height; we
+  // bound by 2 occupied voxels per column (ground + one structure layer is
+  // typical, the bound is what the statistics of a full column would need
+  // only for walls): stats + finished voxel + target cell per voxel.
+  const double voxels_per_tile_2d = std::pow(grid_.tile_size_m() / voxel_settings_.resolution_m, 2.0);
+  const std::size_t per_voxel = sizeof(VoxelStatsEntry) + sizeof(NdtVoxel) + sizeof(NdtTarget::Cell) + 32;
+  return static_cast<std::size_t>(max_resident_tiles() * voxels_per_tile_2d * 8.0) * per_voxel;
+}
+
+double MapTargetManager::distance_to_tile(const Box2d& box, double x, double y) {
+  const double dx = std::max({box.min_x - x, 0.0, x - box.max_x});
+  const double dy = std::max({box.min_y - y, 0.0, y - box.max_y});
+  return std::hypot(dx, dy);
+}
+
+void MapTargetManager::worker_loop() {
+  while (true) {
+    Eigen::Vector3d center;
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      wake_.wait(lock, [&] { return stop_ || pending_center_.has_value(); });
+      if (stop_) return;
+      center = *pending_center_;
+      pending_center_.reset();
+      busy_ = true;
+    }
+    execute_plan(center);
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      busy_ = false;
+    }
+    idle_.notify_all();
+  }
+}
+
+void MapTargetManager::execute_plan(const Eigen::Vector3d& center_m) {
+  const double r = settings_.load_radius_m;
+  const Box2d box{center_m.x() - r, center_m.y() - r, center_m.x() + r, center_m.y() + r};
+  std::vector<TileKey> wanted;
+  bool listing_failed = false;
+  if (auto range = grid_.key_range(box); range.ok()) {
+    if (auto keys = source_.keys_in(*range); keys.ok()) {
+      for (const TileKey& key : *keys) {
+        if (distance_to_tile(grid_.bounds(key), center_m.x(), center_m.y()) <= r) wanted.push_back(key);
+      }
+    } else {
+      listing_failed = true;
+    }
+  } else {
+    listing_failed = true;
+  }
+  // Nearest first, so a capped window keeps the tiles that matter.
+  std::sort(wanted.begin(), wanted.end(), [&](TileKey a, TileKey b) {
+    return distance_to_tile(grid_.bounds(a), center_m.x(), center_m.y()) <
+           distance_to_tile(grid_.bounds(b), center_m.x(), center_m.y());
+  });
+  if (wanted.size() > settings_.max_tiles) wanted.resize(settings_.max_tiles);
+
+  std::set<TileKey> resident, low_validity;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    resident = resident_;
+    low_validity = low_validity_;
+  }
+  std::vector<TileKey> remove;
+  for (const TileKey& key : resident) {
+    if (distance_to_tile(grid_.bounds(key), center_m.x(), center_m.y()) > settings_.unload_radius_m) {
+      remove.push_back(key);
+    }
+  }
+  for (auto it = low_validity.begin(); it != low_validity.end();) {
+    if (distance_to_tile(grid_.bounds(*it), center_m.x(), center_m.y()) > settings_.unload_radius_m) {
+      it = low_validity.erase(it);
+    } else {
+      ++it;
+    }
+  }
+  // Keep the resident set within max_tiles after adding the wanted ones.
+  std::vector<std::shared_ptr<const TileVoxels>> add;
+  std::size_t failed = 0;
+  for (const TileKey& key : wanted) {
+    if (resident.count(key) || low_validity.count(key)) continue;
+    auto tile = source_.fetch(key);
+    if (!tile.ok()) {
+      ++failed;
+      continue;
+    }
+    const auto& loaded = *tile;
+    if (settings_.min_validity > 0.0 && loaded->validity && loaded->validity->score < settings_.min_validity) {
+      low_validity.insert(key);
+      continue;
+    }
+    auto voxels = compute_tile_voxels(loaded->cloud, grid_.tile_size_m(), voxel_settings_);
+    if (!voxels.ok()) {
+      ++failed;
+      continue;
+    }
+    add.push_back(*voxels);
+  }
+  for (const TileKey& key : remove) resident.erase(key);
+  for (const auto& tile : add) resident.insert(tile->tile);
+  while (resident.size() > settings_.max_tiles) {  // evict the farthest
+    auto farthest = std::max_element(resident.begin(), resident.end(), [&](TileKey a, TileKey b) {
+      return distance_to_tile(grid_.bounds(a), center_m.x(), center_m.y()) <
+             distance_to_tile(grid_.bounds(b), center_m.x(), center_m.y());
+    });
+    remove.push_back(*farthest);
+    resident.erase(farthest);
+  }
+  bool applied = true;
+  if (!add.empty() || !remove.empty()) applied = voxel_map_->update(add, remove).ok();
+  if ((center_m - target_origin_m_).head<2>().norm() > settings_.recenter_distance_m) {
+    if (voxel_map_->set_origin(center_m).ok()) target_origin_m_ = center_m;
+  }
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (applied) {
+    status_.loads += add.size();
+    status_.unloads += remove.size();
+    resident_ = resident;
+  } else {
+    failed += add.size();
+  }
+  low_validity_ = low_validity;
+  status_.resident_tiles = resident_.size();
+  status_.low_validity_tiles = low_validity_.size();
+  status_.wanted_tiles = wanted.size();
+  status_.failed_tiles = failed;
+  status_.pending_tiles = failed;
+  status_.listing_failed = listing_failed;
+}
+
+}  // namespace fleetmap

@@ -1,0 +1,118 @@
+// MapTargetManager: keeps the NDT target around the robot from a TileSource,
+// tile by tile (a sliding window), so memory stays bounded whatever the size
+// of the map and a tile arriving or leaving costs only that tile.
+//
+// Window: tiles whose square intersects the disk of load_radius_m around the
+// robot are loaded; resident tiles are dropped once no part of them lies
+// within unload_radius_m (> load radius: hysteresis, so a robot driving
+// along a tile border does not reload it every scan). The number of resident
+// tiles is therefore at most the count of tiles meeting a disk of
+// unload_radius_m, ⌈2r/s + 1⌉² (for 90 m and 20 m tiles: 121), and never more
+// than max_tiles. `memory_bound_bytes()` states the resulting bound.
+//
+// Loading happens on a worker thread (fetch, decode, voxel statistics), off
+// the matcher's path; `request()` only posts the robot's position. Replays
+// that must be deterministic call `wait_idle()` after a request that
+// changed the wanted set (see `request`'s return).
+//
+// Tiles whose validity score is below min_validity are left out of the
+// target: their geometry is known to disagree with the world (the map repair
+// flagged them), and a few wrong cells pull a match harder than many missing
+// ones. Tiles that fail to load are retried on later requests and counted in
+// the status, so the localizer can report a degraded map.
+//
+// Thread safety: all public methods may be called from any thread.
+#pragma once
+
+#include <condition_variable>
+#include <cstddef>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <set>
+#include <thread>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "localizer/ndt_voxel_map.hpp"
+#include "mapserver/tile_grid.hpp"
+#include "mapserver/tile_source.hpp"
+
+namespace fleetmap {
+
+struct MapWindowSettings {
+  double load_radius_m = 70.0;
+  double unload_radius_m = 100.0;
+  double replan_distance_m = 5.0;  // re-plan the window when the robot moved this far
+  double min_validity = 0.0;       // 0 keeps every tile
+  std::size_t max_tiles = 400;
+  // Move the target frame's origin when the robot is this far from it, so
+  // the matcher's float arithmetic stays near zero.
+  double recenter_distance_m = 500.0;
+
+  Status validate() const;
+};
+
+struct MapWindowStatus {
+  std::size_t resident_tiles = 0;
+  std::size_t wanted_tiles = 0;      // existing tiles the window asks for
+  std::size_t pending_tiles = 0;     // wanted, not yet loaded
+  std::size_t failed_tiles = 0;      // wanted, fetch or decode failed on the last try
+  std::size_t low_validity_tiles = 0;// resident but left out of the target
+  std::size_t target_cells = 0;
+  std::size_t loads = 0, unloads = 0;  // totals since creation
+  bool listing_failed = false;       // the source could not list keys (unreachable)
+};
+
+class MapTargetManager {
+ public:
+  static Result<std::unique_ptr<MapTargetManager>> create(TileSource& source, const NdtVoxelSettings& voxel_settings,
+                                                          const MapWindowSettings& settings,
+                                                          const Eigen::Vector3d& origin_near_m);
+  ~MapTargetManager();
+  MapTargetManager(const MapTargetManager&) = delete;
+  MapTargetManager& operator=(const MapTargetManager&) = delete;
+
+  // Posts the robot's map-frame position. Returns true when this re-planned
+  // the window (the robot moved replan_distance_m or this is the first call),
+  // i.e. when wait_idle() may have something to wait for.
+  bool request(const Eigen::Vector3d& position_m);
+  // Blocks until the worker has finished the latest plan.
+  void wait_idle();
+
+  std::shared_ptr<const NdtTarget> target() const { return voxel_map_->target(); }
+  MapWindowStatus status() const;
+  // Upper bound on the voxel statistics held, from the window geometry.
+  std::size_t max_resident_tiles() const;
+  std::size_t memory_bound_bytes() const;
+
+ private:
+  MapTargetManager(TileSource& source, TileGrid grid, std::unique_ptr<NdtVoxelMap> voxel_map,
+                   const MapWindowSettings& settings, const NdtVoxelSettings& voxel_settings);
+  void worker_loop();
+  void execute_plan(const Eigen::Vector3d& center_m);
+  static double distance_to_tile(const Box2d& box, double x, double y);
+
+  TileSource& source_;
+  const TileGrid grid_;
+  std::unique_ptr<NdtVoxelMap> voxel_map_;
+  const MapWindowSettings settings_;
+  const NdtVoxelSettings voxel_settings_;
+
+  mutable std::mutex mutex_;
+  std::condition_variable wake_;
+  std::condition_variable idle_;
+  std::optional<Eigen::Vector3d> planned_center_;   // last center a plan was made for
+  std::optional<Eigen::Vector3d> pending_center_;   // posted, not yet executed
+  bool busy_ = false;
+  bool stop_ = false;
+  Eigen::Vector3d target_origin_m_;
+  std::set<TileKey> resident_;          // in the voxel map (target)
+  std::set<TileKey> low_validity_;      // loaded but excluded
+  MapWindowStatus status_;
+  std::thread worker_;
+};
+
+}  // namespace fleetmap

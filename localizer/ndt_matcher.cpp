@@ -1,0 +1,389 @@
+#include "localizer/ndt_matcher.hpp"
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <sstream>
+
+#include <Eigen/Eigenvalues>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_reduce.h>
+
+namespace fleetmap {
+namespace {
+
+// Neighbour offsets ordered so that the first 1, 7 or 27 are the voxel
+// itself, then its 6 face neighbours, then the 20 edge/corner neighbours.
+constexpr std::array<std::array<int, 3>, 27> make_neighbour_offsets() {
+  std::array<std::array<int, 3>, 27> offsets{};
+  offsets[0] = {0, 0, 0};
+  offsets[1] = {1, 0, 0};
+  offsets[2] = {-1, 0, 0};
+  offsets[3] = {0, 1, 0};
+  offsets[4] = {0, -1, 0};
+  offsets[5] = {0, 0, 1};
+  offsets[6] = {0, 0, -1};
+  int n = 7;
+  for (int dx = -1; dx <= 1; ++dx) {
+    for (int dy = -1; dy <= 1; ++dy) {
+      for (int dz = -1; dz <= 1; ++dz) {
+        const int nonzero = (dx != 0) + (dy != 0) + (dz != 0);
+        if (nonzero >= 2) offsets[static_cast<std::size_t>(n++)] = {dx, dy, dz};
+      }
+    }
+  }
+  return offsets;
+}
+constexpr auto kNeighbourOffsets = make_neighbour_offsets();
+
+Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d m;
+  m << 0.0, -v.z(), v.y(), v.z(), 0.0, -v.x(), -v.y(), v.x(), 0.0;
+  return m;
+}
+
+// Per-thread partial sums of the cost and its derivatives (fixed size: no
+// allocation when TBB copies or joins them).
+struct Accumulator {
+  double cost = 0.0;
+  Vector6d gradient = Vector6d::Zero();
+  Matrix6d hessian = Matrix6d::Zero();
+  std::size_t num_points = 0;
+  std::size_t num_inliers = 0;
+
+  void join(const Accumulator& other) {
+    cost += other.cost;
+    gradient += other.gradient;
+    hessian += other.hessian;
+    num_points += other.num_points;
+    num_inliers += other.num_inliers;
+  }
+};
+
+bool finite_point(const Eigen::Vector3f& p) { return std::isfinite(p.x()) && std::isfinite(p.y()) && std::isfinite(p.z()); }
+
+// Symmetric positive definite inverse with eigenvalues floored relative to
+// the largest, and the Newton direction -H^-1 g built from |eigenvalues| so
+// that it always descends (an indefinite H far from the optimum would
+// otherwise point uphill along negative-curvature directions).
+Matrix6d floored_inverse(const Matrix6d& hessian, bool absolute, double relative_floor) {
+  Eigen::SelfAdjointEigenSolver<Matrix6d> solver(0.5 * (hessian + hessian.transpose()));
+  Vector6d lambda = solver.eigenvalues();
+  if (absolute) lambda = lambda.cwiseAbs();
+  const double largest = std::max(lambda.cwiseAbs().maxCoeff(), 1e-12);
+  const double floor = relative_floor * largest;
+  for (int i = 0; i < 6; ++i) lambda(i) = std::max(lambda(i), floor);
+  return solver.eigenvectors() * lambda.cwiseInverse().asDiagonal() * solver.eigenvectors().transpose();
+}
+
+// For the step only: curvature below this fraction of the largest is raised
+// to it, so one nearly flat direction cannot take the whole (capped) step.
+constexpr double kStepEigenvalueFloor = 1e-4;
+
+// Coarse levels stop at the finest level's thresholds times this factor and
+// the resolution ratio. Looser (10) saved ~7% time on the simulated street
+// but let one of 20 basin starts stop in an along-street local minimum.
+constexpr double kCoarseEpsilonFactor = 1.0;
+
+}  // namespace
+
+const char* ndt_termination_name(NdtTermination termination) {
+  switch (termination) {
+    case NdtTermination::kConverged: return "converged";
+    case NdtTermination::kMaxIterations: return "max_iterations";
+    case NdtTermination::kLineSearchFailed: return "line_search_failed";
+    case NdtTermination::kEmptyTarget: return "empty_target";
+    case NdtTermination::kNoValidSource: return "no_valid_source";
+    case NdtTermination::kNoCorrespondences: return "no_correspondences";
+  }
+  return "unknown";
+}
+
+Status NdtMatcherSettings::validate() const {
+  if (max_iterations < 1) return InvalidArgument("NDT max_iterations must be >= 1");
+  if (!(translation_epsilon_m > 0.0) || !(rotation_epsilon_rad > 0.0)) {
+    return InvalidArgument("NDT convergence thresholds must be > 0");
+  }
+  if (!(outlier_ratio > 0.0 && outlier_ratio < 1.0)) return InvalidArgument("NDT outlier_ratio must be in (0, 1)");
+  if (!(max_step_translation_m > 0.0) || !(max_step_rotation_rad > 0.0)) {
+    return InvalidArgument("NDT step limits must be > 0");
+  }
+  if (max_line_search_halvings < 0) return InvalidArgument("NDT max_line_search_halvings must be >= 0");
+  if (!(armijo_c > 0.0 && armijo_c < 0.5)) return InvalidArgument("NDT armijo_c must be in (0, 0.5)");
+  if (num_threads < 0) return InvalidArgument("NDT num_threads must be >= 0");
+  for (const NdtNeighbours mode : {neighbours, coarse_neighbours}) {
+    const int n = static_cast<int>(mode);
+    if (n != 1 && n != 7 && n != 27) return InvalidArgument("NDT neighbours must be 1, 7 or 27");
+  }
+  return Status::Ok();
+}
+
+Eigen::Isometry3d apply_ndt_increment(const Eigen::Isometry3d& T, const Vector6d& delta) {
+  const Eigen::Vector3d w = delta.tail<3>();
+  const double angle = w.norm();
+  const Eigen::Matrix3d dR =
+      angle > 0.0 ? Eigen::AngleAxisd(angle, w / angle).toRotationMatrix() : Eigen::Matrix3d::Identity();
+  Eigen::Isometry3d out = Eigen::Isometry3d::Identity();
+  out.linear() = dR * T.linear();
+  out.translation() = T.translation() + delta.head<3>();
+  return out;
+}
+
+NdtGaussFit ndt_gauss_fit(double outlier_ratio, double resolution_m) {
+  // Magnusson 2009, eq. 6.7-6.8: a Gaussian through the mixture of a normal
+  // distribution (weight c1) and a uniform outlier density (c2).
+  const double c1 = 10.0 * (1.0 - outlier_ratio);
+  const double c2 = outlier_ratio / (resolution_m * resolution_m * resolution_m);
+  const double d3 = -std::log(c2);
+  NdtGaussFit fit;
+  fit.d1 = -std::log(c1 + c2) - d3;
+  fit.d2 = -2.0 * std::log((-std::log(c1 * std::exp(-0.5) + c2) - d3) / fit.d1);
+  return fit;
+}
+
+NdtMatcher::NdtMatcher(const NdtMatcherSettings& settings)
+    : settings_(settings),
+      arena_(settings.num_threads > 0 ? settings.num_threads : tbb::task_arena::automatic) {}
+
+Result<std::unique_ptr<NdtMatcher>> NdtMatcher::create(const NdtMatcherSettings& settings) {
+  FLEETMAP_RETURN_IF_ERROR(settings.validate());
+  return std::unique_ptr<NdtMatcher>(new NdtMatcher(settings));
+}
+
+NdtEvaluation NdtMatcher::evaluate(const NdtTarget& target, const std::vector<Eigen::Vector3f>& source_points,
+                                   const Eigen::Isometry3d& T_target_source, bool with_derivatives) {
+  return evaluate_with(target, source_points, T_target_source, with_derivatives, settings_.neighbours);
+}
+
+NdtEvaluation NdtMatcher::evaluate_with(const NdtTarget& target, const std::vector<Eigen::Vector3f>& source_points,
+                                        const Eigen::Isometry3d& T_target_source, bool with_derivatives,
+                                        NdtNeighbours neighbours) {
+  const NdtGaussFit fit = ndt_gauss_fit(settings_.outlier_ratio, target.resolution_m());
+  const double d1 = fit.d1;
+  const double d2 = fit.d2;
+  const std::size_t num_neighbours = static_cast<std::size_t>(neighbours);
+  const Eigen::Matrix3d R = T_target_source.linear();
+  const Eigen::Vector3d t = T_target_source.translation();
+
+  auto body = [&](const tbb::blocked_range<std::size_t>& range, Accumulator acc) {
+    for (std::size_t i = range.begin(); i != range.end(); ++i) {
+      const Eigen::Vector3f& p_source = source_points[i];
+      if (!finite_point(p_source)) continue;
+      ++acc.num_points;
+      const Eigen::Vector3d r = R * p_source.cast<double>();  // rotated, relative to the sensor
+      const Eigen::Vector3d x = r + t;                        // target frame
+      const auto key = target.key_of(x);
+      if (!key) continue;
+      bool found = false;
+      for (std::size_t n = 0; n < num_neighbours; ++n) {
+        const auto& o = kNeighbourOffsets[n];
+        const NdtTarget::Cell* cell = target.find(VoxelKey{key->ix + o[0], key->iy + o[1], key->iz + o[2]});
+        if (!cell) continue;
+        const Eigen::Vector3d q = x - cell->mean_m;
+        const Eigen::Vector3d a = cell->inverse_covariance * q;
+        const double mahalanobis2 = q.dot(a);
+        const double e = std::exp(-0.5 * d2 * mahalanobis2);  // Magnusson eq. 6.9
+        if (!(e > 0.0 && e <= 1.0)) continue;  // underflow or NaN: no contribution
+        found = true;
+        acc.cost += d1 * e;
+        if (!with_derivatives) continue;
+        const double s = -d1 * d2 * e;  // > 0
+        // Gradient (eq. 6.12): s * q^T C^-1 dx/dp, with dx/dv = I, dx/dw = -[r]x.
+        Vector6d g;
+        g.head<3>() = a;
+        g.tail<3>() = r.cross(a);
+        acc.gradient.noalias() += s * g;
+        // Hessian (eq. 6.13): s * (-d2 g g^T + J^T C^-1 J + q^T C^-1 d2x/dp2).
+        const Eigen::Matrix3d& C = cell->inverse_covariance;
+        const Eigen::Matrix3d X = skew(r);
+        const Eigen::Matrix3d CX = C * X;
+        Matrix6d h;
+        h.topLeftCorner<3, 3>() = C;
+        h.topRightCorner<3, 3>() = -CX;
+        h.bottomLeftCorner<3, 3>() = -CX.transpose();
+        h.bottomRightCorner<3, 3>() = -X * CX + 0.5 * (r * a.transpose() + a * r.transpose()) -
+                                      r.dot(a) * Eigen::Matrix3d::Identity();
+        h.noalias() -= d2 * g * g.transpose();
+        acc.hessian.noalias() += s * h;
+      }
+      if (found) ++acc.num_inliers;
+    }
+    return acc;
+  };
+
+  Accumulator total;
+  arena_.execute([&] {
+    total = tbb::parallel_reduce(
+        tbb::blocked_range<std::size_t>(0, source_points.size(), 256), Accumulator{}, body,
+        [](Accumulator a, const Accumulator& b) {
+          a.join(b);
+          return a;
+        });
+  });
+  NdtEvaluation out;
+  out.cost = total.cost;
+  out.gradient = total.gradient;
+  out.hessian = total.hessian;
+  out.num_points = total.num_points;
+  out.num_inliers = total.num_inliers;
+  return out;
+}
+
+Result<NdtResult> NdtMatcher::align(const NdtTarget& target, const std::vector<Eigen::Vector3f>& source_points,
+                                    const Eigen::Isometry3d& T_target_source_guess) {
+  return align_level(target, source_points, T_target_source_guess, 1.0, settings_.neighbours);
+}
+
+Result<NdtResult> NdtMatcher::align(const std::vector<const NdtTarget*>& coarse_to_fine,
+                                    const std::vector<Eigen::Vector3f>& source_points,
+                                    const Eigen::Isometry3d& T_target_source_guess) {
+  if (coarse_to_fine.empty()) return InvalidArgument("NDT coarse-to-fine alignment needs at least one target");
+  for (const NdtTarget* level : coarse_to_fine) {
+    if (!level) return InvalidArgument("NDT coarse-to-fine alignment: null target");
+  }
+  const auto start = std::chrono::steady_clock::now();
+  const double finest_resolution_m = coarse_to_fine.back()->resolution_m();
+  Eigen::Isometry3d guess = T_target_source_guess;
+  int iterations = 0;
+  for (std::size_t i = 0; i + 1 < coarse_to_fine.size(); ++i) {
+    const NdtTarget& level = *coarse_to_fine[i];
+    FLEETMAP_ASSIGN_OR_RETURN(NdtResult coarse, align_level(level, source_points, guess,
+                                                            kCoarseEpsilonFactor * level.resolution_m() /
+                                                                finest_resolution_m,
+                                                            settings_.coarse_neighbours));
+    iterations += coarse.iterations;
+    // A level that could not match (an empty coarse window) or that left
+    // the map leaves the guess; any other progress is kept.
+    if (coarse.iterations > 0 && coarse.termination != NdtTermination::kNoCorrespondences) {
+      guess = coarse.T_target_source;
+    }
+  }
+  FLEETMAP_ASSIGN_OR_RETURN(NdtResult result, align_level(*coarse_to_fine.back(), source_points, guess, 1.0,
+                                                                  settings_.neighbours));
+  result.iterations += iterations;
+  result.elapsed_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return result;
+}
+
+Result<NdtResult> NdtMatcher::align_level(const NdtTarget& target, const std::vector<Eigen::Vector3f>& source_points,
+                                          const Eigen::Isometry3d& T_target_source_guess, double epsilon_scale,
+                                          NdtNeighbours neighbours) {
+  const auto start = std::chrono::steady_clock::now();
+  if (!T_target_source_guess.matrix().allFinite()) return InvalidArgument("NDT initial guess is not finite");
+
+  NdtResult result;
+  result.T_target_source = T_target_source_guess;
+  auto finish = [&](NdtTermination termination, std::string reason) {
+    result.termination = termination;
+    result.converged = termination == NdtTermination::kConverged;
+    result.reason = std::move(reason);
+    result.elapsed_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    return result;
+  };
+  if (target.empty()) return finish(NdtTermination::kEmptyTarget, "the NDT target has no cells (no map loaded here?)");
+
+  NdtEvaluation current = evaluate_with(target, source_points, result.T_target_source, true, neighbours);
+  auto record = [&](const NdtEvaluation& eval) {
+    result.score = -eval.cost;
+    result.num_points = eval.num_points;
+    result.num_inliers = eval.num_inliers;
+    result.inlier_fraction =
+        eval.num_points > 0 ? static_cast<double>(eval.num_inliers) / static_cast<double>(eval.num_points) : 0.0;
+    result.hessian = eval.hessian;
+  };
+  record(current);
+  if (current.num_points == 0) return finish(NdtTermination::kNoValidSource, "the source has no finite points");
+  if (current.num_inliers < settings_.min_inliers) {
+    std::ostringstream message;
+    message << current.num_inliers << " of " << current.num_points
+            << " source points lie near a target cell at the initial guess (need " << settings_.min_inliers << ")";
+    return finish(NdtTermination::kNoCorrespondences, message.str());
+  }
+
+  NdtTermination termination = NdtTermination::kMaxIterations;
+  std::string reason = "still moving after max_iterations";
+  for (int iteration = 0; iteration < settings_.max_iterations; ++iteration) {
+    // Newton direction first (Magnusson alg. 2, line 14: solve H dp = -g);
+    // if the line search finds no decrease along it (the quadratic model is
+    // poor far from the optimum), the steepest-descent direction second.
+    auto capped = [&](Vector6d d) {
+      // Trust caps: scale the whole step so it stays in the region where the
+      // model is believable. Steepest descent takes the full capped length.
+      const double t_norm = std::max(d.head<3>().norm(), 1e-300), r_norm = std::max(d.tail<3>().norm(), 1e-300);
+      const double cap = std::min(settings_.max_step_translation_m / t_norm, settings_.max_step_rotation_rad / r_norm);
+      return Vector6d(d * std::min(1.0, cap));
+    };
+    const Vector6d newton = capped(-floored_inverse(current.hessian, /*absolute=*/true, kStepEigenvalueFloor) *
+                                   current.gradient);
+    const Vector6d steepest = [&] {
+      const Vector6d d = -current.gradient;
+      const double t_norm = std::max(d.head<3>().norm(), 1e-300), r_norm = std::max(d.tail<3>().norm(), 1e-300);
+      return Vector6d(d * std::min(settings_.max_step_translation_m / t_norm, settings_.max_step_rotation_rad / r_norm));
+    }();
+
+    // Backtracking line search with the Armijo sufficient-decrease test
+    // (Nocedal & Wright, alg. 3.1). The full step is tried with derivatives,
+    // since near the optimum it is accepted and they are needed next anyway.
+    Vector6d step = newton;
+    double alpha = 1.0;
+    NdtEvaluation trial;
+    bool accepted = false;
+    for (int direction = 0; direction < 2 && !accepted; ++direction) {
+      step = direction == 0 ? newton : steepest;
+      const double slope = current.gradient.dot(step);  // < 0: a descent direction
+      alpha = 1.0;
+      trial = evaluate_with(target, source_points, apply_ndt_increment(result.T_target_source, step), true, neighbours);
+      accepted = trial.cost <= current.cost + settings_.armijo_c * alpha * slope;
+      for (int h = 0; !accepted && h < settings_.max_line_search_halvings; ++h) {
+        alpha *= 0.5;
+        const NdtEvaluation cheap =
+            evaluate_with(target, source_points, apply_ndt_increment(result.T_target_source, alpha * step), false, neighbours);
+        if (cheap.cost <= current.cost + settings_.armijo_c * alpha * slope) {
+          accepted = true;
+          trial = evaluate_with(target, source_points, apply_ndt_increment(result.T_target_source, alpha * step), true, neighbours);
+        }
+      }
+      // Near the minimum a tiny Newton step that cannot decrease f means
+      // convergence: no need to try the gradient.
+      if (!accepted && newton.head<3>().norm() < 10.0 * epsilon_scale * settings_.translation_epsilon_m &&
+          newton.tail<3>().norm() < 10.0 * epsilon_scale * settings_.rotation_epsilon_rad) {
+        break;
+      }
+    }
+    const Vector6d taken = alpha * step;
+    const bool tiny = taken.head<3>().norm() < epsilon_scale * settings_.translation_epsilon_m &&
+                      taken.tail<3>().norm() < epsilon_scale * settings_.rotation_epsilon_rad;
+    if (!accepted) {
+      // No decrease along a descent direction: at the minimum to numerical
+      // precision when the step is already tiny, a failure otherwise.
+      if (newton.head<3>().norm() < 10.0 * epsilon_scale * settings_.translation_epsilon_m &&
+          newton.tail<3>().norm() < 10.0 * epsilon_scale * settings_.rotation_epsilon_rad) {
+        termination = NdtTermination::kConverged;
+        reason = "no further decrease at the minimum";
+      } else {
+        termination = NdtTermination::kLineSearchFailed;
+        reason = "no decrease along the Newton or the steepest-descent direction";
+      }
+      break;
+    }
+    result.T_target_source = apply_ndt_increment(result.T_target_source, taken);
+    result.iterations = iteration + 1;
+    current = trial;
+    record(current);
+    if (current.num_inliers < settings_.min_inliers) {
+      termination = NdtTermination::kNoCorrespondences;
+      reason = "the estimate left the map";
+      break;
+    }
+    if (tiny) {
+      termination = NdtTermination::kConverged;
+      reason = "step below the thresholds";
+      break;
+    }
+  }
+  result.covariance = floored_inverse(result.hessian, /*absolute=*/false, 1e-12);
+  return finish(termination, reason);
+}
+
+}  // namespace fleetmap

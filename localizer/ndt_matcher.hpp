@@ -1,0 +1,166 @@
+// NdtMatcher: point-to-distribution NDT scan matching (Biber & Strasser 2003;
+// Magnusson 2009, "The three-dimensional normal-distributions transform",
+// chapter 6), with analytic gradient and Hessian and Newton steps safeguarded
+// by a backtracking (Armijo) line search.
+//
+// Cost (Magnusson eq. 6.9-6.10): for each source point x_k transformed into
+// the target frame and each cell (mu, C^-1) of the neighbouring voxels,
+//   f += d1 * exp(-d2/2 * q^T C^-1 q),   q = T x_k - mu,
+// with d1 < 0, d2 > 0 from the outlier ratio (eq. 6.8). Minimising f is
+// maximising the reported `score` = -f.
+//
+// Parametrisation: instead of Magnusson's Euler angles (eq. 6.17-6.21) the
+// increment delta = (v, w) acts on the current estimate T = (R, t) as
+//   R <- Exp(w) R,  t <- t + v,
+// i.e. translation in target axes and a rotation about the sensor origin in
+// target axes. Then dx/dv = I, dx/dw = -[R p]x and the only second
+// derivatives are d2x/dw_i dw_j = 1/2 (e_i x (e_j x Rp) + e_j x (e_i x Rp)):
+// the same structure as Magnusson's eq. 6.19/6.21 without the Euler
+// singularities, and rotation decoupled from translation because the pivot is
+// the sensor, not the (possibly distant) frame origin.
+//
+// Thread safety: an NdtMatcher may be used by one thread at a time; it runs
+// its parallel loops in its own tbb::task_arena of settings.num_threads.
+#pragma once
+
+#include <cstddef>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <tbb/task_arena.h>
+
+#include "localizer/ndt_target.hpp"
+#include "storage/status.hpp"
+
+namespace fleetmap {
+
+using Vector6d = Eigen::Matrix<double, 6, 1>;
+using Matrix6d = Eigen::Matrix<double, 6, 6>;
+
+// Which voxels a point is scored against: its own, plus the 6 face
+// neighbours (7, ndt_omp's DIRECT7), or the whole 3x3x3 block (27).
+enum class NdtNeighbours { kOne = 1, kSeven = 7, kTwentySeven = 27 };
+
+struct NdtMatcherSettings {
+  NdtNeighbours neighbours = NdtNeighbours::kSeven;
+  // For the coarse levels of a coarse-to-fine alignment: they have few
+  // cells, and the whole 3x3x3 block smooths the cost, which widens the basin.
+  NdtNeighbours coarse_neighbours = NdtNeighbours::kTwentySeven;
+  int max_iterations = 30;
+  // Converged when an accepted step moves less than both thresholds.
+  double translation_epsilon_m = 1e-3;
+  double rotation_epsilon_rad = 1e-4;
+  // Expected fraction of source points with no counterpart in the map
+  // (Magnusson eq. 6.7; PCL's default 0.55).
+  double outlier_ratio = 0.55;
+  // Trust caps on one Newton step; longer steps are scaled down as a whole.
+  double max_step_translation_m = 0.5;
+  double max_step_rotation_rad = 0.1;
+  // Backtracking: halve the step up to this many times until the Armijo
+  // condition f(a) <= f(0) + c * a * g^T d holds.
+  int max_line_search_halvings = 8;
+  double armijo_c = 1e-4;
+  // Fewer source points with a cell than this: no correspondences.
+  std::size_t min_inliers = 10;
+  // Worker threads for the per-point loops; 0 means TBB's default.
+  int num_threads = 0;
+
+  Status validate() const;
+};
+
+enum class NdtTermination {
+  kConverged,          // step below the thresholds (or no further decrease possible at the minimum)
+  kMaxIterations,      // still moving after max_iterations
+  kLineSearchFailed,   // no decrease along the Newton direction
+  kEmptyTarget,        // the target has no cells
+  kNoValidSource,      // the source has no finite points
+  kNoCorrespondences,  // too few source points near any cell at the current pose
+};
+const char* ndt_termination_name(NdtTermination termination);
+
+struct NdtResult {
+  Eigen::Isometry3d T_target_source = Eigen::Isometry3d::Identity();
+  bool converged = false;
+  NdtTermination termination = NdtTermination::kMaxIterations;
+  std::string reason;  // human-readable detail of the termination
+  int iterations = 0;  // Newton steps taken
+  double score = 0.0;  // -f at the result (higher is better)
+  std::size_t num_points = 0;   // finite source points
+  std::size_t num_inliers = 0;  // points that found at least one cell
+  double inlier_fraction = 0.0;
+  // Hessian of f with respect to the increment (v, w) at the result, and its
+  // inverse (eigenvalues floored so it is symmetric positive definite). f is
+  // Magnusson's approximation of the negative log-likelihood (eq. 6.8), so
+  // H^-1 is its Laplace covariance; scan points are not independent, so a
+  // filter should inflate it.
+  Matrix6d hessian = Matrix6d::Zero();
+  Matrix6d covariance = Matrix6d::Identity();
+  double elapsed_s = 0.0;
+};
+
+// Cost, gradient and Hessian at one pose (exposed for tests and diagnostics).
+struct NdtEvaluation {
+  double cost = 0.0;  // f (negative; lower is better)
+  Vector6d gradient = Vector6d::Zero();
+  Matrix6d hessian = Matrix6d::Zero();
+  std::size_t num_points = 0;
+  std::size_t num_inliers = 0;
+};
+
+// Applies an increment (v, w) as described above: R <- Exp(w) R, t <- t + v.
+Eigen::Isometry3d apply_ndt_increment(const Eigen::Isometry3d& T, const Vector6d& delta);
+
+// Magnusson eq. 6.8: the Gaussian fit (d1, d2) to the outlier-mixture
+// log-likelihood for a cell of side resolution_m.
+struct NdtGaussFit {
+  double d1 = 0.0;
+  double d2 = 0.0;
+};
+NdtGaussFit ndt_gauss_fit(double outlier_ratio, double resolution_m);
+
+class NdtMatcher {
+ public:
+  // kInvalidArgument for invalid settings.
+  static Result<std::unique_ptr<NdtMatcher>> create(const NdtMatcherSettings& settings);
+
+  const NdtMatcherSettings& settings() const { return settings_; }
+
+  // Aligns source points (sensor frame) onto the target from an initial
+  // guess. Failures to match (empty target, no usable source points, no
+  // correspondences) come back as a result with converged = false and the
+  // termination reason, because a localizer handles them at run time;
+  // kInvalidArgument only for a non-finite guess.
+  Result<NdtResult> align(const NdtTarget& target, const std::vector<Eigen::Vector3f>& source_points,
+                          const Eigen::Isometry3d& T_target_source_guess);
+
+  // Coarse-to-fine (Magnusson 2009, section 6.3.1 "iterative subdivision"):
+  // aligns on each target in turn, each starting where the previous one
+  // ended, so a coarse grid widens the basin and the fine one sets the
+  // accuracy. Coarser levels stop at thresholds scaled by their resolution
+  // ratio and score against coarse_neighbours. The result is the finest level's, with iterations summed over
+  // levels. An empty list is kInvalidArgument.
+  Result<NdtResult> align(const std::vector<const NdtTarget*>& coarse_to_fine,
+                          const std::vector<Eigen::Vector3f>& source_points,
+                          const Eigen::Isometry3d& T_target_source_guess);
+
+  // f, and when with_derivatives its gradient and Hessian, at one pose.
+  NdtEvaluation evaluate(const NdtTarget& target, const std::vector<Eigen::Vector3f>& source_points,
+                         const Eigen::Isometry3d& T_target_source, bool with_derivatives);
+
+ private:
+  explicit NdtMatcher(const NdtMatcherSettings& settings);
+  Result<NdtResult> align_level(const NdtTarget& target, const std::vector<Eigen::Vector3f>& source_points,
+                                const Eigen::Isometry3d& T_target_source_guess, double epsilon_scale,
+                                NdtNeighbours neighbours);
+  NdtEvaluation evaluate_with(const NdtTarget& target, const std::vector<Eigen::Vector3f>& source_points,
+                              const Eigen::Isometry3d& T_target_source, bool with_derivatives,
+                              NdtNeighbours neighbours);
+
+  NdtMatcherSettings settings_;
+  tbb::task_arena arena_;
+};
+
+}  // namespace fleetmap

@@ -1,0 +1,101 @@
+// NdtTarget: the immutable NDT map the matcher reads, a set of normal
+// distributions looked up by voxel key.
+//
+// Frames: voxel keys index the map frame's grid (the frame the statistics were
+// computed in). Means are stored in the *target frame*, the map frame shifted
+// by origin_m, a voxel corner chosen near the robot, so that the matcher's
+// arithmetic uses small numbers even kilometres from the map origin. The
+// matcher estimates T_target_source; T_map_source = translation(origin_m) *
+// T_target_source.
+//
+// Lookup is an open-addressing table (linear probing, load <= 0.5) of packed
+// keys: one multiply-shift hash and usually one cache line per probe, with no
+// allocation. Thread safety: immutable after construction; share it as
+// shared_ptr<const NdtTarget> across threads (NdtVoxelMap swaps in new ones).
+#pragma once
+
+#include <cmath>
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "localizer/voxel_key.hpp"
+#include "localizer/voxel_stats.hpp"
+#include "storage/status.hpp"
+
+namespace fleetmap {
+
+class NdtTarget {
+ public:
+  // The data the matcher's inner loop needs per cell.
+  struct Cell {
+    Eigen::Vector3d mean_m;               // target frame
+    Eigen::Matrix3d inverse_covariance;
+  };
+
+  // Builds a target from finished voxels (any number of lists, e.g. one per
+  // tile; keys must be unique across lists — kInvalidArgument otherwise).
+  // origin_near_m is snapped down to a voxel corner.
+  static Result<std::shared_ptr<const NdtTarget>> from_voxels(
+      const std::vector<const std::vector<NdtVoxel>*>& voxel_lists, double resolution_m,
+      const Eigen::Vector3d& origin_near_m);
+
+  // Convenience for clouds that are not tiled (a PCD file, a test scene):
+  // statistics over all points (coordinates in the map frame), finalised.
+  static Result<std::shared_ptr<const NdtTarget>> from_points(const std::vector<Eigen::Vector3d>& points_m,
+                                                              const NdtVoxelSettings& settings,
+                                                              const Eigen::Vector3d& origin_near_m);
+
+  double resolution_m() const { return resolution_m_; }
+  // Map-frame position of the target frame's origin (a voxel corner).
+  const Eigen::Vector3d& origin_m() const { return origin_m_; }
+  std::size_t size() const { return cells_.size(); }
+  bool empty() const { return cells_.empty(); }
+
+  // Key (map-frame grid) of the voxel containing a target-frame point;
+  // nullopt outside VoxelKey's valid range or for NaN.
+  std::optional<VoxelKey> key_of(const Eigen::Vector3d& p_target_m) const {
+    const double inv = inv_resolution_;
+    const double fx = std::floor(p_target_m.x() * inv) + origin_index_.ix;
+    const double fy = std::floor(p_target_m.y() * inv) + origin_index_.iy;
+    const double fz = std::floor(p_target_m.z() * inv) + origin_index_.iz;
+    constexpr double lo = -VoxelKey::kMaxIndex - 1.0, hi = VoxelKey::kMaxIndex;
+    if (!(fx >= lo && fx <= hi && fy >= lo && fy <= hi && fz >= lo && fz <= hi)) return std::nullopt;
+    return VoxelKey{static_cast<std::int32_t>(fx), static_cast<std::int32_t>(fy), static_cast<std::int32_t>(fz)};
+  }
+
+  // The cell of a voxel, or nullptr when the voxel is empty (or invalid).
+  const Cell* find(const VoxelKey& key) const {
+    if (!key.valid() || slot_keys_.empty()) return nullptr;
+    const std::uint64_t packed = key.packed();
+    std::size_t slot = static_cast<std::size_t>(mix_voxel_key(packed)) & slot_mask_;
+    while (true) {
+      const std::uint64_t k = slot_keys_[slot];
+      if (k == packed) return &cells_[slot_cells_[slot]];
+      if (k == VoxelKey::kEmptyKey) return nullptr;
+      slot = (slot + 1) & slot_mask_;
+    }
+  }
+
+  // Keys of all cells, in the order cells were added.
+  const std::vector<VoxelKey>& keys() const { return keys_; }
+  const std::vector<Cell>& cells() const { return cells_; }
+
+ private:
+  NdtTarget() = default;
+
+  double resolution_m_ = 1.0;
+  double inv_resolution_ = 1.0;
+  VoxelKey origin_index_;
+  Eigen::Vector3d origin_m_ = Eigen::Vector3d::Zero();
+  std::vector<VoxelKey> keys_;
+  std::vector<Cell> cells_;
+  std::vector<std::uint64_t> slot_keys_;   // kEmptyKey marks a free slot
+  std::vector<std::uint32_t> slot_cells_;  // index into cells_
+  std::size_t slot_mask_ = 0;
+};
+
+}  // namespace fleetmap

@@ -1,0 +1,88 @@
+#include "localizer/voxel_stats.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <utility>
+
+#include <Eigen/Eigenvalues>
+#include <tbb/parallel_sort.h>
+
+namespace fleetmap {
+
+Result<std::vector<VoxelStatsEntry>> compute_voxel_stats(const std::vector<Eigen::Vector3d>& points_m,
+                                                         double resolution_m, std::size_t* skipped) {
+  if (!(resolution_m > 0.0) || !std::isfinite(resolution_m)) {
+    return InvalidArgument("voxel resolution must be positive and finite");
+  }
+  // Sort (packed key, point index) pairs instead of hashing: contiguous runs
+  // of one key are one voxel, and the output comes out sorted for free.
+  std::vector<std::pair<std::uint64_t, std::uint32_t>> keyed;
+  keyed.reserve(points_m.size());
+  std::size_t rejected = 0;
+  for (std::size_t i = 0; i < points_m.size(); ++i) {
+    const auto key = VoxelKey::of(points_m[i], resolution_m);
+    if (!key) {
+      ++rejected;
+      continue;
+    }
+    keyed.emplace_back(key->packed(), static_cast<std::uint32_t>(i));
+  }
+  if (skipped) *skipped = rejected;
+  tbb::parallel_sort(keyed.begin(), keyed.end());
+
+  std::vector<VoxelStatsEntry> out;
+  for (std::size_t begin = 0; begin < keyed.size();) {
+    std::size_t end = begin;
+    VoxelStatsEntry entry;
+    entry.key = VoxelKey::unpack(keyed[begin].first);
+    const Eigen::Vector3d center = entry.key.center(resolution_m);
+    while (end < keyed.size() && keyed[end].first == keyed[begin].first) {
+      entry.stats.add(points_m[keyed[end].second] - center);
+      ++end;
+    }
+    out.push_back(entry);
+    begin = end;
+  }
+  return out;
+}
+
+Status NdtVoxelSettings::validate() const {
+  if (!(resolution_m > 0.0) || !std::isfinite(resolution_m)) return InvalidArgument("NDT resolution_m must be > 0");
+  if (min_points_per_voxel < 3) return InvalidArgument("NDT min_points_per_voxel must be >= 3");
+  if (!(min_eigenvalue_ratio > 0.0 && min_eigenvalue_ratio <= 1.0)) {
+    return InvalidArgument("NDT min_eigenvalue_ratio must be in (0, 1]");
+  }
+  if (!(min_variance_m2 > 0.0) || !std::isfinite(min_variance_m2)) {
+    return InvalidArgument("NDT min_variance_m2 must be > 0");
+  }
+  return Status::Ok();
+}
+
+std::optional<NdtVoxel> finalize_voxel(const VoxelStatsEntry& entry, const NdtVoxelSettings& settings) {
+  if (entry.stats.count < settings.min_points_per_voxel || entry.stats.count < 2) return std::nullopt;
+  NdtVoxel voxel;
+  voxel.key = entry.key;
+  voxel.mean_offset_m = entry.stats.mean_offset_m();
+  // Magnusson 2009, section 6.2: clamp small eigenvalues to a fraction of the
+  // largest so that flat (planar) cells stay invertible and do not dominate.
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver(entry.stats.covariance_m2());
+  Eigen::Vector3d eigenvalues = solver.eigenvalues();  // ascending
+  const double largest = std::max(eigenvalues(2), settings.min_variance_m2);
+  const double floor = std::max(settings.min_eigenvalue_ratio * largest, settings.min_variance_m2);
+  for (int i = 0; i < 3; ++i) eigenvalues(i) = std::max(eigenvalues(i), floor);
+  const Eigen::Matrix3d& vectors = solver.eigenvectors();
+  voxel.covariance_m2 = vectors * eigenvalues.asDiagonal() * vectors.transpose();
+  voxel.inverse_covariance = vectors * eigenvalues.cwiseInverse().asDiagonal() * vectors.transpose();
+  return voxel;
+}
+
+std::vector<NdtVoxel> finalize_voxels(const std::vector<VoxelStatsEntry>& stats, const NdtVoxelSettings& settings) {
+  std::vector<NdtVoxel> out;
+  out.reserve(stats.size());
+  for (const auto& entry : stats) {
+    if (auto voxel = finalize_voxel(entry, settings)) out.push_back(*voxel);
+  }
+  return out;
+}
+
+}  // namespace fleetmap

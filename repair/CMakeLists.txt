@@ -1,0 +1,15 @@
+# repair: LOAM lidar odometry (ring model, features, de-skew, scan-to-scan
+# and scan-to-map registration); the repair engine joins it later.
+fleetmap_add_library(repair
+  ring_model.cpp
+  loam_features.cpp
+  loam_deskew.cpp
+  kd_tree.cpp
+  feature_voxel_map.cpp
+  loam_registration.cpp
+  loam_odometry.cpp
+)
+# localizer: the sensor messages (sensor_data.hpp) and voxel keys are its
+# headers; the architecture's dependency order is repair -> localizer.
+target_link_libraries(fleetmap_repair
+  PUBLIC fleetmap::localizer fleetmap::mapserver Eigen3::Eigen TBB::tbb)

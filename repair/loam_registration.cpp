@@ -1,0 +1,123 @@
+#include "repair/loam_registration.hpp"
+
+#include <cmath>
+
+#include <Eigen/Eigenvalues>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_reduce.h>
+
+#include "repair/loam_deskew.hpp"
+
+namespace fleetmap {
+namespace {
+
+double robust_weight(double r, RobustKernel kernel, double scale) {
+  switch (kernel) {
+    case RobustKernel::kNone:
+      return 1.0;
+    case RobustKernel::kHuber:
+      return r <= scale ? 1.0 : scale / r;
+    case RobustKernel::kCauchy:
+      return 1.0 / (1.0 + (r / scale) * (r / scale));
+  }
+  return 1.0;
+}
+
+double robust_cost(double r, RobustKernel kernel, double scale) {
+  switch (kernel) {
+    case RobustKernel::kNone:
+      return 0.5 * r * r;
+    case RobustKernel::kHuber:
+      return r <= scale ? 0.5 * r * r : scale * (r - 0.5 * scale);
+    case RobustKernel::kCauchy:
+      return 0.5 * scale * scale * std::log1p((r / scale) * (r / scale));
+  }
+  return 0.0;
+}
+
+Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d m;
+  m << 0.0, -v.z(), v.y(), v.z(), 0.0, -v.x(), -v.y(), v.x(), 0.0;
+  return m;
+}
+
+}  // namespace
+
+NormalEquations accumulate_normal_equations(const std::vector<LoamCorrespondence>& correspondences,
+                                            const Eigen::Isometry3d& T, RobustKernel kernel, double kernel_scale_m) {
+  return tbb::parallel_reduce(
+      tbb::blocked_range<std::size_t>(0, correspondences.size(), 256), NormalEquations{},
+      [&](const tbb::blocked_range<std::size_t>& range, NormalEquations acc) {
+        for (std::size_t i = range.begin(); i != range.end(); ++i) {
+          const LoamCorrespondence& c = correspondences[i];
+          if (c.kind == LoamCorrespondence::kNone) continue;
+          const Eigen::Vector3d tp = T * c.p_source.cast<double>();
+          const Eigen::Vector3d diff = tp - c.q_target.cast<double>();
+          const Eigen::Vector3d d = c.direction.cast<double>();
+          Eigen::Matrix<double, 3, 6> J_point;
+          J_point.leftCols<3>().setIdentity();
+          J_point.rightCols<3>() = -skew(tp);
+          if (c.kind == LoamCorrespondence::kPlane) {
+            const double r = d.dot(diff);
+            const Eigen::Matrix<double, 1, 6> J = d.transpose() * J_point;
+            const double w = robust_weight(std::abs(r), kernel, kernel_scale_m);
+            acc.H.noalias() += w * J.transpose() * J;
+            acc.g.noalias() += w * J.transpose() * r;
+            acc.cost += robust_cost(std::abs(r), kernel, kernel_scale_m);
+          } else {
+            const Eigen::Matrix3d P = Eigen::Matrix3d::Identity() - d * d.transpose();
+            const Eigen::Vector3d r = P * diff;
+            const Eigen::Matrix<double, 3, 6> J = P * J_point;
+            const double rn = r.norm();
+            const double w = robust_weight(rn, kernel, kernel_scale_m);
+            acc.H.noalias() += w * J.transpose() * J;
+            acc.g.noalias() += w * J.transpose() * r;
+            acc.cost += robust_cost(rn, kernel, kernel_scale_m);
+          }
+          ++acc.count;
+        }
+        return acc;
+      },
+      [](NormalEquations a, const NormalEquations& b) {
+        a.H += b.H;
+        a.g += b.g;
+        a.cost += b.cost;
+        a.count += b.count;
+        return a;
+      });
+}
+
+SolveStep solve_step(const NormalEquations& eq, double lm_lambda, double degeneracy_eigenvalue) {
+  SolveStep step;
+  if (eq.count == 0) return step;
+  const Matrix6d H = eq.H / eq.count;
+  const Vector6d g = eq.g / eq.count;
+  const Eigen::SelfAdjointEigenSolver<Matrix6d> solver(H);
+  const Vector6d eigenvalues = solver.eigenvalues();  // ascending
+  const Matrix6d& V = solver.eigenvectors();
+  step.min_eigenvalue = eigenvalues(0);
+  // Damping in the eigenbasis: (lambda_i (1 + lm)) delta_i = -(V^T g)_i.
+  const Vector6d g_eigen = V.transpose() * g;
+  Vector6d delta_eigen = Vector6d::Zero();
+  for (int i = 0; i < 6; ++i) {
+    if (eigenvalues(i) < degeneracy_eigenvalue) {
+      ++step.degenerate_directions;
+      continue;  // unconstrained: keep the prior (solution remapping)
+    }
+    delta_eigen(i) = -g_eigen(i) / (eigenvalues(i) * (1.0 + lm_lambda));
+  }
+  step.delta = V * delta_eigen;
+  return step;
+}
+
+Eigen::Isometry3d apply_left_increment(const Vector6d& delta, const Eigen::Isometry3d& T) {
+  Eigen::Isometry3d inc = Eigen::Isometry3d::Identity();
+  inc.linear() = so3_exp(delta.tail<3>());
+  inc.translation() = delta.head<3>();
+  Eigen::Isometry3d out = inc * T;
+  // Re-orthonormalise to stop rounding from accumulating over many scans.
+  out.linear() = Eigen::Quaterniond(out.linear()).normalized().toRotationMatrix();
+  return out;
+}
+
+}  // namespace fleetmap

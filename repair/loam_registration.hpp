@@ -1,0 +1,69 @@
+// The least-squares core shared by LOAM's scan-to-scan and scan-to-map
+// steps (Zhang & Singh 2014, Eqs. 2-3 for the distances, Section V-D for
+// the robust, iteratively reweighted solve).
+//
+// A correspondence pairs a source point p (sensor frame) with a target
+// line (point q, unit direction d) or plane (point q, unit normal n):
+//     line:   r = (I - d d^T) (T p - q)    (3-vector, its norm is Eq. 2)
+//     plane:  r = n^T (T p - q)            (Eq. 3)
+// T is updated on the left, T <- [Exp(phi) | rho] T, so the Jacobian of T p
+// is [I, -[T p]x] for the increment (rho, phi). Each Gauss-Newton step
+// weights residuals with a Huber or Cauchy kernel (IRLS) and adds a
+// Levenberg-Marquardt damping term.
+//
+// Degeneracy (Zhang, Kaess & Singh, "On degeneracy of optimization-based
+// state estimation problems", ICRA 2016): directions of the normal matrix
+// with eigenvalues below `degeneracy_eigenvalue` are not constrained by the
+// geometry (a corridor along its axis); the step is projected onto the
+// constrained directions (their "solution remapping") and the result
+// reports the smallest eigenvalue.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+namespace fleetmap {
+
+enum class RobustKernel { kNone, kHuber, kCauchy };
+
+struct LoamCorrespondence {
+  Eigen::Vector3f p_source = Eigen::Vector3f::Zero();
+  Eigen::Vector3f q_target = Eigen::Vector3f::Zero();
+  Eigen::Vector3f direction = Eigen::Vector3f::UnitZ();  // line direction or plane normal (unit)
+  std::uint8_t kind = 0;                                 // kNone / kLine / kPlane
+  static constexpr std::uint8_t kNone = 0, kLine = 1, kPlane = 2;
+};
+
+using Matrix6d = Eigen::Matrix<double, 6, 6>;
+using Vector6d = Eigen::Matrix<double, 6, 1>;
+
+struct NormalEquations {
+  Matrix6d H = Matrix6d::Zero();
+  Vector6d g = Vector6d::Zero();
+  double cost = 0.0;  // robust cost
+  int count = 0;      // valid correspondences
+};
+
+// Sums the weighted normal equations of all valid correspondences at T
+// (parallel reduction; no allocation).
+NormalEquations accumulate_normal_equations(const std::vector<LoamCorrespondence>& correspondences,
+                                            const Eigen::Isometry3d& T, RobustKernel kernel, double kernel_scale_m);
+
+struct SolveStep {
+  Vector6d delta = Vector6d::Zero();  // (rho, phi)
+  double min_eigenvalue = 0.0;        // of H, per correspondence
+  int degenerate_directions = 0;
+};
+
+// The damped, degeneracy-remapped step: solves (H + lambda diag(H)) delta = -g
+// in the eigenbasis of H, dropping directions whose eigenvalue per
+// correspondence is below degeneracy_eigenvalue.
+SolveStep solve_step(const NormalEquations& eq, double lm_lambda, double degeneracy_eigenvalue);
+
+// [Exp(phi) | rho] * T.
+Eigen::Isometry3d apply_left_increment(const Vector6d& delta, const Eigen::Isometry3d& T);
+
+}  // namespace fleetmap

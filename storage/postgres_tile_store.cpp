@@ -1,0 +1,847 @@
+#include "storage/postgres_tile_store.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <utility>
+
+#include "storage/internal/pg_connection.hpp"
+#include "storage/internal/pg_pool.hpp"
+#include "storage/internal/pg_schema.hpp"
+#include "storage/store_validation.hpp"
+#include "storage/tile_codec.hpp"
+
+namespace fleetmap {
+
+using pg::ConnectionPool;
+using pg::Params;
+using pg::PgConnection;
+using pg::Rows;
+using pg::Savepoint;
+using pg::Transaction;
+
+namespace {
+
+std::string key_text(TileKey key) { return "(" + std::to_string(key.ix) + "," + std::to_string(key.iy) + ")"; }
+
+std::string version_text(const std::optional<std::int64_t>& v) { return v ? std::to_string(*v) : "none"; }
+
+// The columns of a TileVersionInfo, in the order read_version_row expects.
+#define FLEETMAP_PG_VERSION_COLUMNS                                                                              \
+  " v.ix, v.iy, v.version, v.parent_version, v.author, v.source, v.state, v.created_unix_ms, v.message,"       \
+  " v.point_count, v.content_hash, v.blob_bytes, v.revision, v.rollback_of, v.evidence_json "
+constexpr int kVersionColumnCount = 15;
+
+Result<TileVersionInfo> read_version_row(const Rows& r, int row) {
+  TileVersionInfo info;
+  info.key = {static_cast<std::int32_t>(r.int64(row, 0)), static_cast<std::int32_t>(r.int64(row, 1))};
+  info.version = r.int64(row, 2);
+  info.parent_version = r.optional_int64(row, 3);
+  info.author = r.text(row, 4);
+  const auto source = parse_version_source(r.text(row, 5));
+  const auto state = parse_version_state(r.text(row, 6));
+  if (!source || !state) return DataLoss("stored tile version has an unknown source or state");
+  info.source = *source;
+  info.state = *state;
+  info.created_unix_ms = r.int64(row, 7);
+  info.message = r.text(row, 8);
+  info.point_count = static_cast<std::uint64_t>(r.int64(row, 9));
+  info.content_hash = r.text(row, 10);
+  info.blob_bytes = static_cast<std::uint64_t>(r.int64(row, 11));
+  info.revision = r.optional_int64(row, 12);
+  info.rollback_of = r.optional_int64(row, 13);
+  info.evidence_json = r.text(row, 14);
+  return info;
+}
+
+Result<std::vector<TileVersionInfo>> collect_versions(const Rows& rows) {
+  std::vector<TileVersionInfo> out;
+  out.reserve(static_cast<std::size_t>(rows.size()));
+  for (int i = 0; i < rows.size(); ++i) {
+    FLEETMAP_ASSIGN_OR_RETURN(TileVersionInfo info, read_version_row(rows, i));
+    out.push_back(std::move(info));
+  }
+  return out;
+}
+
+// Same checks as the SQLite store: size as recorded, intact, the right tile.
+Status verify_stored_blob(const TileVersionInfo& info, const std::string& bytes) {
+  const std::string where = "stored blob of tile " + key_text(info.key) + " version " + std::to_string(info.version);
+  if (bytes.size() != info.blob_bytes) {
+    return DataLoss(where + " is " + std::to_string(bytes.size()) + " bytes, expected " + std::to_string(info.blob_bytes));
+  }
+  auto header = peek_tile_header(bytes);
+  if (!header.ok()) return DataLoss(where + " is corrupt: " + header.status().message());
+  if (header->key != info.key || header->point_count != info.point_count) {
+    return DataLoss(where + " holds another tile's data");
+  }
+  return Status::Ok();
+}
+
+#define FLEETMAP_PG_MAP_COLUMNS                                                                                   \
+  " id, name, frame, origin_lat_deg, origin_lon_deg, origin_alt_m, tile_size_m, quantization_m, created_unix_ms," \
+  " description "
+
+MapInfo read_map_row(const Rows& r, int row) {
+  MapInfo m;
+  m.id = r.int64(row, 0);
+  m.name = r.text(row, 1);
+  m.frame = r.text(row, 2);
+  m.origin = {r.float64(row, 3), r.float64(row, 4), r.float64(row, 5)};
+  m.tile_size_m = r.float64(row, 6);
+  m.quantization_m = r.float64(row, 7);
+  m.created_unix_ms = r.int64(row, 8);
+  m.description = r.text(row, 9);
+  return m;
+}
+
+Status map_not_found(MapId map) { return NotFound("map id " + std::to_string(map) + " does not exist"); }
+
+Status require_map(PgConnection& db, MapId map) {
+  FLEETMAP_ASSIGN_OR_RETURN(Rows r, db.query("SELECT 1 FROM maps WHERE id = $1", Params().add(map)));
+  if (r.empty()) return map_not_found(map);
+  return Status::Ok();
+}
+
+// Takes the map's write lock (see the header) and returns the map. Every
+// tile-writing transaction calls this first.
+Result<MapInfo> lock_map(PgConnection& db, MapId map) {
+  FLEETMAP_ASSIGN_OR_RETURN(Rows lock, db.query("SELECT revision FROM map_revisions WHERE map_id = $1 FOR UPDATE",
+                                                Params().add(map)));
+  if (lock.empty()) return map_not_found(map);
+  FLEETMAP_ASSIGN_OR_RETURN(Rows r, db.query("SELECT" FLEETMAP_PG_MAP_COLUMNS "FROM maps WHERE id = $1", Params().add(map)));
+  if (r.empty()) return map_not_found(map);
+  return read_map_row(r, 0);
+}
+
+Params tile_params(MapId map, TileKey key) { return std::move(Params().add(map).add(key.ix).add(key.iy)); }
+
+Result<std::optional<std::int64_t>> head_version(PgConnection& db, MapId map, TileKey key) {
+  FLEETMAP_ASSIGN_OR_RETURN(
+      Rows r, db.query("SELECT version FROM tile_heads WHERE map_id = $1 AND ix = $2 AND iy = $3", tile_params(map, key)));
+  if (r.empty()) return std::optional<std::int64_t>();
+  return std::optional<std::int64_t>(r.int64(0, 0));
+}
+
+Result<TileVersionInfo> load_version(PgConnection& db, MapId map, TileKey key, std::int64_t version) {
+  FLEETMAP_ASSIGN_OR_RETURN(
+      Rows r, db.query("SELECT" FLEETMAP_PG_VERSION_COLUMNS "FROM tile_versions v "
+                       "WHERE v.map_id = $1 AND v.ix = $2 AND v.iy = $3 AND v.version = $4",
+                       tile_params(map, key).add(version)));
+  if (r.empty()) {
+    FLEETMAP_RETURN_IF_ERROR(require_map(db, map));
+    return NotFound("tile " + key_text(key) + " has no version " + std::to_string(version));
+  }
+  return read_version_row(r, 0);
+}
+
+// The optimistic-concurrency rule; the caller holds the map lock.
+Status check_based_on(PgConnection& db, MapId map, TileKey key, const std::optional<std::int64_t>& based_on,
+                      const char* what) {
+  FLEETMAP_ASSIGN_OR_RETURN(const auto head, head_version(db, map, key));
+  if (head != based_on) {
+    return Aborted(std::string(what) + " conflict on tile " + key_text(key) + ": the head is version " +
+                   version_text(head) + ", the request was based on version " + version_text(based_on) +
+                   "; re-read the tile and retry on the current head");
+  }
+  return Status::Ok();
+}
+
+Result<std::int64_t> next_version_number(PgConnection& db, MapId map, TileKey key) {
+  FLEETMAP_ASSIGN_OR_RETURN(Rows r, db.query("SELECT COALESCE(MAX(version), 0) + 1 FROM tile_versions "
+                                             "WHERE map_id = $1 AND ix = $2 AND iy = $3",
+                                             tile_params(map, key)));
+  return r.int64(0, 0);
+}
+
+Result<std::int64_t> take_revision(PgConnection& db, MapId map) {
+  FLEETMAP_ASSIGN_OR_RETURN(Rows r, db.query("UPDATE map_revisions SET revision = revision + 1 WHERE map_id = $1 "
+                                             "RETURNING revision",
+                                             Params().add(map)));
+  if (r.empty()) return map_not_found(map);
+  return r.int64(0, 0);
+}
+
+Status set_head(PgConnection& db, MapId map, TileKey key, std::int64_t version) {
+  return db.query("INSERT INTO tile_heads (map_id, ix, iy, version) VALUES ($1, $2, $3, $4) "
+                  "ON CONFLICT (map_id, ix, iy) DO UPDATE SET version = excluded.version",
+                  tile_params(map, key).add(version))
+      .status();
+}
+
+// Stores the bytes once per content hash; returns the row id.
+Result<std::int64_t> put_blob(PgConnection& db, const std::string& content_hash, const std::string& bytes) {
+  FLEETMAP_ASSIGN_OR_RETURN(Rows ins, db.query("INSERT INTO tile_blobs (content_hash, bytes) VALUES ($1, $2) "
+                                               "ON CONFLICT (content_hash) DO NOTHING RETURNING id",
+                                               Params().add(content_hash).add_bytea(bytes)));
+  if (!ins.empty()) return ins.int64(0, 0);
+  FLEETMAP_ASSIGN_OR_RETURN(Rows sel, db.query("SELECT id FROM tile_blobs WHERE content_hash = $1", Params().add(content_hash)));
+  if (sel.empty()) return Internal("blob row vanished after insert");
+  return sel.int64(0, 0);
+}
+
+Status insert_version(PgConnection& db, MapId map, const TileVersionInfo& v, std::int64_t blob_id) {
+  Params p = tile_params(map, v.key);
+  p.add(v.version).add(v.parent_version).add(v.author).add(to_string(v.source)).add(to_string(v.state));
+  p.add(v.created_unix_ms).add(v.message).add(static_cast<std::int64_t>(v.point_count)).add(v.content_hash);
+  p.add(static_cast<std::int64_t>(v.blob_bytes)).add(v.revision).add(v.rollback_of).add(v.evidence_json).add(blob_id);
+  return db.query("INSERT INTO tile_versions (map_id, ix, iy, version, parent_version, author, source, state, "
+                  "created_unix_ms, message, point_count, content_hash, blob_bytes, revision, rollback_of, "
+                  "evidence_json, blob_id) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, "
+                  "$15, $16, $17)",
+                  p)
+      .status();
+}
+
+// The body of a commit inside an open transaction (or savepoint) that the
+// caller rolls back on any error.
+Result<TileVersionInfo> commit_in_transaction(PgConnection& db, MapId map, const CommitRequest& request,
+                                              const CheckedCommit& checked) {
+  FLEETMAP_ASSIGN_OR_RETURN(const MapInfo info, lock_map(db, map));
+  if (std::fabs(checked.header.quantization_m - info.quantization_m) > 1e-12 * info.quantization_m) {
+    return InvalidArgument("commit blob is quantized at " + std::to_string(checked.header.quantization_m) +
+                           " m, map '" + info.name + "' uses " + std::to_string(info.quantization_m) + " m");
+  }
+  FLEETMAP_RETURN_IF_ERROR(check_based_on(db, map, request.key, request.based_on_version, "commit"));
+
+  TileVersionInfo v;
+  v.key = request.key;
+  FLEETMAP_ASSIGN_OR_RETURN(v.version, next_version_number(db, map, request.key));
+  v.parent_version = request.based_on_version;
+  v.author = request.author;
+  v.source = request.source;
+  v.state = request.state;
+  v.created_unix_ms = now_unix_ms();
+  v.message = request.message;
+  v.point_count = request.point_count;
+  v.content_hash = checked.content_hash;
+  v.blob_bytes = request.blob.size();
+  v.evidence_json = request.evidence_json;
+  FLEETMAP_ASSIGN_OR_RETURN(const std::int64_t blob_id, put_blob(db, checked.content_hash, request.blob));
+  if (v.state == VersionState::kPublished) {
+    FLEETMAP_ASSIGN_OR_RETURN(const std::int64_t revision, take_revision(db, map));
+    v.revision = revision;
+  }
+  FLEETMAP_RETURN_IF_ERROR(insert_version(db, map, v, blob_id));
+  if (v.state == VersionState::kPublished) FLEETMAP_RETURN_IF_ERROR(set_head(db, map, v.key, v.version));
+  return v;
+}
+
+std::int64_t capped_limit(std::size_t limit) {
+  return static_cast<std::int64_t>(std::min<std::size_t>(limit, std::numeric_limits<std::int64_t>::max()));
+}
+
+}  // namespace
+
+struct PostgresTileStore::Impl {
+  Impl(pg::ConnectOptions connect, int max_connections, std::chrono::milliseconds wait)
+      : pool(std::move(connect), max_connections, wait) {}
+  ConnectionPool pool;
+
+  // Runs `body(conn)` in one transaction, committing only if it succeeds.
+  template <typename T, typename Body>
+  Result<T> write(Body&& body) {
+    FLEETMAP_ASSIGN_OR_RETURN(auto lease, pool.acquire());
+    FLEETMAP_ASSIGN_OR_RETURN(Transaction txn, Transaction::begin(lease.conn()));
+    Result<T> result = body(lease.conn());
+    if (!result.ok()) return result;  // txn's destructor rolls back
+    FLEETMAP_RETURN_IF_ERROR(txn.commit());
+    return result;
+  }
+};
+
+// --- the batch ---
+
+namespace {
+
+// One transaction on one borrowed connection, holding the map's lock.
+class PostgresWriteBatch final : public TileWriteBatch {
+ public:
+  PostgresWriteBatch(ConnectionPool::Lease lease, MapId map) : lease_(std::move(lease)), map_(map) {}
+  Status start() {
+    auto txn = Transaction::begin(lease_.conn());
+    if (!txn.ok()) return txn.status();
+    txn_.emplace(std::move(txn).value());
+    // Lock now: the batch owns the map's writes from here to finish().
+    return lock_map(lease_.conn(), map_).status();
+  }
+
+  Result<TileVersionInfo> commit(const CommitRequest& request) override {
+    if (!txn_) return FailedPrecondition("write batch already finished");
+    FLEETMAP_RETURN_IF_ERROR(poisoned_);
+    FLEETMAP_ASSIGN_OR_RETURN(const CheckedCommit checked, check_commit_request(request));
+    // A savepoint per commit: a refused commit undoes only its own writes.
+    Result<TileVersionInfo> result = [&]() -> Result<TileVersionInfo> {
+      FLEETMAP_ASSIGN_OR_RETURN(Savepoint savepoint, Savepoint::begin(lease_.conn()));
+      FLEETMAP_ASSIGN_OR_RETURN(TileVersionInfo info, commit_in_transaction(lease_.conn(), map_, request, checked));
+      FLEETMAP_RETURN_IF_ERROR(savepoint.release());
+      return info;
+    }();
+    // A lost connection takes the whole transaction with it: refuse the rest.
+    if (!result.ok() && (!lease_.conn().healthy() || !lease_.conn().in_transaction())) {
+      poisoned_ = Aborted("write batch was rolled back by the database after: " + result.status().message());
+      txn_.reset();
+    }
+    return result;
+  }
+
+  Status finish() override {
+    FLEETMAP_RETURN_IF_ERROR(poisoned_);
+    if (!txn_) return FailedPrecondition("write batch already finished");
+    Status status = txn_->commit();
+    txn_.reset();
+    return status;
+  }
+
+ private:
+  // Declared first, destroyed last: the transaction ends before the
+  // connection goes back to the pool.
+  ConnectionPool::Lease lease_;
+  std::optional<Transaction> txn_;
+  MapId map_;
+  Status poisoned_;
+};
+
+}  // namespace
+
+// --- open ---
+
+PostgresTileStore::PostgresTileStore(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+PostgresTileStore::~PostgresTileStore() = default;
+
+Result<std::unique_ptr<PostgresTileStore>> PostgresTileStore::open(const PostgresStoreOptions& options) {
+  if (options.uri.empty()) return InvalidArgument("postgresql store: empty connection URI");
+  if (options.max_connections < 1 || options.max_connections > 256) {
+    return InvalidArgument("postgresql store: max_connections must be within [1, 256]");
+  }
+  if (options.lock_timeout_ms < 1) return InvalidArgument("postgresql store: lock_timeout_ms must be >= 1");
+  if (options.schema.size() > 63) return InvalidArgument("postgresql store: schema name longer than 63 bytes");
+  pg::ConnectOptions connect;
+  connect.uri = options.uri;
+  connect.schema = options.schema;
+  connect.lock_timeout_ms = options.lock_timeout_ms;
+  // search_path may name a schema that does not exist yet (PostgreSQL
+  // accepts that); the migration creates it under its advisory lock.
+  const std::string context = "opening PostgreSQL tile store";
+  {
+    auto conn = PgConnection::connect(connect);
+    if (!conn.ok()) return conn.status().with_context(context);
+    Status migrated = pg::migrate_to_latest(**conn, options.schema);
+    if (!migrated.ok()) return migrated.with_context(context);
+  }
+  auto impl = std::make_unique<Impl>(connect, options.max_connections, std::chrono::milliseconds(options.lock_timeout_ms));
+  return std::unique_ptr<PostgresTileStore>(new PostgresTileStore(std::move(impl)));
+}
+
+Result<int> PostgresTileStore::schema_version() {
+  FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
+  return pg::schema_version(lease.conn());
+}
+
+// --- maps ---
+
+Result<MapInfo> PostgresTileStore::create_map(const MapInfo& info) {
+  FLEETMAP_RETURN_IF_ERROR(validate_map_info(info));
+  return impl_->write<MapInfo>([&](PgConnection& db) -> Result<MapInfo> {
+    MapInfo stored = info;
+    stored.created_unix_ms = now_unix_ms();
+    Params p;
+    p.add(stored.name).add(stored.frame).add(stored.origin.lat_deg).add(stored.origin.lon_deg).add(stored.origin.alt_m);
+    p.add(stored.tile_size_m).add(stored.quantization_m).add(stored.created_unix_ms).add(stored.description);
+    // ON CONFLICT: a concurrent create of the same name on another server
+    // returns no row instead of aborting the transaction.
+    FLEETMAP_ASSIGN_OR_RETURN(Rows r, db.query("INSERT INTO maps (name, frame, origin_lat_deg, origin_lon_deg, "
+                                               "origin_alt_m, tile_size_m, quantization_m, created_unix_ms, "
+                                               "description) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9) "
+                                               "ON CONFLICT (name) DO NOTHING RETURNING id",
+                                               p));
+    if (r.empty()) return AlreadyExists("map '" + info.name + "' already exists");
+    stored.id = r.int64(0, 0);
+    FLEETMAP_RETURN_IF_ERROR(
+        db.query("INSERT INTO map_revisions (map_id, revision) VALUES ($1, 0)", Params().add(stored.id)).status());
+    return stored;
+  });
+}
+
+Result<MapInfo> PostgresTileStore::map_info(const std::string& name) {
+  FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
+  FLEETMAP_ASSIGN_OR_RETURN(Rows r, lease.conn().query("SELECT" FLEETMAP_PG_MAP_COLUMNS "FROM maps WHERE name = $1",
+                                                       Params().add(name)));
+  if (r.empty()) return NotFound("map '" + name + "' does not exist");
+  return read_map_row(r, 0);
+}
+
+Result<std::vector<MapInfo>> PostgresTileStore::list_maps() {
+  FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
+  // COLLATE "C": byte order, the same as SQLite's, whatever the database locale.
+  FLEETMAP_ASSIGN_OR_RETURN(Rows r, lease.conn().query("SELECT" FLEETMAP_PG_MAP_COLUMNS
+                                                       "FROM maps ORDER BY name COLLATE \"C\""));
+  std::vector<MapInfo> maps;
+  for (int i = 0; i < r.size(); ++i) maps.push_back(read_map_row(r, i));
+  return maps;
+}
+
+Result<std::int64_t> PostgresTileStore::current_revision(MapId map) {
+  FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
+  FLEETMAP_ASSIGN_OR_RETURN(Rows r, lease.conn().query("SELECT revision FROM map_revisions WHERE map_id = $1",
+                                                       Params().add(map)));
+  if (r.empty()) return map_not_found(map);
+  return r.int64(0, 0);
+}
+
+// --- commits ---
+
+Result<TileVersionInfo> PostgresTileStore::commit(MapId map, const CommitRequest& request) {
+  // Hashing and blob checks happen before any lock is taken.
+  FLEETMAP_ASSIGN_OR_RETURN(const CheckedCommit checked, check_commit_request(request));
+  return impl_->write<TileVersionInfo>(
+      [&](PgConnection& db) { return commit_in_transaction(db, map, request, checked); });
+}
+
+Result<std::unique_ptr<TileWriteBatch>> PostgresTileStore::begin_batch(MapId map) {
+  FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
+  auto batch = std::make_unique<PostgresWriteBatch>(std::move(lease), map);
+  FLEETMAP_RETURN_IF_ERROR(batch->start());
+  return std::unique_ptr<TileWriteBatch>(std::move(batch));
+}
+
+Result<TileVersionInfo> PostgresTileStore::publish_version(MapId map, TileKey key, std::int64_t version,
+                                                           const std::string& author) {
+  FLEETMAP_RETURN_IF_ERROR(validate_key(key));
+  FLEETMAP_RETURN_IF_ERROR(validate_author(author));
+  return impl_->write<TileVersionInfo>([&](PgConnection& db) -> Result<TileVersionInfo> {
+    FLEETMAP_RETURN_IF_ERROR(lock_map(db, map).status());
+    FLEETMAP_ASSIGN_OR_RETURN(TileVersionInfo v, load_version(db, map, key, version));
+    if (v.state != VersionState::kProposed) {
+      return FailedPrecondition("version " + std::to_string(version) + " of tile " + key_text(key) + " is " +
+                                to_string(v.state) + "; only a proposed version can be published");
+    }
+    FLEETMAP_RETURN_IF_ERROR(check_based_on(db, map, key, v.parent_version, "publish"));
+    FLEETMAP_ASSIGN_OR_RETURN(const std::int64_t revision, take_revision(db, map));
+    FLEETMAP_RETURN_IF_ERROR(db.query("UPDATE tile_versions SET state = 'published', revision = $5, reviewed_by = $6, "
+                                      "reviewed_unix_ms = $7 WHERE map_id = $1 AND ix = $2 AND iy = $3 AND version = $4",
+                                      tile_params(map, key).add(version).add(revision).add(author).add(now_unix_ms()))
+                                 .status());
+    FLEETMAP_RETURN_IF_ERROR(set_head(db, map, key, version));
+    v.state = VersionState::kPublished;
+    v.revision = revision;
+    return v;
+  });
+}
+
+Result<TileVersionInfo> PostgresTileStore::reject_version(MapId map, TileKey key, std::int64_t version,
+                                                          const std::string& author, const std::string& reason) {
+  FLEETMAP_RETURN_IF_ERROR(validate_key(key));
+  FLEETMAP_RETURN_IF_ERROR(validate_author(author));
+  if (reason.size() > kMaxMessageBytes) return InvalidArgument("rejection reason too long");
+  return impl_->write<TileVersionInfo>([&](PgConnection& db) -> Result<TileVersionInfo> {
+    // The lock keeps a concurrent publish of the same proposal from racing.
+    FLEETMAP_RETURN_IF_ERROR(lock_map(db, map).status());
+    FLEETMAP_ASSIGN_OR_RETURN(TileVersionInfo v, load_version(db, map, key, version));
+    if (v.state != VersionState::kProposed) {
+      return FailedPrecondition("version " + std::to_string(version) + " of tile " + key_text(key) + " is " +
+                                to_string(v.state) + "; only a proposed version can be rejected");
+    }
+    FLEETMAP_RETURN_IF_ERROR(db.query("UPDATE tile_versions SET state = 'rejected', reviewed_by = $5, review_note = $6, "
+                                      "reviewed_unix_ms = $7 WHERE map_id = $1 AND ix = $2 AND iy = $3 AND version = $4",
+                                      tile_params(map, key).add(version).add(author).add(reason).add(now_unix_ms()))
+                                 .status());
+    v.state = VersionState::kRejected;
+    return v;
+  });
+}
+
+Result<TileVersionInfo> PostgresTileStore::rollback(MapId map, TileKey key, std::int64_t to_version,
+                                                    std::int64_t based_on_version, const std::string& author,
+                                                    const std::string& message) {
+  FLEETMAP_RETURN_IF_ERROR(validate_key(key));
+  FLEETMAP_RETURN_IF_ERROR(validate_author(author));
+  if (message.size() > kMaxMessageBytes) return InvalidArgument("rollback message too long");
+  return impl_->write<TileVersionInfo>([&](PgConnection& db) -> Result<TileVersionInfo> {
+    FLEETMAP_RETURN_IF_ERROR(lock_map(db, map).status());
+    FLEETMAP_ASSIGN_OR_RETURN(const TileVersionInfo target, load_version(db, map, key, to_version));
+    if (!target.revision) {
+      return FailedPrecondition("version " + std::to_string(to_version) + " of tile " + key_text(key) +
+                                " was never published; only published content can be restored");
+    }
+    FLEETMAP_RETURN_IF_ERROR(check_based_on(db, map, key, based_on_version, "rollback"));
+    if (based_on_version == to_version) {
+      return FailedPrecondition("version " + std::to_string(to_version) + " of tile " + key_text(key) +
+                                " is already the head");
+    }
+    // Same blob row (deduplicated by hash): a rollback copies no bytes.
+    FLEETMAP_ASSIGN_OR_RETURN(Rows blob, db.query("SELECT blob_id FROM tile_versions "
+                                                  "WHERE map_id = $1 AND ix = $2 AND iy = $3 AND version = $4",
+                                                  tile_params(map, key).add(to_version)));
+    if (blob.empty()) return Internal("rollback target vanished");
+    TileVersionInfo v = target;
+    FLEETMAP_ASSIGN_OR_RETURN(v.version, next_version_number(db, map, key));
+    v.parent_version = based_on_version;
+    v.author = author;
+    v.source = VersionSource::kManual;
+    v.state = VersionState::kPublished;
+    v.created_unix_ms = now_unix_ms();
+    v.message = message;
+    v.rollback_of = to_version;
+    v.evidence_json.clear();
+    FLEETMAP_ASSIGN_OR_RETURN(const std::int64_t revision, take_revision(db, map));
+    v.revision = revision;
+    FLEETMAP_RETURN_IF_ERROR(insert_version(db, map, v, blob.int64(0, 0)));
+    FLEETMAP_RETURN_IF_ERROR(set_head(db, map, key, v.version));
+    return v;
+  });
+}
+
+// --- reads: one statement each, so each sees one snapshot ---
+
+Result<TileVersionInfo> PostgresTileStore::head(MapId map, TileKey key) {
+  FLEETMAP_RETURN_IF_ERROR(validate_key(key));
+  FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
+  PgConnection& db = lease.conn();
+  FLEETMAP_ASSIGN_OR_RETURN(
+      Rows r, db.query("SELECT" FLEETMAP_PG_VERSION_COLUMNS "FROM tile_heads h JOIN tile_versions v "
+                       "ON v.map_id = h.map_id AND v.ix = h.ix AND v.iy = h.iy AND v.version = h.version "
+                       "WHERE h.map_id = $1 AND h.ix = $2 AND h.iy = $3",
+                       tile_params(map, key)));
+  if (r.empty()) {
+    FLEETMAP_RETURN_IF_ERROR(require_map(db, map));
+    return NotFound("tile " + key_text(key) + " has no published version");
+  }
+  return read_version_row(r, 0);
+}
+
+Result<TileVersionInfo> PostgresTileStore::version_info(MapId map, TileKey key, std::int64_t version) {
+  FLEETMAP_RETURN_IF_ERROR(validate_key(key));
+  FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
+  return load_version(lease.conn(), map, key, version);
+}
+
+Result<TileBlob> PostgresTileStore::read_head(MapId map, TileKey key) {
+  FLEETMAP_RETURN_IF_ERROR(validate_key(key));
+  FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
+  PgConnection& db = lease.conn();
+  FLEETMAP_ASSIGN_OR_RETURN(
+      Rows r, db.query("SELECT" FLEETMAP_PG_VERSION_COLUMNS ", b.bytes FROM tile_heads h JOIN tile_versions v "
+                       "ON v.map_id = h.map_id AND v.ix = h.ix AND v.iy = h.iy AND v.version = h.version "
+                       "JOIN tile_blobs b ON b.id = v.blob_id WHERE h.map_id = $1 AND h.ix = $2 AND h.iy = $3",
+                       tile_params(map, key)));
+  if (r.empty()) {
+    FLEETMAP_RETURN_IF_ERROR(require_map(db, map));
+    return NotFound("tile " + key_text(key) + " has no published version");
+  }
+  TileBlob blob;
+  FLEETMAP_ASSIGN_OR_RETURN(blob.info, read_version_row(r, 0));
+  blob.bytes = r.text(0, kVersionColumnCount);
+  FLEETMAP_RETURN_IF_ERROR(verify_stored_blob(blob.info, blob.bytes));
+  return blob;
+}
+
+Result<TileBlob> PostgresTileStore::read_version(MapId map, TileKey key, std::int64_t version) {
+  FLEETMAP_RETURN_IF_ERROR(validate_key(key));
+  FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
+  PgConnection& db = lease.conn();
+  FLEETMAP_ASSIGN_OR_RETURN(
+      Rows r, db.query("SELECT" FLEETMAP_PG_VERSION_COLUMNS ", b.bytes FROM tile_versions v "
+                       "JOIN tile_blobs b ON b.id = v.blob_id "
+                       "WHERE v.map_id = $1 AND v.ix = $2 AND v.iy = $3 AND v.version = $4",
+                       tile_params(map, key).add(version)));
+  if (r.empty()) {
+    FLEETMAP_RETURN_IF_ERROR(require_map(db, map));
+    return NotFound("tile " + key_text(key) + " has no version " + std::to_string(version));
+  }
+  TileBlob blob;
+  FLEETMAP_ASSIGN_OR_RETURN(blob.info, read_version_row(r, 0));
+  blob.bytes = r.text(0, kVersionColumnCount);
+  FLEETMAP_RETURN_IF_ERROR(verify_stored_blob(blob.info, blob.bytes));
+  return blob;
+}
+
+Result<std::vector<TileVersionInfo>> PostgresTileStore::history(MapId map, TileKey key) {
+  FLEETMAP_RETURN_IF_ERROR(validate_key(key));
+  FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
+  PgConnection& db = lease.conn();
+  FLEETMAP_RETURN_IF_ERROR(require_map(db, map));
+  FLEETMAP_ASSIGN_OR_RETURN(Rows r, db.query("SELECT" FLEETMAP_PG_VERSION_COLUMNS "FROM tile_versions v "
+                                             "WHERE v.map_id = $1 AND v.ix = $2 AND v.iy = $3 ORDER BY v.version",
+                                             tile_params(map, key)));
+  return collect_versions(r);
+}
+
+Result<std::vector<TileVersionInfo>> PostgresTileStore::list_heads(MapId map, std::optional<TileKeyRange> range) {
+  TileKeyRange k{{-TileKey::kMaxTileIndex, -TileKey::kMaxTileIndex}, {TileKey::kMaxTileIndex, TileKey::kMaxTileIndex}};
+  if (range) {
+    FLEETMAP_RETURN_IF_ERROR(validate_key(range->min));
+    FLEETMAP_RETURN_IF_ERROR(validate_key(range->max));
+    if (range->min.ix > range->max.ix || range->min.iy > range->max.iy) {
+      return InvalidArgument("key range min must not exceed max in ix or iy");
+    }
+    k = *range;
+  }
+  FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
+  PgConnection& db = lease.conn();
+  FLEETMAP_RETURN_IF_ERROR(require_map(db, map));
+  // The range on ix (then the filter on iy) runs on tile_heads' primary key.
+  FLEETMAP_ASSIGN_OR_RETURN(
+      Rows r, db.query("SELECT" FLEETMAP_PG_VERSION_COLUMNS "FROM tile_heads h JOIN tile_versions v "
+                       "ON v.map_id = h.map_id AND v.ix = h.ix AND v.iy = h.iy AND v.version = h.version "
+                       "WHERE h.map_id = $1 AND h.ix BETWEEN $2 AND $3 AND h.iy BETWEEN $4 AND $5 "
+                       "ORDER BY h.ix, h.iy",
+                       Params().add(map).add(k.min.ix).add(k.max.ix).add(k.min.iy).add(k.max.iy)));
+  return collect_versions(r);
+}
+
+Result<std::vector<TileVersionInfo>> PostgresTileStore::changes_since(MapId map, std::int64_t since_revision,
+                                                                      std::size_t limit) {
+  FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
+  PgConnection& db = lease.conn();
+  FLEETMAP_RETURN_IF_ERROR(require_map(db, map));
+  FLEETMAP_ASSIGN_OR_RETURN(Rows r, db.query("SELECT" FLEETMAP_PG_VERSION_COLUMNS "FROM tile_versions v "
+                                             "WHERE v.map_id = $1 AND v.revision > $2 ORDER BY v.revision LIMIT $3",
+                                             Params().add(map).add(since_revision).add(capped_limit(limit))));
+  return collect_versions(r);
+}
+
+Result<std::vector<TileVersionInfo>> PostgresTileStore::list_proposed(MapId map) {
+  FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
+  PgConnection& db = lease.conn();
+  FLEETMAP_RETURN_IF_ERROR(require_map(db, map));
+  FLEETMAP_ASSIGN_OR_RETURN(Rows r, db.query("SELECT" FLEETMAP_PG_VERSION_COLUMNS "FROM tile_versions v WHERE "
+                                             "v.map_id = $1 AND v.state = 'proposed' ORDER BY v.ix, v.iy, v.version",
+                                             Params().add(map)));
+  return collect_versions(r);
+}
+
+// --- validity ---
+
+namespace {
+
+#define FLEETMAP_PG_VALIDITY_COLUMNS " ix, iy, score, flagged, evidence_json, updated_unix_ms "
+
+TileValidity read_validity_row(const Rows& r, int row) {
+  TileValidity v;
+  v.key = {static_cast<std::int32_t>(r.int64(row, 0)), static_cast<std::int32_t>(r.int64(row, 1))};
+  v.score = r.float64(row, 2);
+  v.flagged = r.boolean(row, 3);
+  v.evidence_json = r.text(row, 4);
+  v.updated_unix_ms = r.int64(row, 5);
+  return v;
+}
+
+}  // namespace
+
+Status PostgresTileStore::put_validity(MapId map, const TileValidity& validity) {
+  FLEETMAP_RETURN_IF_ERROR(validate_validity(validity));
+  auto done = impl_->write<bool>([&](PgConnection& db) -> Result<bool> {
+    FLEETMAP_RETURN_IF_ERROR(require_map(db, map));
+    Params p = tile_params(map, validity.key);
+    p.add(validity.score).add(validity.flagged).add(validity.evidence_json);
+    p.add(validity.updated_unix_ms != 0 ? validity.updated_unix_ms : now_unix_ms());
+    FLEETMAP_RETURN_IF_ERROR(db.query("INSERT INTO tile_validity (map_id, ix, iy, score, flagged, evidence_json, "
+                                      "updated_unix_ms) VALUES ($1, $2, $3, $4, $5, $6, $7) ON CONFLICT (map_id, ix, iy) "
+                                      "DO UPDATE SET score = excluded.score, flagged = excluded.flagged, "
+                                      "evidence_json = excluded.evidence_json, updated_unix_ms = excluded.updated_unix_ms",
+                                      p)
+                                 .status());
+    return true;
+  });
+  return done.status();
+}
+
+Result<TileValidity> PostgresTileStore::validity(MapId map, TileKey key) {
+  FLEETMAP_RETURN_IF_ERROR(validate_key(key));
+  FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
+  PgConnection& db = lease.conn();
+  FLEETMAP_ASSIGN_OR_RETURN(Rows r, db.query("SELECT" FLEETMAP_PG_VALIDITY_COLUMNS "FROM tile_validity "
+                                             "WHERE map_id = $1 AND ix = $2 AND iy = $3",
+                                             tile_params(map, key)));
+  if (r.empty()) {
+    FLEETMAP_RETURN_IF_ERROR(require_map(db, map));
+    return NotFound("tile " + key_text(key) + " has never been scored");
+  }
+  return read_validity_row(r, 0);
+}
+
+Result<std::vector<TileValidity>> PostgresTileStore::list_validity(MapId map, bool flagged_only) {
+  FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
+  PgConnection& db = lease.conn();
+  FLEETMAP_RETURN_IF_ERROR(require_map(db, map));
+  FLEETMAP_ASSIGN_OR_RETURN(Rows r, db.query("SELECT" FLEETMAP_PG_VALIDITY_COLUMNS "FROM tile_validity "
+                                             "WHERE map_id = $1 AND (NOT $2 OR flagged) ORDER BY ix, iy",
+                                             Params().add(map).add(flagged_only)));
+  std::vector<TileValidity> out;
+  for (int i = 0; i < r.size(); ++i) out.push_back(read_validity_row(r, i));
+  return out;
+}
+
+// --- mismatch reports ---
+
+namespace {
+
+#define FLEETMAP_PG_REPORT_COLUMNS                                                                                \
+  " id, report_uid, ix, iy, robot_id, observed_unix_ms, received_unix_ms, tile_version, points_in_tile,"        \
+  " inlier_ratio, unexplained_ratio, free_space_violation_ratio, pose_disagreement_m, pose_std_m, author,"      \
+  " detail_json "
+
+MismatchReport read_report_row(const Rows& r, int row) {
+  MismatchReport m;
+  m.id = r.int64(row, 0);
+  m.report_uid = r.text(row, 1);
+  m.key = {static_cast<std::int32_t>(r.int64(row, 2)), static_cast<std::int32_t>(r.int64(row, 3))};
+  m.robot_id = r.text(row, 4);
+  m.observed_unix_ms = r.int64(row, 5);
+  m.received_unix_ms = r.int64(row, 6);
+  m.tile_version = r.int64(row, 7);
+  m.points_in_tile = static_cast<std::uint64_t>(r.int64(row, 8));
+  m.inlier_ratio = r.float64(row, 9);
+  m.unexplained_ratio = r.float64(row, 10);
+  m.free_space_violation_ratio = r.float64(row, 11);
+  m.pose_disagreement_m = r.float64(row, 12);
+  m.pose_std_m = r.float64(row, 13);
+  m.author = r.text(row, 14);
+  m.detail_json = r.text(row, 15);
+  return m;
+}
+
+}  // namespace
+
+Result<MismatchReport> PostgresTileStore::add_report(MapId map, const MismatchReport& report) {
+  FLEETMAP_RETURN_IF_ERROR(validate_report(report));
+  return impl_->write<MismatchReport>([&](PgConnection& db) -> Result<MismatchReport> {
+    FLEETMAP_RETURN_IF_ERROR(require_map(db, map));
+    MismatchReport stored = report;
+    stored.received_unix_ms = now_unix_ms();
+    Params p;
+    p.add(map).add(stored.report_uid).add(stored.key.ix).add(stored.key.iy).add(stored.robot_id);
+    p.add(stored.observed_unix_ms).add(stored.received_unix_ms).add(stored.tile_version);
+    p.add(static_cast<std::int64_t>(stored.points_in_tile)).add(stored.inlier_ratio).add(stored.unexplained_ratio);
+    p.add(stored.free_space_violation_ratio).add(stored.pose_disagreement_m).add(stored.pose_std_m);
+    p.add(stored.author).add(stored.detail_json);
+    // ON CONFLICT DO NOTHING: a retry (even one racing the first upload on
+    // another server) inserts nothing and reads back the stored report.
+    FLEETMAP_ASSIGN_OR_RETURN(
+        Rows ins, db.query("INSERT INTO mismatch_reports (map_id, report_uid, ix, iy, robot_id, observed_unix_ms, "
+                           "received_unix_ms, tile_version, points_in_tile, inlier_ratio, unexplained_ratio, "
+                           "free_space_violation_ratio, pose_disagreement_m, pose_std_m, author, detail_json) "
+                           "VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16) "
+                           "ON CONFLICT (map_id, report_uid) DO NOTHING RETURNING id",
+                           p));
+    if (!ins.empty()) {
+      stored.id = ins.int64(0, 0);
+      return stored;
+    }
+    FLEETMAP_ASSIGN_OR_RETURN(Rows r, db.query("SELECT" FLEETMAP_PG_REPORT_COLUMNS "FROM mismatch_reports "
+                                               "WHERE map_id = $1 AND report_uid = $2",
+                                               Params().add(map).add(report.report_uid)));
+    if (r.empty()) return Internal("mismatch report neither inserted nor found");
+    return read_report_row(r, 0);
+  });
+}
+
+Result<std::vector<MismatchReport>> PostgresTileStore::list_reports(MapId map, std::int64_t after_id,
+                                                                    std::optional<TileKey> key, std::size_t limit) {
+  if (key) FLEETMAP_RETURN_IF_ERROR(validate_key(*key));
+  FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
+  PgConnection& db = lease.conn();
+  FLEETMAP_RETURN_IF_ERROR(require_map(db, map));
+  Params p;
+  p.add(map).add(after_id).add(capped_limit(limit));
+  if (key) p.add(key->ix).add(key->iy);
+  auto rows = key ? db.query("SELECT" FLEETMAP_PG_REPORT_COLUMNS "FROM mismatch_reports WHERE map_id = $1 "
+                             "AND ix = $4 AND iy = $5 AND id > $2 ORDER BY id LIMIT $3",
+                             p)
+                  : db.query("SELECT" FLEETMAP_PG_REPORT_COLUMNS "FROM mismatch_reports WHERE map_id = $1 "
+                             "AND id > $2 ORDER BY id LIMIT $3",
+                             p);
+  if (!rows.ok()) return rows.status();
+  std::vector<MismatchReport> out;
+  for (int i = 0; i < rows->size(); ++i) out.push_back(read_report_row(*rows, i));
+  return out;
+}
+
+// --- tokens ---
+
+namespace {
+
+#define FLEETMAP_PG_TOKEN_COLUMNS " id, name, role, secret_sha256_hex, created_unix_ms, revoked_unix_ms "
+
+Result<ApiToken> read_token_row(const Rows& r, int row) {
+  ApiToken t;
+  t.id = r.int64(row, 0);
+  t.name = r.text(row, 1);
+  const auto role = parse_role(r.text(row, 2));
+  if (!role) return DataLoss("stored token '" + t.name + "' has an unknown role");
+  t.role = *role;
+  t.secret_sha256_hex = r.text(row, 3);
+  t.created_unix_ms = r.int64(row, 4);
+  t.revoked_unix_ms = r.optional_int64(row, 5);
+  return t;
+}
+
+}  // namespace
+
+Result<ApiToken> PostgresTileStore::add_token(const ApiToken& token) {
+  FLEETMAP_RETURN_IF_ERROR(validate_token(token));
+  return impl_->write<ApiToken>([&](PgConnection& db) -> Result<ApiToken> {
+    {
+      FLEETMAP_ASSIGN_OR_RETURN(Rows r, db.query("SELECT name = $1 FROM api_tokens WHERE name = $1 OR "
+                                                 "secret_sha256_hex = $2",
+                                                 Params().add(token.name).add(token.secret_sha256_hex)));
+      if (!r.empty()) {
+        return AlreadyExists(r.boolean(0, 0) ? "a token named '" + token.name + "' already exists"
+                                             : std::string("a token with this secret already exists"));
+      }
+    }
+    ApiToken stored = token;
+    if (stored.created_unix_ms == 0) stored.created_unix_ms = now_unix_ms();
+    // A concurrent add of the same name fails on the unique index with
+    // 23505, which arrives as kAlreadyExists.
+    FLEETMAP_ASSIGN_OR_RETURN(Rows r, db.query("INSERT INTO api_tokens (name, role, secret_sha256_hex, "
+                                               "created_unix_ms, revoked_unix_ms) VALUES ($1, $2, $3, $4, $5) "
+                                               "RETURNING id",
+                                               Params()
+                                                   .add(stored.name)
+                                                   .add(to_string(stored.role))
+                                                   .add(stored.secret_sha256_hex)
+                                                   .add(stored.created_unix_ms)
+                                                   .add(stored.revoked_unix_ms)));
+    stored.id = r.int64(0, 0);
+    return stored;
+  });
+}
+
+Result<ApiToken> PostgresTileStore::find_token(const std::string& secret_sha256_hex) {
+  FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
+  FLEETMAP_ASSIGN_OR_RETURN(Rows r, lease.conn().query("SELECT" FLEETMAP_PG_TOKEN_COLUMNS "FROM api_tokens "
+                                                       "WHERE secret_sha256_hex = $1",
+                                                       Params().add(secret_sha256_hex)));
+  if (r.empty()) return NotFound("no such API token");
+  FLEETMAP_ASSIGN_OR_RETURN(ApiToken token, read_token_row(r, 0));
+  if (token.revoked_unix_ms) return NotFound("API token '" + token.name + "' has been revoked");
+  return token;
+}
+
+Result<std::vector<ApiToken>> PostgresTileStore::list_tokens() {
+  FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
+  FLEETMAP_ASSIGN_OR_RETURN(Rows r, lease.conn().query("SELECT" FLEETMAP_PG_TOKEN_COLUMNS "FROM api_tokens ORDER BY id"));
+  std::vector<ApiToken> out;
+  for (int i = 0; i < r.size(); ++i) {
+    FLEETMAP_ASSIGN_OR_RETURN(ApiToken token, read_token_row(r, i));
+    out.push_back(std::move(token));
+  }
+  return out;
+}
+
+Status PostgresTileStore::revoke_token(const std::string& name) {
+  auto done = impl_->write<bool>([&](PgConnection& db) -> Result<bool> {
+    // Revoking twice keeps the first revocation time.
+    FLEETMAP_ASSIGN_OR_RETURN(Rows r, db.query("UPDATE api_tokens SET revoked_unix_ms = COALESCE(revoked_unix_ms, $2) "
+                                               "WHERE name = $1",
+                                               Params().add(name).add(now_unix_ms())));
+    if (r.affected() == 0) return NotFound("no API token named '" + name + "'");
+    return true;
+  });
+  return done.status();
+}
+
+}  // namespace fleetmap

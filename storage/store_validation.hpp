@@ -1,0 +1,45 @@
+// Input checks shared by every TileStore backend, so SQLite and a later
+// PostgreSQL store refuse exactly the same requests with the same messages.
+// All return kInvalidArgument (with the offending field named) on bad input.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <string>
+
+#include "storage/status.hpp"
+#include "storage/tile_codec.hpp"
+#include "storage/tile_store.hpp"
+
+namespace fleetmap {
+
+// Hard limits on what a store accepts.
+inline constexpr std::size_t kMaxStoredBlobBytes = 256u << 20;  // one tile blob
+inline constexpr std::size_t kMaxNameBytes = 128;               // map / token / author / robot names, uids
+inline constexpr std::size_t kMaxMessageBytes = 64u << 10;      // commit messages, review notes
+inline constexpr std::size_t kMaxJsonBytes = 1u << 20;          // evidence / detail JSON
+
+// Milliseconds since the Unix epoch, from the system clock.
+std::int64_t now_unix_ms();
+
+Status validate_key(TileKey key);
+// Map names appear in URLs and file names: 1..64 characters of [A-Za-z0-9._-].
+Status validate_map_name(const std::string& name);
+Status validate_map_info(const MapInfo& info);
+Status validate_author(const std::string& author);
+
+// What a backend needs from a commit after it passed every check that does
+// not need the database: the blob's (verified) header and its content hash.
+struct CheckedCommit {
+  TileBlobHeader header;
+  std::string content_hash;  // lowercase hex SHA-256 of the blob
+};
+// The blob must be an intact tile (peek_tile_header) of the request's key and
+// point count, within the size limit; state is proposed or published.
+Result<CheckedCommit> check_commit_request(const CommitRequest& request);
+
+Status validate_validity(const TileValidity& validity);
+Status validate_report(const MismatchReport& report);
+Status validate_token(const ApiToken& token);
+
+}  // namespace fleetmap

@@ -1,0 +1,605 @@
+// The HTTP API end to end: a real server over a real SQLite store, spoken to
+// with a plain HTTP client.
+#include <set>
+
+#include <nlohmann/json.hpp>
+
+#include "api/openapi.hpp"
+#include "api_test_support.hpp"
+
+namespace fleetmap::api {
+namespace {
+
+using nlohmann::json;
+using testing::RunningServer;
+using testing::TempDir;
+
+class ApiServerTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    map_ = testing::make_test_map(dir_.file("map.db"));
+    server_ = std::make_unique<RunningServer>(map_.store, settings());
+  }
+  virtual ApiServerSettings settings() {
+    ApiServerSettings s;
+    s.threads = 8;
+    s.max_body_bytes = 1 << 20;
+    s.max_radius_m = 500.0;
+    s.max_tiles_per_query = 400;
+    return s;
+  }
+  static json body(const httplib::Result& res) { return json::parse(res->body); }
+  static std::string error_code(const httplib::Result& res) { return json::parse(res->body)["error"]["code"]; }
+
+  TempDir dir_;
+  testing::TestMap map_;
+  std::unique_ptr<RunningServer> server_;
+};
+
+TEST_F(ApiServerTest, HealthReadinessAndOpenApi) {
+  auto c = server_->client();
+  auto health = c.Get("/healthz");
+  ASSERT_TRUE(health);
+  EXPECT_EQ(health->status, 200);
+  auto ready = c.Get("/readyz");
+  ASSERT_TRUE(ready);
+  EXPECT_EQ(ready->status, 200);
+  auto doc = c.Get("/api/v1/openapi.json");
+  ASSERT_TRUE(doc);
+  ASSERT_EQ(doc->status, 200);
+  const json openapi = json::parse(doc->body);
+  EXPECT_EQ(openapi["openapi"], "3.0.3");
+  // Every registered route is described, and nothing is described that is not routed.
+  std::set<std::string> documented;
+  for (const auto& [path, item] : openapi["paths"].items()) {
+    for (const auto& [method, op] : item.items()) {
+      if (op.is_object() && op.contains("operationId")) documented.insert(op["operationId"].get<std::string>());
+    }
+  }
+  std::set<std::string> routed;
+  for (const std::string& id : server_->server().operation_ids()) {
+    if (id != "root") routed.insert(id);
+  }
+  EXPECT_EQ(documented, routed);
+}
+
+TEST_F(ApiServerTest, ReadsNeedAReaderToken) {
+  auto anonymous = server_->client();
+  auto res = anonymous.Get("/api/v1/maps/demo");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 401);
+  EXPECT_EQ(error_code(res), "UNAUTHENTICATED");
+  EXPECT_FALSE(res->get_header_value("WWW-Authenticate").empty());
+
+  auto bogus = server_->client("not-a-real-secret");
+  res = bogus.Get("/api/v1/maps/demo");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 401);
+
+  auto reader = server_->client(map_.reader);
+  res = reader.Get("/api/v1/maps/demo");
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200);
+  const json m = body(res);
+  EXPECT_EQ(m["name"], "demo");
+  EXPECT_EQ(m["tile_size_m"], 20.0);
+  EXPECT_EQ(m["current_revision"], 12);
+
+  res = reader.Get("/api/v1/maps");
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200);
+  EXPECT_EQ(body(res)["maps"].size(), 1u);
+
+  res = reader.Get("/api/v1/auth/whoami");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(body(res)["name"], "reader-1");
+  EXPECT_EQ(body(res)["role"], "reader");
+}
+
+TEST_F(ApiServerTest, RevokedTokenIsRefusedAfterTheCacheTtl) {
+  ASSERT_TRUE(map_.store->revoke_token("reader-1").ok());
+  std::this_thread::sleep_for(std::chrono::milliseconds(2100));  // token_cache_ttl_s = 2
+  auto reader = server_->client(map_.reader);
+  auto res = reader.Get("/api/v1/maps/demo");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 401);
+}
+
+TEST_F(ApiServerTest, UnknownMapRouteAndBadParametersGetJsonErrors) {
+  auto c = server_->client(map_.reader);
+  auto res = c.Get("/api/v1/maps/nope");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 404);
+  EXPECT_EQ(error_code(res), "NOT_FOUND");
+
+  res = c.Get("/api/v1/no/such/route");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 404);
+  EXPECT_EQ(error_code(res), "NOT_FOUND");
+
+  res = c.Get("/api/v1/maps/demo/tiles?x=abc&y=0&radius_m=10");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 400);
+  EXPECT_EQ(error_code(res), "INVALID_ARGUMENT");
+
+  res = c.Get("/api/v1/maps/demo/tiles/99/99");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 404);
+
+  res = c.Get("/api/v1/maps/demo/changes?since=-1");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 400);
+}
+
+TEST_F(ApiServerTest, TilesByMapPointRadiusAndBox) {
+  auto c = server_->client(map_.reader);
+  // Disk of 5 m around (30, 30): tile (1,1) only.
+  auto res = c.Get("/api/v1/maps/demo/tiles?x=30&y=30&radius_m=5");
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200) << res->body;
+  json j = body(res);
+  ASSERT_EQ(j["count"], 1);
+  EXPECT_EQ(j["tiles"][0]["ix"], 1);
+  EXPECT_EQ(j["tiles"][0]["iy"], 1);
+  EXPECT_EQ(j["tiles"][0]["blob_url"], "/api/v1/maps/demo/tiles/1/1/versions/1/blob");
+
+  // Disk of 15 m around (40, 20): touches ix 1..2, iy 0..1 (4 tiles), not the corners beyond.
+  res = c.Get("/api/v1/maps/demo/tiles?x=40&y=20&radius_m=15");
+  ASSERT_TRUE(res);
+  j = body(res);
+  std::set<std::pair<int, int>> keys;
+  for (const auto& t : j["tiles"]) keys.insert({t["ix"].get<int>(), t["iy"].get<int>()});
+  EXPECT_EQ(keys, (std::set<std::pair<int, int>>{{1, 0}, {1, 1}, {2, 0}, {2, 1}}));
+
+  // A box covering x in [0, 45), y in [0, 15]: ix 0..2, iy 0.
+  res = c.Get("/api/v1/maps/demo/tiles?min_x=0&min_y=0&max_x=45&max_y=15");
+  ASSERT_TRUE(res);
+  j = body(res);
+  EXPECT_EQ(j["count"], 3);
+
+  // Far away: nothing, not an error.
+  res = c.Get("/api/v1/maps/demo/tiles?x=5000&y=5000&radius_m=10");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(body(res)["count"], 0);
+}
+
+TEST_F(ApiServerTest, TilesByWgs84Position) {
+  auto c = server_->client(map_.reader);
+  // The map origin itself lies at the corner of tiles (0,0), (-1,0)...: only (0,0) exists nearby.
+  auto res = c.Get("/api/v1/maps/demo/tiles?lat=31.0251&lon=121.4335&radius_m=3");
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200) << res->body;
+  const json j = body(res);
+  ASSERT_EQ(j["count"], 1);
+  EXPECT_EQ(j["tiles"][0]["ix"], 0);
+  EXPECT_EQ(j["tiles"][0]["iy"], 0);
+  EXPECT_NEAR(j["query"]["x_m"].get<double>(), 0.0, 1e-6);
+
+  res = c.Get("/api/v1/maps/demo/tiles?lat=95&lon=0&radius_m=3");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 400);
+  res = c.Get("/api/v1/maps/demo/tiles?lat=31.0&radius_m=3");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 400);
+}
+
+TEST_F(ApiServerTest, QueryLimitsAreEnforced) {
+  auto c = server_->client(map_.reader);
+  auto res = c.Get("/api/v1/maps/demo/tiles?x=0&y=0&radius_m=501");  // max_radius_m = 500
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 400);
+  EXPECT_NE(json::parse(res->body)["error"]["message"].get<std::string>().find("radius"), std::string::npos);
+  // 500 m radius = ~50 x 50 cells > 400 tiles per query.
+  res = c.Get("/api/v1/maps/demo/tiles?x=0&y=0&radius_m=500");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 400);
+  res = c.Get("/api/v1/maps/demo/changes?limit=0");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 400);
+}
+
+TEST_F(ApiServerTest, BlobHasStrongEtagAndAnswers304) {
+  auto c = server_->client(map_.reader);
+  auto res = c.Get("/api/v1/maps/demo/tiles/2/1/blob");
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200);
+  EXPECT_EQ(res->get_header_value("Content-Type"), "application/octet-stream");
+  const std::string etag = res->get_header_value("ETag");
+  EXPECT_EQ(etag, "\"" + sha256_hex(res->body) + "\"");
+  EXPECT_EQ(res->get_header_value("Cache-Control"), "public, max-age=5");
+  EXPECT_EQ(res->get_header_value("X-Fleetmap-Version"), "1");
+  auto decoded = decode_tile(res->body);
+  ASSERT_TRUE(decoded.ok()) << decoded.status();
+  EXPECT_EQ(decoded->points.size(), 200u);
+  EXPECT_EQ(decoded->key, (TileKey{2, 1}));
+
+  res = c.Get("/api/v1/maps/demo/tiles/2/1/blob", {{"If-None-Match", etag}});
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 304);
+  EXPECT_TRUE(res->body.empty());
+  EXPECT_EQ(res->get_header_value("ETag"), etag);
+
+  // Lists, weak tags and * per RFC 9110; a different tag gets the body.
+  res = c.Get("/api/v1/maps/demo/tiles/2/1/blob", {{"If-None-Match", "\"abc\", W/" + etag}});
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 304);
+  res = c.Get("/api/v1/maps/demo/tiles/2/1/blob", {{"If-None-Match", "*"}});
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 304);
+  res = c.Get("/api/v1/maps/demo/tiles/2/1/blob", {{"If-None-Match", "\"0000\""}});
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 200);
+
+  // The versioned URL: same bytes, immutable.
+  res = c.Get("/api/v1/maps/demo/tiles/2/1/versions/1/blob");
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200);
+  EXPECT_EQ(res->get_header_value("ETag"), etag);
+  EXPECT_EQ(res->get_header_value("Cache-Control"), "public, max-age=31536000, immutable");
+  res = c.Get("/api/v1/maps/demo/tiles/2/1/versions/9/blob");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 404);
+}
+
+TEST_F(ApiServerTest, BlobAsPcdInMapAndTileFrames) {
+  auto c = server_->client(map_.reader);
+  auto res = c.Get("/api/v1/maps/demo/tiles/2/1/blob?format=pcd");
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200);
+  EXPECT_EQ(res->get_header_value("Content-Type"), "application/x-pcd");
+  const std::string& pcd = res->body;
+  const std::size_t data = pcd.find("DATA binary\n");
+  ASSERT_NE(data, std::string::npos);
+  EXPECT_NE(pcd.find("FIELDS x y z intensity\n"), std::string::npos);
+  EXPECT_NE(pcd.find("POINTS 200\n"), std::string::npos);
+  const std::size_t payload = data + std::string("DATA binary\n").size();
+  ASSERT_EQ(pcd.size() - payload, 200u * 16u);
+  // Map frame: every point inside tile (2,1)'s bounds [40,60) x [20,40).
+  for (std::size_t i = 0; i < 200; ++i) {
+    float xyz[4];
+    std::memcpy(xyz, pcd.data() + payload + i * 16, 16);
+    EXPECT_GE(xyz[0], 40.0f);
+    EXPECT_LT(xyz[0], 60.0f);
+    EXPECT_GE(xyz[1], 20.0f);
+    EXPECT_LT(xyz[1], 40.0f);
+  }
+  const std::string etag_pcd = res->get_header_value("ETag");
+  res = c.Get("/api/v1/maps/demo/tiles/2/1/blob?format=pcd&frame=tile");
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200);
+  EXPECT_NE(res->body.find("VIEWPOINT 40 20 0 1 0 0 0\n"), std::string::npos);
+  EXPECT_NE(res->get_header_value("ETag"), etag_pcd);  // another representation, another tag
+  res = c.Get("/api/v1/maps/demo/tiles/2/1/blob?format=png");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 400);
+}
+
+TEST_F(ApiServerTest, CommitConflictPublishRejectRollbackAndHistory) {
+  auto op = server_->client(map_.op);
+  const std::string path = "/api/v1/maps/demo/tiles/1/2/versions";
+  const std::string v2 = testing::make_blob({1, 2}, 300, 2);
+
+  // Readers and robots may not commit.
+  auto robot = server_->client(map_.robot);
+  auto res = robot.Post(path + "?based_on_version=1", v2, "application/octet-stream");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 403);
+  EXPECT_EQ(error_code(res), "PERMISSION_DENIED");
+
+  res = op.Post(path + "?based_on_version=1&message=fix%20wall", v2, "application/octet-stream");
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 201) << res->body;
+  json j = body(res);
+  EXPECT_EQ(j["version"], 2);
+  EXPECT_EQ(j["author"], "alice");  // attributed to the token
+  EXPECT_EQ(j["message"], "fix wall");
+  EXPECT_EQ(j["point_count"], 300);
+  EXPECT_EQ(res->get_header_value("Location"), "/api/v1/maps/demo/tiles/1/2/versions/2/blob");
+
+  // Based on a stale head: 409 with the current head in the body.
+  res = op.Post(path + "?based_on_version=1", testing::make_blob({1, 2}, 50, 3), "application/octet-stream");
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 409);
+  j = body(res);
+  EXPECT_EQ(j["error"]["code"], "ABORTED");
+  EXPECT_EQ(j["current_head"]["version"], 2);
+  EXPECT_EQ(j["current_head"]["author"], "alice");
+
+  // Missing based_on_version, wrong key in the blob, garbage body.
+  res = op.Post(path, v2, "application/octet-stream");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 400);
+  res = op.Post(path + "?based_on_version=2", testing::make_blob({3, 3}, 10, 1), "application/octet-stream");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 400);
+  res = op.Post(path + "?based_on_version=2", std::string("not a tile"), "application/octet-stream");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 400);
+
+  // A proposed version waits, then is published; another is rejected.
+  res = op.Post(path + "?based_on_version=2&state=proposed&source=repair", testing::make_blob({1, 2}, 80, 4),
+                "application/octet-stream");
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 201) << res->body;
+  EXPECT_EQ(body(res)["state"], "proposed");
+  res = op.Get("/api/v1/maps/demo/proposed");
+  ASSERT_TRUE(res);
+  ASSERT_EQ(body(res)["versions"].size(), 1u);
+  res = op.Get("/api/v1/maps/demo/tiles/1/2/blob");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->get_header_value("X-Fleetmap-Version"), "2");  // not yet the head
+  res = op.Post("/api/v1/maps/demo/tiles/1/2/versions/3/publish", "", "application/json");
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200) << res->body;
+  EXPECT_EQ(body(res)["state"], "published");
+  res = op.Post(path + "?based_on_version=3&state=proposed", testing::make_blob({1, 2}, 90, 5),
+                "application/octet-stream");
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 201);
+  res = op.Post("/api/v1/maps/demo/tiles/1/2/versions/4/reject", R"({"reason": "seams"})", "application/json");
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200) << res->body;
+  EXPECT_EQ(body(res)["state"], "rejected");
+
+  // Rollback to version 1, based on the head (3); a stale base conflicts.
+  res = op.Post("/api/v1/maps/demo/tiles/1/2/rollback", R"({"to_version": 1, "based_on_version": 2})",
+                "application/json");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 409);
+  EXPECT_EQ(body(res)["current_head"]["version"], 3);
+  res = op.Post("/api/v1/maps/demo/tiles/1/2/rollback", R"({"to_version": 1, "based_on_version": 3})",
+                "application/json");
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 201) << res->body;
+  j = body(res);
+  EXPECT_EQ(j["version"], 5);
+  EXPECT_EQ(j["rollback_of"], 1);
+  res = op.Post("/api/v1/maps/demo/tiles/1/2/rollback", "{bad json", "application/json");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 400);
+
+  // The head's bytes are version 1's again.
+  auto head = op.Get("/api/v1/maps/demo/tiles/1/2/blob");
+  auto v1 = op.Get("/api/v1/maps/demo/tiles/1/2/versions/1/blob");
+  ASSERT_TRUE(head && v1);
+  EXPECT_EQ(head->body, v1->body);
+
+  res = op.Get("/api/v1/maps/demo/tiles/1/2/history");
+  ASSERT_TRUE(res);
+  j = body(res);
+  ASSERT_EQ(j["versions"].size(), 5u);
+  EXPECT_EQ(j["versions"][0]["author"], "survey");
+  EXPECT_EQ(j["versions"][1]["author"], "alice");
+  EXPECT_EQ(j["versions"][3]["state"], "rejected");
+
+  // The change feed: revisions 13 (v2), 14 (v3 published), 15 (rollback), paged.
+  res = op.Get("/api/v1/maps/demo/changes?since=12&limit=2");
+  ASSERT_TRUE(res);
+  j = body(res);
+  ASSERT_EQ(j["changes"].size(), 2u);
+  EXPECT_TRUE(j["has_more"].get<bool>());
+  EXPECT_EQ(j["next_since"], 14);
+  EXPECT_EQ(j["current_revision"], 15);
+  res = op.Get("/api/v1/maps/demo/changes?since=14");
+  ASSERT_TRUE(res);
+  j = body(res);
+  ASSERT_EQ(j["changes"].size(), 1u);
+  EXPECT_FALSE(j["has_more"].get<bool>());
+  EXPECT_EQ(j["changes"][0]["version"], 5);
+}
+
+TEST_F(ApiServerTest, NewTileNeedsBasedOnNone) {
+  auto op = server_->client(map_.op);
+  const std::string blob = testing::make_blob({7, 7}, 20, 1);
+  auto res = op.Post("/api/v1/maps/demo/tiles/7/7/versions?based_on_version=1", blob, "application/octet-stream");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 409);
+  EXPECT_TRUE(body(res)["current_head"].is_null());
+  res = op.Post("/api/v1/maps/demo/tiles/7/7/versions?based_on_version=none", blob, "application/octet-stream");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 201);
+  res = op.Post("/api/v1/maps/demo/tiles/7/7/versions?based_on_version=none", blob, "application/octet-stream");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 409);
+  EXPECT_EQ(body(res)["current_head"]["version"], 1);
+}
+
+TEST_F(ApiServerTest, ReportsInAndOutIdempotentByUid) {
+  auto robot = server_->client(map_.robot);
+  const json batch = {{"reports",
+                       {{{"report_uid", "r-1"}, {"ix", 1}, {"iy", 1}, {"inlier_ratio", 0.4}, {"tile_version", 1}},
+                        {{"report_uid", "r-2"}, {"ix", 2}, {"iy", 1}, {"inlier_ratio", 0.9}}}}};
+  auto res = robot.Post("/api/v1/maps/demo/reports", batch.dump(), "application/json");
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200) << res->body;
+  EXPECT_EQ(body(res)["stored"], 2);
+  // The same batch again (a retry after a lost answer): nothing new stored.
+  res = robot.Post("/api/v1/maps/demo/reports", batch.dump(), "application/json");
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200);
+  EXPECT_EQ(body(res)["duplicates"], 2);
+
+  // A reader may list but not post.
+  auto reader = server_->client(map_.reader);
+  res = reader.Post("/api/v1/maps/demo/reports", batch.dump(), "application/json");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 403);
+  res = reader.Get("/api/v1/maps/demo/reports");
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200);
+  json j = body(res);
+  ASSERT_EQ(j["reports"].size(), 2u);
+  EXPECT_EQ(j["reports"][0]["author"], "robot-7");
+  EXPECT_EQ(j["reports"][0]["robot_id"], "robot-7");
+  res = reader.Get("/api/v1/maps/demo/reports?ix=2&iy=1");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(body(res)["reports"].size(), 1u);
+  res = reader.Get("/api/v1/maps/demo/reports?after_id=" + std::to_string(j["reports"][0]["id"].get<int>()));
+  ASSERT_TRUE(res);
+  EXPECT_EQ(body(res)["reports"].size(), 1u);
+
+  // Bad JSON, a bad field, an invalid ratio: 400, and nothing of the batch stored.
+  res = robot.Post("/api/v1/maps/demo/reports", "{\"reports\": [", "application/json");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 400);
+  EXPECT_EQ(error_code(res), "INVALID_ARGUMENT");
+  const json bad = {{"reports", {{{"report_uid", "r-3"}, {"ix", 0}, {"iy", 0}}, {{"report_uid", "r-4"}, {"ix", "x"}}}}};
+  res = robot.Post("/api/v1/maps/demo/reports", bad.dump(), "application/json");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 400);
+  res = robot.Post("/api/v1/maps/demo/reports", R"({"report_uid": "r-5", "ix": 0, "iy": 0, "inlier_ratio": 1.5})",
+                   "application/json");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 400);
+  res = reader.Get("/api/v1/maps/demo/reports");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(body(res)["reports"].size(), 2u);
+}
+
+TEST_F(ApiServerTest, OversizedBodyIs413) {
+  auto op = server_->client(map_.op);
+  const std::string huge(2u << 20, 'x');  // max_body_bytes = 1 MiB
+  auto res = op.Post("/api/v1/maps/demo/tiles/0/0/versions?based_on_version=1", huge, "application/octet-stream");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 413);
+  EXPECT_EQ(error_code(res), "PAYLOAD_TOO_LARGE");
+}
+
+TEST_F(ApiServerTest, ValidityAndFlaggedTiles) {
+  TileValidity v;
+  v.key = {3, 2};
+  v.score = 0.2;
+  v.flagged = true;
+  ASSERT_TRUE(map_.store->put_validity(map_.map.id, v).ok());
+  v.key = {0, 0};
+  v.score = 0.95;
+  v.flagged = false;
+  ASSERT_TRUE(map_.store->put_validity(map_.map.id, v).ok());
+
+  auto c = server_->client(map_.reader);
+  auto res = c.Get("/api/v1/maps/demo/validity");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(body(res)["count"], 2);
+  res = c.Get("/api/v1/maps/demo/flagged");
+  ASSERT_TRUE(res);
+  json j = body(res);
+  ASSERT_EQ(j["count"], 1);
+  EXPECT_EQ(j["tiles"][0]["ix"], 3);
+  EXPECT_DOUBLE_EQ(j["tiles"][0]["score"].get<double>(), 0.2);
+  res = c.Get("/api/v1/maps/demo/validity?flagged_only=maybe");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 400);
+
+  // Validity rides beside the blob: headers change, the ETag does not.
+  auto blob = c.Get("/api/v1/maps/demo/tiles/3/2/blob");
+  ASSERT_TRUE(blob);
+  EXPECT_EQ(blob->get_header_value("X-Fleetmap-Flagged"), "1");
+  res = c.Get("/api/v1/maps/demo/tiles/3/2");
+  ASSERT_TRUE(res);
+  j = body(res);
+  EXPECT_TRUE(j["validity"]["flagged"].get<bool>());
+  EXPECT_EQ(blob->get_header_value("ETag"), "\"" + j["content_hash"].get<std::string>() + "\"");
+}
+
+TEST_F(ApiServerTest, JsonIsGzippedWhenAskedAndBlobsAreNot) {
+  httplib::Client c("127.0.0.1", server_->port());
+  c.set_bearer_token_auth(map_.reader.c_str());
+  c.set_decompress(false);
+  auto res = c.Get("/api/v1/maps/demo/changes?since=0", {{"Accept-Encoding", "gzip"}});
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200);
+  EXPECT_EQ(res->get_header_value("Content-Encoding"), "gzip");
+  res = c.Get("/api/v1/maps/demo/tiles/0/0/blob", {{"Accept-Encoding", "gzip"}});
+  ASSERT_TRUE(res);
+  EXPECT_TRUE(res->get_header_value("Content-Encoding").empty());  // zstd inside already
+}
+
+TEST_F(ApiServerTest, MetricsCountRequestsStatusesAnd304s) {
+  auto c = server_->client(map_.reader);
+  auto blob = c.Get("/api/v1/maps/demo/tiles/0/0/blob");
+  ASSERT_TRUE(blob);
+  auto again = c.Get("/api/v1/maps/demo/tiles/0/0/blob", {{"If-None-Match", blob->get_header_value("ETag")}});
+  ASSERT_TRUE(again);
+  auto anonymous = server_->client();
+  ASSERT_TRUE(anonymous.Get("/api/v1/maps/demo"));
+  // A request is counted when its response has been written, which the client
+  // may see a moment before: poll (bounded) until the last one is in.
+  std::string text;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+  do {
+    auto res = anonymous.Get("/metrics");
+    ASSERT_TRUE(res);
+    ASSERT_EQ(res->status, 200);
+    text = res->body;
+    if (text.find("fleetmap_http_request_duration_seconds_count{route=\"getMap\"} 1\n") != std::string::npos &&
+        text.find("fleetmap_http_request_duration_seconds_count{route=\"getTileBlob\"} 2\n") != std::string::npos) {
+      break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  } while (std::chrono::steady_clock::now() < deadline);
+  EXPECT_NE(text.find("fleetmap_http_requests_total{route=\"getTileBlob\",status=\"200\"} 1\n"), std::string::npos)
+      << text;
+  EXPECT_NE(text.find("fleetmap_http_requests_total{route=\"getTileBlob\",status=\"304\"} 1\n"), std::string::npos);
+  EXPECT_NE(text.find("fleetmap_http_requests_total{route=\"getMap\",status=\"401\"} 1\n"), std::string::npos);
+  EXPECT_NE(text.find("fleetmap_http_not_modified_total 1\n"), std::string::npos);
+  EXPECT_NE(text.find("fleetmap_tile_bytes_served_total " + std::to_string(blob->body.size()) + "\n"),
+            std::string::npos);
+  EXPECT_NE(text.find("fleetmap_http_request_duration_seconds_count{route=\"getTileBlob\"} 2\n"), std::string::npos);
+  EXPECT_NE(text.find("# TYPE fleetmap_http_request_duration_seconds histogram"), std::string::npos);
+}
+
+class OpenReadsTest : public ApiServerTest {
+  ApiServerSettings settings() override {
+    ApiServerSettings s = ApiServerTest::settings();
+    s.open_read_maps = {"demo"};
+    return s;
+  }
+};
+
+TEST_F(OpenReadsTest, ReadsOfAnOpenMapNeedNoTokenButWritesDo) {
+  auto anonymous = server_->client();
+  auto res = anonymous.Get("/api/v1/maps/demo/tiles/0/0/blob");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 200);
+  res = anonymous.Get("/api/v1/maps");  // not per map: still needs a token
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 401);
+  res = anonymous.Post("/api/v1/maps/demo/reports", R"({"report_uid": "a", "ix": 0, "iy": 0})", "application/json");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 401);
+  // A bad token is refused even where reads are open.
+  auto bogus = server_->client("wrong");
+  res = bogus.Get("/api/v1/maps/demo/tiles/0/0/blob");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 401);
+}
+
+TEST(ApiServerLifecycle, StopFinishesInFlightRequests) {
+  TempDir dir;
+  auto map = testing::make_test_map(dir.file("map.db"));
+  RunningServer server(map.store, ApiServerSettings{});
+  // A long report batch (300 durable inserts) in flight while stop() is called: it completes with 200.
+  nlohmann::json batch = {{"reports", nlohmann::json::array()}};
+  for (int i = 0; i < 300; ++i) {
+    batch["reports"].push_back({{"report_uid", "u" + std::to_string(i)}, {"ix", i % 4}, {"iy", i % 3}});
+  }
+  std::thread in_flight([&] {
+    auto c = server.client(map.robot);
+    auto res = c.Post("/api/v1/maps/demo/reports", batch.dump(), "application/json");
+    ASSERT_TRUE(res);
+    EXPECT_EQ(res->status, 200);
+  });
+  std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  server.stop();
+  in_flight.join();
+  EXPECT_TRUE(server.run_status().ok()) << server.run_status();
+  auto after = map.store->list_reports(map.map.id, 0, std::nullopt, 2000);
+  ASSERT_TRUE(after.ok());
+  EXPECT_EQ(after->size(), 300u);
+  // Stopped: nothing listens any more.
+  auto c = server.client();
+  EXPECT_FALSE(c.Get("/healthz"));
+}
+
+}  // namespace
+}  // namespace fleetmap::api

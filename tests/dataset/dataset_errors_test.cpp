@@ -1,0 +1,168 @@
+// Bad datasets give clear errors naming the file (and line), never a crash.
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "tests/dataset/dataset_test_util.hpp"
+#include "tools/dataset/dataset_reader.hpp"
+#include "tools/dataset/sensor_csv.hpp"
+
+namespace fleetmap::dataset {
+namespace {
+
+using testing::scratch_dir;
+using testing::write_synthetic_dataset;
+
+std::string read_all(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  in.seekg(0, std::ios::end);
+  std::string s(static_cast<std::size_t>(in.tellg()), '\0');
+  in.seekg(0);
+  in.read(s.data(), static_cast<std::streamsize>(s.size()));
+  return s;
+}
+
+void write_all(const std::string& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out << text;
+}
+
+// Replaces line `line_no` (1-based) of a text file.
+void replace_line(const std::string& path, int line_no, const std::string& text) {
+  std::ifstream in(path);
+  std::string out, line;
+  for (int n = 1; std::getline(in, line); ++n) out += (n == line_no ? text : line) + "\n";
+  in.close();
+  write_all(path, out);
+}
+
+void expect_error(const std::string& dir, StatusCode code, const std::string& needle) {
+  auto r = DatasetReader::open(dir);
+  ASSERT_FALSE(r.ok()) << "expected an error containing '" << needle << "'";
+  EXPECT_EQ(r.status().code(), code) << r.status();
+  EXPECT_NE(r.status().message().find(needle), std::string::npos) << r.status();
+}
+
+TEST(DatasetErrors, MissingDirectoryAndFiles) {
+  expect_error(scratch_dir("none") + "/absent", StatusCode::kNotFound, "absent");
+  const std::string dir = scratch_dir("missing");
+  write_synthetic_dataset(dir);
+  std::filesystem::remove(dir + "/metadata.json");
+  expect_error(dir, StatusCode::kNotFound, "metadata.json");
+  write_synthetic_dataset(dir, {{}, true});
+  std::filesystem::remove(dir + "/scans.idx");
+  expect_error(dir, StatusCode::kNotFound, "scans.idx");
+}
+
+TEST(DatasetErrors, TruncatedScansFile) {
+  const std::string dir = scratch_dir("truncated");
+  write_synthetic_dataset(dir);
+  const std::string bin = dir + "/scans.bin";
+  std::filesystem::resize_file(bin, std::filesystem::file_size(bin) - 100);
+  expect_error(dir, StatusCode::kDataLoss, "scans.bin: truncated");
+  std::filesystem::resize_file(bin, 20);
+  expect_error(dir, StatusCode::kDataLoss, "scans.bin");
+}
+
+TEST(DatasetErrors, TruncatedIndexAndTrailingBytes) {
+  const std::string dir = scratch_dir("index");
+  write_synthetic_dataset(dir);
+  const std::string idx = dir + "/scans.idx";
+  std::filesystem::resize_file(idx, std::filesystem::file_size(idx) - 5);
+  expect_error(dir, StatusCode::kDataLoss, "scans.idx");
+  write_synthetic_dataset(dir, {{}, true});
+  std::ofstream(dir + "/scans.bin", std::ios::app | std::ios::binary) << "garbage";
+  expect_error(dir, StatusCode::kDataLoss, "after the last indexed scan");
+}
+
+TEST(DatasetErrors, CorruptScanIsReportedWhenRead) {
+  const std::string dir = scratch_dir("bitflip");
+  write_synthetic_dataset(dir);
+  auto reader0 = DatasetReader::open(dir);
+  ASSERT_TRUE(reader0.ok());
+  const auto entry = reader0->scans().index()[5];
+  std::string bytes = read_all(dir + "/scans.bin");
+  bytes[entry.offset + entry.bytes / 2] ^= 0x40;
+  write_all(dir + "/scans.bin", bytes);
+  auto reader = DatasetReader::open(dir);
+  ASSERT_TRUE(reader.ok()) << reader.status();  // the index is intact
+  EXPECT_TRUE(reader->scans().read(4).ok());
+  auto bad = reader->scans().read(5);
+  EXPECT_EQ(bad.status().code(), StatusCode::kDataLoss);
+  EXPECT_NE(bad.status().message().find("scans.bin"), std::string::npos) << bad.status();
+  // The stream surfaces the same error instead of skipping the scan.
+  auto stream = reader->stream();
+  SensorMessage msg;
+  Status failure;
+  while (true) {
+    auto more = stream->next(&msg);
+    if (!more.ok()) {
+      failure = more.status();
+      break;
+    }
+    if (!*more) break;
+  }
+  EXPECT_EQ(failure.code(), StatusCode::kDataLoss);
+}
+
+TEST(DatasetErrors, BadCsvLinesNameFileAndLine) {
+  const std::string dir = scratch_dir("csv");
+  write_synthetic_dataset(dir);
+  replace_line(dir + "/imu.csv", 5, "0.03,1,2,three,4,5,6");
+  expect_error(dir, StatusCode::kInvalidArgument, "imu.csv:5:");
+
+  write_synthetic_dataset(dir, {{}, true});
+  replace_line(dir + "/wheel.csv", 7, "0.1,1.5,9");
+  expect_error(dir, StatusCode::kInvalidArgument, "wheel.csv:7: expected 2 fields");
+
+  write_synthetic_dataset(dir, {{}, true});
+  replace_line(dir + "/gnss.csv", 4, "0.1,nan,116.5,30,0.3,1,0.25,0.015");
+  expect_error(dir, StatusCode::kInvalidArgument, "gnss.csv:4:");
+
+  write_synthetic_dataset(dir, {{}, true});
+  replace_line(dir + "/imu.csv", 10, "0.01,0,0,0,0,0,9.8");  // stamp goes back in time
+  expect_error(dir, StatusCode::kInvalidArgument, "imu.csv:10: stamp");
+
+  write_synthetic_dataset(dir, {{}, true});
+  replace_line(dir + "/ground_truth.csv", 1, "t,x,y,z,qx,qy,qz,qw");
+  expect_error(dir, StatusCode::kInvalidArgument, "ground_truth.csv:1: header");
+
+  write_synthetic_dataset(dir, {{}, true});
+  replace_line(dir + "/ground_truth.csv", 3, "0.01,0,0,0,0,0,0,2");
+  expect_error(dir, StatusCode::kInvalidArgument, "ground_truth.csv:3: quaternion");
+}
+
+TEST(DatasetErrors, BadMetadata) {
+  const std::string dir = scratch_dir("metadata");
+  write_synthetic_dataset(dir);
+  write_all(dir + "/metadata.json", "{ not json");
+  expect_error(dir, StatusCode::kInvalidArgument, "metadata.json: not valid JSON");
+  write_synthetic_dataset(dir, {{}, true});
+  std::string meta = read_all(dir + "/metadata.json");
+  meta.replace(meta.find("\"imu\": 100.0"), 12, "\"imu\": -1.0");
+  write_all(dir + "/metadata.json", meta);
+  expect_error(dir, StatusCode::kInvalidArgument, "rate of imu");
+  write_synthetic_dataset(dir, {{}, true});
+  meta = read_all(dir + "/metadata.json");
+  meta.replace(meta.find("\"origin\""), 8, "\"origon\"");
+  write_all(dir + "/metadata.json", meta);
+  expect_error(dir, StatusCode::kInvalidArgument, "'origin': missing");
+}
+
+TEST(DatasetErrors, WriterRefusesToOverwriteAndUnorderedStamps) {
+  const std::string dir = scratch_dir("writer");
+  write_synthetic_dataset(dir);
+  auto again = DatasetWriter::create(dir, testing::small_metadata());
+  EXPECT_EQ(again.status().code(), StatusCode::kAlreadyExists);
+  auto w = DatasetWriter::create(scratch_dir("writer2"), testing::small_metadata());
+  ASSERT_TRUE(w.ok());
+  EXPECT_TRUE(w->add(WheelSpeed{1.0, 0.0}).ok());
+  EXPECT_EQ(w->add(WheelSpeed{0.5, 0.0}).code(), StatusCode::kInvalidArgument);
+  EXPECT_TRUE(w->add(testing::synthetic_scan(1.0, 1)).ok());
+  EXPECT_EQ(w->add(testing::synthetic_scan(0.9, 1)).code(), StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace fleetmap::dataset

@@ -1,0 +1,8 @@
+fleetmap_add_test(localizer_ndt_tests
+  SOURCES voxel_stats_test.cpp ndt_voxel_map_test.cpp ndt_matcher_test.cpp deskew_test.cpp
+  LIBS fleetmap::localizer)
+
+fleetmap_add_test(localizer_filter_tests
+  SOURCES ukf_test.cpp divergence_detector_test.cpp trajectory_evaluation_test.cpp map_target_manager_test.cpp
+          relocalizer_test.cpp localizer_pipeline_test.cpp
+  LIBS fleetmap::localizer)

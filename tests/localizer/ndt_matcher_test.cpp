@@ -1,0 +1,238 @@
+#include "localizer/ndt_matcher.hpp"
+
+#include <cmath>
+#include <random>
+
+#include <Eigen/Eigenvalues>
+#include <gtest/gtest.h>
+
+#include "localizer/voxel_downsample.hpp"
+#include "tests/localizer/ndt_test_scenes.hpp"
+
+namespace fleetmap {
+namespace {
+
+using testing::pose_xyz_yaw;
+using testing::rotation_error_rad;
+using testing::to_sensor_frame;
+using testing::translation_error_m;
+
+std::shared_ptr<const NdtTarget> make_target(const std::vector<Eigen::Vector3d>& map_points, double resolution_m) {
+  NdtVoxelSettings settings;
+  settings.resolution_m = resolution_m;
+  auto target = NdtTarget::from_points(map_points, settings, Eigen::Vector3d::Zero());
+  EXPECT_TRUE(target.ok()) << target.status();
+  return *target;
+}
+
+std::unique_ptr<NdtMatcher> make_matcher(NdtMatcherSettings settings = {}) {
+  auto matcher = NdtMatcher::create(settings);
+  EXPECT_TRUE(matcher.ok()) << matcher.status();
+  return std::move(*matcher);
+}
+
+// A source scan: an independent sample of the same scene (different seed),
+// downsampled, seen from T_world_sensor.
+std::vector<Eigen::Vector3f> make_source(const std::vector<Eigen::Vector3d>& world_points,
+                                         const Eigen::Isometry3d& T_world_sensor) {
+  auto down = voxel_downsample(to_sensor_frame(world_points, T_world_sensor), 0.3);
+  EXPECT_TRUE(down.ok());
+  return *down;
+}
+
+std::string describe(const Eigen::Isometry3d& T) {
+  std::ostringstream s;
+  const Eigen::Vector3d ypr = T.linear().eulerAngles(2, 1, 0);
+  s << "t=(" << T.translation().transpose() << ") yaw=" << ypr(0) * 180 / M_PI << "deg";
+  return s.str();
+}
+
+TEST(NdtGaussFit, MatchesMagnussonConstants) {
+  // PCL 1.13 with outlier ratio 0.55 and resolution 1.0 uses these values.
+  const NdtGaussFit fit = ndt_gauss_fit(0.55, 1.0);
+  EXPECT_LT(fit.d1, 0.0);
+  EXPECT_GT(fit.d2, 0.0);
+  const double c1 = 10.0 * 0.45, c2 = 0.55;
+  // At q = 0 the fit equals the mixture's log-likelihood offset: d1 = -log(c1+c2) + log(c2).
+  EXPECT_NEAR(fit.d1, -std::log(c1 + c2) + std::log(c2), 1e-12);
+}
+
+TEST(NdtMatcher, GradientAndHessianMatchFiniteDifferences) {
+  const auto world = testing::three_planes_with_clutter(1);
+  const auto target = make_target(world, 1.0);
+  auto matcher = make_matcher();
+  const auto source = make_source(testing::three_planes_with_clutter(2), pose_xyz_yaw(0.5, -0.3, 0.2, 0.1));
+  const Eigen::Isometry3d T = pose_xyz_yaw(0.3, -0.1, 0.1, 0.05, 0.01, -0.02);  // off the optimum
+  const NdtEvaluation at = matcher->evaluate(*target, source, T, true);
+  ASSERT_GT(at.num_inliers, 100u);
+
+  const double h = 1e-6;
+  Vector6d gradient_fd;
+  Matrix6d hessian_fd;
+  for (int i = 0; i < 6; ++i) {
+    Vector6d d = Vector6d::Zero();
+    d(i) = h;
+    const NdtEvaluation plus = matcher->evaluate(*target, source, apply_ndt_increment(T, d), true);
+    const NdtEvaluation minus = matcher->evaluate(*target, source, apply_ndt_increment(T, -d), true);
+    gradient_fd(i) = (plus.cost - minus.cost) / (2 * h);
+    // Hessian column from the change of the gradient around delta = 0
+    // (differences of the cost itself are too noisy: a point crossing a
+    // voxel border changes its neighbour cells, a tiny discontinuity).
+    hessian_fd.col(i) = (plus.gradient - minus.gradient) / (2 * h);
+    // The gradient at T' is with respect to T''s own increment; for a
+    // rotation increment e_i the chain rule through Exp's left Jacobian,
+    // J_l(h e_i) ~ I + h/2 [e_i]x, adds -1/2 [e_i]x g_w to the difference.
+    if (i >= 3) hessian_fd.col(i).tail<3>() -= 0.5 * Eigen::Vector3d::Unit(i - 3).cross(at.gradient.tail<3>());
+  }
+  EXPECT_LT((gradient_fd - at.gradient).norm(), 1e-4 * std::max(1.0, at.gradient.norm()))
+      << "fd " << gradient_fd.transpose() << "\nanalytic " << at.gradient.transpose();
+
+  EXPECT_LT((hessian_fd - at.hessian).norm(), 1e-3 * at.hessian.norm()) << "fd\n"
+                                                                         << hessian_fd << "\nanalytic\n"
+                                                                         << at.hessian;
+  EXPECT_LT((hessian_fd - hessian_fd.transpose()).norm(), 1e-3 * at.hessian.norm());
+}
+TEST(NdtMatcher, RecoversKnownTransformFromLargeOffsets) {
+  const auto world = testing::three_planes_with_clutter(3);
+  // Coarse to fine: the 3 m grid widens the basin, the 1 m grid is accurate.
+  const auto coarse = make_target(world, 3.0);
+  const auto target = make_target(world, 1.0);
+  auto matcher = make_matcher();
+  const Eigen::Isometry3d T_true = pose_xyz_yaw(1.0, -0.5, 0.3, 0.2);
+  const auto source = make_source(testing::three_planes_with_clutter(4), T_true);
+  // Offsets at the edge of the required basin: +-1.5 m in x, y and +-15 deg yaw.
+  const double yaw = 15.0 * M_PI / 180.0;
+  const Eigen::Vector4d offsets[] = {{1.5, 1.5, 0.0, yaw},  {-1.5, 1.5, 0.0, -yaw}, {1.5, -1.5, 0.2, -yaw},
+                                     {-1.5, -1.5, -0.2, yaw}, {0.0, 0.0, 0.0, 0.0}, {1.0, -0.5, 0.1, 0.5 * yaw}};
+  for (const auto& o : offsets) {
+    // Offsets of the sensor, in its own frame (a yaw error turns the scan about the sensor).
+    const Eigen::Isometry3d guess = T_true * pose_xyz_yaw(o(0), o(1), o(2), o(3));
+    auto result = matcher->align({coarse.get(), target.get()}, source, guess);
+    ASSERT_TRUE(result.ok()) << result.status();
+    EXPECT_TRUE(result->converged) << ndt_termination_name(result->termination) << ": " << result->reason;
+    EXPECT_LT(translation_error_m(result->T_target_source, T_true), 0.03)
+        << "offset " << o.transpose() << "\n got  " << describe(result->T_target_source) << "\n want "
+        << describe(T_true);
+    EXPECT_LT(rotation_error_rad(result->T_target_source, T_true), 0.3 * M_PI / 180.0);
+    EXPECT_GT(result->inlier_fraction, 0.9);
+    EXPECT_LE(result->iterations, 30);
+  }
+}
+
+TEST(NdtMatcher, NeighbourModesAllConverge) {
+  const auto world = testing::three_planes_with_clutter(5);
+  const auto target = make_target(world, 1.0);
+  const Eigen::Isometry3d T_true = pose_xyz_yaw(0.4, 0.2, 0.0, -0.1);
+  const auto source = make_source(testing::three_planes_with_clutter(6), T_true);
+  for (const NdtNeighbours mode : {NdtNeighbours::kOne, NdtNeighbours::kSeven, NdtNeighbours::kTwentySeven}) {
+    NdtMatcherSettings settings;
+    settings.neighbours = mode;
+    auto matcher = make_matcher(settings);
+    auto result = matcher->align(*target, source, pose_xyz_yaw(0.3, 0.3, 0.0, 0.05) * T_true);
+    ASSERT_TRUE(result.ok());
+    EXPECT_TRUE(result->converged) << static_cast<int>(mode);
+    EXPECT_LT(translation_error_m(result->T_target_source, T_true), 0.03) << static_cast<int>(mode);
+  }
+}
+
+TEST(NdtMatcher, IgnoresNaNSourcePoints) {
+  const auto world = testing::three_planes_with_clutter(7);
+  const auto target = make_target(world, 1.0);
+  auto matcher = make_matcher();
+  const Eigen::Isometry3d T_true = pose_xyz_yaw(0.2, 0.1, 0.0, 0.05);
+  auto source = make_source(testing::three_planes_with_clutter(8), T_true);
+  const std::size_t finite = source.size();
+  auto with_nan = source;
+  for (std::size_t i = 0; i < with_nan.size(); i += 10) {
+    with_nan.insert(with_nan.begin() + static_cast<std::ptrdiff_t>(i), Eigen::Vector3f(std::nanf(""), 1.0f, 2.0f));
+  }
+  with_nan.emplace_back(std::numeric_limits<float>::infinity(), 0.0f, 0.0f);
+  const Eigen::Isometry3d guess = pose_xyz_yaw(0.5, -0.5, 0.0, 0.1) * T_true;
+  auto clean = matcher->align(*target, source, guess);
+  auto dirty = matcher->align(*target, with_nan, guess);
+  ASSERT_TRUE(clean.ok() && dirty.ok());
+  EXPECT_TRUE(dirty->converged);
+  EXPECT_EQ(dirty->num_points, finite);
+  EXPECT_LT(translation_error_m(dirty->T_target_source, clean->T_target_source), 1e-6);
+  EXPECT_NEAR(dirty->score, clean->score, 1e-6 * clean->score);
+
+  const std::vector<Eigen::Vector3f> only_nan(50, Eigen::Vector3f(std::nanf(""), 0.0f, 0.0f));
+  auto none = matcher->align(*target, only_nan, guess);
+  ASSERT_TRUE(none.ok());
+  EXPECT_FALSE(none->converged);
+  EXPECT_EQ(none->termination, NdtTermination::kNoValidSource);
+}
+
+TEST(NdtMatcher, EmptyTargetIsAClearFailure) {
+  auto target = NdtTarget::from_points({}, NdtVoxelSettings{}, Eigen::Vector3d::Zero());
+  ASSERT_TRUE(target.ok());
+  auto matcher = make_matcher();
+  const auto source = make_source(testing::three_planes_with_clutter(9), Eigen::Isometry3d::Identity());
+  auto result = matcher->align(**target, source, Eigen::Isometry3d::Identity());
+  ASSERT_TRUE(result.ok());
+  EXPECT_FALSE(result->converged);
+  EXPECT_EQ(result->termination, NdtTermination::kEmptyTarget);
+  EXPECT_FALSE(result->reason.empty());
+  EXPECT_EQ(result->iterations, 0);
+
+  // Far away from the map: no correspondences, not a bogus pose.
+  const auto world = testing::three_planes_with_clutter(9);
+  auto far = matcher->align(*make_target(world, 1.0), source, pose_xyz_yaw(500.0, 0.0, 0.0, 0.0));
+  ASSERT_TRUE(far.ok());
+  EXPECT_FALSE(far->converged);
+  EXPECT_EQ(far->termination, NdtTermination::kNoCorrespondences);
+}
+
+TEST(NdtMatcher, RejectsInvalidSettingsAndGuess) {
+  NdtMatcherSettings bad;
+  bad.outlier_ratio = 1.5;
+  EXPECT_EQ(NdtMatcher::create(bad).status().code(), StatusCode::kInvalidArgument);
+  bad = {};
+  bad.max_iterations = 0;
+  EXPECT_EQ(NdtMatcher::create(bad).status().code(), StatusCode::kInvalidArgument);
+  auto matcher = make_matcher();
+  const auto target = make_target(testing::three_planes_with_clutter(1), 1.0);
+  Eigen::Isometry3d nan_guess = Eigen::Isometry3d::Identity();
+  nan_guess.translation().x() = std::nan("");
+  EXPECT_EQ(matcher->align(*target, {}, nan_guess).status().code(), StatusCode::kInvalidArgument);
+}
+
+TEST(NdtMatcher, CovarianceIsSpdAndLargerAlongACorridor) {
+  const auto world = testing::long_corridor(10);
+  const auto target = make_target(world, 1.0);
+  auto matcher = make_matcher();
+  const Eigen::Isometry3d T_true = pose_xyz_yaw(0.0, 0.0, 1.5, 0.0);
+  const auto source = make_source(testing::long_corridor(11), T_true);
+  auto result = matcher->align(*target, source, pose_xyz_yaw(0.0, 0.2, 0.1, 0.03) * T_true);
+  ASSERT_TRUE(result.ok());
+  const Matrix6d& cov = result->covariance;
+  EXPECT_LT((cov - cov.transpose()).norm(), 1e-9 * cov.norm());
+  Eigen::SelfAdjointEigenSolver<Matrix6d> solver(cov);
+  EXPECT_GT(solver.eigenvalues().minCoeff(), 0.0);
+  // Along the corridor (x) only its ends and the sampling texture hold the
+  // scan: a much larger variance than across it (about 60x here).
+  EXPECT_GT(cov(0, 0), 20.0 * cov(1, 1)) << cov;
+  EXPECT_GT(cov(0, 0), 20.0 * cov(2, 2)) << cov;
+  // Across it the pose is still recovered.
+  EXPECT_LT(std::abs(result->T_target_source.translation().y() - T_true.translation().y()), 0.03);
+}
+
+TEST(NdtMatcher, ThreadCountDoesNotChangeTheAnswer) {
+  const auto world = testing::three_planes_with_clutter(12);
+  const auto target = make_target(world, 1.0);
+  const Eigen::Isometry3d T_true = pose_xyz_yaw(0.3, 0.3, 0.0, 0.1);
+  const auto source = make_source(testing::three_planes_with_clutter(13), T_true);
+  NdtMatcherSettings one;
+  one.num_threads = 1;
+  NdtMatcherSettings two;
+  two.num_threads = 2;
+  const Eigen::Isometry3d guess = pose_xyz_yaw(-0.4, 0.5, 0.0, -0.1) * T_true;
+  auto a = make_matcher(one)->align(*target, source, guess);
+  auto b = make_matcher(two)->align(*target, source, guess);
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_EQ(a->iterations, b->iterations);
+  EXPECT_LT(translation_error_m(a->T_target_source, b->T_target_source), 1e-6);
+}
+
+}  // namespace
+}  // namespace fleetmap

@@ -1,0 +1,12 @@
+fleetmap_add_test(sim_tests
+  SOURCES
+    world_test.cpp
+    raycaster_test.cpp
+    lidar_model_test.cpp
+    survey_scenario_test.cpp
+  LIBS fleetmap::sim nlohmann_json::nlohmann_json)
+
+# Trajectory, IMU, GNSS and wheel models, and the whole pipeline's determinism (C2).
+fleetmap_add_test(sim_sensor_tests
+  SOURCES sensor_models_test.cpp simulation_determinism_test.cpp
+  LIBS fleetmap::sim fleetmap::dataset fleetmap::mapserver)

@@ -1,0 +1,35 @@
+# The fleetmap command: one binary, one file per subcommand (listed in
+# commands.hpp / main.cpp). PCL reaches it only through fleetmap::mapserver_ply.
+# The dataset format library (fleetmap::dataset: writer, reader, KITTI).
+add_subdirectory(dataset)
+# The dataset simulator library (fleetmap::sim).
+add_subdirectory(sim)
+add_executable(fleetmap
+  main.cpp
+  cli_args.cpp
+  cmd_import.cpp
+  cmd_export.cpp
+  cmd_tiles.cpp
+  cmd_align.cpp
+  cmd_serve.cpp
+  cmd_token.cpp
+  cmd_sim.cpp
+  cmd_dataset.cpp
+  cmd_localize.cpp
+  cmd_eval.cpp
+)
+fleetmap_target_options(fleetmap)
+target_link_libraries(fleetmap PRIVATE
+  fleetmap::mapserver
+  fleetmap::mapserver_ply
+  fleetmap::localizer
+  fleetmap::storage
+  fleetmap::api
+  fleetmap::sim
+  fleetmap::dataset
+  CLI11::CLI11
+  nlohmann_json::nlohmann_json)
+
+if(FLEETMAP_BUILD_BENCHMARKS AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/CMakeLists.txt)
+  add_subdirectory(bench)
+endif()

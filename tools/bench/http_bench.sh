@@ -1,0 +1,136 @@
+#!/usr/bin/env bash
+# HTTP benchmark (issue 5): `fleetmap serve` against nginx serving the same
+# tile blobs as static files, both on loopback, measured in the same run with
+# wrk (64 connections, bounded duration). Prints req/s, p99 and the ratio, and
+# fails unless both runs had zero errors.
+#
+#   tools/bench/http_bench.sh [BUILD_DIR]
+#   env: DURATION=10s CONNECTIONS=64 WRK_THREADS=2 SIDE=20 POINTS=5000
+#        SERVE_THREADS=64 NGINX_WORKERS=2 KEEP=1 (keep the work dir)
+set -euo pipefail
+
+repo_root=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
+build_dir=${1:-${FLEETMAP_BUILD_DIR:-"$repo_root/build"}}
+duration=${DURATION:-10s}
+connections=${CONNECTIONS:-64}
+wrk_threads=${WRK_THREADS:-2}
+side=${SIDE:-20}
+points=${POINTS:-5000}
+serve_threads=${SERVE_THREADS:-64}
+nginx_workers=${NGINX_WORKERS:-2}
+
+fleetmap="$build_dir/tools/fleetmap"
+fixture="$build_dir/tools/bench/http_bench_fixture"
+for tool in "$fleetmap" "$fixture"; do
+  [[ -x "$tool" ]] || { echo "http_bench: missing $tool (build the fleetmap and http_bench_fixture targets)" >&2; exit 2; }
+done
+for tool in nginx wrk curl; do
+  command -v "$tool" >/dev/null || [[ -x /usr/sbin/$tool ]] || { echo "http_bench: $tool not installed (tools/setup.sh)" >&2; exit 2; }
+done
+nginx_bin=$(command -v nginx || echo /usr/sbin/nginx)
+
+work=$(mktemp -d /tmp/fleetmap_http_bench.XXXXXX)
+serve_pid=""
+nginx_pid=""
+cleanup() {
+  [[ -n "$serve_pid" ]] && kill "$serve_pid" 2>/dev/null && wait "$serve_pid" 2>/dev/null || true
+  [[ -n "$nginx_pid" ]] && kill "$nginx_pid" 2>/dev/null && wait "$nginx_pid" 2>/dev/null || true
+  [[ -n "${KEEP:-}" ]] || rm -rf "$work"
+}
+trap cleanup EXIT
+
+# A loopback port nothing listens on (a connect to it is refused).
+free_port() {
+  local p
+  for _ in $(seq 1 100); do
+    p=$((20000 + RANDOM % 40000))
+    if ! (exec 3<>"/dev/tcp/127.0.0.1/$p") 2>/dev/null; then echo "$p"; return 0; fi
+  done
+  return 1
+}
+
+wait_ready() {  # URL
+  for _ in $(seq 1 200); do
+    curl -fsS -o /dev/null "$1" 2>/dev/null && return 0
+    sleep 0.05
+  done
+  echo "http_bench: $1 never became ready" >&2
+  return 1
+}
+
+"$fixture" "$work" --tiles-per-side "$side" --points "$points"
+sample_path=$(awk -F'"' '/^  "/ { print $2; exit }' "$work/paths.lua")
+
+serve_port=$(free_port)
+"$fleetmap" serve --db "$work/bench.db" --listen "127.0.0.1:$serve_port" --open-reads \
+  --threads "$serve_threads" --access-log "$work/serve_access.log" 2>"$work/serve.err" &
+serve_pid=$!
+
+nginx_port=$(free_port)
+mkdir -p "$work/nginx/logs" "$work/nginx/tmp"
+cat >"$work/nginx/nginx.conf" <<NGINX
+worker_processes $nginx_workers;
+pid $work/nginx/nginx.pid;
+error_log $work/nginx/logs/error.log warn;
+events { worker_connections 1024; }
+http {
+  access_log $work/nginx/logs/access.log;
+  client_body_temp_path $work/nginx/tmp;
+  proxy_temp_path $work/nginx/tmp;
+  fastcgi_temp_path $work/nginx/tmp;
+  uwsgi_temp_path $work/nginx/tmp;
+  scgi_temp_path $work/nginx/tmp;
+  default_type application/octet-stream;
+  sendfile on;
+  tcp_nopush on;
+  keepalive_requests 100000;
+  etag on;
+  server {
+    listen 127.0.0.1:$nginx_port;
+    root $work/static;
+  }
+}
+NGINX
+"$nginx_bin" -p "$work/nginx" -c "$work/nginx/nginx.conf" -g 'daemon off;' &
+nginx_pid=$!
+
+wait_ready "http://127.0.0.1:$serve_port/readyz"
+wait_ready "http://127.0.0.1:$nginx_port$sample_path"
+
+# Same bytes from both, or the comparison means nothing.
+if ! cmp -s <(curl -fsS "http://127.0.0.1:$serve_port$sample_path") <(curl -fsS "http://127.0.0.1:$nginx_port$sample_path"); then
+  echo "http_bench: fleetmap serve and nginx answer $sample_path with different bytes" >&2
+  exit 1
+fi
+
+run_wrk() {  # NAME URL
+  echo "--- $1: wrk -t$wrk_threads -c$connections -d$duration --latency -s paths.lua $2" >&2
+  wrk -t"$wrk_threads" -c"$connections" -d"$duration" --latency -s "$work/paths.lua" "$2" | tee "$work/$1.wrk" >&2
+}
+run_wrk nginx "http://127.0.0.1:$nginx_port"
+run_wrk fleetmap "http://127.0.0.1:$serve_port"
+
+# wrk prints "Requests/sec:  N", "99%  1.23ms" under --latency, and error lines
+# ("Socket errors: ...", "Non-2xx or 3xx responses: N") only when there were any.
+rps() { awk '/^Requests\/sec:/ {print $2}' "$work/$1.wrk"; }
+p99() { awk '$1 == "99%" {print $2}' "$work/$1.wrk"; }
+errors() { grep -E "Socket errors|Non-2xx" "$work/$1.wrk" || true; }
+
+nginx_rps=$(rps nginx); serve_rps=$(rps fleetmap)
+ratio=$(awk -v a="$serve_rps" -v b="$nginx_rps" 'BEGIN { printf "%.3f", a / b }')
+blob_bytes=$(curl -fsS "http://127.0.0.1:$serve_port$sample_path" | wc -c)
+echo
+echo "http_bench: $((side * side)) tiles x $points points (sample blob $blob_bytes bytes), $connections connections, $duration each, loopback, $(nproc) cores shared with wrk"
+printf "  %-16s %12s req/s   p99 %s\n" "nginx (static)" "$nginx_rps" "$(p99 nginx)"
+printf "  %-16s %12s req/s   p99 %s\n" "fleetmap serve" "$serve_rps" "$(p99 fleetmap)"
+echo "  ratio fleetmap/nginx: $ratio (issue 5 asks >= 0.5)"
+status=0
+for name in nginx fleetmap; do
+  e=$(errors "$name")
+  if [[ -n "$e" ]]; then
+    echo "  ERRORS in $name run: $e"
+    status=1
+  fi
+done
+[[ $status -eq 0 ]] && echo "  errors: none"
+exit $status

@@ -1,0 +1,295 @@
+// fleetmap localize: replays a dataset through one localization method and
+// writes the trajectory (CSV with status columns, or TUM).
+//
+// The tile source is chosen here and injected into the localizer: a local
+// map database (--db) today; the HTTP client's cached source plugs in at
+// open_tile_source() with --server.
+//
+// Fault injection for robustness runs: --gnss-outage T,D hides GNSS fixes in
+// [T, T+D); --drop-scans T,D hides scans there; --hide-tiles IX,IY[;IX,IY]
+// makes those tiles missing from the map.
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <memory>
+#include <set>
+#include <string>
+#include <variant>
+
+#include <nlohmann/json.hpp>
+
+#include "localizer/localizer_pipeline.hpp"
+#include "localizer/trajectory_io.hpp"
+#include "mapserver/store_tile_source.hpp"
+#include "tools/cli_args.hpp"
+#include "tools/commands.hpp"
+#include "tools/dataset/dataset_reader.hpp"
+
+namespace fleetmap::tools {
+namespace {
+
+struct LocalizeOptions {
+  std::string dataset;
+  std::string db;
+  std::string map = "default";
+  std::string method = "ndt++";
+  std::string out;
+  std::string format = "csv";
+  std::string gnss_outage;  // "T,D"
+  std::string drop_scans;   // "T,D"
+  std::string hide_tiles;   // "ix,iy;ix,iy"
+  double duration_s = 0.0;  // 0: all
+  int threads = 2;
+  double ndt_covariance_scale = -1.0;
+  double leaf_m = -1.0;
+  bool no_deskew = false;
+  bool scans_at_start = false;
+  bool json = false;
+};
+
+// A TileSource that hides some tiles of another one (a missing-tile test).
+class HidingTileSource final : public TileSource {
+ public:
+  HidingTileSource(TileSource& inner, std::set<TileKey> hidden) : inner_(inner), hidden_(std::move(hidden)) {}
+  const MapInfo& map() const override { return inner_.map(); }
+  Result<std::shared_ptr<const LoadedTile>> fetch(TileKey key) override {
+    if (hidden_.count(key)) return NotFound("tile hidden by --hide-tiles");
+    return inner_.fetch(key);
+  }
+  Result<std::vector<TileKey>> keys_in(const TileKeyRange& range) override {
+    FLEETMAP_ASSIGN_OR_RETURN(std::vector<TileKey> keys, inner_.keys_in(range));
+    std::vector<TileKey> out;
+    for (const TileKey& k : keys) {
+      if (!hidden_.count(k)) out.push_back(k);
+    }
+    return out;
+  }
+
+ private:
+  TileSource& inner_;
+  std::set<TileKey> hidden_;
+};
+
+struct OpenedSource {
+  std::shared_ptr<TileStore> store;
+  std::unique_ptr<TileSource> source;
+};
+
+// The injection point for tile sources: a store today, the HTTP client later.
+Result<OpenedSource> open_tile_source(const LocalizeOptions& o) {
+  OpenedSource s;
+  FLEETMAP_ASSIGN_OR_RETURN(auto store, open_store_uri(o.db, /*create=*/false));
+  s.store = std::move(store);
+  FLEETMAP_ASSIGN_OR_RETURN(auto source, StoreTileSource::open(s.store, o.map));
+  s.source = std::move(source);
+  return s;
+}
+
+Result<std::pair<double, double>> parse_window(const std::string& text, const char* what) {
+  FLEETMAP_ASSIGN_OR_RETURN(auto v, parse_number_list(text, 2, 2, what));
+  if (!(v[1] >= 0.0)) return InvalidArgument(std::string(what) + ": duration must be >= 0");
+  return std::make_pair(v[0], v[0] + v[1]);
+}
+
+Status run_localize(const LocalizeOptions& o) {
+  const auto method = parse_method(o.method);
+  if (!method) return InvalidArgument("unknown method '" + o.method + "' (gnss, imu, ndt+, ndt++, ndt++w)");
+  TrajectoryFormat format;
+  if (o.format == "csv") {
+    format = TrajectoryFormat::kCsv;
+  } else if (o.format == "tum") {
+    format = TrajectoryFormat::kTum;
+  } else {
+    return InvalidArgument("--format must be csv or tum");
+  }
+  std::optional<std::pair<double, double>> gnss_outage, scan_drop;
+  if (!o.gnss_outage.empty()) {
+    FLEETMAP_ASSIGN_OR_RETURN(gnss_outage, parse_window(o.gnss_outage, "--gnss-outage"));
+  }
+  if (!o.drop_scans.empty()) {
+    FLEETMAP_ASSIGN_OR_RETURN(scan_drop, parse_window(o.drop_scans, "--drop-scans"));
+  }
+  std::set<TileKey> hidden;
+  if (!o.hide_tiles.empty()) {
+    std::size_t start = 0;
+    while (start <= o.hide_tiles.size()) {
+      const std::size_t end = std::min(o.hide_tiles.find(';', start), o.hide_tiles.size());
+      FLEETMAP_ASSIGN_OR_RETURN(TileKey key, parse_tile_key(o.hide_tiles.substr(start, end - start)));
+      hidden.insert(key);
+      start = end + 1;
+    }
+  }
+
+  FLEETMAP_ASSIGN_OR_RETURN(auto reader, dataset::DatasetReader::open(o.dataset));
+  const dataset::DatasetMetadata& meta = reader.metadata();
+
+  OpenedSource opened;
+  std::unique_ptr<HidingTileSource> hiding;
+  TileSource* tiles = nullptr;
+  GeoOrigin origin = meta.origin;
+  if (method_uses_map(*method)) {
+    if (o.db.empty()) return InvalidArgument(std::string("method ") + o.method + " needs --db MAP.db");
+    FLEETMAP_ASSIGN_OR_RETURN(opened, open_tile_source(o));
+    tiles = opened.source.get();
+    if (!hidden.empty()) {
+      hiding = std::make_unique<HidingTileSource>(*tiles, hidden);
+      tiles = hiding.get();
+    }
+    const GeoOrigin& mo = tiles->map().origin;
+    if (std::abs(mo.lat_deg - origin.lat_deg) > 1e-8 || std::abs(mo.lon_deg - origin.lon_deg) > 1e-8 ||
+        std::abs(mo.alt_m - origin.alt_m) > 1e-3) {
+      return FailedPrecondition("map '" + o.map + "' has another georeference than the dataset; import the "
+                                "dataset's prior map with `fleetmap import --dataset` so both share one frame");
+    }
+  }
+  FLEETMAP_ASSIGN_OR_RETURN(MapFrame frame, MapFrame::create(origin));
+
+  LocalizerSettings settings;
+  settings.method = *method;
+  settings.T_base_imu = meta.imu_to_base.as_isometry();
+  settings.T_base_lidar = meta.lidar_to_base.as_isometry();
+  settings.sweep_period_s = meta.lidar.sweep_period_s;
+  settings.ndt.num_threads = o.threads;
+  if (o.ndt_covariance_scale > 0.0) settings.ndt_covariance_scale = o.ndt_covariance_scale;
+  if (o.leaf_m > 0.0) settings.scan.leaf_size_m = o.leaf_m;
+  settings.scan.deskew = !o.no_deskew;
+  // The IMU's data-sheet noise when the dataset states it.
+  if (auto it = meta.noise.find("imu"); it != meta.noise.end()) {
+    const auto& n = it->second;
+    auto take = [&](const char* key, double& dst) {
+      if (auto f = n.find(key); f != n.end() && f->second > 0.0) dst = f->second;
+    };
+    // Inflated by 2: the filter's discretisation and unmodelled effects
+    // (vibration, lever arm dynamics) add to the white noise of the sheet.
+    take("gyro_noise_density_radps_sqrthz", settings.ukf.noise.gyro_noise_density);
+    take("accel_noise_density_mps2_sqrthz", settings.ukf.noise.accel_noise_density);
+    take("gyro_bias_random_walk_radps2_sqrthz", settings.ukf.noise.gyro_bias_random_walk);
+    take("accel_bias_random_walk_mps3_sqrthz", settings.ukf.noise.accel_bias_random_walk);
+    settings.ukf.noise.gyro_noise_density *= 2.0;
+    settings.ukf.noise.accel_noise_density *= 2.0;
+  }
+  FLEETMAP_ASSIGN_OR_RETURN(auto localizer, Localizer::create(settings, frame, tiles));
+
+  std::ofstream out(o.out, std::ios::binary);
+  if (!out) return InvalidArgument("cannot write " + o.out);
+  write_trajectory_header(out, format, o.method);
+
+  dataset::StreamOptions stream_options;
+  stream_options.scans_at_sweep_end = !o.scans_at_start;  // causal: a sweep is delivered when complete
+  auto stream = reader.stream(stream_options);
+  dataset::SensorMessage message;
+  const double t0 = reader.start_s();
+  const double t_end = o.duration_s > 0.0 ? t0 + o.duration_s : reader.end_s() + 1.0;
+  std::size_t scans = 0, outputs = 0, input_errors = 0, hidden_gnss = 0, hidden_scans = 0;
+  std::size_t status_counts[5] = {0, 0, 0, 0, 0};
+  double max_processing_s = 0.0, sum_processing_s = 0.0;
+  const auto wall_start = std::chrono::steady_clock::now();
+  double last_stamp = t0;
+  while (true) {
+    FLEETMAP_ASSIGN_OR_RETURN(bool more, stream->next(&message));
+    if (!more) break;
+    const double stamp = dataset::stamp_of(message);
+    if (stamp > t_end) break;
+    last_stamp = stamp;
+    Status st;
+    if (auto* imu = std::get_if<ImuSample>(&message)) {
+      st = localizer->on_imu(*imu);
+    } else if (auto* gnss = std::get_if<GnssFix>(&message)) {
+      if (gnss_outage && stamp >= gnss_outage->first && stamp < gnss_outage->second) {
+        ++hidden_gnss;
+        continue;
+      }
+      st = localizer->on_gnss(*gnss);
+    } else if (auto* wheel = std::get_if<WheelSpeed>(&message)) {
+      st = localizer->on_wheel(*wheel);
+    } else if (auto* scan = std::get_if<LidarScan>(&message)) {
+      if (scan_drop && stamp >= scan_drop->first && stamp < scan_drop->second) {
+        ++hidden_scans;
+        continue;
+      }
+      ++scans;
+      st = localizer->on_scan(*scan);
+    }
+    if (!st.ok()) {
+      // A malformed message is skipped and counted; the run goes on.
+      if (input_errors++ < 5) std::fprintf(stderr, "fleetmap localize: warning: %s\n", st.to_string().c_str());
+    }
+    for (const PoseEstimate& e : localizer->take_estimates()) {
+      write_trajectory_row(out, format, e);
+      ++outputs;
+      ++status_counts[static_cast<int>(e.status)];
+      max_processing_s = std::max(max_processing_s, e.processing_s);
+      sum_processing_s += e.processing_s;
+    }
+  }
+  out.flush();
+  if (!out) return Internal("writing " + o.out + " failed");
+  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
+  const double replayed_s = last_stamp - t0;
+
+  nlohmann::json summary = {
+      {"method", o.method},
+      {"out", o.out},
+      {"replayed_s", replayed_s},
+      {"wall_s", wall_s},
+      {"x_realtime", wall_s > 0.0 ? replayed_s / wall_s : 0.0},
+      {"scans", scans},
+      {"outputs", outputs},
+      {"resets", localizer->resets()},
+      {"input_errors", input_errors},
+      {"hidden_gnss_fixes", hidden_gnss},
+      {"hidden_scans", hidden_scans},
+      {"mean_processing_ms", outputs > 0 ? 1e3 * sum_processing_s / static_cast<double>(outputs) : 0.0},
+      {"max_processing_ms", 1e3 * max_processing_s},
+  };
+  nlohmann::json statuses;
+  for (int i = 0; i < 5; ++i) statuses[status_name(static_cast<LocalizerStatus>(i))] = status_counts[i];
+  summary["status_counts"] = statuses;
+  if (method_uses_map(*method)) {
+    const MapWindowStatus ms = localizer->map_status();
+    summary["map"] = {{"resident_tiles", ms.resident_tiles}, {"loads", ms.loads},       {"unloads", ms.unloads},
+                      {"failed_tiles", ms.failed_tiles},     {"target_cells", ms.target_cells}};
+  }
+  if (o.json) {
+    std::printf("%s\n", summary.dump(2).c_str());
+  } else {
+    std::printf("%s: %zu outputs over %.1f s in %.2f s wall (%.1fx real time), %d resets, mean %.2f ms per output\n",
+                o.method.c_str(), outputs, replayed_s, wall_s, wall_s > 0.0 ? replayed_s / wall_s : 0.0,
+                localizer->resets(), outputs > 0 ? 1e3 * sum_processing_s / static_cast<double>(outputs) : 0.0);
+    std::printf("status:");
+    for (int i = 0; i < 5; ++i) std::printf(" %s=%zu", status_name(static_cast<LocalizerStatus>(i)), status_counts[i]);
+    std::printf("\n");
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
+void add_localize_command(CLI::App& app, CommandContext& ctx) {
+  auto o = std::make_shared<LocalizeOptions>();
+  CLI::App* cmd = app.add_subcommand("localize", "Replay a dataset through a localization method; write the trajectory");
+  cmd->add_option("--dataset", o->dataset, "Dataset directory")->required();
+  cmd->add_option("--db", o->db, "Map database (needed by ndt+, ndt++, ndt++w)");
+  cmd->add_option("--map", o->map, "Map name in the database");
+  cmd->add_option("--method", o->method, "gnss | imu | ndt+ | ndt++ | ndt++w");
+  cmd->add_option("--out", o->out, "Trajectory file to write")->required();
+  cmd->add_option("--format", o->format, "csv (with status columns) or tum");
+  cmd->add_option("--duration", o->duration_s, "Replay only this many seconds (0: all)");
+  cmd->add_option("--threads", o->threads, "Matcher threads (0: all cores)")->check(CLI::NonNegativeNumber);
+  cmd->add_option("--ndt-covariance-scale", o->ndt_covariance_scale, "Scale of the NDT Hessian covariance");
+  cmd->add_option("--leaf", o->leaf_m, "Scan downsampling leaf in metres");
+  cmd->add_flag("--no-deskew", o->no_deskew, "Match sweeps as they come, without motion correction");
+  cmd->add_flag("--scans-at-start", o->scans_at_start,
+                "Deliver each sweep at its first point's stamp (non-causal) instead of when it is complete");
+  cmd->add_option("--gnss-outage", o->gnss_outage, "Hide GNSS fixes in [T, T+D): T,D seconds");
+  cmd->add_option("--drop-scans", o->drop_scans, "Hide scans in [T, T+D): T,D seconds");
+  cmd->add_option("--hide-tiles", o->hide_tiles, "Tiles to treat as missing: IX,IY[;IX,IY...]");
+  cmd->add_flag("--json", o->json, "Print the run summary as JSON");
+  cmd->callback([o, &ctx] {
+    const Status s = run_localize(*o);
+    if (!s.ok()) ctx.exit_code = report_failure("localize", s);
+  });
+}
+
+}  // namespace fleetmap::tools

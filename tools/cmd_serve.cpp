@@ -1,0 +1,133 @@
+// fleetmap serve: the HTTP map server (api/api_server.hpp) over a store.
+// SIGINT/SIGTERM stop it gracefully: the listener closes, requests in flight
+// finish, then the process exits 0.
+#include <pthread.h>
+#include <signal.h>
+
+#include <iostream>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "api/api_server.hpp"
+#include "tools/cli_args.hpp"
+#include "tools/commands.hpp"
+
+namespace fleetmap::tools {
+namespace {
+
+struct ServeOptions {
+  std::string db;
+  std::string listen = "127.0.0.1:8080";
+  std::size_t threads = 64;
+  bool open_reads = false;
+  std::vector<std::string> open_maps;
+  std::string access_log = "-";
+  std::string assets;
+  double max_body_mb = 64.0;
+  double max_radius_m = 2000.0;
+  std::size_t max_tiles = 2500;
+  int timeout_s = 10;
+};
+
+Result<std::pair<std::string, int>> parse_listen(const std::string& text) {
+  const auto colon = text.rfind(':');
+  if (colon == std::string::npos || colon == 0 || colon + 1 >= text.size()) {
+    return InvalidArgument("--listen must be HOST:PORT, got '" + text + "'");
+  }
+  std::string host = text.substr(0, colon);
+  if (host.size() > 2 && host.front() == '[' && host.back() == ']') host = host.substr(1, host.size() - 2);
+  int port = 0;
+  try {
+    std::size_t used = 0;
+    port = std::stoi(text.substr(colon + 1), &used);
+    if (used != text.size() - colon - 1) throw std::invalid_argument("trailing");
+  } catch (const std::exception&) {
+    return InvalidArgument("--listen port must be a number, got '" + text + "'");
+  }
+  if (port < 0 || port > 65535) return InvalidArgument("--listen port must be in [0, 65535]");
+  return std::make_pair(host, port);
+}
+
+Status run_serve(const ServeOptions& o) {
+  FLEETMAP_ASSIGN_OR_RETURN(const auto host_port, parse_listen(o.listen));
+  if (!(o.max_body_mb > 0.0) || o.max_body_mb > 4096.0) return InvalidArgument("--max-body-mb must be in (0, 4096]");
+  FLEETMAP_ASSIGN_OR_RETURN(std::unique_ptr<TileStore> store, open_store_uri(o.db, /*create=*/false));
+
+  api::ApiServerSettings settings;
+  settings.host = host_port.first;
+  settings.port = host_port.second;
+  settings.threads = o.threads;
+  settings.open_reads = o.open_reads;
+  settings.open_read_maps = {o.open_maps.begin(), o.open_maps.end()};
+  settings.access_log = o.access_log;
+  settings.assets_dir = o.assets;
+  settings.max_body_bytes = static_cast<std::size_t>(o.max_body_mb * 1024.0 * 1024.0);
+  settings.max_radius_m = o.max_radius_m;
+  settings.max_tiles_per_query = o.max_tiles;
+  settings.read_timeout_s = o.timeout_s;
+  settings.write_timeout_s = o.timeout_s;
+
+  // Signals go to one waiting thread, never into a handler that would have to
+  // be async-signal-safe: block them here, before any server thread exists.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGUSR1);  // our own "server ended, stop waiting"
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  api::ApiServer server(std::shared_ptr<TileStore>(std::move(store)), settings);
+  FLEETMAP_RETURN_IF_ERROR(server.bind());
+  std::cerr << "fleetmap serve: listening on http://" << settings.host << ":" << server.port()
+            << " (threads " << settings.threads << ", reads "
+            << (settings.open_reads ? "open" : settings.open_read_maps.empty() ? "need a token" : "open for some maps")
+            << ")" << std::endl;
+
+  std::thread signal_waiter([&server, signals] {
+    int received = 0;
+    sigwait(&signals, &received);
+    if (received != SIGUSR1) {
+      std::cerr << "fleetmap serve: " << (received == SIGINT ? "SIGINT" : "SIGTERM")
+                << ", finishing requests in flight" << std::endl;
+    }
+    server.stop();
+  });
+  const Status served = server.run();
+  pthread_kill(signal_waiter.native_handle(), SIGUSR1);
+  signal_waiter.join();
+  std::cerr << "fleetmap serve: stopped" << std::endl;
+  return served;
+}
+
+}  // namespace
+
+void add_serve_command(CLI::App& app, CommandContext& ctx) {
+  auto options = std::make_shared<ServeOptions>();
+  CLI::App* cmd = app.add_subcommand("serve", "Serve a map store over HTTP (JSON API under /api/v1)");
+  cmd->add_option("--db", options->db, "Map store (SQLite file)")->required();
+  cmd->add_option("--listen", options->listen, "HOST:PORT to listen on (port 0: any free port)")
+      ->capture_default_str();
+  cmd->add_option("--threads", options->threads, "Worker threads = concurrent connections served")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1024));
+  cmd->add_flag("--open-reads", options->open_reads, "Allow reads of every map without a token");
+  cmd->add_option("--open-map", options->open_maps, "Allow reads of this map without a token (repeatable)");
+  cmd->add_option("--access-log", options->access_log, "JSON-lines access log: '-' stdout, 'off', or a file")
+      ->capture_default_str();
+  cmd->add_option("--assets", options->assets, "Directory served at / (the dashboard)");
+  cmd->add_option("--max-body-mb", options->max_body_mb, "Largest request body accepted (413 beyond)")
+      ->capture_default_str();
+  cmd->add_option("--max-radius-m", options->max_radius_m, "Largest radius of a tile query")->capture_default_str();
+  cmd->add_option("--max-tiles", options->max_tiles, "Most tiles one query may cover")->capture_default_str();
+  cmd->add_option("--timeout-s", options->timeout_s, "Read and write timeout per request")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 3600));
+  cmd->callback([options, &ctx] {
+    const Status status = run_serve(*options);
+    if (!status.ok()) ctx.exit_code = report_failure("serve", status);
+  });
+}
+
+}  // namespace fleetmap::tools

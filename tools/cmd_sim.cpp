@@ -1,0 +1,88 @@
+// fleetmap sim: generate a simulated urban delivery-robot recording as a
+// dataset directory (docs/dataset-format.md). A thin CLI over
+// sim::run_simulation (tools/sim/dataset_simulation.hpp).
+#include <cstdio>
+#include <memory>
+#include <string>
+
+#include "tools/commands.hpp"
+#include "tools/sim/dataset_simulation.hpp"
+
+namespace fleetmap::tools {
+
+namespace {
+
+struct SimOptions {
+  sim::SimulationSettings settings;
+  double duration_s = 0.0;
+  int laps = 0;
+  bool no_actors = false;
+  bool no_truth_scene = false;
+  bool no_compression = false;
+  bool quiet = false;
+};
+
+Status run_sim(SimOptions& o) {
+  sim::SimulationSettings& s = o.settings;
+  if (o.duration_s < 0.0) return InvalidArgument("--duration must be >= 0");
+  if (o.laps < 0) return InvalidArgument("--laps must be >= 0");
+  if (s.corrupt_regions < 0 || s.changed_regions < 0) return InvalidArgument("--corrupt and --change must be >= 0");
+  s.trajectory.duration_s = o.duration_s;
+  s.trajectory.laps = o.laps;
+  s.moving_actors = !o.no_actors;
+  s.write_truth_scene = !o.no_truth_scene;
+  s.scan_encoding.compress = !o.no_compression;
+  const bool quiet = o.quiet;
+  FLEETMAP_ASSIGN_OR_RETURN(const sim::SimulationReport r, sim::run_simulation(s, [quiet](const std::string& line) {
+                              if (!quiet) std::fprintf(stderr, "sim: %s\n", line.c_str());
+                            }));
+  std::printf("dataset          %s\n", s.out_dir.c_str());
+  std::printf("seeds            run %llu, world %llu\n", static_cast<unsigned long long>(s.seed),
+              static_cast<unsigned long long>(s.world_seed));
+  std::printf("run              %.1f s, %.0f m driven, %d lap(s) of %.0f m (%.0f s per lap, cruise %.2f m/s)\n",
+              r.duration_s, r.distance_m, r.laps, r.lap_length_m, r.lap_time_s, r.cruise_speed_mps);
+  std::printf("lidar            %zu scans, %llu points (%.0f per scan), scans.bin %.1f MB (%.2f B/point)\n", r.scans,
+              static_cast<unsigned long long>(r.scan_points),
+              r.scans ? static_cast<double>(r.scan_points) / static_cast<double>(r.scans) : 0.0,
+              static_cast<double>(r.scan_bytes) / 1e6,
+              r.scan_points ? static_cast<double>(r.scan_bytes) / static_cast<double>(r.scan_points) : 0.0);
+  std::printf("imu / wheel      %zu / %zu samples\n", r.imu_samples, r.wheel_samples);
+  std::printf("gnss             %zu fixes, %zu outages, %zu fixes with multipath\n", r.gnss_fixes, r.gnss_outages,
+              r.gnss_multipath_fixes);
+  std::printf("ground truth     %zu poses\n", r.ground_truth_poses);
+  std::printf("prior map        %llu points\n", static_cast<unsigned long long>(r.prior_map_points));
+  std::printf("truth            %zu corrupted, %zu changed regions, %zu moving actors, current scene %llu points\n",
+              r.corruptions, r.changes, r.actors, static_cast<unsigned long long>(r.truth_scene_points));
+  std::printf("size             %.1f MB\n", static_cast<double>(r.dataset_bytes) / 1e6);
+  std::printf("timing          ");
+  for (const auto& t : r.timings) std::printf(" %s %.1f s (cpu %.1f s),", t.stage.c_str(), t.seconds, t.cpu_seconds);
+  std::printf(" total %.1f s wall, %.1f s cpu\n", r.total_s, r.total_cpu_s);
+  return Status::Ok();
+}
+
+}  // namespace
+
+void add_sim_command(CLI::App& app, CommandContext& ctx) {
+  auto opts = std::make_shared<SimOptions>();
+  CLI::App* cmd = app.add_subcommand("sim", "Simulate an urban delivery-robot run and write it as a dataset");
+  sim::SimulationSettings& s = opts->settings;
+  cmd->add_option("--out", s.out_dir, "Output dataset directory")->required();
+  cmd->add_option("--seed", s.seed, "Run seed: sensor noise (default 1)");
+  cmd->add_option("--world-seed", s.world_seed, "World seed: district, scenario regions, survey (default 1)");
+  cmd->add_option("--duration", opts->duration_s, "Run length in seconds (default: the laps, about 800 s each)");
+  cmd->add_option("--laps", opts->laps, "Laps of the loop (default 1, or as many as --duration needs)");
+  cmd->add_option("--corrupt", s.corrupt_regions, "Map regions to corrupt (points removed or noise added)");
+  cmd->add_option("--change", s.changed_regions, "World regions changed after the survey");
+  cmd->add_flag("--no-actors", opts->no_actors, "No moving cars or pedestrians in the scans");
+  cmd->add_flag("--no-truth-scene", opts->no_truth_scene, "Skip truth/current_scene.pcd (saves a second survey)");
+  cmd->add_flag("--no-compression", opts->no_compression, "Store scans without zstd");
+  cmd->add_option("--threads", s.max_threads, "Worker threads (default: all cores)");
+  cmd->add_flag("--overwrite", s.overwrite, "Replace a dataset already in --out");
+  cmd->add_flag("--quiet", opts->quiet, "No progress on stderr");
+  cmd->callback([opts, &ctx] {
+    const Status st = run_sim(*opts);
+    if (!st.ok()) ctx.exit_code = report_failure("sim", st);
+  });
+}
+
+}  // namespace fleetmap::tools

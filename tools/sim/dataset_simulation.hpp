@@ -1,0 +1,100 @@
+// The whole simulated recording, end to end: world -> scenario -> survey
+// (prior map, corrupted as asked) -> trajectory -> IMU / GNSS / wheel /
+// ground truth -> lidar sweeps (against the current world with moving
+// actors) -> truth -> a dataset directory (docs/dataset-format.md).
+// `fleetmap sim` is a thin CLI over run_simulation().
+//
+// Seeds: the world, the scenario (regions) and the survey depend only on
+// `world_seed` and the scenario switches, so runs with different `seed`s
+// drive the same world with the same map; every sensor's noise depends on
+// `seed`. Each sweep draws its noise from derive_seed(seed, sweep index), so
+// sweeps can be simulated in parallel and the bytes do not depend on the
+// thread count.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <string>
+
+#include "storage/status.hpp"
+#include "storage/tile_store.hpp"
+#include "tools/dataset/scan_codec.hpp"
+#include "tools/sim/gnss_model.hpp"
+#include "tools/sim/imu_model.hpp"
+#include "tools/sim/lidar_model.hpp"
+#include "tools/sim/scenario.hpp"
+#include "tools/sim/survey.hpp"
+#include "tools/sim/trajectory.hpp"
+#include "tools/sim/wheel_model.hpp"
+#include "tools/sim/world.hpp"
+
+namespace fleetmap::sim {
+
+struct SimulationSettings {
+  std::string out_dir;
+  std::uint64_t seed = 1;        // the run: sensor noise
+  std::uint64_t world_seed = 1;  // the district, the scenario regions, the survey
+  int corrupt_regions = 0;
+  int changed_regions = 0;
+  bool moving_actors = true;
+  bool overwrite = false;
+  bool write_truth_scene = true;  // truth/current_scene.pcd (a second survey)
+  // Georeference of the map frame (default: Beijing Yizhuang, where the JD
+  // robot of the paper's dataset drove).
+  GeoOrigin origin{39.7923, 116.5053, 30.0};
+  // Sensor mounts on the robot (base: on the ground, x forward).
+  Eigen::Vector3d lidar_in_base_m = Eigen::Vector3d(0.25, 0.0, 1.05);
+  Eigen::Vector3d imu_in_base_m = Eigen::Vector3d(-0.10, 0.05, 0.30);
+  double ground_truth_rate_hz = 100.0;
+  int max_threads = 0;  // 0 = all cores
+  WorldConfig world;
+  TrajectoryConfig trajectory;
+  ImuModelConfig imu;
+  GnssModelConfig gnss;
+  WheelModelConfig wheel;
+  LidarConfig lidar = vlp16_config();
+  SurveyConfig survey;
+  ScenarioConfig scenario;
+  dataset::ScanEncodeOptions scan_encoding;
+};
+
+struct StageTime {
+  std::string stage;
+  double seconds = 0.0;      // wall clock
+  double cpu_seconds = 0.0;  // process CPU (all threads): the figure that does
+                             // not depend on what else the machine is running
+};
+
+struct SimulationReport {
+  std::vector<StageTime> timings;
+  double total_s = 0.0;
+  double total_cpu_s = 0.0;
+  double duration_s = 0.0;
+  double distance_m = 0.0;
+  double lap_length_m = 0.0;
+  double lap_time_s = 0.0;
+  double cruise_speed_mps = 0.0;
+  int laps = 0;
+  std::size_t scans = 0;
+  std::uint64_t scan_points = 0;
+  std::uint64_t scan_bytes = 0;
+  std::size_t imu_samples = 0;
+  std::size_t gnss_fixes = 0;
+  std::size_t gnss_outages = 0;
+  std::size_t gnss_multipath_fixes = 0;
+  std::size_t wheel_samples = 0;
+  std::size_t ground_truth_poses = 0;
+  std::uint64_t prior_map_points = 0;
+  std::uint64_t truth_scene_points = 0;
+  std::size_t corruptions = 0;
+  std::size_t changes = 0;
+  std::size_t actors = 0;
+  std::uint64_t dataset_bytes = 0;
+};
+
+// Progress lines ("survey: 120000 points") for the CLI; may be empty.
+using ProgressFunction = std::function<void(const std::string&)>;
+
+Result<SimulationReport> run_simulation(const SimulationSettings& settings, const ProgressFunction& progress = {});
+
+}  // namespace fleetmap::sim

@@ -1,0 +1,100 @@
+// Scenarios: what differs between the prior map and the world the robot drives in.
+//
+//  - Corruption (`--corrupt K`): K regions of the *map* are damaged after the
+//    survey, as in the paper's Fig. 2: their points removed, or strong noise
+//    added (points displaced by N(0, corrupt_noise_std_m) and spurious points
+//    scattered through the region's volume) so NDT cannot match there. The
+//    world itself is unchanged.
+//  - Change (`--change K`): the *world* changes after the survey, so the map
+//    is outdated there: a new wall or construction hoarding on the sidewalk,
+//    a removed building (with its facade detail), parked cars moved along a
+//    curb. The kinds cycle in that order.
+//  - Moving actors: cars and pedestrians in the run's scans (never in the map).
+//
+// Regions are placed along the route (oriented along it, about a tile or two
+// long), away from the start (where localizers initialise) and from each other.
+// Everything is a pure function of the surveyed world and ScenarioConfig.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json_fwd.hpp>
+
+#include "storage/status.hpp"
+#include "tools/sim/actors.hpp"
+#include "tools/sim/survey.hpp"
+#include "tools/sim/world.hpp"
+
+namespace fleetmap::sim {
+
+enum class RegionKind : std::uint8_t {
+  kCorruptRemoved = 0,  // map points deleted
+  kCorruptNoise,        // map points displaced + spurious points
+  kChangeAdded,         // a structure exists now that the map lacks (wall, hoarding)
+  kChangeRemoved,       // a structure in the map is gone (building demolished)
+  kChangeMoved,         // parked cars moved: some gone, some new
+};
+const char* region_kind_name(RegionKind kind);  // "corrupt_removed", ...
+
+struct AffectedRegion {
+  std::uint32_t id = 0;
+  RegionKind kind = RegionKind::kCorruptRemoved;
+  OrientedBox2d area;           // map frame; z range included
+  double route_s_m = 0.0;       // arc length of the route point at its centre
+  std::vector<std::uint32_t> added_primitive_ids;    // in Scenario::current_world
+  std::vector<std::uint32_t> removed_primitive_ids;  // from the surveyed world
+  std::string description;
+};
+
+struct ScenarioConfig {
+  std::uint64_t seed = 1;        // suggest derive_seed(world_seed, ...) so laps/robots share it
+  int corrupt_count = 0;
+  int change_count = 0;
+  bool moving_actors = true;
+  ActorConfig actors;
+  double corrupt_length_m = 40.0;      // along the route
+  double corrupt_width_m = 40.0;       // across: street, sidewalks and facades
+  double corrupt_noise_std_m = 0.6;
+  double corrupt_spurious_per_m3 = 0.5;  // for kCorruptNoise
+  double change_length_m = 30.0;
+  double start_clearance_m = 60.0;     // no region within this arc length of the start
+  double min_gap_m = 40.0;             // between regions along the route
+};
+
+struct Scenario {
+  World current_world;                      // the world at run time (changes applied)
+  std::vector<AffectedRegion> corruptions;  // of the map
+  std::vector<AffectedRegion> changes;      // of the world
+  std::vector<MovingActor> actors;          // empty when moving_actors is off
+};
+
+// kInvalidArgument for negative counts or when the route is too short to
+// place the regions apart; otherwise the scenario.
+Result<Scenario> make_scenario(const World& surveyed_world, const ScenarioConfig& config);
+
+// Applies the corruptions to survey output, chunk by chunk, as a filter
+// between run_survey and the PCD writer: points inside kCorruptRemoved
+// regions are dropped, inside kCorruptNoise displaced; the spurious points of
+// noise regions come from spurious_points() (once). Deterministic per point
+// (noise keyed on the point's quantised position) so chunking does not matter.
+class MapCorruptor {
+ public:
+  MapCorruptor(std::vector<AffectedRegion> corruptions, const ScenarioConfig& config);
+  void apply(std::vector<MapPoint>& chunk) const;
+  std::vector<MapPoint> spurious_points() const;
+  // Convenience: wraps a sink so chunks pass through apply() first.
+  MapPointSink wrap(MapPointSink sink) const;
+
+ private:
+  std::vector<AffectedRegion> regions_;
+  ScenarioConfig config_;
+};
+
+// The scenario's truth, for the dataset (regions with kind, box, corners,
+// primitive ids; actor count). The dense current-scene cloud is produced
+// separately by run_survey on current_world.
+nlohmann::json scenario_truth_to_json(const Scenario& scenario);
+
+}  // namespace fleetmap::sim
