@@ -11,6 +11,8 @@
 //    corner; z relative to the map origin), lossless; VIEWPOINT carries the
 //    tile origin as its translation so PCL's sensor_origin_ puts it back.
 // intensity is 0 for tiles stored without intensity.
+// The bytes come from mapserver's PcdWriter (in-memory sink), the project's
+// one PCD writer; this file only maps a tile and its frame onto it.
 #pragma once
 
 #include <string>
@@ -26,6 +28,6 @@ struct TileOriginMap {
   double x_m = 0.0, y_m = 0.0, z_m = 0.0;
 };
 
-std::string write_pcd_binary(const TileCloud& cloud, const TileOriginMap& tile_origin, PcdFrame frame);
+Result<std::string> write_pcd_binary(const TileCloud& cloud, const TileOriginMap& tile_origin, PcdFrame frame);
 
 }  // namespace fleetmap::api

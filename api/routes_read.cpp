@@ -113,11 +113,12 @@ void serve_blob(const httplib::Request& req, httplib::Response& res, const Reque
   auto cloud = decode_tile(blob->bytes);
   if (!cloud.ok()) return send_error(res, cloud.status().with_context("stored blob"));
   const Eigen::Vector3d origin = ctx.map->grid.origin(key);
-  std::string body = write_pcd_binary(*cloud, {origin.x(), origin.y(), origin.z()}, frame);
-  state.metrics->add_tile_bytes(body.size());
+  auto body = write_pcd_binary(*cloud, {origin.x(), origin.y(), origin.z()}, frame);
+  if (!body.ok()) return send_error(res, body.status());
+  state.metrics->add_tile_bytes(body->size());
   res.set_header("Content-Disposition", "attachment; filename=\"tile_" + std::to_string(key.ix) + "_" +
                                             std::to_string(key.iy) + ".pcd\"");
-  res.set_content(std::move(body), "application/x-pcd");
+  res.set_content(std::move(*body), "application/x-pcd");
 }
 
 json tile_entry(const std::string& map_name, const MapContext& map, const TileVersionInfo& head) {

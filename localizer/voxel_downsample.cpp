@@ -10,6 +10,8 @@
 
 namespace fleetmap {
 
+// Not shared with mapserver/voxel_downsample: same sort-of-packed-keys idea, but this one drops non-finite points, uses VoxelKey's range and an anchored centroid on Vector3f for the per-scan hot path, while mapserver's averages intensity in place on TilePoint and reports kOutOfRange.
+
 Result<std::vector<Eigen::Vector3f>> voxel_downsample(const std::vector<Eigen::Vector3f>& points_m,
                                                       double leaf_size_m) {
   if (!(leaf_size_m > 0.0) || !std::isfinite(leaf_size_m)) {

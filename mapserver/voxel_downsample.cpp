@@ -6,6 +6,8 @@
 
 namespace fleetmap {
 
+// Not shared with localizer/voxel_downsample: same sort-of-packed-keys idea, but this one averages intensity in place on TilePoint per tile and reports kOutOfRange, while the localizer's drops non-finite points on Vector3f in its per-scan hot path (and mapserver must not depend on localizer).
+
 namespace {
 constexpr std::int64_t kAxisBias = std::int64_t{1} << 20;
 constexpr std::int64_t kAxisMax = (std::int64_t{1} << 21) - 1;
@@ -25,9 +27,16 @@ Status VoxelDownsampler::apply(std::vector<TilePoint>& points) {
   const double inv = 1.0 / voxel_m_;
   for (std::size_t i = 0; i < points.size(); ++i) {
     const TilePoint& p = points[i];
-    const std::int64_t v[3] = {static_cast<std::int64_t>(std::floor(static_cast<double>(p.x_m) * inv)) + kAxisBias,
-                               static_cast<std::int64_t>(std::floor(static_cast<double>(p.y_m) * inv)) + kAxisBias,
-                               static_cast<std::int64_t>(std::floor(static_cast<double>(p.z_m) * inv)) + kAxisBias};
+    // Casting floor(NaN) or a huge value to an integer is undefined: refuse first.
+    const double limit = static_cast<double>(kAxisBias);
+    const double sx = static_cast<double>(p.x_m) * inv, sy = static_cast<double>(p.y_m) * inv,
+                 sz = static_cast<double>(p.z_m) * inv;
+    if (!(std::abs(sx) < limit && std::abs(sy) < limit && std::abs(sz) < limit)) {
+      return OutOfRange("point not finite or too far for voxel downsampling");
+    }
+    const std::int64_t v[3] = {static_cast<std::int64_t>(std::floor(sx)) + kAxisBias,
+                               static_cast<std::int64_t>(std::floor(sy)) + kAxisBias,
+                               static_cast<std::int64_t>(std::floor(sz)) + kAxisBias};
     for (std::int64_t c : v) {
       if (c < 0 || c > kAxisMax) return OutOfRange("voxel index out of range: point too far for voxel size");
     }

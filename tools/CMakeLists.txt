@@ -15,6 +15,7 @@ add_executable(fleetmap
   cmd_token.cpp
   cmd_sim.cpp
   cmd_dataset.cpp
+  cmd_import_kitti.cpp
   cmd_localize.cpp
   cmd_eval.cpp
 )

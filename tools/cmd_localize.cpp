@@ -2,8 +2,10 @@
 // writes the trajectory (CSV with status columns, or TUM).
 //
 // The tile source is chosen here and injected into the localizer: a local
-// map database (--db) today; the HTTP client's cached source plugs in at
-// open_tile_source() with --server.
+// map database (--db), or a map server (--server) through the robot-side
+// TileClient (api/tile_client.hpp: memory LRU, optional disk cache, ETag
+// revalidation, prefetch along the motion, offline mode). Both give the same
+// trajectory: the localizer sees the same tiles either way.
 //
 // Fault injection for robustness runs: --gnss-outage T,D hides GNSS fixes in
 // [T, T+D); --drop-scans T,D hides scans there; --hide-tiles IX,IY[;IX,IY]
@@ -11,14 +13,17 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <memory>
+#include <optional>
 #include <set>
 #include <string>
 #include <variant>
 
 #include <nlohmann/json.hpp>
 
+#include "api/tile_client.hpp"
 #include "localizer/localizer_pipeline.hpp"
 #include "localizer/trajectory_io.hpp"
 #include "mapserver/store_tile_source.hpp"
@@ -32,6 +37,9 @@ namespace {
 struct LocalizeOptions {
   std::string dataset;
   std::string db;
+  std::string server;     // http://HOST:PORT (instead of --db)
+  std::string token;      // bearer secret; default: $FLEETMAP_TOKEN
+  std::string cache_dir;  // the client's on-disk tile cache (optional)
   std::string map = "default";
   std::string method = "ndt++";
   std::string out;
@@ -74,17 +82,74 @@ class HidingTileSource final : public TileSource {
 struct OpenedSource {
   std::shared_ptr<TileStore> store;
   std::unique_ptr<TileSource> source;
+  api::TileClient* client = nullptr;  // == source when it came from --server
 };
 
-// The injection point for tile sources: a store today, the HTTP client later.
-Result<OpenedSource> open_tile_source(const LocalizeOptions& o) {
+// The injection point for tile sources: the store itself (--db) or the map
+// server through the robot-side client (--server).
+Result<OpenedSource> open_tile_source(const LocalizeOptions& o, double prefetch_corridor_m) {
   OpenedSource s;
+  if (!o.server.empty()) {
+    api::TileClientSettings settings;
+    settings.server_url = o.server;
+    settings.map_name = o.map;
+    settings.token = o.token;
+    if (settings.token.empty()) {
+      if (const char* env = std::getenv("FLEETMAP_TOKEN")) settings.token = env;
+    }
+    settings.disk_cache_dir = o.cache_dir;
+    settings.prefetch_corridor_m = prefetch_corridor_m;
+    FLEETMAP_ASSIGN_OR_RETURN(auto client, api::TileClient::connect(std::move(settings)));
+    s.client = client.get();
+    s.source = std::move(client);
+    return s;
+  }
   FLEETMAP_ASSIGN_OR_RETURN(auto store, open_store_uri(o.db, /*create=*/false));
   s.store = std::move(store);
   FLEETMAP_ASSIGN_OR_RETURN(auto source, StoreTileSource::open(s.store, o.map));
   s.source = std::move(source);
   return s;
 }
+
+// Feeds the client's prefetch from the localizer's own output: the velocity
+// is the difference of the last two estimates (every method emits poses, not
+// all of them have a filter state). The map window loads tiles within its
+// load radius of the robot, so the prefetch corridor is that radius: the
+// tiles fetched along the path ahead are the ones the window will ask for
+// next, and the localizer's fetch() finds them in memory.
+// Re-posted only after the robot moved a few metres, like the window's own
+// re-plan, so the server sees one index query per few metres, not per scan.
+class MotionPrefetcher {
+ public:
+  MotionPrefetcher(api::TileClient& client, double horizon_s, double repost_distance_m)
+      : client_(client), horizon_s_(horizon_s), repost_distance_m_(repost_distance_m) {}
+
+  void on_estimate(const PoseEstimate& e) {
+    if (e.status == LocalizerStatus::kInitializing || !e.position_m.allFinite()) return;
+    const Eigen::Vector2d p = e.position_m.head<2>();
+    // A reset jumps the pose: the difference across it is no velocity.
+    if (e.status == LocalizerStatus::kRelocalized) have_last_ = false;
+    if (have_last_ && e.stamp_s > last_stamp_s_) {
+      const Eigen::Vector2d v = (p - last_position_) / (e.stamp_s - last_stamp_s_);
+      if (!have_posted_ || (p - posted_position_).norm() >= repost_distance_m_) {
+        client_.prefetch_along(p, v, horizon_s_);
+        posted_position_ = p;
+        have_posted_ = true;
+      }
+    }
+    last_position_ = p;
+    last_stamp_s_ = e.stamp_s;
+    have_last_ = true;
+  }
+
+ private:
+  api::TileClient& client_;
+  const double horizon_s_;
+  const double repost_distance_m_;
+  Eigen::Vector2d last_position_ = Eigen::Vector2d::Zero(), posted_position_ = Eigen::Vector2d::Zero();
+  double last_stamp_s_ = 0.0;
+  bool have_last_ = false, have_posted_ = false;
+};
 
 Result<std::pair<double, double>> parse_window(const std::string& text, const char* what) {
   FLEETMAP_ASSIGN_OR_RETURN(auto v, parse_number_list(text, 2, 2, what));
@@ -128,10 +193,17 @@ Status run_localize(const LocalizeOptions& o) {
   std::unique_ptr<HidingTileSource> hiding;
   TileSource* tiles = nullptr;
   GeoOrigin origin = meta.origin;
+  const LocalizerSettings defaults;
+  std::optional<MotionPrefetcher> prefetcher;
   if (method_uses_map(*method)) {
-    if (o.db.empty()) return InvalidArgument(std::string("method ") + o.method + " needs --db MAP.db");
-    FLEETMAP_ASSIGN_OR_RETURN(opened, open_tile_source(o));
+    if (o.db.empty() == o.server.empty()) {
+      return InvalidArgument(std::string("method ") + o.method + " needs a map: --db MAP.db or --server URL");
+    }
+    FLEETMAP_ASSIGN_OR_RETURN(opened, open_tile_source(o, defaults.window.load_radius_m));
     tiles = opened.source.get();
+    if (opened.client) {
+      prefetcher.emplace(*opened.client, /*horizon_s=*/10.0, defaults.window.replan_distance_m);
+    }
     if (!hidden.empty()) {
       hiding = std::make_unique<HidingTileSource>(*tiles, hidden);
       tiles = hiding.get();
@@ -145,7 +217,7 @@ Status run_localize(const LocalizeOptions& o) {
   }
   FLEETMAP_ASSIGN_OR_RETURN(MapFrame frame, MapFrame::create(origin));
 
-  LocalizerSettings settings;
+  LocalizerSettings settings = defaults;
   settings.method = *method;
   settings.T_base_imu = meta.imu_to_base.as_isometry();
   settings.T_base_lidar = meta.lidar_to_base.as_isometry();
@@ -216,6 +288,7 @@ Status run_localize(const LocalizeOptions& o) {
       if (input_errors++ < 5) std::fprintf(stderr, "fleetmap localize: warning: %s\n", st.to_string().c_str());
     }
     for (const PoseEstimate& e : localizer->take_estimates()) {
+      if (prefetcher) prefetcher->on_estimate(e);
       write_trajectory_row(out, format, e);
       ++outputs;
       ++status_counts[static_cast<int>(e.status)];
@@ -251,6 +324,19 @@ Status run_localize(const LocalizeOptions& o) {
     summary["map"] = {{"resident_tiles", ms.resident_tiles}, {"loads", ms.loads},       {"unloads", ms.unloads},
                       {"failed_tiles", ms.failed_tiles},     {"target_cells", ms.target_cells}};
   }
+  if (opened.client) {
+    const api::TileClientStats cs = opened.client->stats();
+    summary["tile_client"] = {{"server", o.server},
+                              {"online", !opened.client->degraded()},
+                              {"downloads", cs.downloads},
+                              {"bytes_downloaded", cs.bytes_downloaded},
+                              {"memory_hits", cs.memory_hits},
+                              {"revalidated", cs.revalidated},
+                              {"disk_hits", cs.disk_hits},
+                              {"prefetched", cs.prefetched},
+                              {"offline_served", cs.offline_served},
+                              {"failures", cs.failures}};
+  }
   if (o.json) {
     std::printf("%s\n", summary.dump(2).c_str());
   } else {
@@ -260,6 +346,16 @@ Status run_localize(const LocalizeOptions& o) {
     std::printf("status:");
     for (int i = 0; i < 5; ++i) std::printf(" %s=%zu", status_name(static_cast<LocalizerStatus>(i)), status_counts[i]);
     std::printf("\n");
+    if (opened.client) {
+      const api::TileClientStats cs = opened.client->stats();
+      std::printf("tiles from %s: %llu downloads (%.1f KiB), %llu prefetched, %llu memory hits, %llu revalidated, "
+                  "%llu from disk, %llu served offline, %llu failures\n",
+                  o.server.c_str(), static_cast<unsigned long long>(cs.downloads),
+                  static_cast<double>(cs.bytes_downloaded) / 1024.0, static_cast<unsigned long long>(cs.prefetched),
+                  static_cast<unsigned long long>(cs.memory_hits), static_cast<unsigned long long>(cs.revalidated),
+                  static_cast<unsigned long long>(cs.disk_hits), static_cast<unsigned long long>(cs.offline_served),
+                  static_cast<unsigned long long>(cs.failures));
+    }
   }
   return Status::Ok();
 }
@@ -270,8 +366,13 @@ void add_localize_command(CLI::App& app, CommandContext& ctx) {
   auto o = std::make_shared<LocalizeOptions>();
   CLI::App* cmd = app.add_subcommand("localize", "Replay a dataset through a localization method; write the trajectory");
   cmd->add_option("--dataset", o->dataset, "Dataset directory")->required();
-  cmd->add_option("--db", o->db, "Map database (needed by ndt+, ndt++, ndt++w)");
-  cmd->add_option("--map", o->map, "Map name in the database");
+  CLI::Option* db = cmd->add_option("--db", o->db, "Map database (ndt+, ndt++, ndt++w need it or --server)");
+  CLI::Option* server =
+      cmd->add_option("--server", o->server, "Map server URL (http://HOST:PORT): fetch tiles through the client");
+  db->excludes(server);
+  cmd->add_option("--token", o->token, "Bearer token for --server (default: $FLEETMAP_TOKEN)")->needs(server);
+  cmd->add_option("--cache-dir", o->cache_dir, "On-disk tile cache for --server (kept across runs)")->needs(server);
+  cmd->add_option("--map", o->map, "Map name in the database or on the server");
   cmd->add_option("--method", o->method, "gnss | imu | ndt+ | ndt++ | ndt++w");
   cmd->add_option("--out", o->out, "Trajectory file to write")->required();
   cmd->add_option("--format", o->format, "csv (with status columns) or tum");

@@ -13,6 +13,8 @@ void add_serve_command(CLI::App& app, CommandContext& ctx);
 void add_token_command(CLI::App& app, CommandContext& ctx);
 void add_sim_command(CLI::App& app, CommandContext& ctx);
 void add_dataset_command(CLI::App& app, CommandContext& ctx);
+// Adds `import-kitti` under the `dataset` command (tools/cmd_import_kitti.cpp).
+void add_dataset_import_kitti_command(CLI::App& dataset, CommandContext& ctx);
 void add_localize_command(CLI::App& app, CommandContext& ctx);
 void add_eval_command(CLI::App& app, CommandContext& ctx);
 

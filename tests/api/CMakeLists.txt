@@ -8,3 +8,11 @@ fleetmap_add_test(api_tests
     report_uploader_test.cpp
     tile_client_test.cpp
   LIBS fleetmap::api fleetmap::storage PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
+
+# A simulated dataset replayed by the localizer on the store, through a real
+# server with the robot-side client, and offline on the client's disk cache:
+# the same trajectory every time (issue 5).
+fleetmap_add_test(api_localize_replay_tests
+  SOURCES localize_replay_test.cpp
+  LIBS fleetmap::api fleetmap::localizer fleetmap::sim fleetmap::dataset fleetmap::mapserver fleetmap::storage
+       PkgConfig::HTTPLIB)

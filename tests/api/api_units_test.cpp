@@ -54,7 +54,10 @@ TEST(PcdWriter, BinaryLayoutInBothFrames) {
   cloud.key = {2, -1};
   cloud.has_intensity = true;
   cloud.points = {{1.0f, 2.0f, 3.0f, 7.0f}, {19.5f, 0.25f, -1.0f, 0.0f}};
-  const std::string map = write_pcd_binary(cloud, {40.0, -20.0, 0.0}, PcdFrame::kMap);
+  const std::string map = write_pcd_binary(cloud, {40.0, -20.0, 0.0}, PcdFrame::kMap).value();
+  EXPECT_NE(map.find("WIDTH 2\n"), std::string::npos);
+  EXPECT_NE(map.find("POINTS 2\n"), std::string::npos);
+  EXPECT_NE(map.find("VIEWPOINT 0 0 0 1 0 0 0\n"), std::string::npos);
   const std::size_t data = map.find("DATA binary\n") + 12;
   ASSERT_EQ(map.size() - data, 2u * 16u);
   float p[8];
@@ -64,7 +67,7 @@ TEST(PcdWriter, BinaryLayoutInBothFrames) {
   EXPECT_FLOAT_EQ(p[2], 3.0f);
   EXPECT_FLOAT_EQ(p[3], 7.0f);
   EXPECT_FLOAT_EQ(p[4], 59.5f);
-  const std::string tile = write_pcd_binary(cloud, {40.0, -20.0, 0.0}, PcdFrame::kTile);
+  const std::string tile = write_pcd_binary(cloud, {40.0, -20.0, 0.0}, PcdFrame::kTile).value();
   EXPECT_NE(tile.find("VIEWPOINT 40 -20 0 1 0 0 0\n"), std::string::npos);
   std::memcpy(p, tile.data() + tile.find("DATA binary\n") + 12, sizeof(p));
   EXPECT_FLOAT_EQ(p[0], 1.0f);

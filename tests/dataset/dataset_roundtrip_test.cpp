@@ -1,10 +1,15 @@
 // Writer -> reader round trip, the merged stream's order, and seeking.
 #include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <string>
 #include <vector>
 
 #include <gtest/gtest.h>
 
+#include "mapserver/pcd_stream_reader.hpp"
 #include "tests/dataset/dataset_test_util.hpp"
+#include "tests/mapserver/io_test_util.hpp"
 #include "tools/dataset/dataset_reader.hpp"
 #include "tools/dataset/pcd_io.hpp"
 #include "tools/dataset/sensor_csv.hpp"
@@ -140,16 +145,35 @@ TEST(DatasetRoundTrip, ScanExportsAsPcdWithRingAndTime) {
   ASSERT_TRUE(scan.ok());
   const std::string pcd = dir + "/scan3.pcd";
   ASSERT_TRUE(write_scan_pcd(pcd, *scan).ok());
-  auto header = read_pcd_header(pcd);
+  auto header = read_pcd_file_header(pcd);
   ASSERT_TRUE(header.ok()) << header.status();
   EXPECT_EQ(header->points, scan->points.size());
-  EXPECT_GE(header->field_index("ring"), 0);
-  EXPECT_GE(header->field_index("time"), 0);
-  auto cloud = read_pcd_cloud(pcd);
-  ASSERT_TRUE(cloud.ok()) << cloud.status();
-  ASSERT_EQ(cloud->size(), scan->points.size());
-  EXPECT_EQ((*cloud)[10].x_m, scan->points[10].x_m);
-  EXPECT_EQ((*cloud)[10].intensity, scan->points[10].intensity);
+  const auto ring = header->find_field("ring");
+  const auto time = header->find_field("time");
+  ASSERT_TRUE(ring.has_value());
+  ASSERT_TRUE(time.has_value());
+  EXPECT_EQ(header->fields[*ring].type, 'U');
+  EXPECT_EQ(header->fields[*ring].size, 2u);
+  EXPECT_EQ(header->row_bytes, 22u);
+
+  auto pcd_reader = PcdStreamReader::open(pcd);
+  ASSERT_TRUE(pcd_reader.ok()) << pcd_reader.status();
+  std::vector<SourcePoint> cloud(scan->points.size() + 1);
+  auto n = (*pcd_reader)->read(cloud.data(), cloud.size());
+  ASSERT_TRUE(n.ok()) << n.status();
+  ASSERT_EQ(*n, scan->points.size());
+  EXPECT_EQ(static_cast<float>(cloud[10].x), scan->points[10].x_m);
+  EXPECT_EQ(cloud[10].intensity, scan->points[10].intensity);
+
+  // ring and time, straight from the binary rows (x y z intensity = 16 bytes first).
+  const std::string bytes = fleetmap::testing::read_bytes(pcd);
+  const char* row10 = bytes.data() + header->data_offset + 10 * header->row_bytes;
+  std::uint16_t ring10 = 0;
+  float time10 = 0.0f;
+  std::memcpy(&ring10, row10 + 16, 2);
+  std::memcpy(&time10, row10 + 18, 4);
+  EXPECT_EQ(ring10, scan->points[10].ring);
+  EXPECT_EQ(time10, scan->points[10].time_offset_s);
 }
 
 }  // namespace

@@ -51,6 +51,17 @@ inline void write_text(const std::string& path, const std::string& text) {
   out << text;
 }
 
+// The whole file, "" if unreadable (a tellg-sized read: istreambuf_iterator
+// trips GCC 12's -Wnull-dereference).
+inline std::string read_bytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary | std::ios::ate);
+  const std::streamoff size = in ? static_cast<std::streamoff>(in.tellg()) : 0;
+  std::string bytes(static_cast<std::size_t>(size > 0 ? size : 0), '\0');
+  in.seekg(0);
+  in.read(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  return bytes;
+}
+
 inline void write_bytes(const std::string& path, const std::string& header, const std::vector<std::uint8_t>& data) {
   std::ofstream out(path, std::ios::binary);
   out << header;

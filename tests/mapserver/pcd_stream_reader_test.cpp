@@ -3,12 +3,16 @@
 #include "mapserver/pcd_stream_reader.hpp"
 
 #include <cmath>
+#include <cstdint>
 #include <limits>
+#include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 
 #include "io_test_util.hpp"
 #include "mapserver/lzf.hpp"
+#include "mapserver/pcd_writer.hpp"
 
 namespace fleetmap {
 namespace {
@@ -223,6 +227,111 @@ TEST(Lzf, RefusesReferencesOutsideTheOutput) {
   EXPECT_EQ(lzf_decompress(short_output, sizeof short_output, out, sizeof out).code(), StatusCode::kDataLoss);
   const std::uint8_t cut[] = {(2 << 5) | 0};  // reference without its distance byte
   EXPECT_EQ(lzf_decompress(cut, sizeof cut, out, sizeof out).code(), StatusCode::kDataLoss);
+}
+
+// PcdWriter's generalisations (used by the dataset's scans and the HTTP tile
+// download): extra per-point fields, the in-memory sink, refused settings.
+PcdWriterSettings scan_like_settings() {
+  PcdWriterSettings ws;
+  ws.extra_fields = {{"ring", 'U', 2}, {"time", 'F', 4}, {"label", 'I', 1}};
+  ws.comments = {"scan"};
+  return ws;
+}
+
+TEST(PcdWriter, ExtraFieldsAreTypedAndReadBack) {
+  ScratchDir dir;
+  const std::string path = dir.file("scan.pcd");
+  const std::vector<SourcePoint> pts = {{1.5, -2.0, 3.25, 7.0f}, {4.0, 5.0, 6.0, 0.5f}};
+  // ring, time, label per point; 70000 clamps to U2's max, -3.7 truncates to -3.
+  const std::vector<double> extra = {3, 0.0125, -3.7, 70000, 0.05, 200};
+  auto w = PcdWriter::create(path, scan_like_settings());
+  ASSERT_TRUE(w.ok()) << w.status();
+  ASSERT_TRUE((*w)->write(pts.data(), extra.data(), pts.size()).ok());
+  ASSERT_TRUE((*w)->finish().ok());
+
+  auto reader = PcdStreamReader::open(path);
+  ASSERT_TRUE(reader.ok()) << reader.status();
+  const PcdHeader& h = (*reader)->header();
+  ASSERT_EQ(h.fields.size(), 7u);
+  EXPECT_EQ(h.fields[4].name, "ring");
+  EXPECT_EQ(h.fields[4].type, 'U');
+  EXPECT_EQ(h.fields[4].size, 2u);
+  EXPECT_EQ(h.fields[6].type, 'I');
+  EXPECT_EQ(h.row_bytes, 16u + 2u + 4u + 1u);
+  auto got = read_all(**reader);
+  ASSERT_TRUE(got.ok()) << got.status();
+  ASSERT_EQ(got->size(), 2u);
+  EXPECT_DOUBLE_EQ((*got)[0].x, 1.5);
+  EXPECT_FLOAT_EQ((*got)[1].intensity, 0.5f);
+
+  const std::string bytes = testing::read_bytes(path);
+  const auto* row = reinterpret_cast<const std::uint8_t*>(bytes.data() + h.data_offset);
+  EXPECT_EQ(decode_pcd_value(row + h.fields[4].offset, 'U', 2), 3.0);
+  EXPECT_EQ(decode_pcd_value(row + h.fields[5].offset, 'F', 4), static_cast<double>(0.0125f));
+  EXPECT_EQ(decode_pcd_value(row + h.fields[6].offset, 'I', 1), -3.0);
+  row += h.row_bytes;
+  EXPECT_EQ(decode_pcd_value(row + h.fields[4].offset, 'U', 2), 65535.0);
+  EXPECT_EQ(decode_pcd_value(row + h.fields[6].offset, 'I', 1), 127.0);
+}
+
+TEST(PcdWriter, InMemorySinkWritesTheSameBytesAsAFile) {
+  ScratchDir dir;
+  const std::string path = dir.file("m.pcd");
+  std::vector<SourcePoint> pts;
+  for (int i = 0; i < 5000; ++i) pts.push_back({0.5 * i, -0.25 * i, 1.0, static_cast<float>(i % 256)});
+  PcdWriterSettings ws;
+  ws.buffer_bytes = 1000;  // many flushes
+  ws.viewpoint = "40 -20 0 1 0 0 0";
+  auto file = PcdWriter::create(path, ws);
+  ASSERT_TRUE(file.ok()) << file.status();
+  ASSERT_TRUE((*file)->write(pts.data(), pts.size()).ok());
+  ASSERT_TRUE((*file)->finish().ok());
+  auto memory = PcdWriter::create_in_memory(ws);
+  ASSERT_TRUE(memory.ok()) << memory.status();
+  EXPECT_TRUE((*memory)->release_bytes().empty());  // nothing before finish()
+  ASSERT_TRUE((*memory)->write(pts.data(), 1234).ok());
+  ASSERT_TRUE((*memory)->write(pts.data() + 1234, pts.size() - 1234).ok());
+  ASSERT_TRUE((*memory)->finish().ok());
+  const std::string bytes = (*memory)->release_bytes();
+  // Same bytes except that the in-memory header has the exact counts, unpadded.
+  std::string file_bytes = testing::read_bytes(path);
+  const std::string padded = "5000" + std::string(16, ' ') + "\n";
+  for (const char* key : {"WIDTH ", "POINTS "}) {
+    const std::size_t at = file_bytes.find(std::string(key) + padded);
+    ASSERT_NE(at, std::string::npos) << key;
+    file_bytes.replace(at, std::string(key).size() + padded.size(), std::string(key) + "5000\n");
+  }
+  EXPECT_EQ(bytes, file_bytes);
+  EXPECT_EQ((*memory)->bytes_written(), bytes.size());
+  EXPECT_NE(bytes.find("VIEWPOINT 40 -20 0 1 0 0 0\n"), std::string::npos);
+  EXPECT_NE(bytes.find("POINTS 5000\nDATA binary\n"), std::string::npos);
+}
+
+TEST(PcdWriter, RefusesBadSettingsAndMissingExtraValues) {
+  auto with_field = [](PcdExtraField f) {
+    PcdWriterSettings ws;
+    ws.extra_fields = {std::move(f)};
+    return ws;
+  };
+  PcdWriterSettings newline;
+  newline.comments = {"two\nlines"};
+  const std::vector<PcdWriterSettings> refused = {
+      with_field({"ring", 'X', 2}),       // unknown type
+      with_field({"time", 'F', 2}),       // no F2
+      with_field({"intensity", 'F', 4}),  // already written
+      with_field({"a b", 'F', 4}),        // would split the FIELDS line
+      newline};
+  for (const PcdWriterSettings& ws : refused) {
+    EXPECT_EQ(PcdWriter::create_in_memory(ws).status().code(), StatusCode::kInvalidArgument);
+  }
+
+  auto w = PcdWriter::create_in_memory(scan_like_settings());
+  ASSERT_TRUE(w.ok()) << w.status();
+  const SourcePoint p{};
+  EXPECT_EQ((*w)->write(&p, 1).code(), StatusCode::kFailedPrecondition);
+  EXPECT_EQ((*w)->write(&p, nullptr, 1).code(), StatusCode::kInvalidArgument);
+  ASSERT_TRUE((*w)->finish().ok());
+  EXPECT_EQ((*w)->finish().code(), StatusCode::kFailedPrecondition);
 }
 
 }  // namespace

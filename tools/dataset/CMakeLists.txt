@@ -10,7 +10,10 @@ fleetmap_add_library(dataset
   dataset_writer.cpp
   dataset_reader.cpp
   kitti_reader.cpp
+  kitti_text.cpp
+  kitti_recording.cpp
+  kitti_import.cpp
 )
 target_link_libraries(fleetmap_dataset
   PUBLIC fleetmap::storage fleetmap::mapserver Eigen3::Eigen
-  PRIVATE nlohmann_json::nlohmann_json PkgConfig::ZSTD)
+  PRIVATE nlohmann_json::nlohmann_json PkgConfig::ZSTD TBB::tbb)

@@ -177,10 +177,8 @@ Result<DatasetReader> DatasetReader::open(const std::string& dir) {
   r.scans_ = std::make_unique<ScanFileReader>(std::move(scans));
 
   if (file_exists(r.path(files::kPriorMap))) {
-    FLEETMAP_ASSIGN_OR_RETURN(PcdHeader h, read_pcd_header(r.path(files::kPriorMap)));
-    if (h.field_index("x") < 0 || h.field_index("y") < 0 || h.field_index("z") < 0) {
-      return InvalidArgument(r.path(files::kPriorMap) + ": needs x, y, z fields");
-    }
+    // read_pcd_file_header also refuses a cloud without x, y, z.
+    FLEETMAP_ASSIGN_OR_RETURN(PcdHeader h, read_pcd_file_header(r.path(files::kPriorMap)));
     r.prior_map_header_ = std::move(h);
   }
   if (file_exists(r.path(files::kTruthRegions))) {
@@ -191,7 +189,7 @@ Result<DatasetReader> DatasetReader::open(const std::string& dir) {
     r.truth_regions_json_ = std::move(text);
   }
   if (file_exists(r.path(files::kTruthScene))) {
-    FLEETMAP_ASSIGN_OR_RETURN(const PcdHeader h, read_pcd_header(r.path(files::kTruthScene)));
+    FLEETMAP_ASSIGN_OR_RETURN(const PcdHeader h, read_pcd_file_header(r.path(files::kTruthScene)));
     (void)h;
     r.has_truth_scene_ = true;
   }

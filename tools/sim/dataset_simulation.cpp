@@ -51,10 +51,12 @@ dataset::Extrinsic to_extrinsic(const Eigen::Isometry3d& T) {
 }
 
 // Streams survey chunks into a PCD cloud, dropping the survey's own fields.
-MapPointSink pcd_sink(dataset::PcdCloudWriter& writer) {
+// Point by point through PcdWriter's own buffer, so no per-chunk allocation.
+MapPointSink pcd_sink(PcdWriter& writer) {
   return [&writer](const std::vector<MapPoint>& chunk) {
     for (const MapPoint& p : chunk) {
-      writer.add({static_cast<float>(p.x_m), static_cast<float>(p.y_m), static_cast<float>(p.z_m), p.intensity});
+      const SourcePoint point{p.x_m, p.y_m, p.z_m, p.intensity};
+      FLEETMAP_RETURN_IF_ERROR(writer.write(&point, 1));
     }
     return Status::Ok();
   };
@@ -313,14 +315,15 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
   SurveyConfig survey_config = s.survey;
   survey_config.seed = derive_seed(s.world_seed, 0x53555256 /* "SURV" */);
   {
-    dataset::PcdCloudWriter map_writer(writer.path(dataset::files::kPriorMap));
+    FLEETMAP_ASSIGN_OR_RETURN(std::unique_ptr<PcdWriter> map_writer,
+                              PcdWriter::create(writer.path(dataset::files::kPriorMap), dataset::cloud_pcd_settings()));
     const MapCorruptor corruptor(scenario.corruptions, scenario_config);
     Result<SurveyStats> stats = arena.execute(
-        [&] { return run_survey(*survey_scene, surveyed_world, survey_config, corruptor.wrap(pcd_sink(map_writer))); });
+        [&] { return run_survey(*survey_scene, surveyed_world, survey_config, corruptor.wrap(pcd_sink(*map_writer))); });
     if (!stats.ok()) return stats.status();
-    FLEETMAP_RETURN_IF_ERROR(pcd_sink(map_writer)(corruptor.spurious_points()));
-    report.prior_map_points = map_writer.size();
-    FLEETMAP_RETURN_IF_ERROR(map_writer.finish());
+    FLEETMAP_RETURN_IF_ERROR(pcd_sink(*map_writer)(corruptor.spurious_points()));
+    report.prior_map_points = map_writer->points_written();
+    FLEETMAP_RETURN_IF_ERROR(map_writer->finish());
   }
   stage("survey", t0);
 
@@ -328,12 +331,14 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
   t0 = Clock::now();
   FLEETMAP_RETURN_IF_ERROR(writer.write_truth_regions(scenario_truth_to_json(scenario).dump(2) + "\n"));
   if (s.write_truth_scene) {
-    dataset::PcdCloudWriter scene_writer(writer.path(dataset::files::kTruthScene));
+    FLEETMAP_ASSIGN_OR_RETURN(
+        std::unique_ptr<PcdWriter> scene_writer,
+        PcdWriter::create(writer.path(dataset::files::kTruthScene), dataset::cloud_pcd_settings()));
     Result<SurveyStats> stats = arena.execute(
-        [&] { return run_survey(*current_scene, scenario.current_world, survey_config, pcd_sink(scene_writer)); });
+        [&] { return run_survey(*current_scene, scenario.current_world, survey_config, pcd_sink(*scene_writer)); });
     if (!stats.ok()) return stats.status();
-    report.truth_scene_points = scene_writer.size();
-    FLEETMAP_RETURN_IF_ERROR(scene_writer.finish());
+    report.truth_scene_points = scene_writer->points_written();
+    FLEETMAP_RETURN_IF_ERROR(scene_writer->finish());
   }
   FLEETMAP_RETURN_IF_ERROR(writer.finish());
   stage("truth", t0);
