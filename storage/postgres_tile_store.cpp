@@ -23,8 +23,6 @@ using pg::Transaction;
 
 namespace {
 
-std::string key_text(TileKey key) { return "(" + std::to_string(key.ix) + "," + std::to_string(key.iy) + ")"; }
-
 std::string version_text(const std::optional<std::int64_t>& v) { return v ? std::to_string(*v) : "none"; }
 
 // The columns of a TileVersionInfo, in the order read_version_row expects.
@@ -63,20 +61,6 @@ Result<std::vector<TileVersionInfo>> collect_versions(const Rows& rows) {
     out.push_back(std::move(info));
   }
   return out;
-}
-
-// Same checks as the SQLite store: size as recorded, intact, the right tile.
-Status verify_stored_blob(const TileVersionInfo& info, const std::string& bytes) {
-  const std::string where = "stored blob of tile " + key_text(info.key) + " version " + std::to_string(info.version);
-  if (bytes.size() != info.blob_bytes) {
-    return DataLoss(where + " is " + std::to_string(bytes.size()) + " bytes, expected " + std::to_string(info.blob_bytes));
-  }
-  auto header = peek_tile_header(bytes);
-  if (!header.ok()) return DataLoss(where + " is corrupt: " + header.status().message());
-  if (header->key != info.key || header->point_count != info.point_count) {
-    return DataLoss(where + " holds another tile's data");
-  }
-  return Status::Ok();
 }
 
 #define FLEETMAP_PG_MAP_COLUMNS                                                                                   \

@@ -22,8 +22,6 @@ using sqlite::Transaction;
 
 namespace {
 
-std::string key_text(TileKey key) { return "(" + std::to_string(key.ix) + "," + std::to_string(key.iy) + ")"; }
-
 std::string version_text(const std::optional<std::int64_t>& v) { return v ? std::to_string(*v) : "none"; }
 
 // The columns of a TileVersionInfo, in the order read_version_row expects.
@@ -63,21 +61,6 @@ Result<std::vector<TileVersionInfo>> collect_versions(Statement& s) {
     out.push_back(std::move(info));
   }
   return out;
-}
-
-// A blob read back from the database is checked before anyone decodes it:
-// same size as recorded, intact (both CRCs), and the tile its row says.
-Status verify_stored_blob(const TileVersionInfo& info, const std::string& bytes) {
-  const std::string where = "stored blob of tile " + key_text(info.key) + " version " + std::to_string(info.version);
-  if (bytes.size() != info.blob_bytes) {
-    return DataLoss(where + " is " + std::to_string(bytes.size()) + " bytes, expected " + std::to_string(info.blob_bytes));
-  }
-  auto header = peek_tile_header(bytes);
-  if (!header.ok()) return DataLoss(where + " is corrupt: " + header.status().message());
-  if (header->key != info.key || header->point_count != info.point_count) {
-    return DataLoss(where + " holds another tile's data");
-  }
-  return Status::Ok();
 }
 
 MapInfo read_map_row(const Statement& s) {

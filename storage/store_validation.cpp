@@ -38,6 +38,21 @@ bool is_lower_hex(const std::string& s) {
 
 }  // namespace
 
+std::string key_text(TileKey key) { return "(" + std::to_string(key.ix) + "," + std::to_string(key.iy) + ")"; }
+
+Status verify_stored_blob(const TileVersionInfo& info, const std::string& bytes) {
+  const std::string where = "stored blob of tile " + key_text(info.key) + " version " + std::to_string(info.version);
+  if (bytes.size() != info.blob_bytes) {
+    return DataLoss(where + " is " + std::to_string(bytes.size()) + " bytes, expected " + std::to_string(info.blob_bytes));
+  }
+  auto header = peek_tile_header(bytes);
+  if (!header.ok()) return DataLoss(where + " is corrupt: " + header.status().message());
+  if (header->key != info.key || header->point_count != info.point_count) {
+    return DataLoss(where + " holds another tile's data");
+  }
+  return Status::Ok();
+}
+
 std::int64_t now_unix_ms() {
   using namespace std::chrono;
   return duration_cast<milliseconds>(system_clock::now().time_since_epoch()).count();

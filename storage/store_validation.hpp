@@ -19,6 +19,14 @@ inline constexpr std::size_t kMaxNameBytes = 128;               // map / token /
 inline constexpr std::size_t kMaxMessageBytes = 64u << 10;      // commit messages, review notes
 inline constexpr std::size_t kMaxJsonBytes = 1u << 20;          // evidence / detail JSON
 
+// "(ix,iy)", as every store's messages name a tile.
+std::string key_text(TileKey key);
+
+// A blob read back from a database is checked before anyone decodes it: the
+// size recorded in its row, intact (both CRCs), and the tile its row says.
+// kDataLoss otherwise.
+Status verify_stored_blob(const TileVersionInfo& info, const std::string& bytes);
+
 // Milliseconds since the Unix epoch, from the system clock.
 std::int64_t now_unix_ms();
 
