@@ -17,6 +17,7 @@ option(FLEETMAP_BUILD_BENCHMARKS "Build the benchmark targets" ON)
 list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
 include(CompilerOptions)
 include(Dependencies)
+include(WebDashboard)
 
 # Dependencies run one way: storage <- mapserver <- localizer <- repair;
 # api sits on mapserver; tools wires everything.

@@ -2,6 +2,9 @@ fleetmap_add_library(api
   access_log.cpp
   api_server.cpp
   auth.cpp
+  blob_cache.cpp
+  content_encoding.cpp
+  dashboard_assets.cpp
   http_error.cpp
   http_transport.cpp
   json_io.cpp
@@ -11,8 +14,11 @@ fleetmap_add_library(api
   pcd_writer.cpp
   report_uploader.cpp
   route_context.cpp
+  routes_dashboard.cpp
   routes_meta.cpp
+  routes_overview.cpp
   routes_read.cpp
+  routes_validity_override.cpp
   routes_write.cpp
   tile_cache.cpp
   tile_client.cpp
@@ -20,4 +26,6 @@ fleetmap_add_library(api
 )
 target_link_libraries(fleetmap_api
   PUBLIC fleetmap::mapserver nlohmann_json::nlohmann_json
-  PRIVATE PkgConfig::HTTPLIB spdlog::spdlog SQLite::SQLite3)
+  PRIVATE PkgConfig::HTTPLIB spdlog::spdlog SQLite::SQLite3 ZLIB::ZLIB)
+# The dashboard bundle (web/), embedded at build time (cmake/WebDashboard.cmake).
+fleetmap_embed_dashboard(fleetmap_api)

@@ -8,6 +8,7 @@
 
 #include "api/access_log.hpp"
 #include "api/http_error.hpp"
+#include "api/internal/dashboard_routes.hpp"
 #include "api/internal/route_context.hpp"
 
 namespace fleetmap::api {
@@ -43,16 +44,39 @@ Status ApiServer::Impl::configure() {
   if (s.threads == 0 || s.threads > 1024) return InvalidArgument("threads must be in [1, 1024]");
   FLEETMAP_ASSIGN_OR_RETURN(access_log, AccessLog::open(s.access_log));
 
+  if (s.cache_revision_poll_ms < 0 || s.cache_metadata_ttl_ms < 0) {
+    return InvalidArgument("cache_revision_poll_ms and cache_metadata_ttl_ms must be >= 0");
+  }
+  BlobCacheSettings cache;
+  cache.max_bytes = s.blob_cache_bytes;
+  cache.revision_poll = std::chrono::milliseconds(s.cache_revision_poll_ms);
+  cache.metadata_ttl = std::chrono::milliseconds(s.cache_metadata_ttl_ms);
+  state.blob_cache = std::make_unique<BlobCache>(*state.store, cache);
+
   internal::register_meta_routes(routes, state);
   internal::register_read_routes(routes, state);
   internal::register_write_routes(routes, state);
+  internal::register_overview_routes(routes, state);
+  internal::register_validity_override_routes(routes, state);
+  // The dashboard at /: embedded bundle, or --assets DIR (kNotFound if missing).
+  FLEETMAP_RETURN_IF_ERROR(internal::register_dashboard_routes(routes, state));
   std::vector<std::string> labels;
   for (const auto& r : routes.routes()) labels.push_back(r.operation_id);
   state.metrics = std::make_unique<ServerMetrics>(std::move(labels));
-
-  if (!s.assets_dir.empty() && !server.set_mount_point("/", s.assets_dir)) {
-    return NotFound("assets directory '" + s.assets_dir + "' does not exist");
-  }
+  BlobCache* blob_cache = state.blob_cache.get();
+  state.metrics->set_tile_cache_source([blob_cache] {
+    const BlobCacheStats c = blob_cache->stats();
+    TileCacheCounters out;
+    out.metadata_hits = c.metadata_hits;
+    out.metadata_misses = c.metadata_misses;
+    out.blob_hits = c.blob_hits;
+    out.blob_misses = c.blob_misses;
+    out.blob_evictions = c.blob_evictions;
+    out.blob_bytes = c.blob_bytes;
+    out.blob_entries = c.blob_entries;
+    out.invalidations = c.generation;
+    return out;
+  });
 
   const std::size_t threads = s.threads;
   server.new_task_queue = [threads] { return new httplib::ThreadPool(threads); };
@@ -72,6 +96,14 @@ Status ApiServer::Impl::configure() {
     scratch.author.clear();
     metrics->in_flight_delta(1);
     return httplib::Server::HandlerResponse::Unhandled;
+  });
+
+  // Runs after the handler, before the response is sent: once a client has
+  // its write answered, no reader gets tile metadata cached before the write.
+  // Any non-read request counts as a write (they are rare; a refused one only
+  // costs a few cache misses).
+  server.set_post_routing_handler([blob_cache](const httplib::Request& req, httplib::Response&) {
+    if (req.method != "GET" && req.method != "HEAD" && req.method != "OPTIONS") blob_cache->invalidate_metadata();
   });
 
   // Every status >= 400 without a body (unknown route, 413 from the parser,
@@ -116,7 +148,8 @@ Status ApiServer::Impl::configure() {
     entry.route = route < route_infos->size() ? (*route_infos)[route].operation_id.c_str() : "unmatched";
     entry.author = &scratch.author;
     entry.status = res.status;
-    entry.body_bytes = res.body.size();
+    // Blobs from the cache are sent by a content provider, without a body copy.
+    entry.body_bytes = res.body.empty() ? res.content_length_ : res.body.size();
     entry.duration_ms = seconds * 1e3;
     log->log(entry);
     scratch.started = false;

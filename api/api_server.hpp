@@ -49,6 +49,14 @@ struct ApiServerSettings {
   std::size_t keep_alive_max_requests = 100000;
   int head_max_age_s = 5;             // Cache-Control max-age of head (unversioned) URLs
   double token_cache_ttl_s = 2.0;     // how long a token lookup is trusted
+  // Server-side tile cache in front of the store (api/blob_cache.hpp).
+  std::size_t blob_cache_bytes = 256u << 20;  // blob bytes held; 0: always read blobs from the store
+  // A commit by another process (or another store handle) is seen by the blob
+  // routes within about this; commits through this server are seen at once.
+  int cache_revision_poll_ms = 100;
+  // Longest a cached head, version state or validity is trusted (bounds
+  // changes by others that do not move the map revision); <= head_max_age_s.
+  int cache_metadata_ttl_ms = 1000;
   std::string access_log = "-";       // "-" stdout, "off", or a file path
   std::string assets_dir;             // served at / when set (the dashboard)
 };

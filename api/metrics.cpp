@@ -101,6 +101,24 @@ std::string ServerMetrics::exposition() const {
   out << "fleetmap_commit_conflicts_total " << commits_conflict_.load(std::memory_order_relaxed) << '\n';
   family(out, "fleetmap_auth_failures_total", "counter", "Requests refused with 401 or 403.");
   out << "fleetmap_auth_failures_total " << auth_failures_.load(std::memory_order_relaxed) << '\n';
+  if (tile_cache_source_) {
+    const TileCacheCounters c = tile_cache_source_();
+    family(out, "fleetmap_tile_cache_requests_total", "counter",
+           "Tile cache lookups by table (blob bytes, version metadata) and result.");
+    out << "fleetmap_tile_cache_requests_total{table=\"blob\",result=\"hit\"} " << c.blob_hits << '\n';
+    out << "fleetmap_tile_cache_requests_total{table=\"blob\",result=\"miss\"} " << c.blob_misses << '\n';
+    out << "fleetmap_tile_cache_requests_total{table=\"metadata\",result=\"hit\"} " << c.metadata_hits << '\n';
+    out << "fleetmap_tile_cache_requests_total{table=\"metadata\",result=\"miss\"} " << c.metadata_misses << '\n';
+    family(out, "fleetmap_tile_cache_evictions_total", "counter", "Blobs evicted from the tile cache for room.");
+    out << "fleetmap_tile_cache_evictions_total " << c.blob_evictions << '\n';
+    family(out, "fleetmap_tile_cache_bytes", "gauge", "Blob bytes held by the tile cache.");
+    out << "fleetmap_tile_cache_bytes " << c.blob_bytes << '\n';
+    family(out, "fleetmap_tile_cache_entries", "gauge", "Blobs held by the tile cache.");
+    out << "fleetmap_tile_cache_entries " << c.blob_entries << '\n';
+    family(out, "fleetmap_tile_cache_invalidations_total", "counter",
+           "Times the cached tile metadata was dropped (writes through the server, revision changes seen).");
+    out << "fleetmap_tile_cache_invalidations_total " << c.invalidations << '\n';
+  }
   return out.str();
 }
 

@@ -11,11 +11,20 @@
 #include <array>
 #include <atomic>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
 
 namespace fleetmap::api {
+
+// The server's tile cache (api/blob_cache.hpp), as the exposition reports it.
+struct TileCacheCounters {
+  std::uint64_t metadata_hits = 0, metadata_misses = 0;
+  std::uint64_t blob_hits = 0, blob_misses = 0, blob_evictions = 0;
+  std::uint64_t blob_bytes = 0, blob_entries = 0;
+  std::uint64_t invalidations = 0;
+};
 
 class ServerMetrics {
  public:
@@ -42,6 +51,9 @@ class ServerMetrics {
   void add_auth_failure() { auth_failures_.fetch_add(1, std::memory_order_relaxed); }
   void in_flight_delta(int delta) { in_flight_.fetch_add(delta, std::memory_order_relaxed); }
 
+  // Read at exposition time (the cache keeps its own counters); set once, before serving.
+  void set_tile_cache_source(std::function<TileCacheCounters()> source) { tile_cache_source_ = std::move(source); }
+
   // The whole exposition, ready to serve as text/plain; version=0.0.4.
   std::string exposition() const;
 
@@ -61,6 +73,7 @@ class ServerMetrics {
   std::atomic<std::uint64_t> commits_error_{0};
   std::atomic<std::uint64_t> auth_failures_{0};
   std::atomic<std::int64_t> in_flight_{0};
+  std::function<TileCacheCounters()> tile_cache_source_;
 };
 
 }  // namespace fleetmap::api

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdlib>
 
+#include "api/content_encoding.hpp"
 #include "api/http_error.hpp"
 #include "api/json_io.hpp"
 
@@ -63,6 +64,7 @@ void RouteTable::add(const char* method, const std::string& pattern, const char*
       ctx.map = std::move(*map);
     }
     handler(req, res, ctx);
+    compress_json_response(req, res);
   };
   const std::string m = method;
   if (m == "GET") {
@@ -80,7 +82,7 @@ void RouteTable::add(const char* method, const std::string& pattern, const char*
 
 void send_json(httplib::Response& res, int http_status, const nlohmann::json& body) {
   res.status = http_status;
-  // Exactly "application/json": cpp-httplib gzips that type when the client accepts it.
+  // Route handlers' JSON is compressed by compress_json_response (content_encoding.hpp).
   res.set_content(dump_json(body), "application/json");
 }
 

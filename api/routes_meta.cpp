@@ -1,5 +1,5 @@
 // Operational endpoints: liveness, readiness, metrics, the OpenAPI document,
-// whoami, and the placeholder at / when no dashboard assets are configured.
+// whoami. The dashboard at / is api/routes_dashboard.cpp.
 #include "api/internal/route_context.hpp"
 #include "api/json_io.hpp"
 #include "api/openapi.hpp"
@@ -39,19 +39,6 @@ void register_meta_routes(RouteTable& routes, ServerState& state) {
                if (!ctx.token) return send_json(res, 200, {{"name", nullptr}, {"role", nullptr}, {"open_reads", true}});
                send_json(res, 200, {{"name", ctx.token->name}, {"role", to_string(ctx.token->role)}});
              });
-
-  if (state.settings.assets_dir.empty()) {
-    // The dashboard (issue 5) is served from --assets DIR; until then / says where the API is.
-    routes.add("GET", "/", "root", Access::kOpen, false,
-               [](const httplib::Request&, httplib::Response& res, RequestContext&) {
-                 res.set_content(
-                     "<!doctype html><html><head><meta charset=\"utf-8\"><title>fleetmap</title></head><body>"
-                     "<h1>fleetmap map server</h1><p>API: <a href=\"/api/v1/openapi.json\">/api/v1/openapi.json</a>"
-                     " &middot; <a href=\"/metrics\">/metrics</a> &middot; <a href=\"/readyz\">/readyz</a></p>"
-                     "<p>No dashboard assets configured (fleetmap serve --assets DIR).</p></body></html>",
-                     "text/html");
-               });
-  }
 }
 
 }  // namespace fleetmap::api::internal

@@ -40,7 +40,8 @@ std::string percent_encode(const std::string& text) {
 
 // Version and validity beside the body, so that a client (api/tile_client)
 // learns what it holds from the blob response alone, and from a 304 too.
-void set_tile_headers(httplib::Response& res, const TileVersionInfo& info, TileStore& store, MapId map) {
+void set_tile_headers(httplib::Response& res, const TileMetadata& meta) {
+  const TileVersionInfo& info = meta.info;
   res.set_header("X-Fleetmap-Version", std::to_string(info.version));
   if (info.revision) res.set_header("X-Fleetmap-Revision", std::to_string(*info.revision));
   res.set_header("X-Fleetmap-Author", percent_encode(info.author));
@@ -48,11 +49,10 @@ void set_tile_headers(httplib::Response& res, const TileVersionInfo& info, TileS
   res.set_header("X-Fleetmap-State", to_string(info.state));
   res.set_header("X-Fleetmap-Created-Ms", std::to_string(info.created_unix_ms));
   res.set_header("X-Fleetmap-Point-Count", std::to_string(info.point_count));
-  auto validity = store.validity(map, info.key);
-  if (validity.ok()) {
-    res.set_header("X-Fleetmap-Validity-Score", std::to_string(validity->score));
-    res.set_header("X-Fleetmap-Flagged", validity->flagged ? "1" : "0");
-    res.set_header("X-Fleetmap-Validity-Updated-Ms", std::to_string(validity->updated_unix_ms));
+  if (meta.validity) {
+    res.set_header("X-Fleetmap-Validity-Score", std::to_string(meta.validity->score));
+    res.set_header("X-Fleetmap-Flagged", meta.validity->flagged ? "1" : "0");
+    res.set_header("X-Fleetmap-Validity-Updated-Ms", std::to_string(meta.validity->updated_unix_ms));
   }
 }
 
@@ -63,10 +63,12 @@ Result<PcdFrame> pcd_frame_param(const httplib::Request& req) {
   return InvalidArgument("parameter 'frame' must be 'map' or 'tile'");
 }
 
-// GET a blob: the head (`version` nullopt, briefly cacheable) or one version (immutable).
+// GET a blob: the head (`version` nullopt, briefly cacheable) or one version
+// (immutable). Metadata and bytes come through the server's BlobCache
+// (api/blob_cache.hpp): a hot tile is answered without touching the store.
 void serve_blob(const httplib::Request& req, httplib::Response& res, const RequestContext& ctx, ServerState& state,
                 TileKey key, std::optional<std::int64_t> version) {
-  TileStore& store = *state.store;
+  BlobCache& cache = *state.blob_cache;
   const MapId map = ctx.map->info.id;
   const auto format = query_param(req, "format");
   if (format && *format != "pcd" && *format != "fleetmap") {
@@ -83,34 +85,40 @@ void serve_blob(const httplib::Request& req, httplib::Response& res, const Reque
   const char* variant = pcd ? (frame == PcdFrame::kMap ? "pcd-map" : "pcd-tile") : nullptr;
   const std::string cache_control = version ? kImmutable : head_cache_control(state);
 
-  // A conditional request needs only the metadata: answer 304 without reading the blob.
-  const std::string if_none_match = req.get_header_value("If-None-Match");
-  if (!if_none_match.empty()) {
-    auto info = version ? store.version_info(map, key, *version) : store.head(map, key);
-    if (!info.ok()) return send_error(res, info.status());
-    const std::string etag = strong_etag(info->content_hash, variant);
-    if (if_none_match_hits(if_none_match, etag)) {
-      res.status = 304;
-      res.set_header("ETag", etag);
-      res.set_header("Cache-Control", cache_control);
-      set_tile_headers(res, *info, store, map);
-      state.metrics->add_not_modified();
-      return;
-    }
-  }
-  auto blob = version ? store.read_version(map, key, *version) : store.read_head(map, key);
-  if (!blob.ok()) return send_error(res, blob.status());
   // Only published versions are part of the map; proposed and rejected ones are
   // still readable by version (operators review them), never as a head.
-  res.set_header("ETag", strong_etag(blob->info.content_hash, variant));
-  res.set_header("Cache-Control", cache_control);
-  set_tile_headers(res, blob->info, store, map);
-  if (!pcd) {
-    state.metrics->add_tile_bytes(blob->bytes.size());
-    res.set_content(std::move(blob->bytes), "application/octet-stream");
+  auto meta = version ? cache.version(map, key, *version) : cache.head(map, key);
+  if (!meta.ok()) return send_error(res, meta.status());
+  const std::shared_ptr<const TileMetadata> tile = std::move(*meta);
+  const std::string etag = strong_etag(tile->info.content_hash, variant);
+
+  // A conditional request needs only the metadata: answer 304 without the blob.
+  const std::string if_none_match = req.get_header_value("If-None-Match");
+  if (!if_none_match.empty() && if_none_match_hits(if_none_match, etag)) {
+    res.status = 304;
+    res.set_header("ETag", etag);
+    res.set_header("Cache-Control", cache_control);
+    set_tile_headers(res, *tile);
+    state.metrics->add_not_modified();
     return;
   }
-  auto cloud = decode_tile(blob->bytes);
+  auto blob = cache.bytes(map, tile->info);
+  if (!blob.ok()) return send_error(res, blob.status());
+  res.set_header("ETag", etag);
+  res.set_header("Cache-Control", cache_control);
+  set_tile_headers(res, *tile);
+  if (!pcd) {
+    std::shared_ptr<const std::string> bytes = std::move(*blob);
+    state.metrics->add_tile_bytes(bytes->size());
+    // Sent straight from the cached (shared, immutable) bytes: no copy per request.
+    const std::size_t size = bytes->size();
+    res.set_content_provider(size, "application/octet-stream",
+                             [bytes = std::move(bytes)](std::size_t offset, std::size_t length, httplib::DataSink& sink) {
+                               return sink.write(bytes->data() + offset, length);
+                             });
+    return;
+  }
+  auto cloud = decode_tile(**blob);
   if (!cloud.ok()) return send_error(res, cloud.status().with_context("stored blob"));
   const Eigen::Vector3d origin = ctx.map->grid.origin(key);
   auto body = write_pcd_binary(*cloud, {origin.x(), origin.y(), origin.z()}, frame);

@@ -5,6 +5,7 @@
 #include "api/http_error.hpp"
 #include "api/internal/route_context.hpp"
 #include "api/json_io.hpp"
+#include "mapserver/validity_updater.hpp"
 #include "storage/tile_codec.hpp"
 
 namespace fleetmap::api::internal {
@@ -29,6 +30,21 @@ Result<json> json_body(const httplib::Request& req, bool allow_empty) {
   return body;
 }
 
+// Re-fuses the validity of tiles whose reports or head changed
+// (mapserver/validity_updater.hpp). The reports or the version are already
+// stored when this runs, so a failure here is reported beside the answer
+// instead of failing the request (a retry would change nothing).
+json refresh_validity(ServerState& state, const RequestContext& ctx, std::vector<TileKey> keys) {
+  auto updated = update_tile_validity(*state.store, ctx.map->info.id, std::move(keys), ValidityFusionSettings{});
+  if (!updated.ok()) return {{"error", updated.status().to_string()}};
+  json tiles = json::array();
+  for (const TileValidityChange& c : updated->tiles) {
+    tiles.push_back({{"ix", c.validity.key.ix}, {"iy", c.validity.key.iy}, {"score", c.validity.score},
+                     {"flagged", c.validity.flagged}});
+  }
+  return {{"tiles", tiles}, {"newly_flagged", updated->newly_flagged}, {"unflagged", updated->unflagged}};
+}
+
 // Outcome of a versioning call for metrics and the response.
 void respond_version(httplib::Response& res, ServerState& state, const RequestContext& ctx, TileKey key,
                      const Result<TileVersionInfo>& result, int ok_status) {
@@ -42,6 +58,8 @@ void respond_version(httplib::Response& res, ServerState& state, const RequestCo
   }
   state.metrics->add_commit_ok();
   json j = to_json(*result);
+  // A newly published version starts with no reports of its own: reset its validity.
+  if (result->state == VersionState::kPublished) j["validity"] = refresh_validity(state, ctx, {key});
   j["blob_url"] = version_blob_url(ctx.map->info.name, key, result->version);
   res.set_header("Location", version_blob_url(ctx.map->info.name, key, result->version));
   send_json(res, ok_status, j);
@@ -95,7 +113,14 @@ void post_reports(const httplib::Request& req, httplib::Response& res, RequestCo
     results.push_back({{"report_uid", saved->report_uid}, {"id", saved->id}, {"duplicate", duplicate}});
   }
   state.metrics->add_reports(stored, duplicates);
-  send_json(res, 200, {{"stored", stored}, {"duplicates", duplicates}, {"results", results}});
+  std::vector<TileKey> touched;
+  touched.reserve(reports.size());
+  for (const MismatchReport& report : reports) touched.push_back(report.key);
+  send_json(res, 200,
+            {{"stored", stored},
+             {"duplicates", duplicates},
+             {"results", results},
+             {"validity", refresh_validity(state, ctx, std::move(touched))}});
 }
 
 // POST /maps/{map}/tiles/{ix}/{iy}/versions: the body is an encoded tile

@@ -1,6 +1,7 @@
 fleetmap_add_library(localizer
   deskew.cpp
   divergence_detector.cpp
+  free_space_checker.cpp
   gnss_measurement.cpp
   localizer_pipeline.cpp
   map_target_manager.cpp
@@ -9,6 +10,7 @@ fleetmap_add_library(localizer
   ndt_voxel_map.cpp
   relocalizer.cpp
   se3.cpp
+  tile_mismatch_monitor.cpp
   trajectory_evaluation.cpp
   trajectory_io.cpp
   ukf.cpp
@@ -17,4 +19,5 @@ fleetmap_add_library(localizer
   voxel_stats.cpp
 )
 target_link_libraries(fleetmap_localizer
-  PUBLIC fleetmap::mapserver Eigen3::Eigen TBB::tbb)
+  PUBLIC fleetmap::mapserver Eigen3::Eigen TBB::tbb
+  PRIVATE fleetmap_deps::octomap nlohmann_json::nlohmann_json)

@@ -21,13 +21,26 @@ DivergenceVerdict DivergenceDetector::observe(const DivergenceEvidence& e) {
     v.reason = "disagrees with prediction";
   }
   if (e.gnss_disagreement_m) {
+    gnss_window_.emplace_back(e.stamp_s, *e.gnss_disagreement_m);
+    while (!gnss_window_.empty() && gnss_window_.front().first < e.stamp_s - settings_.gnss_window_s) {
+      gnss_window_.pop_front();
+    }
+    median_scratch_.clear();
+    for (const auto& [t, d] : gnss_window_) median_scratch_.push_back(d);
+    const auto mid = median_scratch_.begin() + static_cast<std::ptrdiff_t>(median_scratch_.size() / 2);
+    std::nth_element(median_scratch_.begin(), mid, median_scratch_.end());
+    const double median = *mid;
+    v.gnss_median_m = median;
     const double limit = std::max(settings_.min_gnss_disagreement_m, settings_.max_gnss_sigmas * e.gnss_std_m);
-    if (*e.gnss_disagreement_m > settings_.immediate_gnss_disagreement_m &&
-        *e.gnss_disagreement_m > limit) {
+    if (median > settings_.immediate_gnss_disagreement_m && median > limit) {
       immediate = true;
-      if (v.reason.empty()) v.reason = "far from gnss";
-    } else if (*e.gnss_disagreement_m > limit && v.reason.empty()) {
+      if (v.reason.empty()) {
+        v.reason = "far from gnss";
+        v.gnss_reason = true;
+      }
+    } else if (median > limit && v.reason.empty()) {
       v.reason = "disagrees with gnss";
+      v.gnss_reason = true;
     }
   }
   v.suspect = !v.reason.empty();
@@ -53,6 +66,7 @@ void DivergenceDetector::reset() {
   alarm_ = false;
   consecutive_suspect_ = 0;
   consecutive_good_ = 0;
+  gnss_window_.clear();
 }
 
 }  // namespace fleetmap

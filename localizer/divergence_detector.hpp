@@ -7,7 +7,13 @@
 //  - disagreement with the motion prediction: the Mahalanobis distance between
 //    the NDT pose and the filter's prediction (IMU since the last scan);
 //  - disagreement with GNSS: horizontal distance to the (bias-corrected) GNSS
-//    position in units of the GNSS std, with an absolute floor.
+//    position in units of the GNSS std, with an absolute floor, taken as the
+//    median over a window of gnss_window_s. A receiver in a street canyon
+//    jumps by metres for seconds at a time (multipath: 2-5 m for 3-6 s on the
+//    simulated loop); a matcher that slid off the map stays off. The median
+//    ignores excursions shorter than half the window, so multipath no longer
+//    reads as a divergence (it did: 104 of 138 alarms on the 800 s run were
+//    GNSS jumps while the pose was right).
 //
 // A scan is "suspect" when any test fails. Hysteresis (Schmitt trigger): the
 // alarm rises after `raise_after` consecutive suspect scans — or at once on
@@ -16,8 +22,11 @@
 // ends one.
 #pragma once
 
+#include <deque>
 #include <optional>
 #include <string>
+#include <utility>
+#include <vector>
 
 namespace fleetmap {
 
@@ -33,11 +42,14 @@ struct DivergenceSettings {
   double max_gnss_sigmas = 5.0;
   double min_gnss_disagreement_m = 2.0;     // below this GNSS never complains (its bias and multipath)
   double immediate_gnss_disagreement_m = 8.0;
+  // Window of the GNSS median (by evidence stamp); 0 judges each fix alone.
+  double gnss_window_s = 20.0;
   int raise_after = 3;
   int clear_after = 10;
 };
 
 struct DivergenceEvidence {
+  double stamp_s = 0.0;  // orders the GNSS window
   bool converged = true;
   double score_per_point = 0.0;
   double inlier_fraction = 1.0;
@@ -54,6 +66,8 @@ struct DivergenceVerdict {
   bool raised = false;        // the alarm rose on this scan
   bool cleared = false;       // the alarm fell on this scan
   std::string reason;         // which test failed first ("" when good)
+  bool gnss_reason = false;   // the failed test was a GNSS one (the match itself looked fine)
+  std::optional<double> gnss_median_m;  // the windowed GNSS disagreement used
 };
 
 class DivergenceDetector {
@@ -61,7 +75,8 @@ class DivergenceDetector {
   explicit DivergenceDetector(const DivergenceSettings& settings = {}) : settings_(settings) {}
 
   DivergenceVerdict observe(const DivergenceEvidence& evidence);
-  // After a reset the detector starts over in the no-alarm state.
+  // After a reset the detector starts over in the no-alarm state, with an
+  // empty GNSS window (the offsets were against the pose before the reset).
   void reset();
 
   bool alarm() const { return alarm_; }
@@ -72,6 +87,8 @@ class DivergenceDetector {
   bool alarm_ = false;
   int consecutive_suspect_ = 0;
   int consecutive_good_ = 0;
+  std::deque<std::pair<double, double>> gnss_window_;  // (stamp, disagreement)
+  std::vector<double> median_scratch_;                 // reused: no allocation once warm
 };
 
 }  // namespace fleetmap

@@ -17,6 +17,10 @@ enum class LocalizerMethod {
   // non-holonomic constraint, GNSS fused with an estimated bias (the offset
   // the paper measured but did not model), and low-validity tiles left out.
   kNdtPlusPlusWheel,
+  // "LOAM": lidar odometry and mapping (Zhang & Singh 2014), GNSS only for
+  // the initial pose, no map. It runs in repair/ (repair/loam_localizer.hpp),
+  // which the map localizer here cannot depend on: Localizer refuses it.
+  kLoam,
 };
 
 inline const char* method_name(LocalizerMethod m) {
@@ -26,13 +30,14 @@ inline const char* method_name(LocalizerMethod m) {
     case LocalizerMethod::kNdtPlus: return "ndt+";
     case LocalizerMethod::kNdtPlusPlus: return "ndt++";
     case LocalizerMethod::kNdtPlusPlusWheel: return "ndt++w";
+    case LocalizerMethod::kLoam: return "loam";
   }
   return "?";
 }
 
 inline std::vector<LocalizerMethod> all_methods() {
   return {LocalizerMethod::kGnss, LocalizerMethod::kImu, LocalizerMethod::kNdtPlus, LocalizerMethod::kNdtPlusPlus,
-          LocalizerMethod::kNdtPlusPlusWheel};
+          LocalizerMethod::kNdtPlusPlusWheel, LocalizerMethod::kLoam};
 }
 
 inline std::optional<LocalizerMethod> parse_method(const std::string& text) {

@@ -26,12 +26,18 @@ Status LocalizerSettings::validate() const {
   FLEETMAP_RETURN_IF_ERROR(voxel.validate());
   FLEETMAP_RETURN_IF_ERROR(window.validate());
   FLEETMAP_RETURN_IF_ERROR(relocalization.validate());
+  if (detect_mismatch) FLEETMAP_RETURN_IF_ERROR(mismatch.validate());
   if (!(scan.min_range_m >= 0.0) || !(scan.max_range_m > scan.min_range_m) || !(scan.leaf_size_m > 0.0)) {
     return InvalidArgument("localizer: need 0 <= min_range < max_range and leaf_size > 0");
   }
   if (!(sweep_period_s > 0.0) || !(ndt_covariance_scale > 0.0) || !(wheel_std_mps > 0.0) ||
       !(nonholonomic_std_mps > 0.0) || !(gnss_std_inflation > 0.0)) {
     return InvalidArgument("localizer: periods, noise scales and stds must be positive");
+  }
+  if (lost_after_scans < 1 || lost_retry_scans < 0 || recovery_retry_scans < 1 || !(lost_search_sigmas > 0.0) ||
+      !(lost_max_radius_m >= 0.0) || lost_max_radius_m / relocalization.position_step_m > 20.0 ||
+      !(recovery_score_margin > 0.0) || !(gnss_reset_score_ratio > 0.0)) {
+    return InvalidArgument("localizer: recovery settings out of range (counts >= 1, radius <= 20 search steps)");
   }
   if (!T_base_imu.matrix().allFinite() || !T_base_lidar.matrix().allFinite() || !gnss_lever_arm_base_m.allFinite()) {
     return InvalidArgument("localizer: non-finite extrinsics");
@@ -42,6 +48,10 @@ Status LocalizerSettings::validate() const {
 Result<std::unique_ptr<Localizer>> Localizer::create(const LocalizerSettings& settings, const MapFrame& frame,
                                                      TileSource* tiles) {
   FLEETMAP_RETURN_IF_ERROR(settings.validate());
+  if (settings.method == LocalizerMethod::kLoam) {
+    // LOAM lives in repair/ (repair/loam_localizer.hpp), above this library.
+    return InvalidArgument("method loam is not run by the map localizer: use repair's LoamLocalizer");
+  }
   std::unique_ptr<Localizer> loc(new Localizer(settings, frame, tiles));
   if (method_uses_map(settings.method)) {
     if (tiles == nullptr) {
@@ -52,6 +62,14 @@ Result<std::unique_ptr<Localizer>> Localizer::create(const LocalizerSettings& se
     if (settings.method != LocalizerMethod::kNdtPlusPlusWheel) window.min_validity = 0.0;
     FLEETMAP_ASSIGN_OR_RETURN(loc->map_,
                               MapTargetManager::create(*tiles, settings.voxel, window, Eigen::Vector3d::Zero()));
+    if (settings.detect_mismatch && loc->uses_filter() && settings.method != LocalizerMethod::kImu) {
+      FLEETMAP_ASSIGN_OR_RETURN(loc->mismatch_, TileMismatchMonitor::create(settings.mismatch, tiles->map().tile_size_m));
+      TileMismatchMonitor* monitor = loc->mismatch_.get();
+      // Octrees are built on the loader thread, off the matcher's path. A
+      // tile whose octree fails is only left out of the ray checks.
+      loc->map_->set_tile_listener({[monitor](const LoadedTile& tile) { (void)monitor->on_tile_loaded(tile.cloud); },
+                                    [monitor](TileKey key) { monitor->on_tile_unloaded(key); }});
+    }
   }
   return loc;
 }
@@ -193,6 +211,7 @@ Status Localizer::initialize_filter(const GnssMeasurement& m) {
   set(ErrorIndex::kAccelBias, 3, 0.1);
   set(ErrorIndex::kWheelScale, 1, 0.05);
   set(ErrorIndex::kGnssBias, 2, 1.0);
+  initial_search_ = true;
   return ukf_.reset(x, P);
 }
 
@@ -307,6 +326,7 @@ Status Localizer::on_scan(const LidarScan& scan) {
 
   switch (settings_.method) {
     case LocalizerMethod::kGnss:
+    case LocalizerMethod::kLoam:  // refused by create()
       return Status::Ok();
     case LocalizerMethod::kNdtPlus:
       on_scan_ndt_plus(scan, out);
@@ -348,6 +368,65 @@ Status Localizer::on_scan(const LidarScan& scan) {
   return Status::Ok();
 }
 
+double Localizer::map_coverage(const std::vector<Eigen::Vector3f>& points, const Eigen::Isometry3d& T_map_sensor) const {
+  if (points.empty() || tiles_ == nullptr) return 1.0;
+  const double tile_m = tiles_->map().tile_size_m;
+  if (!(tile_m > 0.0)) return 1.0;
+  // Points of a sweep come in runs over the same tile: look each tile up once per run.
+  std::size_t covered = 0;
+  TileKey last{0, 0};
+  bool have_last = false, last_resident = false;
+  for (const Eigen::Vector3f& p : points) {
+    const Eigen::Vector3d q = T_map_sensor * p.cast<double>();
+    const TileKey key{static_cast<std::int32_t>(std::floor(q.x() / tile_m)),
+                      static_cast<std::int32_t>(std::floor(q.y() / tile_m))};
+    if (!have_last || !(key == last)) {
+      const TileWindowState st = map_->tile_state(key);
+      last_resident = st.presence == TileWindowState::Presence::kResident && !st.excluded;
+      last = key;
+      have_last = true;
+    }
+    if (last_resident) ++covered;
+  }
+  return static_cast<double>(covered) / static_cast<double>(points.size());
+}
+
+RelocalizationSettings Localizer::search_around_filter() const {
+  // Radius: lost_search_sigmas standard deviations of the filter's
+  // horizontal position, at least the configured radius (the start-up
+  // search around a GNSS fix), at most lost_max_radius_m (the cost grows with
+  // its square). Yaw: the configured range at start-up (GNSS heading), else
+  // the filter's own yaw uncertainty, which the gyro keeps small.
+  RelocalizationSettings s = settings_.relocalization;
+  const ErrorCovariance& P = ukf_.covariance();
+  const double sigma_xy = std::sqrt(std::max(P(0, 0), P(1, 1)));
+  const double sigma_yaw = std::sqrt(P(ErrorIndex::kOrientation + 2, ErrorIndex::kOrientation + 2));
+  s.position_radius_m = std::clamp(settings_.lost_search_sigmas * sigma_xy, settings_.relocalization.position_radius_m,
+                                   std::max(settings_.lost_max_radius_m, settings_.relocalization.position_radius_m));
+  if (!initial_search_) {
+    s.yaw_range_rad = std::min(settings_.relocalization.yaw_range_rad, settings_.lost_search_sigmas * sigma_yaw);
+  }
+  return s;
+}
+
+bool Localizer::reset_filter_to(const RelocalizationResult& reloc) {
+  NavState reset = ukf_.state();
+  reset.position_m = reloc.T_map_base.translation();
+  reset.q_map_base = Eigen::Quaterniond(reloc.T_map_base.linear());
+  ErrorCovariance P = ukf_.covariance();
+  P.block<3, 3>(ErrorIndex::kVelocity, ErrorIndex::kVelocity) += Eigen::Matrix3d::Identity() * 0.04;
+  // Cross terms with the replaced states no longer hold.
+  P.block<kErrorStateDim, 3>(0, 0).setZero();
+  P.block<3, kErrorStateDim>(0, 0).setZero();
+  P.block<kErrorStateDim, 3>(0, ErrorIndex::kOrientation).setZero();
+  P.block<3, kErrorStateDim>(ErrorIndex::kOrientation, 0).setZero();
+  P.topLeftCorner<3, 3>() = Eigen::Matrix3d::Identity() * 0.04;
+  P.block<3, 3>(ErrorIndex::kOrientation, ErrorIndex::kOrientation) = Eigen::Matrix3d::Identity() * 1e-4;
+  if (!ukf_.reset(reset, P).ok()) return false;
+  initial_search_ = false;
+  return true;
+}
+
 void Localizer::on_scan_filtered(const LidarScan& scan, double reference_offset_s, PoseEstimate& out) {
   const NavState x = ukf_.state();
   const Eigen::Isometry3d T_pred = x.T_map_base();
@@ -368,25 +447,26 @@ void Localizer::on_scan_filtered(const LidarScan& scan, double reference_offset_
   const Eigen::Isometry3d T_target_map(Eigen::Translation3d(-target->origin_m()));
 
   if (need_relocalization_) {
-    auto reloc = relocalize(*matcher_, *target, points, T_bl, T_pred, settings_.relocalization);
-    if (!reloc.ok() || !reloc->success) {
+    // At start-up the filter holds the GNSS pose; when lost it holds the
+    // IMU-propagated one. Either way the search is centred on the filter and
+    // sized by its covariance, so it needs no GNSS (a robot lost in an outage
+    // finds the map again on its own).
+    if (lost_attempt_countdown_ > 0) {
+      --lost_attempt_countdown_;
       out.flags |= kFlagMatchFailed;
+      if (detector_.alarm()) out.status = LocalizerStatus::kDiverged;
       return;
     }
-    NavState reset = x;
-    reset.position_m = reloc->T_map_base.translation();
-    reset.q_map_base = Eigen::Quaterniond(reloc->T_map_base.linear());
-    ErrorCovariance P = ukf_.covariance();
-    P.block<3, 3>(ErrorIndex::kVelocity, ErrorIndex::kVelocity) += Eigen::Matrix3d::Identity() * 0.04;
-    // Cross terms with the replaced states no longer hold.
-    P.block<kErrorStateDim, 3>(0, 0).setZero();
-    P.block<3, kErrorStateDim>(0, 0).setZero();
-    P.block<kErrorStateDim, 3>(0, ErrorIndex::kOrientation).setZero();
-    P.block<3, kErrorStateDim>(ErrorIndex::kOrientation, 0).setZero();
-    P.topLeftCorner<3, 3>() = Eigen::Matrix3d::Identity() * 0.04;
-    P.block<3, 3>(ErrorIndex::kOrientation, ErrorIndex::kOrientation) = Eigen::Matrix3d::Identity() * 1e-4;
-    if (ukf_.reset(reset, P).ok()) {
+    auto reloc = relocalize(*matcher_, *target, points, T_bl, T_pred, search_around_filter());
+    if (!reloc.ok() || !reloc->success) {
+      lost_attempt_countdown_ = settings_.lost_retry_scans;
+      out.flags |= kFlagMatchFailed;
+      if (detector_.alarm()) out.status = LocalizerStatus::kDiverged;
+      return;
+    }
+    if (reset_filter_to(*reloc)) {
       need_relocalization_ = false;
+      unusable_scans_ = 0;
       detector_.reset();
       out.status = LocalizerStatus::kRelocalized;
       out.ndt_score = reloc->match.score / std::max<double>(1.0, static_cast<double>(reloc->match.num_inliers));
@@ -409,9 +489,14 @@ void Localizer::on_scan_filtered(const LidarScan& scan, double reference_offset_
   out.ndt_inlier_fraction = match->inlier_fraction;
 
   DivergenceEvidence evidence;
+  evidence.stamp_s = scan.stamp_s;
   evidence.converged = match->converged;
   evidence.score_per_point = out.ndt_score;
-  evidence.inlier_fraction = match->inlier_fraction;
+  // Inliers among the points that land where the map has a tile: a tile the
+  // store does not have (or failed to load) leaves its points without cells,
+  // which says nothing about whether the match is right.
+  const double coverage = map_coverage(points, T_map_lidar);
+  evidence.inlier_fraction = coverage > 0.0 ? std::min(1.0, match->inlier_fraction / coverage) : 0.0;
   const Eigen::Vector3d dp = T_match.translation() - T_pred.translation();
   const Eigen::Matrix3d S = ukf_.covariance().topLeftCorner<3, 3>() + cov.topLeftCorner<3, 3>();
   evidence.prediction_mahalanobis = std::sqrt(std::max(0.0, dp.dot(S.ldlt().solve(dp))));
@@ -422,53 +507,111 @@ void Localizer::on_scan_filtered(const LidarScan& scan, double reference_offset_
   const DivergenceVerdict verdict = detector_.observe(evidence);
   // GNSS disagreement alone never stops a good-looking match from being used:
   // GNSS is the one that jumps in a street canyon.
-  const bool usable = match->converged && verdict.reason != "not converged" &&
-                      verdict.reason != "low inlier fraction" && verdict.reason != "low score" &&
-                      verdict.reason != "jump against prediction" && verdict.reason != "disagrees with prediction";
+  const bool usable = match->converged && (verdict.reason.empty() || verdict.gnss_reason);
   out.divergence_alarm = verdict.alarm;
 
-  if (verdict.raised) {
-    ++resets_;
-    // GNSS reset: search around the GNSS pose, and keep whichever of the
-    // search's winner and the current match explains the scan better.
-    bool reset_done = false;
-    if (last_gnss_ && scan.stamp_s - last_gnss_->stamp_s <= settings_.gnss_outage_s) {
+  // Recovery while the alarm is up: at the rising edge, then every
+  // recovery_retry_scans until it clears (hysteresis: the detector is reset
+  // only by a recovery that happened, so an alarm is one episode, not a
+  // storm of re-raises).
+  if (verdict.raised) alarm_scans_ = 0;
+  const bool attempt = verdict.alarm && (alarm_scans_++ % std::max(1, settings_.recovery_retry_scans) == 0);
+  if (attempt) {
+    const bool gnss_fresh = last_gnss_ && scan.stamp_s - last_gnss_->stamp_s <= settings_.gnss_outage_s;
+    const double current = usable ? match->score : 0.0;
+    bool recovered = false;
+    if (verdict.gnss_reason && gnss_fresh) {
+      // GNSS has disagreed for most of its window while the match looks
+      // fine: the matcher slid, typically along a uniform street where a
+      // shifted pose scores as well as the true one. Search around GNSS; a
+      // winner that explains the scan about as well is the better bet, since
+      // GNSS (median of a window) is unbiased to within its bias, the slide is not.
       auto reloc = relocalize(*matcher_, *target, points, T_bl, gnss_pose(*last_gnss_), settings_.relocalization);
-      const double current = usable ? match->score : 0.0;
-      if (reloc.ok() && reloc->success && reloc->match.score > current) {
-        NavState reset = x;
-        reset.position_m = reloc->T_map_base.translation();
-        reset.q_map_base = Eigen::Quaterniond(reloc->T_map_base.linear());
-        ErrorCovariance P = ukf_.covariance();
-        P.block<kErrorStateDim, 3>(0, 0).setZero();
-        P.block<3, kErrorStateDim>(0, 0).setZero();
-        P.block<kErrorStateDim, 3>(0, ErrorIndex::kOrientation).setZero();
-        P.block<3, kErrorStateDim>(ErrorIndex::kOrientation, 0).setZero();
-        P.topLeftCorner<3, 3>() = Eigen::Matrix3d::Identity() * 0.04;
-        P.block<3, 3>(ErrorIndex::kOrientation, ErrorIndex::kOrientation) = Eigen::Matrix3d::Identity() * 1e-4;
-        reset_done = ukf_.reset(reset, P).ok();
-      } else if (!usable && !(reloc.ok() && reloc->success)) {
-        // Neither explains the scan: restart from GNSS and search again on
-        // the next scans.
-        if (initialize_filter(*last_gnss_).ok()) need_relocalization_ = true;
-        reset_done = true;
+      if (reloc.ok() && reloc->success && reloc->match.score >= settings_.gnss_reset_score_ratio * current) {
+        recovered = reset_filter_to(*reloc);
+      }
+    } else if (!verdict.gnss_reason) {
+      // The match itself is suspect (jump, low inliers, no convergence):
+      // search around the IMU prediction, GNSS-free, and take a distinct
+      // winner only if it explains the scan better than the current match.
+      auto reloc = relocalize(*matcher_, *target, points, T_bl, T_pred, search_around_filter());
+      if (reloc.ok() && reloc->success && reloc->match.score > settings_.recovery_score_margin * current) {
+        recovered = reset_filter_to(*reloc);
+      } else if (!usable && !(reloc.ok() && reloc->success) && gnss_fresh) {
+        // Nothing near the prediction explains the scan: restart from GNSS
+        // and search again on the next scans.
+        if (initialize_filter(*last_gnss_).ok()) {
+          need_relocalization_ = true;
+          recovered = true;
+        }
       }
     }
-    detector_.reset();
-    out.status = reset_done ? LocalizerStatus::kRelocalized : LocalizerStatus::kDiverged;
-    if (reset_done) return;
+    if (recovered) {
+      ++resets_;
+      unusable_scans_ = 0;
+      detector_.reset();
+      out.status = LocalizerStatus::kRelocalized;
+      return;
+    }
   }
   if (!usable) {
     out.flags |= kFlagMatchFailed;
-    if (verdict.alarm) out.status = LocalizerStatus::kDiverged;
+    out.status = verdict.alarm ? LocalizerStatus::kDiverged : LocalizerStatus::kDeadReckoning;
+    // Coasting on the IMU for too long: the prediction may have left the
+    // matcher's basin; search around it (no GNSS needed) until it is found.
+    if (++unusable_scans_ >= settings_.lost_after_scans) {
+      need_relocalization_ = true;
+      lost_attempt_countdown_ = 0;
+    }
     return;
   }
+  unusable_scans_ = 0;
   const auto r = update_sensor_pose(ukf_, T_map_lidar, T_bl, cov, settings_.ndt_gate_nis);
   if (!r.accepted) {
     out.flags |= kFlagMatchFailed;
+    if (++unusable_scans_ >= settings_.lost_after_scans) need_relocalization_ = true;
     return;
   }
+  if (mismatch_ && !verdict.alarm) observe_mismatch(ukf_.state().stamp_s, points, evidence.prediction_jump_m);
   out.status = verdict.alarm ? LocalizerStatus::kDiverged : LocalizerStatus::kTracking;
+}
+
+void Localizer::observe_mismatch(double stamp_s, const std::vector<Eigen::Vector3f>& points, double disagreement_m) {
+  // Judged against every resident tile (excluded ones too), at the posterior pose.
+  const auto full = map_->full_target();
+  MismatchScan scan;
+  scan.stamp_s = stamp_s;
+  scan.T_map_sensor = ukf_.state().T_map_base() * settings_.T_base_lidar;
+  scan.points_sensor = &points;
+  scan.target = full.get();
+  scan.prediction_disagreement_m = disagreement_m;
+  const ErrorCovariance& P = ukf_.covariance();
+  scan.pose_std_m = std::sqrt(std::max(0.0, P(0, 0) + P(1, 1)));
+  auto lookup = [this](TileKey key) {
+    const TileWindowState s = map_->tile_state(key);
+    TileMapState m;
+    m.version = s.version;
+    m.presence = s.presence == TileWindowState::Presence::kResident ? TileMapState::Presence::kResident
+                 : s.presence == TileWindowState::Presence::kAbsent ? TileMapState::Presence::kAbsent
+                                                                     : TileMapState::Presence::kUnknown;
+    return m;
+  };
+  auto update = mismatch_->observe(scan, lookup);
+  if (update.ok()) apply_mismatch_update(*update);
+}
+
+void Localizer::apply_mismatch_update(const MismatchUpdate& update) {
+  if (settings_.exclude_broken_tiles) {
+    for (const TileKey& key : update.became_broken) map_->exclude_tile(key);
+    for (const TileKey& key : update.became_ok) map_->include_tile(key);
+  }
+  if (report_sink_) {
+    for (const MismatchReport& r : update.reports) report_sink_(r);
+  }
+}
+
+void Localizer::finish_mismatch() {
+  if (mismatch_) apply_mismatch_update(mismatch_->finish());
 }
 
 void Localizer::on_scan_ndt_plus(const LidarScan& scan, PoseEstimate& out) {
@@ -536,6 +679,7 @@ void Localizer::on_scan_ndt_plus(const LidarScan& scan, PoseEstimate& out) {
   out.ndt_iterations = match->iterations;
   out.ndt_inlier_fraction = match->inlier_fraction;
   DivergenceEvidence evidence;
+  evidence.stamp_s = scan.stamp_s;
   evidence.converged = match->converged;
   evidence.score_per_point = out.ndt_score;
   evidence.inlier_fraction = match->inlier_fraction;

@@ -20,6 +20,7 @@
 #pragma once
 
 #include <deque>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <vector>
@@ -36,6 +37,7 @@
 #include "localizer/pose_estimate.hpp"
 #include "localizer/relocalizer.hpp"
 #include "localizer/sensor_data.hpp"
+#include "localizer/tile_mismatch_monitor.hpp"
 #include "localizer/ukf.hpp"
 #include "mapserver/map_frame.hpp"
 #include "mapserver/tile_source.hpp"
@@ -59,13 +61,17 @@ struct LocalizerSettings {
   UkfSettings ukf;
   GnssConversionSettings gnss;
   NdtMatcherSettings ndt;
-  NdtVoxelSettings voxel;
+  // 1 m cells with 5 m and 2 m levels composed from them: coarse to fine
+  // gives the ±1.5 m / ±15° basin at ≥ 10× PCL's speed (tools/bench/ndt_bench.cpp;
+  // 4 m and 2 m lost 3 of 20 starts on the simulated street).
+  NdtVoxelSettings voxel = NdtVoxelSettings::with_coarse_factors(1.0, {5, 2});
   MapWindowSettings window;
   ScanFilterSettings scan;
   RelocalizationSettings relocalization;
   DivergenceSettings divergence;
-  // NDT+ resets at once on a jump (the paper's rule): no hysteresis.
-  DivergenceSettings ndt_plus_divergence{0.0, 0.3, 1e9, 0.25, 1.0, 0.15, 5.0, 3.0, 10.0, 1, 1};
+  // NDT+ resets at once on a jump (the paper's rule): no hysteresis, each
+  // GNSS fix judged alone.
+  DivergenceSettings ndt_plus_divergence{0.0, 0.3, 1e9, 0.25, 1.0, 0.15, 5.0, 3.0, 10.0, 0.0, 1, 1};
 
   // The Hessian covariance treats scan points as independent, which they are
   // not (neighbouring points see the same surface): it is scaled by this
@@ -74,6 +80,21 @@ struct LocalizerSettings {
   double ndt_min_std_m = 0.01;
   double ndt_min_std_rad = 0.001;
   double ndt_gate_nis = 200.0;  // χ²(6) gate against a single wild match; the detector handles the rest
+  // Recovery (ndt++, ndt++w). Lost: this many scans in a row without a
+  // usable match, then a search around the filter's own (IMU-propagated)
+  // pose, lost_search_sigmas of its position std wide, at most
+  // lost_max_radius_m, retried every lost_retry_scans until it succeeds.
+  int lost_after_scans = 10;
+  int lost_retry_scans = 5;
+  double lost_search_sigmas = 3.0;
+  double lost_max_radius_m = 6.0;
+  // While the divergence alarm is up, a recovery search every this many scans.
+  int recovery_retry_scans = 10;
+  // A search winner replaces a usable current match only if it scores this
+  // much better (prediction search), or at least this fraction of it (GNSS
+  // search, when GNSS has disagreed for most of its window).
+  double recovery_score_margin = 1.02;
+  double gnss_reset_score_ratio = 0.95;
   // Wheel speed and the non-holonomic constraint (ndt++w).
   double wheel_std_mps = 0.05;
   double nonholonomic_std_mps = 0.05;
@@ -92,6 +113,13 @@ struct LocalizerSettings {
   double scan_gap_s = 0.25;
   std::size_t min_target_cells = 200;
   bool wait_for_tiles = true;  // replays: block on tile loads (deterministic output)
+  // Map-mismatch detection (ndt++, ndt++w): tiles in view are judged after
+  // each match (tile_mismatch_monitor.hpp); reports go to the report sink,
+  // and tiles judged broken are left out of the match until they look
+  // consistent again or a new version loads.
+  bool detect_mismatch = false;
+  bool exclude_broken_tiles = true;
+  TileMismatchSettings mismatch;
 
   Status validate() const;
 };
@@ -113,6 +141,13 @@ class Localizer {
   Status on_scan(const LidarScan& scan);
 
   std::vector<PoseEstimate> take_estimates();
+
+  // Where mismatch reports go (called on the thread that feeds the Localizer).
+  void set_report_sink(std::function<void(const MismatchReport&)> sink) { report_sink_ = std::move(sink); }
+  // Closes the open observation window (end of a run): its reports go to the sink.
+  void finish_mismatch();
+  // Null unless detect_mismatch is on for a filtered map method.
+  const TileMismatchMonitor* mismatch_monitor() const { return mismatch_.get(); }
 
   const LocalizerSettings& settings() const { return settings_; }
   // Filter state (methods with a UKF), for diagnostics and tests.
@@ -137,7 +172,16 @@ class Localizer {
   Eigen::Matrix<double, 6, 6> ndt_measurement_covariance(const NdtResult& match) const;
   std::optional<double> gnss_disagreement(const Eigen::Vector3d& position_m, double stamp_s) const;
   std::shared_ptr<const NdtTarget> current_target(const Eigen::Vector3d& position_m);
+  RelocalizationSettings search_around_filter() const;
+  // Fraction of the points (sensor frame, placed with T_map_sensor) over
+  // tiles resident in the map window and not excluded.
+  double map_coverage(const std::vector<Eigen::Vector3f>& points, const Eigen::Isometry3d& T_map_sensor) const;
+  // Puts the filter on a relocalized pose (position and attitude replaced,
+  // their covariance and cross terms reset); false if the filter refused it.
+  bool reset_filter_to(const RelocalizationResult& reloc);
   std::uint32_t common_flags(double stamp_s) const;
+  void observe_mismatch(double stamp_s, const std::vector<Eigen::Vector3f>& points, double disagreement_m);
+  void apply_mismatch_update(const MismatchUpdate& update);
 
   LocalizerSettings settings_;
   MapFrame frame_;
@@ -145,6 +189,9 @@ class Localizer {
   ImuToBase imu_to_base_;
   ErrorStateUkf ukf_;
   std::unique_ptr<NdtMatcher> matcher_;
+  // Declared before map_ so it outlives the tile loader that feeds it.
+  std::unique_ptr<TileMismatchMonitor> mismatch_;
+  std::function<void(const MismatchReport&)> report_sink_;
   std::unique_ptr<MapTargetManager> map_;
   DivergenceDetector detector_;
 
@@ -162,6 +209,10 @@ class Localizer {
   double ndt_plus_motion_dt_s_ = 0.1;
   double ndt_plus_stamp_s_ = 0.0;
   bool need_relocalization_ = true;
+  bool initial_search_ = true;       // the first search, around a GNSS fix
+  int lost_attempt_countdown_ = 0;   // scans until the next lost search
+  int unusable_scans_ = 0;           // consecutive scans without a usable match
+  int alarm_scans_ = 0;              // scans since the alarm rose
   bool just_reset_ = false;
   int resets_ = 0;
 

@@ -68,6 +68,71 @@ void MapTargetManager::wait_idle() {
   idle_.wait(lock, [&] { return !busy_ && !pending_center_; });
 }
 
+std::shared_ptr<const NdtTarget> MapTargetManager::target() const {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (match_target_) return match_target_;
+  }
+  return voxel_map_->target();
+}
+
+void MapTargetManager::set_tile_listener(TileListener listener) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  listener_ = std::move(listener);
+}
+
+void MapTargetManager::exclude_tile(TileKey key) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto it = resident_versions_.find(key);
+  if (it == resident_versions_.end()) return;  // nothing of it in the target
+  excluded_[key] = it->second;
+  rebuild_match_target_locked();
+}
+
+void MapTargetManager::include_tile(TileKey key) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (excluded_.erase(key) > 0) rebuild_match_target_locked();
+}
+
+TileWindowState MapTargetManager::tile_state(TileKey key) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  TileWindowState state;
+  if (auto it = resident_versions_.find(key); it != resident_versions_.end()) {
+    state.presence = TileWindowState::Presence::kResident;
+    state.version = it->second;
+    state.cells = resident_voxels_.at(key)->voxels.size();
+    state.excluded = excluded_.count(key) > 0;
+  } else if (listed_center_ && !listed_.count(key) &&
+             distance_to_tile(grid_.bounds(key), listed_center_->x(), listed_center_->y()) <= settings_.load_radius_m) {
+    state.presence = TileWindowState::Presence::kAbsent;
+  }
+  return state;
+}
+
+void MapTargetManager::rebuild_match_target_locked() {
+  bool any = false;
+  for (const auto& [key, version] : excluded_) any = any || resident_versions_.count(key) > 0;
+  if (!any) {
+    match_target_.reset();
+    return;
+  }
+  std::vector<const TileVoxels*> kept;
+  for (const auto& [key, tile] : resident_voxels_) {
+    if (!excluded_.count(key)) kept.push_back(tile.get());
+  }
+  const auto full = voxel_map_->target();
+  // With its coarse levels, so that matching without the excluded tiles keeps
+  // the pyramid's convergence basin.
+  auto target = target_from_tiles(kept, voxel_settings_, full->origin_m());
+  // Keys are unique across tiles, so this only fails on an origin outside the key range:
+  // then nothing is excluded rather than everything.
+  if (target.ok()) {
+    match_target_ = std::move(target).value();
+  } else {
+    match_target_.reset();
+  }
+}
+
 MapWindowStatus MapTargetManager::status() const {
   std::lock_guard<std::mutex> lock(mutex_);
   MapWindowStatus s = status_;
@@ -160,6 +225,7 @@ void MapTargetManager::execute_plan(const Eigen::Vector3d& center_m) {
   }
   // Keep the resident set within max_tiles after adding the wanted ones.
   std::vector<std::shared_ptr<const TileVoxels>> add;
+  std::vector<std::shared_ptr<const LoadedTile>> add_tiles;  // parallel to add
   std::size_t failed = 0;
   for (const TileKey& key : wanted) {
     if (resident.count(key) || low_validity.count(key)) continue;
@@ -179,6 +245,7 @@ void MapTargetManager::execute_plan(const Eigen::Vector3d& center_m) {
       continue;
     }
     add.push_back(*voxels);
+    add_tiles.push_back(loaded);
   }
   for (const TileKey& key : remove) resident.erase(key);
   for (const auto& tile : add) resident.insert(tile->tile);
@@ -192,16 +259,53 @@ void MapTargetManager::execute_plan(const Eigen::Vector3d& center_m) {
   }
   bool applied = true;
   if (!add.empty() || !remove.empty()) applied = voxel_map_->update(add, remove).ok();
+  bool recentered = false;
   if ((center_m - target_origin_m_).head<2>().norm() > settings_.recenter_distance_m) {
-    if (voxel_map_->set_origin(center_m).ok()) target_origin_m_ = center_m;
+    if (voxel_map_->set_origin(center_m).ok()) {
+      target_origin_m_ = center_m;
+      recentered = true;
+    }
+  }
+  TileListener listener;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    listener = listener_;
+  }
+  if (applied) {
+    if (listener.unloaded) {
+      for (const TileKey& key : remove) listener.unloaded(key);
+    }
+    if (listener.loaded) {
+      for (const auto& tile : add_tiles) listener.loaded(*tile);
+    }
   }
   std::lock_guard<std::mutex> lock(mutex_);
   if (applied) {
     status_.loads += add.size();
     status_.unloads += remove.size();
     resident_ = resident;
+    for (const TileKey& key : remove) {
+      resident_versions_.erase(key);
+      resident_voxels_.erase(key);
+    }
+    for (std::size_t i = 0; i < add.size(); ++i) {
+      const TileKey key = add[i]->tile;
+      const std::int64_t version = add_tiles[i]->info.version;
+      resident_versions_[key] = version;
+      resident_voxels_[key] = add[i];
+      // A new version of an excluded tile is a fresh chance.
+      if (auto it = excluded_.find(key); it != excluded_.end() && it->second != version) excluded_.erase(it);
+    }
+    bool excluded_changed = recentered;
+    for (const auto& [key, version] : excluded_) excluded_changed = excluded_changed || resident_versions_.count(key);
+    if (excluded_changed || match_target_) rebuild_match_target_locked();
   } else {
     failed += add.size();
+  }
+  if (!listing_failed) {
+    listed_.clear();
+    for (const TileKey& key : wanted) listed_.insert(key);
+    listed_center_ = center_m;
   }
   low_validity_ = low_validity;
   status_.resident_tiles = resident_.size();

@@ -21,11 +21,19 @@
 // ones. Tiles that fail to load are retried on later requests and counted in
 // the status, so the localizer can report a degraded map.
 //
+// The robot's own mismatch detection (tile_mismatch_monitor.hpp) can also
+// exclude a resident tile from the matching target (exclude_tile): target()
+// then leaves it out while full_target() keeps every resident tile, so the
+// monitor can keep judging it and include_tile() it again once it looks
+// consistent. A new version of an excluded tile ends its exclusion on load.
+//
 // Thread safety: all public methods may be called from any thread.
 #pragma once
 
 #include <condition_variable>
 #include <cstddef>
+#include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -66,6 +74,23 @@ struct MapWindowStatus {
   bool listing_failed = false;       // the source could not list keys (unreachable)
 };
 
+// Called on the loader thread as tiles enter and leave the window (after
+// their voxel statistics are in the target), e.g. to build per-tile
+// structures off the matcher's path.
+struct TileListener {
+  std::function<void(const LoadedTile&)> loaded;
+  std::function<void(TileKey)> unloaded;
+};
+
+// What the window knows about one tile key.
+struct TileWindowState {
+  enum class Presence { kUnknown, kResident, kAbsent };  // absent: inside the window, the map has no such tile
+  Presence presence = Presence::kUnknown;
+  std::int64_t version = 0;  // resident version
+  std::size_t cells = 0;     // its NDT cells
+  bool excluded = false;     // left out of target()
+};
+
 class MapTargetManager {
  public:
   static Result<std::unique_ptr<MapTargetManager>> create(TileSource& source, const NdtVoxelSettings& voxel_settings,
@@ -82,8 +107,20 @@ class MapTargetManager {
   // Blocks until the worker has finished the latest plan.
   void wait_idle();
 
-  std::shared_ptr<const NdtTarget> target() const { return voxel_map_->target(); }
+  // The target to match against: every resident tile but the excluded ones.
+  std::shared_ptr<const NdtTarget> target() const;
+  // Every resident tile, excluded ones included (same origin as target()).
+  std::shared_ptr<const NdtTarget> full_target() const { return voxel_map_->target(); }
   MapWindowStatus status() const;
+
+  // Set before the first request(); not changed afterwards.
+  void set_tile_listener(TileListener listener);
+  // Leaves a tile out of target() (its current version, also across unload
+  // and reload) until include_tile() or a new version of it loads. Rebuilds
+  // the matching target on this thread (O(resident cells)).
+  void exclude_tile(TileKey key);
+  void include_tile(TileKey key);
+  TileWindowState tile_state(TileKey key) const;
   // Upper bound on the voxel statistics held, from the window geometry.
   std::size_t max_resident_tiles() const;
   std::size_t memory_bound_bytes() const;
@@ -94,6 +131,8 @@ class MapTargetManager {
   void worker_loop();
   void execute_plan(const Eigen::Vector3d& center_m);
   static double distance_to_tile(const Box2d& box, double x, double y);
+  // Requires mutex_ held.
+  void rebuild_match_target_locked();
 
   TileSource& source_;
   const TileGrid grid_;
@@ -112,6 +151,13 @@ class MapTargetManager {
   std::set<TileKey> resident_;          // in the voxel map (target)
   std::set<TileKey> low_validity_;      // loaded but excluded
   MapWindowStatus status_;
+  TileListener listener_;
+  std::map<TileKey, std::int64_t> resident_versions_;
+  std::map<TileKey, std::shared_ptr<const TileVoxels>> resident_voxels_;
+  std::map<TileKey, std::int64_t> excluded_;     // key -> the version excluded
+  std::shared_ptr<const NdtTarget> match_target_;  // null: no resident tile is excluded
+  std::set<TileKey> listed_;                      // existing keys of the last plan's window
+  std::optional<Eigen::Vector3d> listed_center_;  // the last plan's center (listing succeeded)
   std::thread worker_;
 };
 

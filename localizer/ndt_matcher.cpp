@@ -81,11 +81,6 @@ Matrix6d floored_inverse(const Matrix6d& hessian, bool absolute, double relative
 // to it, so one nearly flat direction cannot take the whole (capped) step.
 constexpr double kStepEigenvalueFloor = 1e-4;
 
-// Coarse levels stop at the finest level's thresholds times this factor and
-// the resolution ratio. Looser (10) saved ~7% time on the simulated street
-// but let one of 20 basin starts stop in an along-street local minimum.
-constexpr double kCoarseEpsilonFactor = 1.0;
-
 }  // namespace
 
 const char* ndt_termination_name(NdtTermination termination) {
@@ -112,6 +107,12 @@ Status NdtMatcherSettings::validate() const {
   if (max_line_search_halvings < 0) return InvalidArgument("NDT max_line_search_halvings must be >= 0");
   if (!(armijo_c > 0.0 && armijo_c < 0.5)) return InvalidArgument("NDT armijo_c must be in (0, 0.5)");
   if (num_threads < 0) return InvalidArgument("NDT num_threads must be >= 0");
+  if (coarse_max_points < min_inliers) return InvalidArgument("NDT coarse_max_points must be >= min_inliers");
+  if (!(coarse_epsilon_scale > 0.0)) return InvalidArgument("NDT coarse_epsilon_scale must be > 0");
+  if (coarse_max_iterations < 1) return InvalidArgument("NDT coarse_max_iterations must be >= 1");
+  if (!(coarse_skip_fraction >= 0.0) || !(coarse_skip_rotation_rad >= 0.0)) {
+    return InvalidArgument("NDT coarse skip thresholds must be >= 0");
+  }
   for (const NdtNeighbours mode : {neighbours, coarse_neighbours}) {
     const int n = static_cast<int>(mode);
     if (n != 1 && n != 7 && n != 27) return InvalidArgument("NDT neighbours must be 1, 7 or 27");
@@ -232,7 +233,22 @@ NdtEvaluation NdtMatcher::evaluate_with(const NdtTarget& target, const std::vect
 
 Result<NdtResult> NdtMatcher::align(const NdtTarget& target, const std::vector<Eigen::Vector3f>& source_points,
                                     const Eigen::Isometry3d& T_target_source_guess) {
-  return align_level(target, source_points, T_target_source_guess, 1.0, settings_.neighbours);
+  if (!settings_.coarse_to_fine || target.coarse_levels().empty()) {
+    return align_level(target, source_points, T_target_source_guess,
+                       LevelSettings{1.0, settings_.neighbours, settings_.max_iterations});
+  }
+  levels_.clear();
+  for (const auto& level : target.coarse_levels()) levels_.push_back(level.get());
+  levels_.push_back(&target);
+  return align(levels_, source_points, T_target_source_guess);
+}
+
+const std::vector<Eigen::Vector3f>& NdtMatcher::coarse_subsample(const std::vector<Eigen::Vector3f>& source_points) {
+  const std::size_t n = source_points.size();
+  const std::size_t stride = std::max<std::size_t>(1, (n + settings_.coarse_max_points - 1) / settings_.coarse_max_points);
+  coarse_source_.clear();
+  for (std::size_t i = stride / 2; i < n; i += stride) coarse_source_.push_back(source_points[i]);
+  return coarse_source_;
 }
 
 Result<NdtResult> NdtMatcher::align(const std::vector<const NdtTarget*>& coarse_to_fine,
@@ -242,33 +258,47 @@ Result<NdtResult> NdtMatcher::align(const std::vector<const NdtTarget*>& coarse_
   for (const NdtTarget* level : coarse_to_fine) {
     if (!level) return InvalidArgument("NDT coarse-to-fine alignment: null target");
   }
+  if (!T_target_source_guess.matrix().allFinite()) return InvalidArgument("NDT initial guess is not finite");
   const auto start = std::chrono::steady_clock::now();
   const double finest_resolution_m = coarse_to_fine.back()->resolution_m();
+  const std::vector<Eigen::Vector3f>& coarse_source =
+      coarse_to_fine.size() > 1 && source_points.size() > settings_.coarse_max_points ? coarse_subsample(source_points)
+                                                                                     : source_points;
   Eigen::Isometry3d guess = T_target_source_guess;
   int iterations = 0;
   for (std::size_t i = 0; i + 1 < coarse_to_fine.size(); ++i) {
     const NdtTarget& level = *coarse_to_fine[i];
-    FLEETMAP_ASSIGN_OR_RETURN(NdtResult coarse, align_level(level, source_points, guess,
-                                                            kCoarseEpsilonFactor * level.resolution_m() /
-                                                                finest_resolution_m,
-                                                            settings_.coarse_neighbours));
+    const double ratio = level.resolution_m() / finest_resolution_m;
+    const LevelSettings coarse_settings{settings_.coarse_epsilon_scale * ratio, settings_.coarse_neighbours,
+                                        settings_.coarse_max_iterations, settings_.coarse_scale_steps ? ratio : 1.0};
+    FLEETMAP_ASSIGN_OR_RETURN(NdtResult coarse, align_level(level, coarse_source, guess, coarse_settings));
     iterations += coarse.iterations;
     // A level that could not match (an empty coarse window) or that left
     // the map leaves the guess; any other progress is kept.
-    if (coarse.iterations > 0 && coarse.termination != NdtTermination::kNoCorrespondences) {
-      guess = coarse.T_target_source;
+    if (coarse.iterations == 0 || coarse.termination == NdtTermination::kNoCorrespondences) continue;
+    const Eigen::Isometry3d moved = guess.inverse() * coarse.T_target_source;
+    guess = coarse.T_target_source;
+    // Early exit: this level barely moved the pose, so the guess already
+    // sat in its basin and, being coarse-consistent, in the finer ones:
+    // go straight to the finest level.
+    const double next_resolution_m = coarse_to_fine[i + 1]->resolution_m();
+    if (coarse.converged && moved.translation().norm() < settings_.coarse_skip_fraction * next_resolution_m &&
+        Eigen::AngleAxisd(moved.linear()).angle() < settings_.coarse_skip_rotation_rad) {
+      break;
     }
   }
-  FLEETMAP_ASSIGN_OR_RETURN(NdtResult result, align_level(*coarse_to_fine.back(), source_points, guess, 1.0,
-                                                                  settings_.neighbours));
+  FLEETMAP_ASSIGN_OR_RETURN(NdtResult result,
+                            align_level(*coarse_to_fine.back(), source_points, guess,
+                                        LevelSettings{1.0, settings_.neighbours, settings_.max_iterations}));
   result.iterations += iterations;
   result.elapsed_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return result;
 }
 
 Result<NdtResult> NdtMatcher::align_level(const NdtTarget& target, const std::vector<Eigen::Vector3f>& source_points,
-                                          const Eigen::Isometry3d& T_target_source_guess, double epsilon_scale,
-                                          NdtNeighbours neighbours) {
+                                          const Eigen::Isometry3d& T_target_source_guess, const LevelSettings& level) {
+  const double epsilon_scale = level.epsilon_scale;
+  const NdtNeighbours neighbours = level.neighbours;
   const auto start = std::chrono::steady_clock::now();
   if (!T_target_source_guess.matrix().allFinite()) return InvalidArgument("NDT initial guess is not finite");
 
@@ -303,7 +333,7 @@ Result<NdtResult> NdtMatcher::align_level(const NdtTarget& target, const std::ve
 
   NdtTermination termination = NdtTermination::kMaxIterations;
   std::string reason = "still moving after max_iterations";
-  for (int iteration = 0; iteration < settings_.max_iterations; ++iteration) {
+  for (int iteration = 0; iteration < level.max_iterations; ++iteration) {
     // Newton direction first (Magnusson alg. 2, line 14: solve H dp = -g);
     // if the line search finds no decrease along it (the quadratic model is
     // poor far from the optimum), the steepest-descent direction second.
@@ -311,7 +341,8 @@ Result<NdtResult> NdtMatcher::align_level(const NdtTarget& target, const std::ve
       // Trust caps: scale the whole step so it stays in the region where the
       // model is believable. Steepest descent takes the full capped length.
       const double t_norm = std::max(d.head<3>().norm(), 1e-300), r_norm = std::max(d.tail<3>().norm(), 1e-300);
-      const double cap = std::min(settings_.max_step_translation_m / t_norm, settings_.max_step_rotation_rad / r_norm);
+      const double cap =
+          std::min(level.step_scale * settings_.max_step_translation_m / t_norm, settings_.max_step_rotation_rad / r_norm);
       return Vector6d(d * std::min(1.0, cap));
     };
     const Vector6d newton = capped(-floored_inverse(current.hessian, /*absolute=*/true, kStepEigenvalueFloor) *
@@ -319,7 +350,8 @@ Result<NdtResult> NdtMatcher::align_level(const NdtTarget& target, const std::ve
     const Vector6d steepest = [&] {
       const Vector6d d = -current.gradient;
       const double t_norm = std::max(d.head<3>().norm(), 1e-300), r_norm = std::max(d.tail<3>().norm(), 1e-300);
-      return Vector6d(d * std::min(settings_.max_step_translation_m / t_norm, settings_.max_step_rotation_rad / r_norm));
+      return Vector6d(
+          d * std::min(level.step_scale * settings_.max_step_translation_m / t_norm, settings_.max_step_rotation_rad / r_norm));
     }();
 
     // Backtracking line search with the Armijo sufficient-decrease test

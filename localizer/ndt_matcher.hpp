@@ -46,9 +46,36 @@ enum class NdtNeighbours { kOne = 1, kSeven = 7, kTwentySeven = 27 };
 
 struct NdtMatcherSettings {
   NdtNeighbours neighbours = NdtNeighbours::kSeven;
-  // For the coarse levels of a coarse-to-fine alignment: they have few
-  // cells, and the whole 3x3x3 block smooths the cost, which widens the basin.
+  // Coarse-to-fine (Magnusson 2009 section 6.3.1; Stoyanov et al. 2012,
+  // "Fast and accurate scan registration through minimization of the
+  // distance between compact 3D NDT representations"): when the target
+  // carries coarse levels (NdtTarget::coarse_levels), align(target, ...)
+  // runs them first. The settings below only act on those coarse levels;
+  // the finest level always uses all source points, `neighbours` and the
+  // thresholds above, so the final accuracy is the single-level one.
+  bool coarse_to_fine = true;
+  // Coarse levels have few cells: the whole 3x3x3 block smooths their cost
+  // and widens the basin (7 there lost 3 of 20 basin starts on the
+  // simulated street, 1 lost 11).
   NdtNeighbours coarse_neighbours = NdtNeighbours::kTwentySeven;
+  // A coarse cell averages many source points' worth of surface: several
+  // hundred points, taken evenly from the (voxel-ordered) source, fix the
+  // coarse pose about as well as thousands at a fraction of the cost (on the
+  // street, 800 kept all 20 basin starts, 400 lost one, 200 six).
+  std::size_t coarse_max_points = 800;
+  // Coarse levels stop at the thresholds times this factor times their
+  // resolution ratio: only the finest level converges tightly.
+  double coarse_epsilon_scale = 4.0;
+  int coarse_max_iterations = 30;
+  // Coarse levels may scale the translation step cap by their resolution
+  // ratio. Off: the longer steps overshot into other minima on the street.
+  bool coarse_scale_steps = false;
+  // Early exit (tracking): when a coarse level moves the pose less than this
+  // fraction of the next level's resolution (and less than
+  // coarse_skip_rotation_rad), the guess was already inside the finer
+  // basins and the remaining coarse levels are skipped.
+  double coarse_skip_fraction = 0.1;
+  double coarse_skip_rotation_rad = 0.02;
   int max_iterations = 30;
   // Converged when an accepted step moves less than both thresholds.
   double translation_epsilon_m = 1e-3;
@@ -129,7 +156,8 @@ class NdtMatcher {
   const NdtMatcherSettings& settings() const { return settings_; }
 
   // Aligns source points (sensor frame) onto the target from an initial
-  // guess. Failures to match (empty target, no usable source points, no
+  // guess, coarse to fine over the target's coarse levels when it has them
+  // and settings.coarse_to_fine is set. Failures to match (empty target, no usable source points, no
   // correspondences) come back as a result with converged = false and the
   // termination reason, because a localizer handles them at run time;
   // kInvalidArgument only for a non-finite guess.
@@ -139,8 +167,8 @@ class NdtMatcher {
   // Coarse-to-fine (Magnusson 2009, section 6.3.1 "iterative subdivision"):
   // aligns on each target in turn, each starting where the previous one
   // ended, so a coarse grid widens the basin and the fine one sets the
-  // accuracy. Coarser levels stop at thresholds scaled by their resolution
-  // ratio and score against coarse_neighbours. The result is the finest level's, with iterations summed over
+  // accuracy. Every level but the last is a coarse level (see the coarse_*
+  // settings). The result is the finest level's, with iterations summed over
   // levels. An empty list is kInvalidArgument.
   Result<NdtResult> align(const std::vector<const NdtTarget*>& coarse_to_fine,
                           const std::vector<Eigen::Vector3f>& source_points,
@@ -152,15 +180,24 @@ class NdtMatcher {
 
  private:
   explicit NdtMatcher(const NdtMatcherSettings& settings);
+  struct LevelSettings {
+    double epsilon_scale = 1.0;
+    NdtNeighbours neighbours = NdtNeighbours::kSeven;
+    int max_iterations = 30;
+    double step_scale = 1.0;  // translation step cap multiplier
+  };
   Result<NdtResult> align_level(const NdtTarget& target, const std::vector<Eigen::Vector3f>& source_points,
-                                const Eigen::Isometry3d& T_target_source_guess, double epsilon_scale,
-                                NdtNeighbours neighbours);
+                                const Eigen::Isometry3d& T_target_source_guess, const LevelSettings& level);
+  // Every k-th point of the source, at most coarse_max_points, into coarse_source_.
+  const std::vector<Eigen::Vector3f>& coarse_subsample(const std::vector<Eigen::Vector3f>& source_points);
   NdtEvaluation evaluate_with(const NdtTarget& target, const std::vector<Eigen::Vector3f>& source_points,
                               const Eigen::Isometry3d& T_target_source, bool with_derivatives,
                               NdtNeighbours neighbours);
 
   NdtMatcherSettings settings_;
   tbb::task_arena arena_;
+  std::vector<Eigen::Vector3f> coarse_source_;  // reused: no allocation per scan once grown
+  std::vector<const NdtTarget*> levels_;        // reused by align(target, ...)
 };
 
 }  // namespace fleetmap

@@ -28,6 +28,12 @@
 
 namespace fleetmap {
 
+// The voxels of one level of a target, for NdtTarget::from_levels.
+struct NdtTargetLevel {
+  double resolution_m = 1.0;
+  std::vector<const std::vector<NdtVoxel>*> voxel_lists;  // keys unique across lists
+};
+
 class NdtTarget {
  public:
   // The data the matcher's inner loop needs per cell.
@@ -43,8 +49,18 @@ class NdtTarget {
       const std::vector<const std::vector<NdtVoxel>*>& voxel_lists, double resolution_m,
       const Eigen::Vector3d& origin_near_m);
 
+  // A target with coarse levels: `coarse_to_fine` lists the levels coarsest
+  // first, the last one is the returned target itself. Every resolution must
+  // be an integer multiple of the finest (to 1e-9 relative; kInvalidArgument
+  // otherwise). origin_near_m is snapped down to a corner of the grid at the
+  // least common multiple of those ratios, so it is a voxel corner at every
+  // level and all levels share one target frame.
+  static Result<std::shared_ptr<const NdtTarget>> from_levels(const std::vector<NdtTargetLevel>& coarse_to_fine,
+                                                              const Eigen::Vector3d& origin_near_m);
+
   // Convenience for clouds that are not tiled (a PCD file, a test scene):
-  // statistics over all points (coordinates in the map frame), finalised.
+  // statistics over all points (coordinates in the map frame), finalised,
+  // with the coarse levels of settings.coarse_factors composed from them.
   static Result<std::shared_ptr<const NdtTarget>> from_points(const std::vector<Eigen::Vector3d>& points_m,
                                                               const NdtVoxelSettings& settings,
                                                               const Eigen::Vector3d& origin_near_m);
@@ -54,6 +70,9 @@ class NdtTarget {
   const Eigen::Vector3d& origin_m() const { return origin_m_; }
   std::size_t size() const { return cells_.size(); }
   bool empty() const { return cells_.empty(); }
+  // Coarser targets of the same map in the same target frame, coarsest
+  // first (empty for a single-level target).
+  const std::vector<std::shared_ptr<const NdtTarget>>& coarse_levels() const { return coarse_levels_; }
 
   // Key (map-frame grid) of the voxel containing a target-frame point;
   // nullopt outside VoxelKey's valid range or for NaN.
@@ -86,6 +105,9 @@ class NdtTarget {
 
  private:
   NdtTarget() = default;
+  // One level with the given origin voxel (at this resolution).
+  static Result<std::shared_ptr<NdtTarget>> build(const std::vector<const std::vector<NdtVoxel>*>& voxel_lists,
+                                                  double resolution_m, const VoxelKey& origin_index);
 
   double resolution_m_ = 1.0;
   double inv_resolution_ = 1.0;
@@ -96,6 +118,7 @@ class NdtTarget {
   std::vector<std::uint64_t> slot_keys_;   // kEmptyKey marks a free slot
   std::vector<std::uint32_t> slot_cells_;  // index into cells_
   std::size_t slot_mask_ = 0;
+  std::vector<std::shared_ptr<const NdtTarget>> coarse_levels_;
 };
 
 }  // namespace fleetmap

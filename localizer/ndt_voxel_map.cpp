@@ -18,18 +18,60 @@ std::int64_t voxels_per_tile(double tile_size_m, double resolution_m) {
   return static_cast<std::int64_t>(rounded);
 }
 
+// Ok when the resolution and every coarse level divide the tile.
+Status check_divides_tile(double tile_size_m, const NdtVoxelSettings& settings) {
+  const std::int64_t n = voxels_per_tile(tile_size_m, settings.resolution_m);
+  if (n == 0) {
+    std::ostringstream message;
+    message << "NDT resolution " << settings.resolution_m << " m does not divide the tile size " << tile_size_m
+            << " m, so voxels would straddle tiles";
+    return InvalidArgument(message.str());
+  }
+  for (const int factor : settings.coarse_factors) {
+    if (n % factor != 0) {
+      std::ostringstream message;
+      message << "NDT coarse level " << factor * settings.resolution_m << " m does not divide the tile size "
+              << tile_size_m << " m, so coarse voxels would straddle tiles";
+      return InvalidArgument(message.str());
+    }
+  }
+  return Status::Ok();
+}
+
+bool same_settings(const NdtVoxelSettings& a, const NdtVoxelSettings& b) {
+  return a.resolution_m == b.resolution_m && a.min_points_per_voxel == b.min_points_per_voxel &&
+         a.min_eigenvalue_ratio == b.min_eigenvalue_ratio && a.min_variance_m2 == b.min_variance_m2 &&
+         a.coarse_factors == b.coarse_factors;
+}
+
 }  // namespace
+
+Result<std::shared_ptr<const NdtTarget>> target_from_tiles(const std::vector<const TileVoxels*>& tiles,
+                                                           const NdtVoxelSettings& settings,
+                                                           const Eigen::Vector3d& origin_near_m) {
+  std::vector<NdtTargetLevel> levels(settings.coarse_factors.size() + 1);
+  for (std::size_t i = 0; i < settings.coarse_factors.size(); ++i) levels[i].resolution_m = settings.coarse_resolution_m(i);
+  levels.back().resolution_m = settings.resolution_m;
+  for (auto& level : levels) level.voxel_lists.reserve(tiles.size());
+  for (const TileVoxels* tile : tiles) {
+    if (!tile) return InvalidArgument("NDT target: null tile");
+    if (!same_settings(tile->settings, settings) || tile->coarse.size() != settings.coarse_factors.size()) {
+      std::ostringstream message;
+      message << "tile " << tile->tile << " was computed with other NDT settings";
+      return InvalidArgument(message.str());
+    }
+    for (std::size_t i = 0; i < tile->coarse.size(); ++i) levels[i].voxel_lists.push_back(&tile->coarse[i].voxels);
+    levels.back().voxel_lists.push_back(&tile->voxels);
+  }
+  return NdtTarget::from_levels(levels, origin_near_m);
+}
 
 Result<std::shared_ptr<const TileVoxels>> compute_tile_voxels(const TileCloud& cloud, double tile_size_m,
                                                               const NdtVoxelSettings& settings) {
   FLEETMAP_RETURN_IF_ERROR(settings.validate());
+  FLEETMAP_RETURN_IF_ERROR(check_divides_tile(tile_size_m, settings));
   const double res = settings.resolution_m;
   const std::int64_t n = voxels_per_tile(tile_size_m, res);
-  if (n == 0) {
-    std::ostringstream message;
-    message << "NDT resolution " << res << " m does not divide the tile size " << tile_size_m << " m";
-    return InvalidArgument(message.str());
-  }
   if (!cloud.key.valid()) return InvalidArgument("tile key outside the valid range");
   const std::int64_t first_ix = static_cast<std::int64_t>(cloud.key.ix) * n;
   const std::int64_t first_iy = static_cast<std::int64_t>(cloud.key.iy) * n;
@@ -78,6 +120,15 @@ Result<std::shared_ptr<const TileVoxels>> compute_tile_voxels(const TileCloud& c
     begin = end;
   }
   tile->voxels = finalize_voxels(tile->stats, settings);
+  // Coarse levels from the fine statistics (no pass over the points): the
+  // tile loader pays for them once, when the tile arrives.
+  for (std::size_t i = 0; i < settings.coarse_factors.size(); ++i) {
+    TileVoxelLevel level;
+    level.resolution_m = settings.coarse_resolution_m(i);
+    FLEETMAP_ASSIGN_OR_RETURN(level.stats, compose_voxel_stats(tile->stats, res, settings.coarse_factors[i]));
+    level.voxels = finalize_voxels(level.stats, settings.coarse_level(i));
+    tile->coarse.push_back(std::move(level));
+  }
   return std::shared_ptr<const TileVoxels>(std::move(tile));
 }
 
@@ -85,12 +136,7 @@ Result<std::unique_ptr<NdtVoxelMap>> NdtVoxelMap::create(const NdtVoxelSettings&
                                                          const Eigen::Vector3d& origin_near_m) {
   FLEETMAP_RETURN_IF_ERROR(settings.validate());
   if (!(tile_size_m > 0.0) || !std::isfinite(tile_size_m)) return InvalidArgument("tile size must be positive");
-  if (voxels_per_tile(tile_size_m, settings.resolution_m) == 0) {
-    std::ostringstream message;
-    message << "NDT resolution " << settings.resolution_m << " m does not divide the tile size " << tile_size_m
-            << " m, so voxels would straddle tiles";
-    return InvalidArgument(message.str());
-  }
+  FLEETMAP_RETURN_IF_ERROR(check_divides_tile(tile_size_m, settings));
   std::unique_ptr<NdtVoxelMap> map(new NdtVoxelMap(settings, tile_size_m, origin_near_m));
   std::lock_guard<std::mutex> lock(map->update_mutex_);
   FLEETMAP_RETURN_IF_ERROR(map->rebuild_target());
@@ -101,10 +147,7 @@ Status NdtVoxelMap::update(const std::vector<std::shared_ptr<const TileVoxels>>&
                            const std::vector<TileKey>& remove) {
   for (const auto& tile : add) {
     if (!tile) return InvalidArgument("NdtVoxelMap::update: null tile");
-    const NdtVoxelSettings& s = tile->settings;
-    if (tile->tile_size_m != tile_size_m_ || s.resolution_m != settings_.resolution_m ||
-        s.min_points_per_voxel != settings_.min_points_per_voxel ||
-        s.min_eigenvalue_ratio != settings_.min_eigenvalue_ratio || s.min_variance_m2 != settings_.min_variance_m2) {
+    if (tile->tile_size_m != tile_size_m_ || !same_settings(tile->settings, settings_)) {
       std::ostringstream message;
       message << "tile " << tile->tile << " was computed with other NDT settings or tile size";
       return InvalidArgument(message.str());
@@ -134,11 +177,11 @@ Status NdtVoxelMap::set_origin(const Eigen::Vector3d& origin_near_m) {
 }
 
 Status NdtVoxelMap::rebuild_target() {
-  std::vector<const std::vector<NdtVoxel>*> lists;
-  lists.reserve(tiles_.size());
-  for (const auto& [key, tile] : tiles_) lists.push_back(&tile->voxels);
+  std::vector<const TileVoxels*> tiles;
+  tiles.reserve(tiles_.size());
+  for (const auto& [key, tile] : tiles_) tiles.push_back(tile.get());
   // Built while readers keep using the old target; only the swap is locked.
-  FLEETMAP_ASSIGN_OR_RETURN(auto target, NdtTarget::from_voxels(lists, settings_.resolution_m, origin_near_m_));
+  FLEETMAP_ASSIGN_OR_RETURN(auto target, target_from_tiles(tiles, settings_, origin_near_m_));
   std::lock_guard<std::mutex> lock(target_mutex_);
   target_ = std::move(target);
   return Status::Ok();

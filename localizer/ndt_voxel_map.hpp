@@ -30,6 +30,16 @@
 
 namespace fleetmap {
 
+// One coarse level of a tile (settings.coarse_factors[i] times the fine
+// resolution), composed from the tile's fine statistics when the tile
+// arrives. A coarse factor must divide the tile's voxel count per edge, so
+// coarse voxels do not straddle tiles either and the union stays exact.
+struct TileVoxelLevel {
+  double resolution_m = 0.0;
+  std::vector<VoxelStatsEntry> stats;  // composed, sorted by key
+  std::vector<NdtVoxel> voxels;        // the usable ones, finalised
+};
+
 // The voxel statistics of one tile, in the map frame's voxel grid.
 struct TileVoxels {
   TileKey tile;
@@ -37,16 +47,26 @@ struct TileVoxels {
   NdtVoxelSettings settings;
   std::vector<VoxelStatsEntry> stats;  // every occupied voxel, sorted by key
   std::vector<NdtVoxel> voxels;        // the usable ones, finalised
+  std::vector<TileVoxelLevel> coarse;  // one per settings.coarse_factors, coarsest first
 };
 
 // Statistics of one tile's points (TileCloud points are relative to the tile
-// origin (ix*s, iy*s, 0)). kInvalidArgument when the resolution does not
+// origin (ix*s, iy*s, 0)), with its coarse levels composed from the fine
+// statistics. kInvalidArgument when the resolution or a coarse level does not
 // divide the tile size or settings are invalid, kOutOfRange when the tile's
 // voxels fall outside VoxelKey's range. Pure function: call it from any thread.
 // Non-finite points are skipped; points on the far tile border (float
 // rounding) are kept in the tile's last voxel.
 Result<std::shared_ptr<const TileVoxels>> compute_tile_voxels(const TileCloud& cloud, double tile_size_m,
                                                               const NdtVoxelSettings& settings);
+
+// The target (with its coarse levels) of a set of tiles, all computed with
+// `settings` (kInvalidArgument otherwise). What NdtVoxelMap builds on each
+// update; also for callers that match against a subset of the resident tiles
+// (e.g. leaving out tiles judged broken) and want the same levels.
+Result<std::shared_ptr<const NdtTarget>> target_from_tiles(const std::vector<const TileVoxels*>& tiles,
+                                                           const NdtVoxelSettings& settings,
+                                                           const Eigen::Vector3d& origin_near_m);
 
 class NdtVoxelMap {
  public:

@@ -28,12 +28,58 @@ Status validate_truth(const std::vector<PoseStamped>& truth) {
   return Status::Ok();
 }
 
+Eigen::Isometry3d as_isometry(const Eigen::Vector3d& p, const Eigen::Quaterniond& q) {
+  return Eigen::Translation3d(p) * q.normalized();
+}
+
+// KITTI-style drift (see TrajectoryMetrics::drift_percent) and the end-point
+// drift, over the scored samples.
+void compute_drift(const std::vector<const PoseEstimate*>& estimates, const std::vector<PoseStamped>& truth,
+                   const std::vector<ErrorSample>& samples, const EvaluationSettings& settings, TrajectoryMetrics& m) {
+  const std::size_t n = truth.size();
+  if (n < 2) return;
+  std::vector<double> along(n, 0.0);  // true path length from the first sample
+  for (std::size_t i = 1; i < n; ++i) along[i] = along[i - 1] + (truth[i].position_m - truth[i - 1].position_m).norm();
+  m.path_length_m = along[n - 1];
+  if (m.path_length_m > 0.0) {
+    const double dx = samples.back().ex_m - samples.front().ex_m, dy = samples.back().ey_m - samples.front().ey_m;
+    m.endpoint_drift_percent = 100.0 * std::hypot(dx, dy) / m.path_length_m;
+  }
+  double sum_t = 0.0, sum_r = 0.0;
+  double next_start_m = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (along[i] < next_start_m) continue;
+    next_start_m = along[i] + settings.drift_segment_step_m;
+    const Eigen::Isometry3d Gi = as_isometry(truth[i].position_m, truth[i].orientation);
+    const Eigen::Isometry3d Ei = as_isometry(estimates[i]->position_m, estimates[i]->orientation);
+    for (double length : settings.drift_segment_lengths_m) {
+      const auto it = std::lower_bound(along.begin() + static_cast<std::ptrdiff_t>(i), along.end(), along[i] + length);
+      if (it == along.end()) continue;
+      const auto j = static_cast<std::size_t>(it - along.begin());
+      const Eigen::Isometry3d Gj = as_isometry(truth[j].position_m, truth[j].orientation);
+      const Eigen::Isometry3d Ej = as_isometry(estimates[j]->position_m, estimates[j]->orientation);
+      const Eigen::Isometry3d E = (Gi.inverse() * Gj).inverse() * (Ei.inverse() * Ej);
+      sum_t += E.translation().norm() / length;
+      sum_r += Eigen::AngleAxisd(E.linear()).angle() * kRadToDeg / length;
+      ++m.drift_segments;
+    }
+  }
+  if (m.drift_segments > 0) {
+    m.drift_percent = 100.0 * sum_t / static_cast<double>(m.drift_segments);
+    m.drift_rotation_deg_per_100m = 100.0 * sum_r / static_cast<double>(m.drift_segments);
+  }
+}
+
 }  // namespace
 
 Status EvaluationSettings::validate() const {
   if (!(max_truth_gap_s > 0.0) || !(divergence_m > 0.0) || !(recovered_m > 0.0) || recovered_m > divergence_m ||
       !(alarm_window_s >= 0.0) || !(rpe_delta_s > 0.0) || !(skip_initial_s >= 0.0)) {
     return InvalidArgument("evaluation: gaps, thresholds and windows must be positive, recovered_m <= divergence_m");
+  }
+  if (!(drift_segment_step_m > 0.0) ||
+      std::any_of(drift_segment_lengths_m.begin(), drift_segment_lengths_m.end(), [](double l) { return !(l > 0.0); })) {
+    return InvalidArgument("evaluation: drift segment lengths and their step must be positive");
   }
   return Status::Ok();
 }
@@ -108,6 +154,10 @@ Result<TrajectoryMetrics> evaluate_trajectory(const std::string& name, const std
     s.ez_m = err.z();
     s.eyaw_deg = wrap_angle_rad(yaw_of(e.orientation) - yaw_of(gt.orientation)) * kRadToDeg;
     s.horizontal_m = std::hypot(err.x(), err.y());
+    s.x_m = e.position_m.x();
+    s.y_m = e.position_m.y();
+    s.truth_x_m = gt.position_m.x();
+    s.truth_y_m = gt.position_m.y();
     s.status = e.status;
     s.alarm = e.divergence_alarm;
     samples.push_back(s);
@@ -213,6 +263,7 @@ Result<TrajectoryMetrics> evaluate_trajectory(const std::string& name, const std
     m.rpe_translation_rmse_m = std::sqrt(rpe_t2 / static_cast<double>(m.rpe_pairs));
     m.rpe_rotation_rmse_deg = std::sqrt(rpe_r2 / static_cast<double>(m.rpe_pairs));
   }
+  compute_drift(matched_estimates, matched_truth, samples, settings, m);
   if (samples_out) *samples_out = std::move(samples);
   return m;
 }

@@ -38,6 +38,11 @@ struct EvaluationSettings {
   double rpe_delta_s = 1.0;
   // Time after the first estimate not scored (start-up). 0 scores everything.
   double skip_initial_s = 0.0;
+  // Drift as the KITTI odometry benchmark measures it (Geiger, Lenz &
+  // Urtasun, CVPR 2012): segments of these lengths of the true path, starting
+  // every drift_segment_step_m along it.
+  std::vector<double> drift_segment_lengths_m = {100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0};
+  double drift_segment_step_m = 10.0;
 
   Status validate() const;
 };
@@ -54,6 +59,8 @@ struct ErrorSample {
   double ex_m = 0.0, ey_m = 0.0, ez_m = 0.0;
   double eyaw_deg = 0.0;
   double horizontal_m = 0.0;
+  // Where the estimate and the truth were (map frame), for plots.
+  double x_m = 0.0, y_m = 0.0, truth_x_m = 0.0, truth_y_m = 0.0;
   LocalizerStatus status = LocalizerStatus::kTracking;
   bool alarm = false;
 };
@@ -86,6 +93,21 @@ struct TrajectoryMetrics {
   double rpe_translation_rmse_m = 0.0;
   double rpe_rotation_rmse_deg = 0.0;
   std::size_t rpe_pairs = 0;
+  // Drift, the figure of merit of odometry (LOAM): for every segment of the
+  // true path of a length L in drift_segment_lengths_m, the relative pose
+  // error E = (G_i^-1 G_j)^-1 (E_i^-1 E_j) between its ends; drift_percent is
+  // the mean of |t(E)| / L (KITTI's translational error, in %), the rotation
+  // the mean of angle(E) / L. No segment (drift_segments == 0) when the path
+  // is shorter than the shortest length. An initial offset or heading error
+  // does not count: only what accumulates along the way.
+  double path_length_m = 0.0;  // of the truth over the scored samples
+  double drift_percent = 0.0;
+  double drift_rotation_deg_per_100m = 0.0;
+  std::size_t drift_segments = 0;
+  // The change of the horizontal error vector from the first to the last
+  // scored sample over the path length, in %: the end-point drift of a run
+  // (a closed loop's "return to start" error once the start offset is removed).
+  double endpoint_drift_percent = 0.0;
   // Processing time per output (CSV trajectories; 0 for TUM).
   double latency_median_ms = 0.0, latency_p95_ms = 0.0, latency_max_ms = 0.0;
   // Count of outputs per status.

@@ -46,6 +46,72 @@ Result<std::vector<VoxelStatsEntry>> compute_voxel_stats(const std::vector<Eigen
   return out;
 }
 
+namespace {
+
+// floor(i / factor) for negative i too.
+std::int32_t floor_div(std::int32_t i, std::int32_t factor) {
+  const std::int32_t q = i / factor;
+  return (i % factor != 0 && i < 0) ? q - 1 : q;
+}
+
+}  // namespace
+
+Result<std::vector<VoxelStatsEntry>> compose_voxel_stats(const std::vector<VoxelStatsEntry>& fine,
+                                                         double fine_resolution_m, int factor) {
+  if (!(fine_resolution_m > 0.0) || !std::isfinite(fine_resolution_m)) {
+    return InvalidArgument("voxel resolution must be positive and finite");
+  }
+  if (factor < 1) return InvalidArgument("coarse voxel factor must be >= 1");
+  // (coarse packed key, fine index), sorted: runs of one key are one coarse
+  // voxel, as in compute_voxel_stats. Coarse indices of valid fine indices
+  // are valid (|floor(i / f)| <= |i|).
+  std::vector<std::pair<std::uint64_t, std::uint32_t>> keyed;
+  keyed.reserve(fine.size());
+  for (std::size_t i = 0; i < fine.size(); ++i) {
+    const VoxelKey& k = fine[i].key;
+    const VoxelKey coarse{floor_div(k.ix, factor), floor_div(k.iy, factor), floor_div(k.iz, factor)};
+    keyed.emplace_back(coarse.packed(), static_cast<std::uint32_t>(i));
+  }
+  std::sort(keyed.begin(), keyed.end());
+
+  const double r = fine_resolution_m;
+  const double half_coarse = 0.5 * factor;  // coarse centre, in fine cells from its corner
+  std::vector<VoxelStatsEntry> out;
+  for (std::size_t begin = 0; begin < keyed.size();) {
+    VoxelStatsEntry entry;
+    entry.key = VoxelKey::unpack(keyed[begin].first);
+    std::size_t end = begin;
+    while (end < keyed.size() && keyed[end].first == keyed[begin].first) {
+      const VoxelStatsEntry& f = fine[keyed[end].second];
+      // Fine centre relative to the coarse centre, from integer differences.
+      const Eigen::Vector3d d_m((f.key.ix - entry.key.ix * factor + 0.5 - half_coarse) * r,
+                                (f.key.iy - entry.key.iy * factor + 0.5 - half_coarse) * r,
+                                (f.key.iz - entry.key.iz * factor + 0.5 - half_coarse) * r);
+      entry.stats.add_shifted(f.stats, d_m);
+      ++end;
+    }
+    out.push_back(entry);
+    begin = end;
+  }
+  return out;
+}
+
+int NdtVoxelSettings::origin_multiple() const {
+  long long multiple = 1;
+  for (const int f : coarse_factors) {
+    if (f < 1) continue;  // validate() reports it
+    long long a = multiple, b = f;
+    while (b != 0) {
+      const long long t = a % b;
+      a = b;
+      b = t;
+    }
+    multiple = multiple / a * f;
+    if (multiple > (1 << 16)) return 1 << 16;  // validate() bounds the factors; stay finite anyway
+  }
+  return static_cast<int>(multiple);
+}
+
 Status NdtVoxelSettings::validate() const {
   if (!(resolution_m > 0.0) || !std::isfinite(resolution_m)) return InvalidArgument("NDT resolution_m must be > 0");
   if (min_points_per_voxel < 3) return InvalidArgument("NDT min_points_per_voxel must be >= 3");
@@ -55,6 +121,15 @@ Status NdtVoxelSettings::validate() const {
   if (!(min_variance_m2 > 0.0) || !std::isfinite(min_variance_m2)) {
     return InvalidArgument("NDT min_variance_m2 must be > 0");
   }
+  for (std::size_t i = 0; i < coarse_factors.size(); ++i) {
+    if (coarse_factors[i] < 2 || coarse_factors[i] > 64) {
+      return InvalidArgument("NDT coarse_factors must be integers in [2, 64]");
+    }
+    if (i > 0 && coarse_factors[i] >= coarse_factors[i - 1]) {
+      return InvalidArgument("NDT coarse_factors must be strictly decreasing (coarsest first)");
+    }
+  }
+  if (origin_multiple() >= (1 << 16)) return InvalidArgument("NDT coarse_factors: least common multiple too large");
   return Status::Ok();
 }
 

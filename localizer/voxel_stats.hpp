@@ -9,6 +9,7 @@
 
 #include <cstdint>
 #include <optional>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -34,6 +35,17 @@ struct VoxelStats {
     sum_outer_m2 += other.sum_outer_m2;
     return *this;
   }
+  // Adds statistics kept about another centre: every offset o of `other`
+  // becomes o + d here, with d = other's centre - this centre, so
+  // sum += S + n d and sum_outer += Q + S d^T + d S^T + n d d^T. This is what
+  // lets a coarse voxel be built from its fine voxels without the points.
+  void add_shifted(const VoxelStats& other, const Eigen::Vector3d& d_m) {
+    const double n = static_cast<double>(other.count);
+    count += other.count;
+    sum_m += other.sum_m + n * d_m;
+    sum_outer_m2 += other.sum_outer_m2 + other.sum_m * d_m.transpose() + d_m * other.sum_m.transpose() +
+                    n * d_m * d_m.transpose();
+  }
 
   // Mean relative to the voxel centre. Requires count > 0.
   Eigen::Vector3d mean_offset_m() const { return sum_m / static_cast<double>(count); }
@@ -57,6 +69,19 @@ struct VoxelStatsEntry {
 Result<std::vector<VoxelStatsEntry>> compute_voxel_stats(const std::vector<Eigen::Vector3d>& points_m,
                                                          double resolution_m, std::size_t* skipped = nullptr);
 
+// Coarse statistics from fine ones (multi-resolution NDT, Magnusson 2009
+// section 6.3.1; Stoyanov et al. 2012 build their coarse maps the same way):
+// the coarse voxel (cx, cy, cz) at resolution factor * fine_resolution_m is
+// the union of the factor^3 fine voxels floor(ix / factor) = cx, ..., and its
+// count, sum and outer-product sum are the fine ones moved to the coarse
+// centre (VoxelStats::add_shifted). Exact up to rounding: equal to
+// compute_voxel_stats over the same points at the coarse resolution, with no
+// pass over the points. `fine` must be sorted by key (as compute_voxel_stats
+// returns it); the output is sorted by key. kInvalidArgument for factor < 1
+// or a bad resolution.
+Result<std::vector<VoxelStatsEntry>> compose_voxel_stats(const std::vector<VoxelStatsEntry>& fine,
+                                                         double fine_resolution_m, int factor);
+
 // Settings that turn raw statistics into NDT distributions.
 struct NdtVoxelSettings {
   double resolution_m = 1.0;
@@ -69,6 +94,36 @@ struct NdtVoxelSettings {
   // Absolute floor (m^2) for voxels whose points coincide (largest
   // eigenvalue ~0): about the 1 cm noise of a survey lidar.
   double min_variance_m2 = 1e-4;
+  // Coarse levels of the target, as integer multiples of resolution_m,
+  // coarsest first (strictly decreasing, each > 1; empty: one level). They
+  // are composed from the fine statistics (compose_voxel_stats), so they
+  // cost no pass over the points, and the matcher aligns coarse to fine on
+  // them (NdtMatcherSettings::coarse_to_fine). Tiled maps need each factor to
+  // divide the voxels per tile edge. Empty by default (valid for any
+  // resolution); the localizer uses {5, 2} (LocalizerSettings::voxel).
+  std::vector<int> coarse_factors;
+
+  // Default settings at a resolution with coarse levels.
+  static NdtVoxelSettings with_coarse_factors(double resolution_m, std::vector<int> factors) {
+    NdtVoxelSettings s;
+    s.resolution_m = resolution_m;
+    s.coarse_factors = std::move(factors);
+    return s;
+  }
+
+  // Resolution of coarse level i (coarse_factors[i] * resolution_m).
+  double coarse_resolution_m(std::size_t i) const { return coarse_factors[i] * resolution_m; }
+  // The settings of coarse level i on its own (its resolution, no levels).
+  NdtVoxelSettings coarse_level(std::size_t i) const {
+    NdtVoxelSettings level = *this;
+    level.resolution_m = coarse_resolution_m(i);
+    level.coarse_factors.clear();
+    return level;
+  }
+  // Least common multiple of the factors (1 without levels): the target
+  // frame's origin is snapped to a corner of this multiple of the grid so it
+  // is a voxel corner at every level.
+  int origin_multiple() const;
 
   Status validate() const;
 };

@@ -41,13 +41,13 @@ bool covers(const std::vector<ImuSample>& imu, double t0, double t1, double max_
 
 }  // namespace
 
-Eigen::Matrix3d so3_exp(const Eigen::Vector3d& omega_rad) {
+Eigen::Matrix3d loam_so3_exp(const Eigen::Vector3d& omega_rad) {
   const double angle = omega_rad.norm();
   if (angle < 1e-12) return Eigen::Matrix3d::Identity();
   return Eigen::AngleAxisd(angle, omega_rad / angle).toRotationMatrix();
 }
 
-Eigen::Vector3d so3_log(const Eigen::Matrix3d& R) {
+Eigen::Vector3d loam_so3_log(const Eigen::Matrix3d& R) {
   const Eigen::AngleAxisd aa(R);
   return aa.angle() * aa.axis();
 }
@@ -63,7 +63,7 @@ Status SweepMotion::set_constant_velocity(const Eigen::Isometry3d& T_start_end, 
   duration_s_ = duration_s;
   knots_.resize(1);
   knots_[0] = Knot{};
-  knots_[0].omega_radps = so3_log(T_start_end.linear()) / duration_s;
+  knots_[0].omega_radps = loam_so3_log(T_start_end.linear()) / duration_s;
   velocity_mps_ = T_start_end.translation() / duration_s;
   return Status::Ok();
 }
@@ -94,7 +94,7 @@ Status SweepMotion::set_from_imu(const std::vector<ImuSample>& imu, double sweep
         rate_at(imu, sweep_stamp_s + 0.5 * (knots_[i].t_s + t_end), R_lidar_imu, gyro_bias_radps);
     if (i + 1 < knots_.size()) {
       knots_[i + 1].q_start_t = (knots_[i].q_start_t *
-                                 Eigen::Quaterniond(so3_exp(knots_[i].omega_radps * (t_end - knots_[i].t_s))))
+                                 Eigen::Quaterniond(loam_so3_exp(knots_[i].omega_radps * (t_end - knots_[i].t_s))))
                                     .normalized();
     }
   }
@@ -106,7 +106,7 @@ Eigen::Matrix3d SweepMotion::rotation_at(double t_s) const {
   const auto later = std::upper_bound(knots_.begin(), knots_.end(), t_s,
                                       [](double t, const Knot& k) { return t < k.t_s; });
   const Knot& k = later == knots_.begin() ? knots_.front() : *(later - 1);
-  return k.q_start_t.toRotationMatrix() * so3_exp(k.omega_radps * (t_s - k.t_s));
+  return k.q_start_t.toRotationMatrix() * loam_so3_exp(k.omega_radps * (t_s - k.t_s));
 }
 
 Eigen::Isometry3d SweepMotion::T_start_at(double t_s) const {
@@ -133,7 +133,7 @@ Result<Eigen::Matrix3d> integrate_gyro(const std::vector<ImuSample>& imu, double
   while (t < t1_s) {
     const double next = (it != imu.end() && it->stamp_s < t1_s) ? it->stamp_s : t1_s;
     const Eigen::Vector3d w = rate_at(imu, 0.5 * (t + next), R_lidar_imu, gyro_bias_radps);
-    q = (q * Eigen::Quaterniond(so3_exp(w * (next - t)))).normalized();
+    q = (q * Eigen::Quaterniond(loam_so3_exp(w * (next - t)))).normalized();
     t = next;
     if (it != imu.end()) ++it;
   }

@@ -30,9 +30,11 @@
 
 namespace fleetmap {
 
-// Exp and Log on SO(3) (rotation vectors), double and float.
-Eigen::Matrix3d so3_exp(const Eigen::Vector3d& omega_rad);
-Eigen::Vector3d so3_log(const Eigen::Matrix3d& R);
+// Exp and Log on SO(3) (rotation vectors), as rotation matrices. Prefixed
+// loam_ so that they do not clash with localizer/nav_state.hpp's quaternion
+// so3_exp / so3_log when both headers are included in one translation unit.
+Eigen::Matrix3d loam_so3_exp(const Eigen::Vector3d& omega_rad);
+Eigen::Vector3d loam_so3_log(const Eigen::Matrix3d& R);
 
 class SweepMotion {
  public:

@@ -20,7 +20,7 @@ double ms_since(Clock::time_point t0) {
 // rotation and translation interpolated separately: fine over one sweep).
 Eigen::Isometry3d scale_motion(const Eigen::Isometry3d& T, double s) {
   Eigen::Isometry3d out = Eigen::Isometry3d::Identity();
-  out.linear() = so3_exp(s * so3_log(T.linear()));
+  out.linear() = loam_so3_exp(s * loam_so3_log(T.linear()));
   out.translation() = s * T.translation();
   return out;
 }

@@ -112,7 +112,7 @@ SolveStep solve_step(const NormalEquations& eq, double lm_lambda, double degener
 
 Eigen::Isometry3d apply_left_increment(const Vector6d& delta, const Eigen::Isometry3d& T) {
   Eigen::Isometry3d inc = Eigen::Isometry3d::Identity();
-  inc.linear() = so3_exp(delta.tail<3>());
+  inc.linear() = loam_so3_exp(delta.tail<3>());
   inc.translation() = delta.head<3>();
   Eigen::Isometry3d out = inc * T;
   // Re-orthonormalise to stop rounding from accumulating over many scans.

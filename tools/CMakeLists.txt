@@ -18,12 +18,16 @@ add_executable(fleetmap
   cmd_import_kitti.cpp
   cmd_localize.cpp
   cmd_eval.cpp
+  loam_replay.cpp
+  cmd_eval_detection.cpp
+  cmd_repair.cpp
 )
 fleetmap_target_options(fleetmap)
 target_link_libraries(fleetmap PRIVATE
   fleetmap::mapserver
   fleetmap::mapserver_ply
   fleetmap::localizer
+  fleetmap::repair
   fleetmap::storage
   fleetmap::api
   fleetmap::sim

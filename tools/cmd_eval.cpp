@@ -64,6 +64,9 @@ nlohmann::json to_json(const TrajectoryMetrics& m, const std::string& file) {
           {"rpe", {{"delta_s", 0.0}, {"translation_rmse_m", m.rpe_translation_rmse_m},
                    {"rotation_rmse_deg", m.rpe_rotation_rmse_deg}, {"pairs", m.rpe_pairs}}},
           {"latency_ms", {{"median", m.latency_median_ms}, {"p95", m.latency_p95_ms}, {"max", m.latency_max_ms}}},
+          {"path_length_m", m.path_length_m},
+          {"drift", {{"percent", m.drift_percent}, {"rotation_deg_per_100m", m.drift_rotation_deg_per_100m},
+                     {"segments", m.drift_segments}, {"endpoint_percent", m.endpoint_drift_percent}}},
           {"status_counts", status}};
 }
 
@@ -74,6 +77,10 @@ std::string table(const std::vector<TrajectoryMetrics>& all) {
                 "mu_rot", "s_rot", "mu_x", "s_x", "mu_y", "s_y", "ATE", "max", "p95", "<0.1m", "<0.3m", "div",
                 "alarm t/f/m", "RPE1s", "lat_ms");
   s += line;
+  // Drift columns (KITTI segments, end point), appended to each line.
+  s.pop_back();
+  std::snprintf(line, sizeof(line), " %7s %7s\n", "drift%", "end%");
+  s += line;
   for (const auto& m : all) {
     std::snprintf(line, sizeof(line),
                   "%-10s %8.3f %7.3f %8.3f %7.3f %8.3f %7.3f | %7.3f %7.3f %7.3f %6.3f %6.3f %4d %3d/%3d/%3d %8.3f %8.2f\n",
@@ -81,6 +88,13 @@ std::string table(const std::vector<TrajectoryMetrics>& all) {
                   m.horizontal_m.rmse, m.horizontal_m.max_abs, m.horizontal_m.p95_abs, m.within_0_1_m,
                   m.within_0_3_m, m.alarm.divergences, m.alarm.true_alarms, m.alarm.false_alarms,
                   m.alarm.missed_divergences, m.rpe_translation_rmse_m, m.latency_median_ms);
+    s += line;
+    s.pop_back();
+    if (m.drift_segments > 0) {
+      std::snprintf(line, sizeof(line), " %7.3f %7.3f\n", m.drift_percent, m.endpoint_drift_percent);
+    } else {
+      std::snprintf(line, sizeof(line), " %7s %7.3f\n", "-", m.endpoint_drift_percent);
+    }
     s += line;
   }
   return s;
@@ -180,11 +194,12 @@ Status run_eval(EvalOptions o) {
         if (c == '/' || c == ' ') c = '_';
       }
       std::ofstream e(o.out + "/errors_" + safe + ".csv");
-      e << "t,ex,ey,ez,eyaw_deg,horizontal,status,alarm\n";
-      char line[256];
+      e << "t,ex,ey,ez,eyaw_deg,horizontal,status,alarm,x,y,gt_x,gt_y\n";
+      char line[320];
       for (const ErrorSample& s : samples[k]) {
-        std::snprintf(line, sizeof(line), "%.3f,%.4f,%.4f,%.4f,%.4f,%.4f,%s,%d\n", s.stamp_s, s.ex_m, s.ey_m, s.ez_m,
-                      s.eyaw_deg, s.horizontal_m, status_name(s.status), s.alarm ? 1 : 0);
+        std::snprintf(line, sizeof(line), "%.3f,%.4f,%.4f,%.4f,%.4f,%.4f,%s,%d,%.3f,%.3f,%.3f,%.3f\n", s.stamp_s,
+                      s.ex_m, s.ey_m, s.ez_m, s.eyaw_deg, s.horizontal_m, status_name(s.status), s.alarm ? 1 : 0,
+                      s.x_m, s.y_m, s.truth_x_m, s.truth_y_m);
         e << line;
       }
     }

@@ -10,6 +10,12 @@
 // Fault injection for robustness runs: --gnss-outage T,D hides GNSS fixes in
 // [T, T+D); --drop-scans T,D hides scans there; --hide-tiles IX,IY[;IX,IY]
 // makes those tiles missing from the map.
+//
+// Map-mismatch detection (--detect-mismatch, implied by --report): tiles in
+// view are judged while localizing and tiles judged broken are left out of
+// the match. --report stores the reports: straight into the --db store, or
+// with --server through the robot's outbox (api/report_uploader.hpp, which
+// survives server outages). --mismatch-log writes them as JSON lines too.
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -23,6 +29,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "api/report_uploader.hpp"
 #include "api/tile_client.hpp"
 #include "localizer/localizer_pipeline.hpp"
 #include "localizer/trajectory_io.hpp"
@@ -30,6 +37,7 @@
 #include "tools/cli_args.hpp"
 #include "tools/commands.hpp"
 #include "tools/dataset/dataset_reader.hpp"
+#include "tools/loam_replay.hpp"
 
 namespace fleetmap::tools {
 namespace {
@@ -54,6 +62,13 @@ struct LocalizeOptions {
   bool no_deskew = false;
   bool scans_at_start = false;
   bool json = false;
+  double loam_heading_distance_m = -1.0;  // loam: < 0 default, 0 receiver heading
+  bool loam_no_imu = false;
+  bool detect_mismatch = false;
+  bool report = false;
+  std::string robot_id = "replay";
+  std::string report_queue;  // --server: the outbox file (default OUT.reports.sqlite)
+  std::string mismatch_log;  // JSON lines of every report
 };
 
 // A TileSource that hides some tiles of another one (a missing-tile test).
@@ -159,7 +174,7 @@ Result<std::pair<double, double>> parse_window(const std::string& text, const ch
 
 Status run_localize(const LocalizeOptions& o) {
   const auto method = parse_method(o.method);
-  if (!method) return InvalidArgument("unknown method '" + o.method + "' (gnss, imu, ndt+, ndt++, ndt++w)");
+  if (!method) return InvalidArgument("unknown method '" + o.method + "' (gnss, imu, ndt+, ndt++, ndt++w, loam)");
   TrajectoryFormat format;
   if (o.format == "csv") {
     format = TrajectoryFormat::kCsv;
@@ -216,6 +231,21 @@ Status run_localize(const LocalizeOptions& o) {
     }
   }
   FLEETMAP_ASSIGN_OR_RETURN(MapFrame frame, MapFrame::create(origin));
+  if (*method == LocalizerMethod::kLoam) {
+    // repair's LoamLocalizer, which the map localizer cannot depend on (tools/loam_replay.hpp).
+    LoamReplayOptions lo;
+    lo.out = o.out;
+    lo.format = format;
+    lo.duration_s = o.duration_s;
+    lo.threads = o.threads;
+    lo.scans_at_start = o.scans_at_start;
+    lo.json = o.json;
+    lo.gnss_outage = gnss_outage;
+    lo.scan_drop = scan_drop;
+    lo.heading_alignment_distance_m = o.loam_heading_distance_m;
+    lo.use_imu = !o.loam_no_imu;
+    return run_loam_replay(reader, frame, lo);
+  }
 
   LocalizerSettings settings = defaults;
   settings.method = *method;
@@ -241,7 +271,68 @@ Status run_localize(const LocalizeOptions& o) {
     settings.ukf.noise.gyro_noise_density *= 2.0;
     settings.ukf.noise.accel_noise_density *= 2.0;
   }
+  settings.detect_mismatch = o.detect_mismatch || o.report || !o.mismatch_log.empty();
+  settings.mismatch.robot_id = o.robot_id;
+  settings.mismatch.unix_offset_s = meta.start_unix_s;
+  settings.mismatch.free_space.num_threads = o.threads;
   FLEETMAP_ASSIGN_OR_RETURN(auto localizer, Localizer::create(settings, frame, tiles));
+
+  // Where reports go: the store (--db), the outbox to the server (--server), a log.
+  std::unique_ptr<api::ReportUploader> uploader;
+  if (o.report && opened.client) {
+    api::ReportUploaderSettings us;
+    us.server_url = o.server;
+    us.map_name = o.map;
+    us.token = o.token;
+    if (us.token.empty()) {
+      if (const char* env = std::getenv("FLEETMAP_TOKEN")) us.token = env;
+    }
+    us.queue_path = o.report_queue.empty() ? o.out + ".reports.sqlite" : o.report_queue;
+    FLEETMAP_ASSIGN_OR_RETURN(uploader, api::ReportUploader::open(std::move(us)));
+    uploader->start();
+  }
+  std::ofstream mismatch_log;
+  if (!o.mismatch_log.empty()) {
+    mismatch_log.open(o.mismatch_log, std::ios::binary);
+    if (!mismatch_log) return InvalidArgument("cannot write " + o.mismatch_log);
+  }
+  std::size_t reports_stored = 0, report_errors = 0;
+  std::set<TileKey> broken_reported;
+  if (settings.detect_mismatch) {
+    localizer->set_report_sink([&](const MismatchReport& r) {
+      if (r.detail_json.find("\"judgement\":\"broken\"") != std::string::npos) broken_reported.insert(r.key);
+      if (mismatch_log.is_open()) {
+        nlohmann::json j = {{"report_uid", r.report_uid},
+                            {"ix", r.key.ix},
+                            {"iy", r.key.iy},
+                            {"robot_id", r.robot_id},
+                            {"observed_unix_ms", r.observed_unix_ms},
+                            {"tile_version", r.tile_version},
+                            {"points_in_tile", r.points_in_tile},
+                            {"inlier_ratio", r.inlier_ratio},
+                            {"unexplained_ratio", r.unexplained_ratio},
+                            {"free_space_violation_ratio", r.free_space_violation_ratio},
+                            {"pose_disagreement_m", r.pose_disagreement_m},
+                            {"pose_std_m", r.pose_std_m},
+                            {"detail", nlohmann::json::parse(r.detail_json)}};
+        mismatch_log << j.dump() << "\n";
+      }
+      if (!o.report) return;
+      Status st;
+      if (uploader) {
+        st = uploader->enqueue(r).status();
+      } else if (opened.store) {
+        MismatchReport stored = r;
+        stored.author = o.robot_id;
+        st = opened.store->add_report(tiles->map().id, stored).status();
+      }
+      if (st.ok()) {
+        ++reports_stored;
+      } else if (report_errors++ < 5) {
+        std::fprintf(stderr, "fleetmap localize: warning: report not stored: %s\n", st.to_string().c_str());
+      }
+    });
+  }
 
   std::ofstream out(o.out, std::ios::binary);
   if (!out) return InvalidArgument("cannot write " + o.out);
@@ -296,6 +387,13 @@ Status run_localize(const LocalizeOptions& o) {
       sum_processing_s += e.processing_s;
     }
   }
+  localizer->finish_mismatch();
+  std::size_t reports_pending = 0;
+  if (uploader) {
+    (void)uploader->flush();  // what the server did not take stays queued on disk
+    if (auto pending = uploader->pending(); pending.ok()) reports_pending = *pending;
+    uploader->stop();
+  }
   out.flush();
   if (!out) return Internal("writing " + o.out + " failed");
   const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
@@ -324,6 +422,26 @@ Status run_localize(const LocalizeOptions& o) {
     summary["map"] = {{"resident_tiles", ms.resident_tiles}, {"loads", ms.loads},       {"unloads", ms.unloads},
                       {"failed_tiles", ms.failed_tiles},     {"target_cells", ms.target_cells}};
   }
+  if (const TileMismatchMonitor* monitor = localizer->mismatch_monitor()) {
+    const MismatchTotals& t = monitor->totals();
+    nlohmann::json broken = nlohmann::json::array();
+    for (const TileKey& k : broken_reported) broken.push_back({k.ix, k.iy});
+    summary["mismatch"] = {{"scans", t.scans},
+                           {"tile_windows_judged", t.windows_judged},
+                           {"reports", t.reports},
+                           {"reports_suspect", t.reports_suspect},
+                           {"reports_broken", t.reports_broken},
+                           {"broken_events", t.broken_events},
+                           {"cleared_events", t.cleared_events},
+                           {"tiles_reported_broken", broken},
+                           {"reports_stored", reports_stored},
+                           {"reports_pending_upload", reports_pending},
+                           {"report_errors", report_errors},
+                           {"mean_ms_per_scan", t.scans > 0 ? 1e3 * t.total_s / static_cast<double>(t.scans) : 0.0},
+                           {"mean_free_space_ms_per_scan",
+                            t.scans > 0 ? 1e3 * t.free_space_s / static_cast<double>(t.scans) : 0.0},
+                           {"max_ms", 1e3 * t.max_s}};
+  }
   if (opened.client) {
     const api::TileClientStats cs = opened.client->stats();
     summary["tile_client"] = {{"server", o.server},
@@ -346,6 +464,15 @@ Status run_localize(const LocalizeOptions& o) {
     std::printf("status:");
     for (int i = 0; i < 5; ++i) std::printf(" %s=%zu", status_name(static_cast<LocalizerStatus>(i)), status_counts[i]);
     std::printf("\n");
+    if (summary.contains("mismatch")) {
+      const auto& m = summary["mismatch"];
+      std::printf("mismatch: %zu reports (%zu suspect, %zu broken), %zu tiles judged broken %s, %zu cleared; "
+                  "%zu stored, %zu pending upload; %.2f ms per scan (%.2f ms ray casting)\n",
+                  m["reports"].get<std::size_t>(), m["reports_suspect"].get<std::size_t>(),
+                  m["reports_broken"].get<std::size_t>(), broken_reported.size(), m["tiles_reported_broken"].dump().c_str(),
+                  m["cleared_events"].get<std::size_t>(), reports_stored, reports_pending,
+                  m["mean_ms_per_scan"].get<double>(), m["mean_free_space_ms_per_scan"].get<double>());
+    }
     if (opened.client) {
       const api::TileClientStats cs = opened.client->stats();
       std::printf("tiles from %s: %llu downloads (%.1f KiB), %llu prefetched, %llu memory hits, %llu revalidated, "
@@ -373,7 +500,10 @@ void add_localize_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_option("--token", o->token, "Bearer token for --server (default: $FLEETMAP_TOKEN)")->needs(server);
   cmd->add_option("--cache-dir", o->cache_dir, "On-disk tile cache for --server (kept across runs)")->needs(server);
   cmd->add_option("--map", o->map, "Map name in the database or on the server");
-  cmd->add_option("--method", o->method, "gnss | imu | ndt+ | ndt++ | ndt++w");
+  cmd->add_option("--method", o->method, "gnss | imu | ndt+ | ndt++ | ndt++w | loam");
+  cmd->add_option("--loam-heading-distance", o->loam_heading_distance_m,
+                  "loam: metres of GNSS track the initial heading is fitted to (0: the receiver's heading)");
+  cmd->add_flag("--loam-no-imu", o->loam_no_imu, "loam: no gyro prior or IMU de-skew (constant velocity)");
   cmd->add_option("--out", o->out, "Trajectory file to write")->required();
   cmd->add_option("--format", o->format, "csv (with status columns) or tum");
   cmd->add_option("--duration", o->duration_s, "Replay only this many seconds (0: all)");
@@ -387,6 +517,14 @@ void add_localize_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_option("--drop-scans", o->drop_scans, "Hide scans in [T, T+D): T,D seconds");
   cmd->add_option("--hide-tiles", o->hide_tiles, "Tiles to treat as missing: IX,IY[;IX,IY...]");
   cmd->add_flag("--json", o->json, "Print the run summary as JSON");
+  cmd->add_flag("--detect-mismatch", o->detect_mismatch,
+                "Judge map tiles while localizing and leave broken ones out of the match (ndt++, ndt++w)");
+  cmd->add_flag("--report", o->report,
+                "Store mismatch reports: into the --db store, or through the outbox to --server");
+  cmd->add_option("--robot-id", o->robot_id, "Robot name in mismatch reports");
+  cmd->add_option("--report-queue", o->report_queue, "Outbox file for --report with --server (default OUT.reports.sqlite)")
+      ->needs(server);
+  cmd->add_option("--mismatch-log", o->mismatch_log, "Write every mismatch report as a JSON line to this file");
   cmd->callback([o, &ctx] {
     const Status s = run_localize(*o);
     if (!s.ok()) ctx.exit_code = report_failure("localize", s);

@@ -29,6 +29,8 @@ struct ServeOptions {
   double max_radius_m = 2000.0;
   std::size_t max_tiles = 2500;
   int timeout_s = 10;
+  double blob_cache_mb = 256.0;
+  int cache_ttl_ms = 1000;
 };
 
 Result<std::pair<std::string, int>> parse_listen(const std::string& text) {
@@ -53,6 +55,9 @@ Result<std::pair<std::string, int>> parse_listen(const std::string& text) {
 Status run_serve(const ServeOptions& o) {
   FLEETMAP_ASSIGN_OR_RETURN(const auto host_port, parse_listen(o.listen));
   if (!(o.max_body_mb > 0.0) || o.max_body_mb > 4096.0) return InvalidArgument("--max-body-mb must be in (0, 4096]");
+  if (!(o.blob_cache_mb >= 0.0) || o.blob_cache_mb > 65536.0) {
+    return InvalidArgument("--blob-cache-mb must be in [0, 65536]");
+  }
   FLEETMAP_ASSIGN_OR_RETURN(std::unique_ptr<TileStore> store, open_store_uri(o.db, /*create=*/false));
 
   api::ApiServerSettings settings;
@@ -68,6 +73,8 @@ Status run_serve(const ServeOptions& o) {
   settings.max_tiles_per_query = o.max_tiles;
   settings.read_timeout_s = o.timeout_s;
   settings.write_timeout_s = o.timeout_s;
+  settings.blob_cache_bytes = static_cast<std::size_t>(o.blob_cache_mb * 1024.0 * 1024.0);
+  settings.cache_metadata_ttl_ms = o.cache_ttl_ms;
 
   // Signals go to one waiting thread, never into a handler that would have to
   // be async-signal-safe: block them here, before any server thread exists.
@@ -116,11 +123,20 @@ void add_serve_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_option("--open-map", options->open_maps, "Allow reads of this map without a token (repeatable)");
   cmd->add_option("--access-log", options->access_log, "JSON-lines access log: '-' stdout, 'off', or a file")
       ->capture_default_str();
-  cmd->add_option("--assets", options->assets, "Directory served at / (the dashboard)");
+  cmd->add_option("--assets", options->assets,
+                  "Serve the dashboard from this directory (index.html + assets/, re-read per request) instead of "
+                  "the bundle built into the binary");
   cmd->add_option("--max-body-mb", options->max_body_mb, "Largest request body accepted (413 beyond)")
       ->capture_default_str();
   cmd->add_option("--max-radius-m", options->max_radius_m, "Largest radius of a tile query")->capture_default_str();
   cmd->add_option("--max-tiles", options->max_tiles, "Most tiles one query may cover")->capture_default_str();
+  cmd->add_option("--blob-cache-mb", options->blob_cache_mb,
+                  "Tile blobs held in memory (MiB); 0: read every blob from the store")
+      ->capture_default_str();
+  cmd->add_option("--cache-ttl-ms", options->cache_ttl_ms,
+                  "Longest a cached tile head/validity is served (ms); 0: look it up per request")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 5000));
   cmd->add_option("--timeout-s", options->timeout_s, "Read and write timeout per request")
       ->capture_default_str()
       ->check(CLI::Range(1, 3600));

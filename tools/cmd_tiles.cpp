@@ -1,4 +1,5 @@
-// fleetmap tiles ls|history|rollback: operator views and edits of tile versions.
+// fleetmap tiles ls|history|rollback|validity: operator views and edits of tile versions
+// and of the validity fused from mismatch reports (mapserver/validity_updater.hpp).
 #include <cstdio>
 #include <memory>
 #include <string>
@@ -6,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "mapserver/tile_grid.hpp"
+#include "mapserver/validity_updater.hpp"
 #include "tools/cli_args.hpp"
 #include "tools/commands.hpp"
 
@@ -22,6 +24,9 @@ struct TilesOptions {
   std::int64_t to_version = 0;
   std::string author;
   std::string message;
+  bool update = false;   // validity: re-fuse every tile's reports first
+  bool flagged = false;  // validity: only flagged tiles
+  std::int64_t review_version = 0;  // publish, reject
 };
 
 nlohmann::json to_json(const TileVersionInfo& v) {
@@ -122,9 +127,73 @@ Status run_rollback(const TilesOptions& o) {
     std::cout << to_json(v).dump(2) << "\n";
     return Status::Ok();
   }
+  // The restored version starts with no reports: reset its validity.
+  FLEETMAP_RETURN_IF_ERROR(recompute_tile_validity(*m.store, m.map.id, key, ValidityFusionSettings{}).status());
   std::printf("tile %s: v%lld published at revision %s with the content of v%lld (was v%lld)\n",
               key_text(key).c_str(), static_cast<long long>(v.version), opt_text(v.revision).c_str(),
               static_cast<long long>(o.to_version), static_cast<long long>(head.version));
+  return Status::Ok();
+}
+
+Status run_validity(const TilesOptions& o) {
+  FLEETMAP_ASSIGN_OR_RETURN(OpenedMap m, open_map(o));
+  if (o.update) {
+    FLEETMAP_ASSIGN_OR_RETURN(ValidityUpdateSummary summary,
+                              update_all_validity(*m.store, m.map.id, ValidityFusionSettings{}));
+    if (!o.json) {
+      std::printf("re-fused %zu tiles: %zu flagged (%zu newly, %zu unflagged)\n", summary.tiles.size(),
+                  summary.flagged, summary.newly_flagged, summary.unflagged);
+    }
+  }
+  FLEETMAP_ASSIGN_OR_RETURN(auto list, m.store->list_validity(m.map.id, o.flagged));
+  if (o.json) {
+    nlohmann::json tiles = nlohmann::json::array();
+    for (const TileValidity& v : list) {
+      nlohmann::json evidence = nlohmann::json::parse(v.evidence_json, nullptr, false);
+      tiles.push_back({{"key", {v.key.ix, v.key.iy}},
+                       {"score", v.score},
+                       {"flagged", v.flagged},
+                       {"updated_unix_ms", v.updated_unix_ms},
+                       {"evidence", evidence.is_discarded() ? nlohmann::json(v.evidence_json) : evidence}});
+    }
+    std::cout << nlohmann::json{{"map", m.map.name}, {"flagged_only", o.flagged}, {"tiles", tiles}}.dump(2) << "\n";
+    return Status::Ok();
+  }
+  std::printf("%-14s %7s %7s %8s %7s %s\n", "key", "score", "flagged", "reports", "robots", "version");
+  std::size_t flagged = 0;
+  for (const TileValidity& v : list) {
+    const nlohmann::json e = nlohmann::json::parse(v.evidence_json, nullptr, false);
+    const bool ours = e.is_object() && e.contains("reports") && e["reports"].is_object();
+    std::printf("%-14s %7.3f %7s %8s %7s %s\n", key_text(v.key).c_str(), v.score, v.flagged ? "yes" : "no",
+                ours ? std::to_string(e["reports"].value("counted", 0)).c_str() : "-",
+                ours ? std::to_string(e.value("robots", 0)).c_str() : "-",
+                ours ? std::to_string(e.value("tile_version", 0)).c_str() : "-");
+    flagged += v.flagged ? 1 : 0;
+  }
+  std::printf("%zu tiles scored, %zu flagged (map '%s')\n", list.size(), flagged, m.map.name.c_str());
+  return Status::Ok();
+}
+
+// Operator review of a proposed version (e.g. a repair the gate held back):
+// publish makes it the head (refused if the head moved past its parent),
+// reject closes it with a reason.
+Status run_review(const TilesOptions& o, bool publish) {
+  FLEETMAP_ASSIGN_OR_RETURN(TileKey key, parse_tile_key(o.tile));
+  if (o.author.empty()) return InvalidArgument("publish / reject needs --author");
+  FLEETMAP_ASSIGN_OR_RETURN(OpenedMap m, open_map(o));
+  TileVersionInfo v;
+  if (publish) {
+    FLEETMAP_ASSIGN_OR_RETURN(v, m.store->publish_version(m.map.id, key, o.review_version, o.author));
+  } else {
+    const std::string reason = o.message.empty() ? "rejected by " + o.author : o.message;
+    FLEETMAP_ASSIGN_OR_RETURN(v, m.store->reject_version(m.map.id, key, o.review_version, o.author, reason));
+  }
+  if (o.json) {
+    std::cout << to_json(v).dump(2) << "\n";
+    return Status::Ok();
+  }
+  std::printf("tile %s: v%lld %s%s\n", key_text(key).c_str(), static_cast<long long>(v.version), to_string(v.state),
+              v.revision ? (" at revision " + std::to_string(*v.revision)).c_str() : "");
   return Status::Ok();
 }
 
@@ -168,6 +237,33 @@ void add_tiles_command(CLI::App& app, CommandContext& ctx) {
     const Status s = run_rollback(*opts);
     if (!s.ok()) ctx.exit_code = report_failure("tiles rollback", s);
   });
+
+  CLI::App* validity = tiles->add_subcommand(
+      "validity", "Validity scores and repair flags fused from mismatch reports (docs/validity.md)");
+  add_common(validity, *opts);
+  validity->add_flag("--update", opts->update,
+                     "Re-fuse every tile's reports first (for reports written straight into the store)");
+  validity->add_flag("--flagged", opts->flagged, "Only tiles flagged for repair");
+  validity->callback([opts, &ctx] {
+    const Status s = run_validity(*opts);
+    if (!s.ok()) ctx.exit_code = report_failure("tiles validity", s);
+  });
+
+  for (const bool publish : {true, false}) {
+    CLI::App* review = tiles->add_subcommand(
+        publish ? "publish" : "reject",
+        publish ? "Publish a proposed version (operator approval; refused if the head moved past its parent)"
+                : "Reject a proposed version with a reason (--message)");
+    add_common(review, *opts);
+    review->add_option("tile", opts->tile, "Tile key IX,IY")->required();
+    review->add_option("version", opts->review_version, "The proposed version")->required();
+    review->add_option("--author", opts->author, "Who decides (recorded in the history)")->required();
+    if (!publish) review->add_option("--message", opts->message, "Why it was rejected");
+    review->callback([opts, &ctx, publish] {
+      const Status s = run_review(*opts, publish);
+      if (!s.ok()) ctx.exit_code = report_failure(publish ? "tiles publish" : "tiles reject", s);
+    });
+  }
 }
 
 }  // namespace fleetmap::tools

@@ -17,5 +17,8 @@ void add_dataset_command(CLI::App& app, CommandContext& ctx);
 void add_dataset_import_kitti_command(CLI::App& dataset, CommandContext& ctx);
 void add_localize_command(CLI::App& app, CommandContext& ctx);
 void add_eval_command(CLI::App& app, CommandContext& ctx);
+void add_eval_detection_command(CLI::App& app, CommandContext& ctx);
+// `repair` and `eval-tiles` (tools/cmd_repair.cpp).
+void add_repair_command(CLI::App& app, CommandContext& ctx);
 
 }  // namespace fleetmap::tools

@@ -129,5 +129,12 @@ printf '\nserver stopped; it logged %s requests to %s\n' "$(wc -l <"$work/access
 
 step "score both trajectories against the ground truth" \
   "$fleetmap" eval --dataset "$dataset" "$work/ndt++.csv" "$work/gnss.csv" --out "$work/eval"
+# The report's pictures (errors over time, boxplots, trajectory over the map,
+# GNSS histogram) with Debian's matplotlib, which setup.sh installs.
+if /usr/bin/python3 -c 'import matplotlib' 2>/dev/null; then
+  step "draw the report's pictures" /usr/bin/python3 "$repo_root/tools/plot_report.py" "$work/eval"
+else
+  printf '\n== python3-matplotlib is not installed: skipping the pictures (tools/setup.sh installs it)\n'
+fi
 
 printf '\ndemo: done in %d s; everything is in %s\n' "$((SECONDS - demo_start))" "$work"

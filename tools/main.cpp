@@ -22,6 +22,8 @@ int main(int argc, char** argv) {
   add_dataset_import_kitti_command(*app.get_subcommand("dataset"), ctx);
   add_localize_command(app, ctx);
   add_eval_command(app, ctx);
+  add_eval_detection_command(app, ctx);
+  add_repair_command(app, ctx);
 
   try {
     app.parse(argc, argv);

@@ -23,7 +23,15 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   # tools/bench/http_bench.sh: the static-file baseline and the load generator.
   nginx-light wrk curl
+  # The dashboard's browser test (tests/web) drives Debian's Chromium.
+  chromium
+  # Report pictures (tools/plot_report.py, tools/table1.py) with the system python3.
+  python3-matplotlib
 )
+# The dashboard (web/) is bundled with Node.js >= 18 and npm at build time;
+# Debian's nodejs 18 is enough, a newer node already on the machine is kept.
+command -v node >/dev/null || packages+=(nodejs)
+command -v npm >/dev/null || packages+=(npm)
 
 missing=()
 for p in "${packages[@]}"; do

@@ -15,6 +15,7 @@
 // <resolv.h>, whose `_res` macro breaks Eigen's templates if seen first.
 #include "api/api_server.hpp"
 #include "api/auth.hpp"
+#include "api/blob_cache.hpp"
 #include "api/map_catalog.hpp"
 #include "api/metrics.hpp"
 #include "storage/tile_store.hpp"
@@ -49,6 +50,7 @@ struct ServerState {
   MapCatalog catalog;
   TokenAuthenticator auth;
   std::unique_ptr<ServerMetrics> metrics;  // created once every route is registered
+  std::unique_ptr<BlobCache> blob_cache;   // the blob routes' cache in front of the store
   std::atomic<bool> draining{false};
 
   bool reads_open(const std::string& map_name) const {

@@ -4,6 +4,8 @@ fleetmap_add_test(api_tests
   SOURCES
     api_server_test.cpp
     api_concurrency_test.cpp
+    access_log_test.cpp
+    blob_cache_test.cpp
     api_units_test.cpp
     report_uploader_test.cpp
     tile_client_test.cpp

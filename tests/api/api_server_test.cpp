@@ -1,5 +1,10 @@
 // The HTTP API end to end: a real server over a real SQLite store, spoken to
 // with a plain HTTP client.
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
 #include <set>
 
 #include <nlohmann/json.hpp>
@@ -514,6 +519,29 @@ TEST_F(ApiServerTest, JsonIsGzippedWhenAskedAndBlobsAreNot) {
   EXPECT_TRUE(res->get_header_value("Content-Encoding").empty());  // zstd inside already
 }
 
+// Browsers offer brotli first; the server answers JSON with gzip (brotli at
+// cpp-httplib's quality 11 costs seconds on large bodies), and the body
+// decompresses to the same JSON that an uncompressed request gets.
+TEST_F(ApiServerTest, JsonOfferedBrotliIsAnsweredWithGzipThatDecodesToTheSameBody) {
+  httplib::Client raw("127.0.0.1", server_->port());
+  raw.set_bearer_token_auth(map_.reader.c_str());
+  raw.set_decompress(false);
+  auto compressed = raw.Get("/api/v1/maps/demo/changes?since=0", {{"Accept-Encoding", "br, gzip, deflate"}});
+  ASSERT_TRUE(compressed);
+  ASSERT_EQ(compressed->status, 200);
+  EXPECT_EQ(compressed->get_header_value("Content-Encoding"), "gzip");
+  EXPECT_EQ(compressed->get_header_value("Vary"), "Accept-Encoding");
+  EXPECT_EQ(compressed->get_header_value_count("Content-Type"), 1u);
+  auto plain = raw.Get("/api/v1/maps/demo/changes?since=0", {{"Accept-Encoding", "identity"}});
+  ASSERT_TRUE(plain);
+  EXPECT_TRUE(plain->get_header_value("Content-Encoding").empty());
+  httplib::Client decoding("127.0.0.1", server_->port());
+  decoding.set_bearer_token_auth(map_.reader.c_str());
+  auto decoded = decoding.Get("/api/v1/maps/demo/changes?since=0", {{"Accept-Encoding", "br, gzip"}});
+  ASSERT_TRUE(decoded);
+  EXPECT_EQ(nlohmann::json::parse(decoded->body), nlohmann::json::parse(plain->body));
+}
+
 TEST_F(ApiServerTest, MetricsCountRequestsStatusesAnd304s) {
   auto c = server_->client(map_.reader);
   auto blob = c.Get("/api/v1/maps/demo/tiles/0/0/blob");
@@ -574,24 +602,68 @@ TEST_F(OpenReadsTest, ReadsOfAnOpenMapNeedNoTokenButWritesDo) {
   EXPECT_EQ(res->status, 401);
 }
 
+// The in-flight request is made deterministic rather than timed: its headers
+// and half its body are sent on a raw socket, the test waits until the server
+// counts it in flight, calls stop(), checks that new connections are refused,
+// and only then sends the rest. The request must still complete with 200.
 TEST(ApiServerLifecycle, StopFinishesInFlightRequests) {
   TempDir dir;
   auto map = testing::make_test_map(dir.file("map.db"));
   RunningServer server(map.store, ApiServerSettings{});
-  // A long report batch (300 durable inserts) in flight while stop() is called: it completes with 200.
-  nlohmann::json batch = {{"reports", nlohmann::json::array()}};
+  json batch = {{"reports", json::array()}};
   for (int i = 0; i < 300; ++i) {
     batch["reports"].push_back({{"report_uid", "u" + std::to_string(i)}, {"ix", i % 4}, {"iy", i % 3}});
   }
-  std::thread in_flight([&] {
-    auto c = server.client(map.robot);
-    auto res = c.Post("/api/v1/maps/demo/reports", batch.dump(), "application/json");
-    ASSERT_TRUE(res);
-    EXPECT_EQ(res->status, 200);
-  });
-  std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  server.stop();
-  in_flight.join();
+  const std::string body = batch.dump();
+  const std::string head = "POST /api/v1/maps/demo/reports HTTP/1.1\r\nHost: 127.0.0.1\r\n"
+                           "Authorization: Bearer " + map.robot + "\r\nContent-Type: application/json\r\n"
+                           "Content-Length: " + std::to_string(body.size()) + "\r\nConnection: close\r\n\r\n";
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  ASSERT_GE(fd, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(static_cast<std::uint16_t>(server.port()));
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)), 0);
+  const auto send_all = [fd](const std::string& data) {
+    for (std::size_t done = 0; done < data.size();) {
+      const ssize_t n = ::send(fd, data.data() + done, data.size() - done, MSG_NOSIGNAL);
+      if (n <= 0) return false;
+      done += static_cast<std::size_t>(n);
+    }
+    return true;
+  };
+  // The in-flight gauge, as /metrics reports it (it counts that /metrics request too).
+  auto probe = server.client();
+  const auto wait_for_in_flight = [&probe](int expected) {
+    for (const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+         std::chrono::steady_clock::now() < deadline;) {
+      auto res = probe.Get("/metrics");
+      if (res && res->body.find("fleetmap_http_in_flight_requests " + std::to_string(expected) + "\n") !=
+                     std::string::npos) {
+        return true;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+    return false;
+  };
+  ASSERT_TRUE(wait_for_in_flight(1)) << "requests from the start-up probe still counted";
+  ASSERT_TRUE(send_all(head + body.substr(0, body.size() / 2)));
+  // In flight: routed, its body not complete.
+  ASSERT_TRUE(wait_for_in_flight(2)) << "the half-sent request never reached the router";
+
+  server.server().stop();  // returns at once; run() returns once the request is done
+  auto refused = server.client();
+  refused.set_connection_timeout(std::chrono::milliseconds(500));
+  EXPECT_FALSE(refused.Get("/healthz")) << "the listener is still open after stop()";
+
+  ASSERT_TRUE(send_all(body.substr(body.size() / 2)));
+  std::string response;
+  char buf[4096];
+  for (ssize_t n; (n = ::recv(fd, buf, sizeof(buf), 0)) > 0;) response.append(buf, static_cast<std::size_t>(n));
+  ::close(fd);
+  EXPECT_EQ(response.rfind("HTTP/1.1 200", 0), 0u) << response.substr(0, 200);
+  server.stop();  // joins run()
   EXPECT_TRUE(server.run_status().ok()) << server.run_status();
   auto after = map.store->list_reports(map.map.id, 0, std::nullopt, 2000);
   ASSERT_TRUE(after.ok());

@@ -17,6 +17,10 @@ class TileClientTest : public ::testing::Test {
     map_ = testing::make_test_map(dir_.file("map.db"));
     ApiServerSettings s;
     s.threads = 8;
+    // These tests write into the store behind the server's back and expect the
+    // next request to see it; the server cache's staleness bound for such
+    // writes is tested on its own (blob_cache_test.cpp).
+    s.cache_metadata_ttl_ms = 0;
     server_ = std::make_unique<RunningServer>(map_.store, s);
   }
   TileClientSettings client_settings() const {

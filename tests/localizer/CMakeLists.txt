@@ -6,3 +6,9 @@ fleetmap_add_test(localizer_filter_tests
   SOURCES ukf_test.cpp divergence_detector_test.cpp trajectory_evaluation_test.cpp map_target_manager_test.cpp
           relocalizer_test.cpp localizer_pipeline_test.cpp
   LIBS fleetmap::localizer)
+
+fleetmap_add_test(localizer_drift_tests SOURCES trajectory_drift_test.cpp LIBS fleetmap::localizer)
+
+fleetmap_add_test(localizer_mismatch_tests
+  SOURCES free_space_checker_test.cpp tile_mismatch_monitor_test.cpp
+  LIBS fleetmap::localizer nlohmann_json::nlohmann_json)

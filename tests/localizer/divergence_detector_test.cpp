@@ -60,13 +60,77 @@ TEST(DivergenceDetector, EachTestCanMakeAScanSuspect) {
   e.prediction_jump_m = 2.0;
   EXPECT_EQ(d.observe(e).reason, "jump against prediction");
   e = good();
-  e.gnss_disagreement_m = 3.0;  // > max(2 m, 5 * 0.3 m)
-  EXPECT_EQ(d.observe(e).reason, "disagrees with gnss");
-  e.gnss_std_m = 1.0;  // now 3 m is within 5 sigma
-  EXPECT_FALSE(d.observe(e).suspect);
-  e = good();
   e.gnss_disagreement_m.reset();  // outage: no GNSS test at all
   EXPECT_FALSE(d.observe(e).suspect);
+  // GNSS is judged on the median of its window: a fresh detector whose
+  // window holds only disagreeing fixes.
+  DivergenceDetector g;
+  e = good();
+  e.gnss_disagreement_m = 3.0;  // > max(2 m, 5 * 0.3 m)
+  const auto v = g.observe(e);
+  EXPECT_EQ(v.reason, "disagrees with gnss");
+  EXPECT_TRUE(v.gnss_reason);
+  ASSERT_TRUE(v.gnss_median_m.has_value());
+  EXPECT_DOUBLE_EQ(*v.gnss_median_m, 3.0);
+  e.gnss_std_m = 1.0;  // now 3 m is within 5 sigma
+  EXPECT_FALSE(g.observe(e).suspect);
+}
+
+// Multipath in a street canyon: GNSS jumps 4.5 m for 5 s while the match is
+// right. Judged fix by fix that is an alarm (it was: 104 false alarms on the
+// 800 s run); the window's median keeps quiet. A matcher that really slid off
+// stays off, and the median follows within half a window.
+TEST(DivergenceDetector, GnssMultipathBurstIsNotADivergenceButASustainedOffsetIs) {
+  DivergenceSettings s;
+  s.gnss_window_s = 20.0;
+  DivergenceDetector d(s);
+  auto at = [](double t, double disagreement) {
+    DivergenceEvidence e = good();
+    e.stamp_s = t;
+    e.gnss_disagreement_m = disagreement;
+    return e;
+  };
+  double t = 0.0;
+  for (; t < 20.0; t += 0.1) EXPECT_FALSE(d.observe(at(t, 0.45)).suspect);
+  for (; t < 25.0; t += 0.1) {
+    const auto v = d.observe(at(t, 4.5));
+    EXPECT_FALSE(v.suspect) << "t=" << t;
+    EXPECT_FALSE(v.alarm);
+  }
+  for (; t < 40.0; t += 0.1) EXPECT_FALSE(d.observe(at(t, 0.45)).alarm);
+  // Judged alone, the same burst raises at once.
+  DivergenceSettings single = s;
+  single.gnss_window_s = 0.0;
+  DivergenceDetector alone(single);
+  bool raised = false;
+  for (int i = 0; i < 3; ++i) raised |= alone.observe(at(100.0 + 0.1 * i, 4.5)).raised;
+  EXPECT_TRUE(raised);
+  // A sustained 3 m offset (the pose slid) raises once the median moves.
+  double raised_at = -1.0;
+  for (; t < 70.0; t += 0.1) {
+    const auto v = d.observe(at(t, 3.0));
+    if (v.raised) raised_at = t;
+    if (raised_at >= 0.0) break;
+  }
+  EXPECT_GT(raised_at, 40.0);
+  EXPECT_LT(raised_at, 52.0);
+}
+
+// An alarm is one episode: while it is up, further suspect scans do not raise
+// it again; it falls after clear_after good scans.
+TEST(DivergenceDetector, AlarmStaysOneEpisodeWhileSuspectScansContinue) {
+  DivergenceSettings s;
+  s.raise_after = 3;
+  s.clear_after = 5;
+  DivergenceDetector d(s);
+  DivergenceEvidence bad = good();
+  bad.prediction_jump_m = 2.0;
+  int raised = 0;
+  for (int i = 0; i < 30; ++i) raised += d.observe(bad).raised ? 1 : 0;
+  EXPECT_EQ(raised, 1);
+  EXPECT_TRUE(d.alarm());
+  for (int i = 0; i < 4; ++i) EXPECT_TRUE(d.observe(good()).alarm);
+  EXPECT_TRUE(d.observe(good()).cleared);
 }
 
 TEST(DivergenceDetector, OverwhelmingGnssDisagreementRaisesAtOnceAndResetClears) {

@@ -194,12 +194,11 @@ TEST(LocalizerPipeline, NdtPlusTracksWithoutAFilter) {
   EXPECT_LT(r.metrics.horizontal_m.rmse, 0.1);
 }
 
-// KNOWN FAILURE (disabled): with GNSS gone, 1 s of dropped scans and the
-// tile under the start hidden, ndt++ keeps running and reports its degraded
-// state, but drifts to 1.6 m and does not re-acquire the map (the
-// relocalization search needs GNSS or a 2 m prior). Recovery without GNSS
-// (searching around the dead-reckoned pose with a growing radius) is missing.
-TEST(LocalizerPipeline, DISABLED_SurvivesGnssOutageDroppedScansAndAMissingTile) {
+// GNSS gone after the start, 1 s of dropped scans and the tile under the
+// start hidden: ndt++ keeps running on IMU and what is left of the map, says
+// so in its status and flags, and is back on the map at the end. Recovery
+// needs no GNSS: a lost filter searches around its own IMU-propagated pose.
+TEST(LocalizerPipeline, SurvivesGnssOutageDroppedScansAndAMissingTile) {
   RunOptions o;
   o.gnss_outage = {6.0, 30.0};  // GNSS gone after the start
   o.scan_drop = {8.0, 9.0};     // 1 s without scans: dead reckoning on the IMU
@@ -214,7 +213,11 @@ TEST(LocalizerPipeline, DISABLED_SurvivesGnssOutageDroppedScansAndAMissingTile) 
   EXPECT_GT(outage_flags, 80u);
   EXPECT_GE(gap_flags, 1u);
   // Recovered after the gap: the last seconds are on the map again.
-  EXPECT_EQ(r.estimates.back().status, LocalizerStatus::kTracking);
+  std::string tail;
+  for (std::size_t i = r.estimates.size() - std::min<std::size_t>(10, r.estimates.size()); i < r.estimates.size(); ++i) {
+    tail += std::string(" ") + status_name(r.estimates[i].status) + "/" + std::to_string(r.estimates[i].flags);
+  }
+  EXPECT_EQ(r.estimates.back().status, LocalizerStatus::kTracking) << "last statuses/flags:" << tail;
   EXPECT_LT(r.metrics.horizontal_m.max_abs, 0.5);
   EXPECT_LT(r.metrics.horizontal_m.rmse, 0.1);
 }

@@ -6,6 +6,7 @@
 #include <Eigen/Eigenvalues>
 #include <gtest/gtest.h>
 
+#include "localizer/localizer_pipeline.hpp"
 #include "localizer/voxel_downsample.hpp"
 #include "tests/localizer/ndt_test_scenes.hpp"
 
@@ -117,6 +118,55 @@ TEST(NdtMatcher, RecoversKnownTransformFromLargeOffsets) {
     EXPECT_GT(result->inlier_fraction, 0.9);
     EXPECT_LE(result->iterations, 30);
   }
+}
+
+// The basin with the configuration the localizer uses (its voxel
+// levels and matcher settings): 20 random starts within +-1.5 m and +-15 deg
+// of yaw all converge. The single 1 m level alone does not (checked below,
+// so the test shows the coarse levels are what widens the basin).
+TEST(NdtMatcher, LocalizerConfigurationConvergesFromTheRequiredBasin) {
+  const LocalizerSettings config;
+  ASSERT_FALSE(config.voxel.coarse_factors.empty());
+  const auto world = testing::three_planes_with_clutter(21);
+  auto target = NdtTarget::from_points(world, config.voxel, Eigen::Vector3d(1.0, 2.0, 0.0));
+  ASSERT_TRUE(target.ok()) << target.status();
+  ASSERT_EQ((*target)->coarse_levels().size(), config.voxel.coarse_factors.size());
+  NdtVoxelSettings fine_only = config.voxel;
+  fine_only.coarse_factors.clear();
+  auto single = NdtTarget::from_points(world, fine_only, Eigen::Vector3d(1.0, 2.0, 0.0));
+  ASSERT_TRUE(single.ok());
+  auto matcher = make_matcher(config.ndt);
+  const Eigen::Isometry3d T_true = pose_xyz_yaw(0.5, -0.4, 0.2, 0.3);
+  const auto source = make_source(testing::three_planes_with_clutter(22), T_true);
+  std::mt19937 rng(23);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  int converged = 0, single_converged = 0;
+  for (int k = 0; k < 20; ++k) {
+    const Eigen::Isometry3d guess = T_true * pose_xyz_yaw(1.5 * u(rng), 1.5 * u(rng), 0.0, 15.0 * M_PI / 180.0 * u(rng));
+    auto result = matcher->align(**target, source, guess);
+    ASSERT_TRUE(result.ok()) << result.status();
+    const bool good = result->converged && translation_error_m(result->T_target_source, T_true) < 0.05 &&
+                      rotation_error_rad(result->T_target_source, T_true) < 0.5 * M_PI / 180.0;
+    EXPECT_TRUE(good) << "start " << k << ": got " << describe(result->T_target_source) << " ("
+                      << ndt_termination_name(result->termination) << ")";
+    converged += good;
+    auto alone = matcher->align(**single, source, guess);
+    ASSERT_TRUE(alone.ok());
+    single_converged += alone->converged && translation_error_m(alone->T_target_source, T_true) < 0.05;
+  }
+  EXPECT_EQ(converged, 20);
+  EXPECT_LT(single_converged, 20);
+}
+
+TEST(NdtTarget, LevelsMustBeIntegerMultiplesOfTheFinest) {
+  const std::vector<NdtVoxel> none;
+  EXPECT_EQ(NdtTarget::from_levels({{2.5, {&none}}, {1.0, {&none}}}, Eigen::Vector3d::Zero()).status().code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ(NdtTarget::from_levels({}, Eigen::Vector3d::Zero()).status().code(), StatusCode::kInvalidArgument);
+  auto ok = NdtTarget::from_levels({{3.0, {&none}}, {1.0, {&none}}}, Eigen::Vector3d(4.0, -1.0, 0.5));
+  ASSERT_TRUE(ok.ok()) << ok.status();
+  EXPECT_EQ((*ok)->origin_m(), Eigen::Vector3d(3.0, -3.0, 0.0));  // a 3 m corner, shared by both levels
+  EXPECT_EQ((*ok)->coarse_levels()[0]->origin_m(), (*ok)->origin_m());
 }
 
 TEST(NdtMatcher, NeighbourModesAllConverge) {

@@ -82,6 +82,44 @@ TEST(NdtVoxelMap, ComposingTilesEqualsBuildingFromAllPoints) {
   expect_same_cells(*composed, **reference, 1e-9);
 }
 
+TEST(NdtVoxelMap, CoarseLevelsComposedPerTileEqualLevelsBuiltFromAllPoints) {
+  const auto tiles = random_tiles(12, 20000);
+  const NdtVoxelSettings settings = NdtVoxelSettings::with_coarse_factors(1.0, {5, 2});
+  const Eigen::Vector3d origin(7.0, -13.0, 101.0);
+  auto map = NdtVoxelMap::create(settings, kTileSize, origin);
+  ASSERT_TRUE(map.ok()) << map.status();
+  for (const auto& [key, cloud] : tiles) ASSERT_TRUE((*map)->add_tile(cloud).ok());
+  auto direct = NdtTarget::from_points(to_map_frame(tiles), settings, origin);
+  ASSERT_TRUE(direct.ok()) << direct.status();
+  const auto composed = (*map)->target();
+  ASSERT_EQ(composed->coarse_levels().size(), 2u);
+  ASSERT_EQ((*direct)->coarse_levels().size(), 2u);
+  expect_same_cells(*composed, **direct, 1e-9);
+  for (std::size_t i = 0; i < 2; ++i) {
+    const NdtTarget& level = *composed->coarse_levels()[i];
+    EXPECT_DOUBLE_EQ(level.resolution_m(), settings.coarse_resolution_m(i));
+    // One target frame for all levels, snapped to a 10 m corner (lcm of 5 and 2).
+    EXPECT_EQ(level.origin_m(), composed->origin_m());
+    EXPECT_EQ(composed->origin_m(), Eigen::Vector3d(0.0, -20.0, 100.0));
+    EXPECT_GT(level.size(), 0u);
+    EXPECT_LT(level.size(), composed->size());
+    expect_same_cells(level, *(*direct)->coarse_levels()[i], 1e-9);
+  }
+  // Removing a tile updates every level.
+  ASSERT_TRUE((*map)->remove_tile(tiles.begin()->first).ok());
+  EXPECT_LT((*map)->target()->coarse_levels()[0]->size(), composed->coarse_levels()[0]->size());
+}
+
+TEST(NdtVoxelMap, RefusesCoarseLevelsThatDoNotDivideTheTile) {
+  // 20 one-metre voxels per tile edge: a 3 m level would straddle tiles.
+  auto map = NdtVoxelMap::create(NdtVoxelSettings::with_coarse_factors(1.0, {3}), kTileSize, Eigen::Vector3d::Zero());
+  EXPECT_EQ(map.status().code(), StatusCode::kInvalidArgument);
+  TileCloud cloud;
+  cloud.key = {0, 0};
+  EXPECT_EQ(compute_tile_voxels(cloud, kTileSize, NdtVoxelSettings::with_coarse_factors(1.0, {3})).status().code(),
+            StatusCode::kInvalidArgument);
+}
+
 TEST(NdtVoxelMap, RemovingATileRestoresThePreviousTarget) {
   auto tiles = random_tiles(12, 5000);
   NdtVoxelSettings settings;

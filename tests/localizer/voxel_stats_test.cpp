@@ -75,6 +75,51 @@ TEST(VoxelStats, MatchesNaiveMeanAndCovarianceFarFromOrigin) {
   }
 }
 
+TEST(VoxelStats, ComposedCoarseStatsEqualStatsComputedFromThePoints) {
+  // Points on both sides of zero (floor division of negative indices) and
+  // far from the origin (the offsets are relative to voxel centres).
+  std::mt19937 rng(8);
+  std::uniform_real_distribution<double> u(-6.0, 6.0);
+  for (const Eigen::Vector3d& base : {Eigen::Vector3d(0.0, 0.0, 0.0), Eigen::Vector3d(4.0e5, -3.0e5, 20.0)}) {
+    std::vector<Eigen::Vector3d> points;
+    for (int i = 0; i < 20000; ++i) points.push_back(base + Eigen::Vector3d(u(rng), u(rng), 0.3 * u(rng)));
+    const double fine_m = 0.5;
+    auto fine = compute_voxel_stats(points, fine_m);
+    ASSERT_TRUE(fine.ok());
+    for (const int factor : {2, 4, 5}) {
+      auto composed = compose_voxel_stats(*fine, fine_m, factor);
+      auto direct = compute_voxel_stats(points, factor * fine_m);
+      ASSERT_TRUE(composed.ok() && direct.ok());
+      ASSERT_EQ(composed->size(), direct->size()) << factor;
+      for (std::size_t i = 0; i < direct->size(); ++i) {
+        const VoxelStatsEntry& c = (*composed)[i];
+        const VoxelStatsEntry& d = (*direct)[i];
+        ASSERT_EQ(c.key, d.key) << factor;  // same keys, same (sorted) order
+        ASSERT_EQ(c.stats.count, d.stats.count) << d.key;
+        EXPECT_LT((c.stats.sum_m - d.stats.sum_m).norm(), 1e-8 * (1.0 + d.stats.sum_m.norm())) << d.key;
+        EXPECT_LT((c.stats.sum_outer_m2 - d.stats.sum_outer_m2).norm(), 1e-8 * (1.0 + d.stats.sum_outer_m2.norm()))
+            << d.key;
+        if (d.stats.count > 1) {
+          EXPECT_LT((c.stats.covariance_m2() - d.stats.covariance_m2()).norm(), 1e-9) << d.key;
+        }
+      }
+    }
+  }
+}
+
+TEST(VoxelStats, ComposeRejectsBadFactorAndResolution) {
+  EXPECT_EQ(compose_voxel_stats({}, 1.0, 0).status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(compose_voxel_stats({}, -1.0, 2).status().code(), StatusCode::kInvalidArgument);
+  NdtVoxelSettings settings;
+  settings.coarse_factors = {2, 4};  // not coarsest first
+  EXPECT_EQ(settings.validate().code(), StatusCode::kInvalidArgument);
+  settings.coarse_factors = {1};
+  EXPECT_EQ(settings.validate().code(), StatusCode::kInvalidArgument);
+  settings.coarse_factors = {5, 2};
+  EXPECT_TRUE(settings.validate().ok());
+  EXPECT_EQ(settings.origin_multiple(), 10);
+}
+
 TEST(VoxelStats, RejectsBadResolution) {
   EXPECT_EQ(compute_voxel_stats({}, 0.0).status().code(), StatusCode::kInvalidArgument);
   EXPECT_TRUE(compute_voxel_stats({}, 1.0).ok());

@@ -5,6 +5,11 @@ fleetmap_add_test(loam_deskew_test SOURCES loam_deskew_test.cpp LIBS fleetmap::r
 fleetmap_add_test(loam_odometry_test SOURCES loam_odometry_test.cpp LIBS fleetmap::repair)
 fleetmap_add_test(loam_kitti_test SOURCES loam_kitti_test.cpp LIBS fleetmap::repair)
 fleetmap_add_test(loam_allocation_test SOURCES loam_allocation_test.cpp LIBS fleetmap::repair)
+fleetmap_add_test(loam_localizer_test SOURCES loam_localizer_test.cpp LIBS fleetmap::repair)
+# Runs the fleetmap binary (localize --method loam, eval) on a short simulated run.
+fleetmap_add_test(loam_localize_cli_test SOURCES loam_localize_cli_test.cpp
+  LIBS fleetmap::sim nlohmann_json::nlohmann_json)
+add_dependencies(loam_localize_cli_test fleetmap)
 
 # Not a test: prints ms per sweep (see the file's header for usage).
 if(FLEETMAP_BUILD_BENCHMARKS)
@@ -12,3 +17,9 @@ if(FLEETMAP_BUILD_BENCHMARKS)
   fleetmap_target_options(loam_bench)
   target_link_libraries(loam_bench PRIVATE fleetmap::repair)
 endif()
+
+# The repair engine (pose graph, occupancy fusion, validation, gate, commit).
+fleetmap_add_test(repair_pose_graph_test SOURCES pose_graph_test.cpp LIBS fleetmap::repair)
+fleetmap_add_test(repair_occupancy_fusion_test SOURCES occupancy_fusion_test.cpp LIBS fleetmap::repair)
+fleetmap_add_test(repair_gate_test SOURCES repair_gate_test.cpp LIBS fleetmap::repair fleetmap::storage)
+fleetmap_add_test(repair_loam_settings_from_lidar_test SOURCES loam_settings_from_lidar_test.cpp LIBS fleetmap::repair)

@@ -4,16 +4,19 @@ fleetmap_target_options(storage_crash_writer)
 target_link_libraries(storage_crash_writer PRIVATE fleetmap::storage)
 
 fleetmap_add_test(storage_tests
-  SOURCES checksum_test.cpp tile_codec_test.cpp sqlite_tile_store_test.cpp crash_test.cpp
+  SOURCES checksum_test.cpp tile_codec_test.cpp tile_store_conformance.cpp sqlite_tile_store_test.cpp crash_test.cpp
   LIBS fleetmap::storage PkgConfig::ZSTD SQLite::SQLite3)
 add_dependencies(storage_tests storage_crash_writer)
 target_compile_definitions(storage_tests PRIVATE FLEETMAP_CRASH_WRITER="$<TARGET_FILE:storage_crash_writer>")
 
+# The TileStore conformance suite (tile_store_conformance.cpp) runs in both
+# binaries, instantiated with each backend's factory.
+#
 # PostgreSQL store tests against a real server. One ctest entry for the whole
 # binary (not one per test case) so a single throwaway server, started by the
 # binary through tools/pg_test_server.sh unless FLEETMAP_TEST_PG_URI is set,
 # serves every case; each case uses its own schema.
-add_executable(storage_postgres_tests postgres_tile_store_test.cpp)
+add_executable(storage_postgres_tests tile_store_conformance.cpp postgres_tile_store_test.cpp)
 fleetmap_target_options(storage_postgres_tests)
 target_link_libraries(storage_postgres_tests PRIVATE fleetmap::storage PostgreSQL::PostgreSQL SQLite::SQLite3
   PkgConfig::ZSTD GTest::gtest)

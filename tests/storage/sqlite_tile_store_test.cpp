@@ -1,597 +1,81 @@
+// SqliteTileStore: the shared TileStore conformance suite
+// (tests/storage/tile_store_conformance.cpp) on a fresh database file per
+// test, plus what only the SQLite backend has: schema migrations of old
+// files, refusing foreign or newer files, and store URIs. Crash safety is in
+// crash_test.cpp.
 #include "storage/sqlite_tile_store.hpp"
 
 #include <gtest/gtest.h>
 
-#include <atomic>
-#include <chrono>
 #include <fstream>
-#include <set>
-#include <thread>
+#include <memory>
+#include <string>
 #include <vector>
 
 #include "storage/internal/sqlite_schema.hpp"
 #include "storage/open_store.hpp"
 #include "storage/tile_codec.hpp"
 #include "tests/storage/store_test_util.hpp"
+#include "tests/storage/tile_store_conformance.hpp"
 
 namespace fleetmap {
 namespace {
 
-using testing::make_blob;
-using testing::make_commit;
+using testing::BackendParam;
 using testing::RawDb;
 using testing::TempDir;
 
-class SqliteTileStoreTest : public ::testing::Test {
- protected:
-  void SetUp() override {
-    path_ = dir_.file("map.db");
-    reopen();
-    MapInfo info;
-    info.name = "campus";
-    info.origin = {48.1, 11.5, 520.0};
-    auto map = store_->create_map(info);
-    ASSERT_TRUE(map.ok()) << map.status();
-    map_ = map->id;
+// Each test case gets its own directory and database file; every handle
+// opens that file, as separate processes would.
+class SqliteBackend final : public testing::TileStoreBackend {
+ public:
+  std::string prepare() override {
+    dir_ = std::make_unique<TempDir>();
+    path_ = dir_->file("map.db");
+    return "";
   }
-  void reopen() {
-    store_.reset();
+  std::unique_ptr<TileStore> open(int lock_timeout_ms) override {
     SqliteStoreOptions options;
     options.path = path_;
+    options.busy_timeout_ms = lock_timeout_ms;
     auto store = SqliteTileStore::open(options);
-    ASSERT_TRUE(store.ok()) << store.status();
-    store_ = std::move(store).value();
+    EXPECT_TRUE(store.ok()) << store.status();
+    return store.ok() ? std::unique_ptr<TileStore>(std::move(store).value()) : nullptr;
   }
-  std::int64_t count(const std::string& table) { return RawDb(path_).int_value("SELECT count(*) FROM " + table); }
+  void cleanup() override { dir_.reset(); }
 
-  TempDir dir_;
+  void exec(const std::string& sql) override { RawDb(path_).exec(sql); }
+  std::int64_t int_value(const std::string& sql) override { return RawDb(path_).int_value(sql); }
+  std::string first_column_rows(const std::string& sql) override {
+    // text_rows joins columns with '|': the suite's queries select one column.
+    return RawDb(path_).text_rows(sql);
+  }
+  std::string stored_blob() override { return RawDb(path_).blob_value("SELECT bytes FROM tile_blobs"); }
+  void set_stored_blob(const std::string& bytes) override {
+    RawDb(path_).set_blob("UPDATE tile_blobs SET bytes = ?1", bytes);
+  }
+  std::string key_range_plan() override {
+    return RawDb(path_).text_rows(
+        "EXPLAIN QUERY PLAN SELECT version FROM tile_heads WHERE map_id = 1 AND ix BETWEEN -1 AND 1 "
+        "AND iy BETWEEN 2 AND 4 ORDER BY ix, iy");
+  }
+  std::vector<std::string> key_range_plan_markers() override {
+    return {"SEARCH tile_heads USING PRIMARY KEY (map_id=? AND ix>? AND ix<?)"};
+  }
+
+ private:
+  std::unique_ptr<TempDir> dir_;
   std::string path_;
-  std::unique_ptr<SqliteTileStore> store_;
-  MapId map_ = 0;
 };
 
-TEST_F(SqliteTileStoreTest, MapsAreCreatedOnceAndValidated) {
-  auto info = store_->map_info("campus");
-  ASSERT_TRUE(info.ok()) << info.status();
-  EXPECT_EQ(info->id, map_);
-  EXPECT_DOUBLE_EQ(info->origin.lat_deg, 48.1);
-  EXPECT_DOUBLE_EQ(info->tile_size_m, 20.0);
-  EXPECT_GT(info->created_unix_ms, 0);
-  EXPECT_EQ(store_->current_revision(map_).value(), 0);
+}  // namespace
 
-  MapInfo again;
-  again.name = "campus";
-  EXPECT_EQ(store_->create_map(again).status().code(), StatusCode::kAlreadyExists);
-  for (const char* bad_name : {"", "has space", "slash/name", "semi;colon"}) {
-    MapInfo bad;
-    bad.name = bad_name;
-    EXPECT_EQ(store_->create_map(bad).status().code(), StatusCode::kInvalidArgument) << bad_name;
-  }
-  MapInfo bad;
-  bad.name = "other";
-  bad.origin.lat_deg = 91;
-  EXPECT_EQ(store_->create_map(bad).status().code(), StatusCode::kInvalidArgument);
-  bad.origin.lat_deg = 0;
-  bad.tile_size_m = 0;
-  EXPECT_EQ(store_->create_map(bad).status().code(), StatusCode::kInvalidArgument);
-  bad.tile_size_m = 20;
-  bad.quantization_m = 0;
-  EXPECT_EQ(store_->create_map(bad).status().code(), StatusCode::kInvalidArgument);
-  bad.quantization_m = 0.001;
-  ASSERT_TRUE(store_->create_map(bad).ok());
-  auto maps = store_->list_maps();
-  ASSERT_TRUE(maps.ok());
-  ASSERT_EQ(maps->size(), 2u);
-  EXPECT_EQ((*maps)[0].name, "campus");
-  EXPECT_EQ((*maps)[1].name, "other");
+using testing::TileStoreConformanceTest;
+INSTANTIATE_TEST_SUITE_P(Sqlite, TileStoreConformanceTest,
+                         ::testing::Values(BackendParam{"sqlite", [] { return std::make_unique<SqliteBackend>(); }}),
+                         testing::backend_param_name);
 
-  EXPECT_EQ(store_->map_info("nope").status().code(), StatusCode::kNotFound);
-  EXPECT_EQ(store_->current_revision(999).status().code(), StatusCode::kNotFound);
-  EXPECT_EQ(store_->head(999, {0, 0}).status().code(), StatusCode::kNotFound);
-  EXPECT_EQ(store_->commit(999, make_commit({0, 0}, std::nullopt, 1)).status().code(), StatusCode::kNotFound);
-}
-
-TEST_F(SqliteTileStoreTest, FirstCommitPublishesAndReadsBack) {
-  const CommitRequest req = make_commit({3, -4}, std::nullopt, 1);
-  auto v1 = store_->commit(map_, req);
-  ASSERT_TRUE(v1.ok()) << v1.status();
-  EXPECT_EQ(v1->version, 1);
-  EXPECT_EQ(v1->parent_version, std::nullopt);
-  EXPECT_EQ(v1->state, VersionState::kPublished);
-  EXPECT_EQ(v1->revision, 1);
-  EXPECT_EQ(v1->content_hash, sha256_hex(req.blob));
-  EXPECT_EQ(v1->blob_bytes, req.blob.size());
-  EXPECT_EQ(store_->current_revision(map_).value(), 1);
-
-  auto head = store_->read_head(map_, {3, -4});
-  ASSERT_TRUE(head.ok()) << head.status();
-  EXPECT_EQ(head->bytes, req.blob);
-  EXPECT_EQ(head->info.version, 1);
-  EXPECT_EQ(head->info.author, "tester");
-  EXPECT_EQ(head->info.message, "seed 1");
-  EXPECT_EQ(head->info.point_count, 50u);
-  auto cloud = decode_tile(head->bytes);
-  ASSERT_TRUE(cloud.ok());
-  EXPECT_EQ(cloud->points.size(), 50u);
-
-  EXPECT_EQ(store_->head(map_, {3, 4}).status().code(), StatusCode::kNotFound);
-  EXPECT_EQ(store_->read_version(map_, {3, -4}, 2).status().code(), StatusCode::kNotFound);
-  EXPECT_EQ(store_->read_version(map_, {3, -4}, 1)->bytes, req.blob);
-
-  // Survives a reopen.
-  reopen();
-  EXPECT_EQ(store_->head(map_, {3, -4})->content_hash, v1->content_hash);
-}
-
-TEST_F(SqliteTileStoreTest, ConflictingCommitsAreRefusedAndWriteNothing) {
-  ASSERT_TRUE(store_->commit(map_, make_commit({0, 0}, std::nullopt, 1)).ok());
-  ASSERT_TRUE(store_->commit(map_, make_commit({0, 0}, 1, 2)).ok());
-  const auto versions = count("tile_versions");
-  const auto blobs = count("tile_blobs");
-
-  for (std::optional<std::int64_t> stale : {std::optional<std::int64_t>(), std::optional<std::int64_t>(1),
-                                            std::optional<std::int64_t>(7)}) {
-    auto r = store_->commit(map_, make_commit({0, 0}, stale, 3));
-    ASSERT_FALSE(r.ok());
-    EXPECT_EQ(r.status().code(), StatusCode::kAborted);
-    EXPECT_NE(r.status().message().find("head is version 2"), std::string::npos) << r.status();
-  }
-  // Proposals obey the same rule.
-  EXPECT_EQ(store_->commit(map_, make_commit({0, 0}, 1, 3, 50, VersionState::kProposed)).status().code(),
-            StatusCode::kAborted);
-  EXPECT_EQ(count("tile_versions"), versions);
-  EXPECT_EQ(count("tile_blobs"), blobs);
-  EXPECT_EQ(store_->current_revision(map_).value(), 2);
-  EXPECT_EQ(store_->head(map_, {0, 0})->version, 2);
-}
-
-TEST_F(SqliteTileStoreTest, InvalidCommitsAreRefusedWithClearErrors) {
-  struct Case {
-    const char* what;
-    CommitRequest request;
-    const char* message;
-  };
-  std::vector<Case> cases;
-  cases.push_back({"blob of another tile", make_commit({1, 1}, std::nullopt, 1), "request names tile"});
-  cases.back().request.key = {1, 2};
-  cases.push_back({"wrong point count", make_commit({1, 1}, std::nullopt, 1), "points"});
-  cases.back().request.point_count = 49;
-  cases.push_back({"garbage blob", make_commit({1, 1}, std::nullopt, 1), "blob rejected"});
-  cases.back().request.blob = "definitely not a tile";
-  cases.push_back({"truncated blob", make_commit({1, 1}, std::nullopt, 1), "truncated"});
-  cases.back().request.blob.pop_back();
-  cases.push_back({"no author", make_commit({1, 1}, std::nullopt, 1), "author"});
-  cases.back().request.author.clear();
-  cases.push_back({"rejected state", make_commit({1, 1}, std::nullopt, 1), "rejected"});
-  cases.back().request.state = VersionState::kRejected;
-  cases.push_back({"key out of range", make_commit({1, 1}, std::nullopt, 1), "out of range"});
-  cases.back().request.key = {TileKey::kMaxTileIndex + 1, 0};
-  cases.push_back({"based on version 0", make_commit({1, 1}, 0, 1), "based_on_version"});
-  {
-    TileCloud cloud;
-    cloud.key = {1, 1};
-    cloud.points = {{1, 2, 3, 0}};
-    TileCodecOptions cm;
-    cm.quantization_m = 0.01;
-    CommitRequest r = make_commit({1, 1}, std::nullopt, 1);
-    r.blob = encode_tile(cloud, cm).value();
-    r.point_count = 1;
-    cases.push_back({"quantization differs from the map's", r, "quantized"});
-  }
-  for (const Case& c : cases) {
-    auto r = store_->commit(map_, c.request);
-    ASSERT_FALSE(r.ok()) << c.what;
-    EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument) << c.what << ": " << r.status();
-    EXPECT_NE(r.status().message().find(c.message), std::string::npos) << c.what << ": " << r.status();
-  }
-  EXPECT_EQ(count("tile_versions"), 0);
-  EXPECT_EQ(count("tile_blobs"), 0);
-  EXPECT_EQ(store_->current_revision(map_).value(), 0);
-}
-
-TEST_F(SqliteTileStoreTest, ProposedVersionsWaitForPublication) {
-  ASSERT_TRUE(store_->commit(map_, make_commit({5, 5}, std::nullopt, 1)).ok());
-  auto proposal = store_->commit(map_, make_commit({5, 5}, 1, 2, 60, VersionState::kProposed));
-  ASSERT_TRUE(proposal.ok()) << proposal.status();
-  EXPECT_EQ(proposal->version, 2);
-  EXPECT_EQ(proposal->state, VersionState::kProposed);
-  EXPECT_EQ(proposal->revision, std::nullopt);
-  EXPECT_EQ(store_->head(map_, {5, 5})->version, 1);  // head did not move
-  EXPECT_EQ(store_->current_revision(map_).value(), 1);
-  ASSERT_EQ(store_->list_proposed(map_)->size(), 1u);
-
-  auto published = store_->publish_version(map_, {5, 5}, 2, "reviewer");
-  ASSERT_TRUE(published.ok()) << published.status();
-  EXPECT_EQ(published->state, VersionState::kPublished);
-  EXPECT_EQ(published->revision, 2);
-  EXPECT_EQ(store_->head(map_, {5, 5})->version, 2);
-  EXPECT_EQ(store_->read_head(map_, {5, 5})->info.point_count, 60u);
-  EXPECT_TRUE(store_->list_proposed(map_)->empty());
-  EXPECT_EQ(store_->publish_version(map_, {5, 5}, 2, "reviewer").status().code(), StatusCode::kFailedPrecondition);
-  EXPECT_EQ(store_->publish_version(map_, {5, 5}, 9, "reviewer").status().code(), StatusCode::kNotFound);
-  EXPECT_EQ(store_->publish_version(map_, {5, 5}, 2, "").status().code(), StatusCode::kInvalidArgument);
-}
-
-TEST_F(SqliteTileStoreTest, PublishingAStaleProposalIsAConflict) {
-  ASSERT_TRUE(store_->commit(map_, make_commit({5, 5}, std::nullopt, 1)).ok());
-  ASSERT_TRUE(store_->commit(map_, make_commit({5, 5}, 1, 2, 50, VersionState::kProposed)).ok());
-  ASSERT_TRUE(store_->commit(map_, make_commit({5, 5}, 1, 3)).ok());  // v3 published over v1
-  auto r = store_->publish_version(map_, {5, 5}, 2, "reviewer");
-  ASSERT_FALSE(r.ok());
-  EXPECT_EQ(r.status().code(), StatusCode::kAborted);
-  EXPECT_NE(r.status().message().find("head is version 3"), std::string::npos) << r.status();
-  EXPECT_EQ(store_->version_info(map_, {5, 5}, 2)->state, VersionState::kProposed);
-  EXPECT_EQ(store_->current_revision(map_).value(), 2);
-
-  auto rejected = store_->reject_version(map_, {5, 5}, 2, "reviewer", "stale");
-  ASSERT_TRUE(rejected.ok()) << rejected.status();
-  EXPECT_EQ(rejected->state, VersionState::kRejected);
-  EXPECT_EQ(store_->version_info(map_, {5, 5}, 2)->state, VersionState::kRejected);
-  EXPECT_EQ(store_->publish_version(map_, {5, 5}, 2, "reviewer").status().code(), StatusCode::kFailedPrecondition);
-  EXPECT_EQ(store_->reject_version(map_, {5, 5}, 3, "reviewer", "no").status().code(), StatusCode::kFailedPrecondition);
-  EXPECT_TRUE(store_->list_proposed(map_)->empty());
-}
-
-TEST_F(SqliteTileStoreTest, RollbackRestoresOldContentAsANewVersion) {
-  const CommitRequest first = make_commit({2, 2}, std::nullopt, 1);
-  auto v1 = store_->commit(map_, first);
-  ASSERT_TRUE(v1.ok());
-  ASSERT_TRUE(store_->commit(map_, make_commit({2, 2}, 1, 2)).ok());
-  ASSERT_TRUE(store_->commit(map_, make_commit({2, 2}, 2, 3, 50, VersionState::kProposed)).ok());
-  const auto blobs = count("tile_blobs");
-
-  EXPECT_EQ(store_->rollback(map_, {2, 2}, 1, 1, "operator", "undo").status().code(), StatusCode::kAborted);
-  EXPECT_EQ(store_->rollback(map_, {2, 2}, 3, 2, "operator", "undo").status().code(), StatusCode::kFailedPrecondition);
-  EXPECT_EQ(store_->rollback(map_, {2, 2}, 2, 2, "operator", "undo").status().code(), StatusCode::kFailedPrecondition);
-  EXPECT_EQ(store_->rollback(map_, {2, 2}, 8, 2, "operator", "undo").status().code(), StatusCode::kNotFound);
-
-  auto v4 = store_->rollback(map_, {2, 2}, 1, 2, "operator", "bad repair");
-  ASSERT_TRUE(v4.ok()) << v4.status();
-  EXPECT_EQ(v4->version, 4);
-  EXPECT_EQ(v4->parent_version, 2);
-  EXPECT_EQ(v4->rollback_of, 1);
-  EXPECT_EQ(v4->state, VersionState::kPublished);
-  EXPECT_EQ(v4->source, VersionSource::kManual);
-  EXPECT_EQ(v4->author, "operator");
-  EXPECT_EQ(v4->revision, 3);
-  EXPECT_EQ(v4->content_hash, v1->content_hash);
-  auto head = store_->read_head(map_, {2, 2});
-  ASSERT_TRUE(head.ok()) << head.status();
-  EXPECT_EQ(head->bytes, first.blob);
-  EXPECT_EQ(count("tile_blobs"), blobs);  // deduplicated: no bytes copied
-
-  auto history = store_->history(map_, {2, 2});
-  ASSERT_TRUE(history.ok());
-  ASSERT_EQ(history->size(), 4u);
-  for (std::size_t i = 0; i < history->size(); ++i) EXPECT_EQ((*history)[i].version, static_cast<std::int64_t>(i + 1));
-  EXPECT_EQ((*history)[2].state, VersionState::kProposed);
-  EXPECT_TRUE(store_->history(map_, {9, 9})->empty());
-}
-
-TEST_F(SqliteTileStoreTest, ChangesSinceListsPublicationsInRevisionOrder) {
-  ASSERT_TRUE(store_->commit(map_, make_commit({0, 0}, std::nullopt, 1)).ok());                         // r1
-  ASSERT_TRUE(store_->commit(map_, make_commit({0, 1}, std::nullopt, 2)).ok());                         // r2
-  ASSERT_TRUE(store_->commit(map_, make_commit({0, 0}, 1, 3, 50, VersionState::kProposed)).ok());       // -
-  ASSERT_TRUE(store_->commit(map_, make_commit({1, 0}, std::nullopt, 4)).ok());                         // r3
-  ASSERT_TRUE(store_->publish_version(map_, {0, 0}, 2, "reviewer").ok());                               // r4
-
-  auto all = store_->changes_since(map_, 0, 100);
-  ASSERT_TRUE(all.ok());
-  ASSERT_EQ(all->size(), 4u);
-  const std::vector<std::pair<TileKey, std::int64_t>> want = {{{0, 0}, 1}, {{0, 1}, 1}, {{1, 0}, 1}, {{0, 0}, 2}};
-  for (std::size_t i = 0; i < want.size(); ++i) {
-    EXPECT_EQ((*all)[i].revision, static_cast<std::int64_t>(i + 1));
-    EXPECT_EQ((*all)[i].key, want[i].first);
-    EXPECT_EQ((*all)[i].version, want[i].second);
-  }
-  auto since2 = store_->changes_since(map_, 2, 100);
-  ASSERT_EQ(since2->size(), 2u);
-  EXPECT_EQ((*since2)[0].revision, 3);
-  EXPECT_EQ(store_->changes_since(map_, 0, 1)->size(), 1u);
-  EXPECT_TRUE(store_->changes_since(map_, 4, 100)->empty());
-  EXPECT_TRUE(store_->changes_since(map_, 0, 0)->empty());
-}
-
-TEST_F(SqliteTileStoreTest, ListHeadsByKeyRangeUsesTheKeyIndex) {
-  {
-    auto batch = store_->begin_batch(map_);
-    ASSERT_TRUE(batch.ok()) << batch.status();
-    for (int ix = -5; ix < 5; ++ix)
-      for (int iy = -5; iy < 5; ++iy) ASSERT_TRUE((*batch)->commit(make_commit({ix, iy}, std::nullopt, 7, 5)).ok());
-    ASSERT_TRUE((*batch)->finish().ok());
-  }
-  auto box = store_->list_heads(map_, TileKeyRange{{-1, 2}, {1, 4}});
-  ASSERT_TRUE(box.ok()) << box.status();
-  std::vector<TileKey> keys;
-  for (const auto& v : *box) keys.push_back(v.key);
-  const std::vector<TileKey> want = {{-1, 2}, {-1, 3}, {-1, 4}, {0, 2}, {0, 3}, {0, 4}, {1, 2}, {1, 3}, {1, 4}};
-  EXPECT_EQ(keys, want);
-  EXPECT_EQ(store_->list_heads(map_, std::nullopt)->size(), 100u);
-  EXPECT_TRUE(store_->list_heads(map_, TileKeyRange{{10, 10}, {20, 20}})->empty());
-  EXPECT_EQ(store_->list_heads(map_, TileKeyRange{{1, 0}, {0, 0}}).status().code(), StatusCode::kInvalidArgument);
-
-  // The query plan searches tile_heads' primary key instead of scanning it.
-  const std::string plan = RawDb(path_).text_rows(
-      "EXPLAIN QUERY PLAN SELECT version FROM tile_heads WHERE map_id = 1 AND ix BETWEEN -1 AND 1 "
-      "AND iy BETWEEN 2 AND 4 ORDER BY ix, iy");
-  EXPECT_NE(plan.find("SEARCH tile_heads USING PRIMARY KEY (map_id=? AND ix>? AND ix<?)"), std::string::npos) << plan;
-}
-
-TEST_F(SqliteTileStoreTest, ValidityLivesBesideTheGeometry) {
-  auto v1 = store_->commit(map_, make_commit({0, 0}, std::nullopt, 1));
-  ASSERT_TRUE(v1.ok());
-  EXPECT_EQ(store_->validity(map_, {0, 0}).status().code(), StatusCode::kNotFound);
-  TileValidity validity{{0, 0}, 0.4, true, R"({"reports":3})", 0};
-  ASSERT_TRUE(store_->put_validity(map_, validity).ok());
-  auto got = store_->validity(map_, {0, 0});
-  ASSERT_TRUE(got.ok());
-  EXPECT_DOUBLE_EQ(got->score, 0.4);
-  EXPECT_TRUE(got->flagged);
-  EXPECT_EQ(got->evidence_json, R"({"reports":3})");
-  EXPECT_GT(got->updated_unix_ms, 0);
-
-  validity.score = 0.9;
-  validity.flagged = false;
-  ASSERT_TRUE(store_->put_validity(map_, validity).ok());  // upsert
-  EXPECT_DOUBLE_EQ(store_->validity(map_, {0, 0})->score, 0.9);
-  ASSERT_TRUE(store_->put_validity(map_, {{3, 3}, 0.1, true, "", 5}).ok());
-  EXPECT_EQ(store_->list_validity(map_, false)->size(), 2u);
-  auto flagged = store_->list_validity(map_, true);
-  ASSERT_EQ(flagged->size(), 1u);
-  EXPECT_EQ((*flagged)[0].key, (TileKey{3, 3}));
-  EXPECT_EQ((*flagged)[0].updated_unix_ms, 5);
-
-  // The geometry did not change: same head, hash, revision.
-  EXPECT_EQ(store_->head(map_, {0, 0})->content_hash, v1->content_hash);
-  EXPECT_EQ(store_->current_revision(map_).value(), 1);
-  EXPECT_EQ(count("tile_versions"), 1);
-
-  for (double bad : {-0.1, 1.5, std::numeric_limits<double>::quiet_NaN()}) {
-    EXPECT_EQ(store_->put_validity(map_, {{0, 0}, bad, false, "", 0}).code(), StatusCode::kInvalidArgument);
-  }
-  EXPECT_EQ(store_->put_validity(999, validity).code(), StatusCode::kNotFound);
-}
-
-MismatchReport report(const std::string& uid, TileKey key) {
-  MismatchReport r;
-  r.report_uid = uid;
-  r.key = key;
-  r.robot_id = "robot-1";
-  r.observed_unix_ms = 1000;
-  r.tile_version = 1;
-  r.points_in_tile = 500;
-  r.inlier_ratio = 0.3;
-  r.unexplained_ratio = 0.5;
-  r.free_space_violation_ratio = 0.1;
-  r.pose_disagreement_m = 0.8;
-  r.pose_std_m = 0.05;
-  r.author = "robot-1";
-  r.detail_json = "{}";
-  return r;
-}
-
-TEST_F(SqliteTileStoreTest, ReportsAreIdempotentByUid) {
-  auto first = store_->add_report(map_, report("u1", {0, 0}));
-  ASSERT_TRUE(first.ok()) << first.status();
-  EXPECT_GT(first->id, 0);
-  EXPECT_GT(first->received_unix_ms, 0);
-  MismatchReport retry = report("u1", {0, 0});
-  retry.inlier_ratio = 0.9;  // a retried upload returns what was stored first
-  auto second = store_->add_report(map_, retry);
-  ASSERT_TRUE(second.ok());
-  EXPECT_EQ(second->id, first->id);
-  EXPECT_DOUBLE_EQ(second->inlier_ratio, 0.3);
-  EXPECT_EQ(count("mismatch_reports"), 1);
-
-  MapInfo other;
-  other.name = "other";
-  const MapId other_map = store_->create_map(other)->id;
-  ASSERT_TRUE(store_->add_report(other_map, report("u1", {0, 0})).ok());  // uids are per map
-  ASSERT_TRUE(store_->add_report(map_, report("u2", {1, 0})).ok());
-  ASSERT_TRUE(store_->add_report(map_, report("u3", {0, 0})).ok());
-
-  auto all = store_->list_reports(map_, 0, std::nullopt, 100);
-  ASSERT_TRUE(all.ok());
-  ASSERT_EQ(all->size(), 3u);
-  EXPECT_EQ((*all)[0].report_uid, "u1");
-  EXPECT_EQ((*all)[2].report_uid, "u3");
-  auto tile = store_->list_reports(map_, 0, TileKey{0, 0}, 100);
-  ASSERT_EQ(tile->size(), 2u);
-  auto after = store_->list_reports(map_, (*all)[0].id, std::nullopt, 1);
-  ASSERT_EQ(after->size(), 1u);
-  EXPECT_EQ((*after)[0].report_uid, "u2");
-  EXPECT_DOUBLE_EQ((*after)[0].pose_disagreement_m, 0.8);
-
-  MismatchReport bad = report("u9", {0, 0});
-  bad.inlier_ratio = 1.2;
-  EXPECT_EQ(store_->add_report(map_, bad).status().code(), StatusCode::kInvalidArgument);
-  bad = report("", {0, 0});
-  EXPECT_EQ(store_->add_report(map_, bad).status().code(), StatusCode::kInvalidArgument);
-  EXPECT_EQ(store_->add_report(999, report("u5", {0, 0})).status().code(), StatusCode::kNotFound);
-}
-
-TEST_F(SqliteTileStoreTest, TokensAreFoundUntilRevoked) {
-  ApiToken token;
-  token.name = "robot-1";
-  token.role = Role::kRobot;
-  token.secret_sha256_hex = sha256_hex("secret-1");
-  auto added = store_->add_token(token);
-  ASSERT_TRUE(added.ok()) << added.status();
-  EXPECT_GT(added->id, 0);
-  EXPECT_EQ(store_->add_token(token).status().code(), StatusCode::kAlreadyExists);
-  ApiToken same_secret = token;
-  same_secret.name = "robot-2";
-  EXPECT_EQ(store_->add_token(same_secret).status().code(), StatusCode::kAlreadyExists);
-  ApiToken bad = token;
-  bad.name = "x";
-  bad.secret_sha256_hex = "secret-in-clear";
-  EXPECT_EQ(store_->add_token(bad).status().code(), StatusCode::kInvalidArgument);
-
-  auto found = store_->find_token(sha256_hex("secret-1"));
-  ASSERT_TRUE(found.ok());
-  EXPECT_EQ(found->name, "robot-1");
-  EXPECT_EQ(found->role, Role::kRobot);
-  EXPECT_EQ(store_->find_token(sha256_hex("other")).status().code(), StatusCode::kNotFound);
-
-  ASSERT_TRUE(store_->revoke_token("robot-1").ok());
-  EXPECT_EQ(store_->find_token(sha256_hex("secret-1")).status().code(), StatusCode::kNotFound);
-  auto tokens = store_->list_tokens();
-  ASSERT_EQ(tokens->size(), 1u);
-  ASSERT_TRUE((*tokens)[0].revoked_unix_ms.has_value());
-  const auto revoked_at = *(*tokens)[0].revoked_unix_ms;
-  ASSERT_TRUE(store_->revoke_token("robot-1").ok());  // idempotent, keeps the first time
-  EXPECT_EQ(*(*store_->list_tokens())[0].revoked_unix_ms, revoked_at);
-  EXPECT_EQ(store_->revoke_token("nobody").code(), StatusCode::kNotFound);
-}
-
-TEST_F(SqliteTileStoreTest, BatchLandsTogetherOrNotAtAll) {
-  {
-    auto batch = store_->begin_batch(map_);
-    ASSERT_TRUE(batch.ok()) << batch.status();
-    for (int i = 0; i < 10; ++i) ASSERT_TRUE((*batch)->commit(make_commit({i, 0}, std::nullopt, 1)).ok());
-    // Readers do not see uncommitted batch writes.
-    EXPECT_EQ(store_->head(map_, {0, 0}).status().code(), StatusCode::kNotFound);
-    // Destroyed without finish(): rolled back.
-  }
-  EXPECT_EQ(count("tile_versions"), 0);
-  EXPECT_EQ(count("tile_blobs"), 0);
-  EXPECT_EQ(store_->current_revision(map_).value(), 0);
-
-  auto batch = store_->begin_batch(map_);
-  ASSERT_TRUE(batch.ok());
-  ASSERT_TRUE((*batch)->commit(make_commit({0, 0}, std::nullopt, 1)).ok());
-  ASSERT_TRUE((*batch)->commit(make_commit({0, 0}, 1, 2)).ok());  // sees its own writes
-  // A refused commit inside the batch undoes only itself.
-  EXPECT_EQ((*batch)->commit(make_commit({0, 0}, 1, 3)).status().code(), StatusCode::kAborted);
-  EXPECT_EQ((*batch)->commit(make_commit({1, 0}, std::nullopt, 4, 10, VersionState::kPublished)).status().code(),
-            StatusCode::kOk);
-  ASSERT_TRUE((*batch)->finish().ok());
-  EXPECT_EQ((*batch)->commit(make_commit({2, 0}, std::nullopt, 1)).status().code(), StatusCode::kFailedPrecondition);
-  EXPECT_EQ((*batch)->finish().code(), StatusCode::kFailedPrecondition);
-  EXPECT_EQ(store_->head(map_, {0, 0})->version, 2);
-  EXPECT_EQ(store_->current_revision(map_).value(), 3);
-  EXPECT_EQ(count("tile_versions"), 3);
-
-  EXPECT_EQ(store_->begin_batch(999).status().code(), StatusCode::kNotFound);
-}
-
-TEST_F(SqliteTileStoreTest, ConcurrentCommitsToDifferentTilesAllLand) {
-  constexpr int kThreads = 4;
-  constexpr int kPerThread = 20;
-  std::vector<std::thread> threads;
-  std::atomic<int> failures{0};
-  for (int t = 0; t < kThreads; ++t) {
-    threads.emplace_back([&, t] {
-      for (int i = 0; i < kPerThread; ++i) {
-        auto r = store_->commit(map_, make_commit({t, i}, std::nullopt, static_cast<unsigned>(t * 100 + i), 20));
-        if (!r.ok()) ++failures;
-      }
-    });
-  }
-  // A reader hammering the store meanwhile never fails except with NotFound.
-  std::atomic<bool> done{false};
-  std::atomic<int> read_errors{0};
-  std::thread reader([&] {
-    while (!done) {
-      auto r = store_->read_head(map_, {0, 0});
-      if (!r.ok() && r.status().code() != StatusCode::kNotFound) ++read_errors;
-    }
-  });
-  for (auto& th : threads) th.join();
-  done = true;
-  reader.join();
-  EXPECT_EQ(failures.load(), 0);
-  EXPECT_EQ(read_errors.load(), 0);
-  EXPECT_EQ(store_->current_revision(map_).value(), kThreads * kPerThread);
-  EXPECT_EQ(store_->list_heads(map_, std::nullopt)->size(), static_cast<std::size_t>(kThreads * kPerThread));
-  // Revisions are a gap-free sequence.
-  auto changes = store_->changes_since(map_, 0, 1000);
-  ASSERT_EQ(changes->size(), static_cast<std::size_t>(kThreads * kPerThread));
-  for (std::size_t i = 0; i < changes->size(); ++i) EXPECT_EQ((*changes)[i].revision, static_cast<std::int64_t>(i + 1));
-}
-
-TEST_F(SqliteTileStoreTest, ConcurrentCommitsToTheSameTileExactlyOneWinsPerBase) {
-  ASSERT_TRUE(store_->commit(map_, make_commit({0, 0}, std::nullopt, 1)).ok());
-  constexpr int kThreads = 6;
-  for (std::int64_t base = 1; base <= 3; ++base) {
-    std::atomic<int> wins{0}, conflicts{0}, other{0};
-    std::vector<std::thread> threads;
-    for (int t = 0; t < kThreads; ++t) {
-      threads.emplace_back([&, t] {
-        auto r = store_->commit(map_, make_commit({0, 0}, base, static_cast<unsigned>(base * 10 + t), 20));
-        if (r.ok()) {
-          ++wins;
-        } else if (r.status().code() == StatusCode::kAborted) {
-          ++conflicts;
-        } else {
-          ++other;
-        }
-      });
-    }
-    for (auto& th : threads) th.join();
-    EXPECT_EQ(wins.load(), 1) << "base " << base;
-    EXPECT_EQ(conflicts.load(), kThreads - 1) << "base " << base;
-    EXPECT_EQ(other.load(), 0);
-    EXPECT_EQ(store_->head(map_, {0, 0})->version, base + 1);
-  }
-  EXPECT_EQ(store_->history(map_, {0, 0})->size(), 4u);
-}
-
-TEST_F(SqliteTileStoreTest, CorruptBlobInTheDatabaseIsDataLoss) {
-  const CommitRequest req = make_commit({4, 4}, std::nullopt, 1, 200);
-  ASSERT_TRUE(store_->commit(map_, req).ok());
-  RawDb raw(path_);
-  std::string bytes = raw.blob_value("SELECT bytes FROM tile_blobs");
-  ASSERT_EQ(bytes, req.blob);
-
-  bytes[bytes.size() / 2] = static_cast<char>(bytes[bytes.size() / 2] ^ 0x10);  // one bit in the payload
-  raw.set_blob("UPDATE tile_blobs SET bytes = ?1", bytes);
-  auto head = store_->read_head(map_, {4, 4});
-  ASSERT_FALSE(head.ok());
-  EXPECT_EQ(head.status().code(), StatusCode::kDataLoss);
-  EXPECT_NE(head.status().message().find("checksum"), std::string::npos) << head.status();
-  EXPECT_EQ(store_->read_version(map_, {4, 4}, 1).status().code(), StatusCode::kDataLoss);
-
-  raw.set_blob("UPDATE tile_blobs SET bytes = ?1", req.blob.substr(0, req.blob.size() - 3));  // truncated
-  EXPECT_EQ(store_->read_head(map_, {4, 4}).status().code(), StatusCode::kDataLoss);
-
-  // Another tile's (intact) blob under this tile's row is caught too.
-  raw.set_blob("UPDATE tile_blobs SET bytes = ?1", make_blob({4, 5}, 200, 1));
-  raw.exec("UPDATE tile_versions SET blob_bytes = (SELECT length(bytes) FROM tile_blobs)");
-  auto swapped = store_->read_head(map_, {4, 4});
-  ASSERT_FALSE(swapped.ok());
-  EXPECT_EQ(swapped.status().code(), StatusCode::kDataLoss);
-  EXPECT_NE(swapped.status().message().find("another tile"), std::string::npos) << swapped.status();
-}
-
-TEST_F(SqliteTileStoreTest, AnOpenBatchMakesOtherWritersWaitThenGiveUpNeverHang) {
-  SqliteStoreOptions options;
-  options.path = path_;
-  options.busy_timeout_ms = 200;
-  auto second = SqliteTileStore::open(options);  // a second handle, as another process would have
-  ASSERT_TRUE(second.ok()) << second.status();
-
-  auto batch = store_->begin_batch(map_);
-  ASSERT_TRUE(batch.ok());
-  ASSERT_TRUE((*batch)->commit(make_commit({0, 0}, std::nullopt, 1)).ok());
-  const auto t0 = std::chrono::steady_clock::now();
-  auto blocked = (*second)->commit(map_, make_commit({1, 1}, std::nullopt, 2));
-  const auto waited = std::chrono::steady_clock::now() - t0;
-  ASSERT_FALSE(blocked.ok());
-  EXPECT_EQ(blocked.status().code(), StatusCode::kUnavailable) << blocked.status();
-  EXPECT_GE(waited, std::chrono::milliseconds(150));
-  EXPECT_LT(waited, std::chrono::seconds(5));
-  // Reads through the second handle are not blocked by the batch.
-  EXPECT_EQ((*second)->head(map_, {0, 0}).status().code(), StatusCode::kNotFound);
-  ASSERT_TRUE((*batch)->finish().ok());
-
-  // Both handles see each other's commits, and the conflict rule spans them.
-  EXPECT_EQ((*second)->head(map_, {0, 0})->version, 1);
-  ASSERT_TRUE((*second)->commit(map_, make_commit({0, 0}, 1, 3)).ok());
-  auto stale = store_->commit(map_, make_commit({0, 0}, 1, 4));
-  EXPECT_EQ(stale.status().code(), StatusCode::kAborted);
-  EXPECT_EQ(store_->head(map_, {0, 0})->version, 2);
-}
+namespace {
 
 // --- schema and opening ---
 
@@ -613,16 +97,8 @@ TEST(SqliteTileStoreSchema, OpeningAVersion1DatabaseMigratesIt) {
   ASSERT_TRUE(store.ok()) << store.status();
   EXPECT_EQ((*store)->schema_version().value(), sqlite::latest_schema_version());
   EXPECT_GE(sqlite::latest_schema_version(), 2);
-  auto old = (*store)->map_info("old");
-  ASSERT_TRUE(old.ok()) << old.status();
-  EXPECT_EQ(old->created_unix_ms, 42);
-  // Tables of version 2 work, and version-1 data is usable.
-  ApiToken token;
-  token.name = "t";
-  token.secret_sha256_hex = sha256_hex("s");
-  EXPECT_TRUE((*store)->add_token(token).ok());
-  EXPECT_TRUE((*store)->put_validity(old->id, {{0, 0}, 0.5, false, "", 0}).ok());
-  EXPECT_TRUE((*store)->commit(old->id, make_commit({0, 0}, std::nullopt, 1)).ok());
+  // Tables of later versions work, and version-1 data is usable.
+  EXPECT_NE(testing::expect_usable_after_migration_from_version_1(**store), 0);
   store->reset();
   EXPECT_EQ(RawDb(path).int_value("SELECT version FROM schema_version"), sqlite::latest_schema_version());
 }

@@ -4,14 +4,25 @@
 # wrk (64 connections, bounded duration). Prints req/s, p99 and the ratio, and
 # fails unless both runs had zero errors.
 #
+# RUNS rounds, each measuring both servers back to back (the order alternates
+# so neither always runs first on a warmer or cooler machine); the summary is
+# the median over rounds of req/s, p99 and the per-round ratio.
+#
+# nginx gets the settings a static tile server would use in production
+# (sendfile, open_file_cache, a buffered access log), so the baseline is not
+# handicapped; fleetmap serve writes its JSON access log too.
+#
 #   tools/bench/http_bench.sh [BUILD_DIR]
-#   env: DURATION=10s CONNECTIONS=64 WRK_THREADS=2 SIDE=20 POINTS=5000
-#        SERVE_THREADS=64 NGINX_WORKERS=2 KEEP=1 (keep the work dir)
+#   env: DURATION=5s RUNS=3 CONNECTIONS=64 WRK_THREADS=2 SIDE=20 POINTS=5000
+#        SERVE_THREADS=64 NGINX_WORKERS=2 SERVE_ARGS="..." (extra `fleetmap serve`
+#        options, e.g. "--blob-cache-mb 0 --cache-ttl-ms 0" to measure without
+#        the tile cache) KEEP=1 (keep the work dir)
 set -euo pipefail
 
 repo_root=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
 build_dir=${1:-${FLEETMAP_BUILD_DIR:-"$repo_root/build"}}
-duration=${DURATION:-10s}
+duration=${DURATION:-5s}
+runs=${RUNS:-3}
 connections=${CONNECTIONS:-64}
 wrk_threads=${WRK_THREADS:-2}
 side=${SIDE:-20}
@@ -63,7 +74,7 @@ sample_path=$(awk -F'"' '/^  "/ { print $2; exit }' "$work/paths.lua")
 
 serve_port=$(free_port)
 "$fleetmap" serve --db "$work/bench.db" --listen "127.0.0.1:$serve_port" --open-reads \
-  --threads "$serve_threads" --access-log "$work/serve_access.log" 2>"$work/serve.err" &
+  --threads "$serve_threads" --access-log "$work/serve_access.log" ${SERVE_ARGS:-} 2>"$work/serve.err" &
 serve_pid=$!
 
 nginx_port=$(free_port)
@@ -74,7 +85,8 @@ pid $work/nginx/nginx.pid;
 error_log $work/nginx/logs/error.log warn;
 events { worker_connections 1024; }
 http {
-  access_log $work/nginx/logs/access.log;
+  access_log $work/nginx/logs/access.log combined buffer=64k flush=200ms;
+  open_file_cache max=10000 inactive=60s;
   client_body_temp_path $work/nginx/tmp;
   proxy_temp_path $work/nginx/tmp;
   fastcgi_temp_path $work/nginx/tmp;
@@ -107,30 +119,43 @@ run_wrk() {  # NAME URL
   echo "--- $1: wrk -t$wrk_threads -c$connections -d$duration --latency -s paths.lua $2" >&2
   wrk -t"$wrk_threads" -c"$connections" -d"$duration" --latency -s "$work/paths.lua" "$2" | tee "$work/$1.wrk" >&2
 }
-run_wrk nginx "http://127.0.0.1:$nginx_port"
-run_wrk fleetmap "http://127.0.0.1:$serve_port"
 
 # wrk prints "Requests/sec:  N", "99%  1.23ms" under --latency, and error lines
 # ("Socket errors: ...", "Non-2xx or 3xx responses: N") only when there were any.
 rps() { awk '/^Requests\/sec:/ {print $2}' "$work/$1.wrk"; }
-p99() { awk '$1 == "99%" {print $2}' "$work/$1.wrk"; }
+p99_ms() {  # wrk's latency with its unit (us, ms, s) -> milliseconds
+  awk '$1 == "99%" { v = $2; u = v; sub(/[0-9.]+/, "", u); sub(/[a-z]+$/, "", v);
+                     f = (u == "us") ? 0.001 : (u == "s") ? 1000 : 1; printf "%.2f", v * f }' "$work/$1.wrk"
+}
 errors() { grep -E "Socket errors|Non-2xx" "$work/$1.wrk" || true; }
+median() { sort -g | awk '{ a[NR] = $1 } END { if (NR % 2) print a[(NR + 1) / 2]; else printf "%.3f\n", (a[NR / 2] + a[NR / 2 + 1]) / 2 }'; }
 
-nginx_rps=$(rps nginx); serve_rps=$(rps fleetmap)
-ratio=$(awk -v a="$serve_rps" -v b="$nginx_rps" 'BEGIN { printf "%.3f", a / b }')
+status=0
+: >"$work/rounds.txt"
+for round in $(seq 1 "$runs"); do
+  if ((round % 2)); then order="nginx fleetmap"; else order="fleetmap nginx"; fi
+  for name in $order; do
+    if [[ $name == nginx ]]; then run_wrk nginx "http://127.0.0.1:$nginx_port"; else run_wrk fleetmap "http://127.0.0.1:$serve_port"; fi
+    e=$(errors "$name")
+    if [[ -n "$e" ]]; then
+      echo "  ERRORS in $name run $round: $e"
+      status=1
+    fi
+  done
+  n_rps=$(rps nginx); f_rps=$(rps fleetmap)
+  ratio=$(awk -v a="$f_rps" -v b="$n_rps" 'BEGIN { printf "%.3f", a / b }')
+  echo "$n_rps $(p99_ms nginx) $f_rps $(p99_ms fleetmap) $ratio" >>"$work/rounds.txt"
+  printf "round %d: nginx %s req/s p99 %s ms | fleetmap %s req/s p99 %s ms | ratio %s\n" "$round" "$n_rps" \
+    "$(p99_ms nginx)" "$f_rps" "$(p99_ms fleetmap)" "$ratio"
+done
+
+col() { awk -v c="$1" '{ print $c }' "$work/rounds.txt" | median; }
 blob_bytes=$(curl -fsS "http://127.0.0.1:$serve_port$sample_path" | wc -c)
 echo
-echo "http_bench: $((side * side)) tiles x $points points (sample blob $blob_bytes bytes), $connections connections, $duration each, loopback, $(nproc) cores shared with wrk"
-printf "  %-16s %12s req/s   p99 %s\n" "nginx (static)" "$nginx_rps" "$(p99 nginx)"
-printf "  %-16s %12s req/s   p99 %s\n" "fleetmap serve" "$serve_rps" "$(p99 fleetmap)"
-echo "  ratio fleetmap/nginx: $ratio (issue 5 asks >= 0.5)"
-status=0
-for name in nginx fleetmap; do
-  e=$(errors "$name")
-  if [[ -n "$e" ]]; then
-    echo "  ERRORS in $name run: $e"
-    status=1
-  fi
-done
+echo "http_bench: $((side * side)) tiles x $points points (sample blob $blob_bytes bytes), $connections connections," \
+  "$duration x $runs rounds each, loopback, $(nproc) cores shared with wrk, load $(cut -d' ' -f1-3 /proc/loadavg)"
+printf "  %-16s %12s req/s   p99 %s ms   (medians over rounds)\n" "nginx (static)" "$(col 1)" "$(col 2)"
+printf "  %-16s %12s req/s   p99 %s ms\n" "fleetmap serve" "$(col 3)" "$(col 4)"
+echo "  ratio fleetmap/nginx: median $(col 5), rounds: $(awk '{ printf "%s ", $5 }' "$work/rounds.txt")(issue 5 asks >= 0.5)"
 [[ $status -eq 0 ]] && echo "  errors: none"
 exit $status

@@ -2,21 +2,26 @@
 // on the same scans and map, in one run. Not a timed test: it prints medians
 // and ratios measured side by side.
 //
-//   fleetmap_bench_ndt [--quick] [--basin-only] [--levels 2.5,1] [--neighbours 7] [--data DIR]
+//   fleetmap_bench_ndt [--quick] [--basin-only] [--factors 4,2] [--neighbours 7] [--data DIR]
+//
+// The configuration measured is the localizer's own: LocalizerSettings{}'s
+// voxel settings (1 m cells plus the coarse levels composed from them) and
+// matcher settings, with 2 threads; --factors / --neighbours override it for
+// experiments. A single 1 m level (no coarse levels) is printed beside it.
 //
 // Data: (1) the real room pair of PCL's NDT tutorial (scan2 onto scan1);
-// (2) simulated urban scans: a street of box buildings, parked cars, poles
+// (2) real consecutive 64-beam scans (KITTI layout, scan k+1 onto scan k);
+// (3) simulated urban scans: a street of box buildings, parked cars, poles
 // and ground, swept by a 16-beam lidar (ray cast here), the map sampled
 // from the same surfaces. Both matchers get the same downsampled source,
 // the same resolution and the same initial guesses. PCL is configured so it
 // converges (transformation epsilon 1e-3 instead of the tutorial's 0.01,
 // which stops after one iteration far from the answer; up to 100
-// iterations). PCL's NDT is single-threaded; fleetmap is measured with one
-// thread (like for like) and with two.
+// iterations); a run at 1e-5 is printed too. PCL's NDT is single-threaded.
 //
-// Also the convergence basin: 20 random starts within +-1.5 m (x, y) and
-// +-15 deg of yaw around the truth; a start converges when it ends within
-// 10 cm and 0.5 deg.
+// Also the convergence basin, for both matchers with the same settings as
+// the timing: 20 random starts within +-1.5 m (x, y) and +-15 deg of yaw
+// around the answer; a start converges when it ends within 10 cm and 0.5 deg.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -34,6 +39,7 @@
 #include <pcl/registration/ndt.h>
 #include <tbb/parallel_for.h>
 
+#include "localizer/localizer_pipeline.hpp"
 #include "localizer/ndt_matcher.hpp"
 #include "localizer/ndt_target.hpp"
 #include "localizer/voxel_downsample.hpp"
@@ -296,33 +302,38 @@ class PclNdt {
   pcl::NormalDistributionsTransform<pcl::PointXYZ, pcl::PointXYZ> ndt_;
 };
 
-// fleetmap's NDT: one target per level (coarse to fine).
+// The configuration under test: the localizer's defaults, unless overridden.
+struct OurConfig {
+  NdtVoxelSettings voxel = fleetmap::LocalizerSettings{}.voxel;
+  NdtMatcherSettings matcher = fleetmap::LocalizerSettings{}.ndt;
+};
+OurConfig g_config;
+
+// fleetmap's NDT on one target built from the map points (coarse levels
+// composed from the fine statistics as configured), aligned with align(target).
 class OurNdt {
  public:
-  OurNdt(const std::vector<Eigen::Vector3d>& map, const std::vector<double>& resolutions, int threads,
-         int neighbours = 7) {
-    for (double r : resolutions) {
-      NdtVoxelSettings voxel;
-      voxel.resolution_m = r;
-      auto level = NdtTarget::from_points(map, voxel, Eigen::Vector3d::Zero());
-      if (!level.ok()) {
-        std::fprintf(stderr, "target: %s\n", level.status().to_string().c_str());
-        std::exit(1);
-      }
-      levels_.push_back(*level);
-      pointers_.push_back(levels_.back().get());
+  OurNdt(const std::vector<Eigen::Vector3d>& map, const OurConfig& config, int threads) {
+    auto target = NdtTarget::from_points(map, config.voxel, Eigen::Vector3d::Zero());
+    if (!target.ok()) {
+      std::fprintf(stderr, "target: %s\n", target.status().to_string().c_str());
+      std::exit(1);
     }
-    NdtMatcherSettings settings;
+    target_ = *target;
+    NdtMatcherSettings settings = config.matcher;
     settings.num_threads = threads;
-    settings.max_iterations = 50;
-    settings.neighbours = static_cast<fleetmap::NdtNeighbours>(neighbours);
-    matcher_ = NdtMatcher::create(settings).value();
+    auto matcher = NdtMatcher::create(settings);
+    if (!matcher.ok()) {
+      std::fprintf(stderr, "matcher: %s\n", matcher.status().to_string().c_str());
+      std::exit(1);
+    }
+    matcher_ = std::move(*matcher);
   }
   Run align(const std::vector<Eigen::Vector3f>& source, const Eigen::Isometry3d& guess) {
     Run run;
     const auto t0 = Clock::now();
     const double c0 = process_cpu_s();
-    auto result = matcher_->align(pointers_, source, guess);
+    auto result = matcher_->align(*target_, source, guess);
     run.cpu_s = process_cpu_s() - c0;
     run.time_s = seconds_since(t0);
     if (!result.ok()) return run;
@@ -334,10 +345,24 @@ class OurNdt {
   }
 
  private:
-  std::vector<std::shared_ptr<const NdtTarget>> levels_;
-  std::vector<const NdtTarget*> pointers_;
+  std::shared_ptr<const NdtTarget> target_;
   std::unique_ptr<NdtMatcher> matcher_;
 };
+
+// The same matcher settings on the 1 m level alone (what session 1 measured).
+OurConfig single_level() {
+  OurConfig c = g_config;
+  c.voxel.coarse_factors.clear();
+  return c;
+}
+
+std::string config_name() {
+  std::string name = "fleetmap ";
+  for (const int f : g_config.voxel.coarse_factors) name += std::to_string(f * g_config.voxel.resolution_m).substr(0, 4) + "->";
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%g m/%dnb", g_config.voxel.resolution_m, static_cast<int>(g_config.matcher.neighbours));
+  return name + buf;
+}
 
 struct Summary {
   std::vector<double> time_ms, cpu_ms, iterations, err_m, err_deg;
@@ -365,72 +390,192 @@ void print_ratio(const Summary& pcl, const Summary& ours, const char* name) {
 
 // ------------------------------------------------------------ scenarios --
 
-// The coarse-to-fine levels of the "fleetmap pyramid" runs (--levels).
-std::vector<double> g_levels = {5.0, 2.5, 1.0};
-int g_pyramid_neighbours = 7;  // --neighbours: the finest level of the pyramid runs (coarse levels use 27)
-bool g_basin_only = false;  // --basin-only: skip the timing runs and PCL (quick tuning of --levels)
-std::string levels_name() {
-  std::string name = "fleetmap ";
-  for (std::size_t i = 0; i < g_levels.size(); ++i) {
-    char buf[32];
-    std::snprintf(buf, sizeof buf, "%s%g", i ? "->" : "", g_levels[i]);
-    name += buf;
+bool g_basin_only = false;  // --basin-only: skip the timing runs (quick tuning of --factors)
+bool g_street_only = false;  // --street-only: skip the real pairs
+
+// Scans on one map with their true (or reference) poses and timing guesses.
+struct Scenario {
+  std::string name;
+  std::vector<Eigen::Vector3d> map;
+  std::vector<std::vector<Eigen::Vector3f>> scans;
+  std::vector<Eigen::Isometry3d> truths;
+  std::vector<Eigen::Isometry3d> guesses;  // one per timing run, of scan i % scans
+  const char* error_note = "";
+};
+
+void run_scenario(const Scenario& sc, bool pcl_basin) {
+  const auto t_targets = Clock::now();
+  PclNdt pcl_ndt(sc.map, g_config.voxel.resolution_m, 1e-3);
+  const double pcl_build_s = seconds_since(t_targets);
+  PclNdt pcl_tight(sc.map, g_config.voxel.resolution_m, 1e-5);
+  const auto t_ours = Clock::now();
+  OurNdt ours2(sc.map, g_config, 2);
+  const double our_build_s = seconds_since(t_ours);
+  OurNdt ours1(sc.map, g_config, 1), single(sc.map, single_level(), 2);
+  std::printf("  target build (not in the per-scan times): PCL %.0f ms, fleetmap (all levels) %.0f ms\n",
+              1e3 * pcl_build_s, 1e3 * our_build_s);
+  const std::string name2 = config_name() + ", 2 thr", name1 = config_name() + ", 1 thr";
+  if (!g_basin_only) {
+    Summary s_pcl, s_pcl_tight, s_ours1, s_ours2, s_single;
+    for (std::size_t k = 0; k < sc.guesses.size(); ++k) {
+      const std::size_t i = k % sc.scans.size();
+      s_pcl.add(pcl_ndt.align(sc.scans[i], sc.guesses[k]), sc.truths[i]);
+      s_pcl_tight.add(pcl_tight.align(sc.scans[i], sc.guesses[k]), sc.truths[i]);
+      s_ours2.add(ours2.align(sc.scans[i], sc.guesses[k]), sc.truths[i]);
+      s_ours1.add(ours1.align(sc.scans[i], sc.guesses[k]), sc.truths[i]);
+      s_single.add(single.align(sc.scans[i], sc.guesses[k]), sc.truths[i]);
+    }
+    std::printf("  %zu alignments; %s\n", sc.guesses.size(), sc.error_note);
+    s_pcl.print("PCL NDT eps 1e-3 (1 thread)");
+    s_pcl_tight.print("PCL NDT eps 1e-5 (1 thread)");
+    s_ours2.print(name2.c_str());
+    s_ours1.print(name1.c_str());
+    s_single.print("fleetmap 1 m only, 2 thr");
+    print_ratio(s_pcl, s_ours2, "config 2 thr vs PCL 1e-3");
+    print_ratio(s_pcl_tight, s_ours2, "config 2 thr vs PCL 1e-5");
+    print_ratio(s_pcl, s_ours1, "config 1 thr vs PCL 1e-3");
+    print_ratio(s_pcl, s_single, "1 m only 2 thr vs PCL 1e-3");
   }
-  return name + " m/" + std::to_string(g_pyramid_neighbours) + "nb, 2 thr";
+
+  // Convergence basin: 20 starts within +-1.5 m and +-15 deg yaw, the
+  // perturbation in the sensor frame (a yaw error turns the scan about the
+  // sensor, not about the distant map origin).
+  const int kStarts = 20;
+  const double kTolM = 0.10, kTolDeg = 0.5;
+  std::printf("  basin: %d random starts within +-1.5 m (x, y) and +-15 deg yaw, success = within %.2f m / %.1f deg\n",
+              kStarts, kTolM, kTolDeg);
+  std::mt19937 basin_rng(45);
+  std::uniform_real_distribution<double> ub(-1.0, 1.0);
+  Summary b_ours, b_single, b_pcl;
+  int ok_ours = 0, ok_single = 0, ok_pcl = 0;
+  for (int k = 0; k < kStarts; ++k) {
+    const std::size_t i = static_cast<std::size_t>(k) % sc.scans.size();
+    const Eigen::Isometry3d& truth = sc.truths[i];
+    const Eigen::Isometry3d guess =
+        truth * pose_xyz_yaw(1.5 * ub(basin_rng), 1.5 * ub(basin_rng), 0.0, 15.0 * M_PI / 180.0 * ub(basin_rng));
+    auto good = [&](const Run& r) {
+      return translation_error_m(r.T, truth) < kTolM && rotation_error_deg(r.T, truth) < kTolDeg;
+    };
+    const Run ro = ours2.align(sc.scans[i], guess);
+    b_ours.add(ro, truth);
+    ok_ours += good(ro);
+    if (!good(ro)) {
+      const Eigen::Isometry3d off = truth.inverse() * guess;
+      std::printf("    start %2d (scan %zu, offset %.2f %.2f m, %.1f deg) missed: error %.3f m / %.2f deg (%s)\n", k, i,
+                  off.translation().x(), off.translation().y(), std::atan2(off(1, 0), off(0, 0)) * 180.0 / M_PI,
+                  translation_error_m(ro.T, truth), rotation_error_deg(ro.T, truth), ro.termination);
+    }
+    const Run rs = single.align(sc.scans[i], guess);
+    b_single.add(rs, truth);
+    ok_single += good(rs);
+    if (pcl_basin) {
+      const Run rc = pcl_ndt.align(sc.scans[i], guess);
+      b_pcl.add(rc, truth);
+      ok_pcl += good(rc);
+    }
+  }
+  std::printf("  basin %-32s %2d/%d converged (median wall %.1f ms, iterations %.0f, worst error %.3f m)\n",
+              name2.c_str(), ok_ours, kStarts, median(b_ours.time_ms), median(b_ours.iterations),
+              *std::max_element(b_ours.err_m.begin(), b_ours.err_m.end()));
+  std::printf("  basin %-32s %2d/%d converged (median wall %.1f ms)\n", "fleetmap 1 m only, 2 thr", ok_single, kStarts,
+              median(b_single.time_ms));
+  if (pcl_basin) {
+    std::printf("  basin %-32s %2d/%d converged (median wall %.1f ms, iterations %.0f)\n", "PCL NDT eps 1e-3", ok_pcl,
+                kStarts, median(b_pcl.time_ms), median(b_pcl.iterations));
+    std::printf("  basin speed-up (median wall, PCL / fleetmap): %.1fx\n", median(b_pcl.time_ms) / median(b_ours.time_ms));
+  }
 }
 
-void bench_room(const std::string& data_dir, int repeats) {
-  const std::string dir = data_dir + "/pcl_ndt_tutorial/";
-  const auto target = load_pcd(dir + "room_scan1.pcd");
-  const auto source_full = load_pcd(dir + "room_scan2.pcd");
-  if (target.empty() || source_full.empty()) {
-    std::printf("room pair: skipped (no data in %s)\n", dir.c_str());
-    return;
-  }
-  std::vector<Eigen::Vector3f> source_f;
-  for (const auto& p : source_full) source_f.push_back(p.cast<float>());
-  const auto source = *fleetmap::voxel_downsample(source_f, 0.2);
-  std::printf("\n== real room pair (PCL NDT tutorial): scan2 (%zu pts, %zu after 0.2 m voxel grid) onto scan1 (%zu pts), "
-              "resolution 1.0 m\n",
-              source_full.size(), source.size(), target.size());
-  // The tutorial's initial guess.
-  const Eigen::Isometry3d guess = pose_xyz_yaw(1.79387, 0.720047, 0.0, 0.6931);
-
-  PclNdt pcl_ndt(target, 1.0, 1e-3), pcl_tight(target, 1.0, 1e-5);
-  // Reference: PCL run to a tight epsilon (the README's reference transform).
+// PCL's answer run to a tight epsilon: the reference pose for real pairs.
+Eigen::Isometry3d pcl_reference(const std::vector<Eigen::Vector3d>& map, const std::vector<Eigen::Vector3f>& source,
+                                const Eigen::Isometry3d& guess, double resolution_m, int* iterations) {
   pcl::NormalDistributionsTransform<pcl::PointXYZ, pcl::PointXYZ> tight;
-  tight.setResolution(1.0f);
+  tight.setResolution(static_cast<float>(resolution_m));
   tight.setStepSize(0.1);
   tight.setTransformationEpsilon(1e-6);
   tight.setMaximumIterations(300);
-  tight.setInputTarget(to_pcl(target));
+  tight.setOulierRatio(0.55);
+  tight.setInputTarget(to_pcl(map));
   tight.setInputSource(to_pcl(source));
   pcl::PointCloud<pcl::PointXYZ> unused;
   tight.align(unused, guess.matrix().cast<float>());
   Eigen::Isometry3d reference;
   reference.matrix() = tight.getFinalTransformation().cast<double>();
+  reference.linear() = Eigen::Quaterniond(reference.linear()).normalized().toRotationMatrix();
+  *iterations = tight.getFinalNumIteration();
+  return reference;
+}
+
+void bench_room(const std::string& data_dir, int repeats) {
+  const std::string dir = data_dir + "/pcl_ndt_tutorial/";
+  Scenario sc;
+  sc.map = load_pcd(dir + "room_scan1.pcd");
+  const auto source_full = load_pcd(dir + "room_scan2.pcd");
+  if (sc.map.empty() || source_full.empty()) {
+    std::printf("\nroom pair: skipped (no data in %s)\n", dir.c_str());
+    return;
+  }
+  std::vector<Eigen::Vector3f> source_f;
+  for (const auto& p : source_full) source_f.push_back(p.cast<float>());
+  sc.scans.push_back(*fleetmap::voxel_downsample(source_f, 0.2));
+  std::printf("\n== real room pair (PCL NDT tutorial): scan2 (%zu pts, %zu after 0.2 m voxel grid) onto scan1 (%zu pts), "
+              "resolution %g m\n",
+              source_full.size(), sc.scans[0].size(), sc.map.size(), g_config.voxel.resolution_m);
+  const Eigen::Isometry3d guess = pose_xyz_yaw(1.79387, 0.720047, 0.0, 0.6931);  // the tutorial's
+  int iterations = 0;
+  const Eigen::Isometry3d reference = pcl_reference(sc.map, sc.scans[0], guess, g_config.voxel.resolution_m, &iterations);
   std::printf("  reference (PCL, epsilon 1e-6): t = (%.4f, %.4f, %.4f) yaw %.4f deg, %d iterations\n",
               reference.translation().x(), reference.translation().y(), reference.translation().z(),
-              std::atan2(reference(1, 0), reference(0, 0)) * 180.0 / M_PI, tight.getFinalNumIteration());
+              std::atan2(reference(1, 0), reference(0, 0)) * 180.0 / M_PI, iterations);
+  sc.truths.push_back(reference);
+  sc.guesses.assign(static_cast<std::size_t>(repeats), guess);
+  sc.error_note =
+      "from the tutorial's guess; errors against the PCL reference (the two cost functions differ slightly, so a few "
+      "mm is model, not error)";
+  run_scenario(sc, /*pcl_basin=*/true);
+}
 
-  OurNdt ours1(target, {1.0}, 1), ours2(target, {1.0}, 2), pyramid(target, g_levels, 2, g_pyramid_neighbours);
-  Summary s_pcl, s_pcl_tight, s_ours1, s_ours2, s_pyr;
-  for (int r = 0; r < repeats; ++r) {
-    s_pcl.add(pcl_ndt.align(source, guess), reference);
-    s_pcl_tight.add(pcl_tight.align(source, guess), reference);
-    s_ours1.add(ours1.align(source, guess), reference);
-    s_ours2.add(ours2.align(source, guess), reference);
-    s_pyr.add(pyramid.align(source, guess), reference);
+// Real consecutive 64-beam scans: scan k+1 (downsampled) onto scan k, from
+// the identity (they are ~0.7 m apart: the guess a robot without odometry has).
+void bench_kitti(const std::string& data_dir, int repeats) {
+  const std::string dir = data_dir + "/kitti_format_scans/";
+  auto read_bin = [](const std::string& path) {
+    std::vector<Eigen::Vector3f> out;
+    std::FILE* f = std::fopen(path.c_str(), "rb");
+    if (!f) return out;
+    float xyzr[4];
+    while (std::fread(xyzr, sizeof(float), 4, f) == 4) {
+      const Eigen::Vector3f p(xyzr[0], xyzr[1], xyzr[2]);
+      if (p.allFinite()) out.push_back(p);
+    }
+    std::fclose(f);
+    return out;
+  };
+  std::vector<std::vector<Eigen::Vector3f>> frames;
+  for (const char* name : {"000000.bin", "000001.bin", "000002.bin"}) frames.push_back(read_bin(dir + name));
+  if (frames[0].empty() || frames[1].empty() || frames[2].empty()) {
+    std::printf("\nKITTI-format scans: skipped (no data in %s)\n", dir.c_str());
+    return;
   }
-  std::printf("  (errors against the PCL reference: the two cost functions differ slightly, so a few mm is model, not error)\n");
-  s_pcl.print("PCL NDT eps 1e-3 (1 thread)");
-  s_pcl_tight.print("PCL NDT eps 1e-5 (1 thread)");
-  s_ours1.print("fleetmap NDT, 1 thread");
-  s_ours2.print("fleetmap NDT, 2 threads");
-  s_pyr.print(levels_name().c_str());
-  print_ratio(s_pcl, s_ours1, "1 thr vs PCL eps 1e-3");
-  print_ratio(s_pcl_tight, s_ours1, "1 thr vs PCL eps 1e-5");
-  print_ratio(s_pcl_tight, s_ours2, "2 thr vs PCL eps 1e-5");
+  // Two pairs share one map only if the map is one frame: use scan 0 as the
+  // map for pair (1 -> 0); pair (2 -> 1) gets its own scenario.
+  for (std::size_t k = 0; k + 1 < frames.size(); ++k) {
+    Scenario sc;
+    for (const auto& p : frames[k]) sc.map.push_back(p.cast<double>());
+    sc.scans.push_back(*fleetmap::voxel_downsample(frames[k + 1], 0.5));
+    std::printf("\n== real KITTI-format pair: scan %zu (%zu pts, %zu after 0.5 m voxel grid) onto scan %zu (%zu pts)\n",
+                k + 1, frames[k + 1].size(), sc.scans[0].size(), k, frames[k].size());
+    int iterations = 0;
+    const Eigen::Isometry3d reference =
+        pcl_reference(sc.map, sc.scans[0], Eigen::Isometry3d::Identity(), g_config.voxel.resolution_m, &iterations);
+    std::printf("  reference (PCL, epsilon 1e-6, from identity): t = (%.4f, %.4f, %.4f) yaw %.4f deg, %d iterations\n",
+                reference.translation().x(), reference.translation().y(), reference.translation().z(),
+                std::atan2(reference(1, 0), reference(0, 0)) * 180.0 / M_PI, iterations);
+    sc.truths.push_back(reference);
+    sc.guesses.assign(static_cast<std::size_t>(repeats), Eigen::Isometry3d::Identity());
+    sc.error_note = "from the identity; errors against the PCL reference";
+    run_scenario(sc, /*pcl_basin=*/true);
+  }
 }
 
 void bench_street(int num_scans, bool with_pcl_basin) {
@@ -451,124 +596,92 @@ void bench_street(int num_scans, bool with_pcl_basin) {
     const auto sweep = scene.sweep(T, 100u + static_cast<unsigned>(i));
     raw_points += sweep.size();
     truths.push_back(T);
-    scans.push_back(*fleetmap::voxel_downsample(sweep, 0.5));
+    scans.push_back(*fleetmap::voxel_downsample(sweep, fleetmap::LocalizerSettings{}.scan.leaf_size_m));
   }
   std::size_t down_points = 0;
   for (const auto& s : scans) down_points += s.size();
-  std::printf("  %d scans of 16 x 1800 rays (%zu incl. misses), %zu points/scan after 0.5 m voxel grid\n", num_scans,
-              raw_points / static_cast<std::size_t>(num_scans), down_points / static_cast<std::size_t>(num_scans));
+  std::printf("  %d scans of 16 x 1800 rays (%zu incl. misses), %zu points/scan after the localizer's %.1f m voxel grid\n",
+              num_scans, raw_points / static_cast<std::size_t>(num_scans), down_points / static_cast<std::size_t>(num_scans),
+              fleetmap::LocalizerSettings{}.scan.leaf_size_m);
 
-  const auto t_targets = Clock::now();
-  PclNdt pcl_ndt(map, 1.0, 1e-3);
-  const double pcl_build_s = seconds_since(t_targets);
-  PclNdt pcl_tight(map, 1.0, 1e-5);
-  const auto t_ours = Clock::now();
-  OurNdt ours1(map, {1.0}, 1);
-  const double our_build_s = seconds_since(t_ours);
-  OurNdt ours2(map, {1.0}, 2), pyramid(map, g_levels, 2, g_pyramid_neighbours);
-  std::printf("  target build (not in the per-scan times): PCL %.0f ms, fleetmap %.0f ms\n", 1e3 * pcl_build_s,
-              1e3 * our_build_s);
-
-  // Tracking-sized initial errors: up to 0.5 m and 3 deg, as after an IMU prediction.
-  Summary s_pcl, s_pcl_tight, s_ours1, s_ours2, s_pyr;
-  for (int i = 0; i < (g_basin_only ? 0 : num_scans); ++i) {
-    // Perturbations act in the sensor frame (right-multiplied): a yaw error
-    // turns the scan about the sensor, not about the distant map origin.
-    const Eigen::Isometry3d guess =
-        truths[i] * pose_xyz_yaw(0.5 * u(rng), 0.5 * u(rng), 0.1 * u(rng), 3.0 * M_PI / 180.0 * u(rng));
-    s_pcl.add(pcl_ndt.align(scans[i], guess), truths[i]);
-    s_pcl_tight.add(pcl_tight.align(scans[i], guess), truths[i]);
-    s_ours1.add(ours1.align(scans[i], guess), truths[i]);
-    s_ours2.add(ours2.align(scans[i], guess), truths[i]);
-    s_pyr.add(pyramid.align(scans[i], guess), truths[i]);
+  // Tracking-sized initial errors: up to 0.5 m and 3 deg, as after an IMU
+  // prediction, in the sensor frame.
+  Scenario sc;
+  sc.name = "street";
+  for (int i = 0; i < num_scans; ++i) {
+    sc.guesses.push_back(truths[static_cast<std::size_t>(i)] *
+                         pose_xyz_yaw(0.5 * u(rng), 0.5 * u(rng), 0.1 * u(rng), 3.0 * M_PI / 180.0 * u(rng)));
   }
-  if (!g_basin_only) {
-  std::printf("  errors against the simulation's ground truth; start within 0.5 m / 3 deg:\n");
-  s_pcl.print("PCL NDT eps 1e-3 (1 thread)");
-  s_pcl_tight.print("PCL NDT eps 1e-5 (1 thread)");
-  s_ours1.print("fleetmap NDT, 1 thread");
-  s_ours2.print("fleetmap NDT, 2 threads");
-  s_pyr.print(levels_name().c_str());
-  print_ratio(s_pcl, s_ours1, "1 thr vs PCL eps 1e-3");
-  print_ratio(s_pcl_tight, s_ours1, "1 thr vs PCL eps 1e-5");
-  print_ratio(s_pcl_tight, s_ours2, "2 thr vs PCL eps 1e-5");
-  }
-  with_pcl_basin = with_pcl_basin && !g_basin_only;
-
-  // Convergence basin: 20 starts within +-1.5 m and +-15 deg yaw.
-  const int kStarts = 20;
-  const double kTolM = 0.10, kTolDeg = 0.5;
-  std::printf("  basin: %d random starts within +-1.5 m (x, y) and +-15 deg yaw, success = within %.2f m / %.1f deg\n",
-              kStarts, kTolM, kTolDeg);
-  std::mt19937 basin_rng(45);
-  std::uniform_real_distribution<double> ub(-1.0, 1.0);
-  int ok_pyr = 0, ok_single = 0, ok_pcl = 0;
-  std::vector<double> t_pyr, t_pcl;
-  double worst_pyr_m = 0.0;
-  for (int k = 0; k < kStarts; ++k) {
-    const int scan = k % num_scans;
-    const Eigen::Isometry3d guess =
-        truths[static_cast<std::size_t>(scan)] *
-        pose_xyz_yaw(1.5 * ub(basin_rng), 1.5 * ub(basin_rng), 0.0, 15.0 * M_PI / 180.0 * ub(basin_rng));
-    auto good = [&](const Run& r) {
-      return translation_error_m(r.T, truths[static_cast<std::size_t>(scan)]) < kTolM &&
-             rotation_error_deg(r.T, truths[static_cast<std::size_t>(scan)]) < kTolDeg;
-    };
-    const Run rp = pyramid.align(scans[static_cast<std::size_t>(scan)], guess);
-    ok_pyr += good(rp);
-    if (!good(rp)) {
-      const Eigen::Isometry3d off = truths[static_cast<std::size_t>(scan)].inverse() * guess;
-      std::printf("    start %2d (scan %d, offset %.2f %.2f m, %.1f deg) missed: error %.3f m / %.2f deg (%s)\n", k, scan,
-                  off.translation().x(), off.translation().y(), std::atan2(off(1, 0), off(0, 0)) * 180.0 / M_PI,
-                  translation_error_m(rp.T, truths[static_cast<std::size_t>(scan)]),
-                  rotation_error_deg(rp.T, truths[static_cast<std::size_t>(scan)]), rp.termination);
-    }
-    t_pyr.push_back(1e3 * rp.time_s);
-    worst_pyr_m = std::max(worst_pyr_m, translation_error_m(rp.T, truths[static_cast<std::size_t>(scan)]));
-    ok_single += good(ours2.align(scans[static_cast<std::size_t>(scan)], guess));
-    if (with_pcl_basin) {
-      const Run rc = pcl_tight.align(scans[static_cast<std::size_t>(scan)], guess);
-      ok_pcl += good(rc);
-      t_pcl.push_back(1e3 * rc.time_s);
-    }
-  }
-  std::printf("  basin %s: %d/%d converged (worst error %.3f m, median wall %.1f ms)\n", levels_name().c_str(), ok_pyr,
-              kStarts, worst_pyr_m, median(t_pyr));
-  std::printf("  basin fleetmap 1.0 m only: %d/%d converged\n", ok_single, kStarts);
-  if (with_pcl_basin) {
-    std::printf("  basin PCL NDT 1.0 m eps 1e-5: %d/%d converged (median %.1f ms)\n", ok_pcl, kStarts, median(t_pcl));
-  }
+  sc.map = map;
+  sc.scans = std::move(scans);
+  sc.truths = std::move(truths);
+  sc.error_note = "start within 0.5 m / 3 deg; errors against the simulation's ground truth";
+  run_scenario(sc, with_pcl_basin);
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
   bool quick = false;
+  bool pcl_basin = true;
   std::string data_dir = FLEETMAP_SHARED_DATA_DIR;
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--quick") == 0) {
       quick = true;
     } else if (std::strcmp(argv[i], "--neighbours") == 0 && i + 1 < argc) {
-      g_pyramid_neighbours = std::atoi(argv[++i]);
+      const int n = std::atoi(argv[++i]);
+      g_config.matcher.neighbours = static_cast<fleetmap::NdtNeighbours>(n);
+    } else if (std::strcmp(argv[i], "--coarse-points") == 0 && i + 1 < argc) {
+      g_config.matcher.coarse_max_points = static_cast<std::size_t>(std::atol(argv[++i]));
+    } else if (std::strcmp(argv[i], "--coarse-neighbours") == 0 && i + 1 < argc) {
+      g_config.matcher.coarse_neighbours = static_cast<fleetmap::NdtNeighbours>(std::atoi(argv[++i]));
+    } else if (std::strcmp(argv[i], "--coarse-eps") == 0 && i + 1 < argc) {
+      g_config.matcher.coarse_epsilon_scale = std::atof(argv[++i]);
+    } else if (std::strcmp(argv[i], "--coarse-skip") == 0 && i + 1 < argc) {
+      g_config.matcher.coarse_skip_fraction = std::atof(argv[++i]);
+    } else if (std::strcmp(argv[i], "--coarse-iterations") == 0 && i + 1 < argc) {
+      g_config.matcher.coarse_max_iterations = std::atoi(argv[++i]);
+    } else if (std::strcmp(argv[i], "--coarse-fixed-steps") == 0) {
+      g_config.matcher.coarse_scale_steps = false;
+    } else if (std::strcmp(argv[i], "--street-only") == 0) {
+      g_street_only = true;
     } else if (std::strcmp(argv[i], "--basin-only") == 0) {
       g_basin_only = true;
-    } else if (std::strcmp(argv[i], "--levels") == 0 && i + 1 < argc) {
-      g_levels.clear();
-      for (char* tok = std::strtok(argv[++i], ","); tok; tok = std::strtok(nullptr, ",")) g_levels.push_back(std::atof(tok));
-      if (g_levels.empty() || g_levels.back() <= 0.0) {
-        std::fprintf(stderr, "--levels: comma-separated resolutions, coarse to fine\n");
-        return 2;
+    } else if (std::strcmp(argv[i], "--no-pcl-basin") == 0) {
+      pcl_basin = false;
+    } else if (std::strcmp(argv[i], "--factors") == 0 && i + 1 < argc) {
+      g_config.voxel.coarse_factors.clear();
+      for (char* tok = std::strtok(argv[++i], ","); tok; tok = std::strtok(nullptr, ",")) {
+        if (std::atoi(tok) > 1) g_config.voxel.coarse_factors.push_back(std::atoi(tok));
       }
     } else if (std::strcmp(argv[i], "--data") == 0 && i + 1 < argc) {
       data_dir = argv[++i];
     } else {
-      std::fprintf(stderr, "usage: %s [--quick] [--basin-only] [--levels R1,R2,...] [--neighbours 1|7|27] [--data DIR]\n", argv[0]);
+      std::fprintf(stderr,
+                   "usage: %s [--quick] [--basin-only] [--street-only] [--no-pcl-basin] [--factors F1,F2,...|1] "
+                   "[--neighbours 1|7|27] [--coarse-points N] [--coarse-neighbours 1|7|27] [--coarse-eps X] "
+                   "[--coarse-skip F] [--coarse-iterations N] [--coarse-fixed-steps] [--data DIR]\n",
+                   argv[0]);
       return 2;
     }
   }
+  if (auto st = g_config.voxel.validate(); !st.ok()) {
+    std::fprintf(stderr, "voxel settings: %s\n", st.to_string().c_str());
+    return 2;
+  }
+  if (auto st = g_config.matcher.validate(); !st.ok()) {
+    std::fprintf(stderr, "matcher settings: %s\n", st.to_string().c_str());
+    return 2;
+  }
   std::printf("fleetmap NDT vs PCL %s NormalDistributionsTransform (same scans, map, resolution, guesses)\n",
               PCL_VERSION_PRETTY);
-  if (!g_basin_only) bench_room(data_dir, quick ? 3 : 7);
-  bench_street(quick ? 6 : 12, /*with_pcl_basin=*/true);
+  std::printf("configuration: the localizer's (LocalizerSettings{}): %s, coarse levels %zu pts/%dnb/eps x%g\n",
+              config_name().c_str(), g_config.matcher.coarse_max_points, static_cast<int>(g_config.matcher.coarse_neighbours),
+              g_config.matcher.coarse_epsilon_scale);
+  if (!g_street_only) {
+    bench_room(data_dir, quick ? 3 : 7);
+    bench_kitti(data_dir, quick ? 3 : 5);
+  }
+  bench_street(quick ? 6 : 12, pcl_basin);
   return 0;
 }

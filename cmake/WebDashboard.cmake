@@ -1,0 +1,109 @@
+# The operator dashboard (web/): bundled with esbuild at build time and
+# embedded into fleetmap_api (api/dashboard_bundle.hpp), so `fleetmap serve`
+# serves it at / with nothing installed beside the binary and no network at
+# run time. npm ci runs into the build dir, only when web/package-lock.json
+# changed. Without node and npm the build still succeeds: the embedded bundle
+# is empty and / says that the dashboard was not built, and why.
+#
+#   fleetmap_embed_dashboard(<target>)   adds the generated source to <target>
+#   FLEETMAP_WEB_NODE_MODULES            node_modules of the build (tests/web uses it)
+#   FLEETMAP_DASHBOARD_BUILT             ON when the bundle is built
+option(FLEETMAP_BUILD_DASHBOARD "Bundle the web dashboard into fleetmap serve (needs Node.js >= 18 and npm)" ON)
+
+set(FLEETMAP_WEB_SOURCE_DIR "${PROJECT_SOURCE_DIR}/web")
+set(FLEETMAP_WEB_BINARY_DIR "${PROJECT_BINARY_DIR}/web")
+set(FLEETMAP_WEB_NODE_MODULES "${FLEETMAP_WEB_BINARY_DIR}/node_modules")
+set(FLEETMAP_DASHBOARD_CPP "${FLEETMAP_WEB_BINARY_DIR}/dashboard_bundle.cpp")
+set(FLEETMAP_DASHBOARD_DIST "${FLEETMAP_WEB_BINARY_DIR}/dist")
+
+# Every file the bundle is made of (listed, not globbed, like C++ sources).
+set(FLEETMAP_WEB_SOURCES
+  "${FLEETMAP_WEB_SOURCE_DIR}/index.html"
+  "${FLEETMAP_WEB_SOURCE_DIR}/scripts/build.mjs"
+  "${FLEETMAP_WEB_SOURCE_DIR}/src/main.js"
+  "${FLEETMAP_WEB_SOURCE_DIR}/src/api.js"
+  "${FLEETMAP_WEB_SOURCE_DIR}/src/colors.js"
+  "${FLEETMAP_WEB_SOURCE_DIR}/src/format.js"
+  "${FLEETMAP_WEB_SOURCE_DIR}/src/pcd.js"
+  "${FLEETMAP_WEB_SOURCE_DIR}/src/tile_map.js"
+  "${FLEETMAP_WEB_SOURCE_DIR}/src/tile_index.js"
+  "${FLEETMAP_WEB_SOURCE_DIR}/src/tile_panel.js"
+  "${FLEETMAP_WEB_SOURCE_DIR}/src/point_view.js"
+  "${FLEETMAP_WEB_SOURCE_DIR}/src/lists.js"
+  "${FLEETMAP_WEB_SOURCE_DIR}/src/style.css")
+
+set(FLEETMAP_DASHBOARD_BUILT OFF)
+set(_fleetmap_dashboard_reason "")
+if(NOT FLEETMAP_BUILD_DASHBOARD)
+  set(_fleetmap_dashboard_reason "it was switched off at configure time (-DFLEETMAP_BUILD_DASHBOARD=OFF)")
+else()
+  find_program(FLEETMAP_NODE_EXECUTABLE NAMES node nodejs)
+  find_program(FLEETMAP_NPM_EXECUTABLE NAMES npm)
+  if(NOT FLEETMAP_NODE_EXECUTABLE OR NOT FLEETMAP_NPM_EXECUTABLE)
+    set(_fleetmap_dashboard_reason "Node.js and npm were not found when CMake configured the build")
+  else()
+    execute_process(COMMAND "${FLEETMAP_NODE_EXECUTABLE}" --version
+                    OUTPUT_VARIABLE _fleetmap_node_version OUTPUT_STRIP_TRAILING_WHITESPACE RESULT_VARIABLE _rc)
+    string(REGEX REPLACE "^v" "" _fleetmap_node_version "${_fleetmap_node_version}")
+    if(NOT _rc EQUAL 0 OR _fleetmap_node_version VERSION_LESS 18)
+      set(_fleetmap_dashboard_reason "Node.js ${_fleetmap_node_version} is older than 18")
+    else()
+      set(FLEETMAP_DASHBOARD_BUILT ON)
+    endif()
+  endif()
+endif()
+
+if(FLEETMAP_DASHBOARD_BUILT)
+  message(STATUS "Web dashboard: bundled with Node.js ${_fleetmap_node_version} (${FLEETMAP_NODE_EXECUTABLE})")
+  set(_stamp "${FLEETMAP_WEB_BINARY_DIR}/npm-ci.stamp")
+  # npm ci needs package.json and the lock file side by side: copy them into
+  # the build dir so that node_modules never lands in the source tree.
+  add_custom_command(
+    OUTPUT "${_stamp}"
+    COMMAND "${CMAKE_COMMAND}" -E make_directory "${FLEETMAP_WEB_BINARY_DIR}"
+    COMMAND "${CMAKE_COMMAND}" -E copy "${FLEETMAP_WEB_SOURCE_DIR}/package.json"
+            "${FLEETMAP_WEB_SOURCE_DIR}/package-lock.json" "${FLEETMAP_WEB_BINARY_DIR}/"
+    COMMAND "${FLEETMAP_NPM_EXECUTABLE}" ci --no-audit --no-fund --loglevel=error
+    COMMAND "${CMAKE_COMMAND}" -E touch "${_stamp}"
+    DEPENDS "${FLEETMAP_WEB_SOURCE_DIR}/package.json" "${FLEETMAP_WEB_SOURCE_DIR}/package-lock.json"
+    WORKING_DIRECTORY "${FLEETMAP_WEB_BINARY_DIR}"
+    COMMENT "npm ci: the web dashboard's dependencies (web/package-lock.json)"
+    VERBATIM)
+  # The generated source is rewritten only when the bundle changed, so an
+  # unchanged bundle does not recompile fleetmap_api (the stamp tracks the run).
+  add_custom_command(
+    OUTPUT "${FLEETMAP_WEB_BINARY_DIR}/bundle.stamp"
+    BYPRODUCTS "${FLEETMAP_DASHBOARD_CPP}" "${FLEETMAP_DASHBOARD_DIST}/index.html"
+    COMMAND "${FLEETMAP_NODE_EXECUTABLE}" "${FLEETMAP_WEB_SOURCE_DIR}/scripts/build.mjs"
+            --outdir "${FLEETMAP_DASHBOARD_DIST}" --node-modules "${FLEETMAP_WEB_NODE_MODULES}"
+            --embed-cpp "${FLEETMAP_DASHBOARD_CPP}"
+    COMMAND "${CMAKE_COMMAND}" -E touch "${FLEETMAP_WEB_BINARY_DIR}/bundle.stamp"
+    DEPENDS "${_stamp}" ${FLEETMAP_WEB_SOURCES}
+    WORKING_DIRECTORY "${FLEETMAP_WEB_BINARY_DIR}"
+    COMMENT "esbuild: bundling the web dashboard into ${FLEETMAP_DASHBOARD_DIST}"
+    VERBATIM)
+  add_custom_target(fleetmap_web_dashboard DEPENDS "${FLEETMAP_WEB_BINARY_DIR}/bundle.stamp")
+else()
+  message(STATUS "Web dashboard: NOT built, ${_fleetmap_dashboard_reason}; / will say so")
+  # An empty bundle whose reason / shows. Written only when it changes.
+  set(_stub "// Generated by cmake/WebDashboard.cmake: the dashboard was not built. Do not edit.
+#include \"api/dashboard_bundle.hpp\"
+
+namespace fleetmap::api {
+
+const DashboardBundle& embedded_dashboard() {
+  static const DashboardBundle bundle{false, \"${_fleetmap_dashboard_reason}\", nullptr, 0};
+  return bundle;
+}
+
+}  // namespace fleetmap::api
+")
+  file(CONFIGURE OUTPUT "${FLEETMAP_DASHBOARD_CPP}" CONTENT "${_stub}" @ONLY)
+  add_custom_target(fleetmap_web_dashboard)
+endif()
+
+function(fleetmap_embed_dashboard target)
+  set_source_files_properties("${FLEETMAP_DASHBOARD_CPP}" PROPERTIES GENERATED TRUE)
+  target_sources(${target} PRIVATE "${FLEETMAP_DASHBOARD_CPP}")
+  add_dependencies(${target} fleetmap_web_dashboard)
+endfunction()

@@ -1,0 +1,125 @@
+// FreeSpaceChecker: finds map geometry the lidar sees through.
+//
+// A lidar beam that returns from range r proves the space between the sensor
+// and (almost) r empty. Where the map has occupied voxels along that
+// stretch, the map holds something the world no longer has — a demolished
+// wall, points displaced by a bad merge, spurious points — the "free-space
+// violation" of change detection by ray casting (the inverse sensor model of
+// occupancy mapping: Moravec & Elfes 1985; OctoMap, Hornung et al. 2013).
+//
+// Per resident tile an OctoMap occupancy octree of the tile's map points is
+// built once when the tile loads (add_tile, on the tile loader's thread, off
+// the matcher's path). check() casts a bounded subsample of a scan's rays
+// through them with OcTree::computeRayKeys and counts, per tile, the rays
+// that crossed the tile and those that crossed at least one of its occupied
+// voxels.
+//
+// Where a ray stops: short of its hit by stop_margin_m (range noise, pose
+// error, the voxel the hit itself lies in), and where it is still
+// surface_clearance_m away from the surface it hit: a beam meeting a
+// facade or the ground at a grazing angle runs for metres just beside the
+// surface's voxels, and those metres prove nothing. The stop distance is
+// clearance / |cos(angle between the ray and the surface normal)|, with
+// the normal given per hit when the caller knows it (the map's NDT cell at
+// the hit), and for beams pointing down also the ground's (vertical) — the
+// more grazing of the two — capped at max_stop_margin_m.
+//
+// Frames: the octrees are in the map frame (OctoMap's 16-bit keys cover
+// ±32768 · resolution_m, 13 km at 0.4 m: more than a map frame's 10 km).
+// The resolution must divide the tile size so each octree voxel lies in one
+// tile and the tile of a ray key is exact integer arithmetic.
+//
+// Thread safety: add_tile / remove_tile may be called from any thread, also
+// while check() runs; check() itself from one thread at a time (it reuses
+// per-thread scratch) and runs its rays in parallel (TBB, its own arena of
+// num_threads) on immutable octrees.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "storage/status.hpp"
+#include "storage/tile_cloud.hpp"
+#include "storage/tile_key.hpp"
+
+namespace octomap {
+class OcTree;
+}
+
+namespace fleetmap {
+
+struct FreeSpaceSettings {
+  double resolution_m = 0.4;               // must divide the tile size
+  std::uint32_t min_points_per_voxel = 1;  // map points that make a voxel occupied
+  double stop_margin_m = 0.8;              // a ray stops this far short of its hit
+  double surface_clearance_m = 0.8;        // ...and this far from the surface it hit
+  double max_stop_margin_m = 15.0;         // grazing rays: the stop distance is capped here
+  // A violation needs the ray within core_fraction * resolution_m of the
+  // voxel's centre: clipping a corner does not prove the voxel empty.
+  double core_fraction = 0.5;
+  double max_ray_length_m = 50.0;          // longer rays are skipped (sparse, far beyond the tiles judged)
+  std::size_t max_rays = 600;              // per scan: the scan's rays are subsampled evenly to this
+  int num_threads = 0;                     // ray casting threads; 0: TBB's default
+
+  Status validate() const;
+};
+
+// What the rays of one scan found in one tile.
+struct TileRayCounts {
+  TileKey key;
+  std::uint32_t rays = 0;            // rays that crossed this tile's octree
+  std::uint32_t violating_rays = 0;  // ...and passed through at least one occupied voxel of it
+  std::uint32_t violated_voxels = 0; // occupied voxels passed through (a ray may count several)
+};
+
+class FreeSpaceChecker {
+ public:
+  // kInvalidArgument for invalid settings or a resolution that does not
+  // divide the tile size.
+  static Result<std::unique_ptr<FreeSpaceChecker>> create(const FreeSpaceSettings& settings, double tile_size_m);
+  ~FreeSpaceChecker();
+  FreeSpaceChecker(const FreeSpaceChecker&) = delete;
+  FreeSpaceChecker& operator=(const FreeSpaceChecker&) = delete;
+
+  const FreeSpaceSettings& settings() const { return settings_; }
+
+  // Builds the occupancy octree of one tile (points relative to the tile
+  // origin, as TileCloud holds them) and replaces any previous one of that
+  // key. Cost ~ the tile's points; call it where tiles are loaded.
+  Status add_tile(const TileCloud& cloud);
+  void remove_tile(TileKey key);
+  bool has_tile(TileKey key) const;
+  std::size_t tile_count() const;
+  // Occupied voxels of a tile's octree (0 when absent), for diagnostics.
+  std::size_t occupied_voxels(TileKey key) const;
+
+  // Casts rays from the sensor origin to each hit (map frame), subsampled
+  // to settings.max_rays, and returns per-tile counts (only tiles some ray
+  // crossed), sorted by key. `surface_normals`, when given, holds one unit
+  // normal per hit of the surface it lies on (zero when unknown).
+  // kInvalidArgument for a non-finite origin or a normal list of another size.
+  Result<std::vector<TileRayCounts>> check(const Eigen::Vector3d& origin_m, const std::vector<Eigen::Vector3d>& hits_m,
+                                           const std::vector<Eigen::Vector3f>* surface_normals = nullptr) const;
+
+ private:
+  struct TileTree;
+  struct Scratch;
+  FreeSpaceChecker(const FreeSpaceSettings& settings, double tile_size_m, std::int32_t voxels_per_tile);
+
+  const FreeSpaceSettings settings_;
+  const double tile_size_m_;
+  const std::int32_t voxels_per_tile_;
+  // Only used for key arithmetic (computeRayKeys, coordToKey): never written.
+  std::unique_ptr<octomap::OcTree> key_space_;
+  std::unique_ptr<Scratch> scratch_;  // per-thread KeyRays and counts, reused scan after scan
+
+  mutable std::mutex mutex_;
+  std::map<TileKey, std::shared_ptr<const TileTree>> tiles_;
+};
+
+}  // namespace fleetmap

@@ -1,0 +1,333 @@
+#include "localizer/tile_mismatch_monitor.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+namespace fleetmap {
+namespace {
+
+double seconds_since(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+// Squared Mahalanobis distance of p to the nearest-fitting cell of the
+// 3x3x3 voxel block around it (+inf when the block has no cell), and that cell.
+double best_mahalanobis2(const NdtTarget& target, const Eigen::Vector3d& p_target_m, const VoxelKey& center,
+                         const NdtTarget::Cell*& best_cell) {
+  double best = std::numeric_limits<double>::infinity();
+  best_cell = nullptr;
+  auto score = [&](const VoxelKey& key) {
+    if (const NdtTarget::Cell* cell = target.find(key)) {
+      const Eigen::Vector3d q = p_target_m - cell->mean_m;
+      const double m2 = q.dot(cell->inverse_covariance * q);
+      if (m2 < best) {
+        best = m2;
+        best_cell = cell;
+      }
+    }
+  };
+  score(center);
+  for (int dz = -1; dz <= 1; ++dz) {
+    for (int dy = -1; dy <= 1; ++dy) {
+      for (int dx = -1; dx <= 1; ++dx) {
+        if (dx == 0 && dy == 0 && dz == 0) continue;
+        score(VoxelKey{center.ix + dx, center.iy + dy, center.iz + dz});
+      }
+    }
+  }
+  return best;
+}
+
+// The normal of a planar cell: the direction of least spread, i.e. the
+// dominant eigenvector of the inverse covariance (power iteration; planar
+// cells have an eigenvalue ratio of up to 1/min_eigenvalue_ratio, so a few
+// steps suffice). Zero when the cell is not clearly planar.
+Eigen::Vector3f cell_normal(const NdtTarget::Cell& cell) {
+  const Eigen::Matrix3d& A = cell.inverse_covariance;
+  Eigen::Vector3d v(0.5773502691896258, 0.5773502691896258, 0.5773502691896258);
+  for (int k = 0; k < 6; ++k) {
+    v = A * v;
+    const double n = v.norm();
+    if (!(n > 0.0) || !std::isfinite(n)) return Eigen::Vector3f::Zero();
+    v /= n;
+  }
+  // Rayleigh quotient vs trace: planar when one eigenvalue dominates.
+  const double lambda = v.dot(A * v);
+  if (lambda > 0.8 * A.trace()) return v.cast<float>();
+  return Eigen::Vector3f::Zero();
+}
+
+}  // namespace
+
+const char* judgement_name(TileJudgement judgement) {
+  switch (judgement) {
+    case TileJudgement::kOk: return "ok";
+    case TileJudgement::kSuspect: return "suspect";
+    case TileJudgement::kBroken: return "broken";
+  }
+  return "unknown";
+}
+
+Status TileMismatchSettings::validate() const {
+  FLEETMAP_RETURN_IF_ERROR(free_space.validate());
+  if (robot_id.empty()) return InvalidArgument("mismatch: robot_id must not be empty");
+  if (!(window_s > 0.0) || !std::isfinite(window_s) || !(max_range_m > 0.0) || !(inlier_gate_mahalanobis2 > 0.0)) {
+    return InvalidArgument("mismatch: window, range and gate must be positive");
+  }
+  auto ratio_ok = [](double lo, double hi) { return lo >= 0.0 && lo <= hi && hi <= 1.0; };
+  if (!ratio_ok(suspect_unexplained, broken_unexplained) || !ratio_ok(suspect_violation, broken_violation)) {
+    return InvalidArgument("mismatch: need 0 <= suspect <= broken <= 1 thresholds");
+  }
+  if (broken_after < 1 || clear_after < 1 || min_points == 0 || min_rays == 0) {
+    return InvalidArgument("mismatch: broken_after, clear_after, min_points and min_rays must be >= 1");
+  }
+  if (!std::isfinite(unix_offset_s) || !(ok_report_interval_s >= 0.0)) {
+    return InvalidArgument("mismatch: unix_offset_s finite, ok_report_interval_s >= 0");
+  }
+  return Status::Ok();
+}
+
+Result<std::unique_ptr<TileMismatchMonitor>> TileMismatchMonitor::create(const TileMismatchSettings& settings,
+                                                                         double tile_size_m) {
+  FLEETMAP_RETURN_IF_ERROR(settings.validate());
+  FLEETMAP_ASSIGN_OR_RETURN(auto checker, FreeSpaceChecker::create(settings.free_space, tile_size_m));
+  return std::unique_ptr<TileMismatchMonitor>(new TileMismatchMonitor(settings, tile_size_m, std::move(checker)));
+}
+
+TileMismatchMonitor::TileMismatchMonitor(const TileMismatchSettings& settings, double tile_size_m,
+                                         std::unique_ptr<FreeSpaceChecker> checker)
+    : settings_(settings), tile_size_m_(tile_size_m), checker_(std::move(checker)) {}
+
+TileMismatchMonitor::~TileMismatchMonitor() = default;
+
+Status TileMismatchMonitor::on_tile_loaded(const TileCloud& cloud) { return checker_->add_tile(cloud); }
+void TileMismatchMonitor::on_tile_unloaded(TileKey key) { checker_->remove_tile(key); }
+
+std::string TileMismatchMonitor::report_uid(const std::string& robot_id, TileKey key, std::int64_t version,
+                                            std::int64_t window_index) {
+  std::ostringstream uid;
+  uid << robot_id << "/" << key.ix << "," << key.iy << "/v" << version << "/w" << window_index;
+  return uid.str();
+}
+
+TileKey TileMismatchMonitor::tile_of(const Eigen::Vector3d& p) const {
+  return TileKey{static_cast<std::int32_t>(std::floor(p.x() / tile_size_m_)),
+                 static_cast<std::int32_t>(std::floor(p.y() / tile_size_m_))};
+}
+
+TileJudgement TileMismatchMonitor::judgement(TileKey key) const {
+  auto it = tracks_.find(key);
+  return it == tracks_.end() ? TileJudgement::kOk : it->second.state;
+}
+
+std::vector<TileKey> TileMismatchMonitor::broken_tiles() const {
+  std::vector<TileKey> out;
+  for (const auto& [key, track] : tracks_) {
+    if (track.state == TileJudgement::kBroken) out.push_back(key);
+  }
+  return out;
+}
+
+Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, const TileMapLookup& lookup) {
+  if (!scan.target || !scan.points_sensor) return InvalidArgument("mismatch: scan without target or points");
+  if (!std::isfinite(scan.stamp_s) || !scan.T_map_sensor.matrix().allFinite()) {
+    return InvalidArgument("mismatch: non-finite stamp or pose");
+  }
+  const auto start = std::chrono::steady_clock::now();
+  MismatchUpdate update;
+  const auto window_index = static_cast<std::int64_t>(std::floor(scan.stamp_s / settings_.window_s));
+  if (window_index_ && window_index != *window_index_) close_window(update);
+  window_index_ = window_index;
+  window_end_stamp_s_ = scan.stamp_s;
+
+  const NdtTarget& target = *scan.target;
+  const std::vector<Eigen::Vector3f>& points = *scan.points_sensor;
+  const Eigen::Vector3d sensor_m = scan.T_map_sensor.translation();
+  const double max_range2 = settings_.max_range_m * settings_.max_range_m;
+  const double gate = settings_.inlier_gate_mahalanobis2;
+  verdicts_.resize(points.size());
+  hits_m_.clear();
+  hits_m_.reserve(points.size());
+  normals_.clear();
+  normals_.reserve(points.size());
+
+  // Per point: its tile and what the map says about it (parallel, no allocation).
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points.size(), 256),
+                    [&](const tbb::blocked_range<std::size_t>& range) {
+                      for (std::size_t i = range.begin(); i != range.end(); ++i) {
+                        PointVerdict& v = verdicts_[i];
+                        v.kind = 0;
+                        const Eigen::Vector3d p_sensor = points[i].cast<double>();
+                        if (!p_sensor.allFinite() || p_sensor.squaredNorm() > max_range2) continue;
+                        const Eigen::Vector3d p_map = scan.T_map_sensor * p_sensor;
+                        v.tile = tile_of(p_map);
+                        const Eigen::Vector3d p_target = p_map - target.origin_m();
+                        const auto key = target.key_of(p_target);
+                        if (!key) continue;
+                        const NdtTarget::Cell* cell = nullptr;
+                        const double m2 = best_mahalanobis2(target, p_target, *key, cell);
+                        v.kind = m2 <= gate ? 1 : (std::isfinite(m2) ? 2 : 3);
+                        // The surface the ray ends on, for its free-space stop distance.
+                        v.normal = v.kind == 1 ? cell_normal(*cell) : Eigen::Vector3f::Zero();
+                      }
+                    });
+  // Per tile sums (few tiles: a cached linear lookup into the window map).
+  std::map<TileKey, std::size_t> scan_points;  // points of this scan per tile, for first_seen
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    const PointVerdict& v = verdicts_[i];
+    if (v.kind == 0) continue;
+    hits_m_.push_back(scan.T_map_sensor * points[i].cast<double>());
+    normals_.push_back(v.normal);
+    ++scan_points[v.tile];
+  }
+  for (const auto& [key, n] : scan_points) {
+    WindowCounts& w = window_[key];
+    w.points += n;
+    ++w.scans;
+    w.disagreement_sum_m += scan.prediction_disagreement_m;
+    w.pose_std_m = scan.pose_std_m;
+    if (lookup) w.map = lookup(key);
+    TileTrack& track = tracks_[key];
+    if (!track.first_seen_s && n >= settings_.min_points_first_seen) track.first_seen_s = scan.stamp_s;
+  }
+  {
+    auto it = window_.end();
+    for (std::size_t i = 0; i < points.size(); ++i) {
+      const PointVerdict& v = verdicts_[i];
+      if (v.kind == 0) continue;
+      if (it == window_.end() || it->first != v.tile) it = window_.find(v.tile);
+      if (v.kind == 1) ++it->second.inliers;
+      if (v.kind == 3) ++it->second.unexplained;
+    }
+  }
+  // Free space: rays through the tiles' occupancy.
+  const auto rays_start = std::chrono::steady_clock::now();
+  FLEETMAP_ASSIGN_OR_RETURN(std::vector<TileRayCounts> rays, checker_->check(sensor_m, hits_m_, &normals_));
+  for (const TileRayCounts& c : rays) {
+    WindowCounts& w = window_[c.key];
+    w.rays += c.rays;
+    w.violating_rays += c.violating_rays;
+    w.violated_voxels += c.violated_voxels;
+    if (lookup && w.map.presence == TileMapState::Presence::kUnknown) w.map = lookup(c.key);
+  }
+  totals_.free_space_s += seconds_since(rays_start);
+  ++totals_.scans;
+  const double elapsed = seconds_since(start);
+  totals_.total_s += elapsed;
+  totals_.max_s = std::max(totals_.max_s, elapsed);
+  return update;
+}
+
+MismatchUpdate TileMismatchMonitor::finish() {
+  MismatchUpdate update;
+  if (window_index_) close_window(update);
+  window_index_.reset();
+  return update;
+}
+
+void TileMismatchMonitor::close_window(MismatchUpdate& update) {
+  const std::int64_t index = *window_index_;
+  for (const auto& [key, w] : window_) {
+    // Tiles the map window knows nothing about (beyond it, or still loading)
+    // are not judged: no evidence either way.
+    if (w.map.presence == TileMapState::Presence::kUnknown) continue;
+    const bool enough_points = w.points >= settings_.min_points;
+    const bool enough_rays = w.rays >= settings_.min_rays;
+    if (!enough_points && !enough_rays) continue;
+    TileTrack& track = tracks_[key];
+    if (track.version != w.map.version) {
+      // Another version is another map: its history does not carry over.
+      track.state = TileJudgement::kOk;
+      track.broken_windows = track.ok_windows = 0;
+      track.version = w.map.version;
+    }
+    const double points = static_cast<double>(std::max<std::uint64_t>(w.points, 1));
+    const double inlier_ratio = enough_points ? static_cast<double>(w.inliers) / points : 1.0;
+    const double unexplained_ratio = enough_points ? static_cast<double>(w.unexplained) / points : 0.0;
+    const double violation_ratio =
+        enough_rays ? static_cast<double>(w.violating_rays) / static_cast<double>(w.rays) : 0.0;
+    TileJudgement evidence = TileJudgement::kOk;
+    if (unexplained_ratio >= settings_.broken_unexplained || violation_ratio >= settings_.broken_violation) {
+      evidence = TileJudgement::kBroken;
+    } else if (unexplained_ratio >= settings_.suspect_unexplained || violation_ratio >= settings_.suspect_violation) {
+      evidence = TileJudgement::kSuspect;
+    }
+    ++totals_.windows_judged;
+
+    // Hysteresis over windows.
+    const TileJudgement before = track.state;
+    if (evidence == TileJudgement::kBroken) {
+      ++track.broken_windows;
+      track.ok_windows = 0;
+    } else if (evidence == TileJudgement::kOk) {
+      ++track.ok_windows;
+      track.broken_windows = 0;
+    } else {
+      track.ok_windows = 0;  // suspect: neither condemns nor clears
+    }
+    if (track.state != TileJudgement::kBroken) {
+      if (track.broken_windows >= settings_.broken_after) {
+        track.state = TileJudgement::kBroken;
+      } else {
+        track.state = evidence == TileJudgement::kOk ? TileJudgement::kOk : TileJudgement::kSuspect;
+      }
+    } else if (track.ok_windows >= settings_.clear_after) {
+      track.state = TileJudgement::kOk;
+    }
+    if (track.state == TileJudgement::kBroken && before != TileJudgement::kBroken) {
+      update.became_broken.push_back(key);
+      ++totals_.broken_events;
+    } else if (before == TileJudgement::kBroken && track.state != TileJudgement::kBroken) {
+      update.became_ok.push_back(key);
+      ++totals_.cleared_events;
+    }
+
+    const bool quiet = track.state == TileJudgement::kOk && evidence == TileJudgement::kOk && before == track.state;
+    if (quiet && window_end_stamp_s_ - track.last_report_s < settings_.ok_report_interval_s) continue;
+    track.last_report_s = window_end_stamp_s_;
+
+    MismatchReport r;
+    r.report_uid = report_uid(settings_.robot_id, key, w.map.version, index);
+    r.key = key;
+    r.robot_id = settings_.robot_id;
+    r.observed_unix_ms = static_cast<std::int64_t>(std::llround(1000.0 * (window_end_stamp_s_ + settings_.unix_offset_s)));
+    r.tile_version = w.map.version;
+    r.points_in_tile = w.points;
+    r.inlier_ratio = inlier_ratio;
+    r.unexplained_ratio = unexplained_ratio;
+    r.free_space_violation_ratio = violation_ratio;
+    r.pose_disagreement_m = w.scans > 0 ? w.disagreement_sum_m / w.scans : 0.0;
+    r.pose_std_m = w.pose_std_m;
+    nlohmann::json detail = {
+        {"stamp_s", window_end_stamp_s_},
+        {"first_seen_s", track.first_seen_s ? *track.first_seen_s : window_end_stamp_s_},
+        {"window_index", index},
+        {"window_s", settings_.window_s},
+        {"judgement", judgement_name(track.state)},
+        {"evidence", judgement_name(evidence)},
+        {"tile_in_map", w.map.presence == TileMapState::Presence::kResident},
+        {"scans", w.scans},
+        {"points", w.points},
+        {"inliers", w.inliers},
+        {"unexplained", w.unexplained},
+        {"rays", w.rays},
+        {"violating_rays", w.violating_rays},
+        {"violated_voxels", w.violated_voxels},
+    };
+    r.detail_json = detail.dump();
+    ++totals_.reports;
+    if (track.state == TileJudgement::kSuspect) ++totals_.reports_suspect;
+    if (track.state == TileJudgement::kBroken) ++totals_.reports_broken;
+    update.reports.push_back(std::move(r));
+  }
+  window_.clear();
+}
+
+}  // namespace fleetmap

@@ -1,0 +1,197 @@
+// TileMismatchMonitor: while the robot localizes, judges every map tile in
+// view and says where the map no longer matches the world (issue 6,
+// "Mismatch detection").
+//
+// After each accepted NDT match the de-skewed scan, placed by the filter's
+// posterior pose, is compared with the map tile by tile (a point belongs to
+// the tile it falls in):
+//  - inliers: points within a Mahalanobis gate of one of the NDT
+//    distributions around them (own voxel and its 26 neighbours) — the
+//    map explains them;
+//  - unexplained: points with no distribution within one voxel at all —
+//    the world has something where the map has nothing (a new hoarding,
+//    map points deleted, a tile missing from the map while its neighbours
+//    exist);
+//  - free-space violations: rays that pass through occupied voxels of the
+//    tile (free_space_checker.hpp) — the map has something where the world
+//    has nothing (a demolished wall, displaced or spurious map points);
+//  - the NDT-vs-prediction disagreement of the scans that saw the tile
+//    (reported, not judged: it is one number for the whole scan).
+// Moving cars and pedestrians are in every scan and in no map: they raise
+// the unexplained ratio of intact tiles a little, which the thresholds
+// leave room for.
+//
+// Decision, per tile per window of window_s of observation (a window
+// with fewer than min_points scan points and min_rays rays in the tile
+// says nothing): the window's evidence is `broken` when its unexplained
+// ratio or its violation ratio reaches the broken threshold, `suspect` at
+// the suspect threshold, else `ok`. Hysteresis (a Schmitt trigger over
+// windows, as the divergence detector does over scans): a tile becomes
+// broken after broken_after windows of broken evidence with no ok window
+// between them, and comes back to ok after clear_after consecutive ok
+// windows. A suspect tile is still trusted.
+//
+// Reports: one MismatchReport per judged window for tiles that are not ok
+// or whose evidence is not ok, and at most every ok_report_interval_s for
+// ok tiles (fresh positive evidence for the validity fusion). report_uid =
+// "<robot>/<ix>,<iy>/v<version>/w<window index>", so a retried upload of
+// the same window is the same report. detail_json carries at least
+// {"stamp_s": window end (dataset time), "first_seen_s": when this run
+// first saw the tile (≥ min_points_first_seen points in one scan),
+// "judgement", "evidence"} and the window's counts.
+//
+// Thread safety: observe()/finish() from one thread (the localizer's);
+// on_tile_loaded/on_tile_unloaded from the tile loader's thread.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include "localizer/free_space_checker.hpp"
+#include "localizer/ndt_target.hpp"
+#include "storage/status.hpp"
+#include "storage/tile_cloud.hpp"
+#include "storage/tile_store.hpp"
+
+namespace fleetmap {
+
+struct TileMismatchSettings {
+  std::string robot_id = "robot";
+  double window_s = 0.5;
+  double max_range_m = 50.0;      // points farther from the sensor are not judged (sparse, and the window ends at 70 m)
+  double inlier_gate_mahalanobis2 = 11.34;  // χ²(3) 99 %
+  std::size_t min_points = 40;    // scan points in a tile per window to judge it
+  std::uint32_t min_rays = 15;    // rays through a tile per window to judge its free space
+  std::size_t min_points_first_seen = 10;  // in one scan: the tile has been seen
+  // Evidence thresholds (ratios of the window's points / rays).
+  double suspect_unexplained = 0.12;
+  double broken_unexplained = 0.25;
+  double suspect_violation = 0.10;
+  double broken_violation = 0.25;
+  int broken_after = 2;           // windows of broken evidence without an ok one between
+  int clear_after = 4;            // consecutive ok windows to trust a broken tile again
+  double ok_report_interval_s = 5.0;
+  // observed_unix_ms = 1000 * (stamp_s + unix_offset_s): the dataset's start_unix_s.
+  double unix_offset_s = 0.0;
+  FreeSpaceSettings free_space;
+
+  Status validate() const;
+};
+
+enum class TileJudgement { kOk = 0, kSuspect, kBroken };
+const char* judgement_name(TileJudgement judgement);
+
+// What the map window knows about a tile (MapTargetManager::tile_state).
+struct TileMapState {
+  enum class Presence { kUnknown, kResident, kAbsent };  // absent: the map has no such tile
+  Presence presence = Presence::kUnknown;
+  std::int64_t version = 0;
+};
+using TileMapLookup = std::function<TileMapState(TileKey)>;
+
+struct MismatchScan {
+  double stamp_s = 0.0;
+  Eigen::Isometry3d T_map_sensor = Eigen::Isometry3d::Identity();  // posterior pose
+  const std::vector<Eigen::Vector3f>* points_sensor = nullptr;     // de-skewed, downsampled
+  const NdtTarget* target = nullptr;  // every resident tile, excluded ones included
+  double prediction_disagreement_m = 0.0;
+  double pose_std_m = 0.0;            // horizontal 1σ of the posterior
+};
+
+struct MismatchUpdate {
+  std::vector<MismatchReport> reports;  // for the windows this call closed
+  std::vector<TileKey> became_broken;   // stop trusting these
+  std::vector<TileKey> became_ok;       // trust these again
+};
+
+struct MismatchTotals {
+  std::size_t scans = 0;
+  std::size_t windows_judged = 0;  // tile-windows
+  std::size_t reports = 0;
+  std::size_t reports_suspect = 0;
+  std::size_t reports_broken = 0;
+  std::size_t broken_events = 0;   // ok/suspect -> broken
+  std::size_t cleared_events = 0;  // broken -> ok
+  double total_s = 0.0;            // time spent in observe()
+  double free_space_s = 0.0;       // ...of which ray casting
+  double max_s = 0.0;
+};
+
+class TileMismatchMonitor {
+ public:
+  static Result<std::unique_ptr<TileMismatchMonitor>> create(const TileMismatchSettings& settings, double tile_size_m);
+  ~TileMismatchMonitor();
+
+  const TileMismatchSettings& settings() const { return settings_; }
+
+  // Tile lifecycle (from the tile loader; builds the tile's occupancy octree).
+  Status on_tile_loaded(const TileCloud& cloud);
+  void on_tile_unloaded(TileKey key);
+
+  // One scan. Closes the previous window when this scan starts a new one.
+  // kInvalidArgument for a missing target/points or non-finite input.
+  Result<MismatchUpdate> observe(const MismatchScan& scan, const TileMapLookup& lookup);
+  // Closes the open window (end of a run).
+  MismatchUpdate finish();
+
+  TileJudgement judgement(TileKey key) const;
+  std::vector<TileKey> broken_tiles() const;
+  const MismatchTotals& totals() const { return totals_; }
+
+  // The report_uid of a tile's window (exposed for tests and dedupe checks).
+  static std::string report_uid(const std::string& robot_id, TileKey key, std::int64_t version,
+                                std::int64_t window_index);
+
+ private:
+  struct WindowCounts {
+    std::uint64_t points = 0, inliers = 0, unexplained = 0;
+    std::uint32_t rays = 0, violating_rays = 0, violated_voxels = 0;
+    std::uint32_t scans = 0;
+    double disagreement_sum_m = 0.0;
+    double pose_std_m = 0.0;
+    TileMapState map;
+  };
+  struct TileTrack {
+    TileJudgement state = TileJudgement::kOk;
+    int broken_windows = 0;
+    int ok_windows = 0;
+    std::int64_t version = 0;
+    std::optional<double> first_seen_s;
+    double last_report_s = -1e300;
+  };
+  // Per point of the current scan: which tile, and what the map said.
+  struct PointVerdict {
+    TileKey tile;
+    std::uint8_t kind = 0;  // 0 out of range, 1 inlier, 2 explained but not an inlier, 3 unexplained
+    Eigen::Vector3f normal = Eigen::Vector3f::Zero();  // of the map surface it fits (inliers), map frame
+  };
+
+  TileMismatchMonitor(const TileMismatchSettings& settings, double tile_size_m,
+                      std::unique_ptr<FreeSpaceChecker> checker);
+  void close_window(MismatchUpdate& update);
+  TileKey tile_of(const Eigen::Vector3d& p_map_m) const;
+
+  const TileMismatchSettings settings_;
+  const double tile_size_m_;
+  std::unique_ptr<FreeSpaceChecker> checker_;
+
+  std::optional<std::int64_t> window_index_;
+  double window_end_stamp_s_ = 0.0;
+  std::map<TileKey, WindowCounts> window_;
+  std::map<TileKey, TileTrack> tracks_;
+  MismatchTotals totals_;
+  // Scratch reused scan after scan (no allocation in steady state).
+  std::vector<PointVerdict> verdicts_;
+  std::vector<Eigen::Vector3d> hits_m_;
+  std::vector<Eigen::Vector3f> normals_;
+};
+
+}  // namespace fleetmap

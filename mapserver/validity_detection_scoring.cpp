@@ -1,0 +1,292 @@
+#include "mapserver/validity_detection_scoring.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <map>
+
+#include <nlohmann/json.hpp>
+
+namespace fleetmap {
+namespace {
+
+using Polygon = std::vector<Eigen::Vector2d>;
+
+double cross(const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return a.x() * b.y() - a.y() * b.x(); }
+
+// One Sutherland–Hodgman pass: keep the side of the line where `inside` holds.
+template <typename Inside, typename Cut>
+Polygon clip_pass(const Polygon& in, Inside inside, Cut cut) {
+  Polygon out;
+  if (in.empty()) return out;
+  out.reserve(in.size() + 2);
+  for (std::size_t i = 0; i < in.size(); ++i) {
+    const Eigen::Vector2d& a = in[i];
+    const Eigen::Vector2d& b = in[(i + 1) % in.size()];
+    const bool ia = inside(a), ib = inside(b);
+    if (ia) out.push_back(a);
+    if (ia != ib) out.push_back(cut(a, b));
+  }
+  return out;
+}
+
+double segment_distance(const Eigen::Vector2d& p, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+  const Eigen::Vector2d ab = b - a;
+  const double len2 = ab.squaredNorm();
+  const double t = len2 > 0.0 ? std::clamp((p - a).dot(ab) / len2, 0.0, 1.0) : 0.0;
+  return (a + t * ab - p).norm();
+}
+
+bool read_stamp(const std::string& detail_json, const char* field, double& out) {
+  if (detail_json.empty()) return false;
+  const nlohmann::json j = nlohmann::json::parse(detail_json, nullptr, /*allow_exceptions=*/false);
+  if (!j.is_object()) return false;
+  const auto it = j.find(field);
+  if (it == j.end() || !it->is_number()) return false;
+  out = it->get<double>();
+  return std::isfinite(out);
+}
+
+std::optional<double> median(std::vector<double> v) {
+  if (v.empty()) return std::nullopt;
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n % 2 == 1 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+}  // namespace
+
+const char* to_string(TruthClass c) {
+  switch (c) {
+    case TruthClass::kBroken: return "broken";
+    case TruthClass::kBorderline: return "borderline";
+    case TruthClass::kUnseen: return "unseen";
+  }
+  return "?";
+}
+
+Status DetectionTruthSettings::validate() const {
+  if (!std::isfinite(seen_range_m) || seen_range_m < 0.0) return InvalidArgument("seen_range_m must be >= 0");
+  for (const double f : {min_tile_fraction, min_region_fraction}) {
+    if (!std::isfinite(f) || f <= 0.0 || f > 1.0) return InvalidArgument("overlap fractions must lie in (0, 1]");
+  }
+  return Status::Ok();
+}
+
+Result<std::vector<TruthRegion>> parse_truth_regions(const std::string& regions_json) {
+  const nlohmann::json j = nlohmann::json::parse(regions_json, nullptr, /*allow_exceptions=*/false);
+  if (j.is_discarded() || !j.is_object()) return InvalidArgument("regions.json is not a JSON object");
+  std::vector<TruthRegion> out;
+  for (const char* set : {"corruptions", "changes"}) {
+    const auto list = j.find(set);
+    if (list == j.end()) continue;
+    if (!list->is_array()) return InvalidArgument(std::string("regions.json '") + set + "' must be an array");
+    for (std::size_t i = 0; i < list->size(); ++i) {
+      const nlohmann::json& r = (*list)[i];
+      const std::string where = std::string(set) + "[" + std::to_string(i) + "]";
+      const auto corners = r.find("corners_m");
+      if (!r.is_object() || corners == r.end() || !corners->is_array() || corners->size() != 4) {
+        return InvalidArgument("regions.json " + where + " needs 4 'corners_m'");
+      }
+      TruthRegion region;
+      region.set = set;
+      if (const auto kind = r.find("kind"); kind != r.end() && kind->is_string()) {
+        region.kind = kind->get_ref<const std::string&>();
+      }
+      region.id = r.value("id", static_cast<int>(i));
+      for (std::size_t c = 0; c < 4; ++c) {
+        const nlohmann::json& xy = (*corners)[c];
+        if (!xy.is_array() || xy.size() != 2 || !xy[0].is_number() || !xy[1].is_number()) {
+          return InvalidArgument("regions.json " + where + " corner " + std::to_string(c) + " must be [x, y]");
+        }
+        region.corners_m[c] = {xy[0].get<double>(), xy[1].get<double>()};
+        if (!region.corners_m[c].allFinite()) return InvalidArgument("regions.json " + where + " has a non-finite corner");
+      }
+      out.push_back(std::move(region));
+    }
+  }
+  return out;
+}
+
+Polygon clip_convex_to_box(const Polygon& polygon, const Box2d& box) {
+  Polygon p = polygon;
+  // Make it counter-clockwise so that "inside" is consistent (not needed by
+  // the axis-aligned passes, but keeps the output's orientation defined).
+  if (polygon_area(p) < 0.0) std::reverse(p.begin(), p.end());
+  auto at_x = [](const Eigen::Vector2d& a, const Eigen::Vector2d& b, double x) {
+    const double t = (x - a.x()) / (b.x() - a.x());
+    return Eigen::Vector2d(x, a.y() + t * (b.y() - a.y()));
+  };
+  auto at_y = [](const Eigen::Vector2d& a, const Eigen::Vector2d& b, double y) {
+    const double t = (y - a.y()) / (b.y() - a.y());
+    return Eigen::Vector2d(a.x() + t * (b.x() - a.x()), y);
+  };
+  p = clip_pass(p, [&](const Eigen::Vector2d& v) { return v.x() >= box.min_x; },
+                [&](const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return at_x(a, b, box.min_x); });
+  p = clip_pass(p, [&](const Eigen::Vector2d& v) { return v.x() <= box.max_x; },
+                [&](const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return at_x(a, b, box.max_x); });
+  p = clip_pass(p, [&](const Eigen::Vector2d& v) { return v.y() >= box.min_y; },
+                [&](const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return at_y(a, b, box.min_y); });
+  p = clip_pass(p, [&](const Eigen::Vector2d& v) { return v.y() <= box.max_y; },
+                [&](const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return at_y(a, b, box.max_y); });
+  return p;
+}
+
+double polygon_area(const Polygon& polygon) {  // signed: > 0 counter-clockwise
+  double twice = 0.0;
+  for (std::size_t i = 0; i < polygon.size(); ++i) twice += cross(polygon[i], polygon[(i + 1) % polygon.size()]);
+  return 0.5 * twice;
+}
+
+double distance_to_polygon(const Eigen::Vector2d& p, const Polygon& polygon) {
+  if (polygon.empty()) return std::numeric_limits<double>::infinity();
+  // Inside a convex polygon: on the same side of every edge.
+  bool pos = false, neg = false;
+  double best = std::numeric_limits<double>::infinity();
+  for (std::size_t i = 0; i < polygon.size(); ++i) {
+    const Eigen::Vector2d& a = polygon[i];
+    const Eigen::Vector2d& b = polygon[(i + 1) % polygon.size()];
+    const double side = cross(b - a, p - a);
+    pos = pos || side > 0.0;
+    neg = neg || side < 0.0;
+    best = std::min(best, segment_distance(p, a, b));
+  }
+  return (pos && neg) ? best : 0.0;
+}
+
+Result<std::vector<TruthTile>> classify_truth_tiles(const std::vector<TruthRegion>& regions, const TileGrid& grid,
+                                                    const std::vector<PathSample>& path,
+                                                    const DetectionTruthSettings& settings) {
+  FLEETMAP_RETURN_IF_ERROR(settings.validate());
+  const double tile_area = grid.tile_size_m() * grid.tile_size_m();
+  std::map<TileKey, TruthTile> tiles;
+  for (const TruthRegion& region : regions) {
+    const Polygon box_polygon(region.corners_m.begin(), region.corners_m.end());
+    const double region_area = std::fabs(polygon_area(box_polygon));
+    Box2d bounds{std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
+                 -std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity()};
+    for (const Eigen::Vector2d& c : region.corners_m) {
+      bounds.min_x = std::min(bounds.min_x, c.x());
+      bounds.min_y = std::min(bounds.min_y, c.y());
+      bounds.max_x = std::max(bounds.max_x, c.x());
+      bounds.max_y = std::max(bounds.max_y, c.y());
+    }
+    FLEETMAP_ASSIGN_OR_RETURN(std::vector<TileKey> keys, grid.keys_in_box(bounds, 10000));
+    const double needed = std::min(settings.min_tile_fraction * tile_area, settings.min_region_fraction * region_area);
+    for (const TileKey& key : keys) {
+      const Polygon overlap = clip_convex_to_box(box_polygon, grid.bounds(key));
+      const double area = std::fabs(polygon_area(overlap));
+      if (overlap.size() < 3 || area <= 1e-9) continue;
+      double min_distance = std::numeric_limits<double>::infinity();
+      std::optional<double> first_seen;
+      for (const PathSample& s : path) {
+        const double d = distance_to_polygon({s.x_m, s.y_m}, overlap);
+        min_distance = std::min(min_distance, d);
+        if (!first_seen && d <= settings.seen_range_m) first_seen = s.stamp_s;
+      }
+      const TruthClass cls = !first_seen        ? TruthClass::kUnseen
+                             : area >= needed   ? TruthClass::kBroken
+                                                : TruthClass::kBorderline;
+      TruthTile& t = tiles[key];
+      const bool fresh = t.regions.empty();
+      t.key = key;
+      t.regions.push_back(region.set + "/" + std::to_string(region.id) + " " + region.kind);
+      // A tile broken by any one region is broken; else borderline beats unseen.
+      auto rank = [](TruthClass c) { return c == TruthClass::kBroken ? 2 : c == TruthClass::kBorderline ? 1 : 0; };
+      if (fresh || rank(cls) > rank(t.truth)) t.truth = cls;
+      t.overlap_m2 = std::max(t.overlap_m2, area);
+      t.min_distance_m = fresh ? min_distance : std::min(t.min_distance_m, min_distance);
+      if (first_seen && (!t.first_seen_s || *first_seen < *t.first_seen_s)) t.first_seen_s = first_seen;
+    }
+  }
+  std::vector<TruthTile> out;
+  out.reserve(tiles.size());
+  for (auto& [key, t] : tiles) out.push_back(std::move(t));
+  return out;
+}
+
+TilePrediction predict_tile(TileKey key, std::vector<MismatchReport> reports, const TileHeadRef& head,
+                            const ValidityFusionSettings& settings, std::optional<std::int64_t> start_unix_ms) {
+  std::sort(reports.begin(), reports.end(), [](const MismatchReport& a, const MismatchReport& b) {
+    if (a.observed_unix_ms != b.observed_unix_ms) return a.observed_unix_ms < b.observed_unix_ms;
+    return a.id < b.id;
+  });
+  TilePrediction p;
+  p.key = key;
+  p.reports = reports.size();
+  TileValidityAccumulator acc(head, settings);
+  for (const MismatchReport& r : reports) {
+    const bool changed = acc.add(r);
+    if (!report_is_for_head(r, head)) continue;
+    double first_seen = 0.0;
+    if (read_stamp(r.detail_json, "first_seen_s", first_seen) &&
+        (!p.first_seen_report_s || first_seen < *p.first_seen_report_s)) {
+      p.first_seen_report_s = first_seen;
+    }
+    if (changed && acc.result().flagged && !p.first_flag_s) {
+      double stamp = 0.0;
+      if (read_stamp(r.detail_json, "stamp_s", stamp)) {
+        p.first_flag_s = stamp;
+      } else if (start_unix_ms) {
+        p.first_flag_s = static_cast<double>(r.observed_unix_ms - *start_unix_ms) / 1000.0;
+      }
+    }
+  }
+  p.flagged = acc.result().flagged;
+  p.score = acc.result().score;
+  return p;
+}
+
+DetectionScore score_detection(const std::vector<TruthTile>& truth, const std::vector<TilePrediction>& predictions) {
+  std::map<TileKey, const TilePrediction*> predicted;
+  for (const TilePrediction& p : predictions) predicted[p.key] = &p;
+  std::map<TileKey, const TruthTile*> truth_by_key;
+  for (const TruthTile& t : truth) truth_by_key[t.key] = &t;
+
+  DetectionScore s;
+  std::vector<double> latencies;
+  for (const TruthTile& t : truth) {
+    if (t.truth != TruthClass::kBroken) {
+      s.borderline.push_back(t);
+      const auto it = predicted.find(t.key);
+      if (it != predicted.end() && it->second->flagged) s.borderline_flagged.push_back(t);
+      continue;
+    }
+    ++s.true_tiles;
+    TrueTileOutcome o;
+    o.truth = t;
+    const auto it = predicted.find(t.key);
+    if (it != predicted.end() && it->second->flagged) {
+      o.detected = true;
+      ++s.detected;
+      const TilePrediction& p = *it->second;
+      if (p.first_flag_s) {
+        if (t.first_seen_s) o.latency_truth_s = *p.first_flag_s - *t.first_seen_s;
+        if (p.first_seen_report_s) {
+          o.latency_s = *p.first_flag_s - *p.first_seen_report_s;
+        } else {
+          o.latency_s = o.latency_truth_s;
+        }
+        if (o.latency_s) latencies.push_back(*o.latency_s);
+      }
+    } else {
+      s.missed.push_back(t.key);
+    }
+    s.true_outcomes.push_back(std::move(o));
+  }
+  for (const TilePrediction& p : predictions) {
+    if (!p.flagged || truth_by_key.count(p.key) > 0) continue;
+    ++s.false_flags;
+    s.false_tiles.push_back(p.key);
+  }
+  std::sort(s.false_tiles.begin(), s.false_tiles.end());
+  if (s.true_tiles > 0) s.recall = static_cast<double>(s.detected) / static_cast<double>(s.true_tiles);
+  if (s.detected + s.false_flags > 0) {
+    s.precision = static_cast<double>(s.detected) / static_cast<double>(s.detected + s.false_flags);
+  }
+  s.latency_median_s = median(latencies);
+  if (!latencies.empty()) s.latency_max_s = *std::max_element(latencies.begin(), latencies.end());
+  return s;
+}
+
+}  // namespace fleetmap

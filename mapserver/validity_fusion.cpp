@@ -1,0 +1,166 @@
+#include "mapserver/validity_fusion.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace fleetmap {
+namespace {
+
+double clamp01(double v) { return std::min(1.0, std::max(0.0, v)); }
+
+Status check_cue(const BreakageCue& cue, const char* name) {
+  if (!std::isfinite(cue.healthy) || !std::isfinite(cue.broken) || cue.healthy == cue.broken) {
+    return InvalidArgument(std::string("validity cue '") + name + "' needs finite, distinct healthy and broken values");
+  }
+  if (!std::isfinite(cue.strength) || cue.strength < 0.0 || cue.strength > 1.0) {
+    return InvalidArgument(std::string("validity cue '") + name + "' strength must lie in [0, 1]");
+  }
+  return Status::Ok();
+}
+
+Status check_positive(double v, const char* name) {
+  if (!std::isfinite(v) || v <= 0.0) return InvalidArgument(std::string(name) + " must be finite and > 0");
+  return Status::Ok();
+}
+
+}  // namespace
+
+double BreakageCue::ramp(double value) const {
+  if (!std::isfinite(value)) return 0.0;  // an absent measurement is no evidence
+  return clamp01((value - healthy) / (broken - healthy));
+}
+
+Status ValidityFusionSettings::validate() const {
+  FLEETMAP_RETURN_IF_ERROR(check_cue(inlier, "inlier"));
+  FLEETMAP_RETURN_IF_ERROR(check_cue(unexplained, "unexplained"));
+  FLEETMAP_RETURN_IF_ERROR(check_cue(free_space, "free_space"));
+  FLEETMAP_RETURN_IF_ERROR(check_cue(pose_disagreement, "pose_disagreement"));
+  FLEETMAP_RETURN_IF_ERROR(check_positive(pose_std_ref_m, "pose_std_ref_m"));
+  FLEETMAP_RETURN_IF_ERROR(check_positive(points_ref, "points_ref"));
+  FLEETMAP_RETURN_IF_ERROR(check_positive(half_life_s, "half_life_s"));
+  if (!std::isfinite(prior_weight) || prior_weight < 0.0) {
+    return InvalidArgument("prior_weight must be finite and >= 0");
+  }
+  if (!(flag_below > 0.0 && flag_below < unflag_above && unflag_above < 1.0)) {
+    return InvalidArgument("need 0 < flag_below < unflag_above < 1 (hysteresis band)");
+  }
+  if (min_reports < 1) return InvalidArgument("min_reports must be >= 1");
+  if (!std::isfinite(min_report_quality) || min_report_quality < 0.0 || min_report_quality > 1.0) {
+    return InvalidArgument("min_report_quality must lie in [0, 1]");
+  }
+  return Status::Ok();
+}
+
+bool report_is_for_head(const MismatchReport& report, const TileHeadRef& head) {
+  if (report.received_unix_ms < head.reports_since_received_unix_ms) return false;
+  if (report.tile_version > 0) return report.tile_version == head.version;
+  // Unknown version: it can only have been about the head if it reached the
+  // store after the head existed. A tile without a head (version 0) takes
+  // reports of unknown version only.
+  if (head.version == 0) return true;
+  return report.received_unix_ms >= head.created_unix_ms;
+}
+
+ReportAssessment assess_report(const MismatchReport& r, const TileHeadRef& head, const ValidityFusionSettings& s) {
+  ReportAssessment a;
+  a.counts_for_version = report_is_for_head(r, head);
+  // Step 1: noisy-OR of the cues (each cue alone can say at most its strength).
+  double intact = 1.0;
+  intact *= 1.0 - s.inlier.strength * s.inlier.ramp(r.inlier_ratio);
+  intact *= 1.0 - s.unexplained.strength * s.unexplained.ramp(r.unexplained_ratio);
+  intact *= 1.0 - s.free_space.strength * s.free_space.ramp(r.free_space_violation_ratio);
+  intact *= 1.0 - s.pose_disagreement.strength * s.pose_disagreement.ramp(r.pose_disagreement_m);
+  a.breakage = clamp01(1.0 - intact);
+  // Step 2: quality. A Cauchy-like fall-off in pose std: a robot at the
+  // reference std weighs 1/2, one lost by 4x the reference 1/17.
+  const double std_ratio = std::isfinite(r.pose_std_m) ? r.pose_std_m / s.pose_std_ref_m : 1e9;
+  const double pose_quality = 1.0 / (1.0 + std_ratio * std_ratio);
+  const double n = static_cast<double>(r.points_in_tile);
+  const double point_quality = n / (n + s.points_ref);
+  a.quality = clamp01(pose_quality * point_quality);
+  return a;
+}
+
+TileValidityAccumulator::TileValidityAccumulator(TileHeadRef head, ValidityFusionSettings settings)
+    : head_(head), settings_(std::move(settings)) {}
+
+bool TileValidityAccumulator::add(const MismatchReport& report) {
+  TileFusionResult& out = result_;
+  ++out.reports_total;
+  out.last_report_id = std::max(out.last_report_id, report.id);
+  const ReportAssessment a = assess_report(report, head_, settings_);
+  if (!a.counts_for_version) {
+    ++out.reports_other_version;
+    return false;
+  }
+  ++out.reports_counted;
+
+  // Step 3: keep the sums decayed to the newest observation so far. A newer
+  // report ages everything before it; an older one enters with its own age.
+  const double t_ms = static_cast<double>(report.observed_unix_ms);
+  double age_factor = 1.0;
+  if (!any_counted_) {
+    out.newest_observed_unix_ms = report.observed_unix_ms;
+    any_counted_ = true;
+  } else if (report.observed_unix_ms > out.newest_observed_unix_ms) {
+    const double dt_s = (t_ms - static_cast<double>(out.newest_observed_unix_ms)) / 1000.0;
+    const double shrink = std::exp2(-dt_s / settings_.half_life_s);
+    sum_w_ *= shrink;
+    sum_w_intact_ *= shrink;
+    sum_w_breakage_ *= shrink;
+    out.newest_observed_unix_ms = report.observed_unix_ms;
+  } else {
+    const double dt_s = (static_cast<double>(out.newest_observed_unix_ms) - t_ms) / 1000.0;
+    age_factor = std::exp2(-dt_s / settings_.half_life_s);
+  }
+  const double w = a.quality * age_factor;
+  sum_w_ += w;
+  sum_w_intact_ += w * (1.0 - a.breakage);
+  sum_w_breakage_ += w * a.breakage;
+
+  if (a.quality >= settings_.min_report_quality) {
+    ++strong_reports_;
+    out.points += report.points_in_tile;
+  } else {
+    ++out.reports_low_quality;
+  }
+  const auto robot = std::lower_bound(robots_.begin(), robots_.end(), report.robot_id);
+  if (robot == robots_.end() || *robot != report.robot_id) robots_.insert(robot, report.robot_id);
+  out.robots = robots_.size();
+
+  // Step 4: weighted mean with the survey's prior as one intact pseudo-report.
+  const double denominator = settings_.prior_weight + sum_w_;
+  out.score = denominator > 0.0 ? clamp01((settings_.prior_weight + sum_w_intact_) / denominator) : 1.0;
+  out.weight = sum_w_;
+  out.mean_breakage = sum_w_ > 0.0 ? sum_w_breakage_ / sum_w_ : 0.0;
+
+  // Step 6: hysteresis.
+  const bool enough = strong_reports_ >= static_cast<std::size_t>(settings_.min_reports) &&
+                      out.points >= settings_.min_points;
+  if (!out.flagged && enough && out.score < settings_.flag_below) {
+    out.flagged = true;
+    out.flagged_at_observed_unix_ms = report.observed_unix_ms;
+    out.flagged_by_report_id = report.id;
+    return true;
+  }
+  if (out.flagged && out.score > settings_.unflag_above) {
+    out.flagged = false;
+    out.flagged_at_observed_unix_ms.reset();
+    out.flagged_by_report_id.reset();
+    return true;
+  }
+  return false;
+}
+
+TileFusionResult fuse_tile_reports(std::vector<MismatchReport> reports, const TileHeadRef& head,
+                                   const ValidityFusionSettings& settings) {
+  std::sort(reports.begin(), reports.end(), [](const MismatchReport& a, const MismatchReport& b) {
+    if (a.observed_unix_ms != b.observed_unix_ms) return a.observed_unix_ms < b.observed_unix_ms;
+    return a.id < b.id;
+  });
+  TileValidityAccumulator acc(head, settings);
+  for (const MismatchReport& r : reports) acc.add(r);
+  return acc.result();
+}
+
+}  // namespace fleetmap

@@ -1,0 +1,162 @@
+// Validity fusion: the rule that turns mismatch reports (storage/tile_store.hpp
+// MismatchReport) from any number of robots into one tile's validity score and
+// repair flag. Pure: reports in, score out; no store, no clock. The rule, its
+// numbers and why are in docs/validity.md; in short:
+//
+//  1. Breakage b in [0, 1] per report: each cue (inlier deficit, unexplained
+//     scan points, free-space violations, NDT-vs-GNSS/IMU disagreement) is
+//     ramped linearly from its "healthy" to its "broken" value, scaled by the
+//     cue's strength, and the cues are combined by noisy-OR,
+//     b = 1 - prod_i (1 - s_i * r_i), so independent symptoms reinforce.
+//  2. Quality q in [0, 1]: q = 1 / (1 + (pose_std / pose_std_ref)^2)
+//                             * n / (n + points_ref)
+//     — a lost robot (large pose std) or a glimpse (few points) weighs little.
+//  3. Age: weight w = q * 2^(-(t_newest - t) / half_life), t = observed time.
+//     Ages are measured against the tile's newest counted report, never the
+//     wall clock: a score only moves when evidence arrives, a replay of an
+//     old recording scores exactly as it did live, and fresh evidence always
+//     outweighs old.
+//  4. Score = (w0 * 1 + sum w (1 - b)) / (w0 + sum w): a weighted mean of
+//     "intact" evidence with a prior pseudo-report of weight w0 for the
+//     survey, so a single report can never push the score below 0.5.
+//  5. Version: only reports against the tile's current head version count (a
+//     repaired or rolled-back version starts fresh). Version 0 ("unknown") counts
+//     when the report was received after the head was created. Reports received
+//     before an operator's verdict on the tile do not count either.
+//  6. Flag with hysteresis, evaluated after every report in observed order:
+//     flag when score < flag_below and enough evidence (>= min_reports reports
+//     of quality >= min_report_quality, >= min_points points); unflag when
+//     score > unflag_above. The outcome depends only on the reports, never on
+//     the order they were uploaded in or on what was stored before.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "storage/status.hpp"
+#include "storage/tile_store.hpp"
+
+namespace fleetmap {
+
+// A cue's linear ramp: 0 at `healthy`, 1 at `broken` (either order), scaled
+// by `strength`, the most this cue alone can say (noisy-OR weight).
+struct BreakageCue {
+  double healthy = 0.0;
+  double broken = 1.0;
+  double strength = 1.0;
+  // Ramp value r in [0, 1] for a measured value.
+  double ramp(double value) const;
+};
+
+struct ValidityFusionSettings {
+  // Breakage cues (step 1). Defaults in docs/validity.md: the unexplained and
+  // free-space ramps run from the mismatch detector's "suspect" to its
+  // "broken" thresholds (localizer/tile_mismatch_monitor.hpp), so a window the
+  // detector calls broken is strong evidence and a suspect one is weak.
+  BreakageCue inlier{0.70, 0.35, 0.8};             // inlier_ratio: low is bad
+  BreakageCue unexplained{0.12, 0.25, 0.9};        // unexplained_ratio: high is bad
+  BreakageCue free_space{0.10, 0.25, 0.9};         // free_space_violation_ratio: high is bad
+  BreakageCue pose_disagreement{0.30, 1.50, 0.5};  // pose_disagreement_m: a robot-level symptom, weaker
+
+  // Quality (step 2).
+  double pose_std_ref_m = 0.25;   // pose std at which a report weighs half
+  double points_ref = 50.0;       // points_in_tile at which a report weighs half
+
+  // Age (step 3).
+  double half_life_s = 2.0 * 86400.0;
+
+  // Prior (step 4): the survey's weight, in units of full-quality reports.
+  double prior_weight = 1.0;
+
+  // Flags (step 6).
+  double flag_below = 0.5;
+  double unflag_above = 0.7;
+  int min_reports = 2;               // counted reports needed before a flag
+  double min_report_quality = 0.25;  // a report below this quality does not count toward min_reports
+  std::uint64_t min_points = 100;    // total points_in_tile of counted reports needed before a flag
+
+  // kInvalidArgument naming the field for anything out of range (ramps with
+  // healthy == broken, strengths outside [0, 1], flag_below >= unflag_above ...).
+  Status validate() const;
+};
+
+// The version of the tile that reports are judged against.
+struct TileHeadRef {
+  std::int64_t version = 0;          // 0: the tile has no head (not in the map)
+  std::int64_t created_unix_ms = 0;  // when that version was created
+  // Reports received before this (store clock) do not count: an operator's
+  // verdict on the tile (PUT .../validity) superseded them. 0: none.
+  std::int64_t reports_since_received_unix_ms = 0;
+};
+
+// Per-report terms of the rule (steps 1-2), for tests, logs and evidence.
+struct ReportAssessment {
+  double breakage = 0.0;
+  double quality = 0.0;
+  bool counts_for_version = false;
+};
+
+ReportAssessment assess_report(const MismatchReport& report, const TileHeadRef& head,
+                               const ValidityFusionSettings& settings);
+// Whether a report speaks about `head` (step 5).
+bool report_is_for_head(const MismatchReport& report, const TileHeadRef& head);
+
+// What the fusion of one tile's reports concluded.
+struct TileFusionResult {
+  double score = 1.0;
+  bool flagged = false;
+  std::size_t reports_total = 0;      // handed in
+  std::size_t reports_counted = 0;    // for the head version
+  std::size_t reports_other_version = 0;
+  std::size_t reports_low_quality = 0;  // counted for the version, but below min_report_quality
+  std::size_t robots = 0;             // distinct robot_id among counted reports
+  std::uint64_t points = 0;           // points_in_tile of counted reports of sufficient quality
+  double weight = 0.0;                // sum of decayed weights (excluding the prior)
+  double mean_breakage = 0.0;         // weighted mean breakage of counted reports
+  std::int64_t newest_observed_unix_ms = 0;
+  std::int64_t last_report_id = 0;    // largest id among all reports handed in
+  // The report whose evidence last switched the flag on (in observed order),
+  // while the tile is flagged: when and by which report it crossed.
+  std::optional<std::int64_t> flagged_at_observed_unix_ms;
+  std::optional<std::int64_t> flagged_by_report_id;
+};
+
+// Incremental form of the rule: add reports one by one and read the state
+// after each. The sums are kept decayed to the newest observation seen so
+// far, so the score after a set of reports does not depend on the order they
+// were added in; the flag's path (hysteresis) does, which is why
+// fuse_tile_reports() feeds them in observed order (ties by id). The
+// detection scorer uses it directly to time when a tile first crossed.
+class TileValidityAccumulator {
+ public:
+  TileValidityAccumulator(TileHeadRef head, ValidityFusionSettings settings);
+
+  // Folds one report in. Returns true when the flag changed.
+  bool add(const MismatchReport& report);
+
+  const TileFusionResult& result() const { return result_; }
+
+ private:
+  TileHeadRef head_;
+  ValidityFusionSettings settings_;
+  TileFusionResult result_;
+  // Sums decayed to the newest counted observation time (steps 3-4).
+  double sum_w_ = 0.0;
+  double sum_w_intact_ = 0.0;
+  double sum_w_breakage_ = 0.0;
+  std::size_t strong_reports_ = 0;
+  std::vector<std::string> robots_;  // sorted, distinct
+  bool any_counted_ = false;
+};
+
+// The rule over a tile's reports in any order (sorted by observed time, then id).
+TileFusionResult fuse_tile_reports(std::vector<MismatchReport> reports, const TileHeadRef& head,
+                                   const ValidityFusionSettings& settings);
+
+// Version tag written into evidence_json ("rule") so stored scores say which
+// rule produced them.
+inline constexpr const char* kValidityRuleVersion = "validity-fusion-v1";
+
+}  // namespace fleetmap

@@ -1,0 +1,175 @@
+#include "repair/occupancy_fusion.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <tuple>
+#include <unordered_map>
+
+#include <octomap/OcTree.h>
+
+namespace fleetmap {
+namespace {
+
+// The parameter interval [t0, t1] of o + t (e - o), t in [0, 1], inside the
+// box; false when the segment misses it (slab method).
+bool clip_segment(const AlignedBox3d& box, const Eigen::Vector3d& o, const Eigen::Vector3d& e, double& t0,
+                  double& t1) {
+  t0 = 0.0;
+  t1 = 1.0;
+  const Eigen::Vector3d d = e - o;
+  for (int k = 0; k < 3; ++k) {
+    if (std::abs(d[k]) < 1e-12) {
+      if (o[k] < box.min_m[k] || o[k] >= box.max_m[k]) return false;
+      continue;
+    }
+    double a = (box.min_m[k] - o[k]) / d[k];
+    double b = (box.max_m[k] - o[k]) / d[k];
+    if (a > b) std::swap(a, b);
+    t0 = std::max(t0, a);
+    t1 = std::min(t1, b);
+    if (t0 > t1) return false;
+  }
+  return true;
+}
+
+octomap::point3d to_octo(const Eigen::Vector3d& p) {
+  return {static_cast<float>(p.x()), static_cast<float>(p.y()), static_cast<float>(p.z())};
+}
+
+struct HitSum {
+  Eigen::Vector3d sum_m = Eigen::Vector3d::Zero();
+  std::uint32_t count = 0;
+};
+
+}  // namespace
+
+struct OccupancyFusion::Impl {
+  explicit Impl(double resolution) : tree(resolution) {}
+  octomap::OcTree tree;
+  // OctoMap keys are relative to its own origin; the region's centre is
+  // subtracted first so float keeps sub-millimetre precision far from the
+  // map origin.
+  Eigen::Vector3d shift_m = Eigen::Vector3d::Zero();
+  std::unordered_map<octomap::OcTreeKey, HitSum, octomap::OcTreeKey::KeyHash> hits;
+  octomap::KeySet free_cells, occupied_cells;  // per sweep, buckets kept across sweeps
+  octomap::KeyRay ray;
+};
+
+Status OccupancyFusionSettings::validate() const {
+  if (!(resolution_m >= 0.01 && resolution_m <= 2.0)) return InvalidArgument("fusion: resolution_m outside [0.01, 2]");
+  if (!(min_range_m >= 0.0 && max_range_m > min_range_m)) return InvalidArgument("fusion: bad range limits");
+  if (!(prob_hit > 0.5 && prob_hit < 1.0 && prob_miss > 0.0 && prob_miss < 0.5)) {
+    return InvalidArgument("fusion: prob_hit must be in (0.5, 1), prob_miss in (0, 0.5)");
+  }
+  if (!(clamp_min > 0.0 && clamp_min < occupied_threshold && occupied_threshold < clamp_max && clamp_max < 1.0)) {
+    return InvalidArgument("fusion: need 0 < clamp_min < occupied_threshold < clamp_max < 1");
+  }
+  if (!(free_stop_m >= 0.0)) return InvalidArgument("fusion: free_stop_m must be >= 0");
+  return Status::Ok();
+}
+
+OccupancyFusion::OccupancyFusion(const OccupancyFusionSettings& settings, const AlignedBox3d& region)
+    : settings_(settings), region_(region), impl_(std::make_unique<Impl>(settings.resolution_m)) {
+  auto& t = impl_->tree;
+  t.setProbHit(settings.prob_hit);
+  t.setProbMiss(settings.prob_miss);
+  t.setClampingThresMin(settings.clamp_min);
+  t.setClampingThresMax(settings.clamp_max);
+  t.setOccupancyThres(settings.occupied_threshold);
+  // Snap the shift to the voxel grid so voxels stay aligned with the map's.
+  const Eigen::Vector3d c = 0.5 * (region.min_m + region.max_m);
+  impl_->shift_m = (c / settings.resolution_m).array().floor().matrix() * settings.resolution_m;
+}
+
+OccupancyFusion::~OccupancyFusion() = default;
+
+Result<std::unique_ptr<OccupancyFusion>> OccupancyFusion::create(const OccupancyFusionSettings& settings,
+                                                                 const AlignedBox3d& region) {
+  FLEETMAP_RETURN_IF_ERROR(settings.validate());
+  if (!region.min_m.allFinite() || !region.max_m.allFinite() ||
+      !(region.max_m.array() > region.min_m.array()).all()) {
+    return InvalidArgument("fusion: the region box is empty or not finite");
+  }
+  // OctoMap's 16-bit keys reach +-32768 voxels from its origin.
+  if (((region.max_m - region.min_m).array() / settings.resolution_m).maxCoeff() > 60000.0) {
+    return InvalidArgument("fusion: region too large for the octree at this resolution");
+  }
+  return std::unique_ptr<OccupancyFusion>(new OccupancyFusion(settings, region));
+}
+
+void OccupancyFusion::insert_sweep(const Eigen::Vector3d& origin_m, const std::vector<Eigen::Vector3d>& points_m) {
+  Impl& im = *impl_;
+  im.free_cells.clear();
+  im.occupied_cells.clear();
+  const Eigen::Vector3d o = origin_m - im.shift_m;
+  AlignedBox3d box{region_.min_m - im.shift_m, region_.max_m - im.shift_m};
+  const double min2 = settings_.min_range_m * settings_.min_range_m;
+  const double max2 = settings_.max_range_m * settings_.max_range_m;
+  octomap::OcTreeKey key;
+  for (const Eigen::Vector3d& p_map : points_m) {
+    if (!p_map.allFinite()) continue;
+    const Eigen::Vector3d e = p_map - im.shift_m;
+    const double r2 = (e - o).squaredNorm();
+    if (r2 < min2 || r2 > max2) continue;
+    double t0 = 0.0, t1 = 1.0;
+    if (!clip_segment(box, o, e, t0, t1)) continue;
+    ++stats_.rays;
+    const double range = std::sqrt(r2);
+    const double t_stop = std::max(0.0, 1.0 - settings_.free_stop_m / range);
+    const double t_free_end = std::min(t1, t_stop);
+    if (t_free_end > t0) {
+      const Eigen::Vector3d a = o + t0 * (e - o);
+      const Eigen::Vector3d b = o + t_free_end * (e - o);
+      if (im.tree.computeRayKeys(to_octo(a), to_octo(b), im.ray)) {
+        for (const octomap::OcTreeKey& k : im.ray) im.free_cells.insert(k);
+      }
+    }
+    if (t1 >= 1.0 && box.contains(e) && im.tree.coordToKeyChecked(to_octo(e), key)) {
+      ++stats_.hits_in_region;
+      im.occupied_cells.insert(key);
+      HitSum& h = im.hits[key];
+      h.sum_m += e;
+      ++h.count;
+    }
+  }
+  // One update per voxel per sweep; a voxel hit in this sweep is not freed by it.
+  for (const octomap::OcTreeKey& k : im.free_cells) {
+    if (im.occupied_cells.count(k)) continue;
+    im.tree.updateNode(k, false, /*lazy_eval=*/true);
+    ++stats_.free_updates;
+  }
+  for (const octomap::OcTreeKey& k : im.occupied_cells) {
+    im.tree.updateNode(k, true, /*lazy_eval=*/true);
+    ++stats_.occupied_updates;
+  }
+  ++stats_.sweeps;
+}
+
+std::vector<FusedPoint> OccupancyFusion::occupied(const AlignedBox3d& box) const {
+  Impl& im = *impl_;
+  im.tree.updateInnerOccupancy();
+  std::vector<std::pair<octomap::OcTreeKey, FusedPoint>> found;
+  for (const auto& [k, h] : im.hits) {
+    if (h.count < settings_.min_hits) continue;
+    const octomap::point3d c = im.tree.keyToCoord(k);
+    const Eigen::Vector3d centre = Eigen::Vector3d(c.x(), c.y(), c.z()) + im.shift_m;
+    if (!box.contains(centre)) continue;
+    const octomap::OcTreeNode* node = im.tree.search(k);
+    if (node == nullptr || !im.tree.isNodeOccupied(node)) continue;
+    FusedPoint fp;
+    fp.position_m = h.sum_m / static_cast<double>(h.count) + im.shift_m;
+    fp.hits = h.count;
+    fp.occupancy = static_cast<float>(node->getOccupancy());
+    found.emplace_back(k, fp);
+  }
+  std::sort(found.begin(), found.end(), [](const auto& a, const auto& b) {
+    return std::tie(a.first.k[0], a.first.k[1], a.first.k[2]) < std::tie(b.first.k[0], b.first.k[1], b.first.k[2]);
+  });
+  std::vector<FusedPoint> out;
+  out.reserve(found.size());
+  for (auto& f : found) out.push_back(f.second);
+  return out;
+}
+
+}  // namespace fleetmap

@@ -1,0 +1,43 @@
+// The replay gate: decides whether a rebuilt tile may be published without
+// an operator (issue 6: "publishes it only if held-out scans localize on it
+// at least as well as the surroundings and its seams agree").
+//
+// Rules, all required (each failed one is named in the decision):
+//  - enough held-out evidence: sweeps matched, and points of them in the tile;
+//  - the held-out sweeps stay where the pose graph put them (median
+//    residual), i.e. the tile does not pull a robot away;
+//  - the tile's inlier fraction is at least min_fit_ratio of the valid
+//    neighbours' over the same sweeps ("as well as the surroundings");
+//  - the seam step with every valid neighbour is within max_seam_step_m
+//    (tiles with no valid neighbour are judged without it, and say so).
+// Anything else stays proposed for an operator (`fleetmap tiles publish|reject`).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "repair/repair_validation.hpp"
+
+namespace fleetmap {
+
+struct RepairGateSettings {
+  std::size_t min_heldout_sweeps = 3;
+  std::size_t min_tile_points = 200;  // held-out points that fell in the tile
+  double max_median_residual_m = 0.10;
+  double max_median_residual_rad = 0.01;
+  double min_fit_ratio = 0.9;
+  double max_seam_step_m = 0.05;
+  std::size_t min_seam_points = 30;
+  std::size_t min_rebuilt_points = 100;  // an empty tile is not a repair
+};
+
+struct GateDecision {
+  bool publish = false;
+  std::vector<std::string> reasons;  // why not (empty when publish)
+  std::vector<std::string> notes;    // what was not checked
+};
+
+GateDecision judge_repair(const HeldOutFigures& heldout, const TileValidation& tile,
+                          const RepairGateSettings& settings = {});
+
+}  // namespace fleetmap

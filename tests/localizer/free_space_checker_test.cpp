@@ -1,0 +1,195 @@
+#include "localizer/free_space_checker.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <set>
+#include <tuple>
+
+#include <gtest/gtest.h>
+
+#include "tests/localizer/mismatch_test_scenes.hpp"
+#include "tests/localizer/ndt_test_scenes.hpp"
+
+namespace fleetmap {
+namespace {
+
+using testing::WorldBox;
+
+constexpr double kTile = 20.0;
+
+std::unique_ptr<FreeSpaceChecker> make_checker(const FreeSpaceSettings& settings = {}) {
+  auto checker = FreeSpaceChecker::create(settings, kTile);
+  EXPECT_TRUE(checker.ok()) << checker.status().to_string();
+  return std::move(checker).value();
+}
+
+void add_world(FreeSpaceChecker& checker, const std::vector<WorldBox>& boxes) {
+  for (const auto& [key, cloud] : testing::cut_tiles(testing::sample_world(boxes, 40.0, 7), kTile)) {
+    ASSERT_TRUE(checker.add_tile(cloud).ok());
+  }
+}
+
+// Hits of a sweep, in the map frame.
+std::vector<Eigen::Vector3d> sweep_hits(const std::vector<WorldBox>& world, const Eigen::Isometry3d& T_map_sensor) {
+  std::vector<Eigen::Vector3d> hits;
+  for (const Eigen::Vector3f& p : testing::simulate_sweep(world, T_map_sensor)) hits.push_back(T_map_sensor * p.cast<double>());
+  return hits;
+}
+
+const TileRayCounts* find(const std::vector<TileRayCounts>& counts, TileKey key) {
+  for (const auto& c : counts) {
+    if (c.key == key) return &c;
+  }
+  return nullptr;
+}
+
+TEST(FreeSpaceChecker, RefusesBadSettings) {
+  FreeSpaceSettings s;
+  s.resolution_m = 0.3;  // 20 / 0.3 is not an integer: voxels would straddle tiles
+  EXPECT_EQ(FreeSpaceChecker::create(s, kTile).status().code(), StatusCode::kInvalidArgument);
+  s = FreeSpaceSettings{};
+  s.max_rays = 0;
+  EXPECT_EQ(FreeSpaceChecker::create(s, kTile).status().code(), StatusCode::kInvalidArgument);
+  s = FreeSpaceSettings{};
+  s.stop_margin_m = -1.0;
+  EXPECT_EQ(FreeSpaceChecker::create(s, kTile).status().code(), StatusCode::kInvalidArgument);
+  auto checker = make_checker();
+  EXPECT_EQ(checker->check(Eigen::Vector3d(NAN, 0, 0), {Eigen::Vector3d(1, 2, 3)}).status().code(),
+            StatusCode::kInvalidArgument);
+}
+
+TEST(FreeSpaceChecker, MapThatMatchesTheWorldHasNoViolations) {
+  const auto world = testing::two_tile_world();
+  auto checker = make_checker();
+  add_world(*checker, world);
+  EXPECT_EQ(checker->tile_count(), 2u);
+  EXPECT_GT(checker->occupied_voxels(TileKey{0, 0}), 1000u);
+  // Grazing floor hits and walls seen at an angle included.
+  for (const auto& T : {testing::pose_xyz_yaw(20.0, 9.0, 1.5, 0.3), testing::pose_xyz_yaw(8.0, 6.0, 1.2, -1.0)}) {
+    const auto hits = sweep_hits(world, T);
+    std::vector<Eigen::Vector3f> normals;
+    for (const auto& h : hits) normals.push_back(testing::surface_normal(world, h));
+    auto total = [](const std::vector<TileRayCounts>& counts) {
+      std::pair<std::uint32_t, std::uint32_t> rv{0, 0};
+      for (const auto& c : counts) {
+        rv.first += c.rays;
+        rv.second += c.violating_rays;
+      }
+      return rv;
+    };
+    auto with_normals = checker->check(T.translation(), hits, &normals);
+    ASSERT_TRUE(with_normals.ok());
+    const auto [rays, violating] = total(*with_normals);
+    EXPECT_GT(rays, 300u);
+    // A ray through a voxel's core beside a pillar's edge may remain: well under 1 %.
+    EXPECT_LT(violating, rays / 100) << "intact map: rays " << rays << ", violating " << violating;
+    // Without normals only the ground is known: walls seen at a grazing
+    // angle may be brushed by a few rays, never many.
+    auto without = checker->check(T.translation(), hits);
+    ASSERT_TRUE(without.ok());
+    EXPECT_LT(total(*without).second, rays / 20);
+  }
+  std::vector<Eigen::Vector3f> wrong_size(3);
+  EXPECT_EQ(checker->check(Eigen::Vector3d(20, 9, 1.5), {Eigen::Vector3d(1, 2, 3)}, &wrong_size).status().code(),
+            StatusCode::kInvalidArgument);
+}
+
+TEST(FreeSpaceChecker, WallTheWorldNoLongerHasIsSeenThrough) {
+  auto map_world = testing::two_tile_world();
+  const WorldBox demolished{{30.0, 4.0, 0.0}, {30.3, 16.0, 3.5}};  // in tile (1,0)
+  map_world.push_back(demolished);
+  auto checker = make_checker();
+  add_world(*checker, map_world);
+  const auto world_now = testing::two_tile_world();  // without it
+  const Eigen::Isometry3d T = testing::pose_xyz_yaw(18.0, 10.0, 1.5, 0.0);
+  auto counts = checker->check(T.translation(), sweep_hits(world_now, T));
+  ASSERT_TRUE(counts.ok());
+  const TileRayCounts* near = find(*counts, TileKey{0, 0});
+  const TileRayCounts* far = find(*counts, TileKey{1, 0});
+  ASSERT_NE(near, nullptr);
+  ASSERT_NE(far, nullptr);
+  // The rays toward the east wall cross the demolished wall (most of the
+  // tile's other rays end on its floor before reaching it).
+  EXPECT_GT(far->violating_rays, far->rays / 10) << far->violating_rays << " of " << far->rays;
+  EXPECT_GE(far->violated_voxels, far->violating_rays);
+  // The violation belongs to the tile holding the stale wall, not to the one the rays start in.
+  EXPECT_LT(near->violating_rays, near->rays / 50 + 1) << near->violating_rays << " of " << near->rays;
+}
+
+TEST(FreeSpaceChecker, MatchesABruteForceRayMarch) {
+  // Reference: march each ray in 1 cm steps and look its voxels up in a set
+  // built from the map points; DDA (OctoMap) and marching agree up to rays
+  // that clip a voxel corner.
+  auto map_world = testing::two_tile_world();
+  map_world.push_back({{30.0, 4.0, 0.0}, {30.3, 16.0, 3.5}});
+  map_world.push_back({{10.0, 8.0, 0.0}, {10.2, 12.0, 2.0}});
+  const auto points = testing::sample_world(map_world, 40.0, 7);
+  FreeSpaceSettings s;
+  s.max_rays = 100000;  // every ray
+  auto checker = make_checker(s);
+  for (const auto& [key, cloud] : testing::cut_tiles(points, kTile)) ASSERT_TRUE(checker->add_tile(cloud).ok());
+  std::set<std::tuple<long, long, long>> occupied;
+  for (const auto& p : points) {
+    occupied.insert({std::lround(std::floor(p.x() / s.resolution_m)), std::lround(std::floor(p.y() / s.resolution_m)),
+                     std::lround(std::floor(p.z() / s.resolution_m))});
+  }
+  const Eigen::Isometry3d T = testing::pose_xyz_yaw(18.0, 10.0, 1.5, 0.4);
+  const auto hits = sweep_hits(testing::two_tile_world(), T);
+  std::size_t reference = 0;
+  for (const auto& hit : hits) {
+    const Eigen::Vector3d d = hit - T.translation();
+    const double length = d.norm();
+    double margin = s.stop_margin_m;
+    if (d.z() < 0.0) margin = std::clamp(s.surface_clearance_m * length / -d.z(), margin, s.max_stop_margin_m);
+    if (length > s.max_ray_length_m || length - margin <= s.resolution_m) continue;
+    auto voxel_of = [&](const Eigen::Vector3d& p) {
+      return std::make_tuple(std::lround(std::floor(p.x() / s.resolution_m)),
+                             std::lround(std::floor(p.y() / s.resolution_m)),
+                             std::lround(std::floor(p.z() / s.resolution_m)));
+    };
+    // The voxel the stopped ray ends in is not traversed (as OctoMap's computeRayKeys).
+    const auto end_voxel = voxel_of(T.translation() + d * ((length - margin) / length));
+    bool violated = false;
+    for (double t = 0.0; t < length - margin && !violated; t += 0.01) {
+      const auto v = voxel_of(T.translation() + d * (t / length));
+      if (v == end_voxel || !occupied.count(v)) continue;
+      const Eigen::Vector3d center = (Eigen::Vector3d(std::get<0>(v), std::get<1>(v), std::get<2>(v)).array() + 0.5) *
+                                     s.resolution_m;
+      const Eigen::Vector3d w = center - T.translation(), u = d / length;
+      violated = (w - u * w.dot(u)).norm() <= s.core_fraction * s.resolution_m;
+    }
+    reference += violated;
+  }
+  auto counts = checker->check(T.translation(), hits);
+  ASSERT_TRUE(counts.ok());
+  std::size_t violating = 0;
+  for (const auto& c : *counts) violating += c.violating_rays;
+  ASSERT_GT(reference, 100u);
+  // A ray that crosses two tiles and violates in both counts twice in the
+  // checker; allow that and the corner cases a few percent.
+  EXPECT_NEAR(static_cast<double>(violating), static_cast<double>(reference), 0.05 * reference);
+}
+
+TEST(FreeSpaceChecker, SubsamplesRaysToTheBudget) {
+  FreeSpaceSettings s;
+  s.max_rays = 200;
+  auto checker = make_checker(s);
+  add_world(*checker, testing::two_tile_world());
+  const Eigen::Isometry3d T = testing::pose_xyz_yaw(20.0, 9.0, 1.5, 0.0);
+  const auto hits = sweep_hits(testing::two_tile_world(), T);
+  ASSERT_GT(hits.size(), 2000u);
+  auto counts = checker->check(T.translation(), hits);
+  ASSERT_TRUE(counts.ok());
+  std::uint32_t rays = 0;
+  for (const auto& c : *counts) rays += c.rays;
+  EXPECT_LE(rays, 2u * s.max_rays);  // a ray may cross two tiles
+  EXPECT_GT(rays, s.max_rays / 2);
+  checker->remove_tile(TileKey{0, 0});
+  checker->remove_tile(TileKey{1, 0});
+  auto none = checker->check(T.translation(), hits);
+  ASSERT_TRUE(none.ok());
+  EXPECT_TRUE(none->empty());
+}
+
+}  // namespace
+}  // namespace fleetmap

@@ -1,0 +1,251 @@
+#include "localizer/tile_mismatch_monitor.hpp"
+
+#include <map>
+#include <set>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "localizer/map_target_manager.hpp"
+#include "tests/localizer/memory_tile_source.hpp"
+#include "tests/localizer/mismatch_test_scenes.hpp"
+#include "tests/localizer/ndt_test_scenes.hpp"
+
+namespace fleetmap {
+namespace {
+
+using testing::WorldBox;
+
+constexpr double kTile = 20.0;
+
+// A map (NDT target + octrees) of one set of boxes, and scans of another.
+struct Scene {
+  std::vector<Eigen::Vector3d> map_points;
+  std::shared_ptr<const NdtTarget> target;
+  std::unique_ptr<TileMismatchMonitor> monitor;
+  std::set<TileKey> tiles;
+
+  explicit Scene(const std::vector<WorldBox>& map_world, TileMismatchSettings settings = {}) {
+    map_points = testing::sample_world(map_world, 40.0, 3);
+    NdtVoxelSettings voxel;
+    auto t = NdtTarget::from_points(map_points, voxel, Eigen::Vector3d(20.0, 10.0, 0.0));
+    EXPECT_TRUE(t.ok());
+    target = *t;
+    auto m = TileMismatchMonitor::create(settings, kTile);
+    EXPECT_TRUE(m.ok()) << m.status().to_string();
+    monitor = std::move(m).value();
+    for (const auto& [key, cloud] : testing::cut_tiles(map_points, kTile)) {
+      EXPECT_TRUE(monitor->on_tile_loaded(cloud).ok());
+      tiles.insert(key);
+    }
+  }
+
+  TileMapLookup lookup() const {
+    return [this](TileKey key) {
+      TileMapState s;
+      if (tiles.count(key)) {
+        s.presence = TileMapState::Presence::kResident;
+        s.version = 1;
+      }
+      return s;
+    };
+  }
+
+  // Scans of `world` at 10 Hz from `T` for `seconds`, plus one to close the last window.
+  std::vector<MismatchReport> run(const std::vector<WorldBox>& world, const Eigen::Isometry3d& T, double seconds,
+                                  std::vector<TileKey>* became_broken = nullptr) {
+    const std::vector<Eigen::Vector3f> sweep = testing::simulate_sweep(world, T);
+    std::vector<MismatchReport> reports;
+    for (double t = 0.05; t < seconds; t += 0.1) {
+      MismatchScan scan;
+      scan.stamp_s = t;
+      scan.T_map_sensor = T;
+      scan.points_sensor = &sweep;
+      scan.target = target.get();
+      scan.pose_std_m = 0.05;
+      auto update = monitor->observe(scan, lookup());
+      EXPECT_TRUE(update.ok());
+      for (auto& r : update->reports) reports.push_back(r);
+      if (became_broken) became_broken->insert(became_broken->end(), update->became_broken.begin(), update->became_broken.end());
+    }
+    for (auto& r : monitor->finish().reports) reports.push_back(r);
+    return reports;
+  }
+};
+
+std::map<TileKey, MismatchReport> last_report_per_tile(const std::vector<MismatchReport>& reports) {
+  std::map<TileKey, MismatchReport> last;
+  for (const auto& r : reports) last[r.key] = r;
+  return last;
+}
+
+std::string judgement_of(const MismatchReport& r) { return nlohmann::json::parse(r.detail_json).at("judgement"); }
+
+const Eigen::Isometry3d kSensor = testing::pose_xyz_yaw(18.0, 10.0, 1.5, 0.2);
+
+// Thresholds for this small scene: a tile here is mostly floor, so a
+// changed wall is a smaller share of its points and rays than in a street.
+// The intact test uses the same sensitive settings.
+TileMismatchSettings scene_settings() {
+  TileMismatchSettings s;
+  s.suspect_unexplained = 0.04;
+  s.broken_unexplained = 0.08;
+  s.suspect_violation = 0.04;
+  s.broken_violation = 0.08;
+  return s;
+}
+
+TEST(TileMismatchMonitor, RefusesBadSettingsAndInput) {
+  TileMismatchSettings s;
+  s.broken_unexplained = 0.05;  // below the suspect threshold
+  EXPECT_EQ(TileMismatchMonitor::create(s, kTile).status().code(), StatusCode::kInvalidArgument);
+  s = TileMismatchSettings{};
+  s.robot_id.clear();
+  EXPECT_EQ(TileMismatchMonitor::create(s, kTile).status().code(), StatusCode::kInvalidArgument);
+  auto monitor = TileMismatchMonitor::create({}, kTile);
+  ASSERT_TRUE(monitor.ok());
+  EXPECT_EQ((*monitor)->observe(MismatchScan{}, {}).status().code(), StatusCode::kInvalidArgument);
+}
+
+TEST(TileMismatchMonitor, IntactTilesAreJudgedOk) {
+  const auto world = testing::two_tile_world();
+  Scene scene(world, scene_settings());
+  const auto reports = scene.run(world, kSensor, 3.0);
+  const auto last = last_report_per_tile(reports);
+  ASSERT_TRUE(last.count(TileKey{0, 0}));
+  ASSERT_TRUE(last.count(TileKey{1, 0}));
+  for (const auto& [key, r] : last) {
+    EXPECT_EQ(judgement_of(r), "ok") << key << " " << r.detail_json;
+    EXPECT_LT(r.unexplained_ratio, 0.05) << key;
+    EXPECT_LT(r.free_space_violation_ratio, 0.05) << key;
+    EXPECT_GT(r.inlier_ratio, 0.8) << key;
+    EXPECT_EQ(r.tile_version, 1);
+    EXPECT_EQ(r.robot_id, "robot");
+  }
+  EXPECT_TRUE(scene.monitor->broken_tiles().empty());
+  EXPECT_EQ(scene.monitor->totals().broken_events, 0u);
+}
+
+TEST(TileMismatchMonitor, WallMissingFromTheMapLeavesPointsUnexplained) {
+  // The world gained a hoarding in tile (1,0) that the map lacks.
+  auto world = testing::two_tile_world();
+  world.push_back({{24.0, 2.0, 0.0}, {36.0, 2.3, 3.0}});
+  world.push_back({{22.0, 16.0, 0.0}, {36.0, 16.3, 3.0}});
+  Scene scene(testing::two_tile_world(), scene_settings());
+  std::vector<TileKey> became_broken;
+  const auto reports = scene.run(world, kSensor, 3.0, &became_broken);
+  const auto last = last_report_per_tile(reports);
+  ASSERT_TRUE(last.count(TileKey{1, 0}));
+  const MismatchReport& bad = last.at(TileKey{1, 0});
+  EXPECT_EQ(judgement_of(bad), "broken") << bad.detail_json;
+  EXPECT_GT(bad.unexplained_ratio, scene.monitor->settings().broken_unexplained);
+  EXPECT_EQ(judgement_of(last.at(TileKey{0, 0})), "ok") << last.at(TileKey{0, 0}).detail_json;
+  EXPECT_EQ(became_broken, (std::vector<TileKey>{TileKey{1, 0}}));
+  EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+  // The contract with the validity fusion: window end and first sighting in dataset time.
+  const auto detail = nlohmann::json::parse(bad.detail_json);
+  EXPECT_NEAR(detail.at("first_seen_s").get<double>(), 0.05, 1e-9);
+  EXPECT_GT(detail.at("stamp_s").get<double>(), 2.5);
+  // Broken after broken_after windows of evidence: within about a second of first sight.
+  double first_broken = 1e9;
+  for (const auto& r : reports) {
+    if (r.key == TileKey{1, 0} && judgement_of(r) == "broken") {
+      first_broken = std::min(first_broken, nlohmann::json::parse(r.detail_json).at("stamp_s").get<double>());
+    }
+  }
+  EXPECT_LE(first_broken, 1.0);
+}
+
+TEST(TileMismatchMonitor, MapWallTheWorldNoLongerHasViolatesFreeSpace) {
+  auto map_world = testing::two_tile_world();
+  map_world.push_back({{30.0, 4.0, 0.0}, {30.3, 16.0, 3.5}});  // demolished since the survey
+  Scene scene(map_world, scene_settings());
+  const auto reports = scene.run(testing::two_tile_world(), kSensor, 3.0);
+  const auto last = last_report_per_tile(reports);
+  const MismatchReport& bad = last.at(TileKey{1, 0});
+  EXPECT_EQ(judgement_of(bad), "broken") << bad.detail_json;
+  EXPECT_GT(bad.free_space_violation_ratio, scene.monitor->settings().broken_violation);
+  EXPECT_EQ(judgement_of(last.at(TileKey{0, 0})), "ok") << last.at(TileKey{0, 0}).detail_json;
+}
+
+TEST(TileMismatchMonitor, BrokenTileComesBackWhenSeenConsistentAgain) {
+  auto world = testing::two_tile_world();
+  auto changed = world;
+  changed.push_back({{24.0, 2.0, 0.0}, {36.0, 2.3, 3.0}});
+  changed.push_back({{22.0, 16.0, 0.0}, {36.0, 16.3, 3.0}});
+  Scene scene(world, scene_settings());
+  scene.run(changed, kSensor, 2.0);
+  ASSERT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+  // The hoarding was a parked truck: it left. Stamps continue after the first run.
+  const std::vector<Eigen::Vector3f> sweep = testing::simulate_sweep(world, kSensor);
+  std::vector<TileKey> cleared;
+  for (double t = 2.05; t < 5.0; t += 0.1) {
+    MismatchScan scan;
+    scan.stamp_s = t;
+    scan.T_map_sensor = kSensor;
+    scan.points_sensor = &sweep;
+    scan.target = scene.target.get();
+    auto update = scene.monitor->observe(scan, scene.lookup());
+    ASSERT_TRUE(update.ok());
+    cleared.insert(cleared.end(), update->became_ok.begin(), update->became_ok.end());
+  }
+  EXPECT_EQ(cleared, (std::vector<TileKey>{TileKey{1, 0}}));
+  EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kOk);
+}
+
+TEST(TileMismatchMonitor, ReportUidIsStableAcrossRuns) {
+  EXPECT_EQ(TileMismatchMonitor::report_uid("car-7", TileKey{-3, 4}, 2, 1234), "car-7/-3,4/v2/w1234");
+  auto world = testing::two_tile_world();
+  world.push_back({{24.0, 2.0, 0.0}, {36.0, 2.3, 3.0}});
+  Scene a(testing::two_tile_world(), scene_settings()), b(testing::two_tile_world(), scene_settings());
+  const auto ra = a.run(world, kSensor, 2.0), rb = b.run(world, kSensor, 2.0);
+  ASSERT_EQ(ra.size(), rb.size());
+  ASSERT_FALSE(ra.empty());
+  std::set<std::string> uids;
+  for (std::size_t i = 0; i < ra.size(); ++i) {
+    EXPECT_EQ(ra[i].report_uid, rb[i].report_uid);
+    uids.insert(ra[i].report_uid);
+  }
+  EXPECT_EQ(uids.size(), ra.size()) << "one report per tile and window";
+}
+
+// Excluding a broken tile takes its cells out of the matching target while
+// the full target (what the monitor judges against) keeps them; including
+// it, or a new version, brings it back. (The pose check on this scene is
+// not here yet: see the report.)
+TEST(TileMismatchMonitor, BrokenTileIsExcludedFromTheMatchingTargetOnly) {
+  const auto world = testing::two_tile_world();
+  const auto map_points = testing::sample_world(world, 40.0, 3);
+  testing::MemoryTileSource source(map_points, kTile);
+  NdtVoxelSettings voxel;
+  MapWindowSettings window;
+  auto manager = MapTargetManager::create(source, voxel, window, Eigen::Vector3d(20.0, 10.0, 0.0));
+  ASSERT_TRUE(manager.ok());
+  auto& m = **manager;
+  m.request(Eigen::Vector3d(18.0, 10.0, 0.0));
+  m.wait_idle();
+  ASSERT_EQ(m.status().resident_tiles, 2u);
+  const std::size_t full_cells = m.full_target()->size();
+  EXPECT_EQ(m.target()->size(), full_cells);
+  EXPECT_EQ(m.tile_state(TileKey{1, 0}).presence, TileWindowState::Presence::kResident);
+  EXPECT_EQ(m.tile_state(TileKey{1, 0}).version, 1);
+
+  m.exclude_tile(TileKey{1, 0});
+  EXPECT_TRUE(m.tile_state(TileKey{1, 0}).excluded);
+  const std::size_t tile_cells = m.tile_state(TileKey{1, 0}).cells;
+  ASSERT_GT(tile_cells, 0u);
+  EXPECT_EQ(m.target()->size(), full_cells - tile_cells);
+  EXPECT_EQ(m.full_target()->size(), full_cells);
+  EXPECT_EQ(m.target()->origin_m(), m.full_target()->origin_m());
+  // No cell of the excluded tile is left in the matching target.
+  for (const VoxelKey& k : m.target()->keys()) EXPECT_LT(k.ix, 20) << k;
+
+  m.include_tile(TileKey{1, 0});
+  EXPECT_FALSE(m.tile_state(TileKey{1, 0}).excluded);
+  EXPECT_EQ(m.target()->size(), full_cells);
+  EXPECT_EQ(m.tile_state(TileKey{2, 0}).presence, TileWindowState::Presence::kAbsent);
+  EXPECT_EQ(m.tile_state(TileKey{50, 50}).presence, TileWindowState::Presence::kUnknown);
+}
+
+}  // namespace
+}  // namespace fleetmap

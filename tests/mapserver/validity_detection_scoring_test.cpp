@@ -1,0 +1,185 @@
+// Detection scoring (mapserver/validity_detection_scoring.hpp) on synthetic
+// truth regions, a synthetic route and scripted reports.
+#include "mapserver/validity_detection_scoring.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "tests/mapserver/validity_test_reports.hpp"
+
+namespace fleetmap {
+namespace {
+
+using testing::scripted_report;
+
+constexpr std::int64_t kStartMs = 1'546'300'800'000;  // the dataset's stamp 0
+
+// An axis-aligned box as a regions.json entry.
+std::string region_json(const char* kind, int id, double x0, double y0, double x1, double y1) {
+  char buf[512];
+  std::snprintf(buf, sizeof buf,
+                R"({"id": %d, "kind": "%s", "corners_m": [[%f, %f], [%f, %f], [%f, %f], [%f, %f]]})", id, kind, x0,
+                y0, x1, y0, x1, y1, x0, y1);
+  return buf;
+}
+
+// The route: along y = 10 from x = 0 to x = 200 at 10 m/s.
+std::vector<PathSample> straight_route() {
+  std::vector<PathSample> path;
+  for (int i = 0; i <= 200; ++i) path.push_back({i / 10.0, static_cast<double>(i), 10.0});
+  return path;
+}
+
+TruthTile find(const std::vector<TruthTile>& tiles, TileKey key) {
+  for (const auto& t : tiles) {
+    if (t.key == key) return t;
+  }
+  ADD_FAILURE() << "no truth tile " << key;
+  return {};
+}
+
+TEST(DetectionGeometry, ClippingAndDistancesMatchHandComputedValues) {
+  const Box2d tile{0, 0, 20, 20};
+  // A square rotated 45 degrees, centred on the tile corner (20, 20), half diagonal 10.
+  const std::vector<Eigen::Vector2d> diamond = {{20, 10}, {30, 20}, {20, 30}, {10, 20}};
+  EXPECT_NEAR(std::fabs(polygon_area(diamond)), 200.0, 1e-9);
+  EXPECT_NEAR(std::fabs(polygon_area(clip_convex_to_box(diamond, tile))), 50.0, 1e-9);  // one quarter
+  EXPECT_NEAR(std::fabs(polygon_area(clip_convex_to_box(diamond, {100, 100, 120, 120}))), 0.0, 1e-12);
+  const std::vector<Eigen::Vector2d> inside = {{2, 2}, {5, 2}, {5, 6}, {2, 6}};
+  EXPECT_NEAR(std::fabs(polygon_area(clip_convex_to_box(inside, tile))), 12.0, 1e-9);
+  EXPECT_DOUBLE_EQ(distance_to_polygon({3, 3}, inside), 0.0);
+  EXPECT_NEAR(distance_to_polygon({8, 6}, inside), 3.0, 1e-12);
+  EXPECT_NEAR(distance_to_polygon({8, 10}, inside), 5.0, 1e-12);
+}
+
+TEST(DetectionTruth, OverlapAndSightingDecideWhatIsBroken) {
+  const auto grid = TileGrid::create(20.0).value();
+  const std::string regions = std::string(R"({"corruptions": [)") +
+                              region_json("corrupt_noise", 0, 40, 0, 80, 20) + ", " +       // tiles (2,0), (3,0)
+                              region_json("corrupt_removed", 1, 98, 18, 103, 23) +          // grazes 4 tiles
+                              R"(], "changes": [)" + region_json("change_added", 0, 120, 200, 150, 230) +  // far away
+                              ", " + region_json("change_added", 1, 161, 25, 189, 28) +     // thin wall in (8,1)
+                              R"(], "moving_actors": {"cars": 0}})";
+  auto parsed = parse_truth_regions(regions);
+  ASSERT_TRUE(parsed.ok()) << parsed.status();
+  ASSERT_EQ(parsed->size(), 4u);
+  EXPECT_EQ((*parsed)[0].set, "corruptions");
+  EXPECT_EQ((*parsed)[3].kind, "change_added");
+
+  auto truth = classify_truth_tiles(*parsed, grid, straight_route(), {});
+  ASSERT_TRUE(truth.ok()) << truth.status();
+  const TruthTile a = find(*truth, {2, 0});
+  EXPECT_EQ(a.truth, TruthClass::kBroken);
+  EXPECT_NEAR(a.overlap_m2, 400.0, 1e-6);
+  EXPECT_DOUBLE_EQ(a.min_distance_m, 0.0);
+  ASSERT_TRUE(a.first_seen_s.has_value());
+  EXPECT_NEAR(*a.first_seen_s, 1.0, 1e-9);  // 30 m before the box's edge at x = 40: at x = 10
+  EXPECT_EQ(find(*truth, {3, 0}).truth, TruthClass::kBroken);
+  // The 5 x 5 m box around (100, 20): 25 m^2 in all, 4 m^2 in tile (4,0) —
+  // below 10% of the tile (40 m^2) and below 25% of the box (6.25 m^2).
+  const TruthTile graze = find(*truth, {4, 0});
+  EXPECT_EQ(graze.truth, TruthClass::kBorderline);
+  EXPECT_NEAR(graze.overlap_m2, 4.0, 1e-6);
+  EXPECT_EQ(find(*truth, {5, 1}).truth, TruthClass::kBroken);  // 3 x 3 = 9 m^2 >= 6.25
+  // Far from the route: unseen.
+  EXPECT_EQ(find(*truth, {6, 10}).truth, TruthClass::kUnseen);
+  // The thin wall (28 x 3 m = 84 m^2): 57 m^2 in tile (8,1), 27 m^2 in (9,1)
+  // (>= 25% of the wall, 21 m^2), so both are broken.
+  EXPECT_EQ(find(*truth, {8, 1}).truth, TruthClass::kBroken);
+  EXPECT_EQ(find(*truth, {9, 1}).truth, TruthClass::kBroken);
+
+  EXPECT_FALSE(parse_truth_regions("[1, 2]").ok());
+  EXPECT_FALSE(parse_truth_regions(R"({"corruptions": [{"corners_m": [[0, 0], [1, 0]]}]})").ok());
+  DetectionTruthSettings bad;
+  bad.min_tile_fraction = 0.0;
+  EXPECT_EQ(classify_truth_tiles(*parsed, grid, straight_route(), bad).status().code(), StatusCode::kInvalidArgument);
+}
+
+MismatchReport stamped(const std::string& uid, TileKey key, double stamp_s, double first_seen_s, bool bad) {
+  MismatchReport r = scripted_report(uid, "robot-a", kStartMs + static_cast<std::int64_t>(stamp_s * 1000), bad, key);
+  r.detail_json = "{\"stamp_s\": " + std::to_string(stamp_s) + ", \"first_seen_s\": " + std::to_string(first_seen_s) +
+                  "}";
+  return r;
+}
+
+TEST(DetectionPrediction, LatencyIsFromFirstSightToTheFlag) {
+  const TileHeadRef head{1, 0};
+  // Seen at 3.0 s; bad evidence at 3.5, 4.0 (flag), 4.5 s.
+  std::vector<MismatchReport> reports = {stamped("c", {2, 0}, 4.5, 3.2, true), stamped("a", {2, 0}, 3.5, 3.0, true),
+                                         stamped("b", {2, 0}, 4.0, 3.0, true)};
+  const TilePrediction p = predict_tile({2, 0}, reports, head, {}, kStartMs);
+  EXPECT_TRUE(p.flagged);
+  ASSERT_TRUE(p.first_flag_s.has_value());
+  EXPECT_NEAR(*p.first_flag_s, 4.0, 1e-9);
+  ASSERT_TRUE(p.first_seen_report_s.has_value());
+  EXPECT_NEAR(*p.first_seen_report_s, 3.0, 1e-9);
+
+  // Without detail_json stamps the report clock and the dataset start are used.
+  for (auto& r : reports) r.detail_json.clear();
+  const TilePrediction q = predict_tile({2, 0}, reports, head, {}, kStartMs);
+  ASSERT_TRUE(q.first_flag_s.has_value());
+  EXPECT_NEAR(*q.first_flag_s, 4.0, 1e-9);
+  EXPECT_FALSE(q.first_seen_report_s.has_value());
+
+  // Good evidence only: never flagged.
+  const TilePrediction g = predict_tile({3, 0}, {stamped("g1", {3, 0}, 5, 4, false), stamped("g2", {3, 0}, 6, 4, false)},
+                                        head, {}, kStartMs);
+  EXPECT_FALSE(g.flagged);
+  EXPECT_FALSE(g.first_flag_s.has_value());
+}
+
+TEST(DetectionScore, RecallPrecisionAndTheTileLists) {
+  auto truth_tile = [](TileKey k, TruthClass c, double seen) {
+    TruthTile t;
+    t.key = k;
+    t.truth = c;
+    t.first_seen_s = seen;
+    t.overlap_m2 = 100;
+    return t;
+  };
+  const std::vector<TruthTile> truth = {truth_tile({1, 0}, TruthClass::kBroken, 1.0),
+                                        truth_tile({2, 0}, TruthClass::kBroken, 2.0),
+                                        truth_tile({3, 0}, TruthClass::kBroken, 3.0),
+                                        truth_tile({4, 0}, TruthClass::kBorderline, 4.0)};
+  auto predicted = [](TileKey k, bool flagged, std::optional<double> flag_s, std::optional<double> seen_s) {
+    TilePrediction p;
+    p.key = k;
+    p.flagged = flagged;
+    p.first_flag_s = flag_s;
+    p.first_seen_report_s = seen_s;
+    return p;
+  };
+  const std::vector<TilePrediction> predictions = {
+      predicted({1, 0}, true, 2.5, 1.5),           // hit: 1.0 s after the robot saw it (1.5 s after truth)
+      predicted({2, 0}, true, 5.0, std::nullopt),  // hit: latency from the truth's first sighting, 3.0 s
+      predicted({3, 0}, false, std::nullopt, 2.0), // missed
+      predicted({4, 0}, true, 4.5, 4.0),           // borderline: not scored
+      predicted({9, 9}, true, 9.0, 8.0),           // false flag
+      predicted({8, 8}, false, std::nullopt, 8.0)};
+  const DetectionScore s = score_detection(truth, predictions);
+  EXPECT_EQ(s.true_tiles, 3u);
+  EXPECT_EQ(s.detected, 2u);
+  EXPECT_EQ(s.false_flags, 1u);
+  ASSERT_TRUE(s.recall && s.precision);
+  EXPECT_NEAR(*s.recall, 2.0 / 3.0, 1e-12);
+  EXPECT_NEAR(*s.precision, 2.0 / 3.0, 1e-12);
+  EXPECT_EQ(s.missed, (std::vector<TileKey>{{3, 0}}));
+  EXPECT_EQ(s.false_tiles, (std::vector<TileKey>{{9, 9}}));
+  ASSERT_EQ(s.borderline_flagged.size(), 1u);
+  EXPECT_EQ(s.borderline_flagged[0].key, (TileKey{4, 0}));
+  ASSERT_EQ(s.true_outcomes.size(), 3u);
+  EXPECT_NEAR(*s.true_outcomes[0].latency_s, 1.0, 1e-12);
+  EXPECT_NEAR(*s.true_outcomes[0].latency_truth_s, 1.5, 1e-12);
+  EXPECT_NEAR(*s.true_outcomes[1].latency_s, 3.0, 1e-12);
+  EXPECT_NEAR(*s.latency_median_s, 2.0, 1e-12);
+  EXPECT_NEAR(*s.latency_max_s, 3.0, 1e-12);
+
+  // Nothing to find and nothing flagged: both undefined, not 0 or 1.
+  const DetectionScore empty = score_detection({}, {});
+  EXPECT_FALSE(empty.recall.has_value());
+  EXPECT_FALSE(empty.precision.has_value());
+}
+
+}  // namespace
+}  // namespace fleetmap

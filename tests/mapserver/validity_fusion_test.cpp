@@ -1,0 +1,287 @@
+// The validity rule (mapserver/validity_fusion.hpp) on scripted report
+// sequences: what flags a tile, what does not, and what clears it.
+#include "mapserver/validity_fusion.hpp"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <random>
+#include <vector>
+
+#include "tests/mapserver/validity_test_reports.hpp"
+
+namespace fleetmap {
+namespace {
+
+using testing::kDayMs;
+using testing::kT0Ms;
+using testing::scripted_report;
+
+const TileHeadRef kHeadV1{1, kT0Ms - kDayMs};
+
+TileFusionResult fuse(const std::vector<MismatchReport>& reports, TileHeadRef head = kHeadV1,
+                      const ValidityFusionSettings& settings = {}) {
+  return fuse_tile_reports(reports, head, settings);
+}
+
+TEST(ValidityFusion, DefaultSettingsAreValidAndBadOnesAreRefused) {
+  EXPECT_TRUE(ValidityFusionSettings{}.validate().ok());
+  auto bad = [](auto mutate) {
+    ValidityFusionSettings s;
+    mutate(s);
+    return s.validate().code();
+  };
+  EXPECT_EQ(bad([](ValidityFusionSettings& s) { s.flag_below = 0.8; }), StatusCode::kInvalidArgument);
+  EXPECT_EQ(bad([](ValidityFusionSettings& s) { s.unflag_above = 1.0; }), StatusCode::kInvalidArgument);
+  EXPECT_EQ(bad([](ValidityFusionSettings& s) { s.half_life_s = 0.0; }), StatusCode::kInvalidArgument);
+  EXPECT_EQ(bad([](ValidityFusionSettings& s) { s.inlier.broken = s.inlier.healthy; }), StatusCode::kInvalidArgument);
+  EXPECT_EQ(bad([](ValidityFusionSettings& s) { s.free_space.strength = 1.5; }), StatusCode::kInvalidArgument);
+  EXPECT_EQ(bad([](ValidityFusionSettings& s) { s.min_reports = 0; }), StatusCode::kInvalidArgument);
+  EXPECT_EQ(bad([](ValidityFusionSettings& s) { s.prior_weight = -1.0; }), StatusCode::kInvalidArgument);
+  EXPECT_EQ(bad([](ValidityFusionSettings& s) { s.pose_std_ref_m = std::nan(""); }), StatusCode::kInvalidArgument);
+}
+
+TEST(ValidityFusion, BreakageAndQualityFollowTheDocumentedRamps) {
+  const ValidityFusionSettings s;
+  const auto good = assess_report(scripted_report("g", "r1", kT0Ms, false), kHeadV1, s);
+  const auto bad = assess_report(scripted_report("b", "r1", kT0Ms, true), kHeadV1, s);
+  EXPECT_DOUBLE_EQ(good.breakage, 0.0);
+  // 1 - (1 - 0.8)(1 - 0.9)(1 - 0.9): three cues past their "broken" end.
+  EXPECT_NEAR(bad.breakage, 0.998, 1e-9);
+  // 1 / (1 + (0.05 / 0.25)^2) * 1000 / (1000 + 50)
+  EXPECT_NEAR(bad.quality, (1.0 / 1.04) * (1000.0 / 1050.0), 1e-12);
+  EXPECT_TRUE(bad.counts_for_version);
+
+  // Halfway along the inlier ramp alone: 0.8 * 0.5.
+  MismatchReport half = scripted_report("h", "r1", kT0Ms, false);
+  half.inlier_ratio = 0.525;
+  EXPECT_NEAR(assess_report(half, kHeadV1, s).breakage, 0.4, 1e-9);
+  // A window the mismatch detector calls "suspect" (unexplained 0.18) is weak
+  // evidence, however many there are: the score never drops below 0.5.
+  MismatchReport suspect = scripted_report("s", "r1", kT0Ms, false);
+  suspect.unexplained_ratio = 0.185;
+  EXPECT_NEAR(assess_report(suspect, kHeadV1, s).breakage, 0.45, 1e-9);
+  std::vector<MismatchReport> suspects;
+  for (int i = 0; i < 50; ++i) {
+    suspects.push_back(suspect);
+    suspects.back().observed_unix_ms += i * 500;
+  }
+  const auto many = fuse_tile_reports(suspects, kHeadV1, s);
+  EXPECT_FALSE(many.flagged);
+  EXPECT_GT(many.score, 0.5);
+  // Pose disagreement alone says at most its strength.
+  MismatchReport drift = scripted_report("d", "r1", kT0Ms, false);
+  drift.pose_disagreement_m = 5.0;
+  EXPECT_NEAR(assess_report(drift, kHeadV1, s).breakage, 0.5, 1e-9);
+}
+
+TEST(ValidityFusion, OneBadPassDoesNotFlag) {
+  const auto r = fuse({scripted_report("b1", "robot-a", kT0Ms, true)});
+  EXPECT_FALSE(r.flagged);
+  EXPECT_GT(r.score, 0.5);  // the prior alone keeps one report above the flag threshold
+  EXPECT_LT(r.score, 0.6);
+  EXPECT_EQ(r.reports_counted, 1u);
+
+  // Not even a perfect-quality report (weight 1 = the prior) can do it alone.
+  MismatchReport huge = scripted_report("b2", "robot-a", kT0Ms, true);
+  huge.points_in_tile = 100'000'000;
+  huge.pose_std_m = 0.0;
+  huge.inlier_ratio = 0.0;
+  huge.unexplained_ratio = 1.0;
+  huge.free_space_violation_ratio = 1.0;
+  ValidityFusionSettings strong;
+  strong.inlier.strength = strong.unexplained.strength = strong.free_space.strength = 1.0;
+  const auto alone = fuse({huge}, kHeadV1, strong);
+  EXPECT_FALSE(alone.flagged);
+  EXPECT_GE(alone.score, 0.5 - 1e-6);
+}
+
+TEST(ValidityFusion, ThreeConsistentBadPassesFromTwoRobotsFlag) {
+  const std::vector<MismatchReport> reports = {scripted_report("a1", "robot-a", kT0Ms, true),
+                                               scripted_report("b1", "robot-b", kT0Ms + 60'000, true),
+                                               scripted_report("a2", "robot-a", kT0Ms + 3'600'000, true)};
+  const auto r = fuse(reports);
+  EXPECT_TRUE(r.flagged);
+  EXPECT_LT(r.score, 0.35);
+  EXPECT_EQ(r.robots, 2u);
+  EXPECT_EQ(r.reports_counted, 3u);
+  EXPECT_EQ(r.points, 3000u);
+  EXPECT_NEAR(r.mean_breakage, 0.998, 1e-6);
+  // The second report already crossed; that is when the flag went up.
+  ASSERT_TRUE(r.flagged_at_observed_unix_ms.has_value());
+  EXPECT_EQ(*r.flagged_at_observed_unix_ms, kT0Ms + 60'000);
+  EXPECT_EQ(r.flagged_by_report_id, reports[1].id);
+}
+
+TEST(ValidityFusion, SparseBrokenWindowsFlagAtTheThird) {
+  // The mismatch detector's smallest judged window: 40 points, broken evidence.
+  TileValidityAccumulator acc(kHeadV1, {});
+  for (int i = 0; i < 3; ++i) {
+    MismatchReport r = scripted_report("w" + std::to_string(i), "robot-a", kT0Ms + i * 500, false);
+    r.points_in_tile = 40;
+    r.unexplained_ratio = 0.30;  // past the detector's "broken" 0.25
+    acc.add(r);
+    EXPECT_EQ(acc.result().flagged, i == 2) << "window " << i << ", score " << acc.result().score;
+  }
+  EXPECT_EQ(acc.result().flagged_at_observed_unix_ms, kT0Ms + 1000);
+}
+
+TEST(ValidityFusion, FreshGoodEvidenceUnflagsWithHysteresis) {
+  std::vector<MismatchReport> reports = {scripted_report("a1", "robot-a", kT0Ms, true),
+                                         scripted_report("b1", "robot-b", kT0Ms + 1000, true),
+                                         scripted_report("a2", "robot-a", kT0Ms + 2000, true)};
+  TileValidityAccumulator acc(kHeadV1, {});
+  for (const auto& r : reports) acc.add(r);
+  ASSERT_TRUE(acc.result().flagged);
+
+  // Good passes an hour later. While the score sits inside the band
+  // (0.5, 0.7] the tile stays flagged; it clears only above 0.7.
+  bool saw_band_while_flagged = false;
+  int good = 0;
+  while (acc.result().flagged && good < 20) {
+    acc.add(scripted_report("g" + std::to_string(good), good % 2 ? "robot-a" : "robot-c",
+                            kT0Ms + 3'600'000 + good * 1000, false));
+    ++good;
+    const double s = acc.result().score;
+    if (acc.result().flagged && s > 0.5 && s <= 0.7) saw_band_while_flagged = true;
+  }
+  EXPECT_TRUE(saw_band_while_flagged);
+  EXPECT_FALSE(acc.result().flagged);
+  EXPECT_GT(acc.result().score, 0.7);
+  EXPECT_GE(good, 2);  // one good pass does not undo three bad ones
+  EXPECT_FALSE(acc.result().flagged_at_observed_unix_ms.has_value());
+
+  // The same band reached from below is not flagged: the flag needs < 0.5.
+  TileValidityAccumulator fresh(kHeadV1, {});
+  fresh.add(scripted_report("x1", "robot-a", kT0Ms, true));
+  fresh.add(scripted_report("x2", "robot-a", kT0Ms + 1000, false));
+  EXPECT_GT(fresh.result().score, 0.5);
+  EXPECT_LE(fresh.result().score, 0.7);
+  EXPECT_FALSE(fresh.result().flagged);
+}
+
+TEST(ValidityFusion, OldEvidenceDecays) {
+  // Three bad passes ten days ago (five half-lives), then one good pass today.
+  const std::vector<MismatchReport> old_bad = {scripted_report("a1", "robot-a", kT0Ms, true),
+                                               scripted_report("b1", "robot-b", kT0Ms + 1000, true),
+                                               scripted_report("a2", "robot-a", kT0Ms + 2000, true)};
+  std::vector<MismatchReport> later = old_bad;
+  later.push_back(scripted_report("g1", "robot-c", kT0Ms + 10 * kDayMs, false));
+  const auto decayed = fuse(later);
+  EXPECT_FALSE(decayed.flagged);
+  EXPECT_GT(decayed.score, 0.9);
+  const double q = (1.0 / 1.04) * (1000.0 / 1050.0);
+  EXPECT_NEAR(decayed.weight, q * (1.0 + 3.0 / 32.0), 1e-3);
+
+  // The same good pass on the same day as the bad ones does not clear it.
+  std::vector<MismatchReport> same_day = old_bad;
+  same_day.push_back(scripted_report("g1", "robot-c", kT0Ms + 3000, false));
+  const auto fresh = fuse(same_day);
+  EXPECT_TRUE(fresh.flagged);
+  EXPECT_LT(fresh.score, 0.5);
+
+  // Ages are relative to the tile's newest report, not the wall clock: the
+  // same sequence shifted by a year scores the same.
+  std::vector<MismatchReport> shifted = later;
+  for (auto& r : shifted) r.observed_unix_ms += 365 * kDayMs;
+  EXPECT_DOUBLE_EQ(fuse(shifted).score, decayed.score);
+}
+
+TEST(ValidityFusion, LowQualityReportsBarelyMoveTheScore) {
+  std::vector<MismatchReport> lost;
+  for (int i = 0; i < 5; ++i) {
+    MismatchReport r = scripted_report("l" + std::to_string(i), "robot-lost", kT0Ms + i * 1000, true);
+    r.pose_std_m = 2.0;  // a robot that does not know where it is
+    lost.push_back(r);
+  }
+  const auto r = fuse(lost);
+  EXPECT_FALSE(r.flagged);
+  EXPECT_GT(r.score, 0.9);
+  EXPECT_EQ(r.reports_low_quality, 5u);
+
+  std::vector<MismatchReport> glimpses;
+  for (int i = 0; i < 5; ++i) {
+    MismatchReport g = scripted_report("p" + std::to_string(i), "robot-a", kT0Ms + i * 1000, true);
+    g.points_in_tile = 2;  // a corner of the tile in view
+    glimpses.push_back(g);
+  }
+  const auto gl = fuse(glimpses);
+  EXPECT_FALSE(gl.flagged);
+  EXPECT_GT(gl.score, 0.75);
+  EXPECT_EQ(gl.points, 0u);  // none counted toward the minimum of evidence
+}
+
+TEST(ValidityFusion, MinimumEvidenceGatesTheFlag) {
+  ValidityFusionSettings s;
+  s.min_reports = 4;
+  std::vector<MismatchReport> reports;
+  for (int i = 0; i < 3; ++i) reports.push_back(scripted_report("b" + std::to_string(i), "robot-a", kT0Ms + i, true));
+  const auto three = fuse(reports, kHeadV1, s);
+  EXPECT_LT(three.score, 0.5);
+  EXPECT_FALSE(three.flagged);  // score low enough, evidence not yet
+  reports.push_back(scripted_report("b3", "robot-b", kT0Ms + 10, true));
+  EXPECT_TRUE(fuse(reports, kHeadV1, s).flagged);
+
+  ValidityFusionSettings points;
+  points.min_points = 2500;
+  EXPECT_FALSE(fuse({reports[0], reports[1]}, kHeadV1, points).flagged);  // 2000 points
+  EXPECT_TRUE(fuse({reports[0], reports[1], reports[2]}, kHeadV1, points).flagged);
+}
+
+TEST(ValidityFusion, ReportsForASupersededVersionAreIgnored) {
+  const TileHeadRef v2{2, kT0Ms + kDayMs};
+  std::vector<MismatchReport> reports;
+  for (int i = 0; i < 4; ++i) {
+    reports.push_back(scripted_report("old" + std::to_string(i), i % 2 ? "robot-a" : "robot-b", kT0Ms + i, true,
+                                      {1, 1}, /*tile_version=*/1));
+  }
+  EXPECT_TRUE(fuse(reports, kHeadV1).flagged);
+  const auto repaired = fuse(reports, v2);
+  EXPECT_FALSE(repaired.flagged);
+  EXPECT_DOUBLE_EQ(repaired.score, 1.0);
+  EXPECT_EQ(repaired.reports_counted, 0u);
+  EXPECT_EQ(repaired.reports_other_version, 4u);
+
+  // Reports against a newer (proposed) version do not judge the head either.
+  EXPECT_FALSE(report_is_for_head(scripted_report("p", "r", kT0Ms, true, {1, 1}, 3), v2));
+
+  // Unknown version (0): counted only if received after the head was created.
+  MismatchReport before = scripted_report("u1", "robot-a", kT0Ms, true, {1, 1}, 0);
+  before.received_unix_ms = v2.created_unix_ms - 1;
+  MismatchReport after = before;
+  after.received_unix_ms = v2.created_unix_ms;
+  EXPECT_FALSE(report_is_for_head(before, v2));
+  EXPECT_TRUE(report_is_for_head(after, v2));
+  EXPECT_TRUE(report_is_for_head(before, TileHeadRef{0, 0}));  // a tile not in the map
+}
+
+TEST(ValidityFusion, TheScoreDoesNotDependOnUploadOrder) {
+  std::vector<MismatchReport> reports;
+  for (int i = 0; i < 12; ++i) {
+    reports.push_back(scripted_report("r" + std::to_string(i), i % 3 ? "robot-a" : "robot-b",
+                                      kT0Ms + (i * 7919 % 13) * 3'600'000, i % 4 != 0));
+  }
+  const auto sorted = fuse(reports);
+  std::mt19937 rng(3);
+  for (int trial = 0; trial < 5; ++trial) {
+    std::shuffle(reports.begin(), reports.end(), rng);
+    const auto again = fuse(reports);
+    EXPECT_NEAR(again.score, sorted.score, 1e-12);
+    EXPECT_EQ(again.flagged, sorted.flagged);
+    EXPECT_EQ(again.flagged_by_report_id, sorted.flagged_by_report_id);
+    // The accumulator fed out of order ends at the same score too.
+    TileValidityAccumulator acc(kHeadV1, {});
+    for (const auto& r : reports) acc.add(r);
+    EXPECT_NEAR(acc.result().score, sorted.score, 1e-12);
+  }
+}
+
+TEST(ValidityFusion, NoReportsMeansIntact) {
+  const auto r = fuse({});
+  EXPECT_DOUBLE_EQ(r.score, 1.0);
+  EXPECT_FALSE(r.flagged);
+  EXPECT_EQ(r.reports_total, 0u);
+}
+
+}  // namespace
+}  // namespace fleetmap

@@ -1,0 +1,214 @@
+// The replay gate and the commit path, end to end on a synthetic street:
+// a tile rebuilt from well-aligned sweeps passes validation and is
+// published; one rebuilt from misaligned sweeps fails (seam step, held-out
+// fit) and stays proposed; a commit on a stale head is refused, and retried
+// on the new head when allowed.
+#include <cstdlib>
+#include <filesystem>
+#include <map>
+#include <memory>
+
+#include <gtest/gtest.h>
+
+#include "mapserver/tile_grid.hpp"
+#include "mapserver/tile_source.hpp"
+#include "repair/repair_commit.hpp"
+#include "repair/repair_gate.hpp"
+#include "repair/repair_validation.hpp"
+#include "storage/open_store.hpp"
+#include "storage/tile_codec.hpp"
+#include "tests/repair/repair_test_scene.hpp"
+
+namespace fleetmap {
+namespace {
+
+using repair_test::SceneBox;
+
+constexpr double kTile = 20.0;
+
+// The street of repair_test_scene.hpp moved to run along y = 10, inside row iy = 0.
+std::vector<SceneBox> scene() {
+  auto s = repair_test::street_scene(60.0);
+  for (SceneBox& b : s) {
+    b.min_m.y() += 10.0;
+    b.max_m.y() += 10.0;
+  }
+  return s;
+}
+
+TileCloud tile_from(const std::vector<Eigen::Vector3d>& pts_map, TileKey key, const Eigen::Isometry3d& distortion) {
+  TileCloud c;
+  c.key = key;
+  for (const Eigen::Vector3d& p : pts_map) {
+    const Eigen::Vector3d q = distortion * p - Eigen::Vector3d(key.ix * kTile, key.iy * kTile, 0.0);
+    if (q.x() < 0 || q.y() < 0 || q.x() >= kTile || q.y() >= kTile) continue;
+    c.points.push_back({static_cast<float>(q.x()), static_cast<float>(q.y()), static_cast<float>(q.z()), 0.0f});
+  }
+  return c;
+}
+
+class MemoryTileSource final : public TileSource {
+ public:
+  MemoryTileSource() { map_.tile_size_m = kTile; }
+  void put(const TileCloud& c) {
+    auto t = std::make_shared<LoadedTile>();
+    t->cloud = c;
+    t->info.key = c.key;
+    t->info.version = 1;
+    tiles_[c.key] = t;
+  }
+  const MapInfo& map() const override { return map_; }
+  Result<std::shared_ptr<const LoadedTile>> fetch(TileKey key) override {
+    auto it = tiles_.find(key);
+    if (it == tiles_.end()) return NotFound("no tile");
+    return std::shared_ptr<const LoadedTile>(it->second);
+  }
+  Result<std::vector<TileKey>> keys_in(const TileKeyRange& r) override {
+    std::vector<TileKey> out;
+    for (const auto& [k, t] : tiles_) {
+      if (k.ix >= r.min.ix && k.ix <= r.max.ix && k.iy >= r.min.iy && k.iy <= r.max.iy) out.push_back(k);
+    }
+    return out;
+  }
+
+ private:
+  MapInfo map_;
+  std::map<TileKey, std::shared_ptr<LoadedTile>> tiles_;
+};
+
+struct Fixture {
+  TileGrid grid = TileGrid::create(kTile).value();
+  MemoryTileSource source;
+  std::vector<Eigen::Vector3d> surface;
+  const TileKey broken{1, 0};
+  Fixture() {
+    surface = repair_test::sample_surfaces(scene(), 0.1, {0.0, 0.0}, {60.0, 20.0});
+    for (int ix : {0, 1, 2}) source.put(tile_from(surface, {ix, 0}, Eigen::Isometry3d::Identity()));
+  }
+  // A rebuild whose sweeps were all off by `error` (graph poses and tile alike).
+  Result<RepairValidation> validate(const Eigen::Isometry3d& error, std::map<TileKey, TileCloud>& rebuilt) {
+    rebuilt.clear();
+    rebuilt[broken] = tile_from(surface, broken, error);
+    std::vector<HeldOutSweep> heldout;
+    for (double x : {24.0, 28.0, 32.0, 36.0}) {
+      const Eigen::Isometry3d T = repair_test::pose_xyz_yaw(x, 10.0, 1.5, 0.1);
+      HeldOutSweep h;
+      h.T_map_lidar = error * T;
+      for (const Eigen::Vector3d& p : repair_test::cast_sweep(scene(), T, 0.5)) h.points_lidar.push_back(p.cast<float>());
+      heldout.push_back(std::move(h));
+    }
+    return validate_repair(rebuilt, heldout, source, grid, {broken});
+  }
+};
+
+TEST(RepairGate, PublishesAGoodRebuildAndRejectsAMisalignedOne) {
+  Fixture f;
+  std::map<TileKey, TileCloud> rebuilt;
+  auto good = f.validate(Eigen::Isometry3d::Identity(), rebuilt);
+  ASSERT_TRUE(good.ok()) << good.status().to_string();
+  const TileValidation& gv = good->tiles.at(f.broken);
+  const GateDecision g = judge_repair(good->heldout, gv);
+  EXPECT_TRUE(g.publish) << (g.reasons.empty() ? "" : g.reasons.front());
+  EXPECT_LT(good->heldout.median_residual_m, 0.03);
+  EXPECT_LT(gv.seam_step_m, 0.01);
+  EXPECT_EQ(gv.seams.size(), 2u);  // (0,0) and (2,0)
+
+  // Sweeps misaligned by 25 cm and 1 degree (a LOAM stretch without anchors).
+  Eigen::Isometry3d error = repair_test::pose_xyz_yaw(0.25, -0.2, 0.05, 0.0175);
+  error = Eigen::Translation3d(30.0, 10.0, 0.0) * error * Eigen::Translation3d(-30.0, -10.0, 0.0);
+  auto bad = f.validate(error, rebuilt);
+  ASSERT_TRUE(bad.ok()) << bad.status().to_string();
+  const TileValidation& bv = bad->tiles.at(f.broken);
+  const GateDecision b = judge_repair(bad->heldout, bv);
+  EXPECT_FALSE(b.publish);
+  EXPECT_GT(bv.seam_step_m, 0.05);
+  EXPECT_FALSE(b.reasons.empty());
+}
+
+TEST(RepairGate, RefusesATileWithoutEvidence) {
+  HeldOutFigures h;
+  TileValidation v;
+  v.points = 5000;
+  const GateDecision d = judge_repair(h, v);
+  EXPECT_FALSE(d.publish);
+  EXPECT_GE(d.reasons.size(), 2u);
+}
+
+class TempDb {
+ public:
+  TempDb() {
+    std::string tmpl = (std::filesystem::temp_directory_path() / "fleetmap_repair_XXXXXX").string();
+    dir_ = mkdtemp(tmpl.data());
+  }
+  ~TempDb() { std::filesystem::remove_all(dir_); }
+  std::string path() const { return dir_ + "/map.db"; }
+
+ private:
+  std::string dir_;
+};
+
+TEST(RepairCommit, ProposesPublishesAndHandlesConflicts) {
+  TempDb db;
+  auto opened = open_store(db.path());
+  ASSERT_TRUE(opened.ok()) << opened.status().to_string();
+  TileStore& store = **opened;
+  MapInfo info;
+  info.name = "t";
+  auto map = store.create_map(info);
+  ASSERT_TRUE(map.ok());
+  const TileKey key{1, 0};
+  TileCloud survey;
+  survey.key = key;
+  survey.points = {{1, 1, 1, 0}, {2, 2, 2, 0}};
+  CommitRequest c;
+  c.key = key;
+  c.blob = encode_tile(survey).value();
+  c.point_count = 2;
+  c.author = "survey";
+  ASSERT_TRUE(store.commit(map->id, c).ok());  // v1, published
+
+  RepairCommitRequest r;
+  r.key = key;
+  r.cloud.points = {{3, 3, 3, 0}, {4, 4, 4, 0}, {5, 5, 5, 0}};
+  r.based_on_version = 1;
+  r.author = "operator-anna";
+  r.evidence_json = R"({"seam_step_m": 0.01})";
+  r.publish = true;
+  auto good = commit_repair(store, map->id, r);
+  ASSERT_TRUE(good.ok()) << good.status().to_string();
+  ASSERT_TRUE(good->published.has_value());
+  EXPECT_EQ(store.head(map->id, key)->version, 2);
+  EXPECT_EQ(store.head(map->id, key)->source, VersionSource::kRepair);
+  EXPECT_NE(good->proposed.evidence_json.find("seam_step_m"), std::string::npos);
+
+  // A failed gate: proposed, the head stays.
+  r.based_on_version = 2;
+  r.publish = false;
+  auto held = commit_repair(store, map->id, r);
+  ASSERT_TRUE(held.ok());
+  EXPECT_FALSE(held->published.has_value());
+  EXPECT_EQ(held->proposed.state, VersionState::kProposed);
+  EXPECT_EQ(store.head(map->id, key)->version, 2);
+
+  // Stale base (the head moved to v2 since the repair read v1): refused...
+  r.based_on_version = 1;
+  r.publish = true;
+  r.max_retries = 0;
+  auto refused = commit_repair(store, map->id, r);
+  EXPECT_EQ(refused.status().code(), StatusCode::kAborted);
+  // ...or retried on the new head.
+  r.max_retries = 1;
+  auto retried = commit_repair(store, map->id, r);
+  ASSERT_TRUE(retried.ok()) << retried.status().to_string();
+  EXPECT_EQ(retried->conflict_retries, 1);
+  ASSERT_TRUE(retried->replaced_version.has_value());
+  EXPECT_EQ(*retried->replaced_version, 2);
+  EXPECT_TRUE(retried->published.has_value());
+  EXPECT_NE(retried->proposed.evidence_json.find("\"conflict_retries\":1"), std::string::npos);
+
+  r.evidence_json = "[1,2]";
+  EXPECT_EQ(commit_repair(store, map->id, r).status().code(), StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace fleetmap

@@ -1,0 +1,428 @@
+// fleetmap repair: rebuilds flagged tiles from a recording and commits them
+// as gated, versioned changes (issue 6, "Repair").
+//
+//   fleetmap repair --dataset DIR --db MAP.db --trajectory TRAJ.csv
+//                   [--tiles IX,IY;IX,IY | --flagged] [--no-publish] [--dry-run]
+//                   [--author NAME] [--evaluate-against DIR/truth/current_scene.pcd] [--json]
+//
+// For every stretch of the drive that saw the tiles (repair/repair_scan_selection.hpp)
+// it runs LOAM anchored on the valid map, fuses the sweeps with free-space
+// carving (repair/tile_rebuild.hpp), validates the result on held-out sweeps
+// and at the seams (repair/repair_validation.hpp), commits each tile as a
+// proposed version and publishes it when the gate passes (repair/repair_gate.hpp,
+// repair/repair_commit.hpp). --evaluate-against measures each rebuilt tile
+// against a reference cloud of the world as it is (the simulator's truth).
+//
+// fleetmap eval-tiles: localization error inside given tiles against the
+// rest of the route (the "second pass" check after a repair).
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <set>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "localizer/trajectory_evaluation.hpp"
+#include "localizer/trajectory_io.hpp"
+#include "mapserver/pcd_stream_reader.hpp"
+#include "mapserver/store_tile_source.hpp"
+#include "repair/cloud_accuracy.hpp"
+#include "repair/repair_commit.hpp"
+#include "repair/repair_gate.hpp"
+#include "repair/repair_scan_selection.hpp"
+#include "repair/repair_validation.hpp"
+#include "repair/tile_rebuild.hpp"
+#include "tools/cli_args.hpp"
+#include "tools/commands.hpp"
+#include "tools/dataset/dataset_reader.hpp"
+#include "tools/loam_replay.hpp"
+
+namespace fleetmap::tools {
+namespace {
+
+struct RepairOptions {
+  std::string dataset;
+  std::string db;
+  std::string map = "default";
+  std::string trajectory;
+  std::string tiles;  // "ix,iy;ix,iy"
+  bool flagged = false;
+  bool no_publish = false;
+  bool dry_run = false;
+  std::string author = "repair";
+  std::string evaluate_against;
+  bool json = false;
+  int max_retries = 1;
+};
+
+Result<std::vector<TileKey>> parse_tile_list(const std::string& text) {
+  std::vector<TileKey> keys;
+  std::size_t start = 0;
+  while (start < text.size()) {
+    const std::size_t end = std::min(text.find(';', start), text.size());
+    if (end > start) {
+      FLEETMAP_ASSIGN_OR_RETURN(TileKey key, parse_tile_key(text.substr(start, end - start)));
+      keys.push_back(key);
+    }
+    start = end + 1;
+  }
+  std::sort(keys.begin(), keys.end());
+  keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
+  if (keys.empty()) return InvalidArgument("--tiles names no tile");
+  return keys;
+}
+
+Result<std::vector<Eigen::Vector3d>> read_cloud(const std::string& path) {
+  FLEETMAP_ASSIGN_OR_RETURN(auto reader, PcdStreamReader::open(path));
+  std::vector<Eigen::Vector3d> pts;
+  std::vector<SourcePoint> buf(1 << 16);
+  while (true) {
+    FLEETMAP_ASSIGN_OR_RETURN(std::size_t n, reader->read(buf.data(), buf.size()));
+    if (n == 0) break;
+    for (std::size_t i = 0; i < n; ++i) pts.emplace_back(buf[i].x, buf[i].y, buf[i].z);
+  }
+  return pts;
+}
+
+std::string key_string(TileKey k) { return std::to_string(k.ix) + "," + std::to_string(k.iy); }
+
+nlohmann::json validation_json(const HeldOutFigures& h, const TileValidation& v, const GateDecision& g) {
+  nlohmann::json seams = nlohmann::json::array();
+  for (const SeamFigures& s : v.seams) {
+    seams.push_back({{"neighbour", {s.neighbour.ix, s.neighbour.iy}},
+                     {"points", s.points},
+                     {"median_abs_m", s.median_abs_m},
+                     {"mean_abs_m", s.mean_abs_m},
+                     {"mean_signed_m", s.mean_signed_m}});
+  }
+  return {{"points", v.points},
+          {"heldout",
+           {{"sweeps", h.sweeps},
+            {"converged", h.converged},
+            {"median_residual_m", h.median_residual_m},
+            {"max_residual_m", h.max_residual_m},
+            {"median_residual_rad", h.median_residual_rad},
+            {"tile_points", v.rebuilt_fit.points},
+            {"tile_inlier_fraction", v.rebuilt_fit.inlier_fraction()},
+            {"surroundings_inlier_fraction", v.neighbour_fit.inlier_fraction()}}},
+          {"seam_step_m", v.seam_step_m},
+          {"seam_points", v.seam_points},
+          {"seams", seams},
+          {"gate", {{"publish", g.publish}, {"reasons", g.reasons}, {"notes", g.notes}}}};
+}
+
+Status run_repair(const RepairOptions& o) {
+  if (o.tiles.empty() == !o.flagged) return InvalidArgument("give --tiles IX,IY;... or --flagged (one of them)");
+  FLEETMAP_ASSIGN_OR_RETURN(auto reader, dataset::DatasetReader::open(o.dataset));
+  const dataset::DatasetMetadata& meta = reader.metadata();
+  FLEETMAP_ASSIGN_OR_RETURN(auto opened, open_store_uri(o.db, /*create=*/false));
+  std::shared_ptr<TileStore> store = std::move(opened);
+  FLEETMAP_ASSIGN_OR_RETURN(auto source, StoreTileSource::open(store, o.map));
+  const MapInfo map = source->map();
+  FLEETMAP_ASSIGN_OR_RETURN(TileGrid grid, TileGrid::create(map.tile_size_m));
+  FLEETMAP_ASSIGN_OR_RETURN(Trajectory trajectory, read_trajectory(o.trajectory));
+  if (trajectory.poses.empty()) return InvalidArgument(o.trajectory + " has no poses");
+
+  // What to repair, and what is not valid map (never an anchor or a neighbour).
+  std::vector<TileKey> requested;
+  std::set<TileKey> excluded;
+  FLEETMAP_ASSIGN_OR_RETURN(auto flagged, store->list_validity(map.id, /*flagged_only=*/true));
+  for (const TileValidity& v : flagged) excluded.insert(v.key);
+  if (o.flagged) {
+    for (const TileValidity& v : flagged) requested.push_back(v.key);
+    if (requested.empty()) return FailedPrecondition("map '" + map.name + "' has no flagged tile");
+  } else {
+    FLEETMAP_ASSIGN_OR_RETURN(requested, parse_tile_list(o.tiles));
+  }
+  excluded.insert(requested.begin(), requested.end());
+
+  std::optional<std::vector<Eigen::Vector3d>> reference;
+  if (!o.evaluate_against.empty()) {
+    FLEETMAP_ASSIGN_OR_RETURN(reference, read_cloud(o.evaluate_against));
+  }
+
+  RepairSweepSource sweeps;
+  for (const auto& e : reader.scans().index()) sweeps.stamps_s.push_back(e.stamp_s);
+  std::string scratch;
+  const dataset::ScanFileReader& scans = reader.scans();
+  sweeps.read = [&](std::size_t i, LidarScan& out) { return scans.read(i, &out, &scratch); };
+  sweeps.imu = &reader.imu();
+  sweeps.sweep_period_s = meta.lidar.sweep_period_s;
+  sweeps.T_base_lidar = meta.lidar_to_base.as_isometry();
+  sweeps.T_base_imu = meta.imu_to_base.as_isometry();
+  FLEETMAP_ASSIGN_OR_RETURN(sweeps.ring_model,
+                            RingModel::create(meta.lidar.elevations_deg, meta.lidar.azimuth_resolution_deg));
+
+  FLEETMAP_ASSIGN_OR_RETURN(auto stretches, select_repair_scans(sweeps.stamps_s, trajectory.poses, grid, requested));
+  if (stretches.empty()) return FailedPrecondition("no sweep of the trajectory saw the requested tiles");
+
+  TileRebuildSettings rebuild_settings;
+  // LOAM fed exactly as `fleetmap localize --method loam` feeds it.
+  apply_lidar_description(lidar_description_from_metadata(meta), rebuild_settings.loam);
+  RepairValidationSettings validation_settings;
+  RepairGateSettings gate_settings;
+  nlohmann::json report = {{"map", map.name}, {"stretches", nlohmann::json::array()}};
+  std::set<TileKey> done;
+  std::size_t published = 0, proposed = 0;
+  for (const RepairStretch& stretch : stretches) {
+    std::vector<TileKey> tiles;
+    for (const TileKey& k : stretch.tiles_seen) {
+      if (!done.count(k)) tiles.push_back(k);
+    }
+    if (tiles.empty()) continue;  // a later pass over tiles already rebuilt
+    // The heads being replaced, read before the rebuild (optimistic concurrency).
+    std::map<TileKey, std::optional<std::int64_t>> heads;
+    for (const TileKey& k : tiles) {
+      auto h = store->head(map.id, k);
+      if (h.ok()) {
+        heads[k] = h->version;
+      } else if (h.status().code() == StatusCode::kNotFound) {
+        heads[k] = std::nullopt;
+      } else {
+        return h.status();
+      }
+    }
+    auto rebuilt = rebuild_tiles(sweeps, trajectory.poses, *source, grid, stretch, tiles, excluded, rebuild_settings);
+    nlohmann::json sj = {{"first_scan", stretch.first_scan},
+                         {"last_scan", stretch.last_scan},
+                         {"t_begin_s", sweeps.stamps_s[stretch.first_scan]},
+                         {"t_end_s", sweeps.stamps_s[stretch.last_scan]},
+                         {"tiles", nlohmann::json::array()}};
+    if (!rebuilt.ok()) {
+      sj["error"] = rebuilt.status().to_string();
+      report["stretches"].push_back(sj);
+      if (!o.json) std::fprintf(stderr, "fleetmap repair: stretch skipped: %s\n", rebuilt.status().to_string().c_str());
+      continue;
+    }
+    const TileRebuildStats& st = rebuilt->stats;
+    sj["rebuild"] = {{"sweeps", st.sweeps},
+                     {"loam_sweeps", st.loam_sweeps},
+                     {"loam_skipped", st.loam_skipped},
+                     {"loam_rejected", st.loam_rejected},
+                     {"loam_restarts", st.loam_restarts},
+                     {"first_skip_reason", st.first_skip_reason},
+                     {"anchored_both_sides", st.anchored_both_sides},
+                     {"anchors", st.anchors},
+                     {"anchor_attempts", st.anchor_attempts},
+                     {"anchors_before_view", st.anchors_before_view},
+                     {"anchors_after_view", st.anchors_after_view},
+                     {"fused_sweeps", st.fused_sweeps},
+                     {"heldout_sweeps", rebuilt->heldout.size()},
+                     {"graph_iterations", st.graph.iterations},
+                     {"graph_cost", {st.graph.initial_cost, st.graph.final_cost}},
+                     {"max_correction_m", st.max_correction_m},
+                     {"max_localizer_offset_m", st.max_localizer_offset_m},
+                     {"ms", {{"loam", st.loam_ms}, {"anchors", st.anchor_ms}, {"graph", st.graph_ms},
+                             {"fusion", st.fusion_ms}}}};
+    FLEETMAP_ASSIGN_OR_RETURN(RepairValidation validation,
+                              validate_repair(rebuilt->clouds, rebuilt->heldout, *source, grid, excluded,
+                                              validation_settings));
+    for (const TileKey& k : tiles) {
+      done.insert(k);
+      const TileCloud& cloud = rebuilt->clouds.at(k);
+      const TileValidation& tv = validation.tiles.at(k);
+      const GateDecision gate = judge_repair(validation.heldout, tv, gate_settings);
+      nlohmann::json tj = validation_json(validation.heldout, tv, gate);
+      tj["key"] = {k.ix, k.iy};
+      if (reference && !cloud.points.empty()) {
+        auto acc = measure_cloud_accuracy(cloud, grid, *reference);
+        if (acc.ok()) {
+          tj["truth"] = {{"mean_m", acc->mean_m}, {"median_m", acc->median_m}, {"p90_m", acc->p90_m},
+                         {"completeness", acc->completeness}, {"reference_points", acc->reference_points}};
+        } else {
+          tj["truth"] = {{"error", acc.status().to_string()}};
+        }
+      }
+      if (!o.dry_run && !cloud.points.empty()) {
+        nlohmann::json evidence = tj;
+        evidence["rebuild"] = sj["rebuild"];
+        evidence["trajectory"] = o.trajectory;
+        evidence["dataset"] = o.dataset;
+        RepairCommitRequest req;
+        req.key = k;
+        req.cloud = cloud;
+        req.based_on_version = heads[k];
+        req.author = o.author;
+        req.message = std::string("repair from ") + o.dataset + (gate.publish ? " (gate passed)" : " (gate failed)");
+        req.evidence_json = evidence.dump();
+        req.publish = gate.publish && !o.no_publish;
+        req.max_retries = o.max_retries;
+        req.codec.quantization_m = map.quantization_m;
+        FLEETMAP_ASSIGN_OR_RETURN(RepairCommitOutcome c, commit_repair(*store, map.id, req));
+        tj["commit"] = {{"version", c.proposed.version},
+                        {"replaced_version", c.replaced_version ? nlohmann::json(*c.replaced_version) : nlohmann::json()},
+                        {"conflict_retries", c.conflict_retries},
+                        {"state", c.published ? "published" : "proposed"},
+                        {"revision", c.published && c.published->revision ? nlohmann::json(*c.published->revision)
+                                                                          : nlohmann::json()},
+                        {"publish_error", c.publish_error}};
+        (c.published ? published : proposed) += 1;
+      }
+      sj["tiles"].push_back(tj);
+      if (!o.json) {
+        std::printf("tile %-8s %6zu pts  held-out %zu/%zu res %.3f m  fit %.3f vs %.3f  seam %.3f m (%zu pts)",
+                    key_string(k).c_str(), cloud.points.size(), validation.heldout.converged,
+                    validation.heldout.sweeps, validation.heldout.median_residual_m,
+                    tv.rebuilt_fit.inlier_fraction(), tv.neighbour_fit.inlier_fraction(), tv.seam_step_m,
+                    tv.seam_points);
+        if (tj.contains("truth") && tj["truth"].contains("mean_m")) {
+          std::printf("  truth mean %.3f m compl %.2f", tj["truth"]["mean_m"].get<double>(),
+                      tj["truth"]["completeness"].get<double>());
+        }
+        std::printf("  -> %s", gate.publish ? "gate passed" : "gate failed");
+        if (tj.contains("commit")) {
+          std::printf(", v%lld %s", static_cast<long long>(tj["commit"]["version"].get<std::int64_t>()),
+                      tj["commit"]["state"].get<std::string>().c_str());
+        }
+        std::printf("\n");
+        for (const std::string& r : gate.reasons) std::printf("    reason: %s\n", r.c_str());
+      }
+    }
+    report["stretches"].push_back(sj);
+    if (!o.json) {
+      std::printf("stretch scans %zu..%zu (%.1f..%.1f s): %zu LOAM sweeps, %zu anchors (%zu before, %zu after), "
+                  "%zu fused, %zu held out; graph moved poses up to %.2f m (%.2f m from the localizer)\n",
+                  stretch.first_scan, stretch.last_scan, sweeps.stamps_s[stretch.first_scan],
+                  sweeps.stamps_s[stretch.last_scan], st.loam_sweeps, st.anchors, st.anchors_before_view,
+                  st.anchors_after_view, st.fused_sweeps, rebuilt->heldout.size(), st.max_correction_m,
+                  st.max_localizer_offset_m);
+      std::printf("  LOAM: %zu refused, %zu steps rejected against the localizer, %zu restarts; graph anchored %s\n",
+                  st.loam_skipped, st.loam_rejected, st.loam_restarts,
+                  st.anchored_both_sides ? "on NDT at both ends" : "to the localizer only (NDT anchors one-sided)");
+      if (!st.first_skip_reason.empty()) std::printf("  first refusal: %s\n", st.first_skip_reason.c_str());
+    }
+  }
+  report["published"] = published;
+  report["proposed"] = proposed;
+  if (o.json) {
+    std::cout << report.dump(2) << "\n";
+  } else {
+    std::printf("%zu tiles published, %zu left proposed for an operator%s\n", published, proposed,
+                o.dry_run ? " (dry run: nothing committed)" : "");
+  }
+  return Status::Ok();
+}
+
+// Localization error inside the given tiles vs everywhere else.
+struct EvalTilesOptions {
+  std::string dataset;
+  std::string trajectory;
+  std::string tiles;
+  std::string exclude;  // tiles counted in neither group (e.g. other broken ones)
+  double skip_initial_s = 10.0;
+  double tile_size_m = 20.0;
+  bool json = false;
+};
+
+Status run_eval_tiles(const EvalTilesOptions& o) {
+  FLEETMAP_ASSIGN_OR_RETURN(auto reader, dataset::DatasetReader::open(o.dataset));
+  if (reader.ground_truth().empty()) return FailedPrecondition(o.dataset + " has no ground truth");
+  FLEETMAP_ASSIGN_OR_RETURN(Trajectory trajectory, read_trajectory(o.trajectory));
+  FLEETMAP_ASSIGN_OR_RETURN(std::vector<TileKey> inside_keys, parse_tile_list(o.tiles));
+  std::set<TileKey> inside(inside_keys.begin(), inside_keys.end()), excluded;
+  if (!o.exclude.empty()) {
+    FLEETMAP_ASSIGN_OR_RETURN(auto ex, parse_tile_list(o.exclude));
+    excluded.insert(ex.begin(), ex.end());
+  }
+  // Tiles only label where the robot truly was.
+  FLEETMAP_ASSIGN_OR_RETURN(TileGrid grid, TileGrid::create(o.tile_size_m));
+  struct Acc {
+    std::size_t n = 0;
+    double sx = 0, sy = 0, sxx = 0, syy = 0, max_h = 0;
+  } in, out;
+  const double t0 = trajectory.poses.empty() ? 0.0 : trajectory.poses.front().stamp_s;
+  for (const PoseEstimate& e : trajectory.poses) {
+    if (e.stamp_s < t0 + o.skip_initial_s) continue;
+    PoseStamped truth;
+    if (!interpolate_truth(reader.ground_truth(), e.stamp_s, 0.1, truth)) continue;
+    const auto key = grid.key_of(truth.position_m.x(), truth.position_m.y());
+    if (!key || excluded.count(*key)) continue;
+    Acc& a = inside.count(*key) ? in : out;
+    const double ex = e.position_m.x() - truth.position_m.x();
+    const double ey = e.position_m.y() - truth.position_m.y();
+    ++a.n;
+    a.sx += ex;
+    a.sy += ey;
+    a.sxx += ex * ex;
+    a.syy += ey * ey;
+    a.max_h = std::max(a.max_h, std::hypot(ex, ey));
+  }
+  auto figures = [](const Acc& a) {
+    if (a.n == 0) return nlohmann::json{{"poses", 0}};
+    const double n = static_cast<double>(a.n);
+    const double vx = std::max(0.0, a.sxx / n - (a.sx / n) * (a.sx / n));
+    const double vy = std::max(0.0, a.syy / n - (a.sy / n) * (a.sy / n));
+    return nlohmann::json{{"poses", a.n},
+                          {"sigma_h_m", std::sqrt(vx + vy)},
+                          {"rmse_h_m", std::sqrt((a.sxx + a.syy) / n)},
+                          {"bias_m", {a.sx / n, a.sy / n}},
+                          {"max_h_m", a.max_h}};
+  };
+  nlohmann::json j = {{"trajectory", o.trajectory}, {"inside", figures(in)}, {"intact", figures(out)}};
+  if (in.n > 0 && out.n > 0) {
+    j["sigma_ratio"] = j["inside"]["sigma_h_m"].get<double>() / j["intact"]["sigma_h_m"].get<double>();
+  }
+  if (o.json) {
+    std::cout << j.dump(2) << "\n";
+    return Status::Ok();
+  }
+  for (const char* name : {"inside", "intact"}) {
+    const auto& f = j[name];
+    if (f["poses"].get<std::size_t>() == 0) {
+      std::printf("%-7s no poses\n", name);
+      continue;
+    }
+    std::printf("%-7s %6zu poses  sigma_h %.3f m  rmse_h %.3f m  max %.3f m\n", name, f["poses"].get<std::size_t>(),
+                f["sigma_h_m"].get<double>(), f["rmse_h_m"].get<double>(), f["max_h_m"].get<double>());
+  }
+  if (j.contains("sigma_ratio")) std::printf("sigma inside / intact = %.3f\n", j["sigma_ratio"].get<double>());
+  return Status::Ok();
+}
+
+}  // namespace
+
+void add_repair_command(CLI::App& app, CommandContext& ctx) {
+  auto o = std::make_shared<RepairOptions>();
+  CLI::App* cmd = app.add_subcommand("repair", "Rebuild flagged tiles from a recording and commit them (gated)");
+  cmd->add_option("--dataset", o->dataset, "Dataset directory with the sweeps")->required();
+  cmd->add_option("--db", o->db, "Map database")->required();
+  cmd->add_option("--map", o->map, "Map name")->capture_default_str();
+  cmd->add_option("--trajectory", o->trajectory, "The localizer's trajectory of the same run (fleetmap CSV)")
+      ->required();
+  cmd->add_option("--tiles", o->tiles, "Tiles to rebuild: IX,IY[;IX,IY...]");
+  cmd->add_flag("--flagged", o->flagged, "Rebuild every tile the validity model flagged");
+  cmd->add_flag("--no-publish", o->no_publish, "Commit as proposed only, even when the gate passes");
+  cmd->add_flag("--dry-run", o->dry_run, "Rebuild and validate, commit nothing");
+  cmd->add_option("--author", o->author, "Author recorded in the versions (the operator or robot token name)")
+      ->capture_default_str();
+  cmd->add_option("--retries", o->max_retries, "Retries on the new head when a commit conflicts")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--evaluate-against", o->evaluate_against,
+                  "Reference cloud of the world as it is (e.g. DATASET/truth/current_scene.pcd): accuracy per tile");
+  cmd->add_flag("--json", o->json, "Print the report as JSON");
+  cmd->callback([o, &ctx] {
+    const Status s = run_repair(*o);
+    if (!s.ok()) ctx.exit_code = report_failure("repair", s);
+  });
+
+  auto e = std::make_shared<EvalTilesOptions>();
+  CLI::App* ev = app.add_subcommand("eval-tiles", "Localization error inside given tiles vs the rest of the route");
+  ev->add_option("--dataset", e->dataset, "Dataset directory (its ground truth)")->required();
+  ev->add_option("--trajectory", e->trajectory, "Trajectory file (fleetmap CSV or TUM)")->required();
+  ev->add_option("--tiles", e->tiles, "Tiles to score separately: IX,IY[;IX,IY...]")->required();
+  ev->add_option("--exclude", e->exclude, "Tiles counted in neither group");
+  ev->add_option("--skip-initial", e->skip_initial_s, "Seconds at the start not scored")->capture_default_str();
+  ev->add_option("--tile-size", e->tile_size_m, "The map's tile size in metres")->capture_default_str();
+  ev->add_flag("--json", e->json, "Print JSON");
+  ev->callback([e, &ctx] {
+    const Status s = run_eval_tiles(*e);
+    if (!s.ok()) ctx.exit_code = report_failure("eval-tiles", s);
+  });
+}
+
+}  // namespace fleetmap::tools
