@@ -4,6 +4,8 @@
 #include <exception>
 #include <thread>
 
+#include <sys/socket.h>
+
 #include <spdlog/spdlog.h>
 
 #include "api/access_log.hpp"
@@ -22,6 +24,8 @@ std::int64_t steady_now_ns() {
       .count();
 }
 
+constexpr int kListenBacklog = 1024;
+
 }  // namespace
 
 struct ApiServer::Impl {
@@ -35,6 +39,9 @@ struct ApiServer::Impl {
   std::atomic<int> port{-1};
   std::atomic<bool> running{false};
   Status setup_status;
+  // The listening socket, captured when cpp-httplib creates it, so that bind()
+  // can raise its backlog (see kListenBacklog).
+  int listen_socket = -1;
 
   Status configure();
 };
@@ -86,6 +93,10 @@ Status ApiServer::Impl::configure() {
   server.set_keep_alive_timeout(s.keep_alive_timeout_s);
   server.set_keep_alive_max_count(s.keep_alive_max_requests);
   server.set_tcp_nodelay(true);
+  server.set_socket_options([this](socket_t sock) {
+    httplib::default_socket_options(sock);
+    listen_socket = static_cast<int>(sock);
+  });
 
   ServerMetrics* metrics = state.metrics.get();
   server.set_pre_routing_handler([metrics](const httplib::Request&, httplib::Response&) {
@@ -178,6 +189,13 @@ Status ApiServer::bind() {
   }
   if (port <= 0) {
     return Unavailable("cannot listen on " + s.host + ":" + std::to_string(s.port) + " (address in use or invalid)");
+  }
+  // cpp-httplib 0.11 listens with a backlog of 5: clients that open a
+  // connection per request (no keep-alive) overflow it under load, and each
+  // dropped SYN waits a 1 s retransmit. Linux lets listen() be called again
+  // on a listening socket to change its backlog (capped by somaxconn).
+  if (impl_->listen_socket >= 0 && ::listen(impl_->listen_socket, kListenBacklog) != 0) {
+    spdlog::warn("could not raise the listen backlog to {}; keeping cpp-httplib's 5", kListenBacklog);
   }
   impl_->port = port;
   return Status::Ok();
