@@ -41,14 +41,15 @@ GateDecision judge_repair(const HeldOutFigures& heldout, const TileValidation& t
   const double fit = tile.rebuilt_fit.inlier_fraction();
   const double surroundings = tile.neighbour_fit.inlier_fraction();
   if (tile.neighbour_fit.points == 0) {
-    d.notes.push_back("no valid neighbour points in the held-out sweeps: fit not compared");
+    d.reasons.push_back("no valid neighbour points in the held-out sweeps: fit not compared with the surroundings");
   } else if (fit < settings.min_fit_ratio * surroundings) {
     d.reasons.push_back(compare("held-out inlier fraction in the tile", fit, "<", settings.min_fit_ratio * surroundings,
                                 "") +
                         " (" + std::to_string(settings.min_fit_ratio) + " x the surroundings' " + std::to_string(surroundings) + ")");
   }
   if (tile.seam_points < settings.min_seam_points) {
-    d.notes.push_back("no valid neighbour edge to compare (seam not checked)");
+    d.reasons.push_back("fewer than " + std::to_string(settings.min_seam_points) +
+                        " points on a valid neighbour edge: seam not checked");
   } else if (tile.seam_step_m > settings.max_seam_step_m) {
     d.reasons.push_back(compare("seam step", tile.seam_step_m, ">", settings.max_seam_step_m, " m"));
   }

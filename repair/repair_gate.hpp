@@ -8,8 +8,11 @@
 //    residual), i.e. the tile does not pull a robot away;
 //  - the tile's inlier fraction is at least min_fit_ratio of the valid
 //    neighbours' over the same sweeps ("as well as the surroundings");
-//  - the seam step with every valid neighbour is within max_seam_step_m
-//    (tiles with no valid neighbour are judged without it, and say so).
+//  - the seam step with every valid neighbour is within max_seam_step_m.
+// A rule that cannot be checked (no valid neighbour points in the held-out
+// sweeps, too few points on a neighbour edge) fails: an unchecked seam is not
+// an agreeing one, and on the corrupted simulated run such tiles lay a metre
+// off the true scene.
 // Anything else stays proposed for an operator (`fleetmap tiles publish|reject`).
 #pragma once
 
@@ -33,8 +36,7 @@ struct RepairGateSettings {
 
 struct GateDecision {
   bool publish = false;
-  std::vector<std::string> reasons;  // why not (empty when publish)
-  std::vector<std::string> notes;    // what was not checked
+  std::vector<std::string> reasons;  // why not, checks that could not be made included (empty when publish)
 };
 
 GateDecision judge_repair(const HeldOutFigures& heldout, const TileValidation& tile,

@@ -113,7 +113,7 @@ nlohmann::json validation_json(const HeldOutFigures& h, const TileValidation& v,
           {"seam_step_m", v.seam_step_m},
           {"seam_points", v.seam_points},
           {"seams", seams},
-          {"gate", {{"publish", g.publish}, {"reasons", g.reasons}, {"notes", g.notes}}}};
+          {"gate", {{"publish", g.publish}, {"reasons", g.reasons}}}};
 }
 
 Status run_repair(const RepairOptions& o) {

@@ -134,6 +134,24 @@ TEST(RepairGate, RefusesATileWithoutEvidence) {
   EXPECT_GE(d.reasons.size(), 2u);
 }
 
+// A rebuild whose seams and surroundings could not be compared (no valid
+// neighbour points) is left for an operator, however well it fits itself.
+TEST(RepairGate, LeavesATileWithUncheckedSeamsForAnOperator) {
+  HeldOutFigures h;
+  h.sweeps = 40;
+  h.converged = 40;
+  h.median_residual_m = 0.01;
+  TileValidation v;
+  v.points = 5000;
+  v.rebuilt_fit.points = 4000;
+  v.rebuilt_fit.inliers = 3900;
+  const GateDecision d = judge_repair(h, v);
+  EXPECT_FALSE(d.publish);
+  ASSERT_EQ(d.reasons.size(), 2u);
+  EXPECT_NE(d.reasons[0].find("fit not compared"), std::string::npos) << d.reasons[0];
+  EXPECT_NE(d.reasons[1].find("seam not checked"), std::string::npos) << d.reasons[1];
+}
+
 class TempDb {
  public:
   TempDb() {
