@@ -38,6 +38,7 @@
 #include "tools/commands.hpp"
 #include "tools/dataset/dataset_reader.hpp"
 #include "tools/loam_replay.hpp"
+#include "tools/sensor_replay.hpp"
 
 namespace fleetmap::tools {
 namespace {
@@ -341,52 +342,18 @@ Status run_localize(const LocalizeOptions& o) {
   dataset::StreamOptions stream_options;
   stream_options.scans_at_sweep_end = !o.scans_at_start;  // causal: a sweep is delivered when complete
   auto stream = reader.stream(stream_options);
-  dataset::SensorMessage message;
   const double t0 = reader.start_s();
-  const double t_end = o.duration_s > 0.0 ? t0 + o.duration_s : reader.end_s() + 1.0;
-  std::size_t scans = 0, outputs = 0, input_errors = 0, hidden_gnss = 0, hidden_scans = 0;
-  std::size_t status_counts[5] = {0, 0, 0, 0, 0};
+  const ReplayWindow window{t0, o.duration_s > 0.0 ? t0 + o.duration_s : reader.end_s() + 1.0, gnss_outage, scan_drop};
   double max_processing_s = 0.0, sum_processing_s = 0.0;
   const auto wall_start = std::chrono::steady_clock::now();
-  double last_stamp = t0;
-  while (true) {
-    FLEETMAP_ASSIGN_OR_RETURN(bool more, stream->next(&message));
-    if (!more) break;
-    const double stamp = dataset::stamp_of(message);
-    if (stamp > t_end) break;
-    last_stamp = stamp;
-    Status st;
-    if (auto* imu = std::get_if<ImuSample>(&message)) {
-      st = localizer->on_imu(*imu);
-    } else if (auto* gnss = std::get_if<GnssFix>(&message)) {
-      if (gnss_outage && stamp >= gnss_outage->first && stamp < gnss_outage->second) {
-        ++hidden_gnss;
-        continue;
-      }
-      st = localizer->on_gnss(*gnss);
-    } else if (auto* wheel = std::get_if<WheelSpeed>(&message)) {
-      st = localizer->on_wheel(*wheel);
-    } else if (auto* scan = std::get_if<LidarScan>(&message)) {
-      if (scan_drop && stamp >= scan_drop->first && stamp < scan_drop->second) {
-        ++hidden_scans;
-        continue;
-      }
-      ++scans;
-      st = localizer->on_scan(*scan);
-    }
-    if (!st.ok()) {
-      // A malformed message is skipped and counted; the run goes on.
-      if (input_errors++ < 5) std::fprintf(stderr, "fleetmap localize: warning: %s\n", st.to_string().c_str());
-    }
-    for (const PoseEstimate& e : localizer->take_estimates()) {
-      if (prefetcher) prefetcher->on_estimate(e);
-      write_trajectory_row(out, format, e);
-      ++outputs;
-      ++status_counts[static_cast<int>(e.status)];
-      max_processing_s = std::max(max_processing_s, e.processing_s);
-      sum_processing_s += e.processing_s;
-    }
-  }
+  FLEETMAP_ASSIGN_OR_RETURN(const ReplayCounts counts,
+                            replay_stream(*stream, window, *localizer, [&](const PoseEstimate& e) {
+                              if (prefetcher) prefetcher->on_estimate(e);
+                              write_trajectory_row(out, format, e);
+                              max_processing_s = std::max(max_processing_s, e.processing_s);
+                              sum_processing_s += e.processing_s;
+                            }));
+  const std::size_t outputs = counts.outputs;
   localizer->finish_mismatch();
   std::size_t reports_pending = 0;
   if (uploader) {
@@ -397,7 +364,7 @@ Status run_localize(const LocalizeOptions& o) {
   out.flush();
   if (!out) return Internal("writing " + o.out + " failed");
   const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
-  const double replayed_s = last_stamp - t0;
+  const double replayed_s = counts.last_stamp_s - t0;
 
   nlohmann::json summary = {
       {"method", o.method},
@@ -405,17 +372,17 @@ Status run_localize(const LocalizeOptions& o) {
       {"replayed_s", replayed_s},
       {"wall_s", wall_s},
       {"x_realtime", wall_s > 0.0 ? replayed_s / wall_s : 0.0},
-      {"scans", scans},
+      {"scans", counts.scans},
       {"outputs", outputs},
       {"resets", localizer->resets()},
-      {"input_errors", input_errors},
-      {"hidden_gnss_fixes", hidden_gnss},
-      {"hidden_scans", hidden_scans},
+      {"input_errors", counts.input_errors},
+      {"hidden_gnss_fixes", counts.hidden_gnss},
+      {"hidden_scans", counts.hidden_scans},
       {"mean_processing_ms", outputs > 0 ? 1e3 * sum_processing_s / static_cast<double>(outputs) : 0.0},
       {"max_processing_ms", 1e3 * max_processing_s},
   };
   nlohmann::json statuses;
-  for (int i = 0; i < 5; ++i) statuses[status_name(static_cast<LocalizerStatus>(i))] = status_counts[i];
+  for (int i = 0; i < 5; ++i) statuses[status_name(static_cast<LocalizerStatus>(i))] = counts.status_counts[i];
   summary["status_counts"] = statuses;
   if (method_uses_map(*method)) {
     const MapWindowStatus ms = localizer->map_status();
@@ -462,7 +429,7 @@ Status run_localize(const LocalizeOptions& o) {
                 o.method.c_str(), outputs, replayed_s, wall_s, wall_s > 0.0 ? replayed_s / wall_s : 0.0,
                 localizer->resets(), outputs > 0 ? 1e3 * sum_processing_s / static_cast<double>(outputs) : 0.0);
     std::printf("status:");
-    for (int i = 0; i < 5; ++i) std::printf(" %s=%zu", status_name(static_cast<LocalizerStatus>(i)), status_counts[i]);
+    for (int i = 0; i < 5; ++i) std::printf(" %s=%zu", status_name(static_cast<LocalizerStatus>(i)), counts.status_counts[i]);
     std::printf("\n");
     if (summary.contains("mismatch")) {
       const auto& m = summary["mismatch"];

@@ -14,6 +14,7 @@
 #include "repair/loam_localizer.hpp"
 #include "repair/loam_settings_from_lidar.hpp"
 #include "repair/ring_model.hpp"
+#include "tools/sensor_replay.hpp"
 
 namespace fleetmap::tools {
 namespace {
@@ -84,62 +85,30 @@ Status run_loam_replay(const dataset::DatasetReader& reader, const MapFrame& fra
   stream_options.wheel = false;  // LOAM does not use the wheels
   stream_options.scans_at_sweep_end = !o.scans_at_start;
   auto stream = reader.stream(stream_options);
-  dataset::SensorMessage message;
   const double t0 = reader.start_s();
-  const double t_end = o.duration_s > 0.0 ? t0 + o.duration_s : reader.end_s() + 1.0;
-  std::size_t scans = 0, outputs = 0, input_errors = 0, hidden_gnss = 0, hidden_scans = 0;
-  std::size_t status_counts[5] = {0, 0, 0, 0, 0};
+  const ReplayWindow window{t0, o.duration_s > 0.0 ? t0 + o.duration_s : reader.end_s() + 1.0, o.gnss_outage,
+                            o.scan_drop};
   std::vector<double> processing_ms;
   processing_ms.reserve(static_cast<std::size_t>(std::max(0.0, meta.duration_s) * meta.rates.lidar_hz) + 16);
   const auto wall_start = std::chrono::steady_clock::now();
   const double cpu_start = process_cpu_s();
-  double last_stamp = t0;
-  while (true) {
-    FLEETMAP_ASSIGN_OR_RETURN(bool more, stream->next(&message));
-    if (!more) break;
-    const double stamp = dataset::stamp_of(message);
-    if (stamp > t_end) break;
-    last_stamp = stamp;
-    Status st;
-    if (auto* imu = std::get_if<ImuSample>(&message)) {
-      st = localizer->on_imu(*imu);
-    } else if (auto* gnss = std::get_if<GnssFix>(&message)) {
-      if (o.gnss_outage && stamp >= o.gnss_outage->first && stamp < o.gnss_outage->second) {
-        ++hidden_gnss;
-        continue;
-      }
-      st = localizer->on_gnss(*gnss);
-    } else if (auto* scan = std::get_if<LidarScan>(&message)) {
-      if (o.scan_drop && stamp >= o.scan_drop->first && stamp < o.scan_drop->second) {
-        ++hidden_scans;
-        continue;
-      }
-      ++scans;
-      st = localizer->on_scan(*scan);
-    }
-    if (!st.ok()) {
-      // A malformed message is skipped and counted; the run goes on.
-      if (input_errors++ < 5) std::fprintf(stderr, "fleetmap localize: warning: %s\n", st.to_string().c_str());
-    }
-    for (const PoseEstimate& e : localizer->take_estimates()) {
-      write_trajectory_row(out, o.format, e);
-      ++outputs;
-      ++status_counts[static_cast<int>(e.status)];
-      processing_ms.push_back(1e3 * e.processing_s);
-    }
-  }
+  FLEETMAP_ASSIGN_OR_RETURN(const ReplayCounts counts,
+                            replay_stream(*stream, window, *localizer, [&](const PoseEstimate& e) {
+                              write_trajectory_row(out, o.format, e);
+                              processing_ms.push_back(1e3 * e.processing_s);
+                            }));
   out.flush();
   if (!out) return Internal("writing " + o.out + " failed");
   const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   const double cpu_s = process_cpu_s() - cpu_start;
-  const double replayed_s = last_stamp - t0;
+  const double replayed_s = counts.last_stamp_s - t0;
   const LoamLocalizerStats& ls = localizer->stats();
   double sum_ms = 0.0;
   for (double v : processing_ms) sum_ms += v;
   const double mean_ms = processing_ms.empty() ? 0.0 : sum_ms / static_cast<double>(processing_ms.size());
 
   nlohmann::json statuses;
-  for (int i = 0; i < 5; ++i) statuses[status_name(static_cast<LocalizerStatus>(i))] = status_counts[i];
+  for (int i = 0; i < 5; ++i) statuses[status_name(static_cast<LocalizerStatus>(i))] = counts.status_counts[i];
   const nlohmann::json summary = {
       {"method", "loam"},
       {"out", o.out},
@@ -149,12 +118,12 @@ Status run_loam_replay(const dataset::DatasetReader& reader, const MapFrame& fra
       {"threads", o.threads},
       {"x_realtime", wall_s > 0.0 ? replayed_s / wall_s : 0.0},
       {"x_realtime_cpu", cpu_s > 0.0 ? replayed_s / cpu_s : 0.0},
-      {"scans", scans},
-      {"outputs", outputs},
+      {"scans", counts.scans},
+      {"outputs", counts.outputs},
       {"resets", ls.restarts},
-      {"input_errors", input_errors},
-      {"hidden_gnss_fixes", hidden_gnss},
-      {"hidden_scans", hidden_scans},
+      {"input_errors", counts.input_errors},
+      {"hidden_gnss_fixes", counts.hidden_gnss},
+      {"hidden_scans", counts.hidden_scans},
       {"mean_processing_ms", mean_ms},
       {"median_processing_ms", percentile(processing_ms, 0.5)},
       {"p95_processing_ms", percentile(processing_ms, 0.95)},
@@ -176,11 +145,11 @@ Status run_loam_replay(const dataset::DatasetReader& reader, const MapFrame& fra
   } else {
     std::printf("loam: %zu outputs over %.1f s in %.2f s wall (%.1fx real time), %.2f s CPU (%.1fx), %d restarts, "
                 "%.2f ms per sweep (median %.2f, p95 %.2f)\n",
-                outputs, replayed_s, wall_s, wall_s > 0.0 ? replayed_s / wall_s : 0.0, cpu_s,
+                counts.outputs, replayed_s, wall_s, wall_s > 0.0 ? replayed_s / wall_s : 0.0, cpu_s,
                 cpu_s > 0.0 ? replayed_s / cpu_s : 0.0, ls.restarts, mean_ms, percentile(processing_ms, 0.5),
                 percentile(processing_ms, 0.95));
     std::printf("status:");
-    for (int i = 0; i < 5; ++i) std::printf(" %s=%zu", status_name(static_cast<LocalizerStatus>(i)), status_counts[i]);
+    for (int i = 0; i < 5; ++i) std::printf(" %s=%zu", status_name(static_cast<LocalizerStatus>(i)), counts.status_counts[i]);
     std::printf("\n");
     std::printf("odometry: %zu sweeps, %zu registered, %zu failed, %.1f m travelled; initial heading %s "
                 "(%zu fixes, rms %.3f m, %+.3f deg from the receiver's)\n",
