@@ -67,8 +67,12 @@ TEST(LoamLocalizeCli, WritesATrajectoryThatEvalScores) {
   ASSERT_TRUE(sim.ok()) << sim.status();
   const fs::path trajectory = dir / "loam.csv";
   const fs::path summary = dir / "localize.json";
+  // One thread: LOAM's parallel reductions change the last digits between
+  // runs, and the still-diverging odometry (see the disabled long-run test)
+  // turns that into a heading fit accepted in some runs and refused in others
+  // (1 of 5 failed with two threads).
   ASSERT_EQ(run_command(kFleetmap.string() + " localize --dataset " + dir.string() + " --method loam --out " +
-                        trajectory.string() + " --loam-heading-distance 8 --threads 2 --json > " + summary.string()),
+                        trajectory.string() + " --loam-heading-distance 8 --threads 1 --json > " + summary.string()),
             0)
       << read_text(summary);
   const auto run = nlohmann::json::parse(read_text(summary));
