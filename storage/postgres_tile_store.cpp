@@ -9,6 +9,7 @@
 #include "storage/internal/pg_connection.hpp"
 #include "storage/internal/pg_pool.hpp"
 #include "storage/internal/pg_schema.hpp"
+#include "storage/internal/version_ledger.hpp"
 #include "storage/store_validation.hpp"
 #include "storage/tile_codec.hpp"
 
@@ -22,8 +23,6 @@ using pg::Savepoint;
 using pg::Transaction;
 
 namespace {
-
-std::string version_text(const std::optional<std::int64_t>& v) { return v ? std::to_string(*v) : "none"; }
 
 // The columns of a TileVersionInfo, in the order read_version_row expects.
 #define FLEETMAP_PG_VERSION_COLUMNS                                                                              \
@@ -120,18 +119,6 @@ Result<TileVersionInfo> load_version(PgConnection& db, MapId map, TileKey key, s
   return read_version_row(r, 0);
 }
 
-// The optimistic-concurrency rule; the caller holds the map lock.
-Status check_based_on(PgConnection& db, MapId map, TileKey key, const std::optional<std::int64_t>& based_on,
-                      const char* what) {
-  FLEETMAP_ASSIGN_OR_RETURN(const auto head, head_version(db, map, key));
-  if (head != based_on) {
-    return Aborted(std::string(what) + " conflict on tile " + key_text(key) + ": the head is version " +
-                   version_text(head) + ", the request was based on version " + version_text(based_on) +
-                   "; re-read the tile and retry on the current head");
-  }
-  return Status::Ok();
-}
-
 Result<std::int64_t> next_version_number(PgConnection& db, MapId map, TileKey key) {
   FLEETMAP_ASSIGN_OR_RETURN(Rows r, db.query("SELECT COALESCE(MAX(version), 0) + 1 FROM tile_versions "
                                              "WHERE map_id = $1 AND ix = $2 AND iy = $3",
@@ -178,38 +165,62 @@ Status insert_version(PgConnection& db, MapId map, const TileVersionInfo& v, std
       .status();
 }
 
+// The SQL of the version ledger (storage/internal/version_ledger.hpp) on one
+// connection, inside the transaction the caller opened. Writers serialize on
+// the map's row lock (lock_map), taken first in every writing transaction.
+class PgLedger {
+ public:
+  explicit PgLedger(PgConnection& db) : db_(db) {}
+
+  Result<MapInfo> lock_map(MapId map) { return fleetmap::lock_map(db_, map); }
+  Result<std::optional<std::int64_t>> head_version(MapId map, TileKey key) { return fleetmap::head_version(db_, map, key); }
+  Result<TileVersionInfo> load_version(MapId map, TileKey key, std::int64_t version) {
+    return fleetmap::load_version(db_, map, key, version);
+  }
+  Result<std::int64_t> next_version_number(MapId map, TileKey key) { return fleetmap::next_version_number(db_, map, key); }
+  Result<std::int64_t> take_revision(MapId map) { return fleetmap::take_revision(db_, map); }
+  Status set_head(MapId map, TileKey key, std::int64_t version) { return fleetmap::set_head(db_, map, key, version); }
+  Result<std::int64_t> put_blob(const std::string& content_hash, const std::string& bytes) {
+    return fleetmap::put_blob(db_, content_hash, bytes);
+  }
+  Status insert_version(MapId map, const TileVersionInfo& v, std::int64_t blob_id) {
+    return fleetmap::insert_version(db_, map, v, blob_id);
+  }
+
+  Result<std::int64_t> blob_id(MapId map, TileKey key, std::int64_t version) {
+    FLEETMAP_ASSIGN_OR_RETURN(Rows r, db_.query("SELECT blob_id FROM tile_versions "
+                                                "WHERE map_id = $1 AND ix = $2 AND iy = $3 AND version = $4",
+                                                tile_params(map, key).add(version)));
+    if (r.empty()) return Internal("version " + std::to_string(version) + " of tile " + key_text(key) + " vanished");
+    return r.int64(0, 0);
+  }
+
+  Status mark_published(MapId map, TileKey key, std::int64_t version, std::int64_t revision,
+                        const std::string& reviewer, std::int64_t now_ms) {
+    return db_.query("UPDATE tile_versions SET state = 'published', revision = $5, reviewed_by = $6, "
+                     "reviewed_unix_ms = $7 WHERE map_id = $1 AND ix = $2 AND iy = $3 AND version = $4",
+                     tile_params(map, key).add(version).add(revision).add(reviewer).add(now_ms))
+        .status();
+  }
+
+  Status mark_rejected(MapId map, TileKey key, std::int64_t version, const std::string& reviewer,
+                       const std::string& reason, std::int64_t now_ms) {
+    return db_.query("UPDATE tile_versions SET state = 'rejected', reviewed_by = $5, review_note = $6, "
+                     "reviewed_unix_ms = $7 WHERE map_id = $1 AND ix = $2 AND iy = $3 AND version = $4",
+                     tile_params(map, key).add(version).add(reviewer).add(reason).add(now_ms))
+        .status();
+  }
+
+ private:
+  PgConnection& db_;
+};
+
 // The body of a commit inside an open transaction (or savepoint) that the
 // caller rolls back on any error.
 Result<TileVersionInfo> commit_in_transaction(PgConnection& db, MapId map, const CommitRequest& request,
                                               const CheckedCommit& checked) {
-  FLEETMAP_ASSIGN_OR_RETURN(const MapInfo info, lock_map(db, map));
-  if (std::fabs(checked.header.quantization_m - info.quantization_m) > 1e-12 * info.quantization_m) {
-    return InvalidArgument("commit blob is quantized at " + std::to_string(checked.header.quantization_m) +
-                           " m, map '" + info.name + "' uses " + std::to_string(info.quantization_m) + " m");
-  }
-  FLEETMAP_RETURN_IF_ERROR(check_based_on(db, map, request.key, request.based_on_version, "commit"));
-
-  TileVersionInfo v;
-  v.key = request.key;
-  FLEETMAP_ASSIGN_OR_RETURN(v.version, next_version_number(db, map, request.key));
-  v.parent_version = request.based_on_version;
-  v.author = request.author;
-  v.source = request.source;
-  v.state = request.state;
-  v.created_unix_ms = now_unix_ms();
-  v.message = request.message;
-  v.point_count = request.point_count;
-  v.content_hash = checked.content_hash;
-  v.blob_bytes = request.blob.size();
-  v.evidence_json = request.evidence_json;
-  FLEETMAP_ASSIGN_OR_RETURN(const std::int64_t blob_id, put_blob(db, checked.content_hash, request.blob));
-  if (v.state == VersionState::kPublished) {
-    FLEETMAP_ASSIGN_OR_RETURN(const std::int64_t revision, take_revision(db, map));
-    v.revision = revision;
-  }
-  FLEETMAP_RETURN_IF_ERROR(insert_version(db, map, v, blob_id));
-  if (v.state == VersionState::kPublished) FLEETMAP_RETURN_IF_ERROR(set_head(db, map, v.key, v.version));
-  return v;
+  PgLedger ledger(db);
+  return ledger::commit_version(ledger, map, request, checked);
 }
 
 std::int64_t capped_limit(std::size_t limit) {
@@ -392,88 +403,29 @@ Result<std::unique_ptr<TileWriteBatch>> PostgresTileStore::begin_batch(MapId map
 
 Result<TileVersionInfo> PostgresTileStore::publish_version(MapId map, TileKey key, std::int64_t version,
                                                            const std::string& author) {
-  FLEETMAP_RETURN_IF_ERROR(validate_key(key));
-  FLEETMAP_RETURN_IF_ERROR(validate_author(author));
-  return impl_->write<TileVersionInfo>([&](PgConnection& db) -> Result<TileVersionInfo> {
-    FLEETMAP_RETURN_IF_ERROR(lock_map(db, map).status());
-    FLEETMAP_ASSIGN_OR_RETURN(TileVersionInfo v, load_version(db, map, key, version));
-    if (v.state != VersionState::kProposed) {
-      return FailedPrecondition("version " + std::to_string(version) + " of tile " + key_text(key) + " is " +
-                                to_string(v.state) + "; only a proposed version can be published");
-    }
-    FLEETMAP_RETURN_IF_ERROR(check_based_on(db, map, key, v.parent_version, "publish"));
-    FLEETMAP_ASSIGN_OR_RETURN(const std::int64_t revision, take_revision(db, map));
-    FLEETMAP_RETURN_IF_ERROR(db.query("UPDATE tile_versions SET state = 'published', revision = $5, reviewed_by = $6, "
-                                      "reviewed_unix_ms = $7 WHERE map_id = $1 AND ix = $2 AND iy = $3 AND version = $4",
-                                      tile_params(map, key).add(version).add(revision).add(author).add(now_unix_ms()))
-                                 .status());
-    FLEETMAP_RETURN_IF_ERROR(set_head(db, map, key, version));
-    v.state = VersionState::kPublished;
-    v.revision = revision;
-    return v;
+  FLEETMAP_RETURN_IF_ERROR(ledger::validate_review(key, author, "", "publication note"));
+  return impl_->write<TileVersionInfo>([&](PgConnection& db) {
+    PgLedger ledger(db);
+    return ledger::publish_proposed(ledger, map, key, version, author);
   });
 }
 
 Result<TileVersionInfo> PostgresTileStore::reject_version(MapId map, TileKey key, std::int64_t version,
                                                           const std::string& author, const std::string& reason) {
-  FLEETMAP_RETURN_IF_ERROR(validate_key(key));
-  FLEETMAP_RETURN_IF_ERROR(validate_author(author));
-  if (reason.size() > kMaxMessageBytes) return InvalidArgument("rejection reason too long");
-  return impl_->write<TileVersionInfo>([&](PgConnection& db) -> Result<TileVersionInfo> {
-    // The lock keeps a concurrent publish of the same proposal from racing.
-    FLEETMAP_RETURN_IF_ERROR(lock_map(db, map).status());
-    FLEETMAP_ASSIGN_OR_RETURN(TileVersionInfo v, load_version(db, map, key, version));
-    if (v.state != VersionState::kProposed) {
-      return FailedPrecondition("version " + std::to_string(version) + " of tile " + key_text(key) + " is " +
-                                to_string(v.state) + "; only a proposed version can be rejected");
-    }
-    FLEETMAP_RETURN_IF_ERROR(db.query("UPDATE tile_versions SET state = 'rejected', reviewed_by = $5, review_note = $6, "
-                                      "reviewed_unix_ms = $7 WHERE map_id = $1 AND ix = $2 AND iy = $3 AND version = $4",
-                                      tile_params(map, key).add(version).add(author).add(reason).add(now_unix_ms()))
-                                 .status());
-    v.state = VersionState::kRejected;
-    return v;
+  FLEETMAP_RETURN_IF_ERROR(ledger::validate_review(key, author, reason, "rejection reason"));
+  return impl_->write<TileVersionInfo>([&](PgConnection& db) {
+    PgLedger ledger(db);
+    return ledger::reject_proposed(ledger, map, key, version, author, reason);
   });
 }
 
 Result<TileVersionInfo> PostgresTileStore::rollback(MapId map, TileKey key, std::int64_t to_version,
                                                     std::int64_t based_on_version, const std::string& author,
                                                     const std::string& message) {
-  FLEETMAP_RETURN_IF_ERROR(validate_key(key));
-  FLEETMAP_RETURN_IF_ERROR(validate_author(author));
-  if (message.size() > kMaxMessageBytes) return InvalidArgument("rollback message too long");
-  return impl_->write<TileVersionInfo>([&](PgConnection& db) -> Result<TileVersionInfo> {
-    FLEETMAP_RETURN_IF_ERROR(lock_map(db, map).status());
-    FLEETMAP_ASSIGN_OR_RETURN(const TileVersionInfo target, load_version(db, map, key, to_version));
-    if (!target.revision) {
-      return FailedPrecondition("version " + std::to_string(to_version) + " of tile " + key_text(key) +
-                                " was never published; only published content can be restored");
-    }
-    FLEETMAP_RETURN_IF_ERROR(check_based_on(db, map, key, based_on_version, "rollback"));
-    if (based_on_version == to_version) {
-      return FailedPrecondition("version " + std::to_string(to_version) + " of tile " + key_text(key) +
-                                " is already the head");
-    }
-    // Same blob row (deduplicated by hash): a rollback copies no bytes.
-    FLEETMAP_ASSIGN_OR_RETURN(Rows blob, db.query("SELECT blob_id FROM tile_versions "
-                                                  "WHERE map_id = $1 AND ix = $2 AND iy = $3 AND version = $4",
-                                                  tile_params(map, key).add(to_version)));
-    if (blob.empty()) return Internal("rollback target vanished");
-    TileVersionInfo v = target;
-    FLEETMAP_ASSIGN_OR_RETURN(v.version, next_version_number(db, map, key));
-    v.parent_version = based_on_version;
-    v.author = author;
-    v.source = VersionSource::kManual;
-    v.state = VersionState::kPublished;
-    v.created_unix_ms = now_unix_ms();
-    v.message = message;
-    v.rollback_of = to_version;
-    v.evidence_json.clear();
-    FLEETMAP_ASSIGN_OR_RETURN(const std::int64_t revision, take_revision(db, map));
-    v.revision = revision;
-    FLEETMAP_RETURN_IF_ERROR(insert_version(db, map, v, blob.int64(0, 0)));
-    FLEETMAP_RETURN_IF_ERROR(set_head(db, map, key, v.version));
-    return v;
+  FLEETMAP_RETURN_IF_ERROR(ledger::validate_review(key, author, message, "rollback message"));
+  return impl_->write<TileVersionInfo>([&](PgConnection& db) {
+    PgLedger ledger(db);
+    return ledger::restore_published(ledger, map, key, to_version, based_on_version, author, message);
   });
 }
 

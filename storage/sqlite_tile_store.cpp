@@ -10,6 +10,7 @@
 
 #include "storage/internal/sqlite_db.hpp"
 #include "storage/internal/sqlite_schema.hpp"
+#include "storage/internal/version_ledger.hpp"
 #include "storage/store_validation.hpp"
 #include "storage/tile_codec.hpp"
 
@@ -21,8 +22,6 @@ using sqlite::Statement;
 using sqlite::Transaction;
 
 namespace {
-
-std::string version_text(const std::optional<std::int64_t>& v) { return v ? std::to_string(*v) : "none"; }
 
 // The columns of a TileVersionInfo, in the order read_version_row expects.
 #define FLEETMAP_VERSION_COLUMNS                                                                                  \
@@ -117,18 +116,6 @@ Result<TileVersionInfo> load_version(SqliteDb& db, MapId map, TileKey key, std::
   return read_version_row(s);
 }
 
-// The optimistic-concurrency rule: a write names the head it saw.
-Status check_based_on(SqliteDb& db, MapId map, TileKey key, const std::optional<std::int64_t>& based_on,
-                      const char* what) {
-  FLEETMAP_ASSIGN_OR_RETURN(const auto head, head_version(db, map, key));
-  if (head != based_on) {
-    return Aborted(std::string(what) + " conflict on tile " + key_text(key) + ": the head is version " +
-                   version_text(head) + ", the request was based on version " + version_text(based_on) +
-                   "; re-read the tile and retry on the current head");
-  }
-  return Status::Ok();
-}
-
 Result<std::int64_t> next_version_number(SqliteDb& db, MapId map, TileKey key) {
   FLEETMAP_ASSIGN_OR_RETURN(Statement s, db.prepare("SELECT COALESCE(MAX(version), 0) + 1 FROM tile_versions "
                                                     "WHERE map_id = ?1 AND ix = ?2 AND iy = ?3"));
@@ -172,13 +159,7 @@ Result<std::int64_t> put_blob(SqliteDb& db, const std::string& content_hash, con
   return sel.column_int64(0);
 }
 
-struct NewVersionRow {
-  TileVersionInfo info;
-  std::int64_t blob_id = 0;
-};
-
-Status insert_version(SqliteDb& db, MapId map, const NewVersionRow& row) {
-  const TileVersionInfo& v = row.info;
+Status insert_version(SqliteDb& db, MapId map, const TileVersionInfo& v, std::int64_t blob_id) {
   FLEETMAP_ASSIGN_OR_RETURN(
       Statement s,
       db.prepare("INSERT INTO tile_versions (map_id, ix, iy, version, parent_version, author, source, state, "
@@ -201,43 +182,69 @@ Status insert_version(SqliteDb& db, MapId map, const NewVersionRow& row) {
       .bind(14, v.revision)
       .bind(15, v.rollback_of)
       .bind(16, v.evidence_json)
-      .bind(17, row.blob_id);
+      .bind(17, blob_id);
   return s.run();
 }
+
+// The SQL of the version ledger (storage/internal/version_ledger.hpp) on the
+// write connection, inside the transaction the caller opened. SQLite has one
+// writer at a time (IMMEDIATE transactions), so "locking" the map only reads it.
+class SqliteLedger {
+ public:
+  explicit SqliteLedger(SqliteDb& db) : db_(db) {}
+
+  Result<MapInfo> lock_map(MapId map) { return load_map(db_, map); }
+  Result<std::optional<std::int64_t>> head_version(MapId map, TileKey key) { return fleetmap::head_version(db_, map, key); }
+  Result<TileVersionInfo> load_version(MapId map, TileKey key, std::int64_t version) {
+    return fleetmap::load_version(db_, map, key, version);
+  }
+  Result<std::int64_t> next_version_number(MapId map, TileKey key) { return fleetmap::next_version_number(db_, map, key); }
+  Result<std::int64_t> take_revision(MapId map) { return fleetmap::take_revision(db_, map); }
+  Status set_head(MapId map, TileKey key, std::int64_t version) { return fleetmap::set_head(db_, map, key, version); }
+  Result<std::int64_t> put_blob(const std::string& content_hash, const std::string& bytes) {
+    return fleetmap::put_blob(db_, content_hash, bytes);
+  }
+  Status insert_version(MapId map, const TileVersionInfo& v, std::int64_t blob_id) {
+    return fleetmap::insert_version(db_, map, v, blob_id);
+  }
+
+  Result<std::int64_t> blob_id(MapId map, TileKey key, std::int64_t version) {
+    FLEETMAP_ASSIGN_OR_RETURN(Statement s, db_.prepare("SELECT blob_id FROM tile_versions "
+                                                       "WHERE map_id = ?1 AND ix = ?2 AND iy = ?3 AND version = ?4"));
+    s.bind(1, map).bind(2, std::int64_t{key.ix}).bind(3, std::int64_t{key.iy}).bind(4, version);
+    FLEETMAP_ASSIGN_OR_RETURN(const bool found, s.step());
+    if (!found) return Internal("version " + std::to_string(version) + " of tile " + key_text(key) + " vanished");
+    return s.column_int64(0);
+  }
+
+  Status mark_published(MapId map, TileKey key, std::int64_t version, std::int64_t revision,
+                        const std::string& reviewer, std::int64_t now_ms) {
+    FLEETMAP_ASSIGN_OR_RETURN(
+        Statement s, db_.prepare("UPDATE tile_versions SET state = 'published', revision = ?5, reviewed_by = ?6, "
+                                 "reviewed_unix_ms = ?7 WHERE map_id = ?1 AND ix = ?2 AND iy = ?3 AND version = ?4"));
+    s.bind(1, map).bind(2, std::int64_t{key.ix}).bind(3, std::int64_t{key.iy}).bind(4, version);
+    return s.bind(5, revision).bind(6, reviewer).bind(7, now_ms).run();
+  }
+
+  Status mark_rejected(MapId map, TileKey key, std::int64_t version, const std::string& reviewer,
+                       const std::string& reason, std::int64_t now_ms) {
+    FLEETMAP_ASSIGN_OR_RETURN(
+        Statement s, db_.prepare("UPDATE tile_versions SET state = 'rejected', reviewed_by = ?5, review_note = ?6, "
+                                 "reviewed_unix_ms = ?7 WHERE map_id = ?1 AND ix = ?2 AND iy = ?3 AND version = ?4"));
+    s.bind(1, map).bind(2, std::int64_t{key.ix}).bind(3, std::int64_t{key.iy}).bind(4, version);
+    return s.bind(5, reviewer).bind(6, reason).bind(7, now_ms).run();
+  }
+
+ private:
+  SqliteDb& db_;
+};
 
 // The body of a commit; runs inside an open transaction or savepoint on the
 // write connection, which the caller rolls back on any error.
 Result<TileVersionInfo> commit_in_transaction(SqliteDb& db, MapId map, const CommitRequest& request,
                                               const CheckedCommit& checked) {
-  FLEETMAP_ASSIGN_OR_RETURN(const MapInfo info, load_map(db, map));
-  if (std::fabs(checked.header.quantization_m - info.quantization_m) > 1e-12 * info.quantization_m) {
-    return InvalidArgument("commit blob is quantized at " + std::to_string(checked.header.quantization_m) +
-                           " m, map '" + info.name + "' uses " + std::to_string(info.quantization_m) + " m");
-  }
-  FLEETMAP_RETURN_IF_ERROR(check_based_on(db, map, request.key, request.based_on_version, "commit"));
-
-  NewVersionRow row;
-  TileVersionInfo& v = row.info;
-  v.key = request.key;
-  FLEETMAP_ASSIGN_OR_RETURN(v.version, next_version_number(db, map, request.key));
-  v.parent_version = request.based_on_version;
-  v.author = request.author;
-  v.source = request.source;
-  v.state = request.state;
-  v.created_unix_ms = now_unix_ms();
-  v.message = request.message;
-  v.point_count = request.point_count;
-  v.content_hash = checked.content_hash;
-  v.blob_bytes = request.blob.size();
-  v.evidence_json = request.evidence_json;
-  FLEETMAP_ASSIGN_OR_RETURN(row.blob_id, put_blob(db, checked.content_hash, request.blob));
-  if (v.state == VersionState::kPublished) {
-    FLEETMAP_ASSIGN_OR_RETURN(const std::int64_t revision, take_revision(db, map));
-    v.revision = revision;
-  }
-  FLEETMAP_RETURN_IF_ERROR(insert_version(db, map, row));
-  if (v.state == VersionState::kPublished) FLEETMAP_RETURN_IF_ERROR(set_head(db, map, v.key, v.version));
-  return v;
+  SqliteLedger ledger(db);
+  return ledger::commit_version(ledger, map, request, checked);
 }
 
 }  // namespace
@@ -556,94 +563,29 @@ Result<std::unique_ptr<TileWriteBatch>> SqliteTileStore::begin_batch(MapId map) 
 
 Result<TileVersionInfo> SqliteTileStore::publish_version(MapId map, TileKey key, std::int64_t version,
                                                          const std::string& author) {
-  FLEETMAP_RETURN_IF_ERROR(validate_key(key));
-  FLEETMAP_RETURN_IF_ERROR(validate_author(author));
-  return impl_->write<TileVersionInfo>([&](SqliteDb& db) -> Result<TileVersionInfo> {
-    FLEETMAP_ASSIGN_OR_RETURN(TileVersionInfo v, load_version(db, map, key, version));
-    if (v.state != VersionState::kProposed) {
-      return FailedPrecondition("version " + std::to_string(version) + " of tile " + key_text(key) + " is " +
-                                to_string(v.state) + "; only a proposed version can be published");
-    }
-    FLEETMAP_RETURN_IF_ERROR(check_based_on(db, map, key, v.parent_version, "publish"));
-    FLEETMAP_ASSIGN_OR_RETURN(const std::int64_t revision, take_revision(db, map));
-    const std::int64_t now = now_unix_ms();
-    {
-      FLEETMAP_ASSIGN_OR_RETURN(
-          Statement s, db.prepare("UPDATE tile_versions SET state = 'published', revision = ?5, reviewed_by = ?6, "
-                                  "reviewed_unix_ms = ?7 WHERE map_id = ?1 AND ix = ?2 AND iy = ?3 AND version = ?4"));
-      s.bind(1, map).bind(2, std::int64_t{key.ix}).bind(3, std::int64_t{key.iy}).bind(4, version);
-      FLEETMAP_RETURN_IF_ERROR(s.bind(5, revision).bind(6, author).bind(7, now).run());
-    }
-    FLEETMAP_RETURN_IF_ERROR(set_head(db, map, key, version));
-    v.state = VersionState::kPublished;
-    v.revision = revision;
-    return v;
+  FLEETMAP_RETURN_IF_ERROR(ledger::validate_review(key, author, "", "publication note"));
+  return impl_->write<TileVersionInfo>([&](SqliteDb& db) {
+    SqliteLedger ledger(db);
+    return ledger::publish_proposed(ledger, map, key, version, author);
   });
 }
 
 Result<TileVersionInfo> SqliteTileStore::reject_version(MapId map, TileKey key, std::int64_t version,
                                                         const std::string& author, const std::string& reason) {
-  FLEETMAP_RETURN_IF_ERROR(validate_key(key));
-  FLEETMAP_RETURN_IF_ERROR(validate_author(author));
-  if (reason.size() > kMaxMessageBytes) return InvalidArgument("rejection reason too long");
-  return impl_->write<TileVersionInfo>([&](SqliteDb& db) -> Result<TileVersionInfo> {
-    FLEETMAP_ASSIGN_OR_RETURN(TileVersionInfo v, load_version(db, map, key, version));
-    if (v.state != VersionState::kProposed) {
-      return FailedPrecondition("version " + std::to_string(version) + " of tile " + key_text(key) + " is " +
-                                to_string(v.state) + "; only a proposed version can be rejected");
-    }
-    FLEETMAP_ASSIGN_OR_RETURN(
-        Statement s, db.prepare("UPDATE tile_versions SET state = 'rejected', reviewed_by = ?5, review_note = ?6, "
-                                "reviewed_unix_ms = ?7 WHERE map_id = ?1 AND ix = ?2 AND iy = ?3 AND version = ?4"));
-    s.bind(1, map).bind(2, std::int64_t{key.ix}).bind(3, std::int64_t{key.iy}).bind(4, version);
-    FLEETMAP_RETURN_IF_ERROR(s.bind(5, author).bind(6, reason).bind(7, now_unix_ms()).run());
-    v.state = VersionState::kRejected;
-    return v;
+  FLEETMAP_RETURN_IF_ERROR(ledger::validate_review(key, author, reason, "rejection reason"));
+  return impl_->write<TileVersionInfo>([&](SqliteDb& db) {
+    SqliteLedger ledger(db);
+    return ledger::reject_proposed(ledger, map, key, version, author, reason);
   });
 }
 
 Result<TileVersionInfo> SqliteTileStore::rollback(MapId map, TileKey key, std::int64_t to_version,
                                                   std::int64_t based_on_version, const std::string& author,
                                                   const std::string& message) {
-  FLEETMAP_RETURN_IF_ERROR(validate_key(key));
-  FLEETMAP_RETURN_IF_ERROR(validate_author(author));
-  if (message.size() > kMaxMessageBytes) return InvalidArgument("rollback message too long");
-  return impl_->write<TileVersionInfo>([&](SqliteDb& db) -> Result<TileVersionInfo> {
-    FLEETMAP_ASSIGN_OR_RETURN(const TileVersionInfo target, load_version(db, map, key, to_version));
-    if (!target.revision) {
-      return FailedPrecondition("version " + std::to_string(to_version) + " of tile " + key_text(key) +
-                                " was never published; only published content can be restored");
-    }
-    FLEETMAP_RETURN_IF_ERROR(check_based_on(db, map, key, based_on_version, "rollback"));
-    if (based_on_version == to_version) {
-      return FailedPrecondition("version " + std::to_string(to_version) + " of tile " + key_text(key) +
-                                " is already the head");
-    }
-    // Same blob row (deduplicated by hash): a rollback copies no bytes.
-    FLEETMAP_ASSIGN_OR_RETURN(Statement blob,
-                              db.prepare("SELECT blob_id FROM tile_versions "
-                                         "WHERE map_id = ?1 AND ix = ?2 AND iy = ?3 AND version = ?4"));
-    blob.bind(1, map).bind(2, std::int64_t{key.ix}).bind(3, std::int64_t{key.iy}).bind(4, to_version);
-    FLEETMAP_ASSIGN_OR_RETURN(const bool found, blob.step());
-    if (!found) return Internal("rollback target vanished");
-    NewVersionRow row;
-    row.blob_id = blob.column_int64(0);
-    TileVersionInfo& v = row.info;
-    v = target;
-    FLEETMAP_ASSIGN_OR_RETURN(v.version, next_version_number(db, map, key));
-    v.parent_version = based_on_version;
-    v.author = author;
-    v.source = VersionSource::kManual;
-    v.state = VersionState::kPublished;
-    v.created_unix_ms = now_unix_ms();
-    v.message = message;
-    v.rollback_of = to_version;
-    v.evidence_json.clear();
-    FLEETMAP_ASSIGN_OR_RETURN(const std::int64_t revision, take_revision(db, map));
-    v.revision = revision;
-    FLEETMAP_RETURN_IF_ERROR(insert_version(db, map, row));
-    FLEETMAP_RETURN_IF_ERROR(set_head(db, map, key, v.version));
-    return v;
+  FLEETMAP_RETURN_IF_ERROR(ledger::validate_review(key, author, message, "rollback message"));
+  return impl_->write<TileVersionInfo>([&](SqliteDb& db) {
+    SqliteLedger ledger(db);
+    return ledger::restore_published(ledger, map, key, to_version, based_on_version, author, message);
   });
 }
 
