@@ -21,6 +21,11 @@ pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
 # Debian 12 builds cpp-httplib as a shared library described by pkg-config.
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 
+# jemalloc for the fleetmap binary: with one thread per connection (cpp-httplib)
+# glibc's malloc arenas cost the server about 6 % of its requests/s under wrk
+# (tools/bench/http_bench.sh); jemalloc's per-thread caches avoid that.
+pkg_check_modules(JEMALLOC REQUIRED IMPORTED_TARGET jemalloc)
+
 # PCL is heavy to configure and to compile against: only the targets that
 # really need it (PCD/PLY I/O adapters, the PCL baseline in benchmarks) link it.
 find_package(PCL 1.12 REQUIRED COMPONENTS common io registration filters kdtree)

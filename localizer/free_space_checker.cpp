@@ -5,6 +5,7 @@
 #include <sstream>
 #include <utility>
 
+#include <Eigen/Eigenvalues>
 #include <octomap/OcTree.h>
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
@@ -40,8 +41,29 @@ TileRayCounts& counts_of(std::vector<TileRayCounts>& counts, TileKey key) {
   for (TileRayCounts& c : counts) {
     if (c.key == key) return c;
   }
-  counts.push_back(TileRayCounts{key, 0, 0, 0});
+  counts.push_back(TileRayCounts{key, 0, 0, 0, 0});
   return counts.back();
+}
+
+// Whether a sorted list of packed keys holds one within `radius` voxels
+// (Chebyshev) of `key`: per (x, y) column of the block one binary search
+// for the z range, which is contiguous in the packing.
+bool has_key_near(const std::vector<std::uint64_t>& sorted_keys, const octomap::OcTreeKey& key, int radius) {
+  const int z_lo = std::max(0, static_cast<int>(key[2]) - radius);
+  const int z_hi = std::min(65535, static_cast<int>(key[2]) + radius);
+  for (int dx = -radius; dx <= radius; ++dx) {
+    for (int dy = -radius; dy <= radius; ++dy) {
+      const int x = static_cast<int>(key[0]) + dx, y = static_cast<int>(key[1]) + dy;
+      if (x < 0 || y < 0 || x > 65535 || y > 65535) continue;
+      const auto column = [&](int z) {
+        return pack(octomap::OcTreeKey(static_cast<octomap::key_type>(x), static_cast<octomap::key_type>(y),
+                                       static_cast<octomap::key_type>(z)));
+      };
+      const auto it = std::lower_bound(sorted_keys.begin(), sorted_keys.end(), column(z_lo));
+      if (it != sorted_keys.end() && *it <= column(z_hi)) return true;
+    }
+  }
+  return false;
 }
 
 }  // namespace
@@ -50,13 +72,30 @@ struct FreeSpaceChecker::Scratch {
   explicit Scratch(int num_threads) : arena(num_threads > 0 ? num_threads : tbb::task_arena::automatic) {}
   tbb::task_arena arena;
   tbb::enumerable_thread_specific<RayScratch> per_thread;
+  std::vector<std::uint64_t> hit_keys;  // packed voxel keys of the scan's hits, sorted (support test)
   std::mutex busy;  // check() is not reentrant: the scratch is shared
+};
+
+// The map surface inside one occupied voxel: the mean of its points and,
+// when they are planar, the plane's normal (zero otherwise).
+struct VoxelSurface {
+  Eigen::Vector3f normal = Eigen::Vector3f::Zero();
+  std::uint32_t first_point = 0;  // the voxel's points: TileTree::points_m[first_point, first_point + point_count)
+  std::uint32_t point_count = 0;
 };
 
 struct FreeSpaceChecker::TileTree {
   explicit TileTree(double resolution_m) : tree(resolution_m) {}
   octomap::OcTree tree;
   std::size_t occupied = 0;
+  std::vector<std::uint64_t> keys;      // packed keys of the occupied voxels, sorted
+  std::vector<VoxelSurface> surfaces;   // parallel to keys
+  std::vector<Eigen::Vector3f> points_m;  // map frame, grouped by voxel
+  const VoxelSurface* surface(const octomap::OcTreeKey& key) const {
+    const std::uint64_t packed = pack(key);
+    const auto it = std::lower_bound(keys.begin(), keys.end(), packed);
+    return it != keys.end() && *it == packed ? &surfaces[static_cast<std::size_t>(it - keys.begin())] : nullptr;
+  }
 };
 
 Status FreeSpaceSettings::validate() const {
@@ -67,8 +106,14 @@ Status FreeSpaceSettings::validate() const {
     return InvalidArgument("free space: need margins >= 0 and a finite max_ray_length_m above the stop margin");
   }
   if (max_rays == 0) return InvalidArgument("free space: max_rays must be >= 1");
-  if (!(core_fraction > 0.0 && core_fraction <= 0.87)) {
-    return InvalidArgument("free space: core_fraction in (0, 0.87] (0.87: the whole voxel)");
+  if (support_radius_voxels < 0 || support_radius_voxels > 3) {
+    return InvalidArgument("free space: support_radius_voxels in [0, 3]");
+  }
+  if (!(point_clearance_m > 0.0 && point_clearance_m <= resolution_m)) {
+    return InvalidArgument("free space: point_clearance_m in (0, resolution_m]");
+  }
+  if (!(min_incidence_cos >= 0.0 && min_incidence_cos < 1.0) || !(planarity_ratio > 0.0 && planarity_ratio < 1.0)) {
+    return InvalidArgument("free space: min_incidence_cos in [0, 1), planarity_ratio in (0, 1)");
   }
   return Status::Ok();
 }
@@ -104,10 +149,11 @@ Status FreeSpaceChecker::add_tile(const TileCloud& cloud) {
   const double ox = cloud.key.ix * tile_size_m_, oy = cloud.key.iy * tile_size_m_;
   // Voxel keys of every point, sorted, so voxels with too few points are
   // dropped and each occupied voxel is inserted once.
-  std::vector<std::uint64_t> keys;
+  std::vector<std::pair<std::uint64_t, std::uint32_t>> keys;  // (voxel, point index)
   keys.reserve(cloud.points.size());
   const std::int32_t first_x = cloud.key.ix * voxels_per_tile_, first_y = cloud.key.iy * voxels_per_tile_;
-  for (const TilePoint& p : cloud.points) {
+  for (std::uint32_t i = 0; i < cloud.points.size(); ++i) {
+    const TilePoint& p = cloud.points[i];
     octomap::OcTreeKey key;
     if (!key_space_->coordToKeyChecked(ox + static_cast<double>(p.x_m), oy + static_cast<double>(p.y_m), static_cast<double>(p.z_m), key)) continue;
     // A point on the far tile border (float rounding) stays in this tile.
@@ -115,16 +161,46 @@ Status FreeSpaceChecker::add_tile(const TileCloud& cloud) {
     const std::int32_t ky = std::clamp<std::int32_t>(key[1] - kKeyCenter, first_y, first_y + voxels_per_tile_ - 1);
     key[0] = static_cast<octomap::key_type>(kx + kKeyCenter);
     key[1] = static_cast<octomap::key_type>(ky + kKeyCenter);
-    keys.push_back(pack(key));
+    keys.emplace_back(pack(key), i);
   }
   std::sort(keys.begin(), keys.end());
   auto tile = std::make_shared<TileTree>(settings_.resolution_m);
   for (std::size_t begin = 0; begin < keys.size();) {
     std::size_t end = begin;
-    while (end < keys.size() && keys[end] == keys[begin]) ++end;
+    while (end < keys.size() && keys[end].first == keys[begin].first) ++end;
     if (end - begin >= settings_.min_points_per_voxel) {
-      tile->tree.updateNode(unpack(keys[begin]), true, /*lazy_eval=*/true);
+      tile->tree.updateNode(unpack(keys[begin].first), true, /*lazy_eval=*/true);
       ++tile->occupied;
+      // Mean and (for planar points) normal of the voxel's points, relative to the tile origin.
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      Eigen::Matrix3d sum2 = Eigen::Matrix3d::Zero();
+      for (std::size_t k = begin; k < end; ++k) {
+        const TilePoint& p = cloud.points[keys[k].second];
+        const Eigen::Vector3d q(p.x_m, p.y_m, p.z_m);
+        sum += q;
+        sum2 += q * q.transpose();
+      }
+      const double n = static_cast<double>(end - begin);
+      const Eigen::Vector3d mean = sum / n;
+      VoxelSurface surface;
+      surface.first_point = static_cast<std::uint32_t>(tile->points_m.size());
+      surface.point_count = static_cast<std::uint32_t>(end - begin);
+      for (std::size_t k = begin; k < end; ++k) {
+        const TilePoint& p = cloud.points[keys[k].second];
+        tile->points_m.emplace_back(static_cast<float>(ox + static_cast<double>(p.x_m)),
+                                    static_cast<float>(oy + static_cast<double>(p.y_m)), p.z_m);
+      }
+      if (end - begin >= 5) {
+        const Eigen::Matrix3d cov = sum2 / n - mean * mean.transpose();
+        Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
+        eig.computeDirect(cov);
+        const Eigen::Vector3d& ev = eig.eigenvalues();  // ascending
+        if (ev(0) >= 0.0 && ev(0) <= settings_.planarity_ratio * ev(1)) {
+          surface.normal = eig.eigenvectors().col(0).normalized().cast<float>();
+        }
+      }
+      tile->keys.push_back(keys[begin].first);
+      tile->surfaces.push_back(surface);
     }
     begin = end;
   }
@@ -177,7 +253,7 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
     return it != trees.end() && it->first == key ? it->second.get() : nullptr;
   };
 
-  const double core2 = std::pow(settings_.core_fraction * settings_.resolution_m, 2);
+  const double clearance2 = settings_.point_clearance_m * settings_.point_clearance_m;
   const std::size_t stride = (hits_m.size() + settings_.max_rays - 1) / settings_.max_rays;
   const std::size_t rays = (hits_m.size() + stride - 1) / stride;
   const octomap::point3d origin(static_cast<float>(origin_m.x()), static_cast<float>(origin_m.y()),
@@ -185,6 +261,22 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
   std::lock_guard<std::mutex> busy(scratch_->busy);
   auto& scratch = scratch_->per_thread;
   for (RayScratch& local : scratch) local.counts.clear();
+  // Every hit of the scan (not only the subsampled rays) supports the voxels around it.
+  const int support_radius = settings_.support_radius_voxels;
+  std::vector<std::uint64_t>& hit_keys = scratch_->hit_keys;
+  hit_keys.clear();
+  if (support_radius > 0) {
+    hit_keys.reserve(hits_m.size());
+    for (const Eigen::Vector3d& h : hits_m) {
+      octomap::OcTreeKey key;
+      if (key_space_->coordToKeyChecked(h.x(), h.y(), h.z(), key)) hit_keys.push_back(pack(key));
+    }
+    std::sort(hit_keys.begin(), hit_keys.end());
+    hit_keys.erase(std::unique(hit_keys.begin(), hit_keys.end()), hit_keys.end());
+  }
+  auto supported = [&](const octomap::OcTreeKey& key) {
+    return support_radius > 0 && has_key_near(hit_keys, key, support_radius);
+  };
   scratch_->arena.execute([&] {
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, rays, 32), [&](const tbb::blocked_range<std::size_t>& range) {
     RayScratch& local = scratch.local();
@@ -209,14 +301,26 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
       const octomap::point3d end(static_cast<float>(end_m.x()), static_cast<float>(end_m.y()),
                                  static_cast<float>(end_m.z()));
       if (!key_space_->computeRayKeys(origin, end, local.ray)) continue;
-      // A ray that only clips a voxel's corner or edge may pass beside the
-      // surface in it (a pole, a building corner): only a ray through the
-      // voxel's core proves it empty.
+      // Whether the ray really goes through the map's surface in this voxel,
+      // short of its stop point, rather than beside it: it passes within
+      // point_clearance_m of one of the voxel's map points before the stop
+      // point and, where those points are planar, at a clear angle to their
+      // plane (|n.u| >= min_incidence_cos: a grazing ray runs along a facade
+      // or the ground for metres while proving nothing). A ray that clips a
+      // voxel's corner, an edge or the side of a pole misses its points.
       const Eigen::Vector3d u = d / length;
-      auto passes_core = [&](const octomap::OcTreeKey& key) {
-        const octomap::point3d c = key_space_->keyToCoord(key);
-        const Eigen::Vector3d w = Eigen::Vector3d(c.x(), c.y(), c.z()) - origin_m;
-        return (w - u * w.dot(u)).squaredNorm() <= core2;
+      const double stop_t = length - margin;
+      auto crosses_surface = [&](const TileTree& t, const VoxelSurface& surface) {
+        if (surface.normal.squaredNorm() > 0.5f &&
+            std::abs(surface.normal.cast<double>().dot(u)) < settings_.min_incidence_cos) {
+          return false;
+        }
+        for (std::uint32_t k = 0; k < surface.point_count; ++k) {
+          const Eigen::Vector3d w = t.points_m[surface.first_point + k].cast<double>() - origin_m;
+          const double along = w.dot(u);
+          if (along > 0.0 && along <= stop_t && (w - u * along).squaredNorm() <= clearance2) return true;
+        }
+        return false;
       };
       // Walk the keys; tiles change rarely along a ray, so the last tree is cached.
       TileKey current{0, 0};
@@ -224,14 +328,20 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
       bool have_current = false;
       TileRayCounts* counts = nullptr;
       bool violated_here = false;
+      bool supported_here = false;
+      auto close_tile = [&] {
+        if (counts && supported_here && !violated_here) ++counts->supported_rays;
+      };
       for (const octomap::OcTreeKey& key : local.ray) {
         const TileKey tile{floor_div(key[0] - kKeyCenter, voxels_per_tile_),
                            floor_div(key[1] - kKeyCenter, voxels_per_tile_)};
         if (!have_current || tile != current) {
+          close_tile();
           current = tile;
           have_current = true;
           tree = find_tree(tile);
           violated_here = false;
+          supported_here = false;
           counts = nullptr;
           if (tree) {
             counts = &counts_of(local.counts, tile);
@@ -240,7 +350,13 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
         }
         if (!tree) continue;
         const octomap::OcTreeNode* node = tree->tree.search(key);
-        if (node && tree->tree.isNodeOccupied(node) && passes_core(key)) {
+        if (!node || !tree->tree.isNodeOccupied(node)) continue;
+        const VoxelSurface* surface = tree->surface(key);
+        if (surface && crosses_surface(*tree, *surface)) {
+          if (supported(key)) {
+            supported_here = true;
+            continue;
+          }
           ++counts->violated_voxels;
           if (!violated_here) {
             ++counts->violating_rays;
@@ -248,6 +364,7 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
           }
         }
       }
+      close_tile();
     }
   });
   });
@@ -257,10 +374,59 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
       total.rays += c.rays;
       total.violating_rays += c.violating_rays;
       total.violated_voxels += c.violated_voxels;
+      total.supported_rays += c.supported_rays;
     }
   }
   std::sort(result.begin(), result.end(), [](const TileRayCounts& a, const TileRayCounts& b) { return a.key < b.key; });
   return result;
+}
+
+void FreeSpaceChecker::map_support(const std::vector<Eigen::Vector3d>& points_m, std::vector<PointSupport>& out) const {
+  out.resize(points_m.size());
+  std::vector<std::pair<TileKey, std::shared_ptr<const TileTree>>> trees;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    trees.assign(tiles_.begin(), tiles_.end());  // sorted by key
+  }
+  auto find_tree = [&](TileKey key) -> const TileTree* {
+    auto it = std::lower_bound(trees.begin(), trees.end(), key,
+                               [](const auto& entry, TileKey k) { return entry.first < k; });
+    return it != trees.end() && it->first == key ? it->second.get() : nullptr;
+  };
+  const int r = std::max(1, settings_.support_radius_voxels);
+  scratch_->arena.execute([&] {
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points_m.size(), 256),
+                      [&](const tbb::blocked_range<std::size_t>& range) {
+      for (std::size_t i = range.begin(); i != range.end(); ++i) {
+        const Eigen::Vector3d& p = points_m[i];
+        octomap::OcTreeKey key;
+        out[i] = PointSupport::kNoTile;
+        if (!p.allFinite() || !key_space_->coordToKeyChecked(p.x(), p.y(), p.z(), key)) continue;
+        auto tile_of_key = [&](int kx, int ky) {
+          return TileKey{floor_div(kx - kKeyCenter, voxels_per_tile_), floor_div(ky - kKeyCenter, voxels_per_tile_)};
+        };
+        if (!find_tree(tile_of_key(key[0], key[1]))) continue;
+        // Own voxel first (most points of an intact map stop here), then the block around it,
+        // whose voxels may lie in a neighbouring tile's octree.
+        bool found = false;
+        for (int dz = 0; dz <= 2 * r && !found; ++dz) {
+          const int z = static_cast<int>(key[2]) + (dz % 2 == 0 ? dz / 2 : -(dz + 1) / 2);
+          for (int dx = -r; dx <= r && !found; ++dx) {
+            for (int dy = -r; dy <= r && !found; ++dy) {
+              const int x = static_cast<int>(key[0]) + dx, y = static_cast<int>(key[1]) + dy;
+              if (x < 0 || y < 0 || z < 0 || x > 65535 || y > 65535 || z > 65535) continue;
+              const TileTree* tree = find_tree(tile_of_key(x, y));
+              if (!tree) continue;
+              const octomap::OcTreeNode* node = tree->tree.search(octomap::OcTreeKey(
+                  static_cast<octomap::key_type>(x), static_cast<octomap::key_type>(y), static_cast<octomap::key_type>(z)));
+              found = node && tree->tree.isNodeOccupied(node);
+            }
+          }
+        }
+        out[i] = found ? PointSupport::kSupported : PointSupport::kUnsupported;
+      }
+    });
+  });
 }
 
 }  // namespace fleetmap

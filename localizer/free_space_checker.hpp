@@ -59,10 +59,23 @@ struct FreeSpaceSettings {
   double stop_margin_m = 0.8;              // a ray stops this far short of its hit
   double surface_clearance_m = 0.8;        // ...and this far from the surface it hit
   double max_stop_margin_m = 15.0;         // grazing rays: the stop distance is capped here
-  // A violation needs the ray within core_fraction * resolution_m of the
-  // voxel's centre: clipping a corner does not prove the voxel empty.
-  double core_fraction = 0.5;
+  // A violation needs the ray to go through the map's surface in the voxel,
+  // not beside it: it must pass within point_clearance_m of one of the
+  // voxel's map points before its stop point, and where the voxel's points
+  // are planar (smallest covariance eigenvalue <= planarity_ratio * the
+  // middle one) at |cos(ray, normal)| >= min_incidence_cos: grazing rays,
+  // rays clipping a corner, an edge or the side of a pole prove nothing.
+  double point_clearance_m = 0.1;
+  double planarity_ratio = 0.1;
+  double min_incidence_cos = 0.3;   // 72.5 deg from the normal
   double max_ray_length_m = 50.0;          // longer rays are skipped (sparse, far beyond the tiles judged)
+  // Support: an occupied voxel a ray crosses is only a violation when none
+  // of the scan's own hits lies within support_radius_voxels of it (its
+  // 3x3x3 block for 1). A surface that is still there is hit by the rays
+  // that meet it, so a ray grazing it, clipping its edge or passing through
+  // a voxel it only partly fills finds hits next to the voxel it crossed;
+  // a demolished wall or a spurious point has none. 0 turns it off.
+  int support_radius_voxels = 1;
   std::size_t max_rays = 600;              // per scan: the scan's rays are subsampled evenly to this
   int num_threads = 0;                     // ray casting threads; 0: TBB's default
 
@@ -75,6 +88,10 @@ struct TileRayCounts {
   std::uint32_t rays = 0;            // rays that crossed this tile's octree
   std::uint32_t violating_rays = 0;  // ...and passed through at least one occupied voxel of it
   std::uint32_t violated_voxels = 0; // occupied voxels passed through (a ray may count several)
+  // Rays that crossed an occupied voxel of the tile the scan's hits support
+  // (grazing a surface that is there), and none that is unsupported: not
+  // evidence, kept to show how much the support test removes.
+  std::uint32_t supported_rays = 0;
 };
 
 class FreeSpaceChecker {
@@ -105,6 +122,14 @@ class FreeSpaceChecker {
   // kInvalidArgument for a non-finite origin or a normal list of another size.
   Result<std::vector<TileRayCounts>> check(const Eigen::Vector3d& origin_m, const std::vector<Eigen::Vector3d>& hits_m,
                                            const std::vector<Eigen::Vector3f>* surface_normals = nullptr) const;
+
+  // Map support of each point (map frame): kSupported when the map has an
+  // occupied voxel within support_radius_voxels of it, kUnsupported when it
+  // has none (the world has something the map has not), kNoTile when the
+  // point's tile has no octree here. Resizes `out`; parallel, no allocation
+  // once `out` has the capacity.
+  enum class PointSupport : std::uint8_t { kNoTile = 0, kSupported, kUnsupported };
+  void map_support(const std::vector<Eigen::Vector3d>& points_m, std::vector<PointSupport>& out) const;
 
  private:
   struct TileTree;

@@ -31,7 +31,8 @@ Status LocalizerSettings::validate() const {
     return InvalidArgument("localizer: need 0 <= min_range < max_range and leaf_size > 0");
   }
   if (!(sweep_period_s > 0.0) || !(ndt_covariance_scale > 0.0) || !(wheel_std_mps > 0.0) ||
-      !(nonholonomic_std_mps > 0.0) || !(gnss_std_inflation > 0.0)) {
+      !(nonholonomic_std_mps > 0.0) || !(gnss_std_inflation > 0.0) ||
+      !(ndt_degenerate_eigen_ratio >= 0.0 && ndt_degenerate_eigen_ratio < 1.0) || !(ndt_degenerate_std_m >= 0.0)) {
     return InvalidArgument("localizer: periods, noise scales and stds must be positive");
   }
   if (lost_after_scans < 1 || lost_retry_scans < 0 || recovery_retry_scans < 1 || !(lost_search_sigmas > 0.0) ||
@@ -301,6 +302,8 @@ std::shared_ptr<const NdtTarget> Localizer::current_target(const Eigen::Vector3d
 Eigen::Matrix<double, 6, 6> Localizer::ndt_measurement_covariance(const NdtResult& match) const {
   Eigen::Matrix<double, 6, 6> cov = settings_.ndt_covariance_scale * match.covariance;
   cov = 0.5 * (cov + cov.transpose()).eval();
+  cov = inflate_degenerate_translation(cov, ndt_translation_degeneracy(match.hessian, settings_.ndt_degenerate_eigen_ratio),
+                                       settings_.ndt_degenerate_std_m);
   for (int k = 0; k < 3; ++k) {
     cov(k, k) = std::max(cov(k, k), settings_.ndt_min_std_m * settings_.ndt_min_std_m);
     cov(3 + k, 3 + k) = std::max(cov(3 + k, 3 + k), settings_.ndt_min_std_rad * settings_.ndt_min_std_rad);

@@ -46,7 +46,12 @@ namespace fleetmap {
 
 struct ScanFilterSettings {
   double min_range_m = 1.0;    // the robot's own body and very near clutter
-  double max_range_m = 80.0;   // beyond, beams are sparse and the map window ends
+  // The sensor's own limit (VLP-16: 100 m). The far returns are few, but on
+  // a street lined by plain walls they are the only ones that see anything
+  // along it (the buildings across the next junction): cutting them at 80 m
+  // left a ~60 m stretch of the simulated loop with no along-track
+  // information at all.
+  double max_range_m = 100.0;
   double leaf_size_m = 0.6;    // voxel-grid downsampling of the source
   bool deskew = true;
 };
@@ -79,6 +84,14 @@ struct LocalizerSettings {
   double ndt_covariance_scale = 50.0;
   double ndt_min_std_m = 0.01;
   double ndt_min_std_rad = 0.001;
+  // Degeneracy-aware measurement noise (ndt_matcher.hpp,
+  // ndt_translation_degeneracy; Zhang, Kaess & Singh 2016): translation
+  // eigen-directions of the Hessian weaker than this fraction of the
+  // strongest get at least ndt_degenerate_std_m of std along them, so the
+  // filter carries its IMU estimate along a featureless street instead of a
+  // match pinned to its own prediction.
+  double ndt_degenerate_eigen_ratio = 0.05;
+  double ndt_degenerate_std_m = 0.2;
   double ndt_gate_nis = 200.0;  // χ²(6) gate against a single wild match; the detector handles the rest
   // Recovery (ndt++, ndt++w). Lost: this many scans in a row without a
   // usable match, then a search around the filter's own (IMU-propagated)

@@ -7,7 +7,7 @@
 // within unload_radius_m (> load radius: hysteresis, so a robot driving
 // along a tile border does not reload it every scan). The number of resident
 // tiles is therefore at most the count of tiles meeting a disk of
-// unload_radius_m, ⌈2r/s + 1⌉² (for 90 m and 20 m tiles: 121), and never more
+// unload_radius_m, ⌈2r/s + 1⌉² (for 130 m and 20 m tiles: 196), and never more
 // than max_tiles. `memory_bound_bytes()` states the resulting bound.
 //
 // Loading happens on a worker thread (fetch, decode, voxel statistics), off
@@ -51,8 +51,10 @@
 namespace fleetmap {
 
 struct MapWindowSettings {
-  double load_radius_m = 70.0;
-  double unload_radius_m = 100.0;
+  // Covers the lidar's 100 m range (ScanFilterSettings::max_range_m): the
+  // far buildings are what fixes the pose along a plain street.
+  double load_radius_m = 100.0;
+  double unload_radius_m = 130.0;
   double replan_distance_m = 5.0;  // re-plan the window when the robot moved this far
   double min_validity = 0.0;       // 0 keeps every tile
   std::size_t max_tiles = 400;

@@ -120,6 +120,37 @@ Status NdtMatcherSettings::validate() const {
   return Status::Ok();
 }
 
+NdtDegeneracy ndt_translation_degeneracy(const Matrix6d& hessian, double relative_threshold) {
+  NdtDegeneracy out;
+  const Eigen::Matrix3d H = 0.5 * (hessian.topLeftCorner<3, 3>() + hessian.topLeftCorner<3, 3>().transpose());
+  if (!H.allFinite()) return out;
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver(H);
+  out.eigenvalues = solver.eigenvalues();
+  out.eigenvectors = solver.eigenvectors();
+  const double largest = out.eigenvalues(2);
+  if (!(largest > 0.0)) {
+    out.degenerate_dims = 3;  // no curvature at all: nothing is constrained
+    return out;
+  }
+  while (out.degenerate_dims < 2 && out.eigenvalues(out.degenerate_dims) < relative_threshold * largest) {
+    ++out.degenerate_dims;
+  }
+  return out;
+}
+
+Matrix6d inflate_degenerate_translation(const Matrix6d& covariance, const NdtDegeneracy& degeneracy,
+                                        double min_std_m) {
+  Matrix6d out = covariance;
+  const double min_variance = min_std_m * min_std_m;
+  for (int i = 0; i < degeneracy.degenerate_dims; ++i) {
+    Vector6d v = Vector6d::Zero();
+    v.head<3>() = degeneracy.eigenvectors.col(i);
+    const double variance = v.dot(out * v);
+    if (variance < min_variance) out.noalias() += (min_variance - variance) * v * v.transpose();
+  }
+  return out;
+}
+
 Eigen::Isometry3d apply_ndt_increment(const Eigen::Isometry3d& T, const Vector6d& delta) {
   const Eigen::Vector3d w = delta.tail<3>();
   const double angle = w.norm();

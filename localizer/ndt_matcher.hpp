@@ -137,6 +137,34 @@ struct NdtEvaluation {
   std::size_t num_inliers = 0;
 };
 
+// Degeneracy of the translation part of a match (Zhang, Kaess & Singh 2016,
+// "On degeneracy of optimization-based state estimation problems"): the
+// eigen-decomposition of the translation block of the Hessian (the
+// information of the match about the sensor position) and which of its
+// eigen-directions are not constrained by the scene. A direction is
+// degenerate when its eigenvalue is below `relative_threshold` times the
+// largest one: on a street lined by two plain walls the curvature along the
+// street is a few percent of the curvature across it (the far ends and the
+// sampling texture of the 1 m cells), elsewhere it is 30-50 %.
+struct NdtDegeneracy {
+  Eigen::Vector3d eigenvalues = Eigen::Vector3d::Zero();   // ascending
+  Eigen::Matrix3d eigenvectors = Eigen::Matrix3d::Identity();  // columns, map axes
+  int degenerate_dims = 0;  // the first degenerate_dims eigen-directions are degenerate
+};
+NdtDegeneracy ndt_translation_degeneracy(const Matrix6d& hessian, double relative_threshold);
+
+// The covariance of a match with every degenerate translation direction
+// (ndt_translation_degeneracy) raised to at least min_std_m along it. The
+// Hessian's own curvature there is mostly the texture of the voxel grid (a
+// point on a wall is pulled towards the nearest cell mean in the wall's
+// plane), which pins the match to its initial guess and would let a filter
+// believe a guess it never checked; with the inflated variance the filter
+// keeps its own (IMU) estimate along that direction instead, and a scene
+// that does constrain it (an end wall in view) still corrects it. Adding
+// (min_std² − vᵀΣv)·vvᵀ keeps the matrix symmetric positive definite.
+Matrix6d inflate_degenerate_translation(const Matrix6d& covariance, const NdtDegeneracy& degeneracy,
+                                        double min_std_m);
+
 // Applies an increment (v, w) as described above: R <- Exp(w) R, t <- t + v.
 Eigen::Isometry3d apply_ndt_increment(const Eigen::Isometry3d& T, const Vector6d& delta);
 

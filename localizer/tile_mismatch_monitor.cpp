@@ -85,7 +85,8 @@ Status TileMismatchSettings::validate() const {
   if (!ratio_ok(suspect_unexplained, broken_unexplained) || !ratio_ok(suspect_violation, broken_violation)) {
     return InvalidArgument("mismatch: need 0 <= suspect <= broken <= 1 thresholds");
   }
-  if (broken_after < 1 || clear_after < 1 || min_points == 0 || min_rays == 0) {
+  if (broken_after < 1 || clear_after < 1 || min_points == 0 || min_rays == 0 || min_static_scans == 0 ||
+      suspect_new_structure_points == 0 || suspect_new_structure_points > broken_new_structure_points) {
     return InvalidArgument("mismatch: broken_after, clear_after, min_points and min_rays must be >= 1");
   }
   if (!std::isfinite(unix_offset_s) || !(ok_report_interval_s >= 0.0)) {
@@ -187,6 +188,8 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
     normals_.push_back(v.normal);
     ++scan_points[v.tile];
   }
+  checker_->map_support(hits_m_, support_);
+  const std::uint32_t scan_number = scan_counter_++;
   for (const auto& [key, n] : scan_points) {
     WindowCounts& w = window_[key];
     w.points += n;
@@ -198,13 +201,41 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
     if (!track.first_seen_s && n >= settings_.min_points_first_seen) track.first_seen_s = scan.stamp_s;
   }
   {
+    // hits_m_ holds the judged points (kind != 0) in scan order: h walks along.
+    const double res = checker_->settings().resolution_m;
     auto it = window_.end();
+    std::size_t h = 0;
     for (std::size_t i = 0; i < points.size(); ++i) {
       const PointVerdict& v = verdicts_[i];
       if (v.kind == 0) continue;
+      const std::size_t hit = h++;
       if (it == window_.end() || it->first != v.tile) it = window_.find(v.tile);
-      if (v.kind == 1) ++it->second.inliers;
-      if (v.kind == 3) ++it->second.unexplained;
+      WindowCounts& w = it->second;
+      if (v.kind == 1) ++w.inliers;
+      const FreeSpaceChecker::PointSupport support = support_[hit];
+      const bool no_octree = support == FreeSpaceChecker::PointSupport::kNoTile;
+      // Unexplained needs both maps to agree: no NDT distribution near the
+      // point and no map point within a fine voxel of it (or no such tile
+      // in the map). The NDT target alone also lacks the cells of tiles at
+      // the edge of its window and of sparse voxels (< 6 points), where the
+      // tile's points are still there.
+      if (v.kind == 3 && (support == FreeSpaceChecker::PointSupport::kUnsupported ||
+                          (no_octree && w.map.presence == TileMapState::Presence::kAbsent))) {
+        ++w.unexplained;
+      }
+      if (support == FreeSpaceChecker::PointSupport::kSupported) continue;
+      if (no_octree) {
+        ++w.no_octree;
+      } else {
+        ++w.unsupported;
+      }
+      // Fine voxel key (21 bits per axis: +-4e5 voxels, far beyond a map frame).
+      const Eigen::Vector3d& p = hits_m_[hit];
+      const auto q = [&](double c) {
+        return static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(c / res)) + (1 << 20)) & 0x1fffff;
+      };
+      (no_octree ? w.no_octree_voxels : w.unsupported_voxels)
+          .emplace_back((q(p.x()) << 42) | (q(p.y()) << 21) | q(p.z()), scan_number);
     }
   }
   // Free space: rays through the tiles' occupancy.
@@ -215,6 +246,7 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
     w.rays += c.rays;
     w.violating_rays += c.violating_rays;
     w.violated_voxels += c.violated_voxels;
+    w.supported_rays += c.supported_rays;
     if (lookup && w.map.presence == TileMapState::Presence::kUnknown) w.map = lookup(c.key);
   }
   totals_.free_space_s += seconds_since(rays_start);
@@ -234,7 +266,7 @@ MismatchUpdate TileMismatchMonitor::finish() {
 
 void TileMismatchMonitor::close_window(MismatchUpdate& update) {
   const std::int64_t index = *window_index_;
-  for (const auto& [key, w] : window_) {
+  for (auto& [key, w] : window_) {
     // Tiles the map window knows nothing about (beyond it, or still loading)
     // are not judged: no evidence either way.
     if (w.map.presence == TileMapState::Presence::kUnknown) continue;
@@ -248,15 +280,49 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
       track.broken_windows = track.ok_windows = 0;
       track.version = w.map.version;
     }
+    // Unsupported points in fine voxels hit by min_static_scans scans or
+    // more: static structure the map does not have. Points of a tile without
+    // an octree count only when the map has no such tile (not while its
+    // octree is still being built).
+    std::uint64_t static_unsupported = 0;
+    {
+      auto& cells = w.unsupported_voxels;
+      if (w.map.presence == TileMapState::Presence::kAbsent) {
+        cells.insert(cells.end(), w.no_octree_voxels.begin(), w.no_octree_voxels.end());
+      }
+      std::sort(cells.begin(), cells.end());
+      for (std::size_t b = 0; b < cells.size();) {
+        std::size_t e = b;
+        std::uint32_t distinct = 0;
+        std::uint32_t last_scan = 0;
+        while (e < cells.size() && cells[e].first == cells[b].first) {
+          if (e == b || cells[e].second != last_scan) ++distinct;
+          last_scan = cells[e].second;
+          ++e;
+        }
+        if (distinct >= settings_.min_static_scans) static_unsupported += e - b;
+        b = e;
+      }
+    }
     const double points = static_cast<double>(std::max<std::uint64_t>(w.points, 1));
     const double inlier_ratio = enough_points ? static_cast<double>(w.inliers) / points : 1.0;
     const double unexplained_ratio = enough_points ? static_cast<double>(w.unexplained) / points : 0.0;
     const double violation_ratio =
         enough_rays ? static_cast<double>(w.violating_rays) / static_cast<double>(w.rays) : 0.0;
+    // Three symptoms, each with a suspect and a broken level: points the
+    // NDT map cannot explain at all, rays through map surfaces (a ratio,
+    // and enough violating rays that a handful of rays cannot condemn a
+    // tile), and static structure the map lacks (a count: a hoarding or a
+    // parked container is a change whatever else the tile holds, while a
+    // ratio would dilute it in a busy tile).
+    const bool violation_broken =
+        violation_ratio >= settings_.broken_violation && w.violating_rays >= settings_.min_violating_rays;
     TileJudgement evidence = TileJudgement::kOk;
-    if (unexplained_ratio >= settings_.broken_unexplained || violation_ratio >= settings_.broken_violation) {
+    if (unexplained_ratio >= settings_.broken_unexplained || violation_broken ||
+        static_unsupported >= settings_.broken_new_structure_points) {
       evidence = TileJudgement::kBroken;
-    } else if (unexplained_ratio >= settings_.suspect_unexplained || violation_ratio >= settings_.suspect_violation) {
+    } else if (unexplained_ratio >= settings_.suspect_unexplained || violation_ratio >= settings_.suspect_violation ||
+               static_unsupported >= settings_.suspect_new_structure_points) {
       evidence = TileJudgement::kSuspect;
     }
     ++totals_.windows_judged;
@@ -289,7 +355,10 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
       ++totals_.cleared_events;
     }
 
-    const bool quiet = track.state == TileJudgement::kOk && evidence == TileJudgement::kOk && before == track.state;
+    // Ok evidence is reported every ok_report_interval_s, also for a tile
+    // still judged broken (it stays excluded until clear_after ok windows):
+    // the fusion gets fresh positive evidence at one steady rate per tile.
+    const bool quiet = evidence == TileJudgement::kOk && before == track.state;
     if (quiet && window_end_stamp_s_ - track.last_report_s < settings_.ok_report_interval_s) continue;
     track.last_report_s = window_end_stamp_s_;
 
@@ -320,6 +389,10 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         {"rays", w.rays},
         {"violating_rays", w.violating_rays},
         {"violated_voxels", w.violated_voxels},
+        {"supported_rays", w.supported_rays},
+        {"unsupported", w.unsupported},
+        {"no_octree", w.no_octree},
+        {"static_unsupported", static_unsupported},
     };
     r.detail_json = detail.dump();
     ++totals_.reports;

@@ -8,10 +8,14 @@
 //  - inliers: points within a Mahalanobis gate of one of the NDT
 //    distributions around them (own voxel and its 26 neighbours) — the
 //    map explains them;
-//  - unexplained: points with no distribution within one voxel at all —
-//    the world has something where the map has nothing (a new hoarding,
-//    map points deleted, a tile missing from the map while its neighbours
-//    exist);
+//  - unexplained: points with no distribution within one voxel at all and
+//    no map point within a fine (0.4 m) voxel — the world has something
+//    where the map has nothing (map points deleted, a tile missing from the
+//    map while its neighbours exist);
+//  - new static structure: points with no map point within a fine voxel
+//    whose voxel is hit in >= min_static_scans scans of the window (a
+//    hoarding next to mapped surfaces: within a cell of the NDT map, so not
+//    "unexplained", yet new), counted in points;
 //  - free-space violations: rays that pass through occupied voxels of the
 //    tile (free_space_checker.hpp) — the map has something where the world
 //    has nothing (a demolished wall, displaced or spurious map points);
@@ -24,8 +28,9 @@
 // Decision, per tile per window of window_s of observation (a window
 // with fewer than min_points scan points and min_rays rays in the tile
 // says nothing): the window's evidence is `broken` when its unexplained
-// ratio or its violation ratio reaches the broken threshold, `suspect` at
-// the suspect threshold, else `ok`. Hysteresis (a Schmitt trigger over
+// ratio, its violation ratio (with >= min_violating_rays) or its new
+// static structure count reaches the broken threshold, `suspect` at the
+// suspect threshold, else `ok`. docs/validity.md has the measured figures. Hysteresis (a Schmitt trigger over
 // windows, as the divergence detector does over scans): a tile becomes
 // broken after broken_after windows of broken evidence with no ok window
 // between them, and comes back to ok after clear_after consecutive ok
@@ -71,13 +76,25 @@ struct TileMismatchSettings {
   std::size_t min_points = 40;    // scan points in a tile per window to judge it
   std::uint32_t min_rays = 15;    // rays through a tile per window to judge its free space
   std::size_t min_points_first_seen = 10;  // in one scan: the tile has been seen
+  // Unsupported points (no map voxel near) count as static structure when
+  // their fine voxel was hit in at least this many scans of the window:
+  // moving cars and pedestrians leave a voxel within a scan or two.
+  std::uint32_t min_static_scans = 3;
   // Evidence thresholds (ratios of the window's points / rays).
   double suspect_unexplained = 0.12;
   double broken_unexplained = 0.25;
   double suspect_violation = 0.10;
   double broken_violation = 0.25;
+  std::uint32_t min_violating_rays = 10;  // ...and at least this many violating rays for broken
+  // Static unsupported points per window (see min_static_scans).
+  std::uint64_t suspect_new_structure_points = 50;
+  std::uint64_t broken_new_structure_points = 90;
   int broken_after = 2;           // windows of broken evidence without an ok one between
-  int clear_after = 4;            // consecutive ok windows to trust a broken tile again
+  // Consecutive ok windows to trust a broken tile again. Long (10 s): a
+  // tile seen broken stays out of the match for the rest of the pass, as a
+  // wrongly excluded intact tile costs little and a wrongly re-admitted
+  // broken one can pull the match off.
+  int clear_after = 20;
   double ok_report_interval_s = 5.0;
   // observed_unix_ms = 1000 * (stamp_s + unix_offset_s): the dataset's start_unix_s.
   double unix_offset_s = 0.0;
@@ -153,7 +170,13 @@ class TileMismatchMonitor {
  private:
   struct WindowCounts {
     std::uint64_t points = 0, inliers = 0, unexplained = 0;
-    std::uint32_t rays = 0, violating_rays = 0, violated_voxels = 0;
+    std::uint32_t rays = 0, violating_rays = 0, violated_voxels = 0, supported_rays = 0;
+    std::uint64_t unsupported = 0;     // points with no occupied map voxel near (free_space_checker.hpp)
+    std::uint64_t no_octree = 0;       // points in a tile without an octree (absent from the map, or loading)
+    // Unsupported points by fine voxel and scan number, to tell static new
+    // structure from moving objects when the window closes.
+    std::vector<std::pair<std::uint64_t, std::uint32_t>> unsupported_voxels;
+    std::vector<std::pair<std::uint64_t, std::uint32_t>> no_octree_voxels;
     std::uint32_t scans = 0;
     double disagreement_sum_m = 0.0;
     double pose_std_m = 0.0;
@@ -192,6 +215,8 @@ class TileMismatchMonitor {
   std::vector<PointVerdict> verdicts_;
   std::vector<Eigen::Vector3d> hits_m_;
   std::vector<Eigen::Vector3f> normals_;
+  std::vector<FreeSpaceChecker::PointSupport> support_;
+  std::uint32_t scan_counter_ = 0;
 };
 
 }  // namespace fleetmap

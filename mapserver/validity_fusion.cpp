@@ -2,6 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
+
+#include <nlohmann/json.hpp>
 
 namespace fleetmap {
 namespace {
@@ -23,6 +26,18 @@ Status check_positive(double v, const char* name) {
   return Status::Ok();
 }
 
+// The detector's verdict of the window, when detail_json carries one.
+std::optional<std::string> detector_verdict(const std::string& detail_json) {
+  if (detail_json.empty()) return std::nullopt;
+  const nlohmann::json j = nlohmann::json::parse(detail_json, nullptr, /*allow_exceptions=*/false);
+  if (!j.is_object()) return std::nullopt;
+  const auto it = j.find("evidence");
+  if (it == j.end() || !it->is_string()) return std::nullopt;
+  const std::string& v = it->get_ref<const std::string&>();
+  if (v != "ok" && v != "suspect" && v != "broken") return std::nullopt;
+  return v;
+}
+
 }  // namespace
 
 double BreakageCue::ramp(double value) const {
@@ -35,6 +50,10 @@ Status ValidityFusionSettings::validate() const {
   FLEETMAP_RETURN_IF_ERROR(check_cue(unexplained, "unexplained"));
   FLEETMAP_RETURN_IF_ERROR(check_cue(free_space, "free_space"));
   FLEETMAP_RETURN_IF_ERROR(check_cue(pose_disagreement, "pose_disagreement"));
+  for (const double v : {verdict_suspect, verdict_broken}) {
+    if (!std::isfinite(v) || v < 0.0 || v > 1.0) return InvalidArgument("verdict breakages must lie in [0, 1]");
+  }
+  if (verdict_suspect > verdict_broken) return InvalidArgument("verdict_suspect must not exceed verdict_broken");
   FLEETMAP_RETURN_IF_ERROR(check_positive(pose_std_ref_m, "pose_std_ref_m"));
   FLEETMAP_RETURN_IF_ERROR(check_positive(points_ref, "points_ref"));
   FLEETMAP_RETURN_IF_ERROR(check_positive(half_life_s, "half_life_s"));
@@ -66,9 +85,14 @@ ReportAssessment assess_report(const MismatchReport& r, const TileHeadRef& head,
   a.counts_for_version = report_is_for_head(r, head);
   // Step 1: noisy-OR of the cues (each cue alone can say at most its strength).
   double intact = 1.0;
-  intact *= 1.0 - s.inlier.strength * s.inlier.ramp(r.inlier_ratio);
-  intact *= 1.0 - s.unexplained.strength * s.unexplained.ramp(r.unexplained_ratio);
-  intact *= 1.0 - s.free_space.strength * s.free_space.ramp(r.free_space_violation_ratio);
+  const std::optional<std::string> verdict = s.use_detector_verdict ? detector_verdict(r.detail_json) : std::nullopt;
+  if (verdict) {
+    intact *= 1.0 - (*verdict == "broken" ? s.verdict_broken : *verdict == "suspect" ? s.verdict_suspect : 0.0);
+  } else {
+    intact *= 1.0 - s.inlier.strength * s.inlier.ramp(r.inlier_ratio);
+    intact *= 1.0 - s.unexplained.strength * s.unexplained.ramp(r.unexplained_ratio);
+    intact *= 1.0 - s.free_space.strength * s.free_space.ramp(r.free_space_violation_ratio);
+  }
   intact *= 1.0 - s.pose_disagreement.strength * s.pose_disagreement.ramp(r.pose_disagreement_m);
   a.breakage = clamp01(1.0 - intact);
   // Step 2: quality. A Cauchy-like fall-off in pose std: a robot at the

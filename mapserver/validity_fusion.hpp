@@ -8,6 +8,8 @@
 //     ramped linearly from its "healthy" to its "broken" value, scaled by the
 //     cue's strength, and the cues are combined by noisy-OR,
 //     b = 1 - prod_i (1 - s_i * r_i), so independent symptoms reinforce.
+//     When the report carries the robot detector's verdict of the window
+//     (detail_json "evidence"), that verdict replaces the three map cues.
 //  2. Quality q in [0, 1]: q = 1 / (1 + (pose_std / pose_std_ref)^2)
 //                             * n / (n + points_ref)
 //     — a lost robot (large pose std) or a glimpse (few points) weighs little.
@@ -59,6 +61,18 @@ struct ValidityFusionSettings {
   BreakageCue unexplained{0.12, 0.25, 0.9};        // unexplained_ratio: high is bad
   BreakageCue free_space{0.10, 0.25, 0.9};         // free_space_violation_ratio: high is bad
   BreakageCue pose_disagreement{0.30, 1.50, 0.5};  // pose_disagreement_m: a robot-level symptom, weaker
+
+  // Step 1 from the robot's own verdict: a report whose detail_json carries
+  // the detector's judgement of the window ("evidence": "ok" | "suspect" |
+  // "broken", localizer/tile_mismatch_monitor.hpp) is judged by it instead
+  // of by the three map cues above: the detector combines symptoms a ratio
+  // does not carry (new static structure counted in points, violations
+  // that need enough rays) with thresholds tuned on its own cues. The pose
+  // disagreement cue still applies. Reports without a verdict (other
+  // clients) fall back to the ratio cues.
+  bool use_detector_verdict = true;
+  double verdict_suspect = 0.3;  // breakage of a suspect window: any number of them alone never flags
+  double verdict_broken = 0.95;  // of a broken one: two flag a tile
 
   // Quality (step 2).
   double pose_std_ref_m = 0.25;   // pose std at which a report weighs half
@@ -157,6 +171,6 @@ TileFusionResult fuse_tile_reports(std::vector<MismatchReport> reports, const Ti
 
 // Version tag written into evidence_json ("rule") so stored scores say which
 // rule produced them.
-inline constexpr const char* kValidityRuleVersion = "validity-fusion-v1";
+inline constexpr const char* kValidityRuleVersion = "validity-fusion-v2";
 
 }  // namespace fleetmap

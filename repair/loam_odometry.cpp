@@ -64,6 +64,10 @@ Status LoamOdometryConfig::validate() const {
   if (!(map_plane_fit_tolerance_m > 0.0) || !(map_line_eigen_ratio > 1.0)) {
     return InvalidArgument("loam odometry: need map_plane_fit_tolerance_m > 0 and map_line_eigen_ratio > 1");
   }
+  if (!(map_line_min_vertical >= 0.0 && map_line_min_vertical <= 1.0)) {
+    return InvalidArgument("loam odometry: map_line_min_vertical must be in [0, 1]");
+  }
+  if (!(degeneracy_remap_eigenvalue >= 0.0)) return InvalidArgument("loam odometry: degeneracy_remap_eigenvalue must be >= 0");
   if (!(kernel_scale_m > 0.0) || !(lm_lambda >= 0.0) || !(degeneracy_eigenvalue >= 0.0)) {
     return InvalidArgument("loam odometry: need kernel_scale_m > 0, lm_lambda >= 0, degeneracy_eigenvalue >= 0");
   }
@@ -88,8 +92,8 @@ LoamOdometry::LoamOdometry(LoamFeatureExtractor extractor, LoamOdometryConfig co
 void LoamOdometry::reset(const Eigen::Isometry3d& T_odom_lidar) {
   initialised_ = false;
   bootstrap_pending_ = false;
-  T_initial_ = T_odom_lidar;
-  T_odom_prev_ = T_odom_lidar;
+  T_initial_ = loam_orthonormalized(T_odom_lidar);
+  T_odom_prev_ = T_initial_;
   last_T_prev_curr_.setIdentity();
   last_dt_s_ = config_.sweep_duration_s;
   edge_map_.clear();
@@ -179,7 +183,8 @@ Result<LoamResult> LoamOdometry::process(const LidarScan& scan, const std::vecto
     bootstrap_pending_ = false;
     first_imu_.clear();
   }
-  const Eigen::Isometry3d T_odom_curr = T_odom_prev_ * T_prev_curr;
+  // Chained every sweep: kept on SE(3) (see loam_orthonormalized).
+  const Eigen::Isometry3d T_odom_curr = loam_orthonormalized(T_odom_prev_ * T_prev_curr);
 
   edge_map_.insert(src_less_sharp_, T_odom_curr);
   plane_map_.insert(src_less_flat_, T_odom_curr);
@@ -226,7 +231,7 @@ Status LoamOdometry::register_sweep(double stamp_s, double dt, const std::vector
     Eigen::Isometry3d T_odom_curr = T_odom_prev_ * T_prev_curr;
     const SolveStep s2m = scan_to_map(T_odom_curr, result);
     if (result.scan_to_map_correspondences >= config_.min_correspondences) {
-      T_prev_curr = T_odom_prev_.inverse() * T_odom_curr;
+      T_prev_curr = loam_orthonormalized(T_odom_prev_.inverse() * T_odom_curr);
       result.min_eigenvalue = s2m.min_eigenvalue;
       result.degenerate_directions = s2m.degenerate_directions;
       set_sweep_motion(T_prev_curr, dt, stamp_s, imu);
@@ -329,6 +334,7 @@ void LoamOdometry::find_scan_to_map_correspondences(const Eigen::Isometry3d& T) 
   const float line_ratio = static_cast<float>(config_.map_line_eigen_ratio);
   const float plane_tol = static_cast<float>(config_.map_plane_fit_tolerance_m);
   const float plane_spread = static_cast<float>(config_.map_plane_min_spread_ratio);
+  const float line_min_vertical = static_cast<float>(config_.map_line_min_vertical);
 
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, correspondences_.size(), 64),
                     [&](const tbb::blocked_range<std::size_t>& range) {
@@ -348,6 +354,7 @@ void LoamOdometry::find_scan_to_map_correspondences(const Eigen::Isometry3d& T) 
       if (is_edge) {
         // A line: one dominant direction of spread (LOAM Section VI).
         if (!(eigenvalues(2) > line_ratio * eigenvalues(1))) continue;
+        if (std::abs(eigenvectors(2, 2)) < line_min_vertical) continue;
         c.q_target = centroid;
         c.direction = eigenvectors.col(2);
         c.kind = LoamCorrespondence::kLine;
@@ -385,7 +392,7 @@ SolveStep iterate_registration(Eigen::Isometry3d& T, int max_iterations, const L
     count_out = eq.count;
     iterations_out = it + 1;
     if (eq.count < config.min_correspondences) break;
-    last = solve_step(eq, config.lm_lambda, config.degeneracy_eigenvalue);
+    last = solve_step(eq, config.lm_lambda, config.degeneracy_eigenvalue, config.degeneracy_remap_eigenvalue);
     T = apply_left_increment(last.delta, T);
     if (last.delta.head<3>().norm() < config.converged_translation_m &&
         last.delta.tail<3>().norm() < config.converged_rotation_rad) {

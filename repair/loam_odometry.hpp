@@ -77,6 +77,12 @@ struct LoamOdometryConfig {
   // Middle / largest eigenvalue a plane patch needs: five points along one
   // ring arc are a line whose fitted "normal" is set by noise, not geometry.
   double map_plane_min_spread_ratio = 0.05;
+  // Smallest |z| of a map line's direction. Edges from vertical structure
+  // (poles, building corners, trunks) only: horizontal "edges" are mostly
+  // curbs and ledges at ring crossings, whose points straddle the step and
+  // bias height and pitch (on /work/data/sim800, 60 s: pitch error 0.35 deg
+  // with every line, 0.13 deg with vertical ones).
+  double map_line_min_vertical = 0.7;
 
   RobustKernel kernel = RobustKernel::kCauchy;
   double kernel_scale_m = 0.1;
@@ -84,6 +90,12 @@ struct LoamOdometryConfig {
   // Per correspondence (see loam_registration.hpp). Well-conditioned
   // street scenes give about 0.1-0.2, a corridor along its axis < 0.015.
   double degeneracy_eigenvalue = 0.02;
+  // Directions are dropped from the step (Zhang 2016's solution remapping)
+  // only below this, far below the reporting threshold: a street's height
+  // (0.005-0.01 per correspondence on sim800) is observed by the ground and
+  // must not be frozen at the constant-velocity prediction, which made
+  // height and pitch run away (2 deg within 40 s).
+  double degeneracy_remap_eigenvalue = 0.001;
   double converged_translation_m = 1e-4;
   double converged_rotation_rad = 1e-5;
   int min_correspondences = 30;

@@ -87,7 +87,9 @@ NormalEquations accumulate_normal_equations(const std::vector<LoamCorrespondence
       });
 }
 
-SolveStep solve_step(const NormalEquations& eq, double lm_lambda, double degeneracy_eigenvalue) {
+SolveStep solve_step(const NormalEquations& eq, double lm_lambda, double degeneracy_eigenvalue,
+                     double remap_eigenvalue) {
+  if (remap_eigenvalue < 0.0) remap_eigenvalue = degeneracy_eigenvalue;
   SolveStep step;
   if (eq.count == 0) return step;
   const Matrix6d H = eq.H / eq.count;
@@ -100,10 +102,8 @@ SolveStep solve_step(const NormalEquations& eq, double lm_lambda, double degener
   const Vector6d g_eigen = V.transpose() * g;
   Vector6d delta_eigen = Vector6d::Zero();
   for (int i = 0; i < 6; ++i) {
-    if (eigenvalues(i) < degeneracy_eigenvalue) {
-      ++step.degenerate_directions;
-      continue;  // unconstrained: keep the prior (solution remapping)
-    }
+    if (eigenvalues(i) < degeneracy_eigenvalue) ++step.degenerate_directions;
+    if (eigenvalues(i) < remap_eigenvalue) continue;  // unconstrained: keep the prior (solution remapping)
     delta_eigen(i) = -g_eigen(i) / (eigenvalues(i) * (1.0 + lm_lambda));
   }
   step.delta = V * delta_eigen;
@@ -114,9 +114,12 @@ Eigen::Isometry3d apply_left_increment(const Vector6d& delta, const Eigen::Isome
   Eigen::Isometry3d inc = Eigen::Isometry3d::Identity();
   inc.linear() = loam_so3_exp(delta.tail<3>());
   inc.translation() = delta.head<3>();
-  Eigen::Isometry3d out = inc * T;
-  // Re-orthonormalise to stop rounding from accumulating over many scans.
-  out.linear() = Eigen::Quaterniond(out.linear()).normalized().toRotationMatrix();
+  return loam_orthonormalized(inc * T);
+}
+
+Eigen::Isometry3d loam_orthonormalized(const Eigen::Isometry3d& T) {
+  Eigen::Isometry3d out = T;
+  out.linear() = Eigen::Quaterniond(T.linear()).normalized().toRotationMatrix();
   return out;
 }
 

@@ -59,11 +59,25 @@ struct SolveStep {
 };
 
 // The damped, degeneracy-remapped step: solves (H + lambda diag(H)) delta = -g
-// in the eigenbasis of H, dropping directions whose eigenvalue per
-// correspondence is below degeneracy_eigenvalue.
-SolveStep solve_step(const NormalEquations& eq, double lm_lambda, double degeneracy_eigenvalue);
+// in the eigenbasis of H. Directions whose eigenvalue per correspondence is
+// below degeneracy_eigenvalue are counted as degenerate; those below
+// remap_eigenvalue (< 0: the same threshold) are dropped from the step.
+// Counting and dropping differ on purpose: on a street the height is
+// weakly but truly observed (ground is a fraction of the correspondences),
+// and freezing it at the prediction lets height and pitch wander.
+SolveStep solve_step(const NormalEquations& eq, double lm_lambda, double degeneracy_eigenvalue,
+                     double remap_eigenvalue = -1.0);
 
-// [Exp(phi) | rho] * T.
+// [Exp(phi) | rho] * T, its rotation re-projected onto SO(3).
 Eigen::Isometry3d apply_left_increment(const Vector6d& delta, const Eigen::Isometry3d& T);
+
+// T with its rotation block projected back onto SO(3) (through a unit
+// quaternion). Every pose the odometry keeps across sweeps must go through
+// this: Eigen's Isometry inverse() is a transpose, so a rotation that is off
+// SO(3) by e comes out of T_prev^-1 * T_curr and T_prev * T_prev_curr off by
+// 2e, and a pose chained that way each sweep doubles its rounding error
+// every sweep (1e-16 reaches 1e-3 after ~45 sweeps, seen as a growing shear
+// that reads as yaw drift).
+Eigen::Isometry3d loam_orthonormalized(const Eigen::Isometry3d& T);
 
 }  // namespace fleetmap

@@ -7,6 +7,9 @@
 #include <unordered_map>
 
 #include <octomap/OcTree.h>
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_sort.h>
 
 namespace fleetmap {
 namespace {
@@ -37,6 +40,16 @@ octomap::point3d to_octo(const Eigen::Vector3d& p) {
   return {static_cast<float>(p.x()), static_cast<float>(p.y()), static_cast<float>(p.z())};
 }
 
+// An OctoMap key as one integer, so a sweep's free voxels dedupe by sorting
+// a flat vector instead of hashing millions of keys into a set.
+std::uint64_t pack(const octomap::OcTreeKey& k) {
+  return (std::uint64_t{k.k[0]} << 32) | (std::uint64_t{k.k[1]} << 16) | std::uint64_t{k.k[2]};
+}
+octomap::OcTreeKey unpack(std::uint64_t v) {
+  return octomap::OcTreeKey(static_cast<octomap::key_type>(v >> 32), static_cast<octomap::key_type>((v >> 16) & 0xffff),
+                            static_cast<octomap::key_type>(v & 0xffff));
+}
+
 struct HitSum {
   Eigen::Vector3d sum_m = Eigen::Vector3d::Zero();
   std::uint32_t count = 0;
@@ -52,8 +65,13 @@ struct OccupancyFusion::Impl {
   // map origin.
   Eigen::Vector3d shift_m = Eigen::Vector3d::Zero();
   std::unordered_map<octomap::OcTreeKey, HitSum, octomap::OcTreeKey::KeyHash> hits;
-  octomap::KeySet free_cells, occupied_cells;  // per sweep, buckets kept across sweeps
-  octomap::KeyRay ray;
+  // Per sweep; capacity kept across sweeps so the hot loop does not allocate.
+  struct TracerScratch {
+    octomap::KeyRay ray;
+    std::vector<std::uint64_t> free_keys;
+  };
+  tbb::enumerable_thread_specific<TracerScratch> tracers;
+  std::vector<std::uint64_t> free_cells, occupied_cells;
 };
 
 Status OccupancyFusionSettings::validate() const {
@@ -100,47 +118,73 @@ Result<std::unique_ptr<OccupancyFusion>> OccupancyFusion::create(const Occupancy
 
 void OccupancyFusion::insert_sweep(const Eigen::Vector3d& origin_m, const std::vector<Eigen::Vector3d>& points_m) {
   Impl& im = *impl_;
-  im.free_cells.clear();
-  im.occupied_cells.clear();
   const Eigen::Vector3d o = origin_m - im.shift_m;
-  AlignedBox3d box{region_.min_m - im.shift_m, region_.max_m - im.shift_m};
+  const AlignedBox3d box{region_.min_m - im.shift_m, region_.max_m - im.shift_m};
   const double min2 = settings_.min_range_m * settings_.min_range_m;
   const double max2 = settings_.max_range_m * settings_.max_range_m;
+  // The ray inside the region, or false; t_free_end is where carving stops.
+  const auto clip = [&](const Eigen::Vector3d& e, double& t0, double& t1, double& t_free_end) {
+    if (!e.allFinite()) return false;
+    const double r2 = (e - o).squaredNorm();
+    if (r2 < min2 || r2 > max2) return false;
+    if (!clip_segment(box, o, e, t0, t1)) return false;
+    const double t_stop = std::max(0.0, 1.0 - settings_.free_stop_m / std::sqrt(r2));
+    t_free_end = std::min(t1, t_stop);
+    return true;
+  };
+
+  // Free space: tracing the rays is most of the work and each ray is
+  // independent (computeRayKeys only reads the tree's geometry), so threads
+  // trace into their own key lists.
+  for (auto& t : im.tracers) t.free_keys.clear();
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points_m.size(), 512),
+                    [&](const tbb::blocked_range<std::size_t>& r) {
+                      Impl::TracerScratch& scratch = im.tracers.local();
+                      for (std::size_t i = r.begin(); i != r.end(); ++i) {
+                        const Eigen::Vector3d e = points_m[i] - im.shift_m;
+                        double t0 = 0.0, t1 = 1.0, t_free_end = 0.0;
+                        if (!clip(e, t0, t1, t_free_end) || !(t_free_end > t0)) continue;
+                        const Eigen::Vector3d a = o + t0 * (e - o);
+                        const Eigen::Vector3d b = o + t_free_end * (e - o);
+                        if (!im.tree.computeRayKeys(to_octo(a), to_octo(b), scratch.ray)) continue;
+                        for (const octomap::OcTreeKey& k : scratch.ray) scratch.free_keys.push_back(pack(k));
+                      }
+                    });
+  im.free_cells.clear();
+  for (const auto& t : im.tracers) im.free_cells.insert(im.free_cells.end(), t.free_keys.begin(), t.free_keys.end());
+  tbb::parallel_sort(im.free_cells.begin(), im.free_cells.end());
+  im.free_cells.erase(std::unique(im.free_cells.begin(), im.free_cells.end()), im.free_cells.end());
+
+  // Hits: one per point at most, cheap next to the rays.
+  im.occupied_cells.clear();
   octomap::OcTreeKey key;
   for (const Eigen::Vector3d& p_map : points_m) {
-    if (!p_map.allFinite()) continue;
     const Eigen::Vector3d e = p_map - im.shift_m;
-    const double r2 = (e - o).squaredNorm();
-    if (r2 < min2 || r2 > max2) continue;
-    double t0 = 0.0, t1 = 1.0;
-    if (!clip_segment(box, o, e, t0, t1)) continue;
+    double t0 = 0.0, t1 = 1.0, t_free_end = 0.0;
+    if (!clip(e, t0, t1, t_free_end)) continue;
     ++stats_.rays;
-    const double range = std::sqrt(r2);
-    const double t_stop = std::max(0.0, 1.0 - settings_.free_stop_m / range);
-    const double t_free_end = std::min(t1, t_stop);
-    if (t_free_end > t0) {
-      const Eigen::Vector3d a = o + t0 * (e - o);
-      const Eigen::Vector3d b = o + t_free_end * (e - o);
-      if (im.tree.computeRayKeys(to_octo(a), to_octo(b), im.ray)) {
-        for (const octomap::OcTreeKey& k : im.ray) im.free_cells.insert(k);
-      }
-    }
     if (t1 >= 1.0 && box.contains(e) && im.tree.coordToKeyChecked(to_octo(e), key)) {
       ++stats_.hits_in_region;
-      im.occupied_cells.insert(key);
+      im.occupied_cells.push_back(pack(key));
       HitSum& h = im.hits[key];
       h.sum_m += e;
       ++h.count;
     }
   }
-  // One update per voxel per sweep; a voxel hit in this sweep is not freed by it.
-  for (const octomap::OcTreeKey& k : im.free_cells) {
-    if (im.occupied_cells.count(k)) continue;
-    im.tree.updateNode(k, false, /*lazy_eval=*/true);
+  std::sort(im.occupied_cells.begin(), im.occupied_cells.end());
+  im.occupied_cells.erase(std::unique(im.occupied_cells.begin(), im.occupied_cells.end()), im.occupied_cells.end());
+
+  // One update per voxel per sweep; a voxel hit in this sweep is not freed by
+  // it. Both lists are sorted, so the order (and the tree) is deterministic.
+  auto hit = im.occupied_cells.begin();
+  for (const std::uint64_t k : im.free_cells) {
+    while (hit != im.occupied_cells.end() && *hit < k) ++hit;
+    if (hit != im.occupied_cells.end() && *hit == k) continue;
+    im.tree.updateNode(unpack(k), false, /*lazy_eval=*/true);
     ++stats_.free_updates;
   }
-  for (const octomap::OcTreeKey& k : im.occupied_cells) {
-    im.tree.updateNode(k, true, /*lazy_eval=*/true);
+  for (const std::uint64_t k : im.occupied_cells) {
+    im.tree.updateNode(unpack(k), true, /*lazy_eval=*/true);
     ++stats_.occupied_updates;
   }
   ++stats_.sweeps;

@@ -48,8 +48,17 @@ GateDecision judge_repair(const HeldOutFigures& heldout, const TileValidation& t
                         " (" + std::to_string(settings.min_fit_ratio) + " x the surroundings' " + std::to_string(surroundings) + ")");
   }
   if (tile.seam_points < settings.min_seam_points) {
-    d.reasons.push_back("fewer than " + std::to_string(settings.min_seam_points) +
-                        " points on a valid neighbour edge: seam not checked");
+    // An interior tile of a repaired area: its own edges meet other rebuilt
+    // tiles (the same fusion, consistent by construction) or nothing; the
+    // area's seams with the valid map decide.
+    if (tile.region_seam_points < settings.min_seam_points) {
+      d.reasons.push_back("fewer than " + std::to_string(settings.min_seam_points) +
+                          " points on a valid neighbour edge of the tile or of the area rebuilt with it: seam not "
+                          "checked");
+    } else if (tile.region_seam_step_m > settings.max_seam_step_m) {
+      d.reasons.push_back(compare("seam step of the area rebuilt with the tile (none on its own edges)",
+                                  tile.region_seam_step_m, ">", settings.max_seam_step_m, " m"));
+    }
   } else if (tile.seam_step_m > settings.max_seam_step_m) {
     d.reasons.push_back(compare("seam step", tile.seam_step_m, ">", settings.max_seam_step_m, " m"));
   }

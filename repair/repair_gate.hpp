@@ -8,7 +8,9 @@
 //    residual), i.e. the tile does not pull a robot away;
 //  - the tile's inlier fraction is at least min_fit_ratio of the valid
 //    neighbours' over the same sweeps ("as well as the surroundings");
-//  - the seam step with every valid neighbour is within max_seam_step_m.
+//  - the seam step with every valid neighbour is within max_seam_step_m; a
+//    tile with no measurable valid edge of its own (inside a repaired area)
+//    is held to the worst seam of the tiles rebuilt with it.
 // A rule that cannot be checked (no valid neighbour points in the held-out
 // sweeps, too few points on a neighbour edge) fails: an unchecked seam is not
 // an agreeing one, and on the corrupted simulated run such tiles lay a metre

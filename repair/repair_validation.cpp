@@ -48,8 +48,42 @@ Status RepairValidationSettings::validate() const {
   if (seam_k < 3 || seam_k > KdTree3f::kMaxK || seam_min_neighbours < 3 || seam_min_neighbours > seam_k) {
     return InvalidArgument("validation: need 3 <= seam_min_neighbours <= seam_k <= 16");
   }
+  if (!(seam_min_normal_cos >= 0.0 && seam_min_normal_cos <= 1.0)) {
+    return InvalidArgument("validation: seam_min_normal_cos must be in [0, 1]");
+  }
   return Status::Ok();
 }
+
+namespace {
+
+// A plane through the nearest points of `tree` around p: false where they are
+// too few, or not flat and thin enough to define one (edges, vegetation).
+bool local_plane(const KdTree3f& tree, const Eigen::Vector3f& p, const RepairValidationSettings& settings,
+                 Eigen::Vector3d& mean, Eigen::Vector3d& normal) {
+  std::uint32_t idx[KdTree3f::kMaxK];
+  float d2[KdTree3f::kMaxK];
+  const float r2 = static_cast<float>(settings.seam_search_m * settings.seam_search_m);
+  const int n = tree.knn(p, settings.seam_k, r2, idx, d2);
+  if (n < settings.seam_min_neighbours) return false;
+  mean.setZero();
+  for (int k = 0; k < n; ++k) mean += tree.point(idx[k]).cast<double>();
+  mean /= n;
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  for (int k = 0; k < n; ++k) {
+    const Eigen::Vector3d d = tree.point(idx[k]).cast<double>() - mean;
+    cov += d * d.transpose();
+  }
+  cov /= n;
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+  const Eigen::Vector3d ev = eig.eigenvalues();
+  if (!(ev[0] <= settings.seam_planarity_ratio * ev[1]) || std::sqrt(std::max(ev[0], 0.0)) > settings.seam_max_thickness_m) {
+    return false;
+  }
+  normal = eig.eigenvectors().col(0);
+  return true;
+}
+
+}  // namespace
 
 SeamFigures measure_seam(const TileCloud& rebuilt, const TileCloud& neighbour, const TileGrid& grid,
                          const RepairValidationSettings& settings) {
@@ -68,39 +102,34 @@ SeamFigures measure_seam(const TileCloud& rebuilt, const TileCloud& neighbour, c
     if (dy == 1) return std::abs(p.y() - s);
     return std::abs(p.y());
   };
-  std::vector<Eigen::Vector3f> across;
+  std::vector<Eigen::Vector3f> across, ours;
   for (const TilePoint& p : neighbour.points) {
     const Eigen::Vector3f q = Eigen::Vector3f(p.x_m, p.y_m, p.z_m) + shift;
     if (edge_distance(q) <= band) across.push_back(q);
   }
-  if (across.size() < static_cast<std::size_t>(settings.seam_min_neighbours)) return f;
-  KdTree3f tree;
-  tree.build(across);
-  std::uint32_t idx[KdTree3f::kMaxK];
-  float d2[KdTree3f::kMaxK];
-  const float r2 = static_cast<float>(settings.seam_search_m * settings.seam_search_m);
-  std::vector<double> abs_d, abs_ground, abs_walls;
-  double sum_signed = 0.0;
   for (const TilePoint& tp : rebuilt.points) {
     const Eigen::Vector3f p(tp.x_m, tp.y_m, tp.z_m);
-    if (edge_distance(p) > band) continue;
-    const int n = tree.knn(p, settings.seam_k, r2, idx, d2);
-    if (n < settings.seam_min_neighbours) continue;
-    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-    for (int k = 0; k < n; ++k) mean += tree.point(idx[k]).cast<double>();
-    mean /= n;
-    Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-    for (int k = 0; k < n; ++k) {
-      const Eigen::Vector3d d = tree.point(idx[k]).cast<double>() - mean;
-      cov += d * d.transpose();
-    }
-    cov /= n;
-    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
-    const Eigen::Vector3d ev = eig.eigenvalues();
-    if (!(ev[0] <= settings.seam_planarity_ratio * ev[1]) || std::sqrt(std::max(ev[0], 0.0)) > settings.seam_max_thickness_m) {
-      continue;
-    }
-    Eigen::Vector3d normal = eig.eigenvectors().col(0);
+    if (edge_distance(p) <= band) ours.push_back(p);
+  }
+  if (across.size() < static_cast<std::size_t>(settings.seam_min_neighbours) ||
+      ours.size() < static_cast<std::size_t>(settings.seam_min_neighbours)) {
+    return f;
+  }
+  KdTree3f theirs_tree, ours_tree;
+  theirs_tree.build(across);
+  ours_tree.build(ours);
+  std::vector<double> abs_d, abs_ground, abs_walls;
+  double sum_signed = 0.0;
+  for (const Eigen::Vector3f& p : ours) {
+    // A point is compared only with the neighbour's surface it belongs to:
+    // both sides must see a plane there, facing the same way (the normal
+    // compatibility test of point-to-plane ICP). Without it a wall or a pole
+    // that ends at the edge is measured against the ground or another wall
+    // across it, and two identical maps show steps of a metre.
+    Eigen::Vector3d own_mean, own_normal, mean, normal;
+    if (!local_plane(ours_tree, p, settings, own_mean, own_normal)) continue;
+    if (!local_plane(theirs_tree, p, settings, mean, normal)) continue;
+    if (std::abs(own_normal.dot(normal)) < settings.seam_min_normal_cos) continue;
     // A consistent sign per normal direction, so that a shift shows as a bias.
     const int axis = static_cast<int>(normal.cwiseAbs().maxCoeff() == std::abs(normal.z()) ? 2
                                       : (std::abs(normal.x()) > std::abs(normal.y()) ? 0 : 1));
@@ -122,9 +151,13 @@ SeamFigures measure_seam(const TileCloud& rebuilt, const TileCloud& neighbour, c
   f.median_abs_walls_m = median(abs_walls);
   const bool ground_ok = abs_ground.size() >= settings.seam_min_class_points;
   const bool walls_ok = abs_walls.size() >= settings.seam_min_class_points;
-  f.median_abs_m = ground_ok || walls_ok ? std::max(ground_ok ? f.median_abs_ground_m : 0.0,
-                                                    walls_ok ? f.median_abs_walls_m : 0.0)
-                                         : median(abs_d);
+  if (!ground_ok && !walls_ok) {
+    // Too few compatible points to judge: the seam counts as not checked
+    // (a handful of points, or one, must not pass or fail a tile).
+    f.points = 0;
+    return f;
+  }
+  f.median_abs_m = std::max(ground_ok ? f.median_abs_ground_m : 0.0, walls_ok ? f.median_abs_walls_m : 0.0);
   return f;
 }
 
@@ -230,6 +263,16 @@ Result<RepairValidation> validate_repair(const std::map<TileKey, TileCloud>& reb
       tv.seam_points += f.points;
       tv.seams.push_back(f);
     }
+  }
+  double region_step = 0.0;
+  std::size_t region_points = 0;
+  for (const auto& [k, tv] : out.tiles) {
+    region_step = std::max(region_step, tv.seam_step_m);
+    region_points += tv.seam_points;
+  }
+  for (auto& [k, tv] : out.tiles) {
+    tv.region_seam_step_m = region_step;
+    tv.region_seam_points = region_points;
   }
   return out;
 }

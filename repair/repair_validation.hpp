@@ -46,6 +46,8 @@ struct RepairValidationSettings {
   // fraction of the middle one and its RMS thickness below seam_max_thickness_m.
   double seam_planarity_ratio = 0.05;
   double seam_max_thickness_m = 0.05;
+  // Both sides' planes must face the same way within acos(seam_min_normal_cos).
+  double seam_min_normal_cos = 0.9;
   std::size_t seam_min_class_points = 10;
   double neighbour_context_m = 60.0;  // valid tiles this far around the rebuilt ones join the held-out target
   Status validate() const;
@@ -90,6 +92,12 @@ struct TileValidation {
   // points measured it in total.
   double seam_step_m = 0.0;
   std::size_t seam_points = 0;
+  // The same over every tile rebuilt with this one (one fusion of the same
+  // sweeps at the same poses): the seams of the repaired area as a whole
+  // with the valid map. An interior tile, all of whose edges border other
+  // rebuilt tiles or empty ground, is judged by these.
+  double region_seam_step_m = 0.0;
+  std::size_t region_seam_points = 0;
 };
 
 struct RepairValidation {

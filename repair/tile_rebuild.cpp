@@ -3,8 +3,10 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <memory>
+#include <optional>
 
 #include "localizer/ndt_target.hpp"
 #include "localizer/ndt_voxel_map.hpp"
@@ -105,12 +107,35 @@ Result<std::shared_ptr<const NdtTarget>> valid_map_target(TileSource& map, const
 
 }  // namespace
 
+const char* to_string(RepairPoseSource source) {
+  switch (source) {
+    case RepairPoseSource::kAuto: return "auto";
+    case RepairPoseSource::kLoam: return "loam";
+    case RepairPoseSource::kLocalizer: return "localizer";
+    case RepairPoseSource::kTrajectory: return "trajectory";
+  }
+  return "?";
+}
+
+Result<RepairPoseSource> parse_repair_pose_source(const std::string& text) {
+  for (RepairPoseSource s : {RepairPoseSource::kAuto, RepairPoseSource::kLoam, RepairPoseSource::kLocalizer,
+                             RepairPoseSource::kTrajectory}) {
+    if (text == to_string(s)) return s;
+  }
+  return InvalidArgument("unknown pose source '" + text + "' (auto, loam, localizer, trajectory)");
+}
+
 Status TileRebuildSettings::validate() const {
-  FLEETMAP_RETURN_IF_ERROR(loam.validate());
+  // LOAM's settings only bind when LOAM is required; kAuto falls back to
+  // the localizer when LOAM cannot be created (see rebuild_tiles).
+  if (pose_source == RepairPoseSource::kLoam) FLEETMAP_RETURN_IF_ERROR(loam.validate());
   FLEETMAP_RETURN_IF_ERROR(fusion.validate());
   FLEETMAP_RETURN_IF_ERROR(ndt_voxel.validate());
   FLEETMAP_RETURN_IF_ERROR(ndt.validate());
   FLEETMAP_RETURN_IF_ERROR(graph.validate());
+  if (!(loam_max_untrusted_fraction >= 0.0 && loam_max_untrusted_fraction <= 1.0)) {
+    return InvalidArgument("rebuild: loam_max_untrusted_fraction must be in [0, 1]");
+  }
   if (anchor_every < 1 || fuse_every < 1 || heldout_every < 2) {
     return InvalidArgument("rebuild: anchor_every and fuse_every must be >= 1, heldout_every >= 2");
   }
@@ -175,7 +200,18 @@ Result<TileRebuildResult> rebuild_tiles(const RepairSweepSource& source, const s
   loam_config.sweep_duration_s = source.sweep_period_s;
   loam_config.T_lidar_imu = source.T_base_lidar.inverse() * source.T_base_imu;
   loam_config.use_imu = loam_config.use_imu && source.imu != nullptr && !source.imu->empty();
-  FLEETMAP_ASSIGN_OR_RETURN(LoamOdometry loam, LoamOdometry::create(source.ring_model, loam_config));
+  std::optional<LoamOdometry> loam;
+  Status loam_status = Status::Ok();
+  if (settings.pose_source == RepairPoseSource::kLoam || settings.pose_source == RepairPoseSource::kAuto) {
+    auto created = LoamOdometry::create(source.ring_model, loam_config);
+    if (created.ok()) {
+      loam.emplace(std::move(*created));
+    } else if (settings.pose_source == RepairPoseSource::kLoam) {
+      return created.status();
+    } else {
+      loam_status = created.status();
+    }
+  }
   FLEETMAP_ASSIGN_OR_RETURN(auto matcher, NdtMatcher::create(settings.ndt));
 
   const auto T_first = localizer_lidar(source.stamps_s[stretch.first_scan]);
@@ -198,7 +234,6 @@ Result<TileRebuildResult> rebuild_tiles(const RepairSweepSource& source, const s
   stats.anchor_ms += ms_since(t_anchor_target);
   const Eigen::Isometry3d T_map_target = translation(target->origin_m());
 
-  loam.reset(*T_first);
   std::vector<Node> nodes;
   PoseGraph graph;
   struct Anchor {
@@ -216,166 +251,261 @@ Result<TileRebuildResult> rebuild_tiles(const RepairSweepSource& source, const s
   std::vector<LocalizerPrior> localizer_priors;
   std::vector<ImuSample> imu;
   LidarScan scan;
-  double prev_stamp = source.stamps_s[stretch.first_scan] - source.sweep_period_s;
-  // LOAM restarts at the next sweep after a refused or rejected one: placed
-  // at the last node's pose moved by the localizer's motion since then.
-  bool restart_pending = false;
   auto localizer_step = [&](double from_s, double to_s) -> std::optional<Eigen::Isometry3d> {
     auto A = localizer_lidar(from_s);
     auto B = localizer_lidar(to_s);
     if (!A || !B) return std::nullopt;
     return Eigen::Isometry3d(A->inverse() * *B);
   };
-  for (std::size_t i = stretch.first_scan; i <= stretch.last_scan; ++i) {
-    FLEETMAP_RETURN_IF_ERROR(source.read(i, scan));
-    const bool restarted = restart_pending;
-    if (restart_pending) {
-      Eigen::Isometry3d T_restart = localizer_lidar(scan.stamp_s).value_or(*T_first);
-      if (!nodes.empty()) {
-        if (auto step = localizer_step(nodes.back().stamp_s, scan.stamp_s)) {
-          T_restart = nodes.back().T_odom_lidar * *step;
+  // The lidar's motion over one sweep at the localizer's velocity between
+  // two stamps (constant velocity, scaled to the sweep period).
+  auto motion_from_step = [&](const Eigen::Isometry3d& step, double dt_s, SweepMotion& motion) {
+    if (!(dt_s > 0.0)) {
+      motion.set_identity();
+      return;
+    }
+    const double f = source.sweep_period_s / dt_s;
+    Eigen::Isometry3d T_start_end = Eigen::Isometry3d::Identity();
+    const Eigen::AngleAxisd aa(step.linear());
+    T_start_end.linear() = Eigen::AngleAxisd(aa.angle() * f, aa.axis()).toRotationMatrix();
+    T_start_end.translation() = step.translation() * f;
+    if (!motion.set_constant_velocity(T_start_end, source.sweep_period_s).ok()) motion.set_identity();
+  };
+
+  // One pass over the stretch: the chain of nodes, its relative edges, the
+  // anchors and the localizer priors. With `use_loam` false the chain is
+  // the localizer's own motion (no lidar odometry).
+  auto build_chain = [&](bool use_loam, bool make_anchors) -> Status {
+    nodes.clear();
+    anchors.clear();
+    localizer_priors.clear();
+    graph = PoseGraph();
+    stats.loam_sweeps = stats.loam_skipped = stats.loam_rejected = stats.loam_restarts = 0;
+    stats.first_skip_reason.clear();
+    stats.anchor_attempts = stats.anchors = stats.anchors_before_view = stats.anchors_after_view = 0;
+    stats.loam_ms = 0.0;
+    if (loam) loam->reset(*T_first);
+    double prev_stamp = source.stamps_s[stretch.first_scan] - source.sweep_period_s;
+    // LOAM restarts at the next sweep after a refused or rejected one: placed
+    // at the last node's pose moved by the localizer's motion since then.
+    bool restart_pending = false;
+    for (std::size_t i = stretch.first_scan; i <= stretch.last_scan; ++i) {
+      FLEETMAP_RETURN_IF_ERROR(source.read(i, scan));
+      Node node;
+      node.scan_index = i;
+      node.stamp_s = scan.stamp_s;
+      std::optional<Eigen::Isometry3d> fallback;
+      if (use_loam) {
+        const bool restarted = restart_pending;
+        if (restart_pending) {
+          Eigen::Isometry3d T_restart = localizer_lidar(scan.stamp_s).value_or(*T_first);
+          if (!nodes.empty()) {
+            if (auto step = localizer_step(nodes.back().stamp_s, scan.stamp_s)) {
+              T_restart = nodes.back().T_odom_lidar * *step;
+            }
+          }
+          loam->reset(T_restart);
+          ++stats.loam_restarts;
+          restart_pending = false;
         }
-      }
-      loam.reset(T_restart);
-      ++stats.loam_restarts;
-      restart_pending = false;
-    }
-    auto t0 = Clock::now();
-    imu_between(source.imu, prev_stamp, scan.stamp_s + source.sweep_period_s, imu);
-    auto r = loam.process(scan, imu);
-    stats.loam_ms += ms_since(t0);
-    if (!r.ok()) {
-      if (r.status().code() == StatusCode::kFailedPrecondition || r.status().code() == StatusCode::kInvalidArgument) {
-        if (stats.loam_skipped++ == 0) stats.first_skip_reason = r.status().to_string();
-        // LOAM's state stays at the last good sweep; its constant-velocity
-        // prediction only grows staler, so start it over at the next sweep.
-        restart_pending = true;
-        continue;
-      }
-      return r.status();
-    }
-    prev_stamp = scan.stamp_s;
-    Node node;
-    node.scan_index = i;
-    node.stamp_s = scan.stamp_s;
-    node.T_odom_lidar = r->T_odom_lidar;
-    node.motion = loam.last_sweep_motion();
-    // The edge from the previous node: LOAM's step, unless LOAM restarted
-    // here (its first sweep after a reset has no measured step) or its step
-    // disagrees wildly with the localizer's.
-    std::optional<Eigen::Isometry3d> fallback;
-    if (!nodes.empty()) {
-      const auto loc = localizer_step(nodes.back().stamp_s, scan.stamp_s);
-      const Eigen::Isometry3d T_rel = nodes.back().T_odom_lidar.inverse() * node.T_odom_lidar;
-      if (restarted || r->first_scan) {
-        if (loc) fallback = *loc;
-      } else if (loc) {
-        const Eigen::Isometry3d D = loc->inverse() * T_rel;
-        if (D.translation().norm() >
-                settings.max_step_disagreement_m + settings.max_step_disagreement_fraction * loc->translation().norm() ||
-            Eigen::AngleAxisd(D.linear()).angle() > settings.max_step_disagreement_rad) {
-          fallback = *loc;
-          ++stats.loam_rejected;
-          node.T_odom_lidar = nodes.back().T_odom_lidar * *loc;
-          restart_pending = true;
+        auto t0 = Clock::now();
+        imu_between(source.imu, prev_stamp, scan.stamp_s + source.sweep_period_s, imu);
+        auto r = loam->process(scan, imu);
+        stats.loam_ms += ms_since(t0);
+        if (!r.ok()) {
+          if (r.status().code() == StatusCode::kFailedPrecondition ||
+              r.status().code() == StatusCode::kInvalidArgument) {
+            if (stats.loam_skipped++ == 0) stats.first_skip_reason = r.status().to_string();
+            // LOAM's state stays at the last good sweep; its constant-velocity
+            // prediction only grows staler, so start it over at the next sweep.
+            restart_pending = true;
+            continue;
+          }
+          return r.status();
         }
-      }
-    }
-    // A sweep whose motion LOAM did not measure (the first after a restart,
-    // a rejected step) is de-skewed with the localizer's motion at constant
-    // velocity instead, and makes no NDT anchor.
-    node.measured = !fallback.has_value() && !r->first_scan;
-    if (fallback && fallback->translation().norm() > 0.0 && scan.stamp_s > nodes.back().stamp_s) {
-      const double f = source.sweep_period_s / (scan.stamp_s - nodes.back().stamp_s);
-      Eigen::Isometry3d T_start_end = Eigen::Isometry3d::Identity();
-      const Eigen::AngleAxisd aa(fallback->linear());
-      T_start_end.linear() = Eigen::AngleAxisd(aa.angle() * f, aa.axis()).toRotationMatrix();
-      T_start_end.translation() = fallback->translation() * f;
-      if (!node.motion.set_constant_velocity(T_start_end, source.sweep_period_s).ok()) node.motion.set_identity();
-    }
-    const bool fusable = node.measured || fallback.has_value();
-    node.fusable = fusable;
-    nodes.push_back(node);
-    const std::size_t id = graph.add_node(node.T_odom_lidar);
-    if (id > 0) {
-      if (fallback) {
-        const double std_t = settings.fallback_std_m + settings.fallback_std_fraction * fallback->translation().norm();
-        FLEETMAP_RETURN_IF_ERROR(graph.add_relative(id - 1, id, *fallback, pose_information(std_t, settings.fallback_std_rad)));
+        prev_stamp = scan.stamp_s;
+        node.T_odom_lidar = r->T_odom_lidar;
+        node.motion = loam->last_sweep_motion();
+        // The edge from the previous node: LOAM's step, unless LOAM restarted
+        // here (its first sweep after a reset has no measured step) or its
+        // step disagrees wildly with the localizer's.
+        if (!nodes.empty()) {
+          const auto loc = localizer_step(nodes.back().stamp_s, scan.stamp_s);
+          const Eigen::Isometry3d T_rel = nodes.back().T_odom_lidar.inverse() * node.T_odom_lidar;
+          if (restarted || r->first_scan) {
+            if (loc) fallback = *loc;
+          } else if (loc) {
+            const Eigen::Isometry3d D = loc->inverse() * T_rel;
+            if (D.translation().norm() > settings.max_step_disagreement_m +
+                                             settings.max_step_disagreement_fraction * loc->translation().norm() ||
+                Eigen::AngleAxisd(D.linear()).angle() > settings.max_step_disagreement_rad) {
+              fallback = *loc;
+              ++stats.loam_rejected;
+              node.T_odom_lidar = nodes.back().T_odom_lidar * *loc;
+              restart_pending = true;
+            }
+          }
+        }
+        // A sweep whose motion LOAM did not measure (the first after a
+        // restart, a rejected step) is de-skewed with the localizer's motion
+        // at constant velocity instead, and makes no NDT anchor.
+        node.measured = !fallback.has_value() && !r->first_scan;
+        if (fallback && fallback->translation().norm() > 0.0 && scan.stamp_s > nodes.back().stamp_s) {
+          motion_from_step(*fallback, scan.stamp_s - nodes.back().stamp_s, node.motion);
+        }
+        node.fusable = node.measured || fallback.has_value();
       } else {
-        const Eigen::Isometry3d T_rel = nodes[id - 1].T_odom_lidar.inverse() * node.T_odom_lidar;
-        const double std_t = settings.loam_std_m + settings.loam_std_fraction * T_rel.translation().norm();
-        FLEETMAP_RETURN_IF_ERROR(
-            graph.add_relative(id - 1, id, T_rel, pose_information(std_t, settings.loam_std_rad)));
+        // The localizer's chain: its pose, its motion over the sweep (to the
+        // next sweep's stamp, else from the previous one) and its step.
+        const auto T = localizer_lidar(scan.stamp_s);
+        if (!T) continue;
+        node.T_odom_lidar = *T;
+        const double t_next = scan.stamp_s + source.sweep_period_s;
+        if (auto step = localizer_step(scan.stamp_s, t_next)) {
+          motion_from_step(*step, source.sweep_period_s, node.motion);
+        } else if (!nodes.empty()) {
+          if (auto back = localizer_step(nodes.back().stamp_s, scan.stamp_s)) {
+            motion_from_step(*back, scan.stamp_s - nodes.back().stamp_s, node.motion);
+          }
+        }
+        if (!nodes.empty()) fallback = localizer_step(nodes.back().stamp_s, scan.stamp_s);
+        node.measured = true;
+        node.fusable = true;
       }
-    }
-    // The localizer's pose, a prior (weighted once the anchoring is known).
-    if (auto e = interpolate_estimate(trajectory, scan.stamp_s, max_gap)) {
-      localizer_priors.push_back({id, *localizer_lidar(scan.stamp_s), Eigen::Vector3d(e->std_x_m, e->std_y_m, e->std_yaw_rad)});
-    }
-    // An NDT anchor on the valid map.
-    if (node.measured && id % static_cast<std::size_t>(settings.anchor_every) == 0) {
-      auto ta = Clock::now();
-      ++stats.anchor_attempts;
-      LidarScan deskewed = scan;
-      deskew_scan(node.motion, deskewed);
-      FLEETMAP_ASSIGN_OR_RETURN(auto down, voxel_downsample(scan_points(deskewed), settings.anchor_leaf_m));
-      const Eigen::Isometry3d guess = localizer_lidar(scan.stamp_s).value_or(node.T_odom_lidar);
-      std::vector<Eigen::Vector3f> valid_points;
-      valid_points.reserve(down.size());
-      for (const Eigen::Vector3f& p : down) {
-        const Eigen::Vector3d pm = guess * p.cast<double>();
-        const auto key = grid.key_of(pm.x(), pm.y());
-        if (key && !excluded.count(*key)) valid_points.push_back(p);
-      }
-      const double excluded_fraction =
-          down.empty() ? 1.0 : 1.0 - static_cast<double>(valid_points.size()) / static_cast<double>(down.size());
-      if (excluded_fraction <= settings.anchor_max_excluded_fraction && !target->empty()) {
-        FLEETMAP_ASSIGN_OR_RETURN(NdtResult m, matcher->align(*target, valid_points, T_map_target.inverse() * guess));
-        const Eigen::Isometry3d T_map_lidar = T_map_target * m.T_target_source;
-        if (m.converged && m.inlier_fraction >= settings.anchor_min_inlier_fraction &&
-            m.num_inliers >= settings.anchor_min_inliers &&
-            (T_map_lidar.translation() - guess.translation()).norm() <= settings.anchor_max_offset_m) {
-          const Matrix6d cov = to_body_covariance(m.covariance * settings.anchor_covariance_scale, T_map_lidar.linear());
-          anchors.push_back({id, T_map_lidar,
-                             information_from_covariance(cov, settings.anchor_min_std_m, settings.anchor_min_std_rad)});
-          if (i < stretch.view_first_scan) ++stats.anchors_before_view;
-          if (i > stretch.view_last_scan) ++stats.anchors_after_view;
+      nodes.push_back(node);
+      const std::size_t id = graph.add_node(node.T_odom_lidar);
+      if (id > 0) {
+        if (fallback) {
+          const double std_t =
+              settings.fallback_std_m + settings.fallback_std_fraction * fallback->translation().norm();
+          FLEETMAP_RETURN_IF_ERROR(
+              graph.add_relative(id - 1, id, *fallback, pose_information(std_t, settings.fallback_std_rad)));
+        } else {
+          const Eigen::Isometry3d T_rel = nodes[id - 1].T_odom_lidar.inverse() * node.T_odom_lidar;
+          const double std_t = settings.loam_std_m + settings.loam_std_fraction * T_rel.translation().norm();
+          FLEETMAP_RETURN_IF_ERROR(
+              graph.add_relative(id - 1, id, T_rel, pose_information(std_t, settings.loam_std_rad)));
         }
       }
-      stats.anchor_ms += ms_since(ta);
+      // The localizer's pose, a prior (weighted once the anchoring is known).
+      if (auto e = interpolate_estimate(trajectory, scan.stamp_s, max_gap)) {
+        localizer_priors.push_back(
+            {id, *localizer_lidar(scan.stamp_s), Eigen::Vector3d(e->std_x_m, e->std_y_m, e->std_yaw_rad)});
+      }
+      // An NDT anchor on the valid map.
+      if (make_anchors && node.measured && id % static_cast<std::size_t>(settings.anchor_every) == 0) {
+        auto ta = Clock::now();
+        ++stats.anchor_attempts;
+        LidarScan deskewed = scan;
+        deskew_scan(node.motion, deskewed);
+        FLEETMAP_ASSIGN_OR_RETURN(auto down, voxel_downsample(scan_points(deskewed), settings.anchor_leaf_m));
+        const Eigen::Isometry3d guess = localizer_lidar(scan.stamp_s).value_or(node.T_odom_lidar);
+        std::vector<Eigen::Vector3f> valid_points;
+        valid_points.reserve(down.size());
+        for (const Eigen::Vector3f& p : down) {
+          const Eigen::Vector3d pm = guess * p.cast<double>();
+          const auto key = grid.key_of(pm.x(), pm.y());
+          if (key && !excluded.count(*key)) valid_points.push_back(p);
+        }
+        const double excluded_fraction =
+            down.empty() ? 1.0 : 1.0 - static_cast<double>(valid_points.size()) / static_cast<double>(down.size());
+        if (excluded_fraction <= settings.anchor_max_excluded_fraction && !target->empty()) {
+          FLEETMAP_ASSIGN_OR_RETURN(NdtResult m,
+                                    matcher->align(*target, valid_points, T_map_target.inverse() * guess));
+          const Eigen::Isometry3d T_map_lidar = T_map_target * m.T_target_source;
+          if (m.converged && m.inlier_fraction >= settings.anchor_min_inlier_fraction &&
+              m.num_inliers >= settings.anchor_min_inliers &&
+              (T_map_lidar.translation() - guess.translation()).norm() <= settings.anchor_max_offset_m) {
+            const Matrix6d cov =
+                to_body_covariance(m.covariance * settings.anchor_covariance_scale, T_map_lidar.linear());
+            anchors.push_back({id, T_map_lidar, information_from_covariance(cov, settings.anchor_min_std_m,
+                                                                            settings.anchor_min_std_rad)});
+            if (i < stretch.view_first_scan) ++stats.anchors_before_view;
+            if (i > stretch.view_last_scan) ++stats.anchors_after_view;
+          }
+        }
+        stats.anchor_ms += ms_since(ta);
+      }
+    }
+    stats.loam_sweeps = use_loam ? nodes.size() : 0;
+    stats.anchors = anchors.size();
+    return Status::Ok();
+  };
+
+  RepairPoseSource used = settings.pose_source;
+  if (used == RepairPoseSource::kAuto && !loam) {
+    stats.pose_source_note = "LOAM unavailable (" + loam_status.to_string() +
+                             "): the localizer's motion with NDT anchors on the valid map";
+    used = RepairPoseSource::kLocalizer;
+  }
+  if (used == RepairPoseSource::kAuto || used == RepairPoseSource::kLoam) {
+    FLEETMAP_RETURN_IF_ERROR(build_chain(/*use_loam=*/true, /*make_anchors=*/true));
+    // Is LOAM's chain worth more than the localizer's? Refused sweeps and
+    // steps replaced by the localizer's motion both mean LOAM lost track.
+    const double untrusted = static_cast<double>(stats.loam_skipped + stats.loam_rejected) /
+                             static_cast<double>(std::max<std::size_t>(stats.sweeps, 1));
+    char note[256];
+    std::snprintf(note, sizeof note, "LOAM refused %zu and was rejected against the localizer on %zu of %zu sweeps",
+                  stats.loam_skipped, stats.loam_rejected, stats.sweeps);
+    stats.pose_source_note = note;
+    if (used == RepairPoseSource::kAuto && (untrusted > settings.loam_max_untrusted_fraction || nodes.size() < 2)) {
+      stats.pose_source_note += " (> " + std::to_string(static_cast<int>(100.0 * settings.loam_max_untrusted_fraction)) +
+                                " %): fell back to the localizer's motion with NDT anchors on the valid map";
+      used = RepairPoseSource::kLocalizer;
+    } else {
+      used = RepairPoseSource::kLoam;
     }
   }
-  stats.loam_sweeps = nodes.size();
-  stats.anchors = anchors.size();
-  if (nodes.size() < 2) return FailedPrecondition("rebuild: LOAM registered fewer than two sweeps of the stretch");
+  if (used == RepairPoseSource::kLocalizer || used == RepairPoseSource::kTrajectory) {
+    const std::size_t loam_skipped = stats.loam_skipped, loam_rejected = stats.loam_rejected;
+    const std::size_t loam_restarts = stats.loam_restarts;
+    const std::string first_skip = stats.first_skip_reason;
+    // Given poses need no anchors (nothing would use them).
+    FLEETMAP_RETURN_IF_ERROR(build_chain(/*use_loam=*/false, used == RepairPoseSource::kLocalizer));
+    // Keep the figures of a LOAM pass that was tried and dropped.
+    stats.loam_skipped = loam_skipped;
+    stats.loam_rejected = loam_rejected;
+    stats.loam_restarts = loam_restarts;
+    stats.first_skip_reason = first_skip;
+    if (used == RepairPoseSource::kTrajectory) stats.pose_source_note = "the trajectory's poses as given (no graph)";
+  }
+  stats.pose_source = to_string(used);
+  if (nodes.size() < 2) return FailedPrecondition("rebuild: fewer than two sweeps of the stretch have a pose");
   if (anchors.empty() && localizer_priors.empty()) {
     return FailedPrecondition("rebuild: no sweep of the stretch matched the valid map and the trajectory has no pose");
   }
 
-  // 2-3. The pose graph. NDT anchors only when they hold both ends of the
-  // stretch (see the settings); else the localizer's poses with their own
-  // uncertainty carry the graph.
+  std::vector<Eigen::Isometry3d> final_poses;
   stats.anchored_both_sides = stats.anchors_before_view > 0 && stats.anchors_after_view > 0;
-  const double inflation = stats.anchored_both_sides ? settings.localizer_std_inflation : 1.0;
-  for (const LocalizerPrior& p : localizer_priors) {
-    auto fin = [](double v, double floor_v) { return std::isfinite(v) ? std::max(v, floor_v) : 10.0 * floor_v; };
-    const double sx = fin(p.std.x() * inflation, settings.localizer_min_std_m);
-    const double sy = fin(p.std.y() * inflation, settings.localizer_min_std_m);
-    const double syaw = fin(p.std.z() * inflation, settings.localizer_min_std_rad);
-    Matrix6d cov = Matrix6d::Zero();
-    cov.diagonal() << sx * sx, sy * sy, settings.localizer_z_std_m * settings.localizer_z_std_m,
-        settings.localizer_tilt_std_rad * settings.localizer_tilt_std_rad,
-        settings.localizer_tilt_std_rad * settings.localizer_tilt_std_rad, syaw * syaw;
-    FLEETMAP_RETURN_IF_ERROR(graph.add_prior(p.node, p.T_map_lidar, to_body_covariance(cov, p.T_map_lidar.linear()).inverse()));
+  if (used == RepairPoseSource::kTrajectory) {
+    for (const Node& n : nodes) final_poses.push_back(n.T_odom_lidar);
+  } else {
+    // 2-3. The pose graph. NDT anchors only when they hold both ends of the
+    // stretch (see the settings); else the localizer's poses with their own
+    // uncertainty carry the graph.
+    const double inflation = stats.anchored_both_sides ? settings.localizer_std_inflation : 1.0;
+    for (const LocalizerPrior& p : localizer_priors) {
+      auto fin = [](double v, double floor_v) { return std::isfinite(v) ? std::max(v, floor_v) : 10.0 * floor_v; };
+      const double sx = fin(p.std.x() * inflation, settings.localizer_min_std_m);
+      const double sy = fin(p.std.y() * inflation, settings.localizer_min_std_m);
+      const double syaw = fin(p.std.z() * inflation, settings.localizer_min_std_rad);
+      Matrix6d cov = Matrix6d::Zero();
+      cov.diagonal() << sx * sx, sy * sy, settings.localizer_z_std_m * settings.localizer_z_std_m,
+          settings.localizer_tilt_std_rad * settings.localizer_tilt_std_rad,
+          settings.localizer_tilt_std_rad * settings.localizer_tilt_std_rad, syaw * syaw;
+      FLEETMAP_RETURN_IF_ERROR(
+          graph.add_prior(p.node, p.T_map_lidar, to_body_covariance(cov, p.T_map_lidar.linear()).inverse()));
+    }
+    if (stats.anchored_both_sides) {
+      for (const Anchor& a : anchors) FLEETMAP_RETURN_IF_ERROR(graph.add_prior(a.node, a.T_map_lidar, a.info));
+    }
+    auto tg = Clock::now();
+    FLEETMAP_ASSIGN_OR_RETURN(stats.graph, graph.optimize(settings.graph));
+    stats.graph_ms = ms_since(tg);
+    final_poses = graph.poses();
   }
-  if (stats.anchored_both_sides) {
-    for (const Anchor& a : anchors) FLEETMAP_RETURN_IF_ERROR(graph.add_prior(a.node, a.T_map_lidar, a.info));
-  }
-  auto tg = Clock::now();
-  FLEETMAP_ASSIGN_OR_RETURN(stats.graph, graph.optimize(settings.graph));
-  stats.graph_ms = ms_since(tg);
   for (std::size_t k = 0; k < nodes.size(); ++k) {
-    const Eigen::Isometry3d& T = graph.pose(k);
+    const Eigen::Isometry3d& T = final_poses[k];
     stats.max_correction_m =
         std::max(stats.max_correction_m, (T.translation() - nodes[k].T_odom_lidar.translation()).norm());
     if (auto L = localizer_lidar(nodes[k].stamp_s)) {
@@ -383,14 +513,13 @@ Result<TileRebuildResult> rebuild_tiles(const RepairSweepSource& source, const s
     }
     result.poses.emplace_back(nodes[k].scan_index, T);
   }
-
   // 4-5. Fusion and held-out sweeps.
   auto tf = Clock::now();
   FLEETMAP_ASSIGN_OR_RETURN(auto fusion, OccupancyFusion::create(settings.fusion, region));
   std::vector<Eigen::Vector3d> points_map;
   for (std::size_t k = 0; k < nodes.size(); ++k) {
     const Node& node = nodes[k];
-    const Eigen::Isometry3d& T = graph.pose(k);
+    const Eigen::Isometry3d& T = final_poses[k];
     const bool in_view = node.scan_index >= stretch.view_first_scan && node.scan_index <= stretch.view_last_scan;
     const bool heldout = in_view && node.fusable && k % static_cast<std::size_t>(settings.heldout_every) == 1;
     const bool fuse = !heldout && node.fusable && k % static_cast<std::size_t>(settings.fuse_every) == 0 &&

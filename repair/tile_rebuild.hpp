@@ -61,7 +61,28 @@ struct RepairSweepSource {
   RingModel ring_model;
 };
 
+// Where the sweeps' poses come from.
+//  kLoam: LOAM's sweep-to-sweep motion, anchored by NDT on the valid map and
+//    held to the localizer (the paper's repair).
+//  kLocalizer: no lidar odometry; the localizer's own relative motion
+//    (UKF over IMU, wheel, GNSS and NDT) between sweeps, the same NDT
+//    anchors on the valid map and the localizer's poses as priors. The
+//    fallback when LOAM is unavailable or disagrees with the localizer.
+//  kTrajectory: the trajectory's poses as they are, no graph (a trusted
+//    source: the simulator's ground truth, to isolate fusion from poses).
+//  kAuto: kLoam, unless LOAM refused or was rejected on more than
+//    loam_max_untrusted_fraction of the sweeps; then kLocalizer.
+enum class RepairPoseSource { kAuto, kLoam, kLocalizer, kTrajectory };
+const char* to_string(RepairPoseSource source);
+// "auto", "loam", "localizer", "trajectory"; kInvalidArgument otherwise.
+Result<RepairPoseSource> parse_repair_pose_source(const std::string& text);
+
 struct TileRebuildSettings {
+  RepairPoseSource pose_source = RepairPoseSource::kAuto;
+  // A LOAM whose steps are mostly replaced by the localizer's gives the
+  // localizer's chain anyway, but with its own (wrong) de-skew on top.
+  double loam_max_untrusted_fraction = 0.2;
+
   LoamOdometryConfig loam;
   OccupancyFusionSettings fusion;
   NdtVoxelSettings ndt_voxel;
@@ -136,6 +157,8 @@ struct HeldOutSweep {
 };
 
 struct TileRebuildStats {
+  std::string pose_source;          // the source used: "loam", "localizer" or "trajectory"
+  std::string pose_source_note;     // why (e.g. the LOAM fallback and its figures)
   std::size_t sweeps = 0;           // in the stretch
   std::size_t loam_sweeps = 0;      // registered by LOAM
   std::size_t loam_skipped = 0;     // LOAM refused (too few features); LOAM restarted after each

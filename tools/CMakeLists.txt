@@ -33,7 +33,8 @@ target_link_libraries(fleetmap PRIVATE
   fleetmap::sim
   fleetmap::dataset
   CLI11::CLI11
-  nlohmann_json::nlohmann_json)
+  nlohmann_json::nlohmann_json
+  PkgConfig::JEMALLOC)
 
 if(FLEETMAP_BUILD_BENCHMARKS AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/CMakeLists.txt)
   add_subdirectory(bench)

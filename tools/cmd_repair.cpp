@@ -14,7 +14,16 @@
 // against a reference cloud of the world as it is (the simulator's truth).
 //
 // fleetmap eval-tiles: localization error inside given tiles against the
-// rest of the route (the "second pass" check after a repair).
+// rest of the route (the "second pass" check after a repair); with --db and
+// --reference, the tiles' stored heads against the world as it is (mean
+// distance to the reference surface, completeness) and their seam step to
+// valid neighbours:
+//
+//   fleetmap eval-tiles --db MAP.db --tiles IX,IY;... --reference DIR/truth/current_scene.pcd
+//
+// `fleetmap repair --pose-source trajectory --trajectory DIR/ground_truth.tum`
+// rebuilds from the true poses: the check that fusion and frames are right
+// before blaming the poses.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -58,6 +67,7 @@ struct RepairOptions {
   std::string evaluate_against;
   bool json = false;
   int max_retries = 1;
+  std::string pose_source = "auto";
 };
 
 Result<std::vector<TileKey>> parse_tile_list(const std::string& text) {
@@ -162,6 +172,7 @@ Status run_repair(const RepairOptions& o) {
   if (stretches.empty()) return FailedPrecondition("no sweep of the trajectory saw the requested tiles");
 
   TileRebuildSettings rebuild_settings;
+  FLEETMAP_ASSIGN_OR_RETURN(rebuild_settings.pose_source, parse_repair_pose_source(o.pose_source));
   // LOAM fed exactly as `fleetmap localize --method loam` feeds it.
   apply_lidar_description(lidar_description_from_metadata(meta), rebuild_settings.loam);
   RepairValidationSettings validation_settings;
@@ -200,7 +211,9 @@ Status run_repair(const RepairOptions& o) {
       continue;
     }
     const TileRebuildStats& st = rebuilt->stats;
-    sj["rebuild"] = {{"sweeps", st.sweeps},
+    sj["rebuild"] = {{"pose_source", st.pose_source},
+                     {"pose_source_note", st.pose_source_note},
+                     {"sweeps", st.sweeps},
                      {"loam_sweeps", st.loam_sweeps},
                      {"loam_skipped", st.loam_skipped},
                      {"loam_rejected", st.loam_rejected},
@@ -232,8 +245,14 @@ Status run_repair(const RepairOptions& o) {
       if (reference && !cloud.points.empty()) {
         auto acc = measure_cloud_accuracy(cloud, grid, *reference);
         if (acc.ok()) {
-          tj["truth"] = {{"mean_m", acc->mean_m}, {"median_m", acc->median_m}, {"p90_m", acc->p90_m},
-                         {"completeness", acc->completeness}, {"reference_points", acc->reference_points}};
+          tj["truth"] = {{"mean_m", acc->mean_m},
+                         {"median_m", acc->median_m},
+                         {"p90_m", acc->p90_m},
+                         {"mean_point_m", acc->mean_point_m},
+                         {"planar_fraction", acc->planar_fraction},
+                         {"mean_offset_m", {acc->mean_offset_m.x(), acc->mean_offset_m.y(), acc->mean_offset_m.z()}},
+                         {"completeness", acc->completeness},
+                         {"reference_points", acc->reference_points}};
         } else {
           tj["truth"] = {{"error", acc.status().to_string()}};
         }
@@ -271,8 +290,11 @@ Status run_repair(const RepairOptions& o) {
                     tv.rebuilt_fit.inlier_fraction(), tv.neighbour_fit.inlier_fraction(), tv.seam_step_m,
                     tv.seam_points);
         if (tj.contains("truth") && tj["truth"].contains("mean_m")) {
-          std::printf("  truth mean %.3f m compl %.2f", tj["truth"]["mean_m"].get<double>(),
-                      tj["truth"]["completeness"].get<double>());
+          const auto& t = tj["truth"];
+          std::printf("  truth mean %.3f m (to points %.3f) offset %+.3f %+.3f %+.3f compl %.2f",
+                      t["mean_m"].get<double>(), t["mean_point_m"].get<double>(),
+                      t["mean_offset_m"][0].get<double>(), t["mean_offset_m"][1].get<double>(),
+                      t["mean_offset_m"][2].get<double>(), t["completeness"].get<double>());
         }
         std::printf("  -> %s", gate.publish ? "gate passed" : "gate failed");
         if (tj.contains("commit")) {
@@ -295,6 +317,7 @@ Status run_repair(const RepairOptions& o) {
                   st.loam_skipped, st.loam_rejected, st.loam_restarts,
                   st.anchored_both_sides ? "on NDT at both ends" : "to the localizer only (NDT anchors one-sided)");
       if (!st.first_skip_reason.empty()) std::printf("  first refusal: %s\n", st.first_skip_reason.c_str());
+      std::printf("  poses: %s (%s)\n", st.pose_source.c_str(), st.pose_source_note.c_str());
     }
   }
   report["published"] = published;
@@ -317,9 +340,100 @@ struct EvalTilesOptions {
   double skip_initial_s = 10.0;
   double tile_size_m = 20.0;
   bool json = false;
+  // Map accuracy of the tiles' heads against a reference cloud.
+  std::string db;
+  std::string map = "default";
+  std::string reference;
 };
 
+// Each tile's head (what the fleet is served) against the reference cloud
+// (repair/cloud_accuracy.hpp), plus the seam step to its valid neighbours.
+Result<nlohmann::json> eval_tile_clouds(const EvalTilesOptions& o, const std::vector<TileKey>& keys) {
+  FLEETMAP_ASSIGN_OR_RETURN(auto opened, open_store_uri(o.db, /*create=*/false));
+  std::shared_ptr<TileStore> store = std::move(opened);
+  FLEETMAP_ASSIGN_OR_RETURN(auto source, StoreTileSource::open(store, o.map));
+  FLEETMAP_ASSIGN_OR_RETURN(TileGrid grid, TileGrid::create(source->map().tile_size_m));
+  FLEETMAP_ASSIGN_OR_RETURN(auto reference, read_cloud(o.reference));
+  const std::set<TileKey> listed(keys.begin(), keys.end());
+  std::set<TileKey> excluded = listed;
+  FLEETMAP_ASSIGN_OR_RETURN(auto flagged, store->list_validity(source->map().id, /*flagged_only=*/true));
+  for (const TileValidity& v : flagged) excluded.insert(v.key);
+  RepairValidationSettings seam_settings;
+  nlohmann::json out = nlohmann::json::array();
+  for (const TileKey& k : keys) {
+    nlohmann::json tj = {{"key", {k.ix, k.iy}}};
+    auto tile = source->fetch(k);
+    if (!tile.ok()) {
+      tj["error"] = tile.status().to_string();
+      out.push_back(tj);
+      continue;
+    }
+    tj["version"] = (*tile)->info.version;
+    TileCloud cloud = (*tile)->cloud;
+    cloud.key = k;
+    tj["points"] = cloud.points.size();
+    auto acc = measure_cloud_accuracy(cloud, grid, reference);
+    if (acc.ok()) {
+      tj["truth"] = {{"mean_m", acc->mean_m}, {"median_m", acc->median_m}, {"p90_m", acc->p90_m},
+                     {"mean_point_m", acc->mean_point_m},
+                     {"mean_offset_m", {acc->mean_offset_m.x(), acc->mean_offset_m.y(), acc->mean_offset_m.z()}},
+                     {"completeness", acc->completeness}};
+    } else {
+      tj["truth"] = {{"error", acc.status().to_string()}};
+    }
+    double step = 0.0;
+    std::size_t seam_points = 0;
+    for (const TileKey n : {TileKey{k.ix + 1, k.iy}, TileKey{k.ix - 1, k.iy}, TileKey{k.ix, k.iy + 1},
+                            TileKey{k.ix, k.iy - 1}}) {
+      if (excluded.count(n)) continue;
+      auto nt = source->fetch(n);
+      if (!nt.ok()) continue;
+      TileCloud neighbour = (*nt)->cloud;
+      neighbour.key = n;
+      const SeamFigures f = measure_seam(cloud, neighbour, grid, seam_settings);
+      if (f.points == 0) continue;
+      step = std::max(step, f.median_abs_m);
+      seam_points += f.points;
+    }
+    tj["seam_step_m"] = step;
+    tj["seam_points"] = seam_points;
+    out.push_back(tj);
+  }
+  return out;
+}
+
 Status run_eval_tiles(const EvalTilesOptions& o) {
+  if (o.trajectory.empty() && o.db.empty()) return InvalidArgument("give --trajectory, or --db with --reference");
+  if (o.db.empty() != o.reference.empty()) return InvalidArgument("--db and --reference go together");
+  if (o.trajectory.empty()) {
+    FLEETMAP_ASSIGN_OR_RETURN(std::vector<TileKey> keys, parse_tile_list(o.tiles));
+    FLEETMAP_ASSIGN_OR_RETURN(nlohmann::json tiles, eval_tile_clouds(o, keys));
+    if (o.json) {
+      std::cout << nlohmann::json{{"tiles", tiles}}.dump(2) << "\n";
+      return Status::Ok();
+    }
+    for (const auto& t : tiles) {
+      std::printf("tile %d,%d", t["key"][0].get<int>(), t["key"][1].get<int>());
+      if (t.contains("error")) {
+        std::printf("  %s\n", t["error"].get<std::string>().c_str());
+        continue;
+      }
+      std::printf(" v%lld %7zu pts", static_cast<long long>(t["version"].get<std::int64_t>()),
+                  t["points"].get<std::size_t>());
+      const auto& a = t["truth"];
+      if (a.contains("mean_m")) {
+        std::printf("  truth mean %.3f m (to points %.3f) median %.3f offset %+.3f %+.3f %+.3f compl %.2f",
+                    a["mean_m"].get<double>(), a["mean_point_m"].get<double>(), a["median_m"].get<double>(),
+                    a["mean_offset_m"][0].get<double>(), a["mean_offset_m"][1].get<double>(),
+                    a["mean_offset_m"][2].get<double>(), a["completeness"].get<double>());
+      } else {
+        std::printf("  truth: %s", a["error"].get<std::string>().c_str());
+      }
+      std::printf("  seam %.3f m (%zu pts)\n", t["seam_step_m"].get<double>(), t["seam_points"].get<std::size_t>());
+    }
+    return Status::Ok();
+  }
+  if (o.dataset.empty()) return InvalidArgument("--trajectory needs --dataset (its ground truth)");
   FLEETMAP_ASSIGN_OR_RETURN(auto reader, dataset::DatasetReader::open(o.dataset));
   if (reader.ground_truth().empty()) return FailedPrecondition(o.dataset + " has no ground truth");
   FLEETMAP_ASSIGN_OR_RETURN(Trajectory trajectory, read_trajectory(o.trajectory));
@@ -404,6 +518,10 @@ void add_repair_command(CLI::App& app, CommandContext& ctx) {
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--evaluate-against", o->evaluate_against,
                   "Reference cloud of the world as it is (e.g. DATASET/truth/current_scene.pcd): accuracy per tile");
+  cmd->add_option("--pose-source", o->pose_source,
+                  "Sweep poses: auto (LOAM, or the localizer's motion when LOAM loses track), loam, localizer, "
+                  "trajectory (the trajectory as given, no graph: e.g. DATASET/ground_truth.tum to check fusion)")
+      ->capture_default_str();
   cmd->add_flag("--json", o->json, "Print the report as JSON");
   cmd->callback([o, &ctx] {
     const Status s = run_repair(*o);
@@ -411,9 +529,15 @@ void add_repair_command(CLI::App& app, CommandContext& ctx) {
   });
 
   auto e = std::make_shared<EvalTilesOptions>();
-  CLI::App* ev = app.add_subcommand("eval-tiles", "Localization error inside given tiles vs the rest of the route");
-  ev->add_option("--dataset", e->dataset, "Dataset directory (its ground truth)")->required();
-  ev->add_option("--trajectory", e->trajectory, "Trajectory file (fleetmap CSV or TUM)")->required();
+  CLI::App* ev = app.add_subcommand(
+      "eval-tiles",
+      "Localization error inside given tiles vs the rest of the route (--trajectory), or the tiles' map accuracy "
+      "against a reference cloud and their seam step (--db --reference)");
+  ev->add_option("--dataset", e->dataset, "Dataset directory (its ground truth; for --trajectory)");
+  ev->add_option("--trajectory", e->trajectory, "Trajectory file (fleetmap CSV or TUM)");
+  ev->add_option("--db", e->db, "Map database whose tile heads are measured against --reference");
+  ev->add_option("--map", e->map, "Map name (with --db)")->capture_default_str();
+  ev->add_option("--reference", e->reference, "Reference cloud in the map frame (e.g. DATASET/truth/current_scene.pcd)");
   ev->add_option("--tiles", e->tiles, "Tiles to score separately: IX,IY[;IX,IY...]")->required();
   ev->add_option("--exclude", e->exclude, "Tiles counted in neither group");
   ev->add_option("--skip-initial", e->skip_initial_s, "Seconds at the start not scored")->capture_default_str();

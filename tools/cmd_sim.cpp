@@ -5,6 +5,7 @@
 #include <memory>
 #include <string>
 
+#include "tools/cli_args.hpp"
 #include "tools/commands.hpp"
 #include "tools/sim/dataset_simulation.hpp"
 
@@ -18,8 +19,10 @@ struct SimOptions {
   int laps = 0;
   bool no_actors = false;
   bool no_truth_scene = false;
+  bool no_prior_map = false;
   bool no_compression = false;
   bool quiet = false;
+  std::string regions_along;  // "S0,S1" route metres
 };
 
 Status run_sim(SimOptions& o) {
@@ -27,10 +30,18 @@ Status run_sim(SimOptions& o) {
   if (o.duration_s < 0.0) return InvalidArgument("--duration must be >= 0");
   if (o.laps < 0) return InvalidArgument("--laps must be >= 0");
   if (s.corrupt_regions < 0 || s.changed_regions < 0) return InvalidArgument("--corrupt and --change must be >= 0");
+  if (!o.regions_along.empty()) {
+    FLEETMAP_ASSIGN_OR_RETURN(const std::vector<double> ends,
+                              parse_number_list(o.regions_along, 2, 2, "--regions-along"));
+    if (!(ends[0] >= 0.0 && ends[1] > ends[0]))
+      return InvalidArgument("--regions-along needs 0 <= S0 < S1 (route metres from the start)");
+    s.scenario.stretch = {ends[0], ends[1]};
+  }
   s.trajectory.duration_s = o.duration_s;
   s.trajectory.laps = o.laps;
   s.moving_actors = !o.no_actors;
   s.write_truth_scene = !o.no_truth_scene;
+  s.write_prior_map = !o.no_prior_map;
   s.scan_encoding.compress = !o.no_compression;
   const bool quiet = o.quiet;
   FLEETMAP_ASSIGN_OR_RETURN(const sim::SimulationReport r, sim::run_simulation(s, [quiet](const std::string& line) {
@@ -73,8 +84,17 @@ void add_sim_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_option("--laps", opts->laps, "Laps of the loop (default 1, or as many as --duration needs)");
   cmd->add_option("--corrupt", s.corrupt_regions, "Map regions to corrupt (points removed or noise added)");
   cmd->add_option("--change", s.changed_regions, "World regions changed after the survey");
+  CLI::Option* along = cmd->add_option(
+      "--regions-along", opts->regions_along,
+      "S0,S1: place the --corrupt/--change regions within route metres S0..S1 (default: anywhere on the loop)");
+  cmd->add_flag("--regions-in-run", s.regions_on_driven_stretch,
+                "Place the regions on the stretch this run drives (from 60 m after the start to 30 m before the end "
+                "of --duration), so a short run meets them all; runs sharing a world must share --duration")
+      ->excludes(along);
   cmd->add_flag("--no-actors", opts->no_actors, "No moving cars or pedestrians in the scans");
   cmd->add_flag("--no-truth-scene", opts->no_truth_scene, "Skip truth/current_scene.pcd (saves a second survey)");
+  cmd->add_flag("--no-prior-map", opts->no_prior_map,
+                "Skip prior_map.pcd (saves the survey; for another run over a world already imported)");
   cmd->add_flag("--no-compression", opts->no_compression, "Store scans without zstd");
   cmd->add_option("--threads", s.max_threads, "Worker threads (default: all cores)");
   cmd->add_flag("--overwrite", s.overwrite, "Replace a dataset already in --out");

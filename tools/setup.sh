@@ -21,6 +21,8 @@ packages=(
   libpq-dev postgresql
   nlohmann-json3-dev libcli11-dev libspdlog-dev libzstd-dev libtbb-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  # The fleetmap binary's allocator (cmake/Dependencies.cmake says why).
+  libjemalloc-dev
   # tools/bench/http_bench.sh: the static-file baseline and the load generator.
   nginx-light wrk curl
   # The dashboard's browser test (tests/web) drives Debian's Chromium.

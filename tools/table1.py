@@ -30,6 +30,7 @@ import argparse
 import json
 import os
 import re
+import resource
 import statistics
 import subprocess
 import sys
@@ -102,17 +103,22 @@ def localize(args, method, dataset, db, out_csv):
     if method in MAP_METHODS:
         cmd += ["--db", db]
     start = time.monotonic()
+    cpu_before = resource.getrusage(resource.RUSAGE_CHILDREN)
     p = subprocess.run(cmd, check=True, capture_output=True, text=True)
     wall = time.monotonic() - start
+    cpu_after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    # CPU seconds of the replay: on a shared machine the wall time says more
+    # about the other jobs than about the localizer.
+    cpu = (cpu_after.ru_utime - cpu_before.ru_utime) + (cpu_after.ru_stime - cpu_before.ru_stime)
     summary = {}
     try:
         summary = json.loads(p.stdout[p.stdout.index("{"):])
     except (ValueError, json.JSONDecodeError):
         pass
     replayed = summary.get("replayed_s", 0.0)
-    log(f"  {method}: {wall:.1f} s end to end for {replayed:.0f} s replayed"
+    log(f"  {method}: {wall:.1f} s end to end ({cpu:.1f} s CPU) for {replayed:.0f} s replayed"
         f" ({replayed / wall if wall > 0 else 0:.1f}x real time), {summary.get('resets', 0)} resets")
-    return {"wall_s": wall, "replayed_s": replayed, "x_realtime": replayed / wall if wall > 0 else 0.0,
+    return {"wall_s": wall, "cpu_s": cpu, "replayed_s": replayed, "x_realtime": replayed / wall if wall > 0 else 0.0,
             "resets": summary.get("resets", 0), "localize_summary": summary}
 
 

@@ -2,8 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 #include <set>
 #include <tuple>
+
+#include <Eigen/Eigenvalues>
 
 #include <gtest/gtest.h>
 
@@ -117,9 +120,12 @@ TEST(FreeSpaceChecker, WallTheWorldNoLongerHasIsSeenThrough) {
 }
 
 TEST(FreeSpaceChecker, MatchesABruteForceRayMarch) {
-  // Reference: march each ray in 1 cm steps and look its voxels up in a set
-  // built from the map points; DDA (OctoMap) and marching agree up to rays
-  // that clip a voxel corner.
+  // Reference: march each ray in 1 cm steps through a voxel -> points map
+  // built from the map points; a voxel is violated when one of its points
+  // lies within point_clearance_m of the ray before its stop point, at a
+  // clear angle to the voxel's plane when its points are planar, and no
+  // hit of the scan lies in its 3x3x3 block. DDA (OctoMap) and marching
+  // agree up to rays that clip a voxel corner.
   auto map_world = testing::two_tile_world();
   map_world.push_back({{30.0, 4.0, 0.0}, {30.3, 16.0, 3.5}});
   map_world.push_back({{10.0, 8.0, 0.0}, {10.2, 12.0, 2.0}});
@@ -128,13 +134,35 @@ TEST(FreeSpaceChecker, MatchesABruteForceRayMarch) {
   s.max_rays = 100000;  // every ray
   auto checker = make_checker(s);
   for (const auto& [key, cloud] : testing::cut_tiles(points, kTile)) ASSERT_TRUE(checker->add_tile(cloud).ok());
-  std::set<std::tuple<long, long, long>> occupied;
-  for (const auto& p : points) {
-    occupied.insert({std::lround(std::floor(p.x() / s.resolution_m)), std::lround(std::floor(p.y() / s.resolution_m)),
-                     std::lround(std::floor(p.z() / s.resolution_m))});
+  using Voxel = std::tuple<long, long, long>;
+  auto voxel_of = [&](const Eigen::Vector3d& p) {
+    return Voxel{std::lround(std::floor(p.x() / s.resolution_m)), std::lround(std::floor(p.y() / s.resolution_m)),
+                 std::lround(std::floor(p.z() / s.resolution_m))};
+  };
+  std::map<Voxel, std::vector<Eigen::Vector3d>> voxels;
+  for (const auto& p : points) voxels[voxel_of(p)].push_back(p);
+  std::map<Voxel, Eigen::Vector3d> normals;  // planar voxels only
+  for (const auto& [v, pts] : voxels) {
+    if (pts.size() < 5) continue;
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    for (const auto& p : pts) mean += p;
+    mean /= static_cast<double>(pts.size());
+    Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+    for (const auto& p : pts) cov += (p - mean) * (p - mean).transpose();
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov / static_cast<double>(pts.size()));
+    if (eig.eigenvalues()(0) <= s.planarity_ratio * eig.eigenvalues()(1)) normals[v] = eig.eigenvectors().col(0);
   }
-  const Eigen::Isometry3d T = testing::pose_xyz_yaw(18.0, 10.0, 1.5, 0.4);
+  const Eigen::Isometry3d T = testing::pose_xyz_yaw(18.0, 9.0, 1.5, 0.4);
   const auto hits = sweep_hits(testing::two_tile_world(), T);
+  std::set<Voxel> hit_voxels;
+  for (const auto& h : hits) hit_voxels.insert(voxel_of(h));
+  auto supported = [&](const Voxel& v) {
+    for (long dx = -1; dx <= 1; ++dx)
+      for (long dy = -1; dy <= 1; ++dy)
+        for (long dz = -1; dz <= 1; ++dz)
+          if (hit_voxels.count({std::get<0>(v) + dx, std::get<1>(v) + dy, std::get<2>(v) + dz})) return true;
+    return false;
+  };
   std::size_t reference = 0;
   for (const auto& hit : hits) {
     const Eigen::Vector3d d = hit - T.translation();
@@ -142,21 +170,23 @@ TEST(FreeSpaceChecker, MatchesABruteForceRayMarch) {
     double margin = s.stop_margin_m;
     if (d.z() < 0.0) margin = std::clamp(s.surface_clearance_m * length / -d.z(), margin, s.max_stop_margin_m);
     if (length > s.max_ray_length_m || length - margin <= s.resolution_m) continue;
-    auto voxel_of = [&](const Eigen::Vector3d& p) {
-      return std::make_tuple(std::lround(std::floor(p.x() / s.resolution_m)),
-                             std::lround(std::floor(p.y() / s.resolution_m)),
-                             std::lround(std::floor(p.z() / s.resolution_m)));
-    };
+    const Eigen::Vector3d u = d / length;
     // The voxel the stopped ray ends in is not traversed (as OctoMap's computeRayKeys).
     const auto end_voxel = voxel_of(T.translation() + d * ((length - margin) / length));
     bool violated = false;
+    std::set<Voxel> visited;
     for (double t = 0.0; t < length - margin && !violated; t += 0.01) {
-      const auto v = voxel_of(T.translation() + d * (t / length));
-      if (v == end_voxel || !occupied.count(v)) continue;
-      const Eigen::Vector3d center = (Eigen::Vector3d(std::get<0>(v), std::get<1>(v), std::get<2>(v)).array() + 0.5) *
-                                     s.resolution_m;
-      const Eigen::Vector3d w = center - T.translation(), u = d / length;
-      violated = (w - u * w.dot(u)).norm() <= s.core_fraction * s.resolution_m;
+      const auto v = voxel_of(T.translation() + u * t);
+      if (v == end_voxel || !visited.insert(v).second) continue;
+      const auto it = voxels.find(v);
+      if (it == voxels.end() || supported(v)) continue;
+      const auto n = normals.find(v);
+      if (n != normals.end() && std::abs(n->second.dot(u)) < s.min_incidence_cos) continue;
+      for (const auto& p : it->second) {
+        const Eigen::Vector3d w = p - T.translation();
+        const double along = w.dot(u);
+        if (along > 0.0 && along <= length - margin && (w - u * along).norm() <= s.point_clearance_m) violated = true;
+      }
     }
     reference += violated;
   }
@@ -164,10 +194,59 @@ TEST(FreeSpaceChecker, MatchesABruteForceRayMarch) {
   ASSERT_TRUE(counts.ok());
   std::size_t violating = 0;
   for (const auto& c : *counts) violating += c.violating_rays;
-  ASSERT_GT(reference, 100u);
+  ASSERT_GT(reference, 50u);
   // A ray that crosses two tiles and violates in both counts twice in the
   // checker; allow that and the corner cases a few percent.
-  EXPECT_NEAR(static_cast<double>(violating), static_cast<double>(reference), 0.05 * reference);
+  EXPECT_NEAR(static_cast<double>(violating), static_cast<double>(reference), 0.05 * reference + 2.0);
+}
+
+TEST(FreeSpaceChecker, SupportByTheScansHitsNeverHidesADemolishedWall) {
+  // Support (hits of the scan within a voxel of a crossed map voxel) only
+  // removes crossings beside surfaces that are still there: on an intact
+  // map it never adds violations, and a demolished wall, which no ray hits,
+  // is still seen through.
+  auto stale = testing::two_tile_world();
+  stale.push_back({{30.0, 4.0, 0.0}, {30.3, 16.0, 3.5}});
+  FreeSpaceSettings without;
+  without.support_radius_voxels = 0;
+  for (const auto& map_world : {testing::two_tile_world(), stale}) {
+    auto with_support = make_checker(), bare = make_checker(without);
+    add_world(*with_support, map_world);
+    add_world(*bare, map_world);
+    for (const auto& T : {testing::pose_xyz_yaw(18.0, 10.0, 1.5, 0.0), testing::pose_xyz_yaw(20.0, 9.0, 1.5, 0.3)}) {
+      const auto hits = sweep_hits(testing::two_tile_world(), T);
+      auto ca = with_support->check(T.translation(), hits), cb = bare->check(T.translation(), hits);
+      ASSERT_TRUE(ca.ok() && cb.ok());
+      const TileRayCounts* a = find(*ca, TileKey{1, 0});
+      const TileRayCounts* b = find(*cb, TileKey{1, 0});
+      ASSERT_NE(a, nullptr);
+      ASSERT_NE(b, nullptr);
+      EXPECT_EQ(a->rays, b->rays);
+      EXPECT_LE(a->violating_rays, b->violating_rays);
+      EXPECT_EQ(b->supported_rays, 0u);
+      if (map_world.size() > testing::two_tile_world().size() && T.translation().y() == 10.0) {
+        EXPECT_GT(a->violating_rays, a->rays / 10) << a->violating_rays << " of " << a->rays;
+      }
+    }
+  }
+}
+
+TEST(FreeSpaceChecker, MapSupportTellsNewStructureFromMappedSurfaces) {
+  const auto world = testing::two_tile_world();
+  auto checker = make_checker();
+  add_world(*checker, world);
+  std::vector<Eigen::Vector3d> points = {
+      {10.0, 10.0, 0.0},    // on the floor
+      {20.0, 19.1, 2.0},    // on the north wall
+      {10.0, 10.0, 1.5},    // 1.5 m above the floor: nothing mapped there
+      {90.0, 10.0, 0.0}};   // a tile without an octree
+  std::vector<FreeSpaceChecker::PointSupport> out;
+  checker->map_support(points, out);
+  ASSERT_EQ(out.size(), points.size());
+  EXPECT_EQ(out[0], FreeSpaceChecker::PointSupport::kSupported);
+  EXPECT_EQ(out[1], FreeSpaceChecker::PointSupport::kSupported);
+  EXPECT_EQ(out[2], FreeSpaceChecker::PointSupport::kUnsupported);
+  EXPECT_EQ(out[3], FreeSpaceChecker::PointSupport::kNoTile);
 }
 
 TEST(FreeSpaceChecker, SubsamplesRaysToTheBudget) {

@@ -267,6 +267,49 @@ TEST(NdtMatcher, CovarianceIsSpdAndLargerAlongACorridor) {
   EXPECT_LT(std::abs(result->T_target_source.translation().y() - T_true.translation().y()), 0.03);
 }
 
+// Degeneracy (Zhang et al. 2016): the corridor's axis is reported as the one
+// unconstrained translation direction, a scene with walls both ways has none,
+// and the inflated covariance keeps the constrained directions as they were.
+TEST(NdtDegeneracy, CorridorAxisIsTheDegenerateDirection) {
+  const LocalizerSettings defaults;
+  const double ratio = defaults.ndt_degenerate_eigen_ratio;
+  const double min_std_m = defaults.ndt_degenerate_std_m;
+  auto matcher = make_matcher();
+
+  const auto corridor = make_target(testing::long_corridor(10), 1.0);
+  const Eigen::Isometry3d T_corridor = pose_xyz_yaw(0.0, 0.0, 1.5, 0.0);
+  auto along = matcher->align(*corridor, make_source(testing::long_corridor(11), T_corridor), T_corridor);
+  ASSERT_TRUE(along.ok());
+  const NdtDegeneracy d = ndt_translation_degeneracy(along->hessian, ratio);
+  ASSERT_EQ(d.degenerate_dims, 1) << "eigenvalues " << d.eigenvalues.transpose();
+  EXPECT_GT(std::abs(d.eigenvectors.col(0).x()), 0.95) << d.eigenvectors;
+  EXPECT_LT(d.eigenvalues(0), ratio * d.eigenvalues(2));
+
+  const Matrix6d inflated = inflate_degenerate_translation(along->covariance, d, min_std_m);
+  EXPECT_GE(inflated(0, 0), 0.95 * min_std_m * min_std_m);
+  // Across the corridor and in rotation the match's own (small) variance stays.
+  EXPECT_LT(inflated(1, 1), 0.01 * inflated(0, 0));
+  EXPECT_LT(inflated(2, 2), 0.01 * inflated(0, 0));
+  EXPECT_NEAR(inflated(5, 5), along->covariance(5, 5), 1e-12);
+  EXPECT_LT((inflated - inflated.transpose()).norm(), 1e-12 * inflated.norm());
+  Eigen::SelfAdjointEigenSolver<Matrix6d> spd(inflated);
+  EXPECT_GT(spd.eigenvalues().minCoeff(), 0.0);
+  // A variance that is already larger is left alone.
+  const Matrix6d again = inflate_degenerate_translation(inflated, d, 0.5 * min_std_m);
+  EXPECT_LT((again - inflated).norm(), 1e-12 * inflated.norm());
+
+  const auto room = make_target(testing::three_planes_with_clutter(20), 1.0);
+  const Eigen::Isometry3d T_room = pose_xyz_yaw(1.0, -0.5, 1.2, 0.2);
+  auto fixed = matcher->align(*room, make_source(testing::three_planes_with_clutter(21), T_room), T_room);
+  ASSERT_TRUE(fixed.ok());
+  const NdtDegeneracy none = ndt_translation_degeneracy(fixed->hessian, ratio);
+  EXPECT_EQ(none.degenerate_dims, 0) << "eigenvalues " << none.eigenvalues.transpose();
+  EXPECT_EQ(inflate_degenerate_translation(fixed->covariance, none, min_std_m), fixed->covariance);
+
+  // No curvature at all (no points matched): every direction is degenerate.
+  EXPECT_EQ(ndt_translation_degeneracy(Matrix6d::Zero(), ratio).degenerate_dims, 3);
+}
+
 TEST(NdtMatcher, ThreadCountDoesNotChangeTheAnswer) {
   const auto world = testing::three_planes_with_clutter(12);
   const auto target = make_target(world, 1.0);

@@ -168,6 +168,61 @@ TEST(TileMismatchMonitor, MapWallTheWorldNoLongerHasViolatesFreeSpace) {
   EXPECT_EQ(judgement_of(last.at(TileKey{0, 0})), "ok") << last.at(TileKey{0, 0}).detail_json;
 }
 
+TEST(TileMismatchMonitor, NewStaticStructureNearMappedSurfacesIsCountedNotDiluted) {
+  // A hoarding 1 m in front of the mapped north wall: every point of it is
+  // within a cell of the wall's NDT distributions (so not "unexplained"),
+  // but no map point lies within a fine voxel of it, and it stays put scan
+  // after scan: new static structure, judged by its point count with the
+  // default thresholds.
+  auto world = testing::two_tile_world();
+  world.push_back({{22.0, 17.7, 0.0}, {36.0, 18.0, 2.5}});
+  Scene scene(testing::two_tile_world());
+  const auto reports = scene.run(world, kSensor, 3.0);
+  const auto last = last_report_per_tile(reports);
+  ASSERT_TRUE(last.count(TileKey{1, 0}));
+  const MismatchReport& bad = last.at(TileKey{1, 0});
+  const auto detail = nlohmann::json::parse(bad.detail_json);
+  EXPECT_LT(bad.unexplained_ratio, scene.monitor->settings().broken_unexplained) << bad.detail_json;
+  EXPECT_GE(detail.at("static_unsupported").get<std::uint64_t>(), scene.monitor->settings().broken_new_structure_points)
+      << bad.detail_json;
+  EXPECT_EQ(judgement_of(bad), "broken") << bad.detail_json;
+  EXPECT_EQ(judgement_of(last.at(TileKey{0, 0})), "ok") << last.at(TileKey{0, 0}).detail_json;
+}
+
+TEST(TileMismatchMonitor, MovingObjectsAreNotNewStructure) {
+  // A 1 m box (a car seen end-on) moving 1 m per scan through tile (1,0):
+  // its points have no map support, but no fine voxel is hit by
+  // min_static_scans scans. (A long object seen from the side overlaps
+  // itself for several scans: the count threshold leaves room for that.)
+  Scene scene(testing::two_tile_world());
+  std::vector<MismatchReport> reports;
+  for (int k = 0; k < 30; ++k) {
+    auto world = testing::two_tile_world();
+    const double x = 22.0 + static_cast<double>(k % 15);
+    world.push_back({{x, 6.0, 0.0}, {x + 1.0, 8.0, 1.6}});
+    const std::vector<Eigen::Vector3f> sweep = testing::simulate_sweep(world, kSensor);
+    MismatchScan scan;
+    scan.stamp_s = 0.05 + 0.1 * k;
+    scan.T_map_sensor = kSensor;
+    scan.points_sensor = &sweep;
+    scan.target = scene.target.get();
+    scan.pose_std_m = 0.05;
+    auto update = scene.monitor->observe(scan, scene.lookup());
+    ASSERT_TRUE(update.ok());
+    reports.insert(reports.end(), update->reports.begin(), update->reports.end());
+  }
+  std::uint64_t unsupported = 0;
+  for (const auto& r : reports) {
+    if (r.key != TileKey{1, 0}) continue;
+    const auto detail = nlohmann::json::parse(r.detail_json);
+    unsupported += detail.at("unsupported").get<std::uint64_t>();
+    EXPECT_LT(detail.at("static_unsupported").get<std::uint64_t>(),
+              scene.monitor->settings().suspect_new_structure_points) << r.detail_json;
+  }
+  EXPECT_GT(unsupported, 100u) << "the moving box was not seen";
+  EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kOk);
+}
+
 TEST(TileMismatchMonitor, BrokenTileComesBackWhenSeenConsistentAgain) {
   auto world = testing::two_tile_world();
   auto changed = world;
@@ -179,7 +234,8 @@ TEST(TileMismatchMonitor, BrokenTileComesBackWhenSeenConsistentAgain) {
   // The hoarding was a parked truck: it left. Stamps continue after the first run.
   const std::vector<Eigen::Vector3f> sweep = testing::simulate_sweep(world, kSensor);
   std::vector<TileKey> cleared;
-  for (double t = 2.05; t < 5.0; t += 0.1) {
+  // clear_after consecutive ok windows (10 s by default) bring it back.
+  for (double t = 2.05; t < 2.1 + 0.5 * (scene.monitor->settings().clear_after + 2); t += 0.1) {
     MismatchScan scan;
     scan.stamp_s = t;
     scan.T_map_sensor = kSensor;

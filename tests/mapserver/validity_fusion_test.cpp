@@ -276,6 +276,38 @@ TEST(ValidityFusion, TheScoreDoesNotDependOnUploadOrder) {
   }
 }
 
+TEST(ValidityFusion, TheDetectorsVerdictReplacesTheMapCues) {
+  // Ratios that look healthy, but the robot's detector judged the window
+  // broken (e.g. new static structure counted in points): the verdict decides.
+  auto with_verdict = [](MismatchReport r, const char* evidence) {
+    r.detail_json = std::string(R"({"stamp_s": 1.0, "evidence": ")") + evidence + R"("})";
+    return r;
+  };
+  const ValidityFusionSettings s;
+  const MismatchReport good = testing::scripted_report("v1", "r", kT0Ms, /*bad=*/false);
+  EXPECT_NEAR(assess_report(with_verdict(good, "broken"), kHeadV1, s).breakage, s.verdict_broken, 0.01);
+  EXPECT_NEAR(assess_report(with_verdict(good, "suspect"), kHeadV1, s).breakage, s.verdict_suspect, 0.01);
+  // An ok verdict clears bad-looking ratios; an unknown word falls back to the ratios.
+  const MismatchReport bad = testing::scripted_report("v2", "r", kT0Ms, /*bad=*/true);
+  EXPECT_LT(assess_report(with_verdict(bad, "ok"), kHeadV1, s).breakage, 0.01);
+  EXPECT_GT(assess_report(with_verdict(bad, "maybe"), kHeadV1, s).breakage, 0.9);
+  ValidityFusionSettings ratios_only;
+  ratios_only.use_detector_verdict = false;
+  EXPECT_LT(assess_report(with_verdict(good, "broken"), kHeadV1, ratios_only).breakage, 0.05);
+  // Two broken windows flag; any number of suspect ones alone do not.
+  std::vector<MismatchReport> broken, suspect;
+  for (int i = 0; i < 2; ++i) {
+    broken.push_back(with_verdict(testing::scripted_report("b" + std::to_string(i), "r", kT0Ms + 500 * i, false), "broken"));
+  }
+  for (int i = 0; i < 40; ++i) {
+    suspect.push_back(with_verdict(testing::scripted_report("s" + std::to_string(i), "r", kT0Ms + 500 * i, false), "suspect"));
+  }
+  EXPECT_FALSE(fuse({broken[0]}).flagged);
+  EXPECT_TRUE(fuse(broken).flagged);
+  EXPECT_FALSE(fuse(suspect).flagged);
+  EXPECT_GT(fuse(suspect).score, 0.65);
+}
+
 TEST(ValidityFusion, NoReportsMeansIntact) {
   const auto r = fuse({});
   EXPECT_DOUBLE_EQ(r.score, 1.0);

@@ -3,6 +3,7 @@ fleetmap_add_test(repair_kd_tree_test SOURCES kd_tree_test.cpp LIBS fleetmap::re
 fleetmap_add_test(loam_features_test SOURCES loam_features_test.cpp LIBS fleetmap::repair)
 fleetmap_add_test(loam_deskew_test SOURCES loam_deskew_test.cpp LIBS fleetmap::repair)
 fleetmap_add_test(loam_odometry_test SOURCES loam_odometry_test.cpp LIBS fleetmap::repair)
+fleetmap_add_test(loam_registration_test SOURCES loam_registration_test.cpp LIBS fleetmap::repair)
 fleetmap_add_test(loam_kitti_test SOURCES loam_kitti_test.cpp LIBS fleetmap::repair)
 fleetmap_add_test(loam_allocation_test SOURCES loam_allocation_test.cpp LIBS fleetmap::repair)
 fleetmap_add_test(loam_localizer_test SOURCES loam_localizer_test.cpp LIBS fleetmap::repair)
@@ -23,3 +24,4 @@ fleetmap_add_test(repair_pose_graph_test SOURCES pose_graph_test.cpp LIBS fleetm
 fleetmap_add_test(repair_occupancy_fusion_test SOURCES occupancy_fusion_test.cpp LIBS fleetmap::repair)
 fleetmap_add_test(repair_gate_test SOURCES repair_gate_test.cpp LIBS fleetmap::repair fleetmap::storage)
 fleetmap_add_test(repair_loam_settings_from_lidar_test SOURCES loam_settings_from_lidar_test.cpp LIBS fleetmap::repair)
+fleetmap_add_test(repair_accuracy_test SOURCES repair_accuracy_test.cpp LIBS fleetmap::repair)

@@ -22,8 +22,8 @@ namespace {
 
 using testing::kDeg;
 
-// Short enough to stay clear of the odometry's long-run yaw loss (see the
-// disabled reproducer at the end); the scenes are generated for kLongSweeps.
+// The localizer tests use the first kSweeps; the scenes are generated for
+// the odometry's long run (kLongSweeps, the last test).
 constexpr int kSweeps = 42;
 constexpr int kLongSweeps = 70;
 constexpr double kSweepS = 0.1;
@@ -339,27 +339,25 @@ TEST(LoamLocalizer, RefusesMalformedInputWithoutChangingState) {
 namespace fleetmap {
 namespace {
 
-// KNOWN BUG (reproducer, disabled so the suite stays green): LoamOdometry
-// alone, on the same street beyond ~47 sweeps, loses yaw (the error doubles
-// every sweep from about t = 4.7 s) with the gyro prior, and the run even
-// fails with it and the de-skew on. `fleetmap localize --method loam` on
-// /work/data/sim800 diverges the same way seconds after the robot moves.
-// Narrowed down so far (per-sweep prints of scan-to-scan vs scan-to-map vs
-// truth): scan-to-scan alone stays within 0.3 deg over all 70 sweeps (with
-// the gyro); the yaw error is added by scan-to-map, which from sweep ~45 ends
-// each sweep further from the truth than its initial guess. It is not the
-// gyro prior or the de-skew (the same onset with and without the gyro), not
-// map feedback (the same errors with the map frozen after sweep 30), not the
-// edge or the plane terms alone (either one diverges), not the left-increment
-// pivot far from the odometry origin (the same in a frame at the lidar), and
-// not the map spacings, cell size, kernel scale or PCA thresholds.
-TEST(LoamOdometryLongRun, DISABLED_SeventySweepsKeepYawWithinHalfADegree) {
+// LoamOdometry alone on the same street for 70 sweeps. This was a known
+// bug's reproducer: beyond ~45 sweeps the yaw error doubled every sweep,
+// as it did on /work/data/sim800 seconds after the robot moved. The cause
+// was not the registration (scan-to-map converged to the true pose every
+// sweep) but the chaining of the pose: T_prev_curr = T_prev.inverse() *
+// T_curr and T_curr = T_prev * T_prev_curr with Eigen's Isometry inverse (a
+// transpose) double a rotation's deviation from SO(3) each sweep, so
+// rounding (1e-16) grew to a visible shear (1e-3) after ~45 sweeps. The
+// odometry now keeps every chained pose on SE(3) (loam_orthonormalized).
+TEST(LoamOdometryLongRun, SeventySweepsKeepYawWithinHalfADegree) {
   for (const bool pass_imu : {true, false}) {
     LoamOdometryConfig config;
     config.features.range_noise_m = 0.01;
     auto odometry = LoamOdometry::create(test_ring_model(), config);
     ASSERT_TRUE(odometry.ok());
     const Eigen::Isometry3d Tw0 = run().trajectory.T_world_lidar(0.0);
+    double distance_m = 0.0;
+    Eigen::Isometry3d last_truth = Eigen::Isometry3d::Identity();
+    Eigen::Isometry3d last_estimate = Eigen::Isometry3d::Identity();
     for (int k = 0; k < kLongSweeps; ++k) {
       const double stamp = kSweepS * k;
       const std::vector<ImuSample> imu =
@@ -367,9 +365,15 @@ TEST(LoamOdometryLongRun, DISABLED_SeventySweepsKeepYawWithinHalfADegree) {
       auto r = odometry->process(run().scans[static_cast<std::size_t>(k)], imu);
       ASSERT_TRUE(r.ok()) << "sweep " << k << ": " << r.status();
       const Eigen::Isometry3d truth = Tw0.inverse() * run().trajectory.T_world_lidar(stamp);
-      EXPECT_LT(std::abs(testing::yaw_of((truth.inverse() * r->T_odom_lidar).linear())), 0.5 * kDeg)
+      EXPECT_LT(Eigen::AngleAxisd((truth.inverse() * r->T_odom_lidar).linear()).angle(), 0.5 * kDeg)
           << "sweep " << k << (pass_imu ? " with" : " without") << " the gyro";
+      distance_m += (truth.translation() - last_truth.translation()).norm();
+      last_truth = truth;
+      last_estimate = r->T_odom_lidar;
     }
+    EXPECT_GT(distance_m, 10.0);
+    EXPECT_LT((last_estimate.translation() - last_truth.translation()).norm(), 0.01 * distance_m)
+        << (pass_imu ? "with" : "without") << " the gyro";
   }
 }
 

@@ -22,6 +22,7 @@ struct RunErrors {
   double max_translation_error_m = 0.0;
   double max_yaw_error_deg = 0.0;
   double max_rotation_error_deg = 0.0;
+  double max_so3_deviation = 0.0;  // || R^T R - I || of the reported poses
   int failed_scans = 0;
   bool degenerate_seen = false;
 };
@@ -62,6 +63,9 @@ RunErrors run_synthetic(const LoamOdometryConfig& config, int scans, bool pass_i
     errors.max_yaw_error_deg = std::max(errors.max_yaw_error_deg, e_yaw);
     errors.max_rotation_error_deg = std::max(errors.max_rotation_error_deg, e_rot);
     errors.degenerate_seen = errors.degenerate_seen || result->degenerate();
+    const Eigen::Matrix3d R = result->T_odom_lidar.linear();
+    errors.max_so3_deviation =
+        std::max(errors.max_so3_deviation, (R.transpose() * R - Eigen::Matrix3d::Identity()).norm());
     if (verbose) {
       std::printf("k=%2d s2s=%4d/%d s2m=%5d/%d feat=%zu/%zu/%zu/%zu eig=%.2e et=%.4f eyaw=%.3f ms=%.1f/%.1f/%.1f\n", k,
                   result->scan_to_scan_correspondences, result->scan_to_scan_iterations,
@@ -94,6 +98,9 @@ TEST(LoamOdometryTest, RecoversTurningTrajectoryWithinOnePercent) {
 TEST(LoamOdometryTest, RecoversTurningTrajectoryWithImu) {
   const RunErrors e = run_synthetic(LoamOdometryConfig{}, 30, /*pass_imu=*/true, 0.35);
   EXPECT_EQ(e.failed_scans, 0);
+  // The pose is chained every sweep; off SO(3) its rounding doubled every
+  // sweep (2^30 * 1e-16 here) and became a yaw drift after ~45 sweeps.
+  EXPECT_LT(e.max_so3_deviation, 1e-12);
   EXPECT_LT(e.max_translation_error_m, 0.01 * e.distance_m) << "distance " << e.distance_m;
   EXPECT_LT(e.max_yaw_error_deg, 0.5);
   EXPECT_LT(e.max_rotation_error_deg, 0.5);

@@ -18,6 +18,7 @@
 #include "storage/open_store.hpp"
 #include "storage/tile_codec.hpp"
 #include "tests/repair/repair_test_scene.hpp"
+#include "tests/repair/repair_test_tiles.hpp"
 
 namespace fleetmap {
 namespace {
@@ -26,59 +27,15 @@ using repair_test::SceneBox;
 
 constexpr double kTile = 20.0;
 
-// The street of repair_test_scene.hpp moved to run along y = 10, inside row iy = 0.
-std::vector<SceneBox> scene() {
-  auto s = repair_test::street_scene(60.0);
-  for (SceneBox& b : s) {
-    b.min_m.y() += 10.0;
-    b.max_m.y() += 10.0;
-  }
-  return s;
-}
+std::vector<SceneBox> scene() { return repair_test::street_in_row0(); }
 
 TileCloud tile_from(const std::vector<Eigen::Vector3d>& pts_map, TileKey key, const Eigen::Isometry3d& distortion) {
-  TileCloud c;
-  c.key = key;
-  for (const Eigen::Vector3d& p : pts_map) {
-    const Eigen::Vector3d q = distortion * p - Eigen::Vector3d(key.ix * kTile, key.iy * kTile, 0.0);
-    if (q.x() < 0 || q.y() < 0 || q.x() >= kTile || q.y() >= kTile) continue;
-    c.points.push_back({static_cast<float>(q.x()), static_cast<float>(q.y()), static_cast<float>(q.z()), 0.0f});
-  }
-  return c;
+  return repair_test::tile_from(pts_map, key, distortion, kTile);
 }
-
-class MemoryTileSource final : public TileSource {
- public:
-  MemoryTileSource() { map_.tile_size_m = kTile; }
-  void put(const TileCloud& c) {
-    auto t = std::make_shared<LoadedTile>();
-    t->cloud = c;
-    t->info.key = c.key;
-    t->info.version = 1;
-    tiles_[c.key] = t;
-  }
-  const MapInfo& map() const override { return map_; }
-  Result<std::shared_ptr<const LoadedTile>> fetch(TileKey key) override {
-    auto it = tiles_.find(key);
-    if (it == tiles_.end()) return NotFound("no tile");
-    return std::shared_ptr<const LoadedTile>(it->second);
-  }
-  Result<std::vector<TileKey>> keys_in(const TileKeyRange& r) override {
-    std::vector<TileKey> out;
-    for (const auto& [k, t] : tiles_) {
-      if (k.ix >= r.min.ix && k.ix <= r.max.ix && k.iy >= r.min.iy && k.iy <= r.max.iy) out.push_back(k);
-    }
-    return out;
-  }
-
- private:
-  MapInfo map_;
-  std::map<TileKey, std::shared_ptr<LoadedTile>> tiles_;
-};
 
 struct Fixture {
   TileGrid grid = TileGrid::create(kTile).value();
-  MemoryTileSource source;
+  repair_test::MemoryTileSource source{kTile};
   std::vector<Eigen::Vector3d> surface;
   const TileKey broken{1, 0};
   Fixture() {
@@ -125,6 +82,28 @@ TEST(RepairGate, PublishesAGoodRebuildAndRejectsAMisalignedOne) {
   EXPECT_FALSE(b.reasons.empty());
 }
 
+// Surfaces that end at a tile edge (a block whose end face lies on the edge)
+// must not count as a step between two identical maps: each point is compared
+// only with a surface across the edge that faces the same way.
+TEST(RepairSeam, IdenticalMapsShowNoStepWhereASurfaceEndsAtTheEdge) {
+  auto s = scene();
+  s.push_back({{32.0, 11.0, 0.0}, {40.0, 13.0, 2.0}});  // ends on the edge x = 40 between tiles 1 and 2
+  const auto surface = repair_test::sample_surfaces(s, 0.1, {0.0, 0.0}, {60.0, 20.0});
+  const TileGrid grid = TileGrid::create(kTile).value();
+  const TileCloud left = tile_from(surface, {1, 0}, Eigen::Isometry3d::Identity());
+  const TileCloud right = tile_from(surface, {2, 0}, Eigen::Isometry3d::Identity());
+  const SeamFigures same = measure_seam(left, right, grid, RepairValidationSettings{});
+  EXPECT_GT(same.points, 100u);
+  EXPECT_LT(same.median_abs_m, 0.01);
+
+  // The same seam with the rebuilt side 0.15 m too high is a step.
+  Eigen::Isometry3d up = Eigen::Isometry3d::Identity();
+  up.translation().z() = 0.15;
+  const SeamFigures raised = measure_seam(tile_from(surface, {1, 0}, up), right, grid, RepairValidationSettings{});
+  EXPECT_GT(raised.points, 100u);
+  EXPECT_NEAR(raised.median_abs_m, 0.15, 0.03);
+}
+
 TEST(RepairGate, RefusesATileWithoutEvidence) {
   HeldOutFigures h;
   TileValidation v;
@@ -150,6 +129,35 @@ TEST(RepairGate, LeavesATileWithUncheckedSeamsForAnOperator) {
   ASSERT_EQ(d.reasons.size(), 2u);
   EXPECT_NE(d.reasons[0].find("fit not compared"), std::string::npos) << d.reasons[0];
   EXPECT_NE(d.reasons[1].find("seam not checked"), std::string::npos) << d.reasons[1];
+}
+
+// A tile inside a repaired area (every edge meets another rebuilt tile or
+// empty ground) is judged by the area's seams with the valid map.
+TEST(RepairGate, JudgesAnInteriorTileByTheSeamsOfItsArea) {
+  HeldOutFigures h;
+  h.sweeps = 40;
+  h.converged = 40;
+  h.median_residual_m = 0.01;
+  TileValidation v;
+  v.points = 5000;
+  v.rebuilt_fit.points = 4000;
+  v.rebuilt_fit.inliers = 3900;
+  v.neighbour_fit.points = 8000;
+  v.neighbour_fit.inliers = 7800;
+  v.region_seam_points = 3000;
+  v.region_seam_step_m = 0.01;
+  EXPECT_TRUE(judge_repair(h, v).publish);
+  v.region_seam_step_m = 0.3;
+  const GateDecision d = judge_repair(h, v);
+  EXPECT_FALSE(d.publish);
+  ASSERT_EQ(d.reasons.size(), 1u);
+  EXPECT_NE(d.reasons[0].find("area rebuilt with the tile"), std::string::npos) << d.reasons[0];
+  v.region_seam_points = 5;
+  EXPECT_FALSE(judge_repair(h, v).publish);
+  // Its own seams, once measurable, decide.
+  v.seam_points = 500;
+  v.seam_step_m = 0.02;
+  EXPECT_TRUE(judge_repair(h, v).publish);
 }
 
 class TempDb {

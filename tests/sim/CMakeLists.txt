@@ -4,6 +4,7 @@ fleetmap_add_test(sim_tests
     raycaster_test.cpp
     lidar_model_test.cpp
     survey_scenario_test.cpp
+    scenario_placement_test.cpp
   LIBS fleetmap::sim nlohmann_json::nlohmann_json)
 
 # Trajectory, IMU, GNSS and wheel models, and the whole pipeline's determinism (C2).

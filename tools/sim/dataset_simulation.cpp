@@ -108,6 +108,27 @@ dataset::LidarRingModel ring_model_of(const LidarConfig& lidar) {
 
 }  // namespace
 
+Result<RouteStretch> driven_route_stretch(const World& world, const TrajectoryConfig& trajectory_config,
+                                          double start_clearance_m, double exit_m) {
+  if (!(start_clearance_m >= 0.0 && exit_m >= 0.0)) return InvalidArgument("sim: negative stretch margins");
+  FLEETMAP_ASSIGN_OR_RETURN(const Trajectory trajectory, Trajectory::build(world, trajectory_config));
+  const double length = world.route_length_m;
+  RouteStretch stretch;
+  stretch.from_m = start_clearance_m;
+  // Past a lap the robot has seen the whole loop; the end of the loop keeps
+  // make_scenario's usual half clearance before the start.
+  stretch.to_m = std::min(trajectory.distance_m() - exit_m, length - 0.5 * start_clearance_m);
+  if (stretch.empty()) {
+    char message[200];
+    std::snprintf(message, sizeof message,
+                  "sim: the run drives %.0f m, too little for regions after %.0f m from the start and %.0f m before "
+                  "its end (drive longer)",
+                  trajectory.distance_m(), start_clearance_m, exit_m);
+    return InvalidArgument(message);
+  }
+  return stretch;
+}
+
 Result<SimulationReport> run_simulation(const SimulationSettings& s, const ProgressFunction& progress) {
   auto say = [&](const std::string& line) {
     if (progress) progress(line);
@@ -144,6 +165,11 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
   scenario_config.corrupt_count = s.corrupt_regions;
   scenario_config.change_count = s.changed_regions;
   scenario_config.moving_actors = s.moving_actors;
+  if (s.regions_on_driven_stretch && scenario_config.stretch.empty() && s.corrupt_regions + s.changed_regions > 0) {
+    FLEETMAP_ASSIGN_OR_RETURN(scenario_config.stretch,
+                              driven_route_stretch(surveyed_world, s.trajectory, scenario_config.start_clearance_m,
+                                                   s.driven_stretch_exit_m));
+  }
   FLEETMAP_ASSIGN_OR_RETURN(const Scenario scenario, make_scenario(surveyed_world, scenario_config));
   Result<RayCaster> survey_scene = arena.execute([&] { return RayCaster::build(surveyed_world); });
   if (!survey_scene.ok()) return survey_scene.status();
@@ -175,6 +201,13 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
                      " m loop, " + std::to_string(s.corrupt_regions) + " corrupted map region(s), " +
                      std::to_string(s.changed_regions) + " changed world region(s), moving actors " +
                      (s.moving_actors ? "on" : "off");
+  if (!scenario_config.stretch.empty() && (s.corrupt_regions > 0 || s.changed_regions > 0)) {
+    // Only then: the default description (and so the default bytes) stay as they were.
+    char stretch[96];
+    std::snprintf(stretch, sizeof stretch, ", regions within route metres %.0f - %.0f", scenario_config.stretch.from_m,
+                  scenario_config.stretch.to_m);
+    meta.description += stretch;
+  }
   meta.origin = s.origin;
   meta.start_unix_s = 1546300800.0;  // fixed (2019-01-01, the JDD challenge): same bytes every run
   meta.duration_s = trajectory.duration_s();
@@ -314,7 +347,7 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
   t0 = Clock::now();
   SurveyConfig survey_config = s.survey;
   survey_config.seed = derive_seed(s.world_seed, 0x53555256 /* "SURV" */);
-  {
+  if (s.write_prior_map) {
     FLEETMAP_ASSIGN_OR_RETURN(std::unique_ptr<PcdWriter> map_writer,
                               PcdWriter::create(writer.path(dataset::files::kPriorMap), dataset::cloud_pcd_settings()));
     const MapCorruptor corruptor(scenario.corruptions, scenario_config);

@@ -36,9 +36,19 @@ struct SimulationSettings {
   std::uint64_t world_seed = 1;  // the district, the scenario regions, the survey
   int corrupt_regions = 0;
   int changed_regions = 0;
+  // Place the regions on the stretch of route this run drives (see
+  // driven_route_stretch) instead of anywhere on the loop, so that a short
+  // run meets all of them. The regions then depend on the run's length too:
+  // runs meant to share a world (same world_seed) must share the duration.
+  // An explicit scenario.stretch is used as given.
+  bool regions_on_driven_stretch = false;
+  double driven_stretch_exit_m = 30.0;
   bool moving_actors = true;
   bool overwrite = false;
   bool write_truth_scene = true;  // truth/current_scene.pcd (a second survey)
+  // prior_map.pcd (the survey). Off for a further run over a world whose map
+  // is already in a store (docs/dataset-format.md: the file is optional).
+  bool write_prior_map = true;
   // Georeference of the map frame (default: Beijing Yizhuang, where the JD
   // robot of the paper's dataset drove).
   GeoOrigin origin{39.7923, 116.5053, 30.0};
@@ -91,6 +101,17 @@ struct SimulationReport {
   std::size_t actors = 0;
   std::uint64_t dataset_bytes = 0;
 };
+
+// The part of the route a run with `trajectory` drives in the world, less
+// `start_clearance_m` at its start (where localizers initialise) and
+// `exit_m` at its end (so the robot comes back onto the intact map after the
+// last region: detection sees it end and a repair has an anchor there). In
+// route arc length; the driven path is the route with its corners smoothed,
+// never longer, so the route metres reached are at least the distance driven.
+// A run of a lap or more gives the whole loop less the usual clearances.
+// kInvalidArgument when nothing is left.
+Result<RouteStretch> driven_route_stretch(const World& world, const TrajectoryConfig& trajectory,
+                                          double start_clearance_m, double exit_m);
 
 // Progress lines ("survey: 120000 points") for the CLI; may be empty.
 using ProgressFunction = std::function<void(const std::string&)>;

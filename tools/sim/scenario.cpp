@@ -3,6 +3,9 @@
 #include <algorithm>
 #include <cmath>
 #include <memory>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -252,6 +255,11 @@ Result<Scenario> make_scenario(const World& surveyed, const ScenarioConfig& cfg)
   if (!(cfg.start_clearance_m >= 0.0 && cfg.min_gap_m >= 0.0)) return InvalidArgument("scenario: negative spacing");
   const double length = surveyed.route_length_m;
   if (surveyed.route.size() < 3 || !(length > 0.0)) return InvalidArgument("scenario: the world has no route");
+  const bool in_stretch = !cfg.stretch.empty();
+  if (in_stretch && !(cfg.stretch.from_m >= 0.0 && cfg.stretch.to_m <= length))
+    return InvalidArgument("scenario: the placement stretch " + std::to_string(cfg.stretch.from_m) + " - " +
+                           std::to_string(cfg.stretch.to_m) + " m is not within the " + std::to_string(length) +
+                           " m route");
 
   Scenario sc;
   sc.current_world = surveyed;
@@ -263,19 +271,60 @@ Result<Scenario> make_scenario(const World& surveyed, const ScenarioConfig& cfg)
     double half;
   };
   std::vector<Slot> slots;
-  auto place = [&](double half, bool straight) -> Result<double> {
-    for (int attempt = 0; attempt < 2000; ++attempt) {
-      const double s = rng.uniform(cfg.start_clearance_m + half, length - 0.5 * cfg.start_clearance_m - half);
+  // Rejection sampling of one centre in [lo, hi): straight enough (changes are
+  // laid along the street) and min_gap_m clear of the slots taken.
+  auto draw_slot = [&](Rng& draw, double lo, double hi, double half, bool straight, int attempts) -> bool {
+    for (int attempt = 0; attempt < attempts; ++attempt) {
+      const double s = draw.uniform(lo, hi);
       bool ok = !straight || is_straight(sc.current_world, s, half);
       for (const Slot& o : slots) ok = ok && loop_distance(s, o.s, length) >= o.half + half + cfg.min_gap_m;
       if (ok) {
         slots.push_back({s, half});
-        return s;
+        return true;
       }
     }
-    return InvalidArgument("scenario: cannot place " + std::to_string(cfg.corrupt_count + cfg.change_count) +
-                           " regions " + std::to_string(cfg.min_gap_m) + " m apart on a " + std::to_string(length) +
-                           " m route");
+    return false;
+  };
+  const std::string cannot_place =
+      "scenario: cannot place " + std::to_string(cfg.corrupt_count + cfg.change_count) + " regions " +
+      std::to_string(cfg.min_gap_m) + " m apart " +
+      (in_stretch ? "within route metres " + std::to_string(cfg.stretch.from_m) + " - " + std::to_string(cfg.stretch.to_m)
+                  : "on a " + std::to_string(length) + " m route");
+
+  // Within a stretch the regions are planned together, before anything else
+  // draws: a stretch may be only a little longer than the regions and their
+  // gaps, where drawing one region at a time can leave no room for the last,
+  // so a failed plan starts over. Its own stream: the scenario's other draws
+  // (hoarding sizes, moved cars) stay the same whatever the plan took.
+  std::vector<double> planned;
+  if (in_stretch) {
+    std::vector<std::pair<double, bool>> wanted;  // half length, needs a straight street
+    for (int k = 0; k < cfg.corrupt_count; ++k) wanted.emplace_back(0.5 * cfg.corrupt_length_m, false);
+    for (int k = 0; k < cfg.change_count; ++k) wanted.emplace_back(0.5 * cfg.change_length_m, true);
+    Rng plan(derive_seed(cfg.seed, 0x73747265746368ULL));  // "stretch"
+    for (int restart = 0; restart < 500 && planned.size() < wanted.size(); ++restart) {
+      slots.clear();
+      planned.clear();
+      for (const auto& [half, straight] : wanted) {
+        const double lo = cfg.stretch.from_m + half, hi = cfg.stretch.to_m - half;
+        if (!(hi >= lo))
+          return InvalidArgument("scenario: a region " + std::to_string(2.0 * half) +
+                                 " m long does not fit in the placement stretch");
+        if (!draw_slot(plan, lo, hi, half, straight, 200)) break;
+        planned.push_back(slots.back().s);
+      }
+    }
+    if (planned.size() < wanted.size()) return InvalidArgument(cannot_place);
+  }
+  std::size_t next_planned = 0;
+  auto place = [&](double half, bool straight) -> Result<double> {
+    if (in_stretch) return planned[next_planned++];
+    // The whole loop away from the start. These expressions and this draw
+    // sequence must stay exactly as they are: the shared datasets' regions
+    // depend on them (tests/sim/scenario_placement_test.cpp).
+    if (draw_slot(rng, cfg.start_clearance_m + half, length - 0.5 * cfg.start_clearance_m - half, half, straight, 2000))
+      return slots.back().s;
+    return InvalidArgument(cannot_place);
   };
 
   std::uint32_t next_region = 1;

@@ -12,7 +12,9 @@
 //  - Moving actors: cars and pedestrians in the run's scans (never in the map).
 //
 // Regions are placed along the route (oriented along it, about a tile or two
-// long), away from the start (where localizers initialise) and from each other.
+// long), away from the start (where localizers initialise) and from each other:
+// anywhere on the loop by default, or all within one stretch of it
+// (ScenarioConfig::stretch) so that a short run meets every one of them.
 // Everything is a pure function of the surveyed world and ScenarioConfig.
 #pragma once
 
@@ -48,6 +50,13 @@ struct AffectedRegion {
   std::string description;
 };
 
+// A stretch of the route by arc length from the route's start, metres.
+struct RouteStretch {
+  double from_m = 0.0;
+  double to_m = 0.0;
+  bool empty() const { return !(to_m > from_m); }
+};
+
 struct ScenarioConfig {
   std::uint64_t seed = 1;        // suggest derive_seed(world_seed, ...) so laps/robots share it
   int corrupt_count = 0;
@@ -61,6 +70,11 @@ struct ScenarioConfig {
   double change_length_m = 30.0;
   double start_clearance_m = 60.0;     // no region within this arc length of the start
   double min_gap_m = 40.0;             // between regions along the route
+  // Empty (the default): regions anywhere on the loop, start_clearance_m from
+  // the start. Otherwise every region lies whole (its length along the route)
+  // within this stretch, and start_clearance_m is not applied: the stretch
+  // already says where the run wants them. Must lie within [0, route length].
+  RouteStretch stretch;
 };
 
 struct Scenario {
@@ -70,8 +84,9 @@ struct Scenario {
   std::vector<MovingActor> actors;          // empty when moving_actors is off
 };
 
-// kInvalidArgument for negative counts or when the route is too short to
-// place the regions apart; otherwise the scenario.
+// kInvalidArgument for negative counts, a stretch outside the route, or when
+// the route (or the stretch) is too short to place the regions apart;
+// otherwise the scenario.
 Result<Scenario> make_scenario(const World& surveyed_world, const ScenarioConfig& config);
 
 // Applies the corruptions to survey output, chunk by chunk, as a filter
