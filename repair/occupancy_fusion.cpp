@@ -40,6 +40,8 @@ octomap::point3d to_octo(const Eigen::Vector3d& p) {
   return {static_cast<float>(p.x()), static_cast<float>(p.y()), static_cast<float>(p.z())};
 }
 
+constexpr std::uint64_t kNoHit = ~std::uint64_t{0};
+
 // An OctoMap key as one integer, so a sweep's free voxels dedupe by sorting
 // a flat vector instead of hashing millions of keys into a set.
 std::uint64_t pack(const octomap::OcTreeKey& k) {
@@ -69,9 +71,12 @@ struct OccupancyFusion::Impl {
   struct TracerScratch {
     octomap::KeyRay ray;
     std::vector<std::uint64_t> free_keys;
+    std::size_t rays = 0;
   };
   tbb::enumerable_thread_specific<TracerScratch> tracers;
   std::vector<std::uint64_t> free_cells, occupied_cells;
+  // Per point of the sweep: its end voxel inside the region, or kNoHit.
+  std::vector<std::uint64_t> hit_of_point;
 };
 
 Status OccupancyFusionSettings::validate() const {
@@ -133,17 +138,28 @@ void OccupancyFusion::insert_sweep(const Eigen::Vector3d& origin_m, const std::v
     return true;
   };
 
-  // Free space: tracing the rays is most of the work and each ray is
-  // independent (computeRayKeys only reads the tree's geometry), so threads
-  // trace into their own key lists.
-  for (auto& t : im.tracers) t.free_keys.clear();
+  // Tracing the rays is most of the work and each ray is independent
+  // (computeRayKeys only reads the tree's geometry), so threads trace into
+  // their own key lists; each point's end voxel is noted by its index so the
+  // hits are summed below in point order, the same whatever the threads.
+  for (auto& t : im.tracers) {
+    t.free_keys.clear();
+    t.rays = 0;
+  }
+  im.hit_of_point.assign(points_m.size(), kNoHit);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points_m.size(), 512),
                     [&](const tbb::blocked_range<std::size_t>& r) {
                       Impl::TracerScratch& scratch = im.tracers.local();
+                      octomap::OcTreeKey key;
                       for (std::size_t i = r.begin(); i != r.end(); ++i) {
                         const Eigen::Vector3d e = points_m[i] - im.shift_m;
                         double t0 = 0.0, t1 = 1.0, t_free_end = 0.0;
-                        if (!clip(e, t0, t1, t_free_end) || !(t_free_end > t0)) continue;
+                        if (!clip(e, t0, t1, t_free_end)) continue;
+                        ++scratch.rays;
+                        if (t1 >= 1.0 && box.contains(e) && im.tree.coordToKeyChecked(to_octo(e), key)) {
+                          im.hit_of_point[i] = pack(key);
+                        }
+                        if (!(t_free_end > t0)) continue;
                         const Eigen::Vector3d a = o + t0 * (e - o);
                         const Eigen::Vector3d b = o + t_free_end * (e - o);
                         if (!im.tree.computeRayKeys(to_octo(a), to_octo(b), scratch.ray)) continue;
@@ -151,25 +167,22 @@ void OccupancyFusion::insert_sweep(const Eigen::Vector3d& origin_m, const std::v
                       }
                     });
   im.free_cells.clear();
-  for (const auto& t : im.tracers) im.free_cells.insert(im.free_cells.end(), t.free_keys.begin(), t.free_keys.end());
+  for (const auto& t : im.tracers) {
+    im.free_cells.insert(im.free_cells.end(), t.free_keys.begin(), t.free_keys.end());
+    stats_.rays += t.rays;
+  }
   tbb::parallel_sort(im.free_cells.begin(), im.free_cells.end());
   im.free_cells.erase(std::unique(im.free_cells.begin(), im.free_cells.end()), im.free_cells.end());
 
-  // Hits: one per point at most, cheap next to the rays.
   im.occupied_cells.clear();
-  octomap::OcTreeKey key;
-  for (const Eigen::Vector3d& p_map : points_m) {
-    const Eigen::Vector3d e = p_map - im.shift_m;
-    double t0 = 0.0, t1 = 1.0, t_free_end = 0.0;
-    if (!clip(e, t0, t1, t_free_end)) continue;
-    ++stats_.rays;
-    if (t1 >= 1.0 && box.contains(e) && im.tree.coordToKeyChecked(to_octo(e), key)) {
-      ++stats_.hits_in_region;
-      im.occupied_cells.push_back(pack(key));
-      HitSum& h = im.hits[key];
-      h.sum_m += e;
-      ++h.count;
-    }
+  for (std::size_t i = 0; i < points_m.size(); ++i) {
+    const std::uint64_t k = im.hit_of_point[i];
+    if (k == kNoHit) continue;
+    ++stats_.hits_in_region;
+    im.occupied_cells.push_back(k);
+    HitSum& h = im.hits[unpack(k)];
+    h.sum_m += points_m[i] - im.shift_m;
+    ++h.count;
   }
   std::sort(im.occupied_cells.begin(), im.occupied_cells.end());
   im.occupied_cells.erase(std::unique(im.occupied_cells.begin(), im.occupied_cells.end()), im.occupied_cells.end());

@@ -29,6 +29,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "api/json_io.hpp"
 #include "api/report_uploader.hpp"
 #include "api/tile_client.hpp"
 #include "localizer/localizer_pipeline.hpp"
@@ -303,19 +304,10 @@ Status run_localize(const LocalizeOptions& o) {
     localizer->set_report_sink([&](const MismatchReport& r) {
       if (r.detail_json.find("\"judgement\":\"broken\"") != std::string::npos) broken_reported.insert(r.key);
       if (mismatch_log.is_open()) {
-        nlohmann::json j = {{"report_uid", r.report_uid},
-                            {"ix", r.key.ix},
-                            {"iy", r.key.iy},
-                            {"robot_id", r.robot_id},
-                            {"observed_unix_ms", r.observed_unix_ms},
-                            {"tile_version", r.tile_version},
-                            {"points_in_tile", r.points_in_tile},
-                            {"inlier_ratio", r.inlier_ratio},
-                            {"unexplained_ratio", r.unexplained_ratio},
-                            {"free_space_violation_ratio", r.free_space_violation_ratio},
-                            {"pose_disagreement_m", r.pose_disagreement_m},
-                            {"pose_std_m", r.pose_std_m},
-                            {"detail", nlohmann::json::parse(r.detail_json)}};
+        // The report as the server's API writes it, with its detail parsed.
+        nlohmann::json j = api::to_json(r);
+        j["detail"] = nlohmann::json::parse(r.detail_json);
+        j.erase("detail_json");
         mismatch_log << j.dump() << "\n";
       }
       if (!o.report) return;

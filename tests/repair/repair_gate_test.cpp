@@ -86,8 +86,10 @@ TEST(RepairGate, PublishesAGoodRebuildAndRejectsAMisalignedOne) {
 // must not count as a step between two identical maps: each point is compared
 // only with a surface across the edge that faces the same way.
 TEST(RepairSeam, IdenticalMapsShowNoStepWhereASurfaceEndsAtTheEdge) {
-  auto s = scene();
-  s.push_back({{32.0, 11.0, 0.0}, {40.0, 13.0, 2.0}});  // ends on the edge x = 40 between tiles 1 and 2
+  // Ground and one block that ends on the edge x = 40 between tiles 1 and 2:
+  // nothing vertical continues across, so every wall point near the edge has
+  // only the block's end face (in tile 2) within reach.
+  const std::vector<SceneBox> s = {{{-5.0, -2.0, -1.0}, {65.0, 22.0, 0.0}}, {{32.0, 11.0, 0.0}, {40.0, 13.0, 2.0}}};
   const auto surface = repair_test::sample_surfaces(s, 0.1, {0.0, 0.0}, {60.0, 20.0});
   const TileGrid grid = TileGrid::create(kTile).value();
   const TileCloud left = tile_from(surface, {1, 0}, Eigen::Isometry3d::Identity());
@@ -113,17 +115,29 @@ TEST(RepairGate, RefusesATileWithoutEvidence) {
   EXPECT_GE(d.reasons.size(), 2u);
 }
 
-// A rebuild whose seams and surroundings could not be compared (no valid
-// neighbour points) is left for an operator, however well it fits itself.
-TEST(RepairGate, LeavesATileWithUncheckedSeamsForAnOperator) {
+// Held-out sweeps that all converged on the rebuilt map.
+HeldOutFigures converged_heldout() {
   HeldOutFigures h;
   h.sweeps = 40;
   h.converged = 40;
   h.median_residual_m = 0.01;
+  return h;
+}
+
+// A rebuilt tile whose own points fit the held-out sweeps; nothing else measured.
+TileValidation self_consistent_tile() {
   TileValidation v;
   v.points = 5000;
   v.rebuilt_fit.points = 4000;
   v.rebuilt_fit.inliers = 3900;
+  return v;
+}
+
+// A rebuild whose seams and surroundings could not be compared (no valid
+// neighbour points) is left for an operator, however well it fits itself.
+TEST(RepairGate, LeavesATileWithUncheckedSeamsForAnOperator) {
+  const HeldOutFigures h = converged_heldout();
+  TileValidation v = self_consistent_tile();
   const GateDecision d = judge_repair(h, v);
   EXPECT_FALSE(d.publish);
   ASSERT_EQ(d.reasons.size(), 2u);
@@ -134,14 +148,8 @@ TEST(RepairGate, LeavesATileWithUncheckedSeamsForAnOperator) {
 // A tile inside a repaired area (every edge meets another rebuilt tile or
 // empty ground) is judged by the area's seams with the valid map.
 TEST(RepairGate, JudgesAnInteriorTileByTheSeamsOfItsArea) {
-  HeldOutFigures h;
-  h.sweeps = 40;
-  h.converged = 40;
-  h.median_residual_m = 0.01;
-  TileValidation v;
-  v.points = 5000;
-  v.rebuilt_fit.points = 4000;
-  v.rebuilt_fit.inliers = 3900;
+  const HeldOutFigures h = converged_heldout();
+  TileValidation v = self_consistent_tile();
   v.neighbour_fit.points = 8000;
   v.neighbour_fit.inliers = 7800;
   v.region_seam_points = 3000;
