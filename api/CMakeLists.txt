@@ -12,6 +12,7 @@ fleetmap_add_library(api
   metrics.cpp
   openapi.cpp
   pcd_writer.cpp
+  percent_encoding.cpp
   report_uploader.cpp
   route_context.cpp
   routes_dashboard.cpp
@@ -29,3 +30,9 @@ target_link_libraries(fleetmap_api
   PRIVATE PkgConfig::HTTPLIB spdlog::spdlog SQLite::SQLite3 ZLIB::ZLIB)
 # The dashboard bundle (web/), embedded at build time (cmake/WebDashboard.cmake).
 fleetmap_embed_dashboard(fleetmap_api)
+
+# The repair engine's map on a server (`fleetmap repair --server`): glue
+# between api's HTTP client and repair's RepairMap interface, in its own small
+# library so that the server and the robot-side client do not link repair.
+fleetmap_add_library(api_repair remote_repair_map.cpp)
+target_link_libraries(fleetmap_api_repair PUBLIC fleetmap::api fleetmap::repair PRIVATE nlohmann_json::nlohmann_json)

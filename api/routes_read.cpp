@@ -1,12 +1,12 @@
 // Read endpoints: maps, spatial tile queries, blobs (fleetmap format or PCD),
 // history, the change feed, reports and validity.
 #include <algorithm>
-#include <cctype>
 
 #include "api/http_error.hpp"
 #include "api/internal/route_context.hpp"
 #include "api/json_io.hpp"
 #include "api/pcd_writer.hpp"
+#include "api/percent_encoding.hpp"
 #include "api/tile_query.hpp"
 #include "storage/tile_codec.hpp"
 
@@ -21,29 +21,13 @@ std::string head_cache_control(const ServerState& state) {
   return "public, max-age=" + std::to_string(state.settings.head_max_age_s);
 }
 
-// Header-safe text for author names that came from outside the token rules.
-std::string percent_encode(const std::string& text) {
-  static constexpr char kHex[] = "0123456789ABCDEF";
-  std::string out;
-  for (const char c : text) {
-    const auto u = static_cast<unsigned char>(c);
-    if (std::isalnum(u) != 0 || c == '-' || c == '.' || c == '_' || c == '~') {
-      out.push_back(c);
-    } else {
-      out.push_back('%');
-      out.push_back(kHex[u >> 4]);
-      out.push_back(kHex[u & 15]);
-    }
-  }
-  return out;
-}
-
 // Version and validity beside the body, so that a client (api/tile_client)
 // learns what it holds from the blob response alone, and from a 304 too.
 void set_tile_headers(httplib::Response& res, const TileMetadata& meta) {
   const TileVersionInfo& info = meta.info;
   res.set_header("X-Fleetmap-Version", std::to_string(info.version));
   if (info.revision) res.set_header("X-Fleetmap-Revision", std::to_string(*info.revision));
+  // Header-safe: author names come from outside the token rules.
   res.set_header("X-Fleetmap-Author", percent_encode(info.author));
   res.set_header("X-Fleetmap-Source", to_string(info.source));
   res.set_header("X-Fleetmap-State", to_string(info.state));

@@ -115,6 +115,10 @@ Status FreeSpaceSettings::validate() const {
   if (!(min_incidence_cos >= 0.0 && min_incidence_cos < 1.0) || !(planarity_ratio > 0.0 && planarity_ratio < 1.0)) {
     return InvalidArgument("free space: min_incidence_cos in [0, 1), planarity_ratio in (0, 1)");
   }
+  if (!(edge_radius_m >= 0.0 && edge_radius_m <= resolution_m) || !(edge_centroid_ratio > 0.0 && edge_centroid_ratio < 1.0) ||
+      edge_min_points == 0) {
+    return InvalidArgument("free space: edge_radius_m in [0, resolution_m], edge_centroid_ratio in (0, 1), edge_min_points >= 1");
+  }
   return Status::Ok();
 }
 
@@ -254,6 +258,7 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
   };
 
   const double clearance2 = settings_.point_clearance_m * settings_.point_clearance_m;
+  const double edge_radius2 = settings_.edge_radius_m * settings_.edge_radius_m;
   const std::size_t stride = (hits_m.size() + settings_.max_rays - 1) / settings_.max_rays;
   const std::size_t rays = (hits_m.size() + stride - 1) / stride;
   const octomap::point3d origin(static_cast<float>(origin_m.x()), static_cast<float>(origin_m.y()),
@@ -310,17 +315,57 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
       // voxel's corner, an edge or the side of a pole misses its points.
       const Eigen::Vector3d u = d / length;
       const double stop_t = length - margin;
+      // The rim test (see FreeSpaceSettings::edge_radius_m): the map
+      // points within edge_radius_m of `closest` (the ray's point nearest
+      // the map), over the voxel block around it, and whether their offsets
+      // perpendicular to the ray lean to one side.
+      auto passes_a_rim = [&](const octomap::OcTreeKey& key, const Eigen::Vector3d& closest) {
+        Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+        std::uint32_t n = 0;
+        for (int dz = -1; dz <= 1; ++dz) {
+          for (int dy = -1; dy <= 1; ++dy) {
+            for (int dx = -1; dx <= 1; ++dx) {
+              const int x = key[0] + dx, y = key[1] + dy, z = key[2] + dz;
+              if (x < 0 || y < 0 || z < 0 || x > 65535 || y > 65535 || z > 65535) continue;
+              const octomap::OcTreeKey k(static_cast<octomap::key_type>(x), static_cast<octomap::key_type>(y),
+                                         static_cast<octomap::key_type>(z));
+              const TileTree* t = find_tree(TileKey{floor_div(x - kKeyCenter, voxels_per_tile_),
+                                                    floor_div(y - kKeyCenter, voxels_per_tile_)});
+              const VoxelSurface* s = t ? t->surface(k) : nullptr;
+              if (!s) continue;
+              for (std::uint32_t i = 0; i < s->point_count; ++i) {
+                const Eigen::Vector3d q = t->points_m[s->first_point + i].cast<double>() - closest;
+                if (q.squaredNorm() > edge_radius2) continue;
+                sum += q - u * q.dot(u);
+                ++n;
+              }
+            }
+          }
+        }
+        return n >= settings_.edge_min_points &&
+               (sum / static_cast<double>(n)).norm() >= settings_.edge_centroid_ratio * settings_.edge_radius_m;
+      };
+      double closest_along = 0.0;  // of the last crossing found
       auto crosses_surface = [&](const TileTree& t, const VoxelSurface& surface) {
         if (surface.normal.squaredNorm() > 0.5f &&
             std::abs(surface.normal.cast<double>().dot(u)) < settings_.min_incidence_cos) {
           return false;
         }
+        double best = clearance2;
+        double best_along = 0.0;
+        bool near = false;
         for (std::uint32_t k = 0; k < surface.point_count; ++k) {
           const Eigen::Vector3d w = t.points_m[surface.first_point + k].cast<double>() - origin_m;
           const double along = w.dot(u);
-          if (along > 0.0 && along <= stop_t && (w - u * along).squaredNorm() <= clearance2) return true;
+          const double off2 = (w - u * along).squaredNorm();
+          if (along > 0.0 && along <= stop_t && off2 <= best) {
+            best = off2;
+            best_along = along;
+            near = true;
+          }
         }
-        return false;
+        if (near) closest_along = best_along;
+        return near;
       };
       // Walk the keys; tiles change rarely along a ray, so the last tree is cached.
       TileKey current{0, 0};
@@ -357,6 +402,8 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
             supported_here = true;
             continue;
           }
+          // Last, as it reads the block's points: only unsupported crossings get here.
+          if (settings_.edge_radius_m > 0.0 && passes_a_rim(key, origin_m + u * closest_along)) continue;
           ++counts->violated_voxels;
           if (!violated_here) {
             ++counts->violating_rays;

@@ -68,6 +68,21 @@ struct FreeSpaceSettings {
   double point_clearance_m = 0.1;
   double planarity_ratio = 0.1;
   double min_incidence_cos = 0.3;   // 72.5 deg from the normal
+  // ...and through the surface's interior, not past its rim: a ray that
+  // skims over the top of a wall, a ledge or a kerb passes within
+  // point_clearance_m of the rim's points although the surface lies wholly
+  // on one side of it. Around the point where the ray comes closest to the
+  // map (a sphere of edge_radius_m, over the 3x3x3 voxel block) the map
+  // points' offsets perpendicular to the ray are averaged: through a
+  // surface they spread on all sides (mean ~0), past a rim they lie on one
+  // side (a half disc's centroid sits at 4/(3 pi) = 0.42 of its radius).
+  // Edge when the mean offset is >= edge_centroid_ratio * edge_radius_m
+  // and at least edge_min_points points are there; fewer points (a
+  // spurious point floating in free space, a sparse fog of displaced
+  // points) are judged by the clearance alone. edge_radius_m 0 turns it off.
+  double edge_radius_m = 0.3;
+  double edge_centroid_ratio = 0.3;
+  std::uint32_t edge_min_points = 4;
   double max_ray_length_m = 50.0;          // longer rays are skipped (sparse, far beyond the tiles judged)
   // Support: an occupied voxel a ray crosses is only a violation when none
   // of the scan's own hits lies within support_radius_voxels of it (its

@@ -651,6 +651,21 @@ void Localizer::on_scan_ndt_plus(const LidarScan& scan, PoseEstimate& out) {
   const Eigen::Isometry3d T_target_map(Eigen::Translation3d(-target->origin_m()));
 
   auto restart_from_gnss = [&]() {
+    if (ndt_plus_reference_score_ > 0.0) {
+      auto quick = matcher_->align(*target, points, T_target_map * gnss * T_bl);
+      if (quick.ok() && quick->converged && quick->inlier_fraction >= settings_.relocalization.min_inlier_fraction &&
+          quick->score / std::max<double>(1.0, static_cast<double>(quick->num_inliers)) >=
+              settings_.ndt_plus_quick_reset_score_ratio * ndt_plus_reference_score_) {
+        ndt_plus_pose_ = T_target_map.inverse() * quick->T_target_source * T_bl.inverse();
+        ndt_plus_motion_ = Eigen::Isometry3d::Identity();
+        ndt_plus_motion_dt_s_ = settings_.sweep_period_s;
+        ndt_plus_stamp_s_ = scan.stamp_s;
+        need_relocalization_ = false;
+        out.status = LocalizerStatus::kRelocalized;
+        emit_pose(*ndt_plus_pose_, std::sqrt(quick->covariance(0, 0)), std::sqrt(quick->covariance(5, 5)));
+        return;
+      }
+    }
     auto reloc = relocalize(*matcher_, *target, points, T_bl, gnss, settings_.relocalization);
     if (reloc.ok() && reloc->success) {
       ndt_plus_pose_ = reloc->T_map_base;
@@ -691,8 +706,13 @@ void Localizer::on_scan_ndt_plus(const LidarScan& scan, PoseEstimate& out) {
   evidence.gnss_disagreement_m = gnss_disagreement(T_match.translation(), scan.stamp_s);
   evidence.gnss_std_m = last_gnss_->horizontal_std_m;
   const DivergenceVerdict verdict = detector_.observe(evidence);
-  out.divergence_alarm = verdict.alarm;
-  if (verdict.alarm) {
+  // Not when GNSS is further off than any multipath jump: that is a wrong pose.
+  const bool gnss_held_off = verdict.gnss_reason && scan.stamp_s < ndt_plus_gnss_holdoff_until_s_ &&
+                             verdict.gnss_median_m.value_or(0.0) < settings_.ndt_plus_divergence.immediate_gnss_disagreement_m;
+  out.divergence_alarm = verdict.alarm && !gnss_held_off;
+  if (verdict.alarm && gnss_held_off) detector_.reset();
+  if (verdict.alarm && !gnss_held_off) {
+    if (verdict.gnss_reason) ndt_plus_gnss_holdoff_until_s_ = scan.stamp_s + settings_.ndt_plus_gnss_holdoff_s;
     // The paper's NDT+: "resetting the NDT localization method when a
     // sudden change in position or orientation estimation is detected".
     ++resets_;
@@ -704,6 +724,9 @@ void Localizer::on_scan_ndt_plus(const LidarScan& scan, PoseEstimate& out) {
   ndt_plus_motion_dt_s_ = std::max(dt, 1e-3);
   ndt_plus_pose_ = T_match;
   ndt_plus_stamp_s_ = scan.stamp_s;
+  // Exponential mean over about 20 scans: the scene's typical fit.
+  ndt_plus_reference_score_ =
+      ndt_plus_reference_score_ > 0.0 ? 0.95 * ndt_plus_reference_score_ + 0.05 * out.ndt_score : out.ndt_score;
   out.status = LocalizerStatus::kTracking;
   emit_pose(T_match, std::sqrt(match->covariance(0, 0)), std::sqrt(match->covariance(5, 5)));
 }

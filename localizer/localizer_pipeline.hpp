@@ -74,9 +74,17 @@ struct LocalizerSettings {
   ScanFilterSettings scan;
   RelocalizationSettings relocalization;
   DivergenceSettings divergence;
-  // NDT+ resets at once on a jump (the paper's rule): no hysteresis, each
-  // GNSS fix judged alone.
+  // NDT+ resets at once on a jump (the paper's rule), each GNSS fix judged
+  // alone.
   DivergenceSettings ndt_plus_divergence{0.0, 0.3, 1e9, 0.25, 1.0, 0.15, 5.0, 3.0, 10.0, 0.0, 1, 1};
+  // NDT+ resets: first one match from the GNSS pose, kept when it scores
+  // at least this fraction of the recent tracking score per point (a full
+  // search only when it does not). After a reset that GNSS asked for, GNSS
+  // alone cannot ask again for ndt_plus_gnss_holdoff_s: in a multipath burst
+  // the fix stays metres off for many seconds, and resetting onto the map
+  // every scan only repeats the same search (hysteresis).
+  double ndt_plus_quick_reset_score_ratio = 0.9;
+  double ndt_plus_gnss_holdoff_s = 10.0;
 
   // The Hessian covariance treats scan points as independent, which they are
   // not (neighbouring points see the same surface): it is scaled by this
@@ -221,6 +229,8 @@ class Localizer {
   Eigen::Isometry3d ndt_plus_motion_ = Eigen::Isometry3d::Identity();
   double ndt_plus_motion_dt_s_ = 0.1;
   double ndt_plus_stamp_s_ = 0.0;
+  double ndt_plus_reference_score_ = 0.0;  // running mean of tracking score per point (0: none yet)
+  double ndt_plus_gnss_holdoff_until_s_ = -1.0;
   bool need_relocalization_ = true;
   bool initial_search_ = true;       // the first search, around a GNSS fix
   int lost_attempt_countdown_ = 0;   // scans until the next lost search

@@ -13,6 +13,11 @@
 namespace fleetmap {
 namespace {
 
+// Unsupported-point records carry the scan number and, in the top bit,
+// whether the point was unexplained.
+constexpr std::uint32_t kUnexplainedBit = 0x80000000u;
+constexpr std::uint32_t kScanMask = 0x7fffffffu;
+
 double seconds_since(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
@@ -234,8 +239,11 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
       const auto q = [&](double c) {
         return static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(c / res)) + (1 << 20)) & 0x1fffff;
       };
+      const bool unexplained = v.kind == 3 && (support == FreeSpaceChecker::PointSupport::kUnsupported ||
+                                               w.map.presence == TileMapState::Presence::kAbsent);
       (no_octree ? w.no_octree_voxels : w.unsupported_voxels)
-          .emplace_back((q(p.x()) << 42) | (q(p.y()) << 21) | q(p.z()), scan_number);
+          .emplace_back((q(p.x()) << 42) | (q(p.y()) << 21) | q(p.z()),
+                        (scan_number & kScanMask) | (unexplained ? kUnexplainedBit : 0u));
     }
   }
   // Free space: rays through the tiles' occupancy.
@@ -284,29 +292,43 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     // more: static structure the map does not have. Points of a tile without
     // an octree count only when the map has no such tile (not while its
     // octree is still being built).
+    // The same persistence tells the unexplained points of static structure
+    // from those of moving cars and pedestrians: in a tile glimpsed at 40 m
+    // down a cross street (far asphalt returns little) a passing car can be
+    // most of the tile's points, all unexplained; it never stays in a fine
+    // voxel for min_static_scans scans. Only static ones count.
     std::uint64_t static_unsupported = 0;
+    std::uint64_t static_unexplained = 0;
     {
       auto& cells = w.unsupported_voxels;
       if (w.map.presence == TileMapState::Presence::kAbsent) {
         cells.insert(cells.end(), w.no_octree_voxels.begin(), w.no_octree_voxels.end());
       }
-      std::sort(cells.begin(), cells.end());
+      std::sort(cells.begin(), cells.end(), [](const auto& a, const auto& b) {
+        return a.first != b.first ? a.first < b.first : (a.second & kScanMask) < (b.second & kScanMask);
+      });
       for (std::size_t b = 0; b < cells.size();) {
         std::size_t e = b;
         std::uint32_t distinct = 0;
         std::uint32_t last_scan = 0;
+        std::uint64_t unexplained = 0;
         while (e < cells.size() && cells[e].first == cells[b].first) {
-          if (e == b || cells[e].second != last_scan) ++distinct;
-          last_scan = cells[e].second;
+          const std::uint32_t scan = cells[e].second & kScanMask;
+          if (e == b || scan != last_scan) ++distinct;
+          last_scan = scan;
+          if (cells[e].second & kUnexplainedBit) ++unexplained;
           ++e;
         }
-        if (distinct >= settings_.min_static_scans) static_unsupported += e - b;
+        if (distinct >= settings_.min_static_scans) {
+          static_unsupported += e - b;
+          static_unexplained += unexplained;
+        }
         b = e;
       }
     }
     const double points = static_cast<double>(std::max<std::uint64_t>(w.points, 1));
     const double inlier_ratio = enough_points ? static_cast<double>(w.inliers) / points : 1.0;
-    const double unexplained_ratio = enough_points ? static_cast<double>(w.unexplained) / points : 0.0;
+    const double unexplained_ratio = enough_points ? static_cast<double>(static_unexplained) / points : 0.0;
     const double violation_ratio =
         enough_rays ? static_cast<double>(w.violating_rays) / static_cast<double>(w.rays) : 0.0;
     // Three symptoms, each with a suspect and a broken level: points the
@@ -386,6 +408,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         {"points", w.points},
         {"inliers", w.inliers},
         {"unexplained", w.unexplained},
+        {"static_unexplained", static_unexplained},
         {"rays", w.rays},
         {"violating_rays", w.violating_rays},
         {"violated_voxels", w.violated_voxels},

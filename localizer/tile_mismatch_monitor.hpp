@@ -8,10 +8,10 @@
 //  - inliers: points within a Mahalanobis gate of one of the NDT
 //    distributions around them (own voxel and its 26 neighbours) — the
 //    map explains them;
-//  - unexplained: points with no distribution within one voxel at all and
-//    no map point within a fine (0.4 m) voxel — the world has something
-//    where the map has nothing (map points deleted, a tile missing from the
-//    map while its neighbours exist);
+//  - unexplained: static points (see below) with no distribution within
+//    one voxel at all and no map point within a fine (0.4 m) voxel — the
+//    world has something where the map has nothing (map points deleted, a
+//    tile missing from the map while its neighbours exist);
 //  - new static structure: points with no map point within a fine voxel
 //    whose voxel is hit in >= min_static_scans scans of the window (a
 //    hoarding next to mapped surfaces: within a cell of the NDT map, so not
@@ -21,9 +21,11 @@
 //    has nothing (a demolished wall, displaced or spurious map points);
 //  - the NDT-vs-prediction disagreement of the scans that saw the tile
 //    (reported, not judged: it is one number for the whole scan).
-// Moving cars and pedestrians are in every scan and in no map: they raise
-// the unexplained ratio of intact tiles a little, which the thresholds
-// leave room for.
+// Moving cars and pedestrians are in every scan and in no map: an
+// unexplained point counts only when its fine voxel is hit in
+// >= min_static_scans scans of the window (as for new static structure), so
+// a car passing through a tile glimpsed from afar — where it can be most of
+// the tile's points — does not condemn it.
 //
 // Decision, per tile per window of window_s of observation (a window
 // with fewer than min_points scan points and min_rays rays in the tile

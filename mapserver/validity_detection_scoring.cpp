@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <iterator>
 #include <map>
 
 #include <nlohmann/json.hpp>
@@ -61,6 +62,7 @@ const char* to_string(TruthClass c) {
     case TruthClass::kBroken: return "broken";
     case TruthClass::kBorderline: return "borderline";
     case TruthClass::kUnseen: return "unseen";
+    case TruthClass::kUnchanged: return "unchanged";
   }
   return "?";
 }
@@ -69,6 +71,10 @@ Status DetectionTruthSettings::validate() const {
   if (!std::isfinite(seen_range_m) || seen_range_m < 0.0) return InvalidArgument("seen_range_m must be >= 0");
   for (const double f : {min_tile_fraction, min_region_fraction}) {
     if (!std::isfinite(f) || f <= 0.0 || f > 1.0) return InvalidArgument("overlap fractions must lie in (0, 1]");
+  }
+  if (!std::isfinite(change_resolution_m) || change_resolution_m < 0.01 || !std::isfinite(sight_range_m) ||
+      sight_range_m <= 0.0 || min_sight_returns == 0) {
+    return InvalidArgument("change_resolution_m >= 0.01, sight_range_m > 0 and min_sight_returns >= 1");
   }
   return Status::Ok();
 }
@@ -154,9 +160,34 @@ double distance_to_polygon(const Eigen::Vector2d& p, const Polygon& polygon) {
   return (pos && neg) ? best : 0.0;
 }
 
+std::uint64_t pack_voxel(const Eigen::Vector3d& p, double resolution_m) {
+  const auto q = [&](double c) {
+    return static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(c / resolution_m)) + (1 << 20)) & 0x1fffff;
+  };
+  return (q(p.x()) << 42) | (q(p.y()) << 21) | q(p.z());
+}
+
+std::vector<Eigen::Vector3d> changed_voxel_centres(std::vector<std::uint64_t> a, std::vector<std::uint64_t> b,
+                                                   double resolution_m) {
+  for (auto* keys : {&a, &b}) {
+    std::sort(keys->begin(), keys->end());
+    keys->erase(std::unique(keys->begin(), keys->end()), keys->end());
+  }
+  std::vector<std::uint64_t> only;
+  std::set_symmetric_difference(a.begin(), a.end(), b.begin(), b.end(), std::back_inserter(only));
+  std::vector<Eigen::Vector3d> centres;
+  centres.reserve(only.size());
+  const auto axis = [&](std::uint64_t k, int shift) {
+    return (static_cast<double>(static_cast<std::int64_t>((k >> shift) & 0x1fffff) - (1 << 20)) + 0.5) * resolution_m;
+  };
+  for (const std::uint64_t k : only) centres.emplace_back(axis(k, 42), axis(k, 21), axis(k, 0));
+  return centres;
+}
+
 Result<std::vector<TruthTile>> classify_truth_tiles(const std::vector<TruthRegion>& regions, const TileGrid& grid,
                                                     const std::vector<PathSample>& path,
-                                                    const DetectionTruthSettings& settings) {
+                                                    const DetectionTruthSettings& settings,
+                                                    const std::vector<Eigen::Vector3d>* changed) {
   FLEETMAP_RETURN_IF_ERROR(settings.validate());
   const double tile_area = grid.tile_size_m() * grid.tile_size_m();
   std::map<TileKey, TruthTile> tiles;
@@ -184,15 +215,28 @@ Result<std::vector<TruthTile>> classify_truth_tiles(const std::vector<TruthRegio
         min_distance = std::min(min_distance, d);
         if (!first_seen && d <= settings.seen_range_m) first_seen = s.stamp_s;
       }
-      const TruthClass cls = !first_seen        ? TruthClass::kUnseen
-                             : area >= needed   ? TruthClass::kBroken
-                                                : TruthClass::kBorderline;
+      std::optional<std::uint64_t> changes;
+      if (changed) {
+        std::uint64_t n = 0;
+        for (const Eigen::Vector3d& c : *changed) {
+          if (distance_to_polygon(c.head<2>(), overlap) == 0.0) ++n;
+        }
+        changes = n;
+      }
+      const TruthClass cls = !first_seen                                      ? TruthClass::kUnseen
+                             : area < needed                                  ? TruthClass::kBorderline
+                             : changes && *changes < settings.min_changed_voxels ? TruthClass::kUnchanged
+                                                                               : TruthClass::kBroken;
       TruthTile& t = tiles[key];
       const bool fresh = t.regions.empty();
       t.key = key;
       t.regions.push_back(region.set + "/" + std::to_string(region.id) + " " + region.kind);
-      // A tile broken by any one region is broken; else borderline beats unseen.
-      auto rank = [](TruthClass c) { return c == TruthClass::kBroken ? 2 : c == TruthClass::kBorderline ? 1 : 0; };
+      t.overlaps.push_back(overlap);
+      if (changes) t.changed_voxels = std::max(t.changed_voxels.value_or(0), *changes);
+      // A tile broken by any one region is broken; else borderline beats unchanged beats unseen.
+      auto rank = [](TruthClass c) {
+        return c == TruthClass::kBroken ? 3 : c == TruthClass::kBorderline ? 2 : c == TruthClass::kUnchanged ? 1 : 0;
+      };
       if (fresh || rank(cls) > rank(t.truth)) t.truth = cls;
       t.overlap_m2 = std::max(t.overlap_m2, area);
       t.min_distance_m = fresh ? min_distance : std::min(t.min_distance_m, min_distance);
@@ -203,6 +247,47 @@ Result<std::vector<TruthTile>> classify_truth_tiles(const std::vector<TruthRegio
   out.reserve(tiles.size());
   for (auto& [key, t] : tiles) out.push_back(std::move(t));
   return out;
+}
+
+void record_sightings(std::vector<TruthTile>& tiles, const TileGrid& grid, double stamp_s,
+                      const Eigen::Vector3d& sensor_m, const std::vector<Eigen::Vector3d>& returns_m,
+                      const DetectionTruthSettings& settings) {
+  const double range2 = settings.sight_range_m * settings.sight_range_m;
+  for (TruthTile& t : tiles) {
+    if (t.seen_tile_s && t.seen_damage_s) continue;
+    const Box2d b = grid.bounds(t.key);
+    // Nearest point of the tile to the sensor: out of range, nothing to count.
+    const double dx = std::max({b.min_x - sensor_m.x(), 0.0, sensor_m.x() - b.max_x});
+    const double dy = std::max({b.min_y - sensor_m.y(), 0.0, sensor_m.y() - b.max_y});
+    if (dx * dx + dy * dy > range2) continue;
+    std::size_t in_tile = 0, in_damage = 0;
+    for (const Eigen::Vector3d& p : returns_m) {
+      if (!b.contains(p.x(), p.y()) || (p - sensor_m).squaredNorm() > range2) continue;
+      ++in_tile;
+      if (!t.seen_damage_s) {
+        for (const auto& overlap : t.overlaps) {
+          if (distance_to_polygon(p.head<2>(), overlap) == 0.0) {
+            ++in_damage;
+            break;
+          }
+        }
+      }
+    }
+    if (!t.seen_tile_s && in_tile >= settings.min_sight_returns) t.seen_tile_s = stamp_s;
+    if (!t.seen_damage_s && in_damage >= settings.min_sight_returns) t.seen_damage_s = stamp_s;
+  }
+}
+
+LatencyStats latency_stats(std::vector<double> v) {
+  LatencyStats s;
+  s.count = v.size();
+  if (v.empty()) return s;
+  std::sort(v.begin(), v.end());
+  s.median_s = median(v);
+  const std::size_t rank = static_cast<std::size_t>(std::ceil(0.9 * static_cast<double>(v.size())));
+  s.p90_s = v[std::min(v.size(), std::max<std::size_t>(rank, 1)) - 1];
+  s.max_s = v.back();
+  return s;
 }
 
 TilePrediction predict_tile(TileKey key, std::vector<MismatchReport> reports, const TileHeadRef& head,
@@ -244,7 +329,7 @@ DetectionScore score_detection(const std::vector<TruthTile>& truth, const std::v
   for (const TruthTile& t : truth) truth_by_key[t.key] = &t;
 
   DetectionScore s;
-  std::vector<double> latencies;
+  std::vector<double> latencies, tile_latencies, damage_latencies;
   for (const TruthTile& t : truth) {
     if (t.truth != TruthClass::kBroken) {
       s.borderline.push_back(t);
@@ -268,6 +353,8 @@ DetectionScore score_detection(const std::vector<TruthTile>& truth, const std::v
           o.latency_s = o.latency_truth_s;
         }
         if (o.latency_s) latencies.push_back(*o.latency_s);
+        if (t.seen_tile_s) tile_latencies.push_back(*(o.latency_tile_s = *p.first_flag_s - *t.seen_tile_s));
+        if (t.seen_damage_s) damage_latencies.push_back(*(o.latency_damage_s = *p.first_flag_s - *t.seen_damage_s));
       }
     } else {
       s.missed.push_back(t.key);
@@ -286,6 +373,9 @@ DetectionScore score_detection(const std::vector<TruthTile>& truth, const std::v
   }
   s.latency_median_s = median(latencies);
   if (!latencies.empty()) s.latency_max_s = *std::max_element(latencies.begin(), latencies.end());
+  s.latency_reported = latency_stats(latencies);
+  s.latency_tile = latency_stats(tile_latencies);
+  s.latency_damage = latency_stats(damage_latencies);
   return s;
 }
 

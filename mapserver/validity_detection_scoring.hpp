@@ -10,20 +10,37 @@
 //       structure (a 3 m wide hoarding) that lies mostly in one tile does; and
 //   (b) the route saw that overlap: some ground-truth position lies within
 //       seen_range_m of the overlap polygon.
+//   (c) when the dataset has both clouds (prior_map.pcd and
+//       truth/current_scene.pcd): the map and the world really differ in
+//       that overlap — at least min_changed_voxels voxels of
+//       change_resolution_m occupied by exactly one of the two. A box
+//       corner over empty ground the survey never had points on (both
+//       clouds empty there) changes nothing a robot could see.
 // Tiles that overlap a box by less than (a) asks but more than nothing, or
-// that overlap but were never within range, are *borderline* / *unseen*:
-// listed, and a flag on them counts neither as a hit nor as a false alarm.
+// that overlap but were never within range, or whose overlap holds no
+// change (c), are *borderline* / *unseen* / *unchanged*: listed, and a flag
+// on them counts neither as a hit nor as a false alarm.
+//
+// Sightings (from the recorded scans at the ground-truth poses, not from
+// the detector): a tile is seen at the first scan with >= min_sight_returns
+// returns within sight_range_m that fall in the tile, and its damage at the
+// first scan with that many in the tile's part of a box — the earliest the
+// lidar could know anything about the damage.
 //
 // Prediction. A tile is predicted broken when its fused validity is flagged
-// after all its reports. Latency per true tile = (dataset time at which the
-// fused flag first switched on, replaying the reports in observed order) −
-// (dataset time the robot first saw the tile). Dataset times come from the
-// reports' detail_json {"stamp_s", "first_seen_s"} (the contract with the
-// mismatch detector); without them, stamp = (observed_unix_ms − start)/1000
-// and first-seen is the truth's geometric first sighting (b).
+// after all its reports. Latencies per true tile, all from the dataset time
+// at which the fused flag first switched on (replaying the reports in
+// observed order; the report's detail_json "stamp_s", else
+// (observed_unix_ms − start)/1000):
+//  - latency_tile_s: minus the tile's first sighting in the scans (the
+//    issue's "within 2 s of first seeing the tile");
+//  - latency_damage_s: minus the first sighting of its damaged part;
+//  - latency_s: minus the detector's own first_seen_s (detail_json), else
+//    the geometric first sighting (b) — kept to compare with older runs.
 #pragma once
 
 #include <array>
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <vector>
@@ -57,10 +74,14 @@ struct DetectionTruthSettings {
   double seen_range_m = 30.0;
   double min_tile_fraction = 0.10;    // of the tile's area (40 m^2 for 20 m tiles)
   double min_region_fraction = 0.25;  // of the box's area
+  double change_resolution_m = 0.4;   // voxels of the map-vs-world comparison (c)
+  std::uint64_t min_changed_voxels = 25;  // ~4 m^2 of surface at 0.4 m
+  double sight_range_m = 50.0;        // returns farther from the sensor do not sight (the detector's max_range_m)
+  std::size_t min_sight_returns = 10; // returns in one scan that sight a tile or its damage
   Status validate() const;
 };
 
-enum class TruthClass { kBroken, kBorderline, kUnseen };
+enum class TruthClass { kBroken, kBorderline, kUnseen, kUnchanged };
 const char* to_string(TruthClass c);
 
 struct TruthTile {
@@ -70,12 +91,31 @@ struct TruthTile {
   double min_distance_m = 0.0;   // closest approach of the route to the overlap
   std::optional<double> first_seen_s;  // first path sample within seen_range_m
   std::vector<std::string> regions;    // "corruptions/0 corrupt_removed", ...
+  std::optional<std::uint64_t> changed_voxels;  // (c), largest over the boxes; unset without both clouds
+  std::vector<std::vector<Eigen::Vector2d>> overlaps;  // each box's part of the tile
+  std::optional<double> seen_tile_s;    // first sighting of the tile in the scans
+  std::optional<double> seen_damage_s;  // ...of its overlaps
 };
 
-// Every tile a box touches, classified; sorted by key.
+// Packed voxel key of a point (21 bits per axis, +-4e5 voxels), and the
+// centres of the voxels occupied by exactly one of two key sets (any order,
+// duplicates allowed): where the map and the world differ.
+std::uint64_t pack_voxel(const Eigen::Vector3d& p_m, double resolution_m);
+std::vector<Eigen::Vector3d> changed_voxel_centres(std::vector<std::uint64_t> map_keys,
+                                                   std::vector<std::uint64_t> scene_keys, double resolution_m);
+
+// Every tile a box touches, classified; sorted by key. `changed` (the
+// centres from changed_voxel_centres) enables rule (c).
 Result<std::vector<TruthTile>> classify_truth_tiles(const std::vector<TruthRegion>& regions, const TileGrid& grid,
                                                     const std::vector<PathSample>& path,
-                                                    const DetectionTruthSettings& settings);
+                                                    const DetectionTruthSettings& settings,
+                                                    const std::vector<Eigen::Vector3d>* changed = nullptr);
+
+// One recorded scan (returns in the map frame at the ground-truth pose):
+// sets seen_tile_s / seen_damage_s of the tiles it is the first to sight.
+void record_sightings(std::vector<TruthTile>& tiles, const TileGrid& grid, double stamp_s,
+                      const Eigen::Vector3d& sensor_m, const std::vector<Eigen::Vector3d>& returns_m,
+                      const DetectionTruthSettings& settings);
 
 // Area of the intersection of a convex polygon with an axis-aligned box
 // (Sutherland–Hodgman clipping, then the shoelace formula); exposed for tests.
@@ -103,7 +143,15 @@ struct TrueTileOutcome {
   bool detected = false;
   std::optional<double> latency_s;        // first flag − first seen (report's first_seen_s, else truth's)
   std::optional<double> latency_truth_s;  // first flag − truth's geometric first sighting
+  std::optional<double> latency_tile_s;   // first flag − seen_tile_s
+  std::optional<double> latency_damage_s; // first flag − seen_damage_s
 };
+
+struct LatencyStats {
+  std::size_t count = 0;
+  std::optional<double> median_s, p90_s, max_s;  // p90: nearest rank
+};
+LatencyStats latency_stats(std::vector<double> latencies_s);
 
 struct DetectionScore {
   std::size_t true_tiles = 0;
@@ -116,8 +164,11 @@ struct DetectionScore {
   std::vector<TileKey> false_tiles;
   std::vector<TruthTile> borderline_flagged;   // flags on borderline / unseen tiles (not scored)
   std::vector<TruthTile> borderline;           // every borderline / unseen tile
-  std::optional<double> latency_median_s;
+  std::optional<double> latency_median_s;  // of latency_s
   std::optional<double> latency_max_s;
+  LatencyStats latency_reported;  // latency_s
+  LatencyStats latency_tile;      // latency_tile_s
+  LatencyStats latency_damage;    // latency_damage_s
 };
 
 DetectionScore score_detection(const std::vector<TruthTile>& truth, const std::vector<TilePrediction>& predictions);

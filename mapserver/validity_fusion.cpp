@@ -64,6 +64,10 @@ Status ValidityFusionSettings::validate() const {
     return InvalidArgument("need 0 < flag_below < unflag_above < 1 (hysteresis band)");
   }
   if (min_reports < 1) return InvalidArgument("min_reports must be >= 1");
+  if (!std::isfinite(condemn_breakage) || condemn_breakage <= 0.0 || condemn_breakage > 1.0 ||
+      !std::isfinite(supersede_s) || supersede_s < 0.0) {
+    return InvalidArgument("condemn_breakage must lie in (0, 1] and supersede_s be finite and >= 0");
+  }
   if (!std::isfinite(min_report_quality) || min_report_quality < 0.0 || min_report_quality > 1.0) {
     return InvalidArgument("min_report_quality must lie in [0, 1]");
   }
@@ -108,6 +112,40 @@ ReportAssessment assess_report(const MismatchReport& r, const TileHeadRef& head,
 TileValidityAccumulator::TileValidityAccumulator(TileHeadRef head, ValidityFusionSettings settings)
     : head_(head), settings_(std::move(settings)) {}
 
+bool TileValidityAccumulator::superseded(const std::string& robot, std::int64_t t_ms, double breakage) const {
+  if (!(settings_.supersede_s > 0.0) || breakage >= settings_.condemn_breakage) return false;
+  const double window_ms = 1000.0 * settings_.supersede_s;
+  return std::any_of(verdicts_.begin(), verdicts_.end(), [&](const auto& v) {
+    return v.first == robot && t_ms < v.second && static_cast<double>(v.second - t_ms) <= window_ms;
+  });
+}
+
+void TileValidityAccumulator::remove_contribution(const Contribution& c) {
+  TileFusionResult& out = result_;
+  const double dt_s = static_cast<double>(out.newest_observed_unix_ms - c.observed_unix_ms) / 1000.0;
+  const double w = c.quality * std::exp2(-dt_s / settings_.half_life_s);
+  sum_w_ = std::max(0.0, sum_w_ - w);
+  sum_w_intact_ = std::max(0.0, sum_w_intact_ - w * (1.0 - c.breakage));
+  sum_w_breakage_ = std::max(0.0, sum_w_breakage_ - w * c.breakage);
+  if (c.strong) {
+    --strong_reports_;
+    out.points -= std::min(out.points, c.points);
+  } else {
+    --out.reports_low_quality;
+  }
+  --out.reports_counted;
+  ++out.reports_superseded;
+}
+
+void TileValidityAccumulator::update_score() {
+  TileFusionResult& out = result_;
+  // Step 4: weighted mean with the survey's prior as one intact pseudo-report.
+  const double denominator = settings_.prior_weight + sum_w_;
+  out.score = denominator > 0.0 ? clamp01((settings_.prior_weight + sum_w_intact_) / denominator) : 1.0;
+  out.weight = sum_w_;
+  out.mean_breakage = sum_w_ > 0.0 ? sum_w_breakage_ / sum_w_ : 0.0;
+}
+
 bool TileValidityAccumulator::add(const MismatchReport& report) {
   TileFusionResult& out = result_;
   ++out.reports_total;
@@ -115,6 +153,12 @@ bool TileValidityAccumulator::add(const MismatchReport& report) {
   const ReportAssessment a = assess_report(report, head_, settings_);
   if (!a.counts_for_version) {
     ++out.reports_other_version;
+    return false;
+  }
+  // Step 3a: a window its own robot has since judged broken (it can only be
+  // older than the newest counted report, so the decay below is unaffected).
+  if (superseded(report.robot_id, report.observed_unix_ms, a.breakage)) {
+    ++out.reports_superseded;
     return false;
   }
   ++out.reports_counted;
@@ -142,7 +186,8 @@ bool TileValidityAccumulator::add(const MismatchReport& report) {
   sum_w_intact_ += w * (1.0 - a.breakage);
   sum_w_breakage_ += w * a.breakage;
 
-  if (a.quality >= settings_.min_report_quality) {
+  const bool strong = a.quality >= settings_.min_report_quality;
+  if (strong) {
     ++strong_reports_;
     out.points += report.points_in_tile;
   } else {
@@ -152,11 +197,24 @@ bool TileValidityAccumulator::add(const MismatchReport& report) {
   if (robot == robots_.end() || *robot != report.robot_id) robots_.insert(robot, report.robot_id);
   out.robots = robots_.size();
 
-  // Step 4: weighted mean with the survey's prior as one intact pseudo-report.
-  const double denominator = settings_.prior_weight + sum_w_;
-  out.score = denominator > 0.0 ? clamp01((settings_.prior_weight + sum_w_intact_) / denominator) : 1.0;
-  out.weight = sum_w_;
-  out.mean_breakage = sum_w_ > 0.0 ? sum_w_breakage_ / sum_w_ : 0.0;
+  if (settings_.supersede_s > 0.0) {
+    if (a.breakage < settings_.condemn_breakage) {
+      weak_.push_back({report.robot_id, report.observed_unix_ms, a.quality, a.breakage, report.points_in_tile, strong});
+    } else {
+      // Step 3a: this verdict ends the robot's weaker windows of the pass.
+      verdicts_.emplace_back(report.robot_id, report.observed_unix_ms);
+      const double window_ms = 1000.0 * settings_.supersede_s;
+      auto ends = [&](const Contribution& c) {
+        return c.robot_id == report.robot_id && c.observed_unix_ms < report.observed_unix_ms &&
+               static_cast<double>(report.observed_unix_ms - c.observed_unix_ms) <= window_ms;
+      };
+      for (const Contribution& c : weak_) {
+        if (ends(c)) remove_contribution(c);
+      }
+      weak_.erase(std::remove_if(weak_.begin(), weak_.end(), ends), weak_.end());
+    }
+  }
+  update_score();
 
   // Step 6: hysteresis.
   const bool enough = strong_reports_ >= static_cast<std::size_t>(settings_.min_reports) &&

@@ -18,6 +18,14 @@
 //     wall clock: a score only moves when evidence arrives, a replay of an
 //     old recording scores exactly as it did live, and fresh evidence always
 //     outweighs old.
+//  3a. A robot's own verdict supersedes its earlier windows of the pass: a
+//     report with breakage >= condemn_breakage (the robot's detector judged
+//     the tile broken) removes the same robot's weaker reports observed in
+//     the supersede_s before it. The detector's sequential test has already
+//     weighed those windows (they saw the part of the tile in view while
+//     the robot approached), so they are not independent evidence against
+//     it; other robots' reports, and the robot's own from other passes,
+//     still count in full.
 //  4. Score = (w0 * 1 + sum w (1 - b)) / (w0 + sum w): a weighted mean of
 //     "intact" evidence with a prior pseudo-report of weight w0 for the
 //     survey, so a single report can never push the score below 0.5.
@@ -71,7 +79,13 @@ struct ValidityFusionSettings {
   // disagreement cue still applies. Reports without a verdict (other
   // clients) fall back to the ratio cues.
   bool use_detector_verdict = true;
-  double verdict_suspect = 0.3;  // breakage of a suspect window: any number of them alone never flags
+  // Breakage of a suspect window: close to "no evidence either way". Any
+  // number of them alone never flags (the mean stays above 0.55), and after
+  // a verdict a run of them does not clear the tile as ok windows would: a
+  // tile whose windows stay suspect is not shown to be intact (sim800c's
+  // (-2,4), noise-corrupted, saw 6 broken then 57 suspect windows; at 0.3
+  // they read as 70 % intact and unflagged it).
+  double verdict_suspect = 0.45;
   double verdict_broken = 0.95;  // of a broken one: two flag a tile
 
   // Quality (step 2).
@@ -80,6 +94,11 @@ struct ValidityFusionSettings {
 
   // Age (step 3).
   double half_life_s = 2.0 * 86400.0;
+
+  // Supersession (step 3a): a report this broken ends the same robot's
+  // weaker reports of the last supersede_s (0 turns it off).
+  double condemn_breakage = 0.9;
+  double supersede_s = 60.0;
 
   // Prior (step 4): the survey's weight, in units of full-quality reports.
   double prior_weight = 1.0;
@@ -125,6 +144,7 @@ struct TileFusionResult {
   std::size_t reports_counted = 0;    // for the head version
   std::size_t reports_other_version = 0;
   std::size_t reports_low_quality = 0;  // counted for the version, but below min_report_quality
+  std::size_t reports_superseded = 0;   // for the version, but superseded by the robot's own later verdict (3a)
   std::size_t robots = 0;             // distinct robot_id among counted reports
   std::uint64_t points = 0;           // points_in_tile of counted reports of sufficient quality
   double weight = 0.0;                // sum of decayed weights (excluding the prior)
@@ -153,9 +173,25 @@ class TileValidityAccumulator {
   const TileFusionResult& result() const { return result_; }
 
  private:
+  // One counted report's terms, kept so a later verdict of the same robot can take them out again (3a).
+  struct Contribution {
+    std::string robot_id;
+    std::int64_t observed_unix_ms = 0;
+    double quality = 0.0;
+    double breakage = 0.0;
+    std::uint64_t points = 0;
+    bool strong = false;  // quality >= min_report_quality
+  };
+  // Whether a report of `robot` observed at t_ms falls in the supersede_s before one of its verdicts.
+  bool superseded(const std::string& robot, std::int64_t t_ms, double breakage) const;
+  void remove_contribution(const Contribution& c);
+  void update_score();
+
   TileHeadRef head_;
   ValidityFusionSettings settings_;
   TileFusionResult result_;
+  std::vector<Contribution> weak_;  // counted reports below condemn_breakage (candidates for 3a)
+  std::vector<std::pair<std::string, std::int64_t>> verdicts_;  // (robot, observed ms) of condemning reports
   // Sums decayed to the newest counted observation time (steps 3-4).
   double sum_w_ = 0.0;
   double sum_w_intact_ = 0.0;
@@ -171,6 +207,6 @@ TileFusionResult fuse_tile_reports(std::vector<MismatchReport> reports, const Ti
 
 // Version tag written into evidence_json ("rule") so stored scores say which
 // rule produced them.
-inline constexpr const char* kValidityRuleVersion = "validity-fusion-v2";
+inline constexpr const char* kValidityRuleVersion = "validity-fusion-v3";
 
 }  // namespace fleetmap

@@ -341,6 +341,7 @@ Status LoamLocalizer::on_scan(const LidarScan& scan) {
     ++stats_.registered;
     failures_in_a_row_ = 0;
     T_odom_lidar = result->T_odom_lidar;
+    last_result_ = *result;
     if (!result->first_scan && !first_sweep) {
       last_step_ = T_odom_lidar_last_.inverse() * T_odom_lidar;
       last_step_dt_s_ = scan.stamp_s - last_registered_stamp_s_;

@@ -11,7 +11,9 @@
 //
 // Frames. LOAM runs in an `odom` frame that is gravity aligned at the first
 // sweep (roll and pitch from the accelerometer averaged over a short window,
-// yaw 0, base at the origin). T_map_odom is then a rotation about the
+// yaw 0, base at the origin) and kept level by the odometry's gravity
+// alignment (loam_gravity_alignment.hpp; off with use_imu = false, which
+// means no IMU at all). T_map_odom is then a rotation about the
 // vertical and a translation (4 DoF), fixed once from GNSS:
 //  - receiver mode (heading_alignment_distance_m == 0): the first fix with a
 //    heading places the base (antenna minus lever arm) and gives the yaw;
@@ -123,6 +125,9 @@ class LoamLocalizer {
 
   const LoamLocalizerSettings& settings() const { return settings_; }
   const LoamLocalizerStats& stats() const { return stats_; }
+  // The odometry's result for the last sweep it registered (diagnostics:
+  // correspondence counts, degeneracy, stage times).
+  const LoamResult& last_odometry_result() const { return last_result_; }
   // The odom frame in the map frame, once a fix has placed it.
   const std::optional<Eigen::Isometry3d>& T_map_odom() const { return T_map_odom_; }
 
@@ -175,6 +180,7 @@ class LoamLocalizer {
   Eigen::Vector3d last_base_odom_m_ = Eigen::Vector3d::Zero();
 
   LoamLocalizerStats stats_;
+  LoamResult last_result_;
   std::vector<PoseEstimate> estimates_;
 };
 

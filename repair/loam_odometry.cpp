@@ -72,6 +72,7 @@ Status LoamOdometryConfig::validate() const {
     return InvalidArgument("loam odometry: need kernel_scale_m > 0, lm_lambda >= 0, degeneracy_eigenvalue >= 0");
   }
   if (min_correspondences < 6) return InvalidArgument("loam odometry: min_correspondences must be >= 6");
+  FLEETMAP_RETURN_IF_ERROR(gravity.validate());
   return Status::Ok();
 }
 
@@ -85,19 +86,21 @@ LoamOdometry::LoamOdometry(LoamFeatureExtractor extractor, LoamOdometryConfig co
     : extractor_(std::move(extractor)),
       config_(config),
       edge_map_(config.map_cell_m, config.map_edge_spacing_m),
-      plane_map_(config.map_cell_m, config.map_plane_spacing_m) {
+      plane_map_(config.map_cell_m, config.map_plane_spacing_m),
+      gravity_(config.gravity, config.T_lidar_imu) {
   motion_.set_identity();
 }
 
 void LoamOdometry::reset(const Eigen::Isometry3d& T_odom_lidar) {
   initialised_ = false;
   bootstrap_pending_ = false;
-  T_initial_ = loam_orthonormalized(T_odom_lidar);
-  T_odom_prev_ = T_initial_;
+  T_lmap_initial_ = loam_orthonormalized(T_odom_lidar);
+  T_lmap_prev_ = T_lmap_initial_;
   last_T_prev_curr_.setIdentity();
   last_dt_s_ = config_.sweep_duration_s;
   edge_map_.clear();
   plane_map_.clear();
+  gravity_.reset();
   motion_.set_identity();
 }
 
@@ -131,6 +134,8 @@ Result<LoamResult> LoamOdometry::process(const LidarScan& scan, const std::vecto
   LoamResult result;
   result.stamp_s = scan.stamp_s;
   FLEETMAP_RETURN_IF_ERROR(extractor_.extract(scan, features_));
+  const bool use_gravity = config_.use_imu && config_.gravity.enabled;
+  if (use_gravity) gravity_.add_imu(imu);
   result.sharp = features_.sharp.size();
   result.less_sharp = features_.less_sharp.size();
   result.flat = features_.flat.size();
@@ -145,8 +150,8 @@ Result<LoamResult> LoamOdometry::process(const LidarScan& scan, const std::vecto
     result.imu_used = set_sweep_motion(Eigen::Isometry3d::Identity(), config_.sweep_duration_s, scan.stamp_s, imu);
     deskew_features(motion_, features_.less_sharp, src_less_sharp_);
     deskew_features(motion_, features_.less_flat, src_less_flat_);
-    edge_map_.insert(src_less_sharp_, T_initial_);
-    plane_map_.insert(src_less_flat_, T_initial_);
+    edge_map_.insert(src_less_sharp_, T_lmap_initial_);
+    plane_map_.insert(src_less_flat_, T_lmap_initial_);
     build_target();
     first_features_ = features_;
     first_imu_ = imu;
@@ -154,9 +159,10 @@ Result<LoamResult> LoamOdometry::process(const LidarScan& scan, const std::vecto
     bootstrap_pending_ = true;
     initialised_ = true;
     last_stamp_s_ = scan.stamp_s;
-    T_odom_prev_ = T_initial_;
+    T_lmap_prev_ = T_lmap_initial_;
+    if (use_gravity) gravity_.update(scan.stamp_s, T_lmap_initial_);
     result.first_scan = true;
-    result.T_odom_lidar = T_initial_;
+    result.T_odom_lidar = T_lmap_initial_;
     result.T_sweep_start_end = motion_.T_start_end();
     result.total_ms = ms_since(t_start);
     return result;
@@ -184,19 +190,25 @@ Result<LoamResult> LoamOdometry::process(const LidarScan& scan, const std::vecto
     first_imu_.clear();
   }
   // Chained every sweep: kept on SE(3) (see loam_orthonormalized).
-  const Eigen::Isometry3d T_odom_curr = loam_orthonormalized(T_odom_prev_ * T_prev_curr);
+  const Eigen::Isometry3d T_lmap_curr = loam_orthonormalized(T_lmap_prev_ * T_prev_curr);
 
-  edge_map_.insert(src_less_sharp_, T_odom_curr);
-  plane_map_.insert(src_less_flat_, T_odom_curr);
-  edge_map_.remove_far(T_odom_curr.translation(), config_.map_radius_m);
-  plane_map_.remove_far(T_odom_curr.translation(), config_.map_radius_m);
+  edge_map_.insert(src_less_sharp_, T_lmap_curr);
+  plane_map_.insert(src_less_flat_, T_lmap_curr);
+  edge_map_.remove_far(T_lmap_curr.translation(), config_.map_radius_m);
+  plane_map_.remove_far(T_lmap_curr.translation(), config_.map_radius_m);
   build_target();
 
   last_T_prev_curr_ = T_prev_curr;
   last_dt_s_ = dt;
   last_stamp_s_ = scan.stamp_s;
-  T_odom_prev_ = T_odom_curr;
-  result.T_odom_lidar = T_odom_curr;
+  T_lmap_prev_ = T_lmap_curr;
+  if (use_gravity) {
+    const GravityUpdate g = gravity_.update(scan.stamp_s, T_lmap_curr);
+    result.gravity_applied = g.applied;
+    result.gravity_tilt_rad = g.tilt_rad;
+  }
+  result.T_odom_lmap = gravity_.T_odom_lmap();
+  result.T_odom_lidar = loam_orthonormalized(result.T_odom_lmap * T_lmap_curr);
   result.T_prev_curr = T_prev_curr;
   result.T_sweep_start_end = motion_.T_start_end();
   result.total_ms = ms_since(t_start);
@@ -216,6 +228,7 @@ Status LoamOdometry::register_sweep(double stamp_s, double dt, const std::vector
                               " scan-to-scan correspondences at " + std::to_string(stamp_s));
   }
   result.min_eigenvalue = s2s.min_eigenvalue;
+  result.weakest_direction = s2s.weakest_direction;
   result.degenerate_directions = s2s.degenerate_directions;
 
   // Re-de-skew with the estimated motion (the paper solves the de-skew and
@@ -228,11 +241,12 @@ Status LoamOdometry::register_sweep(double stamp_s, double dt, const std::vector
   // would only repeat scan-to-scan with a poorer (PCA on sparse rings) fit.
   if (config_.scan_to_map && config_.scan_to_map_iterations > 0 && !bootstrap_pending_) {
     const auto t_s2m = Clock::now();
-    Eigen::Isometry3d T_odom_curr = T_odom_prev_ * T_prev_curr;
-    const SolveStep s2m = scan_to_map(T_odom_curr, result);
+    Eigen::Isometry3d T_lmap_curr = T_lmap_prev_ * T_prev_curr;
+    const SolveStep s2m = scan_to_map(T_lmap_curr, result);
     if (result.scan_to_map_correspondences >= config_.min_correspondences) {
-      T_prev_curr = loam_orthonormalized(T_odom_prev_.inverse() * T_odom_curr);
+      T_prev_curr = loam_orthonormalized(T_lmap_prev_.inverse() * T_lmap_curr);
       result.min_eigenvalue = s2m.min_eigenvalue;
+      result.weakest_direction = s2m.weakest_direction;
       result.degenerate_directions = s2m.degenerate_directions;
       set_sweep_motion(T_prev_curr, dt, stamp_s, imu);
       deskew_features(motion_, features_.less_sharp, src_less_sharp_);
@@ -251,8 +265,8 @@ void LoamOdometry::rebuild_from_first_sweep(const Eigen::Isometry3d& T_first_sec
   deskew_features(motion_, first_features_.less_flat, src_less_flat_);
   edge_map_.clear();
   plane_map_.clear();
-  edge_map_.insert(src_less_sharp_, T_initial_);
-  plane_map_.insert(src_less_flat_, T_initial_);
+  edge_map_.insert(src_less_sharp_, T_lmap_initial_);
+  plane_map_.insert(src_less_flat_, T_lmap_initial_);
   target_edges_.build(src_less_sharp_);
   target_planes_.build(src_less_flat_);
   target_edge_rings_.resize(first_features_.less_sharp.size());
@@ -393,7 +407,7 @@ SolveStep iterate_registration(Eigen::Isometry3d& T, int max_iterations, const L
     iterations_out = it + 1;
     if (eq.count < config.min_correspondences) break;
     last = solve_step(eq, config.lm_lambda, config.degeneracy_eigenvalue, config.degeneracy_remap_eigenvalue);
-    T = apply_left_increment(last.delta, T);
+    T = apply_increment(last.delta, T);
     if (last.delta.head<3>().norm() < config.converged_translation_m &&
         last.delta.tail<3>().norm() < config.converged_rotation_rad) {
       break;
@@ -411,11 +425,25 @@ SolveStep LoamOdometry::scan_to_scan(Eigen::Isometry3d& T_prev_curr, LoamResult&
       result.scan_to_scan_correspondences, result.scan_to_scan_iterations);
 }
 
-SolveStep LoamOdometry::scan_to_map(Eigen::Isometry3d& T_odom_curr, LoamResult& result) {
-  return iterate_registration(
-      T_odom_curr, config_.scan_to_map_iterations, config_, correspondences_,
+SolveStep LoamOdometry::scan_to_map(Eigen::Isometry3d& T_lmap_curr, LoamResult& result) {
+  const SolveStep step = iterate_registration(
+      T_lmap_curr, config_.scan_to_map_iterations, config_, correspondences_,
       [this](const Eigen::Isometry3d& T) { find_scan_to_map_correspondences(T); },
       result.scan_to_map_correspondences, result.scan_to_map_iterations);
+  result.scan_to_map_ground = result.scan_to_map_planes = result.scan_to_map_lines = 0;
+  double ground_residual_sum_m = 0.0;
+  for (const LoamCorrespondence& c : correspondences_) {
+    if (c.kind == LoamCorrespondence::kLine) ++result.scan_to_map_lines;
+    if (c.kind != LoamCorrespondence::kPlane) continue;
+    ++result.scan_to_map_planes;
+    if (std::abs(c.direction.z()) > 0.9f) {
+      ++result.scan_to_map_ground;
+      const Eigen::Vector3d q = T_lmap_curr * c.p_source.cast<double>();
+      ground_residual_sum_m += std::abs(c.direction.cast<double>().dot(q - c.q_target.cast<double>()));
+    }
+  }
+  if (result.scan_to_map_ground > 0) result.ground_mean_residual_m = ground_residual_sum_m / result.scan_to_map_ground;
+  return step;
 }
 
 }  // namespace fleetmap

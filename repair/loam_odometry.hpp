@@ -17,11 +17,16 @@
 //     earlier features; each correspondence is a PCA fit of the 5 nearest map
 //     points (a line when one eigenvalue dominates, a plane when one is small
 //     and the points lie on it);
-//  6. the sweep's features, de-skewed with the final motion, join the map.
+//  6. the sweep's features, de-skewed with the final motion, join the map;
+//  7. with IMU samples, the output's roll and pitch are levelled towards the
+//     accelerometer's gravity (loam_gravity_alignment.hpp).
 //
 // Poses: T_odom_lidar is the lidar at the sweep's stamp (its first point) in
 // the odometry frame, which is the first sweep's lidar frame unless reset()
-// placed it (e.g. from a GNSS fix, as `fleetmap localize --method loam` does).
+// placed it (e.g. level from the accelerometer and at a GNSS fix, as
+// `fleetmap localize --method loam` does). Registration and the local map
+// live in the frame `lmap`; odom = T_odom_lmap * lmap, the identity unless
+// the gravity alignment is on.
 //
 // Allocation: the hot loops (correspondence search, residual accumulation,
 // de-skew) use buffers kept across sweeps; only the map's new cells
@@ -40,6 +45,7 @@
 #include "repair/kd_tree.hpp"
 #include "repair/loam_deskew.hpp"
 #include "repair/loam_features.hpp"
+#include "repair/loam_gravity_alignment.hpp"
 #include "repair/loam_registration.hpp"
 #include "repair/ring_model.hpp"
 #include "storage/status.hpp"
@@ -90,15 +96,23 @@ struct LoamOdometryConfig {
   // Per correspondence (see loam_registration.hpp). Well-conditioned
   // street scenes give about 0.1-0.2, a corridor along its axis < 0.015.
   double degeneracy_eigenvalue = 0.02;
-  // Directions are dropped from the step (Zhang 2016's solution remapping)
-  // only below this, far below the reporting threshold: a street's height
-  // (0.005-0.01 per correspondence on sim800) is observed by the ground and
-  // must not be frozen at the constant-velocity prediction, which made
-  // height and pitch run away (2 deg within 40 s).
+  // Directions are dropped from the step (Zhang 2016's solution remapping,
+  // kept at the prediction) only below this. With the increment about the
+  // sensor (loam_registration.hpp) a street gives ~0.1 per correspondence
+  // in every direction, a street whose only structure runs along it ~0.003
+  // along its axis (/work/data/sim800, 490-610 s). Freezing that at the
+  // prediction does not help there (the prediction is the last, already
+  // locked, motion: 0.01 was tried and lost the same 110 m), so only
+  // directions with next to no information are dropped.
   double degeneracy_remap_eigenvalue = 0.001;
   double converged_translation_m = 1e-4;
   double converged_rotation_rad = 1e-5;
   int min_correspondences = 30;
+
+  // Roll and pitch of the output levelled towards the accelerometer's
+  // gravity (needs use_imu, IMU samples with accelerations, and a reset()
+  // pose whose frame has z up: see loam_gravity_alignment.hpp).
+  LoamGravityConfig gravity;
 
   Status validate() const;
 };
@@ -116,12 +130,24 @@ struct LoamResult {
   int scan_to_scan_iterations = 0;
   int scan_to_map_correspondences = 0;
   int scan_to_map_iterations = 0;
+  // Of the final scan-to-map correspondences: planes facing up (the
+  // ground, which alone fixes height), planes and lines.
+  int scan_to_map_ground = 0, scan_to_map_planes = 0, scan_to_map_lines = 0;
+  double ground_mean_residual_m = 0.0;  // mean |point-to-plane distance| of the ground ones
   // Smallest eigenvalue of the final normal matrix per correspondence, and
   // the number of directions below config.degeneracy_eigenvalue (0 = well
   // constrained). From scan-to-map when it ran, else scan-to-scan.
   double min_eigenvalue = 0.0;
+  Vector6d weakest_direction = Vector6d::Zero();  // eigenvector of min_eigenvalue (rho, phi)
   int degenerate_directions = 0;
   bool degenerate() const { return degenerate_directions > 0; }
+  // Gravity alignment (loam_gravity_alignment.hpp) of this sweep: whether
+  // it turned the output, the tilt it measured (rotation vector taking the
+  // measured up onto +z, = minus the odom attitude error) and the
+  // correction T_odom_lmap after it.
+  bool gravity_applied = false;
+  Eigen::Vector3d gravity_tilt_rad = Eigen::Vector3d::Zero();
+  Eigen::Isometry3d T_odom_lmap = Eigen::Isometry3d::Identity();
 
   double features_ms = 0.0, scan_to_scan_ms = 0.0, scan_to_map_ms = 0.0, total_ms = 0.0;
 };
@@ -144,6 +170,7 @@ class LoamOdometry {
   // The motion of the last accepted sweep, to de-skew its full point cloud
   // (deskew_scan) for mapping.
   const SweepMotion& last_sweep_motion() const { return motion_; }
+  // The local map, in the lmap frame (see the header comment).
   const FeatureVoxelMap& edge_map() const { return edge_map_; }
   const FeatureVoxelMap& plane_map() const { return plane_map_; }
   const LoamOdometryConfig& config() const { return config_; }
@@ -157,7 +184,7 @@ class LoamOdometry {
                         Eigen::Isometry3d& T_prev_curr, LoamResult& result);
   void rebuild_from_first_sweep(const Eigen::Isometry3d& T_first_second, double dt);
   SolveStep scan_to_scan(Eigen::Isometry3d& T_prev_curr, LoamResult& result);
-  SolveStep scan_to_map(Eigen::Isometry3d& T_odom_curr, LoamResult& result);
+  SolveStep scan_to_map(Eigen::Isometry3d& T_lmap_curr, LoamResult& result);
   void find_scan_to_scan_correspondences(const Eigen::Isometry3d& T);
   void find_scan_to_map_correspondences(const Eigen::Isometry3d& T);
   void build_target();
@@ -168,6 +195,7 @@ class LoamOdometry {
   SweepMotion motion_;
   FeatureVoxelMap edge_map_;
   FeatureVoxelMap plane_map_;
+  LoamGravityAlignment gravity_;
 
   // Source points of the current sweep, de-skewed to its start.
   std::vector<Eigen::Vector3f> src_sharp_, src_flat_, src_less_sharp_, src_less_flat_;
@@ -184,8 +212,8 @@ class LoamOdometry {
 
   bool initialised_ = false;
   double last_stamp_s_ = 0.0;
-  Eigen::Isometry3d T_odom_prev_ = Eigen::Isometry3d::Identity();
-  Eigen::Isometry3d T_initial_ = Eigen::Isometry3d::Identity();
+  Eigen::Isometry3d T_lmap_prev_ = Eigen::Isometry3d::Identity();
+  Eigen::Isometry3d T_lmap_initial_ = Eigen::Isometry3d::Identity();
   Eigen::Isometry3d last_T_prev_curr_ = Eigen::Isometry3d::Identity();
   double last_dt_s_ = 0.1;
 };

@@ -51,12 +51,12 @@ NormalEquations accumulate_normal_equations(const std::vector<LoamCorrespondence
         for (std::size_t i = range.begin(); i != range.end(); ++i) {
           const LoamCorrespondence& c = correspondences[i];
           if (c.kind == LoamCorrespondence::kNone) continue;
-          const Eigen::Vector3d tp = T * c.p_source.cast<double>();
-          const Eigen::Vector3d diff = tp - c.q_target.cast<double>();
+          const Eigen::Vector3d Rp = T.linear() * c.p_source.cast<double>();
+          const Eigen::Vector3d diff = Rp + T.translation() - c.q_target.cast<double>();
           const Eigen::Vector3d d = c.direction.cast<double>();
           Eigen::Matrix<double, 3, 6> J_point;
           J_point.leftCols<3>().setIdentity();
-          J_point.rightCols<3>() = -skew(tp);
+          J_point.rightCols<3>() = -skew(Rp);  // about the sensor (see the header)
           if (c.kind == LoamCorrespondence::kPlane) {
             const double r = d.dot(diff);
             const Eigen::Matrix<double, 1, 6> J = d.transpose() * J_point;
@@ -98,6 +98,7 @@ SolveStep solve_step(const NormalEquations& eq, double lm_lambda, double degener
   const Vector6d eigenvalues = solver.eigenvalues();  // ascending
   const Matrix6d& V = solver.eigenvectors();
   step.min_eigenvalue = eigenvalues(0);
+  step.weakest_direction = V.col(0);
   // Damping in the eigenbasis: (lambda_i (1 + lm)) delta_i = -(V^T g)_i.
   const Vector6d g_eigen = V.transpose() * g;
   Vector6d delta_eigen = Vector6d::Zero();
@@ -110,11 +111,11 @@ SolveStep solve_step(const NormalEquations& eq, double lm_lambda, double degener
   return step;
 }
 
-Eigen::Isometry3d apply_left_increment(const Vector6d& delta, const Eigen::Isometry3d& T) {
-  Eigen::Isometry3d inc = Eigen::Isometry3d::Identity();
-  inc.linear() = loam_so3_exp(delta.tail<3>());
-  inc.translation() = delta.head<3>();
-  return loam_orthonormalized(inc * T);
+Eigen::Isometry3d apply_increment(const Vector6d& delta, const Eigen::Isometry3d& T) {
+  Eigen::Isometry3d out = Eigen::Isometry3d::Identity();
+  out.linear() = loam_so3_exp(delta.tail<3>()) * T.linear();
+  out.translation() = T.translation() + delta.head<3>();
+  return loam_orthonormalized(out);
 }
 
 Eigen::Isometry3d loam_orthonormalized(const Eigen::Isometry3d& T) {

@@ -6,8 +6,15 @@
 // line (point q, unit direction d) or plane (point q, unit normal n):
 //     line:   r = (I - d d^T) (T p - q)    (3-vector, its norm is Eq. 2)
 //     plane:  r = n^T (T p - q)            (Eq. 3)
-// T is updated on the left, T <- [Exp(phi) | rho] T, so the Jacobian of T p
-// is [I, -[T p]x] for the increment (rho, phi). Each Gauss-Newton step
+// The increment (rho, phi) turns the sensor about its own position and then
+// shifts it, R <- Exp(phi) R, t <- t + rho (axes of the target frame), so
+// the Jacobian of T p is [I, -[R p]x]. Not T <- [Exp(phi) | rho] T, which
+// turns about the frame's origin: a sensor d metres from the origin then
+// has rotation and translation columns that differ by d x, and the normal
+// matrix's smallest eigenvalue falls as 1/d^2 (on /work/data/sim800 it fell
+// from 0.1 to 0.0003 over 200 m, the degeneracy remapping below froze the
+// height/pitch mix at the prediction, and pitch ran away by 3 deg in
+// 20 s). About the sensor, the conditioning is the scene's. Each Gauss-Newton step
 // weights residuals with a Huber or Cauchy kernel (IRLS) and adds a
 // Levenberg-Marquardt damping term.
 //
@@ -55,6 +62,7 @@ NormalEquations accumulate_normal_equations(const std::vector<LoamCorrespondence
 struct SolveStep {
   Vector6d delta = Vector6d::Zero();  // (rho, phi)
   double min_eigenvalue = 0.0;        // of H, per correspondence
+  Vector6d weakest_direction = Vector6d::Zero();  // its eigenvector (rho, phi)
   int degenerate_directions = 0;
 };
 
@@ -68,8 +76,9 @@ struct SolveStep {
 SolveStep solve_step(const NormalEquations& eq, double lm_lambda, double degeneracy_eigenvalue,
                      double remap_eigenvalue = -1.0);
 
-// [Exp(phi) | rho] * T, its rotation re-projected onto SO(3).
-Eigen::Isometry3d apply_left_increment(const Vector6d& delta, const Eigen::Isometry3d& T);
+// The increment about the sensor: rotation Exp(phi) R, translation t + rho,
+// the rotation re-projected onto SO(3).
+Eigen::Isometry3d apply_increment(const Vector6d& delta, const Eigen::Isometry3d& T);
 
 // T with its rotation block projected back onto SO(3) (through a unit
 // quaternion). Every pose the odometry keeps across sweeps must go through

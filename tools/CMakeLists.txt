@@ -30,6 +30,7 @@ target_link_libraries(fleetmap PRIVATE
   fleetmap::repair
   fleetmap::storage
   fleetmap::api
+  fleetmap::api_repair
   fleetmap::sim
   fleetmap::dataset
   CLI11::CLI11

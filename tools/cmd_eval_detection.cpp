@@ -5,6 +5,8 @@
 // mapserver/validity_detection_scoring.hpp and docs/validity.md.
 #include <algorithm>
 #include <cstdio>
+#include <iterator>
+#include <optional>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -13,6 +15,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "mapserver/pcd_stream_reader.hpp"
 #include "mapserver/validity_detection_scoring.hpp"
 #include "mapserver/validity_updater.hpp"
 #include "tools/cli_args.hpp"
@@ -30,6 +33,8 @@ struct EvalDetectionOptions {
   std::string out;
   bool json = false;
   double path_rate_hz = 10.0;
+  bool no_change_check = false;  // skip rule (c): overlap area alone
+  bool no_sightings = false;     // skip the scan sightings
   DetectionTruthSettings truth;
 };
 
@@ -39,12 +44,19 @@ nlohmann::json key_json(TileKey k) { return {k.ix, k.iy}; }
 
 nlohmann::json opt(const std::optional<double>& v) { return v ? nlohmann::json(*v) : nlohmann::json(nullptr); }
 
+nlohmann::json stats_json(const LatencyStats& s) {
+  return {{"count", s.count}, {"median_s", opt(s.median_s)}, {"p90_s", opt(s.p90_s)}, {"max_s", opt(s.max_s)}};
+}
+
 nlohmann::json truth_json(const TruthTile& t) {
   return {{"key", key_json(t.key)},
           {"truth", to_string(t.truth)},
           {"overlap_m2", t.overlap_m2},
           {"min_distance_m", t.min_distance_m},
           {"first_seen_s", opt(t.first_seen_s)},
+          {"seen_tile_s", opt(t.seen_tile_s)},
+          {"seen_damage_s", opt(t.seen_damage_s)},
+          {"changed_voxels", t.changed_voxels ? nlohmann::json(*t.changed_voxels) : nlohmann::json(nullptr)},
           {"regions", t.regions}};
 }
 
@@ -53,6 +65,101 @@ std::string fmt(const std::optional<double>& v, int decimals = 3) {
   char buf[64];
   std::snprintf(buf, sizeof buf, "%.*f", decimals, *v);
   return buf;
+}
+
+// Packed voxel keys of a PCD's points inside any of the boxes (grown by a voxel).
+Result<std::vector<std::uint64_t>> voxel_keys_in(const std::string& pcd_path, const std::vector<Box2d>& boxes,
+                                                 double resolution_m) {
+  FLEETMAP_ASSIGN_OR_RETURN(auto reader, PcdStreamReader::open(pcd_path));
+  std::vector<std::uint64_t> keys;
+  std::vector<SourcePoint> buffer(1 << 16);
+  for (;;) {
+    FLEETMAP_ASSIGN_OR_RETURN(std::size_t n, reader->read(buffer.data(), buffer.size()));
+    if (n == 0) break;
+    for (std::size_t i = 0; i < n; ++i) {
+      const SourcePoint& p = buffer[i];
+      for (const Box2d& b : boxes) {
+        if (b.contains(p.x, p.y)) {
+          keys.push_back(pack_voxel({p.x, p.y, p.z}, resolution_m));
+          break;
+        }
+      }
+    }
+  }
+  return keys;
+}
+
+// Rule (c): where prior_map.pcd and truth/current_scene.pcd differ inside the boxes.
+Result<std::optional<std::vector<Eigen::Vector3d>>> changed_cells(const dataset::DatasetReader& reader,
+                                                                  const std::vector<TruthRegion>& regions,
+                                                                  double resolution_m) {
+  const auto map_path = reader.prior_map_path();
+  const auto scene_path = reader.truth_scene_path();
+  if (!map_path || !scene_path) return std::optional<std::vector<Eigen::Vector3d>>();
+  std::vector<Box2d> boxes;
+  for (const TruthRegion& r : regions) {
+    Box2d b{1e300, 1e300, -1e300, -1e300};
+    for (const Eigen::Vector2d& c : r.corners_m) {
+      b.min_x = std::min(b.min_x, c.x() - resolution_m);
+      b.min_y = std::min(b.min_y, c.y() - resolution_m);
+      b.max_x = std::max(b.max_x, c.x() + resolution_m);
+      b.max_y = std::max(b.max_y, c.y() + resolution_m);
+    }
+    boxes.push_back(b);
+  }
+  FLEETMAP_ASSIGN_OR_RETURN(auto map_keys, voxel_keys_in(*map_path, boxes, resolution_m));
+  FLEETMAP_ASSIGN_OR_RETURN(auto scene_keys, voxel_keys_in(*scene_path, boxes, resolution_m));
+  return std::optional<std::vector<Eigen::Vector3d>>(
+      changed_voxel_centres(std::move(map_keys), std::move(scene_keys), resolution_m));
+}
+
+// The ground-truth pose at t (linear in position, nearest orientation: a
+// tenth of a second at walking speed is centimetres, far below a tile).
+Eigen::Isometry3d truth_pose_at(const std::vector<PoseStamped>& truth, double t) {
+  auto it = std::lower_bound(truth.begin(), truth.end(), t,
+                             [](const PoseStamped& p, double s) { return p.stamp_s < s; });
+  if (it == truth.end()) it = std::prev(truth.end());
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = it->orientation.normalized().toRotationMatrix();
+  T.translation() = it->position_m;
+  if (it != truth.begin()) {
+    const PoseStamped& a = *std::prev(it);
+    const double span = it->stamp_s - a.stamp_s;
+    const double w = span > 0.0 ? std::clamp((t - a.stamp_s) / span, 0.0, 1.0) : 1.0;
+    T.translation() = a.position_m + w * (it->position_m - a.position_m);
+  }
+  return T;
+}
+
+// First sightings of each truth tile and of its damage in the recorded
+// scans (returns placed by the ground truth at the sweep's mid time). Only
+// scans taken near a tile that still lacks a sighting are decoded.
+Status record_scan_sightings(const dataset::DatasetReader& reader, const TileGrid& grid,
+                             const DetectionTruthSettings& settings, std::vector<TruthTile>& tiles) {
+  const auto& truth = reader.ground_truth();
+  const Eigen::Isometry3d T_base_lidar = reader.metadata().lidar_to_base.as_isometry();
+  const double reach = settings.sight_range_m + grid.tile_size_m() * 0.7072;
+  LidarScan scan;
+  std::string scratch;
+  std::vector<Eigen::Vector3d> returns;
+  const auto& scans = reader.scans();
+  for (std::size_t i = 0; i < scans.size(); ++i) {
+    const double t = scans.index()[i].stamp_s;
+    const Eigen::Isometry3d T_map_base = truth_pose_at(truth, t + 0.05);
+    const Eigen::Vector3d base = T_map_base.translation();
+    const bool wanted = std::any_of(tiles.begin(), tiles.end(), [&](const TruthTile& tile) {
+      if (tile.seen_tile_s && tile.seen_damage_s) return false;
+      const Eigen::Vector3d c = grid.origin(tile.key) + Eigen::Vector3d(0.5, 0.5, 0.0) * grid.tile_size_m();
+      return (c.head<2>() - base.head<2>()).norm() <= reach;
+    });
+    if (!wanted) continue;
+    FLEETMAP_RETURN_IF_ERROR(scans.read(i, &scan, &scratch));
+    const Eigen::Isometry3d T_map_lidar = T_map_base * T_base_lidar;
+    returns.clear();
+    for (const LidarPoint& p : scan.points) returns.push_back(T_map_lidar * Eigen::Vector3d(p.x_m, p.y_m, p.z_m));
+    record_sightings(tiles, grid, scan.stamp_s, T_map_lidar.translation(), returns, settings);
+  }
+  return Status::Ok();
 }
 
 // Ground truth thinned to `rate_hz` (first sightings resolve to 1/rate).
@@ -81,7 +188,13 @@ Status run_eval_detection(const EvalDetectionOptions& o) {
   FLEETMAP_ASSIGN_OR_RETURN(TileGrid grid, TileGrid::create(map.tile_size_m));
 
   const std::vector<PathSample> path = thin_path(reader.ground_truth(), o.path_rate_hz);
-  FLEETMAP_ASSIGN_OR_RETURN(std::vector<TruthTile> truth, classify_truth_tiles(regions, grid, path, o.truth));
+  std::optional<std::vector<Eigen::Vector3d>> changed;
+  if (!o.no_change_check) {
+    FLEETMAP_ASSIGN_OR_RETURN(changed, changed_cells(reader, regions, o.truth.change_resolution_m));
+  }
+  FLEETMAP_ASSIGN_OR_RETURN(std::vector<TruthTile> truth,
+                            classify_truth_tiles(regions, grid, path, o.truth, changed ? &*changed : nullptr));
+  if (!o.no_sightings) FLEETMAP_RETURN_IF_ERROR(record_scan_sightings(reader, grid, o.truth, truth));
 
   // Every report of the map, grouped by tile.
   std::map<TileKey, std::vector<MismatchReport>> by_tile;
@@ -120,6 +233,8 @@ Status run_eval_detection(const EvalDetectionOptions& o) {
     j["detected"] = t.detected;
     j["latency_s"] = opt(t.latency_s);
     j["latency_truth_s"] = opt(t.latency_truth_s);
+    j["latency_tile_s"] = opt(t.latency_tile_s);
+    j["latency_damage_s"] = opt(t.latency_damage_s);
     true_tiles.push_back(j);
   }
   nlohmann::json missed = nlohmann::json::array(), false_tiles = nlohmann::json::array();
@@ -149,6 +264,10 @@ Status run_eval_detection(const EvalDetectionOptions& o) {
       {"precision", opt(score.precision)},
       {"latency_median_s", opt(score.latency_median_s)},
       {"latency_max_s", opt(score.latency_max_s)},
+      {"latency", {{"reported", stats_json(score.latency_reported)},
+                   {"tile_seen", stats_json(score.latency_tile)},
+                   {"damage_seen", stats_json(score.latency_damage)}}},
+      {"change_check", changed.has_value()},
       {"true", true_tiles},
       {"missed", missed},
       {"false", false_tiles},
@@ -165,19 +284,27 @@ Status run_eval_detection(const EvalDetectionOptions& o) {
   text += line;
   std::snprintf(line, sizeof line, "precision %s (%zu false flags)\n", fmt(score.precision).c_str(), score.false_flags);
   text += line;
-  std::snprintf(line, sizeof line, "latency   median %s s, max %s s (first flag - first seen)\n",
-                fmt(score.latency_median_s, 2).c_str(), fmt(score.latency_max_s, 2).c_str());
-  text += line;
-  std::snprintf(line, sizeof line, "%-12s %-8s %9s %8s %10s %9s %9s  %s\n", "tile", "flagged", "overlap", "dist_m",
-                "seen_s", "lat_s", "lat_tr_s", "regions");
+  auto latency_line = [&](const char* what, const LatencyStats& l) {
+    std::snprintf(line, sizeof line, "latency   median %s s, p90 %s s, max %s s (first flag - %s, %zu tiles)\n",
+                  fmt(l.median_s, 2).c_str(), fmt(l.p90_s, 2).c_str(), fmt(l.max_s, 2).c_str(), what, l.count);
+    text += line;
+  };
+  latency_line("tile first seen in the scans", score.latency_tile);
+  latency_line("damage first seen in the scans", score.latency_damage);
+  latency_line("detector's first_seen_s", score.latency_reported);
+  if (!changed) text += "(no change check: the dataset lacks prior_map.pcd or truth/current_scene.pcd)\n";
+  std::snprintf(line, sizeof line, "%-10s %-7s %8s %7s %6s %8s %8s %7s %7s %7s  %s\n", "tile", "flagged", "overlap",
+                "changed", "dist_m", "tile_s", "dmg_s", "lat_t", "lat_d", "lat_r", "regions");
   text += line;
   for (const TrueTileOutcome& t : score.true_outcomes) {
     std::string regions_text;
     for (const std::string& r : t.truth.regions) regions_text += (regions_text.empty() ? "" : "; ") + r;
-    std::snprintf(line, sizeof line, "%-12s %-8s %7.1fm2 %8.1f %10s %9s %9s  %s\n", key_text(t.truth.key).c_str(),
-                  t.detected ? "yes" : "MISSED", t.truth.overlap_m2, t.truth.min_distance_m,
-                  fmt(t.truth.first_seen_s, 2).c_str(), fmt(t.latency_s, 2).c_str(),
-                  fmt(t.latency_truth_s, 2).c_str(), regions_text.c_str());
+    const std::string changed_text = t.truth.changed_voxels ? std::to_string(*t.truth.changed_voxels) : "n/a";
+    std::snprintf(line, sizeof line, "%-10s %-7s %6.1fm2 %7s %6.1f %8s %8s %7s %7s %7s  %s\n",
+                  key_text(t.truth.key).c_str(), t.detected ? "yes" : "MISSED", t.truth.overlap_m2,
+                  changed_text.c_str(), t.truth.min_distance_m, fmt(t.truth.seen_tile_s, 1).c_str(),
+                  fmt(t.truth.seen_damage_s, 1).c_str(), fmt(t.latency_tile_s, 1).c_str(),
+                  fmt(t.latency_damage_s, 1).c_str(), fmt(t.latency_s, 1).c_str(), regions_text.c_str());
     text += line;
   }
   std::string false_text, border_text;
@@ -186,12 +313,13 @@ Status run_eval_detection(const EvalDetectionOptions& o) {
     const bool f = std::any_of(score.borderline_flagged.begin(), score.borderline_flagged.end(),
                                [&](const TruthTile& b) { return b.key == t.key; });
     char b[96];
-    std::snprintf(b, sizeof b, " %s(%s,%.0fm2%s)", key_text(t.key).c_str(), to_string(t.truth), t.overlap_m2,
-                  f ? ",flagged" : "");
+    const std::string changes = t.changed_voxels ? "," + std::to_string(*t.changed_voxels) + "vox" : "";
+    std::snprintf(b, sizeof b, " %s(%s,%.0fm2%s%s)", key_text(t.key).c_str(), to_string(t.truth), t.overlap_m2,
+                  changes.c_str(), f ? ",flagged" : "");
     border_text += b;
   }
   text += "false flags:" + (false_text.empty() ? std::string(" none") : false_text) + "\n";
-  text += "borderline/unseen (not scored):" + (border_text.empty() ? std::string(" none") : border_text) + "\n";
+  text += "borderline/unseen/unchanged (not scored):" + (border_text.empty() ? std::string(" none") : border_text) + "\n";
 
   if (o.json) {
     std::printf("%s\n", report.dump(2).c_str());
@@ -231,6 +359,12 @@ void add_eval_detection_command(CLI::App& app, CommandContext& ctx) {
       ->capture_default_str();
   cmd->add_option("--path-rate", o->path_rate_hz, "Ground-truth samples per second used for sightings")
       ->capture_default_str();
+  cmd->add_option("--min-changed-voxels", o->truth.min_changed_voxels,
+                  "Voxels where map and world differ that make an overlapping tile broken")
+      ->capture_default_str();
+  cmd->add_flag("--no-change-check", o->no_change_check,
+                "Judge truth by overlap area alone (do not compare prior_map.pcd with truth/current_scene.pcd)");
+  cmd->add_flag("--no-sightings", o->no_sightings, "Do not read the scans for first sightings (faster)");
   cmd->add_flag("--json", o->json, "Print JSON");
   cmd->add_option("--out", o->out, "Write detection.json and detection.md into this directory");
   cmd->callback([o, &ctx] {

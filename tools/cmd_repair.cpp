@@ -1,9 +1,18 @@
 // fleetmap repair: rebuilds flagged tiles from a recording and commits them
 // as gated, versioned changes (issue 6, "Repair").
 //
-//   fleetmap repair --dataset DIR --db MAP.db --trajectory TRAJ.csv
+//   fleetmap repair --dataset DIR (--db MAP.db | --server URL [--token T]) --trajectory TRAJ.csv
 //                   [--tiles IX,IY;IX,IY | --flagged] [--no-publish] [--dry-run]
 //                   [--author NAME] [--evaluate-against DIR/truth/current_scene.pcd] [--json]
+//
+// --db works on the store itself; --server on a map server over HTTP
+// (api/remote_repair_map.hpp), so the repair engine can run on another
+// machine: flags, heads and the valid map around the broken tiles come from
+// the server, the versions go to it under the token's name (operator role),
+// and the rest of the fleet picks a published repair up through /changes.
+// Either way the run ends with what was committed and what was not: a
+// server that stops answering stops the run, and the tiles committed before
+// stay committed (repair/repair_commit.hpp).
 //
 // For every stretch of the drive that saw the tiles (repair/repair_scan_selection.hpp)
 // it runs LOAM anchored on the valid map, fuses the sweeps with free-space
@@ -27,6 +36,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <iostream>
 #include <map>
 #include <memory>
@@ -36,6 +46,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "api/remote_repair_map.hpp"
 #include "localizer/trajectory_evaluation.hpp"
 #include "localizer/trajectory_io.hpp"
 #include "mapserver/pcd_stream_reader.hpp"
@@ -57,6 +68,8 @@ namespace {
 struct RepairOptions {
   std::string dataset;
   std::string db;
+  std::string server;  // http://HOST:PORT instead of --db
+  std::string token;   // bearer secret for --server; default $FLEETMAP_TOKEN
   std::string map = "default";
   std::string trajectory;
   std::string tiles;  // "ix,iy;ix,iy"
@@ -126,14 +139,52 @@ nlohmann::json validation_json(const HeldOutFigures& h, const TileValidation& v,
           {"gate", {{"publish", g.publish}, {"reasons", g.reasons}}}};
 }
 
-Status run_repair(const RepairOptions& o) {
-  if (o.tiles.empty() == !o.flagged) return InvalidArgument("give --tiles IX,IY;... or --flagged (one of them)");
-  FLEETMAP_ASSIGN_OR_RETURN(auto reader, dataset::DatasetReader::open(o.dataset));
-  const dataset::DatasetMetadata& meta = reader.metadata();
+// The map a repair works on: the store itself (--db) or a map server (--server).
+struct OpenedRepairMap {
+  std::unique_ptr<RepairMap> map;
+  api::RemoteRepairMap* remote = nullptr;  // == map when it came from --server
+};
+
+Result<OpenedRepairMap> open_repair_map(const RepairOptions& o) {
+  if (o.db.empty() == o.server.empty()) return InvalidArgument("give --db MAP.db or --server URL (one of them)");
+  OpenedRepairMap out;
+  if (!o.server.empty()) {
+    api::RemoteRepairMapSettings settings;
+    settings.server_url = o.server;
+    settings.map_name = o.map;
+    settings.token = o.token;
+    if (settings.token.empty()) {
+      if (const char* env = std::getenv("FLEETMAP_TOKEN")) settings.token = env;
+    }
+    FLEETMAP_ASSIGN_OR_RETURN(auto remote, api::RemoteRepairMap::connect(std::move(settings)));
+    out.remote = remote.get();
+    out.map = std::move(remote);
+    return out;
+  }
   FLEETMAP_ASSIGN_OR_RETURN(auto opened, open_store_uri(o.db, /*create=*/false));
   std::shared_ptr<TileStore> store = std::move(opened);
-  FLEETMAP_ASSIGN_OR_RETURN(auto source, StoreTileSource::open(store, o.map));
-  const MapInfo map = source->map();
+  FLEETMAP_ASSIGN_OR_RETURN(out.map, StoreRepairMap::open(std::move(store), o.map, o.db));
+  return out;
+}
+
+std::string key_list(const std::vector<TileKey>& keys) {
+  std::string out;
+  for (const TileKey& k : keys) out += (out.empty() ? "" : ";") + key_string(k);
+  return out.empty() ? "none" : out;
+}
+
+Status run_repair(const RepairOptions& o) {
+  if (o.tiles.empty() == !o.flagged) return InvalidArgument("give --tiles IX,IY;... or --flagged (one of them)");
+  FLEETMAP_ASSIGN_OR_RETURN(OpenedRepairMap opened, open_repair_map(o));
+  RepairMap& target = *opened.map;
+  // Rights first: a token that may not commit fails now, not after the rebuild.
+  if (!o.dry_run) FLEETMAP_RETURN_IF_ERROR(target.check_can_commit());
+  // On a server the versions are the token's: that is the author it records.
+  const std::string author = opened.remote ? opened.remote->token_name() : o.author;
+  FLEETMAP_ASSIGN_OR_RETURN(auto reader, dataset::DatasetReader::open(o.dataset));
+  const dataset::DatasetMetadata& meta = reader.metadata();
+  TileSource& source = target.tiles();
+  const MapInfo map = target.info();
   FLEETMAP_ASSIGN_OR_RETURN(TileGrid grid, TileGrid::create(map.tile_size_m));
   FLEETMAP_ASSIGN_OR_RETURN(Trajectory trajectory, read_trajectory(o.trajectory));
   if (trajectory.poses.empty()) return InvalidArgument(o.trajectory + " has no poses");
@@ -141,11 +192,11 @@ Status run_repair(const RepairOptions& o) {
   // What to repair, and what is not valid map (never an anchor or a neighbour).
   std::vector<TileKey> requested;
   std::set<TileKey> excluded;
-  FLEETMAP_ASSIGN_OR_RETURN(auto flagged, store->list_validity(map.id, /*flagged_only=*/true));
+  FLEETMAP_ASSIGN_OR_RETURN(auto flagged, target.flagged());
   for (const TileValidity& v : flagged) excluded.insert(v.key);
   if (o.flagged) {
     for (const TileValidity& v : flagged) requested.push_back(v.key);
-    if (requested.empty()) return FailedPrecondition("map '" + map.name + "' has no flagged tile");
+    if (requested.empty()) return FailedPrecondition(target.describe() + " has no flagged tile");
   } else {
     FLEETMAP_ASSIGN_OR_RETURN(requested, parse_tile_list(o.tiles));
   }
@@ -177,10 +228,22 @@ Status run_repair(const RepairOptions& o) {
   apply_lidar_description(lidar_description_from_metadata(meta), rebuild_settings.loam);
   RepairValidationSettings validation_settings;
   RepairGateSettings gate_settings;
-  nlohmann::json report = {{"map", map.name}, {"stretches", nlohmann::json::array()}};
+  nlohmann::json report = {{"map", map.name}, {"target", target.describe()}, {"stretches", nlohmann::json::array()}};
   std::set<TileKey> done;
   std::size_t published = 0, proposed = 0;
+  nlohmann::json committed_list = nlohmann::json::array();
+  std::vector<TileKey> committed, not_committed;
+  std::set<TileKey> settled;  // committed, failed, or rebuilt empty (nothing to commit)
+  Status first_failure;  // the first commit (or read of the map) that failed
+  bool stopped = false;  // a failure that later commits would repeat (server gone, no right)
+  // Stops the run on a failure of the map itself: what was committed stays
+  // committed and is reported below, the rest is listed as not attempted.
+  const auto stop = [&](const Status& why) {
+    if (first_failure.ok()) first_failure = why;
+    stopped = true;
+  };
   for (const RepairStretch& stretch : stretches) {
+    if (stopped) break;
     std::vector<TileKey> tiles;
     for (const TileKey& k : stretch.tiles_seen) {
       if (!done.count(k)) tiles.push_back(k);
@@ -189,16 +252,15 @@ Status run_repair(const RepairOptions& o) {
     // The heads being replaced, read before the rebuild (optimistic concurrency).
     std::map<TileKey, std::optional<std::int64_t>> heads;
     for (const TileKey& k : tiles) {
-      auto h = store->head(map.id, k);
-      if (h.ok()) {
-        heads[k] = h->version;
-      } else if (h.status().code() == StatusCode::kNotFound) {
-        heads[k] = std::nullopt;
-      } else {
-        return h.status();
+      auto h = target.head(k);
+      if (!h.ok()) {
+        stop(h.status());
+        break;
       }
+      heads[k] = *h ? std::optional<std::int64_t>((*h)->version) : std::nullopt;
     }
-    auto rebuilt = rebuild_tiles(sweeps, trajectory.poses, *source, grid, stretch, tiles, excluded, rebuild_settings);
+    if (stopped) break;
+    auto rebuilt = rebuild_tiles(sweeps, trajectory.poses, source, grid, stretch, tiles, excluded, rebuild_settings);
     nlohmann::json sj = {{"first_scan", stretch.first_scan},
                          {"last_scan", stretch.last_scan},
                          {"t_begin_s", sweeps.stamps_s[stretch.first_scan]},
@@ -207,6 +269,11 @@ Status run_repair(const RepairOptions& o) {
     if (!rebuilt.ok()) {
       sj["error"] = rebuilt.status().to_string();
       report["stretches"].push_back(sj);
+      // A map that stopped answering is not this stretch's problem: stop.
+      if (const Status reads = target.verify_reads_current(); !reads.ok()) {
+        stop(reads);
+        break;
+      }
       if (!o.json) std::fprintf(stderr, "fleetmap repair: stretch skipped: %s\n", rebuilt.status().to_string().c_str());
       continue;
     }
@@ -232,9 +299,23 @@ Status run_repair(const RepairOptions& o) {
                      {"max_localizer_offset_m", st.max_localizer_offset_m},
                      {"ms", {{"loam", st.loam_ms}, {"anchors", st.anchor_ms}, {"graph", st.graph_ms},
                              {"fusion", st.fusion_ms}}}};
-    FLEETMAP_ASSIGN_OR_RETURN(RepairValidation validation,
-                              validate_repair(rebuilt->clouds, rebuilt->heldout, *source, grid, excluded,
-                                              validation_settings));
+    // The rebuild's anchors and the validation read the map as it is now
+    // (the server's current heads), or the run stops here.
+    if (const Status reads = target.verify_reads_current(); !reads.ok()) {
+      stop(reads);
+      break;
+    }
+    auto validated = validate_repair(rebuilt->clouds, rebuilt->heldout, source, grid, excluded, validation_settings);
+    if (!validated.ok()) {
+      const Status reads = target.verify_reads_current();
+      stop(reads.ok() ? validated.status() : reads);
+      break;
+    }
+    if (const Status reads = target.verify_reads_current(); !reads.ok()) {
+      stop(reads);
+      break;
+    }
+    const RepairValidation& validation = *validated;
     for (const TileKey& k : tiles) {
       done.insert(k);
       const TileCloud& cloud = rebuilt->clouds.at(k);
@@ -257,30 +338,79 @@ Status run_repair(const RepairOptions& o) {
           tj["truth"] = {{"error", acc.status().to_string()}};
         }
       }
-      if (!o.dry_run && !cloud.points.empty()) {
-        nlohmann::json evidence = tj;
-        evidence["rebuild"] = sj["rebuild"];
-        evidence["trajectory"] = o.trajectory;
-        evidence["dataset"] = o.dataset;
+      if (cloud.points.empty()) settled.insert(k);
+      if (!o.dry_run && !cloud.points.empty() && !stopped) {
+        settled.insert(k);
+        // The evidence attached to the version: the tile's validation figures,
+        // how it was rebuilt, and from what.
+        const auto evidence_of = [&](nlohmann::json figures) {
+          if (tj.contains("truth")) figures["truth"] = tj["truth"];
+          figures["key"] = tj["key"];
+          figures["rebuild"] = sj["rebuild"];
+          figures["trajectory"] = o.trajectory;
+          figures["dataset"] = o.dataset;
+          return figures;
+        };
         RepairCommitRequest req;
         req.key = k;
         req.cloud = cloud;
         req.based_on_version = heads[k];
-        req.author = o.author;
+        req.author = author;
         req.message = std::string("repair from ") + o.dataset + (gate.publish ? " (gate passed)" : " (gate failed)");
-        req.evidence_json = evidence.dump();
+        req.evidence_json = evidence_of(tj).dump();
         req.publish = gate.publish && !o.no_publish;
         req.max_retries = o.max_retries;
         req.codec.quantization_m = map.quantization_m;
-        FLEETMAP_ASSIGN_OR_RETURN(RepairCommitOutcome c, commit_repair(*store, map.id, req));
-        tj["commit"] = {{"version", c.proposed.version},
-                        {"replaced_version", c.replaced_version ? nlohmann::json(*c.replaced_version) : nlohmann::json()},
-                        {"conflict_retries", c.conflict_retries},
-                        {"state", c.published ? "published" : "proposed"},
-                        {"revision", c.published && c.published->revision ? nlohmann::json(*c.published->revision)
-                                                                          : nlohmann::json()},
-                        {"publish_error", c.publish_error}};
-        (c.published ? published : proposed) += 1;
+        // The head moved under the commit: the seams and the held-out fit are
+        // measured again on the map as it now is before the retry.
+        req.revalidate = [&](const std::optional<TileVersionInfo>& new_head) -> Result<RepairRevalidation> {
+          FLEETMAP_ASSIGN_OR_RETURN(RepairValidation again,
+                                    validate_repair(rebuilt->clouds, rebuilt->heldout, source, grid, excluded,
+                                                    validation_settings));
+          FLEETMAP_RETURN_IF_ERROR(target.verify_reads_current());
+          const TileValidation& tv2 = again.tiles.at(k);
+          const GateDecision g2 = judge_repair(again.heldout, tv2, gate_settings);
+          nlohmann::json figures = validation_json(again.heldout, tv2, g2);
+          if (new_head) {
+            figures["conflict_head"] = {{"version", new_head->version},
+                                        {"author", new_head->author},
+                                        {"source", to_string(new_head->source)}};
+          }
+          tj["revalidated_gate"] = figures["gate"];
+          return RepairRevalidation{evidence_of(figures).dump(), g2.publish && !o.no_publish};
+        };
+        auto c = commit_repair(target, req);
+        if (c.ok()) {
+          tj["commit"] = {{"version", c->proposed.version},
+                          {"replaced_version", c->replaced_version ? nlohmann::json(*c->replaced_version)
+                                                                   : nlohmann::json()},
+                          {"conflict_retries", c->conflict_retries},
+                          {"revalidated", c->revalidated},
+                          {"author", c->proposed.author},
+                          {"state", c->published ? "published" : "proposed"},
+                          {"revision", c->published && c->published->revision
+                                           ? nlohmann::json(*c->published->revision)
+                                           : nlohmann::json()},
+                          {"publish_error", c->publish_error}};
+          (c->published ? published : proposed) += 1;
+          committed.push_back(k);
+          committed_list.push_back({{"key", {k.ix, k.iy}},
+                                    {"version", c->proposed.version},
+                                    {"state", c->published ? "published" : "proposed"}});
+        } else {
+          tj["commit"] = {{"error", c.status().to_string()}};
+          not_committed.push_back(k);
+          // A conflict that outlived the retries, or a tile the server found
+          // invalid or too large, concern that tile; anything else (no answer, no right,
+          // a server error) would fail every later commit the same way.
+          const StatusCode code = c.status().code();
+          if (code == StatusCode::kAborted || code == StatusCode::kInvalidArgument ||
+              code == StatusCode::kResourceExhausted) {
+            if (first_failure.ok()) first_failure = c.status();
+          } else {
+            stop(c.status());
+          }
+        }
       }
       sj["tiles"].push_back(tj);
       if (!o.json) {
@@ -297,9 +427,15 @@ Status run_repair(const RepairOptions& o) {
                       t["mean_offset_m"][2].get<double>(), t["completeness"].get<double>());
         }
         std::printf("  -> %s", gate.publish ? "gate passed" : "gate failed");
-        if (tj.contains("commit")) {
+        if (tj.contains("commit") && tj["commit"].contains("version")) {
           std::printf(", v%lld %s", static_cast<long long>(tj["commit"]["version"].get<std::int64_t>()),
                       tj["commit"]["state"].get<std::string>().c_str());
+          if (tj["commit"]["conflict_retries"].get<int>() > 0) {
+            std::printf(" (retried on v%lld after a conflict, re-validated)",
+                        static_cast<long long>(tj["commit"]["replaced_version"].get<std::int64_t>()));
+          }
+        } else if (tj.contains("commit")) {
+          std::printf(", NOT committed: %s", tj["commit"]["error"].get<std::string>().c_str());
         }
         std::printf("\n");
         for (const std::string& r : gate.reasons) std::printf("    reason: %s\n", r.c_str());
@@ -320,13 +456,33 @@ Status run_repair(const RepairOptions& o) {
       std::printf("  poses: %s (%s)\n", st.pose_source.c_str(), st.pose_source_note.c_str());
     }
   }
+  // Requested tiles the run did not get to commit after it stopped.
+  std::vector<TileKey> not_attempted;
+  if (stopped) {
+    for (const TileKey& k : requested) {
+      if (!settled.count(k)) not_attempted.push_back(k);
+    }
+  }
   report["published"] = published;
   report["proposed"] = proposed;
+  report["committed"] = committed_list;
+  report["not_committed"] = key_list(not_committed);
+  report["not_attempted"] = key_list(not_attempted);
+  // Which tiles are in the map now and which are not, in one line.
+  std::string outcome = "committed: " + key_list(committed);
+  if (!not_committed.empty()) outcome += "; NOT committed: " + key_list(not_committed);
+  if (stopped) outcome += "; not attempted: " + key_list(not_attempted);
+  if (!first_failure.ok()) report["error"] = first_failure.to_string();
   if (o.json) {
     std::cout << report.dump(2) << "\n";
   } else {
     std::printf("%zu tiles published, %zu left proposed for an operator%s\n", published, proposed,
                 o.dry_run ? " (dry run: nothing committed)" : "");
+    if (!first_failure.ok()) std::printf("%s\n", outcome.c_str());
+  }
+  if (!first_failure.ok()) {
+    return Status(first_failure.code(), std::string(stopped ? "the run stopped: " : "") + first_failure.message() +
+                                            " [" + outcome + "]");
   }
   return Status::Ok();
 }
@@ -504,7 +660,14 @@ void add_repair_command(CLI::App& app, CommandContext& ctx) {
   auto o = std::make_shared<RepairOptions>();
   CLI::App* cmd = app.add_subcommand("repair", "Rebuild flagged tiles from a recording and commit them (gated)");
   cmd->add_option("--dataset", o->dataset, "Dataset directory with the sweeps")->required();
-  cmd->add_option("--db", o->db, "Map database")->required();
+  CLI::Option* db = cmd->add_option("--db", o->db, "Map database (the store itself), or give --server");
+  CLI::Option* server =
+      cmd->add_option("--server", o->server,
+                      "Map server URL (http://HOST:PORT): read flags, heads and tiles from it and commit through "
+                      "it (needs an operator token)")
+          ->excludes(db);
+  cmd->add_option("--token", o->token, "Bearer token for --server, operator role (default: $FLEETMAP_TOKEN)")
+      ->needs(server);
   cmd->add_option("--map", o->map, "Map name")->capture_default_str();
   cmd->add_option("--trajectory", o->trajectory, "The localizer's trajectory of the same run (fleetmap CSV)")
       ->required();
@@ -512,7 +675,8 @@ void add_repair_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_flag("--flagged", o->flagged, "Rebuild every tile the validity model flagged");
   cmd->add_flag("--no-publish", o->no_publish, "Commit as proposed only, even when the gate passes");
   cmd->add_flag("--dry-run", o->dry_run, "Rebuild and validate, commit nothing");
-  cmd->add_option("--author", o->author, "Author recorded in the versions (the operator or robot token name)")
+  cmd->add_option("--author", o->author,
+                  "Author recorded in the versions with --db (with --server the server records the token's name)")
       ->capture_default_str();
   cmd->add_option("--retries", o->max_retries, "Retries on the new head when a commit conflicts")
       ->check(CLI::NonNegativeNumber);

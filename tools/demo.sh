@@ -9,7 +9,9 @@
 #   5. the repair loop, as the fleet runs it: robot 1 localizes with mismatch
 #      detection and reports to the server, which fuses them into tile
 #      validity and flags tiles; the flagged tiles are rebuilt from robot 1's
-#      recording and committed through the gate; a second pass (another
+#      recording and committed through the gate, over HTTP with the
+#      operator's token (the repair engine need not run next to the map
+#      store); a second pass (another
 #      robot run over the same world) localizes against the server and gets
 #      the repaired versions through its tile client
 #   6. score both passes against the ground truth and print a summary
@@ -189,11 +191,21 @@ step "flags against the simulator's truth: which tiles were really broken" \
 flagged=$("$fleetmap" tiles validity --db "$work/sim.db" --map sim --flagged --json |
   "$python" -c 'import json,sys; print(len(json.load(sys.stdin)["tiles"]))')
 if ((flagged > 0)); then
-  # fleetmap repair works on the store itself (it has no --server mode yet):
-  # the operator runs it next to the server, under the operator's name.
-  step_to "$work/repair.json" "repair the $flagged flagged tiles from robot 1's recording: LOAM anchored on NDT, OctoMap fusion, held-out validation, gated commit" \
-    "$fleetmap" repair --flagged --dataset "$dataset" --db "$work/sim.db" --map sim --trajectory "$work/pass1.csv" \
-    --author operator-ana --evaluate-against "$dataset/truth/current_scene.pcd" --json
+  # The repair engine talks to the server like any other client: flags,
+  # heads and the valid map around the broken tiles come from it, and the
+  # versions go to it under the token's name. Committing needs the operator
+  # role: a robot's token is refused before any work is done.
+  printf '\n== a robot token may not commit repairs: refused before the rebuild starts\n$ %s\n' \
+    "$(masked "$fleetmap" repair --flagged --dataset "$dataset" --server "$server_url" --token "$robot1_token" --map sim --trajectory "$work/pass1.csv")"
+  if "$fleetmap" repair --flagged --dataset "$dataset" --server "$server_url" --token "$robot1_token" --map sim \
+    --trajectory "$work/pass1.csv" 2>"$work/repair_refused.txt"; then
+    echo "demo: a robot token was allowed to commit a repair" >&2
+    exit 1
+  fi
+  cat "$work/repair_refused.txt"
+  step_to "$work/repair.json" "repair the $flagged flagged tiles from robot 1's recording through the server: LOAM anchored on NDT, OctoMap fusion, held-out validation, gated commit" \
+    "$fleetmap" repair --flagged --dataset "$dataset" --server "$server_url" --token "$operator_token" --map sim \
+    --trajectory "$work/pass1.csv" --evaluate-against "$dataset/truth/current_scene.pcd" --json
   "$python" - "$work/repair.json" <<'PY'
 import json, sys
 r = json.load(open(sys.argv[1]))
@@ -208,14 +220,14 @@ for s in r["stretches"]:
         k = t["key"]
         truth = t.get("truth", {})
         acc = f"  truth mean {truth['mean_m']:.3f} m" if "mean_m" in truth else ""
-        state = t.get("commit", {}).get("state", "not committed")
-        version = t.get("commit", {}).get("version")
+        c = t.get("commit", {})
+        committed = f"v{c['version']} {c['state']} by {c['author']}" if "version" in c else f"not committed: {c.get('error', '')}"
         print(f"  tile {k[0]},{k[1]}: {t['points']} points, held-out {t['heldout']['converged']}/{t['heldout']['sweeps']} converged, "
               f"seam step {t['seam_step_m']:.3f} m{acc} -> gate {'passed' if t['gate']['publish'] else 'failed'}, "
-              f"v{version} {state}")
+              f"{committed}")
         for reason in t["gate"]["reasons"]:
             print(f"      {reason}")
-print(f"  {r['published']} published, {r['proposed']} left proposed for an operator")
+print(f"  {r['published']} published, {r['proposed']} left proposed for an operator ({r['target']})")
 PY
 else
   printf '\n== no tile was flagged: nothing to repair (see the detection figures above)\n'
@@ -288,7 +300,9 @@ def load(name):
 d = load("detection/detection.json")
 if d:
     fmt = lambda v: "n/a" if v is None else f"{v:.2f}"
-    keys = lambda ts: " ".join(f"{t['key'][0]},{t['key'][1]}" for t in ts) or "-"
+    # "true" lists tiles with their figures, "missed" and "false" bare keys.
+    key = lambda t: t["key"] if isinstance(t, dict) else t
+    keys = lambda ts: " ".join(f"{key(t)[0]},{key(t)[1]}" for t in ts) or "-"
     print(f"detection  {d['detected']} of {d['true_tiles']} truly broken tiles flagged (recall {fmt(d['recall'])}), "
           f"{d['false_flags']} false flags (precision {fmt(d['precision'])}), latency median {fmt(d['latency_median_s'])} s")
     print(f"           broken: {keys(d['true'])}; missed: {keys(d['missed'])}; false: {keys(d['false'])}")

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <variant>
@@ -50,9 +51,43 @@ LoamLocalizerSettings loam_settings_from_metadata(const dataset::DatasetMetadata
   if (auto imu = meta.noise.find("imu"); imu != meta.noise.end()) {
     if (auto it = imu->second.find("gravity_mps2"); it != imu->second.end() && it->second > 0.0) {
       s.gravity_mps2 = it->second;
+      s.odometry.gravity.gravity_mps2 = it->second;
     }
   }
   return s;
+}
+
+// Roll, pitch, yaw (Z-Y-X) in degrees.
+Eigen::Vector3d rpy_deg(const Eigen::Matrix3d& R) {
+  constexpr double kDeg = 180.0 / 3.14159265358979323846;
+  const double pitch = std::asin(std::clamp(-R(2, 0), -1.0, 1.0));
+  return Eigen::Vector3d(std::atan2(R(2, 1), R(2, 2)), pitch, std::atan2(R(1, 0), R(0, 0))) * kDeg;
+}
+
+void write_sweep_log_header(std::ofstream& log) {
+  log << "stamp_s,x_m,y_m,z_m,roll_deg,pitch_deg,yaw_deg,sharp,less_sharp,flat,less_flat,s2s_correspondences,"
+         "s2s_iterations,s2m_correspondences,s2m_iterations,s2m_ground,ground_mean_residual_m,s2m_planes,s2m_lines,min_eigenvalue,weak_x,weak_y,weak_z,weak_rx,weak_ry,weak_rz,"
+         "degenerate_directions,imu_used,"
+         "gravity_applied,gravity_err_x_deg,gravity_err_y_deg,features_ms,s2s_ms,s2m_ms,total_ms\n";
+}
+
+void write_sweep_log_row(std::ofstream& log, const LoamResult& r) {
+  const Eigen::Vector3d p = r.T_odom_lidar.translation();
+  const Eigen::Vector3d a = rpy_deg(r.T_odom_lidar.linear());
+  char line[512];
+  std::snprintf(line, sizeof(line),
+                "%.3f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%zu,%zu,%zu,%zu,%d,%d,%d,%d,%d,%.4f,%d,%d,%.5f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%d,%d,%d,%.4f,%.4f,%.2f,%.2f,%.2f,%.2f\n",
+                r.stamp_s, p.x(), p.y(), p.z(), a.x(), a.y(), a.z(), r.sharp, r.less_sharp, r.flat, r.less_flat,
+                r.scan_to_scan_correspondences, r.scan_to_scan_iterations, r.scan_to_map_correspondences,
+                r.scan_to_map_iterations, r.scan_to_map_ground,
+                r.ground_mean_residual_m, r.scan_to_map_planes, r.scan_to_map_lines,
+                r.min_eigenvalue, r.weakest_direction(0), r.weakest_direction(1),
+                r.weakest_direction(2), r.weakest_direction(3), r.weakest_direction(4), r.weakest_direction(5),
+                r.degenerate_directions, r.imu_used ? 1 : 0,
+                r.gravity_applied ? 1 : 0, -r.gravity_tilt_rad.x() * 180.0 / 3.14159265358979323846,
+                -r.gravity_tilt_rad.y() * 180.0 / 3.14159265358979323846,
+                r.features_ms, r.scan_to_scan_ms, r.scan_to_map_ms, r.total_ms);
+  log << line;
 }
 
 }  // namespace
@@ -80,6 +115,14 @@ Status run_loam_replay(const dataset::DatasetReader& reader, const MapFrame& fra
   std::ofstream out(o.out, std::ios::binary);
   if (!out) return InvalidArgument("cannot write " + o.out);
   write_trajectory_header(out, o.format, "loam");
+  const std::string& sweep_log_path = o.sweep_log;
+  std::ofstream sweep_log;
+  if (!sweep_log_path.empty()) {
+    sweep_log.open(sweep_log_path, std::ios::binary);
+    if (!sweep_log) return InvalidArgument("cannot write the sweep log " + sweep_log_path);
+    write_sweep_log_header(sweep_log);
+  }
+  double last_logged_stamp_s = -1.0;
 
   dataset::StreamOptions stream_options;
   stream_options.wheel = false;  // LOAM does not use the wheels
@@ -95,6 +138,11 @@ Status run_loam_replay(const dataset::DatasetReader& reader, const MapFrame& fra
   FLEETMAP_ASSIGN_OR_RETURN(const ReplayCounts counts,
                             replay_stream(*stream, window, *localizer, [&](const PoseEstimate& e) {
                               write_trajectory_row(out, o.format, e);
+                              const LoamResult& r = localizer->last_odometry_result();
+                              if (sweep_log.is_open() && r.stamp_s > last_logged_stamp_s) {
+                                write_sweep_log_row(sweep_log, r);
+                                last_logged_stamp_s = r.stamp_s;
+                              }
                               processing_ms.push_back(1e3 * e.processing_s);
                             }));
   out.flush();

@@ -18,3 +18,15 @@ fleetmap_add_test(api_localize_replay_tests
   SOURCES localize_replay_test.cpp
   LIBS fleetmap::api fleetmap::localizer fleetmap::sim fleetmap::dataset fleetmap::mapserver fleetmap::storage
        PkgConfig::HTTPLIB)
+
+# The repair engine's commit path through a real server (fleetmap repair --server).
+fleetmap_add_test(api_remote_repair_tests
+  SOURCES remote_repair_map_test.cpp
+  LIBS fleetmap::api_repair fleetmap::storage PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
+
+# `fleetmap repair --server` as an operator runs it: the real binary on a
+# short simulated run against a server in the test process.
+fleetmap_add_test(api_repair_server_cli_tests
+  SOURCES repair_server_cli_test.cpp
+  LIBS fleetmap::api fleetmap::sim fleetmap::storage PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
+add_dependencies(api_repair_server_cli_tests fleetmap)

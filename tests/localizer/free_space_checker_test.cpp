@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <optional>
 #include <set>
 #include <tuple>
 
@@ -52,6 +53,9 @@ TEST(FreeSpaceChecker, RefusesBadSettings) {
   EXPECT_EQ(FreeSpaceChecker::create(s, kTile).status().code(), StatusCode::kInvalidArgument);
   s = FreeSpaceSettings{};
   s.max_rays = 0;
+  EXPECT_EQ(FreeSpaceChecker::create(s, kTile).status().code(), StatusCode::kInvalidArgument);
+  s = FreeSpaceSettings{};
+  s.edge_centroid_ratio = 1.5;
   EXPECT_EQ(FreeSpaceChecker::create(s, kTile).status().code(), StatusCode::kInvalidArgument);
   s = FreeSpaceSettings{};
   s.stop_margin_m = -1.0;
@@ -123,8 +127,9 @@ TEST(FreeSpaceChecker, MatchesABruteForceRayMarch) {
   // Reference: march each ray in 1 cm steps through a voxel -> points map
   // built from the map points; a voxel is violated when one of its points
   // lies within point_clearance_m of the ray before its stop point, at a
-  // clear angle to the voxel's plane when its points are planar, and no
-  // hit of the scan lies in its 3x3x3 block. DDA (OctoMap) and marching
+  // clear angle to the voxel's plane when its points are planar, no hit of
+  // the scan lies in its 3x3x3 block, and the map points around the ray's
+  // closest approach do not all lie to one side of it (a rim). DDA (OctoMap) and marching
   // agree up to rays that clip a voxel corner.
   auto map_world = testing::two_tile_world();
   map_world.push_back({{30.0, 4.0, 0.0}, {30.3, 16.0, 3.5}});
@@ -182,11 +187,31 @@ TEST(FreeSpaceChecker, MatchesABruteForceRayMarch) {
       if (it == voxels.end() || supported(v)) continue;
       const auto n = normals.find(v);
       if (n != normals.end() && std::abs(n->second.dot(u)) < s.min_incidence_cos) continue;
+      double best = s.point_clearance_m;
+      std::optional<double> best_along;
       for (const auto& p : it->second) {
         const Eigen::Vector3d w = p - T.translation();
         const double along = w.dot(u);
-        if (along > 0.0 && along <= length - margin && (w - u * along).norm() <= s.point_clearance_m) violated = true;
+        const double off = (w - u * along).norm();
+        if (along > 0.0 && along <= length - margin && off <= best) {
+          best = off;
+          best_along = along;
+        }
       }
+      if (!best_along) continue;
+      // Rim: every map point within edge_radius_m of the ray's closest point, by brute force.
+      const Eigen::Vector3d closest = T.translation() + u * *best_along;
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      std::size_t around = 0;
+      for (const auto& p : points) {
+        const Eigen::Vector3d q = p - closest;
+        if (q.norm() > s.edge_radius_m) continue;
+        sum += q - u * q.dot(u);
+        ++around;
+      }
+      const bool rim = around >= s.edge_min_points &&
+                       (sum / static_cast<double>(around)).norm() >= s.edge_centroid_ratio * s.edge_radius_m;
+      violated = !rim;
     }
     reference += violated;
   }
@@ -229,6 +254,59 @@ TEST(FreeSpaceChecker, SupportByTheScansHitsNeverHidesADemolishedWall) {
       }
     }
   }
+}
+
+// Rays from a sensor at (2, 10, 1.02) to hits 30 m east, spread along y,
+// that cross the plane x = 10 at height z_at_wall_m.
+std::vector<Eigen::Vector3d> rays_crossing_x10_at(double z_at_wall_m) {
+  std::vector<Eigen::Vector3d> hits;
+  const double z_hit = 1.02 + (z_at_wall_m - 1.02) * (30.0 / 8.0);
+  for (double y = 7.0; y <= 13.0; y += 0.1) hits.emplace_back(32.0, 10.0 + (y - 10.0) * (30.0 / 8.0), z_hit);
+  return hits;
+}
+
+TEST(FreeSpaceChecker, RaysSkimmingOverAWallTopAreNotViolations) {
+  // A 1.35 m wall (10 cm thick) the world still has: rays that pass 5 cm
+  // over its top come within the point clearance of its rim, yet the wall
+  // lies wholly below them. Without the rim test they were counted (the
+  // false flags of intact tiles next to low walls on sim800/sim800c); rays
+  // through the wall's face where the world no longer has it still are.
+  const std::vector<WorldBox> map_world = {{{10.0, 2.0, 0.0}, {10.1, 18.0, 1.35}}};
+  const Eigen::Vector3d sensor(2.0, 10.0, 1.02);
+  FreeSpaceSettings no_rim;
+  no_rim.edge_radius_m = 0.0;
+  auto checker = make_checker(), old_rule = make_checker(no_rim);
+  add_world(*checker, map_world);
+  add_world(*old_rule, map_world);
+  auto violating = [&](FreeSpaceChecker& c, double z_at_wall) {
+    auto counts = c.check(sensor, rays_crossing_x10_at(z_at_wall));
+    EXPECT_TRUE(counts.ok());
+    const TileRayCounts* t = find(*counts, TileKey{0, 0});
+    return t ? std::make_pair(t->violating_rays, t->rays) : std::make_pair(0u, 0u);
+  };
+  const auto [skim_old, skim_rays] = violating(*old_rule, 1.40);
+  ASSERT_GT(skim_rays, 50u);
+  EXPECT_GT(skim_old, skim_rays / 4) << "the clearance test alone counts the skimming rays";
+  const auto [skim, rays] = violating(*checker, 1.40);
+  EXPECT_LT(skim, rays / 20) << skim << " of " << rays << " rays skimming over the wall";
+  // Through the face (the wall demolished, the map not updated): a violation.
+  const auto [through, through_rays] = violating(*checker, 0.8);
+  EXPECT_GT(through, through_rays * 3 / 4) << through << " of " << through_rays;
+}
+
+TEST(FreeSpaceChecker, ASpuriousPointFloatingInFreeSpaceIsStillAViolation) {
+  // Too few map points around the crossing for a rim: the clearance decides.
+  TileCloud cloud;
+  cloud.key = TileKey{0, 0};
+  cloud.points.push_back(TilePoint{10.0f, 10.0f, 1.2f, 0.0f});
+  auto checker = make_checker();
+  ASSERT_TRUE(checker->add_tile(cloud).ok());
+  const std::vector<Eigen::Vector3d> hits = {{32.0, 10.05, 1.02 + (1.2 - 1.02) * (30.0 / 8.0)}};
+  auto counts = checker->check(Eigen::Vector3d(2.0, 10.0, 1.02), hits);
+  ASSERT_TRUE(counts.ok());
+  const TileRayCounts* t = find(*counts, TileKey{0, 0});
+  ASSERT_NE(t, nullptr);
+  EXPECT_EQ(t->violating_rays, 1u);
 }
 
 TEST(FreeSpaceChecker, MapSupportTellsNewStructureFromMappedSurfaces) {

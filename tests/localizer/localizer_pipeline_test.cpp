@@ -47,6 +47,9 @@ struct RunOptions {
   std::pair<double, double> gnss_outage{-1.0, -1.0};
   std::pair<double, double> scan_drop{-1.0, -1.0};
   std::set<TileKey> hidden_tiles;
+  // A multipath burst: fixes in [first, second) are off by gnss_jump_m.
+  std::pair<double, double> gnss_jump_window{-1.0, -1.0};
+  Eigen::Vector2d gnss_jump_m = Eigen::Vector2d::Zero();
 };
 
 struct RunResult {
@@ -121,6 +124,7 @@ RunResult run(const RunOptions& o) {
     if (i % 20 == 0 && !(t >= o.gnss_outage.first && t < o.gnss_outage.second)) {
       Eigen::Vector3d p = sample.truth.position_m;
       p.head<2>() += gnss_bias + 0.15 * Eigen::Vector2d(n(rng), n(rng));
+      if (t >= o.gnss_jump_window.first && t < o.gnss_jump_window.second) p.head<2>() += o.gnss_jump_m;
       p.z() += 0.3 * n(rng);
       const Wgs84 w = frame->to_wgs84(p);
       GnssFix fix;
@@ -192,6 +196,24 @@ TEST(LocalizerPipeline, NdtPlusTracksWithoutAFilter) {
   o.method = LocalizerMethod::kNdtPlus;
   const RunResult r = run(o);
   EXPECT_LT(r.metrics.horizontal_m.rmse, 0.1);
+}
+
+// A 6 s multipath burst 4 m off: NDT+ resets once when GNSS asks (the
+// paper's rule), and then holds on to the map instead of searching again on
+// every scan while the fix stays off (hysteresis).
+TEST(LocalizerPipeline, NdtPlusResetsOnceInAMultipathBurst) {
+  RunOptions o;
+  o.method = LocalizerMethod::kNdtPlus;
+  o.gnss_jump_window = {8.0, 14.0};
+  o.gnss_jump_m = Eigen::Vector2d(3.0, -2.6);
+  const RunResult r = run(o);
+  EXPECT_LE(r.resets, 2);
+  EXPECT_LT(r.metrics.horizontal_m.rmse, 0.1);
+  std::size_t reset_scans = 0;
+  for (const PoseEstimate& e : r.estimates) {
+    if (e.stamp_s >= 8.0 && e.stamp_s < 14.0 && e.status == LocalizerStatus::kRelocalized) ++reset_scans;
+  }
+  EXPECT_LE(reset_scans, 1u);
 }
 
 // GNSS gone after the start, 1 s of dropped scans and the tile under the

@@ -223,6 +223,46 @@ TEST(TileMismatchMonitor, MovingObjectsAreNotNewStructure) {
   EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kOk);
 }
 
+TEST(TileMismatchMonitor, AMovingObjectAwayFromMappedSurfacesIsNotUnexplained) {
+  // A box 2-3 m up in the middle of tile (1,0), clear of every mapped cell:
+  // its points are unexplained (no NDT cell, no map point near). Moving 1 m
+  // per scan (a passing car) none of them is static, and the tile stays ok
+  // even with the sensitive thresholds; standing still (new structure the
+  // map lacks) the same points condemn it.
+  for (const bool moving : {true, false}) {
+    Scene scene(testing::two_tile_world(), scene_settings());
+    std::uint64_t unexplained = 0, static_unexplained = 0;
+    for (int k = 0; k < 30; ++k) {
+      auto world = testing::two_tile_world();
+      const double x = moving ? 22.0 + static_cast<double>(k % 12) : 28.0;
+      world.push_back({{x, 9.0, 2.0}, {x + 1.5, 11.0, 3.0}});
+      const std::vector<Eigen::Vector3f> sweep = testing::simulate_sweep(world, kSensor);
+      MismatchScan scan;
+      scan.stamp_s = 0.05 + 0.1 * k;
+      scan.T_map_sensor = kSensor;
+      scan.points_sensor = &sweep;
+      scan.target = scene.target.get();
+      scan.pose_std_m = 0.05;
+      auto update = scene.monitor->observe(scan, scene.lookup());
+      ASSERT_TRUE(update.ok());
+      for (const auto& r : update->reports) {
+        if (r.key != TileKey{1, 0}) continue;
+        const auto detail = nlohmann::json::parse(r.detail_json);
+        unexplained += detail.at("unexplained").get<std::uint64_t>();
+        static_unexplained += detail.at("static_unexplained").get<std::uint64_t>();
+      }
+    }
+    EXPECT_GT(unexplained, 50u) << "the box was not seen";
+    if (moving) {
+      EXPECT_LT(static_unexplained, unexplained / 10) << static_unexplained << " of " << unexplained;
+      EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kOk);
+    } else {
+      EXPECT_GT(static_unexplained, unexplained / 2) << static_unexplained << " of " << unexplained;
+      EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+    }
+  }
+}
+
 TEST(TileMismatchMonitor, BrokenTileComesBackWhenSeenConsistentAgain) {
   auto world = testing::two_tile_world();
   auto changed = world;

@@ -96,6 +96,65 @@ TEST(DetectionTruth, OverlapAndSightingDecideWhatIsBroken) {
   EXPECT_EQ(classify_truth_tiles(*parsed, grid, straight_route(), bad).status().code(), StatusCode::kInvalidArgument);
 }
 
+TEST(DetectionTruth, AnOverlapWhereMapAndWorldAgreeIsUnchanged) {
+  // A removed-points box over tiles (2,0) and (3,0); the world has a wall
+  // in (2,0) that the map lost, and in (3,0) there was never anything to
+  // remove: both clouds are empty there, so nothing could be detected.
+  const auto grid = TileGrid::create(20.0).value();
+  auto parsed = parse_truth_regions(std::string(R"({"corruptions": [)") +
+                                    region_json("corrupt_removed", 0, 40, 0, 80, 20) + "]}");
+  ASSERT_TRUE(parsed.ok());
+  const double res = 0.4;
+  std::vector<std::uint64_t> map_keys, scene_keys;
+  for (double x = 0.0; x < 100.0; x += 0.2) {  // the ground outside the box, in both clouds
+    if (x >= 40.0 && x < 80.0) continue;
+    map_keys.push_back(pack_voxel({x, 5.0, 0.0}, res));
+    scene_keys.push_back(pack_voxel({x, 5.0, 0.0}, res));
+  }
+  for (double y = 2.0; y < 18.0; y += 0.1) {
+    for (double z = 0.0; z < 3.0; z += 0.1) scene_keys.push_back(pack_voxel({50.0, y, z}, res));  // the lost wall
+  }
+  const std::vector<Eigen::Vector3d> changed = changed_voxel_centres(map_keys, scene_keys, res);
+  EXPECT_EQ(changed.size(), 40u * 8u);  // 16 m x 3 m of wall in 0.4 m voxels
+  for (const auto& c : changed) EXPECT_NEAR(c.x(), 50.2, 1e-9);  // voxel centres
+  auto truth = classify_truth_tiles(*parsed, grid, straight_route(), {}, &changed);
+  ASSERT_TRUE(truth.ok());
+  const TruthTile wall = find(*truth, {2, 0});
+  EXPECT_EQ(wall.truth, TruthClass::kBroken);
+  EXPECT_EQ(wall.changed_voxels, std::optional<std::uint64_t>(320u));
+  const TruthTile empty = find(*truth, {3, 0});
+  EXPECT_EQ(empty.truth, TruthClass::kUnchanged);
+  EXPECT_EQ(empty.changed_voxels, std::optional<std::uint64_t>(0u));
+  // Without the clouds, area alone decides (the old rule).
+  EXPECT_EQ(find(classify_truth_tiles(*parsed, grid, straight_route(), {}).value(), {3, 0}).truth, TruthClass::kBroken);
+}
+
+TEST(DetectionTruth, SightingsComeFromReturnsInTheTileAndInItsDamage) {
+  const auto grid = TileGrid::create(20.0).value();
+  // The box covers only the east half of tile (2,0).
+  auto parsed = parse_truth_regions(std::string(R"({"corruptions": [)") +
+                                    region_json("corrupt_removed", 0, 50, 0, 60, 20) + "]}");
+  auto truth = classify_truth_tiles(parsed.value(), grid, straight_route(), {});
+  ASSERT_TRUE(truth.ok());
+  DetectionTruthSettings s;
+  auto returns_at = [](double x, int n) {
+    return std::vector<Eigen::Vector3d>(static_cast<std::size_t>(n), Eigen::Vector3d(x, 10.0, 1.0));
+  };
+  const Eigen::Vector3d sensor(30.0, 10.0, 1.0);
+  // 9 returns: not yet a sighting; 12 in the west half: the tile, not its damage.
+  record_sightings(*truth, grid, 1.0, sensor, returns_at(45.0, 9), s);
+  EXPECT_FALSE(truth->front().seen_tile_s.has_value());
+  record_sightings(*truth, grid, 2.0, sensor, returns_at(45.0, 12), s);
+  EXPECT_EQ(truth->front().seen_tile_s, std::optional<double>(2.0));
+  EXPECT_FALSE(truth->front().seen_damage_s.has_value());
+  // Returns in the damaged half, but beyond sight_range_m of the sensor: nothing.
+  record_sightings(*truth, grid, 3.0, Eigen::Vector3d(-20.0, 10.0, 1.0), returns_at(55.0, 20), s);
+  EXPECT_FALSE(truth->front().seen_damage_s.has_value());
+  record_sightings(*truth, grid, 4.0, sensor, returns_at(55.0, 20), s);
+  EXPECT_EQ(truth->front().seen_damage_s, std::optional<double>(4.0));
+  EXPECT_EQ(truth->front().seen_tile_s, std::optional<double>(2.0));  // the first sighting stays
+}
+
 MismatchReport stamped(const std::string& uid, TileKey key, double stamp_s, double first_seen_s, bool bad) {
   MismatchReport r = scripted_report(uid, "robot-a", kStartMs + static_cast<std::int64_t>(stamp_s * 1000), bad, key);
   r.detail_json = "{\"stamp_s\": " + std::to_string(stamp_s) + ", \"first_seen_s\": " + std::to_string(first_seen_s) +
@@ -174,6 +233,23 @@ TEST(DetectionScore, RecallPrecisionAndTheTileLists) {
   EXPECT_NEAR(*s.true_outcomes[1].latency_s, 3.0, 1e-12);
   EXPECT_NEAR(*s.latency_median_s, 2.0, 1e-12);
   EXPECT_NEAR(*s.latency_max_s, 3.0, 1e-12);
+  EXPECT_EQ(s.latency_reported.count, 2u);
+  EXPECT_NEAR(*s.latency_reported.p90_s, 3.0, 1e-12);
+  // No scan sightings in these truth tiles: no tile/damage latencies.
+  EXPECT_EQ(s.latency_tile.count, 0u);
+  EXPECT_FALSE(s.true_outcomes[0].latency_damage_s.has_value());
+  std::vector<TruthTile> sighted = truth;
+  sighted[0].seen_tile_s = 0.5;
+  sighted[0].seen_damage_s = 2.0;
+  const DetectionScore d = score_detection(sighted, predictions);
+  EXPECT_NEAR(*d.true_outcomes[0].latency_tile_s, 2.0, 1e-12);
+  EXPECT_NEAR(*d.true_outcomes[0].latency_damage_s, 0.5, 1e-12);
+  EXPECT_EQ(d.latency_damage.count, 1u);
+  // Nearest-rank p90 of ten latencies is the ninth.
+  const LatencyStats l = latency_stats({10, 1, 9, 2, 8, 3, 7, 4, 6, 5});
+  EXPECT_DOUBLE_EQ(*l.p90_s, 9.0);
+  EXPECT_DOUBLE_EQ(*l.median_s, 5.5);
+  EXPECT_DOUBLE_EQ(*l.max_s, 10.0);
 
   // Nothing to find and nothing flagged: both undefined, not 0 or 1.
   const DetectionScore empty = score_detection({}, {});

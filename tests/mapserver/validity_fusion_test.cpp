@@ -305,7 +305,81 @@ TEST(ValidityFusion, TheDetectorsVerdictReplacesTheMapCues) {
   EXPECT_FALSE(fuse({broken[0]}).flagged);
   EXPECT_TRUE(fuse(broken).flagged);
   EXPECT_FALSE(fuse(suspect).flagged);
-  EXPECT_GT(fuse(suspect).score, 0.65);
+  EXPECT_GT(fuse(suspect).score, 0.55);
+  // After a verdict, a run of suspect windows keeps the tile flagged (it is
+  // not shown intact); ok windows clear it.
+  std::vector<MismatchReport> then_suspect = broken, then_ok = broken;
+  for (int i = 0; i < 40; ++i) {
+    const std::int64_t t = kT0Ms + 2000 + 500 * i;
+    then_suspect.push_back(with_verdict(testing::scripted_report("ts" + std::to_string(i), "r", t, false), "suspect"));
+    then_ok.push_back(with_verdict(testing::scripted_report("to" + std::to_string(i), "r", t, false), "ok"));
+  }
+  EXPECT_TRUE(fuse(then_suspect).flagged) << fuse(then_suspect).score;
+  EXPECT_FALSE(fuse(then_ok).flagged) << fuse(then_ok).score;
+}
+
+// A robot's pass: ok windows every 5 s while it approaches, then its
+// detector's broken windows every 0.5 s once the damage is in view.
+std::vector<MismatchReport> approach_then_broken(const std::string& robot, std::int64_t start_ms, int ok_windows,
+                                                 int broken_windows) {
+  std::vector<MismatchReport> pass;
+  for (int i = 0; i < ok_windows; ++i) {
+    pass.push_back(testing::scripted_report(robot + "/ok" + std::to_string(i), robot, start_ms + 5000 * i, false));
+  }
+  for (int i = 0; i < broken_windows; ++i) {
+    pass.push_back(testing::scripted_report(robot + "/b" + std::to_string(i), robot,
+                                            start_ms + 5000 * ok_windows + 500 * i, true));
+  }
+  return pass;
+}
+
+TEST(ValidityFusion, ARobotsVerdictSupersedesItsOwnWindowsOfThePass) {
+  // Four ok windows of the approach, then two broken ones: the robot's own
+  // detector has weighed the approach, so the two flag as they would alone.
+  const auto pass = approach_then_broken("r1", kT0Ms, 4, 2);
+  const auto fused = fuse(pass);
+  EXPECT_TRUE(fused.flagged);
+  EXPECT_EQ(fused.reports_superseded, 4u);
+  EXPECT_EQ(fused.reports_counted, 2u);
+  EXPECT_NEAR(fused.score, fuse({pass[4], pass[5]}).score, 1e-12);
+  // The old rule (no supersession) needs twice as many broken windows.
+  ValidityFusionSettings old_rule;
+  old_rule.supersede_s = 0.0;
+  EXPECT_FALSE(fuse(pass, kHeadV1, old_rule).flagged);
+  EXPECT_TRUE(fuse(approach_then_broken("r1", kT0Ms, 4, 6), kHeadV1, old_rule).flagged);
+  // Independent of the order the reports are added in.
+  std::vector<MismatchReport> shuffled = pass;
+  std::reverse(shuffled.begin(), shuffled.end());
+  TileValidityAccumulator acc(kHeadV1, ValidityFusionSettings{});
+  for (const auto& r : shuffled) acc.add(r);
+  EXPECT_NEAR(acc.result().score, fused.score, 1e-12);
+  EXPECT_EQ(acc.result().reports_superseded, 4u);
+}
+
+TEST(ValidityFusion, OtherRobotsAndOlderPassesAreNotSuperseded) {
+  // Another robot saw the tile intact minutes ago: its evidence stands.
+  auto other = approach_then_broken("r2", kT0Ms, 4, 0);
+  auto mine = approach_then_broken("r1", kT0Ms + 30000, 0, 2);
+  std::vector<MismatchReport> both = other;
+  both.insert(both.end(), mine.begin(), mine.end());
+  EXPECT_FALSE(fuse(both).flagged);
+  EXPECT_EQ(fuse(both).reports_superseded, 0u);
+  // The same robot an hour earlier (another pass): it stands too.
+  auto earlier = approach_then_broken("r1", kT0Ms - 3600 * 1000, 4, 0);
+  earlier.insert(earlier.end(), mine.begin(), mine.end());
+  EXPECT_FALSE(fuse(earlier).flagged);
+  EXPECT_EQ(fuse(earlier).reports_superseded, 0u);
+  // Windows after the verdict are not superseded: a robot that sees the
+  // tile intact again after a glitch pulls the score back up.
+  auto glitch = approach_then_broken("r1", kT0Ms, 0, 2);
+  for (int i = 0; i < 8; ++i) {
+    glitch.push_back(testing::scripted_report("after" + std::to_string(i), "r1", kT0Ms + 2000 + 5000 * i, false));
+  }
+  EXPECT_FALSE(fuse(glitch).flagged);
+  EXPECT_EQ(fuse(glitch).reports_superseded, 0u);
+  ValidityFusionSettings bad;
+  bad.supersede_s = -1.0;
+  EXPECT_EQ(bad.validate().code(), StatusCode::kInvalidArgument);
 }
 
 TEST(ValidityFusion, NoReportsMeansIntact) {

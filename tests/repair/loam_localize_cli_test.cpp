@@ -12,6 +12,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "tests/sim/cli_test_run.hpp"
 #include "tools/sim/dataset_simulation.hpp"
 
 namespace fleetmap {
@@ -28,42 +29,14 @@ fs::path scratch(const std::string& name) {
   return p;
 }
 
-int run_command(const std::string& command) {
-  const int rc = std::system(command.c_str());
-  return rc == -1 ? -1 : WEXITSTATUS(rc);
-}
-
-std::string read_text(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
-// 14 s in a small district: 1 s standing, then about 17 m of driving.
-sim::SimulationSettings short_run(const std::string& out) {
-  sim::SimulationSettings s;
-  s.out_dir = out;
-  s.seed = 2;
-  s.world_seed = 4;
-  s.max_threads = 2;
-  s.write_truth_scene = false;
-  s.world.loop_blocks_x = 1;
-  s.world.loop_blocks_y = 1;
-  s.world.margin_blocks = 1;
-  s.world.loop_length_m = 320.0;
-  s.world.uniform_street_blocks = 1;
-  s.trajectory.duration_s = 14.0;
-  s.trajectory.start_dwell_s = 1.0;
-  s.survey.sweep_spacing_m = 8.0;
-  s.survey.voxel_m = 0.3;
-  return s;
-}
+using sim::testing::read_text;
+using sim::testing::run_command;
+using sim::testing::short_cli_run;
 
 TEST(LoamLocalizeCli, WritesATrajectoryThatEvalScores) {
   if (!fs::exists(kFleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << kFleetmap;
   const fs::path dir = scratch("run");
-  auto sim = sim::run_simulation(short_run(dir.string()));
+  auto sim = sim::run_simulation(short_cli_run(dir.string()));
   ASSERT_TRUE(sim.ok()) << sim.status();
   const fs::path trajectory = dir / "loam.csv";
   const fs::path summary = dir / "localize.json";

@@ -48,7 +48,8 @@ struct SyntheticRun {
           scene, lidar, [&](double t) { return trajectory.T_world_lidar(t); }, kSweepS * k,
           500u + static_cast<unsigned>(k)));
     }
-    imu = trajectory.imu(0.0, kLongSweeps * kSweepS + 0.2, 200.0);
+    // The IMU at the base's origin (T_base_imu is the identity).
+    imu = trajectory.imu(0.0, kLongSweeps * kSweepS + 0.2, 200.0, T_base_lidar.inverse().translation());
   }
 
   Eigen::Isometry3d T_map_base(double t_s) const {

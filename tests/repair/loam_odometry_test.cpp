@@ -191,5 +191,61 @@ TEST(LoamOdometryTest, ResetPlacesTheOdometryFrame) {
   EXPECT_LT((last.translation() - expected).norm(), 0.02) << last.translation().transpose();
 }
 
+// The odometry frame starts tilted (1 deg roll, -0.7 deg pitch: what a
+// biased tilt estimate or a drifted local map gives). Without the IMU's
+// gravity the error stays, the trajectory climbing off the ground; with it
+// the output is levelled, the heading untouched. (Gain 0.1 instead of the
+// default 0.02 so that the test converges within 60 sweeps.)
+TEST(LoamOdometryTest, GravityAlignmentLevelsATiltedStart) {
+  const testing::Scene scene = testing::make_street_scene();
+  const testing::PlanarTrajectory trajectory(1.5, 0.35, 3.0, 6.5);
+  Eigen::Isometry3d T_tilt = Eigen::Isometry3d::Identity();
+  T_tilt.linear() = (Eigen::AngleAxisd(1.0 * kDeg, Eigen::Vector3d::UnitX()) *
+                     Eigen::AngleAxisd(-0.7 * kDeg, Eigen::Vector3d::UnitY()))
+                        .toRotationMatrix();
+  std::vector<LidarScan> scans;
+  for (int k = 0; k < 60; ++k) {
+    scans.push_back(testing::simulate_sweep(
+        scene, testing::SpinningLidar::uniform16(), [&](double t) { return trajectory.T_world_lidar(t); }, 0.1 * k,
+        700u + static_cast<unsigned>(k)));
+  }
+  // Angle between the up directions of the estimate and the (level) truth.
+  auto tilt_deg = [](const Eigen::Matrix3d& R) {
+    return std::acos(std::min(1.0, (R.transpose() * Eigen::Vector3d::UnitZ()).z())) / kDeg;
+  };
+  auto run = [&](bool gravity, double& final_tilt_deg, double& final_yaw_error_deg) {
+    LoamOdometryConfig config;
+    config.gravity.enabled = gravity;
+    config.gravity.gain = 0.1;
+    auto odometry = LoamOdometry::create(*RingModel::uniform(16, -15.0, 15.0, 0.2), config);
+    ASSERT_TRUE(odometry.ok()) << odometry.status();
+    const Eigen::Isometry3d T_w0 = trajectory.T_world_lidar(0.0);
+    odometry->reset(T_tilt);
+    int applied = 0;
+    for (int k = 0; k < 60; ++k) {
+      const double stamp = 0.1 * k;
+      auto result = odometry->process(scans[static_cast<std::size_t>(k)], trajectory.imu(stamp - 0.11, stamp + 0.11, 200.0));
+      ASSERT_TRUE(result.ok()) << "sweep " << k << ": " << result.status();
+      applied += result->gravity_applied ? 1 : 0;
+      final_tilt_deg = tilt_deg(result->T_odom_lidar.linear());
+      const Eigen::Matrix3d R_truth = (T_w0.inverse() * trajectory.T_world_lidar(stamp)).linear();
+      final_yaw_error_deg = std::abs(testing::yaw_of(result->T_odom_lidar.linear()) - testing::yaw_of(R_truth)) / kDeg;
+    }
+    if (gravity) {
+      EXPECT_GT(applied, 40);
+    } else {
+      EXPECT_EQ(applied, 0);
+    }
+  };
+  double tilt_without = 0.0, yaw_without = 0.0, tilt_with = 0.0, yaw_with = 0.0;
+  run(false, tilt_without, yaw_without);
+  run(true, tilt_with, yaw_with);
+  std::printf("tilt after 6 s: %.3f deg without gravity, %.3f deg with; yaw error %.3f / %.3f deg\n", tilt_without,
+              tilt_with, yaw_without, yaw_with);
+  EXPECT_GT(tilt_without, 1.0);
+  EXPECT_LT(tilt_with, 0.25);
+  EXPECT_LT(yaw_with, 0.5);
+}
+
 }  // namespace
 }  // namespace fleetmap

@@ -58,15 +58,16 @@ TEST(LoamRegistration, AnalyticGradientMatchesCentralDifferences) {
     for (int i = 0; i < 6; ++i) {
       Vector6d d = Vector6d::Zero();
       d(i) = h;
-      // Without re-orthonormalisation, so the difference is exactly along the increment.
-      Eigen::Isometry3d inc = Eigen::Isometry3d::Identity();
-      inc.linear() = loam_so3_exp(d.tail<3>());
-      inc.translation() = d.head<3>();
-      Eigen::Isometry3d inc_back = Eigen::Isometry3d::Identity();
-      inc_back.linear() = loam_so3_exp(-d.tail<3>());
-      inc_back.translation() = -d.head<3>();
-      const double plus = accumulate_normal_equations(cs, inc * T, kernel, 0.5).cost;
-      const double minus = accumulate_normal_equations(cs, inc_back * T, kernel, 0.5).cost;
+      // The increment about the sensor (R <- Exp(phi) R, t <- t + rho),
+      // without re-orthonormalisation, so the difference is exactly along it.
+      auto incremented = [&](const Vector6d& delta) {
+        Eigen::Isometry3d out = T;
+        out.linear() = loam_so3_exp(delta.tail<3>()) * T.linear();
+        out.translation() = T.translation() + delta.head<3>();
+        return out;
+      };
+      const double plus = accumulate_normal_equations(cs, incremented(d), kernel, 0.5).cost;
+      const double minus = accumulate_normal_equations(cs, incremented(-d), kernel, 0.5).cost;
       const double numeric = (plus - minus) / (2.0 * h);
       EXPECT_NEAR(eq.g(i), numeric, 1e-4 * std::max(1.0, std::abs(numeric)))
           << "kernel " << static_cast<int>(kernel) << " component " << i;
@@ -108,7 +109,7 @@ TEST(LoamRegistration, GaussNewtonRecoversAKnownOffset) {
     const NormalEquations eq = accumulate_normal_equations(cs, T, RobustKernel::kCauchy, 0.1);
     const SolveStep step = solve_step(eq, 1e-3, 0.02);
     EXPECT_EQ(step.degenerate_directions, 0);
-    T = apply_left_increment(step.delta, T);
+    T = apply_increment(step.delta, T);
   }
   const Eigen::Isometry3d err = T_true.inverse() * T;
   EXPECT_LT(err.translation().norm(), 1e-5) << "estimated " << T.translation().transpose() << " true "
@@ -141,11 +142,49 @@ TEST(LoamRegistration, LeavesTheUnobservedDirectionOfACorridorAlone) {
   SolveStep step;
   for (int it = 0; it < 5; ++it) {
     step = solve_step(accumulate_normal_equations(cs, T, RobustKernel::kNone, 0.1), 0.0, 0.02);
-    T = apply_left_increment(step.delta, T);
+    T = apply_increment(step.delta, T);
   }
   EXPECT_EQ(step.degenerate_directions, 1);
   EXPECT_NEAR(T.translation().x(), 0.5, 1e-9) << "moved along the unobserved axis";
   EXPECT_NEAR(T.translation().y(), 0.2, 1e-6);
+}
+
+// The normal matrix of one scene seen from the same relative pose must not
+// depend on where the target frame's origin is: with the increment about
+// the frame's origin, a sensor 300 m away had its smallest eigenvalue (a
+// height/pitch mix) fall by ~100x and the remapping froze it, which made
+// pitch run away on long runs. About the sensor the spectra agree.
+TEST(LoamRegistration, ConditioningDoesNotDependOnTheDistanceFromTheOrigin) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  // A street: ground, two facades along x, a few poles.
+  std::vector<LoamCorrespondence> local;
+  auto add = [&](const Eigen::Vector3d& p, const Eigen::Vector3d& dir, std::uint8_t kind) {
+    LoamCorrespondence c;
+    c.p_source = p.cast<float>();
+    c.q_target = p.cast<float>();
+    c.direction = dir.normalized().cast<float>();
+    c.kind = kind;
+    local.push_back(c);
+  };
+  for (int i = 0; i < 400; ++i) {
+    add({30.0 * u(rng), 6.0 * u(rng), -1.8}, Eigen::Vector3d::UnitZ(), LoamCorrespondence::kPlane);
+    add({30.0 * u(rng), 7.0, 2.0 + 2.0 * u(rng)}, Eigen::Vector3d::UnitY(), LoamCorrespondence::kPlane);
+    add({30.0 * u(rng), -7.0, 2.0 + 2.0 * u(rng)}, Eigen::Vector3d::UnitY(), LoamCorrespondence::kPlane);
+  }
+  for (int i = 0; i < 40; ++i) add({8.0 * (i % 5) - 16.0, 6.5, 2.0 * u(rng)}, Eigen::Vector3d::UnitZ(), LoamCorrespondence::kLine);
+  auto spectrum = [&](const Eigen::Isometry3d& T_target_sensor) {
+    std::vector<LoamCorrespondence> cs = local;
+    for (LoamCorrespondence& c : cs) c.q_target = (T_target_sensor * c.q_target.cast<double>()).cast<float>();
+    const NormalEquations eq = accumulate_normal_equations(cs, T_target_sensor, RobustKernel::kCauchy, 0.1);
+    return solve_step(eq, 1e-3, 0.02, 0.001);
+  };
+  const SolveStep near = spectrum(pose(0.0, 0.0, 0.0, 0.0, 0.0, 0.3));
+  const SolveStep far = spectrum(pose(300.0, -200.0, 5.0, 0.0, 0.0, 0.3));
+  EXPECT_GT(near.min_eigenvalue, 0.01);
+  EXPECT_NEAR(far.min_eigenvalue, near.min_eigenvalue, 1e-6 * near.min_eigenvalue)
+      << "near " << near.min_eigenvalue << " far " << far.min_eigenvalue;
+  EXPECT_EQ(far.degenerate_directions, near.degenerate_directions);
 }
 
 // The odometry chains its pose every sweep as T_curr = T_prev * (T_prev^-1 *
@@ -161,10 +200,10 @@ TEST(LoamRegistration, ChainedPosesStayOnSO3) {
   EXPECT_LT(so3_deviation(projected), 1e-14);
   const Eigen::Isometry3d step = pose(0.15, 0.0, 0.0, 0.0, 0.0, 0.01);
   for (int k = 0; k < 20; ++k) {
-    // The solver's output is on SO(3) (apply_left_increment projects it).
-    const Eigen::Isometry3d solved_raw = apply_left_increment(Vector6d::Zero(), raw * step);
+    // The solver's output is on SO(3) (apply_increment projects it).
+    const Eigen::Isometry3d solved_raw = apply_increment(Vector6d::Zero(), raw * step);
     raw = raw * (raw.inverse() * solved_raw);
-    const Eigen::Isometry3d solved = apply_left_increment(Vector6d::Zero(), projected * step);
+    const Eigen::Isometry3d solved = apply_increment(Vector6d::Zero(), projected * step);
     projected = loam_orthonormalized(projected * loam_orthonormalized(projected.inverse() * solved));
   }
   EXPECT_GT(so3_deviation(raw), 1000.0 * initial) << "the mechanism this guards against";

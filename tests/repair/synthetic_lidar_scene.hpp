@@ -159,13 +159,24 @@ class PlanarTrajectory {
     return T;
   }
 
-  std::vector<ImuSample> imu(double t0_s, double t1_s, double rate_hz) const {
+  // An ideal IMU at `imu_in_lidar_m` (axes of the lidar): the yaw rate and
+  // the specific force f = R^T (a + g up) of its own point, a from central
+  // differences of the trajectory (so turns and the lever arm's centripetal
+  // part are in it, as the gravity alignment expects).
+  std::vector<ImuSample> imu(double t0_s, double t1_s, double rate_hz,
+                             const Eigen::Vector3d& imu_in_lidar_m = Eigen::Vector3d::Zero(),
+                             double gravity_mps2 = 9.80665) const {
     std::vector<ImuSample> out;
+    constexpr double h = 0.01;
+    auto position = [&](double t) { return T_world_lidar(t) * imu_in_lidar_m; };
     for (double t = t0_s; t <= t1_s + 1e-9; t += 1.0 / rate_hz) {
       ImuSample s;
       s.stamp_s = t;
       s.angular_velocity_radps = Eigen::Vector3d(0.0, 0.0, yaw_rate(t));
-      s.linear_acceleration_mps2 = Eigen::Vector3d(0.0, 0.0, 9.81);
+      const double tc = std::max(t, h);  // the table starts at 0
+      const Eigen::Vector3d a = (position(tc + h) - 2.0 * position(tc) + position(tc - h)) / (h * h);
+      s.linear_acceleration_mps2 =
+          T_world_lidar(t).linear().transpose() * (a + Eigen::Vector3d(0.0, 0.0, gravity_mps2));
       out.push_back(s);
     }
     return out;

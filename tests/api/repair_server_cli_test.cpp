@@ -1,0 +1,121 @@
+// `fleetmap repair --server URL --token T` end to end: the real binary
+// (FLEETMAP_BINARY_DIR/tools/fleetmap) rebuilds a tile of a short simulated
+// run against a real server in this process and commits it over HTTP; a
+// robot's token is refused before any work; a server that is not there is a
+// clear error. The rebuild uses the true poses (--pose-source trajectory) so
+// that the test is about the wiring, in seconds, not about LOAM.
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "api_test_support.hpp"
+#include "tests/sim/cli_test_run.hpp"
+#include "tools/sim/dataset_simulation.hpp"
+
+namespace fleetmap::api {
+namespace {
+
+namespace fs = std::filesystem;
+
+const fs::path kFleetmap = fs::path(FLEETMAP_BINARY_DIR) / "tools" / "fleetmap";
+
+using sim::testing::read_text;
+using sim::testing::run_command;
+using sim::testing::short_cli_run;
+
+// The 20 m tile under the robot halfway through the ground truth (TUM lines).
+TileKey tile_halfway(const fs::path& tum) {
+  std::ifstream in(tum);
+  std::vector<std::string> lines;
+  for (std::string line; std::getline(in, line);) {
+    if (!line.empty() && line[0] != '#') lines.push_back(line);
+  }
+  EXPECT_FALSE(lines.empty());
+  if (lines.empty()) return {};
+  std::istringstream row(lines[lines.size() / 2]);
+  double t = 0, x = 0, y = 0;
+  row >> t >> x >> y;
+  return {static_cast<std::int32_t>(std::floor(x / 20.0)), static_cast<std::int32_t>(std::floor(y / 20.0))};
+}
+
+TEST(RepairServerCli, CommitsThroughTheServerAndRefusesARobotToken) {
+  if (!fs::exists(kFleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << kFleetmap;
+  testing::TempDir dir;
+  const fs::path dataset = fs::path(dir.path()) / "sim";
+  auto sim = sim::run_simulation(short_cli_run(dataset.string()));
+  ASSERT_TRUE(sim.ok()) << sim.status();
+  // The store of tests/api (tokens per role), with the run's prior map beside its demo map.
+  const std::string db = dir.file("map.db");
+  testing::TestMap t = testing::make_test_map(db);
+  ASSERT_EQ(run_command(kFleetmap.string() + " import --dataset " + dataset.string() + " --db " + db +
+                        " --map sim > " + dir.file("import.txt") + " 2>&1"),
+            0)
+      << read_text(dir.file("import.txt"));
+  ApiServerSettings settings;
+  settings.cache_metadata_ttl_ms = 0;
+  auto server = std::make_unique<testing::RunningServer>(t.store, settings);
+  auto map = t.store->map_info("sim");
+  ASSERT_TRUE(map.ok()) << map.status();
+  const TileKey key = tile_halfway(dataset / "ground_truth.tum");
+  auto head_before = t.store->head(map->id, key);
+  ASSERT_TRUE(head_before.ok()) << "the route's tile " << key << " has no head: " << head_before.status();
+  const std::int64_t revision_before = *t.store->current_revision(map->id);
+
+  const std::string repair = kFleetmap.string() + " repair --dataset " + dataset.string() + " --map sim --tiles " +
+                             std::to_string(key.ix) + "," + std::to_string(key.iy) + " --trajectory " +
+                             (dataset / "ground_truth.tum").string() + " --pose-source trajectory --server ";
+
+  // A robot's token: refused before the rebuild, in words, nothing written.
+  const std::string refused = dir.file("refused.txt");
+  EXPECT_EQ(run_command(repair + server->url() + " --token " + t.robot + " > " + refused + " 2>&1"), 1);
+  EXPECT_NE(read_text(refused).find("needs the operator role"), std::string::npos) << read_text(refused);
+  EXPECT_EQ(t.store->history(map->id, key)->size(), 1u);
+
+  // The operator's token from the environment, as an operator runs it.
+  const std::string out = dir.file("repair.json");
+  ASSERT_EQ(run_command("FLEETMAP_TOKEN=" + t.op + " " + repair + server->url() + " --json > " + out + " 2>" +
+                        dir.file("repair.err")),
+            0)
+      << read_text(dir.file("repair.err"));
+  const auto report = nlohmann::json::parse(read_text(out));
+  ASSERT_EQ(report["committed"].size(), 1u) << report.dump(2);
+  const auto history = t.store->history(map->id, key);
+  ASSERT_TRUE(history.ok());
+  ASSERT_EQ(history->size(), 2u);
+  const TileVersionInfo& v = history->back();
+  EXPECT_EQ(v.source, VersionSource::kRepair);
+  EXPECT_EQ(v.author, "alice");  // the operator token's name
+  EXPECT_EQ(v.parent_version, head_before->version);
+  const auto evidence = nlohmann::json::parse(v.evidence_json);
+  EXPECT_TRUE(evidence.contains("heldout")) << v.evidence_json;
+  EXPECT_TRUE(evidence.contains("gate")) << v.evidence_json;
+  EXPECT_EQ(evidence["key"], nlohmann::json({key.ix, key.iy}));
+  // Published when the gate passed (then it is in the change feed), proposed otherwise.
+  auto changes = t.store->changes_since(map->id, revision_before, 10);
+  ASSERT_TRUE(changes.ok());
+  if (evidence["gate"]["publish"].get<bool>()) {
+    EXPECT_EQ(v.state, VersionState::kPublished);
+    ASSERT_EQ(changes->size(), 1u);
+    EXPECT_EQ(changes->front().version, v.version);
+  } else {
+    EXPECT_EQ(v.state, VersionState::kProposed);
+    EXPECT_TRUE(changes->empty());
+  }
+
+  // No server any more: a clear error, no report of success.
+  const std::string url = server->url();
+  server.reset();
+  const std::string gone = dir.file("gone.txt");
+  EXPECT_EQ(run_command("FLEETMAP_TOKEN=" + t.op + " " + repair + url + " > " + gone + " 2>&1"), 1);
+  EXPECT_NE(read_text(gone).find("UNAVAILABLE"), std::string::npos) << read_text(gone);
+  EXPECT_NE(read_text(gone).find("unreachable"), std::string::npos) << read_text(gone);
+  EXPECT_EQ(t.store->history(map->id, key)->size(), 2u);
+}
+
+}  // namespace
+}  // namespace fleetmap::api
