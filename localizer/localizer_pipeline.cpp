@@ -650,31 +650,28 @@ void Localizer::on_scan_ndt_plus(const LidarScan& scan, PoseEstimate& out) {
   const std::vector<Eigen::Vector3f> points = prepare_scan(scan, xi.head<3>(), xi.tail<3>(), 0.0);
   const Eigen::Isometry3d T_target_map(Eigen::Translation3d(-target->origin_m()));
 
+  auto restart_at = [&](const Eigen::Isometry3d& T_map_base, const Matrix6d& covariance) {
+    ndt_plus_pose_ = T_map_base;
+    ndt_plus_motion_ = Eigen::Isometry3d::Identity();
+    ndt_plus_motion_dt_s_ = settings_.sweep_period_s;
+    ndt_plus_stamp_s_ = scan.stamp_s;
+    need_relocalization_ = false;
+    out.status = LocalizerStatus::kRelocalized;
+    emit_pose(T_map_base, std::sqrt(covariance(0, 0)), std::sqrt(covariance(5, 5)));
+  };
   auto restart_from_gnss = [&]() {
     if (ndt_plus_reference_score_ > 0.0) {
       auto quick = matcher_->align(*target, points, T_target_map * gnss * T_bl);
       if (quick.ok() && quick->converged && quick->inlier_fraction >= settings_.relocalization.min_inlier_fraction &&
           quick->score / std::max<double>(1.0, static_cast<double>(quick->num_inliers)) >=
               settings_.ndt_plus_quick_reset_score_ratio * ndt_plus_reference_score_) {
-        ndt_plus_pose_ = T_target_map.inverse() * quick->T_target_source * T_bl.inverse();
-        ndt_plus_motion_ = Eigen::Isometry3d::Identity();
-        ndt_plus_motion_dt_s_ = settings_.sweep_period_s;
-        ndt_plus_stamp_s_ = scan.stamp_s;
-        need_relocalization_ = false;
-        out.status = LocalizerStatus::kRelocalized;
-        emit_pose(*ndt_plus_pose_, std::sqrt(quick->covariance(0, 0)), std::sqrt(quick->covariance(5, 5)));
+        restart_at(T_target_map.inverse() * quick->T_target_source * T_bl.inverse(), quick->covariance);
         return;
       }
     }
     auto reloc = relocalize(*matcher_, *target, points, T_bl, gnss, settings_.relocalization);
     if (reloc.ok() && reloc->success) {
-      ndt_plus_pose_ = reloc->T_map_base;
-      ndt_plus_motion_ = Eigen::Isometry3d::Identity();
-      ndt_plus_motion_dt_s_ = settings_.sweep_period_s;
-      ndt_plus_stamp_s_ = scan.stamp_s;
-      need_relocalization_ = false;
-      out.status = LocalizerStatus::kRelocalized;
-      emit_pose(*ndt_plus_pose_, std::sqrt(reloc->match.covariance(0, 0)), std::sqrt(reloc->match.covariance(5, 5)));
+      restart_at(reloc->T_map_base, reloc->match.covariance);
     } else {
       need_relocalization_ = true;
       ndt_plus_pose_.reset();

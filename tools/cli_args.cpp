@@ -61,4 +61,10 @@ Result<std::unique_ptr<TileStore>> open_store_uri(const std::string& uri, bool c
   return open_store(uri);
 }
 
+std::string token_or_environment(const std::string& given) {
+  if (!given.empty()) return given;
+  const char* env = std::getenv("FLEETMAP_TOKEN");
+  return env != nullptr ? env : "";
+}
+
 }  // namespace fleetmap::tools

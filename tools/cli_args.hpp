@@ -1,5 +1,5 @@
-// Small parsers shared by the map subcommands (import, export, tiles): comma
-// lists of numbers, tile keys, boxes, and opening a store that must exist.
+// Small parsers shared by the subcommands: comma lists of numbers, tile keys,
+// boxes, opening a store that must exist, and the API token.
 #pragma once
 
 #include <memory>
@@ -25,5 +25,9 @@ Result<Box2d> parse_box(const std::string& text);
 // file unless `create` is set, so that a typo in a read-only command is a
 // clear kNotFound instead of a new empty database.
 Result<std::unique_ptr<TileStore>> open_store_uri(const std::string& uri, bool create);
+
+// An API token: the one given on the command line, else $FLEETMAP_TOKEN
+// (which keeps it out of `ps`), else empty.
+std::string token_or_environment(const std::string& given);
 
 }  // namespace fleetmap::tools

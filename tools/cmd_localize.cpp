@@ -111,10 +111,7 @@ Result<OpenedSource> open_tile_source(const LocalizeOptions& o, double prefetch_
     api::TileClientSettings settings;
     settings.server_url = o.server;
     settings.map_name = o.map;
-    settings.token = o.token;
-    if (settings.token.empty()) {
-      if (const char* env = std::getenv("FLEETMAP_TOKEN")) settings.token = env;
-    }
+    settings.token = tools::token_or_environment(o.token);
     settings.disk_cache_dir = o.cache_dir;
     settings.prefetch_corridor_m = prefetch_corridor_m;
     FLEETMAP_ASSIGN_OR_RETURN(auto client, api::TileClient::connect(std::move(settings)));
@@ -287,10 +284,7 @@ Status run_localize(const LocalizeOptions& o) {
     api::ReportUploaderSettings us;
     us.server_url = o.server;
     us.map_name = o.map;
-    us.token = o.token;
-    if (us.token.empty()) {
-      if (const char* env = std::getenv("FLEETMAP_TOKEN")) us.token = env;
-    }
+    us.token = tools::token_or_environment(o.token);
     us.queue_path = o.report_queue.empty() ? o.out + ".reports.sqlite" : o.report_queue;
     FLEETMAP_ASSIGN_OR_RETURN(uploader, api::ReportUploader::open(std::move(us)));
     uploader->start();

@@ -152,10 +152,7 @@ Result<OpenedRepairMap> open_repair_map(const RepairOptions& o) {
     api::RemoteRepairMapSettings settings;
     settings.server_url = o.server;
     settings.map_name = o.map;
-    settings.token = o.token;
-    if (settings.token.empty()) {
-      if (const char* env = std::getenv("FLEETMAP_TOKEN")) settings.token = env;
-    }
+    settings.token = tools::token_or_environment(o.token);
     FLEETMAP_ASSIGN_OR_RETURN(auto remote, api::RemoteRepairMap::connect(std::move(settings)));
     out.remote = remote.get();
     out.map = std::move(remote);

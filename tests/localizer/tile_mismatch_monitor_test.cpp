@@ -51,19 +51,24 @@ struct Scene {
     };
   }
 
+  // One scan of points seen from T at stamp_s, judged against this scene's map.
+  Result<MismatchUpdate> observe(const std::vector<Eigen::Vector3f>& sweep, const Eigen::Isometry3d& T, double stamp_s) {
+    MismatchScan scan;
+    scan.stamp_s = stamp_s;
+    scan.T_map_sensor = T;
+    scan.points_sensor = &sweep;
+    scan.target = target.get();
+    scan.pose_std_m = 0.05;
+    return monitor->observe(scan, lookup());
+  }
+
   // Scans of `world` at 10 Hz from `T` for `seconds`, plus one to close the last window.
   std::vector<MismatchReport> run(const std::vector<WorldBox>& world, const Eigen::Isometry3d& T, double seconds,
                                   std::vector<TileKey>* became_broken = nullptr) {
     const std::vector<Eigen::Vector3f> sweep = testing::simulate_sweep(world, T);
     std::vector<MismatchReport> reports;
     for (double t = 0.05; t < seconds; t += 0.1) {
-      MismatchScan scan;
-      scan.stamp_s = t;
-      scan.T_map_sensor = T;
-      scan.points_sensor = &sweep;
-      scan.target = target.get();
-      scan.pose_std_m = 0.05;
-      auto update = monitor->observe(scan, lookup());
+      auto update = observe(sweep, T, t);
       EXPECT_TRUE(update.ok());
       for (auto& r : update->reports) reports.push_back(r);
       if (became_broken) became_broken->insert(became_broken->end(), update->became_broken.begin(), update->became_broken.end());
@@ -201,13 +206,7 @@ TEST(TileMismatchMonitor, MovingObjectsAreNotNewStructure) {
     const double x = 22.0 + static_cast<double>(k % 15);
     world.push_back({{x, 6.0, 0.0}, {x + 1.0, 8.0, 1.6}});
     const std::vector<Eigen::Vector3f> sweep = testing::simulate_sweep(world, kSensor);
-    MismatchScan scan;
-    scan.stamp_s = 0.05 + 0.1 * k;
-    scan.T_map_sensor = kSensor;
-    scan.points_sensor = &sweep;
-    scan.target = scene.target.get();
-    scan.pose_std_m = 0.05;
-    auto update = scene.monitor->observe(scan, scene.lookup());
+    auto update = scene.observe(sweep, kSensor, 0.05 + 0.1 * k);
     ASSERT_TRUE(update.ok());
     reports.insert(reports.end(), update->reports.begin(), update->reports.end());
   }
@@ -237,13 +236,7 @@ TEST(TileMismatchMonitor, AMovingObjectAwayFromMappedSurfacesIsNotUnexplained) {
       const double x = moving ? 22.0 + static_cast<double>(k % 12) : 28.0;
       world.push_back({{x, 9.0, 2.0}, {x + 1.5, 11.0, 3.0}});
       const std::vector<Eigen::Vector3f> sweep = testing::simulate_sweep(world, kSensor);
-      MismatchScan scan;
-      scan.stamp_s = 0.05 + 0.1 * k;
-      scan.T_map_sensor = kSensor;
-      scan.points_sensor = &sweep;
-      scan.target = scene.target.get();
-      scan.pose_std_m = 0.05;
-      auto update = scene.monitor->observe(scan, scene.lookup());
+      auto update = scene.observe(sweep, kSensor, 0.05 + 0.1 * k);
       ASSERT_TRUE(update.ok());
       for (const auto& r : update->reports) {
         if (r.key != TileKey{1, 0}) continue;
