@@ -21,6 +21,7 @@ DivergenceVerdict DivergenceDetector::observe(const DivergenceEvidence& e) {
     v.reason = "disagrees with prediction";
   }
   if (e.gnss_disagreement_m) {
+    if (!gnss_since_s_) gnss_since_s_ = e.stamp_s;
     gnss_window_.emplace_back(e.stamp_s, *e.gnss_disagreement_m);
     while (!gnss_window_.empty() && gnss_window_.front().first < e.stamp_s - settings_.gnss_window_s) {
       gnss_window_.pop_front();
@@ -38,7 +39,8 @@ DivergenceVerdict DivergenceDetector::observe(const DivergenceEvidence& e) {
         v.reason = "far from gnss";
         v.gnss_reason = true;
       }
-    } else if (median > limit && v.reason.empty()) {
+    } else if (median > limit && v.reason.empty() &&
+               e.stamp_s - *gnss_since_s_ >= settings_.min_gnss_window_fraction * settings_.gnss_window_s) {
       v.reason = "disagrees with gnss";
       v.gnss_reason = true;
     }
@@ -67,6 +69,7 @@ void DivergenceDetector::reset() {
   consecutive_suspect_ = 0;
   consecutive_good_ = 0;
   gnss_window_.clear();
+  gnss_since_s_.reset();
 }
 
 }  // namespace fleetmap

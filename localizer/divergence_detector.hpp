@@ -13,7 +13,12 @@
 //    simulated loop); a matcher that slid off the map stays off. The median
 //    ignores excursions shorter than half the window, so multipath no longer
 //    reads as a divergence (it did: 104 of 138 alarms on the 800 s run were
-//    GNSS jumps while the pose was right).
+//    GNSS jumps while the pose was right). The window restarts empty after a
+//    reset, and a median of the first few fixes is no better than one fix:
+//    GNSS is not judged until the window spans min_gnss_window_fraction of
+//    gnss_window_s (after a reset in a multipath burst, the fixes 2.7 m off
+//    asked for a reset onto themselves every third scan on the simulated
+//    street, leaving the pose 2.5 m off).
 //
 // A scan is "suspect" when any test fails. Hysteresis (Schmitt trigger): the
 // alarm rises after `raise_after` consecutive suspect scans — or at once on
@@ -46,6 +51,9 @@ struct DivergenceSettings {
   double gnss_window_s = 20.0;
   int raise_after = 3;
   int clear_after = 10;
+  // GNSS is judged only once its window spans this fraction of gnss_window_s
+  // (an overwhelming disagreement is judged at once).
+  double min_gnss_window_fraction = 0.5;
 };
 
 struct DivergenceEvidence {
@@ -88,6 +96,7 @@ class DivergenceDetector {
   int consecutive_suspect_ = 0;
   int consecutive_good_ = 0;
   std::deque<std::pair<double, double>> gnss_window_;  // (stamp, disagreement)
+  std::optional<double> gnss_since_s_;                 // first fix since the last reset
   std::vector<double> median_scratch_;                 // reused: no allocation once warm
 };
 

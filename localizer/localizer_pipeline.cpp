@@ -27,6 +27,8 @@ Status LocalizerSettings::validate() const {
   FLEETMAP_RETURN_IF_ERROR(window.validate());
   FLEETMAP_RETURN_IF_ERROR(relocalization.validate());
   if (detect_mismatch) FLEETMAP_RETURN_IF_ERROR(mismatch.validate());
+  FLEETMAP_RETURN_IF_ERROR(gnss_bias.validate());
+  if (!(gnss_fallback_after_s >= 0.0)) return InvalidArgument("localizer: gnss_fallback_after_s must be >= 0");
   if (!(scan.min_range_m >= 0.0) || !(scan.max_range_m > scan.min_range_m) || !(scan.leaf_size_m > 0.0)) {
     return InvalidArgument("localizer: need 0 <= min_range < max_range and leaf_size > 0");
   }
@@ -81,7 +83,8 @@ Localizer::Localizer(const LocalizerSettings& settings, const MapFrame& frame, T
       tiles_(tiles),
       imu_to_base_(settings.T_base_imu),
       ukf_(settings.ukf),
-      detector_(settings.method == LocalizerMethod::kNdtPlus ? settings.ndt_plus_divergence : settings.divergence) {}
+      detector_(settings.method == LocalizerMethod::kNdtPlus ? settings.ndt_plus_divergence : settings.divergence),
+      gnss_bias_(settings.gnss_bias) {}
 
 Localizer::~Localizer() = default;
 
@@ -216,6 +219,29 @@ Status Localizer::initialize_filter(const GnssMeasurement& m) {
   return ukf_.reset(x, P);
 }
 
+Status Localizer::restart_from_gnss(const GnssMeasurement& m) {
+  // Only the position is wrong: velocity, attitude and the IMU biases were
+  // learnt over the whole run and a fresh start would throw them away (with
+  // zero biases, the dead reckoning that follows drifted 19 m in 8 s in the
+  // pipeline test). The position goes to the fix, corrected by the learnt
+  // receiver bias when there is one, and the search that follows is sized
+  // by the fix's std.
+  NavState x = ukf_.state();
+  Eigen::Vector3d antenna = m.antenna_map_m;
+  double std_m = 2.0 * m.horizontal_std_m + 0.5;
+  if (settings_.method == LocalizerMethod::kNdtPlusPlus && gnss_bias_.usable(m.stamp_s)) {
+    antenna.head<2>() -= gnss_bias_.bias_m();
+    std_m = std::hypot(std_m, gnss_bias_.std_m(m.stamp_s));
+  }
+  x.position_m = antenna - x.q_map_base * settings_.gnss_lever_arm_base_m;
+  ErrorCovariance P = ukf_.covariance();
+  P.block<kErrorStateDim, 3>(0, 0).setZero();
+  P.block<3, kErrorStateDim>(0, 0).setZero();
+  P(0, 0) = P(1, 1) = std_m * std_m;
+  P(2, 2) = std::pow(m.vertical_std_m + 0.5, 2);
+  return ukf_.reset(x, P);
+}
+
 Status Localizer::on_gnss(const GnssFix& fix) {
   FLEETMAP_ASSIGN_OR_RETURN(GnssMeasurement m, to_map_frame(fix, frame_, settings_.gnss));
   last_gnss_ = m;
@@ -252,8 +278,36 @@ Status Localizer::on_gnss(const GnssFix& fix) {
     const double k = settings_.gnss_std_inflation;
     update_gnss_position(ukf_, m.antenna_map_m, settings_.gnss_lever_arm_base_m, k * m.horizontal_std_m,
                          k * m.vertical_std_m, /*estimate_bias=*/true, settings_.gnss_gate_nis);
+  } else if (settings_.method == LocalizerMethod::kNdtPlusPlus) {
+    guard_with_gnss(m);
   }
   return Status::Ok();
+}
+
+void Localizer::guard_with_gnss(const GnssMeasurement& m) {
+  const NavState& x = ukf_.state();
+  const ErrorCovariance& P = ukf_.covariance();
+  const Eigen::Vector2d antenna = (x.position_m + x.q_map_base * settings_.gnss_lever_arm_base_m).head<2>();
+  // The filter's horizontal std along its worst direction: along a uniform
+  // street that is the IMU's drift, and the bias learns little there.
+  const double half_trace = 0.5 * (P(0, 0) + P(1, 1));
+  const double worst_variance = half_trace + std::hypot(0.5 * (P(0, 0) - P(1, 1)), P(0, 1));
+  const double pose_std = std::sqrt(std::max(0.0, worst_variance));
+  const bool map_holds_pose = !need_relocalization_ && !detector_.alarm() &&
+                              m.stamp_s - last_map_fix_s_ <= settings_.sweep_period_s * 2.0;
+  if (map_holds_pose) {
+    gnss_bias_.observe(m.stamp_s, m.antenna_map_m.head<2>(), antenna, m.horizontal_std_m, pose_std);
+    return;
+  }
+  if (m.stamp_s - last_map_fix_s_ < settings_.gnss_fallback_after_s || !gnss_bias_.usable(m.stamp_s)) {
+    return;
+  }
+  Eigen::Vector3d corrected = m.antenna_map_m;
+  corrected.head<2>() -= gnss_bias_.bias_m();
+  const double k = settings_.gnss_std_inflation;
+  const double horizontal_std = std::hypot(k * m.horizontal_std_m, gnss_bias_.std_m(m.stamp_s));
+  update_gnss_position(ukf_, corrected, settings_.gnss_lever_arm_base_m, horizontal_std, k * m.vertical_std_m,
+                       /*estimate_bias=*/false, settings_.gnss_gate_nis);
 }
 
 Status Localizer::on_wheel(const WheelSpeed& wheel) {
@@ -415,16 +469,34 @@ RelocalizationSettings Localizer::search_around_filter() const {
 bool Localizer::reset_filter_to(const RelocalizationResult& reloc) {
   NavState reset = ukf_.state();
   reset.position_m = reloc.T_map_base.translation();
-  reset.q_map_base = Eigen::Quaterniond(reloc.T_map_base.linear());
   ErrorCovariance P = ukf_.covariance();
   P.block<3, 3>(ErrorIndex::kVelocity, ErrorIndex::kVelocity) += Eigen::Matrix3d::Identity() * 0.04;
   // Cross terms with the replaced states no longer hold.
   P.block<kErrorStateDim, 3>(0, 0).setZero();
   P.block<3, kErrorStateDim>(0, 0).setZero();
-  P.block<kErrorStateDim, 3>(0, ErrorIndex::kOrientation).setZero();
-  P.block<3, kErrorStateDim>(ErrorIndex::kOrientation, 0).setZero();
   P.topLeftCorner<3, 3>() = Eigen::Matrix3d::Identity() * 0.04;
-  P.block<3, 3>(ErrorIndex::kOrientation, ErrorIndex::kOrientation) = Eigen::Matrix3d::Identity() * 1e-4;
+  // Orientation: at start-up the filter's attitude is GNSS heading and a
+  // gravity guess, so the match's replaces it whole. Once running, roll and
+  // pitch are the filter's, held by gravity and every match before: a
+  // recovery corrects a slide in position and heading, and one match in a
+  // damaged part of the map can be tilted (a 0.6° tilt taken from one such
+  // search leaked gravity into the velocity and put the pose 2.7 m off
+  // within 10 s of dead reckoning on the simulated map with points removed).
+  const int yaw = ErrorIndex::kOrientation + 2;
+  if (initial_search_) {
+    reset.q_map_base = Eigen::Quaterniond(reloc.T_map_base.linear());
+    P.block<kErrorStateDim, 3>(0, ErrorIndex::kOrientation).setZero();
+    P.block<3, kErrorStateDim>(ErrorIndex::kOrientation, 0).setZero();
+    P.block<3, 3>(ErrorIndex::kOrientation, ErrorIndex::kOrientation) = Eigen::Matrix3d::Identity() * 1e-4;
+  } else {
+    const Eigen::Matrix3d R_filter = reset.q_map_base.toRotationMatrix();
+    const Eigen::Matrix3d& R_match = reloc.T_map_base.linear();
+    const double heading_change = std::atan2(R_match(1, 0), R_match(0, 0)) - std::atan2(R_filter(1, 0), R_filter(0, 0));
+    reset.q_map_base = Eigen::Quaterniond(Eigen::AngleAxisd(heading_change, Eigen::Vector3d::UnitZ()) * R_filter);
+    P.col(yaw).setZero();
+    P.row(yaw).setZero();
+    P(yaw, yaw) = 1e-4;
+  }
   if (!ukf_.reset(reset, P).ok()) return false;
   initial_search_ = false;
   return true;
@@ -537,13 +609,18 @@ void Localizer::on_scan_filtered(const LidarScan& scan, double reference_offset_
       // The match itself is suspect (jump, low inliers, no convergence):
       // search around the IMU prediction, GNSS-free, and take a distinct
       // winner only if it explains the scan better than the current match.
+      // A match that only ran out of iterations near the prediction is still
+      // the pose to beat (in a damaged part of the map most matches stop
+      // short, and taking any winner over them took worse poses).
+      const bool near_prediction = evidence.prediction_jump_m <= settings_.divergence.min_prediction_disagreement_m;
+      const double to_beat = near_prediction ? match->score : current;
       auto reloc = relocalize(*matcher_, *target, points, T_bl, T_pred, search_around_filter());
-      if (reloc.ok() && reloc->success && reloc->match.score > settings_.recovery_score_margin * current) {
+      if (reloc.ok() && reloc->success && reloc->match.score > settings_.recovery_score_margin * to_beat) {
         recovered = reset_filter_to(*reloc);
       } else if (!usable && !(reloc.ok() && reloc->success) && gnss_fresh) {
         // Nothing near the prediction explains the scan: restart from GNSS
         // and search again on the next scans.
-        if (initialize_filter(*last_gnss_).ok()) {
+        if (restart_from_gnss(*last_gnss_).ok()) {
           need_relocalization_ = true;
           recovered = true;
         }
@@ -575,6 +652,7 @@ void Localizer::on_scan_filtered(const LidarScan& scan, double reference_offset_
     if (++unusable_scans_ >= settings_.lost_after_scans) need_relocalization_ = true;
     return;
   }
+  last_map_fix_s_ = scan.stamp_s;
   if (mismatch_ && !verdict.alarm) observe_mismatch(ukf_.state().stamp_s, points, evidence.prediction_jump_m);
   out.status = verdict.alarm ? LocalizerStatus::kDiverged : LocalizerStatus::kTracking;
 }

@@ -29,6 +29,7 @@
 #include <Eigen/Geometry>
 
 #include "localizer/divergence_detector.hpp"
+#include "localizer/gnss_bias_tracker.hpp"
 #include "localizer/gnss_measurement.hpp"
 #include "localizer/imu_frame.hpp"
 #include "localizer/localizer_method.hpp"
@@ -123,6 +124,16 @@ struct LocalizerSettings {
   // is inflated because consecutive fixes are correlated (5 Hz, slow bias).
   double gnss_std_inflation = 3.0;
   double gnss_gate_nis = 16.0;
+  // GNSS as the guard in ndt++ (the paper's "GNSS data is still used to avoid
+  // instabilities"; issue: carry on with the rest of the map, IMU and GNSS
+  // where the map is broken). While matches hold the pose, the receiver's
+  // bias is learnt against it (gnss_bias_tracker.hpp) and GNSS does not move
+  // the pose. Once no match has been accepted for gnss_fallback_after_s
+  // (tiles left out as broken, points removed, a scan outage), each fix,
+  // corrected by that bias, enters the filter with gnss_std_inflation times
+  // its std: dead reckoning on the IMU alone drifted 2.7-5 m in 10 s there.
+  GnssBiasTrackerSettings gnss_bias;
+  double gnss_fallback_after_s = 0.5;
   // Stationary detection (imu method): over the last window, gyro norm and
   // accelerometer spread below these bounds, for at least stationary_min_s.
   double stationary_window_s = 0.5;
@@ -182,6 +193,9 @@ class Localizer {
   bool uses_filter() const { return settings_.method != LocalizerMethod::kGnss && settings_.method != LocalizerMethod::kNdtPlus; }
   bool is_stationary() const;
   Status initialize_filter(const GnssMeasurement& m);
+  // A recovery that found nothing near the prediction: position from GNSS,
+  // the rest of the filter kept; the next scans search around it.
+  Status restart_from_gnss(const GnssMeasurement& m);
   Eigen::Isometry3d gnss_pose(const GnssMeasurement& m) const;
   // Points in the sensor frame at stamp_s + reference_offset_s (de-skewed
   // with the given sensor twist), range-filtered and downsampled.
@@ -192,6 +206,9 @@ class Localizer {
   void on_scan_filtered(const LidarScan& scan, double reference_offset_s, PoseEstimate& out);
   Eigen::Matrix<double, 6, 6> ndt_measurement_covariance(const NdtResult& match) const;
   std::optional<double> gnss_disagreement(const Eigen::Vector3d& position_m, double stamp_s) const;
+  // ndt++: learn the GNSS bias while the map holds the pose, fuse the
+  // corrected fix when it has not for a while (LocalizerSettings::gnss_bias).
+  void guard_with_gnss(const GnssMeasurement& m);
   std::shared_ptr<const NdtTarget> current_target(const Eigen::Vector3d& position_m);
   RelocalizationSettings search_around_filter() const;
   // Fraction of the points (sensor frame, placed with T_map_sensor) over
@@ -231,6 +248,10 @@ class Localizer {
   double ndt_plus_stamp_s_ = 0.0;
   double ndt_plus_reference_score_ = 0.0;  // running mean of tracking score per point (0: none yet)
   double ndt_plus_gnss_holdoff_until_s_ = -1.0;
+  // ndt++'s GNSS guard: the bias learnt while matches hold the pose, and when
+  // the last match was accepted (or a relocalization put the filter on the map).
+  GnssBiasTracker gnss_bias_;
+  double last_map_fix_s_ = -1e9;
   bool need_relocalization_ = true;
   bool initial_search_ = true;       // the first search, around a GNSS fix
   int lost_attempt_countdown_ = 0;   // scans until the next lost search

@@ -17,6 +17,15 @@ namespace {
 // whether the point was unexplained.
 constexpr std::uint32_t kUnexplainedBit = 0x80000000u;
 constexpr std::uint32_t kScanMask = 0x7fffffffu;
+// Violations with fewer than min_violating_rays violating rays: at most just
+// under one broken window, so a handful of rays alone never condemns a tile
+// in one or two windows (it did as a ratio before the count was required).
+constexpr double kFewRaysStrength = 0.99;
+
+// 0 at the suspect threshold, 1 at the broken one.
+double excess(double value, double suspect, double broken) {
+  return (value - suspect) / std::max(broken - suspect, 1e-9);
+}
 
 double seconds_since(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -90,10 +99,16 @@ Status TileMismatchSettings::validate() const {
   if (!ratio_ok(suspect_unexplained, broken_unexplained) || !ratio_ok(suspect_violation, broken_violation)) {
     return InvalidArgument("mismatch: need 0 <= suspect <= broken <= 1 thresholds");
   }
-  if (broken_after < 1 || clear_after < 1 || min_points == 0 || min_rays == 0 || min_static_scans == 0 ||
-      suspect_new_structure_points == 0 || suspect_new_structure_points > broken_new_structure_points) {
-    return InvalidArgument("mismatch: broken_after, clear_after, min_points and min_rays must be >= 1");
+  if (!(condemn_evidence > 0.0) || !std::isfinite(condemn_evidence) || !(ok_credit >= 0.0) ||
+      !std::isfinite(ok_credit)) {
+    return InvalidArgument("mismatch: condemn_evidence must be > 0 and ok_credit >= 0");
   }
+  if (clear_after < 1 || min_points == 0 || min_rays == 0 || min_static_scans == 0 ||
+      suspect_new_structure_points == 0 || suspect_new_structure_points > broken_new_structure_points) {
+    return InvalidArgument("mismatch: clear_after, min_points, min_rays and min_static_scans must be >= 1, "
+                           "0 < suspect_new_structure_points <= broken_new_structure_points");
+  }
+  if (!(max_pose_disagreement_m > 0.0)) return InvalidArgument("mismatch: max_pose_disagreement_m must be > 0");
   if (!std::isfinite(unix_offset_s) || !(ok_report_interval_s >= 0.0)) {
     return InvalidArgument("mismatch: unix_offset_s finite, ok_report_interval_s >= 0");
   }
@@ -131,6 +146,32 @@ TileKey TileMismatchMonitor::tile_of(const Eigen::Vector3d& p) const {
 TileJudgement TileMismatchMonitor::judgement(TileKey key) const {
   auto it = tracks_.find(key);
   return it == tracks_.end() ? TileJudgement::kOk : it->second.state;
+}
+
+double TileMismatchMonitor::evidence_sum(TileKey key) const {
+  auto it = tracks_.find(key);
+  return it == tracks_.end() ? 0.0 : it->second.evidence_sum;
+}
+
+double TileMismatchMonitor::strength_of(const WindowCounts& w, std::uint64_t static_unexplained,
+                                        std::uint64_t static_unsupported) const {
+  const TileMismatchSettings& s = settings_;
+  // A symptom without enough data to be measured says nothing: -1 (ok).
+  double strength = -1.0;
+  if (w.points >= s.min_points) {
+    const double unexplained = static_cast<double>(static_unexplained) / static_cast<double>(w.points);
+    strength = std::max(strength, excess(unexplained, s.suspect_unexplained, s.broken_unexplained));
+  }
+  if (w.rays >= s.min_rays) {
+    const double violation = static_cast<double>(w.violating_rays) / static_cast<double>(w.rays);
+    double v = excess(violation, s.suspect_violation, s.broken_violation);
+    if (w.violating_rays < s.min_violating_rays) v = std::min(v, kFewRaysStrength);
+    strength = std::max(strength, v);
+  }
+  const double structure = excess(static_cast<double>(static_unsupported),
+                                  static_cast<double>(s.suspect_new_structure_points),
+                                  static_cast<double>(s.broken_new_structure_points));
+  return std::max(strength, structure);
 }
 
 std::vector<TileKey> TileMismatchMonitor::broken_tiles() const {
@@ -281,11 +322,16 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     const bool enough_points = w.points >= settings_.min_points;
     const bool enough_rays = w.rays >= settings_.min_rays;
     if (!enough_points && !enough_rays) continue;
+    if (w.scans > 0 && w.disagreement_sum_m / w.scans > settings_.max_pose_disagreement_m) {
+      ++totals_.windows_unposed;
+      continue;
+    }
     TileTrack& track = tracks_[key];
     if (track.version != w.map.version) {
       // Another version is another map: its history does not carry over.
       track.state = TileJudgement::kOk;
-      track.broken_windows = track.ok_windows = 0;
+      track.ok_windows = 0;
+      track.evidence_sum = 0.0;
       track.version = w.map.version;
     }
     // Unsupported points in fine voxels hit by min_static_scans scans or
@@ -337,37 +383,32 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     // tile), and static structure the map lacks (a count: a hoarding or a
     // parked container is a change whatever else the tile holds, while a
     // ratio would dilute it in a busy tile).
-    const bool violation_broken =
-        violation_ratio >= settings_.broken_violation && w.violating_rays >= settings_.min_violating_rays;
-    TileJudgement evidence = TileJudgement::kOk;
-    if (unexplained_ratio >= settings_.broken_unexplained || violation_broken ||
-        static_unsupported >= settings_.broken_new_structure_points) {
-      evidence = TileJudgement::kBroken;
-    } else if (unexplained_ratio >= settings_.suspect_unexplained || violation_ratio >= settings_.suspect_violation ||
-               static_unsupported >= settings_.suspect_new_structure_points) {
-      evidence = TileJudgement::kSuspect;
-    }
+    const double strength = strength_of(w, static_unexplained, static_unsupported);
+    const TileJudgement evidence = strength >= 1.0   ? TileJudgement::kBroken
+                                   : strength >= 0.0 ? TileJudgement::kSuspect
+                                                     : TileJudgement::kOk;
     ++totals_.windows_judged;
 
-    // Hysteresis over windows.
+    // Sequential test (Page's CUSUM): suspect-or-worse windows add their
+    // strength, ok ones take back up to ok_credit.
     const TileJudgement before = track.state;
-    if (evidence == TileJudgement::kBroken) {
-      ++track.broken_windows;
-      track.ok_windows = 0;
-    } else if (evidence == TileJudgement::kOk) {
+    const double step = strength >= 0.0 ? std::min(strength, settings_.condemn_evidence)
+                                        : std::max(strength, -1.0) * settings_.ok_credit;
+    track.evidence_sum = std::max(0.0, track.evidence_sum + step);
+    if (evidence == TileJudgement::kOk) {
       ++track.ok_windows;
-      track.broken_windows = 0;
     } else {
       track.ok_windows = 0;  // suspect: neither condemns nor clears
     }
     if (track.state != TileJudgement::kBroken) {
-      if (track.broken_windows >= settings_.broken_after) {
+      if (track.evidence_sum >= settings_.condemn_evidence) {
         track.state = TileJudgement::kBroken;
       } else {
         track.state = evidence == TileJudgement::kOk ? TileJudgement::kOk : TileJudgement::kSuspect;
       }
     } else if (track.ok_windows >= settings_.clear_after) {
       track.state = TileJudgement::kOk;
+      track.evidence_sum = 0.0;
     }
     if (track.state == TileJudgement::kBroken && before != TileJudgement::kBroken) {
       update.became_broken.push_back(key);
@@ -403,6 +444,8 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         {"window_s", settings_.window_s},
         {"judgement", judgement_name(track.state)},
         {"evidence", judgement_name(evidence)},
+        {"strength", strength},
+        {"sequential_evidence", track.evidence_sum},
         {"tile_in_map", w.map.presence == TileMapState::Presence::kResident},
         {"scans", w.scans},
         {"points", w.points},

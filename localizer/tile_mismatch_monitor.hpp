@@ -20,7 +20,12 @@
 //    tile (free_space_checker.hpp) — the map has something where the world
 //    has nothing (a demolished wall, displaced or spurious map points);
 //  - the NDT-vs-prediction disagreement of the scans that saw the tile
-//    (reported, not judged: it is one number for the whole scan).
+//    (one number for the whole scan: not a symptom of the tile, but of
+//    the pose; a window whose mean disagreement exceeds
+//    max_pose_disagreement_m is not judged at all, as a match that jumps
+//    half a metre from the filter's prediction puts every point beside
+//    its surface and every tile in view would look broken — sim800c2's
+//    divergence at 606 s condemned four intact tiles that way).
 // Moving cars and pedestrians are in every scan and in no map: an
 // unexplained point counts only when its fine voxel is hit in
 // >= min_static_scans scans of the window (as for new static structure), so
@@ -29,14 +34,25 @@
 //
 // Decision, per tile per window of window_s of observation (a window
 // with fewer than min_points scan points and min_rays rays in the tile
-// says nothing): the window's evidence is `broken` when its unexplained
-// ratio, its violation ratio (with >= min_violating_rays) or its new
-// static structure count reaches the broken threshold, `suspect` at the
-// suspect threshold, else `ok`. docs/validity.md has the measured figures. Hysteresis (a Schmitt trigger over
-// windows, as the divergence detector does over scans): a tile becomes
-// broken after broken_after windows of broken evidence with no ok window
-// between them, and comes back to ok after clear_after consecutive ok
-// windows. A suspect tile is still trusted.
+// says nothing). Each symptom of the window is scored 0 at its suspect
+// threshold and 1 at its broken one: its unexplained ratio, its violation
+// ratio (below min_violating_rays violating rays at most
+// kFewRaysStrength, just under one broken window), its new static
+// structure count. The window's evidence is `broken` when the strongest
+// symptom reaches 1, `suspect` at 0, else `ok`; docs/validity.md has the
+// measured figures.
+// Sequential test (Page's CUSUM, Page 1954, the repeated form of Wald's
+// SPRT, Wald 1945): per tile S <- max(0, S + g) after every judged
+// window, g = the window's strength (capped at condemn_evidence) when it
+// is suspect or worse, else its (negative) strength times ok_credit, at
+// most -ok_credit. The tile becomes broken when S >= condemn_evidence (2:
+// two windows at the broken thresholds, as the older fixed "two broken
+// windows" rule; one window twice as strong; or a run of suspect windows
+// that keeps growing, as a hoarding does while the robot approaches it).
+// Short suspect episodes of intact tiles (a few windows at 0.1-0.6) are
+// forgotten by the ok windows around them. A broken tile comes back to
+// ok after clear_after consecutive ok windows (S restarts at 0). A
+// suspect tile is still trusted.
 //
 // Reports: one MismatchReport per judged window for tiles that are not ok
 // or whose evidence is not ok, and at most every ok_report_interval_s for
@@ -78,6 +94,11 @@ struct TileMismatchSettings {
   std::size_t min_points = 40;    // scan points in a tile per window to judge it
   std::uint32_t min_rays = 15;    // rays through a tile per window to judge its free space
   std::size_t min_points_first_seen = 10;  // in one scan: the tile has been seen
+  // Windows whose scans' mean NDT-vs-prediction disagreement exceeds this
+  // are not judged (see above). On sim800c/sim800c2 the windows before the
+  // flag of every truly broken tile had < 0.1 m (3 of 212: 0.1-0.7 m); the
+  // intact tiles' non-ok windows at >= 0.4 m all came from a divergence.
+  double max_pose_disagreement_m = 0.3;
   // Unsupported points (no map voxel near) count as static structure when
   // their fine voxel was hit in at least this many scans of the window:
   // moving cars and pedestrians leave a voxel within a scan or two.
@@ -91,7 +112,10 @@ struct TileMismatchSettings {
   // Static unsupported points per window (see min_static_scans).
   std::uint64_t suspect_new_structure_points = 50;
   std::uint64_t broken_new_structure_points = 90;
-  int broken_after = 2;           // windows of broken evidence without an ok one between
+  // Sequential test (see above): S in units of "one window at the broken
+  // thresholds"; the tile is condemned at condemn_evidence.
+  double condemn_evidence = 2.0;
+  double ok_credit = 1.0;         // how much an ok window (strength -1 .. 0) takes back
   // Consecutive ok windows to trust a broken tile again. Long (10 s): a
   // tile seen broken stays out of the match for the rest of the pass, as a
   // wrongly excluded intact tile costs little and a wrongly re-admitted
@@ -134,6 +158,7 @@ struct MismatchUpdate {
 struct MismatchTotals {
   std::size_t scans = 0;
   std::size_t windows_judged = 0;  // tile-windows
+  std::size_t windows_unposed = 0; // ...not judged: the pose disagreed (max_pose_disagreement_m)
   std::size_t reports = 0;
   std::size_t reports_suspect = 0;
   std::size_t reports_broken = 0;
@@ -162,6 +187,8 @@ class TileMismatchMonitor {
   MismatchUpdate finish();
 
   TileJudgement judgement(TileKey key) const;
+  // The tile's sequential-test statistic S (0 for a tile never judged).
+  double evidence_sum(TileKey key) const;
   std::vector<TileKey> broken_tiles() const;
   const MismatchTotals& totals() const { return totals_; }
 
@@ -186,7 +213,7 @@ class TileMismatchMonitor {
   };
   struct TileTrack {
     TileJudgement state = TileJudgement::kOk;
-    int broken_windows = 0;
+    double evidence_sum = 0.0;  // the CUSUM statistic S
     int ok_windows = 0;
     std::int64_t version = 0;
     std::optional<double> first_seen_s;
@@ -202,6 +229,8 @@ class TileMismatchMonitor {
   TileMismatchMonitor(const TileMismatchSettings& settings, double tile_size_m,
                       std::unique_ptr<FreeSpaceChecker> checker);
   void close_window(MismatchUpdate& update);
+  // A window's strongest symptom, scored 0 at suspect and 1 at broken (see above).
+  double strength_of(const WindowCounts& w, std::uint64_t static_unexplained, std::uint64_t static_unsupported) const;
   TileKey tile_of(const Eigen::Vector3d& p_map_m) const;
 
   const TileMismatchSettings settings_;

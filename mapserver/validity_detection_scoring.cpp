@@ -73,8 +73,9 @@ Status DetectionTruthSettings::validate() const {
     if (!std::isfinite(f) || f <= 0.0 || f > 1.0) return InvalidArgument("overlap fractions must lie in (0, 1]");
   }
   if (!std::isfinite(change_resolution_m) || change_resolution_m < 0.01 || !std::isfinite(sight_range_m) ||
-      sight_range_m <= 0.0 || min_sight_returns == 0) {
-    return InvalidArgument("change_resolution_m >= 0.01, sight_range_m > 0 and min_sight_returns >= 1");
+      sight_range_m <= 0.0 || min_sight_returns == 0 || min_change_returns == 0) {
+    return InvalidArgument(
+        "change_resolution_m >= 0.01, sight_range_m > 0, min_sight_returns and min_change_returns >= 1");
   }
   return Status::Ok();
 }
@@ -216,12 +217,14 @@ Result<std::vector<TruthTile>> classify_truth_tiles(const std::vector<TruthRegio
         if (!first_seen && d <= settings.seen_range_m) first_seen = s.stamp_s;
       }
       std::optional<std::uint64_t> changes;
+      std::vector<std::uint64_t> change_keys;
       if (changed) {
-        std::uint64_t n = 0;
         for (const Eigen::Vector3d& c : *changed) {
-          if (distance_to_polygon(c.head<2>(), overlap) == 0.0) ++n;
+          if (distance_to_polygon(c.head<2>(), overlap) == 0.0) {
+            change_keys.push_back(pack_voxel(c, settings.change_resolution_m));
+          }
         }
-        changes = n;
+        changes = change_keys.size();
       }
       const TruthClass cls = !first_seen                                      ? TruthClass::kUnseen
                              : area < needed                                  ? TruthClass::kBorderline
@@ -233,6 +236,7 @@ Result<std::vector<TruthTile>> classify_truth_tiles(const std::vector<TruthRegio
       t.regions.push_back(region.set + "/" + std::to_string(region.id) + " " + region.kind);
       t.overlaps.push_back(overlap);
       if (changes) t.changed_voxels = std::max(t.changed_voxels.value_or(0), *changes);
+      t.changed_keys.insert(t.changed_keys.end(), change_keys.begin(), change_keys.end());
       // A tile broken by any one region is broken; else borderline beats unchanged beats unseen.
       auto rank = [](TruthClass c) {
         return c == TruthClass::kBroken ? 3 : c == TruthClass::kBorderline ? 2 : c == TruthClass::kUnchanged ? 1 : 0;
@@ -245,7 +249,11 @@ Result<std::vector<TruthTile>> classify_truth_tiles(const std::vector<TruthRegio
   }
   std::vector<TruthTile> out;
   out.reserve(tiles.size());
-  for (auto& [key, t] : tiles) out.push_back(std::move(t));
+  for (auto& [key, t] : tiles) {
+    std::sort(t.changed_keys.begin(), t.changed_keys.end());
+    t.changed_keys.erase(std::unique(t.changed_keys.begin(), t.changed_keys.end()), t.changed_keys.end());
+    out.push_back(std::move(t));
+  }
   return out;
 }
 
@@ -253,17 +261,32 @@ void record_sightings(std::vector<TruthTile>& tiles, const TileGrid& grid, doubl
                       const Eigen::Vector3d& sensor_m, const std::vector<Eigen::Vector3d>& returns_m,
                       const DetectionTruthSettings& settings) {
   const double range2 = settings.sight_range_m * settings.sight_range_m;
+  const double res = settings.change_resolution_m;
+  // Whether p lies in or next to (3x3x3 block) one of the tile's changed voxels.
+  const auto near_change = [res](const std::vector<std::uint64_t>& keys, const Eigen::Vector3d& p) {
+    for (int dz = -1; dz <= 1; ++dz) {
+      for (int dy = -1; dy <= 1; ++dy) {
+        for (int dx = -1; dx <= 1; ++dx) {
+          const std::uint64_t k = pack_voxel(p + res * Eigen::Vector3d(dx, dy, dz), res);
+          if (std::binary_search(keys.begin(), keys.end(), k)) return true;
+        }
+      }
+    }
+    return false;
+  };
   for (TruthTile& t : tiles) {
-    if (t.seen_tile_s && t.seen_damage_s) continue;
+    const bool change_pending = !t.seen_change_s && !t.changed_keys.empty();
+    if (t.seen_tile_s && t.seen_damage_s && !change_pending) continue;
     const Box2d b = grid.bounds(t.key);
     // Nearest point of the tile to the sensor: out of range, nothing to count.
     const double dx = std::max({b.min_x - sensor_m.x(), 0.0, sensor_m.x() - b.max_x});
     const double dy = std::max({b.min_y - sensor_m.y(), 0.0, sensor_m.y() - b.max_y});
     if (dx * dx + dy * dy > range2) continue;
-    std::size_t in_tile = 0, in_damage = 0;
+    std::size_t in_tile = 0, in_damage = 0, on_change = 0;
     for (const Eigen::Vector3d& p : returns_m) {
       if (!b.contains(p.x(), p.y()) || (p - sensor_m).squaredNorm() > range2) continue;
       ++in_tile;
+      if (change_pending && near_change(t.changed_keys, p)) ++on_change;
       if (!t.seen_damage_s) {
         for (const auto& overlap : t.overlaps) {
           if (distance_to_polygon(p.head<2>(), overlap) == 0.0) {
@@ -275,6 +298,7 @@ void record_sightings(std::vector<TruthTile>& tiles, const TileGrid& grid, doubl
     }
     if (!t.seen_tile_s && in_tile >= settings.min_sight_returns) t.seen_tile_s = stamp_s;
     if (!t.seen_damage_s && in_damage >= settings.min_sight_returns) t.seen_damage_s = stamp_s;
+    if (change_pending && on_change >= settings.min_change_returns) t.seen_change_s = stamp_s;
   }
 }
 
@@ -329,7 +353,7 @@ DetectionScore score_detection(const std::vector<TruthTile>& truth, const std::v
   for (const TruthTile& t : truth) truth_by_key[t.key] = &t;
 
   DetectionScore s;
-  std::vector<double> latencies, tile_latencies, damage_latencies;
+  std::vector<double> latencies, tile_latencies, damage_latencies, change_latencies;
   for (const TruthTile& t : truth) {
     if (t.truth != TruthClass::kBroken) {
       s.borderline.push_back(t);
@@ -355,6 +379,7 @@ DetectionScore score_detection(const std::vector<TruthTile>& truth, const std::v
         if (o.latency_s) latencies.push_back(*o.latency_s);
         if (t.seen_tile_s) tile_latencies.push_back(*(o.latency_tile_s = *p.first_flag_s - *t.seen_tile_s));
         if (t.seen_damage_s) damage_latencies.push_back(*(o.latency_damage_s = *p.first_flag_s - *t.seen_damage_s));
+        if (t.seen_change_s) change_latencies.push_back(*(o.latency_change_s = *p.first_flag_s - *t.seen_change_s));
       }
     } else {
       s.missed.push_back(t.key);
@@ -376,6 +401,7 @@ DetectionScore score_detection(const std::vector<TruthTile>& truth, const std::v
   s.latency_reported = latency_stats(latencies);
   s.latency_tile = latency_stats(tile_latencies);
   s.latency_damage = latency_stats(damage_latencies);
+  s.latency_change = latency_stats(change_latencies);
   return s;
 }
 

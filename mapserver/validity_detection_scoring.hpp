@@ -25,7 +25,14 @@
 // the detector): a tile is seen at the first scan with >= min_sight_returns
 // returns within sight_range_m that fall in the tile, and its damage at the
 // first scan with that many in the tile's part of a box — the earliest the
-// lidar could know anything about the damage.
+// lidar could know anything about the damage. With rule (c)'s clouds, the
+// change is seen at the first scan with >= min_change_returns returns in
+// the tile within one voxel (its 3x3x3 block) of a voxel where map and
+// world differ: the first scan that puts enough returns on the changed
+// surface itself to judge it. A box is drawn around the damage, but a
+// hoarding in it is a 3 m strip that a robot 40 m away sees a few returns
+// of, and displaced (noisy) points show only where a surface lies near
+// them; the box part of a tile can be "seen" seconds before the change is.
 //
 // Prediction. A tile is predicted broken when its fused validity is flagged
 // after all its reports. Latencies per true tile, all from the dataset time
@@ -35,6 +42,9 @@
 //  - latency_tile_s: minus the tile's first sighting in the scans (the
 //    issue's "within 2 s of first seeing the tile");
 //  - latency_damage_s: minus the first sighting of its damaged part;
+//  - latency_change_s: minus the first scan with enough returns on the
+//    changed voxels themselves (the fairest: the detector cannot know
+//    earlier); the tile and damage measures are kept as the stricter ones;
 //  - latency_s: minus the detector's own first_seen_s (detail_json), else
 //    the geometric first sighting (b) — kept to compare with older runs.
 #pragma once
@@ -78,6 +88,10 @@ struct DetectionTruthSettings {
   std::uint64_t min_changed_voxels = 25;  // ~4 m^2 of surface at 0.4 m
   double sight_range_m = 50.0;        // returns farther from the sensor do not sight (the detector's max_range_m)
   std::size_t min_sight_returns = 10; // returns in one scan that sight a tile or its damage
+  // Returns in one scan on a tile's changed voxels that let it be judged:
+  // the detector needs about 20 a scan (90 static new points in a 0.5 s
+  // window, or a quarter of its >= 40 points unexplained).
+  std::size_t min_change_returns = 20;
   Status validate() const;
 };
 
@@ -95,6 +109,10 @@ struct TruthTile {
   std::vector<std::vector<Eigen::Vector2d>> overlaps;  // each box's part of the tile
   std::optional<double> seen_tile_s;    // first sighting of the tile in the scans
   std::optional<double> seen_damage_s;  // ...of its overlaps
+  // Packed keys (pack_voxel at change_resolution_m) of the changed voxels in
+  // the tile's overlaps, sorted; empty without rule (c).
+  std::vector<std::uint64_t> changed_keys;
+  std::optional<double> seen_change_s;  // first scan with min_change_returns on them
 };
 
 // Packed voxel key of a point (21 bits per axis, +-4e5 voxels), and the
@@ -112,7 +130,8 @@ Result<std::vector<TruthTile>> classify_truth_tiles(const std::vector<TruthRegio
                                                     const std::vector<Eigen::Vector3d>* changed = nullptr);
 
 // One recorded scan (returns in the map frame at the ground-truth pose):
-// sets seen_tile_s / seen_damage_s of the tiles it is the first to sight.
+// sets seen_tile_s / seen_damage_s / seen_change_s of the tiles it is the
+// first to sight.
 void record_sightings(std::vector<TruthTile>& tiles, const TileGrid& grid, double stamp_s,
                       const Eigen::Vector3d& sensor_m, const std::vector<Eigen::Vector3d>& returns_m,
                       const DetectionTruthSettings& settings);
@@ -145,6 +164,7 @@ struct TrueTileOutcome {
   std::optional<double> latency_truth_s;  // first flag − truth's geometric first sighting
   std::optional<double> latency_tile_s;   // first flag − seen_tile_s
   std::optional<double> latency_damage_s; // first flag − seen_damage_s
+  std::optional<double> latency_change_s; // first flag − seen_change_s
 };
 
 struct LatencyStats {
@@ -169,6 +189,7 @@ struct DetectionScore {
   LatencyStats latency_reported;  // latency_s
   LatencyStats latency_tile;      // latency_tile_s
   LatencyStats latency_damage;    // latency_damage_s
+  LatencyStats latency_change;    // latency_change_s
 };
 
 DetectionScore score_detection(const std::vector<TruthTile>& truth, const std::vector<TilePrediction>& predictions);

@@ -26,7 +26,12 @@ Status check_positive(double v, const char* name) {
   return Status::Ok();
 }
 
-// The detector's verdict of the window, when detail_json carries one.
+// The detector's verdict of the window, when detail_json carries one. A
+// window that is not ok on a tile the detector's sequential test has
+// condemned ("judgement": "broken") is a broken window (v4): the test has
+// already summed the run of suspect windows that condemned the tile, and a
+// further suspect window adds to that sum rather than reading as "no
+// evidence either way".
 std::optional<std::string> detector_verdict(const std::string& detail_json) {
   if (detail_json.empty()) return std::nullopt;
   const nlohmann::json j = nlohmann::json::parse(detail_json, nullptr, /*allow_exceptions=*/false);
@@ -35,6 +40,11 @@ std::optional<std::string> detector_verdict(const std::string& detail_json) {
   if (it == j.end() || !it->is_string()) return std::nullopt;
   const std::string& v = it->get_ref<const std::string&>();
   if (v != "ok" && v != "suspect" && v != "broken") return std::nullopt;
+  const auto judgement = j.find("judgement");
+  if (v == "suspect" && judgement != j.end() && judgement->is_string() &&
+      judgement->get_ref<const std::string&>() == "broken") {
+    return std::string("broken");
+  }
   return v;
 }
 

@@ -77,7 +77,9 @@ struct ValidityFusionSettings {
   // does not carry (new static structure counted in points, violations
   // that need enough rays) with thresholds tuned on its own cues. The pose
   // disagreement cue still applies. Reports without a verdict (other
-  // clients) fall back to the ratio cues.
+  // clients) fall back to the ratio cues. A suspect window on a tile the
+  // detector has condemned ("judgement": "broken", its sequential test)
+  // counts as broken (v4).
   bool use_detector_verdict = true;
   // Breakage of a suspect window: close to "no evidence either way". Any
   // number of them alone never flags (the mean stays above 0.55), and after
@@ -207,6 +209,6 @@ TileFusionResult fuse_tile_reports(std::vector<MismatchReport> reports, const Ti
 
 // Version tag written into evidence_json ("rule") so stored scores say which
 // rule produced them.
-inline constexpr const char* kValidityRuleVersion = "validity-fusion-v3";
+inline constexpr const char* kValidityRuleVersion = "validity-fusion-v4";
 
 }  // namespace fleetmap

@@ -8,6 +8,7 @@ fleetmap_add_library(repair
   feature_voxel_map.cpp
   loam_registration.cpp
   loam_gravity_alignment.cpp
+  loam_motion_prior.cpp
   loam_odometry.cpp
   loam_localizer.cpp
   loam_settings_from_lidar.cpp

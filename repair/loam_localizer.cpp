@@ -97,6 +97,7 @@ Result<std::unique_ptr<LoamLocalizer>> LoamLocalizer::create(RingModel ring_mode
   FLEETMAP_RETURN_IF_ERROR(settings.validate());
   LoamOdometryConfig config = settings.odometry;
   config.T_lidar_imu = settings.T_base_lidar.inverse() * settings.T_base_imu;
+  config.motion_prior.enabled = settings.imu_motion_prior;
   FLEETMAP_ASSIGN_OR_RETURN(LoamOdometry odometry, LoamOdometry::create(std::move(ring_model), config));
   return std::unique_ptr<LoamLocalizer>(new LoamLocalizer(std::move(odometry), settings, frame));
 }

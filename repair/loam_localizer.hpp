@@ -91,6 +91,11 @@ struct LoamLocalizerSettings {
   double drift_yaw_std_rad_per_m = 5e-5;
   // Threads of the odometry's parallel loops (0: TBB's default).
   int threads = 0;
+  // The IMU motion prior of the odometry's degenerate directions
+  // (loam_motion_prior.hpp; sets odometry.motion_prior.enabled). On here,
+  // off in the bare odometry: over a whole run the filter has time to learn
+  // velocity and accelerometer bias before a featureless street needs them.
+  bool imu_motion_prior = true;
 
   Status validate() const;
 };

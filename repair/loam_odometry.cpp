@@ -73,6 +73,7 @@ Status LoamOdometryConfig::validate() const {
   }
   if (min_correspondences < 6) return InvalidArgument("loam odometry: min_correspondences must be >= 6");
   FLEETMAP_RETURN_IF_ERROR(gravity.validate());
+  FLEETMAP_RETURN_IF_ERROR(motion_prior.validate());
   return Status::Ok();
 }
 
@@ -87,7 +88,8 @@ LoamOdometry::LoamOdometry(LoamFeatureExtractor extractor, LoamOdometryConfig co
       config_(config),
       edge_map_(config.map_cell_m, config.map_edge_spacing_m),
       plane_map_(config.map_cell_m, config.map_plane_spacing_m),
-      gravity_(config.gravity, config.T_lidar_imu) {
+      gravity_(config.gravity, config.T_lidar_imu),
+      motion_filter_(config.motion_prior, config.T_lidar_imu) {
   motion_.set_identity();
 }
 
@@ -101,7 +103,14 @@ void LoamOdometry::reset(const Eigen::Isometry3d& T_odom_lidar) {
   edge_map_.clear();
   plane_map_.clear();
   gravity_.reset();
+  motion_filter_ = LoamMotionFilter(config_.motion_prior, config_.T_lidar_imu);
+  prior_active_ = false;
   motion_.set_identity();
+}
+
+Eigen::Vector3d LoamOdometry::gravity_lmap() const {
+  // Gravity points down the odom frame's z (the frame the alignment levels).
+  return gravity_.T_odom_lmap().linear().transpose() * Eigen::Vector3d(0.0, 0.0, -config_.gravity.gravity_mps2);
 }
 
 bool LoamOdometry::set_sweep_motion(const Eigen::Isometry3d& T_prev_curr, double dt_s, double stamp_s,
@@ -161,6 +170,7 @@ Result<LoamResult> LoamOdometry::process(const LidarScan& scan, const std::vecto
     last_stamp_s_ = scan.stamp_s;
     T_lmap_prev_ = T_lmap_initial_;
     if (use_gravity) gravity_.update(scan.stamp_s, T_lmap_initial_);
+    if (config_.motion_prior.enabled && config_.use_imu) motion_filter_.reset(scan.stamp_s, T_lmap_initial_.translation());
     result.first_scan = true;
     result.T_odom_lidar = T_lmap_initial_;
     result.T_sweep_start_end = motion_.T_start_end();
@@ -176,6 +186,24 @@ Result<LoamResult> LoamOdometry::process(const LidarScan& scan, const std::vecto
                                   config_.gyro_bias_radps);
     if (R.ok()) T_prev_curr.linear() = *R;
   }
+  // The IMU filter, propagated on a copy (committed only if the sweep
+  // registers, so a refused sweep leaves the state as it was). Once it has
+  // settled it predicts the translation and is the degenerate directions'
+  // prior.
+  LoamMotionFilter filter = motion_filter_;
+  const bool filter_on = config_.motion_prior.enabled && config_.use_imu && !imu.empty() && filter.initialised();
+  prior_active_ = false;
+  if (filter_on) {
+    filter.propagate(imu, scan.stamp_s, T_lmap_prev_.linear(), T_lmap_prev_.linear() * T_prev_curr.linear(),
+                     gravity_lmap());
+    if (filter.ready()) {
+      prior_active_ = true;
+      T_lmap_prior_.linear() = T_lmap_prev_.linear() * T_prev_curr.linear();
+      T_lmap_prior_.translation() = filter.position_m();
+      T_prev_curr = loam_orthonormalized(T_lmap_prev_.inverse() * T_lmap_prior_);
+    }
+  }
+  result.prior_used = prior_active_;
   FLEETMAP_RETURN_IF_ERROR(register_sweep(scan.stamp_s, dt, imu, T_prev_curr, result));
   if (bootstrap_pending_) {
     // The first sweep went into the map de-skewed with no motion known (it
@@ -191,6 +219,14 @@ Result<LoamResult> LoamOdometry::process(const LidarScan& scan, const std::vecto
   }
   // Chained every sweep: kept on SE(3) (see loam_orthonormalized).
   const Eigen::Isometry3d T_lmap_curr = loam_orthonormalized(T_lmap_prev_ * T_prev_curr);
+  if (filter_on) {
+    // LOAM's position teaches the filter only where the sweep constrains it.
+    result.prior_measured_directions =
+        filter.update_position(T_lmap_curr.translation(), translational_information(final_information_lmap_));
+    motion_filter_ = filter;
+    result.prior_velocity_mps = filter.velocity_mps();
+    result.prior_accel_bias_mps2 = filter.accel_bias_mps2();
+  }
 
   edge_map_.insert(src_less_sharp_, T_lmap_curr);
   plane_map_.insert(src_less_flat_, T_lmap_curr);
@@ -230,6 +266,14 @@ Status LoamOdometry::register_sweep(double stamp_s, double dt, const std::vector
   result.min_eigenvalue = s2s.min_eigenvalue;
   result.weakest_direction = s2s.weakest_direction;
   result.degenerate_directions = s2s.degenerate_directions;
+  result.prior_directions = s2s.prior_directions;
+  {
+    // Scan-to-scan increments are in the previous sweep's axes: into lmap's.
+    Matrix6d rotate = Matrix6d::Zero();
+    rotate.topLeftCorner<3, 3>() = T_lmap_prev_.linear();
+    rotate.bottomRightCorner<3, 3>() = T_lmap_prev_.linear();
+    final_information_lmap_ = rotate * s2s.information * rotate.transpose();
+  }
 
   // Re-de-skew with the estimated motion (the paper solves the de-skew and
   // the motion jointly; one re-projection after the solve is close).
@@ -248,6 +292,8 @@ Status LoamOdometry::register_sweep(double stamp_s, double dt, const std::vector
       result.min_eigenvalue = s2m.min_eigenvalue;
       result.weakest_direction = s2m.weakest_direction;
       result.degenerate_directions = s2m.degenerate_directions;
+      result.prior_directions = s2m.prior_directions;
+      final_information_lmap_ = s2m.information;
       set_sweep_motion(T_prev_curr, dt, stamp_s, imu);
       deskew_features(motion_, features_.less_sharp, src_less_sharp_);
       deskew_features(motion_, features_.less_flat, src_less_flat_);
@@ -393,10 +439,12 @@ namespace {
 
 // Iteratively reweighted Gauss-Newton/LM with correspondences re-found
 // before every step; shared by both registration stages.
+// T_prior (same frame as T), if given, is the motion prior of the
+// degenerate directions (loam_motion_prior.hpp).
 template <typename Find>
 SolveStep iterate_registration(Eigen::Isometry3d& T, int max_iterations, const LoamOdometryConfig& config,
                                const std::vector<LoamCorrespondence>& correspondences, Find&& find,
-                               int& count_out, int& iterations_out) {
+                               int& count_out, int& iterations_out, const Eigen::Isometry3d* T_prior) {
   SolveStep last;
   count_out = 0;
   iterations_out = 0;
@@ -406,7 +454,13 @@ SolveStep iterate_registration(Eigen::Isometry3d& T, int max_iterations, const L
     count_out = eq.count;
     iterations_out = it + 1;
     if (eq.count < config.min_correspondences) break;
-    last = solve_step(eq, config.lm_lambda, config.degeneracy_eigenvalue, config.degeneracy_remap_eigenvalue);
+    StepPrior prior;
+    if (T_prior != nullptr) {
+      prior.delta = increment_towards(T, *T_prior);
+      prior.eigenvalue = config.motion_prior.prior_eigenvalue;
+    }
+    last = solve_step(eq, config.lm_lambda, config.degeneracy_eigenvalue, config.degeneracy_remap_eigenvalue,
+                      T_prior != nullptr ? &prior : nullptr);
     T = apply_increment(last.delta, T);
     if (last.delta.head<3>().norm() < config.converged_translation_m &&
         last.delta.tail<3>().norm() < config.converged_rotation_rad) {
@@ -419,17 +473,18 @@ SolveStep iterate_registration(Eigen::Isometry3d& T, int max_iterations, const L
 }  // namespace
 
 SolveStep LoamOdometry::scan_to_scan(Eigen::Isometry3d& T_prev_curr, LoamResult& result) {
+  const Eigen::Isometry3d T_prev_prior = T_lmap_prev_.inverse() * T_lmap_prior_;
   return iterate_registration(
       T_prev_curr, config_.scan_to_scan_iterations, config_, correspondences_,
       [this](const Eigen::Isometry3d& T) { find_scan_to_scan_correspondences(T); },
-      result.scan_to_scan_correspondences, result.scan_to_scan_iterations);
+      result.scan_to_scan_correspondences, result.scan_to_scan_iterations, prior_active_ ? &T_prev_prior : nullptr);
 }
 
 SolveStep LoamOdometry::scan_to_map(Eigen::Isometry3d& T_lmap_curr, LoamResult& result) {
   const SolveStep step = iterate_registration(
       T_lmap_curr, config_.scan_to_map_iterations, config_, correspondences_,
       [this](const Eigen::Isometry3d& T) { find_scan_to_map_correspondences(T); },
-      result.scan_to_map_correspondences, result.scan_to_map_iterations);
+      result.scan_to_map_correspondences, result.scan_to_map_iterations, prior_active_ ? &T_lmap_prior_ : nullptr);
   result.scan_to_map_ground = result.scan_to_map_planes = result.scan_to_map_lines = 0;
   double ground_residual_sum_m = 0.0;
   for (const LoamCorrespondence& c : correspondences_) {

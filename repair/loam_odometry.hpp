@@ -19,7 +19,13 @@
 //     and the points lie on it);
 //  6. the sweep's features, de-skewed with the final motion, join the map;
 //  7. with IMU samples, the output's roll and pitch are levelled towards the
-//     accelerometer's gravity (loam_gravity_alignment.hpp).
+//     accelerometer's gravity (loam_gravity_alignment.hpp);
+//  8. with config.motion_prior.enabled (and IMU samples), an IMU filter of
+//     velocity and accelerometer bias (loam_motion_prior.hpp) follows LOAM
+//     where it is well constrained, predicts each sweep's translation, and
+//     in the registration's degenerate directions its motion replaces the
+//     lidar's (Zhang, Kaess & Singh 2016's solution remapping with an IMU
+//     prior): a street with structure only along it no longer stalls it.
 //
 // Poses: T_odom_lidar is the lidar at the sweep's stamp (its first point) in
 // the odometry frame, which is the first sweep's lidar frame unless reset()
@@ -46,6 +52,7 @@
 #include "repair/loam_deskew.hpp"
 #include "repair/loam_features.hpp"
 #include "repair/loam_gravity_alignment.hpp"
+#include "repair/loam_motion_prior.hpp"
 #include "repair/loam_registration.hpp"
 #include "repair/ring_model.hpp"
 #include "storage/status.hpp"
@@ -103,7 +110,9 @@ struct LoamOdometryConfig {
   // along its axis (/work/data/sim800, 490-610 s). Freezing that at the
   // prediction does not help there (the prediction is the last, already
   // locked, motion: 0.01 was tried and lost the same 110 m), so only
-  // directions with next to no information are dropped.
+  // directions with next to no information are dropped. With the motion
+  // prior on, directions below motion_prior.prior_eigenvalue take the IMU
+  // filter's motion instead (see motion_prior).
   double degeneracy_remap_eigenvalue = 0.001;
   double converged_translation_m = 1e-4;
   double converged_rotation_rad = 1e-5;
@@ -113,6 +122,12 @@ struct LoamOdometryConfig {
   // gravity (needs use_imu, IMU samples with accelerations, and a reset()
   // pose whose frame has z up: see loam_gravity_alignment.hpp).
   LoamGravityConfig gravity;
+
+  // The IMU motion prior for degenerate directions (needs use_imu and IMU
+  // samples with accelerations). Off by default: it needs warmup_s of well
+  // constrained sweeps to learn velocity and bias, which short stretches
+  // (the repair engine's) do not give; the loam localizer turns it on.
+  LoamMotionPriorConfig motion_prior;
 
   Status validate() const;
 };
@@ -148,6 +163,15 @@ struct LoamResult {
   bool gravity_applied = false;
   Eigen::Vector3d gravity_tilt_rad = Eigen::Vector3d::Zero();
   Eigen::Isometry3d T_odom_lmap = Eigen::Isometry3d::Identity();
+  // Motion prior (loam_motion_prior.hpp): whether the filter predicted
+  // this sweep, how many registration directions took its motion (final
+  // stage), how many directions LOAM's position then measured in it, and
+  // its state after the update (lmap frame; bias in the imu frame).
+  bool prior_used = false;
+  int prior_directions = 0;
+  int prior_measured_directions = 0;
+  Eigen::Vector3d prior_velocity_mps = Eigen::Vector3d::Zero();
+  Eigen::Vector3d prior_accel_bias_mps2 = Eigen::Vector3d::Zero();
 
   double features_ms = 0.0, scan_to_scan_ms = 0.0, scan_to_map_ms = 0.0, total_ms = 0.0;
 };
@@ -184,6 +208,7 @@ class LoamOdometry {
                         Eigen::Isometry3d& T_prev_curr, LoamResult& result);
   void rebuild_from_first_sweep(const Eigen::Isometry3d& T_first_second, double dt);
   SolveStep scan_to_scan(Eigen::Isometry3d& T_prev_curr, LoamResult& result);
+  Eigen::Vector3d gravity_lmap() const;
   SolveStep scan_to_map(Eigen::Isometry3d& T_lmap_curr, LoamResult& result);
   void find_scan_to_scan_correspondences(const Eigen::Isometry3d& T);
   void find_scan_to_map_correspondences(const Eigen::Isometry3d& T);
@@ -196,6 +221,12 @@ class LoamOdometry {
   FeatureVoxelMap edge_map_;
   FeatureVoxelMap plane_map_;
   LoamGravityAlignment gravity_;
+  LoamMotionFilter motion_filter_;
+  // This sweep's prior (lidar in lmap at its stamp), when the filter is ready.
+  bool prior_active_ = false;
+  Eigen::Isometry3d T_lmap_prior_ = Eigen::Isometry3d::Identity();
+  // The final registration's normal matrix per correspondence, in lmap axes.
+  Matrix6d final_information_lmap_ = Matrix6d::Zero();
 
   // Source points of the current sweep, de-skewed to its start.
   std::vector<Eigen::Vector3f> src_sharp_, src_flat_, src_less_sharp_, src_less_flat_;

@@ -88,7 +88,7 @@ NormalEquations accumulate_normal_equations(const std::vector<LoamCorrespondence
 }
 
 SolveStep solve_step(const NormalEquations& eq, double lm_lambda, double degeneracy_eigenvalue,
-                     double remap_eigenvalue) {
+                     double remap_eigenvalue, const StepPrior* prior) {
   if (remap_eigenvalue < 0.0) remap_eigenvalue = degeneracy_eigenvalue;
   SolveStep step;
   if (eq.count == 0) return step;
@@ -99,16 +99,30 @@ SolveStep solve_step(const NormalEquations& eq, double lm_lambda, double degener
   const Matrix6d& V = solver.eigenvectors();
   step.min_eigenvalue = eigenvalues(0);
   step.weakest_direction = V.col(0);
+  step.information = H;
+  const Vector6d prior_eigen = prior != nullptr ? Vector6d(V.transpose() * prior->delta) : Vector6d::Zero();
   // Damping in the eigenbasis: (lambda_i (1 + lm)) delta_i = -(V^T g)_i.
   const Vector6d g_eigen = V.transpose() * g;
   Vector6d delta_eigen = Vector6d::Zero();
   for (int i = 0; i < 6; ++i) {
     if (eigenvalues(i) < degeneracy_eigenvalue) ++step.degenerate_directions;
+    if (prior != nullptr && eigenvalues(i) < prior->eigenvalue) {
+      delta_eigen(i) = prior_eigen(i);  // the lidar cannot see this way: take the prior's motion
+      ++step.prior_directions;
+      continue;
+    }
     if (eigenvalues(i) < remap_eigenvalue) continue;  // unconstrained: keep the prior (solution remapping)
     delta_eigen(i) = -g_eigen(i) / (eigenvalues(i) * (1.0 + lm_lambda));
   }
   step.delta = V * delta_eigen;
   return step;
+}
+
+Vector6d increment_towards(const Eigen::Isometry3d& T, const Eigen::Isometry3d& T_prior) {
+  Vector6d delta;
+  delta.head<3>() = T_prior.translation() - T.translation();
+  delta.tail<3>() = loam_so3_log(T_prior.linear() * T.linear().transpose());
+  return delta;
 }
 
 Eigen::Isometry3d apply_increment(const Vector6d& delta, const Eigen::Isometry3d& T) {

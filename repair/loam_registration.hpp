@@ -64,6 +64,17 @@ struct SolveStep {
   double min_eigenvalue = 0.0;        // of H, per correspondence
   Vector6d weakest_direction = Vector6d::Zero();  // its eigenvector (rho, phi)
   int degenerate_directions = 0;
+  Matrix6d information = Matrix6d::Zero();  // H per correspondence (the lidar's alone)
+  int prior_directions = 0;                 // directions taken from the prior
+};
+
+// A motion prior for the degenerate directions: `delta` is the increment
+// that would take the current estimate onto the prior (same coordinates
+// as SolveStep::delta); eigen-directions of H (per correspondence) below
+// `eigenvalue` are stepped onto it instead of being solved or frozen.
+struct StepPrior {
+  Vector6d delta = Vector6d::Zero();
+  double eigenvalue = 0.0;
 };
 
 // The damped, degeneracy-remapped step: solves (H + lambda diag(H)) delta = -g
@@ -73,8 +84,15 @@ struct SolveStep {
 // Counting and dropping differ on purpose: on a street the height is
 // weakly but truly observed (ground is a fraction of the correspondences),
 // and freezing it at the prediction lets height and pitch wander.
+// With a prior, directions below prior->eigenvalue go to the prior (Zhang,
+// Kaess & Singh 2016's remapping with an IMU prediction in place of the
+// frozen last estimate: see loam_motion_prior.hpp).
 SolveStep solve_step(const NormalEquations& eq, double lm_lambda, double degeneracy_eigenvalue,
-                     double remap_eigenvalue = -1.0);
+                     double remap_eigenvalue = -1.0, const StepPrior* prior = nullptr);
+
+// The increment taking T onto T_prior: translation difference and the
+// rotation vector of R_prior R^T (apply_increment(delta, T) == T_prior).
+Vector6d increment_towards(const Eigen::Isometry3d& T, const Eigen::Isometry3d& T_prior);
 
 // The increment about the sensor: rotation Exp(phi) R, translation t + rho,
 // the rotation re-projected onto SO(3).

@@ -56,6 +56,7 @@ nlohmann::json truth_json(const TruthTile& t) {
           {"first_seen_s", opt(t.first_seen_s)},
           {"seen_tile_s", opt(t.seen_tile_s)},
           {"seen_damage_s", opt(t.seen_damage_s)},
+          {"seen_change_s", opt(t.seen_change_s)},
           {"changed_voxels", t.changed_voxels ? nlohmann::json(*t.changed_voxels) : nlohmann::json(nullptr)},
           {"regions", t.regions}};
 }
@@ -148,7 +149,7 @@ Status record_scan_sightings(const dataset::DatasetReader& reader, const TileGri
     const Eigen::Isometry3d T_map_base = truth_pose_at(truth, t + 0.05);
     const Eigen::Vector3d base = T_map_base.translation();
     const bool wanted = std::any_of(tiles.begin(), tiles.end(), [&](const TruthTile& tile) {
-      if (tile.seen_tile_s && tile.seen_damage_s) return false;
+      if (tile.seen_tile_s && tile.seen_damage_s && (tile.seen_change_s || tile.changed_keys.empty())) return false;
       const Eigen::Vector3d c = grid.origin(tile.key) + Eigen::Vector3d(0.5, 0.5, 0.0) * grid.tile_size_m();
       return (c.head<2>() - base.head<2>()).norm() <= reach;
     });
@@ -235,6 +236,7 @@ Status run_eval_detection(const EvalDetectionOptions& o) {
     j["latency_truth_s"] = opt(t.latency_truth_s);
     j["latency_tile_s"] = opt(t.latency_tile_s);
     j["latency_damage_s"] = opt(t.latency_damage_s);
+    j["latency_change_s"] = opt(t.latency_change_s);
     true_tiles.push_back(j);
   }
   nlohmann::json missed = nlohmann::json::array(), false_tiles = nlohmann::json::array();
@@ -266,7 +268,8 @@ Status run_eval_detection(const EvalDetectionOptions& o) {
       {"latency_max_s", opt(score.latency_max_s)},
       {"latency", {{"reported", stats_json(score.latency_reported)},
                    {"tile_seen", stats_json(score.latency_tile)},
-                   {"damage_seen", stats_json(score.latency_damage)}}},
+                   {"damage_seen", stats_json(score.latency_damage)},
+                   {"change_seen", stats_json(score.latency_change)}}},
       {"change_check", changed.has_value()},
       {"true", true_tiles},
       {"missed", missed},
@@ -291,20 +294,23 @@ Status run_eval_detection(const EvalDetectionOptions& o) {
   };
   latency_line("tile first seen in the scans", score.latency_tile);
   latency_line("damage first seen in the scans", score.latency_damage);
+  latency_line("change first judgeable in the scans", score.latency_change);
   latency_line("detector's first_seen_s", score.latency_reported);
   if (!changed) text += "(no change check: the dataset lacks prior_map.pcd or truth/current_scene.pcd)\n";
-  std::snprintf(line, sizeof line, "%-10s %-7s %8s %7s %6s %8s %8s %7s %7s %7s  %s\n", "tile", "flagged", "overlap",
-                "changed", "dist_m", "tile_s", "dmg_s", "lat_t", "lat_d", "lat_r", "regions");
+  std::snprintf(line, sizeof line, "%-10s %-7s %8s %7s %6s %8s %8s %8s %7s %7s %7s %7s  %s\n", "tile", "flagged",
+                "overlap", "changed", "dist_m", "tile_s", "dmg_s", "chg_s", "lat_t", "lat_d", "lat_c", "lat_r",
+                "regions");
   text += line;
   for (const TrueTileOutcome& t : score.true_outcomes) {
     std::string regions_text;
     for (const std::string& r : t.truth.regions) regions_text += (regions_text.empty() ? "" : "; ") + r;
     const std::string changed_text = t.truth.changed_voxels ? std::to_string(*t.truth.changed_voxels) : "n/a";
-    std::snprintf(line, sizeof line, "%-10s %-7s %6.1fm2 %7s %6.1f %8s %8s %7s %7s %7s  %s\n",
+    std::snprintf(line, sizeof line, "%-10s %-7s %6.1fm2 %7s %6.1f %8s %8s %8s %7s %7s %7s %7s  %s\n",
                   key_text(t.truth.key).c_str(), t.detected ? "yes" : "MISSED", t.truth.overlap_m2,
                   changed_text.c_str(), t.truth.min_distance_m, fmt(t.truth.seen_tile_s, 1).c_str(),
-                  fmt(t.truth.seen_damage_s, 1).c_str(), fmt(t.latency_tile_s, 1).c_str(),
-                  fmt(t.latency_damage_s, 1).c_str(), fmt(t.latency_s, 1).c_str(), regions_text.c_str());
+                  fmt(t.truth.seen_damage_s, 1).c_str(), fmt(t.truth.seen_change_s, 1).c_str(),
+                  fmt(t.latency_tile_s, 1).c_str(), fmt(t.latency_damage_s, 1).c_str(),
+                  fmt(t.latency_change_s, 1).c_str(), fmt(t.latency_s, 1).c_str(), regions_text.c_str());
     text += line;
   }
   std::string false_text, border_text;
@@ -361,6 +367,9 @@ void add_eval_detection_command(CLI::App& app, CommandContext& ctx) {
       ->capture_default_str();
   cmd->add_option("--min-changed-voxels", o->truth.min_changed_voxels,
                   "Voxels where map and world differ that make an overlapping tile broken")
+      ->capture_default_str();
+  cmd->add_option("--min-change-returns", o->truth.min_change_returns,
+                  "Returns in one scan on a tile's changed voxels that make its change judgeable (lat_c)")
       ->capture_default_str();
   cmd->add_flag("--no-change-check", o->no_change_check,
                 "Judge truth by overlap area alone (do not compare prior_map.pcd with truth/current_scene.pcd)");

@@ -66,6 +66,7 @@ struct LocalizeOptions {
   bool json = false;
   double loam_heading_distance_m = -1.0;  // loam: < 0 default, 0 receiver heading
   bool loam_no_imu = false;
+  bool loam_no_motion_prior = false;
   std::string loam_sweep_log;
   bool detect_mismatch = false;
   bool report = false;
@@ -244,6 +245,7 @@ Status run_localize(const LocalizeOptions& o) {
     lo.scan_drop = scan_drop;
     lo.heading_alignment_distance_m = o.loam_heading_distance_m;
     lo.use_imu = !o.loam_no_imu;
+    lo.motion_prior = !o.loam_no_motion_prior;
     lo.sweep_log = o.loam_sweep_log;
     return run_loam_replay(reader, frame, lo);
   }
@@ -459,6 +461,8 @@ void add_localize_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_option("--loam-heading-distance", o->loam_heading_distance_m,
                   "loam: metres of GNSS track the initial heading is fitted to (0: the receiver's heading)");
   cmd->add_flag("--loam-no-imu", o->loam_no_imu, "loam: no gyro prior or IMU de-skew (constant velocity)");
+  cmd->add_flag("--loam-no-motion-prior", o->loam_no_motion_prior,
+                "loam: no IMU velocity/bias prior in the registration's degenerate directions");
   cmd->add_option("--loam-sweep-log", o->loam_sweep_log,
                   "loam: write one CSV row per sweep (correspondences, degeneracy, gravity prior, stage times)");
   cmd->add_option("--out", o->out, "Trajectory file to write")->required();

@@ -68,15 +68,17 @@ void write_sweep_log_header(std::ofstream& log) {
   log << "stamp_s,x_m,y_m,z_m,roll_deg,pitch_deg,yaw_deg,sharp,less_sharp,flat,less_flat,s2s_correspondences,"
          "s2s_iterations,s2m_correspondences,s2m_iterations,s2m_ground,ground_mean_residual_m,s2m_planes,s2m_lines,min_eigenvalue,weak_x,weak_y,weak_z,weak_rx,weak_ry,weak_rz,"
          "degenerate_directions,imu_used,"
-         "gravity_applied,gravity_err_x_deg,gravity_err_y_deg,features_ms,s2s_ms,s2m_ms,total_ms\n";
+         "gravity_applied,gravity_err_x_deg,gravity_err_y_deg,features_ms,s2s_ms,s2m_ms,total_ms,"
+         "prior_used,prior_directions,prior_measured,prior_vx_mps,prior_vy_mps,prior_vz_mps,prior_bias_x_mps2,"
+         "prior_bias_y_mps2,prior_bias_z_mps2\n";
 }
 
 void write_sweep_log_row(std::ofstream& log, const LoamResult& r) {
   const Eigen::Vector3d p = r.T_odom_lidar.translation();
   const Eigen::Vector3d a = rpy_deg(r.T_odom_lidar.linear());
-  char line[512];
+  char line[768];
   std::snprintf(line, sizeof(line),
-                "%.3f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%zu,%zu,%zu,%zu,%d,%d,%d,%d,%d,%.4f,%d,%d,%.5f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%d,%d,%d,%.4f,%.4f,%.2f,%.2f,%.2f,%.2f\n",
+                "%.3f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%zu,%zu,%zu,%zu,%d,%d,%d,%d,%d,%.4f,%d,%d,%.5f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%d,%d,%d,%.4f,%.4f,%.2f,%.2f,%.2f,%.2f,%d,%d,%d,%.4f,%.4f,%.4f,%.5f,%.5f,%.5f\n",
                 r.stamp_s, p.x(), p.y(), p.z(), a.x(), a.y(), a.z(), r.sharp, r.less_sharp, r.flat, r.less_flat,
                 r.scan_to_scan_correspondences, r.scan_to_scan_iterations, r.scan_to_map_correspondences,
                 r.scan_to_map_iterations, r.scan_to_map_ground,
@@ -86,7 +88,10 @@ void write_sweep_log_row(std::ofstream& log, const LoamResult& r) {
                 r.degenerate_directions, r.imu_used ? 1 : 0,
                 r.gravity_applied ? 1 : 0, -r.gravity_tilt_rad.x() * 180.0 / 3.14159265358979323846,
                 -r.gravity_tilt_rad.y() * 180.0 / 3.14159265358979323846,
-                r.features_ms, r.scan_to_scan_ms, r.scan_to_map_ms, r.total_ms);
+                r.features_ms, r.scan_to_scan_ms, r.scan_to_map_ms, r.total_ms, r.prior_used ? 1 : 0,
+                r.prior_directions, r.prior_measured_directions, r.prior_velocity_mps.x(), r.prior_velocity_mps.y(),
+                r.prior_velocity_mps.z(), r.prior_accel_bias_mps2.x(), r.prior_accel_bias_mps2.y(),
+                r.prior_accel_bias_mps2.z());
   log << line;
 }
 
@@ -109,6 +114,7 @@ Status run_loam_replay(const dataset::DatasetReader& reader, const MapFrame& fra
   LoamLocalizerSettings settings = loam_settings_from_metadata(meta);
   settings.threads = o.threads;
   settings.odometry.use_imu = o.use_imu;
+  settings.imu_motion_prior = o.motion_prior;
   if (o.heading_alignment_distance_m >= 0.0) settings.heading_alignment_distance_m = o.heading_alignment_distance_m;
   FLEETMAP_ASSIGN_OR_RETURN(auto localizer, LoamLocalizer::create(std::move(ring_model), settings, frame));
 

@@ -35,6 +35,9 @@ struct LoamReplayOptions {
   double heading_alignment_distance_m = -1.0;
   // Gyro for LOAM's rotation prior and de-skew (false: constant velocity).
   bool use_imu = true;
+  // The IMU velocity/bias prior for LOAM's degenerate directions
+  // (repair/loam_motion_prior.hpp); false: the lidar alone decides them.
+  bool motion_prior = true;
   // If set, one CSV row per sweep with the odometry's diagnostics
   // (correspondences, degeneracy, gravity prior, stage times).
   std::string sweep_log;

@@ -17,6 +17,14 @@ DivergenceEvidence good() {
   return e;
 }
 
+// A good scan at t whose GNSS fix is `disagreement` metres from the match.
+DivergenceEvidence at(double t, double disagreement) {
+  DivergenceEvidence e = good();
+  e.stamp_s = t;
+  e.gnss_disagreement_m = disagreement;
+  return e;
+}
+
 TEST(DivergenceDetector, RaisesOnlyAfterConsecutiveSuspectScans) {
   DivergenceSettings s;
   s.raise_after = 3;
@@ -62,11 +70,13 @@ TEST(DivergenceDetector, EachTestCanMakeAScanSuspect) {
   e = good();
   e.gnss_disagreement_m.reset();  // outage: no GNSS test at all
   EXPECT_FALSE(d.observe(e).suspect);
-  // GNSS is judged on the median of its window: a fresh detector whose
-  // window holds only disagreeing fixes.
+  // GNSS is judged on the median of its window, once the window spans half
+  // of gnss_window_s: a fresh detector whose window holds only disagreeing fixes.
   DivergenceDetector g;
   e = good();
   e.gnss_disagreement_m = 3.0;  // > max(2 m, 5 * 0.3 m)
+  g.observe(e);
+  e.stamp_s = 0.5 * g.settings().gnss_window_s;
   const auto v = g.observe(e);
   EXPECT_EQ(v.reason, "disagrees with gnss");
   EXPECT_TRUE(v.gnss_reason);
@@ -84,12 +94,6 @@ TEST(DivergenceDetector, GnssMultipathBurstIsNotADivergenceButASustainedOffsetIs
   DivergenceSettings s;
   s.gnss_window_s = 20.0;
   DivergenceDetector d(s);
-  auto at = [](double t, double disagreement) {
-    DivergenceEvidence e = good();
-    e.stamp_s = t;
-    e.gnss_disagreement_m = disagreement;
-    return e;
-  };
   double t = 0.0;
   for (; t < 20.0; t += 0.1) EXPECT_FALSE(d.observe(at(t, 0.45)).suspect);
   for (; t < 25.0; t += 0.1) {
@@ -114,6 +118,38 @@ TEST(DivergenceDetector, GnssMultipathBurstIsNotADivergenceButASustainedOffsetIs
   }
   EXPECT_GT(raised_at, 40.0);
   EXPECT_LT(raised_at, 52.0);
+}
+
+// After a reset the GNSS window starts empty; its first fixes are no better
+// than one fix, and in a multipath burst one fix is metres off. GNSS is not
+// judged until the window spans half of gnss_window_s: a burst shorter than
+// that raises nothing, a longer disagreement still does, and an overwhelming
+// one raises at once.
+TEST(DivergenceDetector, GnssIsNotJudgedUntilItsWindowFillsAfterAReset) {
+  DivergenceSettings s;
+  s.gnss_window_s = 20.0;
+  s.min_gnss_window_fraction = 0.5;
+  DivergenceDetector d(s);
+  double t = 0.0;
+  for (; t < 30.0; t += 0.1) d.observe(at(t, 0.45));
+  d.reset();
+  const double reset_at = t;
+  double raised_at = -1.0;
+  for (; t < reset_at + 15.0 && raised_at < 0.0; t += 0.1) {
+    const auto v = d.observe(at(t, 2.7));
+    if (t < reset_at + 9.95) {
+      EXPECT_FALSE(v.suspect) << "t=" << t - reset_at << " s after the reset";
+    }
+    if (v.raised) raised_at = t - reset_at;
+  }
+  EXPECT_GE(raised_at, 10.0);
+  EXPECT_LT(raised_at, 10.5);
+  d.reset();
+  EXPECT_TRUE(d.observe(at(t, 15.0)).raised);
+  // With the fraction at 0 the first disagreeing fix after a reset counts.
+  s.min_gnss_window_fraction = 0.0;
+  DivergenceDetector eager(s);
+  EXPECT_TRUE(eager.observe(at(0.0, 2.7)).suspect);
 }
 
 // An alarm is one episode: while it is up, further suspect scans do not raise

@@ -46,15 +46,18 @@ struct RunOptions {
   double duration_s = 16.0;
   std::pair<double, double> gnss_outage{-1.0, -1.0};
   std::pair<double, double> scan_drop{-1.0, -1.0};
+  std::pair<double, double> blind_scans{-1.0, -1.0};  // scans arrive with no returns
   std::set<TileKey> hidden_tiles;
   // A multipath burst: fixes in [first, second) are off by gnss_jump_m.
   std::pair<double, double> gnss_jump_window{-1.0, -1.0};
   Eigen::Vector2d gnss_jump_m = Eigen::Vector2d::Zero();
+  double gnss_fallback_after_s = LocalizerSettings{}.gnss_fallback_after_s;
 };
 
 struct RunResult {
   TrajectoryMetrics metrics;
   std::vector<PoseEstimate> estimates;
+  std::vector<ErrorSample> samples;
   int resets = 0;
 };
 
@@ -94,6 +97,7 @@ RunResult run(const RunOptions& o) {
   s.window.load_radius_m = 40.0;
   s.window.unload_radius_m = 60.0;
   s.scan.max_range_m = 25.0;
+  s.gnss_fallback_after_s = o.gnss_fallback_after_s;
   auto loc = Localizer::create(s, *frame, &tiles);
   EXPECT_TRUE(loc.ok()) << loc.status();
 
@@ -142,8 +146,9 @@ RunResult run(const RunOptions& o) {
       const Eigen::Isometry3d T_lidar_map = T_map_lidar.inverse();
       LidarScan scan;
       scan.stamp_s = t;
+      const bool blind = t >= o.blind_scans.first && t < o.blind_scans.second;
       for (const auto& p : world) {
-        if ((p - T_map_lidar.translation()).squaredNorm() > 25.0 * 25.0) continue;
+        if (blind || (p - T_map_lidar.translation()).squaredNorm() > 25.0 * 25.0) continue;
         const Eigen::Vector3d q = T_lidar_map * p;
         scan.points.push_back({static_cast<float>(q.x() + 0.01 * n(rng)), static_cast<float>(q.y()),
                                static_cast<float>(q.z()), 0.f, 0, 0.f});
@@ -156,7 +161,7 @@ RunResult run(const RunOptions& o) {
   r.resets = (*loc)->resets();
   EvaluationSettings es;
   es.skip_initial_s = 3.0;
-  auto m = evaluate_trajectory(method_name(o.method), r.estimates, truth, es);
+  auto m = evaluate_trajectory(method_name(o.method), r.estimates, truth, es, &r.samples);
   EXPECT_TRUE(m.ok()) << m.status();
   if (m.ok()) r.metrics = *m;
   return r;
@@ -242,6 +247,29 @@ TEST(LocalizerPipeline, SurvivesGnssOutageDroppedScansAndAMissingTile) {
   EXPECT_EQ(r.estimates.back().status, LocalizerStatus::kTracking) << "last statuses/flags:" << tail;
   EXPECT_LT(r.metrics.horizontal_m.max_abs, 0.5);
   EXPECT_LT(r.metrics.horizontal_m.rmse, 0.1);
+}
+
+// 8 s of scans with no returns (the map can tell nothing: a broken
+// stretch, a blinded lidar). ndt++ learnt the receiver's bias while the map held the pose and
+// now carries on with the IMU and the bias-corrected GNSS: the pose stays
+// within GNSS accuracy. Without the fallback it is the IMU's drift alone.
+TEST(LocalizerPipeline, NdtPlusPlusCarriesOnWithBiasCorrectedGnssWhenTheMapCannotHelp) {
+  RunOptions o;
+  o.duration_s = 24.0;
+  o.blind_scans = {12.0, 20.0};
+  auto worst_in_drop = [](const RunResult& r) {
+    double worst = 0.0;
+    for (const auto& s : r.samples) {
+      if (s.stamp_s >= 12.0 && s.stamp_s < 20.0) worst = std::max(worst, s.horizontal_m);
+    }
+    return worst;
+  };
+  const RunResult guarded = run(o);
+  o.gnss_fallback_after_s = 1e9;
+  const RunResult imu_only = run(o);
+  EXPECT_LT(worst_in_drop(guarded), 0.35);
+  EXPECT_GT(worst_in_drop(imu_only), 1.5 * worst_in_drop(guarded));
+  EXPECT_EQ(guarded.estimates.back().status, LocalizerStatus::kTracking);
 }
 
 TEST(LocalizerPipeline, MapMethodWithoutTilesIsRefused) {

@@ -151,7 +151,7 @@ TEST(TileMismatchMonitor, WallMissingFromTheMapLeavesPointsUnexplained) {
   const auto detail = nlohmann::json::parse(bad.detail_json);
   EXPECT_NEAR(detail.at("first_seen_s").get<double>(), 0.05, 1e-9);
   EXPECT_GT(detail.at("stamp_s").get<double>(), 2.5);
-  // Broken after broken_after windows of evidence: within about a second of first sight.
+  // Condemned by the sequential test within about a second of first sight.
   double first_broken = 1e9;
   for (const auto& r : reports) {
     if (r.key == TileKey{1, 0} && judgement_of(r) == "broken") {
@@ -251,6 +251,125 @@ TEST(TileMismatchMonitor, AMovingObjectAwayFromMappedSurfacesIsNotUnexplained) {
       EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kOk);
     } else {
       EXPECT_GT(static_unexplained, unexplained / 2) << static_unexplained << " of " << unexplained;
+      EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+    }
+  }
+}
+
+// Windows of a static world seen from kSensor: one sweep per 0.1 s scan;
+// `world_at(window index)` says what the world is during each 0.5 s window.
+template <typename WorldAt>
+std::vector<MismatchReport> run_windows(Scene& scene, int windows, WorldAt world_at,
+                                        std::vector<double>* condemned_at = nullptr) {
+  std::vector<MismatchReport> reports;
+  for (int k = 0; k < 5 * windows + 1; ++k) {
+    const double t = 0.05 + 0.1 * k;
+    const std::vector<Eigen::Vector3f> sweep = testing::simulate_sweep(world_at(k / 5), kSensor);
+    auto update = scene.observe(sweep, kSensor, t);
+    EXPECT_TRUE(update.ok());
+    if (!update.ok()) break;
+    reports.insert(reports.end(), update->reports.begin(), update->reports.end());
+    if (condemned_at && !update->became_broken.empty()) condemned_at->push_back(t);
+  }
+  return reports;
+}
+
+// The static_unsupported count of tile (1,0)'s first window in `world`.
+std::uint64_t static_unsupported_in(const std::vector<WorldBox>& world) {
+  Scene scene(testing::two_tile_world());
+  for (const auto& r : run_windows(scene, 1, [&](int) { return world; })) {
+    if (r.key == TileKey{1, 0}) return nlohmann::json::parse(r.detail_json).at("static_unsupported");
+  }
+  return 0;
+}
+
+TEST(TileMismatchMonitor, OverwhelmingEvidenceCondemnsInTheFirstWindow) {
+  // Both hoardings of tile (1,0) missing from the map: far more unexplained
+  // points than the broken threshold asks, so one window is enough (the
+  // sequential test's step is the window's strength, up to condemn_evidence).
+  auto world = testing::two_tile_world();
+  world.push_back({{24.0, 2.0, 0.0}, {36.0, 2.3, 3.0}});
+  world.push_back({{22.0, 16.0, 0.0}, {36.0, 16.3, 3.0}});
+  Scene scene(testing::two_tile_world(), scene_settings());
+  std::vector<double> condemned_at;
+  const auto reports = run_windows(scene, 2, [&](int) { return world; }, &condemned_at);
+  ASSERT_FALSE(reports.empty());
+  const auto detail = nlohmann::json::parse(last_report_per_tile(reports).at(TileKey{1, 0}).detail_json);
+  EXPECT_GE(detail.at("strength").get<double>(), scene.monitor->settings().condemn_evidence) << detail;
+  // The first window closes with the first scan of the second (t = 0.55).
+  ASSERT_EQ(condemned_at.size(), 1u);
+  EXPECT_NEAR(condemned_at[0], 0.55, 1e-9);
+  EXPECT_EQ(scene.monitor->judgement(TileKey{0, 0}), TileJudgement::kOk);
+}
+
+TEST(TileMismatchMonitor, APersistentWeakChangeIsCondemnedAPassingOneIsNot) {
+  // The hoarding in front of the north wall, with thresholds set around its
+  // own count so each window is suspect at about half a broken window: no
+  // single window is broken, yet standing there window after window it adds
+  // up (a hoarding first seen from afar); seen every other window (an
+  // intact window between: a parked truck glimpsed, then gone) it never does.
+  auto hoarded = testing::two_tile_world();
+  hoarded.push_back({{22.0, 17.7, 0.0}, {36.0, 18.0, 2.5}});
+  const std::uint64_t with = static_unsupported_in(hoarded);
+  const std::uint64_t without = static_unsupported_in(testing::two_tile_world());
+  ASSERT_GT(with, without + 40) << with << " vs " << without;
+  TileMismatchSettings s;
+  s.suspect_new_structure_points = (with + without) / 2;
+  s.broken_new_structure_points = s.suspect_new_structure_points + (with - without);
+  {
+    Scene scene(testing::two_tile_world(), s);
+    std::vector<double> condemned_at;
+    const auto reports = run_windows(scene, 8, [&](int) { return hoarded; }, &condemned_at);
+    for (const auto& r : reports) {
+      if (r.key != TileKey{1, 0}) continue;
+      const auto detail = nlohmann::json::parse(r.detail_json);
+      EXPECT_NE(detail.at("evidence"), "broken") << detail;
+      EXPECT_GT(detail.at("strength").get<double>(), 0.3) << detail;
+    }
+    // ~0.5 a window: condemned at the 4th window close (t = 2.05), not before the 3rd.
+    ASSERT_EQ(condemned_at.size(), 1u);
+    EXPECT_GE(condemned_at[0], 1.55 - 1e-9);
+    EXPECT_LE(condemned_at[0], 2.55 + 1e-9);
+    EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+  }
+  {
+    Scene scene(testing::two_tile_world(), s);
+    std::vector<double> condemned_at;
+    run_windows(scene, 16, [&](int w) { return w % 2 == 0 ? hoarded : testing::two_tile_world(); }, &condemned_at);
+    EXPECT_TRUE(condemned_at.empty());
+    EXPECT_LT(scene.monitor->evidence_sum(TileKey{1, 0}), s.condemn_evidence);
+    EXPECT_NE(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+  }
+}
+
+TEST(TileMismatchMonitor, WindowsOfADisagreeingPoseAreNotJudged) {
+  // The same changed tile, once with the match half a metre from the
+  // filter's prediction (a divergence: the placement of every point is in
+  // doubt) and once agreeing: only the second judges and condemns it.
+  auto world = testing::two_tile_world();
+  world.push_back({{24.0, 2.0, 0.0}, {36.0, 2.3, 3.0}});
+  const std::vector<Eigen::Vector3f> sweep = testing::simulate_sweep(world, kSensor);
+  for (const double disagreement_m : {0.6, 0.05}) {
+    Scene scene(testing::two_tile_world(), scene_settings());
+    std::size_t reports = 0;
+    for (double t = 0.05; t < 2.0; t += 0.1) {
+      MismatchScan scan;
+      scan.stamp_s = t;
+      scan.T_map_sensor = kSensor;
+      scan.points_sensor = &sweep;
+      scan.target = scene.target.get();
+      scan.prediction_disagreement_m = disagreement_m;
+      auto update = scene.monitor->observe(scan, scene.lookup());
+      ASSERT_TRUE(update.ok());
+      reports += update->reports.size();
+    }
+    if (disagreement_m > scene.monitor->settings().max_pose_disagreement_m) {
+      EXPECT_EQ(reports, 0u);
+      EXPECT_EQ(scene.monitor->totals().windows_judged, 0u);
+      EXPECT_GT(scene.monitor->totals().windows_unposed, 0u);
+      EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kOk);
+    } else {
+      EXPECT_GT(reports, 0u);
       EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
     }
   }

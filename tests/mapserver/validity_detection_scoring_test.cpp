@@ -155,6 +155,52 @@ TEST(DetectionTruth, SightingsComeFromReturnsInTheTileAndInItsDamage) {
   EXPECT_EQ(truth->front().seen_tile_s, std::optional<double>(2.0));  // the first sighting stays
 }
 
+TEST(DetectionTruth, TheChangeIsSeenWhenEnoughReturnsLandOnTheChangedVoxels) {
+  // A removed-points box over the whole of tile (2,0); the map lost a wall
+  // at x = 50 (2 m long, 0-3 m high) that the world still has. Returns
+  // elsewhere in the box sight the tile and its damage but not the change.
+  const auto grid = TileGrid::create(20.0).value();
+  auto parsed = parse_truth_regions(std::string(R"({"corruptions": [)") +
+                                    region_json("corrupt_removed", 0, 40, 0, 60, 20) + "]}");
+  ASSERT_TRUE(parsed.ok());
+  const double res = 0.4;
+  std::vector<std::uint64_t> map_keys, scene_keys;
+  for (double y = 9.0; y < 11.0; y += 0.1) {
+    for (double z = 0.0; z < 3.0; z += 0.1) scene_keys.push_back(pack_voxel({50.0, y, z}, res));
+  }
+  const std::vector<Eigen::Vector3d> changed = changed_voxel_centres(map_keys, scene_keys, res);
+  auto truth = classify_truth_tiles(*parsed, grid, straight_route(), {}, &changed);
+  ASSERT_TRUE(truth.ok());
+  ASSERT_EQ(truth->size(), 1u);
+  EXPECT_EQ(truth->front().changed_keys.size(), changed.size());
+  DetectionTruthSettings s;
+  const Eigen::Vector3d sensor(30.0, 10.0, 1.0);
+  // 30 returns on the floor at x = 45: tile and damage seen, the change not.
+  record_sightings(*truth, grid, 1.0, sensor, std::vector<Eigen::Vector3d>(30, Eigen::Vector3d(45.0, 10.0, 0.0)), s);
+  EXPECT_EQ(truth->front().seen_damage_s, std::optional<double>(1.0));
+  EXPECT_FALSE(truth->front().seen_change_s.has_value());
+  // Fewer than min_change_returns on the wall (a glimpse from afar): still not.
+  std::vector<Eigen::Vector3d> on_wall(s.min_change_returns - 1, Eigen::Vector3d(50.1, 10.0, 1.0));
+  record_sightings(*truth, grid, 2.0, sensor, on_wall, s);
+  EXPECT_FALSE(truth->front().seen_change_s.has_value());
+  // Enough, within a voxel of the wall (range noise): seen.
+  on_wall.push_back(Eigen::Vector3d(49.75, 10.0, 1.0));
+  record_sightings(*truth, grid, 3.0, sensor, on_wall, s);
+  EXPECT_EQ(truth->front().seen_change_s, std::optional<double>(3.0));
+  EXPECT_EQ(truth->front().seen_tile_s, std::optional<double>(1.0));
+
+  // The score measures the flag from each sighting.
+  TilePrediction p;
+  p.key = {2, 0};
+  p.flagged = true;
+  p.first_flag_s = 4.5;
+  const DetectionScore score = score_detection(*truth, {p});
+  ASSERT_EQ(score.true_outcomes.size(), 1u);
+  EXPECT_NEAR(score.true_outcomes[0].latency_tile_s.value(), 3.5, 1e-9);
+  EXPECT_NEAR(score.true_outcomes[0].latency_change_s.value(), 1.5, 1e-9);
+  EXPECT_EQ(score.latency_change.count, 1u);
+}
+
 MismatchReport stamped(const std::string& uid, TileKey key, double stamp_s, double first_seen_s, bool bad) {
   MismatchReport r = scripted_report(uid, "robot-a", kStartMs + static_cast<std::int64_t>(stamp_s * 1000), bad, key);
   r.detail_json = "{\"stamp_s\": " + std::to_string(stamp_s) + ", \"first_seen_s\": " + std::to_string(first_seen_s) +

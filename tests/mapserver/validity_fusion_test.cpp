@@ -333,6 +333,29 @@ std::vector<MismatchReport> approach_then_broken(const std::string& robot, std::
   return pass;
 }
 
+TEST(ValidityFusion, ASuspectWindowOfACondemnedTileCountsAsBroken) {
+  // v4: the detector's sequential test condemned the tile ("judgement":
+  // "broken") on a run of suspect windows; the next suspect window of the
+  // same tile adds to that evidence, so the verdict and one more window flag.
+  auto report = [](const std::string& uid, std::int64_t t_ms, const char* evidence, const char* judgement) {
+    MismatchReport r = testing::scripted_report(uid, "r", t_ms, /*bad=*/false);
+    r.detail_json = std::string(R"({"stamp_s": 1.0, "evidence": ")") + evidence + R"(", "judgement": ")" + judgement +
+                    R"("})";
+    return r;
+  };
+  const ValidityFusionSettings s;
+  EXPECT_NEAR(assess_report(report("a", kT0Ms, "suspect", "broken"), kHeadV1, s).breakage, s.verdict_broken, 0.01);
+  EXPECT_NEAR(assess_report(report("b", kT0Ms, "suspect", "suspect"), kHeadV1, s).breakage, s.verdict_suspect, 0.01);
+  // An ok window stays ok evidence even on a condemned tile (it is how a tile clears).
+  EXPECT_LT(assess_report(report("c", kT0Ms, "ok", "broken"), kHeadV1, s).breakage, 0.01);
+  const std::vector<MismatchReport> condemned = {report("d", kT0Ms, "broken", "broken"),
+                                                 report("e", kT0Ms + 500, "suspect", "broken")};
+  EXPECT_TRUE(fuse(condemned).flagged);
+  const std::vector<MismatchReport> only_suspect = {report("f", kT0Ms, "broken", "suspect"),
+                                                    report("g", kT0Ms + 500, "suspect", "suspect")};
+  EXPECT_FALSE(fuse(only_suspect).flagged);
+}
+
 TEST(ValidityFusion, ARobotsVerdictSupersedesItsOwnWindowsOfThePass) {
   // Four ok windows of the approach, then two broken ones: the robot's own
   // detector has weighed the approach, so the two flag as they would alone.

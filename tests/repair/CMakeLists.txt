@@ -5,6 +5,7 @@ fleetmap_add_test(loam_deskew_test SOURCES loam_deskew_test.cpp LIBS fleetmap::r
 fleetmap_add_test(loam_odometry_test SOURCES loam_odometry_test.cpp LIBS fleetmap::repair)
 fleetmap_add_test(loam_registration_test SOURCES loam_registration_test.cpp LIBS fleetmap::repair)
 fleetmap_add_test(loam_gravity_alignment_test SOURCES loam_gravity_alignment_test.cpp LIBS fleetmap::repair)
+fleetmap_add_test(loam_motion_prior_test SOURCES loam_motion_prior_test.cpp LIBS fleetmap::repair)
 fleetmap_add_test(loam_kitti_test SOURCES loam_kitti_test.cpp LIBS fleetmap::repair)
 fleetmap_add_test(loam_allocation_test SOURCES loam_allocation_test.cpp LIBS fleetmap::repair)
 fleetmap_add_test(loam_localizer_test SOURCES loam_localizer_test.cpp LIBS fleetmap::repair)

@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include "repair/loam_features.hpp"
+#include "repair/loam_motion_prior.hpp"
 #include "tests/repair/synthetic_lidar_scene.hpp"
 
 namespace {
@@ -43,6 +44,31 @@ TEST(LoamAllocationTest, FeatureExtractionIsAllocationFreeWhenWarm) {
   for (const auto& scan : scans) ASSERT_TRUE(extractor->extract(scan, features).ok());
   g_counting = false;
   EXPECT_EQ(g_allocations.load(), 0);
+}
+
+// The IMU motion prior runs once per sweep inside the odometry: its
+// propagation and update must not allocate either.
+TEST(LoamAllocationTest, MotionPriorFilterIsAllocationFree) {
+  LoamMotionPriorConfig config;
+  config.enabled = true;
+  LoamMotionFilter filter(config, Eigen::Isometry3d::Identity());
+  filter.reset(0.0, Eigen::Vector3d::Zero());
+  std::vector<ImuSample> imu(11);
+  for (std::size_t i = 0; i < imu.size(); ++i) {
+    imu[i].stamp_s = 0.01 * static_cast<double>(i);
+    imu[i].linear_acceleration_mps2 = Eigen::Vector3d(0.1, 0.0, 9.80665);
+  }
+  const Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  const Eigen::Vector3d g(0.0, 0.0, -9.80665);
+  g_allocations = 0;
+  g_counting = true;
+  filter.propagate(imu, 0.1, R, R, g);
+  const int measured = filter.update_position(Eigen::Vector3d(0.0005, 0.0, 0.0), Eigen::Matrix3d::Identity());
+  const Eigen::Matrix3d S = translational_information(Eigen::Matrix<double, 6, 6>::Identity());
+  g_counting = false;
+  EXPECT_EQ(g_allocations.load(), 0);
+  EXPECT_EQ(measured, 3);
+  EXPECT_NEAR(S(0, 0), 1.0, 1e-12);
 }
 
 }  // namespace
