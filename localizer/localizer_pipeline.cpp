@@ -219,7 +219,7 @@ Status Localizer::initialize_filter(const GnssMeasurement& m) {
   return ukf_.reset(x, P);
 }
 
-Status Localizer::restart_from_gnss(const GnssMeasurement& m) {
+Status Localizer::restart_filter_at_gnss(const GnssMeasurement& m) {
   // Only the position is wrong: velocity, attitude and the IMU biases were
   // learnt over the whole run and a fresh start would throw them away (with
   // zero biases, the dead reckoning that follows drifted 19 m in 8 s in the
@@ -489,10 +489,8 @@ bool Localizer::reset_filter_to(const RelocalizationResult& reloc) {
     P.block<3, kErrorStateDim>(ErrorIndex::kOrientation, 0).setZero();
     P.block<3, 3>(ErrorIndex::kOrientation, ErrorIndex::kOrientation) = Eigen::Matrix3d::Identity() * 1e-4;
   } else {
-    const Eigen::Matrix3d R_filter = reset.q_map_base.toRotationMatrix();
-    const Eigen::Matrix3d& R_match = reloc.T_map_base.linear();
-    const double heading_change = std::atan2(R_match(1, 0), R_match(0, 0)) - std::atan2(R_filter(1, 0), R_filter(0, 0));
-    reset.q_map_base = Eigen::Quaterniond(Eigen::AngleAxisd(heading_change, Eigen::Vector3d::UnitZ()) * R_filter);
+    const double heading_change = yaw_of(Eigen::Quaterniond(reloc.T_map_base.linear())) - yaw_of(reset.q_map_base);
+    reset.q_map_base = Eigen::AngleAxisd(heading_change, Eigen::Vector3d::UnitZ()) * reset.q_map_base;
     P.col(yaw).setZero();
     P.row(yaw).setZero();
     P(yaw, yaw) = 1e-4;
@@ -620,7 +618,7 @@ void Localizer::on_scan_filtered(const LidarScan& scan, double reference_offset_
       } else if (!usable && !(reloc.ok() && reloc->success) && gnss_fresh) {
         // Nothing near the prediction explains the scan: restart from GNSS
         // and search again on the next scans.
-        if (restart_from_gnss(*last_gnss_).ok()) {
+        if (restart_filter_at_gnss(*last_gnss_).ok()) {
           need_relocalization_ = true;
           recovered = true;
         }

@@ -195,7 +195,7 @@ class Localizer {
   Status initialize_filter(const GnssMeasurement& m);
   // A recovery that found nothing near the prediction: position from GNSS,
   // the rest of the filter kept; the next scans search around it.
-  Status restart_from_gnss(const GnssMeasurement& m);
+  Status restart_filter_at_gnss(const GnssMeasurement& m);
   Eigen::Isometry3d gnss_pose(const GnssMeasurement& m) const;
   // Points in the sensor frame at stamp_s + reference_offset_s (de-skewed
   // with the given sensor twist), range-filtered and downsampled.

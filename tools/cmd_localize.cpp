@@ -385,6 +385,7 @@ Status run_localize(const LocalizeOptions& o) {
     for (const TileKey& k : broken_reported) broken.push_back({k.ix, k.iy});
     summary["mismatch"] = {{"scans", t.scans},
                            {"tile_windows_judged", t.windows_judged},
+                           {"tile_windows_unposed", t.windows_unposed},
                            {"reports", t.reports},
                            {"reports_suspect", t.reports_suspect},
                            {"reports_broken", t.reports_broken},
@@ -423,11 +424,13 @@ Status run_localize(const LocalizeOptions& o) {
     std::printf("\n");
     if (summary.contains("mismatch")) {
       const auto& m = summary["mismatch"];
-      std::printf("mismatch: %zu reports (%zu suspect, %zu broken), %zu tiles judged broken %s, %zu cleared; "
+      std::printf("mismatch: %zu reports (%zu suspect, %zu broken), %zu tiles judged broken %s, %zu cleared, "
+                  "%zu tile-windows not judged (pose disagreed); "
                   "%zu stored, %zu pending upload; %.2f ms per scan (%.2f ms ray casting)\n",
                   m["reports"].get<std::size_t>(), m["reports_suspect"].get<std::size_t>(),
                   m["reports_broken"].get<std::size_t>(), broken_reported.size(), m["tiles_reported_broken"].dump().c_str(),
-                  m["cleared_events"].get<std::size_t>(), reports_stored, reports_pending,
+                  m["cleared_events"].get<std::size_t>(), m["tile_windows_unposed"].get<std::size_t>(), reports_stored,
+                  reports_pending,
                   m["mean_ms_per_scan"].get<double>(), m["mean_free_space_ms_per_scan"].get<double>());
     }
     if (opened.client) {

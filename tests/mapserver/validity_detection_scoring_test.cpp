@@ -96,6 +96,13 @@ TEST(DetectionTruth, OverlapAndSightingDecideWhatIsBroken) {
   EXPECT_EQ(classify_truth_tiles(*parsed, grid, straight_route(), bad).status().code(), StatusCode::kInvalidArgument);
 }
 
+// A 0-3 m high wall across x = x_m from y0_m to y1_m, sampled every 0.1 m, as voxel keys.
+void add_wall_voxels(double x_m, double y0_m, double y1_m, double res, std::vector<std::uint64_t>& keys) {
+  for (double y = y0_m; y < y1_m; y += 0.1) {
+    for (double z = 0.0; z < 3.0; z += 0.1) keys.push_back(pack_voxel({x_m, y, z}, res));
+  }
+}
+
 TEST(DetectionTruth, AnOverlapWhereMapAndWorldAgreeIsUnchanged) {
   // A removed-points box over tiles (2,0) and (3,0); the world has a wall
   // in (2,0) that the map lost, and in (3,0) there was never anything to
@@ -111,9 +118,7 @@ TEST(DetectionTruth, AnOverlapWhereMapAndWorldAgreeIsUnchanged) {
     map_keys.push_back(pack_voxel({x, 5.0, 0.0}, res));
     scene_keys.push_back(pack_voxel({x, 5.0, 0.0}, res));
   }
-  for (double y = 2.0; y < 18.0; y += 0.1) {
-    for (double z = 0.0; z < 3.0; z += 0.1) scene_keys.push_back(pack_voxel({50.0, y, z}, res));  // the lost wall
-  }
+  add_wall_voxels(50.0, 2.0, 18.0, res, scene_keys);  // the lost wall
   const std::vector<Eigen::Vector3d> changed = changed_voxel_centres(map_keys, scene_keys, res);
   EXPECT_EQ(changed.size(), 40u * 8u);  // 16 m x 3 m of wall in 0.4 m voxels
   for (const auto& c : changed) EXPECT_NEAR(c.x(), 50.2, 1e-9);  // voxel centres
@@ -165,9 +170,7 @@ TEST(DetectionTruth, TheChangeIsSeenWhenEnoughReturnsLandOnTheChangedVoxels) {
   ASSERT_TRUE(parsed.ok());
   const double res = 0.4;
   std::vector<std::uint64_t> map_keys, scene_keys;
-  for (double y = 9.0; y < 11.0; y += 0.1) {
-    for (double z = 0.0; z < 3.0; z += 0.1) scene_keys.push_back(pack_voxel({50.0, y, z}, res));
-  }
+  add_wall_voxels(50.0, 9.0, 11.0, res, scene_keys);
   const std::vector<Eigen::Vector3d> changed = changed_voxel_centres(map_keys, scene_keys, res);
   auto truth = classify_truth_tiles(*parsed, grid, straight_route(), {}, &changed);
   ASSERT_TRUE(truth.ok());
