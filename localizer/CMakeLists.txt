@@ -2,7 +2,7 @@ fleetmap_add_library(localizer
   deskew.cpp
   divergence_detector.cpp
   free_space_checker.cpp
-  gnss_bias_tracker.cpp
+  gnss_multipath_guard.cpp
   gnss_measurement.cpp
   localizer_pipeline.cpp
   map_target_manager.cpp

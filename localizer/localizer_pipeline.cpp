@@ -19,6 +19,13 @@ double seconds_since(std::chrono::steady_clock::time_point start) {
 
 double rotation_angle(const Eigen::Matrix3d& R) { return Eigen::AngleAxisd(R).angle(); }
 
+// GNSS height is left to the map in ndt++ (the receiver's vertical error is
+// a 0.4 m random process, NDT holds the height to centimetres): a vertical
+// std this large makes the fix a horizontal measurement.
+constexpr double kHorizontalOnlyVerticalStdM = 100.0;
+// Position variance after a relocalization: the winning match's (0.2 m).
+constexpr double kRelocalizedPositionVariance = 0.04;
+
 }  // namespace
 
 Status LocalizerSettings::validate() const {
@@ -27,14 +34,17 @@ Status LocalizerSettings::validate() const {
   FLEETMAP_RETURN_IF_ERROR(window.validate());
   FLEETMAP_RETURN_IF_ERROR(relocalization.validate());
   if (detect_mismatch) FLEETMAP_RETURN_IF_ERROR(mismatch.validate());
-  FLEETMAP_RETURN_IF_ERROR(gnss_bias.validate());
-  if (!(gnss_fallback_after_s >= 0.0)) return InvalidArgument("localizer: gnss_fallback_after_s must be >= 0");
+  FLEETMAP_RETURN_IF_ERROR(gnss_multipath.validate());
+  if (!(ndt_plus_plus_gnss_std_inflation > 0.0) || !(gnss_lockout_s > 0.0)) {
+    return InvalidArgument("localizer: ndt_plus_plus_gnss_std_inflation and gnss_lockout_s must be > 0");
+  }
   if (!(scan.min_range_m >= 0.0) || !(scan.max_range_m > scan.min_range_m) || !(scan.leaf_size_m > 0.0)) {
     return InvalidArgument("localizer: need 0 <= min_range < max_range and leaf_size > 0");
   }
   if (!(sweep_period_s > 0.0) || !(ndt_covariance_scale > 0.0) || !(wheel_std_mps > 0.0) ||
       !(nonholonomic_std_mps > 0.0) || !(gnss_std_inflation > 0.0) ||
-      !(ndt_degenerate_eigen_ratio >= 0.0 && ndt_degenerate_eigen_ratio < 1.0) || !(ndt_degenerate_std_m >= 0.0)) {
+      !(ndt_degenerate_eigen_ratio >= 0.0 && ndt_degenerate_eigen_ratio < 1.0) || !(ndt_degenerate_std_m >= 0.0) ||
+      !(ndt_wheel_degenerate_std_m >= 0.0)) {
     return InvalidArgument("localizer: periods, noise scales and stds must be positive");
   }
   if (lost_after_scans < 1 || lost_retry_scans < 0 || recovery_retry_scans < 1 || !(lost_search_sigmas > 0.0) ||
@@ -84,7 +94,7 @@ Localizer::Localizer(const LocalizerSettings& settings, const MapFrame& frame, T
       imu_to_base_(settings.T_base_imu),
       ukf_(settings.ukf),
       detector_(settings.method == LocalizerMethod::kNdtPlus ? settings.ndt_plus_divergence : settings.divergence),
-      gnss_bias_(settings.gnss_bias) {}
+      gnss_multipath_(settings.gnss_multipath) {}
 
 Localizer::~Localizer() = default;
 
@@ -216,29 +226,7 @@ Status Localizer::initialize_filter(const GnssMeasurement& m) {
   set(ErrorIndex::kWheelScale, 1, 0.05);
   set(ErrorIndex::kGnssBias, 2, 1.0);
   initial_search_ = true;
-  return ukf_.reset(x, P);
-}
-
-Status Localizer::restart_filter_at_gnss(const GnssMeasurement& m) {
-  // Only the position is wrong: velocity, attitude and the IMU biases were
-  // learnt over the whole run and a fresh start would throw them away (with
-  // zero biases, the dead reckoning that follows drifted 19 m in 8 s in the
-  // pipeline test). The position goes to the fix, corrected by the learnt
-  // receiver bias when there is one, and the search that follows is sized
-  // by the fix's std.
-  NavState x = ukf_.state();
-  Eigen::Vector3d antenna = m.antenna_map_m;
-  double std_m = 2.0 * m.horizontal_std_m + 0.5;
-  if (settings_.method == LocalizerMethod::kNdtPlusPlus && gnss_bias_.usable(m.stamp_s)) {
-    antenna.head<2>() -= gnss_bias_.bias_m();
-    std_m = std::hypot(std_m, gnss_bias_.std_m(m.stamp_s));
-  }
-  x.position_m = antenna - x.q_map_base * settings_.gnss_lever_arm_base_m;
-  ErrorCovariance P = ukf_.covariance();
-  P.block<kErrorStateDim, 3>(0, 0).setZero();
-  P.block<3, kErrorStateDim>(0, 0).setZero();
-  P(0, 0) = P(1, 1) = std_m * std_m;
-  P(2, 2) = std::pow(m.vertical_std_m + 0.5, 2);
+  gnss_multipath_.reset();
   return ukf_.reset(x, P);
 }
 
@@ -279,35 +267,43 @@ Status Localizer::on_gnss(const GnssFix& fix) {
     update_gnss_position(ukf_, m.antenna_map_m, settings_.gnss_lever_arm_base_m, k * m.horizontal_std_m,
                          k * m.vertical_std_m, /*estimate_bias=*/true, settings_.gnss_gate_nis);
   } else if (settings_.method == LocalizerMethod::kNdtPlusPlus) {
-    guard_with_gnss(m);
+    fuse_gnss_ndt_plus_plus(m);
   }
   return Status::Ok();
 }
 
-void Localizer::guard_with_gnss(const GnssMeasurement& m) {
+void Localizer::fuse_gnss_ndt_plus_plus(const GnssMeasurement& m) {
   const NavState& x = ukf_.state();
   const ErrorCovariance& P = ukf_.covariance();
-  const Eigen::Vector2d antenna = (x.position_m + x.q_map_base * settings_.gnss_lever_arm_base_m).head<2>();
-  // The filter's horizontal std along its worst direction: along a uniform
-  // street that is the IMU's drift, and the bias learns little there.
-  const double half_trace = 0.5 * (P(0, 0) + P(1, 1));
-  const double worst_variance = half_trace + std::hypot(0.5 * (P(0, 0) - P(1, 1)), P(0, 1));
-  const double pose_std = std::sqrt(std::max(0.0, worst_variance));
-  const bool map_holds_pose = !need_relocalization_ && !detector_.alarm() &&
-                              m.stamp_s - last_map_fix_s_ <= settings_.sweep_period_s * 2.0;
-  if (map_holds_pose) {
-    gnss_bias_.observe(m.stamp_s, m.antenna_map_m.head<2>(), antenna, m.horizontal_std_m, pose_std);
+  const double std_m = settings_.ndt_plus_plus_gnss_std_inflation * m.horizontal_std_m;
+  const Eigen::Vector2d innovation =
+      (x.position_m + x.q_map_base * settings_.gnss_lever_arm_base_m).head<2>() + x.gnss_bias_m - m.antenna_map_m.head<2>();
+  // Position and bias both enter the prediction (the lever arm's attitude
+  // term is millimetres and left out).
+  constexpr int b = ErrorIndex::kGnssBias;
+  Eigen::Matrix2d S = P.topLeftCorner<2, 2>() + P.block<2, 2>(b, b) + P.block<2, 2>(0, b) + P.block<2, 2>(b, 0);
+  S += Eigen::Matrix2d::Identity() * std_m * std_m;
+  if (!gnss_multipath_.accept(m.stamp_s, innovation, S)) return;
+  const auto fuse = [&] {
+    return update_gnss_position(ukf_, m.antenna_map_m, settings_.gnss_lever_arm_base_m, std_m, kHorizontalOnlyVerticalStdM,
+                                /*estimate_bias=*/true, settings_.gnss_gate_nis)
+        .accepted;
+  };
+  if (fuse()) {
+    gnss_gated_since_s_.reset();
     return;
   }
-  if (m.stamp_s - last_map_fix_s_ < settings_.gnss_fallback_after_s || !gnss_bias_.usable(m.stamp_s)) {
-    return;
-  }
-  Eigen::Vector3d corrected = m.antenna_map_m;
-  corrected.head<2>() -= gnss_bias_.bias_m();
-  const double k = settings_.gnss_std_inflation;
-  const double horizontal_std = std::hypot(k * m.horizontal_std_m, gnss_bias_.std_m(m.stamp_s));
-  update_gnss_position(ukf_, corrected, settings_.gnss_lever_arm_base_m, horizontal_std, k * m.vertical_std_m,
-                       /*estimate_bias=*/false, settings_.gnss_gate_nis);
+  // Fixes that agree with each other (the guard took them) yet all fail the
+  // χ² gate for gnss_lockout_s: the filter is sure of a wrong position (a
+  // match that pins it along a street it cannot see). Its horizontal
+  // variance is widened by the disagreement so the fixes can pull it back.
+  if (!gnss_gated_since_s_) gnss_gated_since_s_ = m.stamp_s;
+  if (m.stamp_s - *gnss_gated_since_s_ < settings_.gnss_lockout_s) return;
+  ErrorCovariance widened = ukf_.covariance();
+  widened(0, 0) += innovation.x() * innovation.x();
+  widened(1, 1) += innovation.y() * innovation.y();
+  if (ukf_.reset(ukf_.state(), widened).ok() && fuse()) gnss_gated_since_s_.reset();
+  gnss_multipath_.reset();
 }
 
 Status Localizer::on_wheel(const WheelSpeed& wheel) {
@@ -356,8 +352,11 @@ std::shared_ptr<const NdtTarget> Localizer::current_target(const Eigen::Vector3d
 Eigen::Matrix<double, 6, 6> Localizer::ndt_measurement_covariance(const NdtResult& match) const {
   Eigen::Matrix<double, 6, 6> cov = settings_.ndt_covariance_scale * match.covariance;
   cov = 0.5 * (cov + cov.transpose()).eval();
+  const double degenerate_std_m = settings_.method == LocalizerMethod::kNdtPlusPlusWheel
+                                     ? settings_.ndt_wheel_degenerate_std_m
+                                     : settings_.ndt_degenerate_std_m;
   cov = inflate_degenerate_translation(cov, ndt_translation_degeneracy(match.hessian, settings_.ndt_degenerate_eigen_ratio),
-                                       settings_.ndt_degenerate_std_m);
+                                       degenerate_std_m);
   for (int k = 0; k < 3; ++k) {
     cov(k, k) = std::max(cov(k, k), settings_.ndt_min_std_m * settings_.ndt_min_std_m);
     cov(3 + k, 3 + k) = std::max(cov(3 + k, 3 + k), settings_.ndt_min_std_rad * settings_.ndt_min_std_rad);
@@ -368,7 +367,9 @@ Eigen::Matrix<double, 6, 6> Localizer::ndt_measurement_covariance(const NdtResul
 std::optional<double> Localizer::gnss_disagreement(const Eigen::Vector3d& position_m, double stamp_s) const {
   if (!last_gnss_ || stamp_s - last_gnss_->stamp_s > settings_.gnss_outage_s) return std::nullopt;
   Eigen::Vector2d gnss = last_gnss_->antenna_map_m.head<2>();
-  if (settings_.method == LocalizerMethod::kNdtPlusPlusWheel) gnss -= ukf_.state().gnss_bias_m;
+  if (settings_.method == LocalizerMethod::kNdtPlusPlusWheel || settings_.method == LocalizerMethod::kNdtPlusPlus) {
+    gnss -= ukf_.state().gnss_bias_m;
+  }
   return (position_m.head<2>() - gnss).norm();
 }
 
@@ -425,27 +426,46 @@ Status Localizer::on_scan(const LidarScan& scan) {
   return Status::Ok();
 }
 
-double Localizer::map_coverage(const std::vector<Eigen::Vector3f>& points, const Eigen::Isometry3d& T_map_sensor) const {
-  if (points.empty() || tiles_ == nullptr) return 1.0;
-  const double tile_m = tiles_->map().tile_size_m;
-  if (!(tile_m > 0.0)) return 1.0;
+template <typename OnPoint>
+void Localizer::for_each_point_with_tile_state(const std::vector<Eigen::Vector3f>& points,
+                                               const Eigen::Isometry3d& T_map_sensor, OnPoint&& on_point) const {
   // Points of a sweep come in runs over the same tile: look each tile up once per run.
-  std::size_t covered = 0;
+  const double tile_m = tiles_->map().tile_size_m;
   TileKey last{0, 0};
-  bool have_last = false, last_resident = false;
+  bool have_last = false;
+  TileWindowState state;
   for (const Eigen::Vector3f& p : points) {
     const Eigen::Vector3d q = T_map_sensor * p.cast<double>();
     const TileKey key{static_cast<std::int32_t>(std::floor(q.x() / tile_m)),
                       static_cast<std::int32_t>(std::floor(q.y() / tile_m))};
     if (!have_last || !(key == last)) {
-      const TileWindowState st = map_->tile_state(key);
-      last_resident = st.presence == TileWindowState::Presence::kResident && !st.excluded;
+      state = map_->tile_state(key);
       last = key;
       have_last = true;
     }
-    if (last_resident) ++covered;
+    on_point(p, state);
   }
+}
+
+double Localizer::map_coverage(const std::vector<Eigen::Vector3f>& points, const Eigen::Isometry3d& T_map_sensor) const {
+  if (points.empty() || tiles_ == nullptr || !(tiles_->map().tile_size_m > 0.0)) return 1.0;
+  std::size_t covered = 0;
+  for_each_point_with_tile_state(points, T_map_sensor, [&](const Eigen::Vector3f&, const TileWindowState& st) {
+    if (st.presence == TileWindowState::Presence::kResident && !st.excluded) ++covered;
+  });
   return static_cast<double>(covered) / static_cast<double>(points.size());
+}
+
+const std::vector<Eigen::Vector3f>& Localizer::points_over_trusted_tiles(const std::vector<Eigen::Vector3f>& points,
+                                                                       const Eigen::Isometry3d& T_map_sensor) {
+  if (!mismatch_ || !settings_.exclude_broken_tiles || tiles_ == nullptr || !(tiles_->map().tile_size_m > 0.0)) {
+    return points;
+  }
+  trusted_points_.clear();
+  for_each_point_with_tile_state(points, T_map_sensor, [&](const Eigen::Vector3f& p, const TileWindowState& st) {
+    if (!st.excluded) trusted_points_.push_back(p);
+  });
+  return trusted_points_;
 }
 
 RelocalizationSettings Localizer::search_around_filter() const {
@@ -466,7 +486,7 @@ RelocalizationSettings Localizer::search_around_filter() const {
   return s;
 }
 
-bool Localizer::reset_filter_to(const RelocalizationResult& reloc) {
+bool Localizer::reset_filter_to(const RelocalizationResult& reloc, bool keep_filter_along_weak_directions) {
   NavState reset = ukf_.state();
   reset.position_m = reloc.T_map_base.translation();
   ErrorCovariance P = ukf_.covariance();
@@ -474,7 +494,7 @@ bool Localizer::reset_filter_to(const RelocalizationResult& reloc) {
   // Cross terms with the replaced states no longer hold.
   P.block<kErrorStateDim, 3>(0, 0).setZero();
   P.block<3, kErrorStateDim>(0, 0).setZero();
-  P.topLeftCorner<3, 3>() = Eigen::Matrix3d::Identity() * 0.04;
+  P.topLeftCorner<3, 3>() = Eigen::Matrix3d::Identity() * kRelocalizedPositionVariance;
   // Orientation: at start-up the filter's attitude is GNSS heading and a
   // gravity guess, so the match's replaces it whole. Once running, roll and
   // pitch are the filter's, held by gravity and every match before: a
@@ -489,13 +509,35 @@ bool Localizer::reset_filter_to(const RelocalizationResult& reloc) {
     P.block<3, kErrorStateDim>(ErrorIndex::kOrientation, 0).setZero();
     P.block<3, 3>(ErrorIndex::kOrientation, ErrorIndex::kOrientation) = Eigen::Matrix3d::Identity() * 1e-4;
   } else {
+    if (keep_filter_along_weak_directions) {
+      // Along a direction the winning match does not constrain (the length of
+      // a plain street) any position scores alike, and a search around the
+      // filter picks one by chance (sim800c2: 2 m along its street); the
+      // filter keeps its own estimate, and its variance, along it.
+      const NdtDegeneracy weak = ndt_translation_degeneracy(reloc.match.hessian, settings_.ndt_degenerate_eigen_ratio);
+      const Eigen::Vector3d before_m = ukf_.state().position_m;
+      const Eigen::Matrix3d P_before = ukf_.covariance().topLeftCorner<3, 3>();
+      Eigen::Vector3d step_m = reset.position_m - before_m;
+      for (int k = 0; k < weak.degenerate_dims; ++k) {
+        const Eigen::Vector3d u = weak.eigenvectors.col(k);
+        step_m -= u * u.dot(step_m);
+        P.topLeftCorner<3, 3>() += (u.dot(P_before * u) - kRelocalizedPositionVariance) * u * u.transpose();
+      }
+      reset.position_m = before_m + step_m;
+    }
     const double heading_change = yaw_of(Eigen::Quaterniond(reloc.T_map_base.linear())) - yaw_of(reset.q_map_base);
     reset.q_map_base = Eigen::AngleAxisd(heading_change, Eigen::Vector3d::UnitZ()) * reset.q_map_base;
     P.col(yaw).setZero();
     P.row(yaw).setZero();
     P(yaw, yaw) = 1e-4;
   }
+  const Eigen::Vector2d step_m = (reset.position_m - ukf_.state().position_m).head<2>();
   if (!ukf_.reset(reset, P).ok()) return false;
+  if (initial_search_) {
+    gnss_multipath_.reset();
+  } else {
+    gnss_multipath_.shift(step_m);
+  }
   initial_search_ = false;
   return true;
 }
@@ -516,7 +558,10 @@ void Localizer::on_scan_filtered(const LidarScan& scan, double reference_offset_
   const Eigen::Matrix3d R_lb = T_bl.linear().transpose();
   const Eigen::Vector3d w_base = last_imu_.angular_velocity_radps - x.gyro_bias_radps;
   const Eigen::Vector3d v_base = x.q_map_base.conjugate() * x.velocity_mps + w_base.cross(T_bl.translation());
-  const std::vector<Eigen::Vector3f> points = prepare_scan(scan, R_lb * v_base, R_lb * w_base, reference_offset_s);
+  const std::vector<Eigen::Vector3f> all_points = prepare_scan(scan, R_lb * v_base, R_lb * w_base, reference_offset_s);
+  // The monitor judges every point (an excluded tile is judged until it
+  // looks consistent again); the match uses those over tiles it trusts.
+  const std::vector<Eigen::Vector3f>& points = points_over_trusted_tiles(all_points, T_pred * T_bl);
   const Eigen::Isometry3d T_target_map(Eigen::Translation3d(-target->origin_m()));
 
   if (need_relocalization_) {
@@ -537,7 +582,7 @@ void Localizer::on_scan_filtered(const LidarScan& scan, double reference_offset_
       if (detector_.alarm()) out.status = LocalizerStatus::kDiverged;
       return;
     }
-    if (reset_filter_to(*reloc)) {
+    if (reset_filter_to(*reloc, /*keep_filter_along_weak_directions=*/true)) {
       need_relocalization_ = false;
       unusable_scans_ = 0;
       detector_.reset();
@@ -592,16 +637,20 @@ void Localizer::on_scan_filtered(const LidarScan& scan, double reference_offset_
   if (attempt) {
     const bool gnss_fresh = last_gnss_ && scan.stamp_s - last_gnss_->stamp_s <= settings_.gnss_outage_s;
     const double current = usable ? match->score : 0.0;
-    bool recovered = false;
+    bool recovered = false, lost = false;
     if (verdict.gnss_reason && gnss_fresh) {
       // GNSS has disagreed for most of its window while the match looks
       // fine: the matcher slid, typically along a uniform street where a
       // shifted pose scores as well as the true one. Search around GNSS; a
       // winner that explains the scan about as well is the better bet, since
       // GNSS (median of a window) is unbiased to within its bias, the slide is not.
-      auto reloc = relocalize(*matcher_, *target, points, T_bl, gnss_pose(*last_gnss_), settings_.relocalization);
+      // The search starts from the fix corrected by the bias the filter learnt,
+      // and its winner is taken whole: along the street is what it corrects.
+      GnssMeasurement corrected = *last_gnss_;
+      corrected.antenna_map_m.head<2>() -= ukf_.state().gnss_bias_m;
+      auto reloc = relocalize(*matcher_, *target, points, T_bl, gnss_pose(corrected), settings_.relocalization);
       if (reloc.ok() && reloc->success && reloc->match.score >= settings_.gnss_reset_score_ratio * current) {
-        recovered = reset_filter_to(*reloc);
+        recovered = reset_filter_to(*reloc, /*keep_filter_along_weak_directions=*/false);
       }
     } else if (!verdict.gnss_reason) {
       // The match itself is suspect (jump, low inliers, no convergence):
@@ -614,15 +663,24 @@ void Localizer::on_scan_filtered(const LidarScan& scan, double reference_offset_
       const double to_beat = near_prediction ? match->score : current;
       auto reloc = relocalize(*matcher_, *target, points, T_bl, T_pred, search_around_filter());
       if (reloc.ok() && reloc->success && reloc->match.score > settings_.recovery_score_margin * to_beat) {
-        recovered = reset_filter_to(*reloc);
+        recovered = reset_filter_to(*reloc, /*keep_filter_along_weak_directions=*/true);
       } else if (!usable && !(reloc.ok() && reloc->success) && gnss_fresh) {
-        // Nothing near the prediction explains the scan: restart from GNSS
-        // and search again on the next scans.
-        if (restart_filter_at_gnss(*last_gnss_).ok()) {
-          need_relocalization_ = true;
-          recovered = true;
-        }
+        // Nothing near the prediction explains the scan: go on with the
+        // filter (IMU and GNSS, whose bias it keeps) and search around it
+        // again in a few scans (without GNSS, the count of unusable scans
+        // below gets there). Restarting at the last fix instead put
+        // sim800c2's pose 2.5 m off, on a multipath fix, where the map had
+        // points removed.
+        need_relocalization_ = true;
+        lost_attempt_countdown_ = settings_.lost_retry_scans;
+        lost = true;
       }
+    }
+    if (lost) {
+      unusable_scans_ = 0;
+      detector_.reset();
+      out.flags |= kFlagMatchFailed;
+      return;
     }
     if (recovered) {
       ++resets_;
@@ -650,8 +708,7 @@ void Localizer::on_scan_filtered(const LidarScan& scan, double reference_offset_
     if (++unusable_scans_ >= settings_.lost_after_scans) need_relocalization_ = true;
     return;
   }
-  last_map_fix_s_ = scan.stamp_s;
-  if (mismatch_ && !verdict.alarm) observe_mismatch(ukf_.state().stamp_s, points, evidence.prediction_jump_m);
+  if (mismatch_ && !verdict.alarm) observe_mismatch(ukf_.state().stamp_s, all_points, evidence.prediction_jump_m);
   out.status = verdict.alarm ? LocalizerStatus::kDiverged : LocalizerStatus::kTracking;
 }
 

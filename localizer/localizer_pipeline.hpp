@@ -29,8 +29,8 @@
 #include <Eigen/Geometry>
 
 #include "localizer/divergence_detector.hpp"
-#include "localizer/gnss_bias_tracker.hpp"
 #include "localizer/gnss_measurement.hpp"
+#include "localizer/gnss_multipath_guard.hpp"
 #include "localizer/imu_frame.hpp"
 #include "localizer/localizer_method.hpp"
 #include "localizer/map_target_manager.hpp"
@@ -97,10 +97,17 @@ struct LocalizerSettings {
   // ndt_translation_degeneracy; Zhang, Kaess & Singh 2016): translation
   // eigen-directions of the Hessian weaker than this fraction of the
   // strongest get at least ndt_degenerate_std_m of std along them, so the
-  // filter carries its IMU estimate along a featureless street instead of a
-  // match pinned to its own prediction.
+  // filter carries its IMU and GNSS estimate along a featureless street
+  // instead of a match pinned to its own prediction. ndt++: 3 m, the match
+  // says next to nothing there (at 0.2 m its ten matches a second
+  // outweighed GNSS, and a match that slid 2 m along sim800c2's street was
+  // taken). ndt++w: 0.2 m, its wheel speed carries the filter along the
+  // street and the match held at 0.2 m smooths it (seed 1: σx 0.003 m,
+  // max 0.014 m; at 3 m 0.009 / 0.043 m). A recovery search corrects the
+  // pose only across such directions.
   double ndt_degenerate_eigen_ratio = 0.05;
-  double ndt_degenerate_std_m = 0.2;
+  double ndt_degenerate_std_m = 3.0;
+  double ndt_wheel_degenerate_std_m = 0.2;
   double ndt_gate_nis = 200.0;  // χ²(6) gate against a single wild match; the detector handles the rest
   // Recovery (ndt++, ndt++w). Lost: this many scans in a row without a
   // usable match, then a search around the filter's own (IMU-propagated)
@@ -120,20 +127,24 @@ struct LocalizerSettings {
   // Wheel speed and the non-holonomic constraint (ndt++w).
   double wheel_std_mps = 0.05;
   double nonholonomic_std_mps = 0.05;
-  // GNSS in ndt++w: a weak measurement with estimated bias; the reported std
-  // is inflated because consecutive fixes are correlated (5 Hz, slow bias).
+  // GNSS in the filter (ndt++, ndt++w): a position measurement with the
+  // receiver's bias as a filter state, learnt wherever the map holds the
+  // pose (the paper measured a steady −0.46 m). The reported std is
+  // inflated because consecutive fixes are correlated (5 Hz, slow bias):
+  // ndt++w, which has wheel speed, by gnss_std_inflation; ndt++, for which
+  // GNSS is the only position along a featureless street, by
+  // ndt_plus_plus_gnss_std_inflation (the paper's "GNSS data is still used
+  // to avoid instabilities"; the issue's "carry on with the rest of the
+  // map, IMU and GNSS" where the map is broken). Height is left to the map.
+  // In ndt++ a fix is skipped as multipath when its innovation steps away
+  // or disagrees where the filter is sure (gnss_multipath_guard.hpp).
   double gnss_std_inflation = 3.0;
+  double ndt_plus_plus_gnss_std_inflation = 1.5;
   double gnss_gate_nis = 16.0;
-  // GNSS as the guard in ndt++ (the paper's "GNSS data is still used to avoid
-  // instabilities"; issue: carry on with the rest of the map, IMU and GNSS
-  // where the map is broken). While matches hold the pose, the receiver's
-  // bias is learnt against it (gnss_bias_tracker.hpp) and GNSS does not move
-  // the pose. Once no match has been accepted for gnss_fallback_after_s
-  // (tiles left out as broken, points removed, a scan outage), each fix,
-  // corrected by that bias, enters the filter with gnss_std_inflation times
-  // its std: dead reckoning on the IMU alone drifted 2.7-5 m in 10 s there.
-  GnssBiasTrackerSettings gnss_bias;
-  double gnss_fallback_after_s = 0.5;
+  GnssMultipathSettings gnss_multipath;
+  // ndt++: fixes the guard takes but the gate refuses for this long widen
+  // the filter's position variance (a filter sure of a wrong position).
+  double gnss_lockout_s = 10.0;
   // Stationary detection (imu method): over the last window, gyro norm and
   // accelerometer spread below these bounds, for at least stationary_min_s.
   double stationary_window_s = 0.5;
@@ -193,9 +204,6 @@ class Localizer {
   bool uses_filter() const { return settings_.method != LocalizerMethod::kGnss && settings_.method != LocalizerMethod::kNdtPlus; }
   bool is_stationary() const;
   Status initialize_filter(const GnssMeasurement& m);
-  // A recovery that found nothing near the prediction: position from GNSS,
-  // the rest of the filter kept; the next scans search around it.
-  Status restart_filter_at_gnss(const GnssMeasurement& m);
   Eigen::Isometry3d gnss_pose(const GnssMeasurement& m) const;
   // Points in the sensor frame at stamp_s + reference_offset_s (de-skewed
   // with the given sensor twist), range-filtered and downsampled.
@@ -206,17 +214,32 @@ class Localizer {
   void on_scan_filtered(const LidarScan& scan, double reference_offset_s, PoseEstimate& out);
   Eigen::Matrix<double, 6, 6> ndt_measurement_covariance(const NdtResult& match) const;
   std::optional<double> gnss_disagreement(const Eigen::Vector3d& position_m, double stamp_s) const;
-  // ndt++: learn the GNSS bias while the map holds the pose, fuse the
-  // corrected fix when it has not for a while (LocalizerSettings::gnss_bias).
-  void guard_with_gnss(const GnssMeasurement& m);
+  // ndt++: the fix into the filter unless it is multipath (see the settings).
+  void fuse_gnss_ndt_plus_plus(const GnssMeasurement& m);
   std::shared_ptr<const NdtTarget> current_target(const Eigen::Vector3d& position_m);
   RelocalizationSettings search_around_filter() const;
+  // The scan points that do not fall (placed with T_map_sensor) on a tile
+  // left out as broken: at the border of an excluded tile its points found
+  // the neighbour's edge cells and pulled the match along the street
+  // (sim800c2, 0.3 m/s of drift while "tracking"). `points` itself when
+  // nothing is excluded (detection off); else a member buffer reused scan
+  // after scan.
+  const std::vector<Eigen::Vector3f>& points_over_trusted_tiles(const std::vector<Eigen::Vector3f>& points,
+                                                                const Eigen::Isometry3d& T_map_sensor);
+  // on_point(point, state) for each point (sensor frame, placed with
+  // T_map_sensor) with the map window's state of the tile it falls on.
+  template <typename OnPoint>
+  void for_each_point_with_tile_state(const std::vector<Eigen::Vector3f>& points, const Eigen::Isometry3d& T_map_sensor,
+                                      OnPoint&& on_point) const;
   // Fraction of the points (sensor frame, placed with T_map_sensor) over
   // tiles resident in the map window and not excluded.
   double map_coverage(const std::vector<Eigen::Vector3f>& points, const Eigen::Isometry3d& T_map_sensor) const;
   // Puts the filter on a relocalized pose (position and attitude replaced,
-  // their covariance and cross terms reset); false if the filter refused it.
-  bool reset_filter_to(const RelocalizationResult& reloc);
+  // their covariance and cross terms reset); false if the filter refused
+  // it. keep_filter_along_weak_directions (searches around the filter):
+  // once running, the position moves only across the directions the
+  // winning match constrains.
+  bool reset_filter_to(const RelocalizationResult& reloc, bool keep_filter_along_weak_directions);
   std::uint32_t common_flags(double stamp_s) const;
   void observe_mismatch(double stamp_s, const std::vector<Eigen::Vector3f>& points, double disagreement_m);
   void apply_mismatch_update(const MismatchUpdate& update);
@@ -248,10 +271,6 @@ class Localizer {
   double ndt_plus_stamp_s_ = 0.0;
   double ndt_plus_reference_score_ = 0.0;  // running mean of tracking score per point (0: none yet)
   double ndt_plus_gnss_holdoff_until_s_ = -1.0;
-  // ndt++'s GNSS guard: the bias learnt while matches hold the pose, and when
-  // the last match was accepted (or a relocalization put the filter on the map).
-  GnssBiasTracker gnss_bias_;
-  double last_map_fix_s_ = -1e9;
   bool need_relocalization_ = true;
   bool initial_search_ = true;       // the first search, around a GNSS fix
   int lost_attempt_countdown_ = 0;   // scans until the next lost search
@@ -259,8 +278,11 @@ class Localizer {
   int alarm_scans_ = 0;              // scans since the alarm rose
   bool just_reset_ = false;
   int resets_ = 0;
+  GnssMultipathGuard gnss_multipath_;  // ndt++
+  std::optional<double> gnss_gated_since_s_;  // ndt++: first of the fixes the χ² gate refused in a row
 
   std::vector<PoseEstimate> estimates_;
+  std::vector<Eigen::Vector3f> trusted_points_;  // points_over_trusted_tiles' buffer
 };
 
 }  // namespace fleetmap

@@ -6,6 +6,7 @@
 #include <limits>
 #include <sstream>
 
+#include <Eigen/Eigenvalues>
 #include <nlohmann/json.hpp>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
@@ -78,6 +79,21 @@ Eigen::Vector3f cell_normal(const NdtTarget::Cell& cell) {
   return Eigen::Vector3f::Zero();
 }
 
+// The blurred-map test (TileMismatchSettings::blob_*): is the cell an
+// isotropic blob? Displaced map points fill a cell evenly (on sim800c's
+// noise tiles, 0.6 m of displacement gives every 1 m cell 0.23-0.29 m of
+// spread each way) where a survey's surfaces are planes (thin in one
+// direction), edges and corners (an L of two faces: thinnest / widest
+// variance ~0.25).
+bool is_blob(const NdtTarget::Cell& cell, double min_variance_m2, double isotropy) {
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
+  eig.computeDirect(cell.inverse_covariance, Eigen::EigenvaluesOnly);
+  const Eigen::Vector3d precisions = eig.eigenvalues();  // ascending: the widest variance first
+  if (!(precisions(0) > 0.0) || !std::isfinite(precisions(2))) return false;
+  const double thinnest = 1.0 / precisions(2), widest = 1.0 / precisions(0);
+  return thinnest >= min_variance_m2 && thinnest >= isotropy * widest;
+}
+
 }  // namespace
 
 const char* judgement_name(TileJudgement judgement) {
@@ -109,6 +125,21 @@ Status TileMismatchSettings::validate() const {
                            "0 < suspect_new_structure_points <= broken_new_structure_points");
   }
   if (!(max_pose_disagreement_m > 0.0)) return InvalidArgument("mismatch: max_pose_disagreement_m must be > 0");
+  if (!ratio_ok(suspect_static_unsupported_ratio, broken_static_unsupported_ratio)) {
+    return InvalidArgument("mismatch: need 0 <= suspect <= broken <= 1 static unsupported ratios");
+  }
+  if (!(blob_min_sigma_m > 0.0) || !(blob_isotropy > 0.0 && blob_isotropy <= 1.0) ||
+      !ratio_ok(suspect_blob_ratio, broken_blob_ratio)) {
+    return InvalidArgument("mismatch: blurred-map test needs sigma > 0, isotropy in (0, 1] and "
+                           "0 <= suspect <= broken <= 1 blob ratios");
+  }
+  if (shift_test_min_misfits < 1 || shift_test_points < 1 || !ratio_ok(shift_test_min_misfit_share, 1.0) ||
+      !(shift_test_step_m > 0.0) || !(shift_test_max_m >= shift_test_step_m) ||
+      shift_test_max_m / shift_test_step_m > 31.0 || !(shift_test_min_m >= 0.0) ||
+      !(shift_test_fit_share > 0.0 && shift_test_fit_share <= 1.0)) {
+    return InvalidArgument("mismatch: shift test needs >= 1 misfit and point, a step > 0, at most 31 steps each way and "
+                           "a fit share in (0, 1]");
+  }
   if (!std::isfinite(unix_offset_s) || !(ok_report_interval_s >= 0.0)) {
     return InvalidArgument("mismatch: unix_offset_s finite, ok_report_interval_s >= 0");
   }
@@ -159,8 +190,14 @@ double TileMismatchMonitor::strength_of(const WindowCounts& w, std::uint64_t sta
   // A symptom without enough data to be measured says nothing: -1 (ok).
   double strength = -1.0;
   if (w.points >= s.min_points) {
-    const double unexplained = static_cast<double>(static_unexplained) / static_cast<double>(w.points);
+    const double points = static_cast<double>(w.points);
+    const double unexplained = static_cast<double>(static_unexplained) / points;
     strength = std::max(strength, excess(unexplained, s.suspect_unexplained, s.broken_unexplained));
+    const double unsupported = static_cast<double>(static_unsupported) / points;
+    strength = std::max(strength, excess(unsupported, s.suspect_static_unsupported_ratio,
+                                         s.broken_static_unsupported_ratio));
+    const double blob = static_cast<double>(w.blob_points) / points;
+    strength = std::max(strength, excess(blob, s.suspect_blob_ratio, s.broken_blob_ratio));
   }
   if (w.rays >= s.min_rays) {
     const double violation = static_cast<double>(w.violating_rays) / static_cast<double>(w.rays);
@@ -199,6 +236,7 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
   const Eigen::Vector3d sensor_m = scan.T_map_sensor.translation();
   const double max_range2 = settings_.max_range_m * settings_.max_range_m;
   const double gate = settings_.inlier_gate_mahalanobis2;
+  const double blob_variance = settings_.blob_min_sigma_m * settings_.blob_min_sigma_m;
   verdicts_.resize(points.size());
   hits_m_.clear();
   hits_m_.reserve(points.size());
@@ -223,16 +261,22 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
                         v.kind = m2 <= gate ? 1 : (std::isfinite(m2) ? 2 : 3);
                         // The surface the ray ends on, for its free-space stop distance.
                         v.normal = v.kind == 1 ? cell_normal(*cell) : Eigen::Vector3f::Zero();
+                        // The blurred-map test judges the cell of the voxel the point
+                        // falls in (the best-fitting of 27 blurred cells is a lottery).
+                        const NdtTarget::Cell* own = target.find(*key);
+                        v.in_blob = own && is_blob(*own, blob_variance, settings_.blob_isotropy);
                       }
                     });
   // Per tile sums (few tiles: a cached linear lookup into the window map).
   std::map<TileKey, std::size_t> scan_points;  // points of this scan per tile, for first_seen
+  std::map<TileKey, std::size_t> scan_misfits;  // ...of which not inliers
   for (std::size_t i = 0; i < points.size(); ++i) {
     const PointVerdict& v = verdicts_[i];
     if (v.kind == 0) continue;
     hits_m_.push_back(scan.T_map_sensor * points[i].cast<double>());
     normals_.push_back(v.normal);
     ++scan_points[v.tile];
+    if (v.kind != 1) ++scan_misfits[v.tile];
   }
   checker_->map_support(hits_m_, support_);
   const std::uint32_t scan_number = scan_counter_++;
@@ -245,6 +289,11 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
     if (lookup) w.map = lookup(key);
     TileTrack& track = tracks_[key];
     if (!track.first_seen_s && n >= settings_.min_points_first_seen) track.first_seen_s = scan.stamp_s;
+    const auto misfits = scan_misfits.find(key);
+    if (misfits != scan_misfits.end() && misfits->second >= settings_.shift_test_min_misfits &&
+        explained_by_a_shift(scan, key)) {
+      ++w.shift_explained_scans;
+    }
   }
   {
     // hits_m_ holds the judged points (kind != 0) in scan order: h walks along.
@@ -258,6 +307,7 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
       if (it == window_.end() || it->first != v.tile) it = window_.find(v.tile);
       WindowCounts& w = it->second;
       if (v.kind == 1) ++w.inliers;
+      if (v.in_blob) ++w.blob_points;
       const FreeSpaceChecker::PointSupport support = support_[hit];
       const bool no_octree = support == FreeSpaceChecker::PointSupport::kNoTile;
       // Unexplained needs both maps to agree: no NDT distribution near the
@@ -306,6 +356,54 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
   return update;
 }
 
+bool TileMismatchMonitor::explained_by_a_shift(const MismatchScan& scan, TileKey key) const {
+  // A pose error along the heading is the one the localizer cannot see in
+  // a uniform street (NDT agrees with its own prediction; sim800c2 drifted
+  // 1.7 m at sigma 0.04 m after 45 s with every tile in view condemned):
+  // then every tile ahead looks broken. Displace a sample of the tile's
+  // misfits along the horizontal heading and count inliers: when some
+  // shift of >= shift_test_min_m makes most of them fit, the map there is
+  // as it was and the pose is not. Removed map points fit nowhere, a
+  // hoarding beside a wall stays off the wall when moved along it, a
+  // blurred map fits already.
+  const TileMismatchSettings& s = settings_;
+  const NdtTarget& target = *scan.target;
+  const std::vector<Eigen::Vector3f>& points = *scan.points_sensor;
+  Eigen::Vector3d heading = scan.T_map_sensor.linear().col(0);
+  heading.z() = 0.0;
+  if (!(heading.norm() > 1e-6)) return false;
+  heading.normalize();
+  // Up to shift_test_points of the tile's misfits (points that are not
+  // inliers), evenly spread: the shifts that make most of them fit.
+  std::size_t misfits = 0;
+  for (const PointVerdict& v : verdicts_) misfits += v.kind > 1 && v.tile == key;
+  const std::size_t stride = std::max<std::size_t>(1, misfits / s.shift_test_points);
+  std::size_t k = 0, sampled = 0;
+  std::uint32_t counts[64] = {0};
+  const int steps = static_cast<int>(std::floor(s.shift_test_max_m / s.shift_test_step_m + 1e-9));
+  const int shifts = 2 * steps + 1;  // <= 63 (validate)
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    const PointVerdict& v = verdicts_[i];
+    if (v.kind <= 1 || !(v.tile == key)) continue;
+    if (k++ % stride != 0) continue;
+    ++sampled;
+    const Eigen::Vector3d p_target = scan.T_map_sensor * points[i].cast<double>() - target.origin_m();
+    for (int j = 0; j < shifts; ++j) {
+      if (std::abs(j - steps) * s.shift_test_step_m < s.shift_test_min_m - 1e-9) continue;
+      const Eigen::Vector3d q = p_target + (j - steps) * s.shift_test_step_m * heading;
+      const auto qkey = target.key_of(q);
+      if (!qkey) continue;
+      const NdtTarget::Cell* cell = nullptr;
+      if (best_mahalanobis2(target, q, *qkey, cell) <= s.inlier_gate_mahalanobis2) ++counts[j];
+    }
+  }
+  if (sampled == 0) return false;
+  for (int j = 0; j < shifts; ++j) {
+    if (static_cast<double>(counts[j]) >= s.shift_test_fit_share * static_cast<double>(sampled)) return true;
+  }
+  return false;
+}
+
 MismatchUpdate TileMismatchMonitor::finish() {
   MismatchUpdate update;
   if (window_index_) close_window(update);
@@ -324,6 +422,16 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     if (!enough_points && !enough_rays) continue;
     if (w.scans > 0 && w.disagreement_sum_m / w.scans > settings_.max_pose_disagreement_m) {
       ++totals_.windows_unposed;
+      continue;
+    }
+    if (w.scans > 0 && 2 * w.shift_explained_scans >= w.scans &&
+        static_cast<double>(w.points - w.inliers) >= settings_.shift_test_min_misfit_share * static_cast<double>(w.points)) {
+      // Most of the window's scans of this tile fit the map once moved
+      // along the robot's heading, and most of its points misfit in place:
+      // the pose is off, not the map. (A strip of removed points along a
+      // facade also fits once moved onto the facade beyond it, but leaves
+      // the rest of the tile fitting: sim800c2's (-8,-1), 6 % misfits.)
+      ++totals_.windows_shift_explained;
       continue;
     }
     TileTrack& track = tracks_[key];
@@ -459,6 +567,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         {"unsupported", w.unsupported},
         {"no_octree", w.no_octree},
         {"static_unsupported", static_unsupported},
+        {"blob_points", w.blob_points},
     };
     r.detail_json = detail.dump();
     ++totals_.reports;

@@ -19,6 +19,14 @@
 //  - free-space violations: rays that pass through occupied voxels of the
 //    tile (free_space_checker.hpp) — the map has something where the world
 //    has nothing (a demolished wall, displaced or spurious map points);
+//  - static unsupported share: the new static points above as a share of
+//    the window's points (removed map points seen from afar: few points,
+//    most of them new);
+//  - blurred map: points whose voxel's NDT cell is an isotropic blob
+//    (displaced map points, see blob_min_sigma_m), as a share of the
+//    window's points — a noise-corrupted map explains the scan (the wide
+//    cells make every point an inlier) and few rays reach beyond its
+//    displaced points, but no surface of a survey is a blob;
 //  - the NDT-vs-prediction disagreement of the scans that saw the tile
 //    (one number for the whole scan: not a symptom of the tile, but of
 //    the pose; a window whose mean disagreement exceeds
@@ -38,9 +46,9 @@
 // threshold and 1 at its broken one: its unexplained ratio, its violation
 // ratio (below min_violating_rays violating rays at most
 // kFewRaysStrength, just under one broken window), its new static
-// structure count. The window's evidence is `broken` when the strongest
-// symptom reaches 1, `suspect` at 0, else `ok`; docs/validity.md has the
-// measured figures.
+// structure count, its static unsupported share and its blob share. The
+// window's evidence is `broken` when the strongest symptom reaches 1,
+// `suspect` at 0, else `ok`; docs/validity.md has the measured figures.
 // Sequential test (Page's CUSUM, Page 1954, the repeated form of Wald's
 // SPRT, Wald 1945): per tile S <- max(0, S + g) after every judged
 // window, g = the window's strength (capped at condemn_evidence) when it
@@ -112,6 +120,42 @@ struct TileMismatchSettings {
   // Static unsupported points per window (see min_static_scans).
   std::uint64_t suspect_new_structure_points = 50;
   std::uint64_t broken_new_structure_points = 90;
+  // Share of the window's points that are static and unsupported (no map
+  // point within a fine voxel; see min_static_scans): removed map points
+  // seen from afar give few points, most of them new, while the count
+  // above waits for a hundred.
+  double suspect_static_unsupported_ratio = 0.35;
+  double broken_static_unsupported_ratio = 0.6;
+  // Blurred map (noise-corrupted: points displaced by decimetres): the
+  // NDT cell of the voxel a point falls in is a blob, its thinnest spread
+  // >= blob_min_sigma_m and >= blob_isotropy times its widest (variances),
+  // where the surfaces of a survey are planes, edges and corners, thin in
+  // one or two directions. Judged by the share of the window's points of
+  // the tile that fall in blob cells: a share, not a count, as a small box
+  // that fits in one cell (a bin, a kiosk) is a hollow blob too and close
+  // by gives hundreds of points, yet few of a tile's. A test of the map
+  // where the scan lands, not of the scan: foliage that the survey saw as
+  // a cloud is a blob as well (the simulator's tree crowns are shells).
+  double blob_min_sigma_m = 0.2;
+  double blob_isotropy = 0.5;
+  double suspect_blob_ratio = 0.15;
+  double broken_blob_ratio = 0.3;
+  // Pose, not map (explained_by_a_shift): a scan of a tile with >=
+  // shift_test_min_misfits points that are not inliers is tested by moving
+  // up to shift_test_points of those misfits along the heading in steps of shift_test_step_m up to
+  // shift_test_max_m; a shift >= shift_test_min_m that makes >=
+  // shift_test_fit_share of them inliers says the pose is off. A window
+  // with half its scans of the tile so explained, and >=
+  // shift_test_min_misfit_share of its points not inliers, is not judged
+  // (a pose error of a metre or more misplaces most of a tile; a strip of
+  // removed points leaves most of it fitting).
+  std::size_t shift_test_min_misfits = 30;
+  double shift_test_min_misfit_share = 0.5;
+  std::size_t shift_test_points = 64;
+  double shift_test_step_m = 0.2;
+  double shift_test_max_m = 3.0;
+  double shift_test_min_m = 0.4;
+  double shift_test_fit_share = 0.6;
   // Sequential test (see above): S in units of "one window at the broken
   // thresholds"; the tile is condemned at condemn_evidence.
   double condemn_evidence = 2.0;
@@ -159,6 +203,7 @@ struct MismatchTotals {
   std::size_t scans = 0;
   std::size_t windows_judged = 0;  // tile-windows
   std::size_t windows_unposed = 0; // ...not judged: the pose disagreed (max_pose_disagreement_m)
+  std::size_t windows_shift_explained = 0;  // ...not judged: a shift along the heading fits (pose, not map)
   std::size_t reports = 0;
   std::size_t reports_suspect = 0;
   std::size_t reports_broken = 0;
@@ -207,6 +252,8 @@ class TileMismatchMonitor {
     std::vector<std::pair<std::uint64_t, std::uint32_t>> unsupported_voxels;
     std::vector<std::pair<std::uint64_t, std::uint32_t>> no_octree_voxels;
     std::uint32_t scans = 0;
+    std::uint64_t blob_points = 0;     // points in blob cells (blurred-map test)
+    std::uint32_t shift_explained_scans = 0;  // scans of the tile a shift along the heading fits
     double disagreement_sum_m = 0.0;
     double pose_std_m = 0.0;
     TileMapState map;
@@ -224,6 +271,7 @@ class TileMismatchMonitor {
     TileKey tile;
     std::uint8_t kind = 0;  // 0 out of range, 1 inlier, 2 explained but not an inlier, 3 unexplained
     Eigen::Vector3f normal = Eigen::Vector3f::Zero();  // of the map surface it fits (inliers), map frame
+    bool in_blob = false;                              // its voxel's cell is a blob (blurred-map test)
   };
 
   TileMismatchMonitor(const TileMismatchSettings& settings, double tile_size_m,
@@ -232,6 +280,9 @@ class TileMismatchMonitor {
   // A window's strongest symptom, scored 0 at suspect and 1 at broken (see above).
   double strength_of(const WindowCounts& w, std::uint64_t static_unexplained, std::uint64_t static_unsupported) const;
   TileKey tile_of(const Eigen::Vector3d& p_map_m) const;
+  // Do the tile's points of this scan fit the map once moved along the
+  // heading (a pose error, not a map error)? Reads verdicts_ of the scan.
+  bool explained_by_a_shift(const MismatchScan& scan, TileKey key) const;
 
   const TileMismatchSettings settings_;
   const double tile_size_m_;

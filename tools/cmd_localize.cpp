@@ -386,6 +386,7 @@ Status run_localize(const LocalizeOptions& o) {
     summary["mismatch"] = {{"scans", t.scans},
                            {"tile_windows_judged", t.windows_judged},
                            {"tile_windows_unposed", t.windows_unposed},
+                           {"tile_windows_shift_explained", t.windows_shift_explained},
                            {"reports", t.reports},
                            {"reports_suspect", t.reports_suspect},
                            {"reports_broken", t.reports_broken},
@@ -425,11 +426,12 @@ Status run_localize(const LocalizeOptions& o) {
     if (summary.contains("mismatch")) {
       const auto& m = summary["mismatch"];
       std::printf("mismatch: %zu reports (%zu suspect, %zu broken), %zu tiles judged broken %s, %zu cleared, "
-                  "%zu tile-windows not judged (pose disagreed); "
+                  "%zu tile-windows not judged (pose disagreed), %zu (misfit explained by a shift along the heading); "
                   "%zu stored, %zu pending upload; %.2f ms per scan (%.2f ms ray casting)\n",
                   m["reports"].get<std::size_t>(), m["reports_suspect"].get<std::size_t>(),
                   m["reports_broken"].get<std::size_t>(), broken_reported.size(), m["tiles_reported_broken"].dump().c_str(),
-                  m["cleared_events"].get<std::size_t>(), m["tile_windows_unposed"].get<std::size_t>(), reports_stored,
+                  m["cleared_events"].get<std::size_t>(), m["tile_windows_unposed"].get<std::size_t>(),
+                  m["tile_windows_shift_explained"].get<std::size_t>(), reports_stored,
                   reports_pending,
                   m["mean_ms_per_scan"].get<double>(), m["mean_free_space_ms_per_scan"].get<double>());
     }

@@ -51,7 +51,6 @@ struct RunOptions {
   // A multipath burst: fixes in [first, second) are off by gnss_jump_m.
   std::pair<double, double> gnss_jump_window{-1.0, -1.0};
   Eigen::Vector2d gnss_jump_m = Eigen::Vector2d::Zero();
-  double gnss_fallback_after_s = LocalizerSettings{}.gnss_fallback_after_s;
 };
 
 struct RunResult {
@@ -97,7 +96,6 @@ RunResult run(const RunOptions& o) {
   s.window.load_radius_m = 40.0;
   s.window.unload_radius_m = 60.0;
   s.scan.max_range_m = 25.0;
-  s.gnss_fallback_after_s = o.gnss_fallback_after_s;
   auto loc = Localizer::create(s, *frame, &tiles);
   EXPECT_TRUE(loc.ok()) << loc.status();
 
@@ -250,9 +248,10 @@ TEST(LocalizerPipeline, SurvivesGnssOutageDroppedScansAndAMissingTile) {
 }
 
 // 8 s of scans with no returns (the map can tell nothing: a broken
-// stretch, a blinded lidar). ndt++ learnt the receiver's bias while the map held the pose and
-// now carries on with the IMU and the bias-corrected GNSS: the pose stays
-// within GNSS accuracy. Without the fallback it is the IMU's drift alone.
+// stretch, a blinded lidar). ndt++ learnt the receiver's bias while the map
+// held the pose and carries on with the IMU and the bias-corrected GNSS:
+// the pose stays within GNSS accuracy. With GNSS gone too it is the IMU's
+// drift alone.
 TEST(LocalizerPipeline, NdtPlusPlusCarriesOnWithBiasCorrectedGnssWhenTheMapCannotHelp) {
   RunOptions o;
   o.duration_s = 24.0;
@@ -265,11 +264,24 @@ TEST(LocalizerPipeline, NdtPlusPlusCarriesOnWithBiasCorrectedGnssWhenTheMapCanno
     return worst;
   };
   const RunResult guarded = run(o);
-  o.gnss_fallback_after_s = 1e9;
+  o.gnss_outage = o.blind_scans;
   const RunResult imu_only = run(o);
   EXPECT_LT(worst_in_drop(guarded), 0.35);
   EXPECT_GT(worst_in_drop(imu_only), 1.5 * worst_in_drop(guarded));
   EXPECT_EQ(guarded.estimates.back().status, LocalizerStatus::kTracking);
+}
+
+// A 6 s multipath burst 3 m off while the map holds the pose: ndt++ takes
+// the fixes as multipath (they disagree where the filter is sure) and
+// neither its pose nor its learnt receiver bias follows them.
+TEST(LocalizerPipeline, NdtPlusPlusIgnoresAMultipathBurst) {
+  RunOptions o;
+  o.gnss_jump_window = {8.0, 14.0};
+  o.gnss_jump_m = Eigen::Vector2d(3.0, -2.6);
+  const RunResult r = run(o);
+  EXPECT_LT(r.metrics.horizontal_m.max_abs, 0.15);
+  EXPECT_EQ(r.metrics.alarm.divergences, 0);
+  EXPECT_EQ(r.resets, 0);
 }
 
 TEST(LocalizerPipeline, MapMethodWithoutTilesIsRefused) {

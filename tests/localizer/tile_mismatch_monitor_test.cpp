@@ -1,6 +1,7 @@
 #include "localizer/tile_mismatch_monitor.hpp"
 
 #include <map>
+#include <random>
 #include <set>
 
 #include <gtest/gtest.h>
@@ -25,8 +26,12 @@ struct Scene {
   std::unique_ptr<TileMismatchMonitor> monitor;
   std::set<TileKey> tiles;
 
-  explicit Scene(const std::vector<WorldBox>& map_world, TileMismatchSettings settings = {}) {
-    map_points = testing::sample_world(map_world, 40.0, 3);
+  explicit Scene(const std::vector<WorldBox>& map_world, TileMismatchSettings settings = {})
+      : Scene(testing::sample_world(map_world, 40.0, 3), settings) {}
+
+  // A map of given points (e.g. a survey with some of them displaced).
+  Scene(std::vector<Eigen::Vector3d> points, TileMismatchSettings settings) {
+    map_points = std::move(points);
     NdtVoxelSettings voxel;
     auto t = NdtTarget::from_points(map_points, voxel, Eigen::Vector3d(20.0, 10.0, 0.0));
     EXPECT_TRUE(t.ok());
@@ -106,6 +111,18 @@ TEST(TileMismatchMonitor, RefusesBadSettingsAndInput) {
   EXPECT_EQ(TileMismatchMonitor::create(s, kTile).status().code(), StatusCode::kInvalidArgument);
   s = TileMismatchSettings{};
   s.robot_id.clear();
+  EXPECT_EQ(TileMismatchMonitor::create(s, kTile).status().code(), StatusCode::kInvalidArgument);
+  s = TileMismatchSettings{};
+  s.suspect_blob_ratio = 0.5;  // above the broken share
+  EXPECT_EQ(TileMismatchMonitor::create(s, kTile).status().code(), StatusCode::kInvalidArgument);
+  s = TileMismatchSettings{};
+  s.blob_isotropy = 0.0;
+  EXPECT_EQ(TileMismatchMonitor::create(s, kTile).status().code(), StatusCode::kInvalidArgument);
+  s = TileMismatchSettings{};
+  s.broken_static_unsupported_ratio = 1.5;
+  EXPECT_EQ(TileMismatchMonitor::create(s, kTile).status().code(), StatusCode::kInvalidArgument);
+  s = TileMismatchSettings{};
+  s.shift_test_step_m = 0.05;  // 60 steps each way: more than the test's 31
   EXPECT_EQ(TileMismatchMonitor::create(s, kTile).status().code(), StatusCode::kInvalidArgument);
   auto monitor = TileMismatchMonitor::create({}, kTile);
   ASSERT_TRUE(monitor.ok());
@@ -339,6 +356,143 @@ TEST(TileMismatchMonitor, APersistentWeakChangeIsCondemnedAPassingOneIsNot) {
     EXPECT_TRUE(condemned_at.empty());
     EXPECT_LT(scene.monitor->evidence_sum(TileKey{1, 0}), s.condemn_evidence);
     EXPECT_NE(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+  }
+}
+
+// The survey of two_tile_world with every point of tile (1,0) displaced by
+// N(0, sigma) per axis, as the simulator's corrupt_noise does.
+std::vector<Eigen::Vector3d> survey_with_noisy_tile(double sigma_m) {
+  std::vector<Eigen::Vector3d> points = testing::sample_world(testing::two_tile_world(), 40.0, 3);
+  std::mt19937 rng(7);
+  std::normal_distribution<double> noise(0.0, sigma_m);
+  for (Eigen::Vector3d& p : points) {
+    if (p.x() >= kTile) p += Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
+  }
+  return points;
+}
+
+struct BlobCounts {
+  std::uint64_t points = 0, blob_points = 0;
+};
+
+// Sums of the blurred-map test's counts of a tile over its reports.
+BlobCounts blobs_of(const std::vector<MismatchReport>& reports, TileKey key) {
+  BlobCounts c;
+  for (const auto& r : reports) {
+    if (r.key != key) continue;
+    const auto detail = nlohmann::json::parse(r.detail_json);
+    c.points += detail.at("points").get<std::uint64_t>();
+    c.blob_points += detail.at("blob_points").get<std::uint64_t>();
+  }
+  return c;
+}
+
+// The free-space cue off: a displaced map also has points in the rays'
+// way, and these tests are about what the blurred-map test sees alone.
+TileMismatchSettings without_violations() {
+  TileMismatchSettings s;
+  s.suspect_violation = s.broken_violation = 1.0;
+  s.min_violating_rays = 1000000;
+  return s;
+}
+
+TEST(TileMismatchMonitor, NoiseDisplacedMapIsBlurredWhereTheWorldIsSharp) {
+  // Map points of tile (1,0) displaced by 0.6 m (sim800c's corrupt_noise):
+  // every 1 m cell there is an isotropic blob ~0.25-0.29 m each way, while
+  // tile (0,0) has the same walls and floor intact (planes, edges,
+  // corners). Most scan points still fit the wide cells (inliers): the
+  // blurred-map test alone condemns the tile.
+  const TileMismatchSettings s = without_violations();
+  Scene scene(survey_with_noisy_tile(0.6), s);
+  std::vector<double> condemned_at;
+  const auto reports = run_windows(scene, 3, [](int) { return testing::two_tile_world(); }, &condemned_at);
+  const BlobCounts noisy = blobs_of(reports, TileKey{1, 0});
+  const BlobCounts intact = blobs_of(reports, TileKey{0, 0});
+  ASSERT_GT(intact.points, 1000u);
+  ASSERT_GT(noisy.points, 1000u);
+  EXPECT_LT(static_cast<double>(intact.blob_points), 0.02 * static_cast<double>(intact.points))
+      << intact.blob_points << " of " << intact.points;
+  EXPECT_GT(static_cast<double>(noisy.blob_points), s.broken_blob_ratio * static_cast<double>(noisy.points))
+      << noisy.blob_points << " of " << noisy.points;
+  // At least a broken window each (share >= broken_blob_ratio): condemned
+  // when the second window closes (t = 1.05) at the latest.
+  ASSERT_EQ(condemned_at.size(), 1u);
+  EXPECT_LE(condemned_at[0], 1.05 + 1e-9);
+  EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+  EXPECT_EQ(scene.monitor->judgement(TileKey{0, 0}), TileJudgement::kOk);
+}
+
+TEST(TileMismatchMonitor, MapNoiseWithinTheSurveyLidarsIsNotBlurred) {
+  // 3 cm of displacement (a survey lidar's own noise) leaves every cell
+  // as thin as a surface but for the pillar's: a 1 m box that falls in one
+  // cell is a hollow blob there (faces 1 m apart each way). A few such
+  // cells are a small share of a tile's points: the whole map stays ok.
+  Scene scene(survey_with_noisy_tile(0.03), TileMismatchSettings{});
+  const auto reports = run_windows(scene, 4, [](int) { return testing::two_tile_world(); });
+  const BlobCounts c = blobs_of(reports, TileKey{1, 0});
+  ASSERT_GT(c.points, 1000u);
+  EXPECT_LT(static_cast<double>(c.blob_points), 0.5 * scene.monitor->settings().suspect_blob_ratio * static_cast<double>(c.points))
+      << c.blob_points << " of " << c.points;
+  EXPECT_TRUE(scene.monitor->broken_tiles().empty());
+}
+
+TEST(TileMismatchMonitor, RemovedMapPointsAreJudgedByTheShareOfNewPoints) {
+  // The survey lost every point of x in [21, 40) (sim800c's corrupt_removed:
+  // floor, pillar and wall). With the unexplained and new-structure cues
+  // switched off, the share of the window's points that are static and
+  // unsupported alone condemns tile (1,0) within two windows; the intact
+  // tile (0,0) keeps a share near zero.
+  std::vector<Eigen::Vector3d> survey = testing::sample_world(testing::two_tile_world(), 40.0, 3);
+  survey.erase(std::remove_if(survey.begin(), survey.end(), [](const Eigen::Vector3d& p) { return p.x() >= 21.0; }),
+               survey.end());
+  TileMismatchSettings s;
+  s.suspect_unexplained = s.broken_unexplained = 1.0;
+  s.suspect_new_structure_points = s.broken_new_structure_points = 1000000;
+  Scene scene(survey, s);
+  std::vector<double> condemned_at;
+  const auto reports = run_windows(scene, 2, [](int) { return testing::two_tile_world(); }, &condemned_at);
+  const auto last = last_report_per_tile(reports);
+  ASSERT_TRUE(last.count(TileKey{1, 0}) && last.count(TileKey{0, 0}));
+  auto share = [](const MismatchReport& r) {
+    const auto detail = nlohmann::json::parse(r.detail_json);
+    return detail.at("static_unsupported").get<double>() / detail.at("points").get<double>();
+  };
+  EXPECT_GE(share(last.at(TileKey{1, 0})), s.broken_static_unsupported_ratio) << last.at(TileKey{1, 0}).detail_json;
+  EXPECT_LT(share(last.at(TileKey{0, 0})), 0.05) << last.at(TileKey{0, 0}).detail_json;
+  // Two broken windows (strength ~2 each) at the latest: when the second closes (t = 1.05).
+  ASSERT_EQ(condemned_at.size(), 1u);
+  EXPECT_LE(condemned_at[0], 1.05 + 1e-9);
+  EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+  EXPECT_EQ(scene.monitor->judgement(TileKey{0, 0}), TileJudgement::kOk);
+}
+
+TEST(TileMismatchMonitor, AMapThatFitsOnceMovedAlongTheHeadingIsAPoseErrorNotABrokenMap) {
+  // The robot is 1.6 m further along its heading than the filter believes,
+  // and the filter is confident (sim800c2 at 585 s, a uniform street with
+  // every tile in view condemned: NDT agrees with its own prediction, so
+  // the pose gate cannot see it). The walls across the heading are then
+  // 1.6 m off their cells and the intact map looks broken; moved back
+  // along the heading the points fit. With the shift test on, no tile is
+  // condemned; with it off, the intact map is.
+  const Eigen::Isometry3d truth = kSensor * Eigen::Translation3d(1.6, 0.0, 0.0);
+  const std::vector<Eigen::Vector3f> sweep = testing::simulate_sweep(testing::two_tile_world(), truth);
+  for (const bool shift_test : {true, false}) {
+    TileMismatchSettings s;
+    // This scene's tiles are mostly floor, which fits whatever the error
+    // along the heading: 19-35 % of the points misfit, where a street
+    // tile seen from 1.6 m off has 70-100 %.
+    s.shift_test_min_misfit_share = 0.15;
+    if (!shift_test) s.shift_test_min_misfits = 1000000;
+    Scene scene(testing::two_tile_world(), s);
+    for (double t = 0.05; t < 3.0; t += 0.1) ASSERT_TRUE(scene.observe(sweep, kSensor, t).ok());
+    scene.monitor->finish();
+    if (shift_test) {
+      EXPECT_GT(scene.monitor->totals().windows_shift_explained, 0u);
+      EXPECT_TRUE(scene.monitor->broken_tiles().empty()) << scene.monitor->broken_tiles().front();
+    } else {
+      EXPECT_EQ(scene.monitor->totals().windows_shift_explained, 0u);
+      EXPECT_FALSE(scene.monitor->broken_tiles().empty());
+    }
   }
 }
 
