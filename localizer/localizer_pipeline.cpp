@@ -458,7 +458,8 @@ double Localizer::map_coverage(const std::vector<Eigen::Vector3f>& points, const
 
 const std::vector<Eigen::Vector3f>& Localizer::points_over_trusted_tiles(const std::vector<Eigen::Vector3f>& points,
                                                                        const Eigen::Isometry3d& T_map_sensor) {
-  if (!mismatch_ || !settings_.exclude_broken_tiles || tiles_ == nullptr || !(tiles_->map().tile_size_m > 0.0)) {
+  if (!mismatch_ || !settings_.exclude_broken_tiles || tiles_ == nullptr || !(tiles_->map().tile_size_m > 0.0) ||
+      !map_->any_tile_excluded()) {
     return points;
   }
   trusted_points_.clear();

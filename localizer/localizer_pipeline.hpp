@@ -222,8 +222,7 @@ class Localizer {
   // left out as broken: at the border of an excluded tile its points found
   // the neighbour's edge cells and pulled the match along the street
   // (sim800c2, 0.3 m/s of drift while "tracking"). `points` itself when
-  // nothing is excluded (detection off); else a member buffer reused scan
-  // after scan.
+  // nothing is excluded; else a member buffer reused scan after scan.
   const std::vector<Eigen::Vector3f>& points_over_trusted_tiles(const std::vector<Eigen::Vector3f>& points,
                                                                 const Eigen::Isometry3d& T_map_sensor);
   // on_point(point, state) for each point (sensor frame, placed with

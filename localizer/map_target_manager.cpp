@@ -94,6 +94,11 @@ void MapTargetManager::include_tile(TileKey key) {
   if (excluded_.erase(key) > 0) rebuild_match_target_locked();
 }
 
+bool MapTargetManager::any_tile_excluded() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return !excluded_.empty();
+}
+
 TileWindowState MapTargetManager::tile_state(TileKey key) const {
   std::lock_guard<std::mutex> lock(mutex_);
   TileWindowState state;

@@ -123,6 +123,7 @@ class MapTargetManager {
   void exclude_tile(TileKey key);
   void include_tile(TileKey key);
   TileWindowState tile_state(TileKey key) const;
+  bool any_tile_excluded() const;
   // Upper bound on the voxel statistics held, from the window geometry.
   std::size_t max_resident_tiles() const;
   std::size_t memory_bound_bytes() const;

@@ -268,30 +268,32 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
                       }
                     });
   // Per tile sums (few tiles: a cached linear lookup into the window map).
-  std::map<TileKey, std::size_t> scan_points;  // points of this scan per tile, for first_seen
-  std::map<TileKey, std::size_t> scan_misfits;  // ...of which not inliers
+  struct ScanTileCounts {
+    std::size_t points = 0;   // of this scan in the tile, for first_seen
+    std::size_t misfits = 0;  // ...of which not inliers, for the shift test
+  };
+  std::map<TileKey, ScanTileCounts> scan_tiles;
   for (std::size_t i = 0; i < points.size(); ++i) {
     const PointVerdict& v = verdicts_[i];
     if (v.kind == 0) continue;
     hits_m_.push_back(scan.T_map_sensor * points[i].cast<double>());
     normals_.push_back(v.normal);
-    ++scan_points[v.tile];
-    if (v.kind != 1) ++scan_misfits[v.tile];
+    ScanTileCounts& c = scan_tiles[v.tile];
+    ++c.points;
+    if (v.kind != 1) ++c.misfits;
   }
   checker_->map_support(hits_m_, support_);
   const std::uint32_t scan_number = scan_counter_++;
-  for (const auto& [key, n] : scan_points) {
+  for (const auto& [key, c] : scan_tiles) {
     WindowCounts& w = window_[key];
-    w.points += n;
+    w.points += c.points;
     ++w.scans;
     w.disagreement_sum_m += scan.prediction_disagreement_m;
     w.pose_std_m = scan.pose_std_m;
     if (lookup) w.map = lookup(key);
     TileTrack& track = tracks_[key];
-    if (!track.first_seen_s && n >= settings_.min_points_first_seen) track.first_seen_s = scan.stamp_s;
-    const auto misfits = scan_misfits.find(key);
-    if (misfits != scan_misfits.end() && misfits->second >= settings_.shift_test_min_misfits &&
-        explained_by_a_shift(scan, key)) {
+    if (!track.first_seen_s && c.points >= settings_.min_points_first_seen) track.first_seen_s = scan.stamp_s;
+    if (c.misfits >= settings_.shift_test_min_misfits && explained_by_a_shift(scan, key, c.misfits)) {
       ++w.shift_explained_scans;
     }
   }
@@ -356,7 +358,7 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
   return update;
 }
 
-bool TileMismatchMonitor::explained_by_a_shift(const MismatchScan& scan, TileKey key) const {
+bool TileMismatchMonitor::explained_by_a_shift(const MismatchScan& scan, TileKey key, std::size_t misfits) const {
   // A pose error along the heading is the one the localizer cannot see in
   // a uniform street (NDT agrees with its own prediction; sim800c2 drifted
   // 1.7 m at sigma 0.04 m after 45 s with every tile in view condemned):
@@ -375,8 +377,6 @@ bool TileMismatchMonitor::explained_by_a_shift(const MismatchScan& scan, TileKey
   heading.normalize();
   // Up to shift_test_points of the tile's misfits (points that are not
   // inliers), evenly spread: the shifts that make most of them fit.
-  std::size_t misfits = 0;
-  for (const PointVerdict& v : verdicts_) misfits += v.kind > 1 && v.tile == key;
   const std::size_t stride = std::max<std::size_t>(1, misfits / s.shift_test_points);
   std::size_t k = 0, sampled = 0;
   std::uint32_t counts[64] = {0};

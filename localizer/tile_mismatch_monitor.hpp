@@ -281,8 +281,9 @@ class TileMismatchMonitor {
   double strength_of(const WindowCounts& w, std::uint64_t static_unexplained, std::uint64_t static_unsupported) const;
   TileKey tile_of(const Eigen::Vector3d& p_map_m) const;
   // Do the tile's points of this scan fit the map once moved along the
-  // heading (a pose error, not a map error)? Reads verdicts_ of the scan.
-  bool explained_by_a_shift(const MismatchScan& scan, TileKey key) const;
+  // heading (a pose error, not a map error)? Reads verdicts_ of the scan;
+  // `misfits` is how many of them in the tile are not inliers.
+  bool explained_by_a_shift(const MismatchScan& scan, TileKey key, std::size_t misfits) const;
 
   const TileMismatchSettings settings_;
   const double tile_size_m_;

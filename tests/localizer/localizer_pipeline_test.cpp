@@ -51,6 +51,9 @@ struct RunOptions {
   // A multipath burst: fixes in [first, second) are off by gnss_jump_m.
   std::pair<double, double> gnss_jump_window{-1.0, -1.0};
   Eigen::Vector2d gnss_jump_m = Eigen::Vector2d::Zero();
+  // ndt++'s two defences against such a burst: the χ² gate and the multipath guard.
+  double gnss_gate_nis = LocalizerSettings{}.gnss_gate_nis;
+  GnssMultipathSettings gnss_multipath;
 };
 
 struct RunResult {
@@ -96,6 +99,8 @@ RunResult run(const RunOptions& o) {
   s.window.load_radius_m = 40.0;
   s.window.unload_radius_m = 60.0;
   s.scan.max_range_m = 25.0;
+  s.gnss_gate_nis = o.gnss_gate_nis;
+  s.gnss_multipath = o.gnss_multipath;
   auto loc = Localizer::create(s, *frame, &tiles);
   EXPECT_TRUE(loc.ok()) << loc.status();
 
@@ -271,9 +276,10 @@ TEST(LocalizerPipeline, NdtPlusPlusCarriesOnWithBiasCorrectedGnssWhenTheMapCanno
   EXPECT_EQ(guarded.estimates.back().status, LocalizerStatus::kTracking);
 }
 
-// A 6 s multipath burst 3 m off while the map holds the pose: ndt++ takes
-// the fixes as multipath (they disagree where the filter is sure) and
-// neither its pose nor its learnt receiver bias follows them.
+// A 6 s multipath burst 4 m off while the map holds the pose: ndt++ takes
+// the fixes as multipath and neither its pose nor its learnt receiver bias
+// follows them. The multipath guard does it alone, with the χ² gate open;
+// with both open the burst does pull the pose (so the burst is a test).
 TEST(LocalizerPipeline, NdtPlusPlusIgnoresAMultipathBurst) {
   RunOptions o;
   o.gnss_jump_window = {8.0, 14.0};
@@ -282,6 +288,14 @@ TEST(LocalizerPipeline, NdtPlusPlusIgnoresAMultipathBurst) {
   EXPECT_LT(r.metrics.horizontal_m.max_abs, 0.15);
   EXPECT_EQ(r.metrics.alarm.divergences, 0);
   EXPECT_EQ(r.resets, 0);
+
+  o.gnss_gate_nis = 1e12;
+  const RunResult guard_only = run(o);
+  EXPECT_LT(guard_only.metrics.horizontal_m.max_abs, 0.15);
+  o.gnss_multipath.jump_m = 1e6;
+  o.gnss_multipath.max_sigmas = 1e6;
+  const RunResult undefended = run(o);
+  EXPECT_GT(undefended.metrics.horizontal_m.max_abs, 2.0 * guard_only.metrics.horizontal_m.max_abs);
 }
 
 TEST(LocalizerPipeline, MapMethodWithoutTilesIsRefused) {
