@@ -1,5 +1,6 @@
 #include "localizer/gnss_multipath_guard.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include <Eigen/Eigenvalues>
@@ -7,7 +8,7 @@
 namespace fleetmap {
 
 Status GnssMultipathSettings::validate() const {
-  for (double v : {max_sigmas, jump_m, max_burst_s, max_step_gap_s}) {
+  for (double v : {max_sigmas, jump_m, reference_tau_s, max_burst_s, max_step_gap_s}) {
     if (!(v > 0.0) || !std::isfinite(v)) return InvalidArgument("gnss multipath guard: settings must be finite and > 0");
   }
   return Status::Ok();
@@ -22,37 +23,63 @@ bool gnss_consistent_where_filter_is_sure(const Eigen::Vector2d& innovation_m,
   return std::abs(eigen.eigenvectors().col(0).dot(innovation_m)) <= max_sigmas * std::sqrt(variance);
 }
 
+namespace {
+
+// Weight of a new sample in an average with time constant tau_s, the
+// previous sample dt_s ago.
+double blend_weight(double dt_s, double tau_s) { return 1.0 - std::exp(-std::max(dt_s, 0.0) / tau_s); }
+
+}  // namespace
+
 bool GnssMultipathGuard::accept(double stamp_s, const Eigen::Vector2d& innovation_m,
                                 const Eigen::Matrix2d& innovation_covariance) {
   if (!innovation_m.allFinite() || !std::isfinite(stamp_s)) return false;
-  const std::optional<Eigen::Vector2d> previous = last_seen_m_;
-  last_seen_m_ = innovation_m;
-  const bool comparable = last_taken_m_ && stamp_s - last_taken_s_ <= settings_.max_step_gap_s;
   if (burst_since_s_) {
-    // Over when the fix comes back where it was before the burst, or steps
-    // again (the filter may have moved meanwhile: the step is what shows).
-    const bool back = last_taken_m_ && (innovation_m - *last_taken_m_).norm() < 0.5 * settings_.jump_m;
-    const bool stepped = previous && (innovation_m - *previous).norm() > settings_.jump_m;
-    if (!back && !stepped && stamp_s - *burst_since_s_ < settings_.max_burst_s) return false;
-    burst_since_s_.reset();
-  } else if (comparable && (innovation_m - *last_taken_m_).norm() > settings_.jump_m) {
+    const double to_reference = (innovation_m - *reference_m_).norm();
+    const double to_burst = (innovation_m - burst_level_m_).norm();
+    const bool back = to_reference < 0.5 * settings_.jump_m;
+    const bool stepped_back = to_burst > settings_.jump_m && to_reference < to_burst;
+    if (!back && !stepped_back && stamp_s - *burst_since_s_ < settings_.max_burst_s) {
+      burst_level_m_ += blend_weight(stamp_s - last_burst_fix_s_, settings_.reference_tau_s) * (innovation_m - burst_level_m_);
+      last_burst_fix_s_ = stamp_s;
+      return false;
+    }
+    // Over. The filter drifted while the fixes were skipped: the reference
+    // starts again (no burst is judged until it averages a few fixes).
+    reset();
+  } else if (reference_m_ && stamp_s - last_taken_s_ > settings_.max_step_gap_s) {
+    reset();  // an outage: the filter drifted meanwhile
+  } else if (reference_fixes_ >= kMinReferenceFixes && (innovation_m - *reference_m_).norm() > settings_.jump_m) {
     burst_since_s_ = stamp_s;
+    burst_level_m_ = innovation_m;
+    last_burst_fix_s_ = stamp_s;
     return false;
   }
   if (!gnss_consistent_where_filter_is_sure(innovation_m, innovation_covariance, settings_.max_sigmas)) return false;
-  last_taken_m_ = innovation_m;
-  last_taken_s_ = stamp_s;
+  take_into_reference(stamp_s, innovation_m);
   return true;
 }
 
+void GnssMultipathGuard::take_into_reference(double stamp_s, const Eigen::Vector2d& innovation_m) {
+  if (!reference_m_) {
+    reference_m_ = innovation_m;
+    reference_fixes_ = 1;
+  } else {
+    ++reference_fixes_;
+    const double w = std::max(blend_weight(stamp_s - last_taken_s_, settings_.reference_tau_s), 1.0 / reference_fixes_);
+    *reference_m_ += w * (innovation_m - *reference_m_);
+  }
+  last_taken_s_ = stamp_s;
+}
+
 void GnssMultipathGuard::shift(const Eigen::Vector2d& filter_step_m) {
-  if (last_taken_m_) *last_taken_m_ += filter_step_m;
-  if (last_seen_m_) *last_seen_m_ += filter_step_m;
+  if (reference_m_) *reference_m_ += filter_step_m;
+  burst_level_m_ += filter_step_m;
 }
 
 void GnssMultipathGuard::reset() {
-  last_taken_m_.reset();
-  last_seen_m_.reset();
+  reference_m_.reset();
+  reference_fixes_ = 0;
   burst_since_s_.reset();
 }
 

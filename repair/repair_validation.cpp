@@ -51,6 +51,9 @@ Status RepairValidationSettings::validate() const {
   if (!(seam_min_normal_cos >= 0.0 && seam_min_normal_cos <= 1.0)) {
     return InvalidArgument("validation: seam_min_normal_cos must be in [0, 1]");
   }
+  if (!(seam_max_edge_facing_cos > 0.0 && seam_max_edge_facing_cos <= 1.0)) {
+    return InvalidArgument("validation: seam_max_edge_facing_cos must be in (0, 1]");
+  }
   return Status::Ok();
 }
 
@@ -102,6 +105,7 @@ SeamFigures measure_seam(const TileCloud& rebuilt, const TileCloud& neighbour, c
     if (dy == 1) return std::abs(p.y() - s);
     return std::abs(p.y());
   };
+  const int edge_normal_axis = dx != 0 ? 0 : 1;
   std::vector<Eigen::Vector3f> across, ours;
   for (const TilePoint& p : neighbour.points) {
     const Eigen::Vector3f q = Eigen::Vector3f(p.x_m, p.y_m, p.z_m) + shift;
@@ -130,6 +134,7 @@ SeamFigures measure_seam(const TileCloud& rebuilt, const TileCloud& neighbour, c
     if (!local_plane(ours_tree, p, settings, own_mean, own_normal)) continue;
     if (!local_plane(theirs_tree, p, settings, mean, normal)) continue;
     if (std::abs(own_normal.dot(normal)) < settings.seam_min_normal_cos) continue;
+    if (std::abs(normal[edge_normal_axis]) > settings.seam_max_edge_facing_cos) continue;
     // A consistent sign per normal direction, so that a shift shows as a bias.
     const int axis = static_cast<int>(normal.cwiseAbs().maxCoeff() == std::abs(normal.z()) ? 2
                                       : (std::abs(normal.x()) > std::abs(normal.y()) ? 0 : 1));

@@ -15,7 +15,8 @@
 //  seam_band_m of the shared edge are compared with a local plane fitted
 //  (PCA of the k nearest points) to the neighbour's points across the edge:
 //  the point-to-plane distance is the "step" a robot would feel crossing
-//  the seam. Non-planar neighbourhoods (edges, vegetation) are skipped.
+//  the seam. Non-planar neighbourhoods (edges, vegetation) and planes that
+//  face the edge rather than cross it are skipped.
 //
 // Thread safety: a pure function; reads the TileSource.
 #pragma once
@@ -48,6 +49,13 @@ struct RepairValidationSettings {
   double seam_max_thickness_m = 0.05;
   // Both sides' planes must face the same way within acos(seam_min_normal_cos).
   double seam_min_normal_cos = 0.9;
+  // Only surfaces that cross the edge can step there: a plane whose normal
+  // is within acos(seam_max_edge_facing_cos) of the edge's own normal (a
+  // facade along the edge) lies on one side of it, and the plane it finds
+  // across is another surface (the demo's tile -1,-6, 6 mm from the true
+  // scene, showed a 6 cm "step" to an exact neighbour that way: the two
+  // faces of a recess 0.1-0.2 m apart).
+  double seam_max_edge_facing_cos = 0.7;
   std::size_t seam_min_class_points = 10;
   double neighbour_context_m = 60.0;  // valid tiles this far around the rebuilt ones join the held-out target
   Status validate() const;

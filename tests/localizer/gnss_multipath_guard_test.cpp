@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <random>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -15,6 +16,14 @@ Eigen::Matrix2d street_covariance() {
   S(0, 0) = 1.0 + 0.375 * 0.375;
   S(1, 1) = 0.05 * 0.05 + 0.375 * 0.375;
   return S;
+}
+
+// Clean fixes at 5 Hz from t0_s on, innovation `at`: the guard's reference
+// needs a few before it judges steps. Returns the stamp of the next fix.
+double settle(GnssMultipathGuard& guard, double t0_s, const Eigen::Vector2d& at, const Eigen::Matrix2d& S) {
+  double t = t0_s;
+  for (int k = 0; k < 5; ++k, t += 0.2) EXPECT_TRUE(guard.accept(t, at, S));
+  return t;
 }
 
 TEST(GnssMultipath, AJumpAcrossTheStreetIsNotConsistent) {
@@ -74,12 +83,12 @@ TEST(GnssMultipath, AnOffsetThatStaysIsTakenAfterMaxBurst) {
   s.max_burst_s = 4.0;
   GnssMultipathGuard guard(s);
   const Eigen::Matrix2d S = Eigen::Matrix2d::Identity() * 4.0;
-  EXPECT_TRUE(guard.accept(0.0, {0.0, 0.0}, S));
-  EXPECT_FALSE(guard.accept(0.2, {2.0, 0.0}, S));
+  const double t = settle(guard, 0.0, {0.0, 0.0}, S);
+  EXPECT_FALSE(guard.accept(t, {2.0, 0.0}, S));
   EXPECT_TRUE(guard.in_burst());
-  EXPECT_FALSE(guard.accept(3.0, {2.0, 0.0}, S));
-  EXPECT_TRUE(guard.accept(4.4, {2.0, 0.0}, S));
-  EXPECT_TRUE(guard.accept(4.6, {1.9, 0.0}, S));  // the new level is the reference now
+  EXPECT_FALSE(guard.accept(t + 3.0, {2.0, 0.0}, S));
+  EXPECT_TRUE(guard.accept(t + 4.2, {2.0, 0.0}, S));
+  for (double dt = 4.4; dt < 6.0; dt += 0.2) EXPECT_TRUE(guard.accept(t + dt, {1.9, 0.0}, S));  // the new level is the reference now
 }
 
 // After an outage (or a relocalization: reset) the innovations are not
@@ -87,7 +96,7 @@ TEST(GnssMultipath, AnOffsetThatStaysIsTakenAfterMaxBurst) {
 TEST(GnssMultipath, FixesFarApartOrAfterAResetAreNotCompared) {
   GnssMultipathGuard guard;
   const Eigen::Matrix2d S = Eigen::Matrix2d::Identity() * 4.0;
-  EXPECT_TRUE(guard.accept(0.0, {0.0, 0.0}, S));
+  settle(guard, 0.0, {0.0, 0.0}, S);
   EXPECT_TRUE(guard.accept(5.0, {1.8, 0.0}, S));
   guard.reset();
   EXPECT_TRUE(guard.accept(5.2, {-0.5, 0.5}, S));
@@ -98,10 +107,10 @@ TEST(GnssMultipath, FixesFarApartOrAfterAResetAreNotCompared) {
 TEST(GnssMultipath, TheStepBackEndsABurstEvenIfTheFilterMovedMeanwhile) {
   GnssMultipathGuard guard;
   const Eigen::Matrix2d S = Eigen::Matrix2d::Identity() * 4.0;
-  EXPECT_TRUE(guard.accept(0.0, {0.0, 0.0}, S));
-  EXPECT_FALSE(guard.accept(0.2, {2.0, 0.0}, S));
-  EXPECT_FALSE(guard.accept(2.0, {2.4, 0.0}, S));  // filter drifting by 0.2 m/s
-  EXPECT_TRUE(guard.accept(2.2, {0.5, 0.0}, S));   // the fix is back: a step of 1.9 m
+  const double t = settle(guard, 0.0, {0.0, 0.0}, S);
+  EXPECT_FALSE(guard.accept(t, {2.0, 0.0}, S));
+  EXPECT_FALSE(guard.accept(t + 1.8, {2.4, 0.0}, S));  // filter drifting by 0.2 m/s
+  EXPECT_TRUE(guard.accept(t + 2.0, {0.6, 0.0}, S));   // the fix is back: a step of 1.7 m
   EXPECT_FALSE(guard.in_burst());
 }
 
@@ -111,16 +120,44 @@ TEST(GnssMultipath, TheStepBackEndsABurstEvenIfTheFilterMovedMeanwhile) {
 TEST(GnssMultipath, ARelocalizationShiftsTheReference) {
   GnssMultipathGuard guard;
   const Eigen::Matrix2d S = Eigen::Matrix2d::Identity() * 4.0;
-  EXPECT_TRUE(guard.accept(0.0, {0.1, 0.0}, S));
-  guard.shift({-0.8, 0.0});                          // the filter moved 0.8 m back
-  EXPECT_TRUE(guard.accept(0.2, {-0.6, 0.1}, S));   // the same clean fix, seen from the new pose
-  EXPECT_FALSE(guard.accept(0.4, {1.6, 0.1}, S));   // a 2.2 m jump is still one
+  const double t = settle(guard, 0.0, {0.1, 0.0}, S);
+  guard.shift({-0.8, 0.0});                              // the filter moved 0.8 m back
+  EXPECT_TRUE(guard.accept(t, {-0.6, 0.1}, S));         // the same clean fix, seen from the new pose
+  EXPECT_FALSE(guard.accept(t + 0.2, {1.6, 0.1}, S));   // a 2.2 m jump is still one
+}
+
+// sim800s2 at 514 s: white noise near the buildings moves one fix by 0.9 m
+// from the one before (neither a jump), and a 1.1 m jump follows 0.6 s
+// later. Judged against the last fix, the noise started a burst and the
+// jump, a step from it, ended it: the burst's fixes pulled the pose 0.8 m.
+// Against the average of the recent fixes the noise is no jump and the
+// jump is, to its end.
+TEST(GnssMultipath, NoiseOnOneFixNeitherStartsNorEndsABurst) {
+  GnssMultipathGuard guard;
+  const Eigen::Matrix2d S = street_covariance();
+  double t = settle(guard, 0.0, {0.0, 0.0}, S);
+  const std::vector<Eigen::Vector2d> before = {{-0.34, 0.29}, {0.52, -0.33}, {0.12, -0.14}, {0.15, 0.09}};
+  for (const auto& i : before) {
+    EXPECT_TRUE(guard.accept(t, i, S)) << t;
+    t += 0.2;
+  }
+  const std::vector<Eigen::Vector2d> burst = {{1.03, 0.97}, {0.89, 0.73}, {0.80, 0.57}, {0.74, 0.64}, {1.00, 1.19},
+                                              {0.58, 0.64}, {1.46, 0.52}, {0.56, 0.75}, {0.85, 0.63}};
+  for (const auto& i : burst) {
+    EXPECT_FALSE(guard.accept(t, i, S)) << t;
+    t += 0.2;
+  }
+  EXPECT_TRUE(guard.accept(t, {0.43, -0.21}, S));  // the way back
+  EXPECT_FALSE(guard.in_burst());
 }
 
 TEST(GnssMultipath, RejectsBadSettings) {
   GnssMultipathSettings s;
   EXPECT_TRUE(s.validate().ok());
   s.jump_m = 0.0;
+  EXPECT_FALSE(s.validate().ok());
+  s = GnssMultipathSettings{};
+  s.reference_tau_s = -1.0;
   EXPECT_FALSE(s.validate().ok());
   s = GnssMultipathSettings{};
   s.max_burst_s = NAN;

@@ -106,6 +106,35 @@ TEST(RepairSeam, IdenticalMapsShowNoStepWhereASurfaceEndsAtTheEdge) {
   EXPECT_NEAR(raised.median_abs_m, 0.15, 0.03);
 }
 
+// Facades along the edge lie on one side of it: the faces of a recess
+// (tile 1's block ends 0.2 m before the edge x = 40, tile 2's starts on
+// it) are two surfaces, not a step between identical maps. A rebuild that
+// is off along the edge still shows on the wall that crosses it.
+TEST(RepairSeam, FacadesAlongTheEdgeAreNotASeam) {
+  const std::vector<SceneBox> s = {{{-5.0, -2.0, -1.0}, {65.0, 22.0, 0.0}},
+                                   {{38.0, 5.0, 0.0}, {39.8, 15.0, 4.0}},
+                                   {{40.0, 5.0, 0.0}, {42.0, 15.0, 4.0}},
+                                   {{30.0, 18.0, 0.0}, {50.0, 18.5, 3.0}}};
+  const auto surface = repair_test::sample_surfaces(s, 0.1, {0.0, 0.0}, {60.0, 20.0});
+  const TileGrid grid = TileGrid::create(kTile).value();
+  const TileCloud right = tile_from(surface, {2, 0}, Eigen::Isometry3d::Identity());
+  const SeamFigures same = measure_seam(tile_from(surface, {1, 0}, Eigen::Isometry3d::Identity()), right, grid,
+                                        RepairValidationSettings{});
+  EXPECT_GT(same.wall_points, 100u);
+  EXPECT_LT(same.median_abs_walls_m, 0.01);
+  EXPECT_LT(same.median_abs_m, 0.01);
+  // Judged against the face across the recess, the same maps step by 0.2 m.
+  RepairValidationSettings facing;
+  facing.seam_max_edge_facing_cos = 1.0;
+  EXPECT_GT(measure_seam(tile_from(surface, {1, 0}, Eigen::Isometry3d::Identity()), right, grid, facing).median_abs_walls_m,
+            0.1);
+
+  Eigen::Isometry3d across = Eigen::Isometry3d::Identity();
+  across.translation().y() = 0.1;
+  const SeamFigures shifted = measure_seam(tile_from(surface, {1, 0}, across), right, grid, RepairValidationSettings{});
+  EXPECT_NEAR(shifted.median_abs_walls_m, 0.1, 0.02);
+}
+
 TEST(RepairGate, RefusesATileWithoutEvidence) {
   HeldOutFigures h;
   TileValidation v;
