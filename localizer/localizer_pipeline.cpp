@@ -609,7 +609,15 @@ void Localizer::on_scan_filtered(const LidarScan& scan, double reference_offset_
 
   DivergenceEvidence evidence;
   evidence.stamp_s = scan.stamp_s;
-  evidence.converged = match->converged;
+  // Along a plain street the cost is flat along it, and Newton crawls there
+  // until max_iterations long after the directions the street constrains
+  // have settled. Such a match says what it knows (its covariance is
+  // inflated along the weak direction, and the prediction test below still
+  // judges it): on sim800s2 91 of them, 4-7 cm from the prediction, were
+  // left unused and raised 5 false alarms.
+  evidence.converged =
+      match->converged || (match->termination == NdtTermination::kMaxIterations &&
+                           ndt_translation_degeneracy(match->hessian, settings_.ndt_degenerate_eigen_ratio).degenerate_dims > 0);
   evidence.score_per_point = out.ndt_score;
   // Inliers among the points that land where the map has a tile: a tile the
   // store does not have (or failed to load) leaves its points without cells,
@@ -626,7 +634,7 @@ void Localizer::on_scan_filtered(const LidarScan& scan, double reference_offset_
   const DivergenceVerdict verdict = detector_.observe(evidence);
   // GNSS disagreement alone never stops a good-looking match from being used:
   // GNSS is the one that jumps in a street canyon.
-  const bool usable = match->converged && (verdict.reason.empty() || verdict.gnss_reason);
+  const bool usable = evidence.converged && (verdict.reason.empty() || verdict.gnss_reason);
   out.divergence_alarm = verdict.alarm;
 
   // Recovery while the alarm is up: at the rising edge, then every

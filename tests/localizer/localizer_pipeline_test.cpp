@@ -41,8 +41,23 @@ std::vector<Eigen::Vector3d> district(unsigned seed) {
   return pts;
 }
 
+// A plain street along x: flat ground between two plain walls 10 m apart,
+// 80 m long, so that from its middle (25 m lidar range) nothing fixes the
+// position along it.
+std::vector<Eigen::Vector3d> plain_street(unsigned seed) {
+  std::mt19937 rng(seed);
+  std::vector<Eigen::Vector3d> pts;
+  const double noise = 0.01;
+  sample_rectangle(2, 0.0, {-40.0, -5.0}, {40.0, 5.0}, 80 * 10 * 10, noise, rng, pts);
+  sample_rectangle(1, -5.0, {0.0, -40.0}, {4.0, 40.0}, 80 * 4 * 10, noise, rng, pts);  // (z, x)
+  sample_rectangle(1, 5.0, {0.0, -40.0}, {4.0, 40.0}, 80 * 4 * 10, noise, rng, pts);
+  return pts;
+}
+
 struct RunOptions {
   LocalizerMethod method = LocalizerMethod::kNdtPlusPlus;
+  bool on_plain_street = false;  // drive straight along plain_street() instead of the district's circle
+  int ndt_max_iterations = NdtMatcherSettings{}.max_iterations;
   double duration_s = 16.0;
   std::pair<double, double> gnss_outage{-1.0, -1.0};
   std::pair<double, double> scan_drop{-1.0, -1.0};
@@ -86,7 +101,9 @@ class HidingSource final : public TileSource {
 };
 
 RunResult run(const RunOptions& o) {
-  static const std::vector<Eigen::Vector3d> world = district(5);
+  static const std::vector<Eigen::Vector3d> district_world = district(5);
+  static const std::vector<Eigen::Vector3d> street_world = plain_street(5);
+  const std::vector<Eigen::Vector3d>& world = o.on_plain_street ? street_world : district_world;
   testing::MemoryTileSource memory(world, 20.0);
   HidingSource tiles(memory, o.hidden_tiles);
   auto frame = MapFrame::create(GeoOrigin{48.137, 11.575, 520.0});
@@ -96,6 +113,7 @@ RunResult run(const RunOptions& o) {
   s.method = o.method;
   s.T_base_lidar = testing::pose_xyz_yaw(0.2, 0.0, 1.0, 0.0);
   s.ndt.num_threads = 2;
+  s.ndt.max_iterations = o.ndt_max_iterations;
   s.window.load_radius_m = 40.0;
   s.window.unload_radius_m = 60.0;
   s.scan.max_range_m = 25.0;
@@ -106,7 +124,7 @@ RunResult run(const RunOptions& o) {
 
   // A circle of radius 15 m around the origin at 1.5 m/s, after a 2 s stop.
   const auto speed = [](double t) { return t < 2.0 ? 0.0 : (t < 4.0 ? 0.75 * (t - 2.0) : 1.5); };
-  const auto yaw_rate = [&](double t) { return speed(t) / 15.0; };
+  const auto yaw_rate = [&](double t) { return o.on_plain_street ? 0.0 : speed(t) / 15.0; };
   auto motion = testing::generate_planar_motion(speed, yaw_rate, o.duration_s, 0.01);
   std::vector<PoseStamped> truth;
   testing::NoisyImu imu;
@@ -117,7 +135,7 @@ RunResult run(const RunOptions& o) {
   std::mt19937_64 rng(17);
   std::normal_distribution<double> n(0.0, 1.0);
   const Eigen::Vector2d gnss_bias(-0.46, 0.2);
-  const Eigen::Vector3d start(0.0, -15.0, 0.0);
+  const Eigen::Vector3d start = o.on_plain_street ? Eigen::Vector3d(-10.0, 0.0, 0.0) : Eigen::Vector3d(0.0, -15.0, 0.0);
   for (std::size_t i = 0; i < motion.size(); ++i) {
     auto sample = motion[i];
     sample.truth.position_m += start;
@@ -296,6 +314,36 @@ TEST(LocalizerPipeline, NdtPlusPlusIgnoresAMultipathBurst) {
   o.gnss_multipath.max_sigmas = 1e6;
   const RunResult undefended = run(o);
   EXPECT_GT(undefended.metrics.horizontal_m.max_abs, 2.0 * guard_only.metrics.horizontal_m.max_abs);
+}
+
+// Along a plain street the match knows the position across it and not
+// along it. On the simulator's street its Newton steps crawl along the
+// street until they run out of iterations (31-32 of 30 + coarse levels, 4-7
+// cm from the prediction); such a match is still used for what it knows
+// (sim800s2 left 91 of them unused and raised 5 false alarms), so ndt++
+// neither coasts nor raises an alarm there, and along the street it rests
+// on the IMU and the bias-corrected fix. The synthetic street converges in
+// 5-10 steps, so the crawl is imitated by a cap of 3.
+TEST(LocalizerPipeline, NdtPlusPlusUsesItsMatchesOnAPlainStreet) {
+  auto unused_share = [](const RunResult& r) {
+    int unused = 0, scans = 0;
+    for (const PoseEstimate& e : r.estimates) {
+      if (e.stamp_s < 3.0 || e.status == LocalizerStatus::kInitializing) continue;
+      ++scans;
+      if (e.flags & kFlagMatchFailed) ++unused;
+    }
+    EXPECT_GT(scans, 100);
+    return scans == 0 ? 1.0 : static_cast<double>(unused) / scans;
+  };
+  RunOptions o;
+  o.on_plain_street = true;
+  for (int cap : {NdtMatcherSettings{}.max_iterations, 3}) {
+    o.ndt_max_iterations = cap;
+    const RunResult r = run(o);
+    EXPECT_LT(unused_share(r), 0.05) << "max_iterations " << cap;
+    EXPECT_EQ(r.metrics.alarm.alarms, 0) << "max_iterations " << cap;
+    EXPECT_LT(r.metrics.horizontal_m.max_abs, 0.4) << "max_iterations " << cap;
+  }
 }
 
 TEST(LocalizerPipeline, MapMethodWithoutTilesIsRefused) {
