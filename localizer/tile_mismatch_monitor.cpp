@@ -124,6 +124,9 @@ Status TileMismatchSettings::validate() const {
     return InvalidArgument("mismatch: clear_after, min_points, min_rays and min_static_scans must be >= 1, "
                            "0 < suspect_new_structure_points <= broken_new_structure_points");
   }
+  if (suspect_new_structure_clusters == 0 || suspect_new_structure_clusters >= broken_new_structure_clusters) {
+    return InvalidArgument("mismatch: 0 < suspect_new_structure_clusters < broken_new_structure_clusters");
+  }
   if (!(max_pose_disagreement_m > 0.0)) return InvalidArgument("mismatch: max_pose_disagreement_m must be > 0");
   if (!ratio_ok(suspect_static_unsupported_ratio, broken_static_unsupported_ratio)) {
     return InvalidArgument("mismatch: need 0 <= suspect <= broken <= 1 static unsupported ratios");
@@ -184,8 +187,45 @@ double TileMismatchMonitor::evidence_sum(TileKey key) const {
   return it == tracks_.end() ? 0.0 : it->second.evidence_sum;
 }
 
+std::uint32_t TileMismatchMonitor::count_static_clusters() {
+  // Flood fill over the sorted keys (21 bits per axis, packed x|y|z): a
+  // neighbour is found by binary search, so nothing is allocated once the
+  // scratch vectors have grown.
+  const std::vector<std::uint64_t>& keys = static_voxels_;
+  static_visited_.assign(keys.size(), 0);
+  std::uint32_t clusters = 0;
+  for (std::size_t seed = 0; seed < keys.size(); ++seed) {
+    if (static_visited_[seed]) continue;
+    ++clusters;
+    static_visited_[seed] = 1;
+    cluster_stack_.clear();
+    cluster_stack_.push_back(seed);
+    while (!cluster_stack_.empty()) {
+      const std::uint64_t k = keys[cluster_stack_.back()];
+      cluster_stack_.pop_back();
+      const std::int64_t x = static_cast<std::int64_t>(k >> 42), y = static_cast<std::int64_t>((k >> 21) & 0x1fffff),
+                         z = static_cast<std::int64_t>(k & 0x1fffff);
+      for (int dx = -1; dx <= 1; ++dx) {
+        for (int dy = -1; dy <= 1; ++dy) {
+          for (int dz = -1; dz <= 1; ++dz) {
+            const std::uint64_t n = (static_cast<std::uint64_t>(x + dx) << 42) | (static_cast<std::uint64_t>(y + dy) << 21) |
+                                    static_cast<std::uint64_t>(z + dz);
+            const auto it = std::lower_bound(keys.begin(), keys.end(), n);
+            if (it == keys.end() || *it != n) continue;
+            const std::size_t i = static_cast<std::size_t>(it - keys.begin());
+            if (static_visited_[i]) continue;
+            static_visited_[i] = 1;
+            cluster_stack_.push_back(i);
+          }
+        }
+      }
+    }
+  }
+  return clusters;
+}
+
 double TileMismatchMonitor::strength_of(const WindowCounts& w, std::uint64_t static_unexplained,
-                                        std::uint64_t static_unsupported) const {
+                                        std::uint64_t static_unsupported, std::uint32_t static_clusters) const {
   const TileMismatchSettings& s = settings_;
   // A symptom without enough data to be measured says nothing: -1 (ok).
   double strength = -1.0;
@@ -208,7 +248,13 @@ double TileMismatchMonitor::strength_of(const WindowCounts& w, std::uint64_t sta
   const double structure = excess(static_cast<double>(static_unsupported),
                                   static_cast<double>(s.suspect_new_structure_points),
                                   static_cast<double>(s.broken_new_structure_points));
-  return std::max(strength, structure);
+  // Scattered structure speaks only when suspect or worse: a few clusters
+  // are what intact tiles show, no sign that a tile is intact (as a
+  // negative strength it took the ok windows' credit away).
+  const double scattered = excess(static_cast<double>(static_clusters),
+                                  static_cast<double>(s.suspect_new_structure_clusters),
+                                  static_cast<double>(s.broken_new_structure_clusters));
+  return std::max({strength, structure, scattered >= 0.0 ? scattered : -1.0});
 }
 
 std::vector<TileKey> TileMismatchMonitor::broken_tiles() const {
@@ -453,6 +499,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     // voxel for min_static_scans scans. Only static ones count.
     std::uint64_t static_unsupported = 0;
     std::uint64_t static_unexplained = 0;
+    static_voxels_.clear();
     {
       auto& cells = w.unsupported_voxels;
       if (w.map.presence == TileMapState::Presence::kAbsent) {
@@ -474,6 +521,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
           ++e;
         }
         if (distinct >= settings_.min_static_scans) {
+          static_voxels_.push_back(cells[b].first);  // cells are sorted by key: so is this
           static_unsupported += e - b;
           static_unexplained += unexplained;
         }
@@ -491,7 +539,8 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     // tile), and static structure the map lacks (a count: a hoarding or a
     // parked container is a change whatever else the tile holds, while a
     // ratio would dilute it in a busy tile).
-    const double strength = strength_of(w, static_unexplained, static_unsupported);
+    const std::uint32_t static_clusters = count_static_clusters();
+    const double strength = strength_of(w, static_unexplained, static_unsupported, static_clusters);
     const TileJudgement evidence = strength >= 1.0   ? TileJudgement::kBroken
                                    : strength >= 0.0 ? TileJudgement::kSuspect
                                                      : TileJudgement::kOk;
@@ -567,6 +616,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         {"unsupported", w.unsupported},
         {"no_octree", w.no_octree},
         {"static_unsupported", static_unsupported},
+        {"static_clusters", static_clusters},
         {"blob_points", w.blob_points},
     };
     r.detail_json = detail.dump();

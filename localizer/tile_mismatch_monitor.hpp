@@ -19,6 +19,10 @@
 //  - free-space violations: rays that pass through occupied voxels of the
 //    tile (free_space_checker.hpp) — the map has something where the world
 //    has nothing (a demolished wall, displaced or spurious map points);
+//  - scattered new structure: the same static voxels counted as separate
+//    places (26-connected clusters): a new surface seen from afar is
+//    crossed by the rings at many scattered points, intact tiles' new
+//    static points are one or two compact blobs;
 //  - static unsupported share: the new static points above as a share of
 //    the window's points (removed map points seen from afar: few points,
 //    most of them new);
@@ -46,7 +50,8 @@
 // threshold and 1 at its broken one: its unexplained ratio, its violation
 // ratio (below min_violating_rays violating rays at most
 // kFewRaysStrength, just under one broken window), its new static
-// structure count, its static unsupported share and its blob share. The
+// structure count, its scattered clusters (only when suspect or worse),
+// its static unsupported share and its blob share. The
 // window's evidence is `broken` when the strongest symptom reaches 1,
 // `suspect` at 0, else `ok`; docs/validity.md has the measured figures.
 // Sequential test (Page's CUSUM, Page 1954, the repeated form of Wald's
@@ -120,6 +125,14 @@ struct TileMismatchSettings {
   // Static unsupported points per window (see min_static_scans).
   std::uint64_t suspect_new_structure_points = 50;
   std::uint64_t broken_new_structure_points = 90;
+  // The same voxels counted as separate places (26-connected clusters of
+  // fine voxels): a new surface seen from afar is crossed by the rings at
+  // many scattered points (sim800c2's hoarding: 7-16 clusters per window
+  // from 35-50 m, while it gave 20-30 points), while the new static points
+  // of intact tiles are one or two compact blobs, parked things the survey
+  // lacks (p99 5, max 11 over sim800s2's 1612 windows with any).
+  std::uint32_t suspect_new_structure_clusters = 6;
+  std::uint32_t broken_new_structure_clusters = 12;
   // Share of the window's points that are static and unsupported (no map
   // point within a fine voxel; see min_static_scans): removed map points
   // seen from afar give few points, most of them new, while the count
@@ -278,7 +291,10 @@ class TileMismatchMonitor {
                       std::unique_ptr<FreeSpaceChecker> checker);
   void close_window(MismatchUpdate& update);
   // A window's strongest symptom, scored 0 at suspect and 1 at broken (see above).
-  double strength_of(const WindowCounts& w, std::uint64_t static_unexplained, std::uint64_t static_unsupported) const;
+  double strength_of(const WindowCounts& w, std::uint64_t static_unexplained, std::uint64_t static_unsupported,
+                     std::uint32_t static_clusters) const;
+  // Connected clusters (26-neighbourhood) among static_voxels_ (sorted).
+  std::uint32_t count_static_clusters();
   TileKey tile_of(const Eigen::Vector3d& p_map_m) const;
   // Do the tile's points of this scan fit the map once moved along the
   // heading (a pose error, not a map error)? Reads verdicts_ of the scan;
@@ -299,6 +315,9 @@ class TileMismatchMonitor {
   std::vector<Eigen::Vector3d> hits_m_;
   std::vector<Eigen::Vector3f> normals_;
   std::vector<FreeSpaceChecker::PointSupport> support_;
+  std::vector<std::uint64_t> static_voxels_;  // per tile-window, reused
+  std::vector<std::uint8_t> static_visited_;
+  std::vector<std::size_t> cluster_stack_;
   std::uint32_t scan_counter_ = 0;
 };
 

@@ -211,6 +211,49 @@ TEST(TileMismatchMonitor, NewStaticStructureNearMappedSurfacesIsCountedNotDilute
   EXPECT_EQ(judgement_of(last.at(TileKey{0, 0})), "ok") << last.at(TileKey{0, 0}).detail_json;
 }
 
+// A new surface seen from afar is crossed by the rings at scattered
+// points: a few points each in many separate places, too few in all for
+// the point count to condemn it soon. Fourteen posts 1 m apart stand for
+// it, and are condemned within 1.5 s; about as many new points in one
+// compact object (a parked thing the survey lacks) are one place, and the
+// point count alone has not condemned it by then.
+TEST(TileMismatchMonitor, NewStructureScatteredOverManyPlacesIsCondemned) {
+  auto judge = [](const std::vector<WorldBox>& extra, std::uint64_t* static_points, std::uint32_t* clusters) {
+    auto world = testing::two_tile_world();
+    world.insert(world.end(), extra.begin(), extra.end());
+    Scene scene(testing::two_tile_world());
+    const auto reports = scene.run(world, kSensor, 1.5);
+    const auto last = last_report_per_tile(reports);
+    EXPECT_TRUE(last.count(TileKey{1, 0}));
+    const auto detail = nlohmann::json::parse(last.at(TileKey{1, 0}).detail_json);
+    *static_points = detail.at("static_unsupported").get<std::uint64_t>();
+    *clusters = detail.at("static_clusters").get<std::uint32_t>();
+    return scene.monitor->judgement(TileKey{1, 0});
+  };
+  // Posts on an arc 12 m around the sensor, 1.2 m apart, each as narrow as
+  // one azimuth step and hit by one ring (+1°, at 1.71 m there): one point
+  // a scan each, as a far surface gives.
+  std::vector<WorldBox> posts;
+  for (int k = 0; k < 18; ++k) {
+    const double a = (-48.0 + 5.6 * k) * M_PI / 180.0;
+    const double x = kSensor.translation().x() + 12.0 * std::cos(a), y = kSensor.translation().y() + 12.0 * std::sin(a);
+    posts.push_back({{x - 0.08, y - 0.08, 1.62}, {x + 0.08, y + 0.08, 1.8}});
+  }
+  std::uint64_t scattered_points = 0, compact_points = 0;
+  std::uint32_t scattered_clusters = 0, compact_clusters = 0;
+  const TileJudgement scattered = judge(posts, &scattered_points, &scattered_clusters);
+  // One 3 m board at the same range and height.
+  const TileJudgement compact = judge({{{29.8, 6.5, 1.62}, {30.0, 9.5, 1.8}}}, &compact_points, &compact_clusters);
+  const TileMismatchSettings s;
+  EXPECT_LT(scattered_points, s.broken_new_structure_points);
+  EXPECT_GE(scattered_clusters, s.broken_new_structure_clusters);
+  EXPECT_EQ(scattered, TileJudgement::kBroken);
+  EXPECT_GT(compact_points, scattered_points / 2);
+  EXPECT_LT(compact_points, s.broken_new_structure_points);
+  EXPECT_LT(compact_clusters, s.suspect_new_structure_clusters);
+  EXPECT_NE(compact, TileJudgement::kBroken);
+}
+
 TEST(TileMismatchMonitor, MovingObjectsAreNotNewStructure) {
   // A 1 m box (a car seen end-on) moving 1 m per scan through tile (1,0):
   // its points have no map support, but no fine voxel is hit by
@@ -333,6 +376,10 @@ TEST(TileMismatchMonitor, APersistentWeakChangeIsCondemnedAPassingOneIsNot) {
   TileMismatchSettings s;
   s.suspect_new_structure_points = (with + without) / 2;
   s.broken_new_structure_points = s.suspect_new_structure_points + (with - without);
+  // The sequential rule on one symptom: the rings cross the board in
+  // separate traces, which the cluster count alone would condemn.
+  s.suspect_new_structure_clusters = 1000;
+  s.broken_new_structure_clusters = 2000;
   {
     Scene scene(testing::two_tile_world(), s);
     std::vector<double> condemned_at;
