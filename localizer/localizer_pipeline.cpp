@@ -349,14 +349,14 @@ std::shared_ptr<const NdtTarget> Localizer::current_target(const Eigen::Vector3d
   return map_->target();
 }
 
-Eigen::Matrix<double, 6, 6> Localizer::ndt_measurement_covariance(const NdtResult& match) const {
+Eigen::Matrix<double, 6, 6> Localizer::ndt_measurement_covariance(const NdtResult& match,
+                                                                   const NdtDegeneracy& weak) const {
   Eigen::Matrix<double, 6, 6> cov = settings_.ndt_covariance_scale * match.covariance;
   cov = 0.5 * (cov + cov.transpose()).eval();
   const double degenerate_std_m = settings_.method == LocalizerMethod::kNdtPlusPlusWheel
                                      ? settings_.ndt_wheel_degenerate_std_m
                                      : settings_.ndt_degenerate_std_m;
-  cov = inflate_degenerate_translation(cov, ndt_translation_degeneracy(match.hessian, settings_.ndt_degenerate_eigen_ratio),
-                                       degenerate_std_m);
+  cov = inflate_degenerate_translation(cov, weak, degenerate_std_m);
   for (int k = 0; k < 3; ++k) {
     cov(k, k) = std::max(cov(k, k), settings_.ndt_min_std_m * settings_.ndt_min_std_m);
     cov(3 + k, 3 + k) = std::max(cov(3 + k, 3 + k), settings_.ndt_min_std_rad * settings_.ndt_min_std_rad);
@@ -602,7 +602,8 @@ void Localizer::on_scan_filtered(const LidarScan& scan, double reference_offset_
   }
   const Eigen::Isometry3d T_map_lidar = T_target_map.inverse() * match->T_target_source;
   const Eigen::Isometry3d T_match = T_map_lidar * T_bl.inverse();
-  const Eigen::Matrix<double, 6, 6> cov = ndt_measurement_covariance(*match);
+  const NdtDegeneracy weak = ndt_translation_degeneracy(match->hessian, settings_.ndt_degenerate_eigen_ratio);
+  const Eigen::Matrix<double, 6, 6> cov = ndt_measurement_covariance(*match, weak);
   out.ndt_score = match->score / std::max<double>(1.0, static_cast<double>(match->num_inliers));
   out.ndt_iterations = match->iterations;
   out.ndt_inlier_fraction = match->inlier_fraction;
@@ -616,8 +617,7 @@ void Localizer::on_scan_filtered(const LidarScan& scan, double reference_offset_
   // judges it): on sim800s2 91 of them, 4-7 cm from the prediction, were
   // left unused and raised 5 false alarms.
   evidence.converged =
-      match->converged || (match->termination == NdtTermination::kMaxIterations &&
-                           ndt_translation_degeneracy(match->hessian, settings_.ndt_degenerate_eigen_ratio).degenerate_dims > 0);
+      match->converged || (match->termination == NdtTermination::kMaxIterations && weak.degenerate_dims > 0);
   evidence.score_per_point = out.ndt_score;
   // Inliers among the points that land where the map has a tile: a tile the
   // store does not have (or failed to load) leaves its points without cells,

@@ -212,7 +212,8 @@ class Localizer {
                                             double reference_offset_s) const;
   void on_scan_ndt_plus(const LidarScan& scan, PoseEstimate& out);
   void on_scan_filtered(const LidarScan& scan, double reference_offset_s, PoseEstimate& out);
-  Eigen::Matrix<double, 6, 6> ndt_measurement_covariance(const NdtResult& match) const;
+  // `weak`: the match's translation degeneracy (ndt_translation_degeneracy).
+  Eigen::Matrix<double, 6, 6> ndt_measurement_covariance(const NdtResult& match, const NdtDegeneracy& weak) const;
   std::optional<double> gnss_disagreement(const Eigen::Vector3d& position_m, double stamp_s) const;
   // ndt++: the fix into the filter unless it is multipath (see the settings).
   void fuse_gnss_ndt_plus_plus(const GnssMeasurement& m);

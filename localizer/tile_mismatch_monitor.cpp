@@ -11,6 +11,8 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include "localizer/voxel_key.hpp"
+
 namespace fleetmap {
 namespace {
 
@@ -188,9 +190,9 @@ double TileMismatchMonitor::evidence_sum(TileKey key) const {
 }
 
 std::uint32_t TileMismatchMonitor::count_static_clusters() {
-  // Flood fill over the sorted keys (21 bits per axis, packed x|y|z): a
-  // neighbour is found by binary search, so nothing is allocated once the
-  // scratch vectors have grown.
+  // Flood fill over the sorted keys (the fine voxel keys are packed as
+  // VoxelKey packs): a neighbour is found by binary search, so nothing is
+  // allocated once the scratch vectors have grown.
   const std::vector<std::uint64_t>& keys = static_voxels_;
   static_visited_.assign(keys.size(), 0);
   std::uint32_t clusters = 0;
@@ -201,15 +203,12 @@ std::uint32_t TileMismatchMonitor::count_static_clusters() {
     cluster_stack_.clear();
     cluster_stack_.push_back(seed);
     while (!cluster_stack_.empty()) {
-      const std::uint64_t k = keys[cluster_stack_.back()];
+      const VoxelKey k = VoxelKey::unpack(keys[cluster_stack_.back()]);
       cluster_stack_.pop_back();
-      const std::int64_t x = static_cast<std::int64_t>(k >> 42), y = static_cast<std::int64_t>((k >> 21) & 0x1fffff),
-                         z = static_cast<std::int64_t>(k & 0x1fffff);
       for (int dx = -1; dx <= 1; ++dx) {
         for (int dy = -1; dy <= 1; ++dy) {
           for (int dz = -1; dz <= 1; ++dz) {
-            const std::uint64_t n = (static_cast<std::uint64_t>(x + dx) << 42) | (static_cast<std::uint64_t>(y + dy) << 21) |
-                                    static_cast<std::uint64_t>(z + dz);
+            const std::uint64_t n = VoxelKey{k.ix + dx, k.iy + dy, k.iz + dz}.packed();
             const auto it = std::lower_bound(keys.begin(), keys.end(), n);
             if (it == keys.end() || *it != n) continue;
             const std::size_t i = static_cast<std::size_t>(it - keys.begin());
