@@ -25,6 +25,12 @@ constexpr std::uint32_t kScanMask = 0x7fffffffu;
 // in one or two windows (it did as a ratio before the count was required).
 constexpr double kFewRaysStrength = 0.99;
 
+// How many different values (sorts them in place).
+std::uint32_t count_distinct(std::vector<std::uint64_t>& values) {
+  std::sort(values.begin(), values.end());
+  return static_cast<std::uint32_t>(std::unique(values.begin(), values.end()) - values.begin());
+}
+
 // 0 at the suspect threshold, 1 at the broken one.
 double excess(double value, double suspect, double broken) {
   return (value - suspect) / std::max(broken - suspect, 1e-9);
@@ -138,6 +144,9 @@ Status TileMismatchSettings::validate() const {
     return InvalidArgument("mismatch: blurred-map test needs sigma > 0, isotropy in (0, 1] and "
                            "0 <= suspect <= broken <= 1 blob ratios");
   }
+  if (suspect_blob_cells < 1 || broken_blob_cells <= suspect_blob_cells) {
+    return InvalidArgument("mismatch: 0 < suspect_blob_cells < broken_blob_cells");
+  }
   if (shift_test_min_misfits < 1 || shift_test_points < 1 || !ratio_ok(shift_test_min_misfit_share, 1.0) ||
       !(shift_test_step_m > 0.0) || !(shift_test_max_m >= shift_test_step_m) ||
       shift_test_max_m / shift_test_step_m > 31.0 || !(shift_test_min_m >= 0.0) ||
@@ -224,7 +233,8 @@ std::uint32_t TileMismatchMonitor::count_static_clusters() {
 }
 
 double TileMismatchMonitor::strength_of(const WindowCounts& w, std::uint64_t static_unexplained,
-                                        std::uint64_t static_unsupported, std::uint32_t static_clusters) const {
+                                        std::uint64_t static_unsupported, std::uint32_t static_clusters,
+                                        std::uint32_t blob_cells) const {
   const TileMismatchSettings& s = settings_;
   // A symptom without enough data to be measured says nothing: -1 (ok).
   double strength = -1.0;
@@ -253,7 +263,11 @@ double TileMismatchMonitor::strength_of(const WindowCounts& w, std::uint64_t sta
   const double scattered = excess(static_cast<double>(static_clusters),
                                   static_cast<double>(s.suspect_new_structure_clusters),
                                   static_cast<double>(s.broken_new_structure_clusters));
-  return std::max({strength, structure, scattered >= 0.0 ? scattered : -1.0});
+  // So do blurred cells counted: a small box that fits in one cell is one
+  // blob however close, a blurred stretch of map is many.
+  const double blurred = excess(static_cast<double>(blob_cells), static_cast<double>(s.suspect_blob_cells),
+                                static_cast<double>(s.broken_blob_cells));
+  return std::max({strength, structure, scattered >= 0.0 ? scattered : -1.0, blurred >= 0.0 ? blurred : -1.0});
 }
 
 std::vector<TileKey> TileMismatchMonitor::broken_tiles() const {
@@ -310,6 +324,7 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
                         // falls in (the best-fitting of 27 blurred cells is a lottery).
                         const NdtTarget::Cell* own = target.find(*key);
                         v.in_blob = own && is_blob(*own, blob_variance, settings_.blob_isotropy);
+                        v.cell = key->packed();
                       }
                     });
   // Per tile sums (few tiles: a cached linear lookup into the window map).
@@ -354,7 +369,10 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
       if (it == window_.end() || it->first != v.tile) it = window_.find(v.tile);
       WindowCounts& w = it->second;
       if (v.kind == 1) ++w.inliers;
-      if (v.in_blob) ++w.blob_points;
+      if (v.in_blob) {
+        ++w.blob_points;
+        w.blob_cells.push_back(v.cell);
+      }
       const FreeSpaceChecker::PointSupport support = support_[hit];
       const bool no_octree = support == FreeSpaceChecker::PointSupport::kNoTile;
       // Unexplained needs both maps to agree: no NDT distribution near the
@@ -539,7 +557,8 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     // parked container is a change whatever else the tile holds, while a
     // ratio would dilute it in a busy tile).
     const std::uint32_t static_clusters = count_static_clusters();
-    const double strength = strength_of(w, static_unexplained, static_unsupported, static_clusters);
+    const std::uint32_t blob_cells = count_distinct(w.blob_cells);
+    const double strength = strength_of(w, static_unexplained, static_unsupported, static_clusters, blob_cells);
     const TileJudgement evidence = strength >= 1.0   ? TileJudgement::kBroken
                                    : strength >= 0.0 ? TileJudgement::kSuspect
                                                      : TileJudgement::kOk;
@@ -617,6 +636,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         {"static_unsupported", static_unsupported},
         {"static_clusters", static_clusters},
         {"blob_points", w.blob_points},
+        {"blob_cells", blob_cells},
     };
     r.detail_json = detail.dump();
     ++totals_.reports;

@@ -31,6 +31,8 @@
 //    window's points — a noise-corrupted map explains the scan (the wide
 //    cells make every point an inlier) and few rays reach beyond its
 //    displaced points, but no surface of a survey is a blob;
+//  - blurred cells: the number of different blob cells the window's points
+//    fall in (a blurred stretch of a busy tile: a small share, many cells);
 //  - the NDT-vs-prediction disagreement of the scans that saw the tile
 //    (one number for the whole scan: not a symptom of the tile, but of
 //    the pose; a window whose mean disagreement exceeds
@@ -50,8 +52,9 @@
 // threshold and 1 at its broken one: its unexplained ratio, its violation
 // ratio (below min_violating_rays violating rays at most
 // kFewRaysStrength, just under one broken window), its new static
-// structure count, its scattered clusters (only when suspect or worse),
-// its static unsupported share and its blob share. The
+// structure count, its scattered clusters and its blurred cells (these two
+// only when suspect or worse), its static unsupported share and its blob
+// share. The
 // window's evidence is `broken` when the strongest symptom reaches 1,
 // `suspect` at 0, else `ok`; docs/validity.md has the measured figures.
 // Sequential test (Page's CUSUM, Page 1954, the repeated form of Wald's
@@ -153,6 +156,14 @@ struct TileMismatchSettings {
   double blob_isotropy = 0.5;
   double suspect_blob_ratio = 0.15;
   double broken_blob_ratio = 0.3;
+  // ...and by the number of different blob cells the window's points fall
+  // in: a blurred stretch seen across a busy tile is a small share of its
+  // points but many cells (sim800c2's noise tiles: 11-18 cells a window
+  // 1-2 s after the damage came into view, at a 6-10 % share), where intact
+  // tiles show at most 3 (117,000 windows of six 800 s runs: two worlds,
+  // three noise seeds) and a box in one cell is one however close.
+  std::uint32_t suspect_blob_cells = 8;
+  std::uint32_t broken_blob_cells = 16;
   // Pose, not map (explained_by_a_shift): a scan of a tile with >=
   // shift_test_min_misfits points that are not inliers is tested by moving
   // up to shift_test_points of those misfits along the heading in steps of shift_test_step_m up to
@@ -266,6 +277,7 @@ class TileMismatchMonitor {
     std::vector<std::pair<std::uint64_t, std::uint32_t>> no_octree_voxels;
     std::uint32_t scans = 0;
     std::uint64_t blob_points = 0;     // points in blob cells (blurred-map test)
+    std::vector<std::uint64_t> blob_cells;  // their cells (packed NDT voxel keys, repeated)
     std::uint32_t shift_explained_scans = 0;  // scans of the tile a shift along the heading fits
     double disagreement_sum_m = 0.0;
     double pose_std_m = 0.0;
@@ -285,6 +297,7 @@ class TileMismatchMonitor {
     std::uint8_t kind = 0;  // 0 out of range, 1 inlier, 2 explained but not an inlier, 3 unexplained
     Eigen::Vector3f normal = Eigen::Vector3f::Zero();  // of the map surface it fits (inliers), map frame
     bool in_blob = false;                              // its voxel's cell is a blob (blurred-map test)
+    std::uint64_t cell = 0;                            // that voxel's packed key (when in_blob)
   };
 
   TileMismatchMonitor(const TileMismatchSettings& settings, double tile_size_m,
@@ -292,7 +305,7 @@ class TileMismatchMonitor {
   void close_window(MismatchUpdate& update);
   // A window's strongest symptom, scored 0 at suspect and 1 at broken (see above).
   double strength_of(const WindowCounts& w, std::uint64_t static_unexplained, std::uint64_t static_unsupported,
-                     std::uint32_t static_clusters) const;
+                     std::uint32_t static_clusters, std::uint32_t blob_cells) const;
   // Connected clusters (26-neighbourhood) among static_voxels_ (sorted).
   std::uint32_t count_static_clusters();
   TileKey tile_of(const Eigen::Vector3d& p_map_m) const;

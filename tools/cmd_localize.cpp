@@ -73,6 +73,7 @@ struct LocalizeOptions {
   std::string robot_id = "replay";
   std::string report_queue;  // --server: the outbox file (default OUT.reports.sqlite)
   std::string mismatch_log;  // JSON lines of every report
+  double ok_report_interval_s = TileMismatchSettings{}.ok_report_interval_s;
 };
 
 // A TileSource that hides some tiles of another one (a missing-tile test).
@@ -276,6 +277,7 @@ Status run_localize(const LocalizeOptions& o) {
   }
   settings.detect_mismatch = o.detect_mismatch || o.report || !o.mismatch_log.empty();
   settings.mismatch.robot_id = o.robot_id;
+  settings.mismatch.ok_report_interval_s = o.ok_report_interval_s;
   settings.mismatch.unix_offset_s = meta.start_unix_s;
   settings.mismatch.free_space.num_threads = o.threads;
   FLEETMAP_ASSIGN_OR_RETURN(auto localizer, Localizer::create(settings, frame, tiles));
@@ -491,6 +493,9 @@ void add_localize_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_option("--report-queue", o->report_queue, "Outbox file for --report with --server (default OUT.reports.sqlite)")
       ->needs(server);
   cmd->add_option("--mismatch-log", o->mismatch_log, "Write every mismatch report as a JSON line to this file");
+  cmd->add_option("--ok-report-interval", o->ok_report_interval_s,
+                  "Report a tile judged ok at most every S seconds (0: every judged window, to study the detector)")
+      ->check(CLI::NonNegativeNumber);
   cmd->callback([o, &ctx] {
     const Status s = run_localize(*o);
     if (!s.ok()) ctx.exit_code = report_failure("localize", s);

@@ -406,14 +406,15 @@ TEST(TileMismatchMonitor, APersistentWeakChangeIsCondemnedAPassingOneIsNot) {
   }
 }
 
-// The survey of two_tile_world with every point of tile (1,0) displaced by
-// N(0, sigma) per axis, as the simulator's corrupt_noise does.
-std::vector<Eigen::Vector3d> survey_with_noisy_tile(double sigma_m) {
+// The survey of two_tile_world with every point of tile (1,0) east of
+// from_x_m displaced by N(0, sigma) per axis, as the simulator's
+// corrupt_noise does.
+std::vector<Eigen::Vector3d> survey_with_noisy_tile(double sigma_m, double from_x_m = kTile) {
   std::vector<Eigen::Vector3d> points = testing::sample_world(testing::two_tile_world(), 40.0, 3);
   std::mt19937 rng(7);
   std::normal_distribution<double> noise(0.0, sigma_m);
   for (Eigen::Vector3d& p : points) {
-    if (p.x() >= kTile) p += Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
+    if (p.x() >= std::max(from_x_m, kTile)) p += Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
   }
   return points;
 }
@@ -480,7 +481,52 @@ TEST(TileMismatchMonitor, MapNoiseWithinTheSurveyLidarsIsNotBlurred) {
   ASSERT_GT(c.points, 1000u);
   EXPECT_LT(static_cast<double>(c.blob_points), 0.5 * scene.monitor->settings().suspect_blob_ratio * static_cast<double>(c.points))
       << c.blob_points << " of " << c.points;
+  // However close, the pillar is one cell (or the few it straddles).
+  for (const auto& r : reports) {
+    EXPECT_LT(nlohmann::json::parse(r.detail_json).at("blob_cells").get<std::uint32_t>(),
+              scene.monitor->settings().suspect_blob_cells);
+  }
   EXPECT_TRUE(scene.monitor->broken_tiles().empty());
+}
+
+TEST(TileMismatchMonitor, ABlurredStretchOfABusyTileIsCountedInCells) {
+  // Only the far end of tile (1,0) blurred (x >= 36 m: floor and the east
+  // wall): most of the tile's points land on its intact floor near the
+  // sensor, so the blob share stays under its suspect level (as on
+  // sim800c2's noise tiles while the robot approached them), but they fall
+  // in dozens of different blob cells.
+  for (const bool count_cells : {true, false}) {
+    SCOPED_TRACE(count_cells ? "blob cells counted" : "blob share alone");
+    TileMismatchSettings s = without_violations();
+    s.ok_report_interval_s = 0.0;  // every window reported, ok or not
+    if (!count_cells) {
+      s.suspect_blob_cells = 1000000;
+      s.broken_blob_cells = 2000000;
+    }
+    Scene scene(survey_with_noisy_tile(0.6, 36.0), s);
+    std::vector<double> condemned_at;
+    const auto reports = run_windows(scene, 3, [](int) { return testing::two_tile_world(); }, &condemned_at);
+    std::size_t windows = 0;
+    for (const auto& r : reports) {
+      if (r.key != TileKey{1, 0}) continue;
+      ++windows;
+      const auto detail = nlohmann::json::parse(r.detail_json);
+      const auto points = detail.at("points").get<double>();
+      EXPECT_LT(detail.at("blob_points").get<double>(), s.suspect_blob_ratio * points);
+      EXPECT_GE(detail.at("blob_cells").get<std::uint32_t>(), TileMismatchSettings{}.broken_blob_cells);
+    }
+    EXPECT_EQ(windows, 3u);
+    if (count_cells) {
+      // Condemned as the first window closes (its strength is capped at
+      // condemn_evidence).
+      ASSERT_EQ(condemned_at.size(), 1u);
+      EXPECT_LE(condemned_at[0], 0.55 + 1e-9);
+      EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+    } else {
+      EXPECT_TRUE(condemned_at.empty());
+    }
+    EXPECT_EQ(scene.monitor->judgement(TileKey{0, 0}), TileJudgement::kOk);
+  }
 }
 
 TEST(TileMismatchMonitor, RemovedMapPointsAreJudgedByTheShareOfNewPoints) {
