@@ -618,6 +618,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         {"window_index", index},
         {"window_s", settings_.window_s},
         {"judgement", judgement_name(track.state)},
+        {"condemns", track.state == TileJudgement::kBroken && before != TileJudgement::kBroken},
         {"evidence", judgement_name(evidence)},
         {"strength", strength},
         {"sequential_evidence", track.evidence_sum},

@@ -77,7 +77,8 @@
 // the same window is the same report. detail_json carries at least
 // {"stamp_s": window end (dataset time), "first_seen_s": when this run
 // first saw the tile (≥ min_points_first_seen points in one scan),
-// "judgement", "evidence"} and the window's counts.
+// "judgement", "evidence", "condemns" (the sequential test condemned the
+// tile in this window)} and the window's counts.
 //
 // Thread safety: observe()/finish() from one thread (the localizer's);
 // on_tile_loaded/on_tile_unloaded from the tile loader's thread.

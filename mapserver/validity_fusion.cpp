@@ -31,20 +31,28 @@ Status check_positive(double v, const char* name) {
 // condemned ("judgement": "broken") is a broken window (v4): the test has
 // already summed the run of suspect windows that condemned the tile, and a
 // further suspect window adds to that sum rather than reading as "no
-// evidence either way".
-std::optional<std::string> detector_verdict(const std::string& detail_json) {
+// evidence either way". `condemns`: the window in which the test crossed
+// ("condemns": true, v5).
+struct DetectorVerdict {
+  std::string evidence;
+  bool condemns = false;
+};
+
+std::optional<DetectorVerdict> detector_verdict(const std::string& detail_json) {
   if (detail_json.empty()) return std::nullopt;
   const nlohmann::json j = nlohmann::json::parse(detail_json, nullptr, /*allow_exceptions=*/false);
   if (!j.is_object()) return std::nullopt;
   const auto it = j.find("evidence");
   if (it == j.end() || !it->is_string()) return std::nullopt;
-  const std::string& v = it->get_ref<const std::string&>();
-  if (v != "ok" && v != "suspect" && v != "broken") return std::nullopt;
+  DetectorVerdict v{it->get<std::string>()};
+  if (v.evidence != "ok" && v.evidence != "suspect" && v.evidence != "broken") return std::nullopt;
   const auto judgement = j.find("judgement");
-  if (v == "suspect" && judgement != j.end() && judgement->is_string() &&
+  if (v.evidence == "suspect" && judgement != j.end() && judgement->is_string() &&
       judgement->get_ref<const std::string&>() == "broken") {
-    return std::string("broken");
+    v.evidence = "broken";
   }
+  const auto condemns = j.find("condemns");
+  v.condemns = v.evidence == "broken" && condemns != j.end() && condemns->is_boolean() && condemns->get<bool>();
   return v;
 }
 
@@ -74,6 +82,9 @@ Status ValidityFusionSettings::validate() const {
     return InvalidArgument("need 0 < flag_below < unflag_above < 1 (hysteresis band)");
   }
   if (min_reports < 1) return InvalidArgument("min_reports must be >= 1");
+  if (!std::isfinite(condemning_report_weight) || condemning_report_weight < 1.0) {
+    return InvalidArgument("condemning_report_weight must be finite and >= 1");
+  }
   if (!std::isfinite(condemn_breakage) || condemn_breakage <= 0.0 || condemn_breakage > 1.0 ||
       !std::isfinite(supersede_s) || supersede_s < 0.0) {
     return InvalidArgument("condemn_breakage must lie in (0, 1] and supersede_s be finite and >= 0");
@@ -99,9 +110,12 @@ ReportAssessment assess_report(const MismatchReport& r, const TileHeadRef& head,
   a.counts_for_version = report_is_for_head(r, head);
   // Step 1: noisy-OR of the cues (each cue alone can say at most its strength).
   double intact = 1.0;
-  const std::optional<std::string> verdict = s.use_detector_verdict ? detector_verdict(r.detail_json) : std::nullopt;
+  const std::optional<DetectorVerdict> verdict =
+      s.use_detector_verdict ? detector_verdict(r.detail_json) : std::nullopt;
   if (verdict) {
-    intact *= 1.0 - (*verdict == "broken" ? s.verdict_broken : *verdict == "suspect" ? s.verdict_suspect : 0.0);
+    const std::string& e = verdict->evidence;
+    intact *= 1.0 - (e == "broken" ? s.verdict_broken : e == "suspect" ? s.verdict_suspect : 0.0);
+    if (verdict->condemns) a.reports = s.condemning_report_weight;
   } else {
     intact *= 1.0 - s.inlier.strength * s.inlier.ramp(r.inlier_ratio);
     intact *= 1.0 - s.unexplained.strength * s.unexplained.ramp(r.unexplained_ratio);
@@ -133,12 +147,12 @@ bool TileValidityAccumulator::superseded(const std::string& robot, std::int64_t 
 void TileValidityAccumulator::remove_contribution(const Contribution& c) {
   TileFusionResult& out = result_;
   const double dt_s = static_cast<double>(out.newest_observed_unix_ms - c.observed_unix_ms) / 1000.0;
-  const double w = c.quality * std::exp2(-dt_s / settings_.half_life_s);
+  const double w = c.quality * c.reports * std::exp2(-dt_s / settings_.half_life_s);
   sum_w_ = std::max(0.0, sum_w_ - w);
   sum_w_intact_ = std::max(0.0, sum_w_intact_ - w * (1.0 - c.breakage));
   sum_w_breakage_ = std::max(0.0, sum_w_breakage_ - w * c.breakage);
   if (c.strong) {
-    --strong_reports_;
+    strong_reports_ = std::max(0.0, strong_reports_ - c.reports);
     out.points -= std::min(out.points, c.points);
   } else {
     --out.reports_low_quality;
@@ -191,14 +205,14 @@ bool TileValidityAccumulator::add(const MismatchReport& report) {
     const double dt_s = (static_cast<double>(out.newest_observed_unix_ms) - t_ms) / 1000.0;
     age_factor = std::exp2(-dt_s / settings_.half_life_s);
   }
-  const double w = a.quality * age_factor;
+  const double w = a.quality * a.reports * age_factor;
   sum_w_ += w;
   sum_w_intact_ += w * (1.0 - a.breakage);
   sum_w_breakage_ += w * a.breakage;
 
   const bool strong = a.quality >= settings_.min_report_quality;
   if (strong) {
-    ++strong_reports_;
+    strong_reports_ += a.reports;
     out.points += report.points_in_tile;
   } else {
     ++out.reports_low_quality;
@@ -209,7 +223,8 @@ bool TileValidityAccumulator::add(const MismatchReport& report) {
 
   if (settings_.supersede_s > 0.0) {
     if (a.breakage < settings_.condemn_breakage) {
-      weak_.push_back({report.robot_id, report.observed_unix_ms, a.quality, a.breakage, report.points_in_tile, strong});
+      weak_.push_back(
+          {report.robot_id, report.observed_unix_ms, a.quality, a.reports, a.breakage, report.points_in_tile, strong});
     } else {
       // Step 3a: this verdict ends the robot's weaker windows of the pass.
       verdicts_.emplace_back(report.robot_id, report.observed_unix_ms);
@@ -227,7 +242,7 @@ bool TileValidityAccumulator::add(const MismatchReport& report) {
   update_score();
 
   // Step 6: hysteresis.
-  const bool enough = strong_reports_ >= static_cast<std::size_t>(settings_.min_reports) &&
+  const bool enough = strong_reports_ >= static_cast<double>(settings_.min_reports) - 1e-9 &&
                       out.points >= settings_.min_points;
   if (!out.flagged && enough && out.score < settings_.flag_below) {
     out.flagged = true;

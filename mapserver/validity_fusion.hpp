@@ -26,6 +26,10 @@
 //     the robot approached), so they are not independent evidence against
 //     it; other robots' reports, and the robot's own from other passes,
 //     still count in full.
+//  3b. The robot's condemning window (its sequential test crossed there,
+//     detail_json "condemns": true) counts as condemning_report_weight
+//     reports (v5): the test summed that much evidence, and 3a removes the
+//     windows it summed.
 //  4. Score = (w0 * 1 + sum w (1 - b)) / (w0 + sum w): a weighted mean of
 //     "intact" evidence with a prior pseudo-report of weight w0 for the
 //     survey, so a single report can never push the score below 0.5.
@@ -102,6 +106,13 @@ struct ValidityFusionSettings {
   double condemn_breakage = 0.9;
   double supersede_s = 60.0;
 
+  // Step 3b (v5): the report of the window in which the robot's sequential
+  // test condemned the tile ("condemns": true) counts as this many reports,
+  // in weight and toward min_reports: the test crossed on at least two
+  // broken windows' worth of evidence (TileMismatchSettings::
+  // condemn_evidence), whose own reports step 3a removes.
+  double condemning_report_weight = 2.0;
+
   // Prior (step 4): the survey's weight, in units of full-quality reports.
   double prior_weight = 1.0;
 
@@ -130,6 +141,7 @@ struct TileHeadRef {
 struct ReportAssessment {
   double breakage = 0.0;
   double quality = 0.0;
+  double reports = 1.0;  // how many reports this one counts as (step 3b)
   bool counts_for_version = false;
 };
 
@@ -180,6 +192,7 @@ class TileValidityAccumulator {
     std::string robot_id;
     std::int64_t observed_unix_ms = 0;
     double quality = 0.0;
+    double reports = 1.0;  // how many reports it counts as (ReportAssessment::reports)
     double breakage = 0.0;
     std::uint64_t points = 0;
     bool strong = false;  // quality >= min_report_quality
@@ -198,7 +211,7 @@ class TileValidityAccumulator {
   double sum_w_ = 0.0;
   double sum_w_intact_ = 0.0;
   double sum_w_breakage_ = 0.0;
-  std::size_t strong_reports_ = 0;
+  double strong_reports_ = 0.0;  // counted reports of sufficient quality, condemning ones as several
   std::vector<std::string> robots_;  // sorted, distinct
   bool any_counted_ = false;
 };
@@ -209,6 +222,6 @@ TileFusionResult fuse_tile_reports(std::vector<MismatchReport> reports, const Ti
 
 // Version tag written into evidence_json ("rule") so stored scores say which
 // rule produced them.
-inline constexpr const char* kValidityRuleVersion = "validity-fusion-v4";
+inline constexpr const char* kValidityRuleVersion = "validity-fusion-v5";
 
 }  // namespace fleetmap

@@ -507,10 +507,12 @@ TEST(TileMismatchMonitor, ABlurredStretchOfABusyTileIsCountedInCells) {
     std::vector<double> condemned_at;
     const auto reports = run_windows(scene, 3, [](int) { return testing::two_tile_world(); }, &condemned_at);
     std::size_t windows = 0;
+    std::vector<bool> condemns;
     for (const auto& r : reports) {
       if (r.key != TileKey{1, 0}) continue;
       ++windows;
       const auto detail = nlohmann::json::parse(r.detail_json);
+      condemns.push_back(detail.at("condemns").get<bool>());
       const auto points = detail.at("points").get<double>();
       EXPECT_LT(detail.at("blob_points").get<double>(), s.suspect_blob_ratio * points);
       EXPECT_GE(detail.at("blob_cells").get<std::uint32_t>(), TileMismatchSettings{}.broken_blob_cells);
@@ -522,8 +524,12 @@ TEST(TileMismatchMonitor, ABlurredStretchOfABusyTileIsCountedInCells) {
       ASSERT_EQ(condemned_at.size(), 1u);
       EXPECT_LE(condemned_at[0], 0.55 + 1e-9);
       EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+      // Its report says so (the fusion weighs that window as the evidence
+      // the test summed), and only that one.
+      EXPECT_EQ(condemns, (std::vector<bool>{true, false, false}));
     } else {
       EXPECT_TRUE(condemned_at.empty());
+      EXPECT_EQ(condemns, (std::vector<bool>{false, false, false}));
     }
     EXPECT_EQ(scene.monitor->judgement(TileKey{0, 0}), TileJudgement::kOk);
   }

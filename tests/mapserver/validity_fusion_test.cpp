@@ -356,6 +356,46 @@ TEST(ValidityFusion, ASuspectWindowOfACondemnedTileCountsAsBroken) {
   EXPECT_FALSE(fuse(only_suspect).flagged);
 }
 
+TEST(ValidityFusion, TheCondemningWindowCountsAsTheEvidenceItSummed) {
+  // v5: the window in which the robot's sequential test condemned the tile
+  // ("condemns": true) counts as condemning_report_weight reports, so it
+  // flags on its own; the same verdict without the crossing does not.
+  auto report = [](const std::string& uid, std::int64_t t_ms, const char* evidence, bool condemns) {
+    MismatchReport r = testing::scripted_report(uid, "r", t_ms, /*bad=*/false);
+    r.detail_json = std::string(R"({"stamp_s": 1.0, "evidence": ")") + evidence +
+                    R"(", "judgement": "broken", "condemns": )" + (condemns ? "true" : "false") + "}";
+    return r;
+  };
+  const ValidityFusionSettings s;
+  EXPECT_DOUBLE_EQ(assess_report(report("a", kT0Ms, "suspect", true), kHeadV1, s).reports, s.condemning_report_weight);
+  EXPECT_DOUBLE_EQ(assess_report(report("b", kT0Ms, "suspect", false), kHeadV1, s).reports, 1.0);
+  // An ok window never condemns, whatever it says.
+  EXPECT_DOUBLE_EQ(assess_report(report("c", kT0Ms, "ok", true), kHeadV1, s).reports, 1.0);
+  const auto alone = fuse({report("d", kT0Ms, "suspect", true)});
+  EXPECT_TRUE(alone.flagged) << alone.score;
+  EXPECT_LT(alone.score, s.flag_below);
+  EXPECT_FALSE(fuse({report("e", kT0Ms, "suspect", false)}).flagged);
+  // With the weight at 1 (the v4 rule) it needs the next window.
+  ValidityFusionSettings v4 = s;
+  v4.condemning_report_weight = 1.0;
+  EXPECT_FALSE(fuse({report("f", kT0Ms, "suspect", true)}, kHeadV1, v4).flagged);
+  // A lost robot's verdict still weighs little: it does not flag alone.
+  MismatchReport lost = report("g", kT0Ms, "broken", true);
+  lost.pose_std_m = 0.5;
+  EXPECT_FALSE(fuse({lost}).flagged);
+  // Ok windows after it clear the tile as they clear any flag, a few more of them.
+  std::vector<MismatchReport> then_ok = {report("h", kT0Ms, "broken", true)};
+  for (int i = 0; i < 12; ++i) {
+    MismatchReport ok = testing::scripted_report("ok" + std::to_string(i), "r", kT0Ms + 5000 * (i + 1), false);
+    ok.detail_json = R"({"stamp_s": 1.0, "evidence": "ok", "judgement": "ok"})";
+    then_ok.push_back(ok);
+  }
+  EXPECT_FALSE(fuse(then_ok).flagged) << fuse(then_ok).score;
+  ValidityFusionSettings bad = s;
+  bad.condemning_report_weight = 0.5;
+  EXPECT_EQ(bad.validate().code(), StatusCode::kInvalidArgument);
+}
+
 TEST(ValidityFusion, ARobotsVerdictSupersedesItsOwnWindowsOfThePass) {
   // Four ok windows of the approach, then two broken ones: the robot's own
   // detector has weighed the approach, so the two flag as they would alone.
