@@ -304,7 +304,15 @@ if d:
     key = lambda t: t["key"] if isinstance(t, dict) else t
     keys = lambda ts: " ".join(f"{key(t)[0]},{key(t)[1]}" for t in ts) or "-"
     print(f"detection  {d['detected']} of {d['true_tiles']} truly broken tiles flagged (recall {fmt(d['recall'])}), "
-          f"{d['false_flags']} false flags (precision {fmt(d['precision'])}), latency median {fmt(d['latency_median_s'])} s")
+          f"{d['false_flags']} false flags (precision {fmt(d['precision'])}), latency median {fmt(d['latency_median_s'])} s "
+          f"from the detector's first sight of the tile")
+    # The flag's latency from each of eval-detection's starting points (docs/validity.md).
+    lat = d.get("latency", {})
+    since = [("tile_seen", "the tile's first scan"), ("damage_seen", "the first return on the damage"),
+             ("change_seen", "20 returns on the change")]
+    parts = [f"{fmt(lat[k]['median_s'])} / {fmt(lat[k]['p90_s'])} s from {what}" for k, what in since if k in lat]
+    if parts:
+        print("           latency median / p90: " + ", ".join(parts))
     print(f"           broken: {keys(d['true'])}; missed: {keys(d['missed'])}; false: {keys(d['false'])}")
 r = load("repair.json")
 tiles = [t for s in r["stretches"] for t in s.get("tiles", [])]
