@@ -25,10 +25,17 @@ constexpr std::uint32_t kScanMask = 0x7fffffffu;
 // in one or two windows (it did as a ratio before the count was required).
 constexpr double kFewRaysStrength = 0.99;
 
-// How many different values (sorts them in place).
-std::uint32_t count_distinct(std::vector<std::uint64_t>& values) {
-  std::sort(values.begin(), values.end());
-  return static_cast<std::uint32_t>(std::unique(values.begin(), values.end()) - values.begin());
+// How many different cells `key` has in `hits` (sorted), from `next` on;
+// moves `next` past the tile's entries. Tiles are visited in TileKey order,
+// so entries of tiles not asked for are skipped on the way.
+std::uint32_t distinct_cells_of(TileKey key, const std::vector<std::pair<TileKey, std::uint64_t>>& hits,
+                                std::size_t& next) {
+  while (next < hits.size() && hits[next].first < key) ++next;
+  std::uint32_t distinct = 0;
+  for (const std::size_t begin = next; next < hits.size() && hits[next].first == key; ++next) {
+    if (next == begin || hits[next].second != hits[next - 1].second) ++distinct;
+  }
+  return distinct;
 }
 
 // 0 at the suspect threshold, 1 at the broken one.
@@ -87,22 +94,21 @@ Eigen::Vector3f cell_normal(const NdtTarget::Cell& cell) {
   return Eigen::Vector3f::Zero();
 }
 
-// The blurred-map test (TileMismatchSettings::blob_*): is the cell an
-// isotropic blob? Displaced map points fill a cell evenly (on sim800c's
-// noise tiles, 0.6 m of displacement gives every 1 m cell 0.23-0.29 m of
-// spread each way) where a survey's surfaces are planes (thin in one
-// direction), edges and corners (an L of two faces: thinnest / widest
-// variance ~0.25).
-bool is_blob(const NdtTarget::Cell& cell, double min_variance_m2, double isotropy) {
+}  // namespace
+
+// Displaced map points fill a cell evenly (on sim800c's noise tiles, 0.6 m
+// of displacement gives every 1 m cell 0.23-0.29 m of spread each way)
+// where a survey's surfaces are planes (thin in one direction), edges and
+// corners (an L of two faces: thinnest / widest variance ~0.25).
+bool is_blob_cell(const NdtTarget::Cell& cell, const TileMismatchSettings& settings) {
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
   eig.computeDirect(cell.inverse_covariance, Eigen::EigenvaluesOnly);
   const Eigen::Vector3d precisions = eig.eigenvalues();  // ascending: the widest variance first
   if (!(precisions(0) > 0.0) || !std::isfinite(precisions(2))) return false;
   const double thinnest = 1.0 / precisions(2), widest = 1.0 / precisions(0);
-  return thinnest >= min_variance_m2 && thinnest >= isotropy * widest;
+  return thinnest >= settings.blob_min_sigma_m * settings.blob_min_sigma_m &&
+         thinnest >= settings.blob_isotropy * widest;
 }
-
-}  // namespace
 
 const char* judgement_name(TileJudgement judgement) {
   switch (judgement) {
@@ -257,17 +263,19 @@ double TileMismatchMonitor::strength_of(const WindowCounts& w, std::uint64_t sta
   const double structure = excess(static_cast<double>(static_unsupported),
                                   static_cast<double>(s.suspect_new_structure_points),
                                   static_cast<double>(s.broken_new_structure_points));
-  // Scattered structure speaks only when suspect or worse: a few clusters
-  // are what intact tiles show, no sign that a tile is intact (as a
-  // negative strength it took the ok windows' credit away).
-  const double scattered = excess(static_cast<double>(static_clusters),
-                                  static_cast<double>(s.suspect_new_structure_clusters),
-                                  static_cast<double>(s.broken_new_structure_clusters));
-  // So do blurred cells counted: a small box that fits in one cell is one
-  // blob however close, a blurred stretch of map is many.
-  const double blurred = excess(static_cast<double>(blob_cells), static_cast<double>(s.suspect_blob_cells),
-                                static_cast<double>(s.broken_blob_cells));
-  return std::max({strength, structure, scattered >= 0.0 ? scattered : -1.0, blurred >= 0.0 ? blurred : -1.0});
+  // The two place counts speak only when suspect or worse: a few clusters
+  // of new static voxels, or a blob cell or two (a small box that fits in
+  // one cell is one blob however close), are what intact tiles show, no
+  // sign that a tile is intact (as a negative strength the clusters took
+  // the ok windows' credit away).
+  const auto when_suspect = [](std::uint32_t count, std::uint32_t suspect, std::uint32_t broken) {
+    const double e = excess(static_cast<double>(count), static_cast<double>(suspect), static_cast<double>(broken));
+    return e >= 0.0 ? e : -1.0;
+  };
+  const double scattered =
+      when_suspect(static_clusters, s.suspect_new_structure_clusters, s.broken_new_structure_clusters);
+  const double blurred = when_suspect(blob_cells, s.suspect_blob_cells, s.broken_blob_cells);
+  return std::max({strength, structure, scattered, blurred});
 }
 
 std::vector<TileKey> TileMismatchMonitor::broken_tiles() const {
@@ -295,7 +303,6 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
   const Eigen::Vector3d sensor_m = scan.T_map_sensor.translation();
   const double max_range2 = settings_.max_range_m * settings_.max_range_m;
   const double gate = settings_.inlier_gate_mahalanobis2;
-  const double blob_variance = settings_.blob_min_sigma_m * settings_.blob_min_sigma_m;
   verdicts_.resize(points.size());
   hits_m_.clear();
   hits_m_.reserve(points.size());
@@ -323,7 +330,7 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
                         // The blurred-map test judges the cell of the voxel the point
                         // falls in (the best-fitting of 27 blurred cells is a lottery).
                         const NdtTarget::Cell* own = target.find(*key);
-                        v.in_blob = own && is_blob(*own, blob_variance, settings_.blob_isotropy);
+                        v.in_blob = own && is_blob_cell(*own, settings_);
                         v.cell = key->packed();
                       }
                     });
@@ -371,7 +378,7 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
       if (v.kind == 1) ++w.inliers;
       if (v.in_blob) {
         ++w.blob_points;
-        w.blob_cells.push_back(v.cell);
+        blob_hits_.emplace_back(v.tile, v.cell);
       }
       const FreeSpaceChecker::PointSupport support = support_[hit];
       const bool no_octree = support == FreeSpaceChecker::PointSupport::kNoTile;
@@ -390,15 +397,14 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
       } else {
         ++w.unsupported;
       }
-      // Fine voxel key (21 bits per axis: +-4e5 voxels, far beyond a map frame).
+      // Fine voxel key, packed as VoxelKey packs (count_static_clusters
+      // unpacks it; 21 bits per axis: +-4e5 voxels, far beyond a map frame).
       const Eigen::Vector3d& p = hits_m_[hit];
-      const auto q = [&](double c) {
-        return static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(c / res)) + (1 << 20)) & 0x1fffff;
-      };
+      const auto index = [&](double c) { return static_cast<std::int32_t>(std::floor(c / res)); };
       const bool unexplained = v.kind == 3 && (support == FreeSpaceChecker::PointSupport::kUnsupported ||
                                                w.map.presence == TileMapState::Presence::kAbsent);
       (no_octree ? w.no_octree_voxels : w.unsupported_voxels)
-          .emplace_back((q(p.x()) << 42) | (q(p.y()) << 21) | q(p.z()),
+          .emplace_back(VoxelKey{index(p.x()), index(p.y()), index(p.z())}.packed(),
                         (scan_number & kScanMask) | (unexplained ? kUnexplainedBit : 0u));
     }
   }
@@ -476,6 +482,9 @@ MismatchUpdate TileMismatchMonitor::finish() {
 
 void TileMismatchMonitor::close_window(MismatchUpdate& update) {
   const std::int64_t index = *window_index_;
+  // Sorted by tile in window_'s order, then cell: walked along with window_.
+  std::sort(blob_hits_.begin(), blob_hits_.end());
+  std::size_t next_blob_hit = 0;
   for (auto& [key, w] : window_) {
     // Tiles the map window knows nothing about (beyond it, or still loading)
     // are not judged: no evidence either way.
@@ -557,7 +566,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     // parked container is a change whatever else the tile holds, while a
     // ratio would dilute it in a busy tile).
     const std::uint32_t static_clusters = count_static_clusters();
-    const std::uint32_t blob_cells = count_distinct(w.blob_cells);
+    const std::uint32_t blob_cells = distinct_cells_of(key, blob_hits_, next_blob_hit);
     const double strength = strength_of(w, static_unexplained, static_unsupported, static_clusters, blob_cells);
     const TileJudgement evidence = strength >= 1.0   ? TileJudgement::kBroken
                                    : strength >= 0.0 ? TileJudgement::kSuspect
@@ -646,6 +655,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     update.reports.push_back(std::move(r));
   }
   window_.clear();
+  blob_hits_.clear();
 }
 
 }  // namespace fleetmap

@@ -161,8 +161,9 @@ struct TileMismatchSettings {
   // in: a blurred stretch seen across a busy tile is a small share of its
   // points but many cells (sim800c2's noise tiles: 11-18 cells a window
   // 1-2 s after the damage came into view, at a 6-10 % share), where intact
-  // tiles show at most 3 (117,000 windows of six 800 s runs: two worlds,
-  // three noise seeds) and a box in one cell is one however close.
+  // tiles show at most 3 (119,678 windows of six 800 s runs: two worlds,
+  // three noise seeds; tools/mismatch_windows.py) and a box in one cell is
+  // one however close.
   std::uint32_t suspect_blob_cells = 8;
   std::uint32_t broken_blob_cells = 16;
   // Pose, not map (explained_by_a_shift): a scan of a tile with >=
@@ -197,6 +198,11 @@ struct TileMismatchSettings {
 
   Status validate() const;
 };
+
+// The blurred-map test (TileMismatchSettings::blob_*): is the NDT cell an
+// isotropic blob, its thinnest spread >= blob_min_sigma_m and >=
+// blob_isotropy times its widest (variances)?
+bool is_blob_cell(const NdtTarget::Cell& cell, const TileMismatchSettings& settings);
 
 enum class TileJudgement { kOk = 0, kSuspect, kBroken };
 const char* judgement_name(TileJudgement judgement);
@@ -278,7 +284,6 @@ class TileMismatchMonitor {
     std::vector<std::pair<std::uint64_t, std::uint32_t>> no_octree_voxels;
     std::uint32_t scans = 0;
     std::uint64_t blob_points = 0;     // points in blob cells (blurred-map test)
-    std::vector<std::uint64_t> blob_cells;  // their cells (packed NDT voxel keys, repeated)
     std::uint32_t shift_explained_scans = 0;  // scans of the tile a shift along the heading fits
     double disagreement_sum_m = 0.0;
     double pose_std_m = 0.0;
@@ -329,6 +334,9 @@ class TileMismatchMonitor {
   std::vector<Eigen::Vector3d> hits_m_;
   std::vector<Eigen::Vector3f> normals_;
   std::vector<FreeSpaceChecker::PointSupport> support_;
+  // (tile, packed NDT voxel key) of the window's points in blob cells,
+  // sorted when the window closes to count each tile's different cells.
+  std::vector<std::pair<TileKey, std::uint64_t>> blob_hits_;
   std::vector<std::uint64_t> static_voxels_;  // per tile-window, reused
   std::vector<std::uint8_t> static_visited_;
   std::vector<std::size_t> cluster_stack_;

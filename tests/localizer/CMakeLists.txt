@@ -11,4 +11,4 @@ fleetmap_add_test(localizer_drift_tests SOURCES trajectory_drift_test.cpp LIBS f
 
 fleetmap_add_test(localizer_mismatch_tests
   SOURCES free_space_checker_test.cpp tile_mismatch_monitor_test.cpp
-  LIBS fleetmap::localizer nlohmann_json::nlohmann_json)
+  LIBS fleetmap::localizer fleetmap::mapserver nlohmann_json::nlohmann_json)

@@ -1,5 +1,7 @@
 #include "localizer/tile_mismatch_monitor.hpp"
 
+#include <algorithm>
+#include <cstdio>
 #include <map>
 #include <random>
 #include <set>
@@ -8,9 +10,11 @@
 #include <nlohmann/json.hpp>
 
 #include "localizer/map_target_manager.hpp"
+#include "mapserver/pcd_stream_reader.hpp"
 #include "tests/localizer/memory_tile_source.hpp"
 #include "tests/localizer/mismatch_test_scenes.hpp"
 #include "tests/localizer/ndt_test_scenes.hpp"
+#include "tests/mapserver/io_test_util.hpp"
 
 namespace fleetmap {
 namespace {
@@ -487,6 +491,29 @@ TEST(TileMismatchMonitor, MapNoiseWithinTheSurveyLidarsIsNotBlurred) {
               scene.monitor->settings().suspect_blob_cells);
   }
   EXPECT_TRUE(scene.monitor->broken_tiles().empty());
+}
+
+TEST(TileMismatchMonitor, ARealSurveyMapHasAlmostNoBlobCells) {
+  // The blurred-map cues assume a survey's surfaces are planes, edges and
+  // corners, never round blobs. The one real prebuilt map we have
+  // (hdl_localization's map2.pcd, 30 x 29 m of buildings, ground and
+  // vegetation): fewer than 1 % of its NDT cells are blobs.
+  const std::string path = testing::shared_data("hdl_map/map2.pcd");
+  FLEETMAP_REQUIRE_FILE(path);
+  auto reader = PcdStreamReader::open(path);
+  ASSERT_TRUE(reader.ok()) << reader.status();
+  auto points = testing::read_all(**reader);
+  ASSERT_TRUE(points.ok()) << points.status();
+  std::vector<Eigen::Vector3d> map;
+  for (const SourcePoint& p : *points) map.emplace_back(p.x, p.y, p.z);
+  auto target = NdtTarget::from_points(map, NdtVoxelSettings{}, Eigen::Vector3d::Zero());
+  ASSERT_TRUE(target.ok()) << target.status();
+  const auto& cells = (*target)->cells();
+  ASSERT_GT(cells.size(), 1000u);
+  const auto blobs = std::count_if(cells.begin(), cells.end(),
+                                   [](const NdtTarget::Cell& c) { return is_blob_cell(c, TileMismatchSettings{}); });
+  std::printf("%td of %zu cells are blobs\n", blobs, cells.size());
+  EXPECT_LT(static_cast<double>(blobs), 0.01 * static_cast<double>(cells.size()));
 }
 
 TEST(TileMismatchMonitor, ABlurredStretchOfABusyTileIsCountedInCells) {
