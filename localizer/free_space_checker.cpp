@@ -1,16 +1,18 @@
 #include "localizer/free_space_checker.hpp"
 
-#include <algorithm>
-#include <cmath>
-#include <sstream>
-#include <utility>
-
-#include <Eigen/Eigenvalues>
 #include <octomap/OcTree.h>
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <sstream>
+#include <utility>
 
 namespace fleetmap {
 namespace {
@@ -41,7 +43,7 @@ TileRayCounts& counts_of(std::vector<TileRayCounts>& counts, TileKey key) {
   for (TileRayCounts& c : counts) {
     if (c.key == key) return c;
   }
-  counts.push_back(TileRayCounts{key, 0, 0, 0, 0});
+  counts.push_back(TileRayCounts{key});
   return counts.back();
 }
 
@@ -73,13 +75,14 @@ struct FreeSpaceChecker::Scratch {
   tbb::task_arena arena;
   tbb::enumerable_thread_specific<RayScratch> per_thread;
   std::vector<std::uint64_t> hit_keys;  // packed voxel keys of the scan's hits, sorted (support test)
-  std::mutex busy;  // check() is not reentrant: the scratch is shared
+  std::mutex busy;                      // check() is not reentrant: the scratch is shared
 };
 
 // The map surface inside one occupied voxel: the mean of its points and,
 // when they are planar, the plane's normal (zero otherwise).
 struct VoxelSurface {
   Eigen::Vector3f normal = Eigen::Vector3f::Zero();
+  bool permeable = false;         // a volume of scatterers (FreeSpaceSettings::volume_*)
   std::uint32_t first_point = 0;  // the voxel's points: TileTree::points_m[first_point, first_point + point_count)
   std::uint32_t point_count = 0;
 };
@@ -88,9 +91,11 @@ struct FreeSpaceChecker::TileTree {
   explicit TileTree(double resolution_m) : tree(resolution_m) {}
   octomap::OcTree tree;
   std::size_t occupied = 0;
-  std::vector<std::uint64_t> keys;      // packed keys of the occupied voxels, sorted
-  std::vector<VoxelSurface> surfaces;   // parallel to keys
-  std::vector<Eigen::Vector3f> points_m;  // map frame, grouped by voxel
+  std::size_t permeable = 0;
+  std::vector<std::uint64_t> keys;         // packed keys of the occupied voxels, sorted
+  std::vector<VoxelSurface> surfaces;      // parallel to keys
+  std::vector<Eigen::Vector3f> points_m;   // map frame, grouped by voxel
+  std::vector<Eigen::Vector2f> columns_m;  // centres of the occupied coverage columns, map frame
   const VoxelSurface* surface(const octomap::OcTreeKey& key) const {
     const std::uint64_t packed = pack(key);
     const auto it = std::lower_bound(keys.begin(), keys.end(), packed);
@@ -99,7 +104,8 @@ struct FreeSpaceChecker::TileTree {
 };
 
 Status FreeSpaceSettings::validate() const {
-  if (!(resolution_m > 0.0) || !std::isfinite(resolution_m)) return InvalidArgument("free space: resolution must be > 0");
+  if (!(resolution_m > 0.0) || !std::isfinite(resolution_m))
+    return InvalidArgument("free space: resolution must be > 0");
   if (min_points_per_voxel == 0) return InvalidArgument("free space: min_points_per_voxel must be >= 1");
   if (!(stop_margin_m >= 0.0) || !(surface_clearance_m >= 0.0) || !(max_ray_length_m > stop_margin_m) ||
       !std::isfinite(max_ray_length_m) || !(max_stop_margin_m >= stop_margin_m)) {
@@ -115,9 +121,18 @@ Status FreeSpaceSettings::validate() const {
   if (!(min_incidence_cos >= 0.0 && min_incidence_cos < 1.0) || !(planarity_ratio > 0.0 && planarity_ratio < 1.0)) {
     return InvalidArgument("free space: min_incidence_cos in [0, 1), planarity_ratio in (0, 1)");
   }
-  if (!(edge_radius_m >= 0.0 && edge_radius_m <= resolution_m) || !(edge_centroid_ratio > 0.0 && edge_centroid_ratio < 1.0) ||
-      edge_min_points == 0) {
-    return InvalidArgument("free space: edge_radius_m in [0, resolution_m], edge_centroid_ratio in (0, 1), edge_min_points >= 1");
+  if (!(coverage_column_m > 0.0) || !std::isfinite(coverage_column_m)) {
+    return InvalidArgument("free space: coverage_column_m must be > 0");
+  }
+  if (volume_min_points < 5 || !(volume_isotropy > 0.0) || !(volume_min_central_share >= 0.0)) {
+    return InvalidArgument(
+        "free space: volume_min_points >= 5 (a covariance), volume_isotropy > 0, "
+        "volume_min_central_share >= 0");
+  }
+  if (!(edge_radius_m >= 0.0 && edge_radius_m <= resolution_m) ||
+      !(edge_centroid_ratio > 0.0 && edge_centroid_ratio < 1.0) || edge_min_points == 0) {
+    return InvalidArgument(
+        "free space: edge_radius_m in [0, resolution_m], edge_centroid_ratio in (0, 1), edge_min_points >= 1");
   }
   return Status::Ok();
 }
@@ -130,16 +145,15 @@ Result<std::unique_ptr<FreeSpaceChecker>> FreeSpaceChecker::create(const FreeSpa
   const double rounded = std::round(ratio);
   if (rounded < 1.0 || std::abs(ratio - rounded) > 1e-9 * ratio) {
     std::ostringstream message;
-    message << "free space: resolution " << settings.resolution_m << " m does not divide the tile size "
-            << tile_size_m << " m";
+    message << "free space: resolution " << settings.resolution_m << " m does not divide the tile size " << tile_size_m
+            << " m";
     return InvalidArgument(message.str());
   }
   return std::unique_ptr<FreeSpaceChecker>(
       new FreeSpaceChecker(settings, tile_size_m, static_cast<std::int32_t>(rounded)));
 }
 
-FreeSpaceChecker::FreeSpaceChecker(const FreeSpaceSettings& settings, double tile_size_m,
-                                   std::int32_t voxels_per_tile)
+FreeSpaceChecker::FreeSpaceChecker(const FreeSpaceSettings& settings, double tile_size_m, std::int32_t voxels_per_tile)
     : settings_(settings),
       tile_size_m_(tile_size_m),
       voxels_per_tile_(voxels_per_tile),
@@ -159,7 +173,9 @@ Status FreeSpaceChecker::add_tile(const TileCloud& cloud) {
   for (std::uint32_t i = 0; i < cloud.points.size(); ++i) {
     const TilePoint& p = cloud.points[i];
     octomap::OcTreeKey key;
-    if (!key_space_->coordToKeyChecked(ox + static_cast<double>(p.x_m), oy + static_cast<double>(p.y_m), static_cast<double>(p.z_m), key)) continue;
+    if (!key_space_->coordToKeyChecked(ox + static_cast<double>(p.x_m), oy + static_cast<double>(p.y_m),
+                                       static_cast<double>(p.z_m), key))
+      continue;
     // A point on the far tile border (float rounding) stays in this tile.
     const std::int32_t kx = std::clamp<std::int32_t>(key[0] - kKeyCenter, first_x, first_x + voxels_per_tile_ - 1);
     const std::int32_t ky = std::clamp<std::int32_t>(key[1] - kKeyCenter, first_y, first_y + voxels_per_tile_ - 1);
@@ -194,8 +210,8 @@ Status FreeSpaceChecker::add_tile(const TileCloud& cloud) {
         tile->points_m.emplace_back(static_cast<float>(ox + static_cast<double>(p.x_m)),
                                     static_cast<float>(oy + static_cast<double>(p.y_m)), p.z_m);
       }
+      const Eigen::Matrix3d cov = sum2 / n - mean * mean.transpose();
       if (end - begin >= 5) {
-        const Eigen::Matrix3d cov = sum2 / n - mean * mean.transpose();
         Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
         eig.computeDirect(cov);
         const Eigen::Vector3d& ev = eig.eigenvalues();  // ascending
@@ -203,15 +219,77 @@ Status FreeSpaceChecker::add_tile(const TileCloud& cloud) {
           surface.normal = eig.eigenvectors().col(0).normalized().cast<float>();
         }
       }
+      if (is_scattered_volume(cloud, keys, begin, end, mean, cov)) {
+        surface.permeable = true;
+        ++tile->permeable;
+      }
       tile->keys.push_back(keys[begin].first);
       tile->surfaces.push_back(surface);
     }
     begin = end;
   }
   tile->tree.updateInnerOccupancy();
+  {
+    // Coverage columns: the occupied voxels' xy cells of coverage_column_m, each once.
+    const double column = settings_.coverage_column_m;
+    std::vector<std::pair<std::int32_t, std::int32_t>> cells;
+    cells.reserve(tile->points_m.size());
+    for (const Eigen::Vector3f& p : tile->points_m) {
+      cells.emplace_back(static_cast<std::int32_t>(std::floor(static_cast<double>(p.x()) / column)),
+                         static_cast<std::int32_t>(std::floor(static_cast<double>(p.y()) / column)));
+    }
+    std::sort(cells.begin(), cells.end());
+    cells.erase(std::unique(cells.begin(), cells.end()), cells.end());
+    tile->columns_m.reserve(cells.size());
+    for (const auto& [cx, cy] : cells) {
+      tile->columns_m.emplace_back(static_cast<float>((cx + 0.5) * column), static_cast<float>((cy + 0.5) * column));
+    }
+  }
   std::lock_guard<std::mutex> lock(mutex_);
   tiles_[cloud.key] = std::move(tile);
   return Status::Ok();
+}
+
+bool FreeSpaceChecker::is_scattered_volume(const TileCloud& cloud,
+                                           const std::vector<std::pair<std::uint64_t, std::uint32_t>>& keys,
+                                           std::size_t begin, std::size_t end, const Eigen::Vector3d& mean,
+                                           const Eigen::Matrix3d& covariance) const {
+  if (end - begin < settings_.volume_min_points) return false;
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
+  eig.computeDirect(covariance);
+  const Eigen::Vector3d& ev = eig.eigenvalues();  // ascending
+  if (!(ev(2) > 0.0) || ev(0) < settings_.volume_isotropy * ev(2)) return false;
+  // Filled along every axis: the middle half of the points' range along
+  // it holds half of a uniform fill's points, and almost none of two faces
+  // of a wall (bimodal across it). The range, not the mean: the mean of
+  // unevenly sampled faces sits nearer the denser one.
+  std::array<double, 3> lo, hi;
+  lo.fill(std::numeric_limits<double>::infinity());
+  hi.fill(-std::numeric_limits<double>::infinity());
+  for (std::size_t i = begin; i < end; ++i) {
+    const TilePoint& p = cloud.points[keys[i].second];
+    const Eigen::Vector3d d = Eigen::Vector3d(p.x_m, p.y_m, p.z_m) - mean;
+    for (int k = 0; k < 3; ++k) {
+      const double along = d.dot(eig.eigenvectors().col(k));
+      lo[k] = std::min(lo[k], along);
+      hi[k] = std::max(hi[k], along);
+    }
+  }
+  std::array<std::uint32_t, 3> central{};
+  for (std::size_t i = begin; i < end; ++i) {
+    const TilePoint& p = cloud.points[keys[i].second];
+    const Eigen::Vector3d d = Eigen::Vector3d(p.x_m, p.y_m, p.z_m) - mean;
+    for (int k = 0; k < 3; ++k) {
+      const double along = d.dot(eig.eigenvectors().col(k));
+      const double quarter = 0.25 * (hi[k] - lo[k]);
+      if (along > lo[k] + quarter && along < hi[k] - quarter) ++central[k];
+    }
+  }
+  const double n = static_cast<double>(end - begin);
+  for (int k = 0; k < 3; ++k) {
+    if (static_cast<double>(central[k]) < settings_.volume_min_central_share * n) return false;
+  }
+  return true;
 }
 
 void FreeSpaceChecker::remove_tile(TileKey key) {
@@ -235,6 +313,12 @@ std::size_t FreeSpaceChecker::occupied_voxels(TileKey key) const {
   return it == tiles_.end() ? 0 : it->second->occupied;
 }
 
+std::size_t FreeSpaceChecker::permeable_voxels(TileKey key) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto it = tiles_.find(key);
+  return it == tiles_.end() ? 0 : it->second->permeable;
+}
+
 Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d& origin_m,
                                                            const std::vector<Eigen::Vector3d>& hits_m,
                                                            const std::vector<Eigen::Vector3f>* surface_normals) const {
@@ -252,8 +336,8 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
   }
   if (trees.empty()) return result;
   auto find_tree = [&](TileKey key) -> const TileTree* {
-    auto it = std::lower_bound(trees.begin(), trees.end(), key,
-                               [](const auto& entry, TileKey k) { return entry.first < k; });
+    auto it =
+        std::lower_bound(trees.begin(), trees.end(), key, [](const auto& entry, TileKey k) { return entry.first < k; });
     return it != trees.end() && it->first == key ? it->second.get() : nullptr;
   };
 
@@ -283,137 +367,143 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
     return support_radius > 0 && has_key_near(hit_keys, key, support_radius);
   };
   scratch_->arena.execute([&] {
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, rays, 32), [&](const tbb::blocked_range<std::size_t>& range) {
-    RayScratch& local = scratch.local();
-    for (std::size_t r = range.begin(); r != range.end(); ++r) {
-      const std::size_t index = r * stride;
-      const Eigen::Vector3d d = hits_m[index] - origin_m;
-      const double length = d.norm();
-      if (!std::isfinite(length) || length > settings_.max_ray_length_m) continue;
-      // |cos| of the ray against the surface normal: the surface's own when
-      // known, and for a beam pointing down the ground's too (a beam that
-      // ends on the foot of a wall also runs just above the ground): the
-      // more grazing of the two.
-      double incidence = 1.0;
-      const Eigen::Vector3f* normal = surface_normals ? &(*surface_normals)[index] : nullptr;
-      if (normal && normal->squaredNorm() > 0.5f) incidence = std::abs(d.dot(normal->cast<double>())) / length;
-      if (d.z() < 0.0) incidence = std::min(incidence, -d.z() / length);
-      const double margin =
-          std::clamp(settings_.surface_clearance_m / std::max(incidence, 1e-6), settings_.stop_margin_m,
-                     settings_.max_stop_margin_m);
-      if (length - margin <= settings_.resolution_m) continue;
-      const Eigen::Vector3d end_m = origin_m + d * ((length - margin) / length);
-      const octomap::point3d end(static_cast<float>(end_m.x()), static_cast<float>(end_m.y()),
-                                 static_cast<float>(end_m.z()));
-      if (!key_space_->computeRayKeys(origin, end, local.ray)) continue;
-      // Whether the ray really goes through the map's surface in this voxel,
-      // short of its stop point, rather than beside it: it passes within
-      // point_clearance_m of one of the voxel's map points before the stop
-      // point and, where those points are planar, at a clear angle to their
-      // plane (|n.u| >= min_incidence_cos: a grazing ray runs along a facade
-      // or the ground for metres while proving nothing). A ray that clips a
-      // voxel's corner, an edge or the side of a pole misses its points.
-      const Eigen::Vector3d u = d / length;
-      const double stop_t = length - margin;
-      // The rim test (see FreeSpaceSettings::edge_radius_m): the map
-      // points within edge_radius_m of `closest` (the ray's point nearest
-      // the map), over the voxel block around it, and whether their offsets
-      // perpendicular to the ray lean to one side.
-      auto passes_a_rim = [&](const octomap::OcTreeKey& key, const Eigen::Vector3d& closest) {
-        Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-        std::uint32_t n = 0;
-        for (int dz = -1; dz <= 1; ++dz) {
-          for (int dy = -1; dy <= 1; ++dy) {
-            for (int dx = -1; dx <= 1; ++dx) {
-              const int x = key[0] + dx, y = key[1] + dy, z = key[2] + dz;
-              if (x < 0 || y < 0 || z < 0 || x > 65535 || y > 65535 || z > 65535) continue;
-              const octomap::OcTreeKey k(static_cast<octomap::key_type>(x), static_cast<octomap::key_type>(y),
-                                         static_cast<octomap::key_type>(z));
-              const TileTree* t = find_tree(TileKey{floor_div(x - kKeyCenter, voxels_per_tile_),
-                                                    floor_div(y - kKeyCenter, voxels_per_tile_)});
-              const VoxelSurface* s = t ? t->surface(k) : nullptr;
-              if (!s) continue;
-              for (std::uint32_t i = 0; i < s->point_count; ++i) {
-                const Eigen::Vector3d q = t->points_m[s->first_point + i].cast<double>() - closest;
-                if (q.squaredNorm() > edge_radius2) continue;
-                sum += q - u * q.dot(u);
-                ++n;
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, rays, 32), [&](const tbb::blocked_range<std::size_t>& range) {
+      RayScratch& local = scratch.local();
+      for (std::size_t r = range.begin(); r != range.end(); ++r) {
+        const std::size_t index = r * stride;
+        const Eigen::Vector3d d = hits_m[index] - origin_m;
+        const double length = d.norm();
+        if (!std::isfinite(length) || length > settings_.max_ray_length_m) continue;
+        // |cos| of the ray against the surface normal: the surface's own when
+        // known, and for a beam pointing down the ground's too (a beam that
+        // ends on the foot of a wall also runs just above the ground): the
+        // more grazing of the two.
+        double incidence = 1.0;
+        const Eigen::Vector3f* normal = surface_normals ? &(*surface_normals)[index] : nullptr;
+        if (normal && normal->squaredNorm() > 0.5f) incidence = std::abs(d.dot(normal->cast<double>())) / length;
+        if (d.z() < 0.0) incidence = std::min(incidence, -d.z() / length);
+        const double margin = std::clamp(settings_.surface_clearance_m / std::max(incidence, 1e-6),
+                                         settings_.stop_margin_m, settings_.max_stop_margin_m);
+        if (length - margin <= settings_.resolution_m) continue;
+        const Eigen::Vector3d end_m = origin_m + d * ((length - margin) / length);
+        const octomap::point3d end(static_cast<float>(end_m.x()), static_cast<float>(end_m.y()),
+                                   static_cast<float>(end_m.z()));
+        if (!key_space_->computeRayKeys(origin, end, local.ray)) continue;
+        // Whether the ray really goes through the map's surface in this voxel,
+        // short of its stop point, rather than beside it: it passes within
+        // point_clearance_m of one of the voxel's map points before the stop
+        // point and, where those points are planar, at a clear angle to their
+        // plane (|n.u| >= min_incidence_cos: a grazing ray runs along a facade
+        // or the ground for metres while proving nothing). A ray that clips a
+        // voxel's corner, an edge or the side of a pole misses its points.
+        const Eigen::Vector3d u = d / length;
+        const double stop_t = length - margin;
+        // The rim test (see FreeSpaceSettings::edge_radius_m): the map
+        // points within edge_radius_m of `closest` (the ray's point nearest
+        // the map), over the voxel block around it, and whether their offsets
+        // perpendicular to the ray lean to one side.
+        auto passes_a_rim = [&](const octomap::OcTreeKey& key, const Eigen::Vector3d& closest) {
+          Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+          std::uint32_t n = 0;
+          for (int dz = -1; dz <= 1; ++dz) {
+            for (int dy = -1; dy <= 1; ++dy) {
+              for (int dx = -1; dx <= 1; ++dx) {
+                const int x = key[0] + dx, y = key[1] + dy, z = key[2] + dz;
+                if (x < 0 || y < 0 || z < 0 || x > 65535 || y > 65535 || z > 65535) continue;
+                const octomap::OcTreeKey k(static_cast<octomap::key_type>(x), static_cast<octomap::key_type>(y),
+                                           static_cast<octomap::key_type>(z));
+                const TileTree* t = find_tree(
+                    TileKey{floor_div(x - kKeyCenter, voxels_per_tile_), floor_div(y - kKeyCenter, voxels_per_tile_)});
+                const VoxelSurface* s = t ? t->surface(k) : nullptr;
+                if (!s) continue;
+                for (std::uint32_t i = 0; i < s->point_count; ++i) {
+                  const Eigen::Vector3d q = t->points_m[s->first_point + i].cast<double>() - closest;
+                  if (q.squaredNorm() > edge_radius2) continue;
+                  sum += q - u * q.dot(u);
+                  ++n;
+                }
               }
             }
           }
-        }
-        return n >= settings_.edge_min_points &&
-               (sum / static_cast<double>(n)).norm() >= settings_.edge_centroid_ratio * settings_.edge_radius_m;
-      };
-      double closest_along = 0.0;  // of the last crossing found
-      auto crosses_surface = [&](const TileTree& t, const VoxelSurface& surface) {
-        if (surface.normal.squaredNorm() > 0.5f &&
-            std::abs(surface.normal.cast<double>().dot(u)) < settings_.min_incidence_cos) {
-          return false;
-        }
-        double best = clearance2;
-        double best_along = 0.0;
-        bool near = false;
-        for (std::uint32_t k = 0; k < surface.point_count; ++k) {
-          const Eigen::Vector3d w = t.points_m[surface.first_point + k].cast<double>() - origin_m;
-          const double along = w.dot(u);
-          const double off2 = (w - u * along).squaredNorm();
-          if (along > 0.0 && along <= stop_t && off2 <= best) {
-            best = off2;
-            best_along = along;
-            near = true;
+          return n >= settings_.edge_min_points &&
+                 (sum / static_cast<double>(n)).norm() >= settings_.edge_centroid_ratio * settings_.edge_radius_m;
+        };
+        double closest_along = 0.0;  // of the last crossing found
+        auto crosses_surface = [&](const TileTree& t, const VoxelSurface& surface) {
+          if (surface.normal.squaredNorm() > 0.5f &&
+              std::abs(surface.normal.cast<double>().dot(u)) < settings_.min_incidence_cos) {
+            return false;
           }
-        }
-        if (near) closest_along = best_along;
-        return near;
-      };
-      // Walk the keys; tiles change rarely along a ray, so the last tree is cached.
-      TileKey current{0, 0};
-      const TileTree* tree = nullptr;
-      bool have_current = false;
-      TileRayCounts* counts = nullptr;
-      bool violated_here = false;
-      bool supported_here = false;
-      auto close_tile = [&] {
-        if (counts && supported_here && !violated_here) ++counts->supported_rays;
-      };
-      for (const octomap::OcTreeKey& key : local.ray) {
-        const TileKey tile{floor_div(key[0] - kKeyCenter, voxels_per_tile_),
-                           floor_div(key[1] - kKeyCenter, voxels_per_tile_)};
-        if (!have_current || tile != current) {
-          close_tile();
-          current = tile;
-          have_current = true;
-          tree = find_tree(tile);
-          violated_here = false;
-          supported_here = false;
-          counts = nullptr;
-          if (tree) {
-            counts = &counts_of(local.counts, tile);
-            ++counts->rays;  // a ray re-entering a tile (rare) counts again, with its violation flag reset
+          double best = clearance2;
+          double best_along = 0.0;
+          bool near = false;
+          for (std::uint32_t k = 0; k < surface.point_count; ++k) {
+            const Eigen::Vector3d w = t.points_m[surface.first_point + k].cast<double>() - origin_m;
+            const double along = w.dot(u);
+            const double off2 = (w - u * along).squaredNorm();
+            if (along > 0.0 && along <= stop_t && off2 <= best) {
+              best = off2;
+              best_along = along;
+              near = true;
+            }
           }
-        }
-        if (!tree) continue;
-        const octomap::OcTreeNode* node = tree->tree.search(key);
-        if (!node || !tree->tree.isNodeOccupied(node)) continue;
-        const VoxelSurface* surface = tree->surface(key);
-        if (surface && crosses_surface(*tree, *surface)) {
-          if (supported(key)) {
-            supported_here = true;
+          if (near) closest_along = best_along;
+          return near;
+        };
+        // Walk the keys; tiles change rarely along a ray, so the last tree is cached.
+        TileKey current{0, 0};
+        const TileTree* tree = nullptr;
+        bool have_current = false;
+        TileRayCounts* counts = nullptr;
+        bool violated_here = false;
+        bool supported_here = false;
+        bool permeable_here = false;
+        auto close_tile = [&] {
+          if (counts && supported_here && !violated_here) ++counts->supported_rays;
+          if (counts && permeable_here) ++counts->permeable_rays;
+        };
+        for (const octomap::OcTreeKey& key : local.ray) {
+          const TileKey tile{floor_div(key[0] - kKeyCenter, voxels_per_tile_),
+                             floor_div(key[1] - kKeyCenter, voxels_per_tile_)};
+          if (!have_current || tile != current) {
+            close_tile();
+            current = tile;
+            have_current = true;
+            tree = find_tree(tile);
+            violated_here = false;
+            supported_here = false;
+            permeable_here = false;
+            counts = nullptr;
+            if (tree) {
+              counts = &counts_of(local.counts, tile);
+              ++counts->rays;  // a ray re-entering a tile (rare) counts again, with its violation flag reset
+            }
+          }
+          if (!tree) continue;
+          const octomap::OcTreeNode* node = tree->tree.search(key);
+          if (!node || !tree->tree.isNodeOccupied(node)) continue;
+          const VoxelSurface* surface = tree->surface(key);
+          if (surface && surface->permeable) {
+            permeable_here = true;  // what a volume of scatterers lets through
             continue;
           }
-          // Last, as it reads the block's points: only unsupported crossings get here.
-          if (settings_.edge_radius_m > 0.0 && passes_a_rim(key, origin_m + u * closest_along)) continue;
-          ++counts->violated_voxels;
-          if (!violated_here) {
-            ++counts->violating_rays;
-            violated_here = true;
+          if (surface && crosses_surface(*tree, *surface)) {
+            if (supported(key)) {
+              supported_here = true;
+              continue;
+            }
+            // Last, as it reads the block's points: only unsupported crossings get here.
+            if (settings_.edge_radius_m > 0.0 && passes_a_rim(key, origin_m + u * closest_along)) continue;
+            ++counts->violated_voxels;
+            if (!violated_here) {
+              ++counts->violating_rays;
+              violated_here = true;
+            }
           }
         }
+        close_tile();
       }
-      close_tile();
-    }
-  });
+    });
   });
   for (RayScratch& local : scratch) {
     for (const TileRayCounts& c : local.counts) {
@@ -422,6 +512,7 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
       total.violating_rays += c.violating_rays;
       total.violated_voxels += c.violated_voxels;
       total.supported_rays += c.supported_rays;
+      total.permeable_rays += c.permeable_rays;
     }
   }
   std::sort(result.begin(), result.end(), [](const TileRayCounts& a, const TileRayCounts& b) { return a.key < b.key; });
@@ -436,14 +527,14 @@ void FreeSpaceChecker::map_support(const std::vector<Eigen::Vector3d>& points_m,
     trees.assign(tiles_.begin(), tiles_.end());  // sorted by key
   }
   auto find_tree = [&](TileKey key) -> const TileTree* {
-    auto it = std::lower_bound(trees.begin(), trees.end(), key,
-                               [](const auto& entry, TileKey k) { return entry.first < k; });
+    auto it =
+        std::lower_bound(trees.begin(), trees.end(), key, [](const auto& entry, TileKey k) { return entry.first < k; });
     return it != trees.end() && it->first == key ? it->second.get() : nullptr;
   };
   const int r = std::max(1, settings_.support_radius_voxels);
   scratch_->arena.execute([&] {
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points_m.size(), 256),
-                      [&](const tbb::blocked_range<std::size_t>& range) {
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points_m.size(), 256), [&](const tbb::blocked_range<
+                                                                                    std::size_t>& range) {
       for (std::size_t i = range.begin(); i != range.end(); ++i) {
         const Eigen::Vector3d& p = points_m[i];
         octomap::OcTreeKey key;
@@ -464,8 +555,9 @@ void FreeSpaceChecker::map_support(const std::vector<Eigen::Vector3d>& points_m,
               if (x < 0 || y < 0 || z < 0 || x > 65535 || y > 65535 || z > 65535) continue;
               const TileTree* tree = find_tree(tile_of_key(x, y));
               if (!tree) continue;
-              const octomap::OcTreeNode* node = tree->tree.search(octomap::OcTreeKey(
-                  static_cast<octomap::key_type>(x), static_cast<octomap::key_type>(y), static_cast<octomap::key_type>(z)));
+              const octomap::OcTreeNode* node = tree->tree.search(
+                  octomap::OcTreeKey(static_cast<octomap::key_type>(x), static_cast<octomap::key_type>(y),
+                                     static_cast<octomap::key_type>(z)));
               found = node && tree->tree.isNodeOccupied(node);
             }
           }
@@ -474,6 +566,32 @@ void FreeSpaceChecker::map_support(const std::vector<Eigen::Vector3d>& points_m,
       }
     });
   });
+}
+
+void FreeSpaceChecker::map_horizon(const Eigen::Vector3d& origin_m, std::vector<float>& horizon_m) const {
+  std::fill(horizon_m.begin(), horizon_m.end(), 0.0f);
+  if (horizon_m.empty() || !origin_m.allFinite()) return;
+  const double bins = static_cast<double>(horizon_m.size());
+  const double reach = 0.7072 * settings_.coverage_column_m;  // a column's half diagonal
+  constexpr double kPi = 3.14159265358979323846;
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (const auto& [key, tile] : tiles_) {
+    for (const Eigen::Vector2f& c : tile->columns_m) {
+      const double dx = static_cast<double>(c.x()) - origin_m.x(), dy = static_cast<double>(c.y()) - origin_m.y();
+      const double centre = std::sqrt(dx * dx + dy * dy);
+      const float r = static_cast<float>(centre + reach);
+      // Every sector the column's width covers (at 30 m a 2 m column spans
+      // 4 degrees, more than a sector), wrapping around -pi.
+      const double half_width = centre > reach ? std::asin(reach / centre) : kPi;
+      const double a = (std::atan2(dy, dx) + kPi) / (2.0 * kPi) * bins, w = half_width / (2.0 * kPi) * bins;
+      const auto first = static_cast<long>(std::floor(a - w)), last = static_cast<long>(std::floor(a + w));
+      const long n = static_cast<long>(horizon_m.size());
+      for (long b = first; b <= std::min(last, first + n - 1); ++b) {
+        float& h = horizon_m[static_cast<std::size_t>(((b % n) + n) % n)];
+        h = std::max(h, r);
+      }
+    }
+  }
 }
 
 }  // namespace fleetmap

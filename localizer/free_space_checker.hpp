@@ -35,13 +35,12 @@
 // num_threads) on immutable octrees.
 #pragma once
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <map>
 #include <memory>
 #include <mutex>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "storage/status.hpp"
 #include "storage/tile_cloud.hpp"
@@ -67,7 +66,7 @@ struct FreeSpaceSettings {
   // rays clipping a corner, an edge or the side of a pole prove nothing.
   double point_clearance_m = 0.1;
   double planarity_ratio = 0.1;
-  double min_incidence_cos = 0.3;   // 72.5 deg from the normal
+  double min_incidence_cos = 0.3;  // 72.5 deg from the normal
   // ...and through the surface's interior, not past its rim: a ray that
   // skims over the top of a wall, a ledge or a kerb passes within
   // point_clearance_m of the rim's points although the surface lies wholly
@@ -83,7 +82,7 @@ struct FreeSpaceSettings {
   double edge_radius_m = 0.3;
   double edge_centroid_ratio = 0.3;
   std::uint32_t edge_min_points = 4;
-  double max_ray_length_m = 50.0;          // longer rays are skipped (sparse, far beyond the tiles judged)
+  double max_ray_length_m = 50.0;  // longer rays are skipped (sparse, far beyond the tiles judged)
   // Support: an occupied voxel a ray crosses is only a violation when none
   // of the scan's own hits lies within support_radius_voxels of it (its
   // 3x3x3 block for 1). A surface that is still there is hit by the rays
@@ -91,8 +90,32 @@ struct FreeSpaceSettings {
   // a voxel it only partly fills finds hits next to the voxel it crossed;
   // a demolished wall or a spurious point has none. 0 turns it off.
   int support_radius_voxels = 1;
-  std::size_t max_rays = 600;              // per scan: the scan's rays are subsampled evenly to this
-  int num_threads = 0;                     // ray casting threads; 0: TBB's default
+  // Permeable structure: a voxel whose map points fill space rather than
+  // lie on surfaces is a volume of scatterers. Foliage is surveyed that
+  // way: a lidar beam entering a canopy or a hedge returns from a random
+  // depth inside it or passes through (Beer-Lambert transmission; the
+  // survey saw it from many places), so a ray through such a voxel is what
+  // the volume does, not a sign that the map holds something the world has
+  // not. Those crossings are counted as permeable_rays and never as
+  // violations. The test is the scatter saliency of a point neighbourhood
+  // (Lalonde et al. 2006, "Natural terrain classification using
+  // three-dimensional ladar data"): at least volume_min_points points,
+  // the thinnest spread >= volume_isotropy times the widest (variances;
+  // a plane at 2 cm of noise in a 0.4 m voxel is ~0.03, an L of two faces
+  // ~0.25, a fill ~0.6), and filled along every principal axis: at least
+  // volume_min_central_share of the points in the middle half of their
+  // range along it (a uniform fill 0.5; the two faces of a thin wall, one
+  // voxel holding both, almost none). A map too sparse to judge and
+  // sparse spurious points stay solid. volume_isotropy above 1 turns it
+  // off.
+  std::uint32_t volume_min_points = 12;
+  double volume_isotropy = 0.2;
+  double volume_min_central_share = 0.42;
+  // Columns of the map's horizon (map_horizon): occupied voxels pooled in
+  // square xy cells of this size per tile.
+  double coverage_column_m = 2.0;
+  std::size_t max_rays = 600;  // per scan: the scan's rays are subsampled evenly to this
+  int num_threads = 0;         // ray casting threads; 0: TBB's default
 
   Status validate() const;
 };
@@ -100,13 +123,16 @@ struct FreeSpaceSettings {
 // What the rays of one scan found in one tile.
 struct TileRayCounts {
   TileKey key;
-  std::uint32_t rays = 0;            // rays that crossed this tile's octree
-  std::uint32_t violating_rays = 0;  // ...and passed through at least one occupied voxel of it
-  std::uint32_t violated_voxels = 0; // occupied voxels passed through (a ray may count several)
+  std::uint32_t rays = 0;             // rays that crossed this tile's octree
+  std::uint32_t violating_rays = 0;   // ...and passed through at least one occupied voxel of it
+  std::uint32_t violated_voxels = 0;  // occupied voxels passed through (a ray may count several)
   // Rays that crossed an occupied voxel of the tile the scan's hits support
   // (grazing a surface that is there), and none that is unsupported: not
   // evidence, kept to show how much the support test removes.
   std::uint32_t supported_rays = 0;
+  // Rays that crossed a permeable (volumetric) voxel of the tile: what
+  // foliage lets through. Not evidence either way.
+  std::uint32_t permeable_rays = 0;
 };
 
 class FreeSpaceChecker {
@@ -129,6 +155,8 @@ class FreeSpaceChecker {
   std::size_t tile_count() const;
   // Occupied voxels of a tile's octree (0 when absent), for diagnostics.
   std::size_t occupied_voxels(TileKey key) const;
+  // ...of which permeable (volume_* settings), for diagnostics and tests.
+  std::size_t permeable_voxels(TileKey key) const;
 
   // Casts rays from the sensor origin to each hit (map frame), subsampled
   // to settings.max_rays, and returns per-tile counts (only tiles some ray
@@ -146,10 +174,22 @@ class FreeSpaceChecker {
   enum class PointSupport : std::uint8_t { kNoTile = 0, kSupported, kUnsupported };
   void map_support(const std::vector<Eigen::Vector3d>& points_m, std::vector<PointSupport>& out) const;
 
+  // The map's horizon around origin_m: for each of horizon_m.size() equal
+  // azimuth sectors (sector 0 starts at -pi, counter-clockwise), the
+  // largest horizontal distance from origin_m to the far side of an
+  // occupied coverage column of a resident tile (0 where there is none).
+  // Where the survey's range ended, so does the map. No allocation.
+  void map_horizon(const Eigen::Vector3d& origin_m, std::vector<float>& horizon_m) const;
+
  private:
   struct TileTree;
   struct Scratch;
   FreeSpaceChecker(const FreeSpaceSettings& settings, double tile_size_m, std::int32_t voxels_per_tile);
+  // The permeable-voxel test (volume_* settings) on one voxel's points,
+  // keys[begin, end) into cloud.points, with their mean and covariance.
+  bool is_scattered_volume(const TileCloud& cloud, const std::vector<std::pair<std::uint64_t, std::uint32_t>>& keys,
+                           std::size_t begin, std::size_t end, const Eigen::Vector3d& mean,
+                           const Eigen::Matrix3d& covariance) const;
 
   const FreeSpaceSettings settings_;
   const double tile_size_m_;

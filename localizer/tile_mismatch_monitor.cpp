@@ -1,15 +1,15 @@
 #include "localizer/tile_mismatch_monitor.hpp"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
-#include <sstream>
-
-#include <Eigen/Eigenvalues>
 #include <nlohmann/json.hpp>
-#include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
+#include <sstream>
 
 #include "localizer/voxel_key.hpp"
 
@@ -24,19 +24,6 @@ constexpr std::uint32_t kScanMask = 0x7fffffffu;
 // under one broken window, so a handful of rays alone never condemns a tile
 // in one or two windows (it did as a ratio before the count was required).
 constexpr double kFewRaysStrength = 0.99;
-
-// How many different cells `key` has in `hits` (sorted), from `next` on;
-// moves `next` past the tile's entries. Tiles are visited in TileKey order,
-// so entries of tiles not asked for are skipped on the way.
-std::uint32_t distinct_cells_of(TileKey key, const std::vector<std::pair<TileKey, std::uint64_t>>& hits,
-                                std::size_t& next) {
-  while (next < hits.size() && hits[next].first < key) ++next;
-  std::uint32_t distinct = 0;
-  for (const std::size_t begin = next; next < hits.size() && hits[next].first == key; ++next) {
-    if (next == begin || hits[next].second != hits[next - 1].second) ++distinct;
-  }
-  return distinct;
-}
 
 // 0 at the suspect threshold, 1 at the broken one.
 double excess(double value, double suspect, double broken) {
@@ -100,14 +87,22 @@ Eigen::Vector3f cell_normal(const NdtTarget::Cell& cell) {
 // of displacement gives every 1 m cell 0.23-0.29 m of spread each way)
 // where a survey's surfaces are planes (thin in one direction), edges and
 // corners (an L of two faces: thinnest / widest variance ~0.25).
-bool is_blob_cell(const NdtTarget::Cell& cell, const TileMismatchSettings& settings) {
+namespace {
+// The cell's thinnest variance when it is a blob (is_blob_cell), else 0.
+double blob_thinnest_variance(const NdtTarget::Cell& cell, const TileMismatchSettings& settings) {
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
   eig.computeDirect(cell.inverse_covariance, Eigen::EigenvaluesOnly);
   const Eigen::Vector3d precisions = eig.eigenvalues();  // ascending: the widest variance first
-  if (!(precisions(0) > 0.0) || !std::isfinite(precisions(2))) return false;
+  if (!(precisions(0) > 0.0) || !std::isfinite(precisions(2))) return 0.0;
   const double thinnest = 1.0 / precisions(2), widest = 1.0 / precisions(0);
-  return thinnest >= settings.blob_min_sigma_m * settings.blob_min_sigma_m &&
-         thinnest >= settings.blob_isotropy * widest;
+  const bool blob =
+      thinnest >= settings.blob_min_sigma_m * settings.blob_min_sigma_m && thinnest >= settings.blob_isotropy * widest;
+  return blob ? thinnest : 0.0;
+}
+}  // namespace
+
+bool is_blob_cell(const NdtTarget::Cell& cell, const TileMismatchSettings& settings) {
+  return blob_thinnest_variance(cell, settings) > 0.0;
 }
 
 const char* judgement_name(TileJudgement judgement) {
@@ -135,8 +130,9 @@ Status TileMismatchSettings::validate() const {
   }
   if (clear_after < 1 || min_points == 0 || min_rays == 0 || min_static_scans == 0 ||
       suspect_new_structure_points == 0 || suspect_new_structure_points > broken_new_structure_points) {
-    return InvalidArgument("mismatch: clear_after, min_points, min_rays and min_static_scans must be >= 1, "
-                           "0 < suspect_new_structure_points <= broken_new_structure_points");
+    return InvalidArgument(
+        "mismatch: clear_after, min_points, min_rays and min_static_scans must be >= 1, "
+        "0 < suspect_new_structure_points <= broken_new_structure_points");
   }
   if (suspect_new_structure_clusters == 0 || suspect_new_structure_clusters >= broken_new_structure_clusters) {
     return InvalidArgument("mismatch: 0 < suspect_new_structure_clusters < broken_new_structure_clusters");
@@ -147,18 +143,29 @@ Status TileMismatchSettings::validate() const {
   }
   if (!(blob_min_sigma_m > 0.0) || !(blob_isotropy > 0.0 && blob_isotropy <= 1.0) ||
       !ratio_ok(suspect_blob_ratio, broken_blob_ratio)) {
-    return InvalidArgument("mismatch: blurred-map test needs sigma > 0, isotropy in (0, 1] and "
-                           "0 <= suspect <= broken <= 1 blob ratios");
+    return InvalidArgument(
+        "mismatch: blurred-map test needs sigma > 0, isotropy in (0, 1] and "
+        "0 <= suspect <= broken <= 1 blob ratios");
   }
   if (suspect_blob_cells < 1 || broken_blob_cells <= suspect_blob_cells) {
     return InvalidArgument("mismatch: 0 < suspect_blob_cells < broken_blob_cells");
+  }
+  if (blob_min_cell_points < 4 || !(blob_max_scan_thickness > 0.0) ||
+      !(blob_ring_plane_cos > 0.0 && blob_ring_plane_cos <= 1.0)) {
+    return InvalidArgument(
+        "mismatch: blob_min_cell_points >= 4, blob_max_scan_thickness > 0, "
+        "blob_ring_plane_cos in (0, 1]");
+  }
+  if (coverage_bins < 0 || coverage_bins > 4096 || !(coverage_margin_m >= 0.0) || !(coverage_min_range_m >= 0.0)) {
+    return InvalidArgument("mismatch: coverage_bins in [0, 4096], coverage margins >= 0");
   }
   if (shift_test_min_misfits < 1 || shift_test_points < 1 || !ratio_ok(shift_test_min_misfit_share, 1.0) ||
       !(shift_test_step_m > 0.0) || !(shift_test_max_m >= shift_test_step_m) ||
       shift_test_max_m / shift_test_step_m > 31.0 || !(shift_test_min_m >= 0.0) ||
       !(shift_test_fit_share > 0.0 && shift_test_fit_share <= 1.0)) {
-    return InvalidArgument("mismatch: shift test needs >= 1 misfit and point, a step > 0, at most 31 steps each way and "
-                           "a fit share in (0, 1]");
+    return InvalidArgument(
+        "mismatch: shift test needs >= 1 misfit and point, a step > 0, at most 31 steps each way and "
+        "a fit share in (0, 1]");
   }
   if (!std::isfinite(unix_offset_s) || !(ok_report_interval_s >= 0.0)) {
     return InvalidArgument("mismatch: unix_offset_s finite, ok_report_interval_s >= 0");
@@ -238,9 +245,74 @@ std::uint32_t TileMismatchMonitor::count_static_clusters() {
   return clusters;
 }
 
+TileMismatchMonitor::BlobCellCounts TileMismatchMonitor::judge_blob_cells(TileKey key, std::size_t& next) const {
+  BlobCellCounts out;
+  while (next < blob_hits_.size() && blob_hits_[next].tile < key) ++next;
+  while (next < blob_hits_.size() && blob_hits_[next].tile == key) {
+    // One cell: the covariance of the scan's points in it (offsets from the
+    // map cell's mean, small numbers: the one-pass sums are exact enough).
+    const std::uint64_t cell = blob_hits_[next].cell;
+    const double map_thinnest = blob_hits_[next].cell_thinnest_variance;
+    std::uint64_t n = 0;
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero(), ray_sum = Eigen::Vector3d::Zero();
+    Eigen::Matrix3d sum2 = Eigen::Matrix3d::Zero();
+    for (; next < blob_hits_.size() && blob_hits_[next].tile == key && blob_hits_[next].cell == cell; ++next) {
+      ++n;
+      const Eigen::Vector3d q = blob_hits_[next].offset.cast<double>();
+      sum += q;
+      sum2 += q * q.transpose();
+      ray_sum += blob_hits_[next].ray.cast<double>();
+    }
+    if (n < settings_.blob_min_cell_points) continue;
+    const double count = static_cast<double>(n);
+    const Eigen::Vector3d mean = sum / count;
+    const Eigen::Matrix3d covariance = (sum2 - count * mean * mean.transpose()) / (count - 1.0);
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
+    eig.computeDirect(covariance);
+    const double ratio = settings_.blob_max_scan_thickness;
+    const double thin = ratio * ratio * map_thinnest;
+    bool surface = eig.eigenvalues()(1) <= thin;  // a line: one ring across a surface
+    if (!surface && eig.eigenvalues()(0) <= thin) {
+      // A plane: a surface, unless its thin axis is the elevation direction
+      // (one ring through a volume spreads in azimuth and depth alone).
+      const Eigen::Vector3d u = ray_sum.normalized();
+      const Eigen::Vector3d horizontal(u.x(), u.y(), 0.0);
+      const Eigen::Vector3d elevation =
+          horizontal.norm() > 1e-6
+              ? Eigen::Vector3d(-u.z() * horizontal.normalized() + horizontal.norm() * Eigen::Vector3d::UnitZ())
+              : Eigen::Vector3d::UnitX();
+      surface = std::abs(eig.eigenvectors().col(0).dot(elevation)) < settings_.blob_ring_plane_cos;
+    }
+    if (surface) {
+      ++out.blurred_cells;
+      out.blurred_points += n;
+    } else if (eig.eigenvalues()(0) > thin) {
+      ++out.permeable_cells;
+    }
+  }
+  return out;
+}
+
+void TileMismatchMonitor::compute_horizon(const Eigen::Vector3d& sensor_m) {
+  horizon_m_.resize(static_cast<std::size_t>(settings_.coverage_bins));
+  checker_->map_horizon(sensor_m, horizon_m_);
+}
+
+bool TileMismatchMonitor::beyond_horizon(const Eigen::Vector3d& sensor_m, const Eigen::Vector3d& p_m) const {
+  if (horizon_m_.empty()) return false;
+  constexpr double kPi = 3.14159265358979323846;
+  const double dx = p_m.x() - sensor_m.x(), dy = p_m.y() - sensor_m.y();
+  const double bins = static_cast<double>(horizon_m_.size());
+  const auto bin =
+      std::min(static_cast<std::size_t>((std::atan2(dy, dx) + kPi) / (2.0 * kPi) * bins), horizon_m_.size() - 1);
+  const double horizon = horizon_m_[bin];
+  return horizon >= settings_.coverage_min_range_m &&
+         std::sqrt(dx * dx + dy * dy) > horizon - settings_.coverage_margin_m;
+}
+
 double TileMismatchMonitor::strength_of(const WindowCounts& w, std::uint64_t static_unexplained,
                                         std::uint64_t static_unsupported, std::uint32_t static_clusters,
-                                        std::uint32_t blob_cells) const {
+                                        const BlobCellCounts& blobs) const {
   const TileMismatchSettings& s = settings_;
   // A symptom without enough data to be measured says nothing: -1 (ok).
   double strength = -1.0;
@@ -249,9 +321,9 @@ double TileMismatchMonitor::strength_of(const WindowCounts& w, std::uint64_t sta
     const double unexplained = static_cast<double>(static_unexplained) / points;
     strength = std::max(strength, excess(unexplained, s.suspect_unexplained, s.broken_unexplained));
     const double unsupported = static_cast<double>(static_unsupported) / points;
-    strength = std::max(strength, excess(unsupported, s.suspect_static_unsupported_ratio,
-                                         s.broken_static_unsupported_ratio));
-    const double blob = static_cast<double>(w.blob_points) / points;
+    strength =
+        std::max(strength, excess(unsupported, s.suspect_static_unsupported_ratio, s.broken_static_unsupported_ratio));
+    const double blob = static_cast<double>(blobs.blurred_points) / points;
     strength = std::max(strength, excess(blob, s.suspect_blob_ratio, s.broken_blob_ratio));
   }
   if (w.rays >= s.min_rays) {
@@ -260,9 +332,9 @@ double TileMismatchMonitor::strength_of(const WindowCounts& w, std::uint64_t sta
     if (w.violating_rays < s.min_violating_rays) v = std::min(v, kFewRaysStrength);
     strength = std::max(strength, v);
   }
-  const double structure = excess(static_cast<double>(static_unsupported),
-                                  static_cast<double>(s.suspect_new_structure_points),
-                                  static_cast<double>(s.broken_new_structure_points));
+  const double structure =
+      excess(static_cast<double>(static_unsupported), static_cast<double>(s.suspect_new_structure_points),
+             static_cast<double>(s.broken_new_structure_points));
   // The two place counts speak only when suspect or worse: a few clusters
   // of new static voxels, or a blob cell or two (a small box that fits in
   // one cell is one blob however close), are what intact tiles show, no
@@ -274,7 +346,7 @@ double TileMismatchMonitor::strength_of(const WindowCounts& w, std::uint64_t sta
   };
   const double scattered =
       when_suspect(static_clusters, s.suspect_new_structure_clusters, s.broken_new_structure_clusters);
-  const double blurred = when_suspect(blob_cells, s.suspect_blob_cells, s.broken_blob_cells);
+  const double blurred = when_suspect(blobs.blurred_cells, s.suspect_blob_cells, s.broken_blob_cells);
   return std::max({strength, structure, scattered, blurred});
 }
 
@@ -330,8 +402,14 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
                         // The blurred-map test judges the cell of the voxel the point
                         // falls in (the best-fitting of 27 blurred cells is a lottery).
                         const NdtTarget::Cell* own = target.find(*key);
-                        v.in_blob = own && is_blob_cell(*own, settings_);
+                        const double thinnest = own ? blob_thinnest_variance(*own, settings_) : 0.0;
+                        v.in_blob = thinnest > 0.0;
                         v.cell = key->packed();
+                        if (v.in_blob) {
+                          v.offset = (p_target - own->mean_m).cast<float>();
+                          v.ray = (p_map - sensor_m).normalized().cast<float>();
+                          v.cell_thinnest_variance = static_cast<float>(thinnest);
+                        }
                       }
                     });
   // Per tile sums (few tiles: a cached linear lookup into the window map).
@@ -350,6 +428,7 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
     if (v.kind != 1) ++c.misfits;
   }
   checker_->map_support(hits_m_, support_);
+  compute_horizon(sensor_m);
   const std::uint32_t scan_number = scan_counter_++;
   for (const auto& [key, c] : scan_tiles) {
     WindowCounts& w = window_[key];
@@ -378,9 +457,13 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
       if (v.kind == 1) ++w.inliers;
       if (v.in_blob) {
         ++w.blob_points;
-        blob_hits_.emplace_back(v.tile, v.cell);
+        blob_hits_.push_back(BlobHit{v.tile, v.cell, v.offset, v.ray, v.cell_thinnest_variance});
       }
       const FreeSpaceChecker::PointSupport support = support_[hit];
+      if (support != FreeSpaceChecker::PointSupport::kSupported && beyond_horizon(sensor_m, hits_m_[hit])) {
+        ++w.uncovered;  // where the survey did not reach: no evidence of absence
+        continue;
+      }
       const bool no_octree = support == FreeSpaceChecker::PointSupport::kNoTile;
       // Unexplained needs both maps to agree: no NDT distribution near the
       // point and no map point within a fine voxel of it (or no such tile
@@ -417,6 +500,7 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
     w.violating_rays += c.violating_rays;
     w.violated_voxels += c.violated_voxels;
     w.supported_rays += c.supported_rays;
+    w.permeable_rays += c.permeable_rays;
     if (lookup && w.map.presence == TileMapState::Presence::kUnknown) w.map = lookup(c.key);
   }
   totals_.free_space_s += seconds_since(rays_start);
@@ -497,7 +581,8 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
       continue;
     }
     if (w.scans > 0 && 2 * w.shift_explained_scans >= w.scans &&
-        static_cast<double>(w.points - w.inliers) >= settings_.shift_test_min_misfit_share * static_cast<double>(w.points)) {
+        static_cast<double>(w.points - w.inliers) >=
+            settings_.shift_test_min_misfit_share * static_cast<double>(w.points)) {
       // Most of the window's scans of this tile fit the map once moved
       // along the robot's heading, and most of its points misfit in place:
       // the pose is off, not the map. (A strip of removed points along a
@@ -566,8 +651,8 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     // parked container is a change whatever else the tile holds, while a
     // ratio would dilute it in a busy tile).
     const std::uint32_t static_clusters = count_static_clusters();
-    const std::uint32_t blob_cells = distinct_cells_of(key, blob_hits_, next_blob_hit);
-    const double strength = strength_of(w, static_unexplained, static_unsupported, static_clusters, blob_cells);
+    const BlobCellCounts blobs = judge_blob_cells(key, next_blob_hit);
+    const double strength = strength_of(w, static_unexplained, static_unsupported, static_clusters, blobs);
     const TileJudgement evidence = strength >= 1.0   ? TileJudgement::kBroken
                                    : strength >= 0.0 ? TileJudgement::kSuspect
                                                      : TileJudgement::kOk;
@@ -613,7 +698,8 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     r.report_uid = report_uid(settings_.robot_id, key, w.map.version, index);
     r.key = key;
     r.robot_id = settings_.robot_id;
-    r.observed_unix_ms = static_cast<std::int64_t>(std::llround(1000.0 * (window_end_stamp_s_ + settings_.unix_offset_s)));
+    r.observed_unix_ms =
+        static_cast<std::int64_t>(std::llround(1000.0 * (window_end_stamp_s_ + settings_.unix_offset_s)));
     r.tile_version = w.map.version;
     r.points_in_tile = w.points;
     r.inlier_ratio = inlier_ratio;
@@ -646,7 +732,11 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         {"static_unsupported", static_unsupported},
         {"static_clusters", static_clusters},
         {"blob_points", w.blob_points},
-        {"blob_cells", blob_cells},
+        {"blob_cells", blobs.blurred_cells},
+        {"blurred_points", blobs.blurred_points},
+        {"permeable_cells", blobs.permeable_cells},
+        {"permeable_rays", w.permeable_rays},
+        {"uncovered", w.uncovered},
     };
     r.detail_json = detail.dump();
     ++totals_.reports;

@@ -26,13 +26,21 @@
 //  - static unsupported share: the new static points above as a share of
 //    the window's points (removed map points seen from afar: few points,
 //    most of them new);
-//  - blurred map: points whose voxel's NDT cell is an isotropic blob
-//    (displaced map points, see blob_min_sigma_m), as a share of the
-//    window's points — a noise-corrupted map explains the scan (the wide
-//    cells make every point an inlier) and few rays reach beyond its
-//    displaced points, but no surface of a survey is a blob;
-//  - blurred cells: the number of different blob cells the window's points
-//    fall in (a blurred stretch of a busy tile: a small share, many cells);
+//  - blurred map: points in NDT cells that are isotropic blobs in the map
+//    (displaced map points, see blob_min_sigma_m) where the scan sees a
+//    thin surface, as a share of the window's points — a noise-corrupted
+//    map explains the scan (the wide cells make every point an inlier) and
+//    few rays reach beyond its displaced points. Foliage is a blob in the
+//    map and in the scan alike (returns from random depths inside it), so
+//    blob cells the scan fills as well are permeable, not blurred
+//    (blob_max_scan_thickness);
+//  - blurred cells: the number of different blurred cells the window's
+//    points fall in (a blurred stretch of a busy tile: a small share, many
+//    cells);
+// The absence cues (unexplained, new structure) say nothing about points
+// beyond the map's horizon, where its survey's range ended (coverage_*).
+// Rays through volumetric map voxels (foliage) are never free-space
+// violations (FreeSpaceSettings::volume_*).
 //  - the NDT-vs-prediction disagreement of the scans that saw the tile
 //    (one number for the whole scan: not a symptom of the tile, but of
 //    the pose; a window whose mean disagreement exceeds
@@ -84,6 +92,8 @@
 // on_tile_loaded/on_tile_unloaded from the tile loader's thread.
 #pragma once
 
+#include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <cstdint>
 #include <functional>
 #include <map>
@@ -91,9 +101,6 @@
 #include <optional>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
-#include <Eigen/Geometry>
 
 #include "localizer/free_space_checker.hpp"
 #include "localizer/ndt_target.hpp"
@@ -106,11 +113,11 @@ namespace fleetmap {
 struct TileMismatchSettings {
   std::string robot_id = "robot";
   double window_s = 0.5;
-  double max_range_m = 50.0;      // points farther from the sensor are not judged (sparse, and the window ends at 70 m)
+  double max_range_m = 50.0;  // points farther from the sensor are not judged (sparse, and the window ends at 70 m)
   double inlier_gate_mahalanobis2 = 11.34;  // χ²(3) 99 %
-  std::size_t min_points = 40;    // scan points in a tile per window to judge it
-  std::uint32_t min_rays = 15;    // rays through a tile per window to judge its free space
-  std::size_t min_points_first_seen = 10;  // in one scan: the tile has been seen
+  std::size_t min_points = 40;              // scan points in a tile per window to judge it
+  std::uint32_t min_rays = 15;              // rays through a tile per window to judge its free space
+  std::size_t min_points_first_seen = 10;   // in one scan: the tile has been seen
   // Windows whose scans' mean NDT-vs-prediction disagreement exceeds this
   // are not judged (see above). On sim800c/sim800c2 the windows before the
   // flag of every truly broken tile had < 0.1 m (3 of 212: 0.1-0.7 m); the
@@ -166,6 +173,39 @@ struct TileMismatchSettings {
   // one however close.
   std::uint32_t suspect_blob_cells = 8;
   std::uint32_t broken_blob_cells = 16;
+  // A blob cell counts toward both blurred-map symptoms only where the scan
+  // contradicts it: the window's scan points in the cell lie on a thin
+  // surface, their thinnest spread (smallest principal axis) at most
+  // blob_max_scan_thickness times the map cell's thinnest, from at least
+  // blob_min_cell_points points. A blurred map of a wall is seen by the
+  // robot as the wall (as thin as range and pose noise, a few cm against
+  // >= blob_min_sigma_m); foliage is a blob in the survey and in every
+  // later scan alike, as a beam returns from a random depth inside it
+  // (Beer-Lambert), so the scan fills the cell like the map (ratio ~0.5-1)
+  // and the cell is permeable, not blurred. A lidar's points are rings:
+  // points along one line are a surface crossed by one ring (a volume
+  // would spread them in depth too), but a thin plane whose thin axis is
+  // the elevation direction (within blob_ring_plane_cos) may be one ring
+  // through a volume and says nothing. Cells with fewer points say
+  // nothing (the smallest eigenvalue of a few points' covariance is
+  // biased low).
+  std::uint32_t blob_min_cell_points = 10;
+  double blob_max_scan_thickness = 0.35;
+  double blob_ring_plane_cos = 0.9;
+  // Survey coverage: a map stops where its survey's range stopped (a map
+  // cropped at 40 m from its route), and a scan point beyond that is no
+  // sign that the map lost anything. Per scan, the farthest map column
+  // (FreeSpaceChecker::map_horizon) in each of coverage_bins azimuth
+  // sectors around the sensor is the map's horizon; points with no map
+  // support beyond horizon - coverage_margin_m say nothing (not
+  // unexplained, not new structure), provided that horizon is at least
+  // coverage_min_range_m (shorter than any survey's range worth a map). A
+  // hole inside the map (points removed, a missing tile) has map beyond
+  // it, or no map around it at all, and is still judged. coverage_bins 0
+  // turns it off.
+  int coverage_bins = 180;
+  double coverage_margin_m = 2.0;
+  double coverage_min_range_m = 25.0;
   // Pose, not map (explained_by_a_shift): a scan of a tile with >=
   // shift_test_min_misfits points that are not inliers is tested by moving
   // up to shift_test_points of those misfits along the heading in steps of shift_test_step_m up to
@@ -185,7 +225,7 @@ struct TileMismatchSettings {
   // Sequential test (see above): S in units of "one window at the broken
   // thresholds"; the tile is condemned at condemn_evidence.
   double condemn_evidence = 2.0;
-  double ok_credit = 1.0;         // how much an ok window (strength -1 .. 0) takes back
+  double ok_credit = 1.0;  // how much an ok window (strength -1 .. 0) takes back
   // Consecutive ok windows to trust a broken tile again. Long (10 s): a
   // tile seen broken stays out of the match for the rest of the pass, as a
   // wrongly excluded intact tile costs little and a wrongly re-admitted
@@ -219,9 +259,9 @@ struct MismatchScan {
   double stamp_s = 0.0;
   Eigen::Isometry3d T_map_sensor = Eigen::Isometry3d::Identity();  // posterior pose
   const std::vector<Eigen::Vector3f>* points_sensor = nullptr;     // de-skewed, downsampled
-  const NdtTarget* target = nullptr;  // every resident tile, excluded ones included
+  const NdtTarget* target = nullptr;                               // every resident tile, excluded ones included
   double prediction_disagreement_m = 0.0;
-  double pose_std_m = 0.0;            // horizontal 1σ of the posterior
+  double pose_std_m = 0.0;  // horizontal 1σ of the posterior
 };
 
 struct MismatchUpdate {
@@ -232,8 +272,8 @@ struct MismatchUpdate {
 
 struct MismatchTotals {
   std::size_t scans = 0;
-  std::size_t windows_judged = 0;  // tile-windows
-  std::size_t windows_unposed = 0; // ...not judged: the pose disagreed (max_pose_disagreement_m)
+  std::size_t windows_judged = 0;           // tile-windows
+  std::size_t windows_unposed = 0;          // ...not judged: the pose disagreed (max_pose_disagreement_m)
   std::size_t windows_shift_explained = 0;  // ...not judged: a shift along the heading fits (pose, not map)
   std::size_t reports = 0;
   std::size_t reports_suspect = 0;
@@ -276,14 +316,16 @@ class TileMismatchMonitor {
   struct WindowCounts {
     std::uint64_t points = 0, inliers = 0, unexplained = 0;
     std::uint32_t rays = 0, violating_rays = 0, violated_voxels = 0, supported_rays = 0;
-    std::uint64_t unsupported = 0;     // points with no occupied map voxel near (free_space_checker.hpp)
-    std::uint64_t no_octree = 0;       // points in a tile without an octree (absent from the map, or loading)
+    std::uint64_t unsupported = 0;  // points with no occupied map voxel near (free_space_checker.hpp)
+    std::uint64_t no_octree = 0;    // points in a tile without an octree (absent from the map, or loading)
     // Unsupported points by fine voxel and scan number, to tell static new
     // structure from moving objects when the window closes.
     std::vector<std::pair<std::uint64_t, std::uint32_t>> unsupported_voxels;
     std::vector<std::pair<std::uint64_t, std::uint32_t>> no_octree_voxels;
     std::uint32_t scans = 0;
-    std::uint64_t blob_points = 0;     // points in blob cells (blurred-map test)
+    std::uint64_t blob_points = 0;            // points in blob cells (before the scan's depth test)
+    std::uint64_t uncovered = 0;              // unsupported points beyond the map's horizon (not judged)
+    std::uint32_t permeable_rays = 0;         // rays through volumetric map voxels (foliage)
     std::uint32_t shift_explained_scans = 0;  // scans of the tile a shift along the heading fits
     double disagreement_sum_m = 0.0;
     double pose_std_m = 0.0;
@@ -304,6 +346,25 @@ class TileMismatchMonitor {
     Eigen::Vector3f normal = Eigen::Vector3f::Zero();  // of the map surface it fits (inliers), map frame
     bool in_blob = false;                              // its voxel's cell is a blob (blurred-map test)
     std::uint64_t cell = 0;                            // that voxel's packed key (when in_blob)
+    Eigen::Vector3f offset = Eigen::Vector3f::Zero();  // from the cell's mean (in_blob)
+    Eigen::Vector3f ray = Eigen::Vector3f::Zero();     // unit, sensor to point (in_blob)
+    float cell_thinnest_variance = 0.0f;               // the map cell's smallest variance (in_blob)
+  };
+  // A point of the window in a blob cell, for the scan's thickness test.
+  struct BlobHit {
+    TileKey tile;
+    std::uint64_t cell = 0;
+    Eigen::Vector3f offset = Eigen::Vector3f::Zero();
+    Eigen::Vector3f ray = Eigen::Vector3f::Zero();
+    float cell_thinnest_variance = 0.0f;
+    bool operator<(const BlobHit& o) const { return tile != o.tile ? tile < o.tile : cell < o.cell; }
+  };
+  // One tile's blob cells of the window: how many the scan contradicts
+  // (blurred), the points in those, and how many it confirms (permeable).
+  struct BlobCellCounts {
+    std::uint32_t blurred_cells = 0;
+    std::uint64_t blurred_points = 0;
+    std::uint32_t permeable_cells = 0;
   };
 
   TileMismatchMonitor(const TileMismatchSettings& settings, double tile_size_m,
@@ -311,7 +372,12 @@ class TileMismatchMonitor {
   void close_window(MismatchUpdate& update);
   // A window's strongest symptom, scored 0 at suspect and 1 at broken (see above).
   double strength_of(const WindowCounts& w, std::uint64_t static_unexplained, std::uint64_t static_unsupported,
-                     std::uint32_t static_clusters, std::uint32_t blob_cells) const;
+                     std::uint32_t static_clusters, const BlobCellCounts& blobs) const;
+  // The tile's entries of blob_hits_ (sorted) from `next` on, judged cell by cell; moves `next` past them.
+  BlobCellCounts judge_blob_cells(TileKey key, std::size_t& next) const;
+  // The map's horizon around the sensor into horizon_m_ (coverage_* settings).
+  void compute_horizon(const Eigen::Vector3d& sensor_m);
+  bool beyond_horizon(const Eigen::Vector3d& sensor_m, const Eigen::Vector3d& p_m) const;
   // Connected clusters (26-neighbourhood) among static_voxels_ (sorted).
   std::uint32_t count_static_clusters();
   TileKey tile_of(const Eigen::Vector3d& p_map_m) const;
@@ -336,7 +402,8 @@ class TileMismatchMonitor {
   std::vector<FreeSpaceChecker::PointSupport> support_;
   // (tile, packed NDT voxel key) of the window's points in blob cells,
   // sorted when the window closes to count each tile's different cells.
-  std::vector<std::pair<TileKey, std::uint64_t>> blob_hits_;
+  std::vector<BlobHit> blob_hits_;
+  std::vector<float> horizon_m_;              // per azimuth sector, this scan's
   std::vector<std::uint64_t> static_voxels_;  // per tile-window, reused
   std::vector<std::uint8_t> static_visited_;
   std::vector<std::size_t> cluster_stack_;

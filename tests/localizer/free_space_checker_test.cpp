@@ -1,15 +1,14 @@
 #include "localizer/free_space_checker.hpp"
 
+#include <gtest/gtest.h>
+
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <map>
 #include <optional>
 #include <set>
 #include <tuple>
-
-#include <Eigen/Eigenvalues>
-
-#include <gtest/gtest.h>
 
 #include "tests/localizer/mismatch_test_scenes.hpp"
 #include "tests/localizer/ndt_test_scenes.hpp"
@@ -36,7 +35,8 @@ void add_world(FreeSpaceChecker& checker, const std::vector<WorldBox>& boxes) {
 // Hits of a sweep, in the map frame.
 std::vector<Eigen::Vector3d> sweep_hits(const std::vector<WorldBox>& world, const Eigen::Isometry3d& T_map_sensor) {
   std::vector<Eigen::Vector3d> hits;
-  for (const Eigen::Vector3f& p : testing::simulate_sweep(world, T_map_sensor)) hits.push_back(T_map_sensor * p.cast<double>());
+  for (const Eigen::Vector3f& p : testing::simulate_sweep(world, T_map_sensor))
+    hits.push_back(T_map_sensor * p.cast<double>());
   return hits;
 }
 
@@ -313,11 +313,10 @@ TEST(FreeSpaceChecker, MapSupportTellsNewStructureFromMappedSurfaces) {
   const auto world = testing::two_tile_world();
   auto checker = make_checker();
   add_world(*checker, world);
-  std::vector<Eigen::Vector3d> points = {
-      {10.0, 10.0, 0.0},    // on the floor
-      {20.0, 19.1, 2.0},    // on the north wall
-      {10.0, 10.0, 1.5},    // 1.5 m above the floor: nothing mapped there
-      {90.0, 10.0, 0.0}};   // a tile without an octree
+  std::vector<Eigen::Vector3d> points = {{10.0, 10.0, 0.0},   // on the floor
+                                         {20.0, 19.1, 2.0},   // on the north wall
+                                         {10.0, 10.0, 1.5},   // 1.5 m above the floor: nothing mapped there
+                                         {90.0, 10.0, 0.0}};  // a tile without an octree
   std::vector<FreeSpaceChecker::PointSupport> out;
   checker->map_support(points, out);
   ASSERT_EQ(out.size(), points.size());
@@ -325,6 +324,80 @@ TEST(FreeSpaceChecker, MapSupportTellsNewStructureFromMappedSurfaces) {
   EXPECT_EQ(out[1], FreeSpaceChecker::PointSupport::kSupported);
   EXPECT_EQ(out[2], FreeSpaceChecker::PointSupport::kUnsupported);
   EXPECT_EQ(out[3], FreeSpaceChecker::PointSupport::kNoTile);
+}
+
+TEST(FreeSpaceChecker, RaysThroughFoliageAreWhatFoliageDoesNotViolations) {
+  // A hedge 1.2 m thick in tile (1,0), surveyed as a volume of returns; the
+  // robot's beams return from random depths inside it or pass through to
+  // the wall behind, crossing occupied map voxels on the way. With the
+  // permeable-voxel rule off the same rays are violations: the test bites.
+  // Support by the scan's own hits is off: here, 5 m from the hedge, the
+  // returns inside it sit next to every voxel a ray crosses, but at range
+  // a 16-beam lidar's rings are too far apart (0.7 m at 20 m) for that.
+  const auto world = testing::two_tile_world();
+  const std::vector<testing::FoliageBox> hedge{{{24.0, 6.0, 0.0}, {34.0, 7.2, 1.8}, 0.5}};
+  std::vector<Eigen::Vector3d> map = testing::sample_world(world, 40.0, 7);
+  const auto leaves = testing::sample_foliage(hedge, 1000.0, 8);
+  map.insert(map.end(), leaves.begin(), leaves.end());
+  const Eigen::Isometry3d T = testing::pose_xyz_yaw(29.0, 2.0, 1.2, 0.0);
+  // The violations the hedge's voxels add, against the same scans checked
+  // on the map without the hedge (whose own few come from elsewhere).
+  enum Config { kPermeable = 0, kAllSolid, kNoHedge };
+  std::uint32_t violating[3] = {0, 0, 0}, permeable[3] = {0, 0, 0};
+  for (const Config config : {kPermeable, kAllSolid, kNoHedge}) {
+    FreeSpaceSettings s;
+    s.support_radius_voxels = 0;
+    if (config == kAllSolid) s.volume_isotropy = 2.0;  // never: every voxel solid
+    auto checker = make_checker(s);
+    const auto& cloud_points = config == kNoHedge ? testing::sample_world(world, 40.0, 7) : map;
+    for (const auto& [key, cloud] : testing::cut_tiles(cloud_points, kTile)) ASSERT_TRUE(checker->add_tile(cloud).ok());
+    if (config == kPermeable) {
+      EXPECT_GT(checker->permeable_voxels(TileKey{1, 0}), 200u);
+    }
+    for (unsigned scan = 0; scan < 5; ++scan) {
+      std::vector<Eigen::Vector3d> hits;
+      for (const Eigen::Vector3f& p : testing::simulate_sweep_with_foliage(world, hedge, T, 100 + scan)) {
+        hits.push_back(T * p.cast<double>());
+      }
+      auto counts = checker->check(T.translation(), hits);
+      ASSERT_TRUE(counts.ok());
+      const TileRayCounts* c = find(*counts, TileKey{1, 0});
+      ASSERT_NE(c, nullptr);
+      violating[config] += c->violating_rays;
+      permeable[config] += c->permeable_rays;
+    }
+  }
+  std::printf("violating rays: permeable rule %u, all solid %u, no hedge %u; permeable rays %u\n",
+              violating[kPermeable], violating[kAllSolid], violating[kNoHedge], permeable[kPermeable]);
+  EXPECT_GT(permeable[kPermeable], 50u);
+  // The hedge's own violations: most go. What remains is in the voxels at
+  // its faces, holding slivers of foliage too flat or too few to call a
+  // volume (about a third here); the scan's own hits support many of
+  // those in a real run (support test, off here).
+  EXPECT_GT(violating[kAllSolid], violating[kNoHedge] + 50);
+  EXPECT_LT(violating[kPermeable] - violating[kNoHedge], (violating[kAllSolid] - violating[kNoHedge]) / 2);
+}
+
+TEST(FreeSpaceChecker, MapHorizonEndsWhereTheMapEnds) {
+  // A floor cropped 30 m around (0, 0): the horizon is ~30 m in every
+  // sector (plus a column's half diagonal), and 0 where no tile is.
+  std::vector<WorldBox> floor{{{-60.0, -60.0, -0.2}, {60.0, 60.0, 0.0}}};
+  std::vector<Eigen::Vector3d> map;
+  for (const auto& p : testing::sample_world(floor, 2.0, 3)) {
+    if (p.head<2>().norm() <= 30.0 && p.z() > -0.1) map.push_back(p);
+  }
+  auto checker = make_checker();
+  for (const auto& [key, cloud] : testing::cut_tiles(map, kTile)) ASSERT_TRUE(checker->add_tile(cloud).ok());
+  std::vector<float> horizon(72);
+  checker->map_horizon(Eigen::Vector3d(0.0, 0.0, 1.5), horizon);
+  for (float h : horizon) {
+    EXPECT_GT(h, 27.0f);
+    EXPECT_LT(h, 32.5f);
+  }
+  // Seen from 10 m east, the horizon west is ~40 m and east ~20 m.
+  checker->map_horizon(Eigen::Vector3d(10.0, 0.0, 1.5), horizon);
+  EXPECT_NEAR(horizon[0], 40.0f, 2.5f);   // sector at -pi: west
+  EXPECT_NEAR(horizon[36], 20.0f, 2.5f);  // sector at 0: east
 }
 
 TEST(FreeSpaceChecker, SubsamplesRaysToTheBudget) {

@@ -1,13 +1,13 @@
 #include "localizer/tile_mismatch_monitor.hpp"
 
+#include <gtest/gtest.h>
+
 #include <algorithm>
 #include <cstdio>
 #include <map>
+#include <nlohmann/json.hpp>
 #include <random>
 #include <set>
-
-#include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
 
 #include "localizer/map_target_manager.hpp"
 #include "mapserver/pcd_stream_reader.hpp"
@@ -61,7 +61,8 @@ struct Scene {
   }
 
   // One scan of points seen from T at stamp_s, judged against this scene's map.
-  Result<MismatchUpdate> observe(const std::vector<Eigen::Vector3f>& sweep, const Eigen::Isometry3d& T, double stamp_s) {
+  Result<MismatchUpdate> observe(const std::vector<Eigen::Vector3f>& sweep, const Eigen::Isometry3d& T,
+                                 double stamp_s) {
     MismatchScan scan;
     scan.stamp_s = stamp_s;
     scan.T_map_sensor = T;
@@ -80,7 +81,8 @@ struct Scene {
       auto update = observe(sweep, T, t);
       EXPECT_TRUE(update.ok());
       for (auto& r : update->reports) reports.push_back(r);
-      if (became_broken) became_broken->insert(became_broken->end(), update->became_broken.begin(), update->became_broken.end());
+      if (became_broken)
+        became_broken->insert(became_broken->end(), update->became_broken.begin(), update->became_broken.end());
     }
     for (auto& r : monitor->finish().reports) reports.push_back(r);
     return reports;
@@ -280,7 +282,8 @@ TEST(TileMismatchMonitor, MovingObjectsAreNotNewStructure) {
     const auto detail = nlohmann::json::parse(r.detail_json);
     unsupported += detail.at("unsupported").get<std::uint64_t>();
     EXPECT_LT(detail.at("static_unsupported").get<std::uint64_t>(),
-              scene.monitor->settings().suspect_new_structure_points) << r.detail_json;
+              scene.monitor->settings().suspect_new_structure_points)
+        << r.detail_json;
   }
   EXPECT_GT(unsupported, 100u) << "the moving box was not seen";
   EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kOk);
@@ -356,7 +359,8 @@ TEST(TileMismatchMonitor, OverwhelmingEvidenceCondemnsInTheFirstWindow) {
   world.push_back({{22.0, 16.0, 0.0}, {36.0, 16.3, 3.0}});
   Scene scene(testing::two_tile_world(), scene_settings());
   std::vector<double> condemned_at;
-  const auto reports = run_windows(scene, 2, [&](int) { return world; }, &condemned_at);
+  const auto reports = run_windows(
+      scene, 2, [&](int) { return world; }, &condemned_at);
   ASSERT_FALSE(reports.empty());
   const auto detail = nlohmann::json::parse(last_report_per_tile(reports).at(TileKey{1, 0}).detail_json);
   EXPECT_GE(detail.at("strength").get<double>(), scene.monitor->settings().condemn_evidence) << detail;
@@ -387,7 +391,8 @@ TEST(TileMismatchMonitor, APersistentWeakChangeIsCondemnedAPassingOneIsNot) {
   {
     Scene scene(testing::two_tile_world(), s);
     std::vector<double> condemned_at;
-    const auto reports = run_windows(scene, 8, [&](int) { return hoarded; }, &condemned_at);
+    const auto reports = run_windows(
+        scene, 8, [&](int) { return hoarded; }, &condemned_at);
     for (const auto& r : reports) {
       if (r.key != TileKey{1, 0}) continue;
       const auto detail = nlohmann::json::parse(r.detail_json);
@@ -403,7 +408,8 @@ TEST(TileMismatchMonitor, APersistentWeakChangeIsCondemnedAPassingOneIsNot) {
   {
     Scene scene(testing::two_tile_world(), s);
     std::vector<double> condemned_at;
-    run_windows(scene, 16, [&](int w) { return w % 2 == 0 ? hoarded : testing::two_tile_world(); }, &condemned_at);
+    run_windows(
+        scene, 16, [&](int w) { return w % 2 == 0 ? hoarded : testing::two_tile_world(); }, &condemned_at);
     EXPECT_TRUE(condemned_at.empty());
     EXPECT_LT(scene.monitor->evidence_sum(TileKey{1, 0}), s.condemn_evidence);
     EXPECT_NE(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
@@ -457,7 +463,8 @@ TEST(TileMismatchMonitor, NoiseDisplacedMapIsBlurredWhereTheWorldIsSharp) {
   const TileMismatchSettings s = without_violations();
   Scene scene(survey_with_noisy_tile(0.6), s);
   std::vector<double> condemned_at;
-  const auto reports = run_windows(scene, 3, [](int) { return testing::two_tile_world(); }, &condemned_at);
+  const auto reports = run_windows(
+      scene, 3, [](int) { return testing::two_tile_world(); }, &condemned_at);
   const BlobCounts noisy = blobs_of(reports, TileKey{1, 0});
   const BlobCounts intact = blobs_of(reports, TileKey{0, 0});
   ASSERT_GT(intact.points, 1000u);
@@ -483,7 +490,8 @@ TEST(TileMismatchMonitor, MapNoiseWithinTheSurveyLidarsIsNotBlurred) {
   const auto reports = run_windows(scene, 4, [](int) { return testing::two_tile_world(); });
   const BlobCounts c = blobs_of(reports, TileKey{1, 0});
   ASSERT_GT(c.points, 1000u);
-  EXPECT_LT(static_cast<double>(c.blob_points), 0.5 * scene.monitor->settings().suspect_blob_ratio * static_cast<double>(c.points))
+  EXPECT_LT(static_cast<double>(c.blob_points),
+            0.5 * scene.monitor->settings().suspect_blob_ratio * static_cast<double>(c.points))
       << c.blob_points << " of " << c.points;
   // However close, the pillar is one cell (or the few it straddles).
   for (const auto& r : reports) {
@@ -532,7 +540,8 @@ TEST(TileMismatchMonitor, ABlurredStretchOfABusyTileIsCountedInCells) {
     }
     Scene scene(survey_with_noisy_tile(0.6, 36.0), s);
     std::vector<double> condemned_at;
-    const auto reports = run_windows(scene, 3, [](int) { return testing::two_tile_world(); }, &condemned_at);
+    const auto reports = run_windows(
+        scene, 3, [](int) { return testing::two_tile_world(); }, &condemned_at);
     std::size_t windows = 0;
     std::vector<bool> condemns;
     for (const auto& r : reports) {
@@ -562,6 +571,140 @@ TEST(TileMismatchMonitor, ABlurredStretchOfABusyTileIsCountedInCells) {
   }
 }
 
+// Tree crowns and a hedge in tile (1,0) of two_tile_world.
+std::vector<testing::FoliageBox> garden() {
+  return {{{24.0, 10.0, 2.5}, {27.0, 13.0, 5.0}, 2.0},
+          {{30.0, 7.0, 2.0}, {33.0, 10.0, 4.5}, 1.5},
+          {{22.0, 15.0, 0.0}, {36.0, 16.2, 1.6}, 4.0}};
+}
+
+// The survey of two_tile_world with the garden's foliage as volumes.
+std::vector<Eigen::Vector3d> survey_with_garden() {
+  std::vector<Eigen::Vector3d> map = testing::sample_world(testing::two_tile_world(), 40.0, 3);
+  const auto leaves = testing::sample_foliage(garden(), 300.0, 5);
+  map.insert(map.end(), leaves.begin(), leaves.end());
+  return map;
+}
+
+TEST(TileMismatchMonitor, FoliageIsPermeableNotBlurred) {
+  // Foliage is a blob in the survey (returns from every depth) and in
+  // every scan: each beam returns from a new random depth inside it. The
+  // map is intact, so nothing may be condemned. With the scan's thickness
+  // test off (every blob cell counted, as before it existed) the same
+  // scans condemn the garden's tile: the test bites.
+  for (const bool thickness_test : {true, false}) {
+    SCOPED_TRACE(thickness_test ? "scan thickness judged" : "every blob cell counted");
+    TileMismatchSettings s;
+    s.ok_report_interval_s = 0.0;
+    if (!thickness_test) s.blob_max_scan_thickness = 1e3;
+    Scene scene(survey_with_garden(), s);
+    std::uint64_t permeable = 0, blurred = 0, blob_points = 0;
+    bool condemned = false;
+    for (int k = 0; k < 31; ++k) {
+      const auto sweep = testing::simulate_sweep_with_foliage(testing::two_tile_world(), garden(), kSensor, 50 + k);
+      auto update = scene.observe(sweep, kSensor, 0.05 + 0.1 * k);
+      ASSERT_TRUE(update.ok());
+      condemned = condemned || !update->became_broken.empty();
+      for (const auto& r : update->reports) {
+        if (r.key != TileKey{1, 0}) continue;
+        const auto detail = nlohmann::json::parse(r.detail_json);
+        permeable += detail.at("permeable_cells").get<std::uint64_t>();
+        blurred += detail.at("blob_cells").get<std::uint64_t>();
+        blob_points += detail.at("blob_points").get<std::uint64_t>();
+      }
+    }
+    std::printf("blob points %llu, blurred cells %llu, permeable cells %llu\n",
+                static_cast<unsigned long long>(blob_points), static_cast<unsigned long long>(blurred),
+                static_cast<unsigned long long>(permeable));
+    ASSERT_GT(blob_points, 500u);  // the foliage is seen, and it is blobs
+    if (thickness_test) {
+      EXPECT_FALSE(condemned);
+      EXPECT_GT(permeable, 4 * blurred);
+      EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kOk);
+    } else {
+      EXPECT_TRUE(condemned);
+    }
+  }
+}
+
+TEST(TileMismatchMonitor, ABlurredWallBehindFoliageIsStillBlurred) {
+  // The garden intact, but the east wall's map points displaced by 0.6 m:
+  // the robot sees the wall thin where the map is a blob, next to foliage
+  // that is a blob in both. The wall's tile is condemned.
+  std::vector<Eigen::Vector3d> map = survey_with_garden();
+  std::mt19937 rng(11);
+  std::normal_distribution<double> noise(0.0, 0.6);
+  for (Eigen::Vector3d& p : map) {
+    if (p.x() >= 38.5) p += Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
+  }
+  Scene scene(std::move(map), without_violations());
+  bool condemned = false;
+  for (int k = 0; k < 31 && !condemned; ++k) {
+    const auto sweep = testing::simulate_sweep_with_foliage(testing::two_tile_world(), garden(), kSensor, 50 + k);
+    auto update = scene.observe(sweep, kSensor, 0.05 + 0.1 * k);
+    ASSERT_TRUE(update.ok());
+    condemned = !update->became_broken.empty();
+  }
+  EXPECT_TRUE(condemned);
+  EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+}
+
+// A street 120 m long between two walls, a building across each end at
+// 32-38 m from the sensor at the origin, and a survey map that kept only
+// what lay within `crop_m` of the origin (a survey's range).
+std::vector<WorldBox> long_street() {
+  return {{{-59.9, -19.9, -0.2}, {59.9, 19.9, 0.0}},  // floor
+          {{-30.0, 12.0, 0.0}, {30.0, 12.3, 4.0}},    // north wall
+          {{-30.0, -12.3, 0.0}, {30.0, -12.0, 4.0}},  // south wall
+          {{32.0, -8.0, 0.0}, {38.0, 8.0, 8.0}},      // building east
+          {{-38.0, -8.0, 0.0}, {-32.0, 8.0, 8.0}}};   // building west
+}
+std::vector<Eigen::Vector3d> cropped_survey(const std::vector<WorldBox>& world, double crop_m) {
+  std::vector<Eigen::Vector3d> map;
+  for (const auto& p : testing::sample_world(world, 20.0, 3)) {
+    if (p.head<2>().norm() <= crop_m) map.push_back(p);
+  }
+  return map;
+}
+
+TEST(TileMismatchMonitor, AMapCroppedAtItsSurveyRangeIsNotChange) {
+  // The buildings lie beyond the 28 m the survey kept: the robot sees
+  // them where the map has nothing. That is where the survey stopped, not
+  // a change. With the coverage test off they are condemned.
+  const Eigen::Isometry3d sensor = testing::pose_xyz_yaw(0.0, 0.0, 1.5, 0.0);
+  for (const bool coverage : {true, false}) {
+    SCOPED_TRACE(coverage ? "coverage judged" : "coverage off");
+    TileMismatchSettings s;
+    if (!coverage) s.coverage_bins = 0;
+    Scene scene(cropped_survey(long_street(), 28.0), s);
+    std::vector<TileKey> became_broken;
+    const auto reports = scene.run(long_street(), sensor, 3.0, &became_broken);
+    std::uint64_t uncovered = 0;
+    for (const auto& r : reports)
+      uncovered += nlohmann::json::parse(r.detail_json).at("uncovered").get<std::uint64_t>();
+    if (coverage) {
+      EXPECT_TRUE(became_broken.empty()) << became_broken.size() << " tiles condemned, first " << became_broken[0];
+      EXPECT_GT(uncovered, 100u);
+    } else {
+      EXPECT_FALSE(became_broken.empty());
+    }
+  }
+}
+
+TEST(TileMismatchMonitor, AHoleInsideTheMapIsJudgedWhereTheMapGoesOnBeyondIt) {
+  // The same cropped map with a stretch of the north wall (x 4..16) and
+  // the floor in front of it missing: the map goes on beyond the hole in
+  // other sectors, and the hole lies well inside the horizon. Condemned.
+  std::vector<Eigen::Vector3d> map;
+  for (const auto& p : cropped_survey(long_street(), 28.0)) {
+    if (!(p.x() > 4.0 && p.x() < 16.0 && p.y() > 6.0)) map.push_back(p);
+  }
+  Scene scene(std::move(map), TileMismatchSettings{});
+  std::vector<TileKey> became_broken;
+  scene.run(long_street(), testing::pose_xyz_yaw(0.0, 0.0, 1.5, 0.0), 3.0, &became_broken);
+  EXPECT_NE(std::find(became_broken.begin(), became_broken.end(), TileKey{0, 0}), became_broken.end());
+}
+
 TEST(TileMismatchMonitor, RemovedMapPointsAreJudgedByTheShareOfNewPoints) {
   // The survey lost every point of x in [21, 40) (sim800c's corrupt_removed:
   // floor, pillar and wall). With the unexplained and new-structure cues
@@ -576,7 +719,8 @@ TEST(TileMismatchMonitor, RemovedMapPointsAreJudgedByTheShareOfNewPoints) {
   s.suspect_new_structure_points = s.broken_new_structure_points = 1000000;
   Scene scene(survey, s);
   std::vector<double> condemned_at;
-  const auto reports = run_windows(scene, 2, [](int) { return testing::two_tile_world(); }, &condemned_at);
+  const auto reports = run_windows(
+      scene, 2, [](int) { return testing::two_tile_world(); }, &condemned_at);
   const auto last = last_report_per_tile(reports);
   ASSERT_TRUE(last.count(TileKey{1, 0}) && last.count(TileKey{0, 0}));
   auto share = [](const MismatchReport& r) {
