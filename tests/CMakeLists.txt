@@ -1,9 +1,10 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
-# Real recordings live beside the repository (../shared/data); tests that use
-# them skip with a message when the folder is absent.
-get_filename_component(FLEETMAP_SHARED_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" ABSOLUTE)
+# Small real recordings ship with the repository (tests/data, provenance and
+# licences in tests/data/README.md); tests that use them skip with a message
+# when a file is absent.
+set(FLEETMAP_SHARED_DATA_DIR "${PROJECT_SOURCE_DIR}/tests/data")
 
 # fleetmap_add_test(<name> SOURCES ... LIBS ...)
 function(fleetmap_add_test name)

@@ -16,7 +16,7 @@
 #      the repaired versions through its tile client
 #   6. score both passes against the ground truth and print a summary
 #
-#   tools/demo.sh               uses build/ and ../shared/data next to the repo
+#   tools/demo.sh               uses build/ and the real map in tests/data
 #   FLEETMAP_BUILD_DIR=dir      another build directory
 #   FLEETMAP_DATA_DIR=dir       another data directory (holding hdl_map/map2.pcd)
 #   FLEETMAP_SKIP_APT=1         setup.sh skips the package step
@@ -27,7 +27,7 @@ set -euo pipefail
 
 repo_root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 build_dir=${FLEETMAP_BUILD_DIR:-"$repo_root/build"}
-data_dir=${FLEETMAP_DATA_DIR:-"$repo_root/../shared/data"}
+data_dir=${FLEETMAP_DATA_DIR:-"$repo_root/tests/data"}
 duration_s=${FLEETMAP_DEMO_DURATION:-160}
 fleetmap="$build_dir/tools/fleetmap"
 map_pcd="$data_dir/hdl_map/map2.pcd"

@@ -1,5 +1,5 @@
 // KITTI .bin reader: hand-made files with known contents, bad files, and the
-// real 64-beam scans in ../shared/data/kitti_format_scans (skipped when absent).
+// real 64-beam scans in tests/data/kitti_format_scans (skipped when absent).
 #include "tools/dataset/kitti_reader.hpp"
 
 #include <cmath>

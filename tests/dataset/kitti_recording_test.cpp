@@ -1,6 +1,6 @@
 // KITTI odometry sequences and raw drives converted into fleetmap datasets:
 // hand-written real-format samples (values in KITTI's own layouts), bad
-// input, and the real 64-beam scans in ../shared/data/kitti_format_scans.
+// input, and the real 64-beam scans in tests/data/kitti_format_scans.
 #include "tools/dataset/kitti_recording.hpp"
 
 #include <algorithm>

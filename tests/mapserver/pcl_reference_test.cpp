@@ -1,5 +1,5 @@
 // fleetmap's PCD reader/writer and PLY import checked against PCL's own I/O
-// (the reference implementation), on the real files in ../shared/data and on
+// (the reference implementation), on the real files in tests/data and on
 // files PCL writes. The only test file that includes PCL.
 #include <cmath>
 #include <cstring>

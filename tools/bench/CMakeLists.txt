@@ -1,6 +1,7 @@
 # Benchmarks: commands that print medians against a baseline measured in the
 # same run (built when FLEETMAP_BUILD_BENCHMARKS is ON).
-get_filename_component(FLEETMAP_BENCH_SHARED_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" ABSOLUTE)
+# The real recordings shipped with the repository (tests/data/README.md).
+set(FLEETMAP_BENCH_SHARED_DATA_DIR "${PROJECT_SOURCE_DIR}/tests/data")
 
 # Tile codec vs PCD binary_compressed, commit throughput, read latency.
 # The only storage target that sees PCL (for the PCD baseline).
