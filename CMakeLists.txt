@@ -18,6 +18,7 @@ list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
 include(CompilerOptions)
 include(Dependencies)
 include(WebDashboard)
+include(GitCommit)
 
 # Dependencies run one way: storage <- mapserver <- localizer <- repair;
 # api sits on mapserver; tools wires everything.

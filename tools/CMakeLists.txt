@@ -23,6 +23,11 @@ add_executable(fleetmap
   cmd_repair.cpp
 )
 fleetmap_target_options(fleetmap)
+# `fleetmap --version`: the project version and the commit (cmake/GitCommit.cmake).
+fleetmap_git_commit(FLEETMAP_GIT_COMMIT ${PROJECT_SOURCE_DIR})
+fleetmap_reconfigure_on_new_commit(${PROJECT_SOURCE_DIR})
+configure_file(build_version.hpp.in ${PROJECT_BINARY_DIR}/generated/tools/build_version.hpp @ONLY)
+target_include_directories(fleetmap PRIVATE ${PROJECT_BINARY_DIR}/generated)
 target_link_libraries(fleetmap PRIVATE
   fleetmap::mapserver
   fleetmap::mapserver_ply

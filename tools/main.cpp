@@ -1,14 +1,17 @@
 // fleetmap: one binary, one subcommand per task. See `fleetmap --help`.
 #include <exception>
 #include <iostream>
+#include <string>
 
+#include "tools/build_version.hpp"
 #include "tools/commands.hpp"
 
 int main(int argc, char** argv) {
   using namespace fleetmap::tools;
   CLI::App app{"fleetmap: a fleet-shared, versioned point-cloud map with localization and repair"};
   app.require_subcommand(1);
-  app.set_version_flag("--version", "fleetmap 0.1.0");
+  app.set_version_flag("--version",
+                       std::string("fleetmap ") + kFleetmapVersion + " (commit " + kFleetmapGitCommit + ")");
 
   CommandContext ctx;
   add_import_command(app, ctx);

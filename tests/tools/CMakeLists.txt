@@ -1,0 +1,17 @@
+# `fleetmap --version` as a user runs it: the project version and the commit.
+fleetmap_add_test(tools_version_cli_test SOURCES version_cli_test.cpp LIBS fleetmap::sim)
+target_compile_definitions(tools_version_cli_test PRIVATE
+  FLEETMAP_PROJECT_VERSION="${PROJECT_VERSION}"
+  FLEETMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(tools_version_cli_test fleetmap)
+
+# Outside a git checkout (a source tarball) the commit is "unknown": the
+# script form of cmake/GitCommit.cmake on an empty directory that git may not
+# search above.
+set(not_a_checkout "${CMAKE_CURRENT_BINARY_DIR}/not_a_checkout")
+file(MAKE_DIRECTORY "${not_a_checkout}")
+add_test(NAME GitCommit.UnknownOutsideAGitCheckout
+  COMMAND ${CMAKE_COMMAND} -DFLEETMAP_GIT_DIR=${not_a_checkout} -P ${PROJECT_SOURCE_DIR}/cmake/GitCommit.cmake)
+set_tests_properties(GitCommit.UnknownOutsideAGitCheckout PROPERTIES
+  PASS_REGULAR_EXPRESSION "^unknown[\r\n]*$"
+  ENVIRONMENT "GIT_CEILING_DIRECTORIES=${CMAKE_CURRENT_BINARY_DIR}")
