@@ -53,7 +53,8 @@ TEST(VersionCli, PrintsTheProjectVersionAndTheCommit) {
                   " 2> /dev/null") == 0) {
     const std::string full = first_line(read_text(head));
     ASSERT_TRUE(is_hex_hash(commit)) << "a git checkout printed commit " << commit;
-    EXPECT_EQ(full.rfind(commit, 0), 0u) << "printed " << commit << ", HEAD is " << full;
+    EXPECT_EQ(full.rfind(commit, 0), 0u) << "printed " << commit << ", HEAD is " << full
+                                         << " (a binary built before the last commit: rebuild)";
   }
 }
 
