@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# Map-health evaluation over named worlds: for each run, simulate it (once;
+# kept in $FLEETMAP_EVAL_DIR), import its prior map, localize with mismatch
+# detection and reports straight into the store, fuse the reports into
+# validity and score the flags against the simulator's truth.
+#
+#   tools/eval_map_health.sh NAME=SIM_ARGS [NAME=SIM_ARGS ...]
+#   e.g. tools/eval_map_health.sh "urban-w1s1c=--world-seed 1 --seed 1 --corrupt 2 --change 1 --regions-in-run"
+#
+# Every run is `fleetmap sim --duration $FLEETMAP_EVAL_DURATION (300 s)` plus
+# its SIM_ARGS. Prints one row per run (tools/eval_map_health_table.py) and
+# writes each run's outputs under $FLEETMAP_EVAL_DIR/NAME/. Which runs were
+# used to tune what, and the figures, are in docs/results.md.
+set -euo pipefail
+repo_root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+build_dir=${FLEETMAP_BUILD_DIR:-"$repo_root/build"}
+fleetmap="$build_dir/tools/fleetmap"
+eval_dir=${FLEETMAP_EVAL_DIR:-"$build_dir/eval-health"}
+duration=${FLEETMAP_EVAL_DURATION:-300}
+method=${FLEETMAP_EVAL_METHOD:-ndt++}
+threads=${FLEETMAP_EVAL_THREADS:-2}
+[[ -x "$fleetmap" ]] || { echo "eval_map_health: build first ($fleetmap missing)" >&2; exit 1; }
+[[ $# -gt 0 ]] || { sed -n '2,13p' "${BASH_SOURCE[0]}"; exit 2; }
+mkdir -p "$eval_dir"
+
+results=()
+for spec in "$@"; do
+  name=${spec%%=*}
+  read -r -a sim_args <<<"${spec#*=}"
+  run="$eval_dir/$name"
+  mkdir -p "$run"
+  dataset="$run/dataset"
+  if [[ ! -f "$dataset/metadata.json" ]]; then
+    "$fleetmap" sim --out "$dataset" --duration "$duration" --overwrite --quiet "${sim_args[@]}" >"$run/sim.txt"
+  fi
+  rm -f "$run/map.db" "$run/map.db-wal" "$run/map.db-shm"
+  "$fleetmap" import --dataset "$dataset" --db "$run/map.db" --map sim >"$run/import.txt"
+  "$fleetmap" localize --dataset "$dataset" --db "$run/map.db" --map sim --method "$method" --detect-mismatch \
+    --report --robot-id robot-1 --threads "$threads" --json --out "$run/trajectory.csv" >"$run/localize.json"
+  "$fleetmap" tiles validity --db "$run/map.db" --map sim --update --json >"$run/validity.json"
+  "$fleetmap" eval-detection --dataset "$dataset" --db "$run/map.db" --map sim --robot robot-1 --json \
+    --out "$run/detection" >"$run/detection.json"
+  "$fleetmap" eval --dataset "$dataset" "$run/trajectory.csv" --json >"$run/eval.json" 2>/dev/null || true
+  results+=("$name=$run")
+done
+python3 "$repo_root/tools/eval_map_health_table.py" "${results[@]}"
