@@ -1,9 +1,9 @@
-#include <cmath>
-#include <set>
-
 #include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
 #include <tbb/task_arena.h>
+
+#include <cmath>
+#include <nlohmann/json.hpp>
+#include <set>
 
 #include "tests/sim/sim_test_util.hpp"
 #include "tools/sim/scenario.hpp"
@@ -113,7 +113,7 @@ TEST_F(SimSurvey, MovingActorsAreInScansButNotInTheMap) {
       // Static things can stand where a pedestrian walks (a tree crown above
       // the head is outside the body): only the actor's own volume is checked.
       if (inside) {
-        ASSERT_TRUE(p.surface == SurfaceClass::kTreeCrown || p.surface == SurfaceClass::kPole ||
+        ASSERT_TRUE(is_vegetation(p.surface) || p.surface == SurfaceClass::kPole ||
                     p.surface == SurfaceClass::kTreeTrunk)
             << "map point of class " << surface_class_name(p.surface) << " inside a moving actor";
       }
@@ -129,7 +129,8 @@ TEST_F(SimSurvey, MovingActorsAreInScansButNotInTheMap) {
       T.translation() = Eigen::Vector3d(p.x(), p.y(), world_->ground_height(p.x(), p.y()) + 1.2);
       return T;
     };
-    actor_returns += sim.simulate(*caster_, &scenario->current_world, &scenario->actors, pose, 0.0, k, scan).actor_returns;
+    actor_returns +=
+        sim.simulate(*caster_, &scenario->current_world, &scenario->actors, pose, 0.0, k, scan).actor_returns;
   }
   EXPECT_GT(actor_returns, 100u);
 }

@@ -1,9 +1,10 @@
-#include <cmath>
+#include "tools/sim/world.hpp"
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include "tests/sim/sim_test_util.hpp"
-#include "tools/sim/world.hpp"
 
 namespace fleetmap::sim {
 namespace {
@@ -89,8 +90,28 @@ TEST(SimWorld, HasEveryKindOfStructureAndTheWeakPlaces) {
   for (SurfaceClass s : {SurfaceClass::kSidewalk, SurfaceClass::kWindow, SurfaceClass::kFacadeDetail,
                          SurfaceClass::kPole, SurfaceClass::kTreeTrunk, SurfaceClass::kTreeCrown,
                          SurfaceClass::kParkedCar, SurfaceClass::kWall, SurfaceClass::kStreetFurniture,
-                         SurfaceClass::kBuilding}) {
+                         SurfaceClass::kBuilding, SurfaceClass::kHedge, SurfaceClass::kShrub, SurfaceClass::kGrass}) {
     EXPECT_GT(counts[static_cast<int>(s)], 0) << surface_class_name(s);
+  }
+  // Foliage is permeable (within its configured extinction), nothing else is;
+  // only windows let rays through.
+  const WorldConfig& c = w->config;
+  for (const Primitive& p : w->primitives) {
+    ASSERT_EQ(p.is_permeable(), is_vegetation(p.surface)) << surface_class_name(p.surface);
+    ASSERT_EQ(p.transmittance > 0.0f, p.surface == SurfaceClass::kWindow);
+    if (p.surface == SurfaceClass::kTreeCrown) {
+      ASSERT_GE(p.extinction_per_m, c.crown_extinction_min_per_m - 1e-6);
+      ASSERT_LE(p.extinction_per_m, c.crown_extinction_max_per_m + 1e-6);
+    }
+    if (p.surface == SurfaceClass::kHedge) {
+      ASSERT_GE(p.extinction_per_m, c.hedge_extinction_min_per_m - 1e-6);
+      ASSERT_LE(p.extinction_per_m, c.hedge_extinction_max_per_m + 1e-6);
+      ASSERT_GE(2.0 * p.half_extent_m.y(), 0.6 - 1e-9);  // thickness
+      ASSERT_LE(2.0 * p.half_extent_m.y(), 1.2 + 1e-9);
+    }
+    if (p.surface == SurfaceClass::kGrass) {
+      ASSERT_LE(2.0 * p.half_extent_m.z(), 0.2 + 1e-9);
+    }
   }
   EXPECT_EQ(counts[static_cast<int>(SurfaceClass::kMovingCar)], 0);
   bool plaza = false, uniform = false;

@@ -6,6 +6,9 @@
 //
 // Prints medians over sweeps. The default run (800 s at 10 Hz = 8000 sweeps of
 // 28,800 rays) needs ~1.3 M rays/s overall to stay under 3 minutes.
+#include <sys/resource.h>
+#include <tbb/task_arena.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -13,9 +16,6 @@
 #include <cstring>
 #include <string>
 #include <vector>
-
-#include <sys/resource.h>
-#include <tbb/task_arena.h>
 
 #include "tools/sim/lidar_model.hpp"
 #include "tools/sim/random.hpp"
@@ -81,9 +81,11 @@ int main(int argc, char** argv) {
   sc.seed = 1;
   auto scenario = make_scenario(*world, sc);
   if (!scenario.ok()) return 1;
-  std::printf("world: %zu primitives, route %.1f m, generated in %.3f s; grid %zu cells, %.1f primitives/cell, built in %.3f s\n",
-              world->primitives.size(), world->route_length_m, t_world, caster->cell_count(),
-              caster->mean_primitives_per_cell(), t_build);
+  std::printf(
+      "world: %zu primitives, route %.1f m, generated in %.3f s; grid %zu cells, %.1f primitives/cell, built in %.3f "
+      "s\n",
+      world->primitives.size(), world->route_length_m, t_world, caster->cell_count(),
+      caster->mean_primitives_per_cell(), t_build);
   std::printf("moving actors: %zu\n", scenario->actors.size());
 
   tbb::task_arena arena(threads);
@@ -120,10 +122,10 @@ int main(int argc, char** argv) {
     }
   });
   const double grid_rate = median(rates);
-  std::printf("lidar (VLP-16, %d threads): median %.2f M rays/s (%.2f M rays/s/thread), with moving actors %.2f M rays/s; "
-              "%.0f returns per sweep\n",
-              threads, grid_rate * 1e-6, grid_rate * 1e-6 / threads, median(rates_actors) * 1e-6,
-              double(points) / sweeps);
+  std::printf(
+      "lidar (VLP-16, %d threads): median %.2f M rays/s (%.2f M rays/s/thread), with moving actors %.2f M rays/s; "
+      "%.0f returns per sweep\n",
+      threads, grid_rate * 1e-6, grid_rate * 1e-6 / threads, median(rates_actors) * 1e-6, double(points) / sweeps);
   const double total_rays = double(sweeps) * lidar.rays_per_sweep();
   std::printf("  per CPU-second: %.2f M rays (static scene), %.2f M rays (with moving actors)\n",
               total_rays / cpu_plain * 1e-6, total_rays / cpu_actors * 1e-6);
@@ -145,8 +147,9 @@ int main(int argc, char** argv) {
   double c0 = cpu_seconds();
   std::size_t agree = 0;
   for (int k = 0; k < baseline_rays; ++k) {
-    const RayHit a = caster->cast_brute_force(origins[k], dirs[k], 100.0);
-    const RayHit b = caster->cast(origins[k], dirs[k], 100.0);
+    const RayContext ray = ray_context(5, static_cast<std::uint64_t>(k), 0.0);
+    const RayHit a = caster->cast_brute_force(origins[k], dirs[k], 100.0, ray);
+    const RayHit b = caster->cast(origins[k], dirs[k], 100.0, ray);
     agree += a.hit == b.hit && (!a.hit || std::abs(a.range_m - b.range_m) < 1e-9);
   }
   const double brute_rate = baseline_rays / (cpu_seconds() - c0);
@@ -154,11 +157,15 @@ int main(int argc, char** argv) {
   c0 = cpu_seconds();
   volatile double sink = 0;
   for (int rep = 0; rep < 100; ++rep)
-    for (int k = 0; k < baseline_rays; ++k) sink = sink + caster->cast(origins[k], dirs[k], 100.0).range_m;
+    for (int k = 0; k < baseline_rays; ++k)
+      sink =
+          sink + caster->cast(origins[k], dirs[k], 100.0, ray_context(5, static_cast<std::uint64_t>(k), 0.0)).range_m;
   const double grid_single = 100.0 * baseline_rays / (cpu_seconds() - c0);
   (void)t;
-  std::printf("single thread, per CPU-second: grid %.2f M rays/s, brute force (baseline) %.0f rays/s: grid is %.0fx faster; %zu/%d rays agree\n",
-              grid_single * 1e-6, brute_rate, grid_single / brute_rate, agree, baseline_rays);
+  std::printf(
+      "single thread, per CPU-second: grid %.2f M rays/s, brute force (baseline) %.0f rays/s: grid is %.0fx faster; "
+      "%zu/%d rays agree\n",
+      grid_single * 1e-6, brute_rate, grid_single / brute_rate, agree, baseline_rays);
 
   if (survey) {
     SurveyConfig cfg;
@@ -175,10 +182,11 @@ int main(int argc, char** argv) {
       return 1;
     }
     const double survey_cpu = cpu_seconds() - s0;
-    std::printf("survey (%s, %zu sweeps every %.1f m, voxel %.2f m): %zu rays, %zu returns -> %zu map points in %.1f s "
-                "wall, %.1f CPU-s (%.2f M rays per CPU-second)\n",
-                cfg.lidar.model.c_str(), stats->sweeps, cfg.sweep_spacing_m, cfg.voxel_m, stats->rays, stats->hits,
-                stats->voxels, stats->elapsed_s, survey_cpu, stats->rays / survey_cpu * 1e-6);
+    std::printf(
+        "survey (%s, %zu sweeps every %.1f m, voxel %.2f m): %zu rays, %zu returns -> %zu map points in %.1f s "
+        "wall, %.1f CPU-s (%.2f M rays per CPU-second)\n",
+        cfg.lidar.model.c_str(), stats->sweeps, cfg.sweep_spacing_m, cfg.voxel_m, stats->rays, stats->hits,
+        stats->voxels, stats->elapsed_s, survey_cpu, stats->rays / survey_cpu * 1e-6);
   }
   return 0;
 }

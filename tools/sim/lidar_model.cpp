@@ -1,13 +1,13 @@
 #include "tools/sim/lidar_model.hpp"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
 #include <array>
 #include <cassert>
 #include <cmath>
-
 #include <nlohmann/json.hpp>
-#include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
 
 #include "tools/sim/random.hpp"
 
@@ -32,8 +32,7 @@ LidarConfig make_uniform_lidar(const std::string& model, int beams, double eleva
   c.beam_elevations_deg.clear();
   for (int k = 0; k < beams; ++k) {
     c.beam_elevations_deg.push_back(
-        beams == 1 ? elevation_min_deg
-                   : elevation_min_deg + (elevation_max_deg - elevation_min_deg) * k / (beams - 1));
+        beams == 1 ? elevation_min_deg : elevation_min_deg + (elevation_max_deg - elevation_min_deg) * k / (beams - 1));
   }
   c.columns_per_sweep = columns_per_sweep;
   c.rotation_rate_hz = rotation_rate_hz;
@@ -108,10 +107,19 @@ Result<LidarConfig> lidar_config_from_json(const nlohmann::json& j) {
   try {
     // Every field is optional except the beams; unknown fields are an error
     // (a typo would otherwise silently fall back to a default).
-    static const char* const kKnown[] = {"model", "beam_elevations_deg", "columns_per_sweep", "rotation_rate_hz",
-                                         "clockwise", "start_azimuth_deg", "laser_firing_interval_s", "min_range_m",
-                                         "max_range_m", "range_noise_std_m", "dropout_probability",
-                                         "detection_reflectivity_at_max_range", "detection_softness",
+    static const char* const kKnown[] = {"model",
+                                         "beam_elevations_deg",
+                                         "columns_per_sweep",
+                                         "rotation_rate_hz",
+                                         "clockwise",
+                                         "start_azimuth_deg",
+                                         "laser_firing_interval_s",
+                                         "min_range_m",
+                                         "max_range_m",
+                                         "range_noise_std_m",
+                                         "dropout_probability",
+                                         "detection_reflectivity_at_max_range",
+                                         "detection_softness",
                                          "intensity_noise_fraction"};
     for (auto it = j.begin(); it != j.end(); ++it) {
       if (std::find_if(std::begin(kKnown), std::end(kKnown), [&](const char* k) { return it.key() == k; }) ==
@@ -125,7 +133,8 @@ Result<LidarConfig> lidar_config_from_json(const nlohmann::json& j) {
     if (j.contains("rotation_rate_hz")) c.rotation_rate_hz = j.at("rotation_rate_hz").get<double>();
     if (j.contains("clockwise")) c.clockwise = j.at("clockwise").get<bool>();
     if (j.contains("start_azimuth_deg")) c.start_azimuth_deg = j.at("start_azimuth_deg").get<double>();
-    if (j.contains("laser_firing_interval_s")) c.laser_firing_interval_s = j.at("laser_firing_interval_s").get<double>();
+    if (j.contains("laser_firing_interval_s"))
+      c.laser_firing_interval_s = j.at("laser_firing_interval_s").get<double>();
     if (j.contains("min_range_m")) c.min_range_m = j.at("min_range_m").get<double>();
     if (j.contains("max_range_m")) c.max_range_m = j.at("max_range_m").get<double>();
     if (j.contains("range_noise_std_m")) c.range_noise_std_m = j.at("range_noise_std_m").get<double>();
@@ -159,8 +168,8 @@ double firing_offset_s(const LidarConfig& c, int ring, int column) {
   return static_cast<double>(column) / (c.columns_per_sweep * c.rotation_rate_hz) + ring * c.laser_firing_interval_s;
 }
 
-bool measure_return(const LidarConfig& c, const RayHit& hit, std::uint64_t seed, std::uint64_t ray_key,
-                    double& range_m, float& intensity) {
+bool measure_return(const LidarConfig& c, const RayHit& hit, std::uint64_t seed, std::uint64_t ray_key, double& range_m,
+                    float& intensity) {
   if (!hit.hit) return false;
   const double r_true = hit.range_m;
   // Lidar equation for a Lambertian target: P ~ rho cos(theta) / R^2. The
@@ -168,8 +177,7 @@ bool measure_return(const LidarConfig& c, const RayHit& hit, std::uint64_t seed,
   // at max range; a logistic in log-power softens the edge.
   const double reflectivity = static_cast<double>(hit.reflectivity);
   const double power = reflectivity * hit.cos_incidence / std::max(r_true * r_true, 1e-6);
-  const double threshold =
-      c.detection_reflectivity_at_max_range / (c.max_range_m * c.max_range_m);
+  const double threshold = c.detection_reflectivity_at_max_range / (c.max_range_m * c.max_range_m);
   if (threshold > 0.0) {
     if (power <= 0.0) return false;
     const double x = std::log(power / threshold) / c.detection_softness;
@@ -232,6 +240,8 @@ SweepStats LidarSimulator::simulate(const RayCaster& scene, const World* world, 
     }
   }
 
+  // The scene's own draws (foliage depth, glass) on a stream apart from the sensor's noise.
+  const std::uint64_t material_seed = derive_seed(noise_seed, 0x6d6174ULL);  // "mat"
   tbb::parallel_for(tbb::blocked_range<int>(0, columns, 16), [&](const tbb::blocked_range<int>& range) {
     std::array<Primitive, kMaxActorPrimitives> actor_prims;
     for (int col = range.begin(); col != range.end(); ++col) {
@@ -288,6 +298,7 @@ SweepStats LidarSimulator::simulate(const RayCaster& scene, const World* world, 
         const Eigen::Vector3d origin = p_col + v * dt_laser;
         const Eigen::Vector3d dir_m = R * dir_l;
         const RayHit hit = scene.cast(origin, dir_m, c.max_range_m + 5.0 * c.range_noise_std_m,
+                                      ray_context(material_seed, idx, stamp_s + t_col + dt_laser),
                                       n_actor ? actor_prims.data() : nullptr, n_actor);
         double range_m;
         float intensity;

@@ -3,10 +3,26 @@
 #include <algorithm>
 #include <cmath>
 
+#include "tools/sim/random.hpp"
+
 namespace fleetmap::sim {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kTwoPi = 6.283185307179586;
+
+// A ray's draws for one primitive: distinct counters per (primitive, stream).
+enum MaterialStream : std::uint64_t {
+  kFoliageDepth = 0,
+  kGlassPass = 1,
+  kFoliageReflectivity = 2,
+  kFoliageNormalX = 3,
+  kFoliageNormalY = 4,
+  kFoliageNormalZ = 5,
+};
+double material_draw(const RayContext& ray, std::uint32_t primitive_id, MaterialStream stream) {
+  return hash_uniform01(ray.key, (static_cast<std::uint64_t>(primitive_id) << 3) | stream);
+}
 
 // Ray in a primitive's local frame (centre at the origin, yaw undone).
 struct LocalRay {
@@ -27,13 +43,12 @@ Eigen::Vector3d to_world_dir(double cos_yaw, double sin_yaw, const Eigen::Vector
   return {cos_yaw * n.x() - sin_yaw * n.y(), sin_yaw * n.x() + cos_yaw * n.y(), n.z()};
 }
 
-// Slab test (Kay & Kajiya 1986). A ray starting inside the box sees nothing
-// of it: sensors are never inside solids, and this keeps a ray leaving a
-// surface from hitting that surface again.
-bool intersect_box_local(const LocalRay& r, const Eigen::Vector3d& h, double t_min, double t_max, double& t_hit,
-                         Eigen::Vector3d& n_local) {
-  double t_near = -kInf, t_far = kInf;
-  int axis = -1;
+// Slab test (Kay & Kajiya 1986): the stretch [t_near, t_far] of the line
+// inside the box, and the axis of the face it enters through (-1: none).
+bool box_slabs(const LocalRay& r, const Eigen::Vector3d& h, double& t_near, double& t_far, int& axis) {
+  t_near = -kInf;
+  t_far = kInf;
+  axis = -1;
   for (int a = 0; a < 3; ++a) {
     const double o = r.o[a], d = r.d[a];
     if (std::abs(d) < 1e-15) {
@@ -50,6 +65,16 @@ bool intersect_box_local(const LocalRay& r, const Eigen::Vector3d& h, double t_m
     t_far = std::min(t_far, t1);
     if (t_near > t_far) return false;
   }
+  return true;
+}
+
+// A ray starting inside the box sees nothing of it: sensors are never inside
+// solids, and this keeps a ray leaving a surface from hitting that surface again.
+bool intersect_box_local(const LocalRay& r, const Eigen::Vector3d& h, double t_min, double t_max, double& t_hit,
+                         Eigen::Vector3d& n_local) {
+  double t_near, t_far;
+  int axis;
+  if (!box_slabs(r, h, t_near, t_far, axis)) return false;
   if (axis < 0 || t_near <= t_min || t_near > t_max) return false;
   t_hit = t_near;
   n_local = Eigen::Vector3d::Zero();
@@ -58,8 +83,8 @@ bool intersect_box_local(const LocalRay& r, const Eigen::Vector3d& h, double t_m
 }
 
 // Vertical cylinder: side as a 2-D circle, caps as planes.
-bool intersect_cylinder_local(const LocalRay& r, double radius, double hz, double t_min, double t_max,
-                              double& t_hit, Eigen::Vector3d& n_local) {
+bool intersect_cylinder_local(const LocalRay& r, double radius, double hz, double t_min, double t_max, double& t_hit,
+                              Eigen::Vector3d& n_local) {
   const double r2 = radius * radius;
   const double ox = r.o.x(), oy = r.o.y(), oz = r.o.z();
   const double dx = r.d.x(), dy = r.d.y(), dz = r.d.z();
@@ -118,16 +143,36 @@ bool intersect_ellipsoid_local(const LocalRay& r, const Eigen::Vector3d& semi, d
   return true;
 }
 
+// Entry and exit of the line through a box or ellipsoid (local frame).
+bool chord_local(const Primitive& p, const LocalRay& r, double& t_near, double& t_far) {
+  if (p.shape == PrimitiveShape::kBox) {
+    int axis;
+    return box_slabs(r, p.half_extent_m, t_near, t_far, axis);
+  }
+  if (p.shape == PrimitiveShape::kEllipsoid) {
+    const Eigen::Vector3d inv = p.half_extent_m.cwiseInverse();
+    const Eigen::Vector3d o = r.o.cwiseProduct(inv);
+    const Eigen::Vector3d d = r.d.cwiseProduct(inv);
+    const double a = d.squaredNorm();
+    const double b = o.dot(d);
+    const double c = o.squaredNorm() - 1.0;
+    const double disc = b * b - a * c;
+    if (disc <= 0.0) return false;
+    const double sq = std::sqrt(disc);
+    t_near = (-b - sq) / a;
+    t_far = (-b + sq) / a;
+    return true;
+  }
+  return false;
+}
+
 bool intersect_prepared(const Primitive& p, double cos_yaw, double sin_yaw, const Eigen::Vector3d& o,
-                        const Eigen::Vector3d& d, double t_min, double t_max, double& t_hit,
-                        Eigen::Vector3d& normal) {
+                        const Eigen::Vector3d& d, double t_min, double t_max, double& t_hit, Eigen::Vector3d& normal) {
   const LocalRay r = to_local(p, cos_yaw, sin_yaw, o, d);
   Eigen::Vector3d n_local;
   bool ok = false;
   switch (p.shape) {
-    case PrimitiveShape::kBox:
-      ok = intersect_box_local(r, p.half_extent_m, t_min, t_max, t_hit, n_local);
-      break;
+    case PrimitiveShape::kBox: ok = intersect_box_local(r, p.half_extent_m, t_min, t_max, t_hit, n_local); break;
     case PrimitiveShape::kCylinder:
       ok = intersect_cylinder_local(r, p.half_extent_m.x(), p.half_extent_m.z(), t_min, t_max, t_hit, n_local);
       break;
@@ -147,9 +192,44 @@ bool intersect_primitive(const Primitive& p, const Eigen::Vector3d& origin_m, co
                             normal);
 }
 
+bool primitive_chord(const Primitive& p, const Eigen::Vector3d& origin_m, const Eigen::Vector3d& direction,
+                     double t_min, double& t_enter, double& t_exit) {
+  const LocalRay r = to_local(p, std::cos(p.yaw_rad), std::sin(p.yaw_rad), origin_m, direction);
+  double t_near, t_far;
+  if (!chord_local(p, r, t_near, t_far) || t_far <= t_min) return false;
+  t_enter = std::max(t_near, t_min);
+  t_exit = t_far;
+  return true;
+}
+
+RayContext ray_context(std::uint64_t seed, std::uint64_t ray_index, double time_s) {
+  return {derive_seed(seed, ray_index), time_s};
+}
+
 Result<RayCaster> RayCaster::build(const World& world, const RayCasterConfig& config) {
   if (!(config.cell_m >= 0.25 && config.cell_m <= 50.0))
     return InvalidArgument("ray caster: cell_m must be in [0.25, 50]");
+  const FoliageSwayConfig& sw = config.sway;
+  if (!(sw.amplitude_m >= 0.0 && sw.amplitude_m <= 1.0))
+    return InvalidArgument("ray caster: sway amplitude_m must be in [0, 1]");
+  if (!(sw.period_min_s > 0.0 && sw.period_max_s >= sw.period_min_s && sw.period_max_s < 1e6))
+    return InvalidArgument("ray caster: sway periods must be positive and ordered");
+  if (!(sw.wavelength_min_m > 0.0 && sw.wavelength_max_m >= sw.wavelength_min_m && sw.wavelength_max_m < 1e6))
+    return InvalidArgument("ray caster: sway wavelengths must be positive and ordered");
+  if (sw.waves < 0 || sw.waves > 16) return InvalidArgument("ray caster: sway waves must be in [0, 16]");
+  if (!(config.foliage_reflectivity_spread >= 0.0 && config.foliage_reflectivity_spread <= 1.0))
+    return InvalidArgument("ray caster: foliage_reflectivity_spread must be in [0, 1]");
+  if (!(config.foliage_normal_tilt >= 0.0 && config.foliage_normal_tilt <= 10.0))
+    return InvalidArgument("ray caster: foliage_normal_tilt must be in [0, 10]");
+  for (const Primitive& p : world.primitives) {
+    if (!(std::isfinite(p.extinction_per_m) && p.extinction_per_m >= 0.0f))
+      return InvalidArgument("ray caster: primitive " + std::to_string(p.id) + " has a bad extinction_per_m");
+    if (!(p.transmittance >= 0.0f && p.transmittance <= 1.0f))
+      return InvalidArgument("ray caster: primitive " + std::to_string(p.id) + " has transmittance outside [0, 1]");
+    if (p.is_permeable() && (p.shape == PrimitiveShape::kCylinder || p.transmittance > 0.0f))
+      return InvalidArgument("ray caster: primitive " + std::to_string(p.id) +
+                             ": only boxes and ellipsoids can be permeable, and not also transmissive");
+  }
   const Aabb& b = world.bounds;
   if (!(b.max_m.x() > b.min_m.x() && b.max_m.y() > b.min_m.y()) || !b.min_m.allFinite() || !b.max_m.allFinite())
     return InvalidArgument("ray caster: world bounds are empty or not finite");
@@ -159,7 +239,8 @@ Result<RayCaster> RayCaster::build(const World& world, const RayCasterConfig& co
   for (const TerrainModel::Wave& w : world.terrain.waves) {
     const double k = std::hypot(w.kx, w.ky);
     if (k > 0.0 && 2.0 * 3.14159265358979323846 / k < 10.0 * config.cell_m)
-      return InvalidArgument("ray caster: terrain wavelength shorter than 10 grid cells; bilinear patches would be coarse");
+      return InvalidArgument(
+          "ray caster: terrain wavelength shorter than 10 grid cells; bilinear patches would be coarse");
   }
 
   RayCaster rc;
@@ -174,7 +255,24 @@ Result<RayCaster> RayCaster::build(const World& world, const RayCasterConfig& co
   rc.primitives_.reserve(world.primitives.size());
   double z_top = -kInf;
   for (const Primitive& p : world.primitives) {
-    rc.primitives_.push_back({p, std::cos(p.yaw_rad), std::sin(p.yaw_rad)});
+    rc.primitives_.push_back(
+        {p, std::cos(p.yaw_rad), std::sin(p.yaw_rad), !p.is_permeable() && p.transmittance == 0.0f});
+  }
+  // The wind: seeded by the world, so every run and the survey share it.
+  Rng wind(derive_seed(world.config.seed, 0x77696e64ULL));  // "wind"
+  for (int k = 0; k < sw.waves; ++k) {
+    SwayWave w;
+    const double dir = wind.uniform(0.0, kTwoPi);
+    const double lambda = wind.uniform(sw.wavelength_min_m, sw.wavelength_max_m);
+    const double period = wind.uniform(sw.period_min_s, sw.period_max_s);
+    w.ux = std::cos(dir);
+    w.uy = std::sin(dir);
+    w.kx = kTwoPi / lambda * w.ux;
+    w.ky = kTwoPi / lambda * w.uy;
+    w.omega = kTwoPi / period;
+    w.phase = wind.uniform(0.0, kTwoPi);
+    w.amplitude = sw.amplitude_m / sw.waves;
+    rc.sway_.push_back(w);
   }
 
   // Cells a primitive's bounds overlap, clamped to the grid.
@@ -308,9 +406,50 @@ bool RayCaster::hit_terrain_cell(int ix, int iy, const Eigen::Vector3d& o, const
   return true;
 }
 
+Eigen::Vector3d RayCaster::sway_displacement(const Eigen::Vector3d& p, double t) const {
+  double x = 0.0, y = 0.0;
+  for (const SwayWave& w : sway_) {
+    const double s = w.amplitude * std::sin(w.kx * p.x() + w.ky * p.y() - w.omega * t + w.phase);
+    x += s * w.ux;
+    y += s * w.uy;
+  }
+  return {x, y, 0.0};
+}
+
+bool RayCaster::hit_material(const PreparedPrimitive& pp, const Eigen::Vector3d& o, const Eigen::Vector3d& d,
+                             const RayContext& ray, double t_max, double& t_hit, Eigen::Vector3d& normal) const {
+  const Primitive& p = pp.primitive;
+  if (p.is_permeable()) {
+    double t_near, t_far;
+    if (!chord_local(p, to_local(p, pp.cos_yaw, pp.sin_yaw, o, d), t_near, t_far)) return false;
+    const double t_enter = std::max(t_near, 0.0);
+    if (t_far <= t_enter || t_enter >= t_max) return false;
+    // Depth of the first interaction: exponential with rate sigma (Beer-Lambert).
+    const double u = material_draw(ray, p.id, kFoliageDepth);
+    const double t = t_enter - std::log1p(-u) / static_cast<double>(p.extinction_per_m);
+    if (!(t > 0.0 && t < t_far && t <= t_max)) return false;  // passes through
+    t_hit = t;
+    normal = -d;  // tilted in fill_hit
+    return true;
+  }
+  if (!intersect_prepared(p, pp.cos_yaw, pp.sin_yaw, o, d, 0.0, t_max, t_hit, normal)) return false;
+  return !(p.transmittance > 0.0f && material_draw(ray, p.id, kGlassPass) < static_cast<double>(p.transmittance));
+}
+
 void RayCaster::fill_hit(RayHit& hit, const Eigen::Vector3d& o, const Eigen::Vector3d& d, double t,
-                         const Eigen::Vector3d& normal, const Primitive* p) const {
+                         const Eigen::Vector3d& normal_in, const Primitive* p, const RayContext& ray) const {
   hit.hit = true;
+  Eigen::Vector3d normal = normal_in;
+  if (p && p->is_permeable()) {
+    // A leaf at a random orientation facing the ray, at a place the wind moved.
+    const double tilt = config_.foliage_normal_tilt;
+    const Eigen::Vector3d jitter(2.0 * material_draw(ray, p->id, kFoliageNormalX) - 1.0,
+                                 2.0 * material_draw(ray, p->id, kFoliageNormalY) - 1.0,
+                                 2.0 * material_draw(ray, p->id, kFoliageNormalZ) - 1.0);
+    normal = (-d + tilt * jitter).normalized();
+    if (!(normal.dot(-d) > 0.05)) normal = -d;
+    t = std::max(1e-6, t + sway_displacement(o + d * t, ray.time_s).dot(d));
+  }
   hit.range_m = t;
   hit.point_m = o + d * t;
   const double c = normal.dot(d);
@@ -320,6 +459,12 @@ void RayCaster::fill_hit(RayHit& hit, const Eigen::Vector3d& o, const Eigen::Vec
     hit.primitive_id = p->id;
     hit.surface = p->surface;
     hit.reflectivity = p->reflectivity;
+    if (p->is_permeable()) {
+      hit.permeable = true;
+      const double spread = config_.foliage_reflectivity_spread;
+      const double f = 1.0 + spread * (2.0 * material_draw(ray, p->id, kFoliageReflectivity) - 1.0);
+      hit.reflectivity = static_cast<float>(std::clamp(static_cast<double>(p->reflectivity) * f, 0.0, 1.0));
+    }
   } else {
     hit.primitive_id = kTerrainId;
     hit.surface = SurfaceClass::kRoad;
@@ -327,7 +472,7 @@ void RayCaster::fill_hit(RayHit& hit, const Eigen::Vector3d& o, const Eigen::Vec
   }
 }
 
-RayHit RayCaster::cast(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double max_range_m,
+RayHit RayCaster::cast(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double max_range_m, const RayContext& ray,
                        const Primitive* dynamic, std::size_t dynamic_count) const {
   RayHit hit;
   double best_t = max_range_m;
@@ -380,7 +525,8 @@ RayHit RayCaster::cast(const Eigen::Vector3d& o, const Eigen::Vector3d& d, doubl
         const std::uint32_t* items = cell_items_.data() + c.first;
         for (std::uint32_t k = 0; k < c.count; ++k) {
           const PreparedPrimitive& pp = primitives_[items[k]];
-          if (intersect_prepared(pp.primitive, pp.cos_yaw, pp.sin_yaw, o, d, 0.0, best_t, t_hit, n)) {
+          if (pp.plain ? intersect_prepared(pp.primitive, pp.cos_yaw, pp.sin_yaw, o, d, 0.0, best_t, t_hit, n)
+                       : hit_material(pp, o, d, ray, best_t, t_hit, n)) {
             best_t = t_hit;
             best_p = &pp.primitive;
             best_n = n;
@@ -396,8 +542,8 @@ RayHit RayCaster::cast(const Eigen::Vector3d& o, const Eigen::Vector3d& d, doubl
           found = true;
         }
       }
-      if (best_t <= t_exit) break;        // nothing beyond this cell can be nearer
-      if (t_exit >= t_out) break;         // left the grid or the range
+      if (best_t <= t_exit) break;               // nothing beyond this cell can be nearer
+      if (t_exit >= t_out) break;                // left the grid or the range
       if (d.z() >= 0.0 && z_lo > z_top_) break;  // above everything, climbing
       if (next_x < next_y) {
         ix += step_x;
@@ -412,11 +558,12 @@ RayHit RayCaster::cast(const Eigen::Vector3d& o, const Eigen::Vector3d& d, doubl
       }
     }
   }
-  if (found) fill_hit(hit, o, d, best_t, best_n, best_p);
+  if (found) fill_hit(hit, o, d, best_t, best_n, best_p, ray);
   return hit;
 }
 
-RayHit RayCaster::cast_brute_force(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double max_range_m) const {
+RayHit RayCaster::cast_brute_force(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double max_range_m,
+                                   const RayContext& ray) const {
   RayHit hit;
   double best_t = max_range_m;
   const Primitive* best_p = nullptr;
@@ -425,7 +572,7 @@ RayHit RayCaster::cast_brute_force(const Eigen::Vector3d& o, const Eigen::Vector
   double t_hit;
   Eigen::Vector3d n;
   for (const PreparedPrimitive& pp : primitives_) {
-    if (intersect_primitive(pp.primitive, o, d, 0.0, best_t, t_hit, n)) {
+    if (hit_material(pp, o, d, ray, best_t, t_hit, n)) {
       best_t = t_hit;
       best_p = &pp.primitive;
       best_n = n;
@@ -460,7 +607,7 @@ RayHit RayCaster::cast_brute_force(const Eigen::Vector3d& o, const Eigen::Vector
       }
     }
   }
-  if (found) fill_hit(hit, o, d, best_t, best_n, best_p);
+  if (found) fill_hit(hit, o, d, best_t, best_n, best_p, ray);
   return hit;
 }
 

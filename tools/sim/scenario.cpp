@@ -3,11 +3,10 @@
 #include <algorithm>
 #include <cmath>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <utility>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "tools/sim/random.hpp"
 
@@ -75,11 +74,10 @@ OrientedBox2d box_around(const RouteFrame& frame, const std::vector<Eigen::Vecto
 }
 
 void remove_primitives(World& w, const std::vector<std::uint32_t>& ids) {
-  w.primitives.erase(std::remove_if(w.primitives.begin(), w.primitives.end(),
-                                    [&](const Primitive& p) {
-                                      return std::find(ids.begin(), ids.end(), p.id) != ids.end();
-                                    }),
-                     w.primitives.end());
+  w.primitives.erase(
+      std::remove_if(w.primitives.begin(), w.primitives.end(),
+                     [&](const Primitive& p) { return std::find(ids.begin(), ids.end(), p.id) != ids.end(); }),
+      w.primitives.end());
 }
 
 // A construction hoarding on the sidewalk to the robot's right.
@@ -138,16 +136,20 @@ void change_remove_structure(World& w, const ScenarioConfig& cfg, double s, Affe
     foot.center_m = best->center_m.head<2>();
     foot.yaw_rad = best->yaw_rad;
     foot.half_extent_m = best->half_extent_m.head<2>();
+    // The facade stands before the core: the rooms behind the glass, the
+    // window reveal, then balconies (up to 1.4 m) and the cornice.
+    const double reach = w.config.room_depth_max_m + 0.4 + 2.5;
     for (const Primitive& p : w.primitives) {
       if (!is_building_part(p)) continue;
       const Eigen::Vector2d l = box_local(foot, p.center_m.head<2>());
       if (std::abs(l.x()) <= foot.half_extent_m.x() + 0.01 && l.y() <= foot.half_extent_m.y() + 0.01 &&
-          l.y() >= -foot.half_extent_m.y() - 2.5)
+          l.y() >= -foot.half_extent_m.y() - reach)
         removed.push_back(p.id);
     }
     region.area = foot;
-    region.area.center_m += Eigen::Vector2d(std::sin(foot.yaw_rad), -std::cos(foot.yaw_rad)) * 1.25;  // street side
-    region.area.half_extent_m += Eigen::Vector2d(0.5, 1.25 + 0.5);
+    region.area.center_m +=
+        Eigen::Vector2d(std::sin(foot.yaw_rad), -std::cos(foot.yaw_rad)) * (0.5 * reach);  // street side
+    region.area.half_extent_m += Eigen::Vector2d(0.5, 0.5 * reach + 0.5);
     region.area.z_min_m = best->center_m.z() - best->half_extent_m.z() - 0.5;
     region.area.z_max_m = best->center_m.z() + best->half_extent_m.z() + 1.0;
     region.description = "building demolished (" + std::to_string(removed.size()) + " primitives)";
@@ -165,7 +167,8 @@ void change_remove_structure(World& w, const ScenarioConfig& cfg, double s, Affe
     region.area = area;
     region.area.z_min_m = w.bounds.min_m.z();
     region.area.z_max_m = w.bounds.max_m.z();
-    region.description = "street trees, poles and furniture removed (" + std::to_string(removed.size()) + " primitives)";
+    region.description =
+        "street trees, poles and furniture removed (" + std::to_string(removed.size()) + " primitives)";
   }
   region.removed_primitive_ids = removed;
   remove_primitives(w, removed);
@@ -285,11 +288,11 @@ Result<Scenario> make_scenario(const World& surveyed, const ScenarioConfig& cfg)
     }
     return false;
   };
-  const std::string cannot_place =
-      "scenario: cannot place " + std::to_string(cfg.corrupt_count + cfg.change_count) + " regions " +
-      std::to_string(cfg.min_gap_m) + " m apart " +
-      (in_stretch ? "within route metres " + std::to_string(cfg.stretch.from_m) + " - " + std::to_string(cfg.stretch.to_m)
-                  : "on a " + std::to_string(length) + " m route");
+  const std::string cannot_place = "scenario: cannot place " + std::to_string(cfg.corrupt_count + cfg.change_count) +
+                                   " regions " + std::to_string(cfg.min_gap_m) + " m apart " +
+                                   (in_stretch ? "within route metres " + std::to_string(cfg.stretch.from_m) + " - " +
+                                                     std::to_string(cfg.stretch.to_m)
+                                               : "on a " + std::to_string(length) + " m route");
 
   // Within a stretch the regions are planned together, before anything else
   // draws: a stretch may be only a little longer than the regions and their
@@ -341,7 +344,8 @@ Result<Scenario> make_scenario(const World& surveyed, const ScenarioConfig& cfg)
     r.area.half_extent_m = {0.5 * cfg.corrupt_length_m, 0.5 * cfg.corrupt_width_m};
     r.area.z_min_m = z_lo;
     r.area.z_max_m = z_hi;
-    r.description = r.kind == RegionKind::kCorruptRemoved ? "map points removed" : "map points displaced, spurious points added";
+    r.description =
+        r.kind == RegionKind::kCorruptRemoved ? "map points removed" : "map points displaced, spurious points added";
     sc.corruptions.push_back(r);
   }
   for (int k = 0; k < cfg.change_count; ++k) {

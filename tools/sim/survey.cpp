@@ -1,12 +1,12 @@
 #include "tools/sim/survey.hpp"
 
-#include <algorithm>
-#include <chrono>
-#include <cmath>
-
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_sort.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
 
 #include "tools/sim/random.hpp"
 
@@ -114,6 +114,7 @@ class VoxelTable {
 struct PathPose {
   Eigen::Vector3d position = Eigen::Vector3d::Zero();
   double yaw = 0.0;
+  double time_s = 0.0;  // of the sweep's start: the survey drives at speed_mps
 };
 
 }  // namespace
@@ -122,10 +123,13 @@ Result<SurveyStats> run_survey(const RayCaster& scene, const World& world, const
                                const MapPointSink& sink) {
   const auto t_start = std::chrono::steady_clock::now();
   FLEETMAP_RETURN_IF_ERROR(validate(config.lidar));
-  if (!(config.voxel_m >= 0.005 && config.voxel_m <= 10.0)) return InvalidArgument("survey: voxel_m must be in [0.005, 10]");
+  if (!(config.voxel_m >= 0.005 && config.voxel_m <= 10.0))
+    return InvalidArgument("survey: voxel_m must be in [0.005, 10]");
   if (!(config.sweep_spacing_m > 0.0 && config.sweep_spacing_m <= 100.0))
     return InvalidArgument("survey: sweep_spacing_m must be in (0, 100]");
   if (!(config.max_range_m > 0.0)) return InvalidArgument("survey: max_range_m must be > 0");
+  if (!(config.speed_mps > 0.0 && config.speed_mps <= 100.0))
+    return InvalidArgument("survey: speed_mps must be in (0, 100]");
   if (!(std::abs(config.mount_height_m) < 100.0)) return InvalidArgument("survey: mount_height_m out of range");
   if (config.sweeps_per_batch < 1) return InvalidArgument("survey: sweeps_per_batch must be >= 1");
   if (config.chunk_points < 1) return InvalidArgument("survey: chunk_points must be >= 1");
@@ -136,8 +140,9 @@ Result<SurveyStats> run_survey(const RayCaster& scene, const World& world, const
   }
   if (path.size() < 2) return InvalidArgument("survey: path needs at least 2 points");
   // Every voxel index must fit the key.
-  const double reach = std::max(std::abs(world.bounds.min_m.cwiseAbs().maxCoeff()),
-                                std::abs(world.bounds.max_m.cwiseAbs().maxCoeff())) + config.max_range_m;
+  const double reach =
+      std::max(std::abs(world.bounds.min_m.cwiseAbs().maxCoeff()), std::abs(world.bounds.max_m.cwiseAbs().maxCoeff())) +
+      config.max_range_m;
   if (reach / config.voxel_m >= static_cast<double>(kKeyBias - 1))
     return InvalidArgument("survey: world too large for voxel_m (voxel index beyond 2^20)");
 
@@ -160,6 +165,7 @@ Result<SurveyStats> run_survey(const RayCaster& scene, const World& world, const
       const Eigen::Vector2d xy = a + (b - a) * f;
       poses[k].position = {xy.x(), xy.y(), world.ground_height(xy.x(), xy.y()) + config.mount_height_m};
       poses[k].yaw = std::atan2(b.y() - a.y(), b.x() - a.x());
+      poses[k].time_s = s / config.speed_mps;
     }
   }
 
@@ -184,46 +190,53 @@ Result<SurveyStats> run_survey(const RayCaster& scene, const World& world, const
   SurveyStats stats;
   stats.sweeps = sweep_count;
   const double inv_voxel = 1.0 / config.voxel_m;
+  const std::uint64_t material_seed = derive_seed(config.seed, 0x6d6174ULL);  // "mat": foliage, glass
 
   for (std::size_t first = 0; first < sweep_count; first += batch) {
     const std::size_t n_sweeps = std::min(batch, sweep_count - first);
     const std::size_t n_rays = n_sweeps * rays_per_sweep;
     // 1. Cast every ray of the batch in parallel; each writes its own slot.
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n_sweeps * static_cast<std::size_t>(columns), 32),
-                      [&](const tbb::blocked_range<std::size_t>& range) {
-      for (std::size_t item = range.begin(); item != range.end(); ++item) {
-        const std::size_t sw = item / static_cast<std::size_t>(columns);
-        const std::size_t col = item % static_cast<std::size_t>(columns);
-        const PathPose& pose = poses[first + sw];
-        const double cy = std::cos(pose.yaw), sy = std::sin(pose.yaw);
-        for (int ring = 0; ring < rings; ++ring) {
-          const std::size_t local = col * static_cast<std::size_t>(rings) + static_cast<std::size_t>(ring);
-          SurveyHit& out = hits[sw * rays_per_sweep + local];
-          out.key = kEmptyKey;
-          const Eigen::Vector3d& dl = directions[local];
-          const Eigen::Vector3d d(cy * dl.x() - sy * dl.y(), sy * dl.x() + cy * dl.y(), dl.z());
-          const RayHit hit = scene.cast(pose.position, d, max_range + 0.5);
-          double range_m;
-          float intensity;
-          const std::uint64_t ray_key = (first + sw) * rays_per_sweep + local;
-          if (!measure_return(lc, hit, config.seed, ray_key, range_m, intensity) || range_m > max_range) continue;
-          const Eigen::Vector3d p = pose.position + d * range_m;
-          const double vx = std::floor(p.x() * inv_voxel), vy = std::floor(p.y() * inv_voxel),
-                       vz = std::floor(p.z() * inv_voxel);
-          out.key = pack_key(static_cast<std::int64_t>(vx), static_cast<std::int64_t>(vy), static_cast<std::int64_t>(vz));
-          // Clamped one quantum inside the voxel's faces so every centroid stays
-          // strictly inside its voxel (floor(x / voxel) finds it again).
-          const auto quantise = [&](double offset) {
-            return static_cast<std::int32_t>(std::clamp<long>(std::lround(offset / kQuantum_m), 1, voxel_quanta - 1));
-          };
-          out.qx = quantise(p.x() - vx * config.voxel_m);
-          out.qy = quantise(p.y() - vy * config.voxel_m);
-          out.qz = quantise(p.z() - vz * config.voxel_m);
-          out.intensity_q = static_cast<std::uint16_t>(std::lround(static_cast<double>(intensity) / kIntensityQuantum));
-          out.surface = hit.surface;
-        }
-      }
-    });
+    tbb::parallel_for(
+        tbb::blocked_range<std::size_t>(0, n_sweeps * static_cast<std::size_t>(columns), 32),
+        [&](const tbb::blocked_range<std::size_t>& range) {
+          for (std::size_t item = range.begin(); item != range.end(); ++item) {
+            const std::size_t sw = item / static_cast<std::size_t>(columns);
+            const std::size_t col = item % static_cast<std::size_t>(columns);
+            const PathPose& pose = poses[first + sw];
+            const double cy = std::cos(pose.yaw), sy = std::sin(pose.yaw);
+            for (int ring = 0; ring < rings; ++ring) {
+              const std::size_t local = col * static_cast<std::size_t>(rings) + static_cast<std::size_t>(ring);
+              SurveyHit& out = hits[sw * rays_per_sweep + local];
+              out.key = kEmptyKey;
+              const Eigen::Vector3d& dl = directions[local];
+              const Eigen::Vector3d d(cy * dl.x() - sy * dl.y(), sy * dl.x() + cy * dl.y(), dl.z());
+              const std::uint64_t ray_key = (first + sw) * rays_per_sweep + local;
+              const RayHit hit = scene.cast(
+                  pose.position, d, max_range + 0.5,
+                  ray_context(material_seed, ray_key, pose.time_s + firing_offset_s(lc, ring, static_cast<int>(col))));
+              double range_m;
+              float intensity;
+              if (!measure_return(lc, hit, config.seed, ray_key, range_m, intensity) || range_m > max_range) continue;
+              const Eigen::Vector3d p = pose.position + d * range_m;
+              const double vx = std::floor(p.x() * inv_voxel), vy = std::floor(p.y() * inv_voxel),
+                           vz = std::floor(p.z() * inv_voxel);
+              out.key =
+                  pack_key(static_cast<std::int64_t>(vx), static_cast<std::int64_t>(vy), static_cast<std::int64_t>(vz));
+              // Clamped one quantum inside the voxel's faces so every centroid stays
+              // strictly inside its voxel (floor(x / voxel) finds it again).
+              const auto quantise = [&](double offset) {
+                return static_cast<std::int32_t>(
+                    std::clamp<long>(std::lround(offset / kQuantum_m), 1, voxel_quanta - 1));
+              };
+              out.qx = quantise(p.x() - vx * config.voxel_m);
+              out.qy = quantise(p.y() - vy * config.voxel_m);
+              out.qz = quantise(p.z() - vz * config.voxel_m);
+              out.intensity_q =
+                  static_cast<std::uint16_t>(std::lround(static_cast<double>(intensity) / kIntensityQuantum));
+              out.surface = hit.surface;
+            }
+          }
+        });
     // 2. Counting sort of the returns by shard, keeping batch order within one.
     std::size_t starts[kShards + 1] = {};
     for (std::size_t k = 0; k < n_rays; ++k)
@@ -238,7 +251,8 @@ Result<SurveyStats> run_survey(const RayCaster& scene, const World& world, const
     stats.hits += starts[kShards];
     // 3. Each shard's table is filled by one task.
     tbb::parallel_for(0, kShards, [&](int s) {
-      for (std::size_t k = starts[s]; k < starts[s + 1]; ++k) tables[static_cast<std::size_t>(s)].add(hits[shard_order[k]]);
+      for (std::size_t k = starts[s]; k < starts[s + 1]; ++k)
+        tables[static_cast<std::size_t>(s)].add(hits[shard_order[k]]);
     });
   }
   std::vector<SurveyHit>().swap(hits);

@@ -14,11 +14,10 @@
 // by one task each; the output is sorted by voxel key.
 #pragma once
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <functional>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "storage/status.hpp"
 #include "tools/sim/lidar_model.hpp"
@@ -32,18 +31,19 @@ struct MapPoint {
   double x_m = 0.0;
   double y_m = 0.0;
   double z_m = 0.0;
-  float intensity = 0.0f;  // 0..255, mean over the voxel
+  float intensity = 0.0f;                      // 0..255, mean over the voxel
   SurfaceClass surface = SurfaceClass::kRoad;  // of the first hit in the voxel
 };
 
 struct SurveyConfig {
   LidarConfig lidar = survey_lidar_config();
-  double mount_height_m = 1.9;      // lidar above the ground under the vehicle
-  double sweep_spacing_m = 1.0;     // along the path
+  double mount_height_m = 1.9;   // lidar above the ground under the vehicle
+  double sweep_spacing_m = 1.0;  // along the path
   double voxel_m = 0.10;
-  double max_range_m = 60.0;        // survey keeps only near, dense returns
+  double max_range_m = 60.0;            // survey keeps only near, dense returns
+  double speed_mps = 2.0;               // of the survey vehicle: the sweeps' times (foliage sway)
   std::vector<Eigen::Vector2d> path_m;  // closed polyline; empty = the world's route
-  std::uint64_t seed = 7;           // survey sensor noise
+  std::uint64_t seed = 7;               // survey sensor noise
   int sweeps_per_batch = 32;
   std::size_t chunk_points = 1 << 16;  // points per sink call
 };

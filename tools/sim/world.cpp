@@ -34,24 +34,52 @@ struct Edge {
 Edge block_edge(const BlockPlan& b, int side) {
   Edge e;
   switch (side) {
-    case 0: e.start = {b.x0, b.y0}; e.along = {1, 0}; e.inward = {0, 1}; e.length = b.x1 - b.x0; break;
-    case 1: e.start = {b.x1, b.y0}; e.along = {0, 1}; e.inward = {-1, 0}; e.length = b.y1 - b.y0; break;
-    case 2: e.start = {b.x1, b.y1}; e.along = {-1, 0}; e.inward = {0, -1}; e.length = b.x1 - b.x0; break;
-    default: e.start = {b.x0, b.y1}; e.along = {0, -1}; e.inward = {1, 0}; e.length = b.y1 - b.y0; break;
+    case 0:
+      e.start = {b.x0, b.y0};
+      e.along = {1, 0};
+      e.inward = {0, 1};
+      e.length = b.x1 - b.x0;
+      break;
+    case 1:
+      e.start = {b.x1, b.y0};
+      e.along = {0, 1};
+      e.inward = {-1, 0};
+      e.length = b.y1 - b.y0;
+      break;
+    case 2:
+      e.start = {b.x1, b.y1};
+      e.along = {-1, 0};
+      e.inward = {0, -1};
+      e.length = b.x1 - b.x0;
+      break;
+    default:
+      e.start = {b.x0, b.y1};
+      e.along = {0, -1};
+      e.inward = {1, 0};
+      e.length = b.y1 - b.y0;
+      break;
   }
   return e;
 }
 
 double yaw_of(const Eigen::Vector2d& dir) { return std::atan2(dir.y(), dir.x()); }
 
-// Collects primitives with consecutive ids.
+// Optical material of a primitive (see Primitive).
+struct Material {
+  double extinction_per_m = 0.0;
+  double transmittance = 0.0;
+};
+
+// Collects primitives with consecutive ids. `rng` draws the layout,
+// `vegetation_rng` the vegetation and glass (so adding those kept the layout).
 class SceneBuilder {
  public:
-  SceneBuilder(World& world, Rng& rng) : world_(world), rng_(rng) {}
+  SceneBuilder(World& world, Rng& rng, Rng& vegetation_rng) : world_(world), rng_(rng), veg_(vegetation_rng) {}
 
   void box(SurfaceClass s, const Eigen::Vector2d& center_xy, double z0, double z1, double half_along,
-           double half_across, double yaw, float reflectivity) {
+           double half_across, double yaw, float reflectivity, const Material& material = {}) {
     Primitive p;
+    set_material(p, material);
     p.shape = PrimitiveShape::kBox;
     p.surface = s;
     p.center_m = {center_xy.x(), center_xy.y(), 0.5 * (z0 + z1)};
@@ -69,8 +97,10 @@ class SceneBuilder {
     p.reflectivity = refl;
     world_.add_primitive(p);
   }
-  void ellipsoid(SurfaceClass s, const Eigen::Vector3d& c, const Eigen::Vector3d& semi, double yaw, float refl) {
+  void ellipsoid(SurfaceClass s, const Eigen::Vector3d& c, const Eigen::Vector3d& semi, double yaw, float refl,
+                 const Material& material = {}) {
     Primitive p;
+    set_material(p, material);
     p.shape = PrimitiveShape::kEllipsoid;
     p.surface = s;
     p.center_m = c;
@@ -88,12 +118,40 @@ class SceneBuilder {
     add_parked_car(world_, xy, yaw, length, width, paint);
   }
 
+  // A hedge along `along` (unit) centred at xy, standing on z0.
+  void hedge(const Eigen::Vector2d& xy, const Eigen::Vector2d& along, double z0, double length, double thickness) {
+    const WorldConfig& cfg = world_.config;
+    const double height = veg_.uniform(1.0, 2.0);
+    box(SurfaceClass::kHedge, xy, z0 - 0.05, z0 + height, 0.5 * length, 0.5 * thickness, yaw_of(along),
+        static_cast<float>(veg_.uniform(0.25, 0.35)),
+        {veg_.uniform(cfg.hedge_extinction_min_per_m, cfg.hedge_extinction_max_per_m), 0.0});
+  }
+  // A bush of radius about `radius` standing on z0.
+  void shrub(const Eigen::Vector2d& xy, double z0, double radius) {
+    const double rz = radius * veg_.uniform(0.6, 1.0);
+    ellipsoid(SurfaceClass::kShrub, {xy.x(), xy.y(), z0 + 0.8 * rz}, {radius, radius * veg_.uniform(0.7, 1.0), rz},
+              veg_.uniform(0.0, kPi), static_cast<float>(veg_.uniform(0.25, 0.35)), {veg_.uniform(2.0, 5.0), 0.0});
+  }
+  // A grass layer over a ground rectangle (on z0).
+  void grass(const Eigen::Vector2d& xy, double yaw, double half_along, double half_across, double z0) {
+    const WorldConfig& cfg = world_.config;
+    box(SurfaceClass::kGrass, xy, z0, z0 + veg_.uniform(0.1, 0.2), half_along, half_across, yaw,
+        static_cast<float>(veg_.uniform(0.25, 0.35)),
+        {veg_.uniform(cfg.grass_extinction_min_per_m, cfg.grass_extinction_max_per_m), 0.0});
+  }
+
   World& world() { return world_; }
   Rng& rng() { return rng_; }
+  Rng& veg() { return veg_; }
 
  private:
+  static void set_material(Primitive& p, const Material& m) {
+    p.extinction_per_m = static_cast<float>(m.extinction_per_m);
+    p.transmittance = static_cast<float>(m.transmittance);
+  }
   World& world_;
   Rng& rng_;
+  Rng& veg_;
 };
 
 // Mean terrain height along a block's boundary: its slab top is this plus the
@@ -114,8 +172,8 @@ double slab_top(const World& w, const BlockPlan& b) {
 
 // Street-facing facade of one building: wall piers and floor bands in front of
 // a glass body, so windows read as insets; optional balconies; a roof parapet.
-void build_facade(SceneBuilder& sb, const Edge& e, double s0, double s1, double setback, double depth,
-                  double base_z, double height, bool balconies) {
+void build_facade(SceneBuilder& sb, const Edge& e, double s0, double s1, double setback, double depth, double base_z,
+                  double height, bool balconies) {
   Rng& rng = sb.rng();
   const WorldConfig& cfg = sb.world().config;
   const double yaw = yaw_of(e.along);
@@ -126,15 +184,23 @@ void build_facade(SceneBuilder& sb, const Edge& e, double s0, double s1, double 
   const auto glass_refl = static_cast<float>(rng.uniform(0.04, 0.1));
   const bool curtain_wall = rng.bernoulli(0.25);
 
-  // Body: masonry on every side; its street face is `inset` behind the
-  // building line, covered there by a thin glass pane: the windows are what
-  // shows of the pane between piers and floor bands.
-  const Eigen::Vector2d body_center = e.start + e.along * mid + e.inward * (setback + inset + 0.5 * depth);
-  sb.box(SurfaceClass::kBuilding, body_center, base_z - 0.2, base_z + height, 0.5 * width, 0.5 * depth, yaw,
+  // A thin glass pane `inset` behind the building line: the windows are what
+  // shows of it between piers and floor bands. Behind it are open-plan rooms
+  // (`room` deep, closed at the lot's ends by side walls): the rays the glass
+  // lets through meet the masonry core of the building a few metres in.
+  const int floors = std::max(1, static_cast<int>(height / cfg.floor_height_m));
+  const double room = std::min(sb.veg().uniform(cfg.room_depth_min_m, cfg.room_depth_max_m), 0.5 * depth);
+  const Eigen::Vector2d body_center =
+      e.start + e.along * mid + e.inward * (setback + inset + room + 0.5 * (depth - room));
+  sb.box(SurfaceClass::kBuilding, body_center, base_z - 0.2, base_z + height, 0.5 * width, 0.5 * (depth - room), yaw,
          wall_refl);
+  const Eigen::Vector2d room_mid = e.start + e.along * mid + e.inward * (setback + inset + 0.5 * room);
+  for (int side = -1; side <= 1; side += 2)
+    sb.box(SurfaceClass::kBuilding, room_mid + e.along * (side * (0.5 * width - 0.1)), base_z - 0.2, base_z + height,
+           0.1, 0.5 * room, yaw, wall_refl);
   const double pane = 0.02;
   sb.box(SurfaceClass::kWindow, e.start + e.along * mid + e.inward * (setback + inset - 0.5 * pane), base_z,
-         base_z + height, 0.5 * width - 0.01, 0.5 * pane, yaw, glass_refl);
+         base_z + height, 0.5 * width - 0.01, 0.5 * pane, yaw, glass_refl, {0.0, cfg.glass_transmittance});
 
   const double bay = curtain_wall ? rng.uniform(1.2, 1.8) : rng.uniform(2.6, 3.8);
   const int bays = std::max(1, static_cast<int>(std::round(width / bay)));
@@ -148,7 +214,6 @@ void build_facade(SceneBuilder& sb, const Edge& e, double s0, double s1, double 
            curtain_wall ? 0.35f : wall_refl);
   }
   // Horizontal bands (spandrels) at every floor, the top one a parapet.
-  const int floors = std::max(1, static_cast<int>(height / cfg.floor_height_m));
   const double band = curtain_wall ? 0.3 : rng.uniform(0.8, 1.2);
   for (int f = 1; f <= floors; ++f) {
     const double z_top = base_z + std::min(height, f * cfg.floor_height_m + (f == floors ? 0.0 : 0.0));
@@ -193,8 +258,8 @@ void build_edge(SceneBuilder& sb, const BlockPlan& b, int side, double slab_z, d
     const double mid = 0.5 * (s_begin + s_end);
     sb.box(SurfaceClass::kBuilding, e.start + e.along * mid + e.inward * (line + 0.5 * depth), slab_z - 0.2,
            slab_z + height, 0.5 * (s_end - s_begin), 0.5 * depth, yaw, 0.4f);
-    sb.box(SurfaceClass::kFacadeDetail, e.start + e.along * mid + e.inward * (line - 0.2), slab_z + 4.0,
-           slab_z + 4.5, 0.5 * (s_end - s_begin), 0.2, yaw, 0.45f);
+    sb.box(SurfaceClass::kFacadeDetail, e.start + e.along * mid + e.inward * (line - 0.2), slab_z + 4.0, slab_z + 4.5,
+           0.5 * (s_end - s_begin), 0.2, yaw, 0.45f);
     return;
   }
 
@@ -208,8 +273,21 @@ void build_edge(SceneBuilder& sb, const BlockPlan& b, int side, double slab_z, d
       const bool fence = rng.bernoulli(0.4);
       const double h = fence ? rng.uniform(1.1, 1.6) : rng.uniform(1.8, 2.6);
       const double t = fence ? 0.05 : 0.25;
-      sb.box(SurfaceClass::kWall, e.start + e.along * (s + 0.5 * w) + e.inward * (line + 0.5 * t), slab_z - 0.1,
-             slab_z + h, 0.5 * w, 0.5 * t, yaw, fence ? 0.3f : 0.45f);
+      Rng& veg = sb.veg();
+      if (veg.bernoulli(cfg.hedge_probability)) {
+        // A hedged garden: the hedge on the building line, bushes behind it.
+        const double thick = veg.uniform(0.6, 1.2);
+        sb.hedge(e.start + e.along * (s + 0.5 * w) + e.inward * (line + 0.1 + 0.5 * thick), e.along, slab_z, w - 0.4,
+                 thick);
+        const int bushes = static_cast<int>(veg.uniform_int(4));
+        for (int k = 0; k < bushes; ++k)
+          sb.shrub(
+              e.start + e.along * (s + veg.uniform(1.5, w - 1.5)) + e.inward * (line + thick + veg.uniform(1.5, 6.0)),
+              slab_z, veg.uniform(0.4, 0.9));
+      } else {
+        sb.box(SurfaceClass::kWall, e.start + e.along * (s + 0.5 * w) + e.inward * (line + 0.5 * t), slab_z - 0.1,
+               slab_z + h, 0.5 * w, 0.5 * t, yaw, fence ? 0.3f : 0.45f);
+      }
     } else {
       const double depth = rng.uniform(cfg.building_depth_min_m, cfg.building_depth_max_m);
       const double floors_max = std::floor(cfg.building_height_max_m / cfg.floor_height_m);
@@ -219,6 +297,12 @@ void build_edge(SceneBuilder& sb, const BlockPlan& b, int side, double slab_z, d
       const double setback = rng.bernoulli(0.3) ? rng.uniform(0.5, 2.0) : 0.0;
       build_facade(sb, e, s + 0.05, s + w - 0.05, line + setback, depth, slab_z, height,
                    rng.bernoulli(cfg.balcony_probability));
+      if (setback >= 1.1 && sb.veg().bernoulli(cfg.front_hedge_probability)) {
+        // Balconies start on the first floor: the front strip is free up to there.
+        const double thick = std::min(sb.veg().uniform(0.6, 1.2), setback - 0.3);
+        sb.hedge(e.start + e.along * (s + 0.5 * w) + e.inward * (line + 0.1 + 0.5 * thick), e.along, slab_z, w - 1.0,
+                 thick);
+      }
     }
     s += w;
   }
@@ -232,14 +316,19 @@ void build_street_furniture(SceneBuilder& sb, const BlockPlan& b, double slab_z)
     const Edge e = block_edge(b, side);
     if (b.uniform_edge[side]) continue;  // keep the uniform street uniform
     const double corner_clear = 6.0;
+    if (sb.veg().bernoulli(cfg.grass_verge_probability)) {
+      // A grass verge along the curb, under the trees and poles.
+      const double across0 = 0.3, across1 = 1.6;
+      sb.grass(e.start + e.along * (0.5 * e.length) + e.inward * (0.5 * (across0 + across1)), yaw_of(e.along),
+               0.5 * e.length - corner_clear, 0.5 * (across1 - across0), slab_z);
+    }
     // Poles: street lights with an arm over the road.
     for (double s = corner_clear + rng.uniform(0.0, cfg.pole_spacing_m); s < e.length - corner_clear;
          s += cfg.pole_spacing_m * rng.uniform(0.85, 1.15)) {
       const Eigen::Vector2d xy = e.start + e.along * s + e.inward * 0.6;
       const double h = rng.uniform(6.0, 8.5);
       sb.cylinder(SurfaceClass::kPole, xy, slab_z - 0.1, slab_z + h, rng.uniform(0.07, 0.12), 0.5f);
-      sb.box(SurfaceClass::kPole, xy - e.inward * 0.7, slab_z + h - 0.15, slab_z + h, 0.1, 0.8, yaw_of(e.along),
-             0.5f);
+      sb.box(SurfaceClass::kPole, xy - e.inward * 0.7, slab_z + h - 0.15, slab_z + h, 0.1, 0.8, yaw_of(e.along), 0.5f);
     }
     // Trees between the poles.
     for (double s = corner_clear + 0.5 * cfg.tree_spacing_m; s < e.length - corner_clear;
@@ -252,7 +341,8 @@ void build_street_furniture(SceneBuilder& sb, const BlockPlan& b, double slab_z)
       const double trunk_h = std::max(rng.uniform(2.0, 3.2), 2.2 + 0.3 * rz);
       sb.cylinder(SurfaceClass::kTreeTrunk, xy, slab_z - 0.1, slab_z + trunk_h, rng.uniform(0.1, 0.2), 0.3f);
       sb.ellipsoid(SurfaceClass::kTreeCrown, {xy.x(), xy.y(), slab_z + trunk_h + 0.7 * rz},
-                   {rh, rh * rng.uniform(0.85, 1.0), rz}, rng.uniform(0.0, kPi), 0.35f);
+                   {rh, rh * rng.uniform(0.85, 1.0), rz}, rng.uniform(0.0, kPi), 0.3f,
+                   {sb.veg().uniform(cfg.crown_extinction_min_per_m, cfg.crown_extinction_max_per_m), 0.0});
     }
   }
 }
@@ -278,6 +368,11 @@ void build_plaza(SceneBuilder& sb, const BlockPlan& b, double slab_z) {
       sb.cylinder(SurfaceClass::kPole, c + Eigen::Vector2d(sx * hx, sy * hy), slab_z - 0.1, slab_z + 7.0, 0.1, 0.5f);
     }
   }
+  // Planted beds between the benches.
+  for (int k = 0; k < 6; ++k) {
+    const double a = 2.0 * kPi * (k + 0.5) / 6.0 + 0.3;
+    sb.shrub(c + Eigen::Vector2d(std::cos(a), std::sin(a)) * 9.0, slab_z, sb.veg().uniform(0.5, 1.0));
+  }
 }
 
 void build_parking_lot(SceneBuilder& sb, const BlockPlan& b, double slab_z) {
@@ -293,8 +388,8 @@ void build_parking_lot(SceneBuilder& sb, const BlockPlan& b, double slab_z) {
       const double s_a = part == 0 ? line : 0.5 * e.length + 0.5 * open;
       const double s_b = part == 0 ? 0.5 * e.length - 0.5 * open : e.length - line;
       (void)half;
-      sb.box(SurfaceClass::kWall, e.start + e.along * (0.5 * (s_a + s_b)) + e.inward * line, slab_z - 0.1,
-             slab_z + 1.2, 0.5 * (s_b - s_a), 0.03, yaw_of(e.along), 0.3f);
+      sb.box(SurfaceClass::kWall, e.start + e.along * (0.5 * (s_a + s_b)) + e.inward * line, slab_z - 0.1, slab_z + 1.2,
+             0.5 * (s_b - s_a), 0.03, yaw_of(e.along), 0.3f);
     }
   }
   // Rows of parked cars (on the slab: their z comes from the slab).
@@ -383,8 +478,16 @@ const char* surface_class_name(SurfaceClass c) {
     case SurfaceClass::kMovingCar: return "moving_car";
     case SurfaceClass::kPedestrian: return "pedestrian";
     case SurfaceClass::kNoise: return "noise";
+    case SurfaceClass::kHedge: return "hedge";
+    case SurfaceClass::kShrub: return "shrub";
+    case SurfaceClass::kGrass: return "grass";
   }
   return "unknown";
+}
+
+bool is_vegetation(SurfaceClass c) {
+  return c == SurfaceClass::kTreeCrown || c == SurfaceClass::kHedge || c == SurfaceClass::kShrub ||
+         c == SurfaceClass::kGrass;
 }
 
 Aabb primitive_bounds(const Primitive& p) {
@@ -486,23 +589,38 @@ std::uint32_t World::add_primitive(Primitive p) {
 }
 
 Status validate(const WorldConfig& c) {
-  const double values[] = {c.loop_length_m, c.road_width_m, c.sidewalk_width_m, c.curb_height_m,
-                           c.building_height_min_m, c.building_height_max_m, c.building_depth_min_m,
-                           c.building_depth_max_m, c.lot_width_min_m, c.lot_width_max_m, c.floor_height_m,
-                           c.pole_spacing_m, c.tree_spacing_m, c.terrain_amplitude_m,
-                           c.terrain_wavelength_min_m, c.terrain_wavelength_max_m,
-                           c.route_offset_from_curb_m, c.route_spacing_m, c.route_corner_radius_m};
+  const double values[] = {c.loop_length_m,
+                           c.road_width_m,
+                           c.sidewalk_width_m,
+                           c.curb_height_m,
+                           c.building_height_min_m,
+                           c.building_height_max_m,
+                           c.building_depth_min_m,
+                           c.building_depth_max_m,
+                           c.lot_width_min_m,
+                           c.lot_width_max_m,
+                           c.floor_height_m,
+                           c.pole_spacing_m,
+                           c.tree_spacing_m,
+                           c.terrain_amplitude_m,
+                           c.terrain_wavelength_min_m,
+                           c.terrain_wavelength_max_m,
+                           c.route_offset_from_curb_m,
+                           c.route_spacing_m,
+                           c.route_corner_radius_m};
   for (double v : values) {
     if (!std::isfinite(v)) return InvalidArgument("world config: non-finite value");
   }
   if (c.loop_blocks_x < 1 || c.loop_blocks_y < 1 || c.loop_blocks_x > 50 || c.loop_blocks_y > 50)
     return InvalidArgument("world config: loop_blocks_x/y must be in [1, 50]");
-  if (c.margin_blocks < 0 || c.margin_blocks > 5) return InvalidArgument("world config: margin_blocks must be in [0, 5]");
+  if (c.margin_blocks < 0 || c.margin_blocks > 5)
+    return InvalidArgument("world config: margin_blocks must be in [0, 5]");
   if (c.road_width_m < 4.0) return InvalidArgument("world config: road_width_m must be >= 4");
   if (c.route_offset_from_curb_m <= 0.5 || c.route_offset_from_curb_m >= 0.5 * c.road_width_m)
     return InvalidArgument("world config: route_offset_from_curb_m must be in (0.5, road_width_m / 2)");
   if (c.sidewalk_width_m < 1.0) return InvalidArgument("world config: sidewalk_width_m must be >= 1");
-  if (c.curb_height_m < 0.0 || c.curb_height_m > 0.5) return InvalidArgument("world config: curb_height_m must be in [0, 0.5]");
+  if (c.curb_height_m < 0.0 || c.curb_height_m > 0.5)
+    return InvalidArgument("world config: curb_height_m must be in [0, 0.5]");
   if (c.building_height_min_m < c.floor_height_m || c.building_height_max_m < c.building_height_min_m)
     return InvalidArgument("world config: need floor_height_m <= building_height_min_m <= building_height_max_m");
   if (c.floor_height_m < 2.0) return InvalidArgument("world config: floor_height_m must be >= 2");
@@ -510,16 +628,29 @@ Status validate(const WorldConfig& c) {
     return InvalidArgument("world config: bad building depth range");
   if (c.lot_width_min_m < 3.0 || c.lot_width_max_m < c.lot_width_min_m)
     return InvalidArgument("world config: bad lot width range");
-  if (c.pole_spacing_m < 2.0 || c.tree_spacing_m < 2.0) return InvalidArgument("world config: pole/tree spacing must be >= 2 m");
+  if (c.pole_spacing_m < 2.0 || c.tree_spacing_m < 2.0)
+    return InvalidArgument("world config: pole/tree spacing must be >= 2 m");
   if (c.terrain_amplitude_m < 0.0 || c.terrain_amplitude_m > 1.0)
     return InvalidArgument("world config: terrain_amplitude_m must be in [0, 1]");
   if (c.terrain_wavelength_min_m < 20.0 || c.terrain_wavelength_max_m < c.terrain_wavelength_min_m)
     return InvalidArgument("world config: terrain wavelengths must be >= 20 m and ordered");
-  if (c.route_spacing_m <= 0.0 || c.route_spacing_m > 10.0) return InvalidArgument("world config: route_spacing_m must be in (0, 10]");
+  if (c.route_spacing_m <= 0.0 || c.route_spacing_m > 10.0)
+    return InvalidArgument("world config: route_spacing_m must be in (0, 10]");
   if (c.route_corner_radius_m < 0.5) return InvalidArgument("world config: route_corner_radius_m must be >= 0.5");
-  const double probs[] = {c.gap_probability, c.balcony_probability, c.tree_probability, c.parked_car_probability};
+  const double extinction_ranges[][2] = {{c.crown_extinction_min_per_m, c.crown_extinction_max_per_m},
+                                         {c.hedge_extinction_min_per_m, c.hedge_extinction_max_per_m},
+                                         {c.grass_extinction_min_per_m, c.grass_extinction_max_per_m}};
+  for (const auto& r : extinction_ranges) {
+    if (!(r[0] > 0.0 && r[1] >= r[0] && r[1] <= 1000.0))
+      return InvalidArgument("world config: extinction ranges must satisfy 0 < min <= max <= 1000 per m");
+  }
+  if (!(c.room_depth_min_m >= 0.5 && c.room_depth_max_m >= c.room_depth_min_m && c.room_depth_max_m <= 20.0))
+    return InvalidArgument("world config: need 0.5 <= room_depth_min_m <= room_depth_max_m <= 20");
+  const double probs[] = {c.gap_probability,         c.balcony_probability, c.tree_probability,
+                          c.parked_car_probability,  c.hedge_probability,   c.front_hedge_probability,
+                          c.grass_verge_probability, c.glass_transmittance};
   for (double p : probs) {
-    if (p < 0.0 || p > 1.0) return InvalidArgument("world config: probabilities must be in [0, 1]");
+    if (!(p >= 0.0 && p <= 1.0)) return InvalidArgument("world config: probabilities must be in [0, 1]");
   }
   if (c.uniform_street_blocks < 1 || c.uniform_street_blocks > c.loop_blocks_x)
     return InvalidArgument("world config: uniform_street_blocks must be in [1, loop_blocks_x]");
@@ -611,7 +742,8 @@ Result<World> generate_world(const WorldConfig& config) {
     }
   }
 
-  SceneBuilder sb(world, rng);
+  Rng vegetation_rng(derive_seed(config.seed, 0x76656765ULL));  // "vege"
+  SceneBuilder sb(world, rng, vegetation_rng);
   const WorldConfig& cfg = config;
   for (const BlockPlan& b : plans) {
     const double top = slab_top(world, b);
@@ -622,12 +754,10 @@ Result<World> generate_world(const WorldConfig& config) {
     foot.z_max_m = top;
     world.blocks.push_back(foot);
     // The slab: its top is the sidewalk, its sides the curbs.
-    sb.box(SurfaceClass::kSidewalk, foot.center_m, top - 1.0, top, foot.half_extent_m.x(), foot.half_extent_m.y(),
-           0.0, 0.3f);
+    sb.box(SurfaceClass::kSidewalk, foot.center_m, top - 1.0, top, foot.half_extent_m.x(), foot.half_extent_m.y(), 0.0,
+           0.3f);
     switch (b.use) {
-      case BlockUse::kPlaza:
-        build_plaza(sb, b, top);
-        break;
+      case BlockUse::kPlaza: build_plaza(sb, b, top); break;
       case BlockUse::kParkingLot:
         build_parking_lot(sb, b, top);
         build_street_furniture(sb, b, top);
@@ -651,8 +781,7 @@ Result<World> generate_world(const WorldConfig& config) {
   // keeps right (counter-clockwise loop: its right is the outside).
   const double lx0 = street_x(m) - d, lx1 = street_x(m + bx) + d;
   const double ly0 = street_y(m) - d, ly1 = street_y(m + by) + d;
-  const std::vector<Eigen::Vector2d> loop =
-      rounded_rectangle(lx0, ly0, lx1, ly1, r, config.route_spacing_m, 20.0);
+  const std::vector<Eigen::Vector2d> loop = rounded_rectangle(lx0, ly0, lx1, ly1, r, config.route_spacing_m, 20.0);
 
   // Parked cars along curbs, except the route's own (outer) curb on the loop
   // and near intersections.
@@ -687,7 +816,8 @@ Result<World> generate_world(const WorldConfig& config) {
   }
   const std::size_t n = world.route.size();
   double length = 0.0;
-  for (std::size_t k = 0; k < n; ++k) length += (world.route[(k + 1) % n].position_m - world.route[k].position_m).norm();
+  for (std::size_t k = 0; k < n; ++k)
+    length += (world.route[(k + 1) % n].position_m - world.route[k].position_m).norm();
   world.route_length_m = length;
   // Turn rate per waypoint: the corners are where the heading changes.
   std::vector<double> curvature(n, 0.0);
@@ -708,7 +838,8 @@ Result<World> generate_world(const WorldConfig& config) {
   }
   // A stop just before each corner: the first waypoint of a curved run.
   for (std::size_t k = 0; k < n; ++k) {
-    const bool starts_turn = world.route[k].speed_limit_mps > 0.0 && world.route[(k + n - 1) % n].speed_limit_mps == 0.0;
+    const bool starts_turn =
+        world.route[k].speed_limit_mps > 0.0 && world.route[(k + n - 1) % n].speed_limit_mps == 0.0;
     if (starts_turn) {
       const std::size_t stop_at = (k + n - static_cast<std::size_t>(std::ceil(3.0 / cfg.route_spacing_m))) % n;
       world.route[stop_at].stop_duration_s = rng.uniform(3.0, 8.0);

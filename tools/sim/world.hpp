@@ -21,11 +21,10 @@
 // config gives the same world, primitive for primitive.
 #pragma once
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "storage/status.hpp"
 
@@ -33,28 +32,33 @@ namespace fleetmap::sim {
 
 // What a surface is; drives reflectivity and tells tests/scenarios what was hit.
 enum class SurfaceClass : std::uint8_t {
-  kRoad = 0,    // the terrain height field
-  kSidewalk,    // block slabs (their side faces are the curbs)
-  kBuilding,    // building bodies
+  kRoad = 0,      // the terrain height field
+  kSidewalk,      // block slabs (their side faces are the curbs)
+  kBuilding,      // building bodies
   kFacadeDetail,  // piers, ledges, balconies, entrance frames
-  kWindow,      // glass insets (low reflectivity, frequent dropouts)
+  kWindow,        // glass panes (low reflectivity, often transmit to the room behind)
   kPole,
   kTreeTrunk,
   kTreeCrown,
   kParkedCar,
-  kWall,        // walls, fences, hoardings
+  kWall,             // walls, fences, hoardings
   kStreetFurniture,  // benches, kiosks, fountain in the plaza
-  kMovingCar,   // moving actors: never in the world's static primitives
+  kMovingCar,        // moving actors: never in the world's static primitives
   kPedestrian,
-  kNoise,       // spurious points of a corrupted map region (not a surface)
+  kNoise,  // spurious points of a corrupted map region (not a surface)
+  kHedge,  // permeable boxes along lot fronts
+  kShrub,  // small permeable ellipsoids
+  kGrass,  // a thin permeable layer over verges and lawns
 };
-constexpr int kSurfaceClassCount = 14;
+constexpr int kSurfaceClassCount = 17;
 const char* surface_class_name(SurfaceClass c);
+// Foliage: tree crowns, hedges, shrubs, grass (permeable, swaying in the wind).
+bool is_vegetation(SurfaceClass c);
 
 enum class PrimitiveShape : std::uint8_t {
-  kBox = 0,      // oriented about z by yaw_rad; centre + half extents
-  kCylinder,     // vertical axis; centre.xy, z from centre.z - half.z to centre.z + half.z, radius = half.x
-  kEllipsoid,    // semi-axes = half (x, y in the yawed frame, z vertical)
+  kBox = 0,    // oriented about z by yaw_rad; centre + half extents
+  kCylinder,   // vertical axis; centre.xy, z from centre.z - half.z to centre.z + half.z, radius = half.x
+  kEllipsoid,  // semi-axes = half (x, y in the yawed frame, z vertical)
 };
 
 // One solid of the scene. `id` is unique within a world and stable across
@@ -65,8 +69,16 @@ struct Primitive {
   SurfaceClass surface = SurfaceClass::kBuilding;
   Eigen::Vector3d center_m = Eigen::Vector3d::Zero();
   Eigen::Vector3d half_extent_m = Eigen::Vector3d::Ones();
-  double yaw_rad = 0.0;         // rotation about z (box, ellipsoid)
-  float reflectivity = 0.3f;    // Lambertian albedo in [0, 1]
+  double yaw_rad = 0.0;       // rotation about z (box, ellipsoid)
+  float reflectivity = 0.3f;  // Lambertian albedo in [0, 1]; for foliage the mean over its returns
+  // Permeable volume (foliage) when > 0, box or ellipsoid only: a ray that
+  // enters returns from depth d inside with P(no return before d) =
+  // exp(-extinction_per_m * d) (Beer-Lambert), else passes through. 0 = solid.
+  float extinction_per_m = 0.0f;
+  // Solid surfaces only: chance that a ray crosses it without a return
+  // (glass), drawn per ray. 0 = opaque.
+  float transmittance = 0.0f;
+  bool is_permeable() const { return extinction_per_m > 0.0f; }
 };
 
 // Axis-aligned bounds in the map frame (xy and z).
@@ -99,18 +111,18 @@ struct RouteWaypoint {
 
 // A named place along the route, for tests and the dataset's description.
 struct RouteFeature {
-  std::string kind;          // "plaza", "uniform_street", "parking_lot"
-  OrientedBox2d area;        // its footprint
+  std::string kind;    // "plaza", "uniform_street", "parking_lot"
+  OrientedBox2d area;  // its footprint
 };
 
 struct WorldConfig {
-  std::uint64_t seed = 1;            // --world-seed; independent of the run seed
-  double loop_length_m = 1000.0;     // target length of the delivery loop
-  int loop_blocks_x = 3;             // blocks inside the loop along x (east)
-  int loop_blocks_y = 2;             // ... along y; block pitch follows from loop_length_m
-  int margin_blocks = 1;             // rings of blocks outside the loop
-  double road_width_m = 12.0;        // curb to curb
-  double sidewalk_width_m = 3.5;     // curb to building line
+  std::uint64_t seed = 1;         // --world-seed; independent of the run seed
+  double loop_length_m = 1000.0;  // target length of the delivery loop
+  int loop_blocks_x = 3;          // blocks inside the loop along x (east)
+  int loop_blocks_y = 2;          // ... along y; block pitch follows from loop_length_m
+  int margin_blocks = 1;          // rings of blocks outside the loop
+  double road_width_m = 12.0;     // curb to curb
+  double sidewalk_width_m = 3.5;  // curb to building line
   double curb_height_m = 0.12;
   double building_height_min_m = 6.0;
   double building_height_max_m = 32.0;
@@ -119,8 +131,8 @@ struct WorldConfig {
   double lot_width_min_m = 8.0;
   double lot_width_max_m = 28.0;
   double floor_height_m = 3.2;
-  double gap_probability = 0.15;     // chance of a gap (with wall/fence) between lots
-  double balcony_probability = 0.35; // per building, then per bay and floor
+  double gap_probability = 0.15;      // chance of a gap (with wall/fence) between lots
+  double balcony_probability = 0.35;  // per building, then per bay and floor
   double pole_spacing_m = 25.0;
   double tree_spacing_m = 14.0;
   double tree_probability = 0.6;
@@ -133,7 +145,21 @@ struct WorldConfig {
   double route_corner_radius_m = 5.0;
   bool with_plaza = true;
   bool with_uniform_street = true;
-  int uniform_street_blocks = 2;     // length of the uniform street, in blocks
+  int uniform_street_blocks = 2;  // length of the uniform street, in blocks
+  // Vegetation (permeable, Primitive::extinction_per_m) and glass. Drawn from
+  // a stream of their own, so the layout above does not depend on them.
+  double crown_extinction_min_per_m = 1.0;  // tree crowns
+  double crown_extinction_max_per_m = 3.0;
+  double hedge_probability = 0.4;        // an open lot's front is a hedge, not a wall
+  double front_hedge_probability = 0.5;  // a hedge before a building set back >= 1.1 m
+  double hedge_extinction_min_per_m = 3.0;
+  double hedge_extinction_max_per_m = 6.0;
+  double grass_verge_probability = 0.3;  // per sidewalk edge: a grass strip along the curb
+  double grass_extinction_min_per_m = 15.0;
+  double grass_extinction_max_per_m = 30.0;
+  double glass_transmittance = 0.6;  // share of rays through a window to the room behind
+  double room_depth_min_m = 2.5;     // rooms behind the glass (then the building's core)
+  double room_depth_max_m = 5.0;
 };
 
 // kInvalidArgument for non-finite or inconsistent settings (e.g. a sidewalk
@@ -155,14 +181,14 @@ struct TerrainModel {
 
 struct World {
   WorldConfig config;
-  Aabb bounds;                        // everything, including the terrain extent
+  Aabb bounds;  // everything, including the terrain extent
   TerrainModel terrain;
-  std::vector<Primitive> primitives;  // static scene
-  std::vector<OrientedBox2d> blocks;  // block slabs' footprints (for placement, sidewalks)
-  double block_pitch_m = 0.0;         // street centre line to the next one
-  std::vector<RouteWaypoint> route;   // closed loop, counter-clockwise
-  double route_length_m = 0.0;        // including the closing segment
-  std::vector<RouteFeature> features; // plaza, uniform street, parking lot
+  std::vector<Primitive> primitives;    // static scene
+  std::vector<OrientedBox2d> blocks;    // block slabs' footprints (for placement, sidewalks)
+  double block_pitch_m = 0.0;           // street centre line to the next one
+  std::vector<RouteWaypoint> route;     // closed loop, counter-clockwise
+  double route_length_m = 0.0;          // including the closing segment
+  std::vector<RouteFeature> features;   // plaza, uniform street, parking lot
   std::uint32_t next_primitive_id = 0;  // for scenario edits that add primitives
 
   // Height of the drivable surface under (x, y): the top of a block slab
