@@ -23,10 +23,28 @@ struct SimOptions {
   bool no_compression = false;
   bool quiet = false;
   std::string regions_along;  // "S0,S1" route metres
+  std::string style = "urban";
+  double survey_range_m = 60.0;
+  double survey_drift_m = 0.03;
+  std::string survey_jitter = "0.01,0.05";  // "M,DEG"
 };
 
 Status run_sim(SimOptions& o) {
   sim::SimulationSettings& s = o.settings;
+  FLEETMAP_ASSIGN_OR_RETURN(const sim::WorldStyle style, sim::parse_world_style(o.style));
+  s.world = sim::world_config_for_style(style);
+  if (!(o.survey_range_m >= 5.0 && o.survey_range_m <= 120.0))
+    return InvalidArgument("--survey-range must be in [5, 120] m (the survey lidar reaches 120 m)");
+  s.survey.max_range_m = o.survey_range_m;
+  if (!(o.survey_drift_m >= 0.0 && o.survey_drift_m <= 1.0))
+    return InvalidArgument("--survey-drift must be in [0, 1] m");
+  s.survey.pose_drift_m = o.survey_drift_m;
+  FLEETMAP_ASSIGN_OR_RETURN(const std::vector<double> jitter,
+                            parse_number_list(o.survey_jitter, 2, 2, "--survey-jitter"));
+  if (!(jitter[0] >= 0.0 && jitter[0] <= 1.0 && jitter[1] >= 0.0 && jitter[1] <= 5.0))
+    return InvalidArgument("--survey-jitter needs M,DEG with 0 <= M <= 1 and 0 <= DEG <= 5");
+  s.survey.pose_jitter_m = jitter[0];
+  s.survey.pose_jitter_deg = jitter[1];
   if (o.duration_s < 0.0) return InvalidArgument("--duration must be >= 0");
   if (o.laps < 0) return InvalidArgument("--laps must be >= 0");
   if (s.corrupt_regions < 0 || s.changed_regions < 0) return InvalidArgument("--corrupt and --change must be >= 0");
@@ -48,6 +66,9 @@ Status run_sim(SimOptions& o) {
                               if (!quiet) std::fprintf(stderr, "sim: %s\n", line.c_str());
                             }));
   std::printf("dataset          %s\n", s.out_dir.c_str());
+  std::printf("world            %s style; survey range %.0f m, pose drift %.3f m, jitter %.3f m / %.3f deg\n",
+              sim::world_style_name(style), s.survey.max_range_m, s.survey.pose_drift_m, s.survey.pose_jitter_m,
+              s.survey.pose_jitter_deg);
   std::printf("seeds            run %llu, world %llu\n", static_cast<unsigned long long>(s.seed),
               static_cast<unsigned long long>(s.world_seed));
   std::printf("run              %.1f s, %.0f m driven, %d lap(s) of %.0f m (%.0f s per lap, cruise %.2f m/s)\n",
@@ -80,6 +101,14 @@ void add_sim_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_option("--out", s.out_dir, "Output dataset directory")->required();
   cmd->add_option("--seed", s.seed, "Run seed: sensor noise (default 1)");
   cmd->add_option("--world-seed", s.world_seed, "World seed: district, scenario regions, survey (default 1)");
+  cmd->add_option("--style", opts->style,
+                  "What stands on the blocks: urban (default), suburban, campus or industrial (docs/simulator.md)");
+  cmd->add_option("--survey-range", opts->survey_range_m,
+                  "Prior map cropped at this range (m) from the survey path (default 60)");
+  cmd->add_option("--survey-drift", opts->survey_drift_m,
+                  "Smooth pose drift of the survey that made the prior map, RMS metres (default 0.03; 0 = none)");
+  cmd->add_option("--survey-jitter", opts->survey_jitter,
+                  "M,DEG: per-sweep pose jitter of the survey, metres and degrees (default 0.01,0.05; 0,0 = none)");
   cmd->add_option("--duration", opts->duration_s, "Run length in seconds (default: the laps, about 800 s each)");
   cmd->add_option("--laps", opts->laps, "Laps of the loop (default 1, or as many as --duration needs)");
   cmd->add_option("--corrupt", s.corrupt_regions, "Map regions to corrupt (points removed or noise added)");

@@ -1,6 +1,7 @@
 fleetmap_add_test(sim_tests
   SOURCES
     world_test.cpp
+    world_styles_test.cpp
     raycaster_test.cpp
     lidar_model_test.cpp
     survey_scenario_test.cpp

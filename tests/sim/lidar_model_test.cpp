@@ -1,13 +1,14 @@
+#include "tools/sim/lidar_model.hpp"
+
+#include <gtest/gtest.h>
+#include <tbb/task_arena.h>
+
 #include <cmath>
 #include <cstring>
 #include <map>
-
-#include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
-#include <tbb/task_arena.h>
 
 #include "tests/sim/sim_test_util.hpp"
-#include "tools/sim/lidar_model.hpp"
 
 namespace fleetmap::sim {
 namespace {

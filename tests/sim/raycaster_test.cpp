@@ -158,8 +158,9 @@ struct SlabShot {
 };
 SlabShot shoot_slab(double sigma, double thickness, int rays, std::uint64_t seed) {
   const double wall_x = 10.0 + thickness + 2.0;
-  const World w = flat_world(40.0, {permeable_box({10.0 + 0.5 * thickness, 0, 2}, {0.5 * thickness, 5, 3}, static_cast<float>(sigma)),
-                                    make_box({wall_x + 0.5, 0, 2}, {0.5, 5, 3})});
+  const World w = flat_world(
+      40.0, {permeable_box({10.0 + 0.5 * thickness, 0, 2}, {0.5 * thickness, 5, 3}, static_cast<float>(sigma)),
+             make_box({wall_x + 0.5, 0, 2}, {0.5, 5, 3})});
   const RayCaster rc = caster_without_sway(w);
   const Eigen::Vector3d o(0, 0, 2), d = Eigen::Vector3d::UnitX();
   SlabShot shot;

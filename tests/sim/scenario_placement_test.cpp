@@ -2,9 +2,9 @@
 // whole loop, away from the start) must not move, because shared datasets
 // (/work/data/sim800c, sim800c2) and the figures tuned on them depend on it;
 // an explicit stretch must hold every region, whole, inside it.
-#include <cmath>
-
 #include <gtest/gtest.h>
+
+#include <cmath>
 
 #include "tools/sim/dataset_simulation.hpp"
 #include "tools/sim/random.hpp"
@@ -158,8 +158,7 @@ TEST(SimScenarioPlacement, TheDrivenStretchIsDrivenOverInTheRun) {
         EXPECT_LT(passes_within(route_position_at(w, r.route_s_m)), 1.0);
         EXPECT_LT(passes_within(route_position_at(w, r.route_s_m + half)), 1.0);
         // ... and not at the very end of the run: it drives 30 m on.
-        EXPECT_GT((poses.back().position_m.head<2>() - route_position_at(w, r.route_s_m + half)).norm(),
-                  10.0);
+        EXPECT_GT((poses.back().position_m.head<2>() - route_position_at(w, r.route_s_m + half)).norm(), 10.0);
       }
     }
   }

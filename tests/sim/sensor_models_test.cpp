@@ -2,11 +2,11 @@
 // specification: motion limits, gravity at rest, noise and bias statistics,
 // IMU integration reproducing the motion, GNSS rate / bias / heading offset /
 // noise / outages, the wheel's scale error.
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <numeric>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 #include "mapserver/map_frame.hpp"
 #include "tools/sim/gnss_model.hpp"
@@ -45,7 +45,9 @@ Eigen::Isometry3d imu_mount() {
   return T;
 }
 
-double mean(const std::vector<double>& v) { return std::accumulate(v.begin(), v.end(), 0.0) / static_cast<double>(v.size()); }
+double mean(const std::vector<double>& v) {
+  return std::accumulate(v.begin(), v.end(), 0.0) / static_cast<double>(v.size());
+}
 double stddev(const std::vector<double>& v) {
   const double m = mean(v);
   double s = 0.0;
@@ -150,7 +152,7 @@ TEST(ImuModel, AtRestMeasuresGravityAndTheConfiguredNoise) {
       gyro_residual[i].push_back(s.angular_velocity_radps[i] - b.gyro_bias_radps[i]);
     }
   }
-  const double acc_sigma = c.accel_noise_density_mps2_sqrthz * 10.0;   // * sqrt(100 Hz)
+  const double acc_sigma = c.accel_noise_density_mps2_sqrthz * 10.0;  // * sqrt(100 Hz)
   const double gyro_sigma = c.gyro_noise_density_radps_sqrthz * 10.0;
   for (int i = 0; i < 3; ++i) {
     EXPECT_NEAR(mean(acc_residual[i]), 0.0, 4.0 * acc_sigma / std::sqrt(280.0));
@@ -208,9 +210,11 @@ TEST(ImuModel, IntegratingTheIdealImuReproducesTheMotion) {
     for (int i = 1; i <= steps; ++i) {
       const ImuSample cur = ideal_imu_sample(t, imu_mount(), start + i * dt, g);
       const Eigen::Vector3d w = 0.5 * (prev.angular_velocity_radps + cur.angular_velocity_radps);
-      const Eigen::Matrix3d R_next = R * Eigen::AngleAxisd(w.norm() * dt, w.norm() > 0 ? w.normalized() : Eigen::Vector3d::UnitZ()).toRotationMatrix();
-      const Eigen::Vector3d a = 0.5 * (R * prev.linear_acceleration_mps2 + R_next * cur.linear_acceleration_mps2) +
-                                Eigen::Vector3d(0, 0, -g);
+      const Eigen::Matrix3d R_next =
+          R *
+          Eigen::AngleAxisd(w.norm() * dt, w.norm() > 0 ? w.normalized() : Eigen::Vector3d::UnitZ()).toRotationMatrix();
+      const Eigen::Vector3d a =
+          0.5 * (R * prev.linear_acceleration_mps2 + R_next * cur.linear_acceleration_mps2) + Eigen::Vector3d(0, 0, -g);
       p += v * dt + 0.5 * a * dt * dt;
       v += a * dt;
       R = R_next;
@@ -297,7 +301,7 @@ TEST(GnssModel, SteadyBiasAndHeadingOffsetMatchThePaper) {
 
 TEST(GnssModel, NoiseComponentsMatchTheirConfiguredStd) {
   GnssModelConfig c;
-  c.gauss_markov_tau_s = 2.0;          // decorrelates fast: the mean converges
+  c.gauss_markov_tau_s = 2.0;  // decorrelates fast: the mean converges
   c.heading_gauss_markov_tau_s = 2.0;
   c.multipath_rate_hz = 0.0;
   c.multipath_building_height_m = 1e6;  // nowhere exposed: one noise level

@@ -3,11 +3,11 @@
 // bytes, whatever the thread count; a different run seed changes the
 // sensors but not the world or the map. Uses a small district and a coarse
 // survey so that it runs in seconds.
+#include <gtest/gtest.h>
+
 #include <filesystem>
 #include <fstream>
 #include <string>
-
-#include <gtest/gtest.h>
 
 #include "tools/dataset/dataset_reader.hpp"
 #include "tools/sim/dataset_simulation.hpp"
@@ -95,6 +95,32 @@ TEST(SimulationDeterminism, RunSeedChangesSensorsNotTheMap) {
   EXPECT_FALSE(file_bytes(a + "/imu.csv") == file_bytes(b + "/imu.csv"));
   EXPECT_FALSE(file_bytes(a + "/gnss.csv") == file_bytes(b + "/gnss.csv"));
   EXPECT_FALSE(file_bytes(a + "/scans.bin") == file_bytes(b + "/scans.bin"));
+}
+
+TEST(SimulationDeterminism, SurveyPoseErrorMovesTheMapButNotTheTruthScene) {
+  // No regions: the prior map and the truth scene survey the same world.
+  auto settings = [](const std::string& out, double drift_m, double jitter_m, double jitter_deg) {
+    SimulationSettings s = small_settings(out, 2);
+    s.corrupt_regions = s.changed_regions = 0;
+    s.moving_actors = false;
+    s.trajectory.duration_s = 2.0;
+    s.survey.pose_drift_m = drift_m;
+    s.survey.pose_jitter_m = jitter_m;
+    s.survey.pose_jitter_deg = jitter_deg;
+    return s;
+  };
+  const std::string exact = scratch("pose_exact"), drift = scratch("pose_drift"), drift2 = scratch("pose_drift2");
+  ASSERT_TRUE(run_simulation(settings(exact, 0.0, 0.0, 0.0)).ok());
+  ASSERT_TRUE(run_simulation(settings(drift, 0.04, 0.01, 0.05)).ok());
+  auto one_thread = settings(drift2, 0.04, 0.01, 0.05);
+  one_thread.max_threads = 1;
+  ASSERT_TRUE(run_simulation(one_thread).ok());
+  EXPECT_TRUE(file_bytes(exact + "/prior_map.pcd") == file_bytes(exact + "/truth/current_scene.pcd"));
+  EXPECT_FALSE(file_bytes(exact + "/prior_map.pcd") == file_bytes(drift + "/prior_map.pcd"));
+  // The truth scene is surveyed from the true poses whatever the map's error.
+  EXPECT_TRUE(file_bytes(exact + "/truth/current_scene.pcd") == file_bytes(drift + "/truth/current_scene.pcd"));
+  // And the erroneous map is as deterministic as the rest.
+  EXPECT_TRUE(file_bytes(drift + "/prior_map.pcd") == file_bytes(drift2 + "/prior_map.pcd"));
 }
 
 }  // namespace

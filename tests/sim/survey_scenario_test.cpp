@@ -253,6 +253,61 @@ TEST_F(SimSurvey, ChangesMakeTheMapOutdatedThere) {
   EXPECT_EQ(j["corruptions"].size(), 0u);
 }
 
+// Wall points of a survey along a straight path past a wall whose face is
+// at x = 9.5: their offsets from the face, binned every 5 m along the wall.
+std::vector<double> wall_offsets_by_bin(const SurveyConfig& config, double& rms_m) {
+  const World w = testing::flat_world(100.0, {testing::make_box({10, 0, 3}, {0.5, 80, 3})});
+  const RayCaster rc = build_caster(w);
+  SurveyConfig c = config;
+  c.path_m = {{0.0, -60.0}, {0.0, 60.0}};
+  c.sweep_spacing_m = 2.0;
+  auto map = run_survey_to_vector(rc, w, c);
+  EXPECT_TRUE(map.ok()) << map.status();
+  std::vector<double> sum(24, 0.0), n(24, 0.0);
+  double sq = 0.0, count = 0.0;
+  for (const MapPoint& p : map.value()) {
+    if (p.surface != SurfaceClass::kWall || std::abs(p.y_m) >= 60.0 || p.z_m < 0.3) continue;
+    const double off = p.x_m - 9.5;
+    const auto bin = static_cast<std::size_t>((p.y_m + 60.0) / 5.0);
+    sum[bin] += off;
+    n[bin] += 1.0;
+    sq += off * off;
+    count += 1.0;
+  }
+  rms_m = count > 0.0 ? std::sqrt(sq / count) : 0.0;
+  for (std::size_t k = 0; k < sum.size(); ++k) sum[k] = n[k] > 0.0 ? sum[k] / n[k] : 0.0;
+  return sum;
+}
+
+TEST(SimSurveyPoseError, DriftMovesTheMapSmoothlyAndJitterPerSweep) {
+  SurveyConfig c = test_survey();
+  c.voxel_m = 0.1;
+  double rms_exact, rms_drift, rms_jitter;
+  wall_offsets_by_bin(c, rms_exact);
+  EXPECT_LT(rms_exact, 0.01);  // the survey lidar's own noise, voxel-averaged
+  SurveyConfig drift = c;
+  drift.pose_drift_m = 0.05;
+  const std::vector<double> bins = wall_offsets_by_bin(drift, rms_drift);
+  EXPECT_GT(rms_drift, 0.02);
+  EXPECT_LT(rms_drift, 0.12);
+  // Smooth along the path: neighbouring 5 m stretches are shifted alike.
+  double step = 0.0;
+  for (std::size_t k = 1; k < bins.size(); ++k) step = std::max(step, std::abs(bins[k] - bins[k - 1]));
+  EXPECT_LT(step, 0.015);
+  SurveyConfig jitter = c;
+  jitter.pose_jitter_m = 0.01;
+  jitter.pose_jitter_deg = 0.05;
+  wall_offsets_by_bin(jitter, rms_jitter);
+  std::printf("wall offset RMS: exact %.4f m, drift 0.05 m %.4f m (largest 5 m step %.4f m), jitter %.4f m\n",
+              rms_exact, rms_drift, step, rms_jitter);
+  EXPECT_GT(rms_jitter, rms_exact);
+  EXPECT_LT(rms_jitter, 0.03);
+  SurveyConfig bad = c;
+  bad.pose_jitter_deg = -1.0;
+  const World w = testing::flat_world(20.0, {});
+  EXPECT_EQ(run_survey_to_vector(build_caster(w), w, bad).status().code(), StatusCode::kInvalidArgument);
+}
+
 TEST(SimScenario, DeterministicAndValidated) {
   const World w = small_world(8);
   ScenarioConfig sc;

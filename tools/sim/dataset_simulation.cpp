@@ -1,18 +1,18 @@
 #include "tools/sim/dataset_simulation.hpp"
 
+#include <tbb/parallel_pipeline.h>
+#include <tbb/task_arena.h>
+
 #include <algorithm>
 #include <chrono>
-#include <ctime>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <filesystem>
 #include <memory>
 #include <mutex>
-#include <thread>
-
 #include <nlohmann/json.hpp>
-#include <tbb/parallel_pipeline.h>
-#include <tbb/task_arena.h>
+#include <thread>
 
 #include "mapserver/map_frame.hpp"
 #include "tools/dataset/csv_table.hpp"
@@ -27,9 +27,7 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-double seconds_since(Clock::time_point start) {
-  return std::chrono::duration<double>(Clock::now() - start).count();
-}
+double seconds_since(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
 
 double process_cpu_s() {
   timespec ts{};
@@ -152,7 +150,8 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
   FLEETMAP_RETURN_IF_ERROR(validate(s.wheel));
   FLEETMAP_RETURN_IF_ERROR(validate(s.lidar));
   FLEETMAP_ASSIGN_OR_RETURN(const MapFrame frame, MapFrame::create(s.origin));
-  const int threads = s.max_threads > 0 ? s.max_threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  const int threads =
+      s.max_threads > 0 ? s.max_threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   tbb::task_arena arena(threads);
 
   // World and scenario: functions of the world seed and the switches only.
@@ -166,9 +165,9 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
   scenario_config.change_count = s.changed_regions;
   scenario_config.moving_actors = s.moving_actors;
   if (s.regions_on_driven_stretch && scenario_config.stretch.empty() && s.corrupt_regions + s.changed_regions > 0) {
-    FLEETMAP_ASSIGN_OR_RETURN(scenario_config.stretch,
-                              driven_route_stretch(surveyed_world, s.trajectory, scenario_config.start_clearance_m,
-                                                   s.driven_stretch_exit_m));
+    FLEETMAP_ASSIGN_OR_RETURN(
+        scenario_config.stretch,
+        driven_route_stretch(surveyed_world, s.trajectory, scenario_config.start_clearance_m, s.driven_stretch_exit_m));
   }
   FLEETMAP_ASSIGN_OR_RETURN(const Scenario scenario, make_scenario(surveyed_world, scenario_config));
   Result<RayCaster> survey_scene = arena.execute([&] { return RayCaster::build(surveyed_world); });
@@ -196,11 +195,13 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
   const Eigen::Isometry3d T_base_imu = translation_only(s.imu_in_base_m);
   dataset::DatasetMetadata meta;
   meta.description = "fleetmap simulated urban delivery loop: world seed " + std::to_string(s.world_seed) +
-                     ", run seed " + std::to_string(s.seed) + ", " + std::to_string(report.laps) +
-                     " lap(s) of a " + std::to_string(static_cast<int>(std::lround(trajectory.lap_length_m()))) +
-                     " m loop, " + std::to_string(s.corrupt_regions) + " corrupted map region(s), " +
+                     ", run seed " + std::to_string(s.seed) + ", " + std::to_string(report.laps) + " lap(s) of a " +
+                     std::to_string(static_cast<int>(std::lround(trajectory.lap_length_m()))) + " m loop, " +
+                     std::to_string(s.corrupt_regions) + " corrupted map region(s), " +
                      std::to_string(s.changed_regions) + " changed world region(s), moving actors " +
                      (s.moving_actors ? "on" : "off");
+  if (s.world.style != WorldStyle::kUrban)
+    meta.description += std::string(", ") + world_style_name(s.world.style) + " style";
   if (!scenario_config.stretch.empty() && (s.corrupt_regions > 0 || s.changed_regions > 0)) {
     // Only then: the default description (and so the default bytes) stay as they were.
     char stretch[96];
@@ -221,6 +222,12 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
   meta.noise["lidar"]["range_noise_std_m"] = s.lidar.range_noise_std_m;
   meta.noise["lidar"]["dropout_probability"] = s.lidar.dropout_probability;
   meta.noise["lidar"]["intensity_noise_fraction"] = s.lidar.intensity_noise_fraction;
+  // The prior map's survey: its own sensor, range crop and pose error.
+  meta.noise["survey"]["range_noise_std_m"] = s.survey.lidar.range_noise_std_m;
+  meta.noise["survey"]["max_range_m"] = std::min(s.survey.max_range_m, s.survey.lidar.max_range_m);
+  meta.noise["survey"]["pose_drift_m"] = s.survey.pose_drift_m;
+  meta.noise["survey"]["pose_jitter_m"] = s.survey.pose_jitter_m;
+  meta.noise["survey"]["pose_jitter_deg"] = s.survey.pose_jitter_deg;
   meta.scenario.simulated = true;
   meta.scenario.seed = s.seed;
   meta.scenario.world_seed = s.world_seed;
@@ -232,7 +239,8 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
   dataset::DatasetWriterOptions writer_options;
   writer_options.overwrite = s.overwrite;
   writer_options.scan_encoding = s.scan_encoding;
-  FLEETMAP_ASSIGN_OR_RETURN(dataset::DatasetWriter writer, dataset::DatasetWriter::create(s.out_dir, meta, writer_options));
+  FLEETMAP_ASSIGN_OR_RETURN(dataset::DatasetWriter writer,
+                            dataset::DatasetWriter::create(s.out_dir, meta, writer_options));
   stage("trajectory", t0);
 
   // Proprioceptive sensors, GNSS and ground truth (cheap, serial, seeded).
@@ -254,25 +262,41 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
     using dataset::CsvColumn;
     FLEETMAP_ASSIGN_OR_RETURN(
         dataset::CsvWriter bias_csv,
-        dataset::CsvWriter::create(writer.path(dataset::files::kTruthImuBias),
-                                   {{"stamp_s", "%.6f"}, {"gyro_bias_x_radps", "%.9g"}, {"gyro_bias_y_radps", "%.9g"},
-                                    {"gyro_bias_z_radps", "%.9g"}, {"acc_bias_x_mps2", "%.9g"},
-                                    {"acc_bias_y_mps2", "%.9g"}, {"acc_bias_z_mps2", "%.9g"}}));
+        dataset::CsvWriter::create(writer.path(dataset::files::kTruthImuBias), {{"stamp_s", "%.6f"},
+                                                                                {"gyro_bias_x_radps", "%.9g"},
+                                                                                {"gyro_bias_y_radps", "%.9g"},
+                                                                                {"gyro_bias_z_radps", "%.9g"},
+                                                                                {"acc_bias_x_mps2", "%.9g"},
+                                                                                {"acc_bias_y_mps2", "%.9g"},
+                                                                                {"acc_bias_z_mps2", "%.9g"}}));
     for (const ImuBiasSample& b : imu.biases) {
-      const double row[7] = {b.stamp_s, b.gyro_bias_radps.x(), b.gyro_bias_radps.y(), b.gyro_bias_radps.z(),
-                             b.accel_bias_mps2.x(), b.accel_bias_mps2.y(), b.accel_bias_mps2.z()};
+      const double row[7] = {b.stamp_s,
+                             b.gyro_bias_radps.x(),
+                             b.gyro_bias_radps.y(),
+                             b.gyro_bias_radps.z(),
+                             b.accel_bias_mps2.x(),
+                             b.accel_bias_mps2.y(),
+                             b.accel_bias_mps2.z()};
       FLEETMAP_RETURN_IF_ERROR(bias_csv.append(row));
     }
     FLEETMAP_RETURN_IF_ERROR(bias_csv.finish());
     FLEETMAP_ASSIGN_OR_RETURN(
         dataset::CsvWriter err_csv,
-        dataset::CsvWriter::create(writer.path(dataset::files::kTruthGnssError),
-                                   {{"stamp_s", "%.6f"}, {"error_east_m", "%.4f"}, {"error_north_m", "%.4f"},
-                                    {"error_up_m", "%.4f"}, {"heading_error_rad", "%.6f"}, {"multipath", "%.0f"},
-                                    {"near_tall_building", "%.0f"}}));
+        dataset::CsvWriter::create(writer.path(dataset::files::kTruthGnssError), {{"stamp_s", "%.6f"},
+                                                                                  {"error_east_m", "%.4f"},
+                                                                                  {"error_north_m", "%.4f"},
+                                                                                  {"error_up_m", "%.4f"},
+                                                                                  {"heading_error_rad", "%.6f"},
+                                                                                  {"multipath", "%.0f"},
+                                                                                  {"near_tall_building", "%.0f"}}));
     for (const GnssErrorSample& e : gnss.errors) {
-      const double row[7] = {e.stamp_s, e.error_enu_m.x(), e.error_enu_m.y(), e.error_enu_m.z(),
-                             e.heading_error_rad, e.multipath ? 1.0 : 0.0, e.near_tall_building ? 1.0 : 0.0};
+      const double row[7] = {e.stamp_s,
+                             e.error_enu_m.x(),
+                             e.error_enu_m.y(),
+                             e.error_enu_m.z(),
+                             e.heading_error_rad,
+                             e.multipath ? 1.0 : 0.0,
+                             e.near_tall_building ? 1.0 : 0.0};
       FLEETMAP_RETURN_IF_ERROR(err_csv.append(row));
       if (e.multipath) ++report.gnss_multipath_fixes;
     }
@@ -319,13 +343,13 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
                   std::unique_ptr<LidarSimulator> sim = pool.acquire();
                   LidarScan scan;
                   const double stamp = static_cast<double>(i) * period;
-                  sim->simulate(*current_scene, &scenario.current_world,
-                                scenario.actors.empty() ? nullptr : &scenario.actors,
-                                [&](double t) { return trajectory.T_map_base(t) * T_base_lidar; }, stamp,
-                                derive_seed(lidar_seed, i), scan);
+                  sim->simulate(
+                      *current_scene, &scenario.current_world, scenario.actors.empty() ? nullptr : &scenario.actors,
+                      [&](double t) { return trajectory.T_map_base(t) * T_base_lidar; }, stamp,
+                      derive_seed(lidar_seed, i), scan);
                   pool.release(std::move(sim));
-                  job->record = dataset::encode_scan_record(scan, static_cast<std::uint32_t>(i), quantization,
-                                                            encode_options);
+                  job->record =
+                      dataset::encode_scan_record(scan, static_cast<std::uint32_t>(i), quantization, encode_options);
                   return job;
                 }) &
             tbb::make_filter<std::shared_ptr<SweepJob>, void>(
@@ -334,7 +358,8 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
                   if (!job->record.ok()) return fail(job->record.status());
                   Status st = writer.add_encoded_scan(*job->record);
                   if (!st.ok()) return fail(st);
-                  if (job->index % 500 == 0) say("lidar: sweep " + std::to_string(job->index) + " / " + std::to_string(sweep_count));
+                  if (job->index % 500 == 0)
+                    say("lidar: sweep " + std::to_string(job->index) + " / " + std::to_string(sweep_count));
                 }));
   });
   FLEETMAP_RETURN_IF_ERROR(sweep_status);
@@ -351,8 +376,9 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
     FLEETMAP_ASSIGN_OR_RETURN(std::unique_ptr<PcdWriter> map_writer,
                               PcdWriter::create(writer.path(dataset::files::kPriorMap), dataset::cloud_pcd_settings()));
     const MapCorruptor corruptor(scenario.corruptions, scenario_config);
-    Result<SurveyStats> stats = arena.execute(
-        [&] { return run_survey(*survey_scene, surveyed_world, survey_config, corruptor.wrap(pcd_sink(*map_writer))); });
+    Result<SurveyStats> stats = arena.execute([&] {
+      return run_survey(*survey_scene, surveyed_world, survey_config, corruptor.wrap(pcd_sink(*map_writer)));
+    });
     if (!stats.ok()) return stats.status();
     FLEETMAP_RETURN_IF_ERROR(pcd_sink(*map_writer)(corruptor.spurious_points()));
     report.prior_map_points = map_writer->points_written();
@@ -367,8 +393,11 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
     FLEETMAP_ASSIGN_OR_RETURN(
         std::unique_ptr<PcdWriter> scene_writer,
         PcdWriter::create(writer.path(dataset::files::kTruthScene), dataset::cloud_pcd_settings()));
+    // The scene as it is: the same survey (sensor, range, draws) from the true poses.
+    SurveyConfig exact_config = survey_config;
+    exact_config.pose_drift_m = exact_config.pose_jitter_m = exact_config.pose_jitter_deg = 0.0;
     Result<SurveyStats> stats = arena.execute(
-        [&] { return run_survey(*current_scene, scenario.current_world, survey_config, pcd_sink(*scene_writer)); });
+        [&] { return run_survey(*current_scene, scenario.current_world, exact_config, pcd_sink(*scene_writer)); });
     if (!stats.ok()) return stats.status();
     report.truth_scene_points = scene_writer->points_written();
     FLEETMAP_RETURN_IF_ERROR(scene_writer->finish());

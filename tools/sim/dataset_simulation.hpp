@@ -57,13 +57,13 @@ struct SimulationSettings {
   Eigen::Vector3d imu_in_base_m = Eigen::Vector3d(-0.10, 0.05, 0.30);
   double ground_truth_rate_hz = 100.0;
   int max_threads = 0;  // 0 = all cores
-  WorldConfig world;
+  WorldConfig world;    // world_config_for_style(style) for the other styles
   TrajectoryConfig trajectory;
   ImuModelConfig imu;
   GnssModelConfig gnss;
   WheelModelConfig wheel;
   LidarConfig lidar = vlp16_config();
-  SurveyConfig survey;
+  SurveyConfig survey;  // exact poses by default; `fleetmap sim` adds a pose error
   ScenarioConfig scenario;
   dataset::ScanEncodeOptions scan_encoding;
 };

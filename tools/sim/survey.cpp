@@ -4,6 +4,7 @@
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_sort.h>
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -115,6 +116,39 @@ struct PathPose {
   Eigen::Vector3d position = Eigen::Vector3d::Zero();
   double yaw = 0.0;
   double time_s = 0.0;  // of the sweep's start: the survey drives at speed_mps
+  // Where the survey believes it was (registers the map); unused when exact.
+  bool exact = true;
+  Eigen::Vector3d estimated_position = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d estimated_rotation = Eigen::Matrix3d::Identity();
+};
+
+// Smooth drift: per axis three sine waves in arc length.
+class PoseDrift {
+ public:
+  explicit PoseDrift(const SurveyConfig& c) {
+    Rng rng(derive_seed(c.seed, 0x6472696674ULL));  // "drift"
+    for (int axis = 0; axis < 3; ++axis) {
+      // Three waves of equal amplitude a have RMS a * sqrt(3 / 2).
+      const double rms = axis == 2 ? 0.5 * c.pose_drift_m : c.pose_drift_m;
+      for (Wave& w : waves_[axis]) {
+        w.k = 6.283185307179586 / (c.pose_drift_wavelength_m * rng.uniform(0.5, 2.0));
+        w.phase = rng.uniform(0.0, 6.283185307179586);
+        w.amplitude = rms / std::sqrt(1.5);
+      }
+    }
+  }
+  Eigen::Vector3d at(double s) const {
+    Eigen::Vector3d e = Eigen::Vector3d::Zero();
+    for (int axis = 0; axis < 3; ++axis)
+      for (const Wave& w : waves_[axis]) e[axis] += w.amplitude * std::sin(w.k * s + w.phase);
+    return e;
+  }
+
+ private:
+  struct Wave {
+    double k = 0.0, phase = 0.0, amplitude = 0.0;
+  };
+  Wave waves_[3][3];
 };
 
 }  // namespace
@@ -130,6 +164,14 @@ Result<SurveyStats> run_survey(const RayCaster& scene, const World& world, const
   if (!(config.max_range_m > 0.0)) return InvalidArgument("survey: max_range_m must be > 0");
   if (!(config.speed_mps > 0.0 && config.speed_mps <= 100.0))
     return InvalidArgument("survey: speed_mps must be in (0, 100]");
+  if (!(config.pose_drift_m >= 0.0 && config.pose_drift_m <= 1.0))
+    return InvalidArgument("survey: pose_drift_m must be in [0, 1]");
+  if (!(config.pose_drift_wavelength_m >= 5.0 && config.pose_drift_wavelength_m <= 1e4))
+    return InvalidArgument("survey: pose_drift_wavelength_m must be in [5, 10000]");
+  if (!(config.pose_jitter_m >= 0.0 && config.pose_jitter_m <= 1.0))
+    return InvalidArgument("survey: pose_jitter_m must be in [0, 1]");
+  if (!(config.pose_jitter_deg >= 0.0 && config.pose_jitter_deg <= 5.0))
+    return InvalidArgument("survey: pose_jitter_deg must be in [0, 5]");
   if (!(std::abs(config.mount_height_m) < 100.0)) return InvalidArgument("survey: mount_height_m out of range");
   if (config.sweeps_per_batch < 1) return InvalidArgument("survey: sweeps_per_batch must be >= 1");
   if (config.chunk_points < 1) return InvalidArgument("survey: chunk_points must be >= 1");
@@ -154,6 +196,9 @@ Result<SurveyStats> run_survey(const RayCaster& scene, const World& world, const
   if (!(length > 0.0)) return InvalidArgument("survey: path has zero length");
   const auto sweep_count = static_cast<std::size_t>(std::max(1.0, std::floor(length / config.sweep_spacing_m)));
   std::vector<PathPose> poses(sweep_count);
+  const bool with_pose_error = config.pose_drift_m > 0.0 || config.pose_jitter_m > 0.0 || config.pose_jitter_deg > 0.0;
+  const PoseDrift drift(config);
+  const std::uint64_t jitter_seed = derive_seed(config.seed, 0x6a6974ULL);  // "jit"
   {
     std::size_t seg = 0;
     for (std::size_t k = 0; k < sweep_count; ++k) {
@@ -166,6 +211,21 @@ Result<SurveyStats> run_survey(const RayCaster& scene, const World& world, const
       poses[k].position = {xy.x(), xy.y(), world.ground_height(xy.x(), xy.y()) + config.mount_height_m};
       poses[k].yaw = std::atan2(b.y() - a.y(), b.x() - a.x());
       poses[k].time_s = s / config.speed_mps;
+      if (with_pose_error) {
+        Eigen::Vector3d jitter_m, jitter_rad;
+        for (int axis = 0; axis < 3; ++axis) {
+          const auto ax = static_cast<std::size_t>(axis);
+          jitter_m[axis] = config.pose_jitter_m * hash_gaussian(jitter_seed, 6 * k + ax);
+          jitter_rad[axis] =
+              config.pose_jitter_deg * (3.14159265358979323846 / 180.0) * hash_gaussian(jitter_seed, 6 * k + 3 + ax);
+        }
+        poses[k].exact = false;
+        poses[k].estimated_position = poses[k].position + drift.at(s) + jitter_m;
+        poses[k].estimated_rotation = (Eigen::AngleAxisd(poses[k].yaw + jitter_rad.z(), Eigen::Vector3d::UnitZ()) *
+                                       Eigen::AngleAxisd(jitter_rad.y(), Eigen::Vector3d::UnitY()) *
+                                       Eigen::AngleAxisd(jitter_rad.x(), Eigen::Vector3d::UnitX()))
+                                          .toRotationMatrix();
+      }
     }
   }
 
@@ -217,7 +277,9 @@ Result<SurveyStats> run_survey(const RayCaster& scene, const World& world, const
               double range_m;
               float intensity;
               if (!measure_return(lc, hit, config.seed, ray_key, range_m, intensity) || range_m > max_range) continue;
-              const Eigen::Vector3d p = pose.position + d * range_m;
+              const Eigen::Vector3d p =
+                  pose.exact ? Eigen::Vector3d(pose.position + d * range_m)
+                             : Eigen::Vector3d(pose.estimated_position + pose.estimated_rotation * (dl * range_m));
               const double vx = std::floor(p.x() * inv_voxel), vy = std::floor(p.y() * inv_voxel),
                            vz = std::floor(p.z() * inv_voxel);
               out.key =

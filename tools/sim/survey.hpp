@@ -4,9 +4,11 @@
 // lidar_model.hpp survey_lidar_config) drives the delivery loop, sweeps are
 // taken every `sweep_spacing_m`, hits are accumulated in the map frame and
 // voxel-downsampled to one centroid per `voxel_m` cube (PCL VoxelGrid
-// semantics). Moving actors are never present in a survey. The same routine,
-// run on a scenario's current world, gives the truth cloud of the scene the
-// robot really sees.
+// semantics). Returns beyond `max_range_m` of the survey path are dropped:
+// the map is cropped at the survey's own range. Moving actors are never
+// present in a survey. The same routine with exact poses, run on a
+// scenario's current world, gives the truth cloud of the scene the robot
+// really sees.
 //
 // Determinism and parallelism: rays are cast in parallel per batch of sweeps;
 // centroids are summed in integer micrometres relative to the voxel corner
@@ -43,7 +45,17 @@ struct SurveyConfig {
   double max_range_m = 60.0;            // survey keeps only near, dense returns
   double speed_mps = 2.0;               // of the survey vehicle: the sweeps' times (foliage sway)
   std::vector<Eigen::Vector2d> path_m;  // closed polyline; empty = the world's route
-  std::uint64_t seed = 7;               // survey sensor noise
+  std::uint64_t seed = 7;               // survey sensor noise, foliage draws, pose error
+  // Pose error of the survey: rays are cast from the true poses, but the map
+  // is registered with the survey's estimated ones, off by a smooth drift
+  // along the path (per axis a sum of three waves of about
+  // pose_drift_wavelength_m, RMS pose_drift_m horizontally, half that
+  // vertically) plus per-sweep jitter (N(0, pose_jitter_m) per axis,
+  // N(0, pose_jitter_deg) per rotation axis). All 0 = exact poses.
+  double pose_drift_m = 0.0;
+  double pose_drift_wavelength_m = 150.0;
+  double pose_jitter_m = 0.0;
+  double pose_jitter_deg = 0.0;
   int sweeps_per_batch = 32;
   std::size_t chunk_points = 1 << 16;  // points per sink call
 };

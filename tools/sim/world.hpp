@@ -45,12 +45,13 @@ enum class SurfaceClass : std::uint8_t {
   kStreetFurniture,  // benches, kiosks, fountain in the plaza
   kMovingCar,        // moving actors: never in the world's static primitives
   kPedestrian,
-  kNoise,  // spurious points of a corrupted map region (not a surface)
-  kHedge,  // permeable boxes along lot fronts
-  kShrub,  // small permeable ellipsoids
-  kGrass,  // a thin permeable layer over verges and lawns
+  kNoise,      // spurious points of a corrupted map region (not a surface)
+  kHedge,      // permeable boxes along lot fronts
+  kShrub,      // small permeable ellipsoids
+  kGrass,      // a thin permeable layer over verges and lawns
+  kContainer,  // shipping containers in industrial yards
 };
-constexpr int kSurfaceClassCount = 17;
+constexpr int kSurfaceClassCount = 18;
 const char* surface_class_name(SurfaceClass c);
 // Foliage: tree crowns, hedges, shrubs, grass (permeable, swaying in the wind).
 bool is_vegetation(SurfaceClass c);
@@ -115,14 +116,28 @@ struct RouteFeature {
   OrientedBox2d area;  // its footprint
 };
 
+// What stands on the blocks (the streets and the loop are the same in every style):
+//  - urban: dense facades along the block edges, gaps with walls or hedges, street trees;
+//  - suburban: detached houses set back behind front gardens (lawn, hedge, a
+//    tree, shrubs), driveways with cars;
+//  - campus: a few large buildings far from the street, open lawns with many
+//    trees and shrubs;
+//  - industrial: large sheds behind yards with containers and chain-link
+//    fences, few trees.
+enum class WorldStyle : std::uint8_t { kUrban = 0, kSuburban, kCampus, kIndustrial };
+const char* world_style_name(WorldStyle style);
+// kInvalidArgument for a name other than urban, suburban, campus, industrial.
+Result<WorldStyle> parse_world_style(const std::string& name);
+
 struct WorldConfig {
-  std::uint64_t seed = 1;         // --world-seed; independent of the run seed
-  double loop_length_m = 1000.0;  // target length of the delivery loop
-  int loop_blocks_x = 3;          // blocks inside the loop along x (east)
-  int loop_blocks_y = 2;          // ... along y; block pitch follows from loop_length_m
-  int margin_blocks = 1;          // rings of blocks outside the loop
-  double road_width_m = 12.0;     // curb to curb
-  double sidewalk_width_m = 3.5;  // curb to building line
+  WorldStyle style = WorldStyle::kUrban;  // world_config_for_style gives the others' settings
+  std::uint64_t seed = 1;                 // --world-seed; independent of the run seed
+  double loop_length_m = 1000.0;          // target length of the delivery loop
+  int loop_blocks_x = 3;                  // blocks inside the loop along x (east)
+  int loop_blocks_y = 2;                  // ... along y; block pitch follows from loop_length_m
+  int margin_blocks = 1;                  // rings of blocks outside the loop
+  double road_width_m = 12.0;             // curb to curb
+  double sidewalk_width_m = 3.5;          // curb to building line
   double curb_height_m = 0.12;
   double building_height_min_m = 6.0;
   double building_height_max_m = 32.0;
@@ -161,6 +176,10 @@ struct WorldConfig {
   double room_depth_min_m = 2.5;     // rooms behind the glass (then the building's core)
   double room_depth_max_m = 5.0;
 };
+
+// The settings a style's worlds are built with (building sizes, street trees,
+// verges...); kUrban gives the defaults above.
+WorldConfig world_config_for_style(WorldStyle style);
 
 // kInvalidArgument for non-finite or inconsistent settings (e.g. a sidewalk
 // wider than half a block, a loop too short for its blocks).
