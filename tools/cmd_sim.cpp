@@ -47,7 +47,8 @@ Status run_sim(SimOptions& o) {
   s.survey.pose_jitter_deg = jitter[1];
   if (o.duration_s < 0.0) return InvalidArgument("--duration must be >= 0");
   if (o.laps < 0) return InvalidArgument("--laps must be >= 0");
-  if (s.corrupt_regions < 0 || s.changed_regions < 0) return InvalidArgument("--corrupt and --change must be >= 0");
+  if (s.corrupt_regions < 0 || s.changed_regions < 0 || s.vegetation_changes < 0)
+    return InvalidArgument("--corrupt, --change and --vegetation-change must be >= 0");
   if (!o.regions_along.empty()) {
     FLEETMAP_ASSIGN_OR_RETURN(const std::vector<double> ends,
                               parse_number_list(o.regions_along, 2, 2, "--regions-along"));
@@ -83,8 +84,10 @@ Status run_sim(SimOptions& o) {
               r.gnss_multipath_fixes);
   std::printf("ground truth     %zu poses\n", r.ground_truth_poses);
   std::printf("prior map        %llu points\n", static_cast<unsigned long long>(r.prior_map_points));
-  std::printf("truth            %zu corrupted, %zu changed regions, %zu moving actors, current scene %llu points\n",
-              r.corruptions, r.changes, r.actors, static_cast<unsigned long long>(r.truth_scene_points));
+  std::printf(
+      "truth            %zu corrupted, %zu changed, %zu vegetation regions, %zu moving actors, current scene %llu "
+      "points\n",
+      r.corruptions, r.changes, r.vegetation_changes, r.actors, static_cast<unsigned long long>(r.truth_scene_points));
   std::printf("size             %.1f MB\n", static_cast<double>(r.dataset_bytes) / 1e6);
   std::printf("timing          ");
   for (const auto& t : r.timings) std::printf(" %s %.1f s (cpu %.1f s),", t.stage.c_str(), t.seconds, t.cpu_seconds);
@@ -113,6 +116,9 @@ void add_sim_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_option("--laps", opts->laps, "Laps of the loop (default 1, or as many as --duration needs)");
   cmd->add_option("--corrupt", s.corrupt_regions, "Map regions to corrupt (points removed or noise added)");
   cmd->add_option("--change", s.changed_regions, "World regions changed after the survey");
+  cmd->add_option("--vegetation-change", s.vegetation_changes,
+                  "World regions whose foliage changed after the survey (a hedge grew, trees lost their leaves); "
+                  "truth/regions.json lists them under vegetation_changes");
   CLI::Option* along = cmd->add_option(
       "--regions-along", opts->regions_along,
       "S0,S1: place the --corrupt/--change regions within route metres S0..S1 (default: anywhere on the loop)");

@@ -253,6 +253,64 @@ TEST_F(SimSurvey, ChangesMakeTheMapOutdatedThere) {
   EXPECT_EQ(j["corruptions"].size(), 0u);
 }
 
+TEST_F(SimSurvey, VegetationChangesAlterFoliageOnly) {
+  ScenarioConfig sc;
+  sc.seed = 4;
+  sc.change_count = 1;
+  sc.vegetation_change_count = 3;
+  sc.change_length_m = 24.0;
+  sc.min_gap_m = 15.0;
+  sc.start_clearance_m = 20.0;
+  sc.moving_actors = false;
+  auto scenario = make_scenario(*world_, sc);
+  ASSERT_TRUE(scenario.ok()) << scenario.status();
+  ASSERT_EQ(scenario->changes.size(), 1u);
+  ASSERT_EQ(scenario->vegetation_changes.size(), 3u);
+  const World& now = scenario->current_world;
+  for (const AffectedRegion& r : scenario->vegetation_changes) {
+    EXPECT_EQ(r.kind, RegionKind::kChangeVegetation);
+    ASSERT_FALSE(r.added_primitive_ids.empty()) << r.description;
+    for (std::uint32_t id : r.removed_primitive_ids) {
+      const Primitive* before = world_->find_primitive(id);
+      ASSERT_NE(before, nullptr);
+      EXPECT_TRUE(is_vegetation(before->surface));
+      EXPECT_EQ(now.find_primitive(id), nullptr);
+    }
+    for (std::size_t k = 0; k < r.added_primitive_ids.size(); ++k) {
+      const Primitive* after = now.find_primitive(r.added_primitive_ids[k]);
+      ASSERT_NE(after, nullptr);
+      ASSERT_TRUE(after->is_permeable());
+      EXPECT_TRUE(r.area.contains_xy(after->center_m.head<2>()));
+      if (r.removed_primitive_ids.empty()) continue;  // a hedge planted where there was no foliage
+      const Primitive& before = *world_->find_primitive(r.removed_primitive_ids[k]);
+      if (after->surface == SurfaceClass::kHedge) {  // grew
+        EXPECT_GT(after->half_extent_m.y(), before.half_extent_m.y() + 0.1);
+        EXPECT_GT(after->half_extent_m.z(), before.half_extent_m.z() + 0.1);
+      } else {  // lost its leaves
+        EXPECT_EQ(after->surface, SurfaceClass::kTreeCrown);
+        EXPECT_NEAR(after->extinction_per_m,
+                    static_cast<double>(before.extinction_per_m) * sc.leafless_extinction_factor, 1e-5);
+        EXPECT_EQ(after->half_extent_m, before.half_extent_m);
+      }
+    }
+  }
+  // Structure is untouched but for the one structural change.
+  std::size_t solid_before = 0, solid_after = 0;
+  for (const Primitive& p : world_->primitives) solid_before += !is_vegetation(p.surface);
+  for (const Primitive& p : now.primitives) solid_after += !is_vegetation(p.surface);
+  const AffectedRegion& hoarding = scenario->changes[0];
+  EXPECT_EQ(solid_after, solid_before + hoarding.added_primitive_ids.size() - hoarding.removed_primitive_ids.size());
+  // The truth lists them apart from the structural changes, kind "vegetation".
+  const nlohmann::json j = scenario_truth_to_json(*scenario);
+  ASSERT_EQ(j["vegetation_changes"].size(), 3u);
+  EXPECT_EQ(j["vegetation_changes"][0]["kind"], "vegetation");
+  EXPECT_EQ(j["changes"].size(), 1u);
+  sc.vegetation_change_count = 0;
+  EXPECT_FALSE(scenario_truth_to_json(make_scenario(*world_, sc).value()).contains("vegetation_changes"));
+  // Without them, the structural change is the same as before.
+  EXPECT_EQ(make_scenario(*world_, sc)->changes[0].area.center_m, hoarding.area.center_m);
+}
+
 // Wall points of a survey along a straight path past a wall whose face is
 // at x = 9.5: their offsets from the face, binned every 5 m along the wall.
 std::vector<double> wall_offsets_by_bin(const SurveyConfig& config, double& rms_m) {

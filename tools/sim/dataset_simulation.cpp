@@ -163,8 +163,10 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
   scenario_config.seed = derive_seed(s.world_seed, 0x5343454e /* "SCEN" */);
   scenario_config.corrupt_count = s.corrupt_regions;
   scenario_config.change_count = s.changed_regions;
+  scenario_config.vegetation_change_count = s.vegetation_changes;
+  const int region_count = s.corrupt_regions + s.changed_regions + s.vegetation_changes;
   scenario_config.moving_actors = s.moving_actors;
-  if (s.regions_on_driven_stretch && scenario_config.stretch.empty() && s.corrupt_regions + s.changed_regions > 0) {
+  if (s.regions_on_driven_stretch && scenario_config.stretch.empty() && region_count > 0) {
     FLEETMAP_ASSIGN_OR_RETURN(
         scenario_config.stretch,
         driven_route_stretch(surveyed_world, s.trajectory, scenario_config.start_clearance_m, s.driven_stretch_exit_m));
@@ -176,6 +178,7 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
   if (!current_scene.ok()) return current_scene.status();
   report.corruptions = scenario.corruptions.size();
   report.changes = scenario.changes.size();
+  report.vegetation_changes = scenario.vegetation_changes.size();
   report.actors = scenario.actors.size();
   stage("world", t0);
 
@@ -200,9 +203,11 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
                      std::to_string(s.corrupt_regions) + " corrupted map region(s), " +
                      std::to_string(s.changed_regions) + " changed world region(s), moving actors " +
                      (s.moving_actors ? "on" : "off");
+  if (s.vegetation_changes > 0)
+    meta.description += ", " + std::to_string(s.vegetation_changes) + " vegetation change(s)";
   if (s.world.style != WorldStyle::kUrban)
     meta.description += std::string(", ") + world_style_name(s.world.style) + " style";
-  if (!scenario_config.stretch.empty() && (s.corrupt_regions > 0 || s.changed_regions > 0)) {
+  if (!scenario_config.stretch.empty() && region_count > 0) {
     // Only then: the default description (and so the default bytes) stay as they were.
     char stretch[96];
     std::snprintf(stretch, sizeof stretch, ", regions within route metres %.0f - %.0f", scenario_config.stretch.from_m,

@@ -36,6 +36,7 @@ struct SimulationSettings {
   std::uint64_t world_seed = 1;  // the district, the scenario regions, the survey
   int corrupt_regions = 0;
   int changed_regions = 0;
+  int vegetation_changes = 0;  // foliage changes (scenario.hpp), truth "vegetation_changes"
   // Place the regions on the stretch of route this run drives (see
   // driven_route_stretch) instead of anywhere on the loop, so that a short
   // run meets all of them. The regions then depend on the run's length too:
@@ -98,6 +99,7 @@ struct SimulationReport {
   std::uint64_t truth_scene_points = 0;
   std::size_t corruptions = 0;
   std::size_t changes = 0;
+  std::size_t vegetation_changes = 0;
   std::size_t actors = 0;
   std::uint64_t dataset_bytes = 0;
 };

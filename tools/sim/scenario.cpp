@@ -235,6 +235,74 @@ void change_move_cars(World& w, const ScenarioConfig& cfg, double s, Rng& rng, A
                        " parked elsewhere";
 }
 
+// Foliage near the route point changed: the hedges there grew (thicker and
+// taller), else the tree crowns lost their leaves, else (no foliage near) a
+// hedge was planted on the sidewalk to the robot's right. Changed primitives
+// are replaced by new ones (new ids), as every edit does.
+void change_vegetation(World& w, const ScenarioConfig& cfg, double s, Rng& rng, AffectedRegion& region) {
+  const RouteFrame f = route_frame(w, s);
+  OrientedBox2d search;
+  search.center_m = f.p;
+  search.yaw_rad = f.yaw;
+  search.half_extent_m = {0.5 * cfg.change_length_m, 15.0};
+  std::vector<Primitive> hedges, crowns;
+  for (const Primitive& p : w.primitives) {
+    if (!search.contains_xy(p.center_m.head<2>())) continue;
+    if (p.surface == SurfaceClass::kHedge) hedges.push_back(p);
+    if (p.surface == SurfaceClass::kTreeCrown) crowns.push_back(p);
+  }
+  const bool grow = !hedges.empty() && (crowns.empty() || rng.bernoulli(0.5));
+  std::vector<Primitive> changed = grow ? hedges : crowns;
+  std::vector<std::uint32_t> removed;
+  for (Primitive& p : changed) {
+    removed.push_back(p.id);
+    if (grow) {
+      const double thicker = rng.uniform(0.3, 0.6), taller = rng.uniform(0.3, 0.6);
+      p.half_extent_m.y() += 0.5 * thicker;
+      p.half_extent_m.z() += 0.5 * taller;
+      p.center_m.z() += 0.5 * taller;
+    } else {
+      p.extinction_per_m *= static_cast<float>(cfg.leafless_extinction_factor);
+    }
+  }
+  remove_primitives(w, removed);
+  if (changed.empty()) {
+    const double lateral = w.config.route_offset_from_curb_m + 1.8;  // 1.8 m behind the curb
+    const Eigen::Vector2d c = f.p - f.left * lateral;
+    const double ground = w.ground_height(c.x(), c.y());
+    const double length = cfg.change_length_m * rng.uniform(0.5, 0.8), height = rng.uniform(1.0, 1.6);
+    Primitive p;
+    p.shape = PrimitiveShape::kBox;
+    p.surface = SurfaceClass::kHedge;
+    p.center_m = {c.x(), c.y(), ground - 0.05 + 0.5 * (height + 0.05)};
+    p.half_extent_m = {0.5 * length, 0.4, 0.5 * (height + 0.05)};
+    p.yaw_rad = f.yaw;
+    p.reflectivity = 0.3f;
+    p.extinction_per_m =
+        static_cast<float>(rng.uniform(w.config.hedge_extinction_min_per_m, w.config.hedge_extinction_max_per_m));
+    changed.push_back(p);
+  }
+  std::vector<Eigen::Vector2d> extent;
+  double z_min = 1e18, z_max = -1e18;
+  for (Primitive& p : changed) {
+    const Aabb a = primitive_bounds(p);
+    extent.push_back(a.min_m.head<2>());
+    extent.push_back(a.max_m.head<2>());
+    extent.push_back({a.min_m.x(), a.max_m.y()});
+    extent.push_back({a.max_m.x(), a.min_m.y()});
+    z_min = std::min(z_min, a.min_m.z());
+    z_max = std::max(z_max, a.max_m.z());
+    region.added_primitive_ids.push_back(w.add_primitive(p));
+  }
+  region.area = box_around(f, extent, 1.0);
+  region.area.z_min_m = z_min - 0.5;
+  region.area.z_max_m = z_max + 0.5;
+  region.removed_primitive_ids = removed;
+  region.description = removed.empty() ? "hedge planted on the sidewalk"
+                       : grow          ? std::to_string(removed.size()) + " hedge(s) grew thicker and taller"
+                                       : std::to_string(removed.size()) + " tree crown(s) lost their leaves";
+}
+
 }  // namespace
 
 const char* region_kind_name(RegionKind kind) {
@@ -244,13 +312,17 @@ const char* region_kind_name(RegionKind kind) {
     case RegionKind::kChangeAdded: return "change_added";
     case RegionKind::kChangeRemoved: return "change_removed";
     case RegionKind::kChangeMoved: return "change_moved";
+    case RegionKind::kChangeVegetation: return "vegetation";
   }
   return "unknown";
 }
 
 Result<Scenario> make_scenario(const World& surveyed, const ScenarioConfig& cfg) {
-  if (cfg.corrupt_count < 0 || cfg.change_count < 0 || cfg.corrupt_count > 100 || cfg.change_count > 100)
-    return InvalidArgument("scenario: corrupt and change counts must be in [0, 100]");
+  if (cfg.corrupt_count < 0 || cfg.change_count < 0 || cfg.corrupt_count > 100 || cfg.change_count > 100 ||
+      cfg.vegetation_change_count < 0 || cfg.vegetation_change_count > 100)
+    return InvalidArgument("scenario: corrupt, change and vegetation change counts must be in [0, 100]");
+  if (!(cfg.leafless_extinction_factor > 0.0 && cfg.leafless_extinction_factor <= 1.0))
+    return InvalidArgument("scenario: leafless_extinction_factor must be in (0, 1]");
   if (!(cfg.corrupt_length_m > 0.0 && cfg.corrupt_width_m > 0.0 && cfg.change_length_m > 0.0))
     return InvalidArgument("scenario: region sizes must be > 0");
   if (!(cfg.corrupt_noise_std_m >= 0.0 && cfg.corrupt_spurious_per_m3 >= 0.0 && cfg.corrupt_spurious_per_m3 < 100.0))
@@ -288,11 +360,12 @@ Result<Scenario> make_scenario(const World& surveyed, const ScenarioConfig& cfg)
     }
     return false;
   };
-  const std::string cannot_place = "scenario: cannot place " + std::to_string(cfg.corrupt_count + cfg.change_count) +
-                                   " regions " + std::to_string(cfg.min_gap_m) + " m apart " +
-                                   (in_stretch ? "within route metres " + std::to_string(cfg.stretch.from_m) + " - " +
-                                                     std::to_string(cfg.stretch.to_m)
-                                               : "on a " + std::to_string(length) + " m route");
+  const std::string cannot_place =
+      "scenario: cannot place " + std::to_string(cfg.corrupt_count + cfg.change_count + cfg.vegetation_change_count) +
+      " regions " + std::to_string(cfg.min_gap_m) + " m apart " +
+      (in_stretch
+           ? "within route metres " + std::to_string(cfg.stretch.from_m) + " - " + std::to_string(cfg.stretch.to_m)
+           : "on a " + std::to_string(length) + " m route");
 
   // Within a stretch the regions are planned together, before anything else
   // draws: a stretch may be only a little longer than the regions and their
@@ -304,6 +377,7 @@ Result<Scenario> make_scenario(const World& surveyed, const ScenarioConfig& cfg)
     std::vector<std::pair<double, bool>> wanted;  // half length, needs a straight street
     for (int k = 0; k < cfg.corrupt_count; ++k) wanted.emplace_back(0.5 * cfg.corrupt_length_m, false);
     for (int k = 0; k < cfg.change_count; ++k) wanted.emplace_back(0.5 * cfg.change_length_m, true);
+    for (int k = 0; k < cfg.vegetation_change_count; ++k) wanted.emplace_back(0.5 * cfg.change_length_m, true);
     Rng plan(derive_seed(cfg.seed, 0x73747265746368ULL));  // "stretch"
     for (int restart = 0; restart < 500 && planned.size() < wanted.size(); ++restart) {
       slots.clear();
@@ -368,6 +442,16 @@ Result<Scenario> make_scenario(const World& surveyed, const ScenarioConfig& cfg)
         break;
     }
     sc.changes.push_back(r);
+  }
+  // After every other region: their draws stay as they were without these.
+  for (int k = 0; k < cfg.vegetation_change_count; ++k) {
+    FLEETMAP_ASSIGN_OR_RETURN(const double s, place(0.5 * cfg.change_length_m, true));
+    AffectedRegion r;
+    r.id = next_region++;
+    r.route_s_m = s;
+    r.kind = RegionKind::kChangeVegetation;
+    change_vegetation(sc.current_world, cfg, s, rng, r);
+    sc.vegetation_changes.push_back(r);
   }
   if (cfg.moving_actors) sc.actors = generate_actors(sc.current_world, cfg.actors, derive_seed(cfg.seed, 0x616374ULL));
   return sc;
@@ -464,6 +548,11 @@ nlohmann::json scenario_truth_to_json(const Scenario& sc) {
   for (const AffectedRegion& r : sc.corruptions) j["corruptions"].push_back(region_json(r));
   j["changes"] = nlohmann::json::array();
   for (const AffectedRegion& r : sc.changes) j["changes"].push_back(region_json(r));
+  // Only when asked for: the truth of runs without them keeps its bytes.
+  if (!sc.vegetation_changes.empty()) {
+    j["vegetation_changes"] = nlohmann::json::array();
+    for (const AffectedRegion& r : sc.vegetation_changes) j["vegetation_changes"].push_back(region_json(r));
+  }
   int cars = 0, pedestrians = 0;
   for (const MovingActor& a : sc.actors) (a.surface == SurfaceClass::kPedestrian ? pedestrians : cars)++;
   j["moving_actors"] = {{"cars", cars}, {"pedestrians", pedestrians}};

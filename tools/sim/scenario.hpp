@@ -9,6 +9,11 @@
 //    is outdated there: a new wall or construction hoarding on the sidewalk,
 //    a removed building (with its facade detail), parked cars moved along a
 //    curb. The kinds cycle in that order.
+//  - Vegetation change (`--vegetation-change K`): the world's foliage
+//    changed, not its structure: a hedge grew thicker and taller, or trees
+//    lost their leaves (their crowns' extinction much lower). Kept apart from
+//    the changes (Scenario::vegetation_changes, "vegetation_changes" in the
+//    truth) so scoring can tell it from structural change.
 //  - Moving actors: cars and pedestrians in the run's scans (never in the map).
 //
 // Regions are placed along the route (oriented along it, about a tile or two
@@ -19,10 +24,9 @@
 #pragma once
 
 #include <cstdint>
+#include <nlohmann/json_fwd.hpp>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json_fwd.hpp>
 
 #include "storage/status.hpp"
 #include "tools/sim/actors.hpp"
@@ -37,14 +41,15 @@ enum class RegionKind : std::uint8_t {
   kChangeAdded,         // a structure exists now that the map lacks (wall, hoarding)
   kChangeRemoved,       // a structure in the map is gone (building demolished)
   kChangeMoved,         // parked cars moved: some gone, some new
+  kChangeVegetation,    // foliage changed: a hedge grew, trees lost their leaves
 };
 const char* region_kind_name(RegionKind kind);  // "corrupt_removed", ...
 
 struct AffectedRegion {
   std::uint32_t id = 0;
   RegionKind kind = RegionKind::kCorruptRemoved;
-  OrientedBox2d area;           // map frame; z range included
-  double route_s_m = 0.0;       // arc length of the route point at its centre
+  OrientedBox2d area;                                // map frame; z range included
+  double route_s_m = 0.0;                            // arc length of the route point at its centre
   std::vector<std::uint32_t> added_primitive_ids;    // in Scenario::current_world
   std::vector<std::uint32_t> removed_primitive_ids;  // from the surveyed world
   std::string description;
@@ -58,18 +63,20 @@ struct RouteStretch {
 };
 
 struct ScenarioConfig {
-  std::uint64_t seed = 1;        // suggest derive_seed(world_seed, ...) so laps/robots share it
+  std::uint64_t seed = 1;  // suggest derive_seed(world_seed, ...) so laps/robots share it
   int corrupt_count = 0;
   int change_count = 0;
+  int vegetation_change_count = 0;
+  double leafless_extinction_factor = 0.15;  // a crown's extinction after it lost its leaves
   bool moving_actors = true;
   ActorConfig actors;
-  double corrupt_length_m = 40.0;      // along the route
-  double corrupt_width_m = 40.0;       // across: street, sidewalks and facades
+  double corrupt_length_m = 40.0;  // along the route
+  double corrupt_width_m = 40.0;   // across: street, sidewalks and facades
   double corrupt_noise_std_m = 0.6;
   double corrupt_spurious_per_m3 = 0.5;  // for kCorruptNoise
   double change_length_m = 30.0;
-  double start_clearance_m = 60.0;     // no region within this arc length of the start
-  double min_gap_m = 40.0;             // between regions along the route
+  double start_clearance_m = 60.0;  // no region within this arc length of the start
+  double min_gap_m = 40.0;          // between regions along the route
   // Empty (the default): regions anywhere on the loop, start_clearance_m from
   // the start. Otherwise every region lies whole (its length along the route)
   // within this stretch, and start_clearance_m is not applied: the stretch
@@ -78,10 +85,11 @@ struct ScenarioConfig {
 };
 
 struct Scenario {
-  World current_world;                      // the world at run time (changes applied)
-  std::vector<AffectedRegion> corruptions;  // of the map
-  std::vector<AffectedRegion> changes;      // of the world
-  std::vector<MovingActor> actors;          // empty when moving_actors is off
+  World current_world;                             // the world at run time (changes applied)
+  std::vector<AffectedRegion> corruptions;         // of the map
+  std::vector<AffectedRegion> changes;             // of the world
+  std::vector<AffectedRegion> vegetation_changes;  // of the world's foliage
+  std::vector<MovingActor> actors;                 // empty when moving_actors is off
 };
 
 // kInvalidArgument for negative counts, a stretch outside the route, or when
