@@ -200,14 +200,21 @@ TEST_F(SimSurvey, CorruptedRegionsAreCorruptedAndOnlyThere) {
   for (std::size_t k = 0; k < a.size(); ++k) ASSERT_EQ(a[k].x_m, both[k].x_m);
 }
 
-TEST_F(SimSurvey, ChangesMakeTheMapOutdatedThere) {
+// World changes packed onto the small test world's loop.
+ScenarioConfig change_config(int changes, int vegetation_changes) {
   ScenarioConfig sc;
   sc.seed = 4;
-  sc.change_count = 3;
+  sc.change_count = changes;
+  sc.vegetation_change_count = vegetation_changes;
   sc.change_length_m = 24.0;
   sc.min_gap_m = 15.0;
   sc.start_clearance_m = 20.0;
   sc.moving_actors = false;
+  return sc;
+}
+
+TEST_F(SimSurvey, ChangesMakeTheMapOutdatedThere) {
+  const ScenarioConfig sc = change_config(3, 0);
   auto scenario = make_scenario(*world_, sc);
   ASSERT_TRUE(scenario.ok()) << scenario.status();
   ASSERT_EQ(scenario->changes.size(), 3u);
@@ -254,14 +261,7 @@ TEST_F(SimSurvey, ChangesMakeTheMapOutdatedThere) {
 }
 
 TEST_F(SimSurvey, VegetationChangesAlterFoliageOnly) {
-  ScenarioConfig sc;
-  sc.seed = 4;
-  sc.change_count = 1;
-  sc.vegetation_change_count = 3;
-  sc.change_length_m = 24.0;
-  sc.min_gap_m = 15.0;
-  sc.start_clearance_m = 20.0;
-  sc.moving_actors = false;
+  ScenarioConfig sc = change_config(1, 3);
   auto scenario = make_scenario(*world_, sc);
   ASSERT_TRUE(scenario.ok()) << scenario.status();
   ASSERT_EQ(scenario->changes.size(), 1u);
