@@ -1,9 +1,9 @@
-#include <cmath>
-#include <set>
-
 #include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
 #include <tbb/task_arena.h>
+
+#include <cmath>
+#include <nlohmann/json.hpp>
+#include <set>
 
 #include "tests/sim/sim_test_util.hpp"
 #include "tools/sim/scenario.hpp"
@@ -113,7 +113,7 @@ TEST_F(SimSurvey, MovingActorsAreInScansButNotInTheMap) {
       // Static things can stand where a pedestrian walks (a tree crown above
       // the head is outside the body): only the actor's own volume is checked.
       if (inside) {
-        ASSERT_TRUE(p.surface == SurfaceClass::kTreeCrown || p.surface == SurfaceClass::kPole ||
+        ASSERT_TRUE(is_vegetation(p.surface) || p.surface == SurfaceClass::kPole ||
                     p.surface == SurfaceClass::kTreeTrunk)
             << "map point of class " << surface_class_name(p.surface) << " inside a moving actor";
       }
@@ -129,7 +129,8 @@ TEST_F(SimSurvey, MovingActorsAreInScansButNotInTheMap) {
       T.translation() = Eigen::Vector3d(p.x(), p.y(), world_->ground_height(p.x(), p.y()) + 1.2);
       return T;
     };
-    actor_returns += sim.simulate(*caster_, &scenario->current_world, &scenario->actors, pose, 0.0, k, scan).actor_returns;
+    actor_returns +=
+        sim.simulate(*caster_, &scenario->current_world, &scenario->actors, pose, 0.0, k, scan).actor_returns;
   }
   EXPECT_GT(actor_returns, 100u);
 }
@@ -199,14 +200,21 @@ TEST_F(SimSurvey, CorruptedRegionsAreCorruptedAndOnlyThere) {
   for (std::size_t k = 0; k < a.size(); ++k) ASSERT_EQ(a[k].x_m, both[k].x_m);
 }
 
-TEST_F(SimSurvey, ChangesMakeTheMapOutdatedThere) {
+// World changes packed onto the small test world's loop.
+ScenarioConfig change_config(int changes, int vegetation_changes) {
   ScenarioConfig sc;
   sc.seed = 4;
-  sc.change_count = 3;
+  sc.change_count = changes;
+  sc.vegetation_change_count = vegetation_changes;
   sc.change_length_m = 24.0;
   sc.min_gap_m = 15.0;
   sc.start_clearance_m = 20.0;
   sc.moving_actors = false;
+  return sc;
+}
+
+TEST_F(SimSurvey, ChangesMakeTheMapOutdatedThere) {
+  const ScenarioConfig sc = change_config(3, 0);
   auto scenario = make_scenario(*world_, sc);
   ASSERT_TRUE(scenario.ok()) << scenario.status();
   ASSERT_EQ(scenario->changes.size(), 3u);
@@ -250,6 +258,112 @@ TEST_F(SimSurvey, ChangesMakeTheMapOutdatedThere) {
   EXPECT_EQ(j["changes"][0]["kind"], "change_added");
   EXPECT_EQ(j["changes"][0]["corners_m"].size(), 4u);
   EXPECT_EQ(j["corruptions"].size(), 0u);
+}
+
+TEST_F(SimSurvey, VegetationChangesAlterFoliageOnly) {
+  ScenarioConfig sc = change_config(1, 3);
+  auto scenario = make_scenario(*world_, sc);
+  ASSERT_TRUE(scenario.ok()) << scenario.status();
+  ASSERT_EQ(scenario->changes.size(), 1u);
+  ASSERT_EQ(scenario->vegetation_changes.size(), 3u);
+  const World& now = scenario->current_world;
+  for (const AffectedRegion& r : scenario->vegetation_changes) {
+    EXPECT_EQ(r.kind, RegionKind::kChangeVegetation);
+    ASSERT_FALSE(r.added_primitive_ids.empty()) << r.description;
+    for (std::uint32_t id : r.removed_primitive_ids) {
+      const Primitive* before = world_->find_primitive(id);
+      ASSERT_NE(before, nullptr);
+      EXPECT_TRUE(is_vegetation(before->surface));
+      EXPECT_EQ(now.find_primitive(id), nullptr);
+    }
+    for (std::size_t k = 0; k < r.added_primitive_ids.size(); ++k) {
+      const Primitive* after = now.find_primitive(r.added_primitive_ids[k]);
+      ASSERT_NE(after, nullptr);
+      ASSERT_TRUE(after->is_permeable());
+      EXPECT_TRUE(r.area.contains_xy(after->center_m.head<2>()));
+      if (r.removed_primitive_ids.empty()) continue;  // a hedge planted where there was no foliage
+      const Primitive& before = *world_->find_primitive(r.removed_primitive_ids[k]);
+      if (after->surface == SurfaceClass::kHedge) {  // grew
+        EXPECT_GT(after->half_extent_m.y(), before.half_extent_m.y() + 0.1);
+        EXPECT_GT(after->half_extent_m.z(), before.half_extent_m.z() + 0.1);
+      } else {  // lost its leaves
+        EXPECT_EQ(after->surface, SurfaceClass::kTreeCrown);
+        EXPECT_NEAR(after->extinction_per_m,
+                    static_cast<double>(before.extinction_per_m) * sc.leafless_extinction_factor, 1e-5);
+        EXPECT_EQ(after->half_extent_m, before.half_extent_m);
+      }
+    }
+  }
+  // Structure is untouched but for the one structural change.
+  std::size_t solid_before = 0, solid_after = 0;
+  for (const Primitive& p : world_->primitives) solid_before += !is_vegetation(p.surface);
+  for (const Primitive& p : now.primitives) solid_after += !is_vegetation(p.surface);
+  const AffectedRegion& hoarding = scenario->changes[0];
+  EXPECT_EQ(solid_after, solid_before + hoarding.added_primitive_ids.size() - hoarding.removed_primitive_ids.size());
+  // The truth lists them apart from the structural changes, kind "vegetation".
+  const nlohmann::json j = scenario_truth_to_json(*scenario);
+  ASSERT_EQ(j["vegetation_changes"].size(), 3u);
+  EXPECT_EQ(j["vegetation_changes"][0]["kind"], "vegetation");
+  EXPECT_EQ(j["changes"].size(), 1u);
+  sc.vegetation_change_count = 0;
+  EXPECT_FALSE(scenario_truth_to_json(make_scenario(*world_, sc).value()).contains("vegetation_changes"));
+  // Without them, the structural change is the same as before.
+  EXPECT_EQ(make_scenario(*world_, sc)->changes[0].area.center_m, hoarding.area.center_m);
+}
+
+// Wall points of a survey along a straight path past a wall whose face is
+// at x = 9.5: their offsets from the face, binned every 5 m along the wall.
+std::vector<double> wall_offsets_by_bin(const SurveyConfig& config, double& rms_m) {
+  const World w = testing::flat_world(100.0, {testing::make_box({10, 0, 3}, {0.5, 80, 3})});
+  const RayCaster rc = build_caster(w);
+  SurveyConfig c = config;
+  c.path_m = {{0.0, -60.0}, {0.0, 60.0}};
+  c.sweep_spacing_m = 2.0;
+  auto map = run_survey_to_vector(rc, w, c);
+  EXPECT_TRUE(map.ok()) << map.status();
+  std::vector<double> sum(24, 0.0), n(24, 0.0);
+  double sq = 0.0, count = 0.0;
+  for (const MapPoint& p : map.value()) {
+    if (p.surface != SurfaceClass::kWall || std::abs(p.y_m) >= 60.0 || p.z_m < 0.3) continue;
+    const double off = p.x_m - 9.5;
+    const auto bin = static_cast<std::size_t>((p.y_m + 60.0) / 5.0);
+    sum[bin] += off;
+    n[bin] += 1.0;
+    sq += off * off;
+    count += 1.0;
+  }
+  rms_m = count > 0.0 ? std::sqrt(sq / count) : 0.0;
+  for (std::size_t k = 0; k < sum.size(); ++k) sum[k] = n[k] > 0.0 ? sum[k] / n[k] : 0.0;
+  return sum;
+}
+
+TEST(SimSurveyPoseError, DriftMovesTheMapSmoothlyAndJitterPerSweep) {
+  SurveyConfig c = test_survey();
+  c.voxel_m = 0.1;
+  double rms_exact, rms_drift, rms_jitter;
+  wall_offsets_by_bin(c, rms_exact);
+  EXPECT_LT(rms_exact, 0.01);  // the survey lidar's own noise, voxel-averaged
+  SurveyConfig drift = c;
+  drift.pose_drift_m = 0.05;
+  const std::vector<double> bins = wall_offsets_by_bin(drift, rms_drift);
+  EXPECT_GT(rms_drift, 0.02);
+  EXPECT_LT(rms_drift, 0.12);
+  // Smooth along the path: neighbouring 5 m stretches are shifted alike.
+  double step = 0.0;
+  for (std::size_t k = 1; k < bins.size(); ++k) step = std::max(step, std::abs(bins[k] - bins[k - 1]));
+  EXPECT_LT(step, 0.015);
+  SurveyConfig jitter = c;
+  jitter.pose_jitter_m = 0.01;
+  jitter.pose_jitter_deg = 0.05;
+  wall_offsets_by_bin(jitter, rms_jitter);
+  std::printf("wall offset RMS: exact %.4f m, drift 0.05 m %.4f m (largest 5 m step %.4f m), jitter %.4f m\n",
+              rms_exact, rms_drift, step, rms_jitter);
+  EXPECT_GT(rms_jitter, rms_exact);
+  EXPECT_LT(rms_jitter, 0.03);
+  SurveyConfig bad = c;
+  bad.pose_jitter_deg = -1.0;
+  const World w = testing::flat_world(20.0, {});
+  EXPECT_EQ(run_survey_to_vector(build_caster(w), w, bad).status().code(), StatusCode::kInvalidArgument);
 }
 
 TEST(SimScenario, DeterministicAndValidated) {

@@ -34,24 +34,52 @@ struct Edge {
 Edge block_edge(const BlockPlan& b, int side) {
   Edge e;
   switch (side) {
-    case 0: e.start = {b.x0, b.y0}; e.along = {1, 0}; e.inward = {0, 1}; e.length = b.x1 - b.x0; break;
-    case 1: e.start = {b.x1, b.y0}; e.along = {0, 1}; e.inward = {-1, 0}; e.length = b.y1 - b.y0; break;
-    case 2: e.start = {b.x1, b.y1}; e.along = {-1, 0}; e.inward = {0, -1}; e.length = b.x1 - b.x0; break;
-    default: e.start = {b.x0, b.y1}; e.along = {0, -1}; e.inward = {1, 0}; e.length = b.y1 - b.y0; break;
+    case 0:
+      e.start = {b.x0, b.y0};
+      e.along = {1, 0};
+      e.inward = {0, 1};
+      e.length = b.x1 - b.x0;
+      break;
+    case 1:
+      e.start = {b.x1, b.y0};
+      e.along = {0, 1};
+      e.inward = {-1, 0};
+      e.length = b.y1 - b.y0;
+      break;
+    case 2:
+      e.start = {b.x1, b.y1};
+      e.along = {-1, 0};
+      e.inward = {0, -1};
+      e.length = b.x1 - b.x0;
+      break;
+    default:
+      e.start = {b.x0, b.y1};
+      e.along = {0, -1};
+      e.inward = {1, 0};
+      e.length = b.y1 - b.y0;
+      break;
   }
   return e;
 }
 
 double yaw_of(const Eigen::Vector2d& dir) { return std::atan2(dir.y(), dir.x()); }
 
-// Collects primitives with consecutive ids.
+// Optical material of a primitive (see Primitive).
+struct Material {
+  double extinction_per_m = 0.0;
+  double transmittance = 0.0;
+};
+
+// Collects primitives with consecutive ids. `rng` draws the layout,
+// `vegetation_rng` the vegetation and glass (so adding those kept the layout).
 class SceneBuilder {
  public:
-  SceneBuilder(World& world, Rng& rng) : world_(world), rng_(rng) {}
+  SceneBuilder(World& world, Rng& rng, Rng& vegetation_rng) : world_(world), rng_(rng), veg_(vegetation_rng) {}
 
   void box(SurfaceClass s, const Eigen::Vector2d& center_xy, double z0, double z1, double half_along,
-           double half_across, double yaw, float reflectivity) {
+           double half_across, double yaw, float reflectivity, const Material& material = {}) {
     Primitive p;
+    set_material(p, material);
     p.shape = PrimitiveShape::kBox;
     p.surface = s;
     p.center_m = {center_xy.x(), center_xy.y(), 0.5 * (z0 + z1)};
@@ -69,8 +97,10 @@ class SceneBuilder {
     p.reflectivity = refl;
     world_.add_primitive(p);
   }
-  void ellipsoid(SurfaceClass s, const Eigen::Vector3d& c, const Eigen::Vector3d& semi, double yaw, float refl) {
+  void ellipsoid(SurfaceClass s, const Eigen::Vector3d& c, const Eigen::Vector3d& semi, double yaw, float refl,
+                 const Material& material = {}) {
     Primitive p;
+    set_material(p, material);
     p.shape = PrimitiveShape::kEllipsoid;
     p.surface = s;
     p.center_m = c;
@@ -88,12 +118,59 @@ class SceneBuilder {
     add_parked_car(world_, xy, yaw, length, width, paint);
   }
 
+  // A hedge along `along` (unit) centred at xy, standing on z0.
+  void hedge(const Eigen::Vector2d& xy, const Eigen::Vector2d& along, double z0, double length, double thickness) {
+    const WorldConfig& cfg = world_.config;
+    const double height = veg_.uniform(1.0, 2.0);
+    box(SurfaceClass::kHedge, xy, z0 - 0.05, z0 + height, 0.5 * length, 0.5 * thickness, yaw_of(along),
+        static_cast<float>(veg_.uniform(0.25, 0.35)),
+        {veg_.uniform(cfg.hedge_extinction_min_per_m, cfg.hedge_extinction_max_per_m), 0.0});
+  }
+  // A bush of radius about `radius` standing on z0.
+  void shrub(const Eigen::Vector2d& xy, double z0, double radius) {
+    const double rz = radius * veg_.uniform(0.6, 1.0);
+    ellipsoid(SurfaceClass::kShrub, {xy.x(), xy.y(), z0 + 0.8 * rz}, {radius, radius * veg_.uniform(0.7, 1.0), rz},
+              veg_.uniform(0.0, kPi), static_cast<float>(veg_.uniform(0.25, 0.35)), {veg_.uniform(2.0, 5.0), 0.0});
+  }
+  // A grass layer over a ground rectangle (on z0).
+  void grass(const Eigen::Vector2d& xy, double yaw, double half_along, double half_across, double z0) {
+    const WorldConfig& cfg = world_.config;
+    box(SurfaceClass::kGrass, xy, z0, z0 + veg_.uniform(0.1, 0.2), half_along, half_across, yaw,
+        static_cast<float>(veg_.uniform(0.25, 0.35)),
+        {veg_.uniform(cfg.grass_extinction_min_per_m, cfg.grass_extinction_max_per_m), 0.0});
+  }
+
+  // A tree standing on z0 with a crown of horizontal radius `radius`: trunk
+  // up to under the crown, crown permeable.
+  void tree(const Eigen::Vector2d& xy, double z0, double radius) {
+    const WorldConfig& cfg = world_.config;
+    const double rz = radius * veg_.uniform(0.8, 1.3);
+    const double trunk_h = veg_.uniform(2.0, 3.0) + 0.3 * rz;  // crown underside 2-3 m up
+    const double trunk_r = veg_.uniform(0.1, 0.25);
+    cylinder(SurfaceClass::kTreeTrunk, xy, z0 - 0.1, z0 + trunk_h, trunk_r, 0.3f);
+    const double aspect = veg_.uniform(0.85, 1.0);
+    const double yaw = veg_.uniform(0.0, kPi);
+    ellipsoid(SurfaceClass::kTreeCrown, {xy.x(), xy.y(), z0 + trunk_h + 0.7 * rz}, {radius, radius * aspect, rz}, yaw,
+              0.3f, {veg_.uniform(cfg.crown_extinction_min_per_m, cfg.crown_extinction_max_per_m), 0.0});
+  }
+  // A car standing on a slab at height z0 (driveways, car parks).
+  void slab_car(const Eigen::Vector2d& xy, double yaw, double z0, double length, float paint) {
+    box(SurfaceClass::kParkedCar, xy, z0 + 0.25, z0 + 1.0, 0.5 * length, 0.9, yaw, paint);
+    box(SurfaceClass::kParkedCar, xy, z0 + 1.0, z0 + 1.5, 0.27 * length, 0.8, yaw, 0.1f);
+  }
+
   World& world() { return world_; }
   Rng& rng() { return rng_; }
+  Rng& veg() { return veg_; }
 
  private:
+  static void set_material(Primitive& p, const Material& m) {
+    p.extinction_per_m = static_cast<float>(m.extinction_per_m);
+    p.transmittance = static_cast<float>(m.transmittance);
+  }
   World& world_;
   Rng& rng_;
+  Rng& veg_;
 };
 
 // Mean terrain height along a block's boundary: its slab top is this plus the
@@ -114,8 +191,8 @@ double slab_top(const World& w, const BlockPlan& b) {
 
 // Street-facing facade of one building: wall piers and floor bands in front of
 // a glass body, so windows read as insets; optional balconies; a roof parapet.
-void build_facade(SceneBuilder& sb, const Edge& e, double s0, double s1, double setback, double depth,
-                  double base_z, double height, bool balconies) {
+void build_facade(SceneBuilder& sb, const Edge& e, double s0, double s1, double setback, double depth, double base_z,
+                  double height, bool balconies) {
   Rng& rng = sb.rng();
   const WorldConfig& cfg = sb.world().config;
   const double yaw = yaw_of(e.along);
@@ -126,15 +203,23 @@ void build_facade(SceneBuilder& sb, const Edge& e, double s0, double s1, double 
   const auto glass_refl = static_cast<float>(rng.uniform(0.04, 0.1));
   const bool curtain_wall = rng.bernoulli(0.25);
 
-  // Body: masonry on every side; its street face is `inset` behind the
-  // building line, covered there by a thin glass pane: the windows are what
-  // shows of the pane between piers and floor bands.
-  const Eigen::Vector2d body_center = e.start + e.along * mid + e.inward * (setback + inset + 0.5 * depth);
-  sb.box(SurfaceClass::kBuilding, body_center, base_z - 0.2, base_z + height, 0.5 * width, 0.5 * depth, yaw,
+  // A thin glass pane `inset` behind the building line: the windows are what
+  // shows of it between piers and floor bands. Behind it are open-plan rooms
+  // (`room` deep, closed at the lot's ends by side walls): the rays the glass
+  // lets through meet the masonry core of the building a few metres in.
+  const int floors = std::max(1, static_cast<int>(height / cfg.floor_height_m));
+  const double room = std::min(sb.veg().uniform(cfg.room_depth_min_m, cfg.room_depth_max_m), 0.5 * depth);
+  const Eigen::Vector2d body_center =
+      e.start + e.along * mid + e.inward * (setback + inset + room + 0.5 * (depth - room));
+  sb.box(SurfaceClass::kBuilding, body_center, base_z - 0.2, base_z + height, 0.5 * width, 0.5 * (depth - room), yaw,
          wall_refl);
+  const Eigen::Vector2d room_mid = e.start + e.along * mid + e.inward * (setback + inset + 0.5 * room);
+  for (int side = -1; side <= 1; side += 2)
+    sb.box(SurfaceClass::kBuilding, room_mid + e.along * (side * (0.5 * width - 0.1)), base_z - 0.2, base_z + height,
+           0.1, 0.5 * room, yaw, wall_refl);
   const double pane = 0.02;
   sb.box(SurfaceClass::kWindow, e.start + e.along * mid + e.inward * (setback + inset - 0.5 * pane), base_z,
-         base_z + height, 0.5 * width - 0.01, 0.5 * pane, yaw, glass_refl);
+         base_z + height, 0.5 * width - 0.01, 0.5 * pane, yaw, glass_refl, {0.0, cfg.glass_transmittance});
 
   const double bay = curtain_wall ? rng.uniform(1.2, 1.8) : rng.uniform(2.6, 3.8);
   const int bays = std::max(1, static_cast<int>(std::round(width / bay)));
@@ -148,7 +233,6 @@ void build_facade(SceneBuilder& sb, const Edge& e, double s0, double s1, double 
            curtain_wall ? 0.35f : wall_refl);
   }
   // Horizontal bands (spandrels) at every floor, the top one a parapet.
-  const int floors = std::max(1, static_cast<int>(height / cfg.floor_height_m));
   const double band = curtain_wall ? 0.3 : rng.uniform(0.8, 1.2);
   for (int f = 1; f <= floors; ++f) {
     const double z_top = base_z + std::min(height, f * cfg.floor_height_m + (f == floors ? 0.0 : 0.0));
@@ -193,8 +277,8 @@ void build_edge(SceneBuilder& sb, const BlockPlan& b, int side, double slab_z, d
     const double mid = 0.5 * (s_begin + s_end);
     sb.box(SurfaceClass::kBuilding, e.start + e.along * mid + e.inward * (line + 0.5 * depth), slab_z - 0.2,
            slab_z + height, 0.5 * (s_end - s_begin), 0.5 * depth, yaw, 0.4f);
-    sb.box(SurfaceClass::kFacadeDetail, e.start + e.along * mid + e.inward * (line - 0.2), slab_z + 4.0,
-           slab_z + 4.5, 0.5 * (s_end - s_begin), 0.2, yaw, 0.45f);
+    sb.box(SurfaceClass::kFacadeDetail, e.start + e.along * mid + e.inward * (line - 0.2), slab_z + 4.0, slab_z + 4.5,
+           0.5 * (s_end - s_begin), 0.2, yaw, 0.45f);
     return;
   }
 
@@ -208,8 +292,21 @@ void build_edge(SceneBuilder& sb, const BlockPlan& b, int side, double slab_z, d
       const bool fence = rng.bernoulli(0.4);
       const double h = fence ? rng.uniform(1.1, 1.6) : rng.uniform(1.8, 2.6);
       const double t = fence ? 0.05 : 0.25;
-      sb.box(SurfaceClass::kWall, e.start + e.along * (s + 0.5 * w) + e.inward * (line + 0.5 * t), slab_z - 0.1,
-             slab_z + h, 0.5 * w, 0.5 * t, yaw, fence ? 0.3f : 0.45f);
+      Rng& veg = sb.veg();
+      if (veg.bernoulli(cfg.hedge_probability)) {
+        // A hedged garden: the hedge on the building line, bushes behind it.
+        const double thick = veg.uniform(0.6, 1.2);
+        sb.hedge(e.start + e.along * (s + 0.5 * w) + e.inward * (line + 0.1 + 0.5 * thick), e.along, slab_z, w - 0.4,
+                 thick);
+        const int bushes = static_cast<int>(veg.uniform_int(4));
+        for (int k = 0; k < bushes; ++k)
+          sb.shrub(
+              e.start + e.along * (s + veg.uniform(1.5, w - 1.5)) + e.inward * (line + thick + veg.uniform(1.5, 6.0)),
+              slab_z, veg.uniform(0.4, 0.9));
+      } else {
+        sb.box(SurfaceClass::kWall, e.start + e.along * (s + 0.5 * w) + e.inward * (line + 0.5 * t), slab_z - 0.1,
+               slab_z + h, 0.5 * w, 0.5 * t, yaw, fence ? 0.3f : 0.45f);
+      }
     } else {
       const double depth = rng.uniform(cfg.building_depth_min_m, cfg.building_depth_max_m);
       const double floors_max = std::floor(cfg.building_height_max_m / cfg.floor_height_m);
@@ -219,6 +316,12 @@ void build_edge(SceneBuilder& sb, const BlockPlan& b, int side, double slab_z, d
       const double setback = rng.bernoulli(0.3) ? rng.uniform(0.5, 2.0) : 0.0;
       build_facade(sb, e, s + 0.05, s + w - 0.05, line + setback, depth, slab_z, height,
                    rng.bernoulli(cfg.balcony_probability));
+      if (setback >= 1.1 && sb.veg().bernoulli(cfg.front_hedge_probability)) {
+        // Balconies start on the first floor: the front strip is free up to there.
+        const double thick = std::min(sb.veg().uniform(0.6, 1.2), setback - 0.3);
+        sb.hedge(e.start + e.along * (s + 0.5 * w) + e.inward * (line + 0.1 + 0.5 * thick), e.along, slab_z, w - 1.0,
+                 thick);
+      }
     }
     s += w;
   }
@@ -232,14 +335,19 @@ void build_street_furniture(SceneBuilder& sb, const BlockPlan& b, double slab_z)
     const Edge e = block_edge(b, side);
     if (b.uniform_edge[side]) continue;  // keep the uniform street uniform
     const double corner_clear = 6.0;
+    if (sb.veg().bernoulli(cfg.grass_verge_probability)) {
+      // A grass verge along the curb, under the trees and poles.
+      const double across0 = 0.3, across1 = 1.6;
+      sb.grass(e.start + e.along * (0.5 * e.length) + e.inward * (0.5 * (across0 + across1)), yaw_of(e.along),
+               0.5 * e.length - corner_clear, 0.5 * (across1 - across0), slab_z);
+    }
     // Poles: street lights with an arm over the road.
     for (double s = corner_clear + rng.uniform(0.0, cfg.pole_spacing_m); s < e.length - corner_clear;
          s += cfg.pole_spacing_m * rng.uniform(0.85, 1.15)) {
       const Eigen::Vector2d xy = e.start + e.along * s + e.inward * 0.6;
       const double h = rng.uniform(6.0, 8.5);
       sb.cylinder(SurfaceClass::kPole, xy, slab_z - 0.1, slab_z + h, rng.uniform(0.07, 0.12), 0.5f);
-      sb.box(SurfaceClass::kPole, xy - e.inward * 0.7, slab_z + h - 0.15, slab_z + h, 0.1, 0.8, yaw_of(e.along),
-             0.5f);
+      sb.box(SurfaceClass::kPole, xy - e.inward * 0.7, slab_z + h - 0.15, slab_z + h, 0.1, 0.8, yaw_of(e.along), 0.5f);
     }
     // Trees between the poles.
     for (double s = corner_clear + 0.5 * cfg.tree_spacing_m; s < e.length - corner_clear;
@@ -252,7 +360,8 @@ void build_street_furniture(SceneBuilder& sb, const BlockPlan& b, double slab_z)
       const double trunk_h = std::max(rng.uniform(2.0, 3.2), 2.2 + 0.3 * rz);
       sb.cylinder(SurfaceClass::kTreeTrunk, xy, slab_z - 0.1, slab_z + trunk_h, rng.uniform(0.1, 0.2), 0.3f);
       sb.ellipsoid(SurfaceClass::kTreeCrown, {xy.x(), xy.y(), slab_z + trunk_h + 0.7 * rz},
-                   {rh, rh * rng.uniform(0.85, 1.0), rz}, rng.uniform(0.0, kPi), 0.35f);
+                   {rh, rh * rng.uniform(0.85, 1.0), rz}, rng.uniform(0.0, kPi), 0.3f,
+                   {sb.veg().uniform(cfg.crown_extinction_min_per_m, cfg.crown_extinction_max_per_m), 0.0});
     }
   }
 }
@@ -278,6 +387,11 @@ void build_plaza(SceneBuilder& sb, const BlockPlan& b, double slab_z) {
       sb.cylinder(SurfaceClass::kPole, c + Eigen::Vector2d(sx * hx, sy * hy), slab_z - 0.1, slab_z + 7.0, 0.1, 0.5f);
     }
   }
+  // Planted beds between the benches.
+  for (int k = 0; k < 6; ++k) {
+    const double a = 2.0 * kPi * (k + 0.5) / 6.0 + 0.3;
+    sb.shrub(c + Eigen::Vector2d(std::cos(a), std::sin(a)) * 9.0, slab_z, sb.veg().uniform(0.5, 1.0));
+  }
 }
 
 void build_parking_lot(SceneBuilder& sb, const BlockPlan& b, double slab_z) {
@@ -293,8 +407,8 @@ void build_parking_lot(SceneBuilder& sb, const BlockPlan& b, double slab_z) {
       const double s_a = part == 0 ? line : 0.5 * e.length + 0.5 * open;
       const double s_b = part == 0 ? 0.5 * e.length - 0.5 * open : e.length - line;
       (void)half;
-      sb.box(SurfaceClass::kWall, e.start + e.along * (0.5 * (s_a + s_b)) + e.inward * line, slab_z - 0.1,
-             slab_z + 1.2, 0.5 * (s_b - s_a), 0.03, yaw_of(e.along), 0.3f);
+      sb.box(SurfaceClass::kWall, e.start + e.along * (0.5 * (s_a + s_b)) + e.inward * line, slab_z - 0.1, slab_z + 1.2,
+             0.5 * (s_b - s_a), 0.03, yaw_of(e.along), 0.3f);
     }
   }
   // Rows of parked cars (on the slab: their z comes from the slab).
@@ -306,10 +420,208 @@ void build_parking_lot(SceneBuilder& sb, const BlockPlan& b, double slab_z) {
       const double len = rng.uniform(4.0, 4.9);
       const auto paint = static_cast<float>(rng.uniform(0.15, 0.7));
       const double yaw = 0.5 * kPi + (rng.bernoulli(0.5) ? 0.0 : kPi);
-      sb.box(SurfaceClass::kParkedCar, {x, y}, slab_z + 0.25, slab_z + 1.0, 0.5 * len, 0.9, yaw, paint);
-      sb.box(SurfaceClass::kParkedCar, {x, y}, slab_z + 1.0, slab_z + 1.5, 0.27 * len, 0.8, yaw, 0.1f);
+      sb.slab_car({x, y}, yaw, slab_z, len, paint);
     }
   }
+}
+
+// Lots along the four edges of a block, each given to build(edge, s0, s1):
+// south and north edges run the full length, east and west edges stop
+// `corner_m` short of the corners (their neighbours' lots fill those).
+template <class BuildLot>
+void for_each_lot(const BlockPlan& b, double corner_m, double lot_min_m, double lot_max_m, Rng& rng,
+                  const BuildLot& build) {
+  for (int side = 0; side < 4; ++side) {
+    const Edge e = block_edge(b, side);
+    const bool full = side % 2 == 0;
+    const double s_begin = full ? 0.0 : corner_m, s_end = full ? e.length : e.length - corner_m;
+    double s = s_begin;
+    while (s < s_end - lot_min_m) {
+      double w = rng.uniform(lot_min_m, lot_max_m);
+      if (s_end - (s + w) < lot_min_m) w = s_end - s;
+      build(e, s, s + w);
+      s += w;
+    }
+  }
+}
+
+// Free depth from a block edge's building line towards the block's middle.
+double lot_depth_available(const BlockPlan& b, const WorldConfig& cfg) {
+  return 0.5 * std::min(b.x1 - b.x0, b.y1 - b.y0) - cfg.sidewalk_width_m - 1.0;
+}
+
+// Detached houses behind front gardens: a lawn, often a hedge on the lot
+// front, a driveway with a car, a garden tree, shrubs by the house.
+void build_suburban_block(SceneBuilder& sb, const BlockPlan& b, double slab_z) {
+  Rng& rng = sb.rng();
+  const WorldConfig& cfg = sb.world().config;
+  const double line = cfg.sidewalk_width_m;
+  const double available = lot_depth_available(b, cfg);
+  const double corner = std::min(line + 9.0 + cfg.building_depth_max_m + 2.0, available);
+  for_each_lot(b, corner, cfg.lot_width_min_m, cfg.lot_width_max_m, rng, [&](const Edge& e, double s0, double s1) {
+    const double w = s1 - s0;
+    const double front = rng.uniform(5.0, 9.0);
+    const double depth = std::min(rng.uniform(cfg.building_depth_min_m, cfg.building_depth_max_m), available - front);
+    const double height = rng.uniform(cfg.building_height_min_m, cfg.building_height_max_m);
+    const bool drive_first = rng.bernoulli(0.5);
+    const double drive_w = 3.2;
+    const double house_w = std::min(w - drive_w - 1.5, rng.uniform(8.0, 13.0));
+    if (house_w < 5.0 || depth < 5.0) return;
+    const double d0 = drive_first ? s0 + 0.3 : s1 - 0.3 - drive_w;  // driveway [d0, d0 + drive_w]
+    const double h0 = drive_first ? s0 + drive_w + 0.8 : s1 - drive_w - 0.8 - house_w;
+    build_facade(sb, e, h0, h0 + house_w, line + front, depth, slab_z, height, false);
+    const double yaw = yaw_of(e.along);
+    // The garden: everything of the lot front but the driveway.
+    const double g0 = drive_first ? d0 + drive_w + 0.2 : s0 + 0.2, g1 = drive_first ? s1 - 0.2 : d0 - 0.2;
+    double lawn_from = line + 0.1;
+    if (rng.bernoulli(cfg.front_hedge_probability)) {
+      const double thick = rng.uniform(0.6, 1.0);
+      sb.hedge(e.start + e.along * (0.5 * (g0 + g1)) + e.inward * (line + 0.1 + 0.5 * thick), e.along, slab_z, g1 - g0,
+               thick);
+      lawn_from += thick + 0.1;
+    }
+    const double lawn_to = line + front - 0.3;
+    sb.grass(e.start + e.along * (0.5 * (g0 + g1)) + e.inward * (0.5 * (lawn_from + lawn_to)), yaw, 0.5 * (g1 - g0),
+             0.5 * (lawn_to - lawn_from), slab_z);
+    if (rng.bernoulli(0.6)) {
+      sb.slab_car(e.start + e.along * (d0 + 0.5 * drive_w) + e.inward * (line + 0.5 * front), yaw_of(e.inward), slab_z,
+                  rng.uniform(4.0, 4.6), static_cast<float>(rng.uniform(0.15, 0.7)));
+    }
+    if (rng.bernoulli(0.5) && front >= 5.5 && g1 - g0 > 5.0) {
+      const double r = std::min(rng.uniform(1.5, 3.0), 0.5 * (lawn_to - lawn_from) + 1.0);
+      sb.tree(e.start + e.along * rng.uniform(g0 + 2.0, g1 - 2.0) + e.inward * (0.5 * (lawn_from + lawn_to)), slab_z,
+              r);
+    }
+    const int shrubs = static_cast<int>(rng.uniform_int(4));
+    for (int k = 0; k < shrubs; ++k)
+      sb.shrub(e.start + e.along * rng.uniform(h0 + 0.8, h0 + house_w - 0.8) + e.inward * (lawn_to - 0.6), slab_z,
+               rng.uniform(0.35, 0.7));
+    if (rng.bernoulli(0.3)) {
+      // A hedge between this garden and the next.
+      const double at = drive_first ? s1 - 0.4 : s0 + 0.4;
+      sb.hedge(e.start + e.along * at + e.inward * (lawn_from + 0.5 * (lawn_to - lawn_from)), e.inward, slab_z,
+               lawn_to - lawn_from, 0.6);
+    }
+  });
+}
+
+// A few large buildings set far back, open lawns with many trees and shrubs.
+void build_campus_block(SceneBuilder& sb, const BlockPlan& b, double slab_z) {
+  Rng& rng = sb.rng();
+  const WorldConfig& cfg = sb.world().config;
+  const double line = cfg.sidewalk_width_m;
+  const double available = lot_depth_available(b, cfg);
+  std::vector<OrientedBox2d> footprints;
+  const bool both = rng.bernoulli(0.5);
+  const int first_side = rng.bernoulli(0.5) ? 0 : 2;
+  for (int side = 0; side < 4; side += 2) {
+    if (!both && side != first_side) continue;
+    const Edge e = block_edge(b, side);
+    const double length = rng.uniform(0.35, 0.6) * e.length;
+    const double s0 = rng.uniform(8.0, std::max(8.0, e.length - 8.0 - length));
+    const double setback = std::min(rng.uniform(8.0, 16.0), 0.4 * available);
+    const double depth = std::min(rng.uniform(15.0, 24.0), available - setback);
+    const double height = rng.uniform(cfg.building_height_min_m, cfg.building_height_max_m);
+    if (depth < 6.0) continue;
+    build_facade(sb, e, s0, s0 + length, line + setback, depth, slab_z, height, false);
+    OrientedBox2d foot;
+    foot.center_m = e.start + e.along * (s0 + 0.5 * length) + e.inward * (line + setback + 0.5 * depth);
+    foot.half_extent_m = {0.5 * length + 3.0, 0.5 * depth + 3.0};
+    foot.yaw_rad = yaw_of(e.along);
+    footprints.push_back(foot);
+  }
+  auto free = [&](const Eigen::Vector2d& p) {
+    for (const OrientedBox2d& f : footprints)
+      if (f.contains_xy(p)) return false;
+    return true;
+  };
+  // One lawn over the block inside the sidewalks.
+  const Eigen::Vector2d centre(0.5 * (b.x0 + b.x1), 0.5 * (b.y0 + b.y1));
+  const double hx = 0.5 * (b.x1 - b.x0) - line - 0.3, hy = 0.5 * (b.y1 - b.y0) - line - 0.3;
+  sb.grass(centre, 0.0, hx, hy, slab_z);
+  // Trees on a jittered grid, shrubs in clumps.
+  const double spacing = 9.0;
+  for (double x = b.x0 + line + 4.0; x < b.x1 - line - 4.0; x += spacing) {
+    for (double y = b.y0 + line + 4.0; y < b.y1 - line - 4.0; y += spacing) {
+      if (!rng.bernoulli(0.5)) continue;
+      const Eigen::Vector2d p(x + rng.uniform(-2.5, 2.5), y + rng.uniform(-2.5, 2.5));
+      const double r = rng.uniform(2.0, 3.8);
+      Eigen::Vector2d clear = p;
+      bool ok = free(p);
+      for (int k = 0; ok && k < 4; ++k) {
+        const double a = 0.5 * kPi * k;
+        clear = p + r * Eigen::Vector2d(std::cos(a), std::sin(a));
+        ok = free(clear);
+      }
+      if (ok) sb.tree(p, slab_z, r);
+    }
+  }
+  const int clumps = 4 + static_cast<int>(rng.uniform_int(5));
+  for (int c = 0; c < clumps; ++c) {
+    const Eigen::Vector2d at(rng.uniform(b.x0 + line + 3.0, b.x1 - line - 3.0),
+                             rng.uniform(b.y0 + line + 3.0, b.y1 - line - 3.0));
+    const int n = 2 + static_cast<int>(rng.uniform_int(4));
+    for (int k = 0; k < n; ++k) {
+      const Eigen::Vector2d p = at + Eigen::Vector2d(rng.uniform(-2.5, 2.5), rng.uniform(-2.5, 2.5));
+      if (free(p)) sb.shrub(p, slab_z, rng.uniform(0.5, 1.1));
+    }
+  }
+}
+
+// Large sheds behind yards, chain-link fences (which let most rays through)
+// on the lot fronts, containers in the yards.
+void build_industrial_block(SceneBuilder& sb, const BlockPlan& b, double slab_z) {
+  Rng& rng = sb.rng();
+  const WorldConfig& cfg = sb.world().config;
+  const double line = cfg.sidewalk_width_m;
+  const double available = lot_depth_available(b, cfg);
+  const double corner = std::min(line + 12.0 + cfg.building_depth_max_m, available);
+  for_each_lot(b, corner, cfg.lot_width_min_m, cfg.lot_width_max_m, rng, [&](const Edge& e, double s0, double s1) {
+    const double w = s1 - s0;
+    const double yaw = yaw_of(e.along);
+    const double yard = rng.uniform(4.0, 12.0);
+    const double depth = std::min(rng.uniform(cfg.building_depth_min_m, cfg.building_depth_max_m), available - yard);
+    const double height = rng.uniform(cfg.building_height_min_m, cfg.building_height_max_m);
+    const auto cladding = static_cast<float>(rng.uniform(0.35, 0.65));
+    if (depth >= 6.0) {
+      sb.box(SurfaceClass::kBuilding, e.start + e.along * (0.5 * (s0 + s1)) + e.inward * (line + yard + 0.5 * depth),
+             slab_z - 0.2, slab_z + height, 0.5 * w - 1.0, 0.5 * depth, yaw, cladding);
+      // Roller doors and a band of high windows (no rooms behind: opaque).
+      const int doors = 1 + static_cast<int>(rng.uniform_int(3));
+      for (int k = 0; k < doors; ++k) {
+        const double at = s0 + w * (k + 0.5) / doors;
+        sb.box(SurfaceClass::kFacadeDetail, e.start + e.along * at + e.inward * (line + yard - 0.05), slab_z,
+               slab_z + 4.5, 2.0, 0.05, yaw, 0.3f);
+      }
+      sb.box(SurfaceClass::kWindow, e.start + e.along * (0.5 * (s0 + s1)) + e.inward * (line + yard - 0.02),
+             slab_z + height - 2.0, slab_z + height - 1.0, 0.5 * w - 3.0, 0.02, yaw, 0.07f);
+    }
+    // The fence on the building line, with an 8 m gate.
+    const double gate = rng.uniform(s0 + 2.0, std::max(s0 + 2.0, s1 - 10.0));
+    const double fence_h = rng.uniform(2.0, 2.4);
+    const Material chain_link{0.0, 0.7};
+    for (const auto& [a, c] : {std::pair<double, double>{s0 + 0.2, gate}, {gate + 8.0, s1 - 0.2}}) {
+      if (c - a < 0.5) continue;
+      sb.box(SurfaceClass::kWall, e.start + e.along * (0.5 * (a + c)) + e.inward * (line + 0.05), slab_z - 0.1,
+             slab_z + fence_h, 0.5 * (c - a), 0.03, yaw, 0.35f, chain_link);
+    }
+    // Containers along the yard (20 or 40 ft), some stacked two high.
+    if (yard >= 5.0 && rng.bernoulli(0.6)) {
+      double at = s0 + 1.5;
+      const int count = 1 + static_cast<int>(rng.uniform_int(4));
+      for (int k = 0; k < count; ++k) {
+        const double length = rng.bernoulli(0.5) ? 6.06 : 12.19;
+        if (at + length > s1 - 1.5) break;
+        const auto paint = static_cast<float>(rng.uniform(0.2, 0.6));
+        const int levels = rng.bernoulli(0.3) ? 2 : 1;
+        const Eigen::Vector2d c = e.start + e.along * (at + 0.5 * length) + e.inward * (line + 1.0 + 1.22);
+        for (int l = 0; l < levels; ++l)
+          sb.box(SurfaceClass::kContainer, c, slab_z + 2.59 * l, slab_z + 2.59 * (l + 1), 0.5 * length, 1.22, yaw,
+                 paint);
+        at += length + rng.uniform(0.5, 3.0);
+      }
+    }
+  });
 }
 
 // Rounded-rectangle loop, counter-clockwise, sampled every `spacing`.
@@ -383,8 +695,80 @@ const char* surface_class_name(SurfaceClass c) {
     case SurfaceClass::kMovingCar: return "moving_car";
     case SurfaceClass::kPedestrian: return "pedestrian";
     case SurfaceClass::kNoise: return "noise";
+    case SurfaceClass::kHedge: return "hedge";
+    case SurfaceClass::kShrub: return "shrub";
+    case SurfaceClass::kGrass: return "grass";
+    case SurfaceClass::kContainer: return "container";
   }
   return "unknown";
+}
+
+const char* world_style_name(WorldStyle style) {
+  switch (style) {
+    case WorldStyle::kUrban: return "urban";
+    case WorldStyle::kSuburban: return "suburban";
+    case WorldStyle::kCampus: return "campus";
+    case WorldStyle::kIndustrial: return "industrial";
+  }
+  return "unknown";
+}
+
+Result<WorldStyle> parse_world_style(const std::string& name) {
+  for (WorldStyle s : {WorldStyle::kUrban, WorldStyle::kSuburban, WorldStyle::kCampus, WorldStyle::kIndustrial})
+    if (name == world_style_name(s)) return s;
+  return InvalidArgument("unknown world style '" + name + "' (urban, suburban, campus, industrial)");
+}
+
+WorldConfig world_config_for_style(WorldStyle style) {
+  WorldConfig c;
+  c.style = style;
+  switch (style) {
+    case WorldStyle::kUrban: break;
+    case WorldStyle::kSuburban:
+      c.with_uniform_street = false;
+      c.floor_height_m = 2.8;
+      c.building_height_min_m = 3.0;
+      c.building_height_max_m = 7.5;
+      c.building_depth_min_m = 8.0;
+      c.building_depth_max_m = 12.0;
+      c.lot_width_min_m = 15.0;
+      c.lot_width_max_m = 24.0;
+      c.tree_spacing_m = 12.0;
+      c.tree_probability = 0.75;
+      c.parked_car_probability = 0.25;
+      c.front_hedge_probability = 0.7;
+      c.grass_verge_probability = 0.8;
+      break;
+    case WorldStyle::kCampus:
+      c.with_uniform_street = false;
+      c.building_height_min_m = 9.0;
+      c.building_height_max_m = 20.0;
+      c.tree_spacing_m = 10.0;
+      c.tree_probability = 0.9;
+      c.parked_car_probability = 0.2;
+      c.grass_verge_probability = 0.9;
+      break;
+    case WorldStyle::kIndustrial:
+      c.with_uniform_street = false;
+      c.floor_height_m = 3.5;
+      c.building_height_min_m = 7.0;
+      c.building_height_max_m = 12.0;
+      c.building_depth_min_m = 18.0;
+      c.building_depth_max_m = 30.0;
+      c.lot_width_min_m = 30.0;
+      c.lot_width_max_m = 55.0;
+      c.tree_probability = 0.12;
+      c.parked_car_probability = 0.35;
+      c.grass_verge_probability = 0.05;
+      c.hedge_probability = 0.05;
+      break;
+  }
+  return c;
+}
+
+bool is_vegetation(SurfaceClass c) {
+  return c == SurfaceClass::kTreeCrown || c == SurfaceClass::kHedge || c == SurfaceClass::kShrub ||
+         c == SurfaceClass::kGrass;
 }
 
 Aabb primitive_bounds(const Primitive& p) {
@@ -486,23 +870,38 @@ std::uint32_t World::add_primitive(Primitive p) {
 }
 
 Status validate(const WorldConfig& c) {
-  const double values[] = {c.loop_length_m, c.road_width_m, c.sidewalk_width_m, c.curb_height_m,
-                           c.building_height_min_m, c.building_height_max_m, c.building_depth_min_m,
-                           c.building_depth_max_m, c.lot_width_min_m, c.lot_width_max_m, c.floor_height_m,
-                           c.pole_spacing_m, c.tree_spacing_m, c.terrain_amplitude_m,
-                           c.terrain_wavelength_min_m, c.terrain_wavelength_max_m,
-                           c.route_offset_from_curb_m, c.route_spacing_m, c.route_corner_radius_m};
+  const double values[] = {c.loop_length_m,
+                           c.road_width_m,
+                           c.sidewalk_width_m,
+                           c.curb_height_m,
+                           c.building_height_min_m,
+                           c.building_height_max_m,
+                           c.building_depth_min_m,
+                           c.building_depth_max_m,
+                           c.lot_width_min_m,
+                           c.lot_width_max_m,
+                           c.floor_height_m,
+                           c.pole_spacing_m,
+                           c.tree_spacing_m,
+                           c.terrain_amplitude_m,
+                           c.terrain_wavelength_min_m,
+                           c.terrain_wavelength_max_m,
+                           c.route_offset_from_curb_m,
+                           c.route_spacing_m,
+                           c.route_corner_radius_m};
   for (double v : values) {
     if (!std::isfinite(v)) return InvalidArgument("world config: non-finite value");
   }
   if (c.loop_blocks_x < 1 || c.loop_blocks_y < 1 || c.loop_blocks_x > 50 || c.loop_blocks_y > 50)
     return InvalidArgument("world config: loop_blocks_x/y must be in [1, 50]");
-  if (c.margin_blocks < 0 || c.margin_blocks > 5) return InvalidArgument("world config: margin_blocks must be in [0, 5]");
+  if (c.margin_blocks < 0 || c.margin_blocks > 5)
+    return InvalidArgument("world config: margin_blocks must be in [0, 5]");
   if (c.road_width_m < 4.0) return InvalidArgument("world config: road_width_m must be >= 4");
   if (c.route_offset_from_curb_m <= 0.5 || c.route_offset_from_curb_m >= 0.5 * c.road_width_m)
     return InvalidArgument("world config: route_offset_from_curb_m must be in (0.5, road_width_m / 2)");
   if (c.sidewalk_width_m < 1.0) return InvalidArgument("world config: sidewalk_width_m must be >= 1");
-  if (c.curb_height_m < 0.0 || c.curb_height_m > 0.5) return InvalidArgument("world config: curb_height_m must be in [0, 0.5]");
+  if (c.curb_height_m < 0.0 || c.curb_height_m > 0.5)
+    return InvalidArgument("world config: curb_height_m must be in [0, 0.5]");
   if (c.building_height_min_m < c.floor_height_m || c.building_height_max_m < c.building_height_min_m)
     return InvalidArgument("world config: need floor_height_m <= building_height_min_m <= building_height_max_m");
   if (c.floor_height_m < 2.0) return InvalidArgument("world config: floor_height_m must be >= 2");
@@ -510,16 +909,29 @@ Status validate(const WorldConfig& c) {
     return InvalidArgument("world config: bad building depth range");
   if (c.lot_width_min_m < 3.0 || c.lot_width_max_m < c.lot_width_min_m)
     return InvalidArgument("world config: bad lot width range");
-  if (c.pole_spacing_m < 2.0 || c.tree_spacing_m < 2.0) return InvalidArgument("world config: pole/tree spacing must be >= 2 m");
+  if (c.pole_spacing_m < 2.0 || c.tree_spacing_m < 2.0)
+    return InvalidArgument("world config: pole/tree spacing must be >= 2 m");
   if (c.terrain_amplitude_m < 0.0 || c.terrain_amplitude_m > 1.0)
     return InvalidArgument("world config: terrain_amplitude_m must be in [0, 1]");
   if (c.terrain_wavelength_min_m < 20.0 || c.terrain_wavelength_max_m < c.terrain_wavelength_min_m)
     return InvalidArgument("world config: terrain wavelengths must be >= 20 m and ordered");
-  if (c.route_spacing_m <= 0.0 || c.route_spacing_m > 10.0) return InvalidArgument("world config: route_spacing_m must be in (0, 10]");
+  if (c.route_spacing_m <= 0.0 || c.route_spacing_m > 10.0)
+    return InvalidArgument("world config: route_spacing_m must be in (0, 10]");
   if (c.route_corner_radius_m < 0.5) return InvalidArgument("world config: route_corner_radius_m must be >= 0.5");
-  const double probs[] = {c.gap_probability, c.balcony_probability, c.tree_probability, c.parked_car_probability};
+  const double extinction_ranges[][2] = {{c.crown_extinction_min_per_m, c.crown_extinction_max_per_m},
+                                         {c.hedge_extinction_min_per_m, c.hedge_extinction_max_per_m},
+                                         {c.grass_extinction_min_per_m, c.grass_extinction_max_per_m}};
+  for (const auto& r : extinction_ranges) {
+    if (!(r[0] > 0.0 && r[1] >= r[0] && r[1] <= 1000.0))
+      return InvalidArgument("world config: extinction ranges must satisfy 0 < min <= max <= 1000 per m");
+  }
+  if (!(c.room_depth_min_m >= 0.5 && c.room_depth_max_m >= c.room_depth_min_m && c.room_depth_max_m <= 20.0))
+    return InvalidArgument("world config: need 0.5 <= room_depth_min_m <= room_depth_max_m <= 20");
+  const double probs[] = {c.gap_probability,         c.balcony_probability, c.tree_probability,
+                          c.parked_car_probability,  c.hedge_probability,   c.front_hedge_probability,
+                          c.grass_verge_probability, c.glass_transmittance};
   for (double p : probs) {
-    if (p < 0.0 || p > 1.0) return InvalidArgument("world config: probabilities must be in [0, 1]");
+    if (!(p >= 0.0 && p <= 1.0)) return InvalidArgument("world config: probabilities must be in [0, 1]");
   }
   if (c.uniform_street_blocks < 1 || c.uniform_street_blocks > c.loop_blocks_x)
     return InvalidArgument("world config: uniform_street_blocks must be in [1, loop_blocks_x]");
@@ -611,7 +1023,8 @@ Result<World> generate_world(const WorldConfig& config) {
     }
   }
 
-  SceneBuilder sb(world, rng);
+  Rng vegetation_rng(derive_seed(config.seed, 0x76656765ULL));  // "vege"
+  SceneBuilder sb(world, rng, vegetation_rng);
   const WorldConfig& cfg = config;
   for (const BlockPlan& b : plans) {
     const double top = slab_top(world, b);
@@ -622,17 +1035,22 @@ Result<World> generate_world(const WorldConfig& config) {
     foot.z_max_m = top;
     world.blocks.push_back(foot);
     // The slab: its top is the sidewalk, its sides the curbs.
-    sb.box(SurfaceClass::kSidewalk, foot.center_m, top - 1.0, top, foot.half_extent_m.x(), foot.half_extent_m.y(),
-           0.0, 0.3f);
+    sb.box(SurfaceClass::kSidewalk, foot.center_m, top - 1.0, top, foot.half_extent_m.x(), foot.half_extent_m.y(), 0.0,
+           0.3f);
     switch (b.use) {
-      case BlockUse::kPlaza:
-        build_plaza(sb, b, top);
-        break;
+      case BlockUse::kPlaza: build_plaza(sb, b, top); break;
       case BlockUse::kParkingLot:
         build_parking_lot(sb, b, top);
         build_street_furniture(sb, b, top);
         break;
       case BlockUse::kBuildings: {
+        if (cfg.style != WorldStyle::kUrban) {
+          if (cfg.style == WorldStyle::kSuburban) build_suburban_block(sb, b, top);
+          if (cfg.style == WorldStyle::kCampus) build_campus_block(sb, b, top);
+          if (cfg.style == WorldStyle::kIndustrial) build_industrial_block(sb, b, top);
+          build_street_furniture(sb, b, top);
+          break;
+        }
         // South and north edges run the full length; east and west edges stop
         // short of the corners their neighbours' buildings already fill.
         const double corner = cfg.sidewalk_width_m + cfg.building_depth_max_m;
@@ -651,8 +1069,7 @@ Result<World> generate_world(const WorldConfig& config) {
   // keeps right (counter-clockwise loop: its right is the outside).
   const double lx0 = street_x(m) - d, lx1 = street_x(m + bx) + d;
   const double ly0 = street_y(m) - d, ly1 = street_y(m + by) + d;
-  const std::vector<Eigen::Vector2d> loop =
-      rounded_rectangle(lx0, ly0, lx1, ly1, r, config.route_spacing_m, 20.0);
+  const std::vector<Eigen::Vector2d> loop = rounded_rectangle(lx0, ly0, lx1, ly1, r, config.route_spacing_m, 20.0);
 
   // Parked cars along curbs, except the route's own (outer) curb on the loop
   // and near intersections.
@@ -687,7 +1104,8 @@ Result<World> generate_world(const WorldConfig& config) {
   }
   const std::size_t n = world.route.size();
   double length = 0.0;
-  for (std::size_t k = 0; k < n; ++k) length += (world.route[(k + 1) % n].position_m - world.route[k].position_m).norm();
+  for (std::size_t k = 0; k < n; ++k)
+    length += (world.route[(k + 1) % n].position_m - world.route[k].position_m).norm();
   world.route_length_m = length;
   // Turn rate per waypoint: the corners are where the heading changes.
   std::vector<double> curvature(n, 0.0);
@@ -708,7 +1126,8 @@ Result<World> generate_world(const WorldConfig& config) {
   }
   // A stop just before each corner: the first waypoint of a curved run.
   for (std::size_t k = 0; k < n; ++k) {
-    const bool starts_turn = world.route[k].speed_limit_mps > 0.0 && world.route[(k + n - 1) % n].speed_limit_mps == 0.0;
+    const bool starts_turn =
+        world.route[k].speed_limit_mps > 0.0 && world.route[(k + n - 1) % n].speed_limit_mps == 0.0;
     if (starts_turn) {
       const std::size_t stop_at = (k + n - static_cast<std::size_t>(std::ceil(3.0 / cfg.route_spacing_m))) % n;
       world.route[stop_at].stop_duration_s = rng.uniform(3.0, 8.0);
