@@ -594,4 +594,27 @@ void FreeSpaceChecker::map_horizon(const Eigen::Vector3d& origin_m, std::vector<
   }
 }
 
+bool FreeSpaceChecker::permeable_near(const Eigen::Vector3d& p_m, int radius_voxels) const {
+  octomap::OcTreeKey key;
+  if (!p_m.allFinite() || !key_space_->coordToKeyChecked(p_m.x(), p_m.y(), p_m.z(), key)) return false;
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (int dx = -radius_voxels; dx <= radius_voxels; ++dx) {
+    for (int dy = -radius_voxels; dy <= radius_voxels; ++dy) {
+      const int x = key[0] + dx, y = key[1] + dy;
+      if (x < 0 || y < 0 || x > 65535 || y > 65535) continue;
+      const auto it = tiles_.find(
+          TileKey{floor_div(x - kKeyCenter, voxels_per_tile_), floor_div(y - kKeyCenter, voxels_per_tile_)});
+      if (it == tiles_.end()) continue;
+      for (int dz = -radius_voxels; dz <= radius_voxels; ++dz) {
+        const int z = key[2] + dz;
+        if (z < 0 || z > 65535) continue;
+        const VoxelSurface* s = it->second->surface(octomap::OcTreeKey(
+            static_cast<octomap::key_type>(x), static_cast<octomap::key_type>(y), static_cast<octomap::key_type>(z)));
+        if (s && s->permeable) return true;
+      }
+    }
+  }
+  return false;
+}
+
 }  // namespace fleetmap

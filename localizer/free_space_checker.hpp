@@ -181,6 +181,10 @@ class FreeSpaceChecker {
   // Where the survey's range ended, so does the map. No allocation.
   void map_horizon(const Eigen::Vector3d& origin_m, std::vector<float>& horizon_m) const;
 
+  // Whether a permeable (volumetric) voxel of a resident tile lies within
+  // radius_voxels (Chebyshev) of the voxel holding p_m: foliage near it.
+  bool permeable_near(const Eigen::Vector3d& p_m, int radius_voxels) const;
+
  private:
   struct TileTree;
   struct Scratch;

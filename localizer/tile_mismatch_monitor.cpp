@@ -156,6 +156,9 @@ Status TileMismatchSettings::validate() const {
         "mismatch: blob_min_cell_points >= 4, blob_max_scan_thickness > 0, "
         "blob_ring_plane_cos in (0, 1]");
   }
+  if (vegetation_radius_voxels < 0 || vegetation_radius_voxels > 4) {
+    return InvalidArgument("mismatch: vegetation_radius_voxels in [0, 4]");
+  }
   if (coverage_bins < 0 || coverage_bins > 4096 || !(coverage_margin_m >= 0.0) || !(coverage_min_range_m >= 0.0)) {
     return InvalidArgument("mismatch: coverage_bins in [0, 4096], coverage margins >= 0");
   }
@@ -610,6 +613,8 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     // voxel for min_static_scans scans. Only static ones count.
     std::uint64_t static_unsupported = 0;
     std::uint64_t static_unexplained = 0;
+    std::uint64_t vegetation_points = 0;
+    const double res = checker_->settings().resolution_m;
     static_voxels_.clear();
     {
       auto& cells = w.unsupported_voxels;
@@ -632,9 +637,16 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
           ++e;
         }
         if (distinct >= settings_.min_static_scans) {
-          static_voxels_.push_back(cells[b].first);  // cells are sorted by key: so is this
-          static_unsupported += e - b;
-          static_unexplained += unexplained;
+          const VoxelKey k = VoxelKey::unpack(cells[b].first);
+          const Eigen::Vector3d centre = (Eigen::Vector3d(k.ix, k.iy, k.iz) + Eigen::Vector3d::Constant(0.5)) * res;
+          if (settings_.vegetation_radius_voxels > 0 &&
+              checker_->permeable_near(centre, settings_.vegetation_radius_voxels)) {
+            vegetation_points += e - b;  // foliage that grew: not structure
+          } else {
+            static_voxels_.push_back(cells[b].first);  // cells are sorted by key: so is this
+            static_unsupported += e - b;
+            static_unexplained += unexplained;
+          }
         }
         b = e;
       }
@@ -690,7 +702,8 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     // Ok evidence is reported every ok_report_interval_s, also for a tile
     // still judged broken (it stays excluded until clear_after ok windows):
     // the fusion gets fresh positive evidence at one steady rate per tile.
-    const bool quiet = evidence == TileJudgement::kOk && before == track.state;
+    const bool quiet = evidence == TileJudgement::kOk && before == track.state &&
+                       vegetation_points < settings_.vegetation_points;  // a vegetation change is news
     if (quiet && window_end_stamp_s_ - track.last_report_s < settings_.ok_report_interval_s) continue;
     track.last_report_s = window_end_stamp_s_;
 
@@ -737,6 +750,8 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         {"permeable_cells", blobs.permeable_cells},
         {"permeable_rays", w.permeable_rays},
         {"uncovered", w.uncovered},
+        {"vegetation_points", vegetation_points},
+        {"vegetation_change", vegetation_points >= settings_.vegetation_points},
     };
     r.detail_json = detail.dump();
     ++totals_.reports;

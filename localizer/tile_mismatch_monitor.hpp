@@ -203,6 +203,16 @@ struct TileMismatchSettings {
   // hole inside the map (points removed, a missing tile) has map beyond
   // it, or no map around it at all, and is still judged. coverage_bins 0
   // turns it off.
+  // Vegetation change is not structural change: new static points within
+  // vegetation_radius_voxels of a permeable map voxel (foliage,
+  // FreeSpaceSettings::volume_*) are foliage that grew, counted as
+  // vegetation and reported (a window with at least vegetation_points of
+  // them says "vegetation_change"), never as new structure: foliage grows
+  // from foliage, a hedge thickens, a crown fills out. A tree that lost its
+  // leaves lets the rays through its permeable voxels, which are never
+  // violations. 0 turns it off (every new point is structure).
+  int vegetation_radius_voxels = 2;
+  std::uint64_t vegetation_points = 50;
   int coverage_bins = 180;
   double coverage_margin_m = 2.0;
   double coverage_min_range_m = 25.0;

@@ -649,6 +649,44 @@ TEST(TileMismatchMonitor, ABlurredWallBehindFoliageIsStillBlurred) {
   EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
 }
 
+TEST(TileMismatchMonitor, AHedgeThatGrewIsVegetationChangeNotStructure) {
+  // The garden's hedge grew 0.5 m toward the sensor and 0.6 m taller since
+  // the survey (a season or two): hundreds of new static points a window,
+  // each next to the hedge's permeable voxels. Reported as vegetation change, never
+  // condemned; counted as new structure (vegetation off) the same growth
+  // condemns the tile.
+  std::vector<testing::FoliageBox> grown = garden();
+  grown[2].lo.y() -= 0.5;
+  grown[2].hi.z() += 0.6;
+  for (const bool vegetation : {true, false}) {
+    SCOPED_TRACE(vegetation ? "vegetation judged" : "vegetation off");
+    TileMismatchSettings s;
+    if (!vegetation) s.vegetation_radius_voxels = 0;
+    Scene scene(survey_with_garden(), s);
+    bool condemned = false, vegetation_change = false;
+    std::uint64_t vegetation_points = 0;
+    for (int k = 0; k < 31; ++k) {
+      const auto sweep = testing::simulate_sweep_with_foliage(testing::two_tile_world(), grown, kSensor, 70 + k);
+      auto update = scene.observe(sweep, kSensor, 0.05 + 0.1 * k);
+      ASSERT_TRUE(update.ok());
+      condemned = condemned || !update->became_broken.empty();
+      for (const auto& r : update->reports) {
+        if (r.key != TileKey{1, 0}) continue;
+        const auto detail = nlohmann::json::parse(r.detail_json);
+        vegetation_change = vegetation_change || detail.at("vegetation_change").get<bool>();
+        vegetation_points += detail.at("vegetation_points").get<std::uint64_t>();
+      }
+    }
+    if (vegetation) {
+      EXPECT_FALSE(condemned);
+      EXPECT_TRUE(vegetation_change) << vegetation_points;
+    } else {
+      EXPECT_TRUE(condemned);
+      EXPECT_EQ(vegetation_points, 0u);
+    }
+  }
+}
+
 // A street 120 m long between two walls, a building across each end at
 // 32-38 m from the sensor at the origin, and a survey map that kept only
 // what lay within `crop_m` of the origin (a survey's range).
