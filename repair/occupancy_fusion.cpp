@@ -1,23 +1,22 @@
 #include "repair/occupancy_fusion.hpp"
 
+#include <octomap/OcTree.h>
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_sort.h>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
 #include <tuple>
 #include <unordered_map>
 
-#include <octomap/OcTree.h>
-#include <tbb/enumerable_thread_specific.h>
-#include <tbb/parallel_for.h>
-#include <tbb/parallel_sort.h>
-
 namespace fleetmap {
 namespace {
 
 // The parameter interval [t0, t1] of o + t (e - o), t in [0, 1], inside the
 // box; false when the segment misses it (slab method).
-bool clip_segment(const AlignedBox3d& box, const Eigen::Vector3d& o, const Eigen::Vector3d& e, double& t0,
-                  double& t1) {
+bool clip_segment(const AlignedBox3d& box, const Eigen::Vector3d& o, const Eigen::Vector3d& e, double& t0, double& t1) {
   t0 = 0.0;
   t1 = 1.0;
   const Eigen::Vector3d d = e - o;
@@ -110,8 +109,7 @@ OccupancyFusion::~OccupancyFusion() = default;
 Result<std::unique_ptr<OccupancyFusion>> OccupancyFusion::create(const OccupancyFusionSettings& settings,
                                                                  const AlignedBox3d& region) {
   FLEETMAP_RETURN_IF_ERROR(settings.validate());
-  if (!region.min_m.allFinite() || !region.max_m.allFinite() ||
-      !(region.max_m.array() > region.min_m.array()).all()) {
+  if (!region.min_m.allFinite() || !region.max_m.allFinite() || !(region.max_m.array() > region.min_m.array()).all()) {
     return InvalidArgument("fusion: the region box is empty or not finite");
   }
   // OctoMap's 16-bit keys reach +-32768 voxels from its origin.
@@ -227,6 +225,39 @@ std::vector<FusedPoint> OccupancyFusion::occupied(const AlignedBox3d& box) const
   out.reserve(found.size());
   for (auto& f : found) out.push_back(f.second);
   return out;
+}
+
+void OccupancyFusion::unobserved(const std::vector<Eigen::Vector3d>& points_m, double cell_m,
+                                 std::vector<bool>& unobserved) const {
+  Impl& im = *impl_;
+  unobserved.assign(points_m.size(), true);
+  if (points_m.empty() || !(cell_m > 0.0)) return;
+  const auto index = [&](double v) { return static_cast<std::int64_t>(std::floor(v / cell_m)); };
+  const auto pack_cell = [](std::int64_t x, std::int64_t y, std::int64_t z) {
+    return static_cast<std::uint64_t>((x & 0x1fffff) << 42 | (y & 0x1fffff) << 21 | (z & 0x1fffff));
+  };
+  // Every leaf the sweeps touched (free or occupied), as coarse cells; a
+  // pruned leaf (eight equal children merged) covers all the cells of its cube.
+  std::vector<std::uint64_t> touched;
+  for (auto it = im.tree.begin_leafs(), end = im.tree.end_leafs(); it != end; ++it) {
+    const octomap::point3d c = it.getCoordinate();
+    const double half = 0.5 * it.getSize() - 1e-6;
+    const Eigen::Vector3d lo = Eigen::Vector3d(c.x(), c.y(), c.z()) - Eigen::Vector3d::Constant(half);
+    const Eigen::Vector3d hi = Eigen::Vector3d(c.x(), c.y(), c.z()) + Eigen::Vector3d::Constant(half);
+    for (std::int64_t x = index(lo.x()); x <= index(hi.x()); ++x) {
+      for (std::int64_t y = index(lo.y()); y <= index(hi.y()); ++y) {
+        for (std::int64_t z = index(lo.z()); z <= index(hi.z()); ++z) touched.push_back(pack_cell(x, y, z));
+      }
+    }
+  }
+  std::sort(touched.begin(), touched.end());
+  touched.erase(std::unique(touched.begin(), touched.end()), touched.end());
+  for (std::size_t i = 0; i < points_m.size(); ++i) {
+    if (!points_m[i].allFinite()) continue;
+    const Eigen::Vector3d p = points_m[i] - im.shift_m;
+    unobserved[i] =
+        !std::binary_search(touched.begin(), touched.end(), pack_cell(index(p.x()), index(p.y()), index(p.z())));
+  }
 }
 
 }  // namespace fleetmap

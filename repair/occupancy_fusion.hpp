@@ -24,11 +24,10 @@
 // Thread safety: not thread-safe (one fusion per region).
 #pragma once
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <memory>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "storage/status.hpp"
 
@@ -62,8 +61,8 @@ struct OccupancyFusionSettings {
 
 struct FusionStats {
   std::size_t sweeps = 0;
-  std::size_t rays = 0;           // rays that touched the region
-  std::size_t hits_in_region = 0; // end points inside it
+  std::size_t rays = 0;            // rays that touched the region
+  std::size_t hits_in_region = 0;  // end points inside it
   std::size_t free_updates = 0;
   std::size_t occupied_updates = 0;
 };
@@ -71,7 +70,7 @@ struct FusionStats {
 struct FusedPoint {
   Eigen::Vector3d position_m;  // mean of the hits in the voxel, map frame
   std::uint32_t hits = 0;
-  float occupancy = 0.0f;      // final probability of the voxel
+  float occupancy = 0.0f;  // final probability of the voxel
 };
 
 class OccupancyFusion {
@@ -87,6 +86,13 @@ class OccupancyFusion {
 
   // Occupied voxels whose centre lies in `box` (map frame), ordered by key.
   std::vector<FusedPoint> occupied(const AlignedBox3d& box) const;
+
+  // Which of `points_m` lie in space no ray of the fused sweeps touched,
+  // judged in cubes of cell_m (a multiple of the resolution; rays of a
+  // spinning lidar leave most fine voxels of a surface they scan
+  // untouched, so a fine voxel says little): `unobserved` gets one flag
+  // per point. What the sweeps never saw, they cannot vouch for either way.
+  void unobserved(const std::vector<Eigen::Vector3d>& points_m, double cell_m, std::vector<bool>& unobserved) const;
 
   const FusionStats& stats() const { return stats_; }
   const AlignedBox3d& region() const { return region_; }

@@ -11,6 +11,7 @@
 #include "localizer/ndt_target.hpp"
 #include "localizer/ndt_voxel_map.hpp"
 #include "localizer/voxel_downsample.hpp"
+#include "localizer/voxel_key.hpp"
 #include "repair/loam_deskew.hpp"
 
 namespace fleetmap {
@@ -19,9 +20,7 @@ namespace {
 using Clock = std::chrono::steady_clock;
 using Matrix6d = Eigen::Matrix<double, 6, 6>;
 
-double ms_since(Clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-}
+double ms_since(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
 
 Eigen::Isometry3d translation(const Eigen::Vector3d& t) {
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
@@ -33,8 +32,7 @@ Eigen::Isometry3d translation(const Eigen::Vector3d& t) {
 void imu_between(const std::vector<ImuSample>* imu, double t0, double t1, std::vector<ImuSample>& out) {
   out.clear();
   if (imu == nullptr || imu->empty()) return;
-  auto lo = std::lower_bound(imu->begin(), imu->end(), t0,
-                             [](const ImuSample& s, double t) { return s.stamp_s < t; });
+  auto lo = std::lower_bound(imu->begin(), imu->end(), t0, [](const ImuSample& s, double t) { return s.stamp_s < t; });
   if (lo != imu->begin()) --lo;
   for (auto it = lo; it != imu->end(); ++it) {
     out.push_back(*it);
@@ -105,6 +103,41 @@ Result<std::shared_ptr<const NdtTarget>> valid_map_target(TileSource& map, const
   return NdtTarget::from_voxels(lists, voxel.resolution_m, origin_near_m);
 }
 
+// Whether the old tile was right where the recording saw it: at least
+// `min_share` of the rebuilt points have an old point in their voxel or one
+// sharing a face with it (the
+// old survey is denser than one recording; a shifted, blurred or emptied
+// tile leaves the rebuilt points without old neighbours). Nothing rebuilt:
+// nothing says the old tile was wrong.
+bool old_tile_agrees(const std::vector<Eigen::Vector3d>& old_m, const std::vector<FusedPoint>& fused, double voxel_m,
+                     double min_share) {
+  if (fused.empty()) return true;
+  const auto key = [voxel_m](const Eigen::Vector3d& p) {
+    return VoxelKey{static_cast<std::int32_t>(std::floor(p.x() / voxel_m)),
+                    static_cast<std::int32_t>(std::floor(p.y() / voxel_m)),
+                    static_cast<std::int32_t>(std::floor(p.z() / voxel_m))};
+  };
+  std::vector<std::uint64_t> old_keys;
+  old_keys.reserve(old_m.size());
+  for (const Eigen::Vector3d& p : old_m) old_keys.push_back(key(p).packed());
+  std::sort(old_keys.begin(), old_keys.end());
+  std::size_t agreeing = 0;
+  for (const FusedPoint& f : fused) {
+    const VoxelKey k = key(f.position_m);
+    // Its own voxel and the six sharing a face: a survey's surface passes
+    // through them; points displaced by decimetres rarely do.
+    static constexpr int kNeighbours[7][3] = {{0, 0, 0},  {1, 0, 0}, {-1, 0, 0}, {0, 1, 0},
+                                              {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
+    bool near = false;
+    for (const auto& d : kNeighbours) {
+      near = near || std::binary_search(old_keys.begin(), old_keys.end(),
+                                        VoxelKey{k.ix + d[0], k.iy + d[1], k.iz + d[2]}.packed());
+    }
+    agreeing += near ? 1 : 0;
+  }
+  return static_cast<double>(agreeing) >= min_share * static_cast<double>(fused.size());
+}
+
 }  // namespace
 
 const char* to_string(RepairPoseSource source) {
@@ -136,14 +169,18 @@ Status TileRebuildSettings::validate() const {
   if (!(loam_max_untrusted_fraction >= 0.0 && loam_max_untrusted_fraction <= 1.0)) {
     return InvalidArgument("rebuild: loam_max_untrusted_fraction must be in [0, 1]");
   }
+  if (!(keep_unobserved_cell_m >= 0.0) || !std::isfinite(keep_unobserved_cell_m) ||
+      !(keep_unobserved_min_agreement >= 0.0 && keep_unobserved_min_agreement <= 1.0)) {
+    return InvalidArgument("rebuild: keep_unobserved_cell_m >= 0, keep_unobserved_min_agreement in [0, 1]");
+  }
   if (anchor_every < 1 || fuse_every < 1 || heldout_every < 2) {
     return InvalidArgument("rebuild: anchor_every and fuse_every must be >= 1, heldout_every >= 2");
   }
   if (!(anchor_leaf_m > 0.0) || !(heldout_leaf_m > 0.0) || !(output_leaf_m >= 0.0)) {
     return InvalidArgument("rebuild: leaf sizes must be positive");
   }
-  if (!(loam_std_m > 0.0) || !(loam_std_rad > 0.0) || !(localizer_min_std_m > 0.0) ||
-      !(localizer_min_std_rad > 0.0) || !(anchor_min_std_m > 0.0) || !(anchor_min_std_rad > 0.0)) {
+  if (!(loam_std_m > 0.0) || !(loam_std_rad > 0.0) || !(localizer_min_std_m > 0.0) || !(localizer_min_std_rad > 0.0) ||
+      !(anchor_min_std_m > 0.0) || !(anchor_min_std_rad > 0.0)) {
     return InvalidArgument("rebuild: standard deviations must be positive");
   }
   if (!(default_z_max_m > default_z_min_m)) return InvalidArgument("rebuild: default z range is empty");
@@ -229,8 +266,8 @@ Result<TileRebuildResult> rebuild_tiles(const RepairSweepSource& source, const s
   const double reach = settings.fusion.max_range_m;
   anchor_box = {anchor_box.min_x - reach, anchor_box.min_y - reach, anchor_box.max_x + reach, anchor_box.max_y + reach};
   auto t_anchor_target = Clock::now();
-  FLEETMAP_ASSIGN_OR_RETURN(auto target, valid_map_target(map, grid, anchor_box, excluded, settings.ndt_voxel,
-                                                           T_first->translation()));
+  FLEETMAP_ASSIGN_OR_RETURN(
+      auto target, valid_map_target(map, grid, anchor_box, excluded, settings.ndt_voxel, T_first->translation()));
   stats.anchor_ms += ms_since(t_anchor_target);
   const Eigen::Isometry3d T_map_target = translation(target->origin_m());
 
@@ -410,16 +447,16 @@ Result<TileRebuildResult> rebuild_tiles(const RepairSweepSource& source, const s
         const double excluded_fraction =
             down.empty() ? 1.0 : 1.0 - static_cast<double>(valid_points.size()) / static_cast<double>(down.size());
         if (excluded_fraction <= settings.anchor_max_excluded_fraction && !target->empty()) {
-          FLEETMAP_ASSIGN_OR_RETURN(NdtResult m,
-                                    matcher->align(*target, valid_points, T_map_target.inverse() * guess));
+          FLEETMAP_ASSIGN_OR_RETURN(NdtResult m, matcher->align(*target, valid_points, T_map_target.inverse() * guess));
           const Eigen::Isometry3d T_map_lidar = T_map_target * m.T_target_source;
           if (m.converged && m.inlier_fraction >= settings.anchor_min_inlier_fraction &&
               m.num_inliers >= settings.anchor_min_inliers &&
               (T_map_lidar.translation() - guess.translation()).norm() <= settings.anchor_max_offset_m) {
             const Matrix6d cov =
                 to_body_covariance(m.covariance * settings.anchor_covariance_scale, T_map_lidar.linear());
-            anchors.push_back({id, T_map_lidar, information_from_covariance(cov, settings.anchor_min_std_m,
-                                                                            settings.anchor_min_std_rad)});
+            anchors.push_back(
+                {id, T_map_lidar,
+                 information_from_covariance(cov, settings.anchor_min_std_m, settings.anchor_min_std_rad)});
             if (i < stretch.view_first_scan) ++stats.anchors_before_view;
             if (i > stretch.view_last_scan) ++stats.anchors_after_view;
           }
@@ -434,8 +471,8 @@ Result<TileRebuildResult> rebuild_tiles(const RepairSweepSource& source, const s
 
   RepairPoseSource used = settings.pose_source;
   if (used == RepairPoseSource::kAuto && !loam) {
-    stats.pose_source_note = "LOAM unavailable (" + loam_status.to_string() +
-                             "): the localizer's motion with NDT anchors on the valid map";
+    stats.pose_source_note =
+        "LOAM unavailable (" + loam_status.to_string() + "): the localizer's motion with NDT anchors on the valid map";
     used = RepairPoseSource::kLocalizer;
   }
   if (used == RepairPoseSource::kAuto || used == RepairPoseSource::kLoam) {
@@ -449,7 +486,8 @@ Result<TileRebuildResult> rebuild_tiles(const RepairSweepSource& source, const s
                   stats.loam_skipped, stats.loam_rejected, stats.sweeps);
     stats.pose_source_note = note;
     if (used == RepairPoseSource::kAuto && (untrusted > settings.loam_max_untrusted_fraction || nodes.size() < 2)) {
-      stats.pose_source_note += " (> " + std::to_string(static_cast<int>(100.0 * settings.loam_max_untrusted_fraction)) +
+      stats.pose_source_note += " (> " +
+                                std::to_string(static_cast<int>(100.0 * settings.loam_max_untrusted_fraction)) +
                                 " %): fell back to the localizer's motion with NDT anchors on the valid map";
       used = RepairPoseSource::kLocalizer;
     } else {
@@ -509,7 +547,8 @@ Result<TileRebuildResult> rebuild_tiles(const RepairSweepSource& source, const s
     stats.max_correction_m =
         std::max(stats.max_correction_m, (T.translation() - nodes[k].T_odom_lidar.translation()).norm());
     if (auto L = localizer_lidar(nodes[k].stamp_s)) {
-      stats.max_localizer_offset_m = std::max(stats.max_localizer_offset_m, (T.translation() - L->translation()).norm());
+      stats.max_localizer_offset_m =
+          std::max(stats.max_localizer_offset_m, (T.translation() - L->translation()).norm());
     }
     result.poses.emplace_back(nodes[k].scan_index, T);
   }
@@ -558,6 +597,26 @@ Result<TileRebuildResult> rebuild_tiles(const RepairSweepSource& source, const s
     cloud.key = k;
     cloud.points.reserve(rel.size());
     const float s = static_cast<float>(grid.tile_size_m());
+    if (settings.keep_unobserved_cell_m > 0.0) {
+      // What the recording never saw of the tile stays as it was.
+      auto old = map.fetch(k);
+      if (!old.ok() && old.status().code() != StatusCode::kNotFound) return old.status();
+      if (old.ok()) {
+        std::vector<Eigen::Vector3d> old_m;
+        old_m.reserve((*old)->cloud.points.size());
+        for (const TilePoint& p : (*old)->cloud.points) {
+          old_m.push_back(o + Eigen::Vector3d(p.x_m, p.y_m, p.z_m));
+        }
+        std::vector<bool> unseen;
+        fusion->unobserved(old_m, settings.keep_unobserved_cell_m, unseen);
+        if (old_tile_agrees(old_m, fused, settings.fusion.resolution_m, settings.keep_unobserved_min_agreement)) {
+          for (std::size_t i = 0; i < old_m.size(); ++i) {
+            if (unseen[i]) cloud.points.push_back((*old)->cloud.points[i]);
+          }
+          stats.kept_unobserved_points += cloud.points.size();
+        }
+      }
+    }
     for (const Eigen::Vector3f& p : rel) {
       // Keep points strictly inside the tile after float rounding.
       TilePoint tp;

@@ -26,15 +26,14 @@
 // Thread safety: a pure function of its inputs (reads the TileSource).
 #pragma once
 
+#include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <cstddef>
 #include <functional>
 #include <map>
 #include <set>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
-#include <Eigen/Geometry>
 
 #include "localizer/ndt_matcher.hpp"
 #include "localizer/pose_estimate.hpp"
@@ -52,9 +51,9 @@
 namespace fleetmap {
 
 struct RepairSweepSource {
-  std::vector<double> stamps_s;                          // of every sweep, sorted
-  std::function<Status(std::size_t, LidarScan&)> read;   // sweep i (its stamp is stamps_s[i])
-  const std::vector<ImuSample>* imu = nullptr;           // may be null: LOAM runs without IMU
+  std::vector<double> stamps_s;                         // of every sweep, sorted
+  std::function<Status(std::size_t, LidarScan&)> read;  // sweep i (its stamp is stamps_s[i])
+  const std::vector<ImuSample>* imu = nullptr;          // may be null: LOAM runs without IMU
   double sweep_period_s = 0.1;
   Eigen::Isometry3d T_base_lidar = Eigen::Isometry3d::Identity();
   Eigen::Isometry3d T_base_imu = Eigen::Isometry3d::Identity();
@@ -93,7 +92,7 @@ struct TileRebuildSettings {
   double anchor_leaf_m = 0.5;
   double anchor_min_inlier_fraction = 0.6;
   std::size_t anchor_min_inliers = 400;
-  double anchor_max_offset_m = 2.0;   // from the localizer's pose: a larger jump is a false match
+  double anchor_max_offset_m = 2.0;       // from the localizer's pose: a larger jump is a false match
   double anchor_covariance_scale = 50.0;  // as the localizer's: NDT's Hessian assumes independent points
   double anchor_min_std_m = 0.02;
   double anchor_min_std_rad = 0.002;
@@ -143,6 +142,18 @@ struct TileRebuildSettings {
   double default_z_max_m = 50.0;
   double heldout_leaf_m = 0.4;
   double output_leaf_m = 0.0;  // extra voxel grid on the output (0: one point per fusion voxel)
+  // The tile's current points that lie where no fused ray went (cubes of
+  // keep_unobserved_cell_m: behind buildings, on roofs, beyond the
+  // recording's view) are kept: a repair replaces what its recording saw
+  // and nothing else, so the rebuilt tile is as complete as the one it
+  // replaces. Observed space is the recording's alone (carved or
+  // occupied). Only when the old tile was right where the recording saw it:
+  // at least keep_unobserved_min_agreement of the rebuilt points have an
+  // old point in their fusion voxel or a face neighbour (a corrupted or
+  // displaced tile is wrong where it is not seen too). 0 keeps nothing of
+  // the old tile.
+  double keep_unobserved_cell_m = 0.5;
+  double keep_unobserved_min_agreement = 0.7;
 
   Status validate() const;
 };
@@ -157,21 +168,22 @@ struct HeldOutSweep {
 };
 
 struct TileRebuildStats {
-  std::string pose_source;          // the source used: "loam", "localizer" or "trajectory"
-  std::string pose_source_note;     // why (e.g. the LOAM fallback and its figures)
-  std::size_t sweeps = 0;           // in the stretch
-  std::size_t loam_sweeps = 0;      // registered by LOAM
-  std::size_t loam_skipped = 0;     // LOAM refused (too few features); LOAM restarted after each
-  std::size_t loam_rejected = 0;    // LOAM steps far from the localizer's motion (replaced by it)
+  std::string pose_source;        // the source used: "loam", "localizer" or "trajectory"
+  std::string pose_source_note;   // why (e.g. the LOAM fallback and its figures)
+  std::size_t sweeps = 0;         // in the stretch
+  std::size_t loam_sweeps = 0;    // registered by LOAM
+  std::size_t loam_skipped = 0;   // LOAM refused (too few features); LOAM restarted after each
+  std::size_t loam_rejected = 0;  // LOAM steps far from the localizer's motion (replaced by it)
   std::size_t loam_restarts = 0;
-  std::string first_skip_reason;    // LOAM's message for the first refused sweep
-  bool anchored_both_sides = false; // NDT anchors before and after the view: used in the graph
+  std::string first_skip_reason;     // LOAM's message for the first refused sweep
+  bool anchored_both_sides = false;  // NDT anchors before and after the view: used in the graph
   std::size_t anchor_attempts = 0;
   std::size_t anchors = 0;
   std::size_t anchors_before_view = 0, anchors_after_view = 0;
   std::size_t fused_sweeps = 0;
+  std::size_t kept_unobserved_points = 0;  // of the old tiles, where no fused ray went
   PoseGraphResult graph;
-  double max_correction_m = 0.0;    // largest move of a pose by the graph (from LOAM's chain)
+  double max_correction_m = 0.0;        // largest move of a pose by the graph (from LOAM's chain)
   double max_localizer_offset_m = 0.0;  // largest |graph - localizer| over the sweeps
   double loam_ms = 0.0, anchor_ms = 0.0, graph_ms = 0.0, fusion_ms = 0.0;
   FusionStats fusion;

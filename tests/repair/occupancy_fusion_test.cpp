@@ -34,7 +34,7 @@ std::size_t count_in(const std::vector<FusedPoint>& pts, const AlignedBox3d& box
 
 OccupancyFusionSettings test_settings() {
   OccupancyFusionSettings s;
-  s.min_hits = 1;  // the synthetic lidar is sparse: one hit per voxel is common
+  s.min_hits = 1;        // the synthetic lidar is sparse: one hit per voxel is common
   s.resolution_m = 0.2;  // coarse, so a few sweeps cross every voxel often (and the test stays fast)
   return s;
 }
@@ -71,6 +71,25 @@ TEST(OccupancyFusion, CarvesARemovedWallAndKeepsTheSurfacesBehindIt) {
   EXPECT_LT(wall_err / static_cast<double>(wall), 0.01);
   EXPECT_LT(ground_err / static_cast<double>(ground), 0.01);
   EXPECT_GT((*fusion)->stats().free_updates, 0u);
+}
+
+TEST(OccupancyFusion, TellsWhereNoRayWent) {
+  // Sweeps from the west of a standing wall: the space in front of it and
+  // the wall itself were seen, the space behind the back wall never was.
+  auto fusion = OccupancyFusion::create(test_settings(), region());
+  ASSERT_TRUE(fusion.ok()) << fusion.status().to_string();
+  for (int k = 0; k < 10; ++k) {
+    const Eigen::Isometry3d T = pose_xyz_yaw(0.3 * k, 0.0, 1.5, 0.0);
+    (*fusion)->insert_sweep(T.translation(), to_map(T, cast_sweep({kGround, kBackWall}, T, 0.5)));
+  }
+  const std::vector<Eigen::Vector3d> probes{{15.0, 0.0, 1.0},   // in front of the back wall, crossed by its rays
+                                            {20.0, 0.0, 1.0},   // on the back wall
+                                            {23.0, 0.0, 1.0},   // behind it: no ray went there
+                                            {22.0, 8.0, 5.5},   // behind it and high
+                                            {30.0, 0.0, 1.0}};  // outside the region: never traced
+  std::vector<bool> unseen;
+  (*fusion)->unobserved(probes, 0.5, unseen);
+  EXPECT_EQ(unseen, (std::vector<bool>{false, false, true, true, true}));
 }
 
 TEST(OccupancyFusion, IgnoresAMovingObject) {

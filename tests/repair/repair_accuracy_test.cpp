@@ -10,12 +10,12 @@
 //    off by 0.3 m is measured as such;
 //  - the pose-source choice: a LOAM that loses track falls back to the
 //    localizer's motion and says so.
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <map>
 #include <memory>
 #include <set>
-
-#include <gtest/gtest.h>
 
 #include "mapserver/tile_grid.hpp"
 #include "mapserver/tile_source.hpp"
@@ -85,8 +85,7 @@ TEST(CloudAccuracy, RefusesBadInput) {
   bad.surface_k = 1;
   TileCloud one = empty;
   one.points.push_back({1.0f, 1.0f, 0.0f, 0.0f});
-  EXPECT_EQ(measure_cloud_accuracy(one, grid, {{21.0, 1.0, 0.0}}, bad).status().code(),
-            StatusCode::kInvalidArgument);
+  EXPECT_EQ(measure_cloud_accuracy(one, grid, {{21.0, 1.0, 0.0}}, bad).status().code(), StatusCode::kInvalidArgument);
 }
 
 // A drive along the street through tile (1, 0), turning gently, with the
@@ -131,7 +130,8 @@ struct Drive {
           const double el = elevations[static_cast<std::size_t>(ring)] * M_PI / 180.0, a = az * M_PI / 180.0;
           const Eigen::Vector3d d_l(std::cos(el) * std::cos(a), std::cos(el) * std::sin(a), std::sin(el));
           double best = 40.0;
-          for (const SceneBox& b : world) best = std::min(best, repair_test::ray_box(o, T_world_lidar.linear() * d_l, b));
+          for (const SceneBox& b : world)
+            best = std::min(best, repair_test::ray_box(o, T_world_lidar.linear() * d_l, b));
           if (best >= 40.0) continue;
           LidarPoint p;
           p.x_m = static_cast<float>(d_l.x() * best);
@@ -187,8 +187,7 @@ TEST(TileRebuild, FusingSweepsAtKnownPosesReproducesTheSceneWithinACentimetre) {
   TileRebuildSettings settings;
   settings.pose_source = RepairPoseSource::kTrajectory;
   settings.fuse_every = 3;
-  auto r = rebuild_tiles(drive.source(), drive.truth, f.map, f.grid, drive.stretch(), {f.broken}, {f.broken},
-                         settings);
+  auto r = rebuild_tiles(drive.source(), drive.truth, f.map, f.grid, drive.stretch(), {f.broken}, {f.broken}, settings);
   ASSERT_TRUE(r.ok()) << r.status().to_string();
   EXPECT_EQ(r->stats.pose_source, "trajectory");
   const TileCloud& cloud = r->clouds.at(f.broken);
@@ -211,6 +210,40 @@ TEST(TileRebuild, FusingSweepsAtKnownPosesReproducesTheSceneWithinACentimetre) {
   EXPECT_NEAR(b->mean_offset_m.y(), 0.3, 0.05);
 }
 
+TEST(TileRebuild, WhatTheRecordingNeverSawStaysAsTheOldTileHadIt) {
+  // A tile whose head is right (flagged by mistake, or changed in one
+  // corner): a 6 s drive sees part of it. The rebuilt tile keeps the old
+  // points where no ray went (behind the facades, above the rings); keeping
+  // nothing of the old tile leaves most of it empty. Where rays went but
+  // found little (far ground between the rings) the recording's sparse
+  // points replace the old ones. The corrupt
+  // head of the fixture (0.8 m off where the drive saw it) keeps nothing
+  // (FusingSweepsAtKnownPoses... above stays within a centimetre).
+  RebuildFixture f;
+  f.map.put(tile_from(f.surface, f.broken, Eigen::Vector3d::Zero()));
+  const Drive drive(6.0);
+  double completeness[2] = {0.0, 0.0};
+  for (const bool keep : {true, false}) {
+    TileRebuildSettings settings;
+    settings.pose_source = RepairPoseSource::kTrajectory;
+    settings.fuse_every = 3;
+    if (!keep) settings.keep_unobserved_cell_m = 0.0;
+    auto r =
+        rebuild_tiles(drive.source(), drive.truth, f.map, f.grid, drive.stretch(), {f.broken}, {f.broken}, settings);
+    ASSERT_TRUE(r.ok()) << r.status().to_string();
+    auto a = measure_cloud_accuracy(r->clouds.at(f.broken), f.grid, f.surface);
+    ASSERT_TRUE(a.ok()) << a.status().to_string();
+    EXPECT_LT(a->mean_m, 0.01);
+    completeness[keep] = a->completeness;
+    if (keep) {
+      EXPECT_GT(r->stats.kept_unobserved_points, 1000u);
+    } else {
+      EXPECT_EQ(r->stats.kept_unobserved_points, 0u);
+    }
+  }
+  EXPECT_GT(completeness[1], completeness[0] + 0.3) << completeness[1] << " vs " << completeness[0];
+}
+
 // The fallback chain (no LOAM): the localizer's motion de-skews the sweeps,
 // NDT on the valid neighbours anchors them, the graph keeps them in place.
 TEST(TileRebuild, LocalizerPosesWithoutLoamStillDeskewAndAnchor) {
@@ -219,8 +252,7 @@ TEST(TileRebuild, LocalizerPosesWithoutLoamStillDeskewAndAnchor) {
   TileRebuildSettings settings;
   settings.pose_source = RepairPoseSource::kLocalizer;
   settings.fuse_every = 3;
-  auto r = rebuild_tiles(drive.source(), drive.truth, f.map, f.grid, drive.stretch(), {f.broken}, {f.broken},
-                         settings);
+  auto r = rebuild_tiles(drive.source(), drive.truth, f.map, f.grid, drive.stretch(), {f.broken}, {f.broken}, settings);
   ASSERT_TRUE(r.ok()) << r.status().to_string();
   EXPECT_EQ(r->stats.pose_source, "localizer");
   EXPECT_EQ(r->stats.loam_sweeps, 0u);
@@ -239,15 +271,13 @@ TEST(TileRebuild, AutoFallsBackToTheLocalizerWhenLoamIsUnavailable) {
   settings.pose_source = RepairPoseSource::kAuto;
   settings.fuse_every = 3;
   settings.loam.min_correspondences = 0;  // LoamOdometry::create refuses it
-  auto r = rebuild_tiles(drive.source(), drive.truth, f.map, f.grid, drive.stretch(), {f.broken}, {f.broken},
-                         settings);
+  auto r = rebuild_tiles(drive.source(), drive.truth, f.map, f.grid, drive.stretch(), {f.broken}, {f.broken}, settings);
   ASSERT_TRUE(r.ok()) << r.status().to_string();
   EXPECT_EQ(r->stats.pose_source, "localizer");
   EXPECT_NE(r->stats.pose_source_note.find("LOAM unavailable"), std::string::npos) << r->stats.pose_source_note;
   // Asked for LOAM explicitly, the same settings are an error.
   settings.pose_source = RepairPoseSource::kLoam;
-  EXPECT_EQ(rebuild_tiles(drive.source(), drive.truth, f.map, f.grid, drive.stretch(), {f.broken}, {f.broken},
-                          settings)
+  EXPECT_EQ(rebuild_tiles(drive.source(), drive.truth, f.map, f.grid, drive.stretch(), {f.broken}, {f.broken}, settings)
                 .status()
                 .code(),
             StatusCode::kInvalidArgument);
