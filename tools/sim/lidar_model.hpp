@@ -21,7 +21,9 @@
 //  - intensity: 255 * reflectivity * cos(incidence) with multiplicative noise,
 //    clamped to [0, 255] (a calibrated-reflectivity style value).
 // All noise is counter-based on (seed, ray index): results do not depend on
-// threads (see tools/sim/random.hpp).
+// threads (see tools/sim/random.hpp). The scene's own draws (foliage depth,
+// glass, tools/sim/raycaster.hpp) come from the same ray index on a stream
+// of the sweep's seed, with the ray's firing time for the foliage's sway.
 #pragma once
 
 #include <cstdint>

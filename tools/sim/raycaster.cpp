@@ -192,16 +192,6 @@ bool intersect_primitive(const Primitive& p, const Eigen::Vector3d& origin_m, co
                             normal);
 }
 
-bool primitive_chord(const Primitive& p, const Eigen::Vector3d& origin_m, const Eigen::Vector3d& direction,
-                     double t_min, double& t_enter, double& t_exit) {
-  const LocalRay r = to_local(p, std::cos(p.yaw_rad), std::sin(p.yaw_rad), origin_m, direction);
-  double t_near, t_far;
-  if (!chord_local(p, r, t_near, t_far) || t_far <= t_min) return false;
-  t_enter = std::max(t_near, t_min);
-  t_exit = t_far;
-  return true;
-}
-
 RayContext ray_context(std::uint64_t seed, std::uint64_t ray_index, double time_s) {
   return {derive_seed(seed, ray_index), time_s};
 }

@@ -13,10 +13,10 @@
 //
 // Materials (Primitive::extinction_per_m, transmittance): a permeable volume
 // (foliage) returns from an exponentially distributed depth inside its chord
-// or lets the ray through (Beer-Lambert, as in the voxel/turbid-medium models
-// of canopy lidar, e.g. Béland et al. 2019, "On promoting the use of lidar
-// systems in forest ecosystem research"); glass lets a share of the rays
-// through. Each primitive's draw is a pure function of (ray key, primitive
+// or lets the ray through: Beer-Lambert extinction in a turbid medium, as
+// for light in plant canopies (Monsi & Saeki 1953) and lidar in voxelised
+// crowns (Béland et al. 2011, Agric. For. Meteorol. 151). Glass lets a share
+// of the rays through. Each primitive's draw is a pure function of (ray key, primitive
 // id), so the nearest of all candidate returns is the ray's return whatever
 // order the primitives are tested in: a ray that passes a hedge goes on to
 // the facade behind it, the ground, another crown. Foliage returns are moved
@@ -160,12 +160,5 @@ class RayCaster {
 // the first surface crossing in (t_min, t_max]; false when there is none.
 bool intersect_primitive(const Primitive& p, const Eigen::Vector3d& origin_m, const Eigen::Vector3d& direction,
                          double t_min, double t_max, double& t_hit, Eigen::Vector3d& normal);
-
-// The ray's chord through a box or ellipsoid: the stretch [t_enter, t_exit]
-// of the ray inside it, clipped to t >= t_min (a ray starting inside enters
-// at t_min); false when the ray misses it or the stretch ends before t_min,
-// and for cylinders.
-bool primitive_chord(const Primitive& p, const Eigen::Vector3d& origin_m, const Eigen::Vector3d& direction,
-                     double t_min, double& t_enter, double& t_exit);
 
 }  // namespace fleetmap::sim
