@@ -7,6 +7,7 @@
 
 #include "tests/sim/sim_test_util.hpp"
 #include "tools/sim/raycaster.hpp"
+#include "tools/sim/scenario.hpp"
 #include "tools/sim/world.hpp"
 
 namespace fleetmap::sim {
@@ -70,6 +71,39 @@ TEST(SimWorldStyles, EveryStyleGeneratesADrivableLoop) {
     }
     // The caster accepts every material the style uses.
     EXPECT_TRUE(RayCaster::build(w).ok()) << world_style_name(style);
+  }
+}
+
+TEST(SimWorldStyles, ScenarioChangesKeepEveryStylesLoopDrivable) {
+  for (WorldStyle style : kStyles) {
+    for (std::uint64_t seed = 1; seed <= 3; ++seed) {
+      const World w = styled_world(style, seed);
+      ScenarioConfig sc;
+      sc.seed = seed;
+      sc.change_count = 6;  // every kind twice
+      sc.vegetation_change_count = 2;
+      sc.moving_actors = false;
+      auto scenario = make_scenario(w, sc);
+      ASSERT_TRUE(scenario.ok()) << scenario.status();
+      const World& now = scenario->current_world;
+      // Moved cars are the road's: a driveway's or a car park's would be
+      // pushed along its heading across the sidewalk into the lane.
+      auto on_block = [&](const Primitive& p) {
+        for (const OrientedBox2d& b : w.blocks)
+          if (b.contains_xy(p.center_m.head<2>())) return true;
+        return false;
+      };
+      for (const AffectedRegion& r : scenario->changes) {
+        if (r.kind != RegionKind::kChangeMoved) continue;
+        for (std::uint32_t id : r.removed_primitive_ids) ASSERT_FALSE(on_block(*w.find_primitive(id))) << r.description;
+        for (std::uint32_t id : r.added_primitive_ids) ASSERT_FALSE(on_block(*now.find_primitive(id))) << r.description;
+      }
+      for (std::size_t k = 0; k < now.route.size(); k += 2) {
+        const Eigen::Vector2d p = now.route[k].position_m;
+        ASSERT_TRUE(now.is_free_road(p.x(), p.y(), 1.0))
+            << world_style_name(style) << " seed " << seed << " waypoint " << k << " at " << p.transpose();
+      }
+    }
   }
 }
 

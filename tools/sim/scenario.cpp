@@ -73,6 +73,12 @@ OrientedBox2d box_around(const RouteFrame& frame, const std::vector<Eigen::Vecto
   return b;
 }
 
+bool on_block(const World& w, const Eigen::Vector2d& xy) {
+  for (const OrientedBox2d& b : w.blocks)
+    if (b.contains_xy(xy)) return true;
+  return false;
+}
+
 void remove_primitives(World& w, const std::vector<std::uint32_t>& ids) {
   w.primitives.erase(
       std::remove_if(w.primitives.begin(), w.primitives.end(),
@@ -187,6 +193,9 @@ void change_move_cars(World& w, const ScenarioConfig& cfg, double s, Rng& rng, A
   std::vector<double> old_yaws;
   for (const Primitive& p : w.primitives) {
     if (p.surface != SurfaceClass::kParkedCar || !search.contains_xy(p.center_m.head<2>())) continue;
+    // Only cars parked on the road: one on a driveway or in a car park would
+    // be "moved" along its heading, across the sidewalk into the lane.
+    if (on_block(w, p.center_m.head<2>())) continue;
     removed.push_back(p.id);
     // Bodies are the lower box of each car (cabins sit above 1 m).
     if (p.center_m.z() - w.terrain.height(p.center_m.x(), p.center_m.y()) < 0.9) {
