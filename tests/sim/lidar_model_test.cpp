@@ -121,6 +121,43 @@ TEST(SimLidar, RangeNoiseOnAKnownPlaneHasTheConfiguredStatistics) {
   EXPECT_NEAR(std, c.range_noise_std_m, 0.1 * c.range_noise_std_m);
 }
 
+TEST(SimLidar, AHedgeReturnsDimPointsFromInsideAndLetsSomeRaysThrough) {
+  // A hedge 8-9 m ahead (sigma 2 / m, 1 m thick: exp(-2) of the rays pass),
+  // a bright wall at 12 m behind it.
+  Primitive hedge = make_box({8.5, 0, 1.5}, {0.5, 40, 1.5}, 0.0, 0.3f, SurfaceClass::kHedge);
+  hedge.extinction_per_m = 2.0f;
+  const World w = flat_world(60.0, {hedge, make_box({12.5, 0, 5}, {0.5, 40, 10}, 0.0, 0.8f)});
+  const RayCaster rc = build_caster(w);
+  LidarConfig c = vlp16_config();
+  c.dropout_probability = 0.0;
+  std::size_t in_hedge = 0, on_wall = 0;
+  double first_sweep_sum = 0.0, second_sweep_sum = 0.0;
+  for (int sweep = 0; sweep < 2; ++sweep) {
+    const LidarScan scan = simulate_sweep(rc, c, fixed_pose({0, 0, 1.5}), 0.1 * sweep, 200 + sweep);
+    for (const LidarPoint& p : scan.points) {
+      // Rays within 10 deg azimuth and 3 deg elevation of straight ahead all
+      // cross the whole hedge (chords within 2 % of its thickness).
+      const Eigen::Vector3d v(p.x_m, p.y_m, p.z_m);
+      if (std::abs(std::atan2(v.y(), v.x())) > 10.0 * M_PI / 180.0 ||
+          std::abs(v.z()) > std::sin(3.0 * M_PI / 180.0) * v.norm())
+        continue;
+      if (p.x_m < 9.2f) {
+        ++in_hedge;
+        EXPECT_LE(p.intensity, 255.0f * 0.41f * 1.3f);  // leaves: dim
+        (sweep == 0 ? first_sweep_sum : second_sweep_sum) += static_cast<double>(p.x_m);
+      } else {
+        ++on_wall;
+        EXPECT_NEAR(p.x_m, 12.0f, 0.1f);
+      }
+    }
+  }
+  ASSERT_GT(in_hedge, 500u);
+  const double pass = static_cast<double>(on_wall) / static_cast<double>(on_wall + in_hedge);
+  EXPECT_NEAR(pass, std::exp(-2.0), 0.03);
+  // Returns come from a new depth every sweep.
+  EXPECT_NE(first_sweep_sum, second_sweep_sum);
+}
+
 TEST(SimLidar, DropoutsAndDetectionFollowTheModel) {
   const World w = room_world();
   const RayCaster rc = build_caster(w);
