@@ -13,6 +13,16 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(FLEETMAP_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(FLEETMAP_BUILD_BENCHMARKS "Build the benchmark targets" ON)
+# Fuzzing (tests/fuzz, tools/fuzz.sh): clang's libFuzzer with AddressSanitizer
+# over every library, so the fuzzer sees coverage and bad reads inside them.
+option(FLEETMAP_FUZZ "Build the fuzz targets with libFuzzer and AddressSanitizer (needs clang)" OFF)
+if(FLEETMAP_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "FLEETMAP_FUZZ=ON needs clang (-DCMAKE_CXX_COMPILER=clang++ -DCMAKE_C_COMPILER=clang)")
+  endif()
+  add_compile_options(-fsanitize=address,fuzzer-no-link -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address)
+endif()
 
 list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
 include(CompilerOptions)

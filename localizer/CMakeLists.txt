@@ -5,6 +5,7 @@ fleetmap_add_library(localizer
   gnss_multipath_guard.cpp
   gnss_measurement.cpp
   localizer_pipeline.cpp
+  imu_sample_gate.cpp
   map_target_manager.cpp
   ndt_matcher.cpp
   ndt_target.cpp

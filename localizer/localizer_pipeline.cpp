@@ -35,6 +35,7 @@ Status LocalizerSettings::validate() const {
   FLEETMAP_RETURN_IF_ERROR(relocalization.validate());
   if (detect_mismatch) FLEETMAP_RETURN_IF_ERROR(mismatch.validate());
   FLEETMAP_RETURN_IF_ERROR(gnss_multipath.validate());
+  FLEETMAP_RETURN_IF_ERROR(imu_gate.validate());
   if (!(ndt_plus_plus_gnss_std_inflation > 0.0) || !(gnss_lockout_s > 0.0)) {
     return InvalidArgument("localizer: ndt_plus_plus_gnss_std_inflation and gnss_lockout_s must be > 0");
   }
@@ -94,6 +95,7 @@ Localizer::Localizer(const LocalizerSettings& settings, const MapFrame& frame, T
       imu_to_base_(settings.T_base_imu),
       ukf_(settings.ukf),
       detector_(settings.method == LocalizerMethod::kNdtPlus ? settings.ndt_plus_divergence : settings.divergence),
+      imu_gate_(settings.imu_gate),
       gnss_multipath_(settings.gnss_multipath) {}
 
 Localizer::~Localizer() = default;
@@ -110,9 +112,13 @@ bool Localizer::is_stationary() const {
   return stationary_since_s_ >= 0.0 && last_imu_stamp_s_ - stationary_since_s_ >= settings_.stationary_min_s;
 }
 
-std::uint32_t Localizer::common_flags(double stamp_s) const {
+std::uint32_t Localizer::common_flags(double stamp_s) {
   std::uint32_t flags = 0;
   if (!last_gnss_ || stamp_s - last_gnss_->stamp_s > settings_.gnss_outage_s) flags |= kFlagGnssOutage;
+  if (imu_gate_.counts().rejected() > imu_rejected_reported_) {
+    flags |= kFlagImuRejected;
+    imu_rejected_reported_ = imu_gate_.counts().rejected();
+  }
   return flags;
 }
 
@@ -121,6 +127,8 @@ Status Localizer::on_imu(const ImuSample& sample) {
       !sample.linear_acceleration_mps2.allFinite()) {
     return InvalidArgument("imu sample at t=" + std::to_string(sample.stamp_s) + ": non-finite value");
   }
+  // Counted, not an error: the run goes on without the sample.
+  if (imu_gate_.check(sample) != ImuGateVerdict::kAccepted) return Status::Ok();
   const ImuInBase imu = imu_to_base_.convert(sample.angular_velocity_radps, sample.linear_acceleration_mps2);
 
   // Stationary detector: a short window of low rotation and steady specific force.

@@ -19,19 +19,19 @@
 // worker thread of its own.
 #pragma once
 
+#include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <deque>
 #include <functional>
 #include <memory>
 #include <optional>
 #include <vector>
 
-#include <Eigen/Core>
-#include <Eigen/Geometry>
-
 #include "localizer/divergence_detector.hpp"
 #include "localizer/gnss_measurement.hpp"
 #include "localizer/gnss_multipath_guard.hpp"
 #include "localizer/imu_frame.hpp"
+#include "localizer/imu_sample_gate.hpp"
 #include "localizer/localizer_method.hpp"
 #include "localizer/map_target_manager.hpp"
 #include "localizer/ndt_matcher.hpp"
@@ -65,6 +65,9 @@ struct LocalizerSettings {
   double sweep_period_s = 0.1;
 
   UkfSettings ukf;
+  // IMU samples beyond physical limits or jumping from their neighbours are
+  // dropped before they reach the filter (imu_sample_gate.hpp).
+  ImuGateSettings imu_gate;
   GnssConversionSettings gnss;
   NdtMatcherSettings ndt;
   // 1 m cells with 5 m and 2 m levels composed from them: coarse to fine
@@ -197,6 +200,8 @@ class Localizer {
   const ErrorStateUkf& filter() const { return ukf_; }
   MapWindowStatus map_status() const;
   int resets() const { return resets_; }
+  // IMU samples the gate took and refused so far.
+  const ImuGateCounts& imu_gate_counts() const { return imu_gate_.counts(); }
 
  private:
   Localizer(const LocalizerSettings& settings, const MapFrame& frame, TileSource* tiles);
@@ -240,7 +245,8 @@ class Localizer {
   // once running, the position moves only across the directions the
   // winning match constrains.
   bool reset_filter_to(const RelocalizationResult& reloc, bool keep_filter_along_weak_directions);
-  std::uint32_t common_flags(double stamp_s) const;
+  // Flags every output carries; marks the IMU rejections as reported.
+  std::uint32_t common_flags(double stamp_s);
   void observe_mismatch(double stamp_s, const std::vector<Eigen::Vector3f>& points, double disagreement_m);
   void apply_mismatch_update(const MismatchUpdate& update);
 
@@ -258,6 +264,8 @@ class Localizer {
 
   std::optional<GnssMeasurement> last_gnss_;
   std::optional<double> last_wheel_mps_;
+  ImuSampleGate imu_gate_;
+  std::size_t imu_rejected_reported_ = 0;  // gate rejections already flagged on an output
   ImuInBase last_imu_;
   double last_imu_stamp_s_ = -1.0;
   std::deque<std::pair<double, ImuInBase>> imu_window_;

@@ -47,6 +47,7 @@ enum DegradationFlag : std::uint32_t {
   kFlagScanGap = 1u << 2,      // scans missing before this one
   kFlagMatchFailed = 1u << 3,  // the NDT match of this scan was not used
   kFlagTileLoadFailed = 1u << 4,
+  kFlagImuRejected = 1u << 5,  // IMU samples were refused since the previous output (imu_sample_gate.hpp)
 };
 
 struct PoseEstimate {

@@ -6,6 +6,7 @@ fleetmap_add_library(mapserver
   pcd_format.cpp
   pcd_stream_reader.cpp
   pcd_writer.cpp
+  ply_header.cpp
   tile_partitioner.cpp
   voxel_downsample.cpp
   map_importer.cpp

@@ -156,6 +156,7 @@ Result<ImportReport> import_points(TileStore& store, PointStream& input, const I
                               to_map_frame(chunk, n, report.points_read, settings, frame, report.points_skipped_nan));
     report.points_read += n;
     FLEETMAP_RETURN_IF_ERROR(partitioner->add(chunk.data(), kept));
+    if (settings.stop_requested && settings.stop_requested()) return Aborted("import stopped while reading");
     if (settings.progress) {
       progress.points_read = report.points_read;
       settings.progress(progress);
@@ -252,6 +253,7 @@ Result<ImportReport> import_points(TileStore& store, PointStream& input, const I
   };
 
   FLEETMAP_RETURN_IF_ERROR(partitioner->for_each_tile([&](TileKey key, std::vector<TilePoint>& points) -> Status {
+    if (settings.stop_requested && settings.stop_requested()) return Aborted("import stopped while writing tiles");
     PendingTile t;
     t.key = key;
     t.points.swap(points);

@@ -66,6 +66,9 @@ struct ImportSettings {
   std::string message;            // default: "import <path>"
   std::size_t chunk_points = 1 << 16;
   std::function<void(const ImportProgress&)> progress;  // called every chunk / few tiles
+  // Polled every chunk and tile (e.g. a signal handler's flag): true ends the
+  // import with kAborted, nothing written and its spill files removed.
+  std::function<bool()> stop_requested;
 };
 
 struct ImportReport {

@@ -78,8 +78,8 @@ Result<std::unique_ptr<PcdStreamReader>> PcdStreamReader::open(const std::string
   if (h.data == PcdDataFormat::kBinary) {
     // The size is known up front: a short or long file is refused before a
     // single point is handed out.
-    const std::uint64_t expected = h.points * h.row_bytes;
     if (h.row_bytes != 0 && h.points > UINT64_MAX / h.row_bytes) return InvalidArgument(path + ": POINTS too large");
+    const std::uint64_t expected = h.points * h.row_bytes;
     if (data_bytes < expected) {
       return DataLoss(path + ": truncated binary PCD: header declares " + std::to_string(h.points) + " points (" +
                       std::to_string(expected) + " bytes) but the file holds " + std::to_string(data_bytes) +
@@ -94,6 +94,12 @@ Result<std::unique_ptr<PcdStreamReader>> PcdStreamReader::open(const std::string
   } else if (h.data == PcdDataFormat::kBinaryCompressed) {
     FLEETMAP_RETURN_IF_ERROR(r->init_compressed().with_context(path));
   } else {
+    // A row takes at least a digit and a newline: a count beyond that is
+    // refused (as a truncated file, like binary) before anyone reserves for it.
+    if (h.points > data_bytes / 2 + 1) {
+      return DataLoss(path + ": truncated ascii PCD: header declares " + std::to_string(h.points) +
+                      " points, more than its " + std::to_string(data_bytes) + " data bytes can hold");
+    }
     r->ascii_values_.resize(r->ascii_tokens_per_row_);
   }
   return r;
@@ -109,6 +115,7 @@ Status PcdStreamReader::init_compressed() {
   }
   const std::uint64_t compressed = sizes[0];
   const std::uint64_t uncompressed = sizes[1];
+  if (h.row_bytes != 0 && h.points > UINT64_MAX / h.row_bytes) return InvalidArgument("POINTS too large");
   const std::uint64_t expected = h.points * h.row_bytes;
   if (uncompressed != expected) {
     return InvalidArgument("binary_compressed PCD: payload decompresses to " + std::to_string(uncompressed) +
@@ -118,6 +125,12 @@ Status PcdStreamReader::init_compressed() {
   if (compressed > data_bytes - sizeof sizes) {
     return DataLoss("truncated binary_compressed PCD: payload of " + std::to_string(compressed) +
                     " bytes, file holds " + std::to_string(data_bytes - sizeof sizes));
+  }
+  // An LZF back-reference of 3 bytes expands to at most 264 (lzf.hpp): a
+  // larger ratio is a lying size word, refused before allocating for it.
+  if (uncompressed > 88 * compressed + 8) {
+    return InvalidArgument("binary_compressed PCD: " + std::to_string(compressed) + " compressed bytes cannot hold " +
+                           std::to_string(uncompressed) + " bytes of LZF payload");
   }
   if (uncompressed > settings_.max_compressed_payload_bytes) {
     return ResourceExhausted("binary_compressed PCD payload of " + std::to_string(uncompressed) +

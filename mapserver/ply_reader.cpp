@@ -1,12 +1,13 @@
 #include "mapserver/ply_reader.hpp"
 
+#include <pcl/PCLPointCloud2.h>
+#include <pcl/io/ply_io.h>
+#include <sys/stat.h>
+
 #include <cstring>
 #include <optional>
 
-#include <sys/stat.h>
-
-#include <pcl/PCLPointCloud2.h>
-#include <pcl/io/ply_io.h>
+#include "mapserver/ply_header.hpp"
 
 namespace fleetmap {
 
@@ -66,6 +67,9 @@ class PlyPointStream final : public PointStream {
 Result<std::unique_ptr<PointStream>> open_ply_point_stream(const std::string& path) {
   struct stat st {};
   if (::stat(path.c_str(), &st) != 0 || !S_ISREG(st.st_mode)) return NotFound("cannot open '" + path + "'");
+  // PCL allocates for the counts the header declares: check them against the
+  // file's size first.
+  FLEETMAP_RETURN_IF_ERROR(read_ply_file_header(path).status());
   pcl::PCLPointCloud2 cloud;
   pcl::PLYReader reader;
   Eigen::Vector4f origin;

@@ -1,5 +1,9 @@
 #include "mapserver/tile_partitioner.hpp"
 
+#include <signal.h>
+#include <tbb/parallel_sort.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <cerrno>
 #include <cstdio>
@@ -7,8 +11,6 @@
 #include <filesystem>
 #include <queue>
 #include <system_error>
-
-#include <tbb/parallel_sort.h>
 
 namespace fleetmap {
 
@@ -28,7 +30,34 @@ struct FileCloser {
 };
 using File = std::unique_ptr<std::FILE, FileCloser>;
 
+constexpr const char* kSpillPrefix = "fleetmap-partition-";
+
+std::filesystem::path spill_base(const PartitionerSettings& settings, std::error_code& ec) {
+  return settings.temp_dir.empty() ? std::filesystem::temp_directory_path(ec)
+                                   : std::filesystem::path(settings.temp_dir);
+}
+
 }  // namespace
+
+std::size_t remove_stale_spill_dirs(const std::string& base_dir) {
+  std::size_t removed = 0;
+  std::error_code ec;
+  for (std::filesystem::directory_iterator it(base_dir, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    if (name.rfind(kSpillPrefix, 0) != 0) continue;
+    // fleetmap-partition-<pid>-XXXXXX; a name without a pid is not ours to judge.
+    const std::string rest = name.substr(std::strlen(kSpillPrefix));
+    const std::size_t dash = rest.find('-');
+    if (dash == std::string::npos || dash == 0 || dash > 10) continue;
+    if (rest.find_first_not_of("0123456789") != dash) continue;
+    const long pid = std::stol(rest.substr(0, dash));
+    if (pid <= 0 || pid == static_cast<long>(::getpid())) continue;
+    if (::kill(static_cast<pid_t>(pid), 0) == 0 || errno != ESRCH) continue;  // alive (or not ours to signal)
+    std::error_code remove_ec;
+    if (std::filesystem::remove_all(it->path(), remove_ec) > 0 && !remove_ec) ++removed;
+  }
+  return removed;
+}
 
 // Buffered sequential reader of one sorted run file.
 class TilePartitioner::RunReader {
@@ -68,6 +97,14 @@ Result<std::unique_ptr<TilePartitioner>> TilePartitioner::create(const TileGrid&
   const std::size_t capacity = settings.memory_budget_bytes / kRecordBytes;
   if (capacity < 64) return InvalidArgument("partitioner memory budget must hold at least 64 points");
   if (settings.max_merge_fan_in < 2) return InvalidArgument("partitioner merge fan-in must be at least 2");
+  if (settings.memory_budget_bytes > kMaxMemoryBudgetBytes) {
+    return InvalidArgument("partitioner memory budget of " + std::to_string(settings.memory_budget_bytes >> 20) +
+                           " MiB is over the limit of " + std::to_string(kMaxMemoryBudgetBytes >> 20) + " MiB");
+  }
+  // Spill directories of imports that were killed before their destructor ran.
+  std::error_code ec;
+  const std::filesystem::path base = spill_base(settings, ec);
+  if (!ec) remove_stale_spill_dirs(base.string());
   std::unique_ptr<TilePartitioner> p(new TilePartitioner(grid, settings));
   p->buffer_.reserve(capacity);
   p->stats_.buffer_capacity_points = capacity;
@@ -107,10 +144,11 @@ Status TilePartitioner::spill() {
   if (buffer_.empty()) return Status::Ok();
   if (dir_.empty()) {
     std::error_code ec;
-    const std::filesystem::path base =
-        settings_.temp_dir.empty() ? std::filesystem::temp_directory_path(ec) : std::filesystem::path(settings_.temp_dir);
+    const std::filesystem::path base = spill_base(settings_, ec);
     if (ec) return Internal("no temporary directory: " + ec.message());
-    std::string templ = (base / "fleetmap-partition-XXXXXX").string();
+    // The owner's pid in the name lets the next import remove it if this
+    // process is killed (remove_stale_spill_dirs).
+    std::string templ = (base / (kSpillPrefix + std::to_string(::getpid()) + "-XXXXXX")).string();
     if (::mkdtemp(templ.data()) == nullptr) {
       return Internal("cannot create a spill directory under '" + base.string() + "': " + std::strerror(errno));
     }

@@ -27,6 +27,11 @@
 
 namespace fleetmap {
 
+// Spill directories are fleetmap-partition-<pid>-XXXXXX under the temp dir;
+// the destructor removes its own. Removes those whose owner process is gone
+// (killed before its destructor ran) and returns how many; create() calls it.
+std::size_t remove_stale_spill_dirs(const std::string& base_dir);
+
 struct PartitionerSettings {
   std::size_t memory_budget_bytes = std::size_t{256} << 20;
   std::string temp_dir;            // empty: the system temporary directory
@@ -51,6 +56,8 @@ class TilePartitioner {
  public:
   // Bytes of one buffered point record.
   static constexpr std::size_t kRecordBytes = 24;
+  // The budget is reserved up front: more than this is a typo, not a plan.
+  static constexpr std::size_t kMaxMemoryBudgetBytes = std::size_t{1} << 40;
 
   static Result<std::unique_ptr<TilePartitioner>> create(const TileGrid& grid, const PartitionerSettings& settings);
   ~TilePartitioner();  // removes every temporary file

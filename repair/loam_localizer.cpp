@@ -73,6 +73,7 @@ PlanarFit fit_planar(const Pairs& pairs, const std::vector<char>& keep) {
 
 Status LoamLocalizerSettings::validate() const {
   FLEETMAP_RETURN_IF_ERROR(odometry.validate());
+  FLEETMAP_RETURN_IF_ERROR(imu_gate.validate());
   if (!T_base_lidar.matrix().allFinite() || !T_base_imu.matrix().allFinite() || !gnss_lever_arm_base_m.allFinite()) {
     return InvalidArgument("loam localizer: non-finite extrinsics");
   }
@@ -108,7 +109,8 @@ LoamLocalizer::LoamLocalizer(LoamOdometry odometry, const LoamLocalizerSettings&
       odometry_(std::move(odometry)),
       arena_(settings.threads > 0 ? std::make_unique<tbb::task_arena>(settings.threads)
                                   : std::make_unique<tbb::task_arena>()),
-      T_lidar_base_(settings.T_base_lidar.inverse()) {
+      T_lidar_base_(settings.T_base_lidar.inverse()),
+      imu_gate_(settings.imu_gate) {
   last_step_dt_s_ = settings.odometry.sweep_duration_s;
   // A sweep's samples at 100-1000 Hz, and the buffer's span.
   imu_scratch_.reserve(256);
@@ -131,6 +133,7 @@ Status LoamLocalizer::on_imu(const ImuSample& sample) {
     return InvalidArgument("loam localizer: imu sample at t=" + std::to_string(sample.stamp_s) +
                            " does not follow the previous one");
   }
+  if (imu_gate_.check(sample) != ImuGateVerdict::kAccepted) return Status::Ok();  // counted
   imu_.push_back(sample);
   // Before the first sweep only the tilt window matters; afterwards the
   // sweeps trim the buffer behind themselves.

@@ -44,16 +44,17 @@
 // loops run in a task arena of `threads` threads owned by the localizer.
 #pragma once
 
+#include <tbb/task_arena.h>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <deque>
 #include <memory>
 #include <optional>
 #include <vector>
 
-#include <Eigen/Core>
-#include <Eigen/Geometry>
-#include <tbb/task_arena.h>
-
 #include "localizer/gnss_measurement.hpp"
+#include "localizer/imu_sample_gate.hpp"
 #include "localizer/pose_estimate.hpp"
 #include "localizer/sensor_data.hpp"
 #include "mapserver/map_frame.hpp"
@@ -96,6 +97,9 @@ struct LoamLocalizerSettings {
   // off in the bare odometry: over a whole run the filter has time to learn
   // velocity and accelerometer bias before a featureless street needs them.
   bool imu_motion_prior = true;
+  // IMU samples beyond physical limits or jumping from their neighbours are
+  // dropped before the tilt and the de-skew see them (imu_sample_gate.hpp).
+  ImuGateSettings imu_gate;
 
   Status validate() const;
 };
@@ -130,6 +134,7 @@ class LoamLocalizer {
 
   const LoamLocalizerSettings& settings() const { return settings_; }
   const LoamLocalizerStats& stats() const { return stats_; }
+  const ImuGateCounts& imu_gate_counts() const { return imu_gate_.counts(); }
   // The odometry's result for the last sweep it registered (diagnostics:
   // correspondence counts, degeneracy, stage times).
   const LoamResult& last_odometry_result() const { return last_result_; }
@@ -160,6 +165,7 @@ class LoamLocalizer {
   std::unique_ptr<tbb::task_arena> arena_;
   Eigen::Isometry3d T_lidar_base_;
 
+  ImuSampleGate imu_gate_;
   std::deque<ImuSample> imu_;
   std::vector<ImuSample> imu_scratch_;  // the samples of one sweep, reused
 

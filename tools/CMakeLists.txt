@@ -19,6 +19,7 @@ add_executable(fleetmap
   cmd_localize.cpp
   cmd_eval.cpp
   loam_replay.cpp
+  partial_output_file.cpp
   cmd_eval_detection.cpp
   cmd_repair.cpp
 )

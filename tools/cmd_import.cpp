@@ -1,12 +1,15 @@
 // fleetmap import: a survey PCD/PLY file into a map's tiles (mapserver/map_importer.hpp).
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
+#include <csignal>
 #include <cstdio>
+#include <limits>
 #include <memory>
-#include <string>
-
 #include <nlohmann/json.hpp>
+#include <string>
 
 #include "mapserver/map_frame.hpp"
 #include "mapserver/map_importer.hpp"
@@ -27,7 +30,7 @@ struct ImportOptions {
   std::string db;
   std::string map = "default";
   std::string origin;
-  double tile_size_m = 0.0;  // 0: not given
+  double tile_size_m = std::numeric_limits<double>::quiet_NaN();  // NaN: not given
   double voxel_m = 0.0;      // 0: no downsampling
   std::string utm_zone;
   std::string offset;
@@ -38,6 +41,16 @@ struct ImportOptions {
   std::string message;
   bool json = false;
 };
+
+// SIGINT / SIGTERM end the import at the next chunk or tile, through the
+// normal error path: the transaction rolls back and the spill files go. The
+// handler restores the default, so a second signal ends the process at once.
+volatile std::sig_atomic_t g_stop_signal = 0;
+
+extern "C" void on_stop_signal(int signal_number) {
+  g_stop_signal = signal_number;
+  std::signal(signal_number, SIG_DFL);
+}
 
 bool ends_with(const std::string& s, const std::string& suffix) {
   if (s.size() < suffix.size()) return false;
@@ -115,7 +128,7 @@ Status run_import(ImportOptions o) {
     FLEETMAP_ASSIGN_OR_RETURN(Wgs84 origin, parse_lat_lon(o.origin));
     s.origin = GeoOrigin{origin.lat_deg, origin.lon_deg, origin.alt_m};
   }
-  if (o.tile_size_m != 0.0) s.tile_size_m = o.tile_size_m;
+  if (!std::isnan(o.tile_size_m)) s.tile_size_m = o.tile_size_m;
   if (o.voxel_m != 0.0) s.voxel_m = o.voxel_m;
   if (!o.utm_zone.empty()) {
     FLEETMAP_ASSIGN_OR_RETURN(auto zone, parse_utm_zone(o.utm_zone));
@@ -135,10 +148,25 @@ Status run_import(ImportOptions o) {
   ProgressLine progress;
   s.progress = [&progress](const ImportProgress& p) { progress.update(p); };
 
+  s.stop_requested = [] { return g_stop_signal != 0; };
+
   FLEETMAP_ASSIGN_OR_RETURN(auto input, open_input(o.input));
+  // A failed import into a database this run created removes it again, so a
+  // typo does not leave an empty database that later commands take for a map.
+  struct stat st {};
+  const bool new_database = o.db.find("://") == std::string::npos && ::stat(o.db.c_str(), &st) != 0;
   FLEETMAP_ASSIGN_OR_RETURN(auto store, open_store_uri(o.db, /*create=*/true));
+  std::signal(SIGINT, on_stop_signal);
+  std::signal(SIGTERM, on_stop_signal);
   auto imported = import_points(*store, *input, s);
-  if (!imported.ok()) return imported.status().with_context("import " + o.input + " (database unchanged)");
+  std::signal(SIGINT, SIG_DFL);
+  std::signal(SIGTERM, SIG_DFL);
+  if (!imported.ok()) {
+    if (!new_database) return imported.status().with_context("import " + o.input + " (database unchanged)");
+    store.reset();
+    for (const char* suffix : {"", "-wal", "-shm", "-journal"}) std::remove((o.db + suffix).c_str());
+    return imported.status().with_context("import " + o.input + " (no database created)");
+  }
   const ImportReport& r = imported.value();
   progress.finish();
 
@@ -211,14 +239,16 @@ void add_import_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_option("--origin", opts->origin,
                   "Map origin LAT,LON[,ALT] (WGS84, ellipsoidal m). Required by a map's first import; later imports "
                   "must match it");
-  cmd->add_option("--tile-size", opts->tile_size_m, "Tile edge in metres for a new map (default 20)");
+  cmd->add_option("--tile-size", opts->tile_size_m, "Tile edge in metres for a new map (default 20)")
+      ->check(CLI::Range(0.5, 10000.0));
   cmd->add_option("--voxel", opts->voxel_m, "Voxel-downsample every tile to this edge in metres");
   cmd->add_option("--utm", opts->utm_zone,
                   "Points are UTM easting,northing,height in this zone (e.g. 32N); converted point by point in double");
   cmd->add_option("--offset", opts->offset, "E,N[,U] metres added to every point first (e.g. a UTM offset)");
   cmd->add_flag("--merge", opts->merge, "Add points to existing tiles instead of replacing them");
-  cmd->add_option("--memory-mb", opts->memory_mb, "Memory budget of the tile partitioner in MiB")
-      ->capture_default_str();
+  cmd->add_option("--memory-mb", opts->memory_mb, "Memory budget of the tile partitioner in MiB (1 to 1048576)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1 << 20));
   cmd->add_option("--temp-dir", opts->temp_dir, "Where spill runs go (default: the system temp dir)");
   cmd->add_option("--author", opts->author, "Author recorded in the tile versions")->capture_default_str();
   cmd->add_option("--message", opts->message, "Version message (default: 'import FILE')");

@@ -22,12 +22,11 @@
 #include <cstdlib>
 #include <fstream>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <set>
 #include <string>
 #include <variant>
-
-#include <nlohmann/json.hpp>
 
 #include "api/json_io.hpp"
 #include "api/report_uploader.hpp"
@@ -38,7 +37,9 @@
 #include "tools/cli_args.hpp"
 #include "tools/commands.hpp"
 #include "tools/dataset/dataset_reader.hpp"
+#include "tools/dataset/sensor_csv.hpp"
 #include "tools/loam_replay.hpp"
+#include "tools/partial_output_file.hpp"
 #include "tools/sensor_replay.hpp"
 
 namespace fleetmap::tools {
@@ -174,6 +175,42 @@ Result<std::pair<double, double>> parse_window(const std::string& text, const ch
   return std::make_pair(v[0], v[0] + v[1]);
 }
 
+// A sensor file with only its header is a sensor without data (the dataset
+// format allows it): an error for a sensor the method cannot run without, a
+// warning for one it can. Every method starts from the first GNSS fix.
+Status check_method_sensors(const dataset::DatasetReader& reader, LocalizerMethod method, bool loam_uses_imu) {
+  const std::string name = method_name(method);
+  if (reader.gnss().empty()) {
+    return FailedPrecondition(reader.path(dataset::files::kGnss) + " holds no fixes: method " + name +
+                              " starts from the first GNSS fix");
+  }
+  const bool needs_imu = method == LocalizerMethod::kImu || method == LocalizerMethod::kNdtPlusPlus ||
+                         method == LocalizerMethod::kNdtPlusPlusWheel;
+  if (reader.imu().empty()) {
+    if (needs_imu) {
+      return FailedPrecondition(reader.path(dataset::files::kImu) + " holds no samples: method " + name +
+                                " integrates the IMU (ndt+, gnss and loam --loam-no-imu run without it)");
+    }
+    if (method == LocalizerMethod::kLoam && loam_uses_imu) {
+      std::fprintf(stderr, "fleetmap localize: warning: %s holds no samples: loam runs without the IMU\n",
+                   reader.path(dataset::files::kImu).c_str());
+    } else {
+      std::fprintf(stderr, "fleetmap localize: warning: %s holds no samples (method %s does not use it)\n",
+                   reader.path(dataset::files::kImu).c_str(), name.c_str());
+    }
+  }
+  const bool needs_scans = method_uses_map(method) || method == LocalizerMethod::kLoam;
+  if (needs_scans && reader.scans().size() == 0) {
+    return FailedPrecondition(reader.path(dataset::files::kScans) + " holds no scans: method " + name +
+                              " matches lidar scans");
+  }
+  if (method == LocalizerMethod::kNdtPlusPlusWheel && reader.wheel().empty()) {
+    std::fprintf(stderr, "fleetmap localize: warning: %s holds no samples: ndt++w runs as ndt++ without wheel speed\n",
+                 reader.path(dataset::files::kWheel).c_str());
+  }
+  return Status::Ok();
+}
+
 Status run_localize(const LocalizeOptions& o) {
   const auto method = parse_method(o.method);
   if (!method) return InvalidArgument("unknown method '" + o.method + "' (gnss, imu, ndt+, ndt++, ndt++w, loam)");
@@ -205,6 +242,7 @@ Status run_localize(const LocalizeOptions& o) {
 
   FLEETMAP_ASSIGN_OR_RETURN(auto reader, dataset::DatasetReader::open(o.dataset));
   const dataset::DatasetMetadata& meta = reader.metadata();
+  FLEETMAP_RETURN_IF_ERROR(check_method_sensors(reader, *method, !o.loam_no_imu));
 
   OpenedSource opened;
   std::unique_ptr<HidingTileSource> hiding;
@@ -327,8 +365,9 @@ Status run_localize(const LocalizeOptions& o) {
     });
   }
 
-  std::ofstream out(o.out, std::ios::binary);
-  if (!out) return InvalidArgument("cannot write " + o.out);
+  PartialOutputFile out_file(o.out);
+  FLEETMAP_RETURN_IF_ERROR(out_file.status());
+  std::ofstream& out = out_file.stream();
   write_trajectory_header(out, format, o.method);
 
   dataset::StreamOptions stream_options;
@@ -353,8 +392,19 @@ Status run_localize(const LocalizeOptions& o) {
     if (auto pending = uploader->pending(); pending.ok()) reports_pending = *pending;
     uploader->stop();
   }
-  out.flush();
-  if (!out) return Internal("writing " + o.out + " failed");
+  if (outputs == 0) {
+    return FailedPrecondition("no pose was estimated over " + std::to_string(counts.last_stamp_s - t0) +
+                              " s of the dataset (" + std::to_string(counts.scans) + " scans, " +
+                              std::to_string(counts.input_errors) + " malformed messages); " + o.out + " not written");
+  }
+  FLEETMAP_RETURN_IF_ERROR(out_file.commit());
+  const ImuGateCounts& imu_gate = localizer->imu_gate_counts();
+  if (imu_gate.rejected() > 0) {
+    std::fprintf(stderr,
+                 "fleetmap localize: warning: %zu IMU samples refused (%zu beyond the physical limits, %zu "
+                 "single-sample spikes); the trajectory's rows after them carry flag %u\n",
+                 imu_gate.rejected(), imu_gate.beyond_limits, imu_gate.spikes, static_cast<unsigned>(kFlagImuRejected));
+  }
   const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   const double replayed_s = counts.last_stamp_s - t0;
 
@@ -376,6 +426,10 @@ Status run_localize(const LocalizeOptions& o) {
   nlohmann::json statuses;
   for (int i = 0; i < 5; ++i) statuses[status_name(static_cast<LocalizerStatus>(i))] = counts.status_counts[i];
   summary["status_counts"] = statuses;
+  summary["imu_gate"] = {{"accepted", imu_gate.accepted},
+                         {"rejected", imu_gate.rejected()},
+                         {"rejected_beyond_limits", imu_gate.beyond_limits},
+                         {"rejected_spikes", imu_gate.spikes}};
   if (method_uses_map(*method)) {
     const MapWindowStatus ms = localizer->map_status();
     summary["map"] = {{"resident_tiles", ms.resident_tiles}, {"loads", ms.loads},       {"unloads", ms.unloads},
@@ -425,6 +479,8 @@ Status run_localize(const LocalizeOptions& o) {
     std::printf("status:");
     for (int i = 0; i < 5; ++i) std::printf(" %s=%zu", status_name(static_cast<LocalizerStatus>(i)), counts.status_counts[i]);
     std::printf("\n");
+    std::printf("imu: %zu samples accepted, %zu refused (%zu beyond the physical limits, %zu single-sample spikes)\n",
+                imu_gate.accepted, imu_gate.rejected(), imu_gate.beyond_limits, imu_gate.spikes);
     if (summary.contains("mismatch")) {
       const auto& m = summary["mismatch"];
       std::printf("mismatch: %zu reports (%zu suspect, %zu broken), %zu tiles judged broken %s, %zu cleared, "

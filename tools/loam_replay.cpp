@@ -7,14 +7,14 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <variant>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "repair/loam_localizer.hpp"
 #include "repair/loam_settings_from_lidar.hpp"
 #include "repair/ring_model.hpp"
+#include "tools/partial_output_file.hpp"
 #include "tools/sensor_replay.hpp"
 
 namespace fleetmap::tools {
@@ -118,8 +118,9 @@ Status run_loam_replay(const dataset::DatasetReader& reader, const MapFrame& fra
   if (o.heading_alignment_distance_m >= 0.0) settings.heading_alignment_distance_m = o.heading_alignment_distance_m;
   FLEETMAP_ASSIGN_OR_RETURN(auto localizer, LoamLocalizer::create(std::move(ring_model), settings, frame));
 
-  std::ofstream out(o.out, std::ios::binary);
-  if (!out) return InvalidArgument("cannot write " + o.out);
+  PartialOutputFile out_file(o.out);
+  FLEETMAP_RETURN_IF_ERROR(out_file.status());
+  std::ofstream& out = out_file.stream();
   write_trajectory_header(out, o.format, "loam");
   const std::string& sweep_log_path = o.sweep_log;
   std::ofstream sweep_log;
@@ -151,8 +152,17 @@ Status run_loam_replay(const dataset::DatasetReader& reader, const MapFrame& fra
                               }
                               processing_ms.push_back(1e3 * e.processing_s);
                             }));
-  out.flush();
-  if (!out) return Internal("writing " + o.out + " failed");
+  if (counts.outputs == 0) {
+    return FailedPrecondition("loam estimated no pose over " + std::to_string(counts.last_stamp_s - t0) + " s (" +
+                              std::to_string(counts.scans) + " scans); " + o.out + " not written");
+  }
+  FLEETMAP_RETURN_IF_ERROR(out_file.commit());
+  if (const ImuGateCounts& gate = localizer->imu_gate_counts(); gate.rejected() > 0) {
+    std::fprintf(stderr,
+                 "fleetmap localize: warning: %zu IMU samples refused (%zu beyond the physical limits, %zu "
+                 "single-sample spikes)\n",
+                 gate.rejected(), gate.beyond_limits, gate.spikes);
+  }
   const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   const double cpu_s = process_cpu_s() - cpu_start;
   const double replayed_s = counts.last_stamp_s - t0;
@@ -181,8 +191,14 @@ Status run_loam_replay(const dataset::DatasetReader& reader, const MapFrame& fra
       {"mean_processing_ms", mean_ms},
       {"median_processing_ms", percentile(processing_ms, 0.5)},
       {"p95_processing_ms", percentile(processing_ms, 0.95)},
-      {"max_processing_ms", processing_ms.empty() ? 0.0 : *std::max_element(processing_ms.begin(), processing_ms.end())},
+      {"max_processing_ms",
+       processing_ms.empty() ? 0.0 : *std::max_element(processing_ms.begin(), processing_ms.end())},
       {"status_counts", statuses},
+      {"imu_gate",
+       {{"accepted", localizer->imu_gate_counts().accepted},
+        {"rejected", localizer->imu_gate_counts().rejected()},
+        {"rejected_beyond_limits", localizer->imu_gate_counts().beyond_limits},
+        {"rejected_spikes", localizer->imu_gate_counts().spikes}}},
       {"loam",
        {{"sweeps", ls.sweeps},
         {"registered", ls.registered},

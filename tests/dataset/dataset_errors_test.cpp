@@ -151,6 +151,54 @@ TEST(DatasetErrors, BadMetadata) {
   expect_error(dir, StatusCode::kInvalidArgument, "'origin': missing");
 }
 
+// Issue 17: values that parse but mean something else are refused.
+TEST(DatasetErrors, HeadingInDegreesAndHeadingValidOtherThanZeroOrOne) {
+  const std::string dir = scratch_dir("heading");
+  write_synthetic_dataset(dir);
+  replace_line(dir + "/gnss.csv", 4, "0.4,39.79,116.5,30.5,171.9,1,0.25,0.015");
+  expect_error(dir, StatusCode::kInvalidArgument, "gnss.csv:4: heading_rad");
+  write_synthetic_dataset(dir, {{}, true});
+  replace_line(dir + "/gnss.csv", 4, "0.4,39.79,116.5,30.5,0.3,2,0.25,0.015");
+  expect_error(dir, StatusCode::kInvalidArgument, "gnss.csv:4: heading_valid");
+  // Both usual wrappings of a heading in radians are taken, and an invalid
+  // heading's value is not judged.
+  write_synthetic_dataset(dir, {{}, true});
+  replace_line(dir + "/gnss.csv", 4, "0.4,39.79,116.5,30.5,-3.1,1,0.25,0.015");
+  replace_line(dir + "/gnss.csv", 5, "0.6,39.79,116.5,30.5,6.2,1,0.25,0.015");
+  replace_line(dir + "/gnss.csv", 6, "0.8,39.79,116.5,30.5,400,0,0.25,0.015");
+  auto reader = DatasetReader::open(dir);
+  ASSERT_TRUE(reader.ok()) << reader.status();
+  EXPECT_FALSE(reader->gnss()[4].heading_valid);
+}
+
+TEST(DatasetErrors, FrameOtherThanEnuIsRefused) {
+  const std::string dir = scratch_dir("frame");
+  write_synthetic_dataset(dir);
+  std::string meta = read_all(dir + "/metadata.json");
+  meta.replace(meta.find("\"enu\""), 5, "\"ned\"");
+  write_all(dir + "/metadata.json", meta);
+  expect_error(dir, StatusCode::kInvalidArgument, "frame");
+}
+
+TEST(DatasetErrors, TruthCsvsAreValidatedWhenPresent) {
+  const std::string dir = scratch_dir("truth_csv");
+  write_synthetic_dataset(dir);
+  const std::string bias_header =
+      "stamp_s,gyro_bias_x_radps,gyro_bias_y_radps,gyro_bias_z_radps,acc_bias_x_mps2,acc_bias_y_mps2,acc_bias_z_mps2\n";
+  write_all(dir + "/truth/imu_bias.csv", bias_header + "0.0,0,0,0,0,0,0\n0.01,0,0,0,0,0,0\n");
+  const std::string error_header =
+      "stamp_s,error_east_m,error_north_m,error_up_m,heading_error_rad,multipath,near_tall_building\n";
+  write_all(dir + "/truth/gnss_error.csv", error_header + "0.0,0.1,0.2,0.3,0.01,0,1\n");
+  ASSERT_TRUE(DatasetReader::open(dir).ok());
+  write_all(dir + "/truth/imu_bias.csv", bias_header + "0.0,0,0,0,0,0,0\n0.0,0,0,0,0,0,0\n");
+  expect_error(dir, StatusCode::kInvalidArgument, "imu_bias.csv:3: stamp");
+  write_all(dir + "/truth/imu_bias.csv", bias_header);
+  write_all(dir + "/truth/gnss_error.csv", error_header + "0.0,0.1,0.2,0.3,0.01,3,1\n");
+  expect_error(dir, StatusCode::kInvalidArgument, "gnss_error.csv:2: multipath");
+  write_all(dir + "/truth/gnss_error.csv", "t,e,n,u\n");
+  expect_error(dir, StatusCode::kInvalidArgument, "gnss_error.csv:1: header");
+}
+
 TEST(DatasetErrors, WriterRefusesToOverwriteAndUnorderedStamps) {
   const std::string dir = scratch_dir("writer");
   write_synthetic_dataset(dir);

@@ -66,6 +66,18 @@ TEST(KittiReader, BadFilesGiveClearErrors) {
   EXPECT_NE(s.status().message().find("point 1"), std::string::npos) << s.status();
 }
 
+TEST(KittiReader, FileOverTheSizeLimitIsRefusedBeforeItIsRead) {
+  const std::string dir = testing::scratch_dir("kitti_big");
+  write_floats(dir + "/big.bin", std::vector<float>(4 * 100, 1.0f));
+  KittiScanOptions options;
+  options.max_file_bytes = 1000;  // 100 points are 1600 bytes
+  auto s = read_kitti_bin(dir + "/big.bin", options);
+  EXPECT_EQ(s.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(s.status().message().find("big.bin"), std::string::npos) << s.status();
+  options.max_file_bytes = 1600;
+  EXPECT_TRUE(read_kitti_bin(dir + "/big.bin", options).ok());
+}
+
 TEST(KittiReader, RealHdl64ScansHaveSixtyFourPlausibleRings) {
   const std::filesystem::path dir = std::filesystem::path(FLEETMAP_SHARED_DATA_DIR) / "kitti_format_scans";
   if (!std::filesystem::exists(dir / "000000.bin")) GTEST_SKIP() << "no real KITTI scans at " << dir;

@@ -5,11 +5,13 @@
 // a GNSS outage, a missing tile and dropped scans do not end or spoil a run.
 #include "localizer/localizer_pipeline.hpp"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
+#include <cstdio>
+#include <limits>
 #include <random>
 #include <set>
-
-#include <gtest/gtest.h>
 
 #include "localizer/trajectory_evaluation.hpp"
 #include "tests/localizer/memory_tile_source.hpp"
@@ -69,6 +71,10 @@ struct RunOptions {
   // ndt++'s two defences against such a burst: the χ² gate and the multipath guard.
   double gnss_gate_nis = LocalizerSettings{}.gnss_gate_nis;
   GnssMultipathSettings gnss_multipath;
+  // One IMU row broken at each of these times (a corrupt line of imu.csv):
+  // an accelerometer x of 1e6 m/s², a gyro z of 100 rad/s.
+  double corrupt_accel_at_s = -1.0, corrupt_gyro_at_s = -1.0;
+  bool imu_gate = true;
 };
 
 struct RunResult {
@@ -76,6 +82,7 @@ struct RunResult {
   std::vector<PoseEstimate> estimates;
   std::vector<ErrorSample> samples;
   int resets = 0;
+  ImuGateCounts imu_gate;
 };
 
 class HidingSource final : public TileSource {
@@ -119,6 +126,7 @@ RunResult run(const RunOptions& o) {
   s.scan.max_range_m = 25.0;
   s.gnss_gate_nis = o.gnss_gate_nis;
   s.gnss_multipath = o.gnss_multipath;
+  s.imu_gate.enabled = o.imu_gate;
   auto loc = Localizer::create(s, *frame, &tiles);
   EXPECT_TRUE(loc.ok()) << loc.status();
 
@@ -142,6 +150,8 @@ RunResult run(const RunOptions& o) {
     const double t = sample.stamp_s;
     truth.push_back({t, sample.truth.position_m, sample.truth.q_map_base});
     imu.corrupt(sample, 0.01);
+    if (std::abs(t - o.corrupt_accel_at_s) < 0.005) sample.accel_mps2.x() = 1e6;
+    if (std::abs(t - o.corrupt_gyro_at_s) < 0.005) sample.gyro_radps.z() = 100.0;
     EXPECT_TRUE((*loc)->on_imu({t, sample.gyro_radps, sample.accel_mps2}).ok());
     if (i % 2 == 0) {
       EXPECT_TRUE((*loc)->on_wheel({t, 1.03 * speed(t) + 0.02 * n(rng)}).ok());
@@ -180,6 +190,7 @@ RunResult run(const RunOptions& o) {
   RunResult r;
   r.estimates = (*loc)->take_estimates();
   r.resets = (*loc)->resets();
+  r.imu_gate = (*loc)->imu_gate_counts();
   EvaluationSettings es;
   es.skip_initial_s = 3.0;
   auto m = evaluate_trajectory(method_name(o.method), r.estimates, truth, es, &r.samples);
@@ -207,6 +218,50 @@ TEST(LocalizerPipeline, NdtPlusPlusStartsFromGnssAndTracksToCentimetres) {
   EXPECT_LT(r.metrics.yaw_deg.std, 0.2);
   EXPECT_EQ(r.metrics.alarm.divergences, 0);
   EXPECT_GT(r.metrics.status_counts[static_cast<int>(LocalizerStatus::kTracking)], 100u);
+}
+
+// Issue 17: one corrupt accelerometer row and one corrupt gyro row of an
+// otherwise clean run. Without the IMU gate they throw ndt++ far off (the
+// control run checks that they do); with it the run stays within
+// centimetres of the clean one, and the two rows are counted and flagged.
+TEST(LocalizerPipeline, OneCorruptAccelAndOneGyroRowLeaveNdtPlusPlusOnTrack) {
+  RunOptions clean_options;
+  clean_options.duration_s = 7.0;
+  const RunResult clean = run(clean_options);
+  EXPECT_EQ(clean.imu_gate.rejected(), 0u);
+  RunOptions corrupt_options = clean_options;
+  corrupt_options.corrupt_accel_at_s = 4.5;
+  corrupt_options.corrupt_gyro_at_s = 5.5;
+  const RunResult corrupt = run(corrupt_options);
+  EXPECT_EQ(corrupt.imu_gate.beyond_limits, 2u);
+  ASSERT_EQ(corrupt.estimates.size(), clean.estimates.size());
+  double max_difference_m = 0.0;
+  std::size_t flagged = 0;
+  for (std::size_t i = 0; i < clean.estimates.size(); ++i) {
+    ASSERT_EQ(corrupt.estimates[i].stamp_s, clean.estimates[i].stamp_s);
+    max_difference_m =
+        std::max(max_difference_m, (corrupt.estimates[i].position_m - clean.estimates[i].position_m).norm());
+    if (corrupt.estimates[i].flags & kFlagImuRejected) ++flagged;
+  }
+  EXPECT_LT(max_difference_m, 0.03);
+  EXPECT_EQ(flagged, 2u);
+  std::printf("clean vs corrupt rows: %.4f m apart at most with the gate\n", max_difference_m);
+
+  // The control: the accelerometer row alone, half a second of it.
+  corrupt_options.imu_gate = false;
+  corrupt_options.duration_s = 5.0;
+  const RunResult ungated = run(corrupt_options);
+  double ungated_difference_m = 0.0;
+  for (std::size_t i = 0; i < std::min(ungated.estimates.size(), clean.estimates.size()); ++i) {
+    if (!ungated.estimates[i].position_m.allFinite()) {
+      ungated_difference_m = std::numeric_limits<double>::infinity();
+      break;
+    }
+    ungated_difference_m =
+        std::max(ungated_difference_m, (ungated.estimates[i].position_m - clean.estimates[i].position_m).norm());
+  }
+  std::printf("without the gate: %.1f m\n", ungated_difference_m);
+  EXPECT_GT(ungated_difference_m, 1.0) << "the corrupt rows no longer matter: the test lost its point";
 }
 
 TEST(LocalizerPipeline, NdtPlusPlusWheelEstimatesGnssBiasAndTracks) {

@@ -6,6 +6,7 @@ fleetmap_add_test(mapserver_tests
 # the reference the readers are checked against.
 fleetmap_add_test(mapserver_io_tests
   SOURCES pcd_stream_reader_test.cpp tile_partitioner_test.cpp map_import_export_test.cpp pcl_reference_test.cpp
+          point_count_limits_test.cpp
   LIBS fleetmap::mapserver fleetmap::mapserver_ply fleetmap::storage fleetmap_deps::pcl)
 
 # Validity fusion, the store updater and detection scoring (issue 6, docs/validity.md).

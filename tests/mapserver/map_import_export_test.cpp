@@ -255,6 +255,38 @@ TEST(MapImportExport, BadFilesLeaveTheDatabaseUntouched) {
   }
 }
 
+// What SIGINT / SIGTERM do to `fleetmap import` (its handler raises the
+// flag): the import ends at the next chunk or tile, nothing is written and
+// its spill files are gone.
+TEST(MapImportExport, AStopRequestEndsTheImportCleanly) {
+  ScratchDir dir;
+  auto store = open_db(dir);
+  const auto pts = testing::street_corner_points(5000, -50.0, -50.0, 100.0, 6);
+  write_pcd(dir.file("cloud.pcd"), pts, false);
+  const std::filesystem::path spill = dir.path() / "spill";
+  std::filesystem::create_directories(spill);
+  for (const int stop_after_polls : {3, 12}) {  // 10 chunks are read, then 25 tiles written
+    ImportSettings s = enu_settings();
+    s.chunk_points = 500;
+    s.partition.memory_budget_bytes = 1000 * TilePartitioner::kRecordBytes;  // spills
+    s.partition.temp_dir = spill.string();
+    int polls = 0;
+    s.stop_requested = [&] { return ++polls > stop_after_polls; };
+    auto r = import_file(*store, dir.file("cloud.pcd"), s);
+    ASSERT_FALSE(r.ok()) << "stop after " << stop_after_polls;
+    EXPECT_EQ(r.status().code(), StatusCode::kAborted) << r.status();
+    EXPECT_GT(polls, stop_after_polls);
+    EXPECT_TRUE(std::filesystem::is_empty(spill));
+    auto maps = store->list_maps();
+    ASSERT_TRUE(maps.ok());
+    for (const MapInfo& m : *maps) {
+      auto heads = store->list_heads(m.id, std::nullopt);
+      ASSERT_TRUE(heads.ok());
+      EXPECT_TRUE(heads->empty()) << "stop after " << stop_after_polls;
+    }
+  }
+}
+
 TEST(MapImportExport, NanPointsAreSkippedAndCounted) {
   ScratchDir dir;
   auto pts = testing::street_corner_points(1000, 0.0, 0.0, 30.0, 6);

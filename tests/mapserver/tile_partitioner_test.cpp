@@ -2,11 +2,14 @@
 // the memory budget respected (runs counted), temporary files removed.
 #include "mapserver/tile_partitioner.hpp"
 
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <filesystem>
 #include <map>
 #include <tuple>
-
-#include <gtest/gtest.h>
 
 #include "io_test_util.hpp"
 #include "mapserver/voxel_downsample.hpp"
@@ -119,6 +122,53 @@ TEST(TilePartitioner, RefusesABudgetTooSmallToWork) {
   PartitionerSettings s;
   s.memory_budget_bytes = 100;
   EXPECT_EQ(TilePartitioner::create(*grid, s).status().code(), StatusCode::kInvalidArgument);
+}
+
+TEST(TilePartitioner, RefusesABudgetOverTheLimit) {
+  auto grid = TileGrid::create(20.0);
+  ASSERT_TRUE(grid.ok());
+  PartitionerSettings s;
+  s.memory_budget_bytes = static_cast<std::size_t>(-1) & ~std::size_t{0xfffff};  // --memory-mb -1, wrapped
+  EXPECT_EQ(TilePartitioner::create(*grid, s).status().code(), StatusCode::kInvalidArgument);
+}
+
+// Issue 17: a killed import left its spill directory behind for good. The
+// next partitioner removes those whose owner process is gone, and only those.
+TEST(TilePartitioner, RemovesSpillDirectoriesOfDeadProcesses) {
+  ScratchDir dir;
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) ::_exit(0);
+  ASSERT_EQ(::waitpid(child, nullptr, 0), child);  // reaped: its pid names no process now
+  const std::filesystem::path dead = dir.path() / ("fleetmap-partition-" + std::to_string(child) + "-abc123");
+  const std::filesystem::path alive = dir.path() / ("fleetmap-partition-" + std::to_string(::getppid()) + "-def456");
+  const std::filesystem::path unowned = dir.path() / "fleetmap-partition-Xy12Zq";
+  for (const auto& d : {dead, alive, unowned}) {
+    std::filesystem::create_directories(d);
+    testing::write_text((d / "run-0.bin").string(), "spilled");
+  }
+  auto grid = TileGrid::create(20.0);
+  ASSERT_TRUE(grid.ok());
+  PartitionerSettings s;
+  s.temp_dir = dir.path().string();
+  ASSERT_TRUE(TilePartitioner::create(*grid, s).ok());
+  EXPECT_FALSE(std::filesystem::exists(dead));
+  EXPECT_TRUE(std::filesystem::exists(alive));
+  EXPECT_TRUE(std::filesystem::exists(unowned));
+  EXPECT_EQ(remove_stale_spill_dirs(dir.path().string()), 0u);
+
+  // Its own spill directory carries its pid.
+  s.memory_budget_bytes = 100 * TilePartitioner::kRecordBytes;
+  auto p = TilePartitioner::create(*grid, s);
+  ASSERT_TRUE(p.ok());
+  const auto pts = testing::street_corner_points(300, 0.0, 0.0, 30.0, 1);
+  ASSERT_TRUE((*p)->add(pts.data(), pts.size()).ok());
+  bool found = false;
+  for (const auto& e : std::filesystem::directory_iterator(dir.path())) {
+    if (e.path().filename().string().rfind("fleetmap-partition-" + std::to_string(::getpid()) + "-", 0) == 0)
+      found = true;
+  }
+  EXPECT_TRUE(found);
 }
 
 // ---- voxel downsampling against a naive map-based reference -----------------

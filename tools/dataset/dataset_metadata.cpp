@@ -180,6 +180,10 @@ Result<DatasetMetadata> metadata_from_json(const std::string& text, const std::s
                                          " (this build reads up to " + std::to_string(kDatasetFormatVersion) + ")");
   }
   if (auto it = doc.find("description"); it != doc.end() && it->is_string()) m.description = it->get<std::string>();
+  // The map frame is east-north-up; nothing converts another convention.
+  if (auto it = doc.find("frame"); it != doc.end() && (!it->is_string() || it->get<std::string>() != "enu")) {
+    return r.error("frame", "expected \"enu\" (east-north-up; other frames are not supported), got " + it->dump());
+  }
 
   FLEETMAP_ASSIGN_OR_RETURN(const json* origin, r.member(doc, "origin", "origin"));
   FLEETMAP_ASSIGN_OR_RETURN(m.origin.lat_deg, r.number(*origin, "lat_deg", "origin.lat_deg"));

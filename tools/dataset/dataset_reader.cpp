@@ -188,6 +188,12 @@ Result<DatasetReader> DatasetReader::open(const std::string& dir) {
     }
     r.truth_regions_json_ = std::move(text);
   }
+  if (file_exists(r.path(files::kTruthImuBias))) {
+    FLEETMAP_RETURN_IF_ERROR(validate_truth_imu_bias_csv(r.path(files::kTruthImuBias)));
+  }
+  if (file_exists(r.path(files::kTruthGnssError))) {
+    FLEETMAP_RETURN_IF_ERROR(validate_truth_gnss_error_csv(r.path(files::kTruthGnssError)));
+  }
   if (file_exists(r.path(files::kTruthScene))) {
     FLEETMAP_ASSIGN_OR_RETURN(const PcdHeader h, read_pcd_file_header(r.path(files::kTruthScene)));
     (void)h;

@@ -1,5 +1,7 @@
 #include "tools/dataset/kitti_reader.hpp"
 
+#include <sys/stat.h>
+
 #include <algorithm>
 #include <cmath>
 
@@ -35,6 +37,13 @@ int nearest_ring(const LidarRingModel& rings, double elevation_deg) {
 
 Result<LidarScan> read_kitti_bin(const std::string& path, const KittiScanOptions& o) {
   if (o.rings.elevations_deg.empty()) return InvalidArgument("kitti: empty ring model");
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0) return NotFound("cannot open " + path);
+  if (!S_ISREG(st.st_mode)) return InvalidArgument(path + ": not a regular file");
+  if (static_cast<std::uint64_t>(st.st_size) > o.max_file_bytes) {
+    return InvalidArgument(path + ": " + std::to_string(st.st_size) + " bytes is more than a KITTI scan's limit of " +
+                           std::to_string(o.max_file_bytes));
+  }
   FLEETMAP_ASSIGN_OR_RETURN(const std::string bytes, internal::read_whole_file(path));
   if (bytes.size() % 16 != 0) {
     return DataLoss(path + ": " + std::to_string(bytes.size()) +

@@ -13,6 +13,7 @@
 // Reflectance (0..1) becomes intensity 0..255.
 #pragma once
 
+#include <cstdint>
 #include <string>
 
 #include "localizer/sensor_data.hpp"
@@ -29,11 +30,13 @@ struct KittiScanOptions {
   double sweep_period_s = 0.1;
   double stamp_s = 0.0;
   bool skip_zero_points = true;  // (0, 0, 0) rows are "no return" in some exports
+  // A sweep of the HDL-64E is about 2 MB; a larger file is refused before it is read.
+  std::uint64_t max_file_bytes = std::uint64_t{64} << 20;
 };
 
 // Reads one .bin. kNotFound for a missing file; kDataLoss when its size is not
 // a multiple of 16 bytes (truncated); kInvalidArgument naming the point for
-// NaN / infinite values.
+// NaN / infinite values, and for a file over max_file_bytes.
 Result<LidarScan> read_kitti_bin(const std::string& path, const KittiScanOptions& options = {});
 
 // Index of the ring whose nominal elevation is nearest (binary search).

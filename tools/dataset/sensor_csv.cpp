@@ -53,6 +53,16 @@ std::vector<CsvColumn> ground_truth_columns() {
   return {{"stamp_s", kStamp}, {"x_m", kMetre}, {"y_m", kMetre}, {"z_m", kMetre},
           {"qx", kQuat},       {"qy", kQuat},   {"qz", kQuat},   {"qw", kQuat}};
 }
+std::vector<CsvColumn> truth_imu_bias_columns() {
+  return {{"stamp_s", kStamp},           {"gyro_bias_x_radps", kValue}, {"gyro_bias_y_radps", kValue},
+          {"gyro_bias_z_radps", kValue}, {"acc_bias_x_mps2", kValue},   {"acc_bias_y_mps2", kValue},
+          {"acc_bias_z_mps2", kValue}};
+}
+std::vector<CsvColumn> truth_gnss_error_columns() {
+  return {{"stamp_s", kStamp},           {"error_east_m", kMetre},      {"error_north_m", kMetre},
+          {"error_up_m", kMetre},        {"heading_error_rad", "%.6f"}, {"multipath", "%.0f"},
+          {"near_tall_building", "%.0f"}};
+}
 std::vector<std::string> column_names(const std::vector<CsvColumn>& columns) {
   std::vector<std::string> names;
   for (const auto& c : columns) names.push_back(c.name);
@@ -111,7 +121,14 @@ Result<std::vector<GnssFix>> read_gnss_csv(const std::string& path) {
     f.lon_deg = t.at(r, 2);
     f.alt_m = t.at(r, 3);
     f.heading_rad = t.at(r, 4);
-    f.heading_valid = t.at(r, 5) != 0.0;
+    if (t.at(r, 5) != 0.0 && t.at(r, 5) != 1.0) return row_error(path, r, "heading_valid must be 0 or 1");
+    f.heading_valid = t.at(r, 5) == 1.0;
+    // Radians from east in (-2π, 2π] covers both usual wrappings; a larger
+    // magnitude is a heading in degrees.
+    if (f.heading_valid && std::abs(f.heading_rad) > 2.0 * M_PI + 1e-6) {
+      return row_error(
+          path, r, "heading_rad " + std::to_string(f.heading_rad) + " is beyond 2 pi: headings are radians (degrees?)");
+    }
     f.position_std_m = t.at(r, 6);
     f.heading_std_rad = t.at(r, 7);
     if (std::abs(f.lat_deg) > 90.0 || std::abs(f.lon_deg) > 180.0) {
@@ -139,6 +156,20 @@ Result<std::vector<PoseStamped>> read_ground_truth_csv(const std::string& path) 
     FLEETMAP_RETURN_IF_ERROR(check_quaternion(out[r], path, r));
   }
   return out;
+}
+
+Status validate_truth_imu_bias_csv(const std::string& path) {
+  return read_numeric_csv(path, column_names(truth_imu_bias_columns())).status();
+}
+
+Status validate_truth_gnss_error_csv(const std::string& path) {
+  FLEETMAP_ASSIGN_OR_RETURN(const NumericTable t, read_numeric_csv(path, column_names(truth_gnss_error_columns())));
+  for (std::size_t r = 0; r < t.rows; ++r) {
+    for (std::size_t c : {5, 6}) {
+      if (t.at(r, c) != 0.0 && t.at(r, c) != 1.0) return row_error(path, r, t.columns[c] + " must be 0 or 1");
+    }
+  }
+  return Status::Ok();
 }
 
 Status write_tum(const std::string& path, const std::vector<PoseStamped>& poses) {

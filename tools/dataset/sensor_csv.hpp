@@ -34,6 +34,8 @@ std::vector<CsvColumn> imu_columns();
 std::vector<CsvColumn> gnss_columns();
 std::vector<CsvColumn> wheel_columns();
 std::vector<CsvColumn> ground_truth_columns();
+std::vector<CsvColumn> truth_imu_bias_columns();
+std::vector<CsvColumn> truth_gnss_error_columns();
 std::vector<std::string> column_names(const std::vector<CsvColumn>& columns);
 
 // Row <-> message. Rows have as many values as the matching *_columns().
@@ -43,11 +45,15 @@ void to_row(const WheelSpeed& m, double* row);
 void to_row(const PoseStamped& m, double* row);
 
 // Whole files, validated (file:line errors; see csv_table.hpp). GNSS rows
-// are also range-checked (latitude, longitude, positive std).
+// are also range-checked: latitude, longitude, positive std, heading_valid 0
+// or 1, and a valid heading within ±2π (a heading in degrees is refused).
 Result<std::vector<ImuSample>> read_imu_csv(const std::string& path);
 Result<std::vector<GnssFix>> read_gnss_csv(const std::string& path);
 Result<std::vector<WheelSpeed>> read_wheel_csv(const std::string& path);
 Result<std::vector<PoseStamped>> read_ground_truth_csv(const std::string& path);
+// The simulator's truth files, checked (columns, stamps, 0/1 flags) and dropped.
+Status validate_truth_imu_bias_csv(const std::string& path);
+Status validate_truth_gnss_error_csv(const std::string& path);
 
 // TUM trajectory format (`t x y z qx qy qz qw`, space separated), read by evo.
 Status write_tum(const std::string& path, const std::vector<PoseStamped>& poses);

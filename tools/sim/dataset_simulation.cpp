@@ -254,10 +254,7 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
     using dataset::CsvColumn;
     FLEETMAP_ASSIGN_OR_RETURN(
         dataset::CsvWriter bias_csv,
-        dataset::CsvWriter::create(writer.path(dataset::files::kTruthImuBias),
-                                   {{"stamp_s", "%.6f"}, {"gyro_bias_x_radps", "%.9g"}, {"gyro_bias_y_radps", "%.9g"},
-                                    {"gyro_bias_z_radps", "%.9g"}, {"acc_bias_x_mps2", "%.9g"},
-                                    {"acc_bias_y_mps2", "%.9g"}, {"acc_bias_z_mps2", "%.9g"}}));
+        dataset::CsvWriter::create(writer.path(dataset::files::kTruthImuBias), dataset::truth_imu_bias_columns()));
     for (const ImuBiasSample& b : imu.biases) {
       const double row[7] = {b.stamp_s, b.gyro_bias_radps.x(), b.gyro_bias_radps.y(), b.gyro_bias_radps.z(),
                              b.accel_bias_mps2.x(), b.accel_bias_mps2.y(), b.accel_bias_mps2.z()};
@@ -266,10 +263,7 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
     FLEETMAP_RETURN_IF_ERROR(bias_csv.finish());
     FLEETMAP_ASSIGN_OR_RETURN(
         dataset::CsvWriter err_csv,
-        dataset::CsvWriter::create(writer.path(dataset::files::kTruthGnssError),
-                                   {{"stamp_s", "%.6f"}, {"error_east_m", "%.4f"}, {"error_north_m", "%.4f"},
-                                    {"error_up_m", "%.4f"}, {"heading_error_rad", "%.6f"}, {"multipath", "%.0f"},
-                                    {"near_tall_building", "%.0f"}}));
+        dataset::CsvWriter::create(writer.path(dataset::files::kTruthGnssError), dataset::truth_gnss_error_columns()));
     for (const GnssErrorSample& e : gnss.errors) {
       const double row[7] = {e.stamp_s, e.error_enu_m.x(), e.error_enu_m.y(), e.error_enu_m.z(),
                              e.heading_error_rad, e.multipath ? 1.0 : 0.0, e.near_tall_building ? 1.0 : 0.0};
