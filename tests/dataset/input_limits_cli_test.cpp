@@ -3,8 +3,11 @@
 // half way, --tile-size 0, --memory-mb -1, a failed import into a new
 // database. Runs the real binary on the 2 s synthetic dataset of
 // dataset_test_util.hpp, so each case takes well under a second.
+#include <fcntl.h>
 #include <gtest/gtest.h>
+#include <signal.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <cstdlib>
 #include <filesystem>
@@ -12,6 +15,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "tests/dataset/dataset_test_util.hpp"
 #include "tools/dataset/dataset_reader.hpp"
@@ -138,6 +142,53 @@ TEST_F(InputLimitsCli, AFailedImportIntoANewPathLeavesNoDatabase) {
   EXPECT_NE(read_text(err).find("lying.pcd"), std::string::npos) << read_text(err);
   EXPECT_FALSE(fs::exists(db));
   EXPECT_FALSE(fs::exists(db.string() + "-wal"));
+}
+
+// SIGTERM in the middle of an import that spills: the spill directory is
+// removed, the new database too, and the exit is non-zero.
+TEST_F(InputLimitsCli, SigtermDuringAnImportRemovesItsSpillDirectory) {
+  const fs::path pcd = dir_ / "big.pcd", db = dir_ / "big.db", spill = dir_ / "spill";
+  fs::create_directories(spill);
+  {
+    const std::size_t n = 2000000;  // 32 MB: a few seconds of import with a 1 MiB budget
+    std::ofstream out(pcd, std::ios::binary);
+    out << "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH " << n << "\nHEIGHT 1\nPOINTS " << n
+        << "\nDATA binary\n";
+    std::vector<float> rows(3 * n);
+    for (std::size_t i = 0; i < n; ++i) {
+      rows[3 * i] = static_cast<float>(i % 1000) * 0.2f;
+      rows[3 * i + 1] = static_cast<float>(i / 1000) * 0.1f;
+      rows[3 * i + 2] = 1.0f;
+    }
+    out.write(reinterpret_cast<const char*>(rows.data()), static_cast<std::streamsize>(rows.size() * sizeof(float)));
+  }
+  const std::string log = (dir_ / "stderr").string();
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    ::dup2(fd, 2);
+    ::execl(kFleetmap.c_str(), "fleetmap", "import", pcd.c_str(), "--db", db.c_str(), "--origin", "48.1,11.5,500",
+            "--memory-mb", "1", "--temp-dir", spill.c_str(), static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  // Wait for the first spill run, then stop the import.
+  bool spilled = false;
+  for (int i = 0; i < 2000 && !spilled; ++i) {
+    for (const auto& d : fs::directory_iterator(spill)) {
+      if (fs::is_directory(d) && !fs::is_empty(d)) spilled = true;
+    }
+    if (!spilled) ::usleep(5000);
+  }
+  ASSERT_TRUE(spilled) << "the import never spilled";
+  ASSERT_EQ(::kill(child, SIGTERM), 0);
+  int status = 0;
+  ASSERT_EQ(::waitpid(child, &status, 0), child);
+  ASSERT_TRUE(WIFEXITED(status)) << "killed by the signal instead of stopping: " << read_text(log);
+  EXPECT_NE(WEXITSTATUS(status), 0);
+  EXPECT_NE(read_text(log).find("stopped"), std::string::npos) << read_text(log);
+  EXPECT_TRUE(fs::is_empty(spill));
+  EXPECT_FALSE(fs::exists(db));
 }
 
 }  // namespace
