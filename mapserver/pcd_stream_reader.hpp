@@ -9,8 +9,9 @@
 // Any field order, types (F4/F8/I*/U*) and extra fields are accepted; x, y, z
 // must exist with COUNT 1. Errors are explicit: a wrong or inconsistent
 // header and missing fields are kInvalidArgument; a file shorter than its
-// header says is kDataLoss; data beyond the declared points is
-// kInvalidArgument (the header lies about the count).
+// header says is kDataLoss (an ascii POINTS its data bytes cannot hold is
+// found at open, before anyone reserves for it); data beyond the declared
+// points is kInvalidArgument (the header lies about the count).
 #pragma once
 
 #include <cstdio>
