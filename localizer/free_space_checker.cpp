@@ -617,4 +617,59 @@ bool FreeSpaceChecker::permeable_near(const Eigen::Vector3d& p_m, int radius_vox
   return false;
 }
 
+void FreeSpaceChecker::seen_through_foliage(const Eigen::Vector3d& origin_m,
+                                            const std::vector<Eigen::Vector3d>& points_m,
+                                            const std::vector<std::uint8_t>& ask,
+                                            std::vector<std::uint8_t>& seen_through_foliage) const {
+  seen_through_foliage.assign(points_m.size(), 0);
+  if (!origin_m.allFinite() || ask.size() != points_m.size()) return;
+  std::vector<std::pair<TileKey, std::shared_ptr<const TileTree>>> trees;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (const auto& [key, tree] : tiles_) {
+      if (tree->permeable > 0) trees.emplace_back(key, tree);  // sorted by key
+    }
+  }
+  if (trees.empty()) return;
+  const octomap::point3d origin(static_cast<float>(origin_m.x()), static_cast<float>(origin_m.y()),
+                                static_cast<float>(origin_m.z()));
+  std::lock_guard<std::mutex> busy(scratch_->busy);
+  scratch_->arena.execute([&] {
+    tbb::parallel_for(
+        tbb::blocked_range<std::size_t>(0, points_m.size(), 64), [&](const tbb::blocked_range<std::size_t>& range) {
+          RayScratch& local = scratch_->per_thread.local();
+          for (std::size_t i = range.begin(); i != range.end(); ++i) {
+            if (!ask[i]) continue;
+            const Eigen::Vector3d d = points_m[i] - origin_m;
+            const double length = d.norm();
+            if (!std::isfinite(length) || length <= settings_.stop_margin_m) continue;
+            const Eigen::Vector3d end_m = origin_m + d * ((length - settings_.stop_margin_m) / length);
+            const octomap::point3d end(static_cast<float>(end_m.x()), static_cast<float>(end_m.y()),
+                                       static_cast<float>(end_m.z()));
+            if (!key_space_->computeRayKeys(origin, end, local.ray)) continue;
+            const TileTree* tree = nullptr;
+            TileKey current{0, 0};
+            bool have = false;
+            for (const octomap::OcTreeKey& key : local.ray) {
+              const TileKey tile{floor_div(key[0] - kKeyCenter, voxels_per_tile_),
+                                 floor_div(key[1] - kKeyCenter, voxels_per_tile_)};
+              if (!have || tile != current) {
+                current = tile;
+                have = true;
+                const auto it = std::lower_bound(trees.begin(), trees.end(), tile,
+                                                 [](const auto& entry, TileKey k) { return entry.first < k; });
+                tree = it != trees.end() && it->first == tile ? it->second.get() : nullptr;
+              }
+              if (!tree) continue;
+              const VoxelSurface* s = tree->surface(key);
+              if (s && s->permeable) {
+                seen_through_foliage[i] = 1;
+                break;
+              }
+            }
+          }
+        });
+  });
+}
+
 }  // namespace fleetmap

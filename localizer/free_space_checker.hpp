@@ -181,6 +181,15 @@ class FreeSpaceChecker {
   // Where the survey's range ended, so does the map. No allocation.
   void map_horizon(const Eigen::Vector3d& origin_m, std::vector<float>& horizon_m) const;
 
+  // For each points_m[i] with ask[i] set: whether its ray from origin_m
+  // crosses a permeable (foliage) voxel before the last stop_margin_m
+  // (seen_through_foliage[i]). What a beam reaches through foliage it
+  // reaches by chance (Beer-Lambert), and so did the survey's: its absence
+  // from the map says nothing. Parallel; `seen_through_foliage` is resized.
+  void seen_through_foliage(const Eigen::Vector3d& origin_m, const std::vector<Eigen::Vector3d>& points_m,
+                            const std::vector<std::uint8_t>& ask,
+                            std::vector<std::uint8_t>& seen_through_foliage) const;
+
   // Whether a permeable (volumetric) voxel of a resident tile lies within
   // radius_voxels (Chebyshev) of the voxel holding p_m: foliage near it.
   bool permeable_near(const Eigen::Vector3d& p_m, int radius_voxels) const;

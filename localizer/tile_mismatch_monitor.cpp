@@ -24,6 +24,8 @@ constexpr std::uint32_t kScanMask = 0x7fffffffu;
 // under one broken window, so a handful of rays alone never condemns a tile
 // in one or two windows (it did as a ratio before the count was required).
 constexpr double kFewRaysStrength = 0.99;
+// Why an unsupported point is not absence evidence (unjudged_).
+constexpr std::uint8_t kBeyondHorizon = 1, kBehindFoliage = 2;
 
 // 0 at the suspect threshold, 1 at the broken one.
 double excess(double value, double suspect, double broken) {
@@ -431,7 +433,23 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
     if (v.kind != 1) ++c.misfits;
   }
   checker_->map_support(hits_m_, support_);
+  // Points with no map support say something is new only where the survey
+  // would have seen it: not beyond the map's horizon, not through foliage.
   compute_horizon(sensor_m);
+  unjudged_.assign(hits_m_.size(), 0);
+  ask_.assign(hits_m_.size(), 0);
+  for (std::size_t i = 0; i < hits_m_.size(); ++i) {
+    if (support_[i] == FreeSpaceChecker::PointSupport::kSupported) continue;
+    if (beyond_horizon(sensor_m, hits_m_[i])) {
+      unjudged_[i] = kBeyondHorizon;
+    } else {
+      ask_[i] = settings_.behind_foliage_unjudged ? 1 : 0;
+    }
+  }
+  checker_->seen_through_foliage(sensor_m, hits_m_, ask_, foliage_);
+  for (std::size_t i = 0; i < hits_m_.size(); ++i) {
+    if (foliage_[i]) unjudged_[i] = kBehindFoliage;
+  }
   const std::uint32_t scan_number = scan_counter_++;
   for (const auto& [key, c] : scan_tiles) {
     WindowCounts& w = window_[key];
@@ -463,8 +481,12 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
         blob_hits_.push_back(BlobHit{v.tile, v.cell, v.offset, v.ray, v.cell_thinnest_variance});
       }
       const FreeSpaceChecker::PointSupport support = support_[hit];
-      if (support != FreeSpaceChecker::PointSupport::kSupported && beyond_horizon(sensor_m, hits_m_[hit])) {
+      if (unjudged_[hit] == kBeyondHorizon) {
         ++w.uncovered;  // where the survey did not reach: no evidence of absence
+        continue;
+      }
+      if (unjudged_[hit] == kBehindFoliage) {
+        ++w.behind_foliage;  // seen through foliage, by chance as the survey was
         continue;
       }
       const bool no_octree = support == FreeSpaceChecker::PointSupport::kNoTile;
@@ -750,6 +772,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         {"permeable_cells", blobs.permeable_cells},
         {"permeable_rays", w.permeable_rays},
         {"uncovered", w.uncovered},
+        {"behind_foliage", w.behind_foliage},
         {"vegetation_points", vegetation_points},
         {"vegetation_change", vegetation_points >= settings_.vegetation_points},
     };

@@ -213,6 +213,12 @@ struct TileMismatchSettings {
   // violations. 0 turns it off (every new point is structure).
   int vegetation_radius_voxels = 2;
   std::uint64_t vegetation_points = 50;
+  // ...nor points whose ray crossed map foliage on its way
+  // (FreeSpaceChecker::seen_through_foliage): what a beam reaches through
+  // a hedge or a crown it reaches by chance, with probability exp(-sigma
+  // L) (Beer-Lambert), and so did the survey's beams; the survey may
+  // never have seen the place behind.
+  bool behind_foliage_unjudged = true;
   int coverage_bins = 180;
   double coverage_margin_m = 2.0;
   double coverage_min_range_m = 25.0;
@@ -335,6 +341,7 @@ class TileMismatchMonitor {
     std::uint32_t scans = 0;
     std::uint64_t blob_points = 0;            // points in blob cells (before the scan's depth test)
     std::uint64_t uncovered = 0;              // unsupported points beyond the map's horizon (not judged)
+    std::uint64_t behind_foliage = 0;         // unsupported points seen through map foliage (not judged)
     std::uint32_t permeable_rays = 0;         // rays through volumetric map voxels (foliage)
     std::uint32_t shift_explained_scans = 0;  // scans of the tile a shift along the heading fits
     double disagreement_sum_m = 0.0;
@@ -413,8 +420,9 @@ class TileMismatchMonitor {
   // (tile, packed NDT voxel key) of the window's points in blob cells,
   // sorted when the window closes to count each tile's different cells.
   std::vector<BlobHit> blob_hits_;
-  std::vector<float> horizon_m_;              // per azimuth sector, this scan's
-  std::vector<std::uint64_t> static_voxels_;  // per tile-window, reused
+  std::vector<float> horizon_m_;                        // per azimuth sector, this scan's
+  std::vector<std::uint8_t> unjudged_, ask_, foliage_;  // per hit: why its absence is no evidence
+  std::vector<std::uint64_t> static_voxels_;            // per tile-window, reused
   std::vector<std::uint8_t> static_visited_;
   std::vector<std::size_t> cluster_stack_;
   std::uint32_t scan_counter_ = 0;
