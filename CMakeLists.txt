@@ -13,6 +13,16 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(FLEETMAP_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(FLEETMAP_BUILD_BENCHMARKS "Build the benchmark targets" ON)
+# tests/fuzz as libFuzzer binaries (clang only). Every target is instrumented
+# for coverage and built with ASan/UBSan, so the fuzzer sees into the libraries.
+option(FLEETMAP_FUZZ "Build tests/fuzz targets with clang's libFuzzer" OFF)
+if(FLEETMAP_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "FLEETMAP_FUZZ=ON needs clang: -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_C_COMPILER=clang")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
 include(CompilerOptions)

@@ -1,6 +1,7 @@
 fleetmap_add_library(api
   access_log.cpp
   api_server.cpp
+  bounded_http_server.cpp
   auth.cpp
   blob_cache.cpp
   content_encoding.cpp

@@ -1,6 +1,8 @@
 #include "api/api_server.hpp"
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <exception>
 #include <thread>
 
@@ -12,6 +14,8 @@
 #include "api/http_error.hpp"
 #include "api/internal/dashboard_routes.hpp"
 #include "api/internal/route_context.hpp"
+// After route_context.hpp: httplib.h must follow Eigen (see there).
+#include "api/internal/bounded_http_server.hpp"
 
 namespace fleetmap::api {
 
@@ -26,14 +30,42 @@ std::int64_t steady_now_ns() {
 
 constexpr int kListenBacklog = 1024;
 
+std::chrono::milliseconds to_ms(double seconds) {
+  return std::chrono::milliseconds(static_cast<std::int64_t>(std::llround(std::max(0.0, seconds) * 1e3)));
+}
+
+internal::ConnectionLimits connection_limits(const ApiServerSettings& s) {
+  internal::ConnectionLimits l;
+  l.workers = s.threads;
+  l.reserved_workers = s.reserved_workers > 0 ? s.reserved_workers : std::max<std::size_t>(1, s.threads / 8);
+  l.header_timeout = to_ms(s.header_timeout_s);
+  l.pressured_header_timeout = to_ms(s.pressured_header_timeout_s);
+  l.body_timeout = to_ms(s.body_timeout_s);
+  l.read_timeout = std::chrono::seconds(s.read_timeout_s);
+  l.write_timeout = std::chrono::seconds(s.write_timeout_s);
+  l.keep_alive_timeout = std::chrono::seconds(s.keep_alive_timeout_s);
+  l.keep_alive_max_requests = std::max<std::size_t>(1, s.keep_alive_max_requests);
+  l.max_header_bytes = s.max_header_bytes;
+  return l;
+}
+
+// A request that carries a body on a method whose routes never read one.
+bool has_unread_body(const httplib::Request& req) {
+  if (req.method == "POST" || req.method == "PUT" || req.method == "PATCH" || req.method == "DELETE") return false;
+  return req.has_header("Transfer-Encoding") ||
+         (req.has_header("Content-Length") && req.get_header_value("Content-Length") != "0");
+}
+
 }  // namespace
 
 struct ApiServer::Impl {
   Impl(std::shared_ptr<TileStore> store, ApiServerSettings settings)
-      : state(std::move(store), std::move(settings)), routes(server, state) {}
+      : state(std::move(store), std::move(settings)),
+        server(connection_limits(state.settings)),
+        routes(server, state) {}
 
   internal::ServerState state;
-  httplib::Server server;
+  internal::BoundedHttpServer server;
   internal::RouteTable routes;
   std::unique_ptr<AccessLog> access_log;
   std::atomic<int> port{-1};
@@ -49,6 +81,15 @@ struct ApiServer::Impl {
 Status ApiServer::Impl::configure() {
   const ApiServerSettings& s = state.settings;
   if (s.threads == 0 || s.threads > 1024) return InvalidArgument("threads must be in [1, 1024]");
+  if (s.reserved_workers >= s.threads && s.reserved_workers > 0) {
+    return InvalidArgument("reserved_workers must be below threads");
+  }
+  if (!(s.header_timeout_s > 0.0) || !(s.pressured_header_timeout_s > 0.0) || !(s.body_timeout_s > 0.0)) {
+    return InvalidArgument("header, pressured header and body timeouts must be > 0");
+  }
+  if (s.max_json_depth < 1 || s.max_json_values < 1 || s.max_header_bytes < 1024) {
+    return InvalidArgument("max_json_depth and max_json_values must be >= 1, max_header_bytes >= 1024");
+  }
   FLEETMAP_ASSIGN_OR_RETURN(access_log, AccessLog::open(s.access_log));
 
   if (s.cache_revision_poll_ms < 0 || s.cache_metadata_ttl_ms < 0) {
@@ -67,6 +108,7 @@ Status ApiServer::Impl::configure() {
   internal::register_validity_override_routes(routes, state);
   // The dashboard at /: embedded bundle, or --assets DIR (kNotFound if missing).
   FLEETMAP_RETURN_IF_ERROR(internal::register_dashboard_routes(routes, state));
+  routes.add_unmatched_body_guard();
   std::vector<std::string> labels;
   for (const auto& r : routes.routes()) labels.push_back(r.operation_id);
   state.metrics = std::make_unique<ServerMetrics>(std::move(labels));
@@ -87,11 +129,10 @@ Status ApiServer::Impl::configure() {
 
   const std::size_t threads = s.threads;
   server.new_task_queue = [threads] { return new httplib::ThreadPool(threads); };
-  server.set_payload_max_length(s.max_body_bytes);
-  server.set_read_timeout(s.read_timeout_s, 0);
-  server.set_write_timeout(s.write_timeout_s, 0);
-  server.set_keep_alive_timeout(s.keep_alive_timeout_s);
-  server.set_keep_alive_max_count(s.keep_alive_max_requests);
+  // Routes read their bodies themselves, bounded after decoding (RouteTable);
+  // this only backs that up for a declared Content-Length.
+  server.set_payload_max_length(std::max(s.max_body_bytes, s.max_json_body_bytes));
+  // Read, write and keep-alive timeouts are BoundedHttpServer's (connection_limits).
   server.set_tcp_nodelay(true);
   server.set_socket_options([this](socket_t sock) {
     httplib::default_socket_options(sock);
@@ -99,7 +140,10 @@ Status ApiServer::Impl::configure() {
   });
 
   ServerMetrics* metrics = state.metrics.get();
-  server.set_pre_routing_handler([metrics](const httplib::Request&, httplib::Response&) {
+  server.set_pre_routing_handler([metrics](const httplib::Request& req, httplib::Response& res) {
+    internal::BoundedHttpServer::headers_received();
+    // cpp-httplib leaves such a body unread: the connection cannot carry another request.
+    if (has_unread_body(req)) internal::close_connection_after(res);
     auto& scratch = request_scratch();
     scratch.started = true;
     scratch.start_ns = steady_now_ns();

@@ -15,6 +15,7 @@
 
 #include <atomic>
 #include <cstddef>
+#include <cstdint>
 #include <memory>
 #include <set>
 #include <string>
@@ -34,15 +35,41 @@ struct ApiServerSettings {
   // Reads without a token: for every map, or for the maps named here.
   bool open_reads = false;
   std::set<std::string> open_read_maps;
-  std::size_t max_body_bytes = 64u << 20;  // larger bodies get 413
-  double max_radius_m = 2000.0;            // tile queries by position
+  // Bodies are bounded as they stream in, after any Content-Encoding is
+  // decoded (chunked and gzip bodies too): past the limit the request gets
+  // 413 and its connection is closed. Tile blobs may use max_body_bytes, JSON
+  // bodies the smaller of both. Limits and why: docs/operations.md.
+  std::size_t max_body_bytes = 64u << 20;
+  std::size_t max_json_body_bytes = 8u << 20;
+  // Points a committed tile blob may decode to (16 bytes each in memory):
+  // identical points compress to almost nothing, so the body size alone
+  // does not bound what decoding it costs.
+  std::uint32_t max_commit_points = 8'000'000;
+  // A JSON body is refused (400) before its document is built when it nests
+  // deeper than this or holds more values (scalars, arrays, objects) than this.
+  std::size_t max_json_depth = 64;
+  std::size_t max_json_values = 200'000;
+  // A report observed further ahead of the server's clock than this is
+  // refused (400): a robot's clock error must not outweigh the fleet's
+  // evidence (mapserver/validity_fusion.hpp, docs/validity.md).
+  double max_report_clock_ahead_s = 300.0;
+  double max_radius_m = 2000.0;  // tile queries by position
   std::size_t max_tiles_per_query = 2500;
   std::size_t max_page = 1000;          // changes, reports, history pages
   std::size_t max_reports_per_batch = 1000;
-  int read_timeout_s = 10;
-  int write_timeout_s = 10;
-  // Also bounds shutdown: cpp-httplib 0.11 lets an idle keep-alive connection
-  // wait this long before its worker notices the server stopped.
+  int read_timeout_s = 10;   // one silent read
+  int write_timeout_s = 10;  // one blocked write
+  // Whole-request bounds (api/internal/bounded_http_server.hpp): the request
+  // line and headers must arrive within header_timeout_s (pressured_... while
+  // fewer than reserved_workers workers are free; 0: threads / 8, at least 1),
+  // the body within body_timeout_s after them; at most max_header_bytes.
+  double header_timeout_s = 10.0;
+  double pressured_header_timeout_s = 1.0;
+  double body_timeout_s = 120.0;
+  std::size_t reserved_workers = 0;
+  std::size_t max_header_bytes = 64u << 10;
+  // Idle wait for a connection's next request (the short header timeout
+  // under pressure); an idle connection notices stop() within 20 ms.
   int keep_alive_timeout_s = 2;
   // High on purpose: cpp-httplib 0.11's listen backlog is 5, so connections
   // recycled under load can have their SYN dropped and wait a 1 s retransmit.

@@ -44,6 +44,7 @@ Result<std::unique_ptr<HttpTransport>> HttpTransport::create(HttpTransportSettin
   if (!(settings.connect_timeout_s > 0.0) || !(settings.request_timeout_s > 0.0)) {
     return InvalidArgument("timeouts must be > 0");
   }
+  if (settings.max_response_bytes == 0) return InvalidArgument("max_response_bytes must be > 0");
   return std::unique_ptr<HttpTransport>(new HttpTransport(std::move(settings)));
 }
 
@@ -94,14 +95,36 @@ Result<HttpResponse> HttpTransport::send(bool post, const std::string& path, con
       client->set_keep_alive(true);
       client->set_decompress(true);
     }
-    auto result = post ? client->Post(path.c_str(), h, body, content_type.c_str()) : client->Get(path.c_str(), h);
+    httplib::Request request;
+    request.method = post ? "POST" : "GET";
+    request.path = path;
+    request.headers = h;
+    if (post) {
+      request.body = body;
+      request.set_header("Content-Type", content_type);
+    }
+    // The body arrives through a receiver (decompressed), so that a hostile
+    // or broken server cannot make the robot hold more than the limit.
+    HttpResponse response;
+    bool too_large = false;
+    request.content_receiver = [&](const char* data, std::size_t n, std::uint64_t, std::uint64_t) {
+      if (n > settings_.max_response_bytes - response.body.size()) {
+        too_large = true;
+        return false;
+      }
+      response.body.append(data, n);
+      return true;
+    };
+    auto result = client->send(request);
+    if (too_large) {
+      return ResourceExhausted("server " + settings_.server_url + " answered " + path + " with more than " +
+                               std::to_string(settings_.max_response_bytes) + " bytes");
+    }
     if (!result) {
       last_error = httplib::to_string(result.error());
       continue;  // the connection is dropped, not returned to the pool
     }
-    HttpResponse response;
     response.status = result->status;
-    response.body = std::move(result->body);
     for (const auto& [k, v] : result->headers) response.headers.emplace_back(k, v);
     {
       std::lock_guard<std::mutex> lock(pool_->mutex);

@@ -26,6 +26,10 @@ struct HttpTransportSettings {
   double backoff_initial_s = 0.05;
   double backoff_max_s = 1.0;
   std::size_t max_idle_connections = 4;
+  // Longest response body accepted, after decompression; a longer one is
+  // kResourceExhausted (not retried) and its connection dropped. The server
+  // takes tile blobs of up to 64 MB by default (ApiServerSettings::max_body_bytes).
+  std::size_t max_response_bytes = 64u << 20;
 };
 
 using HttpHeaders = std::vector<std::pair<std::string, std::string>>;
@@ -43,7 +47,8 @@ class HttpTransport {
   static Result<std::unique_ptr<HttpTransport>> create(HttpTransportSettings settings);
   ~HttpTransport();
 
-  // kUnavailable when no attempt got an answer (or every answer was retryable).
+  // kUnavailable when no attempt got an answer (or every answer was retryable);
+  // kResourceExhausted when the answer is longer than max_response_bytes.
   // `max_attempts` < 1 uses the settings' value.
   Result<HttpResponse> get(const std::string& path, const HttpHeaders& headers = {}, int max_attempts = 0);
   Result<HttpResponse> post(const std::string& path, const std::string& body, const std::string& content_type,

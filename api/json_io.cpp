@@ -223,14 +223,93 @@ Result<MismatchReport> report_from_json(const json& j) {
   return r;
 }
 
-Result<json> parse_json(const std::string& text) {
+namespace {
+
+// SAX pass that only counts: refuses what would exceed the limits before the
+// DOM pass allocates anything.
+class JsonLimitCheck final : public nlohmann::json_sax<json> {
+ public:
+  explicit JsonLimitCheck(const JsonLimits& limits) : limits_(limits) {}
+
+  bool null() override { return value(); }
+  bool boolean(bool) override { return value(); }
+  bool number_integer(number_integer_t) override { return value(); }
+  bool number_unsigned(number_unsigned_t) override { return value(); }
+  bool number_float(number_float_t v, const string_t& text) override {
+    return std::isfinite(v) ? value() : out_of_range(text);
+  }
+  bool string(string_t& s) override { return check_string(s, "string") && value(); }
+  bool binary(binary_t&) override { return value(); }
+  bool key(string_t& s) override { return check_string(s, "key") && value(); }
+  bool start_object(std::size_t) override { return open(); }
+  bool end_object() override { return close(); }
+  bool start_array(std::size_t) override { return open(); }
+  bool end_array() override { return close(); }
+  bool parse_error(std::size_t, const std::string& token, const nlohmann::json::exception& e) override {
+    if (e.id == kNumberOverflow) return out_of_range(token);
+    // Without nlohmann's "[json.exception.parse_error.101] " tag.
+    std::string what = e.what();
+    const std::size_t tag_end = what.find("] ");
+    if (tag_end != std::string::npos) what.erase(0, tag_end + 2);
+    return refuse("malformed JSON: " + what);
+  }
+
+  const std::string& error() const { return error_; }
+
+ private:
+  // nlohmann's out_of_range.406: a number literal beyond a double.
+  static constexpr int kNumberOverflow = 406;
+
+  bool out_of_range(const std::string& number) {
+    return refuse("JSON number '" + number.substr(0, 32) + (number.size() > 32 ? "...'" : "'") +
+                  " is out of range (beyond a double)");
+  }
+  bool refuse(std::string message) {
+    if (error_.empty()) error_ = std::move(message);
+    return false;
+  }
+  bool value() {
+    if (++values_ > limits_.max_values) {
+      return refuse("JSON document holds more than " + std::to_string(limits_.max_values) + " values");
+    }
+    return true;
+  }
+  bool open() {
+    if (++depth_ > limits_.max_depth) {
+      return refuse("JSON document nests deeper than " + std::to_string(limits_.max_depth) + " levels");
+    }
+    return value();
+  }
+  bool close() {
+    --depth_;
+    return true;
+  }
+  bool check_string(const string_t& s, const char* what) {
+    if (s.size() <= limits_.max_string_bytes) return true;
+    return refuse(std::string("JSON ") + what + " longer than " + std::to_string(limits_.max_string_bytes) + " bytes");
+  }
+
+  const JsonLimits& limits_;
+  std::size_t depth_ = 0;
+  std::size_t values_ = 0;
+  std::string error_;
+};
+
+}  // namespace
+
+Result<json> parse_json(std::string_view text, const JsonLimits& limits) {
+  JsonLimitCheck check(limits);
   try {
+    if (!json::sax_parse(text, &check)) {
+      return InvalidArgument(check.error().empty() ? std::string("malformed JSON") : check.error());
+    }
     return json::parse(text);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {
+    // Not expected after the SAX pass, which sees everything the DOM pass does.
     return InvalidArgument(std::string("malformed JSON: ") + e.what());
   }
 }
 
-std::string dump_json(const json& j) { return j.dump(-1, ' ', false, json::error_handler_t::replace); }
+std::string dump_json(const json& j, int indent) { return j.dump(indent, ' ', false, json::error_handler_t::replace); }
 
 }  // namespace fleetmap::api

@@ -6,6 +6,7 @@
 
 #include "api/content_encoding.hpp"
 #include "api/http_error.hpp"
+#include "api/internal/bounded_http_server.hpp"
 #include "api/json_io.hpp"
 
 namespace fleetmap::api::internal {
@@ -21,63 +22,159 @@ RequestScratch& request_scratch() {
   return scratch;
 }
 
+namespace {
+
+// Authenticates the caller and finds the map: false when `res` already holds the refusal.
+bool admit(const httplib::Request& req, httplib::Response& res, RequestContext& ctx, ServerState& state, Access access,
+           bool map_in_path) {
+  const std::string map_name = map_in_path && req.matches.size() > 1 ? req.matches[1].str() : std::string();
+  // Authenticate before looking the map up, so that an anonymous caller
+  // cannot probe which maps exist.
+  const std::string authorization = req.get_header_value("Authorization");
+  const bool open = access == Access::kOpen || (access == Access::kRead && map_in_path && state.reads_open(map_name)) ||
+                    (access == Access::kRead && !map_in_path && state.settings.open_reads);
+  if (!open || !authorization.empty()) {
+    auto token = state.auth.authenticate(authorization);
+    if (!token.ok()) {
+      state.metrics->add_auth_failure();
+      res.set_header("WWW-Authenticate", "Bearer realm=\"fleetmap\"");
+      send_error(res, token.status());
+      return false;
+    }
+    const Role need = access == Access::kOperator ? Role::kOperator
+                      : access == Access::kRobot  ? Role::kRobot
+                                                  : Role::kReader;
+    if (const Status allowed = TokenAuthenticator::authorize(*token, need); !allowed.ok()) {
+      state.metrics->add_auth_failure();
+      send_error(res, allowed);
+      return false;
+    }
+    request_scratch().author = token->name;
+    ctx.token = std::move(*token);
+  }
+  if (map_in_path) {
+    auto map = state.catalog.find(map_name);
+    if (!map.ok()) {
+      send_error(res, map.status());
+      return false;
+    }
+    ctx.map = std::move(*map);
+  }
+  return true;
+}
+
+// Reads the body through cpp-httplib's content reader, which hands over
+// decoded bytes (chunked framing removed, gzip / deflate / br inflated): the
+// limit bounds what the server holds, whatever the encoding, and reading
+// stops at the first byte beyond it.
+Status read_body(const httplib::Request& req, const httplib::ContentReader& reader, std::size_t limit,
+                 std::string& out) {
+  const auto too_large = [limit] {
+    return ResourceExhausted("request body exceeds the server's limit of " + std::to_string(limit) +
+                             " bytes (after decoding)");
+  };
+  if (req.has_header("Content-Length")) {
+    const std::string text = req.get_header_value("Content-Length");
+    std::uint64_t declared = 0;
+    const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), declared);
+    if (ec != std::errc() || end != text.data() + text.size()) return InvalidArgument("malformed Content-Length");
+    if (declared > limit) return too_large();
+    if (!req.has_header("Content-Encoding")) out.reserve(static_cast<std::size_t>(declared));
+  }
+  bool exceeded = false;
+  const bool complete = reader([&](const char* data, std::size_t n) {
+    if (n > limit - out.size()) {
+      exceeded = true;
+      return false;
+    }
+    out.append(data, n);
+    return true;
+  });
+  if (exceeded) return too_large();
+  if (!complete) {
+    return InvalidArgument("request body could not be read: truncated, too slow, or a malformed encoding");
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
 void RouteTable::add(const char* method, const std::string& pattern, const char* operation_id, Access access,
-                     bool map_in_path, RouteHandler handler) {
+                     bool map_in_path, RouteHandler handler, BodyLimit body_limit) {
   const std::size_t route_index = routes_.size();
   routes_.push_back({method, pattern, operation_id});
   ServerState& state = state_;
-  auto wrapped = [&state, route_index, access, map_in_path, handler = std::move(handler)](
-                     const httplib::Request& req, httplib::Response& res) {
+  const std::string m = method;
+  if (m == "GET") {
+    server_.Get(pattern, [&state, route_index, access, map_in_path, handler = std::move(handler)](
+                             const httplib::Request& req, httplib::Response& res) {
+      request_scratch().route = route_index;
+      RequestContext ctx;
+      if (!admit(req, res, ctx, state, access, map_in_path)) return;
+      handler(req, res, ctx);
+      compress_json_response(req, res);
+    });
+    return;
+  }
+  auto with_body = [&state, route_index, access, map_in_path, body_limit, handler = std::move(handler)](
+                       const httplib::Request& req, httplib::Response& res, const httplib::ContentReader& reader) {
     request_scratch().route = route_index;
     RequestContext ctx;
-    const std::string map_name = map_in_path && req.matches.size() > 1 ? req.matches[1].str() : std::string();
-    // Authenticate before looking the map up, so that an anonymous caller
-    // cannot probe which maps exist.
-    const std::string authorization = req.get_header_value("Authorization");
-    const bool open = access == Access::kOpen || (access == Access::kRead && map_in_path && state.reads_open(map_name)) ||
-                      (access == Access::kRead && !map_in_path && state.settings.open_reads);
-    if (!open || !authorization.empty()) {
-      auto token = state.auth.authenticate(authorization);
-      if (!token.ok()) {
-        state.metrics->add_auth_failure();
-        res.set_header("WWW-Authenticate", "Bearer realm=\"fleetmap\"");
-        send_error(res, token.status());
-        return;
+    if (!admit(req, res, ctx, state, access, map_in_path)) return close_connection_after(res);
+    const std::size_t limit = body_limit == BodyLimit::kBlob
+                                  ? state.settings.max_body_bytes
+                                  : std::min(state.settings.max_body_bytes, state.settings.max_json_body_bytes);
+    if (const Status read = read_body(req, reader, limit, ctx.body); !read.ok()) {
+      send_error(res, read);
+      // The same code as cpp-httplib's own 413 (error_code_for_http), which clients know.
+      if (read.code() == StatusCode::kResourceExhausted) {
+        res.set_content(error_body(error_code_for_http(413), read.message()), "application/json");
       }
-      const Role need = access == Access::kOperator ? Role::kOperator
-                        : access == Access::kRobot  ? Role::kRobot
-                                                    : Role::kReader;
-      if (const Status allowed = TokenAuthenticator::authorize(*token, need); !allowed.ok()) {
-        state.metrics->add_auth_failure();
-        send_error(res, allowed);
-        return;
-      }
-      request_scratch().author = token->name;
-      ctx.token = std::move(*token);
-    }
-    if (map_in_path) {
-      auto map = state.catalog.find(map_name);
-      if (!map.ok()) {
-        send_error(res, map.status());
-        return;
-      }
-      ctx.map = std::move(*map);
+      return close_connection_after(res);
     }
     handler(req, res, ctx);
     compress_json_response(req, res);
   };
-  const std::string m = method;
-  if (m == "GET") {
-    server_.Get(pattern, std::move(wrapped));
-  } else if (m == "POST") {
-    server_.Post(pattern, std::move(wrapped));
+  if (m == "POST") {
+    server_.Post(pattern, std::move(with_body));
   } else if (m == "PUT") {
-    server_.Put(pattern, std::move(wrapped));
+    server_.Put(pattern, std::move(with_body));
   } else if (m == "DELETE") {
-    server_.Delete(pattern, std::move(wrapped));
+    server_.Delete(pattern, std::move(with_body));
   } else {
     assert(false && "unsupported method");
   }
+}
+
+void RouteTable::add_unmatched_body_guard() {
+  // cpp-httplib would otherwise read an unmatched request's whole body
+  // (unbounded when chunked or compressed) before answering 404.
+  const auto unmatched = [](const httplib::Request&, httplib::Response& res, const httplib::ContentReader&) {
+    send_error(res, NotFound("no such route"));
+    close_connection_after(res);
+  };
+  server_.Post(".*", unmatched);
+  server_.Put(".*", unmatched);
+  server_.Patch(".*", unmatched);
+  server_.Delete(".*", unmatched);
+}
+
+void close_connection_after(httplib::Response& res) {
+  res.set_header("Connection", "close");
+  BoundedHttpServer::close_after_response();
+}
+
+Result<nlohmann::json> parse_json_body(const RequestContext& ctx, const ServerState& state, bool allow_empty) {
+  if (ctx.body.empty()) {
+    if (allow_empty) return nlohmann::json::object();
+    return InvalidArgument("request body must be JSON");
+  }
+  JsonLimits limits;
+  limits.max_depth = state.settings.max_json_depth;
+  limits.max_values = state.settings.max_json_values;
+  FLEETMAP_ASSIGN_OR_RETURN(nlohmann::json body, parse_json(ctx.body, limits));
+  if (!body.is_object() && !body.is_array()) return InvalidArgument("request body must be a JSON object or array");
+  return body;
 }
 
 void send_json(httplib::Response& res, int http_status, const nlohmann::json& body) {

@@ -19,9 +19,9 @@ std::int64_t now_unix_ms() {
       .count();
 }
 
-Result<TileValidity> override_from_body(const std::string& text, TileKey key, const std::string& author) {
-  if (text.empty()) return InvalidArgument("body must be JSON {\"score\", \"flagged\", \"reason\"}");
-  FLEETMAP_ASSIGN_OR_RETURN(const json body, parse_json(text));
+Result<TileValidity> override_from_body(const RequestContext& ctx, const ServerState& state, TileKey key) {
+  if (ctx.body.empty()) return InvalidArgument("body must be JSON {\"score\", \"flagged\", \"reason\"}");
+  FLEETMAP_ASSIGN_OR_RETURN(const json body, parse_json_body(ctx, state, false));
   if (!body.is_object()) return InvalidArgument("body must be a JSON object");
   if (!body.contains("score") || !body["score"].is_number()) return InvalidArgument("'score' must be a number");
   if (!body.contains("flagged") || !body["flagged"].is_boolean()) return InvalidArgument("'flagged' must be a boolean");
@@ -38,7 +38,7 @@ Result<TileValidity> override_from_body(const std::string& text, TileKey key, co
   v.score = score;
   v.flagged = body["flagged"].get<bool>();
   v.updated_unix_ms = now_unix_ms();
-  v.evidence_json = dump_json({{"source", "operator"}, {"author", author}, {"reason", reason}});
+  v.evidence_json = dump_json({{"source", "operator"}, {"author", ctx.author()}, {"reason", reason}});
   return v;
 }
 
@@ -54,7 +54,7 @@ void register_validity_override_routes(RouteTable& routes, ServerState& state) {
                // Only tiles of the map can be judged.
                auto head = state.store->head(ctx.map->info.id, *key);
                if (!head.ok()) return send_error(res, head.status());
-               auto validity = override_from_body(req.body, *key, ctx.author());
+               auto validity = override_from_body(ctx, state, *key);
                if (!validity.ok()) return send_error(res, validity.status());
                if (const Status put = state.store->put_validity(ctx.map->info.id, *validity); !put.ok()) {
                  return send_error(res, put);

@@ -1,6 +1,8 @@
 // Write endpoints: mismatch reports (robot role), commits, publish/reject and
 // rollback (operator role). Every write is attributed to the token's name.
 #include <chrono>
+#include <cmath>
+#include <unordered_set>
 
 #include "api/http_error.hpp"
 #include "api/internal/route_context.hpp"
@@ -19,16 +21,6 @@ std::int64_t now_unix_ms() {
 }
 
 Result<TileKey> key_from_path(const httplib::Request& req) { return parse_key(req.matches[2], req.matches[3]); }
-
-Result<json> json_body(const httplib::Request& req, bool allow_empty) {
-  if (req.body.empty()) {
-    if (allow_empty) return json::object();
-    return InvalidArgument("request body must be JSON");
-  }
-  FLEETMAP_ASSIGN_OR_RETURN(json body, parse_json(req.body));
-  if (!body.is_object() && !body.is_array()) return InvalidArgument("request body must be a JSON object or array");
-  return body;
-}
 
 // Re-fuses the validity of tiles whose reports or head changed
 // (mapserver/validity_updater.hpp). The reports or the version are already
@@ -66,8 +58,8 @@ void respond_version(httplib::Response& res, ServerState& state, const RequestCo
 }
 
 // POST /maps/{map}/reports: one report object, an array, or {"reports": [...]}.
-void post_reports(const httplib::Request& req, httplib::Response& res, RequestContext& ctx, ServerState& state) {
-  auto body = json_body(req, false);
+void post_reports(const httplib::Request&, httplib::Response& res, RequestContext& ctx, ServerState& state) {
+  auto body = parse_json_body(ctx, state, false);
   if (!body.ok()) return send_error(res, body.status());
   const json* list = &*body;
   json single;
@@ -87,18 +79,27 @@ void post_reports(const httplib::Request& req, httplib::Response& res, RequestCo
                                              " reports per request"));
   }
   // Validate the whole batch before storing any of it: a 400 stores nothing.
+  const std::int64_t started_ms = now_unix_ms();
+  const auto latest_observed_ms =
+      started_ms + static_cast<std::int64_t>(std::llround(state.settings.max_report_clock_ahead_s * 1e3));
   std::vector<MismatchReport> reports;
   reports.reserve(list->size());
   for (std::size_t i = 0; i < list->size(); ++i) {
     auto report = report_from_json((*list)[i]);
+    if (report.ok() && report->observed_unix_ms > latest_observed_ms) {
+      report = InvalidArgument(
+          "observed_unix_ms " + std::to_string(report->observed_unix_ms) + " is " +
+          std::to_string((report->observed_unix_ms - started_ms) / 1000) + " s ahead of the server's clock (at most " +
+          std::to_string(state.settings.max_report_clock_ahead_s) + " s allowed); check the robot's clock");
+    }
     if (!report.ok()) return send_error(res, report.status().with_context("reports[" + std::to_string(i) + "]"));
     report->author = ctx.author();
     if (report->robot_id.empty()) report->robot_id = ctx.author();
     reports.push_back(std::move(*report));
   }
-  const std::int64_t started_ms = now_unix_ms();
   json results = json::array();
   std::uint64_t stored = 0, duplicates = 0;
+  std::unordered_set<std::string> uids_in_batch;
   for (const MismatchReport& report : reports) {
     auto saved = state.store->add_report(ctx.map->info.id, report);
     if (!saved.ok()) {
@@ -107,8 +108,10 @@ void post_reports(const httplib::Request& req, httplib::Response& res, RequestCo
       state.metrics->add_reports(stored, duplicates);
       return send_error(res, saved.status().with_context("report '" + report.report_uid + "'"));
     }
-    // A retried uid returns the earlier row unchanged: received before this request.
-    const bool duplicate = saved->received_unix_ms < started_ms || saved->author != report.author;
+    // A retried uid returns the earlier row unchanged: received before this
+    // request, or earlier in this batch.
+    const bool repeated_in_batch = !uids_in_batch.insert(report.report_uid).second;
+    const bool duplicate = repeated_in_batch || saved->received_unix_ms < started_ms || saved->author != report.author;
     (duplicate ? duplicates : stored) += 1;
     results.push_back({{"report_uid", saved->report_uid}, {"id", saved->id}, {"duplicate", duplicate}});
   }
@@ -160,15 +163,22 @@ void post_version(const httplib::Request& req, httplib::Response& res, RequestCo
       return send_error(res, parsed.status().with_context("evidence_json"));
     }
   }
-  if (req.body.empty()) return send_error(res, InvalidArgument("the body must be an encoded tile"));
-  // Decode fully: checksums and sizes are verified before anything is stored.
-  auto cloud = decode_tile(req.body);
-  if (!cloud.ok()) return send_error(res, InvalidArgument("body is not a valid tile: " + cloud.status().message()));
-  if (cloud->key != *key) {
+  if (ctx.body.empty()) return send_error(res, InvalidArgument("the body must be an encoded tile"));
+  // The header (checksums included) here; the store decodes the points and
+  // checks they lie in the tile (storage/store_validation.hpp), after the
+  // point count is known to be within what this server decodes.
+  auto header = peek_tile_header(ctx.body);
+  if (!header.ok()) return send_error(res, InvalidArgument("body is not a valid tile: " + header.status().message()));
+  if (header->key != *key) {
     return send_error(res, InvalidArgument("the blob encodes another tile than the URL names"));
   }
-  commit.point_count = cloud->points.size();
-  commit.blob = req.body;
+  if (header->point_count > state.settings.max_commit_points) {
+    return send_error(res, ResourceExhausted("the blob holds " + std::to_string(header->point_count) +
+                                             " points, this server takes at most " +
+                                             std::to_string(state.settings.max_commit_points) + " per tile"));
+  }
+  commit.point_count = header->point_count;
+  commit.blob = std::move(ctx.body);
   commit.author = ctx.author();
   respond_version(res, state, ctx, *key, state.store->commit(ctx.map->info.id, commit), 201);
 }
@@ -184,10 +194,12 @@ void register_write_routes(RouteTable& routes, ServerState& state) {
                post_reports(req, res, ctx, state);
              });
 
-  routes.add("POST", tile + "/versions", "commitTileVersion", Access::kOperator, true,
-             [&state](const httplib::Request& req, httplib::Response& res, RequestContext& ctx) {
-               post_version(req, res, ctx, state);
-             });
+  routes.add(
+      "POST", tile + "/versions", "commitTileVersion", Access::kOperator, true,
+      [&state](const httplib::Request& req, httplib::Response& res, RequestContext& ctx) {
+        post_version(req, res, ctx, state);
+      },
+      BodyLimit::kBlob);
 
   routes.add("POST", tile + "/versions/" + kVersionGroup + "/publish", "publishTileVersion", Access::kOperator, true,
              [&state](const httplib::Request& req, httplib::Response& res, RequestContext& ctx) {
@@ -205,7 +217,7 @@ void register_write_routes(RouteTable& routes, ServerState& state) {
                if (!key.ok()) return send_error(res, key.status());
                auto version = parse_int(req.matches[4], "version");
                if (!version.ok()) return send_error(res, version.status());
-               auto body = json_body(req, true);
+               auto body = parse_json_body(ctx, state, true);
                if (!body.ok()) return send_error(res, body.status());
                std::string reason;
                if (body->is_object() && body->contains("reason")) {
@@ -221,7 +233,7 @@ void register_write_routes(RouteTable& routes, ServerState& state) {
              [&state](const httplib::Request& req, httplib::Response& res, RequestContext& ctx) {
                auto key = key_from_path(req);
                if (!key.ok()) return send_error(res, key.status());
-               auto body = json_body(req, false);
+               auto body = parse_json_body(ctx, state, false);
                if (!body.ok()) return send_error(res, body.status());
                if (!body->is_object()) return send_error(res, InvalidArgument("body must be a JSON object"));
                const json& b = *body;

@@ -112,6 +112,7 @@ Result<std::unique_ptr<TileClient>> TileClient::connect(TileClientSettings setti
   transport_settings.max_attempts = settings.max_attempts;
   transport_settings.backoff_initial_s = settings.backoff_initial_s;
   transport_settings.backoff_max_s = settings.backoff_max_s;
+  transport_settings.max_response_bytes = settings.max_response_bytes;
   FLEETMAP_ASSIGN_OR_RETURN(auto transport, HttpTransport::create(transport_settings));
   std::unique_ptr<DiskTileCache> disk;
   if (!settings.disk_cache_dir.empty()) {

@@ -50,6 +50,8 @@ struct TileClientSettings {
   double backoff_initial_s = 0.05;
   double backoff_max_s = 1.0;
   double offline_probe_interval_s = 2.0;
+  // Longest answer accepted from the server (a tile blob, a tile list).
+  std::size_t max_response_bytes = 64u << 20;
   // Prefetch covers the tiles within this distance of the predicted path.
   double prefetch_corridor_m = 10.0;
 };

@@ -75,6 +75,9 @@ Status ValidityFusionSettings::validate() const {
   FLEETMAP_RETURN_IF_ERROR(check_positive(pose_std_ref_m, "pose_std_ref_m"));
   FLEETMAP_RETURN_IF_ERROR(check_positive(points_ref, "points_ref"));
   FLEETMAP_RETURN_IF_ERROR(check_positive(half_life_s, "half_life_s"));
+  if (!std::isfinite(max_clock_ahead_s) || max_clock_ahead_s < 0.0) {
+    return InvalidArgument("max_clock_ahead_s must be finite and >= 0");
+  }
   if (!std::isfinite(prior_weight) || prior_weight < 0.0) {
     return InvalidArgument("prior_weight must be finite and >= 0");
   }
@@ -146,7 +149,8 @@ bool TileValidityAccumulator::superseded(const std::string& robot, std::int64_t 
 
 void TileValidityAccumulator::remove_contribution(const Contribution& c) {
   TileFusionResult& out = result_;
-  const double dt_s = static_cast<double>(out.newest_observed_unix_ms - c.observed_unix_ms) / 1000.0;
+  const double dt_s =
+      (static_cast<double>(out.newest_observed_unix_ms) - static_cast<double>(c.observed_unix_ms)) / 1000.0;
   const double w = c.quality * c.reports * std::exp2(-dt_s / settings_.half_life_s);
   sum_w_ = std::max(0.0, sum_w_ - w);
   sum_w_intact_ = std::max(0.0, sum_w_intact_ - w * (1.0 - c.breakage));
@@ -175,13 +179,14 @@ bool TileValidityAccumulator::add(const MismatchReport& report) {
   ++out.reports_total;
   out.last_report_id = std::max(out.last_report_id, report.id);
   const ReportAssessment a = assess_report(report, head_, settings_);
+  const std::int64_t t_obs = judged_observed_unix_ms(report, settings_);
   if (!a.counts_for_version) {
     ++out.reports_other_version;
     return false;
   }
   // Step 3a: a window its own robot has since judged broken (it can only be
   // older than the newest counted report, so the decay below is unaffected).
-  if (superseded(report.robot_id, report.observed_unix_ms, a.breakage)) {
+  if (superseded(report.robot_id, t_obs, a.breakage)) {
     ++out.reports_superseded;
     return false;
   }
@@ -189,18 +194,18 @@ bool TileValidityAccumulator::add(const MismatchReport& report) {
 
   // Step 3: keep the sums decayed to the newest observation so far. A newer
   // report ages everything before it; an older one enters with its own age.
-  const double t_ms = static_cast<double>(report.observed_unix_ms);
+  const double t_ms = static_cast<double>(t_obs);
   double age_factor = 1.0;
   if (!any_counted_) {
-    out.newest_observed_unix_ms = report.observed_unix_ms;
+    out.newest_observed_unix_ms = t_obs;
     any_counted_ = true;
-  } else if (report.observed_unix_ms > out.newest_observed_unix_ms) {
+  } else if (t_obs > out.newest_observed_unix_ms) {
     const double dt_s = (t_ms - static_cast<double>(out.newest_observed_unix_ms)) / 1000.0;
     const double shrink = std::exp2(-dt_s / settings_.half_life_s);
     sum_w_ *= shrink;
     sum_w_intact_ *= shrink;
     sum_w_breakage_ *= shrink;
-    out.newest_observed_unix_ms = report.observed_unix_ms;
+    out.newest_observed_unix_ms = t_obs;
   } else {
     const double dt_s = (static_cast<double>(out.newest_observed_unix_ms) - t_ms) / 1000.0;
     age_factor = std::exp2(-dt_s / settings_.half_life_s);
@@ -223,15 +228,14 @@ bool TileValidityAccumulator::add(const MismatchReport& report) {
 
   if (settings_.supersede_s > 0.0) {
     if (a.breakage < settings_.condemn_breakage) {
-      weak_.push_back(
-          {report.robot_id, report.observed_unix_ms, a.quality, a.reports, a.breakage, report.points_in_tile, strong});
+      weak_.push_back({report.robot_id, t_obs, a.quality, a.reports, a.breakage, report.points_in_tile, strong});
     } else {
       // Step 3a: this verdict ends the robot's weaker windows of the pass.
-      verdicts_.emplace_back(report.robot_id, report.observed_unix_ms);
+      verdicts_.emplace_back(report.robot_id, t_obs);
       const double window_ms = 1000.0 * settings_.supersede_s;
       auto ends = [&](const Contribution& c) {
-        return c.robot_id == report.robot_id && c.observed_unix_ms < report.observed_unix_ms &&
-               static_cast<double>(report.observed_unix_ms - c.observed_unix_ms) <= window_ms;
+        return c.robot_id == report.robot_id && c.observed_unix_ms < t_obs &&
+               static_cast<double>(t_obs - c.observed_unix_ms) <= window_ms;
       };
       for (const Contribution& c : weak_) {
         if (ends(c)) remove_contribution(c);
@@ -246,7 +250,7 @@ bool TileValidityAccumulator::add(const MismatchReport& report) {
                       out.points >= settings_.min_points;
   if (!out.flagged && enough && out.score < settings_.flag_below) {
     out.flagged = true;
-    out.flagged_at_observed_unix_ms = report.observed_unix_ms;
+    out.flagged_at_observed_unix_ms = t_obs;
     out.flagged_by_report_id = report.id;
     return true;
   }
@@ -259,10 +263,17 @@ bool TileValidityAccumulator::add(const MismatchReport& report) {
   return false;
 }
 
+std::int64_t judged_observed_unix_ms(const MismatchReport& report, const ValidityFusionSettings& settings) {
+  if (report.received_unix_ms <= 0) return report.observed_unix_ms;  // not from a store: no server clock to judge by
+  const double ahead_ms = static_cast<double>(report.observed_unix_ms) - static_cast<double>(report.received_unix_ms);
+  return ahead_ms > 1000.0 * settings.max_clock_ahead_s ? report.received_unix_ms : report.observed_unix_ms;
+}
+
 TileFusionResult fuse_tile_reports(std::vector<MismatchReport> reports, const TileHeadRef& head,
                                    const ValidityFusionSettings& settings) {
-  std::sort(reports.begin(), reports.end(), [](const MismatchReport& a, const MismatchReport& b) {
-    if (a.observed_unix_ms != b.observed_unix_ms) return a.observed_unix_ms < b.observed_unix_ms;
+  std::sort(reports.begin(), reports.end(), [&settings](const MismatchReport& a, const MismatchReport& b) {
+    const std::int64_t ta = judged_observed_unix_ms(a, settings), tb = judged_observed_unix_ms(b, settings);
+    if (ta != tb) return ta < tb;
     return a.id < b.id;
   });
   TileValidityAccumulator acc(head, settings);

@@ -17,7 +17,10 @@
 //     Ages are measured against the tile's newest counted report, never the
 //     wall clock: a score only moves when evidence arrives, a replay of an
 //     old recording scores exactly as it did live, and fresh evidence always
-//     outweighs old.
+//     outweighs old. A report's time is judged against the server's clock
+//     first: one observed more than max_clock_ahead_s after the store
+//     received it counts as observed when it was received (a robot's clock
+//     a year ahead would otherwise age every other report to nothing).
 //  3a. A robot's own verdict supersedes its earlier windows of the pass: a
 //     report with breakage >= condemn_breakage (the robot's detector judged
 //     the tile broken) removes the same robot's weaker reports observed in
@@ -100,6 +103,11 @@ struct ValidityFusionSettings {
 
   // Age (step 3).
   double half_life_s = 2.0 * 86400.0;
+  // How far a report's observed time may lie after its received time (the
+  // store's clock) before it is taken as received then. A few minutes covers
+  // unsynchronised robot clocks and upload delays; within it, a clock ahead
+  // gains a report at most 2^(300 s / half_life_s), 0.1 %, of weight.
+  double max_clock_ahead_s = 300.0;
 
   // Supersession (step 3a): a report this broken ends the same robot's
   // weaker reports of the last supersede_s (0 turns it off).
@@ -216,7 +224,12 @@ class TileValidityAccumulator {
   bool any_counted_ = false;
 };
 
-// The rule over a tile's reports in any order (sorted by observed time, then id).
+// The time step 3 ages a report by: its observed time, or its received time
+// when the observed one is more than max_clock_ahead_s later (reports not
+// from a store, received_unix_ms <= 0, keep their observed time).
+std::int64_t judged_observed_unix_ms(const MismatchReport& report, const ValidityFusionSettings& settings);
+
+// The rule over a tile's reports in any order (sorted by judged observed time, then id).
 TileFusionResult fuse_tile_reports(std::vector<MismatchReport> reports, const TileHeadRef& head,
                                    const ValidityFusionSettings& settings);
 

@@ -1,5 +1,6 @@
 #include "storage/store_validation.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 
@@ -129,7 +130,42 @@ Result<CheckedCommit> check_commit_request(const CommitRequest& request) {
     return InvalidArgument("commit blob holds " + std::to_string(header->point_count) +
                            " points, the request says " + std::to_string(request.point_count));
   }
-  return CheckedCommit{*header, sha256_hex(request.blob)};
+  // Decoded in full (not only peeked): the points' extent is part of the
+  // commit rule, and the payload must inflate to what its header claims.
+  auto cloud = decode_tile(request.blob);
+  if (!cloud.ok()) return InvalidArgument("commit blob rejected: " + cloud.status().message());
+  TilePointExtent extent;
+  for (const TilePoint& p : cloud->points) {
+    if (extent.empty) {
+      extent = {false, p.x_m, p.x_m, p.y_m, p.y_m, p.z_m, p.z_m};
+      continue;
+    }
+    extent.min_x_m = std::min<double>(extent.min_x_m, p.x_m);
+    extent.max_x_m = std::max<double>(extent.max_x_m, p.x_m);
+    extent.min_y_m = std::min<double>(extent.min_y_m, p.y_m);
+    extent.max_y_m = std::max<double>(extent.max_y_m, p.y_m);
+    extent.min_z_m = std::min<double>(extent.min_z_m, p.z_m);
+    extent.max_z_m = std::max<double>(extent.max_z_m, p.z_m);
+  }
+  return CheckedCommit{*header, sha256_hex(request.blob), extent};
+}
+
+Status check_tile_extent(const TilePointExtent& e, double tile_size_m, TileKey key) {
+  if (e.empty) return Status::Ok();
+  const double lo = -kTileBoundsMarginM, hi = tile_size_m + kTileBoundsMarginM;
+  if (e.min_x_m < lo || e.max_x_m > hi || e.min_y_m < lo || e.max_y_m > hi) {
+    return InvalidArgument("commit blob for tile " + key_text(key) + " has points outside the tile: x in [" +
+                           std::to_string(e.min_x_m) + ", " + std::to_string(e.max_x_m) + "], y in [" +
+                           std::to_string(e.min_y_m) + ", " + std::to_string(e.max_y_m) + "] m from its origin, " +
+                           "the tile spans [0, " + std::to_string(tile_size_m) + "] (margin " +
+                           std::to_string(kTileBoundsMarginM) + " m)");
+  }
+  if (e.min_z_m < -kMaxTileZM || e.max_z_m > kMaxTileZM) {
+    return InvalidArgument("commit blob for tile " + key_text(key) + " has points with z in [" +
+                           std::to_string(e.min_z_m) + ", " + std::to_string(e.max_z_m) + "] m, beyond +-" +
+                           std::to_string(kMaxTileZM) + " m of the map origin's height");
+  }
+  return Status::Ok();
 }
 
 Status validate_validity(const TileValidity& validity) {

@@ -36,15 +36,37 @@ Status validate_map_name(const std::string& name);
 Status validate_map_info(const MapInfo& info);
 Status validate_author(const std::string& author);
 
+// How far a committed tile's points may lie outside its square, in metres:
+// points are stored relative to the tile origin and belong in
+// [0, tile_size_m) on x and y; the margin absorbs float rounding on the
+// border and a rebuild's carving slop, and nothing a map should hold lies
+// beyond it. z is relative to the map origin's height, within kMaxTileZM.
+inline constexpr double kTileBoundsMarginM = 1.0;
+inline constexpr double kMaxTileZM = 10'000.0;
+
+// The extent of a tile's points relative to its origin (empty: no points).
+struct TilePointExtent {
+  bool empty = true;
+  double min_x_m = 0, max_x_m = 0, min_y_m = 0, max_y_m = 0, min_z_m = 0, max_z_m = 0;
+};
+
 // What a backend needs from a commit after it passed every check that does
-// not need the database: the blob's (verified) header and its content hash.
+// not need the database: the blob's (verified) header, its content hash, and
+// the extent of its points (decoded here, outside any transaction).
 struct CheckedCommit {
   TileBlobHeader header;
   std::string content_hash;  // lowercase hex SHA-256 of the blob
+  TilePointExtent extent;
 };
-// The blob must be an intact tile (peek_tile_header) of the request's key and
-// point count, within the size limit; state is proposed or published.
+// The blob must be an intact tile (peek_tile_header, then decoded) of the
+// request's key and point count, within the size limit; state is proposed or
+// published.
 Result<CheckedCommit> check_commit_request(const CommitRequest& request);
+
+// kInvalidArgument when a tile's points leave its square of `tile_size_m` by
+// more than kTileBoundsMarginM, or |z| exceeds kMaxTileZM. The version ledger
+// applies it at every commit, for every backend.
+Status check_tile_extent(const TilePointExtent& extent, double tile_size_m, TileKey key);
 
 Status validate_validity(const TileValidity& validity);
 Status validate_report(const MismatchReport& report);

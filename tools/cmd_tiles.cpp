@@ -6,6 +6,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "api/json_io.hpp"
 #include "mapserver/tile_grid.hpp"
 #include "mapserver/validity_updater.hpp"
 #include "tools/cli_args.hpp"
@@ -73,8 +74,7 @@ Status run_ls(const TilesOptions& o) {
   if (o.json) {
     nlohmann::json tiles = nlohmann::json::array();
     for (const auto& h : heads) tiles.push_back(to_json(h));
-    std::cout << nlohmann::json{{"map", m.map.name}, {"tile_size_m", m.map.tile_size_m}, {"tiles", tiles}}.dump(2)
-              << "\n";
+    std::cout << api::dump_json({{"map", m.map.name}, {"tile_size_m", m.map.tile_size_m}, {"tiles", tiles}}, 2) << "\n";
     return Status::Ok();
   }
   std::printf("%-14s %8s %10s %-16s %8s\n", "key", "version", "points", "hash", "revision");
@@ -98,7 +98,7 @@ Status run_history(const TilesOptions& o) {
   if (o.json) {
     nlohmann::json list = nlohmann::json::array();
     for (const auto& v : versions) list.push_back(to_json(v));
-    std::cout << nlohmann::json{{"map", m.map.name}, {"key", {key.ix, key.iy}}, {"versions", list}}.dump(2) << "\n";
+    std::cout << api::dump_json({{"map", m.map.name}, {"key", {key.ix, key.iy}}, {"versions", list}}, 2) << "\n";
     return Status::Ok();
   }
   std::printf("%7s %6s %-9s %-7s %10s %-16s %8s %-12s %s\n", "version", "parent", "state", "source", "points", "hash",
@@ -124,7 +124,7 @@ Status run_rollback(const TilesOptions& o) {
   FLEETMAP_ASSIGN_OR_RETURN(TileVersionInfo v,
                             m.store->rollback(m.map.id, key, o.to_version, head.version, o.author, message));
   if (o.json) {
-    std::cout << to_json(v).dump(2) << "\n";
+    std::cout << api::dump_json(to_json(v), 2) << "\n";
     return Status::Ok();
   }
   // The restored version starts with no reports: reset its validity.
@@ -156,7 +156,7 @@ Status run_validity(const TilesOptions& o) {
                        {"updated_unix_ms", v.updated_unix_ms},
                        {"evidence", evidence.is_discarded() ? nlohmann::json(v.evidence_json) : evidence}});
     }
-    std::cout << nlohmann::json{{"map", m.map.name}, {"flagged_only", o.flagged}, {"tiles", tiles}}.dump(2) << "\n";
+    std::cout << api::dump_json({{"map", m.map.name}, {"flagged_only", o.flagged}, {"tiles", tiles}}, 2) << "\n";
     return Status::Ok();
   }
   std::printf("%-14s %7s %7s %8s %7s %s\n", "key", "score", "flagged", "reports", "robots", "version");
@@ -189,7 +189,7 @@ Status run_review(const TilesOptions& o, bool publish) {
     FLEETMAP_ASSIGN_OR_RETURN(v, m.store->reject_version(m.map.id, key, o.review_version, o.author, reason));
   }
   if (o.json) {
-    std::cout << to_json(v).dump(2) << "\n";
+    std::cout << api::dump_json(to_json(v), 2) << "\n";
     return Status::Ok();
   }
   std::printf("tile %s: v%lld %s%s\n", key_text(key).c_str(), static_cast<long long>(v.version), to_string(v.state),

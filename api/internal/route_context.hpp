@@ -36,6 +36,9 @@ enum class Access {
 struct RequestContext {
   std::optional<ApiToken> token;
   std::shared_ptr<const MapContext> map;  // set for routes under /maps/{map}
+  // The request body (POST, PUT, DELETE), read after authentication and
+  // bounded by the route's BodyLimit after decoding. httplib's req.body stays empty.
+  std::string body;
   // The token's name, recorded as the author of every write.
   const std::string& author() const { return token->name; }
 };
@@ -58,6 +61,12 @@ struct ServerState {
   }
 };
 
+// Which limit bounds a route's body (ApiServerSettings).
+enum class BodyLimit {
+  kJson,  // max_json_body_bytes
+  kBlob,  // max_body_bytes (tile blobs)
+};
+
 struct RouteInfo {
   std::string method;
   std::string pattern;       // the regex given to cpp-httplib
@@ -69,8 +78,13 @@ class RouteTable {
   RouteTable(httplib::Server& server, ServerState& state) : server_(server), state_(state) {}
 
   // `map_in_path`: the first regex group is a map name, looked up before the handler.
-  void add(const char* method, const std::string& pattern, const char* operation_id, Access access,
-           bool map_in_path, RouteHandler handler);
+  // Bodies of POST, PUT and DELETE requests are read into RequestContext::body
+  // only after the caller is authenticated and the map found.
+  void add(const char* method, const std::string& pattern, const char* operation_id, Access access, bool map_in_path,
+           RouteHandler handler, BodyLimit body_limit = BodyLimit::kJson);
+  // Answers 404 to any body-carrying request no route matched, without
+  // reading its body; registered after every route.
+  void add_unmatched_body_guard();
 
   const std::vector<RouteInfo>& routes() const { return routes_; }
 
@@ -96,6 +110,14 @@ inline constexpr const char* kMapGroup = "([A-Za-z0-9._-]{1,128})";
 inline constexpr const char* kIntGroup = "(-?[0-9]{1,10})";
 inline constexpr const char* kVersionGroup = "([0-9]{1,18})";
 inline constexpr const char* kApiPrefix = "/api/v1";
+
+// Ends the connection after this response ("Connection: close"): the
+// request's body was not read, or not all of it.
+void close_connection_after(httplib::Response& res);
+
+// The route's JSON body: an object or array within the server's JSON limits
+// (depth, values); `allow_empty` gives {} for an empty body.
+Result<nlohmann::json> parse_json_body(const RequestContext& ctx, const ServerState& state, bool allow_empty);
 
 // Response helpers.
 void send_json(httplib::Response& res, int http_status, const nlohmann::json& body);

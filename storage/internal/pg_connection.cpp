@@ -56,7 +56,9 @@ Status status_from_result(const PGresult* result, const PGconn* conn, const std:
   if (cls == "23") return FailedPrecondition(message);  // other integrity constraints
   if (cls == "22") return InvalidArgument(message);     // data exceptions (e.g. a NUL byte in text)
   if (cls == "08" || cls == "57") return Unavailable(message);
-  if (cls == "53") return ResourceExhausted(message);
+  // Insufficient resources (disk full, out of memory, too many connections):
+  // the server's condition, retry later.
+  if (cls == "53") return Unavailable(message);
   if (cls == "28") return Unauthenticated(message);
   if (sqlstate == "42501") return PermissionDenied(message);
   if (sqlstate == "XX001" || sqlstate == "XX002") return DataLoss(message);

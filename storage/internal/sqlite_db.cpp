@@ -15,7 +15,9 @@ Status status_from_sqlite(int rc, const std::string& what, sqlite3* db) {
     case SQLITE_LOCKED: return Unavailable(message + "; the database is busy, retry");
     case SQLITE_CORRUPT:
     case SQLITE_NOTADB: return DataLoss(message);
-    case SQLITE_FULL:
+    // A full disk is the server's condition, not the request's: retry later
+    // (503), unlike a value too big for SQLite (the request's, 413).
+    case SQLITE_FULL: return Unavailable(message + "; the disk is full, retry later");
     case SQLITE_TOOBIG: return ResourceExhausted(message);
     case SQLITE_CONSTRAINT: return FailedPrecondition(message);
     case SQLITE_PERM:

@@ -25,7 +25,7 @@ struct sqlite3_stmt;
 namespace fleetmap::sqlite {
 
 // Maps an SQLite result code onto a Status code: BUSY/LOCKED -> kUnavailable,
-// CORRUPT/NOTADB -> kDataLoss, FULL -> kResourceExhausted, CONSTRAINT ->
+// CORRUPT/NOTADB -> kDataLoss, FULL (disk) -> kUnavailable, TOOBIG -> kResourceExhausted, CONSTRAINT ->
 // kFailedPrecondition, CANTOPEN/PERM/READONLY -> kPermissionDenied or kUnavailable, else kInternal.
 Status status_from_sqlite(int rc, const std::string& what, sqlite3* db);
 

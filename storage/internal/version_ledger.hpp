@@ -69,6 +69,7 @@ Result<TileVersionInfo> commit_version(Ledger& db, MapId map, const CommitReques
     return InvalidArgument("commit blob is quantized at " + std::to_string(checked.header.quantization_m) +
                            " m, map '" + info.name + "' uses " + std::to_string(info.quantization_m) + " m");
   }
+  FLEETMAP_RETURN_IF_ERROR(check_tile_extent(checked.extent, info.tile_size_m, request.key));
   FLEETMAP_RETURN_IF_ERROR(check_based_on(db, map, request.key, request.based_on_version, "commit"));
 
   TileVersionInfo v;

@@ -9,7 +9,8 @@ fleetmap_add_test(api_tests
     api_units_test.cpp
     report_uploader_test.cpp
     tile_client_test.cpp
-  LIBS fleetmap::api fleetmap::storage PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
+    api_hardening_test.cpp
+  LIBS fleetmap::api fleetmap::storage PkgConfig::HTTPLIB nlohmann_json::nlohmann_json ZLIB::ZLIB)
 
 # A simulated dataset replayed by the localizer on the store, through a real
 # server with the robot-side client, and offline on the client's disk cache:

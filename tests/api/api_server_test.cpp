@@ -466,7 +466,7 @@ TEST_F(ApiServerTest, OversizedBodyIs413) {
   const std::string huge(2u << 20, 'x');  // max_body_bytes = 1 MiB
   auto res = op.Post("/api/v1/maps/demo/tiles/0/0/versions?based_on_version=1", huge, "application/octet-stream");
   ASSERT_TRUE(res);
-  EXPECT_EQ(res->status, 413);
+  EXPECT_EQ(res->status, 413) << res->body;
   EXPECT_EQ(error_code(res), "PAYLOAD_TOO_LARGE");
 }
 

@@ -117,5 +117,33 @@ TEST(RepairServerCli, CommitsThroughTheServerAndRefusesARobotToken) {
   EXPECT_EQ(t.store->history(map->id, key)->size(), 2u);
 }
 
+// Issue 17: a stored message may hold any bytes a client sent; the
+// operator's `tiles ls --json` must still print valid JSON (U+FFFD for them).
+TEST(TilesCli, JsonOutputSurvivesInvalidUtf8InAStoredMessage) {
+  if (!fs::exists(kFleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << kFleetmap;
+  testing::TempDir dir;
+  const std::string db = dir.file("map.db");
+  testing::TestMap t = testing::make_test_map(db);
+  CommitRequest c;
+  c.key = {0, 0};
+  c.based_on_version = 1;
+  c.blob = testing::make_blob(c.key, 50, 2);
+  c.point_count = 50;
+  c.author = "alice";
+  c.message = "fixed \xff\xfe the wall";
+  ASSERT_TRUE(t.store->commit(t.map.id, c).ok());
+  t.store.reset();
+  const std::string out = dir.file("ls.json");
+  ASSERT_EQ(run_command(kFleetmap.string() + " tiles ls --db " + db + " --map demo --json > " + out + " 2>&1"), 0)
+      << read_text(out);
+  const auto j = nlohmann::json::parse(read_text(out), nullptr, false);
+  ASSERT_TRUE(j.is_object()) << read_text(out);
+  bool found = false;
+  for (const auto& tile : j["tiles"]) {
+    if (tile["version"] == 2) found = tile["message"] == "fixed \xEF\xBF\xBD\xEF\xBF\xBD the wall";
+  }
+  EXPECT_TRUE(found) << read_text(out);
+}
+
 }  // namespace
 }  // namespace fleetmap::api

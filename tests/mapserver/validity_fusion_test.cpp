@@ -445,6 +445,51 @@ TEST(ValidityFusion, OtherRobotsAndOlderPassesAreNotSuperseded) {
   EXPECT_EQ(bad.validate().code(), StatusCode::kInvalidArgument);
 }
 
+// Issue 17: report times are judged against the store's clock. One ok report
+// from a robot whose clock runs a year ahead must not age the fleet's broken
+// reports to nothing, and broken reports dated 2^62 ms must not condemn a
+// tile for good.
+TEST(ValidityFusion, AClockFarAheadDoesNotOutweighTheFleet) {
+  constexpr std::int64_t kYearMs = 365 * kDayMs;
+  std::vector<MismatchReport> reports;
+  for (int i = 0; i < 3; ++i) {
+    reports.push_back(
+        scripted_report("b" + std::to_string(i), "robot-" + std::to_string(i % 2), kT0Ms + i * 60'000, true));
+  }
+  MismatchReport ahead = scripted_report("ahead", "robot-skewed", kT0Ms + 200'000 + kYearMs, false);
+  ahead.received_unix_ms = kT0Ms + 200'000;
+  reports.push_back(ahead);
+  for (int i = 0; i < 50; ++i) {
+    reports.push_back(scripted_report("late" + std::to_string(i), "robot-" + std::to_string(i % 2),
+                                      kT0Ms + 300'000 + i * 60'000, true));
+  }
+  const auto r = fuse(reports);
+  EXPECT_TRUE(r.flagged) << "score " << r.score;
+  EXPECT_LT(r.score, 0.2);
+  EXPECT_LT(r.newest_observed_unix_ms, kT0Ms + kDayMs);
+  EXPECT_EQ(judged_observed_unix_ms(ahead, {}), ahead.received_unix_ms);
+
+  // Two broken reports dated 2^62 ms, then the fleet's ok reports.
+  std::vector<MismatchReport> poisoned;
+  for (int i = 0; i < 2; ++i) {
+    MismatchReport far = scripted_report("far" + std::to_string(i), "robot-skewed", std::int64_t{1} << 62, true);
+    far.received_unix_ms = kT0Ms + i * 1000;
+    poisoned.push_back(far);
+  }
+  for (int i = 0; i < 10; ++i) {
+    poisoned.push_back(scripted_report("ok" + std::to_string(i), "robot-" + std::to_string(i % 2),
+                                       kT0Ms + 3'600'000 + i * 60'000, false));
+  }
+  const auto p = fuse(poisoned);
+  EXPECT_FALSE(p.flagged) << "score " << p.score;
+  EXPECT_GT(p.score, 0.7);
+
+  // Within the tolerance the robot's own time stands.
+  MismatchReport slightly = scripted_report("slightly", "robot-a", kT0Ms + 60'000, false);
+  slightly.received_unix_ms = kT0Ms;
+  EXPECT_EQ(judged_observed_unix_ms(slightly, {}), kT0Ms + 60'000);
+}
+
 TEST(ValidityFusion, NoReportsMeansIntact) {
   const auto r = fuse({});
   EXPECT_DOUBLE_EQ(r.score, 1.0);

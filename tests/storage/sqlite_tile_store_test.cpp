@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "storage/internal/sqlite_db.hpp"
 #include "storage/internal/sqlite_schema.hpp"
 #include "storage/open_store.hpp"
 #include "storage/tile_codec.hpp"
@@ -151,6 +152,15 @@ TEST(OpenStore, AcceptsPathsAndSqliteUrisAndRoutesPostgres) {
   EXPECT_EQ(open_store("http://example.com/x").status().code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(open_store("").status().code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(open_store("sqlite:").status().code(), StatusCode::kInvalidArgument);
+}
+
+// Issue 17: a full disk is the server's condition (503, retry later), not a
+// request too large (413); a value too big for SQLite is the request's.
+TEST(SqliteStatus, AFullDiskIsUnavailableNotResourceExhausted) {
+  EXPECT_EQ(sqlite::status_from_sqlite(SQLITE_FULL, "insert blob", nullptr).code(), StatusCode::kUnavailable);
+  EXPECT_NE(sqlite::status_from_sqlite(SQLITE_FULL, "insert blob", nullptr).message().find("disk is full"),
+            std::string::npos);
+  EXPECT_EQ(sqlite::status_from_sqlite(SQLITE_TOOBIG, "insert blob", nullptr).code(), StatusCode::kResourceExhausted);
 }
 
 TEST(TileStoreEnums, RoundTripThroughText) {

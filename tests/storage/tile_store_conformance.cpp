@@ -200,6 +200,44 @@ TEST_P(TileStoreConformanceTest, InvalidCommitsAreRefusedWithClearErrors) {
   EXPECT_EQ(store_->current_revision(map_).value(), 0);
 }
 
+// Issue 17: a blob's points must lie in its tile (within kTileBoundsMarginM),
+// whichever backend stores it.
+TEST_P(TileStoreConformanceTest, CommitsOfPointsOutsideTheirTileAreRefused) {
+  const auto commit_points = [&](TileKey key, std::vector<TilePoint> points) {
+    TileCloud cloud;
+    cloud.key = key;
+    cloud.points = std::move(points);
+    CommitRequest r = make_commit(key, std::nullopt, 1);
+    r.blob = encode_tile(cloud).value();
+    r.point_count = cloud.points.size();
+    return store_->commit(map_, r);
+  };
+  struct Case {
+    const char* what;
+    TilePoint point;
+  };
+  const Case outside[] = {
+      {"1 km east", {1000.0f, 5.0f, 1.0f, 0.0f}},
+      {"500 m south", {5.0f, -500.0f, 1.0f, 0.0f}},
+      {"near int32 max at 1 mm", {2147483.0f, 2147483.0f, 0.0f, 0.0f}},
+      {"just beyond the margin", {20.0f + 1.1f, 5.0f, 1.0f, 0.0f}},
+      {"20 km up", {5.0f, 5.0f, 20000.0f, 0.0f}},
+  };
+  for (const Case& c : outside) {
+    auto r = commit_points({15, 15}, {{1.0f, 1.0f, 0.0f, 0.0f}, c.point});
+    ASSERT_FALSE(r.ok()) << c.what;
+    EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument) << c.what << ": " << r.status();
+    EXPECT_NE(r.status().message().find("(15,15)"), std::string::npos) << r.status();
+  }
+  EXPECT_EQ(count("tile_versions"), 0);
+  // On the border and within the margin: rounding and a rebuild's slop.
+  auto inside =
+      commit_points({15, 15}, {{0.0f, 0.0f, -50.0f, 0.0f}, {20.0f, 20.0f, 300.0f, 0.0f}, {-0.9f, 20.9f, 1.0f, 0.0f}});
+  ASSERT_TRUE(inside.ok()) << inside.status();
+  auto empty = commit_points({16, 15}, {});
+  EXPECT_TRUE(empty.ok()) << empty.status();
+}
+
 TEST_P(TileStoreConformanceTest, ProposedVersionsWaitForPublication) {
   ASSERT_TRUE(store_->commit(map_, make_commit({5, 5}, std::nullopt, 1)).ok());
   auto proposal = store_->commit(map_, make_commit({5, 5}, 1, 2, 60, VersionState::kProposed));
