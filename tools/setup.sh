@@ -29,6 +29,8 @@ packages=(
   chromium
   # Report pictures (tools/plot_report.py, tools/table1.py) with the system python3.
   python3-matplotlib
+  # The fuzz build (-DFLEETMAP_FUZZ=ON, tests/fuzz): clang with libFuzzer and the sanitizers.
+  clang libclang-rt-14-dev
 )
 # The dashboard (web/) is bundled with Node.js >= 18 and npm at build time;
 # Debian's nodejs 18 is enough, a newer node already on the machine is kept.
