@@ -38,9 +38,22 @@ struct DetectorVerdict {
   bool condemns = false;
 };
 
+// The detector writes a flat object of about 600 bytes. Every fusion of a
+// tile parses all its reports' details, so a stored detail beyond this (the
+// store takes up to 1 MB) is not read for a verdict: it would multiply the
+// cost of every later upload to the tile.
+constexpr std::size_t kMaxVerdictDetailBytes = 64u << 10;
+
 std::optional<DetectorVerdict> detector_verdict(const std::string& detail_json) {
-  if (detail_json.empty()) return std::nullopt;
-  const nlohmann::json j = nlohmann::json::parse(detail_json, nullptr, /*allow_exceptions=*/false);
+  if (detail_json.empty() || detail_json.size() > kMaxVerdictDetailBytes) return std::nullopt;
+  // Only top-level members are read: nested values are dropped as they are
+  // parsed, so a deeply nested detail costs no DOM.
+  const nlohmann::json::parser_callback_t top_level_only = [](int depth, nlohmann::json::parse_event_t event,
+                                                              nlohmann::json&) {
+    return depth <= 1 || (event != nlohmann::json::parse_event_t::object_start &&
+                          event != nlohmann::json::parse_event_t::array_start);
+  };
+  const nlohmann::json j = nlohmann::json::parse(detail_json, top_level_only, /*allow_exceptions=*/false);
   if (!j.is_object()) return std::nullopt;
   const auto it = j.find("evidence");
   if (it == j.end() || !it->is_string()) return std::nullopt;

@@ -86,7 +86,8 @@ struct ValidityFusionSettings {
   // disagreement cue still applies. Reports without a verdict (other
   // clients) fall back to the ratio cues. A suspect window on a tile the
   // detector has condemned ("judgement": "broken", its sequential test)
-  // counts as broken (v4).
+  // counts as broken (v4). Only details of at most 64 KB are read for a
+  // verdict, and only their top-level members.
   bool use_detector_verdict = true;
   // Breakage of a suspect window: close to "no evidence either way". Any
   // number of them alone never flags (the mean stays above 0.55), and after

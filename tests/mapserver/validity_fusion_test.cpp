@@ -490,6 +490,18 @@ TEST(ValidityFusion, AClockFarAheadDoesNotOutweighTheFleet) {
   EXPECT_EQ(judged_observed_unix_ms(slightly, {}), kT0Ms + 60'000);
 }
 
+// Issue 17: a detail is read for its top-level verdict only, within a size
+// bound, since every fusion of the tile parses it again.
+TEST(ValidityFusion, AVerdictIsReadFromBoundedFlatDetailsOnly) {
+  const ValidityFusionSettings s;
+  MismatchReport r = testing::scripted_report("d1", "r", kT0Ms, /*bad=*/false);
+  r.detail_json = R"({"evidence": "broken", "nested": )" + std::string(20'000, '[') + std::string(20'000, ']') +
+                  R"(, "judgement": "broken"})";
+  EXPECT_NEAR(assess_report(r, kHeadV1, s).breakage, s.verdict_broken, 0.01);
+  r.detail_json = R"({"evidence": "broken", "pad": ")" + std::string(100'000, 'x') + R"("})";
+  EXPECT_LT(assess_report(r, kHeadV1, s).breakage, 0.05) << "a 100 KB detail is not read for a verdict";
+}
+
 TEST(ValidityFusion, NoReportsMeansIntact) {
   const auto r = fuse({});
   EXPECT_DOUBLE_EQ(r.score, 1.0);
