@@ -42,6 +42,7 @@ int main(int argc, char** argv) {
     LLVMFuzzerTestOneInput(reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size());
     ++replayed;
   }
+  LLVMFuzzerTestOneInput(nullptr, 0);  // an empty input must be safe too (data() of an empty buffer may be null)
   std::printf("replayed %zu inputs\n", replayed);
   return replayed > 0 ? 0 : 1;
 }
