@@ -5,7 +5,11 @@
 # validity and score the flags against the simulator's truth.
 #
 #   tools/eval_map_health.sh NAME=SIM_ARGS [NAME=SIM_ARGS ...]
+#   tools/eval_map_health.sh @tools/map_health_worlds.txt [heldout|dev]
 #   e.g. tools/eval_map_health.sh "urban-w1s1c=--world-seed 1 --seed 1 --corrupt 2 --change 1 --regions-in-run"
+#
+# A list file holds one SET:NAME=SIM_ARGS a line (# comments); the optional
+# second argument keeps only that set.
 #
 # Every run is `fleetmap sim --duration $FLEETMAP_EVAL_DURATION (300 s)` plus
 # its SIM_ARGS. Prints one row per run (tools/eval_map_health_table.py) and
@@ -20,8 +24,20 @@ duration=${FLEETMAP_EVAL_DURATION:-300}
 method=${FLEETMAP_EVAL_METHOD:-ndt++}
 threads=${FLEETMAP_EVAL_THREADS:-2}
 [[ -x "$fleetmap" ]] || { echo "eval_map_health: build first ($fleetmap missing)" >&2; exit 1; }
-[[ $# -gt 0 ]] || { sed -n '2,13p' "${BASH_SOURCE[0]}"; exit 2; }
+[[ $# -gt 0 ]] || { sed -n '2,17p' "${BASH_SOURCE[0]}"; exit 2; }
 mkdir -p "$eval_dir"
+if [[ $1 == @* ]]; then
+  list=${1#@}
+  only=${2:-}
+  specs=()
+  while IFS= read -r line; do
+    [[ -z $line || $line == \#* ]] && continue
+    set_name=${line%%:*}
+    [[ -n $only && $set_name != "$only" ]] && continue
+    specs+=("${line#*:}")
+  done <"$list"
+  set -- "${specs[@]}"
+fi
 
 results=()
 for spec in "$@"; do
