@@ -101,26 +101,6 @@ inline Eigen::Vector3f surface_normal(const std::vector<WorldBox>& boxes, const 
   return Eigen::Vector3f::Zero();
 }
 
-// One sweep of a 16-ring lidar (±15°) at T_world_sensor, points in the sensor frame.
-inline std::vector<Eigen::Vector3f> simulate_sweep(const std::vector<WorldBox>& boxes,
-                                                   const Eigen::Isometry3d& T_world_sensor,
-                                                   double azimuth_step_deg = 1.0, double max_range_m = 60.0) {
-  std::vector<Eigen::Vector3f> out;
-  const double deg = M_PI / 180.0;
-  for (int ring = 0; ring < 16; ++ring) {
-    const double el = (-15.0 + 2.0 * ring) * deg;
-    for (double az = 0.0; az < 360.0; az += azimuth_step_deg) {
-      const Eigen::Vector3d d_sensor(std::cos(el) * std::cos(az * deg), std::cos(el) * std::sin(az * deg),
-                                     std::sin(el));
-      const Eigen::Vector3d d_world = T_world_sensor.linear() * d_sensor;
-      if (auto r = cast_ray(boxes, T_world_sensor.translation(), d_world, max_range_m)) {
-        out.push_back((d_sensor * *r).cast<float>());
-      }
-    }
-  }
-  return out;
-}
-
 // A permeable volume (a hedge, a canopy): a beam entering it returns from
 // a depth d with P(d > x) = exp(-extinction_per_m * x) (Beer-Lambert) or,
 // past its far side, goes on to what lies behind.
@@ -193,6 +173,13 @@ inline std::vector<Eigen::Vector3f> simulate_sweep_with_foliage(const std::vecto
     }
   }
   return out;
+}
+
+// One sweep of a 16-ring lidar (±15°) at T_world_sensor, points in the sensor frame.
+inline std::vector<Eigen::Vector3f> simulate_sweep(const std::vector<WorldBox>& boxes,
+                                                   const Eigen::Isometry3d& T_world_sensor,
+                                                   double azimuth_step_deg = 1.0, double max_range_m = 60.0) {
+  return simulate_sweep_with_foliage(boxes, {}, T_world_sensor, 0, azimuth_step_deg, max_range_m);
 }
 
 // Map-frame points cut into tiles (points relative to the tile origin).

@@ -586,6 +586,27 @@ std::vector<Eigen::Vector3d> survey_with_garden() {
   return map;
 }
 
+// 3 s of scans at 10 Hz of two_tile_world with `foliage`, each beam's
+// depth into the foliage drawn afresh per scan. Returns whether any tile
+// became broken; every report of tile (1,0) goes to `on_report`.
+template <typename OnReport>
+bool run_foliage_scans(Scene& scene, const std::vector<testing::FoliageBox>& foliage, unsigned seed,
+                       OnReport on_report) {
+  bool condemned = false;
+  for (int k = 0; k < 31; ++k) {
+    const auto sweep = testing::simulate_sweep_with_foliage(testing::two_tile_world(), foliage, kSensor,
+                                                            seed + static_cast<unsigned>(k));
+    auto update = scene.observe(sweep, kSensor, 0.05 + 0.1 * k);
+    EXPECT_TRUE(update.ok());
+    if (!update.ok()) break;
+    condemned = condemned || !update->became_broken.empty();
+    for (const auto& r : update->reports) {
+      if (r.key == TileKey{1, 0}) on_report(nlohmann::json::parse(r.detail_json));
+    }
+  }
+  return condemned;
+}
+
 TEST(TileMismatchMonitor, FoliageIsPermeableNotBlurred) {
   // Foliage is a blob in the survey (returns from every depth) and in
   // every scan: each beam returns from a new random depth inside it. The
@@ -599,20 +620,11 @@ TEST(TileMismatchMonitor, FoliageIsPermeableNotBlurred) {
     if (!thickness_test) s.blob_max_scan_thickness = 1e3;
     Scene scene(survey_with_garden(), s);
     std::uint64_t permeable = 0, blurred = 0, blob_points = 0;
-    bool condemned = false;
-    for (int k = 0; k < 31; ++k) {
-      const auto sweep = testing::simulate_sweep_with_foliage(testing::two_tile_world(), garden(), kSensor, 50 + k);
-      auto update = scene.observe(sweep, kSensor, 0.05 + 0.1 * k);
-      ASSERT_TRUE(update.ok());
-      condemned = condemned || !update->became_broken.empty();
-      for (const auto& r : update->reports) {
-        if (r.key != TileKey{1, 0}) continue;
-        const auto detail = nlohmann::json::parse(r.detail_json);
-        permeable += detail.at("permeable_cells").get<std::uint64_t>();
-        blurred += detail.at("blob_cells").get<std::uint64_t>();
-        blob_points += detail.at("blob_points").get<std::uint64_t>();
-      }
-    }
+    const bool condemned = run_foliage_scans(scene, garden(), 50, [&](const nlohmann::json& detail) {
+      permeable += detail.at("permeable_cells").get<std::uint64_t>();
+      blurred += detail.at("blob_cells").get<std::uint64_t>();
+      blob_points += detail.at("blob_points").get<std::uint64_t>();
+    });
     std::printf("blob points %llu, blurred cells %llu, permeable cells %llu\n",
                 static_cast<unsigned long long>(blob_points), static_cast<unsigned long long>(blurred),
                 static_cast<unsigned long long>(permeable));
@@ -663,20 +675,12 @@ TEST(TileMismatchMonitor, AHedgeThatGrewIsVegetationChangeNotStructure) {
     TileMismatchSettings s;
     if (!vegetation) s.vegetation_radius_voxels = 0;
     Scene scene(survey_with_garden(), s);
-    bool condemned = false, vegetation_change = false;
+    bool vegetation_change = false;
     std::uint64_t vegetation_points = 0;
-    for (int k = 0; k < 31; ++k) {
-      const auto sweep = testing::simulate_sweep_with_foliage(testing::two_tile_world(), grown, kSensor, 70 + k);
-      auto update = scene.observe(sweep, kSensor, 0.05 + 0.1 * k);
-      ASSERT_TRUE(update.ok());
-      condemned = condemned || !update->became_broken.empty();
-      for (const auto& r : update->reports) {
-        if (r.key != TileKey{1, 0}) continue;
-        const auto detail = nlohmann::json::parse(r.detail_json);
-        vegetation_change = vegetation_change || detail.at("vegetation_change").get<bool>();
-        vegetation_points += detail.at("vegetation_points").get<std::uint64_t>();
-      }
-    }
+    const bool condemned = run_foliage_scans(scene, grown, 70, [&](const nlohmann::json& detail) {
+      vegetation_change = vegetation_change || detail.at("vegetation_change").get<bool>();
+      vegetation_points += detail.at("vegetation_points").get<std::uint64_t>();
+    });
     if (vegetation) {
       EXPECT_FALSE(condemned);
       EXPECT_TRUE(vegetation_change) << vegetation_points;
