@@ -9,6 +9,7 @@
 #
 #   tools/bench/soak.sh [BUILD_DIR]
 #   env: DURATION=300 CONNECTIONS=64 SLOW_CLIENTS=70 SERVE_THREADS=64 KEEP=1 (keep the work dir)
+#        COMMIT_EVERY_S=0.5 (0: no commits, to tell what the writes cost in memory)
 set -euo pipefail
 repo_root=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
 build_dir=${1:-${FLEETMAP_BUILD_DIR:-"$repo_root/build"}}
@@ -17,6 +18,7 @@ duration=${DURATION:-300}
 connections=${CONNECTIONS:-64}
 slow_clients=${SLOW_CLIENTS:-70}
 serve_threads=${SERVE_THREADS:-64}
+commit_every_s=${COMMIT_EVERY_S:-0.5}
 [[ -x "$fleetmap" ]] || { echo "soak: build first ($fleetmap missing)" >&2; exit 2; }
 for tool in wrk curl python3; do command -v "$tool" >/dev/null || { echo "soak: $tool missing (tools/setup.sh)" >&2; exit 2; }; done
 
@@ -83,9 +85,10 @@ pids+=($!)
 
 # A robot uploading a batch of reports every 0.2 s, an operator committing
 # the tile's head again every 0.5 s, /healthz every second.
-python3 - "$url" "$robot" "$operator" "$tile" "$duration" "$work" <<'PY' &
+python3 - "$url" "$robot" "$operator" "$tile" "$duration" "$work" "$commit_every_s" <<'PY' &
 import json, sys, time, urllib.request, urllib.error
 url, robot, operator, tile, duration, work = sys.argv[1:7]
+commit_every_s = float(sys.argv[7])
 ix, iy = (int(v) for v in tile.split("/"))
 end = time.time() + float(duration)
 stats = {"reports_ok": 0, "reports_failed": 0, "commits_ok": 0, "commits_conflict": 0, "commits_failed": 0,
@@ -110,8 +113,8 @@ while time.time() < end:
             stats["reports_ok"] += 1
         except (urllib.error.URLError, OSError):
             stats["reports_failed"] += 1
-    if now >= next_commit:
-        next_commit = now + 0.5
+    if commit_every_s > 0 and now >= next_commit:
+        next_commit = now + commit_every_s
         try:
             _, blob, headers = call("GET", f"/api/v1/maps/soak/tiles/{ix}/{iy}/blob", operator)
             version = headers.get("X-Fleetmap-Version") or headers.get("X-Tile-Version")
