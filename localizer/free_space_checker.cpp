@@ -37,6 +37,7 @@ octomap::OcTreeKey unpack(std::uint64_t p) {
 struct RayScratch {
   octomap::KeyRay ray;
   std::vector<TileRayCounts> counts;
+  std::vector<Eigen::Vector3d> viewpoints;  // hidden_from_survey
 };
 
 TileRayCounts& counts_of(std::vector<TileRayCounts>& counts, TileKey key) {
@@ -86,6 +87,31 @@ struct VoxelSurface {
   std::uint32_t first_point = 0;  // the voxel's points: TileTree::points_m[first_point, first_point + point_count)
   std::uint32_t point_count = 0;
 };
+
+// Whether a ray from origin_m along the unit u goes through the map's surface
+// in this voxel short of stop_t rather than beside it (check() says why):
+// within sqrt(clearance2) of one of the voxel's points, and at a clear angle
+// to their plane when they are planar. *along: where it came closest.
+bool ray_meets_surface(const std::vector<Eigen::Vector3f>& points_m, const VoxelSurface& surface,
+                       const Eigen::Vector3d& origin_m, const Eigen::Vector3d& u, double stop_t, double clearance2,
+                       double min_incidence_cos, double* along) {
+  if (surface.normal.squaredNorm() > 0.5f && std::abs(surface.normal.cast<double>().dot(u)) < min_incidence_cos) {
+    return false;
+  }
+  double best = clearance2;
+  bool near = false;
+  for (std::uint32_t k = 0; k < surface.point_count; ++k) {
+    const Eigen::Vector3d w = points_m[surface.first_point + k].cast<double>() - origin_m;
+    const double a = w.dot(u);
+    const double off2 = (w - u * a).squaredNorm();
+    if (a > 0.0 && a <= stop_t && off2 <= best) {
+      best = off2;
+      if (along) *along = a;
+      near = true;
+    }
+  }
+  return near;
+}
 
 struct FreeSpaceChecker::TileTree {
   explicit TileTree(double resolution_m) : tree(resolution_m) {}
@@ -430,25 +456,8 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
         };
         double closest_along = 0.0;  // of the last crossing found
         auto crosses_surface = [&](const TileTree& t, const VoxelSurface& surface) {
-          if (surface.normal.squaredNorm() > 0.5f &&
-              std::abs(surface.normal.cast<double>().dot(u)) < settings_.min_incidence_cos) {
-            return false;
-          }
-          double best = clearance2;
-          double best_along = 0.0;
-          bool near = false;
-          for (std::uint32_t k = 0; k < surface.point_count; ++k) {
-            const Eigen::Vector3d w = t.points_m[surface.first_point + k].cast<double>() - origin_m;
-            const double along = w.dot(u);
-            const double off2 = (w - u * along).squaredNorm();
-            if (along > 0.0 && along <= stop_t && off2 <= best) {
-              best = off2;
-              best_along = along;
-              near = true;
-            }
-          }
-          if (near) closest_along = best_along;
-          return near;
+          return ray_meets_surface(t.points_m, surface, origin_m, u, stop_t, clearance2, settings_.min_incidence_cos,
+                                   &closest_along);
         };
         // Walk the keys; tiles change rarely along a ray, so the last tree is cached.
         TileKey current{0, 0};
@@ -669,6 +678,78 @@ void FreeSpaceChecker::seen_through_foliage(const Eigen::Vector3d& origin_m,
             }
           }
         });
+  });
+}
+
+void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints& viewpoints, std::size_t max_viewpoints,
+                                          const std::vector<Eigen::Vector3d>& points_m,
+                                          const std::vector<std::uint8_t>& ask,
+                                          std::vector<std::uint8_t>& hidden) const {
+  hidden.assign(points_m.size(), 0);
+  if (viewpoints.empty() || ask.size() != points_m.size()) return;
+  std::vector<std::pair<TileKey, std::shared_ptr<const TileTree>>> trees;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    trees.assign(tiles_.begin(), tiles_.end());  // sorted by key
+  }
+  const double clearance2 = settings_.point_clearance_m * settings_.point_clearance_m;
+  // Whether nothing mapped stands between a survey viewpoint and a point.
+  auto line_of_sight = [&](const Eigen::Vector3d& from_m, const Eigen::Vector3d& to_m, RayScratch& local) {
+    const Eigen::Vector3d d = to_m - from_m;
+    const double length = d.norm();
+    if (!std::isfinite(length)) return false;
+    const double stop_t = length - settings_.stop_margin_m;
+    if (stop_t <= settings_.resolution_m) return true;  // nothing between: the survey stood at it
+    const Eigen::Vector3d u = d / length;
+    const Eigen::Vector3d end_m = from_m + u * stop_t;
+    const octomap::point3d from(static_cast<float>(from_m.x()), static_cast<float>(from_m.y()),
+                                static_cast<float>(from_m.z()));
+    const octomap::point3d end(static_cast<float>(end_m.x()), static_cast<float>(end_m.y()),
+                               static_cast<float>(end_m.z()));
+    if (!key_space_->computeRayKeys(from, end, local.ray)) return false;
+    TileKey current{0, 0};
+    const TileTree* tree = nullptr;
+    bool have = false;
+    for (const octomap::OcTreeKey& key : local.ray) {
+      const TileKey tile{floor_div(key[0] - kKeyCenter, voxels_per_tile_),
+                         floor_div(key[1] - kKeyCenter, voxels_per_tile_)};
+      if (!have || tile != current) {
+        current = tile;
+        have = true;
+        const auto it = std::lower_bound(trees.begin(), trees.end(), tile,
+                                         [](const auto& entry, TileKey k) { return entry.first < k; });
+        tree = it != trees.end() && it->first == tile ? it->second.get() : nullptr;
+      }
+      if (!tree) continue;  // a tile outside the window: nothing known to block
+      const VoxelSurface* s = tree->surface(key);
+      if (!s) continue;
+      // Foliage stops a share of the survey's rays: what lies behind it may have gone unseen.
+      if (s->permeable) return false;
+      if (ray_meets_surface(tree->points_m, *s, from_m, u, stop_t, clearance2, settings_.min_incidence_cos, nullptr)) {
+        return false;
+      }
+    }
+    return true;
+  };
+  std::lock_guard<std::mutex> busy(scratch_->busy);
+  scratch_->arena.execute([&] {
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points_m.size(), 16),
+                      [&](const tbb::blocked_range<std::size_t>& range) {
+                        RayScratch& local = scratch_->per_thread.local();
+                        std::vector<Eigen::Vector3d>& from = local.viewpoints;
+                        for (std::size_t i = range.begin(); i != range.end(); ++i) {
+                          if (!ask[i]) continue;
+                          viewpoints.reaching(points_m[i], max_viewpoints, from);
+                          bool seen = false;
+                          for (const Eigen::Vector3d& v : from) {
+                            if (line_of_sight(v, points_m[i], local)) {
+                              seen = true;
+                              break;
+                            }
+                          }
+                          hidden[i] = seen ? 0 : 1;  // no viewpoint in range: beyond what the survey kept
+                        }
+                      });
   });
 }
 

@@ -42,6 +42,7 @@
 #include <mutex>
 #include <vector>
 
+#include "mapserver/survey_viewpoints.hpp"
 #include "storage/status.hpp"
 #include "storage/tile_cloud.hpp"
 #include "storage/tile_key.hpp"
@@ -189,6 +190,18 @@ class FreeSpaceChecker {
   void seen_through_foliage(const Eigen::Vector3d& origin_m, const std::vector<Eigen::Vector3d>& points_m,
                             const std::vector<std::uint8_t>& ask,
                             std::vector<std::uint8_t>& seen_through_foliage) const;
+
+  // For each points_m[i] with ask[i] set: whether the survey could not have
+  // seen it (hidden[i]): no survey viewpoint within its range reaches it, or
+  // the lines of sight from up to max_viewpoints of those that do (spread
+  // along the survey's path) all go through a mapped surface or a permeable
+  // voxel short of it (the free-space crossing test, stop_margin_m before
+  // the point). The map has no points there because the survey never saw
+  // the place, not because it is empty. Lines through tiles not resident
+  // count as clear. Parallel; `hidden` is resized.
+  void hidden_from_survey(const SurveyViewpoints& viewpoints, std::size_t max_viewpoints,
+                          const std::vector<Eigen::Vector3d>& points_m, const std::vector<std::uint8_t>& ask,
+                          std::vector<std::uint8_t>& hidden) const;
 
   // Whether a permeable (volumetric) voxel of a resident tile lies within
   // radius_voxels (Chebyshev) of the voxel holding p_m: foliage near it.

@@ -25,7 +25,7 @@ constexpr std::uint32_t kScanMask = 0x7fffffffu;
 // in one or two windows (it did as a ratio before the count was required).
 constexpr double kFewRaysStrength = 0.99;
 // Why an unsupported point is not absence evidence (unjudged_).
-constexpr std::uint8_t kBeyondHorizon = 1, kBehindFoliage = 2;
+constexpr std::uint8_t kBeyondHorizon = 1, kBehindFoliage = 2, kHiddenFromSurvey = 3;
 
 // 0 at the suspect threshold, 1 at the broken one.
 double excess(double value, double suspect, double broken) {
@@ -119,6 +119,7 @@ const char* judgement_name(TileJudgement judgement) {
 Status TileMismatchSettings::validate() const {
   FLEETMAP_RETURN_IF_ERROR(free_space.validate());
   if (robot_id.empty()) return InvalidArgument("mismatch: robot_id must not be empty");
+  if (survey_lines < 1 || survey_lines > 64) return InvalidArgument("mismatch: survey_lines must be in [1, 64]");
   if (!(window_s > 0.0) || !std::isfinite(window_s) || !(max_range_m > 0.0) || !(inlier_gate_mahalanobis2 > 0.0)) {
     return InvalidArgument("mismatch: window, range and gate must be positive");
   }
@@ -450,6 +451,15 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
   for (std::size_t i = 0; i < hits_m_.size(); ++i) {
     if (foliage_[i]) unjudged_[i] = kBehindFoliage;
   }
+  if (settings_.survey_viewpoints && !settings_.survey_viewpoints->empty()) {
+    for (std::size_t i = 0; i < hits_m_.size(); ++i) {
+      ask_[i] = support_[i] != FreeSpaceChecker::PointSupport::kSupported && unjudged_[i] == 0 ? 1 : 0;
+    }
+    checker_->hidden_from_survey(*settings_.survey_viewpoints, settings_.survey_lines, hits_m_, ask_, hidden_);
+    for (std::size_t i = 0; i < hits_m_.size(); ++i) {
+      if (hidden_[i]) unjudged_[i] = kHiddenFromSurvey;
+    }
+  }
   const std::uint32_t scan_number = scan_counter_++;
   for (const auto& [key, c] : scan_tiles) {
     WindowCounts& w = window_[key];
@@ -487,6 +497,10 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
       }
       if (unjudged_[hit] == kBehindFoliage) {
         ++w.behind_foliage;  // seen through foliage, by chance as the survey was
+        continue;
+      }
+      if (unjudged_[hit] == kHiddenFromSurvey) {
+        ++w.hidden_from_survey;  // a place the survey never saw: the map knows nothing of it
         continue;
       }
       const bool no_octree = support == FreeSpaceChecker::PointSupport::kNoTile;
@@ -773,6 +787,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         {"permeable_rays", w.permeable_rays},
         {"uncovered", w.uncovered},
         {"behind_foliage", w.behind_foliage},
+        {"hidden_from_survey", w.hidden_from_survey},
         {"vegetation_points", vegetation_points},
         {"vegetation_change", vegetation_points >= settings_.vegetation_points},
     };

@@ -219,6 +219,15 @@ struct TileMismatchSettings {
   // L) (Beer-Lambert), and so did the survey's beams; the survey may
   // never have seen the place behind.
   bool behind_foliage_unjudged = true;
+  // ...nor points the survey could not have seen (FreeSpaceChecker::
+  // hidden_from_survey): no survey viewpoint within its range reaches them,
+  // or every line of sight from up to survey_lines viewpoints that do
+  // (spread along the survey's path) goes through a mapped surface or
+  // foliage first: under a hedge, behind a wall, inside a crown. Only with
+  // the survey's viewpoints (mapserver/survey_viewpoints.hpp); without them
+  // the map's horizon and the robot's own rays through foliage stand in.
+  std::shared_ptr<const SurveyViewpoints> survey_viewpoints;
+  std::size_t survey_lines = 4;
   int coverage_bins = 180;
   double coverage_margin_m = 2.0;
   double coverage_min_range_m = 25.0;
@@ -341,6 +350,7 @@ class TileMismatchMonitor {
     std::uint32_t scans = 0;
     std::uint64_t blob_points = 0;            // points in blob cells (before the scan's depth test)
     std::uint64_t uncovered = 0;              // unsupported points beyond the map's horizon (not judged)
+    std::uint64_t hidden_from_survey = 0;     // unsupported points no survey viewpoint saw (not judged)
     std::uint64_t behind_foliage = 0;         // unsupported points seen through map foliage (not judged)
     std::uint32_t permeable_rays = 0;         // rays through volumetric map voxels (foliage)
     std::uint32_t shift_explained_scans = 0;  // scans of the tile a shift along the heading fits
@@ -420,9 +430,9 @@ class TileMismatchMonitor {
   // (tile, packed NDT voxel key) of the window's points in blob cells,
   // sorted when the window closes to count each tile's different cells.
   std::vector<BlobHit> blob_hits_;
-  std::vector<float> horizon_m_;                        // per azimuth sector, this scan's
-  std::vector<std::uint8_t> unjudged_, ask_, foliage_;  // per hit: why its absence is no evidence
-  std::vector<std::uint64_t> static_voxels_;            // per tile-window, reused
+  std::vector<float> horizon_m_;                                 // per azimuth sector, this scan's
+  std::vector<std::uint8_t> unjudged_, ask_, foliage_, hidden_;  // per hit: why its absence is no evidence
+  std::vector<std::uint64_t> static_voxels_;                     // per tile-window, reused
   std::vector<std::uint8_t> static_visited_;
   std::vector<std::size_t> cluster_stack_;
   std::uint32_t scan_counter_ = 0;

@@ -16,6 +16,9 @@
 // the match. --report stores the reports: straight into the --db store, or
 // with --server through the robot's outbox (api/report_uploader.hpp, which
 // survives server outages). --mismatch-log writes them as JSON lines too.
+// --survey-viewpoints says where the map's survey saw from
+// (mapserver/survey_viewpoints.hpp); by default the dataset's
+// prior_map_viewpoints.csv when it has one, "none" turns it off.
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -34,6 +37,7 @@
 #include "localizer/localizer_pipeline.hpp"
 #include "localizer/trajectory_io.hpp"
 #include "mapserver/store_tile_source.hpp"
+#include "mapserver/survey_viewpoints.hpp"
 #include "tools/cli_args.hpp"
 #include "tools/commands.hpp"
 #include "tools/dataset/dataset_reader.hpp"
@@ -72,8 +76,9 @@ struct LocalizeOptions {
   bool detect_mismatch = false;
   bool report = false;
   std::string robot_id = "replay";
-  std::string report_queue;  // --server: the outbox file (default OUT.reports.sqlite)
-  std::string mismatch_log;  // JSON lines of every report
+  std::string report_queue;       // --server: the outbox file (default OUT.reports.sqlite)
+  std::string mismatch_log;       // JSON lines of every report
+  std::string survey_viewpoints;  // "" the dataset's, "none" off
   double ok_report_interval_s = TileMismatchSettings{}.ok_report_interval_s;
 };
 
@@ -266,7 +271,8 @@ Status run_localize(const LocalizeOptions& o) {
     const GeoOrigin& mo = tiles->map().origin;
     if (std::abs(mo.lat_deg - origin.lat_deg) > 1e-8 || std::abs(mo.lon_deg - origin.lon_deg) > 1e-8 ||
         std::abs(mo.alt_m - origin.alt_m) > 1e-3) {
-      return FailedPrecondition("map '" + o.map + "' has another georeference than the dataset; import the "
+      return FailedPrecondition("map '" + o.map +
+                                "' has another georeference than the dataset; import the "
                                 "dataset's prior map with `fleetmap import --dataset` so both share one frame");
     }
   }
@@ -318,6 +324,16 @@ Status run_localize(const LocalizeOptions& o) {
   settings.mismatch.ok_report_interval_s = o.ok_report_interval_s;
   settings.mismatch.unix_offset_s = meta.start_unix_s;
   settings.mismatch.free_space.num_threads = o.threads;
+  if (settings.detect_mismatch && o.survey_viewpoints != "none") {
+    const std::string own = o.dataset + "/" + dataset::files::kPriorMapViewpoints;
+    const std::string path = o.survey_viewpoints.empty() ? own : o.survey_viewpoints;
+    Result<SurveyViewpoints> viewpoints = SurveyViewpoints::load_csv(path);
+    if (viewpoints.ok()) {
+      settings.mismatch.survey_viewpoints = std::make_shared<const SurveyViewpoints>(std::move(viewpoints).value());
+    } else if (!o.survey_viewpoints.empty() || viewpoints.status().code() != StatusCode::kNotFound) {
+      return viewpoints.status();
+    }
+  }
   FLEETMAP_ASSIGN_OR_RETURN(auto localizer, Localizer::create(settings, frame, tiles));
 
   // Where reports go: the store (--db), the outbox to the server (--server), a log.
@@ -432,30 +448,34 @@ Status run_localize(const LocalizeOptions& o) {
                          {"rejected_spikes", imu_gate.spikes}};
   if (method_uses_map(*method)) {
     const MapWindowStatus ms = localizer->map_status();
-    summary["map"] = {{"resident_tiles", ms.resident_tiles}, {"loads", ms.loads},       {"unloads", ms.unloads},
-                      {"failed_tiles", ms.failed_tiles},     {"target_cells", ms.target_cells}};
+    summary["map"] = {{"resident_tiles", ms.resident_tiles},
+                      {"loads", ms.loads},
+                      {"unloads", ms.unloads},
+                      {"failed_tiles", ms.failed_tiles},
+                      {"target_cells", ms.target_cells}};
   }
   if (const TileMismatchMonitor* monitor = localizer->mismatch_monitor()) {
     const MismatchTotals& t = monitor->totals();
     nlohmann::json broken = nlohmann::json::array();
     for (const TileKey& k : broken_reported) broken.push_back({k.ix, k.iy});
-    summary["mismatch"] = {{"scans", t.scans},
-                           {"tile_windows_judged", t.windows_judged},
-                           {"tile_windows_unposed", t.windows_unposed},
-                           {"tile_windows_shift_explained", t.windows_shift_explained},
-                           {"reports", t.reports},
-                           {"reports_suspect", t.reports_suspect},
-                           {"reports_broken", t.reports_broken},
-                           {"broken_events", t.broken_events},
-                           {"cleared_events", t.cleared_events},
-                           {"tiles_reported_broken", broken},
-                           {"reports_stored", reports_stored},
-                           {"reports_pending_upload", reports_pending},
-                           {"report_errors", report_errors},
-                           {"mean_ms_per_scan", t.scans > 0 ? 1e3 * t.total_s / static_cast<double>(t.scans) : 0.0},
-                           {"mean_free_space_ms_per_scan",
-                            t.scans > 0 ? 1e3 * t.free_space_s / static_cast<double>(t.scans) : 0.0},
-                           {"max_ms", 1e3 * t.max_s}};
+    summary["mismatch"] = {
+        {"scans", t.scans},
+        {"survey_viewpoints", settings.mismatch.survey_viewpoints ? settings.mismatch.survey_viewpoints->size() : 0},
+        {"tile_windows_judged", t.windows_judged},
+        {"tile_windows_unposed", t.windows_unposed},
+        {"tile_windows_shift_explained", t.windows_shift_explained},
+        {"reports", t.reports},
+        {"reports_suspect", t.reports_suspect},
+        {"reports_broken", t.reports_broken},
+        {"broken_events", t.broken_events},
+        {"cleared_events", t.cleared_events},
+        {"tiles_reported_broken", broken},
+        {"reports_stored", reports_stored},
+        {"reports_pending_upload", reports_pending},
+        {"report_errors", report_errors},
+        {"mean_ms_per_scan", t.scans > 0 ? 1e3 * t.total_s / static_cast<double>(t.scans) : 0.0},
+        {"mean_free_space_ms_per_scan", t.scans > 0 ? 1e3 * t.free_space_s / static_cast<double>(t.scans) : 0.0},
+        {"max_ms", 1e3 * t.max_s}};
   }
   if (opened.client) {
     const api::TileClientStats cs = opened.client->stats();
@@ -477,31 +497,33 @@ Status run_localize(const LocalizeOptions& o) {
                 o.method.c_str(), outputs, replayed_s, wall_s, wall_s > 0.0 ? replayed_s / wall_s : 0.0,
                 localizer->resets(), outputs > 0 ? 1e3 * sum_processing_s / static_cast<double>(outputs) : 0.0);
     std::printf("status:");
-    for (int i = 0; i < 5; ++i) std::printf(" %s=%zu", status_name(static_cast<LocalizerStatus>(i)), counts.status_counts[i]);
+    for (int i = 0; i < 5; ++i)
+      std::printf(" %s=%zu", status_name(static_cast<LocalizerStatus>(i)), counts.status_counts[i]);
     std::printf("\n");
     std::printf("imu: %zu samples accepted, %zu refused (%zu beyond the physical limits, %zu single-sample spikes)\n",
                 imu_gate.accepted, imu_gate.rejected(), imu_gate.beyond_limits, imu_gate.spikes);
     if (summary.contains("mismatch")) {
       const auto& m = summary["mismatch"];
-      std::printf("mismatch: %zu reports (%zu suspect, %zu broken), %zu tiles judged broken %s, %zu cleared, "
-                  "%zu tile-windows not judged (pose disagreed), %zu (misfit explained by a shift along the heading); "
-                  "%zu stored, %zu pending upload; %.2f ms per scan (%.2f ms ray casting)\n",
-                  m["reports"].get<std::size_t>(), m["reports_suspect"].get<std::size_t>(),
-                  m["reports_broken"].get<std::size_t>(), broken_reported.size(), m["tiles_reported_broken"].dump().c_str(),
-                  m["cleared_events"].get<std::size_t>(), m["tile_windows_unposed"].get<std::size_t>(),
-                  m["tile_windows_shift_explained"].get<std::size_t>(), reports_stored,
-                  reports_pending,
-                  m["mean_ms_per_scan"].get<double>(), m["mean_free_space_ms_per_scan"].get<double>());
+      std::printf(
+          "mismatch: %zu reports (%zu suspect, %zu broken), %zu tiles judged broken %s, %zu cleared, "
+          "%zu tile-windows not judged (pose disagreed), %zu (misfit explained by a shift along the heading); "
+          "%zu stored, %zu pending upload; %.2f ms per scan (%.2f ms ray casting)\n",
+          m["reports"].get<std::size_t>(), m["reports_suspect"].get<std::size_t>(),
+          m["reports_broken"].get<std::size_t>(), broken_reported.size(), m["tiles_reported_broken"].dump().c_str(),
+          m["cleared_events"].get<std::size_t>(), m["tile_windows_unposed"].get<std::size_t>(),
+          m["tile_windows_shift_explained"].get<std::size_t>(), reports_stored, reports_pending,
+          m["mean_ms_per_scan"].get<double>(), m["mean_free_space_ms_per_scan"].get<double>());
     }
     if (opened.client) {
       const api::TileClientStats cs = opened.client->stats();
-      std::printf("tiles from %s: %llu downloads (%.1f KiB), %llu prefetched, %llu memory hits, %llu revalidated, "
-                  "%llu from disk, %llu served offline, %llu failures\n",
-                  o.server.c_str(), static_cast<unsigned long long>(cs.downloads),
-                  static_cast<double>(cs.bytes_downloaded) / 1024.0, static_cast<unsigned long long>(cs.prefetched),
-                  static_cast<unsigned long long>(cs.memory_hits), static_cast<unsigned long long>(cs.revalidated),
-                  static_cast<unsigned long long>(cs.disk_hits), static_cast<unsigned long long>(cs.offline_served),
-                  static_cast<unsigned long long>(cs.failures));
+      std::printf(
+          "tiles from %s: %llu downloads (%.1f KiB), %llu prefetched, %llu memory hits, %llu revalidated, "
+          "%llu from disk, %llu served offline, %llu failures\n",
+          o.server.c_str(), static_cast<unsigned long long>(cs.downloads),
+          static_cast<double>(cs.bytes_downloaded) / 1024.0, static_cast<unsigned long long>(cs.prefetched),
+          static_cast<unsigned long long>(cs.memory_hits), static_cast<unsigned long long>(cs.revalidated),
+          static_cast<unsigned long long>(cs.disk_hits), static_cast<unsigned long long>(cs.offline_served),
+          static_cast<unsigned long long>(cs.failures));
     }
   }
   return Status::Ok();
@@ -511,7 +533,8 @@ Status run_localize(const LocalizeOptions& o) {
 
 void add_localize_command(CLI::App& app, CommandContext& ctx) {
   auto o = std::make_shared<LocalizeOptions>();
-  CLI::App* cmd = app.add_subcommand("localize", "Replay a dataset through a localization method; write the trajectory");
+  CLI::App* cmd =
+      app.add_subcommand("localize", "Replay a dataset through a localization method; write the trajectory");
   cmd->add_option("--dataset", o->dataset, "Dataset directory")->required();
   CLI::Option* db = cmd->add_option("--db", o->db, "Map database (ndt+, ndt++, ndt++w need it or --server)");
   CLI::Option* server =
@@ -546,9 +569,13 @@ void add_localize_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_flag("--report", o->report,
                 "Store mismatch reports: into the --db store, or through the outbox to --server");
   cmd->add_option("--robot-id", o->robot_id, "Robot name in mismatch reports");
-  cmd->add_option("--report-queue", o->report_queue, "Outbox file for --report with --server (default OUT.reports.sqlite)")
+  cmd->add_option("--report-queue", o->report_queue,
+                  "Outbox file for --report with --server (default OUT.reports.sqlite)")
       ->needs(server);
   cmd->add_option("--mismatch-log", o->mismatch_log, "Write every mismatch report as a JSON line to this file");
+  cmd->add_option("--survey-viewpoints", o->survey_viewpoints,
+                  "Where the map's survey saw from (CSV x_m,y_m,z_m,max_range_m; default the dataset's "
+                  "prior_map_viewpoints.csv when present; none: off)");
   cmd->add_option("--ok-report-interval", o->ok_report_interval_s,
                   "Report a tile judged ok at most every S seconds (0: every judged window, to study the detector)")
       ->check(CLI::NonNegativeNumber);

@@ -5,6 +5,7 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <map>
 #include <optional>
 #include <set>
@@ -419,6 +420,92 @@ TEST(FreeSpaceChecker, SubsamplesRaysToTheBudget) {
   auto none = checker->check(T.translation(), hits);
   ASSERT_TRUE(none.ok());
   EXPECT_TRUE(none->empty());
+}
+
+// The survey's own view: a place is known to the map only where a survey
+// viewpoint within its range had a line of sight to it.
+std::vector<std::uint8_t> hidden_of(const FreeSpaceChecker& checker, const SurveyViewpoints& viewpoints,
+                                    const std::vector<Eigen::Vector3d>& points) {
+  std::vector<std::uint8_t> hidden;
+  checker.hidden_from_survey(viewpoints, 4, points, std::vector<std::uint8_t>(points.size(), 1), hidden);
+  return hidden;
+}
+
+SurveyViewpoints survey_along_y4(double range_m) {
+  std::vector<SurveyViewpoint> path;
+  for (double x = 2.0; x <= 38.0; x += 1.0) path.push_back({{x, 4.0, 1.9}, range_m});
+  auto viewpoints = SurveyViewpoints::create(std::move(path));
+  EXPECT_TRUE(viewpoints.ok());
+  return std::move(viewpoints).value();
+}
+
+TEST(FreeSpaceChecker, PlacesBehindAWallWereHiddenFromTheSurvey) {
+  // A long wall across both tiles at y = 10; the survey drove along y = 4.
+  auto world = testing::two_tile_world();
+  world.push_back({{2.0, 10.0, 0.0}, {38.0, 10.3, 3.0}});
+  auto checker = make_checker();
+  add_world(*checker, world);
+  const std::vector<Eigen::Vector3d> points{
+      {20.0, 15.0, 0.5},   // behind the wall: every line of sight crosses it
+      {20.0, 7.0, 0.05},   // on the floor in front: lines graze the floor, which hides nothing
+      {12.0, 8.5, 1.5},    // in the open in front of the wall
+      {20.0, 15.0, 5.0}};  // behind the wall but above it: seen over the top
+  const auto hidden = hidden_of(*checker, survey_along_y4(60.0), points);
+  EXPECT_EQ(hidden, (std::vector<std::uint8_t>{1, 0, 0, 0}));
+  // Without the wall the place behind it is in view.
+  auto open = make_checker();
+  add_world(*open, testing::two_tile_world());
+  EXPECT_EQ(hidden_of(*open, survey_along_y4(60.0), points)[0], 0);
+  // A place farther from every viewpoint than its range was never surveyed.
+  EXPECT_EQ(hidden_of(*open, survey_along_y4(5.0), {{20.0, 15.0, 0.5}})[0], 1);
+  // No viewpoints: nothing is judged hidden (the caller has no survey view).
+  EXPECT_EQ(hidden_of(*open, SurveyViewpoints{}, points), (std::vector<std::uint8_t>(points.size(), 0)));
+}
+
+TEST(FreeSpaceChecker, GroundUnderAHedgeWasHiddenFromTheSurvey) {
+  // A hedge 1.2 m thick and 1.8 m tall along y = 8..9.2: the ground just
+  // behind it was out of the survey's sight, the ground in front was not.
+  const auto world = testing::two_tile_world();
+  const std::vector<testing::FoliageBox> hedge{{{2.0, 8.0, 0.0}, {38.0, 9.2, 1.8}, 3.0}};
+  std::vector<Eigen::Vector3d> map = testing::sample_world(world, 40.0, 7);
+  const auto leaves = testing::sample_foliage(hedge, 1000.0, 8);
+  map.insert(map.end(), leaves.begin(), leaves.end());
+  auto checker = make_checker();
+  for (const auto& [key, cloud] : testing::cut_tiles(map, kTile)) ASSERT_TRUE(checker->add_tile(cloud).ok());
+  const auto hidden = hidden_of(*checker, survey_along_y4(60.0), {{20.0, 9.8, 0.05}, {20.0, 6.5, 0.05}});
+  EXPECT_EQ(hidden, (std::vector<std::uint8_t>{1, 0}));
+}
+
+TEST(SurveyViewpoints, RefusesBadFilesAndPicksViewpointsInRange) {
+  EXPECT_EQ(SurveyViewpoints::load_csv("/nonexistent/viewpoints.csv").status().code(), StatusCode::kNotFound);
+  const std::string path = ::testing::TempDir() + "/viewpoints.csv";
+  auto write = [&](const std::string& text) {
+    std::FILE* f = std::fopen(path.c_str(), "wb");
+    ASSERT_NE(f, nullptr);
+    std::fputs(text.c_str(), f);
+    std::fclose(f);
+  };
+  for (const char* bad : {"x,y,z\n1,2,3\n", "x_m,y_m,z_m,max_range_m\n1,2,3\n", "x_m,y_m,z_m,max_range_m\n1,2,3,40,5\n",
+                          "x_m,y_m,z_m,max_range_m\nnan,2,3,40\n", "x_m,y_m,z_m,max_range_m\n1,2,3,-1\n",
+                          "x_m,y_m,z_m,max_range_m\n1,2,3,1e9\n"}) {
+    write(bad);
+    EXPECT_EQ(SurveyViewpoints::load_csv(path).status().code(), StatusCode::kInvalidArgument) << bad;
+  }
+  std::vector<SurveyViewpoint> path_points;
+  for (int i = 0; i < 100; ++i) path_points.push_back({{static_cast<double>(i), 0.0, 2.0}, 10.0});
+  ASSERT_TRUE(SurveyViewpoints::write_csv(path, path_points).ok());
+  auto loaded = SurveyViewpoints::load_csv(path);
+  ASSERT_TRUE(loaded.ok()) << loaded.status().to_string();
+  EXPECT_EQ(loaded->size(), 100u);
+  std::vector<Eigen::Vector3d> near;
+  loaded->reaching({50.0, 0.0, 2.0}, 4, near);
+  ASSERT_EQ(near.size(), 4u);
+  // Spread over the 21 in range (x 40..60), not the four nearest.
+  for (const Eigen::Vector3d& v : near) EXPECT_LE(std::abs(v.x() - 50.0), 10.0);
+  EXPECT_LT(near.front().x(), 45.0);
+  EXPECT_GT(near.back().x(), 55.0);
+  loaded->reaching({500.0, 0.0, 2.0}, 4, near);
+  EXPECT_TRUE(near.empty());
 }
 
 }  // namespace

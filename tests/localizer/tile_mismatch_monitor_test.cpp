@@ -747,6 +747,43 @@ TEST(TileMismatchMonitor, AHoleInsideTheMapIsJudgedWhereTheMapGoesOnBeyondIt) {
   EXPECT_NE(std::find(became_broken.begin(), became_broken.end(), TileKey{0, 0}), became_broken.end());
 }
 
+TEST(TileMismatchMonitor, AHoleIsJudgedOnlyWhereTheSurveyCouldHaveSeenIt) {
+  // The hole of the test above, with the survey's viewpoints known. Driven
+  // along the street, the survey had the hole's place in view: a hole in
+  // the map, condemned. Driven behind the south wall, it never saw that
+  // stretch of wall and street: the map's lack of points there is no
+  // evidence, and nothing is condemned. The map is sampled at a survey's
+  // density (a point every 0.1 m): a line through a sparser surface passes
+  // between its points, and the survey counts as having seen through it.
+  std::vector<Eigen::Vector3d> map;
+  for (const auto& p : testing::sample_world(long_street(), 100.0, 3)) {
+    if (p.head<2>().norm() <= 28.0 && !(p.x() > 4.0 && p.x() < 16.0 && p.y() > 6.0)) map.push_back(p);
+  }
+  for (const double survey_y : {0.0, -16.0}) {
+    SCOPED_TRACE(survey_y == 0.0 ? "surveyed along the street" : "surveyed behind the wall");
+    std::vector<SurveyViewpoint> path;
+    for (double x = -28.0; x <= 28.0; x += 1.0) path.push_back({{x, survey_y, 1.9}, 28.0});
+    TileMismatchSettings s;
+    auto viewpoints = SurveyViewpoints::create(std::move(path));
+    ASSERT_TRUE(viewpoints.ok());
+    s.survey_viewpoints = std::make_shared<const SurveyViewpoints>(std::move(viewpoints).value());
+    Scene scene(map, s);
+    std::vector<TileKey> became_broken;
+    const auto reports = scene.run(long_street(), testing::pose_xyz_yaw(0.0, 0.0, 1.5, 0.0), 3.0, &became_broken);
+    std::uint64_t hidden = 0;
+    for (const auto& r : reports)
+      hidden += nlohmann::json::parse(r.detail_json).at("hidden_from_survey").get<std::uint64_t>();
+    const bool condemned = std::find(became_broken.begin(), became_broken.end(), TileKey{0, 0}) != became_broken.end();
+    if (survey_y == 0.0) {
+      EXPECT_TRUE(condemned);
+    } else {
+      EXPECT_FALSE(condemned);
+      EXPECT_GT(hidden, 100u);
+
+    }
+  }
+}
+
 TEST(TileMismatchMonitor, RemovedMapPointsAreJudgedByTheShareOfNewPoints) {
   // The survey lost every point of x in [21, 40) (sim800c's corrupt_removed:
   // floor, pillar and wall). With the unexplained and new-structure cues

@@ -9,6 +9,7 @@
 #include <fstream>
 #include <string>
 
+#include "mapserver/survey_viewpoints.hpp"
 #include "tools/dataset/dataset_reader.hpp"
 #include "tools/sim/dataset_simulation.hpp"
 
@@ -121,6 +122,16 @@ TEST(SimulationDeterminism, SurveyPoseErrorMovesTheMapButNotTheTruthScene) {
   EXPECT_TRUE(file_bytes(exact + "/truth/current_scene.pcd") == file_bytes(drift + "/truth/current_scene.pcd"));
   // And the erroneous map is as deterministic as the rest.
   EXPECT_TRUE(file_bytes(drift + "/prior_map.pcd") == file_bytes(drift2 + "/prior_map.pcd"));
+  // The survey's viewpoints are the poses the map was registered with: the
+  // exact ones without pose error, the erroneous ones with it.
+  auto exact_views = SurveyViewpoints::load_csv(exact + "/prior_map_viewpoints.csv");
+  auto drift_views = SurveyViewpoints::load_csv(drift + "/prior_map_viewpoints.csv");
+  ASSERT_TRUE(exact_views.ok()) << exact_views.status().to_string();
+  ASSERT_TRUE(drift_views.ok()) << drift_views.status().to_string();
+  EXPECT_GT(exact_views->size(), 10u);
+  EXPECT_EQ(exact_views->size(), drift_views->size());
+  EXPECT_FALSE(file_bytes(exact + "/prior_map_viewpoints.csv") == file_bytes(drift + "/prior_map_viewpoints.csv"));
+  EXPECT_TRUE(file_bytes(drift + "/prior_map_viewpoints.csv") == file_bytes(drift2 + "/prior_map_viewpoints.csv"));
 }
 
 }  // namespace

@@ -23,6 +23,7 @@ inline constexpr const char* kGroundTruthTum = "ground_truth.tum";
 inline constexpr const char* kScans = "scans.bin";
 inline constexpr const char* kScanIndex = "scans.idx";
 inline constexpr const char* kPriorMap = "prior_map.pcd";
+inline constexpr const char* kPriorMapViewpoints = "prior_map_viewpoints.csv";  // mapserver/survey_viewpoints.hpp
 inline constexpr const char* kTruthDir = "truth";
 inline constexpr const char* kTruthRegions = "truth/regions.json";
 inline constexpr const char* kTruthScene = "truth/current_scene.pcd";

@@ -376,6 +376,10 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
     FLEETMAP_RETURN_IF_ERROR(pcd_sink(*map_writer)(corruptor.spurious_points()));
     report.prior_map_points = map_writer->points_written();
     FLEETMAP_RETURN_IF_ERROR(map_writer->finish());
+    // Where the survey saw from: what the map's absence of points can be trusted for.
+    FLEETMAP_ASSIGN_OR_RETURN(const std::vector<SurveyViewpoint> viewpoints,
+                              survey_viewpoints(surveyed_world, survey_config));
+    FLEETMAP_RETURN_IF_ERROR(SurveyViewpoints::write_csv(writer.path(dataset::files::kPriorMapViewpoints), viewpoints));
   }
   stage("survey", t0);
 

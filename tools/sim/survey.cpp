@@ -151,11 +151,9 @@ class PoseDrift {
   Wave waves_[3][3];
 };
 
-}  // namespace
-
-Result<SurveyStats> run_survey(const RayCaster& scene, const World& world, const SurveyConfig& config,
-                               const MapPointSink& sink) {
-  const auto t_start = std::chrono::steady_clock::now();
+// Checks the config and lays the sweep poses at uniform arc length along the
+// closed path, with the survey's pose error when it has one.
+Result<std::vector<PathPose>> sweep_poses(const World& world, const SurveyConfig& config) {
   FLEETMAP_RETURN_IF_ERROR(validate(config.lidar));
   if (!(config.voxel_m >= 0.005 && config.voxel_m <= 10.0))
     return InvalidArgument("survey: voxel_m must be in [0.005, 10]");
@@ -175,7 +173,6 @@ Result<SurveyStats> run_survey(const RayCaster& scene, const World& world, const
   if (!(std::abs(config.mount_height_m) < 100.0)) return InvalidArgument("survey: mount_height_m out of range");
   if (config.sweeps_per_batch < 1) return InvalidArgument("survey: sweeps_per_batch must be >= 1");
   if (config.chunk_points < 1) return InvalidArgument("survey: chunk_points must be >= 1");
-  if (!sink) return InvalidArgument("survey: no sink");
   std::vector<Eigen::Vector2d> path = config.path_m;
   if (path.empty()) {
     for (const RouteWaypoint& w : world.route) path.push_back(w.position_m);
@@ -228,6 +225,18 @@ Result<SurveyStats> run_survey(const RayCaster& scene, const World& world, const
       }
     }
   }
+
+  return poses;
+}
+
+}  // namespace
+
+Result<SurveyStats> run_survey(const RayCaster& scene, const World& world, const SurveyConfig& config,
+                               const MapPointSink& sink) {
+  const auto t_start = std::chrono::steady_clock::now();
+  if (!sink) return InvalidArgument("survey: no sink");
+  FLEETMAP_ASSIGN_OR_RETURN(const std::vector<PathPose> poses, sweep_poses(world, config));
+  const std::size_t sweep_count = poses.size();
 
   const LidarConfig& lc = config.lidar;
   const int rings = static_cast<int>(lc.beam_elevations_deg.size());
@@ -363,6 +372,21 @@ Result<std::vector<MapPoint>> run_survey_to_vector(const RayCaster& scene, const
   if (!result.ok()) return result.status();
   if (stats) *stats = result.value();
   return all;
+}
+
+}  // namespace fleetmap::sim
+
+namespace fleetmap::sim {
+
+Result<std::vector<SurveyViewpoint>> survey_viewpoints(const World& world, const SurveyConfig& config) {
+  FLEETMAP_ASSIGN_OR_RETURN(const std::vector<PathPose> poses, sweep_poses(world, config));
+  const double max_range = std::min(config.max_range_m, config.lidar.max_range_m);
+  std::vector<SurveyViewpoint> out;
+  out.reserve(poses.size());
+  for (const PathPose& pose : poses) {
+    out.push_back({pose.exact ? pose.position : pose.estimated_position, max_range});
+  }
+  return out;
 }
 
 }  // namespace fleetmap::sim

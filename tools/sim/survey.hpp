@@ -21,6 +21,7 @@
 #include <functional>
 #include <vector>
 
+#include "mapserver/survey_viewpoints.hpp"
 #include "storage/status.hpp"
 #include "tools/sim/lidar_model.hpp"
 #include "tools/sim/raycaster.hpp"
@@ -76,6 +77,12 @@ using MapPointSink = std::function<Status(const std::vector<MapPoint>& chunk)>;
 // path with < 2 points); else the sink's first error, or the stats.
 Result<SurveyStats> run_survey(const RayCaster& scene, const World& world, const SurveyConfig& config,
                                const MapPointSink& sink);
+
+// Where the survey's sensor was at each sweep, in the map frame (the poses
+// the map was registered with, so with the survey's pose error), and how far
+// it kept returns: what the map's absence of points can be trusted for
+// (mapserver/survey_viewpoints.hpp). No ray is cast.
+Result<std::vector<SurveyViewpoint>> survey_viewpoints(const World& world, const SurveyConfig& config);
 
 // Convenience (tests, small worlds): the whole map in memory.
 Result<std::vector<MapPoint>> run_survey_to_vector(const RayCaster& scene, const World& world,
