@@ -452,6 +452,7 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
     if (foliage_[i]) unjudged_[i] = kBehindFoliage;
   }
   if (settings_.survey_viewpoints && !settings_.survey_viewpoints->empty()) {
+    const auto view_start = std::chrono::steady_clock::now();
     for (std::size_t i = 0; i < hits_m_.size(); ++i) {
       ask_[i] = support_[i] != FreeSpaceChecker::PointSupport::kSupported && unjudged_[i] == 0 ? 1 : 0;
     }
@@ -459,6 +460,7 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
     for (std::size_t i = 0; i < hits_m_.size(); ++i) {
       if (hidden_[i]) unjudged_[i] = kHiddenFromSurvey;
     }
+    totals_.survey_view_s += seconds_since(view_start);
   }
   const std::uint32_t scan_number = scan_counter_++;
   for (const auto& [key, c] : scan_tiles) {

@@ -307,6 +307,7 @@ struct MismatchTotals {
   std::size_t cleared_events = 0;  // broken -> ok
   double total_s = 0.0;            // time spent in observe()
   double free_space_s = 0.0;       // ...of which ray casting
+  double survey_view_s = 0.0;      // ...and lines of sight from the survey's viewpoints
   double max_s = 0.0;
 };
 

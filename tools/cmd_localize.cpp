@@ -475,6 +475,7 @@ Status run_localize(const LocalizeOptions& o) {
         {"report_errors", report_errors},
         {"mean_ms_per_scan", t.scans > 0 ? 1e3 * t.total_s / static_cast<double>(t.scans) : 0.0},
         {"mean_free_space_ms_per_scan", t.scans > 0 ? 1e3 * t.free_space_s / static_cast<double>(t.scans) : 0.0},
+        {"mean_survey_view_ms_per_scan", t.scans > 0 ? 1e3 * t.survey_view_s / static_cast<double>(t.scans) : 0.0},
         {"max_ms", 1e3 * t.max_s}};
   }
   if (opened.client) {
