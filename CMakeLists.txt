@@ -38,6 +38,8 @@ add_subdirectory(localizer)
 add_subdirectory(repair)
 add_subdirectory(api)
 add_subdirectory(tools)
+# cmake --install: the binary and the SDK (find_package(fleetmap)).
+include(Install)
 
 if(FLEETMAP_BUILD_TESTS)
   enable_testing()

@@ -6,7 +6,8 @@ function(fleetmap_target_options target)
     -Wcast-align -Woverloaded-virtual -Wnull-dereference -Wdouble-promotion
     -Wformat=2 -Wimplicit-fallthrough)
   # Includes are rooted at the repository: #include "storage/tile_codec.hpp".
-  target_include_directories(${target} PUBLIC ${PROJECT_SOURCE_DIR})
+  # Installed, the same paths are rooted at include/fleetmap (cmake/Install.cmake).
+  target_include_directories(${target} PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>)
 endfunction()
 
 # A library per top-level folder, with a namespaced alias fleetmap::<name>.

@@ -15,3 +15,15 @@ add_test(NAME GitCommit.UnknownOutsideAGitCheckout
 set_tests_properties(GitCommit.UnknownOutsideAGitCheckout PROPERTIES
   PASS_REGULAR_EXPRESSION "^unknown[\r\n]*$"
   ENVIRONMENT "GIT_CEILING_DIRECTORIES=${CMAKE_CURRENT_BINARY_DIR}")
+
+# The SDK end to end: cmake --install into a scratch prefix, then
+# examples/robot_integration built against it and run (docs/sdk.md).
+fleetmap_add_test(tools_sdk_example_test SOURCES sdk_example_test.cpp LIBS fleetmap::sim fleetmap::dataset)
+target_compile_definitions(tools_sdk_example_test PRIVATE
+  FLEETMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  FLEETMAP_CMAKE_COMMAND="${CMAKE_COMMAND}"
+  FLEETMAP_CMAKE_GENERATOR="${CMAKE_GENERATOR}"
+  FLEETMAP_MAKE_PROGRAM="${CMAKE_MAKE_PROGRAM}"
+  FLEETMAP_CXX_COMPILER="${CMAKE_CXX_COMPILER}"
+  FLEETMAP_CXX_LAUNCHER="${CMAKE_CXX_COMPILER_LAUNCHER}")
+add_dependencies(tools_sdk_example_test fleetmap)
