@@ -4,6 +4,8 @@
 add_subdirectory(dataset)
 # The dataset simulator library (fleetmap::sim).
 add_subdirectory(sim)
+# Autoware's divided point-cloud map, export and import (fleetmap::autoware).
+add_subdirectory(autoware)
 add_executable(fleetmap
   main.cpp
   cli_args.cpp
@@ -22,6 +24,8 @@ add_executable(fleetmap
   partial_output_file.cpp
   cmd_eval_detection.cpp
   cmd_repair.cpp
+  cmd_export_autoware.cpp
+  cmd_import_autoware.cpp
 )
 fleetmap_target_options(fleetmap)
 # `fleetmap --version`: the project version and the commit (cmake/GitCommit.cmake).
@@ -39,6 +43,7 @@ target_link_libraries(fleetmap PRIVATE
   fleetmap::api_repair
   fleetmap::sim
   fleetmap::dataset
+  fleetmap::autoware
   CLI11::CLI11
   nlohmann_json::nlohmann_json
   PkgConfig::JEMALLOC)

@@ -27,3 +27,6 @@ target_compile_definitions(tools_sdk_example_test PRIVATE
   FLEETMAP_CXX_COMPILER="${CMAKE_CXX_COMPILER}"
   FLEETMAP_CXX_LAUNCHER="${CMAKE_CXX_COMPILER_LAUNCHER}")
 add_dependencies(tools_sdk_example_test fleetmap)
+
+# Autoware's divided point-cloud map: layout, round trip, bad input (docs/autoware.md).
+fleetmap_add_test(tools_autoware_map_test SOURCES autoware_map_test.cpp LIBS fleetmap::autoware yaml-cpp)
