@@ -40,6 +40,8 @@ add_subdirectory(api)
 add_subdirectory(tools)
 # cmake --install: the binary and the SDK (find_package(fleetmap)).
 include(Install)
+# cpack: the Debian package (binary, systemd unit).
+include(Packaging)
 
 if(FLEETMAP_BUILD_TESTS)
   enable_testing()

@@ -30,3 +30,9 @@ add_dependencies(tools_sdk_example_test fleetmap)
 
 # Autoware's divided point-cloud map: layout, round trip, bad input (docs/autoware.md).
 fleetmap_add_test(tools_autoware_map_test SOURCES autoware_map_test.cpp LIBS fleetmap::autoware yaml-cpp)
+
+# The Debian package (cmake/Packaging.cmake): cpack, then its files, its
+# Depends, the systemd unit and the packaged binary's --version.
+add_test(NAME Packaging.DebianPackage
+  COMMAND bash ${PROJECT_SOURCE_DIR}/tools/package_deb.sh ${PROJECT_BINARY_DIR} ${CMAKE_CURRENT_BINARY_DIR}/deb_package)
+set_tests_properties(Packaging.DebianPackage PROPERTIES TIMEOUT 300)
