@@ -35,16 +35,14 @@ Status run_export_autoware(const ExportAutowareOptions& o) {
     nlohmann::json j = {{"map", r.map.name},        {"out", o.out},
                         {"grid_m", o.grid_m},       {"tiles", r.tiles_read},
                         {"cells", r.cells_written}, {"points", r.points_written},
-                        {"bytes", r.bytes_written}, {"xyz_type", r.double_xyz ? "F8" : "F4"},
-                        {"seconds", r.seconds}};
+                        {"bytes", r.bytes_written}, {"seconds", r.seconds}};
     std::cout << j.dump(2) << "\n";
     return Status::Ok();
   }
-  std::printf(
-      "exported map '%s' to %s: %llu cells of %d m from %llu tiles, %llu points, %llu bytes, x/y/z %s, %.2f s\n",
-      r.map.name.c_str(), o.out.c_str(), static_cast<unsigned long long>(r.cells_written), o.grid_m,
-      static_cast<unsigned long long>(r.tiles_read), static_cast<unsigned long long>(r.points_written),
-      static_cast<unsigned long long>(r.bytes_written), r.double_xyz ? "double" : "float", r.seconds);
+  std::printf("exported map '%s' to %s: %llu cells of %d m from %llu tiles, %llu points, %llu bytes, %.2f s\n",
+              r.map.name.c_str(), o.out.c_str(), static_cast<unsigned long long>(r.cells_written), o.grid_m,
+              static_cast<unsigned long long>(r.tiles_read), static_cast<unsigned long long>(r.points_written),
+              static_cast<unsigned long long>(r.bytes_written), r.seconds);
   return Status::Ok();
 }
 

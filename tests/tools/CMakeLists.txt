@@ -30,6 +30,7 @@ add_dependencies(tools_sdk_example_test fleetmap)
 
 # Autoware's divided point-cloud map: layout, round trip, bad input (docs/autoware.md).
 fleetmap_add_test(tools_autoware_map_test SOURCES autoware_map_test.cpp LIBS fleetmap::autoware yaml-cpp)
+add_dependencies(tools_autoware_map_test fleetmap)
 
 # The Debian package (cmake/Packaging.cmake): cpack, then its files, its
 # Depends, the systemd unit and the packaged binary's --version.

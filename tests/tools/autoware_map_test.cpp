@@ -21,6 +21,7 @@
 #include "mapserver/store_tile_source.hpp"
 #include "storage/open_store.hpp"
 #include "tests/mapserver/io_test_util.hpp"
+#include "tests/sim/cli_test_run.hpp"
 #include "tools/autoware/autoware_export.hpp"
 #include "tools/autoware/autoware_import.hpp"
 #include "tools/autoware/autoware_layout.hpp"
@@ -362,6 +363,51 @@ TEST_F(AutowareBadInput, ExportRefusesAGridOffTheTilesAndAnExistingDirectory) {
                "exists already");
   es.map_name = "nowhere";
   EXPECT_EQ(export_autoware(*store_, dir_.file("none"), es).status().code(), StatusCode::kNotFound);
+
+  // Beyond +-16384 m Autoware's float coordinates would round by more than 0.5 mm.
+  SourcePoint far;
+  far.x = 17000.0;
+  make_map(*store_, "far", {far});
+  es.map_name = "far";
+  expect_error(export_autoware(*store_, dir_.file("far"), es).status(), StatusCode::kFailedPrecondition, "16384 m");
+  EXPECT_FALSE(fs::exists(dir_.file("far")));
+}
+
+// The two commands as an operator runs them: JSON reports, and exit codes
+// that tell a bad argument (2) from a failure (1).
+TEST(AutowareCli, ExportThenImportAndTheirErrors) {
+  const fs::path fleetmap = fs::path(FLEETMAP_BINARY_DIR) / "tools" / "fleetmap";
+  if (!fs::exists(fleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << fleetmap;
+  using sim::testing::read_text;
+  using sim::testing::run_command;
+  ScratchDir dir;
+  {
+    auto store = open_db(dir.file("map.db"));
+    make_map(*store, "city", survey_points());
+  }
+  const std::string fm = fleetmap.string();
+  const std::string out = dir.file("aw"), log = dir.file("log.txt");
+  ASSERT_EQ(run_command(fm + " export-autoware --db " + dir.file("map.db") + " --map city --out " + out +
+                        " --grid 40 --json > " + log + " 2>&1"),
+            0)
+      << read_text(log);
+  const std::string exported = read_text(log);
+  EXPECT_NE(exported.find("\"grid_m\": 40"), std::string::npos) << exported;
+  EXPECT_NE(exported.find("\"points\": 9000"), std::string::npos) << exported;
+  ASSERT_EQ(run_command(fm + " import-autoware " + out + " --db " + dir.file("copy.db") + " --map city --json > " +
+                        log + " 2>&1"),
+            0)
+      << read_text(log);
+  EXPECT_NE(read_text(log).find("\"points_stored\": 9000"), std::string::npos) << read_text(log);
+
+  EXPECT_EQ(run_command(fm + " export-autoware --db " + dir.file("map.db") + " --map city --out " + dir.file("g7") +
+                        " --grid 7 > " + log + " 2>&1"),
+            2);
+  EXPECT_NE(read_text(log).find("INVALID_ARGUMENT"), std::string::npos) << read_text(log);
+  fs::remove(fs::path(out) / kProjectorInfoFile);
+  EXPECT_EQ(run_command(fm + " import-autoware " + out + " --db " + dir.file("none.db") + " > " + log + " 2>&1"), 1);
+  EXPECT_NE(read_text(log).find("map_projector_info.yaml"), std::string::npos) << read_text(log);
+  EXPECT_FALSE(fs::exists(dir.file("none.db"))) << "a failed import left the database it created";
 }
 
 }  // namespace

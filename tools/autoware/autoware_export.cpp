@@ -10,7 +10,6 @@
 #include <system_error>
 #include <vector>
 
-#include "mapserver/map_exporter.hpp"
 #include "mapserver/pcd_writer.hpp"
 #include "storage/tile_codec.hpp"
 #include "tools/autoware/autoware_layout.hpp"
@@ -132,7 +131,11 @@ Result<ExportReport> export_autoware(TileStore& store, const std::string& out_di
   for (const TileVersionInfo& h : heads) {
     const Box2d b = grid.bounds(h.key);
     const double reach = std::max({std::abs(b.min_x), std::abs(b.max_x), std::abs(b.min_y), std::abs(b.max_y)});
-    if (reach > kExportFloatLimitM) report.double_xyz = true;
+    if (reach > kFloatLimitM) {
+      return FailedPrecondition("tile " + std::to_string(h.key.ix) + "," + std::to_string(h.key.iy) +
+                                " reaches beyond +-16384 m of the origin, where Autoware's float coordinates round "
+                                "by more than 0.5 mm; export a --box nearer the origin");
+    }
   }
 
   // Tiles in the order of their cell, so that each cell is written in one go.
@@ -147,7 +150,7 @@ Result<ExportReport> export_autoware(TileStore& store, const std::string& out_di
   }
 
   PcdWriterSettings ws;
-  ws.double_xyz = report.double_xyz;
+  ws.double_xyz = false;
   ws.with_intensity = true;
   ws.comments.push_back("fleetmap export-autoware map=" + map.name + " frame=LocalCartesian (z from height 0)");
   CellMetadata metadata;

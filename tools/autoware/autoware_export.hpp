@@ -5,9 +5,10 @@
 // Frame: projector_type LocalCartesian at the map origin's latitude and
 // longitude is the map frame itself (both are GeographicLib's LocalCartesian),
 // except that Autoware's frame starts at height 0, so z is written as the
-// map's z + the origin's altitude. x, y, z are F4 while every cell lies within
-// +-8192 m of the origin (rounding <= 0.5 mm, below the tile codec's 1 mm
-// quantization), F8 beyond.
+// map's z + the origin's altitude. x, y, z are F4, the only type Autoware's
+// loader reads (PCL's PointXYZ / PointXYZI): within +-16384 m of the origin
+// float rounds by at most 0.49 mm, below the tile codec's 1 mm quantization;
+// tiles beyond that are refused (kFailedPrecondition: export a box).
 //
 // Cells: a square grid of `grid_m` (a whole number of metres, since Autoware
 // reads cell corners as integers) anchored at the map origin. It must be a
@@ -41,9 +42,12 @@ struct ExportReport {
   std::uint64_t cells_written = 0;
   std::uint64_t points_written = 0;
   std::uint64_t bytes_written = 0;
-  bool double_xyz = false;
   double seconds = 0.0;
 };
+
+// The farthest a tile may reach from the origin in x or y (float's spacing
+// below it is <= 0.98 mm).
+inline constexpr double kFloatLimitM = 16384.0;
 
 Result<ExportReport> export_autoware(TileStore& store, const std::string& out_dir, const ExportSettings& settings);
 
