@@ -14,6 +14,9 @@ set(FLEETMAP_INSTALL_CMAKEDIR "${CMAKE_INSTALL_LIBDIR}/cmake/fleetmap")
 
 # The SDK's libraries (fleetmap_<name> -> fleetmap::<name>). mapserver_ply is
 # left out: it is the binary's PLY adapter and would make every consumer find PCL.
+# A fleetmap library that one of these links (even PRIVATE: they are static)
+# must be listed here too, and a new third-party one needs its find_dependency
+# in cmake/fleetmapDependencies.cmake (tests/tools/sdk_example_test catches both).
 set(FLEETMAP_SDK_LIBRARIES storage mapserver localizer repair api api_repair dataset sim)
 set(_fleetmap_sdk_targets "")
 foreach(name IN LISTS FLEETMAP_SDK_LIBRARIES)
