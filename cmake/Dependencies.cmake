@@ -17,6 +17,8 @@ find_package(spdlog REQUIRED)
 find_package(octomap REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
+# lz4 frames: MCAP chunks (tools/rosbag).
+pkg_check_modules(LZ4 REQUIRED IMPORTED_TARGET liblz4)
 
 # Debian 12 builds cpp-httplib as a shared library described by pkg-config.
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)

@@ -4,6 +4,8 @@
 add_subdirectory(dataset)
 # The dataset simulator library (fleetmap::sim).
 add_subdirectory(sim)
+# ROS bags in and out (fleetmap::rosbag).
+add_subdirectory(rosbag)
 add_executable(fleetmap
   main.cpp
   cli_args.cpp
@@ -16,6 +18,7 @@ add_executable(fleetmap
   cmd_sim.cpp
   cmd_dataset.cpp
   cmd_import_kitti.cpp
+  cmd_rosbag.cpp
   cmd_localize.cpp
   cmd_eval.cpp
   loam_replay.cpp
@@ -39,6 +42,7 @@ target_link_libraries(fleetmap PRIVATE
   fleetmap::api_repair
   fleetmap::sim
   fleetmap::dataset
+  fleetmap::rosbag
   CLI11::CLI11
   nlohmann_json::nlohmann_json
   PkgConfig::JEMALLOC)

@@ -15,6 +15,8 @@ void add_sim_command(CLI::App& app, CommandContext& ctx);
 void add_dataset_command(CLI::App& app, CommandContext& ctx);
 // Adds `import-kitti` under the `dataset` command (tools/cmd_import_kitti.cpp).
 void add_dataset_import_kitti_command(CLI::App& dataset, CommandContext& ctx);
+// Adds `import-rosbag`, `inspect-bag`, `export-rosbag` under `dataset` (tools/cmd_rosbag.cpp).
+void add_dataset_rosbag_commands(CLI::App& dataset, CommandContext& ctx);
 void add_localize_command(CLI::App& app, CommandContext& ctx);
 void add_eval_command(CLI::App& app, CommandContext& ctx);
 void add_eval_detection_command(CLI::App& app, CommandContext& ctx);

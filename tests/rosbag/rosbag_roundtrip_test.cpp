@@ -1,0 +1,336 @@
+// A simulated run written as ROS 2 bags (MCAP with zstd, lz4 or no
+// compression, rosbag2 SQLite, a rosbag2 directory) and imported back: the
+// sensor files come back byte for byte, the sweeps point for point, and
+// `fleetmap localize` gives the same trajectory (within 1 mm) on the
+// original and the imported dataset. Then bad bags: no usable topic, a
+// missing sensor, truncation, a corrupt chunk, each leaving nothing at OUT.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "localizer/trajectory_io.hpp"
+#include "tests/sim/cli_test_run.hpp"
+#include "tools/dataset/dataset_reader.hpp"
+#include "tools/rosbag/mcap_format.hpp"
+#include "tools/rosbag/mcap_writer.hpp"
+#include "tools/rosbag/ros_messages.hpp"
+#include "tools/rosbag/rosbag_export.hpp"
+#include "tools/rosbag/rosbag_import.hpp"
+
+namespace fleetmap::rosbag {
+namespace {
+
+namespace fs = std::filesystem;
+using sim::testing::read_text;
+using sim::testing::run_command;
+
+const fs::path kFleetmap = fs::path(FLEETMAP_BINARY_DIR) / "tools" / "fleetmap";
+const fs::path kRoot = fs::path(FLEETMAP_BINARY_DIR) / "test_scratch" / "rosbag";
+
+// One simulated run shared by the tests of this file (simulating is the slow part).
+const fs::path& simulated_run() {
+  static const fs::path dir = [] {
+    const fs::path d = kRoot / "sim";
+    fs::remove_all(kRoot);
+    fs::create_directories(kRoot);
+    auto s = sim::testing::short_cli_run(d.string());
+    s.trajectory.duration_s = 20.0;
+    const auto r = sim::run_simulation(s);
+    EXPECT_TRUE(r.ok()) << r.status();
+    return d;
+  }();
+  return dir;
+}
+
+RosbagImportOptions import_options_for(const dataset::DatasetMetadata& md) {
+  RosbagImportOptions o;
+  o.origin = md.origin;
+  o.noise = md.noise;
+  o.max_range_m = md.lidar.max_range_m;
+  o.min_range_m = md.lidar.min_range_m;
+  return o;
+}
+
+void expect_same_dataset(const fs::path& original, const fs::path& imported) {
+  for (const char* f : {"imu.csv", "gnss.csv", "wheel.csv"}) {
+    EXPECT_EQ(read_text(original / f), read_text(imported / f)) << f << " differs";
+  }
+  auto a = dataset::DatasetReader::open(original.string());
+  auto b = dataset::DatasetReader::open(imported.string());
+  ASSERT_TRUE(a.ok()) << a.status();
+  ASSERT_TRUE(b.ok()) << b.status();
+  EXPECT_EQ(b->metadata().lidar.elevations_deg, a->metadata().lidar.elevations_deg);
+  EXPECT_NEAR(b->metadata().lidar.sweep_period_s, a->metadata().lidar.sweep_period_s, 1e-12);
+  EXPECT_TRUE(b->metadata().lidar_to_base.translation_m.isApprox(a->metadata().lidar_to_base.translation_m));
+  EXPECT_TRUE(b->metadata().imu_to_base.rotation.isApprox(a->metadata().imu_to_base.rotation));
+  EXPECT_DOUBLE_EQ(b->metadata().start_unix_s, a->metadata().start_unix_s);
+  ASSERT_EQ(b->scans().size(), a->scans().size());
+  for (std::size_t i = 0; i < a->scans().size(); ++i) {
+    auto sa = a->scans().read(i);
+    auto sb = b->scans().read(i);
+    ASSERT_TRUE(sa.ok() && sb.ok());
+    ASSERT_NEAR(sb->stamp_s, sa->stamp_s, 1e-9) << "scan " << i;
+    ASSERT_EQ(sb->points.size(), sa->points.size()) << "scan " << i;
+    for (std::size_t k = 0; k < sa->points.size(); ++k) {
+      const LidarPoint& p = sa->points[k];
+      const LidarPoint& q = sb->points[k];
+      ASSERT_EQ(p.ring, q.ring) << "scan " << i << " point " << k;
+      ASSERT_NEAR(p.x_m, q.x_m, 1e-3);
+      ASSERT_NEAR(p.y_m, q.y_m, 1e-3);
+      ASSERT_NEAR(p.z_m, q.z_m, 1e-3);
+      ASSERT_NEAR(p.time_offset_s, q.time_offset_s, 1e-5);
+      ASSERT_NEAR(p.intensity, q.intensity, 1.01f);
+    }
+  }
+}
+
+struct BagCase {
+  std::string name;
+  std::string file;  // bag file name
+  std::string compression;
+};
+
+class RosbagRoundTrip : public ::testing::TestWithParam<BagCase> {};
+
+TEST_P(RosbagRoundTrip, ImportGivesBackTheDataset) {
+  const fs::path& sim = simulated_run();
+  const auto original = dataset::DatasetReader::open(sim.string());
+  ASSERT_TRUE(original.ok()) << original.status();
+  const fs::path bag = kRoot / GetParam().file;
+  RosbagExportOptions eo;
+  eo.mcap.compression = GetParam().compression;
+  eo.mcap.chunk_bytes = 1 << 20;
+  const auto exported = export_dataset_to_bag(sim.string(), bag.string(), eo);
+  ASSERT_TRUE(exported.ok()) << exported.status();
+  EXPECT_EQ(exported->scans, original->scans().size());
+
+  const fs::path out = kRoot / ("imported_" + GetParam().name);
+  fs::remove_all(out);
+  const auto r = import_rosbag(bag.string(), out.string(), import_options_for(original->metadata()));
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(r->inspection.lidar_topic, "/lidar/points");
+  EXPECT_EQ(r->inspection.imu_topic, "/imu/data");
+  EXPECT_EQ(r->inspection.heading_topic, "/gnss/heading");
+  EXPECT_EQ(r->inspection.wheel_topic, "/wheel/odometry");
+  EXPECT_EQ(r->out_of_order, 0u);
+  EXPECT_EQ(r->dropped_points, 0u);
+  EXPECT_FALSE(fs::exists(out.string() + ".partial"));
+  expect_same_dataset(sim, out);
+}
+
+INSTANTIATE_TEST_SUITE_P(Storages, RosbagRoundTrip,
+                         ::testing::Values(BagCase{"mcap_zstd", "run_zstd.mcap", "zstd"},
+                                           BagCase{"mcap_lz4", "run_lz4.mcap", "lz4"},
+                                           BagCase{"mcap_plain", "run_plain.mcap", ""}, BagCase{"db3", "run.db3", ""}),
+                         [](const auto& info) { return info.param.name; });
+
+// The command line end to end on a rosbag2 directory: export, inspect,
+// import, then localize the original and the import on the same map.
+TEST(RosbagCli, ImportedBagLocalizesLikeTheOriginal) {
+  if (!fs::exists(kFleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << kFleetmap;
+  const fs::path& sim = simulated_run();
+  const auto original = dataset::DatasetReader::open(sim.string());
+  ASSERT_TRUE(original.ok());
+  const fs::path bag_dir = kRoot / "rosbag2_dir";
+  fs::create_directories(bag_dir);
+  const std::string fm = kFleetmap.string();
+  ASSERT_EQ(run_command(fm + " dataset export-rosbag " + sim.string() + " --out " + (bag_dir / "run_0.mcap").string() +
+                        " > /dev/null"),
+            0);
+  std::ofstream(bag_dir / "metadata.yaml") << "rosbag2_bagfile_information:\n  version: 5\n  storage_identifier: mcap\n"
+                                              "  relative_file_paths:\n    - run_0.mcap\n  duration:\n";
+  const fs::path inspect = kRoot / "inspect.json";
+  ASSERT_EQ(run_command(fm + " dataset inspect-bag " + bag_dir.string() + " --json > " + inspect.string()), 0);
+  const std::string inspected = read_text(inspect);
+  EXPECT_NE(inspected.find("\"lidar\": \"/lidar/points\""), std::string::npos) << inspected;
+  EXPECT_NE(inspected.find("sensor_msgs/PointCloud2"), std::string::npos);
+
+  const fs::path imported = kRoot / "imported_cli";
+  fs::remove_all(imported);
+  const auto& origin = original->metadata().origin;
+  char origin_text[128];
+  std::snprintf(origin_text, sizeof origin_text, "%.10f,%.10f,%.6f", origin.lat_deg, origin.lon_deg, origin.alt_m);
+  ASSERT_EQ(run_command(fm + " dataset import-rosbag " + bag_dir.string() + " --out " + imported.string() +
+                        " --origin " + origin_text + " --noise " + (sim / "metadata.json").string() + " > /dev/null"),
+            0);
+  ASSERT_EQ(run_command(fm + " dataset info " + imported.string() + " > /dev/null"), 0);
+
+  const std::string db = (kRoot / "map.db").string();
+  fs::remove(db);
+  ASSERT_EQ(run_command(fm + " import --dataset " + sim.string() + " --db " + db + " > /dev/null"), 0);
+  const fs::path a = kRoot / "original.csv", b = kRoot / "imported.csv";
+  ASSERT_EQ(run_command(fm + " localize --dataset " + sim.string() + " --db " + db + " --threads 1 --out " +
+                        a.string() + " > /dev/null"),
+            0);
+  ASSERT_EQ(run_command(fm + " localize --dataset " + imported.string() + " --db " + db + " --threads 1 --out " +
+                        b.string() + " > /dev/null"),
+            0);
+  auto ta = read_trajectory(a.string());
+  auto tb = read_trajectory(b.string());
+  ASSERT_TRUE(ta.ok()) << ta.status();
+  ASSERT_TRUE(tb.ok()) << tb.status();
+  const auto& pa = ta->poses;
+  const auto& pb = tb->poses;
+  ASSERT_GT(pa.size(), 100u);
+  ASSERT_EQ(pa.size(), pb.size());
+  double worst = 0.0;
+  for (std::size_t i = 0; i < pa.size(); ++i) {
+    ASSERT_NEAR(pa[i].stamp_s, pb[i].stamp_s, 1e-6);
+    worst = std::max(worst, (pa[i].position_m - pb[i].position_m).norm());
+  }
+  EXPECT_LT(worst, 1e-3) << "trajectories differ by up to " << worst << " m";
+}
+
+TEST(RosbagImport, ABagWithoutSensorTopicsIsRefusedAndLeavesNothing) {
+  const fs::path bag = kRoot / "no_sensors.mcap";
+  fs::create_directories(kRoot);
+  {
+    auto w = McapWriter::open(bag.string());
+    ASSERT_TRUE(w.ok());
+    const auto c = w->add_channel(w->add_schema("std_msgs/msg/String", "ros2msg", "string data\n"), "/chatter", "cdr");
+    ASSERT_TRUE(w->write_message(c, 1, 1, std::string("\x00\x01\x00\x00\x01\x00\x00\x00\x00", 9)).ok());
+    ASSERT_TRUE(w->close().ok());
+  }
+  const fs::path out = kRoot / "no_sensors_out";
+  const auto r = import_rosbag(bag.string(), out.string());
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(r.status().message().find("/chatter (std_msgs/String)"), std::string::npos) << r.status();
+  EXPECT_FALSE(fs::exists(out));
+  EXPECT_FALSE(fs::exists(out.string() + ".partial"));
+}
+
+TEST(RosbagImport, AMissingSensorGivesAnEmptyFileAndAWarning) {
+  // IMU and wheel only: no lidar, no GNSS.
+  const fs::path bag = kRoot / "imu_wheel.mcap";
+  fs::create_directories(kRoot);
+  {
+    auto w = McapWriter::open(bag.string());
+    ASSERT_TRUE(w.ok());
+    const auto imu = w->add_channel(w->add_schema("sensor_msgs/msg/Imu", "ros2msg", ""), "/imu", "cdr");
+    const auto odo = w->add_channel(w->add_schema("nav_msgs/msg/Odometry", "ros2msg", ""), "/odom", "cdr");
+    for (int i = 0; i < 100; ++i) {
+      const std::int64_t t = 1700000000LL * 1000000000LL + i * 10000000LL;
+      Imu m;
+      m.header = {t, "imu_link"};
+      m.linear_acceleration.z() = 9.81;
+      ASSERT_TRUE(w->write_message(imu, static_cast<std::uint64_t>(t), 0, encode_imu(m)).ok());
+      if (i % 2 == 0) {
+        Odometry o;
+        o.header = {t, "odom"};
+        o.linear_velocity.x() = 1.25;
+        ASSERT_TRUE(w->write_message(odo, static_cast<std::uint64_t>(t), 0, encode_odometry(o)).ok());
+      }
+    }
+    ASSERT_TRUE(w->close().ok());
+  }
+  const fs::path out = kRoot / "imu_wheel_out";
+  fs::remove_all(out);
+  const auto r = import_rosbag(bag.string(), out.string());
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(r->imu, 100u);
+  EXPECT_EQ(r->wheel, 50u);
+  EXPECT_EQ(r->scans, 0u);
+  EXPECT_EQ(r->gnss, 0u);
+  const auto& warnings = r->inspection.warnings;
+  auto warned = [&](const std::string& text) {
+    return std::any_of(warnings.begin(), warnings.end(),
+                       [&](const std::string& w) { return w.find(text) != std::string::npos; });
+  };
+  EXPECT_TRUE(warned("no lidar topic"));
+  EXPECT_TRUE(warned("no gnss topic"));
+  auto ds = dataset::DatasetReader::open(out.string());
+  ASSERT_TRUE(ds.ok()) << ds.status();
+  EXPECT_EQ(ds->imu().size(), 100u);
+  EXPECT_TRUE(ds->gnss().empty());
+  EXPECT_EQ(ds->scans().size(), 0u);
+  EXPECT_DOUBLE_EQ(ds->wheel().front().speed_mps, 1.25);
+  EXPECT_DOUBLE_EQ(ds->metadata().start_unix_s, 1700000000.0);
+  EXPECT_NEAR(ds->metadata().rates.imu_hz, 100.0, 1e-6);
+}
+
+std::string read_bytes(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+void write_bytes(const fs::path& p, const std::string& bytes) {
+  std::ofstream(p, std::ios::binary | std::ios::trunc) << bytes;
+}
+
+// Exports the simulated run as a zstd MCAP and returns its bytes.
+std::string exported_bag() {
+  const fs::path bag = kRoot / "damaged_source.mcap";
+  RosbagExportOptions eo;
+  eo.mcap.chunk_bytes = 1 << 20;
+  const auto r = export_dataset_to_bag(simulated_run().string(), bag.string(), eo);
+  EXPECT_TRUE(r.ok()) << r.status();
+  return read_bytes(bag);
+}
+
+TEST(RosbagImport, ATruncatedBagIsDataLossNamingTheOffsetAndLeavesNothing) {
+  const std::string bytes = exported_bag();
+  const fs::path bag = kRoot / "truncated.mcap";
+  write_bytes(bag, bytes.substr(0, bytes.size() / 2));
+  const fs::path out = kRoot / "truncated_out";
+  fs::remove_all(out);
+  const auto r = import_rosbag(bag.string(), out.string(),
+                               import_options_for(dataset::DatasetReader::open(simulated_run().string())->metadata()));
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), StatusCode::kDataLoss) << r.status();
+  EXPECT_NE(r.status().message().find(bag.string() + " at byte "), std::string::npos) << r.status();
+  EXPECT_FALSE(fs::exists(out));
+  EXPECT_FALSE(fs::exists(out.string() + ".partial"));
+}
+
+TEST(RosbagImport, AChunkThatFailsToDecompressIsDataLossAndLeavesNothing) {
+  std::string bytes = exported_bag();
+  // The third chunk (the first ones are read by the survey and converted before it).
+  std::size_t chunk = 8;
+  int seen = 0;
+  for (std::size_t pos = 8; pos + 9 <= bytes.size();) {
+    const auto op = static_cast<std::uint8_t>(bytes[pos]);
+    std::uint64_t len = 0;
+    for (int i = 8; i >= 1; --i)
+      len = (len << 8) | static_cast<unsigned char>(bytes[pos + static_cast<std::size_t>(i)]);
+    if (op == mcap::kChunk && ++seen == 3) {
+      chunk = pos;
+      break;
+    }
+    pos += 9 + len;
+  }
+  ASSERT_EQ(seen, 3);
+  for (std::size_t i = chunk + 60; i < chunk + 4000; ++i) bytes[i] = static_cast<char>(bytes[i] ^ 0xA5);
+  const fs::path bag = kRoot / "corrupt.mcap";
+  write_bytes(bag, bytes);
+  const fs::path out = kRoot / "corrupt_out";
+  fs::remove_all(out);
+  const auto r = import_rosbag(bag.string(), out.string());
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), StatusCode::kDataLoss) << r.status();
+  EXPECT_NE(r.status().message().find(bag.string() + " at byte " + std::to_string(chunk)), std::string::npos)
+      << r.status();
+  EXPECT_FALSE(fs::exists(out));
+  EXPECT_FALSE(fs::exists(out.string() + ".partial"));
+}
+
+TEST(RosbagImport, RefusesToOverwriteADatasetUnlessAsked) {
+  const fs::path out = kRoot / "existing";
+  fs::create_directories(out);
+  std::ofstream(out / "keep.txt") << "x";
+  const fs::path bag = kRoot / "overwrite.mcap";
+  write_bytes(bag, exported_bag());
+  const auto r = import_rosbag(bag.string(), out.string());
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_TRUE(fs::exists(out / "keep.txt"));
+}
+
+}  // namespace
+}  // namespace fleetmap::rosbag
