@@ -126,11 +126,16 @@ INSTANTIATE_TEST_SUITE_P(Storages, RosbagRoundTrip,
                          ::testing::Values(BagCase{"mcap_zstd", "run_zstd.mcap", "zstd"},
                                            BagCase{"mcap_lz4", "run_lz4.mcap", "lz4"},
                                            BagCase{"mcap_plain", "run_plain.mcap", ""}, BagCase{"db3", "run.db3", ""}),
-                         [](const auto& info) { return info.param.name; });
+                         [](const auto& test) { return test.param.name; });
 
-// The command line end to end on a rosbag2 directory: export, inspect,
-// import, then localize the original and the import on the same map.
-TEST(RosbagCli, ImportedBagLocalizesLikeTheOriginal) {
+// The command line end to end: the simulated run exported into a rosbag2
+// directory, inspected and imported (A); A exported as .db3 and imported
+// again (B). B's sensor files are A's byte for byte, and `fleetmap localize`
+// on the simulated run's map gives the same trajectory on both. (A against
+// the simulated run itself is checked above: the same inputs except sweep
+// stamps, which the simulator computes as doubles and a bag holds in integer
+// nanoseconds, up to one ulp apart.)
+TEST(RosbagCli, ARoundTripOfAnImportIsByteIdenticalAndLocalizesTheSame) {
   if (!fs::exists(kFleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << kFleetmap;
   const fs::path& sim = simulated_run();
   const auto original = dataset::DatasetReader::open(sim.string());
@@ -149,28 +154,38 @@ TEST(RosbagCli, ImportedBagLocalizesLikeTheOriginal) {
   EXPECT_NE(inspected.find("\"lidar\": \"/lidar/points\""), std::string::npos) << inspected;
   EXPECT_NE(inspected.find("sensor_msgs/PointCloud2"), std::string::npos);
 
-  const fs::path imported = kRoot / "imported_cli";
-  fs::remove_all(imported);
   const auto& origin = original->metadata().origin;
   char origin_text[128];
   std::snprintf(origin_text, sizeof origin_text, "%.10f,%.10f,%.6f", origin.lat_deg, origin.lon_deg, origin.alt_m);
-  ASSERT_EQ(run_command(fm + " dataset import-rosbag " + bag_dir.string() + " --out " + imported.string() +
-                        " --origin " + origin_text + " --noise " + (sim / "metadata.json").string() + " > /dev/null"),
+  const std::string import_flags =
+      std::string(" --origin ") + origin_text + " --noise " + (sim / "metadata.json").string();
+  const fs::path a = kRoot / "cli_a", b = kRoot / "cli_b";
+  fs::remove_all(a);
+  fs::remove_all(b);
+  ASSERT_EQ(run_command(fm + " dataset import-rosbag " + bag_dir.string() + " --out " + a.string() + import_flags +
+                        " > /dev/null"),
             0);
-  ASSERT_EQ(run_command(fm + " dataset info " + imported.string() + " > /dev/null"), 0);
+  ASSERT_EQ(run_command(fm + " dataset info " + a.string() + " > /dev/null"), 0);
+  const fs::path db3 = kRoot / "cli_a.db3";
+  ASSERT_EQ(run_command(fm + " dataset export-rosbag " + a.string() + " --out " + db3.string() + " > /dev/null"), 0);
+  ASSERT_EQ(run_command(fm + " dataset import-rosbag " + db3.string() + " --out " + b.string() + import_flags +
+                        " > /dev/null"),
+            0);
+  for (const char* f : {"imu.csv", "gnss.csv", "wheel.csv", "scans.bin", "scans.idx"}) {
+    EXPECT_TRUE(read_text(a / f) == read_text(b / f)) << f << " differs after a second round trip";
+  }
 
   const std::string db = (kRoot / "map.db").string();
   fs::remove(db);
   ASSERT_EQ(run_command(fm + " import --dataset " + sim.string() + " --db " + db + " > /dev/null"), 0);
-  const fs::path a = kRoot / "original.csv", b = kRoot / "imported.csv";
-  ASSERT_EQ(run_command(fm + " localize --dataset " + sim.string() + " --db " + db + " --threads 1 --out " +
-                        a.string() + " > /dev/null"),
-            0);
-  ASSERT_EQ(run_command(fm + " localize --dataset " + imported.string() + " --db " + db + " --threads 1 --out " +
-                        b.string() + " > /dev/null"),
-            0);
-  auto ta = read_trajectory(a.string());
-  auto tb = read_trajectory(b.string());
+  const fs::path ta_path = kRoot / "cli_a.csv", tb_path = kRoot / "cli_b.csv";
+  for (const auto& [dir, out] : {std::pair{a, ta_path}, std::pair{b, tb_path}}) {
+    ASSERT_EQ(run_command(fm + " localize --dataset " + dir.string() + " --db " + db +
+                          " --threads 1 --duration 12 --out " + out.string() + " > /dev/null"),
+              0);
+  }
+  auto ta = read_trajectory(ta_path.string());
+  auto tb = read_trajectory(tb_path.string());
   ASSERT_TRUE(ta.ok()) << ta.status();
   ASSERT_TRUE(tb.ok()) << tb.status();
   const auto& pa = ta->poses;
@@ -179,10 +194,22 @@ TEST(RosbagCli, ImportedBagLocalizesLikeTheOriginal) {
   ASSERT_EQ(pa.size(), pb.size());
   double worst = 0.0;
   for (std::size_t i = 0; i < pa.size(); ++i) {
-    ASSERT_NEAR(pa[i].stamp_s, pb[i].stamp_s, 1e-6);
+    ASSERT_EQ(pa[i].stamp_s, pb[i].stamp_s) << "estimate " << i;
+    EXPECT_NE(pa[i].status, LocalizerStatus::kDiverged) << "estimate " << i;
     worst = std::max(worst, (pa[i].position_m - pb[i].position_m).norm());
   }
   EXPECT_LT(worst, 1e-3) << "trajectories differ by up to " << worst << " m";
+  // And the localizer did its job on the import: it tracks the simulated truth.
+  const auto& truth = original->ground_truth();
+  ASSERT_FALSE(truth.empty());
+  std::size_t k = 0;
+  double worst_error = 0.0;
+  for (const PoseEstimate& p : pa) {
+    while (k + 1 < truth.size() && truth[k + 1].stamp_s <= p.stamp_s) ++k;
+    if (p.status != LocalizerStatus::kTracking) continue;
+    worst_error = std::max(worst_error, (p.position_m - truth[k].position_m).head<2>().norm());
+  }
+  EXPECT_LT(worst_error, 0.5);
 }
 
 TEST(RosbagImport, ABagWithoutSensorTopicsIsRefusedAndLeavesNothing) {
@@ -264,14 +291,17 @@ void write_bytes(const fs::path& p, const std::string& bytes) {
   std::ofstream(p, std::ios::binary | std::ios::trunc) << bytes;
 }
 
-// Exports the simulated run as a zstd MCAP and returns its bytes.
-std::string exported_bag() {
-  const fs::path bag = kRoot / "damaged_source.mcap";
-  RosbagExportOptions eo;
-  eo.mcap.chunk_bytes = 1 << 20;
-  const auto r = export_dataset_to_bag(simulated_run().string(), bag.string(), eo);
-  EXPECT_TRUE(r.ok()) << r.status();
-  return read_bytes(bag);
+// The simulated run as a zstd MCAP (exported once for the damaged-bag tests).
+const std::string& exported_bag() {
+  static const std::string bytes = [] {
+    const fs::path bag = kRoot / "damaged_source.mcap";
+    RosbagExportOptions eo;
+    eo.mcap.chunk_bytes = 1 << 20;
+    const auto r = export_dataset_to_bag(simulated_run().string(), bag.string(), eo);
+    EXPECT_TRUE(r.ok()) << r.status();
+    return read_bytes(bag);
+  }();
+  return bytes;
 }
 
 TEST(RosbagImport, ATruncatedBagIsDataLossNamingTheOffsetAndLeavesNothing) {
@@ -290,7 +320,7 @@ TEST(RosbagImport, ATruncatedBagIsDataLossNamingTheOffsetAndLeavesNothing) {
 }
 
 TEST(RosbagImport, AChunkThatFailsToDecompressIsDataLossAndLeavesNothing) {
-  std::string bytes = exported_bag();
+  std::string bytes = exported_bag();  // a copy to damage
   // The third chunk (the first ones are read by the survey and converted before it).
   std::size_t chunk = 8;
   int seen = 0;

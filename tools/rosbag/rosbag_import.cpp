@@ -197,7 +197,8 @@ dataset::Extrinsic to_extrinsic(const Eigen::Isometry3d& T) {
 
 double measured_rate(const TopicSurvey& t, double fallback) {
   if (t.info.messages < 2 || t.last_ns <= t.first_ns) return fallback;
-  return static_cast<double>(t.info.messages - 1) / (static_cast<double>(t.last_ns - t.first_ns) * 1e-9);
+  const double hz = static_cast<double>(t.info.messages - 1) / (static_cast<double>(t.last_ns - t.first_ns) / 1e9);
+  return std::round(hz * 1e6) / 1e6;  // the last digits of a mean are noise
 }
 
 // Everything the survey decided: topics, the ring model, the time zero.
@@ -415,7 +416,9 @@ class Converter {
             RosbagImportResult& result)
       : plan_(plan), options_(options), writer_(writer), r_(result) {}
 
-  double seconds(std::int64_t ns) const { return static_cast<double>(ns - plan_.zero_ns) * 1e-9; }
+  // Division, not * 1e-9: the nearest double to the recorded instant, as the
+  // dataset's CSV files (6 decimals) read back.
+  double seconds(std::int64_t ns) const { return static_cast<double>(ns - plan_.zero_ns) / 1e9; }
 
   Status on_message(const BagMessage& m) {
     const BagInspection& in = plan_.inspection;
