@@ -1,5 +1,5 @@
-// fleetmap dataset import-rosbag / inspect-bag / export-rosbag: ROS 2 bags
-// (rosbag2 directories, .mcap, .db3) to and from dataset directories
+// fleetmap dataset import-rosbag / inspect-bag / export-rosbag: ROS bags
+// (rosbag2 directories, .mcap, .db3; ROS 1 .bag for import) to and from dataset directories
 // (tools/rosbag/rosbag_import.hpp, rosbag_export.hpp).
 #include <cmath>
 #include <cstdio>
@@ -122,7 +122,7 @@ void print_warnings(const rosbag::BagInspection& in) {
 }
 
 void add_common_options(CLI::App* cmd, RosbagCliOptions& o) {
-  cmd->add_option("bag", o.bag, "rosbag2 directory, .mcap or .db3 file")->required();
+  cmd->add_option("bag", o.bag, "rosbag2 directory, .mcap, .db3 or ROS 1 .bag file")->required();
   cmd->add_option("--lidar-topic", o.import.lidar_topic, "PointCloud2 topic (default: found by type)");
   cmd->add_option("--imu-topic", o.import.imu_topic, "Imu topic");
   cmd->add_option("--gnss-topic", o.import.gnss_topic, "NavSatFix topic");
@@ -139,7 +139,7 @@ void add_common_options(CLI::App* cmd, RosbagCliOptions& o) {
 
 void add_dataset_rosbag_commands(CLI::App& dataset, CommandContext& ctx) {
   auto inspect = std::make_shared<RosbagCliOptions>();
-  CLI::App* cmd = dataset.add_subcommand("inspect-bag", "List a ROS 2 bag's topics and what import-rosbag would take");
+  CLI::App* cmd = dataset.add_subcommand("inspect-bag", "List a ROS bag's topics and what import-rosbag would take");
   add_common_options(cmd, *inspect);
   cmd->callback([inspect, &ctx] {
     Status s = complete_options(*inspect);
@@ -158,7 +158,8 @@ void add_dataset_rosbag_commands(CLI::App& dataset, CommandContext& ctx) {
   });
 
   auto import = std::make_shared<RosbagCliOptions>();
-  cmd = dataset.add_subcommand("import-rosbag", "Convert a ROS 2 bag (rosbag2 dir, .mcap, .db3) into a dataset");
+  cmd = dataset.add_subcommand("import-rosbag",
+                               "Convert a ROS bag (rosbag2 dir, .mcap, .db3, ROS 1 .bag) into a dataset");
   add_common_options(cmd, *import);
   cmd->add_option("--out", import->out, "Output dataset directory")->required();
   cmd->add_option("--origin", import->origin, "WGS84 origin LAT,LON[,ALT] of the map frame (default: first fix)");

@@ -23,6 +23,8 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   # The fleetmap binary's allocator (cmake/Dependencies.cmake says why).
   libjemalloc-dev
+  # ROS 1 bags (tools/rosbag/ros1_bag.cpp) and the ROS 1 message classes its tests write with.
+  librosbag-storage-dev libsensor-msgs-dev libnav-msgs-dev libgeometry-msgs-dev libtf2-msgs-dev
   # tools/bench/http_bench.sh: the static-file baseline and the load generator.
   nginx-light wrk curl
   # The dashboard's browser test (tests/web) drives Debian's Chromium.

@@ -3,3 +3,7 @@ fleetmap_add_test(rosbag_format_tests SOURCES cdr_messages_test.cpp mcap_test.cp
 fleetmap_add_test(rosbag_roundtrip_tests SOURCES rosbag_roundtrip_test.cpp
   LIBS fleetmap::rosbag fleetmap::sim fleetmap::localizer)
 add_dependencies(rosbag_roundtrip_tests fleetmap)
+if(FLEETMAP_HAVE_ROS1)
+  # The ROS 1 round trip writes its bags with rosbag_storage and the ROS 1 message classes.
+  target_link_libraries(rosbag_roundtrip_tests PRIVATE fleetmap_deps_ros1)
+endif()

@@ -8,9 +8,19 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+
+#ifdef FLEETMAP_HAVE_ROS1
+#include <nav_msgs/Odometry.h>
+#include <rosbag/bag.h>
+#include <sensor_msgs/Imu.h>
+#include <sensor_msgs/NavSatFix.h>
+#include <sensor_msgs/PointCloud2.h>
+#include <tf2_msgs/TFMessage.h>
+#endif
 
 #include "localizer/trajectory_io.hpp"
 #include "tests/sim/cli_test_run.hpp"
@@ -361,6 +371,162 @@ TEST(RosbagImport, RefusesToOverwriteADatasetUnlessAsked) {
   EXPECT_EQ(r.status().code(), StatusCode::kFailedPrecondition);
   EXPECT_TRUE(fs::exists(out / "keep.txt"));
 }
+
+#ifdef FLEETMAP_HAVE_ROS1
+// ROS 1: the simulated run written with Debian's rosbag_storage and the ROS 1
+// message classes (their own serializer, not fleetmap's), imported back.
+ros::Time ros_time(std::int64_t ns) {
+  ros::Time t;
+  t.fromNSec(static_cast<std::uint64_t>(ns));
+  return t;
+}
+
+void write_ros1_bag(const fs::path& dataset_dir, const fs::path& bag_path, ::rosbag::CompressionType compression) {
+  auto reader = dataset::DatasetReader::open(dataset_dir.string());
+  ASSERT_TRUE(reader.ok()) << reader.status();
+  const auto& md = reader->metadata();
+  const std::int64_t start_ns = static_cast<std::int64_t>(std::llround(md.start_unix_s)) * 1000000000;
+  auto ns = [&](double s) { return start_ns + std::llround(s * 1e9); };
+  ::rosbag::Bag bag(bag_path.string(), ::rosbag::bagmode::Write);
+  bag.setCompression(compression);
+  tf2_msgs::TFMessage tf;
+  for (const auto& [child, e] : {std::pair{"velodyne", md.lidar_to_base}, std::pair{"imu_link", md.imu_to_base}}) {
+    geometry_msgs::TransformStamped t;
+    t.header.stamp = ros_time(start_ns);
+    t.header.frame_id = "base_link";
+    t.child_frame_id = child;
+    t.transform.translation.x = e.translation_m.x();
+    t.transform.translation.y = e.translation_m.y();
+    t.transform.translation.z = e.translation_m.z();
+    t.transform.rotation.x = e.rotation.x();
+    t.transform.rotation.y = e.rotation.y();
+    t.transform.rotation.z = e.rotation.z();
+    t.transform.rotation.w = e.rotation.w();
+    tf.transforms.push_back(t);
+  }
+  bag.write("/tf_static", ros_time(start_ns), tf);
+  auto stream = reader->stream();
+  dataset::SensorMessage message;
+  for (;;) {
+    auto more = stream->next(&message);
+    ASSERT_TRUE(more.ok());
+    if (!*more) break;
+    if (const auto* imu = std::get_if<ImuSample>(&message)) {
+      sensor_msgs::Imu m;
+      m.header.stamp = ros_time(ns(imu->stamp_s));
+      m.header.frame_id = "imu_link";
+      m.orientation_covariance[0] = -1;
+      m.angular_velocity.x = imu->angular_velocity_radps.x();
+      m.angular_velocity.y = imu->angular_velocity_radps.y();
+      m.angular_velocity.z = imu->angular_velocity_radps.z();
+      m.linear_acceleration.x = imu->linear_acceleration_mps2.x();
+      m.linear_acceleration.y = imu->linear_acceleration_mps2.y();
+      m.linear_acceleration.z = imu->linear_acceleration_mps2.z();
+      bag.write("/imu/data", m.header.stamp, m);
+    } else if (const auto* wheel = std::get_if<WheelSpeed>(&message)) {
+      nav_msgs::Odometry m;
+      m.header.stamp = ros_time(ns(wheel->stamp_s));
+      m.child_frame_id = "base_link";
+      m.twist.twist.linear.x = wheel->speed_mps;
+      bag.write("/odom", m.header.stamp, m);
+    } else if (const auto* fix = std::get_if<GnssFix>(&message)) {
+      sensor_msgs::NavSatFix m;
+      m.header.stamp = ros_time(ns(fix->stamp_s));
+      m.header.frame_id = "base_link";
+      m.latitude = fix->lat_deg;
+      m.longitude = fix->lon_deg;
+      m.altitude = fix->alt_m;
+      const double var = fix->position_std_m * fix->position_std_m;
+      m.position_covariance = {var, 0, 0, 0, var, 0, 0, 0, var};
+      m.position_covariance_type = sensor_msgs::NavSatFix::COVARIANCE_TYPE_DIAGONAL_KNOWN;
+      bag.write("/gps/fix", m.header.stamp, m);
+      if (fix->heading_valid) {
+        sensor_msgs::Imu h;
+        h.header = m.header;
+        const Eigen::Quaterniond q(Eigen::AngleAxisd(fix->heading_rad, Eigen::Vector3d::UnitZ()));
+        h.orientation.z = q.z();
+        h.orientation.w = q.w();
+        h.orientation_covariance[8] = fix->heading_std_rad * fix->heading_std_rad;
+        bag.write("/gps/heading", h.header.stamp, h);
+      }
+    } else if (const auto* scan = std::get_if<LidarScan>(&message)) {
+      sensor_msgs::PointCloud2 c;
+      c.header.stamp = ros_time(ns(scan->stamp_s));
+      c.header.frame_id = "velodyne";
+      c.height = 1;
+      c.width = static_cast<std::uint32_t>(scan->points.size());
+      // The velodyne_pointcloud driver's padded layout.
+      c.point_step = 32;
+      c.row_step = c.width * c.point_step;
+      auto field = [](const char* name, std::uint32_t offset, std::uint8_t type) {
+        sensor_msgs::PointField f;
+        f.name = name;
+        f.offset = offset;
+        f.datatype = type;
+        f.count = 1;
+        return f;
+      };
+      c.fields = {field("x", 0, 7),          field("y", 4, 7),     field("z", 8, 7),
+                  field("intensity", 16, 7), field("ring", 20, 4), field("time", 24, 7)};
+      c.data.assign(c.row_step, 0);
+      for (std::size_t i = 0; i < scan->points.size(); ++i) {
+        const LidarPoint& p = scan->points[i];
+        std::uint8_t* d = c.data.data() + i * c.point_step;
+        std::memcpy(d, &p.x_m, 4);
+        std::memcpy(d + 4, &p.y_m, 4);
+        std::memcpy(d + 8, &p.z_m, 4);
+        std::memcpy(d + 16, &p.intensity, 4);
+        std::memcpy(d + 20, &p.ring, 2);
+        std::memcpy(d + 24, &p.time_offset_s, 4);
+      }
+      c.is_dense = true;
+      bag.write("/velodyne_points", c.header.stamp, c);
+    }
+  }
+  bag.close();
+}
+
+class Ros1RoundTrip : public ::testing::TestWithParam<int> {};
+
+TEST_P(Ros1RoundTrip, ImportGivesBackTheDataset) {
+  const fs::path& sim = simulated_run();
+  const auto original = dataset::DatasetReader::open(sim.string());
+  ASSERT_TRUE(original.ok());
+  const auto compression = static_cast<::rosbag::CompressionType>(GetParam());
+  const fs::path bag = kRoot / ("run_ros1_" + std::to_string(GetParam()) + ".bag");
+  write_ros1_bag(sim, bag, compression);
+  const fs::path out = kRoot / ("imported_ros1_" + std::to_string(GetParam()));
+  fs::remove_all(out);
+  const auto r = import_rosbag(bag.string(), out.string(), import_options_for(original->metadata()));
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(r->inspection.lidar_topic, "/velodyne_points");
+  EXPECT_EQ(r->inspection.heading_topic, "/gps/heading");
+  EXPECT_EQ(r->out_of_order, 0u);
+  expect_same_dataset(sim, out);
+}
+
+INSTANTIATE_TEST_SUITE_P(Compressions, Ros1RoundTrip,
+                         // BZ2 too is the library's; it takes a minute on this run.
+                         ::testing::Values(static_cast<int>(::rosbag::compression::Uncompressed),
+                                           static_cast<int>(::rosbag::compression::LZ4)));
+
+TEST(Ros1Import, ATruncatedBagIsAnErrorAndLeavesNothing) {
+  const fs::path& sim = simulated_run();
+  const fs::path full = kRoot / "ros1_full.bag";
+  write_ros1_bag(sim, full, ::rosbag::compression::LZ4);
+  const std::string bytes = read_bytes(full);
+  const fs::path bag = kRoot / "ros1_truncated.bag";
+  write_bytes(bag, bytes.substr(0, bytes.size() / 2));
+  const fs::path out = kRoot / "ros1_truncated_out";
+  fs::remove_all(out);
+  const auto r = import_rosbag(bag.string(), out.string());
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), StatusCode::kDataLoss) << r.status();
+  EXPECT_NE(r.status().message().find(bag.string()), std::string::npos) << r.status();
+  EXPECT_FALSE(fs::exists(out));
+  EXPECT_FALSE(fs::exists(out.string() + ".partial"));
+}
+#endif
 
 }  // namespace
 }  // namespace fleetmap::rosbag

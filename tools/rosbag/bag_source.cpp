@@ -7,6 +7,7 @@
 #include <set>
 
 #include "tools/rosbag/mcap_reader.hpp"
+#include "tools/rosbag/ros1_bag.hpp"
 #include "tools/rosbag/ros_messages.hpp"
 
 namespace fleetmap::rosbag {
@@ -91,6 +92,10 @@ Status read_bag(const std::string& path, const BagCallbacks& callbacks) {
     return &it->second;
   };
   for (const std::string& file : files) {
+    if (has_extension(file, ".bag")) {
+      FLEETMAP_RETURN_IF_ERROR(read_ros1_bag(file, callbacks));
+      continue;
+    }
     if (has_extension(file, ".db3")) {
       std::map<const BagTopic*, const BagTopic*> same;
       BagCallbacks inner;

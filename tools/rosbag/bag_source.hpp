@@ -1,5 +1,6 @@
 // One way to walk any recording the importer takes, message by message in
-// file order: an MCAP file, a rosbag2 SQLite file (.db3), or a rosbag2
+// file order: an MCAP file, a rosbag2 SQLite file (.db3), a ROS 1 bag
+// (.bag, ros1_bag.hpp), or a rosbag2
 // directory (metadata.yaml + its .mcap or .db3 files, in the order
 // metadata.yaml lists them, else sorted by name).
 #pragma once

@@ -14,7 +14,8 @@ std::uint64_t load_le(const char* p, std::size_t n) {
 }
 }  // namespace
 
-CdrReader::CdrReader(std::string_view bytes) : bytes_(bytes) {
+CdrReader::CdrReader(std::string_view bytes, WireFormat format) : bytes_(bytes), format_(format) {
+  if (format_ == WireFormat::kRos1) return;
   if (bytes_.size() < kEncapsulationBytes) {
     fail("shorter than the 4-byte CDR encapsulation header");
     return;
@@ -28,7 +29,7 @@ CdrReader::CdrReader(std::string_view bytes) : bytes_(bytes) {
     fail("big-endian CDR is not supported");
     return;
   }
-  pos_ = kEncapsulationBytes;
+  pos_ = origin_ = kEncapsulationBytes;
 }
 
 void CdrReader::fail(const std::string& why) {
@@ -37,8 +38,8 @@ void CdrReader::fail(const std::string& why) {
 
 bool CdrReader::take(std::size_t n) {
   if (!status_.ok()) return false;
-  const std::size_t rel = pos_ - kEncapsulationBytes;
-  const std::size_t aligned = pos_ + ((n - rel % n) % n);
+  const std::size_t rel = pos_ - origin_;
+  const std::size_t aligned = format_ == WireFormat::kRos1 ? pos_ : pos_ + ((n - rel % n) % n);
   if (aligned > bytes_.size() || bytes_.size() - aligned < n) {
     fail("message ends early (needs " + std::to_string(n) + " more bytes)");
     return false;
@@ -90,7 +91,7 @@ std::string CdrReader::string() {
     fail("string of " + std::to_string(n) + " bytes exceeds the " + std::to_string(remaining()) + " left");
     return {};
   }
-  std::string s(bytes_.data() + pos_, n - 1);
+  std::string s(bytes_.data() + pos_, format_ == WireFormat::kRos1 ? n : n - 1);
   pos_ += n;
   return s;
 }

@@ -24,10 +24,17 @@
 
 namespace fleetmap::rosbag {
 
+// ROS 2's CDR, or ROS 1's serialization (roscpp_serialization: the same
+// little-endian primitives and u32-prefixed sequences, but no encapsulation
+// header, no alignment padding, strings without a NUL, and a u32 `seq` at
+// the start of std_msgs/Header).
+enum class WireFormat { kCdr, kRos1 };
+
 class CdrReader {
  public:
   // `bytes` must outlive the reader; reads are views into it.
-  explicit CdrReader(std::string_view bytes);
+  explicit CdrReader(std::string_view bytes, WireFormat format = WireFormat::kCdr);
+  WireFormat format() const { return format_; }
 
   std::uint8_t u8();
   std::int8_t i8() { return static_cast<std::int8_t>(u8()); }
@@ -57,6 +64,8 @@ class CdrReader {
   bool take(std::size_t n);
 
   std::string_view bytes_;
+  WireFormat format_;
+  std::size_t origin_ = 0;  // where alignment is counted from (CDR: after the header)
   std::size_t pos_ = 0;
   Status status_;
 };

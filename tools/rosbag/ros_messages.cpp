@@ -10,6 +10,7 @@ constexpr std::int64_t kNsPerS = 1000000000;
 
 RosHeader read_header(CdrReader& r) {
   RosHeader h;
+  if (r.format() == WireFormat::kRos1) r.u32();  // seq
   const std::int32_t sec = r.i32();
   const std::uint32_t nsec = r.u32();
   if (r.ok() && nsec >= kNsPerS) r.fail("header nanoseconds " + std::to_string(nsec) + " >= 1e9");
@@ -92,14 +93,14 @@ int point_field_bytes(std::uint8_t datatype) {
   return 0;
 }
 
-Result<RosHeader> decode_header(std::string_view cdr) {
-  CdrReader r(cdr);
+Result<RosHeader> decode_header(std::string_view cdr, WireFormat format) {
+  CdrReader r(cdr, format);
   RosHeader h = read_header(r);
   return finish(r, std::move(h), "std_msgs/Header");
 }
 
-Result<PointCloud2> decode_point_cloud2(std::string_view cdr) {
-  CdrReader r(cdr);
+Result<PointCloud2> decode_point_cloud2(std::string_view cdr, WireFormat format) {
+  CdrReader r(cdr, format);
   PointCloud2 m;
   m.header = read_header(r);
   m.height = r.u32();
@@ -142,8 +143,8 @@ std::string encode_point_cloud2(const PointCloud2& m) {
   return w.take();
 }
 
-Result<Imu> decode_imu(std::string_view cdr) {
-  CdrReader r(cdr);
+Result<Imu> decode_imu(std::string_view cdr, WireFormat format) {
+  CdrReader r(cdr, format);
   Imu m;
   m.header = read_header(r);
   m.orientation = read_quaternion(r);
@@ -167,8 +168,8 @@ std::string encode_imu(const Imu& m) {
   return w.take();
 }
 
-Result<NavSatFix> decode_nav_sat_fix(std::string_view cdr) {
-  CdrReader r(cdr);
+Result<NavSatFix> decode_nav_sat_fix(std::string_view cdr, WireFormat format) {
+  CdrReader r(cdr, format);
   NavSatFix m;
   m.header = read_header(r);
   m.status = r.i8();
@@ -194,8 +195,8 @@ std::string encode_nav_sat_fix(const NavSatFix& m) {
   return w.take();
 }
 
-Result<Odometry> decode_odometry(std::string_view cdr) {
-  CdrReader r(cdr);
+Result<Odometry> decode_odometry(std::string_view cdr, WireFormat format) {
+  CdrReader r(cdr, format);
   Odometry m;
   m.header = read_header(r);
   m.child_frame_id = r.string();
@@ -221,8 +222,8 @@ std::string encode_odometry(const Odometry& m) {
   return w.take();
 }
 
-Result<TwistStamped> decode_twist_stamped(std::string_view cdr) {
-  CdrReader r(cdr);
+Result<TwistStamped> decode_twist_stamped(std::string_view cdr, WireFormat format) {
+  CdrReader r(cdr, format);
   TwistStamped m;
   m.header = read_header(r);
   m.linear_velocity = read_vector(r);
@@ -238,8 +239,8 @@ std::string encode_twist_stamped(const TwistStamped& m) {
   return w.take();
 }
 
-Result<QuaternionStamped> decode_quaternion_stamped(std::string_view cdr) {
-  CdrReader r(cdr);
+Result<QuaternionStamped> decode_quaternion_stamped(std::string_view cdr, WireFormat format) {
+  CdrReader r(cdr, format);
   QuaternionStamped m;
   m.header = read_header(r);
   m.orientation = read_quaternion(r);
@@ -253,8 +254,8 @@ std::string encode_quaternion_stamped(const QuaternionStamped& m) {
   return w.take();
 }
 
-Result<std::vector<Transform>> decode_tf_message(std::string_view cdr) {
-  CdrReader r(cdr);
+Result<std::vector<Transform>> decode_tf_message(std::string_view cdr, WireFormat format) {
+  CdrReader r(cdr, format);
   std::vector<Transform> out;
   // Header (8 + 4) + child string length (4) + 7 doubles.
   const std::uint32_t n = r.sequence_length(16 + 56);

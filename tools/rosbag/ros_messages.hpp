@@ -1,4 +1,5 @@
-// The ROS 2 messages the bag importer reads, decoded from CDR (cdr.hpp) with
+// The ROS messages the bag importer reads, decoded from CDR (cdr.hpp; or
+// ROS 1's serialization, WireFormat::kRos1) with
 // the field order of their .msg definitions (common_interfaces: sensor_msgs,
 // nav_msgs, geometry_msgs; geometry2: tf2_msgs), and encoded back for tests
 // and the exporter. Decoders return kInvalidArgument naming the byte offset
@@ -14,6 +15,7 @@
 #include <vector>
 
 #include "storage/status.hpp"
+#include "tools/rosbag/cdr.hpp"
 
 namespace fleetmap::rosbag {
 
@@ -108,14 +110,14 @@ struct Transform {
 };
 
 // The std_msgs/Header that starts every stamped message.
-Result<RosHeader> decode_header(std::string_view cdr);
-Result<PointCloud2> decode_point_cloud2(std::string_view cdr);
-Result<Imu> decode_imu(std::string_view cdr);
-Result<NavSatFix> decode_nav_sat_fix(std::string_view cdr);
-Result<Odometry> decode_odometry(std::string_view cdr);
-Result<TwistStamped> decode_twist_stamped(std::string_view cdr);
-Result<QuaternionStamped> decode_quaternion_stamped(std::string_view cdr);
-Result<std::vector<Transform>> decode_tf_message(std::string_view cdr);
+Result<RosHeader> decode_header(std::string_view cdr, WireFormat format = WireFormat::kCdr);
+Result<PointCloud2> decode_point_cloud2(std::string_view cdr, WireFormat format = WireFormat::kCdr);
+Result<Imu> decode_imu(std::string_view cdr, WireFormat format = WireFormat::kCdr);
+Result<NavSatFix> decode_nav_sat_fix(std::string_view cdr, WireFormat format = WireFormat::kCdr);
+Result<Odometry> decode_odometry(std::string_view cdr, WireFormat format = WireFormat::kCdr);
+Result<TwistStamped> decode_twist_stamped(std::string_view cdr, WireFormat format = WireFormat::kCdr);
+Result<QuaternionStamped> decode_quaternion_stamped(std::string_view cdr, WireFormat format = WireFormat::kCdr);
+Result<std::vector<Transform>> decode_tf_message(std::string_view cdr, WireFormat format = WireFormat::kCdr);
 
 std::string encode_point_cloud2(const PointCloud2& m);
 std::string encode_imu(const Imu& m);

@@ -40,6 +40,8 @@ bool names_heading(const std::string& topic) {
   return lower.find("heading") != std::string::npos;
 }
 
+WireFormat wire_format(const BagTopic& t) { return t.encoding == "ros1" ? WireFormat::kRos1 : WireFormat::kCdr; }
+
 std::string strip_slash(std::string frame) {
   while (!frame.empty() && frame.front() == '/') frame.erase(0, 1);
   return frame;
@@ -47,12 +49,13 @@ std::string strip_slash(std::string frame) {
 
 // The header stamp of any message type the importer knows (all but
 // TFMessage start with a std_msgs/Header).
-std::optional<std::int64_t> header_stamp(const std::string& type, std::string_view data, std::string* frame) {
+std::optional<std::int64_t> header_stamp(const std::string& type, std::string_view data, WireFormat format,
+                                         std::string* frame) {
   if (type != kPointCloud2 && type != kImu && type != kNavSatFix && type != kOdometry && type != kTwistStamped &&
       type != kQuaternionStamped) {
     return std::nullopt;
   }
-  const auto h = decode_header(data);
+  const auto h = decode_header(data, format);
   if (!h.ok()) return std::nullopt;
   *frame = h->frame_id;
   return h->stamp_ns;
@@ -90,9 +93,9 @@ Status run_survey(const std::string& bag, const RosbagImportOptions& options, Su
     ts.info.type = t.type;
     s->topics.emplace(t.name, ts);
     s->order.push_back(t.name);
-    if (t.encoding != "cdr" && !t.encoding.empty()) {
+    if (t.encoding != "cdr" && t.encoding != "ros1" && !t.encoding.empty()) {
       return Unimplemented(bag + ": topic " + t.name + " is encoded as '" + t.encoding +
-                           "'; only ROS 2 CDR is supported");
+                           "'; only ROS 2 CDR and ROS 1 messages are supported");
     }
     return Status::Ok();
   };
@@ -102,14 +105,14 @@ Status run_survey(const std::string& bag, const RosbagImportOptions& options, Su
     const std::string& type = m.topic->type;
     std::string frame;
     std::int64_t stamp = static_cast<std::int64_t>(m.log_time_ns);
-    if (const auto h = header_stamp(type, m.data, &frame)) {
+    if (const auto h = header_stamp(type, m.data, wire_format(*m.topic), &frame)) {
       stamp = *h;
       if (ts.frame_id.empty()) ts.frame_id = strip_slash(frame);
     }
     ts.first_ns = std::min(ts.first_ns, stamp);
     ts.last_ns = std::max(ts.last_ns, stamp);
     if (type == kTfMessage && m.topic->name == "/tf_static") {
-      FLEETMAP_ASSIGN_OR_RETURN(const std::vector<Transform> tfs, decode_tf_message(m.data));
+      FLEETMAP_ASSIGN_OR_RETURN(const std::vector<Transform> tfs, decode_tf_message(m.data, wire_format(*m.topic)));
       for (const auto& t : tfs) {
         Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
         T.linear() = t.rotation.normalized().toRotationMatrix();
@@ -117,11 +120,11 @@ Status run_survey(const std::string& bag, const RosbagImportOptions& options, Su
         s->tf_parent[strip_slash(t.child_frame_id)] = {strip_slash(t.header.frame_id), T};
       }
     } else if (type == kNavSatFix && s->first_fix.count(m.topic->name) == 0) {
-      FLEETMAP_ASSIGN_OR_RETURN(const NavSatFix fix, decode_nav_sat_fix(m.data));
+      FLEETMAP_ASSIGN_OR_RETURN(const NavSatFix fix, decode_nav_sat_fix(m.data, wire_format(*m.topic)));
       if (fix.status >= 0) s->first_fix[m.topic->name] = fix;
     } else if (type == kPointCloud2 && s->clouds_surveyed[m.topic->name] < options.ring_survey_clouds) {
       ++s->clouds_surveyed[m.topic->name];
-      FLEETMAP_ASSIGN_OR_RETURN(const PointCloud2 cloud, decode_point_cloud2(m.data));
+      FLEETMAP_ASSIGN_OR_RETURN(const PointCloud2 cloud, decode_point_cloud2(m.data, wire_format(*m.topic)));
       FLEETMAP_ASSIGN_OR_RETURN(const CloudLayout layout, cloud_layout(cloud));
       if (s->layouts.count(m.topic->name) == 0) {
         s->layouts[m.topic->name] = layout;
@@ -425,7 +428,7 @@ class Converter {
     const std::string& topic = m.topic->name;
     if (topic == in.lidar_topic) return lidar(m);
     if (topic == in.imu_topic) {
-      FLEETMAP_ASSIGN_OR_RETURN(const Imu imu, decode_imu(m.data));
+      FLEETMAP_ASSIGN_OR_RETURN(const Imu imu, decode_imu(m.data, wire_format(*m.topic)));
       ImuSample s;
       s.stamp_s = seconds(imu.header.stamp_ns);
       s.angular_velocity_radps = imu.angular_velocity;
@@ -438,11 +441,11 @@ class Converter {
     if (topic == in.wheel_topic) {
       WheelSpeed w;
       if (m.topic->type == kOdometry) {
-        FLEETMAP_ASSIGN_OR_RETURN(const Odometry o, decode_odometry(m.data));
+        FLEETMAP_ASSIGN_OR_RETURN(const Odometry o, decode_odometry(m.data, wire_format(*m.topic)));
         w.stamp_s = seconds(o.header.stamp_ns);
         w.speed_mps = o.linear_velocity.x();
       } else {
-        FLEETMAP_ASSIGN_OR_RETURN(const TwistStamped t, decode_twist_stamped(m.data));
+        FLEETMAP_ASSIGN_OR_RETURN(const TwistStamped t, decode_twist_stamped(m.data, wire_format(*m.topic)));
         w.stamp_s = seconds(t.header.stamp_ns);
         w.speed_mps = t.linear_velocity.x();
       }
@@ -452,7 +455,7 @@ class Converter {
       return writer_.add(w);
     }
     if (topic == in.gnss_topic) {
-      FLEETMAP_ASSIGN_OR_RETURN(const NavSatFix f, decode_nav_sat_fix(m.data));
+      FLEETMAP_ASSIGN_OR_RETURN(const NavSatFix f, decode_nav_sat_fix(m.data, wire_format(*m.topic)));
       if (f.status < 0 || !std::isfinite(f.latitude_deg + f.longitude_deg + f.altitude_m)) {
         ++r_.gnss_without_fix;
         return Status::Ok();
@@ -466,11 +469,11 @@ class Converter {
       if (headings_.size() >= kMaxGnssFixes)
         return ResourceExhausted("more than " + std::to_string(kMaxGnssFixes) + " headings");
       if (m.topic->type == kImu) {
-        FLEETMAP_ASSIGN_OR_RETURN(const Imu h, decode_imu(m.data));
+        FLEETMAP_ASSIGN_OR_RETURN(const Imu h, decode_imu(m.data, wire_format(*m.topic)));
         const double var = h.orientation_covariance[8];
         headings_.push_back({h.header.stamp_ns, yaw_of(h.orientation), var > 0.0 ? std::sqrt(var) : 0.05});
       } else {
-        FLEETMAP_ASSIGN_OR_RETURN(const QuaternionStamped h, decode_quaternion_stamped(m.data));
+        FLEETMAP_ASSIGN_OR_RETURN(const QuaternionStamped h, decode_quaternion_stamped(m.data, wire_format(*m.topic)));
         headings_.push_back({h.header.stamp_ns, yaw_of(h.orientation), 0.05});
       }
     }
@@ -517,7 +520,7 @@ class Converter {
   }
 
   Status lidar(const BagMessage& m) {
-    FLEETMAP_ASSIGN_OR_RETURN(const PointCloud2 cloud, decode_point_cloud2(m.data));
+    FLEETMAP_ASSIGN_OR_RETURN(const PointCloud2 cloud, decode_point_cloud2(m.data, wire_format(*m.topic)));
     FLEETMAP_ASSIGN_OR_RETURN(const CloudLayout layout, cloud_layout(cloud));
     const auto& elevations = plan_.metadata.lidar.elevations_deg;
     const double max_range = writer_.scan_quantization().max_range_m();

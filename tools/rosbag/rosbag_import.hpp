@@ -1,4 +1,4 @@
-// ROS bags (rosbag2 directories, .mcap, .db3) as fleetmap datasets
+// ROS bags (rosbag2 directories, .mcap, .db3, ROS 1 .bag) as fleetmap datasets
 // (docs/dataset-format.md, "Bringing a robot's recording").
 //
 // Two streaming passes over the bag, so memory stays bounded whatever its
