@@ -1,6 +1,6 @@
 // Fuzz target: the MCAP reader (records, chunks, zstd/lz4 decompression,
-// CRCs) on arbitrary bytes, and every message it yields through the CDR
-// decoders of the importer's message types and the PointCloud2 field reader.
+// CRCs) on arbitrary bytes, and every message it yields through the CDR and
+// ROS 1 decoders of the importer's message types and the PointCloud2 field reader.
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -15,15 +15,15 @@ namespace {
 using namespace fleetmap;
 using namespace fleetmap::rosbag;
 
-void decode_all(std::string_view data) {
-  (void)decode_header(data);
-  (void)decode_imu(data);
-  (void)decode_nav_sat_fix(data);
-  (void)decode_odometry(data);
-  (void)decode_twist_stamped(data);
-  (void)decode_quaternion_stamped(data);
-  (void)decode_tf_message(data);
-  auto cloud = decode_point_cloud2(data);
+void decode_all(std::string_view data, WireFormat f) {
+  (void)decode_header(data, f);
+  (void)decode_imu(data, f);
+  (void)decode_nav_sat_fix(data, f);
+  (void)decode_odometry(data, f);
+  (void)decode_twist_stamped(data, f);
+  (void)decode_quaternion_stamped(data, f);
+  (void)decode_tf_message(data, f);
+  auto cloud = decode_point_cloud2(data, f);
   if (!cloud.ok()) return;
   auto layout = cloud_layout(*cloud);
   if (!layout.ok()) return;
@@ -37,7 +37,9 @@ void decode_all(std::string_view data) {
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   McapVisitor v;
   v.on_message = [](const McapMessage& m) {
-    decode_all(m.data);
+    // Both wire formats: an MCAP may hold ROS 1 messages too.
+    decode_all(m.data, WireFormat::kCdr);
+    decode_all(m.data, WireFormat::kRos1);
     return Status::Ok();
   };
   McapLimits limits;

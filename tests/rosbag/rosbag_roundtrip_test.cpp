@@ -5,6 +5,7 @@
 // original and the imported dataset. Then bad bags: no usable topic, a
 // missing sensor, truncation, a corrupt chunk, each leaving nothing at OUT.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -41,16 +42,40 @@ using sim::testing::run_command;
 const fs::path kFleetmap = fs::path(FLEETMAP_BINARY_DIR) / "tools" / "fleetmap";
 const fs::path kRoot = fs::path(FLEETMAP_BINARY_DIR) / "test_scratch" / "rosbag";
 
-// One simulated run shared by the tests of this file (simulating is the slow part).
+// This process's scratch folder: ctest runs each test in its own process,
+// possibly in parallel.
+// Removed when the process ends: the bags of a run are ~100 MB each.
+struct ScratchDir {
+  fs::path path = kRoot / ("p" + std::to_string(::getpid()));
+  ScratchDir() {
+    fs::remove_all(path);
+    fs::create_directories(path);
+  }
+  ~ScratchDir() {
+    std::error_code ec;
+    fs::remove_all(path, ec);
+  }
+};
+const fs::path& scratch() {
+  static const ScratchDir dir;
+  return dir.path;
+}
+
+// One simulated run shared by the tests (simulating is the slow part): made
+// by the first process that needs it, under a temporary name renamed into
+// place, so concurrent processes never see half of it. The simulation is
+// deterministic, so whichever process wins, the run is the same.
 const fs::path& simulated_run() {
   static const fs::path dir = [] {
     const fs::path d = kRoot / "sim";
-    fs::remove_all(kRoot);
-    fs::create_directories(kRoot);
-    auto s = sim::testing::short_cli_run(d.string());
+    if (fs::exists(d / "metadata.json")) return d;
+    const fs::path tmp = scratch() / "sim";
+    auto s = sim::testing::short_cli_run(tmp.string());
     s.trajectory.duration_s = 20.0;
     const auto r = sim::run_simulation(s);
     EXPECT_TRUE(r.ok()) << r.status();
+    std::error_code ec;
+    fs::rename(tmp, d, ec);  // fails when another process was first: use its run
     return d;
   }();
   return dir;
@@ -104,13 +129,15 @@ struct BagCase {
   std::string compression;
 };
 
+void PrintTo(const BagCase& c, std::ostream* os) { *os << c.file; }
+
 class RosbagRoundTrip : public ::testing::TestWithParam<BagCase> {};
 
 TEST_P(RosbagRoundTrip, ImportGivesBackTheDataset) {
   const fs::path& sim = simulated_run();
   const auto original = dataset::DatasetReader::open(sim.string());
   ASSERT_TRUE(original.ok()) << original.status();
-  const fs::path bag = kRoot / GetParam().file;
+  const fs::path bag = scratch() / GetParam().file;
   RosbagExportOptions eo;
   eo.mcap.compression = GetParam().compression;
   eo.mcap.chunk_bytes = 1 << 20;
@@ -118,7 +145,7 @@ TEST_P(RosbagRoundTrip, ImportGivesBackTheDataset) {
   ASSERT_TRUE(exported.ok()) << exported.status();
   EXPECT_EQ(exported->scans, original->scans().size());
 
-  const fs::path out = kRoot / ("imported_" + GetParam().name);
+  const fs::path out = scratch() / ("imported_" + GetParam().name);
   fs::remove_all(out);
   const auto r = import_rosbag(bag.string(), out.string(), import_options_for(original->metadata()));
   ASSERT_TRUE(r.ok()) << r.status();
@@ -150,7 +177,7 @@ TEST(RosbagCli, ARoundTripOfAnImportIsByteIdenticalAndLocalizesTheSame) {
   const fs::path& sim = simulated_run();
   const auto original = dataset::DatasetReader::open(sim.string());
   ASSERT_TRUE(original.ok());
-  const fs::path bag_dir = kRoot / "rosbag2_dir";
+  const fs::path bag_dir = scratch() / "rosbag2_dir";
   fs::create_directories(bag_dir);
   const std::string fm = kFleetmap.string();
   ASSERT_EQ(run_command(fm + " dataset export-rosbag " + sim.string() + " --out " + (bag_dir / "run_0.mcap").string() +
@@ -158,7 +185,7 @@ TEST(RosbagCli, ARoundTripOfAnImportIsByteIdenticalAndLocalizesTheSame) {
             0);
   std::ofstream(bag_dir / "metadata.yaml") << "rosbag2_bagfile_information:\n  version: 5\n  storage_identifier: mcap\n"
                                               "  relative_file_paths:\n    - run_0.mcap\n  duration:\n";
-  const fs::path inspect = kRoot / "inspect.json";
+  const fs::path inspect = scratch() / "inspect.json";
   ASSERT_EQ(run_command(fm + " dataset inspect-bag " + bag_dir.string() + " --json > " + inspect.string()), 0);
   const std::string inspected = read_text(inspect);
   EXPECT_NE(inspected.find("\"lidar\": \"/lidar/points\""), std::string::npos) << inspected;
@@ -169,14 +196,14 @@ TEST(RosbagCli, ARoundTripOfAnImportIsByteIdenticalAndLocalizesTheSame) {
   std::snprintf(origin_text, sizeof origin_text, "%.10f,%.10f,%.6f", origin.lat_deg, origin.lon_deg, origin.alt_m);
   const std::string import_flags =
       std::string(" --origin ") + origin_text + " --noise " + (sim / "metadata.json").string();
-  const fs::path a = kRoot / "cli_a", b = kRoot / "cli_b";
+  const fs::path a = scratch() / "cli_a", b = scratch() / "cli_b";
   fs::remove_all(a);
   fs::remove_all(b);
   ASSERT_EQ(run_command(fm + " dataset import-rosbag " + bag_dir.string() + " --out " + a.string() + import_flags +
                         " > /dev/null"),
             0);
   ASSERT_EQ(run_command(fm + " dataset info " + a.string() + " > /dev/null"), 0);
-  const fs::path db3 = kRoot / "cli_a.db3";
+  const fs::path db3 = scratch() / "cli_a.db3";
   ASSERT_EQ(run_command(fm + " dataset export-rosbag " + a.string() + " --out " + db3.string() + " > /dev/null"), 0);
   ASSERT_EQ(run_command(fm + " dataset import-rosbag " + db3.string() + " --out " + b.string() + import_flags +
                         " > /dev/null"),
@@ -185,10 +212,10 @@ TEST(RosbagCli, ARoundTripOfAnImportIsByteIdenticalAndLocalizesTheSame) {
     EXPECT_TRUE(read_text(a / f) == read_text(b / f)) << f << " differs after a second round trip";
   }
 
-  const std::string db = (kRoot / "map.db").string();
+  const std::string db = (scratch() / "map.db").string();
   fs::remove(db);
   ASSERT_EQ(run_command(fm + " import --dataset " + sim.string() + " --db " + db + " > /dev/null"), 0);
-  const fs::path ta_path = kRoot / "cli_a.csv", tb_path = kRoot / "cli_b.csv";
+  const fs::path ta_path = scratch() / "cli_a.csv", tb_path = scratch() / "cli_b.csv";
   for (const auto& [dir, out] : {std::pair{a, ta_path}, std::pair{b, tb_path}}) {
     ASSERT_EQ(run_command(fm + " localize --dataset " + dir.string() + " --db " + db +
                           " --threads 1 --duration 12 --out " + out.string() + " > /dev/null"),
@@ -223,8 +250,8 @@ TEST(RosbagCli, ARoundTripOfAnImportIsByteIdenticalAndLocalizesTheSame) {
 }
 
 TEST(RosbagImport, ABagWithoutSensorTopicsIsRefusedAndLeavesNothing) {
-  const fs::path bag = kRoot / "no_sensors.mcap";
-  fs::create_directories(kRoot);
+  const fs::path bag = scratch() / "no_sensors.mcap";
+  fs::create_directories(scratch());
   {
     auto w = McapWriter::open(bag.string());
     ASSERT_TRUE(w.ok());
@@ -232,7 +259,7 @@ TEST(RosbagImport, ABagWithoutSensorTopicsIsRefusedAndLeavesNothing) {
     ASSERT_TRUE(w->write_message(c, 1, 1, std::string("\x00\x01\x00\x00\x01\x00\x00\x00\x00", 9)).ok());
     ASSERT_TRUE(w->close().ok());
   }
-  const fs::path out = kRoot / "no_sensors_out";
+  const fs::path out = scratch() / "no_sensors_out";
   const auto r = import_rosbag(bag.string(), out.string());
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
@@ -243,8 +270,8 @@ TEST(RosbagImport, ABagWithoutSensorTopicsIsRefusedAndLeavesNothing) {
 
 TEST(RosbagImport, AMissingSensorGivesAnEmptyFileAndAWarning) {
   // IMU and wheel only: no lidar, no GNSS.
-  const fs::path bag = kRoot / "imu_wheel.mcap";
-  fs::create_directories(kRoot);
+  const fs::path bag = scratch() / "imu_wheel.mcap";
+  fs::create_directories(scratch());
   {
     auto w = McapWriter::open(bag.string());
     ASSERT_TRUE(w.ok());
@@ -265,7 +292,7 @@ TEST(RosbagImport, AMissingSensorGivesAnEmptyFileAndAWarning) {
     }
     ASSERT_TRUE(w->close().ok());
   }
-  const fs::path out = kRoot / "imu_wheel_out";
+  const fs::path out = scratch() / "imu_wheel_out";
   fs::remove_all(out);
   const auto r = import_rosbag(bag.string(), out.string());
   ASSERT_TRUE(r.ok()) << r.status();
@@ -304,7 +331,7 @@ void write_bytes(const fs::path& p, const std::string& bytes) {
 // The simulated run as a zstd MCAP (exported once for the damaged-bag tests).
 const std::string& exported_bag() {
   static const std::string bytes = [] {
-    const fs::path bag = kRoot / "damaged_source.mcap";
+    const fs::path bag = scratch() / "damaged_source.mcap";
     RosbagExportOptions eo;
     eo.mcap.chunk_bytes = 1 << 20;
     const auto r = export_dataset_to_bag(simulated_run().string(), bag.string(), eo);
@@ -316,9 +343,9 @@ const std::string& exported_bag() {
 
 TEST(RosbagImport, ATruncatedBagIsDataLossNamingTheOffsetAndLeavesNothing) {
   const std::string bytes = exported_bag();
-  const fs::path bag = kRoot / "truncated.mcap";
+  const fs::path bag = scratch() / "truncated.mcap";
   write_bytes(bag, bytes.substr(0, bytes.size() / 2));
-  const fs::path out = kRoot / "truncated_out";
+  const fs::path out = scratch() / "truncated_out";
   fs::remove_all(out);
   const auto r = import_rosbag(bag.string(), out.string(),
                                import_options_for(dataset::DatasetReader::open(simulated_run().string())->metadata()));
@@ -347,9 +374,9 @@ TEST(RosbagImport, AChunkThatFailsToDecompressIsDataLossAndLeavesNothing) {
   }
   ASSERT_EQ(seen, 3);
   for (std::size_t i = chunk + 60; i < chunk + 4000; ++i) bytes[i] = static_cast<char>(bytes[i] ^ 0xA5);
-  const fs::path bag = kRoot / "corrupt.mcap";
+  const fs::path bag = scratch() / "corrupt.mcap";
   write_bytes(bag, bytes);
-  const fs::path out = kRoot / "corrupt_out";
+  const fs::path out = scratch() / "corrupt_out";
   fs::remove_all(out);
   const auto r = import_rosbag(bag.string(), out.string());
   ASSERT_FALSE(r.ok());
@@ -361,10 +388,10 @@ TEST(RosbagImport, AChunkThatFailsToDecompressIsDataLossAndLeavesNothing) {
 }
 
 TEST(RosbagImport, RefusesToOverwriteADatasetUnlessAsked) {
-  const fs::path out = kRoot / "existing";
+  const fs::path out = scratch() / "existing";
   fs::create_directories(out);
   std::ofstream(out / "keep.txt") << "x";
-  const fs::path bag = kRoot / "overwrite.mcap";
+  const fs::path bag = scratch() / "overwrite.mcap";
   write_bytes(bag, exported_bag());
   const auto r = import_rosbag(bag.string(), out.string());
   ASSERT_FALSE(r.ok());
@@ -493,9 +520,9 @@ TEST_P(Ros1RoundTrip, ImportGivesBackTheDataset) {
   const auto original = dataset::DatasetReader::open(sim.string());
   ASSERT_TRUE(original.ok());
   const auto compression = static_cast<::rosbag::CompressionType>(GetParam());
-  const fs::path bag = kRoot / ("run_ros1_" + std::to_string(GetParam()) + ".bag");
+  const fs::path bag = scratch() / ("run_ros1_" + std::to_string(GetParam()) + ".bag");
   write_ros1_bag(sim, bag, compression);
-  const fs::path out = kRoot / ("imported_ros1_" + std::to_string(GetParam()));
+  const fs::path out = scratch() / ("imported_ros1_" + std::to_string(GetParam()));
   fs::remove_all(out);
   const auto r = import_rosbag(bag.string(), out.string(), import_options_for(original->metadata()));
   ASSERT_TRUE(r.ok()) << r.status();
@@ -512,12 +539,12 @@ INSTANTIATE_TEST_SUITE_P(Compressions, Ros1RoundTrip,
 
 TEST(Ros1Import, ATruncatedBagIsAnErrorAndLeavesNothing) {
   const fs::path& sim = simulated_run();
-  const fs::path full = kRoot / "ros1_full.bag";
+  const fs::path full = scratch() / "ros1_full.bag";
   write_ros1_bag(sim, full, ::rosbag::compression::LZ4);
   const std::string bytes = read_bytes(full);
-  const fs::path bag = kRoot / "ros1_truncated.bag";
+  const fs::path bag = scratch() / "ros1_truncated.bag";
   write_bytes(bag, bytes.substr(0, bytes.size() / 2));
-  const fs::path out = kRoot / "ros1_truncated_out";
+  const fs::path out = scratch() / "ros1_truncated_out";
   fs::remove_all(out);
   const auto r = import_rosbag(bag.string(), out.string());
   ASSERT_FALSE(r.ok());

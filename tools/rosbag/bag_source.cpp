@@ -66,11 +66,13 @@ Result<std::vector<std::string>> bag_files(const std::string& path) {
   }
   if (files.empty()) {
     for (const auto& e : fs::directory_iterator(path, ec)) {
-      if (has_extension(e.path(), ".mcap") || has_extension(e.path(), ".db3")) files.push_back(e.path().string());
+      if (has_extension(e.path(), ".mcap") || has_extension(e.path(), ".db3") || has_extension(e.path(), ".bag")) {
+        files.push_back(e.path().string());
+      }
     }
     std::sort(files.begin(), files.end());
   }
-  if (files.empty()) return InvalidArgument("bag directory " + path + " holds no .mcap or .db3 file");
+  if (files.empty()) return InvalidArgument("bag directory " + path + " holds no .mcap, .db3 or .bag file");
   return files;
 }
 

@@ -2,7 +2,8 @@
 // file order: an MCAP file, a rosbag2 SQLite file (.db3), a ROS 1 bag
 // (.bag, ros1_bag.hpp), or a rosbag2
 // directory (metadata.yaml + its .mcap or .db3 files, in the order
-// metadata.yaml lists them, else sorted by name).
+// metadata.yaml lists them, else its .mcap, .db3 and .bag files sorted by
+// name).
 #pragma once
 
 #include <cstdint>
@@ -35,7 +36,7 @@ struct BagCallbacks {
 };
 
 // The storage files of a bag path, checked to exist. kNotFound for a missing
-// path, kInvalidArgument for a directory with no .mcap or .db3 file.
+// path, kInvalidArgument for a directory with no .mcap, .db3 or .bag file.
 Result<std::vector<std::string>> bag_files(const std::string& path);
 
 // Walks every file of the bag. A topic is reported once even when split

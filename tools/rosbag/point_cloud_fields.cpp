@@ -36,7 +36,7 @@ double read_value(const char* p, std::uint8_t datatype) {
     case PointFieldType::kFloat32: {
       float v;
       std::memcpy(&v, p, 4);
-      return v;
+      return static_cast<double>(v);
     }
     case PointFieldType::kFloat64: {
       double v;
