@@ -79,12 +79,12 @@ std::string cloud_message(Layout layout, std::int64_t stamp_ns) {
   return encode_point_cloud2(c);
 }
 
-fs::path write_bag(const std::string& name, Layout layout) {
+fs::path write_bag(const std::string& name, Layout layout, int clouds = 5) {
   const fs::path p = scratch(name);
   auto w = McapWriter::open(p.string());
   EXPECT_TRUE(w.ok()) << w.status();
   const auto ch = w->add_channel(w->add_schema("sensor_msgs/msg/PointCloud2", "ros2msg", ""), "/os/points", "cdr");
-  for (int i = 0; i < 5; ++i) {
+  for (int i = 0; i < clouds; ++i) {
     const std::int64_t t = kStartNs + 250000000LL + i * 100000000LL;
     EXPECT_TRUE(w->write_message(ch, static_cast<std::uint64_t>(t), 0, cloud_message(layout, t)).ok());
   }
@@ -173,6 +173,16 @@ TEST(CloudLayouts, WithoutRingsTheBeamsMustBeGiven) {
   std::vector<int> per_ring(4, 0);
   for (const LidarPoint& p : scan->points) ++per_ring[p.ring];
   EXPECT_EQ(per_ring, (std::vector<int>{90, 90, 90, 90}));
+}
+
+TEST(CloudLayouts, AChosenLidarTopicWithoutMessagesIsAnError) {
+  RosbagImportOptions o;
+  o.lidar_topic = "/os/points";
+  const fs::path out = scratch("empty_out");
+  const auto r = import_rosbag(write_bag("empty.mcap", Layout::kOuster, 0).string(), out.string(), o);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("has no messages"), std::string::npos) << r.status();
+  EXPECT_FALSE(fs::exists(out));
 }
 
 }  // namespace

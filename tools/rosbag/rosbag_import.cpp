@@ -302,6 +302,9 @@ Result<Plan> make_plan(const std::string& bag, const RosbagImportOptions& option
     const TopicSurvey& t = s.topics.at(in.lidar_topic);
     md.rates.lidar_hz = measured_rate(t, md.rates.lidar_hz);
     md.lidar.sweep_period_s = std::max(0.001, std::round(1000.0 / md.rates.lidar_hz) / 1000.0);
+    if (s.layouts.count(in.lidar_topic) == 0) {
+      return InvalidArgument(bag + ": the lidar topic " + in.lidar_topic + " has no messages");
+    }
     const CloudLayout& layout = s.layouts.at(in.lidar_topic);
     in.cloud_fields = s.cloud_fields.at(in.lidar_topic);
     plan.time_from_azimuth = !layout.time.present();
