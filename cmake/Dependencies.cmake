@@ -19,6 +19,8 @@ find_package(octomap REQUIRED)
 find_package(yaml-cpp REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
+# lz4 frames: MCAP chunks (tools/rosbag).
+pkg_check_modules(LZ4 REQUIRED IMPORTED_TARGET liblz4)
 
 # Debian 12 builds cpp-httplib as a shared library described by pkg-config.
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)

@@ -6,6 +6,8 @@ add_subdirectory(dataset)
 add_subdirectory(sim)
 # Autoware's divided point-cloud map, export and import (fleetmap::autoware).
 add_subdirectory(autoware)
+# ROS bags in and out (fleetmap::rosbag).
+add_subdirectory(rosbag)
 add_executable(fleetmap
   main.cpp
   cli_args.cpp
@@ -18,6 +20,7 @@ add_executable(fleetmap
   cmd_sim.cpp
   cmd_dataset.cpp
   cmd_import_kitti.cpp
+  cmd_rosbag.cpp
   cmd_localize.cpp
   cmd_eval.cpp
   loam_replay.cpp
@@ -44,6 +47,7 @@ target_link_libraries(fleetmap PRIVATE
   fleetmap::sim
   fleetmap::dataset
   fleetmap::autoware
+  fleetmap::rosbag
   CLI11::CLI11
   nlohmann_json::nlohmann_json
   PkgConfig::JEMALLOC)
