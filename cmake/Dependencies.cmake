@@ -26,6 +26,9 @@ pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 # (tools/bench/http_bench.sh); jemalloc's per-thread caches avoid that.
 pkg_check_modules(JEMALLOC REQUIRED IMPORTED_TARGET jemalloc)
 
+# Velodyne packet captures (tools/dataset/pcap_udp.hpp).
+pkg_check_modules(PCAP REQUIRED IMPORTED_TARGET libpcap)
+
 # PCL is heavy to configure and to compile against: only the targets that
 # really need it (PCD/PLY I/O adapters, the PCL baseline in benchmarks) link it.
 find_package(PCL 1.12 REQUIRED COMPONENTS common io registration filters kdtree)

@@ -16,6 +16,7 @@ add_executable(fleetmap
   cmd_sim.cpp
   cmd_dataset.cpp
   cmd_import_kitti.cpp
+  cmd_dataset_pcap.cpp
   cmd_localize.cpp
   cmd_eval.cpp
   loam_replay.cpp

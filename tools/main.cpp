@@ -23,6 +23,7 @@ int main(int argc, char** argv) {
   add_sim_command(app, ctx);
   add_dataset_command(app, ctx);
   add_dataset_import_kitti_command(*app.get_subcommand("dataset"), ctx);
+  add_dataset_import_pcap_command(*app.get_subcommand("dataset"), ctx);
   add_localize_command(app, ctx);
   add_eval_command(app, ctx);
   add_eval_detection_command(app, ctx);

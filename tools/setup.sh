@@ -23,6 +23,8 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   # The fleetmap binary's allocator (cmake/Dependencies.cmake says why).
   libjemalloc-dev
+  # Velodyne packet captures (fleetmap dataset import-pcap).
+  libpcap-dev
   # tools/bench/http_bench.sh: the static-file baseline and the load generator.
   nginx-light wrk curl
   # The dashboard's browser test (tests/web) drives Debian's Chromium.

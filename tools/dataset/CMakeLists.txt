@@ -13,7 +13,9 @@ fleetmap_add_library(dataset
   kitti_text.cpp
   kitti_recording.cpp
   kitti_import.cpp
+  pcap_udp.cpp
+  velodyne_import.cpp
 )
 target_link_libraries(fleetmap_dataset
-  PUBLIC fleetmap::storage fleetmap::mapserver Eigen3::Eigen
-  PRIVATE nlohmann_json::nlohmann_json PkgConfig::ZSTD TBB::tbb)
+  PUBLIC fleetmap::storage fleetmap::mapserver fleetmap::sensors Eigen3::Eigen
+  PRIVATE nlohmann_json::nlohmann_json PkgConfig::ZSTD TBB::tbb PkgConfig::PCAP)
