@@ -3,6 +3,7 @@
 #include <array>
 #include <charconv>
 #include <cmath>
+#include <cstdio>
 #include <string>
 
 namespace fleetmap::sensors {
@@ -235,6 +236,38 @@ Result<NmeaMessage> parse_nmea_sentence(std::string_view s) {
   if (type == "HDT") return parse_heading(f, false);
   if (type == "THS") return parse_heading(f, true);
   return Unimplemented("nmea: sentence type " + std::string(type) + " is not decoded");
+}
+
+std::string format_nmea_rmc(const NmeaRmc& r) {
+  char body[160];
+  auto angle = [](double deg, int width, char* out, std::size_t n) {
+    const double a = std::abs(deg);
+    double whole = std::floor(a);
+    double minutes = (a - whole) * 60.0;
+    if (std::round(minutes * 1e7) >= 60.0 * 1e7) {  // 59.99999999 rounds up to the next degree
+      whole += 1.0;
+      minutes = 0.0;
+    }
+    std::snprintf(out, n, "%0*d%010.7f", width, static_cast<int>(whole), minutes);
+  };
+  char lat[24], lon[24], date[16] = "";
+  angle(r.lat_deg, 2, lat, sizeof lat);
+  angle(r.lon_deg, 3, lon, sizeof lon);
+  if (r.date)
+    std::snprintf(date, sizeof date, "%02d%02d%02d", r.date->day % 100, r.date->month % 100, r.date->year % 100);
+  // Hundredths of a second, rounded, carried into minutes and hours.
+  const long long centi = std::llround(r.time.seconds_of_day() * 100.0) % (86400LL * 100);
+  const int hour = static_cast<int>(centi / 360000), minute = static_cast<int>(centi / 6000 % 60);
+  const double second = static_cast<double>(centi % 6000) / 100.0;
+  std::snprintf(body, sizeof body, "GPRMC,%02d%02d%05.2f,%c,%s,%c,%s,%c,%.3f,%.2f,%s,,,A", hour, minute, second,
+                r.valid ? 'A' : 'V', r.has_position ? lat : "", r.lat_deg < 0 ? 'S' : 'N', r.has_position ? lon : "",
+                r.lon_deg < 0 ? 'W' : 'E', r.speed_mps.value_or(0.0) * 3600.0 / 1852.0, r.course_deg.value_or(0.0),
+                date);
+  unsigned sum = 0;
+  for (const char* c = body; *c; ++c) sum ^= static_cast<unsigned char>(*c);
+  char out[200];
+  std::snprintf(out, sizeof out, "$%s*%02X\r\n", body, sum);
+  return out;
 }
 
 void NmeaStreamParser::feed(std::string_view bytes, std::vector<NmeaMessage>& out) {

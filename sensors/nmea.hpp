@@ -16,6 +16,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <optional>
+#include <string>
 #include <string_view>
 #include <variant>
 #include <vector>
@@ -69,6 +70,10 @@ using NmeaMessage = std::variant<NmeaRmc, NmeaGga, NmeaHeading>;
 // wrong checksum, kInvalidArgument for a malformed or out-of-range field,
 // kUnimplemented for a well-formed sentence of another type.
 Result<NmeaMessage> parse_nmea_sentence(std::string_view sentence);
+
+// `$GPRMC,...*hh\r\n` for tests and for replaying a recording as a receiver
+// would send it: time to 0.01 s, angles to 1e-7 minutes (0.2 mm).
+std::string format_nmea_rmc(const NmeaRmc& rmc);
 
 struct NmeaCounters {
   std::uint64_t sentences = 0;        // parsed and returned

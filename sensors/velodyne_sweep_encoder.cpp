@@ -79,25 +79,34 @@ void VelodyneSweepEncoder::add(const LidarScan& scan, double stamp_s, std::vecto
     const double azimuth_then = azimuth0_deg_ + degrees_per_s_ * (t - first_firing_s_) +
                                 spec_.azimuth_offset_deg[static_cast<std::size_t>(laser)];
     const double t_slot = t + wrap180(velodyne_azimuth_deg(p) - azimuth_then) / degrees_per_s_;
-    const auto sequence = static_cast<std::int64_t>(
-        std::llround((t_slot - first_firing_s_ - laser_time_s_[static_cast<std::size_t>(laser)]) /
-                     (spec_.sequence_period_us * 1e-6)));
-    const std::int64_t packet = sequence >= 0 ? sequence / sequences_per_packet_ : -1;
-    if (packet < next_emit_) {
-      ++counters_.late;
+    const double exact =
+        (t_slot - first_firing_s_ - laser_time_s_[static_cast<std::size_t>(laser)]) / (spec_.sequence_period_us * 1e-6);
+    const auto nearest = static_cast<std::int64_t>(std::llround(exact));
+    // Two points between the same pair of slots (a sweep sampled a little
+    // coarser than the sensor fires) take the nearest and the other one.
+    VelodyneBlock* b = nullptr;
+    std::size_t ci = 0;
+    std::int64_t packet = -1;
+    for (const std::int64_t sequence : {nearest, exact > static_cast<double>(nearest) ? nearest + 1 : nearest - 1}) {
+      packet = sequence >= 0 ? sequence / sequences_per_packet_ : -1;
+      if (packet < next_emit_) continue;
+      const int in_packet = static_cast<int>(sequence % sequences_per_packet_);
+      const int block = in_packet / spec_.sequences_per_block;
+      ci = static_cast<std::size_t>((in_packet % spec_.sequences_per_block) * spec_.lasers + laser);
+      VelodyneBlock& candidate = packet_at(packet).blocks[static_cast<std::size_t>(block)];
+      if (candidate.distance[ci] != 0) continue;
+      b = &candidate;
+      break;
+    }
+    if (!b) {
+      if (packet < next_emit_)
+        ++counters_.late;
+      else
+        ++counters_.collisions;
       continue;
     }
-    const int in_packet = static_cast<int>(sequence % sequences_per_packet_);
-    const int block = in_packet / spec_.sequences_per_block;
-    const int channel = (in_packet % spec_.sequences_per_block) * spec_.lasers + laser;
-    VelodyneBlock& b = packet_at(packet).blocks[static_cast<std::size_t>(block)];
-    const auto ci = static_cast<std::size_t>(channel);
-    if (b.distance[ci] != 0) {
-      ++counters_.collisions;
-      continue;
-    }
-    b.distance[ci] = static_cast<std::uint16_t>(units);
-    b.intensity[ci] = static_cast<std::uint8_t>(std::lround(std::clamp(static_cast<double>(p.intensity), 0.0, 255.0)));
+    b->distance[ci] = static_cast<std::uint16_t>(units);
+    b->intensity[ci] = static_cast<std::uint8_t>(std::lround(std::clamp(static_cast<double>(p.intensity), 0.0, 255.0)));
     ++counters_.points;
     if (packet > last_packet) last_packet = packet;
   }

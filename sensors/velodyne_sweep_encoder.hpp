@@ -11,7 +11,8 @@
 // decodes back to the same points within the format's resolution: half a
 // distance unit in range, 0.005 deg plus the interpolation's rounding in
 // azimuth, 0.5 µs in time. Other sweeps (a simulator's fixed columns) keep
-// their azimuth within half a slot and take the slot's time.
+// their azimuth within half a slot (a point whose nearest slot is taken goes
+// to the other neighbour, within one slot) and take the slot's time.
 //
 // Single-return packets only. Thread safety: one thread at a time.
 #pragma once
@@ -41,7 +42,7 @@ struct VelodyneEncodedPacket {
 
 struct VelodyneEncodeCounters {
   std::uint64_t points = 0;      // written into a slot
-  std::uint64_t collisions = 0;  // a second point for an occupied slot: dropped
+  std::uint64_t collisions = 0;  // its two nearest slots already taken: dropped
   std::uint64_t late = 0;        // for a packet already emitted, or before the first firing: dropped
   std::uint64_t bad_points = 0;  // ring beyond the model, range 0 or beyond 16 bits, non-finite: dropped
   std::uint64_t packets = 0;

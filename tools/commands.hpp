@@ -15,7 +15,7 @@ void add_sim_command(CLI::App& app, CommandContext& ctx);
 void add_dataset_command(CLI::App& app, CommandContext& ctx);
 // Adds `import-kitti` under the `dataset` command (tools/cmd_import_kitti.cpp).
 void add_dataset_import_kitti_command(CLI::App& dataset, CommandContext& ctx);
-// Adds `import-pcap` under the `dataset` command (tools/cmd_dataset_pcap.cpp).
+// Adds `import-pcap` and `export-pcap` under the `dataset` command (tools/cmd_dataset_pcap.cpp).
 void add_dataset_import_pcap_command(CLI::App& dataset, CommandContext& ctx);
 void add_localize_command(CLI::App& app, CommandContext& ctx);
 void add_eval_command(CLI::App& app, CommandContext& ctx);

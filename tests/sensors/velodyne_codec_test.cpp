@@ -269,6 +269,65 @@ INSTANTIATE_TEST_SUITE_P(Models, VelodyneRoundTrip,
                            return n;
                          });
 
+double range_of(const LidarPoint& p) {
+  const double x = p.x_m, y = p.y_m, z = p.z_m;
+  return std::sqrt(x * x + y * y + z * z);
+}
+
+// A simulator-style sweep: 1800 columns per revolution sharing one azimuth,
+// rings 2.304 µs apart; the sensor fires 1808.4 sequences per revolution.
+TEST(VelodyneEncoder, CoarserSweepKeepsEveryPointWithinASlot) {
+  constexpr double kDeg = 3.14159265358979323846 / 180.0;
+  const VelodyneModelSpec& spec = velodyne_spec(VelodyneModel::kVlp16);
+  LidarScan scan;
+  scan.stamp_s = 50.0;
+  for (int col = 0; col < 1800; ++col) {
+    for (int ring = 0; ring < 16; ++ring) {
+      const double az = col * 0.2 * kDeg, el = (-15.0 + 2 * ring) * kDeg, r = 5.0 + 0.01 * col;
+      LidarPoint p;
+      p.x_m = static_cast<float>(r * std::cos(el) * std::cos(az));
+      p.y_m = static_cast<float>(-r * std::cos(el) * std::sin(az));
+      p.z_m = static_cast<float>(r * std::sin(el));
+      p.ring = static_cast<std::uint16_t>(ring);
+      p.time_offset_s = static_cast<float>(col / 18000.0 + ring * 2.304e-6);
+      scan.points.push_back(p);
+    }
+  }
+  VelodyneSweepEncoder encoder({}, 50.0, 0.0);
+  std::vector<VelodyneEncodedPacket> packets;
+  encoder.add(scan, scan.stamp_s, packets);
+  encoder.flush(packets);
+  EXPECT_EQ(encoder.counters().points, scan.points.size());
+  EXPECT_EQ(encoder.counters().collisions, 0u);
+  VelodyneSweepDecoderOptions o;
+  o.cut_azimuth_deg = 359.0;
+  VelodyneSweepDecoder decoder(o);
+  std::vector<LidarScan> sweeps;
+  for (const auto& e : packets) {
+    VelodyneDataPacket p;
+    ASSERT_TRUE(decode_velodyne_data_packet(e.bytes.data(), e.bytes.size(), p).ok());
+    ASSERT_TRUE(decoder.add(p, 0.0, sweeps).ok());
+  }
+  LidarScan last;
+  if (decoder.flush(last)) sweeps.push_back(last);
+  std::size_t n = 0;
+  std::vector<int> column_of_ring(16, 0);
+  const double slot_deg = 360.0 * 10.0 * spec.sequence_period_us * 1e-6;
+  for (const LidarScan& s : sweeps) {
+    for (const LidarPoint& p : s.points) {
+      // In firing order, ring by ring, the columns come back in order, each
+      // within one slot of its azimuth (half a slot unless it was moved).
+      const int col = column_of_ring[p.ring]++;
+      double err = velodyne_azimuth_deg(p) - col * 0.2;
+      if (err > 180) err -= 360;
+      EXPECT_LE(std::abs(err), slot_deg + 0.015) << n;
+      EXPECT_NEAR(range_of(p), 5.0 + 0.01 * col, 0.0011) << n;
+      ++n;
+    }
+  }
+  EXPECT_EQ(n, scan.points.size());
+}
+
 VelodyneDataPacket dual_packet() {
   VelodyneDataPacket p;
   p.return_mode = 0x39;
@@ -310,11 +369,6 @@ std::vector<LidarPoint> decode_one(const VelodyneDataPacket& p, VelodyneReturnSe
   std::vector<LidarPoint> out;
   for (const LidarScan& scan : done) out.insert(out.end(), scan.points.begin(), scan.points.end());
   return out;
-}
-
-double range_of(const LidarPoint& p) {
-  const double x = p.x_m, y = p.y_m, z = p.z_m;
-  return std::sqrt(x * x + y * y + z * z);
 }
 
 TEST(VelodyneDualReturn, SelectsLastStrongestOrBoth) {

@@ -15,6 +15,7 @@ fleetmap_add_library(dataset
   kitti_import.cpp
   pcap_udp.cpp
   velodyne_import.cpp
+  velodyne_export.cpp
 )
 target_link_libraries(fleetmap_dataset
   PUBLIC fleetmap::storage fleetmap::mapserver fleetmap::sensors Eigen3::Eigen

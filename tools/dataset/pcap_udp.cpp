@@ -227,6 +227,14 @@ Status PcapUdpWriter::write(double time_s, std::uint16_t source_port, std::uint1
   put_be16(udp + 4, static_cast<std::uint16_t>(kUdpHeader + size));
   put_be16(udp + 6, 0);  // no checksum (allowed for IPv4)
   if (size > 0) std::memcpy(udp + kUdpHeader, payload, size);
+  return write_frame(time_s, f, kEthernetHeader + kIpv4Header + kUdpHeader + size);
+}
+
+Status PcapUdpWriter::write_frame(double time_s, const std::uint8_t* frame, std::size_t size) {
+  Impl& m = *impl_;
+  if (!m.dumper) return FailedPrecondition("pcap " + m.path + ": closed");
+  if (!(time_s >= 0.0) || !std::isfinite(time_s)) return InvalidArgument("pcap: bad timestamp");
+  if (size > 65535) return InvalidArgument("pcap: frame beyond the snap length");
   pcap_pkthdr h{};
   const double whole = std::floor(time_s);
   h.ts.tv_sec = static_cast<time_t>(whole);
@@ -235,8 +243,8 @@ Status PcapUdpWriter::write(double time_s, std::uint16_t source_port, std::uint1
     h.ts.tv_sec += 1;
     h.ts.tv_usec -= 1000000;
   }
-  h.caplen = h.len = static_cast<bpf_u_int32>(kEthernetHeader + kIpv4Header + kUdpHeader + size);
-  pcap_dump(reinterpret_cast<u_char*>(m.dumper), &h, f);
+  h.caplen = h.len = static_cast<bpf_u_int32>(size);
+  pcap_dump(reinterpret_cast<u_char*>(m.dumper), &h, frame);
   return Status::Ok();
 }
 

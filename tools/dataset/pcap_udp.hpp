@@ -70,6 +70,8 @@ class PcapUdpWriter {
   // One Ethernet frame; kInvalidArgument for a payload beyond one frame (1472 bytes).
   Status write(double time_s, std::uint16_t source_port, std::uint16_t destination_port, const std::uint8_t* payload,
                std::size_t size);
+  // A raw Ethernet frame as given (tests: frames that are not UDP).
+  Status write_frame(double time_s, const std::uint8_t* frame, std::size_t size);
   // Flushes and closes (also done by the destructor, ignoring errors).
   Status close();
 

@@ -150,6 +150,8 @@ Result<VelodyneImportResult> import_velodyne_pcap(const std::string& pcap_path, 
   metadata.lidar.max_range_m = spec.distance_step_m * 65535.0 * 0.99;
   metadata.scenario.simulated = false;
   if (options.origin) metadata.origin = *options.origin;
+  if (options.lidar_to_base) metadata.lidar_to_base = *options.lidar_to_base;
+  if (options.imu_to_base) metadata.imu_to_base = *options.imu_to_base;
 
   const std::string partial_dir = out_dir + ".partial";
   fs::remove_all(partial_dir, ec);

@@ -23,6 +23,7 @@
 #include "sensors/velodyne_sweep_decoder.hpp"
 #include "storage/status.hpp"
 #include "storage/tile_store.hpp"
+#include "tools/dataset/dataset_metadata.hpp"
 #include "tools/dataset/pcap_udp.hpp"
 
 namespace fleetmap::dataset {
@@ -37,6 +38,8 @@ struct VelodyneImportOptions {
   std::string imu_csv, gnss_csv, wheel_csv, ground_truth_csv, prior_map_pcd;
   std::optional<double> start_unix_s;
   std::optional<GeoOrigin> origin;  // default: the first GNSS fix
+  // T_base_lidar and T_base_imu (default identity: base is the lidar frame).
+  std::optional<Extrinsic> lidar_to_base, imu_to_base;
   // An RMC reports no accuracy: the 1-sigma written for its fixes.
   double rmc_position_std_m = 2.5;
   bool overwrite = false;
