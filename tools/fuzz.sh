@@ -10,7 +10,7 @@ cd "$(dirname "$0")/.."
 seconds="${1:-60}"
 shift || true
 targets=("$@")
-[ ${#targets[@]} -eq 0 ] && targets=(json_body tile_codec pcd_reader ply_reader kitti_reader dataset_reader)
+[ ${#targets[@]} -eq 0 ] && targets=(json_body tile_codec pcd_reader ply_reader kitti_reader dataset_reader velodyne_packet nmea)
 
 launcher=()
 command -v ccache > /dev/null && launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache -DCMAKE_C_COMPILER_LAUNCHER=ccache)

@@ -37,3 +37,6 @@ fleetmap_add_fuzz_target(pcd_reader LIBS fleetmap::mapserver)
 fleetmap_add_fuzz_target(ply_reader LIBS fleetmap::mapserver fleetmap::mapserver_ply)
 fleetmap_add_fuzz_target(kitti_reader LIBS fleetmap::dataset)
 fleetmap_add_fuzz_target(dataset_reader LIBS fleetmap::dataset)
+# Sensor decoders (the robot's live inputs and import-pcap's).
+fleetmap_add_fuzz_target(velodyne_packet LIBS fleetmap::sensors)
+fleetmap_add_fuzz_target(nmea LIBS fleetmap::sensors)

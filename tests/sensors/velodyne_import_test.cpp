@@ -4,10 +4,13 @@
 #include "tools/dataset/velodyne_import.hpp"
 
 #include <gtest/gtest.h>
+#include <sys/wait.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -249,6 +252,52 @@ TEST(VelodyneImport, RefusesBadArgumentsAndFiles) {
   std::ofstream(dir / "not.pcap") << "this is not a capture file at all";
   EXPECT_EQ(import_velodyne_pcap(dir / "not.pcap", dir / "out", {}).status().code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(import_velodyne_pcap(dir / "absent.pcap", dir / "out", {}).status().code(), StatusCode::kNotFound);
+}
+
+int run_command(const std::string& command) {
+  const int rc = std::system(command.c_str());
+  return rc == -1 ? -1 : WEXITSTATUS(rc);
+}
+
+std::string read_text(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// The command line end to end: import, export the result again, import that,
+// and `dataset info` on it; bad input exits non-zero with its message.
+TEST(VelodyneImportCli, ImportsExportsAndReportsErrors) {
+  TempDir dir;
+  const std::string fm = std::string(FLEETMAP_BINARY_DIR) + "/tools/fleetmap";
+  write_capture(dir / "run.pcap");
+  ASSERT_EQ(run_command(fm + " dataset import-pcap " + (dir / "run.pcap") + " --out " + (dir / "a") + " --json > " +
+                        (dir / "a.json")),
+            0);
+  EXPECT_NE(read_text(dir / "a.json").find("\"scans\": 2"), std::string::npos) << read_text(dir / "a.json");
+  ASSERT_EQ(run_command(fm + " dataset export-pcap " + (dir / "a") + " --out " + (dir / "b.pcap") + " > /dev/null"), 0);
+  ASSERT_EQ(run_command(fm + " dataset import-pcap " + (dir / "b.pcap") + " --out " + (dir / "b") + " > /dev/null"), 0);
+  ASSERT_EQ(run_command(fm + " dataset info " + (dir / "b") + " > " + (dir / "info.txt")), 0);
+  EXPECT_NE(read_text(dir / "info.txt").find("VLP-16"), std::string::npos) << read_text(dir / "info.txt");
+  auto a = DatasetReader::open(dir / "a");
+  auto b = DatasetReader::open(dir / "b");
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_EQ(b->gnss().size(), a->gnss().size());
+  ASSERT_GE(b->scans().size(), 1u);
+
+  fs::resize_file(dir / "run.pcap", fs::file_size(dir / "run.pcap") - 700);
+  EXPECT_EQ(run_command(fm + " dataset import-pcap " + (dir / "run.pcap") + " --out " + (dir / "c") + " 2> " +
+                        (dir / "err.txt")),
+            1);
+  EXPECT_NE(read_text(dir / "err.txt").find("byte"), std::string::npos) << read_text(dir / "err.txt");
+  EXPECT_FALSE(fs::exists(dir / "c"));
+  EXPECT_EQ(run_command(fm + " dataset import-pcap " + (dir / "run.pcap") + " --out " + (dir / "c") +
+                        " --model VLP-64 2> /dev/null"),
+            2);
+  EXPECT_EQ(run_command(fm + " dataset import-pcap " + (dir / "run.pcap") + " --out " + (dir / "c") +
+                        " --return first 2> /dev/null"),
+            2);
 }
 
 }  // namespace
