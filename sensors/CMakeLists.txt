@@ -7,5 +7,6 @@ fleetmap_add_library(sensors
   velodyne_sweep_decoder.cpp
   velodyne_sweep_encoder.cpp
   nmea.cpp
+  sensor_datagram.cpp
 )
 target_link_libraries(fleetmap_sensors PUBLIC fleetmap::storage Eigen3::Eigen)

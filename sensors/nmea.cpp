@@ -1,5 +1,6 @@
 #include "sensors/nmea.hpp"
 
+#include <algorithm>
 #include <array>
 #include <charconv>
 #include <cmath>
@@ -238,36 +239,74 @@ Result<NmeaMessage> parse_nmea_sentence(std::string_view s) {
   return Unimplemented("nmea: sentence type " + std::string(type) + " is not decoded");
 }
 
-std::string format_nmea_rmc(const NmeaRmc& r) {
-  char body[160];
-  auto angle = [](double deg, int width, char* out, std::size_t n) {
-    const double a = std::abs(deg);
-    double whole = std::floor(a);
-    double minutes = (a - whole) * 60.0;
-    if (std::round(minutes * 1e7) >= 60.0 * 1e7) {  // 59.99999999 rounds up to the next degree
-      whole += 1.0;
-      minutes = 0.0;
-    }
-    std::snprintf(out, n, "%0*d%010.7f", width, static_cast<int>(whole), minutes);
-  };
-  char lat[24], lon[24], date[16] = "";
-  angle(r.lat_deg, 2, lat, sizeof lat);
-  angle(r.lon_deg, 3, lon, sizeof lon);
-  if (r.date)
-    std::snprintf(date, sizeof date, "%02d%02d%02d", r.date->day % 100, r.date->month % 100, r.date->year % 100);
-  // Hundredths of a second, rounded, carried into minutes and hours.
-  const long long centi = std::llround(r.time.seconds_of_day() * 100.0) % (86400LL * 100);
-  const int hour = static_cast<int>(centi / 360000), minute = static_cast<int>(centi / 6000 % 60);
-  const double second = static_cast<double>(centi % 6000) / 100.0;
-  std::snprintf(body, sizeof body, "GPRMC,%02d%02d%05.2f,%c,%s,%c,%s,%c,%.3f,%.2f,%s,,,A", hour, minute, second,
-                r.valid ? 'A' : 'V', r.has_position ? lat : "", r.lat_deg < 0 ? 'S' : 'N', r.has_position ? lon : "",
-                r.lon_deg < 0 ? 'W' : 'E', r.speed_mps.value_or(0.0) * 3600.0 / 1852.0, r.course_deg.value_or(0.0),
-                date);
+namespace {
+
+// (d)ddmm.mmmmmmm of |deg|.
+void format_angle(double deg, int width, char* out, std::size_t n) {
+  const double a = std::abs(deg);
+  double whole = std::floor(a);
+  double minutes = (a - whole) * 60.0;
+  if (std::round(minutes * 1e7) >= 60.0 * 1e7) {  // 59.99999999 rounds up to the next degree
+    whole += 1.0;
+    minutes = 0.0;
+  }
+  std::snprintf(out, n, "%0*d%010.7f", width, static_cast<int>(whole), minutes);
+}
+
+// hhmmss.ss, hundredths rounded and carried into minutes and hours.
+void format_time(const NmeaUtcTime& t, char* out, std::size_t n) {
+  const long long centi = std::llround(t.seconds_of_day() * 100.0) % (86400LL * 100);
+  std::snprintf(out, n, "%02d%02d%05.2f", static_cast<int>(centi / 360000), static_cast<int>(centi / 6000 % 60),
+                static_cast<double>(centi % 6000) / 100.0);
+}
+
+std::string with_checksum(const char* body) {
   unsigned sum = 0;
   for (const char* c = body; *c; ++c) sum ^= static_cast<unsigned char>(*c);
-  char out[200];
+  char out[220];
   std::snprintf(out, sizeof out, "$%s*%02X\r\n", body, sum);
   return out;
+}
+
+}  // namespace
+
+std::string format_nmea_rmc(const NmeaRmc& r) {
+  char lat[24], lon[24], time[16], date[16] = "";
+  format_angle(r.lat_deg, 2, lat, sizeof lat);
+  format_angle(r.lon_deg, 3, lon, sizeof lon);
+  format_time(r.time, time, sizeof time);
+  if (r.date)
+    std::snprintf(date, sizeof date, "%02d%02d%02d", r.date->day % 100, r.date->month % 100, r.date->year % 100);
+  char body[180];
+  std::snprintf(body, sizeof body, "GPRMC,%s,%c,%s,%c,%s,%c,%.3f,%.2f,%s,,,A", time, r.valid ? 'A' : 'V',
+                r.has_position ? lat : "", r.lat_deg < 0 ? 'S' : 'N', r.has_position ? lon : "",
+                r.lon_deg < 0 ? 'W' : 'E', r.speed_mps.value_or(0.0) * 3600.0 / 1852.0, r.course_deg.value_or(0.0),
+                date);
+  return with_checksum(body);
+}
+
+std::string format_nmea_gga(const NmeaGga& g) {
+  char lat[24], lon[24], time[16];
+  format_angle(g.lat_deg, 2, lat, sizeof lat);
+  format_angle(g.lon_deg, 3, lon, sizeof lon);
+  format_time(g.time, time, sizeof time);
+  char body[180];
+  std::snprintf(body, sizeof body, "GPGGA,%s,%s,%c,%s,%c,%d,%02d,%.2f,%.3f,M,%.3f,M,,", time, g.has_position ? lat : "",
+                g.lat_deg < 0 ? 'S' : 'N', g.has_position ? lon : "", g.lon_deg < 0 ? 'W' : 'E',
+                std::clamp(g.quality, 0, 9), std::clamp(g.satellites, 0, 99),
+                std::clamp(g.hdop.value_or(1.0), 0.0, 99.0),
+                std::clamp(g.altitude_msl_m.value_or(0.0), -999.0, 99999.0),
+                std::clamp(g.geoid_separation_m.value_or(0.0), -199.0, 199.0));
+  return with_checksum(body);
+}
+
+std::string format_nmea_hdt(double heading_deg) {
+  double h = std::fmod(heading_deg, 360.0);
+  if (h < 0.0) h += 360.0;
+  if (std::round(h * 1000.0) >= 360000.0) h = 0.0;
+  char body[40];
+  std::snprintf(body, sizeof body, "GPHDT,%.3f,T", h);
+  return with_checksum(body);
 }
 
 void NmeaStreamParser::feed(std::string_view bytes, std::vector<NmeaMessage>& out) {

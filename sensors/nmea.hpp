@@ -74,6 +74,9 @@ Result<NmeaMessage> parse_nmea_sentence(std::string_view sentence);
 // `$GPRMC,...*hh\r\n` for tests and for replaying a recording as a receiver
 // would send it: time to 0.01 s, angles to 1e-7 minutes (0.2 mm).
 std::string format_nmea_rmc(const NmeaRmc& rmc);
+// `$GPGGA` (altitudes to 1 mm, HDOP to 0.01) and `$GPHDT` (heading to 0.001 deg).
+std::string format_nmea_gga(const NmeaGga& gga);
+std::string format_nmea_hdt(double heading_deg);
 
 struct NmeaCounters {
   std::uint64_t sentences = 0;        // parsed and returned

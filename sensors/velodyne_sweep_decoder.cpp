@@ -75,7 +75,17 @@ Status VelodyneSweepDecoder::add(const VelodyneDataPacket& packet, double hour_s
       if (too_long && !crossed) ++counters_.forced_cuts;
       if (crossed || too_long) close_sweep(completed);
     }
+    if (previous_block_azimuth_ >= 0) {
+      // Small steps only: a gap in the capture says nothing about the speed.
+      const int step_centideg = clockwise_gap(previous_block_azimuth_, az);
+      const double dt = t_block0_s - previous_block_time_s_;
+      if (step_centideg < 1000 && dt > 0.0 && dt < 0.01) {
+        rotation_deg_ += step_centideg * 0.01;
+        rotation_time_s_ += dt;
+      }
+    }
     previous_block_azimuth_ = az;
+    previous_block_time_s_ = t_block0_s;
 
     for (int c = 0; c < kVelodyneChannelsPerBlock; ++c) {
       const double offset_us = velodyne_firing_offset_us(spec_, b, c, dual);

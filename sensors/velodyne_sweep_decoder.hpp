@@ -70,6 +70,11 @@ class VelodyneSweepDecoder {
   bool flush(LidarScan& out);
 
   const VelodyneDecodeCounters& counters() const { return counters_; }
+  // Turns per second over everything decoded (azimuth travelled between
+  // consecutive firing blocks over their time); 0 before two blocks.
+  double mean_rotation_rate_hz() const {
+    return rotation_time_s_ > 0.0 ? rotation_deg_ / 360.0 / rotation_time_s_ : 0.0;
+  }
   const VelodyneModelSpec& spec() const { return spec_; }
 
  private:
@@ -82,6 +87,8 @@ class VelodyneSweepDecoder {
   double cos_el_[32] = {}, sin_el_[32] = {};
   double last_packet_time_s_ = -1e300;
   int previous_block_azimuth_ = -1;  // centidegrees, -1 before the first block
+  double previous_block_time_s_ = 0.0;
+  double rotation_deg_ = 0.0, rotation_time_s_ = 0.0;
   LidarScan current_;
   bool current_started_ = false;
 };

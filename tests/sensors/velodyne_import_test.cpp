@@ -4,8 +4,12 @@
 #include "tools/dataset/velodyne_import.hpp"
 
 #include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -15,6 +19,8 @@
 #include <vector>
 
 #include "sensors/nmea.hpp"
+#include "sensors/sensor_datagram.hpp"
+#include "sensors/velodyne_sweep_decoder.hpp"
 #include "sensors/velodyne_sweep_encoder.hpp"
 #include "tests/sensors/velodyne_test_util.hpp"
 #include "tools/dataset/dataset_reader.hpp"
@@ -298,6 +304,173 @@ TEST(VelodyneImportCli, ImportsExportsAndReportsErrors) {
   EXPECT_EQ(run_command(fm + " dataset import-pcap " + (dir / "run.pcap") + " --out " + (dir / "c") +
                         " --return first 2> /dev/null"),
             2);
+}
+
+// Four UDP sockets on consecutive loopback ports, as `play` addresses them.
+class LoopbackPorts {
+ public:
+  LoopbackPorts() {
+    for (int attempt = 0; attempt < 50 && fds_.empty(); ++attempt) {
+      std::vector<int> fds;
+      int base = 0;
+      for (int k = 0; k < 4; ++k) {
+        const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
+        const int big = 4 << 20;
+        ::setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &big, sizeof big);
+        sockaddr_in a{};
+        a.sin_family = AF_INET;
+        a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+        a.sin_port = htons(static_cast<std::uint16_t>(k == 0 ? 0 : base + k));
+        if (::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0 || (k == 0 && base + 3 > 65535)) {
+          ::close(fd);
+          break;
+        }
+        if (k == 0) {
+          socklen_t len = sizeof a;
+          ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
+          base = ntohs(a.sin_port);
+        }
+        fds.push_back(fd);
+      }
+      if (fds.size() == 4) {
+        fds_ = fds;
+        base_ = base;
+      } else {
+        for (int fd : fds) ::close(fd);
+      }
+    }
+  }
+  ~LoopbackPorts() {
+    for (int fd : fds_) ::close(fd);
+  }
+  int base() const { return base_; }
+  bool ok() const { return fds_.size() == 4; }
+  // Every datagram waiting on socket k.
+  std::vector<std::vector<std::uint8_t>> drain(int k) const {
+    std::vector<std::vector<std::uint8_t>> out;
+    std::uint8_t buf[2048];
+    while (true) {
+      const ssize_t n = ::recv(fds_[static_cast<std::size_t>(k)], buf, sizeof buf, MSG_DONTWAIT);
+      if (n < 0) break;
+      out.emplace_back(buf, buf + n);
+    }
+    return out;
+  }
+
+ private:
+  std::vector<int> fds_;
+  int base_ = 0;
+};
+
+// `fleetmap play` on loopback: what arrives decodes back to the dataset.
+TEST(FleetmapPlay, LoopbackDatagramsDecodeBackToTheDataset) {
+  TempDir dir;
+  const std::string fm = std::string(FLEETMAP_BINARY_DIR) + "/tools/fleetmap";
+  write_capture(dir / "run.pcap");
+  {
+    std::ofstream imu(dir / "imu.csv");
+    imu << "stamp_s,gyro_x_radps,gyro_y_radps,gyro_z_radps,acc_x_mps2,acc_y_mps2,acc_z_mps2\n";
+    for (int i = 0; i < 25; ++i) imu << 0.26 + 0.01 * i << ",0.001," << -0.002 * i << ",0.3,0.1,-0.2,9.81\n";
+    std::ofstream wheel(dir / "wheel.csv");
+    wheel << "stamp_s,speed_mps\n";
+    for (int i = 0; i < 12; ++i) wheel << 0.26 + 0.02 * i << "," << 1.0 + 0.125 * i << "\n";
+  }
+  VelodyneImportOptions io;
+  io.imu_csv = dir / "imu.csv";
+  io.wheel_csv = dir / "wheel.csv";
+  ASSERT_TRUE(import_velodyne_pcap(dir / "run.pcap", dir / "a", io).ok());
+  auto reader = DatasetReader::open(dir / "a");
+  ASSERT_TRUE(reader.ok()) << reader.status();
+
+  LoopbackPorts ports;
+  ASSERT_TRUE(ports.ok());
+  const auto t0 = std::chrono::steady_clock::now();
+  ASSERT_EQ(run_command(fm + " play " + (dir / "a") + " --udp 127.0.0.1:" + std::to_string(ports.base()) +
+                        " --rate 1 > /dev/null"),
+            0);
+  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  // Paced: the recording spans 0.25 .. 0.49 s.
+  EXPECT_GE(wall_s, 0.2);
+
+  // Lidar: the packets decode to the dataset's sweeps.
+  sensors::VelodyneSweepDecoder decoder({});
+  std::vector<LidarScan> sweeps;
+  const auto data = ports.drain(0);
+  ASSERT_GT(data.size(), 100u);
+  for (const auto& d : data) {
+    sensors::VelodyneDataPacket p;
+    ASSERT_TRUE(sensors::decode_velodyne_data_packet(d.data(), d.size(), p).ok());
+    const double hour = std::floor(kStartUnix / 3600) * 3600 - reader->metadata().start_unix_s;
+    ASSERT_TRUE(decoder.add(p, hour, sweeps).ok());
+  }
+  LidarScan last;
+  if (decoder.flush(last)) sweeps.push_back(last);
+  // Sweep boundaries are the receiver's (its cut azimuth); the points, ring
+  // by ring in time order, must be the dataset's.
+  using Timed = std::pair<double, LidarPoint>;
+  std::vector<std::vector<Timed>> sent(16), received(16);
+  for (std::size_t i = 0; i < reader->scans().size(); ++i) {
+    auto scan = reader->scans().read(i);
+    ASSERT_TRUE(scan.ok());
+    for (const LidarPoint& p : scan->points)
+      sent[p.ring].emplace_back(scan->stamp_s + static_cast<double>(p.time_offset_s), p);
+  }
+  for (const LidarScan& sweep : sweeps)
+    for (const LidarPoint& p : sweep.points)
+      received[p.ring].emplace_back(sweep.stamp_s + static_cast<double>(p.time_offset_s), p);
+  const auto range = [](const LidarPoint& x) { return std::hypot(double{x.x_m}, double{x.y_m}, double{x.z_m}); };
+  for (int ring = 0; ring < 16; ++ring) {
+    ASSERT_EQ(received[ring].size(), sent[ring].size()) << ring;
+    for (std::size_t k = 0; k < sent[ring].size(); ++k) {
+      const auto& [t_sent, q] = sent[ring][k];
+      const auto& [t_received, p] = received[ring][k];
+      // The dataset's quantization, then the packets' again; in azimuth also
+      // the replay's rotation phase, taken from the first point (its own
+      // 0.0115 deg decoding and 0.003 deg dataset rounding).
+      EXPECT_NEAR(range(p), range(q), 0.0025);
+      double az = sensors::velodyne_azimuth_deg(p) - sensors::velodyne_azimuth_deg(q);
+      if (az > 180) az -= 360;
+      if (az < -180) az += 360;
+      EXPECT_LE(std::abs(az), 0.03);
+      EXPECT_NEAR(t_received, t_sent, 2e-6);
+    }
+  }
+  // GNSS: one position packet and one GGA per fix.
+  const auto position = ports.drain(1);
+  const auto nmea = ports.drain(2);
+  ASSERT_EQ(position.size(), reader->gnss().size());
+  ASSERT_EQ(nmea.size(), reader->gnss().size());
+  for (std::size_t i = 0; i < nmea.size(); ++i) {
+    const auto m = sensors::parse_nmea_sentence(std::string(nmea[i].begin(), nmea[i].end()));
+    ASSERT_TRUE(m.ok()) << m.status();
+    const auto& gga = std::get<sensors::NmeaGga>(*m);
+    EXPECT_NEAR(gga.lat_deg, reader->gnss()[i].lat_deg, 1e-8);
+    EXPECT_NEAR(gga.lon_deg, reader->gnss()[i].lon_deg, 1e-8);
+    sensors::VelodynePositionPacket pp;
+    ASSERT_TRUE(sensors::decode_velodyne_position_packet(position[i].data(), position[i].size(), pp).ok());
+    EXPECT_TRUE(sensors::parse_nmea_sentence(pp.nmea).ok());
+  }
+  // IMU and wheel: exact.
+  std::size_t imu = 0, wheel = 0;
+  for (const auto& d : ports.drain(3)) {
+    const auto m = sensors::decode_sensor_datagram(d.data(), d.size());
+    ASSERT_TRUE(m.ok()) << m.status();
+    if (const auto* s = std::get_if<ImuSample>(&*m)) {
+      const ImuSample& r = reader->imu()[imu++];
+      EXPECT_EQ(s->stamp_s, r.stamp_s);
+      EXPECT_EQ(s->angular_velocity_radps, r.angular_velocity_radps);
+      EXPECT_EQ(s->linear_acceleration_mps2, r.linear_acceleration_mps2);
+    } else {
+      const WheelSpeed& w = std::get<WheelSpeed>(*m);
+      EXPECT_EQ(w.stamp_s, reader->wheel()[wheel].stamp_s);
+      EXPECT_EQ(w.speed_mps, reader->wheel()[wheel++].speed_mps);
+    }
+  }
+  EXPECT_EQ(imu, reader->imu().size());
+  EXPECT_EQ(wheel, reader->wheel().size());
+  std::uint8_t bad[24] = {'F', 'M', 'S', 'D', 1, 7};
+  EXPECT_EQ(sensors::decode_sensor_datagram(bad, sizeof bad).status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(sensors::decode_sensor_datagram(bad, 10).status().code(), StatusCode::kInvalidArgument);
 }
 
 }  // namespace

@@ -39,40 +39,48 @@ sensors::NmeaDate civil_from_days(long z) {
 
 }  // namespace
 
+Status check_velodyne_rings(const std::vector<double>& ring_elevations_deg, sensors::VelodyneModel model) {
+  const sensors::VelodyneModelSpec& spec = sensors::velodyne_spec(model);
+  const std::vector<double> rings = spec.ring_elevations_deg();
+  if (ring_elevations_deg.size() != rings.size())
+    return InvalidArgument("the dataset's lidar has " + std::to_string(ring_elevations_deg.size()) + " rings, a " +
+                           spec.name + " " + std::to_string(rings.size()));
+  for (std::size_t r = 0; r < rings.size(); ++r) {
+    if (std::abs(ring_elevations_deg[r] - rings[r]) > 0.01)
+      return InvalidArgument("ring " + std::to_string(r) + " is at " + std::to_string(ring_elevations_deg[r]) +
+                             " deg, a " + spec.name + "'s at " + std::to_string(rings[r]));
+  }
+  return Status::Ok();
+}
+
+void make_velodyne_position_packet(const GnssFix& f, double start_unix_s, std::uint8_t* out) {
+  const double t = start_unix_s + f.stamp_s;
+  sensors::NmeaRmc rmc;
+  const double day_s = std::fmod(t, 86400.0);
+  rmc.time.hour = static_cast<int>(day_s / 3600.0);
+  rmc.time.minute = static_cast<int>(std::fmod(day_s, 3600.0) / 60.0);
+  rmc.time.second = std::fmod(day_s, 60.0);
+  rmc.valid = true;
+  rmc.has_position = true;
+  rmc.lat_deg = f.lat_deg;
+  rmc.lon_deg = f.lon_deg;
+  rmc.date = civil_from_days(static_cast<long>(std::floor(t / 86400.0)));
+  sensors::encode_velodyne_position_packet(micros_past_hour(t), 2, sensors::format_nmea_rmc(rmc), out);
+}
+
 Result<VelodyneExportResult> export_velodyne_pcap(const std::string& dataset_dir, const std::string& pcap_path,
                                                   const VelodyneExportOptions& options) {
   FLEETMAP_ASSIGN_OR_RETURN(const DatasetReader reader, DatasetReader::open(dataset_dir));
   const DatasetMetadata& md = reader.metadata();
-  const sensors::VelodyneModelSpec& spec = sensors::velodyne_spec(options.model);
-  const std::vector<double> rings = spec.ring_elevations_deg();
-  if (md.lidar.elevations_deg.size() != rings.size())
-    return InvalidArgument("export-pcap: the dataset's lidar has " + std::to_string(md.lidar.elevations_deg.size()) +
-                           " rings, a " + spec.name + " " + std::to_string(rings.size()));
-  for (std::size_t r = 0; r < rings.size(); ++r) {
-    if (std::abs(md.lidar.elevations_deg[r] - rings[r]) > 0.01)
-      return InvalidArgument("export-pcap: ring " + std::to_string(r) + " is at " +
-                             std::to_string(md.lidar.elevations_deg[r]) + " deg, a " + spec.name + "'s at " +
-                             std::to_string(rings[r]));
-  }
+  FLEETMAP_RETURN_IF_ERROR(check_velodyne_rings(md.lidar.elevations_deg, options.model));
   if (reader.scans().size() == 0) return InvalidArgument("export-pcap: the dataset has no scans");
 
   std::vector<PositionPacket> positions;
   if (options.position_packets) {
     for (const GnssFix& f : reader.gnss()) {
-      const double t = md.start_unix_s + f.stamp_s;
-      sensors::NmeaRmc rmc;
-      const double day_s = std::fmod(t, 86400.0);
-      rmc.time.hour = static_cast<int>(day_s / 3600.0);
-      rmc.time.minute = static_cast<int>(std::fmod(day_s, 3600.0) / 60.0);
-      rmc.time.second = std::fmod(day_s, 60.0);
-      rmc.valid = true;
-      rmc.has_position = true;
-      rmc.lat_deg = f.lat_deg;
-      rmc.lon_deg = f.lon_deg;
-      rmc.date = civil_from_days(static_cast<long>(std::floor(t / 86400.0)));
       PositionPacket p;
-      p.time_s = t;
-      sensors::encode_velodyne_position_packet(micros_past_hour(t), 2, sensors::format_nmea_rmc(rmc), p.bytes.data());
+      p.time_s = md.start_unix_s + f.stamp_s;
+      make_velodyne_position_packet(f, md.start_unix_s, p.bytes.data());
       positions.push_back(p);
     }
   }

@@ -8,7 +8,9 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
+#include "localizer/sensor_data.hpp"
 #include "sensors/velodyne_sweep_encoder.hpp"
 #include "storage/status.hpp"
 
@@ -26,6 +28,11 @@ struct VelodyneExportResult {
   double first_azimuth_deg = 0.0;  // where the first sweep starts: the --cut-azimuth that gives the same sweeps
   sensors::VelodyneEncodeCounters lidar;
 };
+
+// kInvalidArgument unless the dataset's rings are the model's (within 0.01 deg).
+Status check_velodyne_rings(const std::vector<double>& ring_elevations_deg, sensors::VelodyneModel model);
+// A position packet with a $GPRMC of `fix`, PPS locked, at absolute time start_unix_s + fix.stamp_s.
+void make_velodyne_position_packet(const GnssFix& fix, double start_unix_s, std::uint8_t* out);
 
 Result<VelodyneExportResult> export_velodyne_pcap(const std::string& dataset_dir, const std::string& pcap_path,
                                                   const VelodyneExportOptions& options);

@@ -309,11 +309,13 @@ Result<VelodyneImportResult> import_velodyne_pcap(const std::string& pcap_path, 
   md.duration_s = end_s;
   result.duration_s = end_s;
   const double lidar_span = last_time_s - first_scan_s;
-  if (result.scans >= 2 && lidar_span > 0.0) {
-    md.rates.lidar_hz = (result.scans - 1) / lidar_span;
-    md.lidar.sweep_period_s = 1.0 / md.rates.lidar_hz;
-    md.lidar.azimuth_resolution_deg =
-        360.0 * spec.block_period_us() / spec.sequences_per_block * 1e-6 * md.rates.lidar_hz;
+  if (result.scans >= 2 && lidar_span > 0.0) md.rates.lidar_hz = (result.scans - 1) / lidar_span;
+  // The sweep period from the rotation itself: sweep stamps fall on firing
+  // blocks, so their spacing is off by up to a block.
+  const double turns_per_s = decoder.mean_rotation_rate_hz();
+  if (turns_per_s > 0.0) {
+    md.lidar.sweep_period_s = 1.0 / turns_per_s;
+    md.lidar.azimuth_resolution_deg = 360.0 * spec.sequence_period_us * 1e-6 * turns_per_s;
   }
   auto rate = [](std::size_t n, double first, double last_s, double fallback) {
     return n >= 2 && last_s > first ? (n - 1) / (last_s - first) : fallback;
