@@ -17,7 +17,7 @@ set(FLEETMAP_INSTALL_CMAKEDIR "${CMAKE_INSTALL_LIBDIR}/cmake/fleetmap")
 # A fleetmap library that one of these links (even PRIVATE: they are static)
 # must be listed here too, and a new third-party one needs its find_dependency
 # in cmake/fleetmapDependencies.cmake (tests/tools/sdk_example_test catches both).
-set(FLEETMAP_SDK_LIBRARIES storage mapserver localizer repair api api_repair dataset sim)
+set(FLEETMAP_SDK_LIBRARIES storage mapserver localizer repair api api_repair sensors dataset sim)
 set(_fleetmap_sdk_targets "")
 foreach(name IN LISTS FLEETMAP_SDK_LIBRARIES)
   set_target_properties(fleetmap_${name} PROPERTIES EXPORT_NAME ${name})
@@ -32,7 +32,7 @@ install(TARGETS ${_fleetmap_sdk_targets} EXPORT fleetmapTargets
 
 # Headers keep their folder: include/fleetmap/localizer/ukf.hpp,
 # include/fleetmap/tools/dataset/dataset_reader.hpp. internal/ stays private.
-foreach(dir storage mapserver localizer repair api tools/dataset tools/sim)
+foreach(dir storage mapserver localizer repair api sensors tools/dataset tools/sim)
   get_filename_component(parent "${dir}" DIRECTORY)
   install(DIRECTORY "${PROJECT_SOURCE_DIR}/${dir}" DESTINATION "${FLEETMAP_INSTALL_INCLUDEDIR}/${parent}"
           COMPONENT development

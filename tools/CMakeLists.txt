@@ -21,6 +21,7 @@ add_executable(fleetmap
   cmd_dataset.cpp
   cmd_import_kitti.cpp
   cmd_rosbag.cpp
+  cmd_dataset_pcap.cpp
   cmd_localize.cpp
   cmd_eval.cpp
   loam_replay.cpp
@@ -29,6 +30,7 @@ add_executable(fleetmap
   cmd_repair.cpp
   cmd_export_autoware.cpp
   cmd_import_autoware.cpp
+  cmd_play.cpp
 )
 fleetmap_target_options(fleetmap)
 # `fleetmap --version`: the project version and the commit (cmake/GitCommit.cmake).

@@ -17,6 +17,8 @@ void add_dataset_command(CLI::App& app, CommandContext& ctx);
 void add_dataset_import_kitti_command(CLI::App& dataset, CommandContext& ctx);
 // Adds `import-rosbag`, `inspect-bag`, `export-rosbag` under `dataset` (tools/cmd_rosbag.cpp).
 void add_dataset_rosbag_commands(CLI::App& dataset, CommandContext& ctx);
+// Adds `import-pcap` and `export-pcap` under the `dataset` command (tools/cmd_dataset_pcap.cpp).
+void add_dataset_import_pcap_command(CLI::App& dataset, CommandContext& ctx);
 void add_localize_command(CLI::App& app, CommandContext& ctx);
 void add_eval_command(CLI::App& app, CommandContext& ctx);
 void add_eval_detection_command(CLI::App& app, CommandContext& ctx);
@@ -24,5 +26,6 @@ void add_eval_detection_command(CLI::App& app, CommandContext& ctx);
 void add_repair_command(CLI::App& app, CommandContext& ctx);
 void add_export_autoware_command(CLI::App& app, CommandContext& ctx);
 void add_import_autoware_command(CLI::App& app, CommandContext& ctx);
+void add_play_command(CLI::App& app, CommandContext& ctx);
 
 }  // namespace fleetmap::tools

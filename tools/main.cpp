@@ -24,12 +24,14 @@ int main(int argc, char** argv) {
   add_dataset_command(app, ctx);
   add_dataset_import_kitti_command(*app.get_subcommand("dataset"), ctx);
   add_dataset_rosbag_commands(*app.get_subcommand("dataset"), ctx);
+  add_dataset_import_pcap_command(*app.get_subcommand("dataset"), ctx);
   add_localize_command(app, ctx);
   add_eval_command(app, ctx);
   add_eval_detection_command(app, ctx);
   add_repair_command(app, ctx);
   add_export_autoware_command(app, ctx);
   add_import_autoware_command(app, ctx);
+  add_play_command(app, ctx);
 
   try {
     app.parse(argc, argv);
