@@ -28,6 +28,17 @@ constexpr double kRelocalizedPositionVariance = 0.04;
 
 }  // namespace
 
+Result<RelocalizationResult> Localizer::timed_relocalize(NdtMatcher& matcher, const NdtTarget& target,
+                                                         const std::vector<Eigen::Vector3f>& points_sensor,
+                                                         const Eigen::Isometry3d& T_base_sensor,
+                                                         const Eigen::Isometry3d& rough_T_map_base,
+                                                         const RelocalizationSettings& settings) {
+  const auto start = std::chrono::steady_clock::now();
+  auto result = relocalize(matcher, target, points_sensor, T_base_sensor, rough_T_map_base, settings);
+  stage_times_.relocalize_s += seconds_since(start);
+  return result;
+}
+
 Status LocalizerSettings::validate() const {
   FLEETMAP_RETURN_IF_ERROR(ndt.validate());
   FLEETMAP_RETURN_IF_ERROR(voxel.validate());
@@ -331,12 +342,15 @@ std::vector<Eigen::Vector3f> Localizer::prepare_scan(const LidarScan& scan, cons
                                                      double reference_offset_s) const {
   const LidarScan* source = &scan;
   Result<LidarScan> deskewed = Status(StatusCode::kUnavailable, "not deskewed");
+  auto stage_start = std::chrono::steady_clock::now();
   if (settings_.scan.deskew) {
     deskewed = deskew_scan(scan, SweepMotion::from_velocity(linear_sensor_mps, angular_sensor_radps,
                                                             settings_.sweep_period_s),
                            reference_offset_s);
     if (deskewed.ok()) source = &deskewed.value();
   }
+  stage_times_.deskew_s += seconds_since(stage_start);
+  stage_start = std::chrono::steady_clock::now();
   std::vector<Eigen::Vector3f> points;
   points.reserve(source->points.size());
   const float min2 = static_cast<float>(settings_.scan.min_range_m * settings_.scan.min_range_m);
@@ -349,12 +363,16 @@ std::vector<Eigen::Vector3f> Localizer::prepare_scan(const LidarScan& scan, cons
     points.push_back(v);
   }
   auto down = voxel_downsample(points, settings_.scan.leaf_size_m);
+  stage_times_.downsample_s += seconds_since(stage_start);
   return down.ok() ? std::move(down).value() : points;
 }
 
 std::shared_ptr<const NdtTarget> Localizer::current_target(const Eigen::Vector3d& position_m) {
+  const auto start = std::chrono::steady_clock::now();
   if (map_->request(position_m) && settings_.wait_for_tiles) map_->wait_idle();
-  return map_->target();
+  auto target = map_->target();
+  stage_times_.tile_window_s += seconds_since(start);
+  return target;
 }
 
 Eigen::Matrix<double, 6, 6> Localizer::ndt_measurement_covariance(const NdtResult& match,
@@ -384,6 +402,7 @@ std::optional<double> Localizer::gnss_disagreement(const Eigen::Vector3d& positi
 Status Localizer::on_scan(const LidarScan& scan) {
   if (!std::isfinite(scan.stamp_s)) return InvalidArgument("lidar scan with a non-finite stamp");
   const auto start = std::chrono::steady_clock::now();
+  stage_times_ = ScanStageTimes{};
   PoseEstimate out;
   out.stamp_s = scan.stamp_s;
   out.flags = common_flags(scan.stamp_s);
@@ -584,7 +603,7 @@ void Localizer::on_scan_filtered(const LidarScan& scan, double reference_offset_
       if (detector_.alarm()) out.status = LocalizerStatus::kDiverged;
       return;
     }
-    auto reloc = relocalize(*matcher_, *target, points, T_bl, T_pred, search_around_filter());
+    auto reloc = timed_relocalize(*matcher_, *target, points, T_bl, T_pred, search_around_filter());
     if (!reloc.ok() || !reloc->success) {
       lost_attempt_countdown_ = settings_.lost_retry_scans;
       out.flags |= kFlagMatchFailed;
@@ -603,7 +622,10 @@ void Localizer::on_scan_filtered(const LidarScan& scan, double reference_offset_
     return;
   }
 
+  const auto match_start = std::chrono::steady_clock::now();
   auto match = matcher_->align(*target, points, T_target_map * T_pred * T_bl);
+  stage_times_.match_s += seconds_since(match_start);
+  if (match.ok()) stage_times_.match_level_s = match->level_elapsed_s;
   if (!match.ok()) {
     out.flags |= kFlagMatchFailed;
     return;
@@ -665,7 +687,7 @@ void Localizer::on_scan_filtered(const LidarScan& scan, double reference_offset_
       // and its winner is taken whole: along the street is what it corrects.
       GnssMeasurement corrected = *last_gnss_;
       corrected.antenna_map_m.head<2>() -= ukf_.state().gnss_bias_m;
-      auto reloc = relocalize(*matcher_, *target, points, T_bl, gnss_pose(corrected), settings_.relocalization);
+      auto reloc = timed_relocalize(*matcher_, *target, points, T_bl, gnss_pose(corrected), settings_.relocalization);
       if (reloc.ok() && reloc->success && reloc->match.score >= settings_.gnss_reset_score_ratio * current) {
         recovered = reset_filter_to(*reloc, /*keep_filter_along_weak_directions=*/false);
       }
@@ -678,7 +700,7 @@ void Localizer::on_scan_filtered(const LidarScan& scan, double reference_offset_
       // short, and taking any winner over them took worse poses).
       const bool near_prediction = evidence.prediction_jump_m <= settings_.divergence.min_prediction_disagreement_m;
       const double to_beat = near_prediction ? match->score : current;
-      auto reloc = relocalize(*matcher_, *target, points, T_bl, T_pred, search_around_filter());
+      auto reloc = timed_relocalize(*matcher_, *target, points, T_bl, T_pred, search_around_filter());
       if (reloc.ok() && reloc->success && reloc->match.score > settings_.recovery_score_margin * to_beat) {
         recovered = reset_filter_to(*reloc, /*keep_filter_along_weak_directions=*/true);
       } else if (!usable && !(reloc.ok() && reloc->success) && gnss_fresh) {
@@ -719,13 +741,19 @@ void Localizer::on_scan_filtered(const LidarScan& scan, double reference_offset_
     return;
   }
   unusable_scans_ = 0;
+  const auto update_start = std::chrono::steady_clock::now();
   const auto r = update_sensor_pose(ukf_, T_map_lidar, T_bl, cov, settings_.ndt_gate_nis);
+  stage_times_.filter_update_s += seconds_since(update_start);
   if (!r.accepted) {
     out.flags |= kFlagMatchFailed;
     if (++unusable_scans_ >= settings_.lost_after_scans) need_relocalization_ = true;
     return;
   }
-  if (mismatch_ && !verdict.alarm) observe_mismatch(ukf_.state().stamp_s, all_points, evidence.prediction_jump_m);
+  if (mismatch_ && !verdict.alarm) {
+    const auto mismatch_start = std::chrono::steady_clock::now();
+    observe_mismatch(ukf_.state().stamp_s, all_points, evidence.prediction_jump_m);
+    stage_times_.mismatch_s += seconds_since(mismatch_start);
+  }
   out.status = verdict.alarm ? LocalizerStatus::kDiverged : LocalizerStatus::kTracking;
 }
 
@@ -819,7 +847,7 @@ void Localizer::on_scan_ndt_plus(const LidarScan& scan, PoseEstimate& out) {
         return;
       }
     }
-    auto reloc = relocalize(*matcher_, *target, points, T_bl, gnss, settings_.relocalization);
+    auto reloc = timed_relocalize(*matcher_, *target, points, T_bl, gnss, settings_.relocalization);
     if (reloc.ok() && reloc->success) {
       restart_at(reloc->T_map_base, reloc->match.covariance);
     } else {
@@ -833,7 +861,10 @@ void Localizer::on_scan_ndt_plus(const LidarScan& scan, PoseEstimate& out) {
     restart_from_gnss();
     return;
   }
+  const auto match_start = std::chrono::steady_clock::now();
   auto match = matcher_->align(*target, points, T_target_map * T_pred * T_bl);
+  stage_times_.match_s += seconds_since(match_start);
+  if (match.ok()) stage_times_.match_level_s = match->level_elapsed_s;
   if (!match.ok()) {
     out.flags |= kFlagMatchFailed;
     emit_pose(T_pred, last_gnss_->horizontal_std_m, last_gnss_->yaw_std_rad);

@@ -37,6 +37,7 @@
 #include "localizer/ndt_matcher.hpp"
 #include "localizer/pose_estimate.hpp"
 #include "localizer/relocalizer.hpp"
+#include "localizer/scan_stage_times.hpp"
 #include "localizer/sensor_data.hpp"
 #include "localizer/tile_mismatch_monitor.hpp"
 #include "localizer/ukf.hpp"
@@ -202,6 +203,8 @@ class Localizer {
   int resets() const { return resets_; }
   // IMU samples the gate took and refused so far.
   const ImuGateCounts& imu_gate_counts() const { return imu_gate_.counts(); }
+  // Where the last on_scan call spent its time (benchmarks).
+  const ScanStageTimes& last_scan_stage_times() const { return stage_times_; }
 
  private:
   Localizer(const LocalizerSettings& settings, const MapFrame& frame, TileSource* tiles);
@@ -224,6 +227,12 @@ class Localizer {
   void fuse_gnss_ndt_plus_plus(const GnssMeasurement& m);
   std::shared_ptr<const NdtTarget> current_target(const Eigen::Vector3d& position_m);
   RelocalizationSettings search_around_filter() const;
+  // relocalize() with its time added to stage_times_.relocalize_s.
+  Result<RelocalizationResult> timed_relocalize(NdtMatcher& matcher, const NdtTarget& target,
+                                                const std::vector<Eigen::Vector3f>& points_sensor,
+                                                const Eigen::Isometry3d& T_base_sensor,
+                                                const Eigen::Isometry3d& rough_T_map_base,
+                                                const RelocalizationSettings& settings);
   // The scan points that do not fall (placed with T_map_sensor) on a tile
   // left out as broken: at the border of an excluded tile its points found
   // the neighbour's edge cells and pulled the match along the street
@@ -291,6 +300,7 @@ class Localizer {
 
   std::vector<PoseEstimate> estimates_;
   std::vector<Eigen::Vector3f> trusted_points_;  // points_over_trusted_tiles' buffer
+  mutable ScanStageTimes stage_times_;  // of the scan being processed (prepare_scan is const)
 };
 
 }  // namespace fleetmap

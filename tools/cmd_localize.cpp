@@ -38,6 +38,7 @@
 #include "tools/commands.hpp"
 #include "tools/dataset/dataset_reader.hpp"
 #include "tools/dataset/sensor_csv.hpp"
+#include "tools/localize_settings.hpp"
 #include "tools/loam_replay.hpp"
 #include "tools/partial_output_file.hpp"
 #include "tools/sensor_replay.hpp"
@@ -289,35 +290,13 @@ Status run_localize(const LocalizeOptions& o) {
     return run_loam_replay(reader, frame, lo);
   }
 
-  LocalizerSettings settings = defaults;
-  settings.method = *method;
-  settings.T_base_imu = meta.imu_to_base.as_isometry();
-  settings.T_base_lidar = meta.lidar_to_base.as_isometry();
-  settings.sweep_period_s = meta.lidar.sweep_period_s;
-  settings.ndt.num_threads = o.threads;
+  LocalizerSettings settings = localizer_settings_for_dataset(meta, *method, o.threads);
   if (o.ndt_covariance_scale > 0.0) settings.ndt_covariance_scale = o.ndt_covariance_scale;
   if (o.leaf_m > 0.0) settings.scan.leaf_size_m = o.leaf_m;
   settings.scan.deskew = !o.no_deskew;
-  // The IMU's data-sheet noise when the dataset states it.
-  if (auto it = meta.noise.find("imu"); it != meta.noise.end()) {
-    const auto& n = it->second;
-    auto take = [&](const char* key, double& dst) {
-      if (auto f = n.find(key); f != n.end() && f->second > 0.0) dst = f->second;
-    };
-    // Inflated by 2: the filter's discretisation and unmodelled effects
-    // (vibration, lever arm dynamics) add to the white noise of the sheet.
-    take("gyro_noise_density_radps_sqrthz", settings.ukf.noise.gyro_noise_density);
-    take("accel_noise_density_mps2_sqrthz", settings.ukf.noise.accel_noise_density);
-    take("gyro_bias_random_walk_radps2_sqrthz", settings.ukf.noise.gyro_bias_random_walk);
-    take("accel_bias_random_walk_mps3_sqrthz", settings.ukf.noise.accel_bias_random_walk);
-    settings.ukf.noise.gyro_noise_density *= 2.0;
-    settings.ukf.noise.accel_noise_density *= 2.0;
-  }
   settings.detect_mismatch = o.detect_mismatch || o.report || !o.mismatch_log.empty();
   settings.mismatch.robot_id = o.robot_id;
   settings.mismatch.ok_report_interval_s = o.ok_report_interval_s;
-  settings.mismatch.unix_offset_s = meta.start_unix_s;
-  settings.mismatch.free_space.num_threads = o.threads;
   FLEETMAP_ASSIGN_OR_RETURN(auto localizer, Localizer::create(settings, frame, tiles));
 
   // Where reports go: the store (--db), the outbox to the server (--server), a log.

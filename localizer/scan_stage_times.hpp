@@ -1,0 +1,29 @@
+// ScanStageTimes: where one on_scan call spent its wall time, stage by stage,
+// for benchmarks (`fleetmap bench localize`) and profiling. Measured with
+// steady_clock around each stage; a stage that did not run stays 0.
+#pragma once
+
+#include <array>
+
+namespace fleetmap {
+
+struct ScanStageTimes {
+  // Map window: re-plan, waiting for tile loads, taking the current target.
+  double tile_window_s = 0.0;
+  double deskew_s = 0.0;
+  // Range filter and voxel-grid downsampling of the source.
+  double downsample_s = 0.0;
+  // The tracking match, all levels; per level coarsest first
+  // (NdtResult::level_elapsed_s).
+  double match_s = 0.0;
+  std::array<double, 4> match_level_s{};
+  // Recovery and start-up searches (relocalizer.hpp), when they ran.
+  double relocalize_s = 0.0;
+  // The filter's update with the match (the IMU and GNSS updates run in
+  // on_imu / on_gnss and are timed by the caller).
+  double filter_update_s = 0.0;
+  // Mismatch monitor (tile_mismatch_monitor.hpp), when detection is on.
+  double mismatch_s = 0.0;
+};
+
+}  // namespace fleetmap

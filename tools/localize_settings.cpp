@@ -1,0 +1,33 @@
+#include "tools/localize_settings.hpp"
+
+namespace fleetmap::tools {
+
+LocalizerSettings localizer_settings_for_dataset(const dataset::DatasetMetadata& meta, LocalizerMethod method,
+                                                 int threads) {
+  LocalizerSettings settings;
+  settings.method = method;
+  settings.T_base_imu = meta.imu_to_base.as_isometry();
+  settings.T_base_lidar = meta.lidar_to_base.as_isometry();
+  settings.sweep_period_s = meta.lidar.sweep_period_s;
+  settings.ndt.num_threads = threads;
+  settings.mismatch.free_space.num_threads = threads;
+  settings.mismatch.unix_offset_s = meta.start_unix_s;
+  // The IMU's data-sheet noise when the dataset states it.
+  if (auto it = meta.noise.find("imu"); it != meta.noise.end()) {
+    const auto& n = it->second;
+    auto take = [&](const char* key, double& dst) {
+      if (auto f = n.find(key); f != n.end() && f->second > 0.0) dst = f->second;
+    };
+    // Inflated by 2: the filter's discretisation and unmodelled effects
+    // (vibration, lever arm dynamics) add to the white noise of the sheet.
+    take("gyro_noise_density_radps_sqrthz", settings.ukf.noise.gyro_noise_density);
+    take("accel_noise_density_mps2_sqrthz", settings.ukf.noise.accel_noise_density);
+    take("gyro_bias_random_walk_radps2_sqrthz", settings.ukf.noise.gyro_bias_random_walk);
+    take("accel_bias_random_walk_mps3_sqrthz", settings.ukf.noise.accel_bias_random_walk);
+    settings.ukf.noise.gyro_noise_density *= 2.0;
+    settings.ukf.noise.accel_noise_density *= 2.0;
+  }
+  return settings;
+}
+
+}  // namespace fleetmap::tools
