@@ -1,14 +1,15 @@
 #include "localizer/ndt_matcher.hpp"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_reduce.h>
+
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <array>
+#include <cassert>
 #include <chrono>
 #include <cmath>
 #include <sstream>
-
-#include <Eigen/Eigenvalues>
-#include <tbb/blocked_range.h>
-#include <tbb/parallel_reduce.h>
 
 namespace fleetmap {
 namespace {
@@ -61,7 +62,9 @@ struct Accumulator {
   }
 };
 
-bool finite_point(const Eigen::Vector3f& p) { return std::isfinite(p.x()) && std::isfinite(p.y()) && std::isfinite(p.z()); }
+bool finite_point(const Eigen::Vector3f& p) {
+  return std::isfinite(p.x()) && std::isfinite(p.y()) && std::isfinite(p.z());
+}
 
 // Symmetric positive definite inverse with eigenvalues floored relative to
 // the largest, and the Newton direction -H^-1 g built from |eigenvalues| so
@@ -138,8 +141,7 @@ NdtDegeneracy ndt_translation_degeneracy(const Matrix6d& hessian, double relativ
   return out;
 }
 
-Matrix6d inflate_degenerate_translation(const Matrix6d& covariance, const NdtDegeneracy& degeneracy,
-                                        double min_std_m) {
+Matrix6d inflate_degenerate_translation(const Matrix6d& covariance, const NdtDegeneracy& degeneracy, double min_std_m) {
   Matrix6d out = covariance;
   const double min_variance = min_std_m * min_std_m;
   for (int i = 0; i < degeneracy.degenerate_dims; ++i) {
@@ -175,8 +177,7 @@ NdtGaussFit ndt_gauss_fit(double outlier_ratio, double resolution_m) {
 }
 
 NdtMatcher::NdtMatcher(const NdtMatcherSettings& settings)
-    : settings_(settings),
-      arena_(settings.num_threads > 0 ? settings.num_threads : tbb::task_arena::automatic) {}
+    : settings_(settings), arena_(settings.num_threads > 0 ? settings.num_threads : tbb::task_arena::automatic) {}
 
 Result<std::unique_ptr<NdtMatcher>> NdtMatcher::create(const NdtMatcherSettings& settings) {
   FLEETMAP_RETURN_IF_ERROR(settings.validate());
@@ -185,20 +186,26 @@ Result<std::unique_ptr<NdtMatcher>> NdtMatcher::create(const NdtMatcherSettings&
 
 NdtEvaluation NdtMatcher::evaluate(const NdtTarget& target, const std::vector<Eigen::Vector3f>& source_points,
                                    const Eigen::Isometry3d& T_target_source, bool with_derivatives) {
-  return evaluate_with(target, source_points, T_target_source, with_derivatives, settings_.neighbours);
+  return evaluate_with(target, source_points, T_target_source, with_derivatives, settings_.neighbours, nullptr);
 }
 
 NdtEvaluation NdtMatcher::evaluate_with(const NdtTarget& target, const std::vector<Eigen::Vector3f>& source_points,
                                         const Eigen::Isometry3d& T_target_source, bool with_derivatives,
-                                        NdtNeighbours neighbours) {
+                                        NdtNeighbours neighbours, CellCache* cache) {
   const NdtGaussFit fit = ndt_gauss_fit(settings_.outlier_ratio, target.resolution_m());
   const double d1 = fit.d1;
   const double d2 = fit.d2;
   const std::size_t num_neighbours = static_cast<std::size_t>(neighbours);
   const Eigen::Matrix3d R = T_target_source.linear();
   const Eigen::Vector3d t = T_target_source.translation();
+  const std::vector<NdtTarget::Cell>& cells = target.cells();
+  if (cache) {
+    assert(cache->target == &target && cache->num_neighbours == num_neighbours &&
+           cache->keys.size() == source_points.size());
+  }
 
   auto body = [&](const tbb::blocked_range<std::size_t>& range, Accumulator acc) {
+    std::uint32_t local_cells[27];
     for (std::size_t i = range.begin(); i != range.end(); ++i) {
       const Eigen::Vector3f& p_source = source_points[i];
       if (!finite_point(p_source)) continue;
@@ -207,51 +214,70 @@ NdtEvaluation NdtMatcher::evaluate_with(const NdtTarget& target, const std::vect
       const Eigen::Vector3d x = r + t;                        // target frame
       const auto key = target.key_of(x);
       if (!key) continue;
+      // The cells around the point's voxel: the same voxel gives the same
+      // cells, so a point that stays in its voxel between evaluations of one
+      // match (most do, the steps are small) skips its hash lookups.
+      const std::uint32_t* cell_indices = local_cells;
+      const std::uint64_t packed = key->packed();
+      if (cache && cache->keys[i] == packed) {
+        cell_indices = &cache->cells[i * num_neighbours];
+      } else {
+        std::uint32_t* out = cache ? &cache->cells[i * num_neighbours] : local_cells;
+        for (std::size_t n = 0; n < num_neighbours; ++n) {
+          const auto& o = kNeighbourOffsets[n];
+          out[n] = target.cell_index(VoxelKey{key->ix + o[0], key->iy + o[1], key->iz + o[2]});
+        }
+        if (cache) cache->keys[i] = packed;
+        cell_indices = out;
+      }
+      // Sums over this point's cells of s*a, s*C and s*a*a^T: the gradient
+      // and Hessian of eq. 6.12-6.13 are linear in them once the point's
+      // Jacobian [I; -[r]x] is factored out, so the 6x6 terms are built once
+      // per point instead of once per (point, cell) pair.
       bool found = false;
+      Eigen::Vector3d sum_sa = Eigen::Vector3d::Zero();
+      Eigen::Matrix3d sum_p = Eigen::Matrix3d::Zero();  // sum of s * (C - d2 a a^T)
       for (std::size_t n = 0; n < num_neighbours; ++n) {
-        const auto& o = kNeighbourOffsets[n];
-        const NdtTarget::Cell* cell = target.find(VoxelKey{key->ix + o[0], key->iy + o[1], key->iz + o[2]});
-        if (!cell) continue;
-        const Eigen::Vector3d q = x - cell->mean_m;
-        const Eigen::Vector3d a = cell->inverse_covariance * q;
+        if (cell_indices[n] == NdtTarget::kNoCell) continue;
+        const NdtTarget::Cell& cell = cells[cell_indices[n]];
+        const Eigen::Vector3d q = x - cell.mean_m;
+        const Eigen::Vector3d a = cell.inverse_covariance * q;
         const double mahalanobis2 = q.dot(a);
         const double e = std::exp(-0.5 * d2 * mahalanobis2);  // Magnusson eq. 6.9
-        if (!(e > 0.0 && e <= 1.0)) continue;  // underflow or NaN: no contribution
+        if (!(e > 0.0 && e <= 1.0)) continue;                 // underflow or NaN: no contribution
         found = true;
         acc.cost += d1 * e;
         if (!with_derivatives) continue;
         const double s = -d1 * d2 * e;  // > 0
-        // Gradient (eq. 6.12): s * q^T C^-1 dx/dp, with dx/dv = I, dx/dw = -[r]x.
-        Vector6d g;
-        g.head<3>() = a;
-        g.tail<3>() = r.cross(a);
-        acc.gradient.noalias() += s * g;
-        // Hessian (eq. 6.13): s * (-d2 g g^T + J^T C^-1 J + q^T C^-1 d2x/dp2).
-        const Eigen::Matrix3d& C = cell->inverse_covariance;
-        const Eigen::Matrix3d X = skew(r);
-        const Eigen::Matrix3d CX = C * X;
-        Matrix6d h;
-        h.topLeftCorner<3, 3>() = C;
-        h.topRightCorner<3, 3>() = -CX;
-        h.bottomLeftCorner<3, 3>() = -CX.transpose();
-        h.bottomRightCorner<3, 3>() = -X * CX + 0.5 * (r * a.transpose() + a * r.transpose()) -
-                                      r.dot(a) * Eigen::Matrix3d::Identity();
-        h.noalias() -= d2 * g * g.transpose();
-        acc.hessian.noalias() += s * h;
+        sum_sa.noalias() += s * a;
+        sum_p.noalias() += s * (cell.inverse_covariance - d2 * a * a.transpose());
       }
       if (found) ++acc.num_inliers;
+      if (!with_derivatives || !found) continue;
+      // Gradient (eq. 6.12): s * q^T C^-1 dx/dp, with dx/dv = I, dx/dw = -[r]x.
+      acc.gradient.head<3>() += sum_sa;
+      acc.gradient.tail<3>() += r.cross(sum_sa);
+      // Hessian (eq. 6.13): s * (-d2 g g^T + J^T C^-1 J + q^T C^-1 d2x/dp2),
+      // g = J^T a, J = [I, -X], summed over the cells: with P the sum above,
+      // [P, -P X; X P, -X P X] plus the second-derivative term in sum_sa.
+      const Eigen::Matrix3d X = skew(r);
+      const Eigen::Matrix3d PX = sum_p * X;
+      acc.hessian.topLeftCorner<3, 3>() += sum_p;
+      acc.hessian.topRightCorner<3, 3>() -= PX;
+      acc.hessian.bottomLeftCorner<3, 3>() -= PX.transpose();
+      acc.hessian.bottomRightCorner<3, 3>() += -X * PX + 0.5 * (r * sum_sa.transpose() + sum_sa * r.transpose()) -
+                                               r.dot(sum_sa) * Eigen::Matrix3d::Identity();
     }
     return acc;
   };
 
   Accumulator total;
   arena_.execute([&] {
-    total = tbb::parallel_reduce(
-        tbb::blocked_range<std::size_t>(0, source_points.size(), 256), Accumulator{}, body,
-        [](Accumulator a, const Accumulator& b) {
-          a.join(b);
-          return a;
-        });
+    total = tbb::parallel_reduce(tbb::blocked_range<std::size_t>(0, source_points.size(), 256), Accumulator{}, body,
+                                 [](Accumulator a, const Accumulator& b) {
+                                   a.join(b);
+                                   return a;
+                                 });
   });
   NdtEvaluation out;
   out.cost = total.cost;
@@ -262,11 +288,20 @@ NdtEvaluation NdtMatcher::evaluate_with(const NdtTarget& target, const std::vect
   return out;
 }
 
+void NdtMatcher::CellCache::reset(const NdtTarget& t, std::size_t points, std::size_t neighbours) {
+  target = &t;
+  num_neighbours = neighbours;
+  keys.assign(points, VoxelKey::kEmptyKey);
+  cells.resize(points * neighbours);
+}
+
 Result<NdtResult> NdtMatcher::align(const NdtTarget& target, const std::vector<Eigen::Vector3f>& source_points,
                                     const Eigen::Isometry3d& T_target_source_guess) {
   if (!settings_.coarse_to_fine || target.coarse_levels().empty()) {
-    return align_level(target, source_points, T_target_source_guess,
-                       LevelSettings{1.0, settings_.neighbours, settings_.max_iterations});
+    auto result = align_level(target, source_points, T_target_source_guess,
+                              LevelSettings{1.0, settings_.neighbours, settings_.max_iterations});
+    if (result.ok()) result->level_elapsed_s[0] = result->elapsed_s;
+    return result;
   }
   levels_.clear();
   for (const auto& level : target.coarse_levels()) levels_.push_back(level.get());
@@ -276,7 +311,8 @@ Result<NdtResult> NdtMatcher::align(const NdtTarget& target, const std::vector<E
 
 const std::vector<Eigen::Vector3f>& NdtMatcher::coarse_subsample(const std::vector<Eigen::Vector3f>& source_points) {
   const std::size_t n = source_points.size();
-  const std::size_t stride = std::max<std::size_t>(1, (n + settings_.coarse_max_points - 1) / settings_.coarse_max_points);
+  const std::size_t stride =
+      std::max<std::size_t>(1, (n + settings_.coarse_max_points - 1) / settings_.coarse_max_points);
   coarse_source_.clear();
   for (std::size_t i = stride / 2; i < n; i += stride) coarse_source_.push_back(source_points[i]);
   return coarse_source_;
@@ -294,9 +330,10 @@ Result<NdtResult> NdtMatcher::align(const std::vector<const NdtTarget*>& coarse_
   const double finest_resolution_m = coarse_to_fine.back()->resolution_m();
   const std::vector<Eigen::Vector3f>& coarse_source =
       coarse_to_fine.size() > 1 && source_points.size() > settings_.coarse_max_points ? coarse_subsample(source_points)
-                                                                                     : source_points;
+                                                                                      : source_points;
   Eigen::Isometry3d guess = T_target_source_guess;
   int iterations = 0;
+  std::array<double, 4> level_elapsed_s{};
   for (std::size_t i = 0; i + 1 < coarse_to_fine.size(); ++i) {
     const NdtTarget& level = *coarse_to_fine[i];
     const double ratio = level.resolution_m() / finest_resolution_m;
@@ -304,6 +341,7 @@ Result<NdtResult> NdtMatcher::align(const std::vector<const NdtTarget*>& coarse_
                                         settings_.coarse_max_iterations, settings_.coarse_scale_steps ? ratio : 1.0};
     FLEETMAP_ASSIGN_OR_RETURN(NdtResult coarse, align_level(level, coarse_source, guess, coarse_settings));
     iterations += coarse.iterations;
+    level_elapsed_s[std::min<std::size_t>(i, level_elapsed_s.size() - 1)] += coarse.elapsed_s;
     // A level that could not match (an empty coarse window) or that left
     // the map leaves the guess; any other progress is kept.
     if (coarse.iterations == 0 || coarse.termination == NdtTermination::kNoCorrespondences) continue;
@@ -322,6 +360,8 @@ Result<NdtResult> NdtMatcher::align(const std::vector<const NdtTarget*>& coarse_
                             align_level(*coarse_to_fine.back(), source_points, guess,
                                         LevelSettings{1.0, settings_.neighbours, settings_.max_iterations}));
   result.iterations += iterations;
+  level_elapsed_s[std::min<std::size_t>(coarse_to_fine.size() - 1, level_elapsed_s.size() - 1)] += result.elapsed_s;
+  result.level_elapsed_s = level_elapsed_s;
   result.elapsed_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return result;
 }
@@ -344,7 +384,9 @@ Result<NdtResult> NdtMatcher::align_level(const NdtTarget& target, const std::ve
   };
   if (target.empty()) return finish(NdtTermination::kEmptyTarget, "the NDT target has no cells (no map loaded here?)");
 
-  NdtEvaluation current = evaluate_with(target, source_points, result.T_target_source, true, neighbours);
+  cell_cache_.reset(target, source_points.size(), static_cast<std::size_t>(neighbours));
+  CellCache* cache = &cell_cache_;
+  NdtEvaluation current = evaluate_with(target, source_points, result.T_target_source, true, neighbours, cache);
   auto record = [&](const NdtEvaluation& eval) {
     result.score = -eval.cost;
     result.num_points = eval.num_points;
@@ -372,17 +414,17 @@ Result<NdtResult> NdtMatcher::align_level(const NdtTarget& target, const std::ve
       // Trust caps: scale the whole step so it stays in the region where the
       // model is believable. Steepest descent takes the full capped length.
       const double t_norm = std::max(d.head<3>().norm(), 1e-300), r_norm = std::max(d.tail<3>().norm(), 1e-300);
-      const double cap =
-          std::min(level.step_scale * settings_.max_step_translation_m / t_norm, settings_.max_step_rotation_rad / r_norm);
+      const double cap = std::min(level.step_scale * settings_.max_step_translation_m / t_norm,
+                                  settings_.max_step_rotation_rad / r_norm);
       return Vector6d(d * std::min(1.0, cap));
     };
-    const Vector6d newton = capped(-floored_inverse(current.hessian, /*absolute=*/true, kStepEigenvalueFloor) *
-                                   current.gradient);
+    const Vector6d newton =
+        capped(-floored_inverse(current.hessian, /*absolute=*/true, kStepEigenvalueFloor) * current.gradient);
     const Vector6d steepest = [&] {
       const Vector6d d = -current.gradient;
       const double t_norm = std::max(d.head<3>().norm(), 1e-300), r_norm = std::max(d.tail<3>().norm(), 1e-300);
-      return Vector6d(
-          d * std::min(level.step_scale * settings_.max_step_translation_m / t_norm, settings_.max_step_rotation_rad / r_norm));
+      return Vector6d(d * std::min(level.step_scale * settings_.max_step_translation_m / t_norm,
+                                   settings_.max_step_rotation_rad / r_norm));
     }();
 
     // Backtracking line search with the Armijo sufficient-decrease test
@@ -396,15 +438,17 @@ Result<NdtResult> NdtMatcher::align_level(const NdtTarget& target, const std::ve
       step = direction == 0 ? newton : steepest;
       const double slope = current.gradient.dot(step);  // < 0: a descent direction
       alpha = 1.0;
-      trial = evaluate_with(target, source_points, apply_ndt_increment(result.T_target_source, step), true, neighbours);
+      trial = evaluate_with(target, source_points, apply_ndt_increment(result.T_target_source, step), true, neighbours,
+                            cache);
       accepted = trial.cost <= current.cost + settings_.armijo_c * alpha * slope;
       for (int h = 0; !accepted && h < settings_.max_line_search_halvings; ++h) {
         alpha *= 0.5;
-        const NdtEvaluation cheap =
-            evaluate_with(target, source_points, apply_ndt_increment(result.T_target_source, alpha * step), false, neighbours);
+        const NdtEvaluation cheap = evaluate_with(
+            target, source_points, apply_ndt_increment(result.T_target_source, alpha * step), false, neighbours, cache);
         if (cheap.cost <= current.cost + settings_.armijo_c * alpha * slope) {
           accepted = true;
-          trial = evaluate_with(target, source_points, apply_ndt_increment(result.T_target_source, alpha * step), true, neighbours);
+          trial = evaluate_with(target, source_points, apply_ndt_increment(result.T_target_source, alpha * step), true,
+                                neighbours, cache);
         }
       }
       // Near the minimum a tiny Newton step that cannot decrease f means

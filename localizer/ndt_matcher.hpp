@@ -23,14 +23,16 @@
 // its parallel loops in its own tbb::task_arena of settings.num_threads.
 #pragma once
 
-#include <cstddef>
-#include <memory>
-#include <string>
-#include <vector>
+#include <tbb/task_arena.h>
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
-#include <tbb/task_arena.h>
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
 
 #include "localizer/ndt_target.hpp"
 #include "storage/status.hpp"
@@ -112,9 +114,9 @@ struct NdtResult {
   Eigen::Isometry3d T_target_source = Eigen::Isometry3d::Identity();
   bool converged = false;
   NdtTermination termination = NdtTermination::kMaxIterations;
-  std::string reason;  // human-readable detail of the termination
-  int iterations = 0;  // Newton steps taken
-  double score = 0.0;  // -f at the result (higher is better)
+  std::string reason;           // human-readable detail of the termination
+  int iterations = 0;           // Newton steps taken
+  double score = 0.0;           // -f at the result (higher is better)
   std::size_t num_points = 0;   // finite source points
   std::size_t num_inliers = 0;  // points that found at least one cell
   double inlier_fraction = 0.0;
@@ -126,6 +128,9 @@ struct NdtResult {
   Matrix6d hessian = Matrix6d::Zero();
   Matrix6d covariance = Matrix6d::Identity();
   double elapsed_s = 0.0;
+  // Wall time per level of a coarse-to-fine match, coarsest first (levels
+  // past the fourth are added to the last entry; a skipped level stays 0).
+  std::array<double, 4> level_elapsed_s{};
 };
 
 // Cost, gradient and Hessian at one pose (exposed for tests and diagnostics).
@@ -147,7 +152,7 @@ struct NdtEvaluation {
 // street is a few percent of the curvature across it (the far ends and the
 // sampling texture of the 1 m cells), elsewhere it is 30-50 %.
 struct NdtDegeneracy {
-  Eigen::Vector3d eigenvalues = Eigen::Vector3d::Zero();   // ascending
+  Eigen::Vector3d eigenvalues = Eigen::Vector3d::Zero();       // ascending
   Eigen::Matrix3d eigenvectors = Eigen::Matrix3d::Identity();  // columns, map axes
   int degenerate_dims = 0;  // the first degenerate_dims eigen-directions are degenerate
 };
@@ -162,8 +167,7 @@ NdtDegeneracy ndt_translation_degeneracy(const Matrix6d& hessian, double relativ
 // keeps its own (IMU) estimate along that direction instead, and a scene
 // that does constrain it (an end wall in view) still corrects it. Adding
 // (min_std² − vᵀΣv)·vvᵀ keeps the matrix symmetric positive definite.
-Matrix6d inflate_degenerate_translation(const Matrix6d& covariance, const NdtDegeneracy& degeneracy,
-                                        double min_std_m);
+Matrix6d inflate_degenerate_translation(const Matrix6d& covariance, const NdtDegeneracy& degeneracy, double min_std_m);
 
 // Applies an increment (v, w) as described above: R <- Exp(w) R, t <- t + v.
 Eigen::Isometry3d apply_ndt_increment(const Eigen::Isometry3d& T, const Vector6d& delta);
@@ -218,14 +222,26 @@ class NdtMatcher {
                                 const Eigen::Isometry3d& T_target_source_guess, const LevelSettings& level);
   // Every k-th point of the source, at most coarse_max_points, into coarse_source_.
   const std::vector<Eigen::Vector3f>& coarse_subsample(const std::vector<Eigen::Vector3f>& source_points);
+  // Per source point: the packed key of the voxel it fell in last and the
+  // indices of that voxel's neighbour cells (kNoCell where empty), valid for
+  // one target, one source and one neighbourhood (one align_level call).
+  struct CellCache {
+    const NdtTarget* target = nullptr;
+    std::size_t num_neighbours = 0;
+    std::vector<std::uint64_t> keys;   // VoxelKey::kEmptyKey: not looked up yet
+    std::vector<std::uint32_t> cells;  // num_neighbours per point
+    void reset(const NdtTarget& t, std::size_t points, std::size_t neighbours);
+  };
+  // cache may be null (no reuse between calls).
   NdtEvaluation evaluate_with(const NdtTarget& target, const std::vector<Eigen::Vector3f>& source_points,
-                              const Eigen::Isometry3d& T_target_source, bool with_derivatives,
-                              NdtNeighbours neighbours);
+                              const Eigen::Isometry3d& T_target_source, bool with_derivatives, NdtNeighbours neighbours,
+                              CellCache* cache);
 
   NdtMatcherSettings settings_;
   tbb::task_arena arena_;
   std::vector<Eigen::Vector3f> coarse_source_;  // reused: no allocation per scan once grown
   std::vector<const NdtTarget*> levels_;        // reused by align(target, ...)
+  CellCache cell_cache_;                        // reused: grown once, reset per level
 };
 
 }  // namespace fleetmap

@@ -14,13 +14,12 @@
 // shared_ptr<const NdtTarget> across threads (NdtVoxelMap swaps in new ones).
 #pragma once
 
+#include <Eigen/Core>
 #include <cmath>
 #include <cstdint>
 #include <memory>
 #include <optional>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "localizer/voxel_key.hpp"
 #include "localizer/voxel_stats.hpp"
@@ -38,7 +37,7 @@ class NdtTarget {
  public:
   // The data the matcher's inner loop needs per cell.
   struct Cell {
-    Eigen::Vector3d mean_m;               // target frame
+    Eigen::Vector3d mean_m;  // target frame
     Eigen::Matrix3d inverse_covariance;
   };
 
@@ -86,17 +85,24 @@ class NdtTarget {
     return VoxelKey{static_cast<std::int32_t>(fx), static_cast<std::int32_t>(fy), static_cast<std::int32_t>(fz)};
   }
 
-  // The cell of a voxel, or nullptr when the voxel is empty (or invalid).
-  const Cell* find(const VoxelKey& key) const {
-    if (!key.valid() || slot_keys_.empty()) return nullptr;
+  // Index into cells() of a voxel's cell, or kNoCell when the voxel is
+  // empty (or invalid).
+  static constexpr std::uint32_t kNoCell = ~std::uint32_t{0};
+  std::uint32_t cell_index(const VoxelKey& key) const {
+    if (!key.valid() || slot_keys_.empty()) return kNoCell;
     const std::uint64_t packed = key.packed();
     std::size_t slot = static_cast<std::size_t>(mix_voxel_key(packed)) & slot_mask_;
     while (true) {
       const std::uint64_t k = slot_keys_[slot];
-      if (k == packed) return &cells_[slot_cells_[slot]];
-      if (k == VoxelKey::kEmptyKey) return nullptr;
+      if (k == packed) return slot_cells_[slot];
+      if (k == VoxelKey::kEmptyKey) return kNoCell;
       slot = (slot + 1) & slot_mask_;
     }
+  }
+  // The cell of a voxel, or nullptr when the voxel is empty (or invalid).
+  const Cell* find(const VoxelKey& key) const {
+    const std::uint32_t index = cell_index(key);
+    return index == kNoCell ? nullptr : &cells_[index];
   }
 
   // Keys of all cells, in the order cells were added.
