@@ -1,9 +1,9 @@
 #include "localizer/deskew.hpp"
 
-#include <cmath>
-
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
+
+#include <cmath>
 
 namespace fleetmap {
 namespace {
@@ -25,6 +25,40 @@ LidarScan transform_points(const LidarScan& scan, const PoseAt& pose_at, const E
                     });
   return out;
 }
+
+// Exp(t * xi) applied to a point, in closed form (Barfoot, "State
+// Estimation for Robotics", eq. 7.14 and 7.86 with a unit axis): the same
+// pose se3_exp gives, without building two 3x3 matrices and composing
+// transforms for every point of a sweep.
+class ConstantTwistPose {
+ public:
+  explicit ConstantTwistPose(const Twist6d& xi_per_s) : v_(xi_per_s.head<3>()), rate_(xi_per_s.tail<3>().norm()) {
+    axis_ = rate_ > 0.0 ? Eigen::Vector3d(xi_per_s.tail<3>() / rate_) : Eigen::Vector3d::UnitZ();
+  }
+  // Exp(t * xi) * p.
+  Eigen::Vector3d apply(double t, const Eigen::Vector3d& p) const {
+    const double alpha = rate_ * t;
+    const Eigen::Vector3d rho = v_ * t;
+    if (std::abs(alpha) < 1e-6) {
+      // Second order in alpha (se3_exp's own small-angle branch).
+      const Eigen::Vector3d phi = axis_ * alpha;
+      return p + phi.cross(p) + 0.5 * phi.cross(phi.cross(p)) + rho + 0.5 * phi.cross(rho) +
+             phi.cross(phi.cross(rho)) / 6.0;
+    }
+    const double s = std::sin(alpha), c = std::cos(alpha);
+    // Rodrigues: R p = p cos a + (k x p) sin a + k (k . p)(1 - cos a).
+    const Eigen::Vector3d Rp = p * c + axis_.cross(p) * s + axis_ * (axis_.dot(p) * (1.0 - c));
+    // V rho = rho + (1 - cos a)/a (k x rho) + (a - sin a)/a (k (k . rho) - rho).
+    const Eigen::Vector3d Vrho =
+        rho + axis_.cross(rho) * ((1.0 - c) / alpha) + (axis_ * axis_.dot(rho) - rho) * ((alpha - s) / alpha);
+    return Rp + Vrho;
+  }
+
+ private:
+  Eigen::Vector3d v_;
+  double rate_;
+  Eigen::Vector3d axis_;
+};
 
 }  // namespace
 
@@ -57,8 +91,21 @@ Result<LidarScan> deskew_scan(const LidarScan& scan, const SweepMotion& motion, 
   // Constant twist per second of the sweep; Exp of a scaled twist is the
   // constant-velocity pose at any time, including slightly outside the sweep.
   const Twist6d xi_per_s = se3_log(motion.T_start_end) / motion.duration_s;
-  const auto pose_at = [&xi_per_s](double t) { return se3_exp(xi_per_s * t); };
-  return transform_points(scan, pose_at, pose_at(reference_offset_s).inverse());
+  const Eigen::Isometry3d T_ref_start = se3_exp(xi_per_s * reference_offset_s).inverse();
+  const ConstantTwistPose pose(xi_per_s);
+  LidarScan out = scan;
+  tbb::parallel_for(
+      tbb::blocked_range<std::size_t>(0, scan.points.size(), 1024), [&](const tbb::blocked_range<std::size_t>& range) {
+        for (std::size_t i = range.begin(); i != range.end(); ++i) {
+          LidarPoint& p = out.points[i];
+          const Eigen::Vector3d q =
+              T_ref_start * pose.apply(static_cast<double>(p.time_offset_s), Eigen::Vector3d(p.x_m, p.y_m, p.z_m));
+          p.x_m = static_cast<float>(q.x());
+          p.y_m = static_cast<float>(q.y());
+          p.z_m = static_cast<float>(q.z());
+        }
+      });
+  return out;
 }
 
 Result<LidarScan> deskew_scan(const LidarScan& scan, const SweepTrajectory& T_start_at, double reference_offset_s) {

@@ -1,9 +1,9 @@
 #include "localizer/deskew.hpp"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <random>
-
-#include <gtest/gtest.h>
 
 #include "localizer/se3.hpp"
 
@@ -42,8 +42,8 @@ LidarScan distorted_sweep(const Eigen::Vector3d& v_mps, double yaw_rate_radps, d
     const double azimuth = 2.0 * M_PI * c / columns;
     for (int ring = 0; ring < 16; ++ring) {
       const double elevation = (-15.0 + 2.0 * ring) * M_PI / 180.0;
-      const Eigen::Vector3d dir_sensor(std::cos(elevation) * std::cos(azimuth),
-                                       std::cos(elevation) * std::sin(azimuth), std::sin(elevation));
+      const Eigen::Vector3d dir_sensor(std::cos(elevation) * std::cos(azimuth), std::cos(elevation) * std::sin(azimuth),
+                                       std::sin(elevation));
       const Eigen::Vector3d dir_world = T_world_sensor.linear() * dir_sensor;
       const Eigen::Vector3d p_world =
           T_world_sensor.translation() + room_range(T_world_sensor.translation(), dir_world) * dir_world;
@@ -110,8 +110,8 @@ TEST(Deskew, HandlesTurningMotionFromPosesAndTrajectories) {
   const LidarScan raw = distorted_sweep(v, yaw_rate, duration, &world);
   const Eigen::Isometry3d T_world_end = pose_at(v, yaw_rate, duration);
 
-  auto from_poses = deskew_scan(raw, SweepMotion::from_poses(Eigen::Isometry3d::Identity(), T_world_end, duration),
-                                duration);
+  auto from_poses =
+      deskew_scan(raw, SweepMotion::from_poses(Eigen::Isometry3d::Identity(), T_world_end, duration), duration);
   ASSERT_TRUE(from_poses.ok());
   EXPECT_LT(errors_at_end(*from_poses, world, T_world_end).max_m, 1e-4);
 
@@ -120,6 +120,42 @@ TEST(Deskew, HandlesTurningMotionFromPosesAndTrajectories) {
   auto to_start = deskew_scan(raw, trajectory, 0.0);
   ASSERT_TRUE(to_start.ok());
   EXPECT_LT(errors_at_end(*to_start, world, Eigen::Isometry3d::Identity()).max_m, 1e-4);
+}
+
+// The constant-twist form (closed-form per point) against the trajectory
+// form evaluated with se3_exp for every point: a 3D twist about a tilted
+// axis, a reference time inside the sweep, and a twist with almost no
+// rotation (the small-angle branch).
+TEST(Deskew, ConstantTwistMatchesPerPointExponential) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> coord(-60.0, 60.0), time(0.0, 0.1);
+  LidarScan scan;
+  for (int i = 0; i < 2000; ++i) {
+    LidarPoint p;
+    p.x_m = static_cast<float>(coord(rng));
+    p.y_m = static_cast<float>(coord(rng));
+    p.z_m = static_cast<float>(0.1 * coord(rng));
+    p.time_offset_s = static_cast<float>(time(rng));
+    scan.points.push_back(p);
+  }
+  for (const double rate_scale : {1.0, 1e-9}) {
+    Twist6d xi_per_s;
+    xi_per_s << 3.0, -1.0, 0.2, 0.3 * rate_scale, -0.2 * rate_scale, 1.1 * rate_scale;
+    const double duration = 0.1, reference = 0.06;
+    const SweepTrajectory trajectory = [&](double t) { return se3_exp(xi_per_s * t); };
+    auto reference_scan = deskew_scan(scan, trajectory, reference);
+    auto fast =
+        deskew_scan(scan, SweepMotion::from_velocity(xi_per_s.head<3>(), xi_per_s.tail<3>(), duration), reference);
+    ASSERT_TRUE(reference_scan.ok() && fast.ok());
+    double max_error = 0.0;
+    for (std::size_t i = 0; i < scan.points.size(); ++i) {
+      const auto& a = reference_scan->points[i];
+      const auto& b = fast->points[i];
+      max_error =
+          std::max(max_error, (Eigen::Vector3d(a.x_m, a.y_m, a.z_m) - Eigen::Vector3d(b.x_m, b.y_m, b.z_m)).norm());
+    }
+    EXPECT_LT(max_error, 2e-5) << "rate scale " << rate_scale;  // float storage of 60 m coordinates
+  }
 }
 
 TEST(Deskew, RejectsInvalidMotion) {
