@@ -22,6 +22,13 @@
 // Also the convergence basin, for both matchers with the same settings as
 // the timing: 20 random starts within +-1.5 m (x, y) and +-15 deg of yaw
 // around the answer; a start converges when it ends within 10 cm and 0.5 deg.
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+#include <pcl/registration/gicp.h>
+#include <pcl/registration/ndt.h>
+#include <tbb/parallel_for.h>
+#include <time.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -31,13 +38,6 @@
 #include <random>
 #include <string>
 #include <vector>
-
-#include <time.h>
-
-#include <pcl/point_cloud.h>
-#include <pcl/point_types.h>
-#include <pcl/registration/ndt.h>
-#include <tbb/parallel_for.h>
 
 #include "localizer/localizer_pipeline.hpp"
 #include "localizer/ndt_matcher.hpp"
@@ -275,7 +275,7 @@ class PclNdt {
  public:
   PclNdt(const std::vector<Eigen::Vector3d>& map, double resolution_m, double epsilon) {
     ndt_.setResolution(static_cast<float>(resolution_m));
-    ndt_.setStepSize(0.1);                  // the tutorial's More-Thuente step
+    ndt_.setStepSize(0.1);                   // the tutorial's More-Thuente step
     ndt_.setTransformationEpsilon(epsilon);  // 0.01 stops far from the answer
     ndt_.setMaximumIterations(100);
     ndt_.setOulierRatio(0.55);  // (sic: PCL 1.13 spelling)
@@ -300,6 +300,46 @@ class PclNdt {
 
  private:
   pcl::NormalDistributionsTransform<pcl::PointXYZ, pcl::PointXYZ> ndt_;
+};
+
+// PCL's Generalized-ICP (Segal et al. 2009) with the target set once (its
+// kd-tree and covariances are built outside the timed region; the source's
+// covariances are part of every alignment, as they must be for a new scan).
+// Correspondences within 1 m, as the NDT cells are 1 m.
+class PclGicp {
+ public:
+  explicit PclGicp(const std::vector<Eigen::Vector3d>& map) {
+    gicp_.setMaxCorrespondenceDistance(1.0);
+    gicp_.setTransformationEpsilon(1e-4);
+    gicp_.setMaximumIterations(50);
+    gicp_.setInputTarget(to_pcl(map));
+    // One alignment of a few map points builds the target's kd-tree and
+    // covariances, which later alignments reuse.
+    std::vector<Eigen::Vector3d> few;
+    for (std::size_t i = 0; i < map.size(); i += 100) few.push_back(map[i]);
+    pcl::PointCloud<pcl::PointXYZ> warmup;
+    gicp_.setInputSource(to_pcl(few));
+    gicp_.align(warmup);
+  }
+  Run align(const std::vector<Eigen::Vector3f>& source, const Eigen::Isometry3d& guess) {
+    Run run;
+    auto cloud = to_pcl(source);
+    pcl::PointCloud<pcl::PointXYZ> aligned;
+    const auto t0 = Clock::now();
+    const double c0 = process_cpu_s();
+    gicp_.setInputSource(cloud);
+    gicp_.align(aligned, guess.matrix().cast<float>());
+    run.cpu_s = process_cpu_s() - c0;
+    run.time_s = seconds_since(t0);
+    run.T.matrix() = gicp_.getFinalTransformation().cast<double>();
+    run.T.linear() = Eigen::Quaterniond(run.T.linear()).normalized().toRotationMatrix();
+    run.iterations = 0;
+    run.converged = gicp_.hasConverged();
+    return run;
+  }
+
+ private:
+  pcl::GeneralizedIterativeClosestPoint<pcl::PointXYZ, pcl::PointXYZ> gicp_;
 };
 
 // The configuration under test: the localizer's defaults, unless overridden.
@@ -358,9 +398,11 @@ OurConfig single_level() {
 
 std::string config_name() {
   std::string name = "fleetmap ";
-  for (const int f : g_config.voxel.coarse_factors) name += std::to_string(f * g_config.voxel.resolution_m).substr(0, 4) + "->";
+  for (const int f : g_config.voxel.coarse_factors)
+    name += std::to_string(f * g_config.voxel.resolution_m).substr(0, 4) + "->";
   char buf[64];
-  std::snprintf(buf, sizeof buf, "%g m/%dnb", g_config.voxel.resolution_m, static_cast<int>(g_config.matcher.neighbours));
+  std::snprintf(buf, sizeof buf, "%g m/%dnb", g_config.voxel.resolution_m,
+                static_cast<int>(g_config.matcher.neighbours));
   return name + buf;
 }
 
@@ -376,10 +418,11 @@ struct Summary {
     converged += r.converged;
   }
   void print(const char* name) const {
-    std::printf("  %-30s median wall %8.2f ms  cpu %8.2f ms/scan  iterations %5.1f  error %.4f m / %.4f deg (max %.4f m)"
-                "  converged %d/%zu\n",
-                name, median(time_ms), median(cpu_ms), median(iterations), median(err_m), median(err_deg),
-                err_m.empty() ? 0.0 : *std::max_element(err_m.begin(), err_m.end()), converged, time_ms.size());
+    std::printf(
+        "  %-30s median wall %8.2f ms  cpu %8.2f ms/scan  iterations %5.1f  error %.4f m / %.4f deg (max %.4f m)"
+        "  converged %d/%zu\n",
+        name, median(time_ms), median(cpu_ms), median(iterations), median(err_m), median(err_deg),
+        err_m.empty() ? 0.0 : *std::max_element(err_m.begin(), err_m.end()), converged, time_ms.size());
   }
 };
 
@@ -390,7 +433,7 @@ void print_ratio(const Summary& pcl, const Summary& ours, const char* name) {
 
 // ------------------------------------------------------------ scenarios --
 
-bool g_basin_only = false;  // --basin-only: skip the timing runs (quick tuning of --factors)
+bool g_basin_only = false;   // --basin-only: skip the timing runs (quick tuning of --factors)
 bool g_street_only = false;  // --street-only: skip the real pairs
 
 // Scans on one map with their true (or reference) poses and timing guesses.
@@ -408,6 +451,7 @@ void run_scenario(const Scenario& sc, bool pcl_basin) {
   PclNdt pcl_ndt(sc.map, g_config.voxel.resolution_m, 1e-3);
   const double pcl_build_s = seconds_since(t_targets);
   PclNdt pcl_tight(sc.map, g_config.voxel.resolution_m, 1e-5);
+  PclGicp pcl_gicp(sc.map);
   const auto t_ours = Clock::now();
   OurNdt ours2(sc.map, g_config, 2);
   const double our_build_s = seconds_since(t_ours);
@@ -416,11 +460,12 @@ void run_scenario(const Scenario& sc, bool pcl_basin) {
               1e3 * pcl_build_s, 1e3 * our_build_s);
   const std::string name2 = config_name() + ", 2 thr", name1 = config_name() + ", 1 thr";
   if (!g_basin_only) {
-    Summary s_pcl, s_pcl_tight, s_ours1, s_ours2, s_single;
+    Summary s_pcl, s_pcl_tight, s_gicp, s_ours1, s_ours2, s_single;
     for (std::size_t k = 0; k < sc.guesses.size(); ++k) {
       const std::size_t i = k % sc.scans.size();
       s_pcl.add(pcl_ndt.align(sc.scans[i], sc.guesses[k]), sc.truths[i]);
       s_pcl_tight.add(pcl_tight.align(sc.scans[i], sc.guesses[k]), sc.truths[i]);
+      s_gicp.add(pcl_gicp.align(sc.scans[i], sc.guesses[k]), sc.truths[i]);
       s_ours2.add(ours2.align(sc.scans[i], sc.guesses[k]), sc.truths[i]);
       s_ours1.add(ours1.align(sc.scans[i], sc.guesses[k]), sc.truths[i]);
       s_single.add(single.align(sc.scans[i], sc.guesses[k]), sc.truths[i]);
@@ -428,11 +473,13 @@ void run_scenario(const Scenario& sc, bool pcl_basin) {
     std::printf("  %zu alignments; %s\n", sc.guesses.size(), sc.error_note);
     s_pcl.print("PCL NDT eps 1e-3 (1 thread)");
     s_pcl_tight.print("PCL NDT eps 1e-5 (1 thread)");
+    s_gicp.print("PCL GICP 1 m (1 thread)");
     s_ours2.print(name2.c_str());
     s_ours1.print(name1.c_str());
     s_single.print("fleetmap 1 m only, 2 thr");
     print_ratio(s_pcl, s_ours2, "config 2 thr vs PCL 1e-3");
     print_ratio(s_pcl_tight, s_ours2, "config 2 thr vs PCL 1e-5");
+    print_ratio(s_gicp, s_ours2, "config 2 thr vs PCL GICP");
     print_ratio(s_pcl, s_ours1, "config 1 thr vs PCL 1e-3");
     print_ratio(s_pcl, s_single, "1 m only 2 thr vs PCL 1e-3");
   }
@@ -482,7 +529,8 @@ void run_scenario(const Scenario& sc, bool pcl_basin) {
   if (pcl_basin) {
     std::printf("  basin %-32s %2d/%d converged (median wall %.1f ms, iterations %.0f)\n", "PCL NDT eps 1e-3", ok_pcl,
                 kStarts, median(b_pcl.time_ms), median(b_pcl.iterations));
-    std::printf("  basin speed-up (median wall, PCL / fleetmap): %.1fx\n", median(b_pcl.time_ms) / median(b_ours.time_ms));
+    std::printf("  basin speed-up (median wall, PCL / fleetmap): %.1fx\n",
+                median(b_pcl.time_ms) / median(b_ours.time_ms));
   }
 }
 
@@ -518,12 +566,14 @@ void bench_room(const std::string& data_dir, int repeats) {
   std::vector<Eigen::Vector3f> source_f;
   for (const auto& p : source_full) source_f.push_back(p.cast<float>());
   sc.scans.push_back(*fleetmap::voxel_downsample(source_f, 0.2));
-  std::printf("\n== real room pair (PCL NDT tutorial): scan2 (%zu pts, %zu after 0.2 m voxel grid) onto scan1 (%zu pts), "
-              "resolution %g m\n",
-              source_full.size(), sc.scans[0].size(), sc.map.size(), g_config.voxel.resolution_m);
+  std::printf(
+      "\n== real room pair (PCL NDT tutorial): scan2 (%zu pts, %zu after 0.2 m voxel grid) onto scan1 (%zu pts), "
+      "resolution %g m\n",
+      source_full.size(), sc.scans[0].size(), sc.map.size(), g_config.voxel.resolution_m);
   const Eigen::Isometry3d guess = pose_xyz_yaw(1.79387, 0.720047, 0.0, 0.6931);  // the tutorial's
   int iterations = 0;
-  const Eigen::Isometry3d reference = pcl_reference(sc.map, sc.scans[0], guess, g_config.voxel.resolution_m, &iterations);
+  const Eigen::Isometry3d reference =
+      pcl_reference(sc.map, sc.scans[0], guess, g_config.voxel.resolution_m, &iterations);
   std::printf("  reference (PCL, epsilon 1e-6): t = (%.4f, %.4f, %.4f) yaw %.4f deg, %d iterations\n",
               reference.translation().x(), reference.translation().y(), reference.translation().z(),
               std::atan2(reference(1, 0), reference(0, 0)) * 180.0 / M_PI, iterations);
@@ -582,8 +632,8 @@ void bench_street(int num_scans, bool with_pcl_basin) {
   const StreetScene scene = StreetScene::make(42);
   const auto t_map = Clock::now();
   const auto map = scene.sample_map(0.1, 43);
-  std::printf("\n== simulated street: %zu boxes, %zu poles; map %zu points sampled at 0.1 m (%.1f s)\n", scene.boxes.size(),
-              scene.poles.size(), map.size(), seconds_since(t_map));
+  std::printf("\n== simulated street: %zu boxes, %zu poles; map %zu points sampled at 0.1 m (%.1f s)\n",
+              scene.boxes.size(), scene.poles.size(), map.size(), seconds_since(t_map));
 
   std::mt19937 rng(44);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
@@ -600,9 +650,10 @@ void bench_street(int num_scans, bool with_pcl_basin) {
   }
   std::size_t down_points = 0;
   for (const auto& s : scans) down_points += s.size();
-  std::printf("  %d scans of 16 x 1800 rays (%zu incl. misses), %zu points/scan after the localizer's %.1f m voxel grid\n",
-              num_scans, raw_points / static_cast<std::size_t>(num_scans), down_points / static_cast<std::size_t>(num_scans),
-              fleetmap::LocalizerSettings{}.scan.leaf_size_m);
+  std::printf(
+      "  %d scans of 16 x 1800 rays (%zu incl. misses), %zu points/scan after the localizer's %.1f m voxel grid\n",
+      num_scans, raw_points / static_cast<std::size_t>(num_scans), down_points / static_cast<std::size_t>(num_scans),
+      fleetmap::LocalizerSettings{}.scan.leaf_size_m);
 
   // Tracking-sized initial errors: up to 0.5 m and 3 deg, as after an IMU
   // prediction, in the sensor frame.
@@ -676,8 +727,8 @@ int main(int argc, char** argv) {
   std::printf("fleetmap NDT vs PCL %s NormalDistributionsTransform (same scans, map, resolution, guesses)\n",
               PCL_VERSION_PRETTY);
   std::printf("configuration: the localizer's (LocalizerSettings{}): %s, coarse levels %zu pts/%dnb/eps x%g\n",
-              config_name().c_str(), g_config.matcher.coarse_max_points, static_cast<int>(g_config.matcher.coarse_neighbours),
-              g_config.matcher.coarse_epsilon_scale);
+              config_name().c_str(), g_config.matcher.coarse_max_points,
+              static_cast<int>(g_config.matcher.coarse_neighbours), g_config.matcher.coarse_epsilon_scale);
   if (!g_street_only) {
     bench_room(data_dir, quick ? 3 : 7);
     bench_kitti(data_dir, quick ? 3 : 5);
