@@ -327,5 +327,28 @@ TEST(NdtMatcher, ThreadCountDoesNotChangeTheAnswer) {
   EXPECT_LT(translation_error_m(a->T_target_source, b->T_target_source), 1e-6);
 }
 
+// The matcher keeps each point's cells between evaluations of one match:
+// a matcher that has just matched another scan on another target (other
+// cells, other indices) must give exactly what a fresh matcher gives.
+TEST(NdtMatcher, ReusedMatcherGivesTheFreshAnswer) {
+  const Eigen::Isometry3d T_true = pose_xyz_yaw(0.3, -0.2, 0.0, 0.08);
+  const auto target_a = make_target(testing::three_planes_with_clutter(21), 1.0);
+  const auto target_b = make_target(testing::three_planes_with_clutter(22), 1.0);
+  const auto source_a = make_source(testing::three_planes_with_clutter(23), T_true);
+  const auto source_b = make_source(testing::three_planes_with_clutter(24), T_true);
+  const Eigen::Isometry3d guess = pose_xyz_yaw(-0.5, 0.4, 0.0, -0.1) * T_true;
+  NdtMatcherSettings settings;
+  settings.num_threads = 1;  // one summation order for both matchers
+  auto reused = make_matcher(settings);
+  ASSERT_TRUE(reused->align(*target_a, source_a, guess).ok());
+  auto second = reused->align(*target_b, source_b, guess);
+  auto fresh = make_matcher(settings)->align(*target_b, source_b, guess);
+  ASSERT_TRUE(second.ok() && fresh.ok());
+  EXPECT_EQ(second->iterations, fresh->iterations);
+  EXPECT_EQ(second->num_inliers, fresh->num_inliers);
+  EXPECT_NEAR(second->score, fresh->score, 1e-9 * fresh->score);
+  EXPECT_LT(translation_error_m(second->T_target_source, T_true), 0.02);
+}
+
 }  // namespace
 }  // namespace fleetmap
