@@ -31,6 +31,8 @@ add_executable(fleetmap
   cmd_export_autoware.cpp
   cmd_import_autoware.cpp
   cmd_play.cpp
+  cmd_bench.cpp
+  localize_settings.cpp
 )
 fleetmap_target_options(fleetmap)
 # `fleetmap --version`: the project version and the commit (cmake/GitCommit.cmake).
