@@ -13,6 +13,10 @@ fleetmap_add_library(storage
   internal/pg_connection.cpp
   internal/pg_pool.cpp
   internal/pg_schema.cpp
+  store_transfer.cpp
+  sqlite_store_transfer.cpp
+  postgres_store_transfer.cpp
+  store_migration.cpp
 )
 target_link_libraries(fleetmap_storage
   PUBLIC Threads::Threads

@@ -15,4 +15,11 @@ namespace fleetmap {
 
 Result<std::unique_ptr<TileStore>> open_store(const std::string& uri);
 
+// What a store URI names: a libpq connection string, or an SQLite file path.
+struct StoreLocation {
+  bool postgresql = false;
+  std::string target;  // the whole URI for PostgreSQL, the file path for SQLite
+};
+Result<StoreLocation> parse_store_uri(const std::string& uri);
+
 }  // namespace fleetmap

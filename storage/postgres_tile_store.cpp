@@ -7,6 +7,7 @@
 #include <utility>
 
 #include "storage/internal/pg_connection.hpp"
+#include "storage/internal/pg_rows.hpp"
 #include "storage/internal/pg_pool.hpp"
 #include "storage/internal/pg_schema.hpp"
 #include "storage/internal/version_ledger.hpp"
@@ -30,6 +31,10 @@ namespace {
   " v.point_count, v.content_hash, v.blob_bytes, v.revision, v.rollback_of, v.evidence_json "
 constexpr int kVersionColumnCount = 15;
 
+}  // namespace
+
+namespace pg {
+
 Result<TileVersionInfo> read_version_row(const Rows& r, int row) {
   TileVersionInfo info;
   info.key = {static_cast<std::int32_t>(r.int64(row, 0)), static_cast<std::int32_t>(r.int64(row, 1))};
@@ -51,6 +56,12 @@ Result<TileVersionInfo> read_version_row(const Rows& r, int row) {
   info.evidence_json = r.text(row, 14);
   return info;
 }
+
+}  // namespace pg
+
+namespace {
+
+using pg::read_version_row;
 
 Result<std::vector<TileVersionInfo>> collect_versions(const Rows& rows) {
   std::vector<TileVersionInfo> out;

@@ -9,6 +9,7 @@
 #include <utility>
 
 #include "storage/internal/sqlite_db.hpp"
+#include "storage/internal/sqlite_rows.hpp"
 #include "storage/internal/sqlite_schema.hpp"
 #include "storage/internal/version_ledger.hpp"
 #include "storage/store_validation.hpp"
@@ -28,6 +29,10 @@ namespace {
   " v.ix, v.iy, v.version, v.parent_version, v.author, v.source, v.state, v.created_unix_ms, v.message,"        \
   " v.point_count, v.content_hash, v.blob_bytes, v.revision, v.rollback_of, v.evidence_json "
 constexpr int kVersionColumnCount = 15;
+
+}  // namespace
+
+namespace sqlite {
 
 Result<TileVersionInfo> read_version_row(const Statement& s) {
   TileVersionInfo info;
@@ -50,6 +55,12 @@ Result<TileVersionInfo> read_version_row(const Statement& s) {
   info.evidence_json = s.column_text(14);
   return info;
 }
+
+}  // namespace sqlite
+
+namespace {
+
+using sqlite::read_version_row;
 
 Result<std::vector<TileVersionInfo>> collect_versions(Statement& s) {
   std::vector<TileVersionInfo> out;

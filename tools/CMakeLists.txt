@@ -22,6 +22,7 @@ add_executable(fleetmap
   partial_output_file.cpp
   cmd_eval_detection.cpp
   cmd_repair.cpp
+  cmd_migrate.cpp
 )
 fleetmap_target_options(fleetmap)
 # `fleetmap --version`: the project version and the commit (cmake/GitCommit.cmake).

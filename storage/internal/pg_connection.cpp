@@ -110,6 +110,12 @@ Params& Params::add_bytea(std::string_view bytes) {
 
 Params& Params::add(const std::optional<std::int64_t>& value) { return value ? add(*value) : add_null_int64(); }
 
+Params& Params::add(const std::optional<std::string>& text) {
+  if (text) return add(std::string_view(*text));
+  push(kTextOid, std::string(), true);
+  return *this;
+}
+
 Params& Params::add_null_int64() {
   push(kInt8Oid, std::string(), true);
   return *this;

@@ -40,6 +40,7 @@ class Params {
   Params& add_bytea(std::string_view bytes);
   Params& add(const std::optional<std::int64_t>& value);
   Params& add_null_int64();
+  Params& add(const std::optional<std::string>& text);  // text or NULL
 
   std::size_t size() const { return types_.size(); }
   const std::vector<unsigned>& types() const { return types_; }

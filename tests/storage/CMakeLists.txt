@@ -16,7 +16,8 @@ target_compile_definitions(storage_tests PRIVATE FLEETMAP_CRASH_WRITER="$<TARGET
 # binary (not one per test case) so a single throwaway server, started by the
 # binary through tools/pg_test_server.sh unless FLEETMAP_TEST_PG_URI is set,
 # serves every case; each case uses its own schema.
-add_executable(storage_postgres_tests tile_store_conformance.cpp postgres_tile_store_test.cpp)
+add_executable(storage_postgres_tests tile_store_conformance.cpp postgres_tile_store_test.cpp
+  store_migration_test.cpp)
 fleetmap_target_options(storage_postgres_tests)
 target_link_libraries(storage_postgres_tests PRIVATE fleetmap::storage PostgreSQL::PostgreSQL SQLite::SQLite3
   PkgConfig::ZSTD GTest::gtest)

@@ -25,6 +25,7 @@
 #include "storage/internal/pg_schema.hpp"
 #include "storage/open_store.hpp"
 #include "storage/tile_codec.hpp"
+#include "tests/storage/pg_test_env.hpp"
 #include "tests/storage/store_test_util.hpp"
 #include "tests/storage/tile_store_conformance.hpp"
 
@@ -352,6 +353,16 @@ TEST(PostgresOpen, OpenStoreAcceptsPostgresUrisAndReportsUnreachableServers) {
 }
 
 }  // namespace
+
+namespace testing {
+const std::string& pg_test_uri() { return PgServer::instance->uri(); }
+const std::string& pg_test_error() { return PgServer::instance->error(); }
+std::string fresh_pg_schema() { return fresh_schema_name(); }
+void drop_pg_schema(const std::string& schema) {
+  RawPg(PgServer::instance->uri(), "").exec("DROP SCHEMA IF EXISTS \"" + schema + "\" CASCADE");
+}
+}  // namespace testing
+
 }  // namespace fleetmap
 
 int main(int argc, char** argv) {

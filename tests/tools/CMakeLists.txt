@@ -15,3 +15,8 @@ add_test(NAME GitCommit.UnknownOutsideAGitCheckout
 set_tests_properties(GitCommit.UnknownOutsideAGitCheckout PROPERTIES
   PASS_REGULAR_EXPRESSION "^unknown[\r\n]*$"
   ENVIRONMENT "GIT_CEILING_DIRECTORIES=${CMAKE_CURRENT_BINARY_DIR}")
+
+# `fleetmap migrate` stopped half way and resumed (SQLite to SQLite).
+fleetmap_add_test(tools_migrate_cli_test SOURCES migrate_cli_test.cpp
+  LIBS fleetmap::sim fleetmap::storage nlohmann_json::nlohmann_json)
+add_dependencies(tools_migrate_cli_test fleetmap)
