@@ -23,6 +23,7 @@ add_executable(fleetmap
   cmd_eval_detection.cpp
   cmd_repair.cpp
   cmd_migrate.cpp
+  cmd_loadtest.cpp
 )
 fleetmap_target_options(fleetmap)
 # `fleetmap --version`: the project version and the commit (cmake/GitCommit.cmake).

@@ -21,5 +21,6 @@ void add_eval_detection_command(CLI::App& app, CommandContext& ctx);
 // `repair` and `eval-tiles` (tools/cmd_repair.cpp).
 void add_repair_command(CLI::App& app, CommandContext& ctx);
 void add_migrate_command(CLI::App& app, CommandContext& ctx);
+void add_loadtest_command(CLI::App& app, CommandContext& ctx);
 
 }  // namespace fleetmap::tools

@@ -28,6 +28,7 @@ int main(int argc, char** argv) {
   add_eval_detection_command(app, ctx);
   add_repair_command(app, ctx);
   add_migrate_command(app, ctx);
+  add_loadtest_command(app, ctx);
 
   try {
     app.parse(argc, argv);

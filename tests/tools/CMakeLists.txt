@@ -20,3 +20,9 @@ set_tests_properties(GitCommit.UnknownOutsideAGitCheckout PROPERTIES
 fleetmap_add_test(tools_migrate_cli_test SOURCES migrate_cli_test.cpp
   LIBS fleetmap::sim fleetmap::storage nlohmann_json::nlohmann_json)
 add_dependencies(tools_migrate_cli_test fleetmap)
+
+# A few-second `fleetmap loadtest` against a real `fleetmap serve` (SQLite),
+# asserting the invariants it reads back from the server.
+add_test(NAME tools_loadtest_smoke
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loadtest_smoke.sh $<TARGET_FILE:fleetmap> ${PROJECT_SOURCE_DIR})
+set_tests_properties(tools_loadtest_smoke PROPERTIES TIMEOUT 120)

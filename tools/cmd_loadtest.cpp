@@ -1,0 +1,849 @@
+// fleetmap loadtest --server URL --robots N --duration S [--operators K]:
+// a simulated fleet against a running `fleetmap serve` (or a cluster behind
+// nginx), then a check of the server's state against what it acknowledged.
+//
+// Robots are schedules, not threads: every robot's next action (window query
+// with blob fetches, mismatch report, change-feed poll) is an event in one
+// time-ordered queue that a bounded pool of workers (--workers, each with its
+// own keep-alive connection) executes, so N = 1000 robots need 1000 small
+// records, not 1000 blocked threads. When the pool cannot keep up, events run
+// late; the report says how late (schedule lag), which is the saturation
+// signal. Operators are K threads committing and publishing repairs on a
+// small hot set of tiles, so some of them collide; each also sends one commit
+// on a stale base now and then, which must be refused with 409.
+//
+// Invariants, read back from the server at the end (docs/scale.md):
+//   every acknowledged commit is in its tile's history exactly once, with its
+//   content hash; each tile's published versions form one unbroken chain
+//   (each parent is the previous head); stale commits got 409 and nothing
+//   else; the change feed from the start revision is complete (revisions
+//   contiguous, every acknowledged publication in it) and ordered; every
+//   acknowledged report is stored exactly once, and each reported tile's
+//   validity evidence counts every stored report of that tile.
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <queue>
+#include <random>
+#include <set>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <tuple>
+#include <vector>
+
+#include "storage/tile_codec.hpp"
+#include "tools/cli_args.hpp"
+#include "tools/commands.hpp"
+
+// After Eigen (through tools/cli_args.hpp): <resolv.h>, which httplib pulls in,
+// defines a macro `_res` that clashes with Eigen's parameter names.
+#include <httplib.h>
+
+namespace fleetmap::tools {
+namespace {
+
+using json = nlohmann::json;
+using Clock = std::chrono::steady_clock;
+
+struct LoadOptions {
+  std::string server;
+  std::string map;
+  std::string robot_token;
+  std::string operator_token;
+  int robots = 10;
+  int operators = 2;
+  double duration_s = 10.0;
+  int workers = 16;
+  double query_period_s = 1.0;
+  double report_period_s = 0.5;
+  double feed_period_s = 5.0;
+  double commit_period_s = 1.0;
+  double radius_m = 60.0;
+  double speed_mps = 5.0;
+  int hot_tiles = 4;
+  int server_pid = 0;
+  unsigned seed = 1;
+  bool json_out = false;
+};
+
+// --- measurements ---
+
+struct RouteStats {
+  std::vector<double> latency_ms;
+  std::map<int, std::uint64_t> statuses;  // 0: no answer (connection error)
+};
+
+// Per-worker counters, merged once at the end (no lock on the hot path).
+struct Tally {
+  std::map<std::string, RouteStats> routes;
+  double lag_sum_ms = 0;
+  double lag_max_ms = 0;
+  std::uint64_t events = 0;
+  void record(const std::string& route, int status, double ms) {
+    RouteStats& r = routes[route];
+    r.latency_ms.push_back(ms);
+    ++r.statuses[status];
+  }
+  void merge(Tally& other) {
+    for (auto& [name, r] : other.routes) {
+      RouteStats& mine = routes[name];
+      mine.latency_ms.insert(mine.latency_ms.end(), r.latency_ms.begin(), r.latency_ms.end());
+      for (auto [status, n] : r.statuses) mine.statuses[status] += n;
+    }
+    lag_sum_ms += other.lag_sum_ms;
+    lag_max_ms = std::max(lag_max_ms, other.lag_max_ms);
+    events += other.events;
+  }
+};
+
+double percentile(std::vector<double>& v, double q) {
+  if (v.empty()) return 0.0;
+  const std::size_t i = std::min(v.size() - 1, static_cast<std::size_t>(q * static_cast<double>(v.size())));
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(i), v.end());
+  return v[i];
+}
+
+// CPU seconds (user + system) and resident memory of a process, from /proc.
+struct ProcSample {
+  double cpu_s = 0;
+  double rss_mib = 0;
+  bool ok = false;
+};
+
+ProcSample sample_process(int pid) {
+  ProcSample s;
+  if (pid <= 0) return s;
+  std::ifstream stat("/proc/" + std::to_string(pid) + "/stat");
+  std::string text((std::istreambuf_iterator<char>(stat)), std::istreambuf_iterator<char>());
+  const auto close = text.rfind(')');
+  if (close == std::string::npos) return s;
+  std::istringstream fields(text.substr(close + 2));
+  std::string f;
+  unsigned long long utime = 0, stime = 0;
+  for (int i = 3; i <= 15 && fields >> f; ++i) {
+    if (i == 14) utime = std::stoull(f);
+    if (i == 15) stime = std::stoull(f);
+  }
+  s.cpu_s = static_cast<double>(utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
+  std::ifstream status("/proc/" + std::to_string(pid) + "/status");
+  std::string line;
+  while (std::getline(status, line)) {
+    if (line.rfind("VmRSS:", 0) == 0) s.rss_mib = std::stod(line.substr(6)) / 1024.0;
+  }
+  s.ok = true;
+  return s;
+}
+
+// --- HTTP ---
+
+struct Target {
+  std::string scheme_host_port;
+  std::string api;  // "/api/v1/maps/<map>"
+};
+
+class Http {
+ public:
+  explicit Http(const std::string& server) : client_(server) {
+    client_.set_keep_alive(true);
+    client_.set_connection_timeout(5);
+    client_.set_read_timeout(30);
+    client_.set_write_timeout(30);
+  }
+  // Status 0 when no answer came (connection refused, reset, timeout).
+  int get(const std::string& path, const std::string& token, std::string* body = nullptr,
+          const std::string& if_none_match = "", std::string* etag = nullptr) {
+    httplib::Headers h = headers(token);
+    if (!if_none_match.empty()) h.emplace("If-None-Match", if_none_match);
+    auto r = client_.Get(path, h);
+    if (!r) return 0;
+    if (body != nullptr) *body = std::move(r->body);
+    if (etag != nullptr) *etag = r->get_header_value("ETag");
+    return r->status;
+  }
+  int post(const std::string& path, const std::string& token, const std::string& payload, const char* type,
+           std::string* body) {
+    auto r = client_.Post(path, headers(token), payload, type);
+    if (!r) return 0;
+    if (body != nullptr) *body = std::move(r->body);
+    return r->status;
+  }
+
+ private:
+  static httplib::Headers headers(const std::string& token) {
+    httplib::Headers h;
+    if (!token.empty()) h.emplace("Authorization", "Bearer " + token);
+    return h;
+  }
+  httplib::Client client_;
+};
+
+double ms_since(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
+
+// --- the fleet ---
+
+struct TileRef {
+  std::int32_t ix = 0;
+  std::int32_t iy = 0;
+  bool operator<(const TileRef& o) const { return std::tie(ix, iy) < std::tie(o.ix, o.iy); }
+};
+
+struct MapShape {
+  double tile_size_m = 20.0;
+  std::vector<TileRef> tiles;
+  std::int64_t start_revision = 0;
+};
+
+struct Robot {
+  int id = 0;
+  double ax = 0, ay = 0, bx = 0, by = 0;  // the route: back and forth from a to b
+  std::map<TileRef, std::string> etags;   // what the robot holds, by tile
+  std::int64_t feed_since = 0;
+  std::uint64_t report_seq = 0;
+};
+
+enum class Action { kQuery, kReport, kFeed };
+
+struct Event {
+  Clock::time_point due;
+  int robot;
+  Action action;
+  bool operator>(const Event& o) const { return due > o.due; }
+};
+
+// Shared by workers and operators; guarded by `mutex`.
+struct RunState {
+  std::mutex mutex;
+  std::map<TileRef, std::set<std::string>> acked_reports;  // uids the server stored
+  std::vector<std::string> feed_violations;
+  // Acknowledged commits: tile -> (version -> content hash).
+  std::map<TileRef, std::map<std::int64_t, std::string>> acked_commits;
+  std::map<TileRef, std::map<std::int64_t, std::int64_t>> acked_revisions;  // published: version -> revision
+  std::uint64_t commits_attempted = 0, commits_conflicted = 0, commits_unknown = 0, stale_sent = 0;
+  std::map<int, std::uint64_t> stale_statuses;
+  std::set<TileRef> committed_tiles;
+};
+
+struct Position {
+  double x, y;
+};
+
+Position robot_position(const Robot& r, double t_s, double speed) {
+  const double dx = r.bx - r.ax, dy = r.by - r.ay;
+  const double length = std::max(1.0, std::hypot(dx, dy));
+  double s = std::fmod(t_s * speed, 2.0 * length);
+  if (s > length) s = 2.0 * length - s;
+  return {r.ax + dx * s / length, r.ay + dy * s / length};
+}
+
+TileRef tile_at(const MapShape& shape, Position p) {
+  return {static_cast<std::int32_t>(std::floor(p.x / shape.tile_size_m)),
+          static_cast<std::int32_t>(std::floor(p.y / shape.tile_size_m))};
+}
+
+std::string tile_path(const Target& t, TileRef k) {
+  return t.api + "/tiles/" + std::to_string(k.ix) + "/" + std::to_string(k.iy);
+}
+
+class Fleet {
+ public:
+  Fleet(const LoadOptions& o, Target target, MapShape shape, std::string run_id)
+      : o_(o), target_(std::move(target)), shape_(std::move(shape)), run_id_(std::move(run_id)) {
+    std::mt19937 rng(o.seed);
+    std::uniform_int_distribution<std::size_t> pick(0, shape_.tiles.size() - 1);
+    for (int i = 0; i < o.robots; ++i) {
+      Robot r;
+      r.id = i;
+      const TileRef a = shape_.tiles[pick(rng)], b = shape_.tiles[pick(rng)];
+      r.ax = (a.ix + 0.5) * shape_.tile_size_m;
+      r.ay = (a.iy + 0.5) * shape_.tile_size_m;
+      r.bx = (b.ix + 0.5) * shape_.tile_size_m;
+      r.by = (b.iy + 0.5) * shape_.tile_size_m;
+      r.feed_since = shape_.start_revision;
+      robots_.push_back(std::move(r));
+    }
+    // Staggered starts: the fleet does not act in lockstep.
+    std::uniform_real_distribution<double> phase(0.0, 1.0);
+    start_ = Clock::now();
+    end_ = start_ + std::chrono::milliseconds(static_cast<std::int64_t>(o.duration_s * 1000));
+    for (int i = 0; i < o.robots; ++i) {
+      push({at(phase(rng) * o.query_period_s), i, Action::kQuery});
+      push({at(phase(rng) * o.report_period_s), i, Action::kReport});
+      push({at(phase(rng) * o.feed_period_s), i, Action::kFeed});
+    }
+    robot_locks_ = std::vector<std::mutex>(static_cast<std::size_t>(o.robots));
+  }
+
+  void run(Tally& total, RunState& state) {
+    std::vector<Tally> tallies(static_cast<std::size_t>(o_.workers + o_.operators));
+    std::vector<std::thread> threads;
+    for (int w = 0; w < o_.workers; ++w) {
+      threads.emplace_back([this, &tallies, &state, w] { work(tallies[static_cast<std::size_t>(w)], state); });
+    }
+    for (int k = 0; k < o_.operators; ++k) {
+      threads.emplace_back(
+          [this, &tallies, &state, k] { operate(k, tallies[static_cast<std::size_t>(o_.workers + k)], state); });
+    }
+    for (auto& t : threads) t.join();
+    for (Tally& t : tallies) total.merge(t);
+  }
+
+  double elapsed_s() const { return std::chrono::duration<double>(Clock::now() - start_).count(); }
+
+ private:
+  Clock::time_point at(double s) const {
+    return start_ + std::chrono::microseconds(static_cast<std::int64_t>(s * 1e6));
+  }
+  void push(Event e) {
+    std::lock_guard<std::mutex> lock(queue_mutex_);
+    queue_.push(e);
+    queue_cv_.notify_one();
+  }
+
+  void work(Tally& tally, RunState& state) {
+    Http http(target_.scheme_host_port);
+    while (true) {
+      Event e;
+      {
+        std::unique_lock<std::mutex> lock(queue_mutex_);
+        while (true) {
+          if (queue_.empty() || queue_.top().due >= end_) return;
+          if (queue_.top().due <= Clock::now()) break;
+          queue_cv_.wait_until(lock, queue_.top().due);
+        }
+        e = queue_.top();
+        queue_.pop();
+      }
+      const double lag = std::max(0.0, ms_since(e.due));
+      tally.lag_sum_ms += lag;
+      tally.lag_max_ms = std::max(tally.lag_max_ms, lag);
+      ++tally.events;
+      // One action per robot at a time (its tile cache is not shared).
+      std::lock_guard<std::mutex> robot_lock(robot_locks_[static_cast<std::size_t>(e.robot)]);
+      Robot& robot = robots_[static_cast<std::size_t>(e.robot)];
+      double period = o_.query_period_s;
+      switch (e.action) {
+        case Action::kQuery: query(http, robot, tally); break;
+        case Action::kReport:
+          report(http, robot, tally, state);
+          period = o_.report_period_s;
+          break;
+        case Action::kFeed:
+          feed(http, robot, tally, state);
+          period = o_.feed_period_s;
+          break;
+      }
+      push({e.due + std::chrono::microseconds(static_cast<std::int64_t>(period * 1e6)), e.robot, e.action});
+    }
+  }
+
+  // A window query around the robot, then the blobs of tiles it does not
+  // hold yet (immutable version URLs) and a revalidation of the tile under it.
+  void query(Http& http, Robot& robot, Tally& tally) {
+    const Position p = robot_position(robot, elapsed_s(), o_.speed_mps);
+    std::string body;
+    auto t0 = Clock::now();
+    const int status = http.get(target_.api + "/tiles?x=" + std::to_string(p.x) + "&y=" + std::to_string(p.y) +
+                                    "&radius_m=" + std::to_string(o_.radius_m),
+                                o_.robot_token, &body);
+    tally.record("window_query", status, ms_since(t0));
+    if (status != 200) return;
+    const json j = json::parse(body, nullptr, false);
+    if (!j.is_object() || !j.contains("tiles")) return;
+    for (const json& tile : j["tiles"]) {
+      const TileRef key{tile.value("ix", 0), tile.value("iy", 0)};
+      const std::string hash = tile.value("content_hash", "");
+      auto held = robot.etags.find(key);
+      if (held != robot.etags.end() && held->second.find(hash) != std::string::npos) continue;
+      t0 = Clock::now();
+      std::string etag;
+      const int s = http.get(tile.value("blob_url", ""), o_.robot_token, nullptr, "", &etag);
+      tally.record("version_blob", s, ms_since(t0));
+      if (s == 200) robot.etags[key] = etag;
+    }
+    const TileRef here = tile_at(shape_, p);
+    auto held = robot.etags.find(here);
+    if (held == robot.etags.end()) return;
+    t0 = Clock::now();
+    std::string etag;
+    const int s = http.get(tile_path(target_, here) + "/blob", o_.robot_token, nullptr, held->second, &etag);
+    tally.record(s == 304 ? "head_blob_304" : "head_blob", s, ms_since(t0));
+    if (s == 200) held->second = etag;
+  }
+
+  void report(Http& http, Robot& robot, Tally& tally, RunState& state) {
+    const Position p = robot_position(robot, elapsed_s(), o_.speed_mps);
+    const TileRef key = tile_at(shape_, p);
+    const std::string uid = run_id_ + "-r" + std::to_string(robot.id) + "-" + std::to_string(robot.report_seq++);
+    const json r = {{"report_uid", uid},
+                    {"ix", key.ix},
+                    {"iy", key.iy},
+                    {"robot_id", "loadtest-" + std::to_string(robot.id)},
+                    {"observed_unix_ms", std::chrono::duration_cast<std::chrono::milliseconds>(
+                                             std::chrono::system_clock::now().time_since_epoch())
+                                             .count()},
+                    {"points_in_tile", 500},
+                    {"inlier_ratio", 0.9},
+                    {"unexplained_ratio", 0.05}};
+    // A retry after no answer is safe: report_uid makes it idempotent.
+    for (int attempt = 0; attempt < 3; ++attempt) {
+      std::string body;
+      const auto t0 = Clock::now();
+      const int s = http.post(target_.api + "/reports", o_.robot_token, r.dump(), "application/json", &body);
+      tally.record("report", s, ms_since(t0));
+      if (s == 200) {
+        std::lock_guard<std::mutex> lock(state.mutex);
+        state.acked_reports[key].insert(uid);
+        return;
+      }
+      if (s != 0 && s != 502 && s != 503) return;
+      std::this_thread::sleep_for(std::chrono::milliseconds(100 << attempt));
+    }
+  }
+
+  // Pages through the feed since the robot's last revision; each page must
+  // continue exactly where the last ended (revisions are dense per map).
+  void feed(Http& http, Robot& robot, Tally& tally, RunState& state) {
+    for (int page = 0; page < 20; ++page) {
+      std::string body;
+      const auto t0 = Clock::now();
+      const int s = http.get(target_.api + "/changes?since=" + std::to_string(robot.feed_since), o_.robot_token, &body);
+      tally.record("changes", s, ms_since(t0));
+      if (s != 200) return;
+      const json j = json::parse(body, nullptr, false);
+      if (!j.is_object()) return;
+      std::int64_t expect = robot.feed_since + 1;
+      for (const json& c : j.value("changes", json::array())) {
+        const std::int64_t rev = c.value("revision", std::int64_t{-1});
+        if (rev != expect) {
+          std::lock_guard<std::mutex> lock(state.mutex);
+          state.feed_violations.push_back("robot " + std::to_string(robot.id) + " expected revision " +
+                                          std::to_string(expect) + ", got " + std::to_string(rev));
+        }
+        expect = rev + 1;
+      }
+      robot.feed_since = j.value("next_since", robot.feed_since);
+      if (!j.value("has_more", false)) return;
+    }
+  }
+
+  // An operator: repairs on the hot tiles, half published at once, half
+  // proposed then published; every fifth round also a commit on a stale base.
+  void operate(int k, Tally& tally, RunState& state) {
+    Http http(target_.scheme_host_port);
+    std::mt19937 rng(o_.seed * 7919u + static_cast<unsigned>(k));
+    const std::size_t hot =
+        std::min<std::size_t>(static_cast<std::size_t>(std::max(1, o_.hot_tiles)), shape_.tiles.size());
+    std::uniform_int_distribution<std::size_t> pick(0, hot - 1);
+    for (std::uint64_t round = 0; Clock::now() < end_; ++round) {
+      const auto next = Clock::now() + std::chrono::microseconds(static_cast<std::int64_t>(o_.commit_period_s * 1e6));
+      const TileRef key = shape_.tiles[pick(rng)];
+      commit_once(http, tally, state, key, k, round, /*stale=*/false, rng);
+      if (round % 5 == 4) commit_once(http, tally, state, key, k, round, /*stale=*/true, rng);
+      std::this_thread::sleep_until(std::min(next, end_));
+    }
+  }
+
+  void commit_once(Http& http, Tally& tally, RunState& state, TileRef key, int k, std::uint64_t round, bool stale,
+                   std::mt19937& rng) {
+    std::string body;
+    auto t0 = Clock::now();
+    int s = http.get(tile_path(target_, key), o_.operator_token, &body);
+    tally.record("operator_read", s, ms_since(t0));
+    if (s != 200) return;
+    const json head = json::parse(body, nullptr, false);
+    const json& info = head.contains("head") ? head["head"] : head;
+    const std::int64_t version = info.value("version", std::int64_t{0});
+    if (version < 1 || (stale && version < 2)) return;
+    std::string blob;
+    t0 = Clock::now();
+    s = http.get(tile_path(target_, key) + "/versions/" + std::to_string(version) + "/blob", o_.operator_token, &blob);
+    tally.record("operator_read", s, ms_since(t0));
+    if (s != 200) return;
+    auto cloud = decode_tile(blob);
+    if (!cloud.ok() || cloud->points.empty()) return;
+    // A "repair": one point moved by a millimetre or two, so the content differs.
+    std::uniform_int_distribution<std::size_t> which(0, cloud->points.size() - 1);
+    cloud->points[which(rng)].z_m += 0.002f;
+    auto encoded = encode_tile(*cloud);
+    if (!encoded.ok()) return;
+    const bool propose = !stale && round % 2 == 1;
+    const std::int64_t based_on = stale ? version - 1 : version;
+    const std::string path = tile_path(target_, key) + "/versions?based_on_version=" + std::to_string(based_on) +
+                             "&state=" + (propose ? "proposed" : "published") + "&source=repair&message=" + run_id_ +
+                             "-op" + std::to_string(k) + "-" + std::to_string(round) + (stale ? "-stale" : "");
+    t0 = Clock::now();
+    s = http.post(path, o_.operator_token, *encoded, "application/octet-stream", &body);
+    tally.record(stale ? "commit_stale" : "commit", s, ms_since(t0));
+    std::unique_lock<std::mutex> lock(state.mutex);
+    state.committed_tiles.insert(key);
+    ++state.commits_attempted;
+    if (stale) {
+      ++state.stale_sent;
+      ++state.stale_statuses[s];
+    }
+    if (s == 409) ++state.commits_conflicted;
+    if (s == 0 || s >= 500) ++state.commits_unknown;
+    if (s != 201) return;
+    const json v = json::parse(body, nullptr, false);
+    const std::int64_t made = v.value("version", std::int64_t{0});
+    state.acked_commits[key][made] = v.value("content_hash", "");
+    if (v.contains("revision") && v["revision"].is_number_integer()) {
+      state.acked_revisions[key][made] = v["revision"].get<std::int64_t>();
+    }
+    if (!propose) return;
+    lock.unlock();
+    t0 = Clock::now();
+    std::string published;
+    s = http.post(tile_path(target_, key) + "/versions/" + std::to_string(made) + "/publish", o_.operator_token, "",
+                  "application/json", &published);
+    tally.record("publish", s, ms_since(t0));
+    lock.lock();
+    if (s == 409) ++state.commits_conflicted;
+    if (s != 200) return;
+    const json p = json::parse(published, nullptr, false);
+    if (p.contains("revision") && p["revision"].is_number_integer()) {
+      state.acked_revisions[key][made] = p["revision"].get<std::int64_t>();
+    }
+  }
+
+  const LoadOptions& o_;
+  const Target target_;
+  const MapShape shape_;
+  const std::string run_id_;
+  std::vector<Robot> robots_;
+  std::vector<std::mutex> robot_locks_;
+  Clock::time_point start_, end_;
+  std::mutex queue_mutex_;
+  std::condition_variable queue_cv_;
+  std::priority_queue<Event, std::vector<Event>, std::greater<Event>> queue_;
+};
+
+// --- reading the server's state back ---
+
+Result<json> get_json(Http& http, const std::string& path, const std::string& token) {
+  std::string body;
+  const int s = http.get(path, token, &body);
+  if (s != 200) return Unavailable("GET " + path + " answered " + std::to_string(s) + ": " + body.substr(0, 200));
+  json j = json::parse(body, nullptr, false);
+  if (j.is_discarded()) return DataLoss("GET " + path + ": not JSON");
+  return j;
+}
+
+Result<MapShape> read_shape(Http& http, const Target& t, const std::string& token) {
+  MapShape shape;
+  FLEETMAP_ASSIGN_OR_RETURN(const json map, get_json(http, t.api, token));
+  shape.tile_size_m = map.value("tile_size_m", 20.0);
+  shape.start_revision = map.value("current_revision", std::int64_t{0});
+  FLEETMAP_ASSIGN_OR_RETURN(const json overview, get_json(http, t.api + "/overview", token));
+  const json& ix = overview["ix"];
+  const json& iy = overview["iy"];
+  for (std::size_t i = 0; i < ix.size() && i < iy.size(); ++i) shape.tiles.push_back({ix[i], iy[i]});
+  if (shape.tiles.empty()) return FailedPrecondition("map has no tiles to drive over");
+  return shape;
+}
+
+// Each check appends what it found wrong; an empty list is a pass.
+void check_commits(Http& http, const Target& t, const LoadOptions& o, RunState& state, const std::string& run_id,
+                   std::vector<std::string>& violations) {
+  for (const TileRef& key : state.committed_tiles) {
+    auto history = get_json(http, tile_path(t, key) + "/history", o.operator_token);
+    if (!history.ok()) {
+      violations.push_back(history.status().message());
+      continue;
+    }
+    const json& versions = history->contains("versions") ? (*history)["versions"] : *history;
+    std::map<std::int64_t, int> seen;
+    std::vector<std::pair<std::int64_t, std::pair<std::int64_t, std::optional<std::int64_t>>>> published;
+    std::int64_t expect_version = 1;
+    for (const json& v : versions) {
+      const std::int64_t n = v.value("version", std::int64_t{0});
+      if (n != expect_version) {
+        violations.push_back("tile " + std::to_string(key.ix) + "," + std::to_string(key.iy) + ": version " +
+                             std::to_string(n) + " where " + std::to_string(expect_version) + " was due");
+      }
+      expect_version = n + 1;
+      ++seen[n];
+      const auto acked = state.acked_commits[key].find(n);
+      if (acked != state.acked_commits[key].end() && acked->second != v.value("content_hash", "")) {
+        violations.push_back("tile " + std::to_string(key.ix) + "," + std::to_string(key.iy) + " version " +
+                             std::to_string(n) + " has another content hash than acknowledged");
+      }
+      const std::string message = v.value("message", "");
+      if (message.find("-stale") != std::string::npos && message.rfind(run_id, 0) == 0) {
+        violations.push_back("a stale commit was stored: " + message);
+      }
+      if (v.value("state", "") == "published" && v["revision"].is_number_integer()) {
+        std::optional<std::int64_t> parent;
+        if (v["parent_version"].is_number_integer()) parent = v["parent_version"].get<std::int64_t>();
+        published.push_back({v["revision"].get<std::int64_t>(), {n, parent}});
+      }
+    }
+    for (const auto& [version, hash] : state.acked_commits[key]) {
+      if (seen[version] != 1) {
+        violations.push_back("acknowledged version " + std::to_string(version) + " of tile " + std::to_string(key.ix) +
+                             "," + std::to_string(key.iy) + " appears " + std::to_string(seen[version]) + " times");
+      }
+    }
+    for (const auto& [version, revision] : state.acked_revisions[key]) {
+      const bool found = std::any_of(published.begin(), published.end(),
+                                     [&](const auto& p) { return p.second.first == version && p.first == revision; });
+      if (!found) violations.push_back("acknowledged publication of version " + std::to_string(version) + " missing");
+    }
+    std::sort(published.begin(), published.end());
+    for (std::size_t i = 1; i < published.size(); ++i) {
+      if (published[i].second.second != published[i - 1].second.first) {
+        violations.push_back("tile " + std::to_string(key.ix) + "," + std::to_string(key.iy) + ": version " +
+                             std::to_string(published[i].second.first) + " is not based on the previous head " +
+                             std::to_string(published[i - 1].second.first));
+      }
+    }
+  }
+  for (const auto& [status, n] : state.stale_statuses) {
+    if (status != 409) {
+      violations.push_back(std::to_string(n) + " stale commits answered " + std::to_string(status) + " instead of 409");
+    }
+  }
+}
+
+void check_feed(Http& http, const Target& t, const LoadOptions& o, const MapShape& shape, RunState& state,
+                std::vector<std::string>& violations, std::int64_t& end_revision) {
+  std::int64_t since = shape.start_revision;
+  std::set<std::pair<std::int64_t, std::pair<TileRef, std::int64_t>>> feed;
+  for (int page = 0; page < 100000; ++page) {
+    auto j = get_json(http, t.api + "/changes?since=" + std::to_string(since) + "&limit=500", o.robot_token);
+    if (!j.ok()) {
+      violations.push_back(j.status().message());
+      return;
+    }
+    for (const json& c : (*j)["changes"]) {
+      const std::int64_t rev = c.value("revision", std::int64_t{-1});
+      if (rev != since + 1) {
+        violations.push_back("change feed: revision " + std::to_string(rev) + " after " + std::to_string(since));
+      }
+      since = rev;
+      feed.insert({rev, {TileRef{c.value("ix", 0), c.value("iy", 0)}, c.value("version", std::int64_t{0})}});
+    }
+    end_revision = since;
+    if (!j->value("has_more", false)) break;
+  }
+  for (const auto& [key, versions] : state.acked_revisions) {
+    for (const auto& [version, revision] : versions) {
+      if (feed.count({revision, {key, version}}) == 0) {
+        violations.push_back("change feed lacks revision " + std::to_string(revision) + " (tile " +
+                             std::to_string(key.ix) + "," + std::to_string(key.iy) + " version " +
+                             std::to_string(version) + ")");
+      }
+    }
+  }
+  for (const std::string& v : state.feed_violations) violations.push_back("robot feed poll: " + v);
+}
+
+void check_reports(Http& http, const Target& t, const LoadOptions& o, RunState& state, const std::string& run_id,
+                   std::vector<std::string>& violations, std::uint64_t& acked_total) {
+  auto validity = get_json(http, t.api + "/validity", o.robot_token);
+  std::map<TileRef, json> evidence;
+  if (validity.ok()) {
+    for (const json& v : (*validity)["tiles"]) {
+      evidence[{v.value("ix", 0), v.value("iy", 0)}] =
+          json::parse(v.value("evidence_json", std::string("{}")), nullptr, false);
+    }
+  }
+  for (const auto& [key, uids] : state.acked_reports) {
+    acked_total += uids.size();
+    std::map<std::string, int> stored;
+    std::int64_t total_stored = 0;
+    std::int64_t after = 0;
+    for (int page = 0; page < 10000; ++page) {
+      auto j = get_json(http,
+                        t.api + "/reports?ix=" + std::to_string(key.ix) + "&iy=" + std::to_string(key.iy) +
+                            "&after_id=" + std::to_string(after) + "&limit=1000",
+                        o.robot_token);
+      if (!j.ok()) {
+        violations.push_back(j.status().message());
+        break;
+      }
+      for (const json& r : (*j)["reports"]) {
+        ++total_stored;
+        const std::string uid = r.value("report_uid", "");
+        if (uid.rfind(run_id, 0) == 0) ++stored[uid];
+      }
+      after = j->value("next_after_id", after);
+      if (!j->value("has_more", false)) break;
+    }
+    for (const std::string& uid : uids) {
+      if (stored[uid] != 1) {
+        violations.push_back("report " + uid + " stored " + std::to_string(stored[uid]) + " times");
+      }
+    }
+    const auto e = evidence.find(key);
+    if (e == evidence.end() || !e->second.is_object() || !e->second.contains("reports")) {
+      violations.push_back("tile " + std::to_string(key.ix) + "," + std::to_string(key.iy) +
+                           " has acknowledged reports but no fused validity");
+      continue;
+    }
+    const std::int64_t counted = e->second["reports"].value("total", std::int64_t{-1});
+    if (counted != total_stored) {
+      violations.push_back("tile " + std::to_string(key.ix) + "," + std::to_string(key.iy) + ": validity counts " +
+                           std::to_string(counted) + " reports, the store holds " + std::to_string(total_stored));
+    }
+  }
+}
+
+Status run_loadtest(LoadOptions o) {
+  if (o.robots < 1 || o.robots > 100000) return InvalidArgument("--robots must be within [1, 100000]");
+  if (o.operators < 0 || o.operators > 64) return InvalidArgument("--operators must be within [0, 64]");
+  if (o.workers < 1 || o.workers > 512) return InvalidArgument("--workers must be within [1, 512]");
+  if (!(o.duration_s > 0 && o.duration_s <= 3600)) return InvalidArgument("--duration must be within (0, 3600] s");
+  for (double p : {o.query_period_s, o.report_period_s, o.feed_period_s, o.commit_period_s}) {
+    if (!(p >= 0.01 && p <= 3600)) return InvalidArgument("periods must be within [0.01, 3600] s");
+  }
+  if (o.server.rfind("http://", 0) != 0) return InvalidArgument("--server must be an http:// URL");
+  if (o.robot_token.empty()) o.robot_token = token_or_environment("");
+  if (o.operator_token.empty()) o.operator_token = o.robot_token;
+  Target target{o.server, "/api/v1/maps/" + o.map};
+  Http http(o.server);
+  FLEETMAP_ASSIGN_OR_RETURN(const MapShape shape, read_shape(http, target, o.robot_token));
+  const std::string run_id =
+      "lt" + std::to_string(std::chrono::system_clock::now().time_since_epoch().count() % 100000000000LL);
+
+  const ProcSample before = sample_process(o.server_pid);
+  std::atomic<bool> sampling{true};
+  double peak_rss_mib = before.rss_mib;
+  std::thread sampler([&] {
+    while (sampling.load()) {
+      peak_rss_mib = std::max(peak_rss_mib, sample_process(o.server_pid).rss_mib);
+      std::this_thread::sleep_for(std::chrono::milliseconds(250));
+    }
+  });
+  RunState state;
+  Tally tally;
+  Fleet fleet(o, target, shape, run_id);
+  fleet.run(tally, state);
+  const double wall_s = fleet.elapsed_s();
+  sampling = false;
+  sampler.join();
+  const ProcSample after = sample_process(o.server_pid);
+
+  std::vector<std::string> violations;
+  std::int64_t end_revision = shape.start_revision;
+  std::uint64_t acked_reports = 0;
+  check_commits(http, target, o, state, run_id, violations);
+  check_feed(http, target, o, shape, state, violations, end_revision);
+  check_reports(http, target, o, state, run_id, violations, acked_reports);
+
+  std::uint64_t requests = 0;
+  json routes = json::object();
+  std::map<int, std::uint64_t> errors;
+  for (auto& [name, r] : tally.routes) {
+    requests += r.latency_ms.size();
+    json statuses = json::object();
+    for (auto [status, n] : r.statuses) {
+      statuses[std::to_string(status)] = n;
+      if (status == 0 || status >= 500 || (status >= 400 && status != 409 && status != 404)) errors[status] += n;
+    }
+    routes[name] = {{"count", r.latency_ms.size()},
+                    {"p50_ms", percentile(r.latency_ms, 0.5)},
+                    {"p99_ms", percentile(r.latency_ms, 0.99)},
+                    {"statuses", statuses}};
+  }
+  json errors_json = json::object();
+  for (auto [status, n] : errors) errors_json[std::to_string(status)] = n;
+  json out = {{"robots", o.robots},
+              {"operators", o.operators},
+              {"workers", o.workers},
+              {"duration_s", wall_s},
+              {"requests", requests},
+              {"requests_per_s", static_cast<double>(requests) / wall_s},
+              {"schedule_lag_ms",
+               {{"mean", tally.events ? tally.lag_sum_ms / static_cast<double>(tally.events) : 0.0},
+                {"max", tally.lag_max_ms}}},
+              {"routes", routes},
+              {"errors_by_status", errors_json},
+              {"commits",
+               {{"attempted", state.commits_attempted},
+                {"acknowledged",
+                 [&] {
+                   std::size_t n = 0;
+                   for (auto& [k, v] : state.acked_commits) n += v.size();
+                   return n;
+                 }()},
+                {"conflicts_409", state.commits_conflicted},
+                {"stale_sent", state.stale_sent},
+                {"unknown_outcome", state.commits_unknown}}},
+              {"reports_acknowledged", acked_reports},
+              {"revisions", {{"start", shape.start_revision}, {"end", end_revision}}},
+              {"violations", violations},
+              {"invariants_hold", violations.empty()}};
+  if (o.server_pid > 0 && before.ok && after.ok) {
+    out["server"] = {{"pid", o.server_pid},
+                     {"cpu_s", after.cpu_s - before.cpu_s},
+                     {"cpu_cores", (after.cpu_s - before.cpu_s) / wall_s},
+                     {"rss_mib_end", after.rss_mib},
+                     {"rss_mib_peak", peak_rss_mib}};
+  }
+  if (o.json_out) {
+    std::cout << out.dump(2) << "\n";
+  } else {
+    std::printf("%d robots, %d operators, %.1f s: %llu requests, %.0f req/s, schedule lag mean %.1f ms max %.0f ms\n",
+                o.robots, o.operators, wall_s, static_cast<unsigned long long>(requests),
+                static_cast<double>(requests) / wall_s, out["schedule_lag_ms"]["mean"].get<double>(), tally.lag_max_ms);
+    std::printf("%-16s %8s %9s %9s  statuses\n", "route", "count", "p50 ms", "p99 ms");
+    for (auto& [name, r] : routes.items()) {
+      std::printf("%-16s %8llu %9.2f %9.2f  %s\n", name.c_str(), r["count"].get<unsigned long long>(),
+                  r["p50_ms"].get<double>(), r["p99_ms"].get<double>(), r["statuses"].dump().c_str());
+    }
+    if (out.contains("server")) {
+      std::printf("server pid %d: %.2f CPU cores, RSS %.0f MiB (peak %.0f)\n", o.server_pid,
+                  out["server"]["cpu_cores"].get<double>(), after.rss_mib, peak_rss_mib);
+    }
+    std::printf("commits %s\n", out["commits"].dump().c_str());
+    std::printf("invariants: %s\n", violations.empty() ? "hold" : "VIOLATED");
+    for (const std::string& v : violations) std::printf("  %s\n", v.c_str());
+  }
+  if (!violations.empty()) return Aborted(std::to_string(violations.size()) + " invariant violations");
+  return Status::Ok();
+}
+
+}  // namespace
+
+void add_loadtest_command(CLI::App& app, CommandContext& ctx) {
+  auto o = std::make_shared<LoadOptions>();
+  CLI::App* cmd = app.add_subcommand("loadtest", "Drive a simulated fleet against a server and check its state");
+  cmd->add_option("--server", o->server, "Server base URL (http://HOST:PORT)")->required();
+  cmd->add_option("--map", o->map, "Map name")->required();
+  cmd->add_option("--robots", o->robots, "Simulated robots")->capture_default_str();
+  cmd->add_option("--operators", o->operators, "Operators committing repairs")->capture_default_str();
+  cmd->add_option("--duration", o->duration_s, "Seconds of load")->capture_default_str();
+  cmd->add_option("--workers", o->workers, "Connections executing the robots' schedule")->capture_default_str();
+  cmd->add_option("--robot-token", o->robot_token, "Token of the robots (default $FLEETMAP_TOKEN)");
+  cmd->add_option("--operator-token", o->operator_token, "Token of the operators (default: the robots')");
+  cmd->add_option("--query-period", o->query_period_s, "Seconds between a robot's window queries")
+      ->capture_default_str();
+  cmd->add_option("--report-period", o->report_period_s, "Seconds between a robot's reports")->capture_default_str();
+  cmd->add_option("--feed-period", o->feed_period_s, "Seconds between a robot's change-feed polls")
+      ->capture_default_str();
+  cmd->add_option("--commit-period", o->commit_period_s, "Seconds between an operator's commits")
+      ->capture_default_str();
+  cmd->add_option("--radius", o->radius_m, "Window query radius (m)")->capture_default_str();
+  cmd->add_option("--hot-tiles", o->hot_tiles, "Tiles the operators share (collisions)")->capture_default_str();
+  cmd->add_option("--server-pid", o->server_pid, "Process to sample CPU and RSS of (/proc)");
+  cmd->add_option("--seed", o->seed, "Routes and choices")->capture_default_str();
+  cmd->add_flag("--json", o->json_out, "Print the report as JSON");
+  cmd->callback([o, &ctx] {
+    const Status s = run_loadtest(*o);
+    if (!s.ok()) ctx.exit_code = report_failure("loadtest", s);
+  });
+}
+
+}  // namespace fleetmap::tools
