@@ -190,6 +190,9 @@ class Http {
 
 double ms_since(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
 
+// 0: no HTTP answer at all; 502/504: nginx found no server to answer.
+bool no_server_answer(int status) { return status == 0 || status == 502 || status == 504; }
+
 // --- the fleet ---
 
 struct TileRef {
@@ -317,7 +320,9 @@ class Fleet {
       {
         std::unique_lock<std::mutex> lock(queue_mutex_);
         while (true) {
-          if (queue_.empty() || queue_.top().due >= end_) return;
+          // The run ends on time: what a saturated pool did not reach by then
+          // stays undone and shows as executed < offered in the report.
+          if (queue_.empty() || queue_.top().due >= end_ || Clock::now() >= end_) return;
           if (queue_.top().due <= Clock::now()) break;
           queue_cv_.wait_until(lock, queue_.top().due);
         }
@@ -493,7 +498,7 @@ class Fleet {
       ++state.stale_statuses[s];
     }
     if (s == 409) ++state.commits_conflicted;
-    if (s == 0 || s >= 500) ++state.commits_unknown;
+    if (no_server_answer(s)) ++state.commits_unknown;
     if (s != 201) return;
     const json v = json::parse(body, nullptr, false);
     const std::int64_t made = v.value("version", std::int64_t{0});
@@ -609,8 +614,10 @@ void check_commits(Http& http, const Target& t, const LoadOptions& o, RunState& 
       }
     }
   }
+  // No answer (the connection or the server behind nginx died) is an unknown
+  // outcome, not an answer; the history check above shows none was stored.
   for (const auto& [status, n] : state.stale_statuses) {
-    if (status != 409) {
+    if (status != 409 && !no_server_answer(status)) {
       violations.push_back(std::to_string(n) + " stale commits answered " + std::to_string(status) + " instead of 409");
     }
   }
@@ -700,6 +707,14 @@ void check_reports(Http& http, const Target& t, const LoadOptions& o, RunState& 
   }
 }
 
+// The robot actions the schedule asks for in the run (what an unsaturated
+// pool executes).
+std::uint64_t offered_events(const LoadOptions& o) {
+  const double per_robot =
+      o.duration_s / o.query_period_s + o.duration_s / o.report_period_s + o.duration_s / o.feed_period_s;
+  return static_cast<std::uint64_t>(per_robot * o.robots);
+}
+
 Status run_loadtest(LoadOptions o) {
   if (o.robots < 1 || o.robots > 100000) return InvalidArgument("--robots must be within [1, 100000]");
   if (o.operators < 0 || o.operators > 64) return InvalidArgument("--operators must be within [0, 64]");
@@ -765,6 +780,7 @@ Status run_loadtest(LoadOptions o) {
               {"duration_s", wall_s},
               {"requests", requests},
               {"requests_per_s", static_cast<double>(requests) / wall_s},
+              {"events", {{"offered", offered_events(o)}, {"executed", tally.events}}},
               {"schedule_lag_ms",
                {{"mean", tally.events ? tally.lag_sum_ms / static_cast<double>(tally.events) : 0.0},
                 {"max", tally.lag_max_ms}}},
@@ -795,9 +811,13 @@ Status run_loadtest(LoadOptions o) {
   if (o.json_out) {
     std::cout << out.dump(2) << "\n";
   } else {
-    std::printf("%d robots, %d operators, %.1f s: %llu requests, %.0f req/s, schedule lag mean %.1f ms max %.0f ms\n",
-                o.robots, o.operators, wall_s, static_cast<unsigned long long>(requests),
-                static_cast<double>(requests) / wall_s, out["schedule_lag_ms"]["mean"].get<double>(), tally.lag_max_ms);
+    std::printf(
+        "%d robots, %d operators, %.1f s: %llu requests, %.0f req/s; robot actions %llu of %llu offered, "
+        "schedule lag mean %.1f ms, max %.0f ms\n",
+        o.robots, o.operators, wall_s, static_cast<unsigned long long>(requests),
+        static_cast<double>(requests) / wall_s, static_cast<unsigned long long>(tally.events),
+        static_cast<unsigned long long>(offered_events(o)), out["schedule_lag_ms"]["mean"].get<double>(),
+        tally.lag_max_ms);
     std::printf("%-16s %8s %9s %9s  statuses\n", "route", "count", "p50 ms", "p99 ms");
     for (auto& [name, r] : routes.items()) {
       std::printf("%-16s %8llu %9.2f %9.2f  %s\n", name.c_str(), r["count"].get<unsigned long long>(),

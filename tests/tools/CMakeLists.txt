@@ -26,3 +26,10 @@ add_dependencies(tools_migrate_cli_test fleetmap)
 add_test(NAME tools_loadtest_smoke
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loadtest_smoke.sh $<TARGET_FILE:fleetmap> ${PROJECT_SOURCE_DIR})
 set_tests_properties(tools_loadtest_smoke PROPERTIES TIMEOUT 120)
+
+# tools/cluster.sh end to end (PostgreSQL primary + hot standby, two servers,
+# nginx): a short loadtest through nginx with one server killed, the blob
+# cache, replication. Skips (77) only when nginx or PostgreSQL is absent.
+add_test(NAME tools_cluster_smoke
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cluster_smoke.sh $<TARGET_FILE:fleetmap> ${PROJECT_SOURCE_DIR})
+set_tests_properties(tools_cluster_smoke PROPERTIES TIMEOUT 180 SKIP_RETURN_CODE 77 LABELS postgres)

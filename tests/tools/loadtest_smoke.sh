@@ -19,15 +19,10 @@ trap cleanup EXIT
 "$fleetmap" import "$repo_root/tests/data/hdl_map/map2.pcd" --db "$work/m.db" --map district --origin 35.0,139.0,10 >/dev/null
 robot=$("$fleetmap" token add lt-robot --role robot --db "$work/m.db")
 operator=$("$fleetmap" token add lt-operator --role operator --db "$work/m.db")
-"$fleetmap" serve --db "$work/m.db" --listen 127.0.0.1:0 --threads 16 --access-log off >/dev/null 2>"$work/serve.log" &
-server_pid=$!
-url=""
-for _ in $(seq 100); do
-  url=$(sed -n 's|^fleetmap serve: listening on \(http://[^ ]*\).*|\1|p' "$work/serve.log")
-  [[ -n "$url" ]] && break
-  sleep 0.1
-done
-[[ -n "$url" ]] || { echo "loadtest_smoke: the server did not start" >&2; cat "$work/serve.log" >&2; exit 1; }
+source "$repo_root/tools/serve_helpers.sh"
+start_fleetmap_serve "$fleetmap" "$work/serve.log" --db "$work/m.db" --listen 127.0.0.1:0 --threads 16 --access-log off
+server_pid=$SERVE_PID
+url=$SERVE_URL
 
 "$fleetmap" loadtest --server "$url" --map district --robots 6 --operators 2 --duration 4 --workers 4 \
   --feed-period 1 --commit-period 0.3 --hot-tiles 2 --robot-token "$robot" --operator-token "$operator" \
