@@ -33,6 +33,8 @@ add_executable(fleetmap
   cmd_play.cpp
   cmd_bench.cpp
   localize_settings.cpp
+  cmd_migrate.cpp
+  cmd_loadtest.cpp
 )
 fleetmap_target_options(fleetmap)
 # `fleetmap --version`: the project version and the commit (cmake/GitCommit.cmake).

@@ -33,6 +33,8 @@ int main(int argc, char** argv) {
   add_import_autoware_command(app, ctx);
   add_play_command(app, ctx);
   add_bench_command(app, ctx);
+  add_migrate_command(app, ctx);
+  add_loadtest_command(app, ctx);
 
   try {
     app.parse(argc, argv);

@@ -37,3 +37,20 @@ add_dependencies(tools_autoware_map_test fleetmap)
 add_test(NAME Packaging.DebianPackage
   COMMAND bash ${PROJECT_SOURCE_DIR}/tools/package_deb.sh ${PROJECT_BINARY_DIR} ${CMAKE_CURRENT_BINARY_DIR}/deb_package)
 set_tests_properties(Packaging.DebianPackage PROPERTIES TIMEOUT 300)
+# `fleetmap migrate` stopped half way and resumed (SQLite to SQLite).
+fleetmap_add_test(tools_migrate_cli_test SOURCES migrate_cli_test.cpp
+  LIBS fleetmap::sim fleetmap::storage nlohmann_json::nlohmann_json)
+add_dependencies(tools_migrate_cli_test fleetmap)
+
+# A few-second `fleetmap loadtest` against a real `fleetmap serve` (SQLite),
+# asserting the invariants it reads back from the server.
+add_test(NAME tools_loadtest_smoke
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/loadtest_smoke.sh $<TARGET_FILE:fleetmap> ${PROJECT_SOURCE_DIR})
+set_tests_properties(tools_loadtest_smoke PROPERTIES TIMEOUT 120)
+
+# tools/cluster.sh end to end (PostgreSQL primary + hot standby, two servers,
+# nginx): a short loadtest through nginx with one server killed, the blob
+# cache, replication. Skips (77) only when nginx or PostgreSQL is absent.
+add_test(NAME tools_cluster_smoke
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cluster_smoke.sh $<TARGET_FILE:fleetmap> ${PROJECT_SOURCE_DIR})
+set_tests_properties(tools_cluster_smoke PROPERTIES TIMEOUT 180 SKIP_RETURN_CODE 77 LABELS postgres)
