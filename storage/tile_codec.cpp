@@ -9,7 +9,9 @@
 #include <cstring>
 #include <limits>
 #include <memory>
+#include <mutex>
 #include <numeric>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -144,15 +146,63 @@ struct ZstdDCtxDeleter {
   void operator()(ZSTD_DCtx* d) const { ZSTD_freeDCtx(d); }
 };
 
-// One compression / decompression context per thread, reused across calls:
-// zstd contexts are costly to create and not thread-safe to share.
+// One compression context per thread, reused across calls: zstd contexts are
+// costly to create and not thread-safe to share. Encoders run on a few
+// threads (an import's TBB workers, a repair), so this stays small.
 ZSTD_CCtx* thread_cctx() {
   thread_local std::unique_ptr<ZSTD_CCtx, ZstdCCtxDeleter> ctx(ZSTD_createCCtx());
   return ctx.get();
 }
-ZSTD_DCtx* thread_dctx() {
-  thread_local std::unique_ptr<ZSTD_DCtx, ZstdDCtxDeleter> ctx(ZSTD_createDCtx());
-  return ctx.get();
+
+// What one decode needs besides its output: a zstd context and the buffer the
+// payload inflates into.
+struct TileDecoder {
+  std::unique_ptr<ZSTD_DCtx, ZstdDCtxDeleter> dctx{ZSTD_createDCtx()};
+  std::string raw;
+};
+
+// Decoders are reused through one small process-wide pool, not one per
+// thread: a server decodes commits on any of its many worker threads, and
+// per-thread scratch would pin (threads x largest tile) for the life of the
+// process. A decoder that finds the pool full, or grew past the retained
+// size, is freed instead.
+class TileDecoderPool {
+ public:
+  std::unique_ptr<TileDecoder> take() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (!idle_.empty()) {
+        std::unique_ptr<TileDecoder> d = std::move(idle_.back());
+        idle_.pop_back();
+        return d;
+      }
+    }
+    return std::make_unique<TileDecoder>();
+  }
+
+  void give_back(std::unique_ptr<TileDecoder> d) {
+    if (d->dctx == nullptr) return;
+    if (d->raw.capacity() > kMaxRetainedTileDecodeBytes) std::string().swap(d->raw);
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (idle_.size() < kMaxIdleTileDecoders) idle_.push_back(std::move(d));
+  }
+
+  TileDecoderPoolStats stats() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    TileDecoderPoolStats s;
+    s.idle_decoders = idle_.size();
+    for (const auto& d : idle_) s.retained_scratch_bytes += d->raw.capacity();
+    return s;
+  }
+
+ private:
+  mutable std::mutex mutex_;
+  std::vector<std::unique_ptr<TileDecoder>> idle_;
+};
+
+TileDecoderPool& decoder_pool() {
+  static TileDecoderPool pool;
+  return pool;
 }
 
 bool quantization_in_range(double q) {
@@ -494,9 +544,9 @@ Result<TileBlobHeader> peek_tile_header(std::string_view blob) { return parse_he
 
 namespace {
 
-// Decompresses into `raw` and parses the streams of a blob whose header
+// Decompresses into the decoder's buffer and parses the streams of a blob whose header
 // passed parse_header.
-Status decode_payload(std::string_view blob, const TileBlobHeader& header, std::string& raw, TileCloud& out) {
+Status decode_payload(std::string_view blob, const TileBlobHeader& header, TileDecoder& decoder, TileCloud& out) {
   const std::string_view payload = blob.substr(kTileHeaderBytes);
 
   // The frame must declare exactly the raw size the (checked) header promised
@@ -507,10 +557,11 @@ Status decode_payload(std::string_view blob, const TileBlobHeader& header, std::
   if (ZSTD_isError(frame_bytes) || frame_bytes != payload.size()) {
     return DataLoss("tile blob payload is not exactly one zstd frame");
   }
+  if (decoder.dctx == nullptr) return Internal("zstd: cannot create a decompression context");
+  std::string& raw = decoder.raw;
   raw.resize(header.raw_bytes);
-  ZSTD_DCtx* dctx = thread_dctx();
-  if (dctx == nullptr) return Internal("zstd: cannot create a decompression context");
-  const std::size_t got = ZSTD_decompressDCtx(dctx, raw.data(), raw.size(), payload.data(), payload.size());
+  const std::size_t got =
+      ZSTD_decompressDCtx(decoder.dctx.get(), raw.data(), raw.size(), payload.data(), payload.size());
   if (ZSTD_isError(got) || got != header.raw_bytes) {
     return DataLoss(std::string("tile blob payload does not decompress: ") +
                     (ZSTD_isError(got) ? ZSTD_getErrorName(got) : "short output"));
@@ -631,13 +682,13 @@ Status decode_tile_into(std::string_view blob, TileCloud& out, const TileDecodeO
     return ResourceExhausted("tile blob holds " + std::to_string(header.point_count) + " points, more than the " +
                              std::to_string(options.max_points) + " this reader accepts");
   }
-  // One decompression buffer per thread, reused; released after an unusually
-  // large tile so that a single huge blob does not pin memory forever.
-  thread_local std::string raw;
-  Status status = decode_payload(blob, header, raw, out);
-  if (raw.capacity() > (std::size_t{64} << 20)) std::string().swap(raw);
+  std::unique_ptr<TileDecoder> decoder = decoder_pool().take();
+  Status status = decode_payload(blob, header, *decoder, out);
+  decoder_pool().give_back(std::move(decoder));
   return status;
 }
+
+TileDecoderPoolStats tile_decoder_pool_stats() { return decoder_pool().stats(); }
 
 Result<TileCloud> decode_tile(std::string_view blob, const TileDecodeOptions& options) {
   TileCloud cloud;

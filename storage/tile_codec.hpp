@@ -87,6 +87,20 @@ Result<TileCloud> decode_tile(std::string_view blob, const TileDecodeOptions& op
 // On failure `out` is left empty.
 Status decode_tile_into(std::string_view blob, TileCloud& out, const TileDecodeOptions& options = {});
 
+// Decoders (a zstd context and the buffer a payload inflates into) are reused
+// between decode calls through one process-wide pool: at most
+// kMaxIdleTileDecoders are kept, each with at most kMaxRetainedTileDecodeBytes
+// of buffer (about 300,000 points), so what decoding pins stays bounded
+// however many threads decode. Any thread may decode at any time; a decode
+// that finds no idle decoder makes one.
+inline constexpr std::size_t kMaxIdleTileDecoders = 8;
+inline constexpr std::size_t kMaxRetainedTileDecodeBytes = std::size_t{4} << 20;
+struct TileDecoderPoolStats {
+  std::size_t idle_decoders = 0;
+  std::size_t retained_scratch_bytes = 0;  // buffer capacity of the idle decoders
+};
+TileDecoderPoolStats tile_decoder_pool_stats();
+
 // Header only, without decompressing the points: checks magic, version,
 // flags, limits, header CRC, the payload length against the blob length and
 // the payload CRC (cheap: no decompression), so a blob that passes is intact

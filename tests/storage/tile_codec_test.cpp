@@ -4,10 +4,12 @@
 #include <zstd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstring>
 #include <random>
 #include <string>
+#include <thread>
 #include <tuple>
 #include <vector>
 
@@ -233,6 +235,44 @@ TEST(TileCodec, DecodeIntoReusesTheBufferAndClearsOnFailure) {
   EXPECT_FALSE(out.has_intensity);
   EXPECT_FALSE(decode_tile_into(std::string_view(*blob).substr(0, 60), out).ok());
   EXPECT_TRUE(out.points.empty());
+}
+
+// Many threads decoding (a server's workers) share a bounded set of decoders:
+// what decoding pins afterwards does not grow with the number of threads,
+// and a tile larger than the retained size gives its buffer back.
+TEST(TileCodec, DecodeScratchStaysBoundedAcrossManyThreads) {
+  auto small = encode_tile(random_tile_cloud(2000, true, IntensityKind::kInteger, 21));
+  ASSERT_TRUE(small.ok());
+  constexpr int kThreads = 48;
+  std::atomic<int> failures{0};
+  std::vector<std::thread> threads;
+  for (int t = 0; t < kThreads; ++t) {
+    threads.emplace_back([&] {
+      TileCloud out;
+      for (int i = 0; i < 20; ++i) {
+        if (!decode_tile_into(*small, out).ok() || out.points.size() != 2000u) ++failures;
+      }
+    });
+  }
+  for (auto& th : threads) th.join();
+  EXPECT_EQ(failures.load(), 0);
+  const TileDecoderPoolStats after_threads = tile_decoder_pool_stats();
+  EXPECT_GE(after_threads.idle_decoders, 1u);  // reused, not made per call
+  EXPECT_LE(after_threads.idle_decoders, kMaxIdleTileDecoders);
+  EXPECT_LE(after_threads.retained_scratch_bytes, kMaxIdleTileDecoders * kMaxRetainedTileDecodeBytes);
+
+  // A tile whose payload inflates past the retained size.
+  TileCloud big_cloud = random_tile_cloud(520'000, true, IntensityKind::kAnyFloat, 22);
+  auto big = encode_tile(big_cloud);
+  ASSERT_TRUE(big.ok());
+  auto header = peek_tile_header(*big);
+  ASSERT_TRUE(header.ok());
+  ASSERT_GT(header->raw_bytes, kMaxRetainedTileDecodeBytes);
+  auto decoded = decode_tile(*big);
+  ASSERT_TRUE(decoded.ok());
+  EXPECT_EQ(decoded->points.size(), big_cloud.points.size());
+  EXPECT_LE(tile_decoder_pool_stats().retained_scratch_bytes, kMaxIdleTileDecoders * kMaxRetainedTileDecodeBytes);
+  EXPECT_LE(tile_decoder_pool_stats().retained_scratch_bytes, after_threads.retained_scratch_bytes);
 }
 
 // --- corrupt blobs ---
