@@ -2,9 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
-#include <optional>
-
 #include <nlohmann/json.hpp>
+#include <optional>
 
 namespace fleetmap {
 namespace {
@@ -188,18 +187,22 @@ void TileValidityAccumulator::update_score() {
 }
 
 bool TileValidityAccumulator::add(const MismatchReport& report) {
+  return add_assessed(report.id, judged_observed_unix_ms(report, settings_), report.robot_id, report.points_in_tile,
+                      assess_report(report, head_, settings_));
+}
+
+bool TileValidityAccumulator::add_assessed(std::int64_t report_id, std::int64_t t_obs, const std::string& robot_id,
+                                           std::uint64_t points_in_tile, const ReportAssessment& a) {
   TileFusionResult& out = result_;
   ++out.reports_total;
-  out.last_report_id = std::max(out.last_report_id, report.id);
-  const ReportAssessment a = assess_report(report, head_, settings_);
-  const std::int64_t t_obs = judged_observed_unix_ms(report, settings_);
+  out.last_report_id = std::max(out.last_report_id, report_id);
   if (!a.counts_for_version) {
     ++out.reports_other_version;
     return false;
   }
   // Step 3a: a window its own robot has since judged broken (it can only be
   // older than the newest counted report, so the decay below is unaffected).
-  if (superseded(report.robot_id, t_obs, a.breakage)) {
+  if (superseded(robot_id, t_obs, a.breakage)) {
     ++out.reports_superseded;
     return false;
   }
@@ -231,23 +234,23 @@ bool TileValidityAccumulator::add(const MismatchReport& report) {
   const bool strong = a.quality >= settings_.min_report_quality;
   if (strong) {
     strong_reports_ += a.reports;
-    out.points += report.points_in_tile;
+    out.points += points_in_tile;
   } else {
     ++out.reports_low_quality;
   }
-  const auto robot = std::lower_bound(robots_.begin(), robots_.end(), report.robot_id);
-  if (robot == robots_.end() || *robot != report.robot_id) robots_.insert(robot, report.robot_id);
+  const auto robot = std::lower_bound(robots_.begin(), robots_.end(), robot_id);
+  if (robot == robots_.end() || *robot != robot_id) robots_.insert(robot, robot_id);
   out.robots = robots_.size();
 
   if (settings_.supersede_s > 0.0) {
     if (a.breakage < settings_.condemn_breakage) {
-      weak_.push_back({report.robot_id, t_obs, a.quality, a.reports, a.breakage, report.points_in_tile, strong});
+      weak_.push_back({robot_id, t_obs, a.quality, a.reports, a.breakage, points_in_tile, strong});
     } else {
       // Step 3a: this verdict ends the robot's weaker windows of the pass.
-      verdicts_.emplace_back(report.robot_id, t_obs);
+      verdicts_.emplace_back(robot_id, t_obs);
       const double window_ms = 1000.0 * settings_.supersede_s;
       auto ends = [&](const Contribution& c) {
-        return c.robot_id == report.robot_id && c.observed_unix_ms < t_obs &&
+        return c.robot_id == robot_id && c.observed_unix_ms < t_obs &&
                static_cast<double>(t_obs - c.observed_unix_ms) <= window_ms;
       };
       for (const Contribution& c : weak_) {
@@ -264,7 +267,7 @@ bool TileValidityAccumulator::add(const MismatchReport& report) {
   if (!out.flagged && enough && out.score < settings_.flag_below) {
     out.flagged = true;
     out.flagged_at_observed_unix_ms = t_obs;
-    out.flagged_by_report_id = report.id;
+    out.flagged_by_report_id = report_id;
     return true;
   }
   if (out.flagged && out.score > settings_.unflag_above) {
@@ -282,16 +285,41 @@ std::int64_t judged_observed_unix_ms(const MismatchReport& report, const Validit
   return ahead_ms > 1000.0 * settings.max_clock_ahead_s ? report.received_unix_ms : report.observed_unix_ms;
 }
 
-TileFusionResult fuse_tile_reports(std::vector<MismatchReport> reports, const TileHeadRef& head,
-                                   const ValidityFusionSettings& settings) {
-  std::sort(reports.begin(), reports.end(), [&settings](const MismatchReport& a, const MismatchReport& b) {
-    const std::int64_t ta = judged_observed_unix_ms(a, settings), tb = judged_observed_unix_ms(b, settings);
-    if (ta != tb) return ta < tb;
+TileReportFusion::TileReportFusion(TileHeadRef head, ValidityFusionSettings settings)
+    : head_(head), settings_(std::move(settings)), accumulator_(head_, settings_) {}
+
+void TileReportFusion::add(const MismatchReport& report) {
+  const ReportAssessment a = assess_report(report, head_, settings_);
+  const std::int64_t t_obs = judged_observed_unix_ms(report, settings_);
+  // A report that does not count only moves counters, whatever its order.
+  if (!a.counts_for_version) {
+    accumulator_.add_assessed(report.id, t_obs, report.robot_id, report.points_in_tile, a);
+    return;
+  }
+  const auto [it, inserted] = robot_index_.try_emplace(report.robot_id, static_cast<std::uint32_t>(robot_ids_.size()));
+  if (inserted) robot_ids_.push_back(report.robot_id);
+  held_.push_back(HeldReport{t_obs, report.id, report.points_in_tile, a, it->second});
+}
+
+TileFusionResult TileReportFusion::finish() && {
+  // Step 6's hysteresis follows observed order; stable, so equal keys keep the order they came in.
+  std::stable_sort(held_.begin(), held_.end(), [](const HeldReport& a, const HeldReport& b) {
+    if (a.judged_observed_unix_ms != b.judged_observed_unix_ms) {
+      return a.judged_observed_unix_ms < b.judged_observed_unix_ms;
+    }
     return a.id < b.id;
   });
-  TileValidityAccumulator acc(head, settings);
-  for (const MismatchReport& r : reports) acc.add(r);
-  return acc.result();
+  for (const HeldReport& r : held_) {
+    accumulator_.add_assessed(r.id, r.judged_observed_unix_ms, robot_ids_[r.robot], r.points_in_tile, r.assessment);
+  }
+  return accumulator_.result();
+}
+
+TileFusionResult fuse_tile_reports(const std::vector<MismatchReport>& reports, const TileHeadRef& head,
+                                   const ValidityFusionSettings& settings) {
+  TileReportFusion fusion(head, settings);
+  for (const MismatchReport& r : reports) fusion.add(r);
+  return std::move(fusion).finish();
 }
 
 }  // namespace fleetmap

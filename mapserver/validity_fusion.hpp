@@ -50,6 +50,7 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 #include "storage/status.hpp"
@@ -192,6 +193,10 @@ class TileValidityAccumulator {
 
   // Folds one report in. Returns true when the flag changed.
   bool add(const MismatchReport& report);
+  // The same for a report already assessed (assess_report against this
+  // accumulator's head and settings) and timed (judged_observed_unix_ms).
+  bool add_assessed(std::int64_t report_id, std::int64_t judged_observed_unix_ms, const std::string& robot_id,
+                    std::uint64_t points_in_tile, const ReportAssessment& assessment);
 
   const TileFusionResult& result() const { return result_; }
 
@@ -230,8 +235,48 @@ class TileValidityAccumulator {
 // from a store, received_unix_ms <= 0, keep their observed time).
 std::int64_t judged_observed_unix_ms(const MismatchReport& report, const ValidityFusionSettings& settings);
 
+// The rule over a tile's reports handed in page by page, in any order, with
+// the same result as fuse_tile_reports(). Each report is assessed as it is
+// added and only those that count for the head (step 5) are kept, reduced to
+// their terms (kBytesPerHeldReport each: no strings, no detail) until
+// finish() feeds them in observed order; the others only move counters. So a
+// fusion's memory follows the head's counted reports, not the tile's whole
+// history nor the size of the reports' details.
+class TileReportFusion {
+ public:
+  TileReportFusion(TileHeadRef head, ValidityFusionSettings settings);
+
+  void add(const MismatchReport& report);
+  // Counted reports held so far, and distinct robots among them.
+  std::size_t held_reports() const { return held_.size(); }
+  std::size_t held_robots() const { return robot_ids_.size(); }
+  // Sorts the held reports by judged observed time, then id (then the order
+  // they were added in), and folds them in.
+  TileFusionResult finish() &&;
+
+ private:
+  struct HeldReport {
+    std::int64_t judged_observed_unix_ms = 0;
+    std::int64_t id = 0;
+    std::uint64_t points_in_tile = 0;
+    ReportAssessment assessment;
+    std::uint32_t robot = 0;  // index into robot_ids_
+  };
+
+ public:
+  static constexpr std::size_t kBytesPerHeldReport = sizeof(HeldReport);
+
+ private:
+  TileHeadRef head_;
+  ValidityFusionSettings settings_;
+  TileValidityAccumulator accumulator_;  // has the uncounted reports already
+  std::vector<HeldReport> held_;
+  std::vector<std::string> robot_ids_;
+  std::unordered_map<std::string, std::uint32_t> robot_index_;
+};
+
 // The rule over a tile's reports in any order (sorted by judged observed time, then id).
-TileFusionResult fuse_tile_reports(std::vector<MismatchReport> reports, const TileHeadRef& head,
+TileFusionResult fuse_tile_reports(const std::vector<MismatchReport>& reports, const TileHeadRef& head,
                                    const ValidityFusionSettings& settings);
 
 // Version tag written into evidence_json ("rule") so stored scores say which

@@ -3,9 +3,8 @@
 #include <algorithm>
 #include <array>
 #include <mutex>
-#include <unordered_set>
-
 #include <nlohmann/json.hpp>
+#include <unordered_set>
 
 namespace fleetmap {
 namespace {
@@ -135,15 +134,33 @@ Result<TileValidityChange> recompute_tile_validity(TileStore& store, MapId map, 
   } else if (head_info.status().code() != StatusCode::kNotFound) {
     return head_info.status();
   }
-  FLEETMAP_ASSIGN_OR_RETURN(std::vector<MismatchReport> reports, all_reports_of_tile(store, map, key));
+  // The operator's cut-off decides which reports count, so it is read first.
+  nlohmann::json override_note = nullptr;
+  {
+    auto stored = store.validity(map, key);
+    if (!stored.ok() && stored.status().code() != StatusCode::kNotFound) return stored.status();
+    if (stored.ok()) override_note = operator_override_of(*stored);
+    if (!override_note.is_null()) head.reports_since_received_unix_ms = override_note["at_unix_ms"].get<std::int64_t>();
+  }
 
+  // Page by page: the fusion keeps only the head's counted reports, in
+  // compact form, so a tile's long history is never held in memory at once.
+  TileReportFusion fusion(head, settings);
+  std::int64_t after = 0;
+  for (;;) {
+    FLEETMAP_ASSIGN_OR_RETURN(const std::vector<MismatchReport> page, store.list_reports(map, after, key, kReportPage));
+    for (const MismatchReport& r : page) fusion.add(r);
+    if (page.size() < kReportPage) break;
+    after = page.back().id;
+  }
+
+  // Read again after the reports: another process may have stored a fusion
+  // of more of them meanwhile.
   auto previous = store.validity(map, key);
   if (!previous.ok() && previous.status().code() != StatusCode::kNotFound) return previous.status();
-  const nlohmann::json override_note = previous.ok() ? operator_override_of(*previous) : nlohmann::json(nullptr);
-  if (!override_note.is_null()) head.reports_since_received_unix_ms = override_note["at_unix_ms"].get<std::int64_t>();
 
   TileValidityChange change;
-  change.fusion = fuse_tile_reports(std::move(reports), head, settings);
+  change.fusion = std::move(fusion).finish();
   if (previous.ok()) {
     change.was_flagged = previous->flagged;
     // Another process stored a fusion of more reports for this version: keep it.

@@ -11,7 +11,8 @@ fleetmap_add_test(mapserver_io_tests
 
 # Validity fusion, the store updater and detection scoring (issue 6, docs/validity.md).
 fleetmap_add_test(mapserver_validity_tests
-  SOURCES validity_fusion_test.cpp validity_updater_test.cpp validity_detection_scoring_test.cpp
+  SOURCES validity_fusion_test.cpp validity_report_fusion_test.cpp validity_updater_test.cpp
+          validity_detection_scoring_test.cpp
   LIBS fleetmap::mapserver fleetmap::storage nlohmann_json::nlohmann_json)
 # ... and through a real HTTP server (report POST -> validity routes).
 fleetmap_add_test(mapserver_validity_server_tests
