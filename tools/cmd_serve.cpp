@@ -29,6 +29,13 @@ struct ServeOptions {
   double max_radius_m = 2000.0;
   std::size_t max_tiles = 2500;
   int timeout_s = 10;
+  // Whole-request bounds (api/internal/bounded_http_server.hpp); defaults are ApiServerSettings'.
+  double header_timeout_s = 10.0;
+  double pressured_header_timeout_s = 1.0;
+  double body_timeout_s = 120.0;
+  int keep_alive_timeout_s = 2;
+  std::size_t reserved_workers = 0;
+  std::size_t max_header_kb = 64;
   double blob_cache_mb = 256.0;
   int cache_ttl_ms = 1000;
 };
@@ -52,12 +59,30 @@ Result<std::pair<std::string, int>> parse_listen(const std::string& text) {
   return std::make_pair(host, port);
 }
 
+// The slow-client bounds, checked together before the store is opened: each
+// within its range, and the pressured header deadline no longer than the
+// normal one (pressure only ever shortens it).
+Status check_connection_limits(const ServeOptions& o) {
+  if (!(o.header_timeout_s > 0.0) || o.header_timeout_s > 600.0) {
+    return InvalidArgument("--header-timeout-s must be in (0, 600]");
+  }
+  if (!(o.pressured_header_timeout_s > 0.0) || o.pressured_header_timeout_s > o.header_timeout_s) {
+    return InvalidArgument("--pressured-header-timeout-s must be in (0, --header-timeout-s]");
+  }
+  if (!(o.body_timeout_s > 0.0) || o.body_timeout_s > 86400.0) {
+    return InvalidArgument("--body-timeout-s must be in (0, 86400]");
+  }
+  if (o.reserved_workers >= o.threads) return InvalidArgument("--reserved-workers must be below --threads");
+  return Status::Ok();
+}
+
 Status run_serve(const ServeOptions& o) {
   FLEETMAP_ASSIGN_OR_RETURN(const auto host_port, parse_listen(o.listen));
   if (!(o.max_body_mb > 0.0) || o.max_body_mb > 4096.0) return InvalidArgument("--max-body-mb must be in (0, 4096]");
   if (!(o.blob_cache_mb >= 0.0) || o.blob_cache_mb > 65536.0) {
     return InvalidArgument("--blob-cache-mb must be in [0, 65536]");
   }
+  FLEETMAP_RETURN_IF_ERROR(check_connection_limits(o));
   FLEETMAP_ASSIGN_OR_RETURN(std::unique_ptr<TileStore> store, open_store_uri(o.db, /*create=*/false));
 
   api::ApiServerSettings settings;
@@ -75,6 +100,12 @@ Status run_serve(const ServeOptions& o) {
   settings.write_timeout_s = o.timeout_s;
   settings.blob_cache_bytes = static_cast<std::size_t>(o.blob_cache_mb * 1024.0 * 1024.0);
   settings.cache_metadata_ttl_ms = o.cache_ttl_ms;
+  settings.header_timeout_s = o.header_timeout_s;
+  settings.pressured_header_timeout_s = o.pressured_header_timeout_s;
+  settings.body_timeout_s = o.body_timeout_s;
+  settings.keep_alive_timeout_s = o.keep_alive_timeout_s;
+  settings.reserved_workers = o.reserved_workers;
+  settings.max_header_bytes = o.max_header_kb << 10;
 
   // Signals go to one waiting thread, never into a handler that would have to
   // be async-signal-safe: block them here, before any server thread exists.
@@ -140,6 +171,25 @@ void add_serve_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_option("--timeout-s", options->timeout_s, "Read and write timeout per request")
       ->capture_default_str()
       ->check(CLI::Range(1, 3600));
+  cmd->add_option("--header-timeout-s", options->header_timeout_s,
+                  "Longest a request's line and headers may take to arrive, in (0, 600]")
+      ->capture_default_str();
+  cmd->add_option("--pressured-header-timeout-s", options->pressured_header_timeout_s,
+                  "The same while fewer than --reserved-workers workers are free (slow clients), at most "
+                  "--header-timeout-s")
+      ->capture_default_str();
+  cmd->add_option("--body-timeout-s", options->body_timeout_s,
+                  "Longest a request's body may take to arrive after its headers, in (0, 86400]")
+      ->capture_default_str();
+  cmd->add_option("--keep-alive-timeout-s", options->keep_alive_timeout_s, "Idle wait for a connection's next request")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 600));
+  cmd->add_option("--reserved-workers", options->reserved_workers,
+                  "Workers kept for new connections: fewer free means under pressure (0: threads / 8)")
+      ->capture_default_str();
+  cmd->add_option("--max-header-kb", options->max_header_kb, "Largest request line + headers (KiB)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1024));
   cmd->callback([options, &ctx] {
     const Status status = run_serve(*options);
     if (!status.ok()) ctx.exit_code = report_failure("serve", status);

@@ -31,3 +31,9 @@ fleetmap_add_test(api_repair_server_cli_tests
   SOURCES repair_server_cli_test.cpp
   LIBS fleetmap::api fleetmap::sim fleetmap::storage PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
 add_dependencies(api_repair_server_cli_tests fleetmap)
+
+# `fleetmap serve`'s connection-limit flags: the real binary, refused values and a slow client.
+fleetmap_add_test(api_serve_cli_tests
+  SOURCES serve_cli_test.cpp
+  LIBS fleetmap::api fleetmap::storage PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
+add_dependencies(api_serve_cli_tests fleetmap)
