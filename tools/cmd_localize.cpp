@@ -331,22 +331,25 @@ Status run_localize(const LocalizeOptions& o) {
     FLEETMAP_ASSIGN_OR_RETURN(uploader, api::ReportUploader::open(std::move(us)));
     uploader->start();
   }
-  std::ofstream mismatch_log;
+  // Like the trajectory, the log appears under its name only once the run completed.
+  std::optional<PartialOutputFile> mismatch_log_file;
+  std::ofstream* mismatch_log = nullptr;
   if (!o.mismatch_log.empty()) {
-    mismatch_log.open(o.mismatch_log, std::ios::binary);
-    if (!mismatch_log) return InvalidArgument("cannot write " + o.mismatch_log);
+    mismatch_log_file.emplace(o.mismatch_log);
+    FLEETMAP_RETURN_IF_ERROR(mismatch_log_file->status());
+    mismatch_log = &mismatch_log_file->stream();
   }
   std::size_t reports_stored = 0, report_errors = 0;
   std::set<TileKey> broken_reported;
   if (settings.detect_mismatch) {
     localizer->set_report_sink([&](const MismatchReport& r) {
       if (r.detail_json.find("\"judgement\":\"broken\"") != std::string::npos) broken_reported.insert(r.key);
-      if (mismatch_log.is_open()) {
+      if (mismatch_log != nullptr) {
         // The report as the server's API writes it, with its detail parsed.
         nlohmann::json j = api::to_json(r);
         j["detail"] = nlohmann::json::parse(r.detail_json);
         j.erase("detail_json");
-        mismatch_log << j.dump() << "\n";
+        *mismatch_log << j.dump() << "\n";
       }
       if (!o.report) return;
       Status st;
@@ -398,6 +401,7 @@ Status run_localize(const LocalizeOptions& o) {
                               std::to_string(counts.input_errors) + " malformed messages); " + o.out + " not written");
   }
   FLEETMAP_RETURN_IF_ERROR(out_file.commit());
+  if (mismatch_log_file) FLEETMAP_RETURN_IF_ERROR(mismatch_log_file->commit());
   const ImuGateCounts& imu_gate = localizer->imu_gate_counts();
   if (imu_gate.rejected() > 0) {
     std::fprintf(stderr,

@@ -1,8 +1,8 @@
 // The `fleetmap` binary on bad robot input and careless options (issue 17):
 // a sensor file with only its header, corrupt IMU rows, a run that fails
-// half way, --tile-size 0, --memory-mb -1, a failed import into a new
-// database. Runs the real binary on the 2 s synthetic dataset of
-// dataset_test_util.hpp, so each case takes well under a second.
+// half way (no trajectory, no mismatch log under the final names), --tile-size 0, --memory-mb -1, a failed import into
+// a new database. Runs the real binary on the 2 s synthetic dataset of dataset_test_util.hpp, so each case takes well
+// under a second.
 #include <fcntl.h>
 #include <gtest/gtest.h>
 #include <signal.h>
@@ -112,9 +112,28 @@ TEST_F(InputLimitsCli, AFailedLocalizeLeavesNothingUnderTheFinalName) {
   bytes[entry.offset + entry.bytes / 2] ^= 0x40;
   write_text(data_ / "scans.bin", bytes);
   const fs::path out = dir_ / "t.csv", log = dir_ / "stdout", err = dir_ / "stderr";
-  EXPECT_NE(fleetmap("localize --dataset " + data_.string() + " --method gnss --out " + out.string(), log, err), 0);
+  const fs::path mismatch_log = dir_ / "mismatch.jsonl";
+  const std::string args = "localize --dataset " + data_.string() + " --method gnss --out " + out.string() +
+                           " --mismatch-log " + mismatch_log.string();
+  EXPECT_NE(fleetmap(args, log, err), 0);
   EXPECT_FALSE(fs::exists(out));
   EXPECT_FALSE(fs::exists(out.string() + ".partial"));
+  // The mismatch log follows the trajectory: nothing under its name either.
+  EXPECT_FALSE(fs::exists(mismatch_log));
+  EXPECT_FALSE(fs::exists(mismatch_log.string() + ".partial"));
+}
+
+TEST_F(InputLimitsCli, ACompletedLocalizeWritesItsMismatchLogUnderTheFinalName) {
+  const fs::path out = dir_ / "t.csv", log = dir_ / "stdout", err = dir_ / "stderr";
+  const fs::path mismatch_log = dir_ / "mismatch.jsonl";
+  ASSERT_EQ(fleetmap("localize --dataset " + data_.string() + " --method gnss --out " + out.string() +
+                         " --mismatch-log " + mismatch_log.string(),
+                     log, err),
+            0)
+      << read_text(err);
+  EXPECT_TRUE(fs::exists(out));
+  EXPECT_TRUE(fs::exists(mismatch_log));
+  EXPECT_FALSE(fs::exists(mismatch_log.string() + ".partial"));
 }
 
 TEST_F(InputLimitsCli, ImportRefusesTileSizeZeroAndANegativeMemoryBudget) {
