@@ -165,20 +165,24 @@ Result<ImportReport> import_points(TileStore& store, PointStream& input, const I
   std::vector<SourcePoint>().swap(chunk);
   report.read_seconds = seconds_since(t_read);
 
-  // 2. Write every tile in one batch.
+  // 2. Write every tile in one batch. A new map is created inside it, so a
+  // failure from here on leaves no empty map behind.
   const auto t_write = Clock::now();
-  if (create) {
-    FLEETMAP_ASSIGN_OR_RETURN(map, store.create_map(map));
-    report.map_created = true;
-  }
-  report.map = map;
-  FLEETMAP_ASSIGN_OR_RETURN(report.revision_before, store.current_revision(map.id));
   std::map<TileKey, TileVersionInfo> heads;
-  if (!create) {
+  std::unique_ptr<TileWriteBatch> batch;
+  if (create) {
+    FLEETMAP_ASSIGN_OR_RETURN(NewMapBatch created, store.begin_batch_with_new_map(map));
+    map = created.map;
+    batch = std::move(created.batch);
+    report.map_created = true;
+    report.revision_before = 0;
+  } else {
+    FLEETMAP_ASSIGN_OR_RETURN(report.revision_before, store.current_revision(map.id));
     FLEETMAP_ASSIGN_OR_RETURN(auto listed, store.list_heads(map.id, std::nullopt));
     for (TileVersionInfo& h : listed) heads.emplace(h.key, std::move(h));
+    FLEETMAP_ASSIGN_OR_RETURN(batch, store.begin_batch(map.id));
   }
-  FLEETMAP_ASSIGN_OR_RETURN(std::unique_ptr<TileWriteBatch> batch, store.begin_batch(map.id));
+  report.map = map;
   const std::string message = settings.message.empty() ? "import " + input.info().path : settings.message;
   TileCodecOptions codec;
   codec.quantization_m = map.quantization_m;

@@ -227,6 +227,27 @@ std::int64_t capped_limit(std::size_t limit) {
   return static_cast<std::int64_t>(std::min<std::size_t>(limit, std::numeric_limits<std::int64_t>::max()));
 }
 
+// The map's rows (maps, map_revisions) on a connection inside a transaction.
+Result<MapInfo> insert_map(PgConnection& db, const MapInfo& info) {
+  MapInfo stored = info;
+  stored.created_unix_ms = now_unix_ms();
+  Params p;
+  p.add(stored.name).add(stored.frame).add(stored.origin.lat_deg).add(stored.origin.lon_deg).add(stored.origin.alt_m);
+  p.add(stored.tile_size_m).add(stored.quantization_m).add(stored.created_unix_ms).add(stored.description);
+  // ON CONFLICT: a concurrent create of the same name on another server
+  // returns no row instead of aborting the transaction.
+  FLEETMAP_ASSIGN_OR_RETURN(Rows r, db.query("INSERT INTO maps (name, frame, origin_lat_deg, origin_lon_deg, "
+                                             "origin_alt_m, tile_size_m, quantization_m, created_unix_ms, "
+                                             "description) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9) "
+                                             "ON CONFLICT (name) DO NOTHING RETURNING id",
+                                             p));
+  if (r.empty()) return AlreadyExists("map '" + info.name + "' already exists");
+  stored.id = r.int64(0, 0);
+  FLEETMAP_RETURN_IF_ERROR(
+      db.query("INSERT INTO map_revisions (map_id, revision) VALUES ($1, 0)", Params().add(stored.id)).status());
+  return stored;
+}
+
 }  // namespace
 
 struct PostgresTileStore::Impl {
@@ -260,6 +281,16 @@ class PostgresWriteBatch final : public TileWriteBatch {
     txn_.emplace(std::move(txn).value());
     // Lock now: the batch owns the map's writes from here to finish().
     return lock_map(lease_.conn(), map_).status();
+  }
+  // Starts the batch by creating its map; map_ is the new map's id.
+  Result<MapInfo> start_with_new_map(const MapInfo& info) {
+    auto txn = Transaction::begin(lease_.conn());
+    if (!txn.ok()) return txn.status();
+    txn_.emplace(std::move(txn).value());
+    FLEETMAP_ASSIGN_OR_RETURN(MapInfo stored, insert_map(lease_.conn(), info));
+    map_ = stored.id;
+    FLEETMAP_RETURN_IF_ERROR(lock_map(lease_.conn(), map_).status());
+    return stored;
   }
 
   Result<TileVersionInfo> commit(const CommitRequest& request) override {
@@ -338,25 +369,7 @@ Result<int> PostgresTileStore::schema_version() {
 
 Result<MapInfo> PostgresTileStore::create_map(const MapInfo& info) {
   FLEETMAP_RETURN_IF_ERROR(validate_map_info(info));
-  return impl_->write<MapInfo>([&](PgConnection& db) -> Result<MapInfo> {
-    MapInfo stored = info;
-    stored.created_unix_ms = now_unix_ms();
-    Params p;
-    p.add(stored.name).add(stored.frame).add(stored.origin.lat_deg).add(stored.origin.lon_deg).add(stored.origin.alt_m);
-    p.add(stored.tile_size_m).add(stored.quantization_m).add(stored.created_unix_ms).add(stored.description);
-    // ON CONFLICT: a concurrent create of the same name on another server
-    // returns no row instead of aborting the transaction.
-    FLEETMAP_ASSIGN_OR_RETURN(Rows r, db.query("INSERT INTO maps (name, frame, origin_lat_deg, origin_lon_deg, "
-                                               "origin_alt_m, tile_size_m, quantization_m, created_unix_ms, "
-                                               "description) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9) "
-                                               "ON CONFLICT (name) DO NOTHING RETURNING id",
-                                               p));
-    if (r.empty()) return AlreadyExists("map '" + info.name + "' already exists");
-    stored.id = r.int64(0, 0);
-    FLEETMAP_RETURN_IF_ERROR(
-        db.query("INSERT INTO map_revisions (map_id, revision) VALUES ($1, 0)", Params().add(stored.id)).status());
-    return stored;
-  });
+  return impl_->write<MapInfo>([&](PgConnection& db) { return insert_map(db, info); });
 }
 
 Result<MapInfo> PostgresTileStore::map_info(const std::string& name) {
@@ -399,6 +412,17 @@ Result<std::unique_ptr<TileWriteBatch>> PostgresTileStore::begin_batch(MapId map
   auto batch = std::make_unique<PostgresWriteBatch>(std::move(lease), map);
   FLEETMAP_RETURN_IF_ERROR(batch->start());
   return std::unique_ptr<TileWriteBatch>(std::move(batch));
+}
+
+Result<NewMapBatch> PostgresTileStore::begin_batch_with_new_map(const MapInfo& info) {
+  FLEETMAP_RETURN_IF_ERROR(validate_map_info(info));
+  FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
+  auto batch = std::make_unique<PostgresWriteBatch>(std::move(lease), MapId{0});
+  FLEETMAP_ASSIGN_OR_RETURN(MapInfo stored, batch->start_with_new_map(info));
+  NewMapBatch out;
+  out.map = stored;
+  out.batch = std::move(batch);
+  return out;
 }
 
 Result<TileVersionInfo> PostgresTileStore::publish_version(MapId map, TileKey key, std::int64_t version,

@@ -50,6 +50,7 @@ class PostgresTileStore final : public TileStore {
 
   Result<TileVersionInfo> commit(MapId map, const CommitRequest& request) override;
   Result<std::unique_ptr<TileWriteBatch>> begin_batch(MapId map) override;
+  Result<NewMapBatch> begin_batch_with_new_map(const MapInfo& info) override;
   Result<TileVersionInfo> publish_version(MapId map, TileKey key, std::int64_t version,
                                           const std::string& author) override;
   Result<TileVersionInfo> reject_version(MapId map, TileKey key, std::int64_t version, const std::string& author,

@@ -479,38 +479,45 @@ Result<int> SqliteTileStore::schema_version() {
 
 // --- maps ---
 
+namespace {
+
+// The map's rows (maps, map_revisions) on a connection inside a transaction.
+Result<MapInfo> insert_map(SqliteDb& db, const MapInfo& info) {
+  {
+    FLEETMAP_ASSIGN_OR_RETURN(Statement taken, db.prepare("SELECT 1 FROM maps WHERE name = ?1"));
+    taken.bind(1, info.name);
+    FLEETMAP_ASSIGN_OR_RETURN(const bool row, taken.step());
+    if (row) return AlreadyExists("map '" + info.name + "' already exists");
+  }
+  MapInfo stored = info;
+  stored.created_unix_ms = now_unix_ms();
+  {
+    FLEETMAP_ASSIGN_OR_RETURN(Statement ins,
+                              db.prepare("INSERT INTO maps (name, frame, origin_lat_deg, origin_lon_deg, origin_alt_m, "
+                                         "tile_size_m, quantization_m, created_unix_ms, description) "
+                                         "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)"));
+    ins.bind(1, stored.name)
+        .bind(2, stored.frame)
+        .bind(3, stored.origin.lat_deg)
+        .bind(4, stored.origin.lon_deg)
+        .bind(5, stored.origin.alt_m)
+        .bind(6, stored.tile_size_m)
+        .bind(7, stored.quantization_m)
+        .bind(8, stored.created_unix_ms)
+        .bind(9, stored.description);
+    FLEETMAP_RETURN_IF_ERROR(ins.run());
+  }
+  stored.id = db.last_insert_rowid();
+  FLEETMAP_ASSIGN_OR_RETURN(Statement rev, db.prepare("INSERT INTO map_revisions (map_id, revision) VALUES (?1, 0)"));
+  FLEETMAP_RETURN_IF_ERROR(rev.bind(1, stored.id).run());
+  return stored;
+}
+
+}  // namespace
+
 Result<MapInfo> SqliteTileStore::create_map(const MapInfo& info) {
   FLEETMAP_RETURN_IF_ERROR(validate_map_info(info));
-  return impl_->write<MapInfo>([&](SqliteDb& db) -> Result<MapInfo> {
-    {
-      FLEETMAP_ASSIGN_OR_RETURN(Statement taken, db.prepare("SELECT 1 FROM maps WHERE name = ?1"));
-      taken.bind(1, info.name);
-      FLEETMAP_ASSIGN_OR_RETURN(const bool row, taken.step());
-      if (row) return AlreadyExists("map '" + info.name + "' already exists");
-    }
-    MapInfo stored = info;
-    stored.created_unix_ms = now_unix_ms();
-    {
-      FLEETMAP_ASSIGN_OR_RETURN(
-          Statement ins, db.prepare("INSERT INTO maps (name, frame, origin_lat_deg, origin_lon_deg, origin_alt_m, "
-                                    "tile_size_m, quantization_m, created_unix_ms, description) "
-                                    "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)"));
-      ins.bind(1, stored.name)
-          .bind(2, stored.frame)
-          .bind(3, stored.origin.lat_deg)
-          .bind(4, stored.origin.lon_deg)
-          .bind(5, stored.origin.alt_m)
-          .bind(6, stored.tile_size_m)
-          .bind(7, stored.quantization_m)
-          .bind(8, stored.created_unix_ms)
-          .bind(9, stored.description);
-      FLEETMAP_RETURN_IF_ERROR(ins.run());
-    }
-    stored.id = db.last_insert_rowid();
-    FLEETMAP_ASSIGN_OR_RETURN(Statement rev, db.prepare("INSERT INTO map_revisions (map_id, revision) VALUES (?1, 0)"));
-    FLEETMAP_RETURN_IF_ERROR(rev.bind(1, stored.id).run());
-    return stored;
-  });
+  return impl_->write<MapInfo>([&](SqliteDb& db) { return insert_map(db, info); });
 }
 
 Result<MapInfo> SqliteTileStore::map_info(const std::string& name) {
@@ -559,6 +566,18 @@ Result<std::unique_ptr<TileWriteBatch>> SqliteTileStore::begin_batch(MapId map) 
   FLEETMAP_ASSIGN_OR_RETURN(Transaction txn, Transaction::begin(db));
   FLEETMAP_RETURN_IF_ERROR(require_map(db, map));
   return std::unique_ptr<TileWriteBatch>(new SqliteWriteBatch(std::move(lock), std::move(txn), &db, map));
+}
+
+Result<NewMapBatch> SqliteTileStore::begin_batch_with_new_map(const MapInfo& info) {
+  FLEETMAP_RETURN_IF_ERROR(validate_map_info(info));
+  FLEETMAP_ASSIGN_OR_RETURN(auto lock, impl_->lock_writer());
+  SqliteDb& db = *impl_->writer;
+  FLEETMAP_ASSIGN_OR_RETURN(Transaction txn, Transaction::begin(db));
+  FLEETMAP_ASSIGN_OR_RETURN(MapInfo stored, insert_map(db, info));  // txn's destructor rolls back on error
+  NewMapBatch out;
+  out.map = stored;
+  out.batch.reset(new SqliteWriteBatch(std::move(lock), std::move(txn), &db, stored.id));
+  return out;
 }
 
 Result<TileVersionInfo> SqliteTileStore::publish_version(MapId map, TileKey key, std::int64_t version,

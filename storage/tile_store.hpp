@@ -150,6 +150,12 @@ class TileWriteBatch {
   virtual Status finish() = 0;  // make every write durable and visible
 };
 
+// A batch whose map is created inside it (TileStore::begin_batch_with_new_map).
+struct NewMapBatch {
+  MapInfo map;  // as stored, id assigned
+  std::unique_ptr<TileWriteBatch> batch;
+};
+
 class TileStore {
  public:
   virtual ~TileStore() = default;
@@ -163,6 +169,11 @@ class TileStore {
   // Commits. kAborted when based_on_version is not the current head.
   virtual Result<TileVersionInfo> commit(MapId map, const CommitRequest& request) = 0;
   virtual Result<std::unique_ptr<TileWriteBatch>> begin_batch(MapId map) = 0;
+  // A batch that first creates the map (kAlreadyExists if the name is taken):
+  // the map becomes visible with the batch's finish(), and a batch destroyed
+  // unfinished leaves no map behind, so a failed import of a new map leaves
+  // the store as it was.
+  virtual Result<NewMapBatch> begin_batch_with_new_map(const MapInfo& info) = 0;
   // Proposed -> published (kAborted if the head moved past its parent).
   virtual Result<TileVersionInfo> publish_version(MapId map, TileKey key, std::int64_t version,
                                                   const std::string& author) = 0;

@@ -287,6 +287,43 @@ TEST(MapImportExport, AStopRequestEndsTheImportCleanly) {
   }
 }
 
+// A failed import of a new map into a database that holds another: the
+// database is as before, with no empty map left for later commands to find
+// (issue 17). The stop lands while tiles are written, after the map existed.
+TEST(MapImportExport, AFailedImportOfANewMapLeavesAnExistingDatabaseAsItWas) {
+  ScratchDir dir;
+  auto store = open_db(dir);
+  write_pcd(dir.file("base.pcd"), testing::street_corner_points(2000, 0.0, 0.0, 40.0, 3), false);
+  auto base = import_file(*store, dir.file("base.pcd"), enu_settings("base"));
+  ASSERT_TRUE(base.ok()) << base.status();
+  const std::int64_t base_revision = *store->current_revision(base->map.id);
+  const std::size_t base_tiles = store->list_heads(base->map.id, std::nullopt)->size();
+
+  write_pcd(dir.file("cloud.pcd"), testing::street_corner_points(5000, -50.0, -50.0, 100.0, 6), false);
+  ImportSettings s = enu_settings("new");
+  s.chunk_points = 500;  // 10 chunks are read, then tiles are written
+  int polls = 0;
+  s.stop_requested = [&] { return ++polls > 12; };
+  auto r = import_file(*store, dir.file("cloud.pcd"), s);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), StatusCode::kAborted) << r.status();
+  EXPECT_EQ(store->map_info("new").status().code(), StatusCode::kNotFound);
+  auto maps = store->list_maps();
+  ASSERT_TRUE(maps.ok());
+  ASSERT_EQ(maps->size(), 1u);
+  EXPECT_EQ((*maps)[0].name, "base");
+  EXPECT_EQ(*store->current_revision(base->map.id), base_revision);
+  EXPECT_EQ(store->list_heads(base->map.id, std::nullopt)->size(), base_tiles);
+
+  // The same import, not stopped, then succeeds under the same name.
+  s.stop_requested = nullptr;
+  auto again = import_file(*store, dir.file("cloud.pcd"), s);
+  ASSERT_TRUE(again.ok()) << again.status();
+  EXPECT_TRUE(again->map_created);
+  EXPECT_EQ(again->revision_before, 0);
+  EXPECT_EQ(again->revision_after, static_cast<std::int64_t>(again->tiles_created));
+}
+
 TEST(MapImportExport, NanPointsAreSkippedAndCounted) {
   ScratchDir dir;
   auto pts = testing::street_corner_points(1000, 0.0, 0.0, 30.0, 6);

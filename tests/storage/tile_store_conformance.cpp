@@ -558,6 +558,43 @@ TEST_P(TileStoreConformanceTest, BatchLandsTogetherOrNotAtAll) {
   EXPECT_EQ(store_->begin_batch(999).status().code(), StatusCode::kNotFound);
 }
 
+// An import of a new map creates it inside its batch: a batch dropped
+// unfinished leaves no map behind (issue 17: a failed import into an existing
+// database left an empty map there).
+TEST_P(TileStoreConformanceTest, ABatchWithANewMapCreatesItOnlyWhenFinished) {
+  MapInfo info;
+  info.name = "survey2";
+  info.origin = {48.2, 11.6, 500.0};
+  {
+    auto started = store_->begin_batch_with_new_map(info);
+    ASSERT_TRUE(started.ok()) << started.status();
+    EXPECT_GT(started->map.id, 0);
+    EXPECT_EQ(started->map.name, "survey2");
+    ASSERT_TRUE(started->batch->commit(make_commit({0, 0}, std::nullopt, 1)).ok());
+  }  // destroyed without finish(): rolled back, map and all
+  EXPECT_EQ(store_->map_info("survey2").status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(store_->list_maps()->size(), 1u);
+  EXPECT_EQ(count("tile_versions"), 0);
+
+  auto started = store_->begin_batch_with_new_map(info);
+  ASSERT_TRUE(started.ok()) << started.status();
+  ASSERT_TRUE(started->batch->commit(make_commit({0, 0}, std::nullopt, 1)).ok());
+  ASSERT_TRUE(started->batch->commit(make_commit({1, 0}, std::nullopt, 2)).ok());
+  ASSERT_TRUE(started->batch->finish().ok());
+  auto found = store_->map_info("survey2");
+  ASSERT_TRUE(found.ok()) << found.status();
+  EXPECT_EQ(found->id, started->map.id);
+  EXPECT_EQ(store_->current_revision(found->id).value(), 2);
+  EXPECT_EQ(store_->head(found->id, {1, 0})->version, 1);
+
+  EXPECT_EQ(store_->begin_batch_with_new_map(info).status().code(), StatusCode::kAlreadyExists);
+  MapInfo bad;
+  bad.name = "has space";
+  EXPECT_EQ(store_->begin_batch_with_new_map(bad).status().code(), StatusCode::kInvalidArgument);
+  // Neither refusal holds the write connection.
+  EXPECT_TRUE(store_->commit(map_, make_commit({5, 5}, std::nullopt, 1)).ok());
+}
+
 TEST_P(TileStoreConformanceTest, ConcurrentCommitsToDifferentTilesAllLandWithGapFreeRevisions) {
   auto other = open_handle();
   ASSERT_NE(other, nullptr);
