@@ -6,6 +6,7 @@ add_subdirectory(dataset)
 add_subdirectory(sim)
 add_executable(fleetmap
   main.cpp
+  allocator_settings.cpp
   cli_args.cpp
   cmd_import.cpp
   cmd_export.cpp

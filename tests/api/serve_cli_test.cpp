@@ -1,6 +1,7 @@
 // `fleetmap serve`'s slow-client bounds as flags (issue 17): out-of-range
 // values are refused before the server starts, and a header deadline given on
-// the command line is the one the running server enforces.
+// the command line is the one the running server enforces. Also the
+// binary's allocator settings, which keep the server's memory flat.
 #include <arpa/inet.h>
 #include <fcntl.h>
 #include <netinet/in.h>
@@ -10,6 +11,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <regex>
@@ -137,6 +139,21 @@ TEST(ServeCli, HeaderTimeoutFlagBoundsASlowClient) {
   EXPECT_EQ(wait_exit(child), 0) << read_text(log);
   EXPECT_TRUE(closed) << "the slow client was still connected after " << seconds << " s";
   EXPECT_LT(seconds, 3.0);
+}
+
+// The binary's jemalloc settings (tools/allocator_settings.cpp) reach the
+// allocator: freed pages are returned by a background thread after 1 s.
+TEST(ServeCli, TheAllocatorReturnsFreedPagesOnATimer) {
+  if (!fs::exists(kFleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << kFleetmap;
+  testing::TempDir dir;
+  const std::string out = dir.file("stats.txt");
+  // Only the statistics' general section, printed at exit; the other options stay the binary's.
+  const std::string command = "MALLOC_CONF=stats_print:true,stats_print_opts:mdablxeh " + kFleetmap.string() +
+                              " --version > /dev/null 2> " + out;
+  ASSERT_EQ(std::system(command.c_str()), 0);
+  const std::string stats = read_text(out);
+  EXPECT_NE(stats.find("opt.background_thread: true"), std::string::npos) << stats;
+  EXPECT_NE(stats.find("opt.dirty_decay_ms: 1000 "), std::string::npos) << stats;
 }
 
 }  // namespace
