@@ -10,6 +10,7 @@ add_subdirectory(autoware)
 add_subdirectory(rosbag)
 add_executable(fleetmap
   main.cpp
+  allocator_settings.cpp
   cli_args.cpp
   cmd_import.cpp
   cmd_export.cpp
