@@ -88,7 +88,8 @@ Result<std::unique_ptr<Localizer>> Localizer::create(const LocalizerSettings& se
     FLEETMAP_ASSIGN_OR_RETURN(loc->map_,
                               MapTargetManager::create(*tiles, settings.voxel, window, Eigen::Vector3d::Zero()));
     if (settings.detect_mismatch && loc->uses_filter() && settings.method != LocalizerMethod::kImu) {
-      FLEETMAP_ASSIGN_OR_RETURN(loc->mismatch_, TileMismatchMonitor::create(settings.mismatch, tiles->map().tile_size_m));
+      FLEETMAP_ASSIGN_OR_RETURN(loc->mismatch_,
+                                TileMismatchMonitor::create(settings.mismatch, tiles->map().tile_size_m));
       TileMismatchMonitor* monitor = loc->mismatch_.get();
       // Octrees are built on the loader thread, off the matcher's path. A
       // tile whose octree fails is only left out of the ray checks.
@@ -268,18 +269,16 @@ Status Localizer::on_gnss(const GnssFix& fix) {
       estimates_.push_back(e);
       return Status::Ok();
     }
-    case LocalizerMethod::kNdtPlus:
-      return Status::Ok();  // used at the next scan (initial pose, reset)
-    default:
-      break;
+    case LocalizerMethod::kNdtPlus: return Status::Ok();  // used at the next scan (initial pose, reset)
+    default: break;
   }
   if (!ukf_.initialized()) {
     if (m.yaw_rad && last_imu_stamp_s_ >= 0.0) FLEETMAP_RETURN_IF_ERROR(initialize_filter(m));
     return Status::Ok();
   }
   if (settings_.method == LocalizerMethod::kImu && is_stationary()) {
-    update_gnss_position(ukf_, m.antenna_map_m, settings_.gnss_lever_arm_base_m, m.horizontal_std_m,
-                         m.vertical_std_m, false);
+    update_gnss_position(ukf_, m.antenna_map_m, settings_.gnss_lever_arm_base_m, m.horizontal_std_m, m.vertical_std_m,
+                         false);
     if (m.yaw_rad) update_yaw(ukf_, *m.yaw_rad, m.yaw_std_rad);
   } else if (settings_.method == LocalizerMethod::kNdtPlusPlusWheel && !need_relocalization_) {
     const double k = settings_.gnss_std_inflation;
@@ -295,8 +294,8 @@ void Localizer::fuse_gnss_ndt_plus_plus(const GnssMeasurement& m) {
   const NavState& x = ukf_.state();
   const ErrorCovariance& P = ukf_.covariance();
   const double std_m = settings_.ndt_plus_plus_gnss_std_inflation * m.horizontal_std_m;
-  const Eigen::Vector2d innovation =
-      (x.position_m + x.q_map_base * settings_.gnss_lever_arm_base_m).head<2>() + x.gnss_bias_m - m.antenna_map_m.head<2>();
+  const Eigen::Vector2d innovation = (x.position_m + x.q_map_base * settings_.gnss_lever_arm_base_m).head<2>() +
+                                     x.gnss_bias_m - m.antenna_map_m.head<2>();
   // Position and bias both enter the prediction (the lever arm's attitude
   // term is millimetres and left out).
   constexpr int b = ErrorIndex::kGnssBias;
@@ -304,7 +303,8 @@ void Localizer::fuse_gnss_ndt_plus_plus(const GnssMeasurement& m) {
   S += Eigen::Matrix2d::Identity() * std_m * std_m;
   if (!gnss_multipath_.accept(m.stamp_s, innovation, S)) return;
   const auto fuse = [&] {
-    return update_gnss_position(ukf_, m.antenna_map_m, settings_.gnss_lever_arm_base_m, std_m, kHorizontalOnlyVerticalStdM,
+    return update_gnss_position(ukf_, m.antenna_map_m, settings_.gnss_lever_arm_base_m, std_m,
+                                kHorizontalOnlyVerticalStdM,
                                 /*estimate_bias=*/true, settings_.gnss_gate_nis)
         .accepted;
   };
@@ -344,9 +344,9 @@ std::vector<Eigen::Vector3f> Localizer::prepare_scan(const LidarScan& scan, cons
   Result<LidarScan> deskewed = Status(StatusCode::kUnavailable, "not deskewed");
   auto stage_start = std::chrono::steady_clock::now();
   if (settings_.scan.deskew) {
-    deskewed = deskew_scan(scan, SweepMotion::from_velocity(linear_sensor_mps, angular_sensor_radps,
-                                                            settings_.sweep_period_s),
-                           reference_offset_s);
+    deskewed =
+        deskew_scan(scan, SweepMotion::from_velocity(linear_sensor_mps, angular_sensor_radps, settings_.sweep_period_s),
+                    reference_offset_s);
     if (deskewed.ok()) source = &deskewed.value();
   }
   stage_times_.deskew_s += seconds_since(stage_start);
@@ -376,12 +376,12 @@ std::shared_ptr<const NdtTarget> Localizer::current_target(const Eigen::Vector3d
 }
 
 Eigen::Matrix<double, 6, 6> Localizer::ndt_measurement_covariance(const NdtResult& match,
-                                                                   const NdtDegeneracy& weak) const {
+                                                                  const NdtDegeneracy& weak) const {
   Eigen::Matrix<double, 6, 6> cov = settings_.ndt_covariance_scale * match.covariance;
   cov = 0.5 * (cov + cov.transpose()).eval();
   const double degenerate_std_m = settings_.method == LocalizerMethod::kNdtPlusPlusWheel
-                                     ? settings_.ndt_wheel_degenerate_std_m
-                                     : settings_.ndt_degenerate_std_m;
+                                      ? settings_.ndt_wheel_degenerate_std_m
+                                      : settings_.ndt_degenerate_std_m;
   cov = inflate_degenerate_translation(cov, weak, degenerate_std_m);
   for (int k = 0; k < 3; ++k) {
     cov(k, k) = std::max(cov(k, k), settings_.ndt_min_std_m * settings_.ndt_min_std_m);
@@ -413,9 +413,7 @@ Status Localizer::on_scan(const LidarScan& scan) {
     case LocalizerMethod::kGnss:
     case LocalizerMethod::kLoam:  // refused by create()
       return Status::Ok();
-    case LocalizerMethod::kNdtPlus:
-      on_scan_ndt_plus(scan, out);
-      break;
+    case LocalizerMethod::kNdtPlus: on_scan_ndt_plus(scan, out); break;
     case LocalizerMethod::kImu:
     case LocalizerMethod::kNdtPlusPlus:
     case LocalizerMethod::kNdtPlusPlusWheel:
@@ -474,7 +472,8 @@ void Localizer::for_each_point_with_tile_state(const std::vector<Eigen::Vector3f
   }
 }
 
-double Localizer::map_coverage(const std::vector<Eigen::Vector3f>& points, const Eigen::Isometry3d& T_map_sensor) const {
+double Localizer::map_coverage(const std::vector<Eigen::Vector3f>& points,
+                               const Eigen::Isometry3d& T_map_sensor) const {
   if (points.empty() || tiles_ == nullptr || !(tiles_->map().tile_size_m > 0.0)) return 1.0;
   std::size_t covered = 0;
   for_each_point_with_tile_state(points, T_map_sensor, [&](const Eigen::Vector3f&, const TileWindowState& st) {
@@ -484,7 +483,7 @@ double Localizer::map_coverage(const std::vector<Eigen::Vector3f>& points, const
 }
 
 const std::vector<Eigen::Vector3f>& Localizer::points_over_trusted_tiles(const std::vector<Eigen::Vector3f>& points,
-                                                                       const Eigen::Isometry3d& T_map_sensor) {
+                                                                         const Eigen::Isometry3d& T_map_sensor) {
   if (!mismatch_ || !settings_.exclude_broken_tiles || tiles_ == nullptr || !(tiles_->map().tile_size_m > 0.0) ||
       !map_->any_tile_excluded()) {
     return points;
@@ -774,7 +773,7 @@ void Localizer::observe_mismatch(double stamp_s, const std::vector<Eigen::Vector
     m.version = s.version;
     m.presence = s.presence == TileWindowState::Presence::kResident ? TileMapState::Presence::kResident
                  : s.presence == TileWindowState::Presence::kAbsent ? TileMapState::Presence::kAbsent
-                                                                     : TileMapState::Presence::kUnknown;
+                                                                    : TileMapState::Presence::kUnknown;
     return m;
   };
   auto update = mismatch_->observe(scan, lookup);
@@ -885,8 +884,9 @@ void Localizer::on_scan_ndt_plus(const LidarScan& scan, PoseEstimate& out) {
   evidence.gnss_std_m = last_gnss_->horizontal_std_m;
   const DivergenceVerdict verdict = detector_.observe(evidence);
   // Not when GNSS is further off than any multipath jump: that is a wrong pose.
-  const bool gnss_held_off = verdict.gnss_reason && scan.stamp_s < ndt_plus_gnss_holdoff_until_s_ &&
-                             verdict.gnss_median_m.value_or(0.0) < settings_.ndt_plus_divergence.immediate_gnss_disagreement_m;
+  const bool gnss_held_off =
+      verdict.gnss_reason && scan.stamp_s < ndt_plus_gnss_holdoff_until_s_ &&
+      verdict.gnss_median_m.value_or(0.0) < settings_.ndt_plus_divergence.immediate_gnss_disagreement_m;
   out.divergence_alarm = verdict.alarm && !gnss_held_off;
   if (verdict.alarm && gnss_held_off) detector_.reset();
   if (verdict.alarm && !gnss_held_off) {

@@ -47,14 +47,14 @@
 namespace fleetmap {
 
 struct ScanFilterSettings {
-  double min_range_m = 1.0;    // the robot's own body and very near clutter
+  double min_range_m = 1.0;  // the robot's own body and very near clutter
   // The sensor's own limit (VLP-16: 100 m). The far returns are few, but on
   // a street lined by plain walls they are the only ones that see anything
   // along it (the buildings across the next junction): cutting them at 80 m
   // left a ~60 m stretch of the simulated loop with no along-track
   // information at all.
   double max_range_m = 100.0;
-  double leaf_size_m = 0.6;    // voxel-grid downsampling of the source
+  double leaf_size_m = 0.6;  // voxel-grid downsampling of the source
   bool deskew = true;
 };
 
@@ -209,7 +209,9 @@ class Localizer {
  private:
   Localizer(const LocalizerSettings& settings, const MapFrame& frame, TileSource* tiles);
 
-  bool uses_filter() const { return settings_.method != LocalizerMethod::kGnss && settings_.method != LocalizerMethod::kNdtPlus; }
+  bool uses_filter() const {
+    return settings_.method != LocalizerMethod::kGnss && settings_.method != LocalizerMethod::kNdtPlus;
+  }
   bool is_stationary() const;
   Status initialize_filter(const GnssMeasurement& m);
   Eigen::Isometry3d gnss_pose(const GnssMeasurement& m) const;
@@ -289,18 +291,18 @@ class Localizer {
   double ndt_plus_reference_score_ = 0.0;  // running mean of tracking score per point (0: none yet)
   double ndt_plus_gnss_holdoff_until_s_ = -1.0;
   bool need_relocalization_ = true;
-  bool initial_search_ = true;       // the first search, around a GNSS fix
-  int lost_attempt_countdown_ = 0;   // scans until the next lost search
-  int unusable_scans_ = 0;           // consecutive scans without a usable match
-  int alarm_scans_ = 0;              // scans since the alarm rose
+  bool initial_search_ = true;      // the first search, around a GNSS fix
+  int lost_attempt_countdown_ = 0;  // scans until the next lost search
+  int unusable_scans_ = 0;          // consecutive scans without a usable match
+  int alarm_scans_ = 0;             // scans since the alarm rose
   bool just_reset_ = false;
   int resets_ = 0;
-  GnssMultipathGuard gnss_multipath_;  // ndt++
+  GnssMultipathGuard gnss_multipath_;         // ndt++
   std::optional<double> gnss_gated_since_s_;  // ndt++: first of the fixes the χ² gate refused in a row
 
   std::vector<PoseEstimate> estimates_;
   std::vector<Eigen::Vector3f> trusted_points_;  // points_over_trusted_tiles' buffer
-  mutable ScanStageTimes stage_times_;  // of the scan being processed (prepare_scan is const)
+  mutable ScanStageTimes stage_times_;           // of the scan being processed (prepare_scan is const)
 };
 
 }  // namespace fleetmap

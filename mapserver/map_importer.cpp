@@ -1,14 +1,14 @@
 #include "mapserver/map_importer.hpp"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
 #include <map>
 #include <sstream>
-
-#include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
 
 #include "mapserver/map_frame.hpp"
 #include "mapserver/tile_grid.hpp"
@@ -203,8 +203,8 @@ Result<ImportReport> import_points(TileStore& store, PointStream& input, const I
         }
         auto cloud = decode_tile(stored->bytes);
         if (!cloud.ok()) {
-          t.status = cloud.status().with_context("stored tile " + std::to_string(t.key.ix) + "," +
-                                                 std::to_string(t.key.iy));
+          t.status =
+              cloud.status().with_context("stored tile " + std::to_string(t.key.ix) + "," + std::to_string(t.key.iy));
           return;
         }
         t.points.insert(t.points.end(), cloud->points.begin(), cloud->points.end());

@@ -262,8 +262,8 @@ bool TileValidityAccumulator::add_assessed(std::int64_t report_id, std::int64_t 
   update_score();
 
   // Step 6: hysteresis.
-  const bool enough = strong_reports_ >= static_cast<double>(settings_.min_reports) - 1e-9 &&
-                      out.points >= settings_.min_points;
+  const bool enough =
+      strong_reports_ >= static_cast<double>(settings_.min_reports) - 1e-9 && out.points >= settings_.min_points;
   if (!out.flagged && enough && out.score < settings_.flag_below) {
     out.flagged = true;
     out.flagged_at_observed_unix_ms = t_obs;

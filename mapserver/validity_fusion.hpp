@@ -100,8 +100,8 @@ struct ValidityFusionSettings {
   double verdict_broken = 0.95;  // of a broken one: two flag a tile
 
   // Quality (step 2).
-  double pose_std_ref_m = 0.25;   // pose std at which a report weighs half
-  double points_ref = 50.0;       // points_in_tile at which a report weighs half
+  double pose_std_ref_m = 0.25;  // pose std at which a report weighs half
+  double points_ref = 50.0;      // points_in_tile at which a report weighs half
 
   // Age (step 3).
   double half_life_s = 2.0 * 86400.0;
@@ -164,17 +164,17 @@ bool report_is_for_head(const MismatchReport& report, const TileHeadRef& head);
 struct TileFusionResult {
   double score = 1.0;
   bool flagged = false;
-  std::size_t reports_total = 0;      // handed in
-  std::size_t reports_counted = 0;    // for the head version
+  std::size_t reports_total = 0;    // handed in
+  std::size_t reports_counted = 0;  // for the head version
   std::size_t reports_other_version = 0;
   std::size_t reports_low_quality = 0;  // counted for the version, but below min_report_quality
   std::size_t reports_superseded = 0;   // for the version, but superseded by the robot's own later verdict (3a)
-  std::size_t robots = 0;             // distinct robot_id among counted reports
-  std::uint64_t points = 0;           // points_in_tile of counted reports of sufficient quality
-  double weight = 0.0;                // sum of decayed weights (excluding the prior)
-  double mean_breakage = 0.0;         // weighted mean breakage of counted reports
+  std::size_t robots = 0;               // distinct robot_id among counted reports
+  std::uint64_t points = 0;             // points_in_tile of counted reports of sufficient quality
+  double weight = 0.0;                  // sum of decayed weights (excluding the prior)
+  double mean_breakage = 0.0;           // weighted mean breakage of counted reports
   std::int64_t newest_observed_unix_ms = 0;
-  std::int64_t last_report_id = 0;    // largest id among all reports handed in
+  std::int64_t last_report_id = 0;  // largest id among all reports handed in
   // The report whose evidence last switched the flag on (in observed order),
   // while the tile is flagged: when and by which report it crossed.
   std::optional<std::int64_t> flagged_at_observed_unix_ms;
@@ -225,7 +225,7 @@ class TileValidityAccumulator {
   double sum_w_ = 0.0;
   double sum_w_intact_ = 0.0;
   double sum_w_breakage_ = 0.0;
-  double strong_reports_ = 0.0;  // counted reports of sufficient quality, condemning ones as several
+  double strong_reports_ = 0.0;      // counted reports of sufficient quality, condemning ones as several
   std::vector<std::string> robots_;  // sorted, distinct
   bool any_counted_ = false;
 };

@@ -25,32 +25,31 @@ nlohmann::json optional_json(const std::optional<std::int64_t>& v) {
 
 std::string evidence_json(const TileFusionResult& f, const TileHeadRef& head, const ValidityFusionSettings& s,
                           const nlohmann::json& operator_override) {
-  nlohmann::json j = {
-      {"rule", kValidityRuleVersion},
-      {"tile_version", head.version},
-      {"reports",
-       {{"total", f.reports_total},
-        {"counted", f.reports_counted},
-        {"other_version", f.reports_other_version},
-        {"low_quality", f.reports_low_quality},
-        {"superseded", f.reports_superseded}}},
-      {"robots", f.robots},
-      {"points", f.points},
-      {"weight", f.weight},
-      {"prior_weight", s.prior_weight},
-      {"mean_breakage", f.mean_breakage},
-      {"newest_observed_unix_ms", f.newest_observed_unix_ms},
-      {"last_report_id", f.last_report_id},
-      {"flagged_at_observed_unix_ms", optional_json(f.flagged_at_observed_unix_ms)},
-      {"flagged_by_report_id", optional_json(f.flagged_by_report_id)},
-      {"thresholds",
-       {{"flag_below", s.flag_below},
-        {"condemn_breakage", s.condemn_breakage},
-        {"supersede_s", s.supersede_s},
-        {"unflag_above", s.unflag_above},
-        {"half_life_s", s.half_life_s},
-        {"min_reports", s.min_reports},
-        {"min_points", s.min_points}}}};
+  nlohmann::json j = {{"rule", kValidityRuleVersion},
+                      {"tile_version", head.version},
+                      {"reports",
+                       {{"total", f.reports_total},
+                        {"counted", f.reports_counted},
+                        {"other_version", f.reports_other_version},
+                        {"low_quality", f.reports_low_quality},
+                        {"superseded", f.reports_superseded}}},
+                      {"robots", f.robots},
+                      {"points", f.points},
+                      {"weight", f.weight},
+                      {"prior_weight", s.prior_weight},
+                      {"mean_breakage", f.mean_breakage},
+                      {"newest_observed_unix_ms", f.newest_observed_unix_ms},
+                      {"last_report_id", f.last_report_id},
+                      {"flagged_at_observed_unix_ms", optional_json(f.flagged_at_observed_unix_ms)},
+                      {"flagged_by_report_id", optional_json(f.flagged_by_report_id)},
+                      {"thresholds",
+                       {{"flag_below", s.flag_below},
+                        {"condemn_breakage", s.condemn_breakage},
+                        {"supersede_s", s.supersede_s},
+                        {"unflag_above", s.unflag_above},
+                        {"half_life_s", s.half_life_s},
+                        {"min_reports", s.min_reports},
+                        {"min_points", s.min_points}}}};
   if (!operator_override.is_null()) j["operator_override"] = operator_override;
   return j.dump();
 }
@@ -190,8 +189,8 @@ Result<ValidityUpdateSummary> update_tile_validity(TileStore& store, MapId map, 
     if (!seen.insert(key).second) continue;
     auto change = recompute_tile_validity(store, map, key, settings);
     if (!change.ok()) {
-      return change.status().with_context("validity of tile (" + std::to_string(key.ix) + "," +
-                                          std::to_string(key.iy) + ")");
+      return change.status().with_context("validity of tile (" + std::to_string(key.ix) + "," + std::to_string(key.iy) +
+                                          ")");
     }
     const bool now = change->validity.flagged;
     summary.flagged += now ? 1 : 0;

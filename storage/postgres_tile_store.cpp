@@ -7,8 +7,8 @@
 #include <utility>
 
 #include "storage/internal/pg_connection.hpp"
-#include "storage/internal/pg_rows.hpp"
 #include "storage/internal/pg_pool.hpp"
+#include "storage/internal/pg_rows.hpp"
 #include "storage/internal/pg_schema.hpp"
 #include "storage/internal/version_ledger.hpp"
 #include "storage/store_validation.hpp"
@@ -26,8 +26,8 @@ using pg::Transaction;
 namespace {
 
 // The columns of a TileVersionInfo, in the order read_version_row expects.
-#define FLEETMAP_PG_VERSION_COLUMNS                                                                              \
-  " v.ix, v.iy, v.version, v.parent_version, v.author, v.source, v.state, v.created_unix_ms, v.message,"       \
+#define FLEETMAP_PG_VERSION_COLUMNS                                                                      \
+  " v.ix, v.iy, v.version, v.parent_version, v.author, v.source, v.state, v.created_unix_ms, v.message," \
   " v.point_count, v.content_hash, v.blob_bytes, v.revision, v.rollback_of, v.evidence_json "
 constexpr int kVersionColumnCount = 15;
 
@@ -101,10 +101,11 @@ Status require_map(PgConnection& db, MapId map) {
 // Takes the map's write lock (see the header) and returns the map. Every
 // tile-writing transaction calls this first.
 Result<MapInfo> lock_map(PgConnection& db, MapId map) {
-  FLEETMAP_ASSIGN_OR_RETURN(Rows lock, db.query("SELECT revision FROM map_revisions WHERE map_id = $1 FOR UPDATE",
-                                                Params().add(map)));
+  FLEETMAP_ASSIGN_OR_RETURN(
+      Rows lock, db.query("SELECT revision FROM map_revisions WHERE map_id = $1 FOR UPDATE", Params().add(map)));
   if (lock.empty()) return map_not_found(map);
-  FLEETMAP_ASSIGN_OR_RETURN(Rows r, db.query("SELECT" FLEETMAP_PG_MAP_COLUMNS "FROM maps WHERE id = $1", Params().add(map)));
+  FLEETMAP_ASSIGN_OR_RETURN(Rows r,
+                            db.query("SELECT" FLEETMAP_PG_MAP_COLUMNS "FROM maps WHERE id = $1", Params().add(map)));
   if (r.empty()) return map_not_found(map);
   return read_map_row(r, 0);
 }
@@ -112,17 +113,16 @@ Result<MapInfo> lock_map(PgConnection& db, MapId map) {
 Params tile_params(MapId map, TileKey key) { return std::move(Params().add(map).add(key.ix).add(key.iy)); }
 
 Result<std::optional<std::int64_t>> head_version(PgConnection& db, MapId map, TileKey key) {
-  FLEETMAP_ASSIGN_OR_RETURN(
-      Rows r, db.query("SELECT version FROM tile_heads WHERE map_id = $1 AND ix = $2 AND iy = $3", tile_params(map, key)));
+  FLEETMAP_ASSIGN_OR_RETURN(Rows r, db.query("SELECT version FROM tile_heads WHERE map_id = $1 AND ix = $2 AND iy = $3",
+                                             tile_params(map, key)));
   if (r.empty()) return std::optional<std::int64_t>();
   return std::optional<std::int64_t>(r.int64(0, 0));
 }
 
 Result<TileVersionInfo> load_version(PgConnection& db, MapId map, TileKey key, std::int64_t version) {
-  FLEETMAP_ASSIGN_OR_RETURN(
-      Rows r, db.query("SELECT" FLEETMAP_PG_VERSION_COLUMNS "FROM tile_versions v "
-                       "WHERE v.map_id = $1 AND v.ix = $2 AND v.iy = $3 AND v.version = $4",
-                       tile_params(map, key).add(version)));
+  FLEETMAP_ASSIGN_OR_RETURN(Rows r, db.query("SELECT" FLEETMAP_PG_VERSION_COLUMNS "FROM tile_versions v "
+                                             "WHERE v.map_id = $1 AND v.ix = $2 AND v.iy = $3 AND v.version = $4",
+                                             tile_params(map, key).add(version)));
   if (r.empty()) {
     FLEETMAP_RETURN_IF_ERROR(require_map(db, map));
     return NotFound("tile " + key_text(key) + " has no version " + std::to_string(version));
@@ -146,9 +146,11 @@ Result<std::int64_t> take_revision(PgConnection& db, MapId map) {
 }
 
 Status set_head(PgConnection& db, MapId map, TileKey key, std::int64_t version) {
-  return db.query("INSERT INTO tile_heads (map_id, ix, iy, version) VALUES ($1, $2, $3, $4) "
-                  "ON CONFLICT (map_id, ix, iy) DO UPDATE SET version = excluded.version",
-                  tile_params(map, key).add(version))
+  return db
+      .query(
+          "INSERT INTO tile_heads (map_id, ix, iy, version) VALUES ($1, $2, $3, $4) "
+          "ON CONFLICT (map_id, ix, iy) DO UPDATE SET version = excluded.version",
+          tile_params(map, key).add(version))
       .status();
 }
 
@@ -158,7 +160,8 @@ Result<std::int64_t> put_blob(PgConnection& db, const std::string& content_hash,
                                                "ON CONFLICT (content_hash) DO NOTHING RETURNING id",
                                                Params().add(content_hash).add_bytea(bytes)));
   if (!ins.empty()) return ins.int64(0, 0);
-  FLEETMAP_ASSIGN_OR_RETURN(Rows sel, db.query("SELECT id FROM tile_blobs WHERE content_hash = $1", Params().add(content_hash)));
+  FLEETMAP_ASSIGN_OR_RETURN(Rows sel,
+                            db.query("SELECT id FROM tile_blobs WHERE content_hash = $1", Params().add(content_hash)));
   if (sel.empty()) return Internal("blob row vanished after insert");
   return sel.int64(0, 0);
 }
@@ -168,11 +171,13 @@ Status insert_version(PgConnection& db, MapId map, const TileVersionInfo& v, std
   p.add(v.version).add(v.parent_version).add(v.author).add(to_string(v.source)).add(to_string(v.state));
   p.add(v.created_unix_ms).add(v.message).add(static_cast<std::int64_t>(v.point_count)).add(v.content_hash);
   p.add(static_cast<std::int64_t>(v.blob_bytes)).add(v.revision).add(v.rollback_of).add(v.evidence_json).add(blob_id);
-  return db.query("INSERT INTO tile_versions (map_id, ix, iy, version, parent_version, author, source, state, "
-                  "created_unix_ms, message, point_count, content_hash, blob_bytes, revision, rollback_of, "
-                  "evidence_json, blob_id) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, "
-                  "$15, $16, $17)",
-                  p)
+  return db
+      .query(
+          "INSERT INTO tile_versions (map_id, ix, iy, version, parent_version, author, source, state, "
+          "created_unix_ms, message, point_count, content_hash, blob_bytes, revision, rollback_of, "
+          "evidence_json, blob_id) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, "
+          "$15, $16, $17)",
+          p)
       .status();
 }
 
@@ -184,11 +189,15 @@ class PgLedger {
   explicit PgLedger(PgConnection& db) : db_(db) {}
 
   Result<MapInfo> lock_map(MapId map) { return fleetmap::lock_map(db_, map); }
-  Result<std::optional<std::int64_t>> head_version(MapId map, TileKey key) { return fleetmap::head_version(db_, map, key); }
+  Result<std::optional<std::int64_t>> head_version(MapId map, TileKey key) {
+    return fleetmap::head_version(db_, map, key);
+  }
   Result<TileVersionInfo> load_version(MapId map, TileKey key, std::int64_t version) {
     return fleetmap::load_version(db_, map, key, version);
   }
-  Result<std::int64_t> next_version_number(MapId map, TileKey key) { return fleetmap::next_version_number(db_, map, key); }
+  Result<std::int64_t> next_version_number(MapId map, TileKey key) {
+    return fleetmap::next_version_number(db_, map, key);
+  }
   Result<std::int64_t> take_revision(MapId map) { return fleetmap::take_revision(db_, map); }
   Status set_head(MapId map, TileKey key, std::int64_t version) { return fleetmap::set_head(db_, map, key, version); }
   Result<std::int64_t> put_blob(const std::string& content_hash, const std::string& bytes) {
@@ -208,17 +217,21 @@ class PgLedger {
 
   Status mark_published(MapId map, TileKey key, std::int64_t version, std::int64_t revision,
                         const std::string& reviewer, std::int64_t now_ms) {
-    return db_.query("UPDATE tile_versions SET state = 'published', revision = $5, reviewed_by = $6, "
-                     "reviewed_unix_ms = $7 WHERE map_id = $1 AND ix = $2 AND iy = $3 AND version = $4",
-                     tile_params(map, key).add(version).add(revision).add(reviewer).add(now_ms))
+    return db_
+        .query(
+            "UPDATE tile_versions SET state = 'published', revision = $5, reviewed_by = $6, "
+            "reviewed_unix_ms = $7 WHERE map_id = $1 AND ix = $2 AND iy = $3 AND version = $4",
+            tile_params(map, key).add(version).add(revision).add(reviewer).add(now_ms))
         .status();
   }
 
   Status mark_rejected(MapId map, TileKey key, std::int64_t version, const std::string& reviewer,
                        const std::string& reason, std::int64_t now_ms) {
-    return db_.query("UPDATE tile_versions SET state = 'rejected', reviewed_by = $5, review_note = $6, "
-                     "reviewed_unix_ms = $7 WHERE map_id = $1 AND ix = $2 AND iy = $3 AND version = $4",
-                     tile_params(map, key).add(version).add(reviewer).add(reason).add(now_ms))
+    return db_
+        .query(
+            "UPDATE tile_versions SET state = 'rejected', reviewed_by = $5, review_note = $6, "
+            "reviewed_unix_ms = $7 WHERE map_id = $1 AND ix = $2 AND iy = $3 AND version = $4",
+            tile_params(map, key).add(version).add(reviewer).add(reason).add(now_ms))
         .status();
   }
 
@@ -367,7 +380,8 @@ Result<std::unique_ptr<PostgresTileStore>> PostgresTileStore::open(const Postgre
     Status migrated = pg::migrate_to_latest(**conn, options.schema);
     if (!migrated.ok()) return migrated.with_context(context);
   }
-  auto impl = std::make_unique<Impl>(connect, options.max_connections, std::chrono::milliseconds(options.lock_timeout_ms));
+  auto impl =
+      std::make_unique<Impl>(connect, options.max_connections, std::chrono::milliseconds(options.lock_timeout_ms));
   return std::unique_ptr<PostgresTileStore>(new PostgresTileStore(std::move(impl)));
 }
 
@@ -385,8 +399,8 @@ Result<MapInfo> PostgresTileStore::create_map(const MapInfo& info) {
 
 Result<MapInfo> PostgresTileStore::map_info(const std::string& name) {
   FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
-  FLEETMAP_ASSIGN_OR_RETURN(Rows r, lease.conn().query("SELECT" FLEETMAP_PG_MAP_COLUMNS "FROM maps WHERE name = $1",
-                                                       Params().add(name)));
+  FLEETMAP_ASSIGN_OR_RETURN(
+      Rows r, lease.conn().query("SELECT" FLEETMAP_PG_MAP_COLUMNS "FROM maps WHERE name = $1", Params().add(name)));
   if (r.empty()) return NotFound("map '" + name + "' does not exist");
   return read_map_row(r, 0);
 }
@@ -394,8 +408,8 @@ Result<MapInfo> PostgresTileStore::map_info(const std::string& name) {
 Result<std::vector<MapInfo>> PostgresTileStore::list_maps() {
   FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
   // COLLATE "C": byte order, the same as SQLite's, whatever the database locale.
-  FLEETMAP_ASSIGN_OR_RETURN(Rows r, lease.conn().query("SELECT" FLEETMAP_PG_MAP_COLUMNS
-                                                       "FROM maps ORDER BY name COLLATE \"C\""));
+  FLEETMAP_ASSIGN_OR_RETURN(
+      Rows r, lease.conn().query("SELECT" FLEETMAP_PG_MAP_COLUMNS "FROM maps ORDER BY name COLLATE \"C\""));
   std::vector<MapInfo> maps;
   for (int i = 0; i < r.size(); ++i) maps.push_back(read_map_row(r, i));
   return maps;
@@ -403,8 +417,8 @@ Result<std::vector<MapInfo>> PostgresTileStore::list_maps() {
 
 Result<std::int64_t> PostgresTileStore::current_revision(MapId map) {
   FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
-  FLEETMAP_ASSIGN_OR_RETURN(Rows r, lease.conn().query("SELECT revision FROM map_revisions WHERE map_id = $1",
-                                                       Params().add(map)));
+  FLEETMAP_ASSIGN_OR_RETURN(
+      Rows r, lease.conn().query("SELECT revision FROM map_revisions WHERE map_id = $1", Params().add(map)));
   if (r.empty()) return map_not_found(map);
   return r.int64(0, 0);
 }
@@ -470,11 +484,11 @@ Result<TileVersionInfo> PostgresTileStore::head(MapId map, TileKey key) {
   FLEETMAP_RETURN_IF_ERROR(validate_key(key));
   FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
   PgConnection& db = lease.conn();
-  FLEETMAP_ASSIGN_OR_RETURN(
-      Rows r, db.query("SELECT" FLEETMAP_PG_VERSION_COLUMNS "FROM tile_heads h JOIN tile_versions v "
-                       "ON v.map_id = h.map_id AND v.ix = h.ix AND v.iy = h.iy AND v.version = h.version "
-                       "WHERE h.map_id = $1 AND h.ix = $2 AND h.iy = $3",
-                       tile_params(map, key)));
+  FLEETMAP_ASSIGN_OR_RETURN(Rows r,
+                            db.query("SELECT" FLEETMAP_PG_VERSION_COLUMNS "FROM tile_heads h JOIN tile_versions v "
+                                     "ON v.map_id = h.map_id AND v.ix = h.ix AND v.iy = h.iy AND v.version = h.version "
+                                     "WHERE h.map_id = $1 AND h.ix = $2 AND h.iy = $3",
+                                     tile_params(map, key)));
   if (r.empty()) {
     FLEETMAP_RETURN_IF_ERROR(require_map(db, map));
     return NotFound("tile " + key_text(key) + " has no published version");
@@ -512,11 +526,10 @@ Result<TileBlob> PostgresTileStore::read_version(MapId map, TileKey key, std::in
   FLEETMAP_RETURN_IF_ERROR(validate_key(key));
   FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
   PgConnection& db = lease.conn();
-  FLEETMAP_ASSIGN_OR_RETURN(
-      Rows r, db.query("SELECT" FLEETMAP_PG_VERSION_COLUMNS ", b.bytes FROM tile_versions v "
-                       "JOIN tile_blobs b ON b.id = v.blob_id "
-                       "WHERE v.map_id = $1 AND v.ix = $2 AND v.iy = $3 AND v.version = $4",
-                       tile_params(map, key).add(version)));
+  FLEETMAP_ASSIGN_OR_RETURN(Rows r, db.query("SELECT" FLEETMAP_PG_VERSION_COLUMNS ", b.bytes FROM tile_versions v "
+                                             "JOIN tile_blobs b ON b.id = v.blob_id "
+                                             "WHERE v.map_id = $1 AND v.ix = $2 AND v.iy = $3 AND v.version = $4",
+                                             tile_params(map, key).add(version)));
   if (r.empty()) {
     FLEETMAP_RETURN_IF_ERROR(require_map(db, map));
     return NotFound("tile " + key_text(key) + " has no version " + std::to_string(version));
@@ -553,12 +566,12 @@ Result<std::vector<TileVersionInfo>> PostgresTileStore::list_heads(MapId map, st
   PgConnection& db = lease.conn();
   FLEETMAP_RETURN_IF_ERROR(require_map(db, map));
   // The range on ix (then the filter on iy) runs on tile_heads' primary key.
-  FLEETMAP_ASSIGN_OR_RETURN(
-      Rows r, db.query("SELECT" FLEETMAP_PG_VERSION_COLUMNS "FROM tile_heads h JOIN tile_versions v "
-                       "ON v.map_id = h.map_id AND v.ix = h.ix AND v.iy = h.iy AND v.version = h.version "
-                       "WHERE h.map_id = $1 AND h.ix BETWEEN $2 AND $3 AND h.iy BETWEEN $4 AND $5 "
-                       "ORDER BY h.ix, h.iy",
-                       Params().add(map).add(k.min.ix).add(k.max.ix).add(k.min.iy).add(k.max.iy)));
+  FLEETMAP_ASSIGN_OR_RETURN(Rows r,
+                            db.query("SELECT" FLEETMAP_PG_VERSION_COLUMNS "FROM tile_heads h JOIN tile_versions v "
+                                     "ON v.map_id = h.map_id AND v.ix = h.ix AND v.iy = h.iy AND v.version = h.version "
+                                     "WHERE h.map_id = $1 AND h.ix BETWEEN $2 AND $3 AND h.iy BETWEEN $4 AND $5 "
+                                     "ORDER BY h.ix, h.iy",
+                                     Params().add(map).add(k.min.ix).add(k.max.ix).add(k.min.iy).add(k.max.iy)));
   return collect_versions(r);
 }
 
@@ -608,12 +621,13 @@ Status PostgresTileStore::put_validity(MapId map, const TileValidity& validity) 
     Params p = tile_params(map, validity.key);
     p.add(validity.score).add(validity.flagged).add(validity.evidence_json);
     p.add(validity.updated_unix_ms != 0 ? validity.updated_unix_ms : now_unix_ms());
-    FLEETMAP_RETURN_IF_ERROR(db.query("INSERT INTO tile_validity (map_id, ix, iy, score, flagged, evidence_json, "
-                                      "updated_unix_ms) VALUES ($1, $2, $3, $4, $5, $6, $7) ON CONFLICT (map_id, ix, iy) "
-                                      "DO UPDATE SET score = excluded.score, flagged = excluded.flagged, "
-                                      "evidence_json = excluded.evidence_json, updated_unix_ms = excluded.updated_unix_ms",
-                                      p)
-                                 .status());
+    FLEETMAP_RETURN_IF_ERROR(
+        db.query("INSERT INTO tile_validity (map_id, ix, iy, score, flagged, evidence_json, "
+                 "updated_unix_ms) VALUES ($1, $2, $3, $4, $5, $6, $7) ON CONFLICT (map_id, ix, iy) "
+                 "DO UPDATE SET score = excluded.score, flagged = excluded.flagged, "
+                 "evidence_json = excluded.evidence_json, updated_unix_ms = excluded.updated_unix_ms",
+                 p)
+            .status());
     return true;
   });
   return done.status();
@@ -649,9 +663,9 @@ Result<std::vector<TileValidity>> PostgresTileStore::list_validity(MapId map, bo
 
 namespace {
 
-#define FLEETMAP_PG_REPORT_COLUMNS                                                                                \
-  " id, report_uid, ix, iy, robot_id, observed_unix_ms, received_unix_ms, tile_version, points_in_tile,"        \
-  " inlier_ratio, unexplained_ratio, free_space_violation_ratio, pose_disagreement_m, pose_std_m, author,"      \
+#define FLEETMAP_PG_REPORT_COLUMNS                                                                         \
+  " id, report_uid, ix, iy, robot_id, observed_unix_ms, received_unix_ms, tile_version, points_in_tile,"   \
+  " inlier_ratio, unexplained_ratio, free_space_violation_ratio, pose_disagreement_m, pose_std_m, author," \
   " detail_json "
 
 MismatchReport read_report_row(const Rows& r, int row) {
@@ -718,10 +732,12 @@ Result<std::vector<MismatchReport>> PostgresTileStore::list_reports(MapId map, s
   Params p;
   p.add(map).add(after_id).add(capped_limit(limit));
   if (key) p.add(key->ix).add(key->iy);
-  auto rows = key ? db.query("SELECT" FLEETMAP_PG_REPORT_COLUMNS "FROM mismatch_reports WHERE map_id = $1 "
+  auto rows = key ? db.query("SELECT" FLEETMAP_PG_REPORT_COLUMNS
+                             "FROM mismatch_reports WHERE map_id = $1 "
                              "AND ix = $4 AND iy = $5 AND id > $2 ORDER BY id LIMIT $3",
                              p)
-                  : db.query("SELECT" FLEETMAP_PG_REPORT_COLUMNS "FROM mismatch_reports WHERE map_id = $1 "
+                  : db.query("SELECT" FLEETMAP_PG_REPORT_COLUMNS
+                             "FROM mismatch_reports WHERE map_id = $1 "
                              "AND id > $2 ORDER BY id LIMIT $3",
                              p);
   if (!rows.ok()) return rows.status();
@@ -794,7 +810,8 @@ Result<ApiToken> PostgresTileStore::find_token(const std::string& secret_sha256_
 
 Result<std::vector<ApiToken>> PostgresTileStore::list_tokens() {
   FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
-  FLEETMAP_ASSIGN_OR_RETURN(Rows r, lease.conn().query("SELECT" FLEETMAP_PG_TOKEN_COLUMNS "FROM api_tokens ORDER BY id"));
+  FLEETMAP_ASSIGN_OR_RETURN(Rows r,
+                            lease.conn().query("SELECT" FLEETMAP_PG_TOKEN_COLUMNS "FROM api_tokens ORDER BY id"));
   std::vector<ApiToken> out;
   for (int i = 0; i < r.size(); ++i) {
     FLEETMAP_ASSIGN_OR_RETURN(ApiToken token, read_token_row(r, i));

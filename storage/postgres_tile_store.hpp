@@ -29,10 +29,10 @@
 namespace fleetmap {
 
 struct PostgresStoreOptions {
-  std::string uri;              // postgresql://user@host:port/db?... (any libpq URI or key=value string)
-  std::string schema;           // tables live here (created if missing); empty: the server's search_path
-  int max_connections = 8;      // pool size per store handle, >= 1
-  int lock_timeout_ms = 5000;   // row-lock and pool waits before kUnavailable
+  std::string uri;             // postgresql://user@host:port/db?... (any libpq URI or key=value string)
+  std::string schema;          // tables live here (created if missing); empty: the server's search_path
+  int max_connections = 8;     // pool size per store handle, >= 1
+  int lock_timeout_ms = 5000;  // row-lock and pool waits before kUnavailable
 };
 
 class PostgresTileStore final : public TileStore {

@@ -25,8 +25,8 @@ using sqlite::Transaction;
 namespace {
 
 // The columns of a TileVersionInfo, in the order read_version_row expects.
-#define FLEETMAP_VERSION_COLUMNS                                                                                  \
-  " v.ix, v.iy, v.version, v.parent_version, v.author, v.source, v.state, v.created_unix_ms, v.message,"        \
+#define FLEETMAP_VERSION_COLUMNS                                                                         \
+  " v.ix, v.iy, v.version, v.parent_version, v.author, v.source, v.state, v.created_unix_ms, v.message," \
   " v.point_count, v.content_hash, v.blob_bytes, v.revision, v.rollback_of, v.evidence_json "
 constexpr int kVersionColumnCount = 15;
 
@@ -115,9 +115,9 @@ Result<std::optional<std::int64_t>> head_version(SqliteDb& db, MapId map, TileKe
 }
 
 Result<TileVersionInfo> load_version(SqliteDb& db, MapId map, TileKey key, std::int64_t version) {
-  FLEETMAP_ASSIGN_OR_RETURN(
-      Statement s, db.prepare("SELECT" FLEETMAP_VERSION_COLUMNS "FROM tile_versions v "
-                              "WHERE v.map_id = ?1 AND v.ix = ?2 AND v.iy = ?3 AND v.version = ?4"));
+  FLEETMAP_ASSIGN_OR_RETURN(Statement s,
+                            db.prepare("SELECT" FLEETMAP_VERSION_COLUMNS "FROM tile_versions v "
+                                       "WHERE v.map_id = ?1 AND v.ix = ?2 AND v.iy = ?3 AND v.version = ?4"));
   s.bind(1, map).bind(2, std::int64_t{key.ix}).bind(3, std::int64_t{key.iy}).bind(4, version);
   FLEETMAP_ASSIGN_OR_RETURN(const bool row, s.step());
   if (!row) {
@@ -205,11 +205,15 @@ class SqliteLedger {
   explicit SqliteLedger(SqliteDb& db) : db_(db) {}
 
   Result<MapInfo> lock_map(MapId map) { return load_map(db_, map); }
-  Result<std::optional<std::int64_t>> head_version(MapId map, TileKey key) { return fleetmap::head_version(db_, map, key); }
+  Result<std::optional<std::int64_t>> head_version(MapId map, TileKey key) {
+    return fleetmap::head_version(db_, map, key);
+  }
   Result<TileVersionInfo> load_version(MapId map, TileKey key, std::int64_t version) {
     return fleetmap::load_version(db_, map, key, version);
   }
-  Result<std::int64_t> next_version_number(MapId map, TileKey key) { return fleetmap::next_version_number(db_, map, key); }
+  Result<std::int64_t> next_version_number(MapId map, TileKey key) {
+    return fleetmap::next_version_number(db_, map, key);
+  }
   Result<std::int64_t> take_revision(MapId map) { return fleetmap::take_revision(db_, map); }
   Status set_head(MapId map, TileKey key, std::int64_t version) { return fleetmap::set_head(db_, map, key, version); }
   Result<std::int64_t> put_blob(const std::string& content_hash, const std::string& bytes) {
@@ -567,8 +571,7 @@ Result<TileVersionInfo> SqliteTileStore::commit(MapId map, const CommitRequest& 
   // Hashing and blob checks happen before the write lock: writers hold it
   // only for the database work.
   FLEETMAP_ASSIGN_OR_RETURN(const CheckedCommit checked, check_commit_request(request));
-  return impl_->write<TileVersionInfo>(
-      [&](SqliteDb& db) { return commit_in_transaction(db, map, request, checked); });
+  return impl_->write<TileVersionInfo>([&](SqliteDb& db) { return commit_in_transaction(db, map, request, checked); });
 }
 
 Result<std::unique_ptr<TileWriteBatch>> SqliteTileStore::begin_batch(MapId map) {
@@ -671,10 +674,10 @@ Result<TileBlob> SqliteTileStore::read_version(MapId map, TileKey key, std::int6
   FLEETMAP_RETURN_IF_ERROR(validate_key(key));
   FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->reader());
   SqliteDb& db = lease.db();
-  FLEETMAP_ASSIGN_OR_RETURN(
-      Statement s, db.prepare("SELECT" FLEETMAP_VERSION_COLUMNS ", b.bytes FROM tile_versions v "
-                              "JOIN tile_blobs b ON b.id = v.blob_id "
-                              "WHERE v.map_id = ?1 AND v.ix = ?2 AND v.iy = ?3 AND v.version = ?4"));
+  FLEETMAP_ASSIGN_OR_RETURN(Statement s,
+                            db.prepare("SELECT" FLEETMAP_VERSION_COLUMNS ", b.bytes FROM tile_versions v "
+                                       "JOIN tile_blobs b ON b.id = v.blob_id "
+                                       "WHERE v.map_id = ?1 AND v.ix = ?2 AND v.iy = ?3 AND v.version = ?4"));
   s.bind(1, map).bind(2, std::int64_t{key.ix}).bind(3, std::int64_t{key.iy}).bind(4, version);
   FLEETMAP_ASSIGN_OR_RETURN(const bool row, s.step());
   if (!row) {
@@ -786,9 +789,8 @@ Result<TileValidity> SqliteTileStore::validity(MapId map, TileKey key) {
   FLEETMAP_RETURN_IF_ERROR(validate_key(key));
   FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->reader());
   SqliteDb& db = lease.db();
-  FLEETMAP_ASSIGN_OR_RETURN(Statement s,
-                            db.prepare("SELECT ix, iy, score, flagged, evidence_json, updated_unix_ms "
-                                       "FROM tile_validity WHERE map_id = ?1 AND ix = ?2 AND iy = ?3"));
+  FLEETMAP_ASSIGN_OR_RETURN(Statement s, db.prepare("SELECT ix, iy, score, flagged, evidence_json, updated_unix_ms "
+                                                    "FROM tile_validity WHERE map_id = ?1 AND ix = ?2 AND iy = ?3"));
   s.bind(1, map).bind(2, std::int64_t{key.ix}).bind(3, std::int64_t{key.iy});
   FLEETMAP_ASSIGN_OR_RETURN(const bool row, s.step());
   if (!row) {
@@ -802,10 +804,9 @@ Result<std::vector<TileValidity>> SqliteTileStore::list_validity(MapId map, bool
   FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->reader());
   SqliteDb& db = lease.db();
   FLEETMAP_RETURN_IF_ERROR(require_map(db, map));
-  FLEETMAP_ASSIGN_OR_RETURN(Statement s,
-                            db.prepare("SELECT ix, iy, score, flagged, evidence_json, updated_unix_ms "
-                                       "FROM tile_validity WHERE map_id = ?1 AND (?2 = 0 OR flagged = 1) "
-                                       "ORDER BY ix, iy"));
+  FLEETMAP_ASSIGN_OR_RETURN(Statement s, db.prepare("SELECT ix, iy, score, flagged, evidence_json, updated_unix_ms "
+                                                    "FROM tile_validity WHERE map_id = ?1 AND (?2 = 0 OR flagged = 1) "
+                                                    "ORDER BY ix, iy"));
   s.bind(1, map).bind(2, std::int64_t{flagged_only ? 1 : 0});
   std::vector<TileValidity> out;
   while (true) {
@@ -820,9 +821,9 @@ Result<std::vector<TileValidity>> SqliteTileStore::list_validity(MapId map, bool
 
 namespace {
 
-#define FLEETMAP_REPORT_COLUMNS                                                                                   \
-  " id, report_uid, ix, iy, robot_id, observed_unix_ms, received_unix_ms, tile_version, points_in_tile,"        \
-  " inlier_ratio, unexplained_ratio, free_space_violation_ratio, pose_disagreement_m, pose_std_m, author,"      \
+#define FLEETMAP_REPORT_COLUMNS                                                                            \
+  " id, report_uid, ix, iy, robot_id, observed_unix_ms, received_unix_ms, tile_version, points_in_tile,"   \
+  " inlier_ratio, unexplained_ratio, free_space_violation_ratio, pose_disagreement_m, pose_std_m, author," \
   " detail_json "
 
 MismatchReport read_report_row(const Statement& s) {
@@ -861,7 +862,10 @@ Result<MismatchReport> SqliteTileStore::add_report(MapId map, const MismatchRepo
                      "free_space_violation_ratio, pose_disagreement_m, pose_std_m, author, detail_json) "
                      "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16) "
                      "ON CONFLICT (map_id, report_uid) DO NOTHING"));
-      s.bind(1, map).bind(2, stored.report_uid).bind(3, std::int64_t{stored.key.ix}).bind(4, std::int64_t{stored.key.iy});
+      s.bind(1, map)
+          .bind(2, stored.report_uid)
+          .bind(3, std::int64_t{stored.key.ix})
+          .bind(4, std::int64_t{stored.key.iy});
       s.bind(5, stored.robot_id).bind(6, stored.observed_unix_ms).bind(7, stored.received_unix_ms);
       s.bind(8, stored.tile_version).bind(9, static_cast<std::int64_t>(stored.points_in_tile));
       s.bind(10, stored.inlier_ratio).bind(11, stored.unexplained_ratio).bind(12, stored.free_space_violation_ratio);
@@ -890,9 +894,11 @@ Result<std::vector<MismatchReport>> SqliteTileStore::list_reports(MapId map, std
   SqliteDb& db = lease.db();
   FLEETMAP_RETURN_IF_ERROR(require_map(db, map));
   const auto capped = static_cast<std::int64_t>(std::min<std::size_t>(limit, std::numeric_limits<std::int64_t>::max()));
-  auto prepared = key ? db.prepare("SELECT" FLEETMAP_REPORT_COLUMNS "FROM mismatch_reports WHERE map_id = ?1 "
+  auto prepared = key ? db.prepare("SELECT" FLEETMAP_REPORT_COLUMNS
+                                   "FROM mismatch_reports WHERE map_id = ?1 "
                                    "AND ix = ?4 AND iy = ?5 AND id > ?2 ORDER BY id LIMIT ?3")
-                      : db.prepare("SELECT" FLEETMAP_REPORT_COLUMNS "FROM mismatch_reports WHERE map_id = ?1 "
+                      : db.prepare("SELECT" FLEETMAP_REPORT_COLUMNS
+                                   "FROM mismatch_reports WHERE map_id = ?1 "
                                    "AND id > ?2 ORDER BY id LIMIT ?3");
   if (!prepared.ok()) return prepared.status();
   Statement& s = *prepared;
@@ -966,7 +972,8 @@ Result<ApiToken> SqliteTileStore::find_token(const std::string& secret_sha256_he
 
 Result<std::vector<ApiToken>> SqliteTileStore::list_tokens() {
   FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->reader());
-  FLEETMAP_ASSIGN_OR_RETURN(Statement s, lease.db().prepare("SELECT" FLEETMAP_TOKEN_COLUMNS "FROM api_tokens ORDER BY id"));
+  FLEETMAP_ASSIGN_OR_RETURN(Statement s,
+                            lease.db().prepare("SELECT" FLEETMAP_TOKEN_COLUMNS "FROM api_tokens ORDER BY id"));
   std::vector<ApiToken> out;
   while (true) {
     FLEETMAP_ASSIGN_OR_RETURN(const bool row, s.step());

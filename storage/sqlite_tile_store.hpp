@@ -29,10 +29,10 @@
 namespace fleetmap {
 
 struct SqliteStoreOptions {
-  std::string path;           // the database file; created if missing
-  int read_connections = 4;   // size of the reader pool, >= 1
-  int busy_timeout_ms = 5000; // how long a call waits for a lock before kUnavailable
-  int reader_cache_kib = 8192; // SQLite page cache of each read connection
+  std::string path;             // the database file; created if missing
+  int read_connections = 4;     // size of the reader pool, >= 1
+  int busy_timeout_ms = 5000;   // how long a call waits for a lock before kUnavailable
+  int reader_cache_kib = 8192;  // SQLite page cache of each read connection
 };
 
 class SqliteTileStore final : public TileStore {

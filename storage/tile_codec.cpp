@@ -85,10 +85,7 @@ std::uint64_t get_u64(const char* p) {
 std::uint64_t zigzag(std::int64_t v) {
   return (static_cast<std::uint64_t>(v) << 1) ^ static_cast<std::uint64_t>(v >> 63);
 }
-std::int64_t unzigzag(std::uint64_t u) {
-  return static_cast<std::int64_t>(u >> 1) ^ -static_cast<std::int64_t>(u & 1);
-}
-
+std::int64_t unzigzag(std::uint64_t u) { return static_cast<std::int64_t>(u >> 1) ^ -static_cast<std::int64_t>(u & 1); }
 
 // Reads varints from a bounded span; every read is checked against the end.
 class VarintReader {
@@ -205,13 +202,9 @@ TileDecoderPool& decoder_pool() {
   return pool;
 }
 
-bool quantization_in_range(double q) {
-  return std::isfinite(q) && q >= kMinQuantizationM && q <= kMaxQuantizationM;
-}
+bool quantization_in_range(double q) { return std::isfinite(q) && q >= kMinQuantizationM && q <= kMaxQuantizationM; }
 
-bool is_integer_intensity(float v) {
-  return v >= 0.0f && v <= 65535.0f && std::floor(v) == v;
-}
+bool is_integer_intensity(float v) { return v >= 0.0f && v <= 65535.0f && std::floor(v) == v; }
 
 std::string point_text(std::size_t i, const TilePoint& p) {
   return "point " + std::to_string(i) + " (" + std::to_string(p.x_m) + ", " + std::to_string(p.y_m) + ", " +
@@ -239,7 +232,8 @@ Result<TileBlobHeader> parse_header(std::string_view blob) {
                            " (this build reads version " + std::to_string(kTileFormatVersion) + ")");
   }
   const std::uint16_t flags = get_u16(h + kOffFlags);
-  const bool mode_flag_without_intensity = (flags & (kIntegerIntensity | kPaletteIntensity)) && !(flags & kHasIntensity);
+  const bool mode_flag_without_intensity =
+      (flags & (kIntegerIntensity | kPaletteIntensity)) && !(flags & kHasIntensity);
   const bool two_modes = (flags & kIntegerIntensity) && (flags & kPaletteIntensity);
   if ((flags & ~kKnownFlags) != 0 || mode_flag_without_intensity || two_modes) {
     char hex[8];
@@ -435,7 +429,8 @@ Result<std::string> encode_tile(const TileCloud& cloud, const TileCodecOptions& 
       if (!std::isfinite(xyz[a])) return InvalidArgument("non-finite coordinate at " + point_text(i, p));
       const double scaled = std::nearbyint(static_cast<double>(xyz[a]) / step);
       if (std::fabs(scaled) > kMaxQuantized) {
-        return InvalidArgument("coordinate out of range at " + point_text(i, p) + ": |v| / quantization_m exceeds 2^31-1");
+        return InvalidArgument("coordinate out of range at " + point_text(i, p) +
+                               ": |v| / quantization_m exceeds 2^31-1");
       }
       q[i][a] = static_cast<std::int32_t>(scaled);
     }
@@ -516,7 +511,8 @@ Result<std::string> encode_tile(const TileCloud& cloud, const TileCodecOptions& 
   ZSTD_CCtx_setParameter(cctx, ZSTD_c_contentSizeFlag, 1);
   const std::size_t compressed =
       ZSTD_compress2(cctx, blob.data() + kTileHeaderBytes, blob.size() - kTileHeaderBytes, raw.data(), raw.size());
-  if (ZSTD_isError(compressed)) return Internal(std::string("zstd compression failed: ") + ZSTD_getErrorName(compressed));
+  if (ZSTD_isError(compressed))
+    return Internal(std::string("zstd compression failed: ") + ZSTD_getErrorName(compressed));
   blob.resize(kTileHeaderBytes + compressed);
 
   char* h = blob.data();

@@ -67,11 +67,11 @@ struct TileVersionInfo {
   std::int64_t created_unix_ms = 0;
   std::string message;
   std::uint64_t point_count = 0;
-  std::string content_hash;                // lowercase hex SHA-256 of the blob: the ETag
+  std::string content_hash;  // lowercase hex SHA-256 of the blob: the ETag
   std::uint64_t blob_bytes = 0;
-  std::optional<std::int64_t> revision;    // map revision at which it was published
-  std::optional<std::int64_t> rollback_of; // set when its content copies an older version
-  std::string evidence_json;               // free-form JSON attached by the committer
+  std::optional<std::int64_t> revision;     // map revision at which it was published
+  std::optional<std::int64_t> rollback_of;  // set when its content copies an older version
+  std::string evidence_json;                // free-form JSON attached by the committer
 };
 
 struct TileBlob {
@@ -112,12 +112,12 @@ struct MismatchReport {
   std::int64_t received_unix_ms = 0;  // assigned by the store
   std::int64_t tile_version = 0;      // the version the robot localized against
   std::uint64_t points_in_tile = 0;
-  double inlier_ratio = 1.0;               // scan points that fit the tile's distributions
-  double unexplained_ratio = 0.0;          // scan points where the map has nothing
-  double free_space_violation_ratio = 0.0; // map points the lidar saw through
-  double pose_disagreement_m = 0.0;        // NDT vs GNSS/IMU prediction
-  double pose_std_m = 0.0;                 // robot pose uncertainty when observed
-  std::string author;                      // the token that uploaded it
+  double inlier_ratio = 1.0;                // scan points that fit the tile's distributions
+  double unexplained_ratio = 0.0;           // scan points where the map has nothing
+  double free_space_violation_ratio = 0.0;  // map points the lidar saw through
+  double pose_disagreement_m = 0.0;         // NDT vs GNSS/IMU prediction
+  double pose_std_m = 0.0;                  // robot pose uncertainty when observed
+  std::string author;                       // the token that uploaded it
   std::string detail_json;
 };
 
@@ -206,11 +206,11 @@ class TileStore {
   // stored report unchanged (idempotent retry), not an error.
   virtual Result<MismatchReport> add_report(MapId map, const MismatchReport& report) = 0;
   // Reports with id > after_id, ascending, at most `limit`; optionally of one tile.
-  virtual Result<std::vector<MismatchReport>> list_reports(MapId map, std::int64_t after_id,
-                                                           std::optional<TileKey> key, std::size_t limit) = 0;
+  virtual Result<std::vector<MismatchReport>> list_reports(MapId map, std::int64_t after_id, std::optional<TileKey> key,
+                                                           std::size_t limit) = 0;
 
   // API tokens (shared by every map in the store).
-  virtual Result<ApiToken> add_token(const ApiToken& token) = 0;  // kAlreadyExists on a taken name
+  virtual Result<ApiToken> add_token(const ApiToken& token) = 0;                  // kAlreadyExists on a taken name
   virtual Result<ApiToken> find_token(const std::string& secret_sha256_hex) = 0;  // kNotFound, or revoked
   virtual Result<std::vector<ApiToken>> list_tokens() = 0;
   virtual Status revoke_token(const std::string& name) = 0;

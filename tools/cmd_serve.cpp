@@ -118,17 +118,19 @@ Status run_serve(const ServeOptions& o) {
 
   api::ApiServer server(std::shared_ptr<TileStore>(std::move(store)), settings);
   FLEETMAP_RETURN_IF_ERROR(server.bind());
-  std::cerr << "fleetmap serve: listening on http://" << settings.host << ":" << server.port()
-            << " (threads " << settings.threads << ", reads "
-            << (settings.open_reads ? "open" : settings.open_read_maps.empty() ? "need a token" : "open for some maps")
+  std::cerr << "fleetmap serve: listening on http://" << settings.host << ":" << server.port() << " (threads "
+            << settings.threads << ", reads "
+            << (settings.open_reads               ? "open"
+                : settings.open_read_maps.empty() ? "need a token"
+                                                  : "open for some maps")
             << ")" << std::endl;
 
   std::thread signal_waiter([&server, signals] {
     int received = 0;
     sigwait(&signals, &received);
     if (received != SIGUSR1) {
-      std::cerr << "fleetmap serve: " << (received == SIGINT ? "SIGINT" : "SIGTERM")
-                << ", finishing requests in flight" << std::endl;
+      std::cerr << "fleetmap serve: " << (received == SIGINT ? "SIGINT" : "SIGTERM") << ", finishing requests in flight"
+                << std::endl;
     }
     server.stop();
   });
@@ -145,8 +147,7 @@ void add_serve_command(CLI::App& app, CommandContext& ctx) {
   auto options = std::make_shared<ServeOptions>();
   CLI::App* cmd = app.add_subcommand("serve", "Serve a map store over HTTP (JSON API under /api/v1)");
   cmd->add_option("--db", options->db, "Map store (SQLite file)")->required();
-  cmd->add_option("--listen", options->listen, "HOST:PORT to listen on (port 0: any free port)")
-      ->capture_default_str();
+  cmd->add_option("--listen", options->listen, "HOST:PORT to listen on (port 0: any free port)")->capture_default_str();
   cmd->add_option("--threads", options->threads, "Worker threads = concurrent connections served")
       ->capture_default_str()
       ->check(CLI::Range(1, 1024));

@@ -46,11 +46,11 @@ std::string error_text(const PGresult* result, const PGconn* conn) {
 Status status_from_result(const PGresult* result, const PGconn* conn, const std::string& what) {
   const char* state = result != nullptr ? PQresultErrorField(result, PG_DIAG_SQLSTATE) : nullptr;
   const std::string sqlstate = state != nullptr ? state : "";
-  const std::string message = "postgresql: " + what + ": " + error_text(result, conn) +
-                              (sqlstate.empty() ? "" : " [" + sqlstate + "]");
+  const std::string message =
+      "postgresql: " + what + ": " + error_text(result, conn) + (sqlstate.empty() ? "" : " [" + sqlstate + "]");
   if (sqlstate.empty() || PQstatus(conn) != CONNECTION_OK) return Unavailable(message);
   const std::string cls = sqlstate.substr(0, 2);
-  if (sqlstate == "40001" || sqlstate == "40P01") return Aborted(message);  // serialization failure, deadlock
+  if (sqlstate == "40001" || sqlstate == "40P01") return Aborted(message);      // serialization failure, deadlock
   if (sqlstate == "55P03" || sqlstate == "57014") return Unavailable(message);  // lock timeout, statement cancelled
   if (sqlstate == "23505") return AlreadyExists(message);
   if (cls == "23") return FailedPrecondition(message);  // other integrity constraints
@@ -189,7 +189,8 @@ bool Rows::boolean(int row, int col) const {
 std::string Rows::text(int row, int col) const {
   if (is_null(row, col)) return std::string();
   assert((PQftype(result_, col) == kTextOid || PQftype(result_, col) == kByteaOid ||
-          PQftype(result_, col) == kVarcharOid) && "column is not text or bytea");
+          PQftype(result_, col) == kVarcharOid) &&
+         "column is not text or bytea");
   return std::string(PQgetvalue(result_, row, col), static_cast<std::size_t>(PQgetlength(result_, row, col)));
 }
 
@@ -211,8 +212,8 @@ Result<std::unique_ptr<PgConnection>> PgConnection::connect(const ConnectOptions
     return Unavailable("postgresql: cannot connect: " + why);
   }
   // Settings for the whole session, as constants or escaped identifiers.
-  std::string setup = "SET lock_timeout = " + std::to_string(options.lock_timeout_ms) +
-                      "; SET client_min_messages = warning";
+  std::string setup =
+      "SET lock_timeout = " + std::to_string(options.lock_timeout_ms) + "; SET client_min_messages = warning";
   if (!options.schema.empty()) {
     char* quoted = PQescapeIdentifier(conn, options.schema.c_str(), options.schema.size());
     if (quoted == nullptr) return InvalidArgument("postgresql: invalid schema name '" + options.schema + "'");
@@ -261,8 +262,8 @@ Result<Rows> PgConnection::query(const char* sql, const Params& params) {
   std::vector<int> lengths;
   std::vector<int> formats;
   params.views(values, lengths, formats);
-  PGresult* result = PQexecPrepared(conn_, name.c_str(), static_cast<int>(params.size()), values.data(),
-                                    lengths.data(), formats.data(), /*resultFormat=*/1);
+  PGresult* result = PQexecPrepared(conn_, name.c_str(), static_cast<int>(params.size()), values.data(), lengths.data(),
+                                    formats.data(), /*resultFormat=*/1);
   Rows rows(result);
   if (result == nullptr || !is_ok(result)) return status_from_result(result, conn_, "running statement");
   return rows;

@@ -1,10 +1,10 @@
 #include "localizer/ndt_matcher.hpp"
 
-#include <cmath>
-#include <random>
+#include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
-#include <gtest/gtest.h>
+#include <cmath>
+#include <random>
 
 #include "localizer/localizer_pipeline.hpp"
 #include "localizer/voxel_downsample.hpp"
@@ -89,8 +89,8 @@ TEST(NdtMatcher, GradientAndHessianMatchFiniteDifferences) {
       << "fd " << gradient_fd.transpose() << "\nanalytic " << at.gradient.transpose();
 
   EXPECT_LT((hessian_fd - at.hessian).norm(), 1e-3 * at.hessian.norm()) << "fd\n"
-                                                                         << hessian_fd << "\nanalytic\n"
-                                                                         << at.hessian;
+                                                                        << hessian_fd << "\nanalytic\n"
+                                                                        << at.hessian;
   EXPECT_LT((hessian_fd - hessian_fd.transpose()).norm(), 1e-3 * at.hessian.norm());
 }
 TEST(NdtMatcher, RecoversKnownTransformFromLargeOffsets) {
@@ -103,8 +103,8 @@ TEST(NdtMatcher, RecoversKnownTransformFromLargeOffsets) {
   const auto source = make_source(testing::three_planes_with_clutter(4), T_true);
   // Offsets at the edge of the required basin: +-1.5 m in x, y and +-15 deg yaw.
   const double yaw = 15.0 * M_PI / 180.0;
-  const Eigen::Vector4d offsets[] = {{1.5, 1.5, 0.0, yaw},  {-1.5, 1.5, 0.0, -yaw}, {1.5, -1.5, 0.2, -yaw},
-                                     {-1.5, -1.5, -0.2, yaw}, {0.0, 0.0, 0.0, 0.0}, {1.0, -0.5, 0.1, 0.5 * yaw}};
+  const Eigen::Vector4d offsets[] = {{1.5, 1.5, 0.0, yaw},    {-1.5, 1.5, 0.0, -yaw}, {1.5, -1.5, 0.2, -yaw},
+                                     {-1.5, -1.5, -0.2, yaw}, {0.0, 0.0, 0.0, 0.0},   {1.0, -0.5, 0.1, 0.5 * yaw}};
   for (const auto& o : offsets) {
     // Offsets of the sensor, in its own frame (a yaw error turns the scan about the sensor).
     const Eigen::Isometry3d guess = T_true * pose_xyz_yaw(o(0), o(1), o(2), o(3));
@@ -142,7 +142,8 @@ TEST(NdtMatcher, LocalizerConfigurationConvergesFromTheRequiredBasin) {
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   int converged = 0, single_converged = 0;
   for (int k = 0; k < 20; ++k) {
-    const Eigen::Isometry3d guess = T_true * pose_xyz_yaw(1.5 * u(rng), 1.5 * u(rng), 0.0, 15.0 * M_PI / 180.0 * u(rng));
+    const Eigen::Isometry3d guess =
+        T_true * pose_xyz_yaw(1.5 * u(rng), 1.5 * u(rng), 0.0, 15.0 * M_PI / 180.0 * u(rng));
     auto result = matcher->align(**target, source, guess);
     ASSERT_TRUE(result.ok()) << result.status();
     const bool good = result->converged && translation_error_m(result->T_target_source, T_true) < 0.05 &&

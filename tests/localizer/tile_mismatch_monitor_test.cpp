@@ -779,7 +779,6 @@ TEST(TileMismatchMonitor, AHoleIsJudgedOnlyWhereTheSurveyCouldHaveSeenIt) {
     } else {
       EXPECT_FALSE(condemned);
       EXPECT_GT(hidden, 100u);
-
     }
   }
 }

@@ -1,11 +1,11 @@
 // Import -> store -> export on the real SQLite store: round trips within the
 // quantization, UTM and ENU imports agreeing within 1 mm, bad files leaving
 // the database untouched, and the map-level rules (origin, re-import, merge).
+#include <gtest/gtest.h>
+
 #include <algorithm>
 #include <cmath>
 #include <set>
-
-#include <gtest/gtest.h>
 
 #include "io_test_util.hpp"
 #include "mapserver/map_exporter.hpp"
@@ -65,7 +65,8 @@ std::vector<std::array<double, 4>> map_points(TileStore& store, const std::strin
     EXPECT_TRUE(tile.ok()) << tile.status();
     const double s = (*source)->map().tile_size_m;
     for (const TilePoint& p : (*tile)->cloud.points) {
-      out.push_back({k.ix * s + static_cast<double>(p.x_m), k.iy * s + static_cast<double>(p.y_m), static_cast<double>(p.z_m), static_cast<double>(p.intensity)});
+      out.push_back({k.ix * s + static_cast<double>(p.x_m), k.iy * s + static_cast<double>(p.y_m),
+                     static_cast<double>(p.z_m), static_cast<double>(p.intensity)});
     }
   }
   std::sort(out.begin(), out.end());
@@ -89,7 +90,8 @@ void expect_same_cloud(const std::vector<std::array<double, 4>>& a, const std::v
     auto lo = std::lower_bound(b.begin(), b.end(), std::array<double, 4>{p[0] - tol_m, -1e300, -1e300, -1e300});
     double best = 1e300;
     for (auto it = lo; it != b.end() && (*it)[0] <= p[0] + tol_m; ++it) {
-      best = std::min(best, std::max({std::abs((*it)[0] - p[0]), std::abs((*it)[1] - p[1]), std::abs((*it)[2] - p[2])}));
+      best =
+          std::min(best, std::max({std::abs((*it)[0] - p[0]), std::abs((*it)[1] - p[1]), std::abs((*it)[2] - p[2])}));
     }
     worst = std::max(worst, best);
   }
@@ -107,8 +109,7 @@ TEST(MapImportExport, RealMapRoundTripsWithinTheQuantization) {
   EXPECT_EQ(report->points_read, 101080u);
   EXPECT_EQ(report->points_stored, 101080u);
   EXPECT_EQ(report->points_skipped_nan, 0u);
-  EXPECT_EQ(report->revision_after - report->revision_before,
-            static_cast<std::int64_t>(report->tiles_created));
+  EXPECT_EQ(report->revision_after - report->revision_before, static_cast<std::int64_t>(report->tiles_created));
 
   const std::string out = dir.file("out.pcd");
   auto exported = export_map(*store, out, ExportSettings{"m", std::nullopt, std::nullopt, ExportFrame::kEnu, {}, 1000});
@@ -236,8 +237,9 @@ TEST(MapImportExport, BadFilesLeaveTheDatabaseUntouched) {
   write_pcd(dir.file("cut.pcd"), good, false);
   std::filesystem::resize_file(dir.file("cut.pcd"), std::filesystem::file_size(dir.file("cut.pcd")) - 100);
   // A header whose POINTS disagrees with WIDTH * HEIGHT, and one without z.
-  testing::write_text(dir.file("lie.pcd"),
-                      "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 2\nHEIGHT 1\nPOINTS 3\nDATA ascii\n1 2 3\n4 5 6\n7 8 9\n");
+  testing::write_text(
+      dir.file("lie.pcd"),
+      "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 2\nHEIGHT 1\nPOINTS 3\nDATA ascii\n1 2 3\n4 5 6\n7 8 9\n");
   testing::write_text(dir.file("noz.pcd"), "FIELDS x y\nSIZE 4 4\nTYPE F F\nWIDTH 1\nDATA ascii\n1 2\n");
   // More ascii rows than declared: the last tile's data is the lie.
   testing::write_text(dir.file("extra.pcd"),
@@ -397,7 +399,9 @@ TEST(MapImportExport, VoxelImportKeepsOnePointPerVoxel) {
   EXPECT_LT(r->points_stored, r->points_read);
   std::set<std::tuple<long, long, long>> voxels;
   for (const auto& p : map_points(*store, "m")) {
-    EXPECT_TRUE(voxels.insert({std::lround(std::floor(p[0])), std::lround(std::floor(p[1])), std::lround(std::floor(p[2]))}).second)
+    EXPECT_TRUE(
+        voxels.insert({std::lround(std::floor(p[0])), std::lround(std::floor(p[1])), std::lround(std::floor(p[2]))})
+            .second)
         << "two points in the voxel of " << p[0] << "," << p[1] << "," << p[2];
   }
   EXPECT_EQ(voxels.size(), r->points_stored);
@@ -416,7 +420,8 @@ TEST(MapImportExport, BoxAndLatLonExportsKeepExactlyThePointsInside) {
   box.box_m = Box2d{-33.3, -10.0, 41.7, 55.5};
   auto r = export_map(*store, dir.file("box.pcd"), box);
   ASSERT_TRUE(r.ok()) << r.status();
-  const auto expected = std::count_if(stored.begin(), stored.end(), [&](const auto& p) { return box.box_m->contains(p[0], p[1]); });
+  const auto expected =
+      std::count_if(stored.begin(), stored.end(), [&](const auto& p) { return box.box_m->contains(p[0], p[1]); });
   EXPECT_EQ(r->points_written, static_cast<std::uint64_t>(expected));
   EXPECT_GT(expected, 100);
 

@@ -144,7 +144,6 @@ class RawPg {
   PGconn* conn_ = nullptr;
 };
 
-
 std::string fresh_schema_name() {
   static std::atomic<int> counter{0};
   return "fleetmap_test_" + std::to_string(::getpid()) + "_" + std::to_string(counter++);
@@ -185,8 +184,9 @@ class PostgresBackend final : public testing::TileStoreBackend {
     // The table is tiny, so sequential scans are disabled to show the index can serve it.
     RawPg r(PgServer::instance->uri(), schema_);
     r.exec("SET enable_seqscan = off");
-    return r.text("EXPLAIN SELECT version FROM tile_heads WHERE map_id = 1 AND ix BETWEEN -1 AND 1 "
-                  "AND iy BETWEEN 2 AND 4 ORDER BY ix, iy");
+    return r.text(
+        "EXPLAIN SELECT version FROM tile_heads WHERE map_id = 1 AND ix BETWEEN -1 AND 1 "
+        "AND iy BETWEEN 2 AND 4 ORDER BY ix, iy");
   }
   std::vector<std::string> key_range_plan_markers() override { return {"tile_heads_pkey", "Index Cond"}; }
 
@@ -201,7 +201,8 @@ class PostgresBackend final : public testing::TileStoreBackend {
 
 using testing::TileStoreConformanceTest;
 INSTANTIATE_TEST_SUITE_P(Postgres, TileStoreConformanceTest,
-                         ::testing::Values(BackendParam{"postgres", [] { return std::make_unique<PostgresBackend>(); }}),
+                         ::testing::Values(BackendParam{"postgres",
+                                                        [] { return std::make_unique<PostgresBackend>(); }}),
                          testing::backend_param_name);
 
 namespace {
@@ -294,8 +295,9 @@ TEST_F(PostgresSchemaTest, OpeningAVersion1SchemaMigratesIt) {
     RawPg raw(PgServer::instance->uri(), schema_);
     raw.exec("CREATE TABLE schema_version (version INTEGER NOT NULL); INSERT INTO schema_version VALUES (1)");
     raw.exec(pg::tile_store_migrations().at(0).sql);
-    raw.exec("INSERT INTO maps (name, frame, origin_lat_deg, origin_lon_deg, origin_alt_m, tile_size_m, "
-             "quantization_m, created_unix_ms) VALUES ('old', 'enu', 1, 2, 3, 20, 0.001, 42)");
+    raw.exec(
+        "INSERT INTO maps (name, frame, origin_lat_deg, origin_lon_deg, origin_alt_m, tile_size_m, "
+        "quantization_m, created_unix_ms) VALUES ('old', 'enu', 1, 2, 3, 20, 0.001, 42)");
     raw.exec("INSERT INTO map_revisions SELECT id, 0 FROM maps");
     EXPECT_EQ(raw.text("SELECT to_regclass('api_tokens')"), "\n");  // NULL: not there yet
   }

@@ -51,9 +51,12 @@ double tolerance(float v, double step) {
 }
 
 void expect_close(const TilePoint& want, const TilePoint& got, double step, bool with_intensity, std::size_t i) {
-  EXPECT_LE(std::fabs(static_cast<double>(want.x_m) - static_cast<double>(got.x_m)), tolerance(want.x_m, step)) << "point " << i;
-  EXPECT_LE(std::fabs(static_cast<double>(want.y_m) - static_cast<double>(got.y_m)), tolerance(want.y_m, step)) << "point " << i;
-  EXPECT_LE(std::fabs(static_cast<double>(want.z_m) - static_cast<double>(got.z_m)), tolerance(want.z_m, step)) << "point " << i;
+  EXPECT_LE(std::fabs(static_cast<double>(want.x_m) - static_cast<double>(got.x_m)), tolerance(want.x_m, step))
+      << "point " << i;
+  EXPECT_LE(std::fabs(static_cast<double>(want.y_m) - static_cast<double>(got.y_m)), tolerance(want.y_m, step))
+      << "point " << i;
+  EXPECT_LE(std::fabs(static_cast<double>(want.z_m) - static_cast<double>(got.z_m)), tolerance(want.z_m, step))
+      << "point " << i;
   if (with_intensity) {
     EXPECT_EQ(want.intensity, got.intensity) << "point " << i;  // lossless
   }
@@ -102,8 +105,9 @@ class TileCodecRoundTrip : public ::testing::TestWithParam<std::tuple<std::size_
 
 TEST_P(TileCodecRoundTrip, WithinHalfAStep) {
   const auto [n, intensity_mode, preserve_order] = GetParam();
-  const TileCloud cloud = random_tile_cloud(n, intensity_mode > 0, static_cast<IntensityKind>(std::max(0, intensity_mode - 1)),
-                                            42u + static_cast<unsigned>(n));
+  const TileCloud cloud =
+      random_tile_cloud(n, intensity_mode > 0, static_cast<IntensityKind>(std::max(0, intensity_mode - 1)),
+                        42u + static_cast<unsigned>(n));
   TileCodecOptions options;
   options.preserve_order = preserve_order;
   expect_round_trip(cloud, options);
@@ -126,7 +130,8 @@ TEST(TileCodec, FewIntensityLevelsUseAPaletteAndStayExact) {
   // 256 distinct values still fit a palette, 257 do not (and stay exact).
   for (int distinct : {256, 257}) {
     TileCloud cloud = random_tile_cloud(600, true, IntensityKind::kAnyFloat, 3);
-    for (std::size_t i = 0; i < cloud.points.size(); ++i) cloud.points[i].intensity = 0.5f + static_cast<float>(i % distinct);
+    for (std::size_t i = 0; i < cloud.points.size(); ++i)
+      cloud.points[i].intensity = 0.5f + static_cast<float>(i % distinct);
     expect_round_trip(cloud, {});
   }
 }
@@ -210,7 +215,8 @@ TEST(TileCodec, RefusesNonFiniteInputsAndBadOptions) {
 TEST(TileCodec, BlobDoesNotDependOnInputOrder) {
   TileCloud tile = random_tile_cloud(500, true, IntensityKind::kInteger, 7);
   // Duplicated points with different intensities exercise the tie-breaks.
-  for (std::size_t i = 0; i < 50; ++i) tile.points.push_back({tile.points[i].x_m, tile.points[i].y_m, tile.points[i].z_m, 3.0f});
+  for (std::size_t i = 0; i < 50; ++i)
+    tile.points.push_back({tile.points[i].x_m, tile.points[i].y_m, tile.points[i].z_m, 3.0f});
   // A huge extent takes the coarse-curve path (exact ties on the full value).
   TileCloud huge = tile;
   for (TilePoint& p : huge.points) p.x_m *= 1e5f;
@@ -315,7 +321,8 @@ TEST_P(TileCodecCorruption, EverySingleBitFlipIsRejected) {
 }
 
 INSTANTIATE_TEST_SUITE_P(IntensityModes, TileCodecCorruption,
-                         ::testing::Values(IntensityKind::kInteger, IntensityKind::kFewLevels, IntensityKind::kAnyFloat),
+                         ::testing::Values(IntensityKind::kInteger, IntensityKind::kFewLevels,
+                                           IntensityKind::kAnyFloat),
                          [](const ::testing::TestParamInfo<IntensityKind>& param) {
                            switch (param.param) {
                              case IntensityKind::kInteger: return std::string("IntegerIntensity");
@@ -385,8 +392,8 @@ TEST(TileCodecForgery, ForgedBlobsWithValidChecksumsAreRejected) {
        "malformed"},
       {"delta leaves int32", forge_blob(stream_table(6, 2, 2, 0) + "\xfe\xff\xff\xff\x1f" + std::string(5, '\0'), 2, 0),
        "malformed"},
-      {"intensity out of range",
-       forge_blob(stream_table(1, 1, 1, 3) + std::string(3, '\0') + "\x80\x80\x08", 1, 3), "intensity"},
+      {"intensity out of range", forge_blob(stream_table(1, 1, 1, 3) + std::string(3, '\0') + "\x80\x80\x08", 1, 3),
+       "intensity"},
       {"intensity bytes without the flag", forge_blob(stream_table(1, 1, 1, 1) + std::string(4, '\0'), 1, 0),
        "intensity"},
       {"palette index outside the palette",

@@ -140,8 +140,8 @@ TEST_P(TileStoreConformanceTest, ConflictingCommitsAreRefusedAndWriteNothing) {
   const auto versions = count("tile_versions");
   const auto blobs = count("tile_blobs");
 
-  for (std::optional<std::int64_t> stale : {std::optional<std::int64_t>(), std::optional<std::int64_t>(1),
-                                            std::optional<std::int64_t>(7)}) {
+  for (std::optional<std::int64_t> stale :
+       {std::optional<std::int64_t>(), std::optional<std::int64_t>(1), std::optional<std::int64_t>(7)}) {
     auto r = store_->commit(map_, make_commit({0, 0}, stale, 3));
     ASSERT_FALSE(r.ok());
     EXPECT_EQ(r.status().code(), StatusCode::kAborted);
