@@ -72,7 +72,7 @@ TEST(SimulationDeterminism, SameSeedsGiveTheSameBytes) {
     EXPECT_TRUE(file_bytes(entry.path()) == file_bytes(std::filesystem::path(b) / rel)) << rel << " differs";
     ++files;
   }
-  EXPECT_EQ(files, 13u);  // every file of the layout, truth included
+  EXPECT_EQ(files, 14u);  // every file of the layout, truth and survey viewpoints included
 
   // The result is a valid dataset.
   auto reader = dataset::DatasetReader::open(a);
