@@ -23,7 +23,9 @@ using sim::testing::run_command;
 const fs::path kFleetmap = fs::path(FLEETMAP_BINARY_DIR) / "tools" / "fleetmap";
 
 fs::path scratch_dir() {
-  const fs::path dir = fs::path(FLEETMAP_BINARY_DIR) / "test_scratch" / "migrate_cli";
+  // One directory per test: ctest runs the cases as parallel processes.
+  const fs::path dir = fs::path(FLEETMAP_BINARY_DIR) / "test_scratch" / "migrate_cli" /
+                       ::testing::UnitTest::GetInstance()->current_test_info()->name();
   fs::remove_all(dir);
   fs::create_directories(dir);
   return dir;
