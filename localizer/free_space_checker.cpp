@@ -88,6 +88,14 @@ struct VoxelSurface {
   std::uint32_t point_count = 0;
 };
 
+// The tree of a tile in a key-sorted snapshot of the resident tiles, or null.
+template <typename Trees>
+auto find_tile_tree(const Trees& trees, TileKey key) -> decltype(trees.begin()->second.get()) {
+  const auto it =
+      std::lower_bound(trees.begin(), trees.end(), key, [](const auto& entry, TileKey k) { return entry.first < k; });
+  return it != trees.end() && it->first == key ? it->second.get() : nullptr;
+}
+
 // Whether a ray from origin_m along the unit u goes through the map's surface
 // in this voxel short of stop_t rather than beside it (check() says why):
 // within sqrt(clearance2) of one of the voxel's points, and at a clear angle
@@ -361,11 +369,7 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
     trees.assign(tiles_.begin(), tiles_.end());  // sorted by key
   }
   if (trees.empty()) return result;
-  auto find_tree = [&](TileKey key) -> const TileTree* {
-    auto it =
-        std::lower_bound(trees.begin(), trees.end(), key, [](const auto& entry, TileKey k) { return entry.first < k; });
-    return it != trees.end() && it->first == key ? it->second.get() : nullptr;
-  };
+  auto find_tree = [&](TileKey key) -> const TileTree* { return find_tile_tree(trees, key); };
 
   const double clearance2 = settings_.point_clearance_m * settings_.point_clearance_m;
   const double edge_radius2 = settings_.edge_radius_m * settings_.edge_radius_m;
@@ -535,11 +539,7 @@ void FreeSpaceChecker::map_support(const std::vector<Eigen::Vector3d>& points_m,
     std::lock_guard<std::mutex> lock(mutex_);
     trees.assign(tiles_.begin(), tiles_.end());  // sorted by key
   }
-  auto find_tree = [&](TileKey key) -> const TileTree* {
-    auto it =
-        std::lower_bound(trees.begin(), trees.end(), key, [](const auto& entry, TileKey k) { return entry.first < k; });
-    return it != trees.end() && it->first == key ? it->second.get() : nullptr;
-  };
+  auto find_tree = [&](TileKey key) -> const TileTree* { return find_tile_tree(trees, key); };
   const int r = std::max(1, settings_.support_radius_voxels);
   scratch_->arena.execute([&] {
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points_m.size(), 256), [&](const tbb::blocked_range<
@@ -644,40 +644,38 @@ void FreeSpaceChecker::seen_through_foliage(const Eigen::Vector3d& origin_m,
                                 static_cast<float>(origin_m.z()));
   std::lock_guard<std::mutex> busy(scratch_->busy);
   scratch_->arena.execute([&] {
-    tbb::parallel_for(
-        tbb::blocked_range<std::size_t>(0, points_m.size(), 64), [&](const tbb::blocked_range<std::size_t>& range) {
-          RayScratch& local = scratch_->per_thread.local();
-          for (std::size_t i = range.begin(); i != range.end(); ++i) {
-            if (!ask[i]) continue;
-            const Eigen::Vector3d d = points_m[i] - origin_m;
-            const double length = d.norm();
-            if (!std::isfinite(length) || length <= settings_.stop_margin_m) continue;
-            const Eigen::Vector3d end_m = origin_m + d * ((length - settings_.stop_margin_m) / length);
-            const octomap::point3d end(static_cast<float>(end_m.x()), static_cast<float>(end_m.y()),
-                                       static_cast<float>(end_m.z()));
-            if (!key_space_->computeRayKeys(origin, end, local.ray)) continue;
-            const TileTree* tree = nullptr;
-            TileKey current{0, 0};
-            bool have = false;
-            for (const octomap::OcTreeKey& key : local.ray) {
-              const TileKey tile{floor_div(key[0] - kKeyCenter, voxels_per_tile_),
-                                 floor_div(key[1] - kKeyCenter, voxels_per_tile_)};
-              if (!have || tile != current) {
-                current = tile;
-                have = true;
-                const auto it = std::lower_bound(trees.begin(), trees.end(), tile,
-                                                 [](const auto& entry, TileKey k) { return entry.first < k; });
-                tree = it != trees.end() && it->first == tile ? it->second.get() : nullptr;
-              }
-              if (!tree) continue;
-              const VoxelSurface* s = tree->surface(key);
-              if (s && s->permeable) {
-                seen_through_foliage[i] = 1;
-                break;
-              }
-            }
-          }
-        });
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points_m.size(), 64),
+                      [&](const tbb::blocked_range<std::size_t>& range) {
+                        RayScratch& local = scratch_->per_thread.local();
+                        for (std::size_t i = range.begin(); i != range.end(); ++i) {
+                          if (!ask[i]) continue;
+                          const Eigen::Vector3d d = points_m[i] - origin_m;
+                          const double length = d.norm();
+                          if (!std::isfinite(length) || length <= settings_.stop_margin_m) continue;
+                          const Eigen::Vector3d end_m = origin_m + d * ((length - settings_.stop_margin_m) / length);
+                          const octomap::point3d end(static_cast<float>(end_m.x()), static_cast<float>(end_m.y()),
+                                                     static_cast<float>(end_m.z()));
+                          if (!key_space_->computeRayKeys(origin, end, local.ray)) continue;
+                          const TileTree* tree = nullptr;
+                          TileKey current{0, 0};
+                          bool have = false;
+                          for (const octomap::OcTreeKey& key : local.ray) {
+                            const TileKey tile{floor_div(key[0] - kKeyCenter, voxels_per_tile_),
+                                               floor_div(key[1] - kKeyCenter, voxels_per_tile_)};
+                            if (!have || tile != current) {
+                              current = tile;
+                              have = true;
+                              tree = find_tile_tree(trees, tile);
+                            }
+                            if (!tree) continue;
+                            const VoxelSurface* s = tree->surface(key);
+                            if (s && s->permeable) {
+                              seen_through_foliage[i] = 1;
+                              break;
+                            }
+                          }
+                        }
+                      });
   });
 }
 
@@ -716,9 +714,7 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints& viewpoints, st
       if (!have || tile != current) {
         current = tile;
         have = true;
-        const auto it = std::lower_bound(trees.begin(), trees.end(), tile,
-                                         [](const auto& entry, TileKey k) { return entry.first < k; });
-        tree = it != trees.end() && it->first == tile ? it->second.get() : nullptr;
+        tree = find_tile_tree(trees, tile);
       }
       if (!tree) continue;  // a tile outside the window: nothing known to block
       const VoxelSurface* s = tree->surface(key);

@@ -9,6 +9,7 @@
 
 #include "sensors/velodyne_packet.hpp"
 #include "tools/dataset/dataset_writer.hpp"
+#include "tools/dataset/partial_directory.hpp"
 #include "tools/dataset/sensor_csv.hpp"
 
 namespace fleetmap::dataset {
@@ -44,23 +45,6 @@ class SensorClock {
  private:
   bool initialised_ = false;
   double hour_ = 0.0, last_ = 0.0;
-};
-
-// Removes the partial output unless released.
-class PartialDirectory {
- public:
-  explicit PartialDirectory(std::string path) : path_(std::move(path)) {}
-  ~PartialDirectory() {
-    if (!released_) {
-      std::error_code ec;
-      fs::remove_all(path_, ec);
-    }
-  }
-  void release() { released_ = true; }
-
- private:
-  std::string path_;
-  bool released_ = false;
 };
 
 // The model of the first well-formed data packet on the data port.
@@ -155,7 +139,7 @@ Result<VelodyneImportResult> import_velodyne_pcap(const std::string& pcap_path, 
 
   const std::string partial_dir = out_dir + ".partial";
   fs::remove_all(partial_dir, ec);
-  PartialDirectory partial_guard(partial_dir);
+  dataset::PartialDirectory partial_guard(partial_dir);
   FLEETMAP_ASSIGN_OR_RETURN(DatasetWriter writer, DatasetWriter::create(partial_dir, metadata));
 
   sensors::VelodyneSweepDecoderOptions decoder_options;

@@ -8,6 +8,7 @@
 
 #include "tools/dataset/dataset_writer.hpp"
 #include "tools/dataset/kitti_reader.hpp"
+#include "tools/dataset/partial_directory.hpp"
 #include "tools/rosbag/bag_source.hpp"
 #include "tools/rosbag/point_cloud_fields.hpp"
 #include "tools/rosbag/ros_messages.hpp"
@@ -390,23 +391,6 @@ Result<Plan> make_plan(const std::string& bag, const RosbagImportOptions& option
   return plan;
 }
 
-// Removes a partial output directory unless released.
-class PartialDir {
- public:
-  explicit PartialDir(std::string path) : path_(std::move(path)) {}
-  ~PartialDir() {
-    if (!released_) {
-      std::error_code ec;
-      fs::remove_all(path_, ec);
-    }
-  }
-  void release() { released_ = true; }
-
- private:
-  std::string path_;
-  bool released_ = false;
-};
-
 struct HeadingSample {
   std::int64_t stamp_ns;
   double yaw_rad, std_rad;
@@ -617,7 +601,7 @@ Result<RosbagImportResult> import_rosbag(const std::string& bag, const std::stri
   FLEETMAP_ASSIGN_OR_RETURN(Plan plan, make_plan(bag, options));
   const std::string partial = out_dir + ".partial";
   fs::remove_all(partial, ec);
-  PartialDir guard(partial);
+  dataset::PartialDirectory guard(partial);
   RosbagImportResult result;
   result.inspection = plan.inspection;
   {
