@@ -130,6 +130,7 @@ struct FreeSpaceChecker::TileTree {
   std::vector<VoxelSurface> surfaces;      // parallel to keys
   std::vector<Eigen::Vector3f> points_m;   // map frame, grouped by voxel
   std::vector<Eigen::Vector2f> columns_m;  // centres of the occupied coverage columns, map frame
+  SurveyViewpoints viewpoints;             // where this tile version was seen from, map frame
   const VoxelSurface* surface(const octomap::OcTreeKey& key) const {
     const std::uint64_t packed = pack(key);
     const auto it = std::lower_bound(keys.begin(), keys.end(), packed);
@@ -263,6 +264,15 @@ Status FreeSpaceChecker::add_tile(const TileCloud& cloud) {
     begin = end;
   }
   tile->tree.updateInnerOccupancy();
+  if (!cloud.viewpoints.empty()) {
+    std::vector<SurveyViewpoint> seen_from;
+    seen_from.reserve(cloud.viewpoints.size());
+    for (const TileViewpoint& v : cloud.viewpoints) {
+      seen_from.push_back({Eigen::Vector3d(ox + v.x_m, oy + v.y_m, v.z_m), static_cast<double>(v.max_range_m),
+                           static_cast<double>(v.min_elevation_deg), static_cast<double>(v.max_elevation_deg)});
+    }
+    FLEETMAP_ASSIGN_OR_RETURN(tile->viewpoints, SurveyViewpoints::create(std::move(seen_from)));
+  }
   {
     // Coverage columns: the occupied voxels' xy cells of coverage_column_m, each once.
     const double column = settings_.coverage_column_m;
@@ -280,7 +290,10 @@ Status FreeSpaceChecker::add_tile(const TileCloud& cloud) {
     }
   }
   std::lock_guard<std::mutex> lock(mutex_);
-  tiles_[cloud.key] = std::move(tile);
+  std::shared_ptr<const TileTree>& slot = tiles_[cloud.key];
+  if (slot && !slot->viewpoints.empty()) --tiles_with_viewpoints_;
+  if (!tile->viewpoints.empty()) ++tiles_with_viewpoints_;
+  slot = std::move(tile);
   return Status::Ok();
 }
 
@@ -328,7 +341,15 @@ bool FreeSpaceChecker::is_scattered_volume(const TileCloud& cloud,
 
 void FreeSpaceChecker::remove_tile(TileKey key) {
   std::lock_guard<std::mutex> lock(mutex_);
-  tiles_.erase(key);
+  const auto it = tiles_.find(key);
+  if (it == tiles_.end()) return;
+  if (!it->second->viewpoints.empty()) --tiles_with_viewpoints_;
+  tiles_.erase(it);
+}
+
+std::size_t FreeSpaceChecker::tiles_with_viewpoints() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return tiles_with_viewpoints_;
 }
 
 bool FreeSpaceChecker::has_tile(TileKey key) const {
@@ -679,17 +700,29 @@ void FreeSpaceChecker::seen_through_foliage(const Eigen::Vector3d& origin_m,
   });
 }
 
-void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints& viewpoints, std::size_t max_viewpoints,
+void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std::size_t max_viewpoints,
                                           const std::vector<Eigen::Vector3d>& points_m,
                                           const std::vector<std::uint8_t>& ask,
                                           std::vector<std::uint8_t>& hidden) const {
   hidden.assign(points_m.size(), 0);
-  if (viewpoints.empty() || ask.size() != points_m.size()) return;
+  if (ask.size() != points_m.size()) return;
+  if (fallback && fallback->empty()) fallback = nullptr;
   std::vector<std::pair<TileKey, std::shared_ptr<const TileTree>>> trees;
   {
     std::lock_guard<std::mutex> lock(mutex_);
+    if (!fallback && tiles_with_viewpoints_ == 0) return;
     trees.assign(tiles_.begin(), tiles_.end());  // sorted by key
   }
+  // A point is judged from the viewpoints of the tile version it lies in
+  // (a rebuilt tile was seen from its repair recording, not the survey);
+  // tiles that carry none fall back to the map-wide list.
+  auto viewpoints_of = [&](const Eigen::Vector3d& p_m) -> const SurveyViewpoints* {
+    const TileKey tile{static_cast<std::int32_t>(std::floor(p_m.x() / tile_size_m_)),
+                       static_cast<std::int32_t>(std::floor(p_m.y() / tile_size_m_))};
+    const TileTree* tree = find_tile_tree(trees, tile);
+    if (tree && !tree->viewpoints.empty()) return &tree->viewpoints;
+    return fallback;
+  };
   const double clearance2 = settings_.point_clearance_m * settings_.point_clearance_m;
   // Whether nothing mapped stands between a survey viewpoint and a point.
   auto line_of_sight = [&](const Eigen::Vector3d& from_m, const Eigen::Vector3d& to_m, RayScratch& local) {
@@ -735,7 +768,9 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints& viewpoints, st
                         std::vector<Eigen::Vector3d>& from = local.viewpoints;
                         for (std::size_t i = range.begin(); i != range.end(); ++i) {
                           if (!ask[i]) continue;
-                          viewpoints.reaching(points_m[i], max_viewpoints, from);
+                          const SurveyViewpoints* viewpoints = viewpoints_of(points_m[i]);
+                          if (!viewpoints) continue;  // nothing known of the survey here: judged as seen
+                          viewpoints->reaching(points_m[i], max_viewpoints, from);
                           bool seen = false;
                           for (const Eigen::Vector3d& v : from) {
                             if (line_of_sight(v, points_m[i], local)) {

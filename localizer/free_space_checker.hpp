@@ -158,6 +158,8 @@ class FreeSpaceChecker {
   std::size_t occupied_voxels(TileKey key) const;
   // ...of which permeable (volume_* settings), for diagnostics and tests.
   std::size_t permeable_voxels(TileKey key) const;
+  // Resident tiles that carry their own viewpoints (TileCloud::viewpoints).
+  std::size_t tiles_with_viewpoints() const;
 
   // Casts rays from the sensor origin to each hit (map frame), subsampled
   // to settings.max_rays, and returns per-tile counts (only tiles some ray
@@ -198,8 +200,11 @@ class FreeSpaceChecker {
   // voxel short of it (the free-space crossing test, stop_margin_m before
   // the point). The map has no points there because the survey never saw
   // the place, not because it is empty. Lines through tiles not resident
-  // count as clear. Parallel; `hidden` is resized.
-  void hidden_from_survey(const SurveyViewpoints& viewpoints, std::size_t max_viewpoints,
+  // count as clear. The viewpoints are those the point's tile version
+  // carries (TileCloud::viewpoints: the survey's, or a repair recording's),
+  // else `fallback` (a map-wide list; may be null); a point with neither is
+  // not hidden. Parallel; `hidden` is resized.
+  void hidden_from_survey(const SurveyViewpoints* fallback, std::size_t max_viewpoints,
                           const std::vector<Eigen::Vector3d>& points_m, const std::vector<std::uint8_t>& ask,
                           std::vector<std::uint8_t>& hidden) const;
 
@@ -226,6 +231,7 @@ class FreeSpaceChecker {
 
   mutable std::mutex mutex_;
   std::map<TileKey, std::shared_ptr<const TileTree>> tiles_;
+  std::size_t tiles_with_viewpoints_ = 0;
 };
 
 }  // namespace fleetmap

@@ -451,12 +451,15 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
   for (std::size_t i = 0; i < hits_m_.size(); ++i) {
     if (foliage_[i]) unjudged_[i] = kBehindFoliage;
   }
-  if (settings_.survey_viewpoints && !settings_.survey_viewpoints->empty()) {
+  const SurveyViewpoints* map_wide = settings_.survey_viewpoints && !settings_.survey_viewpoints->empty()
+                                         ? settings_.survey_viewpoints.get()
+                                         : nullptr;
+  if (settings_.use_survey_viewpoints && (map_wide || checker_->tiles_with_viewpoints() > 0)) {
     const auto view_start = std::chrono::steady_clock::now();
     for (std::size_t i = 0; i < hits_m_.size(); ++i) {
       ask_[i] = support_[i] != FreeSpaceChecker::PointSupport::kSupported && unjudged_[i] == 0 ? 1 : 0;
     }
-    checker_->hidden_from_survey(*settings_.survey_viewpoints, settings_.survey_lines, hits_m_, ask_, hidden_);
+    checker_->hidden_from_survey(map_wide, settings_.survey_lines, hits_m_, ask_, hidden_);
     for (std::size_t i = 0; i < hits_m_.size(); ++i) {
       if (hidden_[i]) unjudged_[i] = kHiddenFromSurvey;
     }

@@ -223,9 +223,12 @@ struct TileMismatchSettings {
   // hidden_from_survey): no survey viewpoint within its range reaches them,
   // or every line of sight from up to survey_lines viewpoints that do
   // (spread along the survey's path) goes through a mapped surface or
-  // foliage first: under a hedge, behind a wall, inside a crown. Only with
-  // the survey's viewpoints (mapserver/survey_viewpoints.hpp); without them
-  // the map's horizon and the robot's own rays through foliage stand in.
+  // foliage first: under a hedge, behind a wall, inside a crown. The
+  // viewpoints are those each tile version carries (TileCloud::viewpoints:
+  // its survey's, or the recording that rebuilt it), else this map-wide
+  // list (mapserver/survey_viewpoints.hpp); without either the map's
+  // horizon and the robot's own rays through foliage stand in.
+  bool use_survey_viewpoints = true;
   std::shared_ptr<const SurveyViewpoints> survey_viewpoints;
   std::size_t survey_lines = 4;
   int coverage_bins = 180;

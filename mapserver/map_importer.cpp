@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "mapserver/map_frame.hpp"
+#include "mapserver/survey_viewpoints.hpp"
 #include "mapserver/tile_grid.hpp"
 #include "mapserver/voxel_downsample.hpp"
 #include "storage/tile_codec.hpp"
@@ -116,6 +117,7 @@ Result<std::size_t> to_map_frame(std::vector<SourcePoint>& chunk, std::size_t n,
 struct PendingTile {
   TileKey key;
   std::vector<TilePoint> points;
+  std::vector<TileViewpoint> viewpoints;  // of the stored head when merging
   std::optional<TileVersionInfo> head;
   Status status;
   std::string blob;
@@ -130,6 +132,9 @@ Result<ImportReport> import_points(TileStore& store, PointStream& input, const I
     return InvalidArgument("UTM import needs a zone 1..60");
   }
   if (!settings.offset_m.allFinite()) return InvalidArgument("offset is not finite");
+  if (settings.viewpoints_per_tile < 1 || settings.viewpoints_per_tile > kMaxTileViewpoints) {
+    return InvalidArgument("viewpoints per tile must be within [1, " + std::to_string(kMaxTileViewpoints) + "]");
+  }
   std::optional<VoxelDownsampler> voxel;
   if (settings.voxel_m) {
     FLEETMAP_ASSIGN_OR_RETURN(voxel, VoxelDownsampler::create(*settings.voxel_m));
@@ -208,6 +213,7 @@ Result<ImportReport> import_points(TileStore& store, PointStream& input, const I
           return;
         }
         t.points.insert(t.points.end(), cloud->points.begin(), cloud->points.end());
+        t.viewpoints = std::move(cloud->viewpoints);
       }
       // No sort needed for reproducible blobs: the codec stores points in
       // its own total (Morton, coordinates, intensity) order, so the same
@@ -221,6 +227,13 @@ Result<ImportReport> import_points(TileStore& store, PointStream& input, const I
       cloud.key = t.key;
       cloud.has_intensity = input.info().has_intensity;
       cloud.points = std::move(t.points);
+      if (settings.viewpoints) {
+        // Merged tiles were seen from both surveys.
+        std::vector<TileViewpoint> seen_from = settings.viewpoints->seeing_tile(grid, t.key, kMaxTileViewpoints);
+        t.viewpoints.insert(t.viewpoints.end(), seen_from.begin(), seen_from.end());
+        thin_viewpoints(t.viewpoints, settings.viewpoints_per_tile);
+      }
+      cloud.viewpoints = std::move(t.viewpoints);
       auto blob = encode_tile(cloud, codec);
       t.points = std::move(cloud.points);
       if (!blob.ok()) {

@@ -23,14 +23,15 @@
 // + the tiles being encoded (at most kEncodeGroupTiles tiles) + SQLite's cache.
 #pragma once
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <optional>
 #include <string>
 
-#include <Eigen/Core>
-
 #include "mapserver/point_stream.hpp"
+#include "mapserver/survey_viewpoints.hpp"
 #include "mapserver/tile_partitioner.hpp"
 #include "storage/tile_store.hpp"
 
@@ -61,9 +62,16 @@ struct ImportSettings {
   // false: an imported tile replaces the stored head (re-importing the same
   // file changes nothing); true: its points are added to the head's.
   bool merge_existing = false;
+  // Where the survey saw from (map frame): each tile keeps the viewpoints
+  // whose range reaches it (TileCloud::viewpoints), at most
+  // viewpoints_per_tile, so change detection knows what the survey could
+  // not have seen. Null: the tiles carry none (merged tiles keep the
+  // stored head's).
+  std::shared_ptr<const SurveyViewpoints> viewpoints;
+  std::size_t viewpoints_per_tile = kDefaultTileViewpoints;
   PartitionerSettings partition;
   std::string author = "import";
-  std::string message;            // default: "import <path>"
+  std::string message;  // default: "import <path>"
   std::size_t chunk_points = 1 << 16;
   std::function<void(const ImportProgress&)> progress;  // called every chunk / few tiles
   // Polled every chunk and tile (e.g. a signal handler's flag): true ends the

@@ -11,6 +11,17 @@ namespace fleetmap {
 namespace {
 
 constexpr std::size_t kMaxLineBytes = 256;
+constexpr double kRadPerDeg = 3.14159265358979323846 / 180.0;
+
+// Whether p lies inside the viewpoint's vertical field of view, widened by
+// the survey vehicle's tilt.
+bool in_view(const SurveyViewpoint& v, const Eigen::Vector3d& p_m) {
+  if (v.min_elevation_deg <= -90.0 && v.max_elevation_deg >= 90.0) return true;
+  const Eigen::Vector3d d = p_m - v.position_m;
+  const double elevation_deg = std::atan2(d.z(), d.head<2>().norm()) / kRadPerDeg;
+  return elevation_deg >= v.min_elevation_deg - kSurveyTiltMarginDeg &&
+         elevation_deg <= v.max_elevation_deg + kSurveyTiltMarginDeg;
+}
 
 }  // namespace
 
@@ -24,6 +35,9 @@ Result<SurveyViewpoints> SurveyViewpoints::create(std::vector<SurveyViewpoint> v
       return InvalidArgument("survey viewpoints: viewpoint " + std::to_string(i) + " has no finite position");
     if (!(v.max_range_m > 0.0 && v.max_range_m <= kMaxSurveyRangeM))
       return InvalidArgument("survey viewpoints: viewpoint " + std::to_string(i) + " range must be in (0, 1000] m");
+    if (!(v.min_elevation_deg >= -90.0 && v.min_elevation_deg < v.max_elevation_deg && v.max_elevation_deg <= 90.0))
+      return InvalidArgument("survey viewpoints: viewpoint " + std::to_string(i) +
+                             " needs -90 <= min_elevation_deg < max_elevation_deg <= 90");
     out.max_range_m_ = std::max(out.max_range_m_, v.max_range_m);
   }
   out.viewpoints_ = std::move(viewpoints);
@@ -57,7 +71,9 @@ void SurveyViewpoints::reaching(const Eigen::Vector3d& p_m, std::size_t max_coun
       if (it == cells_.end()) continue;
       for (const std::uint32_t i : it->second) {
         const SurveyViewpoint& v = viewpoints_[i];
-        if ((v.position_m - p_m).squaredNorm() <= v.max_range_m * v.max_range_m) candidates.push_back(i);
+        if ((v.position_m - p_m).squaredNorm() <= v.max_range_m * v.max_range_m && in_view(v, p_m)) {
+          candidates.push_back(i);
+        }
       }
     }
   }
@@ -71,20 +87,76 @@ void SurveyViewpoints::reaching(const Eigen::Vector3d& p_m, std::size_t max_coun
   }
 }
 
+void thin_viewpoints(std::vector<TileViewpoint>& viewpoints, std::size_t max_count) {
+  const std::size_t n = viewpoints.size();
+  if (n <= max_count) return;
+  if (max_count == 0) {
+    viewpoints.clear();
+    return;
+  }
+  if (max_count == 1) {
+    viewpoints.resize(1);
+    return;
+  }
+  // k-th kept = round(k (n - 1) / (max_count - 1)): increasing, first and last kept.
+  for (std::size_t k = 0; k < max_count; ++k) {
+    viewpoints[k] = viewpoints[(k * (n - 1) + (max_count - 1) / 2) / (max_count - 1)];
+  }
+  viewpoints.resize(max_count);
+}
+
+std::vector<TileViewpoint> SurveyViewpoints::seeing_tile(const TileGrid& grid, TileKey key,
+                                                         std::size_t max_count) const {
+  std::vector<TileViewpoint> out;
+  if (viewpoints_.empty()) return out;
+  const Box2d b = grid.bounds(key);
+  const Eigen::Vector3d origin = grid.origin(key);
+  const auto cell = [&](double v) { return static_cast<std::int64_t>(std::floor(v / cell_m_)); };
+  std::vector<std::uint32_t> found;
+  for (std::int64_t cx = cell(b.min_x - max_range_m_); cx <= cell(b.max_x + max_range_m_); ++cx) {
+    for (std::int64_t cy = cell(b.min_y - max_range_m_); cy <= cell(b.max_y + max_range_m_); ++cy) {
+      const auto it = cells_.find((cx << 32) ^ (cy & 0xffffffffLL));
+      if (it == cells_.end()) continue;
+      for (const std::uint32_t i : it->second) {
+        const SurveyViewpoint& v = viewpoints_[i];
+        const double dx = std::max({b.min_x - v.position_m.x(), 0.0, v.position_m.x() - b.max_x});
+        const double dy = std::max({b.min_y - v.position_m.y(), 0.0, v.position_m.y() - b.max_y});
+        if (dx * dx + dy * dy <= v.max_range_m * v.max_range_m) found.push_back(i);
+      }
+    }
+  }
+  std::sort(found.begin(), found.end());
+  out.reserve(found.size());
+  for (const std::uint32_t i : found) {
+    const SurveyViewpoint& v = viewpoints_[i];
+    const Eigen::Vector3d rel = v.position_m - Eigen::Vector3d(origin.x(), origin.y(), 0.0);
+    out.push_back({static_cast<float>(rel.x()), static_cast<float>(rel.y()), static_cast<float>(rel.z()),
+                   static_cast<float>(v.max_range_m), static_cast<float>(v.min_elevation_deg),
+                   static_cast<float>(v.max_elevation_deg)});
+  }
+  thin_viewpoints(out, max_count);
+  return out;
+}
+
 Result<SurveyViewpoints> SurveyViewpoints::load_csv(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) return NotFound("survey viewpoints: cannot open " + path);
   std::vector<SurveyViewpoint> viewpoints;
   std::string line;
   std::size_t number = 0;
+  bool with_elevations = false;
   while (std::getline(in, line)) {
     ++number;
     if (line.size() > kMaxLineBytes)
       return InvalidArgument(path + ":" + std::to_string(number) + ": line longer than 256 bytes");
     if (!line.empty() && line.back() == '\r') line.pop_back();
     if (number == 1) {
-      if (line != "x_m,y_m,z_m,max_range_m")
-        return InvalidArgument(path + ":1: expected the header x_m,y_m,z_m,max_range_m");
+      if (line == "x_m,y_m,z_m,max_range_m,min_elevation_deg,max_elevation_deg") {
+        with_elevations = true;
+      } else if (line != "x_m,y_m,z_m,max_range_m") {
+        return InvalidArgument(path +
+                               ":1: expected the header x_m,y_m,z_m,max_range_m[,min_elevation_deg,max_elevation_deg]");
+      }
       continue;
     }
     if (line.empty()) continue;
@@ -92,9 +164,14 @@ Result<SurveyViewpoints> SurveyViewpoints::load_csv(const std::string& path) {
       return InvalidArgument(path + ": more than " + std::to_string(kMaxSurveyViewpoints) + " viewpoints");
     SurveyViewpoint v;
     char tail = 0;
-    if (std::sscanf(line.c_str(), "%lf,%lf,%lf,%lf%c", &v.position_m.x(), &v.position_m.y(), &v.position_m.z(),
-                    &v.max_range_m, &tail) != 4)
-      return InvalidArgument(path + ":" + std::to_string(number) + ": expected four numbers");
+    const int fields = with_elevations ? 6 : 4;
+    const int got = with_elevations ? std::sscanf(line.c_str(), "%lf,%lf,%lf,%lf,%lf,%lf%c", &v.position_m.x(),
+                                                  &v.position_m.y(), &v.position_m.z(), &v.max_range_m,
+                                                  &v.min_elevation_deg, &v.max_elevation_deg, &tail)
+                                    : std::sscanf(line.c_str(), "%lf,%lf,%lf,%lf%c", &v.position_m.x(),
+                                                  &v.position_m.y(), &v.position_m.z(), &v.max_range_m, &tail);
+    if (got != fields)
+      return InvalidArgument(path + ":" + std::to_string(number) + ": expected " + std::to_string(fields) + " numbers");
     viewpoints.push_back(v);
   }
   if (in.bad()) return Unavailable("survey viewpoints: read error in " + path);
@@ -106,11 +183,11 @@ Result<SurveyViewpoints> SurveyViewpoints::load_csv(const std::string& path) {
 Status SurveyViewpoints::write_csv(const std::string& path, const std::vector<SurveyViewpoint>& viewpoints) {
   std::ofstream out(path, std::ios::binary | std::ios::trunc);
   if (!out) return InvalidArgument("survey viewpoints: cannot write " + path);
-  out << "x_m,y_m,z_m,max_range_m\n";
-  char buffer[128];
+  out << "x_m,y_m,z_m,max_range_m,min_elevation_deg,max_elevation_deg\n";
+  char buffer[160];
   for (const SurveyViewpoint& v : viewpoints) {
-    std::snprintf(buffer, sizeof buffer, "%.4f,%.4f,%.4f,%.2f\n", v.position_m.x(), v.position_m.y(), v.position_m.z(),
-                  v.max_range_m);
+    std::snprintf(buffer, sizeof buffer, "%.4f,%.4f,%.4f,%.2f,%.2f,%.2f\n", v.position_m.x(), v.position_m.y(),
+                  v.position_m.z(), v.max_range_m, v.min_elevation_deg, v.max_elevation_deg);
     out << buffer;
   }
   out.flush();

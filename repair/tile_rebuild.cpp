@@ -12,7 +12,9 @@
 #include "localizer/ndt_voxel_map.hpp"
 #include "localizer/voxel_downsample.hpp"
 #include "localizer/voxel_key.hpp"
+#include "mapserver/survey_viewpoints.hpp"
 #include "repair/loam_deskew.hpp"
+#include "storage/tile_codec.hpp"
 
 namespace fleetmap {
 namespace {
@@ -556,6 +558,12 @@ Result<TileRebuildResult> rebuild_tiles(const RepairSweepSource& source, const s
   auto tf = Clock::now();
   FLEETMAP_ASSIGN_OR_RETURN(auto fusion, OccupancyFusion::create(settings.fusion, region));
   std::vector<Eigen::Vector3d> points_map;
+  std::vector<SurveyViewpoint> fused_from;
+  // The recording lidar's vertical field of view: its lowest and highest ring.
+  std::pair<double, double> fov_deg{-90.0, 90.0};
+  if (const auto& rings = source.ring_model.elevations_rad(); rings.size() >= 2) {
+    fov_deg = {rings.front() * 180.0 / M_PI, rings.back() * 180.0 / M_PI};
+  }
   for (std::size_t k = 0; k < nodes.size(); ++k) {
     const Node& node = nodes[k];
     const Eigen::Isometry3d& T = final_poses[k];
@@ -579,8 +587,12 @@ Result<TileRebuildResult> rebuild_tiles(const RepairSweepSource& source, const s
     points_map.reserve(scan.points.size());
     for (const LidarPoint& p : scan.points) points_map.push_back(T * Eigen::Vector3d(p.x_m, p.y_m, p.z_m));
     fusion->insert_sweep(T.translation(), points_map);
+    fused_from.push_back({T.translation(), settings.fusion.max_range_m, fov_deg.first, fov_deg.second});
     ++stats.fused_sweeps;
   }
+  // Where the rebuilt tiles were seen from: the fused sweeps (and, for what a
+  // tile keeps of its old points, the old version's viewpoints).
+  FLEETMAP_ASSIGN_OR_RETURN(const SurveyViewpoints recording, SurveyViewpoints::create(std::move(fused_from)));
   for (const TileKey& k : tiles) {
     const Box2d b = grid.bounds(k);
     const auto [zmin, zmax] = z_range[k];
@@ -614,6 +626,7 @@ Result<TileRebuildResult> rebuild_tiles(const RepairSweepSource& source, const s
             if (unseen[i]) cloud.points.push_back((*old)->cloud.points[i]);
           }
           stats.kept_unobserved_points += cloud.points.size();
+          if (!cloud.points.empty()) cloud.viewpoints = (*old)->cloud.viewpoints;
         }
       }
     }
@@ -625,6 +638,9 @@ Result<TileRebuildResult> rebuild_tiles(const RepairSweepSource& source, const s
       tp.z_m = p.z();
       cloud.points.push_back(tp);
     }
+    const std::vector<TileViewpoint> seen_from = recording.seeing_tile(grid, k, kMaxTileViewpoints);
+    cloud.viewpoints.insert(cloud.viewpoints.end(), seen_from.begin(), seen_from.end());
+    thin_viewpoints(cloud.viewpoints, kDefaultTileViewpoints);
     result.clouds[k] = std::move(cloud);
   }
   stats.fusion = fusion->stats();

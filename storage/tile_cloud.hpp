@@ -21,10 +21,25 @@ struct TilePoint {
   float intensity = 0.0f;  // meaningful only when TileCloud::has_intensity
 };
 
+// Where a sensor stood when it saw the tile: the survey's sweeps for a
+// surveyed tile, the repair recording's for a rebuilt one. Relative to the
+// tile origin, like the points. A place no viewpoint could see is unknown
+// to the tile, not empty (mapserver/survey_viewpoints.hpp).
+struct TileViewpoint {
+  float x_m = 0.0f;
+  float y_m = 0.0f;
+  float z_m = 0.0f;
+  float max_range_m = 0.0f;  // the sensor kept no return farther than this
+  // Its vertical field of view, degrees above the horizontal (+-90: unknown).
+  float min_elevation_deg = -90.0f;
+  float max_elevation_deg = 90.0f;
+};
+
 struct TileCloud {
   TileKey key;
   bool has_intensity = false;
   std::vector<TilePoint> points;
+  std::vector<TileViewpoint> viewpoints;  // path order; empty when the map does not know
 };
 
 }  // namespace fleetmap

@@ -26,8 +26,9 @@ enum Flags : std::uint16_t {
   kHasIntensity = 1u << 0,
   kIntegerIntensity = 1u << 1,  // delta/zigzag varints of integers in [0, 65535]
   kPaletteIntensity = 1u << 2,  // <= 256 distinct floats: a palette plus one index byte per point
+  kHasViewpoints = 1u << 3,     // a fifth stream: where the tile was seen from
 };
-constexpr std::uint16_t kKnownFlags = kHasIntensity | kIntegerIntensity | kPaletteIntensity;
+constexpr std::uint16_t kKnownFlags = kHasIntensity | kIntegerIntensity | kPaletteIntensity | kHasViewpoints;
 constexpr std::size_t kMaxPaletteSize = 256;
 
 // Header field offsets (see the layout in tile_codec.hpp).
@@ -43,8 +44,9 @@ constexpr std::size_t kOffPayloadCrc = 40;
 constexpr std::size_t kOffHeaderCrc = 44;
 static_assert(kOffHeaderCrc + 4 == kTileHeaderBytes, "header layout");
 
-constexpr std::size_t kStreamCount = 4;  // x, y, z, intensity
+constexpr std::size_t kStreamCount = 4;  // x, y, z, intensity (+ viewpoints when flagged)
 constexpr std::size_t kStreamTableBytes = 4 * kStreamCount;
+constexpr std::size_t kViewpointBytes = 20;
 // Worst cases per point: a delta of two int32 values spans 2^32, zigzag 2^33,
 // i.e. 5 varint bytes; an integer intensity delta in [-65535, 65535] zigzags
 // below 2^17, i.e. 3 bytes; a float intensity is 4 bytes; a palette costs one
@@ -241,6 +243,7 @@ Result<TileBlobHeader> parse_header(std::string_view blob) {
     return InvalidArgument(std::string("unsupported tile flags ") + hex);
   }
   header.has_intensity = (flags & kHasIntensity) != 0;
+  header.has_viewpoints = (flags & kHasViewpoints) != 0;
   header.key.ix = static_cast<std::int32_t>(get_u32(h + kOffIx));
   header.key.iy = static_cast<std::int32_t>(get_u32(h + kOffIy));
   if (!header.key.valid()) return DataLoss("tile blob has an out-of-range key");
@@ -264,9 +267,12 @@ Result<TileBlobHeader> parse_header(std::string_view blob) {
   }
   // Decompression bomb guard: the raw size is bounded by the point count.
   const std::uint64_t n = header.point_count;
-  const std::uint64_t max_raw =
-      kStreamTableBytes + n * kMaxRawBytesPerPoint + (header.has_intensity ? 1 + 4 * kMaxPaletteSize : 0);
-  const std::uint64_t min_raw = kStreamTableBytes + n * 3 + (header.has_intensity ? n : 0);
+  const std::uint64_t viewpoint_table = header.has_viewpoints ? 4 : 0;
+  const std::uint64_t max_raw = kStreamTableBytes + n * kMaxRawBytesPerPoint +
+                                (header.has_intensity ? 1 + 4 * kMaxPaletteSize : 0) +
+                                (header.has_viewpoints ? viewpoint_table + kViewpointBytes * kMaxTileViewpoints : 0);
+  const std::uint64_t min_raw = kStreamTableBytes + n * 3 + (header.has_intensity ? n : 0) +
+                                (header.has_viewpoints ? viewpoint_table + kViewpointBytes : 0);
   if (header.raw_bytes > max_raw || header.raw_bytes < min_raw) {
     return DataLoss("tile blob raw size " + std::to_string(header.raw_bytes) + " is impossible for " +
                     std::to_string(n) + " points");
@@ -401,6 +407,41 @@ std::vector<std::uint32_t> spatial_order(const std::vector<std::array<std::int32
   return order;
 }
 
+// Viewpoints as (x, y, z quantized like the points, range float32 bits,
+// elevations in hundredths of a degree).
+Result<std::vector<std::array<std::int32_t, 6>>> quantize_viewpoints(const std::vector<TileViewpoint>& viewpoints,
+                                                                     double step) {
+  if (viewpoints.size() > kMaxTileViewpoints) {
+    return InvalidArgument("tile has " + std::to_string(viewpoints.size()) + " viewpoints, limit is " +
+                           std::to_string(kMaxTileViewpoints));
+  }
+  std::vector<std::array<std::int32_t, 6>> q(viewpoints.size());
+  for (std::size_t i = 0; i < viewpoints.size(); ++i) {
+    const TileViewpoint& v = viewpoints[i];
+    const float xyz[3] = {v.x_m, v.y_m, v.z_m};
+    for (int a = 0; a < 3; ++a) {
+      const double scaled = std::nearbyint(static_cast<double>(xyz[a]) / step);
+      if (!std::isfinite(xyz[a]) || std::fabs(scaled) > kMaxQuantized) {
+        return InvalidArgument("viewpoint " + std::to_string(i) +
+                               " has a coordinate that is not finite or out of range");
+      }
+      q[i][a] = static_cast<std::int32_t>(scaled);
+    }
+    if (!std::isfinite(v.max_range_m) || v.max_range_m <= 0.0f) {
+      return InvalidArgument("viewpoint " + std::to_string(i) + " has a range that is not finite and positive");
+    }
+    std::uint32_t bits = 0;
+    std::memcpy(&bits, &v.max_range_m, 4);
+    q[i][3] = static_cast<std::int32_t>(bits);
+    if (!(v.min_elevation_deg >= -90.0f && v.min_elevation_deg < v.max_elevation_deg && v.max_elevation_deg <= 90.0f)) {
+      return InvalidArgument("viewpoint " + std::to_string(i) + " needs -90 <= min elevation < max elevation <= 90");
+    }
+    q[i][4] = static_cast<std::int32_t>(std::lround(v.min_elevation_deg * 100.0f));
+    q[i][5] = static_cast<std::int32_t>(std::lround(v.max_elevation_deg * 100.0f));
+  }
+  return q;
+}
+
 }  // namespace
 
 Result<std::string> encode_tile(const TileCloud& cloud, const TileCodecOptions& options) {
@@ -418,6 +459,8 @@ Result<std::string> encode_tile(const TileCloud& cloud, const TileCodecOptions& 
   }
   const std::size_t n = cloud.points.size();
   const double step = options.quantization_m;
+  using QuantizedViewpoints = std::vector<std::array<std::int32_t, 6>>;
+  FLEETMAP_ASSIGN_OR_RETURN(const QuantizedViewpoints viewpoints, quantize_viewpoints(cloud.viewpoints, step));
 
   // Quantize, refusing what cannot be represented (never wrap).
   std::vector<std::array<std::int32_t, 3>> q(n);
@@ -449,8 +492,10 @@ Result<std::string> encode_tile(const TileCloud& cloud, const TileCodecOptions& 
 
   // Raw payload: stream table, then the streams, written through a cursor
   // into a buffer sized for the worst case (no per-byte reallocation).
-  std::string raw(kStreamTableBytes + n * kMaxRawBytesPerPoint + 1 + 4 * kMaxPaletteSize, '\0');
-  char* out = raw.data() + kStreamTableBytes;
+  const std::size_t table_bytes = kStreamTableBytes + (viewpoints.empty() ? 0 : 4);
+  std::string raw(
+      table_bytes + n * kMaxRawBytesPerPoint + 1 + 4 * kMaxPaletteSize + kViewpointBytes * viewpoints.size(), '\0');
+  char* out = raw.data() + table_bytes;
   std::array<std::uint32_t, kStreamCount> stream_bytes{};
   for (int a = 0; a < 3; ++a) {
     char* const start = out;
@@ -500,8 +545,17 @@ Result<std::string> encode_tile(const TileCloud& cloud, const TileCodecOptions& 
     }
   }
   stream_bytes[3] = static_cast<std::uint32_t>(out - intensity_start);
+  for (const auto& v : viewpoints) {
+    for (std::size_t c = 0; c < 4; ++c) put_u32(out + 4 * c, static_cast<std::uint32_t>(v[c]));
+    put_u16(out + 16, static_cast<std::uint16_t>(static_cast<std::int16_t>(v[4])));
+    put_u16(out + 18, static_cast<std::uint16_t>(static_cast<std::int16_t>(v[5])));
+    out += kViewpointBytes;
+  }
   raw.resize(static_cast<std::size_t>(out - raw.data()));
   for (std::size_t s = 0; s < kStreamCount; ++s) put_u32(raw.data() + 4 * s, stream_bytes[s]);
+  if (!viewpoints.empty()) {
+    put_u32(raw.data() + kStreamTableBytes, static_cast<std::uint32_t>(kViewpointBytes * viewpoints.size()));
+  }
 
   std::string blob(kTileHeaderBytes + ZSTD_compressBound(raw.size()), '\0');
   ZSTD_CCtx* cctx = thread_cctx();
@@ -522,6 +576,7 @@ Result<std::string> encode_tile(const TileCloud& cloud, const TileCodecOptions& 
   if (mode != IntensityMode::kNone) flags |= kHasIntensity;
   if (mode == IntensityMode::kInteger) flags |= kIntegerIntensity;
   if (mode == IntensityMode::kPalette) flags |= kPaletteIntensity;
+  if (!viewpoints.empty()) flags |= kHasViewpoints;
   put_u16(h + kOffFlags, flags);
   put_u32(h + kOffIx, static_cast<std::uint32_t>(cloud.key.ix));
   put_u32(h + kOffIy, static_cast<std::uint32_t>(cloud.key.iy));
@@ -565,12 +620,19 @@ Status decode_payload(std::string_view blob, const TileBlobHeader& header, TileD
 
   const std::size_t n = header.point_count;
   std::array<std::uint64_t, kStreamCount> len{};
-  std::uint64_t total = kStreamTableBytes;
+  const std::size_t table_bytes = kStreamTableBytes + (header.has_viewpoints ? 4 : 0);
+  std::uint64_t total = table_bytes;
   for (std::size_t s = 0; s < kStreamCount; ++s) {
     len[s] = get_u32(raw.data() + 4 * s);
     total += len[s];
   }
+  const std::uint64_t viewpoint_len = header.has_viewpoints ? get_u32(raw.data() + kStreamTableBytes) : 0;
+  total += viewpoint_len;
   if (total != raw.size()) return DataLoss("tile blob stream table does not add up");
+  if (header.has_viewpoints && (viewpoint_len == 0 || viewpoint_len % kViewpointBytes != 0 ||
+                                viewpoint_len / kViewpointBytes > kMaxTileViewpoints)) {
+    return DataLoss("tile blob viewpoint stream has a bad length");
+  }
   for (int a = 0; a < 3; ++a) {
     if (len[a] < n || len[a] > n * kMaxAxisBytesPerPoint) return DataLoss("tile blob axis stream has a bad length");
   }
@@ -587,7 +649,7 @@ Status decode_payload(std::string_view blob, const TileBlobHeader& header, TileD
     case IntensityMode::kFloatPlanes: intensity_length_ok = len[3] == 4 * n64; break;
     case IntensityMode::kPalette: {
       const std::uint64_t palette_size =
-          len[3] > 0 ? static_cast<unsigned char>(raw[kStreamTableBytes + len[0] + len[1] + len[2]]) + 1u : 0u;
+          len[3] > 0 ? static_cast<unsigned char>(raw[table_bytes + len[0] + len[1] + len[2]]) + 1u : 0u;
       intensity_length_ok = len[3] > 0 && len[3] == 1 + 4 * palette_size + n64;
       break;
     }
@@ -595,7 +657,7 @@ Status decode_payload(std::string_view blob, const TileBlobHeader& header, TileD
   if (!intensity_length_ok) return DataLoss("tile blob intensity stream has a bad length");
 
   out.points.resize(n);
-  const char* stream = raw.data() + kStreamTableBytes;
+  const char* stream = raw.data() + table_bytes;
   constexpr std::size_t kStride = sizeof(TilePoint) / sizeof(float);
   static_assert(sizeof(TilePoint) == 4 * sizeof(float), "TilePoint is four packed floats");
   if (n > 0) {
@@ -663,6 +725,29 @@ Status decode_payload(std::string_view blob, const TileBlobHeader& header, TileD
       break;
     }
   }
+  if (header.has_viewpoints) {
+    const char* v = raw.data() + table_bytes + len[0] + len[1] + len[2] + len[3];
+    const std::size_t count = viewpoint_len / kViewpointBytes;
+    out.viewpoints.resize(count);
+    for (std::size_t k = 0; k < count; ++k, v += kViewpointBytes) {
+      TileViewpoint& vp = out.viewpoints[k];
+      vp.x_m = static_cast<float>(static_cast<std::int32_t>(get_u32(v)) * header.quantization_m);
+      vp.y_m = static_cast<float>(static_cast<std::int32_t>(get_u32(v + 4)) * header.quantization_m);
+      vp.z_m = static_cast<float>(static_cast<std::int32_t>(get_u32(v + 8)) * header.quantization_m);
+      const std::uint32_t bits = get_u32(v + 12);
+      std::memcpy(&vp.max_range_m, &bits, 4);
+      const auto min_cdeg = static_cast<std::int16_t>(get_u16(v + 16));
+      const auto max_cdeg = static_cast<std::int16_t>(get_u16(v + 18));
+      vp.min_elevation_deg = static_cast<float>(min_cdeg) / 100.0f;
+      vp.max_elevation_deg = static_cast<float>(max_cdeg) / 100.0f;
+      if (!std::isfinite(vp.max_range_m) || vp.max_range_m <= 0.0f || min_cdeg < -9000 || min_cdeg >= max_cdeg ||
+          max_cdeg > 9000) {
+        out.points.clear();
+        out.viewpoints.clear();
+        return DataLoss("tile blob has a viewpoint with an invalid range or field of view");
+      }
+    }
+  }
   out.key = header.key;
   out.has_intensity = header.has_intensity;
   return Status::Ok();
@@ -672,6 +757,7 @@ Status decode_payload(std::string_view blob, const TileBlobHeader& header, TileD
 
 Status decode_tile_into(std::string_view blob, TileCloud& out, const TileDecodeOptions& options) {
   out.points.clear();
+  out.viewpoints.clear();
   out.has_intensity = false;
   FLEETMAP_ASSIGN_OR_RETURN(const TileBlobHeader header, parse_header(blob));
   if (header.point_count > options.max_points) {

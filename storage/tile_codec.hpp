@@ -22,6 +22,11 @@
 //         in 0.01 steps): the sorted values, then one index byte per point;
 //       else the float32 bit patterns split into four byte planes (planes of
 //         similar exponent bytes compress far better than interleaved floats).
+//     viewpoints (flag bit 3, when TileCloud::viewpoints is not empty): a
+//       fifth stream length in the table and a fifth stream of 20 bytes a
+//       viewpoint, in the given (path) order: x, y, z as i32 quantized like
+//       the points, max_range_m as a float32, then min and max elevation as
+//       i16 hundredths of a degree.
 //
 // Point order is not preserved unless TileCodecOptions::preserve_order is set
 // (a map tile is a set; sorting is what makes it small).
@@ -58,6 +63,9 @@ inline constexpr double kMinQuantizationM = 1e-6;
 inline constexpr double kMaxQuantizationM = 1.0;
 inline constexpr std::uint16_t kTileFormatVersion = 1;
 inline constexpr std::size_t kTileHeaderBytes = 48;
+// Where the tile was seen from is a summary, not a log: a few hundred
+// viewpoints spread along the path say as much as every sweep.
+inline constexpr std::uint32_t kMaxTileViewpoints = 4096;
 
 struct TileBlobHeader {
   std::uint16_t format_version = 0;
@@ -65,13 +73,15 @@ struct TileBlobHeader {
   std::uint32_t point_count = 0;
   double quantization_m = 0.0;
   bool has_intensity = false;
+  bool has_viewpoints = false;
   std::uint32_t payload_bytes = 0;  // compressed
   std::uint32_t raw_bytes = 0;      // decompressed
 };
 
 // kInvalidArgument for an invalid key, a non-finite coordinate or intensity, a
-// coordinate whose quantized value leaves int32, too many points, or options
-// out of range.
+// coordinate whose quantized value leaves int32, too many points or
+// viewpoints, a viewpoint range that is not finite and positive or a field
+// of view outside -90 <= min < max <= 90 degrees, or options out of range.
 Result<std::string> encode_tile(const TileCloud& cloud, const TileCodecOptions& options = {});
 
 struct TileDecodeOptions {

@@ -15,6 +15,8 @@
 #include "mapserver/map_importer.hpp"
 #include "mapserver/pcd_stream_reader.hpp"
 #include "mapserver/ply_reader.hpp"
+#include "mapserver/survey_viewpoints.hpp"
+#include "storage/tile_codec.hpp"
 #include "tools/cli_args.hpp"
 #include "tools/commands.hpp"
 #include "tools/dataset/dataset_reader.hpp"
@@ -31,7 +33,7 @@ struct ImportOptions {
   std::string map = "default";
   std::string origin;
   double tile_size_m = std::numeric_limits<double>::quiet_NaN();  // NaN: not given
-  double voxel_m = 0.0;      // 0: no downsampling
+  double voxel_m = 0.0;                                           // 0: no downsampling
   std::string utm_zone;
   std::string offset;
   bool merge = false;
@@ -39,6 +41,8 @@ struct ImportOptions {
   std::string temp_dir;
   std::string author = "import";
   std::string message;
+  std::string viewpoints;  // --viewpoints: "" the dataset's when it has them, "none" off
+  std::size_t viewpoints_per_tile = kDefaultTileViewpoints;
   bool json = false;
 };
 
@@ -88,9 +92,8 @@ class ProgressLine {
     last_ = now;
     drawn_ = true;
     if (p.phase == ImportProgress::Phase::kReading) {
-      const double pct = p.points_declared ? 100.0 * static_cast<double>(p.points_read) /
-                                                 static_cast<double>(p.points_declared)
-                                           : 0.0;
+      const double pct =
+          p.points_declared ? 100.0 * static_cast<double>(p.points_read) / static_cast<double>(p.points_declared) : 0.0;
       std::fprintf(stderr, "\rimport: reading %.2f M of %.2f M points (%.0f%%)   ",
                    static_cast<double>(p.points_read) * 1e-6, static_cast<double>(p.points_declared) * 1e-6, pct);
     } else {
@@ -120,10 +123,27 @@ Status resolve_dataset(ImportOptions& o) {
   return Status::Ok();
 }
 
+// --viewpoints FILE: where the survey saw from (map frame), kept per tile.
+// With --dataset the dataset's prior_map_viewpoints.csv by default.
+Result<std::shared_ptr<const SurveyViewpoints>> resolve_viewpoints(const ImportOptions& o) {
+  if (o.viewpoints == "none") return std::shared_ptr<const SurveyViewpoints>();
+  const bool by_default = o.viewpoints.empty();
+  if (by_default && o.dataset_dir.empty()) return std::shared_ptr<const SurveyViewpoints>();
+  const std::string path = by_default ? o.dataset_dir + "/" + dataset::files::kPriorMapViewpoints : o.viewpoints;
+  Result<SurveyViewpoints> loaded = SurveyViewpoints::load_csv(path);
+  if (!loaded.ok()) {
+    if (by_default && loaded.status().code() == StatusCode::kNotFound) return std::shared_ptr<const SurveyViewpoints>();
+    return loaded.status();
+  }
+  return std::make_shared<const SurveyViewpoints>(std::move(loaded).value());
+}
+
 Status run_import(ImportOptions o) {
   FLEETMAP_RETURN_IF_ERROR(resolve_dataset(o));
   ImportSettings s;
   s.map_name = o.map;
+  FLEETMAP_ASSIGN_OR_RETURN(s.viewpoints, resolve_viewpoints(o));
+  s.viewpoints_per_tile = o.viewpoints_per_tile;
   if (!o.origin.empty()) {
     FLEETMAP_ASSIGN_OR_RETURN(Wgs84 origin, parse_lat_lon(o.origin));
     s.origin = GeoOrigin{origin.lat_deg, origin.lon_deg, origin.alt_m};
@@ -252,6 +272,13 @@ void add_import_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_option("--temp-dir", opts->temp_dir, "Where spill runs go (default: the system temp dir)");
   cmd->add_option("--author", opts->author, "Author recorded in the tile versions")->capture_default_str();
   cmd->add_option("--message", opts->message, "Version message (default: 'import FILE')");
+  cmd->add_option("--viewpoints", opts->viewpoints,
+                  "Where the survey saw from: CSV x_m,y_m,z_m,max_range_m in the map frame, one line a sweep in path "
+                  "order (default with --dataset: its prior_map_viewpoints.csv; none: no viewpoints). Each tile "
+                  "keeps those in range, so change detection knows what the survey could not see");
+  cmd->add_option("--viewpoints-per-tile", opts->viewpoints_per_tile, "Viewpoints a tile keeps, spread along the path")
+      ->capture_default_str()
+      ->check(CLI::Range(std::size_t{1}, std::size_t{kMaxTileViewpoints}));
   cmd->add_flag("--json", opts->json, "Print the report as JSON");
   cmd->callback([opts, &ctx] {
     const Status s = run_import(*opts);

@@ -16,9 +16,10 @@
 // the match. --report stores the reports: straight into the --db store, or
 // with --server through the robot's outbox (api/report_uploader.hpp, which
 // survives server outages). --mismatch-log writes them as JSON lines too.
-// --survey-viewpoints says where the map's survey saw from
-// (mapserver/survey_viewpoints.hpp); by default the dataset's
-// prior_map_viewpoints.csv when it has one, "none" turns it off.
+// Where the map was seen from comes with its tiles (TileCloud::viewpoints);
+// --survey-viewpoints gives a map-wide list for tiles that carry none
+// (mapserver/survey_viewpoints.hpp): by default the dataset's
+// prior_map_viewpoints.csv when it has one; "none" turns both off.
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -550,8 +551,9 @@ void add_localize_command(CLI::App& app, CommandContext& ctx) {
       ->needs(server);
   cmd->add_option("--mismatch-log", o->mismatch_log, "Write every mismatch report as a JSON line to this file");
   cmd->add_option("--survey-viewpoints", o->survey_viewpoints,
-                  "Where the map's survey saw from (CSV x_m,y_m,z_m,max_range_m; default the dataset's "
-                  "prior_map_viewpoints.csv when present; none: off)");
+                  "Where the map's survey saw from, for tiles that carry no viewpoints of their own (CSV "
+                  "x_m,y_m,z_m,max_range_m; default the dataset's prior_map_viewpoints.csv when present; none: "
+                  "ignore all viewpoints)");
   cmd->add_option("--ok-report-interval", o->ok_report_interval_s,
                   "Report a tile judged ok at most every S seconds (0: every judged window, to study the detector)")
       ->check(CLI::NonNegativeNumber);

@@ -37,7 +37,10 @@ LocalizerSettings localizer_settings_for_dataset(const dataset::DatasetMetadata&
 
 Status load_survey_viewpoints(const std::string& dataset_dir, const std::string& option,
                               TileMismatchSettings& settings) {
-  if (option == "none") return Status::Ok();
+  if (option == "none") {
+    settings.use_survey_viewpoints = false;
+    return Status::Ok();
+  }
   const std::string path = option.empty() ? dataset_dir + "/" + dataset::files::kPriorMapViewpoints : option;
   Result<SurveyViewpoints> viewpoints = SurveyViewpoints::load_csv(path);
   if (viewpoints.ok()) {

@@ -427,7 +427,7 @@ TEST(FreeSpaceChecker, SubsamplesRaysToTheBudget) {
 std::vector<std::uint8_t> hidden_of(const FreeSpaceChecker& checker, const SurveyViewpoints& viewpoints,
                                     const std::vector<Eigen::Vector3d>& points) {
   std::vector<std::uint8_t> hidden;
-  checker.hidden_from_survey(viewpoints, 4, points, std::vector<std::uint8_t>(points.size(), 1), hidden);
+  checker.hidden_from_survey(&viewpoints, 4, points, std::vector<std::uint8_t>(points.size(), 1), hidden);
   return hidden;
 }
 
@@ -460,6 +460,36 @@ TEST(FreeSpaceChecker, PlacesBehindAWallWereHiddenFromTheSurvey) {
   EXPECT_EQ(hidden_of(*open, survey_along_y4(5.0), {{20.0, 15.0, 0.5}})[0], 1);
   // No viewpoints: nothing is judged hidden (the caller has no survey view).
   EXPECT_EQ(hidden_of(*open, SurveyViewpoints{}, points), (std::vector<std::uint8_t>(points.size(), 0)));
+}
+
+TEST(FreeSpaceChecker, ATileVersionIsJudgedFromItsOwnViewpoints) {
+  // A wall across both tiles at y = 10; the survey drove along y = 4, so the
+  // strip behind the wall was hidden from it. Tile (1,0) was later rebuilt
+  // from a recording that drove behind the wall (y = 16): its version
+  // carries those viewpoints, tile (0,0) carries none.
+  auto world = testing::two_tile_world();
+  world.push_back({{2.0, 10.0, 0.0}, {38.0, 10.3, 3.0}});
+  auto checker = make_checker();
+  // Dense enough that every line through the wall passes near its points.
+  auto tiles = testing::cut_tiles(testing::sample_world(world, 200.0, 7), kTile);
+  for (double x = 22.0; x <= 38.0; x += 1.0) {
+    tiles[TileKey{1, 0}].viewpoints.push_back({static_cast<float>(x - kTile), 16.0f, 1.9f, 60.0f});
+  }
+  for (const auto& [key, cloud] : tiles) ASSERT_TRUE(checker->add_tile(cloud).ok());
+  EXPECT_EQ(checker->tiles_with_viewpoints(), 1u);
+  const std::vector<Eigen::Vector3d> behind_the_wall{{10.0, 15.0, 0.5}, {30.0, 15.0, 0.5}};
+  // Tile (0,0) falls back to the survey's list; tile (1,0) uses its own.
+  EXPECT_EQ(hidden_of(*checker, survey_along_y4(60.0), behind_the_wall), (std::vector<std::uint8_t>{1, 0}));
+  // Without a map-wide list, a tile with no viewpoints says nothing.
+  std::vector<std::uint8_t> hidden;
+  checker->hidden_from_survey(nullptr, 4, behind_the_wall, std::vector<std::uint8_t>(2, 1), hidden);
+  EXPECT_EQ(hidden, (std::vector<std::uint8_t>{0, 0}));
+  // ...and its own viewpoints still judge: from behind the wall only, the
+  // open space in front of it (y = 7) was hidden from the recording.
+  checker->hidden_from_survey(nullptr, 4, {{30.0, 7.0, 1.5}}, std::vector<std::uint8_t>(1, 1), hidden);
+  EXPECT_EQ(hidden, (std::vector<std::uint8_t>{1}));
+  checker->remove_tile(TileKey{1, 0});
+  EXPECT_EQ(checker->tiles_with_viewpoints(), 0u);
 }
 
 TEST(FreeSpaceChecker, GroundUnderAHedgeWasHiddenFromTheSurvey) {
@@ -506,6 +536,31 @@ TEST(SurveyViewpoints, RefusesBadFilesAndPicksViewpointsInRange) {
   EXPECT_GT(near.back().x(), 55.0);
   loaded->reaching({500.0, 0.0, 2.0}, 4, near);
   EXPECT_TRUE(near.empty());
+  // The four-column form (no field of view) still loads.
+  write("x_m,y_m,z_m,max_range_m\n1,2,3,40\n");
+  ASSERT_TRUE(SurveyViewpoints::load_csv(path).ok());
+  write("x_m,y_m,z_m,max_range_m,min_elevation_deg,max_elevation_deg\n1,2,3,40,15,-25\n");
+  EXPECT_EQ(SurveyViewpoints::load_csv(path).status().code(), StatusCode::kInvalidArgument);
+}
+
+TEST(SurveyViewpoints, APlaceAboveTheSurveyLidarsFieldOfViewWasNotSeen) {
+  // A survey lidar with beams from -25 to +15 deg at 1.9 m, driving along
+  // y = 0, keeping returns to 40 m. A facade 10 m away: its 4 m level is
+  // at 12 deg from the nearest viewpoints, in view; its 20 m level is at
+  // 27 deg or more from every viewpoint within 40 m, above 18 deg (15 + the
+  // tilt margin): the survey never saw it, however clear the line.
+  std::vector<SurveyViewpoint> path;
+  for (int i = -60; i <= 60; ++i) path.push_back({{static_cast<double>(i), 0.0, 1.9}, 40.0, -25.0, 15.0});
+  auto survey = SurveyViewpoints::create(path).value();
+  std::vector<Eigen::Vector3d> from;
+  survey.reaching({0.0, 10.0, 4.0}, 4, from);
+  EXPECT_EQ(from.size(), 4u);
+  survey.reaching({0.0, 10.0, 20.0}, 4, from);
+  EXPECT_TRUE(from.empty());
+  // Without a field of view (a file of four columns) it would count as seen.
+  for (SurveyViewpoint& v : path) v.min_elevation_deg = -90.0, v.max_elevation_deg = 90.0;
+  SurveyViewpoints::create(path).value().reaching({0.0, 10.0, 20.0}, 4, from);
+  EXPECT_EQ(from.size(), 4u);
 }
 
 }  // namespace

@@ -14,6 +14,7 @@
 #include "mapserver/pcd_stream_reader.hpp"
 #include "mapserver/pcd_writer.hpp"
 #include "mapserver/store_tile_source.hpp"
+#include "mapserver/survey_viewpoints.hpp"
 #include "storage/open_store.hpp"
 #include "storage/tile_codec.hpp"
 
@@ -386,6 +387,52 @@ TEST(MapImportExport, ReimportChangesNothingAndMergeAddsPoints) {
   ASSERT_EQ(h.size(), 2u);
   EXPECT_EQ(h[1].parent_version, std::optional<std::int64_t>(1));
   EXPECT_EQ(h[1].point_count, 2 * h[0].point_count);
+}
+
+TEST(MapImportExport, EachTileKeepsTheSurveyViewpointsThatReachIt) {
+  // Street corner points over tiles (-1..1, -1..1) of 20 m; the survey
+  // drove east along y = 5 from x = -15 to 15, keeping returns to 12 m.
+  ScratchDir dir;
+  write_pcd(dir.file("a.pcd"), testing::street_corner_points(4000, -20.0, -20.0, 40.0, 8), false);
+  std::vector<SurveyViewpoint> path;
+  for (double x = -15.0; x <= 15.0; x += 0.5) path.push_back({{x, 5.0, 1.8}, 12.0});
+  ImportSettings s = enu_settings();
+  s.viewpoints = std::make_shared<const SurveyViewpoints>(SurveyViewpoints::create(path).value());
+  s.viewpoints_per_tile = 16;
+  auto store = open_db(dir);
+  ASSERT_TRUE(import_file(*store, dir.file("a.pcd"), s).ok());
+  auto source = StoreTileSource::open(std::shared_ptr<TileStore>(store.get(), [](TileStore*) {}), "m");
+  ASSERT_TRUE(source.ok());
+  // Tile (0,0) spans x, y in [0, 20): every viewpoint with x >= -12 reaches it.
+  auto near = (*source)->fetch(TileKey{0, 0});
+  ASSERT_TRUE(near.ok());
+  const auto& seen_from = (*near)->cloud.viewpoints;
+  ASSERT_EQ(seen_from.size(), 16u);  // thinned from 55, evenly, first and last kept
+  EXPECT_NEAR(seen_from.front().x_m, -12.0f, 1e-3);
+  EXPECT_NEAR(seen_from.back().x_m, 15.0f, 1e-3);
+  for (std::size_t k = 1; k < seen_from.size(); ++k) EXPECT_GT(seen_from[k].x_m, seen_from[k - 1].x_m);
+  EXPECT_NEAR(seen_from.front().y_m, 5.0f, 1e-3);  // relative to the tile origin (0, 0)
+  EXPECT_EQ(seen_from.front().max_range_m, 12.0f);
+  // Tile (-1,-1) spans x, y in [-20, 0): 5 m south of the path, reached
+  // from x = -15 up to x = 10.5 (sqrt(12^2 - 5^2) = 10.9 east of its edge).
+  auto south = (*source)->fetch(TileKey{-1, -1});
+  ASSERT_TRUE(south.ok());
+  ASSERT_EQ((*south)->cloud.viewpoints.size(), 16u);
+  EXPECT_NEAR((*south)->cloud.viewpoints.front().x_m, 5.0f, 1e-3);  // origin (-20, -20)
+  EXPECT_NEAR((*south)->cloud.viewpoints.front().y_m, 25.0f, 1e-3);
+  EXPECT_NEAR((*south)->cloud.viewpoints.back().x_m, 30.5f, 1e-3);
+  // Merging another import keeps what the stored tile was seen from.
+  ImportSettings merge = enu_settings();
+  merge.merge_existing = true;
+  ASSERT_TRUE(import_file(*store, dir.file("a.pcd"), merge).ok());
+  auto merged = StoreTileSource::open(std::shared_ptr<TileStore>(store.get(), [](TileStore*) {}), "m");
+  ASSERT_TRUE(merged.ok());
+  EXPECT_EQ((*merged)->fetch(TileKey{0, 0}).value()->cloud.viewpoints.size(), 16u);
+  // Without viewpoints a tile says nothing of its survey.
+  auto bare = open_db(dir, "bare.db");
+  ASSERT_TRUE(import_file(*bare, dir.file("a.pcd"), enu_settings()).ok());
+  auto bare_source = StoreTileSource::open(std::shared_ptr<TileStore>(bare.get(), [](TileStore*) {}), "m");
+  EXPECT_TRUE((*bare_source)->fetch(TileKey{0, 0}).value()->cloud.viewpoints.empty());
 }
 
 TEST(MapImportExport, VoxelImportKeepsOnePointPerVoxel) {

@@ -198,6 +198,20 @@ TEST(TileRebuild, FusingSweepsAtKnownPosesReproducesTheSceneWithinACentimetre) {
   EXPECT_LT(a->median_m, 0.005);
   EXPECT_LT(a->mean_offset_m.cwiseAbs().maxCoeff(), 0.005);
   EXPECT_GT(a->completeness, 0.1);  // a 6 s drive sees part of the tile
+  // The rebuilt version was seen from the fused sweeps: it carries where
+  // they were (relative to the tile origin) and how far they reached.
+  ASSERT_EQ(cloud.viewpoints.size(), r->stats.fused_sweeps);
+  const Eigen::Vector3d origin = f.grid.origin(f.broken);
+  for (const TileViewpoint& v : cloud.viewpoints) {
+    const Eigen::Vector3d at = origin + Eigen::Vector3d(v.x_m, v.y_m, v.z_m);
+    double nearest = 1e9;
+    for (const PoseEstimate& e : drive.truth) {
+      const Eigen::Isometry3d T = Eigen::Translation3d(e.position_m) * e.orientation * drive.T_base_lidar;
+      nearest = std::min(nearest, (T.translation() - at).norm());
+    }
+    EXPECT_LT(nearest, 0.05);
+    EXPECT_EQ(v.max_range_m, static_cast<float>(settings.fusion.max_range_m));
+  }
 
   // The same sweeps placed 0.3 m off: the measure sees it.
   std::vector<PoseEstimate> shifted = drive.truth;
@@ -220,7 +234,9 @@ TEST(TileRebuild, WhatTheRecordingNeverSawStaysAsTheOldTileHadIt) {
   // head of the fixture (0.8 m off where the drive saw it) keeps nothing
   // (FusingSweepsAtKnownPoses... above stays within a centimetre).
   RebuildFixture f;
-  f.map.put(tile_from(f.surface, f.broken, Eigen::Vector3d::Zero()));
+  TileCloud right = tile_from(f.surface, f.broken, Eigen::Vector3d::Zero());
+  right.viewpoints = {{10.0f, -5.0f, 1.8f, 70.0f}};  // where its survey saw it from
+  f.map.put(right);
   const Drive drive(6.0);
   double completeness[2] = {0.0, 0.0};
   for (const bool keep : {true, false}) {
@@ -235,10 +251,16 @@ TEST(TileRebuild, WhatTheRecordingNeverSawStaysAsTheOldTileHadIt) {
     ASSERT_TRUE(a.ok()) << a.status().to_string();
     EXPECT_LT(a->mean_m, 0.01);
     completeness[keep] = a->completeness;
+    // What the tile keeps of the old version keeps the old viewpoints too.
+    const std::vector<TileViewpoint>& seen_from = r->clouds.at(f.broken).viewpoints;
+    ASSERT_FALSE(seen_from.empty());
     if (keep) {
       EXPECT_GT(r->stats.kept_unobserved_points, 1000u);
+      EXPECT_EQ(seen_from.size(), r->stats.fused_sweeps + 1);
+      EXPECT_EQ(seen_from.front().max_range_m, 70.0f);
     } else {
       EXPECT_EQ(r->stats.kept_unobserved_points, 0u);
+      EXPECT_EQ(seen_from.size(), r->stats.fused_sweeps);
     }
   }
   EXPECT_GT(completeness[1], completeness[0] + 0.3) << completeness[1] << " vs " << completeness[0];

@@ -281,6 +281,69 @@ TEST(TileCodec, DecodeScratchStaysBoundedAcrossManyThreads) {
   EXPECT_LE(tile_decoder_pool_stats().retained_scratch_bytes, after_threads.retained_scratch_bytes);
 }
 
+// --- viewpoints ---
+
+TEST(TileCodec, ViewpointsRoundTripInPathOrder) {
+  TileCloud cloud = random_tile_cloud(300, true, IntensityKind::kInteger, 31);
+  for (int k = 0; k < 50; ++k) {
+    // Out of the tile and in reverse x order: a path passing by, not sorted.
+    cloud.viewpoints.push_back({60.0f - 1.7f * static_cast<float>(k), -35.25f, 1.9f, 40.0f + 0.5f * k, -25.0f, 15.0f});
+  }
+  auto blob = encode_tile(cloud);
+  ASSERT_TRUE(blob.ok()) << blob.status();
+  ASSERT_TRUE(peek_tile_header(*blob)->has_viewpoints);
+  auto decoded = decode_tile(*blob);
+  ASSERT_TRUE(decoded.ok()) << decoded.status();
+  EXPECT_EQ(decoded->points.size(), cloud.points.size());
+  ASSERT_EQ(decoded->viewpoints.size(), cloud.viewpoints.size());
+  for (std::size_t k = 0; k < cloud.viewpoints.size(); ++k) {
+    EXPECT_NEAR(decoded->viewpoints[k].x_m, cloud.viewpoints[k].x_m, 0.0006) << k;
+    EXPECT_NEAR(decoded->viewpoints[k].y_m, cloud.viewpoints[k].y_m, 0.0006) << k;
+    EXPECT_NEAR(decoded->viewpoints[k].z_m, cloud.viewpoints[k].z_m, 0.0006) << k;
+    EXPECT_EQ(decoded->viewpoints[k].max_range_m, cloud.viewpoints[k].max_range_m) << k;
+    EXPECT_EQ(decoded->viewpoints[k].min_elevation_deg, -25.0f) << k;
+    EXPECT_EQ(decoded->viewpoints[k].max_elevation_deg, 15.0f) << k;
+  }
+  // Without viewpoints the blob is the format it always was.
+  cloud.viewpoints.clear();
+  auto plain = encode_tile(cloud);
+  ASSERT_TRUE(plain.ok());
+  EXPECT_FALSE(peek_tile_header(*plain)->has_viewpoints);
+  TileCloud reused = *decoded;  // decoding into a cloud that had viewpoints clears them
+  ASSERT_TRUE(decode_tile_into(*plain, reused).ok());
+  EXPECT_TRUE(reused.viewpoints.empty());
+}
+
+TEST(TileCodec, RefusesBadViewpoints) {
+  TileCloud cloud = random_tile_cloud(10, false, IntensityKind::kInteger, 32);
+  cloud.viewpoints = {{1.0f, 2.0f, 3.0f, 0.0f}};
+  EXPECT_EQ(encode_tile(cloud).status().code(), StatusCode::kInvalidArgument);
+  cloud.viewpoints = {{std::nanf(""), 2.0f, 3.0f, 50.0f}};
+  EXPECT_EQ(encode_tile(cloud).status().code(), StatusCode::kInvalidArgument);
+  cloud.viewpoints = {{1.0f, 2.0f, 3.0f, 50.0f, 10.0f, -10.0f}};  // field of view upside down
+  EXPECT_EQ(encode_tile(cloud).status().code(), StatusCode::kInvalidArgument);
+  cloud.viewpoints.assign(kMaxTileViewpoints + 1, TileViewpoint{1.0f, 1.0f, 1.0f, 50.0f});
+  EXPECT_EQ(encode_tile(cloud).status().code(), StatusCode::kInvalidArgument);
+  cloud.viewpoints.assign(kMaxTileViewpoints, TileViewpoint{1.0f, 1.0f, 1.0f, 50.0f});
+  auto at_limit = encode_tile(cloud);
+  ASSERT_TRUE(at_limit.ok()) << at_limit.status();
+  EXPECT_EQ(decode_tile(*at_limit)->viewpoints.size(), kMaxTileViewpoints);
+}
+
+TEST(TileCodec, ViewpointBlobsRejectEveryTruncationAndBitFlip) {
+  TileCloud cloud = random_tile_cloud(5, true, IntensityKind::kInteger, 33);
+  cloud.viewpoints = {{-3.0f, 4.0f, 1.5f, 80.0f}, {10.0f, 4.0f, 1.5f, 80.0f}};
+  const std::string blob = *encode_tile(cloud);
+  for (std::size_t len = 0; len < blob.size(); ++len) {
+    EXPECT_EQ(decode_tile(std::string_view(blob).substr(0, len)).status().code(), StatusCode::kDataLoss) << len;
+  }
+  for (std::size_t bit = 0; bit < 8 * blob.size(); ++bit) {
+    std::string flipped = blob;
+    flipped[bit / 8] = static_cast<char>(flipped[bit / 8] ^ (1 << (bit % 8)));
+    EXPECT_FALSE(decode_tile(flipped).ok()) << "bit " << bit;
+  }
+}
+
 // --- corrupt blobs ---
 
 std::string small_blob(IntensityKind kind = IntensityKind::kInteger) {
@@ -398,6 +461,12 @@ TEST(TileCodecForgery, ForgedBlobsWithValidChecksumsAreRejected) {
        "intensity"},
       {"palette index outside the palette",
        forge_blob(stream_table(1, 1, 1, 6) + std::string(3, '\0') + std::string("\0\0\0\0\0\1", 6), 1, 5), "palette"},
+      {"viewpoint stream not a whole number of viewpoints",
+       forge_blob(stream_table(1, 1, 1, 0) + std::string("\x15\0\0\0", 4) + std::string(3 + 21, '\0'), 1, 8),
+       "viewpoint"},
+      {"viewpoint with a zero range",
+       forge_blob(stream_table(1, 1, 1, 0) + std::string("\x14\0\0\0", 4) + std::string(3 + 20, '\0'), 1, 8),
+       "viewpoint"},
       {"palette and integer flags together", forge_blob(stream_table(1, 1, 1, 1) + std::string(4, '\0'), 1, 7),
        "flags"},
   };

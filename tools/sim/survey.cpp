@@ -383,8 +383,9 @@ Result<std::vector<SurveyViewpoint>> survey_viewpoints(const World& world, const
   const double max_range = std::min(config.max_range_m, config.lidar.max_range_m);
   std::vector<SurveyViewpoint> out;
   out.reserve(poses.size());
+  const std::vector<double>& beams = config.lidar.beam_elevations_deg;  // ascending (validated)
   for (const PathPose& pose : poses) {
-    out.push_back({pose.exact ? pose.position : pose.estimated_position, max_range});
+    out.push_back({pose.exact ? pose.position : pose.estimated_position, max_range, beams.front(), beams.back()});
   }
   return out;
 }
