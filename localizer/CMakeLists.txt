@@ -1,17 +1,31 @@
 fleetmap_add_library(localizer
   deskew.cpp
   divergence_detector.cpp
+  filter_recovery.cpp
   free_space_checker.cpp
   gnss_multipath_guard.cpp
+  gnss_guarded_fusion.cpp
   gnss_measurement.cpp
   localizer_pipeline.cpp
+  localizer_settings.cpp
   imu_sample_gate.cpp
+  map_matching.cpp
   map_target_manager.cpp
+  methods/filtered_method.cpp
+  methods/filtered_ndt_tracker.cpp
+  methods/gnss_method.cpp
+  methods/imu_method.cpp
+  methods/localization_method.cpp
+  methods/ndt_plus_method.cpp
+  methods/ndt_plus_plus_wheel_method.cpp
+  mismatch_hooks.cpp
   ndt_matcher.cpp
   ndt_target.cpp
   ndt_voxel_map.cpp
   relocalizer.cpp
+  scan_preparation.cpp
   se3.cpp
+  stationary_detector.cpp
   tile_mismatch_monitor.cpp
   trajectory_evaluation.cpp
   trajectory_io.cpp

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <array>
+#include <chrono>
 
 namespace fleetmap {
 
@@ -25,5 +26,10 @@ struct ScanStageTimes {
   // Mismatch monitor (tile_mismatch_monitor.hpp), when detection is on.
   double mismatch_s = 0.0;
 };
+
+// Wall seconds from `start` to now, for the stage times above.
+inline double seconds_since(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
 
 }  // namespace fleetmap
