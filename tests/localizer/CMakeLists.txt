@@ -5,6 +5,7 @@ fleetmap_add_test(localizer_ndt_tests
 fleetmap_add_test(localizer_filter_tests
   SOURCES ukf_test.cpp divergence_detector_test.cpp trajectory_evaluation_test.cpp map_target_manager_test.cpp
           relocalizer_test.cpp localizer_pipeline_test.cpp gnss_multipath_guard_test.cpp imu_sample_gate_test.cpp
+          stationary_detector_test.cpp
   LIBS fleetmap::localizer)
 
 fleetmap_add_test(localizer_drift_tests SOURCES trajectory_drift_test.cpp LIBS fleetmap::localizer)
