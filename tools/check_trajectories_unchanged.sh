@@ -9,8 +9,8 @@
 #   - trajectory CSV: the processing_ms column (18th, per-output time);
 #   - run summary (--json): keys with wall time in them (*_ms, *_ms_per_scan,
 #     wall_s, cpu_s, x_realtime*);
-#   - mismatch log: observed_unix_ms and received_unix_ms (clock at
-#     observation and storage) and report_uid (random per report).
+#   - mismatch log: received_unix_ms (the clock when the store took the
+#     report).
 #
 # Usage: tools/check_trajectories_unchanged.sh BEFORE_BIN AFTER_BIN [WORKDIR]
 # The dataset (60 s, one corrupted map region) is made with BEFORE_BIN in
@@ -63,7 +63,7 @@ normalize() {  # DIR NAME
                  with_entries(select(.key | test("_ms$|_ms_per_scan$|^wall_s$|^cpu_s$|^x_realtime|^out$") | not))
                else . end)' "$dir/$name.json" > "$dir/$name.summary"
   if [[ -f "$dir/$name.mismatch.jsonl" ]]; then
-    jq -cS 'del(.observed_unix_ms, .received_unix_ms, .report_uid)' "$dir/$name.mismatch.jsonl" > "$dir/$name.mismatch"
+    jq -cS 'del(.received_unix_ms)' "$dir/$name.mismatch.jsonl" > "$dir/$name.mismatch"
   fi
   rm -f "$dir/$name.csv" "$dir/$name.json" "$dir/$name.mismatch.jsonl"
 }
