@@ -17,6 +17,8 @@ find_package(spdlog REQUIRED)
 find_package(octomap REQUIRED)
 # yaml-cpp (libyaml-cpp-dev): Autoware's map metadata (tools/autoware).
 find_package(yaml-cpp REQUIRED)
+# Settings files of the fleetmap CLI (tools/config); not an SDK dependency.
+find_package(tomlplusplus 3 REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
 # lz4 frames: MCAP chunks (tools/rosbag).

@@ -8,6 +8,16 @@ add_subdirectory(sim)
 add_subdirectory(autoware)
 # ROS bags in and out (fleetmap::rosbag).
 add_subdirectory(rosbag)
+# Settings files (TOML, docs/configuration.md) and the localizer's settings
+# for a recording: the CLI's own, not part of the SDK.
+fleetmap_add_library(cli_settings
+  config/settings_schema.cpp
+  config/settings_file.cpp
+  localize_settings.cpp
+)
+target_link_libraries(fleetmap_cli_settings
+  PUBLIC fleetmap::localizer fleetmap::repair fleetmap::dataset fleetmap::mapserver
+  PRIVATE tomlplusplus::tomlplusplus)
 add_executable(fleetmap
   main.cpp
   allocator_settings.cpp
@@ -33,9 +43,9 @@ add_executable(fleetmap
   cmd_import_autoware.cpp
   cmd_play.cpp
   cmd_bench.cpp
-  localize_settings.cpp
   cmd_migrate.cpp
   cmd_loadtest.cpp
+  cmd_config.cpp
 )
 fleetmap_target_options(fleetmap)
 # `fleetmap --version`: the project version and the commit (cmake/GitCommit.cmake).
@@ -55,6 +65,7 @@ target_link_libraries(fleetmap PRIVATE
   fleetmap::dataset
   fleetmap::autoware
   fleetmap::rosbag
+  fleetmap::cli_settings
   CLI11::CLI11
   nlohmann_json::nlohmann_json
   PkgConfig::JEMALLOC)

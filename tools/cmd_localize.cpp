@@ -1,6 +1,9 @@
 // fleetmap localize: replays a dataset through one localization method and
 // writes the trajectory (CSV with status columns, or TUM).
 //
+// Settings: the method's defaults with what the dataset states, under a
+// settings file (--config, docs/configuration.md), under the flags given.
+//
 // The tile source is chosen here and injected into the localizer: a local
 // map database (--db), or a map server (--server) through the robot-side
 // TileClient (api/tile_client.hpp: memory LRU, optional disk cache, ETag
@@ -39,6 +42,7 @@
 #include "mapserver/store_tile_source.hpp"
 #include "tools/cli_args.hpp"
 #include "tools/commands.hpp"
+#include "tools/config/settings_file.hpp"
 #include "tools/dataset/dataset_reader.hpp"
 #include "tools/dataset/sensor_csv.hpp"
 #include "tools/loam_replay.hpp"
@@ -56,7 +60,8 @@ struct LocalizeOptions {
   std::string token;      // bearer secret; default: $FLEETMAP_TOKEN
   std::string cache_dir;  // the client's on-disk tile cache (optional)
   std::string map = "default";
-  std::string method = "ndt++";
+  std::string method;  // empty: the settings file's, else ndt++
+  std::string config;  // settings file (TOML)
   std::string out;
   std::string format = "csv";
   std::string gnss_outage;  // "T,D"
@@ -76,10 +81,10 @@ struct LocalizeOptions {
   bool detect_mismatch = false;
   bool report = false;
   std::string robot_id = "replay";
-  std::string report_queue;       // --server: the outbox file (default OUT.reports.sqlite)
-  std::string mismatch_log;       // JSON lines of every report
-  std::string survey_viewpoints;  // "" the dataset's, "none" off
-  double ok_report_interval_s = TileMismatchSettings{}.ok_report_interval_s;
+  std::string report_queue;            // --server: the outbox file (default OUT.reports.sqlite)
+  std::string mismatch_log;            // JSON lines of every report
+  std::string survey_viewpoints;       // "" the dataset's, "none" off
+  double ok_report_interval_s = -1.0;  // < 0: the settings' own
 };
 
 // A TileSource that hides some tiles of another one (a missing-tile test).
@@ -216,7 +221,22 @@ Status check_method_sensors(const dataset::DatasetReader& reader, LocalizerMetho
   return Status::Ok();
 }
 
-Status run_localize(const LocalizeOptions& o) {
+// The flags given on the command line, over the defaults and the settings file.
+void apply_localize_flags(const LocalizeOptions& o, LocalizerSettings& settings) {
+  if (o.ndt_covariance_scale > 0.0) settings.ndt_covariance_scale = o.ndt_covariance_scale;
+  if (o.leaf_m > 0.0) settings.scan.leaf_size_m = o.leaf_m;
+  if (o.no_deskew) settings.scan.deskew = false;
+  if (o.detect_mismatch || o.report || !o.mismatch_log.empty()) settings.detect_mismatch = true;
+  settings.mismatch.robot_id = o.robot_id;
+  if (o.ok_report_interval_s >= 0.0) settings.mismatch.ok_report_interval_s = o.ok_report_interval_s;
+}
+
+Status run_localize(LocalizeOptions o) {
+  std::optional<SettingsFile> file;
+  if (!o.config.empty()) {
+    FLEETMAP_ASSIGN_OR_RETURN(file, SettingsFile::read(o.config));
+  }
+  if (o.method.empty()) o.method = file ? file->localize_method().value_or("ndt++") : "ndt++";
   const auto method = parse_method(o.method);
   if (!method) return InvalidArgument("unknown method '" + o.method + "' (gnss, imu, ndt+, ndt++, ndt++w, loam)");
   TrajectoryFormat format;
@@ -248,21 +268,28 @@ Status run_localize(const LocalizeOptions& o) {
   FLEETMAP_ASSIGN_OR_RETURN(auto reader, dataset::DatasetReader::open(o.dataset));
   const dataset::DatasetMetadata& meta = reader.metadata();
   FLEETMAP_RETURN_IF_ERROR(check_method_sensors(reader, *method, !o.loam_no_imu));
+  if (file && *method == LocalizerMethod::kLoam) {
+    return InvalidArgument("--config: method loam takes no settings file yet (its settings are repair's LOAM's)");
+  }
+  // The defaults with what the recording states < the settings file < the flags given.
+  LocalizerSettings settings = localizer_settings_for_dataset(meta, *method, o.threads);
+  if (file) FLEETMAP_RETURN_IF_ERROR(file->apply_to(settings));
+  settings.method = *method;
+  apply_localize_flags(o, settings);
 
   OpenedSource opened;
   std::unique_ptr<HidingTileSource> hiding;
   TileSource* tiles = nullptr;
   GeoOrigin origin = meta.origin;
-  const LocalizerSettings defaults;
   std::optional<MotionPrefetcher> prefetcher;
   if (method_uses_map(*method)) {
     if (o.db.empty() == o.server.empty()) {
       return InvalidArgument(std::string("method ") + o.method + " needs a map: --db MAP.db or --server URL");
     }
-    FLEETMAP_ASSIGN_OR_RETURN(opened, open_tile_source(o, defaults.window.load_radius_m));
+    FLEETMAP_ASSIGN_OR_RETURN(opened, open_tile_source(o, settings.window.load_radius_m));
     tiles = opened.source.get();
     if (opened.client) {
-      prefetcher.emplace(*opened.client, /*horizon_s=*/10.0, defaults.window.replan_distance_m);
+      prefetcher.emplace(*opened.client, /*horizon_s=*/10.0, settings.window.replan_distance_m);
     }
     if (!hidden.empty()) {
       hiding = std::make_unique<HidingTileSource>(*tiles, hidden);
@@ -295,13 +322,6 @@ Status run_localize(const LocalizeOptions& o) {
     return run_loam_replay(reader, frame, lo);
   }
 
-  LocalizerSettings settings = localizer_settings_for_dataset(meta, *method, o.threads);
-  if (o.ndt_covariance_scale > 0.0) settings.ndt_covariance_scale = o.ndt_covariance_scale;
-  if (o.leaf_m > 0.0) settings.scan.leaf_size_m = o.leaf_m;
-  settings.scan.deskew = !o.no_deskew;
-  settings.detect_mismatch = o.detect_mismatch || o.report || !o.mismatch_log.empty();
-  settings.mismatch.robot_id = o.robot_id;
-  settings.mismatch.ok_report_interval_s = o.ok_report_interval_s;
   if (settings.detect_mismatch) {
     FLEETMAP_RETURN_IF_ERROR(load_survey_viewpoints(o.dataset, o.survey_viewpoints, settings.mismatch));
   }
@@ -519,7 +539,10 @@ void add_localize_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_option("--token", o->token, "Bearer token for --server (default: $FLEETMAP_TOKEN)")->needs(server);
   cmd->add_option("--cache-dir", o->cache_dir, "On-disk tile cache for --server (kept across runs)")->needs(server);
   cmd->add_option("--map", o->map, "Map name in the database or on the server");
-  cmd->add_option("--method", o->method, "gnss | imu | ndt+ | ndt++ | ndt++w | loam");
+  cmd->add_option("--method", o->method,
+                  "gnss | imu | ndt+ | ndt++ | ndt++w | loam (default: the --config file's, else ndt++)");
+  cmd->add_option("--config", o->config,
+                  "Settings file (TOML, docs/configuration.md; `fleetmap config dump` prints one); flags win");
   cmd->add_option("--loam-heading-distance", o->loam_heading_distance_m,
                   "loam: metres of GNSS track the initial heading is fitted to (0: the receiver's heading)");
   cmd->add_flag("--loam-no-imu", o->loam_no_imu, "loam: no gyro prior or IMU de-skew (constant velocity)");
@@ -553,7 +576,8 @@ void add_localize_command(CLI::App& app, CommandContext& ctx) {
                   "Where the map's survey saw from (CSV x_m,y_m,z_m,max_range_m; default the dataset's "
                   "prior_map_viewpoints.csv when present; none: off)");
   cmd->add_option("--ok-report-interval", o->ok_report_interval_s,
-                  "Report a tile judged ok at most every S seconds (0: every judged window, to study the detector)")
+                  "Report a tile judged ok at most every S seconds (0: every judged window, to study the detector; "
+                  "default 5)")
       ->check(CLI::NonNegativeNumber);
   cmd->callback([o, &ctx] {
     const Status s = run_localize(*o);

@@ -59,6 +59,7 @@
 #include "repair/tile_rebuild.hpp"
 #include "tools/cli_args.hpp"
 #include "tools/commands.hpp"
+#include "tools/config/settings_file.hpp"
 #include "tools/dataset/dataset_reader.hpp"
 #include "tools/loam_replay.hpp"
 
@@ -80,7 +81,8 @@ struct RepairOptions {
   std::string evaluate_against;
   bool json = false;
   int max_retries = 1;
-  std::string pose_source = "auto";
+  std::string pose_source;  // empty: the settings file's, else auto
+  std::string config;       // settings file (TOML)
 };
 
 Result<std::vector<TileKey>> parse_tile_list(const std::string& text) {
@@ -171,6 +173,15 @@ std::string key_list(const std::vector<TileKey>& keys) {
 }
 
 Status run_repair(const RepairOptions& o) {
+  // The defaults < the settings file < the flags given.
+  RepairSettings repair_settings;
+  if (!o.config.empty()) {
+    FLEETMAP_ASSIGN_OR_RETURN(const SettingsFile file, SettingsFile::read(o.config));
+    FLEETMAP_RETURN_IF_ERROR(file.apply_to(repair_settings));
+  }
+  if (!o.pose_source.empty()) {
+    FLEETMAP_ASSIGN_OR_RETURN(repair_settings.rebuild.pose_source, parse_repair_pose_source(o.pose_source));
+  }
   if (o.tiles.empty() == !o.flagged) return InvalidArgument("give --tiles IX,IY;... or --flagged (one of them)");
   FLEETMAP_ASSIGN_OR_RETURN(OpenedRepairMap opened, open_repair_map(o));
   RepairMap& target = *opened.map;
@@ -219,12 +230,11 @@ Status run_repair(const RepairOptions& o) {
   FLEETMAP_ASSIGN_OR_RETURN(auto stretches, select_repair_scans(sweeps.stamps_s, trajectory.poses, grid, requested));
   if (stretches.empty()) return FailedPrecondition("no sweep of the trajectory saw the requested tiles");
 
-  TileRebuildSettings rebuild_settings;
-  FLEETMAP_ASSIGN_OR_RETURN(rebuild_settings.pose_source, parse_repair_pose_source(o.pose_source));
+  TileRebuildSettings rebuild_settings = repair_settings.rebuild;
   // LOAM fed exactly as `fleetmap localize --method loam` feeds it.
   apply_lidar_description(lidar_description_from_metadata(meta), rebuild_settings.loam);
-  RepairValidationSettings validation_settings;
-  RepairGateSettings gate_settings;
+  const RepairValidationSettings& validation_settings = repair_settings.validation;
+  const RepairGateSettings& gate_settings = repair_settings.gate;
   nlohmann::json report = {{"map", map.name}, {"target", target.describe()}, {"stretches", nlohmann::json::array()}};
   std::set<TileKey> done;
   std::size_t published = 0, proposed = 0;
@@ -681,8 +691,11 @@ void add_repair_command(CLI::App& app, CommandContext& ctx) {
                   "Reference cloud of the world as it is (e.g. DATASET/truth/current_scene.pcd): accuracy per tile");
   cmd->add_option("--pose-source", o->pose_source,
                   "Sweep poses: auto (LOAM, or the localizer's motion when LOAM loses track), loam, localizer, "
-                  "trajectory (the trajectory as given, no graph: e.g. DATASET/ground_truth.tum to check fusion)")
-      ->capture_default_str();
+                  "trajectory (the trajectory as given, no graph: e.g. DATASET/ground_truth.tum to check fusion); "
+                  "default: the --config file's, else auto");
+  cmd->add_option("--config", o->config,
+                  "Settings file (TOML, docs/configuration.md; `fleetmap config dump --for repair` prints one); "
+                  "flags win");
   cmd->add_flag("--json", o->json, "Print the report as JSON");
   cmd->callback([o, &ctx] {
     const Status s = run_repair(*o);

@@ -13,32 +13,11 @@
 #include "api/api_server.hpp"
 #include "tools/cli_args.hpp"
 #include "tools/commands.hpp"
+#include "tools/config/settings_file.hpp"
+#include "tools/serve_options.hpp"
 
 namespace fleetmap::tools {
 namespace {
-
-struct ServeOptions {
-  std::string db;
-  std::string listen = "127.0.0.1:8080";
-  std::size_t threads = 64;
-  bool open_reads = false;
-  std::vector<std::string> open_maps;
-  std::string access_log = "-";
-  std::string assets;
-  double max_body_mb = 64.0;
-  double max_radius_m = 2000.0;
-  std::size_t max_tiles = 2500;
-  int timeout_s = 10;
-  // Whole-request bounds (api/internal/bounded_http_server.hpp); defaults are ApiServerSettings'.
-  double header_timeout_s = 10.0;
-  double pressured_header_timeout_s = 1.0;
-  double body_timeout_s = 120.0;
-  int keep_alive_timeout_s = 2;
-  std::size_t reserved_workers = 0;
-  std::size_t max_header_kb = 64;
-  double blob_cache_mb = 256.0;
-  int cache_ttl_ms = 1000;
-};
 
 Result<std::pair<std::string, int>> parse_listen(const std::string& text) {
   const auto colon = text.rfind(':');
@@ -141,6 +120,18 @@ Status run_serve(const ServeOptions& o) {
   return served;
 }
 
+// The defaults < the settings file < the flags given: the file goes over the
+// parsed options, then every flag given is applied again (CLI11 keeps what
+// it parsed, and its callback writes it into the option's variable).
+Status apply_settings_file_under_flags(const std::string& path, CLI::App& cmd, ServeOptions& options) {
+  FLEETMAP_ASSIGN_OR_RETURN(const SettingsFile file, SettingsFile::read(path));
+  FLEETMAP_RETURN_IF_ERROR(file.apply_to(options));
+  for (CLI::Option* option : cmd.get_options()) {
+    if (option->count() > 0) option->run_callback();
+  }
+  return Status::Ok();
+}
+
 }  // namespace
 
 void add_serve_command(CLI::App& app, CommandContext& ctx) {
@@ -191,8 +182,13 @@ void add_serve_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_option("--max-header-kb", options->max_header_kb, "Largest request line + headers (KiB)")
       ->capture_default_str()
       ->check(CLI::Range(1, 1024));
-  cmd->callback([options, &ctx] {
-    const Status status = run_serve(*options);
+  auto config = std::make_shared<std::string>();
+  cmd->add_option("--config", *config,
+                  "Settings file (TOML, docs/configuration.md; `fleetmap config dump --for serve` prints one); "
+                  "flags win");
+  cmd->callback([options, config, cmd, &ctx] {
+    Status status = config->empty() ? Status::Ok() : apply_settings_file_under_flags(*config, *cmd, *options);
+    if (status.ok()) status = run_serve(*options);
     if (!status.ok()) ctx.exit_code = report_failure("serve", status);
   });
 }

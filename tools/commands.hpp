@@ -30,5 +30,7 @@ void add_play_command(CLI::App& app, CommandContext& ctx);
 void add_bench_command(CLI::App& app, CommandContext& ctx);
 void add_migrate_command(CLI::App& app, CommandContext& ctx);
 void add_loadtest_command(CLI::App& app, CommandContext& ctx);
+// `config dump` (tools/cmd_config.cpp).
+void add_config_command(CLI::App& app, CommandContext& ctx);
 
 }  // namespace fleetmap::tools

@@ -7,10 +7,20 @@
 
 namespace fleetmap::tools {
 
-LocalizerSettings localizer_settings_for_dataset(const dataset::DatasetMetadata& meta, LocalizerMethod method,
-                                                 int threads) {
+LocalizerSettings localizer_defaults(LocalizerMethod method) {
   LocalizerSettings settings;
   settings.method = method;
+  return settings;
+}
+
+LocalizerSettings localizer_settings_for_dataset(const dataset::DatasetMetadata& meta, LocalizerMethod method,
+                                                 int threads) {
+  LocalizerSettings settings = localizer_defaults(method);
+  apply_dataset_metadata(meta, threads, settings);
+  return settings;
+}
+
+void apply_dataset_metadata(const dataset::DatasetMetadata& meta, int threads, LocalizerSettings& settings) {
   settings.T_base_imu = meta.imu_to_base.as_isometry();
   settings.T_base_lidar = meta.lidar_to_base.as_isometry();
   settings.sweep_period_s = meta.lidar.sweep_period_s;
@@ -32,7 +42,6 @@ LocalizerSettings localizer_settings_for_dataset(const dataset::DatasetMetadata&
     settings.ukf.noise.gyro_noise_density *= 2.0;
     settings.ukf.noise.accel_noise_density *= 2.0;
   }
-  return settings;
 }
 
 Status load_survey_viewpoints(const std::string& dataset_dir, const std::string& option,

@@ -11,6 +11,15 @@
 
 namespace fleetmap::tools {
 
+// A method's defaults, before any recording: what `fleetmap config dump`
+// prints and a settings file starts from.
+LocalizerSettings localizer_defaults(LocalizerMethod method);
+
+// What the recording states onto `settings`: extrinsics, sweep period, start
+// time, the IMU's data-sheet noise; and the thread count.
+void apply_dataset_metadata(const dataset::DatasetMetadata& meta, int threads, LocalizerSettings& settings);
+
+// localizer_defaults(method) with apply_dataset_metadata.
 LocalizerSettings localizer_settings_for_dataset(const dataset::DatasetMetadata& meta, LocalizerMethod method,
                                                  int threads);
 

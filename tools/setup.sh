@@ -25,6 +25,8 @@ packages=(
   libjemalloc-dev
   # Autoware's map YAML files (tools/autoware: export-autoware, import-autoware).
   libyaml-cpp-dev
+  # Settings files (TOML) of localize, repair and serve (tools/config).
+  libtomlplusplus-dev
   # ROS 1 bags (tools/rosbag/ros1_bag.cpp) and the ROS 1 message classes its tests write with.
   librosbag-storage-dev libsensor-msgs-dev libnav-msgs-dev libgeometry-msgs-dev libtf2-msgs-dev
   # Velodyne packet captures (fleetmap dataset import-pcap).

@@ -1,0 +1,159 @@
+// Settings files as a user meets them, through the fleetmap binary: `config
+// dump` loads back to the same text, `localize --config` with the dump of its
+// own settings writes the byte-identical trajectory, a file's key changes the
+// run and a flag beats the file, and bad files fail before any work.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include "tests/sim/cli_test_run.hpp"
+#include "tools/sim/dataset_simulation.hpp"
+
+namespace fleetmap {
+namespace {
+
+namespace fs = std::filesystem;
+using sim::testing::read_text;
+using sim::testing::run_command;
+
+const fs::path kFleetmap = fs::path(FLEETMAP_BINARY_DIR) / "tools" / "fleetmap";
+const std::string kBin = kFleetmap.string();
+
+fs::path scratch_dir() {
+  // One directory per test: ctest runs the cases as parallel processes.
+  const fs::path dir = fs::path(FLEETMAP_BINARY_DIR) / "test_scratch" / "config_cli" /
+                       ::testing::UnitTest::GetInstance()->current_test_info()->name();
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+
+void write_text(const fs::path& p, const std::string& text) { std::ofstream(p) << text; }
+
+// A trajectory CSV without its last column, processing_ms: the wall time of
+// each output, the one column that differs between identical runs.
+std::string without_processing_time(const std::string& csv) {
+  std::istringstream in(csv);
+  std::string line, out;
+  while (std::getline(in, line)) out += line.substr(0, line.rfind(',')) + "\n";
+  return out;
+}
+
+TEST(ConfigCli, DumpLoadsBackToTheSameText) {
+  if (!fs::exists(kFleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << kFleetmap;
+  const fs::path dir = scratch_dir();
+  for (const std::string args : {"--method ndt++w", "--method gnss", "--for repair", "--for serve"}) {
+    SCOPED_TRACE(args);
+    const fs::path first = dir / "first.toml", second = dir / "second.toml";
+    ASSERT_EQ(run_command(kBin + " config dump " + args + " > " + first.string()), 0);
+    // The method comes back from the file itself.
+    const std::string again = args.rfind("--method", 0) == 0 ? "" : args;
+    ASSERT_EQ(run_command(kBin + " config dump " + again + " --config " + first.string() + " > " + second.string()), 0);
+    EXPECT_EQ(read_text(first), read_text(second));
+    EXPECT_GT(read_text(first).size(), 500u);
+  }
+}
+
+TEST(ConfigCli, BadFilesFailBeforeAnyWork) {
+  if (!fs::exists(kFleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << kFleetmap;
+  const fs::path dir = scratch_dir();
+  const fs::path bad = dir / "bad.toml", log = dir / "log.txt";
+  write_text(bad, "[localize.scan]\nleaf_size_m = 0.5\nleaf_sise_m = 0.4\n");
+  EXPECT_EQ(run_command(kBin + " config dump --config " + bad.string() + " > " + log.string() + " 2>&1"), 2);
+  EXPECT_NE(read_text(log).find(bad.string() + ":3: unknown key 'localize.scan.leaf_sise_m'"), std::string::npos)
+      << read_text(log);
+  // localize, repair and serve refuse it before they open anything.
+  const std::string missing = (dir / "no_such").string();
+  EXPECT_EQ(run_command(kBin + " localize --dataset " + missing + " --out " + (dir / "t.csv").string() + " --config " +
+                        bad.string() + " > " + log.string() + " 2>&1"),
+            2);
+  EXPECT_NE(read_text(log).find("leaf_sise_m"), std::string::npos) << read_text(log);
+  EXPECT_EQ(run_command(kBin + " repair --dataset " + missing + " --db " + missing + " --tiles 0,0 --trajectory " +
+                        missing + " --config " + bad.string() + " > " + log.string() + " 2>&1"),
+            2);
+  EXPECT_NE(read_text(log).find("leaf_sise_m"), std::string::npos) << read_text(log);
+  EXPECT_EQ(run_command(kBin + " serve --db " + missing + " --config " + bad.string() + " > " + log.string() + " 2>&1"),
+            2);
+  EXPECT_NE(read_text(log).find("leaf_sise_m"), std::string::npos) << read_text(log);
+  EXPECT_EQ(run_command(kBin + " serve --db " + missing + " --config " + (dir / "absent.toml").string() + " > " +
+                        log.string() + " 2>&1"),
+            1);
+  EXPECT_NE(read_text(log).find("absent.toml' not found"), std::string::npos) << read_text(log);
+}
+
+// serve's connection limits are checked before the store opens: the file's
+// reserved_workers with the flag's threads is refused, with the file's own
+// threads it passes (and the run stops at the missing store).
+TEST(ConfigCli, ServeFlagsBeatTheFile) {
+  if (!fs::exists(kFleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << kFleetmap;
+  const fs::path dir = scratch_dir();
+  const fs::path file = dir / "serve.toml", log = dir / "log.txt";
+  write_text(file, "[serve]\nthreads = 4\nreserved_workers = 3\n");
+  const std::string base = kBin + " serve --db " + (dir / "no_such.db").string() + " --config " + file.string();
+  EXPECT_EQ(run_command(base + " --threads 2 > " + log.string() + " 2>&1"), 2);
+  EXPECT_NE(read_text(log).find("--reserved-workers must be below --threads"), std::string::npos) << read_text(log);
+  EXPECT_EQ(run_command(base + " > " + log.string() + " 2>&1"), 1);
+  EXPECT_NE(read_text(log).find("no map database"), std::string::npos) << read_text(log);
+}
+
+class LocalizeWithConfig : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new fs::path(fs::path(FLEETMAP_BINARY_DIR) / "test_scratch" / "config_cli" / "localize");
+    fs::remove_all(*dir_);
+    fs::create_directories(*dir_);
+    if (!fs::exists(kFleetmap)) return;
+    auto sim = sim::run_simulation(sim::testing::short_cli_run((*dir_ / "sim").string()));
+    ASSERT_TRUE(sim.ok()) << sim.status();
+    ASSERT_EQ(run_command(kBin + " import --dataset " + (*dir_ / "sim").string() + " --db " +
+                          (*dir_ / "map.db").string() + " > " + (*dir_ / "import.txt").string() + " 2>&1"),
+              0)
+        << read_text(*dir_ / "import.txt");
+  }
+  static void TearDownTestSuite() { delete dir_; }
+
+  // The trajectory of `localize` with the extra arguments, all but the wall times.
+  static std::string localize(const std::string& name, const std::string& args) {
+    const fs::path out = *dir_ / (name + ".csv"), log = *dir_ / (name + ".txt");
+    const int rc =
+        run_command(kBin + " localize --dataset " + (*dir_ / "sim").string() + " --db " + (*dir_ / "map.db").string() +
+                    " --duration 6 --threads 1 --out " + out.string() + " " + args + " > " + log.string() + " 2>&1");
+    EXPECT_EQ(rc, 0) << read_text(log);
+    return without_processing_time(read_text(out));
+  }
+
+  static fs::path* dir_;
+};
+fs::path* LocalizeWithConfig::dir_ = nullptr;
+
+TEST_F(LocalizeWithConfig, TheDumpOfItsSettingsChangesNothingAndAFlagBeatsTheFile) {
+  if (!fs::exists(kFleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << kFleetmap;
+  const fs::path dump = *dir_ / "effective.toml";
+  ASSERT_EQ(
+      run_command(kBin + " config dump --method ndt++w --dataset " + (*dir_ / "sim").string() + " > " + dump.string()),
+      0);
+  const std::string plain = localize("plain", "--method ndt++w");
+  ASSERT_GT(plain.size(), 1000u);
+  // The method from the file, every other key as the run's own.
+  EXPECT_TRUE(localize("dumped", "--config " + dump.string()) == plain);
+
+  // One key changed: the run changes; the flag for it restores the plain run.
+  std::string text = read_text(dump);
+  const std::string key = "leaf_size_m = 0.6";
+  const std::size_t at = text.find(key);
+  ASSERT_NE(at, std::string::npos);
+  text.replace(at, key.size(), "leaf_size_m = 1.2");
+  const fs::path coarse = *dir_ / "coarse.toml";
+  write_text(coarse, text);
+  EXPECT_TRUE(localize("coarse", "--config " + coarse.string()) != plain);
+  EXPECT_TRUE(localize("coarse_flag", "--config " + coarse.string() + " --leaf 0.6") == plain);
+  // --method beats the file's method.
+  EXPECT_TRUE(localize("ndt_plus_plus", "--method ndt++") ==
+              localize("file_then_flag", "--config " + dump.string() + " --method ndt++"));
+}
+
+}  // namespace
+}  // namespace fleetmap
