@@ -189,6 +189,10 @@ TEST(SettingsFile, UnknownKeysAndTablesNameTheKeyAndLine) {
   EXPECT_NE(st.message().find("<text>:5: unknown key 'localize.ukf.alphaa'"), std::string::npos) << st;
   EXPECT_NE(st.message().find("<text>:6: unknown table [localize.nope]"), std::string::npos) << st;
   EXPECT_NE(st.message().find("<text>:8: unknown table [other]"), std::string::npos) << st;
+  // A quoted key with dots is one key, not a path into the tables.
+  const Status dotted = localize_error("\"localize.scan\" = 1\n[localize]\n\"scan.leaf_size_m\" = 0.5\n");
+  EXPECT_NE(dotted.message().find("<text>:1: unknown key 'localize.scan'"), std::string::npos) << dotted;
+  EXPECT_NE(dotted.message().find("<text>:3: unknown key 'localize.scan.leaf_size_m'"), std::string::npos) << dotted;
   // A settings key at the top, outside its command's table.
   const Status top = localize_error("leaf_size_m = 0.6\n");
   EXPECT_NE(top.message().find("<text>:1: unknown key 'leaf_size_m'"), std::string::npos) << top;

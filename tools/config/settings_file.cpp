@@ -50,11 +50,16 @@ namespace {
 
 constexpr std::size_t kMaxReportedErrors = 20;
 
-std::string join_path(const std::vector<std::string>& path, const std::string& key) {
+// "localize.scan.leaf_size_m" for messages; with `separator` '\x1f' the
+// schema's own key, which a quoted key holding dots ("localize.scan" = 1)
+// cannot imitate.
+std::string join_path(const std::vector<std::string>& path, const std::string& key, char separator = '.') {
   std::string out;
-  for (const std::string& p : path) out += p + ".";
+  for (const std::string& p : path) out += p + separator;
   return out + key;
 }
+
+constexpr char kSchemaSeparator = '\x1f';
 
 std::string quoted(const std::string& s) {
   std::string out = "\"";
@@ -99,7 +104,7 @@ class Loader final : public SettingsVisitor {
 
   void table(const char* name, const char*, const std::function<void()>& body) override {
     const std::string full = join_path(path_, name);
-    known_tables_.insert(full);
+    known_tables_.insert(join_path(path_, name, kSchemaSeparator));
     const toml::table* saved = current_;
     const toml::node* node = current_ != nullptr ? current_->get(name) : nullptr;
     if (node != nullptr && !node->is_table()) {
@@ -218,7 +223,8 @@ class Loader final : public SettingsVisitor {
 
   // Every key of the file the visits did not name is an error.
   Status finish() {
-    find_unknown(root_, "");
+    std::vector<std::string> path;
+    find_unknown(root_, path);
     if (errors_.empty()) return Status::Ok();
     std::string message;
     for (std::size_t i = 0; i < errors_.size() && i < kMaxReportedErrors; ++i) {
@@ -232,18 +238,24 @@ class Loader final : public SettingsVisitor {
 
  private:
   const toml::node* find(const char* key) {
-    known_keys_.insert(join_path(path_, key));
+    known_keys_.insert(join_path(path_, key, kSchemaSeparator));
     return current_ != nullptr ? current_->get(key) : nullptr;
   }
 
-  void find_unknown(const toml::table& table, const std::string& prefix) {
+  void find_unknown(const toml::table& table, std::vector<std::string>& path) {
     for (const auto& [key, node] : table) {
-      const std::string full = prefix.empty() ? std::string(key.str()) : prefix + "." + std::string(key.str());
-      if (known_tables_.count(full) != 0) {
-        if (const auto* sub = node.as_table()) find_unknown(*sub, full);
+      const std::string name(key.str());
+      const std::string full = join_path(path, name);
+      const std::string schema_key = join_path(path, name, kSchemaSeparator);
+      if (known_tables_.count(schema_key) != 0) {
+        if (const auto* sub = node.as_table()) {
+          path.push_back(name);
+          find_unknown(*sub, path);
+          path.pop_back();
+        }
         continue;
       }
-      if (known_keys_.count(full) != 0) continue;
+      if (known_keys_.count(schema_key) != 0) continue;
       const bool is_table = node.is_table();
       error_at(key.source().begin.line != 0 ? key.source() : node.source(),
                std::string(is_table ? "unknown table [" : "unknown key '") + full + (is_table ? "]" : "'"));
