@@ -18,6 +18,8 @@ fleetmap_add_library(cli_settings
 target_link_libraries(fleetmap_cli_settings
   PUBLIC fleetmap::localizer fleetmap::repair fleetmap::dataset fleetmap::mapserver
   PRIVATE tomlplusplus::tomlplusplus)
+# The progress line of long commands (rate and ETA on a terminal, quiet when piped).
+fleetmap_add_library(cli_progress progress_reporter.cpp)
 add_executable(fleetmap
   main.cpp
   allocator_settings.cpp
@@ -66,6 +68,7 @@ target_link_libraries(fleetmap PRIVATE
   fleetmap::autoware
   fleetmap::rosbag
   fleetmap::cli_settings
+  fleetmap::cli_progress
   CLI11::CLI11
   nlohmann_json::nlohmann_json
   PkgConfig::JEMALLOC)

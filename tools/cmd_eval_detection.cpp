@@ -21,6 +21,7 @@
 #include "tools/cli_args.hpp"
 #include "tools/commands.hpp"
 #include "tools/dataset/dataset_reader.hpp"
+#include "tools/progress_reporter.hpp"
 
 namespace fleetmap::tools {
 namespace {
@@ -144,7 +145,9 @@ Status record_scan_sightings(const dataset::DatasetReader& reader, const TileGri
   std::string scratch;
   std::vector<Eigen::Vector3d> returns;
   const auto& scans = reader.scans();
+  ProgressReporter progress("eval-detection", "scans", static_cast<double>(scans.size()));
   for (std::size_t i = 0; i < scans.size(); ++i) {
+    progress.update(static_cast<double>(i));
     const double t = scans.index()[i].stamp_s;
     const Eigen::Isometry3d T_map_base = truth_pose_at(truth, t + 0.05);
     const Eigen::Vector3d base = T_map_base.translation();

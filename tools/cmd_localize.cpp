@@ -48,6 +48,7 @@
 #include "tools/loam_replay.hpp"
 #include "tools/localize_settings.hpp"
 #include "tools/partial_output_file.hpp"
+#include "tools/progress_reporter.hpp"
 #include "tools/sensor_replay.hpp"
 
 namespace fleetmap::tools {
@@ -387,13 +388,17 @@ Status run_localize(LocalizeOptions o) {
   const ReplayWindow window{t0, o.duration_s > 0.0 ? t0 + o.duration_s : reader.end_s() + 1.0, gnss_outage, scan_drop};
   double max_processing_s = 0.0, sum_processing_s = 0.0;
   const auto wall_start = std::chrono::steady_clock::now();
+  ProgressReporter progress("localize", "s of data",
+                            (o.duration_s > 0.0 ? std::min(t0 + o.duration_s, reader.end_s()) : reader.end_s()) - t0);
   FLEETMAP_ASSIGN_OR_RETURN(const ReplayCounts counts,
                             replay_stream(*stream, window, *localizer, [&](const PoseEstimate& e) {
+                              progress.update(e.stamp_s - t0);
                               if (prefetcher) prefetcher->on_estimate(e);
                               write_trajectory_row(out, format, e);
                               max_processing_s = std::max(max_processing_s, e.processing_s);
                               sum_processing_s += e.processing_s;
                             }));
+  progress.finish();
   const std::size_t outputs = counts.outputs;
   localizer->finish_mismatch();
   std::size_t reports_pending = 0;

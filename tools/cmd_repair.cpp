@@ -62,6 +62,7 @@
 #include "tools/config/settings_file.hpp"
 #include "tools/dataset/dataset_reader.hpp"
 #include "tools/loam_replay.hpp"
+#include "tools/progress_reporter.hpp"
 
 namespace fleetmap::tools {
 namespace {
@@ -249,7 +250,9 @@ Status run_repair(const RepairOptions& o) {
     if (first_failure.ok()) first_failure = why;
     stopped = true;
   };
+  ProgressReporter progress("repair", "stretches", static_cast<double>(stretches.size()));
   for (const RepairStretch& stretch : stretches) {
+    progress.update(static_cast<double>(&stretch - stretches.data()));
     if (stopped) break;
     std::vector<TileKey> tiles;
     for (const TileKey& k : stretch.tiles_seen) {

@@ -15,6 +15,7 @@
 #include "repair/loam_settings_from_lidar.hpp"
 #include "repair/ring_model.hpp"
 #include "tools/partial_output_file.hpp"
+#include "tools/progress_reporter.hpp"
 #include "tools/sensor_replay.hpp"
 
 namespace fleetmap::tools {
@@ -142,8 +143,11 @@ Status run_loam_replay(const dataset::DatasetReader& reader, const MapFrame& fra
   processing_ms.reserve(static_cast<std::size_t>(std::max(0.0, meta.duration_s) * meta.rates.lidar_hz) + 16);
   const auto wall_start = std::chrono::steady_clock::now();
   const double cpu_start = process_cpu_s();
+  ProgressReporter progress("localize", "s of data",
+                            (o.duration_s > 0.0 ? std::min(t0 + o.duration_s, reader.end_s()) : reader.end_s()) - t0);
   FLEETMAP_ASSIGN_OR_RETURN(const ReplayCounts counts,
                             replay_stream(*stream, window, *localizer, [&](const PoseEstimate& e) {
+                              progress.update(e.stamp_s - t0);
                               write_trajectory_row(out, o.format, e);
                               const LoamResult& r = localizer->last_odometry_result();
                               if (sweep_log.is_open() && r.stamp_s > last_logged_stamp_s) {
@@ -152,6 +156,7 @@ Status run_loam_replay(const dataset::DatasetReader& reader, const MapFrame& fra
                               }
                               processing_ms.push_back(1e3 * e.processing_s);
                             }));
+  progress.finish();
   if (counts.outputs == 0) {
     return FailedPrecondition("loam estimated no pose over " + std::to_string(counts.last_stamp_s - t0) + " s (" +
                               std::to_string(counts.scans) + " scans); " + o.out + " not written");

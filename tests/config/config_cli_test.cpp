@@ -122,6 +122,8 @@ class LocalizeWithConfig : public ::testing::Test {
         run_command(kBin + " localize --dataset " + (*dir_ / "sim").string() + " --db " + (*dir_ / "map.db").string() +
                     " --duration 6 --threads 1 --out " + out.string() + " " + args + " > " + log.string() + " 2>&1");
     EXPECT_EQ(rc, 0) << read_text(log);
+    // Written to a file, not a terminal: no progress line (tools/progress_reporter.hpp).
+    EXPECT_EQ(read_text(log).find('\r'), std::string::npos) << read_text(log);
     return without_processing_time(read_text(out));
   }
 

@@ -54,3 +54,6 @@ set_tests_properties(tools_loadtest_smoke PROPERTIES TIMEOUT 120)
 add_test(NAME tools_cluster_smoke
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cluster_smoke.sh $<TARGET_FILE:fleetmap> ${PROJECT_SOURCE_DIR})
 set_tests_properties(tools_cluster_smoke PROPERTIES TIMEOUT 180 SKIP_RETURN_CODE 77 LABELS postgres)
+
+# The progress line of long commands: drawn on a terminal, quiet when piped.
+fleetmap_add_test(tools_progress_reporter_test SOURCES progress_reporter_test.cpp LIBS fleetmap::cli_progress)
