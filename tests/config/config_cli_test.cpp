@@ -1,11 +1,14 @@
 // Settings files as a user meets them, through the fleetmap binary: `config
 // dump` loads back to the same text, `localize --config` with the dump of its
 // own settings writes the byte-identical trajectory, a file's key changes the
-// run and a flag beats the file, and bad files fail before any work.
+// run and a flag beats the file (localize, repair, serve), and bad files fail
+// before any work.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
 
@@ -155,6 +158,38 @@ TEST_F(LocalizeWithConfig, TheDumpOfItsSettingsChangesNothingAndAFlagBeatsTheFil
   // --method beats the file's method.
   EXPECT_TRUE(localize("ndt_plus_plus", "--method ndt++") ==
               localize("file_then_flag", "--config " + dump.string() + " --method ndt++"));
+}
+
+// repair: the file's gate applies and --pose-source beats the file's pose
+// source, in one dry run over the tile where the run starts (the ground
+// truth as poses, the quick path).
+TEST_F(LocalizeWithConfig, RepairTakesTheFileAndTheFlagOverIt) {
+  if (!fs::exists(kFleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << kFleetmap;
+  const fs::path truth = *dir_ / "sim" / "ground_truth.tum";
+  std::ifstream in(truth);
+  std::string line;
+  while (std::getline(in, line) && (line.empty() || line[0] == '#')) {
+  }
+  double t = 0, x = 0, y = 0;
+  std::istringstream(line) >> t >> x >> y;
+  const std::string tile = std::to_string(static_cast<int>(std::floor(x / 20.0))) + "," +
+                           std::to_string(static_cast<int>(std::floor(y / 20.0)));
+  const fs::path file = *dir_ / "repair.toml", out = *dir_ / "repair.json", log = *dir_ / "repair.txt";
+  write_text(file, "[repair]\npose_source = \"localizer\"\n[repair.gate]\nmin_rebuilt_points = 1000000000\n");
+  ASSERT_EQ(
+      run_command(kBin + " repair --dataset " + (*dir_ / "sim").string() + " --db " + (*dir_ / "map.db").string() +
+                  " --tiles " + tile + " --trajectory " + truth.string() + " --dry-run --json --config " +
+                  file.string() + " --pose-source trajectory > " + out.string() + " 2> " + log.string()),
+      0)
+      << read_text(log);
+  const auto report = nlohmann::json::parse(read_text(out), nullptr, /*allow_exceptions=*/false);
+  ASSERT_TRUE(report.is_object() && !report["stretches"].empty()) << read_text(out);
+  const auto& stretch = report["stretches"][0];
+  EXPECT_EQ(stretch["rebuild"]["pose_source"], "trajectory");
+  ASSERT_FALSE(stretch["tiles"].empty()) << stretch.dump();
+  EXPECT_FALSE(stretch["tiles"][0]["gate"]["publish"].get<bool>());
+  EXPECT_NE(stretch["tiles"][0]["gate"]["reasons"].dump().find("(< 1000000000)"), std::string::npos)
+      << stretch["tiles"][0]["gate"].dump();
 }
 
 }  // namespace
