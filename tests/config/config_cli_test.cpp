@@ -4,6 +4,7 @@
 // run and a flag beats the file (localize, repair, serve), and bad files fail
 // before any work.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <filesystem>
@@ -105,7 +106,9 @@ TEST(ConfigCli, ServeFlagsBeatTheFile) {
 class LocalizeWithConfig : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    dir_ = new fs::path(fs::path(FLEETMAP_BINARY_DIR) / "test_scratch" / "config_cli" / "localize");
+    // Per process: ctest runs each case as its own process, maybe in parallel.
+    dir_ = new fs::path(fs::path(FLEETMAP_BINARY_DIR) / "test_scratch" / "config_cli" /
+                        ("localize_" + std::to_string(::getpid())));
     fs::remove_all(*dir_);
     fs::create_directories(*dir_);
     if (!fs::exists(kFleetmap)) return;
@@ -116,7 +119,10 @@ class LocalizeWithConfig : public ::testing::Test {
               0)
         << read_text(*dir_ / "import.txt");
   }
-  static void TearDownTestSuite() { delete dir_; }
+  static void TearDownTestSuite() {
+    fs::remove_all(*dir_);
+    delete dir_;
+  }
 
   // The trajectory of `localize` with the extra arguments, all but the wall times.
   static std::string localize(const std::string& name, const std::string& args) {

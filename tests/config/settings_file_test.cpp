@@ -189,6 +189,11 @@ TEST(SettingsFile, UnknownKeysAndTablesNameTheKeyAndLine) {
   EXPECT_NE(st.message().find("<text>:5: unknown key 'localize.ukf.alphaa'"), std::string::npos) << st;
   EXPECT_NE(st.message().find("<text>:6: unknown table [localize.nope]"), std::string::npos) << st;
   EXPECT_NE(st.message().find("<text>:8: unknown table [other]"), std::string::npos) << st;
+  // Every error, in the file's order.
+  EXPECT_LT(st.message().find("<text>:5:"), st.message().find("<text>:6:"));
+  const Status mixed = localize_error("[localize.scan]\nleaf_sise_m = 0.5\n[localize.ukf]\nalpha = nan\n");
+  EXPECT_LT(mixed.message().find("<text>:2: unknown key"), mixed.message().find("<text>:4: localize.ukf.alpha"))
+      << mixed;
   // A quoted key with dots is one key, not a path into the tables.
   const Status dotted = localize_error("\"localize.scan\" = 1\n[localize]\n\"scan.leaf_size_m\" = 0.5\n");
   EXPECT_NE(dotted.message().find("<text>:1: unknown key 'localize.scan'"), std::string::npos) << dotted;

@@ -226,9 +226,11 @@ class Loader final : public SettingsVisitor {
     std::vector<std::string> path;
     find_unknown(root_, path);
     if (errors_.empty()) return Status::Ok();
+    // In the file's order, whichever pass found them.
+    std::stable_sort(errors_.begin(), errors_.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
     std::string message;
     for (std::size_t i = 0; i < errors_.size() && i < kMaxReportedErrors; ++i) {
-      message += (i == 0 ? "" : "\n  ") + errors_[i];
+      message += (i == 0 ? "" : "\n  ") + errors_[i].second;
     }
     if (errors_.size() > kMaxReportedErrors) {
       message += "\n  ... and " + std::to_string(errors_.size() - kMaxReportedErrors) + " more";
@@ -267,7 +269,7 @@ class Loader final : public SettingsVisitor {
   }
   void error(const toml::node& node, const std::string& message) { error_at(node.source(), message); }
   void error_at(const toml::source_region& where, const std::string& message) {
-    errors_.push_back(source_ + ":" + std::to_string(where.begin.line) + ": " + message);
+    errors_.emplace_back(where.begin.line, source_ + ":" + std::to_string(where.begin.line) + ": " + message);
   }
 
   const toml::table& root_;
@@ -275,7 +277,7 @@ class Loader final : public SettingsVisitor {
   const toml::table* current_;
   std::vector<std::string> path_;
   std::set<std::string> known_keys_, known_tables_;
-  std::vector<std::string> errors_;
+  std::vector<std::pair<toml::source_index, std::string>> errors_;  // (line, message)
 };
 
 // Writes every key with its comment, table by table.
