@@ -108,7 +108,7 @@ void expect_same_dataset(const fs::path& original, const fs::path& imported) {
     auto sa = a->scans().read(i);
     auto sb = b->scans().read(i);
     ASSERT_TRUE(sa.ok() && sb.ok());
-    ASSERT_NEAR(sb->stamp_s, sa->stamp_s, 1e-9) << "scan " << i;
+    ASSERT_EQ(sb->stamp_s, sa->stamp_s) << "scan " << i;  // the simulator's stamps are whole nanoseconds
     ASSERT_EQ(sb->points.size(), sa->points.size()) << "scan " << i;
     for (std::size_t k = 0; k < sa->points.size(); ++k) {
       const LidarPoint& p = sa->points[k];
@@ -168,10 +168,8 @@ INSTANTIATE_TEST_SUITE_P(Storages, RosbagRoundTrip,
 // The command line end to end: the simulated run exported into a rosbag2
 // directory, inspected and imported (A); A exported as .db3 and imported
 // again (B). B's sensor files are A's byte for byte, and `fleetmap localize`
-// on the simulated run's map gives the same trajectory on both. (A against
-// the simulated run itself is checked above: the same inputs except sweep
-// stamps, which the simulator computes as doubles and a bag holds in integer
-// nanoseconds, up to one ulp apart.)
+// on the simulated run's map gives every estimate of the simulated run
+// itself again on A, at the same stamp and within 1 mm.
 TEST(RosbagCli, ARoundTripOfAnImportIsByteIdenticalAndLocalizesTheSame) {
   if (!fs::exists(kFleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << kFleetmap;
   const fs::path& sim = simulated_run();
@@ -215,8 +213,8 @@ TEST(RosbagCli, ARoundTripOfAnImportIsByteIdenticalAndLocalizesTheSame) {
   const std::string db = (scratch() / "map.db").string();
   fs::remove(db);
   ASSERT_EQ(run_command(fm + " import --dataset " + sim.string() + " --db " + db + " > /dev/null"), 0);
-  const fs::path ta_path = scratch() / "cli_a.csv", tb_path = scratch() / "cli_b.csv";
-  for (const auto& [dir, out] : {std::pair{a, ta_path}, std::pair{b, tb_path}}) {
+  const fs::path ta_path = scratch() / "cli_sim.csv", tb_path = scratch() / "cli_a.csv";
+  for (const auto& [dir, out] : {std::pair{sim, ta_path}, std::pair{a, tb_path}}) {
     ASSERT_EQ(run_command(fm + " localize --dataset " + dir.string() + " --db " + db +
                           " --threads 1 --duration 12 --out " + out.string() + " > /dev/null"),
               0);
@@ -241,7 +239,7 @@ TEST(RosbagCli, ARoundTripOfAnImportIsByteIdenticalAndLocalizesTheSame) {
   ASSERT_FALSE(truth.empty());
   std::size_t k = 0;
   double worst_error = 0.0;
-  for (const PoseEstimate& p : pa) {
+  for (const PoseEstimate& p : pb) {
     while (k + 1 < truth.size() && truth[k + 1].stamp_s <= p.stamp_s) ++k;
     if (p.status != LocalizerStatus::kTracking) continue;
     worst_error = std::max(worst_error, (p.position_m - truth[k].position_m).head<2>().norm());

@@ -9,6 +9,7 @@
 #include <variant>
 
 #include "tools/dataset/dataset_reader.hpp"
+#include "tools/dataset/stamp_ns.hpp"
 #include "tools/rosbag/ros_messages.hpp"
 #include "tools/rosbag/rosbag2_sqlite_writer.hpp"
 
@@ -88,8 +89,8 @@ Result<RosbagExportResult> export_dataset_to_bag(const std::string& dataset_dir,
   FLEETMAP_ASSIGN_OR_RETURN(const dataset::DatasetReader reader, dataset::DatasetReader::open(dataset_dir));
   const dataset::DatasetMetadata& md = reader.metadata();
   FLEETMAP_ASSIGN_OR_RETURN(std::unique_ptr<BagSink> sink, BagSink::open(out_path, options));
-  const auto start_ns = static_cast<std::int64_t>(std::llround(md.start_unix_s)) * 1000000000;
-  auto ns = [&](double stamp_s) { return start_ns + std::llround(stamp_s * 1e9); };
+  const auto start_ns = static_cast<std::int64_t>(std::llround(md.start_unix_s)) * dataset::kNsPerS;
+  auto ns = [&](double stamp_s) { return start_ns + dataset::ns_from_seconds(stamp_s); };
   FLEETMAP_RETURN_IF_ERROR(sink->write(kTf, start_ns,
                                        encode_tf_message({transform_of(md.lidar_to_base, "lidar_link", start_ns),
                                                           transform_of(md.imu_to_base, "imu_link", start_ns)})));

@@ -9,6 +9,7 @@
 #include "tools/dataset/dataset_writer.hpp"
 #include "tools/dataset/kitti_reader.hpp"
 #include "tools/dataset/partial_directory.hpp"
+#include "tools/dataset/stamp_ns.hpp"
 #include "tools/rosbag/bag_source.hpp"
 #include "tools/rosbag/point_cloud_fields.hpp"
 #include "tools/rosbag/ros_messages.hpp"
@@ -21,7 +22,7 @@ namespace fs = std::filesystem;
 
 constexpr double kPi = 3.14159265358979323846;
 constexpr double kRadToDeg = 180.0 / kPi;
-constexpr std::int64_t kNsPerS = 1000000000;
+using dataset::kNsPerS;
 // GNSS fixes are held to pair them with headings: a day at 20 Hz.
 constexpr std::size_t kMaxGnssFixes = 2000000;
 // The scan codec stores an elevation residual of at most 127 steps of 0.005 deg.
@@ -406,9 +407,9 @@ class Converter {
             RosbagImportResult& result)
       : plan_(plan), options_(options), writer_(writer), r_(result) {}
 
-  // Division, not * 1e-9: the nearest double to the recorded instant, as the
-  // dataset's CSV files (6 decimals) read back.
-  double seconds(std::int64_t ns) const { return static_cast<double>(ns - plan_.zero_ns) / 1e9; }
+  // The nearest double to the recorded instant, as the dataset's CSV files
+  // (6 decimals) read back and as the simulator stamps.
+  double seconds(std::int64_t ns) const { return dataset::seconds_from_ns(ns - plan_.zero_ns); }
 
   Status on_message(const BagMessage& m) {
     const BagInspection& in = plan_.inspection;

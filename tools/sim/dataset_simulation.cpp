@@ -19,6 +19,7 @@
 #include "tools/dataset/dataset_writer.hpp"
 #include "tools/dataset/pcd_io.hpp"
 #include "tools/dataset/sensor_csv.hpp"
+#include "tools/dataset/stamp_ns.hpp"
 #include "tools/sim/random.hpp"
 
 namespace fleetmap::sim {
@@ -301,6 +302,7 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
   // parallel, written in order.
   t0 = Clock::now();
   const double period = s.lidar.sweep_period_s();
+  const std::int64_t period_ns = dataset::period_ns(s.lidar.rotation_rate_hz);  // sweeps on an integer-ns clock
   const auto sweep_count = static_cast<std::size_t>(std::floor((trajectory.duration_s() - period) / period + 1e-9)) + 1;
   const std::uint64_t lidar_seed = derive_seed(s.seed, 0x4c494452 /* "LIDR" */);
   SimulatorPool pool(s.lidar);
@@ -335,7 +337,7 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
                   job->index = i;
                   std::unique_ptr<LidarSimulator> sim = pool.acquire();
                   LidarScan scan;
-                  const double stamp = static_cast<double>(i) * period;
+                  const double stamp = dataset::seconds_from_ns(static_cast<std::int64_t>(i) * period_ns);
                   sim->simulate(
                       *current_scene, &scenario.current_world, scenario.actors.empty() ? nullptr : &scenario.actors,
                       [&](double t) { return trajectory.T_map_base(t) * T_base_lidar; }, stamp,

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "tools/dataset/stamp_ns.hpp"
 #include "tools/sim/random.hpp"
 
 namespace fleetmap::sim {
@@ -137,8 +138,9 @@ GnssSimulation simulate_gnss(const Trajectory& trajectory, const World& world, c
   std::size_t outage = 0;
 
   const auto count = static_cast<std::size_t>(std::floor(duration * c.rate_hz + 1e-9)) + 1;
+  const std::int64_t step_ns = dataset::period_ns(c.rate_hz);  // stamps on an integer-ns clock
   for (std::size_t k = 0; k < count; ++k) {
-    const double t = static_cast<double>(k) * dt;
+    const double t = dataset::seconds_from_ns(static_cast<std::int64_t>(k) * step_ns);
     // Every process advances every epoch, fix or not, so outages do not
     // shift the noise of later fixes.
     const Eigen::Vector3d white(c.white_noise_std_m * noise.gaussian(), c.white_noise_std_m * noise.gaussian(),
@@ -146,13 +148,14 @@ GnssSimulation simulate_gnss(const Trajectory& trajectory, const World& world, c
     const double heading_white = c.heading_white_noise_std_rad * noise.gaussian();
     const Eigen::Isometry3d T = trajectory.T_map_base(t);
     const Eigen::Vector2d xy = T.translation().head<2>();
-    const bool exposed = t >= c.clear_start_s &&
-                         tallest_within(discs, xy, c.multipath_radius_m) >= c.multipath_building_height_m;
+    const bool exposed =
+        t >= c.clear_start_s && tallest_within(discs, xy, c.multipath_radius_m) >= c.multipath_building_height_m;
     const double u_start = events.uniform();
     const double u_len = events.uniform(), u_dir = events.uniform(), u_mag = events.uniform();
     if (t >= multipath_until) multipath_offset.setZero();
     if (exposed && t >= multipath_until && u_start < c.multipath_rate_hz * dt) {
-      multipath_until = t + c.multipath_duration_min_s + u_len * (c.multipath_duration_max_s - c.multipath_duration_min_s);
+      multipath_until =
+          t + c.multipath_duration_min_s + u_len * (c.multipath_duration_max_s - c.multipath_duration_min_s);
       const double angle = 2.0 * kPi * u_dir;
       const double mag = c.multipath_jump_min_m + u_mag * (c.multipath_jump_max_m - c.multipath_jump_min_m);
       multipath_offset = Eigen::Vector3d(mag * std::cos(angle), mag * std::sin(angle), 0.5 * mag);

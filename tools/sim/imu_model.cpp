@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "tools/dataset/stamp_ns.hpp"
 #include "tools/sim/random.hpp"
 
 namespace fleetmap::sim {
@@ -9,9 +10,9 @@ namespace fleetmap::sim {
 Status validate(const ImuModelConfig& c) {
   if (!(c.rate_hz > 0.0)) return InvalidArgument("imu: rate_hz must be > 0");
   if (!(c.gravity_mps2 > 0.0)) return InvalidArgument("imu: gravity_mps2 must be > 0");
-  for (double v : {c.gyro_noise_density_radps_sqrthz, c.accel_noise_density_mps2_sqrthz,
-                   c.gyro_bias_random_walk_radps2_sqrthz, c.accel_bias_random_walk_mps3_sqrthz,
-                   c.gyro_turn_on_bias_std_radps, c.accel_turn_on_bias_std_mps2}) {
+  for (double v :
+       {c.gyro_noise_density_radps_sqrthz, c.accel_noise_density_mps2_sqrthz, c.gyro_bias_random_walk_radps2_sqrthz,
+        c.accel_bias_random_walk_mps3_sqrthz, c.gyro_turn_on_bias_std_radps, c.accel_turn_on_bias_std_mps2}) {
     if (!(v >= 0.0) || !std::isfinite(v)) return InvalidArgument("imu: noise parameters must be finite and >= 0");
   }
   return Status::Ok();
@@ -38,8 +39,8 @@ ImuSample ideal_imu_sample(const Trajectory& trajectory, const Eigen::Isometry3d
   return s;
 }
 
-ImuSimulation simulate_imu(const Trajectory& trajectory, const Eigen::Isometry3d& T_base_imu,
-                           const ImuModelConfig& c, std::uint64_t seed) {
+ImuSimulation simulate_imu(const Trajectory& trajectory, const Eigen::Isometry3d& T_base_imu, const ImuModelConfig& c,
+                           std::uint64_t seed) {
   Rng rng(derive_seed(seed, 0x494d55 /* "IMU" */));
   const double dt = 1.0 / c.rate_hz;
   const double gyro_sigma = c.gyro_noise_density_radps_sqrthz * std::sqrt(c.rate_hz);
@@ -50,12 +51,13 @@ ImuSimulation simulate_imu(const Trajectory& trajectory, const Eigen::Isometry3d
   for (int i = 0; i < 3; ++i) bg[i] = c.gyro_turn_on_bias_std_radps * rng.gaussian();
   for (int i = 0; i < 3; ++i) ba[i] = c.accel_turn_on_bias_std_mps2 * rng.gaussian();
 
+  const std::int64_t step_ns = dataset::period_ns(c.rate_hz);  // stamps on an integer-ns clock
   ImuSimulation out;
   const auto count = static_cast<std::size_t>(std::floor(trajectory.duration_s() * c.rate_hz + 1e-9)) + 1;
   out.samples.reserve(count);
   out.biases.reserve(count);
   for (std::size_t k = 0; k < count; ++k) {
-    const double t = static_cast<double>(k) * dt;
+    const double t = dataset::seconds_from_ns(static_cast<std::int64_t>(k) * step_ns);
     ImuSample s = ideal_imu_sample(trajectory, T_base_imu, t, c.gravity_mps2);
     for (int i = 0; i < 3; ++i) {
       s.angular_velocity_radps[i] += bg[i] + gyro_sigma * rng.gaussian();

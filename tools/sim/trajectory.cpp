@@ -4,6 +4,8 @@
 #include <cmath>
 #include <limits>
 
+#include "tools/dataset/stamp_ns.hpp"
+
 namespace fleetmap::sim {
 
 namespace {
@@ -93,15 +95,18 @@ SpeedPlan plan_speed(const LapSamples& lap, int laps, double cruise, const Traje
     const std::size_t i = m % n;
     double limit = cruise;
     if (lap.speed_limit_mps[i] > 0.0) limit = std::min(limit, lap.speed_limit_mps[i]);
-    if (lap.curvature_1pm[i] > 1e-6) limit = std::min(limit, std::sqrt(c.max_lateral_accel_mps2 / lap.curvature_1pm[i]));
+    if (lap.curvature_1pm[i] > 1e-6)
+      limit = std::min(limit, std::sqrt(c.max_lateral_accel_mps2 / lap.curvature_1pm[i]));
     v[m] = limit;
     if (lap.stop_s[i] > 0.0) v[m] = 0.0;
   }
   v[0] = 0.0;
   v[m_count - 1] = 0.0;
   const double ds = lap.ds_m;
-  for (std::size_t m = 1; m < m_count; ++m) v[m] = std::min(v[m], std::sqrt(v[m - 1] * v[m - 1] + 2.0 * c.max_accel_mps2 * ds));
-  for (std::size_t m = m_count - 1; m-- > 0;) v[m] = std::min(v[m], std::sqrt(v[m + 1] * v[m + 1] + 2.0 * c.max_decel_mps2 * ds));
+  for (std::size_t m = 1; m < m_count; ++m)
+    v[m] = std::min(v[m], std::sqrt(v[m - 1] * v[m - 1] + 2.0 * c.max_accel_mps2 * ds));
+  for (std::size_t m = m_count - 1; m-- > 0;)
+    v[m] = std::min(v[m], std::sqrt(v[m + 1] * v[m + 1] + 2.0 * c.max_decel_mps2 * ds));
 
   // Event times: arrival at sample m, departure after its dwell.
   double t = c.start_dwell_s;
@@ -240,11 +245,13 @@ Eigen::Vector2d Trajectory::path_position(double s_m) const {
   const double fl = std::floor(u);
   const double t = u - fl;
   const long i = static_cast<long>(fl);
-  auto P = [&](long j) -> const Eigen::Vector2d& { return control_points_[static_cast<std::size_t>(((j % n) + n) % n)]; };
+  auto P = [&](long j) -> const Eigen::Vector2d& {
+    return control_points_[static_cast<std::size_t>(((j % n) + n) % n)];
+  };
   const double it = 1.0 - t;
   // Uniform cubic B-spline basis (C2).
-  return (it * it * it * P(i - 1) + (3 * t * t * t - 6 * t * t + 4) * P(i) + (-3 * t * t * t + 3 * t * t + 3 * t + 1) * P(i + 1) +
-          t * t * t * P(i + 2)) /
+  return (it * it * it * P(i - 1) + (3 * t * t * t - 6 * t * t + 4) * P(i) +
+          (-3 * t * t * t + 3 * t * t + 3 * t + 1) * P(i + 1) + t * t * t * P(i + 2)) /
          6.0;
 }
 
@@ -254,7 +261,9 @@ Eigen::Vector2d Trajectory::path_tangent(double s_m) const {
   const double fl = std::floor(u);
   const double t = u - fl;
   const long i = static_cast<long>(fl);
-  auto P = [&](long j) -> const Eigen::Vector2d& { return control_points_[static_cast<std::size_t>(((j % n) + n) % n)]; };
+  auto P = [&](long j) -> const Eigen::Vector2d& {
+    return control_points_[static_cast<std::size_t>(((j % n) + n) % n)];
+  };
   const double it = 1.0 - t;
   return (-it * it * P(i - 1) + (3 * t * t - 4 * t) * P(i) + (-3 * t * t + 2 * t + 1) * P(i + 1) + t * t * P(i + 2)) /
          (2.0 * sample_m_);
@@ -305,8 +314,11 @@ FrameKinematics Trajectory::kinematics(double t_s, const Eigen::Isometry3d& T_ba
 std::vector<PoseStamped> Trajectory::sample(double rate_hz) const {
   std::vector<PoseStamped> out;
   const auto count = static_cast<std::size_t>(std::floor(duration_s_ * rate_hz + 1e-9)) + 1;
+  const std::int64_t step_ns = dataset::period_ns(rate_hz);  // stamps on an integer-ns clock
   out.reserve(count);
-  for (std::size_t k = 0; k < count; ++k) out.push_back(pose_at(static_cast<double>(k) / rate_hz));
+  for (std::size_t k = 0; k < count; ++k) {
+    out.push_back(pose_at(dataset::seconds_from_ns(static_cast<std::int64_t>(k) * step_ns)));
+  }
   return out;
 }
 

@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "tools/dataset/stamp_ns.hpp"
 #include "tools/sim/random.hpp"
 
 namespace fleetmap::sim {
@@ -26,15 +27,16 @@ double true_forward_speed(const Trajectory& trajectory, double t_s) {
 
 std::vector<WheelSpeed> simulate_wheel(const Trajectory& trajectory, const WheelModelConfig& c, std::uint64_t seed) {
   Rng rng(derive_seed(seed, 0x5748454c /* "WHEL" */));
-  const double dt = 1.0 / c.rate_hz;
+  const std::int64_t step_ns = dataset::period_ns(c.rate_hz);  // stamps on an integer-ns clock
   const auto count = static_cast<std::size_t>(std::floor(trajectory.duration_s() * c.rate_hz + 1e-9)) + 1;
   std::vector<WheelSpeed> out;
   out.reserve(count);
   for (std::size_t k = 0; k < count; ++k) {
-    const double t = static_cast<double>(k) * dt;
+    const double t = dataset::seconds_from_ns(static_cast<std::int64_t>(k) * step_ns);
     const double v = true_forward_speed(trajectory, t);
     const double n = rng.gaussian();  // drawn every sample: noise does not depend on stops
-    const double measured = std::abs(v) < c.at_rest_threshold_mps ? 0.0 : (1.0 + c.scale_error) * v + c.noise_std_mps * n;
+    const double measured =
+        std::abs(v) < c.at_rest_threshold_mps ? 0.0 : (1.0 + c.scale_error) * v + c.noise_std_mps * n;
     out.push_back({t, measured});
   }
   return out;
