@@ -22,7 +22,7 @@ struct RosbagCliOptions {
   std::string bag;
   std::string out;
   std::string origin;
-  std::string lidar_to_base, imu_to_base;
+  std::string lidar_to_base, imu_to_base, gnss_antenna_in_base;
   std::string ring_elevations;
   std::string noise_file;
   std::string compression = "zstd";
@@ -53,6 +53,11 @@ Status complete_options(RosbagCliOptions& o) {
   }
   if (!o.imu_to_base.empty()) {
     FLEETMAP_ASSIGN_OR_RETURN(o.import.imu_to_base, parse_extrinsic(o.imu_to_base, "--imu-to-base"));
+  }
+  if (!o.gnss_antenna_in_base.empty()) {
+    FLEETMAP_ASSIGN_OR_RETURN(const std::vector<double> a,
+                              parse_number_list(o.gnss_antenna_in_base, 3, 3, "--gnss-antenna-in-base"));
+    o.import.gnss_antenna_in_base_m = Eigen::Vector3d(a[0], a[1], a[2]);
   }
   if (!o.noise_file.empty()) {
     std::ifstream in(o.noise_file);
@@ -98,6 +103,8 @@ nlohmann::json inspection_json(const rosbag::BagInspection& in) {
           {"cloud_fields", in.cloud_fields},
           {"point_time", in.point_time},
           {"ring_elevations_deg", in.ring_elevations_deg},
+          {"gnss_antenna_in_base_m",
+           {in.gnss_antenna_in_base_m.x(), in.gnss_antenna_in_base_m.y(), in.gnss_antenna_in_base_m.z()}},
           {"tf_static", in.tf_static},
           {"warnings", in.warnings}};
 }
@@ -115,6 +122,10 @@ void print_inspection(const rosbag::BagInspection& in) {
                 in.ring_elevations_deg.size());
   }
   for (const auto& t : in.tf_static) std::printf("tf_static: %s\n", t.c_str());
+  if (!in.gnss_topic.empty()) {
+    const Eigen::Vector3d& a = in.gnss_antenna_in_base_m;
+    std::printf("gnss antenna in base: %.3f %.3f %.3f m\n", a.x(), a.y(), a.z());
+  }
 }
 
 void print_warnings(const rosbag::BagInspection& in) {
@@ -165,6 +176,8 @@ void add_dataset_rosbag_commands(CLI::App& dataset, CommandContext& ctx) {
   cmd->add_option("--origin", import->origin, "WGS84 origin LAT,LON[,ALT] of the map frame (default: first fix)");
   cmd->add_option("--lidar-to-base", import->lidar_to_base, "T_base_lidar as x,y,z,qx,qy,qz,qw (overrides /tf_static)");
   cmd->add_option("--imu-to-base", import->imu_to_base, "T_base_imu as x,y,z,qx,qy,qz,qw (overrides /tf_static)");
+  cmd->add_option("--gnss-antenna-in-base", import->gnss_antenna_in_base,
+                  "GNSS antenna position in base as x,y,z m, the lever arm (overrides /tf_static)");
   cmd->add_option(
       "--noise", import->noise_file,
       "JSON with a \"noise\" object as in metadata.json (the sensors' data sheets; e.g. a dataset's metadata.json)");

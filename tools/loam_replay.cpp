@@ -47,6 +47,7 @@ LoamLocalizerSettings loam_settings_from_metadata(const dataset::DatasetMetadata
   LoamLocalizerSettings s;
   s.T_base_lidar = meta.lidar_to_base.as_isometry();
   s.T_base_imu = meta.imu_to_base.as_isometry();
+  s.gnss_lever_arm_base_m = meta.gnss_antenna_in_base_m;
   apply_lidar_description(lidar_description_from_metadata(meta), s.odometry);
   if (auto imu = meta.noise.find("imu"); imu != meta.noise.end()) {
     if (auto it = imu->second.find("gravity_mps2"); it != imu->second.end() && it->second > 0.0) {
@@ -66,7 +67,8 @@ Eigen::Vector3d rpy_deg(const Eigen::Matrix3d& R) {
 
 void write_sweep_log_header(std::ofstream& log) {
   log << "stamp_s,x_m,y_m,z_m,roll_deg,pitch_deg,yaw_deg,sharp,less_sharp,flat,less_flat,s2s_correspondences,"
-         "s2s_iterations,s2m_correspondences,s2m_iterations,s2m_ground,ground_mean_residual_m,s2m_planes,s2m_lines,min_eigenvalue,weak_x,weak_y,weak_z,weak_rx,weak_ry,weak_rz,"
+         "s2s_iterations,s2m_correspondences,s2m_iterations,s2m_ground,ground_mean_residual_m,s2m_planes,s2m_lines,min_"
+         "eigenvalue,weak_x,weak_y,weak_z,weak_rx,weak_ry,weak_rz,"
          "degenerate_directions,imu_used,"
          "gravity_applied,gravity_err_x_deg,gravity_err_y_deg,features_ms,s2s_ms,s2m_ms,total_ms,"
          "prior_used,prior_directions,prior_measured,prior_vx_mps,prior_vy_mps,prior_vz_mps,prior_bias_x_mps2,"
@@ -78,20 +80,19 @@ void write_sweep_log_row(std::ofstream& log, const LoamResult& r) {
   const Eigen::Vector3d a = rpy_deg(r.T_odom_lidar.linear());
   char line[768];
   std::snprintf(line, sizeof(line),
-                "%.3f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%zu,%zu,%zu,%zu,%d,%d,%d,%d,%d,%.4f,%d,%d,%.5f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%d,%d,%d,%.4f,%.4f,%.2f,%.2f,%.2f,%.2f,%d,%d,%d,%.4f,%.4f,%.4f,%.5f,%.5f,%.5f\n",
+                "%.3f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%zu,%zu,%zu,%zu,%d,%d,%d,%d,%d,%.4f,%d,%d,%.5f,%.3f,%.3f,%.3f,%.3f,"
+                "%.3f,%.3f,%d,%d,%d,%.4f,%.4f,%.2f,%.2f,%.2f,%.2f,%d,%d,%d,%.4f,%.4f,%.4f,%.5f,%.5f,%.5f\n",
                 r.stamp_s, p.x(), p.y(), p.z(), a.x(), a.y(), a.z(), r.sharp, r.less_sharp, r.flat, r.less_flat,
                 r.scan_to_scan_correspondences, r.scan_to_scan_iterations, r.scan_to_map_correspondences,
-                r.scan_to_map_iterations, r.scan_to_map_ground,
-                r.ground_mean_residual_m, r.scan_to_map_planes, r.scan_to_map_lines,
-                r.min_eigenvalue, r.weakest_direction(0), r.weakest_direction(1),
+                r.scan_to_map_iterations, r.scan_to_map_ground, r.ground_mean_residual_m, r.scan_to_map_planes,
+                r.scan_to_map_lines, r.min_eigenvalue, r.weakest_direction(0), r.weakest_direction(1),
                 r.weakest_direction(2), r.weakest_direction(3), r.weakest_direction(4), r.weakest_direction(5),
-                r.degenerate_directions, r.imu_used ? 1 : 0,
-                r.gravity_applied ? 1 : 0, -r.gravity_tilt_rad.x() * 180.0 / 3.14159265358979323846,
-                -r.gravity_tilt_rad.y() * 180.0 / 3.14159265358979323846,
-                r.features_ms, r.scan_to_scan_ms, r.scan_to_map_ms, r.total_ms, r.prior_used ? 1 : 0,
-                r.prior_directions, r.prior_measured_directions, r.prior_velocity_mps.x(), r.prior_velocity_mps.y(),
-                r.prior_velocity_mps.z(), r.prior_accel_bias_mps2.x(), r.prior_accel_bias_mps2.y(),
-                r.prior_accel_bias_mps2.z());
+                r.degenerate_directions, r.imu_used ? 1 : 0, r.gravity_applied ? 1 : 0,
+                -r.gravity_tilt_rad.x() * 180.0 / 3.14159265358979323846,
+                -r.gravity_tilt_rad.y() * 180.0 / 3.14159265358979323846, r.features_ms, r.scan_to_scan_ms,
+                r.scan_to_map_ms, r.total_ms, r.prior_used ? 1 : 0, r.prior_directions, r.prior_measured_directions,
+                r.prior_velocity_mps.x(), r.prior_velocity_mps.y(), r.prior_velocity_mps.z(),
+                r.prior_accel_bias_mps2.x(), r.prior_accel_bias_mps2.y(), r.prior_accel_bias_mps2.z());
   log << line;
 }
 
@@ -213,19 +214,22 @@ Status run_loam_replay(const dataset::DatasetReader& reader, const MapFrame& fra
   if (o.json) {
     std::printf("%s\n", summary.dump(2).c_str());
   } else {
-    std::printf("loam: %zu outputs over %.1f s in %.2f s wall (%.1fx real time), %.2f s CPU (%.1fx), %d restarts, "
-                "%.2f ms per sweep (median %.2f, p95 %.2f)\n",
-                counts.outputs, replayed_s, wall_s, wall_s > 0.0 ? replayed_s / wall_s : 0.0, cpu_s,
-                cpu_s > 0.0 ? replayed_s / cpu_s : 0.0, ls.restarts, mean_ms, percentile(processing_ms, 0.5),
-                percentile(processing_ms, 0.95));
+    std::printf(
+        "loam: %zu outputs over %.1f s in %.2f s wall (%.1fx real time), %.2f s CPU (%.1fx), %d restarts, "
+        "%.2f ms per sweep (median %.2f, p95 %.2f)\n",
+        counts.outputs, replayed_s, wall_s, wall_s > 0.0 ? replayed_s / wall_s : 0.0, cpu_s,
+        cpu_s > 0.0 ? replayed_s / cpu_s : 0.0, ls.restarts, mean_ms, percentile(processing_ms, 0.5),
+        percentile(processing_ms, 0.95));
     std::printf("status:");
-    for (int i = 0; i < 5; ++i) std::printf(" %s=%zu", status_name(static_cast<LocalizerStatus>(i)), counts.status_counts[i]);
+    for (int i = 0; i < 5; ++i)
+      std::printf(" %s=%zu", status_name(static_cast<LocalizerStatus>(i)), counts.status_counts[i]);
     std::printf("\n");
-    std::printf("odometry: %zu sweeps, %zu registered, %zu failed, %.1f m travelled; initial heading %s "
-                "(%zu fixes, rms %.3f m, %+.3f deg from the receiver's)\n",
-                ls.sweeps, ls.registered, ls.failed, ls.distance_m,
-                settings.heading_alignment_distance_m > 0.0 ? "fitted to the GNSS track" : "from the receiver",
-                ls.alignment_fixes, ls.alignment_rms_m, ls.alignment_yaw_change_rad * 180.0 / 3.14159265358979323846);
+    std::printf(
+        "odometry: %zu sweeps, %zu registered, %zu failed, %.1f m travelled; initial heading %s "
+        "(%zu fixes, rms %.3f m, %+.3f deg from the receiver's)\n",
+        ls.sweeps, ls.registered, ls.failed, ls.distance_m,
+        settings.heading_alignment_distance_m > 0.0 ? "fitted to the GNSS track" : "from the receiver",
+        ls.alignment_fixes, ls.alignment_rms_m, ls.alignment_yaw_change_rad * 180.0 / 3.14159265358979323846);
   }
   return Status::Ok();
 }

@@ -13,6 +13,7 @@ LocalizerSettings localizer_settings_for_dataset(const dataset::DatasetMetadata&
   settings.method = method;
   settings.T_base_imu = meta.imu_to_base.as_isometry();
   settings.T_base_lidar = meta.lidar_to_base.as_isometry();
+  settings.gnss_lever_arm_base_m = meta.gnss_antenna_in_base_m;
   settings.sweep_period_s = meta.lidar.sweep_period_s;
   settings.ndt.num_threads = threads;
   settings.mismatch.free_space.num_threads = threads;

@@ -36,6 +36,7 @@ Status run(const std::string& dataset_dir, const std::string& db, const std::str
   settings.method = LocalizerMethod::kNdtPlusPlus;
   settings.T_base_imu = meta.imu_to_base.as_isometry();
   settings.T_base_lidar = meta.lidar_to_base.as_isometry();
+  settings.gnss_lever_arm_base_m = meta.gnss_antenna_in_base_m;
   settings.sweep_period_s = meta.lidar.sweep_period_s;
   settings.ndt.num_threads = 2;
   FLEETMAP_ASSIGN_OR_RETURN(auto localizer, Localizer::create(settings, frame, tiles.get()));

@@ -1,9 +1,9 @@
 // Bad datasets give clear errors naming the file (and line), never a crash.
+#include <gtest/gtest.h>
+
 #include <filesystem>
 #include <fstream>
 #include <string>
-
-#include <gtest/gtest.h>
 
 #include "tests/dataset/dataset_test_util.hpp"
 #include "tools/dataset/dataset_reader.hpp"
@@ -149,6 +149,31 @@ TEST(DatasetErrors, BadMetadata) {
   meta.replace(meta.find("\"origin\""), 8, "\"origon\"");
   write_all(dir + "/metadata.json", meta);
   expect_error(dir, StatusCode::kInvalidArgument, "'origin': missing");
+}
+
+// The GNSS lever arm is optional (absent: the antenna at base), read back
+// exactly, and refused when it is not three finite numbers within 20 m.
+TEST(DatasetErrors, GnssLeverArmIsOptionalAndBounded) {
+  DatasetMetadata m = testing::small_metadata();
+  EXPECT_EQ(metadata_to_json(m).find("gnss_antenna_in_base_m"), std::string::npos);
+  m.gnss_antenna_in_base_m = Eigen::Vector3d(0.1, -0.35, 1.9);
+  const std::string text = metadata_to_json(m);
+  auto back = metadata_from_json(text, "meta.json");
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->gnss_antenna_in_base_m, m.gnss_antenna_in_base_m);
+  const std::size_t key = text.find("\"gnss_antenna_in_base_m\"");
+  ASSERT_NE(key, std::string::npos);
+  const std::size_t open = text.find('[', key), close = text.find(']', key);
+  auto with_value = [&](const std::string& value) {
+    return metadata_from_json(text.substr(0, open) + value + text.substr(close + 1), "meta.json");
+  };
+  auto two = with_value("[0.1, 0.2]");
+  ASSERT_FALSE(two.ok());
+  EXPECT_NE(two.status().message().find("extrinsics.gnss_antenna_in_base_m"), std::string::npos) << two.status();
+  auto far = with_value("[0, 0, 25]");
+  ASSERT_FALSE(far.ok());
+  EXPECT_NE(far.status().message().find("within 20 m"), std::string::npos) << far.status();
+  EXPECT_FALSE(with_value("[0, \"up\", 1]").ok());
 }
 
 // Issue 17: values that parse but mean something else are refused.

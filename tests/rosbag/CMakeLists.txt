@@ -1,6 +1,6 @@
 # ROS bags: CDR messages, the MCAP reader/writer, import and export round trips.
 fleetmap_add_test(rosbag_format_tests SOURCES cdr_messages_test.cpp mcap_test.cpp cloud_layouts_test.cpp LIBS fleetmap::rosbag)
-fleetmap_add_test(rosbag_roundtrip_tests SOURCES rosbag_roundtrip_test.cpp
+fleetmap_add_test(rosbag_roundtrip_tests SOURCES rosbag_roundtrip_test.cpp gnss_lever_arm_test.cpp
   LIBS fleetmap::rosbag fleetmap::sim fleetmap::localizer)
 add_dependencies(rosbag_roundtrip_tests fleetmap)
 if(FLEETMAP_HAVE_ROS1)

@@ -12,6 +12,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <sstream>
 
 #ifdef FLEETMAP_HAVE_ROS1
@@ -245,6 +246,33 @@ TEST(RosbagCli, ARoundTripOfAnImportIsByteIdenticalAndLocalizesTheSame) {
     worst_error = std::max(worst_error, (p.position_m - truth[k].position_m).head<2>().norm());
   }
   EXPECT_LT(worst_error, 0.5);
+
+  // `localize` takes the lever arm from metadata.json: it moves every
+  // GNSS-only estimate of base by the arm turned into the map frame.
+  const fs::path lever = scratch() / "cli_a_lever";
+  fs::remove_all(lever);
+  fs::copy(a, lever, fs::copy_options::recursive);
+  nlohmann::json meta = nlohmann::json::parse(read_text(a / "metadata.json"));
+  meta["extrinsics"]["gnss_antenna_in_base_m"] = {2.0, 0.0, 0.5};
+  std::ofstream(lever / "metadata.json", std::ios::trunc) << meta.dump(2) << "\n";
+  const fs::path ga_path = scratch() / "gnss_a.csv", gl_path = scratch() / "gnss_lever.csv";
+  for (const auto& [dir, out] : {std::pair{a, ga_path}, std::pair{lever, gl_path}}) {
+    ASSERT_EQ(run_command(fm + " localize --method gnss --dataset " + dir.string() + " --db " + db +
+                          " --duration 6 --out " + out.string() + " > /dev/null"),
+              0);
+  }
+  auto ga = read_trajectory(ga_path.string());
+  auto gl = read_trajectory(gl_path.string());
+  ASSERT_TRUE(ga.ok() && gl.ok());
+  ASSERT_EQ(ga->poses.size(), gl->poses.size());
+  ASSERT_GT(ga->poses.size(), 20u);
+  for (std::size_t i = 0; i < ga->poses.size(); ++i) {
+    const PoseEstimate& p = ga->poses[i];
+    const PoseEstimate& q = gl->poses[i];
+    const Eigen::Vector3d expected = p.position_m - q.orientation * Eigen::Vector3d(2.0, 0.0, 0.5);
+    EXPECT_LT((q.position_m - expected).norm(), 0.01)
+        << "fix " << i << ": " << q.position_m.transpose() << " expected " << expected.transpose();
+  }
 }
 
 TEST(RosbagImport, ABagWithoutSensorTopicsIsRefusedAndLeavesNothing) {

@@ -1,7 +1,6 @@
 #include "tools/dataset/dataset_metadata.hpp"
 
 #include <cmath>
-
 #include <nlohmann/json.hpp>
 
 #include "mapserver/map_frame.hpp"
@@ -11,6 +10,9 @@ namespace fleetmap::dataset {
 namespace {
 
 using nlohmann::json;
+
+// An antenna further from base than a vehicle is long is a unit or frame mistake.
+constexpr double kMaxLeverArmM = 20.0;
 
 json extrinsic_to_json(const Extrinsic& e) {
   const Eigen::Quaterniond q = e.rotation.normalized();
@@ -69,8 +71,7 @@ class JsonReader {
     FLEETMAP_ASSIGN_OR_RETURN(const json* v, member(obj, key, path));
     if (!v->is_array()) return error(path, "expected an array");
     if (expected_size != 0 && v->size() != expected_size) {
-      return error(path, "expected " + std::to_string(expected_size) + " numbers, got " +
-                             std::to_string(v->size()));
+      return error(path, "expected " + std::to_string(expected_size) + " numbers, got " + std::to_string(v->size()));
     }
     std::vector<double> out;
     for (const auto& e : *v) {
@@ -126,6 +127,13 @@ std::string metadata_to_json(const DatasetMetadata& m) {
     for (const auto& [name, value] : params) p[name] = value;
     noise[sensor] = p;
   }
+  json extrinsics{{"lidar_to_base", extrinsic_to_json(m.lidar_to_base)},
+                  {"imu_to_base", extrinsic_to_json(m.imu_to_base)}};
+  // Only when set: datasets without a lever arm keep their bytes.
+  if (!m.gnss_antenna_in_base_m.isZero(0.0)) {
+    const Eigen::Vector3d& a = m.gnss_antenna_in_base_m;
+    extrinsics["gnss_antenna_in_base_m"] = {a.x(), a.y(), a.z()};
+  }
   json doc{
       {"format", "fleetmap-dataset"},
       {"format_version", m.format_version},
@@ -140,8 +148,7 @@ std::string metadata_to_json(const DatasetMetadata& m) {
         {"gnss", m.rates.gnss_hz},
         {"wheel", m.rates.wheel_hz},
         {"ground_truth", m.rates.ground_truth_hz}}},
-      {"extrinsics", {{"lidar_to_base", extrinsic_to_json(m.lidar_to_base)},
-                      {"imu_to_base", extrinsic_to_json(m.imu_to_base)}}},
+      {"extrinsics", extrinsics},
       {"lidar",
        {{"model", m.lidar.model},
         {"ring_elevations_deg", m.lidar.elevations_deg},
@@ -202,6 +209,11 @@ Result<DatasetMetadata> metadata_from_json(const std::string& text, const std::s
   FLEETMAP_ASSIGN_OR_RETURN(const json* ext, r.member(doc, "extrinsics", "extrinsics"));
   FLEETMAP_ASSIGN_OR_RETURN(m.lidar_to_base, r.extrinsic(*ext, "lidar_to_base"));
   FLEETMAP_ASSIGN_OR_RETURN(m.imu_to_base, r.extrinsic(*ext, "imu_to_base"));
+  if (ext->contains("gnss_antenna_in_base_m")) {
+    FLEETMAP_ASSIGN_OR_RETURN(const auto a,
+                              r.numbers(*ext, "gnss_antenna_in_base_m", "extrinsics.gnss_antenna_in_base_m", 3));
+    m.gnss_antenna_in_base_m = {a[0], a[1], a[2]};
+  }
 
   FLEETMAP_ASSIGN_OR_RETURN(const json* lidar, r.member(doc, "lidar", "lidar"));
   FLEETMAP_ASSIGN_OR_RETURN(m.lidar.elevations_deg,
@@ -264,6 +276,10 @@ Status validate_metadata(const DatasetMetadata& m) {
     if (!e->translation_m.allFinite() || std::abs(e->rotation.norm() - 1.0) > 1e-6) {
       return InvalidArgument("extrinsics must be finite with unit quaternions");
     }
+  }
+  if (!m.gnss_antenna_in_base_m.allFinite() || m.gnss_antenna_in_base_m.norm() > kMaxLeverArmM) {
+    return InvalidArgument("extrinsics.gnss_antenna_in_base_m must be finite and within " +
+                           std::to_string(static_cast<int>(kMaxLeverArmM)) + " m of base");
   }
   return Status::Ok();
 }

@@ -5,13 +5,12 @@
 // simulated runs, the seeds and scenario switches that produced it.
 #pragma once
 
+#include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <cstdint>
 #include <map>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
-#include <Eigen/Geometry>
 
 #include "storage/status.hpp"
 #include "storage/tile_store.hpp"
@@ -70,12 +69,15 @@ struct ScenarioInfo {
 struct DatasetMetadata {
   int format_version = kDatasetFormatVersion;
   std::string description;
-  GeoOrigin origin;  // the map frame: ENU tangent plane at this WGS84 point
+  GeoOrigin origin;           // the map frame: ENU tangent plane at this WGS84 point
   double start_unix_s = 0.0;  // wall-clock of stamp_s == 0 (informative)
   double duration_s = 0.0;
   SensorRates rates;
   Extrinsic lidar_to_base;  // T_base_lidar
   Extrinsic imu_to_base;    // T_base_imu
+  // The GNSS antenna's phase centre in base (the lever arm the localizer
+  // removes from each fix); zero: fixes are of the base origin.
+  Eigen::Vector3d gnss_antenna_in_base_m = Eigen::Vector3d::Zero();
   LidarRingModel lidar;
   // Noise parameters per sensor: noise["imu"]["gyro_noise_density_radps_sqrthz"].
   // Free-form so that recordings can state what their sensors' data sheets say.

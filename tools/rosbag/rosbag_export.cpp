@@ -91,9 +91,12 @@ Result<RosbagExportResult> export_dataset_to_bag(const std::string& dataset_dir,
   FLEETMAP_ASSIGN_OR_RETURN(std::unique_ptr<BagSink> sink, BagSink::open(out_path, options));
   const auto start_ns = static_cast<std::int64_t>(std::llround(md.start_unix_s)) * dataset::kNsPerS;
   auto ns = [&](double stamp_s) { return start_ns + dataset::ns_from_seconds(stamp_s); };
+  dataset::Extrinsic antenna;  // the NavSatFix frame: a point, its rotation is the identity
+  antenna.translation_m = md.gnss_antenna_in_base_m;
   FLEETMAP_RETURN_IF_ERROR(sink->write(kTf, start_ns,
                                        encode_tf_message({transform_of(md.lidar_to_base, "lidar_link", start_ns),
-                                                          transform_of(md.imu_to_base, "imu_link", start_ns)})));
+                                                          transform_of(md.imu_to_base, "imu_link", start_ns),
+                                                          transform_of(antenna, "gnss_link", start_ns)})));
   RosbagExportResult result;
   auto stream = reader.stream();
   dataset::SensorMessage message;

@@ -381,14 +381,19 @@ Result<Plan> make_plan(const std::string& bag, const RosbagImportOptions& option
   } else {
     in.warnings.push_back("no GNSS fix and no --origin: the map frame's origin is nominal (0, 0, 0)");
   }
-  if (!in.gnss_topic.empty() && s.topics.at(in.gnss_topic).frame_id.size() > 0 &&
-      lookup_tf(s, options.base_frame, s.topics.at(in.gnss_topic).frame_id)) {
-    const auto T = lookup_tf(s, options.base_frame, s.topics.at(in.gnss_topic).frame_id);
-    if (T->translation().norm() > 0.05) {
-      in.warnings.push_back("the GNSS antenna is " + std::to_string(T->translation().norm()) + " m from " +
-                            options.base_frame + "; fixes are written as the antenna reports them");
+  // The antenna is a point: only the origin of its frame in base matters.
+  if (options.gnss_antenna_in_base_m) {
+    md.gnss_antenna_in_base_m = *options.gnss_antenna_in_base_m;
+  } else if (!in.gnss_topic.empty()) {
+    const std::string& frame = s.topics.at(in.gnss_topic).frame_id;
+    if (const auto T = lookup_tf(s, options.base_frame, frame)) {
+      md.gnss_antenna_in_base_m = T->translation();
+    } else {
+      in.warnings.push_back("no /tf_static transform from " + options.base_frame + " to the GNSS frame '" + frame +
+                            "': the antenna is taken at base (override with --gnss-antenna-in-base)");
     }
   }
+  in.gnss_antenna_in_base_m = md.gnss_antenna_in_base_m;
   return plan;
 }
 

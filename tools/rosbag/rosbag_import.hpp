@@ -38,6 +38,7 @@ struct RosbagImportOptions {
   std::string base_frame = "base_link";
   // Override /tf_static.
   std::optional<dataset::Extrinsic> lidar_to_base, imu_to_base;
+  std::optional<Eigen::Vector3d> gnss_antenna_in_base_m;
   // The map frame's WGS84 origin; default: the first GNSS fix.
   std::optional<GeoOrigin> origin;
   // For clouds without a ring field: the beams' elevations (ascending, deg);
@@ -67,7 +68,8 @@ struct BagInspection {
   std::vector<std::string> cloud_fields;  // of the lidar topic's first cloud
   std::string point_time;                 // "time field NAME" or "from azimuth"
   std::vector<double> ring_elevations_deg;
-  std::vector<std::string> tf_static;  // "parent -> child"
+  Eigen::Vector3d gnss_antenna_in_base_m = Eigen::Vector3d::Zero();  // the dataset's lever arm
+  std::vector<std::string> tf_static;                                // "parent -> child"
   std::vector<std::string> warnings;
 };
 
