@@ -27,6 +27,8 @@ packages=(
   libyaml-cpp-dev
   # ROS 1 bags (tools/rosbag/ros1_bag.cpp) and the ROS 1 message classes its tests write with.
   librosbag-storage-dev libsensor-msgs-dev libnav-msgs-dev libgeometry-msgs-dev libtf2-msgs-dev
+  # ROS 1 bz2 chunks opened to find a damaged one (tools/rosbag/ros1_bag_records.cpp).
+  libbz2-dev
   # Velodyne packet captures (fleetmap dataset import-pcap).
   libpcap-dev
   # tools/bench/http_bench.sh: the static-file baseline and the load generator.

@@ -25,6 +25,7 @@
 #endif
 
 #include "localizer/trajectory_io.hpp"
+#include "tests/rosbag/bag_test_files.hpp"
 #include "tests/sim/cli_test_run.hpp"
 #include "tools/dataset/dataset_reader.hpp"
 #include "tools/rosbag/mcap_format.hpp"
@@ -343,16 +344,8 @@ TEST(RosbagImport, AMissingSensorGivesAnEmptyFileAndAWarning) {
   EXPECT_NEAR(ds->metadata().rates.imu_hz, 100.0, 1e-6);
 }
 
-std::string read_bytes(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
-void write_bytes(const fs::path& p, const std::string& bytes) {
-  std::ofstream(p, std::ios::binary | std::ios::trunc) << bytes;
-}
+using testing::read_bytes;
+using testing::write_bytes;
 
 // The simulated run as a zstd MCAP (exported once for the damaged-bag tests).
 const std::string& exported_bag() {
@@ -575,7 +568,8 @@ TEST(Ros1Import, ATruncatedBagIsAnErrorAndLeavesNothing) {
   const auto r = import_rosbag(bag.string(), out.string());
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.status().code(), StatusCode::kDataLoss) << r.status();
-  EXPECT_NE(r.status().message().find(bag.string()), std::string::npos) << r.status();
+  EXPECT_NE(r.status().message().find(bag.string() + " at byte "), std::string::npos) << r.status();
+  EXPECT_NE(r.status().message().find("(truncated)"), std::string::npos) << r.status();
   EXPECT_FALSE(fs::exists(out));
   EXPECT_FALSE(fs::exists(out.string() + ".partial"));
 }

@@ -3,6 +3,7 @@
 fleetmap_add_library(rosbag
   cdr.cpp
   ros_messages.cpp
+  lz4_frame.cpp
   mcap_reader.cpp
   mcap_writer.cpp
   rosbag2_sqlite.cpp
@@ -20,7 +21,9 @@ target_link_libraries(fleetmap_rosbag
 # pluginlib, class_loader, rcpputils and ament_index_cpp from their own folders.
 find_path(ROSBAG_STORAGE_INCLUDE_DIR rosbag/bag.h)
 find_library(ROSBAG_STORAGE_LIBRARY rosbag_storage)
-target_sources(fleetmap_rosbag PRIVATE ros1_bag.cpp)
+target_sources(fleetmap_rosbag PRIVATE ros1_bag.cpp ros1_bag_records.cpp)
+find_package(BZip2 REQUIRED)  # ROS 1 bz2 chunks, opened to find a damaged one
+target_link_libraries(fleetmap_rosbag PRIVATE BZip2::BZip2)
 if(ROSBAG_STORAGE_INCLUDE_DIR AND ROSBAG_STORAGE_LIBRARY)
   set(FLEETMAP_HAVE_ROS1 ON CACHE INTERNAL "")
   add_library(fleetmap_deps_ros1 INTERFACE)

@@ -1,7 +1,6 @@
 #include "tools/rosbag/mcap_reader.hpp"
 
 #include <fcntl.h>
-#include <lz4frame.h>
 #include <sys/stat.h>
 #include <unistd.h>
 #include <zlib.h>
@@ -10,6 +9,7 @@
 #include <cstring>
 #include <memory>
 
+#include "tools/rosbag/lz4_frame.hpp"
 #include "tools/rosbag/mcap_format.hpp"
 
 namespace fleetmap::rosbag {
@@ -358,24 +358,7 @@ class Reader {
       if (n != chunk_.size()) return DataLoss(fail + "size differs from the stated uncompressed size");
       return Status::Ok();
     }
-    if (compression == "lz4") {
-      LZ4F_dctx* raw = nullptr;
-      if (LZ4F_isError(LZ4F_createDecompressionContext(&raw, LZ4F_VERSION))) return Internal(fail + "no context");
-      std::unique_ptr<LZ4F_dctx, decltype(&LZ4F_freeDecompressionContext)> ctx(raw, &LZ4F_freeDecompressionContext);
-      std::size_t out_pos = 0, in_pos = 0;
-      for (;;) {
-        std::size_t out_n = chunk_.size() - out_pos, in_n = in.size() - in_pos;
-        const std::size_t hint =
-            LZ4F_decompress(ctx.get(), chunk_.data() + out_pos, &out_n, in.data() + in_pos, &in_n, nullptr);
-        if (LZ4F_isError(hint)) return DataLoss(fail + LZ4F_getErrorName(hint));
-        out_pos += out_n;
-        in_pos += in_n;
-        if (hint == 0) break;  // frame complete
-        if (in_n == 0 && out_n == 0) return DataLoss(fail + "the frame ends early or is larger than stated");
-      }
-      if (out_pos != chunk_.size()) return DataLoss(fail + "size differs from the stated uncompressed size");
-      return Status::Ok();
-    }
+    if (compression == "lz4") return lz4_frame_decompress(in, chunk_.data(), chunk_.size(), fail);
     return Unimplemented(at(name_, offset) + "Chunk compression '" + compression +
                          "' is not supported (zstd, lz4, none)");
   }

@@ -3,6 +3,8 @@
 #include <filesystem>
 #include <map>
 
+#include "tools/rosbag/ros1_bag_records.hpp"
+
 #ifdef FLEETMAP_HAVE_ROS1
 #include <rosbag/bag.h>
 #include <rosbag/view.h>
@@ -59,13 +61,21 @@ Status read_messages(const std::string& path, const BagCallbacks& callbacks) {
 Status read_ros1_bag(const std::string& path, const BagCallbacks& callbacks) {
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) return NotFound("bag " + path + " does not exist");
+  // The records checked before the library sees them (it names no offsets
+  // and trusts the lengths it reads); chunks opened only when it fails.
+  FLEETMAP_RETURN_IF_ERROR(check_ros1_bag(path).status());
+  std::string reason;
   try {
     return read_messages(path, callbacks);
   } catch (const ::rosbag::BagUnindexedException&) {
-    return DataLoss(path + ": ROS 1 bag is unindexed (a recording cut short; `rosbag reindex` repairs it)");
+    reason = "ROS 1 bag is unindexed (a recording cut short; `rosbag reindex` repairs it)";
   } catch (const std::exception& e) {
-    return DataLoss(path + ": cannot read the ROS 1 bag: " + e.what());
+    reason = std::string("cannot read the ROS 1 bag: ") + e.what();
   }
+  Ros1BagCheckOptions deep;
+  deep.open_chunks = true;
+  FLEETMAP_RETURN_IF_ERROR(check_ros1_bag(path, deep).status());
+  return DataLoss(path + ": " + reason + " (its records and chunks are intact)");
 }
 
 #else
