@@ -37,7 +37,9 @@ VelodyneSweepDecoder::VelodyneSweepDecoder(const VelodyneSweepDecoderOptions& op
 
 Status VelodyneSweepDecoder::add(const VelodyneDataPacket& packet, double hour_start_s,
                                  std::vector<LidarScan>& completed) {
-  if (packet.product_id != 0 && packet.product_id != spec_.product_id) {
+  if (packet.product_id != 0 && packet.product_id != spec_.product_id && options_.model_overrides_product_id) {
+    ++counters_.other_product_id;
+  } else if (packet.product_id != 0 && packet.product_id != spec_.product_id) {
     const auto other = velodyne_model_from_product_id(packet.product_id);
     return InvalidArgument(std::string("velodyne: packet product ID ") + std::to_string(packet.product_id) + " (" +
                            (other ? velodyne_spec(*other).name : "unknown model") + ") but the model is " + spec_.name);

@@ -44,6 +44,10 @@ struct VelodyneSweepDecoderOptions {
   // A sweep that has not reached the cut azimuth after this long (a stopped
   // motor, a capture of a sector) is cut anyway, so memory stays bounded.
   double max_sweep_duration_s = 1.0;
+  // Packets whose product ID names another model are decoded as `model`
+  // (and counted) rather than refused: the operator named the sensor, and
+  // early VLP-16 firmware reports the HDL-32E's ID 0x21.
+  bool model_overrides_product_id = false;
 };
 
 struct VelodyneDecodeCounters {
@@ -55,6 +59,7 @@ struct VelodyneDecodeCounters {
   std::uint64_t reordered_packets = 0;  // not later than the previous packet: dropped
   std::uint64_t sweeps = 0;
   std::uint64_t forced_cuts = 0;
+  std::uint64_t other_product_id = 0;  // decoded as the given model (model_overrides_product_id)
 };
 
 class VelodyneSweepDecoder {

@@ -129,7 +129,14 @@ Result<bool> PcapUdpReader::next(PcapUdpDatagram& out) {
       ++counters_.bad_headers;
       continue;
     }
-    const std::size_t total = be16(p + 2);
+    std::size_t total = be16(p + 2);
+    if (total > n && n >= ihl + kUdpHeader && be16(p + ihl + 4) <= n - ihl) {
+      // The frame is whole (snapped ones are skipped above) and its UDP length
+      // fits: VeloView's packet writer gives position packets the data
+      // packets' IPv4 length (1234), so the UDP length decides.
+      ++counters_.ip_length_overstated;
+      total = n;
+    }
     if (total < ihl || total > n) {
       ++counters_.bad_headers;
       continue;

@@ -37,6 +37,9 @@ struct PcapReadCounters {
   std::uint64_t fragments = 0;    // IPv4 fragments
   std::uint64_t snapped = 0;      // captured length shorter than the frame
   std::uint64_t bad_headers = 0;  // lengths that do not add up
+  // IPv4 total length beyond the whole frame while the UDP length fits: read
+  // by the UDP length (VeloView writes position packets so).
+  std::uint64_t ip_length_overstated = 0;
 };
 
 class PcapUdpReader {

@@ -4,8 +4,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
+#include <optional>
 #include <string_view>
+#include <vector>
 
 #include "sensors/velodyne_packet.hpp"
 #include "tools/dataset/dataset_writer.hpp"
@@ -47,26 +50,89 @@ class SensorClock {
   double hour_ = 0.0, last_ = 0.0;
 };
 
-// The model of the first well-formed data packet on the data port.
-Result<sensors::VelodyneModel> detect_model(const std::string& path, std::uint16_t data_port) {
+// What the first data packets say about the sensor: the model of their
+// product ID, and the model whose packet period (12 blocks, 6 firings of two
+// blocks in dual mode; manuals §9.4) their timestamps' spacing matches. The
+// timing is the physics; the ID can be absent (old HDL-32E firmware) or
+// another model's (early VLP-16 firmware reports the HDL-32E's 0x21).
+struct CaptureModel {
+  std::uint8_t product_id = 0;
+  std::optional<sensors::VelodyneModel> by_product_id, by_timing;
+  double packet_interval_us = 0.0;  // the smallest spacing of the first packets
+};
+
+Result<CaptureModel> survey_model(const std::string& path, std::uint16_t data_port) {
+  constexpr int kPackets = 32;
+  constexpr double kTolerance = 0.02;  // the timestamps' 1 us against periods of 553 us and more
   FLEETMAP_ASSIGN_OR_RETURN(PcapUdpReader reader, PcapUdpReader::open(path));
   PcapUdpDatagram d;
   VelodyneDataPacket packet;
-  while (true) {
+  CaptureModel seen;
+  int packets = 0;
+  bool dual = false;
+  std::uint32_t previous_us = 0;
+  while (packets < kPackets) {
     FLEETMAP_ASSIGN_OR_RETURN(const bool more, reader.next(d));
     if (!more) break;
     if (d.destination_port != data_port) continue;
     if (!sensors::decode_velodyne_data_packet(d.payload, d.size, packet).ok()) continue;
-    if (packet.product_id == 0)
-      return InvalidArgument("pcap " + path + ": the data packets carry no product ID (old firmware): give --model");
-    const auto model = sensors::velodyne_model_from_product_id(packet.product_id);
-    if (!model)
-      return InvalidArgument("pcap " + path + ": product ID " + std::to_string(packet.product_id) +
-                             " is not a VLP-16, VLP-32C or HDL-32E");
-    return *model;
+    if (packets++ == 0) {
+      seen.product_id = packet.product_id;
+      seen.by_product_id = sensors::velodyne_model_from_product_id(packet.product_id);
+      dual = packet.return_mode == static_cast<std::uint8_t>(sensors::VelodyneReturnMode::kDual);
+    } else if (packet.timestamp_us > previous_us) {  // a later packet of the same hour
+      const double gap = packet.timestamp_us - previous_us;
+      if (seen.packet_interval_us == 0.0 || gap < seen.packet_interval_us) seen.packet_interval_us = gap;
+    }
+    previous_us = packet.timestamp_us;
   }
-  return InvalidArgument("pcap " + path + ": no Velodyne data packet (1206 bytes) on UDP port " +
-                         std::to_string(data_port));
+  if (packets == 0) {
+    return InvalidArgument("pcap " + path + ": no Velodyne data packet (1206 bytes) on UDP port " +
+                           std::to_string(data_port));
+  }
+  for (const auto model :
+       {sensors::VelodyneModel::kVlp16, sensors::VelodyneModel::kVlp32c, sensors::VelodyneModel::kHdl32e}) {
+    const double period_us = sensors::velodyne_spec(model).block_period_us() * (dual ? 6 : 12);
+    if (std::abs(seen.packet_interval_us - period_us) < kTolerance * period_us) seen.by_timing = model;
+  }
+  return seen;
+}
+
+std::string describe(const CaptureModel& seen) {
+  char text[160];
+  std::snprintf(text, sizeof text, "product ID 0x%02x (%s), a packet every %.1f us", seen.product_id,
+                seen.by_product_id ? sensors::velodyne_spec(*seen.by_product_id).name : "unknown",
+                seen.packet_interval_us);
+  return text;
+}
+
+// The model to decode with: --model, else the timing, else the product ID.
+Result<sensors::VelodyneModel> choose_model(const std::string& path, const CaptureModel& seen,
+                                            const std::optional<sensors::VelodyneModel>& asked,
+                                            std::vector<std::string>& warnings) {
+  if (asked) {
+    if (seen.by_timing && *seen.by_timing != *asked) {
+      return InvalidArgument("pcap " + path + ": " + describe(seen) + " fires as a " +
+                             sensors::velodyne_spec(*seen.by_timing).name + ", not a " +
+                             sensors::velodyne_spec(*asked).name + " (--model)");
+    }
+    if (seen.by_timing && seen.by_product_id != asked)
+      warnings.push_back(describe(seen) + ": decoded as the --model " + sensors::velodyne_spec(*asked).name);
+    return *asked;
+  }
+  if (seen.by_timing) {
+    if (seen.by_product_id != seen.by_timing) {
+      warnings.push_back(describe(seen) + ": decoded as a " + sensors::velodyne_spec(*seen.by_timing).name +
+                         ", whose timing that is");
+    }
+    return *seen.by_timing;
+  }
+  if (seen.product_id == 0)
+    return InvalidArgument("pcap " + path + ": the data packets carry no product ID (old firmware): give --model");
+  if (!seen.by_product_id)
+    return InvalidArgument("pcap " + path + ": product ID " + std::to_string(seen.product_id) +
+                           " is not a VLP-16, VLP-32C or HDL-32E");
+  return *seen.by_product_id;
 }
 
 GnssFix fix_from_rmc(const sensors::NmeaRmc& rmc, double stamp_s, double std_m, double alt_m) {
@@ -97,12 +163,9 @@ Result<VelodyneImportResult> import_velodyne_pcap(const std::string& pcap_path, 
     return AlreadyExists("import-pcap: " + out_dir + " exists; choose another directory or --overwrite");
 
   VelodyneImportResult result;
-  sensors::VelodyneModel model_id;
-  if (options.model) {
-    model_id = *options.model;
-  } else {
-    FLEETMAP_ASSIGN_OR_RETURN(model_id, detect_model(pcap_path, options.data_port));
-  }
+  FLEETMAP_ASSIGN_OR_RETURN(const CaptureModel seen, survey_model(pcap_path, options.data_port));
+  FLEETMAP_ASSIGN_OR_RETURN(const sensors::VelodyneModel model_id,
+                            choose_model(pcap_path, seen, options.model, result.warnings));
   const sensors::VelodyneModelSpec& spec = sensors::velodyne_spec(model_id);
   result.model = spec.name;
 
@@ -148,6 +211,8 @@ Result<VelodyneImportResult> import_velodyne_pcap(const std::string& pcap_path, 
   decoder_options.returns = options.returns;
   decoder_options.min_range_m = options.min_range_m;
   decoder_options.max_range_m = metadata.lidar.max_range_m;
+  // Another model's product ID is decoded only when the timing says it is this model.
+  decoder_options.model_overrides_product_id = seen.by_timing == model_id && seen.by_product_id != model_id;
   sensors::VelodyneSweepDecoder decoder(decoder_options);
 
   FLEETMAP_ASSIGN_OR_RETURN(PcapUdpReader reader, PcapUdpReader::open(pcap_path));
