@@ -56,18 +56,17 @@ Status VelodyneSweepDecoder::add(const VelodyneDataPacket& packet, double hour_s
   const bool dual = packet.return_mode == static_cast<std::uint8_t>(VelodyneReturnMode::kDual);
   const int step = dual ? 2 : 1;  // blocks per firing
   const double block_period_us = spec_.block_period_us();
-  int last_gap = -1;
+  // Rotation over one firing: the packet's mean step (constant speed over a
+  // packet, manuals §9.5), from its first and last block's azimuths, so the
+  // 0.01 deg rounding of one azimuth is spread over all the packet's steps
+  // instead of entering each step.
+  const int firings = kVelodyneBlocksPerPacket / step;
+  const double gap = clockwise_gap(packet.blocks[0].azimuth_centideg,
+                                   packet.blocks[static_cast<std::size_t>((firings - 1) * step)].azimuth_centideg) /
+                     static_cast<double>(firings - 1);
   for (int b = 0; b < kVelodyneBlocksPerPacket; b += step) {
     const VelodyneBlock& block = packet.blocks[static_cast<std::size_t>(b)];
     const int az = block.azimuth_centideg;
-    // Rotation over this block: the gap to the next firing's azimuth, or for
-    // the packet's last firing the previous gap (constant speed over a packet).
-    int gap = last_gap;
-    if (b + step < kVelodyneBlocksPerPacket)
-      gap = clockwise_gap(az, packet.blocks[static_cast<std::size_t>(b + step)].azimuth_centideg);
-    else if (gap < 0)
-      gap = 0;
-    last_gap = gap;
 
     const double t_block0_s = packet_time_s + velodyne_firing_offset_us(spec_, b, 0, dual) * 1e-6;
     if (previous_block_azimuth_ >= 0) {

@@ -241,13 +241,14 @@ TEST_P(VelodyneRoundTrip, SimulatedSweepsDecodeWithinTheFormatResolution) {
     EXPECT_LE(std::abs(r - f.range_m), spec.distance_step_m / 2 + 2e-5 * r) << i;
     // Elevation: the laser's.
     EXPECT_NEAR(std::asin(z / r) * kRadToDeg, spec.elevation_deg[static_cast<std::size_t>(f.laser)], 1e-3) << i;
-    // Azimuth: the block's 0.01 deg plus the interpolated gap's rounding
-    // (0.01 deg times the point's fraction of the block, below 1).
+    // Azimuth: the block's 0.01 deg (half of it rounded away) plus the
+    // packet's mean step's rounding (0.01 deg over its 11 steps, times the
+    // point's fraction of the block): within the format's 0.01 deg.
     double az_err = std::fmod(velodyne_azimuth_deg(p) - f.azimuth_deg, 360.0);
     if (az_err > 180) az_err -= 360;
     if (az_err < -180) az_err += 360;
     worst_azimuth = std::max(worst_azimuth, std::abs(az_err));
-    EXPECT_LE(std::abs(az_err), 0.015) << i;
+    EXPECT_LE(std::abs(az_err), 0.01) << i;
     // Time: the timestamp's 1 µs.
     worst_time = std::max(worst_time, std::abs(times[i] - f.time_s));
     EXPECT_LE(std::abs(times[i] - f.time_s), 0.5e-6 + 1e-8) << i;

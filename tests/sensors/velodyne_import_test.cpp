@@ -426,7 +426,7 @@ TEST(FleetmapPlay, LoopbackDatagramsDecodeBackToTheDataset) {
       const auto& [t_received, p] = received[ring][k];
       // The dataset's quantization, then the packets' again; in azimuth also
       // the replay's rotation phase, taken from the first point (its own
-      // 0.0115 deg decoding and 0.003 deg dataset rounding).
+      // 0.0056 deg decoding and 0.003 deg dataset rounding).
       EXPECT_NEAR(range(p), range(q), 0.0025);
       double az = sensors::velodyne_azimuth_deg(p) - sensors::velodyne_azimuth_deg(q);
       if (az > 180) az -= 360;
