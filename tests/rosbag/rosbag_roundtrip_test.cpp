@@ -12,6 +12,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <sstream>
 
 #ifdef FLEETMAP_HAVE_ROS1
@@ -24,6 +25,7 @@
 #endif
 
 #include "localizer/trajectory_io.hpp"
+#include "tests/rosbag/bag_test_files.hpp"
 #include "tests/sim/cli_test_run.hpp"
 #include "tools/dataset/dataset_reader.hpp"
 #include "tools/rosbag/mcap_format.hpp"
@@ -108,7 +110,7 @@ void expect_same_dataset(const fs::path& original, const fs::path& imported) {
     auto sa = a->scans().read(i);
     auto sb = b->scans().read(i);
     ASSERT_TRUE(sa.ok() && sb.ok());
-    ASSERT_NEAR(sb->stamp_s, sa->stamp_s, 1e-9) << "scan " << i;
+    ASSERT_EQ(sb->stamp_s, sa->stamp_s) << "scan " << i;  // the simulator's stamps are whole nanoseconds
     ASSERT_EQ(sb->points.size(), sa->points.size()) << "scan " << i;
     for (std::size_t k = 0; k < sa->points.size(); ++k) {
       const LidarPoint& p = sa->points[k];
@@ -168,10 +170,8 @@ INSTANTIATE_TEST_SUITE_P(Storages, RosbagRoundTrip,
 // The command line end to end: the simulated run exported into a rosbag2
 // directory, inspected and imported (A); A exported as .db3 and imported
 // again (B). B's sensor files are A's byte for byte, and `fleetmap localize`
-// on the simulated run's map gives the same trajectory on both. (A against
-// the simulated run itself is checked above: the same inputs except sweep
-// stamps, which the simulator computes as doubles and a bag holds in integer
-// nanoseconds, up to one ulp apart.)
+// on the simulated run's map gives every estimate of the simulated run
+// itself again on A, at the same stamp and within 1 mm.
 TEST(RosbagCli, ARoundTripOfAnImportIsByteIdenticalAndLocalizesTheSame) {
   if (!fs::exists(kFleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << kFleetmap;
   const fs::path& sim = simulated_run();
@@ -215,8 +215,8 @@ TEST(RosbagCli, ARoundTripOfAnImportIsByteIdenticalAndLocalizesTheSame) {
   const std::string db = (scratch() / "map.db").string();
   fs::remove(db);
   ASSERT_EQ(run_command(fm + " import --dataset " + sim.string() + " --db " + db + " > /dev/null"), 0);
-  const fs::path ta_path = scratch() / "cli_a.csv", tb_path = scratch() / "cli_b.csv";
-  for (const auto& [dir, out] : {std::pair{a, ta_path}, std::pair{b, tb_path}}) {
+  const fs::path ta_path = scratch() / "cli_sim.csv", tb_path = scratch() / "cli_a.csv";
+  for (const auto& [dir, out] : {std::pair{sim, ta_path}, std::pair{a, tb_path}}) {
     ASSERT_EQ(run_command(fm + " localize --dataset " + dir.string() + " --db " + db +
                           " --threads 1 --duration 12 --out " + out.string() + " > /dev/null"),
               0);
@@ -241,12 +241,39 @@ TEST(RosbagCli, ARoundTripOfAnImportIsByteIdenticalAndLocalizesTheSame) {
   ASSERT_FALSE(truth.empty());
   std::size_t k = 0;
   double worst_error = 0.0;
-  for (const PoseEstimate& p : pa) {
+  for (const PoseEstimate& p : pb) {
     while (k + 1 < truth.size() && truth[k + 1].stamp_s <= p.stamp_s) ++k;
     if (p.status != LocalizerStatus::kTracking) continue;
     worst_error = std::max(worst_error, (p.position_m - truth[k].position_m).head<2>().norm());
   }
   EXPECT_LT(worst_error, 0.5);
+
+  // `localize` takes the lever arm from metadata.json: it moves every
+  // GNSS-only estimate of base by the arm turned into the map frame.
+  const fs::path lever = scratch() / "cli_a_lever";
+  fs::remove_all(lever);
+  fs::copy(a, lever, fs::copy_options::recursive);
+  nlohmann::json meta = nlohmann::json::parse(read_text(a / "metadata.json"));
+  meta["extrinsics"]["gnss_antenna_in_base_m"] = {2.0, 0.0, 0.5};
+  std::ofstream(lever / "metadata.json", std::ios::trunc) << meta.dump(2) << "\n";
+  const fs::path ga_path = scratch() / "gnss_a.csv", gl_path = scratch() / "gnss_lever.csv";
+  for (const auto& [dir, out] : {std::pair{a, ga_path}, std::pair{lever, gl_path}}) {
+    ASSERT_EQ(run_command(fm + " localize --method gnss --dataset " + dir.string() + " --db " + db +
+                          " --duration 6 --out " + out.string() + " > /dev/null"),
+              0);
+  }
+  auto ga = read_trajectory(ga_path.string());
+  auto gl = read_trajectory(gl_path.string());
+  ASSERT_TRUE(ga.ok() && gl.ok());
+  ASSERT_EQ(ga->poses.size(), gl->poses.size());
+  ASSERT_GT(ga->poses.size(), 20u);
+  for (std::size_t i = 0; i < ga->poses.size(); ++i) {
+    const PoseEstimate& p = ga->poses[i];
+    const PoseEstimate& q = gl->poses[i];
+    const Eigen::Vector3d expected = p.position_m - q.orientation * Eigen::Vector3d(2.0, 0.0, 0.5);
+    EXPECT_LT((q.position_m - expected).norm(), 0.01)
+        << "fix " << i << ": " << q.position_m.transpose() << " expected " << expected.transpose();
+  }
 }
 
 TEST(RosbagImport, ABagWithoutSensorTopicsIsRefusedAndLeavesNothing) {
@@ -317,16 +344,8 @@ TEST(RosbagImport, AMissingSensorGivesAnEmptyFileAndAWarning) {
   EXPECT_NEAR(ds->metadata().rates.imu_hz, 100.0, 1e-6);
 }
 
-std::string read_bytes(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
-void write_bytes(const fs::path& p, const std::string& bytes) {
-  std::ofstream(p, std::ios::binary | std::ios::trunc) << bytes;
-}
+using testing::read_bytes;
+using testing::write_bytes;
 
 // The simulated run as a zstd MCAP (exported once for the damaged-bag tests).
 const std::string& exported_bag() {
@@ -549,7 +568,8 @@ TEST(Ros1Import, ATruncatedBagIsAnErrorAndLeavesNothing) {
   const auto r = import_rosbag(bag.string(), out.string());
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.status().code(), StatusCode::kDataLoss) << r.status();
-  EXPECT_NE(r.status().message().find(bag.string()), std::string::npos) << r.status();
+  EXPECT_NE(r.status().message().find(bag.string() + " at byte "), std::string::npos) << r.status();
+  EXPECT_NE(r.status().message().find("(truncated)"), std::string::npos) << r.status();
   EXPECT_FALSE(fs::exists(out));
   EXPECT_FALSE(fs::exists(out.string() + ".partial"));
 }

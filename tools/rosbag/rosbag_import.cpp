@@ -9,6 +9,7 @@
 #include "tools/dataset/dataset_writer.hpp"
 #include "tools/dataset/kitti_reader.hpp"
 #include "tools/dataset/partial_directory.hpp"
+#include "tools/dataset/stamp_ns.hpp"
 #include "tools/rosbag/bag_source.hpp"
 #include "tools/rosbag/point_cloud_fields.hpp"
 #include "tools/rosbag/ros_messages.hpp"
@@ -21,7 +22,7 @@ namespace fs = std::filesystem;
 
 constexpr double kPi = 3.14159265358979323846;
 constexpr double kRadToDeg = 180.0 / kPi;
-constexpr std::int64_t kNsPerS = 1000000000;
+using dataset::kNsPerS;
 // GNSS fixes are held to pair them with headings: a day at 20 Hz.
 constexpr std::size_t kMaxGnssFixes = 2000000;
 // The scan codec stores an elevation residual of at most 127 steps of 0.005 deg.
@@ -380,14 +381,19 @@ Result<Plan> make_plan(const std::string& bag, const RosbagImportOptions& option
   } else {
     in.warnings.push_back("no GNSS fix and no --origin: the map frame's origin is nominal (0, 0, 0)");
   }
-  if (!in.gnss_topic.empty() && s.topics.at(in.gnss_topic).frame_id.size() > 0 &&
-      lookup_tf(s, options.base_frame, s.topics.at(in.gnss_topic).frame_id)) {
-    const auto T = lookup_tf(s, options.base_frame, s.topics.at(in.gnss_topic).frame_id);
-    if (T->translation().norm() > 0.05) {
-      in.warnings.push_back("the GNSS antenna is " + std::to_string(T->translation().norm()) + " m from " +
-                            options.base_frame + "; fixes are written as the antenna reports them");
+  // The antenna is a point: only the origin of its frame in base matters.
+  if (options.gnss_antenna_in_base_m) {
+    md.gnss_antenna_in_base_m = *options.gnss_antenna_in_base_m;
+  } else if (!in.gnss_topic.empty()) {
+    const std::string& frame = s.topics.at(in.gnss_topic).frame_id;
+    if (const auto T = lookup_tf(s, options.base_frame, frame)) {
+      md.gnss_antenna_in_base_m = T->translation();
+    } else {
+      in.warnings.push_back("no /tf_static transform from " + options.base_frame + " to the GNSS frame '" + frame +
+                            "': the antenna is taken at base (override with --gnss-antenna-in-base)");
     }
   }
+  in.gnss_antenna_in_base_m = md.gnss_antenna_in_base_m;
   return plan;
 }
 
@@ -406,9 +412,9 @@ class Converter {
             RosbagImportResult& result)
       : plan_(plan), options_(options), writer_(writer), r_(result) {}
 
-  // Division, not * 1e-9: the nearest double to the recorded instant, as the
-  // dataset's CSV files (6 decimals) read back.
-  double seconds(std::int64_t ns) const { return static_cast<double>(ns - plan_.zero_ns) / 1e9; }
+  // The nearest double to the recorded instant, as the dataset's CSV files
+  // (6 decimals) read back and as the simulator stamps.
+  double seconds(std::int64_t ns) const { return dataset::seconds_from_ns(ns - plan_.zero_ns); }
 
   Status on_message(const BagMessage& m) {
     const BagInspection& in = plan_.inspection;
