@@ -25,6 +25,7 @@ fleetmap_add_library(api
   tile_cache.cpp
   tile_client.cpp
   tile_query.cpp
+  validity_backlog_sweeper.cpp
 )
 target_link_libraries(fleetmap_api
   PUBLIC fleetmap::mapserver nlohmann_json::nlohmann_json

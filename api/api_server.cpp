@@ -100,6 +100,8 @@ Status ApiServer::Impl::configure() {
   cache.revision_poll = std::chrono::milliseconds(s.cache_revision_poll_ms);
   cache.metadata_ttl = std::chrono::milliseconds(s.cache_metadata_ttl_ms);
   state.blob_cache = std::make_unique<BlobCache>(*state.store, cache);
+  if (!(s.validity_sweep_interval_s >= 0.0)) return InvalidArgument("validity_sweep_interval_s must be >= 0");
+  state.validity_sweeper = std::make_unique<ValidityBacklogSweeper>(*state.store, to_ms(s.validity_sweep_interval_s));
 
   internal::register_meta_routes(routes, state);
   internal::register_read_routes(routes, state);
@@ -252,8 +254,11 @@ Status ApiServer::run() {
     impl_->running = false;
     return Status::Ok();
   }
+  // Its first pass fuses what earlier runs (of any server) left unfused.
+  impl_->state.validity_sweeper->start();
   // Returns after stop(): the listener closes, then the pool finishes what it is serving.
   const bool ok = impl_->server.listen_after_bind();
+  impl_->state.validity_sweeper->stop();
   impl_->running = false;
   if (impl_->access_log) impl_->access_log->flush();
   if (!ok && !impl_->state.draining.load()) return Unavailable("the HTTP server stopped unexpectedly");

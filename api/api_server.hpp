@@ -55,7 +55,7 @@ struct ApiServerSettings {
   double max_report_clock_ahead_s = 300.0;
   double max_radius_m = 2000.0;  // tile queries by position
   std::size_t max_tiles_per_query = 2500;
-  std::size_t max_page = 1000;          // changes, reports, history pages
+  std::size_t max_page = 1000;  // changes, reports, history pages
   std::size_t max_reports_per_batch = 1000;
   int read_timeout_s = 10;   // one silent read
   int write_timeout_s = 10;  // one blocked write
@@ -74,8 +74,8 @@ struct ApiServerSettings {
   // High on purpose: cpp-httplib 0.11's listen backlog is 5, so connections
   // recycled under load can have their SYN dropped and wait a 1 s retransmit.
   std::size_t keep_alive_max_requests = 100000;
-  int head_max_age_s = 5;             // Cache-Control max-age of head (unversioned) URLs
-  double token_cache_ttl_s = 2.0;     // how long a token lookup is trusted
+  int head_max_age_s = 5;          // Cache-Control max-age of head (unversioned) URLs
+  double token_cache_ttl_s = 2.0;  // how long a token lookup is trusted
   // Server-side tile cache in front of the store (api/blob_cache.hpp).
   std::size_t blob_cache_bytes = 256u << 20;  // blob bytes held; 0: always read blobs from the store
   // A commit by another process (or another store handle) is seen by the blob
@@ -84,8 +84,12 @@ struct ApiServerSettings {
   // Longest a cached head, version state or validity is trusted (bounds
   // changes by others that do not move the map revision); <= head_max_age_s.
   int cache_metadata_ttl_ms = 1000;
-  std::string access_log = "-";       // "-" stdout, "off", or a file path
-  std::string assets_dir;             // served at / when set (the dashboard)
+  // Fusions that failed after their reports were stored are retried while
+  // the server runs: at start, after a failure, and every this many seconds
+  // (api/validity_backlog_sweeper.hpp; 0: no timer).
+  double validity_sweep_interval_s = 5.0;
+  std::string access_log = "-";  // "-" stdout, "off", or a file path
+  std::string assets_dir;        // served at / when set (the dashboard)
 };
 
 class ApiServer {

@@ -24,14 +24,19 @@ Result<TileKey> key_from_path(const httplib::Request& req) { return parse_key(re
 
 // Re-fuses the validity of tiles whose reports or head changed
 // (mapserver/validity_updater.hpp). The reports or the version are already
-// stored when this runs, so a failure here is reported beside the answer
-// instead of failing the request (a retry would change nothing).
+// stored when this runs, and their tiles are on the store's fusion backlog,
+// so a failure here is reported beside the answer instead of failing the
+// request, and the backlog sweeper retries it.
 json refresh_validity(ServerState& state, const RequestContext& ctx, std::vector<TileKey> keys) {
   auto updated = update_tile_validity(*state.store, ctx.map->info.id, std::move(keys), ValidityFusionSettings{});
-  if (!updated.ok()) return {{"error", updated.status().to_string()}};
+  // Also on success while an earlier pass left work: this request finds the store answering again.
+  if (!updated.ok() || state.validity_sweeper->pending()) state.validity_sweeper->wake();
+  if (!updated.ok()) return {{"error", updated.status().to_string()}, {"retried_later", true}};
   json tiles = json::array();
   for (const TileValidityChange& c : updated->tiles) {
-    tiles.push_back({{"ix", c.validity.key.ix}, {"iy", c.validity.key.iy}, {"score", c.validity.score},
+    tiles.push_back({{"ix", c.validity.key.ix},
+                     {"iy", c.validity.key.iy},
+                     {"score", c.validity.score},
                      {"flagged", c.validity.flagged}});
   }
   return {{"tiles", tiles}, {"newly_flagged", updated->newly_flagged}, {"unflagged", updated->unflagged}};
@@ -221,7 +226,8 @@ void register_write_routes(RouteTable& routes, ServerState& state) {
                if (!body.ok()) return send_error(res, body.status());
                std::string reason;
                if (body->is_object() && body->contains("reason")) {
-                 if (!(*body)["reason"].is_string()) return send_error(res, InvalidArgument("'reason' must be a string"));
+                 if (!(*body)["reason"].is_string())
+                   return send_error(res, InvalidArgument("'reason' must be a string"));
                  reason = (*body)["reason"].get<std::string>();
                }
                auto result = state.store->reject_version(ctx.map->info.id, *key, *version, ctx.author(), reason);

@@ -124,6 +124,9 @@ Result<TileValidityChange> recompute_tile_validity(TileStore& store, MapId map, 
                                                    const ValidityFusionSettings& settings) {
   FLEETMAP_RETURN_IF_ERROR(settings.validate());
   std::lock_guard<std::mutex> lock(tile_lock(map, key));
+  // Read before anything the fusion reads: a report or head stored after
+  // this raises the generation, so the clear below leaves the tile listed.
+  FLEETMAP_ASSIGN_OR_RETURN(const std::int64_t backlog_generation, store.fusion_backlog_generation(map, key));
 
   TileHeadRef head;
   auto head_info = store.head(map, key);
@@ -164,6 +167,8 @@ Result<TileValidityChange> recompute_tile_validity(TileStore& store, MapId map, 
     change.was_flagged = previous->flagged;
     // Another process stored a fusion of more reports for this version: keep it.
     const auto progress = stored_progress(previous->evidence_json);
+    // The tile stays on the backlog: that fusion began after a report this
+    // one did not see, so its own clear, or the next pass, settles it.
     if (progress && progress->first == head.version && progress->second > change.fusion.last_report_id) {
       change.validity = *previous;
       change.written = false;
@@ -177,7 +182,34 @@ Result<TileValidityChange> recompute_tile_validity(TileStore& store, MapId map, 
   change.validity.updated_unix_ms = 0;  // the store stamps it
   FLEETMAP_RETURN_IF_ERROR(store.put_validity(map, change.validity));
   change.written = true;
+  if (backlog_generation > 0) FLEETMAP_RETURN_IF_ERROR(store.clear_fusion_backlog(map, key, backlog_generation));
   return change;
+}
+
+Result<BacklogFusionSummary> fuse_validity_backlog(TileStore& store, MapId map, const ValidityFusionSettings& settings,
+                                                   std::size_t max_tiles) {
+  FLEETMAP_RETURN_IF_ERROR(settings.validate());
+  constexpr std::size_t kBacklogPage = 256;
+  BacklogFusionSummary summary;
+  std::optional<TileKey> after;
+  while (summary.fused + summary.failed < max_tiles) {
+    const std::size_t want = std::min(kBacklogPage, max_tiles - summary.fused - summary.failed);
+    FLEETMAP_ASSIGN_OR_RETURN(const std::vector<TileKey> page, store.list_fusion_backlog(map, after, want));
+    for (const TileKey& key : page) {
+      auto change = recompute_tile_validity(store, map, key, settings);
+      if (change.ok()) {
+        ++summary.fused;
+      } else {
+        // Left listed for the next pass; one bad tile does not stop the others.
+        if (summary.failed++ == 0)
+          summary.first_error = change.status().with_context("validity of tile (" + std::to_string(key.ix) + "," +
+                                                             std::to_string(key.iy) + ")");
+      }
+    }
+    if (page.size() < want) break;
+    after = page.back();
+  }
+  return summary;
 }
 
 Result<ValidityUpdateSummary> update_tile_validity(TileStore& store, MapId map, std::vector<TileKey> keys,

@@ -210,7 +210,12 @@ class PostgresStoreTransfer final : public StoreTransfer {
                      "OVERRIDING SYSTEM VALUE VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, "
                      "$15, $16, $17) ON CONFLICT DO NOTHING",
                      p));
-      if (ins.affected() == 1) continue;
+      if (ins.affected() == 1) {
+        // The copied validity may predate some of these reports: the
+        // destination's first server fuses them again (an idempotent rule).
+        FLEETMAP_RETURN_IF_ERROR(pg::list_for_fusion(*db_, map, r.key));
+        continue;
+      }
       FLEETMAP_ASSIGN_OR_RETURN(Rows same, db_->query("SELECT 1 FROM mismatch_reports WHERE id = $1 AND map_id = $2 "
                                                       "AND report_uid = $3",
                                                       Params().add(r.id).add(map).add(r.report_uid)));

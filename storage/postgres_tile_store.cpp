@@ -57,6 +57,15 @@ Result<TileVersionInfo> read_version_row(const Rows& r, int row) {
   return info;
 }
 
+Status list_for_fusion(PgConnection& db, MapId map, TileKey key) {
+  return db
+      .query(
+          "INSERT INTO tile_fusion_backlog (map_id, ix, iy, generation) VALUES ($1, $2, $3, 1) "
+          "ON CONFLICT (map_id, ix, iy) DO UPDATE SET generation = tile_fusion_backlog.generation + 1",
+          std::move(Params().add(map).add(key.ix).add(key.iy)))
+      .status();
+}
+
 }  // namespace pg
 
 namespace {
@@ -146,11 +155,18 @@ Result<std::int64_t> take_revision(PgConnection& db, MapId map) {
 }
 
 Status set_head(PgConnection& db, MapId map, TileKey key, std::int64_t version) {
+  FLEETMAP_RETURN_IF_ERROR(db.query("INSERT INTO tile_heads (map_id, ix, iy, version) VALUES ($1, $2, $3, $4) "
+                                    "ON CONFLICT (map_id, ix, iy) DO UPDATE SET version = excluded.version",
+                                    tile_params(map, key).add(version))
+                               .status());
+  // A new head resets a scored tile's validity (its reports were about the
+  // old version); tiles never scored keep having no validity row.
   return db
       .query(
-          "INSERT INTO tile_heads (map_id, ix, iy, version) VALUES ($1, $2, $3, $4) "
-          "ON CONFLICT (map_id, ix, iy) DO UPDATE SET version = excluded.version",
-          tile_params(map, key).add(version))
+          "INSERT INTO tile_fusion_backlog (map_id, ix, iy, generation) SELECT $1, $2, $3, 1 WHERE EXISTS "
+          "(SELECT 1 FROM tile_validity WHERE map_id = $1 AND ix = $2 AND iy = $3) "
+          "ON CONFLICT (map_id, ix, iy) DO UPDATE SET generation = tile_fusion_backlog.generation + 1",
+          tile_params(map, key))
       .status();
 }
 
@@ -713,6 +729,7 @@ Result<MismatchReport> PostgresTileStore::add_report(MapId map, const MismatchRe
                            p));
     if (!ins.empty()) {
       stored.id = ins.int64(0, 0);
+      FLEETMAP_RETURN_IF_ERROR(pg::list_for_fusion(db, map, stored.key));
       return stored;
     }
     FLEETMAP_ASSIGN_OR_RETURN(Rows r, db.query("SELECT" FLEETMAP_PG_REPORT_COLUMNS "FROM mismatch_reports "
@@ -744,6 +761,50 @@ Result<std::vector<MismatchReport>> PostgresTileStore::list_reports(MapId map, s
   std::vector<MismatchReport> out;
   for (int i = 0; i < rows->size(); ++i) out.push_back(read_report_row(*rows, i));
   return out;
+}
+
+// --- fusion backlog ---
+
+Result<std::int64_t> PostgresTileStore::fusion_backlog_generation(MapId map, TileKey key) {
+  FLEETMAP_RETURN_IF_ERROR(validate_key(key));
+  FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
+  FLEETMAP_ASSIGN_OR_RETURN(Rows r, lease.conn().query("SELECT generation FROM tile_fusion_backlog "
+                                                       "WHERE map_id = $1 AND ix = $2 AND iy = $3",
+                                                       tile_params(map, key)));
+  return r.empty() ? std::int64_t{0} : r.int64(0, 0);
+}
+
+Result<std::vector<TileKey>> PostgresTileStore::list_fusion_backlog(MapId map, std::optional<TileKey> after,
+                                                                    std::size_t limit) {
+  constexpr std::int64_t kBeforeAnyKey = std::numeric_limits<std::int64_t>::min();
+  FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
+  Params p;
+  p.add(map).add(after ? std::int64_t{after->ix} : kBeforeAnyKey).add(after ? std::int64_t{after->iy} : kBeforeAnyKey);
+  p.add(capped_limit(limit));
+  FLEETMAP_ASSIGN_OR_RETURN(Rows r, lease.conn().query("SELECT ix, iy FROM tile_fusion_backlog WHERE map_id = $1 "
+                                                       "AND (ix::int8, iy::int8) > ($2::int8, $3::int8) "
+                                                       "ORDER BY ix, iy LIMIT $4",
+                                                       p));
+  std::vector<TileKey> out;
+  out.reserve(static_cast<std::size_t>(r.size()));
+  for (int i = 0; i < r.size(); ++i) {
+    out.push_back({static_cast<std::int32_t>(r.int64(i, 0)), static_cast<std::int32_t>(r.int64(i, 1))});
+  }
+  return out;
+}
+
+Status PostgresTileStore::clear_fusion_backlog(MapId map, TileKey key, std::int64_t generation) {
+  FLEETMAP_RETURN_IF_ERROR(validate_key(key));
+  // Under READ COMMITTED a concurrent add_report that raised the generation
+  // makes this DELETE re-check the updated row and match nothing.
+  auto done = impl_->write<bool>([&](PgConnection& db) -> Result<bool> {
+    FLEETMAP_RETURN_IF_ERROR(db.query("DELETE FROM tile_fusion_backlog WHERE map_id = $1 AND ix = $2 AND iy = $3 "
+                                      "AND generation = $4",
+                                      tile_params(map, key).add(generation))
+                                 .status());
+    return true;
+  });
+  return done.status();
 }
 
 // --- tokens ---

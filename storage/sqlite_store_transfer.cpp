@@ -225,7 +225,12 @@ class SqliteStoreTransfer final : public StoreTransfer {
         s.bind(14, r.pose_disagreement_m).bind(15, r.pose_std_m).bind(16, r.author).bind(17, r.detail_json);
         FLEETMAP_RETURN_IF_ERROR(s.run());
       }
-      if (db_->changes() == 1) continue;
+      if (db_->changes() == 1) {
+        // The copied validity may predate some of these reports: the
+        // destination's first server fuses them again (an idempotent rule).
+        FLEETMAP_RETURN_IF_ERROR(sqlite::list_for_fusion(*db_, map, r.key));
+        continue;
+      }
       FLEETMAP_ASSIGN_OR_RETURN(Statement s,
                                 db_->prepare("SELECT 1 FROM mismatch_reports WHERE id = ?1 AND map_id = ?2 "
                                              "AND report_uid = ?3"));

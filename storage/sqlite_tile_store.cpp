@@ -56,6 +56,13 @@ Result<TileVersionInfo> read_version_row(const Statement& s) {
   return info;
 }
 
+Status list_for_fusion(SqliteDb& db, MapId map, TileKey key) {
+  FLEETMAP_ASSIGN_OR_RETURN(Statement s, db.prepare("INSERT INTO tile_fusion_backlog (map_id, ix, iy, generation) "
+                                                    "VALUES (?1, ?2, ?3, 1) ON CONFLICT (map_id, ix, iy) "
+                                                    "DO UPDATE SET generation = generation + 1"));
+  return s.bind(1, map).bind(2, std::int64_t{key.ix}).bind(3, std::int64_t{key.iy}).run();
+}
+
 }  // namespace sqlite
 
 namespace {
@@ -150,10 +157,21 @@ Result<std::int64_t> take_revision(SqliteDb& db, MapId map) {
 }
 
 Status set_head(SqliteDb& db, MapId map, TileKey key, std::int64_t version) {
-  FLEETMAP_ASSIGN_OR_RETURN(Statement s, db.prepare("INSERT INTO tile_heads (map_id, ix, iy, version) "
-                                                    "VALUES (?1, ?2, ?3, ?4) ON CONFLICT (map_id, ix, iy) "
-                                                    "DO UPDATE SET version = excluded.version"));
-  return s.bind(1, map).bind(2, std::int64_t{key.ix}).bind(3, std::int64_t{key.iy}).bind(4, version).run();
+  {
+    FLEETMAP_ASSIGN_OR_RETURN(Statement s, db.prepare("INSERT INTO tile_heads (map_id, ix, iy, version) "
+                                                      "VALUES (?1, ?2, ?3, ?4) ON CONFLICT (map_id, ix, iy) "
+                                                      "DO UPDATE SET version = excluded.version"));
+    FLEETMAP_RETURN_IF_ERROR(
+        s.bind(1, map).bind(2, std::int64_t{key.ix}).bind(3, std::int64_t{key.iy}).bind(4, version).run());
+  }
+  // A new head resets a scored tile's validity (its reports were about the
+  // old version); tiles never scored keep having no validity row.
+  FLEETMAP_ASSIGN_OR_RETURN(Statement s, db.prepare("INSERT INTO tile_fusion_backlog (map_id, ix, iy, generation) "
+                                                    "SELECT ?1, ?2, ?3, 1 WHERE EXISTS (SELECT 1 FROM tile_validity "
+                                                    "WHERE map_id = ?1 AND ix = ?2 AND iy = ?3) "
+                                                    "ON CONFLICT (map_id, ix, iy) "
+                                                    "DO UPDATE SET generation = generation + 1"));
+  return s.bind(1, map).bind(2, std::int64_t{key.ix}).bind(3, std::int64_t{key.iy}).run();
 }
 
 // Stores the bytes once per content hash; returns the row id.
@@ -875,6 +893,7 @@ Result<MismatchReport> SqliteTileStore::add_report(MapId map, const MismatchRepo
     }
     if (db.changes() == 1) {
       stored.id = db.last_insert_rowid();
+      FLEETMAP_RETURN_IF_ERROR(sqlite::list_for_fusion(db, map, stored.key));
       return stored;
     }
     // A retry of a report already stored: hand back the stored one.
@@ -911,6 +930,48 @@ Result<std::vector<MismatchReport>> SqliteTileStore::list_reports(MapId map, std
     out.push_back(read_report_row(s));
   }
   return out;
+}
+
+// --- fusion backlog ---
+
+Result<std::int64_t> SqliteTileStore::fusion_backlog_generation(MapId map, TileKey key) {
+  FLEETMAP_RETURN_IF_ERROR(validate_key(key));
+  FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->reader());
+  FLEETMAP_ASSIGN_OR_RETURN(Statement s, lease.db().prepare("SELECT generation FROM tile_fusion_backlog "
+                                                            "WHERE map_id = ?1 AND ix = ?2 AND iy = ?3"));
+  s.bind(1, map).bind(2, std::int64_t{key.ix}).bind(3, std::int64_t{key.iy});
+  FLEETMAP_ASSIGN_OR_RETURN(const bool row, s.step());
+  return row ? s.column_int64(0) : std::int64_t{0};
+}
+
+Result<std::vector<TileKey>> SqliteTileStore::list_fusion_backlog(MapId map, std::optional<TileKey> after,
+                                                                  std::size_t limit) {
+  constexpr std::int64_t kBeforeAnyKey = std::numeric_limits<std::int64_t>::min();
+  FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->reader());
+  FLEETMAP_ASSIGN_OR_RETURN(Statement s, lease.db().prepare("SELECT ix, iy FROM tile_fusion_backlog WHERE map_id = ?1 "
+                                                            "AND (ix, iy) > (?2, ?3) ORDER BY ix, iy LIMIT ?4"));
+  s.bind(1, map).bind(2, after ? std::int64_t{after->ix} : kBeforeAnyKey);
+  s.bind(3, after ? std::int64_t{after->iy} : kBeforeAnyKey);
+  s.bind(4, static_cast<std::int64_t>(std::min<std::size_t>(limit, std::numeric_limits<std::int64_t>::max())));
+  std::vector<TileKey> out;
+  while (true) {
+    FLEETMAP_ASSIGN_OR_RETURN(const bool row, s.step());
+    if (!row) break;
+    out.push_back({static_cast<std::int32_t>(s.column_int64(0)), static_cast<std::int32_t>(s.column_int64(1))});
+  }
+  return out;
+}
+
+Status SqliteTileStore::clear_fusion_backlog(MapId map, TileKey key, std::int64_t generation) {
+  FLEETMAP_RETURN_IF_ERROR(validate_key(key));
+  auto done = impl_->write<bool>([&](SqliteDb& db) -> Result<bool> {
+    FLEETMAP_ASSIGN_OR_RETURN(Statement s, db.prepare("DELETE FROM tile_fusion_backlog WHERE map_id = ?1 "
+                                                      "AND ix = ?2 AND iy = ?3 AND generation = ?4"));
+    FLEETMAP_RETURN_IF_ERROR(
+        s.bind(1, map).bind(2, std::int64_t{key.ix}).bind(3, std::int64_t{key.iy}).bind(4, generation).run());
+    return true;
+  });
+  return done.status();
 }
 
 // --- tokens ---

@@ -78,6 +78,10 @@ class SqliteTileStore final : public TileStore {
   Result<std::vector<MismatchReport>> list_reports(MapId map, std::int64_t after_id, std::optional<TileKey> key,
                                                    std::size_t limit) override;
 
+  Result<std::int64_t> fusion_backlog_generation(MapId map, TileKey key) override;
+  Result<std::vector<TileKey>> list_fusion_backlog(MapId map, std::optional<TileKey> after, std::size_t limit) override;
+  Status clear_fusion_backlog(MapId map, TileKey key, std::int64_t generation) override;
+
   Result<ApiToken> add_token(const ApiToken& token) override;
   Result<ApiToken> find_token(const std::string& secret_sha256_hex) override;
   Result<std::vector<ApiToken>> list_tokens() override;

@@ -209,6 +209,18 @@ class TileStore {
   virtual Result<std::vector<MismatchReport>> list_reports(MapId map, std::int64_t after_id, std::optional<TileKey> key,
                                                            std::size_t limit) = 0;
 
+  // The fusion backlog: tiles whose validity may not yet reflect their stored
+  // reports or head (mapserver/validity_updater.hpp fuses them). add_report
+  // (when it inserts) and a new head on a tile that has a validity list the
+  // tile in their own transaction and raise its generation; clearing with the
+  // generation read before a fusion began removes the tile only if no such
+  // write came since, so nothing acknowledged is ever left unfused.
+  virtual Result<std::int64_t> fusion_backlog_generation(MapId map, TileKey key) = 0;  // 0: not listed
+  // Listed tiles after `after` (or from the start) in (ix, iy) order, at most `limit`.
+  virtual Result<std::vector<TileKey>> list_fusion_backlog(MapId map, std::optional<TileKey> after,
+                                                           std::size_t limit) = 0;
+  virtual Status clear_fusion_backlog(MapId map, TileKey key, std::int64_t generation) = 0;
+
   // API tokens (shared by every map in the store).
   virtual Result<ApiToken> add_token(const ApiToken& token) = 0;                  // kAlreadyExists on a taken name
   virtual Result<ApiToken> find_token(const std::string& secret_sha256_hex) = 0;  // kNotFound, or revoked

@@ -18,6 +18,7 @@
 #include "api/blob_cache.hpp"
 #include "api/map_catalog.hpp"
 #include "api/metrics.hpp"
+#include "api/validity_backlog_sweeper.hpp"
 #include "storage/tile_store.hpp"
 
 #include <httplib.h>
@@ -54,6 +55,7 @@ struct ServerState {
   TokenAuthenticator auth;
   std::unique_ptr<ServerMetrics> metrics;  // created once every route is registered
   std::unique_ptr<BlobCache> blob_cache;   // the blob routes' cache in front of the store
+  std::unique_ptr<ValidityBacklogSweeper> validity_sweeper;
   std::atomic<bool> draining{false};
 
   bool reads_open(const std::string& map_name) const {

@@ -124,6 +124,19 @@ CREATE TABLE api_tokens (
 );
 )sql";
 
+// Version 3: the fusion backlog; comments in the SQLite schema.
+constexpr const char* kSchemaV3 = R"sql(
+CREATE TABLE tile_fusion_backlog (
+  map_id     BIGINT  NOT NULL REFERENCES maps (id),
+  ix         INTEGER NOT NULL,
+  iy         INTEGER NOT NULL,
+  generation BIGINT  NOT NULL CHECK (generation >= 1),
+  PRIMARY KEY (map_id, ix, iy)
+);
+INSERT INTO tile_fusion_backlog (map_id, ix, iy, generation)
+  SELECT DISTINCT map_id, ix, iy, 1 FROM mismatch_reports;
+)sql";
+
 // Any constant fits; it only has to be the same in every fleetmap server.
 constexpr std::int64_t kMigrationLockKey = 0x666c6565746d6170;  // "fleetmap"
 
@@ -133,6 +146,7 @@ const std::vector<Migration>& tile_store_migrations() {
   static const std::vector<Migration> migrations = {
       {1, "maps, tile versions, heads, revisions", kSchemaV1},
       {2, "tile validity, mismatch reports, API tokens", kSchemaV2},
+      {3, "fusion backlog", kSchemaV3},
   };
   return migrations;
 }
@@ -152,10 +166,11 @@ Status migrate_to_latest(PgConnection& conn, const std::string& schema) {
   FLEETMAP_RETURN_IF_ERROR(conn.query("SELECT pg_advisory_xact_lock($1)", Params().add(kMigrationLockKey)).status());
   if (!schema.empty()) {
     // CREATE SCHEMA takes no parameters: format() quotes the identifier.
-    FLEETMAP_ASSIGN_OR_RETURN(Rows exists, conn.query("SELECT count(*) FROM pg_namespace WHERE nspname = $1",
-                                                       Params().add(schema)));
+    FLEETMAP_ASSIGN_OR_RETURN(Rows exists,
+                              conn.query("SELECT count(*) FROM pg_namespace WHERE nspname = $1", Params().add(schema)));
     if (exists.int64(0, 0) == 0) {
-      FLEETMAP_ASSIGN_OR_RETURN(Rows ddl, conn.query("SELECT format('CREATE SCHEMA %I', $1::text)", Params().add(schema)));
+      FLEETMAP_ASSIGN_OR_RETURN(Rows ddl,
+                                conn.query("SELECT format('CREATE SCHEMA %I', $1::text)", Params().add(schema)));
       const std::string create = ddl.text(0, 0);
       FLEETMAP_RETURN_IF_ERROR(conn.exec(create.c_str()));
     }
@@ -168,8 +183,9 @@ Status migrate_to_latest(PgConnection& conn, const std::string& schema) {
       return FailedPrecondition("postgresql: schema " + (schema.empty() ? std::string("(default)") : schema) +
                                 " holds tables but is not a fleetmap tile store (no schema_version)");
     }
-    FLEETMAP_RETURN_IF_ERROR(conn.exec("CREATE TABLE schema_version (version INTEGER NOT NULL);"
-                                       "INSERT INTO schema_version (version) VALUES (0)"));
+    FLEETMAP_RETURN_IF_ERROR(
+        conn.exec("CREATE TABLE schema_version (version INTEGER NOT NULL);"
+                  "INSERT INTO schema_version (version) VALUES (0)"));
   }
   if (current > latest_schema_version()) {
     return FailedPrecondition("postgresql: the store has schema version " + std::to_string(current) +

@@ -1,5 +1,5 @@
-// Row decoders of the SQLite tile store shared with its transfer endpoint
-// (storage/sqlite_store_transfer.cpp), so one reading of a row exists.
+// Row decoders and writes of the SQLite tile store shared with its transfer
+// endpoint (storage/sqlite_store_transfer.cpp), so each exists once.
 #pragma once
 
 #include "storage/internal/sqlite_db.hpp"
@@ -11,5 +11,9 @@ namespace fleetmap::sqlite {
 // author, source, state, created_unix_ms, message, point_count, content_hash,
 // blob_bytes, revision, rollback_of, evidence_json.
 Result<TileVersionInfo> read_version_row(const Statement& s);
+
+// Lists the tile on the fusion backlog (storage/tile_store.hpp), raising its
+// generation; inside the transaction that stored its reports.
+Status list_for_fusion(SqliteDb& db, MapId map, TileKey key);
 
 }  // namespace fleetmap::sqlite

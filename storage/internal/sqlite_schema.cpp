@@ -125,12 +125,31 @@ CREATE TABLE api_tokens (
 );
 )sql";
 
+// Version 3: the fusion backlog (mapserver/validity_updater.hpp). A tile is
+// listed while stored reports, or a new head, may not be fused into its
+// validity yet; the write that lists it raises `generation` in its own
+// transaction, so a fusion clears the row only when nothing arrived since it
+// began. Stores from before may hold reports whose fusion failed: every
+// reported tile is listed once, to be fused by the next server that opens it.
+constexpr const char* kSchemaV3 = R"sql(
+CREATE TABLE tile_fusion_backlog (
+  map_id     INTEGER NOT NULL REFERENCES maps (id),
+  ix         INTEGER NOT NULL,
+  iy         INTEGER NOT NULL,
+  generation INTEGER NOT NULL CHECK (generation >= 1),
+  PRIMARY KEY (map_id, ix, iy)
+) WITHOUT ROWID;
+INSERT INTO tile_fusion_backlog (map_id, ix, iy, generation)
+  SELECT DISTINCT map_id, ix, iy, 1 FROM mismatch_reports;
+)sql";
+
 }  // namespace
 
 const std::vector<Migration>& tile_store_migrations() {
   static const std::vector<Migration> migrations = {
       {1, "maps, tile versions, heads, revisions", kSchemaV1},
       {2, "tile validity, mismatch reports, API tokens", kSchemaV2},
+      {3, "fusion backlog", kSchemaV3},
   };
   return migrations;
 }
@@ -138,8 +157,9 @@ const std::vector<Migration>& tile_store_migrations() {
 int latest_schema_version() { return tile_store_migrations().back().version; }
 
 Result<int> schema_version(SqliteDb& db) {
-  FLEETMAP_ASSIGN_OR_RETURN(Statement has_table,
-                            db.prepare("SELECT count(*) FROM sqlite_master WHERE type = 'table' AND name = 'schema_version'"));
+  FLEETMAP_ASSIGN_OR_RETURN(
+      Statement has_table,
+      db.prepare("SELECT count(*) FROM sqlite_master WHERE type = 'table' AND name = 'schema_version'"));
   FLEETMAP_ASSIGN_OR_RETURN(bool row, has_table.step());
   if (!row || has_table.column_int64(0) == 0) return 0;
   FLEETMAP_ASSIGN_OR_RETURN(Statement read, db.prepare("SELECT version FROM schema_version"));
@@ -152,15 +172,15 @@ Status migrate_to_latest(SqliteDb& db) {
   FLEETMAP_ASSIGN_OR_RETURN(Transaction txn, Transaction::begin(db));
   FLEETMAP_ASSIGN_OR_RETURN(const int current, schema_version(db));
   if (current == 0) {
-    FLEETMAP_ASSIGN_OR_RETURN(Statement tables,
-                              db.prepare("SELECT count(*) FROM sqlite_master WHERE type = 'table' "
-                                         "AND name NOT LIKE 'sqlite\\_%' ESCAPE '\\'"));
+    FLEETMAP_ASSIGN_OR_RETURN(Statement tables, db.prepare("SELECT count(*) FROM sqlite_master WHERE type = 'table' "
+                                                           "AND name NOT LIKE 'sqlite\\_%' ESCAPE '\\'"));
     FLEETMAP_ASSIGN_OR_RETURN(const bool row, tables.step());
     if (row && tables.column_int64(0) > 0) {
       return FailedPrecondition(db.path() + " is an SQLite database but not a fleetmap tile store (no schema_version)");
     }
-    FLEETMAP_RETURN_IF_ERROR(db.exec("CREATE TABLE schema_version (version INTEGER NOT NULL);"
-                                     "INSERT INTO schema_version (version) VALUES (0);"));
+    FLEETMAP_RETURN_IF_ERROR(
+        db.exec("CREATE TABLE schema_version (version INTEGER NOT NULL);"
+                "INSERT INTO schema_version (version) VALUES (0);"));
   }
   if (current > latest_schema_version()) {
     return FailedPrecondition(db.path() + " has schema version " + std::to_string(current) +
@@ -170,7 +190,8 @@ Status migrate_to_latest(SqliteDb& db) {
   for (const Migration& m : tile_store_migrations()) {
     if (m.version <= current) continue;
     Status status = db.exec(m.sql);
-    if (!status.ok()) return status.with_context("schema migration " + std::to_string(m.version) + " (" + m.description + ")");
+    if (!status.ok())
+      return status.with_context("schema migration " + std::to_string(m.version) + " (" + m.description + ")");
     FLEETMAP_ASSIGN_OR_RETURN(Statement bump, db.prepare("UPDATE schema_version SET version = ?1"));
     FLEETMAP_RETURN_IF_ERROR(bump.bind(1, static_cast<std::int64_t>(m.version)).run());
   }

@@ -17,4 +17,5 @@ fleetmap_add_test(mapserver_validity_tests
 # ... and through a real HTTP server (report POST -> validity routes).
 fleetmap_add_test(mapserver_validity_server_tests
   SOURCES validity_server_test.cpp
-  LIBS fleetmap::api fleetmap::mapserver fleetmap::storage PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
+  LIBS fleetmap::api fleetmap::mapserver fleetmap::storage PkgConfig::HTTPLIB nlohmann_json::nlohmann_json
+       SQLite::SQLite3)

@@ -5,7 +5,8 @@ target_link_libraries(storage_crash_writer PRIVATE fleetmap::storage)
 
 fleetmap_add_test(storage_tests
   SOURCES checksum_test.cpp tile_codec_test.cpp tile_store_conformance.cpp sqlite_tile_store_test.cpp crash_test.cpp
-  LIBS fleetmap::storage PkgConfig::ZSTD SQLite::SQLite3)
+          validity_backlog_conformance.cpp
+  LIBS fleetmap::storage fleetmap::mapserver nlohmann_json::nlohmann_json PkgConfig::ZSTD SQLite::SQLite3)
 add_dependencies(storage_tests storage_crash_writer)
 target_compile_definitions(storage_tests PRIVATE FLEETMAP_CRASH_WRITER="$<TARGET_FILE:storage_crash_writer>")
 
@@ -17,9 +18,10 @@ target_compile_definitions(storage_tests PRIVATE FLEETMAP_CRASH_WRITER="$<TARGET
 # binary through tools/pg_test_server.sh unless FLEETMAP_TEST_PG_URI is set,
 # serves every case; each case uses its own schema.
 add_executable(storage_postgres_tests tile_store_conformance.cpp postgres_tile_store_test.cpp
-  store_migration_test.cpp)
+  store_migration_test.cpp validity_backlog_conformance.cpp)
 fleetmap_target_options(storage_postgres_tests)
-target_link_libraries(storage_postgres_tests PRIVATE fleetmap::storage PostgreSQL::PostgreSQL SQLite::SQLite3
+target_link_libraries(storage_postgres_tests PRIVATE fleetmap::storage fleetmap::mapserver nlohmann_json::nlohmann_json
+  PostgreSQL::PostgreSQL SQLite::SQLite3
   PkgConfig::ZSTD GTest::gtest)
 target_compile_definitions(storage_postgres_tests PRIVATE
   FLEETMAP_PG_TEST_SERVER="${PROJECT_SOURCE_DIR}/tools/pg_test_server.sh")
