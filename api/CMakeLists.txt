@@ -14,6 +14,7 @@ fleetmap_add_library(api
   openapi.cpp
   pcd_writer.cpp
   percent_encoding.cpp
+  read_router.cpp
   report_uploader.cpp
   route_context.cpp
   routes_dashboard.cpp

@@ -59,10 +59,11 @@ bool has_unread_body(const httplib::Request& req) {
 }  // namespace
 
 struct ApiServer::Impl {
-  Impl(std::shared_ptr<TileStore> store, ApiServerSettings settings)
+  Impl(std::shared_ptr<TileStore> store, std::shared_ptr<TileStore> replica, ApiServerSettings settings)
       : state(std::move(store), std::move(settings)),
         server(connection_limits(state.settings)),
-        routes(server, state) {}
+        routes(server, state),
+        read_replica(std::move(replica)) {}
 
   internal::ServerState state;
   internal::BoundedHttpServer server;
@@ -71,6 +72,7 @@ struct ApiServer::Impl {
   std::atomic<int> port{-1};
   std::atomic<bool> running{false};
   Status setup_status;
+  std::shared_ptr<TileStore> read_replica;  // handed to the ReadRouter by configure()
   // The listening socket, captured when cpp-httplib creates it, so that bind()
   // can raise its backlog (see kListenBacklog).
   int listen_socket = -1;
@@ -102,6 +104,12 @@ Status ApiServer::Impl::configure() {
   state.blob_cache = std::make_unique<BlobCache>(*state.store, cache);
   if (!(s.validity_sweep_interval_s >= 0.0)) return InvalidArgument("validity_sweep_interval_s must be >= 0");
   state.validity_sweeper = std::make_unique<ValidityBacklogSweeper>(*state.store, to_ms(s.validity_sweep_interval_s));
+  if (s.replica_max_wait_ms < 0 || s.replica_max_wait_ms > 10000) {
+    return InvalidArgument("replica_max_wait_ms must be in [0, 10000]");
+  }
+  ReadRouterSettings reads;
+  reads.max_wait = std::chrono::milliseconds(s.replica_max_wait_ms);
+  state.read_router = std::make_unique<ReadRouter>(*state.store, std::move(read_replica), reads);
 
   internal::register_meta_routes(routes, state);
   internal::register_read_routes(routes, state);
@@ -215,7 +223,11 @@ Status ApiServer::Impl::configure() {
 }
 
 ApiServer::ApiServer(std::shared_ptr<TileStore> store, ApiServerSettings settings)
-    : impl_(std::make_unique<Impl>(std::move(store), std::move(settings))) {
+    : ApiServer(std::move(store), nullptr, std::move(settings)) {}
+
+ApiServer::ApiServer(std::shared_ptr<TileStore> store, std::shared_ptr<TileStore> read_replica,
+                     ApiServerSettings settings)
+    : impl_(std::make_unique<Impl>(std::move(store), std::move(read_replica), std::move(settings))) {
   impl_->setup_status = impl_->configure();
 }
 

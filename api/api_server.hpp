@@ -88,6 +88,9 @@ struct ApiServerSettings {
   // the server runs: at start, after a failure, and every this many seconds
   // (api/validity_backlog_sweeper.hpp; 0: no timer).
   double validity_sweep_interval_s = 5.0;
+  // With a read replica: how long a read that states a revision the replica
+  // has not replayed waits for it before going to the primary (api/read_router.hpp).
+  int replica_max_wait_ms = 0;
   std::string access_log = "-";  // "-" stdout, "off", or a file path
   std::string assets_dir;        // served at / when set (the dashboard)
 };
@@ -96,6 +99,9 @@ class ApiServer {
  public:
   // The store must outlive the server.
   ApiServer(std::shared_ptr<TileStore> store, ApiServerSettings settings);
+  // Reads from `read_replica` (a hot standby of `store`) with read-your-writes
+  // by map revision (api/read_router.hpp); writes, blobs and auth use `store`.
+  ApiServer(std::shared_ptr<TileStore> store, std::shared_ptr<TileStore> read_replica, ApiServerSettings settings);
   ~ApiServer();
   ApiServer(const ApiServer&) = delete;
   ApiServer& operator=(const ApiServer&) = delete;

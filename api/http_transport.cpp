@@ -1,6 +1,7 @@
 #include "api/http_transport.hpp"
 
 #include <algorithm>
+#include <charconv>
 #include <chrono>
 #include <cmath>
 #include <mutex>
@@ -58,6 +59,16 @@ std::chrono::microseconds to_us(double s) {
 
 }  // namespace
 
+void HttpTransport::note_revision(const HttpResponse& response) {
+  const std::string text = response.header("X-Fleetmap-Revision");
+  std::int64_t revision = -1;
+  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), revision);
+  if (ec != std::errc() || end != text.data() + text.size() || revision < 0) return;
+  std::int64_t seen = seen_revision_.load();
+  while (revision > seen && !seen_revision_.compare_exchange_weak(seen, revision)) {
+  }
+}
+
 Result<HttpResponse> HttpTransport::send(bool post, const std::string& path, const std::string& body,
                                          const std::string& content_type, const HttpHeaders& headers,
                                          int max_attempts) {
@@ -65,6 +76,11 @@ Result<HttpResponse> HttpTransport::send(bool post, const std::string& path, con
   httplib::Headers h;
   for (const auto& [k, v] : headers) h.emplace(k, v);
   if (!settings_.token.empty()) h.emplace("Authorization", "Bearer " + settings_.token);
+  if (settings_.read_your_writes) {
+    if (const std::int64_t seen = seen_revision_.load(); seen >= 0) {
+      h.emplace("X-Fleetmap-Min-Revision", std::to_string(seen));
+    }
+  }
 
   std::string last_error = "no attempt made";
   for (int attempt = 0; attempt < attempts; ++attempt) {
@@ -126,6 +142,7 @@ Result<HttpResponse> HttpTransport::send(bool post, const std::string& path, con
     }
     response.status = result->status;
     for (const auto& [k, v] : result->headers) response.headers.emplace_back(k, v);
+    if (settings_.read_your_writes && response.status >= 200 && response.status < 300) note_revision(response);
     {
       std::lock_guard<std::mutex> lock(pool_->mutex);
       if (pool_->idle.size() < settings_.max_idle_connections) pool_->idle.push_back(std::move(client));

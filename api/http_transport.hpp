@@ -7,7 +7,9 @@
 // connection; cpp-httplib clients are not shared between concurrent calls).
 #pragma once
 
+#include <atomic>
 #include <cstddef>
+#include <cstdint>
 #include <memory>
 #include <string>
 #include <utility>
@@ -30,6 +32,12 @@ struct HttpTransportSettings {
   // kResourceExhausted (not retried) and its connection dropped. The server
   // takes tile blobs of up to 64 MB by default (ApiServerSettings::max_body_bytes).
   std::size_t max_response_bytes = 64u << 20;
+  // Read-your-writes for a transport that talks about one map: remember the
+  // highest X-Fleetmap-Revision any answer carried (a commit's new revision,
+  // a blob's publication) and send it as X-Fleetmap-Min-Revision, so a
+  // server reading from a standby never answers with an older state
+  // (api/read_router.hpp).
+  bool read_your_writes = false;
 };
 
 using HttpHeaders = std::vector<std::pair<std::string, std::string>>;
@@ -55,15 +63,19 @@ class HttpTransport {
                             const HttpHeaders& headers = {}, int max_attempts = 0);
 
   const HttpTransportSettings& settings() const { return settings_; }
+  // The highest map revision seen (read_your_writes), -1 before any.
+  std::int64_t seen_revision() const { return seen_revision_.load(); }
 
  private:
   struct Pool;
   explicit HttpTransport(HttpTransportSettings settings);
+  void note_revision(const HttpResponse& response);
   Result<HttpResponse> send(bool post, const std::string& path, const std::string& body,
                             const std::string& content_type, const HttpHeaders& headers, int max_attempts);
 
   HttpTransportSettings settings_;
   std::unique_ptr<Pool> pool_;
+  std::atomic<std::int64_t> seen_revision_{-1};
 };
 
 // Turns a non-2xx answer's JSON error body into a Status (code from the HTTP status).

@@ -1,6 +1,5 @@
 #include "api/remote_repair_map.hpp"
 
-
 #include "api/auth.hpp"
 #include "api/json_io.hpp"
 #include "api/percent_encoding.hpp"
@@ -61,6 +60,9 @@ Result<std::unique_ptr<RemoteRepairMap>> RemoteRepairMap::connect(RemoteRepairMa
   ts.max_attempts = settings.max_attempts;
   ts.backoff_initial_s = settings.backoff_initial_s;
   ts.backoff_max_s = settings.backoff_max_s;
+  // Reads after a commit (head, history, find_landed) see the commit even
+  // when the server reads from a standby.
+  ts.read_your_writes = true;
   FLEETMAP_ASSIGN_OR_RETURN(auto transport, HttpTransport::create(ts));
 
   TileClientSettings cs;
@@ -88,9 +90,7 @@ std::string RemoteRepairMap::tile_path(TileKey key) const {
   return map_path_ + "/tiles/" + std::to_string(key.ix) + "/" + std::to_string(key.iy);
 }
 
-std::string RemoteRepairMap::describe() const {
-  return "map '" + settings_.map_name + "' on " + settings_.server_url;
-}
+std::string RemoteRepairMap::describe() const { return "map '" + settings_.map_name + "' on " + settings_.server_url; }
 
 Result<std::optional<TileVersionInfo>> RemoteRepairMap::head(TileKey key) {
   const std::string what = "head of tile " + key_text(key);
@@ -120,8 +120,9 @@ Result<std::vector<TileValidity>> RemoteRepairMap::flagged() {
 Status RemoteRepairMap::check_can_commit() {
   const std::string what = "repair on " + describe();
   if (settings_.token.empty()) {
-    return Unauthenticated(what + ": committing repaired tiles needs an operator token: give --token or set "
-                                  "$FLEETMAP_TOKEN (fleetmap token add NAME --role operator)");
+    return Unauthenticated(what +
+                           ": committing repaired tiles needs an operator token: give --token or set "
+                           "$FLEETMAP_TOKEN (fleetmap token add NAME --role operator)");
   }
   FLEETMAP_ASSIGN_OR_RETURN(const HttpResponse r, transport_->get("/api/v1/auth/whoami"));
   if (r.status != 200) return write_refused(r, what, settings_.token, {});
@@ -190,9 +191,9 @@ Result<TileVersionInfo> RemoteRepairMap::commit(const CommitRequest& request) {
     // No answer: the commit may or may not have landed. Ask the history.
     auto landed = find_landed(request.key, sha256_hex(request.blob), request.based_on_version);
     if (!landed.ok()) {
-      return Unavailable(what + ": no answer (" + sent.status().message() +
-                         "), and its history cannot be read (" + landed.status().message() +
-                         "): whether it landed is unknown; check GET " + tile_path(request.key) + "/history");
+      return Unavailable(what + ": no answer (" + sent.status().message() + "), and its history cannot be read (" +
+                         landed.status().message() + "): whether it landed is unknown; check GET " +
+                         tile_path(request.key) + "/history");
     }
     if (*landed) return std::move(**landed);
     return Unavailable(what + ": no answer (" + sent.status().message() + "); not committed");

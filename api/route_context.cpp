@@ -254,7 +254,7 @@ bool if_none_match_hits(const std::string& header, const std::string& etag) {
     while (i < header.size() && (header[i] == ' ' || header[i] == '\t' || header[i] == ',')) ++i;
     if (i >= header.size()) break;
     if (header[i] == '*') return true;
-    if (header.compare(i, 2, "W/") == 0) i += 2;  // weak comparison ignores the weakness flag
+    if (header.compare(i, 2, "W/") == 0) i += 2;               // weak comparison ignores the weakness flag
     if (i >= header.size() || header[i] != '"') return false;  // malformed: do not match
     const std::size_t close = header.find('"', i + 1);
     if (close == std::string::npos) return false;
@@ -267,6 +267,20 @@ bool if_none_match_hits(const std::string& header, const std::string& etag) {
 std::string version_blob_url(const std::string& map, TileKey key, std::int64_t version) {
   return std::string(kApiPrefix) + "/maps/" + map + "/tiles/" + std::to_string(key.ix) + "/" + std::to_string(key.iy) +
          "/versions/" + std::to_string(version) + "/blob";
+}
+
+Result<TileStore*> read_store(ServerState& state, const httplib::Request& req, const RequestContext& ctx,
+                              httplib::Response& res) {
+  std::optional<std::int64_t> min_revision;
+  if (req.has_header(kMinRevisionHeader)) {
+    auto parsed = parse_int(req.get_header_value(kMinRevisionHeader), kMinRevisionHeader);
+    if (!parsed.ok()) return parsed.status();
+    if (*parsed < 0) return InvalidArgument(std::string(kMinRevisionHeader) + " must be >= 0");
+    min_revision = *parsed;
+  }
+  const ReadTarget target = state.read_router->choose(ctx.map->info.id, min_revision);
+  if (state.read_router->has_replica()) res.set_header("X-Fleetmap-Read-From", target.replica ? "replica" : "primary");
+  return target.store;
 }
 
 }  // namespace fleetmap::api::internal

@@ -96,10 +96,11 @@ void serve_blob(const httplib::Request& req, httplib::Response& res, const Reque
     state.metrics->add_tile_bytes(bytes->size());
     // Sent straight from the cached (shared, immutable) bytes: no copy per request.
     const std::size_t size = bytes->size();
-    res.set_content_provider(size, "application/octet-stream",
-                             [bytes = std::move(bytes)](std::size_t offset, std::size_t length, httplib::DataSink& sink) {
-                               return sink.write(bytes->data() + offset, length);
-                             });
+    res.set_content_provider(
+        size, "application/octet-stream",
+        [bytes = std::move(bytes)](std::size_t offset, std::size_t length, httplib::DataSink& sink) {
+          return sink.write(bytes->data() + offset, length);
+        });
     return;
   }
   auto cloud = decode_tile(**blob);
@@ -108,8 +109,8 @@ void serve_blob(const httplib::Request& req, httplib::Response& res, const Reque
   auto body = write_pcd_binary(*cloud, {origin.x(), origin.y(), origin.z()}, frame);
   if (!body.ok()) return send_error(res, body.status());
   state.metrics->add_tile_bytes(body->size());
-  res.set_header("Content-Disposition", "attachment; filename=\"tile_" + std::to_string(key.ix) + "_" +
-                                            std::to_string(key.iy) + ".pcd\"");
+  res.set_header("Content-Disposition",
+                 "attachment; filename=\"tile_" + std::to_string(key.ix) + "_" + std::to_string(key.iy) + ".pcd\"");
   res.set_content(std::move(*body), "application/x-pcd");
 }
 
@@ -125,10 +126,12 @@ json tile_entry(const std::string& map_name, const MapContext& map, const TileVe
 void get_tiles(const httplib::Request& req, httplib::Response& res, RequestContext& ctx, ServerState& state) {
   const MapContext& map = *ctx.map;
   const TileQueryLimits limits{state.settings.max_radius_m, state.settings.max_tiles_per_query};
+  auto store = read_store(state, req, ctx, res);
+  if (!store.ok()) return send_error(res, store.status());
   Result<std::vector<TileVersionInfo>> heads = InvalidArgument("");
   json query;
-  const bool has_box = req.has_param("min_x") || req.has_param("max_x") || req.has_param("min_y") ||
-                       req.has_param("max_y");
+  const bool has_box =
+      req.has_param("min_x") || req.has_param("max_x") || req.has_param("min_y") || req.has_param("max_y");
   if (has_box) {
     Box2d box;
     const char* names[4] = {"min_x", "min_y", "max_x", "max_y"};
@@ -141,7 +144,7 @@ void get_tiles(const httplib::Request& req, httplib::Response& res, RequestConte
       *fields[i] = *v;
     }
     query = {{"box_m", {{"min_x", box.min_x}, {"min_y", box.min_y}, {"max_x", box.max_x}, {"max_y", box.max_y}}}};
-    heads = heads_in_box(*state.store, map, box, limits);
+    heads = heads_in_box(**store, map, box, limits);
   } else {
     const auto radius_text = query_param(req, "radius_m");
     if (!radius_text) return send_error(res, InvalidArgument("give 'radius_m' with lat/lon or x/y, or a box"));
@@ -176,7 +179,7 @@ void get_tiles(const httplib::Request& req, httplib::Response& res, RequestConte
     query["x_m"] = x;
     query["y_m"] = y;
     query["radius_m"] = *radius;
-    heads = heads_in_disk(*state.store, map, x, y, *radius, limits);
+    heads = heads_in_disk(**store, map, x, y, *radius, limits);
   }
   if (!heads.ok()) return send_error(res, heads.status());
   json tiles = json::array();
@@ -203,8 +206,10 @@ void register_read_routes(RouteTable& routes, ServerState& state) {
              });
 
   routes.add("GET", map, "getMap", Access::kRead, true,
-             [&state](const httplib::Request&, httplib::Response& res, RequestContext& ctx) {
-               auto revision = state.store->current_revision(ctx.map->info.id);
+             [&state](const httplib::Request& req, httplib::Response& res, RequestContext& ctx) {
+               auto store = read_store(state, req, ctx, res);
+               if (!store.ok()) return send_error(res, store.status());
+               auto revision = (*store)->current_revision(ctx.map->info.id);
                if (!revision.ok()) return send_error(res, revision.status());
                json j = to_json(ctx.map->info);
                j["current_revision"] = *revision;
@@ -221,9 +226,11 @@ void register_read_routes(RouteTable& routes, ServerState& state) {
              [&state](const httplib::Request& req, httplib::Response& res, RequestContext& ctx) {
                auto key = key_from_path(req);
                if (!key.ok()) return send_error(res, key.status());
-               auto head = state.store->head(ctx.map->info.id, *key);
+               auto store = read_store(state, req, ctx, res);
+               if (!store.ok()) return send_error(res, store.status());
+               auto head = (*store)->head(ctx.map->info.id, *key);
                if (!head.ok()) return send_error(res, head.status());
-               auto validity = state.store->validity(ctx.map->info.id, *key);
+               auto validity = (*store)->validity(ctx.map->info.id, *key);
                if (!validity.ok() && validity.status().code() != StatusCode::kNotFound) {
                  return send_error(res, validity.status());
                }
@@ -255,7 +262,9 @@ void register_read_routes(RouteTable& routes, ServerState& state) {
                if (!key.ok()) return send_error(res, key.status());
                auto version = parse_int(req.matches[4], "version");
                if (!version.ok()) return send_error(res, version.status());
-               auto info = state.store->version_info(ctx.map->info.id, *key, *version);
+               auto store = read_store(state, req, ctx, res);
+               if (!store.ok()) return send_error(res, store.status());
+               auto info = (*store)->version_info(ctx.map->info.id, *key, *version);
                if (!info.ok()) return send_error(res, info.status());
                send_json(res, 200, tile_entry(ctx.map->info.name, *ctx.map, *info));
              });
@@ -264,7 +273,9 @@ void register_read_routes(RouteTable& routes, ServerState& state) {
              [&state](const httplib::Request& req, httplib::Response& res, RequestContext& ctx) {
                auto key = key_from_path(req);
                if (!key.ok()) return send_error(res, key.status());
-               auto history = state.store->history(ctx.map->info.id, *key);
+               auto store = read_store(state, req, ctx, res);
+               if (!store.ok()) return send_error(res, store.status());
+               auto history = (*store)->history(ctx.map->info.id, *key);
                if (!history.ok()) return send_error(res, history.status());
                if (history->empty()) return send_error(res, NotFound("tile has no versions"));
                json versions = json::array();
@@ -284,9 +295,11 @@ void register_read_routes(RouteTable& routes, ServerState& state) {
                auto limit = page_limit(req, 500, state.settings.max_page);
                if (!limit.ok()) return send_error(res, limit.status());
                // Ask for one more than the page to know whether another page follows.
-               auto changes = state.store->changes_since(ctx.map->info.id, since, *limit + 1);
+               auto store = read_store(state, req, ctx, res);
+               if (!store.ok()) return send_error(res, store.status());
+               auto changes = (*store)->changes_since(ctx.map->info.id, since, *limit + 1);
                if (!changes.ok()) return send_error(res, changes.status());
-               auto current = state.store->current_revision(ctx.map->info.id);
+               auto current = (*store)->current_revision(ctx.map->info.id);
                if (!current.ok()) return send_error(res, current.status());
                const bool has_more = changes->size() > *limit;
                if (has_more) changes->resize(*limit);
@@ -304,35 +317,38 @@ void register_read_routes(RouteTable& routes, ServerState& state) {
                           {"changes", list}});
              });
 
-  routes.add("GET", map + "/reports", "listReports", Access::kRead, true,
-             [&state](const httplib::Request& req, httplib::Response& res, RequestContext& ctx) {
-               std::int64_t after_id = 0;
-               if (const auto text = query_param(req, "after_id")) {
-                 auto parsed = parse_int(*text, "after_id");
-                 if (!parsed.ok()) return send_error(res, parsed.status());
-                 after_id = *parsed;
-               }
-               std::optional<TileKey> key;
-               if (req.has_param("ix") || req.has_param("iy")) {
-                 if (!req.has_param("ix") || !req.has_param("iy")) {
-                   return send_error(res, InvalidArgument("give both 'ix' and 'iy' to filter by tile"));
-                 }
-                 auto parsed = parse_key(req.get_param_value("ix"), req.get_param_value("iy"));
-                 if (!parsed.ok()) return send_error(res, parsed.status());
-                 key = *parsed;
-               }
-               auto limit = page_limit(req, 500, state.settings.max_page);
-               if (!limit.ok()) return send_error(res, limit.status());
-               auto reports = state.store->list_reports(ctx.map->info.id, after_id, key, *limit);
-               if (!reports.ok()) return send_error(res, reports.status());
-               json list = json::array();
-               std::int64_t next = after_id;
-               for (const MismatchReport& r : *reports) {
-                 list.push_back(to_json(r));
-                 next = std::max(next, r.id);
-               }
-               send_json(res, 200, {{"reports", list}, {"next_after_id", next}, {"has_more", reports->size() == *limit}});
-             });
+  routes.add(
+      "GET", map + "/reports", "listReports", Access::kRead, true,
+      [&state](const httplib::Request& req, httplib::Response& res, RequestContext& ctx) {
+        std::int64_t after_id = 0;
+        if (const auto text = query_param(req, "after_id")) {
+          auto parsed = parse_int(*text, "after_id");
+          if (!parsed.ok()) return send_error(res, parsed.status());
+          after_id = *parsed;
+        }
+        std::optional<TileKey> key;
+        if (req.has_param("ix") || req.has_param("iy")) {
+          if (!req.has_param("ix") || !req.has_param("iy")) {
+            return send_error(res, InvalidArgument("give both 'ix' and 'iy' to filter by tile"));
+          }
+          auto parsed = parse_key(req.get_param_value("ix"), req.get_param_value("iy"));
+          if (!parsed.ok()) return send_error(res, parsed.status());
+          key = *parsed;
+        }
+        auto limit = page_limit(req, 500, state.settings.max_page);
+        if (!limit.ok()) return send_error(res, limit.status());
+        auto store = read_store(state, req, ctx, res);
+        if (!store.ok()) return send_error(res, store.status());
+        auto reports = (*store)->list_reports(ctx.map->info.id, after_id, key, *limit);
+        if (!reports.ok()) return send_error(res, reports.status());
+        json list = json::array();
+        std::int64_t next = after_id;
+        for (const MismatchReport& r : *reports) {
+          list.push_back(to_json(r));
+          next = std::max(next, r.id);
+        }
+        send_json(res, 200, {{"reports", list}, {"next_after_id", next}, {"has_more", reports->size() == *limit}});
+      });
 
   const auto validity_handler = [&state](bool force_flagged) {
     return [&state, force_flagged](const httplib::Request& req, httplib::Response& res, RequestContext& ctx) {
@@ -343,7 +359,9 @@ void register_read_routes(RouteTable& routes, ServerState& state) {
         }
         flagged_only = flagged_only || *text == "true" || *text == "1";
       }
-      auto list = state.store->list_validity(ctx.map->info.id, flagged_only);
+      auto store = read_store(state, req, ctx, res);
+      if (!store.ok()) return send_error(res, store.status());
+      auto list = (*store)->list_validity(ctx.map->info.id, flagged_only);
       if (!list.ok()) return send_error(res, list.status());
       json tiles = json::array();
       for (const TileValidity& v : *list) tiles.push_back(to_json(v));
@@ -354,8 +372,10 @@ void register_read_routes(RouteTable& routes, ServerState& state) {
   routes.add("GET", map + "/flagged", "listFlagged", Access::kRead, true, validity_handler(true));
 
   routes.add("GET", map + "/proposed", "listProposed", Access::kRead, true,
-             [&state](const httplib::Request&, httplib::Response& res, RequestContext& ctx) {
-               auto list = state.store->list_proposed(ctx.map->info.id);
+             [&state](const httplib::Request& req, httplib::Response& res, RequestContext& ctx) {
+               auto store = read_store(state, req, ctx, res);
+               if (!store.ok()) return send_error(res, store.status());
+               auto list = (*store)->list_proposed(ctx.map->info.id);
                if (!list.ok()) return send_error(res, list.status());
                json out = json::array();
                for (const TileVersionInfo& v : *list) out.push_back(tile_entry(ctx.map->info.name, *ctx.map, v));

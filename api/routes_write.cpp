@@ -54,6 +54,8 @@ void respond_version(httplib::Response& res, ServerState& state, const RequestCo
     return send_error(res, result.status());
   }
   state.metrics->add_commit_ok();
+  // The revision to send back as X-Fleetmap-Min-Revision for read-your-writes.
+  if (result->revision) res.set_header("X-Fleetmap-Revision", std::to_string(*result->revision));
   json j = to_json(*result);
   // A newly published version starts with no reports of its own: reset its validity.
   if (result->state == VersionState::kPublished) j["validity"] = refresh_validity(state, ctx, {key});

@@ -15,9 +15,9 @@
 # Everything listens on loopback or on unix sockets inside that directory.
 # --import copies an SQLite store into the primary with `fleetmap migrate`.
 #
-# The standby is a hot standby for failover and read-only queries; the
-# servers read and write through the primary (read routing to the standby is
-# not done yet: docs/scale.md).
+# The servers write to the primary and read from the standby, with
+# read-your-writes by map revision (X-Fleetmap-Min-Revision; docs/scale.md);
+# READ_REPLICA=0 makes them read from the primary too.
 set -euo pipefail
 repo_root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 fleetmap=${FLEETMAP:-$repo_root/build/tools/fleetmap}
@@ -86,8 +86,10 @@ up() {
   source "$repo_root/tools/serve_helpers.sh"
   local upstreams="" serve_pids="" i
   for i in $(seq "$servers"); do
-    start_fleetmap_serve "$fleetmap" "$dir/logs/serve$i.log" --db "$primary_uri" --listen 127.0.0.1:0 \
-      --threads "${SERVE_THREADS:-64}" --access-log off || die "server $i did not start"
+    local replica_args=()
+    [[ "${READ_REPLICA:-1}" == 1 ]] && replica_args=(--read-replica "$standby_uri")
+    start_fleetmap_serve "$fleetmap" "$dir/logs/serve$i.log" --db "$primary_uri" "${replica_args[@]}" \
+      --listen 127.0.0.1:0 --threads "${SERVE_THREADS:-64}" --access-log off || die "server $i did not start"
     upstreams+="    server ${SERVE_URL#http://} max_fails=2 fail_timeout=3s;"$'\n'
     serve_pids+="$SERVE_PID "
     echo "$SERVE_URL" >"$dir/serve$i.url"

@@ -167,6 +167,7 @@ class Http {
     if (!if_none_match.empty()) h.emplace("If-None-Match", if_none_match);
     auto r = client_.Get(path, h);
     if (!r) return 0;
+    note_revision(*r);
     if (body != nullptr) *body = std::move(r->body);
     if (etag != nullptr) *etag = r->get_header_value("ETag");
     return r->status;
@@ -175,17 +176,32 @@ class Http {
            std::string* body) {
     auto r = client_.Post(path, headers(token), payload, type);
     if (!r) return 0;
+    note_revision(*r);
     if (body != nullptr) *body = std::move(r->body);
     return r->status;
   }
 
+  // Read-your-writes on a server that reads from a standby (docs/scale.md):
+  // every request states the highest revision this client has seen.
+  void raise_min_revision(std::int64_t revision) { min_revision_ = std::max(min_revision_, revision); }
+
  private:
-  static httplib::Headers headers(const std::string& token) {
+  httplib::Headers headers(const std::string& token) const {
     httplib::Headers h;
     if (!token.empty()) h.emplace("Authorization", "Bearer " + token);
+    if (min_revision_ >= 0) h.emplace("X-Fleetmap-Min-Revision", std::to_string(min_revision_));
     return h;
   }
+  void note_revision(const httplib::Response& r) {
+    if (r.status < 200 || r.status >= 300 || !r.has_header("X-Fleetmap-Revision")) return;
+    try {
+      raise_min_revision(std::stoll(r.get_header_value("X-Fleetmap-Revision")));
+    } catch (const std::exception&) {
+      // A malformed header only costs read-your-writes, not the run.
+    }
+  }
   httplib::Client client_;
+  std::int64_t min_revision_ = -1;
 };
 
 double ms_since(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
@@ -753,6 +769,10 @@ Status run_loadtest(LoadOptions o) {
   std::vector<std::string> violations;
   std::int64_t end_revision = shape.start_revision;
   std::uint64_t acked_reports = 0;
+  // The checks must see every acknowledged publication, also through a standby.
+  for (const auto& [key, versions] : state.acked_revisions) {
+    for (const auto& [version, revision] : versions) http.raise_min_revision(revision);
+  }
   check_commits(http, target, o, state, run_id, violations);
   check_feed(http, target, o, shape, state, violations, end_revision);
   check_reports(http, target, o, state, run_id, violations, acked_reports);

@@ -4,6 +4,7 @@
 #include <pthread.h>
 #include <signal.h>
 
+#include <chrono>
 #include <iostream>
 #include <memory>
 #include <string>
@@ -38,6 +39,9 @@ struct ServeOptions {
   std::size_t max_header_kb = 64;
   double blob_cache_mb = 256.0;
   int cache_ttl_ms = 1000;
+  std::string read_replica;  // a hot standby's URI; empty: reads go to --db
+  int replica_max_wait_ms = 0;
+  double validity_sweep_s = 5.0;
 };
 
 Result<std::pair<std::string, int>> parse_listen(const std::string& text) {
@@ -83,7 +87,23 @@ Status run_serve(const ServeOptions& o) {
     return InvalidArgument("--blob-cache-mb must be in [0, 65536]");
   }
   FLEETMAP_RETURN_IF_ERROR(check_connection_limits(o));
+  if (!(o.validity_sweep_s >= 0.0) || o.validity_sweep_s > 3600.0) {
+    return InvalidArgument("--validity-sweep-s must be in [0, 3600]");
+  }
   FLEETMAP_ASSIGN_OR_RETURN(std::unique_ptr<TileStore> store, open_store_uri(o.db, /*create=*/false));
+  std::shared_ptr<TileStore> replica;
+  if (!o.read_replica.empty()) {
+    // A hot standby is read-only: its schema is the primary's, replayed. A
+    // primary this process just created or migrated may not have reached it
+    // yet, so opening is retried for a few seconds before giving up.
+    auto opened = open_store_uri(o.read_replica, /*create=*/false);
+    for (int attempt = 0; !opened.ok() && attempt < 40; ++attempt) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(250));
+      opened = open_store_uri(o.read_replica, /*create=*/false);
+    }
+    if (!opened.ok()) return opened.status().with_context("--read-replica");
+    replica = std::move(opened).value();
+  }
 
   api::ApiServerSettings settings;
   settings.host = host_port.first;
@@ -106,6 +126,8 @@ Status run_serve(const ServeOptions& o) {
   settings.keep_alive_timeout_s = o.keep_alive_timeout_s;
   settings.reserved_workers = o.reserved_workers;
   settings.max_header_bytes = o.max_header_kb << 10;
+  settings.replica_max_wait_ms = o.replica_max_wait_ms;
+  settings.validity_sweep_interval_s = o.validity_sweep_s;
 
   // Signals go to one waiting thread, never into a handler that would have to
   // be async-signal-safe: block them here, before any server thread exists.
@@ -116,14 +138,14 @@ Status run_serve(const ServeOptions& o) {
   sigaddset(&signals, SIGUSR1);  // our own "server ended, stop waiting"
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
-  api::ApiServer server(std::shared_ptr<TileStore>(std::move(store)), settings);
+  api::ApiServer server(std::shared_ptr<TileStore>(std::move(store)), std::move(replica), settings);
   FLEETMAP_RETURN_IF_ERROR(server.bind());
   std::cerr << "fleetmap serve: listening on http://" << settings.host << ":" << server.port() << " (threads "
             << settings.threads << ", reads "
             << (settings.open_reads               ? "open"
                 : settings.open_read_maps.empty() ? "need a token"
                                                   : "open for some maps")
-            << ")" << std::endl;
+            << (o.read_replica.empty() ? "" : ", reads from the replica") << ")" << std::endl;
 
   std::thread signal_waiter([&server, signals] {
     int received = 0;
@@ -191,6 +213,16 @@ void add_serve_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_option("--max-header-kb", options->max_header_kb, "Largest request line + headers (KiB)")
       ->capture_default_str()
       ->check(CLI::Range(1, 1024));
+  cmd->add_option("--read-replica", options->read_replica,
+                  "A hot standby of --db (postgresql://...): reads go there unless a client's "
+                  "X-Fleetmap-Min-Revision is ahead of it (docs/scale.md)");
+  cmd->add_option("--replica-max-wait-ms", options->replica_max_wait_ms,
+                  "How long such a read waits for the standby before going to --db")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 10000));
+  cmd->add_option("--validity-sweep-s", options->validity_sweep_s,
+                  "Interval of the retry of failed validity fusions (0: only at start and after a failure)")
+      ->capture_default_str();
   cmd->callback([options, &ctx] {
     const Status status = run_serve(*options);
     if (!status.ok()) ctx.exit_code = report_failure("serve", status);

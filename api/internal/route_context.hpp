@@ -18,6 +18,7 @@
 #include "api/blob_cache.hpp"
 #include "api/map_catalog.hpp"
 #include "api/metrics.hpp"
+#include "api/read_router.hpp"
 #include "api/validity_backlog_sweeper.hpp"
 #include "storage/tile_store.hpp"
 
@@ -56,6 +57,7 @@ struct ServerState {
   std::unique_ptr<ServerMetrics> metrics;  // created once every route is registered
   std::unique_ptr<BlobCache> blob_cache;   // the blob routes' cache in front of the store
   std::unique_ptr<ValidityBacklogSweeper> validity_sweeper;
+  std::unique_ptr<ReadRouter> read_router;  // the primary, or the read replica
   std::atomic<bool> draining{false};
 
   bool reads_open(const std::string& map_name) const {
@@ -112,6 +114,8 @@ inline constexpr const char* kMapGroup = "([A-Za-z0-9._-]{1,128})";
 inline constexpr const char* kIntGroup = "(-?[0-9]{1,10})";
 inline constexpr const char* kVersionGroup = "([0-9]{1,18})";
 inline constexpr const char* kApiPrefix = "/api/v1";
+// Read-your-writes by map revision (api/read_router.hpp).
+inline constexpr const char* kMinRevisionHeader = "X-Fleetmap-Min-Revision";
 
 // Ends the connection after this response ("Connection: close"): the
 // request's body was not read, or not all of it.
@@ -130,6 +134,12 @@ void send_conflict(httplib::Response& res, const Status& status, TileStore& stor
 // Strict parsers for path groups and query parameters: the whole text must be
 // the number, otherwise kInvalidArgument naming the parameter.
 Result<std::int64_t> parse_int(const std::string& text, const char* name);
+
+// The store a read of the route's map is served from (api/read_router.hpp),
+// given the request's X-Fleetmap-Min-Revision; named in the response's
+// X-Fleetmap-Read-From. kInvalidArgument for a malformed header.
+Result<TileStore*> read_store(ServerState& state, const httplib::Request& req, const RequestContext& ctx,
+                              httplib::Response& res);
 Result<double> parse_double(const std::string& text, const char* name);
 Result<TileKey> parse_key(const std::string& ix, const std::string& iy);
 // An optional query parameter; nullopt when absent.

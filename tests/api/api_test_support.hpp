@@ -110,11 +110,13 @@ inline TestMap make_test_map(const std::string& db_path) {
 // An ApiServer listening in a thread; stop() (or the destructor) stops and joins.
 class RunningServer {
  public:
-  RunningServer(std::shared_ptr<TileStore> store, ApiServerSettings settings) {
+  // `read_replica`: served as the server's read replica (api/read_router.hpp).
+  RunningServer(std::shared_ptr<TileStore> store, ApiServerSettings settings,
+                std::shared_ptr<TileStore> read_replica = nullptr) {
     settings.access_log = "off";
     settings.keep_alive_timeout_s = 1;  // stop() waits at most this for idle keep-alive connections
     if (settings.host.empty()) settings.host = "127.0.0.1";
-    server_ = std::make_unique<ApiServer>(std::move(store), settings);
+    server_ = std::make_unique<ApiServer>(std::move(store), std::move(read_replica), settings);
     const Status bound = server_->bind();
     EXPECT_TRUE(bound.ok()) << bound;
     if (!bound.ok()) return;

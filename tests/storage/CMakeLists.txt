@@ -18,9 +18,10 @@ target_compile_definitions(storage_tests PRIVATE FLEETMAP_CRASH_WRITER="$<TARGET
 # binary through tools/pg_test_server.sh unless FLEETMAP_TEST_PG_URI is set,
 # serves every case; each case uses its own schema.
 add_executable(storage_postgres_tests tile_store_conformance.cpp postgres_tile_store_test.cpp
-  store_migration_test.cpp validity_backlog_conformance.cpp)
+  store_migration_test.cpp validity_backlog_conformance.cpp read_replica_routing_test.cpp)
 fleetmap_target_options(storage_postgres_tests)
-target_link_libraries(storage_postgres_tests PRIVATE fleetmap::storage fleetmap::mapserver nlohmann_json::nlohmann_json
+target_link_libraries(storage_postgres_tests PRIVATE fleetmap::storage fleetmap::mapserver fleetmap::api
+  PkgConfig::HTTPLIB nlohmann_json::nlohmann_json
   PostgreSQL::PostgreSQL SQLite::SQLite3
   PkgConfig::ZSTD GTest::gtest)
 target_compile_definitions(storage_postgres_tests PRIVATE

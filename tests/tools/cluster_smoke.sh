@@ -4,7 +4,9 @@
 # loadtest` through nginx during which one server is killed, after which the
 # invariants must hold (no acknowledged write lost); the nginx cache answers a
 # repeated immutable version blob GET (X-Cache-Status HIT) with
-# Cache-Control immutable and the content hash as ETag; the standby streams.
+# Cache-Control immutable and the content hash as ETag; the standby streams;
+# reads go to the standby, a client's commit is read back through it by
+# revision, and reads fall back to the primary once the standby stops.
 # Skips (exit 77) only when nginx or the PostgreSQL server binaries are absent.
 #   cluster_smoke.sh FLEETMAP_BINARY REPO_ROOT
 set -euo pipefail
@@ -43,6 +45,23 @@ grep -qi '^Cache-Control: .*immutable' <<<"$headers" || fail "no Cache-Control i
 etag=$(sed -n 's/^[Ee][Tt][Aa][Gg]: "\(.*\)"/\1/p' <<<"$headers")
 [[ "$etag" == "$(sha256sum "$work/blob" | cut -d' ' -f1)" ]] || fail "ETag $etag is not the blob's SHA-256"
 
+# Reads come from the standby; a client that sends back its commit's
+# revision (X-Fleetmap-Min-Revision) reads that commit, whatever the lag.
+h=$(curl -sf -D - -o /dev/null "${auth[@]}" "$CLUSTER_URL/api/v1/maps/district" | tr -d '\r')
+grep -qi '^X-Fleetmap-Read-From: replica' <<<"$h" || fail "reads do not go to the standby: $h"
+op_auth=(-H "Authorization: Bearer $operator")
+head=$version
+for _ in 1 2 3 4 5; do
+  h=$(curl -sf -D - -o /dev/null "${op_auth[@]}" -H 'Content-Type: application/octet-stream' --data-binary "@$work/blob" \
+    "$CLUSTER_URL/api/v1/maps/district/tiles/$ix/$iy/versions?based_on_version=$head" | tr -d '\r')
+  revision=$(sed -n 's/^[Xx]-[Ff]leetmap-[Rr]evision: //p' <<<"$h")
+  [[ -n "$revision" ]] || fail "a commit answered without X-Fleetmap-Revision: $h"
+  head=$((head + 1))
+  seen=$(curl -sf "${op_auth[@]}" -H "X-Fleetmap-Min-Revision: $revision" "$CLUSTER_URL/api/v1/maps/district/tiles/$ix/$iy" |
+    python3 -c 'import json,sys; print(json.load(sys.stdin)["version"])')
+  [[ "$seen" == "$head" ]] || fail "committed v$head at revision $revision, then read v$seen"
+done
+
 # Load through nginx; one server dies two seconds in.
 read -r first_pid second_pid <<<"$CLUSTER_SERVE_PIDS"
 "$fleetmap" loadtest --server "$CLUSTER_URL" --map district --robots 6 --operators 2 --duration 6 --workers 4 \
@@ -66,3 +85,16 @@ grep -q "standby in recovery: t" <<<"$status" || fail "the standby is not in rec
 grep -q "streaming" <<<"$status" || fail "the standby does not stream from the primary: $status"
 grep -q "serve 1 .*not running" <<<"$status" || fail "status does not show the killed server: $status"
 echo "cluster_smoke: the standby streams; status shows the killed server"
+
+# The standby stops: reads go to the primary.
+if [[ $(id -u) -eq 0 ]]; then as_pg=(runuser -u postgres --); else as_pg=(); fi
+"${as_pg[@]}" "$CLUSTER_PG_BINDIR/pg_ctl" -D "$FLEETMAP_CLUSTER_DIR/standby" -m fast -w stop >/dev/null
+from=""
+for _ in 1 2 3 4 5 6 7 8 9 10; do
+  h=$(curl -s -D - -o /dev/null "${auth[@]}" "$CLUSTER_URL/api/v1/maps/district" | tr -d '\r')
+  from=$(sed -n 's/^[Xx]-[Ff]leetmap-[Rr]ead-[Ff]rom: //p' <<<"$h")
+  grep -q '^HTTP/1.1 200' <<<"$h" && [[ "$from" == primary ]] && break
+  sleep 0.3
+done
+[[ "$from" == primary ]] || fail "with the standby stopped, reads are not served by the primary: $h"
+echo "cluster_smoke: reads follow their commits on the standby and fall back to the primary without it"
