@@ -14,6 +14,7 @@ fleetmap_add_library(api
   openapi.cpp
   pcd_writer.cpp
   percent_encoding.cpp
+  read_router.cpp
   report_uploader.cpp
   route_context.cpp
   routes_dashboard.cpp
@@ -25,6 +26,7 @@ fleetmap_add_library(api
   tile_cache.cpp
   tile_client.cpp
   tile_query.cpp
+  validity_backlog_sweeper.cpp
 )
 target_link_libraries(fleetmap_api
   PUBLIC fleetmap::mapserver nlohmann_json::nlohmann_json

@@ -29,6 +29,9 @@ struct ServeOptions {
   std::size_t max_header_kb = 64;
   double blob_cache_mb = 256.0;
   int cache_ttl_ms = 1000;
+  std::string read_replica;  // a hot standby's URI; empty: reads go to --db
+  int replica_max_wait_ms = 0;
+  double validity_sweep_s = 5.0;
 };
 
 }  // namespace fleetmap::tools

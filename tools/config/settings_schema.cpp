@@ -453,6 +453,11 @@ void visit_serve_options(SettingsVisitor& v, ServeOptions& s) {
     v.number("blob_cache_mb", s.blob_cache_mb, non_negative(65536.0), "MiB, tile blob cache (0: off)");
     v.count("cache_ttl_ms", s.cache_ttl_ms, 0, 5000,
             "ms, longest a cached tile head/validity is served (0: per request)");
+    v.text("read_replica", s.read_replica, {}, "a hot standby of the store for reads (empty: none; docs/scale.md)");
+    v.count("replica_max_wait_ms", s.replica_max_wait_ms, 0, 10000,
+            "ms, a read ahead of the standby waits this long before going to the primary");
+    v.number("validity_sweep_s", s.validity_sweep_s, non_negative(3600.0),
+             "s, interval of the retry of failed validity fusions (0: at start and after a failure only)");
   });
 }
 
