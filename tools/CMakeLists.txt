@@ -8,6 +8,8 @@ add_subdirectory(sim)
 add_subdirectory(autoware)
 # ROS bags in and out (fleetmap::rosbag).
 add_subdirectory(rosbag)
+# The live runtime of `fleetmap robot` (fleetmap::robot_runtime).
+add_subdirectory(robot)
 add_executable(fleetmap
   main.cpp
   allocator_settings.cpp
@@ -32,6 +34,8 @@ add_executable(fleetmap
   cmd_export_autoware.cpp
   cmd_import_autoware.cpp
   cmd_play.cpp
+  cmd_robot.cpp
+  robot/robot_runtime.cpp
   cmd_bench.cpp
   localize_settings.cpp
   cmd_migrate.cpp
@@ -55,6 +59,7 @@ target_link_libraries(fleetmap PRIVATE
   fleetmap::dataset
   fleetmap::autoware
   fleetmap::rosbag
+  fleetmap::robot_runtime
   CLI11::CLI11
   nlohmann_json::nlohmann_json
   PkgConfig::JEMALLOC)

@@ -27,6 +27,7 @@ void add_repair_command(CLI::App& app, CommandContext& ctx);
 void add_export_autoware_command(CLI::App& app, CommandContext& ctx);
 void add_import_autoware_command(CLI::App& app, CommandContext& ctx);
 void add_play_command(CLI::App& app, CommandContext& ctx);
+void add_robot_command(CLI::App& app, CommandContext& ctx);
 void add_bench_command(CLI::App& app, CommandContext& ctx);
 void add_migrate_command(CLI::App& app, CommandContext& ctx);
 void add_loadtest_command(CLI::App& app, CommandContext& ctx);

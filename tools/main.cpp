@@ -32,6 +32,7 @@ int main(int argc, char** argv) {
   add_export_autoware_command(app, ctx);
   add_import_autoware_command(app, ctx);
   add_play_command(app, ctx);
+  add_robot_command(app, ctx);
   add_bench_command(app, ctx);
   add_migrate_command(app, ctx);
   add_loadtest_command(app, ctx);

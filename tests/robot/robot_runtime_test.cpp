@@ -1,0 +1,147 @@
+// The robot runtime's rules on plain data (docs/robot.md): the clock policy
+// (stale, offset, re-anchor, wrapped clocks), the input queue (newest sweep
+// wins, skipped sweeps counted, messages merged in stamp order, late ones
+// dropped) and NMEA bursts into fixes.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cmath>
+
+#include "sensors/nmea.hpp"
+#include "tools/robot/input_queue.hpp"
+#include "tools/robot/nmea_fix_assembler.hpp"
+#include "tools/robot/sensor_clock.hpp"
+
+namespace fleetmap::tools::robot {
+namespace {
+
+using std::chrono::milliseconds;
+
+TEST(SensorClock, DropsStaleAndOffsetStampsAndReanchorsWhenEveryStreamMoved) {
+  const SteadyTime t0 = std::chrono::steady_clock::now();
+  SensorClock clock(ClockSettings{1.0, 2.0}, t0);
+  EXPECT_EQ(clock.check(SensorStreamId::kImu, 100.0, t0), ClockVerdict::kAccepted);  // anchors
+  EXPECT_EQ(clock.check(SensorStreamId::kImu, 100.01, t0 + milliseconds(10)), ClockVerdict::kAccepted);
+  EXPECT_EQ(clock.check(SensorStreamId::kImu, 100.01, t0 + milliseconds(20)), ClockVerdict::kStale);
+  EXPECT_EQ(clock.check(SensorStreamId::kImu, 100.0, t0 + milliseconds(20)), ClockVerdict::kStale);
+  EXPECT_NEAR(clock.estimate_s(t0 + milliseconds(510)), 100.51, 1e-6);
+  // Another stream 5 s off: dropped while the IMU goes on.
+  EXPECT_EQ(clock.check(SensorStreamId::kGnss, 105.0, t0 + milliseconds(30)), ClockVerdict::kOffset);
+  EXPECT_EQ(clock.check(SensorStreamId::kImu, 100.04, t0 + milliseconds(40)), ClockVerdict::kAccepted);
+  EXPECT_EQ(clock.check(SensorStreamId::kGnss, 105.0 + 3.0, t0 + milliseconds(3040)), ClockVerdict::kOffset)
+      << "the IMU was accepted during the run: no re-anchor";
+  // Every stream jumps back by 50 s: after 2 s of silence on the old timeline, re-anchored.
+  const SteadyTime t1 = t0 + milliseconds(5000);
+  EXPECT_EQ(clock.check(SensorStreamId::kImu, 55.0, t1), ClockVerdict::kOffset);
+  EXPECT_EQ(clock.check(SensorStreamId::kImu, 56.0, t1 + milliseconds(1000)), ClockVerdict::kOffset);
+  EXPECT_EQ(clock.check(SensorStreamId::kImu, 57.0, t1 + milliseconds(2000)), ClockVerdict::kReanchored);
+  EXPECT_EQ(clock.reanchors(), 1u);
+  EXPECT_EQ(clock.check(SensorStreamId::kGnss, 57.05, t1 + milliseconds(2050)), ClockVerdict::kAccepted);
+  const auto c = clock.counters();
+  EXPECT_EQ(c[static_cast<int>(SensorStreamId::kImu)].stale, 2u);
+  EXPECT_EQ(c[static_cast<int>(SensorStreamId::kImu)].offset, 2u);
+  EXPECT_EQ(c[static_cast<int>(SensorStreamId::kGnss)].offset, 2u);
+  EXPECT_EQ(clock.check(SensorStreamId::kImu, std::nan(""), t1 + milliseconds(2100)), ClockVerdict::kOffset);
+}
+
+TEST(SensorClock, WrappedClocksGoToThePeriodNearestTheReference) {
+  EXPECT_EQ(nearest_period_start_unix_s(10.0, 3600.0, 7200.0 + 5.0), 7200.0);
+  EXPECT_EQ(nearest_period_start_unix_s(3599.0, 3600.0, 7200.0 + 5.0), 3600.0) << "just before the hour";
+  EXPECT_EQ(nearest_period_start_unix_s(1.0, 86400.0, 86400.0 * 3 - 2.0), 86400.0 * 3) << "just after midnight";
+}
+
+ImuSample imu(double t) {
+  ImuSample s;
+  s.stamp_s = t;
+  return s;
+}
+
+TimedSweep sweep(double t) {
+  TimedSweep s;
+  s.scan.stamp_s = t;
+  return s;
+}
+
+TEST(InputQueue, TheNewestSweepWinsAndEveryMessageUpToItsEndComesInStampOrder) {
+  InputQueue q(2, 100);
+  for (double t : {0.0, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.25}) q.push_aux(imu(t));
+  GnssFix fix;
+  fix.stamp_s = 0.2;  // ties with the IMU at 0.2: the IMU first (the dataset stream's kind order)
+  q.push_aux(fix);
+  WheelSpeed wheel;
+  wheel.stamp_s = 0.03;
+  q.push_aux(wheel);
+  q.push_sweep(sweep(0.0));
+  q.push_sweep(sweep(0.05));
+  q.push_sweep(sweep(0.1));  // full: 0.0 goes
+  EXPECT_EQ(q.sweep_depth(), 2u);
+  TimedSweep taken;
+  std::vector<AuxMessage> aux;
+  ASSERT_TRUE(q.take(0.1, 0.0, taken, aux));
+  EXPECT_EQ(taken.scan.stamp_s, 0.1);
+  EXPECT_EQ(q.counters().sweeps_skipped, 2u);
+  ASSERT_EQ(aux.size(), 9u);  // everything up to 0.1 + 0.1
+  double last = -1.0;
+  for (const AuxMessage& m : aux) {
+    EXPECT_GE(aux_stamp(m), last);
+    last = aux_stamp(m);
+  }
+  EXPECT_TRUE(std::holds_alternative<WheelSpeed>(aux[3]));
+  EXPECT_TRUE(std::holds_alternative<ImuSample>(aux[7]));
+  EXPECT_TRUE(std::holds_alternative<GnssFix>(aux[8]));
+  EXPECT_EQ(q.aux_depth(), 1u);
+  q.push_aux(imu(0.19));  // older than what was handed over
+  EXPECT_EQ(q.counters().aux_late, 1u);
+  q.close();
+  EXPECT_FALSE(q.take(0.1, 0.0, taken, aux));
+}
+
+TEST(InputQueue, BoundedAuxDropsTheOldest) {
+  InputQueue q(1, 100);
+  for (int i = 0; i < 150; ++i) q.push_aux(imu(i * 0.01));
+  EXPECT_EQ(q.aux_depth(), 100u);
+  EXPECT_EQ(q.counters().aux_dropped, 50u);
+  std::vector<AuxMessage> aux;
+  q.drain_aux(aux);
+  ASSERT_EQ(aux.size(), 100u);
+  EXPECT_DOUBLE_EQ(aux_stamp(aux.front()), 0.5);
+}
+
+TEST(NmeaFixAssembler, GgaAndHeadingOfABurstMakeOneFix) {
+  NmeaFixSettings settings;
+  settings.epoch_unix_s = 1700000000.0;  // 2023-11-14 22:13:20 UTC
+  settings.hdop_to_std_m = 2.0;
+  settings.heading_std_rad = 0.02;
+  NmeaFixAssembler a(settings);
+  sensors::NmeaGga gga;
+  gga.time.hour = 22;
+  gga.time.minute = 13;
+  gga.time.second = 21.5;
+  gga.quality = 1;
+  gga.has_position = true;
+  gga.lat_deg = 31.0;
+  gga.lon_deg = 121.0;
+  gga.hdop = 0.8;
+  gga.altitude_msl_m = 10.0;
+  gga.geoid_separation_m = 2.0;
+  for (const std::string& text : {sensors::format_nmea_gga(gga), sensors::format_nmea_hdt(0.0)}) {
+    auto m = sensors::parse_nmea_sentence(text);
+    ASSERT_TRUE(m.ok()) << m.status();
+    a.add(*m, 1.0);
+  }
+  auto fix = a.end_burst();
+  ASSERT_TRUE(fix.has_value());
+  EXPECT_NEAR(fix->stamp_s, 1.5, 1e-6);
+  EXPECT_NEAR(fix->alt_m, 12.0, 1e-9);
+  EXPECT_NEAR(fix->position_std_m, 1.6, 1e-9);
+  EXPECT_TRUE(fix->heading_valid);
+  EXPECT_NEAR(fix->heading_rad, M_PI / 2, 1e-9) << "north is ENU yaw +90 deg";
+  EXPECT_EQ(fix->heading_std_rad, 0.02);
+  EXPECT_FALSE(a.end_burst().has_value()) << "one burst, one fix";
+  gga.quality = 0;  // no fix
+  a.add(gga, 1.0);
+  EXPECT_FALSE(a.end_burst().has_value());
+}
+
+}  // namespace
+}  // namespace fleetmap::tools::robot
