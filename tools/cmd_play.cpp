@@ -38,6 +38,7 @@ struct PlayOptions {
   std::string model = "VLP-16";
   double rate = 1.0;
   double duration_s = 0.0;
+  double start_s = 0.0;  // skip the dataset's first seconds
   int position_port = 0, nmea_port = 0, sensor_port = 0;
 };
 
@@ -108,13 +109,17 @@ Status run_play(const PlayOptions& o) {
   FLEETMAP_RETURN_IF_ERROR(udp.open(host));
 
   std::vector<Event> events;
+  if (!(o.start_s >= 0.0) || !std::isfinite(o.start_s)) return InvalidArgument("--start must be >= 0");
+  const double begin_s = reader.start_s() + o.start_s;
   for (std::size_t i = 0; i < reader.imu().size(); ++i) events.push_back({reader.imu()[i].stamp_s, 0, i});
   for (std::size_t i = 0; i < reader.wheel().size(); ++i) events.push_back({reader.wheel()[i].stamp_s, 1, i});
   for (std::size_t i = 0; i < reader.gnss().size(); ++i) events.push_back({reader.gnss()[i].stamp_s, 2, i});
+  events.erase(std::remove_if(events.begin(), events.end(), [&](const Event& e) { return e.stamp_s < begin_s; }),
+               events.end());
   std::stable_sort(events.begin(), events.end(), [](const Event& a, const Event& b) { return a.stamp_s < b.stamp_s; });
-  const double end_s = o.duration_s > 0.0 ? reader.start_s() + o.duration_s : 1e300;
+  const double end_s = o.duration_s > 0.0 ? begin_s + o.duration_s : 1e300;
 
-  const double t_first = reader.start_s();
+  const double t_first = begin_s;
   const auto wall0 = std::chrono::steady_clock::now();
   auto wait_until = [&](double stamp_s) {
     if (o.rate <= 0.0) return;
@@ -160,8 +165,9 @@ Status run_play(const PlayOptions& o) {
   };
 
   std::size_t scans = 0;
-  if (reader.scans().size() > 0) {
-    FLEETMAP_ASSIGN_OR_RETURN(const LidarScan first, reader.scans().read(0));
+  std::size_t first_scan = reader.scans().lower_bound(begin_s);
+  if (first_scan < reader.scans().size()) {
+    FLEETMAP_ASSIGN_OR_RETURN(const LidarScan first, reader.scans().read(first_scan));
     const double first_firing = md.start_unix_s + first.stamp_s +
                                 (first.points.empty() ? 0.0 : static_cast<double>(first.points[0].time_offset_s));
     sensors::VelodyneSweepEncoderOptions eo;
@@ -180,7 +186,7 @@ Status run_play(const PlayOptions& o) {
       packets.clear();
       return Status::Ok();
     };
-    for (std::size_t i = 0; i < reader.scans().size(); ++i) {
+    for (std::size_t i = first_scan; i < reader.scans().size(); ++i) {
       FLEETMAP_ASSIGN_OR_RETURN(const LidarScan scan, reader.scans().read(i));
       if (scan.stamp_s > end_s) break;
       encoder.add(scan, md.start_unix_s + scan.stamp_s, packets);
@@ -208,6 +214,7 @@ void add_play_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_option("--rate", opts->rate, "Playback speed (1 = real time, 0 = as fast as possible)");
   cmd->add_option("--model", opts->model, "Velodyne model whose packets to send (its rings must be the dataset's)");
   cmd->add_option("--duration", opts->duration_s, "Play only this many seconds (0: all)");
+  cmd->add_option("--start", opts->start_s, "Skip the dataset's first seconds (sensor stamps unchanged)");
   cmd->add_option("--position-port", opts->position_port, "Position packets ($GPRMC) (default PORT+1)");
   cmd->add_option("--nmea-port", opts->nmea_port, "$GPGGA/$GPHDT datagrams (default PORT+2)");
   cmd->add_option("--sensor-port", opts->sensor_port, "IMU and wheel datagrams (default PORT+3)");

@@ -221,11 +221,21 @@ class RobotCli : public ::testing::Test {
     r.sensor = std::stoi(m[3]);
     r.http = std::stoi(m[4]);
   }
-  static pid_t start_play(const Robot& r, const UdpSink& sink, const std::string& rate, const std::string& name) {
-    return spawn({"fleetmap", "play", dataset(), "--udp", "127.0.0.1:" + std::to_string(r.lidar), "--rate", rate,
-                  "--position-port", std::to_string(sink.port), "--nmea-port", std::to_string(r.nmea), "--sensor-port",
-                  std::to_string(r.sensor)},
-                 file(name + "_play.log"));
+  static pid_t start_play(const Robot& r, const UdpSink& sink, const std::vector<std::string>& options,
+                          const std::string& name) {
+    std::vector<std::string> args = {"fleetmap",
+                                     "play",
+                                     dataset(),
+                                     "--udp",
+                                     "127.0.0.1:" + std::to_string(r.lidar),
+                                     "--position-port",
+                                     std::to_string(sink.port),
+                                     "--nmea-port",
+                                     std::to_string(r.nmea),
+                                     "--sensor-port",
+                                     std::to_string(r.sensor)};
+    args.insert(args.end(), options.begin(), options.end());
+    return spawn(args, file(name + "_play.log"));
   }
   static std::map<std::string, double> metrics(const Robot& r) {
     httplib::Client client("127.0.0.1", r.http);
@@ -258,7 +268,7 @@ TEST_F(RobotCli, RealTimeMatchesTheOfflineReplayThroughBadPacketsAndAServerOutag
   Robot robot;
   start_robot(robot, server, "rt", meta->start_unix_s);
   UdpSink sink;
-  const pid_t play = start_play(robot, sink, "1", "rt");
+  const pid_t play = start_play(robot, sink, {"--rate", "1"}, "rt");
 
   // Bad datagrams of every kind while the run goes on.
   std::this_thread::sleep_for(std::chrono::seconds(3));
@@ -313,9 +323,20 @@ TEST_F(RobotCli, RealTimeMatchesTheOfflineReplayThroughBadPacketsAndAServerOutag
                         extrinsic_arg(meta->imu_to_base) + " > " + file("import_pcap.txt") + " 2>&1"),
             0)
       << read_text(file("import_pcap.txt"));
+  // The first match (a search around the first fix) takes seconds; live,
+  // the sweeps meanwhile are skipped, as they must be. The replay hides
+  // them too, so that both filters see the same sweeps.
+  auto live = read_trajectory(file("rt.csv"));
+  ASSERT_TRUE(live.ok()) << live.status();
+  ASSERT_GE(live->poses.size(), 2u);
+  // A pose is stamped at its sweep's end; --drop-scans takes sweep stamps.
+  const double period_s = meta->lidar.sweep_period_s;
+  const double first_s = live->poses[0].stamp_s - period_s, running_from_s = live->poses[1].stamp_s;
+  char skipped[64];
+  std::snprintf(skipped, sizeof skipped, "%.6f,%.6f", first_s + 0.01, running_from_s - period_s - first_s - 0.02);
   ASSERT_EQ(run_command(fm + " localize --dataset " + file("ref") + " --db " + db() +
-                        " --map sim --method ndt++ --threads 1 --out " + file("ref.csv") + " > " +
-                        file("localize.txt") + " 2>&1"),
+                        " --map sim --method ndt++ --threads 1 --drop-scans " + skipped + " --out " + file("ref.csv") +
+                        " > " + file("localize.txt") + " 2>&1"),
             0)
       << read_text(file("localize.txt"));
 
@@ -323,12 +344,10 @@ TEST_F(RobotCli, RealTimeMatchesTheOfflineReplayThroughBadPacketsAndAServerOutag
   auto gnss_sent = dataset::read_gnss_csv(dataset() + "/gnss.csv");
   ASSERT_TRUE(gnss_heard.ok() && gnss_sent.ok());
   EXPECT_EQ(gnss_heard->size(), gnss_sent->size()) << "every fix reached the localizer";
+  std::printf("robot 1x: %g GNSS fixes came after their sweep\n", m.at("fleetmap_robot_gnss_late_total"));
 
-  auto live = read_trajectory(file("rt.csv"));
   auto offline = read_trajectory(file("ref.csv"));
-  ASSERT_TRUE(live.ok()) << live.status();
   ASSERT_TRUE(offline.ok()) << offline.status();
-  ASSERT_GE(live->poses.size(), 2u);
   std::map<long long, const PoseEstimate*> by_stamp;
   for (const PoseEstimate& e : offline->poses) by_stamp[std::llround(e.stamp_s * 1e5)] = &e;
   std::size_t matched = 0, tracking = 0;
@@ -340,10 +359,7 @@ TEST_F(RobotCli, RealTimeMatchesTheOfflineReplayThroughBadPacketsAndAServerOutag
     tracking += e.status == LocalizerStatus::kTracking ? 1 : 0;
     worst_m = std::max(worst_m, (e.position_m - it->second->position_m).norm());
   }
-  // The first match (a search around the first fix) takes seconds; the
-  // sweeps meanwhile are skipped, as they must be live. From the second
-  // pose on, 1x leaves time for every sweep.
-  const double running_from_s = live->poses[1].stamp_s;
+  // From the second pose on, 1x leaves time for every sweep.
   std::size_t offline_running = 0;
   for (const PoseEstimate& e : offline->poses) offline_running += e.stamp_s >= running_from_s ? 1 : 0;
   std::printf(
@@ -363,16 +379,34 @@ TEST_F(RobotCli, AtFourTimesRealTimeSkipsSweepsAndKeepsTracking) {
   Robot robot;
   start_robot(robot, server, "fast", meta->start_unix_s);
   UdpSink sink;
-  const pid_t play = start_play(robot, sink, "4", "fast");
-  ASSERT_EQ(wait_exit(play), 0) << read_text(file("fast_play.log"));
+  // The first seconds at 1x, so that the first search is over; then the
+  // rest of the run at 4x, its stamps carrying on where 1x stopped.
+  const std::string warm_up_s = "12";
+  const pid_t warm_up = start_play(robot, sink, {"--rate", "1", "--duration", warm_up_s}, "warm");
+  ASSERT_EQ(wait_exit(warm_up), 0) << read_text(file("warm_play.log"));
+  const auto before = metrics(robot);
+  const pid_t play = start_play(robot, sink, {"--rate", "4", "--start", warm_up_s}, "fast");
+  double max_depth = 0.0;
+  int status = 0;
+  while (::waitpid(play, &status, WNOHANG) == 0) {
+    max_depth = std::max(max_depth, metrics(robot).at("fleetmap_robot_queue_depth{queue=\"sweeps\"}"));
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << read_text(file("fast_play.log"));
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
   const auto m = metrics(robot);
   ::kill(robot.pid, SIGTERM);
   ASSERT_EQ(wait_exit(robot.pid), 0) << read_text(robot.log);
-  std::printf("robot 4x: %g sweeps, %g skipped, %g poses\n", m.at("fleetmap_robot_sweeps_total"),
-              m.at("fleetmap_robot_sweeps_skipped_total"), m.at("fleetmap_robot_poses_total"));
-  EXPECT_GT(m.at("fleetmap_robot_sweeps_skipped_total"), 0.0) << "at 4x the matcher cannot take every sweep";
-  EXPECT_LE(m.at("fleetmap_robot_queue_depth{queue=\"sweeps\"}"), 2.0);
+  auto delta = [&](const char* name) { return m.at(name) - before.at(name); };
+  const double sweeps = delta("fleetmap_robot_sweeps_total");
+  const double skipped = delta("fleetmap_robot_sweeps_skipped_total");
+  const double poses = delta("fleetmap_robot_poses_total");
+  std::printf("robot 4x: %g sweeps, %g skipped, %g poses; latency p99 %.1f ms\n", sweeps, skipped, poses,
+              1e3 * m.at("fleetmap_robot_latency_seconds{quantile=\"0.99\"}"));
+  EXPECT_GT(skipped, 0.0) << "at 4x the matcher cannot take every sweep";
+  EXPECT_GT(poses, 0.0);
+  EXPECT_NEAR(sweeps, skipped + poses, 2.0) << "every sweep is matched or counted as skipped";
+  EXPECT_LE(max_depth, 2.0) << "the sweep queue stays within --sweep-queue";
 
   auto live = read_trajectory(file("fast.csv"));
   auto truth = dataset::read_ground_truth_csv(dataset() + "/ground_truth.csv");

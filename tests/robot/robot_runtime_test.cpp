@@ -90,8 +90,16 @@ TEST(InputQueue, TheNewestSweepWinsAndEveryMessageUpToItsEndComesInStampOrder) {
   EXPECT_TRUE(std::holds_alternative<ImuSample>(aux[7]));
   EXPECT_TRUE(std::holds_alternative<GnssFix>(aux[8]));
   EXPECT_EQ(q.aux_depth(), 1u);
-  q.push_aux(imu(0.19));  // older than what was handed over
+  q.push_aux(imu(0.19));  // older than what was handed over: lost
   EXPECT_EQ(q.counters().aux_late, 1u);
+  fix.stamp_s = 0.19;  // a late fix still goes, with the next sweep
+  q.push_aux(fix);
+  EXPECT_EQ(q.counters().gnss_late, 1u);
+  q.push_sweep(sweep(0.2));
+  ASSERT_TRUE(q.take(0.1, 0.0, taken, aux));
+  ASSERT_EQ(aux.size(), 2u);
+  EXPECT_TRUE(std::holds_alternative<GnssFix>(aux[0]));
+  EXPECT_EQ(aux_stamp(aux[1]), 0.25);
   q.close();
   EXPECT_FALSE(q.take(0.1, 0.0, taken, aux));
 }

@@ -32,8 +32,14 @@ void InputQueue::push_aux(const AuxMessage& message) {
     std::lock_guard<std::mutex> lock(mutex_);
     const double stamp = aux_stamp(message);
     if (stamp <= delivered_until_s_) {
-      ++counters_.aux_late;
-      return;
+      // The filter integrates the IMU and wheel in order: a late one is lost.
+      // A GNSS fix updates the filter's current state whenever it comes, so
+      // a late one still goes, with the next sweep.
+      if (message.index() != 2) {
+        ++counters_.aux_late;
+        return;
+      }
+      ++counters_.gnss_late;
     }
     if (aux_count_ >= aux_capacity_) {
       // The kind with the most waiting gives up its oldest.
@@ -93,7 +99,10 @@ bool InputQueue::take(double sweep_period_s, double aux_wait_s, TimedSweep& swee
   if (imu_heard_ && aux_wait_s > 0.0) {
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration_cast<std::chrono::nanoseconds>(
                                                                  std::chrono::duration<double>(aux_wait_s));
-    cv_.wait_until(lock, deadline, [&] { return closed_ || imu_watermark_s_ >= end_s; });
+    // Past the end, not at it: a sender that sends in stamp order has then sent
+    // every message of the sweep (a GNSS fix stamped at the IMU's last
+    // sample before the end comes after that sample).
+    cv_.wait_until(lock, deadline, [&] { return closed_ || imu_watermark_s_ > end_s; });
   }
   take_aux_until_locked(end_s, aux);
   return true;

@@ -9,8 +9,9 @@
 // beyond that. With a sweep the matcher takes every message up to the
 // sweep's end (stamp + sweep period), merged in (stamp, kind) order, the
 // order of a dataset replay (tools/dataset/sensor_stream.hpp): skipped
-// sweeps lose their match, never the IMU. A message older than what was
-// already handed over is late: dropped, counted.
+// sweeps lose their match, never the IMU. An IMU or wheel message older
+// than what was already handed over is late: dropped, counted; a late GNSS
+// fix is counted and goes with the next sweep.
 //
 // Thread safety: every method may be called from many threads.
 #pragma once
@@ -37,7 +38,9 @@ struct TimedSweep {
 using AuxMessage = std::variant<ImuSample, WheelSpeed, GnssFix>;
 
 struct InputQueueCounters {
-  std::uint64_t sweeps_in = 0, sweeps_skipped = 0, aux_dropped = 0, aux_late = 0;
+  std::uint64_t sweeps_in = 0, sweeps_skipped = 0, aux_dropped = 0;
+  std::uint64_t aux_late = 0;   // IMU or wheel older than what was handed over: dropped
+  std::uint64_t gnss_late = 0;  // GNSS fixes older than that: handed over with the next sweep
 };
 
 class InputQueue {
@@ -50,8 +53,8 @@ class InputQueue {
   void close();
 
   // Blocks until a sweep waits (true) or close() (false). Waits up to
-  // aux_wait_s more for the IMU to pass the sweep's end, when an IMU is
-  // heard at all. `aux` is cleared and filled.
+  // aux_wait_s more for an IMU sample stamped after the sweep's end, when
+  // an IMU is heard at all. `aux` is cleared and filled.
   bool take(double sweep_period_s, double aux_wait_s, TimedSweep& sweep, std::vector<AuxMessage>& aux);
   // Every waiting aux message, for the end of a run.
   void drain_aux(std::vector<AuxMessage>& aux);

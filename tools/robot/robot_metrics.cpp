@@ -56,6 +56,8 @@ std::string format_prometheus(const RobotMetricsSnapshot& m) {
   e.family("fleetmap_robot_dropped_messages_total", "counter", "IMU/wheel/GNSS messages dropped by the queue");
   e.sample("fleetmap_robot_dropped_messages_total{reason=\"queue_full\"}", static_cast<double>(m.queue.aux_dropped));
   e.sample("fleetmap_robot_dropped_messages_total{reason=\"late\"}", static_cast<double>(m.queue.aux_late));
+  e.counter("fleetmap_robot_gnss_late_total", "GNSS fixes that came after their sweep (delivered with the next one)",
+            static_cast<double>(m.queue.gnss_late));
 
   e.family("fleetmap_robot_bad_packets_total", "counter", "Input datagrams counted and dropped, by kind");
   for (const auto& [kind, count] : m.bad_packets) {
