@@ -64,6 +64,8 @@ void add_robot_command(CLI::App& app, CommandContext& ctx) {
       ->required();
   cmd->add_option("--method", o->method, "ndt+ | ndt++ | ndt++w");
   cmd->add_option("--threads", o->threads, "Matcher threads (0: all cores)");
+  cmd->add_flag("--wait-for-tiles", o->wait_for_tiles,
+                "Block each sweep on map-window updates, as a replay does (deterministic, slower)");
   cmd->add_option("--listen", o->listen_host, "Address the UDP inputs bind to");
   cmd->add_option("--lidar-port", o->lidar_port, "UDP port of the Velodyne data packets (0: any free port)");
   cmd->add_option("--nmea-port", o->nmea_port, "UDP port of NMEA sentences (-1: off, 0: any free port)");

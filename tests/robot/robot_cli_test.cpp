@@ -193,26 +193,28 @@ class RobotCli : public ::testing::Test {
     int lidar = 0, nmea = 0, sensor = 0, http = 0;
     std::string log;
   };
-  static void start_robot(Robot& r, const Server& server, const std::string& name, double start_unix_s) {
+  static void start_robot(Robot& r, const Server& server, const std::string& name, double start_unix_s,
+                          const std::vector<std::string>& options = {}) {
     r.log = file(name + "_robot.log");
     char epoch[64];
     std::snprintf(epoch, sizeof epoch, "%.6f", start_unix_s);
-    r.pid = spawn({"fleetmap",      "robot",
-                   "--server",      server.url(),
-                   "--map",         "sim",
-                   "--token",       *token_,
-                   "--rig",         dataset(),
-                   "--epoch-unix",  epoch,
-                   "--cut-azimuth", "180",
-                   "--listen",      "127.0.0.1",
-                   "--lidar-port",  "0",
-                   "--nmea-port",   "0",
-                   "--sensor-port", "0",
-                   "--http",        "127.0.0.1:0",
-                   "--threads",     "1",
-                   "--trajectory",  file(name + ".csv"),
-                   "--gnss-log",    file(name + "_gnss.csv")},
-                  r.log);
+    std::vector<std::string> args = {"fleetmap",      "robot",
+                                     "--server",      server.url(),
+                                     "--map",         "sim",
+                                     "--token",       *token_,
+                                     "--rig",         dataset(),
+                                     "--epoch-unix",  epoch,
+                                     "--cut-azimuth", "180",
+                                     "--listen",      "127.0.0.1",
+                                     "--lidar-port",  "0",
+                                     "--nmea-port",   "0",
+                                     "--sensor-port", "0",
+                                     "--http",        "127.0.0.1:0",
+                                     "--threads",     "1",
+                                     "--trajectory",  file(name + ".csv"),
+                                     "--gnss-log",    file(name + "_gnss.csv")};
+    args.insert(args.end(), options.begin(), options.end());
+    r.pid = spawn(args, r.log);
     const std::smatch m =
         wait_for_log(r.log, std::regex("lidar udp ([0-9]+), nmea udp ([0-9]+), sensor udp ([0-9]+), http ([0-9]+)"));
     ASSERT_FALSE(m.empty()) << read_text(r.log);
@@ -266,7 +268,9 @@ TEST_F(RobotCli, RealTimeMatchesTheOfflineReplayThroughBadPacketsAndAServerOutag
   Server server;
   start_server(server, "rt");
   Robot robot;
-  start_robot(robot, server, "rt", meta->start_unix_s);
+  // As a replay does, each sweep waits for its map window: the same targets
+  // as offline, sweep for sweep.
+  start_robot(robot, server, "rt", meta->start_unix_s, {"--wait-for-tiles"});
   UdpSink sink;
   const pid_t play = start_play(robot, sink, {"--rate", "1"}, "rt");
 

@@ -17,6 +17,10 @@ struct RobotOptions {
   std::string rig;
   std::string method = "ndt++";
   int threads = 2;
+  // Block each sweep on the map window's update, as a replay does
+  // (deterministic); live, the matcher goes on with the current target while
+  // the next one is built.
+  bool wait_for_tiles = false;
 
   // Inputs.
   std::string listen_host = "0.0.0.0";

@@ -104,6 +104,7 @@ Result<RobotRunSummary> run_robot(const RobotOptions& o, const std::atomic<bool>
 
   LocalizerSettings settings = localizer_settings_for_dataset(rig, *method, o.threads);
   settings.detect_mismatch = o.detect_mismatch;
+  settings.wait_for_tiles = o.wait_for_tiles;
   settings.mismatch.robot_id = o.robot_id;
   settings.mismatch.unix_offset_s = epoch_unix_s;
 
