@@ -6,10 +6,14 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <thread>
 
 #include "sensors/nmea.hpp"
 #include "tools/robot/input_queue.hpp"
 #include "tools/robot/nmea_fix_assembler.hpp"
+#include "tools/robot/nmea_receiver.hpp"
 #include "tools/robot/sensor_clock.hpp"
 
 namespace fleetmap::tools::robot {
@@ -132,11 +136,13 @@ TEST(NmeaFixAssembler, GgaAndHeadingOfABurstMakeOneFix) {
   gga.hdop = 0.8;
   gga.altitude_msl_m = 10.0;
   gga.geoid_separation_m = 2.0;
+  std::vector<GnssFix> done;
   for (const std::string& text : {sensors::format_nmea_gga(gga), sensors::format_nmea_hdt(0.0)}) {
     auto m = sensors::parse_nmea_sentence(text);
     ASSERT_TRUE(m.ok()) << m.status();
-    a.add(*m, 1.0);
+    a.add(*m, 1.0, done);
   }
+  EXPECT_TRUE(done.empty());
   auto fix = a.end_burst();
   ASSERT_TRUE(fix.has_value());
   EXPECT_NEAR(fix->stamp_s, 1.5, 1e-6);
@@ -146,9 +152,63 @@ TEST(NmeaFixAssembler, GgaAndHeadingOfABurstMakeOneFix) {
   EXPECT_NEAR(fix->heading_rad, M_PI / 2, 1e-9) << "north is ENU yaw +90 deg";
   EXPECT_EQ(fix->heading_std_rad, 0.02);
   EXPECT_FALSE(a.end_burst().has_value()) << "one burst, one fix";
+  // Two fixes in one burst (a serial read): the second GGA hands the first over.
+  a.add(gga, 1.0, done);
+  a.add(sensors::NmeaHeading{90.0, true}, 1.0, done);
+  gga.time.second = 21.7;
+  a.add(gga, 1.0, done);
+  ASSERT_EQ(done.size(), 1u);
+  EXPECT_NEAR(done[0].stamp_s, 1.5, 1e-6);
+  EXPECT_NEAR(done[0].heading_rad, 0.0, 1e-9) << "east";
+  fix = a.end_burst();
+  ASSERT_TRUE(fix.has_value());
+  EXPECT_NEAR(fix->stamp_s, 1.7, 1e-6);
+  EXPECT_FALSE(fix->heading_valid);
   gga.quality = 0;  // no fix
-  a.add(gga, 1.0);
+  a.add(gga, 1.0, done);
   EXPECT_FALSE(a.end_burst().has_value());
+}
+
+// A serial device is read like a file: every fix in it reaches the queue,
+// the garbage and the bad checksum between them are counted.
+TEST(NmeaReceiver, ReadsEveryFixOfADeviceAndCountsTheBadLines) {
+  const std::string path = ::testing::TempDir() + "robot_nmea_device.txt";
+  {
+    std::ofstream out(path, std::ios::binary);
+    sensors::NmeaGga gga;
+    gga.quality = 1;
+    gga.has_position = true;
+    gga.lat_deg = 31.0;
+    gga.lon_deg = 121.0;
+    gga.hdop = 1.0;
+    for (int i = 0; i < 5; ++i) {
+      gga.time.second = 1.0 + 0.2 * i;
+      out << sensors::format_nmea_gga(gga) << sensors::format_nmea_hdt(10.0 * i);
+      if (i == 2) out << "line noise\r\n$GPHDT,12.000,T*00\r\n";
+    }
+  }
+  NmeaFixSettings fixes;  // epoch 0: the time of day is the stamp on day 0
+  const SteadyTime start = std::chrono::steady_clock::now();
+  SensorClock clock(ClockSettings{1e6, 2.0}, start);
+  InputQueue queue(2, 100);
+  InputCounters counters;
+  NmeaReceiver receiver(path, fixes, clock, queue, counters);
+  ASSERT_TRUE(receiver.start().ok());
+  for (int i = 0; i < 100 && counters.nmea_fixes.load() < 5; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  receiver.stop();
+  EXPECT_EQ(counters.nmea_fixes.load(), 5u);
+  std::vector<AuxMessage> aux;
+  queue.drain_aux(aux);
+  ASSERT_EQ(aux.size(), 5u);
+  for (int i = 0; i < 5; ++i) {
+    const GnssFix& f = std::get<GnssFix>(aux[i]);
+    EXPECT_NEAR(f.stamp_s, 1.0 + 0.2 * i, 1e-6);
+    EXPECT_TRUE(f.heading_valid);
+  }
+  EXPECT_EQ(receiver.counters().checksum_errors, 1u);
+  EXPECT_GT(receiver.counters().garbage_bytes, 0u);
+  std::remove(path.c_str());
 }
 
 }  // namespace

@@ -7,6 +7,8 @@
 #
 #   tools/bench/robot_live.sh [BUILD_DIR]
 #   env: SECONDS_RUN=120 RATE=1 THREADS=2 KEEP=1 (keep the work dir)
+#        REUSE=DIR (a kept work dir: its run and map.db, no new simulation)
+#        ROBOT_OPTIONS="--wait-for-tiles" (more robot flags)
 set -euo pipefail
 repo_root=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
 build_dir=${1:-${FLEETMAP_BUILD_DIR:-"$repo_root/build"}}
@@ -19,7 +21,12 @@ for tool in curl python3; do command -v "$tool" >/dev/null || { echo "robot_live
 # shellcheck source=../serve_helpers.sh
 source "$repo_root/tools/serve_helpers.sh"
 
-work=$(mktemp -d "${TMPDIR:-/tmp}/fleetmap-robot-live.XXXXXX")
+if [[ -n "${REUSE:-}" ]]; then
+  work=$REUSE
+  KEEP=1
+else
+  work=$(mktemp -d "${TMPDIR:-/tmp}/fleetmap-robot-live.XXXXXX")
+fi
 pids=()
 cleanup() {
   for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done
@@ -29,16 +36,18 @@ cleanup() {
 trap cleanup EXIT
 cd "$work"
 
-"$fm" sim --out run --duration "$seconds" --no-truth-scene --quiet
-"$fm" import --dataset run --db map.db --map city >/dev/null
-token=$("$fm" token add robot1 --role robot --db map.db --json | python3 -c 'import json,sys; print(json.load(sys.stdin)["secret"])')
+if [[ -z "${REUSE:-}" ]]; then
+  "$fm" sim --out run --duration "$seconds" --no-truth-scene --quiet
+  "$fm" import --dataset run --db map.db --map city >/dev/null
+fi
+token=$("$fm" token add "robot-$$" --role robot --db map.db --json | python3 -c 'import json,sys; print(json.load(sys.stdin)["secret"])')
 start_fleetmap_serve "$fm" serve.log --db map.db --listen 127.0.0.1:0 --access-log off
 pids+=("$SERVE_PID")
 start_unix=$(python3 -c 'import json; print(repr(json.load(open("run/metadata.json"))["start_unix_s"]))')
 
 "$fm" robot --server "$SERVE_URL" --map city --token "$token" --rig run --epoch-unix "$start_unix" \
   --cut-azimuth 180 --listen 127.0.0.1 --lidar-port 0 --nmea-port 0 --sensor-port 0 --http 127.0.0.1:0 \
-  --threads "$threads" --trajectory live.csv >robot.out 2>robot.log &
+  --threads "$threads" --trajectory live.csv ${ROBOT_OPTIONS:-} >robot.out 2>robot.log &
 robot_pid=$!
 pids+=("$robot_pid")
 ports=""

@@ -18,9 +18,12 @@ double NmeaFixAssembler::stamp_of(const sensors::NmeaUtcTime& time, double senso
   return (day_start_unix_s - settings_.epoch_unix_s) + tod;
 }
 
-void NmeaFixAssembler::add(const sensors::NmeaMessage& message, double sensor_time_s) {
+void NmeaFixAssembler::add(const sensors::NmeaMessage& message, double sensor_time_s, std::vector<GnssFix>& done) {
   if (const auto* gga = std::get_if<sensors::NmeaGga>(&message)) {
     if (gga->quality == 0 || !gga->has_position) return;
+    if (gga_fix_) {
+      if (std::optional<GnssFix> previous = end_burst()) done.push_back(*previous);
+    }
     GnssFix f;
     f.stamp_s = stamp_of(gga->time, sensor_time_s);
     f.lat_deg = gga->lat_deg;

@@ -3,7 +3,8 @@
 // A GGA gives the position (ellipsoid height = MSL altitude + geoid
 // separation; 1-sigma = HDOP x hdop_to_std_m, since NMEA states no accuracy
 // of its own) and opens a fix; a true heading (HDT, or THS with mode valid)
-// that follows in the same burst joins it; end_burst() hands the fix over.
+// that follows joins it; the next GGA or end_burst() hands the fix over (a
+// serial read may hold several fixes).
 // An RMC with status A gives a fix without height or heading when no GGA
 // came in the burst (receivers configured for RMC only). GGA quality 0 and
 // RMC status V are no fix.
@@ -15,6 +16,7 @@
 #pragma once
 
 #include <optional>
+#include <vector>
 
 #include "localizer/sensor_data.hpp"
 #include "sensors/nmea.hpp"
@@ -32,9 +34,10 @@ class NmeaFixAssembler {
  public:
   explicit NmeaFixAssembler(const NmeaFixSettings& settings) : settings_(settings) {}
 
-  // `sensor_time_s`: the robot's sensor-time estimate (seconds since the epoch).
-  void add(const sensors::NmeaMessage& message, double sensor_time_s);
-  // The fix of the burst, if it made one.
+  // `sensor_time_s`: the robot's sensor-time estimate (seconds since the
+  // epoch). A fix completed by this message is appended to `done`.
+  void add(const sensors::NmeaMessage& message, double sensor_time_s, std::vector<GnssFix>& done);
+  // The burst's last fix, if it made one.
   std::optional<GnssFix> end_burst();
 
  private:

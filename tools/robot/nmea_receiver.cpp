@@ -52,16 +52,18 @@ void NmeaReceiver::handle_burst(const char* bytes, std::size_t size, SteadyTime 
     parser_counters_ = parser_.counters();
   }
   const double sensor_time_s = clock_.estimate_s(arrival);
-  for (const sensors::NmeaMessage& m : messages_) assembler_.add(m, sensor_time_s);
-  std::optional<GnssFix> fix = assembler_.end_burst();
-  if (!fix) return;
-  const ClockVerdict verdict = clock_.check(SensorStreamId::kGnss, fix->stamp_s, arrival);
-  if (verdict == ClockVerdict::kStale || verdict == ClockVerdict::kOffset) {
-    ++counters_.aux_clock_dropped;
-    return;
+  fixes_.clear();
+  for (const sensors::NmeaMessage& m : messages_) assembler_.add(m, sensor_time_s, fixes_);
+  if (std::optional<GnssFix> last = assembler_.end_burst()) fixes_.push_back(*last);
+  for (const GnssFix& fix : fixes_) {
+    const ClockVerdict verdict = clock_.check(SensorStreamId::kGnss, fix.stamp_s, arrival);
+    if (verdict == ClockVerdict::kStale || verdict == ClockVerdict::kOffset) {
+      ++counters_.aux_clock_dropped;
+      continue;
+    }
+    ++counters_.nmea_fixes;
+    queue_.push_aux(fix);
   }
-  ++counters_.nmea_fixes;
-  queue_.push_aux(*fix);
 }
 
 void NmeaReceiver::run_udp() {

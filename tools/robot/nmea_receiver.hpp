@@ -46,6 +46,7 @@ class NmeaReceiver {
   InputCounters& counters_;
   sensors::NmeaStreamParser parser_;
   std::vector<sensors::NmeaMessage> messages_;
+  std::vector<GnssFix> fixes_;
   mutable std::mutex counters_mutex_;
   sensors::NmeaCounters parser_counters_;
   std::atomic<bool> stopping_{false};
