@@ -9,7 +9,8 @@
 //     heard), the bad datagrams are counted by kind, the tile client is
 //     offline at the end and poses kept coming; the latency p99 is read
 //     from /metrics and reported.
-//   - At 4x the matcher falls behind: sweeps are skipped (counted) and the
+//   - At 4x (faster on a machine quick enough to keep up at 4x) the matcher
+//     falls behind: sweeps are skipped (counted) and the
 //     robot keeps tracking the ground truth.
 // clang-format off
 #include <Eigen/Core>  // before httplib.h (its <resolv.h> defines _res, which breaks Eigen)
@@ -381,7 +382,8 @@ TEST_F(RobotCli, AtFourTimesRealTimeSkipsSweepsAndKeepsTracking) {
   Server server;
   start_server(server, "fast");
   Robot robot;
-  start_robot(robot, server, "fast", meta->start_unix_s);
+  UdpSink poses_out;  // the robot's --pose-udp
+  start_robot(robot, server, "fast", meta->start_unix_s, {"--pose-udp", "127.0.0.1:" + std::to_string(poses_out.port)});
   UdpSink sink;
   // The first seconds at 1x, so that the first search is over; then the
   // rest of the run at 4x, its stamps carrying on where 1x stopped.
@@ -389,7 +391,33 @@ TEST_F(RobotCli, AtFourTimesRealTimeSkipsSweepsAndKeepsTracking) {
   const pid_t warm_up = start_play(robot, sink, {"--rate", "1", "--duration", warm_up_s}, "warm");
   ASSERT_EQ(wait_exit(warm_up), 0) << read_text(file("warm_play.log"));
   const auto before = metrics(robot);
-  const pid_t play = start_play(robot, sink, {"--rate", "4", "--start", warm_up_s}, "fast");
+  // The outputs while it tracks: /pose, two events of /pose/stream, the UDP lines.
+  {
+    httplib::Client client("127.0.0.1", robot.http);
+    client.set_read_timeout(5, 0);
+    auto pose = client.Get("/pose");
+    ASSERT_TRUE(pose && pose->status == 200);
+    const auto j = nlohmann::json::parse(pose->body);
+    EXPECT_EQ(j["status"], "tracking");
+    EXPECT_EQ(j["position_m"].size(), 3u);
+  }
+  // 4x, or faster when this machine matches a sweep in under a quarter of
+  // its period: fast enough that the matcher cannot take every sweep.
+  const double period_s = meta->lidar.sweep_period_s;
+  const double rate = std::max(4.0, 3.0 * period_s / before.at("fleetmap_robot_latency_seconds{quantile=\"0.5\"}"));
+  const pid_t play = start_play(robot, sink, {"--rate", std::to_string(rate), "--start", warm_up_s}, "fast");
+  {
+    httplib::Client client("127.0.0.1", robot.http);
+    client.set_read_timeout(5, 0);
+    std::string events;
+    auto streamed = client.Get("/pose/stream", [&](const char* data, std::size_t n) {
+      events.append(data, n);
+      return events.find("data: ", events.find("data: ") + 1) == std::string::npos;  // stop after two
+    });
+    std::size_t count = 0;
+    for (std::size_t at = events.find("data: {"); at != std::string::npos; at = events.find("data: {", at + 1)) ++count;
+    EXPECT_GE(count, 1u) << events;
+  }
   double max_depth = 0.0;
   int status = 0;
   while (::waitpid(play, &status, WNOHANG) == 0) {
@@ -401,13 +429,20 @@ TEST_F(RobotCli, AtFourTimesRealTimeSkipsSweepsAndKeepsTracking) {
   const auto m = metrics(robot);
   ::kill(robot.pid, SIGTERM);
   ASSERT_EQ(wait_exit(robot.pid), 0) << read_text(robot.log);
+  std::size_t udp_lines = 0;
+  char datagram[4096];
+  for (ssize_t n; (n = ::recv(poses_out.fd, datagram, sizeof datagram, MSG_DONTWAIT)) > 0;) {
+    const auto j = nlohmann::json::parse(std::string(datagram, static_cast<std::size_t>(n)));
+    udp_lines += j.contains("seq") && j.contains("covariance_xy_yaw") ? 1 : 0;
+  }
+  EXPECT_GT(udp_lines, 10u) << "a JSON line per pose on --pose-udp";
   auto delta = [&](const char* name) { return m.at(name) - before.at(name); };
   const double sweeps = delta("fleetmap_robot_sweeps_total");
   const double skipped = delta("fleetmap_robot_sweeps_skipped_total");
   const double poses = delta("fleetmap_robot_poses_total");
-  std::printf("robot 4x: %g sweeps, %g skipped, %g poses; latency p99 %.1f ms\n", sweeps, skipped, poses,
+  std::printf("robot %.1fx: %g sweeps, %g skipped, %g poses; latency p99 %.1f ms\n", rate, sweeps, skipped, poses,
               1e3 * m.at("fleetmap_robot_latency_seconds{quantile=\"0.99\"}"));
-  EXPECT_GT(skipped, 0.0) << "at 4x the matcher cannot take every sweep";
+  EXPECT_GT(skipped, 0.0) << "at " << rate << "x the matcher cannot take every sweep";
   EXPECT_GT(poses, 0.0);
   EXPECT_NEAR(sweeps, skipped + poses, 2.0) << "every sweep is matched or counted as skipped";
   EXPECT_LE(max_depth, 2.0) << "the sweep queue stays within --sweep-queue";
@@ -428,7 +463,7 @@ TEST_F(RobotCli, AtFourTimesRealTimeSkipsSweepsAndKeepsTracking) {
     ++checked;
     worst_m = std::max(worst_m, (it->position_m - e.position_m).head<2>().norm());
   }
-  std::printf("robot 4x: %zu poses, %zu tracking, worst horizontal error %.3f m\n", live->poses.size(), tracking,
+  std::printf("robot fast: %zu poses, %zu tracking, worst horizontal error %.3f m\n", live->poses.size(), tracking,
               worst_m);
   EXPECT_GE(live->poses.size(), 10u) << "it keeps localizing after its first search";
   EXPECT_GT(tracking, live->poses.size() * 8 / 10);
