@@ -20,6 +20,8 @@ target_link_libraries(fleetmap_cli_settings
   PRIVATE tomlplusplus::tomlplusplus)
 # The progress line of long commands (rate and ETA on a terminal, quiet when piped).
 fleetmap_add_library(cli_progress progress_reporter.cpp)
+# The live runtime of `fleetmap robot` (fleetmap::robot_runtime).
+add_subdirectory(robot)
 add_executable(fleetmap
   main.cpp
   allocator_settings.cpp
@@ -44,6 +46,8 @@ add_executable(fleetmap
   cmd_export_autoware.cpp
   cmd_import_autoware.cpp
   cmd_play.cpp
+  cmd_robot.cpp
+  robot/robot_runtime.cpp
   cmd_bench.cpp
   cmd_migrate.cpp
   cmd_loadtest.cpp
@@ -69,6 +73,7 @@ target_link_libraries(fleetmap PRIVATE
   fleetmap::rosbag
   fleetmap::cli_settings
   fleetmap::cli_progress
+  fleetmap::robot_runtime
   CLI11::CLI11
   nlohmann_json::nlohmann_json
   PkgConfig::JEMALLOC)
