@@ -770,7 +770,7 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std:
                           if (!ask[i]) continue;
                           const SurveyViewpoints* viewpoints = viewpoints_of(points_m[i]);
                           if (!viewpoints) continue;  // nothing known of the survey here: judged as seen
-                          viewpoints->reaching(points_m[i], max_viewpoints, from);
+                          viewpoints->reaching(points_m[i], max_viewpoints, from, settings_.survey_field_of_view);
                           bool seen = false;
                           for (const Eigen::Vector3d& v : from) {
                             if (line_of_sight(v, points_m[i], local)) {

@@ -115,6 +115,10 @@ struct FreeSpaceSettings {
   // Columns of the map's horizon (map_horizon): occupied voxels pooled in
   // square xy cells of this size per tile.
   double coverage_column_m = 2.0;
+  // hidden_from_survey: also count a place outside every in-range survey
+  // viewpoint's vertical field of view as unseen. Off: on the held-out
+  // worlds it added false flags (docs/results.md, session 11).
+  bool survey_field_of_view = false;
   std::size_t max_rays = 600;  // per scan: the scan's rays are subsampled evenly to this
   int num_threads = 0;         // ray casting threads; 0: TBB's default
 

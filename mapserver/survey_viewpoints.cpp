@@ -56,8 +56,8 @@ std::int64_t SurveyViewpoints::cell_of(double x_m, double y_m) const {
   return (ix << 32) ^ (iy & 0xffffffffLL);
 }
 
-void SurveyViewpoints::reaching(const Eigen::Vector3d& p_m, std::size_t max_count,
-                                std::vector<Eigen::Vector3d>& out) const {
+void SurveyViewpoints::reaching(const Eigen::Vector3d& p_m, std::size_t max_count, std::vector<Eigen::Vector3d>& out,
+                                bool use_field_of_view) const {
   out.clear();
   if (viewpoints_.empty() || max_count == 0 || !p_m.allFinite()) return;
   thread_local std::vector<std::uint32_t> candidates;
@@ -71,7 +71,8 @@ void SurveyViewpoints::reaching(const Eigen::Vector3d& p_m, std::size_t max_coun
       if (it == cells_.end()) continue;
       for (const std::uint32_t i : it->second) {
         const SurveyViewpoint& v = viewpoints_[i];
-        if ((v.position_m - p_m).squaredNorm() <= v.max_range_m * v.max_range_m && in_view(v, p_m)) {
+        if ((v.position_m - p_m).squaredNorm() <= v.max_range_m * v.max_range_m &&
+            (!use_field_of_view || in_view(v, p_m))) {
           candidates.push_back(i);
         }
       }

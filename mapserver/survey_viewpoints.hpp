@@ -70,7 +70,9 @@ class SurveyViewpoints {
   // field of view (widened by kSurveyTiltMarginDeg) holds it, spread evenly
   // over all that do (in path order: a survey sees a place from along the
   // street, before and after passing it), into out (cleared first).
-  void reaching(const Eigen::Vector3d& p_m, std::size_t max_count, std::vector<Eigen::Vector3d>& out) const;
+  // The field of view is only applied when use_field_of_view is set.
+  void reaching(const Eigen::Vector3d& p_m, std::size_t max_count, std::vector<Eigen::Vector3d>& out,
+                bool use_field_of_view = true) const;
 
   // The viewpoints whose range reaches some part of the tile's footprint
   // (horizontally): every place the survey could have seen in the tile was

@@ -557,6 +557,8 @@ TEST(SurveyViewpoints, APlaceAboveTheSurveyLidarsFieldOfViewWasNotSeen) {
   EXPECT_EQ(from.size(), 4u);
   survey.reaching({0.0, 10.0, 20.0}, 4, from);
   EXPECT_TRUE(from.empty());
+  survey.reaching({0.0, 10.0, 20.0}, 4, from, /*use_field_of_view=*/false);
+  EXPECT_EQ(from.size(), 4u);
   // Without a field of view (a file of four columns) it would count as seen.
   for (SurveyViewpoint& v : path) v.min_elevation_deg = -90.0, v.max_elevation_deg = 90.0;
   SurveyViewpoints::create(path).value().reaching({0.0, 10.0, 20.0}, 4, from);

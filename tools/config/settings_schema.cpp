@@ -191,6 +191,8 @@ void visit_free_space(SettingsVisitor& v, FreeSpaceSettings& s) {
     v.number("volume_min_central_share", s.volume_min_central_share, fraction(),
              "share of points in the middle half along each axis");
     v.number("coverage_column_m", s.coverage_column_m, positive(), "m, xy cell of the map's horizon");
+    v.flag("survey_field_of_view", s.survey_field_of_view,
+           "a place outside every in-range survey viewpoint's vertical field of view counts as unseen");
     v.count("max_rays", s.max_rays, 1, kMaxCount, "rays cast per scan");
   });
 }
@@ -239,6 +241,8 @@ void visit_mismatch(SettingsVisitor& v, TileMismatchSettings& s) {
     v.count("vegetation_points", s.vegetation_points, 0, kMaxCount,
             "vegetation points that report a vegetation change");
     v.flag("behind_foliage_unjudged", s.behind_foliage_unjudged, "points seen through map foliage say nothing");
+    v.flag("use_survey_viewpoints", s.use_survey_viewpoints,
+           "judge an absence only where the tile's (or the map-wide) survey viewpoints could see it");
     v.count("survey_lines", s.survey_lines, 0, 1024, "survey viewpoints a hidden point is tested from");
     v.count("coverage_bins", s.coverage_bins, 0, 3600, "azimuth sectors of the map's horizon (0: off)");
     v.number("coverage_margin_m", s.coverage_margin_m, non_negative(),
