@@ -69,7 +69,10 @@ const fs::path& scratch() {
 // deterministic, so whichever process wins, the run is the same.
 const fs::path& simulated_run() {
   static const fs::path dir = [] {
-    const fs::path d = kRoot / "sim";
+    // Keyed by this test binary's build: a changed simulator rebuilds it,
+    // so a run cached by an older build is never compared with new code.
+    const auto built = fs::last_write_time(fs::canonical("/proc/self/exe")).time_since_epoch().count();
+    const fs::path d = kRoot / ("sim-" + std::to_string(built));
     if (fs::exists(d / "metadata.json")) return d;
     const fs::path tmp = scratch() / "sim";
     auto s = sim::testing::short_cli_run(tmp.string());
