@@ -62,7 +62,9 @@ void add_robot_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_option("--cache-dir", o->cache_dir, "On-disk tile cache (kept across runs; serves tiles offline)");
   cmd->add_option("--rig", o->rig, "Dataset directory or metadata.json describing the rig (extrinsics, sweep period)")
       ->required();
-  cmd->add_option("--method", o->method, "ndt+ | ndt++ | ndt++w");
+  cmd->add_option("--method", o->method, "ndt+ | ndt++ | ndt++w (default: the --config file's, else ndt++)");
+  cmd->add_option("--config", o->config,
+                  "Settings file (TOML, docs/configuration.md): its [localize] tables tune the localizer; flags win");
   cmd->add_option("--threads", o->threads, "Matcher threads (0: all cores)");
   cmd->add_flag("--wait-for-tiles", o->wait_for_tiles,
                 "Block each sweep on map-window updates, as a replay does (deterministic, slower)");

@@ -82,6 +82,18 @@ TEST(ConfigCli, BadFilesFailBeforeAnyWork) {
   EXPECT_EQ(run_command(kBin + " serve --db " + missing + " --config " + bad.string() + " > " + log.string() + " 2>&1"),
             2);
   EXPECT_NE(read_text(log).find("leaf_sise_m"), std::string::npos) << read_text(log);
+  const std::string robot = kBin + " robot --server http://127.0.0.1:9 --map m --rig " + missing;
+  EXPECT_EQ(run_command(robot + " --config " + bad.string() + " > " + log.string() + " 2>&1"), 2);
+  EXPECT_NE(read_text(log).find("leaf_sise_m"), std::string::npos) << read_text(log);
+  // The robot takes the file's method; --method wins over it (and the run
+  // then stops at the missing rig).
+  const fs::path gnss = dir / "gnss.toml";
+  write_text(gnss, "[localize]\nmethod = \"gnss\"\n");
+  EXPECT_EQ(run_command(robot + " --config " + gnss.string() + " > " + log.string() + " 2>&1"), 2);
+  EXPECT_NE(read_text(log).find("not 'gnss'"), std::string::npos) << read_text(log);
+  EXPECT_NE(run_command(robot + " --config " + gnss.string() + " --method ndt++ > " + log.string() + " 2>&1"), 0);
+  EXPECT_EQ(read_text(log).find("not 'gnss'"), std::string::npos) << read_text(log);
+  EXPECT_NE(read_text(log).find("no_such"), std::string::npos) << read_text(log);
   EXPECT_EQ(run_command(kBin + " serve --db " + missing + " --config " + (dir / "absent.toml").string() + " > " +
                         log.string() + " 2>&1"),
             1);

@@ -15,7 +15,10 @@ struct RobotOptions {
   // The sensor rig: a dataset directory (or its metadata.json) whose
   // extrinsics, lidar sweep period and IMU noise describe this robot.
   std::string rig;
-  std::string method = "ndt++";
+  std::string method;  // empty: the --config file's method, else ndt++
+  // Settings file (TOML, docs/configuration.md): its [localize] tables tune
+  // the localizer as they do `fleetmap localize`; flags given win.
+  std::string config;
   int threads = 2;
   // Block each sweep on the map window's update, as a replay does
   // (deterministic); live, the matcher goes on with the current target while

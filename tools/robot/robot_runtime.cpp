@@ -16,6 +16,7 @@
 #include "localizer/trajectory_io.hpp"
 #include "mapserver/map_frame.hpp"
 #include "tools/cli_args.hpp"
+#include "tools/config/settings_file.hpp"
 #include "tools/dataset/csv_table.hpp"
 #include "tools/dataset/dataset_reader.hpp"
 #include "tools/dataset/sensor_csv.hpp"
@@ -91,9 +92,16 @@ struct MatcherState {
 Result<RobotRunSummary> run_robot(const RobotOptions& o, const std::atomic<bool>& stop,
                                   void (*on_ready)(const std::string& line)) {
   FLEETMAP_RETURN_IF_ERROR(validate(o));
-  const auto method = parse_method(o.method);
+  // The defaults with what the rig states < the settings file < the flags given.
+  std::optional<SettingsFile> file;
+  if (!o.config.empty()) {
+    FLEETMAP_ASSIGN_OR_RETURN(file, SettingsFile::read(o.config));
+  }
+  const std::string method_name =
+      !o.method.empty() ? o.method : (file ? file->localize_method().value_or("ndt++") : std::string("ndt++"));
+  const auto method = parse_method(method_name);
   if (!method || !method_uses_map(*method))
-    return InvalidArgument("--method must be a map method: ndt+, ndt++ or ndt++w, not '" + o.method + "'");
+    return InvalidArgument("--method must be a map method: ndt+, ndt++ or ndt++w, not '" + method_name + "'");
   const auto model = sensors::velodyne_model_from_name(o.velodyne_model);
   if (!model) return InvalidArgument("--velodyne-model must be VLP-16, VLP-32C or HDL-32E");
   FLEETMAP_ASSIGN_OR_RETURN(const dataset::DatasetMetadata rig, read_rig(o.rig));
@@ -103,6 +111,8 @@ Result<RobotRunSummary> run_robot(const RobotOptions& o, const std::atomic<bool>
           : std::floor(std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count());
 
   LocalizerSettings settings = localizer_settings_for_dataset(rig, *method, o.threads);
+  if (file) FLEETMAP_RETURN_IF_ERROR(file->apply_to(settings));
+  settings.method = *method;
   settings.detect_mismatch = o.detect_mismatch;
   settings.wait_for_tiles = o.wait_for_tiles;
   settings.mismatch.robot_id = o.robot_id;
@@ -146,7 +156,7 @@ Result<RobotRunSummary> run_robot(const RobotOptions& o, const std::atomic<bool>
   if (!o.trajectory.empty()) {
     trajectory.emplace(o.trajectory);
     FLEETMAP_RETURN_IF_ERROR(trajectory->status());
-    write_trajectory_header(trajectory->stream(), TrajectoryFormat::kCsv, o.method);
+    write_trajectory_header(trajectory->stream(), TrajectoryFormat::kCsv, method_name);
   }
   std::optional<dataset::CsvWriter> gnss_log;
   if (!o.gnss_log.empty()) {
