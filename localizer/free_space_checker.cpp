@@ -96,6 +96,30 @@ auto find_tile_tree(const Trees& trees, TileKey key) -> decltype(trees.begin()->
   return it != trees.end() && it->first == key ? it->second.get() : nullptr;
 }
 
+// Walks the voxels of a ray through the resident tiles of a key-sorted
+// snapshot, looking each tile up once per run of voxels in it, and calls
+// visit(tree, surface) for every occupied voxel; stops early (and returns
+// true) when visit does.
+template <typename Trees, typename Visit>
+bool any_surface_on_ray(const octomap::KeyRay& ray, const Trees& trees, std::int32_t voxels_per_tile, Visit&& visit) {
+  TileKey current{0, 0};
+  decltype(trees.begin()->second.get()) tree = nullptr;
+  bool have = false;
+  for (const octomap::OcTreeKey& key : ray) {
+    const TileKey tile{floor_div(key[0] - kKeyCenter, voxels_per_tile),
+                       floor_div(key[1] - kKeyCenter, voxels_per_tile)};
+    if (!have || tile != current) {
+      current = tile;
+      have = true;
+      tree = find_tile_tree(trees, tile);
+    }
+    if (!tree) continue;  // a tile outside the window: nothing known there
+    const VoxelSurface* s = tree->surface(key);
+    if (s && visit(*tree, *s)) return true;
+  }
+  return false;
+}
+
 // Whether a ray from origin_m along the unit u goes through the map's surface
 // in this voxel short of stop_t rather than beside it (check() says why):
 // within sqrt(clearance2) of one of the voxel's points, and at a clear angle
@@ -677,23 +701,9 @@ void FreeSpaceChecker::seen_through_foliage(const Eigen::Vector3d& origin_m,
                           const octomap::point3d end(static_cast<float>(end_m.x()), static_cast<float>(end_m.y()),
                                                      static_cast<float>(end_m.z()));
                           if (!key_space_->computeRayKeys(origin, end, local.ray)) continue;
-                          const TileTree* tree = nullptr;
-                          TileKey current{0, 0};
-                          bool have = false;
-                          for (const octomap::OcTreeKey& key : local.ray) {
-                            const TileKey tile{floor_div(key[0] - kKeyCenter, voxels_per_tile_),
-                                               floor_div(key[1] - kKeyCenter, voxels_per_tile_)};
-                            if (!have || tile != current) {
-                              current = tile;
-                              have = true;
-                              tree = find_tile_tree(trees, tile);
-                            }
-                            if (!tree) continue;
-                            const VoxelSurface* s = tree->surface(key);
-                            if (s && s->permeable) {
-                              seen_through_foliage[i] = 1;
-                              break;
-                            }
+                          if (any_surface_on_ray(local.ray, trees, voxels_per_tile_,
+                                                 [](const TileTree&, const VoxelSurface& s) { return s.permeable; })) {
+                            seen_through_foliage[i] = 1;
                           }
                         }
                       });
@@ -738,27 +748,13 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std:
     const octomap::point3d end(static_cast<float>(end_m.x()), static_cast<float>(end_m.y()),
                                static_cast<float>(end_m.z()));
     if (!key_space_->computeRayKeys(from, end, local.ray)) return false;
-    TileKey current{0, 0};
-    const TileTree* tree = nullptr;
-    bool have = false;
-    for (const octomap::OcTreeKey& key : local.ray) {
-      const TileKey tile{floor_div(key[0] - kKeyCenter, voxels_per_tile_),
-                         floor_div(key[1] - kKeyCenter, voxels_per_tile_)};
-      if (!have || tile != current) {
-        current = tile;
-        have = true;
-        tree = find_tile_tree(trees, tile);
-      }
-      if (!tree) continue;  // a tile outside the window: nothing known to block
-      const VoxelSurface* s = tree->surface(key);
-      if (!s) continue;
-      // Foliage stops a share of the survey's rays: what lies behind it may have gone unseen.
-      if (s->permeable) return false;
-      if (ray_meets_surface(tree->points_m, *s, from_m, u, stop_t, clearance2, settings_.min_incidence_cos, nullptr)) {
-        return false;
-      }
-    }
-    return true;
+    const bool blocked =
+        any_surface_on_ray(local.ray, trees, voxels_per_tile_, [&](const TileTree& tree, const VoxelSurface& s) {
+          // Foliage stops a share of the survey's rays: what lies behind it may have gone unseen.
+          return s.permeable || ray_meets_surface(tree.points_m, s, from_m, u, stop_t, clearance2,
+                                                  settings_.min_incidence_cos, nullptr);
+        });
+    return !blocked;
   };
   std::lock_guard<std::mutex> busy(scratch_->busy);
   scratch_->arena.execute([&] {
