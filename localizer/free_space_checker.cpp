@@ -37,7 +37,7 @@ octomap::OcTreeKey unpack(std::uint64_t p) {
 struct RayScratch {
   octomap::KeyRay ray;
   std::vector<TileRayCounts> counts;
-  std::vector<Eigen::Vector3d> viewpoints;  // hidden_from_survey
+  std::vector<SurveySight> sights;  // hidden_from_survey
 };
 
 TileRayCounts& counts_of(std::vector<TileRayCounts>& counts, TileKey key) {
@@ -183,6 +183,9 @@ Status FreeSpaceSettings::validate() const {
   if (!(coverage_column_m > 0.0) || !std::isfinite(coverage_column_m)) {
     return InvalidArgument("free space: coverage_column_m must be > 0");
   }
+  if (!(survey_sample_reach_m > 0.0 && survey_sample_reach_m <= 10.0)) {
+    return InvalidArgument("free space: survey_sample_reach_m must be in (0, 10] m");
+  }
   if (volume_min_points < 5 || !(volume_isotropy > 0.0) || !(volume_min_central_share >= 0.0)) {
     return InvalidArgument(
         "free space: volume_min_points >= 5 (a covariance), volume_isotropy > 0, "
@@ -293,7 +296,8 @@ Status FreeSpaceChecker::add_tile(const TileCloud& cloud) {
     seen_from.reserve(cloud.viewpoints.size());
     for (const TileViewpoint& v : cloud.viewpoints) {
       seen_from.push_back({Eigen::Vector3d(ox + v.x_m, oy + v.y_m, v.z_m), static_cast<double>(v.max_range_m),
-                           static_cast<double>(v.min_elevation_deg), static_cast<double>(v.max_elevation_deg)});
+                           static_cast<double>(v.min_elevation_deg), static_cast<double>(v.max_elevation_deg),
+                           static_cast<int>(v.beams)});
     }
     FLEETMAP_ASSIGN_OR_RETURN(tile->viewpoints, SurveyViewpoints::create(std::move(seen_from)));
   }
@@ -516,9 +520,35 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
         bool violated_here = false;
         bool supported_here = false;
         bool permeable_here = false;
+        bool foliage_here = false;
         auto close_tile = [&] {
           if (counts && supported_here && !violated_here) ++counts->supported_rays;
           if (counts && permeable_here) ++counts->permeable_rays;
+          if (counts && foliage_here && !violated_here) ++counts->foliage_rays;
+        };
+        // Whether this voxel lies in foliage's fringe: of its occupied
+        // neighbours (26), at least 3 and at least as many permeable as
+        // solid. A lone "permeable" voxel at a thick wall's corner (two
+        // faces and the top in one voxel) must not excuse the wall.
+        auto beside_foliage = [&](const octomap::OcTreeKey& key) {
+          int permeable = 0, solid = 0;
+          for (int dz = -1; dz <= 1; ++dz) {
+            for (int dy = -1; dy <= 1; ++dy) {
+              for (int dx = -1; dx <= 1; ++dx) {
+                const int x = key[0] + dx, y = key[1] + dy, z = key[2] + dz;
+                if (x < 0 || y < 0 || z < 0 || x > 65535 || y > 65535 || z > 65535) continue;
+                const TileTree* t = find_tree(
+                    TileKey{floor_div(x - kKeyCenter, voxels_per_tile_), floor_div(y - kKeyCenter, voxels_per_tile_)});
+                const VoxelSurface* s = t ? t->surface(octomap::OcTreeKey(static_cast<octomap::key_type>(x),
+                                                                          static_cast<octomap::key_type>(y),
+                                                                          static_cast<octomap::key_type>(z)))
+                                          : nullptr;
+                if (!s || (dx == 0 && dy == 0 && dz == 0)) continue;
+                ++(s->permeable ? permeable : solid);
+              }
+            }
+          }
+          return permeable >= 3 && permeable >= solid;
         };
         for (const octomap::OcTreeKey& key : local.ray) {
           const TileKey tile{floor_div(key[0] - kKeyCenter, voxels_per_tile_),
@@ -531,6 +561,7 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
             violated_here = false;
             supported_here = false;
             permeable_here = false;
+            foliage_here = false;
             counts = nullptr;
             if (tree) {
               counts = &counts_of(local.counts, tile);
@@ -552,6 +583,10 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
             }
             // Last, as it reads the block's points: only unsupported crossings get here.
             if (settings_.edge_radius_m > 0.0 && passes_a_rim(key, origin_m + u * closest_along)) continue;
+            if (settings_.foliage_fringe && beside_foliage(key)) {
+              foliage_here = true;
+              continue;
+            }
             ++counts->violated_voxels;
             if (!violated_here) {
               ++counts->violating_rays;
@@ -571,6 +606,7 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
       total.violated_voxels += c.violated_voxels;
       total.supported_rays += c.supported_rays;
       total.permeable_rays += c.permeable_rays;
+      total.foliage_rays += c.foliage_rays;
     }
   }
   std::sort(result.begin(), result.end(), [](const TileRayCounts& a, const TileRayCounts& b) { return a.key < b.key; });
@@ -735,7 +771,11 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std:
   };
   const double clearance2 = settings_.point_clearance_m * settings_.point_clearance_m;
   // Whether nothing mapped stands between a survey viewpoint and a point.
-  auto line_of_sight = [&](const Eigen::Vector3d& from_m, const Eigen::Vector3d& to_m, RayScratch& local) {
+  // A survey beam is stopped by any surface it meets, however grazing (the
+  // rim of a lawn 30 m out is where its ring landed): min_incidence_cos only
+  // serves sights to the place itself, kept as they were without beams.
+  auto line_of_sight = [&](const Eigen::Vector3d& from_m, const Eigen::Vector3d& to_m, double min_incidence_cos,
+                           RayScratch& local) {
     const Eigen::Vector3d d = to_m - from_m;
     const double length = d.norm();
     if (!std::isfinite(length)) return false;
@@ -751,8 +791,8 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std:
     const bool blocked =
         any_surface_on_ray(local.ray, trees, voxels_per_tile_, [&](const TileTree& tree, const VoxelSurface& s) {
           // Foliage stops a share of the survey's rays: what lies behind it may have gone unseen.
-          return s.permeable || ray_meets_surface(tree.points_m, s, from_m, u, stop_t, clearance2,
-                                                  settings_.min_incidence_cos, nullptr);
+          return s.permeable ||
+                 ray_meets_surface(tree.points_m, s, from_m, u, stop_t, clearance2, min_incidence_cos, nullptr);
         });
     return !blocked;
   };
@@ -761,15 +801,20 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std:
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points_m.size(), 16),
                       [&](const tbb::blocked_range<std::size_t>& range) {
                         RayScratch& local = scratch_->per_thread.local();
-                        std::vector<Eigen::Vector3d>& from = local.viewpoints;
+                        std::vector<SurveySight>& sights = local.sights;
+                        SurveyReach reach;
+                        reach.field_of_view = settings_.survey_field_of_view;
+                        reach.beam_pattern = settings_.survey_beam_pattern;
+                        reach.sample_reach_m = settings_.survey_sample_reach_m;
                         for (std::size_t i = range.begin(); i != range.end(); ++i) {
                           if (!ask[i]) continue;
                           const SurveyViewpoints* viewpoints = viewpoints_of(points_m[i]);
                           if (!viewpoints) continue;  // nothing known of the survey here: judged as seen
-                          viewpoints->reaching(points_m[i], max_viewpoints, from, settings_.survey_field_of_view);
+                          viewpoints->reaching(points_m[i], max_viewpoints, sights, reach);
                           bool seen = false;
-                          for (const Eigen::Vector3d& v : from) {
-                            if (line_of_sight(v, points_m[i], local)) {
+                          for (const SurveySight& sight : sights) {
+                            if (line_of_sight(sight.from_m, sight.to_m,
+                                              sight.along_beam ? 0.0 : settings_.min_incidence_cos, local)) {
                               seen = true;
                               break;
                             }

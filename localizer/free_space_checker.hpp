@@ -119,6 +119,17 @@ struct FreeSpaceSettings {
   // viewpoint's vertical field of view as unseen. Off: on the held-out
   // worlds it added false flags (docs/results.md, session 11).
   bool survey_field_of_view = false;
+  // hidden_from_survey, viewpoints that know their beams: a place counts as
+  // seen from one only if a beam passed within survey_sample_reach_m of
+  // it (SurveyReach): between a far survey's rings nothing was sampled.
+  bool survey_beam_pattern = true;
+  // A crossing of a solid voxel whose occupied neighbours are mostly
+  // permeable (at least 3) is the fringe of foliage
+  // (TileRayCounts::foliage_rays), not a violation.
+  bool foliage_fringe = true;
+  // Half a voxel: that beam's return would have landed in the place's own
+  // voxel or the next, inside its support block.
+  double survey_sample_reach_m = 0.2;
   std::size_t max_rays = 600;  // per scan: the scan's rays are subsampled evenly to this
   int num_threads = 0;         // ray casting threads; 0: TBB's default
 
@@ -138,6 +149,11 @@ struct TileRayCounts {
   // Rays that crossed a permeable (volumetric) voxel of the tile: what
   // foliage lets through. Not evidence either way.
   std::uint32_t permeable_rays = 0;
+  // Rays whose only crossings of the map's surface lie in voxels next to
+  // permeable ones: the fringe of a crown or hedge (too few points for the
+  // volume test), which a canopy that lost its leaves lets through. A
+  // vegetation change, not a violation (not in violating_rays).
+  std::uint32_t foliage_rays = 0;
 };
 
 class FreeSpaceChecker {

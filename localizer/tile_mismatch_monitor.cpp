@@ -545,6 +545,7 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
     w.violated_voxels += c.violated_voxels;
     w.supported_rays += c.supported_rays;
     w.permeable_rays += c.permeable_rays;
+    w.foliage_rays += c.foliage_rays;
     if (lookup && w.map.presence == TileMapState::Presence::kUnknown) w.map = lookup(c.key);
   }
   totals_.free_space_s += seconds_since(rays_start);
@@ -743,8 +744,9 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     // Ok evidence is reported every ok_report_interval_s, also for a tile
     // still judged broken (it stays excluded until clear_after ok windows):
     // the fusion gets fresh positive evidence at one steady rate per tile.
-    const bool quiet = evidence == TileJudgement::kOk && before == track.state &&
-                       vegetation_points < settings_.vegetation_points;  // a vegetation change is news
+    const bool vegetation_change =
+        vegetation_points >= settings_.vegetation_points || w.foliage_rays >= settings_.vegetation_rays;
+    const bool quiet = evidence == TileJudgement::kOk && before == track.state && !vegetation_change;  // news
     if (quiet && window_end_stamp_s_ - track.last_report_s < settings_.ok_report_interval_s) continue;
     track.last_report_s = window_end_stamp_s_;
 
@@ -794,7 +796,8 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         {"behind_foliage", w.behind_foliage},
         {"hidden_from_survey", w.hidden_from_survey},
         {"vegetation_points", vegetation_points},
-        {"vegetation_change", vegetation_points >= settings_.vegetation_points},
+        {"foliage_rays", w.foliage_rays},
+        {"vegetation_change", vegetation_change},
     };
     r.detail_json = detail.dump();
     ++totals_.reports;

@@ -213,6 +213,10 @@ struct TileMismatchSettings {
   // violations. 0 turns it off (every new point is structure).
   int vegetation_radius_voxels = 2;
   std::uint64_t vegetation_points = 50;
+  // ...and a window with at least vegetation_rays rays through the fringe
+  // of map foliage (FreeSpaceSettings::foliage_fringe: a crown that lost
+  // its leaves lets them through) says "vegetation_change" too.
+  std::uint32_t vegetation_rays = 10;
   // ...nor points whose ray crossed map foliage on its way
   // (FreeSpaceChecker::seen_through_foliage): what a beam reaches through
   // a hedge or a crown it reaches by chance, with probability exp(-sigma
@@ -357,6 +361,7 @@ class TileMismatchMonitor {
     std::uint64_t hidden_from_survey = 0;     // unsupported points no survey viewpoint saw (not judged)
     std::uint64_t behind_foliage = 0;         // unsupported points seen through map foliage (not judged)
     std::uint32_t permeable_rays = 0;         // rays through volumetric map voxels (foliage)
+    std::uint32_t foliage_rays = 0;           // rays through the fringe of map foliage (not violations)
     std::uint32_t shift_explained_scans = 0;  // scans of the tile a shift along the heading fits
     double disagreement_sum_m = 0.0;
     double pose_std_m = 0.0;

@@ -6,6 +6,8 @@
 #include <fstream>
 #include <sstream>
 
+#include "storage/tile_codec.hpp"
+
 namespace fleetmap {
 
 namespace {
@@ -23,7 +25,43 @@ bool in_view(const SurveyViewpoint& v, const Eigen::Vector3d& p_m) {
          elevation_deg <= v.max_elevation_deg + kSurveyTiltMarginDeg;
 }
 
+// Where the beam of v nearest to p passes p's distance, if within
+// sample_reach_m of it vertically (a level sensor: beam k climbs at
+// elevation min + k * spacing).
+bool beam_passes(const SurveyViewpoint& v, const Eigen::Vector3d& p_m, double sample_reach_m, Eigen::Vector3d& at_m) {
+  const Eigen::Vector3d d = p_m - v.position_m;
+  const double h = d.head<2>().norm();
+  at_m = p_m;
+  if (h < sample_reach_m) return true;  // under or over the sensor: as near as it gets
+  const double spacing = (v.max_elevation_deg - v.min_elevation_deg) / (v.beams - 1);
+  const double elevation_deg = std::atan2(d.z(), h) / kRadPerDeg;
+  const auto nearest = static_cast<int>(std::lround((elevation_deg - v.min_elevation_deg) / spacing));
+  double best = sample_reach_m;
+  bool found = false;
+  for (int k = std::max(0, nearest - 1); k <= std::min(v.beams - 1, nearest + 1); ++k) {
+    const double z = v.position_m.z() + h * std::tan((v.min_elevation_deg + k * spacing) * kRadPerDeg);
+    if (std::abs(z - p_m.z()) <= best) {
+      best = std::abs(z - p_m.z());
+      at_m.z() = z;
+      found = true;
+    }
+  }
+  return found;
+}
+
 }  // namespace
+
+int evenly_spaced_beams(const std::vector<double>& elevations_deg) {
+  const std::size_t n = elevations_deg.size();
+  if (n < 2 || n > kMaxViewpointBeams) return 0;
+  const double spacing = (elevations_deg.back() - elevations_deg.front()) / static_cast<double>(n - 1);
+  if (!(spacing > 0.0)) return 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    const double expected = elevations_deg.front() + spacing * static_cast<double>(k);
+    if (!(std::abs(elevations_deg[k] - expected) <= 0.02)) return 0;
+  }
+  return static_cast<int>(n);
+}
 
 Result<SurveyViewpoints> SurveyViewpoints::create(std::vector<SurveyViewpoint> viewpoints) {
   if (viewpoints.size() > kMaxSurveyViewpoints)
@@ -38,6 +76,9 @@ Result<SurveyViewpoints> SurveyViewpoints::create(std::vector<SurveyViewpoint> v
     if (!(v.min_elevation_deg >= -90.0 && v.min_elevation_deg < v.max_elevation_deg && v.max_elevation_deg <= 90.0))
       return InvalidArgument("survey viewpoints: viewpoint " + std::to_string(i) +
                              " needs -90 <= min_elevation_deg < max_elevation_deg <= 90");
+    if (v.beams == 1 || v.beams < 0 || v.beams > static_cast<int>(kMaxViewpointBeams))
+      return InvalidArgument("survey viewpoints: viewpoint " + std::to_string(i) + " needs 0 (unknown) or 2.." +
+                             std::to_string(kMaxViewpointBeams) + " beams");
     out.max_range_m_ = std::max(out.max_range_m_, v.max_range_m);
   }
   out.viewpoints_ = std::move(viewpoints);
@@ -56,35 +97,47 @@ std::int64_t SurveyViewpoints::cell_of(double x_m, double y_m) const {
   return (ix << 32) ^ (iy & 0xffffffffLL);
 }
 
-void SurveyViewpoints::reaching(const Eigen::Vector3d& p_m, std::size_t max_count, std::vector<Eigen::Vector3d>& out,
-                                bool use_field_of_view) const {
+void SurveyViewpoints::reaching(const Eigen::Vector3d& p_m, std::size_t max_count, std::vector<SurveySight>& out,
+                                const SurveyReach& reach) const {
   out.clear();
   if (viewpoints_.empty() || max_count == 0 || !p_m.allFinite()) return;
   thread_local std::vector<std::uint32_t> candidates;
+  thread_local std::vector<SurveySight> aims;
   candidates.clear();
-  const auto reach = static_cast<std::int64_t>(std::ceil(max_range_m_ / cell_m_));
+  aims.clear();
+  const auto cells_reach = static_cast<std::int64_t>(std::ceil(max_range_m_ / cell_m_));
   const auto cx = static_cast<std::int64_t>(std::floor(p_m.x() / cell_m_));
   const auto cy = static_cast<std::int64_t>(std::floor(p_m.y() / cell_m_));
-  for (std::int64_t dx = -reach; dx <= reach; ++dx) {
-    for (std::int64_t dy = -reach; dy <= reach; ++dy) {
+  for (std::int64_t dx = -cells_reach; dx <= cells_reach; ++dx) {
+    for (std::int64_t dy = -cells_reach; dy <= cells_reach; ++dy) {
       const auto it = cells_.find(((cx + dx) << 32) ^ ((cy + dy) & 0xffffffffLL));
       if (it == cells_.end()) continue;
       for (const std::uint32_t i : it->second) {
         const SurveyViewpoint& v = viewpoints_[i];
-        if ((v.position_m - p_m).squaredNorm() <= v.max_range_m * v.max_range_m &&
-            (!use_field_of_view || in_view(v, p_m))) {
-          candidates.push_back(i);
+        if ((v.position_m - p_m).squaredNorm() > v.max_range_m * v.max_range_m) continue;
+        Eigen::Vector3d aim = p_m;
+        const bool along_beam = v.beams >= 2 && reach.beam_pattern;
+        if (along_beam) {
+          if (!beam_passes(v, p_m, reach.sample_reach_m, aim)) continue;
+        } else if (reach.field_of_view && !in_view(v, p_m)) {
+          continue;
         }
+        candidates.push_back(i);
+        aims.push_back({v.position_m, aim, along_beam});
       }
     }
   }
   if (candidates.empty()) return;
-  std::sort(candidates.begin(), candidates.end());
+  thread_local std::vector<std::uint32_t> order;  // candidates by path order
+  order.resize(candidates.size());
+  for (std::uint32_t k = 0; k < order.size(); ++k) order[k] = k;
+  std::sort(order.begin(), order.end(),
+            [&](std::uint32_t a, std::uint32_t b) { return candidates[a] < candidates[b]; });
   const std::size_t n = std::min(max_count, candidates.size());
   for (std::size_t k = 0; k < n; ++k) {
     // Evenly spread, centred in each of n equal runs of the candidates.
-    const std::size_t index = (2 * k + 1) * candidates.size() / (2 * n);
-    out.push_back(viewpoints_[candidates[index]].position_m);
+    const std::uint32_t c = order[(2 * k + 1) * candidates.size() / (2 * n)];
+    out.push_back(aims[c]);
   }
 }
 
@@ -133,7 +186,7 @@ std::vector<TileViewpoint> SurveyViewpoints::seeing_tile(const TileGrid& grid, T
     const Eigen::Vector3d rel = v.position_m - Eigen::Vector3d(origin.x(), origin.y(), 0.0);
     out.push_back({static_cast<float>(rel.x()), static_cast<float>(rel.y()), static_cast<float>(rel.z()),
                    static_cast<float>(v.max_range_m), static_cast<float>(v.min_elevation_deg),
-                   static_cast<float>(v.max_elevation_deg)});
+                   static_cast<float>(v.max_elevation_deg), static_cast<std::uint16_t>(v.beams)});
   }
   thin_viewpoints(out, max_count);
   return out;
@@ -146,17 +199,21 @@ Result<SurveyViewpoints> SurveyViewpoints::load_csv(const std::string& path) {
   std::string line;
   std::size_t number = 0;
   bool with_elevations = false;
+  bool with_beams = false;
   while (std::getline(in, line)) {
     ++number;
     if (line.size() > kMaxLineBytes)
       return InvalidArgument(path + ":" + std::to_string(number) + ": line longer than 256 bytes");
     if (!line.empty() && line.back() == '\r') line.pop_back();
     if (number == 1) {
-      if (line == "x_m,y_m,z_m,max_range_m,min_elevation_deg,max_elevation_deg") {
+      if (line == "x_m,y_m,z_m,max_range_m,min_elevation_deg,max_elevation_deg,beams") {
+        with_elevations = with_beams = true;
+      } else if (line == "x_m,y_m,z_m,max_range_m,min_elevation_deg,max_elevation_deg") {
         with_elevations = true;
       } else if (line != "x_m,y_m,z_m,max_range_m") {
         return InvalidArgument(path +
-                               ":1: expected the header x_m,y_m,z_m,max_range_m[,min_elevation_deg,max_elevation_deg]");
+                               ":1: expected the header "
+                               "x_m,y_m,z_m,max_range_m[,min_elevation_deg,max_elevation_deg[,beams]]");
       }
       continue;
     }
@@ -165,14 +222,22 @@ Result<SurveyViewpoints> SurveyViewpoints::load_csv(const std::string& path) {
       return InvalidArgument(path + ": more than " + std::to_string(kMaxSurveyViewpoints) + " viewpoints");
     SurveyViewpoint v;
     char tail = 0;
-    const int fields = with_elevations ? 6 : 4;
-    const int got = with_elevations ? std::sscanf(line.c_str(), "%lf,%lf,%lf,%lf,%lf,%lf%c", &v.position_m.x(),
-                                                  &v.position_m.y(), &v.position_m.z(), &v.max_range_m,
-                                                  &v.min_elevation_deg, &v.max_elevation_deg, &tail)
-                                    : std::sscanf(line.c_str(), "%lf,%lf,%lf,%lf%c", &v.position_m.x(),
-                                                  &v.position_m.y(), &v.position_m.z(), &v.max_range_m, &tail);
+    const int fields = with_beams ? 7 : with_elevations ? 6 : 4;
+    double beams = 0.0;
+    const int got = with_beams        ? std::sscanf(line.c_str(), "%lf,%lf,%lf,%lf,%lf,%lf,%lf%c", &v.position_m.x(),
+                                                    &v.position_m.y(), &v.position_m.z(), &v.max_range_m, &v.min_elevation_deg,
+                                                    &v.max_elevation_deg, &beams, &tail)
+                    : with_elevations ? std::sscanf(line.c_str(), "%lf,%lf,%lf,%lf,%lf,%lf%c", &v.position_m.x(),
+                                                    &v.position_m.y(), &v.position_m.z(), &v.max_range_m,
+                                                    &v.min_elevation_deg, &v.max_elevation_deg, &tail)
+                                      : std::sscanf(line.c_str(), "%lf,%lf,%lf,%lf%c", &v.position_m.x(),
+                                                    &v.position_m.y(), &v.position_m.z(), &v.max_range_m, &tail);
     if (got != fields)
       return InvalidArgument(path + ":" + std::to_string(number) + ": expected " + std::to_string(fields) + " numbers");
+    if (!(beams >= 0.0 && beams <= kMaxViewpointBeams && beams == std::floor(beams)))
+      return InvalidArgument(path + ":" + std::to_string(number) + ": beams must be a whole number in [0, " +
+                             std::to_string(kMaxViewpointBeams) + "]");
+    v.beams = static_cast<int>(beams);
     viewpoints.push_back(v);
   }
   if (in.bad()) return Unavailable("survey viewpoints: read error in " + path);
@@ -184,11 +249,11 @@ Result<SurveyViewpoints> SurveyViewpoints::load_csv(const std::string& path) {
 Status SurveyViewpoints::write_csv(const std::string& path, const std::vector<SurveyViewpoint>& viewpoints) {
   std::ofstream out(path, std::ios::binary | std::ios::trunc);
   if (!out) return InvalidArgument("survey viewpoints: cannot write " + path);
-  out << "x_m,y_m,z_m,max_range_m,min_elevation_deg,max_elevation_deg\n";
+  out << "x_m,y_m,z_m,max_range_m,min_elevation_deg,max_elevation_deg,beams\n";
   char buffer[160];
   for (const SurveyViewpoint& v : viewpoints) {
-    std::snprintf(buffer, sizeof buffer, "%.4f,%.4f,%.4f,%.2f,%.2f,%.2f\n", v.position_m.x(), v.position_m.y(),
-                  v.position_m.z(), v.max_range_m, v.min_elevation_deg, v.max_elevation_deg);
+    std::snprintf(buffer, sizeof buffer, "%.4f,%.4f,%.4f,%.2f,%.2f,%.2f,%d\n", v.position_m.x(), v.position_m.y(),
+                  v.position_m.z(), v.max_range_m, v.min_elevation_deg, v.max_elevation_deg, v.beams);
     out << buffer;
   }
   out.flush();

@@ -9,9 +9,17 @@
 // and OctoMap's ray model (Hornung et al., Auton. Robots 2013), run from
 // the survey's viewpoints instead of the robot's.
 //
+// A spinning lidar samples a far place only where one of its beams passes:
+// between two rings 1.3 deg apart, 35 m away, lies a band 0.8 m high that
+// a level survey vehicle never sampled from there, however clear the line
+// of sight (the top of a low wall or lawn seen from across the street).
+// When a viewpoint knows its beams, a place counts as seen from it only if
+// a beam passed within SurveyReach::sample_reach_m of it, unblocked.
+//
 // File (CSV, map frame, one line a survey sweep, in path order):
-//   x_m,y_m,z_m,max_range_m[,min_elevation_deg,max_elevation_deg]
-// (without the elevation columns the field of view is unknown: +-90 deg).
+//   x_m,y_m,z_m,max_range_m[,min_elevation_deg,max_elevation_deg[,beams]]
+// (without the elevation columns the field of view is unknown: +-90 deg;
+// beams, spread evenly over it, 0 or absent when unknown or uneven).
 // `fleetmap sim` writes it as prior_map_viewpoints.csv beside the map; a
 // mapping run's own trajectory gives the same (docs/dataset-format.md).
 #pragma once
@@ -37,7 +45,32 @@ struct SurveyViewpoint {
   // near (a facade's upper floors from the kerb, a crown overhead).
   double min_elevation_deg = -90.0;
   double max_elevation_deg = 90.0;
+  int beams = 0;  // evenly spread from min to max elevation; 0: unknown
 };
+
+// How reaching() decides that a viewpoint could have sampled a place.
+struct SurveyReach {
+  // Viewpoints without beams: the place must lie in the field of view,
+  // widened by kSurveyTiltMarginDeg (off: any elevation).
+  bool field_of_view = false;
+  // Viewpoints with beams: one beam of the (level) sensor must pass within
+  // sample_reach_m of the place, vertically at its distance; its return
+  // there would have put a map point in the place's support block.
+  bool beam_pattern = true;
+  double sample_reach_m = 0.2;
+};
+
+// A line of sight to test: from a viewpoint to where its beam passed the
+// place (the place itself when the beams are unknown).
+struct SurveySight {
+  Eigen::Vector3d from_m = Eigen::Vector3d::Zero();
+  Eigen::Vector3d to_m = Eigen::Vector3d::Zero();
+  bool along_beam = false;  // to_m is where a known beam passed
+};
+
+// The beam count of a lidar whose elevations (ascending, degrees) are
+// evenly spaced within 0.02 deg, else 0: the viewpoints' beam model.
+int evenly_spaced_beams(const std::vector<double>& elevations_deg);
 
 inline constexpr std::size_t kMaxSurveyViewpoints = 10'000'000;
 inline constexpr double kMaxSurveyRangeM = 1000.0;
@@ -66,13 +99,12 @@ class SurveyViewpoints {
   std::size_t size() const { return viewpoints_.size(); }
   bool empty() const { return viewpoints_.empty(); }
 
-  // Up to max_count of the viewpoints whose range reaches p and whose
-  // field of view (widened by kSurveyTiltMarginDeg) holds it, spread evenly
-  // over all that do (in path order: a survey sees a place from along the
-  // street, before and after passing it), into out (cleared first).
-  // The field of view is only applied when use_field_of_view is set.
-  void reaching(const Eigen::Vector3d& p_m, std::size_t max_count, std::vector<Eigen::Vector3d>& out,
-                bool use_field_of_view = true) const;
+  // Up to max_count sights from the viewpoints whose range reaches p and
+  // that could have sampled it (SurveyReach), spread evenly over all that
+  // do (in path order: a survey sees a place from along the street, before
+  // and after passing it), into out (cleared first).
+  void reaching(const Eigen::Vector3d& p_m, std::size_t max_count, std::vector<SurveySight>& out,
+                const SurveyReach& reach = {}) const;
 
   // The viewpoints whose range reaches some part of the tile's footprint
   // (horizontally): every place the survey could have seen in the tile was

@@ -561,8 +561,12 @@ Result<TileRebuildResult> rebuild_tiles(const RepairSweepSource& source, const s
   std::vector<SurveyViewpoint> fused_from;
   // The recording lidar's vertical field of view: its lowest and highest ring.
   std::pair<double, double> fov_deg{-90.0, 90.0};
+  int beams = 0;  // evenly spread rings: a far place between two was never sampled
   if (const auto& rings = source.ring_model.elevations_rad(); rings.size() >= 2) {
     fov_deg = {rings.front() * 180.0 / M_PI, rings.back() * 180.0 / M_PI};
+    std::vector<double> rings_deg;
+    for (const double r : rings) rings_deg.push_back(r * 180.0 / M_PI);
+    beams = evenly_spaced_beams(rings_deg);
   }
   for (std::size_t k = 0; k < nodes.size(); ++k) {
     const Node& node = nodes[k];
@@ -587,7 +591,7 @@ Result<TileRebuildResult> rebuild_tiles(const RepairSweepSource& source, const s
     points_map.reserve(scan.points.size());
     for (const LidarPoint& p : scan.points) points_map.push_back(T * Eigen::Vector3d(p.x_m, p.y_m, p.z_m));
     fusion->insert_sweep(T.translation(), points_map);
-    fused_from.push_back({T.translation(), settings.fusion.max_range_m, fov_deg.first, fov_deg.second});
+    fused_from.push_back({T.translation(), settings.fusion.max_range_m, fov_deg.first, fov_deg.second, beams});
     ++stats.fused_sweeps;
   }
   // Where the rebuilt tiles were seen from: the fused sweeps (and, for what a

@@ -33,6 +33,9 @@ struct TileViewpoint {
   // Its vertical field of view, degrees above the horizontal (+-90: unknown).
   float min_elevation_deg = -90.0f;
   float max_elevation_deg = 90.0f;
+  // Its beams, spread evenly over that field of view (0: unknown). Between
+  // two beams a far place may never have been sampled at all.
+  std::uint16_t beams = 0;
 };
 
 struct TileCloud {

@@ -27,8 +27,10 @@ enum Flags : std::uint16_t {
   kIntegerIntensity = 1u << 1,  // delta/zigzag varints of integers in [0, 65535]
   kPaletteIntensity = 1u << 2,  // <= 256 distinct floats: a palette plus one index byte per point
   kHasViewpoints = 1u << 3,     // a fifth stream: where the tile was seen from
+  kViewpointBeams = 1u << 4,    // ...with each sensor's beam count
 };
-constexpr std::uint16_t kKnownFlags = kHasIntensity | kIntegerIntensity | kPaletteIntensity | kHasViewpoints;
+constexpr std::uint16_t kKnownFlags =
+    kHasIntensity | kIntegerIntensity | kPaletteIntensity | kHasViewpoints | kViewpointBeams;
 constexpr std::size_t kMaxPaletteSize = 256;
 
 // Header field offsets (see the layout in tile_codec.hpp).
@@ -47,6 +49,7 @@ static_assert(kOffHeaderCrc + 4 == kTileHeaderBytes, "header layout");
 constexpr std::size_t kStreamCount = 4;  // x, y, z, intensity (+ viewpoints when flagged)
 constexpr std::size_t kStreamTableBytes = 4 * kStreamCount;
 constexpr std::size_t kViewpointBytes = 20;
+constexpr std::size_t kViewpointBeamBytes = 24;  // with kViewpointBeams
 // Worst cases per point: a delta of two int32 values spans 2^32, zigzag 2^33,
 // i.e. 5 varint bytes; an integer intensity delta in [-65535, 65535] zigzags
 // below 2^17, i.e. 3 bytes; a float intensity is 4 bytes; a palette costs one
@@ -237,13 +240,15 @@ Result<TileBlobHeader> parse_header(std::string_view blob) {
   const bool mode_flag_without_intensity =
       (flags & (kIntegerIntensity | kPaletteIntensity)) && !(flags & kHasIntensity);
   const bool two_modes = (flags & kIntegerIntensity) && (flags & kPaletteIntensity);
-  if ((flags & ~kKnownFlags) != 0 || mode_flag_without_intensity || two_modes) {
+  const bool beams_without_viewpoints = (flags & kViewpointBeams) && !(flags & kHasViewpoints);
+  if ((flags & ~kKnownFlags) != 0 || mode_flag_without_intensity || two_modes || beams_without_viewpoints) {
     char hex[8];
     std::snprintf(hex, sizeof(hex), "0x%04x", static_cast<unsigned>(flags));
     return InvalidArgument(std::string("unsupported tile flags ") + hex);
   }
   header.has_intensity = (flags & kHasIntensity) != 0;
   header.has_viewpoints = (flags & kHasViewpoints) != 0;
+  header.viewpoint_beams = (flags & kViewpointBeams) != 0;
   header.key.ix = static_cast<std::int32_t>(get_u32(h + kOffIx));
   header.key.iy = static_cast<std::int32_t>(get_u32(h + kOffIy));
   if (!header.key.valid()) return DataLoss("tile blob has an out-of-range key");
@@ -268,11 +273,12 @@ Result<TileBlobHeader> parse_header(std::string_view blob) {
   // Decompression bomb guard: the raw size is bounded by the point count.
   const std::uint64_t n = header.point_count;
   const std::uint64_t viewpoint_table = header.has_viewpoints ? 4 : 0;
+  const std::uint64_t record = header.viewpoint_beams ? kViewpointBeamBytes : kViewpointBytes;
   const std::uint64_t max_raw = kStreamTableBytes + n * kMaxRawBytesPerPoint +
                                 (header.has_intensity ? 1 + 4 * kMaxPaletteSize : 0) +
-                                (header.has_viewpoints ? viewpoint_table + kViewpointBytes * kMaxTileViewpoints : 0);
+                                (header.has_viewpoints ? viewpoint_table + record * kMaxTileViewpoints : 0);
   const std::uint64_t min_raw = kStreamTableBytes + n * 3 + (header.has_intensity ? n : 0) +
-                                (header.has_viewpoints ? viewpoint_table + kViewpointBytes : 0);
+                                (header.has_viewpoints ? viewpoint_table + record : 0);
   if (header.raw_bytes > max_raw || header.raw_bytes < min_raw) {
     return DataLoss("tile blob raw size " + std::to_string(header.raw_bytes) + " is impossible for " +
                     std::to_string(n) + " points");
@@ -408,14 +414,14 @@ std::vector<std::uint32_t> spatial_order(const std::vector<std::array<std::int32
 }
 
 // Viewpoints as (x, y, z quantized like the points, range float32 bits,
-// elevations in hundredths of a degree).
-Result<std::vector<std::array<std::int32_t, 6>>> quantize_viewpoints(const std::vector<TileViewpoint>& viewpoints,
+// elevations in hundredths of a degree, beam count).
+Result<std::vector<std::array<std::int32_t, 7>>> quantize_viewpoints(const std::vector<TileViewpoint>& viewpoints,
                                                                      double step) {
   if (viewpoints.size() > kMaxTileViewpoints) {
     return InvalidArgument("tile has " + std::to_string(viewpoints.size()) + " viewpoints, limit is " +
                            std::to_string(kMaxTileViewpoints));
   }
-  std::vector<std::array<std::int32_t, 6>> q(viewpoints.size());
+  std::vector<std::array<std::int32_t, 7>> q(viewpoints.size());
   for (std::size_t i = 0; i < viewpoints.size(); ++i) {
     const TileViewpoint& v = viewpoints[i];
     const float xyz[3] = {v.x_m, v.y_m, v.z_m};
@@ -438,6 +444,11 @@ Result<std::vector<std::array<std::int32_t, 6>>> quantize_viewpoints(const std::
     }
     q[i][4] = static_cast<std::int32_t>(std::lround(v.min_elevation_deg * 100.0f));
     q[i][5] = static_cast<std::int32_t>(std::lround(v.max_elevation_deg * 100.0f));
+    if (v.beams == 1 || v.beams > kMaxViewpointBeams) {
+      return InvalidArgument("viewpoint " + std::to_string(i) + " needs 0 (unknown) or 2.." +
+                             std::to_string(kMaxViewpointBeams) + " beams");
+    }
+    q[i][6] = static_cast<std::int32_t>(v.beams);
   }
   return q;
 }
@@ -459,8 +470,11 @@ Result<std::string> encode_tile(const TileCloud& cloud, const TileCodecOptions& 
   }
   const std::size_t n = cloud.points.size();
   const double step = options.quantization_m;
-  using QuantizedViewpoints = std::vector<std::array<std::int32_t, 6>>;
+  using QuantizedViewpoints = std::vector<std::array<std::int32_t, 7>>;
   FLEETMAP_ASSIGN_OR_RETURN(const QuantizedViewpoints viewpoints, quantize_viewpoints(cloud.viewpoints, step));
+  const bool viewpoint_beams =
+      std::any_of(viewpoints.begin(), viewpoints.end(), [](const auto& v) { return v[6] != 0; });
+  const std::size_t viewpoint_bytes = viewpoint_beams ? kViewpointBeamBytes : kViewpointBytes;
 
   // Quantize, refusing what cannot be represented (never wrap).
   std::vector<std::array<std::int32_t, 3>> q(n);
@@ -494,7 +508,7 @@ Result<std::string> encode_tile(const TileCloud& cloud, const TileCodecOptions& 
   // into a buffer sized for the worst case (no per-byte reallocation).
   const std::size_t table_bytes = kStreamTableBytes + (viewpoints.empty() ? 0 : 4);
   std::string raw(
-      table_bytes + n * kMaxRawBytesPerPoint + 1 + 4 * kMaxPaletteSize + kViewpointBytes * viewpoints.size(), '\0');
+      table_bytes + n * kMaxRawBytesPerPoint + 1 + 4 * kMaxPaletteSize + viewpoint_bytes * viewpoints.size(), '\0');
   char* out = raw.data() + table_bytes;
   std::array<std::uint32_t, kStreamCount> stream_bytes{};
   for (int a = 0; a < 3; ++a) {
@@ -549,12 +563,16 @@ Result<std::string> encode_tile(const TileCloud& cloud, const TileCodecOptions& 
     for (std::size_t c = 0; c < 4; ++c) put_u32(out + 4 * c, static_cast<std::uint32_t>(v[c]));
     put_u16(out + 16, static_cast<std::uint16_t>(static_cast<std::int16_t>(v[4])));
     put_u16(out + 18, static_cast<std::uint16_t>(static_cast<std::int16_t>(v[5])));
-    out += kViewpointBytes;
+    if (viewpoint_beams) {
+      put_u16(out + 20, static_cast<std::uint16_t>(v[6]));
+      put_u16(out + 22, 0);
+    }
+    out += viewpoint_bytes;
   }
   raw.resize(static_cast<std::size_t>(out - raw.data()));
   for (std::size_t s = 0; s < kStreamCount; ++s) put_u32(raw.data() + 4 * s, stream_bytes[s]);
   if (!viewpoints.empty()) {
-    put_u32(raw.data() + kStreamTableBytes, static_cast<std::uint32_t>(kViewpointBytes * viewpoints.size()));
+    put_u32(raw.data() + kStreamTableBytes, static_cast<std::uint32_t>(viewpoint_bytes * viewpoints.size()));
   }
 
   std::string blob(kTileHeaderBytes + ZSTD_compressBound(raw.size()), '\0');
@@ -577,6 +595,7 @@ Result<std::string> encode_tile(const TileCloud& cloud, const TileCodecOptions& 
   if (mode == IntensityMode::kInteger) flags |= kIntegerIntensity;
   if (mode == IntensityMode::kPalette) flags |= kPaletteIntensity;
   if (!viewpoints.empty()) flags |= kHasViewpoints;
+  if (viewpoint_beams) flags |= kViewpointBeams;
   put_u16(h + kOffFlags, flags);
   put_u32(h + kOffIx, static_cast<std::uint32_t>(cloud.key.ix));
   put_u32(h + kOffIy, static_cast<std::uint32_t>(cloud.key.iy));
@@ -629,8 +648,9 @@ Status decode_payload(std::string_view blob, const TileBlobHeader& header, TileD
   const std::uint64_t viewpoint_len = header.has_viewpoints ? get_u32(raw.data() + kStreamTableBytes) : 0;
   total += viewpoint_len;
   if (total != raw.size()) return DataLoss("tile blob stream table does not add up");
-  if (header.has_viewpoints && (viewpoint_len == 0 || viewpoint_len % kViewpointBytes != 0 ||
-                                viewpoint_len / kViewpointBytes > kMaxTileViewpoints)) {
+  const std::size_t record = header.viewpoint_beams ? kViewpointBeamBytes : kViewpointBytes;
+  if (header.has_viewpoints &&
+      (viewpoint_len == 0 || viewpoint_len % record != 0 || viewpoint_len / record > kMaxTileViewpoints)) {
     return DataLoss("tile blob viewpoint stream has a bad length");
   }
   for (int a = 0; a < 3; ++a) {
@@ -727,9 +747,9 @@ Status decode_payload(std::string_view blob, const TileBlobHeader& header, TileD
   }
   if (header.has_viewpoints) {
     const char* v = raw.data() + table_bytes + len[0] + len[1] + len[2] + len[3];
-    const std::size_t count = viewpoint_len / kViewpointBytes;
+    const std::size_t count = viewpoint_len / record;
     out.viewpoints.resize(count);
-    for (std::size_t k = 0; k < count; ++k, v += kViewpointBytes) {
+    for (std::size_t k = 0; k < count; ++k, v += record) {
       TileViewpoint& vp = out.viewpoints[k];
       vp.x_m = static_cast<float>(static_cast<std::int32_t>(get_u32(v)) * header.quantization_m);
       vp.y_m = static_cast<float>(static_cast<std::int32_t>(get_u32(v + 4)) * header.quantization_m);
@@ -740,6 +760,12 @@ Status decode_payload(std::string_view blob, const TileBlobHeader& header, TileD
       const auto max_cdeg = static_cast<std::int16_t>(get_u16(v + 18));
       vp.min_elevation_deg = static_cast<float>(min_cdeg) / 100.0f;
       vp.max_elevation_deg = static_cast<float>(max_cdeg) / 100.0f;
+      vp.beams = header.viewpoint_beams ? get_u16(v + 20) : 0;
+      if (header.viewpoint_beams && (vp.beams == 1 || vp.beams > kMaxViewpointBeams || get_u16(v + 22) != 0)) {
+        out.points.clear();
+        out.viewpoints.clear();
+        return DataLoss("tile blob has a viewpoint with an invalid beam count");
+      }
       if (!std::isfinite(vp.max_range_m) || vp.max_range_m <= 0.0f || min_cdeg < -9000 || min_cdeg >= max_cdeg ||
           max_cdeg > 9000) {
         out.points.clear();

@@ -26,7 +26,9 @@
 //       fifth stream length in the table and a fifth stream of 20 bytes a
 //       viewpoint, in the given (path) order: x, y, z as i32 quantized like
 //       the points, max_range_m as a float32, then min and max elevation as
-//       i16 hundredths of a degree.
+//       i16 hundredths of a degree; with flag bit 4 (some viewpoint knows its
+//       sensor's beam count) 24 bytes: then the beam count as u16 and a
+//       reserved u16 that must be 0.
 //
 // Point order is not preserved unless TileCodecOptions::preserve_order is set
 // (a map tile is a set; sorting is what makes it small).
@@ -66,6 +68,8 @@ inline constexpr std::size_t kTileHeaderBytes = 48;
 // Where the tile was seen from is a summary, not a log: a few hundred
 // viewpoints spread along the path say as much as every sweep.
 inline constexpr std::uint32_t kMaxTileViewpoints = 4096;
+// The most beams a viewpoint's lidar may have (today's sensors have <= 128).
+inline constexpr std::uint32_t kMaxViewpointBeams = 1024;
 
 struct TileBlobHeader {
   std::uint16_t format_version = 0;
@@ -74,6 +78,7 @@ struct TileBlobHeader {
   double quantization_m = 0.0;
   bool has_intensity = false;
   bool has_viewpoints = false;
+  bool viewpoint_beams = false;     // viewpoint records carry the beam count (24 bytes, not 20)
   std::uint32_t payload_bytes = 0;  // compressed
   std::uint32_t raw_bytes = 0;      // decompressed
 };
@@ -81,7 +86,8 @@ struct TileBlobHeader {
 // kInvalidArgument for an invalid key, a non-finite coordinate or intensity, a
 // coordinate whose quantized value leaves int32, too many points or
 // viewpoints, a viewpoint range that is not finite and positive or a field
-// of view outside -90 <= min < max <= 90 degrees, or options out of range.
+// of view outside -90 <= min < max <= 90 degrees, a beam count of 1 or above
+// kMaxViewpointBeams, or options out of range.
 Result<std::string> encode_tile(const TileCloud& cloud, const TileCodecOptions& options = {});
 
 struct TileDecodeOptions {

@@ -506,6 +506,72 @@ TEST(FreeSpaceChecker, GroundUnderAHedgeWasHiddenFromTheSurvey) {
   EXPECT_EQ(hidden, (std::vector<std::uint8_t>{1, 0}));
 }
 
+TEST(FreeSpaceChecker, TheFarSideOfALawnBetweenTheSurveysBeamsWasNotSampled) {
+  // A level 32-beam survey lidar (-25..+15 deg) at 1.9 m drives along
+  // y = 0. A lawn 0.3 m high spans y = 20..33; the map has its top only to
+  // y = 30, where the -3.06 deg beam lands on it. Its top at y = 33 has a
+  // clear straight line from the path, 0.15 m above the lawn's rim, but
+  // the only beam passing within 0.2 m of it is that -3.06 deg one, which
+  // the lawn stops at y = 30: the survey never sampled it.
+  const std::vector<WorldBox> lawn{{{0.0, 20.0, 0.0}, {39.9, 30.0, 0.3}}};
+  auto checker = make_checker();
+  for (const auto& [key, cloud] : testing::cut_tiles(testing::sample_world(lawn, 200.0, 7), kTile)) {
+    ASSERT_TRUE(checker->add_tile(cloud).ok());
+  }
+  std::vector<SurveyViewpoint> path;
+  for (double x = -20.0; x <= 60.0; x += 1.0) path.push_back({{x, 0.0, 1.9}, 40.0, -25.0, 15.0, 32});
+  const auto with_beams = SurveyViewpoints::create(path).value();
+  const Eigen::Vector3d far_side{20.0, 33.0, 0.3}, near_side{20.0, 12.0, 0.3};
+  EXPECT_EQ(hidden_of(*checker, with_beams, {far_side, near_side}), (std::vector<std::uint8_t>{1, 0}));
+  // Without the beam model the straight line decides: seen.
+  for (SurveyViewpoint& v : path) v.beams = 0;
+  EXPECT_EQ(hidden_of(*checker, SurveyViewpoints::create(path).value(), {far_side})[0], 0);
+  // ...and so it does with the rule off.
+  FreeSpaceSettings off;
+  off.survey_beam_pattern = false;
+  auto plain = make_checker(off);
+  for (const auto& [key, cloud] : testing::cut_tiles(testing::sample_world(lawn, 200.0, 7), kTile)) {
+    ASSERT_TRUE(plain->add_tile(cloud).ok());
+  }
+  EXPECT_EQ(hidden_of(*plain, with_beams, {far_side})[0], 0);
+}
+
+TEST(FreeSpaceChecker, RaysThroughTheFringeOfACrownThatLostItsLeavesAreFoliage) {
+  // The map: a crown (x 24..28, y 8..12, z 2..5) and, just south of it, a
+  // layer of twigs too sparse for the volume test (solid voxels beside
+  // permeable ones). Now the crown is bare: the robot's rays to the north
+  // wall pass where the twigs were. That is foliage thinning, not a wall
+  // that went: foliage_rays, not violating_rays.
+  const std::vector<testing::FoliageBox> crown{{{24.0, 8.0, 2.0}, {28.0, 12.0, 5.0}, 3.0}};
+  std::vector<Eigen::Vector3d> map = testing::sample_world(testing::two_tile_world(), 40.0, 7);
+  const auto leaves = testing::sample_foliage(crown, 1000.0, 8);
+  map.insert(map.end(), leaves.begin(), leaves.end());
+  for (double x = 24.0; x <= 28.0; x += 0.2) {
+    for (double z = 2.0; z <= 5.0; z += 0.2) map.push_back({x, 7.8, z});
+  }
+  FreeSpaceSettings s;
+  s.max_rays = 100000;  // every ray
+  const Eigen::Isometry3d T = testing::pose_xyz_yaw(26.0, 2.0, 1.5, 1.5707963267948966);
+  const auto hits = sweep_hits(testing::two_tile_world(), T);
+  auto rays_of = [&](const FreeSpaceSettings& settings) {
+    auto checker = make_checker(settings);
+    for (const auto& [key, cloud] : testing::cut_tiles(map, kTile)) EXPECT_TRUE(checker->add_tile(cloud).ok());
+    auto counts = checker->check(T.translation(), hits);
+    EXPECT_TRUE(counts.ok());
+    const TileRayCounts* c = find(*counts, TileKey{1, 0});
+    return c ? *c : TileRayCounts{};
+  };
+  const TileRayCounts fringe = rays_of(s);
+  EXPECT_GT(fringe.foliage_rays, 10u);
+  // Only rays at the layer's own edges, where fewer neighbours are
+  // foliage, still violate.
+  EXPECT_LT(4 * fringe.violating_rays, fringe.foliage_rays);
+  s.foliage_fringe = false;
+  const TileRayCounts plain = rays_of(s);
+  EXPECT_GT(plain.violating_rays, 10u);
+  EXPECT_EQ(plain.foliage_rays, 0u);
+}
+
 TEST(SurveyViewpoints, RefusesBadFilesAndPicksViewpointsInRange) {
   EXPECT_EQ(SurveyViewpoints::load_csv("/nonexistent/viewpoints.csv").status().code(), StatusCode::kNotFound);
   const std::string path = ::testing::TempDir() + "/viewpoints.csv";
@@ -527,13 +593,13 @@ TEST(SurveyViewpoints, RefusesBadFilesAndPicksViewpointsInRange) {
   auto loaded = SurveyViewpoints::load_csv(path);
   ASSERT_TRUE(loaded.ok()) << loaded.status().to_string();
   EXPECT_EQ(loaded->size(), 100u);
-  std::vector<Eigen::Vector3d> near;
+  std::vector<SurveySight> near;
   loaded->reaching({50.0, 0.0, 2.0}, 4, near);
   ASSERT_EQ(near.size(), 4u);
   // Spread over the 21 in range (x 40..60), not the four nearest.
-  for (const Eigen::Vector3d& v : near) EXPECT_LE(std::abs(v.x() - 50.0), 10.0);
-  EXPECT_LT(near.front().x(), 45.0);
-  EXPECT_GT(near.back().x(), 55.0);
+  for (const SurveySight& v : near) EXPECT_LE(std::abs(v.from_m.x() - 50.0), 10.0);
+  EXPECT_LT(near.front().from_m.x(), 45.0);
+  EXPECT_GT(near.back().from_m.x(), 55.0);
   loaded->reaching({500.0, 0.0, 2.0}, 4, near);
   EXPECT_TRUE(near.empty());
   // The four-column form (no field of view) still loads.
@@ -541,6 +607,15 @@ TEST(SurveyViewpoints, RefusesBadFilesAndPicksViewpointsInRange) {
   ASSERT_TRUE(SurveyViewpoints::load_csv(path).ok());
   write("x_m,y_m,z_m,max_range_m,min_elevation_deg,max_elevation_deg\n1,2,3,40,15,-25\n");
   EXPECT_EQ(SurveyViewpoints::load_csv(path).status().code(), StatusCode::kInvalidArgument);
+  // The beam column: a whole number, 0 (unknown) or 2 and more.
+  const std::string with_beams = "x_m,y_m,z_m,max_range_m,min_elevation_deg,max_elevation_deg,beams\n";
+  write(with_beams + "1,2,3,40,-25,15,32\n");
+  ASSERT_TRUE(SurveyViewpoints::load_csv(path).ok());
+  for (const char* bad : {"1,2,3,40,-25,15,1\n", "1,2,3,40,-25,15,2.5\n", "1,2,3,40,-25,15,-4\n",
+                          "1,2,3,40,-25,15,1e12\n", "1,2,3,40,-25,15\n"}) {
+    write(with_beams + bad);
+    EXPECT_EQ(SurveyViewpoints::load_csv(path).status().code(), StatusCode::kInvalidArgument) << bad;
+  }
 }
 
 TEST(SurveyViewpoints, APlaceAboveTheSurveyLidarsFieldOfViewWasNotSeen) {
@@ -552,17 +627,61 @@ TEST(SurveyViewpoints, APlaceAboveTheSurveyLidarsFieldOfViewWasNotSeen) {
   std::vector<SurveyViewpoint> path;
   for (int i = -60; i <= 60; ++i) path.push_back({{static_cast<double>(i), 0.0, 1.9}, 40.0, -25.0, 15.0});
   auto survey = SurveyViewpoints::create(path).value();
-  std::vector<Eigen::Vector3d> from;
-  survey.reaching({0.0, 10.0, 4.0}, 4, from);
+  std::vector<SurveySight> from;
+  SurveyReach fov;
+  fov.field_of_view = true;
+  survey.reaching({0.0, 10.0, 4.0}, 4, from, fov);
   EXPECT_EQ(from.size(), 4u);
-  survey.reaching({0.0, 10.0, 20.0}, 4, from);
+  survey.reaching({0.0, 10.0, 20.0}, 4, from, fov);
   EXPECT_TRUE(from.empty());
-  survey.reaching({0.0, 10.0, 20.0}, 4, from, /*use_field_of_view=*/false);
+  survey.reaching({0.0, 10.0, 20.0}, 4, from);
   EXPECT_EQ(from.size(), 4u);
   // Without a field of view (a file of four columns) it would count as seen.
   for (SurveyViewpoint& v : path) v.min_elevation_deg = -90.0, v.max_elevation_deg = 90.0;
-  SurveyViewpoints::create(path).value().reaching({0.0, 10.0, 20.0}, 4, from);
+  SurveyViewpoints::create(path).value().reaching({0.0, 10.0, 20.0}, 4, from, fov);
   EXPECT_EQ(from.size(), 4u);
+}
+
+TEST(SurveyViewpoints, AFarPlaceBetweenTwoBeamsOfALevelSurveyWasNotSampled) {
+  // A level 32-beam survey lidar (-25..+15 deg, 1.29 deg apart) at 1.9 m
+  // drives along y = 0 and keeps returns to 40 m. Beams -3.06 and -1.77
+  // deg pass 35 m out at 0.03 m and 0.82 m: the top of a 0.3 m kerb or
+  // lawn there lies between them, and from every viewpoint in range (35-40
+  // m away) the beams pass at least 0.27 m from it: no survey beam came
+  // within half a voxel (0.2 m) of it. A place on a beam (0.03 m) was
+  // sampled, and so would the kerb be without the beams.
+  std::vector<SurveyViewpoint> path;
+  for (int i = -60; i <= 60; ++i) path.push_back({{static_cast<double>(i), 0.0, 1.9}, 40.0, -25.0, 15.0, 32});
+  const auto survey = SurveyViewpoints::create(path).value();
+  std::vector<SurveySight> from;
+  survey.reaching({0.0, 35.0, 0.3}, 4, from);
+  EXPECT_TRUE(from.empty());
+  survey.reaching({0.0, 35.0, 0.03}, 4, from);
+  ASSERT_FALSE(from.empty());
+  // The sight ends where the beam passed, not at the place.
+  for (const SurveySight& s : from) {
+    EXPECT_TRUE(s.along_beam);
+    EXPECT_NEAR(s.to_m.z(), 0.03, 0.2);
+  }
+  // Near the path the beams are dense: 10 m out every height is sampled.
+  survey.reaching({0.0, 10.0, 0.3}, 4, from);
+  EXPECT_EQ(from.size(), 4u);
+  SurveyReach no_beams;
+  no_beams.beam_pattern = false;
+  survey.reaching({0.0, 35.0, 0.3}, 4, from, no_beams);
+  EXPECT_EQ(from.size(), 4u);
+  for (SurveyViewpoint& v : path) v.beams = 0;
+  SurveyViewpoints::create(path).value().reaching({0.0, 35.0, 0.3}, 4, from);
+  EXPECT_EQ(from.size(), 4u);
+}
+
+TEST(SurveyViewpoints, OnlyEvenlySpacedBeamsMakeABeamModel) {
+  EXPECT_EQ(evenly_spaced_beams(
+                {-15.0, -13.0, -11.0, -9.0, -7.0, -5.0, -3.0, -1.0, 1.0, 3.0, 5.0, 7.0, 9.0, 11.0, 13.0, 15.0}),
+            16);
+  EXPECT_EQ(evenly_spaced_beams({-25.0, -15.0, -7.0, -1.0, 3.0}), 0);  // denser near the horizon
+  EXPECT_EQ(evenly_spaced_beams({2.0}), 0);
+  EXPECT_EQ(evenly_spaced_beams({}), 0);
 }
 
 }  // namespace

@@ -157,6 +157,13 @@ TEST(ValidityServer, TheBacklogSweepFusesAFailedReportWhileTheServerRuns) {
   std::this_thread::sleep_for(std::chrono::milliseconds(150));  // passes fail meanwhile
   RawDb(db).exec("ALTER TABLE tile_validity_away RENAME TO tile_validity");
   EXPECT_EQ(fused_reports(*map.store, map.map.id, {2, 1}, 2, std::chrono::seconds(5)), 2);
+  // The backlog row is cleared after the validity is written, in its own
+  // statement (only if no report came meanwhile): wait for it too.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+  while (!map.store->list_fusion_backlog(map.map.id, std::nullopt, 10)->empty() &&
+         std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
   EXPECT_TRUE(map.store->list_fusion_backlog(map.map.id, std::nullopt, 10)->empty());
 }
 

@@ -330,17 +330,44 @@ TEST(TileCodec, RefusesBadViewpoints) {
   EXPECT_EQ(decode_tile(*at_limit)->viewpoints.size(), kMaxTileViewpoints);
 }
 
+TEST(TileCodec, ViewpointBeamCountsRoundTripAndOldRecordsStayTwentyBytes) {
+  TileCloud cloud = random_tile_cloud(40, true, IntensityKind::kInteger, 34);
+  cloud.viewpoints = {{1.0f, 2.0f, 1.9f, 40.0f, -25.0f, 15.0f, 32}, {2.0f, 2.0f, 1.9f, 40.0f, -15.0f, 15.0f, 0}};
+  auto with_beams = encode_tile(cloud);
+  ASSERT_TRUE(with_beams.ok()) << with_beams.status();
+  EXPECT_TRUE(peek_tile_header(*with_beams)->viewpoint_beams);
+  auto decoded = decode_tile(*with_beams);
+  ASSERT_TRUE(decoded.ok()) << decoded.status();
+  ASSERT_EQ(decoded->viewpoints.size(), 2u);
+  EXPECT_EQ(decoded->viewpoints[0].beams, 32);
+  EXPECT_EQ(decoded->viewpoints[1].beams, 0);
+  // No viewpoint knows its beams: the 20-byte records of before, and a
+  // reader of them gets 0 (unknown).
+  cloud.viewpoints[0].beams = 0;
+  auto without = encode_tile(cloud);
+  ASSERT_TRUE(without.ok());
+  EXPECT_FALSE(peek_tile_header(*without)->viewpoint_beams);
+  EXPECT_EQ(decode_tile(*without)->viewpoints[0].beams, 0);
+  for (const std::uint16_t bad : {std::uint16_t{1}, static_cast<std::uint16_t>(kMaxViewpointBeams + 1)}) {
+    cloud.viewpoints[0].beams = bad;
+    EXPECT_EQ(encode_tile(cloud).status().code(), StatusCode::kInvalidArgument) << bad;
+  }
+}
+
 TEST(TileCodec, ViewpointBlobsRejectEveryTruncationAndBitFlip) {
   TileCloud cloud = random_tile_cloud(5, true, IntensityKind::kInteger, 33);
   cloud.viewpoints = {{-3.0f, 4.0f, 1.5f, 80.0f}, {10.0f, 4.0f, 1.5f, 80.0f}};
-  const std::string blob = *encode_tile(cloud);
-  for (std::size_t len = 0; len < blob.size(); ++len) {
-    EXPECT_EQ(decode_tile(std::string_view(blob).substr(0, len)).status().code(), StatusCode::kDataLoss) << len;
-  }
-  for (std::size_t bit = 0; bit < 8 * blob.size(); ++bit) {
-    std::string flipped = blob;
-    flipped[bit / 8] = static_cast<char>(flipped[bit / 8] ^ (1 << (bit % 8)));
-    EXPECT_FALSE(decode_tile(flipped).ok()) << "bit " << bit;
+  for (const std::uint16_t beams : {std::uint16_t{0}, std::uint16_t{16}}) {
+    cloud.viewpoints[1].beams = beams;
+    const std::string blob = *encode_tile(cloud);
+    for (std::size_t len = 0; len < blob.size(); ++len) {
+      EXPECT_EQ(decode_tile(std::string_view(blob).substr(0, len)).status().code(), StatusCode::kDataLoss) << len;
+    }
+    for (std::size_t bit = 0; bit < 8 * blob.size(); ++bit) {
+      std::string flipped = blob;
+      flipped[bit / 8] = static_cast<char>(flipped[bit / 8] ^ (1 << (bit % 8)));
+      EXPECT_FALSE(decode_tile(flipped).ok()) << "bit " << bit << " beams " << beams;
+    }
   }
 }
 
@@ -436,6 +463,14 @@ TEST(TileCodecForgery, ForgedBlobsWithValidChecksumsAreRejected) {
   auto ok = decode_tile(forge_blob(stream_table(2, 2, 2, 0) + std::string(6, '\0'), 2, 0));
   ASSERT_TRUE(ok.ok()) << ok.status();
   EXPECT_EQ(ok->points.size(), 2u);
+  auto beams =
+      decode_tile(forge_blob(stream_table(1, 1, 1, 0) + std::string("\x18\0\0\0", 4) + std::string(3 + 12, '\0') +
+                                 std::string("\0\0\x20\x42\x3c\xf6\xdc\x05\x10\0\0\0", 12),
+                             1, 24));
+  ASSERT_TRUE(beams.ok()) << beams.status();
+  ASSERT_EQ(beams->viewpoints.size(), 1u);
+  EXPECT_EQ(beams->viewpoints[0].beams, 16);
+  EXPECT_EQ(beams->viewpoints[0].min_elevation_deg, -25.0f);
 
   struct Case {
     const char* what;
@@ -467,6 +502,17 @@ TEST(TileCodecForgery, ForgedBlobsWithValidChecksumsAreRejected) {
       {"viewpoint with a zero range",
        forge_blob(stream_table(1, 1, 1, 0) + std::string("\x14\0\0\0", 4) + std::string(3 + 20, '\0'), 1, 8),
        "viewpoint"},
+      {"viewpoint with one beam",
+       forge_blob(stream_table(1, 1, 1, 0) + std::string("\x18\0\0\0", 4) + std::string(3 + 12, '\0') +
+                      std::string("\0\0\x20\x42\x3c\xf6\xdc\x05\x01\0\0\0", 12),
+                  1, 24),
+       "beam count"},
+      {"viewpoint beam record with its reserved bytes set",
+       forge_blob(stream_table(1, 1, 1, 0) + std::string("\x18\0\0\0", 4) + std::string(3 + 12, '\0') +
+                      std::string("\0\0\x20\x42\x3c\xf6\xdc\x05\x10\0\x01\0", 12),
+                  1, 24),
+       "beam count"},
+      {"beam flag without viewpoints", forge_blob(stream_table(2, 2, 2, 0) + zeros, 2, 16), "flags"},
       {"palette and integer flags together", forge_blob(stream_table(1, 1, 1, 1) + std::string(4, '\0'), 1, 7),
        "flags"},
   };

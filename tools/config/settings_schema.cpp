@@ -193,6 +193,12 @@ void visit_free_space(SettingsVisitor& v, FreeSpaceSettings& s) {
     v.number("coverage_column_m", s.coverage_column_m, positive(), "m, xy cell of the map's horizon");
     v.flag("survey_field_of_view", s.survey_field_of_view,
            "a place outside every in-range survey viewpoint's vertical field of view counts as unseen");
+    v.flag("survey_beam_pattern", s.survey_beam_pattern,
+           "viewpoints with beams: a place is seen only where a survey beam passed near it");
+    v.number("survey_sample_reach_m", s.survey_sample_reach_m, positive(),
+             "m, how near a survey beam must pass a place to have sampled it");
+    v.flag("foliage_fringe", s.foliage_fringe,
+           "a crossing of a solid voxel beside a permeable one is foliage, not a violation");
     v.count("max_rays", s.max_rays, 1, kMaxCount, "rays cast per scan");
   });
 }
@@ -240,6 +246,8 @@ void visit_mismatch(SettingsVisitor& v, TileMismatchSettings& s) {
             "voxels from map foliage counted as vegetation (0: off)");
     v.count("vegetation_points", s.vegetation_points, 0, kMaxCount,
             "vegetation points that report a vegetation change");
+    v.count("vegetation_rays", s.vegetation_rays, 0, kMaxCount,
+            "rays through the fringe of map foliage that report a vegetation change");
     v.flag("behind_foliage_unjudged", s.behind_foliage_unjudged, "points seen through map foliage say nothing");
     v.flag("use_survey_viewpoints", s.use_survey_viewpoints,
            "judge an absence only where the tile's (or the map-wide) survey viewpoints could see it");

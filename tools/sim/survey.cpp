@@ -384,8 +384,10 @@ Result<std::vector<SurveyViewpoint>> survey_viewpoints(const World& world, const
   std::vector<SurveyViewpoint> out;
   out.reserve(poses.size());
   const std::vector<double>& beams = config.lidar.beam_elevations_deg;  // ascending (validated)
+  const int beam_count = evenly_spaced_beams(beams);
   for (const PathPose& pose : poses) {
-    out.push_back({pose.exact ? pose.position : pose.estimated_position, max_range, beams.front(), beams.back()});
+    out.push_back(
+        {pose.exact ? pose.position : pose.estimated_position, max_range, beams.front(), beams.back(), beam_count});
   }
   return out;
 }
