@@ -19,7 +19,8 @@ Status LocalizerSettings::validate() const {
   if (!(sweep_period_s > 0.0) || !(ndt_covariance_scale > 0.0) || !(wheel_std_mps > 0.0) ||
       !(nonholonomic_std_mps > 0.0) || !(gnss_std_inflation > 0.0) ||
       !(ndt_degenerate_eigen_ratio >= 0.0 && ndt_degenerate_eigen_ratio < 1.0) || !(ndt_degenerate_std_m >= 0.0) ||
-      !(ndt_wheel_degenerate_std_m >= 0.0)) {
+      !(ndt_wheel_degenerate_std_m >= 0.0) || !(ndt_fine_only_max_std_m >= 0.0) ||
+      !(ndt_fine_only_max_std_rad >= 0.0)) {
     return InvalidArgument("localizer: periods, noise scales and stds must be positive");
   }
   if (lost_after_scans < 1 || lost_retry_scans < 0 || recovery_retry_scans < 1 || !(lost_search_sigmas > 0.0) ||

@@ -77,6 +77,15 @@ struct LocalizerSettings {
   double ndt_degenerate_std_m = 3.0;
   double ndt_wheel_degenerate_std_m = 0.2;
   double ndt_gate_nis = 200.0;  // χ²(6) gate against a single wild match; the detector handles the rest
+  // Tracking from a confident prediction matches on the finest level only:
+  // when the predicted position's std (the three axes together) is below
+  // ndt_fine_only_max_std_m and the orientation's below
+  // ndt_fine_only_max_std_rad. Three of these sigmas stay inside the
+  // coarse levels' own early exit (NdtMatcherSettings::coarse_skip_*), so
+  // the coarse levels would only confirm the guess; they are for widening
+  // the basin (start-up, recovery, a filter that lost confidence). 0: never.
+  double ndt_fine_only_max_std_m = 0.05;
+  double ndt_fine_only_max_std_rad = 0.005;
   // Recovery (ndt++, ndt++w). Lost: this many scans in a row without a
   // usable match, then a search around the filter's own (IMU-propagated)
   // pose, lost_search_sigmas of its position std wide, at most

@@ -1,5 +1,6 @@
 #include "localizer/map_matching.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -24,11 +25,22 @@ std::shared_ptr<const NdtTarget> MapMatching::current_target(const Eigen::Vector
 }
 
 Result<NdtResult> MapMatching::align(const NdtTarget& target, const std::vector<Eigen::Vector3f>& points,
-                                     const Eigen::Isometry3d& T_target_sensor_guess, ScanStageTimes& times) {
+                                     const Eigen::Isometry3d& T_target_sensor_guess, ScanStageTimes& times,
+                                     bool fine_only) {
   const auto start = std::chrono::steady_clock::now();
-  auto match = matcher_->align(target, points, T_target_sensor_guess);
+  fine_level_.assign(1, &target);
+  auto match = fine_only ? matcher_->align(fine_level_, points, T_target_sensor_guess)
+                         : matcher_->align(target, points, T_target_sensor_guess);
   times.match_s += seconds_since(start);
-  if (match.ok()) times.match_level_s = match->level_elapsed_s;
+  if (match.ok()) {
+    times.match_level_s = match->level_elapsed_s;
+    if (fine_only) {
+      // Keep the per-level times indexed by the target's levels.
+      times.match_level_s = {};
+      times.match_level_s[std::min<std::size_t>(target.coarse_levels().size(), times.match_level_s.size() - 1)] =
+          match->elapsed_s;
+    }
+  }
   return match;
 }
 

@@ -32,9 +32,11 @@ class MapMatching {
 
   // The matching target after posting the robot's position to the window.
   std::shared_ptr<const NdtTarget> current_target(const Eigen::Vector3d& position_m, ScanStageTimes& times);
-  // The tracking match, timed into times.match_s and match_level_s.
+  // The tracking match, timed into times.match_s and match_level_s;
+  // fine_only: on the target's finest level alone, not its coarse levels.
   Result<NdtResult> align(const NdtTarget& target, const std::vector<Eigen::Vector3f>& points,
-                          const Eigen::Isometry3d& T_target_sensor_guess, ScanStageTimes& times);
+                          const Eigen::Isometry3d& T_target_sensor_guess, ScanStageTimes& times,
+                          bool fine_only = false);
   // relocalize() (relocalizer.hpp), timed into times.relocalize_s.
   Result<RelocalizationResult> relocalize(const NdtTarget& target, const std::vector<Eigen::Vector3f>& points_sensor,
                                           const Eigen::Isometry3d& T_base_sensor,
@@ -66,6 +68,7 @@ class MapMatching {
   std::unique_ptr<NdtMatcher> matcher_;
   std::unique_ptr<MapTargetManager> window_;
   std::vector<Eigen::Vector3f> trusted_points_;  // points_over_trusted_tiles' buffer
+  std::vector<const NdtTarget*> fine_level_;     // align(fine_only)'s one-level list, reused
 };
 
 }  // namespace fleetmap

@@ -96,6 +96,13 @@ struct NdtMatcherSettings {
   std::size_t min_inliers = 10;
   // Worker threads for the per-point loops; 0 means TBB's default.
   int num_threads = 0;
+  // The per-(point, cell) terms (Mahalanobis form, exp, the 3x3 sums) in
+  // float over vectorised batches, summed in double; false: all in double
+  // (the reference the float kernel is tested against, and what a finite-
+  // difference check of the derivatives needs). The two agree to about 1e-6
+  // relative in cost and derivatives; poses after a match to well under a
+  // millimetre.
+  bool float_kernel = true;
 
   Status validate() const;
 };

@@ -7,6 +7,22 @@
 #include <string>
 
 namespace fleetmap {
+namespace {
+
+NdtTarget::PackedCell pack_cell(const NdtTarget::Cell& cell) {
+  const Eigen::Matrix3d& C = cell.inverse_covariance;
+  NdtTarget::PackedCell packed;
+  for (int i = 0; i < 3; ++i) packed.mean_m[i] = cell.mean_m(i);
+  // The upper triangle of the symmetrised matrix (inversion leaves it
+  // symmetric only to rounding).
+  int k = 0;
+  for (int i = 0; i < 3; ++i) {
+    for (int j = i; j < 3; ++j) packed.inverse_covariance[k++] = static_cast<float>(0.5 * (C(i, j) + C(j, i)));
+  }
+  return packed;
+}
+
+}  // namespace
 
 Result<std::shared_ptr<const NdtTarget>> NdtTarget::from_voxels(
     const std::vector<const std::vector<NdtVoxel>*>& voxel_lists, double resolution_m,
@@ -24,7 +40,8 @@ Result<std::shared_ptr<const NdtTarget>> NdtTarget::from_levels(const std::vecto
                                                                 const Eigen::Vector3d& origin_near_m) {
   if (coarse_to_fine.empty()) return InvalidArgument("NDT target needs at least one level");
   const double fine_m = coarse_to_fine.back().resolution_m;
-  if (!(fine_m > 0.0) || !std::isfinite(fine_m)) return InvalidArgument("NDT target resolution must be positive and finite");
+  if (!(fine_m > 0.0) || !std::isfinite(fine_m))
+    return InvalidArgument("NDT target resolution must be positive and finite");
   // Each level's resolution in fine cells, and their least common multiple.
   std::vector<std::int64_t> ratios;
   std::int64_t multiple = 1;
@@ -40,7 +57,8 @@ Result<std::shared_ptr<const NdtTarget>> NdtTarget::from_levels(const std::vecto
     const auto r = static_cast<std::int64_t>(rounded);
     ratios.push_back(r);
     multiple = multiple / std::gcd(multiple, r) * r;
-    if (multiple > (1 << 20)) return InvalidArgument("NDT target levels: resolution ratios have too large a common multiple");
+    if (multiple > (1 << 20))
+      return InvalidArgument("NDT target levels: resolution ratios have too large a common multiple");
   }
   const auto corner = VoxelKey::of(origin_near_m, fine_m * static_cast<double>(multiple));
   if (!corner) return InvalidArgument("NDT target origin is not finite or outside the voxel key range");
@@ -50,12 +68,14 @@ Result<std::shared_ptr<const NdtTarget>> NdtTarget::from_levels(const std::vecto
   }
 
   // One frame for all levels: the finest level's origin, exactly.
-  const Eigen::Vector3d origin_m = Eigen::Vector3d(static_cast<double>(fine_index[0]), static_cast<double>(fine_index[1]),
-                                                   static_cast<double>(fine_index[2])) *
-                                   fine_m;
+  const Eigen::Vector3d origin_m =
+      Eigen::Vector3d(static_cast<double>(fine_index[0]), static_cast<double>(fine_index[1]),
+                      static_cast<double>(fine_index[2])) *
+      fine_m;
   auto build_level = [&](std::size_t i) -> Result<std::shared_ptr<NdtTarget>> {
     const std::int64_t r = ratios[i];
-    const VoxelKey origin_index{static_cast<std::int32_t>(fine_index[0] / r), static_cast<std::int32_t>(fine_index[1] / r),
+    const VoxelKey origin_index{static_cast<std::int32_t>(fine_index[0] / r),
+                                static_cast<std::int32_t>(fine_index[1] / r),
                                 static_cast<std::int32_t>(fine_index[2] / r)};
     FLEETMAP_ASSIGN_OR_RETURN(auto level,
                               build(coarse_to_fine[i].voxel_lists, fine_m * static_cast<double>(r), origin_index));
@@ -88,6 +108,7 @@ Result<std::shared_ptr<NdtTarget>> NdtTarget::build(const std::vector<const std:
   for (const auto* list : voxel_lists) total += list ? list->size() : 0;
   target->keys_.reserve(total);
   target->cells_.reserve(total);
+  target->packed_cells_.reserve(total);
 
   std::size_t capacity = 16;
   while (capacity < 2 * total) capacity *= 2;  // load factor <= 0.5 keeps probes short
@@ -116,6 +137,7 @@ Result<std::shared_ptr<NdtTarget>> NdtTarget::build(const std::vector<const std:
                                             (voxel.key.iy - origin_key->iy + 0.5) * resolution_m,
                                             (voxel.key.iz - origin_key->iz + 0.5) * resolution_m);
       target->cells_.push_back(Cell{center_target_m + voxel.mean_offset_m, voxel.inverse_covariance});
+      target->packed_cells_.push_back(pack_cell(target->cells_.back()));
       target->keys_.push_back(voxel.key);
     }
   }
@@ -131,7 +153,8 @@ Result<std::shared_ptr<const NdtTarget>> NdtTarget::from_points(const std::vecto
   std::vector<std::vector<NdtVoxel>> voxels(settings.coarse_factors.size() + 1);
   std::vector<NdtTargetLevel> levels(voxels.size());
   for (std::size_t i = 0; i < settings.coarse_factors.size(); ++i) {
-    FLEETMAP_ASSIGN_OR_RETURN(auto coarse, compose_voxel_stats(stats, settings.resolution_m, settings.coarse_factors[i]));
+    FLEETMAP_ASSIGN_OR_RETURN(auto coarse,
+                              compose_voxel_stats(stats, settings.resolution_m, settings.coarse_factors[i]));
     voxels[i] = finalize_voxels(coarse, settings.coarse_level(i));
     levels[i] = NdtTargetLevel{settings.coarse_resolution_m(i), {&voxels[i]}};
   }

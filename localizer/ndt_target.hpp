@@ -40,6 +40,15 @@ class NdtTarget {
     Eigen::Vector3d mean_m;  // target frame
     Eigen::Matrix3d inverse_covariance;
   };
+  // The same cell as the matcher's single-precision kernel reads it: the
+  // mean in double (the difference to a point is taken in double, so the
+  // point-to-mean vector is exact to float however far the cell is), the
+  // symmetric inverse covariance as its 6 upper-triangle entries in float,
+  // 48 bytes instead of 96 (fewer cache lines per random cell read).
+  struct PackedCell {
+    double mean_m[3];
+    float inverse_covariance[6];  // xx, xy, xz, yy, yz, zz
+  };
 
   // Builds a target from finished voxels (any number of lists, e.g. one per
   // tile; keys must be unique across lists — kInvalidArgument otherwise).
@@ -108,6 +117,8 @@ class NdtTarget {
   // Keys of all cells, in the order cells were added.
   const std::vector<VoxelKey>& keys() const { return keys_; }
   const std::vector<Cell>& cells() const { return cells_; }
+  // cells() in the PackedCell layout, same order.
+  const std::vector<PackedCell>& packed_cells() const { return packed_cells_; }
 
  private:
   NdtTarget() = default;
@@ -121,6 +132,7 @@ class NdtTarget {
   Eigen::Vector3d origin_m_ = Eigen::Vector3d::Zero();
   std::vector<VoxelKey> keys_;
   std::vector<Cell> cells_;
+  std::vector<PackedCell> packed_cells_;
   std::vector<std::uint64_t> slot_keys_;   // kEmptyKey marks a free slot
   std::vector<std::uint32_t> slot_cells_;  // index into cells_
   std::size_t slot_mask_ = 0;

@@ -98,7 +98,12 @@ void FilteredNdtTracker::track(const LidarScan& scan, double reference_offset_s,
     return;
   }
 
-  auto match = map.align(*target, points, T_target_map * T_pred * T_bl, parts_.stage_times);
+  const ErrorCovariance& P_pred = ukf.covariance();
+  const bool fine_only = std::sqrt(P_pred.block<3, 3>(ErrorIndex::kPosition, ErrorIndex::kPosition).trace()) <
+                             settings.ndt_fine_only_max_std_m &&
+                         std::sqrt(P_pred.block<3, 3>(ErrorIndex::kOrientation, ErrorIndex::kOrientation).trace()) <
+                             settings.ndt_fine_only_max_std_rad;
+  auto match = map.align(*target, points, T_target_map * T_pred * T_bl, parts_.stage_times, fine_only);
   if (!match.ok()) {
     out.flags |= kFlagMatchFailed;
     return;

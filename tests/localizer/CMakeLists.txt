@@ -1,5 +1,5 @@
 fleetmap_add_test(localizer_ndt_tests
-  SOURCES voxel_stats_test.cpp ndt_voxel_map_test.cpp ndt_matcher_test.cpp deskew_test.cpp
+  SOURCES voxel_stats_test.cpp ndt_voxel_map_test.cpp ndt_matcher_test.cpp deskew_test.cpp fast_exp_test.cpp
   LIBS fleetmap::localizer)
 
 fleetmap_add_test(localizer_filter_tests

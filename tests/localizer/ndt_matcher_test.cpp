@@ -61,7 +61,11 @@ TEST(NdtGaussFit, MatchesMagnussonConstants) {
 TEST(NdtMatcher, GradientAndHessianMatchFiniteDifferences) {
   const auto world = testing::three_planes_with_clutter(1);
   const auto target = make_target(world, 1.0);
-  auto matcher = make_matcher();
+  // The finite differences check the double kernel, the reference; the
+  // float kernel is checked against it (FloatKernelAgreesWithTheDoubleKernel).
+  NdtMatcherSettings reference;
+  reference.float_kernel = false;
+  auto matcher = make_matcher(reference);
   const auto source = make_source(testing::three_planes_with_clutter(2), pose_xyz_yaw(0.5, -0.3, 0.2, 0.1));
   const Eigen::Isometry3d T = pose_xyz_yaw(0.3, -0.1, 0.1, 0.05, 0.01, -0.02);  // off the optimum
   const NdtEvaluation at = matcher->evaluate(*target, source, T, true);
@@ -93,6 +97,52 @@ TEST(NdtMatcher, GradientAndHessianMatchFiniteDifferences) {
                                                                         << at.hessian;
   EXPECT_LT((hessian_fd - hessian_fd.transpose()).norm(), 1e-3 * at.hessian.norm());
 }
+// The float kernel against the double one on a fixed problem: cost, gradient
+// and Hessian off the optimum, with every neighbourhood, and the result of a
+// coarse-to-fine match.
+TEST(NdtMatcher, FloatKernelAgreesWithTheDoubleKernel) {
+  const auto world = testing::three_planes_with_clutter(31);
+  const auto target = make_target(world, 1.0);
+  const Eigen::Isometry3d T_true = pose_xyz_yaw(0.4, -0.3, 0.1, 0.12);
+  const auto source = make_source(testing::three_planes_with_clutter(32), T_true);
+  const Eigen::Isometry3d T = pose_xyz_yaw(0.2, 0.2, -0.1, -0.06, 0.02, 0.01) * T_true;
+  for (const NdtNeighbours mode : {NdtNeighbours::kOne, NdtNeighbours::kSeven, NdtNeighbours::kTwentySeven}) {
+    NdtMatcherSettings settings;
+    settings.neighbours = mode;
+    settings.num_threads = 1;
+    settings.float_kernel = false;
+    const NdtEvaluation want = make_matcher(settings)->evaluate(*target, source, T, true);
+    settings.float_kernel = true;
+    auto fast_matcher = make_matcher(settings);
+    const NdtEvaluation got = fast_matcher->evaluate(*target, source, T, true);
+    const NdtEvaluation cost_only = fast_matcher->evaluate(*target, source, T, false);
+    ASSERT_GT(want.num_inliers, 100u) << static_cast<int>(mode);
+    EXPECT_EQ(got.num_points, want.num_points);
+    EXPECT_EQ(got.num_inliers, want.num_inliers) << static_cast<int>(mode);
+    EXPECT_NEAR(got.cost, want.cost, 1e-6 * std::abs(want.cost)) << static_cast<int>(mode);
+    EXPECT_EQ(cost_only.cost, got.cost);
+    EXPECT_LT((got.gradient - want.gradient).norm(), 1e-5 * want.gradient.norm())
+        << static_cast<int>(mode) << "\n float " << got.gradient.transpose() << "\ndouble "
+        << want.gradient.transpose();
+    EXPECT_LT((got.hessian - want.hessian).norm(), 1e-5 * want.hessian.norm()) << static_cast<int>(mode);
+  }
+
+  // A whole match, coarse to fine, from a tracking-sized error.
+  const auto coarse = make_target(world, 3.0);
+  NdtMatcherSettings settings;
+  settings.num_threads = 1;
+  settings.float_kernel = false;
+  auto want = make_matcher(settings)->align({coarse.get(), target.get()}, source, T);
+  settings.float_kernel = true;
+  auto got = make_matcher(settings)->align({coarse.get(), target.get()}, source, T);
+  ASSERT_TRUE(want.ok() && got.ok());
+  EXPECT_TRUE(want->converged && got->converged);
+  EXPECT_LT(translation_error_m(got->T_target_source, want->T_target_source), 2e-4);
+  EXPECT_LT(rotation_error_rad(got->T_target_source, want->T_target_source), 2e-5);
+  EXPECT_NEAR(got->score, want->score, 1e-5 * want->score);
+  EXPECT_LT((got->covariance - want->covariance).norm(), 1e-3 * want->covariance.norm());
+}
+
 TEST(NdtMatcher, RecoversKnownTransformFromLargeOffsets) {
   const auto world = testing::three_planes_with_clutter(3);
   // Coarse to fine: the 3 m grid widens the basin, the 1 m grid is accurate.
