@@ -70,6 +70,7 @@ struct RunOptions {
   Eigen::Vector2d gnss_jump_m = Eigen::Vector2d::Zero();
   // ndt++'s two defences against such a burst: the χ² gate and the multipath guard.
   double gnss_gate_nis = LocalizerSettings{}.gnss_gate_nis;
+  double ndt_fine_only_max_std_m = LocalizerSettings{}.ndt_fine_only_max_std_m;
   GnssMultipathSettings gnss_multipath;
   // One IMU row broken at each of these times (a corrupt line of imu.csv):
   // an accelerometer x of 1e6 m/s², a gyro z of 100 rad/s.
@@ -125,6 +126,7 @@ RunResult run(const RunOptions& o) {
   s.window.unload_radius_m = 60.0;
   s.scan.max_range_m = 25.0;
   s.gnss_gate_nis = o.gnss_gate_nis;
+  s.ndt_fine_only_max_std_m = o.ndt_fine_only_max_std_m;
   s.gnss_multipath = o.gnss_multipath;
   s.imu_gate.enabled = o.imu_gate;
   auto loc = Localizer::create(s, *frame, &tiles);
@@ -362,6 +364,11 @@ TEST(LocalizerPipeline, NdtPlusPlusIgnoresAMultipathBurst) {
   EXPECT_EQ(r.metrics.alarm.divergences, 0);
   EXPECT_EQ(r.resets, 0);
 
+  // The defences one at a time, with every match coarse to fine: matching
+  // from the (pulled, but confident) prediction on the 1 m level alone
+  // brings the pose back by itself, so the burst pulls the undefended pose
+  // only with the coarse levels on.
+  o.ndt_fine_only_max_std_m = 0.0;
   o.gnss_gate_nis = 1e12;
   const RunResult guard_only = run(o);
   EXPECT_LT(guard_only.metrics.horizontal_m.max_abs, 0.15);

@@ -2,7 +2,7 @@
 // on the same scans and map, in one run. Not a timed test: it prints medians
 // and ratios measured side by side.
 //
-//   fleetmap_bench_ndt [--quick] [--basin-only] [--factors 4,2] [--neighbours 7] [--data DIR]
+//   fleetmap_bench_ndt [--quick] [--basin-only] [--factors 4,2] [--neighbours 7] [--room-leaf 0.1] [--data DIR]
 //
 // The configuration measured is the localizer's own: LocalizerSettings{}'s
 // voxel settings (1 m cells plus the coarse levels composed from them) and
@@ -433,6 +433,7 @@ void print_ratio(const Summary& pcl, const Summary& ours, const char* name) {
 
 // ------------------------------------------------------------ scenarios --
 
+double g_room_leaf_m = 0.2;  // --room-leaf: the room source's voxel grid (0.1 m: about 17k points)
 bool g_basin_only = false;   // --basin-only: skip the timing runs (quick tuning of --factors)
 bool g_street_only = false;  // --street-only: skip the real pairs
 
@@ -565,11 +566,11 @@ void bench_room(const std::string& data_dir, int repeats) {
   }
   std::vector<Eigen::Vector3f> source_f;
   for (const auto& p : source_full) source_f.push_back(p.cast<float>());
-  sc.scans.push_back(*fleetmap::voxel_downsample(source_f, 0.2));
+  sc.scans.push_back(*fleetmap::voxel_downsample(source_f, g_room_leaf_m));
   std::printf(
-      "\n== real room pair (PCL NDT tutorial): scan2 (%zu pts, %zu after 0.2 m voxel grid) onto scan1 (%zu pts), "
+      "\n== real room pair (PCL NDT tutorial): scan2 (%zu pts, %zu after %g m voxel grid) onto scan1 (%zu pts), "
       "resolution %g m\n",
-      source_full.size(), sc.scans[0].size(), sc.map.size(), g_config.voxel.resolution_m);
+      source_full.size(), sc.scans[0].size(), g_room_leaf_m, sc.map.size(), g_config.voxel.resolution_m);
   const Eigen::Isometry3d guess = pose_xyz_yaw(1.79387, 0.720047, 0.0, 0.6931);  // the tutorial's
   int iterations = 0;
   const Eigen::Isometry3d reference =
@@ -694,6 +695,12 @@ int main(int argc, char** argv) {
       g_config.matcher.coarse_max_iterations = std::atoi(argv[++i]);
     } else if (std::strcmp(argv[i], "--coarse-fixed-steps") == 0) {
       g_config.matcher.coarse_scale_steps = false;
+    } else if (std::strcmp(argv[i], "--room-leaf") == 0 && i + 1 < argc) {
+      g_room_leaf_m = std::atof(argv[++i]);
+      if (!(g_room_leaf_m > 0.0)) {
+        std::fprintf(stderr, "--room-leaf must be > 0\n");
+        return 2;
+      }
     } else if (std::strcmp(argv[i], "--street-only") == 0) {
       g_street_only = true;
     } else if (std::strcmp(argv[i], "--basin-only") == 0) {
@@ -711,7 +718,7 @@ int main(int argc, char** argv) {
       std::fprintf(stderr,
                    "usage: %s [--quick] [--basin-only] [--street-only] [--no-pcl-basin] [--factors F1,F2,...|1] "
                    "[--neighbours 1|7|27] [--coarse-points N] [--coarse-neighbours 1|7|27] [--coarse-eps X] "
-                   "[--coarse-skip F] [--coarse-iterations N] [--coarse-fixed-steps] [--data DIR]\n",
+                   "[--coarse-skip F] [--coarse-iterations N] [--coarse-fixed-steps] [--room-leaf M] [--data DIR]\n",
                    argv[0]);
       return 2;
     }
