@@ -209,6 +209,34 @@ TEST(NdtMatcher, LocalizerConfigurationConvergesFromTheRequiredBasin) {
   EXPECT_LT(single_converged, 20);
 }
 
+// What the tracker's fine-only matches rely on (LocalizerSettings::
+// ndt_fine_only_max_std_*): from a guess within three of those sigmas the
+// finest level alone ends where the coarse-to-fine match ends.
+TEST(NdtMatcher, FineLevelAloneMatchesLikeCoarseToFineNearTheAnswer) {
+  const LocalizerSettings config;
+  const auto world = testing::three_planes_with_clutter(41);
+  auto target = NdtTarget::from_points(world, config.voxel, Eigen::Vector3d(1.0, 2.0, 0.0));
+  ASSERT_TRUE(target.ok()) << target.status();
+  ASSERT_FALSE((*target)->coarse_levels().empty());
+  auto matcher = make_matcher(config.ndt);
+  const Eigen::Isometry3d T_true = pose_xyz_yaw(0.5, -0.4, 0.2, 0.3);
+  const auto source = make_source(testing::three_planes_with_clutter(42), T_true);
+  const double d = 3.0 * config.ndt_fine_only_max_std_m / std::sqrt(3.0);  // per axis
+  const double a = 3.0 * config.ndt_fine_only_max_std_rad;
+  std::mt19937 rng(43);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (int k = 0; k < 10; ++k) {
+    const Eigen::Isometry3d guess = T_true * pose_xyz_yaw(d * u(rng), d * u(rng), d * u(rng), a * u(rng));
+    auto full = matcher->align(**target, source, guess);
+    auto fine = matcher->align(std::vector<const NdtTarget*>{target->get()}, source, guess);
+    ASSERT_TRUE(full.ok() && fine.ok());
+    EXPECT_TRUE(fine->converged) << k << ": " << fine->reason;
+    EXPECT_LT(translation_error_m(fine->T_target_source, full->T_target_source), 2e-3) << k;
+    EXPECT_LT(rotation_error_rad(fine->T_target_source, full->T_target_source), 2e-4) << k;
+    EXPECT_LT(translation_error_m(fine->T_target_source, T_true), 0.03) << k;
+  }
+}
+
 TEST(NdtTarget, LevelsMustBeIntegerMultiplesOfTheFinest) {
   const std::vector<NdtVoxel> none;
   EXPECT_EQ(NdtTarget::from_levels({{2.5, {&none}}, {1.0, {&none}}}, Eigen::Vector3d::Zero()).status().code(),

@@ -1,11 +1,12 @@
 #include "localizer/voxel_stats.hpp"
 
-#include <map>
-#include <random>
-#include <tuple>
+#include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
-#include <gtest/gtest.h>
+#include <map>
+#include <random>
+#include <set>
+#include <tuple>
 
 #include "localizer/voxel_downsample.hpp"
 #include "localizer/voxel_key.hpp"
@@ -14,7 +15,11 @@ namespace fleetmap {
 namespace {
 
 TEST(VoxelKey, PackingRoundTripsAndKeepsOrder) {
-  const VoxelKey keys[] = {{-VoxelKey::kMaxIndex - 1, 0, 5}, {-3, 7, -2}, {0, 0, 0}, {0, 0, 1}, {0, 1, -1},
+  const VoxelKey keys[] = {{-VoxelKey::kMaxIndex - 1, 0, 5},
+                           {-3, 7, -2},
+                           {0, 0, 0},
+                           {0, 0, 1},
+                           {0, 1, -1},
                            {VoxelKey::kMaxIndex, VoxelKey::kMaxIndex, VoxelKey::kMaxIndex}};
   for (std::size_t i = 0; i < std::size(keys); ++i) {
     EXPECT_EQ(VoxelKey::unpack(keys[i].packed()), keys[i]);
@@ -178,6 +183,30 @@ TEST(VoxelDownsample, OneCentroidPerOccupiedVoxel) {
     EXPECT_LT((c.cast<double>() - cell.first / cell.second).norm(), 1e-5);
   }
   EXPECT_EQ(voxel_downsample(points, -1.0).status().code(), StatusCode::kInvalidArgument);
+}
+
+// One centroid per voxel in ascending packed-key order (the matcher relies
+// on voxel-ordered sources), for a scan-sized cloud (radix-sorted keys) and
+// one too wide for 32-bit relative keys (the comparison-sort fallback).
+TEST(VoxelDownsample, CentroidsComeInVoxelKeyOrder) {
+  std::mt19937 rng(4);
+  for (const double extent_m : {60.0, 3.0e4}) {
+    std::uniform_real_distribution<float> u(static_cast<float>(-extent_m), static_cast<float>(extent_m));
+    std::vector<Eigen::Vector3f> points;
+    for (int i = 0; i < 30000; ++i) points.emplace_back(u(rng), u(rng), 0.01f * u(rng));
+    // Duplicates of earlier points: same voxels, later indices.
+    for (int i = 0; i < 3000; ++i) points.push_back(points[static_cast<std::size_t>(7 * i)]);
+    const double leaf = extent_m > 100.0 ? 2.0 : 0.6;
+    auto down = voxel_downsample(points, leaf);
+    ASSERT_TRUE(down.ok());
+    std::set<std::uint64_t> voxels;
+    for (const auto& p : points) voxels.insert(VoxelKey::of(p, leaf)->packed());
+    ASSERT_EQ(down->size(), voxels.size()) << extent_m;
+    auto expected = voxels.begin();
+    for (const auto& c : *down) {
+      ASSERT_EQ(VoxelKey::of(c, leaf)->packed(), *expected++) << extent_m;
+    }
+  }
 }
 
 }  // namespace
