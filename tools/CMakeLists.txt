@@ -14,6 +14,7 @@ fleetmap_add_library(cli_settings
   config/settings_schema.cpp
   config/settings_file.cpp
   localize_settings.cpp
+  robot/robot_settings.cpp
 )
 target_link_libraries(fleetmap_cli_settings
   PUBLIC fleetmap::localizer fleetmap::repair fleetmap::dataset fleetmap::mapserver

@@ -2,7 +2,8 @@
 // docs/configuration.md), every key with its default and a comment of its
 // unit, meaning and range. With --config, that file over the defaults; with
 // --dataset, what the recording states too (IMU noise), as `localize` would
-// run them. The output loads back into the same settings.
+// run them; --for robot with --rig, what `robot` runs with that rig. The
+// output loads back into the same settings.
 #include <cstdio>
 #include <memory>
 #include <optional>
@@ -12,6 +13,7 @@
 #include "tools/config/settings_file.hpp"
 #include "tools/dataset/dataset_reader.hpp"
 #include "tools/localize_settings.hpp"
+#include "tools/robot/robot_settings.hpp"
 
 namespace fleetmap::tools {
 namespace {
@@ -21,6 +23,7 @@ struct ConfigDumpOptions {
   std::string config;
   std::string command = "localize";
   std::string dataset;
+  std::string rig;
 };
 
 Result<std::string> dump_localize(const ConfigDumpOptions& o, const SettingsFile* file) {
@@ -41,14 +44,28 @@ Result<std::string> dump_localize(const ConfigDumpOptions& o, const SettingsFile
   return dump_settings(settings);
 }
 
+// The robot's file: its localizer's tables and [robot], over the rig.
+Result<std::string> dump_robot(const ConfigDumpOptions& o, const SettingsFile* file) {
+  robot::RobotOptions options;
+  FLEETMAP_RETURN_IF_ERROR(robot::apply_rig_and_file(o.rig, file, options));
+  options.method = o.method;
+  FLEETMAP_ASSIGN_OR_RETURN(const LocalizerMethod method, robot::robot_method(options, file));
+  FLEETMAP_ASSIGN_OR_RETURN(const LocalizerSettings settings, robot::robot_localizer_settings(options, method, file));
+  // Without a rig the rig's defaults are left out: in a file they would
+  // override the rig a run names.
+  return dump_settings(settings, options, !options.rig.empty() || options.rig_in_file);
+}
+
 Status run_config_dump(const ConfigDumpOptions& o) {
   std::optional<SettingsFile> file;
   if (!o.config.empty()) {
     FLEETMAP_ASSIGN_OR_RETURN(file, SettingsFile::read(o.config));
   }
-  if (o.command != "localize" && (!o.method.empty() || !o.dataset.empty())) {
-    return InvalidArgument("--method and --dataset are for --for localize");
+  if (o.command != "localize" && !o.dataset.empty()) return InvalidArgument("--dataset is for --for localize");
+  if (o.command != "localize" && o.command != "robot" && !o.method.empty()) {
+    return InvalidArgument("--method is for --for localize or robot");
   }
+  if (o.command != "robot" && !o.rig.empty()) return InvalidArgument("--rig is for --for robot");
   std::string text;
   if (o.command == "localize") {
     FLEETMAP_ASSIGN_OR_RETURN(text, dump_localize(o, file ? &*file : nullptr));
@@ -56,12 +73,14 @@ Status run_config_dump(const ConfigDumpOptions& o) {
     RepairSettings settings;
     if (file) FLEETMAP_RETURN_IF_ERROR(file->apply_to(settings));
     text = dump_settings(settings);
+  } else if (o.command == "robot") {
+    FLEETMAP_ASSIGN_OR_RETURN(text, dump_robot(o, file ? &*file : nullptr));
   } else if (o.command == "serve") {
     ServeOptions options;
     if (file) FLEETMAP_RETURN_IF_ERROR(file->apply_to(options));
     text = dump_settings(options);
   } else {
-    return InvalidArgument("--for must be localize, repair or serve, got '" + o.command + "'");
+    return InvalidArgument("--for must be localize, repair, serve or robot, got '" + o.command + "'");
   }
   std::fwrite(text.data(), 1, text.size(), stdout);
   return Status::Ok();
@@ -78,9 +97,11 @@ void add_config_command(CLI::App& app, CommandContext& ctx) {
   dump->add_option("--method", o->method,
                    "gnss | imu | ndt+ | ndt++ | ndt++w (default: the --config file's, else ndt++)");
   dump->add_option("--config", o->config, "A settings file to apply over the defaults");
-  dump->add_option("--for", o->command, "The command whose settings: localize, repair or serve")->capture_default_str();
+  dump->add_option("--for", o->command, "The command whose settings: localize, repair, serve or robot")
+      ->capture_default_str();
   dump->add_option("--dataset", o->dataset,
                    "localize: take what this recording states (IMU noise) as `localize --dataset` does");
+  dump->add_option("--rig", o->rig, "robot: take what this rig states (extrinsics, IMU noise) as `robot --rig` does");
   dump->callback([o, &ctx] {
     const Status s = run_config_dump(*o);
     if (!s.ok()) ctx.exit_code = report_failure("config dump", s);

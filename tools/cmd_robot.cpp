@@ -2,7 +2,9 @@
 // and IMU/wheel datagrams arrive on UDP; tiles come from the map server
 // through the robot's cache; poses leave as JSON lines over UDP and on a
 // local HTTP endpoint with /metrics. --duration or SIGINT/SIGTERM end the
-// run; the trajectory is written like `fleetmap localize` writes it.
+// run; the trajectory is written like `fleetmap localize` writes it. The
+// settings file's [robot] tables hold every option below but the token,
+// the method (its [localize] method), threads and per-run outputs.
 #include <pthread.h>
 #include <signal.h>
 
@@ -10,10 +12,13 @@
 #include <cstdio>
 #include <iostream>
 #include <memory>
+#include <optional>
 #include <thread>
 
 #include "tools/commands.hpp"
+#include "tools/config/settings_file.hpp"
 #include "tools/robot/robot_runtime.hpp"
+#include "tools/robot/robot_settings.hpp"
 
 namespace fleetmap::tools {
 
@@ -21,7 +26,28 @@ namespace {
 
 void print_ready(const std::string& line) { std::cerr << "fleetmap " << line << std::endl; }
 
-Status run_robot_command(const robot::RobotOptions& o) {
+// The defaults < the rig < the settings file < the flags given: the file
+// goes over the parsed options, then every flag given is applied again
+// (CLI11 keeps what it parsed; its callback writes it into the option's
+// variable), as `fleetmap serve` does.
+Status resolve_options(CLI::App& cmd, robot::RobotOptions& o, std::optional<SettingsFile>& file) {
+  if (!o.config.empty()) {
+    FLEETMAP_ASSIGN_OR_RETURN(file, SettingsFile::read(o.config));
+  }
+  // The method first: a wrong one is a usage error, whatever the rig.
+  FLEETMAP_RETURN_IF_ERROR(robot::robot_method(o, file ? &*file : nullptr).status());
+  FLEETMAP_RETURN_IF_ERROR(robot::apply_rig_and_file(o.rig, file ? &*file : nullptr, o));
+  if (file) {
+    for (CLI::Option* option : cmd.get_options()) {
+      if (option->count() > 0) option->run_callback();
+    }
+  }
+  return Status::Ok();
+}
+
+Status run_robot_command(CLI::App& cmd, robot::RobotOptions& o) {
+  std::optional<SettingsFile> file;
+  FLEETMAP_RETURN_IF_ERROR(resolve_options(cmd, o, file));
   // Signals go to one waiting thread (as in `fleetmap serve`): blocked here,
   // before any other thread exists, so every thread inherits the mask.
   sigset_t signals;
@@ -38,7 +64,7 @@ Status run_robot_command(const robot::RobotOptions& o) {
       std::cerr << "fleetmap robot: " << (received == SIGINT ? "SIGINT" : "SIGTERM") << ", stopping" << std::endl;
     stop = true;
   });
-  Result<robot::RobotRunSummary> r = robot::run_robot(o, stop, &print_ready);
+  Result<robot::RobotRunSummary> r = robot::run_robot(o, file ? &*file : nullptr, stop, &print_ready);
   pthread_kill(signal_waiter.native_handle(), SIGUSR1);
   signal_waiter.join();
   if (!r.ok()) return r.status();
@@ -56,15 +82,17 @@ Status run_robot_command(const robot::RobotOptions& o) {
 void add_robot_command(CLI::App& app, CommandContext& ctx) {
   auto o = std::make_shared<robot::RobotOptions>();
   CLI::App* cmd = app.add_subcommand("robot", "Localize live from UDP sensor traffic against a map server");
-  cmd->add_option("--server", o->server, "Map server URL (http://HOST:PORT)")->required();
+  cmd->add_option("--server", o->server, "Map server URL (http://HOST:PORT; or the file's robot.server)");
   cmd->add_option("--map", o->map, "Map name on the server");
   cmd->add_option("--token", o->token, "Bearer token (default: $FLEETMAP_TOKEN)");
   cmd->add_option("--cache-dir", o->cache_dir, "On-disk tile cache (kept across runs; serves tiles offline)");
-  cmd->add_option("--rig", o->rig, "Dataset directory or metadata.json describing the rig (extrinsics, sweep period)")
-      ->required();
+  cmd->add_option("--rig", o->rig,
+                  "Dataset directory or metadata.json describing the rig (extrinsics, sweep period); the file's "
+                  "[robot.sensors] goes over it");
   cmd->add_option("--method", o->method, "ndt+ | ndt++ | ndt++w (default: the --config file's, else ndt++)");
   cmd->add_option("--config", o->config,
-                  "Settings file (TOML, docs/configuration.md): its [localize] tables tune the localizer; flags win");
+                  "Settings file (TOML, docs/configuration.md; `fleetmap config dump --for robot` prints one): "
+                  "[robot] and [localize] tables; flags win");
   cmd->add_option("--threads", o->threads, "Matcher threads (0: all cores)");
   cmd->add_flag("--wait-for-tiles", o->wait_for_tiles,
                 "Block each sweep on map-window updates, as a replay does (deterministic, slower)");
@@ -93,8 +121,8 @@ void add_robot_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_option("--robot-id", o->robot_id, "Robot name in mismatch reports");
   cmd->add_option("--report-queue", o->report_queue, "Outbox file (default TRAJECTORY.reports.sqlite)");
   cmd->add_option("--duration", o->duration_s, "Stop after this many seconds (0: at SIGINT/SIGTERM)");
-  cmd->callback([o, &ctx] {
-    const Status s = run_robot_command(*o);
+  cmd->callback([o, cmd, &ctx] {
+    const Status s = run_robot_command(*cmd, *o);
     if (!s.ok()) ctx.exit_code = report_failure("robot", s);
   });
 }

@@ -12,8 +12,11 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "tests/sim/cli_test_run.hpp"
+#include "tools/dataset/dataset_metadata.hpp"
 #include "tools/sim/dataset_simulation.hpp"
 
 namespace fleetmap {
@@ -98,6 +101,71 @@ TEST(ConfigCli, BadFilesFailBeforeAnyWork) {
                         log.string() + " 2>&1"),
             1);
   EXPECT_NE(read_text(log).find("absent.toml' not found"), std::string::npos) << read_text(log);
+}
+
+// The robot's file: `config dump --for robot --rig` prints the rig's
+// extrinsics and every [robot] key and loads back to the same text; the
+// file's rig and server are taken, the flags beat them, and bad values are
+// refused (exit 2, naming the key) before the robot connects or binds.
+TEST(ConfigCli, RobotFileRoundTripsAndBadValuesFailBeforeAnySocket) {
+  if (!fs::exists(kFleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << kFleetmap;
+  const fs::path dir = scratch_dir();
+  dataset::DatasetMetadata rig;
+  rig.lidar = dataset::make_16_beam_ring_model();
+  rig.lidar.sweep_period_s = 0.05;
+  rig.lidar_to_base.translation_m = {0.25, 0.0, 1.75};
+  rig.lidar_to_base.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(0.02, Eigen::Vector3d::UnitZ()));
+  write_text(dir / "rig.json", dataset::metadata_to_json(rig));
+  const fs::path first = dir / "first.toml", second = dir / "second.toml", log = dir / "log.txt";
+  ASSERT_EQ(run_command(kBin + " config dump --for robot --method ndt++w --rig " + (dir / "rig.json").string() + " > " +
+                        first.string()),
+            0);
+  const std::string dump = read_text(first);
+  EXPECT_NE(dump.find("method = \"ndt++w\""), std::string::npos);
+  EXPECT_NE(dump.find("[robot.inputs]\nlisten = \"0.0.0.0\""), std::string::npos) << dump;
+  EXPECT_NE(dump.find("lidar_port = 2368"), std::string::npos);
+  EXPECT_NE(dump.find("sweep_period_s = 0.05"), std::string::npos) << "the rig's, not the default";
+  EXPECT_NE(dump.find("[robot.sensors.lidar_to_base]\nx_m = 0.25"), std::string::npos) << dump;
+  EXPECT_NE(dump.find("wait_for_tiles = false"), std::string::npos) << "live: the robot's own default";
+  ASSERT_EQ(run_command(kBin + " config dump --for robot --config " + first.string() + " > " + second.string()), 0);
+  EXPECT_EQ(read_text(second), dump);
+  // Without a rig the rig's table is left out: its defaults would override
+  // the rig a run names.
+  ASSERT_EQ(run_command(kBin + " config dump --for robot > " + second.string()), 0);
+  EXPECT_EQ(read_text(second).find("\n[robot.sensors"), std::string::npos);
+
+  // The file's server and rig are used, and a flag beats each. Nothing
+  // listens on ports 8 and 9: the run fails at its first connection.
+  const fs::path file = dir / "robot.toml";
+  write_text(file, "[robot]\nserver = \"http://127.0.0.1:9\"\nrig = \"" + (dir / "rig.json").string() + "\"\n");
+  const std::string robot = kBin + " robot --config " + file.string();
+  EXPECT_EQ(run_command(robot + " > " + log.string() + " 2>&1"), 1);
+  EXPECT_NE(read_text(log).find("http://127.0.0.1:9 unreachable"), std::string::npos) << read_text(log);
+  EXPECT_EQ(run_command(robot + " --server http://127.0.0.1:8 > " + log.string() + " 2>&1"), 1);
+  EXPECT_NE(read_text(log).find("http://127.0.0.1:8 unreachable"), std::string::npos) << read_text(log);
+  EXPECT_EQ(run_command(robot + " --rig " + (dir / "absent").string() + " > " + log.string() + " 2>&1"), 1);
+  EXPECT_NE(read_text(log).find("absent/metadata.json"), std::string::npos) << read_text(log);
+
+  // Bad values: refused before the server is asked (that would fail with
+  // exit 1) and before any port is bound (no "robot ready" line).
+  const std::vector<std::pair<std::string, std::string>> bad = {
+      {"[robot.inputs]\nlidar_port = 70000\n", "robot.inputs.lidar_port = 70000 is out of range"},
+      {"[robot.inputs]\nvelodyne_model = \"VLP-64\"\n", "robot.inputs.velodyne_model = \"VLP-64\" is not one of"},
+      {"[robot.realtime]\nsweep_queue = 0\n", "robot.realtime.sweep_queue = 0 is out of range"},
+      {"[robot.clock]\nmax_offset_s = nan\n", "robot.clock.max_offset_s = nan is not a finite number"},
+      {"[robot.sensors.lidar_to_base]\nqx = 0.5\n", "robot.sensors.lidar_to_base: (qx, qy, qz, qw) has norm"},
+      {"[robot.outputs]\nhttp_port = 8090\n", "unknown key 'robot.outputs.http_port'"},
+  };
+  for (const auto& [text, message] : bad) {
+    SCOPED_TRACE(text);
+    write_text(file,
+               "[robot]\nserver = \"http://127.0.0.1:9\"\nrig = \"" + (dir / "rig.json").string() + "\"\n" + text);
+    EXPECT_EQ(run_command(robot + " > " + log.string() + " 2>&1"), 2);
+    EXPECT_NE(read_text(log).find(message), std::string::npos) << read_text(log);
+    EXPECT_EQ(read_text(log).find("robot ready"), std::string::npos);
+    EXPECT_EQ(run_command(kBin + " config dump --for robot --config " + file.string() + " > " + log.string() + " 2>&1"),
+              2);
+  }
 }
 
 // serve's connection limits are checked before the store opens: the file's

@@ -126,6 +126,38 @@ TEST(SettingsFile, RepairAndServeDumpsRoundTrip) {
   EXPECT_EQ(dump_settings(s), serve_dump);
 }
 
+TEST(SettingsFile, RobotDumpRoundTripsAndChecksItsQuaternions) {
+  robot::RobotOptions options;
+  options.rig_metadata.lidar_to_base.translation_m = {0.3, -0.1, 1.7};
+  options.rig_metadata.lidar_to_base.rotation = Eigen::Quaterniond(0.9, 0.1, -0.2, 0.3).normalized();
+  const LocalizerSettings localizer = localizer_defaults(LocalizerMethod::kNdtPlusPlus);
+  const std::string dump = dump_settings(localizer, options, /*rig_table=*/true);
+  EXPECT_NE(dump.find("[robot.sensors.lidar_to_base]"), std::string::npos);
+  robot::RobotOptions perturbed = options;
+  Perturber p;
+  visit_robot_options(p, perturbed);
+  LocalizerSettings loaded_localizer = localizer;
+  ASSERT_NE(dump_settings(loaded_localizer, perturbed, true), dump);
+  const SettingsFile file = parse_ok(dump);
+  ASSERT_TRUE(file.apply_to(perturbed).ok());
+  ASSERT_TRUE(file.apply_to(loaded_localizer).ok());
+  EXPECT_EQ(dump_settings(loaded_localizer, perturbed, true), dump);
+  EXPECT_EQ(perturbed.rig_metadata.lidar_to_base.rotation.coeffs(),
+            options.rig_metadata.lidar_to_base.rotation.coeffs());
+  // Without the rig's table, the rest still loads back.
+  const std::string no_rig = dump_settings(localizer, options, /*rig_table=*/false);
+  EXPECT_EQ(no_rig.find("\n[robot.sensors"), std::string::npos);
+  EXPECT_NE(no_rig.find("[robot.realtime]"), std::string::npos);
+
+  // Each component in range, together not a rotation.
+  const auto bad = parse_ok("[robot.sensors.imu_to_base]\nqw = 0.5\n");
+  robot::RobotOptions r;
+  const Status st = bad.apply_to(r);
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("robot.sensors.imu_to_base: (qx, qy, qz, qw) has norm 0.5"), std::string::npos) << st;
+  EXPECT_EQ(r.rig_metadata.imu_to_base.rotation.w(), 1.0) << "a refused file changes nothing";
+}
+
 TEST(SettingsFile, NumbersKeepEveryDigit) {
   LocalizerSettings s;
   s.ukf.noise.gyro_noise_density = 0.1 + 0.2;  // not a short decimal

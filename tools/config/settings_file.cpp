@@ -335,16 +335,32 @@ class Dumper final : public SettingsVisitor {
   std::vector<bool> subtable_seen_;
 };
 
-// Every command's tables: `visit` on the one being applied, scratch
-// defaults for the others (checked, then dropped).
-template <typename Visit>
-Status load_all(const toml::table& root, const std::string& source, Visit&& visit) {
-  Loader loader(root, source);
+// Every command's settings, for checking a file whole.
+struct AllSettings {
   LocalizerSettings localize;
   RepairSettings repair;
   ServeOptions serve;
-  visit(loader, localize, repair, serve);
-  return loader.finish();
+  robot::RobotOptions robot;
+};
+
+void visit_all(SettingsVisitor& v, AllSettings& all) {
+  visit_localize_settings(v, all.localize);
+  visit_repair_settings(v, all.repair);
+  visit_serve_options(v, all.serve);
+  visit_robot_options(v, all.robot);
+}
+
+// Loads every command's tables: `target` into `member`, scratch defaults
+// for the others (checked, then dropped).
+template <typename T>
+Status load_all(const toml::table& root, const std::string& source, T AllSettings::*member, T& target) {
+  Loader loader(root, source);
+  AllSettings all;
+  all.*member = target;
+  visit_all(loader, all);
+  FLEETMAP_RETURN_IF_ERROR(loader.finish());
+  target = std::move(all.*member);
+  return Status::Ok();
 }
 
 Status with_source(const Status& st, const std::string& source) {
@@ -369,12 +385,10 @@ Result<SettingsFile> SettingsFile::parse(std::string_view text, const std::strin
                            ": not valid TOML: " + std::string(e.description()));
   }
   // Every key checked now, before a command does any work.
-  FLEETMAP_RETURN_IF_ERROR(load_all(parsed->root, parsed->source_name,
-                                    [](Loader& l, LocalizerSettings& z, RepairSettings& r, ServeOptions& s) {
-                                      visit_localize_settings(l, z);
-                                      visit_repair_settings(l, r);
-                                      visit_serve_options(l, s);
-                                    }));
+  Loader loader(parsed->root, parsed->source_name);
+  AllSettings all;
+  visit_all(loader, all);
+  FLEETMAP_RETURN_IF_ERROR(loader.finish());
   return SettingsFile(std::move(parsed));
 }
 
@@ -401,16 +415,15 @@ std::optional<std::string> SettingsFile::localize_method() const {
   return std::nullopt;
 }
 
+bool SettingsFile::holds(const std::string& dotted_path) const {
+  return static_cast<bool>(parsed_->root.at_path(dotted_path));
+}
+
 const std::string& SettingsFile::source_name() const { return parsed_->source_name; }
 
 Status SettingsFile::apply_to(LocalizerSettings& settings) const {
   LocalizerSettings out = settings;
-  FLEETMAP_RETURN_IF_ERROR(load_all(parsed_->root, parsed_->source_name,
-                                    [&](Loader& l, LocalizerSettings&, RepairSettings& r, ServeOptions& s) {
-                                      visit_localize_settings(l, out);
-                                      visit_repair_settings(l, r);
-                                      visit_serve_options(l, s);
-                                    }));
+  FLEETMAP_RETURN_IF_ERROR(load_all(parsed_->root, parsed_->source_name, &AllSettings::localize, out));
   FLEETMAP_RETURN_IF_ERROR(with_source(out.validate(), parsed_->source_name));
   // validate() checks the mismatch monitor only when it is on; a file that
   // tunes it must be right before --detect-mismatch turns it on.
@@ -421,12 +434,7 @@ Status SettingsFile::apply_to(LocalizerSettings& settings) const {
 
 Status SettingsFile::apply_to(RepairSettings& settings) const {
   RepairSettings out = settings;
-  FLEETMAP_RETURN_IF_ERROR(load_all(parsed_->root, parsed_->source_name,
-                                    [&](Loader& l, LocalizerSettings& z, RepairSettings&, ServeOptions& s) {
-                                      visit_localize_settings(l, z);
-                                      visit_repair_settings(l, out);
-                                      visit_serve_options(l, s);
-                                    }));
+  FLEETMAP_RETURN_IF_ERROR(load_all(parsed_->root, parsed_->source_name, &AllSettings::repair, out));
   FLEETMAP_RETURN_IF_ERROR(with_source(out.rebuild.validate(), parsed_->source_name));
   FLEETMAP_RETURN_IF_ERROR(with_source(out.validation.validate(), parsed_->source_name));
   settings = std::move(out);
@@ -435,12 +443,24 @@ Status SettingsFile::apply_to(RepairSettings& settings) const {
 
 Status SettingsFile::apply_to(ServeOptions& options) const {
   ServeOptions out = options;
-  FLEETMAP_RETURN_IF_ERROR(load_all(parsed_->root, parsed_->source_name,
-                                    [&](Loader& l, LocalizerSettings& z, RepairSettings& r, ServeOptions&) {
-                                      visit_localize_settings(l, z);
-                                      visit_repair_settings(l, r);
-                                      visit_serve_options(l, out);
-                                    }));
+  FLEETMAP_RETURN_IF_ERROR(load_all(parsed_->root, parsed_->source_name, &AllSettings::serve, out));
+  options = std::move(out);
+  return Status::Ok();
+}
+
+Status SettingsFile::apply_to(robot::RobotOptions& options) const {
+  robot::RobotOptions out = options;
+  FLEETMAP_RETURN_IF_ERROR(load_all(parsed_->root, parsed_->source_name, &AllSettings::robot, out));
+  const std::pair<const char*, const dataset::Extrinsic*> extrinsics[] = {
+      {"lidar_to_base", &out.rig_metadata.lidar_to_base}, {"imu_to_base", &out.rig_metadata.imu_to_base}};
+  for (const auto& [name, e] : extrinsics) {
+    // As the dataset reader checks a rig's metadata.
+    const double norm = e->rotation.norm();
+    if (std::abs(norm - 1.0) > 1e-6) {
+      return InvalidArgument(parsed_->source_name + ": robot.sensors." + name + ": (qx, qy, qz, qw) has norm " +
+                             shortest(norm) + ", not a unit quaternion");
+    }
+  }
   options = std::move(out);
   return Status::Ok();
 }
@@ -464,6 +484,15 @@ std::string dump_settings(const RepairSettings& settings) {
   Dumper d;
   RepairSettings copy = settings;
   visit_repair_settings(d, copy);
+  return kDumpHeader + d.text();
+}
+
+std::string dump_settings(const LocalizerSettings& localizer, const robot::RobotOptions& options, bool rig_table) {
+  Dumper d;
+  LocalizerSettings localizer_copy = localizer;
+  robot::RobotOptions copy = options;
+  visit_localize_settings(d, localizer_copy);
+  visit_robot_options(d, copy, rig_table);
   return kDumpHeader + d.text();
 }
 

@@ -1,5 +1,5 @@
 // Settings files (TOML, docs/configuration.md): `--config FILE` on
-// `fleetmap localize`, `repair` and `serve`, and the text of
+// `fleetmap localize`, `repair`, `serve` and `robot`, and the text of
 // `fleetmap config dump`. The keys are those of settings_schema.hpp.
 //
 // Precedence: the defaults (with what the recording states) < the file <
@@ -37,6 +37,8 @@ class SettingsFile {
 
   // The file's [localize] method, when it names one (checked in apply_to).
   std::optional<std::string> localize_method() const;
+  // Whether the file holds the table or key at `dotted_path` ("robot.sensors").
+  bool holds(const std::string& dotted_path) const;
 
   // Sets every key the file holds; the others keep their values. The other
   // commands' tables are checked as well (one file may serve all three),
@@ -44,6 +46,8 @@ class SettingsFile {
   Status apply_to(LocalizerSettings& settings) const;
   Status apply_to(RepairSettings& settings) const;
   Status apply_to(ServeOptions& options) const;
+  // Also checks that the rig's quaternions are unit.
+  Status apply_to(robot::RobotOptions& options) const;
 
   const std::string& source_name() const;
 
@@ -59,5 +63,8 @@ class SettingsFile {
 std::string dump_settings(const LocalizerSettings& settings);
 std::string dump_settings(const RepairSettings& settings);
 std::string dump_settings(const ServeOptions& options);
+// The robot's file: its localizer's [localize] tables, then [robot]; the
+// [robot.sensors] tables only with `rig_table`.
+std::string dump_settings(const LocalizerSettings& localizer, const robot::RobotOptions& options, bool rig_table);
 
 }  // namespace fleetmap::tools

@@ -1,8 +1,11 @@
-// Every setting of `fleetmap robot` in one struct (docs/robot.md), filled
-// from the command line today and from a settings file later.
+// Every setting of `fleetmap robot` in one struct (docs/robot.md): the
+// defaults < what --rig states < the settings file's [robot] tables < the
+// flags given (tools/robot/robot_settings.hpp).
 #pragma once
 
 #include <string>
+
+#include "tools/dataset/dataset_metadata.hpp"
 
 namespace fleetmap::tools::robot {
 
@@ -15,7 +18,12 @@ struct RobotOptions {
   // The sensor rig: a dataset directory (or its metadata.json) whose
   // extrinsics, lidar sweep period and IMU noise describe this robot.
   std::string rig;
-  std::string method;  // empty: the --config file's method, else ndt++
+  // What the rig states (its metadata; defaults without one), with the
+  // settings file's [robot.sensors] over it: the extrinsics, the sweep period
+  // and the lidar's range the robot runs with.
+  dataset::DatasetMetadata rig_metadata;
+  bool rig_in_file = false;  // the settings file has a [robot.sensors] table
+  std::string method;        // empty: the --config file's method, else ndt++
   // Settings file (TOML, docs/configuration.md): its [localize] tables tune
   // the localizer as they do `fleetmap localize`; flags given win.
   std::string config;

@@ -18,9 +18,7 @@
 #include "tools/cli_args.hpp"
 #include "tools/config/settings_file.hpp"
 #include "tools/dataset/csv_table.hpp"
-#include "tools/dataset/dataset_reader.hpp"
 #include "tools/dataset/sensor_csv.hpp"
-#include "tools/localize_settings.hpp"
 #include "tools/motion_prefetcher.hpp"
 #include "tools/partial_output_file.hpp"
 #include "tools/robot/input_queue.hpp"
@@ -30,6 +28,7 @@
 #include "tools/robot/pose_board.hpp"
 #include "tools/robot/pose_http_server.hpp"
 #include "tools/robot/robot_metrics.hpp"
+#include "tools/robot/robot_settings.hpp"
 #include "tools/robot/sensor_datagram_receiver.hpp"
 
 namespace fleetmap::tools::robot {
@@ -40,21 +39,13 @@ using Clock = std::chrono::steady_clock;
 
 double seconds_since(SteadyTime from) { return std::chrono::duration<double>(Clock::now() - from).count(); }
 
-// The rig's description: a dataset directory or a metadata.json file.
-Result<dataset::DatasetMetadata> read_rig(const std::string& path) {
-  if (path.size() >= 5 && path.compare(path.size() - 5, 5, ".json") == 0) {
-    std::ifstream in(path);
-    if (!in) return NotFound("--rig: cannot read " + path);
-    std::stringstream text;
-    text << in.rdbuf();
-    return dataset::metadata_from_json(text.str(), path);
-  }
-  return dataset::read_dataset_metadata(path);
-}
-
 Status validate(const RobotOptions& o) {
-  if (o.server.empty()) return InvalidArgument("--server is required (the map server's URL)");
-  if (o.rig.empty()) return InvalidArgument("--rig is required (a dataset directory or metadata.json of the rig)");
+  if (o.server.empty()) return InvalidArgument("--server (or robot.server) is required: the map server's URL");
+  if (o.rig.empty() && !o.rig_in_file) {
+    return InvalidArgument(
+        "--rig (or the file's robot.rig or [robot.sensors]) is required: a dataset directory or metadata.json of the "
+        "rig");
+  }
   if (o.threads < 0 || o.threads > 64) return InvalidArgument("--threads must be in [0, 64]");
   if (o.sweep_queue < 1 || o.sweep_queue > 64) return InvalidArgument("--sweep-queue must be in [1, 64]");
   if (o.aux_queue < 100 || o.aux_queue > 1000000) return InvalidArgument("--aux-queue must be in [100, 1000000]");
@@ -72,6 +63,8 @@ Status validate(const RobotOptions& o) {
   for (int port : {o.lidar_port, o.nmea_port, o.sensor_port})
     if (port < -1 || port > 65535) return InvalidArgument("ports must be in [0, 65535] (-1: off)");
   if (o.lidar_port < 0) return InvalidArgument("--lidar-port is required: the localizer matches lidar sweeps");
+  if (!sensors::velodyne_model_from_name(o.velodyne_model))
+    return InvalidArgument("--velodyne-model must be VLP-16, VLP-32C or HDL-32E");
   return Status::Ok();
 }
 
@@ -89,33 +82,18 @@ struct MatcherState {
 
 }  // namespace
 
-Result<RobotRunSummary> run_robot(const RobotOptions& o, const std::atomic<bool>& stop,
+Result<RobotRunSummary> run_robot(const RobotOptions& o, const SettingsFile* file, const std::atomic<bool>& stop,
                                   void (*on_ready)(const std::string& line)) {
   FLEETMAP_RETURN_IF_ERROR(validate(o));
   // The defaults with what the rig states < the settings file < the flags given.
-  std::optional<SettingsFile> file;
-  if (!o.config.empty()) {
-    FLEETMAP_ASSIGN_OR_RETURN(file, SettingsFile::read(o.config));
-  }
-  const std::string method_name =
-      !o.method.empty() ? o.method : (file ? file->localize_method().value_or("ndt++") : std::string("ndt++"));
-  const auto method = parse_method(method_name);
-  if (!method || !method_uses_map(*method))
-    return InvalidArgument("--method must be a map method: ndt+, ndt++ or ndt++w, not '" + method_name + "'");
+  FLEETMAP_ASSIGN_OR_RETURN(const LocalizerMethod method, robot_method(o, file));
   const auto model = sensors::velodyne_model_from_name(o.velodyne_model);
-  if (!model) return InvalidArgument("--velodyne-model must be VLP-16, VLP-32C or HDL-32E");
-  FLEETMAP_ASSIGN_OR_RETURN(const dataset::DatasetMetadata rig, read_rig(o.rig));
+  const dataset::DatasetMetadata& rig = o.rig_metadata;
   const double epoch_unix_s =
       o.epoch_unix_s >= 0.0
           ? o.epoch_unix_s
           : std::floor(std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count());
-
-  LocalizerSettings settings = localizer_settings_for_dataset(rig, *method, o.threads);
-  if (file) FLEETMAP_RETURN_IF_ERROR(file->apply_to(settings));
-  settings.method = *method;
-  settings.detect_mismatch = o.detect_mismatch;
-  settings.wait_for_tiles = o.wait_for_tiles;
-  settings.mismatch.robot_id = o.robot_id;
+  FLEETMAP_ASSIGN_OR_RETURN(LocalizerSettings settings, robot_localizer_settings(o, method, file));
   settings.mismatch.unix_offset_s = epoch_unix_s;
 
   api::TileClientSettings ts;
@@ -129,7 +107,7 @@ Result<RobotRunSummary> run_robot(const RobotOptions& o, const std::atomic<bool>
   MotionPrefetcher prefetcher(*tiles, /*horizon_s=*/10.0, settings.window.replan_distance_m);
 
   std::unique_ptr<api::ReportUploader> uploader;
-  if (o.detect_mismatch) {
+  if (settings.detect_mismatch) {
     api::ReportUploaderSettings us;
     us.server_url = o.server;
     us.map_name = o.map;
@@ -156,7 +134,7 @@ Result<RobotRunSummary> run_robot(const RobotOptions& o, const std::atomic<bool>
   if (!o.trajectory.empty()) {
     trajectory.emplace(o.trajectory);
     FLEETMAP_RETURN_IF_ERROR(trajectory->status());
-    write_trajectory_header(trajectory->stream(), TrajectoryFormat::kCsv, method_name);
+    write_trajectory_header(trajectory->stream(), TrajectoryFormat::kCsv, method_name(method));
   }
   std::optional<dataset::CsvWriter> gnss_log;
   if (!o.gnss_log.empty()) {

@@ -12,6 +12,7 @@
 #include <atomic>
 
 #include "storage/status.hpp"
+#include "tools/config/settings_file.hpp"
 #include "tools/robot/robot_options.hpp"
 
 namespace fleetmap::tools::robot {
@@ -23,10 +24,12 @@ struct RobotRunSummary {
   double wall_s = 0.0;
 };
 
-// Runs until `stop` turns true or options.duration_s passes. `on_ready`
-// (may be empty) gets a line naming the bound ports once every input and
-// output is open.
-Result<RobotRunSummary> run_robot(const RobotOptions& options, const std::atomic<bool>& stop,
+// Runs until `stop` turns true or options.duration_s passes. `options`
+// holds the rig and the file's [robot] tables already
+// (robot_settings.hpp); `file` (may be null) gives the localizer's
+// [localize] tables. `on_ready` (may be empty) gets a line naming the bound
+// ports once every input and output is open.
+Result<RobotRunSummary> run_robot(const RobotOptions& options, const SettingsFile* file, const std::atomic<bool>& stop,
                                   void (*on_ready)(const std::string& line));
 
 }  // namespace fleetmap::tools::robot
