@@ -44,6 +44,7 @@ add_executable(fleetmap
   partial_output_file.cpp
   cmd_eval_detection.cpp
   cmd_repair.cpp
+  repair_settings.cpp
   cmd_export_autoware.cpp
   cmd_import_autoware.cpp
   cmd_play.cpp

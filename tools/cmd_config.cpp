@@ -12,7 +12,9 @@
 #include "tools/commands.hpp"
 #include "tools/config/settings_file.hpp"
 #include "tools/dataset/dataset_reader.hpp"
+#include "tools/loam_replay.hpp"
 #include "tools/localize_settings.hpp"
+#include "tools/repair_settings.hpp"
 #include "tools/robot/robot_settings.hpp"
 
 namespace fleetmap::tools {
@@ -30,9 +32,11 @@ Result<std::string> dump_localize(const ConfigDumpOptions& o, const SettingsFile
   std::string name = o.method;
   if (name.empty()) name = file != nullptr ? file->localize_method().value_or("ndt++") : "ndt++";
   const std::optional<LocalizerMethod> method = parse_method(name);
-  if (!method) return InvalidArgument("unknown method '" + name + "' (gnss, imu, ndt+, ndt++, ndt++w)");
+  if (!method) return InvalidArgument("unknown method '" + name + "' (gnss, imu, ndt+, ndt++, ndt++w, loam)");
   if (*method == LocalizerMethod::kLoam) {
-    return InvalidArgument("method loam takes no settings file yet (its settings are repair's LOAM's)");
+    if (o.dataset.empty()) return dump_loam_settings(nullptr, file);
+    FLEETMAP_ASSIGN_OR_RETURN(auto reader, dataset::DatasetReader::open(o.dataset));
+    return dump_loam_settings(&reader.metadata(), file);
   }
   LocalizerSettings settings = localizer_defaults(*method);
   if (!o.dataset.empty()) {
@@ -61,7 +65,9 @@ Status run_config_dump(const ConfigDumpOptions& o) {
   if (!o.config.empty()) {
     FLEETMAP_ASSIGN_OR_RETURN(file, SettingsFile::read(o.config));
   }
-  if (o.command != "localize" && !o.dataset.empty()) return InvalidArgument("--dataset is for --for localize");
+  if (o.command != "localize" && o.command != "repair" && !o.dataset.empty()) {
+    return InvalidArgument("--dataset is for --for localize or repair");
+  }
   if (o.command != "localize" && o.command != "robot" && !o.method.empty()) {
     return InvalidArgument("--method is for --for localize or robot");
   }
@@ -70,8 +76,12 @@ Status run_config_dump(const ConfigDumpOptions& o) {
   if (o.command == "localize") {
     FLEETMAP_ASSIGN_OR_RETURN(text, dump_localize(o, file ? &*file : nullptr));
   } else if (o.command == "repair") {
-    RepairSettings settings;
-    if (file) FLEETMAP_RETURN_IF_ERROR(file->apply_to(settings));
+    std::optional<dataset::DatasetReader> reader;
+    if (!o.dataset.empty()) {
+      FLEETMAP_ASSIGN_OR_RETURN(reader, dataset::DatasetReader::open(o.dataset));
+    }
+    FLEETMAP_ASSIGN_OR_RETURN(const RepairSettings settings,
+                              repair_settings_for(reader ? &reader->metadata() : nullptr, file ? &*file : nullptr));
     text = dump_settings(settings);
   } else if (o.command == "robot") {
     FLEETMAP_ASSIGN_OR_RETURN(text, dump_robot(o, file ? &*file : nullptr));
@@ -95,12 +105,13 @@ void add_config_command(CLI::App& app, CommandContext& ctx) {
   CLI::App* dump = config->add_subcommand(
       "dump", "Print the effective settings as a settings file, every key with its default and unit");
   dump->add_option("--method", o->method,
-                   "gnss | imu | ndt+ | ndt++ | ndt++w (default: the --config file's, else ndt++)");
+                   "gnss | imu | ndt+ | ndt++ | ndt++w | loam (default: the --config file's, else ndt++)");
   dump->add_option("--config", o->config, "A settings file to apply over the defaults");
   dump->add_option("--for", o->command, "The command whose settings: localize, repair, serve or robot")
       ->capture_default_str();
   dump->add_option("--dataset", o->dataset,
-                   "localize: take what this recording states (IMU noise) as `localize --dataset` does");
+                   "localize, repair: take what this recording states (IMU noise, the lidar's range and noise) as "
+                   "the command does with it");
   dump->add_option("--rig", o->rig, "robot: take what this rig states (extrinsics, IMU noise) as `robot --rig` does");
   dump->callback([o, &ctx] {
     const Status s = run_config_dump(*o);

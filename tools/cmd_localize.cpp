@@ -231,12 +231,10 @@ Status run_localize(LocalizeOptions o) {
   FLEETMAP_ASSIGN_OR_RETURN(auto reader, dataset::DatasetReader::open(o.dataset));
   const dataset::DatasetMetadata& meta = reader.metadata();
   FLEETMAP_RETURN_IF_ERROR(check_method_sensors(reader, *method, !o.loam_no_imu));
-  if (file && *method == LocalizerMethod::kLoam) {
-    return InvalidArgument("--config: method loam takes no settings file yet (its settings are repair's LOAM's)");
-  }
-  // The defaults with what the recording states < the settings file < the flags given.
+  // The defaults with what the recording states < the settings file < the
+  // flags given. loam takes the file's [loam] tables (run_loam_replay).
   LocalizerSettings settings = localizer_settings_for_dataset(meta, *method, o.threads);
-  if (file) FLEETMAP_RETURN_IF_ERROR(file->apply_to(settings));
+  if (file && *method != LocalizerMethod::kLoam) FLEETMAP_RETURN_IF_ERROR(file->apply_to(settings));
   settings.method = *method;
   apply_localize_flags(o, settings);
 
@@ -282,6 +280,7 @@ Status run_localize(LocalizeOptions o) {
     lo.use_imu = !o.loam_no_imu;
     lo.motion_prior = !o.loam_no_motion_prior;
     lo.sweep_log = o.loam_sweep_log;
+    lo.settings_file = file ? &*file : nullptr;
     return run_loam_replay(reader, frame, lo);
   }
 

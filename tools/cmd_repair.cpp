@@ -62,6 +62,7 @@
 #include "tools/config/settings_file.hpp"
 #include "tools/dataset/dataset_reader.hpp"
 #include "tools/loam_replay.hpp"
+#include "tools/repair_settings.hpp"
 #include "tools/progress_reporter.hpp"
 
 namespace fleetmap::tools {
@@ -174,14 +175,18 @@ std::string key_list(const std::vector<TileKey>& keys) {
 }
 
 Status run_repair(const RepairOptions& o) {
-  // The defaults < the settings file < the flags given.
-  RepairSettings repair_settings;
+  // The defaults < what the recording's lidar states < the settings file <
+  // the flags given: the file is checked now, before any work, and applied
+  // once the recording is open.
+  std::optional<SettingsFile> file;
   if (!o.config.empty()) {
-    FLEETMAP_ASSIGN_OR_RETURN(const SettingsFile file, SettingsFile::read(o.config));
-    FLEETMAP_RETURN_IF_ERROR(file.apply_to(repair_settings));
+    FLEETMAP_ASSIGN_OR_RETURN(file, SettingsFile::read(o.config));
+    RepairSettings checked;
+    FLEETMAP_RETURN_IF_ERROR(file->apply_to(checked));
   }
+  std::optional<RepairPoseSource> pose_source;
   if (!o.pose_source.empty()) {
-    FLEETMAP_ASSIGN_OR_RETURN(repair_settings.rebuild.pose_source, parse_repair_pose_source(o.pose_source));
+    FLEETMAP_ASSIGN_OR_RETURN(pose_source, parse_repair_pose_source(o.pose_source));
   }
   if (o.tiles.empty() == !o.flagged) return InvalidArgument("give --tiles IX,IY;... or --flagged (one of them)");
   FLEETMAP_ASSIGN_OR_RETURN(OpenedRepairMap opened, open_repair_map(o));
@@ -231,9 +236,10 @@ Status run_repair(const RepairOptions& o) {
   FLEETMAP_ASSIGN_OR_RETURN(auto stretches, select_repair_scans(sweeps.stamps_s, trajectory.poses, grid, requested));
   if (stretches.empty()) return FailedPrecondition("no sweep of the trajectory saw the requested tiles");
 
-  TileRebuildSettings rebuild_settings = repair_settings.rebuild;
   // LOAM fed exactly as `fleetmap localize --method loam` feeds it.
-  apply_lidar_description(lidar_description_from_metadata(meta), rebuild_settings.loam);
+  FLEETMAP_ASSIGN_OR_RETURN(const RepairSettings repair_settings, repair_settings_for(&meta, file ? &*file : nullptr));
+  TileRebuildSettings rebuild_settings = repair_settings.rebuild;
+  if (pose_source) rebuild_settings.pose_source = *pose_source;
   const RepairValidationSettings& validation_settings = repair_settings.validation;
   const RepairGateSettings& gate_settings = repair_settings.gate;
   nlohmann::json report = {{"map", map.name}, {"target", target.describe()}, {"stretches", nlohmann::json::array()}};

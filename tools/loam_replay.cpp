@@ -14,6 +14,7 @@
 #include "repair/loam_localizer.hpp"
 #include "repair/loam_settings_from_lidar.hpp"
 #include "repair/ring_model.hpp"
+#include "tools/config/settings_file.hpp"
 #include "tools/partial_output_file.hpp"
 #include "tools/progress_reporter.hpp"
 #include "tools/sensor_replay.hpp"
@@ -110,13 +111,21 @@ LidarDescription lidar_description_from_metadata(const dataset::DatasetMetadata&
   return d;
 }
 
+Result<std::string> dump_loam_settings(const dataset::DatasetMetadata* meta, const SettingsFile* file) {
+  LoamLocalizerSettings settings = meta != nullptr ? loam_settings_from_metadata(*meta) : LoamLocalizerSettings{};
+  if (file != nullptr) FLEETMAP_RETURN_IF_ERROR(file->apply_to(settings));
+  return dump_settings(settings);
+}
+
 Status run_loam_replay(const dataset::DatasetReader& reader, const MapFrame& frame, const LoamReplayOptions& o) {
   const dataset::DatasetMetadata& meta = reader.metadata();
   FLEETMAP_ASSIGN_OR_RETURN(RingModel ring_model, ring_model_from_metadata(meta.lidar));
+  // What the dataset states < the settings file < the flags given.
   LoamLocalizerSettings settings = loam_settings_from_metadata(meta);
+  if (o.settings_file != nullptr) FLEETMAP_RETURN_IF_ERROR(o.settings_file->apply_to(settings));
   settings.threads = o.threads;
-  settings.odometry.use_imu = o.use_imu;
-  settings.imu_motion_prior = o.motion_prior;
+  if (!o.use_imu) settings.odometry.use_imu = false;
+  if (!o.motion_prior) settings.imu_motion_prior = false;
   if (o.heading_alignment_distance_m >= 0.0) settings.heading_alignment_distance_m = o.heading_alignment_distance_m;
   FLEETMAP_ASSIGN_OR_RETURN(auto localizer, LoamLocalizer::create(std::move(ring_model), settings, frame));
 

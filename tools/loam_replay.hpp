@@ -21,6 +21,8 @@
 
 namespace fleetmap::tools {
 
+class SettingsFile;
+
 struct LoamReplayOptions {
   std::string out;
   TrajectoryFormat format = TrajectoryFormat::kCsv;
@@ -33,11 +35,16 @@ struct LoamReplayOptions {
   // Metres of track to fit the initial heading to; < 0: the default, 0: the
   // receiver's heading at the first fix.
   double heading_alignment_distance_m = -1.0;
-  // Gyro for LOAM's rotation prior and de-skew (false: constant velocity).
+  // Gyro for LOAM's rotation prior and de-skew (false: constant velocity,
+  // over the settings file's loam.odometry.use_imu).
   bool use_imu = true;
   // The IMU velocity/bias prior for LOAM's degenerate directions
-  // (repair/loam_motion_prior.hpp); false: the lidar alone decides them.
+  // (repair/loam_motion_prior.hpp); false: the lidar alone decides them,
+  // over the file's loam.imu_motion_prior.
   bool motion_prior = true;
+  // Its [loam] tables over what the dataset states, under the flags above
+  // (may be null).
+  const SettingsFile* settings_file = nullptr;
   // If set, one CSV row per sweep with the odometry's diagnostics
   // (correspondences, degeneracy, gravity prior, stage times).
   std::string sweep_log;
@@ -46,6 +53,10 @@ struct LoamReplayOptions {
 // The dataset's lidar (sweep period, range limits, range noise) for
 // apply_lidar_description(): the repair engine feeds LOAM the same way.
 LidarDescription lidar_description_from_metadata(const dataset::DatasetMetadata& meta);
+
+// The [loam] settings a replay of `meta` runs (null: no recording, the
+// defaults), with `file` (may be null) over them, as a settings file.
+Result<std::string> dump_loam_settings(const dataset::DatasetMetadata* meta, const SettingsFile* file);
 
 // Runs the replay, writes o.out, prints the run summary (wall and CPU time,
 // real-time factor, time per sweep). The ring model and the LOAM settings

@@ -52,7 +52,8 @@ std::string without_processing_time(const std::string& csv) {
 TEST(ConfigCli, DumpLoadsBackToTheSameText) {
   if (!fs::exists(kFleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << kFleetmap;
   const fs::path dir = scratch_dir();
-  for (const std::string args : {"--method ndt++w", "--method gnss", "--for repair", "--for serve"}) {
+  for (const std::string args :
+       {"--method ndt++w", "--method gnss", "--method loam", "--for repair", "--for serve", "--for robot"}) {
     SCOPED_TRACE(args);
     const fs::path first = dir / "first.toml", second = dir / "second.toml";
     ASSERT_EQ(run_command(kBin + " config dump " + args + " > " + first.string()), 0);
@@ -216,6 +217,18 @@ class LocalizeWithConfig : public ::testing::Test {
     return without_processing_time(read_text(out));
   }
 
+  // The tile where the run starts (the first ground-truth pose, 20 m tiles).
+  static std::string start_tile() {
+    std::ifstream in(*dir_ / "sim" / "ground_truth.tum");
+    std::string line;
+    while (std::getline(in, line) && (line.empty() || line[0] == '#')) {
+    }
+    double t = 0, x = 0, y = 0;
+    std::istringstream(line) >> t >> x >> y;
+    return std::to_string(static_cast<int>(std::floor(x / 20.0))) + "," +
+           std::to_string(static_cast<int>(std::floor(y / 20.0)));
+  }
+
   static fs::path* dir_;
 };
 fs::path* LocalizeWithConfig::dir_ = nullptr;
@@ -246,20 +259,122 @@ TEST_F(LocalizeWithConfig, TheDumpOfItsSettingsChangesNothingAndAFlagBeatsTheFil
               localize("file_then_flag", "--config " + dump.string() + " --method ndt++"));
 }
 
+// loam takes the [loam] tables: the dump of its settings for the recording
+// changes nothing, a key changes the run, and a flag beats the file.
+TEST_F(LocalizeWithConfig, LoamTakesItsTablesAndTheFlagsOverThem) {
+  if (!fs::exists(kFleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << kFleetmap;
+  const fs::path dump = *dir_ / "loam.toml";
+  ASSERT_EQ(
+      run_command(kBin + " config dump --method loam --dataset " + (*dir_ / "sim").string() + " > " + dump.string()),
+      0);
+  const std::string plain = localize("loam_plain", "--method loam");
+  ASSERT_GT(plain.size(), 1000u);
+  EXPECT_TRUE(localize("loam_dumped", "--config " + dump.string()) == plain);
+  std::string text = read_text(dump);
+  const std::string key = "use_imu = true";
+  const std::size_t at = text.find(key);
+  ASSERT_NE(at, std::string::npos);
+  text.replace(at, key.size(), "use_imu = false");
+  const fs::path no_imu = *dir_ / "loam_no_imu.toml";
+  write_text(no_imu, text);
+  const std::string without_imu = localize("loam_file_no_imu", "--config " + no_imu.string());
+  EXPECT_TRUE(without_imu != plain);
+  EXPECT_TRUE(localize("loam_flag_no_imu", "--method loam --loam-no-imu") == without_imu);
+  // --loam-heading-distance beats the file's heading_alignment_distance_m.
+  text = read_text(dump);
+  const std::string heading = "heading_alignment_distance_m = 30.0";
+  ASSERT_NE(text.find(heading), std::string::npos);
+  text.replace(text.find(heading), heading.size(), "heading_alignment_distance_m = 0.0");
+  const fs::path receiver = *dir_ / "loam_receiver.toml";
+  write_text(receiver, text);
+  EXPECT_TRUE(localize("loam_receiver", "--config " + receiver.string()) != plain);
+  EXPECT_TRUE(localize("loam_receiver_flag", "--config " + receiver.string() + " --loam-heading-distance 30") == plain);
+}
+
+// Whether two repair reports agree: the same keys, texts and counts, and
+// numbers within 0.1 mm (or 1e-3 relative). repair's NDT and pose graph
+// are not reproducible to the last digit from run to run (their sums go
+// over threads), nor is the pose graph's iteration count, left out.
+bool same_report(const nlohmann::json& a, const nlohmann::json& b, const std::string& where = "") {
+  if (a.is_number_float() || b.is_number_float()) {
+    const double x = a.get<double>(), y = b.get<double>();
+    if (std::abs(x - y) <= std::max(1e-4, 1e-3 * std::abs(y))) return true;
+    ADD_FAILURE() << where << ": " << x << " vs " << y;
+    return false;
+  }
+  if (a.type() != b.type() || a.size() != b.size() || (!a.is_structured() && a != b)) {
+    ADD_FAILURE() << where << ": " << a.dump() << " vs " << b.dump();
+    return false;
+  }
+  bool same = true;
+  if (a.is_object()) {
+    for (auto it = a.begin(); it != a.end(); ++it) {
+      if (it.key() == "graph_iterations") continue;
+      if (!b.contains(it.key())) {
+        ADD_FAILURE() << where << "." << it.key() << " missing";
+        same = false;
+      } else {
+        same = same_report(it.value(), b[it.key()], where + "." + it.key()) && same;
+      }
+    }
+  } else if (a.is_array()) {
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      same = same_report(a[i], b[i], where + "[" + std::to_string(i) + "]") && same;
+    }
+  }
+  return same;
+}
+
+// repair with the dump of its settings for the recording (LOAM, fusion and
+// the pose graph in it) rebuilds the same tile with the same counts and
+// figures as without; a changed fusion key changes the counts.
+TEST_F(LocalizeWithConfig, RepairWithTheDumpOfItsSettingsChangesNothing) {
+  if (!fs::exists(kFleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << kFleetmap;
+  const fs::path dump = *dir_ / "repair_effective.toml";
+  ASSERT_EQ(
+      run_command(kBin + " config dump --for repair --dataset " + (*dir_ / "sim").string() + " > " + dump.string()), 0);
+  const std::string trajectory = (*dir_ / "repair_trajectory.csv").string();
+  ASSERT_EQ(run_command(kBin + " localize --dataset " + (*dir_ / "sim").string() + " --db " +
+                        (*dir_ / "map.db").string() + " --duration 6 --threads 1 --out " + trajectory + " > " +
+                        (*dir_ / "repair_localize.txt").string() + " 2>&1"),
+            0);
+  const std::string tile = start_tile();
+  // The report without its wall times.
+  auto repair = [&](const std::string& name, const std::string& args) {
+    const fs::path out = *dir_ / (name + ".json"), log = *dir_ / (name + ".txt");
+    EXPECT_EQ(
+        run_command(kBin + " repair --dataset " + (*dir_ / "sim").string() + " --db " + (*dir_ / "map.db").string() +
+                    " --tiles " + tile + " --trajectory " + trajectory + " --pose-source loam --dry-run --json " +
+                    args + " > " + out.string() + " 2> " + log.string()),
+        0)
+        << read_text(log);
+    auto report = nlohmann::json::parse(read_text(out), nullptr, /*allow_exceptions=*/false);
+    EXPECT_TRUE(report.is_object() && !report["stretches"].empty()) << read_text(out);
+    for (auto& stretch : report["stretches"]) stretch["rebuild"].erase("ms");
+    return report;
+  };
+  const auto plain = repair("repair_plain", "");
+  ASSERT_FALSE(plain["stretches"][0]["tiles"].empty()) << plain.dump();
+  EXPECT_GT(plain["stretches"][0]["rebuild"]["loam_sweeps"].get<int>(), 0) << plain.dump();
+  EXPECT_TRUE(same_report(repair("repair_dumped", "--config " + dump.string()), plain));
+  std::string text = read_text(dump);
+  const std::string key = "[repair.fusion]\nresolution_m = 0.1";
+  ASSERT_NE(text.find(key), std::string::npos);
+  text.replace(text.find(key), key.size(), "[repair.fusion]\nresolution_m = 0.2");
+  const fs::path coarse = *dir_ / "repair_coarse.toml";
+  write_text(coarse, text);
+  const auto coarse_report = repair("repair_coarse", "--config " + coarse.string());
+  ASSERT_FALSE(coarse_report["stretches"][0]["tiles"].empty());
+  EXPECT_NE(coarse_report["stretches"][0]["tiles"][0]["points"], plain["stretches"][0]["tiles"][0]["points"]);
+}
+
 // repair: the file's gate applies and --pose-source beats the file's pose
 // source, in one dry run over the tile where the run starts (the ground
 // truth as poses, the quick path).
 TEST_F(LocalizeWithConfig, RepairTakesTheFileAndTheFlagOverIt) {
   if (!fs::exists(kFleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << kFleetmap;
   const fs::path truth = *dir_ / "sim" / "ground_truth.tum";
-  std::ifstream in(truth);
-  std::string line;
-  while (std::getline(in, line) && (line.empty() || line[0] == '#')) {
-  }
-  double t = 0, x = 0, y = 0;
-  std::istringstream(line) >> t >> x >> y;
-  const std::string tile = std::to_string(static_cast<int>(std::floor(x / 20.0))) + "," +
-                           std::to_string(static_cast<int>(std::floor(y / 20.0)));
+  const std::string tile = start_tile();
   const fs::path file = *dir_ / "repair.toml", out = *dir_ / "repair.json", log = *dir_ / "repair.txt";
   write_text(file, "[repair]\npose_source = \"localizer\"\n[repair.gate]\nmin_rebuilt_points = 1000000000\n");
   ASSERT_EQ(

@@ -110,6 +110,10 @@ TEST(SettingsFile, LocalizeDumpRoundTripsForEveryMethod) {
 TEST(SettingsFile, RepairAndServeDumpsRoundTrip) {
   const RepairSettings repair;
   const std::string repair_dump = dump_settings(repair);
+  for (const char* table :
+       {"[repair.loam]", "[repair.loam.motion_prior]\nenabled = false", "[repair.fusion]", "[repair.graph]"}) {
+    EXPECT_NE(repair_dump.find(table), std::string::npos) << table;
+  }
   RepairSettings r;
   Perturber p;
   visit_repair_settings(p, r);
@@ -124,6 +128,31 @@ TEST(SettingsFile, RepairAndServeDumpsRoundTrip) {
   ASSERT_NE(dump_settings(s), serve_dump);
   ASSERT_TRUE(parse_ok(serve_dump).apply_to(s).ok());
   EXPECT_EQ(dump_settings(s), serve_dump);
+}
+
+TEST(SettingsFile, LoamDumpRoundTripsAndNamesItsMethod) {
+  const LoamLocalizerSettings defaults;
+  const std::string dump = dump_settings(defaults);
+  EXPECT_NE(dump.find("[localize]\nmethod = \"loam\""), std::string::npos) << dump;
+  EXPECT_NE(dump.find("[loam.odometry.features]"), std::string::npos);
+  LoamLocalizerSettings perturbed = defaults;
+  Perturber p;
+  visit_loam_settings(p, perturbed);
+  ASSERT_NE(dump_settings(perturbed), dump);
+  const SettingsFile file = parse_ok(dump);
+  EXPECT_EQ(file.localize_method(), "loam");
+  ASSERT_TRUE(file.apply_to(perturbed).ok());
+  EXPECT_EQ(dump_settings(perturbed), dump);
+  // What the recording states is not in the file.
+  perturbed.odometry.sweep_duration_s = 0.05;
+  ASSERT_TRUE(file.apply_to(perturbed).ok());
+  EXPECT_EQ(perturbed.odometry.sweep_duration_s, 0.05);
+  // Rules across keys: the settings' own validate().
+  LoamLocalizerSettings s;
+  const Status st = parse_ok("[loam]\nimu_buffer_s = 0.01\n").apply_to(s);
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("imu_buffer_s > sweep duration"), std::string::npos) << st;
+  EXPECT_EQ(s.imu_buffer_s, defaults.imu_buffer_s);
 }
 
 TEST(SettingsFile, RobotDumpRoundTripsAndChecksItsQuaternions) {

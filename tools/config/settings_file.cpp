@@ -338,6 +338,7 @@ class Dumper final : public SettingsVisitor {
 // Every command's settings, for checking a file whole.
 struct AllSettings {
   LocalizerSettings localize;
+  LoamLocalizerSettings loam;
   RepairSettings repair;
   ServeOptions serve;
   robot::RobotOptions robot;
@@ -345,6 +346,7 @@ struct AllSettings {
 
 void visit_all(SettingsVisitor& v, AllSettings& all) {
   visit_localize_settings(v, all.localize);
+  visit_loam_settings(v, all.loam);
   visit_repair_settings(v, all.repair);
   visit_serve_options(v, all.serve);
   visit_robot_options(v, all.robot);
@@ -432,6 +434,14 @@ Status SettingsFile::apply_to(LocalizerSettings& settings) const {
   return Status::Ok();
 }
 
+Status SettingsFile::apply_to(LoamLocalizerSettings& settings) const {
+  LoamLocalizerSettings out = settings;
+  FLEETMAP_RETURN_IF_ERROR(load_all(parsed_->root, parsed_->source_name, &AllSettings::loam, out));
+  FLEETMAP_RETURN_IF_ERROR(with_source(out.validate(), parsed_->source_name));
+  settings = std::move(out);
+  return Status::Ok();
+}
+
 Status SettingsFile::apply_to(RepairSettings& settings) const {
   RepairSettings out = settings;
   FLEETMAP_RETURN_IF_ERROR(load_all(parsed_->root, parsed_->source_name, &AllSettings::repair, out));
@@ -477,6 +487,17 @@ std::string dump_settings(const LocalizerSettings& settings) {
   Dumper d;
   LocalizerSettings copy = settings;
   visit_localize_settings(d, copy);
+  return kDumpHeader + d.text();
+}
+
+std::string dump_settings(const LoamLocalizerSettings& settings) {
+  Dumper d;
+  // The method these tables tune, so that the file alone runs LOAM.
+  std::string method = method_name(LocalizerMethod::kLoam);
+  d.table("localize", "fleetmap localize (localizer/localizer_pipeline.hpp)",
+          [&] { d.text("method", method, {}, "the method: loam takes the [loam] tables (--method wins)"); });
+  LoamLocalizerSettings copy = settings;
+  visit_loam_settings(d, copy);
   return kDumpHeader + d.text();
 }
 

@@ -44,6 +44,7 @@ class SettingsFile {
   // commands' tables are checked as well (one file may serve all three),
   // then the struct's own validate() for rules across keys.
   Status apply_to(LocalizerSettings& settings) const;
+  Status apply_to(LoamLocalizerSettings& settings) const;  // [loam]: localize --method loam
   Status apply_to(RepairSettings& settings) const;
   Status apply_to(ServeOptions& options) const;
   // Also checks that the rig's quaternions are unit.
@@ -61,6 +62,8 @@ class SettingsFile {
 // unit, meaning and range. Loading the text and dumping again gives the
 // same text.
 std::string dump_settings(const LocalizerSettings& settings);
+// With [localize] method = "loam" before the [loam] tables.
+std::string dump_settings(const LoamLocalizerSettings& settings);
 std::string dump_settings(const RepairSettings& settings);
 std::string dump_settings(const ServeOptions& options);
 // The robot's file: its localizer's [localize] tables, then [robot]; the

@@ -267,6 +267,123 @@ void visit_mismatch(SettingsVisitor& v, TileMismatchSettings& s) {
   });
 }
 
+// LOAM (repair/loam_odometry.hpp): the `loam` localizer's [loam] and
+// repair's [repair.loam]. Not in the file: what the lidar states (sweep
+// period, range limits, range noise: repair/loam_settings_from_lidar.hpp)
+// and gravity, which the recording gives.
+void visit_loam_odometry(SettingsVisitor& v, const char* name, LoamOdometryConfig& s, bool prior_switch) {
+  v.table(name, "LOAM lidar odometry and mapping (repair/loam_odometry.hpp; Zhang and Singh 2014)", [&] {
+    v.flag("deskew", s.deskew, "correct each sweep for the motion during it");
+    v.flag("use_imu", s.use_imu, "gyro for the prediction and the de-skew rotation (--loam-no-imu turns it off)");
+    v.count("scan_to_scan_iterations", s.scan_to_scan_iterations, 1, kMaxIterations, "scan-to-scan iterations");
+    v.number("scan_to_scan_nearest_m", s.scan_to_scan_nearest_m, positive(),
+             "m, first target point of a correspondence");
+    v.number("scan_to_scan_neighbour_m", s.scan_to_scan_neighbour_m, positive(),
+             "m, the other points of its line or plane");
+    v.count("scan_to_scan_ring_window", s.scan_to_scan_ring_window, 1, 255, "rings apart that count as nearby");
+    v.flag("scan_to_map", s.scan_to_map, "refine each sweep against the local map");
+    v.count("scan_to_map_iterations", s.scan_to_map_iterations, 0, kMaxIterations, "scan-to-map iterations");
+    v.number("map_cell_m", s.map_cell_m, positive(), "m, voxel-hash cell of the local map (also the k-NN reach)");
+    v.number("map_edge_spacing_m", s.map_edge_spacing_m, non_negative(), "m, least spacing of map edge points");
+    v.number("map_plane_spacing_m", s.map_plane_spacing_m, non_negative(),
+             "m, least spacing of map planar points (wider than a ring's spacing)");
+    v.number("map_radius_m", s.map_radius_m, positive(), "m, map cells further from the lidar are dropped");
+    v.number("map_plane_fit_tolerance_m", s.map_plane_fit_tolerance_m, positive(),
+             "m, every neighbour within this of its fitted plane");
+    v.number("map_line_eigen_ratio", s.map_line_eigen_ratio, {1.0, kUnbounded, true, false},
+             "largest / middle eigenvalue of a line");
+    v.number("map_plane_min_spread_ratio", s.map_plane_min_spread_ratio, non_negative(),
+             "middle / largest eigenvalue a plane patch needs (one ring's arc is a line)");
+    v.number("map_line_min_vertical", s.map_line_min_vertical, fraction(),
+             "least |z| of a map line's direction (vertical structure only)");
+    v.choice("kernel", s.kernel,
+             {{RobustKernel::kNone, "none"}, {RobustKernel::kHuber, "huber"}, {RobustKernel::kCauchy, "cauchy"}},
+             "robust kernel of the residuals: none, huber, cauchy");
+    v.number("kernel_scale_m", s.kernel_scale_m, positive(), "m, the kernel's scale");
+    v.number("lm_lambda", s.lm_lambda, non_negative(), "Levenberg-Marquardt damping");
+    v.number("degeneracy_eigenvalue", s.degeneracy_eigenvalue, non_negative(),
+             "information per correspondence below which a direction is weak");
+    v.number("degeneracy_remap_eigenvalue", s.degeneracy_remap_eigenvalue, non_negative(),
+             "...below which it is kept at the prediction (Zhang 2016's solution remapping)");
+    v.number("converged_translation_m", s.converged_translation_m, positive(), "m, converged below this step");
+    v.number("converged_rotation_rad", s.converged_rotation_rad, positive(), "rad, converged below this step");
+    v.count("min_correspondences", s.min_correspondences, 6, kMaxCount, "fewer: the sweep is not registered");
+    v.table("features", "edge and planar points per ring (repair/loam_features.hpp)", [&] {
+      LoamFeatureConfig& f = s.features;
+      v.count("neighbours_per_side", f.neighbours_per_side, 1, 50, "K of the curvature window (2K neighbours)");
+      v.count("sectors_per_ring", f.sectors_per_ring, 1, 360, "sectors a ring's features are spread over");
+      v.count("max_sharp_per_sector", f.max_sharp_per_sector, 0, kMaxCount, "sharpest edge points per sector");
+      v.count("max_less_sharp_per_sector", f.max_less_sharp_per_sector, 0, kMaxCount, "edge points per sector");
+      v.count("max_flat_per_sector", f.max_flat_per_sector, 0, kMaxCount, "flattest planar points per sector");
+      v.number("edge_curvature_threshold", f.edge_curvature_threshold, positive(),
+               "curvature / azimuth step above which a point may be an edge");
+      v.number("plane_curvature_threshold", f.plane_curvature_threshold, positive(), "...below which it is planar");
+      v.number("noise_sigmas", f.noise_sigmas, non_negative(),
+               "thresholds raised to this many range-noise sigmas of curvature");
+      v.number("occlusion_relative_depth_jump", f.occlusion_relative_depth_jump, positive(),
+               "depth jump / nearer depth that marks an occluded side");
+      v.number("max_incidence_deg", f.max_incidence_deg, {0.0, 90.0, true, true},
+               "deg, surfaces more parallel to the beam are skipped");
+      v.number("max_window_column_ratio", f.max_window_column_ratio, {1.0, kUnbounded, false, false},
+               "a window of 2K+1 points spans at most this times 2K columns");
+      v.number("less_flat_voxel_m", f.less_flat_voxel_m, positive(), "m, downsampling of the planar points");
+    });
+    v.table("gravity", "roll and pitch levelled towards the accelerometer (repair/loam_gravity_alignment.hpp)", [&] {
+      LoamGravityConfig& g = s.gravity;
+      v.flag("enabled", g.enabled, "level the output (needs use_imu)");
+      v.number("gain", g.gain, {0.0, 1.0, true, true}, "per sweep: time constant sweep / gain");
+      v.number("std_rad", g.std_rad, positive(), "rad, Cauchy scale of a measured tilt");
+      v.number("max_tilt_rad", g.max_tilt_rad, positive(), "rad, larger measured tilts are ignored");
+      v.number("window_s", g.window_s, positive(), "s, averaging window of the forces");
+      v.number("velocity_span_s", g.velocity_span_s, positive(), "s, positions this far apart give the velocity");
+      v.number("max_force_error_mps2", g.max_force_error_mps2, positive(),
+               "m/s², a window whose forces miss g by more is dropped");
+    });
+    v.table("motion_prior", "IMU velocity/bias prior of degenerate directions (repair/loam_motion_prior.hpp)", [&] {
+      LoamMotionPriorConfig& m = s.motion_prior;
+      if (prior_switch) v.flag("enabled", m.enabled, "use the prior (needs use_imu and accelerations)");
+      v.number("accel_noise_mps2_sqrthz", m.accel_noise_mps2_sqrthz, positive(),
+               "m/s²/√Hz, accelerometer white noise with model error");
+      v.number("accel_bias_walk_mps3_sqrthz", m.accel_bias_walk_mps3_sqrthz, non_negative(),
+               "m/s³/√Hz, accelerometer bias random walk");
+      v.number("initial_velocity_std_mps", m.initial_velocity_std_mps, positive(), "m/s, initial velocity std");
+      v.number("initial_bias_std_mps2", m.initial_bias_std_mps2, non_negative(), "m/s², initial bias std");
+      v.number("position_std_m", m.position_std_m, positive(),
+               "m, LOAM's position per sweep along a measured direction");
+      v.number("measured_eigenvalue", m.measured_eigenvalue, positive(),
+               "information per correspondence a direction needs to be measured");
+      v.number("prior_eigenvalue", m.prior_eigenvalue, non_negative(),
+               "directions below this take the filter's motion");
+      v.number("warmup_s", m.warmup_s, non_negative(), "s, the filter follows LOAM this long before the prior is used");
+      v.number("unmeasured_accel_deadband_mps2", m.unmeasured_accel_deadband_mps2, non_negative(),
+               "m/s², smaller accelerations along an unmeasured direction are taken as zero (0: off)");
+    });
+  });
+}
+
+void visit_fusion(SettingsVisitor& v, OccupancyFusionSettings& s) {
+  v.table("fusion", "occupancy fusion of the sweeps (repair/occupancy_fusion.hpp; OctoMap's sensor model)", [&] {
+    v.number("resolution_m", s.resolution_m, positive(), "m, voxel edge");
+    v.number("min_range_m", s.min_range_m, non_negative(), "m, nearer returns are the robot itself");
+    v.number("max_range_m", s.max_range_m, positive(), "m, farther returns are too sparse to map");
+    v.number("prob_hit", s.prob_hit, {0.5, 1.0, true, true}, "occupancy of a voxel a ray ends in");
+    v.number("prob_miss", s.prob_miss, {0.0, 0.5, true, true}, "occupancy of a voxel a ray passes");
+    v.number("clamp_min", s.clamp_min, {0.0, 1.0, true, true}, "lower clamp of the occupancy");
+    v.number("clamp_max", s.clamp_max, {0.0, 1.0, true, true}, "upper clamp");
+    v.number("occupied_threshold", s.occupied_threshold, {0.0, 1.0, true, true}, "occupied above this");
+    v.number("free_stop_m", s.free_stop_m, non_negative(), "m, a ray frees space up to this short of its end");
+    v.count("min_hits", s.min_hits, 1, kMaxCount, "hits an occupied voxel needs over all sweeps");
+  });
+}
+
+void visit_pose_graph(SettingsVisitor& v, PoseGraphSettings& s) {
+  v.table("graph", "pose graph of LOAM steps and NDT anchors (repair/pose_graph.hpp; Levenberg-Marquardt)", [&] {
+    v.count("max_iterations", s.max_iterations, 1, kMaxIterations, "iterations");
+    v.number("initial_lambda", s.initial_lambda, positive(), "initial damping");
+    v.number("converged_step", s.converged_step, positive(), "m or rad, converged below this largest step");
+  });
+}
+
 const std::vector<std::pair<LocalizerMethod, const char*>>& method_names() {
   static const std::vector<std::pair<LocalizerMethod, const char*>> names = [] {
     std::vector<std::pair<LocalizerMethod, const char*>> n;
@@ -398,6 +515,9 @@ void visit_repair_settings(SettingsVisitor& v, RepairSettings& s) {
              "share of rebuilt points the old tile must agree with (0: keep nothing)");
     visit_ndt_matcher(v, "ndt", r.ndt);
     visit_ndt_voxel(v, "voxel", r.ndt_voxel);
+    visit_loam_odometry(v, "loam", r.loam, /*prior_switch=*/true);
+    visit_fusion(v, r.fusion);
+    visit_pose_graph(v, r.graph);
     v.table("validation", "held-out checks of a rebuilt tile (repair/repair_validation.hpp)", [&] {
       RepairValidationSettings& c = s.validation;
       v.number("inlier_mahalanobis2", c.inlier_mahalanobis2, positive(),
@@ -535,6 +655,30 @@ void visit_robot_options(SettingsVisitor& v, robot::RobotOptions& s, bool rig_ta
         v.number("z_m", m.gnss_antenna_in_base_m.z(), closed(-20.0, 20.0), "m, z in base");
       });
     });
+  });
+}
+
+// [loam]: `fleetmap localize --method loam` (repair/loam_localizer.hpp).
+void visit_loam_settings(SettingsVisitor& v, LoamLocalizerSettings& s) {
+  v.table("loam", "fleetmap localize --method loam (repair/loam_localizer.hpp)", [&] {
+    v.number(
+        "heading_alignment_distance_m", s.heading_alignment_distance_m, non_negative(),
+        "m of GNSS track the initial heading is fitted to (0: the receiver's heading; --loam-heading-distance wins)");
+    v.count("min_alignment_fixes", s.min_alignment_fixes, 3, kMaxCount, "fixes the heading fit needs");
+    v.number("alignment_outlier_m", s.alignment_outlier_m, positive(),
+             "m, fixes further from the first fit are dropped");
+    v.number("tilt_window_s", s.tilt_window_s, positive(), "s, accelerometer window of the initial roll and pitch");
+    v.number("gravity_tolerance_mps2", s.gravity_tolerance_mps2, positive(),
+             "m/s², used only when the mean force is this close to g");
+    v.count("max_failed_sweeps", s.max_failed_sweeps, 1, 1'000'000, "unregistered sweeps in a row: restart");
+    v.number("imu_buffer_s", s.imu_buffer_s, positive(), "s, gyro kept behind the last sweep (> the sweep period)");
+    v.number("drift_std_fraction", s.drift_std_fraction, non_negative(), "reported std: this share of the distance");
+    v.number("drift_yaw_std_rad_per_m", s.drift_yaw_std_rad_per_m, non_negative(), "rad/m, reported yaw std growth");
+    v.flag("imu_motion_prior", s.imu_motion_prior,
+           "the IMU prior of degenerate directions (--loam-no-motion-prior turns it off)");
+    visit_gnss(v, s.gnss);
+    visit_imu_gate(v, s.imu_gate);
+    visit_loam_odometry(v, "odometry", s.odometry, /*prior_switch=*/false);
   });
 }
 

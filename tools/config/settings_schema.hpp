@@ -11,6 +11,7 @@
 #pragma once
 
 #include "localizer/localizer_pipeline.hpp"
+#include "repair/loam_localizer.hpp"
 #include "repair/repair_gate.hpp"
 #include "repair/repair_validation.hpp"
 #include "repair/tile_rebuild.hpp"
@@ -32,6 +33,8 @@ struct RepairSettings {
 void visit_localize_settings(SettingsVisitor& v, LocalizerSettings& s);
 void visit_repair_settings(SettingsVisitor& v, RepairSettings& s);
 void visit_serve_options(SettingsVisitor& v, ServeOptions& s);
+// `localize --method loam`'s LOAM: [loam].
+void visit_loam_settings(SettingsVisitor& v, LoamLocalizerSettings& s);
 // The robot's own options; its localizer takes [localize]. Without
 // `rig_table`, [robot.sensors] is left out (a dump without a rig: defaults there
 // would override the rig a run names).
