@@ -9,6 +9,7 @@
 #include <limits>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 
 #include "mapserver/map_frame.hpp"
@@ -21,6 +22,7 @@
 #include "tools/commands.hpp"
 #include "tools/dataset/dataset_reader.hpp"
 #include "tools/dataset/sensor_csv.hpp"
+#include "tools/progress_reporter.hpp"
 
 namespace fleetmap::tools {
 
@@ -73,40 +75,28 @@ Result<std::unique_ptr<PointStream>> open_input(const std::string& path) {
   return InvalidArgument("'" + path + "': unknown point file type (expected .pcd or .ply)");
 }
 
-// A one-line progress display, redrawn at most 4 times a second, only when
-// stderr is a terminal (a log file should not fill with carriage returns).
-class ProgressLine {
+// The importer's progress on a terminal (tools/progress_reporter.hpp):
+// points read of those the file declares, then tiles written (their total
+// is known only when the merge ends).
+class ImportProgressLine {
  public:
-  ProgressLine() : enabled_(::isatty(STDERR_FILENO) == 1) {}
-  ~ProgressLine() { finish(); }
-  // Ends the line; nothing more is drawn.
-  void finish() {
-    if (drawn_) std::fputc('\n', stderr);
-    drawn_ = false;
-    enabled_ = false;
-  }
   void update(const ImportProgress& p) {
-    if (!enabled_) return;
-    const auto now = std::chrono::steady_clock::now();
-    if (drawn_ && now - last_ < std::chrono::milliseconds(250)) return;
-    last_ = now;
-    drawn_ = true;
     if (p.phase == ImportProgress::Phase::kReading) {
-      const double pct =
-          p.points_declared ? 100.0 * static_cast<double>(p.points_read) / static_cast<double>(p.points_declared) : 0.0;
-      std::fprintf(stderr, "\rimport: reading %.2f M of %.2f M points (%.0f%%)   ",
-                   static_cast<double>(p.points_read) * 1e-6, static_cast<double>(p.points_declared) * 1e-6, pct);
+      if (!reading_) reading_.emplace("import: reading", "M points", static_cast<double>(p.points_declared) * 1e-6);
+      reading_->update(static_cast<double>(p.points_read) * 1e-6);
     } else {
-      std::fprintf(stderr, "\rimport: writing tiles: %llu done                      ",
-                   static_cast<unsigned long long>(p.tiles_written));
+      reading_.reset();
+      if (!writing_) writing_.emplace("import: writing", "tiles", 0.0);
+      writing_->update(static_cast<double>(p.tiles_written));
     }
-    std::fflush(stderr);
+  }
+  void finish() {
+    reading_.reset();
+    writing_.reset();
   }
 
  private:
-  bool enabled_;
-  bool drawn_ = false;
-  std::chrono::steady_clock::time_point last_{};
+  std::optional<ProgressReporter> reading_, writing_;
 };
 
 // --dataset DIR: the dataset's prior map, georeferenced by its metadata.json
@@ -165,7 +155,7 @@ Status run_import(ImportOptions o) {
   s.partition.temp_dir = o.temp_dir;
   s.author = o.author;
   s.message = o.message;
-  ProgressLine progress;
+  ImportProgressLine progress;
   s.progress = [&progress](const ImportProgress& p) { progress.update(p); };
 
   s.stop_requested = [] { return g_stop_signal != 0; };

@@ -3,10 +3,12 @@
 // sim::run_simulation (tools/sim/dataset_simulation.hpp).
 #include <cstdio>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "tools/cli_args.hpp"
 #include "tools/commands.hpp"
+#include "tools/progress_reporter.hpp"
 #include "tools/sim/dataset_simulation.hpp"
 
 namespace fleetmap::tools {
@@ -62,10 +64,29 @@ Status run_sim(SimOptions& o) {
   s.write_truth_scene = !o.no_truth_scene;
   s.write_prior_map = !o.no_prior_map;
   s.scan_encoding.compress = !o.no_compression;
+  // Stage lines as they come, and on a terminal a progress line (rate, time
+  // left) for the stage running; a stage line ends the progress line first.
   const bool quiet = o.quiet;
-  FLEETMAP_ASSIGN_OR_RETURN(const sim::SimulationReport r, sim::run_simulation(s, [quiet](const std::string& line) {
-                              if (!quiet) std::fprintf(stderr, "sim: %s\n", line.c_str());
-                            }));
+  std::optional<ProgressReporter> progress;
+  std::string progress_stage;
+  const auto say = [&](const std::string& line) {
+    if (quiet) return;
+    progress.reset();
+    progress_stage.clear();
+    std::fprintf(stderr, "sim: %s\n", line.c_str());
+  };
+  const auto stage_progress = [&](const char* stage, double done, double total) {
+    if (quiet) return;
+    if (progress_stage != stage) {
+      progress.reset();
+      progress.emplace(std::string("sim: ") + stage, "sweeps", total);
+      progress_stage = stage;
+    }
+    progress->update(done);
+  };
+  Result<sim::SimulationReport> simulated = sim::run_simulation(s, say, stage_progress);
+  progress.reset();
+  FLEETMAP_ASSIGN_OR_RETURN(const sim::SimulationReport r, std::move(simulated));
   std::printf("dataset          %s\n", s.out_dir.c_str());
   std::printf("world            %s style; survey range %.0f m, pose drift %.3f m, jitter %.3f m / %.3f deg\n",
               sim::world_style_name(style), s.survey.max_range_m, s.survey.pose_drift_m, s.survey.pose_jitter_m,

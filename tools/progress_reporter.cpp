@@ -9,6 +9,7 @@ namespace fleetmap::tools {
 namespace {
 
 constexpr std::chrono::milliseconds kRedrawInterval{250};
+constexpr double kMinRateSeconds = 1.0;
 
 std::string duration_text(double s) {
   const long total = std::lround(s);
@@ -61,7 +62,9 @@ std::string ProgressReporter::format(const std::string& label, const std::string
     std::snprintf(buf, sizeof(buf), "%.1f %s", done, unit.c_str());
   }
   line += buf;
-  if (elapsed_s > 0.0 && done > 0.0) {
+  // A rate over less than a second is start-up noise (the first draw comes
+  // at once), not a figure to plan by.
+  if (elapsed_s >= kMinRateSeconds && done > 0.0) {
     const double rate = done / elapsed_s;
     std::snprintf(buf, sizeof(buf), ", %.1f %s/s", rate, unit.c_str());
     line += buf;

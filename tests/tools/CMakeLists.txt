@@ -57,3 +57,5 @@ set_tests_properties(tools_cluster_smoke PROPERTIES TIMEOUT 180 SKIP_RETURN_CODE
 
 # The progress line of long commands: drawn on a terminal, quiet when piped.
 fleetmap_add_test(tools_progress_reporter_test SOURCES progress_reporter_test.cpp LIBS fleetmap::cli_progress)
+fleetmap_add_test(tools_progress_cli_test SOURCES progress_cli_test.cpp)
+add_dependencies(tools_progress_cli_test fleetmap)

@@ -44,6 +44,8 @@ TEST(ProgressReporter, LineShowsDoneRateAndTimeLeft) {
   EXPECT_EQ(ProgressReporter::format("eval-detection", "scans", 0.0, 8000.0, 0.0),
             "eval-detection: 0.0 of 8000.0 scans (0%)");
   EXPECT_EQ(ProgressReporter::format("import", "points", 5.0, 0.0, 1.0), "import: 5.0 points, 5.0 points/s");
+  EXPECT_EQ(ProgressReporter::format("import: reading", "M points", 0.1, 0.2, 0.001),
+            "import: reading: 0.1 of 0.2 M points (50%)");
   EXPECT_EQ(ProgressReporter::format("sim", "s", 10.0, 8000.0, 10.0),
             "sim: 10.0 of 8000.0 s (0%), 1.0 s/s, 2h13m left");
 }

@@ -128,7 +128,8 @@ Result<RouteStretch> driven_route_stretch(const World& world, const TrajectoryCo
   return stretch;
 }
 
-Result<SimulationReport> run_simulation(const SimulationSettings& s, const ProgressFunction& progress) {
+Result<SimulationReport> run_simulation(const SimulationSettings& s, const ProgressFunction& progress,
+                                        const StageProgressFunction& stage_progress) {
   auto say = [&](const std::string& line) {
     if (progress) progress(line);
   };
@@ -353,6 +354,7 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
                   if (!job->record.ok()) return fail(job->record.status());
                   Status st = writer.add_encoded_scan(*job->record);
                   if (!st.ok()) return fail(st);
+                  if (stage_progress) stage_progress("lidar", static_cast<double>(job->index + 1), sweep_count);
                   if (job->index % 500 == 0)
                     say("lidar: sweep " + std::to_string(job->index) + " / " + std::to_string(sweep_count));
                 }));
@@ -372,7 +374,11 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
                               PcdWriter::create(writer.path(dataset::files::kPriorMap), dataset::cloud_pcd_settings()));
     const MapCorruptor corruptor(scenario.corruptions, scenario_config);
     Result<SurveyStats> stats = arena.execute([&] {
-      return run_survey(*survey_scene, surveyed_world, survey_config, corruptor.wrap(pcd_sink(*map_writer)));
+      return run_survey(*survey_scene, surveyed_world, survey_config, corruptor.wrap(pcd_sink(*map_writer)),
+                        [&](std::size_t done, std::size_t total) {
+                          if (stage_progress)
+                            stage_progress("survey", static_cast<double>(done), static_cast<double>(total));
+                        });
     });
     if (!stats.ok()) return stats.status();
     FLEETMAP_RETURN_IF_ERROR(pcd_sink(*map_writer)(corruptor.spurious_points()));
@@ -395,8 +401,13 @@ Result<SimulationReport> run_simulation(const SimulationSettings& s, const Progr
     // The scene as it is: the same survey (sensor, range, draws) from the true poses.
     SurveyConfig exact_config = survey_config;
     exact_config.pose_drift_m = exact_config.pose_jitter_m = exact_config.pose_jitter_deg = 0.0;
-    Result<SurveyStats> stats = arena.execute(
-        [&] { return run_survey(*current_scene, scenario.current_world, exact_config, pcd_sink(*scene_writer)); });
+    Result<SurveyStats> stats = arena.execute([&] {
+      return run_survey(*current_scene, scenario.current_world, exact_config, pcd_sink(*scene_writer),
+                        [&](std::size_t done, std::size_t total) {
+                          if (stage_progress)
+                            stage_progress("truth scene", static_cast<double>(done), static_cast<double>(total));
+                        });
+    });
     if (!stats.ok()) return stats.status();
     report.truth_scene_points = scene_writer->points_written();
     FLEETMAP_RETURN_IF_ERROR(scene_writer->finish());

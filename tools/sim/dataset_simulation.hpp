@@ -117,7 +117,12 @@ Result<RouteStretch> driven_route_stretch(const World& world, const TrajectoryCo
 
 // Progress lines ("survey: 120000 points") for the CLI; may be empty.
 using ProgressFunction = std::function<void(const std::string&)>;
+// How far the long stages are ("lidar", "survey", "truth scene": done of
+// total sweeps), for a rate and the time left; may be empty. Called from
+// the simulation's threads, one at a time.
+using StageProgressFunction = std::function<void(const char* stage, double done, double total)>;
 
-Result<SimulationReport> run_simulation(const SimulationSettings& settings, const ProgressFunction& progress = {});
+Result<SimulationReport> run_simulation(const SimulationSettings& settings, const ProgressFunction& progress = {},
+                                        const StageProgressFunction& stage_progress = {});
 
 }  // namespace fleetmap::sim

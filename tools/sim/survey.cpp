@@ -232,7 +232,7 @@ Result<std::vector<PathPose>> sweep_poses(const World& world, const SurveyConfig
 }  // namespace
 
 Result<SurveyStats> run_survey(const RayCaster& scene, const World& world, const SurveyConfig& config,
-                               const MapPointSink& sink) {
+                               const MapPointSink& sink, const SurveyProgress& on_progress) {
   const auto t_start = std::chrono::steady_clock::now();
   if (!sink) return InvalidArgument("survey: no sink");
   FLEETMAP_ASSIGN_OR_RETURN(const std::vector<PathPose> poses, sweep_poses(world, config));
@@ -325,6 +325,7 @@ Result<SurveyStats> run_survey(const RayCaster& scene, const World& world, const
       for (std::size_t k = starts[s]; k < starts[s + 1]; ++k)
         tables[static_cast<std::size_t>(s)].add(hits[shard_order[k]]);
     });
+    if (on_progress) on_progress(first + n_sweeps, sweep_count);
   }
   std::vector<SurveyHit>().swap(hits);
   std::vector<std::uint32_t>().swap(shard_order);

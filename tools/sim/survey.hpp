@@ -73,10 +73,14 @@ struct SurveyStats {
 // (x-major: ix, then iy, then iz). A non-OK status stops the survey and is returned.
 using MapPointSink = std::function<Status(const std::vector<MapPoint>& chunk)>;
 
+// Sweeps cast so far of the survey's total, after each batch (for a
+// progress display).
+using SurveyProgress = std::function<void(std::size_t sweeps_done, std::size_t sweeps_total)>;
+
 // kInvalidArgument for a bad config (voxel <= 0, spacing <= 0, invalid lidar,
 // path with < 2 points); else the sink's first error, or the stats.
 Result<SurveyStats> run_survey(const RayCaster& scene, const World& world, const SurveyConfig& config,
-                               const MapPointSink& sink);
+                               const MapPointSink& sink, const SurveyProgress& on_progress = {});
 
 // Where the survey's sensor was at each sweep, in the map frame (the poses
 // the map was registered with, so with the survey's pose error), and how far
