@@ -35,9 +35,10 @@ struct LocalizerSettings {
   ImuGateSettings imu_gate;
   GnssConversionSettings gnss;
   NdtMatcherSettings ndt;
-  // 1 m cells with 5 m and 2 m levels composed from them: coarse to fine
-  // gives the ±1.5 m / ±15° basin at ≥ 10× PCL's speed (tools/bench/ndt_bench.cpp;
-  // 4 m and 2 m lost 3 of 20 starts on the simulated street).
+  // 1 m cells with 5 m and 2 m levels composed from them: the coarse levels
+  // widen the basin of convergence, the fine one gives the accuracy
+  // (coarse-to-fine NDT, Magnusson 2009; basin and speed measured by
+  // tools/bench/ndt_bench.cpp, docs/results.md).
   NdtVoxelSettings voxel = NdtVoxelSettings::with_coarse_factors(1.0, {5, 2});
   MapWindowSettings window;
   ScanFilterSettings scan;
@@ -66,13 +67,12 @@ struct LocalizerSettings {
   // eigen-directions of the Hessian weaker than this fraction of the
   // strongest get at least ndt_degenerate_std_m of std along them, so the
   // filter carries its IMU and GNSS estimate along a featureless street
-  // instead of a match pinned to its own prediction. ndt++: 3 m, the match
-  // says next to nothing there (at 0.2 m its ten matches a second
-  // outweighed GNSS, and a match that slid 2 m along sim800c2's street was
-  // taken). ndt++w: 0.2 m, its wheel speed carries the filter along the
-  // street and the match held at 0.2 m smooths it (seed 1: σx 0.003 m,
-  // max 0.014 m; at 3 m 0.009 / 0.043 m). A recovery search corrects the
-  // pose only across such directions.
+  // instead of a match pinned to its own prediction. ndt++: wide, because
+  // the match says next to nothing there and GNSS must win. ndt++w:
+  // narrow, because its wheel speed already carries the filter along the
+  // street and the match only smooths it. A recovery search corrects the
+  // pose only across such directions. (The figures behind both values:
+  // docs/results.md, "History".)
   double ndt_degenerate_eigen_ratio = 0.05;
   double ndt_degenerate_std_m = 3.0;
   double ndt_wheel_degenerate_std_m = 0.2;
