@@ -240,6 +240,14 @@ class RobotCli : public ::testing::Test {
     args.insert(args.end(), options.begin(), options.end());
     return spawn(args, file(name + "_play.log"));
   }
+  // stamp_s of GET /pose (-1 without a pose).
+  static double latest_pose_stamp_s(const Robot& r) {
+    httplib::Client client("127.0.0.1", r.http);
+    client.set_read_timeout(5, 0);
+    auto res = client.Get("/pose");
+    if (!res || res->status != 200) return -1.0;
+    return nlohmann::json::parse(res->body)["stamp_s"].get<double>();
+  }
   static std::map<std::string, double> metrics(const Robot& r) {
     httplib::Client client("127.0.0.1", r.http);
     client.set_read_timeout(5, 0);
@@ -469,6 +477,79 @@ TEST_F(RobotCli, AtFourTimesRealTimeSkipsSweepsAndKeepsTracking) {
   EXPECT_GT(tracking, live->poses.size() * 8 / 10);
   EXPECT_GT(checked, 0u);
   EXPECT_LT(worst_m, 0.5);
+}
+
+// Live mismatch reports reach the server through the outbox while the run
+// goes on (not only at the final flush): the tiles in view are judged and
+// their reports (ok ones at most every 5 s per tile) are delivered.
+TEST_F(RobotCli, MismatchReportsReachTheServerWhileLive) {
+  auto meta = dataset::read_dataset_metadata(dataset());
+  ASSERT_TRUE(meta.ok()) << meta.status();
+  Server server;
+  start_server(server, "reports");
+  Robot robot;
+  start_robot(robot, server, "reports", meta->start_unix_s,
+              {"--detect-mismatch", "--robot-id", "live-robot", "--report-queue", file("reports_outbox.sqlite")});
+  UdpSink sink;
+  const pid_t play = start_play(robot, sink, {"--rate", "1", "--duration", "10"}, "reports");
+  ASSERT_EQ(wait_exit(play), 0) << read_text(file("reports_play.log"));
+  // Delivered while live: read before the robot is told to stop.
+  double delivered = 0.0;
+  for (int i = 0; i < 50 && delivered == 0.0; ++i) {
+    delivered = metrics(robot).at("fleetmap_robot_reports_delivered_total");
+    if (delivered == 0.0) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  httplib::Client client("127.0.0.1", server.port);
+  client.set_read_timeout(5, 0);
+  client.set_bearer_token_auth(*token_);
+  auto listed = client.Get("/api/v1/maps/sim/reports?limit=1000");
+  ::kill(robot.pid, SIGTERM);
+  ASSERT_EQ(wait_exit(robot.pid), 0) << read_text(robot.log);
+  EXPECT_GT(delivered, 0.0) << "no report was delivered while the robot ran";
+  ASSERT_TRUE(listed && listed->status == 200) << (listed ? listed->body : "no response");
+  const auto reports = nlohmann::json::parse(listed->body)["reports"];
+  ASSERT_FALSE(reports.empty()) << listed->body;
+  EXPECT_GE(static_cast<double>(reports.size()), delivered);
+  for (const auto& r : reports) EXPECT_EQ(r["robot_id"], "live-robot") << r.dump();
+}
+
+// A clock jump: the same recording played again from its start, so every
+// sensor's stamps step back together. The streams go offset, the clock
+// re-anchors after --clock-reanchor-after, the localizer restarts on the
+// new timeline, and poses come again.
+TEST_F(RobotCli, ASensorClockJumpReanchorsAndRestartsTheLocalizer) {
+  auto meta = dataset::read_dataset_metadata(dataset());
+  ASSERT_TRUE(meta.ok()) << meta.status();
+  Server server;
+  start_server(server, "jump");
+  Robot robot;
+  start_robot(robot, server, "jump", meta->start_unix_s, {"--clock-reanchor-after", "1"});
+  UdpSink sink;
+  const pid_t first = start_play(robot, sink, {"--rate", "1", "--start", "10", "--duration", "6"}, "jump_first");
+  ASSERT_EQ(wait_exit(first), 0) << read_text(file("jump_first_play.log"));
+  const auto before = metrics(robot);
+  const double stamp_before_s = latest_pose_stamp_s(robot);
+  EXPECT_GT(stamp_before_s, 12.0);
+  EXPECT_EQ(before.at("fleetmap_robot_localizer_restarts_total"), 0.0);
+  EXPECT_GT(before.at("fleetmap_robot_poses_total"), 0.0);
+  // 10 s back in time.
+  const pid_t second = start_play(robot, sink, {"--rate", "1", "--duration", "8"}, "jump_second");
+  ASSERT_EQ(wait_exit(second), 0) << read_text(file("jump_second_play.log"));
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const auto m = metrics(robot);
+  const double stamp_after_s = latest_pose_stamp_s(robot);
+  ::kill(robot.pid, SIGTERM);
+  ASSERT_EQ(wait_exit(robot.pid), 0) << read_text(robot.log);
+  EXPECT_LT(stamp_after_s, 9.0) << "the latest pose is of the new timeline";
+  EXPECT_GT(m.at("fleetmap_robot_clock_total{stream=\"lidar\",verdict=\"offset\"}"), 0.0);
+  double reanchors = 0.0;
+  for (const char* stream : {"lidar", "imu", "wheel", "gnss"}) {
+    reanchors += m.at(std::string("fleetmap_robot_clock_total{stream=\"") + stream + "\",verdict=\"reanchored\"}");
+  }
+  EXPECT_EQ(reanchors, 1.0) << "one jump, one re-anchor";
+  EXPECT_EQ(m.at("fleetmap_robot_localizer_restarts_total"), 1.0);
+  EXPECT_GT(m.at("fleetmap_robot_poses_total"), before.at("fleetmap_robot_poses_total"))
+      << "poses again on the new timeline";
 }
 
 }  // namespace

@@ -119,6 +119,32 @@ TEST(InputQueue, BoundedAuxDropsTheOldest) {
   EXPECT_DOUBLE_EQ(aux_stamp(aux.front()), 0.5);
 }
 
+// After the clock re-anchors on an earlier timeline, the new timeline's
+// messages are not late: what waited is dropped and the bounds restart.
+TEST(InputQueue, ANewTimelineDropsWhatWaitedAndRestartsTheLateBound) {
+  InputQueue q(2, 100);
+  for (double t : {10.0, 10.05, 10.1, 10.15}) q.push_aux(imu(t));
+  q.push_sweep(sweep(10.0));
+  TimedSweep taken;
+  std::vector<AuxMessage> aux;
+  ASSERT_TRUE(q.take(0.1, 0.0, taken, aux));  // delivered up to 10.1
+  q.push_sweep(sweep(10.1));
+  q.follow_timeline(0);  // the same timeline: nothing changes
+  EXPECT_EQ(q.sweep_depth(), 1u);
+  q.follow_timeline(1);
+  EXPECT_EQ(q.sweep_depth(), 0u);
+  EXPECT_EQ(q.aux_depth(), 0u) << "10.15 was of the old timeline";
+  EXPECT_EQ(q.counters().sweeps_skipped, 1u);
+  q.push_aux(imu(1.0));
+  q.push_aux(imu(1.05));
+  EXPECT_EQ(q.counters().aux_late, 0u) << "the new timeline's IMU is not late";
+  q.push_sweep(sweep(0.95));
+  ASSERT_TRUE(q.take(0.1, 0.0, taken, aux));
+  EXPECT_EQ(taken.scan.stamp_s, 0.95);
+  ASSERT_EQ(aux.size(), 2u);
+  EXPECT_EQ(aux_stamp(aux[1]), 1.05);
+}
+
 TEST(NmeaFixAssembler, GgaAndHeadingOfABurstMakeOneFix) {
   NmeaFixSettings settings;
   settings.epoch_unix_s = 1700000000.0;  // 2023-11-14 22:13:20 UTC

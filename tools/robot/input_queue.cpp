@@ -59,6 +59,18 @@ void InputQueue::push_aux(const AuxMessage& message) {
   cv_.notify_all();
 }
 
+void InputQueue::follow_timeline(std::uint64_t reanchors) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (reanchors == timeline_) return;
+  timeline_ = reanchors;
+  counters_.sweeps_skipped += sweeps_.size();
+  sweeps_.clear();
+  for (auto& kind : aux_) kind.clear();
+  aux_count_ = 0;
+  imu_watermark_s_ = -1e300;
+  delivered_until_s_ = -1e300;
+}
+
 void InputQueue::close() {
   {
     std::lock_guard<std::mutex> lock(mutex_);

@@ -49,6 +49,12 @@ class InputQueue {
 
   void push_sweep(TimedSweep sweep);
   void push_aux(const AuxMessage& message);
+  // Receivers call this with SensorClock::reanchors() before they push: on
+  // a new count the clock moved to another timeline, so what waits is of
+  // the old one (dropped; sweeps counted as skipped) and the IMU watermark
+  // and the late-message bound restart, else every message of a timeline
+  // that stepped back would be late.
+  void follow_timeline(std::uint64_t reanchors);
   // Ends every wait.
   void close();
 
@@ -76,6 +82,7 @@ class InputQueue {
   bool imu_heard_ = false;
   double delivered_until_s_ = -1e300;
   bool closed_ = false;
+  std::uint64_t timeline_ = 0;
   InputQueueCounters counters_;
 };
 

@@ -36,6 +36,7 @@ sensors::VelodyneDecodeCounters LidarReceiver::decode_counters() const {
 void LidarReceiver::run() {
   auto decoder = std::make_unique<sensors::VelodyneSweepDecoder>(decoder_options_);
   bool first_packet = true, first_sweep = true, leading_sweep_complete = false;
+  std::uint64_t timeline = 0;
   const double cut_centideg = decoder_options_.cut_azimuth_deg * 100.0;
   std::uint8_t buffer[sensors::kVelodyneDataPacketBytes + 1];
   sensors::VelodyneDataPacket packet;
@@ -62,9 +63,13 @@ void LidarReceiver::run() {
       ++counters_.lidar_clock_dropped;
       continue;
     }
-    if (verdict == ClockVerdict::kReanchored) {
+    // Whichever stream moved the clock to a new timeline, the sweep in
+    // hand is of the old one.
+    if (const std::uint64_t r = clock_.reanchors(); r != timeline) {
+      timeline = r;
       decoder = std::make_unique<sensors::VelodyneSweepDecoder>(decoder_options_);
       first_packet = first_sweep = true;
+      queue_.follow_timeline(r);
     }
     if (first_packet) {
       // The first sweep is whole only when the stream starts at the cut (as import-pcap judges it).

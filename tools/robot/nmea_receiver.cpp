@@ -62,6 +62,7 @@ void NmeaReceiver::handle_burst(const char* bytes, std::size_t size, SteadyTime 
       continue;
     }
     ++counters_.nmea_fixes;
+    queue_.follow_timeline(clock_.reanchors());
     queue_.push_aux(fix);
   }
 }

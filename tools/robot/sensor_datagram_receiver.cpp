@@ -38,6 +38,7 @@ void SensorDatagramReceiver::run() {
       ++counters_.aux_clock_dropped;
       continue;
     }
+    queue_.follow_timeline(clock_.reanchors());
     if (imu) {
       ++counters_.imu_samples;
       queue_.push_aux(std::get<ImuSample>(*decoded));
