@@ -14,6 +14,7 @@ fleetmap_add_library(cli_settings
   config/settings_schema.cpp
   config/settings_file.cpp
   localize_settings.cpp
+  robot/robot_settings.cpp
 )
 target_link_libraries(fleetmap_cli_settings
   PUBLIC fleetmap::localizer fleetmap::repair fleetmap::dataset fleetmap::mapserver
@@ -43,6 +44,7 @@ add_executable(fleetmap
   partial_output_file.cpp
   cmd_eval_detection.cpp
   cmd_repair.cpp
+  repair_settings.cpp
   cmd_export_autoware.cpp
   cmd_import_autoware.cpp
   cmd_play.cpp

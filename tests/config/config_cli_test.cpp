@@ -12,8 +12,11 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "tests/sim/cli_test_run.hpp"
+#include "tools/dataset/dataset_metadata.hpp"
 #include "tools/sim/dataset_simulation.hpp"
 
 namespace fleetmap {
@@ -49,7 +52,8 @@ std::string without_processing_time(const std::string& csv) {
 TEST(ConfigCli, DumpLoadsBackToTheSameText) {
   if (!fs::exists(kFleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << kFleetmap;
   const fs::path dir = scratch_dir();
-  for (const std::string args : {"--method ndt++w", "--method gnss", "--for repair", "--for serve"}) {
+  for (const std::string args :
+       {"--method ndt++w", "--method gnss", "--method loam", "--for repair", "--for serve", "--for robot"}) {
     SCOPED_TRACE(args);
     const fs::path first = dir / "first.toml", second = dir / "second.toml";
     ASSERT_EQ(run_command(kBin + " config dump " + args + " > " + first.string()), 0);
@@ -100,6 +104,71 @@ TEST(ConfigCli, BadFilesFailBeforeAnyWork) {
   EXPECT_NE(read_text(log).find("absent.toml' not found"), std::string::npos) << read_text(log);
 }
 
+// The robot's file: `config dump --for robot --rig` prints the rig's
+// extrinsics and every [robot] key and loads back to the same text; the
+// file's rig and server are taken, the flags beat them, and bad values are
+// refused (exit 2, naming the key) before the robot connects or binds.
+TEST(ConfigCli, RobotFileRoundTripsAndBadValuesFailBeforeAnySocket) {
+  if (!fs::exists(kFleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << kFleetmap;
+  const fs::path dir = scratch_dir();
+  dataset::DatasetMetadata rig;
+  rig.lidar = dataset::make_16_beam_ring_model();
+  rig.lidar.sweep_period_s = 0.05;
+  rig.lidar_to_base.translation_m = {0.25, 0.0, 1.75};
+  rig.lidar_to_base.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(0.02, Eigen::Vector3d::UnitZ()));
+  write_text(dir / "rig.json", dataset::metadata_to_json(rig));
+  const fs::path first = dir / "first.toml", second = dir / "second.toml", log = dir / "log.txt";
+  ASSERT_EQ(run_command(kBin + " config dump --for robot --method ndt++w --rig " + (dir / "rig.json").string() + " > " +
+                        first.string()),
+            0);
+  const std::string dump = read_text(first);
+  EXPECT_NE(dump.find("method = \"ndt++w\""), std::string::npos);
+  EXPECT_NE(dump.find("[robot.inputs]\nlisten = \"0.0.0.0\""), std::string::npos) << dump;
+  EXPECT_NE(dump.find("lidar_port = 2368"), std::string::npos);
+  EXPECT_NE(dump.find("sweep_period_s = 0.05"), std::string::npos) << "the rig's, not the default";
+  EXPECT_NE(dump.find("[robot.sensors.lidar_to_base]\nx_m = 0.25"), std::string::npos) << dump;
+  EXPECT_NE(dump.find("wait_for_tiles = false"), std::string::npos) << "live: the robot's own default";
+  ASSERT_EQ(run_command(kBin + " config dump --for robot --config " + first.string() + " > " + second.string()), 0);
+  EXPECT_EQ(read_text(second), dump);
+  // Without a rig the rig's table is left out: its defaults would override
+  // the rig a run names.
+  ASSERT_EQ(run_command(kBin + " config dump --for robot > " + second.string()), 0);
+  EXPECT_EQ(read_text(second).find("\n[robot.sensors"), std::string::npos);
+
+  // The file's server and rig are used, and a flag beats each. Nothing
+  // listens on ports 8 and 9: the run fails at its first connection.
+  const fs::path file = dir / "robot.toml";
+  write_text(file, "[robot]\nserver = \"http://127.0.0.1:9\"\nrig = \"" + (dir / "rig.json").string() + "\"\n");
+  const std::string robot = kBin + " robot --config " + file.string();
+  EXPECT_EQ(run_command(robot + " > " + log.string() + " 2>&1"), 1);
+  EXPECT_NE(read_text(log).find("http://127.0.0.1:9 unreachable"), std::string::npos) << read_text(log);
+  EXPECT_EQ(run_command(robot + " --server http://127.0.0.1:8 > " + log.string() + " 2>&1"), 1);
+  EXPECT_NE(read_text(log).find("http://127.0.0.1:8 unreachable"), std::string::npos) << read_text(log);
+  EXPECT_EQ(run_command(robot + " --rig " + (dir / "absent").string() + " > " + log.string() + " 2>&1"), 1);
+  EXPECT_NE(read_text(log).find("absent/metadata.json"), std::string::npos) << read_text(log);
+
+  // Bad values: refused before the server is asked (that would fail with
+  // exit 1) and before any port is bound (no "robot ready" line).
+  const std::vector<std::pair<std::string, std::string>> bad = {
+      {"[robot.inputs]\nlidar_port = 70000\n", "robot.inputs.lidar_port = 70000 is out of range"},
+      {"[robot.inputs]\nvelodyne_model = \"VLP-64\"\n", "robot.inputs.velodyne_model = \"VLP-64\" is not one of"},
+      {"[robot.realtime]\nsweep_queue = 0\n", "robot.realtime.sweep_queue = 0 is out of range"},
+      {"[robot.clock]\nmax_offset_s = nan\n", "robot.clock.max_offset_s = nan is not a finite number"},
+      {"[robot.sensors.lidar_to_base]\nqx = 0.5\n", "robot.sensors.lidar_to_base: (qx, qy, qz, qw) has norm"},
+      {"[robot.outputs]\nhttp_port = 8090\n", "unknown key 'robot.outputs.http_port'"},
+  };
+  for (const auto& [text, message] : bad) {
+    SCOPED_TRACE(text);
+    write_text(file,
+               "[robot]\nserver = \"http://127.0.0.1:9\"\nrig = \"" + (dir / "rig.json").string() + "\"\n" + text);
+    EXPECT_EQ(run_command(robot + " > " + log.string() + " 2>&1"), 2);
+    EXPECT_NE(read_text(log).find(message), std::string::npos) << read_text(log);
+    EXPECT_EQ(read_text(log).find("robot ready"), std::string::npos);
+    EXPECT_EQ(run_command(kBin + " config dump --for robot --config " + file.string() + " > " + log.string() + " 2>&1"),
+              2);
+  }
+}
+
 // serve's connection limits are checked before the store opens: the file's
 // reserved_workers with the flag's threads is refused, with the file's own
 // threads it passes (and the run stops at the missing store).
@@ -148,6 +217,18 @@ class LocalizeWithConfig : public ::testing::Test {
     return without_processing_time(read_text(out));
   }
 
+  // The tile where the run starts (the first ground-truth pose, 20 m tiles).
+  static std::string start_tile() {
+    std::ifstream in(*dir_ / "sim" / "ground_truth.tum");
+    std::string line;
+    while (std::getline(in, line) && (line.empty() || line[0] == '#')) {
+    }
+    double t = 0, x = 0, y = 0;
+    std::istringstream(line) >> t >> x >> y;
+    return std::to_string(static_cast<int>(std::floor(x / 20.0))) + "," +
+           std::to_string(static_cast<int>(std::floor(y / 20.0)));
+  }
+
   static fs::path* dir_;
 };
 fs::path* LocalizeWithConfig::dir_ = nullptr;
@@ -178,20 +259,122 @@ TEST_F(LocalizeWithConfig, TheDumpOfItsSettingsChangesNothingAndAFlagBeatsTheFil
               localize("file_then_flag", "--config " + dump.string() + " --method ndt++"));
 }
 
+// loam takes the [loam] tables: the dump of its settings for the recording
+// changes nothing, a key changes the run, and a flag beats the file.
+TEST_F(LocalizeWithConfig, LoamTakesItsTablesAndTheFlagsOverThem) {
+  if (!fs::exists(kFleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << kFleetmap;
+  const fs::path dump = *dir_ / "loam.toml";
+  ASSERT_EQ(
+      run_command(kBin + " config dump --method loam --dataset " + (*dir_ / "sim").string() + " > " + dump.string()),
+      0);
+  const std::string plain = localize("loam_plain", "--method loam");
+  ASSERT_GT(plain.size(), 1000u);
+  EXPECT_TRUE(localize("loam_dumped", "--config " + dump.string()) == plain);
+  std::string text = read_text(dump);
+  const std::string key = "use_imu = true";
+  const std::size_t at = text.find(key);
+  ASSERT_NE(at, std::string::npos);
+  text.replace(at, key.size(), "use_imu = false");
+  const fs::path no_imu = *dir_ / "loam_no_imu.toml";
+  write_text(no_imu, text);
+  const std::string without_imu = localize("loam_file_no_imu", "--config " + no_imu.string());
+  EXPECT_TRUE(without_imu != plain);
+  EXPECT_TRUE(localize("loam_flag_no_imu", "--method loam --loam-no-imu") == without_imu);
+  // --loam-heading-distance beats the file's heading_alignment_distance_m.
+  text = read_text(dump);
+  const std::string heading = "heading_alignment_distance_m = 30.0";
+  ASSERT_NE(text.find(heading), std::string::npos);
+  text.replace(text.find(heading), heading.size(), "heading_alignment_distance_m = 0.0");
+  const fs::path receiver = *dir_ / "loam_receiver.toml";
+  write_text(receiver, text);
+  EXPECT_TRUE(localize("loam_receiver", "--config " + receiver.string()) != plain);
+  EXPECT_TRUE(localize("loam_receiver_flag", "--config " + receiver.string() + " --loam-heading-distance 30") == plain);
+}
+
+// Whether two repair reports agree: the same keys, texts and counts, and
+// numbers within 0.1 mm (or 1e-3 relative). repair's NDT and pose graph
+// are not reproducible to the last digit from run to run (their sums go
+// over threads), nor is the pose graph's iteration count, left out.
+bool same_report(const nlohmann::json& a, const nlohmann::json& b, const std::string& where = "") {
+  if (a.is_number_float() || b.is_number_float()) {
+    const double x = a.get<double>(), y = b.get<double>();
+    if (std::abs(x - y) <= std::max(1e-4, 1e-3 * std::abs(y))) return true;
+    ADD_FAILURE() << where << ": " << x << " vs " << y;
+    return false;
+  }
+  if (a.type() != b.type() || a.size() != b.size() || (!a.is_structured() && a != b)) {
+    ADD_FAILURE() << where << ": " << a.dump() << " vs " << b.dump();
+    return false;
+  }
+  bool same = true;
+  if (a.is_object()) {
+    for (auto it = a.begin(); it != a.end(); ++it) {
+      if (it.key() == "graph_iterations") continue;
+      if (!b.contains(it.key())) {
+        ADD_FAILURE() << where << "." << it.key() << " missing";
+        same = false;
+      } else {
+        same = same_report(it.value(), b[it.key()], where + "." + it.key()) && same;
+      }
+    }
+  } else if (a.is_array()) {
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      same = same_report(a[i], b[i], where + "[" + std::to_string(i) + "]") && same;
+    }
+  }
+  return same;
+}
+
+// repair with the dump of its settings for the recording (LOAM, fusion and
+// the pose graph in it) rebuilds the same tile with the same counts and
+// figures as without; a changed fusion key changes the counts.
+TEST_F(LocalizeWithConfig, RepairWithTheDumpOfItsSettingsChangesNothing) {
+  if (!fs::exists(kFleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << kFleetmap;
+  const fs::path dump = *dir_ / "repair_effective.toml";
+  ASSERT_EQ(
+      run_command(kBin + " config dump --for repair --dataset " + (*dir_ / "sim").string() + " > " + dump.string()), 0);
+  const std::string trajectory = (*dir_ / "repair_trajectory.csv").string();
+  ASSERT_EQ(run_command(kBin + " localize --dataset " + (*dir_ / "sim").string() + " --db " +
+                        (*dir_ / "map.db").string() + " --duration 6 --threads 1 --out " + trajectory + " > " +
+                        (*dir_ / "repair_localize.txt").string() + " 2>&1"),
+            0);
+  const std::string tile = start_tile();
+  // The report without its wall times.
+  auto repair = [&](const std::string& name, const std::string& args) {
+    const fs::path out = *dir_ / (name + ".json"), log = *dir_ / (name + ".txt");
+    EXPECT_EQ(
+        run_command(kBin + " repair --dataset " + (*dir_ / "sim").string() + " --db " + (*dir_ / "map.db").string() +
+                    " --tiles " + tile + " --trajectory " + trajectory + " --pose-source loam --dry-run --json " +
+                    args + " > " + out.string() + " 2> " + log.string()),
+        0)
+        << read_text(log);
+    auto report = nlohmann::json::parse(read_text(out), nullptr, /*allow_exceptions=*/false);
+    EXPECT_TRUE(report.is_object() && !report["stretches"].empty()) << read_text(out);
+    for (auto& stretch : report["stretches"]) stretch["rebuild"].erase("ms");
+    return report;
+  };
+  const auto plain = repair("repair_plain", "");
+  ASSERT_FALSE(plain["stretches"][0]["tiles"].empty()) << plain.dump();
+  EXPECT_GT(plain["stretches"][0]["rebuild"]["loam_sweeps"].get<int>(), 0) << plain.dump();
+  EXPECT_TRUE(same_report(repair("repair_dumped", "--config " + dump.string()), plain));
+  std::string text = read_text(dump);
+  const std::string key = "[repair.fusion]\nresolution_m = 0.1";
+  ASSERT_NE(text.find(key), std::string::npos);
+  text.replace(text.find(key), key.size(), "[repair.fusion]\nresolution_m = 0.2");
+  const fs::path coarse = *dir_ / "repair_coarse.toml";
+  write_text(coarse, text);
+  const auto coarse_report = repair("repair_coarse", "--config " + coarse.string());
+  ASSERT_FALSE(coarse_report["stretches"][0]["tiles"].empty());
+  EXPECT_NE(coarse_report["stretches"][0]["tiles"][0]["points"], plain["stretches"][0]["tiles"][0]["points"]);
+}
+
 // repair: the file's gate applies and --pose-source beats the file's pose
 // source, in one dry run over the tile where the run starts (the ground
 // truth as poses, the quick path).
 TEST_F(LocalizeWithConfig, RepairTakesTheFileAndTheFlagOverIt) {
   if (!fs::exists(kFleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << kFleetmap;
   const fs::path truth = *dir_ / "sim" / "ground_truth.tum";
-  std::ifstream in(truth);
-  std::string line;
-  while (std::getline(in, line) && (line.empty() || line[0] == '#')) {
-  }
-  double t = 0, x = 0, y = 0;
-  std::istringstream(line) >> t >> x >> y;
-  const std::string tile = std::to_string(static_cast<int>(std::floor(x / 20.0))) + "," +
-                           std::to_string(static_cast<int>(std::floor(y / 20.0)));
+  const std::string tile = start_tile();
   const fs::path file = *dir_ / "repair.toml", out = *dir_ / "repair.json", log = *dir_ / "repair.txt";
   write_text(file, "[repair]\npose_source = \"localizer\"\n[repair.gate]\nmin_rebuilt_points = 1000000000\n");
   ASSERT_EQ(

@@ -110,6 +110,10 @@ TEST(SettingsFile, LocalizeDumpRoundTripsForEveryMethod) {
 TEST(SettingsFile, RepairAndServeDumpsRoundTrip) {
   const RepairSettings repair;
   const std::string repair_dump = dump_settings(repair);
+  for (const char* table :
+       {"[repair.loam]", "[repair.loam.motion_prior]\nenabled = false", "[repair.fusion]", "[repair.graph]"}) {
+    EXPECT_NE(repair_dump.find(table), std::string::npos) << table;
+  }
   RepairSettings r;
   Perturber p;
   visit_repair_settings(p, r);
@@ -124,6 +128,63 @@ TEST(SettingsFile, RepairAndServeDumpsRoundTrip) {
   ASSERT_NE(dump_settings(s), serve_dump);
   ASSERT_TRUE(parse_ok(serve_dump).apply_to(s).ok());
   EXPECT_EQ(dump_settings(s), serve_dump);
+}
+
+TEST(SettingsFile, LoamDumpRoundTripsAndNamesItsMethod) {
+  const LoamLocalizerSettings defaults;
+  const std::string dump = dump_settings(defaults);
+  EXPECT_NE(dump.find("[localize]\nmethod = \"loam\""), std::string::npos) << dump;
+  EXPECT_NE(dump.find("[loam.odometry.features]"), std::string::npos);
+  LoamLocalizerSettings perturbed = defaults;
+  Perturber p;
+  visit_loam_settings(p, perturbed);
+  ASSERT_NE(dump_settings(perturbed), dump);
+  const SettingsFile file = parse_ok(dump);
+  EXPECT_EQ(file.localize_method(), "loam");
+  ASSERT_TRUE(file.apply_to(perturbed).ok());
+  EXPECT_EQ(dump_settings(perturbed), dump);
+  // What the recording states is not in the file.
+  perturbed.odometry.sweep_duration_s = 0.05;
+  ASSERT_TRUE(file.apply_to(perturbed).ok());
+  EXPECT_EQ(perturbed.odometry.sweep_duration_s, 0.05);
+  // Rules across keys: the settings' own validate().
+  LoamLocalizerSettings s;
+  const Status st = parse_ok("[loam]\nimu_buffer_s = 0.01\n").apply_to(s);
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("imu_buffer_s > sweep duration"), std::string::npos) << st;
+  EXPECT_EQ(s.imu_buffer_s, defaults.imu_buffer_s);
+}
+
+TEST(SettingsFile, RobotDumpRoundTripsAndChecksItsQuaternions) {
+  robot::RobotOptions options;
+  options.rig_metadata.lidar_to_base.translation_m = {0.3, -0.1, 1.7};
+  options.rig_metadata.lidar_to_base.rotation = Eigen::Quaterniond(0.9, 0.1, -0.2, 0.3).normalized();
+  const LocalizerSettings localizer = localizer_defaults(LocalizerMethod::kNdtPlusPlus);
+  const std::string dump = dump_settings(localizer, options, /*rig_table=*/true);
+  EXPECT_NE(dump.find("[robot.sensors.lidar_to_base]"), std::string::npos);
+  robot::RobotOptions perturbed = options;
+  Perturber p;
+  visit_robot_options(p, perturbed);
+  LocalizerSettings loaded_localizer = localizer;
+  ASSERT_NE(dump_settings(loaded_localizer, perturbed, true), dump);
+  const SettingsFile file = parse_ok(dump);
+  ASSERT_TRUE(file.apply_to(perturbed).ok());
+  ASSERT_TRUE(file.apply_to(loaded_localizer).ok());
+  EXPECT_EQ(dump_settings(loaded_localizer, perturbed, true), dump);
+  EXPECT_EQ(perturbed.rig_metadata.lidar_to_base.rotation.coeffs(),
+            options.rig_metadata.lidar_to_base.rotation.coeffs());
+  // Without the rig's table, the rest still loads back.
+  const std::string no_rig = dump_settings(localizer, options, /*rig_table=*/false);
+  EXPECT_EQ(no_rig.find("\n[robot.sensors"), std::string::npos);
+  EXPECT_NE(no_rig.find("[robot.realtime]"), std::string::npos);
+
+  // Each component in range, together not a rotation.
+  const auto bad = parse_ok("[robot.sensors.imu_to_base]\nqw = 0.5\n");
+  robot::RobotOptions r;
+  const Status st = bad.apply_to(r);
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("robot.sensors.imu_to_base: (qx, qy, qz, qw) has norm 0.5"), std::string::npos) << st;
+  EXPECT_EQ(r.rig_metadata.imu_to_base.rotation.w(), 1.0) << "a refused file changes nothing";
 }
 
 TEST(SettingsFile, NumbersKeepEveryDigit) {
