@@ -4,6 +4,7 @@
 #include <netinet/in.h>
 #include <poll.h>
 #include <sys/socket.h>
+#include <sys/uio.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -13,6 +14,9 @@
 namespace fleetmap::api::internal {
 
 using Clock = std::chrono::steady_clock;
+
+// An idle connection looks at stop() and the pressure this often.
+constexpr std::chrono::milliseconds kIdleSlice{50};
 
 namespace {
 
@@ -48,48 +52,114 @@ std::chrono::milliseconds until(Clock::time_point deadline) {
 
 }  // namespace
 
-// One request's view of the connection: buffered reads (cpp-httplib reads
-// header lines a byte at a time), each bounded by the request's deadline.
+// One connection's stream, reset at each request (begin_request). Reads are
+// buffered per connection (cpp-httplib reads header lines a byte at a time,
+// and bytes a client sent ahead belong to its next request), each bounded by
+// the request's deadline. Writes are gathered into one buffer and sent when it
+// fills or the response ends, so a response's status line, headers and body
+// leave in one send. Sockets are tried first and waited on only when they
+// would block: on a busy keep-alive connection a request costs one wait for
+// its first byte, one recv and one send.
 class BoundedSocketStream final : public httplib::Stream {
  public:
-  BoundedSocketStream(socket_t sock, const BoundedHttpServer& server)
-      : sock_(sock), server_(server), started_(Clock::now()) {}
+  static constexpr std::size_t kWriteBufferBytes = 64u << 10;
+  // Writes this large are sent from the caller's bytes rather than gathered.
+  static constexpr std::size_t kDirectWriteBytes = 4u << 10;
+
+  BoundedSocketStream(socket_t sock, const BoundedHttpServer& server) : sock_(sock), server_(server) {
+    sockaddr_storage addr{};
+    socklen_t len = sizeof(addr);
+    if (::getpeername(sock_, reinterpret_cast<sockaddr*>(&addr), &len) == 0)
+      address_text(addr, remote_ip_, remote_port_);
+    len = sizeof(addr);
+    if (::getsockname(sock_, reinterpret_cast<sockaddr*>(&addr), &len) == 0) address_text(addr, local_ip_, local_port_);
+    out_.reserve(kWriteBufferBytes);
+    // A blocking recv waits at most one idle slice (receive_idle).
+    timeval slice{};
+    slice.tv_usec = static_cast<suseconds_t>(std::chrono::microseconds(kIdleSlice).count());
+    ::setsockopt(sock_, SOL_SOCKET, SO_RCVTIMEO, &slice, sizeof slice);
+  }
+
+  void begin_request() {
+    started_ = Clock::now();
+    body_deadline_ = {};
+    in_headers_ = true;
+    close_ = false;
+    failed_ = false;
+    header_bytes_ = 0;
+  }
+
+  bool has_buffered_input() const { return begin_ < end_; }
+
+  // Between requests: waits up to one idle slice for the next request's
+  // first bytes and reads them, in one blocking recv rather than a poll and
+  // a recv. > 0 bytes arrived, 0 nothing yet, < 0 closed or failed.
+  int receive_idle() {
+    if (begin_ < end_) return 1;
+    const ssize_t n = ::recv(sock_, buffer_.data(), buffer_.size(), 0);
+    if (n > 0) {
+      begin_ = 0;
+      end_ = static_cast<std::size_t>(n);
+      return 1;
+    }
+    if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR)) return 0;
+    return -1;
+  }
 
   bool is_readable() const override { return begin_ < end_ || wait_readable() > 0; }
 
-  bool is_writable() const override { return wait_socket(sock_, POLLOUT, server_.limits_.write_timeout) > 0; }
+  bool is_writable() const override {
+    return out_.size() < kWriteBufferBytes || wait_socket(sock_, POLLOUT, server_.limits_.write_timeout) > 0;
+  }
 
   ssize_t read(char* ptr, std::size_t size) override {
+    if (in_headers_ && header_bytes_ >= server_.limits_.max_header_bytes) return fail();
     if (begin_ == end_) {
-      if (in_headers_ && header_bytes_ >= server_.limits_.max_header_bytes) return fail();
-      if (wait_readable() <= 0) return fail();
-      const ssize_t n = ::recv(sock_, buffer_.data(), buffer_.size(), 0);
+      ssize_t n = ::recv(sock_, buffer_.data(), buffer_.size(), MSG_DONTWAIT);
+      if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) {
+        // Whatever was answered so far (a 100 Continue) goes out before waiting.
+        if (!flush()) return fail();
+        if (wait_readable() <= 0) return fail();
+        n = ::recv(sock_, buffer_.data(), buffer_.size(), 0);
+      }
       if (n <= 0) return n < 0 ? fail() : 0;
       begin_ = 0;
       end_ = static_cast<std::size_t>(n);
-      if (in_headers_) header_bytes_ += end_;
     }
     const std::size_t n = std::min(size, end_ - begin_);
     std::memcpy(ptr, buffer_.data() + begin_, n);
     begin_ += n;
+    if (in_headers_) header_bytes_ += n;
     return static_cast<ssize_t>(n);
   }
 
   ssize_t write(const char* ptr, std::size_t size) override {
-    if (!is_writable()) return -1;
-    return ::send(sock_, ptr, size, MSG_NOSIGNAL);
+    if (size >= kDirectWriteBytes || out_.size() + size > kWriteBufferBytes) {
+      // A body goes out behind the gathered headers in the same send, uncopied.
+      const bool sent = send_all(out_.data(), out_.size(), ptr, size);
+      out_.clear();
+      return sent ? static_cast<ssize_t>(size) : -1;
+    }
+    out_.append(ptr, size);
+    return static_cast<ssize_t>(size);
+  }
+
+  // Sends what write() gathered; false when the client is gone or too slow.
+  bool flush() {
+    if (out_.empty()) return true;
+    const bool sent = send_all(out_.data(), out_.size(), nullptr, 0);
+    out_.clear();
+    return sent;
   }
 
   void get_remote_ip_and_port(std::string& ip, int& port) const override {
-    sockaddr_storage addr{};
-    socklen_t len = sizeof(addr);
-    if (::getpeername(sock_, reinterpret_cast<sockaddr*>(&addr), &len) == 0) address_text(addr, ip, port);
+    ip = remote_ip_;
+    port = remote_port_;
   }
 
   void get_local_ip_and_port(std::string& ip, int& port) const override {
-    sockaddr_storage addr{};
-    socklen_t len = sizeof(addr);
-    if (::getsockname(sock_, reinterpret_cast<sockaddr*>(&addr), &len) == 0) address_text(addr, ip, port);
+    ip = local_ip_;
+    port = local_port_;
   }
 
   socket_t socket() const override { return sock_; }
@@ -109,6 +179,38 @@ class BoundedSocketStream final : public httplib::Stream {
     return -1;
   }
 
+  // Sends a then b (either may be empty) with as few sendmsg calls as the
+  // socket allows, waiting for room only when it would block.
+  bool send_all(const char* a, std::size_t a_size, const char* b, std::size_t b_size) {
+    iovec parts[2] = {{const_cast<char*>(a), a_size}, {const_cast<char*>(b), b_size}};
+    std::size_t first = a_size > 0 ? 0 : 1;
+    while (first < 2 && parts[first].iov_len > 0) {
+      msghdr msg{};
+      msg.msg_iov = parts + first;
+      msg.msg_iovlen = 2 - first;
+      const ssize_t n = ::sendmsg(sock_, &msg, MSG_NOSIGNAL | MSG_DONTWAIT);
+      if (n > 0) {
+        auto sent = static_cast<std::size_t>(n);
+        while (first < 2 && sent >= parts[first].iov_len) {
+          sent -= parts[first].iov_len;
+          parts[first].iov_len = 0;
+          ++first;
+        }
+        if (first < 2) {
+          parts[first].iov_base = static_cast<char*>(parts[first].iov_base) + sent;
+          parts[first].iov_len -= sent;
+        }
+      } else if (n < 0 && errno == EINTR) {
+        continue;
+      } else if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) {
+        if (wait_socket(sock_, POLLOUT, server_.limits_.write_timeout) <= 0) return false;
+      } else {
+        return false;
+      }
+    }
+    return true;
+  }
+
   // Readable within both the per-read timeout and the request's deadline.
   int wait_readable() const {
     Clock::time_point deadline = body_deadline_;
@@ -126,7 +228,9 @@ class BoundedSocketStream final : public httplib::Stream {
 
   socket_t sock_;
   const BoundedHttpServer& server_;
-  Clock::time_point started_;
+  std::string remote_ip_, local_ip_;
+  int remote_port_ = 0, local_port_ = 0;
+  Clock::time_point started_{};
   Clock::time_point body_deadline_{};
   bool in_headers_ = true;
   bool close_ = false;
@@ -134,6 +238,7 @@ class BoundedSocketStream final : public httplib::Stream {
   std::size_t header_bytes_ = 0;
   std::array<char, 4096> buffer_{};
   std::size_t begin_ = 0, end_ = 0;
+  std::string out_;
 };
 
 namespace {
@@ -159,25 +264,26 @@ bool BoundedHttpServer::process_and_close_socket(socket_t sock) {
   active_.fetch_add(1, std::memory_order_relaxed);
   bool ok = false;
   bool linger = false;
+  BoundedSocketStream stream(sock, *this);
   for (std::size_t served = 0; served < limits_.keep_alive_max_requests; ++served) {
-    // Wait for the next request in short slices, so that stop() is seen
-    // soon; under pressure an idle connection gets the short header timeout.
+    // Wait for the next request in slices, so that stop() is seen soon and
+    // pressure arising meanwhile gives an idle connection the short header timeout.
     const auto idle_since = Clock::now();
-    int ready = 0;
+    int ready = stream.has_buffered_input() ? 1 : 0;
     while (svr_sock_ != INVALID_SOCKET && ready == 0) {
       const auto allowed = under_pressure() ? limits_.pressured_header_timeout : limits_.keep_alive_timeout;
-      const auto left = until(idle_since + allowed);
-      if (left.count() <= 0) break;
-      ready = wait_socket(sock, POLLIN, std::min(std::chrono::milliseconds(20), left));
+      if (until(idle_since + allowed).count() <= 0) break;
+      ready = stream.receive_idle();
     }
     if (ready <= 0 || svr_sock_ == INVALID_SOCKET) break;
 
-    BoundedSocketStream stream(sock, *this);
+    stream.begin_request();
     t_current_stream = &stream;
     const bool last = served + 1 == limits_.keep_alive_max_requests || under_pressure();
     bool client_closes = false;
     ok = process_request(stream, last, client_closes, nullptr);
     t_current_stream = nullptr;
+    if (!stream.flush()) ok = false;
     if (stream.close_requested()) linger = true;
     if (!ok || client_closes || last || stream.failed() || stream.close_requested()) break;
   }

@@ -10,6 +10,7 @@ fleetmap_add_test(api_tests
     report_uploader_test.cpp
     tile_client_test.cpp
     api_hardening_test.cpp
+    http_connection_test.cpp
   LIBS fleetmap::api fleetmap::storage PkgConfig::HTTPLIB nlohmann_json::nlohmann_json ZLIB::ZLIB)
 
 # A simulated dataset replayed by the localizer on the store, through a real

@@ -115,9 +115,32 @@ if ! cmp -s <(curl -fsS "http://127.0.0.1:$serve_port$sample_path") <(curl -fsS 
   exit 1
 fi
 
+# CPU seconds (user + system) the server's processes have used: on a loaded
+# machine req/s says how much CPU the server was given, CPU per request what
+# a request costs it.
+clk_tck=$(getconf CLK_TCK)
+cpu_s() {  # PID...
+  local ticks=0 p
+  for p in "$@"; do
+    [[ -r /proc/$p/stat ]] || continue
+    ticks=$((ticks + $(awk '{ sub(/^.*\) /, ""); print $12 + $13 }' "/proc/$p/stat")))
+  done
+  awk -v t="$ticks" -v c="$clk_tck" 'BEGIN { printf "%.3f", t / c }'
+}
+server_pids() {  # NAME
+  if [[ $1 == nginx ]]; then echo "$nginx_pid $(pgrep -P "$nginx_pid" | tr '\n' ' ')"; else echo "$serve_pid"; fi
+}
+
 run_wrk() {  # NAME URL
   echo "--- $1: wrk -t$wrk_threads -c$connections -d$duration --latency -s paths.lua $2" >&2
+  local pids before after
+  pids=$(server_pids "$1")
+  # shellcheck disable=SC2086
+  before=$(cpu_s $pids)
   wrk -t"$wrk_threads" -c"$connections" -d"$duration" --latency -s "$work/paths.lua" "$2" | tee "$work/$1.wrk" >&2
+  # shellcheck disable=SC2086
+  after=$(cpu_s $pids)
+  awk -v a="$after" -v b="$before" '/ requests in / { printf "%.1f\n", (a - b) * 1e6 / $1 }' "$work/$1.wrk" >"$work/$1.cpu"
 }
 
 # wrk prints "Requests/sec:  N", "99%  1.23ms" under --latency, and error lines
@@ -144,9 +167,10 @@ for round in $(seq 1 "$runs"); do
   done
   n_rps=$(rps nginx); f_rps=$(rps fleetmap)
   ratio=$(awk -v a="$f_rps" -v b="$n_rps" 'BEGIN { printf "%.3f", a / b }')
-  echo "$n_rps $(p99_ms nginx) $f_rps $(p99_ms fleetmap) $ratio" >>"$work/rounds.txt"
-  printf "round %d: nginx %s req/s p99 %s ms | fleetmap %s req/s p99 %s ms | ratio %s\n" "$round" "$n_rps" \
-    "$(p99_ms nginx)" "$f_rps" "$(p99_ms fleetmap)" "$ratio"
+  n_cpu=$(cat "$work/nginx.cpu"); f_cpu=$(cat "$work/fleetmap.cpu")
+  echo "$n_rps $(p99_ms nginx) $f_rps $(p99_ms fleetmap) $ratio $n_cpu $f_cpu" >>"$work/rounds.txt"
+  printf "round %d: nginx %s req/s p99 %s ms %s us CPU/req | fleetmap %s req/s p99 %s ms %s us CPU/req | ratio %s\n" \
+    "$round" "$n_rps" "$(p99_ms nginx)" "$n_cpu" "$f_rps" "$(p99_ms fleetmap)" "$f_cpu" "$ratio"
 done
 
 col() { awk -v c="$1" '{ print $c }' "$work/rounds.txt" | median; }
@@ -154,8 +178,11 @@ blob_bytes=$(curl -fsS "http://127.0.0.1:$serve_port$sample_path" | wc -c)
 echo
 echo "http_bench: $((side * side)) tiles x $points points (sample blob $blob_bytes bytes), $connections connections," \
   "$duration x $runs rounds each, loopback, $(nproc) cores shared with wrk, load $(cut -d' ' -f1-3 /proc/loadavg)"
-printf "  %-16s %12s req/s   p99 %s ms   (medians over rounds)\n" "nginx (static)" "$(col 1)" "$(col 2)"
-printf "  %-16s %12s req/s   p99 %s ms\n" "fleetmap serve" "$(col 3)" "$(col 4)"
-echo "  ratio fleetmap/nginx: median $(col 5), rounds: $(awk '{ printf "%s ", $5 }' "$work/rounds.txt")(issue 5 asks >= 0.5)"
+printf "  %-16s %12s req/s   p99 %s ms   %s us CPU/request   (medians over rounds)\n" "nginx (static)" "$(col 1)" \
+  "$(col 2)" "$(col 6)"
+printf "  %-16s %12s req/s   p99 %s ms   %s us CPU/request\n" "fleetmap serve" "$(col 3)" "$(col 4)" "$(col 7)"
+echo "  ratio fleetmap/nginx: median $(col 5), min $(awk '{ print $5 }' "$work/rounds.txt" | sort -g | head -1)," \
+  "max $(awk '{ print $5 }' "$work/rounds.txt" | sort -g | tail -1), rounds: $(awk '{ printf "%s ", $5 }' "$work/rounds.txt")" \
+  "(issue 22 asks >= 0.7)"
 [[ $status -eq 0 ]] && echo "  errors: none"
 exit $status
