@@ -51,6 +51,7 @@ add_executable(fleetmap
   cmd_bench.cpp
   cmd_migrate.cpp
   cmd_loadtest.cpp
+  cmd_city.cpp
   cmd_config.cpp
 )
 fleetmap_target_options(fleetmap)

@@ -31,6 +31,7 @@ void add_robot_command(CLI::App& app, CommandContext& ctx);
 void add_bench_command(CLI::App& app, CommandContext& ctx);
 void add_migrate_command(CLI::App& app, CommandContext& ctx);
 void add_loadtest_command(CLI::App& app, CommandContext& ctx);
+void add_city_command(CLI::App& app, CommandContext& ctx);
 // `config dump` (tools/cmd_config.cpp).
 void add_config_command(CLI::App& app, CommandContext& ctx);
 

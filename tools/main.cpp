@@ -36,6 +36,7 @@ int main(int argc, char** argv) {
   add_bench_command(app, ctx);
   add_migrate_command(app, ctx);
   add_loadtest_command(app, ctx);
+  add_city_command(app, ctx);
   add_config_command(app, ctx);
 
   try {

@@ -12,3 +12,8 @@ fleetmap_add_test(sim_tests
 fleetmap_add_test(sim_sensor_tests
   SOURCES sensor_models_test.cpp simulation_determinism_test.cpp
   LIBS fleetmap::sim fleetmap::dataset fleetmap::mapserver)
+
+# The city-scale map generator on tiny cities (issue 22; the full size is in docs/scale.md).
+fleetmap_add_test(sim_city_tests
+  SOURCES city_map_test.cpp
+  LIBS fleetmap::sim fleetmap::storage)

@@ -33,3 +33,9 @@ target_link_libraries(import_bench PRIVATE fleetmap::mapserver fleetmap::storage
 add_executable(http_bench_fixture http_bench_fixture.cpp)
 fleetmap_target_options(http_bench_fixture)
 target_link_libraries(http_bench_fixture PRIVATE fleetmap::storage)
+
+# Window queries, tile heads, blob reads and the change feed on several maps
+# side by side (a district and a city, issue 22), through the store and HTTP.
+add_executable(window_bench window_bench.cpp)
+fleetmap_target_options(window_bench)
+target_link_libraries(window_bench PRIVATE fleetmap::api fleetmap::storage PkgConfig::HTTPLIB)

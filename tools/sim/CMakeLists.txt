@@ -12,6 +12,7 @@ fleetmap_add_library(sim
   gnss_model.cpp
   wheel_model.cpp
   dataset_simulation.cpp
+  city_map.cpp
 )
 target_link_libraries(fleetmap_sim
   PUBLIC fleetmap::storage fleetmap::mapserver fleetmap::dataset Eigen3::Eigen nlohmann_json::nlohmann_json
