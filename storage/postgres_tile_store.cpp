@@ -6,6 +6,7 @@
 #include <limits>
 #include <utility>
 
+#include "storage/internal/key_range_query.hpp"
 #include "storage/internal/pg_connection.hpp"
 #include "storage/internal/pg_pool.hpp"
 #include "storage/internal/pg_rows.hpp"
@@ -581,13 +582,24 @@ Result<std::vector<TileVersionInfo>> PostgresTileStore::list_heads(MapId map, st
   FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->pool.acquire());
   PgConnection& db = lease.conn();
   FLEETMAP_RETURN_IF_ERROR(require_map(db, map));
-  // The range on ix (then the filter on iy) runs on tile_heads' primary key.
-  FLEETMAP_ASSIGN_OR_RETURN(Rows r,
-                            db.query("SELECT" FLEETMAP_PG_VERSION_COLUMNS "FROM tile_heads h JOIN tile_versions v "
-                                     "ON v.map_id = h.map_id AND v.ix = h.ix AND v.iy = h.iy AND v.version = h.version "
-                                     "WHERE h.map_id = $1 AND h.ix BETWEEN $2 AND $3 AND h.iy BETWEEN $4 AND $5 "
-                                     "ORDER BY h.ix, h.iy",
-                                     Params().add(map).add(k.min.ix).add(k.max.ix).add(k.min.iy).add(k.max.iy)));
+  // As in the SQLite store: a narrow range seeks each column's iy range on
+  // tile_heads' primary key, rather than filtering every tile of its columns.
+  // OFFSET 0 keeps the planner from flattening the per-column subquery into
+  // a join it may then order the other way round (small or unanalyzed maps).
+  const bool per_column = static_cast<std::int64_t>(k.max.ix) - k.min.ix < key_range::kMaxSeekedKeyColumns;
+  FLEETMAP_ASSIGN_OR_RETURN(
+      Rows r, db.query(per_column ? "SELECT" FLEETMAP_PG_VERSION_COLUMNS
+                                    "FROM generate_series($2::integer, $3::integer) AS cols(ix) CROSS JOIN LATERAL "
+                                    "(SELECT h.ix, h.iy, h.version FROM tile_heads h WHERE h.map_id = $1 "
+                                    "AND h.ix = cols.ix AND h.iy BETWEEN $4 AND $5 OFFSET 0) h "
+                                    "JOIN tile_versions v "
+                                    "ON v.map_id = $1 AND v.ix = h.ix AND v.iy = h.iy AND v.version = h.version "
+                                    "ORDER BY h.ix, h.iy"
+                                  : "SELECT" FLEETMAP_PG_VERSION_COLUMNS "FROM tile_heads h JOIN tile_versions v "
+                                    "ON v.map_id = h.map_id AND v.ix = h.ix AND v.iy = h.iy AND v.version = h.version "
+                                    "WHERE h.map_id = $1 AND h.ix BETWEEN $2 AND $3 AND h.iy BETWEEN $4 AND $5 "
+                                    "ORDER BY h.ix, h.iy",
+                       Params().add(map).add(k.min.ix).add(k.max.ix).add(k.min.iy).add(k.max.iy)));
   return collect_versions(r);
 }
 

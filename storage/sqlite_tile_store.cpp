@@ -8,6 +8,7 @@
 #include <mutex>
 #include <utility>
 
+#include "storage/internal/key_range_query.hpp"
 #include "storage/internal/sqlite_db.hpp"
 #include "storage/internal/sqlite_rows.hpp"
 #include "storage/internal/sqlite_schema.hpp"
@@ -734,9 +735,21 @@ Result<std::vector<TileVersionInfo>> SqliteTileStore::list_heads(MapId map, std:
   FLEETMAP_ASSIGN_OR_RETURN(auto lease, impl_->reader());
   SqliteDb& db = lease.db();
   FLEETMAP_RETURN_IF_ERROR(require_map(db, map));
-  // The range on ix (then the filter on iy) runs on tile_heads' primary key.
+  // On tile_heads' primary key (map_id, ix, iy) a range on ix leaves iy a
+  // filter: every stored tile of those columns is visited, so a window would
+  // cost the map's height. A narrow range seeks each column's iy range
+  // instead (cost: the tiles returned plus one seek per column); a wide one
+  // (the whole map) scans.
+  const bool per_column = static_cast<std::int64_t>(r.max.ix) - r.min.ix < key_range::kMaxSeekedKeyColumns;
   FLEETMAP_ASSIGN_OR_RETURN(
-      Statement s, db.prepare("SELECT" FLEETMAP_VERSION_COLUMNS "FROM tile_heads h JOIN tile_versions v "
+      Statement s,
+      db.prepare(per_column ? "WITH RECURSIVE cols(ix) AS (SELECT ?2 UNION ALL SELECT ix + 1 FROM cols WHERE ix < ?3) "
+                              "SELECT" FLEETMAP_VERSION_COLUMNS
+                              "FROM cols CROSS JOIN tile_heads h CROSS JOIN tile_versions v "
+                              "ON v.map_id = h.map_id AND v.ix = h.ix AND v.iy = h.iy AND v.version = h.version "
+                              "WHERE h.map_id = ?1 AND h.ix = cols.ix AND h.iy BETWEEN ?4 AND ?5 "
+                              "ORDER BY h.ix, h.iy"
+                            : "SELECT" FLEETMAP_VERSION_COLUMNS "FROM tile_heads h JOIN tile_versions v "
                               "ON v.map_id = h.map_id AND v.ix = h.ix AND v.iy = h.iy AND v.version = h.version "
                               "WHERE h.map_id = ?1 AND h.ix BETWEEN ?2 AND ?3 AND h.iy BETWEEN ?4 AND ?5 "
                               "ORDER BY h.ix, h.iy"));

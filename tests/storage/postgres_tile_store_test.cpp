@@ -184,11 +184,14 @@ class PostgresBackend final : public testing::TileStoreBackend {
     // The table is tiny, so sequential scans are disabled to show the index can serve it.
     RawPg r(PgServer::instance->uri(), schema_);
     r.exec("SET enable_seqscan = off");
+    // The store's narrow-range form (storage/internal/key_range_query.hpp):
+    // one index scan per column with iy in the index condition.
     return r.text(
-        "EXPLAIN SELECT version FROM tile_heads WHERE map_id = 1 AND ix BETWEEN -1 AND 1 "
-        "AND iy BETWEEN 2 AND 4 ORDER BY ix, iy");
+        "EXPLAIN SELECT h.version FROM generate_series(-1, 1) AS cols(ix) CROSS JOIN LATERAL "
+        "(SELECT h.ix, h.iy, h.version FROM tile_heads h WHERE h.map_id = 1 AND h.ix = cols.ix "
+        "AND h.iy BETWEEN 2 AND 4 OFFSET 0) h ORDER BY h.ix, h.iy");
   }
-  std::vector<std::string> key_range_plan_markers() override { return {"tile_heads_pkey", "Index Cond"}; }
+  std::vector<std::string> key_range_plan_markers() override { return {"tile_heads_pkey", "ix = cols.ix", "iy >= 2"}; }
 
   const std::string& schema() const { return schema_; }
 

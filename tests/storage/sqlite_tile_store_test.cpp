@@ -56,12 +56,15 @@ class SqliteBackend final : public testing::TileStoreBackend {
     RawDb(path_).set_blob("UPDATE tile_blobs SET bytes = ?1", bytes);
   }
   std::string key_range_plan() override {
+    // The store's narrow-range form (storage/internal/key_range_query.hpp):
+    // one seek per column, iy bounded in the key, not filtered.
     return RawDb(path_).text_rows(
-        "EXPLAIN QUERY PLAN SELECT version FROM tile_heads WHERE map_id = 1 AND ix BETWEEN -1 AND 1 "
-        "AND iy BETWEEN 2 AND 4 ORDER BY ix, iy");
+        "EXPLAIN QUERY PLAN WITH RECURSIVE cols(ix) AS (SELECT -1 UNION ALL SELECT ix + 1 FROM cols WHERE ix < 1) "
+        "SELECT h.version FROM cols CROSS JOIN tile_heads h WHERE h.map_id = 1 AND h.ix = cols.ix "
+        "AND h.iy BETWEEN 2 AND 4 ORDER BY h.ix, h.iy");
   }
   std::vector<std::string> key_range_plan_markers() override {
-    return {"SEARCH tile_heads USING PRIMARY KEY (map_id=? AND ix>? AND ix<?)"};
+    return {"SEARCH h USING PRIMARY KEY (map_id=? AND ix=? AND iy>? AND iy<?)"};
   }
 
  private:
@@ -87,9 +90,10 @@ TEST(SqliteTileStoreSchema, OpeningAVersion1DatabaseMigratesIt) {
     RawDb raw(path);
     raw.exec("CREATE TABLE schema_version (version INTEGER NOT NULL); INSERT INTO schema_version VALUES (1);");
     raw.exec(sqlite::tile_store_migrations().at(0).sql);
-    raw.exec("INSERT INTO maps (id, name, frame, origin_lat_deg, origin_lon_deg, origin_alt_m, tile_size_m, "
-             "quantization_m, created_unix_ms) VALUES (1, 'old', 'enu', 1, 2, 3, 20, 0.001, 42);"
-             "INSERT INTO map_revisions VALUES (1, 0);");
+    raw.exec(
+        "INSERT INTO maps (id, name, frame, origin_lat_deg, origin_lon_deg, origin_alt_m, tile_size_m, "
+        "quantization_m, created_unix_ms) VALUES (1, 'old', 'enu', 1, 2, 3, 20, 0.001, 42);"
+        "INSERT INTO map_revisions VALUES (1, 0);");
     EXPECT_EQ(raw.int_value("SELECT count(*) FROM sqlite_master WHERE name = 'api_tokens'"), 0);
   }
   SqliteStoreOptions options;
@@ -108,7 +112,8 @@ TEST(SqliteTileStoreSchema, RefusesNewerForeignAndNonSqliteFiles) {
   TempDir dir;
   SqliteStoreOptions options;
   options.path = dir.file("newer.db");
-  RawDb(options.path).exec("CREATE TABLE schema_version (version INTEGER NOT NULL); INSERT INTO schema_version VALUES (99);");
+  RawDb(options.path)
+      .exec("CREATE TABLE schema_version (version INTEGER NOT NULL); INSERT INTO schema_version VALUES (99);");
   auto newer = SqliteTileStore::open(options);
   ASSERT_FALSE(newer.ok());
   EXPECT_EQ(newer.status().code(), StatusCode::kFailedPrecondition);
