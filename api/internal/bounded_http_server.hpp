@@ -16,6 +16,10 @@
 //
 // The server replaces cpp-httplib's connection loop (its virtual
 // process_and_close_socket) and reuses its request parsing (process_request).
+// Each connection has one stream for its life: reads are buffered across
+// requests (bytes sent ahead belong to the next one), a response's writes
+// are gathered into one send, and a socket is waited on only when a read or
+// send would block, so a keep-alive request costs one recv and one send.
 // The route layer tells it, through the thread-local calls below, when a
 // request's headers are in (the pre-routing hook) and when a handler answered
 // without reading the body; such a connection is closed after the response,

@@ -8,13 +8,17 @@
 # so neither always runs first on a warmer or cooler machine); the summary is
 # the median over rounds of req/s, p99 and the per-round ratio.
 #
+# fleetmap serve gets more workers than wrk has connections: with every
+# worker busy it is "under pressure" (docs/operations.md, connection limits)
+# and closes each keep-alive connection after its answer.
+#
 # nginx gets the settings a static tile server would use in production
 # (sendfile, open_file_cache, a buffered access log), so the baseline is not
 # handicapped; fleetmap serve writes its JSON access log too.
 #
 #   tools/bench/http_bench.sh [BUILD_DIR]
 #   env: DURATION=5s RUNS=3 CONNECTIONS=64 WRK_THREADS=2 SIDE=20 POINTS=5000
-#        SERVE_THREADS=64 NGINX_WORKERS=2 SERVE_ARGS="..." (extra `fleetmap serve`
+#        SERVE_THREADS=96 NGINX_WORKERS=2 SERVE_ARGS="..." (extra `fleetmap serve`
 #        options, e.g. "--blob-cache-mb 0 --cache-ttl-ms 0" to measure without
 #        the tile cache) KEEP=1 (keep the work dir)
 set -euo pipefail
@@ -27,7 +31,7 @@ connections=${CONNECTIONS:-64}
 wrk_threads=${WRK_THREADS:-2}
 side=${SIDE:-20}
 points=${POINTS:-5000}
-serve_threads=${SERVE_THREADS:-64}
+serve_threads=${SERVE_THREADS:-96}
 nginx_workers=${NGINX_WORKERS:-2}
 
 fleetmap="$build_dir/tools/fleetmap"

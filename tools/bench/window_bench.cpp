@@ -208,7 +208,17 @@ int run(const Args& a) {
     }
     std::printf("\n");
   }
-  std::printf("(median / p99; items: tiles or changes returned per query)\n");
+  // Windows on a district return fewer tiles than on a city (its extent is
+  // not all mapped): the cost per tile returned is the comparable figure.
+  std::printf("%-22s", "window per tile");
+  for (const MapRun& r : runs) {
+    const Series& w = r.series.front();
+    char cell[64];
+    std::snprintf(cell, sizeof cell, "%.2f us (median / mean tiles)",
+                  1e3 * quantile(w.ms, 0.5) / std::max(1.0, w.items / static_cast<double>(w.ms.size())));
+    std::printf(" | %-30s", cell);
+  }
+  std::printf("\n(median / p99; items: tiles or changes returned per query)\n");
   return 0;
 }
 
