@@ -6,6 +6,7 @@
 #include <tbb/parallel_sort.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <tuple>
@@ -54,6 +55,7 @@ octomap::OcTreeKey unpack(std::uint64_t v) {
 struct HitSum {
   Eigen::Vector3d sum_m = Eigen::Vector3d::Zero();
   std::uint32_t count = 0;
+  std::uint32_t sweeps = 0;  // sweeps that hit the voxel
 };
 
 }  // namespace
@@ -74,6 +76,8 @@ struct OccupancyFusion::Impl {
   };
   tbb::enumerable_thread_specific<TracerScratch> tracers;
   std::vector<std::uint64_t> free_cells, occupied_cells;
+  // The sweep's hits as support cells, dilated by one cell (sorted).
+  std::vector<std::uint64_t> supported_cells;
   // Per point of the sweep: its end voxel inside the region, or kNoHit.
   std::vector<std::uint64_t> hit_of_point;
 };
@@ -88,6 +92,7 @@ Status OccupancyFusionSettings::validate() const {
     return InvalidArgument("fusion: need 0 < clamp_min < occupied_threshold < clamp_max < 1");
   }
   if (!(free_stop_m >= 0.0)) return InvalidArgument("fusion: free_stop_m must be >= 0");
+  if (!(support_cell_m >= 0.0 && support_cell_m <= 10.0)) return InvalidArgument("fusion: support_cell_m in [0, 10]");
   return Status::Ok();
 }
 
@@ -185,20 +190,58 @@ void OccupancyFusion::insert_sweep(const Eigen::Vector3d& origin_m, const std::v
   std::sort(im.occupied_cells.begin(), im.occupied_cells.end());
   im.occupied_cells.erase(std::unique(im.occupied_cells.begin(), im.occupied_cells.end()), im.occupied_cells.end());
 
+  // Support cells of this sweep's hits (see the header), in octree keys
+  // divided by the cells' size in voxels.
+  const int cell = support_cells();
+  const auto cell_of = [cell](const octomap::OcTreeKey& k) {
+    return std::array<int, 3>{k.k[0] / cell, k.k[1] / cell, k.k[2] / cell};
+  };
+  const auto pack_cell = [](int x, int y, int z) {
+    return (std::uint64_t(std::uint32_t(x) & 0xffff) << 32) | (std::uint64_t(std::uint32_t(y) & 0xffff) << 16) |
+           std::uint64_t(std::uint32_t(z) & 0xffff);
+  };
+  im.supported_cells.clear();
+  if (cell > 0) {
+    for (const std::uint64_t k : im.occupied_cells) {
+      const auto c = cell_of(unpack(k));
+      for (int dx = -1; dx <= 1; ++dx)
+        for (int dy = -1; dy <= 1; ++dy)
+          for (int dz = -1; dz <= 1; ++dz) im.supported_cells.push_back(pack_cell(c[0] + dx, c[1] + dy, c[2] + dz));
+    }
+    std::sort(im.supported_cells.begin(), im.supported_cells.end());
+    im.supported_cells.erase(std::unique(im.supported_cells.begin(), im.supported_cells.end()),
+                             im.supported_cells.end());
+  }
+
   // One update per voxel per sweep; a voxel hit in this sweep is not freed by
-  // it. Both lists are sorted, so the order (and the tree) is deterministic.
+  // it, nor one it hit near. Both lists are sorted, so the order (and the
+  // tree) is deterministic.
   auto hit = im.occupied_cells.begin();
   for (const std::uint64_t k : im.free_cells) {
     while (hit != im.occupied_cells.end() && *hit < k) ++hit;
     if (hit != im.occupied_cells.end() && *hit == k) continue;
+    if (cell > 0) {
+      const auto c = cell_of(unpack(k));
+      if (std::binary_search(im.supported_cells.begin(), im.supported_cells.end(), pack_cell(c[0], c[1], c[2]))) {
+        ++stats_.supported_free_skipped;
+        continue;
+      }
+    }
     im.tree.updateNode(unpack(k), false, /*lazy_eval=*/true);
     ++stats_.free_updates;
   }
   for (const std::uint64_t k : im.occupied_cells) {
     im.tree.updateNode(unpack(k), true, /*lazy_eval=*/true);
+    ++im.hits[unpack(k)].sweeps;
     ++stats_.occupied_updates;
   }
   ++stats_.sweeps;
+}
+
+int OccupancyFusion::support_cells() const {
+  return settings_.support_cell_m > 0.0
+             ? std::max(1, static_cast<int>(std::lround(settings_.support_cell_m / settings_.resolution_m)))
+             : 0;
 }
 
 std::vector<FusedPoint> OccupancyFusion::occupied(const AlignedBox3d& box) const {
@@ -225,6 +268,24 @@ std::vector<FusedPoint> OccupancyFusion::occupied(const AlignedBox3d& box) const
   out.reserve(found.size());
   for (auto& f : found) out.push_back(f.second);
   return out;
+}
+
+VoxelEvidence OccupancyFusion::evidence_at(const Eigen::Vector3d& p_m) const {
+  Impl& im = *impl_;
+  VoxelEvidence e;
+  octomap::OcTreeKey key;
+  if (!im.tree.coordToKeyChecked(to_octo(p_m - im.shift_m), key)) return e;
+  if (auto it = im.hits.find(key); it != im.hits.end()) {
+    e.hits = it->second.count;
+    e.sweeps = it->second.sweeps;
+  }
+  // Leaves are exact without updateInnerOccupancy (updates are lazy, never pruned).
+  if (const octomap::OcTreeNode* node = im.tree.search(key)) {
+    e.touched = true;
+    e.occupancy = static_cast<float>(node->getOccupancy());
+    e.occupied = im.tree.isNodeOccupied(node) && e.hits >= settings_.min_hits;
+  }
+  return e;
 }
 
 void OccupancyFusion::unobserved(const std::vector<Eigen::Vector3d>& points_m, double cell_m,

@@ -43,9 +43,19 @@ GateDecision judge_repair(const HeldOutFigures& heldout, const TileValidation& t
   if (tile.neighbour_fit.points == 0) {
     d.reasons.push_back("no valid neighbour points in the held-out sweeps: fit not compared with the surroundings");
   } else if (fit < settings.min_fit_ratio * surroundings) {
-    d.reasons.push_back(compare("held-out inlier fraction in the tile", fit, "<", settings.min_fit_ratio * surroundings,
+    d.reasons.push_back(
+        compare("held-out inlier fraction in the tile", fit, "<", settings.min_fit_ratio * surroundings, "") + " (" +
+        std::to_string(settings.min_fit_ratio) + " x the surroundings' " + std::to_string(surroundings) + ")");
+  }
+  if (tile.completeness.fraction() > settings.max_unsupported_fraction) {
+    d.reasons.push_back(compare("share of the tile's held-out points with no map near", tile.completeness.fraction(),
+                                ">", settings.max_unsupported_fraction, ""));
+  }
+  if (tile.completeness.worst_view_fraction > settings.max_view_unsupported_fraction) {
+    d.reasons.push_back(compare("share of a held-out view's points in the tile with no map near",
+                                tile.completeness.worst_view_fraction, ">", settings.max_view_unsupported_fraction,
                                 "") +
-                        " (" + std::to_string(settings.min_fit_ratio) + " x the surroundings' " + std::to_string(surroundings) + ")");
+                        " (worst of " + std::to_string(tile.completeness.views) + " views)");
   }
   if (tile.seam_points < settings.min_seam_points) {
     // An interior tile of a repaired area: its own edges meet other rebuilt

@@ -1,13 +1,15 @@
 #include "repair/repair_validation.hpp"
 
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <limits>
-
-#include <Eigen/Eigenvalues>
+#include <unordered_map>
+#include <unordered_set>
 
 #include "localizer/ndt_target.hpp"
 #include "localizer/ndt_voxel_map.hpp"
+#include "localizer/voxel_key.hpp"
 #include "repair/kd_tree.hpp"
 
 namespace fleetmap {
@@ -25,7 +27,8 @@ double median(std::vector<double> v) {
 double best_mahalanobis2(const NdtTarget& target, const Eigen::Vector3d& p) {
   const auto key = target.key_of(p);
   if (!key) return std::numeric_limits<double>::infinity();
-  static constexpr int kOffsets[7][3] = {{0, 0, 0}, {1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
+  static constexpr int kOffsets[7][3] = {{0, 0, 0},  {1, 0, 0}, {-1, 0, 0}, {0, 1, 0},
+                                         {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
   double best = std::numeric_limits<double>::infinity();
   for (const auto& o : kOffsets) {
     const VoxelKey k{key->ix + o[0], key->iy + o[1], key->iz + o[2]};
@@ -47,6 +50,9 @@ Status RepairValidationSettings::validate() const {
   }
   if (seam_k < 3 || seam_k > KdTree3f::kMaxK || seam_min_neighbours < 3 || seam_min_neighbours > seam_k) {
     return InvalidArgument("validation: need 3 <= seam_min_neighbours <= seam_k <= 16");
+  }
+  if (!(completeness_voxel_m >= 0.05 && completeness_voxel_m <= 5.0) || completeness_min_sweeps < 1) {
+    return InvalidArgument("validation: completeness_voxel_m in [0.05, 5], completeness_min_sweeps >= 1");
   }
   if (!(seam_min_normal_cos >= 0.0 && seam_min_normal_cos <= 1.0)) {
     return InvalidArgument("validation: seam_min_normal_cos must be in [0, 1]");
@@ -79,7 +85,8 @@ bool local_plane(const KdTree3f& tree, const Eigen::Vector3f& p, const RepairVal
   cov /= n;
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
   const Eigen::Vector3d ev = eig.eigenvalues();
-  if (!(ev[0] <= settings.seam_planarity_ratio * ev[1]) || std::sqrt(std::max(ev[0], 0.0)) > settings.seam_max_thickness_m) {
+  if (!(ev[0] <= settings.seam_planarity_ratio * ev[1]) ||
+      std::sqrt(std::max(ev[0], 0.0)) > settings.seam_max_thickness_m) {
     return false;
   }
   normal = eig.eigenvectors().col(0);
@@ -136,8 +143,9 @@ SeamFigures measure_seam(const TileCloud& rebuilt, const TileCloud& neighbour, c
     if (std::abs(own_normal.dot(normal)) < settings.seam_min_normal_cos) continue;
     if (std::abs(normal[edge_normal_axis]) > settings.seam_max_edge_facing_cos) continue;
     // A consistent sign per normal direction, so that a shift shows as a bias.
-    const int axis = static_cast<int>(normal.cwiseAbs().maxCoeff() == std::abs(normal.z()) ? 2
-                                      : (std::abs(normal.x()) > std::abs(normal.y()) ? 0 : 1));
+    const int axis = static_cast<int>(normal.cwiseAbs().maxCoeff() == std::abs(normal.z())
+                                          ? 2
+                                          : (std::abs(normal.x()) > std::abs(normal.y()) ? 0 : 1));
     if (normal[axis] < 0.0) normal = -normal;
     const double d = normal.dot(p.cast<double>() - mean);
     abs_d.push_back(std::abs(d));
@@ -213,13 +221,44 @@ Result<RepairValidation> validate_repair(const std::map<TileKey, TileCloud>& reb
   T_map_target.translation() = target->origin_m();
   FLEETMAP_ASSIGN_OR_RETURN(auto matcher, NdtMatcher::create(settings.ndt));
 
+  // The map after the repair, as the detector's support test sees it: which
+  // completeness voxels hold a point of a rebuilt or valid tile.
+  const double cv = settings.completeness_voxel_m;
+  std::unordered_set<std::uint64_t> support;
+  const auto add_support = [&](const TileCloud& c, TileKey k) {
+    const Eigen::Vector3d o = grid.origin(k);
+    for (const TilePoint& p : c.points) {
+      if (auto key = VoxelKey::of(Eigen::Vector3d(o + Eigen::Vector3d(p.x_m, p.y_m, p.z_m)), cv)) {
+        support.insert(key->packed());
+      }
+    }
+  };
+  for (const auto& [k, c] : rebuilt) add_support(c, k);
+  for (const auto& [k, t] : valid) add_support(t->cloud, k);
+  const auto supported = [&](const VoxelKey& k) {
+    for (int a = -1; a <= 1; ++a) {
+      for (int b = -1; b <= 1; ++b) {
+        for (int c = -1; c <= 1; ++c) {
+          if (support.count(VoxelKey{k.ix + a, k.iy + b, k.iz + c}.packed())) return true;
+        }
+      }
+    }
+    return false;
+  };
+  // Per held-out sweep, its unsupported points in rebuilt tiles (tile, voxel),
+  // and per voxel how many held-out sweeps hit it.
+  std::vector<std::vector<std::pair<TileKey, std::uint64_t>>> unsupported_of_sweep;
+  std::vector<std::map<TileKey, std::size_t>> points_of_sweep;
+  std::unordered_map<std::uint64_t, std::uint32_t> sweeps_of_voxel;
+
   // Neighbour fit is counted per rebuilt tile over the same sweeps that saw it.
   std::vector<double> residual_m, residual_rad;
   double score_sum = 0.0;
   for (const HeldOutSweep& h : heldout) {
     if (h.points_lidar.empty()) continue;
     ++out.heldout.sweeps;
-    FLEETMAP_ASSIGN_OR_RETURN(NdtResult r, matcher->align(*target, h.points_lidar, T_map_target.inverse() * h.T_map_lidar));
+    FLEETMAP_ASSIGN_OR_RETURN(NdtResult r,
+                              matcher->align(*target, h.points_lidar, T_map_target.inverse() * h.T_map_lidar));
     if (!r.converged && r.termination != NdtTermination::kMaxIterations) continue;
     ++out.heldout.converged;
     const Eigen::Isometry3d T = T_map_target * r.T_target_source;
@@ -229,23 +268,49 @@ Result<RepairValidation> validate_repair(const std::map<TileKey, TileCloud>& reb
     // Per-point fit at the matched pose, by the tile each point lands in.
     std::map<TileKey, TileFit> rebuilt_fit;
     TileFit neighbour_fit;
+    auto& unsupported = unsupported_of_sweep.emplace_back();
+    std::unordered_set<std::uint64_t> voxels_of_this_sweep;
     for (const Eigen::Vector3f& p : h.points_lidar) {
       const Eigen::Vector3d pm = T * p.cast<double>();
       const auto key = grid.key_of(pm.x(), pm.y());
       if (!key) continue;
       const bool is_rebuilt = rebuilt.count(*key) > 0;
+      if (is_rebuilt) {
+        if (const auto v = VoxelKey::of(pm, cv)) {
+          if (voxels_of_this_sweep.insert(v->packed()).second) ++sweeps_of_voxel[v->packed()];
+          if (!supported(*v)) unsupported.emplace_back(*key, v->packed());
+        }
+      }
       if (!is_rebuilt && !valid.count(*key)) continue;
       const bool inlier = best_mahalanobis2(*target, pm - target->origin_m()) <= settings.inlier_mahalanobis2;
       TileFit& f = is_rebuilt ? rebuilt_fit[*key] : neighbour_fit;
       ++f.points;
       f.inliers += inlier ? 1 : 0;
     }
+    auto& in_tiles = points_of_sweep.emplace_back();
+    for (const auto& [k, f] : rebuilt_fit) in_tiles[k] = f.points;
     for (const auto& [k, f] : rebuilt_fit) {
       TileValidation& tv = out.tiles[k];
       tv.rebuilt_fit.points += f.points;
       tv.rebuilt_fit.inliers += f.inliers;
       tv.neighbour_fit.points += neighbour_fit.points;
       tv.neighbour_fit.inliers += neighbour_fit.inliers;
+    }
+  }
+  // Completeness: the static unsupported points, per tile and per view.
+  for (std::size_t i = 0; i < unsupported_of_sweep.size(); ++i) {
+    std::map<TileKey, std::size_t> view_unsupported;
+    for (const auto& [k, v] : unsupported_of_sweep[i]) {
+      if (sweeps_of_voxel[v] >= settings.completeness_min_sweeps) ++view_unsupported[k];
+    }
+    for (const auto& [k, n] : points_of_sweep[i]) {
+      TileCompleteness& c = out.tiles[k].completeness;
+      const std::size_t u = view_unsupported.count(k) ? view_unsupported[k] : 0;
+      c.points += n;
+      c.unsupported += u;
+      if (n < settings.completeness_min_view_points) continue;
+      ++c.views;
+      c.worst_view_fraction = std::max(c.worst_view_fraction, static_cast<double>(u) / static_cast<double>(n));
     }
   }
   out.heldout.median_residual_m = median(residual_m);
@@ -256,8 +321,8 @@ Result<RepairValidation> validate_repair(const std::map<TileKey, TileCloud>& reb
   // Seams with every valid edge neighbour.
   for (auto& [k, tv] : out.tiles) {
     const TileCloud& c = rebuilt.at(k);
-    for (const TileKey n : {TileKey{k.ix + 1, k.iy}, TileKey{k.ix - 1, k.iy}, TileKey{k.ix, k.iy + 1},
-                            TileKey{k.ix, k.iy - 1}}) {
+    for (const TileKey n :
+         {TileKey{k.ix + 1, k.iy}, TileKey{k.ix - 1, k.iy}, TileKey{k.ix, k.iy + 1}, TileKey{k.ix, k.iy - 1}}) {
       auto it = valid.find(n);
       if (it == valid.end()) continue;
       TileCloud neighbour = it->second->cloud;

@@ -11,6 +11,22 @@
 //  misaligned sweeps fails both: the match pulls away, and the points that
 //  land in the rebuilt tile fit worse than those in the intact map.
 //
+//  Completeness (issue 16, "the loop closes"). The held-out sweeps' returns
+//  must be explained by the rebuilt map, as the robots' mismatch detector
+//  will demand of it (localizer/tile_mismatch_monitor.hpp, "static
+//  unsupported share"): a held-out point in a rebuilt tile is *unsupported*
+//  when no point of the rebuilt tiles or of the valid map lies in the
+//  3x3x3 block of completeness_voxel_m voxels around it (the detector's
+//  support test, localizer/free_space_checker.hpp), and counts when it is
+//  *static*: its voxel was hit by at least completeness_min_sweeps held-out
+//  sweeps (a passing car is in one; the fusion rightly carved it). A tile
+//  whose fused map lost structure the recording saw (sparse far returns
+//  below the occupancy threshold, thin surfaces carved by rays beside
+//  them) leaves such points, and the next robot would flag it again.
+//  Judged over all held-out points and per held-out view (sweep), as the
+//  detector judges windows: a gap seen from afar is a large share of the
+//  few points of a distant view and a small share of all.
+//
 //  Seams. Where a rebuilt tile borders a valid tile, rebuilt points within
 //  seam_band_m of the shared edge are compared with a local plane fitted
 //  (PCA of the k nearest points) to the neighbour's points across the edge:
@@ -58,6 +74,12 @@ struct RepairValidationSettings {
   double seam_max_edge_facing_cos = 0.7;
   std::size_t seam_min_class_points = 10;
   double neighbour_context_m = 60.0;  // valid tiles this far around the rebuilt ones join the held-out target
+  // Completeness (above).
+  double completeness_voxel_m = 0.4;  // the detector's FreeSpaceSettings::resolution_m
+  std::uint32_t completeness_min_sweeps = 2;
+  // A held-out view of a tile is judged alone from this many of its points
+  // in the tile (held-out sweeps are downsampled to heldout_leaf_m voxels).
+  std::size_t completeness_min_view_points = 20;
   Status validate() const;
 };
 
@@ -71,14 +93,16 @@ struct HeldOutFigures {
 };
 
 struct TileFit {
-  std::size_t points = 0;   // held-out points that fell in the tile(s)
+  std::size_t points = 0;  // held-out points that fell in the tile(s)
   std::size_t inliers = 0;
-  double inlier_fraction() const { return points == 0 ? 0.0 : static_cast<double>(inliers) / static_cast<double>(points); }
+  double inlier_fraction() const {
+    return points == 0 ? 0.0 : static_cast<double>(inliers) / static_cast<double>(points);
+  }
 };
 
 struct SeamFigures {
   TileKey neighbour;
-  std::size_t points = 0;        // rebuilt points with a planar neighbourhood across the edge
+  std::size_t points = 0;  // rebuilt points with a planar neighbourhood across the edge
   double mean_abs_m = 0.0;
   // The larger of the two medians below (each over at least
   // seam_min_class_points points): ground dominates an edge's points, and a
@@ -87,14 +111,24 @@ struct SeamFigures {
   double median_abs_ground_m = 0.0;  // neighbourhoods with a near-vertical normal
   double median_abs_walls_m = 0.0;   // the others (walls, poles, facades)
   std::size_t ground_points = 0, wall_points = 0;
-  double mean_signed_m = 0.0;    // along the neighbour's plane normal (sign is arbitrary per plane; a bias shows a shift)
+  double mean_signed_m = 0.0;  // along the neighbour's plane normal (sign is arbitrary per plane; a bias shows a shift)
+};
+
+// Held-out points of a tile the rebuilt map does not explain (see above).
+struct TileCompleteness {
+  std::size_t points = 0;            // held-out points in the tile (at their matched poses)
+  std::size_t unsupported = 0;       // ...static and without map near
+  std::size_t views = 0;             // held-out sweeps with >= completeness_min_view_points in the tile
+  double worst_view_fraction = 0.0;  // the largest unsupported share over those views
+  double fraction() const { return points == 0 ? 0.0 : static_cast<double>(unsupported) / static_cast<double>(points); }
 };
 
 struct TileValidation {
   TileKey key;
   std::size_t points = 0;
-  TileFit rebuilt_fit;     // held-out points in this tile
-  TileFit neighbour_fit;   // held-out points in the valid tiles, same sweeps
+  TileFit rebuilt_fit;    // held-out points in this tile
+  TileFit neighbour_fit;  // held-out points in the valid tiles, same sweeps
+  TileCompleteness completeness;
   std::vector<SeamFigures> seams;
   // The worst edge's median |step| (0 with no valid neighbour), and how many
   // points measured it in total.

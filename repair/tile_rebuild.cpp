@@ -216,16 +216,15 @@ Result<TileRebuildResult> rebuild_tiles(const RepairSweepSource& source, const s
   std::map<TileKey, std::pair<double, double>> z_range;
   for (const TileKey& k : tiles) {
     const Box2d b = grid.bounds(k);
+    // The default range, widened to the replaced tile's heights: the old
+    // tile alone does not bound the world's (a corrupted tile lost points, a
+    // changed place grew: a rebuild clipped to the old heights left them out).
     double zmin = settings.default_z_min_m, zmax = settings.default_z_max_m;
     if (auto prior = map.fetch(k); prior.ok() && !(*prior)->cloud.points.empty()) {
-      zmin = std::numeric_limits<double>::infinity();
-      zmax = -zmin;
       for (const TilePoint& p : (*prior)->cloud.points) {
-        zmin = std::min(zmin, static_cast<double>(p.z_m));
-        zmax = std::max(zmax, static_cast<double>(p.z_m));
+        zmin = std::min(zmin, static_cast<double>(p.z_m) - settings.z_margin_m);
+        zmax = std::max(zmax, static_cast<double>(p.z_m) + settings.z_margin_m);
       }
-      zmin = std::max(zmin - settings.z_margin_m, settings.default_z_min_m);
-      zmax = std::min(zmax + settings.z_margin_m, settings.default_z_max_m);
     }
     z_range[k] = {zmin, zmax};
     region.min_m = region.min_m.cwiseMin(Eigen::Vector3d(b.min_x, b.min_y, zmin));
@@ -587,6 +586,7 @@ Result<TileRebuildResult> rebuild_tiles(const RepairSweepSource& source, const s
     points_map.reserve(scan.points.size());
     for (const LidarPoint& p : scan.points) points_map.push_back(T * Eigen::Vector3d(p.x_m, p.y_m, p.z_m));
     fusion->insert_sweep(T.translation(), points_map);
+    result.fused_scans.push_back(node.scan_index);
     fused_from.push_back({T.translation(), settings.fusion.max_range_m, fov_deg.first, fov_deg.second});
     ++stats.fused_sweeps;
   }
@@ -645,6 +645,7 @@ Result<TileRebuildResult> rebuild_tiles(const RepairSweepSource& source, const s
   }
   stats.fusion = fusion->stats();
   stats.fusion_ms = ms_since(tf);
+  result.fusion = std::move(fusion);
   return result;
 }
 

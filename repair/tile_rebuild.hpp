@@ -31,6 +31,7 @@
 #include <cstddef>
 #include <functional>
 #include <map>
+#include <memory>
 #include <set>
 #include <string>
 #include <vector>
@@ -137,8 +138,10 @@ struct TileRebuildSettings {
   int heldout_every = 5;
   double fusion_view_radius_m = 45.0;  // sweeps from further away are not fused
   double region_margin_m = 1.0;        // octree region beyond the tiles (rays that end just outside carve too)
-  double z_margin_m = 1.0;             // beyond the replaced tile's z range
-  double default_z_min_m = -5.0;       // when the tile had no points
+  // Heights rebuilt: [default_z_min_m, default_z_max_m], widened to the
+  // replaced tile's own heights plus z_margin_m.
+  double z_margin_m = 1.0;
+  double default_z_min_m = -5.0;
   double default_z_max_m = 50.0;
   double heldout_leaf_m = 0.4;
   double output_leaf_m = 0.0;  // extra voxel grid on the output (0: one point per fusion voxel)
@@ -194,6 +197,9 @@ struct TileRebuildResult {
   std::vector<HeldOutSweep> heldout;
   // Optimised lidar poses of every LOAM sweep (for diagnostics and tests).
   std::vector<std::pair<std::size_t, Eigen::Isometry3d>> poses;
+  std::vector<std::size_t> fused_scans;  // scan indices of the fused sweeps
+  // The octree the clouds came from (diagnostics: what the sweeps did where).
+  std::shared_ptr<const OccupancyFusion> fusion;
   TileRebuildStats stats;
 };
 

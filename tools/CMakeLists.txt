@@ -43,6 +43,7 @@ add_executable(fleetmap
   partial_output_file.cpp
   cmd_eval_detection.cpp
   cmd_repair.cpp
+  cmd_repair_gaps.cpp
   cmd_export_autoware.cpp
   cmd_import_autoware.cpp
   cmd_play.cpp

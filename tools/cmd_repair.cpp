@@ -61,6 +61,7 @@
 #include "tools/commands.hpp"
 #include "tools/config/settings_file.hpp"
 #include "tools/dataset/dataset_reader.hpp"
+#include "tools/dataset_sweep_source.hpp"
 #include "tools/loam_replay.hpp"
 #include "tools/progress_reporter.hpp"
 
@@ -136,6 +137,12 @@ nlohmann::json validation_json(const HeldOutFigures& h, const TileValidation& v,
             {"tile_points", v.rebuilt_fit.points},
             {"tile_inlier_fraction", v.rebuilt_fit.inlier_fraction()},
             {"surroundings_inlier_fraction", v.neighbour_fit.inlier_fraction()}}},
+          {"completeness",
+           {{"points", v.completeness.points},
+            {"unsupported", v.completeness.unsupported},
+            {"unsupported_fraction", v.completeness.fraction()},
+            {"views", v.completeness.views},
+            {"worst_view_unsupported_fraction", v.completeness.worst_view_fraction}}},
           {"seam_step_m", v.seam_step_m},
           {"seam_points", v.seam_points},
           {"seams", seams},
@@ -216,17 +223,7 @@ Status run_repair(const RepairOptions& o) {
     FLEETMAP_ASSIGN_OR_RETURN(reference, read_cloud(o.evaluate_against));
   }
 
-  RepairSweepSource sweeps;
-  for (const auto& e : reader.scans().index()) sweeps.stamps_s.push_back(e.stamp_s);
-  std::string scratch;
-  const dataset::ScanFileReader& scans = reader.scans();
-  sweeps.read = [&](std::size_t i, LidarScan& out) { return scans.read(i, &out, &scratch); };
-  sweeps.imu = &reader.imu();
-  sweeps.sweep_period_s = meta.lidar.sweep_period_s;
-  sweeps.T_base_lidar = meta.lidar_to_base.as_isometry();
-  sweeps.T_base_imu = meta.imu_to_base.as_isometry();
-  FLEETMAP_ASSIGN_OR_RETURN(sweeps.ring_model,
-                            RingModel::create(meta.lidar.elevations_deg, meta.lidar.azimuth_resolution_deg));
+  FLEETMAP_ASSIGN_OR_RETURN(const RepairSweepSource sweeps, dataset_sweep_source(reader));
 
   FLEETMAP_ASSIGN_OR_RETURN(auto stretches, select_repair_scans(sweeps.stamps_s, trajectory.poses, grid, requested));
   if (stretches.empty()) return FailedPrecondition("no sweep of the trajectory saw the requested tiles");

@@ -24,6 +24,7 @@ void add_eval_command(CLI::App& app, CommandContext& ctx);
 void add_eval_detection_command(CLI::App& app, CommandContext& ctx);
 // `repair` and `eval-tiles` (tools/cmd_repair.cpp).
 void add_repair_command(CLI::App& app, CommandContext& ctx);
+void add_repair_gaps_command(CLI::App& app, CommandContext& ctx);
 void add_export_autoware_command(CLI::App& app, CommandContext& ctx);
 void add_import_autoware_command(CLI::App& app, CommandContext& ctx);
 void add_play_command(CLI::App& app, CommandContext& ctx);

@@ -5,6 +5,9 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <random>
+
 #include "tests/repair/repair_test_scene.hpp"
 
 namespace fleetmap {
@@ -114,6 +117,53 @@ TEST(OccupancyFusion, IgnoresAMovingObject) {
   const std::size_t car_left = count_in(pts, {{13.9, -10, 0.2}, {16.1, 10, 1.6}});
   EXPECT_LT(car_left, car_hits / 50) << "the car was baked into the map";
   EXPECT_GT(count_in(pts, {{19.8, -10, 0.3}, {20.3, 10, 5}}), 100u) << "the static wall behind it is missing";
+}
+
+// A hedge beside the street: a beam entering it returns from a random depth
+// inside or passes through to the wall behind (Beer-Lambert). The beams
+// that pass cross voxels other beams of the same sweep hit: no evidence
+// that the hedge is gone. OctoMap's update alone carves most of it away.
+std::vector<Eigen::Vector3d> sweep_with_hedge(const Eigen::Isometry3d& T, std::mt19937& rng) {
+  const SceneBox hedge{{12, 3, 0}, {18, 4, 1.2}};
+  const std::vector<SceneBox> solid{kGround, kBackWall, {{5, 6, 0}, {25, 7, 3}}};
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::vector<Eigen::Vector3d> pts;
+  const Eigen::Vector3d o = T.translation();
+  for (int ring = 0; ring < 16; ++ring) {
+    const double el = (-15.0 + 2.0 * ring) * M_PI / 180.0;
+    for (double az = 0.0; az < 360.0; az += 0.5) {
+      const double a = az * M_PI / 180.0;
+      const Eigen::Vector3d d_l(std::cos(el) * std::cos(a), std::cos(el) * std::sin(a), std::sin(el));
+      if (d_l.x() < 0.0) continue;  // the region lies ahead
+      const Eigen::Vector3d d = T.linear() * d_l;
+      double best = 40.0;
+      for (const SceneBox& b : solid) best = std::min(best, repair_test::ray_box(o, d, b));
+      const double in = repair_test::ray_box(o, d, hedge);
+      if (in < best && u(rng) < 0.25) best = in + 0.3 * u(rng);  // a return from inside the hedge
+      if (best < 40.0) pts.push_back(d_l * best);
+    }
+  }
+  return pts;
+}
+
+TEST(OccupancyFusion, KeepsAHedgeThatItsOwnBeamsPassThrough) {
+  std::size_t kept[2] = {0, 0};
+  for (const double support_cell_m : {0.0, 0.4}) {
+    OccupancyFusionSettings s;  // the repair's own resolution and hit count
+    s.support_cell_m = support_cell_m;
+    auto fusion = OccupancyFusion::create(s, region());
+    ASSERT_TRUE(fusion.ok()) << fusion.status().to_string();
+    std::mt19937 rng(7);
+    for (int k = 0; k < 16; ++k) {
+      const Eigen::Isometry3d T = pose_xyz_yaw(6.0 + 0.8 * k, -2.0, 1.5, 0.0);
+      (*fusion)->insert_sweep(T.translation(), to_map(T, sweep_with_hedge(T, rng)));
+    }
+    // The hedge's occupied voxels.
+    const std::size_t n = (*fusion)->occupied({{12, 3, 0.1}, {18, 4.3, 1.2}}).size();
+    kept[support_cell_m > 0.0 ? 1 : 0] = n;
+  }
+  EXPECT_GT(kept[1], kept[0] * 5 / 4) << "the hedge was carved away: " << kept[1] << " voxels kept, " << kept[0]
+                                      << " by OctoMap's update alone";
 }
 
 TEST(OccupancyFusion, RefusesBadSettingsAndRegions) {

@@ -12,6 +12,7 @@
 //    localizer's motion and says so.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <memory>
@@ -180,6 +181,27 @@ struct RebuildFixture {
     map.put(tile_from(surface, broken, Eigen::Vector3d(0.7, -0.4, 0.3)));  // the corrupt head being replaced
   }
 };
+
+// The replaced head's heights do not bound the rebuild: a tile whose map
+// lost everything above the ground (removed points) is rebuilt with its
+// walls and pillars, which rise metres above what the head held.
+TEST(TileRebuild, RebuildsAboveTheHeightsTheReplacedTileHeld) {
+  RebuildFixture f;
+  TileCloud ground_only = tile_from(f.surface, f.broken, Eigen::Vector3d::Zero());
+  ground_only.points.erase(std::remove_if(ground_only.points.begin(), ground_only.points.end(),
+                                          [](const TilePoint& p) { return p.z_m > 0.2f; }),
+                           ground_only.points.end());
+  f.map.put(ground_only);
+  const Drive drive(6.0);
+  TileRebuildSettings settings;
+  settings.pose_source = RepairPoseSource::kTrajectory;
+  settings.fuse_every = 3;
+  auto r = rebuild_tiles(drive.source(), drive.truth, f.map, f.grid, drive.stretch(), {f.broken}, {f.broken}, settings);
+  ASSERT_TRUE(r.ok()) << r.status().to_string();
+  std::size_t high = 0;
+  for (const TilePoint& p : r->clouds.at(f.broken).points) high += p.z_m > 2.0f ? 1 : 0;
+  EXPECT_GT(high, 500u) << "the rebuild was clipped to the old tile's heights";
+}
 
 TEST(TileRebuild, FusingSweepsAtKnownPosesReproducesTheSceneWithinACentimetre) {
   RebuildFixture f;

@@ -3,17 +3,19 @@
 // published; one rebuilt from misaligned sweeps fails (seam step, held-out
 // fit) and stays proposed; a commit on a stale head is refused, and retried
 // on the new head when allowed.
+#include "repair/repair_gate.hpp"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
 #include <map>
 #include <memory>
 
-#include <gtest/gtest.h>
-
 #include "mapserver/tile_grid.hpp"
 #include "mapserver/tile_source.hpp"
 #include "repair/repair_commit.hpp"
-#include "repair/repair_gate.hpp"
 #include "repair/repair_validation.hpp"
 #include "storage/open_store.hpp"
 #include "storage/tile_codec.hpp"
@@ -51,7 +53,8 @@ struct Fixture {
       const Eigen::Isometry3d T = repair_test::pose_xyz_yaw(x, 10.0, 1.5, 0.1);
       HeldOutSweep h;
       h.T_map_lidar = error * T;
-      for (const Eigen::Vector3d& p : repair_test::cast_sweep(scene(), T, 0.5)) h.points_lidar.push_back(p.cast<float>());
+      for (const Eigen::Vector3d& p : repair_test::cast_sweep(scene(), T, 0.5))
+        h.points_lidar.push_back(p.cast<float>());
       heldout.push_back(std::move(h));
     }
     return validate_repair(rebuilt, heldout, source, grid, {broken});
@@ -118,16 +121,17 @@ TEST(RepairSeam, FacadesAlongTheEdgeAreNotASeam) {
   const auto surface = repair_test::sample_surfaces(s, 0.1, {0.0, 0.0}, {60.0, 20.0});
   const TileGrid grid = TileGrid::create(kTile).value();
   const TileCloud right = tile_from(surface, {2, 0}, Eigen::Isometry3d::Identity());
-  const SeamFigures same = measure_seam(tile_from(surface, {1, 0}, Eigen::Isometry3d::Identity()), right, grid,
-                                        RepairValidationSettings{});
+  const SeamFigures same =
+      measure_seam(tile_from(surface, {1, 0}, Eigen::Isometry3d::Identity()), right, grid, RepairValidationSettings{});
   EXPECT_GT(same.wall_points, 100u);
   EXPECT_LT(same.median_abs_walls_m, 0.01);
   EXPECT_LT(same.median_abs_m, 0.01);
   // Judged against the face across the recess, the same maps step by 0.2 m.
   RepairValidationSettings facing;
   facing.seam_max_edge_facing_cos = 1.0;
-  EXPECT_GT(measure_seam(tile_from(surface, {1, 0}, Eigen::Isometry3d::Identity()), right, grid, facing).median_abs_walls_m,
-            0.1);
+  EXPECT_GT(
+      measure_seam(tile_from(surface, {1, 0}, Eigen::Isometry3d::Identity()), right, grid, facing).median_abs_walls_m,
+      0.1);
 
   Eigen::Isometry3d across = Eigen::Isometry3d::Identity();
   across.translation().y() = 0.1;
@@ -195,6 +199,93 @@ TEST(RepairGate, JudgesAnInteriorTileByTheSeamsOfItsArea) {
   v.seam_points = 500;
   v.seam_step_m = 0.02;
   EXPECT_TRUE(judge_repair(h, v).publish);
+}
+
+// Completeness (issue 16): a rebuilt tile missing a stretch of facade the
+// held-out sweeps saw leaves their returns there without map near, and the
+// gate does not publish it, although its points fit and its seams agree;
+// a car that is somewhere else in every held-out sweep is not a gap.
+TEST(RepairValidation, HeldOutReturnsWithoutMapNearAreAGap) {
+  Fixture f;
+  std::map<TileKey, TileCloud> rebuilt;
+  auto intact = f.validate(Eigen::Isometry3d::Identity(), rebuilt);
+  ASSERT_TRUE(intact.ok()) << intact.status().to_string();
+  const TileCompleteness& whole = intact->tiles.at(f.broken).completeness;
+  EXPECT_GT(whole.points, 500u);
+  EXPECT_LT(whole.fraction(), 0.01);
+  EXPECT_GE(whole.views, 4u);
+
+  // The same tile without the facade at y = 18 (its street face).
+  TileCloud gapped = rebuilt.at(f.broken);
+  gapped.points.erase(std::remove_if(gapped.points.begin(), gapped.points.end(),
+                                     [](const TilePoint& p) { return p.y_m > 17.5f && p.y_m < 18.5f && p.z_m > 0.3f; }),
+                      gapped.points.end());
+  ASSERT_LT(gapped.points.size(), rebuilt.at(f.broken).points.size());
+  std::map<TileKey, TileCloud> gapped_map{{f.broken, gapped}};
+  std::vector<HeldOutSweep> heldout;
+  for (double x : {24.0, 28.0, 32.0, 36.0}) {
+    const Eigen::Isometry3d T = repair_test::pose_xyz_yaw(x, 10.0, 1.5, 0.1);
+    HeldOutSweep h;
+    h.T_map_lidar = T;
+    for (const Eigen::Vector3d& p : repair_test::cast_sweep(scene(), T, 0.5)) h.points_lidar.push_back(p.cast<float>());
+    heldout.push_back(std::move(h));
+  }
+  auto v = validate_repair(gapped_map, heldout, f.source, f.grid, {f.broken});
+  ASSERT_TRUE(v.ok()) << v.status().to_string();
+  const TileValidation& tv = v->tiles.at(f.broken);
+  EXPECT_GT(tv.completeness.fraction(), 0.05);
+  EXPECT_GT(tv.completeness.worst_view_fraction, tv.completeness.fraction());
+  const GateDecision d = judge_repair(v->heldout, tv);
+  EXPECT_FALSE(d.publish);
+  bool named = false;
+  for (const std::string& r : d.reasons) named = named || r.find("no map near") != std::string::npos;
+  EXPECT_TRUE(named) << "the gate did not name the gap: unsupported " << tv.completeness.fraction() << ", worst view "
+                     << tv.completeness.worst_view_fraction;
+
+  // A car in the street, 4 m further in each held-out sweep: returns the
+  // fusion rightly carved, never a gap.
+  heldout.clear();
+  int k = 0;
+  for (double x : {24.0, 28.0, 32.0, 36.0}) {
+    const Eigen::Isometry3d T = repair_test::pose_xyz_yaw(x, 10.0, 1.5, 0.1);
+    std::vector<SceneBox> with_car = scene();
+    const double cx = 22.0 + 4.0 * k++;
+    with_car.push_back({{cx, 5.0, 0.0}, {cx + 3.0, 7.0, 1.5}});
+    HeldOutSweep h;
+    h.T_map_lidar = T;
+    for (const Eigen::Vector3d& p : repair_test::cast_sweep(with_car, T, 0.5))
+      h.points_lidar.push_back(p.cast<float>());
+    heldout.push_back(std::move(h));
+  }
+  auto with_car = validate_repair(rebuilt, heldout, f.source, f.grid, {f.broken});
+  ASSERT_TRUE(with_car.ok()) << with_car.status().to_string();
+  EXPECT_LT(with_car->tiles.at(f.broken).completeness.fraction(), 0.01);
+}
+
+// The completeness rules of the gate alone.
+TEST(RepairGate, RefusesATileThatLeavesHeldOutReturnsUnexplained) {
+  const HeldOutFigures h = converged_heldout();
+  TileValidation v = self_consistent_tile();
+  v.neighbour_fit.points = 8000;
+  v.neighbour_fit.inliers = 7800;
+  v.seam_points = 500;
+  v.seam_step_m = 0.01;
+  v.completeness.points = 4000;
+  v.completeness.unsupported = 40;
+  v.completeness.views = 30;
+  v.completeness.worst_view_fraction = 0.1;
+  EXPECT_TRUE(judge_repair(h, v).publish);
+  v.completeness.worst_view_fraction = 0.5;  // one view at the detector's broken share
+  GateDecision d = judge_repair(h, v);
+  EXPECT_FALSE(d.publish);
+  ASSERT_EQ(d.reasons.size(), 1u);
+  EXPECT_NE(d.reasons[0].find("held-out view"), std::string::npos) << d.reasons[0];
+  v.completeness.worst_view_fraction = 0.1;
+  v.completeness.unsupported = 800;
+  d = judge_repair(h, v);
+  EXPECT_FALSE(d.publish);
+  ASSERT_EQ(d.reasons.size(), 1u);
+  EXPECT_NE(d.reasons[0].find("no map near"), std::string::npos) << d.reasons[0];
 }
 
 class TempDb {
