@@ -51,12 +51,6 @@ GateDecision judge_repair(const HeldOutFigures& heldout, const TileValidation& t
     d.reasons.push_back(compare("share of the tile's held-out points with no map near", tile.completeness.fraction(),
                                 ">", settings.max_unsupported_fraction, ""));
   }
-  if (tile.completeness.worst_view_fraction > settings.max_view_unsupported_fraction) {
-    d.reasons.push_back(compare("share of a held-out view's points in the tile with no map near",
-                                tile.completeness.worst_view_fraction, ">", settings.max_view_unsupported_fraction,
-                                "") +
-                        " (worst of " + std::to_string(tile.completeness.views) + " views)");
-  }
   if (tile.seam_points < settings.min_seam_points) {
     // An interior tile of a repaired area: its own edges meet other rebuilt
     // tiles (the same fusion, consistent by construction) or nothing; the

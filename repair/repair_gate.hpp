@@ -10,9 +10,10 @@
 //    neighbours' over the same sweeps ("as well as the surroundings");
 //  - the held-out sweeps' returns are explained by the rebuilt map
 //    (completeness, repair_validation.hpp): few static held-out points in
-//    the tile have no map near them, over all its held-out points and in
-//    its worst held-out view; a tile that leaves such gaps is flagged again
-//    by the next robot's detector, whose support test this is;
+//    the tile have no map near them; a tile that leaves such gaps is
+//    flagged again by the next robot's detector, whose support test this
+//    is. (The worst single view is reported, not judged: a maximum over
+//    hundreds of views counts a passing car seen twice as a gap.)
 //  - the seam step with every valid neighbour is within max_seam_step_m; a
 //    tile with no measurable valid edge of its own (inside a repaired area)
 //    is held to the worst seam of the tiles rebuilt with it.
@@ -37,9 +38,8 @@ struct RepairGateSettings {
   double max_median_residual_rad = 0.01;
   double min_fit_ratio = 0.9;
   // Completeness: static unsupported held-out points, as a share of the
-  // tile's held-out points and of its worst view's.
+  // tile's held-out points.
   double max_unsupported_fraction = 0.1;
-  double max_view_unsupported_fraction = 0.35;
   double max_seam_step_m = 0.05;
   std::size_t min_seam_points = 30;
   std::size_t min_rebuilt_points = 100;  // an empty tile is not a repair
