@@ -13,7 +13,7 @@
 //    the tile have no map near them; a tile that leaves such gaps is
 //    flagged again by the next robot's detector, whose support test this
 //    is. (The worst single view is reported, not judged: a maximum over
-//    hundreds of views counts a passing car seen twice as a gap.)
+//    hundreds of views is too noisy to refuse a tile on.)
 //  - the seam step with every valid neighbour is within max_seam_step_m; a
 //    tile with no measurable valid edge of its own (inside a repaired area)
 //    is held to the worst seam of the tiles rebuilt with it.
