@@ -45,6 +45,7 @@ add_executable(fleetmap
   cmd_eval_detection.cpp
   cmd_repair.cpp
   repair_settings.cpp
+  cmd_repair_gaps.cpp
   cmd_export_autoware.cpp
   cmd_import_autoware.cpp
   cmd_play.cpp
