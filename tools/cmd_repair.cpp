@@ -40,11 +40,10 @@
 #include <iostream>
 #include <map>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <set>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "api/remote_repair_map.hpp"
 #include "localizer/trajectory_evaluation.hpp"
@@ -63,8 +62,8 @@
 #include "tools/dataset/dataset_reader.hpp"
 #include "tools/dataset_sweep_source.hpp"
 #include "tools/loam_replay.hpp"
-#include "tools/repair_settings.hpp"
 #include "tools/progress_reporter.hpp"
+#include "tools/repair_settings.hpp"
 
 namespace fleetmap::tools {
 namespace {
@@ -245,8 +244,8 @@ Status run_repair(const RepairOptions& o) {
   nlohmann::json committed_list = nlohmann::json::array();
   std::vector<TileKey> committed, not_committed;
   std::set<TileKey> settled;  // committed, failed, or rebuilt empty (nothing to commit)
-  Status first_failure;  // the first commit (or read of the map) that failed
-  bool stopped = false;  // a failure that later commits would repeat (server gone, no right)
+  Status first_failure;       // the first commit (or read of the map) that failed
+  bool stopped = false;       // a failure that later commits would repeat (server gone, no right)
   // Stops the run on a failure of the map itself: what was committed stays
   // committed and is reported below, the rest is listed as not attempted.
   const auto stop = [&](const Status& why) {
@@ -291,27 +290,27 @@ Status run_repair(const RepairOptions& o) {
       continue;
     }
     const TileRebuildStats& st = rebuilt->stats;
-    sj["rebuild"] = {{"pose_source", st.pose_source},
-                     {"pose_source_note", st.pose_source_note},
-                     {"sweeps", st.sweeps},
-                     {"loam_sweeps", st.loam_sweeps},
-                     {"loam_skipped", st.loam_skipped},
-                     {"loam_rejected", st.loam_rejected},
-                     {"loam_restarts", st.loam_restarts},
-                     {"first_skip_reason", st.first_skip_reason},
-                     {"anchored_both_sides", st.anchored_both_sides},
-                     {"anchors", st.anchors},
-                     {"anchor_attempts", st.anchor_attempts},
-                     {"anchors_before_view", st.anchors_before_view},
-                     {"anchors_after_view", st.anchors_after_view},
-                     {"fused_sweeps", st.fused_sweeps},
-                     {"heldout_sweeps", rebuilt->heldout.size()},
-                     {"graph_iterations", st.graph.iterations},
-                     {"graph_cost", {st.graph.initial_cost, st.graph.final_cost}},
-                     {"max_correction_m", st.max_correction_m},
-                     {"max_localizer_offset_m", st.max_localizer_offset_m},
-                     {"ms", {{"loam", st.loam_ms}, {"anchors", st.anchor_ms}, {"graph", st.graph_ms},
-                             {"fusion", st.fusion_ms}}}};
+    sj["rebuild"] = {
+        {"pose_source", st.pose_source},
+        {"pose_source_note", st.pose_source_note},
+        {"sweeps", st.sweeps},
+        {"loam_sweeps", st.loam_sweeps},
+        {"loam_skipped", st.loam_skipped},
+        {"loam_rejected", st.loam_rejected},
+        {"loam_restarts", st.loam_restarts},
+        {"first_skip_reason", st.first_skip_reason},
+        {"anchored_both_sides", st.anchored_both_sides},
+        {"anchors", st.anchors},
+        {"anchor_attempts", st.anchor_attempts},
+        {"anchors_before_view", st.anchors_before_view},
+        {"anchors_after_view", st.anchors_after_view},
+        {"fused_sweeps", st.fused_sweeps},
+        {"heldout_sweeps", rebuilt->heldout.size()},
+        {"graph_iterations", st.graph.iterations},
+        {"graph_cost", {st.graph.initial_cost, st.graph.final_cost}},
+        {"max_correction_m", st.max_correction_m},
+        {"max_localizer_offset_m", st.max_localizer_offset_m},
+        {"ms", {{"loam", st.loam_ms}, {"anchors", st.anchor_ms}, {"graph", st.graph_ms}, {"fusion", st.fusion_ms}}}};
     // The rebuild's anchors and the validation read the map as it is now
     // (the server's current heads), or the run stops here.
     if (const Status reads = target.verify_reads_current(); !reads.ok()) {
@@ -377,34 +376,31 @@ Status run_repair(const RepairOptions& o) {
         // The head moved under the commit: the seams and the held-out fit are
         // measured again on the map as it now is before the retry.
         req.revalidate = [&](const std::optional<TileVersionInfo>& new_head) -> Result<RepairRevalidation> {
-          FLEETMAP_ASSIGN_OR_RETURN(RepairValidation again,
-                                    validate_repair(rebuilt->clouds, rebuilt->heldout, source, grid, excluded,
-                                                    validation_settings));
+          FLEETMAP_ASSIGN_OR_RETURN(RepairValidation again, validate_repair(rebuilt->clouds, rebuilt->heldout, source,
+                                                                            grid, excluded, validation_settings));
           FLEETMAP_RETURN_IF_ERROR(target.verify_reads_current());
           const TileValidation& tv2 = again.tiles.at(k);
           const GateDecision g2 = judge_repair(again.heldout, tv2, gate_settings);
           nlohmann::json figures = validation_json(again.heldout, tv2, g2);
           if (new_head) {
-            figures["conflict_head"] = {{"version", new_head->version},
-                                        {"author", new_head->author},
-                                        {"source", to_string(new_head->source)}};
+            figures["conflict_head"] = {
+                {"version", new_head->version}, {"author", new_head->author}, {"source", to_string(new_head->source)}};
           }
           tj["revalidated_gate"] = figures["gate"];
           return RepairRevalidation{evidence_of(figures).dump(), g2.publish && !o.no_publish};
         };
         auto c = commit_repair(target, req);
         if (c.ok()) {
-          tj["commit"] = {{"version", c->proposed.version},
-                          {"replaced_version", c->replaced_version ? nlohmann::json(*c->replaced_version)
-                                                                   : nlohmann::json()},
-                          {"conflict_retries", c->conflict_retries},
-                          {"revalidated", c->revalidated},
-                          {"author", c->proposed.author},
-                          {"state", c->published ? "published" : "proposed"},
-                          {"revision", c->published && c->published->revision
-                                           ? nlohmann::json(*c->published->revision)
-                                           : nlohmann::json()},
-                          {"publish_error", c->publish_error}};
+          tj["commit"] = {
+              {"version", c->proposed.version},
+              {"replaced_version", c->replaced_version ? nlohmann::json(*c->replaced_version) : nlohmann::json()},
+              {"conflict_retries", c->conflict_retries},
+              {"revalidated", c->revalidated},
+              {"author", c->proposed.author},
+              {"state", c->published ? "published" : "proposed"},
+              {"revision",
+               c->published && c->published->revision ? nlohmann::json(*c->published->revision) : nlohmann::json()},
+              {"publish_error", c->publish_error}};
           (c->published ? published : proposed) += 1;
           committed.push_back(k);
           committed_list.push_back({{"key", {k.ix, k.iy}},
@@ -428,16 +424,15 @@ Status run_repair(const RepairOptions& o) {
       sj["tiles"].push_back(tj);
       if (!o.json) {
         std::printf("tile %-8s %6zu pts  held-out %zu/%zu res %.3f m  fit %.3f vs %.3f  seam %.3f m (%zu pts)",
-                    key_string(k).c_str(), cloud.points.size(), validation.heldout.converged,
-                    validation.heldout.sweeps, validation.heldout.median_residual_m,
-                    tv.rebuilt_fit.inlier_fraction(), tv.neighbour_fit.inlier_fraction(), tv.seam_step_m,
-                    tv.seam_points);
+                    key_string(k).c_str(), cloud.points.size(), validation.heldout.converged, validation.heldout.sweeps,
+                    validation.heldout.median_residual_m, tv.rebuilt_fit.inlier_fraction(),
+                    tv.neighbour_fit.inlier_fraction(), tv.seam_step_m, tv.seam_points);
         if (tj.contains("truth") && tj["truth"].contains("mean_m")) {
           const auto& t = tj["truth"];
           std::printf("  truth mean %.3f m (to points %.3f) offset %+.3f %+.3f %+.3f compl %.2f",
-                      t["mean_m"].get<double>(), t["mean_point_m"].get<double>(),
-                      t["mean_offset_m"][0].get<double>(), t["mean_offset_m"][1].get<double>(),
-                      t["mean_offset_m"][2].get<double>(), t["completeness"].get<double>());
+                      t["mean_m"].get<double>(), t["mean_point_m"].get<double>(), t["mean_offset_m"][0].get<double>(),
+                      t["mean_offset_m"][1].get<double>(), t["mean_offset_m"][2].get<double>(),
+                      t["completeness"].get<double>());
         }
         std::printf("  -> %s", gate.publish ? "gate passed" : "gate failed");
         if (tj.contains("commit") && tj["commit"].contains("version")) {
@@ -456,12 +451,12 @@ Status run_repair(const RepairOptions& o) {
     }
     report["stretches"].push_back(sj);
     if (!o.json) {
-      std::printf("stretch scans %zu..%zu (%.1f..%.1f s): %zu LOAM sweeps, %zu anchors (%zu before, %zu after), "
-                  "%zu fused, %zu held out; graph moved poses up to %.2f m (%.2f m from the localizer)\n",
-                  stretch.first_scan, stretch.last_scan, sweeps.stamps_s[stretch.first_scan],
-                  sweeps.stamps_s[stretch.last_scan], st.loam_sweeps, st.anchors, st.anchors_before_view,
-                  st.anchors_after_view, st.fused_sweeps, rebuilt->heldout.size(), st.max_correction_m,
-                  st.max_localizer_offset_m);
+      std::printf(
+          "stretch scans %zu..%zu (%.1f..%.1f s): %zu LOAM sweeps, %zu anchors (%zu before, %zu after), "
+          "%zu fused, %zu held out; graph moved poses up to %.2f m (%.2f m from the localizer)\n",
+          stretch.first_scan, stretch.last_scan, sweeps.stamps_s[stretch.first_scan],
+          sweeps.stamps_s[stretch.last_scan], st.loam_sweeps, st.anchors, st.anchors_before_view, st.anchors_after_view,
+          st.fused_sweeps, rebuilt->heldout.size(), st.max_correction_m, st.max_localizer_offset_m);
       std::printf("  LOAM: %zu refused, %zu steps rejected against the localizer, %zu restarts; graph anchored %s\n",
                   st.loam_skipped, st.loam_rejected, st.loam_restarts,
                   st.anchored_both_sides ? "on NDT at both ends" : "to the localizer only (NDT anchors one-sided)");
@@ -494,8 +489,8 @@ Status run_repair(const RepairOptions& o) {
     if (!first_failure.ok()) std::printf("%s\n", outcome.c_str());
   }
   if (!first_failure.ok()) {
-    return Status(first_failure.code(), std::string(stopped ? "the run stopped: " : "") + first_failure.message() +
-                                            " [" + outcome + "]");
+    return Status(first_failure.code(),
+                  std::string(stopped ? "the run stopped: " : "") + first_failure.message() + " [" + outcome + "]");
   }
   return Status::Ok();
 }
@@ -543,7 +538,9 @@ Result<nlohmann::json> eval_tile_clouds(const EvalTilesOptions& o, const std::ve
     tj["points"] = cloud.points.size();
     auto acc = measure_cloud_accuracy(cloud, grid, reference);
     if (acc.ok()) {
-      tj["truth"] = {{"mean_m", acc->mean_m}, {"median_m", acc->median_m}, {"p90_m", acc->p90_m},
+      tj["truth"] = {{"mean_m", acc->mean_m},
+                     {"median_m", acc->median_m},
+                     {"p90_m", acc->p90_m},
                      {"mean_point_m", acc->mean_point_m},
                      {"mean_offset_m", {acc->mean_offset_m.x(), acc->mean_offset_m.y(), acc->mean_offset_m.z()}},
                      {"completeness", acc->completeness}};
@@ -552,8 +549,8 @@ Result<nlohmann::json> eval_tile_clouds(const EvalTilesOptions& o, const std::ve
     }
     double step = 0.0;
     std::size_t seam_points = 0;
-    for (const TileKey n : {TileKey{k.ix + 1, k.iy}, TileKey{k.ix - 1, k.iy}, TileKey{k.ix, k.iy + 1},
-                            TileKey{k.ix, k.iy - 1}}) {
+    for (const TileKey n :
+         {TileKey{k.ix + 1, k.iy}, TileKey{k.ix - 1, k.iy}, TileKey{k.ix, k.iy + 1}, TileKey{k.ix, k.iy - 1}}) {
       if (excluded.count(n)) continue;
       auto nt = source->fetch(n);
       if (!nt.ok()) continue;
@@ -717,7 +714,8 @@ void add_repair_command(CLI::App& app, CommandContext& ctx) {
   ev->add_option("--trajectory", e->trajectory, "Trajectory file (fleetmap CSV or TUM)");
   ev->add_option("--db", e->db, "Map database whose tile heads are measured against --reference");
   ev->add_option("--map", e->map, "Map name (with --db)")->capture_default_str();
-  ev->add_option("--reference", e->reference, "Reference cloud in the map frame (e.g. DATASET/truth/current_scene.pcd)");
+  ev->add_option("--reference", e->reference,
+                 "Reference cloud in the map frame (e.g. DATASET/truth/current_scene.pcd)");
   ev->add_option("--tiles", e->tiles, "Tiles to score separately: IX,IY[;IX,IY...]")->required();
   ev->add_option("--exclude", e->exclude, "Tiles counted in neither group");
   ev->add_option("--skip-initial", e->skip_initial_s, "Seconds at the start not scored")->capture_default_str();

@@ -319,7 +319,8 @@ TEST(LocalizerPipeline, SurvivesGnssOutageDroppedScansAndAMissingTile) {
   EXPECT_GE(gap_flags, 1u);
   // Recovered after the gap: the last seconds are on the map again.
   std::string tail;
-  for (std::size_t i = r.estimates.size() - std::min<std::size_t>(10, r.estimates.size()); i < r.estimates.size(); ++i) {
+  for (std::size_t i = r.estimates.size() - std::min<std::size_t>(10, r.estimates.size()); i < r.estimates.size();
+       ++i) {
     tail += std::string(" ") + status_name(r.estimates[i].status) + "/" + std::to_string(r.estimates[i].flags);
   }
   EXPECT_EQ(r.estimates.back().status, LocalizerStatus::kTracking) << "last statuses/flags:" << tail;
