@@ -481,29 +481,36 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
         // points within edge_radius_m of `closest` (the ray's point nearest
         // the map), over the voxel block around it, and whether their offsets
         // perpendicular to the ray lean to one side.
-        auto passes_a_rim = [&](const octomap::OcTreeKey& key, const Eigen::Vector3d& closest) {
-          Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-          std::uint32_t n = 0;
+        // Calls visit(tree, surface, offset) for each occupied voxel of the
+        // 3x3x3 block around key (in whichever tile's octree it lies).
+        auto for_each_in_block = [&](const octomap::OcTreeKey& key, auto&& visit) {
           for (int dz = -1; dz <= 1; ++dz) {
             for (int dy = -1; dy <= 1; ++dy) {
               for (int dx = -1; dx <= 1; ++dx) {
                 const int x = key[0] + dx, y = key[1] + dy, z = key[2] + dz;
                 if (x < 0 || y < 0 || z < 0 || x > 65535 || y > 65535 || z > 65535) continue;
-                const octomap::OcTreeKey k(static_cast<octomap::key_type>(x), static_cast<octomap::key_type>(y),
-                                           static_cast<octomap::key_type>(z));
                 const TileTree* t = find_tree(
                     TileKey{floor_div(x - kKeyCenter, voxels_per_tile_), floor_div(y - kKeyCenter, voxels_per_tile_)});
-                const VoxelSurface* s = t ? t->surface(k) : nullptr;
-                if (!s) continue;
-                for (std::uint32_t i = 0; i < s->point_count; ++i) {
-                  const Eigen::Vector3d q = t->points_m[s->first_point + i].cast<double>() - closest;
-                  if (q.squaredNorm() > edge_radius2) continue;
-                  sum += q - u * q.dot(u);
-                  ++n;
-                }
+                const VoxelSurface* s = t ? t->surface(octomap::OcTreeKey(static_cast<octomap::key_type>(x),
+                                                                          static_cast<octomap::key_type>(y),
+                                                                          static_cast<octomap::key_type>(z)))
+                                          : nullptr;
+                if (s) visit(*t, *s, dx != 0 || dy != 0 || dz != 0);
               }
             }
           }
+        };
+        auto passes_a_rim = [&](const octomap::OcTreeKey& key, const Eigen::Vector3d& closest) {
+          Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+          std::uint32_t n = 0;
+          for_each_in_block(key, [&](const TileTree& t, const VoxelSurface& s, bool) {
+            for (std::uint32_t i = 0; i < s.point_count; ++i) {
+              const Eigen::Vector3d q = t.points_m[s.first_point + i].cast<double>() - closest;
+              if (q.squaredNorm() > edge_radius2) continue;
+              sum += q - u * q.dot(u);
+              ++n;
+            }
+          });
           return n >= settings_.edge_min_points &&
                  (sum / static_cast<double>(n)).norm() >= settings_.edge_centroid_ratio * settings_.edge_radius_m;
         };
@@ -532,22 +539,9 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
         // faces and the top in one voxel) must not excuse the wall.
         auto beside_foliage = [&](const octomap::OcTreeKey& key) {
           int permeable = 0, solid = 0;
-          for (int dz = -1; dz <= 1; ++dz) {
-            for (int dy = -1; dy <= 1; ++dy) {
-              for (int dx = -1; dx <= 1; ++dx) {
-                const int x = key[0] + dx, y = key[1] + dy, z = key[2] + dz;
-                if (x < 0 || y < 0 || z < 0 || x > 65535 || y > 65535 || z > 65535) continue;
-                const TileTree* t = find_tree(
-                    TileKey{floor_div(x - kKeyCenter, voxels_per_tile_), floor_div(y - kKeyCenter, voxels_per_tile_)});
-                const VoxelSurface* s = t ? t->surface(octomap::OcTreeKey(static_cast<octomap::key_type>(x),
-                                                                          static_cast<octomap::key_type>(y),
-                                                                          static_cast<octomap::key_type>(z)))
-                                          : nullptr;
-                if (!s || (dx == 0 && dy == 0 && dz == 0)) continue;
-                ++(s->permeable ? permeable : solid);
-              }
-            }
-          }
+          for_each_in_block(key, [&](const TileTree&, const VoxelSurface& s, bool neighbour) {
+            if (neighbour) ++(s.permeable ? permeable : solid);
+          });
           return permeable >= 3 && permeable >= solid;
         };
         for (const octomap::OcTreeKey& key : local.ray) {

@@ -513,11 +513,14 @@ TEST(FreeSpaceChecker, TheFarSideOfALawnBetweenTheSurveysBeamsWasNotSampled) {
   // clear straight line from the path, 0.15 m above the lawn's rim, but
   // the only beam passing within 0.2 m of it is that -3.06 deg one, which
   // the lawn stops at y = 30: the survey never sampled it.
-  const std::vector<WorldBox> lawn{{{0.0, 20.0, 0.0}, {39.9, 30.0, 0.3}}};
-  auto checker = make_checker();
-  for (const auto& [key, cloud] : testing::cut_tiles(testing::sample_world(lawn, 200.0, 7), kTile)) {
-    ASSERT_TRUE(checker->add_tile(cloud).ok());
+  // The map holds the lawn's top only (no rim face to stop a line): only a
+  // grazing crossing of that top can block the beam.
+  std::vector<Eigen::Vector3d> lawn;
+  for (double x = 0.05; x < 40.0; x += 0.1) {
+    for (double y = 20.05; y < 30.0; y += 0.1) lawn.push_back({x, y, 0.3});
   }
+  auto checker = make_checker();
+  for (const auto& [key, cloud] : testing::cut_tiles(lawn, kTile)) ASSERT_TRUE(checker->add_tile(cloud).ok());
   std::vector<SurveyViewpoint> path;
   for (double x = -20.0; x <= 60.0; x += 1.0) path.push_back({{x, 0.0, 1.9}, 40.0, -25.0, 15.0, 32});
   const auto with_beams = SurveyViewpoints::create(path).value();
@@ -530,9 +533,7 @@ TEST(FreeSpaceChecker, TheFarSideOfALawnBetweenTheSurveysBeamsWasNotSampled) {
   FreeSpaceSettings off;
   off.survey_beam_pattern = false;
   auto plain = make_checker(off);
-  for (const auto& [key, cloud] : testing::cut_tiles(testing::sample_world(lawn, 200.0, 7), kTile)) {
-    ASSERT_TRUE(plain->add_tile(cloud).ok());
-  }
+  for (const auto& [key, cloud] : testing::cut_tiles(lawn, kTile)) ASSERT_TRUE(plain->add_tile(cloud).ok());
   EXPECT_EQ(hidden_of(*plain, with_beams, {far_side})[0], 0);
 }
 
