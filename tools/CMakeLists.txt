@@ -21,6 +21,8 @@ target_link_libraries(fleetmap_cli_settings
   PRIVATE tomlplusplus::tomlplusplus)
 # The progress line of long commands (rate and ETA on a terminal, quiet when piped).
 fleetmap_add_library(cli_progress progress_reporter.cpp)
+# CPU and memory of a process tree from /proc (loadtest and benchmark reports).
+fleetmap_add_library(process_sample process_tree_sample.cpp)
 # The live runtime of `fleetmap robot` (fleetmap::robot_runtime).
 add_subdirectory(robot)
 add_executable(fleetmap
@@ -77,6 +79,7 @@ target_link_libraries(fleetmap PRIVATE
   fleetmap::rosbag
   fleetmap::cli_settings
   fleetmap::cli_progress
+  fleetmap::process_sample
   fleetmap::robot_runtime
   CLI11::CLI11
   nlohmann_json::nlohmann_json

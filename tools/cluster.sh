@@ -13,6 +13,8 @@
 # State lives in $FLEETMAP_CLUSTER_DIR (default /tmp/fleetmap-cluster); `up`
 # writes $FLEETMAP_CLUSTER_DIR/env (URL, PG URIs, pids) for scripts to source.
 # Everything listens on loopback or on unix sockets inside that directory.
+# The postmasters' pids (CLUSTER_PRIMARY_PID, CLUSTER_STANDBY_PID) are for
+# `fleetmap loadtest --db-pid`; a restarted node gets a new one.
 # --import copies an SQLite store into the primary with `fleetmap migrate`.
 #
 # The servers write to the primary and read from the standby, with
@@ -110,6 +112,8 @@ CLUSTER_PRIMARY_URI='$primary_uri'
 CLUSTER_STANDBY_URI='$standby_uri'
 CLUSTER_SERVE_PIDS='$serve_pids'
 CLUSTER_PG_BINDIR=$bin
+CLUSTER_PRIMARY_PID=$(head -1 "$dir/primary/postmaster.pid")
+CLUSTER_STANDBY_PID=$(head -1 "$dir/standby/postmaster.pid")
 ENV
   cat "$dir/env"
 }

@@ -45,6 +45,7 @@
 #include "storage/tile_codec.hpp"
 #include "tools/cli_args.hpp"
 #include "tools/commands.hpp"
+#include "tools/process_tree_sample.hpp"
 
 // After Eigen (through tools/cli_args.hpp): <resolv.h>, which httplib pulls in,
 // defines a macro `_res` that clashes with Eigen's parameter names.
@@ -73,6 +74,7 @@ struct LoadOptions {
   double speed_mps = 5.0;
   int hot_tiles = 4;
   int server_pid = 0;
+  std::vector<int> db_pids;  // database server processes (a postmaster: its backends too)
   unsigned seed = 1;
   bool json_out = false;
 };
@@ -90,6 +92,7 @@ struct Tally {
   double lag_sum_ms = 0;
   double lag_max_ms = 0;
   std::uint64_t events = 0;
+  std::map<std::string, std::uint64_t> read_from;  // X-Fleetmap-Read-From of the answers: replica | primary
   void record(const std::string& route, int status, double ms) {
     RouteStats& r = routes[route];
     r.latency_ms.push_back(ms);
@@ -101,6 +104,7 @@ struct Tally {
       mine.latency_ms.insert(mine.latency_ms.end(), r.latency_ms.begin(), r.latency_ms.end());
       for (auto [status, n] : r.statuses) mine.statuses[status] += n;
     }
+    for (auto [source, n] : other.read_from) read_from[source] += n;
     lag_sum_ms += other.lag_sum_ms;
     lag_max_ms = std::max(lag_max_ms, other.lag_max_ms);
     events += other.events;
@@ -114,35 +118,19 @@ double percentile(std::vector<double>& v, double q) {
   return v[i];
 }
 
-// CPU seconds (user + system) and resident memory of a process, from /proc.
-struct ProcSample {
-  double cpu_s = 0;
-  double rss_mib = 0;
-  bool ok = false;
-};
-
-ProcSample sample_process(int pid) {
-  ProcSample s;
-  if (pid <= 0) return s;
-  std::ifstream stat("/proc/" + std::to_string(pid) + "/stat");
-  std::string text((std::istreambuf_iterator<char>(stat)), std::istreambuf_iterator<char>());
-  const auto close = text.rfind(')');
-  if (close == std::string::npos) return s;
-  std::istringstream fields(text.substr(close + 2));
-  std::string f;
-  unsigned long long utime = 0, stime = 0;
-  for (int i = 3; i <= 15 && fields >> f; ++i) {
-    if (i == 14) utime = std::stoull(f);
-    if (i == 15) stime = std::stoull(f);
-  }
-  s.cpu_s = static_cast<double>(utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
-  std::ifstream status("/proc/" + std::to_string(pid) + "/status");
-  std::string line;
-  while (std::getline(status, line)) {
-    if (line.rfind("VmRSS:", 0) == 0) s.rss_mib = std::stod(line.substr(6)) / 1024.0;
-  }
-  s.ok = true;
-  return s;
+// CPU and memory of a watched tree over the run; null when it was not
+// sampled at both ends (no such process, or it died).
+json watched_report(const ProcessTreeWatch& w, double wall_s) {
+  if (!w.complete()) return json();
+  return {{"pid", w.pid},
+          {"processes_end", w.last.processes},
+          {"processes_peak", w.peak_processes},
+          {"cpu_s", w.cpu_s()},
+          {"cpu_cores", w.cpu_s() / wall_s},
+          {"rss_mib_end", w.last.rss_mib},
+          {"rss_mib_peak", w.peak_rss_mib},
+          {"pss_mib_end", w.last.pss_mib},
+          {"pss_mib_peak", w.peak_pss_mib}};
 }
 
 // --- HTTP ---
@@ -168,6 +156,7 @@ class Http {
     auto r = client_.Get(path, h);
     if (!r) return 0;
     note_revision(*r);
+    note_read_source(*r);
     if (body != nullptr) *body = std::move(r->body);
     if (etag != nullptr) *etag = r->get_header_value("ETag");
     return r->status;
@@ -185,6 +174,10 @@ class Http {
   // every request states the highest revision this client has seen.
   void raise_min_revision(std::int64_t revision) { min_revision_ = std::max(min_revision_, revision); }
 
+  // Counts which store served each read (a server with a read replica says
+  // so per answer), into `counts` (one per thread: no lock).
+  void count_read_sources(std::map<std::string, std::uint64_t>* counts) { read_sources_ = counts; }
+
  private:
   httplib::Headers headers(const std::string& token) const {
     httplib::Headers h;
@@ -200,8 +193,14 @@ class Http {
       // A malformed header only costs read-your-writes, not the run.
     }
   }
+  void note_read_source(const httplib::Response& r) {
+    if (read_sources_ != nullptr && r.has_header("X-Fleetmap-Read-From")) {
+      ++(*read_sources_)[r.get_header_value("X-Fleetmap-Read-From")];
+    }
+  }
   httplib::Client client_;
   std::int64_t min_revision_ = -1;
+  std::map<std::string, std::uint64_t>* read_sources_ = nullptr;
 };
 
 double ms_since(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
@@ -331,6 +330,7 @@ class Fleet {
 
   void work(Tally& tally, RunState& state) {
     Http http(target_.scheme_host_port);
+    http.count_read_sources(&tally.read_from);
     while (true) {
       Event e;
       {
@@ -462,6 +462,7 @@ class Fleet {
   // proposed then published; every fifth round also a commit on a stale base.
   void operate(int k, Tally& tally, RunState& state) {
     Http http(target_.scheme_host_port);
+    http.count_read_sources(&tally.read_from);
     std::mt19937 rng(o_.seed * 7919u + static_cast<unsigned>(k));
     const std::size_t hot =
         std::min<std::size_t>(static_cast<std::size_t>(std::max(1, o_.hot_tiles)), shape_.tiles.size());
@@ -731,6 +732,22 @@ std::uint64_t offered_events(const LoadOptions& o) {
   return static_cast<std::uint64_t>(per_robot * o.robots);
 }
 
+// One line per database server process tree (text report).
+void print_databases(const json& out) {
+  if (!out.contains("databases")) return;
+  for (const json& d : out["databases"]) {
+    if (d.is_null()) {
+      std::printf("database: not sampled (process missing at the start or the end)\n");
+      continue;
+    }
+    std::printf(
+        "database pid %d (%d processes, peak %d): %.2f CPU cores, PSS %.0f MiB (peak %.0f), RSS sum peak %.0f MiB\n",
+        d["pid"].get<int>(), d["processes_end"].get<int>(), d["processes_peak"].get<int>(),
+        d["cpu_cores"].get<double>(), d["pss_mib_end"].get<double>(), d["pss_mib_peak"].get<double>(),
+        d["rss_mib_peak"].get<double>());
+  }
+}
+
 Status run_loadtest(LoadOptions o) {
   if (o.robots < 1 || o.robots > 100000) return InvalidArgument("--robots must be within [1, 100000]");
   if (o.operators < 0 || o.operators > 64) return InvalidArgument("--operators must be within [0, 64]");
@@ -738,6 +755,9 @@ Status run_loadtest(LoadOptions o) {
   if (!(o.duration_s > 0 && o.duration_s <= 3600)) return InvalidArgument("--duration must be within (0, 3600] s");
   for (double p : {o.query_period_s, o.report_period_s, o.feed_period_s, o.commit_period_s}) {
     if (!(p >= 0.01 && p <= 3600)) return InvalidArgument("periods must be within [0.01, 3600] s");
+  }
+  for (int pid : o.db_pids) {
+    if (pid <= 0) return InvalidArgument("--db-pid must be a process id");
   }
   if (o.server.rfind("http://", 0) != 0) return InvalidArgument("--server must be an http:// URL");
   if (o.robot_token.empty()) o.robot_token = token_or_environment("");
@@ -748,12 +768,15 @@ Status run_loadtest(LoadOptions o) {
   const std::string run_id =
       "lt" + std::to_string(std::chrono::system_clock::now().time_since_epoch().count() % 100000000000LL);
 
-  const ProcSample before = sample_process(o.server_pid);
+  // The server first, then each database server: sampled as process trees.
+  std::vector<ProcessTreeWatch> watched;
+  if (o.server_pid > 0) watched.emplace_back(o.server_pid);
+  for (int pid : o.db_pids) watched.emplace_back(pid);
+  for (ProcessTreeWatch& w : watched) w.start();
   std::atomic<bool> sampling{true};
-  double peak_rss_mib = before.rss_mib;
   std::thread sampler([&] {
     while (sampling.load()) {
-      peak_rss_mib = std::max(peak_rss_mib, sample_process(o.server_pid).rss_mib);
+      for (ProcessTreeWatch& w : watched) w.observe();
       std::this_thread::sleep_for(std::chrono::milliseconds(250));
     }
   });
@@ -764,7 +787,7 @@ Status run_loadtest(LoadOptions o) {
   const double wall_s = fleet.elapsed_s();
   sampling = false;
   sampler.join();
-  const ProcSample after = sample_process(o.server_pid);
+  for (ProcessTreeWatch& w : watched) w.finish();
 
   std::vector<std::string> violations;
   std::int64_t end_revision = shape.start_revision;
@@ -806,6 +829,7 @@ Status run_loadtest(LoadOptions o) {
                 {"max", tally.lag_max_ms}}},
               {"routes", routes},
               {"errors_by_status", errors_json},
+              {"reads_served_by", tally.read_from},
               {"commits",
                {{"attempted", state.commits_attempted},
                 {"acknowledged",
@@ -821,12 +845,15 @@ Status run_loadtest(LoadOptions o) {
               {"revisions", {{"start", shape.start_revision}, {"end", end_revision}}},
               {"violations", violations},
               {"invariants_hold", violations.empty()}};
-  if (o.server_pid > 0 && before.ok && after.ok) {
-    out["server"] = {{"pid", o.server_pid},
-                     {"cpu_s", after.cpu_s - before.cpu_s},
-                     {"cpu_cores", (after.cpu_s - before.cpu_s) / wall_s},
-                     {"rss_mib_end", after.rss_mib},
-                     {"rss_mib_peak", peak_rss_mib}};
+  std::size_t first_db = 0;
+  if (o.server_pid > 0) {
+    first_db = 1;
+    if (json server = watched_report(watched[0], wall_s); !server.is_null()) out["server"] = server;
+  }
+  if (!o.db_pids.empty()) {
+    out["databases"] = json::array();
+    for (std::size_t i = first_db; i < watched.size(); ++i)
+      out["databases"].push_back(watched_report(watched[i], wall_s));
   }
   if (o.json_out) {
     std::cout << out.dump(2) << "\n";
@@ -844,10 +871,13 @@ Status run_loadtest(LoadOptions o) {
                   r["p50_ms"].get<double>(), r["p99_ms"].get<double>(), r["statuses"].dump().c_str());
     }
     if (out.contains("server")) {
+      const json& v = out["server"];
       std::printf("server pid %d: %.2f CPU cores, RSS %.0f MiB (peak %.0f)\n", o.server_pid,
-                  out["server"]["cpu_cores"].get<double>(), after.rss_mib, peak_rss_mib);
+                  v["cpu_cores"].get<double>(), v["rss_mib_end"].get<double>(), v["rss_mib_peak"].get<double>());
     }
+    print_databases(out);
     std::printf("commits %s\n", out["commits"].dump().c_str());
+    if (!tally.read_from.empty()) std::printf("reads served by %s\n", out["reads_served_by"].dump().c_str());
     std::printf("invariants: %s\n", violations.empty() ? "hold" : "VIOLATED");
     for (const std::string& v : violations) std::printf("  %s\n", v.c_str());
   }
@@ -878,6 +908,8 @@ void add_loadtest_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_option("--radius", o->radius_m, "Window query radius (m)")->capture_default_str();
   cmd->add_option("--hot-tiles", o->hot_tiles, "Tiles the operators share (collisions)")->capture_default_str();
   cmd->add_option("--server-pid", o->server_pid, "Process to sample CPU and RSS of (/proc)");
+  cmd->add_option("--db-pid", o->db_pids,
+                  "Database server process to sample with its children (a postmaster; repeat for a standby)");
   cmd->add_option("--seed", o->seed, "Routes and choices")->capture_default_str();
   cmd->add_flag("--json", o->json_out, "Print the report as JSON");
   cmd->callback([o, &ctx] {

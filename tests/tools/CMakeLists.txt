@@ -42,6 +42,9 @@ fleetmap_add_test(tools_migrate_cli_test SOURCES migrate_cli_test.cpp
   LIBS fleetmap::sim fleetmap::storage nlohmann_json::nlohmann_json)
 add_dependencies(tools_migrate_cli_test fleetmap)
 
+# CPU and memory of a process tree: children found, reaped children's CPU kept.
+fleetmap_add_test(tools_process_tree_sample_test SOURCES process_tree_sample_test.cpp LIBS fleetmap::process_sample)
+
 # A few-second `fleetmap loadtest` against a real `fleetmap serve` (SQLite),
 # asserting the invariants it reads back from the server.
 add_test(NAME tools_loadtest_smoke

@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # tools/cluster.sh end to end, small: a PostgreSQL primary and hot standby,
 # two `fleetmap serve` processes and nginx; a few seconds of `fleetmap
-# loadtest` through nginx during which one server is killed, after which the
-# invariants must hold (no acknowledged write lost); the nginx cache answers a
+# loadtest` through nginx during which one server is killed and then the
+# standby stopped, after which the invariants must hold (no acknowledged
+# write lost) and the primary's processes were sampled; the nginx cache answers a
 # repeated immutable version blob GET (X-Cache-Status HIT) with
 # Cache-Control immutable and the content hash as ETag; the standby streams;
 # reads go to the standby, a client's commit is read back through it by
-# revision, and reads fall back to the primary once the standby stops.
+# revision, and reads fall back to the primary once the standby stopped.
 # Skips (exit 77) only when nginx or the PostgreSQL server binaries are absent.
 #   cluster_smoke.sh FLEETMAP_BINARY REPO_ROOT
 set -euo pipefail
@@ -62,33 +63,43 @@ for _ in 1 2 3 4 5; do
   [[ "$seen" == "$head" ]] || fail "committed v$head at revision $revision, then read v$seen"
 done
 
-# Load through nginx; one server dies two seconds in.
+status=$("$repo_root/tools/cluster.sh" status)
+grep -q "standby in recovery: t" <<<"$status" || fail "the standby is not in recovery: $status"
+grep -q "streaming" <<<"$status" || fail "the standby does not stream from the primary: $status"
+echo "cluster_smoke: the standby streams"
+
+# Load through nginx; one server dies two seconds in, the standby stops at
+# four: the invariants must hold, reads having come from both stores.
 read -r first_pid second_pid <<<"$CLUSTER_SERVE_PIDS"
 "$fleetmap" loadtest --server "$CLUSTER_URL" --map district --robots 6 --operators 2 --duration 6 --workers 4 \
   --feed-period 1 --commit-period 0.3 --hot-tiles 2 --robot-token "$robot" --operator-token "$operator" \
-  --server-pid "$second_pid" --json >"$work/report.json" &
+  --server-pid "$second_pid" --db-pid "$CLUSTER_PRIMARY_PID" --json >"$work/report.json" &
 load=$!
 sleep 2
 kill -9 "$first_pid"
+sleep 2
+if [[ $(id -u) -eq 0 ]]; then as_pg=(runuser -u postgres --); else as_pg=(); fi
+"${as_pg[@]}" "$CLUSTER_PG_BINDIR/pg_ctl" -D "$FLEETMAP_CLUSTER_DIR/standby" -m fast -w stop >/dev/null
 wait "$load" || { cat "$work/report.json" >&2; fail "loadtest failed (invariants violated?)"; }
 python3 - "$work/report.json" <<'PY'
 import json, sys
 r = json.load(open(sys.argv[1]))
-if not r["invariants_hold"] or r["commits"]["acknowledged"] == 0 or r["reports_acknowledged"] == 0:
+served = r.get("reads_served_by", {})
+db = (r.get("databases") or [None])[0]
+if (not r["invariants_hold"] or r["commits"]["acknowledged"] == 0 or r["reports_acknowledged"] == 0
+        or served.get("replica", 0) == 0 or served.get("primary", 0) == 0
+        or db is None or db["processes_peak"] < 2 or db["cpu_s"] <= 0):
     print(json.dumps(r, indent=1), file=sys.stderr)
     sys.exit(1)
-print("cluster_smoke: invariants hold with one server killed; %d commits, %d reports acknowledged" %
-      (r["commits"]["acknowledged"], r["reports_acknowledged"]))
+print("cluster_smoke: invariants hold with one server killed and the standby stopped; %d commits, %d reports "
+      "acknowledged; reads %s; primary %d processes, %.2f CPU s" %
+      (r["commits"]["acknowledged"], r["reports_acknowledged"], served, db["processes_peak"], db["cpu_s"]))
 PY
 status=$("$repo_root/tools/cluster.sh" status)
-grep -q "standby in recovery: t" <<<"$status" || fail "the standby is not in recovery: $status"
-grep -q "streaming" <<<"$status" || fail "the standby does not stream from the primary: $status"
 grep -q "serve 1 .*not running" <<<"$status" || fail "status does not show the killed server: $status"
-echo "cluster_smoke: the standby streams; status shows the killed server"
+echo "cluster_smoke: status shows the killed server"
 
-# The standby stops: reads go to the primary.
-if [[ $(id -u) -eq 0 ]]; then as_pg=(runuser -u postgres --); else as_pg=(); fi
-"${as_pg[@]}" "$CLUSTER_PG_BINDIR/pg_ctl" -D "$FLEETMAP_CLUSTER_DIR/standby" -m fast -w stop >/dev/null
+# With the standby stopped (during the load above): reads go to the primary.
 from=""
 for _ in 1 2 3 4 5 6 7 8 9 10; do
   h=$(curl -s -D - -o /dev/null "${auth[@]}" "$CLUSTER_URL/api/v1/maps/district" | tr -d '\r')

@@ -39,3 +39,8 @@ target_link_libraries(http_bench_fixture PRIVATE fleetmap::storage)
 add_executable(window_bench window_bench.cpp)
 fleetmap_target_options(window_bench)
 target_link_libraries(window_bench PRIVATE fleetmap::api fleetmap::storage PkgConfig::HTTPLIB)
+
+# CPU and peak memory of process trees (a PostgreSQL server) while a command runs.
+add_executable(process_watch process_watch.cpp)
+fleetmap_target_options(process_watch)
+target_link_libraries(process_watch PRIVATE fleetmap::process_sample)

@@ -5,10 +5,15 @@
 #     static file (wrk, 64 connections, DURATION each, same run);
 #  2. a 60 m window query on one server, idle (wrk);
 #  3. `fleetmap loadtest` through nginx with ROBOTS robots for LOAD_S seconds,
-#     and with KILL=1 one server killed a third of the way in.
+#     sampling the second server and both PostgreSQL servers (postmaster and
+#     backends), with a fault a third of the way in: FAULT=serve kills one
+#     server (KILL=1 is the same), FAULT=standby stops the standby
+#     (pg_ctl stop -m fast), FAULT=primary restarts the primary
+#     (pg_ctl restart -m fast; its CPU is then not reported: new pid).
 #
 #   tools/bench/cluster_bench.sh STORE.db MAP
-#   env: DURATION=10s ROBOTS=100 LOAD_S=30 OPERATORS=4 WORKERS=32 KILL=0
+#   env: DURATION=10s ROBOTS=100 LOAD_S=30 OPERATORS=4 WORKERS=32 FAULT=none
+#        SKIP_WRK=1 (only the loadtest)
 set -euo pipefail
 repo_root=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
 store=${1:?store (SQLite file)}
@@ -71,20 +76,31 @@ rps() {  # NAME URL [HEADER]
   printf '%-22s %10s req/s  p99 %s\n' "$1" "$(awk '/^Requests\/sec:/ {print $2}' <<<"$out")" \
     "$(awk '$1 == "99%" {print $2}' <<<"$out")"
 }
-rps "nginx static file" "http://127.0.0.1:$port$path"
-rps "nginx blob cache" "$CLUSTER_URL$path" "Authorization: Bearer $robot"
-rps "fleetmap serve alone" "$serve1$path" "Authorization: Bearer $robot"
-rps "window query 60 m" "$serve1/api/v1/maps/$map/tiles?x=$(( ix * 20 + 10 ))&y=$(( iy * 20 + 10 ))&radius_m=60" \
-  "Authorization: Bearer $robot"
+if [[ "${SKIP_WRK:-0}" != 1 ]]; then
+  rps "nginx static file" "http://127.0.0.1:$port$path"
+  rps "nginx blob cache" "$CLUSTER_URL$path" "Authorization: Bearer $robot"
+  rps "fleetmap serve alone" "$serve1$path" "Authorization: Bearer $robot"
+  rps "window query 60 m" "$serve1/api/v1/maps/$map/tiles?x=$(( ix * 20 + 10 ))&y=$(( iy * 20 + 10 ))&radius_m=60" \
+    "Authorization: Bearer $robot"
+fi
 
 read -r first_pid second_pid <<<"$CLUSTER_SERVE_PIDS"
 "$fleetmap" loadtest --server "$CLUSTER_URL" --map "$map" --robots "${ROBOTS:-100}" --operators "${OPERATORS:-4}" \
   --duration "${LOAD_S:-30}" --workers "${WORKERS:-32}" --robot-token "$robot" --operator-token "$operator" \
-  --server-pid "$second_pid" &
+  --server-pid "$second_pid" --db-pid "$CLUSTER_PRIMARY_PID" --db-pid "$CLUSTER_STANDBY_PID" ${JSON:+--json} &
 load=$!
-if [[ "${KILL:-0}" == 1 ]]; then
+fault=${FAULT:-none}
+[[ "${KILL:-0}" == 1 ]] && fault=serve
+if [[ "$fault" != none ]]; then
   sleep $(( ${LOAD_S:-30} / 3 ))
-  kill -9 "$first_pid"
-  echo "killed server 1 (pid $first_pid)"
+  if [[ $(id -u) -eq 0 ]]; then as_pg=(runuser -u postgres --); else as_pg=(); fi
+  case $fault in
+    serve) kill -9 "$first_pid"; echo "fault: killed server 1 (pid $first_pid)" >&2 ;;
+    standby) "${as_pg[@]}" "$CLUSTER_PG_BINDIR/pg_ctl" -D "$FLEETMAP_CLUSTER_DIR/standby" -m fast -w stop >/dev/null
+      echo "fault: stopped the standby" >&2 ;;
+    primary) "${as_pg[@]}" "$CLUSTER_PG_BINDIR/pg_ctl" -D "$FLEETMAP_CLUSTER_DIR/primary" -m fast -w restart >/dev/null
+      echo "fault: restarted the primary" >&2 ;;
+    *) echo "unknown FAULT=$fault" >&2 ;;
+  esac
 fi
 wait "$load"
