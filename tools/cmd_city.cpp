@@ -5,6 +5,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 #include "mapserver/map_frame.hpp"
 #include "tools/cli_args.hpp"
@@ -20,6 +21,7 @@ struct CityOptions {
   sim::CityMapSettings settings;
   std::string db;
   std::string origin;
+  std::vector<int> shift_tiles;  // IX,IY
   bool no_viewpoints = false;
   bool json = false;
 };
@@ -41,6 +43,11 @@ Status run_city(CityOptions& o) {
     s.origin = GeoOrigin{origin.lat_deg, origin.lon_deg, origin.alt_m};
   }
   s.viewpoints = !o.no_viewpoints;
+  if (!o.shift_tiles.empty()) {
+    if (o.shift_tiles.size() != 2) return InvalidArgument("--shift-tiles takes IX,IY");
+    s.shift_tiles_ix = o.shift_tiles[0];
+    s.shift_tiles_iy = o.shift_tiles[1];
+  }
   FLEETMAP_RETURN_IF_ERROR(sim::validate(s));
   FLEETMAP_ASSIGN_OR_RETURN(auto store, open_store_uri(o.db, /*create=*/true));
   const double total = static_cast<double>(s.tiles_per_side) * s.tiles_per_side;
@@ -117,6 +124,10 @@ void add_city_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_option("--tiles-per-side", o->settings.tiles_per_side, "The city is N x N tiles around the origin")
       ->capture_default_str()
       ->check(CLI::Range(1, sim::kMaxCityTilesPerSide));
+  cmd->add_option("--shift-tiles", o->shift_tiles, "Move the city's tiles by IX,IY tiles (default: centred)")
+      ->delimiter(',');
+  cmd->add_flag("--into-existing-map", o->settings.into_existing_map,
+                "Add the city to an existing map holding something else (its tiles are kept)");
   cmd->add_option("--tile-size", o->settings.tile_size_m, "Tile edge (m)")->capture_default_str();
   cmd->add_option("--block", o->settings.block_m, "Street grid period: block plus street (m)")->capture_default_str();
   cmd->add_option("--street", o->settings.street_m, "Street width, kerb to kerb plus sidewalks (m)")

@@ -147,6 +147,67 @@ TEST(CityMap, AStoppedRunResumesToTheSameMap) {
   EXPECT_EQ(refused.status().code(), StatusCode::kFailedPrecondition);
 }
 
+// How a map ten times larger than a district is made (docs/scale.md): a
+// shifted city added to a map that holds something else, whose tiles stay.
+TEST(CityMap, AShiftedCityIsAddedToAnExistingMapWhoseTilesStay) {
+  TempDir dir;
+  auto store = fresh_store(dir, "district.db");
+  ASSERT_TRUE(write_city_map(*store, tiny_city(2, 4)).ok());  // the "district": keys -1..0
+  const auto district = head_hashes(*store, "city");
+  ASSERT_EQ(district.size(), 4u);
+
+  CityMapSettings far = tiny_city(3, 4);
+  far.seed = 5;
+  far.shift_tiles_ix = 10;
+  far.shift_tiles_iy = -20;
+  EXPECT_EQ(city_key_range(far).min, (TileKey{9, -21}));
+  EXPECT_EQ(city_key_range(far).max, (TileKey{11, -19}));
+  auto refused = write_city_map(*store, far);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.status().code(), StatusCode::kFailedPrecondition) << "not without --into-existing-map";
+
+  far.into_existing_map = true;
+  auto added = write_city_map(*store, far);
+  ASSERT_TRUE(added.ok()) << added.status();
+  EXPECT_EQ(added->tiles_written, 9u);
+  EXPECT_FALSE(added->resumed);
+  const auto both = head_hashes(*store, "city");
+  ASSERT_EQ(both.size(), 13u);
+  for (const auto& [key, hash] : district) EXPECT_EQ(both.at(key), hash) << "the map's own tiles stay";
+  for (int ix = 9; ix <= 11; ++ix) {
+    for (int iy = -21; iy <= -19; ++iy) {
+      const TileKey key{ix, iy};
+      auto alone = generate_city_tile(far, key);
+      ASSERT_TRUE(alone.ok());
+      auto blob = encode_tile(*alone);
+      ASSERT_TRUE(blob.ok());
+      EXPECT_EQ(sha256_hex(*blob), both.at(key)) << "tile " << ix << "," << iy;
+    }
+  }
+  auto map = store->map_info("city");
+  ASSERT_TRUE(map.ok());
+  EXPECT_EQ(map->description, city_description(tiny_city(2, 4))) << "the map stays what it was";
+
+  // The same command again skips what it wrote; a city overlapping the map's
+  // own tiles fills only the keys they leave free.
+  auto again = write_city_map(*store, far);
+  ASSERT_TRUE(again.ok()) << again.status();
+  EXPECT_EQ(again->tiles_written, 0u);
+  EXPECT_EQ(again->tiles_skipped, 9u);
+  CityMapSettings around = tiny_city(4, 4);
+  around.seed = 6;
+  around.into_existing_map = true;
+  auto filled = write_city_map(*store, around);
+  ASSERT_TRUE(filled.ok()) << filled.status();
+  EXPECT_EQ(filled->tiles_skipped, 4u);
+  EXPECT_EQ(filled->tiles_written, 12u);
+  for (const auto& [key, hash] : district) EXPECT_EQ(head_hashes(*store, "city").at(key), hash);
+
+  CityMapSettings out_of_range = tiny_city(4, 4);  // keys -2..1: the last one past the limit
+  out_of_range.shift_tiles_ix = TileKey::kMaxTileIndex;
+  EXPECT_EQ(write_city_map(*store, out_of_range).status().code(), StatusCode::kInvalidArgument);
+}
+
 TEST(CityMap, SettingsOutOfRangeAreRefused) {
   TempDir dir;
   auto store = fresh_store(dir, "bad.db");

@@ -355,10 +355,22 @@ Status validate(const CityMapSettings& s) {
     return InvalidArgument("tiles per batch must be in [1, " + std::to_string(kMaxCityTilesPerBatch) + "]");
   }
   if (s.map_name.empty()) return InvalidArgument("the map needs a name");
+  const int first = -(s.tiles_per_side / 2);
+  for (int shift : {s.shift_tiles_ix, s.shift_tiles_iy}) {
+    const std::int64_t lo = std::int64_t{first} + shift, hi = lo + s.tiles_per_side - 1;
+    if (lo < -TileKey::kMaxTileIndex || hi > TileKey::kMaxTileIndex)
+      return InvalidArgument("the shifted city leaves the tile key range");
+  }
   return Status::Ok();
 }
 
 int first_city_tile(const CityMapSettings& s) { return -(s.tiles_per_side / 2); }
+
+TileKeyRange city_key_range(const CityMapSettings& s) {
+  const int first = first_city_tile(s);
+  const int last = first + s.tiles_per_side - 1;
+  return {{first + s.shift_tiles_ix, first + s.shift_tiles_iy}, {last + s.shift_tiles_ix, last + s.shift_tiles_iy}};
+}
 
 Result<TileCloud> generate_city_tile(const CityMapSettings& settings, TileKey key) {
   FLEETMAP_RETURN_IF_ERROR(validate(settings));
@@ -373,15 +385,20 @@ std::string city_description(const CityMapSettings& s) {
                 "(roofs %.3f) points/m^2, viewpoints %s (range %.1f m)",
                 static_cast<unsigned long long>(s.seed), s.tiles_per_side, s.tiles_per_side, s.tile_size_m, s.block_m,
                 s.street_m, s.density_per_m2, s.roof_density_per_m2, s.viewpoints ? "on" : "off", s.survey_range_m);
-  return text;
+  std::string out = text;
+  // Only when shifted, so that the description of an unshifted city (and
+  // the resume check on it) stays what it was.
+  if (s.shift_tiles_ix != 0 || s.shift_tiles_iy != 0) {
+    out += ", shifted by " + std::to_string(s.shift_tiles_ix) + "," + std::to_string(s.shift_tiles_iy) + " tiles";
+  }
+  return out;
 }
 
 Result<CityMapReport> write_city_map(TileStore& store, const CityMapSettings& s, const CityMapCallbacks& callbacks) {
   FLEETMAP_RETURN_IF_ERROR(validate(s));
   const auto t0 = std::chrono::steady_clock::now();
   CityMapReport report;
-  const int first = first_city_tile(s);
-  const TileKeyRange range{{first, first}, {first + s.tiles_per_side - 1, first + s.tiles_per_side - 1}};
+  const TileKeyRange range = city_key_range(s);
 
   MapInfo map;
   map.name = s.map_name;
@@ -391,12 +408,12 @@ Result<CityMapReport> write_city_map(TileStore& store, const CityMapSettings& s,
   std::set<TileKey> stored;
   auto existing = store.map_info(s.map_name);
   if (existing.ok()) {
-    if (existing->description != map.description) {
+    if (existing->description != map.description && !s.into_existing_map) {
       return FailedPrecondition("map '" + s.map_name + "' exists and is not this city (" + existing->description +
                                 "); choose another --map or the same settings to resume");
     }
+    report.resumed = existing->description == map.description;
     map = *existing;
-    report.resumed = true;
     // Keys only: ten thousand tiles are a few hundred kilobytes.
     FLEETMAP_ASSIGN_OR_RETURN(auto heads, store.list_heads(map.id, range));
     for (const TileVersionInfo& h : heads) stored.insert(h.key);

@@ -37,8 +37,12 @@ struct CityMapSettings {
   std::uint64_t seed = 1;
   std::string map_name = "city";
   GeoOrigin origin{48.1371, 11.5754, 519.0};
-  // The city covers tiles_per_side^2 tiles centred on the map origin.
+  // The city covers tiles_per_side^2 tiles centred on the map origin, or
+  // moved by shift_tiles_* tiles (the street grid stays where it is: the
+  // city shows another part of the same endless grid).
   int tiles_per_side = 100;
+  int shift_tiles_ix = 0;
+  int shift_tiles_iy = 0;
   double tile_size_m = 20.0;
   double block_m = 100.0;  // street grid period (block + street)
   double street_m = 16.0;  // kerb to kerb plus both sidewalks
@@ -49,6 +53,11 @@ struct CityMapSettings {
   bool viewpoints = true;
   double survey_range_m = 60.0;
   std::size_t tiles_per_batch = 64;  // tiles per store transaction (and held in memory)
+  // Add the city to an existing map that holds something else (another
+  // city, an imported survey): its tiles are kept, the city fills the keys
+  // they leave free, and the map's description stays. Off: such a map is
+  // refused, so a typo cannot mix two maps.
+  bool into_existing_map = false;
 };
 
 // Hard limits on the settings (kInvalidArgument beyond them).
@@ -58,8 +67,10 @@ inline constexpr std::size_t kMaxCityTilesPerBatch = 4096;
 
 Status validate(const CityMapSettings& settings);
 
-// The key range the city covers: ix, iy in [first, first + tiles_per_side).
+// The key range the city covers: ix, iy in [first, first + tiles_per_side)
+// before the shift.
 int first_city_tile(const CityMapSettings& settings);
+TileKeyRange city_key_range(const CityMapSettings& settings);
 
 // One tile of the city, points relative to the tile origin (TileCloud).
 Result<TileCloud> generate_city_tile(const CityMapSettings& settings, TileKey key);
