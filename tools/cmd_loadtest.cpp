@@ -776,7 +776,7 @@ Status run_loadtest(LoadOptions o) {
   std::atomic<bool> sampling{true};
   std::thread sampler([&] {
     while (sampling.load()) {
-      for (ProcessTreeWatch& w : watched) w.observe();
+      observe_all(watched);
       std::this_thread::sleep_for(std::chrono::milliseconds(250));
     }
   });

@@ -75,13 +75,8 @@ std::vector<int> tree_of(int root_pid, const std::map<int, StatFields>& processe
   return tree;
 }
 
-}  // namespace
-
-std::vector<int> process_tree(int root_pid) { return tree_of(root_pid, all_processes()); }
-
-ProcessTreeSample sample_process_tree(int root_pid) {
+ProcessTreeSample sample_tree(int root_pid, const std::map<int, StatFields>& processes) {
   ProcessTreeSample sample;
-  const std::map<int, StatFields> processes = all_processes();
   const std::vector<int> tree = tree_of(root_pid, processes);
   if (tree.empty()) return sample;
   unsigned long long ticks = 0;
@@ -99,6 +94,18 @@ ProcessTreeSample sample_process_tree(int root_pid) {
   sample.pss_mib = pss_kib / 1024.0;
   return sample;
 }
+
+}  // namespace
+
+ProcessTreeSample sample_process_tree(int root_pid) { return sample_tree(root_pid, all_processes()); }
+
+void observe_all(std::vector<ProcessTreeWatch>& watches) {
+  if (watches.empty()) return;
+  const std::map<int, StatFields> processes = all_processes();
+  for (ProcessTreeWatch& w : watches) w.note(sample_tree(w.pid, processes));
+}
+
+std::vector<int> process_tree(int root_pid) { return tree_of(root_pid, all_processes()); }
 
 void ProcessTreeWatch::note(const ProcessTreeSample& s) {
   if (!s.ok) return;

@@ -46,7 +46,11 @@ struct ProcessTreeWatch {
   int peak_processes = 0;
 
  private:
+  friend void observe_all(std::vector<ProcessTreeWatch>& watches);
   void note(const ProcessTreeSample& s);
 };
+
+// observe() on each, with one pass over /proc for all of them.
+void observe_all(std::vector<ProcessTreeWatch>& watches);
 
 }  // namespace fleetmap::tools

@@ -61,6 +61,18 @@ TEST(ProcessTreeSample, FindsChildrenAndGrandchildren) {
   EXPECT_EQ(s.processes, 2);
   EXPECT_GT(s.rss_mib, 0.0);
 
+  // Several trees from one pass over /proc: each gets its own peaks.
+  std::vector<ProcessTreeWatch> watches;
+  watches.emplace_back(child);
+  watches.emplace_back(static_cast<int>(getpid()));
+  for (ProcessTreeWatch& w : watches) w.start();
+  observe_all(watches);
+  for (ProcessTreeWatch& w : watches) w.finish();
+  EXPECT_TRUE(watches[0].complete());
+  EXPECT_EQ(watches[0].peak_processes, 2);
+  EXPECT_GE(watches[1].peak_processes, 3) << "the test and its two descendants";
+  EXPECT_GT(watches[1].peak_rss_mib, 0.0);
+
   const int grandchild = tree[1];
   kill(grandchild, SIGKILL);
   stop(child);

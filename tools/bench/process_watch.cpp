@@ -21,6 +21,7 @@
 
 namespace {
 
+using fleetmap::tools::observe_all;
 using fleetmap::tools::ProcessTreeWatch;
 
 int usage() {
@@ -62,7 +63,7 @@ int main(int argc, char** argv) {
   }
   int status = 0;
   while (waitpid(child, &status, WNOHANG) == 0) {
-    for (ProcessTreeWatch& w : watched) w.observe();
+    observe_all(watched);
     std::this_thread::sleep_for(std::chrono::milliseconds(period_ms));
   }
   const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
