@@ -368,15 +368,17 @@ TEST_F(LocalizeWithConfig, RepairWithTheDumpOfItsSettingsChangesNothing) {
   EXPECT_NE(coarse_report["stretches"][0]["tiles"][0]["points"], plain["stretches"][0]["tiles"][0]["points"]);
 }
 
-// repair: the file's gate applies and --pose-source beats the file's pose
-// source, in one dry run over the tile where the run starts (the ground
-// truth as poses, the quick path).
+// repair: the file's gate and validation apply and --pose-source beats the
+// file's pose source, in one dry run over the tile where the run starts (the
+// ground truth as poses, the quick path).
 TEST_F(LocalizeWithConfig, RepairTakesTheFileAndTheFlagOverIt) {
   if (!fs::exists(kFleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << kFleetmap;
   const fs::path truth = *dir_ / "sim" / "ground_truth.tum";
   const std::string tile = start_tile();
   const fs::path file = *dir_ / "repair.toml", out = *dir_ / "repair.json", log = *dir_ / "repair.txt";
-  write_text(file, "[repair]\npose_source = \"localizer\"\n[repair.gate]\nmin_rebuilt_points = 1000000000\n");
+  write_text(file,
+             "[repair]\npose_source = \"localizer\"\n[repair.validation]\ncompleteness_min_view_points = "
+             "1000000000\n[repair.gate]\nmin_rebuilt_points = 1000000000\n");
   ASSERT_EQ(
       run_command(kBin + " repair --dataset " + (*dir_ / "sim").string() + " --db " + (*dir_ / "map.db").string() +
                   " --tiles " + tile + " --trajectory " + truth.string() + " --dry-run --json --config " +
@@ -391,6 +393,9 @@ TEST_F(LocalizeWithConfig, RepairTakesTheFileAndTheFlagOverIt) {
   EXPECT_FALSE(stretch["tiles"][0]["gate"]["publish"].get<bool>());
   EXPECT_NE(stretch["tiles"][0]["gate"]["reasons"].dump().find("(< 1000000000)"), std::string::npos)
       << stretch["tiles"][0]["gate"].dump();
+  // No held-out view has that many points in the tile: none is judged alone.
+  EXPECT_GT(stretch["tiles"][0]["completeness"]["points"].get<std::size_t>(), 0u) << stretch["tiles"][0].dump();
+  EXPECT_EQ(stretch["tiles"][0]["completeness"]["views"].get<std::size_t>(), 0u) << stretch["tiles"][0].dump();
 }
 
 }  // namespace

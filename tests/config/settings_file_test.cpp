@@ -12,6 +12,7 @@
 #include <sstream>
 #include <string>
 
+#include "repair/repair_gate.hpp"
 #include "tools/localize_settings.hpp"
 
 namespace fleetmap::tools {
@@ -228,6 +229,53 @@ TEST(SettingsFile, FileOverridesTheDefaultsAndKeepsTheRest) {
       parse_ok("[repair]\npose_source = \"localizer\"\n[repair.gate]\nmin_tile_points = 50\n").apply_to(repair).ok());
   EXPECT_EQ(repair.rebuild.pose_source, RepairPoseSource::kLocalizer);
   EXPECT_EQ(repair.gate.min_tile_points, 50u);
+}
+
+// The repair gate's completeness rule and the fusion's support cells are in
+// the file: the dump prints them, and a value from the file decides the
+// gate's verdict on a tile that passes every other rule.
+TEST(SettingsFile, RepairCompletenessSettingsReachTheGate) {
+  const std::string dump = dump_settings(RepairSettings{});
+  for (const char* key : {"support_cell_m = 0.4", "completeness_voxel_m = 0.4", "completeness_min_sweeps = 2",
+                          "completeness_min_view_points = 20", "max_unsupported_fraction = 0.1"}) {
+    EXPECT_NE(dump.find(key), std::string::npos) << key;
+  }
+  RepairSettings repair;
+  ASSERT_TRUE(parse_ok("[repair.fusion]\nsupport_cell_m = 0.8\n"
+                       "[repair.validation]\ncompleteness_voxel_m = 0.5\ncompleteness_min_sweeps = 3\n"
+                       "completeness_min_view_points = 40\n"
+                       "[repair.gate]\nmax_unsupported_fraction = 0.3\n")
+                  .apply_to(repair)
+                  .ok());
+  EXPECT_EQ(repair.rebuild.fusion.support_cell_m, 0.8);
+  EXPECT_EQ(repair.validation.completeness_voxel_m, 0.5);
+  EXPECT_EQ(repair.validation.completeness_min_sweeps, 3u);
+  EXPECT_EQ(repair.validation.completeness_min_view_points, 40u);
+  EXPECT_EQ(repair.gate.max_unsupported_fraction, 0.3);
+
+  // A tile that passes every rule but leaves a fifth of its held-out points
+  // without map near: refused by the default gate, published by the file's.
+  HeldOutFigures heldout;
+  heldout.sweeps = heldout.converged = 10;
+  TileValidation tile;
+  tile.points = 5000;
+  tile.rebuilt_fit = {1000, 950};
+  tile.neighbour_fit = {1000, 950};
+  tile.completeness.points = 1000;
+  tile.completeness.unsupported = 200;
+  tile.seam_points = 100;
+  const GateDecision by_default = judge_repair(heldout, tile, RepairSettings{}.gate);
+  EXPECT_FALSE(by_default.publish);
+  ASSERT_EQ(by_default.reasons.size(), 1u);
+  EXPECT_NE(by_default.reasons[0].find("no map near"), std::string::npos) << by_default.reasons[0];
+  EXPECT_TRUE(judge_repair(heldout, tile, repair.gate).publish);
+
+  // Its range is checked like every key's.
+  const auto file = SettingsFile::parse("[repair.gate]\nmax_unsupported_fraction = 1.5\n", "<text>");
+  ASSERT_FALSE(file.ok());
+  EXPECT_EQ(file.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(file.status().message().find("repair.gate.max_unsupported_fraction"), std::string::npos)
+      << file.status();
 }
 
 TEST(SettingsFile, OneFileServesEveryCommandAndChecksTheOthersTables) {

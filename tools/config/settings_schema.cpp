@@ -380,6 +380,10 @@ void visit_fusion(SettingsVisitor& v, OccupancyFusionSettings& s) {
     v.number("clamp_max", s.clamp_max, {0.0, 1.0, true, true}, "upper clamp");
     v.number("occupied_threshold", s.occupied_threshold, {0.0, 1.0, true, true}, "occupied above this");
     v.number("free_stop_m", s.free_stop_m, non_negative(), "m, a ray frees space up to this short of its end");
+    // The detector's support test: a surface the same sweep still hits is
+    // not carved by its rays that pass beside it (thin, sparse, grazed).
+    v.number("support_cell_m", s.support_cell_m, closed(0.0, 10.0),
+             "m, a ray does not free a voxel its own sweep hit within this cell (0: carve with every ray)");
     v.count("min_hits", s.min_hits, 1, kMaxCount, "hits an occupied voxel needs over all sweeps");
   });
 }
@@ -512,8 +516,12 @@ void visit_repair_settings(SettingsVisitor& v, RepairSettings& s) {
     v.count("heldout_every", r.heldout_every, 1, 1'000'000, "hold out every n-th sweep for validation");
     v.number("fusion_view_radius_m", r.fusion_view_radius_m, positive(), "m, sweeps from further away are not fused");
     v.number("region_margin_m", r.region_margin_m, non_negative(), "m, octree region beyond the tiles");
-    v.number("z_margin_m", r.z_margin_m, non_negative(), "m, beyond the replaced tile's height range");
-    v.number("default_z_min_m", r.default_z_min_m, closed(-1e4, 1e4), "m, height range of a tile that had no points");
+    // Heights rebuilt: the default range widened to the replaced tile's own
+    // heights, since a damaged tile lost the structure above what it holds.
+    v.number("z_margin_m", r.z_margin_m, non_negative(),
+             "m, the range is widened to the replaced tile's heights +- this");
+    v.number("default_z_min_m", r.default_z_min_m, closed(-1e4, 1e4),
+             "m, bottom of the heights every rebuilt tile covers (widened to its old points)");
     v.number("default_z_max_m", r.default_z_max_m, closed(-1e4, 1e4), "m, ...its top");
     v.number("heldout_leaf_m", r.heldout_leaf_m, positive(), "m, held-out sweep downsampling");
     v.number("output_leaf_m", r.output_leaf_m, non_negative(), "m, extra voxel grid on the output (0: none)");
@@ -544,6 +552,14 @@ void visit_repair_settings(SettingsVisitor& v, RepairSettings& s) {
       v.count("seam_min_class_points", c.seam_min_class_points, 0, kMaxCount, "points a seam class needs");
       v.number("neighbour_context_m", c.neighbour_context_m, non_negative(),
                "m, valid tiles this far around join the held-out target");
+      // Completeness: the next robot's detector flags a tile whose map does
+      // not explain static returns, so the repair applies its support test.
+      v.number("completeness_voxel_m", c.completeness_voxel_m, closed(0.05, 5.0),
+               "m, support voxel of a held-out point (the detector's free-space resolution_m)");
+      v.count("completeness_min_sweeps", c.completeness_min_sweeps, 1, kMaxCount,
+              "held-out sweeps a voxel's hits need to be static (a passing car is in one)");
+      v.count("completeness_min_view_points", c.completeness_min_view_points, 1, kMaxCount,
+              "points a held-out view needs in the tile to be judged alone");
       visit_ndt_matcher(v, "ndt", c.ndt);
       visit_ndt_voxel(v, "voxel", c.voxel);
     });
@@ -554,6 +570,10 @@ void visit_repair_settings(SettingsVisitor& v, RepairSettings& s) {
       v.number("max_median_residual_m", g.max_median_residual_m, positive(), "m, held-out NDT vs graph, median");
       v.number("max_median_residual_rad", g.max_median_residual_rad, positive(), "rad, held-out NDT vs graph, median");
       v.number("min_fit_ratio", g.min_fit_ratio, non_negative(), "rebuilt tile's inlier share over its surroundings'");
+      // A tile that leaves static returns unexplained is flagged again by
+      // the next robot (repair/repair_validation.hpp, completeness).
+      v.number("max_unsupported_fraction", g.max_unsupported_fraction, fraction(),
+               "share of the tile's held-out points with no map near, static ones only");
       v.number("max_seam_step_m", g.max_seam_step_m, positive(), "m, largest step at a seam");
       v.count("min_seam_points", g.min_seam_points, 0, kMaxCount, "seam points needed to judge a seam");
       v.count("min_rebuilt_points", g.min_rebuilt_points, 0, kMaxCount,
