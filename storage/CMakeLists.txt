@@ -6,6 +6,8 @@ fleetmap_add_library(storage
   tile_store.cpp
   store_validation.cpp
   sqlite_tile_store.cpp
+  sqlite_tile_store_reads.cpp
+  sqlite_tile_store_records.cpp
   open_store.cpp
   internal/sqlite_db.cpp
   internal/sqlite_schema.cpp
