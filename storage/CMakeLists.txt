@@ -12,6 +12,8 @@ fleetmap_add_library(storage
   internal/sqlite_db.cpp
   internal/sqlite_schema.cpp
   postgres_tile_store.cpp
+  postgres_tile_store_reads.cpp
+  postgres_tile_store_records.cpp
   internal/pg_connection.cpp
   internal/pg_pool.cpp
   internal/pg_schema.cpp
