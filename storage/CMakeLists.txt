@@ -2,7 +2,8 @@ fleetmap_add_library(storage
   status.cpp
   crc32c.cpp
   sha256.cpp
-  tile_codec.cpp
+  tile_encoder.cpp
+  tile_decoder.cpp
   tile_store.cpp
   store_validation.cpp
   sqlite_tile_store.cpp
