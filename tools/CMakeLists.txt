@@ -12,6 +12,9 @@ add_subdirectory(rosbag)
 # for a recording: the CLI's own, not part of the SDK.
 fleetmap_add_library(cli_settings
   config/settings_schema.cpp
+  config/settings_schema_repair.cpp
+  config/settings_schema_serve.cpp
+  config/settings_schema_robot.cpp
   config/settings_file.cpp
   localize_settings.cpp
   robot/robot_settings.cpp

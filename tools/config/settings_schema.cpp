@@ -1,12 +1,11 @@
+// [localize]: `fleetmap localize` and the tables it shares with the other
+// commands (settings_schema_tables.hpp).
 #include "tools/config/settings_schema.hpp"
+
+#include "tools/config/settings_schema_tables.hpp"
 
 namespace fleetmap::tools {
 namespace {
-
-// Counts that bound work per scan or per window: large enough for any
-// sensor, small enough that a typo cannot ask for unbounded memory.
-constexpr std::int64_t kMaxCount = 1'000'000'000;
-constexpr std::int64_t kMaxIterations = 100'000;
 
 void visit_ukf(SettingsVisitor& v, UkfSettings& s) {
   v.table("ukf", "the error-state UKF (localizer/ukf.hpp)", [&] {
@@ -32,6 +31,8 @@ void visit_ukf(SettingsVisitor& v, UkfSettings& s) {
   });
 }
 
+}  // namespace
+
 void visit_imu_gate(SettingsVisitor& v, ImuGateSettings& s) {
   v.table("imu_gate", "IMU samples refused before the filter (localizer/imu_sample_gate.hpp)", [&] {
     v.flag("enabled", s.enabled, "refuse samples beyond the limits or jumping from their neighbours");
@@ -55,11 +56,15 @@ void visit_gnss(SettingsVisitor& v, GnssConversionSettings& s) {
   });
 }
 
+namespace {
+
 const std::vector<std::pair<NdtNeighbours, const char*>>& neighbour_names() {
   static const std::vector<std::pair<NdtNeighbours, const char*>> names = {
       {NdtNeighbours::kOne, "one"}, {NdtNeighbours::kSeven, "seven"}, {NdtNeighbours::kTwentySeven, "twenty_seven"}};
   return names;
 }
+
+}  // namespace
 
 // Shared with repair's own matcher and voxel tables.
 void visit_ndt_matcher(SettingsVisitor& v, const char* name, NdtMatcherSettings& s) {
@@ -100,6 +105,8 @@ void visit_ndt_voxel(SettingsVisitor& v, const char* name, NdtVoxelSettings& s) 
                    "coarse levels as multiples of resolution_m, coarsest first");
   });
 }
+
+namespace {
 
 void visit_window(SettingsVisitor& v, MapWindowSettings& s) {
   v.table("window", "map tiles kept around the robot (localizer/map_target_manager.hpp)", [&] {
@@ -275,127 +282,6 @@ void visit_mismatch(SettingsVisitor& v, TileMismatchSettings& s) {
   });
 }
 
-// LOAM (repair/loam_odometry.hpp): the `loam` localizer's [loam] and
-// repair's [repair.loam]. Not in the file: what the lidar states (sweep
-// period, range limits, range noise: repair/loam_settings_from_lidar.hpp)
-// and gravity, which the recording gives.
-void visit_loam_odometry(SettingsVisitor& v, const char* name, LoamOdometryConfig& s, bool prior_switch) {
-  v.table(name, "LOAM lidar odometry and mapping (repair/loam_odometry.hpp; Zhang and Singh 2014)", [&] {
-    v.flag("deskew", s.deskew, "correct each sweep for the motion during it");
-    v.flag("use_imu", s.use_imu, "gyro for the prediction and the de-skew rotation (--loam-no-imu turns it off)");
-    v.count("scan_to_scan_iterations", s.scan_to_scan_iterations, 1, kMaxIterations, "scan-to-scan iterations");
-    v.number("scan_to_scan_nearest_m", s.scan_to_scan_nearest_m, positive(),
-             "m, first target point of a correspondence");
-    v.number("scan_to_scan_neighbour_m", s.scan_to_scan_neighbour_m, positive(),
-             "m, the other points of its line or plane");
-    v.count("scan_to_scan_ring_window", s.scan_to_scan_ring_window, 1, 255, "rings apart that count as nearby");
-    v.flag("scan_to_map", s.scan_to_map, "refine each sweep against the local map");
-    v.count("scan_to_map_iterations", s.scan_to_map_iterations, 0, kMaxIterations, "scan-to-map iterations");
-    v.number("map_cell_m", s.map_cell_m, positive(), "m, voxel-hash cell of the local map (also the k-NN reach)");
-    v.number("map_edge_spacing_m", s.map_edge_spacing_m, non_negative(), "m, least spacing of map edge points");
-    v.number("map_plane_spacing_m", s.map_plane_spacing_m, non_negative(),
-             "m, least spacing of map planar points (wider than a ring's spacing)");
-    v.number("map_radius_m", s.map_radius_m, positive(), "m, map cells further from the lidar are dropped");
-    v.number("map_plane_fit_tolerance_m", s.map_plane_fit_tolerance_m, positive(),
-             "m, every neighbour within this of its fitted plane");
-    v.number("map_line_eigen_ratio", s.map_line_eigen_ratio, {1.0, kUnbounded, true, false},
-             "largest / middle eigenvalue of a line");
-    v.number("map_plane_min_spread_ratio", s.map_plane_min_spread_ratio, non_negative(),
-             "middle / largest eigenvalue a plane patch needs (one ring's arc is a line)");
-    v.number("map_line_min_vertical", s.map_line_min_vertical, fraction(),
-             "least |z| of a map line's direction (vertical structure only)");
-    v.choice("kernel", s.kernel,
-             {{RobustKernel::kNone, "none"}, {RobustKernel::kHuber, "huber"}, {RobustKernel::kCauchy, "cauchy"}},
-             "robust kernel of the residuals: none, huber, cauchy");
-    v.number("kernel_scale_m", s.kernel_scale_m, positive(), "m, the kernel's scale");
-    v.number("lm_lambda", s.lm_lambda, non_negative(), "Levenberg-Marquardt damping");
-    v.number("degeneracy_eigenvalue", s.degeneracy_eigenvalue, non_negative(),
-             "information per correspondence below which a direction is weak");
-    v.number("degeneracy_remap_eigenvalue", s.degeneracy_remap_eigenvalue, non_negative(),
-             "...below which it is kept at the prediction (Zhang 2016's solution remapping)");
-    v.number("converged_translation_m", s.converged_translation_m, positive(), "m, converged below this step");
-    v.number("converged_rotation_rad", s.converged_rotation_rad, positive(), "rad, converged below this step");
-    v.count("min_correspondences", s.min_correspondences, 6, kMaxCount, "fewer: the sweep is not registered");
-    v.table("features", "edge and planar points per ring (repair/loam_features.hpp)", [&] {
-      LoamFeatureConfig& f = s.features;
-      v.count("neighbours_per_side", f.neighbours_per_side, 1, 50, "K of the curvature window (2K neighbours)");
-      v.count("sectors_per_ring", f.sectors_per_ring, 1, 360, "sectors a ring's features are spread over");
-      v.count("max_sharp_per_sector", f.max_sharp_per_sector, 0, kMaxCount, "sharpest edge points per sector");
-      v.count("max_less_sharp_per_sector", f.max_less_sharp_per_sector, 0, kMaxCount, "edge points per sector");
-      v.count("max_flat_per_sector", f.max_flat_per_sector, 0, kMaxCount, "flattest planar points per sector");
-      v.number("edge_curvature_threshold", f.edge_curvature_threshold, positive(),
-               "curvature / azimuth step above which a point may be an edge");
-      v.number("plane_curvature_threshold", f.plane_curvature_threshold, positive(), "...below which it is planar");
-      v.number("noise_sigmas", f.noise_sigmas, non_negative(),
-               "thresholds raised to this many range-noise sigmas of curvature");
-      v.number("occlusion_relative_depth_jump", f.occlusion_relative_depth_jump, positive(),
-               "depth jump / nearer depth that marks an occluded side");
-      v.number("max_incidence_deg", f.max_incidence_deg, {0.0, 90.0, true, true},
-               "deg, surfaces more parallel to the beam are skipped");
-      v.number("max_window_column_ratio", f.max_window_column_ratio, {1.0, kUnbounded, false, false},
-               "a window of 2K+1 points spans at most this times 2K columns");
-      v.number("less_flat_voxel_m", f.less_flat_voxel_m, positive(), "m, downsampling of the planar points");
-    });
-    v.table("gravity", "roll and pitch levelled towards the accelerometer (repair/loam_gravity_alignment.hpp)", [&] {
-      LoamGravityConfig& g = s.gravity;
-      v.flag("enabled", g.enabled, "level the output (needs use_imu)");
-      v.number("gain", g.gain, {0.0, 1.0, true, true}, "per sweep: time constant sweep / gain");
-      v.number("std_rad", g.std_rad, positive(), "rad, Cauchy scale of a measured tilt");
-      v.number("max_tilt_rad", g.max_tilt_rad, positive(), "rad, larger measured tilts are ignored");
-      v.number("window_s", g.window_s, positive(), "s, averaging window of the forces");
-      v.number("velocity_span_s", g.velocity_span_s, positive(), "s, positions this far apart give the velocity");
-      v.number("max_force_error_mps2", g.max_force_error_mps2, positive(),
-               "m/s², a window whose forces miss g by more is dropped");
-    });
-    v.table("motion_prior", "IMU velocity/bias prior of degenerate directions (repair/loam_motion_prior.hpp)", [&] {
-      LoamMotionPriorConfig& m = s.motion_prior;
-      if (prior_switch) v.flag("enabled", m.enabled, "use the prior (needs use_imu and accelerations)");
-      v.number("accel_noise_mps2_sqrthz", m.accel_noise_mps2_sqrthz, positive(),
-               "m/s²/√Hz, accelerometer white noise with model error");
-      v.number("accel_bias_walk_mps3_sqrthz", m.accel_bias_walk_mps3_sqrthz, non_negative(),
-               "m/s³/√Hz, accelerometer bias random walk");
-      v.number("initial_velocity_std_mps", m.initial_velocity_std_mps, positive(), "m/s, initial velocity std");
-      v.number("initial_bias_std_mps2", m.initial_bias_std_mps2, non_negative(), "m/s², initial bias std");
-      v.number("position_std_m", m.position_std_m, positive(),
-               "m, LOAM's position per sweep along a measured direction");
-      v.number("measured_eigenvalue", m.measured_eigenvalue, positive(),
-               "information per correspondence a direction needs to be measured");
-      v.number("prior_eigenvalue", m.prior_eigenvalue, non_negative(),
-               "directions below this take the filter's motion");
-      v.number("warmup_s", m.warmup_s, non_negative(), "s, the filter follows LOAM this long before the prior is used");
-      v.number("unmeasured_accel_deadband_mps2", m.unmeasured_accel_deadband_mps2, non_negative(),
-               "m/s², smaller accelerations along an unmeasured direction are taken as zero (0: off)");
-    });
-  });
-}
-
-void visit_fusion(SettingsVisitor& v, OccupancyFusionSettings& s) {
-  v.table("fusion", "occupancy fusion of the sweeps (repair/occupancy_fusion.hpp; OctoMap's sensor model)", [&] {
-    v.number("resolution_m", s.resolution_m, positive(), "m, voxel edge");
-    v.number("min_range_m", s.min_range_m, non_negative(), "m, nearer returns are the robot itself");
-    v.number("max_range_m", s.max_range_m, positive(), "m, farther returns are too sparse to map");
-    v.number("prob_hit", s.prob_hit, {0.5, 1.0, true, true}, "occupancy of a voxel a ray ends in");
-    v.number("prob_miss", s.prob_miss, {0.0, 0.5, true, true}, "occupancy of a voxel a ray passes");
-    v.number("clamp_min", s.clamp_min, {0.0, 1.0, true, true}, "lower clamp of the occupancy");
-    v.number("clamp_max", s.clamp_max, {0.0, 1.0, true, true}, "upper clamp");
-    v.number("occupied_threshold", s.occupied_threshold, {0.0, 1.0, true, true}, "occupied above this");
-    v.number("free_stop_m", s.free_stop_m, non_negative(), "m, a ray frees space up to this short of its end");
-    // The detector's support test: a surface the same sweep still hits is
-    // not carved by its rays that pass beside it (thin, sparse, grazed).
-    v.number("support_cell_m", s.support_cell_m, closed(0.0, 10.0),
-             "m, a ray does not free a voxel its own sweep hit within this cell (0: carve with every ray)");
-    v.count("min_hits", s.min_hits, 1, kMaxCount, "hits an occupied voxel needs over all sweeps");
-  });
-}
-
-void visit_pose_graph(SettingsVisitor& v, PoseGraphSettings& s) {
-  v.table("graph", "pose graph of LOAM steps and NDT anchors (repair/pose_graph.hpp; Levenberg-Marquardt)", [&] {
-    v.count("max_iterations", s.max_iterations, 1, kMaxIterations, "iterations");
-    v.number("initial_lambda", s.initial_lambda, positive(), "initial damping");
-    v.number("converged_step", s.converged_step, positive(), "m or rad, converged below this largest step");
-  });
-}
-
 const std::vector<std::pair<LocalizerMethod, const char*>>& method_names() {
   static const std::vector<std::pair<LocalizerMethod, const char*>> names = [] {
     std::vector<std::pair<LocalizerMethod, const char*>> n;
@@ -470,243 +356,6 @@ void visit_localize_settings(SettingsVisitor& v, LocalizerSettings& s) {
                      s.ndt_plus_divergence);
     visit_gnss_multipath(v, s.gnss_multipath);
     visit_mismatch(v, s.mismatch);
-  });
-}
-
-void visit_repair_settings(SettingsVisitor& v, RepairSettings& s) {
-  v.table("repair", "fleetmap repair (repair/tile_rebuild.hpp)", [&] {
-    TileRebuildSettings& r = s.rebuild;
-    v.choice("pose_source", r.pose_source,
-             {{RepairPoseSource::kAuto, "auto"},
-              {RepairPoseSource::kLoam, "loam"},
-              {RepairPoseSource::kLocalizer, "localizer"},
-              {RepairPoseSource::kTrajectory, "trajectory"}},
-             "where the sweeps' poses come from: auto, loam, localizer, trajectory (--pose-source wins)");
-    v.number("loam_max_untrusted_fraction", r.loam_max_untrusted_fraction, fraction(),
-             "auto: LOAM rejected on more than this share of sweeps falls back");
-    v.count("anchor_every", r.anchor_every, 1, 1'000'000, "NDT anchor on every n-th sweep");
-    v.number("anchor_leaf_m", r.anchor_leaf_m, positive(), "m, anchor scan downsampling");
-    v.number("anchor_min_inlier_fraction", r.anchor_min_inlier_fraction, fraction(),
-             "share of points an anchor match needs");
-    v.count("anchor_min_inliers", r.anchor_min_inliers, 0, kMaxCount, "points an anchor match needs");
-    v.number("anchor_max_offset_m", r.anchor_max_offset_m, positive(),
-             "m, anchors further from the localizer are false");
-    v.number("anchor_covariance_scale", r.anchor_covariance_scale, positive(), "anchor Hessian covariance times this");
-    v.number("anchor_min_std_m", r.anchor_min_std_m, positive(), "m, floor on an anchor's position std");
-    v.number("anchor_min_std_rad", r.anchor_min_std_rad, positive(), "rad, floor on an anchor's attitude std");
-    v.number("anchor_max_excluded_fraction", r.anchor_max_excluded_fraction, fraction(),
-             "sweeps with more points in excluded tiles make no anchor");
-    v.number("loam_std_m", r.loam_std_m, positive(), "m, LOAM factor std per sweep pair");
-    v.number("loam_std_fraction", r.loam_std_fraction, non_negative(), "...plus this share of the step");
-    v.number("loam_std_rad", r.loam_std_rad, positive(), "rad, LOAM factor attitude std");
-    v.number("max_step_disagreement_m", r.max_step_disagreement_m, positive(),
-             "m, LOAM step vs the localizer's: failed beyond this");
-    v.number("max_step_disagreement_fraction", r.max_step_disagreement_fraction, non_negative(),
-             "...plus this share of the step");
-    v.number("max_step_disagreement_rad", r.max_step_disagreement_rad, positive(), "rad, ...and this rotation");
-    v.number("fallback_std_m", r.fallback_std_m, positive(), "m, std of a step taken from the localizer");
-    v.number("fallback_std_fraction", r.fallback_std_fraction, non_negative(), "...plus this share of the step");
-    v.number("fallback_std_rad", r.fallback_std_rad, positive(), "rad, its attitude std");
-    v.number("localizer_std_inflation", r.localizer_std_inflation, positive(), "localizer pose std times this");
-    v.number("localizer_min_std_m", r.localizer_min_std_m, positive(), "m, floor on a localizer pose's std");
-    v.number("localizer_min_std_rad", r.localizer_min_std_rad, positive(), "rad, floor on its attitude std");
-    v.number("localizer_z_std_m", r.localizer_z_std_m, positive(), "m, its height std");
-    v.number("localizer_tilt_std_rad", r.localizer_tilt_std_rad, positive(), "rad, its roll and pitch std");
-    v.count("fuse_every", r.fuse_every, 1, 1'000'000, "fuse every n-th sweep");
-    v.count("heldout_every", r.heldout_every, 1, 1'000'000, "hold out every n-th sweep for validation");
-    v.number("fusion_view_radius_m", r.fusion_view_radius_m, positive(), "m, sweeps from further away are not fused");
-    v.number("region_margin_m", r.region_margin_m, non_negative(), "m, octree region beyond the tiles");
-    // Heights rebuilt: the default range widened to the replaced tile's own
-    // heights, since a damaged tile lost the structure above what it holds.
-    v.number("z_margin_m", r.z_margin_m, non_negative(),
-             "m, the range is widened to the replaced tile's heights +- this");
-    v.number("default_z_min_m", r.default_z_min_m, closed(-1e4, 1e4),
-             "m, bottom of the heights every rebuilt tile covers (widened to its old points)");
-    v.number("default_z_max_m", r.default_z_max_m, closed(-1e4, 1e4), "m, ...its top");
-    v.number("heldout_leaf_m", r.heldout_leaf_m, positive(), "m, held-out sweep downsampling");
-    v.number("output_leaf_m", r.output_leaf_m, non_negative(), "m, extra voxel grid on the output (0: none)");
-    v.number("keep_unobserved_cell_m", r.keep_unobserved_cell_m, positive(),
-             "m, cube of old points kept where no ray went");
-    v.number("keep_unobserved_min_agreement", r.keep_unobserved_min_agreement, fraction(),
-             "share of rebuilt points the old tile must agree with (0: keep nothing)");
-    visit_ndt_matcher(v, "ndt", r.ndt);
-    visit_ndt_voxel(v, "voxel", r.ndt_voxel);
-    visit_loam_odometry(v, "loam", r.loam, /*prior_switch=*/true);
-    visit_fusion(v, r.fusion);
-    visit_pose_graph(v, r.graph);
-    v.table("validation", "held-out checks of a rebuilt tile (repair/repair_validation.hpp)", [&] {
-      RepairValidationSettings& c = s.validation;
-      v.number("inlier_mahalanobis2", c.inlier_mahalanobis2, positive(),
-               "squared Mahalanobis distance of an inlier (χ²(3))");
-      v.number("seam_band_m", c.seam_band_m, positive(), "m, band along a tile edge checked for steps");
-      v.number("seam_search_m", c.seam_search_m, positive(), "m, neighbour search across the edge");
-      v.count("seam_k", c.seam_k, 1, 1000, "neighbours fitted per seam point");
-      v.count("seam_min_neighbours", c.seam_min_neighbours, 1, 1000, "neighbours a seam plane needs");
-      v.number("seam_planarity_ratio", c.seam_planarity_ratio, positive(),
-               "smallest / middle eigenvalue of a seam plane");
-      v.number("seam_max_thickness_m", c.seam_max_thickness_m, positive(), "m, RMS thickness of a seam plane");
-      v.number("seam_min_normal_cos", c.seam_min_normal_cos, fraction(),
-               "both sides' planes face the same way within acos of this");
-      v.number("seam_max_edge_facing_cos", c.seam_max_edge_facing_cos, fraction(),
-               "planes facing the edge more than this are not across it");
-      v.count("seam_min_class_points", c.seam_min_class_points, 0, kMaxCount, "points a seam class needs");
-      v.number("neighbour_context_m", c.neighbour_context_m, non_negative(),
-               "m, valid tiles this far around join the held-out target");
-      // Completeness: the next robot's detector flags a tile whose map does
-      // not explain static returns, so the repair applies its support test.
-      v.number("completeness_voxel_m", c.completeness_voxel_m, closed(0.05, 5.0),
-               "m, support voxel of a held-out point (the detector's free-space resolution_m)");
-      v.count("completeness_min_sweeps", c.completeness_min_sweeps, 1, kMaxCount,
-              "held-out sweeps a voxel's hits need to be static (a passing car is in one)");
-      v.count("completeness_min_view_points", c.completeness_min_view_points, 1, kMaxCount,
-              "points a held-out view needs in the tile to be judged alone");
-      visit_ndt_matcher(v, "ndt", c.ndt);
-      visit_ndt_voxel(v, "voxel", c.voxel);
-    });
-    v.table("gate", "when a rebuilt tile is published (repair/repair_gate.hpp)", [&] {
-      RepairGateSettings& g = s.gate;
-      v.count("min_heldout_sweeps", g.min_heldout_sweeps, 0, kMaxCount, "held-out sweeps needed");
-      v.count("min_tile_points", g.min_tile_points, 0, kMaxCount, "held-out points in the tile needed");
-      v.number("max_median_residual_m", g.max_median_residual_m, positive(), "m, held-out NDT vs graph, median");
-      v.number("max_median_residual_rad", g.max_median_residual_rad, positive(), "rad, held-out NDT vs graph, median");
-      v.number("min_fit_ratio", g.min_fit_ratio, non_negative(), "rebuilt tile's inlier share over its surroundings'");
-      // A tile that leaves static returns unexplained is flagged again by
-      // the next robot (repair/repair_validation.hpp, completeness).
-      v.number("max_unsupported_fraction", g.max_unsupported_fraction, fraction(),
-               "share of the tile's held-out points with no map near, static ones only");
-      v.number("max_seam_step_m", g.max_seam_step_m, positive(), "m, largest step at a seam");
-      v.count("min_seam_points", g.min_seam_points, 0, kMaxCount, "seam points needed to judge a seam");
-      v.count("min_rebuilt_points", g.min_rebuilt_points, 0, kMaxCount,
-              "points a rebuilt tile needs (an empty tile is no repair)");
-    });
-  });
-}
-
-void visit_serve_options(SettingsVisitor& v, ServeOptions& s) {
-  v.table("serve", "fleetmap serve (api/api_server.hpp); command-line flags win", [&] {
-    v.text("listen", s.listen, {}, "HOST:PORT to listen on (port 0: any free port)");
-    v.count("threads", s.threads, 1, 1024, "worker threads = concurrent connections served");
-    v.flag("open_reads", s.open_reads, "allow reads of every map without a token");
-    v.text_list("open_maps", s.open_maps, 1024, "maps readable without a token");
-    v.text("access_log", s.access_log, {}, "JSON-lines access log: '-' stdout, 'off', or a file");
-    v.text("assets", s.assets, {}, "serve the dashboard from this directory (empty: the bundle built in)");
-    v.number("max_body_mb", s.max_body_mb, positive(4096.0), "MiB, largest request body accepted (413 beyond)");
-    v.number("max_radius_m", s.max_radius_m, positive(), "m, largest radius of a tile query");
-    v.count("max_tiles", s.max_tiles, 1, 10'000'000, "most tiles one query may cover");
-    v.count("timeout_s", s.timeout_s, 1, 3600, "s, read and write timeout per request");
-    v.number("header_timeout_s", s.header_timeout_s, positive(600.0),
-             "s, request line and headers must arrive within this");
-    v.number("pressured_header_timeout_s", s.pressured_header_timeout_s, positive(600.0),
-             "s, ...when the workers are nearly all busy");
-    v.number("body_timeout_s", s.body_timeout_s, positive(86400.0), "s, the body must arrive within this");
-    v.count("keep_alive_timeout_s", s.keep_alive_timeout_s, 1, 600, "s, idle wait for a connection's next request");
-    v.count("reserved_workers", s.reserved_workers, 0, 1023, "workers kept for new connections (0: threads / 8)");
-    v.count("max_header_kb", s.max_header_kb, 1, 1024, "KiB, largest request line + headers");
-    v.number("blob_cache_mb", s.blob_cache_mb, non_negative(65536.0), "MiB, tile blob cache (0: off)");
-    v.count("cache_ttl_ms", s.cache_ttl_ms, 0, 5000,
-            "ms, longest a cached tile head/validity is served (0: per request)");
-    v.text("read_replica", s.read_replica, {}, "a hot standby of the store for reads (empty: none; docs/scale.md)");
-    v.count("replica_max_wait_ms", s.replica_max_wait_ms, 0, 10000,
-            "ms, a read ahead of the standby waits this long before going to the primary");
-    v.number("validity_sweep_s", s.validity_sweep_s, non_negative(3600.0),
-             "s, interval of the retry of failed validity fusions (0: at start and after a failure only)");
-  });
-}
-
-// [robot]: `fleetmap robot`'s own options (tools/robot/robot_options.hpp).
-// The ranges are those robot_runtime.cpp's validate() enforces on flags.
-namespace {
-
-void visit_extrinsic(SettingsVisitor& v, const char* name, const char* comment, dataset::Extrinsic& e) {
-  v.table(name, comment, [&] {
-    v.number("x_m", e.translation_m.x(), closed(-100.0, 100.0), "m, x of the sensor's origin in base");
-    v.number("y_m", e.translation_m.y(), closed(-100.0, 100.0), "m, its y");
-    v.number("z_m", e.translation_m.z(), closed(-100.0, 100.0), "m, its z");
-    v.number("qx", e.rotation.x(), closed(-1.0, 1.0), "the rotation sensor -> base, a unit quaternion: x");
-    v.number("qy", e.rotation.y(), closed(-1.0, 1.0), "...y");
-    v.number("qz", e.rotation.z(), closed(-1.0, 1.0), "...z");
-    v.number("qw", e.rotation.w(), closed(-1.0, 1.0), "...w");
-  });
-}
-
-}  // namespace
-
-void visit_robot_options(SettingsVisitor& v, robot::RobotOptions& s, bool rig_table) {
-  v.table("robot", "fleetmap robot (docs/robot.md); command-line flags win", [&] {
-    v.text("server", s.server, {}, "the map server's URL, http://HOST:PORT");
-    v.text("map", s.map, {}, "map name on the server");
-    v.text("cache_dir", s.cache_dir, {}, "on-disk tile cache, kept across runs (empty: memory only)");
-    v.text("rig", s.rig, {}, "dataset directory or metadata.json stating the rig ([robot.sensors] goes over it)");
-    v.text("robot_id", s.robot_id, {}, "robot name in mismatch reports");
-    v.text("report_queue", s.report_queue, {}, "outbox file (empty: TRAJECTORY.reports.sqlite)");
-    v.table("inputs", "UDP sensor inputs (port 0: any free port, -1: off)", [&] {
-      v.text("listen", s.listen_host, {}, "address the UDP inputs bind to");
-      v.count("lidar_port", s.lidar_port, 0, 65535, "Velodyne data packets");
-      v.count("nmea_port", s.nmea_port, -1, 65535, "NMEA 0183 sentences (GGA, RMC, HDT, THS)");
-      v.count("sensor_port", s.sensor_port, -1, 65535, "IMU and wheel speed datagrams (sensors/sensor_datagram.hpp)");
-      v.text("nmea_device", s.nmea_device, {}, "serial device (or file) of NMEA sentences (empty: none)");
-      v.text("velodyne_model", s.velodyne_model, {"VLP-16", "VLP-32C", "HDL-32E"}, "VLP-16, VLP-32C or HDL-32E");
-      v.number("cut_azimuth_deg", s.cut_azimuth_deg, {0.0, 360.0, false, true},
-               "deg, Velodyne azimuth where a sweep starts");
-      v.number("hdop_to_std_m", s.hdop_to_std_m, {0.0, 100.0, true, true}, "m, a GGA fix's 1-sigma per unit of HDOP");
-      v.number("gnss_heading_std_deg", s.gnss_heading_std_deg, {0.0, 180.0, true, false},
-               "deg, 1-sigma of an HDT/THS heading");
-    });
-    v.table("clock", "one time base for every sensor (tools/robot/sensor_clock.hpp)", [&] {
-      v.number("epoch_unix_s", s.epoch_unix_s, closed(-1.0, 1e11),
-               "s, Unix time of stamp 0 (< 0: the start, to the second)");
-      v.number("max_offset_s", s.max_clock_offset_s, {0.0, 3600.0, true, false},
-               "s, stamps further than this from sensor time are dropped");
-      v.number("reanchor_after_s", s.clock_reanchor_after_s, {0.0, 3600.0, true, false},
-               "s, re-anchor once every stream stayed offset this long");
-    });
-    v.table("realtime", "the bounded input queue: the matcher takes the newest sweep, older ones are skipped", [&] {
-      v.count("sweep_queue", s.sweep_queue, 1, 64, "complete sweeps that may wait for the matcher");
-      v.count("aux_queue", s.aux_queue, 100, 1'000'000, "IMU, wheel and GNSS messages that may wait");
-      v.number("aux_wait_s", s.aux_wait_s, closed(0.0, 1.0), "s, longest wait of a sweep for the IMU to pass its end");
-    });
-    v.table("outputs", "where poses go (empty: off)", [&] {
-      v.text("pose_udp", s.pose_udp, {}, "HOST:PORT each pose is sent to as a JSON line");
-      v.text("http", s.http, {}, "HOST:PORT of /pose, /pose/stream and /metrics (bind it to 127.0.0.1)");
-    });
-    if (!rig_table) return;
-    v.table("sensors", "the sensor rig over what `rig` states: the lidar's sweep and range, the extrinsics", [&] {
-      dataset::DatasetMetadata& m = s.rig_metadata;
-      v.number("sweep_period_s", m.lidar.sweep_period_s, {0.0, 1.0, true, false}, "s, one lidar revolution");
-      v.number("lidar_max_range_m", m.lidar.max_range_m, {0.0, 1000.0, true, false},
-               "m, farther returns are dropped by the decoder");
-      visit_extrinsic(v, "lidar_to_base", "the lidar in base (T_base_lidar)", m.lidar_to_base);
-      visit_extrinsic(v, "imu_to_base", "the IMU in base (T_base_imu)", m.imu_to_base);
-      v.table("gnss_antenna_in_base", "the GNSS antenna's phase centre in base (the lever arm)", [&] {
-        v.number("x_m", m.gnss_antenna_in_base_m.x(), closed(-20.0, 20.0), "m, x in base");
-        v.number("y_m", m.gnss_antenna_in_base_m.y(), closed(-20.0, 20.0), "m, y in base");
-        v.number("z_m", m.gnss_antenna_in_base_m.z(), closed(-20.0, 20.0), "m, z in base");
-      });
-    });
-  });
-}
-
-// [loam]: `fleetmap localize --method loam` (repair/loam_localizer.hpp).
-void visit_loam_settings(SettingsVisitor& v, LoamLocalizerSettings& s) {
-  v.table("loam", "fleetmap localize --method loam (repair/loam_localizer.hpp)", [&] {
-    v.number(
-        "heading_alignment_distance_m", s.heading_alignment_distance_m, non_negative(),
-        "m of GNSS track the initial heading is fitted to (0: the receiver's heading; --loam-heading-distance wins)");
-    v.count("min_alignment_fixes", s.min_alignment_fixes, 3, kMaxCount, "fixes the heading fit needs");
-    v.number("alignment_outlier_m", s.alignment_outlier_m, positive(),
-             "m, fixes further from the first fit are dropped");
-    v.number("tilt_window_s", s.tilt_window_s, positive(), "s, accelerometer window of the initial roll and pitch");
-    v.number("gravity_tolerance_mps2", s.gravity_tolerance_mps2, positive(),
-             "m/s², used only when the mean force is this close to g");
-    v.count("max_failed_sweeps", s.max_failed_sweeps, 1, 1'000'000, "unregistered sweeps in a row: restart");
-    v.number("imu_buffer_s", s.imu_buffer_s, positive(), "s, gyro kept behind the last sweep (> the sweep period)");
-    v.number("drift_std_fraction", s.drift_std_fraction, non_negative(), "reported std: this share of the distance");
-    v.number("drift_yaw_std_rad_per_m", s.drift_yaw_std_rad_per_m, non_negative(), "rad/m, reported yaw std growth");
-    v.flag("imu_motion_prior", s.imu_motion_prior,
-           "the IMU prior of degenerate directions (--loam-no-motion-prior turns it off)");
-    visit_gnss(v, s.gnss);
-    visit_imu_gate(v, s.imu_gate);
-    visit_loam_odometry(v, "odometry", s.odometry, /*prior_switch=*/false);
   });
 }
 
