@@ -2,6 +2,9 @@
 # trajectory and IMU/GNSS/wheel models (C2). One library, fleetmap::sim.
 fleetmap_add_library(sim
   world.cpp
+  world_generation.cpp
+  urban_blocks.cpp
+  styled_blocks.cpp
   raycaster.cpp
   actors.cpp
   lidar_model.cpp
