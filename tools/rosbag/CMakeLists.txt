@@ -10,6 +10,7 @@ fleetmap_add_library(rosbag
   bag_source.cpp
   point_cloud_fields.cpp
   rosbag_import.cpp
+  rosbag_import_plan.cpp
   rosbag_export.cpp
 )
 target_link_libraries(fleetmap_rosbag
