@@ -57,6 +57,7 @@ add_executable(fleetmap
   cmd_bench.cpp
   cmd_migrate.cpp
   cmd_loadtest.cpp
+  loadtest_checks.cpp
   cmd_city.cpp
   cmd_config.cpp
 )

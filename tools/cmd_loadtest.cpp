@@ -45,67 +45,15 @@
 #include "storage/tile_codec.hpp"
 #include "tools/cli_args.hpp"
 #include "tools/commands.hpp"
-
-// After Eigen (through tools/cli_args.hpp): <resolv.h>, which httplib pulls in,
-// defines a macro `_res` that clashes with Eigen's parameter names.
-#include <httplib.h>
+#include "tools/loadtest_checks.hpp"
+#include "tools/loadtest_run.hpp"
 
 namespace fleetmap::tools {
 namespace {
 
-using json = nlohmann::json;
-using Clock = std::chrono::steady_clock;
-
-struct LoadOptions {
-  std::string server;
-  std::string map;
-  std::string robot_token;
-  std::string operator_token;
-  int robots = 10;
-  int operators = 2;
-  double duration_s = 10.0;
-  int workers = 16;
-  double query_period_s = 1.0;
-  double report_period_s = 0.5;
-  double feed_period_s = 5.0;
-  double commit_period_s = 1.0;
-  double radius_m = 60.0;
-  double speed_mps = 5.0;
-  int hot_tiles = 4;
-  int server_pid = 0;
-  unsigned seed = 1;
-  bool json_out = false;
-};
+using namespace loadtest;  // NOLINT(google-build-using-namespace): the run's shared types
 
 // --- measurements ---
-
-struct RouteStats {
-  std::vector<double> latency_ms;
-  std::map<int, std::uint64_t> statuses;  // 0: no answer (connection error)
-};
-
-// Per-worker counters, merged once at the end (no lock on the hot path).
-struct Tally {
-  std::map<std::string, RouteStats> routes;
-  double lag_sum_ms = 0;
-  double lag_max_ms = 0;
-  std::uint64_t events = 0;
-  void record(const std::string& route, int status, double ms) {
-    RouteStats& r = routes[route];
-    r.latency_ms.push_back(ms);
-    ++r.statuses[status];
-  }
-  void merge(Tally& other) {
-    for (auto& [name, r] : other.routes) {
-      RouteStats& mine = routes[name];
-      mine.latency_ms.insert(mine.latency_ms.end(), r.latency_ms.begin(), r.latency_ms.end());
-      for (auto [status, n] : r.statuses) mine.statuses[status] += n;
-    }
-    lag_sum_ms += other.lag_sum_ms;
-    lag_max_ms = std::max(lag_max_ms, other.lag_max_ms);
-    events += other.events;
-  }
-};
 
 double percentile(std::vector<double>& v, double q) {
   if (v.empty()) return 0.0;
@@ -145,83 +93,7 @@ ProcSample sample_process(int pid) {
   return s;
 }
 
-// --- HTTP ---
-
-struct Target {
-  std::string scheme_host_port;
-  std::string api;  // "/api/v1/maps/<map>"
-};
-
-class Http {
- public:
-  explicit Http(const std::string& server) : client_(server) {
-    client_.set_keep_alive(true);
-    client_.set_connection_timeout(5);
-    client_.set_read_timeout(30);
-    client_.set_write_timeout(30);
-  }
-  // Status 0 when no answer came (connection refused, reset, timeout).
-  int get(const std::string& path, const std::string& token, std::string* body = nullptr,
-          const std::string& if_none_match = "", std::string* etag = nullptr) {
-    httplib::Headers h = headers(token);
-    if (!if_none_match.empty()) h.emplace("If-None-Match", if_none_match);
-    auto r = client_.Get(path, h);
-    if (!r) return 0;
-    note_revision(*r);
-    if (body != nullptr) *body = std::move(r->body);
-    if (etag != nullptr) *etag = r->get_header_value("ETag");
-    return r->status;
-  }
-  int post(const std::string& path, const std::string& token, const std::string& payload, const char* type,
-           std::string* body) {
-    auto r = client_.Post(path, headers(token), payload, type);
-    if (!r) return 0;
-    note_revision(*r);
-    if (body != nullptr) *body = std::move(r->body);
-    return r->status;
-  }
-
-  // Read-your-writes on a server that reads from a standby (docs/scale.md):
-  // every request states the highest revision this client has seen.
-  void raise_min_revision(std::int64_t revision) { min_revision_ = std::max(min_revision_, revision); }
-
- private:
-  httplib::Headers headers(const std::string& token) const {
-    httplib::Headers h;
-    if (!token.empty()) h.emplace("Authorization", "Bearer " + token);
-    if (min_revision_ >= 0) h.emplace("X-Fleetmap-Min-Revision", std::to_string(min_revision_));
-    return h;
-  }
-  void note_revision(const httplib::Response& r) {
-    if (r.status < 200 || r.status >= 300 || !r.has_header("X-Fleetmap-Revision")) return;
-    try {
-      raise_min_revision(std::stoll(r.get_header_value("X-Fleetmap-Revision")));
-    } catch (const std::exception&) {
-      // A malformed header only costs read-your-writes, not the run.
-    }
-  }
-  httplib::Client client_;
-  std::int64_t min_revision_ = -1;
-};
-
-double ms_since(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
-
-// 0: no HTTP answer at all; 502/504: nginx found no server to answer.
-bool no_server_answer(int status) { return status == 0 || status == 502 || status == 504; }
-
 // --- the fleet ---
-
-struct TileRef {
-  std::int32_t ix = 0;
-  std::int32_t iy = 0;
-  bool operator<(const TileRef& o) const { return std::tie(ix, iy) < std::tie(o.ix, o.iy); }
-};
-
-struct MapShape {
-  double tile_size_m = 20.0;
-  std::vector<TileRef> tiles;
-  std::int64_t start_revision = 0;
-};
 
 struct Robot {
   int id = 0;
@@ -240,19 +112,6 @@ struct Event {
   bool operator>(const Event& o) const { return due > o.due; }
 };
 
-// Shared by workers and operators; guarded by `mutex`.
-struct RunState {
-  std::mutex mutex;
-  std::map<TileRef, std::set<std::string>> acked_reports;  // uids the server stored
-  std::vector<std::string> feed_violations;
-  // Acknowledged commits: tile -> (version -> content hash).
-  std::map<TileRef, std::map<std::int64_t, std::string>> acked_commits;
-  std::map<TileRef, std::map<std::int64_t, std::int64_t>> acked_revisions;  // published: version -> revision
-  std::uint64_t commits_attempted = 0, commits_conflicted = 0, commits_unknown = 0, stale_sent = 0;
-  std::map<int, std::uint64_t> stale_statuses;
-  std::set<TileRef> committed_tiles;
-};
-
 struct Position {
   double x, y;
 };
@@ -268,10 +127,6 @@ Position robot_position(const Robot& r, double t_s, double speed) {
 TileRef tile_at(const MapShape& shape, Position p) {
   return {static_cast<std::int32_t>(std::floor(p.x / shape.tile_size_m)),
           static_cast<std::int32_t>(std::floor(p.y / shape.tile_size_m))};
-}
-
-std::string tile_path(const Target& t, TileRef k) {
-  return t.api + "/tiles/" + std::to_string(k.ix) + "/" + std::to_string(k.iy);
 }
 
 class Fleet {
@@ -550,178 +405,7 @@ class Fleet {
   std::priority_queue<Event, std::vector<Event>, std::greater<Event>> queue_;
 };
 
-// --- reading the server's state back ---
-
-Result<json> get_json(Http& http, const std::string& path, const std::string& token) {
-  std::string body;
-  const int s = http.get(path, token, &body);
-  if (s != 200) return Unavailable("GET " + path + " answered " + std::to_string(s) + ": " + body.substr(0, 200));
-  json j = json::parse(body, nullptr, false);
-  if (j.is_discarded()) return DataLoss("GET " + path + ": not JSON");
-  return j;
-}
-
-Result<MapShape> read_shape(Http& http, const Target& t, const std::string& token) {
-  MapShape shape;
-  FLEETMAP_ASSIGN_OR_RETURN(const json map, get_json(http, t.api, token));
-  shape.tile_size_m = map.value("tile_size_m", 20.0);
-  shape.start_revision = map.value("current_revision", std::int64_t{0});
-  FLEETMAP_ASSIGN_OR_RETURN(const json overview, get_json(http, t.api + "/overview", token));
-  const json& ix = overview["ix"];
-  const json& iy = overview["iy"];
-  for (std::size_t i = 0; i < ix.size() && i < iy.size(); ++i) shape.tiles.push_back({ix[i], iy[i]});
-  if (shape.tiles.empty()) return FailedPrecondition("map has no tiles to drive over");
-  return shape;
-}
-
-// Each check appends what it found wrong; an empty list is a pass.
-void check_commits(Http& http, const Target& t, const LoadOptions& o, RunState& state, const std::string& run_id,
-                   std::vector<std::string>& violations) {
-  for (const TileRef& key : state.committed_tiles) {
-    auto history = get_json(http, tile_path(t, key) + "/history", o.operator_token);
-    if (!history.ok()) {
-      violations.push_back(history.status().message());
-      continue;
-    }
-    const json& versions = history->contains("versions") ? (*history)["versions"] : *history;
-    std::map<std::int64_t, int> seen;
-    std::vector<std::pair<std::int64_t, std::pair<std::int64_t, std::optional<std::int64_t>>>> published;
-    std::int64_t expect_version = 1;
-    for (const json& v : versions) {
-      const std::int64_t n = v.value("version", std::int64_t{0});
-      if (n != expect_version) {
-        violations.push_back("tile " + std::to_string(key.ix) + "," + std::to_string(key.iy) + ": version " +
-                             std::to_string(n) + " where " + std::to_string(expect_version) + " was due");
-      }
-      expect_version = n + 1;
-      ++seen[n];
-      const auto acked = state.acked_commits[key].find(n);
-      if (acked != state.acked_commits[key].end() && acked->second != v.value("content_hash", "")) {
-        violations.push_back("tile " + std::to_string(key.ix) + "," + std::to_string(key.iy) + " version " +
-                             std::to_string(n) + " has another content hash than acknowledged");
-      }
-      const std::string message = v.value("message", "");
-      if (message.find("-stale") != std::string::npos && message.rfind(run_id, 0) == 0) {
-        violations.push_back("a stale commit was stored: " + message);
-      }
-      if (v.value("state", "") == "published" && v["revision"].is_number_integer()) {
-        std::optional<std::int64_t> parent;
-        if (v["parent_version"].is_number_integer()) parent = v["parent_version"].get<std::int64_t>();
-        published.push_back({v["revision"].get<std::int64_t>(), {n, parent}});
-      }
-    }
-    for (const auto& [version, hash] : state.acked_commits[key]) {
-      if (seen[version] != 1) {
-        violations.push_back("acknowledged version " + std::to_string(version) + " of tile " + std::to_string(key.ix) +
-                             "," + std::to_string(key.iy) + " appears " + std::to_string(seen[version]) + " times");
-      }
-    }
-    for (const auto& [version, revision] : state.acked_revisions[key]) {
-      const bool found = std::any_of(published.begin(), published.end(),
-                                     [&](const auto& p) { return p.second.first == version && p.first == revision; });
-      if (!found) violations.push_back("acknowledged publication of version " + std::to_string(version) + " missing");
-    }
-    std::sort(published.begin(), published.end());
-    for (std::size_t i = 1; i < published.size(); ++i) {
-      if (published[i].second.second != published[i - 1].second.first) {
-        violations.push_back("tile " + std::to_string(key.ix) + "," + std::to_string(key.iy) + ": version " +
-                             std::to_string(published[i].second.first) + " is not based on the previous head " +
-                             std::to_string(published[i - 1].second.first));
-      }
-    }
-  }
-  // No answer (the connection or the server behind nginx died) is an unknown
-  // outcome, not an answer; the history check above shows none was stored.
-  for (const auto& [status, n] : state.stale_statuses) {
-    if (status != 409 && !no_server_answer(status)) {
-      violations.push_back(std::to_string(n) + " stale commits answered " + std::to_string(status) + " instead of 409");
-    }
-  }
-}
-
-void check_feed(Http& http, const Target& t, const LoadOptions& o, const MapShape& shape, RunState& state,
-                std::vector<std::string>& violations, std::int64_t& end_revision) {
-  std::int64_t since = shape.start_revision;
-  std::set<std::pair<std::int64_t, std::pair<TileRef, std::int64_t>>> feed;
-  for (int page = 0; page < 100000; ++page) {
-    auto j = get_json(http, t.api + "/changes?since=" + std::to_string(since) + "&limit=500", o.robot_token);
-    if (!j.ok()) {
-      violations.push_back(j.status().message());
-      return;
-    }
-    for (const json& c : (*j)["changes"]) {
-      const std::int64_t rev = c.value("revision", std::int64_t{-1});
-      if (rev != since + 1) {
-        violations.push_back("change feed: revision " + std::to_string(rev) + " after " + std::to_string(since));
-      }
-      since = rev;
-      feed.insert({rev, {TileRef{c.value("ix", 0), c.value("iy", 0)}, c.value("version", std::int64_t{0})}});
-    }
-    end_revision = since;
-    if (!j->value("has_more", false)) break;
-  }
-  for (const auto& [key, versions] : state.acked_revisions) {
-    for (const auto& [version, revision] : versions) {
-      if (feed.count({revision, {key, version}}) == 0) {
-        violations.push_back("change feed lacks revision " + std::to_string(revision) + " (tile " +
-                             std::to_string(key.ix) + "," + std::to_string(key.iy) + " version " +
-                             std::to_string(version) + ")");
-      }
-    }
-  }
-  for (const std::string& v : state.feed_violations) violations.push_back("robot feed poll: " + v);
-}
-
-void check_reports(Http& http, const Target& t, const LoadOptions& o, RunState& state, const std::string& run_id,
-                   std::vector<std::string>& violations, std::uint64_t& acked_total) {
-  auto validity = get_json(http, t.api + "/validity", o.robot_token);
-  std::map<TileRef, json> evidence;
-  if (validity.ok()) {
-    for (const json& v : (*validity)["tiles"]) {
-      evidence[{v.value("ix", 0), v.value("iy", 0)}] =
-          json::parse(v.value("evidence_json", std::string("{}")), nullptr, false);
-    }
-  }
-  for (const auto& [key, uids] : state.acked_reports) {
-    acked_total += uids.size();
-    std::map<std::string, int> stored;
-    std::int64_t total_stored = 0;
-    std::int64_t after = 0;
-    for (int page = 0; page < 10000; ++page) {
-      auto j = get_json(http,
-                        t.api + "/reports?ix=" + std::to_string(key.ix) + "&iy=" + std::to_string(key.iy) +
-                            "&after_id=" + std::to_string(after) + "&limit=1000",
-                        o.robot_token);
-      if (!j.ok()) {
-        violations.push_back(j.status().message());
-        break;
-      }
-      for (const json& r : (*j)["reports"]) {
-        ++total_stored;
-        const std::string uid = r.value("report_uid", "");
-        if (uid.rfind(run_id, 0) == 0) ++stored[uid];
-      }
-      after = j->value("next_after_id", after);
-      if (!j->value("has_more", false)) break;
-    }
-    for (const std::string& uid : uids) {
-      if (stored[uid] != 1) {
-        violations.push_back("report " + uid + " stored " + std::to_string(stored[uid]) + " times");
-      }
-    }
-    const auto e = evidence.find(key);
-    if (e == evidence.end() || !e->second.is_object() || !e->second.contains("reports")) {
-      violations.push_back("tile " + std::to_string(key.ix) + "," + std::to_string(key.iy) +
-                           " has acknowledged reports but no fused validity");
-      continue;
-    }
-    const std::int64_t counted = e->second["reports"].value("total", std::int64_t{-1});
-    if (counted != total_stored) {
-      violations.push_back("tile " + std::to_string(key.ix) + "," + std::to_string(key.iy) + ": validity counts " +
-                           std::to_string(counted) + " reports, the store holds " + std::to_string(total_stored));
-    }
-  }
-}
+// --- the run ---
 
 // The robot actions the schedule asks for in the run (what an unsaturated
 // pool executes).
