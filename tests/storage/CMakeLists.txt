@@ -6,6 +6,8 @@ target_link_libraries(storage_crash_writer PRIVATE fleetmap::storage)
 fleetmap_add_test(storage_tests
   SOURCES checksum_test.cpp tile_codec_test.cpp tile_store_conformance.cpp sqlite_tile_store_test.cpp crash_test.cpp
           validity_backlog_conformance.cpp
+          store_records_conformance.cpp
+          concurrent_write_conformance.cpp
   LIBS fleetmap::storage fleetmap::mapserver nlohmann_json::nlohmann_json PkgConfig::ZSTD SQLite::SQLite3)
 add_dependencies(storage_tests storage_crash_writer)
 target_compile_definitions(storage_tests PRIVATE FLEETMAP_CRASH_WRITER="$<TARGET_FILE:storage_crash_writer>")
@@ -18,7 +20,9 @@ target_compile_definitions(storage_tests PRIVATE FLEETMAP_CRASH_WRITER="$<TARGET
 # binary through tools/pg_test_server.sh unless FLEETMAP_TEST_PG_URI is set,
 # serves every case; each case uses its own schema.
 add_executable(storage_postgres_tests tile_store_conformance.cpp postgres_tile_store_test.cpp
-  store_migration_test.cpp validity_backlog_conformance.cpp read_replica_routing_test.cpp)
+  store_migration_test.cpp validity_backlog_conformance.cpp read_replica_routing_test.cpp
+  store_records_conformance.cpp
+  concurrent_write_conformance.cpp)
 fleetmap_target_options(storage_postgres_tests)
 target_link_libraries(storage_postgres_tests PRIVATE fleetmap::storage fleetmap::mapserver fleetmap::api
   PkgConfig::HTTPLIB nlohmann_json::nlohmann_json
