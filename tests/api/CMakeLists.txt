@@ -3,6 +3,7 @@
 fleetmap_add_test(api_tests
   SOURCES
     api_server_test.cpp
+    api_server_write_test.cpp
     api_concurrency_test.cpp
     access_log_test.cpp
     blob_cache_test.cpp
