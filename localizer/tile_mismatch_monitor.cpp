@@ -251,6 +251,27 @@ std::uint32_t TileMismatchMonitor::count_static_clusters() {
   return clusters;
 }
 
+namespace {
+// Does the map cell's mean (the origin of the offsets) lie in front of the
+// thin surface the scan's points in the cell lie on, between it and the
+// sensor? The surface's normal is the scan's thinnest axis, or for a line
+// (one ring across the surface) the rays' direction square to the line;
+// turned along the rays, the surface lies beyond the mean when the scan's
+// mean offset has a positive component along it. A degenerate geometry (the
+// rays along the line) says yes: the cell is judged as before.
+bool map_in_front_of(const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>& scan, bool line,
+                     const Eigen::Vector3d& scan_mean, const Eigen::Vector3d& ray_sum) {
+  const Eigen::Vector3d u = ray_sum.normalized();
+  Eigen::Vector3d normal = scan.eigenvectors().col(0);
+  if (line) {
+    const Eigen::Vector3d along = scan.eigenvectors().col(2);
+    normal = u - along * along.dot(u);
+    if (normal.norm() < 1e-6) return true;
+  }
+  return normal.dot(u) * normal.dot(scan_mean) > 0.0;
+}
+}  // namespace
+
 TileMismatchMonitor::BlobCellCounts TileMismatchMonitor::judge_blob_cells(TileKey key, std::size_t& next) const {
   BlobCellCounts out;
   while (next < blob_hits_.size() && blob_hits_[next].tile < key) ++next;
@@ -277,7 +298,8 @@ TileMismatchMonitor::BlobCellCounts TileMismatchMonitor::judge_blob_cells(TileKe
     eig.computeDirect(covariance);
     const double ratio = settings_.blob_max_scan_thickness;
     const double thin = ratio * ratio * map_thinnest;
-    bool surface = eig.eigenvalues()(1) <= thin;  // a line: one ring across a surface
+    const bool line = eig.eigenvalues()(1) <= thin;  // one ring across a surface
+    bool surface = line;
     if (!surface && eig.eigenvalues()(0) <= thin) {
       // A plane: a surface, unless its thin axis is the elevation direction
       // (one ring through a volume spreads in azimuth and depth alone).
@@ -288,6 +310,10 @@ TileMismatchMonitor::BlobCellCounts TileMismatchMonitor::judge_blob_cells(TileKe
               ? Eigen::Vector3d(-u.z() * horizontal.normalized() + horizontal.norm() * Eigen::Vector3d::UnitZ())
               : Eigen::Vector3d::UnitX();
       surface = std::abs(eig.eigenvectors().col(0).dot(elevation)) < settings_.blob_ring_plane_cos;
+    }
+    if (surface && settings_.blob_needs_map_in_front && !map_in_front_of(eig, line, mean, ray_sum)) {
+      ++out.near_face_cells;
+      continue;
     }
     if (surface) {
       ++out.blurred_cells;
@@ -791,6 +817,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         {"blob_cells", blobs.blurred_cells},
         {"blurred_points", blobs.blurred_points},
         {"permeable_cells", blobs.permeable_cells},
+        {"near_face_cells", blobs.near_face_cells},
         {"permeable_rays", w.permeable_rays},
         {"uncovered", w.uncovered},
         {"behind_foliage", w.behind_foliage},

@@ -192,6 +192,18 @@ struct TileMismatchSettings {
   std::uint32_t blob_min_cell_points = 10;
   double blob_max_scan_thickness = 0.35;
   double blob_ring_plane_cos = 0.9;
+  // ...and only where the map cell's mean lies in front of that surface,
+  // between it and the sensor (along the surface's normal turned with the
+  // rays). Displaced map points spread to both sides of the true surface
+  // and the spurious ones fill the space before it, so the rays that reach
+  // the surface pass through map mass. An intact cell that is a blob
+  // because it holds several surfaces (a box, a corner, a kerb below a
+  // hedge) is seen face by face, and the face the rays reach is its near
+  // side: nothing mapped lies in front of a surface a ray reaches (the
+  // free-space argument of ray-traced occupancy, OctoMap, Hornung et al.
+  // 2013, at the scale of one cell with its Gaussian for its points), so
+  // its mean lies behind. false counts every thin cell, as before.
+  bool blob_needs_map_in_front = true;
   // Survey coverage: a map stops where its survey's range stopped (a map
   // cropped at 40 m from its route), and a scan point beyond that is no
   // sign that the map lost anything. Per scan, the farthest map column
@@ -400,6 +412,7 @@ class TileMismatchMonitor {
   struct BlobCellCounts {
     std::uint32_t blurred_cells = 0;
     std::uint64_t blurred_points = 0;
+    std::uint32_t near_face_cells = 0;  // thin, but the map lies behind it (blob_needs_map_in_front)
     std::uint32_t permeable_cells = 0;
   };
 

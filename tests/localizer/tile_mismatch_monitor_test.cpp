@@ -524,6 +524,17 @@ TEST(TileMismatchMonitor, ARealSurveyMapHasAlmostNoBlobCells) {
   EXPECT_LT(static_cast<double>(blobs), 0.01 * static_cast<double>(cells.size()));
 }
 
+// The east wall's face lies 0.2 m inside its 1 m cells and the survey
+// mapped both its faces: each cell keeps the displaced points that stay in
+// it, so its mean lies behind the face the robot sees, and the map-in-front
+// rule takes the cell for a near face (a known limit, docs/validity.md).
+// The tests below are about the blurred-cell count itself: the rule off.
+TileMismatchSettings blurred_wall_settings() {
+  TileMismatchSettings s = without_violations();
+  s.blob_needs_map_in_front = false;
+  return s;
+}
+
 TEST(TileMismatchMonitor, ABlurredStretchOfABusyTileIsCountedInCells) {
   // Only the far end of tile (1,0) blurred (x >= 36 m: floor and the east
   // wall): most of the tile's points land on its intact floor near the
@@ -532,7 +543,7 @@ TEST(TileMismatchMonitor, ABlurredStretchOfABusyTileIsCountedInCells) {
   // in dozens of different blob cells.
   for (const bool count_cells : {true, false}) {
     SCOPED_TRACE(count_cells ? "blob cells counted" : "blob share alone");
-    TileMismatchSettings s = without_violations();
+    TileMismatchSettings s = blurred_wall_settings();
     s.ok_report_interval_s = 0.0;  // every window reported, ok or not
     if (!count_cells) {
       s.suspect_blob_cells = 1000000;
@@ -617,7 +628,10 @@ TEST(TileMismatchMonitor, FoliageIsPermeableNotBlurred) {
     SCOPED_TRACE(thickness_test ? "scan thickness judged" : "every blob cell counted");
     TileMismatchSettings s;
     s.ok_report_interval_s = 0.0;
-    if (!thickness_test) s.blob_max_scan_thickness = 1e3;
+    if (!thickness_test) {
+      s.blob_max_scan_thickness = 1e3;
+      s.blob_needs_map_in_front = false;
+    }
     Scene scene(survey_with_garden(), s);
     std::uint64_t permeable = 0, blurred = 0, blob_points = 0;
     const bool condemned = run_foliage_scans(scene, garden(), 50, [&](const nlohmann::json& detail) {
@@ -649,7 +663,7 @@ TEST(TileMismatchMonitor, ABlurredWallBehindFoliageIsStillBlurred) {
   for (Eigen::Vector3d& p : map) {
     if (p.x() >= 38.5) p += Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
   }
-  Scene scene(std::move(map), without_violations());
+  Scene scene(std::move(map), blurred_wall_settings());
   bool condemned = false;
   for (int k = 0; k < 31 && !condemned; ++k) {
     const auto sweep = testing::simulate_sweep_with_foliage(testing::two_tile_world(), garden(), kSensor, 50 + k);
@@ -659,6 +673,46 @@ TEST(TileMismatchMonitor, ABlurredWallBehindFoliageIsStillBlurred) {
   }
   EXPECT_TRUE(condemned);
   EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+}
+
+TEST(TileMismatchMonitor, BoxesThatEachFillACellAreSeenByTheirNearFaceNotBlurred) {
+  // An intact map of a row of 0.8 m boxes (planters on a wall, lamp
+  // housings), each inside one 1 m cell: a hollow box is an isotropic blob
+  // there, and the robot sees its near face, a thin surface. The cell's
+  // mean, the box's centre, lies behind that face, so the map puts nothing
+  // in front of it: nothing is blurred and the tile stays ok. Counting every
+  // thin blob cell (the rule off) the same scans condemn the intact tile.
+  std::vector<WorldBox> world = testing::two_tile_world();
+  for (int k = 0; k < 12; ++k) {
+    const double y = 4.0 + k;
+    world.push_back({{29.1, y + 0.1, 1.1}, {29.9, y + 0.9, 1.9}});
+  }
+  for (const bool rule : {true, false}) {
+    SCOPED_TRACE(rule ? "map in front needed" : "every thin blob cell counted");
+    TileMismatchSettings s;
+    s.blob_needs_map_in_front = rule;
+    s.ok_report_interval_s = 0.0;  // every window reported, ok or not
+    Scene scene(testing::sample_world(world, 40.0, 3), s);
+    std::uint64_t blurred = 0, near_faces = 0;
+    std::vector<TileKey> became_broken;
+    for (const auto& r : scene.run(world, kSensor, 12.0, &became_broken)) {
+      if (r.key != TileKey{1, 0}) continue;
+      const auto detail = nlohmann::json::parse(r.detail_json);
+      blurred += detail.at("blob_cells").get<std::uint64_t>();
+      near_faces += detail.at("near_face_cells").get<std::uint64_t>();
+    }
+    std::printf("blurred cells %llu, near faces %llu\n", static_cast<unsigned long long>(blurred),
+                static_cast<unsigned long long>(near_faces));
+    if (rule) {
+      EXPECT_EQ(blurred, 0u);
+      EXPECT_GT(near_faces, 0u);
+      EXPECT_TRUE(became_broken.empty());
+      EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kOk);
+    } else {
+      EXPECT_EQ(near_faces, 0u);
+      EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+    }
+  }
 }
 
 TEST(TileMismatchMonitor, AHedgeThatGrewIsVegetationChangeNotStructure) {

@@ -249,6 +249,8 @@ void visit_mismatch(SettingsVisitor& v, TileMismatchSettings& s) {
              "scan thickness / map thickness that contradicts a blob");
     v.number("blob_ring_plane_cos", s.blob_ring_plane_cos, fraction(),
              "|cos| of a thin axis along the elevation (one ring)");
+    v.flag("blob_needs_map_in_front", s.blob_needs_map_in_front,
+           "a thin blob cell is blurred only if the map's mean lies in front of the scan's surface");
     v.count("vegetation_radius_voxels", s.vegetation_radius_voxels, 0, 16,
             "voxels from map foliage counted as vegetation (0: off)");
     v.count("vegetation_points", s.vegetation_points, 0, kMaxCount,
