@@ -31,6 +31,7 @@ fleetmap_add_library(localizer
   trajectory_io.cpp
   ukf.cpp
   ukf_measurements.cpp
+  voxel_column_index.cpp
   voxel_downsample.cpp
   voxel_stats.cpp
 )

@@ -14,6 +14,8 @@
 #include <sstream>
 #include <utility>
 
+#include "localizer/voxel_column_index.hpp"
+
 namespace fleetmap {
 namespace {
 
@@ -24,13 +26,7 @@ std::int32_t floor_div(std::int32_t a, std::int32_t b) {
   return (a % b != 0 && ((a < 0) != (b < 0))) ? q - 1 : q;
 }
 
-std::uint64_t pack(const octomap::OcTreeKey& k) {
-  return (static_cast<std::uint64_t>(k[0]) << 32) | (static_cast<std::uint64_t>(k[1]) << 16) | k[2];
-}
-octomap::OcTreeKey unpack(std::uint64_t p) {
-  return octomap::OcTreeKey(static_cast<octomap::key_type>(p >> 32), static_cast<octomap::key_type>(p >> 16),
-                            static_cast<octomap::key_type>(p));
-}
+std::uint64_t pack(const octomap::OcTreeKey& k) { return VoxelColumnIndex::pack(k[0], k[1], k[2]); }
 
 // Per-thread scratch of check(): OctoMap's KeyRay preallocates 100k keys,
 // so it is made once per thread and reused scan after scan.
@@ -146,8 +142,9 @@ bool ray_meets_surface(const std::vector<Eigen::Vector3f>& points_m, const Voxel
 }
 
 struct FreeSpaceChecker::TileTree {
-  explicit TileTree(double resolution_m) : tree(resolution_m) {}
-  octomap::OcTree tree;
+  // The occupied voxels (keys): what an occupancy octree of the tile's
+  // points would answer as occupied, in a constant-time lookup.
+  VoxelColumnIndex occupied_index;
   std::size_t occupied = 0;
   std::size_t permeable = 0;
   std::vector<std::uint64_t> keys;         // packed keys of the occupied voxels, sorted
@@ -155,10 +152,10 @@ struct FreeSpaceChecker::TileTree {
   std::vector<Eigen::Vector3f> points_m;   // map frame, grouped by voxel
   std::vector<Eigen::Vector2f> columns_m;  // centres of the occupied coverage columns, map frame
   SurveyViewpoints viewpoints;             // where this tile version was seen from, map frame
+  // The surface of an occupied voxel, or null when the voxel is empty.
   const VoxelSurface* surface(const octomap::OcTreeKey& key) const {
-    const std::uint64_t packed = pack(key);
-    const auto it = std::lower_bound(keys.begin(), keys.end(), packed);
-    return it != keys.end() && *it == packed ? &surfaces[static_cast<std::size_t>(it - keys.begin())] : nullptr;
+    const std::uint32_t i = occupied_index.find(key[0], key[1], key[2]);
+    return i == VoxelColumnIndex::kNone ? nullptr : &surfaces[i];
   }
 };
 
@@ -246,12 +243,11 @@ Status FreeSpaceChecker::add_tile(const TileCloud& cloud) {
     keys.emplace_back(pack(key), i);
   }
   std::sort(keys.begin(), keys.end());
-  auto tile = std::make_shared<TileTree>(settings_.resolution_m);
+  auto tile = std::make_shared<TileTree>();
   for (std::size_t begin = 0; begin < keys.size();) {
     std::size_t end = begin;
     while (end < keys.size() && keys[end].first == keys[begin].first) ++end;
     if (end - begin >= settings_.min_points_per_voxel) {
-      tile->tree.updateNode(unpack(keys[begin].first), true, /*lazy_eval=*/true);
       ++tile->occupied;
       // Mean and (for planar points) normal of the voxel's points, relative to the tile origin.
       Eigen::Vector3d sum = Eigen::Vector3d::Zero();
@@ -290,7 +286,10 @@ Status FreeSpaceChecker::add_tile(const TileCloud& cloud) {
     }
     begin = end;
   }
-  tile->tree.updateInnerOccupancy();
+  FLEETMAP_ASSIGN_OR_RETURN(tile->occupied_index,
+                            VoxelColumnIndex::build(tile->keys, static_cast<std::uint32_t>(first_x + kKeyCenter),
+                                                    static_cast<std::uint32_t>(first_y + kKeyCenter),
+                                                    static_cast<std::uint32_t>(voxels_per_tile_)));
   if (!cloud.viewpoints.empty()) {
     std::vector<SurveyViewpoint> seen_from;
     seen_from.reserve(cloud.viewpoints.size());
@@ -563,14 +562,13 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
             }
           }
           if (!tree) continue;
-          const octomap::OcTreeNode* node = tree->tree.search(key);
-          if (!node || !tree->tree.isNodeOccupied(node)) continue;
           const VoxelSurface* surface = tree->surface(key);
-          if (surface && surface->permeable) {
+          if (!surface) continue;  // an empty voxel
+          if (surface->permeable) {
             permeable_here = true;  // what a volume of scatterers lets through
             continue;
           }
-          if (surface && crosses_surface(*tree, *surface)) {
+          if (crosses_surface(*tree, *surface)) {
             if (supported(key)) {
               supported_here = true;
               continue;
@@ -639,10 +637,9 @@ void FreeSpaceChecker::map_support(const std::vector<Eigen::Vector3d>& points_m,
               if (x < 0 || y < 0 || z < 0 || x > 65535 || y > 65535 || z > 65535) continue;
               const TileTree* tree = find_tree(tile_of_key(x, y));
               if (!tree) continue;
-              const octomap::OcTreeNode* node = tree->tree.search(
-                  octomap::OcTreeKey(static_cast<octomap::key_type>(x), static_cast<octomap::key_type>(y),
-                                     static_cast<octomap::key_type>(z)));
-              found = node && tree->tree.isNodeOccupied(node);
+              found =
+                  tree->surface(octomap::OcTreeKey(static_cast<octomap::key_type>(x), static_cast<octomap::key_type>(y),
+                                                   static_cast<octomap::key_type>(z))) != nullptr;
             }
           }
         }

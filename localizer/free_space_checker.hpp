@@ -7,12 +7,14 @@
 // violation" of change detection by ray casting (the inverse sensor model of
 // occupancy mapping: Moravec & Elfes 1985; OctoMap, Hornung et al. 2013).
 //
-// Per resident tile an OctoMap occupancy octree of the tile's map points is
-// built once when the tile loads (add_tile, on the tile loader's thread, off
-// the matcher's path). check() casts a bounded subsample of a scan's rays
-// through them with OcTree::computeRayKeys and counts, per tile, the rays
-// that crossed the tile and those that crossed at least one of its occupied
-// voxels.
+// Per resident tile the occupied voxels of the tile's map points (an
+// occupancy grid in OctoMap's key space, held as a VoxelColumnIndex: the
+// leaves an occupancy octree of those points would hold, looked up in
+// constant time) are built once when the tile loads (add_tile, on the tile
+// loader's thread, off the matcher's path). check() casts a bounded
+// subsample of a scan's rays through them with OcTree::computeRayKeys
+// (3D-DDA) and counts, per tile, the rays that crossed the tile and those
+// that crossed at least one of its occupied voxels.
 //
 // Where a ray stops: short of its hit by stop_margin_m (range noise, pose
 // error, the voxel the hit itself lies in), and where it is still
@@ -24,15 +26,15 @@
 // the hit), and for beams pointing down also the ground's (vertical) — the
 // more grazing of the two — capped at max_stop_margin_m.
 //
-// Frames: the octrees are in the map frame (OctoMap's 16-bit keys cover
+// Frames: the voxel grids are in the map frame (OctoMap's 16-bit keys cover
 // ±32768 · resolution_m, 13 km at 0.4 m: more than a map frame's 10 km).
-// The resolution must divide the tile size so each octree voxel lies in one
+// The resolution must divide the tile size so each voxel lies in one
 // tile and the tile of a ray key is exact integer arithmetic.
 //
 // Thread safety: add_tile / remove_tile may be called from any thread, also
 // while check() runs; check() itself from one thread at a time (it reuses
 // per-thread scratch) and runs its rays in parallel (TBB, its own arena of
-// num_threads) on immutable octrees.
+// num_threads) on immutable voxel grids.
 #pragma once
 
 #include <Eigen/Core>
@@ -167,14 +169,14 @@ class FreeSpaceChecker {
 
   const FreeSpaceSettings& settings() const { return settings_; }
 
-  // Builds the occupancy octree of one tile (points relative to the tile
+  // Builds the occupied voxels of one tile (points relative to the tile
   // origin, as TileCloud holds them) and replaces any previous one of that
   // key. Cost ~ the tile's points; call it where tiles are loaded.
   Status add_tile(const TileCloud& cloud);
   void remove_tile(TileKey key);
   bool has_tile(TileKey key) const;
   std::size_t tile_count() const;
-  // Occupied voxels of a tile's octree (0 when absent), for diagnostics.
+  // Occupied voxels of a tile (0 when absent), for diagnostics.
   std::size_t occupied_voxels(TileKey key) const;
   // ...of which permeable (volume_* settings), for diagnostics and tests.
   std::size_t permeable_voxels(TileKey key) const;
