@@ -12,6 +12,7 @@
 #include <sstream>
 
 #include "localizer/fast_exp.hpp"
+#include "localizer/ndt_voxel_memo.hpp"
 
 namespace fleetmap {
 namespace {
@@ -116,32 +117,6 @@ void add_point_derivatives_upper(const Eigen::Vector3d& r, const Eigen::Vector3d
     }
   }
 }
-
-// The voxels a run of source points looked up last, direct mapped: the
-// source is voxel-ordered (voxel_downsample), so neighbouring points ask for
-// mostly the same voxels, and a hit here is a read from the stack instead of
-// a probe into the target's table (usually a cache miss). Exact: it returns
-// what NdtTarget::cell_index returns.
-class VoxelMemo {
- public:
-  VoxelMemo() { std::fill(std::begin(keys_), std::end(keys_), VoxelKey::kEmptyKey); }
-  std::uint32_t cell_index(const NdtTarget& target, const VoxelKey& key) {
-    // An invalid key's packed form could alias a valid one's: not memoised.
-    if (!key.valid()) return NdtTarget::kNoCell;
-    const std::uint64_t packed = key.packed();
-    const std::size_t slot = static_cast<std::size_t>((packed * 0x9E3779B97F4A7C15ull) >> (64 - kSlotBits));
-    if (keys_[slot] != packed) {
-      keys_[slot] = packed;
-      cells_[slot] = target.cell_index(key);
-    }
-    return cells_[slot];
-  }
-
- private:
-  static constexpr int kSlotBits = 9;
-  std::uint64_t keys_[1 << kSlotBits];
-  std::uint32_t cells_[1 << kSlotBits];
-};
 
 // The (point, cell) pairs of a run of consecutive source points, as
 // structure of arrays so score_pairs' loops vectorise. A point's pairs are

@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "localizer/ndt_voxel_memo.hpp"
 #include "localizer/voxel_key.hpp"
 
 namespace fleetmap {
@@ -36,14 +37,26 @@ double seconds_since(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
 
+// The cell lookups of a run of points' 3x3x3 blocks: a run of 1024 points
+// (a 1 m target's points at a 0.6 m source leaf) touches a few thousand voxels.
+using BlockMemo = BasicVoxelMemo<12>;
+
+// target.find(key), through the memo.
+const NdtTarget::Cell* find_cell(const NdtTarget& target, const VoxelKey& key, BlockMemo& memo) {
+  const std::uint32_t index = memo.cell_index(target, key);
+  return index == NdtTarget::kNoCell ? nullptr : &target.cells()[index];
+}
+
 // Squared Mahalanobis distance of p to the nearest-fitting cell of the
 // 3x3x3 voxel block around it (+inf when the block has no cell), and that cell.
+// The cell lookups go through `memo` (neighbouring points share most of
+// their blocks).
 double best_mahalanobis2(const NdtTarget& target, const Eigen::Vector3d& p_target_m, const VoxelKey& center,
-                         const NdtTarget::Cell*& best_cell) {
+                         const NdtTarget::Cell*& best_cell, BlockMemo& memo) {
   double best = std::numeric_limits<double>::infinity();
   best_cell = nullptr;
   auto score = [&](const VoxelKey& key) {
-    if (const NdtTarget::Cell* cell = target.find(key)) {
+    if (const NdtTarget::Cell* cell = find_cell(target, key, memo)) {
       const Eigen::Vector3d q = p_target_m - cell->mean_m;
       const double m2 = q.dot(cell->inverse_covariance * q);
       if (m2 < best) {
@@ -388,8 +401,9 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
   normals_.reserve(points.size());
 
   // Per point: its tile and what the map says about it (parallel, no allocation).
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points.size(), 256),
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points.size(), 1024),
                     [&](const tbb::blocked_range<std::size_t>& range) {
+                      BlockMemo memo;
                       for (std::size_t i = range.begin(); i != range.end(); ++i) {
                         PointVerdict& v = verdicts_[i];
                         v.kind = 0;
@@ -401,13 +415,13 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
                         const auto key = target.key_of(p_target);
                         if (!key) continue;
                         const NdtTarget::Cell* cell = nullptr;
-                        const double m2 = best_mahalanobis2(target, p_target, *key, cell);
+                        const double m2 = best_mahalanobis2(target, p_target, *key, cell, memo);
                         v.kind = m2 <= gate ? 1 : (std::isfinite(m2) ? 2 : 3);
                         // The surface the ray ends on, for its free-space stop distance.
                         v.normal = v.kind == 1 ? cell_normal(*cell) : Eigen::Vector3f::Zero();
                         // The blurred-map test judges the cell of the voxel the point
                         // falls in (the best-fitting of 27 blurred cells is a lottery).
-                        const NdtTarget::Cell* own = target.find(*key);
+                        const NdtTarget::Cell* own = find_cell(target, *key, memo);
                         const double thinnest = own ? blob_thinnest_variance(*own, settings_) : 0.0;
                         v.in_blob = thinnest > 0.0;
                         v.cell = key->packed();
@@ -578,6 +592,7 @@ bool TileMismatchMonitor::explained_by_a_shift(const MismatchScan& scan, TileKey
   const std::size_t stride = std::max<std::size_t>(1, misfits / s.shift_test_points);
   std::size_t k = 0, sampled = 0;
   std::uint32_t counts[64] = {0};
+  BlockMemo memo;
   const int steps = static_cast<int>(std::floor(s.shift_test_max_m / s.shift_test_step_m + 1e-9));
   const int shifts = 2 * steps + 1;  // <= 63 (validate)
   for (std::size_t i = 0; i < points.size(); ++i) {
@@ -592,7 +607,7 @@ bool TileMismatchMonitor::explained_by_a_shift(const MismatchScan& scan, TileKey
       const auto qkey = target.key_of(q);
       if (!qkey) continue;
       const NdtTarget::Cell* cell = nullptr;
-      if (best_mahalanobis2(target, q, *qkey, cell) <= s.inlier_gate_mahalanobis2) ++counts[j];
+      if (best_mahalanobis2(target, q, *qkey, cell, memo) <= s.inlier_gate_mahalanobis2) ++counts[j];
     }
   }
   if (sampled == 0) return false;
