@@ -1,9 +1,11 @@
 #include "tools/dataset/scan_codec.hpp"
 
-#include <algorithm>
-#include <cmath>
-
 #include <zstd.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <vector>
 
 #include "storage/crc32c.hpp"
 #include "tools/dataset/internal/le_bytes.hpp"
@@ -25,6 +27,49 @@ std::uint32_t record_crc(std::string_view record) {
   return crc32c(record.substr(40), crc);
 }
 
+// cos and sin of every 16-bit azimuth code, computed once per process: a
+// sweep decodes one azimuth per point, and a table read replaces a sincos
+// with the same value (the same expression on the same double).
+struct AzimuthTable {
+  AzimuthTable() : cos_sin(65536) {
+    for (std::size_t code = 0; code < cos_sin.size(); ++code) {
+      const double azimuth = static_cast<double>(code) * (kTwoPi / 65536.0);
+      cos_sin[code] = {std::cos(azimuth), std::sin(azimuth)};
+    }
+  }
+  std::vector<std::array<double, 2>> cos_sin;
+};
+
+const AzimuthTable& azimuth_table() {
+  static const AzimuthTable table;  // thread-safe initialisation (C++11 statics)
+  return table;
+}
+
+// cos and sin of a ring's elevations, one per 8-bit residual code, computed
+// when a code first occurs in the ring (a ring uses few of the 256).
+class RingElevations {
+ public:
+  void reset(double nominal_deg, double step_deg) {
+    nominal_deg_ = nominal_deg;
+    step_deg_ = step_deg;
+    known_.fill(0);
+  }
+  const std::array<double, 2>& cos_sin(std::int8_t residual) {
+    const auto code = static_cast<std::uint8_t>(residual);
+    if (!known_[code]) {
+      const double elevation = (nominal_deg_ + residual * step_deg_) * kDegToRad;
+      cos_sin_[code] = {std::cos(elevation), std::sin(elevation)};
+      known_[code] = 1;
+    }
+    return cos_sin_[code];
+  }
+
+ private:
+  double nominal_deg_ = 0.0, step_deg_ = 0.0;
+  std::array<std::uint8_t, 256> known_{};
+  std::array<std::array<double, 2>, 256> cos_sin_;
+};
+
 std::string point_context(std::uint32_t scan_index, std::size_t i) {
   return "scan " + std::to_string(scan_index) + " point " + std::to_string(i) + ": ";
 }
@@ -41,11 +86,12 @@ ScanQuantization ScanQuantization::for_sensor(double max_range_m, std::vector<do
   return q;
 }
 
-Result<std::string> encode_scan_record(const LidarScan& scan, std::uint32_t scan_index,
-                                       const ScanQuantization& q, const ScanEncodeOptions& options) {
+Result<std::string> encode_scan_record(const LidarScan& scan, std::uint32_t scan_index, const ScanQuantization& q,
+                                       const ScanEncodeOptions& options) {
   const std::size_t rings = q.ring_elevations_deg.size();
   if (rings == 0 || rings > 255) return InvalidArgument("scan codec: ring table must hold 1..255 rings");
-  if (!std::isfinite(scan.stamp_s)) return InvalidArgument("scan " + std::to_string(scan_index) + ": stamp is not finite");
+  if (!std::isfinite(scan.stamp_s))
+    return InvalidArgument("scan " + std::to_string(scan_index) + ": stamp is not finite");
   if (scan.points.size() > 0xFFFFFFFFull) return InvalidArgument("scan codec: too many points");
 
   float max_intensity = 0.0f;
@@ -101,9 +147,10 @@ Result<std::string> encode_scan_record(const LidarScan& scan, std::uint32_t scan
     }
     const auto q_intensity = static_cast<std::uint64_t>(std::min(255L, std::lround(p.intensity / intensity_step)));
     const auto q_time = static_cast<std::uint64_t>(std::min(65535L, std::lround(p.time_offset_s / time_step_s)));
-    const std::uint64_t packed = static_cast<std::uint64_t>(q_range) | (static_cast<std::uint64_t>(q_azimuth) << 16) |
-                                 (static_cast<std::uint64_t>(static_cast<std::uint8_t>(static_cast<std::int8_t>(q_elevation))) << 32) |
-                                 (q_intensity << 40) | (q_time << 48);
+    const std::uint64_t packed =
+        static_cast<std::uint64_t>(q_range) | (static_cast<std::uint64_t>(q_azimuth) << 16) |
+        (static_cast<std::uint64_t>(static_cast<std::uint8_t>(static_cast<std::int8_t>(q_elevation))) << 32) |
+        (q_intensity << 40) | (q_time << 48);
     char* dst = &raw[ring_offset[p.ring]++ * kBytesPerEncodedPoint];
     for (int b = 0; b < 8; ++b) dst[b] = static_cast<char>((packed >> (8 * b)) & 0xFF);
   }
@@ -196,20 +243,22 @@ Status decode_scan_record(std::string_view record, const ScanQuantization& q, Li
   out->stamp_s = header.stamp_s;
   out->points.resize(header.point_count);
   std::size_t i = 0;
+  const std::vector<std::array<double, 2>>& azimuths = azimuth_table().cos_sin;
+  RingElevations elevations;
   for (std::size_t r = 0; r < rings; ++r) {
     const std::uint32_t n = get_u32(counts + 4 * r);
-    const double nominal_deg = q.ring_elevations_deg[r];
+    elevations.reset(q.ring_elevations_deg[r], q.elevation_step_deg);
     for (std::uint32_t k = 0; k < n; ++k, ++i) {
       const std::uint64_t packed = get_u64(raw.data() + i * kBytesPerEncodedPoint);
       const double range = static_cast<double>(packed & 0xFFFF) * q.range_step_m;
-      const double azimuth = static_cast<double>((packed >> 16) & 0xFFFF) * (kTwoPi / 65536.0);
+      const std::array<double, 2>& azimuth = azimuths[(packed >> 16) & 0xFFFF];
       const auto residual = static_cast<std::int8_t>(static_cast<std::uint8_t>((packed >> 32) & 0xFF));
-      const double elevation = (nominal_deg + residual * q.elevation_step_deg) * kDegToRad;
-      const double horizontal = range * std::cos(elevation);
+      const std::array<double, 2>& elevation = elevations.cos_sin(residual);
+      const double horizontal = range * elevation[0];
       LidarPoint& p = out->points[i];
-      p.x_m = static_cast<float>(horizontal * std::cos(azimuth));
-      p.y_m = static_cast<float>(horizontal * std::sin(azimuth));
-      p.z_m = static_cast<float>(range * std::sin(elevation));
+      p.x_m = static_cast<float>(horizontal * azimuth[0]);
+      p.y_m = static_cast<float>(horizontal * azimuth[1]);
+      p.z_m = static_cast<float>(range * elevation[1]);
       p.intensity = static_cast<float>((packed >> 40) & 0xFF) * intensity_step;
       p.ring = static_cast<std::uint16_t>(r);
       p.time_offset_s = static_cast<float>((packed >> 48) & 0xFFFF) * time_step_s;
