@@ -13,4 +13,8 @@ namespace fleetmap {
 // checksummed in pieces: crc32c(b, crc32c(a)) == crc32c(a + b).
 std::uint32_t crc32c(std::string_view bytes, std::uint32_t crc = 0);
 
+// The same with lookup tables ("slicing-by-8") whatever the CPU: what
+// crc32c runs without SSE4.2, and its reference in tests.
+std::uint32_t crc32c_by_table(std::string_view bytes, std::uint32_t crc = 0);
+
 }  // namespace fleetmap

@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <random>
 #include <string>
 
 #include "storage/crc32c.hpp"
@@ -23,6 +24,22 @@ TEST(Crc32c, ChunkedEqualsWhole) {
     const std::string_view all(data);
     EXPECT_EQ(crc32c(all.substr(split), crc32c(all.substr(0, split))), crc32c(all)) << "split " << split;
   }
+}
+
+// crc32c (SSE4.2 where the CPU has it) equals the table version on every
+// length around the 8-byte steps, at every alignment, chained or not.
+TEST(Crc32c, EqualsTheTableVersionOnRandomBytes) {
+  std::mt19937 rng(32);
+  std::string data(4096 + 16, '\0');
+  for (char& c : data) c = static_cast<char>(rng());
+  for (std::size_t offset = 0; offset < 8; ++offset) {
+    for (std::size_t length : {0u, 1u, 3u, 7u, 8u, 9u, 15u, 16u, 17u, 63u, 64u, 65u, 1000u, 4096u}) {
+      const std::string_view piece = std::string_view(data).substr(offset, length);
+      EXPECT_EQ(crc32c(piece), crc32c_by_table(piece)) << offset << " " << length;
+      EXPECT_EQ(crc32c(piece, 0x12345678u), crc32c_by_table(piece, 0x12345678u)) << offset << " " << length;
+    }
+  }
+  EXPECT_EQ(crc32c_by_table("123456789"), 0xE3069283u);
 }
 
 TEST(Sha256, MatchesFips180Vectors) {
