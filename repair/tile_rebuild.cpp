@@ -186,6 +186,9 @@ Status TileRebuildSettings::validate() const {
     return InvalidArgument("rebuild: standard deviations must be positive");
   }
   if (!(default_z_max_m > default_z_min_m)) return InvalidArgument("rebuild: default z range is empty");
+  if (!(fill_vertical_gap_m >= 0.0) || !std::isfinite(fill_vertical_gap_m)) {
+    return InvalidArgument("rebuild: fill_vertical_gap_m must be finite and >= 0");
+  }
   return Status::Ok();
 }
 
@@ -602,10 +605,12 @@ Result<TileRebuildResult> rebuild_tiles(const RepairSweepSource& source, const s
     const auto [zmin, zmax] = z_range[k];
     const AlignedBox3d box{{b.min_x, b.min_y, zmin}, {b.max_x, b.max_y, zmax}};
     const std::vector<FusedPoint> fused = fusion->occupied(box);
+    std::vector<FusedPoint> surface = fused;
+    stats.gap_filled_points += fill_vertical_gaps(*fusion, settings.fill_vertical_gap_m, surface);
     const Eigen::Vector3d o = grid.origin(k);
     std::vector<Eigen::Vector3f> rel;
-    rel.reserve(fused.size());
-    for (const FusedPoint& f : fused) rel.push_back((f.position_m - o).cast<float>());
+    rel.reserve(surface.size());
+    for (const FusedPoint& f : surface) rel.push_back((f.position_m - o).cast<float>());
     if (settings.output_leaf_m > 0.0) {
       FLEETMAP_ASSIGN_OR_RETURN(rel, voxel_downsample(rel, settings.output_leaf_m));
     }

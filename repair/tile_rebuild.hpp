@@ -47,6 +47,7 @@
 #include "repair/pose_graph.hpp"
 #include "repair/repair_scan_selection.hpp"
 #include "repair/ring_model.hpp"
+#include "repair/vertical_gap_fill.hpp"
 #include "storage/tile_cloud.hpp"
 
 namespace fleetmap {
@@ -157,6 +158,12 @@ struct TileRebuildSettings {
   // the old tile.
   double keep_unobserved_cell_m = 0.5;
   double keep_unobserved_min_agreement = 0.7;
+  // Unobserved vertical gaps of a fused wall up to this height are closed
+  // (repair/vertical_gap_fill.hpp): the recording's rings leave bands on a
+  // wall that a survey's scanner fills, and a wall top without the rows
+  // below it reads to the robots' rim test as a surface the rays go through.
+  // 0.4 m: the support block's voxel. 0 fills nothing.
+  double fill_vertical_gap_m = 0.4;
 
   Status validate() const;
 };
@@ -185,6 +192,7 @@ struct TileRebuildStats {
   std::size_t anchors_before_view = 0, anchors_after_view = 0;
   std::size_t fused_sweeps = 0;
   std::size_t kept_unobserved_points = 0;  // of the old tiles, where no fused ray went
+  std::size_t gap_filled_points = 0;       // inferred between rows of a fused wall (fill_vertical_gap_m)
   PoseGraphResult graph;
   double max_correction_m = 0.0;        // largest move of a pose by the graph (from LOAM's chain)
   double max_localizer_offset_m = 0.0;  // largest |graph - localizer| over the sweeps

@@ -305,6 +305,8 @@ Status run_repair(const RepairOptions& o) {
         {"anchors_before_view", st.anchors_before_view},
         {"anchors_after_view", st.anchors_after_view},
         {"fused_sweeps", st.fused_sweeps},
+        {"kept_unobserved_points", st.kept_unobserved_points},
+        {"gap_filled_points", st.gap_filled_points},
         {"heldout_sweeps", rebuilt->heldout.size()},
         {"graph_iterations", st.graph.iterations},
         {"graph_cost", {st.graph.initial_cost, st.graph.final_cost}},
