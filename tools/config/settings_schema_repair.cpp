@@ -185,6 +185,10 @@ void visit_repair_settings(SettingsVisitor& v, RepairSettings& s) {
              "m, cube of old points kept where no ray went");
     v.number("keep_unobserved_min_agreement", r.keep_unobserved_min_agreement, fraction(),
              "share of rebuilt points the old tile must agree with (0: keep nothing)");
+    // A wall's rows the recording's rings skipped: unknown space, not free
+    // (repair/vertical_gap_fill.hpp).
+    v.number("fill_vertical_gap_m", r.fill_vertical_gap_m, closed(0.0, 5.0),
+             "m, untouched vertical gaps in a fused wall up to this are filled (0: none)");
     visit_ndt_matcher(v, "ndt", r.ndt);
     visit_ndt_voxel(v, "voxel", r.ndt_voxel);
     visit_loam_odometry(v, "loam", r.loam, /*prior_switch=*/true);
