@@ -27,6 +27,8 @@ fleetmap_add_library(localizer
   se3.cpp
   stationary_detector.cpp
   tile_mismatch_monitor.cpp
+  tile_mismatch_settings.cpp
+  tile_mismatch_window.cpp
   trajectory_evaluation.cpp
   trajectory_io.cpp
   ukf.cpp

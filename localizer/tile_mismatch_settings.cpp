@@ -1,0 +1,71 @@
+// TileMismatchSettings::validate: the limits every mismatch setting must keep.
+#include <cmath>
+
+#include "localizer/tile_mismatch_monitor.hpp"
+
+namespace fleetmap {
+
+Status TileMismatchSettings::validate() const {
+  FLEETMAP_RETURN_IF_ERROR(free_space.validate());
+  if (robot_id.empty()) return InvalidArgument("mismatch: robot_id must not be empty");
+  if (survey_lines < 1 || survey_lines > 64) return InvalidArgument("mismatch: survey_lines must be in [1, 64]");
+  if (!(window_s > 0.0) || !std::isfinite(window_s) || !(max_range_m > 0.0) || !(inlier_gate_mahalanobis2 > 0.0)) {
+    return InvalidArgument("mismatch: window, range and gate must be positive");
+  }
+  auto ratio_ok = [](double lo, double hi) { return lo >= 0.0 && lo <= hi && hi <= 1.0; };
+  if (!ratio_ok(suspect_unexplained, broken_unexplained) || !ratio_ok(suspect_violation, broken_violation)) {
+    return InvalidArgument("mismatch: need 0 <= suspect <= broken <= 1 thresholds");
+  }
+  if (!(condemn_evidence > 0.0) || !std::isfinite(condemn_evidence) || !(ok_credit >= 0.0) ||
+      !std::isfinite(ok_credit)) {
+    return InvalidArgument("mismatch: condemn_evidence must be > 0 and ok_credit >= 0");
+  }
+  if (clear_after < 1 || min_points == 0 || min_rays == 0 || min_static_scans == 0 ||
+      suspect_new_structure_points == 0 || suspect_new_structure_points > broken_new_structure_points) {
+    return InvalidArgument(
+        "mismatch: clear_after, min_points, min_rays and min_static_scans must be >= 1, "
+        "0 < suspect_new_structure_points <= broken_new_structure_points");
+  }
+  if (suspect_new_structure_clusters == 0 || suspect_new_structure_clusters >= broken_new_structure_clusters) {
+    return InvalidArgument("mismatch: 0 < suspect_new_structure_clusters < broken_new_structure_clusters");
+  }
+  if (!(max_pose_disagreement_m > 0.0)) return InvalidArgument("mismatch: max_pose_disagreement_m must be > 0");
+  if (!ratio_ok(suspect_static_unsupported_ratio, broken_static_unsupported_ratio)) {
+    return InvalidArgument("mismatch: need 0 <= suspect <= broken <= 1 static unsupported ratios");
+  }
+  if (!(blob_min_sigma_m > 0.0) || !(blob_isotropy > 0.0 && blob_isotropy <= 1.0) ||
+      !ratio_ok(suspect_blob_ratio, broken_blob_ratio)) {
+    return InvalidArgument(
+        "mismatch: blurred-map test needs sigma > 0, isotropy in (0, 1] and "
+        "0 <= suspect <= broken <= 1 blob ratios");
+  }
+  if (suspect_blob_cells < 1 || broken_blob_cells <= suspect_blob_cells) {
+    return InvalidArgument("mismatch: 0 < suspect_blob_cells < broken_blob_cells");
+  }
+  if (blob_min_cell_points < 4 || !(blob_max_scan_thickness > 0.0) ||
+      !(blob_ring_plane_cos > 0.0 && blob_ring_plane_cos <= 1.0)) {
+    return InvalidArgument(
+        "mismatch: blob_min_cell_points >= 4, blob_max_scan_thickness > 0, "
+        "blob_ring_plane_cos in (0, 1]");
+  }
+  if (vegetation_radius_voxels < 0 || vegetation_radius_voxels > 4) {
+    return InvalidArgument("mismatch: vegetation_radius_voxels in [0, 4]");
+  }
+  if (coverage_bins < 0 || coverage_bins > 4096 || !(coverage_margin_m >= 0.0) || !(coverage_min_range_m >= 0.0)) {
+    return InvalidArgument("mismatch: coverage_bins in [0, 4096], coverage margins >= 0");
+  }
+  if (shift_test_min_misfits < 1 || shift_test_points < 1 || !ratio_ok(shift_test_min_misfit_share, 1.0) ||
+      !(shift_test_step_m > 0.0) || !(shift_test_max_m >= shift_test_step_m) ||
+      shift_test_max_m / shift_test_step_m > 31.0 || !(shift_test_min_m >= 0.0) ||
+      !(shift_test_fit_share > 0.0 && shift_test_fit_share <= 1.0)) {
+    return InvalidArgument(
+        "mismatch: shift test needs >= 1 misfit and point, a step > 0, at most 31 steps each way and "
+        "a fit share in (0, 1]");
+  }
+  if (!std::isfinite(unix_offset_s) || !(ok_report_interval_s >= 0.0)) {
+    return InvalidArgument("mismatch: unix_offset_s finite, ok_report_interval_s >= 0");
+  }
+  return Status::Ok();
+}
+
+}  // namespace fleetmap

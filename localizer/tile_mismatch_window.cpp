@@ -1,0 +1,377 @@
+// TileMismatchMonitor's per-window judgement: at the end of each window, the
+// counts gathered per tile by observe() (tile_mismatch_monitor.cpp) become a
+// strength of each symptom and the tile's verdict (close_window).
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <nlohmann/json.hpp>
+
+#include "localizer/mismatch_point_record.hpp"
+#include "localizer/tile_mismatch_monitor.hpp"
+#include "localizer/voxel_key.hpp"
+
+namespace fleetmap {
+namespace {
+
+// Violations with fewer than min_violating_rays violating rays: at most just
+// under one broken window, so a handful of rays alone never condemns a tile
+// in one or two windows (it did as a ratio before the count was required).
+constexpr double kFewRaysStrength = 0.99;
+
+// 0 at the suspect threshold, 1 at the broken one.
+double excess(double value, double suspect, double broken) {
+  return (value - suspect) / std::max(broken - suspect, 1e-9);
+}
+
+}  // namespace
+
+std::uint32_t TileMismatchMonitor::count_static_clusters() {
+  // Flood fill over the sorted keys (the fine voxel keys are packed as
+  // VoxelKey packs): a neighbour is found by binary search, so nothing is
+  // allocated once the scratch vectors have grown.
+  const std::vector<std::uint64_t>& keys = static_voxels_;
+  static_visited_.assign(keys.size(), 0);
+  std::uint32_t clusters = 0;
+  for (std::size_t seed = 0; seed < keys.size(); ++seed) {
+    if (static_visited_[seed]) continue;
+    ++clusters;
+    static_visited_[seed] = 1;
+    cluster_stack_.clear();
+    cluster_stack_.push_back(seed);
+    while (!cluster_stack_.empty()) {
+      const VoxelKey k = VoxelKey::unpack(keys[cluster_stack_.back()]);
+      cluster_stack_.pop_back();
+      for (int dx = -1; dx <= 1; ++dx) {
+        for (int dy = -1; dy <= 1; ++dy) {
+          for (int dz = -1; dz <= 1; ++dz) {
+            const std::uint64_t n = VoxelKey{k.ix + dx, k.iy + dy, k.iz + dz}.packed();
+            const auto it = std::lower_bound(keys.begin(), keys.end(), n);
+            if (it == keys.end() || *it != n) continue;
+            const std::size_t i = static_cast<std::size_t>(it - keys.begin());
+            if (static_visited_[i]) continue;
+            static_visited_[i] = 1;
+            cluster_stack_.push_back(i);
+          }
+        }
+      }
+    }
+  }
+  return clusters;
+}
+
+namespace {
+// Does the map cell's mean (the origin of the offsets) lie in front of the
+// thin surface the scan's points in the cell lie on, between it and the
+// sensor? The surface's normal is the scan's thinnest axis, or for a line
+// (one ring across the surface) the rays' direction square to the line;
+// turned along the rays, the surface lies beyond the mean when the scan's
+// mean offset has a positive component along it. A degenerate geometry (the
+// rays along the line) says yes: the cell is judged as before.
+bool map_in_front_of(const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>& scan, bool line,
+                     const Eigen::Vector3d& scan_mean, const Eigen::Vector3d& ray_sum) {
+  const Eigen::Vector3d u = ray_sum.normalized();
+  Eigen::Vector3d normal = scan.eigenvectors().col(0);
+  if (line) {
+    const Eigen::Vector3d along = scan.eigenvectors().col(2);
+    normal = u - along * along.dot(u);
+    if (normal.norm() < 1e-6) return true;
+  }
+  return normal.dot(u) * normal.dot(scan_mean) > 0.0;
+}
+}  // namespace
+
+TileMismatchMonitor::BlobCellCounts TileMismatchMonitor::judge_blob_cells(TileKey key, std::size_t& next) const {
+  BlobCellCounts out;
+  while (next < blob_hits_.size() && blob_hits_[next].tile < key) ++next;
+  while (next < blob_hits_.size() && blob_hits_[next].tile == key) {
+    // One cell: the covariance of the scan's points in it (offsets from the
+    // map cell's mean, small numbers: the one-pass sums are exact enough).
+    const std::uint64_t cell = blob_hits_[next].cell;
+    const double map_thinnest = blob_hits_[next].cell_thinnest_variance;
+    std::uint64_t n = 0;
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero(), ray_sum = Eigen::Vector3d::Zero();
+    Eigen::Matrix3d sum2 = Eigen::Matrix3d::Zero();
+    for (; next < blob_hits_.size() && blob_hits_[next].tile == key && blob_hits_[next].cell == cell; ++next) {
+      ++n;
+      const Eigen::Vector3d q = blob_hits_[next].offset.cast<double>();
+      sum += q;
+      sum2 += q * q.transpose();
+      ray_sum += blob_hits_[next].ray.cast<double>();
+    }
+    if (n < settings_.blob_min_cell_points) continue;
+    const double count = static_cast<double>(n);
+    const Eigen::Vector3d mean = sum / count;
+    const Eigen::Matrix3d covariance = (sum2 - count * mean * mean.transpose()) / (count - 1.0);
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
+    eig.computeDirect(covariance);
+    const double ratio = settings_.blob_max_scan_thickness;
+    const double thin = ratio * ratio * map_thinnest;
+    const bool line = eig.eigenvalues()(1) <= thin;  // one ring across a surface
+    bool surface = line;
+    if (!surface && eig.eigenvalues()(0) <= thin) {
+      // A plane: a surface, unless its thin axis is the elevation direction
+      // (one ring through a volume spreads in azimuth and depth alone).
+      const Eigen::Vector3d u = ray_sum.normalized();
+      const Eigen::Vector3d horizontal(u.x(), u.y(), 0.0);
+      const Eigen::Vector3d elevation =
+          horizontal.norm() > 1e-6
+              ? Eigen::Vector3d(-u.z() * horizontal.normalized() + horizontal.norm() * Eigen::Vector3d::UnitZ())
+              : Eigen::Vector3d::UnitX();
+      surface = std::abs(eig.eigenvectors().col(0).dot(elevation)) < settings_.blob_ring_plane_cos;
+    }
+    if (surface && settings_.blob_needs_map_in_front && !map_in_front_of(eig, line, mean, ray_sum)) {
+      ++out.near_face_cells;
+      continue;
+    }
+    if (surface) {
+      ++out.blurred_cells;
+      out.blurred_points += n;
+    } else if (eig.eigenvalues()(0) > thin) {
+      ++out.permeable_cells;
+    }
+  }
+  return out;
+}
+
+double TileMismatchMonitor::strength_of(const WindowCounts& w, std::uint64_t static_unexplained,
+                                        std::uint64_t static_unsupported, std::uint32_t static_clusters,
+                                        const BlobCellCounts& blobs) const {
+  const TileMismatchSettings& s = settings_;
+  // A symptom without enough data to be measured says nothing: -1 (ok).
+  double strength = -1.0;
+  if (w.points >= s.min_points) {
+    const double points = static_cast<double>(w.points);
+    const double unexplained = static_cast<double>(static_unexplained) / points;
+    strength = std::max(strength, excess(unexplained, s.suspect_unexplained, s.broken_unexplained));
+    const double unsupported = static_cast<double>(static_unsupported) / points;
+    strength =
+        std::max(strength, excess(unsupported, s.suspect_static_unsupported_ratio, s.broken_static_unsupported_ratio));
+    const double blob = static_cast<double>(blobs.blurred_points) / points;
+    strength = std::max(strength, excess(blob, s.suspect_blob_ratio, s.broken_blob_ratio));
+  }
+  if (w.rays >= s.min_rays) {
+    const double violation = static_cast<double>(w.violating_rays) / static_cast<double>(w.rays);
+    double v = excess(violation, s.suspect_violation, s.broken_violation);
+    if (w.violating_rays < s.min_violating_rays) v = std::min(v, kFewRaysStrength);
+    strength = std::max(strength, v);
+  }
+  const double structure =
+      excess(static_cast<double>(static_unsupported), static_cast<double>(s.suspect_new_structure_points),
+             static_cast<double>(s.broken_new_structure_points));
+  // The two place counts speak only when suspect or worse: a few clusters
+  // of new static voxels, or a blob cell or two (a small box that fits in
+  // one cell is one blob however close), are what intact tiles show, no
+  // sign that a tile is intact (as a negative strength the clusters took
+  // the ok windows' credit away).
+  const auto when_suspect = [](std::uint32_t count, std::uint32_t suspect, std::uint32_t broken) {
+    const double e = excess(static_cast<double>(count), static_cast<double>(suspect), static_cast<double>(broken));
+    return e >= 0.0 ? e : -1.0;
+  };
+  const double scattered =
+      when_suspect(static_clusters, s.suspect_new_structure_clusters, s.broken_new_structure_clusters);
+  const double blurred = when_suspect(blobs.blurred_cells, s.suspect_blob_cells, s.broken_blob_cells);
+  return std::max({strength, structure, scattered, blurred});
+}
+
+void TileMismatchMonitor::close_window(MismatchUpdate& update) {
+  const std::int64_t index = *window_index_;
+  // Sorted by tile in window_'s order, then cell: walked along with window_.
+  std::sort(blob_hits_.begin(), blob_hits_.end());
+  std::size_t next_blob_hit = 0;
+  for (auto& [key, w] : window_) {
+    // Tiles the map window knows nothing about (beyond it, or still loading)
+    // are not judged: no evidence either way.
+    if (w.map.presence == TileMapState::Presence::kUnknown) continue;
+    const bool enough_points = w.points >= settings_.min_points;
+    const bool enough_rays = w.rays >= settings_.min_rays;
+    if (!enough_points && !enough_rays) continue;
+    if (w.scans > 0 && w.disagreement_sum_m / w.scans > settings_.max_pose_disagreement_m) {
+      ++totals_.windows_unposed;
+      continue;
+    }
+    if (w.scans > 0 && 2 * w.shift_explained_scans >= w.scans &&
+        static_cast<double>(w.points - w.inliers) >=
+            settings_.shift_test_min_misfit_share * static_cast<double>(w.points)) {
+      // Most of the window's scans of this tile fit the map once moved
+      // along the robot's heading, and most of its points misfit in place:
+      // the pose is off, not the map. (A strip of removed points along a
+      // facade also fits once moved onto the facade beyond it, but leaves
+      // the rest of the tile fitting: sim800c2's (-8,-1), 6 % misfits.)
+      ++totals_.windows_shift_explained;
+      continue;
+    }
+    TileTrack& track = tracks_[key];
+    if (track.version != w.map.version) {
+      // Another version is another map: its history does not carry over.
+      track.state = TileJudgement::kOk;
+      track.ok_windows = 0;
+      track.evidence_sum = 0.0;
+      track.version = w.map.version;
+    }
+    // Unsupported points in fine voxels hit by min_static_scans scans or
+    // more: static structure the map does not have. Points of a tile without
+    // an octree count only when the map has no such tile (not while its
+    // octree is still being built).
+    // The same persistence tells the unexplained points of static structure
+    // from those of moving cars and pedestrians: in a tile glimpsed at 40 m
+    // down a cross street (far asphalt returns little) a passing car can be
+    // most of the tile's points, all unexplained; it never stays in a fine
+    // voxel for min_static_scans scans. Only static ones count.
+    std::uint64_t static_unsupported = 0;
+    std::uint64_t static_unexplained = 0;
+    std::uint64_t vegetation_points = 0;
+    const double res = checker_->settings().resolution_m;
+    static_voxels_.clear();
+    {
+      auto& cells = w.unsupported_voxels;
+      if (w.map.presence == TileMapState::Presence::kAbsent) {
+        cells.insert(cells.end(), w.no_octree_voxels.begin(), w.no_octree_voxels.end());
+      }
+      std::sort(cells.begin(), cells.end(), [](const auto& a, const auto& b) {
+        return a.first != b.first ? a.first < b.first : (a.second & kScanMask) < (b.second & kScanMask);
+      });
+      for (std::size_t b = 0; b < cells.size();) {
+        std::size_t e = b;
+        std::uint32_t distinct = 0;
+        std::uint32_t last_scan = 0;
+        std::uint64_t unexplained = 0;
+        while (e < cells.size() && cells[e].first == cells[b].first) {
+          const std::uint32_t scan = cells[e].second & kScanMask;
+          if (e == b || scan != last_scan) ++distinct;
+          last_scan = scan;
+          if (cells[e].second & kUnexplainedBit) ++unexplained;
+          ++e;
+        }
+        if (distinct >= settings_.min_static_scans) {
+          const VoxelKey k = VoxelKey::unpack(cells[b].first);
+          const Eigen::Vector3d centre = (Eigen::Vector3d(k.ix, k.iy, k.iz) + Eigen::Vector3d::Constant(0.5)) * res;
+          if (settings_.vegetation_radius_voxels > 0 &&
+              checker_->permeable_near(centre, settings_.vegetation_radius_voxels)) {
+            vegetation_points += e - b;  // foliage that grew: not structure
+          } else {
+            static_voxels_.push_back(cells[b].first);  // cells are sorted by key: so is this
+            static_unsupported += e - b;
+            static_unexplained += unexplained;
+          }
+        }
+        b = e;
+      }
+    }
+    const double points = static_cast<double>(std::max<std::uint64_t>(w.points, 1));
+    const double inlier_ratio = enough_points ? static_cast<double>(w.inliers) / points : 1.0;
+    const double unexplained_ratio = enough_points ? static_cast<double>(static_unexplained) / points : 0.0;
+    const double violation_ratio =
+        enough_rays ? static_cast<double>(w.violating_rays) / static_cast<double>(w.rays) : 0.0;
+    // Three symptoms, each with a suspect and a broken level: points the
+    // NDT map cannot explain at all, rays through map surfaces (a ratio,
+    // and enough violating rays that a handful of rays cannot condemn a
+    // tile), and static structure the map lacks (a count: a hoarding or a
+    // parked container is a change whatever else the tile holds, while a
+    // ratio would dilute it in a busy tile).
+    const std::uint32_t static_clusters = count_static_clusters();
+    const BlobCellCounts blobs = judge_blob_cells(key, next_blob_hit);
+    const double strength = strength_of(w, static_unexplained, static_unsupported, static_clusters, blobs);
+    const TileJudgement evidence = strength >= 1.0   ? TileJudgement::kBroken
+                                   : strength >= 0.0 ? TileJudgement::kSuspect
+                                                     : TileJudgement::kOk;
+    ++totals_.windows_judged;
+
+    // Sequential test (Page's CUSUM): suspect-or-worse windows add their
+    // strength, ok ones take back up to ok_credit.
+    const TileJudgement before = track.state;
+    const double step = strength >= 0.0 ? std::min(strength, settings_.condemn_evidence)
+                                        : std::max(strength, -1.0) * settings_.ok_credit;
+    track.evidence_sum = std::max(0.0, track.evidence_sum + step);
+    if (evidence == TileJudgement::kOk) {
+      ++track.ok_windows;
+    } else {
+      track.ok_windows = 0;  // suspect: neither condemns nor clears
+    }
+    if (track.state != TileJudgement::kBroken) {
+      if (track.evidence_sum >= settings_.condemn_evidence) {
+        track.state = TileJudgement::kBroken;
+      } else {
+        track.state = evidence == TileJudgement::kOk ? TileJudgement::kOk : TileJudgement::kSuspect;
+      }
+    } else if (track.ok_windows >= settings_.clear_after) {
+      track.state = TileJudgement::kOk;
+      track.evidence_sum = 0.0;
+    }
+    if (track.state == TileJudgement::kBroken && before != TileJudgement::kBroken) {
+      update.became_broken.push_back(key);
+      ++totals_.broken_events;
+    } else if (before == TileJudgement::kBroken && track.state != TileJudgement::kBroken) {
+      update.became_ok.push_back(key);
+      ++totals_.cleared_events;
+    }
+
+    // Ok evidence is reported every ok_report_interval_s, also for a tile
+    // still judged broken (it stays excluded until clear_after ok windows):
+    // the fusion gets fresh positive evidence at one steady rate per tile.
+    const bool vegetation_change =
+        vegetation_points >= settings_.vegetation_points || w.foliage_rays >= settings_.vegetation_rays;
+    const bool quiet = evidence == TileJudgement::kOk && before == track.state && !vegetation_change;  // news
+    if (quiet && window_end_stamp_s_ - track.last_report_s < settings_.ok_report_interval_s) continue;
+    track.last_report_s = window_end_stamp_s_;
+
+    MismatchReport r;
+    r.report_uid = report_uid(settings_.robot_id, key, w.map.version, index);
+    r.key = key;
+    r.robot_id = settings_.robot_id;
+    r.observed_unix_ms =
+        static_cast<std::int64_t>(std::llround(1000.0 * (window_end_stamp_s_ + settings_.unix_offset_s)));
+    r.tile_version = w.map.version;
+    r.points_in_tile = w.points;
+    r.inlier_ratio = inlier_ratio;
+    r.unexplained_ratio = unexplained_ratio;
+    r.free_space_violation_ratio = violation_ratio;
+    r.pose_disagreement_m = w.scans > 0 ? w.disagreement_sum_m / w.scans : 0.0;
+    r.pose_std_m = w.pose_std_m;
+    nlohmann::json detail = {
+        {"stamp_s", window_end_stamp_s_},
+        {"first_seen_s", track.first_seen_s ? *track.first_seen_s : window_end_stamp_s_},
+        {"window_index", index},
+        {"window_s", settings_.window_s},
+        {"judgement", judgement_name(track.state)},
+        {"condemns", track.state == TileJudgement::kBroken && before != TileJudgement::kBroken},
+        {"evidence", judgement_name(evidence)},
+        {"strength", strength},
+        {"sequential_evidence", track.evidence_sum},
+        {"tile_in_map", w.map.presence == TileMapState::Presence::kResident},
+        {"scans", w.scans},
+        {"points", w.points},
+        {"inliers", w.inliers},
+        {"unexplained", w.unexplained},
+        {"static_unexplained", static_unexplained},
+        {"rays", w.rays},
+        {"violating_rays", w.violating_rays},
+        {"violated_voxels", w.violated_voxels},
+        {"supported_rays", w.supported_rays},
+        {"unsupported", w.unsupported},
+        {"no_octree", w.no_octree},
+        {"static_unsupported", static_unsupported},
+        {"static_clusters", static_clusters},
+        {"blob_points", w.blob_points},
+        {"blob_cells", blobs.blurred_cells},
+        {"blurred_points", blobs.blurred_points},
+        {"permeable_cells", blobs.permeable_cells},
+        {"near_face_cells", blobs.near_face_cells},
+        {"permeable_rays", w.permeable_rays},
+        {"uncovered", w.uncovered},
+        {"behind_foliage", w.behind_foliage},
+        {"hidden_from_survey", w.hidden_from_survey},
+        {"vegetation_points", vegetation_points},
+        {"foliage_rays", w.foliage_rays},
+        {"vegetation_change", vegetation_change},
+    };
+    r.detail_json = detail.dump();
+    ++totals_.reports;
+    if (track.state == TileJudgement::kSuspect) ++totals_.reports_suspect;
+    if (track.state == TileJudgement::kBroken) ++totals_.reports_broken;
+    update.reports.push_back(std::move(r));
+  }
+  window_.clear();
+  blob_hits_.clear();
+}
+
+}  // namespace fleetmap
