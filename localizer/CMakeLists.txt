@@ -3,6 +3,8 @@ fleetmap_add_library(localizer
   divergence_detector.cpp
   filter_recovery.cpp
   free_space_checker.cpp
+  free_space_settings.cpp
+  free_space_tiles.cpp
   gnss_multipath_guard.cpp
   gnss_guarded_fusion.cpp
   gnss_measurement.cpp

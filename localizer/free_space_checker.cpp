@@ -6,27 +6,21 @@
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
-#include <Eigen/Eigenvalues>
 #include <algorithm>
-#include <array>
 #include <cmath>
-#include <limits>
 #include <sstream>
 #include <utility>
 
+#include "localizer/free_space_tile_tree.hpp"
 #include "localizer/voxel_column_index.hpp"
 
 namespace fleetmap {
 namespace {
 
-constexpr std::int32_t kKeyCenter = 32768;  // OctoMap's tree_max_val at depth 16
-
 std::int32_t floor_div(std::int32_t a, std::int32_t b) {
   const std::int32_t q = a / b;
   return (a % b != 0 && ((a < 0) != (b < 0))) ? q - 1 : q;
 }
-
-std::uint64_t pack(const octomap::OcTreeKey& k) { return VoxelColumnIndex::pack(k[0], k[1], k[2]); }
 
 // Per-thread scratch of check(): OctoMap's KeyRay preallocates 100k keys,
 // so it is made once per thread and reused scan after scan.
@@ -73,15 +67,6 @@ struct FreeSpaceChecker::Scratch {
   tbb::enumerable_thread_specific<RayScratch> per_thread;
   std::vector<std::uint64_t> hit_keys;  // packed voxel keys of the scan's hits, sorted (support test)
   std::mutex busy;                      // check() is not reentrant: the scratch is shared
-};
-
-// The map surface inside one occupied voxel: the mean of its points and,
-// when they are planar, the plane's normal (zero otherwise).
-struct VoxelSurface {
-  Eigen::Vector3f normal = Eigen::Vector3f::Zero();
-  bool permeable = false;         // a volume of scatterers (FreeSpaceSettings::volume_*)
-  std::uint32_t first_point = 0;  // the voxel's points: TileTree::points_m[first_point, first_point + point_count)
-  std::uint32_t point_count = 0;
 };
 
 // The tree of a tile in a key-sorted snapshot of the resident tiles, or null.
@@ -141,61 +126,6 @@ bool ray_meets_surface(const std::vector<Eigen::Vector3f>& points_m, const Voxel
   return near;
 }
 
-struct FreeSpaceChecker::TileTree {
-  // The occupied voxels (keys): what an occupancy octree of the tile's
-  // points would answer as occupied, in a constant-time lookup.
-  VoxelColumnIndex occupied_index;
-  std::size_t occupied = 0;
-  std::size_t permeable = 0;
-  std::vector<std::uint64_t> keys;         // packed keys of the occupied voxels, sorted
-  std::vector<VoxelSurface> surfaces;      // parallel to keys
-  std::vector<Eigen::Vector3f> points_m;   // map frame, grouped by voxel
-  std::vector<Eigen::Vector2f> columns_m;  // centres of the occupied coverage columns, map frame
-  SurveyViewpoints viewpoints;             // where this tile version was seen from, map frame
-  // The surface of an occupied voxel, or null when the voxel is empty.
-  const VoxelSurface* surface(const octomap::OcTreeKey& key) const {
-    const std::uint32_t i = occupied_index.find(key[0], key[1], key[2]);
-    return i == VoxelColumnIndex::kNone ? nullptr : &surfaces[i];
-  }
-};
-
-Status FreeSpaceSettings::validate() const {
-  if (!(resolution_m > 0.0) || !std::isfinite(resolution_m))
-    return InvalidArgument("free space: resolution must be > 0");
-  if (min_points_per_voxel == 0) return InvalidArgument("free space: min_points_per_voxel must be >= 1");
-  if (!(stop_margin_m >= 0.0) || !(surface_clearance_m >= 0.0) || !(max_ray_length_m > stop_margin_m) ||
-      !std::isfinite(max_ray_length_m) || !(max_stop_margin_m >= stop_margin_m)) {
-    return InvalidArgument("free space: need margins >= 0 and a finite max_ray_length_m above the stop margin");
-  }
-  if (max_rays == 0) return InvalidArgument("free space: max_rays must be >= 1");
-  if (support_radius_voxels < 0 || support_radius_voxels > 3) {
-    return InvalidArgument("free space: support_radius_voxels in [0, 3]");
-  }
-  if (!(point_clearance_m > 0.0 && point_clearance_m <= resolution_m)) {
-    return InvalidArgument("free space: point_clearance_m in (0, resolution_m]");
-  }
-  if (!(min_incidence_cos >= 0.0 && min_incidence_cos < 1.0) || !(planarity_ratio > 0.0 && planarity_ratio < 1.0)) {
-    return InvalidArgument("free space: min_incidence_cos in [0, 1), planarity_ratio in (0, 1)");
-  }
-  if (!(coverage_column_m > 0.0) || !std::isfinite(coverage_column_m)) {
-    return InvalidArgument("free space: coverage_column_m must be > 0");
-  }
-  if (!(survey_sample_reach_m > 0.0 && survey_sample_reach_m <= 10.0)) {
-    return InvalidArgument("free space: survey_sample_reach_m must be in (0, 10] m");
-  }
-  if (volume_min_points < 5 || !(volume_isotropy > 0.0) || !(volume_min_central_share >= 0.0)) {
-    return InvalidArgument(
-        "free space: volume_min_points >= 5 (a covariance), volume_isotropy > 0, "
-        "volume_min_central_share >= 0");
-  }
-  if (!(edge_radius_m >= 0.0 && edge_radius_m <= resolution_m) ||
-      !(edge_centroid_ratio > 0.0 && edge_centroid_ratio < 1.0) || edge_min_points == 0) {
-    return InvalidArgument(
-        "free space: edge_radius_m in [0, resolution_m], edge_centroid_ratio in (0, 1), edge_min_points >= 1");
-  }
-  return Status::Ok();
-}
-
 Result<std::unique_ptr<FreeSpaceChecker>> FreeSpaceChecker::create(const FreeSpaceSettings& settings,
                                                                    double tile_size_m) {
   FLEETMAP_RETURN_IF_ERROR(settings.validate());
@@ -220,186 +150,6 @@ FreeSpaceChecker::FreeSpaceChecker(const FreeSpaceSettings& settings, double til
       scratch_(std::make_unique<Scratch>(settings.num_threads)) {}
 
 FreeSpaceChecker::~FreeSpaceChecker() = default;
-
-Status FreeSpaceChecker::add_tile(const TileCloud& cloud) {
-  if (!cloud.key.valid()) return InvalidArgument("free space: tile key outside the valid range");
-  const double ox = cloud.key.ix * tile_size_m_, oy = cloud.key.iy * tile_size_m_;
-  // Voxel keys of every point, sorted, so voxels with too few points are
-  // dropped and each occupied voxel is inserted once.
-  std::vector<std::pair<std::uint64_t, std::uint32_t>> keys;  // (voxel, point index)
-  keys.reserve(cloud.points.size());
-  const std::int32_t first_x = cloud.key.ix * voxels_per_tile_, first_y = cloud.key.iy * voxels_per_tile_;
-  for (std::uint32_t i = 0; i < cloud.points.size(); ++i) {
-    const TilePoint& p = cloud.points[i];
-    octomap::OcTreeKey key;
-    if (!key_space_->coordToKeyChecked(ox + static_cast<double>(p.x_m), oy + static_cast<double>(p.y_m),
-                                       static_cast<double>(p.z_m), key))
-      continue;
-    // A point on the far tile border (float rounding) stays in this tile.
-    const std::int32_t kx = std::clamp<std::int32_t>(key[0] - kKeyCenter, first_x, first_x + voxels_per_tile_ - 1);
-    const std::int32_t ky = std::clamp<std::int32_t>(key[1] - kKeyCenter, first_y, first_y + voxels_per_tile_ - 1);
-    key[0] = static_cast<octomap::key_type>(kx + kKeyCenter);
-    key[1] = static_cast<octomap::key_type>(ky + kKeyCenter);
-    keys.emplace_back(pack(key), i);
-  }
-  std::sort(keys.begin(), keys.end());
-  auto tile = std::make_shared<TileTree>();
-  for (std::size_t begin = 0; begin < keys.size();) {
-    std::size_t end = begin;
-    while (end < keys.size() && keys[end].first == keys[begin].first) ++end;
-    if (end - begin >= settings_.min_points_per_voxel) {
-      ++tile->occupied;
-      // Mean and (for planar points) normal of the voxel's points, relative to the tile origin.
-      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-      Eigen::Matrix3d sum2 = Eigen::Matrix3d::Zero();
-      for (std::size_t k = begin; k < end; ++k) {
-        const TilePoint& p = cloud.points[keys[k].second];
-        const Eigen::Vector3d q(p.x_m, p.y_m, p.z_m);
-        sum += q;
-        sum2 += q * q.transpose();
-      }
-      const double n = static_cast<double>(end - begin);
-      const Eigen::Vector3d mean = sum / n;
-      VoxelSurface surface;
-      surface.first_point = static_cast<std::uint32_t>(tile->points_m.size());
-      surface.point_count = static_cast<std::uint32_t>(end - begin);
-      for (std::size_t k = begin; k < end; ++k) {
-        const TilePoint& p = cloud.points[keys[k].second];
-        tile->points_m.emplace_back(static_cast<float>(ox + static_cast<double>(p.x_m)),
-                                    static_cast<float>(oy + static_cast<double>(p.y_m)), p.z_m);
-      }
-      const Eigen::Matrix3d cov = sum2 / n - mean * mean.transpose();
-      if (end - begin >= 5) {
-        Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
-        eig.computeDirect(cov);
-        const Eigen::Vector3d& ev = eig.eigenvalues();  // ascending
-        if (ev(0) >= 0.0 && ev(0) <= settings_.planarity_ratio * ev(1)) {
-          surface.normal = eig.eigenvectors().col(0).normalized().cast<float>();
-        }
-      }
-      if (is_scattered_volume(cloud, keys, begin, end, mean, cov)) {
-        surface.permeable = true;
-        ++tile->permeable;
-      }
-      tile->keys.push_back(keys[begin].first);
-      tile->surfaces.push_back(surface);
-    }
-    begin = end;
-  }
-  FLEETMAP_ASSIGN_OR_RETURN(tile->occupied_index,
-                            VoxelColumnIndex::build(tile->keys, static_cast<std::uint32_t>(first_x + kKeyCenter),
-                                                    static_cast<std::uint32_t>(first_y + kKeyCenter),
-                                                    static_cast<std::uint32_t>(voxels_per_tile_)));
-  if (!cloud.viewpoints.empty()) {
-    std::vector<SurveyViewpoint> seen_from;
-    seen_from.reserve(cloud.viewpoints.size());
-    for (const TileViewpoint& v : cloud.viewpoints) {
-      seen_from.push_back({Eigen::Vector3d(ox + v.x_m, oy + v.y_m, v.z_m), static_cast<double>(v.max_range_m),
-                           static_cast<double>(v.min_elevation_deg), static_cast<double>(v.max_elevation_deg),
-                           static_cast<int>(v.beams)});
-    }
-    FLEETMAP_ASSIGN_OR_RETURN(tile->viewpoints, SurveyViewpoints::create(std::move(seen_from)));
-  }
-  {
-    // Coverage columns: the occupied voxels' xy cells of coverage_column_m, each once.
-    const double column = settings_.coverage_column_m;
-    std::vector<std::pair<std::int32_t, std::int32_t>> cells;
-    cells.reserve(tile->points_m.size());
-    for (const Eigen::Vector3f& p : tile->points_m) {
-      cells.emplace_back(static_cast<std::int32_t>(std::floor(static_cast<double>(p.x()) / column)),
-                         static_cast<std::int32_t>(std::floor(static_cast<double>(p.y()) / column)));
-    }
-    std::sort(cells.begin(), cells.end());
-    cells.erase(std::unique(cells.begin(), cells.end()), cells.end());
-    tile->columns_m.reserve(cells.size());
-    for (const auto& [cx, cy] : cells) {
-      tile->columns_m.emplace_back(static_cast<float>((cx + 0.5) * column), static_cast<float>((cy + 0.5) * column));
-    }
-  }
-  std::lock_guard<std::mutex> lock(mutex_);
-  std::shared_ptr<const TileTree>& slot = tiles_[cloud.key];
-  if (slot && !slot->viewpoints.empty()) --tiles_with_viewpoints_;
-  if (!tile->viewpoints.empty()) ++tiles_with_viewpoints_;
-  slot = std::move(tile);
-  return Status::Ok();
-}
-
-bool FreeSpaceChecker::is_scattered_volume(const TileCloud& cloud,
-                                           const std::vector<std::pair<std::uint64_t, std::uint32_t>>& keys,
-                                           std::size_t begin, std::size_t end, const Eigen::Vector3d& mean,
-                                           const Eigen::Matrix3d& covariance) const {
-  if (end - begin < settings_.volume_min_points) return false;
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
-  eig.computeDirect(covariance);
-  const Eigen::Vector3d& ev = eig.eigenvalues();  // ascending
-  if (!(ev(2) > 0.0) || ev(0) < settings_.volume_isotropy * ev(2)) return false;
-  // Filled along every axis: the middle half of the points' range along
-  // it holds half of a uniform fill's points, and almost none of two faces
-  // of a wall (bimodal across it). The range, not the mean: the mean of
-  // unevenly sampled faces sits nearer the denser one.
-  std::array<double, 3> lo, hi;
-  lo.fill(std::numeric_limits<double>::infinity());
-  hi.fill(-std::numeric_limits<double>::infinity());
-  for (std::size_t i = begin; i < end; ++i) {
-    const TilePoint& p = cloud.points[keys[i].second];
-    const Eigen::Vector3d d = Eigen::Vector3d(p.x_m, p.y_m, p.z_m) - mean;
-    for (int k = 0; k < 3; ++k) {
-      const double along = d.dot(eig.eigenvectors().col(k));
-      lo[k] = std::min(lo[k], along);
-      hi[k] = std::max(hi[k], along);
-    }
-  }
-  std::array<std::uint32_t, 3> central{};
-  for (std::size_t i = begin; i < end; ++i) {
-    const TilePoint& p = cloud.points[keys[i].second];
-    const Eigen::Vector3d d = Eigen::Vector3d(p.x_m, p.y_m, p.z_m) - mean;
-    for (int k = 0; k < 3; ++k) {
-      const double along = d.dot(eig.eigenvectors().col(k));
-      const double quarter = 0.25 * (hi[k] - lo[k]);
-      if (along > lo[k] + quarter && along < hi[k] - quarter) ++central[k];
-    }
-  }
-  const double n = static_cast<double>(end - begin);
-  for (int k = 0; k < 3; ++k) {
-    if (static_cast<double>(central[k]) < settings_.volume_min_central_share * n) return false;
-  }
-  return true;
-}
-
-void FreeSpaceChecker::remove_tile(TileKey key) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  const auto it = tiles_.find(key);
-  if (it == tiles_.end()) return;
-  if (!it->second->viewpoints.empty()) --tiles_with_viewpoints_;
-  tiles_.erase(it);
-}
-
-std::size_t FreeSpaceChecker::tiles_with_viewpoints() const {
-  std::lock_guard<std::mutex> lock(mutex_);
-  return tiles_with_viewpoints_;
-}
-
-bool FreeSpaceChecker::has_tile(TileKey key) const {
-  std::lock_guard<std::mutex> lock(mutex_);
-  return tiles_.count(key) > 0;
-}
-
-std::size_t FreeSpaceChecker::tile_count() const {
-  std::lock_guard<std::mutex> lock(mutex_);
-  return tiles_.size();
-}
-
-std::size_t FreeSpaceChecker::occupied_voxels(TileKey key) const {
-  std::lock_guard<std::mutex> lock(mutex_);
-  auto it = tiles_.find(key);
-  return it == tiles_.end() ? 0 : it->second->occupied;
-}
-
-std::size_t FreeSpaceChecker::permeable_voxels(TileKey key) const {
-  std::lock_guard<std::mutex> lock(mutex_);
-  auto it = tiles_.find(key);
-  return it == tiles_.end() ? 0 : it->second->permeable;
-}
 
 Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d& origin_m,
                                                            const std::vector<Eigen::Vector3d>& hits_m,
