@@ -49,6 +49,8 @@ add_executable(fleetmap
   partial_output_file.cpp
   cmd_eval_detection.cpp
   cmd_repair.cpp
+  cmd_eval_tiles.cpp
+  repair_inputs.cpp
   repair_settings.cpp
   cmd_repair_gaps.cpp
   cmd_export_autoware.cpp

@@ -22,8 +22,9 @@ void add_dataset_import_pcap_command(CLI::App& dataset, CommandContext& ctx);
 void add_localize_command(CLI::App& app, CommandContext& ctx);
 void add_eval_command(CLI::App& app, CommandContext& ctx);
 void add_eval_detection_command(CLI::App& app, CommandContext& ctx);
-// `repair` and `eval-tiles` (tools/cmd_repair.cpp).
+// `repair` (tools/cmd_repair.cpp) and `eval-tiles` (tools/cmd_eval_tiles.cpp).
 void add_repair_command(CLI::App& app, CommandContext& ctx);
+void add_eval_tiles_command(CLI::App& app, CommandContext& ctx);
 void add_repair_gaps_command(CLI::App& app, CommandContext& ctx);
 void add_export_autoware_command(CLI::App& app, CommandContext& ctx);
 void add_import_autoware_command(CLI::App& app, CommandContext& ctx);

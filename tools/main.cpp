@@ -29,6 +29,7 @@ int main(int argc, char** argv) {
   add_eval_command(app, ctx);
   add_eval_detection_command(app, ctx);
   add_repair_command(app, ctx);
+  add_eval_tiles_command(app, ctx);
   add_repair_gaps_command(app, ctx);
   add_export_autoware_command(app, ctx);
   add_import_autoware_command(app, ctx);
