@@ -22,6 +22,7 @@ fleetmap_add_library(localizer
   methods/ndt_plus_plus_wheel_method.cpp
   mismatch_hooks.cpp
   ndt_matcher.cpp
+  ndt_matcher_cost.cpp
   ndt_target.cpp
   ndt_voxel_map.cpp
   relocalizer.cpp
