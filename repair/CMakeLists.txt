@@ -16,6 +16,7 @@ fleetmap_add_library(repair
   repair_scan_selection.cpp
   occupancy_fusion.cpp
   tile_rebuild.cpp
+  tile_rebuild_settings.cpp
   vertical_gap_fill.cpp
   repair_validation.cpp
   repair_gate.cpp
