@@ -3,6 +3,8 @@ fleetmap_add_library(localizer
   divergence_detector.cpp
   filter_recovery.cpp
   free_space_checker.cpp
+  free_space_settings.cpp
+  free_space_tiles.cpp
   gnss_multipath_guard.cpp
   gnss_guarded_fusion.cpp
   gnss_measurement.cpp
@@ -20,6 +22,7 @@ fleetmap_add_library(localizer
   methods/ndt_plus_plus_wheel_method.cpp
   mismatch_hooks.cpp
   ndt_matcher.cpp
+  ndt_matcher_cost.cpp
   ndt_target.cpp
   ndt_voxel_map.cpp
   relocalizer.cpp
@@ -27,6 +30,8 @@ fleetmap_add_library(localizer
   se3.cpp
   stationary_detector.cpp
   tile_mismatch_monitor.cpp
+  tile_mismatch_settings.cpp
+  tile_mismatch_window.cpp
   trajectory_evaluation.cpp
   trajectory_io.cpp
   ukf.cpp
