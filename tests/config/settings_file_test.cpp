@@ -274,8 +274,7 @@ TEST(SettingsFile, RepairCompletenessSettingsReachTheGate) {
   const auto file = SettingsFile::parse("[repair.gate]\nmax_unsupported_fraction = 1.5\n", "<text>");
   ASSERT_FALSE(file.ok());
   EXPECT_EQ(file.status().code(), StatusCode::kInvalidArgument);
-  EXPECT_NE(file.status().message().find("repair.gate.max_unsupported_fraction"), std::string::npos)
-      << file.status();
+  EXPECT_NE(file.status().message().find("repair.gate.max_unsupported_fraction"), std::string::npos) << file.status();
 }
 
 TEST(SettingsFile, OneFileServesEveryCommandAndChecksTheOthersTables) {
