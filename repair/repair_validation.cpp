@@ -54,6 +54,9 @@ Status RepairValidationSettings::validate() const {
   if (!(completeness_voxel_m >= 0.05 && completeness_voxel_m <= 5.0) || completeness_min_sweeps < 1) {
     return InvalidArgument("validation: completeness_voxel_m in [0.05, 5], completeness_min_sweeps >= 1");
   }
+  if (!(seam_min_spread_ratio >= 0.0 && seam_min_spread_ratio <= 1.0)) {
+    return InvalidArgument("validation: seam_min_spread_ratio must be in [0, 1]");
+  }
   if (!(seam_min_normal_cos >= 0.0 && seam_min_normal_cos <= 1.0)) {
     return InvalidArgument("validation: seam_min_normal_cos must be in [0, 1]");
   }
@@ -86,7 +89,8 @@ bool local_plane(const KdTree3f& tree, const Eigen::Vector3f& p, const RepairVal
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
   const Eigen::Vector3d ev = eig.eigenvalues();
   if (!(ev[0] <= settings.seam_planarity_ratio * ev[1]) ||
-      std::sqrt(std::max(ev[0], 0.0)) > settings.seam_max_thickness_m) {
+      std::sqrt(std::max(ev[0], 0.0)) > settings.seam_max_thickness_m ||
+      !(ev[1] >= settings.seam_min_spread_ratio * ev[2])) {
     return false;
   }
   normal = eig.eigenvectors().col(0);

@@ -31,8 +31,9 @@
 //  seam_band_m of the shared edge are compared with a local plane fitted
 //  (PCA of the k nearest points) to the neighbour's points across the edge:
 //  the point-to-plane distance is the "step" a robot would feel crossing
-//  the seam. Non-planar neighbourhoods (edges, vegetation) and planes that
-//  face the edge rather than cross it are skipped.
+//  the seam. Non-planar neighbourhoods (edges, vegetation, lines of points
+//  such as one ring on a wall) and planes that face the edge rather than
+//  cross it are skipped.
 //
 // Thread safety: a pure function; reads the TileSource.
 #pragma once
@@ -63,6 +64,12 @@ struct RepairValidationSettings {
   // fraction of the middle one and its RMS thickness below seam_max_thickness_m.
   double seam_planarity_ratio = 0.05;
   double seam_max_thickness_m = 0.05;
+  // ...and it spreads in two directions: its middle eigenvalue is at least
+  // this fraction of the largest. A line of points (one lidar ring on a
+  // wall, a kerb's edge) is thin across both of its other axes, so PCA's
+  // "normal" is any direction around the line, and a ring on a hedge
+  // matched with the ground across the edge reads as a step of its height.
+  double seam_min_spread_ratio = 0.05;
   // Both sides' planes must face the same way within acos(seam_min_normal_cos).
   double seam_min_normal_cos = 0.9;
   // Only surfaces that cross the edge can step there: a plane whose normal

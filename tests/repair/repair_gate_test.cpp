@@ -139,6 +139,41 @@ TEST(RepairSeam, FacadesAlongTheEdgeAreNotASeam) {
   EXPECT_NEAR(shifted.median_abs_walls_m, 0.1, 0.02);
 }
 
+// One ring of a lidar on a wall's face is a line of points, not a surface:
+// its neighbourhood is thin in two directions, so PCA gives it a "normal"
+// that may point up, and the ground across the edge then reads as a step of
+// the ring's height (docs/validity.md, "Seams": one ring on a hedge beside
+// the edge held back a rebuild that lay on the truth scene). Such a line is
+// not measured; the same maps with ground on both sides still show no step,
+// and a raised one still does.
+TEST(RepairSeam, OneRingOnAWallIsNotAPlane) {
+  const std::vector<SceneBox> s = {{{-5.0, -2.0, -1.0}, {65.0, 22.0, 0.0}}};
+  const auto surface = repair_test::sample_surfaces(s, 0.1, {0.0, 0.0}, {60.0, 20.0});
+  const TileGrid grid = TileGrid::create(kTile).value();
+  const TileCloud right = tile_from(surface, {2, 0}, Eigen::Isometry3d::Identity());
+  // The rebuilt tile saw the wall at x = 39.8 with one ring, 0.38 m up (its
+  // returns 7 cm apart along the wall, a centimetre or two of depth noise),
+  // and none of the ground near the edge.
+  TileCloud ring;
+  ring.key = {1, 0};
+  for (int i = 0; i < 140; ++i) {
+    const float x = 19.8f + (i % 3 == 0 ? 0.02f : (i % 3 == 1 ? -0.02f : 0.0f));
+    ring.points.push_back({x, 5.0f + 0.07f * static_cast<float>(i), 0.38f, 0.0f});
+  }
+  const SeamFigures line = measure_seam(ring, right, grid, RepairValidationSettings{});
+  EXPECT_EQ(line.points, 0u) << "ground " << line.ground_points << " at " << line.median_abs_ground_m << " m";
+
+  // Ground near the edge on both sides is still measured, and a step in it found.
+  const TileCloud left = tile_from(surface, {1, 0}, Eigen::Isometry3d::Identity());
+  const SeamFigures same = measure_seam(left, right, grid, RepairValidationSettings{});
+  EXPECT_GT(same.ground_points, 1000u);
+  EXPECT_LT(same.median_abs_m, 0.01);
+  Eigen::Isometry3d up = Eigen::Isometry3d::Identity();
+  up.translation().z() = 0.1;
+  EXPECT_NEAR(measure_seam(tile_from(surface, {1, 0}, up), right, grid, RepairValidationSettings{}).median_abs_m, 0.1,
+              0.02);
+}
+
 TEST(RepairGate, RefusesATileWithoutEvidence) {
   HeldOutFigures h;
   TileValidation v;

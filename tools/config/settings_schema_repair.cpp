@@ -205,6 +205,8 @@ void visit_repair_settings(SettingsVisitor& v, RepairSettings& s) {
       v.number("seam_planarity_ratio", c.seam_planarity_ratio, positive(),
                "smallest / middle eigenvalue of a seam plane");
       v.number("seam_max_thickness_m", c.seam_max_thickness_m, positive(), "m, RMS thickness of a seam plane");
+      v.number("seam_min_spread_ratio", c.seam_min_spread_ratio, fraction(),
+               "middle / largest eigenvalue of a seam plane (a line of points is no plane)");
       v.number("seam_min_normal_cos", c.seam_min_normal_cos, fraction(),
                "both sides' planes face the same way within acos of this");
       v.number("seam_max_edge_facing_cos", c.seam_max_edge_facing_cos, fraction(),
