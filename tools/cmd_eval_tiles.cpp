@@ -33,7 +33,8 @@ struct EvalTilesOptions {
   std::string dataset;
   std::string trajectory;
   std::string tiles;
-  std::string exclude;  // tiles counted in neither group (e.g. other broken ones)
+  std::string exclude;   // tiles counted in neither group (e.g. other broken ones)
+  std::string baseline;  // the same run localized on the map before the damage
   double skip_initial_s = 10.0;
   double tile_size_m = 20.0;
   bool json = false;
@@ -147,24 +148,28 @@ Status run_eval_tiles(const EvalTilesOptions& o) {
   struct Acc {
     std::size_t n = 0;
     double sx = 0, sy = 0, sxx = 0, syy = 0, max_h = 0;
-  } in, out;
-  const double t0 = trajectory.poses.empty() ? 0.0 : trajectory.poses.front().stamp_s;
-  for (const PoseEstimate& e : trajectory.poses) {
-    if (e.stamp_s < t0 + o.skip_initial_s) continue;
-    PoseStamped truth;
-    if (!interpolate_truth(reader.ground_truth(), e.stamp_s, 0.1, truth)) continue;
-    const auto key = grid.key_of(truth.position_m.x(), truth.position_m.y());
-    if (!key || excluded.count(*key)) continue;
-    Acc& a = inside.count(*key) ? in : out;
-    const double ex = e.position_m.x() - truth.position_m.x();
-    const double ey = e.position_m.y() - truth.position_m.y();
-    ++a.n;
-    a.sx += ex;
-    a.sy += ey;
-    a.sxx += ex * ex;
-    a.syy += ey * ey;
-    a.max_h = std::max(a.max_h, std::hypot(ex, ey));
-  }
+  };
+  // The error of a trajectory against the run's ground truth, inside the
+  // tiles and everywhere else.
+  const auto accumulate = [&](const Trajectory& traj, Acc& in, Acc& out) {
+    const double t0 = traj.poses.empty() ? 0.0 : traj.poses.front().stamp_s;
+    for (const PoseEstimate& e : traj.poses) {
+      if (e.stamp_s < t0 + o.skip_initial_s) continue;
+      PoseStamped truth;
+      if (!interpolate_truth(reader.ground_truth(), e.stamp_s, 0.1, truth)) continue;
+      const auto key = grid.key_of(truth.position_m.x(), truth.position_m.y());
+      if (!key || excluded.count(*key)) continue;
+      Acc& a = inside.count(*key) ? in : out;
+      const double ex = e.position_m.x() - truth.position_m.x();
+      const double ey = e.position_m.y() - truth.position_m.y();
+      ++a.n;
+      a.sx += ex;
+      a.sy += ey;
+      a.sxx += ex * ex;
+      a.syy += ey * ey;
+      a.max_h = std::max(a.max_h, std::hypot(ex, ey));
+    }
+  };
   auto figures = [](const Acc& a) {
     if (a.n == 0) return nlohmann::json{{"poses", 0}};
     const double n = static_cast<double>(a.n);
@@ -176,9 +181,24 @@ Status run_eval_tiles(const EvalTilesOptions& o) {
                           {"bias_m", {a.sx / n, a.sy / n}},
                           {"max_h_m", a.max_h}};
   };
+  Acc in, out;
+  accumulate(trajectory, in, out);
   nlohmann::json j = {{"trajectory", o.trajectory}, {"inside", figures(in)}, {"intact", figures(out)}};
   if (in.n > 0 && out.n > 0) {
     j["sigma_ratio"] = j["inside"]["sigma_h_m"].get<double>() / j["intact"]["sigma_h_m"].get<double>();
+  }
+  if (!o.baseline.empty()) {
+    // The same run over the map before the damage: on a map whose survey
+    // drifted, the error a robot shows is mostly the map's own, and it
+    // differs from place to place; this is what the tiles would give intact.
+    FLEETMAP_ASSIGN_OR_RETURN(Trajectory baseline, read_trajectory(o.baseline));
+    Acc bin, bout;
+    accumulate(baseline, bin, bout);
+    j["baseline"] = {{"trajectory", o.baseline}, {"inside", figures(bin)}, {"intact", figures(bout)}};
+    if (in.n > 0 && bin.n > 0 && j["baseline"]["inside"]["sigma_h_m"].get<double>() > 0.0) {
+      j["baseline_inside_ratio"] =
+          j["inside"]["sigma_h_m"].get<double>() / j["baseline"]["inside"]["sigma_h_m"].get<double>();
+    }
   }
   if (o.json) {
     std::cout << j.dump(2) << "\n";
@@ -194,6 +214,10 @@ Status run_eval_tiles(const EvalTilesOptions& o) {
                 f["sigma_h_m"].get<double>(), f["rmse_h_m"].get<double>(), f["max_h_m"].get<double>());
   }
   if (j.contains("sigma_ratio")) std::printf("sigma inside / intact = %.3f\n", j["sigma_ratio"].get<double>());
+  if (j.contains("baseline_inside_ratio")) {
+    std::printf("sigma inside / inside on the baseline (%s) = %.3f\n", o.baseline.c_str(),
+                j["baseline_inside_ratio"].get<double>());
+  }
   return Status::Ok();
 }
 
@@ -213,6 +237,9 @@ void add_eval_tiles_command(CLI::App& app, CommandContext& ctx) {
                  "Reference cloud in the map frame (e.g. DATASET/truth/current_scene.pcd)");
   ev->add_option("--tiles", e->tiles, "Tiles to score separately: IX,IY[;IX,IY...]")->required();
   ev->add_option("--exclude", e->exclude, "Tiles counted in neither group");
+  ev->add_option("--baseline", e->baseline,
+                 "The same run localized on the map before the damage (with --trajectory): the error inside the "
+                 "tiles on it is reported too, and the ratio of the two");
   ev->add_option("--skip-initial", e->skip_initial_s, "Seconds at the start not scored")->capture_default_str();
   ev->add_option("--tile-size", e->tile_size_m, "The map's tile size in metres")->capture_default_str();
   ev->add_flag("--json", e->json, "Print JSON");

@@ -13,7 +13,14 @@
 #   pass2   localize pass 2 on loop.db with detection and reports, fuse
 #           validity (DIR/validity2.json), error inside the rebuilt tiles
 #           (DIR/tiles_pass2.json); prints the summary
-# No stage given: all four. FLEETMAP_BUILD_DIR as in tools/demo.sh;
+#   baseline  simulate the same world's survey without the damage (no
+#           --corrupt/--change), import it and localize pass 2 on it
+#           (DIR/pass2_baseline.csv): what the rebuilt tiles would give
+#           intact. On a survey with pose drift a robot's error is mostly the
+#           map's own and varies along the route (docs/results.md), so pass2
+#           then reports the error inside the rebuilt tiles against this
+#           too (run it before pass2; pass2 uses it when the file exists)
+# No stage given: sim pass1 repair pass2. FLEETMAP_BUILD_DIR as in tools/demo.sh;
 # FLEETMAP_LOOP_SIM_ARGS replaces the demo's scenario (another world), e.g.
 # "--style campus --world-seed 61 --corrupt 2 --change 1 --regions-in-run";
 # FLEETMAP_DEMO_DURATION as in the demo (160 s).
@@ -22,7 +29,7 @@ repo_root=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
 build_dir=${FLEETMAP_BUILD_DIR:-"$repo_root/build"}
 fleetmap="$build_dir/tools/fleetmap"
 duration_s=${FLEETMAP_DEMO_DURATION:-160}
-[[ $# -ge 1 ]] || { sed -n '2,21p' "${BASH_SOURCE[0]}"; exit 2; }
+[[ $# -ge 1 ]] || { sed -n '2,28p' "${BASH_SOURCE[0]}"; exit 2; }
 work=$1
 shift
 stages=("$@")
@@ -56,6 +63,25 @@ for stage in "${stages[@]}"; do
         --trajectory "$work/pass1.csv" --evaluate-against "$work/sim/truth/current_scene.pcd" --json \
         >"$work/repair.json"
       ;;
+    baseline)
+      undamaged=()
+      skip=0
+      for a in "${scenario[@]}"; do
+        if ((skip)); then
+          skip=0
+        elif [[ $a == --corrupt || $a == --change || $a == --vegetation-change ]]; then
+          skip=1
+        else
+          undamaged+=("$a")
+        fi
+      done
+      [[ -f "$work/sim_baseline/metadata.json" ]] ||
+        t "$fleetmap" sim --out "$work/sim_baseline" "${undamaged[@]}" --no-truth-scene --quiet
+      rm -f "$work"/baseline.db*
+      t "$fleetmap" import --dataset "$work/sim_baseline" --db "$work/baseline.db" --map sim >"$work/import_baseline.txt"
+      t "$fleetmap" localize --dataset "$work/sim_pass2" --db "$work/baseline.db" --map sim --method ndt++ \
+        --threads 1 --out "$work/pass2_baseline.csv" >"$work/pass2_baseline.txt"
+      ;;
     pass2)
       t "$fleetmap" localize --dataset "$work/sim_pass2" --db "$work/loop.db" --map sim --method ndt++ \
         --detect-mismatch --report --robot-id robot-2 --threads 1 --out "$work/pass2.csv" >"$work/pass2.txt"
@@ -64,8 +90,10 @@ for stage in "${stages[@]}"; do
 import json, sys
 r = json.load(open(sys.argv[1]))
 print(";".join("%d,%d" % tuple(t["key"]) for s in r["stretches"] for t in s.get("tiles", [])))' "$work/repair.json")
-      "$fleetmap" eval-tiles --dataset "$work/sim_pass2" --trajectory "$work/pass2.csv" --tiles "$rebuilt" --json \
-        >"$work/tiles_pass2.json"
+      baseline_args=()
+      [[ -f "$work/pass2_baseline.csv" ]] && baseline_args=(--baseline "$work/pass2_baseline.csv")
+      "$fleetmap" eval-tiles --dataset "$work/sim_pass2" --trajectory "$work/pass2.csv" --tiles "$rebuilt" \
+        "${baseline_args[@]}" --json >"$work/tiles_pass2.json"
       python3 - "$work" <<'PY'
 import json, os, sys
 w = sys.argv[1]
@@ -86,6 +114,11 @@ e = json.load(open(os.path.join(w, "tiles_pass2.json")))
 if "sigma_ratio" in e:
     print("pass 2 sigma_h inside %.4f m vs intact %.4f m: ratio %.2f" % (
         e["inside"]["sigma_h_m"], e["intact"]["sigma_h_m"], e["sigma_ratio"]))
+if "baseline_inside_ratio" in e:
+    b = e["baseline"]
+    print("baseline (the undamaged map) sigma_h inside %.4f m vs intact %.4f m: ratio %.2f" % (
+        b["inside"]["sigma_h_m"], b["intact"]["sigma_h_m"], b["inside"]["sigma_h_m"] / b["intact"]["sigma_h_m"]))
+    print("pass 2 sigma_h inside the rebuilt tiles vs the same tiles undamaged: ratio %.2f" % e["baseline_inside_ratio"])
 PY
       ;;
     *) echo "repair_loop: unknown stage $stage" >&2; exit 2 ;;
