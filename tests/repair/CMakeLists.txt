@@ -13,6 +13,10 @@ fleetmap_add_test(loam_localizer_test SOURCES loam_localizer_test.cpp LIBS fleet
 fleetmap_add_test(loam_localize_cli_test SOURCES loam_localize_cli_test.cpp
   LIBS fleetmap::sim nlohmann_json::nlohmann_json)
 add_dependencies(loam_localize_cli_test fleetmap)
+# Runs the fleetmap binary (eval-tiles --baseline) on a short simulated run.
+fleetmap_add_test(repair_eval_tiles_cli_test SOURCES eval_tiles_cli_test.cpp
+  LIBS fleetmap::sim nlohmann_json::nlohmann_json)
+add_dependencies(repair_eval_tiles_cli_test fleetmap)
 
 # Not a test: prints ms per sweep (see the file's header for usage).
 if(FLEETMAP_BUILD_BENCHMARKS)
