@@ -62,11 +62,17 @@ bool has_key_near(const std::vector<std::uint64_t>& sorted_keys, const octomap::
 }  // namespace
 
 struct FreeSpaceChecker::Scratch {
-  explicit Scratch(int num_threads) : arena(num_threads > 0 ? num_threads : tbb::task_arena::automatic) {}
+  Scratch(int num_threads, std::size_t support_scans)
+      : arena(num_threads > 0 ? num_threads : tbb::task_arena::automatic), recent_hit_keys(support_scans - 1) {}
   tbb::task_arena arena;
   tbb::enumerable_thread_specific<RayScratch> per_thread;
   std::vector<std::uint64_t> hit_keys;  // packed voxel keys of the scan's hits, sorted (support test)
-  std::mutex busy;                      // check() is not reentrant: the scratch is shared
+  // The hit keys of the scans before this one (support_scans - 1 of
+  // them), a ring whose oldest entry is recent_hit_keys[next_recent]; each
+  // scan's list is swapped in, so no allocation once they have grown.
+  std::vector<std::vector<std::uint64_t>> recent_hit_keys;
+  std::size_t next_recent = 0;
+  std::mutex busy;  // check() is not reentrant: the scratch is shared
 };
 
 // The tree of a tile in a key-sorted snapshot of the resident tiles, or null.
@@ -147,7 +153,7 @@ FreeSpaceChecker::FreeSpaceChecker(const FreeSpaceSettings& settings, double til
       tile_size_m_(tile_size_m),
       voxels_per_tile_(voxels_per_tile),
       key_space_(std::make_unique<octomap::OcTree>(settings.resolution_m)),
-      scratch_(std::make_unique<Scratch>(settings.num_threads)) {}
+      scratch_(std::make_unique<Scratch>(settings.num_threads, settings.support_scans)) {}
 
 FreeSpaceChecker::~FreeSpaceChecker() = default;
 
@@ -171,6 +177,9 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
 
   const double clearance2 = settings_.point_clearance_m * settings_.point_clearance_m;
   const double edge_radius2 = settings_.edge_radius_m * settings_.edge_radius_m;
+  const double edge_wide_radius =
+      std::max(settings_.edge_radius_m, settings_.edge_sparse_radius_m);  // 0 (off): the narrow sphere only
+  const double edge_wide_radius2 = edge_wide_radius * edge_wide_radius;
   const std::size_t stride = (hits_m.size() + settings_.max_rays - 1) / settings_.max_rays;
   const std::size_t rays = (hits_m.size() + stride - 1) / stride;
   const octomap::point3d origin(static_cast<float>(origin_m.x()), static_cast<float>(origin_m.y()),
@@ -191,8 +200,18 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
     std::sort(hit_keys.begin(), hit_keys.end());
     hit_keys.erase(std::unique(hit_keys.begin(), hit_keys.end()), hit_keys.end());
   }
+  const std::vector<std::vector<std::uint64_t>>& recent = scratch_->recent_hit_keys;
   auto supported = [&](const octomap::OcTreeKey& key) {
-    return support_radius > 0 && has_key_near(hit_keys, key, support_radius);
+    if (support_radius <= 0) return false;
+    if (has_key_near(hit_keys, key, support_radius)) return true;
+    // An earlier scan's hit supports only its own voxel: over the window a
+    // ring lands beside each surface many times (the robot moves), so its
+    // block would also excuse displaced points just in front of a surface.
+    const std::uint64_t packed = pack(key);
+    for (const std::vector<std::uint64_t>& keys : recent) {
+      if (std::binary_search(keys.begin(), keys.end(), packed)) return true;
+    }
+    return false;
   };
   scratch_->arena.execute([&] {
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, rays, 32), [&](const tbb::blocked_range<std::size_t>& range) {
@@ -250,18 +269,29 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
           }
         };
         auto passes_a_rim = [&](const octomap::OcTreeKey& key, const Eigen::Vector3d& closest) {
-          Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-          std::uint32_t n = 0;
+          // Sums over the sphere of edge_radius_m and, for a sparsely
+          // sampled rim, the wider one of edge_sparse_radius_m.
+          Eigen::Vector3d sum = Eigen::Vector3d::Zero(), sum_wide = Eigen::Vector3d::Zero();
+          std::uint32_t n = 0, n_wide = 0;
           for_each_in_block(key, [&](const TileTree& t, const VoxelSurface& s, bool) {
             for (std::uint32_t i = 0; i < s.point_count; ++i) {
               const Eigen::Vector3d q = t.points_m[s.first_point + i].cast<double>() - closest;
-              if (q.squaredNorm() > edge_radius2) continue;
-              sum += q - u * q.dot(u);
+              const double q2 = q.squaredNorm();
+              if (q2 > edge_wide_radius2) continue;
+              const Eigen::Vector3d offset = q - u * q.dot(u);
+              sum_wide += offset;
+              ++n_wide;
+              if (q2 > edge_radius2) continue;
+              sum += offset;
               ++n;
             }
           });
-          return n >= settings_.edge_min_points &&
-                 (sum / static_cast<double>(n)).norm() >= settings_.edge_centroid_ratio * settings_.edge_radius_m;
+          if (n >= settings_.edge_min_points) {
+            return (sum / static_cast<double>(n)).norm() >= settings_.edge_centroid_ratio * settings_.edge_radius_m;
+          }
+          return settings_.edge_sparse_radius_m > 0.0 && n_wide >= settings_.edge_min_points &&
+                 (sum_wide / static_cast<double>(n_wide)).norm() >=
+                     settings_.edge_centroid_ratio * settings_.edge_sparse_radius_m;
         };
         double closest_along = 0.0;  // of the last crossing found
         auto crosses_surface = [&](const TileTree& t, const VoxelSurface& surface) {
@@ -340,6 +370,10 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
       }
     });
   });
+  if (!scratch_->recent_hit_keys.empty()) {  // this scan's hits become the newest of the recent scans
+    std::swap(scratch_->recent_hit_keys[scratch_->next_recent], hit_keys);
+    scratch_->next_recent = (scratch_->next_recent + 1) % scratch_->recent_hit_keys.size();
+  }
   for (RayScratch& local : scratch) {
     for (const TileRayCounts& c : local.counts) {
       TileRayCounts& total = counts_of(result, c.key);

@@ -85,6 +85,14 @@ struct FreeSpaceSettings {
   double edge_radius_m = 0.3;
   double edge_centroid_ratio = 0.3;
   std::uint32_t edge_min_points = 4;
+  // A rim the survey sampled sparsely (a fence's top rail or a car's roof
+  // far from the survey: a few points a voxel) has fewer than
+  // edge_min_points within edge_radius_m; then the same test runs over
+  // the wider sphere of edge_sparse_radius_m (within the 3x3x3 block), so
+  // a ray skimming over it is still judged by which side the map lies on.
+  // An isolated spurious point has no neighbours there either and stays a
+  // violation. 0 turns it off.
+  double edge_sparse_radius_m = 0.6;
   double max_ray_length_m = 50.0;  // longer rays are skipped (sparse, far beyond the tiles judged)
   // Support: an occupied voxel a ray crosses is only a violation when none
   // of the scan's own hits lies within support_radius_voxels of it (its
@@ -93,6 +101,15 @@ struct FreeSpaceSettings {
   // a voxel it only partly fills finds hits next to the voxel it crossed;
   // a demolished wall or a spurious point has none. 0 turns it off.
   int support_radius_voxels = 1;
+  // ...counting the hits of the last support_scans scans given to check(),
+  // this one included (5: the monitor's 0.5 s window at 10 Hz). A surface
+  // that returns to only some of the rays that meet it is still hit within
+  // the window though not in every scan: glass lets a share of the beams
+  // through and returns weakly, a chain-link fence or a crown's outer
+  // leaves stop a ray by chance (Beer-Lambert), a roof seen at a grazing
+  // angle is sampled by a ring now and then. A demolished wall or a
+  // spurious point is hit by no ray of any scan. 1: this scan's hits only.
+  std::uint32_t support_scans = 5;
   // Permeable structure: a voxel whose map points fill space rather than
   // lie on surfaces is a volume of scatterers. Foliage is surveyed that
   // way: a lidar beam entering a canopy or a hedge returns from a random
@@ -185,7 +202,9 @@ class FreeSpaceChecker {
 
   // Casts rays from the sensor origin to each hit (map frame), subsampled
   // to settings.max_rays, and returns per-tile counts (only tiles some ray
-  // crossed), sorted by key. `surface_normals`, when given, holds one unit
+  // crossed), sorted by key. The scan's hits also support the crossings of
+  // the next support_scans - 1 calls (the robot's following sweeps).
+  // `surface_normals`, when given, holds one unit
   // normal per hit of the surface it lies on (zero when unknown).
   // kInvalidArgument for a non-finite origin or a normal list of another size.
   Result<std::vector<TileRayCounts>> check(const Eigen::Vector3d& origin_m, const std::vector<Eigen::Vector3d>& hits_m,

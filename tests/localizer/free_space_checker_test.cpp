@@ -227,6 +227,47 @@ TEST(FreeSpaceChecker, SupportByTheScansHitsNeverHidesADemolishedWall) {
   }
 }
 
+TEST(FreeSpaceChecker, GlassThatReturnsToSomeScansOfTheWindowIsNotSeenThrough) {
+  // A pane the world still has but that returns only to some beams (glass
+  // lets a share through): in one scan it returns on its south half, in the
+  // next on its north half. The rays of the second scan through the south
+  // half are supported by the first scan's hits there; with one scan's
+  // support they would violate the pane. A pane gone from the world is hit
+  // by no scan and stays a violation.
+  const WorldBox pane{{30.0, 4.0, 0.0}, {30.05, 16.0, 3.5}};  // in tile (1,0)
+  auto map_world = testing::two_tile_world();
+  map_world.push_back(pane);
+  auto with_half = [&](double y_min, double y_max) {
+    auto world = testing::two_tile_world();
+    world.push_back({{30.0, y_min, 0.0}, {30.05, y_max, 3.5}});
+    return world;
+  };
+  const Eigen::Isometry3d T = testing::pose_xyz_yaw(18.0, 10.0, 1.5, 0.0);
+  auto second_scan_violations = [&](const FreeSpaceSettings& settings, const std::vector<WorldBox>& first,
+                                    const std::vector<WorldBox>& second) {
+    auto checker = make_checker(settings);
+    add_world(*checker, map_world);
+    EXPECT_TRUE(checker->check(T.translation(), sweep_hits(first, T)).ok());
+    auto counts = checker->check(T.translation(), sweep_hits(second, T));
+    EXPECT_TRUE(counts.ok());
+    const TileRayCounts* c = counts.ok() ? find(*counts, TileKey{1, 0}) : nullptr;
+    EXPECT_NE(c, nullptr);
+    return c ? std::make_pair(c->violating_rays, c->rays) : std::make_pair(0u, 0u);
+  };
+  FreeSpaceSettings one_scan;
+  one_scan.support_scans = 1;
+  const auto south_then_north = std::make_pair(with_half(4.0, 10.0), with_half(10.0, 16.0));
+  const auto [alone, rays] = second_scan_violations(one_scan, south_then_north.first, south_then_north.second);
+  const auto [window, rays_window] =
+      second_scan_violations(FreeSpaceSettings{}, south_then_north.first, south_then_north.second);
+  EXPECT_EQ(rays, rays_window);
+  EXPECT_GT(alone, rays / 20) << alone << " of " << rays;
+  EXPECT_LT(window, alone / 4 + 1) << window << " of " << rays << " (one scan's support: " << alone << ")";
+  const auto [gone, rays_gone] =
+      second_scan_violations(FreeSpaceSettings{}, testing::two_tile_world(), testing::two_tile_world());
+  EXPECT_GT(gone, rays_gone / 10) << gone << " of " << rays_gone;
+}
+
 // Rays from a sensor at (2, 10, 1.02) to hits 30 m east, spread along y,
 // that cross the plane x = 10 at height z_at_wall_m.
 std::vector<Eigen::Vector3d> rays_crossing_x10_at(double z_at_wall_m) {
@@ -263,6 +304,43 @@ TEST(FreeSpaceChecker, RaysSkimmingOverAWallTopAreNotViolations) {
   // Through the face (the wall demolished, the map not updated): a violation.
   const auto [through, through_rays] = violating(*checker, 0.8);
   EXPECT_GT(through, through_rays * 3 / 4) << through << " of " << through_rays;
+}
+
+TEST(FreeSpaceChecker, ASparselySampledFenceTopIsARimNotAViolation) {
+  // A 1.4 m fence surveyed from afar: its points 0.35 m apart, so around a
+  // ray skimming 5 cm over its top rail fewer than edge_min_points lie
+  // within edge_radius_m and the clearance alone would count the ray. The
+  // wider sphere sees the fence wholly below it. Rays through the face of a
+  // fence the world no longer has stay violations either way.
+  TileCloud cloud;
+  cloud.key = TileKey{0, 0};
+  for (double y = 2.0; y <= 18.0; y += 0.35) {
+    for (double z = 0.0; z <= 1.401; z += 0.35) {
+      cloud.points.push_back(TilePoint{10.0f, static_cast<float>(y), static_cast<float>(z), 0.0f});
+    }
+  }
+  FreeSpaceSettings narrow_only;
+  narrow_only.edge_sparse_radius_m = 0.0;
+  auto checker = make_checker(), old_rule = make_checker(narrow_only);
+  ASSERT_TRUE(checker->add_tile(cloud).ok());
+  ASSERT_TRUE(old_rule->add_tile(cloud).ok());
+  const Eigen::Vector3d sensor(2.0, 10.0, 1.02);
+  auto violating = [&](FreeSpaceChecker& c, double z_at_fence) {
+    auto counts = c.check(sensor, rays_crossing_x10_at(z_at_fence));
+    EXPECT_TRUE(counts.ok());
+    const TileRayCounts* t = counts.ok() ? find(*counts, TileKey{0, 0}) : nullptr;
+    return t ? std::make_pair(t->violating_rays, t->rays) : std::make_pair(0u, 0u);
+  };
+  const auto [skim_old, skim_rays] = violating(*old_rule, 1.45);
+  ASSERT_GT(skim_rays, 50u);
+  EXPECT_GT(skim_old, skim_rays / 10) << "the clearance alone counts rays over a sparse rim";
+  const auto [skim, rays] = violating(*checker, 1.45);
+  EXPECT_LT(skim, rays / 20 + 1) << skim << " of " << rays << " rays skimming over the fence";
+  const auto [through_old, through_rays] = violating(*old_rule, 0.7);
+  const auto [through, through_rays_new] = violating(*checker, 0.7);
+  EXPECT_GT(through, through_rays / 10) << through << " of " << through_rays;
+  EXPECT_EQ(through, through_old);
+  EXPECT_EQ(through_rays, through_rays_new);
 }
 
 TEST(FreeSpaceChecker, ASpuriousPointFloatingInFreeSpaceIsStillAViolation) {

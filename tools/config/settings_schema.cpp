@@ -190,9 +190,12 @@ void visit_free_space(SettingsVisitor& v, FreeSpaceSettings& s) {
     v.number("edge_radius_m", s.edge_radius_m, non_negative(), "m, sphere of the rim test (0: off)");
     v.number("edge_centroid_ratio", s.edge_centroid_ratio, non_negative(), "mean offset / radius that says rim");
     v.count("edge_min_points", s.edge_min_points, 0, kMaxCount, "points the rim test needs");
+    v.number("edge_sparse_radius_m", s.edge_sparse_radius_m, non_negative(),
+             "m, wider sphere of the rim test where the narrow one has too few points (0: off)");
     v.number("max_ray_length_m", s.max_ray_length_m, positive(), "m, longer rays are skipped");
     v.count("support_radius_voxels", s.support_radius_voxels, 0, 16,
             "voxels around a crossing searched for the scan's hits (0: off)");
+    v.count("support_scans", s.support_scans, 1, 50, "scans whose hits support a crossing, this one included");
     v.count("volume_min_points", s.volume_min_points, 0, kMaxCount, "points for the permeable (foliage) test");
     v.number("volume_isotropy", s.volume_isotropy, non_negative(), "thinnest / widest spread of a volume (> 1: off)");
     v.number("volume_min_central_share", s.volume_min_central_share, fraction(),
