@@ -22,6 +22,34 @@ std::int32_t floor_div(std::int32_t a, std::int32_t b) {
   return (a % b != 0 && ((a < 0) != (b < 0))) ? q - 1 : q;
 }
 
+// The tile of voxel keys visited in order along a ray: the last tile's key
+// range is kept, so only a step across a tile border divides (a ray changes
+// tile at most every voxels_per_tile voxels per axis).
+class RayTileTracker {
+ public:
+  explicit RayTileTracker(std::int32_t voxels_per_tile) : voxels_per_tile_(voxels_per_tile) {}
+  // Whether `key` lies in another tile than the previous key (true for the
+  // first); tile() is then its tile.
+  bool entered_tile(const octomap::OcTreeKey& key) {
+    const std::int32_t x = static_cast<std::int32_t>(key[0]) - kKeyCenter;
+    const std::int32_t y = static_cast<std::int32_t>(key[1]) - kKeyCenter;
+    const auto n = static_cast<std::uint32_t>(voxels_per_tile_);
+    if (have_ && static_cast<std::uint32_t>(x - x0_) < n && static_cast<std::uint32_t>(y - y0_) < n) return false;
+    tile_ = TileKey{floor_div(x, voxels_per_tile_), floor_div(y, voxels_per_tile_)};
+    x0_ = tile_.ix * voxels_per_tile_;
+    y0_ = tile_.iy * voxels_per_tile_;
+    have_ = true;
+    return true;
+  }
+  TileKey tile() const { return tile_; }
+
+ private:
+  const std::int32_t voxels_per_tile_;
+  TileKey tile_{0, 0};
+  std::int32_t x0_ = 0, y0_ = 0;
+  bool have_ = false;
+};
+
 // Per-thread scratch of check(): OctoMap's KeyRay preallocates 100k keys,
 // so it is made once per thread and reused scan after scan.
 struct RayScratch {
@@ -83,17 +111,10 @@ auto find_tile_tree(const Trees& trees, TileKey key) -> decltype(trees.begin()->
 // true) when visit does.
 template <typename Trees, typename Visit>
 bool any_surface_on_ray(const octomap::KeyRay& ray, const Trees& trees, std::int32_t voxels_per_tile, Visit&& visit) {
-  TileKey current{0, 0};
+  RayTileTracker tiles(voxels_per_tile);
   decltype(trees.begin()->second.get()) tree = nullptr;
-  bool have = false;
   for (const octomap::OcTreeKey& key : ray) {
-    const TileKey tile{floor_div(key[0] - kKeyCenter, voxels_per_tile),
-                       floor_div(key[1] - kKeyCenter, voxels_per_tile)};
-    if (!have || tile != current) {
-      current = tile;
-      have = true;
-      tree = find_tile_tree(trees, tile);
-    }
+    if (tiles.entered_tile(key)) tree = find_tile_tree(trees, tiles.tile());
     if (!tree) continue;  // a tile outside the window: nothing known there
     const VoxelSurface* s = tree->surface(key);
     if (s && visit(*tree, *s)) return true;
@@ -171,7 +192,7 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
 
   const double clearance2 = settings_.point_clearance_m * settings_.point_clearance_m;
   const double edge_radius2 = settings_.edge_radius_m * settings_.edge_radius_m;
-  const std::size_t stride = (hits_m.size() + settings_.max_rays - 1) / settings_.max_rays;
+  const std::size_t stride = ray_stride(hits_m.size());
   const std::size_t rays = (hits_m.size() + stride - 1) / stride;
   const octomap::point3d origin(static_cast<float>(origin_m.x()), static_cast<float>(origin_m.y()),
                                 static_cast<float>(origin_m.z()));
@@ -269,9 +290,8 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
                                    &closest_along);
         };
         // Walk the keys; tiles change rarely along a ray, so the last tree is cached.
-        TileKey current{0, 0};
+        RayTileTracker tiles(voxels_per_tile_);
         const TileTree* tree = nullptr;
-        bool have_current = false;
         TileRayCounts* counts = nullptr;
         bool violated_here = false;
         bool supported_here = false;
@@ -294,12 +314,9 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
           return permeable >= 3 && permeable >= solid;
         };
         for (const octomap::OcTreeKey& key : local.ray) {
-          const TileKey tile{floor_div(key[0] - kKeyCenter, voxels_per_tile_),
-                             floor_div(key[1] - kKeyCenter, voxels_per_tile_)};
-          if (!have_current || tile != current) {
+          if (tiles.entered_tile(key)) {
             close_tile();
-            current = tile;
-            have_current = true;
+            const TileKey tile = tiles.tile();
             tree = find_tree(tile);
             violated_here = false;
             supported_here = false;
@@ -375,22 +392,23 @@ void FreeSpaceChecker::map_support(const std::vector<Eigen::Vector3d>& points_m,
         auto tile_of_key = [&](int kx, int ky) {
           return TileKey{floor_div(kx - kKeyCenter, voxels_per_tile_), floor_div(ky - kKeyCenter, voxels_per_tile_)};
         };
-        if (!find_tree(tile_of_key(key[0], key[1]))) continue;
-        // Own voxel first (most points of an intact map stop here), then the block around it,
-        // whose voxels may lie in a neighbouring tile's octree.
-        bool found = false;
-        for (int dz = 0; dz <= 2 * r && !found; ++dz) {
-          const int z = static_cast<int>(key[2]) + (dz % 2 == 0 ? dz / 2 : -(dz + 1) / 2);
-          for (int dx = -r; dx <= r && !found; ++dx) {
-            for (int dy = -r; dy <= r && !found; ++dy) {
-              const int x = static_cast<int>(key[0]) + dx, y = static_cast<int>(key[1]) + dy;
-              if (x < 0 || y < 0 || z < 0 || x > 65535 || y > 65535 || z > 65535) continue;
-              const TileTree* tree = find_tree(tile_of_key(x, y));
-              if (!tree) continue;
-              found =
-                  tree->surface(octomap::OcTreeKey(static_cast<octomap::key_type>(x), static_cast<octomap::key_type>(y),
-                                                   static_cast<octomap::key_type>(z))) != nullptr;
-            }
+        const TileKey own_tile = tile_of_key(key[0], key[1]);
+        const TileTree* own = find_tree(own_tile);
+        if (!own) continue;
+        // Own voxel first (most points of an intact map stop here), then the
+        // block around it column by column, whose columns may lie in a
+        // neighbouring tile's grid.
+        bool found = own->surface(key) != nullptr;
+        const std::uint32_t z_lo = static_cast<std::uint32_t>(std::max(0, static_cast<int>(key[2]) - r));
+        const std::uint32_t z_hi = static_cast<std::uint32_t>(std::min(65535, static_cast<int>(key[2]) + r));
+        for (int dx = -r; dx <= r && !found; ++dx) {
+          for (int dy = -r; dy <= r && !found; ++dy) {
+            const int x = static_cast<int>(key[0]) + dx, y = static_cast<int>(key[1]) + dy;
+            if (x < 0 || y < 0 || x > 65535 || y > 65535) continue;
+            const TileKey tile = tile_of_key(x, y);
+            const TileTree* tree = tile == own_tile ? own : find_tree(tile);
+            found = tree && tree->occupied_index.any_in_column(static_cast<std::uint32_t>(x),
+                                                               static_cast<std::uint32_t>(y), z_lo, z_hi);
           }
         }
         out[i] = found ? PointSupport::kSupported : PointSupport::kUnsupported;

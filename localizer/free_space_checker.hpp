@@ -190,6 +190,11 @@ class FreeSpaceChecker {
   // kInvalidArgument for a non-finite origin or a normal list of another size.
   Result<std::vector<TileRayCounts>> check(const Eigen::Vector3d& origin_m, const std::vector<Eigen::Vector3d>& hits_m,
                                            const std::vector<Eigen::Vector3f>* surface_normals = nullptr) const;
+  // check() casts the rays to hits_m[0], [stride], [2 stride], ... for this
+  // stride (>= 1), so a caller need only know the normals of those hits.
+  std::size_t ray_stride(std::size_t hits) const {
+    return hits <= settings_.max_rays ? 1 : (hits + settings_.max_rays - 1) / settings_.max_rays;
+  }
 
   // Map support of each point (map frame): kSupported when the map has an
   // occupied voxel within support_radius_voxels of it, kUnsupported when it

@@ -64,6 +64,33 @@ double best_mahalanobis2(const NdtTarget& target, const Eigen::Vector3d& p_targe
   return best;
 }
 
+// What the 3x3x3 block around p says of it, as best_mahalanobis2's minimum
+// would (1: within `gate` of some cell, 2: cells, none within it, 3: no
+// cell), but stopping at the first cell within the gate, own voxel first:
+// most points fit the cell of their own voxel.
+std::uint8_t block_fit(const NdtTarget& target, const Eigen::Vector3d& p_target_m, const VoxelKey& center, double gate,
+                       BlockMemo& memo) {
+  bool any = false;  // a cell at a finite distance: best_mahalanobis2's minimum is finite
+  auto fits = [&](const VoxelKey& key) {
+    const NdtTarget::Cell* cell = find_cell(target, key, memo);
+    if (!cell) return false;
+    const Eigen::Vector3d q = p_target_m - cell->mean_m;
+    const double m2 = q.dot(cell->inverse_covariance * q);
+    any = any || m2 < std::numeric_limits<double>::infinity();
+    return m2 <= gate;
+  };
+  if (fits(center)) return 1;
+  for (int dz = -1; dz <= 1; ++dz) {
+    for (int dy = -1; dy <= 1; ++dy) {
+      for (int dx = -1; dx <= 1; ++dx) {
+        if (dx == 0 && dy == 0 && dz == 0) continue;
+        if (fits(VoxelKey{center.ix + dx, center.iy + dy, center.iz + dz})) return 1;
+      }
+    }
+  }
+  return any ? 2 : 3;
+}
+
 // The normal of a planar cell: the direction of least spread, i.e. the
 // dominant eigenvector of the inverse covariance (power iteration; planar
 // cells have an eigenvalue ratio of up to 1/min_eigenvalue_ratio, so a few
@@ -92,6 +119,13 @@ Eigen::Vector3f cell_normal(const NdtTarget::Cell& cell) {
 namespace {
 // The cell's thinnest variance when it is a blob (is_blob_cell), else 0.
 double blob_thinnest_variance(const NdtTarget::Cell& cell, const TileMismatchSettings& settings) {
+  // The largest precision is at least the largest diagonal entry, so a cell
+  // with one above 1 / blob_min_sigma_m^2 (a plane's normal direction, most
+  // cells) is thinner than a blob: no eigen solve. The margin keeps the
+  // solver's rounding on the same side.
+  const Eigen::Matrix3d& a = cell.inverse_covariance;
+  const double precision_limit = (1.0 + 1e-6) / (settings.blob_min_sigma_m * settings.blob_min_sigma_m);
+  if (a(0, 0) > precision_limit || a(1, 1) > precision_limit || a(2, 2) > precision_limit) return 0.0;
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
   eig.computeDirect(cell.inverse_covariance, Eigen::EigenvaluesOnly);
   const Eigen::Vector3d precisions = eig.eigenvalues();  // ascending: the widest variance first
@@ -199,34 +233,52 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
   verdicts_.resize(points.size());
   hits_m_.clear();
   hits_m_.reserve(points.size());
-  normals_.clear();
-  normals_.reserve(points.size());
+  hit_points_.clear();
+  hit_points_.reserve(points.size());
 
-  // Per point: its tile and what the map says about it (parallel, no allocation).
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points.size(), 1024),
+  // The judged points (finite, in range, on the target's grid) in scan
+  // order: the hits of the map support and ray tests. Known before the
+  // per-point pass, so that pass knows which hits become rays.
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    verdicts_[i].kind = 0;
+    const Eigen::Vector3d p_sensor = points[i].cast<double>();
+    if (!p_sensor.allFinite() || p_sensor.squaredNorm() > max_range2) continue;
+    const Eigen::Vector3d p_map = scan.T_map_sensor * p_sensor;
+    if (!target.key_of(p_map - target.origin_m())) continue;
+    hits_m_.push_back(p_map);
+    hit_points_.push_back(static_cast<std::uint32_t>(i));
+  }
+  // Only the hits check() casts rays to need the normal of their surface,
+  // and only those need the best-fitting cell; for the others the first
+  // cell within the gate settles what the map says.
+  const std::size_t ray_stride = checker_->ray_stride(hits_m_.size());
+  normals_.assign(hits_m_.size(), Eigen::Vector3f::Zero());
+
+  // Per judged point: its tile and what the map says about it (parallel, no allocation).
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, hits_m_.size(), 1024),
                     [&](const tbb::blocked_range<std::size_t>& range) {
                       BlockMemo memo;
-                      for (std::size_t i = range.begin(); i != range.end(); ++i) {
-                        PointVerdict& v = verdicts_[i];
-                        v.kind = 0;
-                        const Eigen::Vector3d p_sensor = points[i].cast<double>();
-                        if (!p_sensor.allFinite() || p_sensor.squaredNorm() > max_range2) continue;
-                        const Eigen::Vector3d p_map = scan.T_map_sensor * p_sensor;
+                      for (std::size_t h = range.begin(); h != range.end(); ++h) {
+                        PointVerdict& v = verdicts_[hit_points_[h]];
+                        const Eigen::Vector3d& p_map = hits_m_[h];
                         v.tile = tile_of(p_map);
                         const Eigen::Vector3d p_target = p_map - target.origin_m();
-                        const auto key = target.key_of(p_target);
-                        if (!key) continue;
-                        const NdtTarget::Cell* cell = nullptr;
-                        const double m2 = best_mahalanobis2(target, p_target, *key, cell, memo);
-                        v.kind = m2 <= gate ? 1 : (std::isfinite(m2) ? 2 : 3);
-                        // The surface the ray ends on, for its free-space stop distance.
-                        v.normal = v.kind == 1 ? cell_normal(*cell) : Eigen::Vector3f::Zero();
+                        const VoxelKey key = *target.key_of(p_target);
+                        if (h % ray_stride == 0) {
+                          const NdtTarget::Cell* cell = nullptr;
+                          const double m2 = best_mahalanobis2(target, p_target, key, cell, memo);
+                          v.kind = m2 <= gate ? 1 : (std::isfinite(m2) ? 2 : 3);
+                          // The surface the ray ends on, for its free-space stop distance.
+                          if (v.kind == 1) normals_[h] = cell_normal(*cell);
+                        } else {
+                          v.kind = block_fit(target, p_target, key, gate, memo);
+                        }
                         // The blurred-map test judges the cell of the voxel the point
                         // falls in (the best-fitting of 27 blurred cells is a lottery).
-                        const NdtTarget::Cell* own = find_cell(target, *key, memo);
+                        const NdtTarget::Cell* own = find_cell(target, key, memo);
                         const double thinnest = own ? blob_thinnest_variance(*own, settings_) : 0.0;
                         v.in_blob = thinnest > 0.0;
-                        v.cell = key->packed();
+                        v.cell = key.packed();
                         if (v.in_blob) {
                           v.offset = (p_target - own->mean_m).cast<float>();
                           v.ray = (p_map - sensor_m).normalized().cast<float>();
@@ -240,11 +292,8 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
     std::size_t misfits = 0;  // ...of which not inliers, for the shift test
   };
   std::map<TileKey, ScanTileCounts> scan_tiles;
-  for (std::size_t i = 0; i < points.size(); ++i) {
+  for (const std::uint32_t i : hit_points_) {
     const PointVerdict& v = verdicts_[i];
-    if (v.kind == 0) continue;
-    hits_m_.push_back(scan.T_map_sensor * points[i].cast<double>());
-    normals_.push_back(v.normal);
     ScanTileCounts& c = scan_tiles[v.tile];
     ++c.points;
     if (v.kind != 1) ++c.misfits;
@@ -408,8 +457,7 @@ bool TileMismatchMonitor::explained_by_a_shift(const MismatchScan& scan, TileKey
       const Eigen::Vector3d q = p_target + (j - steps) * s.shift_test_step_m * heading;
       const auto qkey = target.key_of(q);
       if (!qkey) continue;
-      const NdtTarget::Cell* cell = nullptr;
-      if (best_mahalanobis2(target, q, *qkey, cell, memo) <= s.inlier_gate_mahalanobis2) ++counts[j];
+      if (block_fit(target, q, *qkey, s.inlier_gate_mahalanobis2, memo) == 1) ++counts[j];
     }
   }
   if (sampled == 0) return false;

@@ -447,6 +447,7 @@ class TileMismatchMonitor {
   // Scratch reused scan after scan (no allocation in steady state).
   std::vector<PointVerdict> verdicts_;
   std::vector<Eigen::Vector3d> hits_m_;
+  std::vector<std::uint32_t> hit_points_;  // index into the scan's points of each of hits_m_
   std::vector<Eigen::Vector3f> normals_;
   std::vector<FreeSpaceChecker::PointSupport> support_;
   // (tile, packed NDT voxel key) of the window's points in blob cells,

@@ -38,11 +38,34 @@ class VoxelColumnIndex {
   // The position of voxel (x, y, z) in the sorted keys, or kNone when it is
   // not among them (also outside the tile's columns).
   std::uint32_t find(std::uint32_t x, std::uint32_t y, std::uint32_t z) const {
+    std::size_t column = 0;
+    if (!column_of(x, y, column)) return kNone;
+    const std::uint32_t i = first_at_or_above(column, z);
+    return i < column_begin_[column + 1] && z_[i] == z ? i : kNone;
+  }
+
+  // Whether column (x, y) holds an occupied voxel with z in [z_lo, z_hi]:
+  // one search where find() would take one per z.
+  bool any_in_column(std::uint32_t x, std::uint32_t y, std::uint32_t z_lo, std::uint32_t z_hi) const {
+    std::size_t column = 0;
+    if (!column_of(x, y, column)) return false;
+    const std::uint32_t i = first_at_or_above(column, z_lo);
+    return i < column_begin_[column + 1] && z_[i] <= z_hi;
+  }
+
+  std::size_t size() const { return z_.size(); }
+
+ private:
+  bool column_of(std::uint32_t x, std::uint32_t y, std::size_t& column) const {
     const std::uint32_t cx = x - first_x_, cy = y - first_y_;  // wraps to large values below the tile
-    if (cx >= size_ || cy >= size_) return kNone;
-    const std::size_t column = static_cast<std::size_t>(cx) * size_ + cy;
+    if (cx >= size_ || cy >= size_) return false;
+    column = static_cast<std::size_t>(cx) * size_ + cy;
+    return true;
+  }
+  // The first of the column's voxels with z at or above `z` (binary search
+  // among its z values, sorted and few); the column's end when none is.
+  std::uint32_t first_at_or_above(std::size_t column, std::uint32_t z) const {
     std::uint32_t lo = column_begin_[column], hi = column_begin_[column + 1];
-    // Binary search among the column's z values (sorted, few).
     while (lo < hi) {
       const std::uint32_t mid = lo + (hi - lo) / 2;
       if (z_[mid] < z) {
@@ -51,12 +74,9 @@ class VoxelColumnIndex {
         hi = mid;
       }
     }
-    return lo < column_begin_[column + 1] && z_[lo] == z ? lo : kNone;
+    return lo;
   }
 
-  std::size_t size() const { return z_.size(); }
-
- private:
   std::uint32_t first_x_ = 0, first_y_ = 0, size_ = 0;
   std::vector<std::uint32_t> column_begin_;  // size^2 + 1 offsets into z_
   std::vector<std::uint16_t> z_;             // z of each occupied voxel, column by column

@@ -91,6 +91,35 @@ TEST(VoxelColumnIndex, AnswersAsTheOccupancyOctreeOnRandomRays) {
   }
 }
 
+// A column's z range holds an occupied voxel exactly when find() finds one
+// of its z values (the map-support test asks for 3 at once), for every
+// column of random tiles and ranges that start and end on, between and
+// beyond its voxels, and for columns outside the tile.
+TEST(VoxelColumnIndex, AnyInColumnAgreesWithFindOverTheRange) {
+  std::mt19937 rng(1818);
+  std::uniform_int_distribution<std::uint32_t> z_lo(32768 - 34, 32768 + 34), width(0, 4);
+  std::size_t hits = 0, misses = 0;
+  for (int trial = 0; trial < 3; ++trial) {
+    const std::vector<std::uint64_t> keys = random_tile_keys(rng);
+    auto index = VoxelColumnIndex::build(keys, kFirstX, kFirstY, kSize);
+    ASSERT_TRUE(index.ok()) << index.status().to_string();
+    for (std::uint32_t x = kFirstX - 1; x <= kFirstX + kSize; ++x) {
+      for (std::uint32_t y = kFirstY - 1; y <= kFirstY + kSize; ++y) {
+        for (int q = 0; q < 8; ++q) {
+          const std::uint32_t lo = z_lo(rng), hi = lo + width(rng);
+          bool expected = false;
+          for (std::uint32_t z = lo; z <= hi; ++z)
+            expected = expected || index->find(x, y, z) != VoxelColumnIndex::kNone;
+          ASSERT_EQ(index->any_in_column(x, y, lo, hi), expected) << x << " " << y << " " << lo << " " << hi;
+          ++(expected ? hits : misses);
+        }
+      }
+    }
+  }
+  EXPECT_GT(hits, 500u);  // both answers were asked for
+  EXPECT_GT(misses, 10000u);
+}
+
 TEST(VoxelColumnIndex, EmptyTileAndColumnsOutsideIt) {
   auto empty = VoxelColumnIndex::build({}, kFirstX, kFirstY, kSize);
   ASSERT_TRUE(empty.ok());
