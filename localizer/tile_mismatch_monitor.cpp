@@ -126,6 +126,11 @@ double blob_thinnest_variance(const NdtTarget::Cell& cell, const TileMismatchSet
   const Eigen::Matrix3d& a = cell.inverse_covariance;
   const double precision_limit = (1.0 + 1e-6) / (settings.blob_min_sigma_m * settings.blob_min_sigma_m);
   if (a(0, 0) > precision_limit || a(1, 1) > precision_limit || a(2, 2) > precision_limit) return 0.0;
+  // ...and the smallest precision is at most the smallest diagonal entry,
+  // so one below blob_isotropy times the largest rules out an isotropic cell.
+  const double diagonal_max = std::max({a(0, 0), a(1, 1), a(2, 2)});
+  const double diagonal_min = std::min({a(0, 0), a(1, 1), a(2, 2)});
+  if (diagonal_min < (1.0 - 1e-6) * settings.blob_isotropy * diagonal_max) return 0.0;
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
   eig.computeDirect(cell.inverse_covariance, Eigen::EigenvaluesOnly);
   const Eigen::Vector3d precisions = eig.eigenvalues();  // ascending: the widest variance first
@@ -301,11 +306,16 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
   checker_->map_support(hits_m_, support_);
   // Points with no map support say something is new only where the survey
   // would have seen it: not beyond the map's horizon, not through foliage.
-  compute_horizon(sensor_m);
+  // The horizon only for scans with such points (a few in most scans, none in many).
+  bool have_horizon = false;
   unjudged_.assign(hits_m_.size(), 0);
   ask_.assign(hits_m_.size(), 0);
   for (std::size_t i = 0; i < hits_m_.size(); ++i) {
     if (support_[i] == FreeSpaceChecker::PointSupport::kSupported) continue;
+    if (!have_horizon) {
+      compute_horizon(sensor_m);
+      have_horizon = true;
+    }
     if (beyond_horizon(sensor_m, hits_m_[i])) {
       unjudged_[i] = kBeyondHorizon;
     } else {
