@@ -11,7 +11,7 @@ Result<VoxelColumnIndex> VoxelColumnIndex::build(const std::vector<std::uint64_t
   index.first_x_ = first_x;
   index.first_y_ = first_y;
   index.size_ = size;
-  index.column_begin_.assign(static_cast<std::size_t>(size) * size + 1, 0);
+  index.columns_.assign(static_cast<std::size_t>(size) * size + 1, Column{});
   index.z_.reserve(sorted_keys.size());
   std::size_t next_column = 0;  // columns [0, next_column) have their offsets
   for (std::size_t i = 0; i < sorted_keys.size(); ++i) {
@@ -24,11 +24,15 @@ Result<VoxelColumnIndex> VoxelColumnIndex::build(const std::vector<std::uint64_t
       return InvalidArgument("voxel column index: a key outside the tile's columns");
     }
     const std::size_t column = static_cast<std::size_t>(cx) * size + cy;
-    while (next_column <= column) index.column_begin_[next_column++] = static_cast<std::uint32_t>(i);
-    index.z_.push_back(static_cast<std::uint16_t>(key & 0xffff));
+    while (next_column <= column) index.columns_[next_column++].begin = static_cast<std::uint32_t>(i);
+    const auto z = static_cast<std::uint16_t>(key & 0xffff);
+    Column& c = index.columns_[column];
+    if (c.begin == i) c.z_min = z;  // the column's first (lowest) voxel
+    c.z_max = z;
+    index.z_.push_back(z);
   }
-  while (next_column < index.column_begin_.size()) {
-    index.column_begin_[next_column++] = static_cast<std::uint32_t>(sorted_keys.size());
+  while (next_column < index.columns_.size()) {
+    index.columns_[next_column++].begin = static_cast<std::uint32_t>(sorted_keys.size());
   }
   return index;
 }
