@@ -379,11 +379,22 @@ void FreeSpaceChecker::map_support(const std::vector<Eigen::Vector3d>& points_m,
     std::lock_guard<std::mutex> lock(mutex_);
     trees.assign(tiles_.begin(), tiles_.end());  // sorted by key
   }
-  auto find_tree = [&](TileKey key) -> const TileTree* { return find_tile_tree(trees, key); };
   const int r = std::max(1, settings_.support_radius_voxels);
   scratch_->arena.execute([&] {
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points_m.size(), 256), [&](const tbb::blocked_range<
                                                                                     std::size_t>& range) {
+      // Points come in voxel order, so mostly from the tile of the point before.
+      TileKey last_tile{0, 0};
+      const TileTree* last_tree = nullptr;
+      bool have_last = false;
+      auto find_tree = [&](TileKey key) -> const TileTree* {
+        if (!have_last || key != last_tile) {
+          last_tile = key;
+          last_tree = find_tile_tree(trees, key);
+          have_last = true;
+        }
+        return last_tree;
+      };
       for (std::size_t i = range.begin(); i != range.end(); ++i) {
         const Eigen::Vector3d& p = points_m[i];
         octomap::OcTreeKey key;
@@ -406,7 +417,7 @@ void FreeSpaceChecker::map_support(const std::vector<Eigen::Vector3d>& points_m,
             const int x = static_cast<int>(key[0]) + dx, y = static_cast<int>(key[1]) + dy;
             if (x < 0 || y < 0 || x > 65535 || y > 65535) continue;
             const TileKey tile = tile_of_key(x, y);
-            const TileTree* tree = tile == own_tile ? own : find_tree(tile);
+            const TileTree* tree = tile == own_tile ? own : find_tile_tree(trees, tile);
             found = tree && tree->occupied_index.any_in_column(static_cast<std::uint32_t>(x),
                                                                static_cast<std::uint32_t>(y), z_lo, z_hi);
           }
