@@ -392,5 +392,49 @@ TEST(FreeSpaceChecker, SubsamplesRaysToTheBudget) {
   EXPECT_TRUE(none->empty());
 }
 
+// check() casts rays only to every ray_stride()-th hit, so only those hits'
+// surface normals count (the mismatch monitor finds the best-fitting cell
+// and its normal for those alone): normals elsewhere change nothing, normals
+// there change the stop points.
+TEST(FreeSpaceChecker, ReadsSurfaceNormalsOnlyAtTheRayStride) {
+  FreeSpaceSettings s;
+  s.max_rays = 200;
+  auto checker = make_checker(s);
+  auto map_world = testing::two_tile_world();
+  map_world.push_back(WorldBox{{30.0, 4.0, 0.0}, {30.3, 16.0, 3.5}});  // demolished since the survey
+  add_world(*checker, map_world);
+  const Eigen::Isometry3d T = testing::pose_xyz_yaw(18.0, 10.0, 1.5, 0.0);
+  const auto hits = sweep_hits(testing::two_tile_world(), T);
+  ASSERT_GT(hits.size(), 2u * s.max_rays);
+  const std::size_t stride = checker->ray_stride(hits.size());
+  EXPECT_EQ(stride, (hits.size() + s.max_rays - 1) / s.max_rays);
+  EXPECT_EQ(checker->ray_stride(0), 1u);
+  EXPECT_EQ(checker->ray_stride(s.max_rays), 1u);
+  EXPECT_EQ(checker->ray_stride(s.max_rays + 1), 2u);
+
+  // Normals at right angles to each ray: grazing, so those rays stop max_stop_margin_m short.
+  std::vector<Eigen::Vector3f> grazing(hits.size()), at_rays(hits.size(), Eigen::Vector3f::Zero()),
+      elsewhere(hits.size(), Eigen::Vector3f::Zero());
+  for (std::size_t i = 0; i < hits.size(); ++i) {
+    const Eigen::Vector3d d = hits[i] - T.translation();
+    grazing[i] = d.cross(Eigen::Vector3d::UnitZ()).normalized().cast<float>();
+    (i % stride == 0 ? at_rays : elsewhere)[i] = grazing[i];
+  }
+  auto totals = [&](const std::vector<Eigen::Vector3f>* normals) {
+    auto counts = checker->check(T.translation(), hits, normals);
+    EXPECT_TRUE(counts.ok());
+    std::vector<std::uint32_t> flat;
+    for (const TileRayCounts& c : *counts) {
+      flat.insert(flat.end(), {static_cast<std::uint32_t>(c.key.ix), static_cast<std::uint32_t>(c.key.iy), c.rays,
+                               c.violating_rays, c.violated_voxels, c.supported_rays, c.permeable_rays});
+    }
+    return flat;
+  };
+  const auto none = totals(nullptr), all = totals(&grazing);
+  ASSERT_NE(none, all);  // the normals matter here
+  EXPECT_EQ(totals(&at_rays), all);
+  EXPECT_EQ(totals(&elsewhere), none);
+}
+
 }  // namespace
 }  // namespace fleetmap
