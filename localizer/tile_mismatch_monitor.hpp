@@ -390,10 +390,9 @@ class TileMismatchMonitor {
   // Per point of the current scan: which tile, and what the map said.
   struct PointVerdict {
     TileKey tile;
-    std::uint8_t kind = 0;  // 0 out of range, 1 inlier, 2 explained but not an inlier, 3 unexplained
-    Eigen::Vector3f normal = Eigen::Vector3f::Zero();  // of the map surface it fits (inliers), map frame
-    bool in_blob = false;                              // its voxel's cell is a blob (blurred-map test)
-    std::uint64_t cell = 0;                            // that voxel's packed key (when in_blob)
+    std::uint8_t kind = 0;   // 0 out of range, 1 inlier, 2 explained but not an inlier, 3 unexplained
+    bool in_blob = false;    // its voxel's cell is a blob (blurred-map test)
+    std::uint64_t cell = 0;  // that voxel's packed key (when in_blob)
     Eigen::Vector3f offset = Eigen::Vector3f::Zero();  // from the cell's mean (in_blob)
     Eigen::Vector3f ray = Eigen::Vector3f::Zero();     // unit, sensor to point (in_blob)
     float cell_thinnest_variance = 0.0f;               // the map cell's smallest variance (in_blob)
@@ -448,7 +447,7 @@ class TileMismatchMonitor {
   std::vector<PointVerdict> verdicts_;
   std::vector<Eigen::Vector3d> hits_m_;
   std::vector<std::uint32_t> hit_points_;  // index into the scan's points of each of hits_m_
-  std::vector<Eigen::Vector3f> normals_;
+  std::vector<Eigen::Vector3f> normals_;   // per hit: its surface normal where check() casts a ray to it, else zero
   std::vector<FreeSpaceChecker::PointSupport> support_;
   // (tile, packed NDT voxel key) of the window's points in blob cells,
   // sorted when the window closes to count each tile's different cells.
