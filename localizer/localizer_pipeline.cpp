@@ -39,7 +39,8 @@ Result<std::unique_ptr<Localizer>> Localizer::create(const LocalizerSettings& se
     if (settings.detect_mismatch && needs.judges_tiles) {
       FLEETMAP_ASSIGN_OR_RETURN(
           loc->mismatch_, MismatchHooks::create(loc->settings_.mismatch, tiles->map().tile_size_m, loc->map_->window(),
-                                                loc->settings_.exclude_broken_tiles, loc->report_sink_));
+                                                loc->settings_.exclude_broken_tiles, loc->report_sink_,
+                                                loc->settings_.overlap_mismatch));
     }
   }
   loc->method_ = make_localization_method(
@@ -57,7 +58,10 @@ Localizer::Localizer(const LocalizerSettings& settings, const MapFrame& frame, T
       sensors_(stationary_bounds(settings)),
       ukf_(settings.ukf) {}
 
-Localizer::~Localizer() = default;
+Localizer::~Localizer() {
+  // An overlapped judgement reads the map window, which goes first.
+  if (mismatch_) mismatch_->wait_idle();
+}
 
 MapWindowStatus Localizer::map_status() const { return map_ ? map_->window().status() : MapWindowStatus{}; }
 

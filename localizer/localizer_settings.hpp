@@ -139,6 +139,10 @@ struct LocalizerSettings {
   // consistent again or a new version loads.
   bool detect_mismatch = false;
   bool exclude_broken_tiles = true;
+  // Judge each scan on a worker thread while the next one is matched
+  // (mismatch_hooks.hpp): the same outputs as in order, the pose out before
+  // the judgement, both cores busy.
+  bool overlap_mismatch = true;
   TileMismatchSettings mismatch;
 
   Status validate() const;

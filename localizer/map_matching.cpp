@@ -17,8 +17,19 @@ Result<std::unique_ptr<MapMatching>> MapMatching::create(TileSource& tiles, cons
 }
 
 std::shared_ptr<const NdtTarget> MapMatching::current_target(const Eigen::Vector3d& position_m, ScanStageTimes& times) {
+  return take_target(post_position(position_m, times), times);
+}
+
+bool MapMatching::post_position(const Eigen::Vector3d& position_m, ScanStageTimes& times) {
   const auto start = std::chrono::steady_clock::now();
-  if (window_->request(position_m) && wait_for_tiles_) window_->wait_idle();
+  const bool replanned = window_->request(position_m);
+  times.tile_window_s += seconds_since(start);
+  return replanned;
+}
+
+std::shared_ptr<const NdtTarget> MapMatching::take_target(bool replanned, ScanStageTimes& times) {
+  const auto start = std::chrono::steady_clock::now();
+  if (replanned && wait_for_tiles_) window_->wait_idle();
   auto target = window_->target();
   times.tile_window_s += seconds_since(start);
   return target;

@@ -32,6 +32,11 @@ class MapMatching {
 
   // The matching target after posting the robot's position to the window.
   std::shared_ptr<const NdtTarget> current_target(const Eigen::Vector3d& position_m, ScanStageTimes& times);
+  // current_target() in two halves, so that work that needs no map runs
+  // beside the tile loads of a re-plan: post_position() returns whether it
+  // re-planned, take_target() then waits for the loads (wait_for_tiles).
+  bool post_position(const Eigen::Vector3d& position_m, ScanStageTimes& times);
+  std::shared_ptr<const NdtTarget> take_target(bool replanned, ScanStageTimes& times);
   // The tracking match, timed into times.match_s and match_level_s;
   // fine_only: on the target's finest level alone, not its coarse levels.
   Result<NdtResult> align(const NdtTarget& target, const std::vector<Eigen::Vector3f>& points,

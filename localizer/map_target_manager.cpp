@@ -17,9 +17,9 @@ Status MapWindowSettings::validate() const {
 }
 
 Result<std::unique_ptr<MapTargetManager>> MapTargetManager::create(TileSource& source,
-                                                                    const NdtVoxelSettings& voxel_settings,
-                                                                    const MapWindowSettings& settings,
-                                                                    const Eigen::Vector3d& origin_near_m) {
+                                                                   const NdtVoxelSettings& voxel_settings,
+                                                                   const MapWindowSettings& settings,
+                                                                   const Eigen::Vector3d& origin_near_m) {
   FLEETMAP_RETURN_IF_ERROR(settings.validate());
   FLEETMAP_ASSIGN_OR_RETURN(TileGrid grid, TileGrid::create(source.map().tile_size_m));
   FLEETMAP_ASSIGN_OR_RETURN(auto voxel_map, NdtVoxelMap::create(voxel_settings, grid.tile_size_m(), origin_near_m));
@@ -47,15 +47,18 @@ MapTargetManager::~MapTargetManager() {
   if (worker_.joinable()) worker_.join();
 }
 
-bool MapTargetManager::request(const Eigen::Vector3d& position_m) {
+bool MapTargetManager::replan_due(const Eigen::Vector3d& position_m) const {
   if (!position_m.allFinite()) return false;
+  std::lock_guard<std::mutex> lock(mutex_);
+  // Failed tiles are retried on the next re-plan, i.e. after the next
+  // replan_distance_m of motion, not on every scan.
+  return !planned_center_ || (position_m - *planned_center_).head<2>().norm() >= settings_.replan_distance_m;
+}
+
+bool MapTargetManager::request(const Eigen::Vector3d& position_m) {
+  if (!replan_due(position_m)) return false;
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    // Failed tiles are retried on the next re-plan, i.e. after the next
-    // replan_distance_m of motion, not on every scan.
-    if (planned_center_ && (position_m - *planned_center_).head<2>().norm() < settings_.replan_distance_m) {
-      return false;
-    }
     planned_center_ = position_m;
     pending_center_ = position_m;
   }

@@ -30,6 +30,7 @@
 // Thread safety: all public methods may be called from any thread.
 #pragma once
 
+#include <Eigen/Core>
 #include <condition_variable>
 #include <cstddef>
 #include <cstdint>
@@ -41,8 +42,6 @@
 #include <set>
 #include <thread>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "localizer/ndt_voxel_map.hpp"
 #include "mapserver/tile_grid.hpp"
@@ -67,13 +66,13 @@ struct MapWindowSettings {
 
 struct MapWindowStatus {
   std::size_t resident_tiles = 0;
-  std::size_t wanted_tiles = 0;      // existing tiles the window asks for
-  std::size_t pending_tiles = 0;     // wanted, not yet loaded
-  std::size_t failed_tiles = 0;      // wanted, fetch or decode failed on the last try
-  std::size_t low_validity_tiles = 0;// resident but left out of the target
+  std::size_t wanted_tiles = 0;        // existing tiles the window asks for
+  std::size_t pending_tiles = 0;       // wanted, not yet loaded
+  std::size_t failed_tiles = 0;        // wanted, fetch or decode failed on the last try
+  std::size_t low_validity_tiles = 0;  // resident but left out of the target
   std::size_t target_cells = 0;
   std::size_t loads = 0, unloads = 0;  // totals since creation
-  bool listing_failed = false;       // the source could not list keys (unreachable)
+  bool listing_failed = false;         // the source could not list keys (unreachable)
 };
 
 // Called on the loader thread as tiles enter and leave the window (after
@@ -106,6 +105,9 @@ class MapTargetManager {
   // the window (the robot moved replan_distance_m or this is the first call),
   // i.e. when wait_idle() may have something to wait for.
   bool request(const Eigen::Vector3d& position_m);
+  // Whether request(position_m) would re-plan now (and so, once the plan
+  // ran, change what tile_state() answers and load or drop tiles).
+  bool replan_due(const Eigen::Vector3d& position_m) const;
   // Blocks until the worker has finished the latest plan.
   void wait_idle();
 
@@ -146,21 +148,21 @@ class MapTargetManager {
   mutable std::mutex mutex_;
   std::condition_variable wake_;
   std::condition_variable idle_;
-  std::optional<Eigen::Vector3d> planned_center_;   // last center a plan was made for
-  std::optional<Eigen::Vector3d> pending_center_;   // posted, not yet executed
+  std::optional<Eigen::Vector3d> planned_center_;  // last center a plan was made for
+  std::optional<Eigen::Vector3d> pending_center_;  // posted, not yet executed
   bool busy_ = false;
   bool stop_ = false;
   Eigen::Vector3d target_origin_m_;
-  std::set<TileKey> resident_;          // in the voxel map (target)
-  std::set<TileKey> low_validity_;      // loaded but excluded
+  std::set<TileKey> resident_;      // in the voxel map (target)
+  std::set<TileKey> low_validity_;  // loaded but excluded
   MapWindowStatus status_;
   TileListener listener_;
   std::map<TileKey, std::int64_t> resident_versions_;
   std::map<TileKey, std::shared_ptr<const TileVoxels>> resident_voxels_;
-  std::map<TileKey, std::int64_t> excluded_;     // key -> the version excluded
+  std::map<TileKey, std::int64_t> excluded_;       // key -> the version excluded
   std::shared_ptr<const NdtTarget> match_target_;  // null: no resident tile is excluded
-  std::set<TileKey> listed_;                      // existing keys of the last plan's window
-  std::optional<Eigen::Vector3d> listed_center_;  // the last plan's center (listing succeeded)
+  std::set<TileKey> listed_;                       // existing keys of the last plan's window
+  std::optional<Eigen::Vector3d> listed_center_;   // the last plan's center (listing succeeded)
   std::thread worker_;
 };
 

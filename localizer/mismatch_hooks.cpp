@@ -1,10 +1,14 @@
 #include "localizer/mismatch_hooks.hpp"
 
+#include <chrono>
+
+#include "localizer/scan_stage_times.hpp"
+
 namespace fleetmap {
 
 Result<std::unique_ptr<MismatchHooks>> MismatchHooks::create(const TileMismatchSettings& settings, double tile_size_m,
                                                              MapTargetManager& window, bool exclude_broken_tiles,
-                                                             const MismatchReportSink& sink) {
+                                                             const MismatchReportSink& sink, bool overlap) {
   std::unique_ptr<MismatchHooks> hooks(new MismatchHooks(window, exclude_broken_tiles, sink));
   FLEETMAP_ASSIGN_OR_RETURN(hooks->monitor_, TileMismatchMonitor::create(settings, tile_size_m));
   TileMismatchMonitor* monitor = hooks->monitor_.get();
@@ -12,20 +16,35 @@ Result<std::unique_ptr<MismatchHooks>> MismatchHooks::create(const TileMismatchS
   // tile whose octree fails is only left out of the ray checks.
   window.set_tile_listener({[monitor](const LoadedTile& tile) { (void)monitor->on_tile_loaded(tile.cloud); },
                             [monitor](TileKey key) { monitor->on_tile_unloaded(key); }});
+  if (overlap) hooks->job_ = std::make_unique<BackgroundJob>([h = hooks.get()] { h->judge(); });
   return hooks;
 }
 
+MismatchHooks::~MismatchHooks() { job_.reset(); }
+
 void MismatchHooks::observe(double stamp_s, const Eigen::Isometry3d& T_map_sensor, double pose_std_m,
                             const std::vector<Eigen::Vector3f>& points, double disagreement_m) {
+  (void)settle();  // the caller settles first; a judgement never overlaps the next one
   // Judged against every resident tile (excluded ones too), at the posterior pose.
-  const auto full = window_.full_target();
-  MismatchScan scan;
-  scan.stamp_s = stamp_s;
-  scan.T_map_sensor = T_map_sensor;
-  scan.points_sensor = &points;
-  scan.target = full.get();
-  scan.prediction_disagreement_m = disagreement_m;
-  scan.pose_std_m = pose_std_m;
+  full_target_ = window_.full_target();
+  scan_.stamp_s = stamp_s;
+  scan_.T_map_sensor = T_map_sensor;
+  scan_.target = full_target_.get();
+  scan_.prediction_disagreement_m = disagreement_m;
+  scan_.pose_std_m = pose_std_m;
+  if (!job_) {
+    scan_.points_sensor = &points;
+    judge();
+    if (update_.ok()) apply(*update_);
+    return;
+  }
+  points_.assign(points.begin(), points.end());  // capacity kept scan after scan
+  scan_.points_sensor = &points_;
+  job_->start();
+}
+
+void MismatchHooks::judge() {
+  const auto start = std::chrono::steady_clock::now();
   auto lookup = [this](TileKey key) {
     const TileWindowState s = window_.tile_state(key);
     TileMapState m;
@@ -35,20 +54,37 @@ void MismatchHooks::observe(double stamp_s, const Eigen::Isometry3d& T_map_senso
                                                                     : TileMapState::Presence::kUnknown;
     return m;
   };
-  auto update = monitor_->observe(scan, lookup);
-  if (update.ok()) apply(*update);
+  update_ = monitor_->observe(scan_, lookup);
+  judged_s_ = seconds_since(start);
 }
 
-void MismatchHooks::apply(const MismatchUpdate& update) {
+MismatchSettlement MismatchHooks::settle() {
+  MismatchSettlement s;
+  if (!pending()) return s;
+  const auto start = std::chrono::steady_clock::now();
+  job_->wait();
+  s.waited_s = seconds_since(start);
+  s.judged_s = judged_s_;
+  if (update_.ok()) s.trusted_tiles_changed = apply(*update_);
+  return s;
+}
+
+bool MismatchHooks::apply(const MismatchUpdate& update) {
+  bool changed = false;
   if (exclude_broken_tiles_) {
     for (const TileKey& key : update.became_broken) window_.exclude_tile(key);
     for (const TileKey& key : update.became_ok) window_.include_tile(key);
+    changed = !update.became_broken.empty() || !update.became_ok.empty();
   }
   if (sink_) {
     for (const MismatchReport& r : update.reports) sink_(r);
   }
+  return changed;
 }
 
-void MismatchHooks::finish() { apply(monitor_->finish()); }
+void MismatchHooks::finish() {
+  (void)settle();
+  (void)apply(monitor_->finish());
+}
 
 }  // namespace fleetmap

@@ -23,8 +23,17 @@ struct ScanStageTimes {
   // The filter's update with the match (the IMU and GNSS updates run in
   // on_imu / on_gnss and are timed by the caller).
   double filter_update_s = 0.0;
-  // Mismatch monitor (tile_mismatch_monitor.hpp), when detection is on.
+  // Mismatch monitor (tile_mismatch_monitor.hpp), when detection is on:
+  // its judgement's time; overlapped (LocalizerSettings::overlap_mismatch),
+  // the previous scan's judgement, run beside this scan and settled in it.
   double mismatch_s = 0.0;
+  // The part of this scan's time the monitor took: all of mismatch_s in
+  // order, the wait for the judgement when overlapped.
+  double mismatch_wait_s = 0.0;
+  // This scan was matched while the previous one was being judged, and was
+  // tracked a second time because that judgement changed the trusted tiles.
+  bool overlapped = false;
+  bool retracked = false;
 };
 
 // Wall seconds from `start` to now, for the stage times above.

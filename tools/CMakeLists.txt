@@ -24,6 +24,9 @@ target_link_libraries(fleetmap_cli_settings
   PRIVATE tomlplusplus::tomlplusplus)
 # The progress line of long commands (rate and ETA on a terminal, quiet when piped).
 fleetmap_add_library(cli_progress progress_reporter.cpp)
+# A sensor stream read ahead on a worker thread (replays decode beside localizing).
+fleetmap_add_library(prefetched_stream prefetched_stream.cpp)
+target_link_libraries(fleetmap_prefetched_stream PUBLIC fleetmap::dataset fleetmap::localizer)
 # CPU and memory of a process tree from /proc (loadtest and benchmark reports).
 fleetmap_add_library(process_sample process_tree_sample.cpp)
 # The live runtime of `fleetmap robot` (fleetmap::robot_runtime).
@@ -85,6 +88,7 @@ target_link_libraries(fleetmap PRIVATE
   fleetmap::rosbag
   fleetmap::cli_settings
   fleetmap::cli_progress
+  fleetmap::prefetched_stream
   fleetmap::process_sample
   fleetmap::robot_runtime
   CLI11::CLI11

@@ -17,6 +17,7 @@
 #include <cstdio>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -26,6 +27,7 @@
 #include "tools/commands.hpp"
 #include "tools/dataset/dataset_reader.hpp"
 #include "tools/localize_settings.hpp"
+#include "tools/prefetched_stream.hpp"
 #include "tools/sensor_replay.hpp"
 
 namespace fleetmap::tools {
@@ -43,6 +45,7 @@ struct BenchLocalizeOptions {
   double duration_s = 0.0;
   int threads = 2;
   bool detect_mismatch = false;
+  bool no_overlap = false;
   bool json = false;
 };
 
@@ -60,13 +63,15 @@ enum Stage {
   kRelocalize,
   kFilter,
   kMismatch,
+  kMismatchWait,
   kScanOther,
   kScanTotal,
   kStageCount
 };
-constexpr const char* kStageNames[kStageCount] = {
-    "decode",        "deskew",        "downsample", "tile_window", "match",    "match_level_0", "match_level_1",
-    "match_level_2", "match_level_3", "relocalize", "filter",      "mismatch", "scan_other",    "scan_total"};
+constexpr const char* kStageNames[kStageCount] = {"decode",        "deskew",        "downsample",    "tile_window",
+                                                  "match",         "match_level_0", "match_level_1", "match_level_2",
+                                                  "match_level_3", "relocalize",    "filter",        "mismatch",
+                                                  "mismatch_wait", "scan_other",    "scan_total"};
 
 // Times the wrapped stream's next(): reading and decompressing the messages.
 class TimedStream final : public dataset::SensorStream {
@@ -116,10 +121,13 @@ class TimedLocalizer {
     row[kRelocalize] = t.relocalize_s;
     row[kFilter] = filter_pending_s_ + t.filter_update_s;
     row[kMismatch] = t.mismatch_s;
+    row[kMismatchWait] = t.mismatch_wait_s;
     row[kScanTotal] = total;
     row[kScanOther] = std::max(0.0, total - t.deskew_s - t.downsample_s - t.tile_window_s - t.match_s - t.relocalize_s -
-                                        t.filter_update_s - t.mismatch_s);
+                                        t.filter_update_s - t.mismatch_wait_s);
     rows.push_back(row);
+    overlapped_scans += t.overlapped ? 1 : 0;
+    retracked_scans += t.retracked ? 1 : 0;
     stream_.pending_s = 0.0;
     filter_pending_s_ = 0.0;
     return st;
@@ -127,6 +135,8 @@ class TimedLocalizer {
   std::vector<PoseEstimate> take_estimates() { return localizer_.take_estimates(); }
 
   std::vector<std::array<double, kStageCount>> rows;
+  // Matched beside the previous scan's mismatch judgement; of them, tracked again.
+  std::size_t overlapped_scans = 0, retracked_scans = 0;
 
  private:
   template <class F>
@@ -174,6 +184,7 @@ Status run_bench_localize(const BenchLocalizeOptions& o) {
   FLEETMAP_ASSIGN_OR_RETURN(MapFrame frame, MapFrame::create(meta.origin));
   LocalizerSettings settings = localizer_settings_for_dataset(meta, *method, o.threads);
   settings.detect_mismatch = o.detect_mismatch;
+  if (o.no_overlap) settings.overlap_mismatch = false;
   if (settings.detect_mismatch) {
     FLEETMAP_RETURN_IF_ERROR(load_survey_viewpoints(o.dataset, "", settings.mismatch));
   }
@@ -182,7 +193,10 @@ Status run_bench_localize(const BenchLocalizeOptions& o) {
   dataset::StreamOptions stream_options;
   stream_options.scans_at_sweep_end = true;  // as `fleetmap localize` replays
   auto inner = reader.stream(stream_options);
-  TimedStream stream(*inner);
+  // As `fleetmap localize`: decoding beside localizing; decode is then the wait for it.
+  std::optional<dataset::PrefetchedStream> prefetched;
+  if (!o.no_overlap) prefetched.emplace(*inner);
+  TimedStream stream(prefetched ? static_cast<dataset::SensorStream&>(*prefetched) : *inner);
   TimedLocalizer timed(*localizer, stream);
   const double t0 = reader.start_s();
   const ReplayWindow window{t0, o.duration_s > 0.0 ? t0 + o.duration_s : reader.end_s() + 1.0, {}, {}};
@@ -226,6 +240,8 @@ Status run_bench_localize(const BenchLocalizeOptions& o) {
       {"per_scan_processing_median_ms", 1e3 * quantile(processing_s, 0.5)},
       {"per_scan_processing_p99_ms", 1e3 * quantile(processing_s, 0.99)},
       {"resets", localizer->resets()},
+      {"overlapped_scans", timed.overlapped_scans},
+      {"retracked_scans", timed.retracked_scans},
       {"stages", stages},
   };
   if (o.json) {
@@ -239,6 +255,10 @@ Status run_bench_localize(const BenchLocalizeOptions& o) {
   std::printf("per-scan processing (trajectory column): median %.2f ms, p99 %.2f ms\n",
               summary["per_scan_processing_median_ms"].get<double>(),
               summary["per_scan_processing_p99_ms"].get<double>());
+  if (o.detect_mismatch) {
+    std::printf("scans matched beside the previous judgement: %zu (tracked again: %zu)\n", timed.overlapped_scans,
+                timed.retracked_scans);
+  }
   std::printf("%-14s %10s %10s %10s %8s\n", "stage", "median_ms", "p99_ms", "mean_ms", "wall_%");
   for (int s = 0; s < kStageCount; ++s) {
     const auto& j = stages[kStageNames[s]];
@@ -263,6 +283,7 @@ void add_bench_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_option("--duration", o->duration_s, "Replay only this many seconds (0: all)")->check(CLI::NonNegativeNumber);
   cmd->add_option("--threads", o->threads, "Matcher threads (0: all cores)")->check(CLI::NonNegativeNumber);
   cmd->add_flag("--detect-mismatch", o->detect_mismatch, "Run the mismatch monitor as `localize --detect-mismatch`");
+  cmd->add_flag("--no-overlap", o->no_overlap, "Run the stages in order (`localize --no-overlap`)");
   cmd->add_flag("--json", o->json, "Print the summary as JSON");
   cmd->callback([o, &ctx] {
     const Status s = run_bench_localize(*o);

@@ -50,6 +50,7 @@
 #include "tools/localize_settings.hpp"
 #include "tools/motion_prefetcher.hpp"
 #include "tools/partial_output_file.hpp"
+#include "tools/prefetched_stream.hpp"
 #include "tools/progress_reporter.hpp"
 #include "tools/sensor_replay.hpp"
 
@@ -82,6 +83,7 @@ struct LocalizeOptions {
   bool loam_no_motion_prior = false;
   std::string loam_sweep_log;
   bool detect_mismatch = false;
+  bool no_overlap = false;
   bool report = false;
   std::string robot_id = "replay";
   std::string report_queue;            // --server: the outbox file (default OUT.reports.sqlite)
@@ -190,6 +192,7 @@ void apply_localize_flags(const LocalizeOptions& o, LocalizerSettings& settings)
   if (o.leaf_m > 0.0) settings.scan.leaf_size_m = o.leaf_m;
   if (o.no_deskew) settings.scan.deskew = false;
   if (o.detect_mismatch || o.report || !o.mismatch_log.empty()) settings.detect_mismatch = true;
+  if (o.no_overlap) settings.overlap_mismatch = false;
   settings.mismatch.robot_id = o.robot_id;
   if (o.ok_report_interval_s >= 0.0) settings.mismatch.ok_report_interval_s = o.ok_report_interval_s;
 }
@@ -344,7 +347,11 @@ Status run_localize(LocalizeOptions o) {
 
   dataset::StreamOptions stream_options;
   stream_options.scans_at_sweep_end = !o.scans_at_start;  // causal: a sweep is delivered when complete
-  auto stream = reader.stream(stream_options);
+  auto recorded = reader.stream(stream_options);
+  // Decoding the next sweep beside localizing this one (same messages).
+  std::optional<dataset::PrefetchedStream> prefetched;
+  if (!o.no_overlap) prefetched.emplace(*recorded);
+  dataset::SensorStream* stream = prefetched ? &*prefetched : recorded.get();
   const double t0 = reader.start_s();
   const ReplayWindow window{t0, o.duration_s > 0.0 ? t0 + o.duration_s : reader.end_s() + 1.0, gnss_outage, scan_drop};
   double max_processing_s = 0.0, sum_processing_s = 0.0;
@@ -531,6 +538,9 @@ void add_localize_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_flag("--json", o->json, "Print the run summary as JSON");
   cmd->add_flag("--detect-mismatch", o->detect_mismatch,
                 "Judge map tiles while localizing and leave broken ones out of the match (ndt++, ndt++w)");
+  cmd->add_flag(
+      "--no-overlap", o->no_overlap,
+      "Run the stages in order: decode after localizing, judge tiles before the next match (same output, slower)");
   cmd->add_flag("--report", o->report,
                 "Store mismatch reports: into the --db store, or through the outbox to --server");
   cmd->add_option("--robot-id", o->robot_id, "Robot name in mismatch reports");

@@ -64,7 +64,29 @@ void FilteredNdtTracker::search_around_filter(const NdtTarget& target, const std
   }
 }
 
+bool FilteredNdtTracker::settle_mismatch() {
+  if (parts_.mismatch == nullptr || !parts_.mismatch->pending()) return false;
+  const MismatchSettlement s = parts_.mismatch->settle();
+  parts_.stage_times.mismatch_s += s.judged_s;
+  parts_.stage_times.mismatch_wait_s += s.waited_s;
+  return s.trusted_tiles_changed;
+}
+
 void FilteredNdtTracker::track(const LidarScan& scan, double reference_offset_s, PoseEstimate& out) {
+  // Matching this scan while the monitor still judges the previous one
+  // (MismatchHooks, overlapped) speculates that its verdicts leave the
+  // trusted tiles alone, as they almost always do; when they did not, the
+  // scan is tracked again with them applied, as an in-order run tracks it.
+  const PoseEstimate entry = out;
+  if (!track_once(scan, reference_offset_s, out)) {
+    parts_.stage_times.retracked = true;
+    out = entry;
+    const bool tracked = track_once(scan, reference_offset_s, out);
+    (void)tracked;  // nothing left to settle: always tracked
+  }
+}
+
+bool FilteredNdtTracker::track_once(const LidarScan& scan, double reference_offset_s, PoseEstimate& out) {
   const LocalizerSettings& settings = parts_.settings;
   const SensorHistory& sensors = parts_.sensors;
   ErrorStateUkf& ukf = parts_.filter;
@@ -74,19 +96,27 @@ void FilteredNdtTracker::track(const LidarScan& scan, double reference_offset_s,
   const Eigen::Isometry3d& T_bl = settings.T_base_lidar;
   out.status = LocalizerStatus::kDeadReckoning;
 
-  const auto target = map.current_target(x.position_m, parts_.stage_times);
-  if (map.window().status().failed_tiles > 0) out.flags |= kFlagTileLoadFailed;
-  if (target->size() < settings.min_target_cells) {
-    out.flags |= kFlagNoMap;
-    return;
-  }
+  // A re-plan changes what the judgement reads (tile states, the monitor's
+  // tiles): settle it first. Else it goes on beside this scan's match.
+  if (map.window().replan_due(x.position_m)) (void)settle_mismatch();
+  const bool speculating = parts_.mismatch != nullptr && parts_.mismatch->pending();
+  if (speculating) parts_.stage_times.overlapped = true;
+  const bool replanned = map.post_position(x.position_m, parts_.stage_times);
   // Sensor twist for de-skewing, from the filter's velocity and the gyro.
+  // De-skewing needs no map, so it runs beside the tile loads of a re-plan.
   const Eigen::Matrix3d R_lb = T_bl.linear().transpose();
   const Eigen::Vector3d w_base = sensors.last_imu.angular_velocity_radps - x.gyro_bias_radps;
   const Eigen::Vector3d v_base = x.q_map_base.conjugate() * x.velocity_mps + w_base.cross(T_bl.translation());
   const std::vector<Eigen::Vector3f> all_points =
       prepare_scan(scan, settings.scan, settings.sweep_period_s, R_lb * v_base, R_lb * w_base, reference_offset_s,
                    parts_.stage_times);
+  const auto target = map.take_target(replanned, parts_.stage_times);
+  if (map.window().status().failed_tiles > 0) out.flags |= kFlagTileLoadFailed;
+  if (target->size() < settings.min_target_cells) {
+    if (settle_mismatch()) return false;
+    out.flags |= kFlagNoMap;
+    return true;
+  }
   // The monitor judges every point (an excluded tile is judged until it
   // looks consistent again); the match uses those over tiles it trusts.
   const bool exclusion_on = parts_.mismatch != nullptr && parts_.mismatch->excludes_broken_tiles();
@@ -94,8 +124,9 @@ void FilteredNdtTracker::track(const LidarScan& scan, double reference_offset_s,
   const Eigen::Isometry3d T_target_map(Eigen::Translation3d(-target->origin_m()));
 
   if (need_relocalization_) {
+    if (settle_mismatch()) return false;
     search_around_filter(*target, points, T_pred, out);
-    return;
+    return true;
   }
 
   const ErrorCovariance& P_pred = ukf.covariance();
@@ -104,9 +135,11 @@ void FilteredNdtTracker::track(const LidarScan& scan, double reference_offset_s,
                          std::sqrt(P_pred.block<3, 3>(ErrorIndex::kOrientation, ErrorIndex::kOrientation).trace()) <
                              settings.ndt_fine_only_max_std_rad;
   auto match = map.align(*target, points, T_target_map * T_pred * T_bl, parts_.stage_times, fine_only);
+  // Everything below reads the trusted tiles or changes the filter.
+  if (settle_mismatch()) return false;
   if (!match.ok()) {
     out.flags |= kFlagMatchFailed;
-    return;
+    return true;
   }
   const Eigen::Isometry3d T_map_lidar = T_target_map.inverse() * match->T_target_source;
   const Eigen::Isometry3d T_match = T_map_lidar * T_bl.inverse();
@@ -197,14 +230,14 @@ void FilteredNdtTracker::track(const LidarScan& scan, double reference_offset_s,
       unusable_scans_ = 0;
       detector_.reset();
       out.flags |= kFlagMatchFailed;
-      return;
+      return true;
     }
     if (recovered) {
       ++resets_;
       unusable_scans_ = 0;
       detector_.reset();
       out.status = LocalizerStatus::kRelocalized;
-      return;
+      return true;
     }
   }
   if (!usable) {
@@ -216,7 +249,7 @@ void FilteredNdtTracker::track(const LidarScan& scan, double reference_offset_s,
       need_relocalization_ = true;
       lost_attempt_countdown_ = 0;
     }
-    return;
+    return true;
   }
   unusable_scans_ = 0;
   const auto update_start = std::chrono::steady_clock::now();
@@ -225,16 +258,20 @@ void FilteredNdtTracker::track(const LidarScan& scan, double reference_offset_s,
   if (!r.accepted) {
     out.flags |= kFlagMatchFailed;
     if (++unusable_scans_ >= settings.lost_after_scans) need_relocalization_ = true;
-    return;
+    return true;
   }
   if (parts_.mismatch && !verdict.alarm) {
     const auto mismatch_start = std::chrono::steady_clock::now();
     const ErrorCovariance& P = ukf.covariance();
     parts_.mismatch->observe(ukf.state().stamp_s, ukf.state().T_map_base() * T_bl,
                              std::sqrt(std::max(0.0, P(0, 0) + P(1, 1))), all_points, evidence.prediction_jump_m);
-    parts_.stage_times.mismatch_s += seconds_since(mismatch_start);
+    if (!parts_.mismatch->pending()) {  // judged in order
+      parts_.stage_times.mismatch_s += seconds_since(mismatch_start);
+      parts_.stage_times.mismatch_wait_s += seconds_since(mismatch_start);
+    }
   }
   out.status = verdict.alarm ? LocalizerStatus::kDiverged : LocalizerStatus::kTracking;
+  return true;
 }
 
 }  // namespace fleetmap

@@ -31,6 +31,12 @@ class FilteredNdtTracker {
   int resets() const { return resets_; }
 
  private:
+  // track() once; false (and nothing changed but `out` and the window's
+  // position) when a settled judgement changed the tiles it had matched on.
+  bool track_once(const LidarScan& scan, double reference_offset_s, PoseEstimate& out);
+  // Settles the previous scan's overlapped judgement; true when its
+  // verdicts changed the trusted tiles.
+  bool settle_mismatch();
   // The match's covariance as the filter takes it (`weak`: its translation
   // degeneracy).
   Eigen::Matrix<double, 6, 6> measurement_covariance(const NdtResult& match, const NdtDegeneracy& weak) const;

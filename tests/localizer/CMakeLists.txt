@@ -16,5 +16,8 @@ fleetmap_add_test(localizer_mismatch_tests
   free_space_survey_test.cpp
   LIBS fleetmap::localizer fleetmap::mapserver nlohmann_json::nlohmann_json)
 
+# The mismatch monitor beside the next match: the same outputs as in order.
+fleetmap_add_test(localizer_overlap_tests SOURCES mismatch_overlap_test.cpp LIBS fleetmap::localizer)
+
 fleetmap_add_test(localizer_voxel_index_tests
   SOURCES voxel_column_index_test.cpp LIBS fleetmap::localizer fleetmap_deps::octomap)

@@ -58,6 +58,9 @@ add_test(NAME tools_cluster_smoke
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cluster_smoke.sh $<TARGET_FILE:fleetmap> ${PROJECT_SOURCE_DIR})
 set_tests_properties(tools_cluster_smoke PROPERTIES TIMEOUT 180 SKIP_RETURN_CODE 77 LABELS postgres)
 
+# A sensor stream read ahead on a worker: the same messages, end and error.
+fleetmap_add_test(tools_prefetched_stream_test SOURCES prefetched_stream_test.cpp LIBS fleetmap::prefetched_stream)
+
 # The progress line of long commands: drawn on a terminal, quiet when piped.
 fleetmap_add_test(tools_progress_reporter_test SOURCES progress_reporter_test.cpp LIBS fleetmap::cli_progress)
 fleetmap_add_test(tools_progress_cli_test SOURCES progress_cli_test.cpp)

@@ -345,6 +345,7 @@ void visit_localize_settings(SettingsVisitor& v, LocalizerSettings& s) {
     v.flag("wait_for_tiles", s.wait_for_tiles, "block on tile loads (deterministic replays)");
     v.flag("detect_mismatch", s.detect_mismatch, "judge map tiles while localizing (--detect-mismatch turns it on)");
     v.flag("exclude_broken_tiles", s.exclude_broken_tiles, "leave tiles judged broken out of the match");
+    v.flag("overlap_mismatch", s.overlap_mismatch, "judge a scan's tiles on a worker while the next one is matched");
     visit_ukf(v, s.ukf);
     visit_imu_gate(v, s.imu_gate);
     visit_gnss(v, s.gnss);
