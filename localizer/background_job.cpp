@@ -1,11 +1,15 @@
 #include "localizer/background_job.hpp"
 
+#include <pthread.h>
+
+#include <string>
 #include <utility>
 
 namespace fleetmap {
 
-BackgroundJob::BackgroundJob(std::function<void()> body) : body_(std::move(body)) {
+BackgroundJob::BackgroundJob(const char* name, std::function<void()> body) : body_(std::move(body)) {
   thread_ = std::thread([this] { loop(); });
+  (void)pthread_setname_np(thread_.native_handle(), std::string(name).substr(0, 15).c_str());
 }
 
 BackgroundJob::~BackgroundJob() {

@@ -19,7 +19,8 @@ namespace fleetmap {
 
 class BackgroundJob {
  public:
-  explicit BackgroundJob(std::function<void()> body);
+  // `name`: the thread's name in profiles and `top -H` (at most 15 characters kept).
+  BackgroundJob(const char* name, std::function<void()> body);
   // Waits for a started run, then stops the thread.
   ~BackgroundJob();
   BackgroundJob(const BackgroundJob&) = delete;

@@ -1,5 +1,7 @@
 #include "localizer/map_target_manager.hpp"
 
+#include <pthread.h>
+
 #include <algorithm>
 #include <cmath>
 
@@ -27,6 +29,7 @@ Result<std::unique_ptr<MapTargetManager>> MapTargetManager::create(TileSource& s
       new MapTargetManager(source, grid, std::move(voxel_map), settings, voxel_settings));
   manager->target_origin_m_ = origin_near_m;
   manager->worker_ = std::thread([m = manager.get()] { m->worker_loop(); });
+  (void)pthread_setname_np(manager->worker_.native_handle(), "fm-tiles");  // for profiles
   return manager;
 }
 

@@ -16,7 +16,7 @@ Result<std::unique_ptr<MismatchHooks>> MismatchHooks::create(const TileMismatchS
   // tile whose octree fails is only left out of the ray checks.
   window.set_tile_listener({[monitor](const LoadedTile& tile) { (void)monitor->on_tile_loaded(tile.cloud); },
                             [monitor](TileKey key) { monitor->on_tile_unloaded(key); }});
-  if (overlap) hooks->job_ = std::make_unique<BackgroundJob>([h = hooks.get()] { h->judge(); });
+  if (overlap) hooks->job_ = std::make_unique<BackgroundJob>("fm-mismatch", [h = hooks.get()] { h->judge(); });
   return hooks;
 }
 

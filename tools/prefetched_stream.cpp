@@ -5,7 +5,8 @@
 
 namespace fleetmap::dataset {
 
-PrefetchedStream::PrefetchedStream(SensorStream& inner) : inner_(inner), job_([this] { read_batch(); }) {}
+PrefetchedStream::PrefetchedStream(SensorStream& inner)
+    : inner_(inner), job_("fm-prefetch", [this] { read_batch(); }) {}
 
 void PrefetchedStream::read_batch() {
   Batch& b = back_;

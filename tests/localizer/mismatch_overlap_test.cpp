@@ -139,7 +139,7 @@ TEST(BackgroundJob, RunsOnceForEachStartAndHandsBackItsWrites) {
   std::vector<int> seen;
   int input = 0;
   {
-    BackgroundJob job([&] {
+    BackgroundJob job("test-job", [&] {
       ++runs;
       seen.push_back(input);
     });
