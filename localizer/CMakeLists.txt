@@ -1,4 +1,5 @@
 fleetmap_add_library(localizer
+  cloud_alignment.cpp
   deskew.cpp
   divergence_detector.cpp
   filter_recovery.cpp

@@ -54,6 +54,9 @@ Status NdtMatcherSettings::validate() const {
   if (max_line_search_halvings < 0) return InvalidArgument("NDT max_line_search_halvings must be >= 0");
   if (!(armijo_c > 0.0 && armijo_c < 0.5)) return InvalidArgument("NDT armijo_c must be in (0, 0.5)");
   if (num_threads < 0) return InvalidArgument("NDT num_threads must be >= 0");
+  if (!(newton_epsilon_scale >= 1.0 && newton_epsilon_scale <= 1e3)) {
+    return InvalidArgument("NDT newton_epsilon_scale must be in [1, 1000]");
+  }
   if (coarse_max_points < min_inliers) return InvalidArgument("NDT coarse_max_points must be >= min_inliers");
   if (!(coarse_epsilon_scale > 0.0)) return InvalidArgument("NDT coarse_epsilon_scale must be > 0");
   if (coarse_max_iterations < 1) return InvalidArgument("NDT coarse_max_iterations must be >= 1");
@@ -292,8 +295,10 @@ Result<NdtResult> NdtMatcher::align_level(const NdtTarget& target, const std::ve
       }
     }
     const Vector6d taken = alpha * step;
-    const bool tiny = taken.head<3>().norm() < epsilon_scale * settings_.translation_epsilon_m &&
-                      taken.tail<3>().norm() < epsilon_scale * settings_.rotation_epsilon_rad;
+    const bool full_newton = accepted && alpha == 1.0 && step == newton;
+    const double tiny_scale = epsilon_scale * (full_newton ? settings_.newton_epsilon_scale : 1.0);
+    const bool tiny = taken.head<3>().norm() < tiny_scale * settings_.translation_epsilon_m &&
+                      taken.tail<3>().norm() < tiny_scale * settings_.rotation_epsilon_rad;
     if (!accepted) {
       // No decrease along a descent direction: at the minimum to numerical
       // precision when the step is already tiny, a failure otherwise.

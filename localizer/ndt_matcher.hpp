@@ -82,6 +82,13 @@ struct NdtMatcherSettings {
   // Converged when an accepted step moves less than both thresholds.
   double translation_epsilon_m = 1e-3;
   double rotation_epsilon_rad = 1e-4;
+  // A full Newton step (the line search accepted it undamped) converges when
+  // below this many times the thresholds: near the minimum Newton's error
+  // shrinks quadratically (Nocedal & Wright, thm. 3.5), so what is left
+  // after a step of a few millimetres is far below the thresholds and the
+  // confirming iteration (one more evaluation of every point) is saved.
+  // 1: every step must be below the thresholds (the localizer's behaviour).
+  double newton_epsilon_scale = 1.0;
   // Expected fraction of source points with no counterpart in the map
   // (Magnusson eq. 6.7; PCL's default 0.55).
   double outlier_ratio = 0.55;

@@ -201,6 +201,9 @@ void score_pairs(PairBatch& b, const PairConstants& k, bool with_derivatives) {
 // terms (summed in double) to acc; empties the batch.
 void add_batch(PairBatch& b, const PairConstants& k, double d1, bool with_derivatives, Accumulator& acc) {
   score_pairs(b, k, with_derivatives);
+  // The running cost in a register (the same additions in the same order as
+  // into acc.cost): through memory every pair waited for the previous store.
+  double cost = acc.cost;
   std::size_t i = 0;
   for (std::size_t point = 0; point < b.points; ++point) {
     bool found = false;
@@ -209,7 +212,7 @@ void add_batch(PairBatch& b, const PairConstants& k, double d1, bool with_deriva
     for (; i < b.pairs_end[point]; ++i) {
       if (!(b.exponent[i] >= kDoubleExpUnderflow)) continue;
       found = true;
-      acc.cost += d1 * static_cast<double>(b.e[i]);
+      cost += d1 * static_cast<double>(b.e[i]);
       if (!with_derivatives) continue;
       sum_sa += Eigen::Vector3d(b.a[0][i], b.a[1][i], b.a[2][i]);
       for (int j = 0; j < 6; ++j) sum_p[j] += static_cast<double>(b.p[j][i]);
@@ -218,6 +221,7 @@ void add_batch(PairBatch& b, const PairConstants& k, double d1, bool with_deriva
     if (!with_derivatives || !found) continue;
     add_point_derivatives_upper(b.r[point], sum_sa, sum_p, acc);
   }
+  acc.cost = cost;
   b.pairs = 0;
   b.points = 0;
 }

@@ -9,14 +9,11 @@
 #include <cmath>
 #include <cstdio>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
-#include <nlohmann/json.hpp>
-
-#include "localizer/ndt_matcher.hpp"
-#include "localizer/ndt_target.hpp"
-#include "localizer/voxel_downsample.hpp"
+#include "localizer/cloud_alignment.hpp"
 #include "mapserver/pcd_stream_reader.hpp"
 #include "mapserver/ply_reader.hpp"
 #include "tools/cli_args.hpp"
@@ -30,8 +27,9 @@ struct AlignOptions {
   std::string target_path;
   std::string guess;  // x,y,z,yaw_rad
   double resolution_m = 1.0;
-  double coarse_resolution_m = 0.0;  // 0: 2.5 x resolution; negative: single level
+  double coarse_resolution_m = 0.0;  // 0: the default multiple of resolution; negative: single level
   double leaf_m = 0.2;
+  long long sparse_points = -1;  // negative: the default; 0: no sparse stage
   int neighbours = 7;
   int max_iterations = 50;
   int threads = 0;
@@ -72,18 +70,6 @@ Result<std::vector<Eigen::Vector3d>> load_cloud(const std::string& path) {
   return points;
 }
 
-Eigen::Vector3d centroid(const std::vector<Eigen::Vector3d>& points) {
-  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-  for (const auto& p : points) sum += p - points.front();  // relative: no loss at large coordinates
-  return points.front() + sum / static_cast<double>(points.size());
-}
-
-Eigen::Isometry3d translation(const Eigen::Vector3d& t) {
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.translation() = t;
-  return T;
-}
-
 double seconds_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
@@ -99,50 +85,38 @@ Status run_align(const AlignOptions& o) {
     return InvalidArgument("--neighbours must be 1, 7 or 27");
   }
 
+  CloudAlignmentSettings settings;
+  settings.resolution_m = o.resolution_m;
+  if (o.coarse_resolution_m < 0.0) {
+    settings.coarse_factors.clear();
+  } else if (o.coarse_resolution_m > 0.0) {
+    // Coarse levels are composed from the fine statistics, so they must be
+    // whole multiples of the fine resolution (one target frame for both).
+    const double ratio = o.coarse_resolution_m / o.resolution_m;
+    const double rounded = std::round(ratio);
+    if (!(rounded >= 2.0 && rounded <= 64.0) || std::abs(ratio - rounded) > 1e-9 * ratio) {
+      return InvalidArgument("--coarse-resolution must be 2 to 64 times --resolution (or negative for none)");
+    }
+    settings.coarse_factors = {static_cast<int>(rounded)};
+  }
+  settings.leaf_m = o.leaf_m;
+  if (o.sparse_points >= 0) settings.sparse_points = static_cast<std::size_t>(o.sparse_points);
+  settings.matcher.neighbours = static_cast<NdtNeighbours>(o.neighbours);
+  settings.matcher.max_iterations = o.max_iterations;
+  settings.matcher.num_threads = o.threads;
+
   const auto t_load = std::chrono::steady_clock::now();
   FLEETMAP_ASSIGN_OR_RETURN(auto source_file, load_cloud(o.source_path));
   FLEETMAP_ASSIGN_OR_RETURN(auto target_file, load_cloud(o.target_path));
   const double load_s = seconds_since(t_load);
 
-  // Target levels, coarse to fine, in the target file's frame (the target
-  // frame's origin is near the target's centroid; NdtTarget keeps it).
-  const auto t_build = std::chrono::steady_clock::now();
+  FLEETMAP_ASSIGN_OR_RETURN(auto aligner, CloudAligner::create(target_file, settings));
+  FLEETMAP_ASSIGN_OR_RETURN(CloudAlignment alignment, aligner->align(source_file, guess_file));
+  const NdtResult& r = alignment.ndt;
+  const Eigen::Isometry3d& T = alignment.T_target_source;
   std::vector<double> resolutions;
-  const double coarse = o.coarse_resolution_m == 0.0 ? 2.5 * o.resolution_m : o.coarse_resolution_m;
-  if (coarse > o.resolution_m) resolutions.push_back(coarse);
-  resolutions.push_back(o.resolution_m);
-  std::vector<std::shared_ptr<const NdtTarget>> levels;
-  for (double r : resolutions) {
-    NdtVoxelSettings voxel_settings;
-    voxel_settings.resolution_m = r;
-    FLEETMAP_ASSIGN_OR_RETURN(auto level, NdtTarget::from_points(target_file, voxel_settings, centroid(target_file)));
-    levels.push_back(std::move(level));
-  }
-  const double build_s = seconds_since(t_build);
-
-  // Source relative to its centroid, downsampled.
-  const Eigen::Vector3d source_center = centroid(source_file);
-  std::vector<Eigen::Vector3f> source_local;
-  source_local.reserve(source_file.size());
-  for (const auto& p : source_file) source_local.push_back((p - source_center).cast<float>());
-  const auto t_down = std::chrono::steady_clock::now();
-  FLEETMAP_ASSIGN_OR_RETURN(auto source, voxel_downsample(source_local, o.leaf_m));
-  const double downsample_s = seconds_since(t_down);
-
-  NdtMatcherSettings settings;
-  settings.neighbours = static_cast<NdtNeighbours>(o.neighbours);
-  settings.max_iterations = o.max_iterations;
-  settings.num_threads = o.threads;
-  FLEETMAP_ASSIGN_OR_RETURN(auto matcher, NdtMatcher::create(settings));
-  std::vector<const NdtTarget*> pyramid;
-  for (const auto& level : levels) pyramid.push_back(level.get());
-
-  // T_target_source(file) = origin * T_target_source(target frame) * shift(source centre).
-  const Eigen::Isometry3d T_file_target = translation(levels.back()->origin_m());
-  const Eigen::Isometry3d T_source_local = translation(source_center);
-  const Eigen::Isometry3d guess = T_file_target.inverse() * guess_file * T_source_local;
-  FLEETMAP_ASSIGN_OR_RETURN(NdtResult r, matcher->align(pyramid, source, guess));
-  const Eigen::Isometry3d T = T_file_target * r.T_target_source * T_source_local.inverse();
+  for (const int f : settings.coarse_factors) resolutions.push_back(f * settings.resolution_m);
+  resolutions.push_back(settings.resolution_m);
 
   const Eigen::Matrix3d R = T.linear();
   const double yaw = std::atan2(R(1, 0), R(0, 0));
@@ -152,17 +126,32 @@ Status run_align(const AlignOptions& o) {
   if (o.json) {
     nlohmann::json m = nlohmann::json::array();
     for (int i = 0; i < 4; ++i) m.push_back({T(i, 0), T(i, 1), T(i, 2), T(i, 3)});
-    nlohmann::json j = {
-        {"T_target_source", m},
-        {"translation_m", {T.translation().x(), T.translation().y(), T.translation().z()}},
-        {"yaw_rad", yaw}, {"pitch_rad", pitch}, {"roll_rad", roll},
-        {"score", r.score}, {"iterations", r.iterations}, {"converged", r.converged},
-        {"termination", ndt_termination_name(r.termination)}, {"reason", r.reason},
-        {"source_points", source_file.size()}, {"source_points_downsampled", source.size()},
-        {"target_points", target_file.size()}, {"target_cells", levels.back()->size()},
-        {"inlier_fraction", r.inlier_fraction}, {"resolutions_m", resolutions},
-        {"sigma_translation_m", {sigma(0), sigma(1), sigma(2)}}, {"sigma_rotation_rad", {sigma(3), sigma(4), sigma(5)}},
-        {"time_s", {{"load", load_s}, {"build_target", build_s}, {"downsample", downsample_s}, {"align", r.elapsed_s}}}};
+    nlohmann::json j = {{"T_target_source", m},
+                        {"translation_m", {T.translation().x(), T.translation().y(), T.translation().z()}},
+                        {"yaw_rad", yaw},
+                        {"pitch_rad", pitch},
+                        {"roll_rad", roll},
+                        {"score", r.score},
+                        {"iterations", r.iterations},
+                        {"converged", r.converged},
+                        {"termination", ndt_termination_name(r.termination)},
+                        {"reason", r.reason},
+                        {"source_points", alignment.source_points},
+                        {"source_points_downsampled", alignment.source_points_downsampled},
+                        {"source_points_sparse", alignment.sparse_points},
+                        {"iterations_sparse", alignment.sparse_iterations},
+                        {"iterations_full", alignment.fine_iterations},
+                        {"target_points", aligner->target_points()},
+                        {"target_cells", aligner->target().size()},
+                        {"inlier_fraction", r.inlier_fraction},
+                        {"resolutions_m", resolutions},
+                        {"sigma_translation_m", {sigma(0), sigma(1), sigma(2)}},
+                        {"sigma_rotation_rad", {sigma(3), sigma(4), sigma(5)}},
+                        {"time_s",
+                         {{"load", load_s},
+                          {"build_target", aligner->build_s()},
+                          {"downsample", alignment.downsample_s},
+                          {"align", alignment.match_s}}}};
     std::cout << j.dump(2) << "\n";
   } else {
     std::printf("T_target_source =\n");
@@ -173,33 +162,42 @@ Status run_align(const AlignOptions& o) {
     std::printf("converged = %s (%s: %s)   iterations = %d   score = %.2f   inliers = %.1f%%\n",
                 r.converged ? "true" : "false", ndt_termination_name(r.termination), r.reason.c_str(), r.iterations,
                 r.score, 100.0 * r.inlier_fraction);
-    std::printf("points: source %zu (downsampled %zu at %.2f m), target %zu -> %zu cells at %.2f m\n",
-                source_file.size(), source.size(), o.leaf_m, target_file.size(), levels.back()->size(),
-                o.resolution_m);
+    std::printf(
+        "points: source %zu (downsampled %zu at %.2f m, %zu of them for the first %d iterations), target %zu "
+        "-> %zu cells at %.2f m\n",
+        alignment.source_points, alignment.source_points_downsampled, settings.leaf_m, alignment.sparse_points,
+        alignment.sparse_iterations, aligner->target_points(), aligner->target().size(), settings.resolution_m);
     std::printf("sigma (Hessian) translation_m = %.4f %.4f %.4f  rotation_deg = %.4f %.4f %.4f\n", sigma(0), sigma(1),
                 sigma(2), sigma(3) * 180.0 / M_PI, sigma(4) * 180.0 / M_PI, sigma(5) * 180.0 / M_PI);
-    std::printf("time_ms: align %.2f   (load %.1f, build target %.1f, downsample %.1f)\n", 1e3 * r.elapsed_s,
-                1e3 * load_s, 1e3 * build_s, 1e3 * downsample_s);
+    std::printf("time_ms: align %.2f   (load %.1f, build target %.1f, downsample %.1f)\n", 1e3 * alignment.match_s,
+                1e3 * load_s, 1e3 * aligner->build_s(), 1e3 * alignment.downsample_s);
   }
-  return r.converged ? Status::Ok()
-                     : Aborted(std::string("did not converge: ") + ndt_termination_name(r.termination) + ": " + r.reason);
+  return r.converged
+             ? Status::Ok()
+             : Aborted(std::string("did not converge: ") + ndt_termination_name(r.termination) + ": " + r.reason);
 }
 
 }  // namespace
 
 void add_align_command(CLI::App& app, CommandContext& ctx) {
   auto opts = std::make_shared<AlignOptions>();
-  CLI::App* align = app.add_subcommand("align", "Align SOURCE onto TARGET (PCD or PLY) with NDT; print T_target_source");
+  CLI::App* align =
+      app.add_subcommand("align", "Align SOURCE onto TARGET (PCD or PLY) with NDT; print T_target_source");
   align->add_option("source", opts->source_path, "Cloud to move (PCD or PLY)")->required();
   align->add_option("target", opts->target_path, "Cloud to align onto (PCD or PLY)")->required();
   align->add_option("--guess", opts->guess, "Initial T_target_source as X,Y,Z,YAW (metres, radians)");
   align->add_option("--resolution", opts->resolution_m, "NDT voxel size in metres (finest level)")
       ->check(CLI::PositiveNumber);
   align->add_option("--coarse-resolution", opts->coarse_resolution_m,
-                    "Coarse level first (0: 2.5 x resolution, negative: none)");
+                    "Coarse level first, a whole multiple of --resolution (0: 2 x resolution, negative: none)");
   align->add_option("--leaf", opts->leaf_m, "Source voxel-grid downsampling in metres")->check(CLI::PositiveNumber);
+  align
+      ->add_option("--sparse-points", opts->sparse_points,
+                   "Source points the coarse and first fine iterations use (default 1500; 0: all)")
+      ->check(CLI::Range(0LL, 1LL << 40));
   align->add_option("--neighbours", opts->neighbours, "Cells per point: 1, 7 or 27");
-  align->add_option("--max-iterations", opts->max_iterations, "Newton iterations per level")->check(CLI::PositiveNumber);
+  align->add_option("--max-iterations", opts->max_iterations, "Newton iterations per level")
+      ->check(CLI::PositiveNumber);
   align->add_option("--threads", opts->threads, "Worker threads (0: all cores)")->check(CLI::NonNegativeNumber);
   align->add_flag("--json", opts->json, "Print the result as JSON");
   align->callback([opts, &ctx] {

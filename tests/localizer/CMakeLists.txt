@@ -18,3 +18,5 @@ fleetmap_add_test(localizer_mismatch_tests
 
 fleetmap_add_test(localizer_voxel_index_tests
   SOURCES voxel_column_index_test.cpp LIBS fleetmap::localizer fleetmap_deps::octomap)
+
+fleetmap_add_test(localizer_alignment_tests SOURCES cloud_alignment_test.cpp LIBS fleetmap::localizer fleetmap::mapserver)

@@ -38,6 +38,7 @@
 #include <string>
 #include <vector>
 
+#include "localizer/cloud_alignment.hpp"
 #include "localizer/localizer_pipeline.hpp"
 #include "localizer/ndt_matcher.hpp"
 #include "localizer/ndt_target.hpp"
@@ -75,6 +76,8 @@ double median(std::vector<double> v) {
   const std::size_t n = v.size();
   return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
+double min_of(const std::vector<double>& v) { return v.empty() ? std::nan("") : *std::min_element(v.begin(), v.end()); }
+double max_of(const std::vector<double>& v) { return v.empty() ? std::nan("") : *std::max_element(v.begin(), v.end()); }
 double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
 // CPU seconds of the whole process (all threads): on a shared, loaded
@@ -279,10 +282,10 @@ struct Summary {
   }
   void print(const char* name) const {
     std::printf(
-        "  %-30s median wall %8.2f ms  cpu %8.2f ms/scan  iterations %5.1f  error %.4f m / %.4f deg (max %.4f m)"
-        "  converged %d/%zu\n",
-        name, median(time_ms), median(cpu_ms), median(iterations), median(err_m), median(err_deg),
-        err_m.empty() ? 0.0 : *std::max_element(err_m.begin(), err_m.end()), converged, time_ms.size());
+        "  %-30s median wall %8.2f ms [%.2f-%.2f]  cpu %8.2f ms/scan  iterations %5.1f  error %.4f m / %.4f deg (max "
+        "%.4f m)  converged %d/%zu\n",
+        name, median(time_ms), min_of(time_ms), max_of(time_ms), median(cpu_ms), median(iterations), median(err_m),
+        median(err_deg), max_of(err_m), converged, time_ms.size());
   }
 };
 
@@ -296,6 +299,11 @@ void print_ratio(const Summary& pcl, const Summary& ours, const char* name) {
 double g_room_leaf_m = 0.2;  // --room-leaf: the room source's voxel grid (0.1 m: about 17k points)
 bool g_basin_only = false;   // --basin-only: skip the timing runs (quick tuning of --factors)
 bool g_street_only = false;  // --street-only: skip the real pairs
+bool g_room_only = false;    // --room-only: the room pair alone
+bool g_align_only = false;   // --align-only: on the room pair, PCL timed but no PCL basin
+bool g_eval_micro = false;   // --eval-micro: CPU per cost evaluation on the room pair
+bool g_no_pcl = false;       // --align-only --no-pcl: only the reference from PCL (quick tuning)
+int g_align_repeats = 11;    // --align-repeats: timed runs of `fleetmap align`'s pipeline
 
 // Scans on one map with their true (or reference) poses and timing guesses.
 struct Scenario {
@@ -307,7 +315,14 @@ struct Scenario {
   const char* error_note = "";
 };
 
-void run_scenario(const Scenario& sc, bool pcl_basin) {
+// PCL's medians of one scenario, for the ratios of `fleetmap align` (bench_align_pipeline) in the same run.
+struct PclMedians {
+  double ndt_wall_ms = std::nan(""), ndt_cpu_ms = std::nan("");
+  double gicp_wall_ms = std::nan(""), gicp_cpu_ms = std::nan("");
+};
+
+PclMedians run_scenario(const Scenario& sc, bool pcl_basin) {
+  PclMedians pcl_medians;
   const auto t_targets = Clock::now();
   PclNdt pcl_ndt(sc.map, g_config.voxel.resolution_m, 1e-3);
   const double pcl_build_s = seconds_since(t_targets);
@@ -343,6 +358,7 @@ void run_scenario(const Scenario& sc, bool pcl_basin) {
     print_ratio(s_gicp, s_ours2, "config 2 thr vs PCL GICP");
     print_ratio(s_pcl, s_ours1, "config 1 thr vs PCL 1e-3");
     print_ratio(s_pcl, s_single, "1 m only 2 thr vs PCL 1e-3");
+    pcl_medians = {median(s_pcl.time_ms), median(s_pcl.cpu_ms), median(s_gicp.time_ms), median(s_gicp.cpu_ms)};
   }
 
   // Convergence basin: 20 starts within +-1.5 m and +-15 deg yaw, the
@@ -392,6 +408,146 @@ void run_scenario(const Scenario& sc, bool pcl_basin) {
                 kStarts, median(b_pcl.time_ms), median(b_pcl.iterations));
     std::printf("  basin speed-up (median wall, PCL / fleetmap): %.1fx\n",
                 median(b_pcl.time_ms) / median(b_ours.time_ms));
+  }
+  return pcl_medians;
+}
+
+// `fleetmap align`'s own pipeline (CloudAligner: composed coarse level,
+// sparse then full source; the CLI's defaults unless --align-* overrides),
+// on the raw clouds as the command reads them: target build, source
+// downsampling and the match timed separately, then the basin.
+fleetmap::CloudAlignmentSettings g_align;
+
+void bench_align_pipeline(const std::vector<Eigen::Vector3d>& target, const std::vector<Eigen::Vector3d>& source,
+                          const Eigen::Isometry3d& guess, const Eigen::Isometry3d& reference, const PclMedians& pcl,
+                          int repeats) {
+  std::string factors;
+  for (const int f : g_align.coarse_factors) factors += std::to_string(f) + "x,";
+  std::printf(
+      "  fleetmap align (CloudAligner: levels %s%g m, leaf %g m, %zu sparse points, %d neighbours, Newton steps "
+      "converge below %gx the thresholds), %d alignments after one warm-up; errors against the PCL reference\n",
+      factors.c_str(), g_align.resolution_m, g_align.leaf_m, g_align.sparse_points,
+      static_cast<int>(g_align.matcher.neighbours), g_align.matcher.newton_epsilon_scale, repeats);
+  for (const int threads : {2, 1}) {
+    fleetmap::CloudAlignmentSettings settings = g_align;
+    settings.matcher.num_threads = threads;
+    Summary build, match, down, total;
+    std::vector<double> sparse_iterations, sparse_points, full_points;
+    for (int k = 0; k < repeats; ++k) {
+      const double c0 = process_cpu_s();
+      auto built = fleetmap::CloudAligner::create(target, settings);
+      if (!built.ok()) {
+        std::fprintf(stderr, "align target: %s\n", built.status().to_string().c_str());
+        return;
+      }
+      Run r;
+      r.time_s = (*built)->build_s();
+      r.cpu_s = process_cpu_s() - c0;
+      r.T = reference;
+      build.add(r, reference);
+    }
+    auto created = fleetmap::CloudAligner::create(target, settings);
+    if (!created.ok()) return;
+    auto aligner = std::move(*created);
+    if (!aligner->align(source, guess).ok()) return;  // warm-up: the matcher's threads start here
+    for (int k = 0; k < repeats; ++k) {
+      const double c0 = process_cpu_s();
+      auto result = aligner->align(source, guess);
+      const double cpu_s = process_cpu_s() - c0;
+      if (!result.ok()) {
+        std::fprintf(stderr, "align: %s\n", result.status().to_string().c_str());
+        return;
+      }
+      Run m;
+      m.T = result->T_target_source;
+      m.time_s = result->match_s;
+      m.cpu_s = cpu_s * result->match_s / std::max(result->total_s, 1e-12);  // CPU split by the wall shares
+      m.iterations = result->ndt.iterations;
+      m.converged = result->ndt.converged;
+      match.add(m, reference);
+      Run d = m;
+      d.time_s = result->downsample_s;
+      d.cpu_s = cpu_s - m.cpu_s;
+      down.add(d, reference);
+      Run t = m;
+      t.time_s = result->total_s + median(build.time_ms) * 1e-3;
+      t.cpu_s = cpu_s + median(build.cpu_ms) * 1e-3;
+      total.add(t, reference);
+      sparse_iterations.push_back(result->sparse_iterations);
+      sparse_points.push_back(static_cast<double>(result->sparse_points));
+      full_points.push_back(static_cast<double>(result->source_points_downsampled));
+    }
+    std::printf("  fleetmap align, %d thr: %.0f source points (%.0f sparse), %.0f iterations (%.0f on the sparse source)\n",
+                threads, median(full_points), median(sparse_points), median(match.iterations), median(sparse_iterations));
+    match.print("  match (the issue's figure)");
+    down.print("  source downsampling");
+    build.print("  target build (all levels)");
+    total.print("  build + downsample + match");
+    std::printf("  speed-up of the match (%d thr): wall %.1fx / cpu %.1fx vs PCL NDT 1e-3, wall %.1fx / cpu %.1fx vs PCL GICP"
+                "; end to end: wall %.1fx vs PCL NDT, %.1fx vs GICP\n",
+                threads, pcl.ndt_wall_ms / median(match.time_ms), pcl.ndt_cpu_ms / median(match.cpu_ms),
+                pcl.gicp_wall_ms / median(match.time_ms), pcl.gicp_cpu_ms / median(match.cpu_ms),
+                pcl.ndt_wall_ms / median(total.time_ms), pcl.gicp_wall_ms / median(total.time_ms));
+  }
+
+  // The basin of the same pipeline: the starts of run_scenario.
+  fleetmap::CloudAlignmentSettings settings = g_align;
+  settings.matcher.num_threads = 2;
+  auto created = fleetmap::CloudAligner::create(target, settings);
+  if (!created.ok()) return;
+  auto aligner = std::move(*created);
+  std::mt19937 basin_rng(45);
+  std::uniform_real_distribution<double> ub(-1.0, 1.0);
+  Summary basin;
+  int ok = 0, within_2cm = 0;
+  for (int k = 0; k < 20; ++k) {
+    const Eigen::Isometry3d start =
+        reference * pose_xyz_yaw(1.5 * ub(basin_rng), 1.5 * ub(basin_rng), 0.0, 15.0 * M_PI / 180.0 * ub(basin_rng));
+    auto result = aligner->align(source, start);
+    if (!result.ok()) continue;
+    Run r;
+    r.T = result->T_target_source;
+    r.time_s = result->match_s;
+    r.iterations = result->ndt.iterations;
+    r.converged = result->ndt.converged;
+    basin.add(r, reference);
+    const double e_m = translation_error_m(r.T, reference), e_deg = rotation_error_deg(r.T, reference);
+    ok += e_m < 0.10 && e_deg < 0.5;
+    within_2cm += e_m < 0.02;
+    if (!(e_m < 0.10 && e_deg < 0.5)) {
+      const Eigen::Isometry3d off = reference.inverse() * start;
+      std::printf("    start %2d (offset %.2f %.2f m, %.1f deg) missed: error %.3f m / %.2f deg (%s)\n", k,
+                  off.translation().x(), off.translation().y(), std::atan2(off(1, 0), off(0, 0)) * 180.0 / M_PI, e_m,
+                  e_deg, fleetmap::ndt_termination_name(result->ndt.termination));
+    }
+  }
+  std::printf(
+      "  basin fleetmap align, 2 thr: %d/20 converged (within 0.10 m / 0.5 deg), %d/20 within 2 cm; median match %.2f "
+      "ms [%.2f-%.2f], iterations %.0f, worst error %.4f m / %.4f deg\n",
+      ok, within_2cm, median(basin.time_ms), min_of(basin.time_ms), max_of(basin.time_ms), median(basin.iterations),
+      max_of(basin.err_m), max_of(basin.err_deg));
+}
+
+// CPU per evaluation of the NDT cost (with and without derivatives) on one
+// thread at the answer: the matcher's unit of work (--eval-micro).
+void bench_evaluation(const std::vector<Eigen::Vector3d>& map, const std::vector<Eigen::Vector3f>& source,
+                      const Eigen::Isometry3d& T) {
+  NdtVoxelSettings voxel;
+  voxel.resolution_m = g_align.resolution_m;
+  auto target = NdtTarget::from_points(map, voxel, Eigen::Vector3d::Zero());
+  NdtMatcherSettings settings = g_align.matcher;
+  settings.num_threads = 1;
+  auto matcher = NdtMatcher::create(settings);
+  if (!target.ok() || !matcher.ok()) return;
+  for (const bool derivatives : {true, false}) {
+    const int kCalls = 200;
+    double sink = 0.0;
+    const double c0 = process_cpu_s();
+    for (int k = 0; k < kCalls; ++k) sink += (*matcher)->evaluate(**target, source, T, derivatives).cost;
+    const double per_call_s = (process_cpu_s() - c0) / kCalls;
+    std::printf("  evaluation %s derivatives, %zu points, 1 thread: %.3f ms CPU (%.1f ns per point) [%g]\n",
+                derivatives ? "with" : "without", source.size(), 1e3 * per_call_s,
+                1e9 * per_call_s / static_cast<double>(source.size()), sink);
   }
 }
 
@@ -443,7 +599,9 @@ void bench_room(const std::string& data_dir, int repeats) {
   sc.error_note =
       "from the tutorial's guess; errors against the PCL reference (the two cost functions differ slightly, so a few "
       "mm is model, not error)";
-  run_scenario(sc, /*pcl_basin=*/true);
+  if (g_eval_micro) bench_evaluation(sc.map, sc.scans[0], reference);
+  const PclMedians pcl = g_no_pcl ? PclMedians{} : run_scenario(sc, /*pcl_basin=*/!g_align_only);
+  bench_align_pipeline(sc.map, source_full, guess, reference, pcl, g_align_repeats);
 }
 
 // Real consecutive 64-beam scans: scan k+1 (downsampled) onto scan k, from
@@ -561,6 +719,28 @@ int main(int argc, char** argv) {
         std::fprintf(stderr, "--room-leaf must be > 0\n");
         return 2;
       }
+    } else if (std::strcmp(argv[i], "--room-only") == 0) {
+      g_room_only = true;
+    } else if (std::strcmp(argv[i], "--align-only") == 0) {
+      g_room_only = true;
+      g_align_only = true;
+    } else if (std::strcmp(argv[i], "--eval-micro") == 0) {
+      g_eval_micro = true;
+    } else if (std::strcmp(argv[i], "--no-pcl") == 0) {
+      g_no_pcl = true;
+    } else if (std::strcmp(argv[i], "--align-repeats") == 0 && i + 1 < argc) {
+      g_align_repeats = std::max(1, std::atoi(argv[++i]));
+    } else if (std::strcmp(argv[i], "--align-leaf") == 0 && i + 1 < argc) {
+      g_align.leaf_m = std::atof(argv[++i]);
+    } else if (std::strcmp(argv[i], "--align-newton-scale") == 0 && i + 1 < argc) {
+      g_align.matcher.newton_epsilon_scale = std::atof(argv[++i]);
+    } else if (std::strcmp(argv[i], "--align-sparse-points") == 0 && i + 1 < argc) {
+      g_align.sparse_points = static_cast<std::size_t>(std::max(0L, std::atol(argv[++i])));
+    } else if (std::strcmp(argv[i], "--align-factors") == 0 && i + 1 < argc) {
+      g_align.coarse_factors.clear();
+      for (char* tok = std::strtok(argv[++i], ","); tok; tok = std::strtok(nullptr, ",")) {
+        if (std::atoi(tok) > 1) g_align.coarse_factors.push_back(std::atoi(tok));
+      }
     } else if (std::strcmp(argv[i], "--street-only") == 0) {
       g_street_only = true;
     } else if (std::strcmp(argv[i], "--basin-only") == 0) {
@@ -578,7 +758,9 @@ int main(int argc, char** argv) {
       std::fprintf(stderr,
                    "usage: %s [--quick] [--basin-only] [--street-only] [--no-pcl-basin] [--factors F1,F2,...|1] "
                    "[--neighbours 1|7|27] [--coarse-points N] [--coarse-neighbours 1|7|27] [--coarse-eps X] "
-                   "[--coarse-skip F] [--coarse-iterations N] [--coarse-fixed-steps] [--room-leaf M] [--data DIR]\n",
+                   "[--coarse-skip F] [--coarse-iterations N] [--coarse-fixed-steps] [--room-leaf M] [--data DIR] [--room-only] "
+                   "[--align-only [--no-pcl]] [--eval-micro] [--align-repeats N] [--align-leaf M] [--align-sparse-points N] [--align-factors F,..] "
+                   "[--align-newton-scale X]\n",
                    argv[0]);
       return 2;
     }
@@ -596,8 +778,13 @@ int main(int argc, char** argv) {
   std::printf("configuration: the localizer's (LocalizerSettings{}): %s, coarse levels %zu pts/%dnb/eps x%g\n",
               config_name().c_str(), g_config.matcher.coarse_max_points,
               static_cast<int>(g_config.matcher.coarse_neighbours), g_config.matcher.coarse_epsilon_scale);
+  if (auto st = g_align.validate(); !st.ok()) {
+    std::fprintf(stderr, "align settings: %s\n", st.to_string().c_str());
+    return 2;
+  }
   if (!g_street_only) {
     bench_room(data_dir, quick ? 3 : 7);
+    if (g_room_only) return 0;
     bench_kitti(data_dir, quick ? 3 : 5);
   }
   bench_street(quick ? 6 : 12, pcl_basin);
