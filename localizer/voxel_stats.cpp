@@ -1,11 +1,11 @@
 #include "localizer/voxel_stats.hpp"
 
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <utility>
 
-#include <Eigen/Eigenvalues>
-#include <tbb/parallel_sort.h>
+#include "localizer/voxel_key_sort.hpp"
 
 namespace fleetmap {
 
@@ -14,30 +14,20 @@ Result<std::vector<VoxelStatsEntry>> compute_voxel_stats(const std::vector<Eigen
   if (!(resolution_m > 0.0) || !std::isfinite(resolution_m)) {
     return InvalidArgument("voxel resolution must be positive and finite");
   }
-  // Sort (packed key, point index) pairs instead of hashing: contiguous runs
-  // of one key are one voxel, and the output comes out sorted for free.
-  std::vector<std::pair<std::uint64_t, std::uint32_t>> keyed;
-  keyed.reserve(points_m.size());
-  std::size_t rejected = 0;
-  for (std::size_t i = 0; i < points_m.size(); ++i) {
-    const auto key = VoxelKey::of(points_m[i], resolution_m);
-    if (!key) {
-      ++rejected;
-      continue;
-    }
-    keyed.emplace_back(key->packed(), static_cast<std::uint32_t>(i));
-  }
-  if (skipped) *skipped = rejected;
-  tbb::parallel_sort(keyed.begin(), keyed.end());
+  // Points sorted by voxel instead of hashed (a linear-time radix sort for
+  // any cloud spanning fewer than 2^32 voxels): contiguous runs of one key
+  // are one voxel, in key order, each voxel's points in index order.
+  const std::vector<KeyedPoint> keyed = sorted_voxel_keys(points_m, resolution_m);
+  if (skipped) *skipped = points_m.size() - keyed.size();
 
   std::vector<VoxelStatsEntry> out;
   for (std::size_t begin = 0; begin < keyed.size();) {
     std::size_t end = begin;
     VoxelStatsEntry entry;
-    entry.key = VoxelKey::unpack(keyed[begin].first);
+    entry.key = *VoxelKey::of(points_m[keyed[begin].index], resolution_m);
     const Eigen::Vector3d center = entry.key.center(resolution_m);
-    while (end < keyed.size() && keyed[end].first == keyed[begin].first) {
-      entry.stats.add(points_m[keyed[end].second] - center);
+    while (end < keyed.size() && keyed[end].key == keyed[begin].key) {
+      entry.stats.add(points_m[keyed[end].index] - center);
       ++end;
     }
     out.push_back(entry);
