@@ -477,17 +477,19 @@ void bench_align_pipeline(const std::vector<Eigen::Vector3d>& target, const std:
       sparse_points.push_back(static_cast<double>(result->sparse_points));
       full_points.push_back(static_cast<double>(result->source_points_downsampled));
     }
-    std::printf("  fleetmap align, %d thr: %.0f source points (%.0f sparse), %.0f iterations (%.0f on the sparse source)\n",
-                threads, median(full_points), median(sparse_points), median(match.iterations), median(sparse_iterations));
+    std::printf(
+        "  fleetmap align, %d thr: %.0f source points (%.0f sparse), %.0f iterations (%.0f on the sparse source)\n",
+        threads, median(full_points), median(sparse_points), median(match.iterations), median(sparse_iterations));
     match.print("  match (the issue's figure)");
     down.print("  source downsampling");
     build.print("  target build (all levels)");
     total.print("  build + downsample + match");
-    std::printf("  speed-up of the match (%d thr): wall %.1fx / cpu %.1fx vs PCL NDT 1e-3, wall %.1fx / cpu %.1fx vs PCL GICP"
-                "; end to end: wall %.1fx vs PCL NDT, %.1fx vs GICP\n",
-                threads, pcl.ndt_wall_ms / median(match.time_ms), pcl.ndt_cpu_ms / median(match.cpu_ms),
-                pcl.gicp_wall_ms / median(match.time_ms), pcl.gicp_cpu_ms / median(match.cpu_ms),
-                pcl.ndt_wall_ms / median(total.time_ms), pcl.gicp_wall_ms / median(total.time_ms));
+    std::printf(
+        "  speed-up of the match (%d thr): wall %.1fx / cpu %.1fx vs PCL NDT 1e-3, wall %.1fx / cpu %.1fx vs PCL GICP"
+        "; end to end: wall %.1fx vs PCL NDT, %.1fx vs GICP\n",
+        threads, pcl.ndt_wall_ms / median(match.time_ms), pcl.ndt_cpu_ms / median(match.cpu_ms),
+        pcl.gicp_wall_ms / median(match.time_ms), pcl.gicp_cpu_ms / median(match.cpu_ms),
+        pcl.ndt_wall_ms / median(total.time_ms), pcl.gicp_wall_ms / median(total.time_ms));
   }
 
   // The basin of the same pipeline: the starts of run_scenario.
@@ -755,13 +757,15 @@ int main(int argc, char** argv) {
     } else if (std::strcmp(argv[i], "--data") == 0 && i + 1 < argc) {
       data_dir = argv[++i];
     } else {
-      std::fprintf(stderr,
-                   "usage: %s [--quick] [--basin-only] [--street-only] [--no-pcl-basin] [--factors F1,F2,...|1] "
-                   "[--neighbours 1|7|27] [--coarse-points N] [--coarse-neighbours 1|7|27] [--coarse-eps X] "
-                   "[--coarse-skip F] [--coarse-iterations N] [--coarse-fixed-steps] [--room-leaf M] [--data DIR] [--room-only] "
-                   "[--align-only [--no-pcl]] [--eval-micro] [--align-repeats N] [--align-leaf M] [--align-sparse-points N] [--align-factors F,..] "
-                   "[--align-newton-scale X]\n",
-                   argv[0]);
+      std::fprintf(
+          stderr,
+          "usage: %s [--quick] [--basin-only] [--street-only] [--no-pcl-basin] [--factors F1,F2,...|1] "
+          "[--neighbours 1|7|27] [--coarse-points N] [--coarse-neighbours 1|7|27] [--coarse-eps X] "
+          "[--coarse-skip F] [--coarse-iterations N] [--coarse-fixed-steps] [--room-leaf M] [--data DIR] [--room-only] "
+          "[--align-only [--no-pcl]] [--eval-micro] [--align-repeats N] [--align-leaf M] [--align-sparse-points N] "
+          "[--align-factors F,..] "
+          "[--align-newton-scale X]\n",
+          argv[0]);
       return 2;
     }
   }
