@@ -203,7 +203,8 @@ class FreeSpaceChecker {
   // Casts rays from the sensor origin to each hit (map frame), subsampled
   // to settings.max_rays, and returns per-tile counts (only tiles some ray
   // crossed), sorted by key. The scan's hits also support the crossings of
-  // the next support_scans - 1 calls (the robot's following sweeps).
+  // the next support_scans - 1 calls that cast rays (a call with no hits or
+  // no resident tile returns early and leaves them as they were).
   // `surface_normals`, when given, holds one unit
   // normal per hit of the surface it lies on (zero when unknown).
   // kInvalidArgument for a non-finite origin or a normal list of another size.
