@@ -32,6 +32,18 @@ double excess(double value, double suspect, double broken) {
   return (value - suspect) / std::max(broken - suspect, 1e-9);
 }
 
+// Log-likelihood ratio broken : intact of k successes in n Bernoulli trials
+// (Wald's SPRT step; the binomial coefficient cancels), divided by Kish's
+// design effect 1 + (n - 1) rho for trials correlated within the window.
+double design_effect_llr(std::uint64_t n, std::uint64_t k, double rate_intact, double rate_broken, double rho) {
+  if (n == 0) return 0.0;
+  const double trials = static_cast<double>(n);
+  const double hits = static_cast<double>(std::min(k, n));
+  const double llr = hits * std::log(rate_broken / rate_intact) +
+                     (trials - hits) * std::log((1.0 - rate_broken) / (1.0 - rate_intact));
+  return llr / (1.0 + (trials - 1.0) * rho);
+}
+
 double seconds_since(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
@@ -141,6 +153,15 @@ Status TileMismatchSettings::validate() const {
     return InvalidArgument("mismatch: 0 < suspect_new_structure_clusters < broken_new_structure_clusters");
   }
   if (!(max_pose_disagreement_m > 0.0)) return InvalidArgument("mismatch: max_pose_disagreement_m must be > 0");
+  const auto rates_ok = [](double intact, double broken) { return intact > 0.0 && intact < broken && broken < 1.0; };
+  if (!rates_ok(ray_violation_rate_intact, ray_violation_rate_broken) ||
+      !rates_ok(point_unexplained_rate_intact, point_unexplained_rate_broken) || !ratio_ok(ray_correlation, 1.0) ||
+      !ratio_ok(point_correlation, 1.0) || !(observation_window_cap > 0.0) || !std::isfinite(observation_window_cap) ||
+      !(observation_condemn_llr >= 0.0) || !std::isfinite(observation_condemn_llr)) {
+    return InvalidArgument(
+        "mismatch: observation test needs 0 < intact rate < broken rate < 1, correlations in [0, 1], "
+        "a window cap > 0 and observation_condemn_llr >= 0");
+  }
   if (!ratio_ok(suspect_static_unsupported_ratio, broken_static_unsupported_ratio)) {
     return InvalidArgument("mismatch: need 0 <= suspect <= broken <= 1 static unsupported ratios");
   }
@@ -215,6 +236,20 @@ TileJudgement TileMismatchMonitor::judgement(TileKey key) const {
 double TileMismatchMonitor::evidence_sum(TileKey key) const {
   auto it = tracks_.find(key);
   return it == tracks_.end() ? 0.0 : it->second.evidence_sum;
+}
+
+double TileMismatchMonitor::observation_evidence(TileKey key) const {
+  auto it = tracks_.find(key);
+  return it == tracks_.end() ? 0.0 : it->second.observation_llr;
+}
+
+double TileMismatchMonitor::observation_step(const WindowCounts& w, std::uint64_t static_unexplained) const {
+  const TileMismatchSettings& s = settings_;
+  const double llr = design_effect_llr(w.rays, w.violating_rays, s.ray_violation_rate_intact,
+                                       s.ray_violation_rate_broken, s.ray_correlation) +
+                     design_effect_llr(w.points, static_unexplained, s.point_unexplained_rate_intact,
+                                       s.point_unexplained_rate_broken, s.point_correlation);
+  return std::clamp(llr, -s.observation_window_cap, s.observation_window_cap);
 }
 
 std::uint32_t TileMismatchMonitor::count_static_clusters() {
@@ -620,7 +655,11 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     if (w.map.presence == TileMapState::Presence::kUnknown) continue;
     const bool enough_points = w.points >= settings_.min_points;
     const bool enough_rays = w.rays >= settings_.min_rays;
-    if (!enough_points && !enough_rays) continue;
+    // A window too thin for the window test still adds its rays and points
+    // to the per-observation test, at their real (weak) weight.
+    const bool observation_test = settings_.observation_condemn_llr > 0.0;
+    const bool window_test = enough_points || enough_rays;
+    if (!window_test && !observation_test) continue;
     if (w.scans > 0 && w.disagreement_sum_m / w.scans > settings_.max_pose_disagreement_m) {
       ++totals_.windows_unposed;
       continue;
@@ -643,6 +682,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
       track.ok_windows = 0;
       track.evidence_sum = 0.0;
       track.version = w.map.version;
+      track.observation_llr = 0.0;
     }
     // Unsupported points in fine voxels hit by min_static_scans scans or
     // more: static structure the map does not have. Points of a tile without
@@ -704,34 +744,46 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     // tile), and static structure the map lacks (a count: a hoarding or a
     // parked container is a change whatever else the tile holds, while a
     // ratio would dilute it in a busy tile).
-    const std::uint32_t static_clusters = count_static_clusters();
-    const BlobCellCounts blobs = judge_blob_cells(key, next_blob_hit);
-    const double strength = strength_of(w, static_unexplained, static_unsupported, static_clusters, blobs);
-    const TileJudgement evidence = strength >= 1.0   ? TileJudgement::kBroken
-                                   : strength >= 0.0 ? TileJudgement::kSuspect
-                                                     : TileJudgement::kOk;
-    ++totals_.windows_judged;
+    const std::uint32_t static_clusters = window_test ? count_static_clusters() : 0;
+    const BlobCellCounts blobs = window_test ? judge_blob_cells(key, next_blob_hit) : BlobCellCounts{};
+    const double strength =
+        window_test ? strength_of(w, static_unexplained, static_unsupported, static_clusters, blobs) : -1.0;
+    TileJudgement evidence = strength >= 1.0   ? TileJudgement::kBroken
+                             : strength >= 0.0 ? TileJudgement::kSuspect
+                                               : TileJudgement::kOk;
+    if (window_test) ++totals_.windows_judged;
 
-    // Sequential test (Page's CUSUM): suspect-or-worse windows add their
-    // strength, ok ones take back up to ok_credit.
+    // Sequential tests (Page's CUSUM): suspect-or-worse windows add their
+    // strength, ok ones take back up to ok_credit; every window adds the
+    // log-likelihood ratio of its observations (observation_* settings).
     const TileJudgement before = track.state;
-    const double step = strength >= 0.0 ? std::min(strength, settings_.condemn_evidence)
-                                        : std::max(strength, -1.0) * settings_.ok_credit;
-    track.evidence_sum = std::max(0.0, track.evidence_sum + step);
-    if (evidence == TileJudgement::kOk) {
-      ++track.ok_windows;
-    } else {
-      track.ok_windows = 0;  // suspect: neither condemns nor clears
-    }
-    if (track.state != TileJudgement::kBroken) {
-      if (track.evidence_sum >= settings_.condemn_evidence) {
-        track.state = TileJudgement::kBroken;
+    if (window_test) {
+      const double step = strength >= 0.0 ? std::min(strength, settings_.condemn_evidence)
+                                          : std::max(strength, -1.0) * settings_.ok_credit;
+      track.evidence_sum = std::max(0.0, track.evidence_sum + step);
+      if (evidence == TileJudgement::kOk) {
+        ++track.ok_windows;
       } else {
+        track.ok_windows = 0;  // suspect: neither condemns nor clears
+      }
+    }
+    const double observation_llr = observation_test ? observation_step(w, static_unexplained) : 0.0;
+    track.observation_llr = std::max(0.0, track.observation_llr + observation_llr);
+    const bool observations_condemn = observation_test && track.observation_llr >= settings_.observation_condemn_llr;
+    if (track.state != TileJudgement::kBroken) {
+      if (track.evidence_sum >= settings_.condemn_evidence || observations_condemn) {
+        track.state = TileJudgement::kBroken;
+        // The window that condemns says so in its own evidence, too: the
+        // fusion weighs a condemning ok window as intact.
+        if (evidence == TileJudgement::kOk) evidence = TileJudgement::kSuspect;
+        track.ok_windows = 0;
+      } else if (window_test) {
         track.state = evidence == TileJudgement::kOk ? TileJudgement::kOk : TileJudgement::kSuspect;
       }
     } else if (track.ok_windows >= settings_.clear_after) {
       track.state = TileJudgement::kOk;
       track.evidence_sum = 0.0;
+      track.observation_llr = 0.0;
     }
     if (track.state == TileJudgement::kBroken && before != TileJudgement::kBroken) {
       update.became_broken.push_back(key);
@@ -748,6 +800,8 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         vegetation_points >= settings_.vegetation_points || w.foliage_rays >= settings_.vegetation_rays;
     const bool quiet = evidence == TileJudgement::kOk && before == track.state && !vegetation_change;  // news
     if (quiet && window_end_stamp_s_ - track.last_report_s < settings_.ok_report_interval_s) continue;
+    // A window too thin for the window test is reported only when it changes the tile's state.
+    if (!window_test && before == track.state) continue;
     track.last_report_s = window_end_stamp_s_;
 
     MismatchReport r;
@@ -773,6 +827,9 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         {"evidence", judgement_name(evidence)},
         {"strength", strength},
         {"sequential_evidence", track.evidence_sum},
+        {"observation_llr", observation_llr},
+        {"observation_evidence", track.observation_llr},
+        {"window_judged", window_test},
         {"tile_in_map", w.map.presence == TileMapState::Presence::kResident},
         {"scans", w.scans},
         {"points", w.points},

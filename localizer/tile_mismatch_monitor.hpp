@@ -77,6 +77,15 @@
 // forgotten by the ok windows around them. A broken tile comes back to
 // ok after clear_after consecutive ok windows (S restarts at 0). A
 // suspect tile is still trusted.
+// Beside it, a test per observation (observation_* settings): every window,
+// also one too thin for the window test, adds the log-likelihood ratio of
+// its rays (violating or not) and points (static unexplained or not) under
+// measured intact and broken rates, divided by a design effect for their
+// correlation; the tile is also condemned when that sum reaches
+// observation_condemn_llr. One joint statistic, not one per cue: a
+// window's clean points count against its violating rays, which is what
+// keeps an intact tile with stray violations from afar below the threshold
+// (docs/validity.md, "Where the latency goes").
 //
 // Reports: one MismatchReport per judged window for tiles that are not ok
 // or whose evidence is not ok, and at most every ok_report_interval_s for
@@ -258,6 +267,34 @@ struct TileMismatchSettings {
   // thresholds"; the tile is condemned at condemn_evidence.
   double condemn_evidence = 2.0;
   double ok_credit = 1.0;  // how much an ok window (strength -1 .. 0) takes back
+  // Sequential test per observation, beside the window test above (Wald's
+  // SPRT, 1945, in Page's CUSUM form): every ray through the tile is a
+  // Bernoulli trial, violating with probability ray_violation_rate_intact
+  // on an intact surface and ray_violation_rate_broken on a broken one, and
+  // every point a trial of being static and unexplained
+  // (point_unexplained_rate_*). A window adds the log-likelihood ratio of
+  // its counts, so it weighs as much as its data say, however few (windows
+  // below min_points and min_rays included), in nats. Rays and points of one
+  // window are not independent (neighbouring beams cross the same voxel, a
+  // stray voxel of an intact tile is crossed scan after scan): each count's
+  // ratio is divided by Kish's design effect 1 + (n - 1) rho (Kish 1965), so
+  // a window's evidence saturates at about 1 / rho trials instead of growing
+  // with n. The intact rates are upper tails of intact tiles, not means
+  // (docs/validity.md, "Where the latency goes"): one intact tile of the
+  // suburban tuning world shows 18 % violating rays from afar for 40 s.
+  // observation_condemn_llr 0 turns the test off.
+  double ray_violation_rate_intact = 0.02;
+  double ray_violation_rate_broken = 0.2;
+  double ray_correlation = 0.05;
+  double point_unexplained_rate_intact = 0.02;
+  double point_unexplained_rate_broken = 0.15;
+  double point_correlation = 0.02;
+  // At most this many nats a window adds or takes back: a glimpse of a
+  // stray voxel cannot condemn alone, nor a long clear look clear a tile.
+  double observation_window_cap = 4.0;
+  // The tile is condemned when the statistic reaches this (e^8: odds of
+  // about 3000 to 1 under the model, which the correlation makes optimistic).
+  double observation_condemn_llr = 8.0;
   // Consecutive ok windows to trust a broken tile again. Long (10 s): a
   // tile seen broken stays out of the match for the rest of the pass, as a
   // wrongly excluded intact tile costs little and a wrongly re-admitted
@@ -338,6 +375,8 @@ class TileMismatchMonitor {
   TileJudgement judgement(TileKey key) const;
   // The tile's sequential-test statistic S (0 for a tile never judged).
   double evidence_sum(TileKey key) const;
+  // The tile's per-observation statistic in nats (observation_* settings).
+  double observation_evidence(TileKey key) const;
   std::vector<TileKey> broken_tiles() const;
   const MismatchTotals& totals() const { return totals_; }
 
@@ -369,7 +408,8 @@ class TileMismatchMonitor {
   };
   struct TileTrack {
     TileJudgement state = TileJudgement::kOk;
-    double evidence_sum = 0.0;  // the CUSUM statistic S
+    double evidence_sum = 0.0;     // the CUSUM statistic S
+    double observation_llr = 0.0;  // the per-observation CUSUM statistic (nats)
     int ok_windows = 0;
     std::int64_t version = 0;
     std::optional<double> first_seen_s;
@@ -406,6 +446,9 @@ class TileMismatchMonitor {
   TileMismatchMonitor(const TileMismatchSettings& settings, double tile_size_m,
                       std::unique_ptr<FreeSpaceChecker> checker);
   void close_window(MismatchUpdate& update);
+  // The window's log-likelihood ratio broken : intact of its rays and
+  // points (observation_* settings), capped.
+  double observation_step(const WindowCounts& w, std::uint64_t static_unexplained) const;
   // A window's strongest symptom, scored 0 at suspect and 1 at broken (see above).
   double strength_of(const WindowCounts& w, std::uint64_t static_unexplained, std::uint64_t static_unsupported,
                      std::uint32_t static_clusters, const BlobCellCounts& blobs) const;

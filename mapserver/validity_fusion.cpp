@@ -130,7 +130,10 @@ ReportAssessment assess_report(const MismatchReport& r, const TileHeadRef& head,
   if (verdict) {
     const std::string& e = verdict->evidence;
     intact *= 1.0 - (e == "broken" ? s.verdict_broken : e == "suspect" ? s.verdict_suspect : 0.0);
-    if (verdict->condemns) a.reports = s.condemning_report_weight;
+    if (verdict->condemns) {
+      a.reports = s.condemning_report_weight;
+      a.condemns = true;
+    }
   } else {
     intact *= 1.0 - s.inlier.strength * s.inlier.ramp(r.inlier_ratio);
     intact *= 1.0 - s.unexplained.strength * s.unexplained.ramp(r.unexplained_ratio);
@@ -143,7 +146,10 @@ ReportAssessment assess_report(const MismatchReport& r, const TileHeadRef& head,
   const double std_ratio = std::isfinite(r.pose_std_m) ? r.pose_std_m / s.pose_std_ref_m : 1e9;
   const double pose_quality = 1.0 / (1.0 + std_ratio * std_ratio);
   const double n = static_cast<double>(r.points_in_tile);
-  const double point_quality = n / (n + s.points_ref);
+  // A condemning verdict has already weighed how much the robot saw (its
+  // sequential test summed the evidence, rays included): its few points do
+  // not discount it again (v6).
+  const double point_quality = a.condemns ? 1.0 : n / (n + s.points_ref);
   a.quality = clamp01(pose_quality * point_quality);
   return a;
 }
@@ -235,6 +241,7 @@ bool TileValidityAccumulator::add_assessed(std::int64_t report_id, std::int64_t 
   if (strong) {
     strong_reports_ += a.reports;
     out.points += points_in_tile;
+    if (a.condemns) condemned_ = true;
   } else {
     ++out.reports_low_quality;
   }
@@ -262,8 +269,8 @@ bool TileValidityAccumulator::add_assessed(std::int64_t report_id, std::int64_t 
   update_score();
 
   // Step 6: hysteresis.
-  const bool enough =
-      strong_reports_ >= static_cast<double>(settings_.min_reports) - 1e-9 && out.points >= settings_.min_points;
+  const bool enough = strong_reports_ >= static_cast<double>(settings_.min_reports) - 1e-9 &&
+                      (out.points >= settings_.min_points || condemned_);
   if (!out.flagged && enough && out.score < settings_.flag_below) {
     out.flagged = true;
     out.flagged_at_observed_unix_ms = t_obs;

@@ -32,7 +32,10 @@
 //  3b. The robot's condemning window (its sequential test crossed there,
 //     detail_json "condemns": true) counts as condemning_report_weight
 //     reports (v5): the test summed that much evidence, and 3a removes the
-//     windows it summed.
+//     windows it summed. Its quality is its pose term alone, and min_points
+//     does not apply to it (v6): the test has weighed how much the robot
+//     saw, rays included, and a tile condemned from afar on few points was
+//     otherwise flagged only 0.5-1 s later (docs/validity.md).
 //  4. Score = (w0 * 1 + sum w (1 - b)) / (w0 + sum w): a weighted mean of
 //     "intact" evidence with a prior pseudo-report of weight w0 for the
 //     survey, so a single report can never push the score below 0.5.
@@ -151,7 +154,8 @@ struct TileHeadRef {
 struct ReportAssessment {
   double breakage = 0.0;
   double quality = 0.0;
-  double reports = 1.0;  // how many reports this one counts as (step 3b)
+  double reports = 1.0;   // how many reports this one counts as (step 3b)
+  bool condemns = false;  // the robot's sequential test condemned the tile in this window (3b)
   bool counts_for_version = false;
 };
 
@@ -226,6 +230,7 @@ class TileValidityAccumulator {
   double sum_w_intact_ = 0.0;
   double sum_w_breakage_ = 0.0;
   double strong_reports_ = 0.0;      // counted reports of sufficient quality, condemning ones as several
+  bool condemned_ = false;           // a counted condemning report (3b: min_points does not apply)
   std::vector<std::string> robots_;  // sorted, distinct
   bool any_counted_ = false;
 };
@@ -281,6 +286,6 @@ TileFusionResult fuse_tile_reports(const std::vector<MismatchReport>& reports, c
 
 // Version tag written into evidence_json ("rule") so stored scores say which
 // rule produced them.
-inline constexpr const char* kValidityRuleVersion = "validity-fusion-v5";
+inline constexpr const char* kValidityRuleVersion = "validity-fusion-v6";
 
 }  // namespace fleetmap

@@ -844,6 +844,116 @@ TEST(TileMismatchMonitor, AMapThatFitsOnceMovedAlongTheHeadingIsAPoseErrorNotABr
   }
 }
 
+// Settings under which only the per-observation test speaks: the window
+// test never has enough points or rays, as for a tile seen from afar.
+TileMismatchSettings observation_only() {
+  TileMismatchSettings s;
+  s.min_points = 1000000;
+  s.min_rays = 1000000;
+  return s;
+}
+
+std::vector<WorldBox> with_demolished_wall() {
+  auto map_world = testing::two_tile_world();
+  map_world.push_back({{30.0, 4.0, 0.0}, {30.3, 16.0, 3.5}});  // demolished since the survey
+  return map_world;
+}
+
+// Scans of `world` at 10 Hz for `windows` windows keeping every
+// `keep_every`-th point: the handful of returns a tile gives from afar.
+// Of tile (1,0) only what lies beyond x = 30.5 m is kept.
+std::vector<MismatchReport> run_sparse(Scene& scene, int windows, const std::vector<WorldBox>& world,
+                                       std::size_t keep_every, std::vector<double>& condemned_at) {
+  const std::vector<Eigen::Vector3f> dense = testing::simulate_sweep(world, kSensor);
+  std::vector<MismatchReport> reports;
+  for (int k = 0; k < 5 * windows + 1; ++k) {
+    std::vector<Eigen::Vector3f> sweep;
+    for (std::size_t i = static_cast<std::size_t>(k) % keep_every; i < dense.size(); i += keep_every) {
+      // The part of tile (1,0) before the wall is hidden (parked cars in
+      // front, say): what is seen of it lies beyond, through the wall's place.
+      const Eigen::Vector3d p = kSensor * dense[i].cast<double>();
+      if (p.x() >= 20.0 && p.x() < 30.5) continue;
+      sweep.push_back(dense[i]);
+    }
+    const double t = 0.05 + 0.1 * k;
+    auto update = scene.observe(sweep, kSensor, t);
+    EXPECT_TRUE(update.ok());
+    if (!update.ok()) break;
+    reports.insert(reports.end(), update->reports.begin(), update->reports.end());
+    if (!update->became_broken.empty()) condemned_at.push_back(t);
+  }
+  return reports;
+}
+
+TEST(TileMismatchMonitor, FewViolatingRaysFromAfarAddUpPerObservation) {
+  // A demolished wall seen through a few dozen returns a window: fewer
+  // violating rays than min_violating_rays, too few rays and points for
+  // the window test at all. Each ray still counts, at its weight, and the
+  // tile is condemned within a few windows; with the per-observation test
+  // off it is never judged.
+  const TileMismatchSettings s = observation_only();
+  const std::size_t keep_every = 100;  // ~20 points and 4-7 violating rays a window
+  {
+    Scene scene(with_demolished_wall(), s);
+    std::vector<double> condemned_at;
+    const auto reports = run_sparse(scene, 12, testing::two_tile_world(), keep_every, condemned_at);
+    ASSERT_EQ(condemned_at.size(), 1u);
+    EXPECT_LE(condemned_at[0], 2.05 + 1e-9);  // by the 4th window's close
+    EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+    EXPECT_NE(scene.monitor->judgement(TileKey{0, 0}), TileJudgement::kBroken);
+    const auto detail = nlohmann::json::parse(last_report_per_tile(reports).at(TileKey{1, 0}).detail_json);
+    EXPECT_TRUE(detail.at("condemns").get<bool>()) << detail;
+    EXPECT_FALSE(detail.at("window_judged").get<bool>()) << detail;
+    EXPECT_NE(detail.at("evidence"), "ok") << detail;  // the fusion must not read it as intact
+    EXPECT_GT(detail.at("violating_rays").get<std::uint32_t>(), 0u) << detail;
+    EXPECT_LT(detail.at("violating_rays").get<std::uint32_t>(), s.min_violating_rays) << detail;
+  }
+  {
+    TileMismatchSettings off = s;
+    off.observation_condemn_llr = 0.0;
+    Scene scene(with_demolished_wall(), off);
+    std::vector<double> condemned_at;
+    run_sparse(scene, 12, testing::two_tile_world(), keep_every, condemned_at);
+    EXPECT_TRUE(condemned_at.empty());
+    EXPECT_NE(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+  }
+}
+
+TEST(TileMismatchMonitor, StrayViolationsOfAnIntactTileNeverAddUpPerObservation) {
+  // An intact tile whose map holds a thin post the world lost (a stray
+  // voxel: the few rays that cross it violate, window after window, as on
+  // intact tiles of the tuning worlds): over a long run the statistic
+  // stays below the threshold, as clear rays outweigh the stray ones.
+  auto map_world = testing::two_tile_world();
+  map_world.push_back({{29.0, 9.0, 0.0}, {29.2, 9.2, 1.5}});
+  const std::size_t rays_per_scan = 600;
+  {
+    // The stray rate: every window reported, measured by the window test's counts.
+    TileMismatchSettings measure;
+    measure.free_space.max_rays = rays_per_scan;
+    measure.ok_report_interval_s = 0.0;
+    Scene scene(map_world, measure);
+    std::uint64_t rays = 0, violating = 0;
+    for (const auto& r : run_windows(scene, 2, [](int) { return testing::two_tile_world(); })) {
+      if (r.key != TileKey{1, 0}) continue;
+      const auto detail = nlohmann::json::parse(r.detail_json);
+      rays += detail.at("rays").get<std::uint64_t>();
+      violating += detail.at("violating_rays").get<std::uint64_t>();
+    }
+    ASSERT_GT(violating, 0u);  // the post is crossed...
+    EXPECT_LT(static_cast<double>(violating), 0.05 * static_cast<double>(rays)) << violating << " of " << rays;
+  }
+  TileMismatchSettings s = observation_only();
+  s.free_space.max_rays = rays_per_scan;
+  Scene scene(map_world, s);
+  std::vector<double> condemned_at;
+  run_windows(
+      scene, 120, [](int) { return testing::two_tile_world(); }, &condemned_at);
+  EXPECT_TRUE(condemned_at.empty());
+  EXPECT_NE(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+  EXPECT_LT(scene.monitor->observation_evidence(TileKey{1, 0}), s.observation_condemn_llr);
+}
+
 TEST(TileMismatchMonitor, WindowsOfADisagreeingPoseAreNotJudged) {
   // The same changed tile, once with the match half a metre from the
   // filter's prediction (a divergence: the placement of every point is in

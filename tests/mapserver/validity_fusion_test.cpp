@@ -232,8 +232,8 @@ TEST(ValidityFusion, ReportsForASupersededVersionAreIgnored) {
   const TileHeadRef v2{2, kT0Ms + kDayMs};
   std::vector<MismatchReport> reports;
   for (int i = 0; i < 4; ++i) {
-    reports.push_back(scripted_report("old" + std::to_string(i), i % 2 ? "robot-a" : "robot-b", kT0Ms + i, true,
-                                      {1, 1}, /*tile_version=*/1));
+    reports.push_back(scripted_report("old" + std::to_string(i), i % 2 ? "robot-a" : "robot-b", kT0Ms + i, true, {1, 1},
+                                      /*tile_version=*/1));
   }
   EXPECT_TRUE(fuse(reports, kHeadV1).flagged);
   const auto repaired = fuse(reports, v2);
@@ -297,10 +297,12 @@ TEST(ValidityFusion, TheDetectorsVerdictReplacesTheMapCues) {
   // Two broken windows flag; any number of suspect ones alone do not.
   std::vector<MismatchReport> broken, suspect;
   for (int i = 0; i < 2; ++i) {
-    broken.push_back(with_verdict(testing::scripted_report("b" + std::to_string(i), "r", kT0Ms + 500 * i, false), "broken"));
+    broken.push_back(
+        with_verdict(testing::scripted_report("b" + std::to_string(i), "r", kT0Ms + 500 * i, false), "broken"));
   }
   for (int i = 0; i < 40; ++i) {
-    suspect.push_back(with_verdict(testing::scripted_report("s" + std::to_string(i), "r", kT0Ms + 500 * i, false), "suspect"));
+    suspect.push_back(
+        with_verdict(testing::scripted_report("s" + std::to_string(i), "r", kT0Ms + 500 * i, false), "suspect"));
   }
   EXPECT_FALSE(fuse({broken[0]}).flagged);
   EXPECT_TRUE(fuse(broken).flagged);
@@ -339,8 +341,8 @@ TEST(ValidityFusion, ASuspectWindowOfACondemnedTileCountsAsBroken) {
   // same tile adds to that evidence, so the verdict and one more window flag.
   auto report = [](const std::string& uid, std::int64_t t_ms, const char* evidence, const char* judgement) {
     MismatchReport r = testing::scripted_report(uid, "r", t_ms, /*bad=*/false);
-    r.detail_json = std::string(R"({"stamp_s": 1.0, "evidence": ")") + evidence + R"(", "judgement": ")" + judgement +
-                    R"("})";
+    r.detail_json =
+        std::string(R"({"stamp_s": 1.0, "evidence": ")") + evidence + R"(", "judgement": ")" + judgement + R"("})";
     return r;
   };
   const ValidityFusionSettings s;
@@ -394,6 +396,33 @@ TEST(ValidityFusion, TheCondemningWindowCountsAsTheEvidenceItSummed) {
   ValidityFusionSettings bad = s;
   bad.condemning_report_weight = 0.5;
   EXPECT_EQ(bad.validate().code(), StatusCode::kInvalidArgument);
+}
+
+TEST(ValidityFusion, ACondemningWindowOfFewPointsFlagsAtOnce) {
+  // v6: a tile condemned from afar (45 points in the window, the sequential
+  // test crossed on its rays and points) flags on that window; its points
+  // do not discount it again, nor does min_points hold it. The same window
+  // without the crossing is still discounted and held.
+  auto report = [](const std::string& uid, bool condemns) {
+    MismatchReport r = testing::scripted_report(uid, "r", kT0Ms, /*bad=*/false);
+    r.points_in_tile = 45;
+    r.detail_json = std::string(R"({"stamp_s": 1.0, "evidence": "broken", "judgement": "broken", "condemns": )") +
+                    (condemns ? "true" : "false") + "}";
+    return r;
+  };
+  const ValidityFusionSettings s;
+  ASSERT_LT(45u, s.min_points);
+  const ReportAssessment condemning = assess_report(report("a", true), kHeadV1, s);
+  const ReportAssessment plain = assess_report(report("b", false), kHeadV1, s);
+  EXPECT_GT(condemning.quality, 0.95);  // the pose term alone (pose std 0.05 m)
+  EXPECT_NEAR(plain.quality, condemning.quality * 45.0 / (45.0 + s.points_ref), 1e-9);
+  const auto alone = fuse({report("c", true)});
+  EXPECT_TRUE(alone.flagged) << alone.score;
+  EXPECT_FALSE(fuse({report("d", false), report("e", false)}).flagged);
+  // A lost robot's condemnation still weighs little: the pose term stays.
+  MismatchReport lost = report("f", true);
+  lost.pose_std_m = 0.5;
+  EXPECT_FALSE(fuse({lost}).flagged);
 }
 
 TEST(ValidityFusion, ARobotsVerdictSupersedesItsOwnWindowsOfThePass) {

@@ -268,6 +268,20 @@ void visit_mismatch(SettingsVisitor& v, TileMismatchSettings& s) {
     v.number("condemn_evidence", s.condemn_evidence, positive(),
              "windows at the broken thresholds that condemn a tile");
     v.number("ok_credit", s.ok_credit, non_negative(), "evidence an ok window takes back");
+    v.number("ray_violation_rate_intact", s.ray_violation_rate_intact, fraction(),
+             "per-observation test: violating share of rays on an intact tile (upper tail)");
+    v.number("ray_violation_rate_broken", s.ray_violation_rate_broken, fraction(),
+             "per-observation test: violating share of rays on a broken tile");
+    v.number("ray_correlation", s.ray_correlation, fraction(), "correlation of a window's rays (design effect)");
+    v.number("point_unexplained_rate_intact", s.point_unexplained_rate_intact, fraction(),
+             "per-observation test: static unexplained share of points on an intact tile");
+    v.number("point_unexplained_rate_broken", s.point_unexplained_rate_broken, fraction(),
+             "per-observation test: static unexplained share of points on a broken tile");
+    v.number("point_correlation", s.point_correlation, fraction(), "correlation of a window's points (design effect)");
+    v.number("observation_window_cap", s.observation_window_cap, positive(),
+             "nats a window adds or takes back at most");
+    v.number("observation_condemn_llr", s.observation_condemn_llr, non_negative(),
+             "nats that condemn a tile (0: per-observation test off)");
     v.count("clear_after", s.clear_after, 1, 1'000'000, "ok windows in a row to trust a broken tile again");
     v.number("ok_report_interval_s", s.ok_report_interval_s, non_negative(),
              "s, report an ok tile at most this often (0: every window)");
