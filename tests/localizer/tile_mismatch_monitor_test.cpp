@@ -130,6 +130,12 @@ TEST(TileMismatchMonitor, RefusesBadSettingsAndInput) {
   s = TileMismatchSettings{};
   s.shift_test_step_m = 0.05;  // 60 steps each way: more than the test's 31
   EXPECT_EQ(TileMismatchMonitor::create(s, kTile).status().code(), StatusCode::kInvalidArgument);
+  s = TileMismatchSettings{};
+  s.ray_violation_rate_intact = 0.3;  // above the broken rate: the test would reward clean rays
+  EXPECT_EQ(TileMismatchMonitor::create(s, kTile).status().code(), StatusCode::kInvalidArgument);
+  s = TileMismatchSettings{};
+  s.point_correlation = -0.1;
+  EXPECT_EQ(TileMismatchMonitor::create(s, kTile).status().code(), StatusCode::kInvalidArgument);
   auto monitor = TileMismatchMonitor::create({}, kTile);
   ASSERT_TRUE(monitor.ok());
   EXPECT_EQ((*monitor)->observe(MismatchScan{}, {}).status().code(), StatusCode::kInvalidArgument);
