@@ -926,35 +926,36 @@ TEST(TileMismatchMonitor, FewViolatingRaysFromAfarAddUpPerObservation) {
 }
 
 TEST(TileMismatchMonitor, StrayViolationsOfAnIntactTileNeverAddUpPerObservation) {
-  // An intact tile whose map holds a thin post the world lost (a stray
-  // voxel: the few rays that cross it violate, window after window, as on
-  // intact tiles of the tuning worlds): over a long run the statistic
-  // stays below the threshold, as clear rays outweigh the stray ones.
+  // An intact tile seen from afar (the same sparse returns as above) whose
+  // map holds a thin post the world lost: a stray voxel that a ray or two
+  // of a window cross, window after window, as on intact tiles of the
+  // tuning worlds. Over a long run the statistic stays below the
+  // threshold: the window's clean rays and points outweigh the stray ones.
   auto map_world = testing::two_tile_world();
-  map_world.push_back({{29.0, 9.0, 0.0}, {29.2, 9.2, 1.5}});
-  const std::size_t rays_per_scan = 600;
+  map_world.push_back({{35.0, 7.0, 0.0}, {35.3, 9.0, 3.5}});
+  const std::size_t keep_every = 100;
   {
-    // The stray rate: every window reported, measured by the window test's counts.
+    // The stray rate, by the window test's counts of every window.
     TileMismatchSettings measure;
-    measure.free_space.max_rays = rays_per_scan;
+    measure.min_points = 1;
+    measure.min_rays = 1;
     measure.ok_report_interval_s = 0.0;
     Scene scene(map_world, measure);
+    std::vector<double> unused;
     std::uint64_t rays = 0, violating = 0;
-    for (const auto& r : run_windows(scene, 2, [](int) { return testing::two_tile_world(); })) {
+    for (const auto& r : run_sparse(scene, 8, testing::two_tile_world(), keep_every, unused)) {
       if (r.key != TileKey{1, 0}) continue;
       const auto detail = nlohmann::json::parse(r.detail_json);
       rays += detail.at("rays").get<std::uint64_t>();
       violating += detail.at("violating_rays").get<std::uint64_t>();
     }
-    ASSERT_GT(violating, 0u);  // the post is crossed...
-    EXPECT_LT(static_cast<double>(violating), 0.05 * static_cast<double>(rays)) << violating << " of " << rays;
+    ASSERT_GT(violating, 0u) << rays;  // the post is crossed...
+    EXPECT_LT(static_cast<double>(violating), 0.1 * static_cast<double>(rays)) << violating << " of " << rays;
   }
-  TileMismatchSettings s = observation_only();
-  s.free_space.max_rays = rays_per_scan;
+  const TileMismatchSettings s = observation_only();
   Scene scene(map_world, s);
   std::vector<double> condemned_at;
-  run_windows(
-      scene, 120, [](int) { return testing::two_tile_world(); }, &condemned_at);
+  run_sparse(scene, 120, testing::two_tile_world(), keep_every, condemned_at);
   EXPECT_TRUE(condemned_at.empty());
   EXPECT_NE(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
   EXPECT_LT(scene.monitor->observation_evidence(TileKey{1, 0}), s.observation_condemn_llr);
