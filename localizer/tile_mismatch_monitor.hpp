@@ -201,6 +201,18 @@ struct TileMismatchSettings {
   std::uint32_t blob_min_cell_points = 10;
   double blob_max_scan_thickness = 0.35;
   double blob_ring_plane_cos = 0.9;
+  // ...and only where the map cell's mean lies in front of that surface,
+  // between it and the sensor (along the surface's normal turned with the
+  // rays). Displaced map points spread to both sides of the true surface
+  // and the spurious ones fill the space before it, so the rays that reach
+  // the surface pass through map mass. An intact cell that is a blob
+  // because it holds several surfaces (a box, a corner, a kerb below a
+  // hedge) is seen face by face, and the face the rays reach is its near
+  // side: nothing mapped lies in front of a surface a ray reaches (the
+  // free-space argument of ray-traced occupancy, OctoMap, Hornung et al.
+  // 2013, at the scale of one cell with its Gaussian for its points), so
+  // its mean lies behind. false counts every thin cell, as before.
+  bool blob_needs_map_in_front = true;
   // Survey coverage: a map stops where its survey's range stopped (a map
   // cropped at 40 m from its route), and a scan point beyond that is no
   // sign that the map lost anything. Per scan, the farthest map column
@@ -279,7 +291,11 @@ struct TileMismatchSettings {
   // stray voxel of an intact tile is crossed scan after scan): each count's
   // ratio is divided by Kish's design effect 1 + (n - 1) rho (Kish 1965), so
   // a window's evidence saturates at about 1 / rho trials instead of growing
-  // with n. The intact rates are upper tails of intact tiles, not means
+  // with n. Points come in patches, too: the points of one static voxel
+  // (one surface seen scan after scan) are one observation, so the points'
+  // design effect is m + (n - m) rho, m the window's points per static voxel
+  // (a two-stage cluster sample): two glimpses of 8 points, 3 of them on
+  // one stray object, cannot condemn an intact tile. The intact rates are upper tails of intact tiles, not means
   // (docs/validity.md, "Where the latency goes"): one intact tile of the
   // suburban tuning world shows 18 % violating rays from afar for 40 s.
   // observation_condemn_llr 0 turns the test off.
@@ -440,6 +456,7 @@ class TileMismatchMonitor {
   struct BlobCellCounts {
     std::uint32_t blurred_cells = 0;
     std::uint64_t blurred_points = 0;
+    std::uint32_t near_face_cells = 0;  // thin, but the map lies behind it (blob_needs_map_in_front)
     std::uint32_t permeable_cells = 0;
   };
 
@@ -448,7 +465,8 @@ class TileMismatchMonitor {
   void close_window(MismatchUpdate& update);
   // The window's log-likelihood ratio broken : intact of its rays and
   // points (observation_* settings), capped.
-  double observation_step(const WindowCounts& w, std::uint64_t static_unexplained) const;
+  double observation_step(const WindowCounts& w, std::uint64_t static_unexplained, std::uint64_t static_points,
+                          std::size_t static_voxels) const;
   // A window's strongest symptom, scored 0 at suspect and 1 at broken (see above).
   double strength_of(const WindowCounts& w, std::uint64_t static_unexplained, std::uint64_t static_unsupported,
                      std::uint32_t static_clusters, const BlobCellCounts& blobs) const;

@@ -12,6 +12,9 @@ add_subdirectory(rosbag)
 # for a recording: the CLI's own, not part of the SDK.
 fleetmap_add_library(cli_settings
   config/settings_schema.cpp
+  config/settings_schema_repair.cpp
+  config/settings_schema_serve.cpp
+  config/settings_schema_robot.cpp
   config/settings_file.cpp
   localize_settings.cpp
   robot/robot_settings.cpp
@@ -21,6 +24,8 @@ target_link_libraries(fleetmap_cli_settings
   PRIVATE tomlplusplus::tomlplusplus)
 # The progress line of long commands (rate and ETA on a terminal, quiet when piped).
 fleetmap_add_library(cli_progress progress_reporter.cpp)
+# CPU and memory of a process tree from /proc (loadtest and benchmark reports).
+fleetmap_add_library(process_sample process_tree_sample.cpp)
 # The live runtime of `fleetmap robot` (fleetmap::robot_runtime).
 add_subdirectory(robot)
 add_executable(fleetmap
@@ -44,6 +49,8 @@ add_executable(fleetmap
   partial_output_file.cpp
   cmd_eval_detection.cpp
   cmd_repair.cpp
+  cmd_eval_tiles.cpp
+  repair_inputs.cpp
   repair_settings.cpp
   cmd_repair_gaps.cpp
   cmd_export_autoware.cpp
@@ -54,6 +61,7 @@ add_executable(fleetmap
   cmd_bench.cpp
   cmd_migrate.cpp
   cmd_loadtest.cpp
+  loadtest_checks.cpp
   cmd_city.cpp
   cmd_config.cpp
 )
@@ -77,6 +85,7 @@ target_link_libraries(fleetmap PRIVATE
   fleetmap::rosbag
   fleetmap::cli_settings
   fleetmap::cli_progress
+  fleetmap::process_sample
   fleetmap::robot_runtime
   CLI11::CLI11
   nlohmann_json::nlohmann_json

@@ -45,67 +45,16 @@
 #include "storage/tile_codec.hpp"
 #include "tools/cli_args.hpp"
 #include "tools/commands.hpp"
-
-// After Eigen (through tools/cli_args.hpp): <resolv.h>, which httplib pulls in,
-// defines a macro `_res` that clashes with Eigen's parameter names.
-#include <httplib.h>
+#include "tools/loadtest_checks.hpp"
+#include "tools/loadtest_run.hpp"
+#include "tools/process_tree_sample.hpp"
 
 namespace fleetmap::tools {
 namespace {
 
-using json = nlohmann::json;
-using Clock = std::chrono::steady_clock;
-
-struct LoadOptions {
-  std::string server;
-  std::string map;
-  std::string robot_token;
-  std::string operator_token;
-  int robots = 10;
-  int operators = 2;
-  double duration_s = 10.0;
-  int workers = 16;
-  double query_period_s = 1.0;
-  double report_period_s = 0.5;
-  double feed_period_s = 5.0;
-  double commit_period_s = 1.0;
-  double radius_m = 60.0;
-  double speed_mps = 5.0;
-  int hot_tiles = 4;
-  int server_pid = 0;
-  unsigned seed = 1;
-  bool json_out = false;
-};
+using namespace loadtest;  // NOLINT(google-build-using-namespace): the run's shared types
 
 // --- measurements ---
-
-struct RouteStats {
-  std::vector<double> latency_ms;
-  std::map<int, std::uint64_t> statuses;  // 0: no answer (connection error)
-};
-
-// Per-worker counters, merged once at the end (no lock on the hot path).
-struct Tally {
-  std::map<std::string, RouteStats> routes;
-  double lag_sum_ms = 0;
-  double lag_max_ms = 0;
-  std::uint64_t events = 0;
-  void record(const std::string& route, int status, double ms) {
-    RouteStats& r = routes[route];
-    r.latency_ms.push_back(ms);
-    ++r.statuses[status];
-  }
-  void merge(Tally& other) {
-    for (auto& [name, r] : other.routes) {
-      RouteStats& mine = routes[name];
-      mine.latency_ms.insert(mine.latency_ms.end(), r.latency_ms.begin(), r.latency_ms.end());
-      for (auto [status, n] : r.statuses) mine.statuses[status] += n;
-    }
-    lag_sum_ms += other.lag_sum_ms;
-    lag_max_ms = std::max(lag_max_ms, other.lag_max_ms);
-    events += other.events;
-  }
-};
 
 double percentile(std::vector<double>& v, double q) {
   if (v.empty()) return 0.0;
@@ -114,114 +63,22 @@ double percentile(std::vector<double>& v, double q) {
   return v[i];
 }
 
-// CPU seconds (user + system) and resident memory of a process, from /proc.
-struct ProcSample {
-  double cpu_s = 0;
-  double rss_mib = 0;
-  bool ok = false;
-};
-
-ProcSample sample_process(int pid) {
-  ProcSample s;
-  if (pid <= 0) return s;
-  std::ifstream stat("/proc/" + std::to_string(pid) + "/stat");
-  std::string text((std::istreambuf_iterator<char>(stat)), std::istreambuf_iterator<char>());
-  const auto close = text.rfind(')');
-  if (close == std::string::npos) return s;
-  std::istringstream fields(text.substr(close + 2));
-  std::string f;
-  unsigned long long utime = 0, stime = 0;
-  for (int i = 3; i <= 15 && fields >> f; ++i) {
-    if (i == 14) utime = std::stoull(f);
-    if (i == 15) stime = std::stoull(f);
-  }
-  s.cpu_s = static_cast<double>(utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
-  std::ifstream status("/proc/" + std::to_string(pid) + "/status");
-  std::string line;
-  while (std::getline(status, line)) {
-    if (line.rfind("VmRSS:", 0) == 0) s.rss_mib = std::stod(line.substr(6)) / 1024.0;
-  }
-  s.ok = true;
-  return s;
+// CPU and memory of a watched tree over the run; null when it was not
+// sampled at both ends (no such process, or it died).
+json watched_report(const ProcessTreeWatch& w, double wall_s) {
+  if (!w.complete()) return json();
+  return {{"pid", w.pid},
+          {"processes_end", w.last.processes},
+          {"processes_peak", w.peak_processes},
+          {"cpu_s", w.cpu_s()},
+          {"cpu_cores", w.cpu_s() / wall_s},
+          {"rss_mib_end", w.last.rss_mib},
+          {"rss_mib_peak", w.peak_rss_mib},
+          {"pss_mib_end", w.last.pss_mib},
+          {"pss_mib_peak", w.peak_pss_mib}};
 }
 
-// --- HTTP ---
-
-struct Target {
-  std::string scheme_host_port;
-  std::string api;  // "/api/v1/maps/<map>"
-};
-
-class Http {
- public:
-  explicit Http(const std::string& server) : client_(server) {
-    client_.set_keep_alive(true);
-    client_.set_connection_timeout(5);
-    client_.set_read_timeout(30);
-    client_.set_write_timeout(30);
-  }
-  // Status 0 when no answer came (connection refused, reset, timeout).
-  int get(const std::string& path, const std::string& token, std::string* body = nullptr,
-          const std::string& if_none_match = "", std::string* etag = nullptr) {
-    httplib::Headers h = headers(token);
-    if (!if_none_match.empty()) h.emplace("If-None-Match", if_none_match);
-    auto r = client_.Get(path, h);
-    if (!r) return 0;
-    note_revision(*r);
-    if (body != nullptr) *body = std::move(r->body);
-    if (etag != nullptr) *etag = r->get_header_value("ETag");
-    return r->status;
-  }
-  int post(const std::string& path, const std::string& token, const std::string& payload, const char* type,
-           std::string* body) {
-    auto r = client_.Post(path, headers(token), payload, type);
-    if (!r) return 0;
-    note_revision(*r);
-    if (body != nullptr) *body = std::move(r->body);
-    return r->status;
-  }
-
-  // Read-your-writes on a server that reads from a standby (docs/scale.md):
-  // every request states the highest revision this client has seen.
-  void raise_min_revision(std::int64_t revision) { min_revision_ = std::max(min_revision_, revision); }
-
- private:
-  httplib::Headers headers(const std::string& token) const {
-    httplib::Headers h;
-    if (!token.empty()) h.emplace("Authorization", "Bearer " + token);
-    if (min_revision_ >= 0) h.emplace("X-Fleetmap-Min-Revision", std::to_string(min_revision_));
-    return h;
-  }
-  void note_revision(const httplib::Response& r) {
-    if (r.status < 200 || r.status >= 300 || !r.has_header("X-Fleetmap-Revision")) return;
-    try {
-      raise_min_revision(std::stoll(r.get_header_value("X-Fleetmap-Revision")));
-    } catch (const std::exception&) {
-      // A malformed header only costs read-your-writes, not the run.
-    }
-  }
-  httplib::Client client_;
-  std::int64_t min_revision_ = -1;
-};
-
-double ms_since(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
-
-// 0: no HTTP answer at all; 502/504: nginx found no server to answer.
-bool no_server_answer(int status) { return status == 0 || status == 502 || status == 504; }
-
 // --- the fleet ---
-
-struct TileRef {
-  std::int32_t ix = 0;
-  std::int32_t iy = 0;
-  bool operator<(const TileRef& o) const { return std::tie(ix, iy) < std::tie(o.ix, o.iy); }
-};
-
-struct MapShape {
-  double tile_size_m = 20.0;
-  std::vector<TileRef> tiles;
-  std::int64_t start_revision = 0;
-};
 
 struct Robot {
   int id = 0;
@@ -240,19 +97,6 @@ struct Event {
   bool operator>(const Event& o) const { return due > o.due; }
 };
 
-// Shared by workers and operators; guarded by `mutex`.
-struct RunState {
-  std::mutex mutex;
-  std::map<TileRef, std::set<std::string>> acked_reports;  // uids the server stored
-  std::vector<std::string> feed_violations;
-  // Acknowledged commits: tile -> (version -> content hash).
-  std::map<TileRef, std::map<std::int64_t, std::string>> acked_commits;
-  std::map<TileRef, std::map<std::int64_t, std::int64_t>> acked_revisions;  // published: version -> revision
-  std::uint64_t commits_attempted = 0, commits_conflicted = 0, commits_unknown = 0, stale_sent = 0;
-  std::map<int, std::uint64_t> stale_statuses;
-  std::set<TileRef> committed_tiles;
-};
-
 struct Position {
   double x, y;
 };
@@ -268,10 +112,6 @@ Position robot_position(const Robot& r, double t_s, double speed) {
 TileRef tile_at(const MapShape& shape, Position p) {
   return {static_cast<std::int32_t>(std::floor(p.x / shape.tile_size_m)),
           static_cast<std::int32_t>(std::floor(p.y / shape.tile_size_m))};
-}
-
-std::string tile_path(const Target& t, TileRef k) {
-  return t.api + "/tiles/" + std::to_string(k.ix) + "/" + std::to_string(k.iy);
 }
 
 class Fleet {
@@ -331,6 +171,7 @@ class Fleet {
 
   void work(Tally& tally, RunState& state) {
     Http http(target_.scheme_host_port);
+    http.count_read_sources(&tally.read_from);
     while (true) {
       Event e;
       {
@@ -462,6 +303,7 @@ class Fleet {
   // proposed then published; every fifth round also a commit on a stale base.
   void operate(int k, Tally& tally, RunState& state) {
     Http http(target_.scheme_host_port);
+    http.count_read_sources(&tally.read_from);
     std::mt19937 rng(o_.seed * 7919u + static_cast<unsigned>(k));
     const std::size_t hot =
         std::min<std::size_t>(static_cast<std::size_t>(std::max(1, o_.hot_tiles)), shape_.tiles.size());
@@ -550,178 +392,7 @@ class Fleet {
   std::priority_queue<Event, std::vector<Event>, std::greater<Event>> queue_;
 };
 
-// --- reading the server's state back ---
-
-Result<json> get_json(Http& http, const std::string& path, const std::string& token) {
-  std::string body;
-  const int s = http.get(path, token, &body);
-  if (s != 200) return Unavailable("GET " + path + " answered " + std::to_string(s) + ": " + body.substr(0, 200));
-  json j = json::parse(body, nullptr, false);
-  if (j.is_discarded()) return DataLoss("GET " + path + ": not JSON");
-  return j;
-}
-
-Result<MapShape> read_shape(Http& http, const Target& t, const std::string& token) {
-  MapShape shape;
-  FLEETMAP_ASSIGN_OR_RETURN(const json map, get_json(http, t.api, token));
-  shape.tile_size_m = map.value("tile_size_m", 20.0);
-  shape.start_revision = map.value("current_revision", std::int64_t{0});
-  FLEETMAP_ASSIGN_OR_RETURN(const json overview, get_json(http, t.api + "/overview", token));
-  const json& ix = overview["ix"];
-  const json& iy = overview["iy"];
-  for (std::size_t i = 0; i < ix.size() && i < iy.size(); ++i) shape.tiles.push_back({ix[i], iy[i]});
-  if (shape.tiles.empty()) return FailedPrecondition("map has no tiles to drive over");
-  return shape;
-}
-
-// Each check appends what it found wrong; an empty list is a pass.
-void check_commits(Http& http, const Target& t, const LoadOptions& o, RunState& state, const std::string& run_id,
-                   std::vector<std::string>& violations) {
-  for (const TileRef& key : state.committed_tiles) {
-    auto history = get_json(http, tile_path(t, key) + "/history", o.operator_token);
-    if (!history.ok()) {
-      violations.push_back(history.status().message());
-      continue;
-    }
-    const json& versions = history->contains("versions") ? (*history)["versions"] : *history;
-    std::map<std::int64_t, int> seen;
-    std::vector<std::pair<std::int64_t, std::pair<std::int64_t, std::optional<std::int64_t>>>> published;
-    std::int64_t expect_version = 1;
-    for (const json& v : versions) {
-      const std::int64_t n = v.value("version", std::int64_t{0});
-      if (n != expect_version) {
-        violations.push_back("tile " + std::to_string(key.ix) + "," + std::to_string(key.iy) + ": version " +
-                             std::to_string(n) + " where " + std::to_string(expect_version) + " was due");
-      }
-      expect_version = n + 1;
-      ++seen[n];
-      const auto acked = state.acked_commits[key].find(n);
-      if (acked != state.acked_commits[key].end() && acked->second != v.value("content_hash", "")) {
-        violations.push_back("tile " + std::to_string(key.ix) + "," + std::to_string(key.iy) + " version " +
-                             std::to_string(n) + " has another content hash than acknowledged");
-      }
-      const std::string message = v.value("message", "");
-      if (message.find("-stale") != std::string::npos && message.rfind(run_id, 0) == 0) {
-        violations.push_back("a stale commit was stored: " + message);
-      }
-      if (v.value("state", "") == "published" && v["revision"].is_number_integer()) {
-        std::optional<std::int64_t> parent;
-        if (v["parent_version"].is_number_integer()) parent = v["parent_version"].get<std::int64_t>();
-        published.push_back({v["revision"].get<std::int64_t>(), {n, parent}});
-      }
-    }
-    for (const auto& [version, hash] : state.acked_commits[key]) {
-      if (seen[version] != 1) {
-        violations.push_back("acknowledged version " + std::to_string(version) + " of tile " + std::to_string(key.ix) +
-                             "," + std::to_string(key.iy) + " appears " + std::to_string(seen[version]) + " times");
-      }
-    }
-    for (const auto& [version, revision] : state.acked_revisions[key]) {
-      const bool found = std::any_of(published.begin(), published.end(),
-                                     [&](const auto& p) { return p.second.first == version && p.first == revision; });
-      if (!found) violations.push_back("acknowledged publication of version " + std::to_string(version) + " missing");
-    }
-    std::sort(published.begin(), published.end());
-    for (std::size_t i = 1; i < published.size(); ++i) {
-      if (published[i].second.second != published[i - 1].second.first) {
-        violations.push_back("tile " + std::to_string(key.ix) + "," + std::to_string(key.iy) + ": version " +
-                             std::to_string(published[i].second.first) + " is not based on the previous head " +
-                             std::to_string(published[i - 1].second.first));
-      }
-    }
-  }
-  // No answer (the connection or the server behind nginx died) is an unknown
-  // outcome, not an answer; the history check above shows none was stored.
-  for (const auto& [status, n] : state.stale_statuses) {
-    if (status != 409 && !no_server_answer(status)) {
-      violations.push_back(std::to_string(n) + " stale commits answered " + std::to_string(status) + " instead of 409");
-    }
-  }
-}
-
-void check_feed(Http& http, const Target& t, const LoadOptions& o, const MapShape& shape, RunState& state,
-                std::vector<std::string>& violations, std::int64_t& end_revision) {
-  std::int64_t since = shape.start_revision;
-  std::set<std::pair<std::int64_t, std::pair<TileRef, std::int64_t>>> feed;
-  for (int page = 0; page < 100000; ++page) {
-    auto j = get_json(http, t.api + "/changes?since=" + std::to_string(since) + "&limit=500", o.robot_token);
-    if (!j.ok()) {
-      violations.push_back(j.status().message());
-      return;
-    }
-    for (const json& c : (*j)["changes"]) {
-      const std::int64_t rev = c.value("revision", std::int64_t{-1});
-      if (rev != since + 1) {
-        violations.push_back("change feed: revision " + std::to_string(rev) + " after " + std::to_string(since));
-      }
-      since = rev;
-      feed.insert({rev, {TileRef{c.value("ix", 0), c.value("iy", 0)}, c.value("version", std::int64_t{0})}});
-    }
-    end_revision = since;
-    if (!j->value("has_more", false)) break;
-  }
-  for (const auto& [key, versions] : state.acked_revisions) {
-    for (const auto& [version, revision] : versions) {
-      if (feed.count({revision, {key, version}}) == 0) {
-        violations.push_back("change feed lacks revision " + std::to_string(revision) + " (tile " +
-                             std::to_string(key.ix) + "," + std::to_string(key.iy) + " version " +
-                             std::to_string(version) + ")");
-      }
-    }
-  }
-  for (const std::string& v : state.feed_violations) violations.push_back("robot feed poll: " + v);
-}
-
-void check_reports(Http& http, const Target& t, const LoadOptions& o, RunState& state, const std::string& run_id,
-                   std::vector<std::string>& violations, std::uint64_t& acked_total) {
-  auto validity = get_json(http, t.api + "/validity", o.robot_token);
-  std::map<TileRef, json> evidence;
-  if (validity.ok()) {
-    for (const json& v : (*validity)["tiles"]) {
-      evidence[{v.value("ix", 0), v.value("iy", 0)}] =
-          json::parse(v.value("evidence_json", std::string("{}")), nullptr, false);
-    }
-  }
-  for (const auto& [key, uids] : state.acked_reports) {
-    acked_total += uids.size();
-    std::map<std::string, int> stored;
-    std::int64_t total_stored = 0;
-    std::int64_t after = 0;
-    for (int page = 0; page < 10000; ++page) {
-      auto j = get_json(http,
-                        t.api + "/reports?ix=" + std::to_string(key.ix) + "&iy=" + std::to_string(key.iy) +
-                            "&after_id=" + std::to_string(after) + "&limit=1000",
-                        o.robot_token);
-      if (!j.ok()) {
-        violations.push_back(j.status().message());
-        break;
-      }
-      for (const json& r : (*j)["reports"]) {
-        ++total_stored;
-        const std::string uid = r.value("report_uid", "");
-        if (uid.rfind(run_id, 0) == 0) ++stored[uid];
-      }
-      after = j->value("next_after_id", after);
-      if (!j->value("has_more", false)) break;
-    }
-    for (const std::string& uid : uids) {
-      if (stored[uid] != 1) {
-        violations.push_back("report " + uid + " stored " + std::to_string(stored[uid]) + " times");
-      }
-    }
-    const auto e = evidence.find(key);
-    if (e == evidence.end() || !e->second.is_object() || !e->second.contains("reports")) {
-      violations.push_back("tile " + std::to_string(key.ix) + "," + std::to_string(key.iy) +
-                           " has acknowledged reports but no fused validity");
-      continue;
-    }
-    const std::int64_t counted = e->second["reports"].value("total", std::int64_t{-1});
-    if (counted != total_stored) {
-      violations.push_back("tile " + std::to_string(key.ix) + "," + std::to_string(key.iy) + ": validity counts " +
-                           std::to_string(counted) + " reports, the store holds " + std::to_string(total_stored));
-    }
-  }
-}
+// --- the run ---
 
 // The robot actions the schedule asks for in the run (what an unsaturated
 // pool executes).
@@ -729,6 +400,22 @@ std::uint64_t offered_events(const LoadOptions& o) {
   const double per_robot =
       o.duration_s / o.query_period_s + o.duration_s / o.report_period_s + o.duration_s / o.feed_period_s;
   return static_cast<std::uint64_t>(per_robot * o.robots);
+}
+
+// One line per database server process tree (text report).
+void print_databases(const json& out) {
+  if (!out.contains("databases")) return;
+  for (const json& d : out["databases"]) {
+    if (d.is_null()) {
+      std::printf("database: not sampled (process missing at the start or the end)\n");
+      continue;
+    }
+    std::printf(
+        "database pid %d (%d processes, peak %d): %.2f CPU cores, PSS %.0f MiB (peak %.0f), RSS sum peak %.0f MiB\n",
+        d["pid"].get<int>(), d["processes_end"].get<int>(), d["processes_peak"].get<int>(),
+        d["cpu_cores"].get<double>(), d["pss_mib_end"].get<double>(), d["pss_mib_peak"].get<double>(),
+        d["rss_mib_peak"].get<double>());
+  }
 }
 
 Status run_loadtest(LoadOptions o) {
@@ -739,6 +426,9 @@ Status run_loadtest(LoadOptions o) {
   for (double p : {o.query_period_s, o.report_period_s, o.feed_period_s, o.commit_period_s}) {
     if (!(p >= 0.01 && p <= 3600)) return InvalidArgument("periods must be within [0.01, 3600] s");
   }
+  for (int pid : o.db_pids) {
+    if (pid <= 0) return InvalidArgument("--db-pid must be a process id");
+  }
   if (o.server.rfind("http://", 0) != 0) return InvalidArgument("--server must be an http:// URL");
   if (o.robot_token.empty()) o.robot_token = token_or_environment("");
   if (o.operator_token.empty()) o.operator_token = o.robot_token;
@@ -748,12 +438,15 @@ Status run_loadtest(LoadOptions o) {
   const std::string run_id =
       "lt" + std::to_string(std::chrono::system_clock::now().time_since_epoch().count() % 100000000000LL);
 
-  const ProcSample before = sample_process(o.server_pid);
+  // The server first, then each database server: sampled as process trees.
+  std::vector<ProcessTreeWatch> watched;
+  if (o.server_pid > 0) watched.emplace_back(o.server_pid);
+  for (int pid : o.db_pids) watched.emplace_back(pid);
+  for (ProcessTreeWatch& w : watched) w.start();
   std::atomic<bool> sampling{true};
-  double peak_rss_mib = before.rss_mib;
   std::thread sampler([&] {
     while (sampling.load()) {
-      peak_rss_mib = std::max(peak_rss_mib, sample_process(o.server_pid).rss_mib);
+      observe_all(watched);
       std::this_thread::sleep_for(std::chrono::milliseconds(250));
     }
   });
@@ -764,7 +457,7 @@ Status run_loadtest(LoadOptions o) {
   const double wall_s = fleet.elapsed_s();
   sampling = false;
   sampler.join();
-  const ProcSample after = sample_process(o.server_pid);
+  for (ProcessTreeWatch& w : watched) w.finish();
 
   std::vector<std::string> violations;
   std::int64_t end_revision = shape.start_revision;
@@ -806,6 +499,7 @@ Status run_loadtest(LoadOptions o) {
                 {"max", tally.lag_max_ms}}},
               {"routes", routes},
               {"errors_by_status", errors_json},
+              {"reads_served_by", tally.read_from},
               {"commits",
                {{"attempted", state.commits_attempted},
                 {"acknowledged",
@@ -821,12 +515,15 @@ Status run_loadtest(LoadOptions o) {
               {"revisions", {{"start", shape.start_revision}, {"end", end_revision}}},
               {"violations", violations},
               {"invariants_hold", violations.empty()}};
-  if (o.server_pid > 0 && before.ok && after.ok) {
-    out["server"] = {{"pid", o.server_pid},
-                     {"cpu_s", after.cpu_s - before.cpu_s},
-                     {"cpu_cores", (after.cpu_s - before.cpu_s) / wall_s},
-                     {"rss_mib_end", after.rss_mib},
-                     {"rss_mib_peak", peak_rss_mib}};
+  std::size_t first_db = 0;
+  if (o.server_pid > 0) {
+    first_db = 1;
+    if (json server = watched_report(watched[0], wall_s); !server.is_null()) out["server"] = server;
+  }
+  if (!o.db_pids.empty()) {
+    out["databases"] = json::array();
+    for (std::size_t i = first_db; i < watched.size(); ++i)
+      out["databases"].push_back(watched_report(watched[i], wall_s));
   }
   if (o.json_out) {
     std::cout << out.dump(2) << "\n";
@@ -844,10 +541,13 @@ Status run_loadtest(LoadOptions o) {
                   r["p50_ms"].get<double>(), r["p99_ms"].get<double>(), r["statuses"].dump().c_str());
     }
     if (out.contains("server")) {
+      const json& v = out["server"];
       std::printf("server pid %d: %.2f CPU cores, RSS %.0f MiB (peak %.0f)\n", o.server_pid,
-                  out["server"]["cpu_cores"].get<double>(), after.rss_mib, peak_rss_mib);
+                  v["cpu_cores"].get<double>(), v["rss_mib_end"].get<double>(), v["rss_mib_peak"].get<double>());
     }
+    print_databases(out);
     std::printf("commits %s\n", out["commits"].dump().c_str());
+    if (!tally.read_from.empty()) std::printf("reads served by %s\n", out["reads_served_by"].dump().c_str());
     std::printf("invariants: %s\n", violations.empty() ? "hold" : "VIOLATED");
     for (const std::string& v : violations) std::printf("  %s\n", v.c_str());
   }
@@ -878,6 +578,8 @@ void add_loadtest_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_option("--radius", o->radius_m, "Window query radius (m)")->capture_default_str();
   cmd->add_option("--hot-tiles", o->hot_tiles, "Tiles the operators share (collisions)")->capture_default_str();
   cmd->add_option("--server-pid", o->server_pid, "Process to sample CPU and RSS of (/proc)");
+  cmd->add_option("--db-pid", o->db_pids,
+                  "Database server process to sample with its children (a postmaster; repeat for a standby)");
   cmd->add_option("--seed", o->seed, "Routes and choices")->capture_default_str();
   cmd->add_flag("--json", o->json_out, "Print the report as JSON");
   cmd->callback([o, &ctx] {
