@@ -390,6 +390,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         {"sequential_evidence", track.evidence_sum},
         {"observation_llr", observation_llr},
         {"observation_evidence", track.observation_llr},
+        {"observations_condemn", observations_condemn},
         {"window_judged", window_test},
         {"tile_in_map", w.map.presence == TileMapState::Presence::kResident},
         {"scans", w.scans},

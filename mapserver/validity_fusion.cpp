@@ -31,10 +31,15 @@ Status check_positive(double v, const char* name) {
 // already summed the run of suspect windows that condemned the tile, and a
 // further suspect window adds to that sum rather than reading as "no
 // evidence either way". `condemns`: the window in which the test crossed
-// ("condemns": true, v5).
+// ("condemns": true, v5); `by_observations`: its per-observation test
+// crossed there on a window the window test judged too ("observations_condemn"
+// and "window_judged" true, v6). A crossing on a window too thin to judge
+// rests on thin windows the fusion never saw, which may be one stray patch
+// glimpsed window after window (the test sums windows as independent).
 struct DetectorVerdict {
   std::string evidence;
   bool condemns = false;
+  bool by_observations = false;
 };
 
 // The detector writes a flat object of about 600 bytes. Every fusion of a
@@ -65,6 +70,10 @@ std::optional<DetectorVerdict> detector_verdict(const std::string& detail_json) 
   }
   const auto condemns = j.find("condemns");
   v.condemns = v.evidence == "broken" && condemns != j.end() && condemns->is_boolean() && condemns->get<bool>();
+  const auto by_observations = j.find("observations_condemn");
+  const auto judged = j.find("window_judged");
+  v.by_observations = v.condemns && by_observations != j.end() && by_observations->is_boolean() &&
+                      by_observations->get<bool>() && judged != j.end() && judged->is_boolean() && judged->get<bool>();
   return v;
 }
 
@@ -130,10 +139,8 @@ ReportAssessment assess_report(const MismatchReport& r, const TileHeadRef& head,
   if (verdict) {
     const std::string& e = verdict->evidence;
     intact *= 1.0 - (e == "broken" ? s.verdict_broken : e == "suspect" ? s.verdict_suspect : 0.0);
-    if (verdict->condemns) {
-      a.reports = s.condemning_report_weight;
-      a.condemns = true;
-    }
+    if (verdict->condemns) a.reports = s.condemning_report_weight;
+    a.condemns = verdict->by_observations;
   } else {
     intact *= 1.0 - s.inlier.strength * s.inlier.ramp(r.inlier_ratio);
     intact *= 1.0 - s.unexplained.strength * s.unexplained.ramp(r.unexplained_ratio);
@@ -146,9 +153,10 @@ ReportAssessment assess_report(const MismatchReport& r, const TileHeadRef& head,
   const double std_ratio = std::isfinite(r.pose_std_m) ? r.pose_std_m / s.pose_std_ref_m : 1e9;
   const double pose_quality = 1.0 / (1.0 + std_ratio * std_ratio);
   const double n = static_cast<double>(r.points_in_tile);
-  // A condemning verdict has already weighed how much the robot saw (its
-  // sequential test summed the evidence, rays included): its few points do
-  // not discount it again (v6).
+  // A verdict of the per-observation test has already weighed how much the
+  // robot saw (its ratios grow with the rays and points): its few points do
+  // not discount it again (v6). The window test's verdict has not (ratios
+  // of windows of any size above min_points): it is discounted as before.
   const double point_quality = a.condemns ? 1.0 : n / (n + s.points_ref);
   a.quality = clamp01(pose_quality * point_quality);
   return a;

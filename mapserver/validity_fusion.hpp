@@ -32,10 +32,14 @@
 //  3b. The robot's condemning window (its sequential test crossed there,
 //     detail_json "condemns": true) counts as condemning_report_weight
 //     reports (v5): the test summed that much evidence, and 3a removes the
-//     windows it summed. Its quality is its pose term alone, and min_points
-//     does not apply to it (v6): the test has weighed how much the robot
-//     saw, rays included, and a tile condemned from afar on few points was
-//     otherwise flagged only 0.5-1 s later (docs/validity.md).
+//     windows it summed. When the robot's per-observation test condemned
+//     ("observations_condemn": true) on a window the window test judged
+//     too ("window_judged": true) its quality is its pose term alone,
+//     and min_points does not apply to it (v6): that test has weighed how
+//     much the robot saw, rays included, and a tile condemned from afar on
+//     few points was otherwise flagged only 0.5-1 s later. A condemnation
+//     by the window test alone is discounted for its points as any report
+//     (docs/validity.md).
 //  4. Score = (w0 * 1 + sum w (1 - b)) / (w0 + sum w): a weighted mean of
 //     "intact" evidence with a prior pseudo-report of weight w0 for the
 //     survey, so a single report can never push the score below 0.5.
@@ -155,7 +159,7 @@ struct ReportAssessment {
   double breakage = 0.0;
   double quality = 0.0;
   double reports = 1.0;   // how many reports this one counts as (step 3b)
-  bool condemns = false;  // the robot's sequential test condemned the tile in this window (3b)
+  bool condemns = false;  // the robot's per-observation test condemned the tile in this window (3b, v6)
   bool counts_for_version = false;
 };
 

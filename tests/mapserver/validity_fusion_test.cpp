@@ -399,28 +399,42 @@ TEST(ValidityFusion, TheCondemningWindowCountsAsTheEvidenceItSummed) {
 }
 
 TEST(ValidityFusion, ACondemningWindowOfFewPointsFlagsAtOnce) {
-  // v6: a tile condemned from afar (45 points in the window, the sequential
-  // test crossed on its rays and points) flags on that window; its points
-  // do not discount it again, nor does min_points hold it. The same window
-  // without the crossing is still discounted and held.
-  auto report = [](const std::string& uid, bool condemns) {
+  // v6: a tile condemned from afar by the robot's per-observation test (45
+  // points in the window; the test crossed on its rays and points) flags
+  // on that window; its points do not discount it again, nor does
+  // min_points hold it. The same window without the crossing, or condemned
+  // by the window test alone (whose ratios do not weigh the window's
+  // size), is still discounted and held.
+  auto report = [](const std::string& uid, bool condemns, bool by_observations) {
     MismatchReport r = testing::scripted_report(uid, "r", kT0Ms, /*bad=*/false);
     r.points_in_tile = 45;
     r.detail_json = std::string(R"({"stamp_s": 1.0, "evidence": "broken", "judgement": "broken", "condemns": )") +
-                    (condemns ? "true" : "false") + "}";
+                    (condemns ? "true" : "false") + R"(, "window_judged": true, "observations_condemn": )" +
+                    (by_observations ? "true" : "false") + "}";
     return r;
   };
   const ValidityFusionSettings s;
   ASSERT_LT(45u, s.min_points);
-  const ReportAssessment condemning = assess_report(report("a", true), kHeadV1, s);
-  const ReportAssessment plain = assess_report(report("b", false), kHeadV1, s);
+  const ReportAssessment condemning = assess_report(report("a", true, true), kHeadV1, s);
+  const ReportAssessment plain = assess_report(report("b", false, false), kHeadV1, s);
+  const ReportAssessment by_windows = assess_report(report("b2", true, false), kHeadV1, s);
   EXPECT_GT(condemning.quality, 0.95);  // the pose term alone (pose std 0.05 m)
   EXPECT_NEAR(plain.quality, condemning.quality * 45.0 / (45.0 + s.points_ref), 1e-9);
-  const auto alone = fuse({report("c", true)});
+  EXPECT_NEAR(by_windows.quality, plain.quality, 1e-12);
+  EXPECT_DOUBLE_EQ(by_windows.reports, s.condemning_report_weight);  // v5 still holds
+  const auto alone = fuse({report("c", true, true)});
   EXPECT_TRUE(alone.flagged) << alone.score;
-  EXPECT_FALSE(fuse({report("d", false), report("e", false)}).flagged);
+  EXPECT_FALSE(fuse({report("d", false, false), report("e", false, false)}).flagged);
+  EXPECT_FALSE(fuse({report("d2", true, false)}).flagged);
+  // "observations_condemn" without the crossing ("condemns" false) is no condemnation.
+  EXPECT_NEAR(assess_report(report("d3", false, true), kHeadV1, s).quality, plain.quality, 1e-12);
+  // Nor is a crossing on a window too thin for the window test.
+  MismatchReport thin = report("d4", true, true);
+  thin.detail_json.replace(thin.detail_json.find(R"("window_judged": true)"), 21, R"("window_judged": false)");
+  EXPECT_NEAR(assess_report(thin, kHeadV1, s).quality, plain.quality, 1e-12);
+  EXPECT_FALSE(fuse({thin}).flagged);
   // A lost robot's condemnation still weighs little: the pose term stays.
-  MismatchReport lost = report("f", true);
+  MismatchReport lost = report("f", true, true);
   lost.pose_std_m = 0.5;
   EXPECT_FALSE(fuse({lost}).flagged);
 }
