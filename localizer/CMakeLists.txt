@@ -1,4 +1,6 @@
 fleetmap_add_library(localizer
+  background_job.cpp
+  cloud_alignment.cpp
   deskew.cpp
   divergence_detector.cpp
   filter_recovery.cpp

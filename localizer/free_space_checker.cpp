@@ -22,6 +22,34 @@ std::int32_t floor_div(std::int32_t a, std::int32_t b) {
   return (a % b != 0 && ((a < 0) != (b < 0))) ? q - 1 : q;
 }
 
+// The tile of voxel keys visited in order along a ray: the last tile's key
+// range is kept, so only a step across a tile border divides (a ray changes
+// tile at most every voxels_per_tile voxels per axis).
+class RayTileTracker {
+ public:
+  explicit RayTileTracker(std::int32_t voxels_per_tile) : voxels_per_tile_(voxels_per_tile) {}
+  // Whether `key` lies in another tile than the previous key (true for the
+  // first); tile() is then its tile.
+  bool entered_tile(const octomap::OcTreeKey& key) {
+    const std::int32_t x = static_cast<std::int32_t>(key[0]) - kKeyCenter;
+    const std::int32_t y = static_cast<std::int32_t>(key[1]) - kKeyCenter;
+    const auto n = static_cast<std::uint32_t>(voxels_per_tile_);
+    if (have_ && static_cast<std::uint32_t>(x - x0_) < n && static_cast<std::uint32_t>(y - y0_) < n) return false;
+    tile_ = TileKey{floor_div(x, voxels_per_tile_), floor_div(y, voxels_per_tile_)};
+    x0_ = tile_.ix * voxels_per_tile_;
+    y0_ = tile_.iy * voxels_per_tile_;
+    have_ = true;
+    return true;
+  }
+  TileKey tile() const { return tile_; }
+
+ private:
+  const std::int32_t voxels_per_tile_;
+  TileKey tile_{0, 0};
+  std::int32_t x0_ = 0, y0_ = 0;
+  bool have_ = false;
+};
+
 // Per-thread scratch of check(): OctoMap's KeyRay preallocates 100k keys,
 // so it is made once per thread and reused scan after scan.
 struct RayScratch {
@@ -62,11 +90,17 @@ bool has_key_near(const std::vector<std::uint64_t>& sorted_keys, const octomap::
 }  // namespace
 
 struct FreeSpaceChecker::Scratch {
-  explicit Scratch(int num_threads) : arena(num_threads > 0 ? num_threads : tbb::task_arena::automatic) {}
+  Scratch(int num_threads, std::size_t support_scans)
+      : arena(num_threads > 0 ? num_threads : tbb::task_arena::automatic), recent_hit_keys(support_scans - 1) {}
   tbb::task_arena arena;
   tbb::enumerable_thread_specific<RayScratch> per_thread;
   std::vector<std::uint64_t> hit_keys;  // packed voxel keys of the scan's hits, sorted (support test)
-  std::mutex busy;                      // check() is not reentrant: the scratch is shared
+  // The hit keys of the scans before this one (support_scans - 1 of
+  // them), a ring whose oldest entry is recent_hit_keys[next_recent]; each
+  // scan's list is swapped in, so no allocation once they have grown.
+  std::vector<std::vector<std::uint64_t>> recent_hit_keys;
+  std::size_t next_recent = 0;
+  std::mutex busy;  // check() is not reentrant: the scratch is shared
 };
 
 // The tree of a tile in a key-sorted snapshot of the resident tiles, or null.
@@ -83,17 +117,10 @@ auto find_tile_tree(const Trees& trees, TileKey key) -> decltype(trees.begin()->
 // true) when visit does.
 template <typename Trees, typename Visit>
 bool any_surface_on_ray(const octomap::KeyRay& ray, const Trees& trees, std::int32_t voxels_per_tile, Visit&& visit) {
-  TileKey current{0, 0};
+  RayTileTracker tiles(voxels_per_tile);
   decltype(trees.begin()->second.get()) tree = nullptr;
-  bool have = false;
   for (const octomap::OcTreeKey& key : ray) {
-    const TileKey tile{floor_div(key[0] - kKeyCenter, voxels_per_tile),
-                       floor_div(key[1] - kKeyCenter, voxels_per_tile)};
-    if (!have || tile != current) {
-      current = tile;
-      have = true;
-      tree = find_tile_tree(trees, tile);
-    }
+    if (tiles.entered_tile(key)) tree = find_tile_tree(trees, tiles.tile());
     if (!tree) continue;  // a tile outside the window: nothing known there
     const VoxelSurface* s = tree->surface(key);
     if (s && visit(*tree, *s)) return true;
@@ -147,7 +174,7 @@ FreeSpaceChecker::FreeSpaceChecker(const FreeSpaceSettings& settings, double til
       tile_size_m_(tile_size_m),
       voxels_per_tile_(voxels_per_tile),
       key_space_(std::make_unique<octomap::OcTree>(settings.resolution_m)),
-      scratch_(std::make_unique<Scratch>(settings.num_threads)) {}
+      scratch_(std::make_unique<Scratch>(settings.num_threads, settings.support_scans)) {}
 
 FreeSpaceChecker::~FreeSpaceChecker() = default;
 
@@ -171,7 +198,10 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
 
   const double clearance2 = settings_.point_clearance_m * settings_.point_clearance_m;
   const double edge_radius2 = settings_.edge_radius_m * settings_.edge_radius_m;
-  const std::size_t stride = (hits_m.size() + settings_.max_rays - 1) / settings_.max_rays;
+  const double edge_wide_radius =
+      std::max(settings_.edge_radius_m, settings_.edge_sparse_radius_m);  // 0 (off): the narrow sphere only
+  const double edge_wide_radius2 = edge_wide_radius * edge_wide_radius;
+  const std::size_t stride = ray_stride(hits_m.size());
   const std::size_t rays = (hits_m.size() + stride - 1) / stride;
   const octomap::point3d origin(static_cast<float>(origin_m.x()), static_cast<float>(origin_m.y()),
                                 static_cast<float>(origin_m.z()));
@@ -191,8 +221,18 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
     std::sort(hit_keys.begin(), hit_keys.end());
     hit_keys.erase(std::unique(hit_keys.begin(), hit_keys.end()), hit_keys.end());
   }
+  const std::vector<std::vector<std::uint64_t>>& recent = scratch_->recent_hit_keys;
   auto supported = [&](const octomap::OcTreeKey& key) {
-    return support_radius > 0 && has_key_near(hit_keys, key, support_radius);
+    if (support_radius <= 0) return false;
+    if (has_key_near(hit_keys, key, support_radius)) return true;
+    // An earlier scan's hit supports only its own voxel: over the window a
+    // ring lands beside each surface many times (the robot moves), so its
+    // block would also excuse displaced points just in front of a surface.
+    const std::uint64_t packed = pack(key);
+    for (const std::vector<std::uint64_t>& keys : recent) {
+      if (std::binary_search(keys.begin(), keys.end(), packed)) return true;
+    }
+    return false;
   };
   scratch_->arena.execute([&] {
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, rays, 32), [&](const tbb::blocked_range<std::size_t>& range) {
@@ -250,18 +290,29 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
           }
         };
         auto passes_a_rim = [&](const octomap::OcTreeKey& key, const Eigen::Vector3d& closest) {
-          Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-          std::uint32_t n = 0;
+          // Sums over the sphere of edge_radius_m and, for a sparsely
+          // sampled rim, the wider one of edge_sparse_radius_m.
+          Eigen::Vector3d sum = Eigen::Vector3d::Zero(), sum_wide = Eigen::Vector3d::Zero();
+          std::uint32_t n = 0, n_wide = 0;
           for_each_in_block(key, [&](const TileTree& t, const VoxelSurface& s, bool) {
             for (std::uint32_t i = 0; i < s.point_count; ++i) {
               const Eigen::Vector3d q = t.points_m[s.first_point + i].cast<double>() - closest;
-              if (q.squaredNorm() > edge_radius2) continue;
-              sum += q - u * q.dot(u);
+              const double q2 = q.squaredNorm();
+              if (q2 > edge_wide_radius2) continue;
+              const Eigen::Vector3d offset = q - u * q.dot(u);
+              sum_wide += offset;
+              ++n_wide;
+              if (q2 > edge_radius2) continue;
+              sum += offset;
               ++n;
             }
           });
-          return n >= settings_.edge_min_points &&
-                 (sum / static_cast<double>(n)).norm() >= settings_.edge_centroid_ratio * settings_.edge_radius_m;
+          if (n >= settings_.edge_min_points) {
+            return (sum / static_cast<double>(n)).norm() >= settings_.edge_centroid_ratio * settings_.edge_radius_m;
+          }
+          return settings_.edge_sparse_radius_m > 0.0 && n_wide >= settings_.edge_min_points &&
+                 (sum_wide / static_cast<double>(n_wide)).norm() >=
+                     settings_.edge_centroid_ratio * settings_.edge_sparse_radius_m;
         };
         double closest_along = 0.0;  // of the last crossing found
         auto crosses_surface = [&](const TileTree& t, const VoxelSurface& surface) {
@@ -269,9 +320,8 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
                                    &closest_along);
         };
         // Walk the keys; tiles change rarely along a ray, so the last tree is cached.
-        TileKey current{0, 0};
+        RayTileTracker tiles(voxels_per_tile_);
         const TileTree* tree = nullptr;
-        bool have_current = false;
         TileRayCounts* counts = nullptr;
         bool violated_here = false;
         bool supported_here = false;
@@ -294,12 +344,9 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
           return permeable >= 3 && permeable >= solid;
         };
         for (const octomap::OcTreeKey& key : local.ray) {
-          const TileKey tile{floor_div(key[0] - kKeyCenter, voxels_per_tile_),
-                             floor_div(key[1] - kKeyCenter, voxels_per_tile_)};
-          if (!have_current || tile != current) {
+          if (tiles.entered_tile(key)) {
             close_tile();
-            current = tile;
-            have_current = true;
+            const TileKey tile = tiles.tile();
             tree = find_tree(tile);
             violated_here = false;
             supported_here = false;
@@ -340,6 +387,10 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
       }
     });
   });
+  if (!scratch_->recent_hit_keys.empty()) {  // this scan's hits become the newest of the recent scans
+    std::swap(scratch_->recent_hit_keys[scratch_->next_recent], hit_keys);
+    scratch_->next_recent = (scratch_->next_recent + 1) % scratch_->recent_hit_keys.size();
+  }
   for (RayScratch& local : scratch) {
     for (const TileRayCounts& c : local.counts) {
       TileRayCounts& total = counts_of(result, c.key);
@@ -362,11 +413,22 @@ void FreeSpaceChecker::map_support(const std::vector<Eigen::Vector3d>& points_m,
     std::lock_guard<std::mutex> lock(mutex_);
     trees.assign(tiles_.begin(), tiles_.end());  // sorted by key
   }
-  auto find_tree = [&](TileKey key) -> const TileTree* { return find_tile_tree(trees, key); };
   const int r = std::max(1, settings_.support_radius_voxels);
   scratch_->arena.execute([&] {
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points_m.size(), 256), [&](const tbb::blocked_range<
                                                                                     std::size_t>& range) {
+      // Points come in voxel order, so mostly from the tile of the point before.
+      TileKey last_tile{0, 0};
+      const TileTree* last_tree = nullptr;
+      bool have_last = false;
+      auto find_tree = [&](TileKey key) -> const TileTree* {
+        if (!have_last || key != last_tile) {
+          last_tile = key;
+          last_tree = find_tile_tree(trees, key);
+          have_last = true;
+        }
+        return last_tree;
+      };
       for (std::size_t i = range.begin(); i != range.end(); ++i) {
         const Eigen::Vector3d& p = points_m[i];
         octomap::OcTreeKey key;
@@ -375,22 +437,23 @@ void FreeSpaceChecker::map_support(const std::vector<Eigen::Vector3d>& points_m,
         auto tile_of_key = [&](int kx, int ky) {
           return TileKey{floor_div(kx - kKeyCenter, voxels_per_tile_), floor_div(ky - kKeyCenter, voxels_per_tile_)};
         };
-        if (!find_tree(tile_of_key(key[0], key[1]))) continue;
-        // Own voxel first (most points of an intact map stop here), then the block around it,
-        // whose voxels may lie in a neighbouring tile's octree.
-        bool found = false;
-        for (int dz = 0; dz <= 2 * r && !found; ++dz) {
-          const int z = static_cast<int>(key[2]) + (dz % 2 == 0 ? dz / 2 : -(dz + 1) / 2);
-          for (int dx = -r; dx <= r && !found; ++dx) {
-            for (int dy = -r; dy <= r && !found; ++dy) {
-              const int x = static_cast<int>(key[0]) + dx, y = static_cast<int>(key[1]) + dy;
-              if (x < 0 || y < 0 || z < 0 || x > 65535 || y > 65535 || z > 65535) continue;
-              const TileTree* tree = find_tree(tile_of_key(x, y));
-              if (!tree) continue;
-              found =
-                  tree->surface(octomap::OcTreeKey(static_cast<octomap::key_type>(x), static_cast<octomap::key_type>(y),
-                                                   static_cast<octomap::key_type>(z))) != nullptr;
-            }
+        const TileKey own_tile = tile_of_key(key[0], key[1]);
+        const TileTree* own = find_tree(own_tile);
+        if (!own) continue;
+        // Own voxel first (most points of an intact map stop here), then the
+        // block around it column by column, whose columns may lie in a
+        // neighbouring tile's grid.
+        bool found = own->surface(key) != nullptr;
+        const std::uint32_t z_lo = static_cast<std::uint32_t>(std::max(0, static_cast<int>(key[2]) - r));
+        const std::uint32_t z_hi = static_cast<std::uint32_t>(std::min(65535, static_cast<int>(key[2]) + r));
+        for (int dx = -r; dx <= r && !found; ++dx) {
+          for (int dy = -r; dy <= r && !found; ++dy) {
+            const int x = static_cast<int>(key[0]) + dx, y = static_cast<int>(key[1]) + dy;
+            if (x < 0 || y < 0 || x > 65535 || y > 65535) continue;
+            const TileKey tile = tile_of_key(x, y);
+            const TileTree* tree = tile == own_tile ? own : find_tile_tree(trees, tile);
+            found = tree && tree->occupied_index.any_in_column(static_cast<std::uint32_t>(x),
+                                                               static_cast<std::uint32_t>(y), z_lo, z_hi);
           }
         }
         out[i] = found ? PointSupport::kSupported : PointSupport::kUnsupported;

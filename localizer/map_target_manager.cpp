@@ -1,5 +1,7 @@
 #include "localizer/map_target_manager.hpp"
 
+#include <pthread.h>
+
 #include <algorithm>
 #include <cmath>
 
@@ -17,9 +19,9 @@ Status MapWindowSettings::validate() const {
 }
 
 Result<std::unique_ptr<MapTargetManager>> MapTargetManager::create(TileSource& source,
-                                                                    const NdtVoxelSettings& voxel_settings,
-                                                                    const MapWindowSettings& settings,
-                                                                    const Eigen::Vector3d& origin_near_m) {
+                                                                   const NdtVoxelSettings& voxel_settings,
+                                                                   const MapWindowSettings& settings,
+                                                                   const Eigen::Vector3d& origin_near_m) {
   FLEETMAP_RETURN_IF_ERROR(settings.validate());
   FLEETMAP_ASSIGN_OR_RETURN(TileGrid grid, TileGrid::create(source.map().tile_size_m));
   FLEETMAP_ASSIGN_OR_RETURN(auto voxel_map, NdtVoxelMap::create(voxel_settings, grid.tile_size_m(), origin_near_m));
@@ -27,6 +29,7 @@ Result<std::unique_ptr<MapTargetManager>> MapTargetManager::create(TileSource& s
       new MapTargetManager(source, grid, std::move(voxel_map), settings, voxel_settings));
   manager->target_origin_m_ = origin_near_m;
   manager->worker_ = std::thread([m = manager.get()] { m->worker_loop(); });
+  (void)pthread_setname_np(manager->worker_.native_handle(), "fm-tiles");  // for profiles
   return manager;
 }
 
@@ -47,15 +50,18 @@ MapTargetManager::~MapTargetManager() {
   if (worker_.joinable()) worker_.join();
 }
 
-bool MapTargetManager::request(const Eigen::Vector3d& position_m) {
+bool MapTargetManager::replan_due(const Eigen::Vector3d& position_m) const {
   if (!position_m.allFinite()) return false;
+  std::lock_guard<std::mutex> lock(mutex_);
+  // Failed tiles are retried on the next re-plan, i.e. after the next
+  // replan_distance_m of motion, not on every scan.
+  return !planned_center_ || (position_m - *planned_center_).head<2>().norm() >= settings_.replan_distance_m;
+}
+
+bool MapTargetManager::request(const Eigen::Vector3d& position_m) {
+  if (!replan_due(position_m)) return false;
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    // Failed tiles are retried on the next re-plan, i.e. after the next
-    // replan_distance_m of motion, not on every scan.
-    if (planned_center_ && (position_m - *planned_center_).head<2>().norm() < settings_.replan_distance_m) {
-      return false;
-    }
     planned_center_ = position_m;
     pending_center_ = position_m;
   }
