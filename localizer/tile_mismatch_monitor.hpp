@@ -103,6 +103,7 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <map>
@@ -295,7 +296,13 @@ struct TileMismatchSettings {
   // (one surface seen scan after scan) are one observation, so the points'
   // design effect is m + (n - m) rho, m the window's points per static voxel
   // (a two-stage cluster sample): two glimpses of 8 points, 3 of them on
-  // one stray object, cannot condemn an intact tile. The intact rates are upper tails of intact tiles, not means
+  // one stray object, cannot condemn an intact tile. A place is one
+  // observation across windows too: a static voxel with unexplained points
+  // that the tile's test has already counted (one of its last
+  // kObservationPlaces such voxels) is, seen again, as likely under either
+  // hypothesis (a stray sign is there next window as surely as a hoarding
+  // is), so its points add nothing; only new places are new evidence.
+  // The intact rates are upper tails of intact tiles, not means
   // (docs/validity.md, "Where the latency goes"): one intact tile of the
   // suburban tuning world shows 18 % violating rays from afar for 40 s.
   // observation_condemn_llr 0 turns the test off.
@@ -373,6 +380,11 @@ struct MismatchTotals {
 
 class TileMismatchMonitor {
  public:
+  // How many counted places a tile's per-observation test remembers (see
+  // TileMismatchSettings::point_correlation): several times the voxels of a
+  // stray object; a tile that shows more new places than that is changing.
+  static constexpr std::size_t kObservationPlaces = 64;
+
   static Result<std::unique_ptr<TileMismatchMonitor>> create(const TileMismatchSettings& settings, double tile_size_m);
   ~TileMismatchMonitor();
 
@@ -422,10 +434,20 @@ class TileMismatchMonitor {
     double pose_std_m = 0.0;
     TileMapState map;
   };
+  // The places (packed fine voxel keys) a tile's per-observation test has
+  // counted as static unexplained, the oldest overwritten first.
+  struct CountedPlaces {
+    std::array<std::uint64_t, kObservationPlaces> keys{};
+    std::size_t size = 0, next = 0;
+    bool contains(std::uint64_t key) const;
+    void add(std::uint64_t key);
+    void clear() { size = next = 0; }
+  };
   struct TileTrack {
     TileJudgement state = TileJudgement::kOk;
     double evidence_sum = 0.0;     // the CUSUM statistic S
     double observation_llr = 0.0;  // the per-observation CUSUM statistic (nats)
+    CountedPlaces counted_places;  // what observation_llr has already counted
     int ok_windows = 0;
     std::int64_t version = 0;
     std::optional<double> first_seen_s;
@@ -462,10 +484,16 @@ class TileMismatchMonitor {
   TileMismatchMonitor(const TileMismatchSettings& settings, double tile_size_m,
                       std::unique_ptr<FreeSpaceChecker> checker);
   void close_window(MismatchUpdate& update);
+  // What a window brings to the per-observation test beyond the places the
+  // tile's test has already counted: its points less those of counted
+  // places, and of the other static voxels, the unexplained and all points.
+  struct NewObservations {
+    std::uint64_t points = 0, static_unexplained = 0, static_points = 0;
+    std::size_t static_voxels = 0;
+  };
   // The window's log-likelihood ratio broken : intact of its rays and
-  // points (observation_* settings), capped.
-  double observation_step(const WindowCounts& w, std::uint64_t static_unexplained, std::uint64_t static_points,
-                          std::size_t static_voxels) const;
+  // new observations (observation_* settings), capped.
+  double observation_step(const WindowCounts& w, const NewObservations& fresh) const;
   // A window's strongest symptom, scored 0 at suspect and 1 at broken (see above).
   double strength_of(const WindowCounts& w, std::uint64_t static_unexplained, std::uint64_t static_unsupported,
                      std::uint32_t static_clusters, const BlobCellCounts& blobs) const;
@@ -503,6 +531,7 @@ class TileMismatchMonitor {
   std::vector<float> horizon_m_;                                 // per azimuth sector, this scan's
   std::vector<std::uint8_t> unjudged_, ask_, foliage_, hidden_;  // per hit: why its absence is no evidence
   std::vector<std::uint64_t> static_voxels_;                     // per tile-window, reused
+  std::vector<std::uint64_t> new_places_;                        // per tile-window, reused
   std::vector<std::uint8_t> static_visited_;
   std::vector<std::size_t> cluster_stack_;
   std::uint32_t scan_counter_ = 0;

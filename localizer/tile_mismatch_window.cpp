@@ -42,18 +42,29 @@ double design_effect_llr(std::uint64_t n, std::uint64_t k, double rate_intact, d
 
 }  // namespace
 
-double TileMismatchMonitor::observation_step(const WindowCounts& w, std::uint64_t static_unexplained,
-                                             std::uint64_t static_points, std::size_t static_voxels) const {
+double TileMismatchMonitor::observation_step(const WindowCounts& w, const NewObservations& fresh) const {
   const TileMismatchSettings& s = settings_;
   // A static voxel's points are one surface patch seen scan after scan
   // (min_static_scans of them at least): one observation, not several.
   const double points_per_patch =
-      static_voxels > 0 ? static_cast<double>(static_points) / static_cast<double>(static_voxels) : 1.0;
+      fresh.static_voxels > 0 ? static_cast<double>(fresh.static_points) / static_cast<double>(fresh.static_voxels)
+                              : 1.0;
   const double llr = design_effect_llr(w.rays, w.violating_rays, s.ray_violation_rate_intact,
                                        s.ray_violation_rate_broken, s.ray_correlation, 1.0) +
-                     design_effect_llr(w.points, static_unexplained, s.point_unexplained_rate_intact,
+                     design_effect_llr(fresh.points, fresh.static_unexplained, s.point_unexplained_rate_intact,
                                        s.point_unexplained_rate_broken, s.point_correlation, points_per_patch);
   return std::clamp(llr, -s.observation_window_cap, s.observation_window_cap);
+}
+
+bool TileMismatchMonitor::CountedPlaces::contains(std::uint64_t key) const {
+  return std::find(keys.begin(), keys.begin() + static_cast<std::ptrdiff_t>(size), key) !=
+         keys.begin() + static_cast<std::ptrdiff_t>(size);
+}
+
+void TileMismatchMonitor::CountedPlaces::add(std::uint64_t key) {
+  keys[next] = key;
+  next = (next + 1) % keys.size();
+  size = std::min(size + 1, keys.size());
 }
 
 std::uint32_t TileMismatchMonitor::count_static_clusters() {
@@ -243,6 +254,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
       track.evidence_sum = 0.0;
       track.version = w.map.version;
       track.observation_llr = 0.0;
+      track.counted_places.clear();
     }
     // Unsupported points in fine voxels hit by min_static_scans scans or
     // more: static structure the map does not have. Points of a tile without
@@ -256,8 +268,11 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     std::uint64_t static_unsupported = 0;
     std::uint64_t static_unexplained = 0;
     std::uint64_t vegetation_points = 0;
+    NewObservations fresh;
+    fresh.points = w.points;
     const double res = checker_->settings().resolution_m;
     static_voxels_.clear();
+    new_places_.clear();
     {
       auto& cells = w.unsupported_voxels;
       if (w.map.presence == TileMapState::Presence::kAbsent) {
@@ -288,6 +303,14 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
             static_voxels_.push_back(cells[b].first);  // cells are sorted by key: so is this
             static_unsupported += e - b;
             static_unexplained += unexplained;
+            if (unexplained > 0 && track.counted_places.contains(cells[b].first)) {
+              fresh.points -= std::min<std::uint64_t>(fresh.points, e - b);  // a counted place seen again
+            } else {
+              if (unexplained > 0) new_places_.push_back(cells[b].first);
+              fresh.static_points += e - b;
+              fresh.static_unexplained += unexplained;
+              ++fresh.static_voxels;
+            }
           }
         }
         b = e;
@@ -327,9 +350,9 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         track.ok_windows = 0;  // suspect: neither condemns nor clears
       }
     }
-    const double observation_llr =
-        observation_test ? observation_step(w, static_unexplained, static_unsupported, static_voxels_.size()) : 0.0;
+    const double observation_llr = observation_test ? observation_step(w, fresh) : 0.0;
     track.observation_llr = std::max(0.0, track.observation_llr + observation_llr);
+    for (const std::uint64_t place : new_places_) track.counted_places.add(place);
     const bool observations_condemn = observation_test && track.observation_llr >= settings_.observation_condemn_llr;
     if (track.state != TileJudgement::kBroken) {
       if (track.evidence_sum >= settings_.condemn_evidence || observations_condemn) {
@@ -345,6 +368,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
       track.state = TileJudgement::kOk;
       track.evidence_sum = 0.0;
       track.observation_llr = 0.0;
+      track.counted_places.clear();
     }
     if (track.state == TileJudgement::kBroken && before != TileJudgement::kBroken) {
       update.became_broken.push_back(key);
@@ -391,6 +415,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         {"observation_llr", observation_llr},
         {"observation_evidence", track.observation_llr},
         {"observations_condemn", observations_condemn},
+        {"observation_new_places", new_places_.size()},
         {"window_judged", window_test},
         {"tile_in_map", w.map.presence == TileMapState::Presence::kResident},
         {"scans", w.scans},

@@ -597,6 +597,45 @@ TEST(TileMismatchMonitor, StrayViolationsOfAnIntactTileNeverAddUpPerObservation)
   EXPECT_LT(scene.monitor->observation_evidence(TileKey{1, 0}), s.observation_condemn_llr);
 }
 
+// Sweeps of the two-tile world in which tile (1,0) is glimpsed: tile (0,0)'s
+// points alone, plus one point on a wall the map has, plus one on a sign
+// it lacks (a small box). All empty when the sweep misses the sign.
+// A glimpsed window of 5 scans sees the sign in its first three.
+struct SignGlimpse {
+  std::vector<Eigen::Vector3f> tile_zero, wall_only, wall_and_sign;
+  const std::vector<Eigen::Vector3f>& sweep(int scan, bool glimpsed) const {
+    return !glimpsed ? tile_zero : scan % 5 < 3 ? wall_and_sign : wall_only;
+  }
+  // No ray of the scan's few ends in tile (1,0), as on the tuning world.
+  static TileMismatchSettings settings() {
+    TileMismatchSettings s;
+    s.free_space.max_rays = 40;
+    return s;
+  }
+};
+SignGlimpse sign_glimpse() {
+  auto world = testing::two_tile_world();
+  world.push_back({{30.0, 8.0, 2.0}, {30.4, 8.4, 3.0}});  // a sign, say: not in the map
+  std::optional<Eigen::Vector3f> on_wall, on_sign;
+  SignGlimpse g;
+  for (const Eigen::Vector3f& q : testing::simulate_sweep(world, kSensor)) {
+    const Eigen::Vector3d p = kSensor * q.cast<double>();
+    if (p.x() < 20.0) {
+      g.tile_zero.push_back(q);
+    } else if (p.x() >= 29.9 && p.x() <= 30.5 && p.y() >= 7.9 && p.y() <= 8.5 && p.z() > 2.2) {
+      if (!on_sign) on_sign = q;
+    } else if (p.z() > 0.5 && p.y() < 19.0 && !on_wall) {
+      on_wall = q;  // a wall or pillar the map has
+    }
+  }
+  if (!on_sign || !on_wall) return {};
+  g.wall_only = g.tile_zero;
+  g.wall_only.push_back(*on_wall);
+  g.wall_and_sign = g.wall_only;
+  g.wall_and_sign.push_back(*on_sign);
+  return g;
+}
+
 TEST(TileMismatchMonitor, TwoGlimpsesOfAnIntactTileDoNotCondemnIt) {
   // An intact tile seen twice for one window each, 8 points a window (as a
   // tile at the edge of view is): one point a scan on the walls the map
@@ -604,41 +643,44 @@ TEST(TileMismatchMonitor, TwoGlimpsesOfAnIntactTileDoNotCondemnIt) {
   // all three in one fine voxel. Three of eight points static and
   // unexplained is a high share, but of one patch of one object: it must
   // not condemn the tile (it did, adding the window cap twice).
-  auto world = testing::two_tile_world();
-  world.push_back({{30.0, 8.0, 2.0}, {30.4, 8.4, 3.0}});  // a sign, say: not in the map
-  const std::vector<Eigen::Vector3f> dense = testing::simulate_sweep(world, kSensor);
-  std::vector<Eigen::Vector3f> tile_zero;
-  std::optional<Eigen::Vector3f> on_wall, on_sign;
-  for (const Eigen::Vector3f& q : dense) {
-    const Eigen::Vector3d p = kSensor * q.cast<double>();
-    if (p.x() < 20.0) {
-      tile_zero.push_back(q);
-    } else if (p.x() >= 29.9 && p.x() <= 30.5 && p.y() >= 7.9 && p.y() <= 8.5 && p.z() > 2.2) {
-      if (!on_sign) on_sign = q;
-    } else if (p.z() > 0.5 && p.y() < 19.0 && !on_wall) {
-      on_wall = q;  // a wall or pillar the map has
-    }
-  }
-  ASSERT_TRUE(on_sign && on_wall);
-  std::vector<Eigen::Vector3f> wall_only = tile_zero, wall_and_sign = tile_zero;
-  wall_only.push_back(*on_wall);
-  wall_and_sign.push_back(*on_wall);
-  wall_and_sign.push_back(*on_sign);
-
-  TileMismatchSettings s;
-  s.free_space.max_rays = 40;  // no ray of the scan's few ends in tile (1,0), as on the tuning world
+  const SignGlimpse g = sign_glimpse();
+  ASSERT_FALSE(g.wall_and_sign.empty());
+  const TileMismatchSettings s = SignGlimpse::settings();
   Scene scene(testing::two_tile_world(), s);
   for (int k = 0; k < 41; ++k) {
     // Windows 1 and 5 (scans 5-9 and 25-29) glimpse tile (1,0).
-    const int in_window = k % 5;
     const bool glimpsed = (k >= 5 && k < 10) || (k >= 25 && k < 30);
-    const auto& sweep = !glimpsed ? tile_zero : in_window < 3 ? wall_and_sign : wall_only;
-    auto update = scene.observe(sweep, kSensor, 0.05 + 0.1 * k);
+    auto update = scene.observe(g.sweep(k, glimpsed), kSensor, 0.05 + 0.1 * k);
     ASSERT_TRUE(update.ok());
     EXPECT_TRUE(update->became_broken.empty()) << "scan " << k;
   }
   EXPECT_NE(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
   EXPECT_LT(scene.monitor->observation_evidence(TileKey{1, 0}), s.observation_window_cap);
+}
+
+TEST(TileMismatchMonitor, AStrayPatchSeenWindowAfterWindowIsOnePlace) {
+  // The glimpse of the test above, repeated: in six windows out of twelve
+  // the robot sees the same sign the map lacks, three of eight points in
+  // one fine voxel. Seen again, a place already counted is as likely
+  // whether the tile is intact (a stray sign stays) or broken: the six
+  // glimpses are one observation. Summed as fresh each window they passed
+  // the condemnation threshold on the fifth.
+  const SignGlimpse g = sign_glimpse();
+  ASSERT_FALSE(g.wall_and_sign.empty());
+  Scene scene(testing::two_tile_world(), SignGlimpse::settings());
+  double after_first_glimpse = 0.0;
+  for (int k = 0; k < 60; ++k) {
+    const int window = k / 5;
+    const bool glimpsed = window % 2 == 1;  // windows 1, 3, ..., 11
+    auto update = scene.observe(g.sweep(k, glimpsed), kSensor, 0.05 + 0.1 * k);
+    ASSERT_TRUE(update.ok());
+    EXPECT_TRUE(update->became_broken.empty()) << "scan " << k;
+    if (window == 2) after_first_glimpse = scene.monitor->observation_evidence(TileKey{1, 0});
+  }
+  EXPECT_GT(after_first_glimpse, 0.0);  // the first glimpse is evidence
+  EXPECT_NE(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+  // The five glimpses after it add nothing (their wall points take a little back).
+  EXPECT_LE(scene.monitor->observation_evidence(TileKey{1, 0}), after_first_glimpse);
 }
 
 TEST(TileMismatchMonitor, WindowsOfADisagreeingPoseAreNotJudged) {
