@@ -81,8 +81,8 @@
 // also one too thin for the window test, adds the log-likelihood ratio of
 // its rays (violating or not) and points (static unexplained or not) under
 // measured intact and broken rates, divided by a design effect for their
-// correlation; the tile is also condemned when that sum reaches
-// observation_condemn_llr. One joint statistic, not one per cue: a
+// correlation, a place already counted seen again adding nothing; the tile
+// is also condemned when that sum reaches observation_condemn_llr. One joint statistic, not one per cue: a
 // window's clean points count against its violating rays, which is what
 // keeps an intact tile with stray violations from afar below the threshold
 // (docs/validity.md, "Where the latency goes").
