@@ -193,6 +193,11 @@ double TileMismatchMonitor::evidence_sum(TileKey key) const {
   return it == tracks_.end() ? 0.0 : it->second.evidence_sum;
 }
 
+double TileMismatchMonitor::observation_evidence(TileKey key) const {
+  auto it = tracks_.find(key);
+  return it == tracks_.end() ? 0.0 : it->second.observation_llr;
+}
+
 void TileMismatchMonitor::compute_horizon(const Eigen::Vector3d& sensor_m) {
   horizon_m_.resize(static_cast<std::size_t>(settings_.coverage_bins));
   checker_->map_horizon(sensor_m, horizon_m_);

@@ -30,6 +30,15 @@ Status TileMismatchSettings::validate() const {
     return InvalidArgument("mismatch: 0 < suspect_new_structure_clusters < broken_new_structure_clusters");
   }
   if (!(max_pose_disagreement_m > 0.0)) return InvalidArgument("mismatch: max_pose_disagreement_m must be > 0");
+  const auto rates_ok = [](double intact, double broken) { return intact > 0.0 && intact < broken && broken < 1.0; };
+  if (!rates_ok(ray_violation_rate_intact, ray_violation_rate_broken) ||
+      !rates_ok(point_unexplained_rate_intact, point_unexplained_rate_broken) || !ratio_ok(ray_correlation, 1.0) ||
+      !ratio_ok(point_correlation, 1.0) || !(observation_window_cap > 0.0) || !std::isfinite(observation_window_cap) ||
+      !(observation_condemn_llr >= 0.0) || !std::isfinite(observation_condemn_llr)) {
+    return InvalidArgument(
+        "mismatch: observation test needs 0 < intact rate < broken rate < 1, correlations in [0, 1], "
+        "a window cap > 0 and observation_condemn_llr >= 0");
+  }
   if (!ratio_ok(suspect_static_unsupported_ratio, broken_static_unsupported_ratio)) {
     return InvalidArgument("mismatch: need 0 <= suspect <= broken <= 1 static unsupported ratios");
   }

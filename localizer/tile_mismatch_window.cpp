@@ -23,7 +23,49 @@ double excess(double value, double suspect, double broken) {
   return (value - suspect) / std::max(broken - suspect, 1e-9);
 }
 
+// Log-likelihood ratio broken : intact of k successes in n Bernoulli trials
+// (Wald's SPRT step; the binomial coefficient cancels), divided by Kish's
+// design effect for a two-stage cluster sample (Kish 1965): trials come in
+// clusters of `cluster` trials that are one observation (rho 1 inside),
+// correlated by rho between clusters: m + (n - m) rho, 1 + (n - 1) rho for
+// unclustered trials.
+double design_effect_llr(std::uint64_t n, std::uint64_t k, double rate_intact, double rate_broken, double rho,
+                         double cluster) {
+  if (n == 0) return 0.0;
+  const double trials = static_cast<double>(n);
+  const double hits = static_cast<double>(std::min(k, n));
+  const double m = std::clamp(cluster, 1.0, trials);
+  const double llr = hits * std::log(rate_broken / rate_intact) +
+                     (trials - hits) * std::log((1.0 - rate_broken) / (1.0 - rate_intact));
+  return llr / (m + (trials - m) * rho);
+}
+
 }  // namespace
+
+double TileMismatchMonitor::observation_step(const WindowCounts& w, const NewObservations& fresh) const {
+  const TileMismatchSettings& s = settings_;
+  // A static voxel's points are one surface patch seen scan after scan
+  // (min_static_scans of them at least): one observation, not several.
+  const double points_per_patch =
+      fresh.static_voxels > 0 ? static_cast<double>(fresh.static_points) / static_cast<double>(fresh.static_voxels)
+                              : 1.0;
+  const double llr = design_effect_llr(w.rays, w.violating_rays, s.ray_violation_rate_intact,
+                                       s.ray_violation_rate_broken, s.ray_correlation, 1.0) +
+                     design_effect_llr(fresh.points, fresh.static_unexplained, s.point_unexplained_rate_intact,
+                                       s.point_unexplained_rate_broken, s.point_correlation, points_per_patch);
+  return std::clamp(llr, -s.observation_window_cap, s.observation_window_cap);
+}
+
+bool TileMismatchMonitor::CountedPlaces::contains(std::uint64_t key) const {
+  return std::find(keys.begin(), keys.begin() + static_cast<std::ptrdiff_t>(size), key) !=
+         keys.begin() + static_cast<std::ptrdiff_t>(size);
+}
+
+void TileMismatchMonitor::CountedPlaces::add(std::uint64_t key) {
+  keys[next] = key;
+  next = (next + 1) % keys.size();
+  size = std::min(size + 1, keys.size());
+}
 
 std::uint32_t TileMismatchMonitor::count_static_clusters() {
   // Flood fill over the sorted keys (the fine voxel keys are packed as
@@ -184,7 +226,11 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     if (w.map.presence == TileMapState::Presence::kUnknown) continue;
     const bool enough_points = w.points >= settings_.min_points;
     const bool enough_rays = w.rays >= settings_.min_rays;
-    if (!enough_points && !enough_rays) continue;
+    // A window too thin for the window test still adds its rays and points
+    // to the per-observation test, at their real (weak) weight.
+    const bool observation_test = settings_.observation_condemn_llr > 0.0;
+    const bool window_test = enough_points || enough_rays;
+    if (!window_test && !observation_test) continue;
     if (w.scans > 0 && w.disagreement_sum_m / w.scans > settings_.max_pose_disagreement_m) {
       ++totals_.windows_unposed;
       continue;
@@ -207,6 +253,8 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
       track.ok_windows = 0;
       track.evidence_sum = 0.0;
       track.version = w.map.version;
+      track.observation_llr = 0.0;
+      track.counted_places.clear();
     }
     // Unsupported points in fine voxels hit by min_static_scans scans or
     // more: static structure the map does not have. Points of a tile without
@@ -220,8 +268,11 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     std::uint64_t static_unsupported = 0;
     std::uint64_t static_unexplained = 0;
     std::uint64_t vegetation_points = 0;
+    NewObservations fresh;
+    fresh.points = w.points;
     const double res = checker_->settings().resolution_m;
     static_voxels_.clear();
+    new_places_.clear();
     {
       auto& cells = w.unsupported_voxels;
       if (w.map.presence == TileMapState::Presence::kAbsent) {
@@ -252,6 +303,14 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
             static_voxels_.push_back(cells[b].first);  // cells are sorted by key: so is this
             static_unsupported += e - b;
             static_unexplained += unexplained;
+            if (unexplained > 0 && track.counted_places.contains(cells[b].first)) {
+              fresh.points -= std::min<std::uint64_t>(fresh.points, e - b);  // a counted place seen again
+            } else {
+              if (unexplained > 0) new_places_.push_back(cells[b].first);
+              fresh.static_points += e - b;
+              fresh.static_unexplained += unexplained;
+              ++fresh.static_voxels;
+            }
           }
         }
         b = e;
@@ -268,34 +327,48 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     // tile), and static structure the map lacks (a count: a hoarding or a
     // parked container is a change whatever else the tile holds, while a
     // ratio would dilute it in a busy tile).
-    const std::uint32_t static_clusters = count_static_clusters();
-    const BlobCellCounts blobs = judge_blob_cells(key, next_blob_hit);
-    const double strength = strength_of(w, static_unexplained, static_unsupported, static_clusters, blobs);
-    const TileJudgement evidence = strength >= 1.0   ? TileJudgement::kBroken
-                                   : strength >= 0.0 ? TileJudgement::kSuspect
-                                                     : TileJudgement::kOk;
-    ++totals_.windows_judged;
+    const std::uint32_t static_clusters = window_test ? count_static_clusters() : 0;
+    const BlobCellCounts blobs = window_test ? judge_blob_cells(key, next_blob_hit) : BlobCellCounts{};
+    const double strength =
+        window_test ? strength_of(w, static_unexplained, static_unsupported, static_clusters, blobs) : -1.0;
+    TileJudgement evidence = strength >= 1.0   ? TileJudgement::kBroken
+                             : strength >= 0.0 ? TileJudgement::kSuspect
+                                               : TileJudgement::kOk;
+    if (window_test) ++totals_.windows_judged;
 
-    // Sequential test (Page's CUSUM): suspect-or-worse windows add their
-    // strength, ok ones take back up to ok_credit.
+    // Sequential tests (Page's CUSUM): suspect-or-worse windows add their
+    // strength, ok ones take back up to ok_credit; every window adds the
+    // log-likelihood ratio of its observations (observation_* settings).
     const TileJudgement before = track.state;
-    const double step = strength >= 0.0 ? std::min(strength, settings_.condemn_evidence)
-                                        : std::max(strength, -1.0) * settings_.ok_credit;
-    track.evidence_sum = std::max(0.0, track.evidence_sum + step);
-    if (evidence == TileJudgement::kOk) {
-      ++track.ok_windows;
-    } else {
-      track.ok_windows = 0;  // suspect: neither condemns nor clears
-    }
-    if (track.state != TileJudgement::kBroken) {
-      if (track.evidence_sum >= settings_.condemn_evidence) {
-        track.state = TileJudgement::kBroken;
+    if (window_test) {
+      const double step = strength >= 0.0 ? std::min(strength, settings_.condemn_evidence)
+                                          : std::max(strength, -1.0) * settings_.ok_credit;
+      track.evidence_sum = std::max(0.0, track.evidence_sum + step);
+      if (evidence == TileJudgement::kOk) {
+        ++track.ok_windows;
       } else {
+        track.ok_windows = 0;  // suspect: neither condemns nor clears
+      }
+    }
+    const double observation_llr = observation_test ? observation_step(w, fresh) : 0.0;
+    track.observation_llr = std::max(0.0, track.observation_llr + observation_llr);
+    for (const std::uint64_t place : new_places_) track.counted_places.add(place);
+    const bool observations_condemn = observation_test && track.observation_llr >= settings_.observation_condemn_llr;
+    if (track.state != TileJudgement::kBroken) {
+      if (track.evidence_sum >= settings_.condemn_evidence || observations_condemn) {
+        track.state = TileJudgement::kBroken;
+        // The window that condemns says so in its own evidence, too: the
+        // fusion weighs a condemning ok window as intact.
+        if (evidence == TileJudgement::kOk) evidence = TileJudgement::kSuspect;
+        track.ok_windows = 0;
+      } else if (window_test) {
         track.state = evidence == TileJudgement::kOk ? TileJudgement::kOk : TileJudgement::kSuspect;
       }
     } else if (track.ok_windows >= settings_.clear_after) {
       track.state = TileJudgement::kOk;
       track.evidence_sum = 0.0;
+      track.observation_llr = 0.0;
+      track.counted_places.clear();
     }
     if (track.state == TileJudgement::kBroken && before != TileJudgement::kBroken) {
       update.became_broken.push_back(key);
@@ -312,6 +385,8 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         vegetation_points >= settings_.vegetation_points || w.foliage_rays >= settings_.vegetation_rays;
     const bool quiet = evidence == TileJudgement::kOk && before == track.state && !vegetation_change;  // news
     if (quiet && window_end_stamp_s_ - track.last_report_s < settings_.ok_report_interval_s) continue;
+    // A window too thin for the window test is reported only when it changes the tile's state.
+    if (!window_test && before == track.state) continue;
     track.last_report_s = window_end_stamp_s_;
 
     MismatchReport r;
@@ -337,6 +412,11 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         {"evidence", judgement_name(evidence)},
         {"strength", strength},
         {"sequential_evidence", track.evidence_sum},
+        {"observation_llr", observation_llr},
+        {"observation_evidence", track.observation_llr},
+        {"observations_condemn", observations_condemn},
+        {"observation_new_places", new_places_.size()},
+        {"window_judged", window_test},
         {"tile_in_map", w.map.presence == TileMapState::Presence::kResident},
         {"scans", w.scans},
         {"points", w.points},

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <set>
 
 #include "localizer/map_target_manager.hpp"
@@ -57,6 +58,12 @@ TEST(TileMismatchMonitor, RefusesBadSettingsAndInput) {
   EXPECT_EQ(TileMismatchMonitor::create(s, kTile).status().code(), StatusCode::kInvalidArgument);
   s = TileMismatchSettings{};
   s.shift_test_step_m = 0.05;  // 60 steps each way: more than the test's 31
+  EXPECT_EQ(TileMismatchMonitor::create(s, kTile).status().code(), StatusCode::kInvalidArgument);
+  s = TileMismatchSettings{};
+  s.ray_violation_rate_intact = 0.3;  // above the broken rate: the test would reward clean rays
+  EXPECT_EQ(TileMismatchMonitor::create(s, kTile).status().code(), StatusCode::kInvalidArgument);
+  s = TileMismatchSettings{};
+  s.point_correlation = -0.1;
   EXPECT_EQ(TileMismatchMonitor::create(s, kTile).status().code(), StatusCode::kInvalidArgument);
   auto monitor = TileMismatchMonitor::create({}, kTile);
   ASSERT_TRUE(monitor.ok());
@@ -477,6 +484,203 @@ TEST(TileMismatchMonitor, AMapThatFitsOnceMovedAlongTheHeadingIsAPoseErrorNotABr
       EXPECT_FALSE(scene.monitor->broken_tiles().empty());
     }
   }
+}
+
+// Settings under which only the per-observation test speaks: the window
+// test never has enough points or rays, as for a tile seen from afar.
+TileMismatchSettings observation_only() {
+  TileMismatchSettings s;
+  s.min_points = 1000000;
+  s.min_rays = 1000000;
+  return s;
+}
+
+std::vector<WorldBox> with_demolished_wall() {
+  auto map_world = testing::two_tile_world();
+  map_world.push_back({{30.0, 4.0, 0.0}, {30.3, 16.0, 3.5}});  // demolished since the survey
+  return map_world;
+}
+
+// Scans of `world` at 10 Hz for `windows` windows keeping every
+// `keep_every`-th point: the handful of returns a tile gives from afar.
+// Of tile (1,0) only what lies beyond x = 30.5 m is kept.
+std::vector<MismatchReport> run_sparse(Scene& scene, int windows, const std::vector<WorldBox>& world,
+                                       std::size_t keep_every, std::vector<double>& condemned_at) {
+  const std::vector<Eigen::Vector3f> dense = testing::simulate_sweep(world, kSensor);
+  std::vector<MismatchReport> reports;
+  for (int k = 0; k < 5 * windows + 1; ++k) {
+    std::vector<Eigen::Vector3f> sweep;
+    for (std::size_t i = static_cast<std::size_t>(k) % keep_every; i < dense.size(); i += keep_every) {
+      // The part of tile (1,0) before the wall is hidden (parked cars in
+      // front, say): what is seen of it lies beyond, through the wall's place.
+      const Eigen::Vector3d p = kSensor * dense[i].cast<double>();
+      if (p.x() >= 20.0 && p.x() < 30.5) continue;
+      sweep.push_back(dense[i]);
+    }
+    const double t = 0.05 + 0.1 * k;
+    auto update = scene.observe(sweep, kSensor, t);
+    EXPECT_TRUE(update.ok());
+    if (!update.ok()) break;
+    reports.insert(reports.end(), update->reports.begin(), update->reports.end());
+    if (!update->became_broken.empty()) condemned_at.push_back(t);
+  }
+  return reports;
+}
+
+TEST(TileMismatchMonitor, FewViolatingRaysFromAfarAddUpPerObservation) {
+  // A demolished wall seen through a few dozen returns a window: fewer
+  // violating rays than min_violating_rays, too few rays and points for
+  // the window test at all. Each ray still counts, at its weight, and the
+  // tile is condemned within a few windows; with the per-observation test
+  // off it is never judged.
+  const TileMismatchSettings s = observation_only();
+  const std::size_t keep_every = 100;  // ~20 points and 4-7 violating rays a window
+  {
+    Scene scene(with_demolished_wall(), s);
+    std::vector<double> condemned_at;
+    const auto reports = run_sparse(scene, 12, testing::two_tile_world(), keep_every, condemned_at);
+    ASSERT_EQ(condemned_at.size(), 1u);
+    EXPECT_LE(condemned_at[0], 2.05 + 1e-9);  // by the 4th window's close
+    EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+    EXPECT_NE(scene.monitor->judgement(TileKey{0, 0}), TileJudgement::kBroken);
+    const auto detail = nlohmann::json::parse(last_report_per_tile(reports).at(TileKey{1, 0}).detail_json);
+    EXPECT_TRUE(detail.at("condemns").get<bool>()) << detail;
+    EXPECT_FALSE(detail.at("window_judged").get<bool>()) << detail;
+    EXPECT_NE(detail.at("evidence"), "ok") << detail;  // the fusion must not read it as intact
+    EXPECT_GT(detail.at("violating_rays").get<std::uint32_t>(), 0u) << detail;
+    EXPECT_LT(detail.at("violating_rays").get<std::uint32_t>(), s.min_violating_rays) << detail;
+  }
+  {
+    TileMismatchSettings off = s;
+    off.observation_condemn_llr = 0.0;
+    Scene scene(with_demolished_wall(), off);
+    std::vector<double> condemned_at;
+    run_sparse(scene, 12, testing::two_tile_world(), keep_every, condemned_at);
+    EXPECT_TRUE(condemned_at.empty());
+    EXPECT_NE(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+  }
+}
+
+TEST(TileMismatchMonitor, StrayViolationsOfAnIntactTileNeverAddUpPerObservation) {
+  // An intact tile seen from afar (the same sparse returns as above) whose
+  // map holds a thin post the world lost: a stray voxel that a ray or two
+  // of a window cross, window after window, as on intact tiles of the
+  // tuning worlds. Over a long run the statistic stays below the
+  // threshold: the window's clean rays and points outweigh the stray ones.
+  auto map_world = testing::two_tile_world();
+  map_world.push_back({{35.0, 7.0, 0.0}, {35.3, 9.0, 3.5}});
+  const std::size_t keep_every = 100;
+  {
+    // The stray rate, by the window test's counts of every window.
+    TileMismatchSettings measure;
+    measure.min_points = 1;
+    measure.min_rays = 1;
+    measure.ok_report_interval_s = 0.0;
+    Scene scene(map_world, measure);
+    std::vector<double> unused;
+    std::uint64_t rays = 0, violating = 0;
+    for (const auto& r : run_sparse(scene, 8, testing::two_tile_world(), keep_every, unused)) {
+      if (r.key != TileKey{1, 0}) continue;
+      const auto detail = nlohmann::json::parse(r.detail_json);
+      rays += detail.at("rays").get<std::uint64_t>();
+      violating += detail.at("violating_rays").get<std::uint64_t>();
+    }
+    ASSERT_GT(violating, 0u) << rays;  // the post is crossed...
+    EXPECT_LT(static_cast<double>(violating), 0.1 * static_cast<double>(rays)) << violating << " of " << rays;
+  }
+  const TileMismatchSettings s = observation_only();
+  Scene scene(map_world, s);
+  std::vector<double> condemned_at;
+  run_sparse(scene, 120, testing::two_tile_world(), keep_every, condemned_at);
+  EXPECT_TRUE(condemned_at.empty());
+  EXPECT_NE(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+  EXPECT_LT(scene.monitor->observation_evidence(TileKey{1, 0}), s.observation_condemn_llr);
+}
+
+// Sweeps of the two-tile world in which tile (1,0) is glimpsed: tile (0,0)'s
+// points alone, plus one point on a wall the map has, plus one on a sign
+// it lacks (a small box). All empty when the sweep misses the sign.
+// A glimpsed window of 5 scans sees the sign in its first three.
+struct SignGlimpse {
+  std::vector<Eigen::Vector3f> tile_zero, wall_only, wall_and_sign;
+  const std::vector<Eigen::Vector3f>& sweep(int scan, bool glimpsed) const {
+    return !glimpsed ? tile_zero : scan % 5 < 3 ? wall_and_sign : wall_only;
+  }
+  // No ray of the scan's few ends in tile (1,0), as on the tuning world.
+  static TileMismatchSettings settings() {
+    TileMismatchSettings s;
+    s.free_space.max_rays = 40;
+    return s;
+  }
+};
+SignGlimpse sign_glimpse() {
+  auto world = testing::two_tile_world();
+  world.push_back({{30.0, 8.0, 2.0}, {30.4, 8.4, 3.0}});  // a sign, say: not in the map
+  std::optional<Eigen::Vector3f> on_wall, on_sign;
+  SignGlimpse g;
+  for (const Eigen::Vector3f& q : testing::simulate_sweep(world, kSensor)) {
+    const Eigen::Vector3d p = kSensor * q.cast<double>();
+    if (p.x() < 20.0) {
+      g.tile_zero.push_back(q);
+    } else if (p.x() >= 29.9 && p.x() <= 30.5 && p.y() >= 7.9 && p.y() <= 8.5 && p.z() > 2.2) {
+      if (!on_sign) on_sign = q;
+    } else if (p.z() > 0.5 && p.y() < 19.0 && !on_wall) {
+      on_wall = q;  // a wall or pillar the map has
+    }
+  }
+  if (!on_sign || !on_wall) return {};
+  g.wall_only = g.tile_zero;
+  g.wall_only.push_back(*on_wall);
+  g.wall_and_sign = g.wall_only;
+  g.wall_and_sign.push_back(*on_sign);
+  return g;
+}
+
+TEST(TileMismatchMonitor, TwoGlimpsesOfAnIntactTileDoNotCondemnIt) {
+  // An intact tile seen twice for one window each, 8 points a window (as a
+  // tile at the edge of view is): one point a scan on the walls the map
+  // has, and in three of the five scans one on a small sign the map lacks,
+  // all three in one fine voxel. Three of eight points static and
+  // unexplained is a high share, but of one patch of one object: it must
+  // not condemn the tile (it did, adding the window cap twice).
+  const SignGlimpse g = sign_glimpse();
+  ASSERT_FALSE(g.wall_and_sign.empty());
+  const TileMismatchSettings s = SignGlimpse::settings();
+  Scene scene(testing::two_tile_world(), s);
+  for (int k = 0; k < 41; ++k) {
+    // Windows 1 and 5 (scans 5-9 and 25-29) glimpse tile (1,0).
+    const bool glimpsed = (k >= 5 && k < 10) || (k >= 25 && k < 30);
+    auto update = scene.observe(g.sweep(k, glimpsed), kSensor, 0.05 + 0.1 * k);
+    ASSERT_TRUE(update.ok());
+    EXPECT_TRUE(update->became_broken.empty()) << "scan " << k;
+  }
+  EXPECT_NE(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+  EXPECT_LT(scene.monitor->observation_evidence(TileKey{1, 0}), s.observation_window_cap);
+}
+
+TEST(TileMismatchMonitor, AStrayPatchSeenWindowAfterWindowIsOnePlace) {
+  // The glimpse of the test above, repeated: in six windows out of twelve
+  // the robot sees the same sign the map lacks, three of eight points in
+  // one fine voxel. Seen again, a place already counted is as likely
+  // whether the tile is intact (a stray sign stays) or broken: the six
+  // glimpses are one observation. Summed as fresh each window they passed
+  // the condemnation threshold on the fifth.
+  const SignGlimpse g = sign_glimpse();
+  ASSERT_FALSE(g.wall_and_sign.empty());
+  Scene scene(testing::two_tile_world(), SignGlimpse::settings());
+  double after_first_glimpse = 0.0;
+  for (int k = 0; k < 60; ++k) {
+    const int window = k / 5;
+    const bool glimpsed = window % 2 == 1;  // windows 1, 3, ..., 11
+    auto update = scene.observe(g.sweep(k, glimpsed), kSensor, 0.05 + 0.1 * k);
+    ASSERT_TRUE(update.ok());
+    EXPECT_TRUE(update->became_broken.empty()) << "scan " << k;
+    if (window == 2) after_first_glimpse = scene.monitor->observation_evidence(TileKey{1, 0});
+  }
+  EXPECT_GT(after_first_glimpse, 0.0);  // the first glimpse is evidence
+  EXPECT_NE(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+  // The five glimpses after it add nothing (their wall points take a little back).
+  EXPECT_LE(scene.monitor->observation_evidence(TileKey{1, 0}), after_first_glimpse);
 }
 
 TEST(TileMismatchMonitor, WindowsOfADisagreeingPoseAreNotJudged) {
