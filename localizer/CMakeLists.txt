@@ -40,6 +40,7 @@ fleetmap_add_library(localizer
   ukf_measurements.cpp
   voxel_column_index.cpp
   voxel_downsample.cpp
+  voxel_occupancy_grid.cpp
   voxel_stats.cpp
 )
 target_link_libraries(fleetmap_localizer

@@ -141,6 +141,9 @@ Result<std::shared_ptr<NdtTarget>> NdtTarget::build(const std::vector<const std:
       target->keys_.push_back(voxel.key);
     }
   }
+  // Up to 64 voxels a cell: the bitmap then takes at most 16 bytes a cell,
+  // less than the table's slots.
+  target->occupancy_ = VoxelOccupancyGrid::build(target->keys_, 64);
   return target;
 }
 

@@ -10,7 +10,10 @@
 //
 // Lookup is an open-addressing table (linear probing, load <= 0.5) of packed
 // keys: one multiply-shift hash and usually one cache line per probe, with no
-// allocation. Thread safety: immutable after construction; share it as
+// allocation. In front of it, when the cells' bounding box is compact (a
+// tile window is), a presence bitmap with ranks (VoxelOccupancyGrid) answers
+// instead: an empty voxel, most of what a 3x3x3 block asks, is one bit test
+// in a cached bitmap rather than a probe. Thread safety: immutable after construction; share it as
 // shared_ptr<const NdtTarget> across threads (NdtVoxelMap swaps in new ones).
 #pragma once
 
@@ -22,6 +25,7 @@
 #include <vector>
 
 #include "localizer/voxel_key.hpp"
+#include "localizer/voxel_occupancy_grid.hpp"
 #include "localizer/voxel_stats.hpp"
 #include "storage/status.hpp"
 
@@ -98,6 +102,8 @@ class NdtTarget {
   // empty (or invalid).
   static constexpr std::uint32_t kNoCell = ~std::uint32_t{0};
   std::uint32_t cell_index(const VoxelKey& key) const {
+    static_assert(VoxelOccupancyGrid::kNone == kNoCell);
+    if (occupancy_.built()) return occupancy_.find(key);
     if (!key.valid() || slot_keys_.empty()) return kNoCell;
     const std::uint64_t packed = key.packed();
     std::size_t slot = static_cast<std::size_t>(mix_voxel_key(packed)) & slot_mask_;
@@ -136,6 +142,7 @@ class NdtTarget {
   std::vector<std::uint64_t> slot_keys_;   // kEmptyKey marks a free slot
   std::vector<std::uint32_t> slot_cells_;  // index into cells_
   std::size_t slot_mask_ = 0;
+  VoxelOccupancyGrid occupancy_;  // of keys_, when their box is compact enough
   std::vector<std::shared_ptr<const NdtTarget>> coarse_levels_;
 };
 
