@@ -11,7 +11,6 @@
 #include <sstream>
 
 #include "localizer/mismatch_point_record.hpp"
-#include "localizer/ndt_voxel_memo.hpp"
 #include "localizer/voxel_key.hpp"
 
 namespace fleetmap {
@@ -24,26 +23,22 @@ double seconds_since(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
 
-// The cell lookups of a run of points' 3x3x3 blocks: a run of 1024 points
-// (a 1 m target's points at a 0.6 m source leaf) touches a few thousand voxels.
-using BlockMemo = BasicVoxelMemo<12>;
-
-// target.find(key), through the memo.
-const NdtTarget::Cell* find_cell(const NdtTarget& target, const VoxelKey& key, BlockMemo& memo) {
-  const std::uint32_t index = memo.cell_index(target, key);
+// target.find(key). No memo in front: the target's presence bitmap answers
+// the blocks' empty voxels from the cache already, and a memo cost more
+// than it saved.
+const NdtTarget::Cell* find_cell(const NdtTarget& target, const VoxelKey& key) {
+  const std::uint32_t index = target.cell_index(key);
   return index == NdtTarget::kNoCell ? nullptr : &target.cells()[index];
 }
 
 // Squared Mahalanobis distance of p to the nearest-fitting cell of the
 // 3x3x3 voxel block around it (+inf when the block has no cell), and that cell.
-// The cell lookups go through `memo` (neighbouring points share most of
-// their blocks).
 double best_mahalanobis2(const NdtTarget& target, const Eigen::Vector3d& p_target_m, const VoxelKey& center,
-                         const NdtTarget::Cell*& best_cell, BlockMemo& memo) {
+                         const NdtTarget::Cell*& best_cell) {
   double best = std::numeric_limits<double>::infinity();
   best_cell = nullptr;
   auto score = [&](const VoxelKey& key) {
-    if (const NdtTarget::Cell* cell = find_cell(target, key, memo)) {
+    if (const NdtTarget::Cell* cell = find_cell(target, key)) {
       const Eigen::Vector3d q = p_target_m - cell->mean_m;
       const double m2 = q.dot(cell->inverse_covariance * q);
       if (m2 < best) {
@@ -68,11 +63,11 @@ double best_mahalanobis2(const NdtTarget& target, const Eigen::Vector3d& p_targe
 // would (1: within `gate` of some cell, 2: cells, none within it, 3: no
 // cell), but stopping at the first cell within the gate, own voxel first:
 // most points fit the cell of their own voxel.
-std::uint8_t block_fit(const NdtTarget& target, const Eigen::Vector3d& p_target_m, const VoxelKey& center, double gate,
-                       BlockMemo& memo) {
+std::uint8_t block_fit(const NdtTarget& target, const Eigen::Vector3d& p_target_m, const VoxelKey& center,
+                       double gate) {
   bool any = false;  // a cell at a finite distance: best_mahalanobis2's minimum is finite
   auto fits = [&](const VoxelKey& key) {
-    const NdtTarget::Cell* cell = find_cell(target, key, memo);
+    const NdtTarget::Cell* cell = find_cell(target, key);
     if (!cell) return false;
     const Eigen::Vector3d q = p_target_m - cell->mean_m;
     const double m2 = q.dot(cell->inverse_covariance * q);
@@ -262,7 +257,6 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
   // Per judged point: its tile and what the map says about it (parallel, no allocation).
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, hits_m_.size(), 1024),
                     [&](const tbb::blocked_range<std::size_t>& range) {
-                      BlockMemo memo;
                       for (std::size_t h = range.begin(); h != range.end(); ++h) {
                         PointVerdict& v = verdicts_[hit_points_[h]];
                         const Eigen::Vector3d& p_map = hits_m_[h];
@@ -271,16 +265,16 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
                         const VoxelKey key = *target.key_of(p_target);
                         if (h % ray_stride == 0) {
                           const NdtTarget::Cell* cell = nullptr;
-                          const double m2 = best_mahalanobis2(target, p_target, key, cell, memo);
+                          const double m2 = best_mahalanobis2(target, p_target, key, cell);
                           v.kind = m2 <= gate ? 1 : (std::isfinite(m2) ? 2 : 3);
                           // The surface the ray ends on, for its free-space stop distance.
                           if (v.kind == 1) normals_[h] = cell_normal(*cell);
                         } else {
-                          v.kind = block_fit(target, p_target, key, gate, memo);
+                          v.kind = block_fit(target, p_target, key, gate);
                         }
                         // The blurred-map test judges the cell of the voxel the point
                         // falls in (the best-fitting of 27 blurred cells is a lottery).
-                        const NdtTarget::Cell* own = find_cell(target, key, memo);
+                        const NdtTarget::Cell* own = find_cell(target, key);
                         const double thinnest = own ? blob_thinnest_variance(*own, settings_) : 0.0;
                         v.in_blob = thinnest > 0.0;
                         v.cell = key.packed();
@@ -453,7 +447,6 @@ bool TileMismatchMonitor::explained_by_a_shift(const MismatchScan& scan, TileKey
   const std::size_t stride = std::max<std::size_t>(1, misfits / s.shift_test_points);
   std::size_t k = 0, sampled = 0;
   std::uint32_t counts[64] = {0};
-  BlockMemo memo;
   const int steps = static_cast<int>(std::floor(s.shift_test_max_m / s.shift_test_step_m + 1e-9));
   const int shifts = 2 * steps + 1;  // <= 63 (validate)
   for (std::size_t i = 0; i < points.size(); ++i) {
@@ -467,7 +460,7 @@ bool TileMismatchMonitor::explained_by_a_shift(const MismatchScan& scan, TileKey
       const Eigen::Vector3d q = p_target + (j - steps) * s.shift_test_step_m * heading;
       const auto qkey = target.key_of(q);
       if (!qkey) continue;
-      if (block_fit(target, q, *qkey, s.inlier_gate_mahalanobis2, memo) == 1) ++counts[j];
+      if (block_fit(target, q, *qkey, s.inlier_gate_mahalanobis2) == 1) ++counts[j];
     }
   }
   if (sampled == 0) return false;
