@@ -10,10 +10,10 @@
 //
 // Lookup is an open-addressing table (linear probing, load <= 0.5) of packed
 // keys: one multiply-shift hash and usually one cache line per probe, with no
-// allocation. In front of it, when the cells' bounding box is compact (a
-// tile window is), a presence bitmap with ranks (VoxelOccupancyGrid) answers
-// instead: an empty voxel, most of what a 3x3x3 block asks, is one bit test
-// in a cached bitmap rather than a probe. Thread safety: immutable after construction; share it as
+// allocation. In front of it, when the cells' box is compact (a tile window
+// is), a presence bitmap with ranks (VoxelOccupancyGrid) answers: an empty
+// voxel, most of a 3x3x3 block, is one bit test in a cached bitmap, not a
+// probe. Thread safety: immutable after construction; share it as
 // shared_ptr<const NdtTarget> across threads (NdtVoxelMap swaps in new ones).
 #pragma once
 
