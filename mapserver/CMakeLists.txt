@@ -16,6 +16,7 @@ fleetmap_add_library(mapserver
   # Validity: mismatch reports -> scores and repair flags (issue 6, docs/validity.md).
   validity_fusion.cpp
   validity_updater.cpp
+  validity_confirmation.cpp
   validity_detection_scoring.cpp
 )
 target_link_libraries(fleetmap_mapserver

@@ -6,6 +6,8 @@
 #include <nlohmann/json.hpp>
 #include <unordered_set>
 
+#include "mapserver/validity_confirmation.hpp"
+
 namespace fleetmap {
 namespace {
 
@@ -24,7 +26,7 @@ nlohmann::json optional_json(const std::optional<std::int64_t>& v) {
 }
 
 std::string evidence_json(const TileFusionResult& f, const TileHeadRef& head, const ValidityFusionSettings& s,
-                          const nlohmann::json& operator_override) {
+                          const nlohmann::json& operator_override, const nlohmann::json& repair_confirmation) {
   nlohmann::json j = {{"rule", kValidityRuleVersion},
                       {"tile_version", head.version},
                       {"reports",
@@ -51,6 +53,7 @@ std::string evidence_json(const TileFusionResult& f, const TileHeadRef& head, co
                         {"min_reports", s.min_reports},
                         {"min_points", s.min_points}}}};
   if (!operator_override.is_null()) j["operator_override"] = operator_override;
+  if (!repair_confirmation.is_null()) j["repair_confirmation"] = repair_confirmation;
   return j.dump();
 }
 
@@ -136,13 +139,23 @@ Result<TileValidityChange> recompute_tile_validity(TileStore& store, MapId map, 
   } else if (head_info.status().code() != StatusCode::kNotFound) {
     return head_info.status();
   }
-  // The operator's cut-off decides which reports count, so it is read first.
+  // The operator's cut-off decides which reports count, so it is read first;
+  // so does a repair's confirmation of this head (mapserver/validity_confirmation.hpp).
   nlohmann::json override_note = nullptr;
+  nlohmann::json confirmation = nullptr;
   {
     auto stored = store.validity(map, key);
     if (!stored.ok() && stored.status().code() != StatusCode::kNotFound) return stored.status();
-    if (stored.ok()) override_note = operator_override_of(*stored);
-    if (!override_note.is_null()) head.reports_since_received_unix_ms = override_note["at_unix_ms"].get<std::int64_t>();
+    if (stored.ok()) {
+      override_note = operator_override_of(*stored);
+      if (const auto c = repair_confirmation_of(*stored, head.version)) confirmation = nlohmann::json::parse(*c);
+    }
+    // The later of the two verdicts decides: each supersedes the reports received before it.
+    for (const nlohmann::json* verdict : {&override_note, &confirmation}) {
+      if (verdict->is_null()) continue;
+      head.reports_since_received_unix_ms =
+          std::max(head.reports_since_received_unix_ms, (*verdict)["at_unix_ms"].get<std::int64_t>());
+    }
   }
 
   // Page by page: the fusion keeps only the head's counted reports, in
@@ -178,7 +191,7 @@ Result<TileValidityChange> recompute_tile_validity(TileStore& store, MapId map, 
   change.validity.key = key;
   change.validity.score = change.fusion.score;
   change.validity.flagged = change.fusion.flagged;
-  change.validity.evidence_json = evidence_json(change.fusion, head, settings, override_note);
+  change.validity.evidence_json = evidence_json(change.fusion, head, settings, override_note, confirmation);
   change.validity.updated_unix_ms = 0;  // the store stamps it
   FLEETMAP_RETURN_IF_ERROR(store.put_validity(map, change.validity));
   change.written = true;

@@ -20,6 +20,7 @@ fleetmap_add_library(repair
   vertical_gap_fill.cpp
   repair_validation.cpp
   repair_gate.cpp
+  head_confirmation.cpp
   repair_commit.cpp
   cloud_accuracy.cpp
 )

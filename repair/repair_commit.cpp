@@ -2,6 +2,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "mapserver/validity_confirmation.hpp"
+
 namespace fleetmap {
 
 Result<std::optional<TileVersionInfo>> StoreRepairLedger::head(TileKey key) {
@@ -19,10 +21,7 @@ Result<TileVersionInfo> StoreRepairLedger::publish(TileKey key, std::int64_t ver
 
 StoreRepairMap::StoreRepairMap(std::shared_ptr<TileStore> store, std::unique_ptr<StoreTileSource> source,
                                std::string uri)
-    : store_(std::move(store)),
-      source_(std::move(source)),
-      ledger_(*store_, source_->map().id),
-      uri_(std::move(uri)) {}
+    : store_(std::move(store)), source_(std::move(source)), ledger_(*store_, source_->map().id), uri_(std::move(uri)) {}
 
 Result<std::unique_ptr<StoreRepairMap>> StoreRepairMap::open(std::shared_ptr<TileStore> store,
                                                              const std::string& map_name, std::string store_uri) {
@@ -33,6 +32,11 @@ Result<std::unique_ptr<StoreRepairMap>> StoreRepairMap::open(std::shared_ptr<Til
 
 Result<std::vector<TileValidity>> StoreRepairMap::flagged() {
   return store_->list_validity(info().id, /*flagged_only=*/true);
+}
+
+Result<TileValidity> StoreRepairMap::confirm_head(TileKey key, std::int64_t head_version, const std::string& author,
+                                                  const std::string& evidence_json) {
+  return confirm_tile_head(*store_, info().id, key, head_version, author, evidence_json);
 }
 
 std::string StoreRepairMap::describe() const {

@@ -62,6 +62,16 @@ class RepairMap : public RepairLedger {
   virtual Status verify_reads_current() = 0;
   // Where the map is, for messages ("map 'sim' in store x.db").
   virtual std::string describe() const = 0;
+  // Records that the repair found head `head_version` of `key` right
+  // (repair/head_confirmation.hpp): a validity event that clears the flag
+  // and starts the tile's validity fresh (mapserver/validity_confirmation.hpp).
+  // kAborted when the head moved; kUnimplemented where the map cannot record
+  // it (the caller then treats the tile as before: the gate decides).
+  virtual Result<TileValidity> confirm_head(TileKey key, std::int64_t head_version, const std::string& author,
+                                            const std::string& evidence_json) {
+    (void)key, (void)head_version, (void)author, (void)evidence_json;
+    return Unimplemented("confirming a head is not supported on " + describe());
+  }
 };
 
 // RepairLedger over a TileStore (the caller keeps the store alive).
@@ -92,9 +102,11 @@ class StoreRepairMap final : public RepairMap {
   const MapInfo& info() const override { return source_->map(); }
   TileSource& tiles() override { return *source_; }
   Result<std::vector<TileValidity>> flagged() override;
-  Status check_can_commit() override { return Status::Ok(); }  // whoever opens the file may write it
+  Status check_can_commit() override { return Status::Ok(); }      // whoever opens the file may write it
   Status verify_reads_current() override { return Status::Ok(); }  // every fetch reads the store
   std::string describe() const override;
+  Result<TileValidity> confirm_head(TileKey key, std::int64_t head_version, const std::string& author,
+                                    const std::string& evidence_json) override;
 
  private:
   StoreRepairMap(std::shared_ptr<TileStore> store, std::unique_ptr<StoreTileSource> source, std::string uri);
@@ -131,8 +143,8 @@ struct RepairCommitOutcome {
   std::optional<TileVersionInfo> published;  // when it became the head
   int conflict_retries = 0;
   std::optional<std::int64_t> replaced_version;  // the head it was finally based on
-  bool revalidated = false;                  // the evidence and decision are from a re-validation
-  std::string publish_error;                 // why publishing failed (it stays proposed)
+  bool revalidated = false;                      // the evidence and decision are from a re-validation
+  std::string publish_error;                     // why publishing failed (it stays proposed)
 };
 
 // kAborted when the head moved more than max_retries times; kInvalidArgument

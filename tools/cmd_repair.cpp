@@ -2,7 +2,7 @@
 // as gated, versioned changes (issue 6, "Repair").
 //
 //   fleetmap repair --dataset DIR (--db MAP.db | --server URL [--token T]) --trajectory TRAJ.csv
-//                   [--tiles IX,IY;IX,IY | --flagged] [--no-publish] [--dry-run]
+//                   [--tiles IX,IY;IX,IY | --flagged] [--no-publish] [--no-confirm] [--dry-run]
 //                   [--author NAME] [--evaluate-against DIR/truth/current_scene.pcd] [--json]
 //
 // --db works on the store itself; --server on a map server over HTTP
@@ -19,7 +19,11 @@
 // carving (repair/tile_rebuild.hpp), validates the result on held-out sweeps
 // and at the seams (repair/repair_validation.hpp), commits each tile as a
 // proposed version and publishes it when the gate passes (repair/repair_gate.hpp,
-// repair/repair_commit.hpp). --evaluate-against measures each rebuilt tile
+// repair/repair_commit.hpp). Before that, the head the rebuild would replace
+// is judged by the same comparison (repair/head_confirmation.hpp): a head
+// that explains the recording at least as well is confirmed instead (its
+// flag was false; mapserver/validity_confirmation.hpp) and nothing is
+// committed for it. --evaluate-against measures each rebuilt tile
 // against a reference cloud of the world as it is (the simulator's truth).
 //
 // `fleetmap repair --pose-source trajectory --trajectory DIR/ground_truth.tum`
@@ -42,6 +46,7 @@
 #include "localizer/trajectory_io.hpp"
 #include "mapserver/store_tile_source.hpp"
 #include "repair/cloud_accuracy.hpp"
+#include "repair/head_confirmation.hpp"
 #include "repair/repair_commit.hpp"
 #include "repair/repair_gate.hpp"
 #include "repair/repair_scan_selection.hpp"
@@ -74,6 +79,7 @@ struct RepairOptions {
   std::string author = "repair";
   std::string evaluate_against;
   bool json = false;
+  bool no_confirm = false;
   int max_retries = 1;
   std::string pose_source;  // empty: the settings file's, else auto
   std::string config;       // settings file (TOML)
@@ -110,6 +116,20 @@ nlohmann::json validation_json(const HeldOutFigures& h, const TileValidation& v,
           {"seam_points", v.seam_points},
           {"seams", seams},
           {"gate", {{"publish", g.publish}, {"reasons", g.reasons}}}};
+}
+
+// The head compared with the rebuild (repair/head_confirmation.hpp).
+nlohmann::json head_json(const HeadFigures& h, const HeadConfirmation& c, std::int64_t version) {
+  nlohmann::json j = validation_json(h.heldout, h.validation, GateDecision{c.confirm, c.reasons});
+  j.erase("gate");
+  j["version"] = version;
+  j["free_space"] = {
+      {"rays", h.rays}, {"violating_rays", h.violating_rays}, {"violating_fraction", h.violating_fraction()}};
+  j["coverage"] = {
+      {"columns", h.columns}, {"observed_columns", h.observed_columns}, {"observed_fraction", h.observed_fraction()}};
+  j["confirm"] = c.confirm;
+  j["reasons"] = c.reasons;
+  return j;
 }
 
 // The map a repair works on: the store itself (--db) or a map server (--server).
@@ -203,9 +223,12 @@ Status run_repair(const RepairOptions& o) {
   const RepairGateSettings& gate_settings = repair_settings.gate;
   nlohmann::json report = {{"map", map.name}, {"target", target.describe()}, {"stretches", nlohmann::json::array()}};
   std::set<TileKey> done;
-  std::size_t published = 0, proposed = 0;
+  std::size_t published = 0, proposed = 0, confirmed = 0;
+  HeadConfirmationSettings confirmation_settings;
+  confirmation_settings.enabled = !o.no_confirm;
+  nlohmann::json confirmed_list = nlohmann::json::array();
   nlohmann::json committed_list = nlohmann::json::array();
-  std::vector<TileKey> committed, not_committed;
+  std::vector<TileKey> committed, not_committed, confirmed_keys;
   std::set<TileKey> settled;  // committed, failed, or rebuilt empty (nothing to commit)
   Status first_failure;       // the first commit (or read of the map) that failed
   bool stopped = false;       // a failure that later commits would repeat (server gone, no right)
@@ -316,7 +339,57 @@ Status run_repair(const RepairOptions& o) {
         }
       }
       if (cloud.points.empty()) settled.insert(k);
-      if (!o.dry_run && !cloud.points.empty() && !stopped) {
+      // Was the flag false? The head judged by the rebuild's own comparison;
+      // a confirmed head is kept and re-validated instead of replaced.
+      std::optional<HeadConfirmation> head_check;
+      if (confirmation_settings.enabled && heads[k] && !cloud.points.empty() && !stopped) {
+        auto head_tile = source.fetch(k);
+        if (head_tile.ok() && (*head_tile)->info.version == *heads[k] && !(*head_tile)->cloud.points.empty()) {
+          auto figures = measure_head(rebuilt->clouds, k, (*head_tile)->cloud, rebuilt->heldout, source, grid, excluded,
+                                      validation_settings, confirmation_settings);
+          if (const Status reads = target.verify_reads_current(); !reads.ok()) {
+            stop(reads);
+          } else if (figures.ok()) {
+            head_check = judge_head(*figures, tv, gate_settings, confirmation_settings);
+            tj["head"] = head_json(*figures, *head_check, *heads[k]);
+            if (reference) {
+              if (auto acc = measure_cloud_accuracy((*head_tile)->cloud, grid, *reference); acc.ok()) {
+                tj["head"]["truth"] = {
+                    {"mean_m", acc->mean_m}, {"median_m", acc->median_m}, {"completeness", acc->completeness}};
+              }
+            }
+          } else {
+            tj["head"] = {{"error", figures.status().to_string()}};
+          }
+        } else if (!head_tile.ok() && head_tile.status().code() != StatusCode::kNotFound) {
+          const Status reads = target.verify_reads_current();
+          if (!reads.ok()) stop(reads);
+          tj["head"] = {{"error", head_tile.status().to_string()}};
+        }
+      }
+      if (head_check && head_check->confirm && !o.dry_run && !stopped) {
+        nlohmann::json evidence = {
+            {"repair", {{"dataset", o.dataset}, {"trajectory", o.trajectory}, {"author", author}}},
+            {"head", tj["head"]},
+            {"rebuild", validation_json(validation.heldout, tv, gate)}};
+        evidence["rebuild"]["stretch"] = {{"first_scan", stretch.first_scan}, {"last_scan", stretch.last_scan}};
+        if (tj.contains("truth")) evidence["rebuild"]["truth"] = tj["truth"];
+        auto c = target.confirm_head(k, *heads[k], author, evidence.dump());
+        if (c.ok()) {
+          settled.insert(k);
+          ++confirmed;
+          tj["confirmation"] = {{"state", "confirmed"}, {"version", *heads[k]}};
+          confirmed_list.push_back({{"key", {k.ix, k.iy}}, {"version", *heads[k]}});
+          confirmed_keys.push_back(k);
+        } else {
+          // The head moved, or the map cannot record it: the rebuild goes the gate's way.
+          tj["confirmation"] = {{"error", c.status().to_string()}};
+          const StatusCode code = c.status().code();
+          if (code != StatusCode::kAborted && code != StatusCode::kUnimplemented) stop(c.status());
+        }
+      }
+      const bool head_confirmed = tj.contains("confirmation") && tj["confirmation"].contains("state");
+      if (!o.dry_run && !cloud.points.empty() && !stopped && !head_confirmed) {
         settled.insert(k);
         // The evidence attached to the version: the tile's validation figures,
         // how it was rebuilt, and from what.
@@ -400,6 +473,10 @@ Status run_repair(const RepairOptions& o) {
                       t["completeness"].get<double>());
         }
         std::printf("  -> %s", gate.publish ? "gate passed" : "gate failed");
+        if (head_check && head_check->confirm) {
+          std::printf(", head v%lld explains the recording as well: %s", static_cast<long long>(*heads[k]),
+                      head_confirmed ? "confirmed, kept" : (o.dry_run ? "would be confirmed" : "NOT confirmed"));
+        }
         if (tj.contains("commit") && tj["commit"].contains("version")) {
           std::printf(", v%lld %s", static_cast<long long>(tj["commit"]["version"].get<std::int64_t>()),
                       tj["commit"]["state"].get<std::string>().c_str());
@@ -412,6 +489,9 @@ Status run_repair(const RepairOptions& o) {
         }
         std::printf("\n");
         for (const std::string& r : gate.reasons) std::printf("    reason: %s\n", r.c_str());
+        if (head_check && !head_check->confirm && !head_check->reasons.empty()) {
+          std::printf("    head not confirmed: %s\n", head_check->reasons.front().c_str());
+        }
       }
     }
     report["stretches"].push_back(sj);
@@ -438,19 +518,21 @@ Status run_repair(const RepairOptions& o) {
   }
   report["published"] = published;
   report["proposed"] = proposed;
+  report["confirmed"] = confirmed_list;
   report["committed"] = committed_list;
   report["not_committed"] = key_list(not_committed);
   report["not_attempted"] = key_list(not_attempted);
   // Which tiles are in the map now and which are not, in one line.
   std::string outcome = "committed: " + key_list(committed);
+  if (!confirmed_keys.empty()) outcome += "; heads confirmed: " + key_list(confirmed_keys);
   if (!not_committed.empty()) outcome += "; NOT committed: " + key_list(not_committed);
   if (stopped) outcome += "; not attempted: " + key_list(not_attempted);
   if (!first_failure.ok()) report["error"] = first_failure.to_string();
   if (o.json) {
     std::cout << report.dump(2) << "\n";
   } else {
-    std::printf("%zu tiles published, %zu left proposed for an operator%s\n", published, proposed,
-                o.dry_run ? " (dry run: nothing committed)" : "");
+    std::printf("%zu tiles published, %zu heads confirmed, %zu left proposed for an operator%s\n", published, confirmed,
+                proposed, o.dry_run ? " (dry run: nothing committed)" : "");
     if (!first_failure.ok()) std::printf("%s\n", outcome.c_str());
   }
   if (!first_failure.ok()) {
@@ -481,6 +563,9 @@ void add_repair_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_flag("--flagged", o->flagged, "Rebuild every tile the validity model flagged");
   cmd->add_flag("--no-publish", o->no_publish, "Commit as proposed only, even when the gate passes");
   cmd->add_flag("--dry-run", o->dry_run, "Rebuild and validate, commit nothing");
+  cmd->add_flag("--no-confirm", o->no_confirm,
+                "Never confirm a head that explains the recording as well as the rebuild (commit the rebuild as the "
+                "gate decides)");
   cmd->add_option("--author", o->author,
                   "Author recorded in the versions with --db (with --server the server records the token's name)")
       ->capture_default_str();

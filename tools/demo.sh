@@ -222,6 +222,8 @@ for s in r["stretches"]:
         acc = f"  truth mean {truth['mean_m']:.3f} m" if "mean_m" in truth else ""
         c = t.get("commit", {})
         committed = f"v{c['version']} {c['state']} by {c['author']}" if "version" in c else f"not committed: {c.get('error', '')}"
+        if t.get("confirmation", {}).get("state") == "confirmed":
+            committed = f"head v{t['confirmation']['version']} confirmed (it explains the recording as well), nothing committed"
         print(f"  tile {k[0]},{k[1]}: {t['points']} points, held-out {t['heldout']['converged']}/{t['heldout']['sweeps']} converged, "
               f"seam step {t['seam_step_m']:.3f} m{acc} -> gate {'passed' if t['gate']['publish'] else 'failed'}, "
               f"{committed}")

@@ -4,11 +4,14 @@
 #include "mapserver/validity_updater.hpp"
 
 #include <gtest/gtest.h>
-#include <nlohmann/json.hpp>
 #include <stdlib.h>
 
+#include <chrono>
 #include <filesystem>
+#include <nlohmann/json.hpp>
+#include <thread>
 
+#include "mapserver/validity_confirmation.hpp"
 #include "storage/open_store.hpp"
 #include "storage/tile_codec.hpp"
 #include "tests/mapserver/validity_test_reports.hpp"
@@ -145,7 +148,7 @@ TEST_F(ValidityUpdaterTest, UpdateAllFindsEveryReportedOrScoredTile) {
   ASSERT_TRUE(all.ok()) << all.status();
   EXPECT_EQ(all->tiles.size(), 3u);
   EXPECT_TRUE(store_->validity(map_, {2, 1})->flagged);
-  EXPECT_TRUE(store_->validity(map_, {7, 7})->flagged);  // the world has something the map lacks
+  EXPECT_TRUE(store_->validity(map_, {7, 7})->flagged);   // the world has something the map lacks
   EXPECT_FALSE(store_->validity(map_, {1, 1})->flagged);  // no evidence: intact
   EXPECT_EQ(all->unflagged, 1u);
 }
@@ -153,8 +156,8 @@ TEST_F(ValidityUpdaterTest, UpdateAllFindsEveryReportedOrScoredTile) {
 TEST_F(ValidityUpdaterTest, ANewerFusionFromAnotherProcessIsNotOverwritten) {
   add(scripted_report("a1", "robot-a", kT0Ms, true));
   // Another server fused more reports (a larger last_report_id) for v1.
-  const std::string newer = std::string(R"({"rule":")") + kValidityRuleVersion +
-                            R"(","tile_version":1,"last_report_id":999999})";
+  const std::string newer =
+      std::string(R"({"rule":")") + kValidityRuleVersion + R"(","tile_version":1,"last_report_id":999999})";
   ASSERT_TRUE(store_->put_validity(map_, {{1, 1}, 0.3, true, newer, 0}).ok());
   auto change = recompute_tile_validity(*store_, map_, {1, 1}, {});
   ASSERT_TRUE(change.ok());
@@ -174,9 +177,11 @@ TEST_F(ValidityUpdaterTest, AnOperatorVerdictSupersedesEarlierReports) {
   auto reports = store_->list_reports(map_, 0, TileKey{1, 1}, 100);
   ASSERT_TRUE(reports.ok());
   const std::int64_t verdict_ms = reports->back().received_unix_ms + 1;
-  ASSERT_TRUE(store_->put_validity(map_, {{1, 1}, 1.0, false,
-                                          R"({"source":"operator","author":"alice","reason":"checked"})", verdict_ms})
-                  .ok());
+  ASSERT_TRUE(
+      store_
+          ->put_validity(
+              map_, {{1, 1}, 1.0, false, R"({"source":"operator","author":"alice","reason":"checked"})", verdict_ms})
+          .ok());
   // Recomputing (e.g. on a report for another robot's pass) keeps the verdict:
   // the three earlier reports no longer count.
   auto kept = recompute_tile_validity(*store_, map_, {1, 1}, {});
@@ -189,6 +194,58 @@ TEST_F(ValidityUpdaterTest, AnOperatorVerdictSupersedesEarlierReports) {
   // ... and again, from this rule's own evidence.
   ASSERT_TRUE(recompute_tile_validity(*store_, map_, {1, 1}, {}).ok());
   EXPECT_FALSE(store_->validity(map_, {1, 1})->flagged);
+}
+
+// A repair that found the flagged head right (mapserver/validity_confirmation.hpp):
+// the flag clears, the reports before it no longer count, the comparison
+// stays in the evidence, and the next robot's reports count from scratch.
+TEST_F(ValidityUpdaterTest, ARepairConfirmationStartsTheHeadFresh) {
+  for (int i = 0; i < 3; ++i) add(scripted_report("c" + std::to_string(i), "robot-a", kT0Ms + i * 1000, true));
+  ASSERT_TRUE(recompute_tile_validity(*store_, map_, {1, 1}, {}).ok());
+  ASSERT_TRUE(store_->validity(map_, {1, 1})->flagged);
+  auto reports = store_->list_reports(map_, 0, TileKey{1, 1}, 100);
+  ASSERT_TRUE(reports.ok());
+  const std::int64_t at_ms = reports->back().received_unix_ms + 1;
+
+  // Only for the head the comparison was made on, with evidence that is an object.
+  EXPECT_EQ(confirm_tile_head(*store_, map_, {1, 1}, 2, "repair", "{}", at_ms).status().code(), StatusCode::kAborted);
+  EXPECT_EQ(confirm_tile_head(*store_, map_, {1, 1}, 1, "repair", "[1]", at_ms).status().code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ(confirm_tile_head(*store_, map_, {1, 1}, 1, "", "{}", at_ms).status().code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(confirm_tile_head(*store_, map_, {7, 7}, 1, "repair", "{}", at_ms).status().code(), StatusCode::kNotFound);
+  EXPECT_TRUE(store_->validity(map_, {1, 1})->flagged);
+
+  auto confirmed = confirm_tile_head(*store_, map_, {1, 1}, 1, "repair", R"({"head":{"confirm":true}})", at_ms);
+  ASSERT_TRUE(confirmed.ok()) << confirmed.status();
+  EXPECT_FALSE(store_->validity(map_, {1, 1})->flagged);
+  EXPECT_DOUBLE_EQ(store_->validity(map_, {1, 1})->score, 1.0);
+
+  // The fusion keeps it (the three condemning reports came before it) and carries it.
+  auto kept = recompute_tile_validity(*store_, map_, {1, 1}, {});
+  ASSERT_TRUE(kept.ok()) << kept.status();
+  EXPECT_FALSE(kept->validity.flagged);
+  EXPECT_DOUBLE_EQ(kept->validity.score, 1.0);
+  EXPECT_EQ(kept->fusion.reports_counted, 0u);
+  auto e = nlohmann::json::parse(kept->validity.evidence_json);
+  EXPECT_EQ(e["repair_confirmation"]["at_unix_ms"], at_ms);
+  EXPECT_EQ(e["repair_confirmation"]["tile_version"], 1);
+  EXPECT_EQ(e["repair_confirmation"]["evidence"]["head"]["confirm"], true);
+  ASSERT_TRUE(recompute_tile_validity(*store_, map_, {1, 1}, {}).ok());
+  EXPECT_FALSE(store_->validity(map_, {1, 1})->flagged);
+
+  // Reports received after it count: a tile that is broken after all is flagged again.
+  std::this_thread::sleep_for(std::chrono::milliseconds(5));  // received strictly after the confirmation
+  for (int i = 0; i < 3; ++i) add(scripted_report("d" + std::to_string(i), "robot-b", kT0Ms + 10000 + i * 1000, true));
+  auto again = recompute_tile_validity(*store_, map_, {1, 1}, {});
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(again->fusion.reports_counted, 3u);
+  EXPECT_TRUE(again->validity.flagged);
+
+  // A new head starts fresh by itself; the old confirmation no longer applies.
+  ASSERT_TRUE(commit({1, 1}, 1, 7).ok());
+  auto moved = recompute_tile_validity(*store_, map_, {1, 1}, {});
+  ASSERT_TRUE(moved.ok());
+  EXPECT_FALSE(nlohmann::json::parse(moved->validity.evidence_json).contains("repair_confirmation"));
 }
 
 TEST_F(ValidityUpdaterTest, BadSettingsAndMissingMapsAreErrors) {

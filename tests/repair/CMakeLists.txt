@@ -30,5 +30,6 @@ fleetmap_add_test(repair_pose_graph_test SOURCES pose_graph_test.cpp LIBS fleetm
 fleetmap_add_test(repair_occupancy_fusion_test SOURCES occupancy_fusion_test.cpp LIBS fleetmap::repair)
 fleetmap_add_test(repair_vertical_gap_fill_test SOURCES vertical_gap_fill_test.cpp LIBS fleetmap::repair)
 fleetmap_add_test(repair_gate_test SOURCES repair_gate_test.cpp LIBS fleetmap::repair fleetmap::storage)
+fleetmap_add_test(repair_head_confirmation_test SOURCES head_confirmation_test.cpp LIBS fleetmap::repair)
 fleetmap_add_test(repair_loam_settings_from_lidar_test SOURCES loam_settings_from_lidar_test.cpp LIBS fleetmap::repair)
 fleetmap_add_test(repair_accuracy_test SOURCES repair_accuracy_test.cpp LIBS fleetmap::repair)

@@ -9,7 +9,8 @@
 #   pass1   import the prior map, localize with detection and reports, fuse
 #           validity; keeps DIR/pass1.db (the state the repair starts from)
 #   repair  copy pass1.db to loop.db, repair the flagged tiles from pass 1's
-#           recording (DIR/repair.json)
+#           recording (DIR/repair.json): each rebuilt and published, left
+#           proposed, or its head confirmed (repair/head_confirmation.hpp)
 #   pass2   localize pass 2 on loop.db with detection and reports, fuse
 #           validity (DIR/validity2.json), error inside the rebuilt tiles
 #           (DIR/tiles_pass2.json); prints the summary
@@ -29,7 +30,7 @@ repo_root=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
 build_dir=${FLEETMAP_BUILD_DIR:-"$repo_root/build"}
 fleetmap="$build_dir/tools/fleetmap"
 duration_s=${FLEETMAP_DEMO_DURATION:-160}
-[[ $# -ge 1 ]] || { sed -n '2,28p' "${BASH_SOURCE[0]}"; exit 2; }
+[[ $# -ge 1 ]] || { sed -n '2,29p' "${BASH_SOURCE[0]}"; exit 2; }
 work=$1
 shift
 stages=("$@")
@@ -102,11 +103,23 @@ for s in r["stretches"]:
     for t in s.get("tiles", []):
         tr = t.get("truth", {})
         g = t["gate"]
-        print("tile %4d,%-4d %6d pts  truth %s  compl %s  gate %s %s" % (
+        state = t.get("confirmation", {}).get("state") or t.get("commit", {}).get("state", "not committed")
+        print("tile %4d,%-4d %6d pts  truth %s  compl %s  gate %s %s -> %s" % (
             t["key"][0], t["key"][1], t["points"],
             "%.3f m" % tr["mean_m"] if "mean_m" in tr else "n/a",
             "%.2f" % tr["completeness"] if "completeness" in tr else "n/a",
-            "passed" if g["publish"] else "failed", "; ".join(g["reasons"])))
+            "passed" if g["publish"] else "failed", "; ".join(g["reasons"]), state))
+        h = t.get("head")
+        if h and "heldout" in h:
+            ht = h.get("truth", {})
+            print("     head v%d truth %s  fit %.3f (rebuild %.3f)  no map near %.3f (rebuild %.3f)  rays seen through %.3f of %d"
+                  "  columns seen %.2f  -> %s" % (
+                h["version"], "%.3f m" % ht["mean_m"] if "mean_m" in ht else "n/a",
+                h["heldout"]["tile_inlier_fraction"], t["heldout"]["tile_inlier_fraction"],
+                h["completeness"]["unsupported_fraction"], t["completeness"]["unsupported_fraction"],
+                h["free_space"]["violating_fraction"], h["free_space"]["rays"], h["coverage"]["observed_fraction"],
+                "confirm" if h["confirm"] else "not confirmed: " + "; ".join(h["reasons"])))
+print("repair: %d published, %d confirmed, %d proposed" % (r["published"], len(r.get("confirmed", [])), r["proposed"]))
 v = json.load(open(os.path.join(w, "validity2.json")))
 flagged = [t for t in v["tiles"] if t.get("flagged")]
 print("pass 2 flags: %d %s" % (len(flagged), " ".join("%d,%d (%.3f)" % (t["key"][0], t["key"][1], t["score"]) for t in flagged)))
