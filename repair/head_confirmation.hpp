@@ -60,8 +60,16 @@ struct HeadConfirmationSettings {
   double coverage_column_m = 2.0;
   double min_observed_fraction = 0.2;
   std::size_t min_views = 3;
-  FreeSpaceSettings free_space;  // the detector's defaults
+  // The detector's test, but with more rays per sweep than a robot casts
+  // live (FreeSpaceSettings::max_rays, 600, a time budget per scan): a tile
+  // 30-40 m from the route is crossed by a few dozen of those.
+  FreeSpaceSettings free_space = detector_rays(5000);
   Status validate() const;
+  static FreeSpaceSettings detector_rays(std::size_t max_rays) {
+    FreeSpaceSettings s;
+    s.max_rays = max_rays;
+    return s;
+  }
 };
 
 // The head's figures, measured as the rebuild's are.

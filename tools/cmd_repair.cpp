@@ -342,6 +342,8 @@ Status run_repair(const RepairOptions& o) {
       // Was the flag false? The head judged by the rebuild's own comparison;
       // a confirmed head is kept and re-validated instead of replaced.
       std::optional<HeadConfirmation> head_check;
+      if (confirmation_settings.enabled && !heads[k])
+        tj["head"] = {{"note", "the tile has no head: nothing to confirm"}};
       if (confirmation_settings.enabled && heads[k] && !cloud.points.empty() && !stopped) {
         auto head_tile = source.fetch(k);
         if (head_tile.ok() && (*head_tile)->info.version == *heads[k] && !(*head_tile)->cloud.points.empty()) {
