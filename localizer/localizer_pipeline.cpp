@@ -40,7 +40,7 @@ Result<std::unique_ptr<Localizer>> Localizer::create(const LocalizerSettings& se
       FLEETMAP_ASSIGN_OR_RETURN(
           loc->mismatch_, MismatchHooks::create(loc->settings_.mismatch, tiles->map().tile_size_m, loc->map_->window(),
                                                 loc->settings_.exclude_broken_tiles, loc->report_sink_,
-                                                loc->settings_.overlap_mismatch));
+                                                loc->settings_.overlap_mismatch, loc->settings_.wait_for_tiles));
     }
   }
   loc->method_ = make_localization_method(

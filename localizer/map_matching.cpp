@@ -29,7 +29,8 @@ bool MapMatching::post_position(const Eigen::Vector3d& position_m, ScanStageTime
 
 std::shared_ptr<const NdtTarget> MapMatching::take_target(bool replanned, ScanStageTimes& times) {
   const auto start = std::chrono::steady_clock::now();
-  if (replanned && wait_for_tiles_) window_->wait_idle();
+  // The listener's per-tile work (the mismatch monitor's) goes on beside the match.
+  if (replanned && wait_for_tiles_) window_->wait_target();
   auto target = window_->target();
   times.tile_window_s += seconds_since(start);
   return target;

@@ -34,7 +34,8 @@ class MapMatching {
   std::shared_ptr<const NdtTarget> current_target(const Eigen::Vector3d& position_m, ScanStageTimes& times);
   // current_target() in two halves, so that work that needs no map runs
   // beside the tile loads of a re-plan: post_position() returns whether it
-  // re-planned, take_target() then waits for the loads (wait_for_tiles).
+  // re-planned, take_target() then waits for the loads (wait_for_tiles; the
+  // target's, not the tile listener's: MapTargetManager::wait_target).
   bool post_position(const Eigen::Vector3d& position_m, ScanStageTimes& times);
   std::shared_ptr<const NdtTarget> take_target(bool replanned, ScanStageTimes& times);
   // The tracking match, timed into times.match_s and match_level_s;

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iterator>
 
 namespace fleetmap {
 
@@ -15,6 +16,7 @@ Status MapWindowSettings::validate() const {
     return InvalidArgument("map window: replan/recenter distances and max_tiles must be positive");
   }
   if (!(min_validity >= 0.0 && min_validity <= 1.0)) return InvalidArgument("map window: min_validity in [0, 1]");
+  if (max_prefetched_tiles > max_tiles) return InvalidArgument("map window: max_prefetched_tiles above max_tiles");
   return Status::Ok();
 }
 
@@ -64,14 +66,27 @@ bool MapTargetManager::request(const Eigen::Vector3d& position_m) {
     std::lock_guard<std::mutex> lock(mutex_);
     planned_center_ = position_m;
     pending_center_ = position_m;
+    ++posted_plans_;
   }
   wake_.notify_all();
   return true;
 }
 
+void MapTargetManager::wait_target() {
+  std::unique_lock<std::mutex> lock(mutex_);
+  const std::uint64_t plan = posted_plans_;
+  idle_.wait(lock, [&] { return published_plans_ >= plan; });
+}
+
 void MapTargetManager::wait_idle() {
   std::unique_lock<std::mutex> lock(mutex_);
-  idle_.wait(lock, [&] { return !busy_ && !pending_center_; });
+  const std::uint64_t plan = posted_plans_;
+  idle_.wait(lock, [&] { return finished_plans_ >= plan; });
+}
+
+void MapTargetManager::wait_loaded_ahead() {
+  std::unique_lock<std::mutex> lock(mutex_);
+  idle_.wait(lock, [&] { return finished_plans_ >= posted_plans_ && !loading_ahead_; });
 }
 
 std::shared_ptr<const NdtTarget> MapTargetManager::target() const {
@@ -162,8 +177,12 @@ std::size_t MapTargetManager::memory_bound_bytes() const {
   // typical, the bound is what the statistics of a full column would need
   // only for walls): stats + finished voxel + target cell per voxel.
   const double voxels_per_tile_2d = std::pow(grid_.tile_size_m() / voxel_settings_.resolution_m, 2.0);
+  // Tiles loaded ahead hold their statistics too (and their decoded cloud,
+  // which the resident ones no longer do: a store tile's points are a
+  // fraction of its voxels' bytes).
   const std::size_t per_voxel = sizeof(VoxelStatsEntry) + sizeof(NdtVoxel) + sizeof(NdtTarget::Cell) + 32;
-  return static_cast<std::size_t>(max_resident_tiles() * voxels_per_tile_2d * 8.0) * per_voxel;
+  const std::size_t tiles = max_resident_tiles() + settings_.max_prefetched_tiles;
+  return static_cast<std::size_t>(static_cast<double>(tiles) * voxels_per_tile_2d * 8.0) * per_voxel;
 }
 
 double MapTargetManager::distance_to_tile(const Box2d& box, double x, double y) {
@@ -173,40 +192,59 @@ double MapTargetManager::distance_to_tile(const Box2d& box, double x, double y) 
 }
 
 void MapTargetManager::worker_loop() {
+  // A jump of the pose (a relocalization) is no motion to extrapolate.
+  constexpr double kMaxPredictedStepPlans = 4.0;
+  std::optional<Eigen::Vector3d> load_ahead_of;  // predicted center of the next plan
   while (true) {
     Eigen::Vector3d center;
+    std::uint64_t plan = 0;
     {
       std::unique_lock<std::mutex> lock(mutex_);
-      wake_.wait(lock, [&] { return stop_ || pending_center_.has_value(); });
+      wake_.wait(lock, [&] { return stop_ || pending_center_.has_value() || load_ahead_of.has_value(); });
       if (stop_) return;
-      center = *pending_center_;
-      pending_center_.reset();
-      busy_ = true;
+      if (pending_center_) {
+        center = *pending_center_;
+        pending_center_.reset();
+        plan = posted_plans_;
+      }
     }
-    execute_plan(center);
+    if (plan == 0) {  // nothing posted: load ahead
+      prefetch_next(*load_ahead_of);
+      load_ahead_of.reset();
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        loading_ahead_ = false;
+      }
+      idle_.notify_all();
+      continue;
+    }
+    execute_plan(center, plan);
+    load_ahead_of.reset();
+    if (last_plan_center_ && settings_.max_prefetched_tiles > 0) {
+      const Eigen::Vector3d step = center - *last_plan_center_;
+      if (step.head<2>().norm() <= kMaxPredictedStepPlans * settings_.replan_distance_m) load_ahead_of = center + step;
+    }
+    if (!load_ahead_of) prefetched_.clear();  // nothing predicted: hold nothing stale
+    last_plan_center_ = center;
     {
       std::lock_guard<std::mutex> lock(mutex_);
-      busy_ = false;
+      finished_plans_ = plan;
+      loading_ahead_ = load_ahead_of.has_value();
     }
     idle_.notify_all();
   }
 }
 
-void MapTargetManager::execute_plan(const Eigen::Vector3d& center_m) {
+std::optional<std::vector<TileKey>> MapTargetManager::wanted_tiles(const Eigen::Vector3d& center_m) {
   const double r = settings_.load_radius_m;
   const Box2d box{center_m.x() - r, center_m.y() - r, center_m.x() + r, center_m.y() + r};
+  auto range = grid_.key_range(box);
+  if (!range.ok()) return std::nullopt;
+  auto keys = source_.keys_in(*range);
+  if (!keys.ok()) return std::nullopt;
   std::vector<TileKey> wanted;
-  bool listing_failed = false;
-  if (auto range = grid_.key_range(box); range.ok()) {
-    if (auto keys = source_.keys_in(*range); keys.ok()) {
-      for (const TileKey& key : *keys) {
-        if (distance_to_tile(grid_.bounds(key), center_m.x(), center_m.y()) <= r) wanted.push_back(key);
-      }
-    } else {
-      listing_failed = true;
-    }
-  } else {
-    listing_failed = true;
+  for (const TileKey& key : *keys) {
+    if (distance_to_tile(grid_.bounds(key), center_m.x(), center_m.y()) <= r) wanted.push_back(key);
   }
   // Nearest first, so a capped window keeps the tiles that matter.
   std::sort(wanted.begin(), wanted.end(), [&](TileKey a, TileKey b) {
@@ -214,6 +252,54 @@ void MapTargetManager::execute_plan(const Eigen::Vector3d& center_m) {
            distance_to_tile(grid_.bounds(b), center_m.x(), center_m.y());
   });
   if (wanted.size() > settings_.max_tiles) wanted.resize(settings_.max_tiles);
+  return wanted;
+}
+
+Result<MapTargetManager::PreparedTile> MapTargetManager::prepare_tile(TileKey key) const {
+  PreparedTile prepared;
+  FLEETMAP_ASSIGN_OR_RETURN(prepared.tile, source_.fetch(key));
+  const LoadedTile& loaded = *prepared.tile;
+  if (settings_.min_validity > 0.0 && loaded.validity && loaded.validity->score < settings_.min_validity) {
+    return prepared;
+  }
+  FLEETMAP_ASSIGN_OR_RETURN(prepared.voxels, compute_tile_voxels(loaded.cloud, grid_.tile_size_m(), voxel_settings_));
+  return prepared;
+}
+
+void MapTargetManager::prefetch_next(const Eigen::Vector3d& predicted_center_m) {
+  const auto wanted = wanted_tiles(predicted_center_m);
+  if (!wanted) return;
+  std::vector<TileKey> ahead;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (const TileKey& key : *wanted) {
+      if (!resident_.count(key) && !low_validity_.count(key)) ahead.push_back(key);
+    }
+  }
+  // Hold only what this prediction wants.
+  for (auto it = prefetched_.begin(); it != prefetched_.end();) {
+    it = std::find(ahead.begin(), ahead.end(), it->first) == ahead.end() ? prefetched_.erase(it) : std::next(it);
+  }
+  for (const TileKey& key : ahead) {  // nearest first
+    if (prefetched_.size() >= settings_.max_prefetched_tiles) return;
+    if (prefetched_.count(key)) continue;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (stop_ || pending_center_) return;  // a plan comes first
+    }
+    // A failed one is not held: the plan tries it again and counts it.
+    auto prepared = prepare_tile(key);
+    if (!prepared.ok()) continue;
+    prefetched_.emplace(key, std::move(prepared).value());
+    std::lock_guard<std::mutex> lock(mutex_);
+    ++status_.prefetched;
+  }
+}
+
+void MapTargetManager::execute_plan(const Eigen::Vector3d& center_m, std::uint64_t plan) {
+  auto listed = wanted_tiles(center_m);
+  const bool listing_failed = !listed.has_value();
+  const std::vector<TileKey> wanted = listed ? std::move(*listed) : std::vector<TileKey>{};
 
   std::set<TileKey> resident, low_validity;
   {
@@ -237,26 +323,28 @@ void MapTargetManager::execute_plan(const Eigen::Vector3d& center_m) {
   // Keep the resident set within max_tiles after adding the wanted ones.
   std::vector<std::shared_ptr<const TileVoxels>> add;
   std::vector<std::shared_ptr<const LoadedTile>> add_tiles;  // parallel to add
-  std::size_t failed = 0;
+  std::size_t failed = 0, hits = 0;
   for (const TileKey& key : wanted) {
     if (resident.count(key) || low_validity.count(key)) continue;
-    auto tile = source_.fetch(key);
-    if (!tile.ok()) {
-      ++failed;
-      continue;
+    PreparedTile prepared;
+    if (auto ahead = prefetched_.find(key); ahead != prefetched_.end()) {
+      prepared = std::move(ahead->second);
+      prefetched_.erase(ahead);
+      ++hits;
+    } else {
+      auto fetched = prepare_tile(key);
+      if (!fetched.ok()) {
+        ++failed;
+        continue;
+      }
+      prepared = std::move(fetched).value();
     }
-    const auto& loaded = *tile;
-    if (settings_.min_validity > 0.0 && loaded->validity && loaded->validity->score < settings_.min_validity) {
+    if (!prepared.voxels) {
       low_validity.insert(key);
       continue;
     }
-    auto voxels = compute_tile_voxels(loaded->cloud, grid_.tile_size_m(), voxel_settings_);
-    if (!voxels.ok()) {
-      ++failed;
-      continue;
-    }
-    add.push_back(*voxels);
-    add_tiles.push_back(loaded);
+    add.push_back(prepared.voxels);
+    add_tiles.push_back(prepared.tile);
   }
   for (const TileKey& key : remove) resident.erase(key);
   for (const auto& tile : add) resident.insert(tile->tile);
@@ -281,7 +369,45 @@ void MapTargetManager::execute_plan(const Eigen::Vector3d& center_m) {
   {
     std::lock_guard<std::mutex> lock(mutex_);
     listener = listener_;
+    if (applied) {
+      status_.loads += add.size();
+      status_.unloads += remove.size();
+      status_.prefetch_hits += hits;
+      resident_ = resident;
+      for (const TileKey& key : remove) {
+        resident_versions_.erase(key);
+        resident_voxels_.erase(key);
+      }
+      for (std::size_t i = 0; i < add.size(); ++i) {
+        const TileKey key = add[i]->tile;
+        const std::int64_t version = add_tiles[i]->info.version;
+        resident_versions_[key] = version;
+        resident_voxels_[key] = add[i];
+        // A new version of an excluded tile is a fresh chance.
+        if (auto it = excluded_.find(key); it != excluded_.end() && it->second != version) excluded_.erase(it);
+      }
+      bool excluded_changed = recentered;
+      for (const auto& [key, version] : excluded_) excluded_changed = excluded_changed || resident_versions_.count(key);
+      if (excluded_changed || match_target_) rebuild_match_target_locked();
+    } else {
+      failed += add.size();
+    }
+    if (!listing_failed) {
+      listed_.clear();
+      for (const TileKey& key : wanted) listed_.insert(key);
+      listed_center_ = center_m;
+    }
+    low_validity_ = low_validity;
+    status_.resident_tiles = resident_.size();
+    status_.low_validity_tiles = low_validity_.size();
+    status_.wanted_tiles = wanted.size();
+    status_.failed_tiles = failed;
+    status_.pending_tiles = failed;
+    status_.listing_failed = listing_failed;
+    published_plans_ = plan;
   }
+  idle_.notify_all();
+  // The scan matches against the published target meanwhile.
   if (applied) {
     if (listener.unloaded) {
       for (const TileKey& key : remove) listener.unloaded(key);
@@ -290,41 +416,6 @@ void MapTargetManager::execute_plan(const Eigen::Vector3d& center_m) {
       for (const auto& tile : add_tiles) listener.loaded(*tile);
     }
   }
-  std::lock_guard<std::mutex> lock(mutex_);
-  if (applied) {
-    status_.loads += add.size();
-    status_.unloads += remove.size();
-    resident_ = resident;
-    for (const TileKey& key : remove) {
-      resident_versions_.erase(key);
-      resident_voxels_.erase(key);
-    }
-    for (std::size_t i = 0; i < add.size(); ++i) {
-      const TileKey key = add[i]->tile;
-      const std::int64_t version = add_tiles[i]->info.version;
-      resident_versions_[key] = version;
-      resident_voxels_[key] = add[i];
-      // A new version of an excluded tile is a fresh chance.
-      if (auto it = excluded_.find(key); it != excluded_.end() && it->second != version) excluded_.erase(it);
-    }
-    bool excluded_changed = recentered;
-    for (const auto& [key, version] : excluded_) excluded_changed = excluded_changed || resident_versions_.count(key);
-    if (excluded_changed || match_target_) rebuild_match_target_locked();
-  } else {
-    failed += add.size();
-  }
-  if (!listing_failed) {
-    listed_.clear();
-    for (const TileKey& key : wanted) listed_.insert(key);
-    listed_center_ = center_m;
-  }
-  low_validity_ = low_validity;
-  status_.resident_tiles = resident_.size();
-  status_.low_validity_tiles = low_validity_.size();
-  status_.wanted_tiles = wanted.size();
-  status_.failed_tiles = failed;
-  status_.pending_tiles = failed;
-  status_.listing_failed = listing_failed;
 }
 
 }  // namespace fleetmap

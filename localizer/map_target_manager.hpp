@@ -12,8 +12,20 @@
 //
 // Loading happens on a worker thread (fetch, decode, voxel statistics), off
 // the matcher's path; `request()` only posts the robot's position. Replays
-// that must be deterministic call `wait_idle()` after a request that
-// changed the wanted set (see `request`'s return).
+// that must be deterministic call `wait_target()` after a request that
+// changed the wanted set (see `request`'s return) before matching, and
+// `wait_idle()` before reading what the tile listener built.
+//
+// A re-plan runs in two phases: first the new target and tile states are
+// published (`wait_target()` returns), then the listener sees the tiles
+// that came and went (`wait_idle()` returns), so a scan can match while the
+// listener builds its per-tile structures. After a re-plan the worker loads
+// ahead the tiles the next re-plan is predicted to want (the last re-plan's
+// step repeated): fetched, decoded and voxelised while the robot drives the
+// next replan_distance_m, so that re-plan finds them done. Ahead-loaded
+// tiles are the same fetch, only earlier (as fresh as the source was one
+// re-plan before); a tile the prediction missed is loaded by the re-plan as
+// before, so the targets do not depend on it.
 //
 // Tiles whose validity score is below min_validity are left out of the
 // target: their geometry is known to disagree with the world (the map repair
@@ -57,6 +69,9 @@ struct MapWindowSettings {
   double replan_distance_m = 5.0;  // re-plan the window when the robot moved this far
   double min_validity = 0.0;       // 0 keeps every tile
   std::size_t max_tiles = 400;
+  // Tiles loaded ahead of the next re-plan are held (decoded cloud and voxel
+  // statistics) up to this many; 0 loads nothing ahead.
+  std::size_t max_prefetched_tiles = 32;
   // Move the target frame's origin when the robot is this far from it, so
   // the matcher's float arithmetic stays near zero.
   double recenter_distance_m = 500.0;
@@ -72,12 +87,14 @@ struct MapWindowStatus {
   std::size_t low_validity_tiles = 0;  // resident but left out of the target
   std::size_t target_cells = 0;
   std::size_t loads = 0, unloads = 0;  // totals since creation
+  std::size_t prefetched = 0;          // tiles loaded ahead of a re-plan (total)
+  std::size_t prefetch_hits = 0;       // of the loads, those a re-plan found loaded ahead
   bool listing_failed = false;         // the source could not list keys (unreachable)
 };
 
 // Called on the loader thread as tiles enter and leave the window (after
-// their voxel statistics are in the target), e.g. to build per-tile
-// structures off the matcher's path.
+// the target with their voxel statistics is published), e.g. to build
+// per-tile structures off the matcher's path.
 struct TileListener {
   std::function<void(const LoadedTile&)> loaded;
   std::function<void(TileKey)> unloaded;
@@ -108,8 +125,14 @@ class MapTargetManager {
   // Whether request(position_m) would re-plan now (and so, once the plan
   // ran, change what tile_state() answers and load or drop tiles).
   bool replan_due(const Eigen::Vector3d& position_m) const;
-  // Blocks until the worker has finished the latest plan.
+  // Blocks until the latest plan's target and tile states are published.
+  void wait_target();
+  // Blocks until the worker has finished the latest plan, its listener
+  // calls included (not the loading ahead that follows it).
   void wait_idle();
+  // Blocks until the worker has nothing left to do: the latest plan and the
+  // loading ahead after it (tests, benchmarks).
+  void wait_loaded_ahead();
 
   // The target to match against: every resident tile but the excluded ones.
   std::shared_ptr<const NdtTarget> target() const;
@@ -133,8 +156,23 @@ class MapTargetManager {
  private:
   MapTargetManager(TileSource& source, TileGrid grid, std::unique_ptr<NdtVoxelMap> voxel_map,
                    const MapWindowSettings& settings, const NdtVoxelSettings& voxel_settings);
+  // A tile fetched and, when its validity lets it in, voxelised.
+  struct PreparedTile {
+    std::shared_ptr<const LoadedTile> tile;
+    std::shared_ptr<const TileVoxels> voxels;  // null: below min_validity
+  };
   void worker_loop();
-  void execute_plan(const Eigen::Vector3d& center_m);
+  // Publishes the new window (`published_plans_ = plan`), then calls the listener.
+  void execute_plan(const Eigen::Vector3d& center_m, std::uint64_t plan);
+  // Fetches and voxelises `key`: kNotFound and the like from the source, or
+  // the voxel statistics' error.
+  Result<PreparedTile> prepare_tile(TileKey key) const;
+  // Keys of the existing tiles within the load radius of center_m, nearest
+  // first, at most max_tiles; nullopt when the source could not list them.
+  std::optional<std::vector<TileKey>> wanted_tiles(const Eigen::Vector3d& center_m);
+  // Loads ahead the tiles the next plan is predicted to want; returns early
+  // when a plan is posted or the manager stops.
+  void prefetch_next(const Eigen::Vector3d& predicted_center_m);
   static double distance_to_tile(const Box2d& box, double x, double y);
   // Requires mutex_ held.
   void rebuild_match_target_locked();
@@ -150,7 +188,10 @@ class MapTargetManager {
   std::condition_variable idle_;
   std::optional<Eigen::Vector3d> planned_center_;  // last center a plan was made for
   std::optional<Eigen::Vector3d> pending_center_;  // posted, not yet executed
-  bool busy_ = false;
+  // Plans posted, published (target and tile states) and finished (listener
+  // called), counted since creation; a newer post replaces a pending one.
+  std::uint64_t posted_plans_ = 0, published_plans_ = 0, finished_plans_ = 0;
+  bool loading_ahead_ = false;
   bool stop_ = false;
   Eigen::Vector3d target_origin_m_;
   std::set<TileKey> resident_;      // in the voxel map (target)
@@ -163,6 +204,9 @@ class MapTargetManager {
   std::shared_ptr<const NdtTarget> match_target_;  // null: no resident tile is excluded
   std::set<TileKey> listed_;                       // existing keys of the last plan's window
   std::optional<Eigen::Vector3d> listed_center_;   // the last plan's center (listing succeeded)
+  // Worker thread only: tiles loaded ahead, and the centers of the last two plans.
+  std::map<TileKey, PreparedTile> prefetched_;
+  std::optional<Eigen::Vector3d> last_plan_center_;
   std::thread worker_;
 };
 

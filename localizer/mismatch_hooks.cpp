@@ -8,8 +8,9 @@ namespace fleetmap {
 
 Result<std::unique_ptr<MismatchHooks>> MismatchHooks::create(const TileMismatchSettings& settings, double tile_size_m,
                                                              MapTargetManager& window, bool exclude_broken_tiles,
-                                                             const MismatchReportSink& sink, bool overlap) {
-  std::unique_ptr<MismatchHooks> hooks(new MismatchHooks(window, exclude_broken_tiles, sink));
+                                                             const MismatchReportSink& sink, bool overlap,
+                                                             bool wait_for_tile_loads) {
+  std::unique_ptr<MismatchHooks> hooks(new MismatchHooks(window, exclude_broken_tiles, sink, wait_for_tile_loads));
   FLEETMAP_ASSIGN_OR_RETURN(hooks->monitor_, TileMismatchMonitor::create(settings, tile_size_m));
   TileMismatchMonitor* monitor = hooks->monitor_.get();
   // Octrees are built on the loader thread, off the matcher's path. A
@@ -44,6 +45,8 @@ void MismatchHooks::observe(double stamp_s, const Eigen::Isometry3d& T_map_senso
 }
 
 void MismatchHooks::judge() {
+  // The monitor must have seen every tile of the window it judges against.
+  if (wait_for_tile_loads_) window_.wait_idle();
   const auto start = std::chrono::steady_clock::now();
   auto lookup = [this](TileKey key) {
     const TileWindowState s = window_.tile_state(key);
@@ -84,6 +87,7 @@ bool MismatchHooks::apply(const MismatchUpdate& update) {
 
 void MismatchHooks::finish() {
   (void)settle();
+  if (wait_for_tile_loads_) window_.wait_idle();
   (void)apply(monitor_->finish());
 }
 

@@ -4,6 +4,12 @@
 // resident tile, and its verdicts exclude broken tiles from the match (when
 // exclude_broken_tiles) and go to the report sink.
 //
+// The monitor's per-tile structures are built by the window's tile listener
+// after the window published its target (MapTargetManager::wait_target), so
+// with `wait_for_tile_loads` (replays: deterministic) a judgement first waits
+// for the listener to finish the latest re-plan (wait_idle), on the thread
+// that judges; without it (a live robot) it never waits for tiles.
+//
 // Overlapped (`overlap`): observe() copies the scan and judges it on a
 // worker thread while the caller goes on with the next scan; settle() waits
 // for that judgement and applies its verdicts on the caller's thread. The
@@ -43,7 +49,8 @@ class MismatchHooks {
   // destroyed first, so its loader thread never sees a dead monitor.
   static Result<std::unique_ptr<MismatchHooks>> create(const TileMismatchSettings& settings, double tile_size_m,
                                                        MapTargetManager& window, bool exclude_broken_tiles,
-                                                       const MismatchReportSink& sink, bool overlap = false);
+                                                       const MismatchReportSink& sink, bool overlap = false,
+                                                       bool wait_for_tile_loads = false);
   // Waits for an overlapped judgement (the window it reads must outlive it).
   ~MismatchHooks();
 
@@ -69,8 +76,12 @@ class MismatchHooks {
   const TileMismatchMonitor& monitor() const { return *monitor_; }
 
  private:
-  MismatchHooks(MapTargetManager& window, bool exclude_broken_tiles, const MismatchReportSink& sink)
-      : window_(window), exclude_broken_tiles_(exclude_broken_tiles), sink_(sink) {}
+  MismatchHooks(MapTargetManager& window, bool exclude_broken_tiles, const MismatchReportSink& sink,
+                bool wait_for_tile_loads)
+      : window_(window),
+        exclude_broken_tiles_(exclude_broken_tiles),
+        wait_for_tile_loads_(wait_for_tile_loads),
+        sink_(sink) {}
   // Runs on the caller's thread or the worker; reads only scan_ and the window.
   void judge();
   // True when it changed which tiles the match trusts.
@@ -78,6 +89,7 @@ class MismatchHooks {
 
   MapTargetManager& window_;
   bool exclude_broken_tiles_;
+  bool wait_for_tile_loads_;
   const MismatchReportSink& sink_;
   std::unique_ptr<TileMismatchMonitor> monitor_;
   // The scan being judged: its own copy of the points and of the full target.

@@ -1,5 +1,7 @@
 #include "localizer/ndt_target.hpp"
 
+#include <tbb/parallel_for.h>
+
 #include <cmath>
 #include <cstdint>
 #include <numeric>
@@ -82,12 +84,17 @@ Result<std::shared_ptr<const NdtTarget>> NdtTarget::from_levels(const std::vecto
     level->origin_m_ = origin_m;
     return level;
   };
+  // The levels are independent: built side by side (a re-plan's scan waits
+  // for them), each exactly as on its own.
+  std::vector<Result<std::shared_ptr<NdtTarget>>> built(
+      coarse_to_fine.size(), Result<std::shared_ptr<NdtTarget>>(std::shared_ptr<NdtTarget>()));
+  tbb::parallel_for(std::size_t{0}, coarse_to_fine.size(), [&](std::size_t i) { built[i] = build_level(i); });
   std::vector<std::shared_ptr<const NdtTarget>> coarse;
-  for (std::size_t i = 0; i + 1 < coarse_to_fine.size(); ++i) {
-    FLEETMAP_ASSIGN_OR_RETURN(auto level, build_level(i));
+  for (std::size_t i = 0; i + 1 < built.size(); ++i) {
+    FLEETMAP_ASSIGN_OR_RETURN(auto level, std::move(built[i]));
     coarse.push_back(std::move(level));
   }
-  FLEETMAP_ASSIGN_OR_RETURN(auto fine, build_level(coarse_to_fine.size() - 1));
+  FLEETMAP_ASSIGN_OR_RETURN(auto fine, std::move(built.back()));
   fine->coarse_levels_ = std::move(coarse);
   return std::shared_ptr<const NdtTarget>(std::move(fine));
 }

@@ -8,6 +8,8 @@ fleetmap_add_test(localizer_filter_tests
           stationary_detector_test.cpp
   LIBS fleetmap::localizer)
 
+fleetmap_add_test(localizer_window_tests SOURCES map_window_prefetch_test.cpp LIBS fleetmap::localizer)
+
 fleetmap_add_test(localizer_drift_tests SOURCES trajectory_drift_test.cpp LIBS fleetmap::localizer)
 
 fleetmap_add_test(localizer_mismatch_tests

@@ -115,6 +115,8 @@ void visit_window(SettingsVisitor& v, MapWindowSettings& s) {
     v.number("replan_distance_m", s.replan_distance_m, positive(), "m, re-plan the window after moving this far");
     v.number("min_validity", s.min_validity, fraction(), "tiles below this validity are left out (0: keep all)");
     v.count("max_tiles", s.max_tiles, 1, 1'000'000, "most tiles resident");
+    v.count("max_prefetched_tiles", s.max_prefetched_tiles, 0, 1'000'000,
+            "most tiles loaded ahead of the next re-plan (0: none; at most max_tiles)");
     v.number("recenter_distance_m", s.recenter_distance_m, positive(), "m, move the target origin after this far");
   });
 }
