@@ -405,9 +405,10 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
       const auto index = [&](double c) { return static_cast<std::int32_t>(std::floor(c / res)); };
       const bool unexplained = v.kind == 3 && (support == FreeSpaceChecker::PointSupport::kUnsupported ||
                                                w.map.presence == TileMapState::Presence::kAbsent);
+      const std::uint64_t voxel = VoxelKey{index(p.x()), index(p.y()), index(p.z())}.packed();
       (no_octree ? w.no_octree_voxels : w.unsupported_voxels)
-          .emplace_back(VoxelKey{index(p.x()), index(p.y()), index(p.z())}.packed(),
-                        (scan_number & kScanMask) | (unexplained ? kUnexplainedBit : 0u));
+          .emplace_back(voxel, (scan_number & kScanMask) | (unexplained ? kUnexplainedBit : 0u));
+      if (settings_.scatter_foliage && !no_octree) w.unsupported_points.emplace_back(voxel, p.cast<float>());
     }
   }
   // Free space: rays through the tiles' occupancy.

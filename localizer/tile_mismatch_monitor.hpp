@@ -94,6 +94,7 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <map>
@@ -104,6 +105,7 @@
 
 #include "localizer/free_space_checker.hpp"
 #include "localizer/ndt_target.hpp"
+#include "localizer/new_structure_scatter.hpp"
 #include "storage/status.hpp"
 #include "storage/tile_cloud.hpp"
 #include "storage/tile_store.hpp"
@@ -229,6 +231,22 @@ struct TileMismatchSettings {
   // of map foliage (FreeSpaceSettings::foliage_fringe: a crown that lost
   // its leaves lets them through) says "vegetation_change" too.
   std::uint32_t vegetation_rays = 10;
+  // ...and new static clusters where the map has no foliage near (a hedge
+  // planted since the survey) whose returns scatter in depth as foliage's
+  // do (NewStructureScatter, new_structure_scatter.hpp): at least
+  // scatter_foliage_min_share of their judged points in voxels whose
+  // neighbourhood, over the tile's windows, holds at least
+  // scatter_foliage_min_points points no thinner than
+  // scatter_foliage_min_thickness_m, and standing on ground the map has
+  // (a map voxel within scatter_foliage_ground_reach_m below: the survey
+  // saw the place, so the map is not what is missing there). A wall or a
+  // hoarding returns on its face, as thin as the range noise.
+  bool scatter_foliage = true;
+  std::uint32_t scatter_foliage_min_points = 12;
+  double scatter_foliage_min_thickness_m = 0.03;
+  double scatter_foliage_min_share = 0.5;
+  double scatter_foliage_ground_reach_m = 2.4;
+  std::uint32_t scatter_history_voxels = 4096;  // per tile (bounded memory)
   // ...nor points whose ray crossed map foliage on its way
   // (FreeSpaceChecker::seen_through_foliage): what a beam reaches through
   // a hedge or a crown it reaches by chance, with probability exp(-sigma
@@ -367,6 +385,7 @@ class TileMismatchMonitor {
     // structure from moving objects when the window closes.
     std::vector<std::pair<std::uint64_t, std::uint32_t>> unsupported_voxels;
     std::vector<std::pair<std::uint64_t, std::uint32_t>> no_octree_voxels;
+    std::vector<std::pair<std::uint64_t, Eigen::Vector3f>> unsupported_points;  // the same points (scatter_foliage)
     std::uint32_t scans = 0;
     std::uint64_t blob_points = 0;            // points in blob cells (before the scan's depth test)
     std::uint64_t uncovered = 0;              // unsupported points beyond the map's horizon (not judged)
@@ -386,6 +405,7 @@ class TileMismatchMonitor {
     std::int64_t version = 0;
     std::optional<double> first_seen_s;
     double last_report_s = -1e300;
+    NewStructureScatter scatter;  // of the tile's new static points, this version's windows
   };
   // Per point of the current scan: which tile, and what the map said.
   struct PointVerdict {
@@ -426,8 +446,14 @@ class TileMismatchMonitor {
   // The map's horizon around the sensor into horizon_m_ (coverage_* settings).
   void compute_horizon(const Eigen::Vector3d& sensor_m);
   bool beyond_horizon(const Eigen::Vector3d& sensor_m, const Eigen::Vector3d& p_m) const;
-  // Connected clusters (26-neighbourhood) among static_voxels_ (sorted).
+  // Connected clusters (26-neighbourhood) among static_voxels_ (sorted),
+  // each voxel's into static_cluster_of_.
   std::uint32_t count_static_clusters();
+  // Adds the window's new static points to the tile's scatter history and
+  // drops from static_voxels_ / static_counts_ the clusters that scatter
+  // as foliage (scatter_foliage, tile_mismatch_foliage.cpp). Returns
+  // their points.
+  std::uint64_t drop_scattering_foliage(TileTrack& track, WindowCounts& w);
   TileKey tile_of(const Eigen::Vector3d& p_map_m) const;
   // Do the tile's points of this scan fit the map once moved along the
   // heading (a pose error, not a map error)? Reads verdicts_ of the scan;
@@ -452,10 +478,18 @@ class TileMismatchMonitor {
   // (tile, packed NDT voxel key) of the window's points in blob cells,
   // sorted when the window closes to count each tile's different cells.
   std::vector<BlobHit> blob_hits_;
-  std::vector<float> horizon_m_;                                 // per azimuth sector, this scan's
-  std::vector<std::uint8_t> unjudged_, ask_, foliage_, hidden_;  // per hit: why its absence is no evidence
-  std::vector<std::uint64_t> static_voxels_;                     // per tile-window, reused
-  std::vector<std::uint8_t> static_visited_;
+  std::vector<float> horizon_m_;                                          // per azimuth sector, this scan's
+  std::vector<std::uint8_t> unjudged_, ask_, foliage_, hidden_;           // per hit: why its absence is no evidence
+  std::vector<std::uint64_t> static_voxels_;                              // per tile-window, reused
+  std::vector<std::pair<std::uint64_t, std::uint64_t>> static_counts_;    // per static voxel: points, unexplained
+  std::vector<std::uint32_t> static_cluster_of_;                          // per static voxel: its cluster
+  std::vector<std::pair<std::uint64_t, Eigen::Vector3f>> static_points_;  // the window's, in static voxels
+  std::vector<Eigen::Vector3d> ground_probes_;                            // below each static voxel
+  std::vector<FreeSpaceChecker::PointSupport> ground_support_;
+  std::vector<std::uint8_t> voxel_verdict_;                  // per static voxel (scatter)
+  std::uint64_t scatter_judged_points_ = 0;                  // of the last drop_scattering_foliage call
+  double scatter_thickness_m_ = 0.0;                         // ...their mean neighbourhood thickness
+  std::vector<std::array<std::uint64_t, 4>> cluster_tally_;  // points: all, judged, scattering, grounded
   std::vector<std::size_t> cluster_stack_;
   std::uint32_t scan_counter_ = 0;
 };

@@ -51,6 +51,16 @@ Status TileMismatchSettings::validate() const {
   if (vegetation_radius_voxels < 0 || vegetation_radius_voxels > 4) {
     return InvalidArgument("mismatch: vegetation_radius_voxels in [0, 4]");
   }
+  if (scatter_foliage_min_points < 3 || scatter_foliage_min_points > 1000000 ||
+      !(scatter_foliage_min_thickness_m >= 0.0 && scatter_foliage_min_thickness_m <= 1.0) ||
+      !(scatter_foliage_min_share >= 0.0 && scatter_foliage_min_share <= 1.0) ||
+      !(scatter_foliage_ground_reach_m > 0.0 && scatter_foliage_ground_reach_m <= 10.0) || scatter_history_voxels < 1 ||
+      scatter_history_voxels > 1000000) {
+    return InvalidArgument(
+        "mismatch: scatter_foliage_min_points in [3, 1e6], scatter_foliage_min_thickness_m in [0, 1], "
+        "scatter_foliage_min_share in [0, 1], scatter_foliage_ground_reach_m in (0, 10], scatter_history_voxels in "
+        "[1, 1e6]");
+  }
   if (coverage_bins < 0 || coverage_bins > 4096 || !(coverage_margin_m >= 0.0) || !(coverage_min_range_m >= 0.0)) {
     return InvalidArgument("mismatch: coverage_bins in [0, 4096], coverage margins >= 0");
   }

@@ -29,13 +29,14 @@ std::uint32_t TileMismatchMonitor::count_static_clusters() {
   // Flood fill over the sorted keys (the fine voxel keys are packed as
   // VoxelKey packs): a neighbour is found by binary search, so nothing is
   // allocated once the scratch vectors have grown.
+  constexpr std::uint32_t kUnlabelled = ~std::uint32_t{0};
   const std::vector<std::uint64_t>& keys = static_voxels_;
-  static_visited_.assign(keys.size(), 0);
+  static_cluster_of_.assign(keys.size(), kUnlabelled);
   std::uint32_t clusters = 0;
   for (std::size_t seed = 0; seed < keys.size(); ++seed) {
-    if (static_visited_[seed]) continue;
-    ++clusters;
-    static_visited_[seed] = 1;
+    if (static_cluster_of_[seed] != kUnlabelled) continue;
+    const std::uint32_t label = clusters++;
+    static_cluster_of_[seed] = label;
     cluster_stack_.clear();
     cluster_stack_.push_back(seed);
     while (!cluster_stack_.empty()) {
@@ -48,8 +49,8 @@ std::uint32_t TileMismatchMonitor::count_static_clusters() {
             const auto it = std::lower_bound(keys.begin(), keys.end(), n);
             if (it == keys.end() || *it != n) continue;
             const std::size_t i = static_cast<std::size_t>(it - keys.begin());
-            if (static_visited_[i]) continue;
-            static_visited_[i] = 1;
+            if (static_cluster_of_[i] != kUnlabelled) continue;
+            static_cluster_of_[i] = label;
             cluster_stack_.push_back(i);
           }
         }
@@ -207,6 +208,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
       track.ok_windows = 0;
       track.evidence_sum = 0.0;
       track.version = w.map.version;
+      track.scatter.clear();
     }
     // Unsupported points in fine voxels hit by min_static_scans scans or
     // more: static structure the map does not have. Points of a tile without
@@ -222,6 +224,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     std::uint64_t vegetation_points = 0;
     const double res = checker_->settings().resolution_m;
     static_voxels_.clear();
+    static_counts_.clear();
     {
       auto& cells = w.unsupported_voxels;
       if (w.map.presence == TileMapState::Presence::kAbsent) {
@@ -250,12 +253,22 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
             vegetation_points += e - b;  // foliage that grew: not structure
           } else {
             static_voxels_.push_back(cells[b].first);  // cells are sorted by key: so is this
-            static_unsupported += e - b;
-            static_unexplained += unexplained;
+            static_counts_.emplace_back(e - b, unexplained);
           }
         }
         b = e;
       }
+    }
+    // Foliage the map has nothing of (a hedge planted since the survey):
+    // clusters whose returns scatter in depth (new_structure_scatter.hpp).
+    scatter_judged_points_ = 0;
+    scatter_thickness_m_ = 0.0;
+    const std::uint64_t scatter_foliage_points =
+        settings_.scatter_foliage && !static_voxels_.empty() ? drop_scattering_foliage(track, w) : 0;
+    vegetation_points += scatter_foliage_points;
+    for (const auto& [points_in_voxel, unexplained_in_voxel] : static_counts_) {
+      static_unsupported += points_in_voxel;
+      static_unexplained += unexplained_in_voxel;
     }
     const double points = static_cast<double>(std::max<std::uint64_t>(w.points, 1));
     const double inlier_ratio = enough_points ? static_cast<double>(w.inliers) / points : 1.0;
@@ -361,6 +374,9 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         {"behind_foliage", w.behind_foliage},
         {"hidden_from_survey", w.hidden_from_survey},
         {"vegetation_points", vegetation_points},
+        {"scatter_foliage_points", scatter_foliage_points},
+        {"scatter_judged_points", scatter_judged_points_},
+        {"scatter_thickness_m", scatter_thickness_m_},
         {"foliage_rays", w.foliage_rays},
         {"vegetation_change", vegetation_change},
     };

@@ -260,6 +260,18 @@ void visit_mismatch(SettingsVisitor& v, TileMismatchSettings& s) {
             "vegetation points that report a vegetation change");
     v.count("vegetation_rays", s.vegetation_rays, 0, kMaxCount,
             "rays through the fringe of map foliage that report a vegetation change");
+    v.flag("scatter_foliage", s.scatter_foliage,
+           "new static clusters whose returns scatter in depth on mapped ground are vegetation, not structure");
+    v.count("scatter_foliage_min_points", s.scatter_foliage_min_points, 3, 1000000,
+            "points of a voxel's neighbourhood over the tile's windows to judge its scatter");
+    v.number("scatter_foliage_min_thickness_m", s.scatter_foliage_min_thickness_m, closed(0.0, 1.0),
+             "thinnest spread of a voxel's neighbourhood that is foliage (m)");
+    v.number("scatter_foliage_min_share", s.scatter_foliage_min_share, fraction(),
+             "share of a cluster judged, scattering and on mapped ground that makes it foliage");
+    v.number("scatter_foliage_ground_reach_m", s.scatter_foliage_ground_reach_m, positive(10.0),
+             "how far below a voxel the map's ground is looked for (m)");
+    v.count("scatter_history_voxels", s.scatter_history_voxels, 1, 1000000,
+            "fine voxels of new structure whose scatter a tile keeps");
     v.flag("behind_foliage_unjudged", s.behind_foliage_unjudged, "points seen through map foliage say nothing");
     v.flag("use_survey_viewpoints", s.use_survey_viewpoints,
            "judge an absence only where the tile's (or the map-wide) survey viewpoints could see it");
