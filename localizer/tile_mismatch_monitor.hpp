@@ -243,7 +243,7 @@ struct TileMismatchSettings {
   // hoarding returns on its face, as thin as the range noise.
   bool scatter_foliage = true;
   std::uint32_t scatter_foliage_min_points = 12;
-  double scatter_foliage_min_thickness_m = 0.03;
+  double scatter_foliage_min_thickness_m = 0.012;
   double scatter_foliage_min_share = 0.5;
   double scatter_foliage_ground_reach_m = 2.4;
   std::uint32_t scatter_history_voxels = 4096;  // per tile (bounded memory)
