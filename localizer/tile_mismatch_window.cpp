@@ -176,6 +176,11 @@ double TileMismatchMonitor::strength_of(const WindowCounts& w, std::uint64_t sta
 
 void TileMismatchMonitor::close_window(MismatchUpdate& update) {
   const std::int64_t index = *window_index_;
+  // A tile's scatter history lives while its octree does, so its memory is
+  // bounded by the resident tiles, not by every tile ever seen.
+  for (auto& [key, track] : tracks_) {
+    if (track.scatter.voxels() > 0 && !checker_->has_tile(key)) track.scatter = NewStructureScatter();
+  }
   // Sorted by tile in window_'s order, then cell: walked along with window_.
   std::sort(blob_hits_.begin(), blob_hits_.end());
   std::size_t next_blob_hit = 0;
