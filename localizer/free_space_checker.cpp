@@ -610,6 +610,7 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std:
                         reach.field_of_view = settings_.survey_field_of_view;
                         reach.beam_pattern = settings_.survey_beam_pattern;
                         reach.sample_reach_m = settings_.survey_sample_reach_m;
+                        reach.tops_need_a_descending_beam = settings_.survey_tops_need_a_descending_beam;
                         for (std::size_t i = range.begin(); i != range.end(); ++i) {
                           if (!ask[i]) continue;
                           const SurveyViewpoints* viewpoints = viewpoints_of(points_m[i]);

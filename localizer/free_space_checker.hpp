@@ -142,6 +142,9 @@ struct FreeSpaceSettings {
   // seen from one only if a beam passed within survey_sample_reach_m of
   // it (SurveyReach): between a far survey's rings nothing was sampled.
   bool survey_beam_pattern = true;
+  // ...and a beam passing over a place counts only if it comes down onto it
+  // within survey_sample_reach_m (SurveyReach::tops_need_a_descending_beam).
+  bool survey_tops_need_a_descending_beam = true;
   // A crossing of a solid voxel whose occupied neighbours are mostly
   // permeable (at least 3) is the fringe of foliage
   // (TileRayCounts::foliage_rays), not a violation.

@@ -27,8 +27,11 @@ bool in_view(const SurveyViewpoint& v, const Eigen::Vector3d& p_m) {
 
 // Where the beam of v nearest to p passes p's distance, if within
 // sample_reach_m of it vertically (a level sensor: beam k climbs at
-// elevation min + k * spacing).
-bool beam_passes(const SurveyViewpoint& v, const Eigen::Vector3d& p_m, double sample_reach_m, Eigen::Vector3d& at_m) {
+// elevation min + k * spacing); a beam over p, within that reach of where
+// it comes down to p's height (SurveyReach::tops_need_a_descending_beam).
+bool beam_passes(const SurveyViewpoint& v, const Eigen::Vector3d& p_m, const SurveyReach& reach,
+                 Eigen::Vector3d& at_m) {
+  const double sample_reach_m = reach.sample_reach_m;
   const Eigen::Vector3d d = p_m - v.position_m;
   const double h = d.head<2>().norm();
   at_m = p_m;
@@ -39,7 +42,11 @@ bool beam_passes(const SurveyViewpoint& v, const Eigen::Vector3d& p_m, double sa
   double best = sample_reach_m;
   bool found = false;
   for (int k = std::max(0, nearest - 1); k <= std::min(v.beams - 1, nearest + 1); ++k) {
-    const double z = v.position_m.z() + h * std::tan((v.min_elevation_deg + k * spacing) * kRadPerDeg);
+    const double slope = std::tan((v.min_elevation_deg + k * spacing) * kRadPerDeg);
+    const double z = v.position_m.z() + h * slope;
+    // Over the place: where it comes down to the place's height must be within reach.
+    if (reach.tops_need_a_descending_beam && z > p_m.z() && !(slope < 0.0 && z - p_m.z() <= -slope * sample_reach_m))
+      continue;
     if (std::abs(z - p_m.z()) <= best) {
       best = std::abs(z - p_m.z());
       at_m.z() = z;
@@ -118,7 +125,7 @@ void SurveyViewpoints::reaching(const Eigen::Vector3d& p_m, std::size_t max_coun
         Eigen::Vector3d aim = p_m;
         const bool along_beam = v.beams >= 2 && reach.beam_pattern;
         if (along_beam) {
-          if (!beam_passes(v, p_m, reach.sample_reach_m, aim)) continue;
+          if (!beam_passes(v, p_m, reach, aim)) continue;
         } else if (reach.field_of_view && !in_view(v, p_m)) {
           continue;
         }

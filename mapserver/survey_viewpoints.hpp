@@ -58,6 +58,13 @@ struct SurveyReach {
   // there would have put a map point in the place's support block.
   bool beam_pattern = true;
   double sample_reach_m = 0.2;
+  // A beam passing over the place counts only where it comes down onto it:
+  // the place may be the top of what stands there (a lawn, a kerb, a car's
+  // roof, a fence's rail), and a beam that skims over a top says nothing of
+  // it. It must meet the horizontal plane through the place within
+  // sample_reach_m of it. A beam passing under the place meets whatever
+  // stands there below its top, so it keeps the vertical reach.
+  bool tops_need_a_descending_beam = true;
 };
 
 // A line of sight to test: from a viewpoint to where its beam passed the

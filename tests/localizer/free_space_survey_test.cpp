@@ -266,6 +266,32 @@ TEST(SurveyViewpoints, AFarPlaceBetweenTwoBeamsOfALevelSurveyWasNotSampled) {
   EXPECT_EQ(from.size(), 4u);
 }
 
+TEST(SurveyViewpoints, ABeamThatSkimsOverATopDidNotSampleIt) {
+  // One sweep of a level 32-beam survey lidar at 1.9 m. Its beam at -1.77
+  // deg passes 40 m out at z 0.66 m. A lawn's (or a car roof's) top at
+  // 0.56 m there lies 0.1 m under the beam, within the vertical reach: but
+  // the beam skims over it and comes down to 0.56 m 3.2 m farther on, so
+  // the survey put no point on that top. A place 0.1 m above the beam is
+  // met by it below its top (what stands there stands on the ground): that
+  // place was sampled.
+  const std::vector<SurveyViewpoint> one{{{0.0, 0.0, 1.9}, 60.0, -25.0, 15.0, 32}};
+  const auto survey = SurveyViewpoints::create(one).value();
+  std::vector<SurveySight> from;
+  survey.reaching({0.0, 40.0, 0.56}, 4, from);
+  EXPECT_TRUE(from.empty());
+  survey.reaching({0.0, 40.0, 0.76}, 4, from);
+  EXPECT_EQ(from.size(), 1u);
+  // A top the beam comes down onto within 0.2 m was sampled: 4 mm under
+  // the beam it lands 0.13 m past the place.
+  survey.reaching({0.0, 40.0, 0.657}, 4, from);
+  EXPECT_EQ(from.size(), 1u);
+  // Without the rule the vertical reach alone decides.
+  SurveyReach vertical_only;
+  vertical_only.tops_need_a_descending_beam = false;
+  survey.reaching({0.0, 40.0, 0.56}, 4, from, vertical_only);
+  EXPECT_EQ(from.size(), 1u);
+}
+
 TEST(SurveyViewpoints, OnlyEvenlySpacedBeamsMakeABeamModel) {
   EXPECT_EQ(evenly_spaced_beams(
                 {-15.0, -13.0, -11.0, -9.0, -7.0, -5.0, -3.0, -1.0, 1.0, 3.0, 5.0, 7.0, 9.0, 11.0, 13.0, 15.0}),

@@ -205,6 +205,8 @@ void visit_free_space(SettingsVisitor& v, FreeSpaceSettings& s) {
            "a place outside every in-range survey viewpoint's vertical field of view counts as unseen");
     v.flag("survey_beam_pattern", s.survey_beam_pattern,
            "viewpoints with beams: a place is seen only where a survey beam passed near it");
+    v.flag("survey_tops_need_a_descending_beam", s.survey_tops_need_a_descending_beam,
+           "a survey beam passing over a place samples it only where it comes down onto it");
     v.number("survey_sample_reach_m", s.survey_sample_reach_m, positive(),
              "m, how near a survey beam must pass a place to have sampled it");
     v.flag("foliage_fringe", s.foliage_fringe,
