@@ -565,7 +565,7 @@ class TileMismatchMonitor {
   std::uint64_t scatter_judged_points_ = 0;                  // of the last drop_scattering_foliage call
   double scatter_thickness_m_ = 0.0;                         // ...their mean neighbourhood thickness
   std::vector<std::array<std::uint64_t, 4>> cluster_tally_;  // points: all, judged, scattering, grounded
-  std::vector<std::uint64_t> new_places_;                        // per tile-window, reused
+  std::vector<std::uint64_t> new_places_;                    // per tile-window, reused
   std::vector<std::uint8_t> static_visited_;
   std::vector<std::size_t> cluster_stack_;
   std::uint32_t scan_counter_ = 0;
