@@ -6,8 +6,10 @@
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <sstream>
 #include <utility>
 
@@ -86,6 +88,65 @@ bool has_key_near(const std::vector<std::uint64_t>& sorted_keys, const octomap::
   }
   return false;
 }
+
+// What the map points around a ray's closest approach say of which side of
+// the ray the surface lies on (FreeSpaceChecker::check's beside test): the
+// offsets perpendicular to the ray (their mean, and their reach along
+// kSideDirections directions square to it) and the points' moments (their
+// plane). Positions are relative to the closest approach.
+class SideSums {
+ public:
+  static constexpr int kSideDirections = 32;
+  explicit SideSums(const Eigen::Vector3d& u) : u_(u) {
+    const Eigen::Vector3d a = u.unitOrthogonal(), b = u.cross(a);
+    for (int k = 0; k < kSideDirections; ++k) {
+      const double angle = 2.0 * 3.14159265358979323846 * k / kSideDirections;
+      directions_[k] = std::cos(angle) * a + std::sin(angle) * b;
+      reach_[k] = -std::numeric_limits<double>::infinity();
+    }
+  }
+  void add(const Eigen::Vector3d& q) {
+    const Eigen::Vector3d offset = q - u_ * q.dot(u_);
+    offset_sum_ += offset;
+    position_sum_ += q;
+    moment_sum_ += q * q.transpose();
+    for (int k = 0; k < kSideDirections; ++k) reach_[k] = std::max(reach_[k], offset.dot(directions_[k]));
+    ++n;
+  }
+  double mean_offset_norm() const { return n ? (offset_sum_ / static_cast<double>(n)).norm() : 0.0; }
+  // Whether some direction square to the ray has every point reach past the
+  // ray by at most tolerance_m: the surface lies on one side of the ray and
+  // the ray does not go through it.
+  bool one_sided(double tolerance_m) const {
+    for (int k = 0; k < kSideDirections; ++k) {
+      if (reach_[k] <= tolerance_m) return true;
+    }
+    return false;
+  }
+  // Whether the points are planar (smallest eigenvalue <= planarity_ratio
+  // times the middle one) and the ray meets that plane at |cos| below
+  // min_incidence_cos.
+  bool grazing_plane(double planarity_ratio, double min_incidence_cos) const {
+    if (n < 3) return false;
+    const double count = static_cast<double>(n);
+    const Eigen::Vector3d mean = position_sum_ / count;
+    const Eigen::Matrix3d covariance = moment_sum_ / count - mean * mean.transpose();
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
+    eig.computeDirect(covariance);
+    const Eigen::Vector3d& ev = eig.eigenvalues();  // ascending
+    if (!(ev(0) >= -1e-12 && ev(0) <= planarity_ratio * ev(1))) return false;
+    return std::abs(eig.eigenvectors().col(0).normalized().dot(u_)) < min_incidence_cos;
+  }
+  std::uint32_t n = 0;
+
+ private:
+  Eigen::Vector3d u_;
+  Eigen::Vector3d offset_sum_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d position_sum_ = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d moment_sum_ = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d directions_[kSideDirections];
+  double reach_[kSideDirections];
+};
 
 }  // namespace
 
@@ -289,30 +350,35 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
             }
           }
         };
-        auto passes_a_rim = [&](const octomap::OcTreeKey& key, const Eigen::Vector3d& closest) {
-          // Sums over the sphere of edge_radius_m and, for a sparsely
-          // sampled rim, the wider one of edge_sparse_radius_m.
-          Eigen::Vector3d sum = Eigen::Vector3d::Zero(), sum_wide = Eigen::Vector3d::Zero();
-          std::uint32_t n = 0, n_wide = 0;
+        // Whether the ray passes beside the map's surface around `closest`
+        // rather than through it (FreeSpaceSettings::edge_radius_m and
+        // side_tolerance_m): over the sphere of edge_radius_m, or the wider
+        // one for a sparsely sampled surface, the points lean to one side
+        // of the ray (a rim), lie on one side of it altogether (a top the
+        // ray skims over, along or across), or form a plane the ray meets
+        // at a grazing angle.
+        auto passes_beside_surface = [&](const octomap::OcTreeKey& key, const VoxelSurface& voxel,
+                                         const Eigen::Vector3d& closest) {
+          SideSums narrow(u), wide(u);
           for_each_in_block(key, [&](const TileTree& t, const VoxelSurface& s, bool) {
             for (std::uint32_t i = 0; i < s.point_count; ++i) {
               const Eigen::Vector3d q = t.points_m[s.first_point + i].cast<double>() - closest;
               const double q2 = q.squaredNorm();
               if (q2 > edge_wide_radius2) continue;
-              const Eigen::Vector3d offset = q - u * q.dot(u);
-              sum_wide += offset;
-              ++n_wide;
-              if (q2 > edge_radius2) continue;
-              sum += offset;
-              ++n;
+              wide.add(q);
+              if (q2 <= edge_radius2) narrow.add(q);
             }
           });
-          if (n >= settings_.edge_min_points) {
-            return (sum / static_cast<double>(n)).norm() >= settings_.edge_centroid_ratio * settings_.edge_radius_m;
+          const bool use_narrow = narrow.n >= settings_.edge_min_points;
+          if (!use_narrow && !(settings_.edge_sparse_radius_m > 0.0 && wide.n >= settings_.edge_min_points)) {
+            return false;  // too few points to judge: the clearance alone decides
           }
-          return settings_.edge_sparse_radius_m > 0.0 && n_wide >= settings_.edge_min_points &&
-                 (sum_wide / static_cast<double>(n_wide)).norm() >=
-                     settings_.edge_centroid_ratio * settings_.edge_sparse_radius_m;
+          const SideSums& sums = use_narrow ? narrow : wide;
+          const double radius = use_narrow ? settings_.edge_radius_m : settings_.edge_sparse_radius_m;
+          if (sums.mean_offset_norm() >= settings_.edge_centroid_ratio * radius) return true;
+          if (settings_.side_tolerance_m > 0.0 && sums.one_sided(settings_.side_tolerance_m)) return true;
+          return settings_.neighbourhood_incidence && voxel.normal.squaredNorm() < 0.5f &&
+                 sums.grazing_plane(settings_.planarity_ratio, settings_.min_incidence_cos);
         };
         double closest_along = 0.0;  // of the last crossing found
         auto crosses_surface = [&](const TileTree& t, const VoxelSurface& surface) {
@@ -371,7 +437,8 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
               continue;
             }
             // Last, as it reads the block's points: only unsupported crossings get here.
-            if (settings_.edge_radius_m > 0.0 && passes_a_rim(key, origin_m + u * closest_along)) continue;
+            if (settings_.edge_radius_m > 0.0 && passes_beside_surface(key, *surface, origin_m + u * closest_along))
+              continue;
             if (settings_.foliage_fringe && beside_foliage(key)) {
               foliage_here = true;
               continue;

@@ -93,6 +93,21 @@ struct FreeSpaceSettings {
   // An isolated spurious point has no neighbours there either and stays a
   // violation. 0 turns it off.
   double edge_sparse_radius_m = 0.6;
+  // ...and the ray passes beside the surface, not through it, where all
+  // those points lie on one side of it: along some direction square to
+  // the ray none reaches past it by more than side_tolerance_m (the
+  // surface's own spread: survey range noise and registration jitter). A
+  // beam that skims over a car's roof or a container's top at a degree or
+  // two runs within point_clearance_m of the top's points for metres with
+  // the top spread out to both sides along and across it, so the centroid
+  // above stays near the ray; every point is still below it. 0 turns it
+  // off.
+  double side_tolerance_m = 0.02;
+  // ...and where the voxel itself has no normal (fewer than 5 points, or
+  // an edge holding two faces), the incidence test runs on the plane of
+  // those points: a sparsely surveyed fence met at 9 degrees is as grazing
+  // as a densely surveyed one.
+  bool neighbourhood_incidence = true;
   double max_ray_length_m = 50.0;  // longer rays are skipped (sparse, far beyond the tiles judged)
   // Support: an occupied voxel a ray crosses is only a violation when none
   // of the scan's own hits lies within support_radius_voxels of it (its

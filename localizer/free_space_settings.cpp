@@ -20,6 +20,9 @@ Status FreeSpaceSettings::validate() const {
   if (!(edge_sparse_radius_m >= 0.0 && edge_sparse_radius_m <= 1.5 * resolution_m)) {
     return InvalidArgument("free space: edge_sparse_radius_m in [0, 1.5 * resolution_m] (the voxel block)");
   }
+  if (!(side_tolerance_m >= 0.0 && side_tolerance_m <= point_clearance_m)) {
+    return InvalidArgument("free space: side_tolerance_m in [0, point_clearance_m]");
+  }
   if (support_scans < 1 || support_scans > 50) return InvalidArgument("free space: support_scans in [1, 50]");
   if (!(point_clearance_m > 0.0 && point_clearance_m <= resolution_m)) {
     return InvalidArgument("free space: point_clearance_m in (0, resolution_m]");

@@ -343,6 +343,136 @@ TEST(FreeSpaceChecker, ASparselySampledFenceTopIsARimNotAViolation) {
   EXPECT_EQ(through_rays, through_rays_new);
 }
 
+// A parked car surveyed from afar (tile (0,0)): a 2.4 x 1.6 m box, its
+// cabin's top at 1.62 m and its faces sampled every 0.2 m, so most of its
+// 0.4 m voxels hold fewer than five points (no voxel normal).
+TileCloud sparsely_surveyed_car() {
+  TileCloud cloud;
+  cloud.key = TileKey{0, 0};
+  auto add = [&](double x, double y, double z) {
+    cloud.points.push_back(TilePoint{static_cast<float>(x), static_cast<float>(y), static_cast<float>(z), 0.0f});
+  };
+  for (double x = 10.0; x <= 12.401; x += 0.2) {
+    for (double y = 9.2; y <= 10.801; y += 0.2) add(x, y, 1.62);  // the roof
+    for (double z = 1.12; z <= 1.521; z += 0.2) {
+      add(x, 9.2, z);  // the long sides
+      add(x, 10.8, z);
+    }
+  }
+  for (double y = 9.2; y <= 10.801; y += 0.2) {
+    for (double z = 1.12; z <= 1.521; z += 0.2) {
+      add(10.0, y, z);  // the ends
+      add(12.4, y, z);
+    }
+  }
+  return cloud;
+}
+
+TEST(FreeSpaceChecker, ABeamSkimmingOverACarRoofPassesBesideIt) {
+  // The false flags of intact suburban and urban tiles (docs/results.md,
+  // session 16): a ring at +1 degree from 25-40 m passes 2-4 cm over a
+  // parked car's roof, along its length, within point_clearance_m of the
+  // roof's points for metres. The roof spreads to both sides of the ray
+  // along and across it, so the rim test's centroid stays near the ray,
+  // but every point lies below it: the ray passes beside the surface.
+  // Rays through the car's side, where the world no longer has the car,
+  // stay violations.
+  const TileCloud car = sparsely_surveyed_car();
+  FreeSpaceSettings before;
+  before.side_tolerance_m = 0.0;
+  before.neighbourhood_incidence = false;
+  auto checker = make_checker(), old_rule = make_checker(before);
+  ASSERT_TRUE(checker->add_tile(car).ok());
+  ASSERT_TRUE(old_rule->add_tile(car).ok());
+  const Eigen::Vector3d sensor(-20.0, 10.0, 1.04);
+  // Rays along +x toward a wall at x 25 (no hit near the car), fanned a
+  // little across the roof, passing clearance_m over its near end (x 10)
+  // and rising.
+  auto rays_over_the_roof = [&](double z_at_car) {
+    std::vector<Eigen::Vector3d> hits;
+    const double slope = (z_at_car - sensor.z()) / 30.0;
+    for (double y = 9.5; y <= 10.501; y += 0.05) {
+      const double dy = (y - sensor.y()) / 30.0;
+      hits.emplace_back(25.0, sensor.y() + dy * 45.0, sensor.z() + slope * 45.0);
+    }
+    return hits;
+  };
+  auto violating = [&](FreeSpaceChecker& c, const std::vector<Eigen::Vector3d>& hits) {
+    auto counts = c.check(sensor, hits);
+    EXPECT_TRUE(counts.ok());
+    const TileRayCounts* t = counts.ok() ? find(*counts, TileKey{0, 0}) : nullptr;
+    return t ? std::make_pair(t->violating_rays, t->rays) : std::make_pair(0u, 0u);
+  };
+  for (const double clearance_m : {0.02, 0.03, 0.04}) {
+    const auto over = rays_over_the_roof(1.62 + clearance_m);
+    const auto [skim_old, rays_old] = violating(*old_rule, over);
+    ASSERT_GT(rays_old, 15u);
+    EXPECT_GT(skim_old, rays_old / 3) << "the rim test alone counts rays " << clearance_m << " m over the roof";
+    const auto [skim, rays] = violating(*checker, over);
+    EXPECT_EQ(skim, 0u) << skim << " of " << rays << " rays " << clearance_m << " m over the roof";
+  }
+  // The broken twin: the car is gone, rays at its mid height cross its sides.
+  const auto through = rays_over_the_roof(1.32);
+  const auto [through_old, through_rays] = violating(*old_rule, through);
+  const auto [through_new, through_rays_new] = violating(*checker, through);
+  EXPECT_GT(through_new, through_rays * 3 / 4) << through_new << " of " << through_rays;
+  EXPECT_EQ(through_new, through_old);
+  EXPECT_EQ(through_rays_new, through_rays);
+}
+
+TEST(FreeSpaceChecker, ASparselySurveyedFenceMetAtAGrazingAngleIsNotSeenThrough) {
+  // An industrial chain-link fence (lets 70 % of the beams through)
+  // surveyed from afar: points 0.35 m apart, fewer than five a voxel, so
+  // the voxels have no normal and the incidence test passed them by. Rays
+  // crossing it at 9 degrees (|cos| 0.16 to its normal) were violations,
+  // where a densely surveyed fence met the same way is not. Judged on the
+  // plane of the points around the crossing they are grazing too; rays at
+  // 45 degrees through a fence the world no longer has still count.
+  TileCloud cloud;
+  cloud.key = TileKey{0, 0};
+  for (double y = 1.0; y <= 19.0; y += 0.35) {
+    for (double z = 0.0; z <= 2.45; z += 0.35) {
+      cloud.points.push_back(TilePoint{10.0f, static_cast<float>(y), static_cast<float>(z), 0.0f});
+    }
+  }
+  FreeSpaceSettings before;
+  before.neighbourhood_incidence = false;
+  auto checker = make_checker(), old_rule = make_checker(before);
+  ASSERT_TRUE(checker->add_tile(cloud).ok());
+  ASSERT_TRUE(old_rule->add_tile(cloud).ok());
+  // Rays from 30 m before the fence plane x 10, crossing it at y 8-12
+  // under angle_deg to it, rising a little, ending 3 m behind it.
+  auto rays_at = [&](double angle_deg, std::uint32_t* violating, std::uint32_t* rays, FreeSpaceChecker& c) {
+    const double a = angle_deg * 3.14159265358979323846 / 180.0;
+    *violating = 0;
+    *rays = 0;
+    for (double z = 1.1; z <= 1.801; z += 0.025) {  // rising: no ground margin
+      for (double y0 = 8.0; y0 <= 12.001; y0 += 0.5) {
+        const Eigen::Vector2d along(std::sin(a), std::cos(a));  // x, y
+        const Eigen::Vector3d sensor(10.0 - along.x() * 30.0, y0 - along.y() * 30.0, 1.05);
+        const Eigen::Vector3d hit(10.0 + along.x() * 3.0, y0 + along.y() * 3.0, z);
+        auto counts = c.check(sensor, {hit});
+        ASSERT_TRUE(counts.ok());
+        if (const TileRayCounts* t = find(*counts, TileKey{0, 0})) {
+          *violating += t->violating_rays;
+          *rays += t->rays;
+        }
+      }
+    }
+  };
+  std::uint32_t v = 0, r = 0, v_old = 0, r_old = 0;
+  rays_at(9.0, &v_old, &r_old, *old_rule);
+  ASSERT_GT(r_old, 100u);
+  EXPECT_GT(v_old, r_old / 2) << "without the neighbourhood's plane the grazing rays count";
+  rays_at(9.0, &v, &r, *checker);
+  EXPECT_LT(v, r / 20 + 1) << v << " of " << r << " rays at 9 degrees";
+  rays_at(45.0, &v_old, &r_old, *old_rule);
+  rays_at(45.0, &v, &r, *checker);
+  // Points 0.35 m apart: a third of the rays pass within point_clearance_m of one.
+  EXPECT_GT(v, r / 5) << v << " of " << r << " rays at 45 degrees through a fence that is gone";
+  EXPECT_EQ(v, v_old);
+}
+
 TEST(FreeSpaceChecker, ASpuriousPointFloatingInFreeSpaceIsStillAViolation) {
   // Too few map points around the crossing for a rim: the clearance decides.
   TileCloud cloud;

@@ -194,6 +194,10 @@ void visit_free_space(SettingsVisitor& v, FreeSpaceSettings& s) {
     v.count("edge_min_points", s.edge_min_points, 0, kMaxCount, "points the rim test needs");
     v.number("edge_sparse_radius_m", s.edge_sparse_radius_m, non_negative(),
              "m, wider sphere of the rim test where the narrow one has too few points (0: off)");
+    v.number("side_tolerance_m", s.side_tolerance_m, non_negative(),
+             "m, a ray with the rim sphere's points all on one side, none past it by more, passes beside (0: off)");
+    v.flag("neighbourhood_incidence", s.neighbourhood_incidence,
+           "the incidence test on the plane of the rim sphere's points, for voxels without a normal");
     v.number("max_ray_length_m", s.max_ray_length_m, positive(), "m, longer rays are skipped");
     v.count("support_radius_voxels", s.support_radius_voxels, 0, 16,
             "voxels around a crossing searched for the scan's hits (0: off)");
