@@ -58,7 +58,8 @@
 // with fewer than min_points scan points and min_rays rays in the tile
 // says nothing). Each symptom of the window is scored 0 at its suspect
 // threshold and 1 at its broken one: its unexplained ratio, its violation
-// ratio (below min_violating_rays violating rays at most
+// ratio (thresholds that tighten with the window's rays, see
+// violation_reference_rays; below min_violating_rays violating rays at most
 // kFewRaysStrength, just under one broken window), its new static
 // structure count, its scattered clusters and its blurred cells (these two
 // only when suspect or worse), its static unsupported share and its blob
@@ -144,6 +145,19 @@ struct TileMismatchSettings {
   double suspect_violation = 0.10;
   double broken_violation = 0.25;
   std::uint32_t min_violating_rays = 10;  // ...and at least this many violating rays for broken
+  // A violation ratio measured on many rays is a sharper figure than one of
+  // a few: the spread of a proportion of n trials shrinks as 1/sqrt(n)
+  // (its standard error, sqrt(p(1 - p)/n); the Wald test of a proportion),
+  // and so does the upper tail of intact tiles' windows, measured
+  // (docs/validity.md, "Ratios of many rays"). Beyond
+  // violation_reference_rays rays both thresholds above shrink by
+  // sqrt(violation_reference_rays / rays), down to the floors, so a blurred
+  // map seen beside the route through hundreds of rays a window, 5-10 % of
+  // them violating, is broken where a window of 20 rays at that ratio is
+  // not even suspect. 0 keeps the thresholds as they are.
+  std::uint32_t violation_reference_rays = 100;
+  double suspect_violation_floor = 0.04;
+  double broken_violation_floor = 0.1;
   // Static unsupported points per window (see min_static_scans).
   std::uint64_t suspect_new_structure_points = 50;
   std::uint64_t broken_new_structure_points = 90;
@@ -352,6 +366,14 @@ struct TileMismatchSettings {
 // isotropic blob, its thinnest spread >= blob_min_sigma_m and >=
 // blob_isotropy times its widest (variances)?
 bool is_blob_cell(const NdtTarget::Cell& cell, const TileMismatchSettings& settings);
+
+// The violation ratio's suspect and broken thresholds for a window of
+// `rays` rays (TileMismatchSettings::violation_reference_rays).
+struct ViolationThresholds {
+  double suspect = 0.0;
+  double broken = 0.0;
+};
+ViolationThresholds violation_thresholds(const TileMismatchSettings& settings, std::uint32_t rays);
 
 enum class TileJudgement { kOk = 0, kSuspect, kBroken };
 const char* judgement_name(TileJudgement judgement);

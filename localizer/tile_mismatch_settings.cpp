@@ -16,6 +16,9 @@ Status TileMismatchSettings::validate() const {
   if (!ratio_ok(suspect_unexplained, broken_unexplained) || !ratio_ok(suspect_violation, broken_violation)) {
     return InvalidArgument("mismatch: need 0 <= suspect <= broken <= 1 thresholds");
   }
+  if (!ratio_ok(suspect_violation_floor, broken_violation_floor)) {
+    return InvalidArgument("mismatch: need 0 <= suspect_violation_floor <= broken_violation_floor <= 1");
+  }
   if (!(condemn_evidence > 0.0) || !std::isfinite(condemn_evidence) || !(ok_credit >= 0.0) ||
       !std::isfinite(ok_credit)) {
     return InvalidArgument("mismatch: condemn_evidence must be > 0 and ok_credit >= 0");

@@ -42,6 +42,19 @@ double design_effect_llr(std::uint64_t n, std::uint64_t k, double rate_intact, d
 
 }  // namespace
 
+ViolationThresholds violation_thresholds(const TileMismatchSettings& settings, std::uint32_t rays) {
+  ViolationThresholds t{settings.suspect_violation, settings.broken_violation};
+  if (settings.violation_reference_rays == 0 || rays <= settings.violation_reference_rays) return t;
+  // The standard error of a proportion of n trials goes as 1/sqrt(n): a
+  // threshold set at reference_rays is that many standard errors above the
+  // intact rate there, and scaled so it stays as many at n (floors never
+  // raise a threshold).
+  const double shrink = std::sqrt(static_cast<double>(settings.violation_reference_rays) / static_cast<double>(rays));
+  t.suspect = std::min(t.suspect, std::max(t.suspect * shrink, settings.suspect_violation_floor));
+  t.broken = std::min(t.broken, std::max(t.broken * shrink, settings.broken_violation_floor));
+  return t;
+}
+
 double TileMismatchMonitor::observation_step(const WindowCounts& w, const NewObservations& fresh) const {
   const TileMismatchSettings& s = settings_;
   // A static voxel's points are one surface patch seen scan after scan
@@ -194,7 +207,8 @@ double TileMismatchMonitor::strength_of(const WindowCounts& w, std::uint64_t sta
   }
   if (w.rays >= s.min_rays) {
     const double violation = static_cast<double>(w.violating_rays) / static_cast<double>(w.rays);
-    double v = excess(violation, s.suspect_violation, s.broken_violation);
+    const ViolationThresholds at = violation_thresholds(s, w.rays);
+    double v = excess(violation, at.suspect, at.broken);
     if (w.violating_rays < s.min_violating_rays) v = std::min(v, kFewRaysStrength);
     strength = std::max(strength, v);
   }

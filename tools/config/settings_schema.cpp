@@ -234,6 +234,10 @@ void visit_mismatch(SettingsVisitor& v, TileMismatchSettings& s) {
     v.number("suspect_violation", s.suspect_violation, fraction(), "share of violating rays: suspect");
     v.number("broken_violation", s.broken_violation, fraction(), "share of violating rays: broken");
     v.count("min_violating_rays", s.min_violating_rays, 0, kMaxCount, "violating rays broken needs");
+    v.count("violation_reference_rays", s.violation_reference_rays, 0, kMaxCount,
+            "rays beyond which the violation thresholds shrink as 1/sqrt(rays) (0: fixed)");
+    v.number("suspect_violation_floor", s.suspect_violation_floor, fraction(), "lowest suspect violation share");
+    v.number("broken_violation_floor", s.broken_violation_floor, fraction(), "lowest broken violation share");
     v.count("suspect_new_structure_points", s.suspect_new_structure_points, 0, kMaxCount,
             "static unsupported points: suspect");
     v.count("broken_new_structure_points", s.broken_new_structure_points, 0, kMaxCount,
