@@ -136,26 +136,43 @@ TileWindowState MapTargetManager::tile_state(TileKey key) const {
 }
 
 void MapTargetManager::rebuild_match_target_locked() {
+  match_target_ = match_target_of(resident_voxels_, excluded_, voxel_map_->target()->origin_m());
+}
+
+std::shared_ptr<const NdtTarget> MapTargetManager::match_target_of(
+    const std::map<TileKey, std::shared_ptr<const TileVoxels>>& voxels, const std::map<TileKey, std::int64_t>& excluded,
+    const Eigen::Vector3d& origin_m) const {
   bool any = false;
-  for (const auto& [key, version] : excluded_) any = any || resident_versions_.count(key) > 0;
-  if (!any) {
-    match_target_.reset();
-    return;
-  }
+  for (const auto& [key, version] : excluded) any = any || voxels.count(key) > 0;
+  if (!any) return nullptr;
   std::vector<const TileVoxels*> kept;
-  for (const auto& [key, tile] : resident_voxels_) {
-    if (!excluded_.count(key)) kept.push_back(tile.get());
+  for (const auto& [key, tile] : voxels) {
+    if (!excluded.count(key)) kept.push_back(tile.get());
   }
-  const auto full = voxel_map_->target();
   // With its coarse levels, so that matching without the excluded tiles keeps
   // the pyramid's convergence basin.
-  auto target = target_from_tiles(kept, voxel_settings_, full->origin_m());
+  auto target = target_from_tiles(kept, voxel_settings_, origin_m);
   // Keys are unique across tiles, so this only fails on an origin outside the key range:
   // then nothing is excluded rather than everything.
-  if (target.ok()) {
-    match_target_ = std::move(target).value();
-  } else {
-    match_target_.reset();
+  return target.ok() ? std::move(target).value() : nullptr;
+}
+
+void MapTargetManager::apply_changes(WindowTiles& tiles, const std::vector<std::shared_ptr<const TileVoxels>>& add,
+                                     const std::vector<std::shared_ptr<const LoadedTile>>& add_tiles,
+                                     const std::vector<TileKey>& remove) {
+  for (const TileKey& key : remove) {
+    tiles.versions.erase(key);
+    tiles.voxels.erase(key);
+  }
+  for (std::size_t i = 0; i < add.size(); ++i) {
+    const TileKey key = add[i]->tile;
+    const std::int64_t version = add_tiles[i]->info.version;
+    tiles.versions[key] = version;
+    tiles.voxels[key] = add[i];
+    // A new version of an excluded tile is a fresh chance.
+    if (auto it = tiles.excluded.find(key); it != tiles.excluded.end() && it->second != version) {
+      tiles.excluded.erase(it);
+    }
   }
 }
 
@@ -356,41 +373,48 @@ void MapTargetManager::execute_plan(const Eigen::Vector3d& center_m, std::uint64
     remove.push_back(*farthest);
     resident.erase(farthest);
   }
-  bool applied = true;
-  if (!add.empty() || !remove.empty()) applied = voxel_map_->update(add, remove).ok();
-  bool recentered = false;
-  if ((center_m - target_origin_m_).head<2>().norm() > settings_.recenter_distance_m) {
-    if (voxel_map_->set_origin(center_m).ok()) {
-      target_origin_m_ = center_m;
-      recentered = true;
-    }
-  }
+  const bool changed = !add.empty() || !remove.empty();
+  const bool recenter = (center_m - target_origin_m_).head<2>().norm() > settings_.recenter_distance_m;
   TileListener listener;
+  WindowTiles before;
   {
     std::lock_guard<std::mutex> lock(mutex_);
     listener = listener_;
+    before = WindowTiles{resident_versions_, resident_voxels_, excluded_};
+  }
+  WindowTiles after = before;
+  apply_changes(after, add, add_tiles, remove);
+
+  // Publishes `tiles` as the window with the plan's listing and counts;
+  // `match`: the match target built for them, or null to rebuild it here
+  // (when `rebuild_match`) or keep the current one.
+  auto publish = [&](const WindowTiles& tiles, bool applied, std::shared_ptr<const NdtTarget> match,
+                     bool rebuild_match) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    const std::size_t failed_now = applied ? failed : failed + add.size();
     if (applied) {
       status_.loads += add.size();
       status_.unloads += remove.size();
       status_.prefetch_hits += hits;
-      resident_ = resident;
-      for (const TileKey& key : remove) {
-        resident_versions_.erase(key);
-        resident_voxels_.erase(key);
+    }
+    // An exclusion changed meanwhile (on another thread) is kept, and the match target built with it.
+    const bool excluded_moved = excluded_ != before.excluded;
+    resident_versions_ = tiles.versions;
+    resident_voxels_ = tiles.voxels;
+    resident_.clear();
+    for (const auto& entry : tiles.voxels) resident_.insert(resident_.end(), entry.first);
+    if (!excluded_moved) {
+      excluded_ = tiles.excluded;
+    } else if (applied) {
+      for (std::size_t i = 0; i < add.size(); ++i) {  // as apply_changes
+        auto it = excluded_.find(add[i]->tile);
+        if (it != excluded_.end() && it->second != add_tiles[i]->info.version) excluded_.erase(it);
       }
-      for (std::size_t i = 0; i < add.size(); ++i) {
-        const TileKey key = add[i]->tile;
-        const std::int64_t version = add_tiles[i]->info.version;
-        resident_versions_[key] = version;
-        resident_voxels_[key] = add[i];
-        // A new version of an excluded tile is a fresh chance.
-        if (auto it = excluded_.find(key); it != excluded_.end() && it->second != version) excluded_.erase(it);
-      }
-      bool excluded_changed = recentered;
-      for (const auto& [key, version] : excluded_) excluded_changed = excluded_changed || resident_versions_.count(key);
-      if (excluded_changed || match_target_) rebuild_match_target_locked();
-    } else {
-      failed += add.size();
+    }
+    if (match && !excluded_moved) {
+      match_target_ = std::move(match);
+    } else if (rebuild_match || excluded_moved) {
+      rebuild_match_target_locked();
     }
     if (!listing_failed) {
       listed_.clear();
@@ -401,11 +425,64 @@ void MapTargetManager::execute_plan(const Eigen::Vector3d& center_m, std::uint64
     status_.resident_tiles = resident_.size();
     status_.low_validity_tiles = low_validity_.size();
     status_.wanted_tiles = wanted.size();
-    status_.failed_tiles = failed;
-    status_.pending_tiles = failed;
+    status_.failed_tiles = failed_now;
+    status_.pending_tiles = failed_now;
     status_.listing_failed = listing_failed;
     published_plans_ = plan;
+  };
+
+  // With tiles left out of the match the scan waits only for the match
+  // target (of the tiles it trusts): it is built and published first, the
+  // full target (the judgement's: wait_idle) after it. Same frame: only a
+  // recentering moves the origin, and such a plan builds the full one first.
+  std::shared_ptr<const NdtTarget> match_first;
+  // (A tile both added and evicted, at the max_tiles cap, takes the plain
+  // path: the listener hears of it in the order the voxel map applies it.)
+  const bool add_evicted = std::any_of(add.begin(), add.end(), [&](const auto& tile) {
+    return std::find(remove.begin(), remove.end(), tile->tile) != remove.end();
+  });
+  if (changed && !recenter && !add_evicted) {
+    match_first = match_target_of(after.voxels, after.excluded, voxel_map_->target()->origin_m());
   }
+  bool applied = true;
+  if (match_first) {
+    publish(after, true, std::move(match_first), false);
+    idle_.notify_all();
+    // The scan matches against the published match target meanwhile. The
+    // listener hears of the tiles that left only once the full target
+    // without them stands, so a failed build can still go back.
+    if (listener.loaded) {
+      for (const auto& tile : add_tiles) listener.loaded(*tile);
+    }
+    if (voxel_map_->update(add, remove).ok()) {
+      if (listener.unloaded) {
+        for (const TileKey& key : remove) listener.unloaded(key);
+      }
+      return;
+    }
+    // Not expected (the match target of the same tiles was built): back to
+    // the window before this plan rather than judge against another one.
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      status_.loads -= add.size();
+      status_.unloads -= remove.size();
+      status_.prefetch_hits -= hits;
+    }
+    publish(before, false, nullptr, true);
+    if (listener.unloaded) {
+      for (const auto& tile : add) listener.unloaded(tile->tile);
+    }
+    return;
+  }
+  if (changed) applied = voxel_map_->update(add, remove).ok();
+  bool recentered = false;
+  if (recenter && voxel_map_->set_origin(center_m).ok()) {
+    target_origin_m_ = center_m;
+    recentered = true;
+  }
+  // The match target follows the full target's tiles and frame; unchanged
+  // when neither changed.
+  publish(applied ? after : before, applied, nullptr, recentered || (applied && changed));
   idle_.notify_all();
   // The scan matches against the published target meanwhile.
   if (applied) {

@@ -19,7 +19,9 @@
 // A re-plan runs in two phases: first the new target and tile states are
 // published (`wait_target()` returns), then the listener sees the tiles
 // that came and went (`wait_idle()` returns), so a scan can match while the
-// listener builds its per-tile structures. After a re-plan the worker loads
+// listener builds its per-tile structures. While tiles are excluded (below)
+// the full target is built in the second phase too: the scan matches
+// against the target without them, only the judgement reads the full one. After a re-plan the worker loads
 // ahead the tiles the next re-plan is predicted to want (the last re-plan's
 // step repeated): fetched, decoded and voxelised while the robot drives the
 // next replan_distance_m, so that re-plan finds them done. Ahead-loaded
@@ -137,6 +139,8 @@ class MapTargetManager {
   // The target to match against: every resident tile but the excluded ones.
   std::shared_ptr<const NdtTarget> target() const;
   // Every resident tile, excluded ones included (same origin as target()).
+  // While tiles are excluded a re-plan publishes target() first and this
+  // one after it: it is the latest plan's once wait_idle() returned.
   std::shared_ptr<const NdtTarget> full_target() const { return voxel_map_->target(); }
   MapWindowStatus status() const;
 
@@ -174,6 +178,21 @@ class MapTargetManager {
   // when a plan is posted or the manager stops.
   void prefetch_next(const Eigen::Vector3d& predicted_center_m);
   static double distance_to_tile(const Box2d& box, double x, double y);
+  // The resident tiles (version and voxels) and the exclusions, as a plan
+  // changes them before publishing.
+  struct WindowTiles {
+    std::map<TileKey, std::int64_t> versions;
+    std::map<TileKey, std::shared_ptr<const TileVoxels>> voxels;
+    std::map<TileKey, std::int64_t> excluded;  // key -> the version excluded
+  };
+  static void apply_changes(WindowTiles& tiles, const std::vector<std::shared_ptr<const TileVoxels>>& add,
+                            const std::vector<std::shared_ptr<const LoadedTile>>& add_tiles,
+                            const std::vector<TileKey>& remove);
+  // The target of `voxels` without the `excluded` tiles, in the frame at
+  // origin_m; null when none of them is excluded (or it cannot be built).
+  std::shared_ptr<const NdtTarget> match_target_of(const std::map<TileKey, std::shared_ptr<const TileVoxels>>& voxels,
+                                                   const std::map<TileKey, std::int64_t>& excluded,
+                                                   const Eigen::Vector3d& origin_m) const;
   // Requires mutex_ held.
   void rebuild_match_target_locked();
 

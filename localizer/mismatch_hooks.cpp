@@ -26,11 +26,8 @@ MismatchHooks::~MismatchHooks() { job_.reset(); }
 void MismatchHooks::observe(double stamp_s, const Eigen::Isometry3d& T_map_sensor, double pose_std_m,
                             const std::vector<Eigen::Vector3f>& points, double disagreement_m) {
   (void)settle();  // the caller settles first; a judgement never overlaps the next one
-  // Judged against every resident tile (excluded ones too), at the posterior pose.
-  full_target_ = window_.full_target();
   scan_.stamp_s = stamp_s;
   scan_.T_map_sensor = T_map_sensor;
-  scan_.target = full_target_.get();
   scan_.prediction_disagreement_m = disagreement_m;
   scan_.pose_std_m = pose_std_m;
   if (!job_) {
@@ -48,6 +45,10 @@ void MismatchHooks::judge() {
   // The monitor must have seen every tile of the window it judges against.
   if (wait_for_tile_loads_) window_.wait_idle();
   const auto start = std::chrono::steady_clock::now();
+  // Judged against every resident tile (excluded ones too), at the posterior
+  // pose; taken after the wait, since a re-plan builds it after the match target.
+  full_target_ = window_.full_target();
+  scan_.target = full_target_.get();
   auto lookup = [this](TileKey key) {
     const TileWindowState s = window_.tile_state(key);
     TileMapState m;

@@ -8,7 +8,9 @@
 // after the window published its target (MapTargetManager::wait_target), so
 // with `wait_for_tile_loads` (replays: deterministic) a judgement first waits
 // for the listener to finish the latest re-plan (wait_idle), on the thread
-// that judges; without it (a live robot) it never waits for tiles.
+// that judges, and only then takes the full target (built after the match
+// target while tiles are excluded); without it (a live robot) it never
+// waits for tiles.
 //
 // Overlapped (`overlap`): observe() copies the scan and judges it on a
 // worker thread while the caller goes on with the next scan; settle() waits

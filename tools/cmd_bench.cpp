@@ -47,6 +47,7 @@ struct BenchLocalizeOptions {
   bool detect_mismatch = false;
   bool no_overlap = false;
   bool json = false;
+  std::string per_scan_csv;  // empty: none
 };
 
 // The stages of the table, in print order.
@@ -126,6 +127,7 @@ class TimedLocalizer {
     row[kScanOther] = std::max(0.0, total - t.deskew_s - t.downsample_s - t.tile_window_s - t.match_s - t.relocalize_s -
                                         t.filter_update_s - t.mismatch_wait_s);
     rows.push_back(row);
+    stamps_s.push_back(scan.stamp_s);
     overlapped_scans += t.overlapped ? 1 : 0;
     retracked_scans += t.retracked ? 1 : 0;
     stream_.pending_s = 0.0;
@@ -135,6 +137,7 @@ class TimedLocalizer {
   std::vector<PoseEstimate> take_estimates() { return localizer_.take_estimates(); }
 
   std::vector<std::array<double, kStageCount>> rows;
+  std::vector<double> stamps_s;  // parallel to rows
   // Matched beside the previous scan's mismatch judgement; of them, tracked again.
   std::size_t overlapped_scans = 0, retracked_scans = 0;
 
@@ -157,6 +160,22 @@ double quantile(std::vector<double> v, double q) {
       v.size() - 1, static_cast<std::size_t>(std::ceil(q * static_cast<double>(v.size()))) - (q > 0.0 ? 1 : 0));
   std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
   return v[k];
+}
+
+// One line per scan (its stamp, then every stage in ms), to find the slow scans.
+Status write_per_scan_csv(const std::string& path, const TimedLocalizer& timed) {
+  std::FILE* f = std::fopen(path.c_str(), "w");
+  if (f == nullptr) return InvalidArgument("cannot write " + path);
+  std::fprintf(f, "stamp_s");
+  for (const char* name : kStageNames) std::fprintf(f, ",%s_ms", name);
+  std::fprintf(f, "\n");
+  for (std::size_t i = 0; i < timed.rows.size(); ++i) {
+    std::fprintf(f, "%.6f", timed.stamps_s[i]);
+    for (const double s : timed.rows[i]) std::fprintf(f, ",%.4f", 1e3 * s);
+    std::fprintf(f, "\n");
+  }
+  if (std::fclose(f) != 0) return Unavailable("cannot finish writing " + path);
+  return Status::Ok();
 }
 
 double cpu_seconds() {
@@ -211,6 +230,7 @@ Status run_bench_localize(const BenchLocalizeOptions& o) {
   const double cpu_s = cpu_seconds() - cpu_start;
   const double replayed_s = counts.last_stamp_s - t0;
   if (timed.rows.empty()) return FailedPrecondition("no scan was replayed from " + o.dataset);
+  if (!o.per_scan_csv.empty()) FLEETMAP_RETURN_IF_ERROR(write_per_scan_csv(o.per_scan_csv, timed));
 
   nlohmann::json stages = nlohmann::json::object();
   for (int s = 0; s < kStageCount; ++s) {
@@ -285,6 +305,7 @@ void add_bench_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_flag("--detect-mismatch", o->detect_mismatch, "Run the mismatch monitor as `localize --detect-mismatch`");
   cmd->add_flag("--no-overlap", o->no_overlap, "Run the stages in order (`localize --no-overlap`)");
   cmd->add_flag("--json", o->json, "Print the summary as JSON");
+  cmd->add_option("--per-scan-csv", o->per_scan_csv, "Also write every scan's stage times (ms) to this CSV file");
   cmd->callback([o, &ctx] {
     const Status s = run_bench_localize(*o);
     if (!s.ok()) ctx.exit_code = report_failure("bench localize", s);

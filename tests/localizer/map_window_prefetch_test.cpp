@@ -1,16 +1,20 @@
-// The map window's two ways of taking work off a re-plan's scan
+// The map window's ways of taking work off a re-plan's scan
 // (MapTargetManager): tiles loaded ahead of the re-plan the robot's motion
-// predicts, and the target published before the tile listener runs. Neither
-// may change a window: a manager that loads ahead must give, re-plan after
-// re-plan, the same targets (every level, bit for bit) and tile states as
-// one that loads every tile on demand.
+// predicts, the target published before the tile listener runs, and, while
+// tiles are excluded, the match target published before the full one is
+// built. None may change a window: a manager that loads ahead must give,
+// re-plan after re-plan, the same targets (every level, bit for bit) and
+// tile states as one that loads every tile on demand, and both targets must
+// be those built from scratch from the resident tiles.
 #include <gtest/gtest.h>
 
 #include <atomic>
 #include <chrono>
 #include <cstring>
 #include <future>
+#include <map>
 #include <random>
+#include <set>
 
 #include "localizer/map_target_manager.hpp"
 #include "tests/localizer/memory_tile_source.hpp"
@@ -44,6 +48,16 @@ MapWindowSettings window_settings(std::size_t max_prefetched_tiles) {
   w.max_prefetched_tiles = max_prefetched_tiles;
   return w;
 }
+
+// Releases a blocked listener when a test ends early: a failed expectation
+// must not leave the loader blocked.
+struct ReleaseOnExit {
+  std::promise<void>& promise;
+  bool done = false;
+  ~ReleaseOnExit() {
+    if (!done) promise.set_value();
+  }
+};
 
 void expect_same_level(const NdtTarget& a, const NdtTarget& b) {
   ASSERT_EQ(a.size(), b.size());
@@ -179,13 +193,7 @@ TEST(MapWindowPhases, PublishesTheTargetBeforeTheListenerRuns) {
                        },
                        {}});
   std::future<void> target_ready, idle;
-  struct ReleaseOnExit {  // a failed expectation must not leave the loader blocked
-    std::promise<void>& promise;
-    bool done = false;
-    ~ReleaseOnExit() {
-      if (!done) promise.set_value();
-    }
-  } guard{release};
+  ReleaseOnExit guard{release};
 
   ASSERT_TRUE(m.request(Eigen::Vector3d(200, 200, 0)));
   target_ready = std::async(std::launch::async, [&] { m.wait_target(); });
@@ -199,6 +207,123 @@ TEST(MapWindowPhases, PublishesTheTargetBeforeTheListenerRuns) {
   release.set_value();
   ASSERT_EQ(idle.wait_for(60s), std::future_status::ready);
   EXPECT_EQ(listened.load(), m.status().resident_tiles);
+}
+
+// The target of the resident tiles (all, or without the excluded ones) built
+// from scratch: the tiles fetched and voxelised again, in key order.
+class ScratchTargets {
+ public:
+  ScratchTargets(TileSource& source, const NdtVoxelSettings& settings) : source_(source), settings_(settings) {}
+  std::shared_ptr<const NdtTarget> build(const MapTargetManager& m, const Eigen::Vector3d& around_m, bool with_excluded,
+                                         const Eigen::Vector3d& origin_m) {
+    std::vector<const TileVoxels*> tiles;
+    const TileKey center{static_cast<std::int32_t>(std::floor(around_m.x() / 20.0)),
+                         static_cast<std::int32_t>(std::floor(around_m.y() / 20.0))};
+    std::set<TileKey> keys;
+    for (int ix = -6; ix <= 6; ++ix) {
+      for (int iy = -6; iy <= 6; ++iy) keys.insert(TileKey{center.ix + ix, center.iy + iy});
+    }
+    for (const TileKey& key : keys) {
+      const TileWindowState state = m.tile_state(key);
+      if (state.presence != TileWindowState::Presence::kResident || (state.excluded && !with_excluded)) continue;
+      auto& voxels = voxels_[key];
+      if (!voxels) {
+        auto tile = source_.fetch(key);
+        EXPECT_TRUE(tile.ok()) << tile.status();
+        if (!tile.ok()) return nullptr;
+        auto computed = compute_tile_voxels((*tile)->cloud, 20.0, settings_);
+        EXPECT_TRUE(computed.ok()) << computed.status();
+        if (!computed.ok()) return nullptr;
+        voxels = std::move(computed).value();
+      }
+      tiles.push_back(voxels.get());
+    }
+    auto target = target_from_tiles(tiles, settings_, origin_m);
+    EXPECT_TRUE(target.ok()) << target.status();
+    return target.ok() ? std::move(target).value() : nullptr;
+  }
+
+ private:
+  TileSource& source_;
+  NdtVoxelSettings settings_;
+  std::map<TileKey, std::shared_ptr<const TileVoxels>> voxels_;
+};
+
+TEST(MapWindowPhases, PublishesTheMatchTargetBeforeBuildingTheFullOne) {
+  testing::MemoryTileSource source(walled_map(), 20.0), scratch_source(walled_map(), 20.0);
+  const NdtVoxelSettings voxels = NdtVoxelSettings::with_coarse_factors(1.0, {5, 2});
+  auto manager = MapTargetManager::create(source, voxels, window_settings(0), Eigen::Vector3d::Zero());
+  ASSERT_TRUE(manager.ok());
+  MapTargetManager& m = **manager;
+  std::promise<void> release;
+  std::shared_future<void> released = release.get_future().share();
+  std::atomic<bool> block{false};
+  m.set_tile_listener({[&](const LoadedTile&) {
+                         if (block) released.wait();
+                       },
+                       {}});
+  ReleaseOnExit guard{release};
+
+  const Eigen::Vector3d start(200, 200, 0), next(210, 200, 0);  // the next plan loads tiles to the east
+  ASSERT_TRUE(m.request(start));
+  m.wait_idle();
+  m.exclude_tile(TileKey{11, 10});  // holds the wall at x = 225 m
+  ASSERT_TRUE(m.tile_state(TileKey{11, 10}).excluded);
+  const auto full_before = m.full_target();
+  const auto match_before = m.target();
+  ASSERT_LT(match_before->size(), full_before->size());
+
+  block = true;
+  ASSERT_TRUE(m.request(next));
+  auto target_ready = std::async(std::launch::async, [&] { m.wait_target(); });
+  ASSERT_EQ(target_ready.wait_for(60s), std::future_status::ready) << "wait_target() waited for the listener";
+  const auto match_after = m.target();
+  EXPECT_NE(match_after, match_before);
+  EXPECT_NE(match_after->size(), match_before->size()) << "the new tiles are in the match target";
+  EXPECT_EQ(m.full_target(), full_before) << "the full target was built before the scan could match";
+  auto idle = std::async(std::launch::async, [&] { m.wait_idle(); });
+  EXPECT_EQ(idle.wait_for(300ms), std::future_status::timeout) << "wait_idle() did not wait for the listener";
+  guard.done = true;
+  release.set_value();
+  ASSERT_EQ(idle.wait_for(60s), std::future_status::ready);
+  EXPECT_NE(m.full_target(), full_before);
+  EXPECT_EQ(m.target(), match_after);
+
+  // Both as built from scratch from the resident tiles.
+  ScratchTargets scratch(scratch_source, voxels);
+  const Eigen::Vector3d origin = m.full_target()->origin_m();
+  expect_same_target(*m.full_target(), *scratch.build(m, next, true, origin));
+  expect_same_target(*m.target(), *scratch.build(m, next, false, origin));
+}
+
+TEST(MapWindowPhases, TargetsWithExcludedTilesAreThoseBuiltFromScratch) {
+  testing::MemoryTileSource source(walled_map(), 20.0), scratch_source(walled_map(), 20.0);
+  const NdtVoxelSettings voxels = NdtVoxelSettings::with_coarse_factors(1.0, {5, 2});
+  MapWindowSettings settings = window_settings(32);
+  settings.recenter_distance_m = 60.0;  // some plans move the frame too
+  auto manager = MapTargetManager::create(source, voxels, settings, Eigen::Vector3d(60, 200, 0));
+  ASSERT_TRUE(manager.ok());
+  MapTargetManager& m = **manager;
+  ScratchTargets scratch(scratch_source, voxels);
+  std::size_t plans = 0, compared_with_exclusion = 0;
+  for (double x = 60.0; x <= 330.0; x += 1.0) {
+    const Eigen::Vector3d p(x, 200.0 + 0.3 * (x - 60.0), 0.0);
+    if (!m.request(p)) continue;
+    ++plans;
+    m.wait_idle();
+    // Tiles judged broken and trusted again along the way, some of them
+    // leaving the window while excluded.
+    if (plans % 7 == 3) m.exclude_tile(TileKey{static_cast<std::int32_t>(x / 20.0) + 1, 10});
+    if (plans % 11 == 10) m.include_tile(TileKey{static_cast<std::int32_t>(x / 20.0) - 1, 10});
+    const Eigen::Vector3d origin = m.full_target()->origin_m();
+    EXPECT_EQ(m.target()->origin_m(), origin);
+    expect_same_target(*m.full_target(), *scratch.build(m, p, true, origin));
+    expect_same_target(*m.target(), *scratch.build(m, p, false, origin));
+    compared_with_exclusion += m.any_tile_excluded() ? 1 : 0;
+    if (plans % 2 == 0) m.wait_loaded_ahead();
+  }
+  EXPECT_GT(plans, 40u);
+  EXPECT_GT(compared_with_exclusion, plans / 2);
 }
 
 }  // namespace
