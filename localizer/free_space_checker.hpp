@@ -194,6 +194,13 @@ class FreeSpaceChecker {
   // key. Cost ~ the tile's points; call it where tiles are loaded.
   Status add_tile(const TileCloud& cloud);
   void remove_tile(TileKey key);
+  // add_tile in two halves, for a tile loaded ahead of when it is needed:
+  // prepare_tile builds its voxels now (the same work) and holds them, so
+  // that add_tile of the same cloud object only puts them in place.
+  // drop_prepared_tile forgets them (the tile was not taken after all).
+  Status prepare_tile(const TileCloud& cloud);
+  void drop_prepared_tile(TileKey key);
+  std::size_t prepared_tiles() const;
   bool has_tile(TileKey key) const;
   std::size_t tile_count() const;
   // Occupied voxels of a tile (0 when absent), for diagnostics.
@@ -268,6 +275,8 @@ class FreeSpaceChecker {
   FreeSpaceChecker(const FreeSpaceSettings& settings, double tile_size_m, std::int32_t voxels_per_tile);
   // The permeable-voxel test (volume_* settings) on one voxel's points,
   // keys[begin, end) into cloud.points, with their mean and covariance.
+  // The occupied voxels of one tile (add_tile's work, without storing it).
+  Result<std::shared_ptr<const TileTree>> build_tile(const TileCloud& cloud) const;
   bool is_scattered_volume(const TileCloud& cloud, const std::vector<std::pair<std::uint64_t, std::uint32_t>>& keys,
                            std::size_t begin, std::size_t end, const Eigen::Vector3d& mean,
                            const Eigen::Matrix3d& covariance) const;
@@ -282,6 +291,8 @@ class FreeSpaceChecker {
   mutable std::mutex mutex_;
   std::map<TileKey, std::shared_ptr<const TileTree>> tiles_;
   std::size_t tiles_with_viewpoints_ = 0;
+  // prepare_tile's, by key: the cloud they were built from, and the voxels.
+  std::map<TileKey, std::pair<const TileCloud*, std::shared_ptr<const TileTree>>> prepared_;
 };
 
 }  // namespace fleetmap

@@ -16,6 +16,43 @@
 namespace fleetmap {
 
 Status FreeSpaceChecker::add_tile(const TileCloud& cloud) {
+  std::shared_ptr<const TileTree> tile;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (auto it = prepared_.find(cloud.key); it != prepared_.end()) {
+      if (it->second.first == &cloud) tile = std::move(it->second.second);
+      prepared_.erase(it);
+    }
+  }
+  if (!tile) {
+    FLEETMAP_ASSIGN_OR_RETURN(tile, build_tile(cloud));
+  }
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::shared_ptr<const TileTree>& slot = tiles_[cloud.key];
+  if (slot && !slot->viewpoints.empty()) --tiles_with_viewpoints_;
+  if (!tile->viewpoints.empty()) ++tiles_with_viewpoints_;
+  slot = std::move(tile);
+  return Status::Ok();
+}
+
+Status FreeSpaceChecker::prepare_tile(const TileCloud& cloud) {
+  FLEETMAP_ASSIGN_OR_RETURN(auto tile, build_tile(cloud));
+  std::lock_guard<std::mutex> lock(mutex_);
+  prepared_[cloud.key] = {&cloud, std::move(tile)};
+  return Status::Ok();
+}
+
+void FreeSpaceChecker::drop_prepared_tile(TileKey key) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  prepared_.erase(key);
+}
+
+std::size_t FreeSpaceChecker::prepared_tiles() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return prepared_.size();
+}
+
+Result<std::shared_ptr<const FreeSpaceChecker::TileTree>> FreeSpaceChecker::build_tile(const TileCloud& cloud) const {
   if (!cloud.key.valid()) return InvalidArgument("free space: tile key outside the valid range");
   const double ox = cloud.key.ix * tile_size_m_, oy = cloud.key.iy * tile_size_m_;
   // Voxel keys of every point, sorted, so voxels with too few points are
@@ -110,12 +147,7 @@ Status FreeSpaceChecker::add_tile(const TileCloud& cloud) {
       tile->columns_m.emplace_back(static_cast<float>((cx + 0.5) * column), static_cast<float>((cy + 0.5) * column));
     }
   }
-  std::lock_guard<std::mutex> lock(mutex_);
-  std::shared_ptr<const TileTree>& slot = tiles_[cloud.key];
-  if (slot && !slot->viewpoints.empty()) --tiles_with_viewpoints_;
-  if (!tile->viewpoints.empty()) ++tiles_with_viewpoints_;
-  slot = std::move(tile);
-  return Status::Ok();
+  return std::shared_ptr<const TileTree>(std::move(tile));
 }
 
 bool FreeSpaceChecker::is_scattered_volume(const TileCloud& cloud,

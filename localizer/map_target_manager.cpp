@@ -241,7 +241,9 @@ void MapTargetManager::worker_loop() {
       const Eigen::Vector3d step = center - *last_plan_center_;
       if (step.head<2>().norm() <= kMaxPredictedStepPlans * settings_.replan_distance_m) load_ahead_of = center + step;
     }
-    if (!load_ahead_of) prefetched_.clear();  // nothing predicted: hold nothing stale
+    if (!load_ahead_of) {  // nothing predicted: hold nothing stale
+      while (!prefetched_.empty()) drop_prefetched(prefetched_.begin());
+    }
     last_plan_center_ = center;
     {
       std::lock_guard<std::mutex> lock(mutex_);
@@ -295,7 +297,14 @@ void MapTargetManager::prefetch_next(const Eigen::Vector3d& predicted_center_m) 
   }
   // Hold only what this prediction wants.
   for (auto it = prefetched_.begin(); it != prefetched_.end();) {
-    it = std::find(ahead.begin(), ahead.end(), it->first) == ahead.end() ? prefetched_.erase(it) : std::next(it);
+    const auto next = std::next(it);
+    if (std::find(ahead.begin(), ahead.end(), it->first) == ahead.end()) drop_prefetched(it);
+    it = next;
+  }
+  TileListener listener;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    listener = listener_;
   }
   for (const TileKey& key : ahead) {  // nearest first
     if (prefetched_.size() >= settings_.max_prefetched_tiles) return;
@@ -307,10 +316,32 @@ void MapTargetManager::prefetch_next(const Eigen::Vector3d& predicted_center_m) 
     // A failed one is not held: the plan tries it again and counts it.
     auto prepared = prepare_tile(key);
     if (!prepared.ok()) continue;
-    prefetched_.emplace(key, std::move(prepared).value());
-    std::lock_guard<std::mutex> lock(mutex_);
-    ++status_.prefetched;
+    PreparedTile& held = prefetched_.emplace(key, std::move(prepared).value()).first->second;
+    bool plan_waiting = false;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      ++status_.prefetched;
+      plan_waiting = stop_ || pending_center_.has_value();
+    }
+    // The listener's part of the tile too, unless a plan waits for the
+    // worker (it then does it when the tile loads, as without loading ahead).
+    if (held.voxels && listener.loaded_ahead && !plan_waiting) {
+      listener.loaded_ahead(*held.tile);
+      held.announced = true;
+    }
   }
+}
+
+void MapTargetManager::drop_prefetched(std::map<TileKey, PreparedTile>::iterator it) {
+  if (it->second.announced) {
+    std::function<void(TileKey)> dropped;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      dropped = listener_.dropped_ahead;
+    }
+    if (dropped) dropped(it->first);
+  }
+  prefetched_.erase(it);
 }
 
 void MapTargetManager::execute_plan(const Eigen::Vector3d& center_m, std::uint64_t plan) {
@@ -341,12 +372,14 @@ void MapTargetManager::execute_plan(const Eigen::Vector3d& center_m, std::uint64
   std::vector<std::shared_ptr<const TileVoxels>> add;
   std::vector<std::shared_ptr<const LoadedTile>> add_tiles;  // parallel to add
   std::size_t failed = 0, hits = 0;
+  std::vector<TileKey> announced;  // taken from the tiles loaded ahead that the listener saw
   for (const TileKey& key : wanted) {
     if (resident.count(key) || low_validity.count(key)) continue;
     PreparedTile prepared;
     if (auto ahead = prefetched_.find(key); ahead != prefetched_.end()) {
       prepared = std::move(ahead->second);
       prefetched_.erase(ahead);
+      if (prepared.announced) announced.push_back(key);
       ++hits;
     } else {
       auto fetched = prepare_tile(key);
@@ -485,6 +518,9 @@ void MapTargetManager::execute_plan(const Eigen::Vector3d& center_m, std::uint64
   publish(applied ? after : before, applied, nullptr, recentered || (applied && changed));
   idle_.notify_all();
   // The scan matches against the published target meanwhile.
+  if (!applied && listener.dropped_ahead) {
+    for (const TileKey& key : announced) listener.dropped_ahead(key);
+  }
   if (applied) {
     if (listener.unloaded) {
       for (const TileKey& key : remove) listener.unloaded(key);

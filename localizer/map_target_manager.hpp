@@ -100,6 +100,12 @@ struct MapWindowStatus {
 struct TileListener {
   std::function<void(const LoadedTile&)> loaded;
   std::function<void(TileKey)> unloaded;
+  // Optional. A tile loaded ahead of the re-plan predicted to want it, so
+  // the listener can build its structures before that re-plan: `loaded`
+  // follows with the same LoadedTile object if a re-plan takes it,
+  // `dropped_ahead` if none does. Not called while a re-plan is waiting.
+  std::function<void(const LoadedTile&)> loaded_ahead;
+  std::function<void(TileKey)> dropped_ahead;
 };
 
 // What the window knows about one tile key.
@@ -164,7 +170,10 @@ class MapTargetManager {
   struct PreparedTile {
     std::shared_ptr<const LoadedTile> tile;
     std::shared_ptr<const TileVoxels> voxels;  // null: below min_validity
+    bool announced = false;                    // the listener's loaded_ahead saw it
   };
+  // Forgets a tile loaded ahead (worker thread), telling the listener if it saw it.
+  void drop_prefetched(std::map<TileKey, PreparedTile>::iterator it);
   void worker_loop();
   // Publishes the new window (`published_plans_ = plan`), then calls the listener.
   void execute_plan(const Eigen::Vector3d& center_m, std::uint64_t plan);

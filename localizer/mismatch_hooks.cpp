@@ -15,8 +15,12 @@ Result<std::unique_ptr<MismatchHooks>> MismatchHooks::create(const TileMismatchS
   TileMismatchMonitor* monitor = hooks->monitor_.get();
   // Octrees are built on the loader thread, off the matcher's path. A
   // tile whose octree fails is only left out of the ray checks.
+  // Tiles loaded ahead get theirs built ahead too, so a re-plan's listener
+  // (what a judgement waits for) mostly only puts them in place.
   window.set_tile_listener({[monitor](const LoadedTile& tile) { (void)monitor->on_tile_loaded(tile.cloud); },
-                            [monitor](TileKey key) { monitor->on_tile_unloaded(key); }});
+                            [monitor](TileKey key) { monitor->on_tile_unloaded(key); },
+                            [monitor](const LoadedTile& tile) { (void)monitor->on_tile_loaded_ahead(tile.cloud); },
+                            [monitor](TileKey key) { monitor->on_tile_dropped_ahead(key); }});
   if (overlap) hooks->job_ = std::make_unique<BackgroundJob>("fm-mismatch", [h = hooks.get()] { h->judge(); });
   return hooks;
 }

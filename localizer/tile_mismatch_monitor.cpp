@@ -165,6 +165,8 @@ TileMismatchMonitor::~TileMismatchMonitor() = default;
 
 Status TileMismatchMonitor::on_tile_loaded(const TileCloud& cloud) { return checker_->add_tile(cloud); }
 void TileMismatchMonitor::on_tile_unloaded(TileKey key) { checker_->remove_tile(key); }
+Status TileMismatchMonitor::on_tile_loaded_ahead(const TileCloud& cloud) { return checker_->prepare_tile(cloud); }
+void TileMismatchMonitor::on_tile_dropped_ahead(TileKey key) { checker_->drop_prepared_tile(key); }
 
 std::string TileMismatchMonitor::report_uid(const std::string& robot_id, TileKey key, std::int64_t version,
                                             std::int64_t window_index) {

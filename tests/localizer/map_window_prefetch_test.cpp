@@ -13,6 +13,7 @@
 #include <cstring>
 #include <future>
 #include <map>
+#include <mutex>
 #include <random>
 #include <set>
 
@@ -153,6 +154,65 @@ TEST(MapWindowPrefetch, GivesTheWindowsOfLoadingOnDemand) {
   EXPECT_GT(sa.prefetch_hits, (sa.loads - first_loads) / 2) << sa.loads << " loads, " << first_loads << " first";
   EXPECT_GE(sa.prefetched, sa.prefetch_hits);
   EXPECT_LE(sa.prefetched, sa.loads);
+}
+
+TEST(MapWindowPrefetch, TellsTheListenerOfTilesLoadedAhead) {
+  testing::MemoryTileSource source(walled_map(), 20.0);
+  auto manager = MapTargetManager::create(source, NdtVoxelSettings::with_coarse_factors(1.0, {5, 2}),
+                                          window_settings(32), Eigen::Vector3d(60, 200, 0));
+  ASSERT_TRUE(manager.ok());
+  MapTargetManager& m = **manager;
+  std::mutex mutex;
+  std::map<TileKey, const LoadedTile*> ahead;  // announced, not yet loaded or dropped
+  std::size_t loads = 0, loaded_as_announced = 0, dropped = 0, wrong = 0;
+  m.set_tile_listener({[&](const LoadedTile& tile) {
+                         std::lock_guard<std::mutex> lock(mutex);
+                         ++loads;
+                         auto it = ahead.find(tile.info.key);
+                         if (it == ahead.end()) return;
+                         // Announced tiles load as the object announced.
+                         if (it->second == &tile)
+                           ++loaded_as_announced;
+                         else
+                           ++wrong;
+                         ahead.erase(it);
+                       },
+                       {},
+                       [&](const LoadedTile& tile) {
+                         std::lock_guard<std::mutex> lock(mutex);
+                         if (!ahead.emplace(tile.info.key, &tile).second) ++wrong;
+                       },
+                       [&](TileKey key) {
+                         std::lock_guard<std::mutex> lock(mutex);
+                         if (ahead.erase(key) == 0) ++wrong;
+                         ++dropped;
+                       }});
+  std::size_t first_loads = 0;
+  bool holding = false;  // something announced ahead, not yet loaded
+  for (double x = 60.0; x <= 300.0 && !holding; x += 1.0) {
+    if (!m.request(Eigen::Vector3d(x, 200.0, 0.0))) continue;
+    m.wait_idle();
+    if (first_loads == 0) first_loads = m.status().loads;
+    if (static_cast<int>(x) % 3 == 0) continue;  // the next plan comes before the loading ahead
+    m.wait_loaded_ahead();
+    std::lock_guard<std::mutex> lock(mutex);
+    holding = x > 200.0 && !ahead.empty();
+  }
+  ASSERT_TRUE(holding) << "nothing held ahead to drop";
+  std::size_t walk_loads = 0;
+  {
+    std::lock_guard<std::mutex> lock(mutex);
+    walk_loads = loads - first_loads;
+    EXPECT_GT(loaded_as_announced, walk_loads / 2) << walk_loads << " loads past the first plan";
+  }
+  // A jump (a relocalization): nothing predicted, what was held is dropped.
+  ASSERT_TRUE(m.request(Eigen::Vector3d(100.0, 100.0, 0.0)));
+  m.wait_idle();
+  m.wait_loaded_ahead();
+  std::lock_guard<std::mutex> lock(mutex);
+  EXPECT_EQ(wrong, 0u);
+  EXPECT_TRUE(ahead.empty()) << ahead.size() << " tiles announced and never loaded or dropped";
+  EXPECT_GT(dropped, 0u);
 }
 
 TEST(MapWindowPrefetch, LoadsNothingAheadWhenSwitchedOffOrWithoutMotion) {
