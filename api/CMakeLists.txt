@@ -21,6 +21,7 @@ fleetmap_add_library(api
   routes_meta.cpp
   routes_overview.cpp
   routes_read.cpp
+  routes_repair_confirmation.cpp
   routes_validity_override.cpp
   routes_write.cpp
   tile_cache.cpp

@@ -114,6 +114,7 @@ Status ApiServer::Impl::configure() {
   internal::register_meta_routes(routes, state);
   internal::register_read_routes(routes, state);
   internal::register_write_routes(routes, state);
+  internal::register_repair_confirmation_routes(routes, state);
   internal::register_overview_routes(routes, state);
   internal::register_validity_override_routes(routes, state);
   // The dashboard at /: embedded bundle, or --assets DIR (kNotFound if missing).

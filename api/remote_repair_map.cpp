@@ -247,4 +247,30 @@ Result<TileVersionInfo> RemoteRepairMap::publish(TileKey key, std::int64_t versi
   return write_refused(r, what, settings_.token, token_name_);
 }
 
+Result<TileValidity> RemoteRepairMap::confirm_head(TileKey key, std::int64_t head_version,
+                                                   const std::string& /*author*/, const std::string& evidence_json) {
+  const std::string what =
+      "confirming v" + std::to_string(head_version) + " of tile " + key_text(key) + " on " + describe();
+  auto evidence = parse_json(evidence_json);
+  if (!evidence.ok() || !evidence->is_object()) return InvalidArgument(what + ": the evidence must be a JSON object");
+  const std::string body = dump_json(nlohmann::json{{"evidence", std::move(*evidence)}});
+  FLEETMAP_ASSIGN_OR_RETURN(const HttpResponse r,
+                            transport_->post(tile_path(key) + "/versions/" + std::to_string(head_version) + "/confirm",
+                                             body, "application/json"));
+  if (r.status == 200) {
+    FLEETMAP_ASSIGN_OR_RETURN(const nlohmann::json j, body_json(r, what));
+    return validity_from_json(j);
+  }
+  if (r.status == 409) {
+    std::optional<std::int64_t> now;
+    auto j = parse_json(r.body);
+    if (j.ok() && j->is_object() && j->contains("current_head") && (*j)["current_head"].is_object()) {
+      if (auto head = version_info_from_json((*j)["current_head"]); head.ok()) now = head->version;
+    }
+    return Aborted(what + ": the head is now " + version_text(now));
+  }
+  if (r.status == 401 || r.status == 403) return write_refused(r, what, settings_.token, token_name_);
+  return status_from_response(r, what);
+}
+
 }  // namespace fleetmap::api

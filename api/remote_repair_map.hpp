@@ -11,6 +11,11 @@
 //   message, evidence_json) and POST .../versions/{v}/publish. The server
 //   attributes them to the token's name; both need the operator role, and
 //   check_can_commit() asks GET /auth/whoami before any work is done.
+// - Confirmations: POST .../versions/{v}/confirm with {"evidence": ...}
+//   (api/routes_repair_confirmation.cpp), the operator role too; the server
+//   attributes and stamps it. A confirmation is the same verdict on the same
+//   head however often it lands, so, unlike a commit, it is retried like a
+//   read when no answer came.
 // - Failures: a 409 is kAborted (commit_repair re-validates and retries on
 //   the new head). Writes are sent once, never blindly re-sent (a re-sent
 //   proposal would land twice: proposals do not move the head). When a
@@ -60,6 +65,9 @@ class RemoteRepairMap final : public RepairMap {
   const MapInfo& info() const override { return tiles_->map(); }
   TileSource& tiles() override { return *tiles_; }
   Result<std::vector<TileValidity>> flagged() override;
+  // `author` is not sent: the server records the token's name.
+  Result<TileValidity> confirm_head(TileKey key, std::int64_t head_version, const std::string& author,
+                                    const std::string& evidence_json) override;
   Status check_can_commit() override;
   Status verify_reads_current() override;
   std::string describe() const override;

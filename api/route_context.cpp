@@ -8,6 +8,7 @@
 #include "api/http_error.hpp"
 #include "api/internal/bounded_http_server.hpp"
 #include "api/json_io.hpp"
+#include "mapserver/validity_confirmation.hpp"
 
 namespace fleetmap::api::internal {
 
@@ -23,6 +24,9 @@ RequestScratch& request_scratch() {
 }
 
 namespace {
+
+// The evidence and the JSON around it ({"evidence": ...}).
+constexpr std::size_t kMaxVerdictBodyBytes = kMaxConfirmationEvidenceBytes + 4096;
 
 // Authenticates the caller and finds the map: false when `res` already holds the refusal.
 bool admit(const httplib::Request& req, httplib::Response& res, RequestContext& ctx, ServerState& state, Access access,
@@ -121,9 +125,10 @@ void RouteTable::add(const char* method, const std::string& pattern, const char*
     request_scratch().route = route_index;
     RequestContext ctx;
     if (!admit(req, res, ctx, state, access, map_in_path)) return close_connection_after(res);
-    const std::size_t limit = body_limit == BodyLimit::kBlob
-                                  ? state.settings.max_body_bytes
-                                  : std::min(state.settings.max_body_bytes, state.settings.max_json_body_bytes);
+    const std::size_t json_limit = std::min(state.settings.max_body_bytes, state.settings.max_json_body_bytes);
+    const std::size_t limit = body_limit == BodyLimit::kBlob      ? state.settings.max_body_bytes
+                              : body_limit == BodyLimit::kVerdict ? std::min(json_limit, kMaxVerdictBodyBytes)
+                                                                  : json_limit;
     if (const Status read = read_body(req, reader, limit, ctx.body); !read.ok()) {
       send_error(res, read);
       // The same code as cpp-httplib's own 413 (error_code_for_http), which clients know.

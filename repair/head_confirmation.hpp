@@ -16,8 +16,8 @@
 //  - it explains the held-out sweeps at least as well as the rebuild: its
 //    inlier fraction is not below the rebuild's, and its share of held-out
 //    points with no map near is not above the rebuild's (max_fit_deficit,
-//    max_unsupported_excess, both 0 by default: a tie goes to the rebuild,
-//    which the gate then judges as before);
+//    max_unsupported_excess, both 0 by default; a tie goes to the head,
+//    which explains the recording as well);
 //  - the held-out rays do not see through it: the detector's free-space test
 //    (localizer/free_space_checker.hpp) over the held-out sweeps' rays finds
 //    violating rays in at most max_violating_ray_fraction of the rays that

@@ -69,6 +69,10 @@ struct ServerState {
 enum class BodyLimit {
   kJson,  // max_json_body_bytes
   kBlob,  // max_body_bytes (tile blobs)
+  // A repair's confirmation: its evidence is kept whole with the tile's
+  // validity (mapserver/validity_confirmation.hpp), so the body is bounded
+  // by that, not by max_json_body_bytes.
+  kVerdict,
 };
 
 struct RouteInfo {
@@ -158,5 +162,6 @@ std::string version_blob_url(const std::string& map, TileKey key, std::int64_t v
 void register_meta_routes(RouteTable& routes, ServerState& state);
 void register_read_routes(RouteTable& routes, ServerState& state);
 void register_write_routes(RouteTable& routes, ServerState& state);
+void register_repair_confirmation_routes(RouteTable& routes, ServerState& state);
 
 }  // namespace fleetmap::api::internal

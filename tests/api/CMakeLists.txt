@@ -12,6 +12,7 @@ fleetmap_add_test(api_tests
     tile_client_test.cpp
     api_hardening_test.cpp
     http_connection_test.cpp
+    repair_confirmation_route_test.cpp
   LIBS fleetmap::api fleetmap::storage PkgConfig::HTTPLIB nlohmann_json::nlohmann_json ZLIB::ZLIB)
 
 # A simulated dataset replayed by the localizer on the store, through a real

@@ -2,10 +2,12 @@
 // --server`): a rebuilt tile is proposed with its evidence, the gated publish
 // reaches the change feed, a conflict is re-validated and retried on the new
 // head, writes without the operator role are refused in words, and a server
-// that goes away leaves nothing half done.
+// that goes away leaves nothing half done; a head the repair found right is
+// confirmed through the server.
+#include "api/remote_repair_map.hpp"
+
 #include <nlohmann/json.hpp>
 
-#include "api/remote_repair_map.hpp"
 #include "api_test_support.hpp"
 #include "repair/repair_commit.hpp"
 
@@ -67,6 +69,18 @@ class RemoteRepairMapTest : public ::testing::Test {
     return nlohmann::json::parse(res->body);
   }
 
+  // Another operator's commit, straight into the store (another server of the fleet).
+  void commit_by_bob(TileKey key, std::int64_t based_on, std::size_t points, unsigned seed) const {
+    CommitRequest c;
+    c.key = key;
+    c.based_on_version = based_on;
+    c.blob = testing::make_blob(key, points, seed);
+    c.point_count = points;
+    c.author = "bob";
+    const auto committed = map_.store->commit(map_.map.id, c);
+    ASSERT_TRUE(committed.ok()) << committed.status();
+  }
+
   std::size_t versions_in_store(TileKey key) const {
     auto h = map_.store->history(map_.map.id, key);
     EXPECT_TRUE(h.ok());
@@ -101,8 +115,7 @@ TEST_F(RemoteRepairMapTest, ProposesWithEvidenceAndTheGatedPublishReachesTheChan
   ASSERT_TRUE(out->published->revision.has_value());
 
   // The fleet sees it through the change feed, as a repair by alice.
-  const nlohmann::json changes =
-      get_json("/api/v1/maps/demo/changes?since=" + std::to_string(revision_before));
+  const nlohmann::json changes = get_json("/api/v1/maps/demo/changes?since=" + std::to_string(revision_before));
   ASSERT_EQ(changes["changes"].size(), 1u) << changes.dump();
   const nlohmann::json& change = changes["changes"][0];
   EXPECT_EQ(change["ix"], 1);
@@ -196,13 +209,7 @@ TEST_F(RemoteRepairMapTest, TheStoreItselfAnswersAConflictAlike) {
   ASSERT_TRUE(remote);
   // Both repairs read v1 of their tile; another commit moves each head to v2.
   for (const TileKey key : {TileKey{0, 2}, TileKey{1, 2}}) {
-    CommitRequest other;
-    other.key = key;
-    other.based_on_version = 1;
-    other.blob = testing::make_blob(key, 120, 5);
-    other.point_count = 120;
-    other.author = "bob";
-    ASSERT_TRUE(map_.store->commit(map_.map.id, other).ok());
+    commit_by_bob(key, 1, 120, 5);
   }
   const auto revalidate = [](const std::optional<TileVersionInfo>&) -> Result<RepairRevalidation> {
     return RepairRevalidation{R"({"seam_step_m": 0.02})", true};
@@ -283,13 +290,7 @@ TEST_F(RemoteRepairMapTest, ReadsSeeTheServersCurrentHeadsAndFlags) {
   EXPECT_EQ((*first)->info.version, 1);
 
   // The head moves on the server: the next read is the new head, not a cached one.
-  CommitRequest c;
-  c.key = key;
-  c.based_on_version = 1;
-  c.blob = testing::make_blob(key, 80, 2);
-  c.point_count = 80;
-  c.author = "bob";
-  ASSERT_TRUE(map_.store->commit(map_.map.id, c).ok());
+  commit_by_bob(key, 1, 80, 2);
   auto second = remote->tiles().fetch(key);
   ASSERT_TRUE(second.ok()) << second.status();
   EXPECT_EQ((*second)->info.version, 2);
@@ -337,6 +338,54 @@ TEST_F(RemoteRepairMapTest, AServerThatGoesAwayLeavesNothingHalfDone) {
   EXPECT_EQ(map_.store->head(map_.map.id, {0, 1})->version, 2);
   EXPECT_EQ(map_.store->head(map_.map.id, {0, 1})->source, VersionSource::kRepair);
   EXPECT_EQ(versions_in_store({1, 0}), 1u);
+}
+
+// RemoteRepairMap::confirm_head through the real route: the flag clears, the
+// server attributes it to the token, and the evidence comes back whole; a
+// head that moved is kAborted with the head now; no head is kNotFound; a
+// reader may not confirm; evidence that is not an object is never sent.
+TEST_F(RemoteRepairMapTest, AConfirmedHeadRoundTripsAndAMovedHeadIsAborted) {
+  const TileKey key{2, 1};
+  TileValidity flag;
+  flag.key = key;
+  flag.score = 0.2;
+  flag.flagged = true;
+  ASSERT_TRUE(map_.store->put_validity(map_.map.id, flag).ok());
+  auto remote = connect(map_.op);
+  ASSERT_TRUE(remote);
+  ASSERT_TRUE(remote->check_can_commit().ok());
+  ASSERT_EQ(remote->flagged()->size(), 1u);
+
+  const std::string evidence = R"({"head": {"confirm": true, "heldout": {"tile_inlier_fraction": 0.95}}})";
+  auto confirmed = remote->confirm_head(key, 1, "ignored-by-the-server", evidence);
+  ASSERT_TRUE(confirmed.ok()) << confirmed.status();
+  EXPECT_EQ(confirmed->key, key);
+  EXPECT_FALSE(confirmed->flagged);
+  EXPECT_DOUBLE_EQ(confirmed->score, 1.0);
+  const nlohmann::json e = nlohmann::json::parse(confirmed->evidence_json);
+  EXPECT_EQ(e["author"], "alice");
+  EXPECT_EQ(e["tile_version"], 1);
+  EXPECT_EQ(e["evidence"], nlohmann::json::parse(evidence));
+  // What the store holds is what came back, and the flag list knows it.
+  auto stored = map_.store->validity(map_.map.id, key);
+  ASSERT_TRUE(stored.ok());
+  EXPECT_FALSE(stored->flagged);
+  EXPECT_EQ(stored->evidence_json, confirmed->evidence_json);
+  EXPECT_TRUE(remote->flagged()->empty());
+
+  // The head moves (another operator) before the next confirmation lands.
+  commit_by_bob(key, 1, 90, 4);
+  auto moved = remote->confirm_head(key, 1, "repair", evidence);
+  EXPECT_EQ(moved.status().code(), StatusCode::kAborted) << moved.status();
+  EXPECT_NE(moved.status().message().find("the head is now v2"), std::string::npos) << moved.status();
+
+  EXPECT_EQ(remote->confirm_head({40, 40}, 1, "repair", evidence).status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(remote->confirm_head(key, 2, "repair", "[1]").status().code(), StatusCode::kInvalidArgument);
+  auto reader = connect(map_.reader);
+  ASSERT_TRUE(reader);
+  auto refused = reader->confirm_head(key, 2, "repair", evidence);
+  EXPECT_EQ(refused.status().code(), StatusCode::kPermissionDenied) << refused.status();
+  EXPECT_EQ(map_.store->validity(map_.map.id, key)->evidence_json, confirmed->evidence_json);  // nothing else written
 }
 
 TEST_F(RemoteRepairMapTest, ConnectingToNoServerIsAClearError) {

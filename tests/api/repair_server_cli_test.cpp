@@ -1,17 +1,18 @@
 // `fleetmap repair --server URL --token T` end to end: the real binary
 // (FLEETMAP_BINARY_DIR/tools/fleetmap) rebuilds a tile of a short simulated
 // run against a real server in this process and commits it over HTTP; a
-// robot's token is refused before any work; a server that is not there is a
-// clear error. The rebuild uses the true poses (--pose-source trajectory) so
-// that the test is about the wiring, in seconds, not about LOAM.
+// robot's token is refused before any work; a second repair of the tile from
+// the same recording confirms the head the first one published; a server
+// that is not there is a clear error. The rebuild uses the true poses
+// (--pose-source trajectory) so that the test is about the wiring, in
+// seconds, not about LOAM.
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
-
-#include <nlohmann/json.hpp>
 
 #include "api_test_support.hpp"
 #include "tests/sim/cli_test_run.hpp"
@@ -43,7 +44,7 @@ TileKey tile_halfway(const fs::path& tum) {
   return {static_cast<std::int32_t>(std::floor(x / 20.0)), static_cast<std::int32_t>(std::floor(y / 20.0))};
 }
 
-TEST(RepairServerCli, CommitsThroughTheServerAndRefusesARobotToken) {
+TEST(RepairServerCli, CommitsThroughTheServerConfirmsARightHeadAndRefusesARobotToken) {
   if (!fs::exists(kFleetmap)) GTEST_SKIP() << "fleetmap binary not built at " << kFleetmap;
   testing::TempDir dir;
   const fs::path dataset = fs::path(dir.path()) / "sim";
@@ -52,8 +53,8 @@ TEST(RepairServerCli, CommitsThroughTheServerAndRefusesARobotToken) {
   // The store of tests/api (tokens per role), with the run's prior map beside its demo map.
   const std::string db = dir.file("map.db");
   testing::TestMap t = testing::make_test_map(db);
-  ASSERT_EQ(run_command(kFleetmap.string() + " import --dataset " + dataset.string() + " --db " + db +
-                        " --map sim > " + dir.file("import.txt") + " 2>&1"),
+  ASSERT_EQ(run_command(kFleetmap.string() + " import --dataset " + dataset.string() + " --db " + db + " --map sim > " +
+                        dir.file("import.txt") + " 2>&1"),
             0)
       << read_text(dir.file("import.txt"));
   ApiServerSettings settings;
@@ -106,6 +107,38 @@ TEST(RepairServerCli, CommitsThroughTheServerAndRefusesARobotToken) {
     EXPECT_EQ(v.state, VersionState::kProposed);
     EXPECT_TRUE(changes->empty());
   }
+
+  // The tile is flagged again (say a false flag of the next robot's
+  // detector) and repaired from the same recording: the rebuild is what the
+  // head already is, so the head explains the recording as well and is
+  // confirmed through the server instead of replaced (repair/head_confirmation.hpp).
+  ASSERT_EQ(v.state, VersionState::kPublished) << "the gate held the rebuild back: " << v.evidence_json;
+  TileValidity flag;
+  flag.key = key;
+  flag.score = 0.1;
+  flag.flagged = true;
+  ASSERT_TRUE(t.store->put_validity(map->id, flag).ok());
+  const std::string again = dir.file("again.json");
+  ASSERT_EQ(run_command("FLEETMAP_TOKEN=" + t.op + " " + repair + server->url() + " --json > " + again + " 2>" +
+                        dir.file("again.err")),
+            0)
+      << read_text(dir.file("again.err"));
+  const auto confirmed = nlohmann::json::parse(read_text(again));
+  ASSERT_EQ(confirmed["confirmed"].size(), 1u) << confirmed.dump(2);
+  EXPECT_EQ(confirmed["confirmed"][0]["key"], nlohmann::json({key.ix, key.iy}));
+  EXPECT_EQ(confirmed["confirmed"][0]["version"], v.version);
+  EXPECT_TRUE(confirmed["committed"].empty()) << confirmed.dump(2);
+  EXPECT_EQ(t.store->history(map->id, key)->size(), 2u);  // nothing committed
+  const auto validity = t.store->validity(map->id, key);
+  ASSERT_TRUE(validity.ok()) << validity.status();
+  EXPECT_FALSE(validity->flagged);
+  EXPECT_DOUBLE_EQ(validity->score, 1.0);
+  const auto recorded = nlohmann::json::parse(validity->evidence_json);
+  EXPECT_EQ(recorded["source"], "repair");
+  EXPECT_EQ(recorded["outcome"], "confirmed");
+  EXPECT_EQ(recorded["tile_version"], v.version);
+  EXPECT_EQ(recorded["author"], "alice");
+  EXPECT_EQ(recorded["evidence"]["head"]["confirm"], true) << validity->evidence_json;
 
   // No server any more: a clear error, no report of success.
   const std::string url = server->url();
