@@ -1,5 +1,6 @@
 #include "repair/head_confirmation.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <iomanip>
 #include <sstream>
@@ -12,6 +13,25 @@ std::string fixed3(double v) {
   std::ostringstream s;
   s << std::fixed << std::setprecision(3) << v;
   return s.str();
+}
+
+// Whether the segment (ax, ay)-(bx, by) meets the square [0, size]^2
+// (Liang-Barsky clipping).
+bool segment_meets_square(double ax, double ay, double bx, double by, double size) {
+  double t0 = 0.0, t1 = 1.0;
+  const double a[2] = {ax, ay}, d[2] = {bx - ax, by - ay};
+  for (int k = 0; k < 2; ++k) {
+    if (std::abs(d[k]) < 1e-12) {
+      if (a[k] < 0.0 || a[k] > size) return false;
+      continue;
+    }
+    double u = -a[k] / d[k], v = (size - a[k]) / d[k];
+    if (u > v) std::swap(u, v);
+    t0 = std::max(t0, u);
+    t1 = std::min(t1, v);
+    if (t0 > t1) return false;
+  }
+  return true;
 }
 
 // Column index of a tile-relative position (xy cells of `column_m`).
@@ -64,14 +84,18 @@ Result<HeadFigures> measure_head(const std::map<TileKey, TileCloud>& rebuilt, Ti
   std::unordered_set<std::uint64_t> columns, observed;
   for (const TilePoint& p : h.points) columns.insert(column_of(p.x_m, p.y_m, col));
   const Eigen::Vector3d origin = grid.origin(key);
+  const double size = grid.tile_size_m();
   std::vector<Eigen::Vector3d> hits;
   for (const HeldOutSweep& s : heldout) {
     if (s.points_lidar.empty()) continue;
     hits.clear();
     hits.reserve(s.points_lidar.size());
+    const Eigen::Vector3d o = s.T_map_lidar.translation() - origin;
     for (const Eigen::Vector3f& p : s.points_lidar) {
       const Eigen::Vector3d pm = s.T_map_lidar * p.cast<double>();
-      hits.push_back(pm);
+      // Only rays that can cross the tile are cast: the checker's ray budget
+      // per sweep goes to the tile, not to the whole sweep.
+      if (segment_meets_square(o.x(), o.y(), pm.x() - origin.x(), pm.y() - origin.y(), size)) hits.push_back(pm);
       const auto k = grid.key_of(pm.x(), pm.y());
       if (!k || !(*k == key)) continue;
       const std::uint64_t c = column_of(pm.x() - origin.x(), pm.y() - origin.y(), col);

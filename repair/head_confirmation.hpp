@@ -19,7 +19,8 @@
 //    max_unsupported_excess, both 0 by default; a tie goes to the head,
 //    which explains the recording as well);
 //  - the held-out rays do not see through it: the detector's free-space test
-//    (localizer/free_space_checker.hpp) over the held-out sweeps' rays finds
+//    (localizer/free_space_checker.hpp) over the held-out sweeps' rays
+//    whose horizontal path meets the tile (only those can cross it) finds
 //    violating rays in at most max_violating_ray_fraction of the rays that
 //    crossed the head (a demolished wall fits the sweeps' points, it only
 //    shows as rays through it), from at least min_rays rays;

@@ -167,6 +167,27 @@ TEST(HeadConfirmation, TooLittleOfTheHeadSeenIsNotEnough) {
       << corner.head.observed_columns << " of " << corner.head.columns << ": " << joined(corner.confirmation.reasons);
 }
 
+// A head seen from outside it (a tile beside the route): of each sweep's
+// ray budget, only the rays that can cross the tile are cast, so a far tile
+// gets the budget rather than its share of the sweep.
+TEST(HeadConfirmation, TheRayBudgetGoesToTheTile) {
+  Street s;
+  s.heldout.clear();
+  for (double x : {6.0, 10.0, 14.0}) {
+    const Eigen::Isometry3d T = repair_test::pose_xyz_yaw(x, 10.0, 1.5, 0.1);
+    HeldOutSweep h;
+    h.T_map_lidar = T;
+    for (const Eigen::Vector3d& p : repair_test::cast_sweep(s.world, T, 0.5)) h.points_lidar.push_back(p.cast<float>());
+    s.heldout.push_back(std::move(h));
+  }
+  HeadConfirmationSettings budget;
+  budget.free_space = HeadConfirmationSettings::detector_rays(300);
+  const Street::Outcome o = s.judge(s.exact(), s.exact(), budget);
+  // Rays over the tile's ground cross none of its occupied voxels and are not
+  // counted; with the budget spread over the whole sweep about 60 were.
+  EXPECT_GT(o.head.rays, 300u) << o.head.rays << " rays of a budget of 900";
+}
+
 TEST(HeadConfirmation, RefusesBadInput) {
   Street s;
   const std::map<TileKey, TileCloud> rebuilt{{s.flagged, s.exact()}};
