@@ -1,6 +1,5 @@
 #include "localizer/free_space_checker.hpp"
 
-#include <octomap/OcTree.h>
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
@@ -13,6 +12,7 @@
 
 #include "localizer/free_space_tile_tree.hpp"
 #include "localizer/voxel_column_index.hpp"
+#include "localizer/voxel_ray_walk.hpp"
 
 namespace fleetmap {
 namespace {
@@ -50,10 +50,8 @@ class RayTileTracker {
   bool have_ = false;
 };
 
-// Per-thread scratch of check(): OctoMap's KeyRay preallocates 100k keys,
-// so it is made once per thread and reused scan after scan.
+// Per-thread scratch of the ray checks, reused scan after scan.
 struct RayScratch {
-  octomap::KeyRay ray;
   std::vector<TileRayCounts> counts;
   std::vector<SurveySight> sights;  // hidden_from_survey
 };
@@ -111,21 +109,25 @@ auto find_tile_tree(const Trees& trees, TileKey key) -> decltype(trees.begin()->
   return it != trees.end() && it->first == key ? it->second.get() : nullptr;
 }
 
-// Walks the voxels of a ray through the resident tiles of a key-sorted
-// snapshot, looking each tile up once per run of voxels in it, and calls
-// visit(tree, surface) for every occupied voxel; stops early (and returns
-// true) when visit does.
+// Walks the voxels of the ray from `from` to `to` through the resident
+// tiles of a key-sorted snapshot, looking each tile up once per run of
+// voxels in it, and calls visit(tree, surface) for every occupied voxel;
+// stops early (and returns true) when visit does. False also for a ray
+// outside the key space.
 template <typename Trees, typename Visit>
-bool any_surface_on_ray(const octomap::KeyRay& ray, const Trees& trees, std::int32_t voxels_per_tile, Visit&& visit) {
+bool any_surface_on_ray(const VoxelRayWalk& walk, const octomap::point3d& from, const octomap::point3d& to,
+                        const Trees& trees, std::int32_t voxels_per_tile, Visit&& visit) {
   RayTileTracker tiles(voxels_per_tile);
   decltype(trees.begin()->second.get()) tree = nullptr;
-  for (const octomap::OcTreeKey& key : ray) {
+  bool found = false;
+  walk.walk(from, to, [&](const octomap::OcTreeKey& key) {
     if (tiles.entered_tile(key)) tree = find_tile_tree(trees, tiles.tile());
-    if (!tree) continue;  // a tile outside the window: nothing known there
+    if (!tree) return false;  // a tile outside the window: nothing known there
     const VoxelSurface* s = tree->surface(key);
-    if (s && visit(*tree, *s)) return true;
-  }
-  return false;
+    found = s && visit(*tree, *s);
+    return found;
+  });
+  return found;
 }
 
 // Whether a ray from origin_m along the unit u goes through the map's surface
@@ -173,7 +175,7 @@ FreeSpaceChecker::FreeSpaceChecker(const FreeSpaceSettings& settings, double til
     : settings_(settings),
       tile_size_m_(tile_size_m),
       voxels_per_tile_(voxels_per_tile),
-      key_space_(std::make_unique<octomap::OcTree>(settings.resolution_m)),
+      ray_walk_(std::make_unique<const VoxelRayWalk>(settings.resolution_m)),
       scratch_(std::make_unique<Scratch>(settings.num_threads, settings.support_scans)) {}
 
 FreeSpaceChecker::~FreeSpaceChecker() = default;
@@ -216,7 +218,7 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
     hit_keys.reserve(hits_m.size());
     for (const Eigen::Vector3d& h : hits_m) {
       octomap::OcTreeKey key;
-      if (key_space_->coordToKeyChecked(h.x(), h.y(), h.z(), key)) hit_keys.push_back(pack(key));
+      if (ray_walk_->key_of(h.x(), h.y(), h.z(), key)) hit_keys.push_back(pack(key));
     }
     std::sort(hit_keys.begin(), hit_keys.end());
     hit_keys.erase(std::unique(hit_keys.begin(), hit_keys.end()), hit_keys.end());
@@ -256,7 +258,6 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
         const Eigen::Vector3d end_m = origin_m + d * ((length - margin) / length);
         const octomap::point3d end(static_cast<float>(end_m.x()), static_cast<float>(end_m.y()),
                                    static_cast<float>(end_m.z()));
-        if (!key_space_->computeRayKeys(origin, end, local.ray)) continue;
         // Whether the ray really goes through the map's surface in this voxel,
         // short of its stop point, rather than beside it: it passes within
         // point_clearance_m of one of the voxel's map points before the stop
@@ -343,7 +344,7 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
           });
           return permeable >= 3 && permeable >= solid;
         };
-        for (const octomap::OcTreeKey& key : local.ray) {
+        ray_walk_->walk(origin, end, [&](const octomap::OcTreeKey& key) {
           if (tiles.entered_tile(key)) {
             close_tile();
             const TileKey tile = tiles.tile();
@@ -358,23 +359,23 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
               ++counts->rays;  // a ray re-entering a tile (rare) counts again, with its violation flag reset
             }
           }
-          if (!tree) continue;
+          if (!tree) return false;
           const VoxelSurface* surface = tree->surface(key);
-          if (!surface) continue;  // an empty voxel
+          if (!surface) return false;  // an empty voxel
           if (surface->permeable) {
             permeable_here = true;  // what a volume of scatterers lets through
-            continue;
+            return false;
           }
           if (crosses_surface(*tree, *surface)) {
             if (supported(key)) {
               supported_here = true;
-              continue;
+              return false;
             }
             // Last, as it reads the block's points: only unsupported crossings get here.
-            if (settings_.edge_radius_m > 0.0 && passes_a_rim(key, origin_m + u * closest_along)) continue;
+            if (settings_.edge_radius_m > 0.0 && passes_a_rim(key, origin_m + u * closest_along)) return false;
             if (settings_.foliage_fringe && beside_foliage(key)) {
               foliage_here = true;
-              continue;
+              return false;
             }
             ++counts->violated_voxels;
             if (!violated_here) {
@@ -382,7 +383,8 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
               violated_here = true;
             }
           }
-        }
+          return false;  // walk on: every voxel of the ray
+        });
         close_tile();
       }
     });
@@ -433,7 +435,7 @@ void FreeSpaceChecker::map_support(const std::vector<Eigen::Vector3d>& points_m,
         const Eigen::Vector3d& p = points_m[i];
         octomap::OcTreeKey key;
         out[i] = PointSupport::kNoTile;
-        if (!p.allFinite() || !key_space_->coordToKeyChecked(p.x(), p.y(), p.z(), key)) continue;
+        if (!p.allFinite() || !ray_walk_->key_of(p.x(), p.y(), p.z(), key)) continue;
         auto tile_of_key = [&](int kx, int ky) {
           return TileKey{floor_div(kx - kKeyCenter, voxels_per_tile_), floor_div(ky - kKeyCenter, voxels_per_tile_)};
         };
@@ -490,7 +492,7 @@ void FreeSpaceChecker::map_horizon(const Eigen::Vector3d& origin_m, std::vector<
 
 bool FreeSpaceChecker::permeable_near(const Eigen::Vector3d& p_m, int radius_voxels) const {
   octomap::OcTreeKey key;
-  if (!p_m.allFinite() || !key_space_->coordToKeyChecked(p_m.x(), p_m.y(), p_m.z(), key)) return false;
+  if (!p_m.allFinite() || !ray_walk_->key_of(p_m.x(), p_m.y(), p_m.z(), key)) return false;
   std::lock_guard<std::mutex> lock(mutex_);
   for (int dx = -radius_voxels; dx <= radius_voxels; ++dx) {
     for (int dy = -radius_voxels; dy <= radius_voxels; ++dy) {
@@ -531,7 +533,6 @@ void FreeSpaceChecker::seen_through_foliage(const Eigen::Vector3d& origin_m,
   scratch_->arena.execute([&] {
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points_m.size(), 64),
                       [&](const tbb::blocked_range<std::size_t>& range) {
-                        RayScratch& local = scratch_->per_thread.local();
                         for (std::size_t i = range.begin(); i != range.end(); ++i) {
                           if (!ask[i]) continue;
                           const Eigen::Vector3d d = points_m[i] - origin_m;
@@ -540,8 +541,7 @@ void FreeSpaceChecker::seen_through_foliage(const Eigen::Vector3d& origin_m,
                           const Eigen::Vector3d end_m = origin_m + d * ((length - settings_.stop_margin_m) / length);
                           const octomap::point3d end(static_cast<float>(end_m.x()), static_cast<float>(end_m.y()),
                                                      static_cast<float>(end_m.z()));
-                          if (!key_space_->computeRayKeys(origin, end, local.ray)) continue;
-                          if (any_surface_on_ray(local.ray, trees, voxels_per_tile_,
+                          if (any_surface_on_ray(*ray_walk_, origin, end, trees, voxels_per_tile_,
                                                  [](const TileTree&, const VoxelSurface& s) { return s.permeable; })) {
                             seen_through_foliage[i] = 1;
                           }
@@ -578,8 +578,7 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std:
   // A survey beam is stopped by any surface it meets, however grazing (the
   // rim of a lawn 30 m out is where its ring landed): min_incidence_cos only
   // serves sights to the place itself, kept as they were without beams.
-  auto line_of_sight = [&](const Eigen::Vector3d& from_m, const Eigen::Vector3d& to_m, double min_incidence_cos,
-                           RayScratch& local) {
+  auto line_of_sight = [&](const Eigen::Vector3d& from_m, const Eigen::Vector3d& to_m, double min_incidence_cos) {
     const Eigen::Vector3d d = to_m - from_m;
     const double length = d.norm();
     if (!std::isfinite(length)) return false;
@@ -591,9 +590,10 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std:
                                 static_cast<float>(from_m.z()));
     const octomap::point3d end(static_cast<float>(end_m.x()), static_cast<float>(end_m.y()),
                                static_cast<float>(end_m.z()));
-    if (!key_space_->computeRayKeys(from, end, local.ray)) return false;
-    const bool blocked =
-        any_surface_on_ray(local.ray, trees, voxels_per_tile_, [&](const TileTree& tree, const VoxelSurface& s) {
+    octomap::OcTreeKey from_key, end_key;  // a line outside the key space is not a line of sight
+    if (!ray_walk_->key_of(from, from_key) || !ray_walk_->key_of(end, end_key)) return false;
+    const bool blocked = any_surface_on_ray(
+        *ray_walk_, from, end, trees, voxels_per_tile_, [&](const TileTree& tree, const VoxelSurface& s) {
           // Foliage stops a share of the survey's rays: what lies behind it may have gone unseen.
           return s.permeable ||
                  ray_meets_surface(tree.points_m, s, from_m, u, stop_t, clearance2, min_incidence_cos, nullptr);
@@ -602,31 +602,30 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std:
   };
   std::lock_guard<std::mutex> busy(scratch_->busy);
   scratch_->arena.execute([&] {
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points_m.size(), 16),
-                      [&](const tbb::blocked_range<std::size_t>& range) {
-                        RayScratch& local = scratch_->per_thread.local();
-                        std::vector<SurveySight>& sights = local.sights;
-                        SurveyReach reach;
-                        reach.field_of_view = settings_.survey_field_of_view;
-                        reach.beam_pattern = settings_.survey_beam_pattern;
-                        reach.sample_reach_m = settings_.survey_sample_reach_m;
-                        reach.tops_need_a_descending_beam = settings_.survey_tops_need_a_descending_beam;
-                        for (std::size_t i = range.begin(); i != range.end(); ++i) {
-                          if (!ask[i]) continue;
-                          const SurveyViewpoints* viewpoints = viewpoints_of(points_m[i]);
-                          if (!viewpoints) continue;  // nothing known of the survey here: judged as seen
-                          viewpoints->reaching(points_m[i], max_viewpoints, sights, reach);
-                          bool seen = false;
-                          for (const SurveySight& sight : sights) {
-                            if (line_of_sight(sight.from_m, sight.to_m,
-                                              sight.along_beam ? 0.0 : settings_.min_incidence_cos, local)) {
-                              seen = true;
-                              break;
-                            }
-                          }
-                          hidden[i] = seen ? 0 : 1;  // no viewpoint in range: beyond what the survey kept
-                        }
-                      });
+    tbb::parallel_for(
+        tbb::blocked_range<std::size_t>(0, points_m.size(), 16), [&](const tbb::blocked_range<std::size_t>& range) {
+          RayScratch& local = scratch_->per_thread.local();
+          std::vector<SurveySight>& sights = local.sights;
+          SurveyReach reach;
+          reach.field_of_view = settings_.survey_field_of_view;
+          reach.beam_pattern = settings_.survey_beam_pattern;
+          reach.sample_reach_m = settings_.survey_sample_reach_m;
+          reach.tops_need_a_descending_beam = settings_.survey_tops_need_a_descending_beam;
+          for (std::size_t i = range.begin(); i != range.end(); ++i) {
+            if (!ask[i]) continue;
+            const SurveyViewpoints* viewpoints = viewpoints_of(points_m[i]);
+            if (!viewpoints) continue;  // nothing known of the survey here: judged as seen
+            viewpoints->reaching(points_m[i], max_viewpoints, sights, reach);
+            bool seen = false;
+            for (const SurveySight& sight : sights) {
+              if (line_of_sight(sight.from_m, sight.to_m, sight.along_beam ? 0.0 : settings_.min_incidence_cos)) {
+                seen = true;
+                break;
+              }
+            }
+            hidden[i] = seen ? 0 : 1;  // no viewpoint in range: beyond what the survey kept
+          }
+        });
   });
 }
 

@@ -12,8 +12,8 @@
 // leaves an occupancy octree of those points would hold, looked up in
 // constant time) are built once when the tile loads (add_tile, on the tile
 // loader's thread, off the matcher's path). check() casts a bounded
-// subsample of a scan's rays through them with OcTree::computeRayKeys
-// (3D-DDA) and counts, per tile, the rays that crossed the tile and those
+// subsample of a scan's rays through them (3D-DDA over OctoMap's keys,
+// VoxelRayWalk) and counts, per tile, the rays that crossed the tile and those
 // that crossed at least one of its occupied voxels.
 //
 // Where a ray stops: short of its hit by stop_margin_m (range noise, pose
@@ -49,11 +49,9 @@
 #include "storage/tile_cloud.hpp"
 #include "storage/tile_key.hpp"
 
-namespace octomap {
-class OcTree;
-}
-
 namespace fleetmap {
+
+class VoxelRayWalk;
 
 struct FreeSpaceSettings {
   double resolution_m = 0.4;               // must divide the tile size
@@ -275,9 +273,8 @@ class FreeSpaceChecker {
   const FreeSpaceSettings settings_;
   const double tile_size_m_;
   const std::int32_t voxels_per_tile_;
-  // Only used for key arithmetic (computeRayKeys, coordToKey): never written.
-  std::unique_ptr<octomap::OcTree> key_space_;
-  std::unique_ptr<Scratch> scratch_;  // per-thread KeyRays and counts, reused scan after scan
+  std::unique_ptr<const VoxelRayWalk> ray_walk_;  // OctoMap's key space: keys of points, rays' keys
+  std::unique_ptr<Scratch> scratch_;              // per-thread counts, reused scan after scan
 
   mutable std::mutex mutex_;
   std::map<TileKey, std::shared_ptr<const TileTree>> tiles_;

@@ -1,7 +1,5 @@
 // FreeSpaceChecker's resident tiles: each tile's occupied voxels and their
 // surfaces, built once when the tile loads, and the queries about them.
-#include <octomap/OcTree.h>
-
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <array>
@@ -12,6 +10,7 @@
 
 #include "localizer/free_space_checker.hpp"
 #include "localizer/free_space_tile_tree.hpp"
+#include "localizer/voxel_ray_walk.hpp"
 
 namespace fleetmap {
 
@@ -26,8 +25,8 @@ Status FreeSpaceChecker::add_tile(const TileCloud& cloud) {
   for (std::uint32_t i = 0; i < cloud.points.size(); ++i) {
     const TilePoint& p = cloud.points[i];
     octomap::OcTreeKey key;
-    if (!key_space_->coordToKeyChecked(ox + static_cast<double>(p.x_m), oy + static_cast<double>(p.y_m),
-                                       static_cast<double>(p.z_m), key))
+    if (!ray_walk_->key_of(ox + static_cast<double>(p.x_m), oy + static_cast<double>(p.y_m), static_cast<double>(p.z_m),
+                           key))
       continue;
     // A point on the far tile border (float rounding) stays in this tile.
     const std::int32_t kx = std::clamp<std::int32_t>(key[0] - kKeyCenter, first_x, first_x + voxels_per_tile_ - 1);
