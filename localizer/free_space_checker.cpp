@@ -344,45 +344,49 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
           });
           return permeable >= 3 && permeable >= solid;
         };
-        ray_walk_->walk(origin, end, [&](const octomap::OcTreeKey& key) {
-          if (tiles.entered_tile(key)) {
-            close_tile();
-            const TileKey tile = tiles.tile();
-            tree = find_tree(tile);
-            violated_here = false;
-            supported_here = false;
-            permeable_here = false;
-            foliage_here = false;
-            counts = nullptr;
-            if (tree) {
-              counts = &counts_of(local.counts, tile);
-              ++counts->rays;  // a ray re-entering a tile (rare) counts again, with its violation flag reset
-            }
+        // Out of line (rare), so that the walk's per-voxel test inlines.
+        auto enter_tile = [&]() __attribute__((noinline)) {
+          close_tile();
+          const TileKey tile = tiles.tile();
+          tree = find_tree(tile);
+          violated_here = false;
+          supported_here = false;
+          permeable_here = false;
+          foliage_here = false;
+          counts = nullptr;
+          if (tree) {
+            counts = &counts_of(local.counts, tile);
+            ++counts->rays;  // a ray re-entering a tile (rare) counts again, with its violation flag reset
           }
-          if (!tree) return false;
-          const VoxelSurface* surface = tree->surface(key);
-          if (!surface) return false;  // an empty voxel
-          if (surface->permeable) {
+        };
+        auto cross_occupied = [&](const octomap::OcTreeKey& key, const VoxelSurface& surface)
+            __attribute__((noinline)) {
+          if (surface.permeable) {
             permeable_here = true;  // what a volume of scatterers lets through
-            return false;
+            return;
           }
-          if (crosses_surface(*tree, *surface)) {
-            if (supported(key)) {
-              supported_here = true;
-              return false;
-            }
-            // Last, as it reads the block's points: only unsupported crossings get here.
-            if (settings_.edge_radius_m > 0.0 && passes_a_rim(key, origin_m + u * closest_along)) return false;
-            if (settings_.foliage_fringe && beside_foliage(key)) {
-              foliage_here = true;
-              return false;
-            }
-            ++counts->violated_voxels;
-            if (!violated_here) {
-              ++counts->violating_rays;
-              violated_here = true;
-            }
+          if (!crosses_surface(*tree, surface)) return;
+          if (supported(key)) {
+            supported_here = true;
+            return;
           }
+          // Last, as it reads the block's points: only unsupported crossings get here.
+          if (settings_.edge_radius_m > 0.0 && passes_a_rim(key, origin_m + u * closest_along)) return;
+          if (settings_.foliage_fringe && beside_foliage(key)) {
+            foliage_here = true;
+            return;
+          }
+          ++counts->violated_voxels;
+          if (!violated_here) {
+            ++counts->violating_rays;
+            violated_here = true;
+          }
+        };
+        // Most voxels a ray passes are empty: that test is small and inlines into the walk.
+        ray_walk_->walk(origin, end, [&](const octomap::OcTreeKey& key) {
+          if (tiles.entered_tile(key)) enter_tile();
+          if (!tree) return false;
+          if (const VoxelSurface* surface = tree->surface(key)) cross_occupied(key, *surface);
           return false;  // walk on: every voxel of the ray
         });
         close_tile();

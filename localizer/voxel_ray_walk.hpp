@@ -83,20 +83,33 @@ class VoxelRayWalk {
       next_border[i] = (border - static_cast<double>(start[i])) / static_cast<double>(direction[i]);
       border_gap[i] = resolution_m_ / static_cast<double>(std::fabs(direction[i]));
     }
+    // The loop on scalars (held in registers, where an array indexed by the
+    // axis would go through memory on every step).
+    octomap::key_type kx = key[0], ky = key[1], kz = key[2];
+    double tx = next_border[0], ty = next_border[1], tz = next_border[2];
+    const double gx = border_gap[0], gy = border_gap[1], gz = border_gap[2];
+    const int sx = step[0], sy = step[1], sz = step[2];
+    const double limit = static_cast<double>(length);
     for (;;) {
-      // The nearest border; ties go to the later axis, as in computeRayKeys.
-      int axis;
-      if (next_border[0] < next_border[1]) {
-        axis = next_border[0] < next_border[2] ? 0 : 2;
+      // Across the nearest border; ties go to the later axis, as in computeRayKeys.
+      if (tx < ty) {
+        if (tx < tz) {
+          kx = static_cast<octomap::key_type>(kx + sx);
+          tx += gx;
+        } else {
+          kz = static_cast<octomap::key_type>(kz + sz);
+          tz += gz;
+        }
+      } else if (ty < tz) {
+        ky = static_cast<octomap::key_type>(ky + sy);
+        ty += gy;
       } else {
-        axis = next_border[1] < next_border[2] ? 1 : 2;
+        kz = static_cast<octomap::key_type>(kz + sz);
+        tz += gz;
       }
-      key[axis] = static_cast<octomap::key_type>(key[axis] + step[axis]);
-      next_border[axis] += border_gap[axis];
-      if (key == end_key) return true;
-      const double travelled = std::min(std::min(next_border[0], next_border[1]), next_border[2]);
-      if (travelled > static_cast<double>(length)) return true;
-      if (visit(static_cast<const octomap::OcTreeKey&>(key))) return true;
+      if (kx == end_key[0] && ky == end_key[1] && kz == end_key[2]) return true;
+      if (std::min(std::min(tx, ty), tz) > limit) return true;
+      if (visit(static_cast<const octomap::OcTreeKey&>(octomap::OcTreeKey(kx, ky, kz)))) return true;
     }
   }
 
