@@ -32,22 +32,23 @@ const NdtTarget::Cell* find_cell(const NdtTarget& target, const VoxelKey& key) {
 }
 
 // Squared Mahalanobis distance of p to the nearest-fitting cell of the
-// 3x3x3 voxel block around it (+inf when the block has no cell), and that cell.
+// 3x3x3 voxel block around it (+inf when the block has no cell), and that
+// cell. `own`: the cell of the centre voxel (find_cell), looked up once by the caller.
 double best_mahalanobis2(const NdtTarget& target, const Eigen::Vector3d& p_target_m, const VoxelKey& center,
-                         const NdtTarget::Cell*& best_cell) {
+                         const NdtTarget::Cell* own, const NdtTarget::Cell*& best_cell) {
   double best = std::numeric_limits<double>::infinity();
   best_cell = nullptr;
-  auto score = [&](const VoxelKey& key) {
-    if (const NdtTarget::Cell* cell = find_cell(target, key)) {
-      const Eigen::Vector3d q = p_target_m - cell->mean_m;
-      const double m2 = q.dot(cell->inverse_covariance * q);
-      if (m2 < best) {
-        best = m2;
-        best_cell = cell;
-      }
+  auto score_cell = [&](const NdtTarget::Cell* cell) {
+    if (!cell) return;
+    const Eigen::Vector3d q = p_target_m - cell->mean_m;
+    const double m2 = q.dot(cell->inverse_covariance * q);
+    if (m2 < best) {
+      best = m2;
+      best_cell = cell;
     }
   };
-  score(center);
+  auto score = [&](const VoxelKey& key) { score_cell(find_cell(target, key)); };
+  score_cell(own);
   for (int dz = -1; dz <= 1; ++dz) {
     for (int dy = -1; dy <= 1; ++dy) {
       for (int dx = -1; dx <= 1; ++dx) {
@@ -62,19 +63,19 @@ double best_mahalanobis2(const NdtTarget& target, const Eigen::Vector3d& p_targe
 // What the 3x3x3 block around p says of it, as best_mahalanobis2's minimum
 // would (1: within `gate` of some cell, 2: cells, none within it, 3: no
 // cell), but stopping at the first cell within the gate, own voxel first:
-// most points fit the cell of their own voxel.
+// most points fit the cell of their own voxel (`own`, as best_mahalanobis2's).
 std::uint8_t block_fit(const NdtTarget& target, const Eigen::Vector3d& p_target_m, const VoxelKey& center,
-                       double gate) {
+                       const NdtTarget::Cell* own, double gate) {
   bool any = false;  // a cell at a finite distance: best_mahalanobis2's minimum is finite
-  auto fits = [&](const VoxelKey& key) {
-    const NdtTarget::Cell* cell = find_cell(target, key);
+  auto cell_fits = [&](const NdtTarget::Cell* cell) {
     if (!cell) return false;
     const Eigen::Vector3d q = p_target_m - cell->mean_m;
     const double m2 = q.dot(cell->inverse_covariance * q);
     any = any || m2 < std::numeric_limits<double>::infinity();
     return m2 <= gate;
   };
-  if (fits(center)) return 1;
+  auto fits = [&](const VoxelKey& key) { return cell_fits(find_cell(target, key)); };
+  if (cell_fits(own)) return 1;
   for (int dz = -1; dz <= 1; ++dz) {
     for (int dy = -1; dy <= 1; ++dy) {
       for (int dx = -1; dx <= 1; ++dx) {
@@ -262,24 +263,27 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
   // Per judged point: its tile and what the map says about it (parallel, no allocation).
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, hits_m_.size(), 1024),
                     [&](const tbb::blocked_range<std::size_t>& range) {
+                      // The first multiple of ray_stride in the range: the hits check() casts rays to.
+                      std::size_t next_ray = (range.begin() + ray_stride - 1) / ray_stride * ray_stride;
                       for (std::size_t h = range.begin(); h != range.end(); ++h) {
                         PointVerdict& v = verdicts_[hit_points_[h]];
                         const Eigen::Vector3d& p_map = hits_m_[h];
                         v.tile = tile_of(p_map);
                         const Eigen::Vector3d p_target = p_map - target.origin_m();
                         const VoxelKey key = *target.key_of(p_target);
-                        if (h % ray_stride == 0) {
+                        const NdtTarget::Cell* own = find_cell(target, key);
+                        if (h == next_ray) {
+                          next_ray += ray_stride;
                           const NdtTarget::Cell* cell = nullptr;
-                          const double m2 = best_mahalanobis2(target, p_target, key, cell);
+                          const double m2 = best_mahalanobis2(target, p_target, key, own, cell);
                           v.kind = m2 <= gate ? 1 : (std::isfinite(m2) ? 2 : 3);
                           // The surface the ray ends on, for its free-space stop distance.
                           if (v.kind == 1) normals_[h] = cell_normal(*cell);
                         } else {
-                          v.kind = block_fit(target, p_target, key, gate);
+                          v.kind = block_fit(target, p_target, key, own, gate);
                         }
                         // The blurred-map test judges the cell of the voxel the point
                         // falls in (the best-fitting of 27 blurred cells is a lottery).
-                        const NdtTarget::Cell* own = find_cell(target, key);
                         const double thinnest = own ? blob_thinnest_variance(*own, settings_) : 0.0;
                         v.in_blob = thinnest > 0.0;
                         v.cell = key.packed();
@@ -296,11 +300,14 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
     std::size_t misfits = 0;  // ...of which not inliers, for the shift test
   };
   std::map<TileKey, ScanTileCounts> scan_tiles;
+  auto tile_counts = scan_tiles.end();  // the last point's: runs of points share a tile
   for (const std::uint32_t i : hit_points_) {
     const PointVerdict& v = verdicts_[i];
-    ScanTileCounts& c = scan_tiles[v.tile];
-    ++c.points;
-    if (v.kind != 1) ++c.misfits;
+    if (tile_counts == scan_tiles.end() || tile_counts->first != v.tile) {
+      tile_counts = scan_tiles.try_emplace(v.tile).first;
+    }
+    ++tile_counts->second.points;
+    if (v.kind != 1) ++tile_counts->second.misfits;
   }
   checker_->map_support(hits_m_, support_);
   // Points with no map support say something is new only where the survey
@@ -466,7 +473,7 @@ bool TileMismatchMonitor::explained_by_a_shift(const MismatchScan& scan, TileKey
       const Eigen::Vector3d q = p_target + (j - steps) * s.shift_test_step_m * heading;
       const auto qkey = target.key_of(q);
       if (!qkey) continue;
-      if (block_fit(target, q, *qkey, s.inlier_gate_mahalanobis2) == 1) ++counts[j];
+      if (block_fit(target, q, *qkey, find_cell(target, *qkey), s.inlier_gate_mahalanobis2) == 1) ++counts[j];
     }
   }
   if (sampled == 0) return false;
