@@ -8,6 +8,7 @@ fleetmap_add_library(localizer
   free_space_settings.cpp
   free_space_tiles.cpp
   gnss_multipath_guard.cpp
+  horizon_sectors.cpp
   gnss_guarded_fusion.cpp
   gnss_measurement.cpp
   localizer_pipeline.cpp

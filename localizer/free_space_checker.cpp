@@ -11,6 +11,7 @@
 #include <utility>
 
 #include "localizer/free_space_tile_tree.hpp"
+#include "localizer/horizon_sectors.hpp"
 #include "localizer/voxel_column_index.hpp"
 #include "localizer/voxel_ray_walk.hpp"
 
@@ -471,25 +472,12 @@ void FreeSpaceChecker::map_support(const std::vector<Eigen::Vector3d>& points_m,
 void FreeSpaceChecker::map_horizon(const Eigen::Vector3d& origin_m, std::vector<float>& horizon_m) const {
   std::fill(horizon_m.begin(), horizon_m.end(), 0.0f);
   if (horizon_m.empty() || !origin_m.allFinite()) return;
-  const double bins = static_cast<double>(horizon_m.size());
   const double reach = 0.7072 * settings_.coverage_column_m;  // a column's half diagonal
-  constexpr double kPi = 3.14159265358979323846;
   std::lock_guard<std::mutex> lock(mutex_);
   for (const auto& [key, tile] : tiles_) {
     for (const Eigen::Vector2f& c : tile->columns_m) {
-      const double dx = static_cast<double>(c.x()) - origin_m.x(), dy = static_cast<double>(c.y()) - origin_m.y();
-      const double centre = std::sqrt(dx * dx + dy * dy);
-      const float r = static_cast<float>(centre + reach);
-      // Every sector the column's width covers (at 30 m a 2 m column spans
-      // 4 degrees, more than a sector), wrapping around -pi.
-      const double half_width = centre > reach ? std::asin(reach / centre) : kPi;
-      const double a = (std::atan2(dy, dx) + kPi) / (2.0 * kPi) * bins, w = half_width / (2.0 * kPi) * bins;
-      const auto first = static_cast<long>(std::floor(a - w)), last = static_cast<long>(std::floor(a + w));
-      const long n = static_cast<long>(horizon_m.size());
-      for (long b = first; b <= std::min(last, first + n - 1); ++b) {
-        float& h = horizon_m[static_cast<std::size_t>(((b % n) + n) % n)];
-        h = std::max(h, r);
-      }
+      raise_horizon(static_cast<double>(c.x()) - origin_m.x(), static_cast<double>(c.y()) - origin_m.y(), reach,
+                    horizon_m);
     }
   }
 }

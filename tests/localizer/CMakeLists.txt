@@ -23,6 +23,7 @@ fleetmap_add_test(localizer_mismatch_tests
 fleetmap_add_test(localizer_overlap_tests SOURCES mismatch_overlap_test.cpp LIBS fleetmap::localizer)
 
 fleetmap_add_test(localizer_voxel_index_tests
-  SOURCES voxel_column_index_test.cpp voxel_occupancy_grid_test.cpp voxel_ray_walk_test.cpp LIBS fleetmap::localizer fleetmap_deps::octomap)
+  SOURCES voxel_column_index_test.cpp voxel_occupancy_grid_test.cpp voxel_ray_walk_test.cpp
+          horizon_sectors_test.cpp LIBS fleetmap::localizer fleetmap_deps::octomap)
 
 fleetmap_add_test(localizer_alignment_tests SOURCES cloud_alignment_test.cpp LIBS fleetmap::localizer fleetmap::mapserver)
