@@ -134,7 +134,8 @@ bool any_surface_on_ray(const VoxelRayWalk& walk, const octomap::point3d& from, 
 // Whether a ray from origin_m along the unit u goes through the map's surface
 // in this voxel short of stop_t rather than beside it (check() says why):
 // within sqrt(clearance2) of one of the voxel's points, and at a clear angle
-// to their plane when they are planar. *along: where it came closest.
+// to their plane when they are planar. *along, when given: where it came
+// closest; without it the first point near enough answers.
 bool ray_meets_surface(const std::vector<Eigen::Vector3f>& points_m, const VoxelSurface& surface,
                        const Eigen::Vector3d& origin_m, const Eigen::Vector3d& u, double stop_t, double clearance2,
                        double min_incidence_cos, double* along) {
@@ -148,8 +149,9 @@ bool ray_meets_surface(const std::vector<Eigen::Vector3f>& points_m, const Voxel
     const double a = w.dot(u);
     const double off2 = (w - u * a).squaredNorm();
     if (a > 0.0 && a <= stop_t && off2 <= best) {
+      if (!along) return true;  // whether, not where: the first point settles it
       best = off2;
-      if (along) *along = a;
+      *along = a;
       near = true;
     }
   }
@@ -316,10 +318,16 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
                  (sum_wide / static_cast<double>(n_wide)).norm() >=
                      settings_.edge_centroid_ratio * settings_.edge_sparse_radius_m;
         };
-        double closest_along = 0.0;  // of the last crossing found
+        // Whether the ray crosses the surface; where it comes closest is
+        // read only for the few crossings the rim test judges.
         auto crosses_surface = [&](const TileTree& t, const VoxelSurface& surface) {
           return ray_meets_surface(t.points_m, surface, origin_m, u, stop_t, clearance2, settings_.min_incidence_cos,
-                                   &closest_along);
+                                   nullptr);
+        };
+        auto closest_along = [&](const TileTree& t, const VoxelSurface& surface) {
+          double along = 0.0;
+          ray_meets_surface(t.points_m, surface, origin_m, u, stop_t, clearance2, settings_.min_incidence_cos, &along);
+          return along;
         };
         // Walk the keys; tiles change rarely along a ray, so the last tree is cached.
         RayTileTracker tiles(voxels_per_tile_);
@@ -372,7 +380,7 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
             return;
           }
           // Last, as it reads the block's points: only unsupported crossings get here.
-          if (settings_.edge_radius_m > 0.0 && passes_a_rim(key, origin_m + u * closest_along)) return;
+          if (settings_.edge_radius_m > 0.0 && passes_a_rim(key, origin_m + u * closest_along(*tree, surface))) return;
           if (settings_.foliage_fringe && beside_foliage(key)) {
             foliage_here = true;
             return;
