@@ -35,7 +35,11 @@ void raise_horizon(double dx_m, double dy_m, double reach_m, std::vector<float>&
     const auto lo = static_cast<long>(std::floor(a - spread)), hi = static_cast<long>(std::floor(a + spread));
     if (hi - lo < n) {
       bool raises = false;
-      for (long b = lo; b <= hi && !raises; ++b) raises = sector(b) < r;
+      std::size_t b = static_cast<std::size_t>(((lo % n) + n) % n);  // one division, then wrap by hand
+      for (long k = lo; k <= hi && !raises; ++k) {
+        raises = horizon_m[b] < r;
+        if (++b == horizon_m.size()) b = 0;
+      }
       if (!raises) return;
     }
   }

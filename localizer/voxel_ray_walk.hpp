@@ -9,7 +9,9 @@
 // can step past the end's voxel). Its arithmetic is that of the documented
 // key space (float points, double crossing distances) so the keys are the
 // same bit for bit; tests/localizer/voxel_ray_walk_test.cpp checks them
-// against computeRayKeys.
+// against computeRayKeys. That assumes no fused multiply-add contraction
+// (the build's baseline x86-64 has none); a build for a CPU with FMA would
+// need -ffp-contract=off here, and the test would show it.
 //
 // Why not computeRayKeys: it fills a KeyRay (a 100k-key buffer) that the
 // caller then reads back, through a library call per ray; the free-space
