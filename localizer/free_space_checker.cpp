@@ -1,6 +1,5 @@
 #include "localizer/free_space_checker.hpp"
 
-#include <octomap/OcTree.h>
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
@@ -14,7 +13,9 @@
 #include <utility>
 
 #include "localizer/free_space_tile_tree.hpp"
+#include "localizer/horizon_sectors.hpp"
 #include "localizer/voxel_column_index.hpp"
+#include "localizer/voxel_ray_walk.hpp"
 
 namespace fleetmap {
 namespace {
@@ -52,10 +53,8 @@ class RayTileTracker {
   bool have_ = false;
 };
 
-// Per-thread scratch of check(): OctoMap's KeyRay preallocates 100k keys,
-// so it is made once per thread and reused scan after scan.
+// Per-thread scratch of the ray checks, reused scan after scan.
 struct RayScratch {
-  octomap::KeyRay ray;
   std::vector<TileRayCounts> counts;
   std::vector<SurveySight> sights;  // hidden_from_survey
 };
@@ -172,27 +171,32 @@ auto find_tile_tree(const Trees& trees, TileKey key) -> decltype(trees.begin()->
   return it != trees.end() && it->first == key ? it->second.get() : nullptr;
 }
 
-// Walks the voxels of a ray through the resident tiles of a key-sorted
-// snapshot, looking each tile up once per run of voxels in it, and calls
-// visit(tree, surface) for every occupied voxel; stops early (and returns
-// true) when visit does.
+// Walks the voxels of the ray from `from` to `to` through the resident
+// tiles of a key-sorted snapshot, looking each tile up once per run of
+// voxels in it, and calls visit(tree, surface) for every occupied voxel;
+// stops early (and returns true) when visit does. False also for a ray
+// outside the key space.
 template <typename Trees, typename Visit>
-bool any_surface_on_ray(const octomap::KeyRay& ray, const Trees& trees, std::int32_t voxels_per_tile, Visit&& visit) {
+bool any_surface_on_ray(const VoxelRayWalk& walk, const octomap::point3d& from, const octomap::point3d& to,
+                        const Trees& trees, std::int32_t voxels_per_tile, Visit&& visit) {
   RayTileTracker tiles(voxels_per_tile);
   decltype(trees.begin()->second.get()) tree = nullptr;
-  for (const octomap::OcTreeKey& key : ray) {
+  bool found = false;
+  walk.walk(from, to, [&](const octomap::OcTreeKey& key) {
     if (tiles.entered_tile(key)) tree = find_tile_tree(trees, tiles.tile());
-    if (!tree) continue;  // a tile outside the window: nothing known there
+    if (!tree) return false;  // a tile outside the window: nothing known there
     const VoxelSurface* s = tree->surface(key);
-    if (s && visit(*tree, *s)) return true;
-  }
-  return false;
+    found = s && visit(*tree, *s);
+    return found;
+  });
+  return found;
 }
 
 // Whether a ray from origin_m along the unit u goes through the map's surface
 // in this voxel short of stop_t rather than beside it (check() says why):
 // within sqrt(clearance2) of one of the voxel's points, and at a clear angle
-// to their plane when they are planar. *along: where it came closest.
+// to their plane when they are planar. *along, when given: where it came
+// closest; without it the first point near enough answers.
 bool ray_meets_surface(const std::vector<Eigen::Vector3f>& points_m, const VoxelSurface& surface,
                        const Eigen::Vector3d& origin_m, const Eigen::Vector3d& u, double stop_t, double clearance2,
                        double min_incidence_cos, double* along) {
@@ -206,8 +210,9 @@ bool ray_meets_surface(const std::vector<Eigen::Vector3f>& points_m, const Voxel
     const double a = w.dot(u);
     const double off2 = (w - u * a).squaredNorm();
     if (a > 0.0 && a <= stop_t && off2 <= best) {
+      if (!along) return true;  // whether, not where: the first point settles it
       best = off2;
-      if (along) *along = a;
+      *along = a;
       near = true;
     }
   }
@@ -234,7 +239,7 @@ FreeSpaceChecker::FreeSpaceChecker(const FreeSpaceSettings& settings, double til
     : settings_(settings),
       tile_size_m_(tile_size_m),
       voxels_per_tile_(voxels_per_tile),
-      key_space_(std::make_unique<octomap::OcTree>(settings.resolution_m)),
+      ray_walk_(std::make_unique<const VoxelRayWalk>(settings.resolution_m)),
       scratch_(std::make_unique<Scratch>(settings.num_threads, settings.support_scans)) {}
 
 FreeSpaceChecker::~FreeSpaceChecker() = default;
@@ -277,7 +282,7 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
     hit_keys.reserve(hits_m.size());
     for (const Eigen::Vector3d& h : hits_m) {
       octomap::OcTreeKey key;
-      if (key_space_->coordToKeyChecked(h.x(), h.y(), h.z(), key)) hit_keys.push_back(pack(key));
+      if (ray_walk_->key_of(h.x(), h.y(), h.z(), key)) hit_keys.push_back(pack(key));
     }
     std::sort(hit_keys.begin(), hit_keys.end());
     hit_keys.erase(std::unique(hit_keys.begin(), hit_keys.end()), hit_keys.end());
@@ -317,7 +322,6 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
         const Eigen::Vector3d end_m = origin_m + d * ((length - margin) / length);
         const octomap::point3d end(static_cast<float>(end_m.x()), static_cast<float>(end_m.y()),
                                    static_cast<float>(end_m.z()));
-        if (!key_space_->computeRayKeys(origin, end, local.ray)) continue;
         // Whether the ray really goes through the map's surface in this voxel,
         // short of its stop point, rather than beside it: it passes within
         // point_clearance_m of one of the voxel's map points before the stop
@@ -380,10 +384,16 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
           return settings_.neighbourhood_incidence && voxel.normal.squaredNorm() < 0.5f &&
                  sums.grazing_plane(settings_.planarity_ratio, settings_.min_incidence_cos);
         };
-        double closest_along = 0.0;  // of the last crossing found
+        // Whether the ray crosses the surface; where it comes closest is
+        // read only for the few crossings the rim test judges.
         auto crosses_surface = [&](const TileTree& t, const VoxelSurface& surface) {
           return ray_meets_surface(t.points_m, surface, origin_m, u, stop_t, clearance2, settings_.min_incidence_cos,
-                                   &closest_along);
+                                   nullptr);
+        };
+        auto closest_along = [&](const TileTree& t, const VoxelSurface& surface) {
+          double along = 0.0;
+          ray_meets_surface(t.points_m, surface, origin_m, u, stop_t, clearance2, settings_.min_incidence_cos, &along);
+          return along;
         };
         // Walk the keys; tiles change rarely along a ray, so the last tree is cached.
         RayTileTracker tiles(voxels_per_tile_);
@@ -409,47 +419,53 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
           });
           return permeable >= 3 && permeable >= solid;
         };
-        for (const octomap::OcTreeKey& key : local.ray) {
-          if (tiles.entered_tile(key)) {
-            close_tile();
-            const TileKey tile = tiles.tile();
-            tree = find_tree(tile);
-            violated_here = false;
-            supported_here = false;
-            permeable_here = false;
-            foliage_here = false;
-            counts = nullptr;
-            if (tree) {
-              counts = &counts_of(local.counts, tile);
-              ++counts->rays;  // a ray re-entering a tile (rare) counts again, with its violation flag reset
-            }
+        // Out of line (rare), so that the walk's per-voxel test inlines.
+        auto enter_tile = [&]() __attribute__((noinline)) {
+          close_tile();
+          const TileKey tile = tiles.tile();
+          tree = find_tree(tile);
+          violated_here = false;
+          supported_here = false;
+          permeable_here = false;
+          foliage_here = false;
+          counts = nullptr;
+          if (tree) {
+            counts = &counts_of(local.counts, tile);
+            ++counts->rays;  // a ray re-entering a tile (rare) counts again, with its violation flag reset
           }
-          if (!tree) continue;
-          const VoxelSurface* surface = tree->surface(key);
-          if (!surface) continue;  // an empty voxel
-          if (surface->permeable) {
+        };
+        auto cross_occupied = [&](const octomap::OcTreeKey& key, const VoxelSurface& surface)
+            __attribute__((noinline)) {
+          if (surface.permeable) {
             permeable_here = true;  // what a volume of scatterers lets through
-            continue;
+            return;
           }
-          if (crosses_surface(*tree, *surface)) {
-            if (supported(key)) {
-              supported_here = true;
-              continue;
-            }
-            // Last, as it reads the block's points: only unsupported crossings get here.
-            if (settings_.edge_radius_m > 0.0 && passes_beside_surface(key, *surface, origin_m + u * closest_along))
-              continue;
-            if (settings_.foliage_fringe && beside_foliage(key)) {
-              foliage_here = true;
-              continue;
-            }
-            ++counts->violated_voxels;
-            if (!violated_here) {
-              ++counts->violating_rays;
-              violated_here = true;
-            }
+          if (!crosses_surface(*tree, surface)) return;
+          if (supported(key)) {
+            supported_here = true;
+            return;
           }
-        }
+          // Last, as it reads the block's points: only unsupported crossings get here.
+          if (settings_.edge_radius_m > 0.0 &&
+              passes_beside_surface(key, surface, origin_m + u * closest_along(*tree, surface)))
+            return;
+          if (settings_.foliage_fringe && beside_foliage(key)) {
+            foliage_here = true;
+            return;
+          }
+          ++counts->violated_voxels;
+          if (!violated_here) {
+            ++counts->violating_rays;
+            violated_here = true;
+          }
+        };
+        // Most voxels a ray passes are empty: that test is small and inlines into the walk.
+        ray_walk_->walk(origin, end, [&](const octomap::OcTreeKey& key) {
+          if (tiles.entered_tile(key)) enter_tile();
+          if (!tree) return false;
+          if (const VoxelSurface* surface = tree->surface(key)) cross_occupied(key, *surface);
+          return false;  // walk on: every voxel of the ray
+        });
         close_tile();
       }
     });
@@ -500,7 +516,7 @@ void FreeSpaceChecker::map_support(const std::vector<Eigen::Vector3d>& points_m,
         const Eigen::Vector3d& p = points_m[i];
         octomap::OcTreeKey key;
         out[i] = PointSupport::kNoTile;
-        if (!p.allFinite() || !key_space_->coordToKeyChecked(p.x(), p.y(), p.z(), key)) continue;
+        if (!p.allFinite() || !ray_walk_->key_of(p.x(), p.y(), p.z(), key)) continue;
         auto tile_of_key = [&](int kx, int ky) {
           return TileKey{floor_div(kx - kKeyCenter, voxels_per_tile_), floor_div(ky - kKeyCenter, voxels_per_tile_)};
         };
@@ -532,32 +548,19 @@ void FreeSpaceChecker::map_support(const std::vector<Eigen::Vector3d>& points_m,
 void FreeSpaceChecker::map_horizon(const Eigen::Vector3d& origin_m, std::vector<float>& horizon_m) const {
   std::fill(horizon_m.begin(), horizon_m.end(), 0.0f);
   if (horizon_m.empty() || !origin_m.allFinite()) return;
-  const double bins = static_cast<double>(horizon_m.size());
   const double reach = 0.7072 * settings_.coverage_column_m;  // a column's half diagonal
-  constexpr double kPi = 3.14159265358979323846;
   std::lock_guard<std::mutex> lock(mutex_);
   for (const auto& [key, tile] : tiles_) {
     for (const Eigen::Vector2f& c : tile->columns_m) {
-      const double dx = static_cast<double>(c.x()) - origin_m.x(), dy = static_cast<double>(c.y()) - origin_m.y();
-      const double centre = std::sqrt(dx * dx + dy * dy);
-      const float r = static_cast<float>(centre + reach);
-      // Every sector the column's width covers (at 30 m a 2 m column spans
-      // 4 degrees, more than a sector), wrapping around -pi.
-      const double half_width = centre > reach ? std::asin(reach / centre) : kPi;
-      const double a = (std::atan2(dy, dx) + kPi) / (2.0 * kPi) * bins, w = half_width / (2.0 * kPi) * bins;
-      const auto first = static_cast<long>(std::floor(a - w)), last = static_cast<long>(std::floor(a + w));
-      const long n = static_cast<long>(horizon_m.size());
-      for (long b = first; b <= std::min(last, first + n - 1); ++b) {
-        float& h = horizon_m[static_cast<std::size_t>(((b % n) + n) % n)];
-        h = std::max(h, r);
-      }
+      raise_horizon(static_cast<double>(c.x()) - origin_m.x(), static_cast<double>(c.y()) - origin_m.y(), reach,
+                    horizon_m);
     }
   }
 }
 
 bool FreeSpaceChecker::permeable_near(const Eigen::Vector3d& p_m, int radius_voxels) const {
   octomap::OcTreeKey key;
-  if (!p_m.allFinite() || !key_space_->coordToKeyChecked(p_m.x(), p_m.y(), p_m.z(), key)) return false;
+  if (!p_m.allFinite() || !ray_walk_->key_of(p_m.x(), p_m.y(), p_m.z(), key)) return false;
   std::lock_guard<std::mutex> lock(mutex_);
   for (int dx = -radius_voxels; dx <= radius_voxels; ++dx) {
     for (int dy = -radius_voxels; dy <= radius_voxels; ++dy) {
@@ -598,7 +601,6 @@ void FreeSpaceChecker::seen_through_foliage(const Eigen::Vector3d& origin_m,
   scratch_->arena.execute([&] {
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points_m.size(), 64),
                       [&](const tbb::blocked_range<std::size_t>& range) {
-                        RayScratch& local = scratch_->per_thread.local();
                         for (std::size_t i = range.begin(); i != range.end(); ++i) {
                           if (!ask[i]) continue;
                           const Eigen::Vector3d d = points_m[i] - origin_m;
@@ -607,8 +609,7 @@ void FreeSpaceChecker::seen_through_foliage(const Eigen::Vector3d& origin_m,
                           const Eigen::Vector3d end_m = origin_m + d * ((length - settings_.stop_margin_m) / length);
                           const octomap::point3d end(static_cast<float>(end_m.x()), static_cast<float>(end_m.y()),
                                                      static_cast<float>(end_m.z()));
-                          if (!key_space_->computeRayKeys(origin, end, local.ray)) continue;
-                          if (any_surface_on_ray(local.ray, trees, voxels_per_tile_,
+                          if (any_surface_on_ray(*ray_walk_, origin, end, trees, voxels_per_tile_,
                                                  [](const TileTree&, const VoxelSurface& s) { return s.permeable; })) {
                             seen_through_foliage[i] = 1;
                           }
@@ -645,8 +646,7 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std:
   // A survey beam is stopped by any surface it meets, however grazing (the
   // rim of a lawn 30 m out is where its ring landed): min_incidence_cos only
   // serves sights to the place itself, kept as they were without beams.
-  auto line_of_sight = [&](const Eigen::Vector3d& from_m, const Eigen::Vector3d& to_m, double min_incidence_cos,
-                           RayScratch& local) {
+  auto line_of_sight = [&](const Eigen::Vector3d& from_m, const Eigen::Vector3d& to_m, double min_incidence_cos) {
     const Eigen::Vector3d d = to_m - from_m;
     const double length = d.norm();
     if (!std::isfinite(length)) return false;
@@ -658,9 +658,10 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std:
                                 static_cast<float>(from_m.z()));
     const octomap::point3d end(static_cast<float>(end_m.x()), static_cast<float>(end_m.y()),
                                static_cast<float>(end_m.z()));
-    if (!key_space_->computeRayKeys(from, end, local.ray)) return false;
-    const bool blocked =
-        any_surface_on_ray(local.ray, trees, voxels_per_tile_, [&](const TileTree& tree, const VoxelSurface& s) {
+    octomap::OcTreeKey from_key, end_key;  // a line outside the key space is not a line of sight
+    if (!ray_walk_->key_of(from, from_key) || !ray_walk_->key_of(end, end_key)) return false;
+    const bool blocked = any_surface_on_ray(
+        *ray_walk_, from, end, trees, voxels_per_tile_, [&](const TileTree& tree, const VoxelSurface& s) {
           // Foliage stops a share of the survey's rays: what lies behind it may have gone unseen.
           return s.permeable ||
                  ray_meets_surface(tree.points_m, s, from_m, u, stop_t, clearance2, min_incidence_cos, nullptr);
@@ -669,31 +670,30 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std:
   };
   std::lock_guard<std::mutex> busy(scratch_->busy);
   scratch_->arena.execute([&] {
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points_m.size(), 16),
-                      [&](const tbb::blocked_range<std::size_t>& range) {
-                        RayScratch& local = scratch_->per_thread.local();
-                        std::vector<SurveySight>& sights = local.sights;
-                        SurveyReach reach;
-                        reach.field_of_view = settings_.survey_field_of_view;
-                        reach.beam_pattern = settings_.survey_beam_pattern;
-                        reach.sample_reach_m = settings_.survey_sample_reach_m;
-                        reach.tops_need_a_descending_beam = settings_.survey_tops_need_a_descending_beam;
-                        for (std::size_t i = range.begin(); i != range.end(); ++i) {
-                          if (!ask[i]) continue;
-                          const SurveyViewpoints* viewpoints = viewpoints_of(points_m[i]);
-                          if (!viewpoints) continue;  // nothing known of the survey here: judged as seen
-                          viewpoints->reaching(points_m[i], max_viewpoints, sights, reach);
-                          bool seen = false;
-                          for (const SurveySight& sight : sights) {
-                            if (line_of_sight(sight.from_m, sight.to_m,
-                                              sight.along_beam ? 0.0 : settings_.min_incidence_cos, local)) {
-                              seen = true;
-                              break;
-                            }
-                          }
-                          hidden[i] = seen ? 0 : 1;  // no viewpoint in range: beyond what the survey kept
-                        }
-                      });
+    tbb::parallel_for(
+        tbb::blocked_range<std::size_t>(0, points_m.size(), 16), [&](const tbb::blocked_range<std::size_t>& range) {
+          RayScratch& local = scratch_->per_thread.local();
+          std::vector<SurveySight>& sights = local.sights;
+          SurveyReach reach;
+          reach.field_of_view = settings_.survey_field_of_view;
+          reach.beam_pattern = settings_.survey_beam_pattern;
+          reach.sample_reach_m = settings_.survey_sample_reach_m;
+          reach.tops_need_a_descending_beam = settings_.survey_tops_need_a_descending_beam;
+          for (std::size_t i = range.begin(); i != range.end(); ++i) {
+            if (!ask[i]) continue;
+            const SurveyViewpoints* viewpoints = viewpoints_of(points_m[i]);
+            if (!viewpoints) continue;  // nothing known of the survey here: judged as seen
+            viewpoints->reaching(points_m[i], max_viewpoints, sights, reach);
+            bool seen = false;
+            for (const SurveySight& sight : sights) {
+              if (line_of_sight(sight.from_m, sight.to_m, sight.along_beam ? 0.0 : settings_.min_incidence_cos)) {
+                seen = true;
+                break;
+              }
+            }
+            hidden[i] = seen ? 0 : 1;  // no viewpoint in range: beyond what the survey kept
+          }
+        });
   });
 }
 
