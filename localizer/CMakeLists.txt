@@ -34,6 +34,7 @@ fleetmap_add_library(localizer
   tile_mismatch_monitor.cpp
   tile_mismatch_settings.cpp
   tile_mismatch_window.cpp
+  seen_surfaces.cpp
   tile_mismatch_foliage.cpp
   new_structure_scatter.cpp
   trajectory_evaluation.cpp

@@ -13,6 +13,7 @@
 
 #include "localizer/free_space_tile_tree.hpp"
 #include "localizer/voxel_column_index.hpp"
+#include "localizer/voxel_key.hpp"
 
 namespace fleetmap {
 namespace {
@@ -552,9 +553,10 @@ void FreeSpaceChecker::seen_through_foliage(const Eigen::Vector3d& origin_m,
 
 void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std::size_t max_viewpoints,
                                           const std::vector<Eigen::Vector3d>& points_m,
-                                          const std::vector<std::uint8_t>& ask,
-                                          std::vector<std::uint8_t>& hidden) const {
+                                          const std::vector<std::uint8_t>& ask, std::vector<std::uint8_t>& hidden,
+                                          const std::vector<std::uint64_t>* seen_now) const {
   hidden.assign(points_m.size(), 0);
+  if (seen_now && seen_now->empty()) seen_now = nullptr;
   if (ask.size() != points_m.size()) return;
   if (fallback && fallback->empty()) fallback = nullptr;
   std::vector<std::pair<TileKey, std::shared_ptr<const TileTree>>> trees;
@@ -574,12 +576,24 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std:
     return fallback;
   };
   const double clearance2 = settings_.point_clearance_m * settings_.point_clearance_m;
+  // A surface the run sees where the map has none stands where the survey's
+  // beam passed too, unless it is new (seen_surfaces.hpp); the place's own
+  // tile is the one being judged, and its unmapped surfaces are the evidence.
+  auto crosses_seen_surface = [&](const octomap::KeyRay& ray, TileKey place_tile) {
+    for (const octomap::OcTreeKey& key : ray) {
+      const VoxelKey v{static_cast<std::int32_t>(key[0]) - kKeyCenter, static_cast<std::int32_t>(key[1]) - kKeyCenter,
+                       static_cast<std::int32_t>(key[2]) - kKeyCenter};
+      if (TileKey{floor_div(v.ix, voxels_per_tile_), floor_div(v.iy, voxels_per_tile_)} == place_tile) continue;
+      if (std::binary_search(seen_now->begin(), seen_now->end(), v.packed())) return true;
+    }
+    return false;
+  };
   // Whether nothing mapped stands between a survey viewpoint and a point.
   // A survey beam is stopped by any surface it meets, however grazing (the
   // rim of a lawn 30 m out is where its ring landed): min_incidence_cos only
   // serves sights to the place itself, kept as they were without beams.
   auto line_of_sight = [&](const Eigen::Vector3d& from_m, const Eigen::Vector3d& to_m, double min_incidence_cos,
-                           RayScratch& local) {
+                           TileKey place_tile, RayScratch& local) {
     const Eigen::Vector3d d = to_m - from_m;
     const double length = d.norm();
     if (!std::isfinite(length)) return false;
@@ -598,35 +612,37 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std:
           return s.permeable ||
                  ray_meets_surface(tree.points_m, s, from_m, u, stop_t, clearance2, min_incidence_cos, nullptr);
         });
-    return !blocked;
+    return !blocked && !(seen_now && crosses_seen_surface(local.ray, place_tile));
   };
   std::lock_guard<std::mutex> busy(scratch_->busy);
   scratch_->arena.execute([&] {
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points_m.size(), 16),
-                      [&](const tbb::blocked_range<std::size_t>& range) {
-                        RayScratch& local = scratch_->per_thread.local();
-                        std::vector<SurveySight>& sights = local.sights;
-                        SurveyReach reach;
-                        reach.field_of_view = settings_.survey_field_of_view;
-                        reach.beam_pattern = settings_.survey_beam_pattern;
-                        reach.sample_reach_m = settings_.survey_sample_reach_m;
-                        reach.tops_need_a_descending_beam = settings_.survey_tops_need_a_descending_beam;
-                        for (std::size_t i = range.begin(); i != range.end(); ++i) {
-                          if (!ask[i]) continue;
-                          const SurveyViewpoints* viewpoints = viewpoints_of(points_m[i]);
-                          if (!viewpoints) continue;  // nothing known of the survey here: judged as seen
-                          viewpoints->reaching(points_m[i], max_viewpoints, sights, reach);
-                          bool seen = false;
-                          for (const SurveySight& sight : sights) {
-                            if (line_of_sight(sight.from_m, sight.to_m,
-                                              sight.along_beam ? 0.0 : settings_.min_incidence_cos, local)) {
-                              seen = true;
-                              break;
-                            }
-                          }
-                          hidden[i] = seen ? 0 : 1;  // no viewpoint in range: beyond what the survey kept
-                        }
-                      });
+    tbb::parallel_for(
+        tbb::blocked_range<std::size_t>(0, points_m.size(), 16), [&](const tbb::blocked_range<std::size_t>& range) {
+          RayScratch& local = scratch_->per_thread.local();
+          std::vector<SurveySight>& sights = local.sights;
+          SurveyReach reach;
+          reach.field_of_view = settings_.survey_field_of_view;
+          reach.beam_pattern = settings_.survey_beam_pattern;
+          reach.sample_reach_m = settings_.survey_sample_reach_m;
+          reach.tops_need_a_descending_beam = settings_.survey_tops_need_a_descending_beam;
+          for (std::size_t i = range.begin(); i != range.end(); ++i) {
+            if (!ask[i]) continue;
+            const SurveyViewpoints* viewpoints = viewpoints_of(points_m[i]);
+            if (!viewpoints) continue;  // nothing known of the survey here: judged as seen
+            viewpoints->reaching(points_m[i], max_viewpoints, sights, reach);
+            const TileKey place_tile{static_cast<std::int32_t>(std::floor(points_m[i].x() / tile_size_m_)),
+                                     static_cast<std::int32_t>(std::floor(points_m[i].y() / tile_size_m_))};
+            bool seen = false;
+            for (const SurveySight& sight : sights) {
+              if (line_of_sight(sight.from_m, sight.to_m, sight.along_beam ? 0.0 : settings_.min_incidence_cos,
+                                place_tile, local)) {
+                seen = true;
+                break;
+              }
+            }
+            hidden[i] = seen ? 0 : 1;  // no viewpoint in range: beyond what the survey kept
+          }
+        });
   });
 }
 

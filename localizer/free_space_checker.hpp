@@ -254,9 +254,14 @@ class FreeSpaceChecker {
   // carries (TileCloud::viewpoints: the survey's, or a repair recording's),
   // else `fallback` (a map-wide list; may be null); a point with neither is
   // not hidden. Parallel; `hidden` is resized.
+  // seen_now (may be null): surfaces this run has seen where the map has
+  // none (VoxelKey::packed at resolution_m, sorted), which stop a line of
+  // sight as a mapped surface does (seen_surfaces.hpp), except in the
+  // point's own tile.
   void hidden_from_survey(const SurveyViewpoints* fallback, std::size_t max_viewpoints,
                           const std::vector<Eigen::Vector3d>& points_m, const std::vector<std::uint8_t>& ask,
-                          std::vector<std::uint8_t>& hidden) const;
+                          std::vector<std::uint8_t>& hidden,
+                          const std::vector<std::uint64_t>* seen_now = nullptr) const;
 
   // Whether a permeable (volumetric) voxel of a resident tile lies within
   // radius_voxels (Chebyshev) of the voxel holding p_m: foliage near it.

@@ -159,7 +159,10 @@ Result<std::unique_ptr<TileMismatchMonitor>> TileMismatchMonitor::create(const T
 
 TileMismatchMonitor::TileMismatchMonitor(const TileMismatchSettings& settings, double tile_size_m,
                                          std::unique_ptr<FreeSpaceChecker> checker)
-    : settings_(settings), tile_size_m_(tile_size_m), checker_(std::move(checker)) {}
+    : settings_(settings),
+      tile_size_m_(tile_size_m),
+      checker_(std::move(checker)),
+      seen_surfaces_(checker_->settings().resolution_m) {}
 
 TileMismatchMonitor::~TileMismatchMonitor() = default;
 
@@ -233,6 +236,7 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
   const NdtTarget& target = *scan.target;
   const std::vector<Eigen::Vector3f>& points = *scan.points_sensor;
   const Eigen::Vector3d sensor_m = scan.T_map_sensor.translation();
+  last_sensor_m_ = sensor_m;
   const double max_range2 = settings_.max_range_m * settings_.max_range_m;
   const double gate = settings_.inlier_gate_mahalanobis2;
   verdicts_.resize(points.size());
@@ -333,7 +337,8 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
     for (std::size_t i = 0; i < hits_m_.size(); ++i) {
       ask_[i] = support_[i] != FreeSpaceChecker::PointSupport::kSupported && unjudged_[i] == 0 ? 1 : 0;
     }
-    checker_->hidden_from_survey(map_wide, settings_.survey_lines, hits_m_, ask_, hidden_);
+    checker_->hidden_from_survey(map_wide, settings_.survey_lines, hits_m_, ask_, hidden_,
+                                 settings_.survey_lines_stop_at_seen_surfaces ? &seen_surfaces_.keys() : nullptr);
     for (std::size_t i = 0; i < hits_m_.size(); ++i) {
       if (hidden_[i]) unjudged_[i] = kHiddenFromSurvey;
     }

@@ -115,6 +115,7 @@
 #include "localizer/free_space_checker.hpp"
 #include "localizer/ndt_target.hpp"
 #include "localizer/new_structure_scatter.hpp"
+#include "localizer/seen_surfaces.hpp"
 #include "storage/status.hpp"
 #include "storage/tile_cloud.hpp"
 #include "storage/tile_store.hpp"
@@ -274,6 +275,11 @@ struct TileMismatchSettings {
   bool use_survey_viewpoints = true;
   std::shared_ptr<const SurveyViewpoints> survey_viewpoints;
   std::size_t survey_lines = 4;
+  // ...and those lines of sight stop at the static surfaces this run has
+  // seen where the map has none (in other tiles than the point's), as at a
+  // mapped surface: where the map lost points its lines look clear through
+  // what stood there (seen_surfaces.hpp).
+  bool survey_lines_stop_at_seen_surfaces = true;
   int coverage_bins = 180;
   double coverage_margin_m = 2.0;
   double coverage_min_range_m = 25.0;
@@ -569,6 +575,11 @@ class TileMismatchMonitor {
   std::vector<std::uint8_t> static_visited_;
   std::vector<std::size_t> cluster_stack_;
   std::uint32_t scan_counter_ = 0;
+  // Static voxels with no map point near, of every window so far: they stop
+  // the survey's lines of sight (survey_lines_stop_at_seen_surfaces).
+  SeenSurfaces seen_surfaces_;
+  std::vector<std::uint64_t> seen_pending_;  // of the window being closed
+  Eigen::Vector3d last_sensor_m_ = Eigen::Vector3d::Zero();
 };
 
 }  // namespace fleetmap

@@ -17,6 +17,10 @@ namespace {
 // under one broken window, so a handful of rays alone never condemns a tile
 // in one or two windows (it did as a ratio before the count was required).
 constexpr double kFewRaysStrength = 0.99;
+// Surfaces seen farther from the robot than this are forgotten first when the
+// set is full: a survey line reaches a judged point (at most max_range_m
+// away) from at most the survey's range beyond it, 120 m for any lidar here.
+constexpr double kSeenSurfacesKeepRadiusM = 200.0;
 
 // 0 at the suspect threshold, 1 at the broken one.
 double excess(double value, double suspect, double broken) {
@@ -322,6 +326,9 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     const std::uint64_t scatter_foliage_points =
         settings_.scatter_foliage && !static_voxels_.empty() ? drop_scattering_foliage(track, w) : 0;
     vegetation_points += scatter_foliage_points;
+    if (settings_.survey_lines_stop_at_seen_surfaces) {
+      seen_pending_.insert(seen_pending_.end(), static_voxels_.begin(), static_voxels_.end());
+    }
     for (std::size_t i = 0; i < static_voxels_.size(); ++i) {
       const auto [points_in_voxel, unexplained_in_voxel] = static_counts_[i];
       static_unsupported += points_in_voxel;
@@ -474,6 +481,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
   }
   window_.clear();
   blob_hits_.clear();
+  seen_surfaces_.add(seen_pending_, last_sensor_m_, kSeenSurfacesKeepRadiusM);
 }
 
 }  // namespace fleetmap

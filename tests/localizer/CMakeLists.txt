@@ -17,6 +17,7 @@ fleetmap_add_test(localizer_mismatch_tests
   tile_mismatch_blur_test.cpp
   tile_mismatch_planted_hedge_test.cpp
   free_space_survey_test.cpp
+  seen_surfaces_test.cpp
   LIBS fleetmap::localizer fleetmap::mapserver nlohmann_json::nlohmann_json)
 
 # The mismatch monitor beside the next match: the same outputs as in order.

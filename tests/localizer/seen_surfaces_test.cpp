@@ -1,0 +1,87 @@
+// Survey lines of sight stop at the surfaces the run has seen where the map
+// has none (SeenSurfaces, FreeSpaceChecker::hidden_from_survey's seen_now).
+#include "localizer/seen_surfaces.hpp"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+
+#include "localizer/free_space_checker.hpp"
+#include "localizer/voxel_key.hpp"
+#include "tests/localizer/free_space_checker_fixture.hpp"
+#include "tests/localizer/mismatch_test_scenes.hpp"
+
+namespace fleetmap {
+namespace {
+
+constexpr double kVoxel = 0.4;  // the checker's default resolution
+
+std::vector<std::uint64_t> voxels_of(const std::vector<Eigen::Vector3d>& points) {
+  std::vector<std::uint64_t> keys;
+  for (const Eigen::Vector3d& p : points) keys.push_back(VoxelKey::of(p, kVoxel)->packed());
+  return keys;
+}
+
+std::uint8_t hidden_one(const FreeSpaceChecker& checker, const SurveyViewpoints& viewpoints, const Eigen::Vector3d& p,
+                        const std::vector<std::uint64_t>* seen_now) {
+  std::vector<std::uint8_t> hidden;
+  checker.hidden_from_survey(&viewpoints, 4, {p}, {1}, hidden, seen_now);
+  return hidden.at(0);
+}
+
+TEST(SeenSurfaces, KeepsSortedUniqueKeysAndForgetsTheFarthestWhenFull) {
+  SeenSurfaces seen(kVoxel);
+  std::vector<std::uint64_t> pending{VoxelKey{3, 0, 0}.packed(), VoxelKey{1, 0, 0}.packed(),
+                                     VoxelKey{3, 0, 0}.packed()};
+  seen.add(pending, Eigen::Vector3d::Zero(), 100.0);
+  EXPECT_TRUE(pending.empty());
+  EXPECT_EQ(seen.keys().size(), 2u);
+  EXPECT_TRUE(std::is_sorted(seen.keys().begin(), seen.keys().end()));
+  EXPECT_TRUE(seen.contains(VoxelKey{1, 0, 0}.packed()));
+  EXPECT_FALSE(seen.contains(VoxelKey{2, 0, 0}.packed()));
+  // The robot drives 400 m on and sees a full set of voxels there: the two
+  // it left behind are forgotten to make room.
+  const Eigen::Vector3d far_sensor{400.0, 0.0, 0.0};
+  for (std::int32_t i = 0; static_cast<std::size_t>(i) < SeenSurfaces::kMaxVoxels; ++i) {
+    pending.push_back(VoxelKey{1000 + i % 64, i / 64 % 64, i / 4096}.packed());
+  }
+  seen.add(pending, far_sensor, 100.0);
+  EXPECT_EQ(seen.keys().size(), SeenSurfaces::kMaxVoxels);
+  EXPECT_FALSE(seen.contains(VoxelKey{1, 0, 0}.packed()));
+  EXPECT_TRUE(seen.contains(VoxelKey{1000, 0, 0}.packed()));
+  // Back at the start, one more: now those are the far ones.
+  pending.push_back(VoxelKey{5, 0, 0}.packed());
+  seen.add(pending, Eigen::Vector3d::Zero(), 100.0);
+  EXPECT_TRUE(seen.contains(VoxelKey{5, 0, 0}.packed()));
+  EXPECT_EQ(seen.keys().size(), 1u);
+}
+
+TEST(FreeSpaceChecker, AWallTheMapLostStillHidesWhatItHidFromTheSurvey) {
+  // The survey drove along y = 4 (x 2..10) past a wall at y = 10 (x 2..19.8,
+  // tile (0,0)) that hid the strip behind it. The map lost the wall (points
+  // removed); the run sees it. A place behind it in tile (1,0), at
+  // (22, 15), has every line of sight crossing the wall in tile (0,0).
+  auto checker = make_checker();
+  add_world(*checker, testing::two_tile_world());
+  std::vector<SurveyViewpoint> path;
+  for (double x = 2.0; x <= 10.0; x += 1.0) path.push_back({{x, 4.0, 1.9}, 60.0});
+  const SurveyViewpoints survey = SurveyViewpoints::create(std::move(path)).value();
+  const std::vector<Eigen::Vector3d> wall = testing::sample_world({{{2.0, 10.0, 0.0}, {19.8, 10.3, 3.0}}}, 40.0, 3);
+  std::vector<std::uint64_t> seen_wall = voxels_of(wall);
+  std::sort(seen_wall.begin(), seen_wall.end());
+  seen_wall.erase(std::unique(seen_wall.begin(), seen_wall.end()), seen_wall.end());
+  const Eigen::Vector3d behind{22.0, 15.0, 0.5};
+  // Through the map as it is, the lines look clear: seen.
+  EXPECT_EQ(hidden_one(*checker, survey, behind, nullptr), 0);
+  // Through the wall the run sees: hidden.
+  EXPECT_EQ(hidden_one(*checker, survey, behind, &seen_wall), 1);
+  // The twin: a place behind the same wall in the wall's own tile. Its
+  // tile's unmapped surfaces are the evidence being judged, not occluders.
+  EXPECT_EQ(hidden_one(*checker, survey, {10.0, 15.0, 0.5}, &seen_wall), 0);
+  // An empty set is no set.
+  const std::vector<std::uint64_t> none;
+  EXPECT_EQ(hidden_one(*checker, survey, behind, &none), 0);
+}
+
+}  // namespace
+}  // namespace fleetmap
