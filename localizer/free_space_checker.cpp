@@ -554,7 +554,8 @@ void FreeSpaceChecker::seen_through_foliage(const Eigen::Vector3d& origin_m,
 void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std::size_t max_viewpoints,
                                           const std::vector<Eigen::Vector3d>& points_m,
                                           const std::vector<std::uint8_t>& ask, std::vector<std::uint8_t>& hidden,
-                                          const std::vector<std::uint64_t>* seen_now) const {
+                                          const std::vector<std::uint64_t>* seen_now,
+                                          double seen_min_distance_m) const {
   hidden.assign(points_m.size(), 0);
   if (seen_now && seen_now->empty()) seen_now = nullptr;
   if (ask.size() != points_m.size()) return;
@@ -579,11 +580,20 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std:
   // A surface the run sees where the map has none stands where the survey's
   // beam passed too, unless it is new (seen_surfaces.hpp); the place's own
   // tile is the one being judged, and its unmapped surfaces are the evidence.
-  auto crosses_seen_surface = [&](const octomap::KeyRay& ray, TileKey place_tile) {
+  // Nor do its voxels within seen_min_distance_m of the place stop a line: a
+  // line reaching a surface at a grazing angle runs through the voxels of
+  // that same surface before it (within a 0.4 m voxel of it for the last
+  // 0.4 / sin(angle) metres), and the map's points of it, had they not been
+  // lost, would not have stopped the beam that sampled them.
+  const double near2 = seen_min_distance_m * seen_min_distance_m;
+  const double res = settings_.resolution_m;
+  auto crosses_seen_surface = [&](const octomap::KeyRay& ray, TileKey place_tile, const Eigen::Vector3d& place_m) {
     for (const octomap::OcTreeKey& key : ray) {
       const VoxelKey v{static_cast<std::int32_t>(key[0]) - kKeyCenter, static_cast<std::int32_t>(key[1]) - kKeyCenter,
                        static_cast<std::int32_t>(key[2]) - kKeyCenter};
       if (TileKey{floor_div(v.ix, voxels_per_tile_), floor_div(v.iy, voxels_per_tile_)} == place_tile) continue;
+      const Eigen::Vector3d centre = (Eigen::Vector3d(v.ix, v.iy, v.iz) + Eigen::Vector3d::Constant(0.5)) * res;
+      if ((centre - place_m).squaredNorm() < near2) continue;
       if (std::binary_search(seen_now->begin(), seen_now->end(), v.packed())) return true;
     }
     return false;
@@ -612,7 +622,7 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std:
           return s.permeable ||
                  ray_meets_surface(tree.points_m, s, from_m, u, stop_t, clearance2, min_incidence_cos, nullptr);
         });
-    return !blocked && !(seen_now && crosses_seen_surface(local.ray, place_tile));
+    return !blocked && !(seen_now && crosses_seen_surface(local.ray, place_tile, to_m));
   };
   std::lock_guard<std::mutex> busy(scratch_->busy);
   scratch_->arena.execute([&] {

@@ -338,7 +338,8 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
       ask_[i] = support_[i] != FreeSpaceChecker::PointSupport::kSupported && unjudged_[i] == 0 ? 1 : 0;
     }
     checker_->hidden_from_survey(map_wide, settings_.survey_lines, hits_m_, ask_, hidden_,
-                                 settings_.survey_lines_stop_at_seen_surfaces ? &seen_surfaces_.keys() : nullptr);
+                                 settings_.survey_lines_stop_at_seen_surfaces ? &seen_surfaces_.keys() : nullptr,
+                                 settings_.survey_seen_surface_min_distance_m);
     for (std::size_t i = 0; i < hits_m_.size(); ++i) {
       if (hidden_[i]) unjudged_[i] = kHiddenFromSurvey;
     }

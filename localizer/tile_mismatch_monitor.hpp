@@ -280,6 +280,10 @@ struct TileMismatchSettings {
   // mapped surface: where the map lost points its lines look clear through
   // what stood there (seen_surfaces.hpp).
   bool survey_lines_stop_at_seen_surfaces = true;
+  // ...farther than this from the point: nearer, the surface may be the
+  // point's own, which a line reaching it at 2 deg runs within a 0.4 m
+  // voxel of for its last 11 m.
+  double survey_seen_surface_min_distance_m = 10.0;
   int coverage_bins = 180;
   double coverage_margin_m = 2.0;
   double coverage_min_range_m = 25.0;

@@ -81,6 +81,9 @@ Status TileMismatchSettings::validate() const {
         "mismatch: shift test needs >= 1 misfit and point, a step > 0, at most 31 steps each way and "
         "a fit share in (0, 1]");
   }
+  if (!(survey_seen_surface_min_distance_m >= 0.0 && survey_seen_surface_min_distance_m <= 1000.0)) {
+    return InvalidArgument("mismatch: survey_seen_surface_min_distance_m in [0, 1000]");
+  }
   if (!std::isfinite(unix_offset_s) || !(ok_report_interval_s >= 0.0)) {
     return InvalidArgument("mismatch: unix_offset_s finite, ok_report_interval_s >= 0");
   }

@@ -23,9 +23,9 @@ std::vector<std::uint64_t> voxels_of(const std::vector<Eigen::Vector3d>& points)
 }
 
 std::uint8_t hidden_one(const FreeSpaceChecker& checker, const SurveyViewpoints& viewpoints, const Eigen::Vector3d& p,
-                        const std::vector<std::uint64_t>* seen_now) {
+                        const std::vector<std::uint64_t>* seen_now, double min_distance_m = 10.0) {
   std::vector<std::uint8_t> hidden;
-  checker.hidden_from_survey(&viewpoints, 4, {p}, {1}, hidden, seen_now);
+  checker.hidden_from_survey(&viewpoints, 4, {p}, {1}, hidden, seen_now, min_distance_m);
   return hidden.at(0);
 }
 
@@ -60,7 +60,8 @@ TEST(FreeSpaceChecker, AWallTheMapLostStillHidesWhatItHidFromTheSurvey) {
   // The survey drove along y = 4 (x 2..10) past a wall at y = 10 (x 2..19.8,
   // tile (0,0)) that hid the strip behind it. The map lost the wall (points
   // removed); the run sees it. A place behind it in tile (1,0), at
-  // (22, 15), has every line of sight crossing the wall in tile (0,0).
+  // (30, 18), has every line of sight crossing the wall in tile (0,0),
+  // 14-18 m before the place.
   auto checker = make_checker();
   add_world(*checker, testing::two_tile_world());
   std::vector<SurveyViewpoint> path;
@@ -70,17 +71,35 @@ TEST(FreeSpaceChecker, AWallTheMapLostStillHidesWhatItHidFromTheSurvey) {
   std::vector<std::uint64_t> seen_wall = voxels_of(wall);
   std::sort(seen_wall.begin(), seen_wall.end());
   seen_wall.erase(std::unique(seen_wall.begin(), seen_wall.end()), seen_wall.end());
-  const Eigen::Vector3d behind{22.0, 15.0, 0.5};
+  const Eigen::Vector3d behind{30.0, 18.0, 0.5};
   // Through the map as it is, the lines look clear: seen.
   EXPECT_EQ(hidden_one(*checker, survey, behind, nullptr), 0);
   // Through the wall the run sees: hidden.
   EXPECT_EQ(hidden_one(*checker, survey, behind, &seen_wall), 1);
-  // The twin: a place behind the same wall in the wall's own tile. Its
-  // tile's unmapped surfaces are the evidence being judged, not occluders.
-  EXPECT_EQ(hidden_one(*checker, survey, {10.0, 15.0, 0.5}, &seen_wall), 0);
   // An empty set is no set.
   const std::vector<std::uint64_t> none;
   EXPECT_EQ(hidden_one(*checker, survey, behind, &none), 0);
+}
+
+TEST(FreeSpaceChecker, ASeenSurfaceNearThePlaceOrInItsTileDoesNotHideIt) {
+  // The twins of the wall above: the same lost wall, places it also stands
+  // in front of. At (22, 15) in tile (1,0) the lines cross it 7-9 m before
+  // the place: near enough to be the place's own surface at a grazing
+  // angle, so it does not count (with no such margin it does). At (10, 15)
+  // the wall is in the place's own tile, whose unmapped surfaces are the
+  // evidence being judged: seen, whatever the margin.
+  auto checker = make_checker();
+  add_world(*checker, testing::two_tile_world());
+  std::vector<SurveyViewpoint> path;
+  for (double x = 2.0; x <= 10.0; x += 1.0) path.push_back({{x, 4.0, 1.9}, 60.0});
+  const SurveyViewpoints survey = SurveyViewpoints::create(std::move(path)).value();
+  std::vector<std::uint64_t> seen_wall =
+      voxels_of(testing::sample_world({{{2.0, 10.0, 0.0}, {19.8, 10.3, 3.0}}}, 40.0, 3));
+  std::sort(seen_wall.begin(), seen_wall.end());
+  seen_wall.erase(std::unique(seen_wall.begin(), seen_wall.end()), seen_wall.end());
+  EXPECT_EQ(hidden_one(*checker, survey, {22.0, 15.0, 0.5}, &seen_wall, 10.0), 0);
+  EXPECT_EQ(hidden_one(*checker, survey, {22.0, 15.0, 0.5}, &seen_wall, 0.0), 1);
+  EXPECT_EQ(hidden_one(*checker, survey, {10.0, 15.0, 0.5}, &seen_wall, 0.0), 0);
 }
 
 }  // namespace

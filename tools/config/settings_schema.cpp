@@ -282,6 +282,8 @@ void visit_mismatch(SettingsVisitor& v, TileMismatchSettings& s) {
     v.count("survey_lines", s.survey_lines, 0, 1024, "survey viewpoints a hidden point is tested from");
     v.flag("survey_lines_stop_at_seen_surfaces", s.survey_lines_stop_at_seen_surfaces,
            "survey lines of sight stop at static surfaces this run saw where the map has none");
+    v.number("survey_seen_surface_min_distance_m", s.survey_seen_surface_min_distance_m, non_negative(),
+             "m, ...farther than this from the point");
     v.count("coverage_bins", s.coverage_bins, 0, 3600, "azimuth sectors of the map's horizon (0: off)");
     v.number("coverage_margin_m", s.coverage_margin_m, non_negative(),
              "m, points beyond horizon minus this say nothing");
