@@ -22,6 +22,22 @@ std::vector<std::uint64_t> voxels_of(const std::vector<Eigen::Vector3d>& points)
   return keys;
 }
 
+// The survey of the wall scenes below: along y = 4, x 2..10.
+SurveyViewpoints survey_along_y4_to_x10() {
+  std::vector<SurveyViewpoint> path;
+  for (double x = 2.0; x <= 10.0; x += 1.0) path.push_back({{x, 4.0, 1.9}, 60.0});
+  return SurveyViewpoints::create(std::move(path)).value();
+}
+
+// The voxels of a wall at y = 10 (x 2..19.8, tile (0,0)) that the map lost
+// and the run sees, sorted.
+std::vector<std::uint64_t> lost_wall_voxels() {
+  std::vector<std::uint64_t> keys = voxels_of(testing::sample_world({{{2.0, 10.0, 0.0}, {19.8, 10.3, 3.0}}}, 40.0, 3));
+  std::sort(keys.begin(), keys.end());
+  keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
+  return keys;
+}
+
 std::uint8_t hidden_one(const FreeSpaceChecker& checker, const SurveyViewpoints& viewpoints, const Eigen::Vector3d& p,
                         const std::vector<std::uint64_t>* seen_now, double min_distance_m = 10.0) {
   std::vector<std::uint8_t> hidden;
@@ -64,13 +80,8 @@ TEST(FreeSpaceChecker, AWallTheMapLostStillHidesWhatItHidFromTheSurvey) {
   // 14-18 m before the place.
   auto checker = make_checker();
   add_world(*checker, testing::two_tile_world());
-  std::vector<SurveyViewpoint> path;
-  for (double x = 2.0; x <= 10.0; x += 1.0) path.push_back({{x, 4.0, 1.9}, 60.0});
-  const SurveyViewpoints survey = SurveyViewpoints::create(std::move(path)).value();
-  const std::vector<Eigen::Vector3d> wall = testing::sample_world({{{2.0, 10.0, 0.0}, {19.8, 10.3, 3.0}}}, 40.0, 3);
-  std::vector<std::uint64_t> seen_wall = voxels_of(wall);
-  std::sort(seen_wall.begin(), seen_wall.end());
-  seen_wall.erase(std::unique(seen_wall.begin(), seen_wall.end()), seen_wall.end());
+  const SurveyViewpoints survey = survey_along_y4_to_x10();
+  const std::vector<std::uint64_t> seen_wall = lost_wall_voxels();
   const Eigen::Vector3d behind{30.0, 18.0, 0.5};
   // Through the map as it is, the lines look clear: seen.
   EXPECT_EQ(hidden_one(*checker, survey, behind, nullptr), 0);
@@ -90,13 +101,8 @@ TEST(FreeSpaceChecker, ASeenSurfaceNearThePlaceOrInItsTileDoesNotHideIt) {
   // evidence being judged: seen, whatever the margin.
   auto checker = make_checker();
   add_world(*checker, testing::two_tile_world());
-  std::vector<SurveyViewpoint> path;
-  for (double x = 2.0; x <= 10.0; x += 1.0) path.push_back({{x, 4.0, 1.9}, 60.0});
-  const SurveyViewpoints survey = SurveyViewpoints::create(std::move(path)).value();
-  std::vector<std::uint64_t> seen_wall =
-      voxels_of(testing::sample_world({{{2.0, 10.0, 0.0}, {19.8, 10.3, 3.0}}}, 40.0, 3));
-  std::sort(seen_wall.begin(), seen_wall.end());
-  seen_wall.erase(std::unique(seen_wall.begin(), seen_wall.end()), seen_wall.end());
+  const SurveyViewpoints survey = survey_along_y4_to_x10();
+  const std::vector<std::uint64_t> seen_wall = lost_wall_voxels();
   EXPECT_EQ(hidden_one(*checker, survey, {22.0, 15.0, 0.5}, &seen_wall, 10.0), 0);
   EXPECT_EQ(hidden_one(*checker, survey, {22.0, 15.0, 0.5}, &seen_wall, 0.0), 1);
   EXPECT_EQ(hidden_one(*checker, survey, {10.0, 15.0, 0.5}, &seen_wall, 0.0), 0);
