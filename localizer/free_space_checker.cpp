@@ -15,6 +15,7 @@
 #include "localizer/free_space_tile_tree.hpp"
 #include "localizer/horizon_sectors.hpp"
 #include "localizer/voxel_column_index.hpp"
+#include "localizer/voxel_key.hpp"
 #include "localizer/voxel_ray_walk.hpp"
 
 namespace fleetmap {
@@ -620,9 +621,11 @@ void FreeSpaceChecker::seen_through_foliage(const Eigen::Vector3d& origin_m,
 
 void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std::size_t max_viewpoints,
                                           const std::vector<Eigen::Vector3d>& points_m,
-                                          const std::vector<std::uint8_t>& ask,
-                                          std::vector<std::uint8_t>& hidden) const {
+                                          const std::vector<std::uint8_t>& ask, std::vector<std::uint8_t>& hidden,
+                                          const std::vector<std::uint64_t>* seen_now,
+                                          double seen_min_distance_m) const {
   hidden.assign(points_m.size(), 0);
+  if (seen_now && seen_now->empty()) seen_now = nullptr;
   if (ask.size() != points_m.size()) return;
   if (fallback && fallback->empty()) fallback = nullptr;
   std::vector<std::pair<TileKey, std::shared_ptr<const TileTree>>> trees;
@@ -642,11 +645,36 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std:
     return fallback;
   };
   const double clearance2 = settings_.point_clearance_m * settings_.point_clearance_m;
+  // A surface the run sees where the map has none stands where the survey's
+  // beam passed too, unless it is new (seen_surfaces.hpp); the place's own
+  // tile is the one being judged, and its unmapped surfaces are the evidence.
+  // Nor do its voxels within seen_min_distance_m of the place stop a line: a
+  // line reaching a surface at a grazing angle runs through the voxels of
+  // that same surface before it (within a 0.4 m voxel of it for the last
+  // 0.4 / sin(angle) metres), and the map's points of it, had they not been
+  // lost, would not have stopped the beam that sampled them.
+  const double near2 = seen_min_distance_m * seen_min_distance_m;
+  const double res = settings_.resolution_m;
+  auto crosses_seen_surface = [&](const octomap::point3d& from, const octomap::point3d& end, TileKey place_tile,
+                                  const Eigen::Vector3d& place_m) {
+    bool crossed = false;
+    ray_walk_->walk(from, end, [&](const octomap::OcTreeKey& key) {
+      const VoxelKey v{static_cast<std::int32_t>(key[0]) - kKeyCenter, static_cast<std::int32_t>(key[1]) - kKeyCenter,
+                       static_cast<std::int32_t>(key[2]) - kKeyCenter};
+      if (TileKey{floor_div(v.ix, voxels_per_tile_), floor_div(v.iy, voxels_per_tile_)} == place_tile) return false;
+      const Eigen::Vector3d centre = (Eigen::Vector3d(v.ix, v.iy, v.iz) + Eigen::Vector3d::Constant(0.5)) * res;
+      if ((centre - place_m).squaredNorm() < near2) return false;
+      crossed = std::binary_search(seen_now->begin(), seen_now->end(), v.packed());
+      return crossed;
+    });
+    return crossed;
+  };
   // Whether nothing mapped stands between a survey viewpoint and a point.
   // A survey beam is stopped by any surface it meets, however grazing (the
   // rim of a lawn 30 m out is where its ring landed): min_incidence_cos only
   // serves sights to the place itself, kept as they were without beams.
-  auto line_of_sight = [&](const Eigen::Vector3d& from_m, const Eigen::Vector3d& to_m, double min_incidence_cos) {
+  auto line_of_sight = [&](const Eigen::Vector3d& from_m, const Eigen::Vector3d& to_m, double min_incidence_cos,
+                           TileKey place_tile) {
     const Eigen::Vector3d d = to_m - from_m;
     const double length = d.norm();
     if (!std::isfinite(length)) return false;
@@ -666,7 +694,7 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std:
           return s.permeable ||
                  ray_meets_surface(tree.points_m, s, from_m, u, stop_t, clearance2, min_incidence_cos, nullptr);
         });
-    return !blocked;
+    return !blocked && !(seen_now && crosses_seen_surface(from, end, place_tile, to_m));
   };
   std::lock_guard<std::mutex> busy(scratch_->busy);
   scratch_->arena.execute([&] {
@@ -684,9 +712,12 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std:
             const SurveyViewpoints* viewpoints = viewpoints_of(points_m[i]);
             if (!viewpoints) continue;  // nothing known of the survey here: judged as seen
             viewpoints->reaching(points_m[i], max_viewpoints, sights, reach);
+            const TileKey place_tile{static_cast<std::int32_t>(std::floor(points_m[i].x() / tile_size_m_)),
+                                     static_cast<std::int32_t>(std::floor(points_m[i].y() / tile_size_m_))};
             bool seen = false;
             for (const SurveySight& sight : sights) {
-              if (line_of_sight(sight.from_m, sight.to_m, sight.along_beam ? 0.0 : settings_.min_incidence_cos)) {
+              if (line_of_sight(sight.from_m, sight.to_m, sight.along_beam ? 0.0 : settings_.min_incidence_cos,
+                                place_tile)) {
                 seen = true;
                 break;
               }
