@@ -66,10 +66,19 @@ TileCloud wall_tile(const std::vector<FusedPoint>& fused) {
   return cloud;
 }
 
+// The rim test alone, without the one-sided test (side_tolerance_m), which
+// since session 16 also lets a ray skim over a lone top row: the gap fill
+// is what the rim test needs.
+FreeSpaceSettings rim_test_only() {
+  FreeSpaceSettings s;
+  s.side_tolerance_m = 0.0;
+  return s;
+}
+
 // A later robot's ray from 20 m before the wall passing 1 cm over its top to
 // the building behind: what the wall's rim does, not a violation.
-std::uint32_t violating_rays_over_the_top(const TileCloud& cloud) {
-  auto checker = FreeSpaceChecker::create(FreeSpaceSettings{}, kTileM);
+std::uint32_t violating_rays_over_the_top(const TileCloud& cloud, const FreeSpaceSettings& settings = {}) {
+  auto checker = FreeSpaceChecker::create(settings, kTileM);
   EXPECT_TRUE(checker.ok());
   EXPECT_TRUE((*checker)->add_tile(cloud).ok());
   const Eigen::Vector3d origin(0.0, 3.5, 1.05);
@@ -99,11 +108,14 @@ TEST(VerticalGapFill, ARebuiltWallTopIsARimNotASurfaceTheRaysGoThrough) {
   ASSERT_GT(count_between(fused, 1.2, 1.32), 10u);
   ASSERT_GT(count_between(fused, 0.6, 0.85), 10u);
   ASSERT_EQ(count_between(fused, 0.9, 1.2), 0u);
-  EXPECT_GE(violating_rays_over_the_top(wall_tile(fused)), 1u) << "the cause: the top row alone fails the rim test";
+  EXPECT_GE(violating_rays_over_the_top(wall_tile(fused), rim_test_only()), 1u)
+      << "the cause: the top row alone fails the rim test";
+  EXPECT_EQ(violating_rays_over_the_top(wall_tile(fused)), 0u) << "all of the row lies below the ray";
 
   const std::size_t filled = fill_vertical_gaps(*fusion, 0.4, fused);
   EXPECT_GT(filled, 0u);
   EXPECT_GT(count_between(fused, 0.9, 1.2), 10u);
+  EXPECT_EQ(violating_rays_over_the_top(wall_tile(fused), rim_test_only()), 0u);
   EXPECT_EQ(violating_rays_over_the_top(wall_tile(fused)), 0u);
   // Filled points lie on the faces (the wall's, and the building's between
   // its rows), never in the open.
