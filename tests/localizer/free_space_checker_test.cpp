@@ -306,19 +306,26 @@ TEST(FreeSpaceChecker, RaysSkimmingOverAWallTopAreNotViolations) {
   EXPECT_GT(through, through_rays * 3 / 4) << through << " of " << through_rays;
 }
 
+// A fence at x = 10 m in tile (0,0) surveyed from afar: points 0.35 m apart
+// along y in [y0, y1] and up to top_m, fewer than five a 0.4 m voxel.
+TileCloud sparsely_surveyed_fence(double y0, double y1, double top_m) {
+  TileCloud cloud;
+  cloud.key = TileKey{0, 0};
+  for (double y = y0; y <= y1; y += 0.35) {
+    for (double z = 0.0; z <= top_m; z += 0.35) {
+      cloud.points.push_back(TilePoint{10.0f, static_cast<float>(y), static_cast<float>(z), 0.0f});
+    }
+  }
+  return cloud;
+}
+
 TEST(FreeSpaceChecker, ASparselySampledFenceTopIsARimNotAViolation) {
   // A 1.4 m fence surveyed from afar: its points 0.35 m apart, so around a
   // ray skimming 5 cm over its top rail fewer than edge_min_points lie
   // within edge_radius_m and the clearance alone would count the ray. The
   // wider sphere sees the fence wholly below it. Rays through the face of a
   // fence the world no longer has stay violations either way.
-  TileCloud cloud;
-  cloud.key = TileKey{0, 0};
-  for (double y = 2.0; y <= 18.0; y += 0.35) {
-    for (double z = 0.0; z <= 1.401; z += 0.35) {
-      cloud.points.push_back(TilePoint{10.0f, static_cast<float>(y), static_cast<float>(z), 0.0f});
-    }
-  }
+  const TileCloud cloud = sparsely_surveyed_fence(2.0, 18.0, 1.401);
   FreeSpaceSettings narrow_only;
   narrow_only.edge_sparse_radius_m = 0.0;
   auto checker = make_checker(), old_rule = make_checker(narrow_only);
@@ -428,13 +435,7 @@ TEST(FreeSpaceChecker, ASparselySurveyedFenceMetAtAGrazingAngleIsNotSeenThrough)
   // where a densely surveyed fence met the same way is not. Judged on the
   // plane of the points around the crossing they are grazing too; rays at
   // 45 degrees through a fence the world no longer has still count.
-  TileCloud cloud;
-  cloud.key = TileKey{0, 0};
-  for (double y = 1.0; y <= 19.0; y += 0.35) {
-    for (double z = 0.0; z <= 2.45; z += 0.35) {
-      cloud.points.push_back(TilePoint{10.0f, static_cast<float>(y), static_cast<float>(z), 0.0f});
-    }
-  }
+  const TileCloud cloud = sparsely_surveyed_fence(1.0, 19.0, 2.45);
   FreeSpaceSettings before;
   before.neighbourhood_incidence = false;
   auto checker = make_checker(), old_rule = make_checker(before);
