@@ -2,10 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <iterator>
+#include <limits>
 #include <map>
-
 #include <nlohmann/json.hpp>
 
 namespace fleetmap {
@@ -63,6 +62,7 @@ const char* to_string(TruthClass c) {
     case TruthClass::kBorderline: return "borderline";
     case TruthClass::kUnseen: return "unseen";
     case TruthClass::kUnchanged: return "unchanged";
+    case TruthClass::kUnsighted: return "unsighted";
   }
   return "?";
 }
@@ -107,7 +107,8 @@ Result<std::vector<TruthRegion>> parse_truth_regions(const std::string& regions_
           return InvalidArgument("regions.json " + where + " corner " + std::to_string(c) + " must be [x, y]");
         }
         region.corners_m[c] = {xy[0].get<double>(), xy[1].get<double>()};
-        if (!region.corners_m[c].allFinite()) return InvalidArgument("regions.json " + where + " has a non-finite corner");
+        if (!region.corners_m[c].allFinite())
+          return InvalidArgument("regions.json " + where + " has a non-finite corner");
       }
       out.push_back(std::move(region));
     }
@@ -128,14 +129,18 @@ Polygon clip_convex_to_box(const Polygon& polygon, const Box2d& box) {
     const double t = (y - a.y()) / (b.y() - a.y());
     return Eigen::Vector2d(a.x() + t * (b.x() - a.x()), y);
   };
-  p = clip_pass(p, [&](const Eigen::Vector2d& v) { return v.x() >= box.min_x; },
-                [&](const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return at_x(a, b, box.min_x); });
-  p = clip_pass(p, [&](const Eigen::Vector2d& v) { return v.x() <= box.max_x; },
-                [&](const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return at_x(a, b, box.max_x); });
-  p = clip_pass(p, [&](const Eigen::Vector2d& v) { return v.y() >= box.min_y; },
-                [&](const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return at_y(a, b, box.min_y); });
-  p = clip_pass(p, [&](const Eigen::Vector2d& v) { return v.y() <= box.max_y; },
-                [&](const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return at_y(a, b, box.max_y); });
+  p = clip_pass(
+      p, [&](const Eigen::Vector2d& v) { return v.x() >= box.min_x; },
+      [&](const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return at_x(a, b, box.min_x); });
+  p = clip_pass(
+      p, [&](const Eigen::Vector2d& v) { return v.x() <= box.max_x; },
+      [&](const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return at_x(a, b, box.max_x); });
+  p = clip_pass(
+      p, [&](const Eigen::Vector2d& v) { return v.y() >= box.min_y; },
+      [&](const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return at_y(a, b, box.min_y); });
+  p = clip_pass(
+      p, [&](const Eigen::Vector2d& v) { return v.y() <= box.max_y; },
+      [&](const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return at_y(a, b, box.max_y); });
   return p;
 }
 
@@ -226,10 +231,10 @@ Result<std::vector<TruthTile>> classify_truth_tiles(const std::vector<TruthRegio
         }
         changes = change_keys.size();
       }
-      const TruthClass cls = !first_seen                                      ? TruthClass::kUnseen
-                             : area < needed                                  ? TruthClass::kBorderline
+      const TruthClass cls = !first_seen                                         ? TruthClass::kUnseen
+                             : area < needed                                     ? TruthClass::kBorderline
                              : changes && *changes < settings.min_changed_voxels ? TruthClass::kUnchanged
-                                                                               : TruthClass::kBroken;
+                                                                                 : TruthClass::kBroken;
       TruthTile& t = tiles[key];
       const bool fresh = t.regions.empty();
       t.key = key;
@@ -344,6 +349,16 @@ TilePrediction predict_tile(TileKey key, std::vector<MismatchReport> reports, co
   p.flagged = acc.result().flagged;
   p.score = acc.result().score;
   return p;
+}
+
+std::size_t mark_unsighted_damage(std::vector<TruthTile>& tiles) {
+  std::size_t n = 0;
+  for (TruthTile& t : tiles) {
+    if (t.truth != TruthClass::kBroken || t.seen_damage_s) continue;
+    t.truth = TruthClass::kUnsighted;
+    ++n;
+  }
+  return n;
 }
 
 DetectionScore score_detection(const std::vector<TruthTile>& truth, const std::vector<TilePrediction>& predictions) {

@@ -19,7 +19,10 @@
 // Tiles that overlap a box by less than (a) asks but more than nothing, or
 // that overlap but were never within range, or whose overlap holds no
 // change (c), are *borderline* / *unseen* / *unchanged*: listed, and a flag
-// on them counts neither as a hit nor as a false alarm.
+// on them counts neither as a hit nor as a false alarm. So are broken tiles
+// whose damage no recorded scan returned from (*unsighted*, after the
+// sightings below: damage inside a closed solid): no sensor can see it, and
+// its latency from the first return on the damage is undefined.
 //
 // Sightings (from the recorded scans at the ground-truth poses, not from
 // the detector): a tile is seen at the first scan with >= min_sight_returns
@@ -49,13 +52,12 @@
 //    the geometric first sighting (b) — kept to compare with older runs.
 #pragma once
 
+#include <Eigen/Core>
 #include <array>
 #include <cstdint>
 #include <optional>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "mapserver/tile_grid.hpp"
 #include "mapserver/validity_fusion.hpp"
@@ -82,12 +84,12 @@ struct PathSample {
 
 struct DetectionTruthSettings {
   double seen_range_m = 30.0;
-  double min_tile_fraction = 0.10;    // of the tile's area (40 m^2 for 20 m tiles)
-  double min_region_fraction = 0.25;  // of the box's area
-  double change_resolution_m = 0.4;   // voxels of the map-vs-world comparison (c)
+  double min_tile_fraction = 0.10;        // of the tile's area (40 m^2 for 20 m tiles)
+  double min_region_fraction = 0.25;      // of the box's area
+  double change_resolution_m = 0.4;       // voxels of the map-vs-world comparison (c)
   std::uint64_t min_changed_voxels = 25;  // ~4 m^2 of surface at 0.4 m
-  double sight_range_m = 50.0;        // returns farther from the sensor do not sight (the detector's max_range_m)
-  std::size_t min_sight_returns = 10; // returns in one scan that sight a tile or its damage
+  double sight_range_m = 50.0;            // returns farther from the sensor do not sight (the detector's max_range_m)
+  std::size_t min_sight_returns = 10;     // returns in one scan that sight a tile or its damage
   // Returns in one scan on a tile's changed voxels that let it be judged:
   // the detector needs about 20 a scan (90 static new points in a 0.5 s
   // window, or a quarter of its >= 40 points unexplained).
@@ -95,20 +97,20 @@ struct DetectionTruthSettings {
   Status validate() const;
 };
 
-enum class TruthClass { kBroken, kBorderline, kUnseen, kUnchanged };
+enum class TruthClass { kBroken, kBorderline, kUnseen, kUnchanged, kUnsighted };
 const char* to_string(TruthClass c);
 
 struct TruthTile {
   TileKey key;
   TruthClass truth = TruthClass::kBroken;
-  double overlap_m2 = 0.0;       // largest overlap with any one box
-  double min_distance_m = 0.0;   // closest approach of the route to the overlap
-  std::optional<double> first_seen_s;  // first path sample within seen_range_m
-  std::vector<std::string> regions;    // "corruptions/0 corrupt_removed", ...
-  std::optional<std::uint64_t> changed_voxels;  // (c), largest over the boxes; unset without both clouds
+  double overlap_m2 = 0.0;                             // largest overlap with any one box
+  double min_distance_m = 0.0;                         // closest approach of the route to the overlap
+  std::optional<double> first_seen_s;                  // first path sample within seen_range_m
+  std::vector<std::string> regions;                    // "corruptions/0 corrupt_removed", ...
+  std::optional<std::uint64_t> changed_voxels;         // (c), largest over the boxes; unset without both clouds
   std::vector<std::vector<Eigen::Vector2d>> overlaps;  // each box's part of the tile
-  std::optional<double> seen_tile_s;    // first sighting of the tile in the scans
-  std::optional<double> seen_damage_s;  // ...of its overlaps
+  std::optional<double> seen_tile_s;                   // first sighting of the tile in the scans
+  std::optional<double> seen_damage_s;                 // ...of its overlaps
   // Packed keys (pack_voxel at change_resolution_m) of the changed voxels in
   // the tile's overlaps, sorted; empty without rule (c).
   std::vector<std::uint64_t> changed_keys;
@@ -136,6 +138,10 @@ void record_sightings(std::vector<TruthTile>& tiles, const TileGrid& grid, doubl
                       const Eigen::Vector3d& sensor_m, const std::vector<Eigen::Vector3d>& returns_m,
                       const DetectionTruthSettings& settings);
 
+// After every scan's sightings: broken tiles whose damage no scan sighted
+// become kUnsighted. Returns how many.
+std::size_t mark_unsighted_damage(std::vector<TruthTile>& tiles);
+
 // Area of the intersection of a convex polygon with an axis-aligned box
 // (Sutherland–Hodgman clipping, then the shoelace formula); exposed for tests.
 std::vector<Eigen::Vector2d> clip_convex_to_box(const std::vector<Eigen::Vector2d>& polygon, const Box2d& box);
@@ -145,11 +151,11 @@ double distance_to_polygon(const Eigen::Vector2d& p, const std::vector<Eigen::Ve
 // One tile's fused reports, replayed in observed order.
 struct TilePrediction {
   TileKey key;
-  bool flagged = false;              // after every report
+  bool flagged = false;  // after every report
   double score = 1.0;
   std::size_t reports = 0;
-  std::optional<double> first_flag_s;        // dataset time the flag first switched on
-  std::optional<double> first_seen_report_s; // earliest first_seen_s in the tile's reports
+  std::optional<double> first_flag_s;         // dataset time the flag first switched on
+  std::optional<double> first_seen_report_s;  // earliest first_seen_s in the tile's reports
 };
 
 // `start_unix_ms`: the dataset's stamp 0 on the reports' clock, used for
@@ -160,11 +166,11 @@ TilePrediction predict_tile(TileKey key, std::vector<MismatchReport> reports, co
 struct TrueTileOutcome {
   TruthTile truth;
   bool detected = false;
-  std::optional<double> latency_s;        // first flag − first seen (report's first_seen_s, else truth's)
-  std::optional<double> latency_truth_s;  // first flag − truth's geometric first sighting
-  std::optional<double> latency_tile_s;   // first flag − seen_tile_s
-  std::optional<double> latency_damage_s; // first flag − seen_damage_s
-  std::optional<double> latency_change_s; // first flag − seen_change_s
+  std::optional<double> latency_s;         // first flag − first seen (report's first_seen_s, else truth's)
+  std::optional<double> latency_truth_s;   // first flag − truth's geometric first sighting
+  std::optional<double> latency_tile_s;    // first flag − seen_tile_s
+  std::optional<double> latency_damage_s;  // first flag − seen_damage_s
+  std::optional<double> latency_change_s;  // first flag − seen_change_s
 };
 
 struct LatencyStats {
@@ -177,14 +183,14 @@ struct DetectionScore {
   std::size_t true_tiles = 0;
   std::size_t detected = 0;
   std::size_t false_flags = 0;
-  std::optional<double> recall;     // nullopt when there is nothing to find
-  std::optional<double> precision;  // nullopt when nothing is flagged outside borderline tiles
+  std::optional<double> recall;                // nullopt when there is nothing to find
+  std::optional<double> precision;             // nullopt when nothing is flagged outside borderline tiles
   std::vector<TrueTileOutcome> true_outcomes;  // by key
   std::vector<TileKey> missed;
   std::vector<TileKey> false_tiles;
-  std::vector<TruthTile> borderline_flagged;   // flags on borderline / unseen tiles (not scored)
-  std::vector<TruthTile> borderline;           // every borderline / unseen tile
-  std::optional<double> latency_median_s;  // of latency_s
+  std::vector<TruthTile> borderline_flagged;  // flags on borderline / unseen tiles (not scored)
+  std::vector<TruthTile> borderline;          // every borderline / unseen tile
+  std::optional<double> latency_median_s;     // of latency_s
   std::optional<double> latency_max_s;
   LatencyStats latency_reported;  // latency_s
   LatencyStats latency_tile;      // latency_tile_s

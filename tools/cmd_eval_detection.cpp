@@ -5,15 +5,14 @@
 // mapserver/validity_detection_scoring.hpp and docs/validity.md.
 #include <algorithm>
 #include <cstdio>
-#include <iterator>
-#include <optional>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <map>
+#include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "mapserver/pcd_stream_reader.hpp"
 #include "mapserver/validity_detection_scoring.hpp"
@@ -118,8 +117,8 @@ Result<std::optional<std::vector<Eigen::Vector3d>>> changed_cells(const dataset:
 // The ground-truth pose at t (linear in position, nearest orientation: a
 // tenth of a second at walking speed is centimetres, far below a tile).
 Eigen::Isometry3d truth_pose_at(const std::vector<PoseStamped>& truth, double t) {
-  auto it = std::lower_bound(truth.begin(), truth.end(), t,
-                             [](const PoseStamped& p, double s) { return p.stamp_s < s; });
+  auto it =
+      std::lower_bound(truth.begin(), truth.end(), t, [](const PoseStamped& p, double s) { return p.stamp_s < s; });
   if (it == truth.end()) it = std::prev(truth.end());
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
   T.linear() = it->orientation.normalized().toRotationMatrix();
@@ -198,7 +197,11 @@ Status run_eval_detection(const EvalDetectionOptions& o) {
   }
   FLEETMAP_ASSIGN_OR_RETURN(std::vector<TruthTile> truth,
                             classify_truth_tiles(regions, grid, path, o.truth, changed ? &*changed : nullptr));
-  if (!o.no_sightings) FLEETMAP_RETURN_IF_ERROR(record_scan_sightings(reader, grid, o.truth, truth));
+  std::optional<std::size_t> unsighted;
+  if (!o.no_sightings) {
+    FLEETMAP_RETURN_IF_ERROR(record_scan_sightings(reader, grid, o.truth, truth));
+    unsighted = mark_unsighted_damage(truth);
+  }
 
   // Every report of the map, grouped by tile.
   std::map<TileKey, std::vector<MismatchReport>> by_tile;
@@ -248,37 +251,38 @@ Status run_eval_detection(const EvalDetectionOptions& o) {
   nlohmann::json borderline = nlohmann::json::array(), borderline_flagged = nlohmann::json::array();
   for (const TruthTile& t : score.borderline) borderline.push_back(truth_json(t));
   for (const TruthTile& t : score.borderline_flagged) borderline_flagged.push_back(key_json(t.key));
-  const nlohmann::json report = {
-      {"dataset", o.dataset},
-      {"db", o.db},
-      {"map", map.name},
-      {"robot", o.robot},
-      {"reports", report_count},
-      {"tiles_reported", by_tile.size()},
-      {"rules",
-       {{"seen_range_m", o.truth.seen_range_m},
-        {"min_tile_fraction", o.truth.min_tile_fraction},
-        {"min_region_fraction", o.truth.min_region_fraction},
-        {"flag_below", fusion.flag_below},
-        {"unflag_above", fusion.unflag_above},
-        {"fusion_rule", kValidityRuleVersion}}},
-      {"true_tiles", score.true_tiles},
-      {"detected", score.detected},
-      {"false_flags", score.false_flags},
-      {"recall", opt(score.recall)},
-      {"precision", opt(score.precision)},
-      {"latency_median_s", opt(score.latency_median_s)},
-      {"latency_max_s", opt(score.latency_max_s)},
-      {"latency", {{"reported", stats_json(score.latency_reported)},
-                   {"tile_seen", stats_json(score.latency_tile)},
-                   {"damage_seen", stats_json(score.latency_damage)},
-                   {"change_seen", stats_json(score.latency_change)}}},
-      {"change_check", changed.has_value()},
-      {"true", true_tiles},
-      {"missed", missed},
-      {"false", false_tiles},
-      {"borderline", borderline},
-      {"borderline_flagged", borderline_flagged}};
+  const nlohmann::json report = {{"dataset", o.dataset},
+                                 {"db", o.db},
+                                 {"map", map.name},
+                                 {"robot", o.robot},
+                                 {"reports", report_count},
+                                 {"tiles_reported", by_tile.size()},
+                                 {"rules",
+                                  {{"seen_range_m", o.truth.seen_range_m},
+                                   {"min_tile_fraction", o.truth.min_tile_fraction},
+                                   {"min_region_fraction", o.truth.min_region_fraction},
+                                   {"flag_below", fusion.flag_below},
+                                   {"unflag_above", fusion.unflag_above},
+                                   {"fusion_rule", kValidityRuleVersion}}},
+                                 {"true_tiles", score.true_tiles},
+                                 {"detected", score.detected},
+                                 {"false_flags", score.false_flags},
+                                 {"unsighted_tiles", unsighted ? nlohmann::json(*unsighted) : nlohmann::json(nullptr)},
+                                 {"recall", opt(score.recall)},
+                                 {"precision", opt(score.precision)},
+                                 {"latency_median_s", opt(score.latency_median_s)},
+                                 {"latency_max_s", opt(score.latency_max_s)},
+                                 {"latency",
+                                  {{"reported", stats_json(score.latency_reported)},
+                                   {"tile_seen", stats_json(score.latency_tile)},
+                                   {"damage_seen", stats_json(score.latency_damage)},
+                                   {"change_seen", stats_json(score.latency_change)}}},
+                                 {"change_check", changed.has_value()},
+                                 {"true", true_tiles},
+                                 {"missed", missed},
+                                 {"false", false_tiles},
+                                 {"borderline", borderline},
+                                 {"borderline_flagged", borderline_flagged}};
 
   std::string text;
   char line[256];
@@ -328,7 +332,8 @@ Status run_eval_detection(const EvalDetectionOptions& o) {
     border_text += b;
   }
   text += "false flags:" + (false_text.empty() ? std::string(" none") : false_text) + "\n";
-  text += "borderline/unseen/unchanged (not scored):" + (border_text.empty() ? std::string(" none") : border_text) + "\n";
+  text += "borderline/unseen/unchanged/unsighted (not scored):" +
+          (border_text.empty() ? std::string(" none") : border_text) + "\n";
 
   if (o.json) {
     std::printf("%s\n", report.dump(2).c_str());

@@ -18,9 +18,8 @@ constexpr std::int64_t kStartMs = 1'546'300'800'000;  // the dataset's stamp 0
 // An axis-aligned box as a regions.json entry.
 std::string region_json(const char* kind, int id, double x0, double y0, double x1, double y1) {
   char buf[512];
-  std::snprintf(buf, sizeof buf,
-                R"({"id": %d, "kind": "%s", "corners_m": [[%f, %f], [%f, %f], [%f, %f], [%f, %f]]})", id, kind, x0,
-                y0, x1, y0, x1, y1, x0, y1);
+  std::snprintf(buf, sizeof buf, R"({"id": %d, "kind": "%s", "corners_m": [[%f, %f], [%f, %f], [%f, %f], [%f, %f]]})",
+                id, kind, x0, y0, x1, y0, x1, y1, x0, y1);
   return buf;
 }
 
@@ -55,11 +54,11 @@ TEST(DetectionGeometry, ClippingAndDistancesMatchHandComputedValues) {
 
 TEST(DetectionTruth, OverlapAndSightingDecideWhatIsBroken) {
   const auto grid = TileGrid::create(20.0).value();
-  const std::string regions = std::string(R"({"corruptions": [)") +
-                              region_json("corrupt_noise", 0, 40, 0, 80, 20) + ", " +       // tiles (2,0), (3,0)
-                              region_json("corrupt_removed", 1, 98, 18, 103, 23) +          // grazes 4 tiles
+  const std::string regions = std::string(R"({"corruptions": [)") + region_json("corrupt_noise", 0, 40, 0, 80, 20) +
+                              ", " +                                                // tiles (2,0), (3,0)
+                              region_json("corrupt_removed", 1, 98, 18, 103, 23) +  // grazes 4 tiles
                               R"(], "changes": [)" + region_json("change_added", 0, 120, 200, 150, 230) +  // far away
-                              ", " + region_json("change_added", 1, 161, 25, 189, 28) +     // thin wall in (8,1)
+                              ", " + region_json("change_added", 1, 161, 25, 189, 28) +  // thin wall in (8,1)
                               R"(], "moving_actors": {"cars": 0}})";
   auto parsed = parse_truth_regions(regions);
   ASSERT_TRUE(parsed.ok()) << parsed.status();
@@ -120,7 +119,7 @@ TEST(DetectionTruth, AnOverlapWhereMapAndWorldAgreeIsUnchanged) {
   }
   add_wall_voxels(50.0, 2.0, 18.0, res, scene_keys);  // the lost wall
   const std::vector<Eigen::Vector3d> changed = changed_voxel_centres(map_keys, scene_keys, res);
-  EXPECT_EQ(changed.size(), 40u * 8u);  // 16 m x 3 m of wall in 0.4 m voxels
+  EXPECT_EQ(changed.size(), 40u * 8u);                           // 16 m x 3 m of wall in 0.4 m voxels
   for (const auto& c : changed) EXPECT_NEAR(c.x(), 50.2, 1e-9);  // voxel centres
   auto truth = classify_truth_tiles(*parsed, grid, straight_route(), {}, &changed);
   ASSERT_TRUE(truth.ok());
@@ -158,6 +157,44 @@ TEST(DetectionTruth, SightingsComeFromReturnsInTheTileAndInItsDamage) {
   record_sightings(*truth, grid, 4.0, sensor, returns_at(55.0, 20), s);
   EXPECT_EQ(truth->front().seen_damage_s, std::optional<double>(4.0));
   EXPECT_EQ(truth->front().seen_tile_s, std::optional<double>(2.0));  // the first sighting stays
+}
+
+TEST(DetectionTruth, DamageNoScanReturnedFromIsUnsightedAndNotScored) {
+  // Two broken tiles beside the route: (2,0)'s damage is sighted, (3,0)'s
+  // lies inside a closed solid no ray reaches (the returns stop at its
+  // faces in (2,0)). The second is taken out of recall and precision.
+  const auto grid = TileGrid::create(20.0).value();
+  auto parsed =
+      parse_truth_regions(std::string(R"({"corruptions": [)") + region_json("corrupt_noise", 0, 40, 0, 80, 20) + "]}");
+  auto truth = classify_truth_tiles(parsed.value(), grid, straight_route(), {});
+  ASSERT_TRUE(truth.ok());
+  ASSERT_EQ(find(*truth, {2, 0}).truth, TruthClass::kBroken);
+  ASSERT_EQ(find(*truth, {3, 0}).truth, TruthClass::kBroken);
+  const std::vector<Eigen::Vector3d> returns(20, Eigen::Vector3d(55.0, 10.0, 1.0));
+  record_sightings(*truth, grid, 4.0, Eigen::Vector3d(30.0, 10.0, 1.0), returns, DetectionTruthSettings{});
+  EXPECT_EQ(mark_unsighted_damage(*truth), 1u);
+  EXPECT_EQ(find(*truth, {2, 0}).truth, TruthClass::kBroken);
+  EXPECT_EQ(find(*truth, {3, 0}).truth, TruthClass::kUnsighted);
+  EXPECT_STREQ(to_string(TruthClass::kUnsighted), "unsighted");
+  EXPECT_EQ(mark_unsighted_damage(*truth), 0u);  // already marked
+
+  TilePrediction missed;
+  missed.key = {3, 0};
+  TilePrediction hit;
+  hit.key = {2, 0};
+  hit.flagged = true;
+  hit.first_flag_s = 5.0;
+  const DetectionScore s = score_detection(*truth, {hit, missed});
+  EXPECT_EQ(s.true_tiles, 1u);
+  ASSERT_TRUE(s.recall.has_value());
+  EXPECT_DOUBLE_EQ(*s.recall, 1.0);
+  EXPECT_TRUE(s.missed.empty());
+  // A flag on the unsighted tile is neither a hit nor a false alarm.
+  missed.flagged = true;
+  const DetectionScore f = score_detection(*truth, {hit, missed});
+  EXPECT_EQ(f.false_flags, 0u);
+  ASSERT_EQ(f.borderline_flagged.size(), 1u);
+  EXPECT_EQ(f.borderline_flagged[0].key, (TileKey{3, 0}));
 }
 
 TEST(DetectionTruth, TheChangeIsSeenWhenEnoughReturnsLandOnTheChangedVoxels) {
@@ -206,8 +243,8 @@ TEST(DetectionTruth, TheChangeIsSeenWhenEnoughReturnsLandOnTheChangedVoxels) {
 
 MismatchReport stamped(const std::string& uid, TileKey key, double stamp_s, double first_seen_s, bool bad) {
   MismatchReport r = scripted_report(uid, "robot-a", kStartMs + static_cast<std::int64_t>(stamp_s * 1000), bad, key);
-  r.detail_json = "{\"stamp_s\": " + std::to_string(stamp_s) + ", \"first_seen_s\": " + std::to_string(first_seen_s) +
-                  "}";
+  r.detail_json =
+      "{\"stamp_s\": " + std::to_string(stamp_s) + ", \"first_seen_s\": " + std::to_string(first_seen_s) + "}";
   return r;
 }
 
@@ -231,8 +268,8 @@ TEST(DetectionPrediction, LatencyIsFromFirstSightToTheFlag) {
   EXPECT_FALSE(q.first_seen_report_s.has_value());
 
   // Good evidence only: never flagged.
-  const TilePrediction g = predict_tile({3, 0}, {stamped("g1", {3, 0}, 5, 4, false), stamped("g2", {3, 0}, 6, 4, false)},
-                                        head, {}, kStartMs);
+  const TilePrediction g = predict_tile(
+      {3, 0}, {stamped("g1", {3, 0}, 5, 4, false), stamped("g2", {3, 0}, 6, 4, false)}, head, {}, kStartMs);
   EXPECT_FALSE(g.flagged);
   EXPECT_FALSE(g.first_flag_s.has_value());
 }
@@ -246,10 +283,9 @@ TEST(DetectionScore, RecallPrecisionAndTheTileLists) {
     t.overlap_m2 = 100;
     return t;
   };
-  const std::vector<TruthTile> truth = {truth_tile({1, 0}, TruthClass::kBroken, 1.0),
-                                        truth_tile({2, 0}, TruthClass::kBroken, 2.0),
-                                        truth_tile({3, 0}, TruthClass::kBroken, 3.0),
-                                        truth_tile({4, 0}, TruthClass::kBorderline, 4.0)};
+  const std::vector<TruthTile> truth = {
+      truth_tile({1, 0}, TruthClass::kBroken, 1.0), truth_tile({2, 0}, TruthClass::kBroken, 2.0),
+      truth_tile({3, 0}, TruthClass::kBroken, 3.0), truth_tile({4, 0}, TruthClass::kBorderline, 4.0)};
   auto predicted = [](TileKey k, bool flagged, std::optional<double> flag_s, std::optional<double> seen_s) {
     TilePrediction p;
     p.key = k;
@@ -259,11 +295,11 @@ TEST(DetectionScore, RecallPrecisionAndTheTileLists) {
     return p;
   };
   const std::vector<TilePrediction> predictions = {
-      predicted({1, 0}, true, 2.5, 1.5),           // hit: 1.0 s after the robot saw it (1.5 s after truth)
-      predicted({2, 0}, true, 5.0, std::nullopt),  // hit: latency from the truth's first sighting, 3.0 s
-      predicted({3, 0}, false, std::nullopt, 2.0), // missed
-      predicted({4, 0}, true, 4.5, 4.0),           // borderline: not scored
-      predicted({9, 9}, true, 9.0, 8.0),           // false flag
+      predicted({1, 0}, true, 2.5, 1.5),            // hit: 1.0 s after the robot saw it (1.5 s after truth)
+      predicted({2, 0}, true, 5.0, std::nullopt),   // hit: latency from the truth's first sighting, 3.0 s
+      predicted({3, 0}, false, std::nullopt, 2.0),  // missed
+      predicted({4, 0}, true, 4.5, 4.0),            // borderline: not scored
+      predicted({9, 9}, true, 9.0, 8.0),            // false flag
       predicted({8, 8}, false, std::nullopt, 8.0)};
   const DetectionScore s = score_detection(truth, predictions);
   EXPECT_EQ(s.true_tiles, 3u);
