@@ -57,7 +57,8 @@ class RayTileTracker {
 // Per-thread scratch of the ray checks, reused scan after scan.
 struct RayScratch {
   std::vector<TileRayCounts> counts;
-  std::vector<SurveySight> sights;  // hidden_from_survey
+  std::vector<ViolatedVoxel> violated;  // check()'s, when its caller asks
+  std::vector<SurveySight> sights;      // hidden_from_survey
 };
 
 TileRayCounts& counts_of(std::vector<TileRayCounts>& counts, TileKey key) {
@@ -247,7 +248,9 @@ FreeSpaceChecker::~FreeSpaceChecker() = default;
 
 Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d& origin_m,
                                                            const std::vector<Eigen::Vector3d>& hits_m,
-                                                           const std::vector<Eigen::Vector3f>* surface_normals) const {
+                                                           const std::vector<Eigen::Vector3f>* surface_normals,
+                                                           std::vector<ViolatedVoxel>* violated) const {
+  if (violated) violated->clear();
   if (!origin_m.allFinite()) return InvalidArgument("free space: non-finite ray origin");
   if (surface_normals && surface_normals->size() != hits_m.size()) {
     return InvalidArgument("free space: one surface normal per hit");
@@ -274,7 +277,10 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
                                 static_cast<float>(origin_m.z()));
   std::lock_guard<std::mutex> busy(scratch_->busy);
   auto& scratch = scratch_->per_thread;
-  for (RayScratch& local : scratch) local.counts.clear();
+  for (RayScratch& local : scratch) {
+    local.counts.clear();
+    local.violated.clear();
+  }
   // Every hit of the scan (not only the subsampled rays) supports the voxels around it.
   const int support_radius = settings_.support_radius_voxels;
   std::vector<std::uint64_t>& hit_keys = scratch_->hit_keys;
@@ -455,6 +461,8 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
             return;
           }
           ++counts->violated_voxels;
+          if (violated)
+            local.violated.push_back(ViolatedVoxel{counts->key, static_cast<std::uint32_t>(index), pack(key)});
           if (!violated_here) {
             ++counts->violating_rays;
             violated_here = true;
@@ -485,6 +493,7 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
       total.permeable_rays += c.permeable_rays;
       total.foliage_rays += c.foliage_rays;
     }
+    if (violated) violated->insert(violated->end(), local.violated.begin(), local.violated.end());
   }
   std::sort(result.begin(), result.end(), [](const TileRayCounts& a, const TileRayCounts& b) { return a.key < b.key; });
   return result;

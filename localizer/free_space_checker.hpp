@@ -191,6 +191,15 @@ struct TileRayCounts {
   std::uint32_t foliage_rays = 0;
 };
 
+// One crossing check() counted as a violation, for a caller that counts the
+// violated places across scans (TileMismatchMonitor's violated places): the
+// ray (the index of its hit in hits_m) and the voxel (its OctoMap key, packed).
+struct ViolatedVoxel {
+  TileKey tile;
+  std::uint32_t ray = 0;
+  std::uint64_t voxel = 0;
+};
+
 class FreeSpaceChecker {
  public:
   // kInvalidArgument for invalid settings or a resolution that does not
@@ -230,9 +239,11 @@ class FreeSpaceChecker {
   // no resident tile returns early and leaves them as they were).
   // `surface_normals`, when given, holds one unit
   // normal per hit of the surface it lies on (zero when unknown).
+  // `violated`, when given, receives every violating crossing (any order).
   // kInvalidArgument for a non-finite origin or a normal list of another size.
   Result<std::vector<TileRayCounts>> check(const Eigen::Vector3d& origin_m, const std::vector<Eigen::Vector3d>& hits_m,
-                                           const std::vector<Eigen::Vector3f>* surface_normals = nullptr) const;
+                                           const std::vector<Eigen::Vector3f>* surface_normals = nullptr,
+                                           std::vector<ViolatedVoxel>* violated = nullptr) const;
   // check() casts the rays to hits_m[0], [stride], [2 stride], ... for this
   // stride (>= 1), so a caller need only know the normals of those hits.
   std::size_t ray_stride(std::size_t hits) const {

@@ -199,6 +199,11 @@ double TileMismatchMonitor::observation_evidence(TileKey key) const {
   return it == tracks_.end() ? 0.0 : it->second.observation_llr;
 }
 
+double TileMismatchMonitor::place_evidence(TileKey key) const {
+  auto it = tracks_.find(key);
+  return it == tracks_.end() ? 0.0 : it->second.place_llr;
+}
+
 void TileMismatchMonitor::compute_horizon(const Eigen::Vector3d& sensor_m) {
   horizon_m_.resize(static_cast<std::size_t>(settings_.coverage_bins));
   checker_->map_horizon(sensor_m, horizon_m_);
@@ -427,7 +432,17 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
   }
   // Free space: rays through the tiles' occupancy.
   const auto rays_start = std::chrono::steady_clock::now();
-  FLEETMAP_ASSIGN_OR_RETURN(std::vector<TileRayCounts> rays, checker_->check(sensor_m, hits_m_, &normals_));
+  const bool name_violations = settings_.violated_place_condemn_llr > 0.0;
+  FLEETMAP_ASSIGN_OR_RETURN(std::vector<TileRayCounts> rays,
+                            checker_->check(sensor_m, hits_m_, &normals_, name_violations ? &violated_ : nullptr));
+  {
+    auto it = window_.end();
+    for (const ViolatedVoxel& v : violated_) {
+      if (it == window_.end() || it->first != v.tile) it = window_.find(v.tile);
+      if (it == window_.end()) it = window_.emplace(v.tile, WindowCounts{}).first;
+      it->second.violations.emplace_back((std::uint64_t{scan_number} << 32) | v.ray, v.voxel);
+    }
+  }
   for (const TileRayCounts& c : rays) {
     WindowCounts& w = window_[c.key];
     w.rays += c.rays;

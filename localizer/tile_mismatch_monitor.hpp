@@ -359,6 +359,29 @@ struct TileMismatchSettings {
   // The tile is condemned when the statistic reaches this (e^8: odds of
   // about 3000 to 1 under the model, which the correlation makes optimistic).
   double observation_condemn_llr = 8.0;
+  // Violated places (a third sequential test, beside the two above): the
+  // map voxels the tile's rays pass through, counted as places across
+  // windows as the unexplained points are. A ray violating only voxels the
+  // tile's test has already counted (one of its last kObservationPlaces)
+  // is, as a counted place seen again, as likely under either hypothesis
+  // and leaves the trials; rays through new places are the successes, the
+  // violating rays per new place one cluster (Kish's m + (n - m) rho, rho
+  // ray_correlation), at their own rates: rays through new places are far
+  // rarer on intact tiles than violating rays are (the stray ones repeat),
+  // pooled 0.03-0.24 % by rays a window on campus-corrupt-s73's intact
+  // tiles, q99 0.5-4.5 %; the intact rate is that upper tail. The broken
+  // rate is what a blurred map beside the route shows for the tens of
+  // seconds it was missed (3-10 % of hundreds of rays), not the 20-40 % of
+  // a tile already condemned. The alternative is spurious or displaced map
+  // mass, which leaves the points explained (the wide cells fit them), so
+  // the points add nothing here: the joint test's clean points outweigh a
+  // blurred tile's few violating rays a window. Damage seen from afar
+  // shows new places window after window as the viewpoint moves; an intact
+  // tile's stray violations repeat on the same few voxels. The tile is
+  // condemned at this many nats; 0 turns the test off.
+  double violated_place_condemn_llr = 8.0;
+  double place_violation_rate_intact = 0.005;
+  double place_violation_rate_broken = 0.05;
   // Consecutive ok windows to trust a broken tile again. Long (10 s): a
   // tile seen broken stays out of the match for the rest of the pass, as a
   // wrongly excluded intact tile costs little and a wrongly re-admitted
@@ -459,6 +482,8 @@ class TileMismatchMonitor {
   double evidence_sum(TileKey key) const;
   // The tile's per-observation statistic in nats (observation_* settings).
   double observation_evidence(TileKey key) const;
+  // The tile's violated-places statistic in nats (violated_place_condemn_llr).
+  double place_evidence(TileKey key) const;
   std::vector<TileKey> broken_tiles() const;
   const MismatchTotals& totals() const { return totals_; }
 
@@ -470,6 +495,8 @@ class TileMismatchMonitor {
   struct WindowCounts {
     std::uint64_t points = 0, inliers = 0, unexplained = 0;
     std::uint32_t rays = 0, violating_rays = 0, violated_voxels = 0, supported_rays = 0;
+    // Every violating crossing: (scan number << 32 | ray, packed OctoMap voxel key).
+    std::vector<std::pair<std::uint64_t, std::uint64_t>> violations;
     std::uint64_t unsupported = 0;  // points with no occupied map voxel near (free_space_checker.hpp)
     std::uint64_t no_octree = 0;    // points in a tile without an octree (absent from the map, or loading)
     // Unsupported points by fine voxel and scan number, to tell static new
@@ -500,9 +527,11 @@ class TileMismatchMonitor {
   };
   struct TileTrack {
     TileJudgement state = TileJudgement::kOk;
-    double evidence_sum = 0.0;     // the CUSUM statistic S
-    double observation_llr = 0.0;  // the per-observation CUSUM statistic (nats)
-    CountedPlaces counted_places;  // what observation_llr has already counted
+    double evidence_sum = 0.0;      // the CUSUM statistic S
+    double observation_llr = 0.0;   // the per-observation CUSUM statistic (nats)
+    CountedPlaces counted_places;   // what observation_llr has already counted
+    double place_llr = 0.0;         // the violated-places CUSUM statistic (nats)
+    CountedPlaces violated_places;  // the violated voxels place_llr has already counted
     int ok_windows = 0;
     std::int64_t version = 0;
     std::optional<double> first_seen_s;
@@ -550,6 +579,15 @@ class TileMismatchMonitor {
   // The window's log-likelihood ratio broken : intact of its rays and
   // new observations (observation_* settings), capped.
   double observation_step(const WindowCounts& w, const NewObservations& fresh) const;
+  // What a window's violations bring beyond the tile's counted violated
+  // places, and their log-likelihood ratio (violated_place_condemn_llr).
+  struct PlaceObservations {
+    std::uint32_t trials = 0;      // rays less those violating counted places only
+    std::uint32_t new_rays = 0;    // rays violating a new place
+    std::uint32_t new_places = 0;  // distinct new violated voxels
+  };
+  PlaceObservations violated_places_of(WindowCounts& w, const TileTrack& track);
+  double place_step(const PlaceObservations& o) const;
   // A window's strongest symptom, scored 0 at suspect and 1 at broken (see above).
   double strength_of(const WindowCounts& w, std::uint64_t static_unexplained, std::uint64_t static_unsupported,
                      std::uint32_t static_clusters, const BlobCellCounts& blobs) const;
@@ -587,6 +625,8 @@ class TileMismatchMonitor {
   std::vector<std::uint32_t> hit_points_;  // index into the scan's points of each of hits_m_
   std::vector<Eigen::Vector3f> normals_;   // per hit: its surface normal where check() casts a ray to it, else zero
   std::vector<FreeSpaceChecker::PointSupport> support_;
+  std::vector<ViolatedVoxel> violated_;             // check()'s of the scan
+  std::vector<std::uint64_t> new_violated_places_;  // per tile-window, reused
   // (tile, packed NDT voxel key) of the window's points in blob cells,
   // sorted when the window closes to count each tile's different cells.
   std::vector<BlobHit> blob_hits_;

@@ -42,6 +42,12 @@ Status TileMismatchSettings::validate() const {
         "mismatch: observation test needs 0 < intact rate < broken rate < 1, correlations in [0, 1], "
         "a window cap > 0 and observation_condemn_llr >= 0");
   }
+  if (!(violated_place_condemn_llr >= 0.0) || !std::isfinite(violated_place_condemn_llr) ||
+      !rates_ok(place_violation_rate_intact, place_violation_rate_broken)) {
+    return InvalidArgument(
+        "mismatch: violated_place_condemn_llr finite and >= 0, 0 < place_violation_rate_intact < "
+        "place_violation_rate_broken < 1");
+  }
   if (!ratio_ok(suspect_static_unsupported_ratio, broken_static_unsupported_ratio)) {
     return InvalidArgument("mismatch: need 0 <= suspect <= broken <= 1 static unsupported ratios");
   }

@@ -73,6 +73,47 @@ double TileMismatchMonitor::observation_step(const WindowCounts& w, const NewObs
   return std::clamp(llr, -s.observation_window_cap, s.observation_window_cap);
 }
 
+TileMismatchMonitor::PlaceObservations TileMismatchMonitor::violated_places_of(WindowCounts& w,
+                                                                               const TileTrack& track) {
+  // By ray, then voxel: a ray is new evidence when one of its violated
+  // voxels is not yet counted; the window's new voxels are its new places.
+  PlaceObservations o;
+  new_violated_places_.clear();
+  auto& v = w.violations;
+  std::sort(v.begin(), v.end());
+  std::uint32_t rays_on_counted_places = 0;
+  for (std::size_t b = 0; b < v.size();) {
+    std::size_t e = b;
+    bool fresh = false;
+    for (; e < v.size() && v[e].first == v[b].first; ++e) {
+      if (!track.violated_places.contains(v[e].second)) {
+        fresh = true;
+        new_violated_places_.push_back(v[e].second);
+      }
+    }
+    ++(fresh ? o.new_rays : rays_on_counted_places);
+    b = e;
+  }
+  std::sort(new_violated_places_.begin(), new_violated_places_.end());
+  new_violated_places_.erase(std::unique(new_violated_places_.begin(), new_violated_places_.end()),
+                             new_violated_places_.end());
+  o.new_places = static_cast<std::uint32_t>(new_violated_places_.size());
+  o.trials = w.rays - std::min(w.rays, rays_on_counted_places);
+  o.new_rays = std::min(o.new_rays, o.trials);
+  return o;
+}
+
+double TileMismatchMonitor::place_step(const PlaceObservations& o) const {
+  const TileMismatchSettings& s = settings_;
+  // The rays through one new place are one observation (a cluster), the
+  // clusters correlated by ray_correlation as the window's rays are.
+  const double rays_per_place =
+      o.new_places > 0 ? static_cast<double>(o.new_rays) / static_cast<double>(o.new_places) : 1.0;
+  const double llr = design_effect_llr(o.trials, o.new_rays, s.place_violation_rate_intact,
+                                       s.place_violation_rate_broken, s.ray_correlation, rays_per_place);
+  return std::clamp(llr, -s.observation_window_cap, s.observation_window_cap);
+}
+
 bool TileMismatchMonitor::CountedPlaces::contains(std::uint64_t key) const {
   return std::find(keys.begin(), keys.begin() + static_cast<std::ptrdiff_t>(size), key) !=
          keys.begin() + static_cast<std::ptrdiff_t>(size);
@@ -253,8 +294,9 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     // A window too thin for the window test still adds its rays and points
     // to the per-observation test, at their real (weak) weight.
     const bool observation_test = settings_.observation_condemn_llr > 0.0;
+    const bool place_test = settings_.violated_place_condemn_llr > 0.0;
     const bool window_test = enough_points || enough_rays;
-    if (!window_test && !observation_test) continue;
+    if (!window_test && !observation_test && !place_test) continue;
     if (w.scans > 0 && w.disagreement_sum_m / w.scans > settings_.max_pose_disagreement_m) {
       ++totals_.windows_unposed;
       continue;
@@ -279,6 +321,8 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
       track.version = w.map.version;
       track.observation_llr = 0.0;
       track.counted_places.clear();
+      track.place_llr = 0.0;
+      track.violated_places.clear();
       track.scatter.clear();
     }
     // Unsupported points in fine voxels hit by min_static_scans scans or
@@ -393,7 +437,14 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     const double observation_llr = observation_test ? observation_step(w, fresh) : 0.0;
     track.observation_llr = std::max(0.0, track.observation_llr + observation_llr);
     for (const std::uint64_t place : new_places_) track.counted_places.add(place);
-    const bool observations_condemn = observation_test && track.observation_llr >= settings_.observation_condemn_llr;
+    // Violated places (violated_place_condemn_llr): every window, thin ones too.
+    const PlaceObservations places = place_test ? violated_places_of(w, track) : PlaceObservations{};
+    const double place_llr = place_test ? place_step(places) : 0.0;
+    track.place_llr = std::max(0.0, track.place_llr + place_llr);
+    for (const std::uint64_t place : new_violated_places_) track.violated_places.add(place);
+    const bool places_condemn = place_test && track.place_llr >= settings_.violated_place_condemn_llr;
+    const bool observations_condemn =
+        (observation_test && track.observation_llr >= settings_.observation_condemn_llr) || places_condemn;
     if (track.state != TileJudgement::kBroken) {
       if (track.evidence_sum >= settings_.condemn_evidence || observations_condemn) {
         track.state = TileJudgement::kBroken;
@@ -409,6 +460,8 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
       track.evidence_sum = 0.0;
       track.observation_llr = 0.0;
       track.counted_places.clear();
+      track.place_llr = 0.0;
+      track.violated_places.clear();
     }
     if (track.state == TileJudgement::kBroken && before != TileJudgement::kBroken) {
       update.became_broken.push_back(key);
@@ -456,6 +509,12 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         {"observation_evidence", track.observation_llr},
         {"observations_condemn", observations_condemn},
         {"observation_new_places", new_places_.size()},
+        {"place_llr", place_llr},
+        {"place_evidence", track.place_llr},
+        {"places_condemn", places_condemn},
+        {"violated_new_places", places.new_places},
+        {"violated_new_rays", places.new_rays},
+        {"violated_place_trials", places.trials},
         {"window_judged", window_test},
         {"tile_in_map", w.map.presence == TileMapState::Presence::kResident},
         {"scans", w.scans},

@@ -15,6 +15,7 @@ fleetmap_add_test(localizer_drift_tests SOURCES trajectory_drift_test.cpp LIBS f
 fleetmap_add_test(localizer_mismatch_tests
   SOURCES free_space_checker_test.cpp tile_mismatch_monitor_test.cpp
   tile_mismatch_ray_count_test.cpp
+  tile_mismatch_violated_places_test.cpp
   tile_mismatch_blur_test.cpp
   tile_mismatch_planted_hedge_test.cpp
   free_space_survey_test.cpp

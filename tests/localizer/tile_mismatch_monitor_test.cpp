@@ -553,6 +553,7 @@ TEST(TileMismatchMonitor, FewViolatingRaysFromAfarAddUpPerObservation) {
   {
     TileMismatchSettings off = s;
     off.observation_condemn_llr = 0.0;
+    off.violated_place_condemn_llr = 0.0;
     Scene scene(with_demolished_wall(), off);
     std::vector<double> condemned_at;
     run_sparse(scene, 12, testing::two_tile_world(), keep_every, condemned_at);
@@ -588,7 +589,11 @@ TEST(TileMismatchMonitor, StrayViolationsOfAnIntactTileNeverAddUpPerObservation)
     ASSERT_GT(violating, 0u) << rays;  // the post is crossed...
     EXPECT_LT(static_cast<double>(violating), 0.1 * static_cast<double>(rays)) << violating << " of " << rays;
   }
-  const TileMismatchSettings s = observation_only();
+  // The joint test alone: the violated-places test counts the post's 45
+  // voxels as they are crossed one by one and condemns this 2 m post the
+  // world lost (docs/results.md, session 17).
+  TileMismatchSettings s = observation_only();
+  s.violated_place_condemn_llr = 0.0;
   Scene scene(map_world, s);
   std::vector<double> condemned_at;
   run_sparse(scene, 120, testing::two_tile_world(), keep_every, condemned_at);

@@ -322,6 +322,12 @@ void visit_mismatch(SettingsVisitor& v, TileMismatchSettings& s) {
              "nats a window adds or takes back at most");
     v.number("observation_condemn_llr", s.observation_condemn_llr, non_negative(),
              "nats that condemn a tile (0: per-observation test off)");
+    v.number("violated_place_condemn_llr", s.violated_place_condemn_llr, non_negative(),
+             "nats of rays through new violated places that condemn a tile (0: test off)");
+    v.number("place_violation_rate_intact", s.place_violation_rate_intact, fraction(),
+             "violated places: share of rays through new violated places on an intact tile (upper tail)");
+    v.number("place_violation_rate_broken", s.place_violation_rate_broken, fraction(),
+             "violated places: share of rays through new violated places on a broken tile");
     v.count("clear_after", s.clear_after, 1, 1'000'000, "ok windows in a row to trust a broken tile again");
     v.number("ok_report_interval_s", s.ok_report_interval_s, non_negative(),
              "s, report an ok tile at most this often (0: every window)");
