@@ -378,8 +378,10 @@ struct TileMismatchSettings {
   // blurred tile's few violating rays a window. Damage seen from afar
   // shows new places window after window as the viewpoint moves; an intact
   // tile's stray violations repeat on the same few voxels. The tile is
-  // condemned at this many nats; 0 turns the test off.
-  double violated_place_condemn_llr = 8.0;
+  // condemned at this many nats; 0 turns the test off. Off by default: at
+  // 8 nats it condemned intact tiles beside foliage on unseen worlds
+  // (docs/results.md, "Map health on the held-out runs of session 17").
+  double violated_place_condemn_llr = 0.0;
   double place_violation_rate_intact = 0.005;
   double place_violation_rate_broken = 0.05;
   // Consecutive ok windows to trust a broken tile again. Long (10 s): a

@@ -55,8 +55,12 @@ FarLook look_from_afar(Scene& scene, int windows, const std::vector<WorldBox>& w
   return out;
 }
 
+// The test on, at the 8 nats it was built with (off by default).
+constexpr double kPlaceCondemnLlr = 8.0;
+
 TileMismatchSettings few_rays() {
   TileMismatchSettings s;
+  s.violated_place_condemn_llr = kPlaceCondemnLlr;
   s.free_space.max_rays = 30;
   s.ok_report_interval_s = 0.0;  // every window reported: the counts below
   return s;
@@ -108,6 +112,7 @@ TEST(ViolatedPlaces, RaysThroughTheSamePlacesWindowAfterWindowAreOneObservation)
   // window would add its capped 4 nats and the second would condemn. The
   // place test alone (the window test's sum and the joint test off).
   TileMismatchSettings s;
+  s.violated_place_condemn_llr = kPlaceCondemnLlr;
   s.condemn_evidence = 1e9;  // judged and reported every window, never condemned by it
   s.observation_condemn_llr = 0.0;
   s.free_space.max_rays = 60;
