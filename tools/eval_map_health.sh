@@ -12,9 +12,9 @@
 # second argument keeps only that set.
 #
 # Every run is `fleetmap sim --duration $FLEETMAP_EVAL_DURATION (300 s)` plus
-# its SIM_ARGS. Prints one row per run (tools/eval_map_health_table.py) and
-# writes each run's outputs under $FLEETMAP_EVAL_DIR/NAME/. Which runs were
-# used to tune what, and the figures, are in docs/results.md.
+# its SIM_ARGS; FLEETMAP_EVAL_CONFIG names a localize settings file. Prints
+# one row per run (tools/eval_map_health_table.py) and writes each run's
+# outputs under $FLEETMAP_EVAL_DIR/NAME/. Which runs tuned what: docs/results.md.
 set -euo pipefail
 repo_root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 build_dir=${FLEETMAP_BUILD_DIR:-"$repo_root/build"}
@@ -23,6 +23,10 @@ eval_dir=${FLEETMAP_EVAL_DIR:-"$build_dir/eval-health"}
 duration=${FLEETMAP_EVAL_DURATION:-300}
 method=${FLEETMAP_EVAL_METHOD:-ndt++}
 threads=${FLEETMAP_EVAL_THREADS:-2}
+# An optional localize settings file (docs/configuration.md), to score a
+# detector setting without a rebuild; --method still wins over its method.
+config_args=()
+[[ -n ${FLEETMAP_EVAL_CONFIG:-} ]] && config_args=(--config "$FLEETMAP_EVAL_CONFIG")
 [[ -x "$fleetmap" ]] || { echo "eval_map_health: build first ($fleetmap missing)" >&2; exit 1; }
 [[ $# -gt 0 ]] || { sed -n '2,17p' "${BASH_SOURCE[0]}"; exit 2; }
 mkdir -p "$eval_dir"
@@ -51,7 +55,7 @@ for spec in "$@"; do
   fi
   rm -f "$run/map.db" "$run/map.db-wal" "$run/map.db-shm"
   "$fleetmap" import --dataset "$dataset" --db "$run/map.db" --map sim >"$run/import.txt"
-  "$fleetmap" localize --dataset "$dataset" --db "$run/map.db" --map sim --method "$method" --detect-mismatch \
+  "$fleetmap" localize --dataset "$dataset" --db "$run/map.db" --map sim --method "$method" "${config_args[@]}" --detect-mismatch \
     --report --robot-id robot-1 --threads "$threads" --json --out "$run/trajectory.csv" >"$run/localize.json"
   "$fleetmap" tiles validity --db "$run/map.db" --map sim --update --json >"$run/validity.json"
   "$fleetmap" eval-detection --dataset "$dataset" --db "$run/map.db" --map sim --robot robot-1 --json \
