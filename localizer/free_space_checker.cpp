@@ -555,12 +555,21 @@ void FreeSpaceChecker::map_support(const std::vector<Eigen::Vector3d>& points_m,
   });
 }
 
-void FreeSpaceChecker::map_horizon(const Eigen::Vector3d& origin_m, std::vector<float>& horizon_m) const {
+void FreeSpaceChecker::map_horizon(const Eigen::Vector3d& origin_m, std::vector<float>& horizon_m,
+                                   const std::vector<std::uint8_t>* wanted) const {
   std::fill(horizon_m.begin(), horizon_m.end(), 0.0f);
   if (horizon_m.empty() || !origin_m.allFinite()) return;
+  if (wanted && wanted->size() != horizon_m.size()) wanted = nullptr;
   const double reach = 0.7072 * settings_.coverage_column_m;  // a column's half diagonal
   std::lock_guard<std::mutex> lock(mutex_);
   for (const auto& [key, tile] : tiles_) {
+    // Raising is a maximum: a tile that can raise no wanted sector changes none of them.
+    if (wanted && !box_may_raise(static_cast<double>(tile->columns_min_m.x()) - origin_m.x(),
+                                 static_cast<double>(tile->columns_min_m.y()) - origin_m.y(),
+                                 static_cast<double>(tile->columns_max_m.x()) - origin_m.x(),
+                                 static_cast<double>(tile->columns_max_m.y()) - origin_m.y(), reach, *wanted)) {
+      continue;
+    }
     for (const Eigen::Vector2f& c : tile->columns_m) {
       raise_horizon(static_cast<double>(c.x()) - origin_m.x(), static_cast<double>(c.y()) - origin_m.y(), reach,
                     horizon_m);

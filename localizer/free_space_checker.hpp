@@ -263,7 +263,11 @@ class FreeSpaceChecker {
   // largest horizontal distance from origin_m to the far side of an
   // occupied coverage column of a resident tile (0 where there is none).
   // Where the survey's range ended, so does the map. No allocation.
-  void map_horizon(const Eigen::Vector3d& origin_m, std::vector<float>& horizon_m) const;
+  // `wanted` (one flag per sector, or null: all): only those sectors are
+  // asked for; they come out as without it, the others may stay lower
+  // (tiles whose columns cannot reach a wanted sector are skipped).
+  void map_horizon(const Eigen::Vector3d& origin_m, std::vector<float>& horizon_m,
+                   const std::vector<std::uint8_t>* wanted = nullptr) const;
 
   // For each points_m[i] with ask[i] set: whether its ray from origin_m
   // crosses a permeable (foliage) voxel before the last stop_margin_m

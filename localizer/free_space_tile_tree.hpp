@@ -43,6 +43,10 @@ struct FreeSpaceChecker::TileTree {
     const std::uint32_t i = occupied_index.find(key[0], key[1], key[2]);
     return i == VoxelColumnIndex::kNone ? nullptr : &surfaces[i];
   }
+  // The box of the columns' centres (min > max when there are none):
+  // map_horizon skips a tile whose columns cannot reach the sectors asked for.
+  Eigen::Vector2f columns_min_m = Eigen::Vector2f::Constant(1.0f);
+  Eigen::Vector2f columns_max_m = Eigen::Vector2f::Constant(-1.0f);
 };
 
 }  // namespace fleetmap

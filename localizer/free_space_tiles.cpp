@@ -145,6 +145,13 @@ Result<std::shared_ptr<const FreeSpaceChecker::TileTree>> FreeSpaceChecker::buil
     for (const auto& [cx, cy] : cells) {
       tile->columns_m.emplace_back(static_cast<float>((cx + 0.5) * column), static_cast<float>((cy + 0.5) * column));
     }
+    if (!tile->columns_m.empty()) {
+      tile->columns_min_m = tile->columns_max_m = tile->columns_m.front();
+      for (const Eigen::Vector2f& c : tile->columns_m) {
+        tile->columns_min_m = tile->columns_min_m.cwiseMin(c);
+        tile->columns_max_m = tile->columns_max_m.cwiseMax(c);
+      }
+    }
   }
   return std::shared_ptr<const TileTree>(std::move(tile));
 }

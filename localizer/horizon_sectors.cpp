@@ -54,4 +54,34 @@ void raise_horizon(double dx_m, double dy_m, double reach_m, std::vector<float>&
   }
 }
 
+bool box_may_raise(double min_x_m, double min_y_m, double max_x_m, double max_y_m, double reach_m,
+                   const std::vector<std::uint8_t>& wanted) {
+  const long n = static_cast<long>(wanted.size());
+  if (n == 0 || !(min_x_m <= max_x_m && min_y_m <= max_y_m)) return false;  // no sectors, or no columns
+  constexpr double kMargin = 1e-3;  // metres: the rounding of the columns' offsets is ~1e-12 of them
+  const double x0 = min_x_m - reach_m - kMargin, x1 = max_x_m + reach_m + kMargin;
+  const double y0 = min_y_m - reach_m - kMargin, y1 = max_y_m + reach_m + kMargin;
+  if (x0 <= 0.0 && x1 >= 0.0 && y0 <= 0.0 && y1 >= 0.0) return true;  // the sensor is inside: every direction
+  // The box lies in an open half plane away from the sensor, so its
+  // directions span less than pi around that of its centre.
+  const double centre = std::atan2(0.5 * (y0 + y1), 0.5 * (x0 + x1));
+  double lo = 0.0, hi = 0.0;
+  for (const double x : {x0, x1}) {
+    for (const double y : {y0, y1}) {
+      double d = std::atan2(y, x) - centre;
+      if (d > kPi) d -= 2.0 * kPi;
+      if (d < -kPi) d += 2.0 * kPi;
+      lo = std::min(lo, d);
+      hi = std::max(hi, d);
+    }
+  }
+  const double bins = static_cast<double>(n);
+  const long first = static_cast<long>(std::floor((centre + lo + kPi) / (2.0 * kPi) * bins)) - 1;
+  const long last = static_cast<long>(std::floor((centre + hi + kPi) / (2.0 * kPi) * bins)) + 1;
+  for (long k = first; k <= std::min(last, first + n - 1); ++k) {
+    if (wanted[static_cast<std::size_t>(((k % n) + n) % n)]) return true;
+  }
+  return false;
+}
+
 }  // namespace fleetmap

@@ -204,19 +204,26 @@ double TileMismatchMonitor::place_evidence(TileKey key) const {
   return it == tracks_.end() ? 0.0 : it->second.place_llr;
 }
 
+namespace {
+// The azimuth sector of p_m seen from sensor_m, of `bins` (> 0) from -pi.
+std::size_t horizon_bin(const Eigen::Vector3d& sensor_m, const Eigen::Vector3d& p_m, std::size_t bins) {
+  constexpr double kPi = 3.14159265358979323846;
+  const double dx = p_m.x() - sensor_m.x(), dy = p_m.y() - sensor_m.y();
+  return std::min(static_cast<std::size_t>((std::atan2(dy, dx) + kPi) / (2.0 * kPi) * static_cast<double>(bins)),
+                  bins - 1);
+}
+}  // namespace
+
 void TileMismatchMonitor::compute_horizon(const Eigen::Vector3d& sensor_m) {
   horizon_m_.resize(static_cast<std::size_t>(settings_.coverage_bins));
-  checker_->map_horizon(sensor_m, horizon_m_);
+  // Only the sectors of this scan's unsupported points are read (beyond_horizon).
+  checker_->map_horizon(sensor_m, horizon_m_, &horizon_wanted_);
 }
 
 bool TileMismatchMonitor::beyond_horizon(const Eigen::Vector3d& sensor_m, const Eigen::Vector3d& p_m) const {
   if (horizon_m_.empty()) return false;
-  constexpr double kPi = 3.14159265358979323846;
   const double dx = p_m.x() - sensor_m.x(), dy = p_m.y() - sensor_m.y();
-  const double bins = static_cast<double>(horizon_m_.size());
-  const auto bin =
-      std::min(static_cast<std::size_t>((std::atan2(dy, dx) + kPi) / (2.0 * kPi) * bins), horizon_m_.size() - 1);
-  const double horizon = horizon_m_[bin];
+  const double horizon = horizon_m_[horizon_bin(sensor_m, p_m, horizon_m_.size())];
   return horizon >= settings_.coverage_min_range_m &&
          std::sqrt(dx * dx + dy * dy) > horizon - settings_.coverage_margin_m;
 }
@@ -327,6 +334,14 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
   bool have_horizon = false;
   unjudged_.assign(hits_m_.size(), 0);
   ask_.assign(hits_m_.size(), 0);
+  horizon_wanted_.assign(static_cast<std::size_t>(settings_.coverage_bins), 0);
+  if (!horizon_wanted_.empty()) {
+    for (std::size_t i = 0; i < hits_m_.size(); ++i) {
+      if (support_[i] != FreeSpaceChecker::PointSupport::kSupported) {
+        horizon_wanted_[horizon_bin(sensor_m, hits_m_[i], horizon_wanted_.size())] = 1;
+      }
+    }
+  }
   for (std::size_t i = 0; i < hits_m_.size(); ++i) {
     if (support_[i] == FreeSpaceChecker::PointSupport::kSupported) continue;
     if (!have_horizon) {

@@ -632,6 +632,8 @@ class TileMismatchMonitor {
   // (tile, packed NDT voxel key) of the window's points in blob cells,
   // sorted when the window closes to count each tile's different cells.
   std::vector<BlobHit> blob_hits_;
+  // This scan's azimuth sectors that hold unsupported points: the horizon's only ones read.
+  std::vector<std::uint8_t> horizon_wanted_;
   std::vector<float> horizon_m_;                                          // per azimuth sector, this scan's
   std::vector<std::uint8_t> unjudged_, ask_, foliage_, hidden_;           // per hit: why its absence is no evidence
   std::vector<std::uint64_t> static_voxels_;                              // per tile-window, reused

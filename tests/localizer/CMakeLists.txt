@@ -28,6 +28,6 @@ fleetmap_add_test(localizer_overlap_tests SOURCES mismatch_overlap_test.cpp LIBS
 
 fleetmap_add_test(localizer_voxel_index_tests
   SOURCES voxel_column_index_test.cpp voxel_occupancy_grid_test.cpp voxel_ray_walk_test.cpp
-          horizon_sectors_test.cpp LIBS fleetmap::localizer fleetmap_deps::octomap)
+          horizon_sectors_test.cpp free_space_horizon_test.cpp LIBS fleetmap::localizer fleetmap_deps::octomap)
 
 fleetmap_add_test(localizer_alignment_tests SOURCES cloud_alignment_test.cpp LIBS fleetmap::localizer fleetmap::mapserver)

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <random>
 #include <vector>
 
@@ -88,6 +89,64 @@ TEST(HorizonSectors, RaisesTheSectorsTheExactAnglesGive) {
       ASSERT_EQ(fast, reference) << "bins " << bins << " column " << column << " at " << dx << ", " << dy;
     }
   }
+}
+
+// box_may_raise is a superset test: when it says a box cannot raise a
+// wanted sector, no column centred in the box covers one (by the exact
+// angles), whatever the horizon held. Boxes near, far, around the sensor,
+// astride -pi and thin; columns on the box's corners and edges too.
+TEST(HorizonSectors, BoxesThatCannotRaiseAWantedSectorCoverNone) {
+  std::mt19937 rng(18);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  const double reach = 0.7072 * 2.0;
+  std::size_t skipped = 0, kept = 0;
+  for (const int bins : {1, 2, 7, 180, 360, 4096}) {
+    for (int trial = 0; trial < 4000; ++trial) {
+      // Box: a random corner up to 120 m away, sides 0 to 40 m; every 8th astride the -x axis (-pi).
+      double x0 = -120.0 + 240.0 * unit(rng), y0 = -120.0 + 240.0 * unit(rng);
+      if (trial % 8 == 0) y0 = -20.0 * unit(rng);
+      if (trial % 8 == 0 && x0 > 0.0) x0 = -x0;
+      const double w = trial % 5 == 0 ? 0.0 : 40.0 * unit(rng), h = trial % 7 == 0 ? 0.0 : 40.0 * unit(rng);
+      // A few wanted sectors (as an unsupported point or five would set).
+      std::vector<std::uint8_t> wanted(static_cast<std::size_t>(bins), 0);
+      const int count = 1 + static_cast<int>(unit(rng) * 6);
+      for (int k = 0; k < count; ++k) wanted[static_cast<std::size_t>(unit(rng) * bins) % bins] = 1;
+      if (box_may_raise(x0, y0, x0 + w, y0 + h, reach, wanted)) {
+        ++kept;
+        continue;
+      }
+      ++skipped;
+      for (int c = 0; c < 200; ++c) {
+        // Columns anywhere in the box, a third of them on its border.
+        double dx = x0 + w * unit(rng), dy = y0 + h * unit(rng);
+        if (c % 3 == 0) dx = c % 2 ? x0 : x0 + w;
+        if (c % 3 == 1 && c % 2) dy = c % 4 == 1 ? y0 : y0 + h;
+        std::vector<float> horizon(static_cast<std::size_t>(bins), 0.0f);
+        raise_horizon_reference(dx, dy, reach, horizon);
+        for (int b = 0; b < bins; ++b) {
+          ASSERT_FALSE(wanted[static_cast<std::size_t>(b)] && horizon[static_cast<std::size_t>(b)] > 0.0f)
+              << "bins " << bins << " box " << x0 << ", " << y0 << " + " << w << " x " << h << " column " << dx << ", "
+              << dy << " sector " << b;
+        }
+      }
+    }
+  }
+  // The test means something: most boxes are skipped, some are not.
+  EXPECT_GT(skipped, 10000u);
+  EXPECT_GT(kept, 1000u);
+}
+
+// No wanted sector, an empty box (no columns) or no sectors: nothing to raise.
+TEST(HorizonSectors, NothingWantedOrNoColumnsRaisesNothing) {
+  const std::vector<std::uint8_t> none(180, 0), all(180, 1), empty;
+  EXPECT_FALSE(box_may_raise(10.0, 10.0, 20.0, 20.0, 1.4, none));
+  EXPECT_TRUE(box_may_raise(10.0, 10.0, 20.0, 20.0, 1.4, all));
+  EXPECT_FALSE(box_may_raise(1.0, 1.0, -1.0, -1.0, 1.4, all));  // min > max: a tile without columns
+  EXPECT_FALSE(box_may_raise(10.0, 10.0, 20.0, 20.0, 1.4, empty));
+  // The sensor inside the grown box: every direction.
+  std::vector<std::uint8_t> one(180, 0);
+  one[0] = 1;
+  EXPECT_TRUE(box_may_raise(1.0, 1.0, 5.0, 5.0, 1.4, one));
 }
 
 }  // namespace
