@@ -1,0 +1,297 @@
+#!/usr/bin/env python3
+"""Census of the latency tail (issue 16): why broken tiles are flagged late.
+
+For every truly broken tile of a run: its latency from the damage's first
+sighting (`latency_damage_s` of `fleetmap eval-detection`), the damage kind
+(the simulator's truth/regions.json), the range and incidence of the line of
+sight to the damage when it was first sighted, the detector's windows on the
+tile from then until it condemned it (rays and points per window, gaps when
+the robot looked away), how long the validity fusion took after the
+detector condemned, and which cue condemned it.
+
+Each run is given as DATASET,LOG.jsonl,detection.json: the dataset (ground
+truth path and truth/regions.json), the window log of `fleetmap localize
+--detect-mismatch --report --mismatch-log LOG.jsonl --ok-report-interval 0`
+and the eval-detection output for the same run.
+
+    tools/latency_tail_census.py --tile-size 20 RUN... [--csv out.csv]
+
+Prints one row per tile (slowest first) and a summary by cause.
+"""
+import argparse
+import bisect
+import csv
+import json
+import math
+import os
+import sys
+
+# Thresholds of the window test (TileMismatchSettings defaults).
+S = dict(min_points=40, min_rays=15, suspect_unexplained=0.12, broken_unexplained=0.25, suspect_violation=0.10,
+         broken_violation=0.25, min_violating_rays=10, violation_reference_rays=100, suspect_violation_floor=0.04,
+         broken_violation_floor=0.1, suspect_new_structure_points=50, broken_new_structure_points=90,
+         suspect_new_structure_clusters=6, broken_new_structure_clusters=12, suspect_static_unsupported_ratio=0.35,
+         broken_static_unsupported_ratio=0.6, suspect_blob_ratio=0.15, broken_blob_ratio=0.3, suspect_blob_cells=8,
+         broken_blob_cells=16)
+
+
+def excess(v, suspect, broken):
+    return (v - suspect) / max(broken - suspect, 1e-9)
+
+
+def symptom_strengths(d):
+    """Each symptom's strength in one window (strength_of, tile_mismatch_window.cpp)."""
+    out = {}
+    if d["points"] >= S["min_points"]:
+        p = float(d["points"])
+        out["unexplained"] = excess(d["static_unexplained"] / p, S["suspect_unexplained"], S["broken_unexplained"])
+        out["unsupported_share"] = excess(d["static_unsupported"] / p, S["suspect_static_unsupported_ratio"],
+                                          S["broken_static_unsupported_ratio"])
+        out["blob_share"] = excess(d["blurred_points"] / p, S["suspect_blob_ratio"], S["broken_blob_ratio"])
+    if d["rays"] >= S["min_rays"]:
+        sus, brk = S["suspect_violation"], S["broken_violation"]
+        if d["rays"] > S["violation_reference_rays"]:
+            shrink = math.sqrt(S["violation_reference_rays"] / d["rays"])
+            sus = min(sus, max(sus * shrink, S["suspect_violation_floor"]))
+            brk = min(brk, max(brk * shrink, S["broken_violation_floor"]))
+        v = excess(d["violating_rays"] / d["rays"], sus, brk)
+        if d["violating_rays"] < S["min_violating_rays"]:
+            v = min(v, 0.99)
+        out["violation"] = v
+    out["structure"] = excess(d["static_unsupported"], S["suspect_new_structure_points"],
+                              S["broken_new_structure_points"])
+    c = excess(d["static_clusters"], S["suspect_new_structure_clusters"], S["broken_new_structure_clusters"])
+    out["clusters"] = c if c >= 0 else -1.0
+    b = excess(d.get("blob_cells", 0), S["suspect_blob_cells"], S["broken_blob_cells"])
+    out["blob_cells"] = b if b >= 0 else -1.0
+    return out
+
+
+def load_path(dataset):
+    t, xy = [], []
+    with open(os.path.join(dataset, "ground_truth.csv")) as f:
+        r = csv.reader(f)
+        next(r)
+        for i, row in enumerate(r):
+            if i % 10:
+                continue  # 10 Hz is plenty
+            t.append(float(row[0]))
+            xy.append((float(row[1]), float(row[2]), float(row[6]), float(row[7])))
+    return t, xy
+
+
+def pose_at(path, s):
+    t, xy = path
+    i = min(max(bisect.bisect_left(t, s), 0), len(t) - 1)
+    return xy[i]
+
+
+def clip(poly, box):
+    """Sutherland-Hodgman of a convex polygon to an axis-aligned box."""
+    x0, y0, x1, y1 = box
+    edges = [(lambda p: p[0] >= x0, lambda a, b: (x0, a[1] + (b[1] - a[1]) * (x0 - a[0]) / (b[0] - a[0]))),
+             (lambda p: p[0] <= x1, lambda a, b: (x1, a[1] + (b[1] - a[1]) * (x1 - a[0]) / (b[0] - a[0]))),
+             (lambda p: p[1] >= y0, lambda a, b: (a[0] + (b[0] - a[0]) * (y0 - a[1]) / (b[1] - a[1]), y0)),
+             (lambda p: p[1] <= y1, lambda a, b: (a[0] + (b[0] - a[0]) * (y1 - a[1]) / (b[1] - a[1]), y1))]
+    out = list(poly)
+    for inside, cut in edges:
+        src, out = out, []
+        for i, cur in enumerate(src):
+            prev = src[i - 1]
+            if inside(cur):
+                if not inside(prev):
+                    out.append(cut(prev, cur))
+                out.append(cur)
+            elif inside(prev):
+                out.append(cut(prev, cur))
+        if not out:
+            return []
+    return out
+
+
+def dist_to_poly(p, poly):
+    """2-D distance from p to a convex polygon (0 inside)."""
+    n = len(poly)
+    inside = True
+    best = 1e300
+    for i in range(n):
+        a, b = poly[i], poly[(i + 1) % n]
+        ex, ey = b[0] - a[0], b[1] - a[1]
+        cross = ex * (p[1] - a[1]) - ey * (p[0] - a[0])
+        if cross < 0:
+            inside = False
+        L2 = ex * ex + ey * ey
+        u = 0.0 if L2 == 0 else max(0.0, min(1.0, ((p[0] - a[0]) * ex + (p[1] - a[1]) * ey) / L2))
+        best = min(best, math.hypot(p[0] - a[0] - u * ex, p[1] - a[1] - u * ey))
+    # corners are counter-clockwise in regions.json; accept either winding
+    if inside:
+        return 0.0
+    sign = [ (poly[(i + 1) % n][0] - poly[i][0]) * (p[1] - poly[i][1]) -
+             (poly[(i + 1) % n][1] - poly[i][1]) * (p[0] - poly[i][0]) for i in range(n)]
+    if all(s <= 0 for s in sign):
+        return 0.0
+    return best
+
+
+def nearest_point(p, poly):
+    """Nearest point of the polygon's boundary to p (for the line of sight)."""
+    best, q = 1e300, poly[0]
+    for i in range(len(poly)):
+        a, b = poly[i], poly[(i + 1) % len(poly)]
+        ex, ey = b[0] - a[0], b[1] - a[1]
+        L2 = ex * ex + ey * ey
+        u = 0.0 if L2 == 0 else max(0.0, min(1.0, ((p[0] - a[0]) * ex + (p[1] - a[1]) * ey) / L2))
+        c = (a[0] + u * ex, a[1] + u * ey)
+        d = math.hypot(p[0] - c[0], p[1] - c[1])
+        if d < best:
+            best, q = d, c
+    return q
+
+
+def census_run(dataset, log, detection, tile_size, name):
+    with open(detection) as f:
+        det = json.load(f)
+    with open(os.path.join(dataset, "truth", "regions.json")) as f:
+        truth = json.load(f)
+    regions = {}
+    for group in ("corruptions", "changes"):
+        for r in truth.get(group, []):
+            regions[f"{group}/{r['id']} {r['kind']}"] = r
+    path = load_path(dataset)
+    broken = {tuple(t["key"]): t for t in det["true"]}
+    windows = {k: [] for k in broken}
+    with open(log) as f:
+        for line in f:
+            r = json.loads(line)
+            k = (r["ix"], r["iy"])
+            if k in windows:
+                windows[k].append(r["detail"])
+    rows = []
+    for k, t in broken.items():
+        reg = regions[t["regions"][0]]
+        box = (k[0] * tile_size, k[1] * tile_size, (k[0] + 1) * tile_size, (k[1] + 1) * tile_size)
+        poly = clip([tuple(c) for c in reg["corners_m"]], box) or [tuple(c) for c in reg["corners_m"]]
+        t_dmg = t.get("seen_damage_s")
+        lat = t.get("latency_damage_s")
+        t_flag = t_dmg + lat if (t_dmg is not None and lat is not None) else None
+        ws = sorted(windows[k], key=lambda d: d["stamp_s"])
+        cond = next((d for d in ws if d["condemns"]), None)
+        t_cond = cond["stamp_s"] if cond else None
+        x, y, qz, qw = pose_at(path, t_dmg) if t_dmg is not None else (0, 0, 0, 1)
+        rng = dist_to_poly((x, y), poly)
+        # Incidence on a thin added structure: line of sight vs its face normal.
+        inc = None
+        if reg["kind"] == "change_added":
+            hx, hy = reg["half_extent_m"]
+            yaw = reg["yaw_rad"] + (math.pi / 2 if hx > hy else 0.0)  # normal across the thin side
+            q = nearest_point((x, y), poly)
+            los = math.atan2(q[1] - y, q[0] - x)
+            inc = abs(math.degrees(math.atan2(math.sin(los - yaw), math.cos(los - yaw))))
+            inc = min(inc, 180 - inc)
+        # The detector's windows on the tile between sighting and condemnation.
+        lo = t_dmg if t_dmg is not None else -1e9
+        hi = t_cond if t_cond is not None else (t_flag if t_flag is not None else 1e9)
+        run_up = [d for d in ws if lo - 0.5 <= d["stamp_s"] <= hi]
+        pts = sorted(d["points"] for d in run_up)
+        rays = sorted(d["rays"] for d in run_up)
+        judged = sum(1 for d in run_up if d["points"] >= S["min_points"] or d["rays"] >= S["min_rays"])
+        stamps = [lo] + [d["stamp_s"] for d in run_up] + [hi]
+        gap = max((b - a for a, b in zip(stamps, stamps[1:])), default=0.0)
+        ranges = [dist_to_poly(pose_at(path, d["stamp_s"])[:2], poly) for d in run_up]
+        # Approach: when the route first came within 30 m / 20 m of the damage after its sighting.
+        def reach(limit):
+            if t_dmg is None:
+                return None
+            ts, xy = path
+            i = bisect.bisect_left(ts, t_dmg)
+            for j in range(i, len(ts)):
+                if dist_to_poly(xy[j][:2], poly) <= limit:
+                    return ts[j] - t_dmg
+            return None
+        to30, to20 = reach(30.0), reach(20.0)
+        r_cond = dist_to_poly(pose_at(path, t_cond)[:2], poly) if t_cond is not None else None
+        # Which cue: the test that fired, then the symptom that gave most positive evidence on the way.
+        cue = "-"
+        if cond:
+            if cond.get("places_condemn"):
+                cue = "places"
+            elif cond.get("observations_condemn") and cond["sequential_evidence"] < 2.0:
+                cue = "obs_llr"
+            else:
+                gain = {}
+                for d in run_up:
+                    st = symptom_strengths(d)
+                    best = max(st, key=st.get)
+                    if st[best] > 0:
+                        gain[best] = gain.get(best, 0.0) + min(st[best], 2.0)
+                cue = "cusum:" + (max(gain, key=gain.get) if gain else "?")
+        rows.append(dict(
+            run=name, tile=f"{k[0]},{k[1]}", kind=reg["kind"].replace("corrupt_", "").replace("change_", ""),
+            overlap_m2=round(t["overlap_m2"]), changed_vox=t.get("changed_voxels"), lat_s=lat, t_dmg=t_dmg,
+            t_cond=t_cond, det_delay_s=(t_cond - t_dmg) if (t_cond is not None and t_dmg is not None) else None,
+            fusion_delay_s=(t_flag - t_cond) if (t_flag is not None and t_cond is not None) else None,
+            range0_m=rng, min_range_m=min(ranges) if ranges else None, incidence_deg=inc,
+            windows=len(run_up), judged=judged, med_points=pts[len(pts) // 2] if pts else 0,
+            med_rays=rays[len(rays) // 2] if rays else 0, max_gap_s=gap, cue=cue, to30_s=to30, to20_s=to20,
+            range_cond_m=r_cond))
+    return rows
+
+
+def fmt(v, n=1):
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.{n}f}"
+    return str(v)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("runs", nargs="+", metavar="DATASET,LOG.jsonl,detection.json")
+    ap.add_argument("--tile-size", type=float, default=20.0)
+    ap.add_argument("--csv")
+    ap.add_argument("--tail", type=float, default=0.8, help="rows at or above this latency quantile are the tail")
+    a = ap.parse_args()
+    rows = []
+    for r in a.runs:
+        ds, log, det = r.split(",")
+        name = os.path.basename(os.path.dirname(os.path.abspath(det)))
+        rows += census_run(ds, log, det, a.tile_size, name)
+    rows.sort(key=lambda r: -(r["lat_s"] if r["lat_s"] is not None else 1e9))
+    cols = ["run", "tile", "kind", "overlap_m2", "changed_vox", "lat_s", "det_delay_s", "fusion_delay_s", "range0_m",
+            "min_range_m", "incidence_deg", "windows", "judged", "med_points", "med_rays", "max_gap_s", "to30_s", "to20_s", "range_cond_m", "cue"]
+    if a.csv:
+        with open(a.csv, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=cols + ["t_dmg", "t_cond"])
+            w.writeheader()
+            w.writerows(rows)
+    print("| " + " | ".join(cols) + " |")
+    print("|" + "---|" * len(cols))
+    lats = sorted(r["lat_s"] for r in rows if r["lat_s"] is not None)
+    cut = lats[int(a.tail * len(lats))] if lats else 0
+    for r in rows:
+        if r["lat_s"] is not None and r["lat_s"] >= cut:
+            print("| " + " | ".join(fmt(r[c]) for c in cols) + " |")
+    tail = [r for r in rows if r["lat_s"] is not None and r["lat_s"] >= cut]
+    print("\n| cause | tail tiles | latency median | range at sighting median | s to 30 m median | "
+          "range at condemnation median | median rays a window |")
+    print("|---|---|---|---|---|---|---|")
+    groups = {}
+    for r in tail:
+        cause = "fusion after condemnation (>= 2 s)" if (r["fusion_delay_s"] or 0) >= 2.0 else f"{r['kind']}: {r['cue']}"
+        groups.setdefault(cause, []).append(r)
+
+    def med(v):
+        v = sorted(x for x in v if x is not None)
+        return v[len(v) // 2] if v else None
+
+    for cause, g in sorted(groups.items(), key=lambda kv: -len(kv[1])):
+        print(f"| {cause} | {len(g)} | {fmt(med(r['lat_s'] for r in g))} | {fmt(med(r['range0_m'] for r in g))} | "
+              f"{fmt(med(r['to30_s'] for r in g))} | {fmt(med(r['range_cond_m'] for r in g))} | "
+              f"{fmt(med(r['med_rays'] for r in g))} |")
+    print(f"\n{len(rows)} broken tiles; tail (latency >= {cut:.1f} s, q{a.tail:.2f}): "
+          f"{sum(1 for r in rows if r['lat_s'] is not None and r['lat_s'] >= cut)}")
+
+
+if __name__ == "__main__":
+    main()
