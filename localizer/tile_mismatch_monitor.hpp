@@ -115,6 +115,7 @@
 
 #include "localizer/free_space_checker.hpp"
 #include "localizer/ndt_target.hpp"
+#include "localizer/new_structure_range_weight.hpp"
 #include "localizer/new_structure_scatter.hpp"
 #include "localizer/seen_surfaces.hpp"
 #include "storage/status.hpp"
@@ -170,6 +171,12 @@ struct TileMismatchSettings {
   // lacks (p99 5, max 11 over sim800s2's 1612 windows with any).
   std::uint32_t suspect_new_structure_clusters = 6;
   std::uint32_t broken_new_structure_clusters = 12;
+  // The count above weighted by range (new_structure_range_weight.hpp): a
+  // return at r counts (r / reference)^2, in [1, max_weight], when the
+  // window's new structure is scattered over >= min_clusters places; such
+  // a count reaching broken on fewer than broken_new_structure_points real
+  // returns is at most just under one broken window. reference 0: off.
+  NewStructureRangeWeight new_structure_range_weight;
   // Share of the window's points that are static and unsupported (no map
   // point within a fine voxel; see min_static_scans): removed map points
   // seen from afar give few points, most of them new, while the count
@@ -591,8 +598,9 @@ class TileMismatchMonitor {
   PlaceObservations violated_places_of(WindowCounts& w, const TileTrack& track);
   double place_step(const PlaceObservations& o) const;
   // A window's strongest symptom, scored 0 at suspect and 1 at broken (see above).
+  // `weighted_unsupported`: static_unsupported weighted by range (new_structure_range_weight).
   double strength_of(const WindowCounts& w, std::uint64_t static_unexplained, std::uint64_t static_unsupported,
-                     std::uint32_t static_clusters, const BlobCellCounts& blobs) const;
+                     double weighted_unsupported, std::uint32_t static_clusters, const BlobCellCounts& blobs) const;
   // The tile's entries of blob_hits_ (sorted) from `next` on, judged cell by cell; moves `next` past them.
   BlobCellCounts judge_blob_cells(TileKey key, std::size_t& next) const;
   // The map's horizon around the sensor into horizon_m_ (coverage_* settings).

@@ -93,6 +93,13 @@ Status TileMismatchSettings::validate() const {
   if (!(survey_seen_surface_min_distance_m >= 0.0 && survey_seen_surface_min_distance_m <= 1000.0)) {
     return InvalidArgument("mismatch: survey_seen_surface_min_distance_m in [0, 1000]");
   }
+  const NewStructureRangeWeight& rw = new_structure_range_weight;
+  if (!(rw.reference_range_m >= 0.0 && rw.reference_range_m <= 1000.0) ||
+      !(rw.max_weight >= 1.0 && rw.max_weight <= 1000.0) || rw.min_clusters < 1) {
+    return InvalidArgument(
+        "mismatch: new_structure_range_reference_m in [0, 1000], new_structure_max_range_weight in [1, 1000], "
+        "new_structure_range_min_clusters >= 1");
+  }
   if (!std::isfinite(unix_offset_s) || !(ok_report_interval_s >= 0.0)) {
     return InvalidArgument("mismatch: unix_offset_s finite, ok_report_interval_s >= 0");
   }

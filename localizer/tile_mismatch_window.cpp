@@ -235,8 +235,8 @@ TileMismatchMonitor::BlobCellCounts TileMismatchMonitor::judge_blob_cells(TileKe
 }
 
 double TileMismatchMonitor::strength_of(const WindowCounts& w, std::uint64_t static_unexplained,
-                                        std::uint64_t static_unsupported, std::uint32_t static_clusters,
-                                        const BlobCellCounts& blobs) const {
+                                        std::uint64_t static_unsupported, double weighted_unsupported,
+                                        std::uint32_t static_clusters, const BlobCellCounts& blobs) const {
   const TileMismatchSettings& s = settings_;
   // A symptom without enough data to be measured says nothing: -1 (ok).
   double strength = -1.0;
@@ -257,9 +257,17 @@ double TileMismatchMonitor::strength_of(const WindowCounts& w, std::uint64_t sta
     if (w.violating_rays < s.min_violating_rays) v = std::min(v, kFewRaysStrength);
     strength = std::max(strength, v);
   }
-  const double structure =
+  double structure =
       excess(static_cast<double>(static_unsupported), static_cast<double>(s.suspect_new_structure_points),
              static_cast<double>(s.broken_new_structure_points));
+  if (s.new_structure_range_weight.enabled() && static_clusters >= s.new_structure_range_weight.min_clusters) {
+    // Far returns weighted by the surface they stand for; a few of them
+    // alone at most just under one broken window (as few violating rays).
+    double far = excess(weighted_unsupported, static_cast<double>(s.suspect_new_structure_points),
+                        static_cast<double>(s.broken_new_structure_points));
+    if (static_unsupported < s.broken_new_structure_points) far = std::min(far, kFewRaysStrength);
+    structure = std::max(structure, far);
+  }
   // The two place counts speak only when suspect or worse: a few clusters
   // of new static voxels, or a blob cell or two (a small box that fits in
   // one cell is one blob however close), are what intact tiles show, no
@@ -335,6 +343,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     // most of the tile's points, all unexplained; it never stays in a fine
     // voxel for min_static_scans scans. Only static ones count.
     std::uint64_t static_unsupported = 0;
+    double weighted_unsupported = 0.0;  // ...by range (new_structure_range_weight)
     std::uint64_t static_unexplained = 0;
     std::uint64_t vegetation_points = 0;
     NewObservations fresh;
@@ -390,6 +399,15 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     for (std::size_t i = 0; i < static_voxels_.size(); ++i) {
       const auto [points_in_voxel, unexplained_in_voxel] = static_counts_[i];
       static_unsupported += points_in_voxel;
+      if (settings_.new_structure_range_weight.enabled()) {
+        const VoxelKey k = VoxelKey::unpack(static_voxels_[i]);
+        const Eigen::Vector3d centre = (Eigen::Vector3d(k.ix, k.iy, k.iz) + Eigen::Vector3d::Constant(0.5)) * res;
+        weighted_unsupported +=
+            static_cast<double>(points_in_voxel) *
+            settings_.new_structure_range_weight.weight_at_range2((centre - last_sensor_m_).squaredNorm());
+      } else {
+        weighted_unsupported += static_cast<double>(points_in_voxel);
+      }
       static_unexplained += unexplained_in_voxel;
       if (unexplained_in_voxel > 0 && track.counted_places.contains(static_voxels_[i])) {
         fresh.points -= std::min<std::uint64_t>(fresh.points, points_in_voxel);  // a counted place seen again
@@ -413,8 +431,9 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     // ratio would dilute it in a busy tile).
     const std::uint32_t static_clusters = window_test ? count_static_clusters() : 0;
     const BlobCellCounts blobs = window_test ? judge_blob_cells(key, next_blob_hit) : BlobCellCounts{};
-    const double strength =
-        window_test ? strength_of(w, static_unexplained, static_unsupported, static_clusters, blobs) : -1.0;
+    const double strength = window_test ? strength_of(w, static_unexplained, static_unsupported, weighted_unsupported,
+                                                      static_clusters, blobs)
+                                        : -1.0;
     TileJudgement evidence = strength >= 1.0   ? TileJudgement::kBroken
                              : strength >= 0.0 ? TileJudgement::kSuspect
                                                : TileJudgement::kOk;
@@ -529,6 +548,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         {"unsupported", w.unsupported},
         {"no_octree", w.no_octree},
         {"static_unsupported", static_unsupported},
+        {"static_unsupported_weighted", weighted_unsupported},
         {"static_clusters", static_clusters},
         {"blob_points", w.blob_points},
         {"blob_cells", blobs.blurred_cells},

@@ -249,6 +249,12 @@ void visit_mismatch(SettingsVisitor& v, TileMismatchSettings& s) {
     v.count("suspect_new_structure_clusters", s.suspect_new_structure_clusters, 0, kMaxCount,
             "clusters of them: suspect");
     v.count("broken_new_structure_clusters", s.broken_new_structure_clusters, 0, kMaxCount, "clusters of them: broken");
+    v.number("new_structure_range_reference_m", s.new_structure_range_weight.reference_range_m, non_negative(),
+             "m, new static returns beyond this count (r / this)^2 each (0: off)");
+    v.number("new_structure_max_range_weight", s.new_structure_range_weight.max_weight, non_negative(),
+             "largest weight of one far new static return");
+    v.count("new_structure_range_min_clusters", s.new_structure_range_weight.min_clusters, 1, kMaxCount,
+            "clusters of new structure the range weight needs");
     v.number("suspect_static_unsupported_ratio", s.suspect_static_unsupported_ratio, fraction(),
              "share static and unsupported: suspect");
     v.number("broken_static_unsupported_ratio", s.broken_static_unsupported_ratio, fraction(),
