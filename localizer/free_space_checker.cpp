@@ -631,11 +631,12 @@ void FreeSpaceChecker::seen_through_foliage(const Eigen::Vector3d& origin_m,
 void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std::size_t max_viewpoints,
                                           const std::vector<Eigen::Vector3d>& points_m,
                                           const std::vector<std::uint8_t>& ask, std::vector<std::uint8_t>& hidden,
-                                          const std::vector<std::uint64_t>* seen_now,
-                                          double seen_min_distance_m) const {
+                                          const std::vector<std::uint64_t>* seen_now, double seen_min_distance_m,
+                                          const std::vector<Eigen::Vector3f>* face_normals) const {
   hidden.assign(points_m.size(), 0);
   if (seen_now && seen_now->empty()) seen_now = nullptr;
   if (ask.size() != points_m.size()) return;
+  if (face_normals && face_normals->size() != points_m.size()) face_normals = nullptr;
   if (fallback && fallback->empty()) fallback = nullptr;
   std::vector<std::pair<TileKey, std::shared_ptr<const TileTree>>> trees;
   {
@@ -720,6 +721,8 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std:
             if (!ask[i]) continue;
             const SurveyViewpoints* viewpoints = viewpoints_of(points_m[i]);
             if (!viewpoints) continue;  // nothing known of the survey here: judged as seen
+            reach.face_normal =
+                face_normals ? Eigen::Vector3d((*face_normals)[i].cast<double>()) : Eigen::Vector3d::Zero();
             viewpoints->reaching(points_m[i], max_viewpoints, sights, reach);
             const TileKey place_tile{static_cast<std::int32_t>(std::floor(points_m[i].x() / tile_size_m_)),
                                      static_cast<std::int32_t>(std::floor(points_m[i].y() / tile_size_m_))};

@@ -288,11 +288,14 @@ class FreeSpaceChecker {
   // seen_now (may be null): surfaces this run has seen where the map has
   // none (VoxelKey::packed at resolution_m, sorted), which stop a line of
   // sight as a mapped surface does (seen_surfaces.hpp), except in the
-  // point's own tile and within seen_min_distance_m of it.
+  // point's own tile and within seen_min_distance_m of it. face_normals
+  // (per point, zero where unknown): only viewpoints in front of the steep
+  // face a point lies on reach it (SurveyReach::face_normal).
   void hidden_from_survey(const SurveyViewpoints* fallback, std::size_t max_viewpoints,
                           const std::vector<Eigen::Vector3d>& points_m, const std::vector<std::uint8_t>& ask,
                           std::vector<std::uint8_t>& hidden, const std::vector<std::uint64_t>* seen_now = nullptr,
-                          double seen_min_distance_m = 0.0) const;
+                          double seen_min_distance_m = 0.0,
+                          const std::vector<Eigen::Vector3f>* face_normals = nullptr) const;
 
   // Whether a permeable (volumetric) voxel of a resident tile lies within
   // radius_voxels (Chebyshev) of the voxel holding p_m: foliage near it.

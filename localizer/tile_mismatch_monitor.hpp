@@ -116,6 +116,7 @@
 #include "localizer/free_space_checker.hpp"
 #include "localizer/ndt_target.hpp"
 #include "localizer/new_structure_scatter.hpp"
+#include "localizer/ring_trace_faces.hpp"
 #include "localizer/seen_surfaces.hpp"
 #include "storage/status.hpp"
 #include "storage/tile_cloud.hpp"
@@ -298,6 +299,12 @@ struct TileMismatchSettings {
   // point's own, which a line reaching it at 2 deg runs within a 0.4 m
   // voxel of for its last 11 m.
   double survey_seen_surface_min_distance_m = 10.0;
+  // ...and only from viewpoints in front of the steep face a point lies on,
+  // where the scan's ring traced one (localizer/ring_trace_faces.hpp): a
+  // kerb face seen from the street side was never sampled by a survey
+  // beam that came from the sidewalk side, which meets the sidewalk first.
+  bool survey_sees_traced_faces_from_front = true;
+  RingTraceFaceSettings traced_faces;
   int coverage_bins = 180;
   double coverage_margin_m = 2.0;
   double coverage_min_range_m = 25.0;
@@ -634,6 +641,8 @@ class TileMismatchMonitor {
   std::vector<BlobHit> blob_hits_;
   std::vector<float> horizon_m_;                                          // per azimuth sector, this scan's
   std::vector<std::uint8_t> unjudged_, ask_, foliage_, hidden_;           // per hit: why its absence is no evidence
+  RingTraceFaces traced_faces_;                                           // and its scratch
+  std::vector<Eigen::Vector3f> face_normals_;                             // per hit: the traced face's, else zero
   std::vector<std::uint64_t> static_voxels_;                              // per tile-window, reused
   std::vector<std::pair<std::uint64_t, std::uint64_t>> static_counts_;    // per static voxel: points, unexplained
   std::vector<std::uint32_t> static_cluster_of_;                          // per static voxel: its cluster

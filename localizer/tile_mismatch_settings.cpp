@@ -93,6 +93,13 @@ Status TileMismatchSettings::validate() const {
   if (!(survey_seen_surface_min_distance_m >= 0.0 && survey_seen_surface_min_distance_m <= 1000.0)) {
     return InvalidArgument("mismatch: survey_seen_surface_min_distance_m in [0, 1000]");
   }
+  if (!(traced_faces.radius_m > 0.0 && traced_faces.radius_m <= 10.0) || traced_faces.min_points < 3 ||
+      !(traced_faces.max_line_spread >= 0.0 && traced_faces.max_line_spread < 1.0) ||
+      !(traced_faces.max_ray_angle_deg >= 0.0 && traced_faces.max_ray_angle_deg < 90.0)) {
+    return InvalidArgument(
+        "mismatch: traced faces need a radius in (0, 10] m, >= 3 points, a line spread in [0, 1) and a ray "
+        "angle in [0, 90) deg");
+  }
   if (!std::isfinite(unix_offset_s) || !(ok_report_interval_s >= 0.0)) {
     return InvalidArgument("mismatch: unix_offset_s finite, ok_report_interval_s >= 0");
   }

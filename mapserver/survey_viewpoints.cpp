@@ -122,6 +122,7 @@ void SurveyViewpoints::reaching(const Eigen::Vector3d& p_m, std::size_t max_coun
       for (const std::uint32_t i : it->second) {
         const SurveyViewpoint& v = viewpoints_[i];
         if ((v.position_m - p_m).squaredNorm() > v.max_range_m * v.max_range_m) continue;
+        if (!reach.face_normal.isZero() && reach.face_normal.dot(v.position_m - p_m) <= 0.0) continue;
         Eigen::Vector3d aim = p_m;
         const bool along_beam = v.beams >= 2 && reach.beam_pattern;
         if (along_beam) {

@@ -65,6 +65,11 @@ struct SurveyReach {
   // sample_reach_m of it. A beam passing under the place meets whatever
   // stands there below its top, so it keeps the vertical reach.
   bool tops_need_a_descending_beam = true;
+  // The normal of the steep face the place lies on, where the robot's scan
+  // traced one (localizer/ring_trace_faces.hpp), else zero: a viewpoint
+  // behind the face or in its plane did not sample it, since its beam met
+  // what the face bounds (a kerb's sidewalk, grazed without a return) first.
+  Eigen::Vector3d face_normal = Eigen::Vector3d::Zero();
 };
 
 // A line of sight to test: from a viewpoint to where its beam passed the

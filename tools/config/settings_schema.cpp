@@ -292,6 +292,12 @@ void visit_mismatch(SettingsVisitor& v, TileMismatchSettings& s) {
            "survey lines of sight stop at static surfaces this run saw where the map has none");
     v.number("survey_seen_surface_min_distance_m", s.survey_seen_surface_min_distance_m, non_negative(),
              "m, ...farther than this from the point");
+    v.flag("survey_sees_traced_faces_from_front", s.survey_sees_traced_faces_from_front,
+           "only survey viewpoints in front of a steep face the scan's ring traced reach its points");
+    v.number("traced_face_radius_m", s.traced_faces.radius_m, positive(10.0),
+             "m, a point's neighbours in the scan that give its traced face");
+    v.number("traced_face_max_ray_angle_deg", s.traced_faces.max_ray_angle_deg, positive(90.0),
+             "deg, a traced line this close to the ray is a steep face (a level surface's is square to it)");
     v.count("coverage_bins", s.coverage_bins, 0, 3600, "azimuth sectors of the map's horizon (0: off)");
     v.number("coverage_margin_m", s.coverage_margin_m, non_negative(),
              "m, points beyond horizon minus this say nothing");
