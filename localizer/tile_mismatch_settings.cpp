@@ -100,6 +100,13 @@ Status TileMismatchSettings::validate() const {
         "mismatch: new_structure_range_reference_m in [0, 1000], new_structure_max_range_weight in [1, 1000], "
         "new_structure_range_min_clusters >= 1");
   }
+  if (!(traced_faces.radius_m > 0.0 && traced_faces.radius_m <= 10.0) || traced_faces.min_points < 3 ||
+      !(traced_faces.max_line_spread >= 0.0 && traced_faces.max_line_spread < 1.0) ||
+      !(traced_faces.max_ray_angle_deg >= 0.0 && traced_faces.max_ray_angle_deg < 90.0)) {
+    return InvalidArgument(
+        "mismatch: traced faces need a radius in (0, 10] m, >= 3 points, a line spread in [0, 1) and a ray "
+        "angle in [0, 90) deg");
+  }
   if (!std::isfinite(unix_offset_s) || !(ok_report_interval_s >= 0.0)) {
     return InvalidArgument("mismatch: unix_offset_s finite, ok_report_interval_s >= 0");
   }
