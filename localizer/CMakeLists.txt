@@ -7,6 +7,7 @@ fleetmap_add_library(localizer
   free_space_checker.cpp
   free_space_settings.cpp
   free_space_tiles.cpp
+  free_space_voxel_context.cpp
   gnss_multipath_guard.cpp
   horizon_sectors.cpp
   gnss_guarded_fusion.cpp

@@ -298,6 +298,18 @@ class FreeSpaceChecker {
   // radius_voxels (Chebyshev) of the voxel holding p_m: foliage near it.
   bool permeable_near(const Eigen::Vector3d& p_m, int radius_voxels) const;
 
+  // What the map holds around one voxel named by its packed key (as
+  // ViolatedVoxel names it), within radius_voxels (Chebyshev, itself
+  // excluded): for a caller that weighs a violation by what the survey saw
+  // there (free_space_voxel_context.cpp). Zero counts where no tile is resident.
+  struct VoxelContext {
+    std::uint32_t points = 0;     // map points in the voxel itself
+    bool planar = false;          // ...with a normal (a surface patch)
+    std::uint32_t occupied = 0;   // occupied voxels around it
+    std::uint32_t permeable = 0;  // ...of which permeable (foliage)
+  };
+  VoxelContext voxel_context(std::uint64_t packed_key, int radius_voxels) const;
+
  private:
   struct TileTree;
   struct Scratch;

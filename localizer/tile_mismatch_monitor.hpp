@@ -384,6 +384,19 @@ struct TileMismatchSettings {
   double violated_place_condemn_llr = 0.0;
   double place_violation_rate_intact = 0.005;
   double place_violation_rate_broken = 0.05;
+  // A violated voxel inside a scattering volume the survey saw is no new
+  // place: foliage lets a share of the rays through its sparse voxels
+  // (Beer-Lambert), the ones too sparse for the volume test and those
+  // beyond the fringe rule's 3x3x3 block (FreeSpaceSettings::foliage_fringe)
+  // alike, a new voxel per window as the viewpoint moves. The survey's own
+  // points say where that is: of the occupied voxels within
+  // place_foliage_radius_voxels (Chebyshev) at least place_foliage_min_voxels
+  // and place_foliage_min_share are permeable. Displaced map points make a
+  // few permeable voxels among many solid ones and stay places. Rays through
+  // such voxels only leave the trials (no evidence either way). 0 radius: off.
+  int place_foliage_radius_voxels = 2;
+  std::uint32_t place_foliage_min_voxels = 2;
+  double place_foliage_min_share = 0.25;
   // Consecutive ok windows to trust a broken tile again. Long (10 s): a
   // tile seen broken stays out of the match for the rest of the pass, as a
   // wrongly excluded intact tile costs little and a wrongly re-admitted
@@ -584,12 +597,16 @@ class TileMismatchMonitor {
   // What a window's violations bring beyond the tile's counted violated
   // places, and their log-likelihood ratio (violated_place_condemn_llr).
   struct PlaceObservations {
-    std::uint32_t trials = 0;      // rays less those violating counted places only
-    std::uint32_t new_rays = 0;    // rays violating a new place
-    std::uint32_t new_places = 0;  // distinct new violated voxels
+    std::uint32_t trials = 0;          // rays less those violating counted places only
+    std::uint32_t new_rays = 0;        // rays violating a new place
+    std::uint32_t new_places = 0;      // distinct new violated voxels that count as places
+    std::uint32_t foliage_places = 0;  // new violated voxels in the survey's foliage (no places)
+    std::uint32_t excused_rays = 0;    // rays whose new violated voxels are all such (out of the trials)
   };
   PlaceObservations violated_places_of(WindowCounts& w, const TileTrack& track);
   double place_step(const PlaceObservations& o) const;
+  // Whether a new violated voxel lies in foliage the survey saw (place_foliage_*).
+  bool in_survey_foliage(std::uint64_t key) const;
   // A window's strongest symptom, scored 0 at suspect and 1 at broken (see above).
   double strength_of(const WindowCounts& w, std::uint64_t static_unexplained, std::uint64_t static_unsupported,
                      std::uint32_t static_clusters, const BlobCellCounts& blobs) const;
@@ -629,6 +646,7 @@ class TileMismatchMonitor {
   std::vector<FreeSpaceChecker::PointSupport> support_;
   std::vector<ViolatedVoxel> violated_;             // check()'s of the scan
   std::vector<std::uint64_t> new_violated_places_;  // per tile-window, reused
+  std::vector<std::uint8_t> place_counts_;          // per new violated voxel: whether it is a place
   // (tile, packed NDT voxel key) of the window's points in blob cells,
   // sorted when the window closes to count each tile's different cells.
   std::vector<BlobHit> blob_hits_;

@@ -48,6 +48,12 @@ Status TileMismatchSettings::validate() const {
         "mismatch: violated_place_condemn_llr finite and >= 0, 0 < place_violation_rate_intact < "
         "place_violation_rate_broken < 1");
   }
+  if (place_foliage_radius_voxels < 0 || place_foliage_radius_voxels > 4 || place_foliage_min_voxels < 1 ||
+      place_foliage_min_voxels > 728 || !(place_foliage_min_share >= 0.0 && place_foliage_min_share <= 1.0)) {
+    return InvalidArgument(
+        "mismatch: place_foliage_radius_voxels in [0, 4], place_foliage_min_voxels in [1, 728], "
+        "place_foliage_min_share in [0, 1]");
+  }
   if (!ratio_ok(suspect_static_unsupported_ratio, broken_static_unsupported_ratio)) {
     return InvalidArgument("mismatch: need 0 <= suspect <= broken <= 1 static unsupported ratios");
   }

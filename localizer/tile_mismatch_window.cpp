@@ -75,32 +75,59 @@ double TileMismatchMonitor::observation_step(const WindowCounts& w, const NewObs
 
 TileMismatchMonitor::PlaceObservations TileMismatchMonitor::violated_places_of(WindowCounts& w,
                                                                                const TileTrack& track) {
-  // By ray, then voxel: a ray is new evidence when one of its violated
-  // voxels is not yet counted; the window's new voxels are its new places.
+  // The window's new violated voxels (not yet counted), sorted: the
+  // candidates for new places.
   PlaceObservations o;
   new_violated_places_.clear();
   auto& v = w.violations;
   std::sort(v.begin(), v.end());
-  std::uint32_t rays_on_counted_places = 0;
-  for (std::size_t b = 0; b < v.size();) {
-    std::size_t e = b;
-    bool fresh = false;
-    for (; e < v.size() && v[e].first == v[b].first; ++e) {
-      if (!track.violated_places.contains(v[e].second)) {
-        fresh = true;
-        new_violated_places_.push_back(v[e].second);
-      }
-    }
-    ++(fresh ? o.new_rays : rays_on_counted_places);
-    b = e;
+  for (const auto& crossing : v) {
+    if (!track.violated_places.contains(crossing.second)) new_violated_places_.push_back(crossing.second);
   }
   std::sort(new_violated_places_.begin(), new_violated_places_.end());
   new_violated_places_.erase(std::unique(new_violated_places_.begin(), new_violated_places_.end()),
                              new_violated_places_.end());
-  o.new_places = static_cast<std::uint32_t>(new_violated_places_.size());
-  o.trials = w.rays - std::min(w.rays, rays_on_counted_places);
+  // Which of them are places: those not in the survey's foliage.
+  place_counts_.assign(new_violated_places_.size(), 1);
+  for (std::size_t i = 0; i < new_violated_places_.size(); ++i) {
+    const std::uint64_t key = new_violated_places_[i];
+    if (in_survey_foliage(key)) {
+      place_counts_[i] = 0;
+      ++o.foliage_places;
+    } else {
+      ++o.new_places;
+    }
+  }
+  // By ray: new evidence when one of its violated voxels is a new place;
+  // out of the trials when all are counted places or new voxels that are no
+  // place (seen again, or what foliage does: no evidence either way).
+  std::uint32_t rays_out = 0;
+  for (std::size_t b = 0; b < v.size();) {
+    std::size_t e = b;
+    bool fresh = false, excused = false;
+    for (; e < v.size() && v[e].first == v[b].first; ++e) {
+      const auto it = std::lower_bound(new_violated_places_.begin(), new_violated_places_.end(), v[e].second);
+      if (it == new_violated_places_.end() || *it != v[e].second) continue;  // a counted place
+      (place_counts_[static_cast<std::size_t>(it - new_violated_places_.begin())] ? fresh : excused) = true;
+    }
+    if (fresh) {
+      ++o.new_rays;
+    } else {
+      ++rays_out;
+      if (excused) ++o.excused_rays;
+    }
+    b = e;
+  }
+  o.trials = w.rays - std::min(w.rays, rays_out);
   o.new_rays = std::min(o.new_rays, o.trials);
   return o;
+}
+
+bool TileMismatchMonitor::in_survey_foliage(std::uint64_t key) const {
+  if (settings_.place_foliage_radius_voxels <= 0) return false;
+  const FreeSpaceChecker::VoxelContext c = checker_->voxel_context(key, settings_.place_foliage_radius_voxels);
+  return c.permeable >= settings_.place_foliage_min_voxels &&
+         static_cast<double>(c.permeable) >= settings_.place_foliage_min_share * static_cast<double>(c.occupied);
 }
 
 double TileMismatchMonitor::place_step(const PlaceObservations& o) const {
@@ -515,6 +542,8 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         {"violated_new_places", places.new_places},
         {"violated_new_rays", places.new_rays},
         {"violated_place_trials", places.trials},
+        {"violated_foliage_places", places.foliage_places},
+        {"violated_excused_rays", places.excused_rays},
         {"window_judged", window_test},
         {"tile_in_map", w.map.presence == TileMapState::Presence::kResident},
         {"scans", w.scans},

@@ -133,6 +133,97 @@ TEST(ViolatedPlaces, RaysThroughTheSamePlacesWindowAfterWindowAreOneObservation)
   EXPECT_LT(scene.monitor->place_evidence(TileKey{1, 0}), first_window_llr);
 }
 
+// The places test alone: the window test's sum and the joint test off.
+TileMismatchSettings places_alone() {
+  TileMismatchSettings s;
+  s.violated_place_condemn_llr = kPlaceCondemnLlr;
+  s.condemn_evidence = 1e9;  // judged and reported every window, never condemned by it
+  s.observation_condemn_llr = 0.0;
+  s.ok_report_interval_s = 0.0;
+  return s;
+}
+
+// Drives east along y = 2 m past tile (1,0), scanning `world`, for `windows`
+// windows; whether and when the tile was condemned, and its place counts.
+struct DrivePast {
+  std::vector<double> condemned_at;
+  std::uint64_t violating = 0, foliage_places = 0, new_places = 0;
+  bool places_condemn = false;
+};
+DrivePast drive_past(Scene& scene, const std::vector<WorldBox>& world, int windows) {
+  DrivePast out;
+  for (int k = 0; k < 5 * windows + 1; ++k) {
+    const Eigen::Isometry3d T = testing::pose_xyz_yaw(21.0 + 0.2 * k, 2.0, 1.5, 1.5707963267948966);
+    const double t = 0.05 + 0.1 * k;
+    auto update = scene.observe(testing::simulate_sweep(world, T), T, t);
+    EXPECT_TRUE(update.ok());
+    if (!update.ok()) break;
+    for (const MismatchReport& r : update->reports) {
+      if (r.key != TileKey{1, 0}) continue;
+      const auto d = nlohmann::json::parse(r.detail_json);
+      out.violating += d.at("violating_rays").get<std::uint64_t>();
+      out.foliage_places += d.at("violated_foliage_places").get<std::uint64_t>();
+      out.new_places += d.at("violated_new_places").get<std::uint64_t>();
+      out.places_condemn |= d.at("places_condemn").get<bool>();
+    }
+    for (const TileKey& key : update->became_broken) {
+      if (key == TileKey{1, 0}) out.condemned_at.push_back(t);
+    }
+  }
+  return out;
+}
+
+TEST(ViolatedPlaces, RaysThroughSparseVoxelsInTheSurveysFoliageAreNoPlaces) {
+  // The map: a row of crowns (x 20.4..38.8, y 8..12, z 0.5..3.5) and, 0.4-0.8 m south of it,
+  // twigs too sparse for the volume test and two voxels from the crown,
+  // beyond the fringe rule's 3x3x3 block. The crown is bare now: the rays
+  // to the north wall pass where the twigs were, new voxels of them window
+  // after window as the robot drives by. What foliage does (Beer-Lambert),
+  // as the survey's own points around them say; without the rule the
+  // twigs' voxels are places and condemn the tile.
+  const std::vector<testing::FoliageBox> crown{{{20.4, 8.0, 0.5}, {38.8, 12.0, 3.5}, 3.0}};
+  std::vector<Eigen::Vector3d> map = testing::sample_world(testing::two_tile_world(), 40.0, 3);
+  const auto leaves = testing::sample_foliage(crown, 1000.0, 8);
+  map.insert(map.end(), leaves.begin(), leaves.end());
+  for (double x = 20.45; x < 38.8; x += 0.1) {
+    for (double z = 0.55; z < 3.5; z += 0.1) map.push_back({x, 7.4, z});
+  }
+  TileMismatchSettings s = places_alone();
+  s.free_space.max_rays = 30;  // few rays a scan: each new place is crossed by a ray or two
+  TileMismatchSettings off = s;
+  off.place_foliage_radius_voxels = 0;
+  Scene without(map, off);
+  const DrivePast before = drive_past(without, testing::two_tile_world(), 12);
+  ASSERT_GT(before.violating, 0u);
+  EXPECT_TRUE(before.places_condemn) << before.violating << " violating, " << before.new_places << " places, "
+                                     << without.monitor->place_evidence(TileKey{1, 0}) << " nats";
+  ASSERT_FALSE(before.condemned_at.empty());
+  EXPECT_EQ(before.foliage_places, 0u);
+  Scene scene(map, s);
+  const DrivePast look = drive_past(scene, testing::two_tile_world(), 12);
+  EXPECT_GT(look.violating, 0u);
+  EXPECT_GT(look.foliage_places, look.new_places);
+  EXPECT_FALSE(look.places_condemn);
+  EXPECT_TRUE(look.condemned_at.empty());
+  EXPECT_LT(scene.monitor->place_evidence(TileKey{1, 0}), kPlaceCondemnLlr);
+}
+
+TEST(ViolatedPlaces, BadFoliageSettingsAreRefused) {
+  for (int radius : {-1, 5}) {
+    TileMismatchSettings s;
+    s.place_foliage_radius_voxels = radius;
+    EXPECT_EQ(TileMismatchMonitor::create(s, kTile).status().code(), StatusCode::kInvalidArgument) << radius;
+  }
+  for (double share : {-0.1, 1.5}) {
+    TileMismatchSettings s;
+    s.place_foliage_min_share = share;
+    EXPECT_EQ(TileMismatchMonitor::create(s, kTile).status().code(), StatusCode::kInvalidArgument) << share;
+  }
+  TileMismatchSettings s;
+  s.place_foliage_min_voxels = 0;
+  EXPECT_EQ(TileMismatchMonitor::create(s, kTile).status().code(), StatusCode::kInvalidArgument);
+}
+
 TEST(ViolatedPlaces, ANegativeThresholdIsRefused) {
   TileMismatchSettings s;
   s.violated_place_condemn_llr = -1.0;

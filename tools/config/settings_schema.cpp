@@ -328,6 +328,12 @@ void visit_mismatch(SettingsVisitor& v, TileMismatchSettings& s) {
              "violated places: share of rays through new violated places on an intact tile (upper tail)");
     v.number("place_violation_rate_broken", s.place_violation_rate_broken, fraction(),
              "violated places: share of rays through new violated places on a broken tile");
+    v.count("place_foliage_radius_voxels", s.place_foliage_radius_voxels, 0, 4,
+            "violated places: voxels around a violated voxel searched for the survey's foliage (0: off)");
+    v.count("place_foliage_min_voxels", s.place_foliage_min_voxels, 1, 728,
+            "violated places: permeable voxels there that make it foliage");
+    v.number("place_foliage_min_share", s.place_foliage_min_share, fraction(),
+             "violated places: share of the occupied voxels there that must be permeable");
     v.count("clear_after", s.clear_after, 1, 1'000'000, "ok windows in a row to trust a broken tile again");
     v.number("ok_report_interval_s", s.ok_report_interval_s, non_negative(),
              "s, report an ok tile at most this often (0: every window)");
