@@ -19,7 +19,7 @@
 namespace fleetmap {
 
 struct NewStructureRangeWeight {
-  double reference_range_m = 20.0;  // 0: off (every return counts 1)
+  double reference_range_m = 0.0;  // 0: off (every return counts 1)
   double max_weight = 4.0;
   std::uint32_t min_clusters = 4;
 
