@@ -16,7 +16,7 @@ namespace {
 
 TEST(NewStructureRangeWeight, GrowsAsTheSquareOfRangeBetweenOneAndTheCap) {
   NewStructureRangeWeight w;
-  EXPECT_FALSE(w.enabled());  // off by default
+  EXPECT_FALSE(w.enabled());                               // off by default
   EXPECT_DOUBLE_EQ(w.weight_at_range2(45.0 * 45.0), 1.0);  // off
   w.reference_range_m = 20.0;
   w.max_weight = 4.0;
