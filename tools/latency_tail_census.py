@@ -26,6 +26,9 @@ import math
 import os
 import sys
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from eval_map_health_table import fmt as table_fmt  # noqa: E402
+
 # Thresholds of the window test (TileMismatchSettings defaults).
 S = dict(min_points=40, min_rays=15, suspect_unexplained=0.12, broken_unexplained=0.25, suspect_violation=0.10,
          broken_violation=0.25, min_violating_rays=10, violation_reference_rays=100, suspect_violation_floor=0.04,
@@ -237,12 +240,8 @@ def census_run(dataset, log, detection, tile_size, name):
     return rows
 
 
-def fmt(v, n=1):
-    if v is None:
-        return "-"
-    if isinstance(v, float):
-        return f"{v:.{n}f}"
-    return str(v)
+def fmt(v):
+    return table_fmt(v, 1)
 
 
 def main():
