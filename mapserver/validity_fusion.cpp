@@ -32,10 +32,10 @@ Status check_positive(double v, const char* name) {
 // further suspect window adds to that sum rather than reading as "no
 // evidence either way". `condemns`: the window in which the test crossed
 // ("condemns": true, v5); `by_observations`: its per-observation test
-// crossed there on a window the window test judged too ("observations_condemn"
-// and "window_judged" true, v6). A crossing on a window too thin to judge
-// rests on thin windows the fusion never saw, which may be one stray patch
-// glimpsed window after window (the test sums windows as independent).
+// crossed there ("observations_condemn" true), on a window the window test
+// judged too ("window_judged" true, v6) or, with
+// `thin_windows` (v7), on any window: that test weighs its data whatever
+// the window's size, and counts a stray patch seen again as one place.
 struct DetectorVerdict {
   std::string evidence;
   bool condemns = false;
@@ -48,7 +48,7 @@ struct DetectorVerdict {
 // cost of every later upload to the tile.
 constexpr std::size_t kMaxVerdictDetailBytes = 64u << 10;
 
-std::optional<DetectorVerdict> detector_verdict(const std::string& detail_json) {
+std::optional<DetectorVerdict> detector_verdict(const std::string& detail_json, bool thin_windows) {
   if (detail_json.empty() || detail_json.size() > kMaxVerdictDetailBytes) return std::nullopt;
   // Only top-level members are read: nested values are dropped as they are
   // parsed, so a deeply nested detail costs no DOM.
@@ -72,8 +72,9 @@ std::optional<DetectorVerdict> detector_verdict(const std::string& detail_json) 
   v.condemns = v.evidence == "broken" && condemns != j.end() && condemns->is_boolean() && condemns->get<bool>();
   const auto by_observations = j.find("observations_condemn");
   const auto judged = j.find("window_judged");
+  const bool window_judged = judged != j.end() && judged->is_boolean() && judged->get<bool>();
   v.by_observations = v.condemns && by_observations != j.end() && by_observations->is_boolean() &&
-                      by_observations->get<bool>() && judged != j.end() && judged->is_boolean() && judged->get<bool>();
+                      by_observations->get<bool>() && (window_judged || thin_windows);
   return v;
 }
 
@@ -135,7 +136,7 @@ ReportAssessment assess_report(const MismatchReport& r, const TileHeadRef& head,
   // Step 1: noisy-OR of the cues (each cue alone can say at most its strength).
   double intact = 1.0;
   const std::optional<DetectorVerdict> verdict =
-      s.use_detector_verdict ? detector_verdict(r.detail_json) : std::nullopt;
+      s.use_detector_verdict ? detector_verdict(r.detail_json, s.observations_condemn_on_thin_windows) : std::nullopt;
   if (verdict) {
     const std::string& e = verdict->evidence;
     intact *= 1.0 - (e == "broken" ? s.verdict_broken : e == "suspect" ? s.verdict_suspect : 0.0);

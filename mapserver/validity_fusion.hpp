@@ -33,12 +33,13 @@
 //     detail_json "condemns": true) counts as condemning_report_weight
 //     reports (v5): the test summed that much evidence, and 3a removes the
 //     windows it summed. When the robot's per-observation test condemned
-//     ("observations_condemn": true) on a window the window test judged
-//     too ("window_judged": true) its quality is its pose term alone,
-//     and min_points does not apply to it (v6): that test has weighed how
-//     much the robot saw, rays included, and a tile condemned from afar on
-//     few points was otherwise flagged only 0.5-1 s later. A condemnation
-//     by the window test alone is discounted for its points as any report
+//     ("observations_condemn": true), on any window, judged by the window
+//     test or too thin for it (v7; v6 required "window_judged"), its
+//     quality is its pose term alone, and min_points does not apply to it:
+//     that test has weighed how much the robot saw, rays included, and a
+//     tile condemned from afar on few points was otherwise flagged only
+//     when a judged window arrived, 0.5-19 s later. A condemnation by the
+//     window test alone is discounted for its points as any report
 //     (docs/validity.md).
 //  4. Score = (w0 * 1 + sum w (1 - b)) / (w0 + sum w): a weighted mean of
 //     "intact" evidence with a prior pseudo-report of weight w0 for the
@@ -129,6 +130,16 @@ struct ValidityFusionSettings {
   // broken windows' worth of evidence (TileMismatchSettings::
   // condemn_evidence), whose own reports step 3a removes.
   double condemning_report_weight = 2.0;
+  // Step 3b (v7): a crossing of the per-observation test on a window too
+  // thin for the window test ("window_judged" false) is weighed as one on a
+  // judged window: pose term alone, not held by min_points. The test's
+  // log-likelihood ratios weigh every window's rays and points, however
+  // few, and a place it has counted adds nothing when seen again (session
+  // 15), which is what a thin crossing lacked in v6; the fusion's part is
+  // then to clear the tile on the ok windows that follow a wrong verdict.
+  // false: the v6 rule (discounted for the thin window's points, held until
+  // a judged window that is not ok arrives, 1.5-19 s later on heldout18).
+  bool observations_condemn_on_thin_windows = true;
 
   // Prior (step 4): the survey's weight, in units of full-quality reports.
   double prior_weight = 1.0;
@@ -290,6 +301,6 @@ TileFusionResult fuse_tile_reports(const std::vector<MismatchReport>& reports, c
 
 // Version tag written into evidence_json ("rule") so stored scores say which
 // rule produced them.
-inline constexpr const char* kValidityRuleVersion = "validity-fusion-v6";
+inline constexpr const char* kValidityRuleVersion = "validity-fusion-v7";
 
 }  // namespace fleetmap

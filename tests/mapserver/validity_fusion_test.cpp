@@ -428,13 +428,65 @@ TEST(ValidityFusion, ACondemningWindowOfFewPointsFlagsAtOnce) {
   EXPECT_FALSE(fuse({report("d2", true, false)}).flagged);
   // "observations_condemn" without the crossing ("condemns" false) is no condemnation.
   EXPECT_NEAR(assess_report(report("d3", false, true), kHeadV1, s).quality, plain.quality, 1e-12);
-  // Nor is a crossing on a window too thin for the window test.
+  // Under v6 a crossing on a window too thin for the window test was
+  // discounted and held (v7 below, ACrossingOnAThinWindowFlagsAtOnce).
   MismatchReport thin = report("d4", true, true);
   thin.detail_json.replace(thin.detail_json.find(R"("window_judged": true)"), 21, R"("window_judged": false)");
-  EXPECT_NEAR(assess_report(thin, kHeadV1, s).quality, plain.quality, 1e-12);
-  EXPECT_FALSE(fuse({thin}).flagged);
+  ValidityFusionSettings v6 = s;
+  v6.observations_condemn_on_thin_windows = false;
+  EXPECT_NEAR(assess_report(thin, kHeadV1, v6).quality, plain.quality, 1e-12);
+  EXPECT_FALSE(fuse({thin}, kHeadV1, v6).flagged);
   // A lost robot's condemnation still weighs little: the pose term stays.
   MismatchReport lost = report("f", true, true);
+  lost.pose_std_m = 0.5;
+  EXPECT_FALSE(fuse({lost}).flagged);
+}
+
+TEST(ValidityFusion, ACrossingOnAThinWindowFlagsAtOnce) {
+  // v7: campus-corrupt-s114 (2,-5) of heldout18, removed map points seen
+  // from ~40 m. The robot's per-observation test crossed 8 nats on a window
+  // of 17 points and no ray, too thin for the window test; thin windows are
+  // reported only when the tile's state changes, so the next report was the
+  // first judged window, 19 s later. The crossing weighs its data (the
+  // test's log-likelihood ratios): it flags on that window.
+  auto window = [](const std::string& uid, std::int64_t t_ms, std::uint64_t points, const std::string& evidence,
+                   const std::string& judgement, bool condemns, bool judged) {
+    MismatchReport r = scripted_report(uid, "r", t_ms, /*bad=*/false);
+    r.points_in_tile = points;
+    r.detail_json = R"({"stamp_s": 1.0, "evidence": ")" + evidence + R"(", "judgement": ")" + judgement +
+                    R"(", "condemns": )" + (condemns ? "true" : "false") + R"(, "observations_condemn": )" +
+                    (condemns ? "true" : "false") + R"(, "window_judged": )" + (judged ? "true" : "false") + "}";
+    return r;
+  };
+  const MismatchReport crossing = window("c", kT0Ms, 17, "suspect", "broken", true, /*judged=*/false);
+  const ValidityFusionSettings s;
+  ASSERT_LT(17u, s.min_points);
+  const ReportAssessment a = assess_report(crossing, kHeadV1, s);
+  EXPECT_TRUE(a.condemns);
+  EXPECT_GT(a.quality, 0.95);  // the pose term alone (pose std 0.05 m), not 17 / 67
+  const TileFusionResult at_once = fuse({crossing});
+  EXPECT_TRUE(at_once.flagged) << at_once.score;
+  EXPECT_EQ(at_once.flagged_by_report_id, crossing.id);
+  // The v6 rule waited for judged windows that were not ok, 19 s later.
+  ValidityFusionSettings v6 = s;
+  v6.observations_condemn_on_thin_windows = false;
+  EXPECT_FALSE(fuse({crossing}, kHeadV1, v6).flagged);
+  const MismatchReport judged1 = window("j1", kT0Ms + 19000, 301, "broken", "broken", false, true);
+  const MismatchReport judged2 = window("j2", kT0Ms + 19500, 301, "broken", "broken", false, true);
+  const TileFusionResult later = fuse({crossing, judged1, judged2}, kHeadV1, v6);
+  EXPECT_TRUE(later.flagged);
+  EXPECT_NE(later.flagged_by_report_id, crossing.id);
+  // A thin window that does not cross, or whose crossing is the window
+  // test's, is no such verdict.
+  EXPECT_FALSE(assess_report(window("n", kT0Ms, 17, "suspect", "suspect", false, false), kHeadV1, s).condemns);
+  // The fusion still absorbs a wrong crossing: the robot's ok windows of
+  // the tile (one every 5 s) clear it, as they clear any flag.
+  std::vector<MismatchReport> then_ok = {crossing};
+  for (int i = 1; i <= 6; ++i)
+    then_ok.push_back(window("ok" + std::to_string(i), kT0Ms + 5000 * i, 400, "ok", "broken", false, true));
+  EXPECT_FALSE(fuse(then_ok).flagged) << fuse(then_ok).score;
+  // A lost robot's thin crossing weighs little: it does not flag alone.
+  MismatchReport lost = crossing;
   lost.pose_std_m = 0.5;
   EXPECT_FALSE(fuse({lost}).flagged);
 }
