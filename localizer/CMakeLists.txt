@@ -8,6 +8,7 @@ fleetmap_add_library(localizer
   free_space_settings.cpp
   free_space_tiles.cpp
   free_space_voxel_context.cpp
+  survey_foliage_rays.cpp
   gnss_multipath_guard.cpp
   horizon_sectors.cpp
   gnss_guarded_fusion.cpp

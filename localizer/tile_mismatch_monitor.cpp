@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "localizer/mismatch_point_record.hpp"
+#include "localizer/survey_foliage_rays.hpp"
 #include "localizer/voxel_key.hpp"
 
 namespace fleetmap {
@@ -451,10 +452,17 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
   }
   // Free space: rays through the tiles' occupancy.
   const auto rays_start = std::chrono::steady_clock::now();
-  const bool name_violations = settings_.violated_place_condemn_llr > 0.0;
-  FLEETMAP_ASSIGN_OR_RETURN(std::vector<TileRayCounts> rays,
-                            checker_->check(sensor_m, hits_m_, &normals_, name_violations ? &violated_ : nullptr));
-  {
+  const bool place_test = settings_.violated_place_condemn_llr > 0.0;
+  const bool foliage_rays = settings_.survey_foliage_rays_are_vegetation && settings_.place_foliage_radius_voxels > 0;
+  FLEETMAP_ASSIGN_OR_RETURN(
+      std::vector<TileRayCounts> rays,
+      checker_->check(sensor_m, hits_m_, &normals_, place_test || foliage_rays ? &violated_ : nullptr));
+  if (foliage_rays) {
+    const SurveyFoliageTest foliage{settings_.place_foliage_radius_voxels, settings_.place_foliage_min_voxels,
+                                    settings_.place_foliage_min_share};
+    count_survey_foliage_rays_as_foliage(*checker_, foliage, violated_, rays);
+  }
+  if (place_test) {
     auto it = window_.end();
     for (const ViolatedVoxel& v : violated_) {
       if (it == window_.end() || it->first != v.tile) it = window_.find(v.tile);

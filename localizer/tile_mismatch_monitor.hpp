@@ -411,6 +411,11 @@ struct TileMismatchSettings {
   int place_foliage_radius_voxels = 2;
   std::uint32_t place_foliage_min_voxels = 2;
   double place_foliage_min_share = 0.25;
+  // ...and a ray whose every violating crossing of a tile lies in such
+  // foliage is a foliage ray (a vegetation change), not a violating one, in
+  // every test: a crown that lost its leaves lets the rays into the shell
+  // the survey saw (localizer/survey_foliage_rays.hpp).
+  bool survey_foliage_rays_are_vegetation = true;
   // Consecutive ok windows to trust a broken tile again. Long (10 s): a
   // tile seen broken stays out of the match for the rest of the pass, as a
   // wrongly excluded intact tile costs little and a wrongly re-admitted

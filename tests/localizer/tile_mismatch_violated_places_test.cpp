@@ -189,7 +189,8 @@ TEST(ViolatedPlaces, RaysThroughSparseVoxelsInTheSurveysFoliageAreNoPlaces) {
     for (double z = 0.55; z < 3.5; z += 0.1) map.push_back({x, 7.4, z});
   }
   TileMismatchSettings s = places_alone();
-  s.free_space.max_rays = 30;  // few rays a scan: each new place is crossed by a ray or two
+  s.free_space.max_rays = 30;                    // few rays a scan: each new place is crossed by a ray or two
+  s.survey_foliage_rays_are_vegetation = false;  // the places test's own rule alone (survey_foliage_rays_test.cpp)
   TileMismatchSettings off = s;
   off.place_foliage_radius_voxels = 0;
   Scene without(map, off);

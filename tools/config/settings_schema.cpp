@@ -346,6 +346,8 @@ void visit_mismatch(SettingsVisitor& v, TileMismatchSettings& s) {
             "violated places: permeable voxels there that make it foliage");
     v.number("place_foliage_min_share", s.place_foliage_min_share, fraction(),
              "violated places: share of the occupied voxels there that must be permeable");
+    v.flag("survey_foliage_rays_are_vegetation", s.survey_foliage_rays_are_vegetation,
+           "a ray whose every violating crossing lies in that foliage is a foliage ray, not a violation");
     v.count("clear_after", s.clear_after, 1, 1'000'000, "ok windows in a row to trust a broken tile again");
     v.number("ok_report_interval_s", s.ok_report_interval_s, non_negative(),
              "s, report an ok tile at most this often (0: every window)");
