@@ -173,8 +173,8 @@ struct TileMismatchSettings {
   std::uint32_t suspect_new_structure_clusters = 6;
   std::uint32_t broken_new_structure_clusters = 12;
   // The count above weighted by range (new_structure_range_weight.hpp): a
-  // return at r counts (r / reference)^2, in [1, max_weight], when the
-  // window's new structure is scattered over >= min_clusters places; such
+  // return of a level or rising ray at r counts (r / reference)^2, in [1,
+  // max_weight], in >= min_clusters places mostly seen by the survey; such
   // a count reaching broken on fewer than broken_new_structure_points real
   // returns is at most just under one broken window. reference 0: off.
   NewStructureRangeWeight new_structure_range_weight;

@@ -101,10 +101,13 @@ Status TileMismatchSettings::validate() const {
   }
   const NewStructureRangeWeight& rw = new_structure_range_weight;
   if (!(rw.reference_range_m >= 0.0 && rw.reference_range_m <= 1000.0) ||
-      !(rw.max_weight >= 1.0 && rw.max_weight <= 1000.0) || rw.min_clusters < 1) {
+      !(rw.max_weight >= 1.0 && rw.max_weight <= 1000.0) || rw.min_clusters < 1 ||
+      !(rw.min_elevation_deg >= -90.0 && rw.min_elevation_deg <= 90.0) ||
+      !(rw.max_hidden_share >= 0.0 && rw.max_hidden_share <= 1.0)) {
     return InvalidArgument(
         "mismatch: new_structure_range_reference_m in [0, 1000], new_structure_max_range_weight in [1, 1000], "
-        "new_structure_range_min_clusters >= 1");
+        "new_structure_range_min_clusters >= 1, new_structure_range_min_elevation_deg in [-90, 90], "
+        "new_structure_range_max_hidden_share in [0, 1]");
   }
   if (!(traced_faces.radius_m > 0.0 && traced_faces.radius_m <= 10.0) || traced_faces.min_points < 3 ||
       !(traced_faces.max_line_spread >= 0.0 && traced_faces.max_line_spread < 1.0) ||

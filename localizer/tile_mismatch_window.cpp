@@ -287,7 +287,7 @@ double TileMismatchMonitor::strength_of(const WindowCounts& w, std::uint64_t sta
   double structure =
       excess(static_cast<double>(static_unsupported), static_cast<double>(s.suspect_new_structure_points),
              static_cast<double>(s.broken_new_structure_points));
-  if (s.new_structure_range_weight.enabled() && static_clusters >= s.new_structure_range_weight.min_clusters) {
+  if (s.new_structure_range_weight.enabled() && weighted_unsupported > static_cast<double>(static_unsupported)) {
     // Far returns weighted by the surface they stand for; a few of them
     // alone at most just under one broken window (as few violating rays).
     double far = excess(weighted_unsupported, static_cast<double>(s.suspect_new_structure_points),
@@ -370,7 +370,8 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     // most of the tile's points, all unexplained; it never stays in a fine
     // voxel for min_static_scans scans. Only static ones count.
     std::uint64_t static_unsupported = 0;
-    double weighted_unsupported = 0.0;  // ...by range (new_structure_range_weight)
+    double weighted_unsupported = 0.0;        // ...by range (new_structure_range_weight)
+    std::uint64_t descending_unweighted = 0;  // far returns of descending rays, counted 1
     std::uint64_t static_unexplained = 0;
     std::uint64_t vegetation_points = 0;
     NewObservations fresh;
@@ -429,9 +430,14 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
       if (settings_.new_structure_range_weight.enabled()) {
         const VoxelKey k = VoxelKey::unpack(static_voxels_[i]);
         const Eigen::Vector3d centre = (Eigen::Vector3d(k.ix, k.iy, k.iz) + Eigen::Vector3d::Constant(0.5)) * res;
-        weighted_unsupported +=
-            static_cast<double>(points_in_voxel) *
-            settings_.new_structure_range_weight.weight_at_range2((centre - last_sensor_m_).squaredNorm());
+        const Eigen::Vector3d d = centre - last_sensor_m_;
+        const double range2 = d.squaredNorm();
+        const double weight =
+            settings_.new_structure_range_weight.weight_at_range2(range2, std::atan2(d.z(), d.head<2>().norm()));
+        weighted_unsupported += static_cast<double>(points_in_voxel) * weight;
+        if (weight == 1.0 && settings_.new_structure_range_weight.weight_at_range2(range2) > 1.0) {
+          descending_unweighted += points_in_voxel;
+        }
       } else {
         weighted_unsupported += static_cast<double>(points_in_voxel);
       }
@@ -457,6 +463,11 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     // parked container is a change whatever else the tile holds, while a
     // ratio would dilute it in a busy tile).
     const std::uint32_t static_clusters = window_test ? count_static_clusters() : 0;
+    // The range weight only where its returns stand for a surface the survey
+    // would have sampled (new_structure_range_weight.hpp); else they count 1.
+    const bool range_weighted = settings_.new_structure_range_weight.applies(
+        static_clusters, w.unsupported + w.no_octree, w.hidden_from_survey);
+    if (!range_weighted) weighted_unsupported = static_cast<double>(static_unsupported);
     const BlobCellCounts blobs = window_test ? judge_blob_cells(key, next_blob_hit) : BlobCellCounts{};
     const double strength = window_test ? strength_of(w, static_unexplained, static_unsupported, weighted_unsupported,
                                                       static_clusters, blobs)
@@ -578,6 +589,8 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         {"no_octree", w.no_octree},
         {"static_unsupported", static_unsupported},
         {"static_unsupported_weighted", weighted_unsupported},
+        {"static_unsupported_descending", descending_unweighted},
+        {"range_weighted", range_weighted},
         {"static_clusters", static_clusters},
         {"blob_points", w.blob_points},
         {"blob_cells", blobs.blurred_cells},

@@ -16,7 +16,8 @@ namespace {
 
 TEST(NewStructureRangeWeight, GrowsAsTheSquareOfRangeBetweenOneAndTheCap) {
   NewStructureRangeWeight w;
-  EXPECT_FALSE(w.enabled());                               // off by default
+  EXPECT_TRUE(w.enabled());  // on by default (20 m)
+  w.reference_range_m = 0.0;
   EXPECT_DOUBLE_EQ(w.weight_at_range2(45.0 * 45.0), 1.0);  // off
   w.reference_range_m = 20.0;
   w.max_weight = 4.0;
@@ -24,11 +25,35 @@ TEST(NewStructureRangeWeight, GrowsAsTheSquareOfRangeBetweenOneAndTheCap) {
   EXPECT_DOUBLE_EQ(w.weight_at_range2(20.0 * 20.0), 1.0);
   EXPECT_NEAR(w.weight_at_range2(30.0 * 30.0), 2.25, 1e-12);
   EXPECT_DOUBLE_EQ(w.weight_at_range2(45.0 * 45.0), 4.0);  // capped
+  // Per return: a rising or level ray is weighted, a descending one not.
+  const double deg = M_PI / 180.0;
+  EXPECT_DOUBLE_EQ(w.weight_at_range2(45.0 * 45.0, 1.0 * deg), 4.0);
+  EXPECT_DOUBLE_EQ(w.weight_at_range2(45.0 * 45.0, -1.3 * deg), 1.0);  // the demo's kerb-high top
+  w.min_elevation_deg = -90.0;
+  EXPECT_DOUBLE_EQ(w.weight_at_range2(45.0 * 45.0, -1.3 * deg), 4.0);  // any ray
+}
+
+// The weight stands for a surface only in several places and where the
+// survey saw most of the window's unmapped returns.
+TEST(NewStructureRangeWeight, AppliesOnlyWhereTheSurveySawMostOfTheUnmappedReturns) {
+  const NewStructureRangeWeight w{20.0, 4.0, 4, 0.0, 0.5};
+  EXPECT_TRUE(w.applies(4, 40, 10));
+  EXPECT_TRUE(w.applies(4, 0, 0));     // nothing unmapped at all: nothing holds it back
+  EXPECT_FALSE(w.applies(3, 40, 10));  // compact: one to three places
+  EXPECT_FALSE(w.applies(4, 36, 70));  // mostly hidden from the survey (urban-corrupt-s103 (4,-4))
+  EXPECT_TRUE(w.applies(4, 40, 40));   // half hidden: still weighted
+  NewStructureRangeWeight off = w;
+  off.reference_range_m = 0.0;
+  EXPECT_FALSE(off.applies(4, 40, 10));
 }
 
 TEST(NewStructureRangeWeight, BadSettingsAreRejected) {
-  for (const auto& bad : {NewStructureRangeWeight{-1.0, 4.0, 4}, NewStructureRangeWeight{20.0, 0.5, 4},
-                          NewStructureRangeWeight{20.0, 4.0, 0}, NewStructureRangeWeight{NAN, 4.0, 4}}) {
+  for (const auto& bad :
+       {NewStructureRangeWeight{-1.0, 4.0, 4}, NewStructureRangeWeight{20.0, 0.5, 4},
+        NewStructureRangeWeight{20.0, 4.0, 0}, NewStructureRangeWeight{NAN, 4.0, 4},
+        NewStructureRangeWeight{20.0, 4.0, 4, -91.0, 0.5}, NewStructureRangeWeight{20.0, 4.0, 4, 91.0, 0.5},
+        NewStructureRangeWeight{20.0, 4.0, 4, NAN, 0.5}, NewStructureRangeWeight{20.0, 4.0, 4, 0.0, 1.5},
+        NewStructureRangeWeight{20.0, 4.0, 4, 0.0, -0.1}}) {
     TileMismatchSettings s;
     s.new_structure_range_weight = bad;
     EXPECT_EQ(s.validate().code(), StatusCode::kInvalidArgument) << bad.reference_range_m << " " << bad.max_weight;
@@ -38,8 +63,8 @@ TEST(NewStructureRangeWeight, BadSettingsAreRejected) {
   EXPECT_TRUE(s.validate().ok());
 }
 
-// Five posts on an arc 12 m around the sensor, each as narrow as one
-// azimuth step and hit by one ring: a surface seen from afar through a few
+// Five posts on an arc 12 m around the sensor (at 1.5 m), each as narrow as
+// one azimuth step and hit by one ring (+1 deg, rising): a surface seen from afar through a few
 // rings, five places, about 25 new static points a window (under the
 // count's suspect 50, the clusters' suspect 6). With a reference range of
 // 5 m (12 m is then "far": weight 4) they are condemned; with the weight
@@ -69,12 +94,14 @@ Judged judge(const std::vector<WorldBox>& extra, double reference_range_m) {
   return j;
 }
 
-std::vector<WorldBox> far_posts() {
+// Bottom and top of the posts: the +1 deg ring meets them at 1.71 m
+// (rising: a face), the -1 deg ring at 1.29 m (descending).
+std::vector<WorldBox> far_posts(double bottom_m = 1.62, double top_m = 1.8) {
   std::vector<WorldBox> posts;
   for (int k = 0; k < 5; ++k) {
     const double a = (-40.0 + 11.2 * k) * M_PI / 180.0;
     const double x = kSensor.translation().x() + 12.0 * std::cos(a), y = kSensor.translation().y() + 12.0 * std::sin(a);
-    posts.push_back({{x - 0.08, y - 0.08, 1.62}, {x + 0.08, y + 0.08, 1.8}});
+    posts.push_back({{x - 0.08, y - 0.08, bottom_m}, {x + 0.08, y + 0.08, top_m}});
   }
   return posts;
 }
@@ -92,6 +119,20 @@ TEST(TileMismatchMonitor, FarScatteredNewStructureWeightedByRangeIsCondemned) {
   EXPECT_EQ(plain.static_points, weighted.static_points);
   EXPECT_DOUBLE_EQ(plain.weighted, static_cast<double>(plain.static_points));
   EXPECT_NE(plain.judgement, TileJudgement::kBroken);
+}
+
+TEST(TileMismatchMonitor, FarNewStructureOnlyDescendingRaysMeetIsNotWeightedByRange) {
+  // The same five posts lowered so that only the -1 deg ring meets them
+  // (1.2-1.38 m): returns of descending rays, as a ring grazing a kerb-high
+  // top 45 m away (the demo's second pass). Condemned before the rule
+  // (weighted as the rising ring's); not now.
+  const TileMismatchSettings defaults;
+  const Judged low = judge(far_posts(1.2, 1.38), 5.0);
+  EXPECT_GT(low.static_points, 0u);
+  EXPECT_LT(low.static_points, defaults.suspect_new_structure_points);
+  EXPECT_GE(low.clusters, defaults.new_structure_range_weight.min_clusters);
+  EXPECT_DOUBLE_EQ(low.weighted, static_cast<double>(low.static_points));
+  EXPECT_NE(low.judgement, TileJudgement::kBroken);
 }
 
 TEST(TileMismatchMonitor, FarCompactNewObjectIsNotWeightedByRange) {

@@ -255,6 +255,10 @@ void visit_mismatch(SettingsVisitor& v, TileMismatchSettings& s) {
              "largest weight of one far new static return");
     v.count("new_structure_range_min_clusters", s.new_structure_range_weight.min_clusters, 1, kMaxCount,
             "clusters of new structure the range weight needs");
+    v.number("new_structure_range_min_elevation_deg", s.new_structure_range_weight.min_elevation_deg,
+             closed(-90.0, 90.0), "deg, rays below this elevation (descending) are not weighted by range");
+    v.number("new_structure_range_max_hidden_share", s.new_structure_range_weight.max_hidden_share, fraction(),
+             "largest share of unmapped returns hidden from the survey the range weight allows");
     v.number("suspect_static_unsupported_ratio", s.suspect_static_unsupported_ratio, fraction(),
              "share static and unsupported: suspect");
     v.number("broken_static_unsupported_ratio", s.broken_static_unsupported_ratio, fraction(),
