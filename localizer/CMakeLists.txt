@@ -17,6 +17,7 @@ fleetmap_add_library(localizer
   imu_sample_gate.cpp
   map_matching.cpp
   map_target_manager.cpp
+  ray_selection.cpp
   methods/filtered_method.cpp
   methods/filtered_ndt_tracker.cpp
   methods/gnss_method.cpp

@@ -14,6 +14,7 @@
 
 #include "localizer/free_space_tile_tree.hpp"
 #include "localizer/horizon_sectors.hpp"
+#include "localizer/ray_selection.hpp"
 #include "localizer/voxel_column_index.hpp"
 #include "localizer/voxel_key.hpp"
 #include "localizer/voxel_ray_walk.hpp"
@@ -157,6 +158,8 @@ struct FreeSpaceChecker::Scratch {
   tbb::task_arena arena;
   tbb::enumerable_thread_specific<RayScratch> per_thread;
   std::vector<std::uint64_t> hit_keys;  // packed voxel keys of the scan's hits, sorted (support test)
+  std::vector<std::uint32_t> ray_hits;  // the hits rays are cast to (select_ray_hits)
+  std::vector<float> ray_weights;       // ...its scratch
   // The hit keys of the scans before this one (support_scans - 1 of
   // them), a ring whose oldest entry is recent_hit_keys[next_recent]; each
   // scan's list is swapped in, so no allocation once they have grown.
@@ -246,6 +249,15 @@ FreeSpaceChecker::FreeSpaceChecker(const FreeSpaceSettings& settings, double til
 
 FreeSpaceChecker::~FreeSpaceChecker() = default;
 
+void FreeSpaceChecker::select_rays(const Eigen::Vector3d& origin_m, const std::vector<Eigen::Vector3d>& hits_m,
+                                   std::vector<std::uint32_t>& chosen, std::vector<float>& weights) const {
+  RaySelectionSettings selection;
+  selection.max_rays = settings_.max_rays;
+  selection.range_exponent = settings_.ray_range_exponent;
+  selection.max_ray_length_m = settings_.max_ray_length_m;
+  select_ray_hits(selection, origin_m, hits_m, chosen, weights);
+}
+
 Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d& origin_m,
                                                            const std::vector<Eigen::Vector3d>& hits_m,
                                                            const std::vector<Eigen::Vector3f>* surface_normals,
@@ -271,12 +283,13 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
   const double edge_wide_radius =
       std::max(settings_.edge_radius_m, settings_.edge_sparse_radius_m);  // 0 (off): the narrow sphere only
   const double edge_wide_radius2 = edge_wide_radius * edge_wide_radius;
-  const std::size_t stride = ray_stride(hits_m.size());
-  const std::size_t rays = (hits_m.size() + stride - 1) / stride;
   const octomap::point3d origin(static_cast<float>(origin_m.x()), static_cast<float>(origin_m.y()),
                                 static_cast<float>(origin_m.z()));
   std::lock_guard<std::mutex> busy(scratch_->busy);
   auto& scratch = scratch_->per_thread;
+  std::vector<std::uint32_t>& ray_hits = scratch_->ray_hits;
+  select_rays(origin_m, hits_m, ray_hits, scratch_->ray_weights);
+  const std::size_t rays = ray_hits.size();
   for (RayScratch& local : scratch) {
     local.counts.clear();
     local.violated.clear();
@@ -311,7 +324,7 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, rays, 32), [&](const tbb::blocked_range<std::size_t>& range) {
       RayScratch& local = scratch.local();
       for (std::size_t r = range.begin(); r != range.end(); ++r) {
-        const std::size_t index = r * stride;
+        const std::size_t index = ray_hits[r];
         const Eigen::Vector3d d = hits_m[index] - origin_m;
         const double length = d.norm();
         if (!std::isfinite(length) || length > settings_.max_ray_length_m) continue;

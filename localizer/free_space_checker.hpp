@@ -165,8 +165,12 @@ struct FreeSpaceSettings {
   // Half a voxel: that beam's return would have landed in the place's own
   // voxel or the next, inside its support block.
   double survey_sample_reach_m = 0.2;
-  std::size_t max_rays = 600;  // per scan: the scan's rays are subsampled evenly to this
-  int num_threads = 0;         // ray casting threads; 0: TBB's default
+  std::size_t max_rays = 600;  // per scan: the scan's rays are subsampled to this
+  // How the max_rays are chosen (select_ray_hits): 0, every stride-th hit;
+  // > 0, with probability ~ range^this (2: equal area of surface a ray,
+  // the far tiles' share of the budget). Off: on by measurement only.
+  double ray_range_exponent = 0.0;
+  int num_threads = 0;  // ray casting threads; 0: TBB's default
 
   Status validate() const;
 };
@@ -244,8 +248,13 @@ class FreeSpaceChecker {
   Result<std::vector<TileRayCounts>> check(const Eigen::Vector3d& origin_m, const std::vector<Eigen::Vector3d>& hits_m,
                                            const std::vector<Eigen::Vector3f>* surface_normals = nullptr,
                                            std::vector<ViolatedVoxel>* violated = nullptr) const;
-  // check() casts the rays to hits_m[0], [stride], [2 stride], ... for this
-  // stride (>= 1), so a caller need only know the normals of those hits.
+  // The hits check() casts rays to from origin_m (select_ray_hits with
+  // these settings), ascending, so a caller need only know the normals of
+  // those. `weights` is scratch; no allocation once both have the capacity.
+  void select_rays(const Eigen::Vector3d& origin_m, const std::vector<Eigen::Vector3d>& hits_m,
+                   std::vector<std::uint32_t>& chosen, std::vector<float>& weights) const;
+  // With ray_range_exponent 0 those are hits_m[0], [stride], [2 stride], ...
+  // for this stride (>= 1).
   std::size_t ray_stride(std::size_t hits) const {
     return hits <= settings_.max_rays ? 1 : (hits + settings_.max_rays - 1) / settings_.max_rays;
   }

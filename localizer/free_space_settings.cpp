@@ -14,6 +14,9 @@ Status FreeSpaceSettings::validate() const {
     return InvalidArgument("free space: need margins >= 0 and a finite max_ray_length_m above the stop margin");
   }
   if (max_rays == 0) return InvalidArgument("free space: max_rays must be >= 1");
+  if (!(ray_range_exponent >= 0.0 && ray_range_exponent <= 4.0)) {
+    return InvalidArgument("free space: ray_range_exponent in [0, 4]");
+  }
   if (support_radius_voxels < 0 || support_radius_voxels > 3) {
     return InvalidArgument("free space: support_radius_voxels in [0, 3]");
   }

@@ -275,43 +275,43 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
   // Only the hits check() casts rays to need the normal of their surface,
   // and only those need the best-fitting cell; for the others the first
   // cell within the gate settles what the map says.
-  const std::size_t ray_stride = checker_->ray_stride(hits_m_.size());
+  checker_->select_rays(sensor_m, hits_m_, ray_hits_, ray_weights_);
   normals_.assign(hits_m_.size(), Eigen::Vector3f::Zero());
 
   // Per judged point: its tile and what the map says about it (parallel, no allocation).
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, hits_m_.size(), 1024),
-                    [&](const tbb::blocked_range<std::size_t>& range) {
-                      // The first multiple of ray_stride in the range: the hits check() casts rays to.
-                      std::size_t next_ray = (range.begin() + ray_stride - 1) / ray_stride * ray_stride;
-                      for (std::size_t h = range.begin(); h != range.end(); ++h) {
-                        PointVerdict& v = verdicts_[hit_points_[h]];
-                        const Eigen::Vector3d& p_map = hits_m_[h];
-                        v.tile = tile_of(p_map);
-                        const Eigen::Vector3d p_target = p_map - target.origin_m();
-                        const VoxelKey key = *target.key_of(p_target);
-                        const NdtTarget::Cell* own = find_cell(target, key);
-                        if (h == next_ray) {
-                          next_ray += ray_stride;
-                          const NdtTarget::Cell* cell = nullptr;
-                          const double m2 = best_mahalanobis2(target, p_target, key, own, cell);
-                          v.kind = m2 <= gate ? 1 : (std::isfinite(m2) ? 2 : 3);
-                          // The surface the ray ends on, for its free-space stop distance.
-                          if (v.kind == 1) normals_[h] = cell_normal(*cell);
-                        } else {
-                          v.kind = block_fit(target, p_target, key, own, gate);
-                        }
-                        // The blurred-map test judges the cell of the voxel the point
-                        // falls in (the best-fitting of 27 blurred cells is a lottery).
-                        const double thinnest = own ? blob_thinnest_variance(*own, settings_) : 0.0;
-                        v.in_blob = thinnest > 0.0;
-                        v.cell = key.packed();
-                        if (v.in_blob) {
-                          v.offset = (p_target - own->mean_m).cast<float>();
-                          v.ray = (p_map - sensor_m).normalized().cast<float>();
-                          v.cell_thinnest_variance = static_cast<float>(thinnest);
-                        }
-                      }
-                    });
+  tbb::parallel_for(
+      tbb::blocked_range<std::size_t>(0, hits_m_.size(), 1024), [&](const tbb::blocked_range<std::size_t>& range) {
+        // The first hit in the range that check() casts a ray to.
+        auto next_ray = std::lower_bound(ray_hits_.begin(), ray_hits_.end(), static_cast<std::uint32_t>(range.begin()));
+        for (std::size_t h = range.begin(); h != range.end(); ++h) {
+          PointVerdict& v = verdicts_[hit_points_[h]];
+          const Eigen::Vector3d& p_map = hits_m_[h];
+          v.tile = tile_of(p_map);
+          const Eigen::Vector3d p_target = p_map - target.origin_m();
+          const VoxelKey key = *target.key_of(p_target);
+          const NdtTarget::Cell* own = find_cell(target, key);
+          if (next_ray != ray_hits_.end() && *next_ray == h) {
+            ++next_ray;
+            const NdtTarget::Cell* cell = nullptr;
+            const double m2 = best_mahalanobis2(target, p_target, key, own, cell);
+            v.kind = m2 <= gate ? 1 : (std::isfinite(m2) ? 2 : 3);
+            // The surface the ray ends on, for its free-space stop distance.
+            if (v.kind == 1) normals_[h] = cell_normal(*cell);
+          } else {
+            v.kind = block_fit(target, p_target, key, own, gate);
+          }
+          // The blurred-map test judges the cell of the voxel the point
+          // falls in (the best-fitting of 27 blurred cells is a lottery).
+          const double thinnest = own ? blob_thinnest_variance(*own, settings_) : 0.0;
+          v.in_blob = thinnest > 0.0;
+          v.cell = key.packed();
+          if (v.in_blob) {
+            v.offset = (p_target - own->mean_m).cast<float>();
+            v.ray = (p_map - sensor_m).normalized().cast<float>();
+            v.cell_thinnest_variance = static_cast<float>(thinnest);
+          }
+        }
+      });
   // Per tile sums (few tiles: a cached linear lookup into the window map).
   struct ScanTileCounts {
     std::size_t points = 0;   // of this scan in the tile, for first_seen

@@ -658,6 +658,8 @@ class TileMismatchMonitor {
   std::vector<Eigen::Vector3d> hits_m_;
   std::vector<std::uint32_t> hit_points_;  // index into the scan's points of each of hits_m_
   std::vector<Eigen::Vector3f> normals_;   // per hit: its surface normal where check() casts a ray to it, else zero
+  std::vector<std::uint32_t> ray_hits_;    // the hits check() casts rays to (FreeSpaceChecker::select_rays)
+  std::vector<float> ray_weights_;         // ...its scratch
   std::vector<FreeSpaceChecker::PointSupport> support_;
   std::vector<ViolatedVoxel> violated_;             // check()'s of the scan
   std::vector<std::uint64_t> new_violated_places_;  // per tile-window, reused

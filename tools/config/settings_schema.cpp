@@ -218,6 +218,8 @@ void visit_free_space(SettingsVisitor& v, FreeSpaceSettings& s) {
     v.flag("foliage_fringe", s.foliage_fringe,
            "a crossing of a solid voxel beside a permeable one is foliage, not a violation");
     v.count("max_rays", s.max_rays, 1, kMaxCount, "rays cast per scan");
+    v.number("ray_range_exponent", s.ray_range_exponent, closed(0.0, 4.0),
+             "rays go to hits with probability ~ range^this, 2: equal area (0: every stride-th hit)");
   });
 }
 
