@@ -25,6 +25,7 @@
 #include "mapserver/store_tile_source.hpp"
 #include "tools/cli_args.hpp"
 #include "tools/commands.hpp"
+#include "tools/config/settings_file.hpp"
 #include "tools/dataset/dataset_reader.hpp"
 #include "tools/localize_settings.hpp"
 #include "tools/prefetched_stream.hpp"
@@ -48,6 +49,7 @@ struct BenchLocalizeOptions {
   bool no_overlap = false;
   bool json = false;
   std::string per_scan_csv;  // empty: none
+  std::string config;        // settings file (TOML), as `localize --config`; empty: none
 };
 
 // The stages of the table, in print order.
@@ -202,6 +204,10 @@ Status run_bench_localize(const BenchLocalizeOptions& o) {
   FLEETMAP_ASSIGN_OR_RETURN(auto tiles, StoreTileSource::open(store, o.map));
   FLEETMAP_ASSIGN_OR_RETURN(MapFrame frame, MapFrame::create(meta.origin));
   LocalizerSettings settings = localizer_settings_for_dataset(meta, *method, o.threads);
+  if (!o.config.empty()) {  // a setting's cost, without a rebuild
+    FLEETMAP_ASSIGN_OR_RETURN(SettingsFile file, SettingsFile::read(o.config));
+    FLEETMAP_RETURN_IF_ERROR(file.apply_to(settings));
+  }
   settings.detect_mismatch = o.detect_mismatch;
   if (o.no_overlap) settings.overlap_mismatch = false;
   if (settings.detect_mismatch) {
@@ -305,6 +311,7 @@ void add_bench_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_flag("--detect-mismatch", o->detect_mismatch, "Run the mismatch monitor as `localize --detect-mismatch`");
   cmd->add_flag("--no-overlap", o->no_overlap, "Run the stages in order (`localize --no-overlap`)");
   cmd->add_flag("--json", o->json, "Print the summary as JSON");
+  cmd->add_option("--config", o->config, "Settings file (TOML), as `localize --config`; flags win");
   cmd->add_option("--per-scan-csv", o->per_scan_csv, "Also write every scan's stage times (ms) to this CSV file");
   cmd->callback([o, &ctx] {
     const Status s = run_bench_localize(*o);
