@@ -137,9 +137,11 @@ struct ValidityFusionSettings {
   // few, and a place it has counted adds nothing when seen again (session
   // 15), which is what a thin crossing lacked in v6; the fusion's part is
   // then to clear the tile on the ok windows that follow a wrong verdict.
-  // false: the v6 rule (discounted for the thin window's points, held until
-  // a judged window that is not ok arrives, 1.5-19 s later on heldout18).
-  bool observations_condemn_on_thin_windows = true;
+  // false (the default): the v6 rule (discounted for the thin window's
+  // points, held until a judged window that is not ok arrives, 1.5-19 s
+  // later on heldout18). Off because on unseen runs thin crossings also
+  // fell on intact tiles, which v6 absorbs (docs/results.md, session 19).
+  bool observations_condemn_on_thin_windows = false;
 
   // Prior (step 4): the survey's weight, in units of full-quality reports.
   double prior_weight = 1.0;
@@ -301,6 +303,6 @@ TileFusionResult fuse_tile_reports(const std::vector<MismatchReport>& reports, c
 
 // Version tag written into evidence_json ("rule") so stored scores say which
 // rule produced them.
-inline constexpr const char* kValidityRuleVersion = "validity-fusion-v7";
+inline constexpr const char* kValidityRuleVersion = "validity-fusion-v6";
 
 }  // namespace fleetmap

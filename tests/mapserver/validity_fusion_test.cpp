@@ -459,12 +459,13 @@ TEST(ValidityFusion, ACrossingOnAThinWindowFlagsAtOnce) {
     return r;
   };
   const MismatchReport crossing = window("c", kT0Ms, 17, "suspect", "broken", true, /*judged=*/false);
-  const ValidityFusionSettings s;
+  ValidityFusionSettings s;
+  s.observations_condemn_on_thin_windows = true;  // opt-in (v7)
   ASSERT_LT(17u, s.min_points);
   const ReportAssessment a = assess_report(crossing, kHeadV1, s);
   EXPECT_TRUE(a.condemns);
   EXPECT_GT(a.quality, 0.95);  // the pose term alone (pose std 0.05 m), not 17 / 67
-  const TileFusionResult at_once = fuse({crossing});
+  const TileFusionResult at_once = fuse({crossing}, kHeadV1, s);
   EXPECT_TRUE(at_once.flagged) << at_once.score;
   EXPECT_EQ(at_once.flagged_by_report_id, crossing.id);
   // The v6 rule waited for judged windows that were not ok, 19 s later.
@@ -484,11 +485,11 @@ TEST(ValidityFusion, ACrossingOnAThinWindowFlagsAtOnce) {
   std::vector<MismatchReport> then_ok = {crossing};
   for (int i = 1; i <= 6; ++i)
     then_ok.push_back(window("ok" + std::to_string(i), kT0Ms + 5000 * i, 400, "ok", "broken", false, true));
-  EXPECT_FALSE(fuse(then_ok).flagged) << fuse(then_ok).score;
+  EXPECT_FALSE(fuse(then_ok, kHeadV1, s).flagged) << fuse(then_ok, kHeadV1, s).score;
   // A lost robot's thin crossing weighs little: it does not flag alone.
   MismatchReport lost = crossing;
   lost.pose_std_m = 0.5;
-  EXPECT_FALSE(fuse({lost}).flagged);
+  EXPECT_FALSE(fuse({lost}, kHeadV1, s).flagged);
 }
 
 TEST(ValidityFusion, ARobotsVerdictSupersedesItsOwnWindowsOfThePass) {
