@@ -5,6 +5,7 @@
 
 #include <Eigen/Geometry>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <set>
 #include <utility>
 #include <vector>
@@ -103,6 +104,29 @@ std::vector<MismatchReport> run_windows(Scene& scene, int windows, WorldAt world
     if (condemned_at && !update->became_broken.empty()) condemned_at->push_back(t);
   }
   return reports;
+}
+
+// Drives east along y = 2 m past tile (1,0) scanning `world` (what stands
+// today) for `windows` 0.5 s windows; `on_report(detail)` sees the parsed
+// detail of every report of that tile. Returns when the tile was condemned.
+template <typename OnReport>
+std::vector<double> drive_east_past_tile_1_0(Scene& scene, const std::vector<WorldBox>& world, int windows,
+                                             OnReport on_report) {
+  std::vector<double> condemned_at;
+  for (int k = 0; k < 5 * windows + 1; ++k) {
+    const Eigen::Isometry3d T = testing::pose_xyz_yaw(21.0 + 0.2 * k, 2.0, 1.5, 1.5707963267948966);
+    const double t = 0.05 + 0.1 * k;
+    auto update = scene.observe(testing::simulate_sweep(world, T), T, t);
+    EXPECT_TRUE(update.ok());
+    if (!update.ok()) break;
+    for (const MismatchReport& r : update->reports) {
+      if (r.key == TileKey{1, 0}) on_report(nlohmann::json::parse(r.detail_json));
+    }
+    for (const TileKey& key : update->became_broken) {
+      if (key == TileKey{1, 0}) condemned_at.push_back(t);
+    }
+  }
+  return condemned_at;
 }
 
 }  // namespace fleetmap

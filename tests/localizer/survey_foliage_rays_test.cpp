@@ -19,28 +19,16 @@ struct DriveBy {
   std::uint64_t rays = 0, violating = 0, foliage = 0, suspect_windows = 0;
 };
 
-// Drives east along y = 2 m past tile (1,0) scanning `world` (what stands
-// today), every window reported.
+// Drives east past tile (1,0) scanning `world` (what stands today), every
+// window reported.
 DriveBy drive_by(Scene& scene, const std::vector<WorldBox>& world, int windows) {
   DriveBy out;
-  for (int k = 0; k < 5 * windows + 1; ++k) {
-    const Eigen::Isometry3d T = testing::pose_xyz_yaw(21.0 + 0.2 * k, 2.0, 1.5, 1.5707963267948966);
-    const double t = 0.05 + 0.1 * k;
-    auto update = scene.observe(testing::simulate_sweep(world, T), T, t);
-    EXPECT_TRUE(update.ok());
-    if (!update.ok()) break;
-    for (const MismatchReport& r : update->reports) {
-      if (r.key != TileKey{1, 0}) continue;
-      const auto d = nlohmann::json::parse(r.detail_json);
-      out.rays += d.at("rays").get<std::uint64_t>();
-      out.violating += d.at("violating_rays").get<std::uint64_t>();
-      out.foliage += d.at("foliage_rays").get<std::uint64_t>();
-      if (d.at("evidence").get<std::string>() != "ok") ++out.suspect_windows;
-    }
-    for (const TileKey& key : update->became_broken) {
-      if (key == TileKey{1, 0}) out.condemned_at.push_back(t);
-    }
-  }
+  out.condemned_at = drive_east_past_tile_1_0(scene, world, windows, [&](const nlohmann::json& d) {
+    out.rays += d.at("rays").get<std::uint64_t>();
+    out.violating += d.at("violating_rays").get<std::uint64_t>();
+    out.foliage += d.at("foliage_rays").get<std::uint64_t>();
+    if (d.at("evidence").get<std::string>() != "ok") ++out.suspect_windows;
+  });
   return out;
 }
 

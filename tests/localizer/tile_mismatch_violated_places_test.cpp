@@ -152,24 +152,12 @@ struct DrivePast {
 };
 DrivePast drive_past(Scene& scene, const std::vector<WorldBox>& world, int windows) {
   DrivePast out;
-  for (int k = 0; k < 5 * windows + 1; ++k) {
-    const Eigen::Isometry3d T = testing::pose_xyz_yaw(21.0 + 0.2 * k, 2.0, 1.5, 1.5707963267948966);
-    const double t = 0.05 + 0.1 * k;
-    auto update = scene.observe(testing::simulate_sweep(world, T), T, t);
-    EXPECT_TRUE(update.ok());
-    if (!update.ok()) break;
-    for (const MismatchReport& r : update->reports) {
-      if (r.key != TileKey{1, 0}) continue;
-      const auto d = nlohmann::json::parse(r.detail_json);
-      out.violating += d.at("violating_rays").get<std::uint64_t>();
-      out.foliage_places += d.at("violated_foliage_places").get<std::uint64_t>();
-      out.new_places += d.at("violated_new_places").get<std::uint64_t>();
-      out.places_condemn |= d.at("places_condemn").get<bool>();
-    }
-    for (const TileKey& key : update->became_broken) {
-      if (key == TileKey{1, 0}) out.condemned_at.push_back(t);
-    }
-  }
+  out.condemned_at = drive_east_past_tile_1_0(scene, world, windows, [&](const nlohmann::json& d) {
+    out.violating += d.at("violating_rays").get<std::uint64_t>();
+    out.foliage_places += d.at("violated_foliage_places").get<std::uint64_t>();
+    out.new_places += d.at("violated_new_places").get<std::uint64_t>();
+    out.places_condemn |= d.at("places_condemn").get<bool>();
+  });
   return out;
 }
 
