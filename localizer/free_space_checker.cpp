@@ -13,6 +13,7 @@
 #include <utility>
 
 #include "localizer/free_space_tile_tree.hpp"
+#include "localizer/hit_voxel_keys.hpp"
 #include "localizer/horizon_sectors.hpp"
 #include "localizer/ray_selection.hpp"
 #include "localizer/voxel_column_index.hpp"
@@ -261,8 +262,10 @@ void FreeSpaceChecker::select_rays(const Eigen::Vector3d& origin_m, const std::v
 Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d& origin_m,
                                                            const std::vector<Eigen::Vector3d>& hits_m,
                                                            const std::vector<Eigen::Vector3f>* surface_normals,
-                                                           std::vector<ViolatedVoxel>* violated) const {
+                                                           std::vector<ViolatedVoxel>* violated,
+                                                           const HitVoxelKeys* given_keys) const {
   if (violated) violated->clear();
+  if (given_keys && given_keys->hits != hits_m.size()) return InvalidArgument("free space: hit keys of other hits");
   if (!origin_m.allFinite()) return InvalidArgument("free space: non-finite ray origin");
   if (surface_normals && surface_normals->size() != hits_m.size()) {
     return InvalidArgument("free space: one surface normal per hit");
@@ -298,7 +301,9 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
   const int support_radius = settings_.support_radius_voxels;
   std::vector<std::uint64_t>& hit_keys = scratch_->hit_keys;
   hit_keys.clear();
-  if (support_radius > 0) {
+  if (support_radius > 0 && given_keys) {
+    hit_keys.assign(given_keys->unique.begin(), given_keys->unique.end());  // the same keys, sorted once
+  } else if (support_radius > 0) {
     hit_keys.reserve(hits_m.size());
     for (const Eigen::Vector3d& h : hits_m) {
       octomap::OcTreeKey key;
@@ -512,6 +517,65 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
   return result;
 }
 
+namespace {
+// The map support of one voxel (FreeSpaceChecker::map_support): its own
+// voxel first (most points of an intact map stop there), then the block
+// around it column by column, whose columns may lie in a neighbouring
+// tile's grid. The last tile's key range is kept, so a lookup divides only
+// when it leaves that tile (hits come in voxel order, mostly in the tile of
+// the hit before).
+template <typename Trees>
+class VoxelSupport {
+ public:
+  using Tree = decltype(std::declval<const Trees&>().begin()->second.get());
+  VoxelSupport(const Trees& trees, std::int32_t voxels_per_tile, int radius)
+      : trees_(trees), voxels_per_tile_(voxels_per_tile), radius_(radius) {}
+
+  FreeSpaceChecker::PointSupport of(const octomap::OcTreeKey& key) {
+    if (!in_last_tile(key[0], key[1])) enter(key[0], key[1]);
+    const Tree own = last_tree_;
+    if (!own) return FreeSpaceChecker::PointSupport::kNoTile;
+    const int r = radius_;
+    bool found = own->surface(key) != nullptr;
+    const std::uint32_t z_lo = static_cast<std::uint32_t>(std::max(0, static_cast<int>(key[2]) - r));
+    const std::uint32_t z_hi = static_cast<std::uint32_t>(std::min(65535, static_cast<int>(key[2]) + r));
+    for (int dx = -r; dx <= r && !found; ++dx) {
+      for (int dy = -r; dy <= r && !found; ++dy) {
+        const int x = static_cast<int>(key[0]) + dx, y = static_cast<int>(key[1]) + dy;
+        if (x < 0 || y < 0 || x > 65535 || y > 65535) continue;
+        const Tree tree = in_last_tile(x, y)
+                              ? own
+                              : find_tile_tree(trees_, TileKey{floor_div(x - kKeyCenter, voxels_per_tile_),
+                                                               floor_div(y - kKeyCenter, voxels_per_tile_)});
+        found = tree && tree->occupied_index.any_in_column(static_cast<std::uint32_t>(x), static_cast<std::uint32_t>(y),
+                                                           z_lo, z_hi);
+      }
+    }
+    return found ? FreeSpaceChecker::PointSupport::kSupported : FreeSpaceChecker::PointSupport::kUnsupported;
+  }
+
+ private:
+  bool in_last_tile(int x, int y) const {
+    const auto n = static_cast<std::uint32_t>(voxels_per_tile_);
+    return have_last_ && static_cast<std::uint32_t>(x - x0_) < n && static_cast<std::uint32_t>(y - y0_) < n;
+  }
+  void enter(int x, int y) {
+    const TileKey tile{floor_div(x - kKeyCenter, voxels_per_tile_), floor_div(y - kKeyCenter, voxels_per_tile_)};
+    last_tree_ = find_tile_tree(trees_, tile);
+    x0_ = tile.ix * voxels_per_tile_ + kKeyCenter;
+    y0_ = tile.iy * voxels_per_tile_ + kKeyCenter;
+    have_last_ = true;
+  }
+
+  const Trees& trees_;
+  const std::int32_t voxels_per_tile_;
+  const int radius_;
+  Tree last_tree_ = nullptr;
+  int x0_ = 0, y0_ = 0;
+  bool have_last_ = false;
+};
+}  // namespace
+
 void FreeSpaceChecker::map_support(const std::vector<Eigen::Vector3d>& points_m, std::vector<PointSupport>& out) const {
   out.resize(points_m.size());
   std::vector<std::pair<TileKey, std::shared_ptr<const TileTree>>> trees;
@@ -521,50 +585,52 @@ void FreeSpaceChecker::map_support(const std::vector<Eigen::Vector3d>& points_m,
   }
   const int r = std::max(1, settings_.support_radius_voxels);
   scratch_->arena.execute([&] {
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points_m.size(), 256), [&](const tbb::blocked_range<
-                                                                                    std::size_t>& range) {
-      // Points come in voxel order, so mostly from the tile of the point before.
-      TileKey last_tile{0, 0};
-      const TileTree* last_tree = nullptr;
-      bool have_last = false;
-      auto find_tree = [&](TileKey key) -> const TileTree* {
-        if (!have_last || key != last_tile) {
-          last_tile = key;
-          last_tree = find_tile_tree(trees, key);
-          have_last = true;
-        }
-        return last_tree;
-      };
-      for (std::size_t i = range.begin(); i != range.end(); ++i) {
-        const Eigen::Vector3d& p = points_m[i];
-        octomap::OcTreeKey key;
-        out[i] = PointSupport::kNoTile;
-        if (!p.allFinite() || !ray_walk_->key_of(p.x(), p.y(), p.z(), key)) continue;
-        auto tile_of_key = [&](int kx, int ky) {
-          return TileKey{floor_div(kx - kKeyCenter, voxels_per_tile_), floor_div(ky - kKeyCenter, voxels_per_tile_)};
-        };
-        const TileKey own_tile = tile_of_key(key[0], key[1]);
-        const TileTree* own = find_tree(own_tile);
-        if (!own) continue;
-        // Own voxel first (most points of an intact map stop here), then the
-        // block around it column by column, whose columns may lie in a
-        // neighbouring tile's grid.
-        bool found = own->surface(key) != nullptr;
-        const std::uint32_t z_lo = static_cast<std::uint32_t>(std::max(0, static_cast<int>(key[2]) - r));
-        const std::uint32_t z_hi = static_cast<std::uint32_t>(std::min(65535, static_cast<int>(key[2]) + r));
-        for (int dx = -r; dx <= r && !found; ++dx) {
-          for (int dy = -r; dy <= r && !found; ++dy) {
-            const int x = static_cast<int>(key[0]) + dx, y = static_cast<int>(key[1]) + dy;
-            if (x < 0 || y < 0 || x > 65535 || y > 65535) continue;
-            const TileKey tile = tile_of_key(x, y);
-            const TileTree* tree = tile == own_tile ? own : find_tile_tree(trees, tile);
-            found = tree && tree->occupied_index.any_in_column(static_cast<std::uint32_t>(x),
-                                                               static_cast<std::uint32_t>(y), z_lo, z_hi);
-          }
-        }
-        out[i] = found ? PointSupport::kSupported : PointSupport::kUnsupported;
-      }
-    });
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, points_m.size(), 256),
+                      [&](const tbb::blocked_range<std::size_t>& range) {
+                        VoxelSupport<decltype(trees)> support(trees, voxels_per_tile_, r);
+                        for (std::size_t i = range.begin(); i != range.end(); ++i) {
+                          const Eigen::Vector3d& p = points_m[i];
+                          octomap::OcTreeKey key;
+                          out[i] = PointSupport::kNoTile;
+                          if (!p.allFinite() || !ray_walk_->key_of(p.x(), p.y(), p.z(), key)) continue;
+                          out[i] = support.of(key);
+                        }
+                      });
+  });
+}
+
+void FreeSpaceChecker::hit_keys(const std::vector<Eigen::Vector3d>& hits_m, HitVoxelKeys& out) const {
+  out.build(hits_m, [&](const Eigen::Vector3d& p, std::uint64_t& packed) {
+    octomap::OcTreeKey key;
+    if (!p.allFinite() || !ray_walk_->key_of(p.x(), p.y(), p.z(), key)) return false;
+    packed = pack(key);
+    return true;
+  });
+}
+
+void FreeSpaceChecker::map_support(const HitVoxelKeys& keys, std::vector<PointSupport>& out) const {
+  out.assign(keys.hits, PointSupport::kNoTile);  // hits without a key stay kNoTile
+  std::vector<std::pair<TileKey, std::shared_ptr<const TileTree>>> trees;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    trees.assign(tiles_.begin(), tiles_.end());  // sorted by key
+  }
+  const int r = std::max(1, settings_.support_radius_voxels);
+  scratch_->arena.execute([&] {
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, keys.unique.size(), 256),
+                      [&](const tbb::blocked_range<std::size_t>& range) {
+                        VoxelSupport<decltype(trees)> support(trees, voxels_per_tile_, r);
+                        for (std::size_t u = range.begin(); u != range.end(); ++u) {
+                          const std::uint64_t packed = keys.unique[u];
+                          const octomap::OcTreeKey key(static_cast<octomap::key_type>(packed >> 32),
+                                                       static_cast<octomap::key_type>(packed >> 16),
+                                                       static_cast<octomap::key_type>(packed));
+                          const PointSupport s = support.of(key);
+                          for (std::uint32_t k = keys.run_begin[u]; k != keys.run_begin[u + 1]; ++k) {
+                            out[keys.sorted[k].index] = s;
+                          }
+                        }
+                      });
   });
 }
 

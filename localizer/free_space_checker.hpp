@@ -52,6 +52,7 @@
 namespace fleetmap {
 
 class VoxelRayWalk;
+struct HitVoxelKeys;
 
 struct FreeSpaceSettings {
   double resolution_m = 0.4;               // must divide the tile size
@@ -245,9 +246,12 @@ class FreeSpaceChecker {
   // normal per hit of the surface it lies on (zero when unknown).
   // `violated`, when given, receives every violating crossing (any order).
   // kInvalidArgument for a non-finite origin or a normal list of another size.
+  // `keys`, when given: hit_keys() of these hits, so they are not keyed
+  // and sorted again (kInvalidArgument when computed from another count).
   Result<std::vector<TileRayCounts>> check(const Eigen::Vector3d& origin_m, const std::vector<Eigen::Vector3d>& hits_m,
                                            const std::vector<Eigen::Vector3f>* surface_normals = nullptr,
-                                           std::vector<ViolatedVoxel>* violated = nullptr) const;
+                                           std::vector<ViolatedVoxel>* violated = nullptr,
+                                           const HitVoxelKeys* keys = nullptr) const;
   // The hits check() casts rays to from origin_m (select_ray_hits with
   // these settings), ascending, so a caller need only know the normals of
   // those. `weights` is scratch; no allocation once both have the capacity.
@@ -266,6 +270,12 @@ class FreeSpaceChecker {
   // once `out` has the capacity.
   enum class PointSupport : std::uint8_t { kNoTile = 0, kSupported, kUnsupported };
   void map_support(const std::vector<Eigen::Vector3d>& points_m, std::vector<PointSupport>& out) const;
+  // The same for the hits `keys` were computed from (hit_keys), each
+  // distinct voxel judged once; `out` gets one entry per hit.
+  void map_support(const HitVoxelKeys& keys, std::vector<PointSupport>& out) const;
+  // The hits' voxels (OctoMap keys at resolution_m), sorted, for the two
+  // calls above and check(); no allocation once `out` has grown.
+  void hit_keys(const std::vector<Eigen::Vector3d>& hits_m, HitVoxelKeys& out) const;
 
   // The map's horizon around origin_m: for each of horizon_m.size() equal
   // azimuth sectors (sector 0 starts at -pi, counter-clockwise), the

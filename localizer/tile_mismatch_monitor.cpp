@@ -328,7 +328,8 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
     ++tile_counts->second.points;
     if (v.kind != 1) ++tile_counts->second.misfits;
   }
-  checker_->map_support(hits_m_, support_);
+  checker_->hit_keys(hits_m_, hit_keys_);  // shared by map_support and check
+  checker_->map_support(hit_keys_, support_);
   // Points with no map support say something is new only where the survey
   // would have seen it: not beyond the map's horizon, not through foliage.
   // The horizon only for scans with such points (a few in most scans, none in many).
@@ -456,7 +457,7 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
   const bool foliage_rays = settings_.survey_foliage_rays_are_vegetation && settings_.place_foliage_radius_voxels > 0;
   FLEETMAP_ASSIGN_OR_RETURN(
       std::vector<TileRayCounts> rays,
-      checker_->check(sensor_m, hits_m_, &normals_, place_test || foliage_rays ? &violated_ : nullptr));
+      checker_->check(sensor_m, hits_m_, &normals_, place_test || foliage_rays ? &violated_ : nullptr, &hit_keys_));
   if (foliage_rays) {
     const SurveyFoliageTest foliage{settings_.place_foliage_radius_voxels, settings_.place_foliage_min_voxels,
                                     settings_.place_foliage_min_share};

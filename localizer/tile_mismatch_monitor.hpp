@@ -114,6 +114,7 @@
 #include <vector>
 
 #include "localizer/free_space_checker.hpp"
+#include "localizer/hit_voxel_keys.hpp"
 #include "localizer/ndt_target.hpp"
 #include "localizer/new_structure_range_weight.hpp"
 #include "localizer/new_structure_scatter.hpp"
@@ -666,6 +667,7 @@ class TileMismatchMonitor {
   std::vector<std::uint32_t> ray_hits_;    // the hits check() casts rays to (FreeSpaceChecker::select_rays)
   std::vector<float> ray_weights_;         // ...its scratch
   std::vector<FreeSpaceChecker::PointSupport> support_;
+  HitVoxelKeys hit_keys_;                           // the hits' checker voxels, sorted once for map_support and check
   std::vector<ViolatedVoxel> violated_;             // check()'s of the scan
   std::vector<std::uint64_t> new_violated_places_;  // per tile-window, reused
   std::vector<std::uint8_t> place_counts_;          // per new violated voxel: whether it is a place

@@ -93,9 +93,73 @@ std::vector<KeyedPoint> sorted_voxel_keys(const std::vector<Eigen::Matrix<Scalar
   return out;
 }
 
+// Sorts (key, index) pairs whose keys pack three 16-bit fields as
+// VoxelColumnIndex::pack does (x << 32 | y << 16 | z) by key, ties by the
+// order they come in: the fields relative to their minimum, packed tightly
+// (a scan's hits span a few hundred 0.4 m voxels per axis: about 22 bits),
+// go through the same stable LSD radix sort of 11-bit digits as above;
+// wider spans fall back to a comparison sort on (key, index). `scratch` is
+// reused: no allocation once it has the items' size.
+inline void sort_packed16_keys(std::vector<KeyedPoint>& items, std::vector<KeyedPoint>& scratch) {
+  if (items.size() < 2) return;
+  constexpr std::uint64_t kField = 0xFFFF;
+  std::uint64_t lo[3] = {kField, kField, kField}, hi[3] = {0, 0, 0};
+  for (const KeyedPoint& p : items) {
+    for (int a = 0; a < 3; ++a) {
+      const std::uint64_t v = (p.key >> (32 - 16 * a)) & kField;
+      lo[a] = std::min(lo[a], v);
+      hi[a] = std::max(hi[a], v);
+    }
+  }
+  const int bx = bits_for(static_cast<std::uint32_t>(hi[0] - lo[0]));
+  const int by = bits_for(static_cast<std::uint32_t>(hi[1] - lo[1]));
+  const int bz = bits_for(static_cast<std::uint32_t>(hi[2] - lo[2]));
+  const int total_bits = bx + by + bz;
+  if (total_bits > 32) {
+    std::sort(items.begin(), items.end(), [](const KeyedPoint& a, const KeyedPoint& b) {
+      return a.key != b.key ? a.key < b.key : a.index < b.index;
+    });
+    return;
+  }
+  // Relative fields packed x, y, z: the same order as the packed keys.
+  for (KeyedPoint& p : items) {
+    const std::uint64_t x = ((p.key >> 32) & kField) - lo[0];
+    const std::uint64_t y = ((p.key >> 16) & kField) - lo[1];
+    const std::uint64_t z = (p.key & kField) - lo[2];
+    p.key = (x << (by + bz)) | (y << bz) | z;
+  }
+  scratch.resize(items.size());
+  constexpr int kDigitBits = 11;
+  constexpr std::size_t kBuckets = std::size_t{1} << kDigitBits;
+  std::array<std::uint32_t, kBuckets> count{};
+  std::vector<KeyedPoint>* from = &items;
+  std::vector<KeyedPoint>* to = &scratch;
+  for (int shift = 0; shift < std::max(total_bits, 1); shift += kDigitBits) {
+    count.fill(0);
+    for (const KeyedPoint& p : *from) ++count[(p.key >> shift) & (kBuckets - 1)];
+    std::uint32_t offset = 0;
+    for (std::uint32_t& c : count) {
+      const std::uint32_t n = c;
+      c = offset;
+      offset += n;
+    }
+    for (const KeyedPoint& p : *from) (*to)[count[(p.key >> shift) & (kBuckets - 1)]++] = p;
+    std::swap(from, to);
+  }
+  if (from != &items) items.swap(*from);
+  const std::uint64_t y_mask = (std::uint64_t{1} << by) - 1, z_mask = (std::uint64_t{1} << bz) - 1;
+  for (KeyedPoint& p : items) {
+    const std::uint64_t x = (p.key >> (by + bz)) + lo[0];
+    const std::uint64_t y = ((p.key >> bz) & y_mask) + lo[1];
+    const std::uint64_t z = (p.key & z_mask) + lo[2];
+    p.key = (x << 32) | (y << 16) | z;
+  }
+}
+
 }  // namespace voxel_key_sort_detail
 
 using voxel_key_sort_detail::KeyedPoint;
+using voxel_key_sort_detail::sort_packed16_keys;
 using voxel_key_sort_detail::sorted_voxel_keys;
 
 }  // namespace fleetmap

@@ -27,6 +27,9 @@ fleetmap_add_test(localizer_mismatch_tests
   survey_foliage_rays_test.cpp
   LIBS fleetmap::localizer fleetmap::mapserver nlohmann_json::nlohmann_json)
 
+# The hits' checker voxels sorted once for map_support and check (HitVoxelKeys).
+fleetmap_add_test(localizer_hit_keys_tests SOURCES hit_voxel_keys_test.cpp LIBS fleetmap::localizer fleetmap::mapserver)
+
 # The mismatch monitor beside the next match: the same outputs as in order.
 fleetmap_add_test(localizer_overlap_tests SOURCES mismatch_overlap_test.cpp LIBS fleetmap::localizer)
 
