@@ -48,16 +48,28 @@ double best_mahalanobis2(const NdtTarget& target, const Eigen::Vector3d& p_targe
       best_cell = cell;
     }
   };
-  auto score = [&](const VoxelKey& key) { score_cell(find_cell(target, key)); };
-  score_cell(own);
+  // The neighbours' cells are found and their lines prefetched first, then
+  // scored in the same order (the same minimum and the same cell): the ~13
+  // cells a ray hit finds are mostly cache misses, which a search reading
+  // each cell as it finds it waits for one after the other.
+  std::uint32_t index[26];
+  int n = 0;
   for (int dz = -1; dz <= 1; ++dz) {
     for (int dy = -1; dy <= 1; ++dy) {
       for (int dx = -1; dx <= 1; ++dx) {
         if (dx == 0 && dy == 0 && dz == 0) continue;
-        score(VoxelKey{center.ix + dx, center.iy + dy, center.iz + dz});
+        const std::uint32_t i = target.cell_index(VoxelKey{center.ix + dx, center.iy + dy, center.iz + dz});
+        if (i == NdtTarget::kNoCell) continue;
+        const char* line = reinterpret_cast<const char*>(&target.cells()[i]);
+        __builtin_prefetch(line);  // a 96-byte cell spans two or three lines
+        __builtin_prefetch(line + 64);
+        __builtin_prefetch(line + sizeof(NdtTarget::Cell) - 1);
+        index[n++] = i;
       }
     }
   }
+  score_cell(own);
+  for (int k = 0; k < n; ++k) score_cell(&target.cells()[index[k]]);
   return best;
 }
 
