@@ -48,16 +48,28 @@ double best_mahalanobis2(const NdtTarget& target, const Eigen::Vector3d& p_targe
       best_cell = cell;
     }
   };
-  auto score = [&](const VoxelKey& key) { score_cell(find_cell(target, key)); };
-  score_cell(own);
+  // The neighbours' cells are found and their lines prefetched first, then
+  // scored in the same order (the same minimum and the same cell): the ~13
+  // cells a ray hit finds are mostly cache misses, which a search reading
+  // each cell as it finds it waits for one after the other.
+  std::uint32_t index[26];
+  int n = 0;
   for (int dz = -1; dz <= 1; ++dz) {
     for (int dy = -1; dy <= 1; ++dy) {
       for (int dx = -1; dx <= 1; ++dx) {
         if (dx == 0 && dy == 0 && dz == 0) continue;
-        score(VoxelKey{center.ix + dx, center.iy + dy, center.iz + dz});
+        const std::uint32_t i = target.cell_index(VoxelKey{center.ix + dx, center.iy + dy, center.iz + dz});
+        if (i == NdtTarget::kNoCell) continue;
+        const char* line = reinterpret_cast<const char*>(&target.cells()[i]);
+        __builtin_prefetch(line);  // a 96-byte cell spans two or three lines
+        __builtin_prefetch(line + 64);
+        __builtin_prefetch(line + sizeof(NdtTarget::Cell) - 1);
+        index[n++] = i;
       }
     }
   }
+  score_cell(own);
+  for (int k = 0; k < n; ++k) score_cell(&target.cells()[index[k]]);
   return best;
 }
 
@@ -328,7 +340,8 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
     ++tile_counts->second.points;
     if (v.kind != 1) ++tile_counts->second.misfits;
   }
-  checker_->map_support(hits_m_, support_);
+  checker_->hit_keys(hits_m_, hit_keys_);  // shared by map_support and check
+  checker_->map_support(hit_keys_, support_);
   // Points with no map support say something is new only where the survey
   // would have seen it: not beyond the map's horizon, not through foliage.
   // The horizon only for scans with such points (a few in most scans, none in many).
@@ -456,7 +469,7 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
   const bool foliage_rays = settings_.survey_foliage_rays_are_vegetation && settings_.place_foliage_radius_voxels > 0;
   FLEETMAP_ASSIGN_OR_RETURN(
       std::vector<TileRayCounts> rays,
-      checker_->check(sensor_m, hits_m_, &normals_, place_test || foliage_rays ? &violated_ : nullptr));
+      checker_->check(sensor_m, hits_m_, &normals_, place_test || foliage_rays ? &violated_ : nullptr, &hit_keys_));
   if (foliage_rays) {
     const SurveyFoliageTest foliage{settings_.place_foliage_radius_voxels, settings_.place_foliage_min_voxels,
                                     settings_.place_foliage_min_share};
