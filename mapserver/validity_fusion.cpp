@@ -40,6 +40,8 @@ struct DetectorVerdict {
   std::string evidence;
   bool condemns = false;
   bool by_observations = false;
+  bool thin_crossing = false;  // by_observations on a window the window test did not judge (v7)
+  ReportAssessment::JudgedEvidence judged = ReportAssessment::JudgedEvidence::kNone;
 };
 
 // The detector writes a flat object of about 600 bytes. Every fusion of a
@@ -63,6 +65,12 @@ std::optional<DetectorVerdict> detector_verdict(const std::string& detail_json, 
   if (it == j.end() || !it->is_string()) return std::nullopt;
   DetectorVerdict v{it->get<std::string>()};
   if (v.evidence != "ok" && v.evidence != "suspect" && v.evidence != "broken") return std::nullopt;
+  const auto judged = j.find("window_judged");
+  const bool window_judged = judged != j.end() && judged->is_boolean() && judged->get<bool>();
+  if (window_judged) {
+    using E = ReportAssessment::JudgedEvidence;
+    v.judged = v.evidence == "ok" ? E::kOk : v.evidence == "suspect" ? E::kSuspect : E::kBroken;
+  }
   const auto judgement = j.find("judgement");
   if (v.evidence == "suspect" && judgement != j.end() && judgement->is_string() &&
       judgement->get_ref<const std::string&>() == "broken") {
@@ -71,10 +79,9 @@ std::optional<DetectorVerdict> detector_verdict(const std::string& detail_json, 
   const auto condemns = j.find("condemns");
   v.condemns = v.evidence == "broken" && condemns != j.end() && condemns->is_boolean() && condemns->get<bool>();
   const auto by_observations = j.find("observations_condemn");
-  const auto judged = j.find("window_judged");
-  const bool window_judged = judged != j.end() && judged->is_boolean() && judged->get<bool>();
   v.by_observations = v.condemns && by_observations != j.end() && by_observations->is_boolean() &&
                       by_observations->get<bool>() && (window_judged || thin_windows);
+  v.thin_crossing = v.by_observations && !window_judged;
   return v;
 }
 
@@ -142,6 +149,8 @@ ReportAssessment assess_report(const MismatchReport& r, const TileHeadRef& head,
     intact *= 1.0 - (e == "broken" ? s.verdict_broken : e == "suspect" ? s.verdict_suspect : 0.0);
     if (verdict->condemns) a.reports = s.condemning_report_weight;
     a.condemns = verdict->by_observations;
+    a.thin_crossing = verdict->thin_crossing;
+    a.judged = verdict->judged;
   } else {
     intact *= 1.0 - s.inlier.strength * s.inlier.ramp(r.inlier_ratio);
     intact *= 1.0 - s.unexplained.strength * s.unexplained.ramp(r.unexplained_ratio);
@@ -190,6 +199,45 @@ void TileValidityAccumulator::remove_contribution(const Contribution& c) {
   }
   --out.reports_counted;
   ++out.reports_superseded;
+}
+
+void TileValidityAccumulator::withdraw(const StandingCrossing& c) {
+  TileFusionResult& out = result_;
+  const double dt_s =
+      (static_cast<double>(out.newest_observed_unix_ms) - static_cast<double>(c.observed_unix_ms)) / 1000.0;
+  const double decay = c.reports * std::exp2(-dt_s / settings_.half_life_s);
+  const double dw = (c.withdrawn_quality - c.quality) * decay;  // <= 0: the points' discount comes back
+  sum_w_ = std::max(0.0, sum_w_ + dw);
+  sum_w_intact_ = std::max(0.0, sum_w_intact_ + dw * (1.0 - c.breakage));
+  sum_w_breakage_ = std::max(0.0, sum_w_breakage_ + dw * c.breakage);
+  if (c.quality >= settings_.min_report_quality) {
+    --condemned_;
+    if (c.withdrawn_quality < settings_.min_report_quality) {
+      strong_reports_ = std::max(0.0, strong_reports_ - c.reports);
+      out.points -= std::min(out.points, c.points);
+      ++out.reports_low_quality;
+    }
+  }
+}
+
+bool TileValidityAccumulator::decide_standing(const std::string& robot, std::int64_t t_ms,
+                                              ReportAssessment::JudgedEvidence judged) {
+  using E = ReportAssessment::JudgedEvidence;
+  if (standing_.empty() || (judged != E::kOk && judged != E::kBroken)) return false;
+  const double window_ms = 1000.0 * settings_.supersede_s;
+  bool withdrew = false;
+  auto decided = [&](const StandingCrossing& c) {
+    return c.robot_id == robot && c.observed_unix_ms < t_ms &&
+           static_cast<double>(t_ms - c.observed_unix_ms) <= window_ms;
+  };
+  for (const StandingCrossing& c : standing_) {
+    if (decided(c) && judged == E::kOk) {
+      withdraw(c);
+      withdrew = true;
+    }
+  }
+  standing_.erase(std::remove_if(standing_.begin(), standing_.end(), decided), standing_.end());
+  return withdrew;
 }
 
 void TileValidityAccumulator::update_score() {
@@ -241,6 +289,10 @@ bool TileValidityAccumulator::add_assessed(std::int64_t report_id, std::int64_t 
     const double dt_s = (static_cast<double>(out.newest_observed_unix_ms) - t_ms) / 1000.0;
     age_factor = std::exp2(-dt_s / settings_.half_life_s);
   }
+  // Step 3c: this judged window decides its robot's standing thin
+  // crossings (withdrawn at the age of the newest report, so before it is
+  // folded in).
+  const bool withdrew = settings_.thin_crossings_withdrawn_by_ok_windows && decide_standing(robot_id, t_obs, a.judged);
   const double w = a.quality * a.reports * age_factor;
   sum_w_ += w;
   sum_w_intact_ += w * (1.0 - a.breakage);
@@ -250,9 +302,14 @@ bool TileValidityAccumulator::add_assessed(std::int64_t report_id, std::int64_t 
   if (strong) {
     strong_reports_ += a.reports;
     out.points += points_in_tile;
-    if (a.condemns) condemned_ = true;
+    if (a.condemns) ++condemned_;
   } else {
     ++out.reports_low_quality;
+  }
+  if (settings_.thin_crossings_withdrawn_by_ok_windows && a.thin_crossing) {
+    const double n = static_cast<double>(points_in_tile);
+    standing_.push_back({robot_id, t_obs, a.quality, a.quality * n / (n + settings_.points_ref), a.reports, a.breakage,
+                         points_in_tile});
   }
   const auto robot = std::lower_bound(robots_.begin(), robots_.end(), robot_id);
   if (robot == robots_.end() || *robot != robot_id) robots_.insert(robot, robot_id);
@@ -279,9 +336,22 @@ bool TileValidityAccumulator::add_assessed(std::int64_t report_id, std::int64_t 
 
   // Step 6: hysteresis.
   const bool enough = strong_reports_ >= static_cast<double>(settings_.min_reports) - 1e-9 &&
-                      (out.points >= settings_.min_points || condemned_);
-  if (!out.flagged && enough && out.score < settings_.flag_below) {
+                      (out.points >= settings_.min_points || condemned_ > 0);
+  const bool flags = enough && out.score < settings_.flag_below;
+  // Step 3c: a flag raised while a thin crossing stood, once no crossing
+  // stands, stays only if the evidence without it flags the tile.
+  if (out.flagged && withdrew && flag_rests_on_standing_ && standing_.empty()) {
+    flag_rests_on_standing_ = false;
+    if (!flags) {
+      out.flagged = false;
+      out.flagged_at_observed_unix_ms.reset();
+      out.flagged_by_report_id.reset();
+      return true;
+    }
+  }
+  if (!out.flagged && flags) {
     out.flagged = true;
+    flag_rests_on_standing_ = !standing_.empty();
     out.flagged_at_observed_unix_ms = t_obs;
     out.flagged_by_report_id = report_id;
     return true;

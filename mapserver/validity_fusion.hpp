@@ -41,6 +41,11 @@
 //     when a judged window arrived, 0.5-19 s later. A condemnation by the
 //     window test alone is discounted for its points as any report
 //     (docs/validity.md).
+//  3c. Such a thin crossing stands until its robot's next judged window of
+//     the tile in the pass (v8): an ok one withdraws it (weighed as v6
+//     weighs it from then on; a flag it raised stays only if the evidence
+//     without it flags the tile), a broken one keeps it. The test assumes
+//     the places it counts are static; a slow mover far off breaks that.
 //  4. Score = (w0 * 1 + sum w (1 - b)) / (w0 + sum w): a weighted mean of
 //     "intact" evidence with a prior pseudo-report of weight w0 for the
 //     survey, so a single report can never push the score below 0.5.
@@ -135,13 +140,26 @@ struct ValidityFusionSettings {
   // judged window: pose term alone, not held by min_points. The test's
   // log-likelihood ratios weigh every window's rays and points, however
   // few, and a place it has counted adds nothing when seen again (session
-  // 15), which is what a thin crossing lacked in v6; the fusion's part is
-  // then to clear the tile on the ok windows that follow a wrong verdict.
-  // false (the default): the v6 rule (discounted for the thin window's
-  // points, held until a judged window that is not ok arrives, 1.5-19 s
-  // later on heldout18). Off because on unseen runs thin crossings also
-  // fell on intact tiles, which v6 absorbs (docs/results.md, session 19).
-  bool observations_condemn_on_thin_windows = false;
+  // 15). false: the v6 rule (discounted for the thin window's points, held
+  // until a judged window that is not ok arrives, 1.5-19 s later on
+  // heldout18).
+  bool observations_condemn_on_thin_windows = true;
+  // Step 3c (v8): such a thin crossing stands until the same robot's next
+  // judged window of the tile in the pass (supersede_s). If that window's
+  // own evidence is ok, the crossing is withdrawn: weighed from then on as
+  // v6 weighs it, and a flag it raised stays only if the evidence without
+  // it flags the tile; if broken, the crossing stands; a suspect window
+  // decides nothing. A thin crossing is a sequential test's verdict on
+  // places seen over a few scans; the test assumes those places are static.
+  // A slow car or pedestrian 40-55 m away stays in a fine voxel for the
+  // few scans the detector's persistence check asks and then leaves it,
+  // each new place new evidence: that is what condemned the intact tiles
+  // of industrial-intact-s128 and sub-corrupt-s140 (docs/results.md,
+  // session 20). The next judged window sees the tile on enough points to
+  // tell (the window test), so it decides, as v6 waited for it to, but
+  // the flag does not wait. false: v7 (the crossing stands whatever
+  // follows).
+  bool thin_crossings_withdrawn_by_ok_windows = true;
 
   // Prior (step 4): the survey's weight, in units of full-quality reports.
   double prior_weight = 1.0;
@@ -174,6 +192,15 @@ struct ReportAssessment {
   double reports = 1.0;   // how many reports this one counts as (step 3b)
   bool condemns = false;  // the robot's per-observation test condemned the tile in this window (3b, v6)
   bool counts_for_version = false;
+  // 3c (v8): a crossing on a window too thin for the window test, weighed
+  // as `condemns` (its quality when withdrawn is v6's, the points' discount
+  // back: quality * n / (n + points_ref)).
+  bool thin_crossing = false;
+  // The window test's own verdict of the window ("evidence" before a
+  // condemned tile's suspect window is read as broken), when it judged the
+  // window ("window_judged" true): what decides a standing thin crossing.
+  enum class JudgedEvidence : std::uint8_t { kNone, kOk, kSuspect, kBroken };
+  JudgedEvidence judged = JudgedEvidence::kNone;
 };
 
 ReportAssessment assess_report(const MismatchReport& report, const TileHeadRef& head,
@@ -232,6 +259,20 @@ class TileValidityAccumulator {
     std::uint64_t points = 0;
     bool strong = false;  // quality >= min_report_quality
   };
+  // A thin crossing not yet decided by its robot's next judged window (3c).
+  struct StandingCrossing {
+    std::string robot_id;
+    std::int64_t observed_unix_ms = 0;
+    double quality = 0.0;  // as weighed now (v7)
+    double withdrawn_quality = 0.0;
+    double reports = 1.0;
+    double breakage = 0.0;
+    std::uint64_t points = 0;
+  };
+  // Step 3c: decides the robot's standing thin crossings by its judged
+  // window at t_ms; returns whether one was withdrawn.
+  bool decide_standing(const std::string& robot, std::int64_t t_ms, ReportAssessment::JudgedEvidence judged);
+  void withdraw(const StandingCrossing& c);
   // Whether a report of `robot` observed at t_ms falls in the supersede_s before one of its verdicts.
   bool superseded(const std::string& robot, std::int64_t t_ms, double breakage) const;
   void remove_contribution(const Contribution& c);
@@ -246,9 +287,11 @@ class TileValidityAccumulator {
   double sum_w_ = 0.0;
   double sum_w_intact_ = 0.0;
   double sum_w_breakage_ = 0.0;
-  double strong_reports_ = 0.0;      // counted reports of sufficient quality, condemning ones as several
-  bool condemned_ = false;           // a counted condemning report (3b: min_points does not apply)
-  std::vector<std::string> robots_;  // sorted, distinct
+  double strong_reports_ = 0.0;             // counted reports of sufficient quality, condemning ones as several
+  int condemned_ = 0;                       // counted condemning reports of quality (3b: min_points does not apply)
+  std::vector<StandingCrossing> standing_;  // 3c
+  bool flag_rests_on_standing_ = false;     // the flag was raised while a crossing stood (3c)
+  std::vector<std::string> robots_;         // sorted, distinct
   bool any_counted_ = false;
 };
 
@@ -303,6 +346,6 @@ TileFusionResult fuse_tile_reports(const std::vector<MismatchReport>& reports, c
 
 // Version tag written into evidence_json ("rule") so stored scores say which
 // rule produced them.
-inline constexpr const char* kValidityRuleVersion = "validity-fusion-v6";
+inline constexpr const char* kValidityRuleVersion = "validity-fusion-v8";
 
 }  // namespace fleetmap

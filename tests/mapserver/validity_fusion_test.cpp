@@ -459,8 +459,8 @@ TEST(ValidityFusion, ACrossingOnAThinWindowFlagsAtOnce) {
     return r;
   };
   const MismatchReport crossing = window("c", kT0Ms, 17, "suspect", "broken", true, /*judged=*/false);
-  ValidityFusionSettings s;
-  s.observations_condemn_on_thin_windows = true;  // opt-in (v7)
+  ValidityFusionSettings s;  // v8: thin crossings weighed at once (v7) and decided by the next judged window
+  ASSERT_TRUE(s.observations_condemn_on_thin_windows);
   ASSERT_LT(17u, s.min_points);
   const ReportAssessment a = assess_report(crossing, kHeadV1, s);
   EXPECT_TRUE(a.condemns);
@@ -490,6 +490,74 @@ TEST(ValidityFusion, ACrossingOnAThinWindowFlagsAtOnce) {
   MismatchReport lost = crossing;
   lost.pose_std_m = 0.5;
   EXPECT_FALSE(fuse({lost}, kHeadV1, s).flagged);
+}
+
+TEST(ValidityFusion, AThinCrossingStandsUntilTheRobotsNextJudgedWindow) {
+  // v8, industrial-intact-s128 (-3,-3) of heldout19: a pedestrian walking
+  // at ~1 m/s 47-54 m away, on the -1 deg ring, stayed in fine voxels for
+  // the detector's few scans and left a trail of new places; its
+  // per-observation test crossed on a thin window of 11 points. The next
+  // reports were the robot's judged ok windows of 43 and 47 points, 9 and
+  // 14.5 s later, which v7's unweighted crossing outweighed (flagged to the
+  // end of the run).
+  auto window = [](const std::string& uid, const std::string& robot, std::int64_t t_ms, std::uint64_t points,
+                   const std::string& evidence, bool condemns, bool judged) {
+    MismatchReport r = scripted_report(uid, robot, t_ms, /*bad=*/false);
+    r.points_in_tile = points;
+    r.detail_json = R"({"stamp_s": 1.0, "evidence": ")" + evidence + R"(", "judgement": "broken", "condemns": )" +
+                    (condemns ? "true" : "false") + R"(, "observations_condemn": )" + (condemns ? "true" : "false") +
+                    R"(, "window_judged": )" + (judged ? "true" : "false") + "}";
+    return r;
+  };
+  const MismatchReport crossing = window("c", "r1", kT0Ms, 11, "suspect", true, /*judged=*/false);
+  const MismatchReport ok1 = window("o1", "r1", kT0Ms + 9000, 43, "ok", false, true);
+  const MismatchReport ok2 = window("o2", "r1", kT0Ms + 14500, 47, "ok", false, true);
+  const ValidityFusionSettings v8;
+  ValidityFusionSettings v7 = v8;
+  v7.thin_crossings_withdrawn_by_ok_windows = false;
+  ValidityFusionSettings v6 = v7;
+  v6.observations_condemn_on_thin_windows = false;
+  // The crossing flags at once, as in v7; v6 never flagged the tile.
+  EXPECT_TRUE(fuse({crossing}, kHeadV1, v8).flagged);
+  EXPECT_TRUE(fuse({crossing, ok1, ok2}, kHeadV1, v7).flagged);
+  EXPECT_FALSE(fuse({crossing, ok1, ok2}, kHeadV1, v6).flagged);
+  // The first judged ok window withdraws it: weighed as v6 weighs it, the
+  // tile is not flagged, with v6's score.
+  const TileFusionResult withdrawn = fuse({crossing, ok1}, kHeadV1, v8);
+  EXPECT_FALSE(withdrawn.flagged) << withdrawn.score;
+  EXPECT_NEAR(withdrawn.score, fuse({crossing, ok1}, kHeadV1, v6).score, 1e-12);
+  EXPECT_EQ(withdrawn.reports_low_quality, fuse({crossing, ok1}, kHeadV1, v6).reports_low_quality);
+  // Each step of the scorer's incremental form: on at the crossing, off at the ok window.
+  TileValidityAccumulator acc(kHeadV1, v8);
+  EXPECT_TRUE(acc.add(crossing));
+  EXPECT_TRUE(acc.add(ok1));
+  EXPECT_FALSE(acc.result().flagged);
+  EXPECT_FALSE(acc.add(ok2));
+
+  // sub-corrupt-s140 (-4,-8): a slow car 42 m off; a judged suspect window
+  // 1.5 s later decides nothing, the ok window 7 s later withdraws.
+  const MismatchReport c17 = window("c17", "r1", kT0Ms, 17, "suspect", true, false);
+  const MismatchReport s48 = window("s48", "r1", kT0Ms + 1500, 48, "suspect", false, true);
+  const MismatchReport o115 = window("o115", "r1", kT0Ms + 7000, 115, "ok", false, true);
+  EXPECT_TRUE(fuse({c17, s48}, kHeadV1, v8).flagged);
+  EXPECT_TRUE(fuse({c17, s48, o115}, kHeadV1, v7).flagged);
+  EXPECT_FALSE(fuse({c17, s48, o115}, kHeadV1, v8).flagged) << fuse({c17, s48, o115}, kHeadV1, v8).score;
+
+  // A judged broken window keeps the crossing: later ok windows of the
+  // pass weigh against it as against any flag (they do not withdraw it).
+  const MismatchReport b45 = window("b45", "r1", kT0Ms + 1000, 45, "broken", false, true);
+  EXPECT_TRUE(fuse({crossing, b45, ok1}, kHeadV1, v8).flagged);
+  EXPECT_NEAR(fuse({crossing, b45, ok1}, kHeadV1, v8).score, fuse({crossing, b45, ok1}, kHeadV1, v7).score, 1e-12);
+  // Only the crossing robot's own window of the pass decides.
+  const MismatchReport other = window("x", "r2", kT0Ms + 9000, 43, "ok", false, true);
+  EXPECT_TRUE(fuse({crossing, other}, kHeadV1, v8).flagged);
+  const MismatchReport late = window("late", "r1", kT0Ms + 61000, 43, "ok", false, true);
+  EXPECT_TRUE(fuse({crossing, late}, kHeadV1, v8).flagged);
+  // A flag the withdrawn crossing did not raise alone stays: two judged
+  // broken windows of another robot flag the tile without it.
+  const MismatchReport rb1 = window("rb1", "r2", kT0Ms + 500, 300, "broken", false, true);
+  const MismatchReport rb2 = window("rb2", "r2", kT0Ms + 1000, 300, "broken", false, true);
+  EXPECT_TRUE(fuse({crossing, rb1, rb2, ok1}, kHeadV1, v8).flagged);
 }
 
 TEST(ValidityFusion, ARobotsVerdictSupersedesItsOwnWindowsOfThePass) {
