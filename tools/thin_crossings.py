@@ -132,8 +132,8 @@ def cmd_list(runs):
 
 def cmd_compare(runs):
     rules = ('v6', 'v7', 'v8')
-    print('| run | broken | false flags v6 / v7 / v8 | flagged for a while v6 / v7 / v8 | broken flagged twice v8 '
-          '| latency median first / last flag v8 (s) | latency p90 first / last flag v8 (s) |')
+    print('| run | broken | false flags v6 / v7 / v8 | flagged for a while v6 / v7 / v8 | broken flagged twice v6 / v8 '
+          '(first / last latency) | latency median first / last flag v6 -> v8 (s) | latency p90 first / last flag v6 -> v8 (s) |')
     print('|---|---|---|---|---|---|---|')
     disagree = 0
     for run in runs:
@@ -163,13 +163,13 @@ def cmd_compare(runs):
                     if rule == rule_of_run and k in stored_first and abs(stored_first[k] - ons[0]) > 0.051:
                         disagree += 1
             row[rule] = dict(false=false, transient=transient, twice=twice, first=first, last=last)
-        v8 = row['v8']
         med = lambda v: statistics.median(v) if v else None
-        print('| %s | %d | %s | %s | %s | %s / %s | %s / %s |' % (
+        q90 = lambda v: p90(v) if v else None
+        lat = lambda f: ' -> '.join('%s / %s' % (fmt(f(row[r]['first'])), fmt(f(row[r]['last']))) for r in ('v6', 'v8'))
+        print('| %s | %d | %s | %s | %s | %s | %s |' % (
             name_of(run), len(det['true']), ' / '.join(str(row[r]['false']) for r in rules),
-            ' / '.join(', '.join(row[r]['transient']) or '0' for r in rules), ', '.join(v8['twice']) or '-',
-            fmt(med(v8['first'])), fmt(med(v8['last'])), fmt(p90(v8['first']) if v8['first'] else None),
-            fmt(p90(v8['last']) if v8['last'] else None)))
+            ' / '.join(', '.join(row[r]['transient']) or '0' for r in rules),
+            ' / '.join(', '.join(row[r]['twice']) or '-' for r in ('v6', 'v8')), lat(med), lat(q90)))
     print('replay disagrees on %d (first flags of runs scored with v8)' % disagree, file=sys.stderr)
 
 
