@@ -34,15 +34,16 @@
 //     reports (v5): the test summed that much evidence, and 3a removes the
 //     windows it summed. When the robot's per-observation test condemned
 //     ("observations_condemn": true), on any window, judged by the window
-//     test or too thin for it (v7; v6 required "window_judged"), its
+//     test or too thin for it (v7, opt-in; the default v6 requires
+//     "window_judged"), its
 //     quality is its pose term alone, and min_points does not apply to it:
 //     that test has weighed how much the robot saw, rays included, and a
 //     tile condemned from afar on few points was otherwise flagged only
 //     when a judged window arrived, 0.5-19 s later. A condemnation by the
 //     window test alone is discounted for its points as any report
 //     (docs/validity.md).
-//  3c. Such a thin crossing stands until its robot's next judged window of
-//     the tile in the pass (v8): an ok one withdraws it (weighed as v6
+//  3c. Such a thin crossing (v7, opt-in) stands until its robot's next
+//     judged window of the tile in the pass (v8): an ok one withdraws it (weighed as v6
 //     weighs it from then on; a flag it raised stays only if the evidence
 //     without it flags the tile), a broken one keeps it. The test assumes
 //     the places it counts are static; a slow mover far off breaks that.
@@ -140,10 +141,13 @@ struct ValidityFusionSettings {
   // judged window: pose term alone, not held by min_points. The test's
   // log-likelihood ratios weigh every window's rays and points, however
   // few, and a place it has counted adds nothing when seen again (session
-  // 15). false: the v6 rule (discounted for the thin window's points, held
-  // until a judged window that is not ok arrives, 1.5-19 s later on
-  // heldout18).
-  bool observations_condemn_on_thin_windows = true;
+  // 15). false (the default): the v6 rule (discounted for the thin
+  // window's points, held until a judged window that is not ok arrives,
+  // 1.5-19 s later on heldout18). Off because even with step 3c a slow
+  // mover's crossing flags an intact tile until the next judged window
+  // (7-9 s on heldout19), long enough for a repair to take it
+  // (docs/results.md, session 20).
+  bool observations_condemn_on_thin_windows = false;
   // Step 3c (v8): such a thin crossing stands until the same robot's next
   // judged window of the tile in the pass (supersede_s). If that window's
   // own evidence is ok, the crossing is withdrawn: weighed from then on as
@@ -346,6 +350,6 @@ TileFusionResult fuse_tile_reports(const std::vector<MismatchReport>& reports, c
 
 // Version tag written into evidence_json ("rule") so stored scores say which
 // rule produced them.
-inline constexpr const char* kValidityRuleVersion = "validity-fusion-v8";
+inline constexpr const char* kValidityRuleVersion = "validity-fusion-v6";
 
 }  // namespace fleetmap

@@ -460,7 +460,7 @@ TEST(ValidityFusion, ACrossingOnAThinWindowFlagsAtOnce) {
   };
   const MismatchReport crossing = window("c", kT0Ms, 17, "suspect", "broken", true, /*judged=*/false);
   ValidityFusionSettings s;  // v8: thin crossings weighed at once (v7) and decided by the next judged window
-  ASSERT_TRUE(s.observations_condemn_on_thin_windows);
+  s.observations_condemn_on_thin_windows = true;  // opt-in
   ASSERT_LT(17u, s.min_points);
   const ReportAssessment a = assess_report(crossing, kHeadV1, s);
   EXPECT_TRUE(a.condemns);
@@ -512,7 +512,8 @@ TEST(ValidityFusion, AThinCrossingStandsUntilTheRobotsNextJudgedWindow) {
   const MismatchReport crossing = window("c", "r1", kT0Ms, 11, "suspect", true, /*judged=*/false);
   const MismatchReport ok1 = window("o1", "r1", kT0Ms + 9000, 43, "ok", false, true);
   const MismatchReport ok2 = window("o2", "r1", kT0Ms + 14500, 47, "ok", false, true);
-  const ValidityFusionSettings v8;
+  ValidityFusionSettings v8;
+  v8.observations_condemn_on_thin_windows = true;  // opt-in (v7, with step 3c on)
   ValidityFusionSettings v7 = v8;
   v7.thin_crossings_withdrawn_by_ok_windows = false;
   ValidityFusionSettings v6 = v7;
