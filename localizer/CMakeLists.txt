@@ -39,6 +39,7 @@ fleetmap_add_library(localizer
   tile_mismatch_settings.cpp
   tile_mismatch_window.cpp
   seen_surfaces.cpp
+  level_places.cpp
   ring_trace_faces.cpp
   tile_mismatch_foliage.cpp
   new_structure_scatter.cpp

@@ -739,6 +739,7 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std:
           reach.beam_pattern = settings_.survey_beam_pattern;
           reach.sample_reach_m = settings_.survey_sample_reach_m;
           reach.tops_need_a_descending_beam = settings_.survey_tops_need_a_descending_beam;
+          reach.attitude_deg = settings_.survey_attitude_deg;
           for (std::size_t i = range.begin(); i != range.end(); ++i) {
             if (!ask[i]) continue;
             const SurveyViewpoints* viewpoints = viewpoints_of(points_m[i]);

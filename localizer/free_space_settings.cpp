@@ -39,6 +39,9 @@ Status FreeSpaceSettings::validate() const {
   if (!(survey_sample_reach_m > 0.0 && survey_sample_reach_m <= 10.0)) {
     return InvalidArgument("free space: survey_sample_reach_m must be in (0, 10] m");
   }
+  if (!(survey_attitude_deg >= 0.0 && survey_attitude_deg <= 10.0)) {
+    return InvalidArgument("free space: survey_attitude_deg must be in [0, 10] deg");
+  }
   if (volume_min_points < 5 || !(volume_isotropy > 0.0) || !(volume_min_central_share >= 0.0)) {
     return InvalidArgument(
         "free space: volume_min_points >= 5 (a covariance), volume_isotropy > 0, "

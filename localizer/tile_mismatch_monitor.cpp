@@ -367,13 +367,18 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
     for (std::size_t i = 0; i < hits_m_.size(); ++i) {
       ask_[i] = support_[i] != FreeSpaceChecker::PointSupport::kSupported && unjudged_[i] == 0 ? 1 : 0;
     }
+    const bool with_normals = settings_.survey_sees_traced_faces_from_front || settings_.survey_level_places;
     if (settings_.survey_sees_traced_faces_from_front) {
       traced_faces_.compute(sensor_m, hits_m_, ask_, settings_.traced_faces, face_normals_);
+    } else if (with_normals) {
+      face_normals_.assign(hits_m_.size(), Eigen::Vector3f::Zero());
+    }
+    if (settings_.survey_level_places) {
+      level_places_.compute(sensor_m, hits_m_, ask_, settings_.level_places, face_normals_);
     }
     checker_->hidden_from_survey(map_wide, settings_.survey_lines, hits_m_, ask_, hidden_,
                                  settings_.survey_lines_stop_at_seen_surfaces ? &seen_surfaces_.keys() : nullptr,
-                                 settings_.survey_seen_surface_min_distance_m,
-                                 settings_.survey_sees_traced_faces_from_front ? &face_normals_ : nullptr);
+                                 settings_.survey_seen_surface_min_distance_m, with_normals ? &face_normals_ : nullptr);
     for (std::size_t i = 0; i < hits_m_.size(); ++i) {
       if (hidden_[i]) unjudged_[i] = kHiddenFromSurvey;
     }

@@ -114,6 +114,7 @@
 #include <vector>
 
 #include "localizer/free_space_checker.hpp"
+#include "localizer/level_places.hpp"
 #include "localizer/ndt_target.hpp"
 #include "localizer/new_structure_range_weight.hpp"
 #include "localizer/new_structure_scatter.hpp"
@@ -312,6 +313,12 @@ struct TileMismatchSettings {
   // beam that came from the sidewalk side, which meets the sidewalk first.
   bool survey_sees_traced_faces_from_front = true;
   RingTraceFaceSettings traced_faces;
+  // ...and a point on level ground (nothing of the scan stacked over or
+  // under it, localizer/level_places.hpp) only from viewpoints whose beam
+  // lands on it under the survey's tilt (survey_attitude_deg): between a
+  // far survey's rings the lawn was never sampled (docs/results.md, session 20).
+  bool survey_level_places = true;
+  LevelPlaceSettings level_places;
   int coverage_bins = 180;
   double coverage_margin_m = 2.0;
   double coverage_min_range_m = 25.0;
@@ -677,6 +684,7 @@ class TileMismatchMonitor {
   std::vector<float> horizon_m_;                                          // per azimuth sector, this scan's
   std::vector<std::uint8_t> unjudged_, ask_, foliage_, hidden_;           // per hit: why its absence is no evidence
   RingTraceFaces traced_faces_;                                           // and its scratch
+  LevelPlaces level_places_;                                              // and its scratch
   std::vector<Eigen::Vector3f> face_normals_;                             // per hit: the traced face's, else zero
   std::vector<std::uint64_t> static_voxels_;                              // per tile-window, reused
   std::vector<std::pair<std::uint64_t, std::uint64_t>> static_counts_;    // per static voxel: points, unexplained

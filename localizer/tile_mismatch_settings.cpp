@@ -116,6 +116,12 @@ Status TileMismatchSettings::validate() const {
         "mismatch: traced faces need a radius in (0, 10] m, >= 3 points, a line spread in [0, 1) and a ray "
         "angle in [0, 90) deg");
   }
+  if (!(level_places.radius_m > 0.0 && level_places.radius_m <= 10.0) || !(level_places.min_rise_m >= 0.0) ||
+      !(level_places.max_rise_m > level_places.min_rise_m && level_places.max_rise_m <= 100.0)) {
+    return InvalidArgument(
+        "mismatch: level places need a radius in (0, 10] m and 0 <= level_place_min_rise_m < "
+        "level_place_max_rise_m <= 100 m");
+  }
   if (!std::isfinite(unix_offset_s) || !(ok_report_interval_s >= 0.0)) {
     return InvalidArgument("mismatch: unix_offset_s finite, ok_report_interval_s >= 0");
   }

@@ -12,6 +12,7 @@ fleetmap_add_library(mapserver
   map_importer.cpp
   map_exporter.cpp
   store_tile_source.cpp
+  survey_level_landing.cpp
   survey_viewpoints.cpp
   # Validity: mismatch reports -> scores and repair flags (issue 6, docs/validity.md).
   validity_fusion.cpp

@@ -6,6 +6,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "mapserver/survey_level_landing.hpp"
 #include "storage/tile_codec.hpp"
 
 namespace fleetmap {
@@ -41,9 +42,18 @@ bool beam_passes(const SurveyViewpoint& v, const Eigen::Vector3d& p_m, const Sur
   const auto nearest = static_cast<int>(std::lround((elevation_deg - v.min_elevation_deg) / spacing));
   double best = sample_reach_m;
   bool found = false;
+  const bool level = reach.face_normal.z() > 0.5;
   for (int k = std::max(0, nearest - 1); k <= std::min(v.beams - 1, nearest + 1); ++k) {
     const double slope = std::tan((v.min_elevation_deg + k * spacing) * kRadPerDeg);
     const double z = v.position_m.z() + h * slope;
+    if (level) {
+      // Level ground: only a beam that lands on it, over or under alike.
+      if (!(slope < 0.0) || !beam_lands_on_level_place(-std::atan(slope), v.position_m.z() - p_m.z(), h, sample_reach_m,
+                                                       reach.attitude_deg * kRadPerDeg))
+        continue;
+      at_m.z() = z;
+      return true;
+    }
     // Over the place: where it comes down to the place's height must be within reach.
     if (reach.tops_need_a_descending_beam && z > p_m.z() && !(slope < 0.0 && z - p_m.z() <= -slope * sample_reach_m))
       continue;

@@ -69,7 +69,14 @@ struct SurveyReach {
   // traced one (localizer/ring_trace_faces.hpp), else zero: a viewpoint
   // behind the face or in its plane did not sample it, since its beam met
   // what the face bounds (a kerb's sidewalk, grazed without a return) first.
+  // Pointing up (z > 0.5): the place lies on level ground
+  // (localizer/level_places.hpp), sampled only by a beam that lands on it
+  // within sample_reach_m, over or under it, under attitude_deg of tilt
+  // (mapserver/survey_level_landing.hpp).
   Eigen::Vector3d face_normal = Eigen::Vector3d::Zero();
+  // The survey sensor's unknown tilt (pitch and roll with the road), for
+  // landings on level places: +- this, uniform.
+  double attitude_deg = 0.0;
 };
 
 // A line of sight to test: from a viewpoint to where its beam passed the

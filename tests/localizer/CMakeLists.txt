@@ -24,6 +24,7 @@ fleetmap_add_test(localizer_mismatch_tests
   free_space_prepared_tile_test.cpp
   seen_surfaces_test.cpp
   ring_trace_faces_test.cpp
+  level_places_test.cpp
   survey_foliage_rays_test.cpp
   LIBS fleetmap::localizer fleetmap::mapserver nlohmann_json::nlohmann_json)
 

@@ -215,6 +215,8 @@ void visit_free_space(SettingsVisitor& v, FreeSpaceSettings& s) {
            "a survey beam passing over a place samples it only where it comes down onto it");
     v.number("survey_sample_reach_m", s.survey_sample_reach_m, positive(),
              "m, how near a survey beam must pass a place to have sampled it");
+    v.number("survey_attitude_deg", s.survey_attitude_deg, closed(0.0, 10.0),
+             "deg, the survey sensor's unknown tilt where its beams land on level places");
     v.flag("foliage_fringe", s.foliage_fringe,
            "a crossing of a solid voxel beside a permeable one is foliage, not a violation");
     v.count("max_rays", s.max_rays, 1, kMaxCount, "rays cast per scan");
@@ -310,6 +312,13 @@ void visit_mismatch(SettingsVisitor& v, TileMismatchSettings& s) {
              "m, a point's neighbours in the scan that give its traced face");
     v.number("traced_face_max_ray_angle_deg", s.traced_faces.max_ray_angle_deg, positive(90.0),
              "deg, a traced line this close to the ray is a steep face (a level surface's is square to it)");
+    v.flag("survey_level_places", s.survey_level_places,
+           "a point on level ground is seen only by a survey beam that lands on it");
+    v.number("level_place_radius_m", s.level_places.radius_m, positive(10.0),
+             "m, a level place's column: the scan's points within this, horizontally");
+    v.number("level_place_min_rise_m", s.level_places.min_rise_m, non_negative(),
+             "m, points of the column this far over or under it stand there (nearer: the same surface)");
+    v.number("level_place_max_rise_m", s.level_places.max_rise_m, positive(100.0), "m, ...and at most this far");
     v.count("coverage_bins", s.coverage_bins, 0, 3600, "azimuth sectors of the map's horizon (0: off)");
     v.number("coverage_margin_m", s.coverage_margin_m, non_negative(),
              "m, points beyond horizon minus this say nothing");
