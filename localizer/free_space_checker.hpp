@@ -166,9 +166,10 @@ struct FreeSpaceSettings {
   // voxel or the next, inside its support block.
   double survey_sample_reach_m = 0.2;
   // The survey sensor's unknown tilt, +- deg, where its beams land on level
-  // places (SurveyReach::attitude_deg): the simulator's road grade (0.04 m
-  // harmonics of 40-160 m: up to 0.36 deg) and 0.05 deg of jitter.
-  double survey_attitude_deg = 0.3;
+  // places (SurveyReach::attitude_deg): twice the simulator's per-sweep
+  // jitter (0.05 deg); the road's grade shows in the path's heights. 0.3
+  // (the grade too) cost latency on corrupted runs (docs/results.md, session 20).
+  double survey_attitude_deg = 0.1;
   std::size_t max_rays = 600;  // per scan: the scan's rays are subsampled to this
   // How the max_rays are chosen (select_ray_hits): 0, every stride-th hit;
   // > 0, with probability ~ range^this (2: equal area of surface a ray,
