@@ -33,6 +33,30 @@ struct KeyedPoint {
   std::uint32_t index;
 };
 
+// Stable LSD radix sort of `from`'s keys (their low `total_bits` bits) in
+// 11-bit digits; the sorted items end in `out`, `from` is left as scratch
+// (both the same size).
+inline void radix_sort_keys(std::vector<KeyedPoint>& from, std::vector<KeyedPoint>& out, int total_bits) {
+  constexpr int kDigitBits = 11;
+  constexpr std::size_t kBuckets = std::size_t{1} << kDigitBits;
+  std::array<std::uint32_t, kBuckets> count{};
+  std::vector<KeyedPoint>* src = &from;
+  std::vector<KeyedPoint>* dst = &out;
+  for (int shift = 0; shift < std::max(total_bits, 1); shift += kDigitBits) {
+    count.fill(0);
+    for (const KeyedPoint& p : *src) ++count[(p.key >> shift) & (kBuckets - 1)];
+    std::uint32_t offset = 0;
+    for (std::uint32_t& c : count) {
+      const std::uint32_t n = c;
+      c = offset;
+      offset += n;
+    }
+    for (const KeyedPoint& p : *src) (*dst)[count[(p.key >> shift) & (kBuckets - 1)]++] = p;
+    std::swap(src, dst);
+  }
+  if (src != &out) out.swap(*src);
+}
+
 template <typename Scalar>
 std::vector<KeyedPoint> sorted_voxel_keys(const std::vector<Eigen::Matrix<Scalar, 3, 1>>& points_m,
                                           double leaf_size_m) {
@@ -72,24 +96,7 @@ std::vector<KeyedPoint> sorted_voxel_keys(const std::vector<Eigen::Matrix<Scalar
     const auto z = static_cast<std::uint64_t>(keys[k].iz - lo.iz);
     scratch[k] = {(x << (by + bz)) | (y << bz) | z, indices[k]};
   }
-  constexpr int kDigitBits = 11;
-  constexpr std::size_t kBuckets = std::size_t{1} << kDigitBits;
-  std::array<std::uint32_t, kBuckets> count{};
-  std::vector<KeyedPoint>* from = &scratch;
-  std::vector<KeyedPoint>* to = &out;
-  for (int shift = 0; shift < std::max(total_bits, 1); shift += kDigitBits) {
-    count.fill(0);
-    for (const KeyedPoint& p : *from) ++count[(p.key >> shift) & (kBuckets - 1)];
-    std::uint32_t offset = 0;
-    for (std::uint32_t& c : count) {
-      const std::uint32_t n = c;
-      c = offset;
-      offset += n;
-    }
-    for (const KeyedPoint& p : *from) (*to)[count[(p.key >> shift) & (kBuckets - 1)]++] = p;
-    std::swap(from, to);
-  }
-  if (from != &out) out.swap(*from);
+  radix_sort_keys(scratch, out, total_bits);
   return out;
 }
 
@@ -129,24 +136,8 @@ inline void sort_packed16_keys(std::vector<KeyedPoint>& items, std::vector<Keyed
     p.key = (x << (by + bz)) | (y << bz) | z;
   }
   scratch.resize(items.size());
-  constexpr int kDigitBits = 11;
-  constexpr std::size_t kBuckets = std::size_t{1} << kDigitBits;
-  std::array<std::uint32_t, kBuckets> count{};
-  std::vector<KeyedPoint>* from = &items;
-  std::vector<KeyedPoint>* to = &scratch;
-  for (int shift = 0; shift < std::max(total_bits, 1); shift += kDigitBits) {
-    count.fill(0);
-    for (const KeyedPoint& p : *from) ++count[(p.key >> shift) & (kBuckets - 1)];
-    std::uint32_t offset = 0;
-    for (std::uint32_t& c : count) {
-      const std::uint32_t n = c;
-      c = offset;
-      offset += n;
-    }
-    for (const KeyedPoint& p : *from) (*to)[count[(p.key >> shift) & (kBuckets - 1)]++] = p;
-    std::swap(from, to);
-  }
-  if (from != &items) items.swap(*from);
+  radix_sort_keys(items, scratch, total_bits);
+  items.swap(scratch);  // the sorted items back in `items`, the other buffer kept as scratch
   const std::uint64_t y_mask = (std::uint64_t{1} << by) - 1, z_mask = (std::uint64_t{1} << bz) - 1;
   for (KeyedPoint& p : items) {
     const std::uint64_t x = (p.key >> (by + bz)) + lo[0];
