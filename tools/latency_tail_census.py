@@ -17,6 +17,17 @@ and the eval-detection output for the same run.
     tools/latency_tail_census.py --tile-size 20 RUN... [--csv out.csv]
 
 Prints one row per tile (slowest first) and a summary by cause.
+
+    tools/latency_tail_census.py --stages RUN_DIR... [--csv out.csv]
+
+splits each broken tile's latency into stages instead (issue 16, docs/results.md
+"Session 21: where the latency goes"), from an eval_map_health.sh run directory
+(dataset, detection.json, map.db with the reports; no window log needed):
+sighting = first scan with >= 10 returns on the damage (seen_damage_s) -> first
+detector window (window_s, on the detector's grid) whose scans put >= min_points
+returns within max_range_m on the tile's part of the damage (decoded from
+scans.bin at the ground truth, tools/scans_bin.py) -> first condemning report
+-> the fusion's flag. Tables by tile, damage kind, range at sighting and style.
 """
 import argparse
 import bisect
@@ -24,6 +35,7 @@ import csv
 import json
 import math
 import os
+import statistics
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -244,13 +256,212 @@ def fmt(v):
     return table_fmt(v, 1)
 
 
+T0_MS = 1546300800000  # fleetmap sim's epoch (reports' observed_unix_ms at dataset time 0)
+WINDOW_S, MAX_RANGE_M, MIN_POINTS = 0.5, 50.0, 40  # TileMismatchSettings defaults
+
+
+def inside_convex(xy, poly):
+    """Mask of the rows of xy (N, 2) inside a convex polygon (either winding)."""
+    import numpy as np
+    cr = []
+    for i in range(len(poly)):
+        a, b = poly[i], poly[(i + 1) % len(poly)]
+        cr.append((b[0] - a[0]) * (xy[:, 1] - a[1]) - (b[1] - a[1]) * (xy[:, 0] - a[0]))
+    cr = np.array(cr)
+    return np.all(cr >= 0, axis=0) | np.all(cr <= 0, axis=0)
+
+
+def stages_run(run_dir, tile_size):
+    """One run's broken tiles with the times of each stage (see --stages)."""
+    import sqlite3
+    import numpy as np
+    from scans_bin import Scans
+    dataset = os.path.join(run_dir, "dataset")
+    with open(os.path.join(run_dir, "detection.json")) as f:
+        det = json.load(f)
+    with open(os.path.join(dataset, "truth", "regions.json")) as f:
+        truth = json.load(f)
+    regions = {}
+    for group in ("corruptions", "changes", "vegetation_changes"):
+        for r in truth.get(group, []):
+            regions[f"{group}/{r['id']} {r['kind']}"] = r
+    db = sqlite3.connect(os.path.join(run_dir, "map.db"))
+    name = os.path.basename(os.path.normpath(run_dir))
+    scans = Scans(dataset)
+    end_s = scans.stamp[-1]
+    tiles = []
+    for t in det["true"]:
+        k = tuple(t["key"])
+        box = (k[0] * tile_size, k[1] * tile_size, (k[0] + 1) * tile_size, (k[1] + 1) * tile_size)
+        polys, kinds = [], []
+        for rid in t["regions"]:
+            reg = regions[rid]
+            p = clip([tuple(c) for c in reg["corners_m"]], box)
+            if p:
+                polys.append(p)
+                kinds.append(reg["kind"].replace("corrupt_", "").replace("change_", ""))
+        reps = [(o, json.loads(dj)) for o, dj in db.execute(
+            "select observed_unix_ms, detail_json from mismatch_reports where ix=? and iy=? order by observed_unix_ms, id",
+            k)]
+        cond = next((d for _, d in reps if d.get("condemns")), None)
+        t_dmg = t.get("seen_damage_s")
+        lat = t.get("latency_damage_s")
+        tiles.append(dict(
+            run=name, src=os.path.basename(os.path.dirname(os.path.normpath(run_dir))), tile=f"{k[0]},{k[1]}", key=k, box=box, polys=polys, kind="+".join(sorted(set(kinds))),
+            style=name.split("-")[0], t_dmg=t_dmg, t_flag=(t_dmg + lat) if (t_dmg is not None and lat is not None) else None,
+            t_cond=cond["stamp_s"] if cond else None, cond=cond, reps=reps, t_win=None, win_points=0, best_window=0,
+            window_points={}, overlap_m2=t["overlap_m2"], changed_vox=t.get("changed_voxels")))
+    # Decode only the scans that can still matter: after a tile's sighting, before its condemnation (or the flag, or
+    # the run's end), with the tile in reach.
+    reach = MAX_RANGE_M + tile_size * 0.7072
+    for i in range(len(scans)):
+        s = scans.stamp[i]
+        live = [x for x in tiles if x["t_dmg"] is not None and x["t_win"] is None and x["polys"] and s >= x["t_dmg"] - 1e-6
+                and s <= (x["t_cond"] if x["t_cond"] is not None else (x["t_flag"] if x["t_flag"] is not None else end_s))]
+        if not live:
+            continue
+        pos, _ = scans.pose(s + 0.05)
+        live = [x for x in live if math.hypot(pos[0] - (x["box"][0] + x["box"][2]) / 2,
+                                               pos[1] - (x["box"][1] + x["box"][3]) / 2) <= reach]
+        if not live:
+            continue
+        pts, sensor = scans.map_points(i)
+        near = np.linalg.norm(pts - sensor, axis=1) <= MAX_RANGE_M
+        w = int(math.floor(s / WINDOW_S))
+        for x in live:
+            b = x["box"]
+            m = near & (pts[:, 0] >= b[0]) & (pts[:, 0] < b[2]) & (pts[:, 1] >= b[1]) & (pts[:, 1] < b[3])
+            xy = pts[m][:, :2]
+            on = np.zeros(len(xy), bool)
+            for p in x["polys"]:
+                on |= inside_convex(xy, p)
+            n = int(on.sum())
+            wp = x["window_points"]
+            wp[w] = wp.get(w, 0) + n
+            x["best_window"] = max(x["best_window"], wp[w])
+            if wp[w] >= MIN_POINTS:
+                x["t_win"] = s  # the window's last scan so far: its report's stamp_s
+                x["win_points"] = wp[w]
+    rows = []
+    for x in tiles:
+        poly = x["polys"][0] if x["polys"] else [(x["box"][0], x["box"][1])]
+        rng = lambda t: min(dist_to_poly(tuple(scans.pose(t + 0.05)[0][:2]), p) for p in x["polys"]) if t is not None else None
+        t_dmg, t_win, t_cond, t_flag = x["t_dmg"], x["t_win"], x["t_cond"], x["t_flag"]
+        # Stages on the clock that starts at the sighting: a condemnation before it (rays through displaced map
+        # mass need no return on the damage) or before a full window on the damage ends those stages at once.
+        t_c = max(t_cond, t_dmg) if (t_cond is not None and t_dmg is not None) else t_cond
+        if t_flag is not None and t_c is not None:
+            t_c = min(t_c, max(t_flag, t_dmg))
+        t_data = t_win if t_win is not None else None
+        if t_c is not None:
+            t_data = min(t_data, t_c) if t_data is not None else t_c
+        sym = next((d["stamp_s"] for _, d in x["reps"] if d["stamp_s"] >= (t_dmg or 0) - 0.5 and d.get("strength", -1) >= 0), None)
+        cue = "-"
+        c = x["cond"]
+        if c:
+            if c.get("places_condemn"):
+                cue = "places"
+            elif c.get("observations_condemn"):
+                cue = "obs_llr"
+            else:
+                gain = {}
+                for _, d in x["reps"]:
+                    if d["stamp_s"] > c["stamp_s"] or d["stamp_s"] < (t_dmg or 0) - 0.5:
+                        continue
+                    st = symptom_strengths(d)
+                    if st:
+                        best = max(st, key=st.get)
+                        if st[best] > 0:
+                            gain[best] = gain.get(best, 0.0) + min(st[best], 2.0)
+                cue = "cusum:" + (max(gain, key=gain.get) if gain else "?")
+        d = lambda a, b: (b - a) if (a is not None and b is not None) else None
+        rows.append(dict(
+            run=x["run"], src=x["src"], style=x["style"], tile=x["tile"], kind=x["kind"], overlap_m2=round(x["overlap_m2"]),
+            changed_vox=x["changed_vox"], lat_s=d(t_dmg, t_flag), sight_s=d(t_dmg, t_data), test_s=d(t_data, t_c),
+            fusion_s=d(t_c, max(t_flag, t_dmg) if t_flag is not None else None), early_s=(t_dmg - t_cond) if (t_cond is not None and t_dmg is not None and t_cond < t_dmg) else None, range_dmg_m=rng(t_dmg), range_win_m=rng(t_win), range_cond_m=rng(t_cond),
+            win_points=x["win_points"] if t_win is not None else None, best_window=x["best_window"],
+            sym_s=d(t_dmg, sym), cue=cue, t_dmg=t_dmg, t_win=t_win, t_cond=t_cond, t_flag=t_flag))
+    return rows
+
+
+STAGES = ("sight_s", "test_s", "fusion_s")
+
+
+def stage_table(title, rows, key):
+    """Median of each stage and the share of the total latency it holds, by key."""
+    def med(v):  # as eval-detection's (the mean of the middle two)
+        v = sorted(x for x in v if x is not None)
+        return statistics.median(v) if v else None
+    groups = {}
+    for r in rows:
+        groups.setdefault(key(r), []).append(r)
+    print(f"\n| {title} | tiles | latency median | sighting -> window with {MIN_POINTS} pts on the damage (median) | "
+          "-> condemned (median) | -> flagged (median) | share of the summed latency: sighting / test / fusion | "
+          "tiles whose largest stage is sighting / test / fusion | range at sighting (median) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for g, rs in sorted(groups.items(), key=lambda kv: str(kv[0])):
+        done = [r for r in rs if all(r[s] is not None for s in STAGES)]
+        tot = sum(r[s] for r in done for s in STAGES) or 1e-9  # the clamped stages (a flag before the sighting is 0)
+        share = " / ".join("%.0f%%" % (100 * sum(r[s] for r in done) / tot) for s in STAGES)
+        most = [0, 0, 0]
+        for r in done:
+            most[max(range(3), key=lambda i: r[STAGES[i]])] += 1
+        print(f"| {g} | {len(rs)} | {fmt(med(r['lat_s'] for r in rs))} | {fmt(med(r['sight_s'] for r in rs))} | "
+              f"{fmt(med(r['test_s'] for r in rs))} | {fmt(med(r['fusion_s'] for r in rs))} | {share} | "
+              f"{most[0]} / {most[1]} / {most[2]} | {fmt(med(r['range_dmg_m'] for r in rs))} |")
+
+
+def main_stages(a):
+    rows = []
+    for d in a.runs:
+        if d.endswith(".csv"):  # an earlier --csv of this mode: its rows again, without decoding the scans
+            with open(d) as f:
+                for r in csv.DictReader(f):
+                    rows.append({k: (None if v == "" else v if k in ("run", "src", "style", "tile", "kind", "cue")
+                                     else float(v)) for k, v in r.items()})
+            continue
+        rows += stages_run(d, a.tile_size)
+    cols = ["run", "tile", "kind", "overlap_m2", "changed_vox", "lat_s", "sight_s", "test_s", "fusion_s", "range_dmg_m",
+            "range_win_m", "range_cond_m", "win_points", "best_window", "sym_s", "early_s", "cue"]
+    if a.csv:
+        with open(a.csv, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=cols + ["src", "style", "t_dmg", "t_win", "t_cond", "t_flag"])
+            w.writeheader()
+            w.writerows(rows)
+    print("| " + " | ".join(cols) + " |")
+    print("|" + "---|" * len(cols))
+    for r in sorted(rows, key=lambda r: -(r["lat_s"] if r["lat_s"] is not None else 1e9)):
+        print("| " + " | ".join(fmt(r[c]) for c in cols) + " |")
+
+    def rbin(r):
+        v = r["range_dmg_m"]
+        return "-" if v is None else ("< 30 m" if v < 30 else "30-40 m" if v < 40 else ">= 40 m")
+    stage_table("all", rows, lambda r: "all")
+    stage_table("runs from", rows, lambda r: r["src"])
+    stage_table("kind", rows, lambda r: r["kind"])
+    stage_table("runs from, kind", rows, lambda r: (r["src"], r["kind"]))
+
+    def obin(r):  # the tile's part of the damage (m2 of its 400)
+        v = r["overlap_m2"]
+        return "< 100" if v < 100 else "100-200" if v < 200 else "200-300" if v < 300 else ">= 300"
+    stage_table("kind, overlap (m2)", rows, lambda r: (r["kind"], obin(r)))
+    stage_table("runs from, noise tiles by overlap (m2)", [r for r in rows if r["kind"] == "noise"],
+                lambda r: (r["src"], obin(r)))
+    stage_table("range at sighting", rows, rbin)
+    stage_table("style", rows, lambda r: r["style"])
+    stage_table("run", rows, lambda r: r["run"])
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("runs", nargs="+", metavar="DATASET,LOG.jsonl,detection.json")
+    ap.add_argument("runs", nargs="+", metavar="DATASET,LOG.jsonl,detection.json (RUN_DIR with --stages)")
+    ap.add_argument("--stages", action="store_true", help="split each tile's latency into stages (see above)")
     ap.add_argument("--tile-size", type=float, default=20.0)
     ap.add_argument("--csv")
     ap.add_argument("--tail", type=float, default=0.8, help="rows at or above this latency quantile are the tail")
     a = ap.parse_args()
+    if a.stages:
+        return main_stages(a)
     rows = []
     for r in a.runs:
         ds, log, det = r.split(",")
