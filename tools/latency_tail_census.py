@@ -344,8 +344,7 @@ def stages_run(run_dir, tile_size):
                 x["win_points"] = wp[w]
     rows = []
     for x in tiles:
-        poly = x["polys"][0] if x["polys"] else [(x["box"][0], x["box"][1])]
-        rng = lambda t: min(dist_to_poly(tuple(scans.pose(t + 0.05)[0][:2]), p) for p in x["polys"]) if t is not None else None
+        rng = lambda t: min(dist_to_poly(tuple(scans.pose(t + 0.05)[0][:2]), p) for p in x["polys"]) if (t is not None and x["polys"]) else None
         t_dmg, t_win, t_cond, t_flag = x["t_dmg"], x["t_win"], x["t_cond"], x["t_flag"]
         # Stages on the clock that starts at the sighting: a condemnation before it (rays through displaced map
         # mass need no return on the damage) or before a full window on the damage ends those stages at once.
