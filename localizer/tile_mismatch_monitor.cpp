@@ -36,8 +36,10 @@ const NdtTarget::Cell* find_cell(const NdtTarget& target, const VoxelKey& key) {
 // target.cells() in the order z, y, x (each -1 to 1) into index; returns
 // how many. Each found cell's lines are prefetched: the ~13 cells a hit
 // finds are mostly cache misses, which a search reading each cell as it
-// finds it waits for one after the other.
-int neighbour_cells(const NdtTarget& target, const VoxelKey& center, std::uint32_t (&index)[26]) {
+// finds it waits for one after the other. Inlined: out of line (two
+// callers) it cost a call and the index array through memory per hit.
+inline __attribute__((always_inline)) int neighbour_cells(const NdtTarget& target, const VoxelKey& center,
+                                                          std::uint32_t (&index)[26]) {
   int n = 0;
   for (int dz = -1; dz <= 1; ++dz) {
     for (int dy = -1; dy <= 1; ++dy) {
