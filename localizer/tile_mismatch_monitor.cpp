@@ -36,8 +36,8 @@ const NdtTarget::Cell* find_cell(const NdtTarget& target, const VoxelKey& key) {
 // target.cells() in the order z, y, x (each -1 to 1) into index; returns
 // how many. Each found cell's lines are prefetched: the ~13 cells a hit
 // finds are mostly cache misses, which a search reading each cell as it
-// finds it waits for one after the other. Inlined: out of line (two
-// callers) it cost a call and the index array through memory per hit.
+// finds it waits for one after the other. Inlined: out of line it costs a
+// call and the index array through memory per hit.
 inline __attribute__((always_inline)) int neighbour_cells(const NdtTarget& target, const VoxelKey& center,
                                                           std::uint32_t (&index)[26]) {
   int n = 0;
@@ -97,12 +97,17 @@ std::uint8_t block_fit(const NdtTarget& target, const Eigen::Vector3d& p_target_
     return m2 <= gate;
   };
   if (own && cell_fits(*own)) return 1;
-  // The neighbours found (and prefetched) first, then tried in the plain
-  // search's order: the same first fit, and all of them when none fits.
-  std::uint32_t index[26];
-  const int n = neighbour_cells(target, center, index);
-  for (int k = 0; k < n; ++k) {
-    if (cell_fits(target.cells()[index[k]])) return 1;
+  // Neighbours one by one, stopping at the first fit: finding all 26 first
+  // (to prefetch them, as best_mahalanobis2 does) pays every lookup also
+  // for the points an early neighbour fits.
+  for (int dz = -1; dz <= 1; ++dz) {
+    for (int dy = -1; dy <= 1; ++dy) {
+      for (int dx = -1; dx <= 1; ++dx) {
+        if (dx == 0 && dy == 0 && dz == 0) continue;
+        const NdtTarget::Cell* cell = find_cell(target, VoxelKey{center.ix + dx, center.iy + dy, center.iz + dz});
+        if (cell && cell_fits(*cell)) return 1;
+      }
+    }
   }
   return any ? 2 : 3;
 }
