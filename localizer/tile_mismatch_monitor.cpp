@@ -32,32 +32,6 @@ const NdtTarget::Cell* find_cell(const NdtTarget& target, const VoxelKey& key) {
   return index == NdtTarget::kNoCell ? nullptr : &target.cells()[index];
 }
 
-// The cells of the 26 voxels around `center`, as indices into
-// target.cells() in the order z, y, x (each -1 to 1) into index; returns
-// how many. Each found cell's lines are prefetched: the ~13 cells a hit
-// finds are mostly cache misses, which a search reading each cell as it
-// finds it waits for one after the other. Inlined: out of line it costs a
-// call and the index array through memory per hit.
-inline __attribute__((always_inline)) int neighbour_cells(const NdtTarget& target, const VoxelKey& center,
-                                                          std::uint32_t (&index)[26]) {
-  int n = 0;
-  for (int dz = -1; dz <= 1; ++dz) {
-    for (int dy = -1; dy <= 1; ++dy) {
-      for (int dx = -1; dx <= 1; ++dx) {
-        if (dx == 0 && dy == 0 && dz == 0) continue;
-        const std::uint32_t i = target.cell_index(VoxelKey{center.ix + dx, center.iy + dy, center.iz + dz});
-        if (i == NdtTarget::kNoCell) continue;
-        const char* line = reinterpret_cast<const char*>(&target.cells()[i]);
-        __builtin_prefetch(line);  // a 96-byte cell spans two or three lines
-        __builtin_prefetch(line + 64);
-        __builtin_prefetch(line + sizeof(NdtTarget::Cell) - 1);
-        index[n++] = i;
-      }
-    }
-  }
-  return n;
-}
-
 // Squared Mahalanobis distance of p to the nearest-fitting cell of the
 // 3x3x3 voxel block around it (+inf when the block has no cell), and that
 // cell. `own`: the cell of the centre voxel (find_cell), looked up once by the caller.
@@ -74,10 +48,26 @@ double best_mahalanobis2(const NdtTarget& target, const Eigen::Vector3d& p_targe
       best_cell = cell;
     }
   };
-  // The neighbours found (and prefetched) first, then scored in the same
-  // order as a plain search: the same minimum and the same cell.
+  // The neighbours' cells are found and their lines prefetched first, then
+  // scored in the same order (the same minimum and the same cell): the ~13
+  // cells a ray hit finds are mostly cache misses, which a search reading
+  // each cell as it finds it waits for one after the other.
   std::uint32_t index[26];
-  const int n = neighbour_cells(target, center, index);
+  int n = 0;
+  for (int dz = -1; dz <= 1; ++dz) {
+    for (int dy = -1; dy <= 1; ++dy) {
+      for (int dx = -1; dx <= 1; ++dx) {
+        if (dx == 0 && dy == 0 && dz == 0) continue;
+        const std::uint32_t i = target.cell_index(VoxelKey{center.ix + dx, center.iy + dy, center.iz + dz});
+        if (i == NdtTarget::kNoCell) continue;
+        const char* line = reinterpret_cast<const char*>(&target.cells()[i]);
+        __builtin_prefetch(line);  // a 96-byte cell spans two or three lines
+        __builtin_prefetch(line + 64);
+        __builtin_prefetch(line + sizeof(NdtTarget::Cell) - 1);
+        index[n++] = i;
+      }
+    }
+  }
   score_cell(own);
   for (int k = 0; k < n; ++k) score_cell(&target.cells()[index[k]]);
   return best;
@@ -90,22 +80,20 @@ double best_mahalanobis2(const NdtTarget& target, const Eigen::Vector3d& p_targe
 std::uint8_t block_fit(const NdtTarget& target, const Eigen::Vector3d& p_target_m, const VoxelKey& center,
                        const NdtTarget::Cell* own, double gate) {
   bool any = false;  // a cell at a finite distance: best_mahalanobis2's minimum is finite
-  auto cell_fits = [&](const NdtTarget::Cell& cell) {
-    const Eigen::Vector3d q = p_target_m - cell.mean_m;
-    const double m2 = q.dot(cell.inverse_covariance * q);
+  auto cell_fits = [&](const NdtTarget::Cell* cell) {
+    if (!cell) return false;
+    const Eigen::Vector3d q = p_target_m - cell->mean_m;
+    const double m2 = q.dot(cell->inverse_covariance * q);
     any = any || m2 < std::numeric_limits<double>::infinity();
     return m2 <= gate;
   };
-  if (own && cell_fits(*own)) return 1;
-  // Neighbours one by one, stopping at the first fit: finding all 26 first
-  // (to prefetch them, as best_mahalanobis2 does) pays every lookup also
-  // for the points an early neighbour fits.
+  auto fits = [&](const VoxelKey& key) { return cell_fits(find_cell(target, key)); };
+  if (cell_fits(own)) return 1;
   for (int dz = -1; dz <= 1; ++dz) {
     for (int dy = -1; dy <= 1; ++dy) {
       for (int dx = -1; dx <= 1; ++dx) {
         if (dx == 0 && dy == 0 && dz == 0) continue;
-        const NdtTarget::Cell* cell = find_cell(target, VoxelKey{center.ix + dx, center.iy + dy, center.iz + dz});
-        if (cell && cell_fits(*cell)) return 1;
+        if (fits(VoxelKey{center.ix + dx, center.iy + dy, center.iz + dz})) return 1;
       }
     }
   }
@@ -308,34 +296,13 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
       tbb::blocked_range<std::size_t>(0, hits_m_.size(), 1024), [&](const tbb::blocked_range<std::size_t>& range) {
         // The first hit in the range that check() casts a ray to.
         auto next_ray = std::lower_bound(ray_hits_.begin(), ray_hits_.end(), static_cast<std::uint32_t>(range.begin()));
-        // The own cells of a batch of hits are looked up and prefetched
-        // before any is read: each point's first read of its own cell was
-        // a cache miss waited for alone (the lookups are independent).
-        constexpr std::size_t kBatch = 16;
-        VoxelKey keys[kBatch];
-        const NdtTarget::Cell* owns[kBatch];
         for (std::size_t h = range.begin(); h != range.end(); ++h) {
-          const std::size_t slot = (h - range.begin()) % kBatch;
-          if (slot == 0) {
-            const std::size_t end = std::min(range.end(), h + kBatch);
-            for (std::size_t b = h; b != end; ++b) {
-              keys[b - h] = *target.key_of(hits_m_[b] - target.origin_m());
-              const NdtTarget::Cell* cell = find_cell(target, keys[b - h]);
-              if (cell) {
-                const char* line = reinterpret_cast<const char*>(cell);
-                __builtin_prefetch(line);
-                __builtin_prefetch(line + 64);
-                __builtin_prefetch(line + sizeof(NdtTarget::Cell) - 1);
-              }
-              owns[b - h] = cell;
-            }
-          }
           PointVerdict& v = verdicts_[hit_points_[h]];
           const Eigen::Vector3d& p_map = hits_m_[h];
           v.tile = tile_of(p_map);
           const Eigen::Vector3d p_target = p_map - target.origin_m();
-          const VoxelKey key = keys[slot];
-          const NdtTarget::Cell* own = owns[slot];
+          const VoxelKey key = *target.key_of(p_target);
+          const NdtTarget::Cell* own = find_cell(target, key);
           if (next_ray != ray_hits_.end() && *next_ray == h) {
             ++next_ray;
             const NdtTarget::Cell* cell = nullptr;
