@@ -240,6 +240,15 @@ struct TileMismatchSettings {
   // 2013, at the scale of one cell with its Gaussian for its points), so
   // its mean lies behind. false counts every thin cell, as before.
   bool blob_needs_map_in_front = true;
+  // ...where "in front" allows the map's mean to lie up to this many of the
+  // cell's thinnest standard deviations behind the scan's surface. A map
+  // blurred by zero-mean noise has its blur centred on the true surface, so
+  // its cell's mean falls on either side of it by chance (and a cell cut from
+  // a wider blur has its mean pulled toward the cell's centre). A hollow
+  // object's near face lies at least one standard deviation of its cell in
+  // front of the mean (two faces: exactly one; solid: sqrt(3)), so a margin
+  // below one still keeps near faces out. 0: the mean itself must lie in front.
+  double blob_front_margin_sigmas = 0.5;
   // Survey coverage: a map stops where its survey's range stopped (a map
   // cropped at 40 m from its route), and a scan point beyond that is no
   // sign that the map lost anything. Per scan, the farthest map column

@@ -72,6 +72,9 @@ Status TileMismatchSettings::validate() const {
         "mismatch: blob_min_cell_points >= 4, blob_max_scan_thickness > 0, "
         "blob_ring_plane_cos in (0, 1]");
   }
+  if (!(blob_front_margin_sigmas >= 0.0 && blob_front_margin_sigmas <= 1.0)) {
+    return InvalidArgument("mismatch: blob_front_margin_sigmas in [0, 1]");
+  }
   if (vegetation_radius_voxels < 0 || vegetation_radius_voxels > 4) {
     return InvalidArgument("mismatch: vegetation_radius_voxels in [0, 4]");
   }

@@ -193,10 +193,11 @@ namespace {
 // sensor? The surface's normal is the scan's thinnest axis, or for a line
 // (one ring across the surface) the rays' direction square to the line;
 // turned along the rays, the surface lies beyond the mean when the scan's
-// mean offset has a positive component along it. A degenerate geometry (the
+// mean offset has a positive component along it, or (margin_m > 0) one
+// above -margin_m (blob_front_margin_sigmas). A degenerate geometry (the
 // rays along the line) says yes: the cell is judged as before.
 bool map_in_front_of(const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>& scan, bool line,
-                     const Eigen::Vector3d& scan_mean, const Eigen::Vector3d& ray_sum) {
+                     const Eigen::Vector3d& scan_mean, const Eigen::Vector3d& ray_sum, double margin_m) {
   const Eigen::Vector3d u = ray_sum.normalized();
   Eigen::Vector3d normal = scan.eigenvectors().col(0);
   if (line) {
@@ -204,7 +205,11 @@ bool map_in_front_of(const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>& scan,
     normal = u - along * along.dot(u);
     if (normal.norm() < 1e-6) return true;
   }
-  return normal.dot(u) * normal.dot(scan_mean) > 0.0;
+  if (!(margin_m > 0.0)) return normal.dot(u) * normal.dot(scan_mean) > 0.0;
+  // The surface's offset beyond the map's mean along the rays (unit normal).
+  const Eigen::Vector3d n = normal.normalized();
+  const double beyond = (n.dot(u) >= 0.0 ? 1.0 : -1.0) * n.dot(scan_mean);
+  return beyond > -margin_m;
 }
 }  // namespace
 
@@ -247,7 +252,8 @@ TileMismatchMonitor::BlobCellCounts TileMismatchMonitor::judge_blob_cells(TileKe
               : Eigen::Vector3d::UnitX();
       surface = std::abs(eig.eigenvectors().col(0).dot(elevation)) < settings_.blob_ring_plane_cos;
     }
-    if (surface && settings_.blob_needs_map_in_front && !map_in_front_of(eig, line, mean, ray_sum)) {
+    const double margin_m = settings_.blob_front_margin_sigmas * std::sqrt(map_thinnest);
+    if (surface && settings_.blob_needs_map_in_front && !map_in_front_of(eig, line, mean, ray_sum, margin_m)) {
       ++out.near_face_cells;
       continue;
     }

@@ -17,6 +17,8 @@
 namespace fleetmap {
 namespace {
 
+constexpr double kFacadeBlurM = 0.3;
+
 // The survey of two_tile_world with every point of tile (1,0) east of
 // from_x_m displaced by N(0, sigma) per axis, as the simulator's
 // corrupt_noise does.
@@ -183,6 +185,59 @@ TEST(TileMismatchMonitor, ABlurredStretchOfABusyTileIsCountedInCells) {
   }
 }
 
+// two_tile_world with its east wall replaced by a building whose facade
+// lies 0.4 m inside its 1 m cells; the survey sampled the facade, and the
+// building's back lies in other cells.
+std::vector<testing::WorldBox> facade_world() {
+  std::vector<testing::WorldBox> world = testing::two_tile_world();
+  world[3] = {{36.4, 1.0, 0.0}, {39.9, 18.0, 4.0}};
+  return world;
+}
+
+TEST(TileMismatchMonitor, AFacadeBlurredInsideItsCellsIsBlurredWithAFrontMargin) {
+  // Noise of zero mean centres the blur on the facade, but each cell keeps
+  // only the slice of it that falls inside, so the cell's mean lies a few
+  // centimetres behind the face the robot sees, by chance of where the
+  // cell's edge falls. Without a margin the map-in-front rule takes those
+  // cells for near faces; with half the cell's thinnest spread
+  // (blob_front_margin_sigmas) they count as blurred.
+  std::uint64_t blurred_at[2] = {0, 0}, near_at[2] = {0, 0};
+  for (const int with_margin : {0, 1}) {
+    SCOPED_TRACE(with_margin);
+    TileMismatchSettings s = without_violations();
+    s.blob_front_margin_sigmas = with_margin ? 0.5 : 0.0;
+    s.ok_report_interval_s = 0.0;
+    std::vector<Eigen::Vector3d> survey = testing::sample_world(facade_world(), 40.0, 3);
+    std::mt19937 rng(7);
+    std::normal_distribution<double> noise(0.0, kFacadeBlurM);
+    for (Eigen::Vector3d& p : survey) {
+      if (p.x() >= 36.0) p += Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
+    }
+    Scene scene(survey, s);
+    std::vector<double> condemned_at;
+    const auto reports = run_windows(
+        scene, 3, [](int) { return facade_world(); }, &condemned_at);
+    for (const auto& r : reports) {
+      if (r.key != TileKey{1, 0}) continue;
+      const auto detail = nlohmann::json::parse(r.detail_json);
+      blurred_at[with_margin] += detail.at("blob_cells").get<std::uint64_t>();
+      near_at[with_margin] += detail.at("near_face_cells").get<std::uint64_t>();
+    }
+    std::printf("margin %d: blurred cells %llu, near faces %llu, condemned %zu\n", with_margin,
+                static_cast<unsigned long long>(blurred_at[with_margin]),
+                static_cast<unsigned long long>(near_at[with_margin]), condemned_at.size());
+    if (with_margin) {
+      EXPECT_GT(blurred_at[1], 2 * near_at[1]);
+      EXPECT_EQ(condemned_at.size(), 1u);
+      EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+    } else {
+      EXPECT_GT(near_at[0], blurred_at[0]);
+      EXPECT_TRUE(condemned_at.empty());
+    }
+    EXPECT_EQ(scene.monitor->judgement(TileKey{0, 0}), TileJudgement::kOk);
+  }
+}
+
 // Tree crowns and a hedge in tile (1,0) of two_tile_world.
 std::vector<testing::FoliageBox> garden() {
   return {{{24.0, 10.0, 2.5}, {27.0, 13.0, 5.0}, 2.0},
@@ -288,30 +343,38 @@ TEST(TileMismatchMonitor, BoxesThatEachFillACellAreSeenByTheirNearFaceNotBlurred
     const double y = 4.0 + k;
     world.push_back({{29.1, y + 0.1, 1.1}, {29.9, y + 0.9, 1.9}});
   }
-  for (const bool rule : {true, false}) {
-    SCOPED_TRACE(rule ? "map in front needed" : "every thin blob cell counted");
-    TileMismatchSettings s;
-    s.blob_needs_map_in_front = rule;
-    s.ok_report_interval_s = 0.0;  // every window reported, ok or not
-    Scene scene(testing::sample_world(world, 40.0, 3), s);
-    std::uint64_t blurred = 0, near_faces = 0;
-    std::vector<TileKey> became_broken;
-    for (const auto& r : scene.run(world, kSensor, 12.0, &became_broken)) {
-      if (r.key != TileKey{1, 0}) continue;
-      const auto detail = nlohmann::json::parse(r.detail_json);
-      blurred += detail.at("blob_cells").get<std::uint64_t>();
-      near_faces += detail.at("near_face_cells").get<std::uint64_t>();
-    }
-    std::printf("blurred cells %llu, near faces %llu\n", static_cast<unsigned long long>(blurred),
-                static_cast<unsigned long long>(near_faces));
-    if (rule) {
-      EXPECT_EQ(blurred, 0u);
-      EXPECT_GT(near_faces, 0u);
-      EXPECT_TRUE(became_broken.empty());
-      EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kOk);
-    } else {
-      EXPECT_EQ(near_faces, 0u);
-      EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+  // The front margin (blob_front_margin_sigmas) keeps them out too: a near
+  // face lies at least one of its cell's standard deviations in front of
+  // the mean.
+  for (const double margin : {0.0, 0.5}) {
+    for (const bool rule : {true, false}) {
+      if (margin > 0.0 && !rule) continue;
+      SCOPED_TRACE(rule ? "map in front needed" : "every thin blob cell counted");
+      SCOPED_TRACE(margin);
+      TileMismatchSettings s;
+      s.blob_needs_map_in_front = rule;
+      s.blob_front_margin_sigmas = margin;
+      s.ok_report_interval_s = 0.0;  // every window reported, ok or not
+      Scene scene(testing::sample_world(world, 40.0, 3), s);
+      std::uint64_t blurred = 0, near_faces = 0;
+      std::vector<TileKey> became_broken;
+      for (const auto& r : scene.run(world, kSensor, 12.0, &became_broken)) {
+        if (r.key != TileKey{1, 0}) continue;
+        const auto detail = nlohmann::json::parse(r.detail_json);
+        blurred += detail.at("blob_cells").get<std::uint64_t>();
+        near_faces += detail.at("near_face_cells").get<std::uint64_t>();
+      }
+      std::printf("blurred cells %llu, near faces %llu\n", static_cast<unsigned long long>(blurred),
+                  static_cast<unsigned long long>(near_faces));
+      if (rule) {
+        EXPECT_EQ(blurred, 0u);
+        EXPECT_GT(near_faces, 0u);
+        EXPECT_TRUE(became_broken.empty());
+        EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kOk);
+      } else {
+        EXPECT_EQ(near_faces, 0u);
+        EXPECT_EQ(scene.monitor->judgement(TileKey{1, 0}), TileJudgement::kBroken);
+      }
     }
   }
 }

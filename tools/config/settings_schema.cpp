@@ -280,6 +280,8 @@ void visit_mismatch(SettingsVisitor& v, TileMismatchSettings& s) {
              "|cos| of a thin axis along the elevation (one ring)");
     v.flag("blob_needs_map_in_front", s.blob_needs_map_in_front,
            "a thin blob cell is blurred only if the map's mean lies in front of the scan's surface");
+    v.number("blob_front_margin_sigmas", s.blob_front_margin_sigmas, closed(0.0, 1.0),
+             "map cell's thinnest sigmas its mean may lie behind the scan's surface and still be in front (0: none)");
     v.count("vegetation_radius_voxels", s.vegetation_radius_voxels, 0, 16,
             "voxels from map foliage counted as vegetation (0: off)");
     v.count("vegetation_points", s.vegetation_points, 0, kMaxCount,
