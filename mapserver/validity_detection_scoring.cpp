@@ -337,18 +337,37 @@ TilePrediction predict_tile(TileKey key, std::vector<MismatchReport> reports, co
         (!p.first_seen_report_s || first_seen < *p.first_seen_report_s)) {
       p.first_seen_report_s = first_seen;
     }
-    if (changed && acc.result().flagged && !p.first_flag_s) {
-      double stamp = 0.0;
-      if (read_stamp(r.detail_json, "stamp_s", stamp)) {
-        p.first_flag_s = stamp;
-      } else if (start_unix_ms) {
-        p.first_flag_s = static_cast<double>(r.observed_unix_ms - *start_unix_ms) / 1000.0;
-      }
+    if (!changed) continue;
+    std::optional<double> t;
+    double stamp = 0.0;
+    if (read_stamp(r.detail_json, "stamp_s", stamp)) {
+      t = stamp;
+    } else if (start_unix_ms) {
+      t = static_cast<double>(r.observed_unix_ms - *start_unix_ms) / 1000.0;
+    }
+    if (!t) continue;
+    if (acc.result().flagged) {
+      if (!p.first_flag_s) p.first_flag_s = t;
+      p.flag_on_s.push_back(*t);
+    } else if (p.flag_off_s.size() < p.flag_on_s.size()) {
+      p.flag_off_s.push_back(*t);
     }
   }
   p.flagged = acc.result().flagged;
   p.score = acc.result().score;
   return p;
+}
+
+double flagged_seconds(const TilePrediction& p, std::optional<double> run_end_s) {
+  double total = 0.0;
+  for (std::size_t i = 0; i < p.flag_on_s.size(); ++i) {
+    if (i < p.flag_off_s.size()) {
+      total += p.flag_off_s[i] - p.flag_on_s[i];
+    } else if (run_end_s) {
+      total += std::max(0.0, *run_end_s - p.flag_on_s[i]);
+    }
+  }
+  return total;
 }
 
 std::size_t mark_unsighted_damage(std::vector<TruthTile>& tiles) {
@@ -361,7 +380,8 @@ std::size_t mark_unsighted_damage(std::vector<TruthTile>& tiles) {
   return n;
 }
 
-DetectionScore score_detection(const std::vector<TruthTile>& truth, const std::vector<TilePrediction>& predictions) {
+DetectionScore score_detection(const std::vector<TruthTile>& truth, const std::vector<TilePrediction>& predictions,
+                               std::optional<double> run_end_s) {
   std::map<TileKey, const TilePrediction*> predicted;
   for (const TilePrediction& p : predictions) predicted[p.key] = &p;
   std::map<TileKey, const TruthTile*> truth_by_key;
@@ -369,6 +389,7 @@ DetectionScore score_detection(const std::vector<TruthTile>& truth, const std::v
 
   DetectionScore s;
   std::vector<double> latencies, tile_latencies, damage_latencies, change_latencies;
+  std::vector<double> damage_stay_latencies, change_stay_latencies;
   for (const TruthTile& t : truth) {
     if (t.truth != TruthClass::kBroken) {
       s.borderline.push_back(t);
@@ -380,8 +401,22 @@ DetectionScore score_detection(const std::vector<TruthTile>& truth, const std::v
     TrueTileOutcome o;
     o.truth = t;
     const auto it = predicted.find(t.key);
+    if (it != predicted.end() && !it->second->flag_off_s.empty()) {
+      o.first_flag_withdrawn = true;
+      ++s.withdrawn_first_flags;
+    }
     if (it != predicted.end() && it->second->flagged) {
       o.detected = true;
+      const TilePrediction& q = *it->second;
+      if (q.flag_on_s.size() > q.flag_off_s.size()) {
+        o.stay_flag_s = q.flag_on_s.back();
+        if (t.seen_damage_s) {
+          damage_stay_latencies.push_back(*(o.latency_damage_stays_s = *o.stay_flag_s - *t.seen_damage_s));
+        }
+        if (t.seen_change_s) {
+          change_stay_latencies.push_back(*(o.latency_change_stays_s = *o.stay_flag_s - *t.seen_change_s));
+        }
+      }
       ++s.detected;
       const TilePrediction& p = *it->second;
       if (p.first_flag_s) {
@@ -402,11 +437,29 @@ DetectionScore score_detection(const std::vector<TruthTile>& truth, const std::v
     s.true_outcomes.push_back(std::move(o));
   }
   for (const TilePrediction& p : predictions) {
-    if (!p.flagged || truth_by_key.count(p.key) > 0) continue;
+    if (truth_by_key.count(p.key) > 0) continue;
+    if (!p.flag_on_s.empty() || p.flagged) {
+      FalseFlagHistory h;
+      h.key = p.key;
+      h.flagged_at_end = p.flagged;
+      h.first_flag_s = p.first_flag_s.value_or(0.0);
+      h.flagged_s = flagged_seconds(p, run_end_s);
+      h.flags = p.flag_on_s.size();
+      s.ever_false.push_back(h);
+      if (!p.flagged) {
+        ++s.transient_false_flags;
+        s.transient_false_max_s = std::max(s.transient_false_max_s.value_or(0.0), h.flagged_s);
+      }
+    }
+    if (!p.flagged) continue;
     ++s.false_flags;
     s.false_tiles.push_back(p.key);
   }
   std::sort(s.false_tiles.begin(), s.false_tiles.end());
+  std::sort(s.ever_false.begin(), s.ever_false.end(),
+            [](const FalseFlagHistory& a, const FalseFlagHistory& b) { return a.key < b.key; });
+  s.latency_damage_stays = latency_stats(damage_stay_latencies);
+  s.latency_change_stays = latency_stats(change_stay_latencies);
   if (s.true_tiles > 0) s.recall = static_cast<double>(s.detected) / static_cast<double>(s.true_tiles);
   if (s.detected + s.false_flags > 0) {
     s.precision = static_cast<double>(s.detected) / static_cast<double>(s.detected + s.false_flags);

@@ -38,10 +38,12 @@
 // them; the box part of a tile can be "seen" seconds before the change is.
 //
 // Prediction. A tile is predicted broken when its fused validity is flagged
-// after all its reports. Latencies per true tile, all from the dataset time
-// at which the fused flag first switched on (replaying the reports in
-// observed order; the report's detail_json "stamp_s", else
-// (observed_unix_ms − start)/1000):
+// after all its reports. Its flag's whole path is kept too (every switch,
+// replayed report by report): an intact tile flagged for a while and then
+// unflagged is a *transient* false flag (a repair run then takes it), and a
+// broken tile's first flag may be withdrawn before the flag that stays. Latencies per true tile, all from the dataset
+// time at which the fused flag first switched on (replaying the reports in observed order; the report's detail_json
+// "stamp_s", else (observed_unix_ms − start)/1000):
 //  - latency_tile_s: minus the tile's first sighting in the scans (the
 //    issue's "within 2 s of first seeing the tile");
 //  - latency_damage_s: minus the first sighting of its damaged part;
@@ -156,7 +158,16 @@ struct TilePrediction {
   std::size_t reports = 0;
   std::optional<double> first_flag_s;         // dataset time the flag first switched on
   std::optional<double> first_seen_report_s;  // earliest first_seen_s in the tile's reports
+  // Every switch of the flag, in dataset time: on at flag_on_s[i], off at
+  // flag_off_s[i] (one fewer off when the tile ends flagged). A repair acts
+  // on the flags of the moment, so a flag later withdrawn still counts.
+  std::vector<double> flag_on_s;
+  std::vector<double> flag_off_s;
 };
+
+// Seconds a tile was flagged: its closed intervals, and an open one until
+// run_end_s (not counted without it).
+double flagged_seconds(const TilePrediction& p, std::optional<double> run_end_s);
 
 // `start_unix_ms`: the dataset's stamp 0 on the reports' clock, used for
 // reports whose detail_json has no stamp_s.
@@ -171,6 +182,22 @@ struct TrueTileOutcome {
   std::optional<double> latency_tile_s;    // first flag − seen_tile_s
   std::optional<double> latency_damage_s;  // first flag − seen_damage_s
   std::optional<double> latency_change_s;  // first flag − seen_change_s
+  // The first flag was withdrawn later (the tile may be flagged again, or
+  // missed at the end), and the rise of the flag that stays (detected only).
+  bool first_flag_withdrawn = false;
+  std::optional<double> stay_flag_s;
+  std::optional<double> latency_damage_stays_s;  // stay_flag_s − seen_damage_s
+  std::optional<double> latency_change_stays_s;  // stay_flag_s − seen_change_s
+};
+
+// A tile the truth calls intact (no truth tile at all) that was flagged at
+// some report time: at the end (a false flag) or for a while (transient).
+struct FalseFlagHistory {
+  TileKey key;
+  bool flagged_at_end = false;
+  double first_flag_s = 0.0;
+  double flagged_s = 0.0;  // flagged_seconds (open interval to the run's end)
+  std::size_t flags = 0;   // times the flag switched on
 };
 
 struct LatencyStats {
@@ -196,8 +223,18 @@ struct DetectionScore {
   LatencyStats latency_tile;      // latency_tile_s
   LatencyStats latency_damage;    // latency_damage_s
   LatencyStats latency_change;    // latency_change_s
+  // Flags of the moment: intact tiles ever flagged (by key), those flagged
+  // for a while but not at the end, and the longest such while.
+  std::vector<FalseFlagHistory> ever_false;
+  std::size_t transient_false_flags = 0;
+  std::optional<double> transient_false_max_s;
+  std::size_t withdrawn_first_flags = 0;  // truly broken tiles whose first flag was withdrawn
+  LatencyStats latency_damage_stays;      // latency_damage_stays_s
+  LatencyStats latency_change_stays;      // latency_change_stays_s
 };
 
-DetectionScore score_detection(const std::vector<TruthTile>& truth, const std::vector<TilePrediction>& predictions);
+// run_end_s: the dataset's last stamp, closing the flags still on at the end.
+DetectionScore score_detection(const std::vector<TruthTile>& truth, const std::vector<TilePrediction>& predictions,
+                               std::optional<double> run_end_s = std::nullopt);
 
 }  // namespace fleetmap

@@ -36,6 +36,7 @@ struct EvalDetectionOptions {
   bool no_change_check = false;  // skip rule (c): overlap area alone
   bool no_sightings = false;     // skip the scan sightings
   DetectionTruthSettings truth;
+  ValidityFusionSettings fusion;  // the rule replayed (defaults: the server's)
 };
 
 std::string key_text(TileKey k) { return std::to_string(k.ix) + "," + std::to_string(k.iy); }
@@ -220,7 +221,8 @@ Status run_eval_detection(const EvalDetectionOptions& o) {
       reader.metadata().start_unix_s > 0.0
           ? std::optional<std::int64_t>(static_cast<std::int64_t>(reader.metadata().start_unix_s * 1000.0 + 0.5))
           : std::nullopt;
-  const ValidityFusionSettings fusion;
+  FLEETMAP_RETURN_IF_ERROR(o.fusion.validate());
+  const ValidityFusionSettings& fusion = o.fusion;
   std::vector<TilePrediction> predictions;
   for (auto& [key, reports] : by_tile) {
     TileHeadRef head;
@@ -232,7 +234,8 @@ Status run_eval_detection(const EvalDetectionOptions& o) {
     }
     predictions.push_back(predict_tile(key, std::move(reports), head, fusion, start_unix_ms));
   }
-  const DetectionScore score = score_detection(truth, predictions);
+  const double run_end_s = reader.ground_truth().back().stamp_s;
+  const DetectionScore score = score_detection(truth, predictions, run_end_s);
 
   nlohmann::json true_tiles = nlohmann::json::array();
   for (const TrueTileOutcome& t : score.true_outcomes) {
@@ -243,46 +246,68 @@ Status run_eval_detection(const EvalDetectionOptions& o) {
     j["latency_tile_s"] = opt(t.latency_tile_s);
     j["latency_damage_s"] = opt(t.latency_damage_s);
     j["latency_change_s"] = opt(t.latency_change_s);
+    j["first_flag_withdrawn"] = t.first_flag_withdrawn;
+    j["stay_flag_s"] = opt(t.stay_flag_s);
+    j["latency_damage_stays_s"] = opt(t.latency_damage_stays_s);
+    j["latency_change_stays_s"] = opt(t.latency_change_stays_s);
     true_tiles.push_back(j);
   }
   nlohmann::json missed = nlohmann::json::array(), false_tiles = nlohmann::json::array();
   for (TileKey k : score.missed) missed.push_back(key_json(k));
   for (TileKey k : score.false_tiles) false_tiles.push_back(key_json(k));
+  nlohmann::json ever_false = nlohmann::json::array();
+  for (const FalseFlagHistory& h : score.ever_false) {
+    ever_false.push_back({{"key", key_json(h.key)},
+                          {"flagged_at_end", h.flagged_at_end},
+                          {"first_flag_s", h.first_flag_s},
+                          {"flagged_s", h.flagged_s},
+                          {"flags", h.flags}});
+  }
   nlohmann::json borderline = nlohmann::json::array(), borderline_flagged = nlohmann::json::array();
   for (const TruthTile& t : score.borderline) borderline.push_back(truth_json(t));
   for (const TruthTile& t : score.borderline_flagged) borderline_flagged.push_back(key_json(t.key));
-  const nlohmann::json report = {{"dataset", o.dataset},
-                                 {"db", o.db},
-                                 {"map", map.name},
-                                 {"robot", o.robot},
-                                 {"reports", report_count},
-                                 {"tiles_reported", by_tile.size()},
-                                 {"rules",
-                                  {{"seen_range_m", o.truth.seen_range_m},
-                                   {"min_tile_fraction", o.truth.min_tile_fraction},
-                                   {"min_region_fraction", o.truth.min_region_fraction},
-                                   {"flag_below", fusion.flag_below},
-                                   {"unflag_above", fusion.unflag_above},
-                                   {"fusion_rule", kValidityRuleVersion}}},
-                                 {"true_tiles", score.true_tiles},
-                                 {"detected", score.detected},
-                                 {"false_flags", score.false_flags},
-                                 {"unsighted_tiles", unsighted ? nlohmann::json(*unsighted) : nlohmann::json(nullptr)},
-                                 {"recall", opt(score.recall)},
-                                 {"precision", opt(score.precision)},
-                                 {"latency_median_s", opt(score.latency_median_s)},
-                                 {"latency_max_s", opt(score.latency_max_s)},
-                                 {"latency",
-                                  {{"reported", stats_json(score.latency_reported)},
-                                   {"tile_seen", stats_json(score.latency_tile)},
-                                   {"damage_seen", stats_json(score.latency_damage)},
-                                   {"change_seen", stats_json(score.latency_change)}}},
-                                 {"change_check", changed.has_value()},
-                                 {"true", true_tiles},
-                                 {"missed", missed},
-                                 {"false", false_tiles},
-                                 {"borderline", borderline},
-                                 {"borderline_flagged", borderline_flagged}};
+  const nlohmann::json report = {
+      {"dataset", o.dataset},
+      {"db", o.db},
+      {"map", map.name},
+      {"robot", o.robot},
+      {"reports", report_count},
+      {"tiles_reported", by_tile.size()},
+      {"rules",
+       {{"seen_range_m", o.truth.seen_range_m},
+        {"min_tile_fraction", o.truth.min_tile_fraction},
+        {"min_region_fraction", o.truth.min_region_fraction},
+        {"flag_below", fusion.flag_below},
+        {"unflag_above", fusion.unflag_above},
+        {"fusion_rule", kValidityRuleVersion},
+        {"observations_condemn_on_thin_windows", fusion.observations_condemn_on_thin_windows},
+        {"thin_crossings_withdrawn_by_ok_windows", fusion.thin_crossings_withdrawn_by_ok_windows}}},
+      {"run_end_s", run_end_s},
+      {"true_tiles", score.true_tiles},
+      {"detected", score.detected},
+      {"false_flags", score.false_flags},
+      {"transient_false_flags", score.transient_false_flags},
+      {"transient_false_max_s", opt(score.transient_false_max_s)},
+      {"withdrawn_first_flags", score.withdrawn_first_flags},
+      {"unsighted_tiles", unsighted ? nlohmann::json(*unsighted) : nlohmann::json(nullptr)},
+      {"recall", opt(score.recall)},
+      {"precision", opt(score.precision)},
+      {"latency_median_s", opt(score.latency_median_s)},
+      {"latency_max_s", opt(score.latency_max_s)},
+      {"latency",
+       {{"reported", stats_json(score.latency_reported)},
+        {"tile_seen", stats_json(score.latency_tile)},
+        {"damage_seen", stats_json(score.latency_damage)},
+        {"change_seen", stats_json(score.latency_change)},
+        {"damage_seen_stays", stats_json(score.latency_damage_stays)},
+        {"change_seen_stays", stats_json(score.latency_change_stays)}}},
+      {"change_check", changed.has_value()},
+      {"true", true_tiles},
+      {"missed", missed},
+      {"false", false_tiles},
+      {"false_ever", ever_false},
+      {"borderline", borderline},
+      {"borderline_flagged", borderline_flagged}};
 
   std::string text;
   char line[256];
@@ -303,6 +328,15 @@ Status run_eval_detection(const EvalDetectionOptions& o) {
   latency_line("damage first seen in the scans", score.latency_damage);
   latency_line("change first judgeable in the scans", score.latency_change);
   latency_line("detector's first_seen_s", score.latency_reported);
+  std::snprintf(line, sizeof line,
+                "latency   median %s s, p90 %s s, max %s s (flag that stays - damage seen, %zu tiles)\n",
+                fmt(score.latency_damage_stays.median_s, 2).c_str(), fmt(score.latency_damage_stays.p90_s, 2).c_str(),
+                fmt(score.latency_damage_stays.max_s, 2).c_str(), score.latency_damage_stays.count);
+  text += line;
+  std::snprintf(line, sizeof line,
+                "transient false flags %zu (longest %s s); broken tiles whose first flag was withdrawn %zu\n",
+                score.transient_false_flags, fmt(score.transient_false_max_s, 1).c_str(), score.withdrawn_first_flags);
+  text += line;
   if (!changed) text += "(no change check: the dataset lacks prior_map.pcd or truth/current_scene.pcd)\n";
   std::snprintf(line, sizeof line, "%-10s %-7s %8s %7s %6s %8s %8s %8s %7s %7s %7s %7s  %s\n", "tile", "flagged",
                 "overlap", "changed", "dist_m", "tile_s", "dmg_s", "chg_s", "lat_t", "lat_d", "lat_c", "lat_r",
@@ -332,6 +366,15 @@ Status run_eval_detection(const EvalDetectionOptions& o) {
     border_text += b;
   }
   text += "false flags:" + (false_text.empty() ? std::string(" none") : false_text) + "\n";
+  std::string transient_text;
+  for (const FalseFlagHistory& h : score.ever_false) {
+    if (h.flagged_at_end) continue;
+    char b[96];
+    std::snprintf(b, sizeof b, " %s(from %.1f s, %.1f s flagged, %zu flags)", key_text(h.key).c_str(), h.first_flag_s,
+                  h.flagged_s, h.flags);
+    transient_text += b;
+  }
+  text += "flagged for a while (intact):" + (transient_text.empty() ? std::string(" none") : transient_text) + "\n";
   text += "borderline/unseen/unchanged/unsighted (not scored):" +
           (border_text.empty() ? std::string(" none") : border_text) + "\n";
 
@@ -382,6 +425,11 @@ void add_eval_detection_command(CLI::App& app, CommandContext& ctx) {
   cmd->add_flag("--no-change-check", o->no_change_check,
                 "Judge truth by overlap area alone (do not compare prior_map.pcd with truth/current_scene.pcd)");
   cmd->add_flag("--no-sightings", o->no_sightings, "Do not read the scans for first sightings (faster)");
+  cmd->add_flag("--observations-condemn-on-thin-windows", o->fusion.observations_condemn_on_thin_windows,
+                "Replay the fusion with thin crossings weighed at once (v7/v8, validity_fusion.hpp step 3b)");
+  cmd->add_flag(
+      "--thin-crossings-stand", [o](std::int64_t) { o->fusion.thin_crossings_withdrawn_by_ok_windows = false; },
+      "With the above: a thin crossing stands whatever follows (v7; default v8 withdraws it)");
   cmd->add_flag("--json", o->json, "Print JSON");
   cmd->add_option("--out", o->out, "Write detection.json and detection.md into this directory");
   cmd->callback([o, &ctx] {

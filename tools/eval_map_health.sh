@@ -12,7 +12,9 @@
 # second argument keeps only that set.
 #
 # Every run is `fleetmap sim --duration $FLEETMAP_EVAL_DURATION (300 s)` plus
-# its SIM_ARGS; FLEETMAP_EVAL_CONFIG names a localize settings file. Prints
+# its SIM_ARGS; FLEETMAP_EVAL_CONFIG names a localize settings file;
+# FLEETMAP_EVAL_DETECTION_ARGS are added to eval-detection (e.g.
+# --observations-condemn-on-thin-windows to score fusion v8). Prints
 # one row per run (tools/eval_map_health_table.py) and writes each run's
 # outputs under $FLEETMAP_EVAL_DIR/NAME/. Which runs tuned what: docs/results.md.
 set -euo pipefail
@@ -27,8 +29,9 @@ threads=${FLEETMAP_EVAL_THREADS:-2}
 # detector setting without a rebuild; --method still wins over its method.
 config_args=()
 [[ -n ${FLEETMAP_EVAL_CONFIG:-} ]] && config_args=(--config "$FLEETMAP_EVAL_CONFIG")
+read -r -a detection_args <<<"${FLEETMAP_EVAL_DETECTION_ARGS:-}"
 [[ -x "$fleetmap" ]] || { echo "eval_map_health: build first ($fleetmap missing)" >&2; exit 1; }
-[[ $# -gt 0 ]] || { sed -n '2,17p' "${BASH_SOURCE[0]}"; exit 2; }
+[[ $# -gt 0 ]] || { sed -n '2,19p' "${BASH_SOURCE[0]}"; exit 2; }
 mkdir -p "$eval_dir"
 if [[ $1 == @* ]]; then
   list=${1#@}
@@ -59,7 +62,7 @@ for spec in "$@"; do
     --report --robot-id robot-1 --threads "$threads" --json --out "$run/trajectory.csv" >"$run/localize.json"
   "$fleetmap" tiles validity --db "$run/map.db" --map sim --update --json >"$run/validity.json"
   "$fleetmap" eval-detection --dataset "$dataset" --db "$run/map.db" --map sim --robot robot-1 --json \
-    --out "$run/detection" >"$run/detection.json"
+    "${detection_args[@]}" --out "$run/detection" >"$run/detection.json"
   "$fleetmap" eval --dataset "$dataset" "$run/trajectory.csv" --json >"$run/eval.json" 2>/dev/null || true
   results+=("$name=$run")
 done

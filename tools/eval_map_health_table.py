@@ -9,7 +9,11 @@ A run directory holds detection.json (fleetmap eval-detection --json),
 localize.json and eval.json. False flags are flagged tiles that the
 simulator's truth calls intact (not broken, not borderline); per km of the
 route driven. Latency is from the first return on the damage (issue 6's
-decision). Runs are grouped by the name before its last '-' (style and
+decision). A repair acts on the flags of the moment, so the flags' history
+is scored too: transient = intact tiles flagged for a while and unflagged by
+the end (transient_max_s the longest while), withdrawn = truly broken tiles
+whose first flag was withdrawn later, and lat_stay_* the latency of the
+flag that stays (columns '-' for detection.json written before session 21). Runs are grouped by the name before its last '-' (style and
 scenario, e.g. 'suburban-intact-s2' is in 'suburban-intact').
 """
 import json
@@ -34,6 +38,7 @@ def row(name, run):
     km = (ev.get("path_length_m") or 0.0) / 1000.0
     truly = det.get("true_tiles")
     lat = det.get("latency", {}).get("damage_seen", {})
+    stay = det.get("latency", {}).get("damage_seen_stays", {})
     return {
         "name": name,
         "km": km,
@@ -45,6 +50,11 @@ def row(name, run):
         "precision": det.get("precision") if det.get("true_tiles") else None,  # no broken tile: undefined
         "lat_median_s": lat.get("median_s"),
         "lat_p90_s": lat.get("p90_s"),
+        "transient": det.get("transient_false_flags"),
+        "transient_max_s": det.get("transient_false_max_s"),
+        "withdrawn": det.get("withdrawn_first_flags"),
+        "lat_stay_median_s": stay.get("median_s"),
+        "lat_stay_p90_s": stay.get("p90_s"),
         "ate_m": ev.get("ate_rmse_m"),
         "max_m": ev.get("max_error_m"),
         "ms_per_scan": loc.get("mean_processing_ms"),
@@ -104,7 +114,8 @@ def main(argv):
         name, _, run = arg.partition("=")
         rows.append(row(name, run))
     cols = ["name", "km", "broken", "detected", "false_flags", "false_per_km", "recall", "precision",
-            "lat_median_s", "lat_p90_s", "ate_m", "max_m", "ms_per_scan"]
+            "lat_median_s", "lat_p90_s", "transient", "transient_max_s", "withdrawn", "lat_stay_median_s",
+            "lat_stay_p90_s", "ate_m", "max_m", "ms_per_scan"]
     print("| " + " | ".join(cols) + " |")
     print("|" + "---|" * len(cols))
     for r in rows:
@@ -114,8 +125,9 @@ def main(argv):
         groups.setdefault(r["name"].rsplit("-", 1)[0], []).append(r)
     print()
     print("| group | runs | false flags per km (median, min-max) | recall (min) | precision (min) | "
-          "latency median (median) | latency p90 (max) |")
-    print("|---|---|---|---|---|---|---|")
+          "latency median (median) | latency p90 (max) | transient false flags (sum) | "
+          "withdrawn first flags (sum) |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for g, rs in groups.items():
         def vals(key):
             return [r[key] for r in rs if isinstance(r[key], (int, float))]
@@ -125,7 +137,9 @@ def main(argv):
               f"{fmt(min(vals('recall'))) if vals('recall') else '-'} | "
               f"{fmt(min(vals('precision'))) if vals('precision') else '-'} | "
               f"{fmt(statistics.median(vals('lat_median_s'))) if vals('lat_median_s') else '-'} | "
-              f"{fmt(max(vals('lat_p90_s'))) if vals('lat_p90_s') else '-'} |")
+              f"{fmt(max(vals('lat_p90_s'))) if vals('lat_p90_s') else '-'} | "
+              f"{fmt(sum(vals('transient'))) if vals('transient') else '-'} | "
+              f"{fmt(sum(vals('withdrawn'))) if vals('withdrawn') else '-'} |")
 
 
 if __name__ == "__main__":

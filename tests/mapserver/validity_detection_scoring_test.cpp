@@ -274,6 +274,99 @@ TEST(DetectionPrediction, LatencyIsFromFirstSightToTheFlag) {
   EXPECT_FALSE(g.first_flag_s.has_value());
 }
 
+// The flag of the moment: fleetmap repair --flagged acts on it, so a flag
+// later withdrawn is scored as well as the final state.
+TEST(DetectionPrediction, EverySwitchOfTheFlagIsKept) {
+  const TileHeadRef head{1, 0};
+  // Bad at 3.5 and 4.0 s (flagged), then good windows until it clears, then bad again.
+  std::vector<MismatchReport> reports = {stamped("a", {2, 0}, 3.5, 3.0, true), stamped("b", {2, 0}, 4.0, 3.0, true)};
+  for (int i = 0; i < 12; ++i) reports.push_back(stamped("g" + std::to_string(i), {2, 0}, 5.0 + i, 3.0, false));
+  for (int i = 0; i < 12; ++i) reports.push_back(stamped("r" + std::to_string(i), {2, 0}, 20.0 + i, 3.0, true));
+  const TilePrediction p = predict_tile({2, 0}, reports, head, {}, kStartMs);
+
+  // The oracle: the fusion of every prefix of the reports (in observed order), flag by flag.
+  std::vector<double> on, off;
+  bool was = false;
+  for (std::size_t n = 1; n <= reports.size(); ++n) {
+    const std::vector<MismatchReport> prefix(reports.begin(), reports.begin() + static_cast<std::ptrdiff_t>(n));
+    const bool now = fuse_tile_reports(prefix, head, {}).flagged;
+    const double t = static_cast<double>(reports[n - 1].observed_unix_ms - kStartMs) / 1000.0;
+    if (now && !was) on.push_back(t);
+    if (!now && was) off.push_back(t);
+    was = now;
+  }
+  ASSERT_EQ(on.size(), 2u);  // the script does what it says
+  ASSERT_EQ(off.size(), 1u);
+  ASSERT_EQ(p.flag_on_s.size(), on.size());
+  ASSERT_EQ(p.flag_off_s.size(), off.size());
+  for (std::size_t i = 0; i < on.size(); ++i) EXPECT_NEAR(p.flag_on_s[i], on[i], 1e-3);
+  EXPECT_NEAR(p.flag_off_s[0], off[0], 1e-3);
+  EXPECT_NEAR(*p.first_flag_s, 4.0, 1e-9);
+  EXPECT_TRUE(p.flagged);
+  EXPECT_NEAR(flagged_seconds(p, 40.0), (off[0] - on[0]) + (40.0 - on[1]), 1e-3);
+  EXPECT_NEAR(flagged_seconds(p, std::nullopt), off[0] - on[0], 1e-3);
+}
+
+TEST(DetectionScore, TransientFalseFlagsAndWithdrawnFirstFlagsAreCounted) {
+  TruthTile broken;
+  broken.key = {1, 0};
+  broken.truth = TruthClass::kBroken;
+  broken.first_seen_s = 1.0;
+  broken.seen_damage_s = 2.0;
+  broken.overlap_m2 = 100;
+  TruthTile lost = broken;  // flagged once, withdrawn, never again: missed
+  lost.key = {2, 0};
+  TruthTile border = broken;
+  border.key = {3, 0};
+  border.truth = TruthClass::kBorderline;
+  auto predicted = [](TileKey k, std::vector<double> on, std::vector<double> off) {
+    TilePrediction p;
+    p.key = k;
+    p.flagged = on.size() > off.size();
+    if (!on.empty()) p.first_flag_s = on.front();
+    p.flag_on_s = std::move(on);
+    p.flag_off_s = std::move(off);
+    return p;
+  };
+  const std::vector<TilePrediction> predictions = {
+      predicted({1, 0}, {3.0, 12.0}, {5.0}),          // first flag withdrawn at 5 s, the one that stays rose at 12 s
+      predicted({2, 0}, {4.0}, {6.0}),                // withdrawn: missed at the end
+      predicted({3, 0}, {4.0}, {30.0}),               // borderline: not scored either way
+      predicted({7, 7}, {54.4}, {63.4}),              // intact, flagged 9 s (industrial-intact-s128 (-3,-3) under v8)
+      predicted({8, 8}, {10.0, 20.0}, {11.0, 22.0}),  // intact, twice: 3 s
+      predicted({9, 9}, {90.0}, {}),                  // intact, flagged at the end: a false flag, 10 s to the end
+      predicted({6, 6}, {}, {})};                     // never flagged
+  const DetectionScore s = score_detection({broken, lost, border}, predictions, 100.0);
+  // The end state, as before.
+  EXPECT_EQ(s.detected, 1u);
+  EXPECT_EQ(s.false_flags, 1u);
+  EXPECT_EQ(s.missed, (std::vector<TileKey>{{2, 0}}));
+  // The flags of the moment.
+  EXPECT_EQ(s.transient_false_flags, 2u);
+  ASSERT_TRUE(s.transient_false_max_s.has_value());
+  EXPECT_NEAR(*s.transient_false_max_s, 9.0, 1e-9);
+  ASSERT_EQ(s.ever_false.size(), 3u);
+  EXPECT_EQ(s.ever_false[0].key, (TileKey{7, 7}));
+  EXPECT_FALSE(s.ever_false[0].flagged_at_end);
+  EXPECT_NEAR(s.ever_false[0].flagged_s, 9.0, 1e-9);
+  EXPECT_NEAR(s.ever_false[0].first_flag_s, 54.4, 1e-9);
+  EXPECT_EQ(s.ever_false[1].flags, 2u);
+  EXPECT_NEAR(s.ever_false[1].flagged_s, 3.0, 1e-9);
+  EXPECT_TRUE(s.ever_false[2].flagged_at_end);
+  EXPECT_NEAR(s.ever_false[2].flagged_s, 10.0, 1e-9);
+  EXPECT_EQ(s.withdrawn_first_flags, 2u);
+  ASSERT_EQ(s.true_outcomes.size(), 2u);
+  EXPECT_TRUE(s.true_outcomes[0].first_flag_withdrawn);
+  EXPECT_TRUE(s.true_outcomes[1].first_flag_withdrawn);
+  EXPECT_FALSE(s.true_outcomes[1].detected);
+  // Latency of the first flag (1 s after the damage was seen) and of the flag that stays (10 s).
+  EXPECT_NEAR(*s.true_outcomes[0].latency_damage_s, 1.0, 1e-9);
+  EXPECT_NEAR(*s.true_outcomes[0].stay_flag_s, 12.0, 1e-9);
+  EXPECT_NEAR(*s.true_outcomes[0].latency_damage_stays_s, 10.0, 1e-9);
+  EXPECT_EQ(s.latency_damage_stays.count, 1u);
+  EXPECT_NEAR(*s.latency_damage_stays.median_s, 10.0, 1e-9);
+}
+
 TEST(DetectionScore, RecallPrecisionAndTheTileLists) {
   auto truth_tile = [](TileKey k, TruthClass c, double seen) {
     TruthTile t;
