@@ -16,6 +16,7 @@
 #include "localizer/hit_voxel_keys.hpp"
 #include "localizer/horizon_sectors.hpp"
 #include "localizer/ray_selection.hpp"
+#include "localizer/segment_tiles.hpp"
 #include "localizer/voxel_column_index.hpp"
 #include "localizer/voxel_key.hpp"
 #include "localizer/voxel_ray_walk.hpp"
@@ -735,13 +736,29 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std:
   // A point is judged from the viewpoints of the tile version it lies in
   // (a rebuilt tile was seen from its repair recording, not the survey);
   // tiles that carry none fall back to the map-wide list.
-  auto viewpoints_of = [&](const Eigen::Vector3d& p_m) -> const SurveyViewpoints* {
+  // survey_epoch: the viewpoints are the survey's (a tile of survey
+  // content, or the fallback), whose lines through a rebuilt tile are unknown.
+  auto viewpoints_of = [&](const Eigen::Vector3d& p_m, bool& survey_epoch) -> const SurveyViewpoints* {
     const TileKey tile{static_cast<std::int32_t>(std::floor(p_m.x() / tile_size_m_)),
                        static_cast<std::int32_t>(std::floor(p_m.y() / tile_size_m_))};
     const TileTree* tree = find_tile_tree(trees, tile);
-    if (tree && !tree->viewpoints.empty()) return &tree->viewpoints;
+    if (tree && !tree->viewpoints.empty()) {
+      survey_epoch = !tree->later_content;
+      return &tree->viewpoints;
+    }
+    survey_epoch = true;
     return fallback;
   };
+  // The resident tiles of later content (sorted, as trees is): a survey's
+  // line through one is not known to have been clear (the survey saw what
+  // stood there before the repair; the rebuilt points are what a later
+  // recording saw, and the places it missed are empty in it).
+  std::vector<TileKey> later_tiles;
+  if (!settings_.survey_sights_through_later_tiles) {
+    for (const auto& [key, tree] : trees) {
+      if (tree->later_content) later_tiles.push_back(key);
+    }
+  }
   const double clearance2 = settings_.point_clearance_m * settings_.point_clearance_m;
   // A surface the run sees where the map has none stands where the survey's
   // beam passed too, unless it is new (seen_surfaces.hpp); the place's own
@@ -808,7 +825,8 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std:
           reach.attitude_deg = settings_.survey_attitude_deg;
           for (std::size_t i = range.begin(); i != range.end(); ++i) {
             if (!ask[i]) continue;
-            const SurveyViewpoints* viewpoints = viewpoints_of(points_m[i]);
+            bool survey_epoch = true;
+            const SurveyViewpoints* viewpoints = viewpoints_of(points_m[i], survey_epoch);
             if (!viewpoints) continue;  // nothing known of the survey here: judged as seen
             reach.face_normal =
                 face_normals ? Eigen::Vector3d((*face_normals)[i].cast<double>()) : Eigen::Vector3d::Zero();
@@ -817,6 +835,10 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std:
                                      static_cast<std::int32_t>(std::floor(points_m[i].y() / tile_size_m_))};
             bool seen = false;
             for (const SurveySight& sight : sights) {
+              if (survey_epoch &&
+                  segment_crosses_any_tile(sight.from_m.head<2>(), sight.to_m.head<2>(), tile_size_m_, later_tiles)) {
+                continue;
+              }
               if (line_of_sight(sight.from_m, sight.to_m, sight.along_beam ? 0.0 : settings_.min_incidence_cos,
                                 place_tile)) {
                 seen = true;

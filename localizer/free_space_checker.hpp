@@ -159,6 +159,13 @@ struct FreeSpaceSettings {
   // ...and a beam passing over a place counts only if it comes down onto it
   // within survey_sample_reach_m (SurveyReach::tops_need_a_descending_beam).
   bool survey_tops_need_a_descending_beam = true;
+  // hidden_from_survey: false (the default) takes a survey's line of sight
+  // through a tile rebuilt since (TileContent::kLater) as unknown, not clear:
+  // places behind a repaired tile are no longer judged as surveyed because
+  // the rebuilt tile lacks what blocked the survey (docs/results.md, session
+  // 21). true: the lines are walked through the rebuilt points as through
+  // the survey's (before session 21).
+  bool survey_sights_through_later_tiles = false;
   // A crossing of a solid voxel whose occupied neighbours are mostly
   // permeable (at least 3) is the fringe of foliage
   // (TileRayCounts::foliage_rays), not a violation.
@@ -224,13 +231,16 @@ class FreeSpaceChecker {
   // Builds the occupied voxels of one tile (points relative to the tile
   // origin, as TileCloud holds them) and replaces any previous one of that
   // key. Cost ~ the tile's points; call it where tiles are loaded.
-  Status add_tile(const TileCloud& cloud);
+  // content: whether the version's points are the survey's or a later
+  // recording's (hidden_from_survey, survey_sights_through_later_tiles).
+  enum class TileContent : std::uint8_t { kSurvey, kLater };
+  Status add_tile(const TileCloud& cloud, TileContent content = TileContent::kSurvey);
   void remove_tile(TileKey key);
   // add_tile in two halves, for a tile loaded ahead of when it is needed:
   // prepare_tile builds its voxels now (the same work) and holds them, so
   // that add_tile of the same cloud object only puts them in place.
   // drop_prepared_tile forgets them (the tile was not taken after all).
-  Status prepare_tile(const TileCloud& cloud);
+  Status prepare_tile(const TileCloud& cloud, TileContent content = TileContent::kSurvey);
   void drop_prepared_tile(TileKey key);
   std::size_t prepared_tiles() const;
   bool has_tile(TileKey key) const;
@@ -313,6 +323,12 @@ class FreeSpaceChecker {
   // carries (TileCloud::viewpoints: the survey's, or a repair recording's),
   // else `fallback` (a map-wide list; may be null); a point with neither is
   // not hidden. Parallel; `hidden` is resized.
+  // A line from survey viewpoints (those of a tile of survey content, or
+  // the fallback) through a tile whose content is later (add_tile's
+  // TileContent::kLater, a rebuilt tile) is not a line of sight, unless
+  // survey_sights_through_later_tiles: what stood in the survey's way there
+  // is unknown (the rebuilt points are what a later recording saw, and where
+  // it saw nothing the tile is empty), so the place may have been hidden.
   // seen_now (may be null): surfaces this run has seen where the map has
   // none (VoxelKey::packed at resolution_m, sorted), which stop a line of
   // sight as a mapped surface does (seen_surfaces.hpp), except in the
@@ -348,7 +364,7 @@ class FreeSpaceChecker {
   // The permeable-voxel test (volume_* settings) on one voxel's points,
   // keys[begin, end) into cloud.points, with their mean and covariance.
   // The occupied voxels of one tile (add_tile's work, without storing it).
-  Result<std::shared_ptr<const TileTree>> build_tile(const TileCloud& cloud) const;
+  Result<std::shared_ptr<const TileTree>> build_tile(const TileCloud& cloud, TileContent content) const;
   bool is_scattered_volume(const TileCloud& cloud, const std::vector<std::pair<std::uint64_t, std::uint32_t>>& keys,
                            std::size_t begin, std::size_t end, const Eigen::Vector3d& mean,
                            const Eigen::Matrix3d& covariance) const;

@@ -38,6 +38,9 @@ struct FreeSpaceChecker::TileTree {
   std::vector<Eigen::Vector3f> points_m;   // map frame, grouped by voxel
   std::vector<Eigen::Vector2f> columns_m;  // centres of the occupied coverage columns, map frame
   SurveyViewpoints viewpoints;             // where this tile version was seen from, map frame
+  // The version's points come from a recording after the survey (a repair,
+  // an operator's edit): not what stood in the survey's lines of sight.
+  bool later_content = false;
   // The surface of an occupied voxel, or null when the voxel is empty.
   const VoxelSurface* surface(const octomap::OcTreeKey& key) const {
     const std::uint32_t i = occupied_index.find(key[0], key[1], key[2]);

@@ -14,7 +14,7 @@
 
 namespace fleetmap {
 
-Status FreeSpaceChecker::add_tile(const TileCloud& cloud) {
+Status FreeSpaceChecker::add_tile(const TileCloud& cloud, TileContent content) {
   std::shared_ptr<const TileTree> tile;
   {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -24,7 +24,7 @@ Status FreeSpaceChecker::add_tile(const TileCloud& cloud) {
     }
   }
   if (!tile) {
-    FLEETMAP_ASSIGN_OR_RETURN(tile, build_tile(cloud));
+    FLEETMAP_ASSIGN_OR_RETURN(tile, build_tile(cloud, content));
   }
   std::lock_guard<std::mutex> lock(mutex_);
   std::shared_ptr<const TileTree>& slot = tiles_[cloud.key];
@@ -34,8 +34,8 @@ Status FreeSpaceChecker::add_tile(const TileCloud& cloud) {
   return Status::Ok();
 }
 
-Status FreeSpaceChecker::prepare_tile(const TileCloud& cloud) {
-  FLEETMAP_ASSIGN_OR_RETURN(auto tile, build_tile(cloud));
+Status FreeSpaceChecker::prepare_tile(const TileCloud& cloud, TileContent content) {
+  FLEETMAP_ASSIGN_OR_RETURN(auto tile, build_tile(cloud, content));
   std::lock_guard<std::mutex> lock(mutex_);
   prepared_[cloud.key] = {&cloud, std::move(tile)};
   return Status::Ok();
@@ -51,7 +51,8 @@ std::size_t FreeSpaceChecker::prepared_tiles() const {
   return prepared_.size();
 }
 
-Result<std::shared_ptr<const FreeSpaceChecker::TileTree>> FreeSpaceChecker::build_tile(const TileCloud& cloud) const {
+Result<std::shared_ptr<const FreeSpaceChecker::TileTree>> FreeSpaceChecker::build_tile(const TileCloud& cloud,
+                                                                                       TileContent content) const {
   if (!cloud.key.valid()) return InvalidArgument("free space: tile key outside the valid range");
   const double ox = cloud.key.ix * tile_size_m_, oy = cloud.key.iy * tile_size_m_;
   // Voxel keys of every point, sorted, so voxels with too few points are
@@ -74,6 +75,7 @@ Result<std::shared_ptr<const FreeSpaceChecker::TileTree>> FreeSpaceChecker::buil
   }
   std::sort(keys.begin(), keys.end());
   auto tile = std::make_shared<TileTree>();
+  tile->later_content = content == TileContent::kLater;
   for (std::size_t begin = 0; begin < keys.size();) {
     std::size_t end = begin;
     while (end < keys.size() && keys[end].first == keys[begin].first) ++end;

@@ -17,10 +17,14 @@ Result<std::unique_ptr<MismatchHooks>> MismatchHooks::create(const TileMismatchS
   // tile whose octree fails is only left out of the ray checks.
   // Tiles loaded ahead get theirs built ahead too, so a re-plan's listener
   // (what a judgement waits for) mostly only puts them in place.
-  window.set_tile_listener({[monitor](const LoadedTile& tile) { (void)monitor->on_tile_loaded(tile.cloud); },
-                            [monitor](TileKey key) { monitor->on_tile_unloaded(key); },
-                            [monitor](const LoadedTile& tile) { (void)monitor->on_tile_loaded_ahead(tile.cloud); },
-                            [monitor](TileKey key) { monitor->on_tile_dropped_ahead(key); }});
+  // A version that is not the survey's holds a later recording's points
+  // (a repair, an edit): the survey's lines of sight through it are unknown.
+  auto rebuilt = [](const LoadedTile& tile) { return tile.info.source != VersionSource::kSurvey; };
+  window.set_tile_listener(
+      {[monitor, rebuilt](const LoadedTile& tile) { (void)monitor->on_tile_loaded(tile.cloud, rebuilt(tile)); },
+       [monitor](TileKey key) { monitor->on_tile_unloaded(key); },
+       [monitor, rebuilt](const LoadedTile& tile) { (void)monitor->on_tile_loaded_ahead(tile.cloud, rebuilt(tile)); },
+       [monitor](TileKey key) { monitor->on_tile_dropped_ahead(key); }});
   if (overlap) hooks->job_ = std::make_unique<BackgroundJob>("fm-mismatch", [h = hooks.get()] { h->judge(); });
   return hooks;
 }

@@ -180,9 +180,15 @@ TileMismatchMonitor::TileMismatchMonitor(const TileMismatchSettings& settings, d
 
 TileMismatchMonitor::~TileMismatchMonitor() = default;
 
-Status TileMismatchMonitor::on_tile_loaded(const TileCloud& cloud) { return checker_->add_tile(cloud); }
+Status TileMismatchMonitor::on_tile_loaded(const TileCloud& cloud, bool rebuilt) {
+  return checker_->add_tile(cloud,
+                            rebuilt ? FreeSpaceChecker::TileContent::kLater : FreeSpaceChecker::TileContent::kSurvey);
+}
 void TileMismatchMonitor::on_tile_unloaded(TileKey key) { checker_->remove_tile(key); }
-Status TileMismatchMonitor::on_tile_loaded_ahead(const TileCloud& cloud) { return checker_->prepare_tile(cloud); }
+Status TileMismatchMonitor::on_tile_loaded_ahead(const TileCloud& cloud, bool rebuilt) {
+  return checker_->prepare_tile(
+      cloud, rebuilt ? FreeSpaceChecker::TileContent::kLater : FreeSpaceChecker::TileContent::kSurvey);
+}
 void TileMismatchMonitor::on_tile_dropped_ahead(TileKey key) { checker_->drop_prepared_tile(key); }
 
 std::string TileMismatchMonitor::report_uid(const std::string& robot_id, TileKey key, std::int64_t version,

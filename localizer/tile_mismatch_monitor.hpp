@@ -505,12 +505,14 @@ class TileMismatchMonitor {
   const TileMismatchSettings& settings() const { return settings_; }
 
   // Tile lifecycle (from the tile loader; builds the tile's occupancy octree).
-  Status on_tile_loaded(const TileCloud& cloud);
+  // rebuilt: the version's points are a later recording's than the survey
+  // (a repair or an operator's edit, FreeSpaceChecker::TileContent::kLater).
+  Status on_tile_loaded(const TileCloud& cloud, bool rebuilt = false);
   void on_tile_unloaded(TileKey key);
   // A tile loaded ahead of the re-plan that will load it: its octree is
   // built now, and on_tile_loaded of the same cloud only puts it in place
   // (FreeSpaceChecker::prepare_tile); dropped when the re-plan does not take it.
-  Status on_tile_loaded_ahead(const TileCloud& cloud);
+  Status on_tile_loaded_ahead(const TileCloud& cloud, bool rebuilt = false);
   void on_tile_dropped_ahead(TileKey key);
 
   // One scan. Closes the previous window when this scan starts a new one.

@@ -3,9 +3,11 @@
 // beam model (SurveyViewpoints).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "localizer/free_space_checker.hpp"
+#include "localizer/segment_tiles.hpp"
 #include "tests/localizer/free_space_checker_fixture.hpp"
 #include "tests/localizer/mismatch_test_scenes.hpp"
 
@@ -80,6 +82,61 @@ TEST(FreeSpaceChecker, ATileVersionIsJudgedFromItsOwnViewpoints) {
   EXPECT_EQ(hidden, (std::vector<std::uint8_t>{1}));
   checker->remove_tile(TileKey{1, 0});
   EXPECT_EQ(checker->tiles_with_viewpoints(), 0u);
+}
+
+TEST(FreeSpaceChecker, ASurveysSightThroughARebuiltTileIsNotKnownToBeClear) {
+  // two_tile_world's north wall (y = 19) hid the strip behind it (row 1)
+  // from the survey along y = 4. Tile (1,0) was then rebuilt from a
+  // recording that never saw its part of the wall: the rebuilt version
+  // lacks it, and the survey's lines to a place behind it look clear (the
+  // demo's pass 2, docs/results.md session 19 (a), session 21).
+  auto tiles = testing::cut_tiles(testing::sample_world(testing::two_tile_world(), 200.0, 7), kTile);
+  TileCloud rebuilt = tiles[TileKey{1, 0}];
+  rebuilt.points.erase(
+      std::remove_if(rebuilt.points.begin(), rebuilt.points.end(), [](const TilePoint& p) { return p.y_m > 18.5f; }),
+      rebuilt.points.end());
+  const std::size_t surveyed_points = tiles[TileKey{1, 0}].points.size();
+  ASSERT_LT(rebuilt.points.size(), surveyed_points);
+  const std::vector<Eigen::Vector3d> places{{30.0, 25.0, 0.5},   // behind the wall, past the rebuilt tile
+                                            {10.0, 12.0, 1.5}};  // in the open in front, in the survey's tile
+  auto judge = [&](FreeSpaceChecker::TileContent content, const FreeSpaceSettings& settings) {
+    auto checker = make_checker(settings);
+    EXPECT_TRUE(checker->add_tile(tiles[TileKey{0, 0}]).ok());
+    EXPECT_TRUE(checker->add_tile(rebuilt, content).ok());
+    return hidden_of(*checker, survey_along_y4(60.0), places);
+  };
+  // The survey's own map: the place behind the wall was hidden.
+  auto survey = make_checker();
+  for (const auto& [key, cloud] : tiles) ASSERT_TRUE(survey->add_tile(cloud).ok());
+  EXPECT_EQ(hidden_of(*survey, survey_along_y4(60.0), places), (std::vector<std::uint8_t>{1, 0}));
+  // After the repair: the lines through the rebuilt tile are unknown, so
+  // the place stays hidden as it was; the one in front is still seen.
+  EXPECT_EQ(judge(FreeSpaceChecker::TileContent::kLater, {}), (std::vector<std::uint8_t>{1, 0}));
+  // Walking them through the rebuilt points (before session 21, or the same
+  // points taken for the survey's): the survey "saw" past a wall it could not.
+  FreeSpaceSettings walk_through;
+  walk_through.survey_sights_through_later_tiles = true;
+  EXPECT_EQ(judge(FreeSpaceChecker::TileContent::kLater, walk_through), (std::vector<std::uint8_t>{0, 0}));
+  EXPECT_EQ(judge(FreeSpaceChecker::TileContent::kSurvey, {}), (std::vector<std::uint8_t>{0, 0}));
+  // Tiles loaded ahead keep what they are.
+  auto ahead = make_checker();
+  ASSERT_TRUE(ahead->add_tile(tiles[TileKey{0, 0}]).ok());
+  ASSERT_TRUE(ahead->prepare_tile(rebuilt, FreeSpaceChecker::TileContent::kLater).ok());
+  ASSERT_TRUE(ahead->add_tile(rebuilt).ok());
+  EXPECT_EQ(hidden_of(*ahead, survey_along_y4(60.0), places), (std::vector<std::uint8_t>{1, 0}));
+}
+
+TEST(SegmentTiles, TheTilesASegmentCrossesAreWalkedInOrder) {
+  const std::vector<TileKey> keys{{1, 0}};
+  // Diagonal from tile (0,0) to (1,1): through (1,0) when it passes right of the corner, through (0,1) when left.
+  EXPECT_TRUE(segment_crosses_any_tile({2.0, 4.0}, {30.0, 25.0}, 20.0, keys));
+  EXPECT_FALSE(segment_crosses_any_tile({2.0, 4.0}, {25.0, 35.0}, 20.0, keys));
+  EXPECT_FALSE(segment_crosses_any_tile({2.0, 4.0}, {18.0, 12.0}, 20.0, keys));   // within (0,0)
+  EXPECT_TRUE(segment_crosses_any_tile({25.0, 5.0}, {26.0, 6.0}, 20.0, keys));    // within (1,0)
+  EXPECT_TRUE(segment_crosses_any_tile({-5.0, 10.0}, {45.0, 10.0}, 20.0, keys));  // through it
+  EXPECT_FALSE(segment_crosses_any_tile({-5.0, 10.0}, {-45.0, 10.0}, 20.0, keys));
+  EXPECT_TRUE(segment_crosses_any_tile({30.0, -30.0}, {30.0, 30.0}, 20.0, keys));  // vertical
+  EXPECT_FALSE(segment_crosses_any_tile({2.0, 4.0}, {30.0, 25.0}, 20.0, {}));
 }
 
 TEST(FreeSpaceChecker, GroundUnderAHedgeWasHiddenFromTheSurvey) {

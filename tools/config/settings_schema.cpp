@@ -213,6 +213,8 @@ void visit_free_space(SettingsVisitor& v, FreeSpaceSettings& s) {
            "viewpoints with beams: a place is seen only where a survey beam passed near it");
     v.flag("survey_tops_need_a_descending_beam", s.survey_tops_need_a_descending_beam,
            "a survey beam passing over a place samples it only where it comes down onto it");
+    v.flag("survey_sights_through_later_tiles", s.survey_sights_through_later_tiles,
+           "a survey line of sight through a tile rebuilt since counts as clear when its rebuilt points are");
     v.number("survey_sample_reach_m", s.survey_sample_reach_m, positive(),
              "m, how near a survey beam must pass a place to have sampled it");
     v.number("survey_attitude_deg", s.survey_attitude_deg, closed(0.0, 10.0),
