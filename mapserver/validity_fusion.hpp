@@ -141,13 +141,12 @@ struct ValidityFusionSettings {
   // judged window: pose term alone, not held by min_points. The test's
   // log-likelihood ratios weigh every window's rays and points, however
   // few, and a place it has counted adds nothing when seen again (session
-  // 15). false (the default): the v6 rule (discounted for the thin
-  // window's points, held until a judged window that is not ok arrives,
-  // 1.5-19 s later on heldout18). Off because even with step 3c a slow
-  // mover's crossing flags an intact tile until the next judged window
-  // (7-9 s on heldout19), long enough for a repair to take it
-  // (docs/results.md, session 20).
-  bool observations_condemn_on_thin_windows = false;
+  // 15). On (v8, with step 3c): the detector's level-place and
+  // persistence rules leave slow movers far off no thin crossing, and
+  // step 3c withdraws one the next judged window finds ok. false: the v6
+  // rule (discounted for the thin window's points, held until a judged
+  // window that is not ok arrives, 1.5-19 s later).
+  bool observations_condemn_on_thin_windows = true;
   // Step 3c (v8): such a thin crossing stands until the same robot's next
   // judged window of the tile in the pass (supersede_s). If that window's
   // own evidence is ok, the crossing is withdrawn: weighed from then on as
@@ -350,6 +349,6 @@ TileFusionResult fuse_tile_reports(const std::vector<MismatchReport>& reports, c
 
 // Version tag written into evidence_json ("rule") so stored scores say which
 // rule produced them.
-inline constexpr const char* kValidityRuleVersion = "validity-fusion-v6";
+inline constexpr const char* kValidityRuleVersion = "validity-fusion-v8";
 
 }  // namespace fleetmap

@@ -426,10 +426,13 @@ void add_eval_detection_command(CLI::App& app, CommandContext& ctx) {
                 "Judge truth by overlap area alone (do not compare prior_map.pcd with truth/current_scene.pcd)");
   cmd->add_flag("--no-sightings", o->no_sightings, "Do not read the scans for first sightings (faster)");
   cmd->add_flag("--observations-condemn-on-thin-windows", o->fusion.observations_condemn_on_thin_windows,
-                "Replay the fusion with thin crossings weighed at once (v7/v8, validity_fusion.hpp step 3b)");
+                "Replay the fusion with thin crossings weighed at once (v7/v8, the default)");
+  cmd->add_flag(
+      "--thin-crossings-wait", [o](std::int64_t) { o->fusion.observations_condemn_on_thin_windows = false; },
+      "Replay the fusion with thin crossings held until a judged window (the v6 rule)");
   cmd->add_flag(
       "--thin-crossings-stand", [o](std::int64_t) { o->fusion.thin_crossings_withdrawn_by_ok_windows = false; },
-      "With the above: a thin crossing stands whatever follows (v7; default v8 withdraws it)");
+      "A thin crossing stands whatever follows (v7; the default v8 withdraws it)");
   cmd->add_flag("--json", o->json, "Print JSON");
   cmd->add_option("--out", o->out, "Write detection.json and detection.md into this directory");
   cmd->callback([o, &ctx] {

@@ -14,7 +14,7 @@
 # Every run is `fleetmap sim --duration $FLEETMAP_EVAL_DURATION (300 s)` plus
 # its SIM_ARGS; FLEETMAP_EVAL_CONFIG names a localize settings file;
 # FLEETMAP_EVAL_DETECTION_ARGS are added to eval-detection (e.g.
-# --observations-condemn-on-thin-windows to score fusion v8). Prints
+# --thin-crossings-wait to score the v6 fusion rule). Prints
 # one row per run (tools/eval_map_health_table.py) and writes each run's
 # outputs under $FLEETMAP_EVAL_DIR/NAME/. Which runs tuned what: docs/results.md.
 set -euo pipefail
