@@ -73,9 +73,11 @@ Status DetectionTruthSettings::validate() const {
     if (!std::isfinite(f) || f <= 0.0 || f > 1.0) return InvalidArgument("overlap fractions must lie in (0, 1]");
   }
   if (!std::isfinite(change_resolution_m) || change_resolution_m < 0.01 || !std::isfinite(sight_range_m) ||
-      sight_range_m <= 0.0 || min_sight_returns == 0 || min_change_returns == 0) {
+      sight_range_m <= 0.0 || min_sight_returns == 0 || min_change_returns == 0 || !std::isfinite(spill_margin_m) ||
+      spill_margin_m < 0.0) {
     return InvalidArgument(
-        "change_resolution_m >= 0.01, sight_range_m > 0, min_sight_returns and min_change_returns >= 1");
+        "change_resolution_m >= 0.01, sight_range_m > 0, min_sight_returns and min_change_returns >= 1, "
+        "spill_margin_m >= 0");
   }
   return Status::Ok();
 }
@@ -190,6 +192,79 @@ std::vector<Eigen::Vector3d> changed_voxel_centres(std::vector<std::uint64_t> a,
   return centres;
 }
 
+namespace {
+
+// The box grown by margin_m along its own axes (a rectangle around its
+// Minkowski sum with a disc of that radius; corners reach margin_m * sqrt 2).
+Polygon grown_box(const std::array<Eigen::Vector2d, 4>& corners, double margin_m) {
+  Eigen::Vector2d centre = Eigen::Vector2d::Zero();
+  for (const Eigen::Vector2d& c : corners) centre += 0.25 * c;
+  const Eigen::Vector2d u = (corners[1] - corners[0]).normalized();
+  const Eigen::Vector2d v = (corners[3] - corners[0]).normalized();
+  Polygon out;
+  for (const Eigen::Vector2d& c : corners) {
+    const Eigen::Vector2d d = c - centre;
+    out.push_back(c + margin_m * ((d.dot(u) >= 0.0 ? 1.0 : -1.0) * u + (d.dot(v) >= 0.0 ? 1.0 : -1.0) * v));
+  }
+  return out;
+}
+
+// Rule (d): a corruption's displaced points land outside its box (noise of
+// sigma per axis reaches a few sigma), and the map's tiles hold points where
+// they lie. A tile the box misses but whose map differs from the world in
+// >= min_changed_voxels voxels within spill_margin_m of the box holds that
+// damage too: borderline (a band along its edge), never intact.
+void add_spill_tiles(const TruthRegion& region, const TileGrid& grid, const std::vector<PathSample>& path,
+                     const DetectionTruthSettings& settings, const std::vector<Eigen::Vector3d>& changed,
+                     std::map<TileKey, TruthTile>& tiles) {
+  const Polygon box_polygon(region.corners_m.begin(), region.corners_m.end());
+  const Polygon grown = grown_box(region.corners_m, settings.spill_margin_m);
+  Box2d bounds{std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
+               -std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity()};
+  for (const Eigen::Vector2d& c : grown) {
+    bounds.min_x = std::min(bounds.min_x, c.x());
+    bounds.min_y = std::min(bounds.min_y, c.y());
+    bounds.max_x = std::max(bounds.max_x, c.x());
+    bounds.max_y = std::max(bounds.max_y, c.y());
+  }
+  const auto keys = grid.keys_in_box(bounds, 10000);
+  if (!keys.ok()) return;
+  for (const TileKey& key : *keys) {
+    const Box2d tile = grid.bounds(key);
+    if (std::fabs(polygon_area(clip_convex_to_box(box_polygon, tile))) > 1e-9) continue;  // rules (a)-(c)
+    const Polygon spill = clip_convex_to_box(grown, tile);
+    if (spill.size() < 3 || std::fabs(polygon_area(spill)) <= 1e-9) continue;
+    std::vector<std::uint64_t> change_keys;
+    for (const Eigen::Vector3d& c : changed) {
+      if (distance_to_polygon(c.head<2>(), spill) == 0.0) {
+        change_keys.push_back(pack_voxel(c, settings.change_resolution_m));
+      }
+    }
+    if (change_keys.size() < settings.min_changed_voxels) continue;
+    double min_distance = std::numeric_limits<double>::infinity();
+    std::optional<double> first_seen;
+    for (const PathSample& s : path) {
+      const double d = distance_to_polygon({s.x_m, s.y_m}, spill);
+      min_distance = std::min(min_distance, d);
+      if (!first_seen && d <= settings.seen_range_m) first_seen = s.stamp_s;
+    }
+    const TruthClass cls = first_seen ? TruthClass::kBorderline : TruthClass::kUnseen;
+    TruthTile& t = tiles[key];
+    const bool fresh = t.regions.empty();
+    t.key = key;
+    t.regions.push_back(region.set + "/" + std::to_string(region.id) + " " + region.kind + " spill");
+    t.overlaps.push_back(spill);
+    t.changed_voxels = std::max(t.changed_voxels.value_or(0), static_cast<std::uint64_t>(change_keys.size()));
+    t.changed_keys.insert(t.changed_keys.end(), change_keys.begin(), change_keys.end());
+    // Broken (by another box) stays broken; a spill never makes a tile broken.
+    if (fresh || t.truth == TruthClass::kUnseen || t.truth == TruthClass::kUnchanged) t.truth = cls;
+    t.min_distance_m = fresh ? min_distance : std::min(t.min_distance_m, min_distance);
+    if (first_seen && (!t.first_seen_s || *first_seen < *t.first_seen_s)) t.first_seen_s = first_seen;
+  }
+}
+
+}  // namespace
+
 Result<std::vector<TruthTile>> classify_truth_tiles(const std::vector<TruthRegion>& regions, const TileGrid& grid,
                                                     const std::vector<PathSample>& path,
                                                     const DetectionTruthSettings& settings,
@@ -251,6 +326,9 @@ Result<std::vector<TruthTile>> classify_truth_tiles(const std::vector<TruthRegio
       t.min_distance_m = fresh ? min_distance : std::min(t.min_distance_m, min_distance);
       if (first_seen && (!t.first_seen_s || *first_seen < *t.first_seen_s)) t.first_seen_s = first_seen;
     }
+  }
+  if (changed && settings.spill_margin_m > 0.0) {
+    for (const TruthRegion& region : regions) add_spill_tiles(region, grid, path, settings, *changed, tiles);
   }
   std::vector<TruthTile> out;
   out.reserve(tiles.size());

@@ -16,6 +16,12 @@
 //       change_resolution_m occupied by exactly one of the two. A box
 //       corner over empty ground the survey never had points on (both
 //       clouds empty there) changes nothing a robot could see.
+//   (d) a corruption spills: its displaced points land outside its box
+//       (N(0, 0.6 m) per axis in the simulator) and the map's tiles hold
+//       them where they land. A tile the box misses but whose map differs
+//       from the world in >= min_changed_voxels voxels within
+//       spill_margin_m of the box holds that damage in a band along its
+//       edge: borderline (or unseen), never intact, never broken.
 // Tiles that overlap a box by less than (a) asks but more than nothing, or
 // that overlap but were never within range, or whose overlap holds no
 // change (c), are *borderline* / *unseen* / *unchanged*: listed, and a flag
@@ -90,8 +96,11 @@ struct DetectionTruthSettings {
   double min_region_fraction = 0.25;      // of the box's area
   double change_resolution_m = 0.4;       // voxels of the map-vs-world comparison (c)
   std::uint64_t min_changed_voxels = 25;  // ~4 m^2 of surface at 0.4 m
-  double sight_range_m = 50.0;            // returns farther from the sensor do not sight (the detector's max_range_m)
-  std::size_t min_sight_returns = 10;     // returns in one scan that sight a tile or its damage
+  // Rule (d): how far outside a box its damage may spill (5 sigma of the
+  // simulator's 0.6 m displacement); 0 turns the rule off.
+  double spill_margin_m = 3.0;
+  double sight_range_m = 50.0;         // returns farther from the sensor do not sight (the detector's max_range_m)
+  std::size_t min_sight_returns = 10;  // returns in one scan that sight a tile or its damage
   // Returns in one scan on a tile's changed voxels that let it be judged:
   // the detector needs about 20 a scan (90 static new points in a 0.5 s
   // window, or a quarter of its >= 40 points unexplained).

@@ -4,6 +4,7 @@
 // first sight to flag per truly broken tile. The rules are in
 // mapserver/validity_detection_scoring.hpp and docs/validity.md.
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -91,10 +92,12 @@ Result<std::vector<std::uint64_t>> voxel_keys_in(const std::string& pcd_path, co
   return keys;
 }
 
-// Rule (c): where prior_map.pcd and truth/current_scene.pcd differ inside the boxes.
+// Rules (c), (d): where prior_map.pcd and truth/current_scene.pcd differ inside the boxes
+// (grown by the spill margin, whose corners reach margin * sqrt 2 out).
 Result<std::optional<std::vector<Eigen::Vector3d>>> changed_cells(const dataset::DatasetReader& reader,
                                                                   const std::vector<TruthRegion>& regions,
-                                                                  double resolution_m) {
+                                                                  double resolution_m, double spill_margin_m) {
+  const double grow_m = resolution_m + std::sqrt(2.0) * spill_margin_m;
   const auto map_path = reader.prior_map_path();
   const auto scene_path = reader.truth_scene_path();
   if (!map_path || !scene_path) return std::optional<std::vector<Eigen::Vector3d>>();
@@ -102,10 +105,10 @@ Result<std::optional<std::vector<Eigen::Vector3d>>> changed_cells(const dataset:
   for (const TruthRegion& r : regions) {
     Box2d b{1e300, 1e300, -1e300, -1e300};
     for (const Eigen::Vector2d& c : r.corners_m) {
-      b.min_x = std::min(b.min_x, c.x() - resolution_m);
-      b.min_y = std::min(b.min_y, c.y() - resolution_m);
-      b.max_x = std::max(b.max_x, c.x() + resolution_m);
-      b.max_y = std::max(b.max_y, c.y() + resolution_m);
+      b.min_x = std::min(b.min_x, c.x() - grow_m);
+      b.min_y = std::min(b.min_y, c.y() - grow_m);
+      b.max_x = std::max(b.max_x, c.x() + grow_m);
+      b.max_y = std::max(b.max_y, c.y() + grow_m);
     }
     boxes.push_back(b);
   }
@@ -194,7 +197,8 @@ Status run_eval_detection(const EvalDetectionOptions& o) {
   const std::vector<PathSample> path = thin_path(reader.ground_truth(), o.path_rate_hz);
   std::optional<std::vector<Eigen::Vector3d>> changed;
   if (!o.no_change_check) {
-    FLEETMAP_ASSIGN_OR_RETURN(changed, changed_cells(reader, regions, o.truth.change_resolution_m));
+    FLEETMAP_ASSIGN_OR_RETURN(changed,
+                              changed_cells(reader, regions, o.truth.change_resolution_m, o.truth.spill_margin_m));
   }
   FLEETMAP_ASSIGN_OR_RETURN(std::vector<TruthTile> truth,
                             classify_truth_tiles(regions, grid, path, o.truth, changed ? &*changed : nullptr));
@@ -277,6 +281,7 @@ Status run_eval_detection(const EvalDetectionOptions& o) {
        {{"seen_range_m", o.truth.seen_range_m},
         {"min_tile_fraction", o.truth.min_tile_fraction},
         {"min_region_fraction", o.truth.min_region_fraction},
+        {"spill_margin_m", o.no_change_check ? 0.0 : o.truth.spill_margin_m},
         {"flag_below", fusion.flag_below},
         {"unflag_above", fusion.unflag_above},
         {"fusion_rule", kValidityRuleVersion},
@@ -418,6 +423,9 @@ void add_eval_detection_command(CLI::App& app, CommandContext& ctx) {
       ->capture_default_str();
   cmd->add_option("--min-changed-voxels", o->truth.min_changed_voxels,
                   "Voxels where map and world differ that make an overlapping tile broken")
+      ->capture_default_str();
+  cmd->add_option("--spill-margin", o->truth.spill_margin_m,
+                  "A tile no box overlaps whose map and world differ within this of a box is borderline (m; 0: off)")
       ->capture_default_str();
   cmd->add_option("--min-change-returns", o->truth.min_change_returns,
                   "Returns in one scan on a tile's changed voxels that make its change judgeable (lat_c)")

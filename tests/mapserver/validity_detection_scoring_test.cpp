@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "tests/mapserver/validity_test_reports.hpp"
@@ -131,6 +132,78 @@ TEST(DetectionTruth, AnOverlapWhereMapAndWorldAgreeIsUnchanged) {
   EXPECT_EQ(empty.changed_voxels, std::optional<std::uint64_t>(0u));
   // Without the clouds, area alone decides (the old rule).
   EXPECT_EQ(find(classify_truth_tiles(*parsed, grid, straight_route(), {}).value(), {3, 0}).truth, TruthClass::kBroken);
+}
+
+bool listed(const std::vector<TruthTile>& tiles, TileKey key) {
+  return std::any_of(tiles.begin(), tiles.end(), [&](const TruthTile& t) { return t.key == key; });
+}
+
+TEST(DetectionTruth, DisplacedPointsOutsideTheBoxMakeTheirTileBorderline) {
+  // industrial-corrupt-s177 in small: a noise box starts 0.16 m east of
+  // tile (1,0) (x = 40.16), and its displaced points landed in a 1.5 m band
+  // west of x = 40, in that tile's map: points the world does not have.
+  const auto grid = TileGrid::create(20.0).value();
+  auto parsed = parse_truth_regions(std::string(R"({"corruptions": [)") +
+                                    region_json("corrupt_noise", 0, 40.16, 0, 80, 20) + "]}");
+  ASSERT_TRUE(parsed.ok());
+  const double res = 0.4;
+  std::vector<std::uint64_t> map_keys, scene_keys;
+  for (double x = 0.0; x < 100.0; x += 0.2) {  // the ground, in both clouds
+    map_keys.push_back(pack_voxel({x, 5.0, 0.0}, res));
+    scene_keys.push_back(pack_voxel({x, 5.0, 0.0}, res));
+  }
+  for (double x = 38.5; x < 40.0; x += 0.4) add_wall_voxels(x, 2.0, 18.0, res, map_keys);  // the spill
+  add_wall_voxels(50.0, 2.0, 18.0, res, map_keys);                                         // displaced inside the box
+  const std::vector<Eigen::Vector3d> changed = changed_voxel_centres(map_keys, scene_keys, res);
+
+  auto truth = classify_truth_tiles(*parsed, grid, straight_route(), {}, &changed);
+  ASSERT_TRUE(truth.ok()) << truth.status();
+  EXPECT_EQ(find(*truth, {2, 0}).truth, TruthClass::kBroken);
+  const TruthTile spill = find(*truth, {1, 0});
+  EXPECT_EQ(spill.truth, TruthClass::kBorderline);
+  EXPECT_DOUBLE_EQ(spill.overlap_m2, 0.0);  // the box itself misses it
+  // 4 columns of 40 x 8 voxels, less the ground voxel each shares with the world.
+  EXPECT_EQ(spill.changed_voxels, std::optional<std::uint64_t>(4u * (40u * 8u - 1u)));
+  ASSERT_EQ(spill.regions.size(), 1u);
+  EXPECT_EQ(spill.regions[0], "corruptions/0 corrupt_noise spill");
+  EXPECT_FALSE(listed(*truth, {0, 0}));  // 20 m from the box: nothing spilled there
+  // A flag on it is neither a hit nor a false alarm.
+  TilePrediction hit, edge;
+  hit.key = {2, 0};
+  hit.flagged = true;
+  hit.first_flag_s = 5.0;
+  edge.key = {1, 0};
+  edge.flagged = true;
+  edge.first_flag_s = 5.0;
+  const DetectionScore scored = score_detection(*truth, {hit, edge});
+  EXPECT_EQ(scored.false_flags, 0u);
+  ASSERT_EQ(scored.borderline_flagged.size(), 1u);
+  EXPECT_EQ(scored.borderline_flagged[0].key, (TileKey{1, 0}));
+
+  // The old rule (margin 0) calls the tile intact, and its flag false.
+  DetectionTruthSettings off;
+  off.spill_margin_m = 0.0;
+  auto old_truth = classify_truth_tiles(*parsed, grid, straight_route(), off, &changed);
+  ASSERT_TRUE(old_truth.ok());
+  EXPECT_FALSE(listed(*old_truth, {1, 0}));
+  EXPECT_EQ(score_detection(*old_truth, {hit, edge}).false_flags, 1u);
+
+  // Changes farther from the box than the margin, or too few, are not its spill.
+  DetectionTruthSettings near;
+  near.spill_margin_m = 0.5;  // the band's 0.4 m voxels between 39.6 and 40.0 only
+  const TruthTile thin = find(classify_truth_tiles(*parsed, grid, straight_route(), near, &changed).value(), {1, 0});
+  EXPECT_EQ(thin.changed_voxels, std::optional<std::uint64_t>(40u * 8u - 1u));
+  near.min_changed_voxels = 40u * 8u;
+  EXPECT_FALSE(listed(classify_truth_tiles(*parsed, grid, straight_route(), near, &changed).value(), {1, 0}));
+  // Without the clouds there is no spill to see.
+  EXPECT_FALSE(listed(classify_truth_tiles(*parsed, grid, straight_route(), {}).value(), {1, 0}));
+
+  DetectionTruthSettings bad;
+  bad.spill_margin_m = -1.0;
+  EXPECT_EQ(classify_truth_tiles(*parsed, grid, straight_route(), bad, &changed).status().code(),
+            StatusCode::kInvalidArgument);
+  bad.spill_margin_m = std::nan("");
+  EXPECT_FALSE(bad.validate().ok());
 }
 
 TEST(DetectionTruth, SightingsComeFromReturnsInTheTileAndInItsDamage) {
