@@ -6,6 +6,7 @@
 #include <limits>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <set>
 
 namespace fleetmap {
 namespace {
@@ -211,13 +212,12 @@ Polygon grown_box(const std::array<Eigen::Vector2d, 4>& corners, double margin_m
 
 // Rule (d): a corruption's displaced points land outside its box (noise of
 // sigma per axis reaches a few sigma), and the map's tiles hold points where
-// they lie. A tile the box misses but whose map differs from the world in
-// >= min_changed_voxels voxels within spill_margin_m of the box holds that
-// damage too: borderline (a band along its edge), never intact.
+// they lie. A tile no box overlaps (not in `boxed`) whose map differs from
+// the world in >= min_changed_voxels voxels within spill_margin_m of a box
+// holds that damage too: borderline (a band along its edge), never intact.
 void add_spill_tiles(const TruthRegion& region, const TileGrid& grid, const std::vector<PathSample>& path,
                      const DetectionTruthSettings& settings, const std::vector<Eigen::Vector3d>& changed,
-                     std::map<TileKey, TruthTile>& tiles) {
-  const Polygon box_polygon(region.corners_m.begin(), region.corners_m.end());
+                     const std::set<TileKey>& boxed, std::map<TileKey, TruthTile>& tiles) {
   const Polygon grown = grown_box(region.corners_m, settings.spill_margin_m);
   Box2d bounds{std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
                -std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity()};
@@ -230,9 +230,8 @@ void add_spill_tiles(const TruthRegion& region, const TileGrid& grid, const std:
   const auto keys = grid.keys_in_box(bounds, 10000);
   if (!keys.ok()) return;
   for (const TileKey& key : *keys) {
-    const Box2d tile = grid.bounds(key);
-    if (std::fabs(polygon_area(clip_convex_to_box(box_polygon, tile))) > 1e-9) continue;  // rules (a)-(c)
-    const Polygon spill = clip_convex_to_box(grown, tile);
+    if (boxed.count(key)) continue;  // judged by rules (a)-(c)
+    const Polygon spill = clip_convex_to_box(grown, grid.bounds(key));
     if (spill.size() < 3 || std::fabs(polygon_area(spill)) <= 1e-9) continue;
     std::vector<std::uint64_t> change_keys;
     for (const Eigen::Vector3d& c : changed) {
@@ -256,8 +255,7 @@ void add_spill_tiles(const TruthRegion& region, const TileGrid& grid, const std:
     t.overlaps.push_back(spill);
     t.changed_voxels = std::max(t.changed_voxels.value_or(0), static_cast<std::uint64_t>(change_keys.size()));
     t.changed_keys.insert(t.changed_keys.end(), change_keys.begin(), change_keys.end());
-    // Broken (by another box) stays broken; a spill never makes a tile broken.
-    if (fresh || t.truth == TruthClass::kUnseen || t.truth == TruthClass::kUnchanged) t.truth = cls;
+    if (fresh || t.truth == TruthClass::kUnseen) t.truth = cls;  // borderline beats unseen
     t.min_distance_m = fresh ? min_distance : std::min(t.min_distance_m, min_distance);
     if (first_seen && (!t.first_seen_s || *first_seen < *t.first_seen_s)) t.first_seen_s = first_seen;
   }
@@ -328,7 +326,9 @@ Result<std::vector<TruthTile>> classify_truth_tiles(const std::vector<TruthRegio
     }
   }
   if (changed && settings.spill_margin_m > 0.0) {
-    for (const TruthRegion& region : regions) add_spill_tiles(region, grid, path, settings, *changed, tiles);
+    std::set<TileKey> boxed;
+    for (const auto& [key, t] : tiles) boxed.insert(key);
+    for (const TruthRegion& region : regions) add_spill_tiles(region, grid, path, settings, *changed, boxed, tiles);
   }
   std::vector<TruthTile> out;
   out.reserve(tiles.size());

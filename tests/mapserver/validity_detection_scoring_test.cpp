@@ -198,6 +198,24 @@ TEST(DetectionTruth, DisplacedPointsOutsideTheBoxMakeTheirTileBorderline) {
   // Without the clouds there is no spill to see.
   EXPECT_FALSE(listed(classify_truth_tiles(*parsed, grid, straight_route(), {}).value(), {1, 0}));
 
+  // A tile another box breaks keeps that box's truth alone: a spill into
+  // it (here at y = 20.5, north of the noise box) adds nothing to it.
+  auto two =
+      parse_truth_regions(std::string(R"({"corruptions": [)") + region_json("corrupt_noise", 0, 40.16, 0, 80, 20) +
+                          R"(], "changes": [)" + region_json("change_added", 1, 45, 25, 55, 35) + "]}");
+  ASSERT_TRUE(two.ok());
+  std::vector<std::uint64_t> scene_with_wall = scene_keys, map_with_spill = map_keys;
+  add_wall_voxels(50.0, 26.0, 34.0, res, scene_with_wall);  // the new wall, in (2,1)
+  for (double x = 42.0; x < 58.0; x += 0.1) {
+    for (double z = 0.0; z < 3.0; z += 0.1) map_with_spill.push_back(pack_voxel({x, 20.5, z}, res));
+  }
+  const auto changed_two = changed_voxel_centres(map_with_spill, scene_with_wall, res);
+  const TruthTile walled = find(classify_truth_tiles(*two, grid, straight_route(), {}, &changed_two).value(), {2, 1});
+  EXPECT_EQ(walled.truth, TruthClass::kBroken);
+  EXPECT_EQ(walled.regions, std::vector<std::string>{"changes/1 change_added"});
+  EXPECT_EQ(walled.changed_voxels, std::optional<std::uint64_t>(20u * 8u));  // the wall's 8 m x 3 m alone
+  EXPECT_EQ(walled.overlaps.size(), 1u);
+
   DetectionTruthSettings bad;
   bad.spill_margin_m = -1.0;
   EXPECT_EQ(classify_truth_tiles(*parsed, grid, straight_route(), bad, &changed).status().code(),
