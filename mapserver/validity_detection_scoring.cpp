@@ -215,9 +215,9 @@ Polygon grown_box(const std::array<Eigen::Vector2d, 4>& corners, double margin_m
 // they lie. A tile no box overlaps (not in `boxed`) whose map differs from
 // the world in >= min_changed_voxels voxels within spill_margin_m of a box
 // holds that damage too: borderline (a band along its edge), never intact.
-void add_spill_tiles(const TruthRegion& region, const TileGrid& grid, const std::vector<PathSample>& path,
-                     const DetectionTruthSettings& settings, const std::vector<Eigen::Vector3d>& changed,
-                     const std::set<TileKey>& boxed, std::map<TileKey, TruthTile>& tiles) {
+Status add_spill_tiles(const TruthRegion& region, const TileGrid& grid, const std::vector<PathSample>& path,
+                       const DetectionTruthSettings& settings, const std::vector<Eigen::Vector3d>& changed,
+                       const std::set<TileKey>& boxed, std::map<TileKey, TruthTile>& tiles) {
   const Polygon grown = grown_box(region.corners_m, settings.spill_margin_m);
   Box2d bounds{std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
                -std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity()};
@@ -227,9 +227,8 @@ void add_spill_tiles(const TruthRegion& region, const TileGrid& grid, const std:
     bounds.max_x = std::max(bounds.max_x, c.x());
     bounds.max_y = std::max(bounds.max_y, c.y());
   }
-  const auto keys = grid.keys_in_box(bounds, 10000);
-  if (!keys.ok()) return;
-  for (const TileKey& key : *keys) {
+  FLEETMAP_ASSIGN_OR_RETURN(std::vector<TileKey> keys, grid.keys_in_box(bounds, 10000));
+  for (const TileKey& key : keys) {
     if (boxed.count(key)) continue;  // judged by rules (a)-(c)
     const Polygon spill = clip_convex_to_box(grown, grid.bounds(key));
     if (spill.size() < 3 || std::fabs(polygon_area(spill)) <= 1e-9) continue;
@@ -259,6 +258,7 @@ void add_spill_tiles(const TruthRegion& region, const TileGrid& grid, const std:
     t.min_distance_m = fresh ? min_distance : std::min(t.min_distance_m, min_distance);
     if (first_seen && (!t.first_seen_s || *first_seen < *t.first_seen_s)) t.first_seen_s = first_seen;
   }
+  return Status::Ok();
 }
 
 }  // namespace
@@ -328,7 +328,9 @@ Result<std::vector<TruthTile>> classify_truth_tiles(const std::vector<TruthRegio
   if (changed && settings.spill_margin_m > 0.0) {
     std::set<TileKey> boxed;
     for (const auto& [key, t] : tiles) boxed.insert(key);
-    for (const TruthRegion& region : regions) add_spill_tiles(region, grid, path, settings, *changed, boxed, tiles);
+    for (const TruthRegion& region : regions) {
+      FLEETMAP_RETURN_IF_ERROR(add_spill_tiles(region, grid, path, settings, *changed, boxed, tiles));
+    }
   }
   std::vector<TruthTile> out;
   out.reserve(tiles.size());

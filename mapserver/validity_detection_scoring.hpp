@@ -16,9 +16,9 @@
 //       change_resolution_m occupied by exactly one of the two. A box
 //       corner over empty ground the survey never had points on (both
 //       clouds empty there) changes nothing a robot could see.
-//   (d) a corruption spills: its displaced points land outside its box
-//       (N(0, 0.6 m) per axis in the simulator) and the map's tiles hold
-//       them where they land. A tile the box misses but whose map differs
+//   (d) damage spills past its box: a corruption's displaced points land
+//       outside it (N(0, 0.6 m) per axis in the simulator) and the map's
+//       tiles hold them where they land. A tile the box misses but whose map differs
 //       from the world in >= min_changed_voxels voxels within
 //       spill_margin_m of the box holds that damage in a band along its
 //       edge: borderline (or unseen), never intact, never broken.
