@@ -18,6 +18,11 @@ and the eval-detection output for the same run.
 
 Prints one row per tile (slowest first) and a summary by cause.
 
+    tools/latency_tail_census.py --check-strengths RUN_DIR...
+
+checks the census's copy of the window test (symptom_strengths) against the
+strength of every judged report in the runs' map.db (exit 1 on a mismatch).
+
     tools/latency_tail_census.py --stages RUN_DIR... [--csv out.csv]
 
 splits each broken tile's latency into stages instead (issue 16, docs/results.md
@@ -47,7 +52,7 @@ S = dict(min_points=40, min_rays=15, suspect_unexplained=0.12, broken_unexplaine
          broken_violation_floor=0.1, suspect_new_structure_points=50, broken_new_structure_points=90,
          suspect_new_structure_clusters=6, broken_new_structure_clusters=12, suspect_static_unsupported_ratio=0.35,
          broken_static_unsupported_ratio=0.6, suspect_blob_ratio=0.15, broken_blob_ratio=0.3, suspect_blob_cells=8,
-         broken_blob_cells=16)
+         broken_blob_cells=16, condemn_evidence=2.0)
 
 
 def excess(v, suspect, broken):
@@ -73,8 +78,16 @@ def symptom_strengths(d):
         if d["violating_rays"] < S["min_violating_rays"]:
             v = min(v, 0.99)
         out["violation"] = v
-    out["structure"] = excess(d["static_unsupported"], S["suspect_new_structure_points"],
-                              S["broken_new_structure_points"])
+    structure = excess(d["static_unsupported"], S["suspect_new_structure_points"], S["broken_new_structure_points"])
+    # Far returns weighted by the surface they stand for (new_structure_range_weight), as strength_of: the report's
+    # weighted count is the plain one where the weight does not apply; a few far returns alone stay under broken.
+    weighted = d.get("static_unsupported_weighted", d["static_unsupported"])
+    if weighted > d["static_unsupported"]:
+        far = excess(weighted, S["suspect_new_structure_points"], S["broken_new_structure_points"])
+        if d["static_unsupported"] < S["broken_new_structure_points"]:
+            far = min(far, 0.99)
+        structure = max(structure, far)
+    out["structure"] = structure
     c = excess(d["static_clusters"], S["suspect_new_structure_clusters"], S["broken_new_structure_clusters"])
     out["clusters"] = c if c >= 0 else -1.0
     b = excess(d.get("blob_cells", 0), S["suspect_blob_cells"], S["broken_blob_cells"])
@@ -316,7 +329,9 @@ def stages_run(run_dir, tile_size):
     reach = MAX_RANGE_M + tile_size * 0.7072
     for i in range(len(scans)):
         s = scans.stamp[i]
-        live = [x for x in tiles if x["t_dmg"] is not None and x["t_win"] is None and x["polys"] and s >= x["t_dmg"] - 1e-6
+        # From the start of the sighting's window: the detector's window sums the scans before the sighting too.
+        live = [x for x in tiles if x["t_dmg"] is not None and x["t_win"] is None and x["polys"]
+                and s >= math.floor(x["t_dmg"] / WINDOW_S + 1e-9) * WINDOW_S - 1e-6
                 and s <= (x["t_cond"] if x["t_cond"] is not None else (x["t_flag"] if x["t_flag"] is not None else end_s))]
         if not live:
             continue
@@ -351,7 +366,8 @@ def stages_run(run_dir, tile_size):
         t_c = max(t_cond, t_dmg) if (t_cond is not None and t_dmg is not None) else t_cond
         if t_flag is not None and t_c is not None:
             t_c = min(t_c, max(t_flag, t_dmg))
-        t_data = t_win if t_win is not None else None
+        # A window that filled before the sighting's scan (several scans of < 10 returns each) is there at the sighting.
+        t_data = max(t_win, t_dmg) if t_win is not None else None
         if t_c is not None:
             t_data = min(t_data, t_c) if t_data is not None else t_c
         sym = next((d["stamp_s"] for _, d in x["reps"] if d["stamp_s"] >= (t_dmg or 0) - 0.5 and d.get("strength", -1) >= 0), None)
@@ -360,12 +376,16 @@ def stages_run(run_dir, tile_size):
         if c:
             if c.get("places_condemn"):
                 cue = "places"
-            elif c.get("observations_condemn"):
+            elif c.get("observations_condemn") and c.get("sequential_evidence", 0.0) < S["condemn_evidence"]:
                 cue = "obs_llr"
-            else:
+            else:  # the CUSUM (alone or with the observation test in the same window)
                 gain = {}
-                for _, d in x["reps"]:
-                    if d["stamp_s"] > c["stamp_s"] or d["stamp_s"] < (t_dmg or 0) - 0.5:
+                # The CUSUM's run that condemned: the windows since it last stood at 0 (before the sighting, too,
+                # when the tile was condemned early).
+                upto = [d for _, d in x["reps"] if d["stamp_s"] <= c["stamp_s"]]
+                start = max((d["stamp_s"] for d in upto if d.get("sequential_evidence", 1.0) <= 0.0), default=-1e9)
+                for d in upto:
+                    if d["stamp_s"] <= start:
                         continue
                     st = symptom_strengths(d)
                     if st:
@@ -404,7 +424,8 @@ def stage_table(title, rows, key):
         share = " / ".join("%.0f%%" % (100 * sum(r[s] for r in done) / tot) for s in STAGES)
         most = [0, 0, 0]
         for r in done:
-            most[max(range(3), key=lambda i: r[STAGES[i]])] += 1
+            if max(r[s] for s in STAGES) > 0:  # a tile flagged at its sighting (or before) has no largest stage
+                most[max(range(3), key=lambda i: r[STAGES[i]])] += 1
         print(f"| {g} | {len(rs)} | {fmt(med(r['lat_s'] for r in rs))} | {fmt(med(r['sight_s'] for r in rs))} | "
               f"{fmt(med(r['test_s'] for r in rs))} | {fmt(med(r['fusion_s'] for r in rs))} | {share} | "
               f"{most[0]} / {most[1]} / {most[2]} | {fmt(med(r['range_dmg_m'] for r in rs))} |")
@@ -448,7 +469,28 @@ def main_stages(a):
                 lambda r: (r["src"], obin(r)))
     stage_table("range at sighting", rows, rbin)
     stage_table("style", rows, lambda r: r["style"])
-    stage_table("run", rows, lambda r: r["run"])
+    stage_table("run", rows, lambda r: (r["src"], r["run"]) if len({x["src"] for x in rows}) > 1 else r["run"])
+
+
+def check_strengths(run_dirs):
+    """Replays symptom_strengths on every judged report of the runs' map.db against the strength the detector
+    reported (strength_of): the cue attribution is only as good as this copy of the thresholds. Exit 1 on a mismatch."""
+    import sqlite3
+    judged = bad = 0
+    for run_dir in run_dirs:
+        db = sqlite3.connect(os.path.join(run_dir, "map.db"))
+        for ix, iy, dj in db.execute("select ix, iy, detail_json from mismatch_reports"):
+            d = json.loads(dj)
+            if not d.get("window_judged"):
+                continue
+            judged += 1
+            mine = max([-1.0] + list(symptom_strengths(d).values()))
+            if abs(mine - d["strength"]) > 1e-6:
+                bad += 1
+                if bad <= 5:
+                    print(f"{run_dir} ({ix},{iy}) {d['stamp_s']} s: census {mine:.4f}, detector {d['strength']:.4f}")
+    print(f"{judged} judged reports, {bad} whose strength the census does not reproduce")
+    return 1 if bad else 0
 
 
 def main():
@@ -457,8 +499,12 @@ def main():
     ap.add_argument("--stages", action="store_true", help="split each tile's latency into stages (see above)")
     ap.add_argument("--tile-size", type=float, default=20.0)
     ap.add_argument("--csv")
+    ap.add_argument("--check-strengths", action="store_true",
+                    help="RUN_DIRs: check the census's symptom strengths against the reports' (exit 1 if any differ)")
     ap.add_argument("--tail", type=float, default=0.8, help="rows at or above this latency quantile are the tail")
     a = ap.parse_args()
+    if a.check_strengths:
+        return check_strengths(a.runs)
     if a.stages:
         return main_stages(a)
     rows = []
@@ -503,4 +549,4 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
