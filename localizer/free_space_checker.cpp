@@ -58,11 +58,29 @@ class RayTileTracker {
 };
 
 // Per-thread scratch of the ray checks, reused scan after scan.
+// What check()'s walk of one ray met, in order: a tile entered (surface
+// null) or an occupied voxel crossed (points: its tile's points_m).
+struct RayEvent {
+  octomap::OcTreeKey key;
+  TileKey tile;
+  const VoxelSurface* surface;
+  const Eigen::Vector3f* points;
+};
+
 struct RayScratch {
   std::vector<TileRayCounts> counts;
   std::vector<ViolatedVoxel> violated;  // check()'s, when its caller asks
   std::vector<SurveySight> sights;      // hidden_from_survey
+  std::vector<RayEvent> events;         // check()'s, one ray's
 };
+
+// Asks for the cache lines of [p, p + bytes) (at most three).
+inline void prefetch_span(const void* p, std::size_t bytes) {
+  const char* c = static_cast<const char*>(p);
+  __builtin_prefetch(c);
+  if (bytes > 64) __builtin_prefetch(c + 64);
+  if (bytes > 1) __builtin_prefetch(c + bytes - 1);
+}
 
 TileRayCounts& counts_of(std::vector<TileRayCounts>& counts, TileKey key) {
   for (TileRayCounts& c : counts) {
@@ -103,9 +121,9 @@ class SideSums {
   static constexpr int kSideDirections = 32;
   explicit SideSums(const Eigen::Vector3d& u) : u_(u) {
     const Eigen::Vector3d a = u.unitOrthogonal(), b = u.cross(a);
+    const Circle& circle = unit_circle();
     for (int k = 0; k < kSideDirections; ++k) {
-      const double angle = 2.0 * 3.14159265358979323846 * k / kSideDirections;
-      directions_[k] = std::cos(angle) * a + std::sin(angle) * b;
+      directions_[k] = circle.cos[k] * a + circle.sin[k] * b;
       reach_[k] = -std::numeric_limits<double>::infinity();
     }
   }
@@ -144,6 +162,25 @@ class SideSums {
   std::uint32_t n = 0;
 
  private:
+  // cos and sin of the kSideDirections angles, the same values the
+  // constructor computed for every ray (two SideSums per rim test) before.
+  struct Circle {
+    double cos[kSideDirections], sin[kSideDirections];
+  };
+  static const Circle& unit_circle() {
+    static const Circle circle = [] {
+      Circle c;
+      for (int k = 0; k < kSideDirections; ++k) {
+        // volatile: libm's cos and sin at run time, as before, not the
+        // compiler's (correctly rounded) constant folding, which may differ in the last bit.
+        const volatile double angle = 2.0 * 3.14159265358979323846 * k / kSideDirections;
+        c.cos[k] = std::cos(angle);
+        c.sin[k] = std::sin(angle);
+      }
+      return c;
+    }();
+    return circle;
+  }
   Eigen::Vector3d u_;
   Eigen::Vector3d offset_sum_ = Eigen::Vector3d::Zero();
   Eigen::Vector3d position_sum_ = Eigen::Vector3d::Zero();
@@ -446,9 +483,8 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
           return permeable >= 3 && permeable >= solid;
         };
         // Out of line (rare), so that the walk's per-voxel test inlines.
-        auto enter_tile = [&]() __attribute__((noinline)) {
+        auto enter_tile = [&](TileKey tile) __attribute__((noinline)) {
           close_tile();
-          const TileKey tile = tiles.tile();
           tree = find_tree(tile);
           violated_here = false;
           supported_here = false;
@@ -487,13 +523,41 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
             violated_here = true;
           }
         };
+        // The walk first, recording the tiles entered and the occupied
+        // voxels crossed, each crossed voxel's surface asked from memory as
+        // it is found; then every crossing's first points asked for; then
+        // the events judged in the walk's order, exactly as a walk judging
+        // each as it came would. The crossings' reads (surface, then its
+        // points) are cache misses that depend on each other; asked for
+        // together they overlap instead of waiting one after the other.
         // Most voxels a ray passes are empty: that test is small and inlines into the walk.
+        std::vector<RayEvent>& events = local.events;
+        events.clear();
+        const TileTree* walk_tree = nullptr;
         ray_walk_->walk(origin, end, [&](const octomap::OcTreeKey& key) {
-          if (tiles.entered_tile(key)) enter_tile();
-          if (!tree) return false;
-          if (const VoxelSurface* surface = tree->surface(key)) cross_occupied(key, *surface);
+          if (tiles.entered_tile(key)) {
+            walk_tree = find_tree(tiles.tile());
+            events.push_back(RayEvent{key, tiles.tile(), nullptr, nullptr});
+          }
+          if (!walk_tree) return false;
+          if (const VoxelSurface* surface = walk_tree->surface(key)) {
+            prefetch_span(surface, sizeof(VoxelSurface));
+            events.push_back(RayEvent{key, TileKey{0, 0}, surface, walk_tree->points_m.data()});
+          }
           return false;  // walk on: every voxel of the ray
         });
+        for (const RayEvent& e : events) {
+          if (e.surface && !e.surface->permeable && e.surface->point_count > 0) {
+            prefetch_span(e.points + e.surface->first_point, e.surface->point_count * sizeof(Eigen::Vector3f));
+          }
+        }
+        for (const RayEvent& e : events) {
+          if (e.surface) {
+            cross_occupied(e.key, *e.surface);
+          } else {
+            enter_tile(e.tile);
+          }
+        }
         close_tile();
       }
     });

@@ -231,6 +231,15 @@ std::size_t horizon_bin(const Eigen::Vector3d& sensor_m, const Eigen::Vector3d& 
   return std::min(static_cast<std::size_t>((std::atan2(dy, dx) + kPi) / (2.0 * kPi) * static_cast<double>(bins)),
                   bins - 1);
 }
+
+// Whether p_m lies beyond the map's horizon (non-empty) in its sector `bin`.
+bool beyond_sector_horizon(const std::vector<float>& horizon_m, const TileMismatchSettings& settings,
+                           const Eigen::Vector3d& sensor_m, const Eigen::Vector3d& p_m, std::size_t bin) {
+  const double dx = p_m.x() - sensor_m.x(), dy = p_m.y() - sensor_m.y();
+  const double horizon = horizon_m[bin];
+  return horizon >= settings.coverage_min_range_m &&
+         std::sqrt(dx * dx + dy * dy) > horizon - settings.coverage_margin_m;
+}
 }  // namespace
 
 void TileMismatchMonitor::compute_horizon(const Eigen::Vector3d& sensor_m) {
@@ -241,10 +250,7 @@ void TileMismatchMonitor::compute_horizon(const Eigen::Vector3d& sensor_m) {
 
 bool TileMismatchMonitor::beyond_horizon(const Eigen::Vector3d& sensor_m, const Eigen::Vector3d& p_m) const {
   if (horizon_m_.empty()) return false;
-  const double dx = p_m.x() - sensor_m.x(), dy = p_m.y() - sensor_m.y();
-  const double horizon = horizon_m_[horizon_bin(sensor_m, p_m, horizon_m_.size())];
-  return horizon >= settings_.coverage_min_range_m &&
-         std::sqrt(dx * dx + dy * dy) > horizon - settings_.coverage_margin_m;
+  return beyond_sector_horizon(horizon_m_, settings_, sensor_m, p_m, horizon_bin(sensor_m, p_m, horizon_m_.size()));
 }
 
 std::vector<TileKey> TileMismatchMonitor::broken_tiles() const {
@@ -302,6 +308,8 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
       tbb::blocked_range<std::size_t>(0, hits_m_.size(), 1024), [&](const tbb::blocked_range<std::size_t>& range) {
         // The first hit in the range that check() casts a ray to.
         auto next_ray = std::lower_bound(ray_hits_.begin(), ray_hits_.end(), static_cast<std::uint32_t>(range.begin()));
+        const NdtTarget::Cell* last_own = nullptr;  // blob_thinnest_variance of the last hit's own cell
+        double last_thinnest = 0.0;
         for (std::size_t h = range.begin(); h != range.end(); ++h) {
           PointVerdict& v = verdicts_[hit_points_[h]];
           const Eigen::Vector3d& p_map = hits_m_[h];
@@ -321,7 +329,13 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
           }
           // The blurred-map test judges the cell of the voxel the point
           // falls in (the best-fitting of 27 blurred cells is a lottery).
-          const double thinnest = own ? blob_thinnest_variance(*own, settings_) : 0.0;
+          // A function of the cell alone: runs of hits in one cell (the scan
+          // comes voxel-sorted from the downsampling) reuse the last one's.
+          if (own != last_own) {
+            last_own = own;
+            last_thinnest = own ? blob_thinnest_variance(*own, settings_) : 0.0;
+          }
+          const double thinnest = last_thinnest;
           v.in_blob = thinnest > 0.0;
           v.cell = key.packed();
           if (v.in_blob) {
@@ -355,10 +369,16 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
   unjudged_.assign(hits_m_.size(), 0);
   ask_.assign(hits_m_.size(), 0);
   horizon_wanted_.assign(static_cast<std::size_t>(settings_.coverage_bins), 0);
+  // Each unsupported hit's sector, computed once for both loops (one atan2
+  // a hit); horizon_m_ gets as many sectors (compute_horizon). Scratch of
+  // this thread (observe is not reentrant), reused scan after scan.
+  thread_local std::vector<std::uint32_t> horizon_bins;
+  horizon_bins.resize(hits_m_.size());
   if (!horizon_wanted_.empty()) {
     for (std::size_t i = 0; i < hits_m_.size(); ++i) {
       if (support_[i] != FreeSpaceChecker::PointSupport::kSupported) {
-        horizon_wanted_[horizon_bin(sensor_m, hits_m_[i], horizon_wanted_.size())] = 1;
+        horizon_bins[i] = static_cast<std::uint32_t>(horizon_bin(sensor_m, hits_m_[i], horizon_wanted_.size()));
+        horizon_wanted_[horizon_bins[i]] = 1;
       }
     }
   }
@@ -368,7 +388,7 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
       compute_horizon(sensor_m);
       have_horizon = true;
     }
-    if (beyond_horizon(sensor_m, hits_m_[i])) {
+    if (!horizon_m_.empty() && beyond_sector_horizon(horizon_m_, settings_, sensor_m, hits_m_[i], horizon_bins[i])) {
       unjudged_[i] = kBeyondHorizon;
     } else {
       ask_[i] = settings_.behind_foliage_unjudged ? 1 : 0;
