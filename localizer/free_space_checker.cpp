@@ -57,21 +57,24 @@ class RayTileTracker {
   bool have_ = false;
 };
 
-// Per-thread scratch of the ray checks, reused scan after scan.
 // What check()'s walk of one ray met, in order: a tile entered (surface
-// null) or an occupied voxel crossed (points: its tile's points_m).
+// null; tree: its octree, null outside the window) or an occupied voxel
+// crossed (tree: its tile's).
+template <typename Tree>
 struct RayEvent {
   octomap::OcTreeKey key;
   TileKey tile;
+  const Tree* tree;
   const VoxelSurface* surface;
-  const Eigen::Vector3f* points;
 };
 
-struct RayScratch {
+// Per-thread scratch of the ray checks, reused scan after scan.
+template <typename Tree>
+struct RayScratchOf {
   std::vector<TileRayCounts> counts;
   std::vector<ViolatedVoxel> violated;  // check()'s, when its caller asks
   std::vector<SurveySight> sights;      // hidden_from_survey
-  std::vector<RayEvent> events;         // check()'s, one ray's
+  std::vector<RayEvent<Tree>> events;   // check()'s, one ray's: capacity for its longest walk
 };
 
 // Asks for the cache lines of [p, p + bytes) (at most three).
@@ -195,7 +198,7 @@ struct FreeSpaceChecker::Scratch {
   Scratch(int num_threads, std::size_t support_scans)
       : arena(num_threads > 0 ? num_threads : tbb::task_arena::automatic), recent_hit_keys(support_scans - 1) {}
   tbb::task_arena arena;
-  tbb::enumerable_thread_specific<RayScratch> per_thread;
+  tbb::enumerable_thread_specific<RayScratchOf<TileTree>> per_thread;
   std::vector<std::uint64_t> hit_keys;  // packed voxel keys of the scan's hits, sorted (support test)
   std::vector<std::uint32_t> ray_hits;  // the hits rays are cast to (select_ray_hits)
   std::vector<float> ray_weights;       // ...its scratch
@@ -331,7 +334,7 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
   std::vector<std::uint32_t>& ray_hits = scratch_->ray_hits;
   select_rays(origin_m, hits_m, ray_hits, scratch_->ray_weights);
   const std::size_t rays = ray_hits.size();
-  for (RayScratch& local : scratch) {
+  for (auto& local : scratch) {
     local.counts.clear();
     local.violated.clear();
   }
@@ -365,7 +368,7 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
   };
   scratch_->arena.execute([&] {
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, rays, 32), [&](const tbb::blocked_range<std::size_t>& range) {
-      RayScratch& local = scratch.local();
+      auto& local = scratch.local();
       for (std::size_t r = range.begin(); r != range.end(); ++r) {
         const std::size_t index = ray_hits[r];
         const Eigen::Vector3d d = hits_m[index] - origin_m;
@@ -483,9 +486,9 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
           return permeable >= 3 && permeable >= solid;
         };
         // Out of line (rare), so that the walk's per-voxel test inlines.
-        auto enter_tile = [&](TileKey tile) __attribute__((noinline)) {
+        auto enter_tile = [&](TileKey tile, const TileTree* tile_tree) __attribute__((noinline)) {
           close_tile();
-          tree = find_tree(tile);
+          tree = tile_tree;  // find_tree(tile), looked up by the walk
           violated_here = false;
           supported_here = false;
           permeable_here = false;
@@ -531,31 +534,41 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
         // points) are cache misses that depend on each other; asked for
         // together they overlap instead of waiting one after the other.
         // Most voxels a ray passes are empty: that test is small and inlines into the walk.
-        std::vector<RayEvent>& events = local.events;
-        events.clear();
+        // Sized once for the walk's bound on its keys (one crossing a key,
+        // and as many tile entries), so that a push rarely has to grow it.
+        auto& events = local.events;
+        const std::size_t max_events = 2 * (3 * static_cast<std::size_t>(stop_t / settings_.resolution_m) + 8);
+        if (events.size() < max_events) events.resize(max_events);
+        std::size_t n_events = 0;
+        auto record = [&](const RayEvent<TileTree>& e) {
+          if (n_events == events.size()) events.resize(2 * events.size());
+          events[n_events++] = e;
+        };
         const TileTree* walk_tree = nullptr;
         ray_walk_->walk(origin, end, [&](const octomap::OcTreeKey& key) {
           if (tiles.entered_tile(key)) {
             walk_tree = find_tree(tiles.tile());
-            events.push_back(RayEvent{key, tiles.tile(), nullptr, nullptr});
+            record({key, tiles.tile(), walk_tree, nullptr});
           }
           if (!walk_tree) return false;
           if (const VoxelSurface* surface = walk_tree->surface(key)) {
             prefetch_span(surface, sizeof(VoxelSurface));
-            events.push_back(RayEvent{key, TileKey{0, 0}, surface, walk_tree->points_m.data()});
+            record({key, TileKey{0, 0}, walk_tree, surface});
           }
           return false;  // walk on: every voxel of the ray
         });
-        for (const RayEvent& e : events) {
+        for (std::size_t k = 0; k < n_events; ++k) {
+          const auto& e = events[k];
           if (e.surface && !e.surface->permeable && e.surface->point_count > 0) {
-            prefetch_span(e.points + e.surface->first_point, e.surface->point_count * sizeof(Eigen::Vector3f));
+            prefetch_span(&e.tree->points_m[e.surface->first_point], e.surface->point_count * sizeof(Eigen::Vector3f));
           }
         }
-        for (const RayEvent& e : events) {
+        for (std::size_t k = 0; k < n_events; ++k) {
+          const auto& e = events[k];
           if (e.surface) {
             cross_occupied(e.key, *e.surface);
           } else {
-            enter_tile(e.tile);
+            enter_tile(e.tile, e.tree);
           }
         }
         close_tile();
@@ -566,7 +579,7 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
     std::swap(scratch_->recent_hit_keys[scratch_->next_recent], hit_keys);
     scratch_->next_recent = (scratch_->next_recent + 1) % scratch_->recent_hit_keys.size();
   }
-  for (RayScratch& local : scratch) {
+  for (auto& local : scratch) {
     for (const TileRayCounts& c : local.counts) {
       TileRayCounts& total = counts_of(result, c.key);
       total.rays += c.rays;
@@ -705,15 +718,25 @@ void FreeSpaceChecker::map_horizon(const Eigen::Vector3d& origin_m, std::vector<
   if (horizon_m.empty() || !origin_m.allFinite()) return;
   if (wanted && wanted->size() != horizon_m.size()) wanted = nullptr;
   const double reach = 0.7072 * settings_.coverage_column_m;  // a column's half diagonal
+  // The tiles farthest first: raising is a maximum, so the order changes no
+  // sector, but once the far columns have raised theirs a nearer column
+  // mostly raises nothing, which raise_horizon settles without the exact
+  // atan2 and asin. Scratch of this thread, reused scan after scan.
+  thread_local std::vector<std::pair<double, const TileTree*>> by_distance;
+  by_distance.clear();
   std::lock_guard<std::mutex> lock(mutex_);
   for (const auto& [key, tile] : tiles_) {
+    const double x0 = static_cast<double>(tile->columns_min_m.x()) - origin_m.x();
+    const double y0 = static_cast<double>(tile->columns_min_m.y()) - origin_m.y();
+    const double x1 = static_cast<double>(tile->columns_max_m.x()) - origin_m.x();
+    const double y1 = static_cast<double>(tile->columns_max_m.y()) - origin_m.y();
     // Raising is a maximum: a tile that can raise no wanted sector changes none of them.
-    if (wanted && !box_may_raise(static_cast<double>(tile->columns_min_m.x()) - origin_m.x(),
-                                 static_cast<double>(tile->columns_min_m.y()) - origin_m.y(),
-                                 static_cast<double>(tile->columns_max_m.x()) - origin_m.x(),
-                                 static_cast<double>(tile->columns_max_m.y()) - origin_m.y(), reach, *wanted)) {
-      continue;
-    }
+    if (wanted && !box_may_raise(x0, y0, x1, y1, reach, *wanted)) continue;
+    const double far_x = std::max(std::abs(x0), std::abs(x1)), far_y = std::max(std::abs(y0), std::abs(y1));
+    by_distance.emplace_back(far_x * far_x + far_y * far_y, tile.get());
+  }
+  std::sort(by_distance.begin(), by_distance.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+  for (const auto& [distance2, tile] : by_distance) {
     for (const Eigen::Vector2f& c : tile->columns_m) {
       raise_horizon(static_cast<double>(c.x()) - origin_m.x(), static_cast<double>(c.y()) - origin_m.y(), reach,
                     horizon_m);
@@ -879,7 +902,7 @@ void FreeSpaceChecker::hidden_from_survey(const SurveyViewpoints* fallback, std:
   scratch_->arena.execute([&] {
     tbb::parallel_for(
         tbb::blocked_range<std::size_t>(0, points_m.size(), 16), [&](const tbb::blocked_range<std::size_t>& range) {
-          RayScratch& local = scratch_->per_thread.local();
+          auto& local = scratch_->per_thread.local();
           std::vector<SurveySight>& sights = local.sights;
           SurveyReach reach;
           reach.field_of_view = settings_.survey_field_of_view;

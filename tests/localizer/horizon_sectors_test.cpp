@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdint>
 #include <random>
+#include <utility>
 #include <vector>
 
 namespace fleetmap {
@@ -147,6 +148,36 @@ TEST(HorizonSectors, NothingWantedOrNoColumnsRaisesNothing) {
   std::vector<std::uint8_t> one(180, 0);
   one[0] = 1;
   EXPECT_TRUE(box_may_raise(1.0, 1.0, 5.0, 5.0, 1.4, one));
+}
+
+// FreeSpaceChecker::map_horizon raises the tiles' columns farthest first
+// (so that the near ones mostly settle on raise_horizon's cheap test): the
+// horizon must not depend on the order of the columns, bit for bit.
+TEST(HorizonSectors, TheOrderOfTheColumnsChangesNoSector) {
+  std::mt19937 rng(22);
+  std::uniform_real_distribution<double> coordinate(-90.0, 90.0);
+  const double reach = 0.7072 * 2.0;
+  for (const std::size_t bins : {7, 180, 360}) {
+    for (int trial = 0; trial < 20; ++trial) {
+      std::vector<std::pair<double, double>> columns(500);
+      for (auto& c : columns) c = {coordinate(rng), coordinate(rng)};
+      auto horizon_of = [&](const std::vector<std::pair<double, double>>& order) {
+        std::vector<float> horizon(bins, 0.0f);
+        for (const auto& [dx, dy] : order) raise_horizon(dx, dy, reach, horizon);
+        return horizon;
+      };
+      const std::vector<float> as_given = horizon_of(columns);
+      auto farthest_first = columns;
+      std::sort(farthest_first.begin(), farthest_first.end(), [](const auto& a, const auto& b) {
+        return a.first * a.first + a.second * a.second > b.first * b.first + b.second * b.second;
+      });
+      auto shuffled = columns;
+      std::shuffle(shuffled.begin(), shuffled.end(), rng);
+      EXPECT_EQ(horizon_of(farthest_first), as_given) << "bins " << bins << " trial " << trial;
+      EXPECT_EQ(horizon_of(shuffled), as_given) << "bins " << bins << " trial " << trial;
+      EXPECT_GT(*std::max_element(as_given.begin(), as_given.end()), 0.0f);
+    }
+  }
 }
 
 }  // namespace
