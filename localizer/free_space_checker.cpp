@@ -533,7 +533,6 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
         // each as it came would. The crossings' reads (surface, then its
         // points) are cache misses that depend on each other; asked for
         // together they overlap instead of waiting one after the other.
-        // Most voxels a ray passes are empty: that test is small and inlines into the walk.
         // Sized once for the walk's bound on its keys (one crossing a key,
         // and as many tile entries), so that a push rarely has to grow it.
         auto& events = local.events;
@@ -545,6 +544,7 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
           events[n_events++] = e;
         };
         const TileTree* walk_tree = nullptr;
+        // Most voxels a ray passes are empty: that test is small and inlines into the walk.
         ray_walk_->walk(origin, end, [&](const octomap::OcTreeKey& key) {
           if (tiles.entered_tile(key)) {
             walk_tree = find_tree(tiles.tile());
