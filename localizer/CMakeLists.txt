@@ -38,6 +38,7 @@ fleetmap_add_library(localizer
   tile_mismatch_monitor.cpp
   tile_mismatch_settings.cpp
   tile_mismatch_window.cpp
+  tile_region_test.cpp
   seen_surfaces.cpp
   level_places.cpp
   ring_trace_faces.cpp

@@ -17,6 +17,7 @@
 #include "localizer/horizon_sectors.hpp"
 #include "localizer/ray_selection.hpp"
 #include "localizer/segment_tiles.hpp"
+#include "localizer/tile_regions.hpp"
 #include "localizer/voxel_column_index.hpp"
 #include "localizer/voxel_key.hpp"
 #include "localizer/voxel_ray_walk.hpp"
@@ -49,6 +50,13 @@ class RayTileTracker {
     return true;
   }
   TileKey tile() const { return tile_; }
+  // The key's column within the tile entered last (entered_tile's key).
+  std::int32_t local_x(const octomap::OcTreeKey& key) const {
+    return static_cast<std::int32_t>(key[0]) - kKeyCenter - x0_;
+  }
+  std::int32_t local_y(const octomap::OcTreeKey& key) const {
+    return static_cast<std::int32_t>(key[1]) - kKeyCenter - y0_;
+  }
 
  private:
   const std::int32_t voxels_per_tile_;
@@ -63,6 +71,15 @@ struct RayScratch {
   std::vector<ViolatedVoxel> violated;  // check()'s, when its caller asks
   std::vector<SurveySight> sights;      // hidden_from_survey
 };
+
+// A ray's regions of one tile into its counts (TileRayCounts::region_*).
+void add_region_bits(TileRayCounts& counts, std::uint32_t crossed, std::uint32_t violated) {
+  for (int i = 0; i < kMaxTileRegions; ++i) {
+    const std::uint32_t bit = std::uint32_t{1} << i;
+    if (crossed & bit) ++counts.region_rays[i];
+    if (violated & bit) ++counts.region_violating_rays[i];
+  }
+}
 
 TileRayCounts& counts_of(std::vector<TileRayCounts>& counts, TileKey key) {
   for (TileRayCounts& c : counts) {
@@ -294,6 +311,8 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
   std::vector<std::uint32_t>& ray_hits = scratch_->ray_hits;
   select_rays(origin_m, hits_m, ray_hits, scratch_->ray_weights);
   const std::size_t rays = ray_hits.size();
+  const TileRegionGrid regions{settings_.region_grid, voxels_per_tile_};
+  const bool by_region = settings_.region_grid > 1;
   for (RayScratch& local : scratch) {
     local.counts.clear();
     local.violated.clear();
@@ -429,10 +448,14 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
         bool supported_here = false;
         bool permeable_here = false;
         bool foliage_here = false;
+        // Regions of the tile this ray crossed and violated (region_grid > 1).
+        RayRegionTracker region(regions);
+        std::uint32_t regions_crossed = 0, regions_violated = 0;
         auto close_tile = [&] {
           if (counts && supported_here && !violated_here) ++counts->supported_rays;
           if (counts && permeable_here) ++counts->permeable_rays;
           if (counts && foliage_here && !violated_here) ++counts->foliage_rays;
+          if (counts && regions_crossed) add_region_bits(*counts, regions_crossed, regions_violated);
         };
         // Whether this voxel lies in foliage's fringe: of its occupied
         // neighbours (26), at least 3 and at least as many permeable as
@@ -454,6 +477,8 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
           supported_here = false;
           permeable_here = false;
           foliage_here = false;
+          regions_crossed = regions_violated = 0;
+          region.reset();
           counts = nullptr;
           if (tree) {
             counts = &counts_of(local.counts, tile);
@@ -482,6 +507,7 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
           ++counts->violated_voxels;
           if (violated)
             local.violated.push_back(ViolatedVoxel{counts->key, static_cast<std::uint32_t>(index), pack(key)});
+          regions_violated |= region.bit();
           if (!violated_here) {
             ++counts->violating_rays;
             violated_here = true;
@@ -491,6 +517,8 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
         ray_walk_->walk(origin, end, [&](const octomap::OcTreeKey& key) {
           if (tiles.entered_tile(key)) enter_tile();
           if (!tree) return false;
+          if (by_region && region.entered_region(tiles.local_x(key), tiles.local_y(key)))
+            regions_crossed |= region.bit();
           if (const VoxelSurface* surface = tree->surface(key)) cross_occupied(key, *surface);
           return false;  // walk on: every voxel of the ray
         });
@@ -511,6 +539,10 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
       total.supported_rays += c.supported_rays;
       total.permeable_rays += c.permeable_rays;
       total.foliage_rays += c.foliage_rays;
+      for (int i = 0; i < kMaxTileRegions; ++i) {
+        total.region_rays[i] += c.region_rays[i];
+        total.region_violating_rays[i] += c.region_violating_rays[i];
+      }
     }
     if (violated) violated->insert(violated->end(), local.violated.begin(), local.violated.end());
   }

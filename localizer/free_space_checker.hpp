@@ -38,6 +38,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <array>
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -184,9 +185,16 @@ struct FreeSpaceSettings {
   // the far tiles' share of the budget). Off: on by measurement only.
   double ray_range_exponent = 0.0;
   int num_threads = 0;  // ray casting threads; 0: TBB's default
+  // Rays are also counted per region of a tile, a region_grid x region_grid
+  // grid of squares (TileRayCounts::region_*), for a sub-tile test of small
+  // damage (TileMismatchSettings::region_grid sets it). 1: the tile only.
+  int region_grid = 1;
 
   Status validate() const;
 };
+
+// The most regions a tile is cut into (FreeSpaceSettings::region_grid 4).
+constexpr int kMaxTileRegions = 16;
 
 // What the rays of one scan found in one tile.
 struct TileRayCounts {
@@ -206,6 +214,12 @@ struct TileRayCounts {
   // volume test), which a canopy that lost its leaves lets through. A
   // vegetation change, not a violation (not in violating_rays).
   std::uint32_t foliage_rays = 0;
+  // Per region of the tile (FreeSpaceSettings::region_grid > 1, row-major
+  // from the tile's south-west corner): rays that crossed the region, and
+  // those of them that violated a voxel in it. A ray crossing several
+  // regions counts in each.
+  std::array<std::uint32_t, kMaxTileRegions> region_rays{};
+  std::array<std::uint32_t, kMaxTileRegions> region_violating_rays{};
 };
 
 // One crossing check() counted as a violation, for a caller that counts the
@@ -356,6 +370,9 @@ class FreeSpaceChecker {
     std::uint32_t permeable = 0;  // ...of which permeable (foliage)
   };
   VoxelContext voxel_context(std::uint64_t packed_key, int radius_voxels) const;
+  // The region of its tile (TileRayCounts::region_*) a voxel lies in
+  // (ViolatedVoxel::voxel's packing); 0 with region_grid 1.
+  int region_of(std::uint64_t packed_key) const;
 
  private:
   struct TileTree;

@@ -17,6 +17,9 @@ Status FreeSpaceSettings::validate() const {
   if (!(ray_range_exponent >= 0.0 && ray_range_exponent <= 4.0)) {
     return InvalidArgument("free space: ray_range_exponent in [0, 4]");
   }
+  if (region_grid < 1 || region_grid * region_grid > kMaxTileRegions) {
+    return InvalidArgument("free space: region_grid in [1, 4]");
+  }
   if (support_radius_voxels < 0 || support_radius_voxels > 3) {
     return InvalidArgument("free space: support_radius_voxels in [0, 3]");
   }

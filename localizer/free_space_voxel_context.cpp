@@ -3,6 +3,7 @@
 // violated-places test, tile_mismatch_window.cpp).
 #include "localizer/free_space_checker.hpp"
 #include "localizer/free_space_tile_tree.hpp"
+#include "localizer/tile_regions.hpp"
 
 namespace fleetmap {
 namespace {
@@ -13,6 +14,15 @@ std::int32_t floor_div_key(std::int32_t a, std::int32_t b) {
 }
 
 }  // namespace
+
+int FreeSpaceChecker::region_of(std::uint64_t packed_key) const {
+  if (settings_.region_grid <= 1) return 0;
+  const std::int32_t x = static_cast<std::int32_t>((packed_key >> 32) & 0xffff) - kKeyCenter;
+  const std::int32_t y = static_cast<std::int32_t>((packed_key >> 16) & 0xffff) - kKeyCenter;
+  const std::int32_t lx = x - floor_div_key(x, voxels_per_tile_) * voxels_per_tile_;
+  const std::int32_t ly = y - floor_div_key(y, voxels_per_tile_) * voxels_per_tile_;
+  return TileRegionGrid{settings_.region_grid, voxels_per_tile_}.index(lx, ly);
+}
 
 FreeSpaceChecker::VoxelContext FreeSpaceChecker::voxel_context(std::uint64_t packed_key, int radius_voxels) const {
   VoxelContext c;

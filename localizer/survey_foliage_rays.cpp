@@ -23,13 +23,16 @@ std::uint32_t count_survey_foliage_rays_as_foliage(const FreeSpaceChecker& check
   });
   std::uint32_t moved = 0;
   TileRayCounts* counts = nullptr;
+  const bool by_region = checker.settings().region_grid > 1;
   for (std::size_t b = 0; b < violated.size();) {
     std::size_t e = b;
     bool all_foliage = true;
+    std::uint32_t regions = 0;  // the regions it violated (TileRayCounts::region_violating_rays)
     for (; e < violated.size() && violated[e].tile == violated[b].tile && violated[e].ray == violated[b].ray; ++e) {
       // One ray's crossings of one tile; a voxel crossed twice is judged once.
       if (all_foliage && (e == b || violated[e].voxel != violated[e - 1].voxel))
         all_foliage = in_survey_foliage(checker, test, violated[e].voxel);
+      if (by_region) regions |= std::uint32_t{1} << checker.region_of(violated[e].voxel);
     }
     if (all_foliage) {
       if (!counts || !(counts->key == violated[b].tile)) {
@@ -40,6 +43,9 @@ std::uint32_t count_survey_foliage_rays_as_foliage(const FreeSpaceChecker& check
       if (counts && counts->violating_rays > 0) {
         --counts->violating_rays;
         ++counts->foliage_rays;
+        for (int i = 0; i < kMaxTileRegions; ++i) {
+          if ((regions >> i & 1u) && counts->region_violating_rays[i] > 0) --counts->region_violating_rays[i];
+        }
         ++moved;
       }
     }

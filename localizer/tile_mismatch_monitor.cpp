@@ -12,6 +12,7 @@
 
 #include "localizer/mismatch_point_record.hpp"
 #include "localizer/survey_foliage_rays.hpp"
+#include "localizer/tile_region_test.hpp"
 #include "localizer/voxel_key.hpp"
 
 namespace fleetmap {
@@ -167,7 +168,9 @@ const char* judgement_name(TileJudgement judgement) {
 Result<std::unique_ptr<TileMismatchMonitor>> TileMismatchMonitor::create(const TileMismatchSettings& settings,
                                                                          double tile_size_m) {
   FLEETMAP_RETURN_IF_ERROR(settings.validate());
-  FLEETMAP_ASSIGN_OR_RETURN(auto checker, FreeSpaceChecker::create(settings.free_space, tile_size_m));
+  FreeSpaceSettings free_space = settings.free_space;
+  free_space.region_grid = settings.region_grid;  // the checker counts the regions' rays
+  FLEETMAP_ASSIGN_OR_RETURN(auto checker, FreeSpaceChecker::create(free_space, tile_size_m));
   return std::unique_ptr<TileMismatchMonitor>(new TileMismatchMonitor(settings, tile_size_m, std::move(checker)));
 }
 
@@ -175,6 +178,8 @@ TileMismatchMonitor::TileMismatchMonitor(const TileMismatchSettings& settings, d
                                          std::unique_ptr<FreeSpaceChecker> checker)
     : settings_(settings),
       tile_size_m_(tile_size_m),
+      region_threshold_scale_(
+          bonferroni_threshold_scale(settings.region_alpha, settings.region_grid * settings.region_grid)),
       checker_(std::move(checker)),
       seen_surfaces_(checker_->settings().resolution_m) {}
 
@@ -502,6 +507,10 @@ Result<MismatchUpdate> TileMismatchMonitor::observe(const MismatchScan& scan, co
     w.supported_rays += c.supported_rays;
     w.permeable_rays += c.permeable_rays;
     w.foliage_rays += c.foliage_rays;
+    for (int i = 0; i < kMaxTileRegions; ++i) {
+      w.region_rays[i] += c.region_rays[i];
+      w.region_violating_rays[i] += c.region_violating_rays[i];
+    }
     if (lookup && w.map.presence == TileMapState::Presence::kUnknown) w.map = lookup(c.key);
   }
   totals_.free_space_s += seconds_since(rays_start);

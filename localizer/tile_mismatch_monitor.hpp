@@ -433,6 +433,16 @@ struct TileMismatchSettings {
   // every test: a crown that lost its leaves lets the rays into the shell
   // the survey saw (localizer/survey_foliage_rays.hpp).
   bool survey_foliage_rays_are_vegetation = true;
+  // Sub-tile window test (tile_region_test.hpp): the window's rays are also
+  // counted per region of a region_grid x region_grid grid of the tile, and
+  // the window is as strong as the tile or its most violated region, each
+  // region tested at level region_alpha / regions (Bonferroni), region_alpha
+  // the tail the tile's violation thresholds stand for. A few square metres
+  // of damage in a large tile are diluted by the intact rest's rays in the
+  // tile's ratio (docs/results.md, "Session 21: where the latency goes").
+  // 1: off (the tile only).
+  int region_grid = 1;
+  double region_alpha = 0.01;
   // Consecutive ok windows to trust a broken tile again. Long (10 s): a
   // tile seen broken stays out of the match for the rest of the pass, as a
   // wrongly excluded intact tile costs little and a wrongly re-admitted
@@ -565,6 +575,8 @@ class TileMismatchMonitor {
     std::uint32_t permeable_rays = 0;         // rays through volumetric map voxels (foliage)
     std::uint32_t foliage_rays = 0;           // rays through the fringe of map foliage (not violations)
     std::uint32_t shift_explained_scans = 0;  // scans of the tile a shift along the heading fits
+    std::array<std::uint32_t, kMaxTileRegions> region_rays{};  // per region (region_grid)
+    std::array<std::uint32_t, kMaxTileRegions> region_violating_rays{};
     double disagreement_sum_m = 0.0;
     double pose_std_m = 0.0;
     TileMapState map;
@@ -670,6 +682,7 @@ class TileMismatchMonitor {
 
   const TileMismatchSettings settings_;
   const double tile_size_m_;
+  const double region_threshold_scale_;  // bonferroni_threshold_scale of the region test
   std::unique_ptr<FreeSpaceChecker> checker_;
 
   std::optional<std::int64_t> window_index_;

@@ -75,6 +75,9 @@ Status TileMismatchSettings::validate() const {
   if (!(blob_front_margin_sigmas >= 0.0 && blob_front_margin_sigmas <= 1.0)) {
     return InvalidArgument("mismatch: blob_front_margin_sigmas in [0, 1]");
   }
+  if (region_grid < 1 || region_grid > 4 || !(region_alpha > 0.0 && region_alpha < 0.5)) {
+    return InvalidArgument("mismatch: region_grid in [1, 4], region_alpha in (0, 0.5)");
+  }
   if (vegetation_radius_voxels < 0 || vegetation_radius_voxels > 4) {
     return InvalidArgument("mismatch: vegetation_radius_voxels in [0, 4]");
   }

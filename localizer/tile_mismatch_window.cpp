@@ -8,6 +8,7 @@
 
 #include "localizer/mismatch_point_record.hpp"
 #include "localizer/tile_mismatch_monitor.hpp"
+#include "localizer/tile_region_test.hpp"
 #include "localizer/voxel_key.hpp"
 
 namespace fleetmap {
@@ -475,9 +476,15 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         static_clusters, w.unsupported + w.no_octree, w.hidden_from_survey);
     if (!range_weighted) weighted_unsupported = static_cast<double>(static_unsupported);
     const BlobCellCounts blobs = window_test ? judge_blob_cells(key, next_blob_hit) : BlobCellCounts{};
-    const double strength = window_test ? strength_of(w, static_unexplained, static_unsupported, weighted_unsupported,
-                                                      static_clusters, blobs)
-                                        : -1.0;
+    double strength = window_test ? strength_of(w, static_unexplained, static_unsupported, weighted_unsupported,
+                                                static_clusters, blobs)
+                                  : -1.0;
+    // The sub-tile test (region_grid): the tile or its most violated region.
+    const bool region_test = window_test && settings_.region_grid > 1;
+    const RegionStrength region = region_test ? region_violation_strength(settings_, region_threshold_scale_,
+                                                                          w.region_rays, w.region_violating_rays)
+                                              : RegionStrength{};
+    strength = std::max(strength, region.strength);
     TileJudgement evidence = strength >= 1.0   ? TileJudgement::kBroken
                              : strength >= 0.0 ? TileJudgement::kSuspect
                                                : TileJudgement::kOk;
@@ -614,6 +621,13 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         {"foliage_rays", w.foliage_rays},
         {"vegetation_change", vegetation_change},
     };
+    if (region_test) {
+      detail["region_strength"] = region.strength;
+      detail["region"] = region.region;
+      detail["region_rays"] = region.region >= 0 ? w.region_rays[static_cast<std::size_t>(region.region)] : 0u;
+      detail["region_violating_rays"] =
+          region.region >= 0 ? w.region_violating_rays[static_cast<std::size_t>(region.region)] : 0u;
+    }
     r.detail_json = detail.dump();
     ++totals_.reports;
     if (track.state == TileJudgement::kSuspect) ++totals_.reports_suspect;

@@ -79,6 +79,8 @@ def symptom_strengths(d):
     out["clusters"] = c if c >= 0 else -1.0
     b = excess(d.get("blob_cells", 0), S["suspect_blob_cells"], S["broken_blob_cells"])
     out["blob_cells"] = b if b >= 0 else -1.0
+    if "region_strength" in d:  # the sub-tile test (region_grid > 1), its strongest region
+        out["region"] = d["region_strength"]
     return out
 
 

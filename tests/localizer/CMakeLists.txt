@@ -39,3 +39,7 @@ fleetmap_add_test(localizer_voxel_index_tests
           horizon_sectors_test.cpp free_space_horizon_test.cpp LIBS fleetmap::localizer fleetmap_deps::octomap)
 
 fleetmap_add_test(localizer_alignment_tests SOURCES cloud_alignment_test.cpp LIBS fleetmap::localizer fleetmap::mapserver)
+
+# The sub-tile window test of small damage (TileMismatchSettings::region_grid).
+fleetmap_add_test(localizer_region_tests SOURCES tile_mismatch_region_test.cpp
+  LIBS fleetmap::localizer fleetmap::mapserver nlohmann_json::nlohmann_json)

@@ -367,6 +367,11 @@ void visit_mismatch(SettingsVisitor& v, TileMismatchSettings& s) {
              "violated places: share of the occupied voxels there that must be permeable");
     v.flag("survey_foliage_rays_are_vegetation", s.survey_foliage_rays_are_vegetation,
            "a ray whose every violating crossing lies in that foliage is a foliage ray, not a violation");
+    v.count("region_grid", s.region_grid, 1, 4,
+            "sub-tile test: regions per side of a tile judged on their own rays too (1: off)");
+    v.number("region_alpha", s.region_alpha, closed(1e-9, 0.49),
+             "sub-tile test: the tail the tile's violation thresholds stand for; each region is tested at "
+             "region_alpha / regions (Bonferroni)");
     v.count("clear_after", s.clear_after, 1, 1'000'000, "ok windows in a row to trust a broken tile again");
     v.number("ok_report_interval_s", s.ok_report_interval_s, non_negative(),
              "s, report an ok tile at most this often (0: every window)");
