@@ -440,8 +440,10 @@ struct TileMismatchSettings {
   // the tail the tile's violation thresholds stand for. A few square metres
   // of damage in a large tile are diluted by the intact rest's rays in the
   // tile's ratio (docs/results.md, "Session 21: where the latency goes").
-  // 1: off (the tile only).
-  int region_grid = 1;
+  // 1: off (the tile only). 2 (10 m squares of a 20 m tile): on heldout21
+  // it cut the latency tail and condemned no tile the tile test did not
+  // (docs/results.md, "Session 22: a sub-tile test for small damage").
+  int region_grid = 2;
   double region_alpha = 0.01;
   // Consecutive ok windows to trust a broken tile again. Long (10 s): a
   // tile seen broken stays out of the match for the rest of the pass, as a

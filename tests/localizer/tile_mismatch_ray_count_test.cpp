@@ -97,6 +97,7 @@ TEST(ViolationThresholds, ASmallShareOfManyRaysCondemnsTheTile) {
   {
     TileMismatchSettings fixed = defaults;
     fixed.violation_reference_rays = 0;
+    fixed.region_grid = 1;  // the tile's fixed thresholds alone (its wall's region condemns it otherwise)
     Scene scene(map_with_lost_wall(6.0), fixed);
     std::vector<double> condemned_at;
     run_windows(
@@ -111,9 +112,13 @@ TEST(ViolationThresholds, AStrayPatchOfAnIntactTileSeenThroughManyRaysIsNotConde
   // as intact tiles of the tuning worlds show), 2 % of the same hundreds
   // of rays: above the intact windows' q99 at that count, below the
   // scaled suspect share. Seen for 20 s it never adds up.
+  // The tile's test alone (region_grid 1): in its quarter of the tile the
+  // panel is 18 % of the rays, and the sub-tile test condemns it
+  // (tile_mismatch_region_test.cpp).
   const RayCounts c = measure(1.0, 4);
   ASSERT_GT(c.windows, 0u);
-  const TileMismatchSettings defaults;
+  TileMismatchSettings defaults;
+  defaults.region_grid = 1;
   ASSERT_GT(c.violating, 0u);
   ASSERT_LT(c.share(), violation_thresholds(defaults, c.rays_per_window()).suspect) << c.violating << " of " << c.rays;
   Scene scene(map_with_lost_wall(1.0), defaults);

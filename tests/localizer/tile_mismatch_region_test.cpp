@@ -134,6 +134,8 @@ TEST(TileRegions, ASmallLostPatchIsCondemnedSoonerWithRegions) {
   }
 }
 
+TEST(TileRegions, TheDefaultJudgesRegions) { EXPECT_EQ(TileMismatchSettings{}.region_grid, 2); }
+
 TEST(TileRegions, AnIntactTileWithViolationsScatteredAtTheIntactRateIsNotCondemned) {
   // Stray specks over the whole tile, at most the intact rate of violating
   // rays (ray_violation_rate_intact) along a 15 s drive past it: some
