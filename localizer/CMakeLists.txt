@@ -43,6 +43,7 @@ fleetmap_add_library(localizer
   ring_trace_faces.cpp
   tile_mismatch_foliage.cpp
   new_structure_scatter.cpp
+  new_structure_surface.cpp
   trajectory_evaluation.cpp
   trajectory_io.cpp
   ukf.cpp

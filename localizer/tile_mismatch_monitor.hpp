@@ -119,6 +119,7 @@
 #include "localizer/ndt_target.hpp"
 #include "localizer/new_structure_range_weight.hpp"
 #include "localizer/new_structure_scatter.hpp"
+#include "localizer/new_structure_surface.hpp"
 #include "localizer/ring_trace_faces.hpp"
 #include "localizer/seen_surfaces.hpp"
 #include "storage/status.hpp"
@@ -290,6 +291,12 @@ struct TileMismatchSettings {
   double scatter_foliage_min_share = 0.5;
   double scatter_foliage_ground_reach_m = 2.4;
   std::uint32_t scatter_history_voxels = 4096;  // per tile (bounded memory)
+  // Persistent new structure (NewStructureSurface, new_structure_surface.hpp):
+  // an unsupported fine voxel hit in at least new_structure_persistent_windows
+  // distinct windows of the tile's history (this one included) is static,
+  // whatever its scans in this window (at most scatter_history_voxels voxels
+  // a tile are remembered). 0: off (min_static_scans alone).
+  std::uint32_t new_structure_persistent_windows = 0;
   // ...nor points whose ray crossed map foliage on its way
   // (FreeSpaceChecker::seen_through_foliage): what a beam reaches through
   // a hedge or a crown it reaches by chance, with probability exp(-sigma
@@ -590,6 +597,7 @@ class TileMismatchMonitor {
     std::optional<double> first_seen_s;
     double last_report_s = -1e300;
     NewStructureScatter scatter;  // of the tile's new static points, this version's windows
+    NewStructureSurface surface;  // windows each unsupported voxel was hit in, this version's
   };
   // Per point of the current scan: which tile, and what the map said.
   struct PointVerdict {
@@ -699,6 +707,7 @@ class TileMismatchMonitor {
   RingTraceFaces traced_faces_;                                           // and its scratch
   LevelPlaces level_places_;                                              // and its scratch
   std::vector<Eigen::Vector3f> face_normals_;                             // per hit: the traced face's, else zero
+  std::vector<std::uint64_t> window_voxels_;                              // a tile-window's unsupported voxels
   std::vector<std::uint64_t> static_voxels_;                              // per tile-window, reused
   std::vector<std::pair<std::uint64_t, std::uint64_t>> static_counts_;    // per static voxel: points, unexplained
   std::vector<std::uint32_t> static_cluster_of_;                          // per static voxel: its cluster

@@ -88,6 +88,9 @@ Status TileMismatchSettings::validate() const {
         "scatter_foliage_min_share in [0, 1], scatter_foliage_ground_reach_m in (0, 10], scatter_history_voxels in "
         "[1, 1e6]");
   }
+  if (new_structure_persistent_windows > 1000) {
+    return InvalidArgument("mismatch: new_structure_persistent_windows in [0, 1000]");
+  }
   if (coverage_bins < 0 || coverage_bins > 4096 || !(coverage_margin_m >= 0.0) || !(coverage_min_range_m >= 0.0)) {
     return InvalidArgument("mismatch: coverage_bins in [0, 4096], coverage margins >= 0");
   }

@@ -322,6 +322,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
   // bounded by the resident tiles, not by every tile ever seen.
   for (auto& [key, track] : tracks_) {
     if (track.scatter.voxels() > 0 && !checker_->has_tile(key)) track.scatter = NewStructureScatter();
+    if (track.surface.voxels() > 0 && !checker_->has_tile(key)) track.surface = NewStructureSurface();
   }
   // Sorted by tile in window_'s order, then cell: walked along with window_.
   std::sort(blob_hits_.begin(), blob_hits_.end());
@@ -365,6 +366,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
       track.place_llr = 0.0;
       track.violated_places.clear();
       track.scatter.clear();
+      track.surface.clear();
     }
     // Unsupported points in fine voxels hit by min_static_scans scans or
     // more: static structure the map does not have. Points of a tile without
@@ -380,6 +382,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     std::uint64_t descending_unweighted = 0;  // far returns of descending rays, counted 1
     std::uint64_t static_unexplained = 0;
     std::uint64_t vegetation_points = 0;
+    std::uint64_t persistent_points = 0;  // ...static by persistence alone (before vegetation)
     NewObservations fresh;
     fresh.points = w.points;
     const double res = checker_->settings().resolution_m;
@@ -394,6 +397,15 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
       std::sort(cells.begin(), cells.end(), [](const auto& a, const auto& b) {
         return a.first != b.first ? a.first < b.first : (a.second & kScanMask) < (b.second & kScanMask);
       });
+      // The voxels join the tile's history of windows (new_structure_surface.hpp).
+      const std::uint32_t persistent_windows = settings_.new_structure_persistent_windows;
+      if (persistent_windows > 0) {
+        window_voxels_.clear();
+        for (const auto& cell : cells) {
+          if (window_voxels_.empty() || window_voxels_.back() != cell.first) window_voxels_.push_back(cell.first);
+        }
+        track.surface.add(window_voxels_, index, persistent_windows, settings_.scatter_history_voxels);
+      }
       for (std::size_t b = 0; b < cells.size();) {
         std::size_t e = b;
         std::uint32_t distinct = 0;
@@ -406,7 +418,12 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
           if (cells[e].second & kUnexplainedBit) ++unexplained;
           ++e;
         }
-        if (distinct >= settings_.min_static_scans) {
+        // Static: hit in min_static_scans scans of this window, or in
+        // persistent_windows windows of the tile's (a surface a mover is not).
+        const bool persistent = distinct < settings_.min_static_scans && persistent_windows > 0 &&
+                                track.surface.windows_of(cells[b].first) >= persistent_windows;
+        if (persistent) persistent_points += e - b;
+        if (distinct >= settings_.min_static_scans || persistent) {
           const VoxelKey k = VoxelKey::unpack(cells[b].first);
           const Eigen::Vector3d centre = (Eigen::Vector3d(k.ix, k.iy, k.iz) + Eigen::Vector3d::Constant(0.5)) * res;
           if (settings_.vegetation_radius_voxels > 0 &&
@@ -525,6 +542,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
       track.counted_places.clear();
       track.place_llr = 0.0;
       track.violated_places.clear();
+      track.surface.clear();
     }
     if (track.state == TileJudgement::kBroken && before != TileJudgement::kBroken) {
       update.became_broken.push_back(key);
@@ -594,6 +612,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         {"unsupported", w.unsupported},
         {"no_octree", w.no_octree},
         {"static_unsupported", static_unsupported},
+        {"persistent_points", persistent_points},
         {"static_unsupported_weighted", weighted_unsupported},
         {"static_unsupported_descending", descending_unweighted},
         {"range_weighted", range_weighted},

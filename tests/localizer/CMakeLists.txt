@@ -19,6 +19,7 @@ fleetmap_add_test(localizer_mismatch_tests
   tile_mismatch_blur_test.cpp
   tile_mismatch_planted_hedge_test.cpp
   tile_mismatch_range_weight_test.cpp
+  tile_mismatch_new_surface_test.cpp
   ray_selection_test.cpp
   free_space_survey_test.cpp
   free_space_prepared_tile_test.cpp

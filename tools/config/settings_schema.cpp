@@ -302,6 +302,8 @@ void visit_mismatch(SettingsVisitor& v, TileMismatchSettings& s) {
              "how far below a voxel the map's ground is looked for (m)");
     v.count("scatter_history_voxels", s.scatter_history_voxels, 1, 1000000,
             "fine voxels of new structure whose scatter a tile keeps");
+    v.count("new_structure_persistent_windows", s.new_structure_persistent_windows, 0, 1000,
+            "distinct windows an unsupported voxel is hit in to be static whatever this window's scans (0: off)");
     v.flag("behind_foliage_unjudged", s.behind_foliage_unjudged, "points seen through map foliage say nothing");
     v.flag("use_survey_viewpoints", s.use_survey_viewpoints,
            "judge an absence only where the tile's (or the map-wide) survey viewpoints could see it");
