@@ -21,6 +21,9 @@ constexpr double kFewRaysStrength = 0.99;
 // set is full: a survey line reaches a judged point (at most max_range_m
 // away) from at most the survey's range beyond it, 120 m for any lidar here.
 constexpr double kSeenSurfacesKeepRadiusM = 200.0;
+// Marks a static voxel static by persistence alone (new_structure_persistent_windows)
+// in its static_counts_ entry's unexplained count.
+constexpr std::uint64_t kPersistentOnlyBit = std::uint64_t{1} << 63;
 
 // 0 at the suspect threshold, 1 at the broken one.
 double excess(double value, double suspect, double broken) {
@@ -431,7 +434,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
             vegetation_points += e - b;  // foliage that grew: not structure
           } else {
             static_voxels_.push_back(cells[b].first);  // cells are sorted by key: so is this
-            static_counts_.emplace_back(e - b, unexplained);
+            static_counts_.emplace_back(e - b, unexplained | (persistent ? kPersistentOnlyBit : 0));
           }
         }
         b = e;
@@ -448,7 +451,8 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
       seen_pending_.insert(seen_pending_.end(), static_voxels_.begin(), static_voxels_.end());
     }
     for (std::size_t i = 0; i < static_voxels_.size(); ++i) {
-      const auto [points_in_voxel, unexplained_in_voxel] = static_counts_[i];
+      const std::uint64_t points_in_voxel = static_counts_[i].first;
+      const std::uint64_t unexplained_in_voxel = static_counts_[i].second & ~kPersistentOnlyBit;
       static_unsupported += points_in_voxel;
       if (settings_.new_structure_range_weight.enabled()) {
         const VoxelKey k = VoxelKey::unpack(static_voxels_[i]);
@@ -485,7 +489,21 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     // tile), and static structure the map lacks (a count: a hoarding or a
     // parked container is a change whatever else the tile holds, while a
     // ratio would dilute it in a busy tile).
-    const std::uint32_t static_clusters = window_test ? count_static_clusters() : 0;
+    // Places are counted on the window's own static voxels: persistent ones
+    // add returns, not places (they bridge a far surface's places into one,
+    // which the range weight would take for a compact object).
+    std::uint32_t static_clusters = 0;
+    if (window_test && settings_.new_structure_persistent_windows > 0) {
+      window_voxels_.clear();
+      for (std::size_t i = 0; i < static_voxels_.size(); ++i) {
+        if (!(static_counts_[i].second & kPersistentOnlyBit)) window_voxels_.push_back(static_voxels_[i]);
+      }
+      static_voxels_.swap(window_voxels_);
+      static_clusters = count_static_clusters();
+      static_voxels_.swap(window_voxels_);
+    } else if (window_test) {
+      static_clusters = count_static_clusters();
+    }
     // The range weight only where its returns stand for a surface the survey
     // would have sampled (new_structure_range_weight.hpp); else they count 1.
     const bool range_weighted = settings_.new_structure_range_weight.applies(

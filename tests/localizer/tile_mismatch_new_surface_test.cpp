@@ -53,6 +53,7 @@ TEST(NewStructureSurface, BadSettingsAreRejected) {
 struct Seen {
   bool condemned = false;
   std::uint64_t max_static_points = 0, persistent_points = 0;
+  std::uint32_t max_clusters = 0;
 };
 
 // 6 s of scans at 10 Hz from kSensor of two_tile_world plus what
@@ -76,6 +77,7 @@ Seen watch(std::uint32_t persistent_windows, BoxesAt boxes_at) {
       const auto d = nlohmann::json::parse(r.detail_json);
       seen.max_static_points = std::max(seen.max_static_points, d.at("static_unsupported").get<std::uint64_t>());
       seen.persistent_points += d.at("persistent_points").get<std::uint64_t>();
+      seen.max_clusters = std::max(seen.max_clusters, d.at("static_clusters").get<std::uint32_t>());
     }
   }
   return seen;
@@ -99,6 +101,11 @@ TEST(TileMismatchMonitor, ASparselySampledHoardingHitEveryWindowIsNewStructure) 
   EXPECT_GT(on.persistent_points, 0u);
   EXPECT_GT(on.max_static_points, 0u);
   EXPECT_TRUE(on.condemned) << on.max_static_points;
+  // Persistent voxels add returns, not places: the places (clusters) are
+  // the window's own static voxels, none here (bridged, they would merge a
+  // far surface's places into one, which the range weight takes for a
+  // compact object: urban-corrupt-s184 (7,-4)).
+  EXPECT_EQ(on.max_clusters, 0u);
 }
 
 // A car (4.5 x 1.8 x 1.5 m) driving north at 4 m/s, 12 m east of the
