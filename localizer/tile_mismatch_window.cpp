@@ -22,6 +22,9 @@ constexpr double kFewRaysStrength = 0.99;
 // set is full: a survey line reaches a judged point (at most max_range_m
 // away) from at most the survey's range beyond it, 120 m for any lidar here.
 constexpr double kSeenSurfacesKeepRadiusM = 200.0;
+// Marks a static voxel static by persistence alone (new_structure_persistent_windows)
+// in its static_counts_ entry's unexplained count.
+constexpr std::uint64_t kPersistentOnlyBit = std::uint64_t{1} << 63;
 
 // 0 at the suspect threshold, 1 at the broken one.
 double excess(double value, double suspect, double broken) {
@@ -323,6 +326,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
   // bounded by the resident tiles, not by every tile ever seen.
   for (auto& [key, track] : tracks_) {
     if (track.scatter.voxels() > 0 && !checker_->has_tile(key)) track.scatter = NewStructureScatter();
+    if (track.surface.voxels() > 0 && !checker_->has_tile(key)) track.surface = NewStructureSurface();
   }
   // Sorted by tile in window_'s order, then cell: walked along with window_.
   std::sort(blob_hits_.begin(), blob_hits_.end());
@@ -366,6 +370,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
       track.place_llr = 0.0;
       track.violated_places.clear();
       track.scatter.clear();
+      track.surface.clear();
     }
     // Unsupported points in fine voxels hit by min_static_scans scans or
     // more: static structure the map does not have. Points of a tile without
@@ -381,6 +386,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     std::uint64_t descending_unweighted = 0;  // far returns of descending rays, counted 1
     std::uint64_t static_unexplained = 0;
     std::uint64_t vegetation_points = 0;
+    std::uint64_t persistent_points = 0;  // ...static by persistence alone (before vegetation)
     NewObservations fresh;
     fresh.points = w.points;
     const double res = checker_->settings().resolution_m;
@@ -395,6 +401,15 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
       std::sort(cells.begin(), cells.end(), [](const auto& a, const auto& b) {
         return a.first != b.first ? a.first < b.first : (a.second & kScanMask) < (b.second & kScanMask);
       });
+      // The voxels join the tile's history of windows (new_structure_surface.hpp).
+      const std::uint32_t persistent_windows = settings_.new_structure_persistent_windows;
+      if (persistent_windows > 0) {
+        window_voxels_.clear();
+        for (const auto& cell : cells) {
+          if (window_voxels_.empty() || window_voxels_.back() != cell.first) window_voxels_.push_back(cell.first);
+        }
+        track.surface.add(window_voxels_, index, persistent_windows, settings_.scatter_history_voxels);
+      }
       for (std::size_t b = 0; b < cells.size();) {
         std::size_t e = b;
         std::uint32_t distinct = 0;
@@ -407,7 +422,12 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
           if (cells[e].second & kUnexplainedBit) ++unexplained;
           ++e;
         }
-        if (distinct >= settings_.min_static_scans) {
+        // Static: hit in min_static_scans scans of this window, or in
+        // persistent_windows windows of the tile's (a surface a mover is not).
+        const bool persistent = distinct < settings_.min_static_scans && persistent_windows > 0 &&
+                                track.surface.windows_of(cells[b].first) >= persistent_windows;
+        if (persistent) persistent_points += e - b;
+        if (distinct >= settings_.min_static_scans || persistent) {
           const VoxelKey k = VoxelKey::unpack(cells[b].first);
           const Eigen::Vector3d centre = (Eigen::Vector3d(k.ix, k.iy, k.iz) + Eigen::Vector3d::Constant(0.5)) * res;
           if (settings_.vegetation_radius_voxels > 0 &&
@@ -415,7 +435,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
             vegetation_points += e - b;  // foliage that grew: not structure
           } else {
             static_voxels_.push_back(cells[b].first);  // cells are sorted by key: so is this
-            static_counts_.emplace_back(e - b, unexplained);
+            static_counts_.emplace_back(e - b, unexplained | (persistent ? kPersistentOnlyBit : 0));
           }
         }
         b = e;
@@ -432,7 +452,8 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
       seen_pending_.insert(seen_pending_.end(), static_voxels_.begin(), static_voxels_.end());
     }
     for (std::size_t i = 0; i < static_voxels_.size(); ++i) {
-      const auto [points_in_voxel, unexplained_in_voxel] = static_counts_[i];
+      const std::uint64_t points_in_voxel = static_counts_[i].first;
+      const std::uint64_t unexplained_in_voxel = static_counts_[i].second & ~kPersistentOnlyBit;
       static_unsupported += points_in_voxel;
       if (settings_.new_structure_range_weight.enabled()) {
         const VoxelKey k = VoxelKey::unpack(static_voxels_[i]);
@@ -469,7 +490,21 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
     // tile), and static structure the map lacks (a count: a hoarding or a
     // parked container is a change whatever else the tile holds, while a
     // ratio would dilute it in a busy tile).
-    const std::uint32_t static_clusters = window_test ? count_static_clusters() : 0;
+    // Places are counted on the window's own static voxels: persistent ones
+    // add returns, not places (they bridge a far surface's places into one,
+    // which the range weight would take for a compact object).
+    std::uint32_t static_clusters = 0;
+    if (window_test && settings_.new_structure_persistent_windows > 0) {
+      window_voxels_.clear();
+      for (std::size_t i = 0; i < static_voxels_.size(); ++i) {
+        if (!(static_counts_[i].second & kPersistentOnlyBit)) window_voxels_.push_back(static_voxels_[i]);
+      }
+      static_voxels_.swap(window_voxels_);
+      static_clusters = count_static_clusters();
+      static_voxels_.swap(window_voxels_);
+    } else if (window_test) {
+      static_clusters = count_static_clusters();
+    }
     // The range weight only where its returns stand for a surface the survey
     // would have sampled (new_structure_range_weight.hpp); else they count 1.
     const bool range_weighted = settings_.new_structure_range_weight.applies(
@@ -532,6 +567,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
       track.counted_places.clear();
       track.place_llr = 0.0;
       track.violated_places.clear();
+      track.surface.clear();
     }
     if (track.state == TileJudgement::kBroken && before != TileJudgement::kBroken) {
       update.became_broken.push_back(key);
@@ -601,6 +637,7 @@ void TileMismatchMonitor::close_window(MismatchUpdate& update) {
         {"unsupported", w.unsupported},
         {"no_octree", w.no_octree},
         {"static_unsupported", static_unsupported},
+        {"persistent_points", persistent_points},
         {"static_unsupported_weighted", weighted_unsupported},
         {"static_unsupported_descending", descending_unweighted},
         {"range_weighted", range_weighted},
