@@ -295,8 +295,9 @@ struct TileMismatchSettings {
   // an unsupported fine voxel hit in at least new_structure_persistent_windows
   // distinct windows of the tile's history (this one included) is static,
   // whatever its scans in this window (at most scatter_history_voxels voxels
-  // a tile are remembered). 0: off (min_static_scans alone).
-  std::uint32_t new_structure_persistent_windows = 0;
+  // a tile are remembered). 0: off (min_static_scans alone). 5: a passing
+  // car (>= 4 m/s, 4.5 m) holds a voxel for at most four 0.5 s windows.
+  std::uint32_t new_structure_persistent_windows = 5;
   // ...nor points whose ray crossed map foliage on its way
   // (FreeSpaceChecker::seen_through_foliage): what a beam reaches through
   // a hedge or a crown it reaches by chance, with probability exp(-sigma
