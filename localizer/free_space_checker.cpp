@@ -573,21 +573,23 @@ Result<std::vector<TileRayCounts>> FreeSpaceChecker::check(const Eigen::Vector3d
         };
         const TileTree* walk_tree = nullptr;
         // Most voxels a ray passes are empty: that test is small and inlines into the walk.
-        ray_walk_->walk(origin, end, [&](const octomap::OcTreeKey& key) {
-          if (tiles.entered_tile(key)) {
-            walk_tree = find_tree(tiles.tile());
-            record({key, tiles.tile(), walk_tree, nullptr});
-            region.reset();
-          }
-          if (!walk_tree) return false;
-          if (by_region && region.entered_region(tiles.local_x(key), tiles.local_y(key)))
-            record({key, TileKey{0, 0}, walk_tree, nullptr, region.index()});
-          if (const VoxelSurface* surface = walk_tree->surface(key)) {
-            prefetch_span(surface, sizeof(VoxelSurface));
-            record({key, TileKey{0, 0}, walk_tree, surface});
-          }
-          return false;  // walk on: every voxel of the ray
-        });
+        // Inlined into the walk's loop: as a call per voxel it costs a quarter of the monitor.
+        ray_walk_->walk(
+            origin, end, [&](const octomap::OcTreeKey& key) __attribute__((always_inline)) {
+              if (tiles.entered_tile(key)) {
+                walk_tree = find_tree(tiles.tile());
+                record({key, tiles.tile(), walk_tree, nullptr});
+                region.reset();
+              }
+              if (!walk_tree) return false;
+              if (by_region && region.entered_region(tiles.local_x(key), tiles.local_y(key)))
+                record({key, TileKey{0, 0}, walk_tree, nullptr, region.index()});
+              if (const VoxelSurface* surface = walk_tree->surface(key)) {
+                prefetch_span(surface, sizeof(VoxelSurface));
+                record({key, TileKey{0, 0}, walk_tree, surface});
+              }
+              return false;  // walk on: every voxel of the ray
+            });
         for (std::size_t k = 0; k < n_events; ++k) {
           const auto& e = events[k];
           if (e.surface && !e.surface->permeable && e.surface->point_count > 0) {

@@ -30,6 +30,16 @@ class RayRegionTracker {
     if (have_ && static_cast<std::uint32_t>(lx - x_lo_) < static_cast<std::uint32_t>(x_width_) &&
         static_cast<std::uint32_t>(ly - y_lo_) < static_cast<std::uint32_t>(y_width_))
       return false;
+    enter(lx, ly);
+    return true;
+  }
+  void reset() { have_ = false; }
+  std::uint32_t bit() const { return bit_; }
+  int index() const { return index_; }  // row-major, as TileRegionGrid::index
+
+ private:
+  // Out of line (rare), so that the test above inlines into the walk.
+  __attribute__((noinline)) void enter(std::int32_t lx, std::int32_t ly) {
     const std::int32_t cx = grid_.cell(lx), cy = grid_.cell(ly);
     x_lo_ = grid_.lo(cx);
     x_width_ = grid_.lo(cx + 1) - x_lo_;
@@ -38,13 +48,8 @@ class RayRegionTracker {
     index_ = static_cast<int>(cx + grid_.grid * cy);
     bit_ = std::uint32_t{1} << index_;
     have_ = true;
-    return true;
   }
-  void reset() { have_ = false; }
-  std::uint32_t bit() const { return bit_; }
-  int index() const { return index_; }  // row-major, as TileRegionGrid::index
 
- private:
   TileRegionGrid grid_;
   std::int32_t x_lo_ = 0, x_width_ = 0, y_lo_ = 0, y_width_ = 0;
   std::uint32_t bit_ = 0;
