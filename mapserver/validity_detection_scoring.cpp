@@ -195,6 +195,23 @@ std::vector<Eigen::Vector3d> changed_voxel_centres(std::vector<std::uint64_t> a,
 
 namespace {
 
+// How near the route comes to a tile's part of a box, and when it first
+// comes within seen_range_m of it (never: unseen).
+struct RouteApproach {
+  double min_distance_m = std::numeric_limits<double>::infinity();
+  std::optional<double> first_seen_s;
+};
+
+RouteApproach approach_of(const std::vector<PathSample>& path, const Polygon& area, double seen_range_m) {
+  RouteApproach a;
+  for (const PathSample& s : path) {
+    const double d = distance_to_polygon({s.x_m, s.y_m}, area);
+    a.min_distance_m = std::min(a.min_distance_m, d);
+    if (!a.first_seen_s && d <= seen_range_m) a.first_seen_s = s.stamp_s;
+  }
+  return a;
+}
+
 // The box grown by margin_m along its own axes (a rectangle around its
 // Minkowski sum with a disc of that radius; corners reach margin_m * sqrt 2).
 Polygon grown_box(const std::array<Eigen::Vector2d, 4>& corners, double margin_m) {
@@ -239,13 +256,7 @@ Status add_spill_tiles(const TruthRegion& region, const TileGrid& grid, const st
       }
     }
     if (change_keys.size() < settings.min_changed_voxels) continue;
-    double min_distance = std::numeric_limits<double>::infinity();
-    std::optional<double> first_seen;
-    for (const PathSample& s : path) {
-      const double d = distance_to_polygon({s.x_m, s.y_m}, spill);
-      min_distance = std::min(min_distance, d);
-      if (!first_seen && d <= settings.seen_range_m) first_seen = s.stamp_s;
-    }
+    const auto [min_distance, first_seen] = approach_of(path, spill, settings.seen_range_m);
     const TruthClass cls = first_seen ? TruthClass::kBorderline : TruthClass::kUnseen;
     TruthTile& t = tiles[key];
     const bool fresh = t.regions.empty();
@@ -287,13 +298,7 @@ Result<std::vector<TruthTile>> classify_truth_tiles(const std::vector<TruthRegio
       const Polygon overlap = clip_convex_to_box(box_polygon, grid.bounds(key));
       const double area = std::fabs(polygon_area(overlap));
       if (overlap.size() < 3 || area <= 1e-9) continue;
-      double min_distance = std::numeric_limits<double>::infinity();
-      std::optional<double> first_seen;
-      for (const PathSample& s : path) {
-        const double d = distance_to_polygon({s.x_m, s.y_m}, overlap);
-        min_distance = std::min(min_distance, d);
-        if (!first_seen && d <= settings.seen_range_m) first_seen = s.stamp_s;
-      }
+      const auto [min_distance, first_seen] = approach_of(path, overlap, settings.seen_range_m);
       std::optional<std::uint64_t> changes;
       std::vector<std::uint64_t> change_keys;
       if (changed) {
